@@ -1,0 +1,32 @@
+# agvsmc: every install step lives here and in pyproject.toml.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+OUT    ?= results
+
+.PHONY: reproduce test bench clean
+
+# The virtual environment, rebuilt only when pyproject.toml changes
+# (the package is installed in editable mode, so source edits need no reinstall).
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e .
+	touch $@
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	touch $@ $(VENV)/.installed
+
+reproduce: $(VENV)/.installed
+	$(BIN)/agvsmc reproduce --out $(OUT)
+
+test: $(VENV)/.installed-test
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+
+bench: $(VENV)/.installed
+	$(BIN)/python benchmarks/bench_reaching.py
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis build src/*.egg-info

@@ -1,0 +1,163 @@
+"""Command line: ``agvsmc reaching`` and ``agvsmc reproduce``.
+
+A thin shell over the library. Bad input of any kind ends in one line on
+stderr, ``agvsmc: error: ...``, and exit code 2, with nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+from . import __version__
+from .errors import AgvsmcError
+from .reaching import LAWS, make_law
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    """A command-line usage error (reported in one line, exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # noqa: D401 - argparse hook
+        raise UsageError(message)
+
+
+def _assignment(text: str) -> tuple[str, float]:
+    """Parse ``NAME=VALUE`` with a real VALUE (``float()``, never ``eval``)."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{name}: expected a number, got {value.strip()!r}") from None
+
+
+def _laws_epilog() -> str:
+    lines = ["reaching laws and their parameters (-p NAME=VALUE):"]
+    for name, cls in LAWS.items():
+        lines.append(f"  {name}: {cls.equation}")
+        for pname, doc in cls.parameter_docs().items():
+            lines.append(f"      {pname:<8s}{doc}")
+    return "\n".join(lines)
+
+
+def _experiments_epilog() -> str:
+    from .experiments import EXPERIMENTS
+
+    lines = ["experiments and their options (--set EXPERIMENT.OPTION=VALUE):"]
+    for name, exp in EXPERIMENTS.items():
+        lines.append(f"  {name}: {exp.title}")
+        for oname, opt in exp.options.items():
+            lines.append(f"      {oname:<8s}{opt.doc} ({opt.constraint.describe()}, "
+                         f"default {opt.default:g})")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``agvsmc`` argument parser."""
+    parser = _Parser(prog="agvsmc",
+                     description="Sliding mode trajectory-tracking control of "
+                                 "differential-drive AGVs (Han, Cheng, Xu 2019).")
+    parser.add_argument("--version", action="version", version=f"agvsmc {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser(
+        "reaching", help="reaching time, bound and time to a level of one reaching law",
+        description="Exact reaching time of ds/dt = R(s) from s(0) = S0, the theory's "
+                    "upper bound and, with --to, the time until |s| = LEVEL.",
+        epilog=_laws_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("law", metavar="LAW", help=f"one of: {', '.join(LAWS)}")
+    p.add_argument("--s0", type=float, required=True, help="initial sliding variable s(0)")
+    p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="set a law parameter (repeatable)")
+    p.add_argument("--to", type=float, metavar="LEVEL",
+                   help="also the time until |s| = LEVEL (0 <= LEVEL <= |s0|)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    r = sub.add_parser(
+        "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
+        description="Run the registered experiments and write DIR/<figures>.png, "
+                    "DIR/metrics.json and DIR/report.md (all or nothing).",
+        epilog=_experiments_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    r.add_argument("--only", metavar="NAME,...", help="comma-separated experiment names")
+    r.add_argument("--set", dest="settings", type=_assignment, action="append", default=[],
+                   metavar="EXP.OPTION=VALUE", help="set an experiment option (repeatable)")
+    return parser
+
+
+def _params(pairs: list[tuple[str, float]]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for name, value in pairs:
+        if name in out:
+            raise UsageError(f"parameter {name!r} given twice")
+        out[name] = value
+    return out
+
+
+def _cmd_reaching(args) -> int:
+    law = make_law(args.law, **_params(args.param))
+    reaching_time = law.reaching_time(args.s0)
+    bound = law.reaching_time_bound(args.s0)
+    time_to = None if args.to is None else law.time_to(args.s0, args.to)
+    if args.json:
+        print(json.dumps({"law": law.name, "params": law.as_dict(), "s0": args.s0,
+                          "reaching_time": reaching_time, "bound": bound,
+                          "time_to": time_to}, allow_nan=False))
+        return 0
+    params = ", ".join(f"{k}={v:g}" for k, v in law.as_dict().items())
+    print(f"law            {law.name}  ({law.equation})")
+    print(f"parameters     {params}")
+    print(f"s0             {args.s0:g}")
+    print(f"reaching time  {reaching_time:.12g} s")
+    print(f"bound          {bound:.12g} s  ({law.bound_formula})")
+    if time_to is not None:
+        print(f"time to {args.to:g}".ljust(15) + f"{time_to:.12g} s")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .experiments import reproduce
+
+    only = None
+    if args.only is not None:
+        only = [name.strip() for name in args.only.split(",") if name.strip()]
+    settings: dict[str, dict[str, float]] = {}
+    for key, value in args.settings:
+        exp, dot, option = key.partition(".")
+        if not dot or not exp or not option:
+            raise UsageError(f"--set expects EXPERIMENT.OPTION=VALUE, got {key!r}")
+        if option in settings.setdefault(exp, {}):
+            raise UsageError(f"--set {key} given twice")
+        settings[exp][option] = value
+    for path in reproduce(args.out, only=only, settings=settings):
+        print(path)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0 success, 2 bad input)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command == "reaching":
+            return _cmd_reaching(args)
+        return _cmd_reproduce(args)
+    except (UsageError, AgvsmcError) as exc:
+        print(f"agvsmc: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"agvsmc: error: cannot write output: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,278 @@
+"""The paper's experiments, registered by name, and :func:`reproduce`.
+
+An experiment is a function returning an :class:`ExperimentResult`: figures (by
+file name), JSON-ready metrics and a Markdown section for the report. It is
+registered with :func:`register` together with its options (real numbers with a
+default, a constraint and a description). :func:`reproduce` runs a selection,
+then writes every figure, ``metrics.json`` (one key per experiment) and
+``report.md`` at once.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+
+from . import __version__
+from .errors import ParameterError
+from .output import figure_png, to_json, write_files
+from .reaching import DoublePowerLaw, ImprovedLaw, QuickPowerLaw
+from .validation import Interval, OPEN_UNIT, check_real
+
+__all__ = ["Option", "Experiment", "ExperimentResult", "EXPERIMENTS", "register",
+           "run_experiment", "reproduce", "fig4"]
+
+
+@dataclass(frozen=True)
+class Option:
+    """A real-valued experiment option."""
+
+    default: float
+    constraint: Interval
+    doc: str
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """What an experiment produced.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name (the key in ``metrics.json``).
+    figures : dict of str to Figure
+        Figures by the PNG file name they are written to.
+    metrics : dict
+        JSON-ready numbers.
+    report : str
+        Markdown section (starting with a ``##`` heading) for ``report.md``.
+    """
+
+    name: str
+    figures: Mapping[str, Any]
+    metrics: Mapping[str, Any]
+    report: str
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    run: Callable[..., ExperimentResult]
+    options: Mapping[str, Option] = field(default_factory=dict)
+
+
+EXPERIMENTS: dict[str, Experiment] = {}
+
+
+def register(name: str, title: str, **options: Option):
+    """Decorator registering ``fn(**options) -> ExperimentResult`` as experiment ``name``."""
+
+    def deco(fn):
+        EXPERIMENTS[name] = Experiment(name=name, title=title, run=fn, options=options)
+        return fn
+
+    return deco
+
+
+def _resolve(name: str, settings: Mapping[str, Any] | None) -> dict[str, float]:
+    exp = EXPERIMENTS[name]
+    settings = dict(settings or {})
+    for key in settings:
+        if key not in exp.options:
+            known = ", ".join(exp.options) or "none"
+            raise ParameterError(f"{name}: unknown option {key!r}; its options are {known}")
+    return {key: check_real(settings.get(key, opt.default), key, opt.constraint, owner=name)
+            for key, opt in exp.options.items()}
+
+
+def run_experiment(name: str, **settings: float) -> ExperimentResult:
+    """Run one registered experiment with its options (others at their defaults).
+
+    Raises
+    ------
+    ParameterError
+        Unknown experiment or option, or an invalid option value.
+    """
+    if name not in EXPERIMENTS:
+        raise ParameterError(
+            f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
+    return EXPERIMENTS[name].run(**_resolve(name, settings))
+
+
+def reproduce(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
+              settings: Mapping[str, Mapping[str, float]] | None = None) -> list[Path]:
+    """Run experiments and write their figures, ``metrics.json`` and ``report.md``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output directory, created if missing.
+    only : iterable of str, optional
+        Experiment names; all registered ones by default.
+    settings : mapping, optional
+        ``{experiment: {option: value}}``.
+
+    Returns
+    -------
+    list of Path
+        The files written. Nothing is written if any experiment fails.
+    """
+    names = list(EXPERIMENTS) if only is None else list(dict.fromkeys(only))
+    if not names:
+        raise ParameterError("only: no experiment selected")
+    settings = dict(settings or {})
+    for name in [*names, *settings]:
+        if name not in EXPERIMENTS:
+            raise ParameterError(
+                f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
+    for name in settings:
+        if name not in names:
+            raise ParameterError(f"options given for {name!r}, which is not selected")
+    resolved = {name: _resolve(name, settings.get(name)) for name in names}
+    results = [EXPERIMENTS[name].run(**resolved[name]) for name in names]
+
+    files: dict[str, bytes | str] = {}
+    for res in results:
+        for fname, fig in res.figures.items():
+            files[fname] = figure_png(fig)
+    files["metrics.json"] = to_json({res.name: res.metrics for res in results})
+    files["report.md"] = _report(results, resolved)
+    return write_files(out_dir, files)
+
+
+def _report(results: list[ExperimentResult], resolved: Mapping[str, Mapping[str, float]]) -> str:
+    lines = [
+        "# agvsmc: reproduction of Han, Cheng, Xu (IEEE Access 2019)",
+        "",
+        f"Generated by agvsmc {__version__} with `agvsmc reproduce`. Every number below is",
+        "computed by this run and stored in `metrics.json`; deviations from the paper are",
+        "listed in `docs/paper-notes.md` of the project.",
+        "",
+    ]
+    for res in results:
+        opts = ", ".join(f"{k} = {v:g}" for k, v in resolved[res.name].items())
+        lines.append(res.report.rstrip())
+        if opts:
+            lines += ["", f"Options: {opts}."]
+        lines.append("")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------
+# Fig 4: reaching of s under Eq 34, 35, 36
+# --------------------------------------------------------------------------------------
+
+#: Relative differences below this are called "slight", above SIGNIFICANT "significant".
+SLIGHT = 0.10
+SIGNIFICANT = 0.20
+
+
+def _compare(a_name: str, a: float, b_name: str, b: float) -> str:
+    """Sentence fragment saying whether ``a`` is faster than ``b`` and by how much."""
+    rel = (b - a) / b
+    if rel > 0:
+        size = ("slightly " if rel < SLIGHT else
+                "significantly " if rel >= SIGNIFICANT else "")
+        return f"{a_name} is {size}faster than {b_name} ({a:.3f} s vs {b:.3f} s, {100 * rel:.1f} % less)"
+    return f"{a_name} is not faster than {b_name} ({a:.3f} s vs {b:.3f} s, {100 * -rel:.1f} % more)"
+
+
+@register("fig4", "Fig 4: reaching of s under the quick power, double power and improved laws",
+          s0=Option(10.0, Interval(0.0, 1e12, high_open=False), "initial sliding variable s(0)"),
+          band=Option(0.01, OPEN_UNIT, "band |s| <= band * s(0) for the 'practical' reaching time"))
+def fig4(*, s0: float = 10.0, band: float = 0.01) -> ExperimentResult:
+    """Fig 4: ``s(t)`` and ``ds/dt(t)`` for Eq 34, 35, 36 with the paper's parameters.
+
+    Parameters
+    ----------
+    s0 : float
+        ``s(0)`` (the paper does not give it; default 10).
+    band : float
+        Relative level for the second reaching time: the time until
+        ``|s| = band * s0`` (default 1 %).
+
+    Returns
+    -------
+    ExperimentResult
+        Figure ``fig4_reaching.png``; metrics per law: parameters, exact reaching
+        time, time to the band and the theory's bound, all in seconds.
+    """
+    laws = [QuickPowerLaw(), DoublePowerLaw(), ImprovedLaw()]
+    level = band * s0
+    times = {law.name: law.reaching_time(s0) for law in laws}
+    t_end = 1.15 * max(times.values())
+    t = np.linspace(0.0, t_end, 1501)
+    trajectories = [law.solve(s0, t) for law in laws]
+
+    from .plots import plot_reaching
+
+    fig = plot_reaching(trajectories, title=f"(a) sliding variable s(t), s(0) = {s0:g}")
+    metrics: dict[str, Any] = {"s0": s0, "band": band, "level": level, "laws": {}}
+    for law in laws:
+        metrics["laws"][law.name] = {
+            "equation": law.equation,
+            "params": law.as_dict(),
+            "reaching_time": times[law.name],
+            "time_to_level": law.time_to(s0, level),
+            "bound": law.reaching_time_bound(s0),
+            "bound_formula": law.bound_formula,
+        }
+    m = metrics["laws"]
+    q, d, i = "quick-power", "double-power", "improved"
+
+    rows = ["| law | exact reaching time [s] | time to \\|s\\| = "
+            f"{level:g} [s] | bound [s] |", "|---|---:|---:|---:|"]
+    for name, v in m.items():
+        rows.append(f"| {name} | {v['reaching_time']:.6f} | {v['time_to_level']:.6f} | "
+                    f"{v['bound']:.6f} ({v['bound_formula']}) |")
+
+    def verdict(key: str, what: str) -> str:
+        first = _compare("double power", m[d][key], "quick power", m[q][key])
+        second = _compare("the improved law", m[i][key], "double power", m[d][key])
+        third = _compare("the improved law", m[i][key], "quick power", m[q][key])
+        return f"On the {what}, {first}; {second}; {third}."
+
+    readings = ("reaching_time", "time_to_level")
+    claim_1 = [m[d][k] < m[q][k] for k in readings]
+    fastest = [m[i][k] < min(m[d][k], m[q][k]) for k in readings]
+    claim_2 = [(min(m[d][k], m[q][k]) - m[i][k]) / min(m[d][k], m[q][k]) >= SIGNIFICANT
+               for k in readings]
+
+    def status(flags: list[bool]) -> str:
+        return {(True, True): "holds under both readings",
+                (False, False): "holds under neither reading",
+                (True, False): "holds for exact reaching only",
+                (False, True): f"holds for the {100 * band:g} % band only"}[tuple(flags)]
+
+    paragraph = (
+        f"The paper claims (Sec IV-A) that double power reaches slightly faster than quick "
+        f"power and that the improved law reaches significantly faster than both. For "
+        f"s(0) = {s0:g} we read 'reaching' two ways: exactly s = 0, and |s| <= {level:g} "
+        f"({100 * band:g} % of s(0)). {verdict('reaching_time', 'exact reaching time')} "
+        f"{verdict('time_to_level', 'time to the band')} "
+        f"So the first claim {status(claim_1)}. The improved law being the fastest "
+        f"{status(fastest)}; its being significantly faster (at least "
+        f"{100 * SIGNIFICANT:g} % less time than the better of the other two) "
+        f"{status(claim_2)}. Every bound exceeds the exact time; the double-power bound is "
+        f"loose ({m[d]['bound']:.1f} s) because alpha = 1.02 is close to 1.")
+
+    report = "\n".join([
+        "## Fig 4: reaching of s (Eq 34, 35, 36)",
+        "",
+        "![Fig 4](fig4_reaching.png)",
+        "",
+        f"Paper parameters alpha = 1.02, beta = 0.9, k1 = 1.5, k2 = 1.2, c'1 = 1.2, "
+        f"c'2 = 1.4; s(0) = {s0:g}. Exact reaching times from the closed form "
+        f"(quick power) or adaptive quadrature (relative error <= 1e-9).",
+        "",
+        *rows,
+        "",
+        paragraph,
+    ])
+    return ExperimentResult(name="fig4", figures={"fig4_reaching.png": fig},
+                            metrics=metrics, report=report)

@@ -151,7 +151,7 @@ REACHING_ERRORS = [
     (QP1 + "-p k1=abc", "argument -p/--param: k1: expected a number, got 'abc'"),
     (QP1 + "-p k1", "argument -p/--param: expected NAME=VALUE, got 'k1'"),
     ("quick-power --s0 inf", "s0 must be finite, got inf"),
-    ("quick-power --s0 abc", "argument --s0: invalid float value: 'abc'"),
+    ("quick-power --s0 abc", "argument --s0: expected a number, got 'abc'"),
     ("quick-power --s0 10 --to 20", "level must be in [0, |s0|] = [0, 10], got 20"),
     ("quick-power", "the following arguments are required: --s0"),
     (QP1 + "-p k1=2 -p k1=3", "parameter 'k1' given twice"),
@@ -194,8 +194,8 @@ def check_report(report, fig4):
     assert f"| law | exact reaching time [s] | time to \\|s\\| = {fig4['level']:g} [s] | " \
            "bound [s] |" in lines
     for name, v in fig4["laws"].items():
-        row = (f"| {name} | {v['reaching_time']:.6f} | {v['time_to_level']:.6f} | "
-               f"{v['bound']:.6f} ({v['bound_formula']}) |")
+        row = (f"| {name} | {v['reaching_time']:.6g} | {v['time_to_level']:.6g} | "
+               f"{v['bound']:.6g} ({v['bound_formula']}) |")
         assert row in lines
     assert f"Options: s0 = {fig4['s0']:g}, band = {fig4['band']:g}." in lines
 
@@ -222,7 +222,7 @@ def test_reproduce(capsys, tmp_path, argv, s0):
         1 / (1.5 * 0.02) + 1 / (1.2 * 0.1), rel=1e-12)
     check_report(report, fig4)
     assert f"s(0) = {s0:g}" in report
-    assert f"| quick-power | {qp_time(s0):.6f} |" in report
+    assert f"| quick-power | {qp_time(s0):.6g} |" in report
     assert (out / "fig4_reaching.png").read_bytes().startswith(PNG_SIGNATURE)
 
 
@@ -278,3 +278,26 @@ def test_reaching_time_overflow_is_an_error_not_infinity(capsys):
     code, out, err = run(capsys, "reaching", "constant", "--s0", "1e308", "-p", "k=1e-10", "--json")
     assert (code, out) == (2, "")
     assert err == "agvsmc: error: constant: the time from |s| = 1e+308 to 0 overflows float64\n"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reaching", "improved", "--s0", "1_0"], "argument --s0: expected a number, got '1_0'"),
+    (["reaching", "improved", "--s0", "1", "-p", "k1=0x10"], "argument -p/--param: k1: expected a number, got '0x10'"),
+    (["reproduce", "--out", ""], "argument --out: must not be empty"),
+])
+def test_strict_numbers_and_paths(capsys, argv, message):
+    code, out, err = run(capsys, *argv)
+    assert (code, out, err) == (2, "", f"agvsmc: error: {message}\n")
+
+
+@pytest.mark.parametrize("s0, exact_claim_2", [
+    (10.0, "the second holds in direction only: the improved law is the fastest, but by 9.0 %"),
+    (1e12, "the second holds (the improved law is 32.2 % faster than the better of the two)"),
+])
+def test_report_verdicts_follow_the_numbers(capsys, tmp_path, s0, exact_claim_2):
+    assert run(capsys, "reproduce", "--out", tmp_path, "--set", f"fig4.s0={s0}")[0] == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())["fig4"]["laws"]
+    best_other = min(m["quick-power"]["reaching_time"], m["double-power"]["reaching_time"])
+    gain = (best_other - m["improved"]["reaching_time"]) / best_other
+    assert f"{100 * gain:.1f} %" in exact_claim_2
+    assert exact_claim_2 in (tmp_path / "report.md").read_text()

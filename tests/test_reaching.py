@@ -325,5 +325,5 @@ def test_fig4_metrics_are_the_verified_values():
         assert m["reaching_time"] == pytest.approx(_mp_time(law, 10.0), rel=1e-9)
         assert m["time_to_level"] == pytest.approx(_ivp_time_to(law, 10.0, 0.1), rel=1e-8)
         assert m["bound"] >= m["reaching_time"]
-        assert f"{m['reaching_time']:.6f}" in res.report
+        assert f"| {name} | {m['reaching_time']:.6g} |" in res.report
     assert set(res.figures) == {"fig4_reaching.png"}

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from typing import Sequence
 
@@ -27,17 +28,36 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(inf|infinity|nan)",
+                     re.IGNORECASE)
+
+
+def number(text: str) -> float:
+    """A decimal number as typed: ``12``, ``-1.5e-3``, ``.5`` (and ``inf``/``nan``,
+    which the validation then rejects by name). Nothing is evaluated."""
+    t = text.strip()
+    if not _NUMBER.fullmatch(t):
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
+    return float(t)
+
+
 def _assignment(text: str) -> tuple[str, float]:
-    """Parse ``NAME=VALUE`` with a real VALUE (``float()``, never ``eval``)."""
+    """Parse ``NAME=VALUE`` with a real VALUE."""
     name, sep, value = text.partition("=")
     name = name.strip()
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
     try:
-        return name, float(value)
-    except ValueError:
+        return name, number(value)
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
             f"{name}: expected a number, got {value.strip()!r}") from None
+
+
+def _directory(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return text
 
 
 def _laws_epilog() -> str:
@@ -75,10 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "upper bound and, with --to, the time until |s| = LEVEL.",
         epilog=_laws_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("law", metavar="LAW", help=f"one of: {', '.join(LAWS)}")
-    p.add_argument("--s0", type=float, required=True, help="initial sliding variable s(0)")
+    p.add_argument("--s0", type=number, required=True, help="initial sliding variable s(0)")
     p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
                    metavar="NAME=VALUE", help="set a law parameter (repeatable)")
-    p.add_argument("--to", type=float, metavar="LEVEL",
+    p.add_argument("--to", type=number, metavar="LEVEL",
                    help="also the time until |s| = LEVEL (0 <= LEVEL <= |s0|)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -87,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the registered experiments and write DIR/<figures>.png, "
                     "DIR/metrics.json and DIR/report.md (all or nothing).",
         epilog=_experiments_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    r.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    r.add_argument("--out", type=_directory, required=True, metavar="DIR",
+                   help="output directory")
     r.add_argument("--only", metavar="NAME,...", help="comma-separated experiment names")
     r.add_argument("--set", dest="settings", type=_assignment, action="append", default=[],
                    metavar="EXP.OPTION=VALUE", help="set an experiment option (repeatable)")
@@ -113,14 +134,14 @@ def _cmd_reaching(args) -> int:
                           "reaching_time": reaching_time, "bound": bound,
                           "time_to": time_to}, allow_nan=False))
         return 0
-    params = ", ".join(f"{k}={v:g}" for k, v in law.as_dict().items())
+    params = ", ".join(f"{k}={v:.12g}" for k, v in law.as_dict().items())
     print(f"law            {law.name}  ({law.equation})")
     print(f"parameters     {params}")
-    print(f"s0             {args.s0:g}")
+    print(f"s0             {args.s0:.12g}")
     print(f"reaching time  {reaching_time:.12g} s")
     print(f"bound          {bound:.12g} s  ({law.bound_formula})")
     if time_to is not None:
-        print(f"time to {args.to:g}".ljust(15) + f"{time_to:.12g} s")
+        print(f"time to {args.to:.12g}".ljust(15) + f"{time_to:.12g} s")
     return 0
 
 

@@ -167,19 +167,50 @@ def _report(results: list[ExperimentResult], resolved: Mapping[str, Mapping[str,
 # Fig 4: reaching of s under Eq 34, 35, 36
 # --------------------------------------------------------------------------------------
 
-#: Relative differences below this are called "slight", above SIGNIFICANT "significant".
+#: A relative time difference below SLIGHT is "slight"; one of SIGNIFICANT or more is
+#: "significant" (docs/paper-notes.md, F2).
 SLIGHT = 0.10
 SIGNIFICANT = 0.20
 
 
+def _seconds(x: float) -> str:
+    return f"{x:.6g} s"
+
+
+def _gain(fast: float, slow: float) -> float:
+    """Relative time saved by ``fast`` against ``slow`` (negative if it is slower)."""
+    return (slow - fast) / slow
+
+
 def _compare(a_name: str, a: float, b_name: str, b: float) -> str:
     """Sentence fragment saying whether ``a`` is faster than ``b`` and by how much."""
-    rel = (b - a) / b
+    rel = _gain(a, b)
     if rel > 0:
         size = ("slightly " if rel < SLIGHT else
                 "significantly " if rel >= SIGNIFICANT else "")
-        return f"{a_name} is {size}faster than {b_name} ({a:.3f} s vs {b:.3f} s, {100 * rel:.1f} % less)"
-    return f"{a_name} is not faster than {b_name} ({a:.3f} s vs {b:.3f} s, {100 * -rel:.1f} % more)"
+        return (f"{a_name} is {size}faster than {b_name} ({_seconds(a)} vs {_seconds(b)}, "
+                f"{100 * rel:.1f} % less)")
+    return (f"{a_name} is not faster than {b_name} ({_seconds(a)} vs {_seconds(b)}, "
+            f"{100 * -rel:.1f} % more)")
+
+
+def _claim_slightly_faster(rel: float) -> str:
+    """Verdict on "double power is slightly faster than quick power"."""
+    if rel <= 0:
+        return "does not hold (double power is not faster)"
+    if rel < SLIGHT:
+        return "holds"
+    return f"holds in direction, but the margin ({100 * rel:.1f} %) is more than slight"
+
+
+def _claim_significantly_faster(rel: float) -> str:
+    """Verdict on "the improved law is significantly faster than both"."""
+    if rel <= 0:
+        return "does not hold (the improved law is not the fastest)"
+    if rel < SIGNIFICANT:
+        return (f"holds in direction only: the improved law is the fastest, but by "
+                f"{100 * rel:.1f} %, short of the {100 * SIGNIFICANT:g} % we call significant")
+    return f"holds (the improved law is {100 * rel:.1f} % faster than the better of the two)"
 
 
 @register("fig4", "Fig 4: reaching of s under the quick power, double power and improved laws",
@@ -228,38 +259,39 @@ def fig4(*, s0: float = 10.0, band: float = 0.01) -> ExperimentResult:
     rows = ["| law | exact reaching time [s] | time to \\|s\\| = "
             f"{level:g} [s] | bound [s] |", "|---|---:|---:|---:|"]
     for name, v in m.items():
-        rows.append(f"| {name} | {v['reaching_time']:.6f} | {v['time_to_level']:.6f} | "
-                    f"{v['bound']:.6f} ({v['bound_formula']}) |")
+        rows.append(f"| {name} | {v['reaching_time']:.6g} | {v['time_to_level']:.6g} | "
+                    f"{v['bound']:.6g} ({v['bound_formula']}) |")
 
-    def verdict(key: str, what: str) -> str:
-        first = _compare("double power", m[d][key], "quick power", m[q][key])
-        second = _compare("the improved law", m[i][key], "double power", m[d][key])
-        third = _compare("the improved law", m[i][key], "quick power", m[q][key])
-        return f"On the {what}, {first}; {second}; {third}."
-
-    readings = ("reaching_time", "time_to_level")
-    claim_1 = [m[d][k] < m[q][k] for k in readings]
-    fastest = [m[i][k] < min(m[d][k], m[q][k]) for k in readings]
-    claim_2 = [(min(m[d][k], m[q][k]) - m[i][k]) / min(m[d][k], m[q][k]) >= SIGNIFICANT
-               for k in readings]
-
-    def status(flags: list[bool]) -> str:
-        return {(True, True): "holds under both readings",
-                (False, False): "holds under neither reading",
-                (True, False): "holds for exact reaching only",
-                (False, True): f"holds for the {100 * band:g} % band only"}[tuple(flags)]
-
+    readings = {"reaching_time": "exact reaching time",
+                "time_to_level": f"time to the {100 * band:g} % band"}
+    sentences = []
+    for key, what in readings.items():
+        parts = [_compare("double power", m[d][key], "quick power", m[q][key]),
+                 _compare("the improved law", m[i][key], "double power", m[d][key]),
+                 _compare("the improved law", m[i][key], "quick power", m[q][key])]
+        claim_1 = _claim_slightly_faster(_gain(m[d][key], m[q][key]))
+        claim_2 = _claim_significantly_faster(
+            _gain(m[i][key], min(m[d][key], m[q][key])))
+        sentences.append(f"On the {what}, {'; '.join(parts)}. So the first claim {claim_1}, "
+                         f"and the second {claim_2}.")
+    alpha_term = 1.0 / (m[d]["params"]["k1"] * (m[d]["params"]["alpha"] - 1.0))
+    if s0 > 1.0:
+        alpha_note = (f"the double-power bound is dominated by its alpha-stage term "
+                      f"1/(k1 (alpha-1)) = {alpha_term:.3g} s, large because alpha = "
+                      f"{m[d]['params']['alpha']:g} is close to 1")
+    else:
+        alpha_note = (f"for |s(0)| <= 1 the double-power bound still carries its alpha-stage "
+                      f"term {alpha_term:.3g} s although that stage never occurs (for the "
+                      f"improved law Eq 44 drops it, paper-notes R3)")
     paragraph = (
         f"The paper claims (Sec IV-A) that double power reaches slightly faster than quick "
-        f"power and that the improved law reaches significantly faster than both. For "
-        f"s(0) = {s0:g} we read 'reaching' two ways: exactly s = 0, and |s| <= {level:g} "
-        f"({100 * band:g} % of s(0)). {verdict('reaching_time', 'exact reaching time')} "
-        f"{verdict('time_to_level', 'time to the band')} "
-        f"So the first claim {status(claim_1)}. The improved law being the fastest "
-        f"{status(fastest)}; its being significantly faster (at least "
-        f"{100 * SIGNIFICANT:g} % less time than the better of the other two) "
-        f"{status(claim_2)}. Every bound exceeds the exact time; the double-power bound is "
-        f"loose ({m[d]['bound']:.1f} s) because alpha = 1.02 is close to 1.")
+        f"power and that the improved law reaches significantly faster than double power "
+        f"(and so than both). For s(0) = {s0:g} we read 'reaching' two ways: exactly s = 0, "
+        f"and |s| <= {level:g} ({100 * band:g} % of s(0)). {' '.join(sentences)} "
+        f"The bounds of the two laws without a closed-form reaching time are above their "
+        f"exact times (double power {_seconds(m[d]['bound'])} against "
+        f"{_seconds(m[d]['reaching_time'])}, improved {_seconds(m[i]['bound'])} against "
+        f"{_seconds(m[i]['reaching_time'])}); {alpha_note}.")
 
     report = "\n".join([
         "## Fig 4: reaching of s (Eq 34, 35, 36)",

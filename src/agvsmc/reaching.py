@@ -154,8 +154,8 @@ def improved_rate(s: float, k1: float, k2: float, alpha: float, beta: float,
         Steepness of the dynamic coefficients, ``> 0``.
     """
     a = abs(s)
-    return (power_rate(s, 2.0 * k1 * logistic(c1 * (a - 1.0)), alpha)
-            + power_rate(s, 2.0 * k2 * logistic(-c2 * (a - 1.0)), beta))
+    return (power_rate(s, 2.0 * (k1 * logistic(c1 * (a - 1.0))), alpha)
+            + power_rate(s, 2.0 * (k2 * logistic(-c2 * (a - 1.0))), beta))
 
 
 # --------------------------------------------------------------------------------------
@@ -168,7 +168,54 @@ def improved_rate(s: float, k1: float, k2: float, alpha: float, beta: float,
 _QUAD_EPSREL = 1e-12
 _QUAD_ACCEPT = 1e-10
 _ODE_RTOL = 1e-13
-_TINY = 1e-300  # |s| below this is treated as this when dividing by |s|^beta
+_TINY = 1e-300     # |s| below this is treated as this by the generic reduced magnitude
+_A_SWITCH = 1e-12  # solve(): below this |s| the ODE in ln|s| hands over to the one in u
+_EXP_MAX = 709.0   # math.exp overflows just above 709.78
+_LOG_GRID = frozenset({-64.0, -16.0, -4.0, -1.0, 1.0, 4.0, 16.0, 64.0})
+
+
+def _exp(x: float) -> float:
+    """``exp(x)``, ``inf`` instead of OverflowError."""
+    return math.exp(x) if x < _EXP_MAX else math.inf
+
+
+def _logaddexp(x: float, y: float) -> float:
+    """``ln(e^x + e^y)`` without overflow (either may be ``-inf``)."""
+    hi, lo = (x, y) if x >= y else (y, x)
+    if lo == -math.inf:
+        return hi
+    return hi + math.log1p(math.exp(lo - hi))
+
+
+def _crossover_points(k1: float, k2: float, alpha: float, beta: float) -> set:
+    """``ln|s|`` around where ``k1 |s|^alpha`` overtakes ``k2 |s|^beta``; the crossover
+    sharpens like ``1/(alpha - beta)`` (quadrature breakpoints)."""
+    gap = alpha - beta
+    center = (math.log(k2) - math.log(k1)) / gap
+    return {center + k / gap for k in (-16.0, -4.0, -1.0, 0.0, 1.0, 4.0, 16.0)
+            if abs(center + k / gap) < 1e300}
+
+
+def _log(x: float) -> float:
+    return math.log(x) if x > 0.0 else -math.inf
+
+
+def _power_difference(hi: float, lo: float, p: float) -> float:
+    """``hi^p - lo^p`` for ``0 <= lo <= hi`` without cancellation."""
+    if lo <= 0.0:
+        return hi ** p
+    ln_ratio = math.log1p((lo - hi) / hi) if lo > 0.5 * hi else math.log(lo) - math.log(hi)
+    return -(hi ** p) * math.expm1(p * ln_ratio)
+
+
+def _log_ratio(ln_d: float, hi: float, lo: float, delta: float) -> float:
+    """``ln((d + hi) / (d + lo))`` with ``d = e^ln_d``, ``delta = hi - lo >= 0`` given
+    accurately; exact to rounding whether the ratio is near 1 or astronomically large."""
+    ln_lo = _logaddexp(ln_d, _log(lo))
+    ln_x = _log(delta) - ln_lo          # ln(delta / (d + lo))
+    if ln_x <= 0.0:
+        return math.log1p(math.exp(ln_x)) if ln_x > -math.inf else 0.0
+    return _logaddexp(ln_lo, _log(delta)) - ln_lo
 
 
 def _check_s(value: Any, name: str = "s0") -> float:
@@ -277,12 +324,26 @@ class ReachingLaw(Validated, abc.ABC):
         """``|R|`` at ``|s| = a > 0``."""
         return -self._rate(a)
 
-    def _reduced(self, a: float) -> float:
-        """``|R(a)| / a^b`` with ``b = zero_order``: finite and positive at ``a -> 0``."""
-        a = max(a, _TINY)
-        return self._magnitude(a) / a ** self.zero_order
+    def _log_reduced(self, la: float) -> float:
+        """``g = |R(a)| / a^b`` at ``a = e^la``, ``b = zero_order``.
 
-    # --- reaching times ---------------------------------------------------------------
+        ``g`` is finite and positive down to ``a -> 0`` (``la -> -inf``); it may be
+        ``inf`` where ``|R|`` exceeds double precision. This generic version goes
+        through :attr:`rate_kernel` (``a`` is held at 1e-300 where ``e^la``
+        underflows); laws integrated numerically override it with a form that is
+        exact for every ``la``.
+        """
+        a = max(_exp(la), _TINY)
+        if a == math.inf:
+            return math.inf
+        try:
+            return self._magnitude(a) / a ** self.zero_order
+        except NumericalError:
+            return math.inf
+
+    def _breakpoints(self) -> tuple[float, ...]:
+        """Values of ``ln|s|`` where ``g`` changes fast (quadrature breakpoints)."""
+        return ()
 
     def _travel_time(self, a_hi: float, a_lo: float) -> float:
         """Time for ``|s|`` to fall from ``a_hi`` to ``a_lo`` (``0 <= a_lo <= a_hi``)."""
@@ -301,29 +362,51 @@ class ReachingLaw(Validated, abc.ABC):
     def _quadrature_time(self, a_hi: float, a_lo: float) -> float:
         """``integral_{a_lo}^{a_hi} da / |R(a)|`` by adaptive quadrature.
 
-        The part below ``|s| = 1`` is integrated in ``u = a^(1-b)``, which removes the
-        ``a^-b`` singularity at 0; the part above 1 in ``x = ln a``, which keeps the
-        integrand smooth up to ``|s| = 1e12`` and beyond.
+        With ``la = ln a`` the integrand is ``e^{p la} / g(la)``, ``p = 1 - b``: smooth
+        and free of the ``a^-b`` singularity. Below ``|s| = 1`` it is integrated in
+        ``y = p la`` (down to ``-inf``; the tail decays like ``e^y`` whatever ``b``),
+        above 1 in ``la``, and a narrow interval (``a_lo > a_hi / 2``) directly in
+        ``a``, so that its width is not lost to rounding. Breakpoints mark where the
+        law's coefficients change fast.
         """
         from scipy.integrate import IntegrationWarning, quad
 
-        total, error = 0.0, 0.0
+        if a_hi <= a_lo:
+            return 0.0
         p = 1.0 - self.zero_order
-        pieces = []
-        if min(a_hi, 1.0) > a_lo:
-            pieces.append((lambda u: 1.0 / (p * self._reduced(u ** (1.0 / p))),
-                           a_lo ** p, min(a_hi, 1.0) ** p))
-        if a_hi > max(a_lo, 1.0):
-            pieces.append((lambda x: math.exp(x) / self._magnitude(math.exp(x)),
-                           math.log(max(a_lo, 1.0)), math.log(a_hi)))
-        for integrand, lo, hi in pieces:
+        g = self._log_reduced
+        # |s| = e^-64 ... e^64: the scale on which a = e^la itself bends, plus the law's own
+        bps = tuple(sorted(set(self._breakpoints()) | _LOG_GRID))
+        pieces = []  # (integrand, lo, hi, breakpoints)
+        if a_lo > 0.5 * a_hi:
+            ln_lo, ln_hi = math.log(a_lo), math.log(a_hi)
+            pieces.append((lambda a: 1.0 / (g(math.log(a)) * a ** self.zero_order),
+                           a_lo, a_hi, [math.exp(x) for x in bps if ln_lo < x < ln_hi]))
+        else:
+            ln_lo, ln_hi = _log(a_lo), math.log(a_hi)
+            if ln_lo < 0.0:
+                y_lo, y_hi = p * ln_lo, p * min(ln_hi, 0.0)
+                f_low = lambda y: math.exp(y) / (p * g(y / p))  # noqa: E731
+                if y_lo == -math.inf:
+                    y_cut = min(y_hi, -1.0, *(p * x for x in bps))
+                    pieces.append((f_low, -math.inf, y_cut, []))
+                    y_lo = y_cut
+                pieces.append((f_low, y_lo, y_hi, [p * x for x in bps]))
+            if ln_hi > 0.0:
+                pieces.append((lambda la: _exp(p * la) / g(la), max(ln_lo, 0.0), ln_hi,
+                               list(bps)))
+        total, error = 0.0, 0.0
+        for integrand, lo, hi, points in pieces:
+            if not hi > lo:
+                continue
+            inner = sorted({x for x in points if lo < x < hi})
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", IntegrationWarning)
                 value, err = quad(integrand, lo, hi, epsabs=0.0, epsrel=_QUAD_EPSREL,
-                                  limit=500)
+                                  limit=1000, points=inner or None)
             total += value
             error += err
-        if not error <= _QUAD_ACCEPT * total:
+        if not (total > 0.0 and error <= _QUAD_ACCEPT * total):
             raise NumericalError(
                 f"{self.name}: reaching-time quadrature did not converge "
                 f"(estimate {total:g}, error {error:g})")
@@ -434,34 +517,64 @@ class ReachingLaw(Validated, abc.ABC):
         return self._ode_magnitude(a0, t)
 
     def _ode_magnitude(self, a0: float, t: np.ndarray) -> np.ndarray:
-        """``|s(t)|`` from ``du/dt = -(1-b) |R(a)| / a^b``, ``a = u^(1/(1-b))``.
+        """``|s(t)|`` for ``0 <= t < T`` (sorted) by integrating the law numerically.
 
-        In ``u`` the equation is regular at the surface (``u`` crosses 0 with
-        non-zero speed), so a high-order explicit solver stays accurate up to the
-        reaching time.
+        Down to ``|s| = 1e-12`` in ``la = ln|s|`` (``dla/dt = -g e^{-p la}``), which holds
+        the relative error of ``|s|`` near 1e-13 whatever the exponent; from there in
+        ``u = |s|^p`` (``du/dt = -p g``), which is regular at the surface (``u``
+        crosses 0 with finite speed). The hand-over time comes from the quadrature
+        of the tail, so the two phases share the exact reaching time.
         """
         from scipy.integrate import solve_ivp
 
         p = 1.0 - self.zero_order
-        u0 = a0 ** p
-        if t[-1] == 0.0:
-            return np.full_like(t, a0)
+        g = self._log_reduced
+        out = np.empty_like(t)
+        t_switch = 0.0
+        if a0 > _A_SWITCH:
+            t_switch = self._checked_time(a0, 0.0) - self._checked_time(_A_SWITCH, 0.0)
+            first = t < t_switch
+            if np.any(first):
+                def rhs_log(_t, y):
+                    la = float(y[0])
+                    return [-g(la) * _exp(-p * la)]
+                sol = solve_ivp(rhs_log, (0.0, float(t[first][-1])), [math.log(a0)],
+                                method="DOP853", t_eval=t[first], rtol=_ODE_RTOL,
+                                atol=1e-13)
+                _ode_ok(sol, self.name)
+                out[first] = np.exp(sol.y[0])
+        else:
+            a0 = max(a0, 0.0)
+        rest = t >= t_switch
+        if np.any(rest):
+            u0 = min(a0, _A_SWITCH) ** p
 
-        def rhs(_t, y):
-            return [-p * self._reduced(abs(y[0]) ** (1.0 / p))]
+            def rhs_u(_t, y):
+                u = float(y[0])
+                return [-p * g(math.log(u) / p if u > 0.0 else -math.inf)]
+            tr = t[rest] - t_switch
+            if tr[-1] > 0.0:
+                sol = solve_ivp(rhs_u, (0.0, float(tr[-1])), [u0], method="DOP853",
+                                t_eval=tr, rtol=_ODE_RTOL, atol=1e-16 * max(u0, 1e-300))
+                _ode_ok(sol, self.name)
+                u = np.maximum(sol.y[0], 0.0)
+            else:
+                u = np.full_like(tr, u0)
+            with np.errstate(under="ignore"):
+                out[rest] = u ** (1.0 / p)
+        return out
 
-        sol = solve_ivp(rhs, (0.0, float(t[-1])), [u0], method="DOP853", t_eval=t,
-                        rtol=_ODE_RTOL, atol=1e-16 * max(1.0, u0))
-        if not sol.success:  # pragma: no cover - DOP853 on a smooth scalar ODE
-            raise NumericalError(f"{self.name}: ODE solver failed: {sol.message}")
-        return np.maximum(sol.y[0], 0.0) ** (1.0 / p)
+
+def _ode_ok(sol, name: str) -> None:
+    if not sol.success:  # pragma: no cover - DOP853 on a smooth scalar ODE
+        raise NumericalError(f"{name}: ODE solver failed: {sol.message}")
 
 
 def _as_float_array(value: Any, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be real numbers, got {value!r}") from None
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "biuf" or raw.dtype.kind == "b":
+        raise ParameterError(f"{name} must be real numbers, got {value!r}")
+    arr = raw.astype(float)
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name} must be finite, got {value!r}")
     return arr
@@ -505,11 +618,12 @@ class ExponentialLaw(ReachingLaw):
     k: float = param(1.2, POSITIVE, "linear term, 1/s")
 
     def _travel_time(self, a_hi, a_lo):
-        # integral da / (epsilon + k a) = ln((epsilon + k a_hi) / (epsilon + k a_lo)) / k
-        return math.log1p(self.k * (a_hi - a_lo) / (self.epsilon + self.k * a_lo)) / self.k
+        # integral da / (epsilon + k a) = ln((epsilon/k + a_hi) / (epsilon/k + a_lo)) / k
+        ln_d = math.log(self.epsilon) - math.log(self.k)
+        return _log_ratio(ln_d, a_hi, a_lo, a_hi - a_lo) / self.k
 
     def _magnitude_at(self, a0, t):
-        return ((self.epsilon + self.k * a0) * np.exp(-self.k * t) - self.epsilon) / self.k
+        return a0 * np.exp(-self.k * t) + (self.epsilon / self.k) * np.expm1(-self.k * t)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -525,11 +639,13 @@ class PowerLaw(ReachingLaw):
 
     def _travel_time(self, a_hi, a_lo):
         p = 1.0 - self.beta
-        return (a_hi ** p - a_lo ** p) / (self.k * p)
+        return _power_difference(a_hi, a_lo, p) / (self.k * p)
 
     def _magnitude_at(self, a0, t):
+        # a = (a0^p - k p t)^(1/p) = a0 exp(log1p(-k p t / a0^p) / p), without cancellation
         p = 1.0 - self.beta
-        return np.maximum(a0 ** p - self.k * p * t, 0.0) ** (1.0 / p)
+        with np.errstate(divide="ignore", under="ignore"):
+            return a0 * np.exp(np.log1p(np.maximum(-self.k * p * t / a0 ** p, -1.0)) / p)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -551,13 +667,16 @@ class QuickPowerLaw(ReachingLaw):
 
     def _travel_time(self, a_hi, a_lo):
         p = 1.0 - self.beta
-        u_hi, u_lo = a_hi ** p, a_lo ** p
-        return math.log1p(self.k2 * (u_hi - u_lo) / (self.k1 + self.k2 * u_lo)) / (self.k2 * p)
+        ln_d = math.log(self.k1) - math.log(self.k2)
+        delta = _power_difference(a_hi, a_lo, p)
+        return _log_ratio(ln_d, a_hi ** p, a_lo ** p, delta) / (self.k2 * p)
 
     def _magnitude_at(self, a0, t):
+        # u/u0 = 1 + expm1(-k2 p t) (1 + k1 / (k2 u0)); a = a0 (u/u0)^(1/p)
         p = 1.0 - self.beta
-        u = ((self.k1 + self.k2 * a0 ** p) * np.exp(-self.k2 * p * t) - self.k1) / self.k2
-        return np.maximum(u, 0.0) ** (1.0 / p)
+        with np.errstate(divide="ignore", under="ignore", over="ignore", invalid="ignore"):
+            q = np.expm1(-self.k2 * p * t) * (1.0 + self.k1 / (self.k2 * a0 ** p))
+            return a0 * np.exp(np.log1p(np.maximum(q, -1.0)) / p)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -580,6 +699,13 @@ class DoublePowerLaw(ReachingLaw):
 
     def _bound(self, a0):
         return 1.0 / (self.k1 * (self.alpha - 1.0)) + 1.0 / (self.k2 * (1.0 - self.beta))
+
+    def _log_reduced(self, la):
+        # |R| / a^beta = k2 + k1 a^(alpha - beta)
+        return self.k2 + self.k1 * _exp((self.alpha - self.beta) * la)
+
+    def _breakpoints(self):
+        return tuple(sorted(_crossover_points(self.k1, self.k2, self.alpha, self.beta)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -606,8 +732,29 @@ class ImprovedLaw(ReachingLaw):
     def _bound(self, a0):
         far = 0.0
         if a0 > 1.0:
-            far = (1.0 - a0 ** (1.0 - self.alpha)) / (self.k1 * (self.alpha - 1.0))
+            far = -math.expm1((1.0 - self.alpha) * math.log(a0)) / (self.k1 * (self.alpha - 1.0))
         return far + 1.0 / (self.k2 * (1.0 - self.beta))
+
+    def _log_reduced(self, la):
+        # |R| / a^beta = 2 k2 sigma(-c2 (a-1)) + 2 k1 sigma(c1 (a-1)) a^(alpha - beta),
+        # with a - 1 = expm1(la) exact near the surface |s| = 1
+        if la > _EXP_MAX:
+            s1, s2 = 1.0, 0.0
+        else:
+            am1 = math.expm1(la)
+            s1, s2 = logistic(self.c1 * am1), logistic(-self.c2 * am1)
+        return 2.0 * (self.k2 * s2) + 2.0 * (self.k1 * s1) * _exp((self.alpha - self.beta) * la)
+
+    def _breakpoints(self):
+        # the coefficients change over ||s| - 1| ~ 1/c around |s| = 1
+        out = {0.0} | _crossover_points(self.k1, self.k2, self.alpha, self.beta)
+        for c in (self.c1, self.c2):
+            for k in (1.0, 4.0, 16.0, 64.0):
+                d = k / c
+                out.add(math.log1p(d))
+                if d < 1.0:
+                    out.add(math.log1p(-d))
+        return tuple(sorted(out))
 
 
 LAWS: Mapping[str, type[ReachingLaw]] = {

@@ -1,4 +1,4 @@
-"""Command line: ``agvsmc reaching`` and ``agvsmc reproduce``.
+"""Command line: ``agvsmc reaching``, ``agvsmc simulate`` and ``agvsmc reproduce``.
 
 A thin shell over the library. Bad input of any kind ends in one line on
 stderr, ``agvsmc: error: ...``, and exit code 2, with nothing written.
@@ -81,6 +81,31 @@ def _experiments_epilog() -> str:
     return "\n".join(lines)
 
 
+def _triple(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,THETA, got {text!r}")
+    return tuple(number(p) for p in parts)
+
+
+def _simulate_epilog() -> str:
+    from .controller import Gains
+    from .trajectories import TRAJECTORIES
+    from .vehicle import VehicleParams
+
+    lines = ["built-in trajectories (--trajectory):"]
+    lines += [f"  {name:<13s}{desc}" for name, (_, _, desc) in TRAJECTORIES.items()]
+    lines += ["", "expressions (--x, --y): numbers, t, pi, e, + - * / ** ( ) and the functions",
+              "  sin cos tan exp log sqrt abs tanh sinh cosh atan asin acos,",
+              "  e.g. --x \"t\" --y \"sin(0.5*t) + 0.5*t + 1\"", "",
+              "controller gains (--gain):"]
+    lines += [f"  {n:<8s}{d}" for n, d in Gains.parameter_docs().items()]
+    lines += ["", "vehicle parameters (--vehicle):"]
+    lines += [f"  {n:<8s}{d}" for n, d in VehicleParams.parameter_docs().items()]
+    lines += ["", "reaching laws and their parameters: see 'agvsmc reaching --help'."]
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``agvsmc`` argument parser."""
     parser = _Parser(prog="agvsmc",
@@ -101,6 +126,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", type=number, metavar="LEVEL",
                    help="also the time until |s| = LEVEL (0 <= LEVEL <= |s0|)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    sim = sub.add_parser(
+        "simulate", help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
+        description="Simulate the double closed-loop SMC tracking a reference from rest at "
+                    "the pose --x0, with the controller sampled at --rate (zero-order hold) "
+                    "and the plant propagated exactly. Writes DIR/timeseries.csv, "
+                    "DIR/summary.json and DIR/tracking.png (all or nothing).",
+        epilog=_simulate_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = sim.add_mutually_exclusive_group(required=True)
+    src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
+    src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
+    sim.add_argument("--y", metavar="EXPR", help="Y_d(t) as an expression in t (with --x)")
+    sim.add_argument("--law", default="improved", metavar="LAW",
+                     help=f"reaching law (default improved): {', '.join(LAWS)}")
+    sim.add_argument("-p", "--param", type=_assignment, action="append", default=[],
+                     metavar="NAME=VALUE", help="set a reaching-law parameter (repeatable)")
+    sim.add_argument("--gain", type=_assignment, action="append", default=[],
+                     metavar="NAME=VALUE", help="set a controller gain: kx, ky, c0, c1, c2")
+    sim.add_argument("--vehicle", type=_assignment, action="append", default=[],
+                     metavar="NAME=VALUE", help="set a vehicle parameter (see below)")
+    sim.add_argument("--duration", type=number, default=20.0, metavar="S",
+                     help="run length, s (default 20)")
+    sim.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
+                     help="controller rate, 10 to 100000 Hz (default 1000)")
+    sim.add_argument("--no-feedforward", action="store_true",
+                     help="take the derivatives of v_d and theta_d as 0 (naive reading)")
+    sim.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
+                     help="initial pose in m, m, rad (default 0,0,0); the AGV starts at rest")
+    sim.add_argument("--out", type=_directory, required=True, metavar="DIR",
+                     help="output directory")
+    sim.add_argument("--json", action="store_true", help="also print the summary as JSON")
 
     r = sub.add_parser(
         "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
@@ -145,6 +201,44 @@ def _cmd_reaching(args) -> int:
     return 0
 
 
+def _named(cls, pairs, what: str):
+    values = _params(pairs)
+    known = cls.parameter_names()
+    for name in values:
+        if name not in known:
+            raise UsageError(f"unknown {what} {name!r}; choose from {', '.join(known)}")
+    return cls(**values)
+
+
+def _cmd_simulate(args) -> int:
+    from .controller import Gains
+    from .output import figure_png, to_json, write_files
+    from .simulator import simulate
+    from .trajectories import Trajectory, make_trajectory
+    from .vehicle import VehicleParams
+
+    law = make_law(args.law, **_params(args.param))
+    gains = _named(Gains, args.gain, "gain")
+    vehicle = _named(VehicleParams, args.vehicle, "vehicle parameter")
+    if args.trajectory is not None:
+        if args.y is not None:
+            raise UsageError("--y goes with --x, not with --trajectory")
+        reference = make_trajectory(args.trajectory)
+    else:
+        if args.y is None:
+            raise UsageError("--x needs --y")
+        reference = Trajectory.from_expressions(args.x, args.y)
+    result = simulate(reference, law=law, vehicle=vehicle, gains=gains, rate_hz=args.rate,
+                      duration=args.duration, x0=args.x0,
+                      feedforward=not args.no_feedforward)
+    summary = to_json(result.summary())
+    write_files(args.out, {"timeseries.csv": result.to_csv(), "summary.json": summary,
+                           "tracking.png": figure_png(result.plot())})
+    if args.json:
+        print(summary, end="")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from .experiments import reproduce
 
@@ -169,9 +263,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        if args.command == "reaching":
-            return _cmd_reaching(args)
-        return _cmd_reproduce(args)
+        commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
+                    "reproduce": _cmd_reproduce}
+        return commands[args.command](args)
     except (UsageError, AgvsmcError) as exc:
         print(f"agvsmc: error: {exc}", file=sys.stderr)
         return 2

@@ -10,6 +10,7 @@ then writes every figure, ``metrics.json`` (one key per experiment) and
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -308,3 +309,175 @@ def fig4(*, s0: float = 10.0, band: float = 0.01) -> ExperimentResult:
     ])
     return ExperimentResult(name="fig4", figures={"fig4_reaching.png": fig},
                             metrics=metrics, report=report)
+
+
+# --------------------------------------------------------------------------------------
+# Fig 5: speed and attitude responses of the inner loop under Eq 34, 35, 36
+# --------------------------------------------------------------------------------------
+
+@register("fig5", "Fig 5: speed and attitude responses under the three laws (inner loop)",
+          v_d=Option(1.0, Interval(-5.0, 5.0, low_open=False, high_open=False),
+                     "target speed, m/s"),
+          theta_d=Option(1.0, Interval(-math.pi, math.pi, high_open=False), "target heading, rad"),
+          rate=Option(10_000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False),
+                      "controller rate, Hz"),
+          duration=Option(10.0, Interval(0.0, 600.0, high_open=False), "run length, s"))
+def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
+         duration: float = 10.0) -> ExperimentResult:
+    """Fig 5: from rest to ``v_d``, ``theta_d`` with the inner loop alone.
+
+    Returns
+    -------
+    ExperimentResult
+        ``fig5_attitude.png``; per law: settling times of ``v`` and ``theta`` (2 % band),
+        reaching times of ``s3``, ``s4`` (1 % of ``|s(0)|``) in the run and from the law's
+        exact solution, peak voltage.
+    """
+    from .controller import Setpoint
+    from .plots import plot_responses
+    from .simulator import simulate
+
+    laws = [QuickPowerLaw(), DoublePowerLaw(), ImprovedLaw()]
+    target = Setpoint(v_d=v_d, theta_d=theta_d)
+    runs = [(law.name, simulate(target, law=law, rate_hz=rate, duration=duration))
+            for law in laws]
+    metrics: dict[str, Any] = {"v_d": v_d, "theta_d": theta_d, "rate_hz": rate,
+                               "duration": duration, "laws": {}}
+    for law, (name, r) in zip(laws, runs):
+        mm = r.metrics
+        metrics["laws"][name] = {
+            "settling_time_v": mm["settling_time_v"],
+            "settling_time_theta": mm["settling_time_theta"],
+            "reaching_time_s3": mm["reaching_time_s3"],
+            "reaching_time_s4": mm["reaching_time_s4"],
+            "law_time_s3": law.time_to(r.s3[0], 0.01 * abs(r.s3[0])),
+            "law_time_s4": law.time_to(r.s4[0], 0.01 * abs(r.s4[0])),
+            "s3_0": float(r.s3[0]), "s4_0": float(r.s4[0]),
+            "peak_voltage": mm["peak_voltage"],
+        }
+    fig = plot_responses(runs, title=f"Fig 5: from rest to v_d = {v_d:g} m/s, "
+                                     f"theta_d = {theta_d:g} rad ({rate:g} Hz)")
+    m = metrics["laws"]
+    q, d, i = "quick-power", "double-power", "improved"
+
+    def cell(x):
+        return "never" if x is None else f"{x:.3f}"
+
+    rows = ["| law | settling v [s] | settling theta [s] | s3 to 1 % [s] (law) | "
+            "s4 to 1 % [s] (law) | peak voltage [V] |", "|---|---:|---:|---:|---:|---:|"]
+    for name, v in m.items():
+        rows.append(f"| {name} | {cell(v['settling_time_v'])} | {cell(v['settling_time_theta'])} | "
+                    f"{cell(v['reaching_time_s3'])} ({v['law_time_s3']:.3f}) | "
+                    f"{cell(v['reaching_time_s4'])} ({v['law_time_s4']:.3f}) | "
+                    f"{v['peak_voltage']:.1f} |")
+    sentences = []
+    for key, what in (("settling_time_v", "speed"), ("settling_time_theta", "attitude")):
+        vals = {n: m[n][key] for n in (q, d, i)}
+        if any(x is None for x in vals.values()):
+            sentences.append(f"The {what} does not settle within {duration:g} s for every law.")
+            continue
+        best = min(vals[q], vals[d])
+        rel = _gain(vals[i], best)
+        verdict = ("much faster (at least 20 % less time)" if rel >= SIGNIFICANT else
+                   "faster" if rel > 0 else "not faster")
+        sentences.append(
+            f"The {what} settles (2 % band) in {vals[q]:.3f} s with quick power, "
+            f"{vals[d]:.3f} s with double power and {vals[i]:.3f} s with the improved law, "
+            f"which is {verdict} than the better of the other two ({100 * rel:+.1f} %).")
+    gaps = [abs(v[f"reaching_time_{k}"] - v[f"law_time_{k}"]) / v[f"law_time_{k}"]
+            for v in m.values() for k in ("s3", "s4") if v[f"reaching_time_{k}"] is not None]
+    follow = (f"each run's time to 1 % of |s(0)| is within {100 * max(gaps):.1f} % of the "
+              f"law's exact time (in brackets); the gap is the sampled-data error of "
+              f"evaluating Eq 49-50 once per sample at {rate:g} Hz" if gaps else
+              "no run reaches 1 % of |s(0)|")
+    paragraph = (
+        "The paper claims (Sec IV-B) that the improved law gives a much faster attitude "
+        "response than double power or quick power. " + " ".join(sentences)
+        + f" The sliding variables follow their reaching laws: {follow}.")
+    report = "\n".join([
+        "## Fig 5: speed and attitude responses (Eq 45-50)",
+        "", "![Fig 5](fig5_attitude.png)", "",
+        f"Inner loop alone, from rest at theta = 0 to v_d = {v_d:g} m/s and theta_d = "
+        f"{theta_d:g} rad; paper vehicle, our motor constants and gains (docs/paper-notes.md); "
+        f"continuous-time controller sampled at {rate:g} Hz.", "",
+        *rows, "", paragraph])
+    return ExperimentResult(name="fig5", figures={"fig5_attitude.png": fig}, metrics=metrics,
+                            report=report)
+
+
+# --------------------------------------------------------------------------------------
+# Fig 6: tracking of the paper's three references with the improved law
+# --------------------------------------------------------------------------------------
+
+#: Final position error below which we call a reference "tracked", m.
+TRACKED = 2e-2
+
+
+@register("fig6", "Fig 6: tracking of the line, sine and function references",
+          rate=Option(1000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False),
+                      "controller rate, Hz"),
+          duration=Option(20.0, Interval(0.0, 600.0, high_open=False), "run length, s"))
+def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> ExperimentResult:
+    """Fig 6: Eq 53-55 tracked with the improved law, with and without feedforward.
+
+    Returns
+    -------
+    ExperimentResult
+        ``fig6_tracking.png``; per reference and feedforward setting: position error
+        (RMS, max, final, max over the second half), heading error RMS, peak voltage,
+        chattering index.
+    """
+    from .plots import plot_paths
+    from .simulator import simulate
+    from .trajectories import TRAJECTORIES, make_trajectory
+
+    names = ("line", "sine", "function")
+    keys = ("position_error_rms", "position_error_max", "position_error_final",
+            "position_error_late_max", "heading_error_rms", "peak_voltage",
+            "chattering_left", "chattering_right")
+    runs, metrics = [], {"rate_hz": rate, "duration": duration, "law": "improved",
+                         "x0": [0.0, 0.0, 0.0], "references": {}}
+    for name in names:
+        ref = make_trajectory(name)
+        with_ff = simulate(ref, rate_hz=rate, duration=duration)
+        without = simulate(ref, rate_hz=rate, duration=duration, feedforward=False)
+        runs.append((TRAJECTORIES[name][2], with_ff, without))
+        metrics["references"][name] = {
+            "feedforward": {k: with_ff.metrics[k] for k in keys},
+            "no_feedforward": {k: without.metrics[k] for k in keys},
+        }
+    fig = plot_paths(runs, title=f"Fig 6: improved law, {rate:g} Hz, from rest at the origin")
+    m = metrics["references"]
+    rows = ["| reference | feedforward | RMS error [m] | final error [m] | late max error [m] | "
+            "peak voltage [V] |", "|---|---|---:|---:|---:|---:|"]
+    for name in names:
+        for key, label in (("feedforward", "exact"), ("no_feedforward", "none")):
+            v = m[name][key]
+            rows.append(f"| {name} | {label} | {v['position_error_rms']:.3g} | "
+                        f"{v['position_error_final']:.3g} | {v['position_error_late_max']:.3g} | "
+                        f"{v['peak_voltage']:.1f} |")
+    tracked = [n for n in names if m[n]["feedforward"]["position_error_final"] < TRACKED]
+    better = [n for n in names if m[n]["feedforward"]["position_error_late_max"]
+              < m[n]["no_feedforward"]["position_error_late_max"]]
+    paragraph = (
+        "The paper claims (Sec IV-C) that the double closed loop tracks the different given "
+        "trajectories effectively. With exact feedforward, "
+        + (f"all three end within {TRACKED:g} m of the reference"
+           if len(tracked) == len(names) else
+           f"{', '.join(tracked) or 'none'} of the three end within {TRACKED:g} m")
+        + f" after {duration:g} s (final errors "
+        + ", ".join(f"{n} {m[n]['feedforward']['position_error_final']:.2g} m" for n in names)
+        + "). Without it (the derivatives of v_d and theta_d taken as 0, the naive reading of "
+        "the paper), the late error is "
+        + ", ".join(f"{n} {m[n]['no_feedforward']['position_error_late_max']:.2g} m" for n in names)
+        + f"; feedforward lowers it on {len(better)} of {len(names)} references. What "
+        "remains with feedforward on the curved references comes from evaluating the "
+        f"continuous-time law Eq 49-50 once per sample at {rate:g} Hz (the motors' "
+        "electrical time constant is 1 ms).")
+    report = "\n".join([
+        "## Fig 6: trajectory tracking (Eq 53-55)",
+        "", "![Fig 6](fig6_tracking.png)", "",
+        f"Improved law (paper parameters), our gains, {rate:g} Hz, {duration:g} s, from rest "
+        "at the pose (0, 0, 0), 24 V limit.", "", *rows, "", paragraph])
+    return ExperimentResult(name="fig6", figures={"fig6_tracking.png": fig}, metrics=metrics,
+                            report=report)

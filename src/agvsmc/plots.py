@@ -10,7 +10,7 @@ from typing import Sequence
 
 from matplotlib.figure import Figure
 
-__all__ = ["plot_reaching"]
+__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -49,4 +49,130 @@ def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure
     ax_s.set_title("(a) sliding variable s(t)" if title is None else title)
     ax_log.set_title("(b) |s(t)| on a log scale: finite-time reaching")
     ax_r.set_title("(c) reaching rate ds/dt(t)")
+    return fig
+
+
+def plot_tracking(result, *, title: str | None = None) -> Figure:
+    """One closed-loop run: path against reference, errors, sliding variables, voltages.
+
+    Parameters
+    ----------
+    result : SimulationResult
+
+    Returns
+    -------
+    Figure
+    """
+    import numpy as np
+
+    fig = Figure(figsize=(11.0, 8.0), layout="constrained")
+    (ax_p, ax_e), (ax_s, ax_u) = fig.subplots(2, 2)
+    r = result
+    if np.all(np.isfinite(r.x_d)):
+        ax_p.plot(r.x_d, r.y_d, "k--", linewidth=1, label="reference")
+    ax_p.plot(r.x, r.y, label="AGV")
+    ax_p.plot(r.x[:1], r.y[:1], "o", color="C0")
+    ax_p.set_xlabel("X  [m]")
+    ax_p.set_ylabel("Y  [m]")
+    ax_p.set_aspect("equal", adjustable="datalim")
+    ax_p.legend()
+    ax_p.set_title("(a) path")
+    e_p = np.hypot(r.e_x, r.e_y)
+    if np.all(np.isfinite(e_p)):
+        ax_e.semilogy(r.t, np.maximum(e_p, 1e-12), label="position error [m]")
+    ax_e.semilogy(r.t, np.maximum(np.abs(r.e_theta), 1e-12), label="|heading error| [rad]")
+    ax_e.semilogy(r.t, np.maximum(np.abs(r.e_v), 1e-12), label="|speed error| [m/s]")
+    ax_e.set_xlabel("t  [s]")
+    ax_e.legend()
+    ax_e.set_title("(b) errors")
+    ax_s.plot(r.t, r.s3, label="s3 (speed)")
+    ax_s.plot(r.t, r.s4, label="s4 (attitude)")
+    ax_s.set_xlabel("t  [s]")
+    ax_s.legend()
+    ax_s.set_title("(c) sliding variables")
+    ax_u.plot(r.t, r.u_left, label="u_L")
+    ax_u.plot(r.t, r.u_right, label="u_R")
+    u_max = r.config.get("vehicle", {}).get("u_max")
+    if u_max:
+        for sign in (1, -1):
+            ax_u.axhline(sign * u_max, color="grey", linestyle=":", linewidth=1)
+    ax_u.set_xlabel("t  [s]")
+    ax_u.set_ylabel("V")
+    ax_u.legend()
+    ax_u.set_title("(d) armature voltages")
+    for ax in (ax_p, ax_e, ax_s, ax_u):
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_paths(runs, *, title: str | None = None) -> Figure:
+    """Several runs' paths against their references, one panel each, with position errors.
+
+    Parameters
+    ----------
+    runs : sequence of (label, SimulationResult, SimulationResult or None)
+        Per reference: a label, the run with feedforward and optionally one without.
+    """
+    import numpy as np
+
+    fig = Figure(figsize=(4.0 * len(runs), 7.0), layout="constrained")
+    axes = fig.subplots(2, len(runs), squeeze=False)
+    for j, (label, run, naive) in enumerate(runs):
+        ax, ax_e = axes[0, j], axes[1, j]
+        ax.plot(run.x_d, run.y_d, "k--", linewidth=1, label="reference")
+        ax.plot(run.x, run.y, label="with feedforward")
+        ax_e.semilogy(run.t, np.maximum(np.hypot(run.e_x, run.e_y), 1e-12),
+                      label="with feedforward")
+        if naive is not None:
+            ax.plot(naive.x, naive.y, alpha=0.7, label="without feedforward")
+            ax_e.semilogy(naive.t, np.maximum(np.hypot(naive.e_x, naive.e_y), 1e-12),
+                          alpha=0.7, label="without feedforward")
+        ax.set_title(label)
+        ax.set_xlabel("X  [m]")
+        ax.set_ylabel("Y  [m]")
+        ax_e.set_xlabel("t  [s]")
+        ax_e.set_ylabel("position error  [m]")
+        for a in (ax, ax_e):
+            a.grid(True, alpha=0.3)
+            a.legend(fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_responses(runs, *, title: str | None = None) -> Figure:
+    """Speed and heading responses of several inner-loop runs (Fig 5).
+
+    Parameters
+    ----------
+    runs : sequence of (label, SimulationResult)
+    """
+    fig = Figure(figsize=(11.0, 7.0), layout="constrained")
+    (ax_v, ax_th), (ax_s3, ax_s4) = fig.subplots(2, 2, sharex=True)
+    for label, r in runs:
+        ax_v.plot(r.t, r.v, label=label)
+        ax_th.plot(r.t, r.theta, label=label)
+        ax_s3.plot(r.t, r.s3, label=label)
+        ax_s4.plot(r.t, r.s4, label=label)
+    if runs:
+        r = runs[0][1]
+        ax_v.plot(r.t, r.v_d, "k--", linewidth=1, label="target")
+        ax_th.plot(r.t, r.theta_d, "k--", linewidth=1, label="target")
+    ax_v.set_ylabel("v  [m/s]")
+    ax_th.set_ylabel("theta  [rad]")
+    ax_s3.set_ylabel("s3  [m/s^2]")
+    ax_s4.set_ylabel("s4  [rad/s^2]")
+    ax_v.set_title("(a) speed")
+    ax_th.set_title("(b) attitude")
+    ax_s3.set_title("(c) speed sliding variable")
+    ax_s4.set_title("(d) attitude sliding variable")
+    for ax in (ax_v, ax_th, ax_s3, ax_s4):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    for ax in (ax_s3, ax_s4):
+        ax.set_xlabel("t  [s]")
+    if title:
+        fig.suptitle(title)
     return fig

@@ -1,0 +1,208 @@
+"""Sampled-data closed-loop simulation.
+
+The controller (:class:`agvsmc.controller.SMCController`) runs at a fixed rate; its
+voltages are held between samples (zero-order hold), and the plant is propagated
+exactly over each hold interval (:class:`agvsmc.vehicle.DiscretePlant`). One row is
+recorded per controller sample, ``t_k = k / rate`` for ``k = 0 .. n``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .controller import Gains, SMCController, Setpoint
+from .errors import AgvsmcError, ParameterError
+from .frames import wrap_angle
+from .metrics import tracking_metrics
+from .reaching import ImprovedLaw, ReachingLaw
+from .validation import check_real
+from .vehicle import STATE_NAMES, DiscretePlant, VehicleParams, zoh_step
+
+__all__ = ["SimulationResult", "DivergenceError", "simulate", "COLUMNS"]
+
+#: Recorded time series, in this order (SI units: s, m, rad, m/s, rad/s, V).
+COLUMNS = ("t", "x", "y", "theta", "v", "omega", "x_d", "y_d", "theta_d", "v_d",
+           "e_x", "e_y", "e_theta", "e_v", "s3", "s4", "u_left", "u_right")
+
+#: Longest run, in controller samples (bounds memory: 18 floats per sample).
+MAX_SAMPLES = 20_000_000
+
+
+class DivergenceError(AgvsmcError, ArithmeticError):
+    """The simulated state became non-finite."""
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of a run, its configuration and its metrics.
+
+    Attributes
+    ----------
+    t, x, y, theta, v, omega, x_d, y_d, theta_d, v_d, e_x, e_y, e_theta, e_v, s3, s4,
+    u_left, u_right : ndarray, shape (n + 1,)
+        One value per controller sample (see :data:`COLUMNS`). Angles are wrapped to
+        ``(-pi, pi]``; ``x_d, y_d, e_x, e_y`` are NaN for inner-loop-only runs.
+    config : dict
+        Everything the run was configured with (JSON-ready).
+    metrics : dict
+        :func:`agvsmc.metrics.tracking_metrics` of the run.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    x_d: np.ndarray
+    y_d: np.ndarray
+    theta_d: np.ndarray
+    v_d: np.ndarray
+    e_x: np.ndarray
+    e_y: np.ndarray
+    e_theta: np.ndarray
+    e_v: np.ndarray
+    s3: np.ndarray
+    s4: np.ndarray
+    u_left: np.ndarray
+    u_right: np.ndarray
+    config: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+
+    def to_frame(self):
+        """The time series as a :class:`pandas.DataFrame` (columns :data:`COLUMNS`)."""
+        import pandas as pd
+
+        return pd.DataFrame({name: getattr(self, name) for name in COLUMNS})
+
+    def to_csv(self, path: str | os.PathLike | None = None) -> str | None:
+        """Write (or, without ``path``, return) the time series as CSV with a header row."""
+        return self.to_frame().to_csv(path, index=False, float_format="%.10g")
+
+    def summary(self) -> dict:
+        """``{"config": ..., "metrics": ...}`` (JSON-ready)."""
+        return {"config": self.config, "metrics": self.metrics}
+
+    def plot(self):
+        """Path against the reference, errors and voltages; a matplotlib Figure."""
+        from .plots import plot_tracking
+
+        return plot_tracking(self)
+
+
+def _x0(x0: Sequence[float]) -> tuple[float, float, float]:
+    if len(x0) != 3:
+        raise ParameterError(f"x0 must be X,Y,THETA (3 numbers), got {len(x0)}")
+    return tuple(check_real(v, n) for v, n in zip(x0, ("x0.X", "x0.Y", "x0.theta")))
+
+
+def simulate(reference, *, law: ReachingLaw | None = None,
+             vehicle: VehicleParams | None = None, gains: Gains | None = None,
+             rate_hz: float = 1000.0, duration: float = 20.0,
+             x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
+             plant: VehicleParams | None = None) -> SimulationResult:
+    """Simulate the closed loop from rest at the pose ``x0``.
+
+    Parameters
+    ----------
+    reference : Trajectory or Setpoint
+    law : ReachingLaw, optional
+        Default: the improved law with the paper's parameters.
+    vehicle : VehicleParams, optional
+        Nominal parameters the controller is designed with (and, unless ``plant`` is
+        given, the plant simulated).
+    gains : Gains, optional
+    rate_hz : float
+        Controller rate, 10 Hz to 100 kHz (default 1 kHz).
+    duration : float
+        Length of the run, s; ``duration * rate_hz`` is rounded to whole samples.
+    x0 : (X, Y, theta)
+        Initial pose, m, m, rad; the vehicle starts at rest.
+    feedforward : bool
+        Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
+    plant : VehicleParams, optional
+        True parameters of the simulated vehicle, if they differ from ``vehicle``.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ParameterError
+        Invalid input, or a reference that is not finite on ``[0, duration]``.
+    DivergenceError
+        If the state becomes non-finite (message: time and state).
+    """
+    law = ImprovedLaw() if law is None else law
+    vehicle = VehicleParams() if vehicle is None else vehicle
+    gains = Gains() if gains is None else gains
+    plant_params = vehicle if plant is None else plant
+    ctrl = SMCController(reference, law=law, vehicle=vehicle, gains=gains, rate_hz=rate_hz,
+                         feedforward=feedforward)
+    duration = check_real(duration, "duration")
+    if duration <= 0:
+        raise ParameterError(f"duration must be > 0, got {duration:g}")
+    n = int(round(duration * ctrl.rate_hz))
+    if n < 1:
+        raise ParameterError(f"duration must cover at least one sample period "
+                             f"({ctrl.dt:g} s), got {duration:g}")
+    if n > MAX_SAMPLES:
+        raise ParameterError(f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, "
+                             f"got {n:g}")
+    X0, Y0, th0 = _x0(x0)
+    dt = ctrl.dt
+    t_grid = np.arange(n + 1) * dt
+    if not isinstance(reference, Setpoint):
+        reference.check_finite(t_grid)
+    dplant = DiscretePlant.from_params(plant_params, dt)
+
+    state = (X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
+    rows = []
+    step_detail = ctrl.step_detail
+    for k in range(n + 1):
+        t = k * dt
+        d = step_detail(t, state)
+        rows.append((state[0], state[1], state[2], state[3], state[5], *d[2:], d[0], d[1]))
+        if k < n:
+            new = zoh_step(dplant, *state, d[0], d[1])
+            if not math.isfinite(sum(new)):
+                shown = ", ".join(f"{nm}={val:.6g}" for nm, val in zip(STATE_NAMES, state))
+                raise DivergenceError(
+                    f"simulation diverged at t = {t + dt:.6g} s: the state became non-finite "
+                    f"(last finite state at t = {t:.6g} s: {shown}; voltages "
+                    f"u_left={d[0]:.6g} V, u_right={d[1]:.6g} V)")
+            state = new
+
+    data = np.asarray(rows, dtype=float)
+    cols = dict(zip(COLUMNS[1:], data.T))
+    cols["t"] = t_grid
+    cols["theta"] = wrap_angle(cols["theta"])
+    cols["theta_d"] = wrap_angle(cols["theta_d"])
+    traj_cfg: dict[str, Any]
+    if isinstance(reference, Setpoint):
+        traj_cfg = {"setpoint": {"v_d": reference.v_d, "theta_d": reference.theta_d}}
+    else:
+        traj_cfg = {"name": reference.name, "x": reference.x, "y": reference.y}
+    config = {
+        "reference": traj_cfg,
+        "law": {"name": law.name, "params": law.as_dict()},
+        "vehicle": vehicle.as_dict(),
+        "plant": plant_params.as_dict(),
+        "gains": gains.as_dict(),
+        "controller": "continuous",
+        "rate_hz": ctrl.rate_hz,
+        "duration": n * dt,
+        "feedforward": ctrl.feedforward,
+        "x0": [X0, Y0, th0],
+    }
+    metrics = tracking_metrics(t_grid, cols["e_x"], cols["e_y"], cols["e_theta"], cols["e_v"],
+                               cols["s3"], cols["s4"], cols["u_left"], cols["u_right"],
+                               vehicle.u_max)
+    return SimulationResult(**{name: cols[name] for name in COLUMNS}, config=config,
+                            metrics=metrics)

@@ -1,0 +1,152 @@
+"""Reference trajectories ``(X_d(t), Y_d(t))`` with derivatives up to order 4.
+
+The paper's three (Eq 53 ``line``, Eq 54 ``sine``, Eq 55 ``function``), a
+``circle`` and a ``figure-eight``, and any user pair of expressions in ``t``. All
+are defined by expressions: parsed by :mod:`agvsmc.expressions`, differentiated
+symbolically by sympy, compiled to plain-``math`` code for the controller (one
+call per sample) and to numpy code for whole time grids. Positions in m, time
+in s.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .errors import ParameterError
+from .expressions import parse_expression
+
+__all__ = ["Trajectory", "TRAJECTORIES", "make_trajectory", "ORDER"]
+
+#: Highest derivative supplied (the feedforward of Eq 50 needs the 4th).
+ORDER = 4
+
+#: Built-in references: name -> (X_d(t), Y_d(t), description).
+TRAJECTORIES: Mapping[str, tuple[str, str, str]] = {
+    "line": ("t + 1", "t", "Eq 53: straight line x = t + 1, y = t (1.41 m/s)"),
+    "sine": ("t", "sin(t)", "Eq 54: sine x = t, y = sin t"),
+    "function": ("t", "sin(0.5*t) + 0.5*t + 1", "Eq 55: x = t, y = sin(0.5 t) + 0.5 t + 1"),
+    "circle": ("2*sin(0.5*t)", "2 - 2*cos(0.5*t)",
+               "circle of radius 2 m through the origin, 1 m/s, counter-clockwise"),
+    "figure-eight": ("2*sin(0.5*t)", "sin(t)",
+                     "lemniscate of Gerono, 4 m by 2 m, through the origin, period 4 pi s"),
+}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A reference path with its derivatives.
+
+    Build with :func:`make_trajectory` or :meth:`from_expressions`.
+
+    Attributes
+    ----------
+    name : str
+    x, y : str
+        The expressions of ``X_d(t)``, ``Y_d(t)`` as given.
+    """
+
+    name: str
+    x: str
+    y: str
+    _scalar: Callable = field(repr=False, compare=False)
+    _vector: Callable = field(repr=False, compare=False)
+    x_expr: object = field(repr=False, compare=False)
+    y_expr: object = field(repr=False, compare=False)
+
+    @classmethod
+    def from_expressions(cls, x: str, y: str, *, name: str = "custom") -> "Trajectory":
+        """Compile a reference from expressions in ``t``.
+
+        Raises
+        ------
+        ExpressionError
+            If an expression is malformed or not on the whitelist; the message
+            names ``--x`` or ``--y`` and the offending token.
+        """
+        return _compile(x, y, name)
+
+    def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``((X_d, X_d', ..., X_d''''), (Y_d, ..., Y_d''''))`` at time ``t`` (plain floats).
+
+        Raises
+        ------
+        ParameterError
+            If the reference is not defined (or not finite) at ``t``.
+        """
+        try:
+            v = self._scalar(t)
+        except (ValueError, OverflowError, ZeroDivisionError, TypeError) as exc:
+            raise ParameterError(
+                f"trajectory {self.name}: not defined at t = {t:g} s ({exc})") from None
+        return tuple(map(float, v[:ORDER + 1])), tuple(map(float, v[ORDER + 1:]))
+
+    def evaluate(self, t) -> np.ndarray:
+        """All derivatives on a time grid.
+
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+
+        Returns
+        -------
+        ndarray, shape (2, ORDER + 1, n)
+            ``[axis (X, Y), derivative order, time]``; non-finite where the
+            reference is undefined.
+        """
+        t = np.asarray(t, dtype=float)
+        with np.errstate(all="ignore"):
+            rows = [np.broadcast_to(np.asarray(v, dtype=float), t.shape)
+                    for v in self._vector(t)]
+        return np.stack(rows).reshape(2, ORDER + 1, *t.shape)
+
+    def check_finite(self, t) -> None:
+        """Raise :class:`ParameterError` naming the first time in ``t`` where any
+        derivative up to order 4 is not finite."""
+        values = self.evaluate(t)
+        bad = ~np.all(np.isfinite(values), axis=(0, 1))
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise ParameterError(f"trajectory {self.name}: not finite at t = {float(t[k]):g} s "
+                                 f"(derivatives up to order {ORDER} must be)")
+
+
+def _compile(x: str, y: str, name: str) -> Trajectory:
+    import sympy as sp
+
+    ex = parse_expression(x, name="--x" if name == "custom" else f"{name}.x")
+    ey = parse_expression(y, name="--y" if name == "custom" else f"{name}.y")
+    t = sp.Symbol("t", real=True)
+    derivs = []
+    for e in (ex, ey):
+        d = e
+        for k in range(ORDER + 1):
+            derivs.append(d.replace(sp.DiracDelta, lambda *a: sp.Integer(0)))
+            d = sp.diff(d, t)
+    scalar = sp.lambdify(t, derivs, modules="math")
+    vector = sp.lambdify(t, derivs, modules="numpy")
+    return Trajectory(name=name, x=x, y=y, _scalar=scalar, _vector=vector,
+                      x_expr=ex, y_expr=ey)
+
+
+@functools.cache
+def _builtin(name: str) -> Trajectory:
+    x, y, _ = TRAJECTORIES[name]
+    return _compile(x, y, name)
+
+
+def make_trajectory(name: str) -> Trajectory:
+    """A built-in reference by name: one of :data:`TRAJECTORIES`.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name.
+    """
+    if name not in TRAJECTORIES:
+        raise ParameterError(
+            f"unknown trajectory {name!r}; choose from {', '.join(TRAJECTORIES)}")
+    return _builtin(name)

@@ -1,0 +1,225 @@
+"""The differential-drive AGV with DC motors (paper Eq 3-4, 17-33).
+
+State vector, everywhere in agvsmc: ``(X, Y, theta, v, dv/dt, omega, domega/dt)``
+in m, m, rad, m/s, m/s^2, rad/s, rad/s^2. Inputs: armature voltages
+``(u_L, u_R)`` in V. The dynamic part (Eq 33) is linear and splits into a speed
+channel ``[v, dv/dt]`` driven by ``u'_1 = u_L + u_R`` and an attitude channel
+``[theta, omega, domega/dt]`` driven by ``u'_2 = u_R - u_L``; only the position
+``(X, Y)`` (Eq 3-4) is nonlinear.
+
+:class:`DiscretePlant` propagates the plant exactly over a zero-order-hold
+interval: the linear channels by their matrix exponentials, the position by
+Gauss-Legendre quadrature of ``v cos(theta)``, ``v sin(theta)`` with ``v`` and
+``theta`` evaluated exactly at the nodes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .validation import POSITIVE, Validated, param
+
+__all__ = ["VehicleParams", "linear_model", "state_derivative", "DiscretePlant",
+           "zoh_step", "STATE_NAMES"]
+
+STATE_NAMES = ("X", "Y", "theta", "v", "dv_dt", "omega", "domega_dt")
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleParams(Validated):
+    """Physical parameters of the AGV (Sec IV-B) and its motors.
+
+    The body and wheel values are the paper's. The paper gives no motor constants
+    or voltage limit; the defaults are ours (DIGEST.md section 4): an electrical
+    time constant ``k_T / k_R = 1 ms``, and 5 V per wheel for 1 m/s.
+
+    The motor model is ``u = k_T dT/dt + k_R T + k_e omega_wheel`` (Eq 25-26); for
+    an armature ``u = L di/dt + R i + K_e omega``, ``T = K_t i``:
+    ``k_T = L/K_t``, ``k_R = R/K_t``, ``k_e = K_e``.
+    """
+
+    label = "vehicle"
+
+    r: float = param(0.1, POSITIVE, "wheel radius, m")
+    l: float = param(0.8, POSITIVE, "track: distance between the driven wheels, m")
+    J: float = param(0.005, POSITIVE, "wheel moment of inertia, kg m^2")
+    M: float = param(20.0, POSITIVE, "body mass, kg")
+    m: float = param(1.0, POSITIVE, "wheel mass, kg")
+    J_z: float = param(6.4, POSITIVE, "body yaw moment of inertia, kg m^2")
+    k_T: float = param(0.002, POSITIVE, "motor constant k_T = L/K_t, V s/(N m)")
+    k_R: float = param(2.0, POSITIVE, "motor constant k_R = R/K_t, V/(N m)")
+    k_e: float = param(0.5, POSITIVE, "back-EMF constant, V s/rad")
+    u_max: float = param(24.0, POSITIVE, "supply limit on each armature voltage, V")
+
+    @property
+    def S_v(self) -> float:
+        """``S_v = 2 J/r + 2 m r + r M`` (kg m): derived sign, see docs/paper-notes.md."""
+        return 2.0 * self.J / self.r + 2.0 * self.m * self.r + self.r * self.M
+
+    @property
+    def S_theta(self) -> float:
+        """``S_theta = J l/r + r m l + 2 r J_z / l`` (kg m^2): derived sign."""
+        return self.J * self.l / self.r + self.r * self.m * self.l + 2.0 * self.r * self.J_z / self.l
+
+    @property
+    def electrical_time_constant(self) -> float:
+        """``k_T / k_R``, s."""
+        return self.k_T / self.k_R
+
+
+def linear_model(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """Eq 33 (with the derived signs of ``S_v``, ``S_theta``) as matrices.
+
+    ``d/dt [v, dv/dt, theta, omega, domega/dt] = A [...] + B [u_L, u_R]``.
+
+    Returns
+    -------
+    A : ndarray, shape (5, 5)
+    B : ndarray, shape (5, 2)
+    """
+    b = p.k_R / p.k_T
+    A = np.zeros((5, 5))
+    A[0, 1] = 1.0
+    A[1, 0] = -2.0 * p.k_e / (p.r * p.k_T * p.S_v)
+    A[1, 1] = -b
+    A[2, 3] = 1.0
+    A[3, 4] = 1.0
+    A[4, 3] = -p.k_e * p.l / (p.r * p.k_T * p.S_theta)
+    A[4, 4] = -b
+    B = np.zeros((5, 2))
+    B[1, :] = 1.0 / (p.k_T * p.S_v)
+    B[4, 0] = -1.0 / (p.k_T * p.S_theta)
+    B[4, 1] = 1.0 / (p.k_T * p.S_theta)
+    return A, B
+
+
+def state_derivative(p: VehicleParams, state, u_left: float, u_right: float) -> np.ndarray:
+    """The full plant: Eq 3-4 and Eq 33.
+
+    Parameters
+    ----------
+    p : VehicleParams
+    state : array_like, shape (7,)
+        ``(X, Y, theta, v, dv/dt, omega, domega/dt)``.
+    u_left, u_right : float
+        Armature voltages, V (taken as given: no saturation here).
+
+    Returns
+    -------
+    ndarray, shape (7,)
+        d(state)/dt.
+    """
+    X, Y, theta, v, dv, w, dw = state
+    A, B = linear_model(p)
+    lin = A @ np.array([v, dv, theta, w, dw]) + B @ np.array([u_left, u_right])
+    return np.array([v * math.cos(theta), v * math.sin(theta), lin[2], lin[0], lin[1],
+                     lin[3], lin[4]])
+
+
+# Gauss-Legendre nodes per sub-interval, and the longest sub-interval relative to the
+# electrical time constant: with 4 nodes on 0.5 tau the position quadrature error is
+# below 1e-12 m per second of motion (checked against solve_ivp at rtol 1e-11).
+_GL_NODES = 4
+_MAX_SUBSTEP_TAU = 0.5
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """Exact zero-order-hold propagation of the plant over one sample period.
+
+    Built by :meth:`from_params`. All coefficients are plain tuples of floats so
+    that :func:`zoh_step` runs fast in pure Python and compiles unchanged.
+
+    Attributes
+    ----------
+    dt : float
+        Hold interval, s.
+    phi_v : tuple, shape (2, 2); gam_v : tuple, shape (2,)
+        ``[v, dv/dt]_{k+1} = phi_v [v, dv/dt]_k + gam_v u'_1``.
+    phi_a : tuple, shape (3, 3); gam_a : tuple, shape (3,)
+        ``[theta, omega, domega/dt]_{k+1} = phi_a [...]_k + gam_a u'_2``.
+    nodes : tuple of tuples, shape (n, 7)
+        Per quadrature node ``tau_j``: ``(weight, cv0, cv1, gv, ca0, ca1, ca2, ga)`` --
+        ``v(tau_j) = cv0 v + cv1 dv/dt + gv u'_1``,
+        ``theta(tau_j) = ca0 theta + ca1 omega + ca2 domega/dt + ga u'_2`` and the
+        weight (s) of ``v cos(theta)`` in ``X_{k+1} - X_k``.
+    """
+
+    dt: float
+    phi_v: tuple
+    gam_v: tuple
+    phi_a: tuple
+    gam_a: tuple
+    nodes: tuple
+
+    @classmethod
+    def from_params(cls, p: VehicleParams, dt: float) -> "DiscretePlant":
+        """Discretise the plant of ``p`` for the hold interval ``dt`` (s)."""
+        from scipy.linalg import expm
+
+        A, B = linear_model(p)
+        Bs = np.array([[0.0], [B[1, 0]]])              # speed channel, input u'_1
+        Ba = np.array([[0.0], [0.0], [B[4, 1]]])       # attitude channel, input u'_2
+        Av, Aa = A[:2, :2], A[2:, 2:]
+
+        def zoh(Ach, Bch, tau):
+            n = Ach.shape[0]
+            aug = np.zeros((n + 1, n + 1))
+            aug[:n, :n] = Ach * tau
+            aug[:n, n:] = Bch * tau
+            e = expm(aug)
+            return e[:n, :n], e[:n, n]
+
+        phi_v, gam_v = zoh(Av, Bs, dt)
+        phi_a, gam_a = zoh(Aa, Ba, dt)
+        n_sub = max(1, math.ceil(dt / (_MAX_SUBSTEP_TAU * p.electrical_time_constant)))
+        x, w = np.polynomial.legendre.leggauss(_GL_NODES)
+        h = dt / n_sub
+        nodes = []
+        for k in range(n_sub):
+            for xj, wj in zip(x, w):
+                tau = h * (k + 0.5 * (xj + 1.0))
+                pv, gv = zoh(Av, Bs, tau)
+                pa, ga = zoh(Aa, Ba, tau)
+                nodes.append((0.5 * h * wj, pv[0, 0], pv[0, 1], gv[0],
+                              pa[0, 0], pa[0, 1], pa[0, 2], ga[0]))
+        as_tuple = lambda a: tuple(map(float, a)) if a.ndim == 1 else tuple(  # noqa: E731
+            tuple(map(float, row)) for row in a)
+        return cls(dt=float(dt), phi_v=as_tuple(phi_v), gam_v=as_tuple(gam_v),
+                   phi_a=as_tuple(phi_a), gam_a=as_tuple(gam_a),
+                   nodes=tuple(tuple(map(float, nd)) for nd in nodes))
+
+    def step(self, state, u_left: float, u_right: float) -> tuple[float, ...]:
+        """Propagate ``state`` (7 floats) over ``dt`` with the voltages held."""
+        return zoh_step(self, *state, u_left, u_right)
+
+
+def zoh_step(plant: DiscretePlant, X: float, Y: float, theta: float, v: float, dv: float,
+             w: float, dw: float, u_left: float, u_right: float) -> tuple[float, ...]:
+    """One exact zero-order-hold step of the plant (see :class:`DiscretePlant`).
+
+    Returns
+    -------
+    tuple of 7 floats
+        The state after ``plant.dt``.
+    """
+    u1 = u_left + u_right
+    u2 = u_right - u_left
+    for wt, cv0, cv1, gv, ca0, ca1, ca2, ga in plant.nodes:
+        vj = cv0 * v + cv1 * dv + gv * u1
+        thj = ca0 * theta + ca1 * w + ca2 * dw + ga * u2
+        X += wt * vj * math.cos(thj)
+        Y += wt * vj * math.sin(thj)
+    (p00, p01), (p10, p11) = plant.phi_v
+    g0, g1 = plant.gam_v
+    v_new = p00 * v + p01 * dv + g0 * u1
+    dv_new = p10 * v + p11 * dv + g1 * u1
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = plant.phi_a
+    h0, h1, h2 = plant.gam_a
+    th_new = a00 * theta + a01 * w + a02 * dw + h0 * u2
+    w_new = a10 * theta + a11 * w + a12 * dw + h1 * u2
+    dw_new = a20 * theta + a21 * w + a22 * dw + h2 * u2
+    return X, Y, th_new, v_new, dv_new, w_new, dw_new

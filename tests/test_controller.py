@@ -1,0 +1,127 @@
+"""The controller (Eq 7-16, 45-50): chain-rule feedforward, the reaching phase, its contract."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from agvsmc import ParameterError
+from agvsmc.controller import Gains, SMCController, Setpoint
+from agvsmc.outer_loop import heading_jerk, heading_rates, speed_profile, travel_direction
+from agvsmc.reaching import DoublePowerLaw, ImprovedLaw, QuickPowerLaw
+from agvsmc.simulator import simulate
+from agvsmc.trajectories import Trajectory, make_trajectory
+
+
+def test_heading_and_speed_derivatives_against_sympy():
+    """theta_d = atan2(u2, u1) and |z| differentiated symbolically along a known z(t)."""
+    t = sp.Symbol("t", real=True)
+    u1 = 1 + 0.3 * t + 0.1 * t ** 2 - 0.02 * t ** 4
+    u2 = 0.5 - 0.2 * t + 0.05 * t ** 3
+    theta = sp.atan2(u2, u1)
+    mag = sp.sqrt(u1 ** 2 + u2 ** 2)
+    t0 = 0.7
+    at = lambda e: float(e.subs(t, t0))  # noqa: E731
+    z = [complex(at(sp.diff(u1, t, k)), at(sp.diff(u2, t, k))) for k in range(4)]
+    w, dw = heading_rates(z[0], z[1], z[2])
+    assert w.imag == pytest.approx(at(sp.diff(theta, t)), rel=1e-13)
+    assert dw.imag == pytest.approx(at(sp.diff(theta, t, 2)), rel=1e-13)
+    assert heading_jerk(z[0], z[2], z[3], w, dw) == pytest.approx(at(sp.diff(theta, t, 3)), rel=1e-12)
+    v, dv, ddv = speed_profile(1.0, z[0], w, dw)
+    assert (v, dv, ddv) == pytest.approx((at(mag), at(sp.diff(mag, t)), at(sp.diff(mag, t, 2))),
+                                         rel=1e-13)
+    assert speed_profile(-1.0, z[0], w, dw) == pytest.approx((-v, -dv, -ddv))
+
+
+@pytest.mark.parametrize("e,sign", [(0.0, 1.0), (1.5, 1.0), (-1.5, 1.0), (math.pi / 2, 0.0),
+                                    (-math.pi / 2, 0.0), (2.0, -1.0), (math.pi, -1.0)])
+def test_travel_direction(e, sign):
+    assert travel_direction(e) == sign
+
+
+@pytest.mark.parametrize("reference", [make_trajectory("sine"), make_trajectory("function"),
+                                       Setpoint(v_d=1.0, theta_d=1.0)],
+                         ids=["sine", "function", "setpoint"])
+@pytest.mark.parametrize("law", [ImprovedLaw(), QuickPowerLaw(), DoublePowerLaw()],
+                         ids=lambda x: x.name)
+def test_sliding_variables_follow_the_reaching_law(reference, law):
+    """End-to-end proof of Eq 45-50: at 10 kHz with feedforward, s3(t), s4(t) follow the
+    law's own solution from their initial values within 3 % of |s(0)|."""
+    r = simulate(reference, law=law, rate_hz=10_000.0, duration=8.0)
+    for s in (r.s3, r.s4):
+        big_t = law.reaching_time(s[0])
+        phase = r.t <= big_t
+        assert r.t[-1] > big_t
+        expected = law.solve(s[0], r.t[phase]).s
+        assert np.max(np.abs(s[phase] - expected)) <= 0.03 * abs(s[0])
+        assert abs(s[0]) > 1.0  # a real reaching phase, not a trivial one
+
+
+def test_feedforward_off_breaks_the_reaching_law_on_a_curve():
+    """Without feedforward s4 does not follow the law: the omitted terms act as a disturbance."""
+    law = ImprovedLaw()
+    r = simulate(make_trajectory("sine"), law=law, rate_hz=10_000.0, duration=6.5,
+                 feedforward=False)
+    expected = law.solve(r.s4[0], r.t).s
+    assert np.max(np.abs(r.s4 - expected)) > 0.1 * abs(r.s4[0])
+
+
+def test_step_loop_reproduces_the_simulator():
+    ref = make_trajectory("function")
+    r = simulate(ref, rate_hz=500.0, duration=2.0)
+    from agvsmc.vehicle import DiscretePlant, VehicleParams
+
+    ctrl = SMCController(ref, rate_hz=500.0)
+    plant = DiscretePlant.from_params(VehicleParams(), ctrl.dt)
+    state = (0.0,) * 7
+    for k in range(len(r.t)):
+        u_l, u_r = ctrl.step(k * ctrl.dt, state)
+        assert (u_l, u_r) == (r.u_left[k], r.u_right[k])
+        state = plant.step(state, u_l, u_r)
+
+
+def test_held_heading_when_the_reference_stands_still():
+    ref = Trajectory.from_expressions("1", "2")
+    ctrl = SMCController(ref)
+    d = ctrl.step_detail(0.0, (1.0, 2.0, 0.4, 0.0, 0.0, 0.0, 0.0))
+    assert d.theta_d == 0.4 and d.v_d == 0.0 and d.e_theta == 0.0
+    assert (d.s3, d.s4, d.u_left, d.u_right) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_voltages_are_clipped():
+    ctrl = SMCController(Setpoint(v_d=5.0, theta_d=0.0), law=QuickPowerLaw(k1=1e5))
+    u = ctrl.step(0.0, (0.0,) * 7)
+    assert u == (24.0, 24.0)
+
+
+@pytest.mark.parametrize("state,message", [
+    ((0.0,) * 6, "state must have 7 entries (X, Y, theta, v, dv_dt, omega, domega_dt), got 6"),
+    ((0.0, 0.0, float("nan"), 0.0, 0.0, 0.0, 0.0), "state entry theta must be finite, got nan"),
+    ((0.0, 0.0, 0.0, "fast", 0.0, 0.0, 0.0), "state entry v must be a number, got 'fast'"),
+    (None, "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
+           "got None"),
+])
+def test_bad_state_is_named(state, message):
+    with pytest.raises(ParameterError) as exc:
+        SMCController(make_trajectory("sine")).step(0.0, state)
+    assert str(exc.value) == message
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
+    ({"rate_hz": 2e5}, "rate_hz must be in [10, 100000], got 200000"),
+    ({"law": "improved"}, "law must be a ReachingLaw, got 'improved'"),
+])
+def test_bad_controller_arguments(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        SMCController(make_trajectory("sine"), **kwargs)
+    assert str(exc.value) == message
+
+
+def test_gains_validated():
+    with pytest.raises(ValueError) as exc:
+        Gains(c1=-1.0)
+    assert str(exc.value) == "gains: c1 must be > 0, got -1"

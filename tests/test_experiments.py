@@ -1,0 +1,59 @@
+"""`reproduce` with every registered experiment: files, metrics and report agree."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agvsmc.controller import Setpoint
+from agvsmc.experiments import EXPERIMENTS, reproduce
+from agvsmc.reaching import make_law
+from agvsmc.simulator import simulate
+from agvsmc.trajectories import make_trajectory
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    paths = reproduce(out)
+    return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
+
+
+def test_all_files(outputs):
+    out, paths, metrics, report = outputs
+    assert sorted(p.name for p in paths) == ["fig4_reaching.png", "fig5_attitude.png",
+                                             "fig6_tracking.png", "metrics.json", "report.md"]
+    assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6"]
+    for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png"):
+        assert f"]({name})" in report
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig5_numbers(outputs):
+    _, _, metrics, report = outputs
+    m = metrics["fig5"]
+    assert (m["v_d"], m["theta_d"], m["rate_hz"]) == (1.0, 1.0, 10_000.0)
+    run = simulate(Setpoint(1.0, 1.0), law=make_law("improved"), rate_hz=10_000.0, duration=10.0)
+    imp = m["laws"]["improved"]
+    assert imp["settling_time_theta"] == run.metrics["settling_time_theta"]
+    assert imp["s4_0"] == run.s4[0] == -25.0  # s4(0) = c1 e_theta(0) = 25 * (0 - 1)
+    assert imp["s3_0"] == run.s3[0] == -3.0   # s3(0) = c0 e_v(0) = 3 * (0 - 1)
+    assert imp["law_time_s4"] == make_law("improved").time_to(-25.0, 0.25)
+    for name, v in m["laws"].items():
+        # the sampled loop reaches 1 % of |s(0)| close to the law's exact time
+        assert v["reaching_time_s4"] == pytest.approx(v["law_time_s4"], rel=0.03)
+        assert f"| {name} | {v['settling_time_v']:.3f} | {v['settling_time_theta']:.3f} |" in report
+
+
+def test_fig6_numbers(outputs):
+    _, _, metrics, report = outputs
+    m = metrics["fig6"]["references"]
+    for name in ("line", "sine", "function"):
+        ff = simulate(make_trajectory(name)).metrics
+        assert m[name]["feedforward"]["position_error_final"] == ff["position_error_final"]
+        assert ff["position_error_final"] < 2e-2
+        assert (m[name]["feedforward"]["position_error_late_max"]
+                < m[name]["no_feedforward"]["position_error_late_max"])
+    assert "all three end within 0.02 m of the reference" in report
+    assert "feedforward lowers it on 3 of 3 references" in report

@@ -1,0 +1,185 @@
+"""Closed-loop simulation, metrics, the result object and `agvsmc simulate`."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from agvsmc import ParameterError
+from agvsmc.cli import main
+from agvsmc.metrics import (control_energy, first_time_within, settling_time,
+                            total_variation_rate)
+from agvsmc.reaching import ExponentialLaw
+from agvsmc.simulator import COLUMNS, DivergenceError, simulate
+from agvsmc.trajectories import make_trajectory
+from agvsmc.vehicle import VehicleParams
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    """The three paper references at 1 kHz, 20 s, with and without feedforward."""
+    out = {}
+    for name in ("line", "sine", "function"):
+        ref = make_trajectory(name)
+        out[name] = (simulate(ref), simulate(ref, feedforward=False))
+    return out
+
+
+@pytest.mark.parametrize("name", ["line", "sine", "function"])
+def test_paper_trajectories_are_tracked(paper_runs, name):
+    run, _ = paper_runs[name]
+    assert run.metrics["position_error_final"] < 2e-2
+    assert run.metrics["peak_voltage"] <= 24.0
+    assert np.hypot(run.e_x[-1], run.e_y[-1]) == run.metrics["position_error_final"]
+
+
+def test_feedforward_beats_no_feedforward_on_the_sine(paper_runs):
+    run, naive = paper_runs["sine"]
+    for key in ("position_error_final", "position_error_late_max", "position_error_rms"):
+        assert run.metrics[key] < naive.metrics[key]
+    assert run.metrics["position_error_late_max"] < 0.1 * naive.metrics["position_error_late_max"]
+
+
+def test_result_series_are_consistent(paper_runs):
+    r, _ = paper_runs["function"]
+    n = 20_001
+    assert all(getattr(r, c).shape == (n,) for c in COLUMNS)
+    np.testing.assert_array_equal(r.t, np.arange(n) * 1e-3)
+    np.testing.assert_allclose(r.e_x, r.x - r.x_d, atol=1e-15)
+    np.testing.assert_allclose(r.e_v, r.v - r.v_d, atol=1e-15)
+    assert np.all((r.theta > -math.pi) & (r.theta <= math.pi))
+    assert np.all((r.e_theta > -math.pi) & (r.e_theta <= math.pi))
+    ref = make_trajectory("function").evaluate(r.t)
+    np.testing.assert_allclose(r.x_d, ref[0, 0], atol=1e-13)
+    np.testing.assert_allclose(r.y_d, ref[1, 0], atol=1e-13)
+    # the sliding variable is its definition (Eq 45) up to the sampled derivative
+    assert r.config["gains"]["c0"] == 3.0
+
+
+def test_frame_csv_and_summary(paper_runs, tmp_path):
+    r, _ = paper_runs["line"]
+    df = r.to_frame()
+    assert list(df.columns) == list(COLUMNS)
+    path = tmp_path / "ts.csv"
+    r.to_csv(path)
+    back = pd.read_csv(path)
+    assert list(back.columns) == list(COLUMNS)
+    np.testing.assert_allclose(back["u_left"], r.u_left, rtol=1e-9, atol=1e-12)
+    s = r.summary()
+    assert s["config"]["reference"] == {"name": "line", "x": "t + 1", "y": "t"}
+    assert s["config"]["law"]["name"] == "improved"
+    assert s["config"]["rate_hz"] == 1000.0 and s["config"]["duration"] == 20.0
+    json.dumps(s, allow_nan=False)
+
+
+def test_determinism():
+    a = simulate(make_trajectory("circle"), duration=2.0)
+    b = simulate(make_trajectory("circle"), duration=2.0)
+    for c in COLUMNS:
+        np.testing.assert_array_equal(getattr(a, c), getattr(b, c))
+
+
+def test_divergence_is_an_error_naming_time_and_state():
+    with pytest.raises(DivergenceError) as exc:
+        simulate(make_trajectory("sine"), rate_hz=10.0, duration=100.0,
+                 vehicle=VehicleParams(u_max=1e300), law=ExponentialLaw(k=1e4))
+    msg = str(exc.value)
+    assert msg.startswith("simulation diverged at t = 1 s: the state became non-finite "
+                          "(last finite state at t = 0.9 s: X=")
+    assert "omega=" in msg and "u_left=" in msg
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"duration": -1.0}, "duration must be > 0, got -1"),
+    ({"duration": 1e-5}, "duration must cover at least one sample period (0.001 s), got 1e-05"),
+    ({"x0": (0.0, 1.0)}, "x0 must be X,Y,THETA (3 numbers), got 2"),
+    ({"x0": (0.0, 1.0, float("inf"))}, "x0.theta must be finite, got inf"),
+])
+def test_bad_simulation_arguments(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        simulate(make_trajectory("sine"), **kwargs)
+    assert str(exc.value) == message
+
+
+def test_plant_mismatch_changes_the_run():
+    ref = make_trajectory("sine")
+    nominal = simulate(ref, duration=3.0)
+    heavy = simulate(ref, duration=3.0, plant=VehicleParams(M=30.0))
+    assert heavy.config["plant"]["M"] == 30.0 and heavy.config["vehicle"]["M"] == 20.0
+    assert not np.array_equal(nominal.x, heavy.x)
+
+
+# --- metrics on hand-made series ----------------------------------------------------
+
+def test_metric_definitions():
+    t = np.arange(6) * 0.5
+    e = np.array([1.0, 0.5, 0.03, 0.01, -0.025, 0.001])  # leaves the band again at t = 2
+    assert settling_time(t, e, 0.02) == 2.5
+    assert settling_time(t, e, 0.5) == 0.5
+    assert settling_time(t, np.array([0, 0, 0, 0, 0, 1.0]), 0.1) is None
+    assert first_time_within(t, e, 0.02) == 1.5  # entering the band is not settling
+    assert first_time_within(t, e, 1e-6) is None
+    u = np.array([0.0, 2.0, -1.0, -1.0, 3.0, 3.0])
+    assert total_variation_rate(t, u) == pytest.approx((2 + 3 + 0 + 4 + 0) / 2.5)
+    assert control_energy(t, u, u) == pytest.approx(2 * 0.5 * (0 + 4 + 1 + 1 + 9))
+
+
+# --- agvsmc simulate ----------------------------------------------------------------
+
+def run_cli(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
+    out = tmp_path / "o"
+    code, stdout, err = run_cli(capsys, "simulate", "--x", "t", "--y", "sin(t)", "--duration",
+                                "3", "--rate", "500", "--x0", "0,0.1,0.2", "--out", out, "--json")
+    assert (code, err) == (0, "")
+    assert sorted(os.listdir(out)) == ["summary.json", "timeseries.csv", "tracking.png"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert json.loads(stdout) == summary
+    lib = simulate(make_trajectory("sine"), duration=3.0, rate_hz=500.0, x0=(0.0, 0.1, 0.2))
+    for key, value in lib.metrics.items():
+        assert summary["metrics"][key] == pytest.approx(value, rel=1e-12, abs=1e-300) \
+            if value is not None else summary["metrics"][key] is None
+    assert summary["config"]["reference"] == {"name": "custom", "x": "t", "y": "sin(t)"}
+    assert summary["config"]["x0"] == [0.0, 0.1, 0.2]
+    df = pd.read_csv(out / "timeseries.csv")
+    assert list(df.columns) == list(COLUMNS) and len(df) == 1501
+    np.testing.assert_allclose(df["s4"], lib.s4, rtol=1e-9, atol=1e-12)
+    assert (out / "tracking.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--trajectory", "spiral"], "unknown trajectory 'spiral'; choose from line, sine, function, "
+                                 "circle, figure-eight"),
+    (["--x", "t"], "--x needs --y"),
+    (["--trajectory", "sine", "--y", "t"], "--y goes with --x, not with --trajectory"),
+    (["--x", "t", "--y", "t.__class__"], "--y: attribute access 't.__class__' at column 1 is "
+     "not allowed (use numbers, t, pi, e, + - * / ** and sin, cos, tan, exp, log, sqrt, abs, "
+     "tanh, sinh, cosh, atan, asin, acos)"),
+    (["--x", "t", "--y", "log(t)"], "trajectory custom: not finite at t = 0 s (derivatives up "
+     "to order 4 must be)"),
+    (["--trajectory", "sine", "--law", "magic"], "unknown reaching law 'magic'; choose from "
+     "constant, exponential, power, quick-power, double-power, improved"),
+    (["--trajectory", "sine", "-p", "alpha=0.5"], "improved: alpha must be > 1, got 0.5"),
+    (["--trajectory", "sine", "--gain", "c9=1"], "unknown gain 'c9'; choose from kx, ky, c0, c1, c2"),
+    (["--trajectory", "sine", "--vehicle", "M=-1"], "vehicle: M must be > 0, got -1"),
+    (["--trajectory", "sine", "--rate", "5"], "rate_hz must be in [10, 100000], got 5"),
+    (["--trajectory", "sine", "--duration", "nan"], "duration must be finite, got nan"),
+    (["--trajectory", "sine", "--x0", "1,2"], "argument --x0: expected X,Y,THETA, got '1,2'"),
+    (["--trajectory", "sine", "--trajectory", "line", "--x", "t"],
+     "argument --x: not allowed with argument --trajectory"),
+])
+def test_cli_simulate_bad_input(capsys, tmp_path, argv, message):
+    out = tmp_path / "o"
+    code, stdout, err = run_cli(capsys, "simulate", *argv, "--out", out)
+    assert (code, stdout, err) == (2, "", f"agvsmc: error: {message}\n")
+    assert not out.exists()

@@ -57,3 +57,11 @@ def test_fig6_numbers(outputs):
                 < m[name]["no_feedforward"]["position_error_late_max"])
     assert "all three end within 0.02 m of the reference" in report
     assert "feedforward lowers it on 3 of 3 references" in report
+
+
+def test_fig5_degenerate_targets_do_not_crash():
+    from agvsmc.experiments import run_experiment
+
+    res = run_experiment("fig5", v_d=0.0, theta_d=0.0, duration=1.0, rate=1000.0)
+    assert res.metrics["laws"]["improved"]["settling_time_v"] == 0.0
+    assert "no run has a reaching phase to compare" in res.report

@@ -17,6 +17,7 @@ from agvsmc.metrics import (control_energy, first_time_within, settling_time,
 from agvsmc.reaching import ExponentialLaw
 from agvsmc.simulator import COLUMNS, DivergenceError, simulate
 from agvsmc.trajectories import make_trajectory
+from agvsmc.frames import wrap_angle
 from agvsmc.vehicle import VehicleParams
 
 
@@ -34,6 +35,7 @@ def paper_runs():
 def test_paper_trajectories_are_tracked(paper_runs, name):
     run, _ = paper_runs[name]
     assert run.metrics["position_error_final"] < 2e-2
+    assert run.metrics["position_error_late_max"] < 3e-2  # sine 2.7e-2: sampling-limited
     assert run.metrics["peak_voltage"] <= 24.0
     assert np.hypot(run.e_x[-1], run.e_y[-1]) == run.metrics["position_error_final"]
 
@@ -57,8 +59,6 @@ def test_result_series_are_consistent(paper_runs):
     ref = make_trajectory("function").evaluate(r.t)
     np.testing.assert_allclose(r.x_d, ref[0, 0], atol=1e-13)
     np.testing.assert_allclose(r.y_d, ref[1, 0], atol=1e-13)
-    # the sliding variable is its definition (Eq 45) up to the sampled derivative
-    assert r.config["gains"]["c0"] == 3.0
 
 
 def test_frame_csv_and_summary(paper_runs, tmp_path):
@@ -89,9 +89,9 @@ def test_divergence_is_an_error_naming_time_and_state():
         simulate(make_trajectory("sine"), rate_hz=10.0, duration=100.0,
                  vehicle=VehicleParams(u_max=1e300), law=ExponentialLaw(k=1e4))
     msg = str(exc.value)
-    assert msg.startswith("simulation diverged at t = 1 s: the state became non-finite "
-                          "(last finite state at t = 0.9 s: X=")
-    assert "omega=" in msg and "u_left=" in msg
+    assert msg.startswith("simulation diverged at t = 0.9 s: controller: non-finite voltages "
+                          "at t = 0.9 s for state X=")
+    assert "omega=" in msg
 
 
 @pytest.mark.parametrize("kwargs,message", [
@@ -183,3 +183,34 @@ def test_cli_simulate_bad_input(capsys, tmp_path, argv, message):
     code, stdout, err = run_cli(capsys, "simulate", *argv, "--out", out)
     assert (code, stdout, err) == (2, "", f"agvsmc: error: {message}\n")
     assert not out.exists()
+
+
+def test_controller_overflow_and_nan_are_errors():
+    from agvsmc.controller import Gains
+    from agvsmc.errors import NumericalError
+    from agvsmc.reaching import DoublePowerLaw
+
+    rest = "X=0, Y=0, theta=0, v=0, dv_dt=0, omega=0, domega_dt=0"
+    with pytest.raises(NumericalError) as exc:
+        simulate(make_trajectory("sine"), law=DoublePowerLaw(alpha=500.0), duration=1.0)
+    assert str(exc.value) == ("controller: the control law overflows float64 at t = 0 s "
+                              f"for state {rest}")
+    with pytest.raises(NumericalError) as exc:
+        simulate(make_trajectory("sine"), gains=Gains(kx=1e300), duration=1.0)
+    assert str(exc.value) == f"controller: non-finite voltages at t = 0 s for state {rest}"
+
+
+def test_initial_heading_is_wrapped():
+    ref = make_trajectory("sine")
+    a = simulate(ref, duration=2.0, x0=(0.0, 0.0, 1e17))
+    b = simulate(ref, duration=2.0, x0=(0.0, 0.0, wrap_angle(1e17)))
+    assert -math.pi < a.config["x0"][2] == b.config["x0"][2] <= math.pi
+    np.testing.assert_allclose(a.x, b.x, atol=1e-12)
+
+
+def test_reaching_time_counts_from_the_peak():
+    from agvsmc.metrics import reaching_time
+
+    t = np.arange(6.0)
+    assert reaching_time(t, np.array([0.0, -4.0, -2.0, -0.5, -0.03, 0.0]), 0.01) == (4.0, 0.04)
+    assert reaching_time(t, np.array([2.0, 1.0, 0.5, 0.1, 0.05, 0.03]), 0.01) == (None, 0.02)

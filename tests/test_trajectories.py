@@ -129,5 +129,7 @@ def test_parser_never_evaluates(monkeypatch):
         raise AssertionError("eval/exec called")
 
     monkeypatch.setattr(builtins, "eval", boom)
+    monkeypatch.setattr(builtins, "exec", boom)
     with pytest.raises(ExpressionError):
         parse_expression("__import__('os').system('echo hi')", name="--y")
+    assert str(parse_expression("sin(0.5*t) + 0.5*t + 1")) == "0.5*t + sin(0.5*t) + 1"

@@ -139,3 +139,18 @@ def test_vehicle_parameters_validated():
     with pytest.raises(ValueError) as exc:
         VehicleParams(J_z=0.0)
     assert str(exc.value) == "vehicle: J_z must be > 0, got 0"
+
+
+@pytest.mark.parametrize("k_T,rate", [(1e-7, 1000.0), (1e-9, 10.0), (0.2, 1000.0)])
+def test_discrete_plant_for_extreme_motor_time_constants(k_T, rate):
+    """Graded sub-steps keep a stiff (or a slow) motor exact and cheap."""
+    p = VehicleParams(k_T=k_T)
+    dt = 1.0 / rate
+    x0 = np.array([0.5, -0.2, 0.4, 0.7, 0.3, 0.9, -2.0])
+    plant = DiscretePlant.from_params(p, dt)
+    assert len(plant.nodes) < 400
+    got = plant.step(tuple(x0), 7.0, -3.0)
+    ref = solve_ivp(lambda _t, s: state_derivative(p, s, 7.0, -3.0), (0.0, dt), x0,
+                    method="Radau", rtol=1e-12, atol=1e-14).y[:, -1]
+    np.testing.assert_allclose(got[:2], ref[:2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got[2:], ref[2:], rtol=1e-7, atol=1e-9)

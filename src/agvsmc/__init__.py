@@ -16,9 +16,15 @@ from .reaching import (  # noqa: E402
     LAWS, ConstantLaw, DoublePowerLaw, ExponentialLaw, ImprovedLaw, PowerLaw,
     QuickPowerLaw, ReachingLaw, ReachingTrajectory, make_law,
 )
+from .vehicle import VehicleParams  # noqa: E402
+from .controller import Gains, SMCController, Setpoint  # noqa: E402
+from .trajectories import Trajectory, make_trajectory  # noqa: E402
+from .simulator import DivergenceError, SimulationResult, simulate  # noqa: E402
 
 __all__ = [
     "__version__", "AgvsmcError", "NumericalError", "ParameterError",
     "LAWS", "ReachingLaw", "ReachingTrajectory", "make_law", "ConstantLaw",
     "ExponentialLaw", "PowerLaw", "QuickPowerLaw", "DoublePowerLaw", "ImprovedLaw",
+    "VehicleParams", "Gains", "SMCController", "Setpoint", "Trajectory", "make_trajectory",
+    "DivergenceError", "SimulationResult", "simulate",
 ]

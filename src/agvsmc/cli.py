@@ -10,6 +10,7 @@ import argparse
 import json
 import re
 import sys
+import warnings
 from typing import Sequence
 
 from . import __version__
@@ -261,6 +262,14 @@ def _cmd_reproduce(args) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 success, 2 bad input)."""
     parser = build_parser()
+    with warnings.catch_warnings():
+        # numpy/matplotlib warnings on extreme values are not errors of the user's input;
+        # the command reports problems in one line of its own
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _run(parser, argv)
+
+
+def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     try:
         args = parser.parse_args(argv)
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,

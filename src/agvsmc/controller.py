@@ -15,7 +15,9 @@ One step (continuous-time design, Eq 7-8, 15-16, 45-50, evaluated at the sample)
 6. ``s_4`` (Eq 46) and ``u'_2`` (Eq 50); wheel voltages, clipped at ``u_max``.
 
 With ``feedforward=False`` every derivative of ``v_d`` and ``theta_d`` is taken as 0
-(the naive reading of the paper).
+(the naive reading of the paper). The feedforward is exact while no voltage is clipped:
+``d2v/dt2`` in step 5 comes from the unclipped ``u'_1`` (while clipped, the surfaces do not
+follow the reaching law anyway).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
-from .errors import ParameterError
+from .errors import NumericalError, ParameterError
 from .frames import wrap_angle_scalar
 from .inner_loop import (attitude_surface, attitude_voltage, saturate, speed_surface,
                          speed_voltage, wheel_voltages)
@@ -93,6 +95,10 @@ class ControlSample(NamedTuple):
     e_v: float
     s3: float
     s4: float
+
+
+def _show(state) -> str:
+    return ", ".join(f"{n}={x:.6g}" for n, x in zip(STATE_NAMES, state))
 
 
 def _check_state(state: Sequence[float]) -> tuple[float, ...]:
@@ -190,8 +196,27 @@ class SMCController:
         return d.u_left, d.u_right
 
     def step_detail(self, t: float, state: Sequence[float]) -> ControlSample:
-        """As :meth:`step`, returning every intermediate signal as a :class:`ControlSample`."""
-        X, Y, th, v, dv, w, dw = _check_state(state)
+        """As :meth:`step`, returning every intermediate signal as a :class:`ControlSample`.
+
+        Raises
+        ------
+        ParameterError
+            Bad ``state``.
+        NumericalError
+            If the control law overflows or yields non-finite voltages for this state.
+        """
+        state = _check_state(state)
+        try:
+            d = self._compute(t, *state)
+        except (OverflowError, ZeroDivisionError):
+            raise NumericalError(f"controller: the control law overflows float64 at "
+                                 f"t = {t:g} s for state {_show(state)}") from None
+        if not math.isfinite(d[0] + d[1]):
+            raise NumericalError(f"controller: non-finite voltages at t = {t:g} s "
+                                 f"for state {_show(state)}")
+        return d
+
+    def _compute(self, t, X, Y, th, v, dv, w, dw) -> ControlSample:
         kx, ky, c0, c1, c2 = self._g
         S_v, S_th, k_T, k_R, k_e, l, r, u_max = self._motor
         rate, args = self._rate, self._rate_args

@@ -179,7 +179,10 @@ def _seconds(x: float) -> str:
 
 
 def _gain(fast: float, slow: float) -> float:
-    """Relative time saved by ``fast`` against ``slow`` (negative if it is slower)."""
+    """Relative time saved by ``fast`` against ``slow`` (negative if it is slower; 0 if
+    both are 0)."""
+    if slow == 0.0:
+        return 0.0 if fast == 0.0 else -math.inf
     return (slow - fast) / slow
 
 
@@ -385,11 +388,12 @@ def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
             f"{vals[d]:.3f} s with double power and {vals[i]:.3f} s with the improved law, "
             f"which is {verdict} than the better of the other two ({100 * rel:+.1f} %).")
     gaps = [abs(v[f"reaching_time_{k}"] - v[f"law_time_{k}"]) / v[f"law_time_{k}"]
-            for v in m.values() for k in ("s3", "s4") if v[f"reaching_time_{k}"] is not None]
+            for v in m.values() for k in ("s3", "s4")
+            if v[f"reaching_time_{k}"] is not None and v[f"law_time_{k}"] > 0]
     follow = (f"each run's time to 1 % of |s(0)| is within {100 * max(gaps):.1f} % of the "
               f"law's exact time (in brackets); the gap is the sampled-data error of "
               f"evaluating Eq 49-50 once per sample at {rate:g} Hz" if gaps else
-              "no run reaches 1 % of |s(0)|")
+              "no run has a reaching phase to compare")
     paragraph = (
         "The paper claims (Sec IV-B) that the improved law gives a much faster attitude "
         "response than double power or quick power. " + " ".join(sentences)

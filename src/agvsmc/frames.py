@@ -29,6 +29,8 @@ def wrap_angle_scalar(a: float) -> float:
     float
         ``a + 2 pi k`` in ``(-pi, pi]``.
     """
+    if -math.pi < a <= math.pi:
+        return a
     w = math.fmod(a + math.pi, _TWO_PI)
     if w <= 0.0:
         w += _TWO_PI
@@ -51,6 +53,7 @@ def wrap_angle(a):
     arr = np.asarray(a, dtype=float)
     w = np.mod(arr + np.pi, _TWO_PI)
     w = np.where(w <= 0.0, w + _TWO_PI, w) - np.pi
+    w = np.where((arr > -np.pi) & (arr <= np.pi), arr, w)  # in range: unchanged, exactly
     return float(w) if w.ndim == 0 else w
 
 

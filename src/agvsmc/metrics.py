@@ -10,12 +10,12 @@ import math
 
 import numpy as np
 
-__all__ = ["settling_time", "first_time_within", "rms", "total_variation_rate",
+__all__ = ["settling_time", "first_time_within", "reaching_time", "rms", "total_variation_rate",
            "control_energy", "tracking_metrics"]
 
 #: Settling band: 2 % of the largest deviation.
 SETTLING_BAND = 0.02
-#: Reaching level for s3, s4: 1 % of |s(0)|.
+#: Reaching level for s3, s4: 1 % of the largest |s| (normally |s(0)|).
 REACHING_FRACTION = 0.01
 
 
@@ -43,8 +43,28 @@ def first_time_within(t: np.ndarray, x: np.ndarray, level: float) -> float | Non
 
 
 def rms(x: np.ndarray) -> float:
-    """Root mean square over the samples."""
-    return float(np.sqrt(np.mean(np.square(x))))
+    """Root mean square over the samples (scaled, so huge values do not overflow)."""
+    scale = float(np.max(np.abs(x))) if len(x) else 0.0
+    if scale == 0.0 or not math.isfinite(scale):
+        return scale
+    return scale * float(np.sqrt(np.mean(np.square(x / scale))))
+
+
+def reaching_time(t: np.ndarray, s: np.ndarray, fraction: float) -> tuple[float | None, float]:
+    """First time after the peak of ``|s|`` at which ``|s| <= fraction * max|s|``.
+
+    Returns
+    -------
+    time : float or None
+        s; ``None`` if ``|s|`` never comes back within the level.
+    level : float
+        The level used.
+    """
+    mag = np.abs(s)
+    peak = int(np.argmax(mag))
+    level = fraction * float(mag[peak])
+    hit = np.flatnonzero(mag[peak:] <= level)
+    return (float(t[peak + hit[0]]) if hit.size else None), level
 
 
 def total_variation_rate(t: np.ndarray, u: np.ndarray) -> float:
@@ -64,8 +84,14 @@ def tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max) 
 
     Position metrics are ``None`` for runs without a position reference (NaN errors).
     Settling times use a band of 2 % of the largest deviation of ``e_v`` and
-    ``e_theta``; reaching times of ``s3``, ``s4`` the level 1 % of ``|s(0)|``.
+    ``e_theta``; reaching times of ``s3``, ``s4`` the level 1 % of the largest ``|s|``,
+    counted from when that peak occurs (normally ``t = 0``).
     """
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max)
+
+
+def _tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max) -> dict:
     out: dict = {}
     e_p = np.hypot(e_x, e_y)
     if np.all(np.isfinite(e_p)):
@@ -81,9 +107,8 @@ def tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max) 
         peak = float(np.max(np.abs(e)))
         out[f"settling_time_{name}"] = settling_time(t, e, SETTLING_BAND * peak) if peak > 0 else float(t[0])
     for name, s in (("s3", s3), ("s4", s4)):
-        level = REACHING_FRACTION * abs(float(s[0]))
-        out[f"reaching_time_{name}"] = first_time_within(t, s, level)
-        out[f"reaching_level_{name}"] = level
+        out[f"reaching_time_{name}"], out[f"reaching_level_{name}"] = reaching_time(
+            t, s, REACHING_FRACTION)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     for side, u in (("left", u_left), ("right", u_right)):
         out[f"chattering_{side}"] = total_variation_rate(t, u)

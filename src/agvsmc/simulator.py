@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import math
 import os
+from array import array
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
 from .controller import Gains, SMCController, Setpoint
-from .errors import AgvsmcError, ParameterError
+from .errors import NumericalError, ParameterError
 from .frames import wrap_angle
 from .metrics import tracking_metrics
 from .reaching import ImprovedLaw, ReachingLaw
@@ -29,12 +30,13 @@ __all__ = ["SimulationResult", "DivergenceError", "simulate", "COLUMNS"]
 COLUMNS = ("t", "x", "y", "theta", "v", "omega", "x_d", "y_d", "theta_d", "v_d",
            "e_x", "e_y", "e_theta", "e_v", "s3", "s4", "u_left", "u_right")
 
-#: Longest run, in controller samples (bounds memory: 18 floats per sample).
-MAX_SAMPLES = 20_000_000
+#: Longest run, in controller samples. Memory is about 0.3 kB per sample (the 18 recorded
+#: series plus a working copy), so the limit is about 1.5 GB; a CSV of it is as large again.
+MAX_SAMPLES = 5_000_000
 
 
-class DivergenceError(AgvsmcError, ArithmeticError):
-    """The simulated state became non-finite."""
+class DivergenceError(NumericalError):
+    """The closed loop diverged: the state or the controller's voltages became non-finite."""
 
 
 @dataclass(frozen=True)
@@ -135,9 +137,13 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     Raises
     ------
     ParameterError
-        Invalid input, or a reference that is not finite on ``[0, duration]``.
+        Invalid input, or a reference not finite at a sample time (the controller
+        samples it nowhere else).
     DivergenceError
-        If the state becomes non-finite (message: time and state).
+        If the state, or the controller's voltages, become non-finite during the run
+        (message: time and state).
+    NumericalError
+        If the controller cannot be evaluated at the initial state (e.g. overflow).
     """
     law = ImprovedLaw() if law is None else law
     vehicle = VehicleParams() if vehicle is None else vehicle
@@ -156,6 +162,7 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         raise ParameterError(f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, "
                              f"got {n:g}")
     X0, Y0, th0 = _x0(x0)
+    th0 = wrap_angle(th0)  # a heading of 1e17 rad would leave no digits for the motion
     dt = ctrl.dt
     t_grid = np.arange(n + 1) * dt
     if not isinstance(reference, Setpoint):
@@ -163,12 +170,17 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     dplant = DiscretePlant.from_params(plant_params, dt)
 
     state = (X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
-    rows = []
+    rows = array("d")  # 17 floats per sample, packed
     step_detail = ctrl.step_detail
     for k in range(n + 1):
         t = k * dt
-        d = step_detail(t, state)
-        rows.append((state[0], state[1], state[2], state[3], state[5], *d[2:], d[0], d[1]))
+        try:
+            d = step_detail(t, state)
+        except NumericalError as exc:
+            if k == 0:
+                raise
+            raise DivergenceError(f"simulation diverged at t = {t:.6g} s: {exc}") from None
+        rows.extend((state[0], state[1], state[2], state[3], state[5], *d[2:], d[0], d[1]))
         if k < n:
             new = zoh_step(dplant, *state, d[0], d[1])
             if not math.isfinite(sum(new)):
@@ -179,8 +191,9 @@ def simulate(reference, *, law: ReachingLaw | None = None,
                     f"u_left={d[0]:.6g} V, u_right={d[1]:.6g} V)")
             state = new
 
-    data = np.asarray(rows, dtype=float)
-    cols = dict(zip(COLUMNS[1:], data.T))
+    data = np.frombuffer(rows, dtype=float).reshape(n + 1, len(COLUMNS) - 1)
+    cols = {name: data[:, j].copy() for j, name in enumerate(COLUMNS[1:])}
+    del data, rows
     cols["t"] = t_grid
     cols["theta"] = wrap_angle(cols["theta"])
     cols["theta_d"] = wrap_angle(cols["theta_d"])

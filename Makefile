@@ -27,6 +27,7 @@ test: $(VENV)/.installed-test
 
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_reaching.py
+	$(BIN)/python benchmarks/bench_controller.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis build src/*.egg-info

@@ -228,7 +228,7 @@ def test_reproduce(capsys, tmp_path, argv, s0):
 
 
 REPRODUCE_ERRORS = [
-    (["--only", "nope"], "unknown experiment 'nope'; choose from fig4, fig5, fig6"),
+    (["--only", "nope"], "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling"),
     (["--only", ","], "only: no experiment selected"),
     (["--set", "fig4.nope=1"], "fig4: unknown option 'nope'; its options are s0, band"),
     (["--set", "fig4.s0=-1"], "fig4: s0 must be in (0, 1e+12], got -1"),
@@ -236,7 +236,7 @@ REPRODUCE_ERRORS = [
     (["--set", "fig4.band=1"], "fig4: band must be in (0, 1), got 1"),
     (["--set", "fig4.s0=nan"], "fig4: s0 must be finite, got nan"),
     (["--set", "fig4s0=1"], "--set expects EXPERIMENT.OPTION=VALUE, got 'fig4s0'"),
-    (["--set", "fig9.s0=1"], "unknown experiment 'fig9'; choose from fig4, fig5, fig6"),
+    (["--set", "fig9.s0=1"], "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling"),
     (["--only", "fig4", "--set", "fig5.rate=1"], "options given for 'fig5', which is not selected"),
     (["--only", "fig5", "--set", "fig5.rate=1"], "fig5: rate must be in [10, 100000], got 1"),
     (["--set", "fig4.s0=1", "--set", "fig4.s0=2"], "--set fig4.s0 given twice"),
@@ -271,7 +271,7 @@ def test_reproduce_out_is_a_file(capsys, tmp_path):
 def test_reproduce_files_are_readable_by_others(capsys, tmp_path):
     old = os.umask(0o022)
     try:
-        assert run(capsys, "reproduce", "--out", tmp_path / "o")[0] == 0
+        assert run(capsys, "reproduce", "--only", "fig4", "--out", tmp_path / "o")[0] == 0
     finally:
         os.umask(old)
     assert {oct(p.stat().st_mode & 0o777) for p in (tmp_path / "o").iterdir()} == {"0o644"}
@@ -298,7 +298,8 @@ def test_strict_numbers_and_paths(capsys, argv, message):
     (1e12, "the second holds (the improved law is 32.2 % faster than the better of the two)"),
 ])
 def test_report_verdicts_follow_the_numbers(capsys, tmp_path, s0, exact_claim_2):
-    assert run(capsys, "reproduce", "--out", tmp_path, "--set", f"fig4.s0={s0}")[0] == 0
+    assert run(capsys, "reproduce", "--only", "fig4", "--out", tmp_path,
+               "--set", f"fig4.s0={s0}")[0] == 0
     m = json.loads((tmp_path / "metrics.json").read_text())["fig4"]["laws"]
     best_other = min(m["quick-power"]["reaching_time"], m["double-power"]["reaching_time"])
     gain = (best_other - m["improved"]["reaching_time"]) / best_other

@@ -50,7 +50,7 @@ def test_travel_direction(e, sign):
 def test_sliding_variables_follow_the_reaching_law(reference, law):
     """End-to-end proof of Eq 45-50: at 10 kHz with feedforward, s3(t), s4(t) follow the
     law's own solution from their initial values within 3 % of |s(0)|."""
-    r = simulate(reference, law=law, rate_hz=10_000.0, duration=8.0)
+    r = simulate(reference, law=law, rate_hz=10_000.0, duration=8.0, controller="continuous")
     for s in (r.s3, r.s4):
         big_t = law.reaching_time(s[0])
         phase = r.t <= big_t
@@ -64,17 +64,19 @@ def test_feedforward_off_breaks_the_reaching_law_on_a_curve():
     """Without feedforward s4 does not follow the law: the omitted terms act as a disturbance."""
     law = ImprovedLaw()
     r = simulate(make_trajectory("sine"), law=law, rate_hz=10_000.0, duration=6.5,
-                 feedforward=False)
+                 feedforward=False, controller="continuous")
     expected = law.solve(r.s4[0], r.t).s
     assert np.max(np.abs(r.s4 - expected)) > 0.1 * abs(r.s4[0])
 
 
-def test_step_loop_reproduces_the_simulator():
+@pytest.mark.parametrize("mode", ["discrete", "continuous"])
+def test_step_loop_reproduces_the_simulator(mode):
     ref = make_trajectory("function")
-    r = simulate(ref, rate_hz=500.0, duration=2.0)
+    r = simulate(ref, rate_hz=500.0, duration=2.0, controller=mode)
+    assert r.config["controller"] == mode
     from agvsmc.vehicle import DiscretePlant, VehicleParams
 
-    ctrl = SMCController(ref, rate_hz=500.0)
+    ctrl = SMCController(ref, rate_hz=500.0, controller=mode)
     plant = DiscretePlant.from_params(VehicleParams(), ctrl.dt)
     state = (0.0,) * 7
     for k in range(len(r.t)):
@@ -114,6 +116,8 @@ def test_bad_state_is_named(state, message):
     ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
     ({"rate_hz": 2e5}, "rate_hz must be in [10, 100000], got 200000"),
     ({"law": "improved"}, "law must be a ReachingLaw, got 'improved'"),
+    ({"controller": "digital"}, "unknown controller 'digital'; choose from discrete, "
+                                "continuous"),
 ])
 def test_bad_controller_arguments(kwargs, message):
     with pytest.raises(ParameterError) as exc:
@@ -125,3 +129,66 @@ def test_gains_validated():
     with pytest.raises(ValueError) as exc:
         Gains(c1=-1.0)
     assert str(exc.value) == "gains: c1 must be > 0, got -1"
+
+
+
+# --- discrete-time design -------------------------------------------------------------
+
+def _discrete_law_sequence(law, s0, T, n):
+    out = [s0]
+    for _ in range(n):
+        s = out[-1]
+        nxt = s + T * law.rate(s)
+        out.append(0.0 if nxt * s <= 0.0 else nxt)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("rate", [100.0, 1000.0])
+@pytest.mark.parametrize("law", [ImprovedLaw(), QuickPowerLaw(), DoublePowerLaw()],
+                         ids=lambda x: x.name)
+def test_discrete_speed_channel_follows_the_discrete_law(rate, law):
+    """Speed channel alone (heading on target): s3_{k+1} = s3_k + T R(s3_k) to 1e-9."""
+    r = simulate(Setpoint(v_d=1.0, theta_d=0.0), law=law, rate_hz=rate, duration=8.0,
+                 controller="discrete")
+    assert r.metrics["peak_voltage"] < 24.0 and not np.any(r.s4)
+    expected = _discrete_law_sequence(law, r.s3[0], 1.0 / rate, len(r.t) - 1)
+    assert np.max(np.abs(r.s3 - expected)) <= 1e-9
+    assert abs(r.s3[0]) == 3.0 and abs(r.s3[-1]) < 1e-3  # a real reaching phase
+
+
+def test_discrete_attitude_channel_follows_the_discrete_law():
+    law = ImprovedLaw()
+    r = simulate(Setpoint(v_d=0.0, theta_d=1.0), law=law, rate_hz=200.0, duration=8.0,
+                 controller="discrete")
+    assert r.metrics["peak_voltage"] < 24.0 and not np.any(r.s3)
+    expected = _discrete_law_sequence(law, r.s4[0], 1.0 / 200.0, len(r.t) - 1)
+    assert np.max(np.abs(r.s4 - expected)) <= 1e-9
+
+
+def test_discrete_law_lands_on_the_surface_without_chattering():
+    """The constant law would chatter by +-T k around 0; the clamp lands it exactly."""
+    from agvsmc.reaching import ConstantLaw
+
+    r = simulate(Setpoint(v_d=1.0, theta_d=0.0), law=ConstantLaw(k=2.0), rate_hz=100.0,
+                 duration=3.0, controller="discrete")
+    # |s3(0)| = 3 falls by T k = 0.02 per sample and lands after 150 samples; from then on
+    # |s3| is rounding (the state is measured, not the target), not a +-0.02 chatter
+    assert r.s3[149] == pytest.approx(-0.02, abs=1e-12)
+    assert np.max(np.abs(r.s3[150:])) < 1e-12
+
+
+LATE_CASES = [(name, rate) for name in ("line", "sine", "function") for rate in (100.0, 1000.0)]
+
+
+@pytest.mark.parametrize("name,rate", [
+    pytest.param(n, r, marks=pytest.mark.xfail(strict=True, reason=(
+        "late window [10, 20] s still holds the e^-t outer-loop transient from the "
+        "1 m initial offset: discrete 1.83e-4 m vs continuous 6.33e-5 m, whose 1 kHz "
+        "sampling error happens to shorten the reaching phase (continuous at 10 kHz: "
+        "1.74e-4 m); see the closing note")))
+    if (n, r) == ("line", 1000.0) else (n, r) for n, r in LATE_CASES])
+def test_discrete_beats_continuous_on_the_late_error(name, rate):
+    ref = make_trajectory(name)
+    disc = simulate(ref, rate_hz=rate, controller="discrete").metrics
+    cont = simulate(ref, rate_hz=rate, controller="continuous").metrics
+    assert disc["position_error_late_max"] < cont["position_error_late_max"]

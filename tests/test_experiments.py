@@ -23,9 +23,10 @@ def outputs(tmp_path_factory):
 def test_all_files(outputs):
     out, paths, metrics, report = outputs
     assert sorted(p.name for p in paths) == ["fig4_reaching.png", "fig5_attitude.png",
-                                             "fig6_tracking.png", "metrics.json", "report.md"]
-    assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6"]
-    for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png"):
+                                             "fig6_tracking.png", "metrics.json", "report.md",
+                                             "sampling.png"]
+    assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling"]
+    for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png"):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
@@ -34,7 +35,8 @@ def test_fig5_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["fig5"]
     assert (m["v_d"], m["theta_d"], m["rate_hz"]) == (1.0, 1.0, 10_000.0)
-    run = simulate(Setpoint(1.0, 1.0), law=make_law("improved"), rate_hz=10_000.0, duration=10.0)
+    run = simulate(Setpoint(1.0, 1.0), law=make_law("improved"), rate_hz=10_000.0, duration=10.0,
+                   controller="continuous")
     imp = m["laws"]["improved"]
     assert imp["settling_time_theta"] == run.metrics["settling_time_theta"]
     assert imp["s4_0"] == run.s4[0] == -25.0  # s4(0) = c1 e_theta(0) = 25 * (0 - 1)
@@ -50,7 +52,7 @@ def test_fig6_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["fig6"]["references"]
     for name in ("line", "sine", "function"):
-        ff = simulate(make_trajectory(name)).metrics
+        ff = simulate(make_trajectory(name), controller="continuous").metrics
         assert m[name]["feedforward"]["position_error_final"] == ff["position_error_final"]
         assert ff["position_error_final"] < 2e-2
         assert (m[name]["feedforward"]["position_error_late_max"]
@@ -65,3 +67,23 @@ def test_fig5_degenerate_targets_do_not_crash():
     res = run_experiment("fig5", v_d=0.0, theta_d=0.0, duration=1.0, rate=1000.0)
     assert res.metrics["laws"]["improved"]["settling_time_v"] == 0.0
     assert "no run has a reaching phase to compare" in res.report
+
+
+def test_sampling_numbers(outputs):
+    _, _, metrics, report = outputs
+    m = metrics["sampling"]["modes"]
+    assert set(m) == {"continuous", "discrete"}
+    for rate in (100.0, 1000.0):
+        run = simulate(make_trajectory("sine"), rate_hz=rate, controller="discrete").metrics
+        row = next(r for r in m["discrete"]["improved"] if r["rate_hz"] == rate)
+        assert row["late_error"] == run["position_error_late_max"]
+    for mode in m:
+        for law, rows in m[mode].items():
+            assert [r["rate_hz"] for r in rows] == [100.0, 200.0, 500.0, 1000.0, 2000.0,
+                                                     5000.0, 10000.0]
+            assert f"| {mode} | {law} | " + " | ".join(
+                f"{r['late_error']:.2e}" for r in rows) + " |" in report
+    # the digital design is better than emulation at every rate and law
+    for law in m["discrete"]:
+        for d, c in zip(m["discrete"][law], m["continuous"][law]):
+            assert d["late_error"] < c["late_error"]

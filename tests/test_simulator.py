@@ -27,7 +27,8 @@ def paper_runs():
     out = {}
     for name in ("line", "sine", "function"):
         ref = make_trajectory(name)
-        out[name] = (simulate(ref), simulate(ref, feedforward=False))
+        out[name] = (simulate(ref, controller="continuous"),
+                     simulate(ref, feedforward=False, controller="continuous"))
     return out
 
 
@@ -87,7 +88,8 @@ def test_determinism():
 def test_divergence_is_an_error_naming_time_and_state():
     with pytest.raises(DivergenceError) as exc:
         simulate(make_trajectory("sine"), rate_hz=10.0, duration=100.0,
-                 vehicle=VehicleParams(u_max=1e300), law=ExponentialLaw(k=1e4))
+                 vehicle=VehicleParams(u_max=1e300), law=ExponentialLaw(k=1e4),
+                 controller="continuous")
     msg = str(exc.value)
     assert msg.startswith("simulation diverged at t = 0.9 s: controller: non-finite voltages "
                           "at t = 0.9 s for state X=")
@@ -214,3 +216,13 @@ def test_reaching_time_counts_from_the_peak():
     t = np.arange(6.0)
     assert reaching_time(t, np.array([0.0, -4.0, -2.0, -0.5, -0.03, 0.0]), 0.01) == (4.0, 0.04)
     assert reaching_time(t, np.array([2.0, 1.0, 0.5, 0.1, 0.05, 0.03]), 0.01) == (None, 0.02)
+
+
+
+def test_cli_checks_the_output_directory_before_simulating(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, out, err = run_cli(capsys, "simulate", "--trajectory", "sine", "--duration", "600",
+                             "--rate", "100000", "--out", blocker / "sub")
+    assert (code, out) == (2, "")
+    assert err == f"agvsmc: error: cannot write output: {blocker} exists and is not a directory\n"

@@ -151,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run length, s (default 20)")
     sim.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
                      help="controller rate, 10 to 100000 Hz (default 1000)")
+    sim.add_argument("--controller", default="discrete", metavar="MODE",
+                     help="discrete (default: exact zero-order-hold design) or continuous "
+                          "(the paper's Eq 49-50 evaluated once per sample)")
     sim.add_argument("--no-feedforward", action="store_true",
                      help="take the derivatives of v_d and theta_d as 0 (naive reading)")
     sim.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
@@ -213,11 +216,12 @@ def _named(cls, pairs, what: str):
 
 def _cmd_simulate(args) -> int:
     from .controller import Gains
-    from .output import figure_png, to_json, write_files
+    from .output import check_directory, figure_png, to_json, write_files
     from .simulator import simulate
     from .trajectories import Trajectory, make_trajectory
     from .vehicle import VehicleParams
 
+    check_directory(args.out)
     law = make_law(args.law, **_params(args.param))
     gains = _named(Gains, args.gain, "gain")
     vehicle = _named(VehicleParams, args.vehicle, "vehicle parameter")
@@ -231,7 +235,7 @@ def _cmd_simulate(args) -> int:
         reference = Trajectory.from_expressions(args.x, args.y)
     result = simulate(reference, law=law, vehicle=vehicle, gains=gains, rate_hz=args.rate,
                       duration=args.duration, x0=args.x0,
-                      feedforward=not args.no_feedforward)
+                      feedforward=not args.no_feedforward, controller=args.controller)
     summary = to_json(result.summary())
     write_files(args.out, {"timeseries.csv": result.to_csv(), "summary.json": summary,
                            "tracking.png": figure_png(result.plot())})

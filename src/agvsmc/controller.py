@@ -28,18 +28,21 @@ from typing import NamedTuple, Sequence
 
 from .errors import NumericalError, ParameterError
 from .frames import wrap_angle_scalar
-from .inner_loop import (attitude_surface, attitude_voltage, saturate, speed_surface,
-                         speed_voltage, wheel_voltages)
+from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_voltage,
+                         discrete_reaching_target, discrete_speed_voltage, saturate,
+                         speed_surface, speed_voltage, taylor_step, wheel_voltages)
 from .outer_loop import (desired_heading, heading_jerk, heading_rates, position_jerk,
                          position_rates, speed_profile, travel_direction, virtual_input)
 from .reaching import ImprovedLaw, ReachingLaw
 from .validation import POSITIVE, Validated, check_real, param
-from .vehicle import STATE_NAMES, VehicleParams, linear_model
+from .vehicle import STATE_NAMES, DiscretePlant, VehicleParams, linear_model
 
-__all__ = ["Gains", "Setpoint", "ControlSample", "SMCController", "MIN_RATE_HZ", "MAX_RATE_HZ"]
+__all__ = ["Gains", "Setpoint", "ControlSample", "SMCController", "MIN_RATE_HZ", "MAX_RATE_HZ",
+           "CONTROLLER_MODES"]
 
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100_000.0
+CONTROLLER_MODES = ("discrete", "continuous")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -138,6 +141,12 @@ class SMCController:
         Sample rate, 10 Hz to 100 kHz.
     feedforward : bool
         Use the exact derivatives of ``v_d`` and ``theta_d`` (default) or take them as 0.
+    controller : {"discrete", "continuous"}
+        ``discrete`` (default, at every rate): the voltages that make the sliding
+        variables of the exact zero-order-hold model follow ``s_{k+1} = s_k + T R(s_k)``
+        (docs/discrete.md). ``continuous``: the paper's Eq 49-50 evaluated at each sample
+        (emulation); its error grows with the sample period (sampling study: 20 times the
+        discrete design's late error even at 10 kHz).
 
     Notes
     -----
@@ -149,7 +158,8 @@ class SMCController:
 
     def __init__(self, reference, *, law: ReachingLaw | None = None,
                  vehicle: VehicleParams | None = None, gains: Gains | None = None,
-                 rate_hz: float = 1000.0, feedforward: bool = True):
+                 rate_hz: float = 1000.0, feedforward: bool = True,
+                 controller: str = "discrete"):
         self.reference = reference
         self.law = ImprovedLaw() if law is None else law
         self.vehicle = VehicleParams() if vehicle is None else vehicle
@@ -161,6 +171,11 @@ class SMCController:
             raise ParameterError(f"rate_hz must be in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}], "
                                  f"got {self.rate_hz:g}")
         self.feedforward = bool(feedforward)
+        if controller not in CONTROLLER_MODES:
+            raise ParameterError(f"unknown controller {controller!r}; choose from "
+                                 f"{', '.join(CONTROLLER_MODES)}")
+        self.mode = controller
+        self._discrete = controller == "discrete"
         self._setpoint = isinstance(reference, Setpoint)
         if not self._setpoint and not hasattr(reference, "derivatives"):
             raise ParameterError(f"reference must be a Trajectory or a Setpoint, got {reference!r}")
@@ -173,6 +188,11 @@ class SMCController:
         self._g = (g.kx, g.ky, g.c0, g.c1, g.c2)
         self._rate = type(self.law).rate_kernel
         self._rate_args = self.law.kernel_args
+        self._T = 1.0 / self.rate_hz
+        if self._discrete:
+            dp = DiscretePlant.from_params(p, self._T)
+            self._phi_v, self._gam_v = dp.phi_v, dp.gam_v
+            self._phi_a, self._gam_a = dp.phi_a, dp.gam_a
         self.reset()
 
     @property
@@ -249,10 +269,17 @@ class SMCController:
             v_d, dv_d, ddv_d = speed_profile(travel_direction(e_th), z, wz, dwz)
             dth_d, ddth_d = wz.imag, dwz.imag
 
-        # speed channel (Eq 45, 49)
+        # speed channel (Eq 45, 49 or its discrete counterpart)
         e_v = v - v_d
         s3 = speed_surface(c0, e_v, dv - dv_d)
-        u1 = speed_voltage(S_v, k_T, k_R, k_e, r, c0, rate(s3, *args), v, dv, dv_d, ddv_d)
+        if self._discrete:
+            T = self._T
+            inc, dv_d_next, _ = taylor_step(v_d, dv_d, ddv_d, 0.0, T)
+            u1 = discrete_speed_voltage(self._phi_v, self._gam_v, c0,
+                                        discrete_reaching_target(s3, T, rate(s3, *args)),
+                                        v, dv, v_d + inc, dv_d_next)
+        else:
+            u1 = speed_voltage(S_v, k_T, k_R, k_e, r, c0, rate(s3, *args), v, dv, dv_d, ddv_d)
 
         # d3theta_d/dt3 needs d2v/dt2, which this step's u'_1 determines (model, Eq 31)
         if ff and not self._setpoint:
@@ -265,11 +292,17 @@ class SMCController:
         elif not self._setpoint:
             dddth_d = 0.0
 
-        # attitude channel (Eq 46, 50)
+        # attitude channel (Eq 46, 50 or its discrete counterpart)
         de_th, dde_th = w - dth_d, dw - ddth_d
         s4 = attitude_surface(c1, c2, e_th, de_th, dde_th)
-        u2 = attitude_voltage(S_th, k_T, k_R, k_e, l, r, c1, c2, rate(s4, *args), w, dw,
-                              dth_d, ddth_d, dddth_d)
+        if self._discrete:
+            inc, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)
+            u2 = discrete_attitude_voltage(self._phi_a, self._gam_a, c1, c2,
+                                           discrete_reaching_target(s4, T, rate(s4, *args)),
+                                           e_th, w, dw, inc, dth_next, ddth_next)
+        else:
+            u2 = attitude_voltage(S_th, k_T, k_R, k_e, l, r, c1, c2, rate(s4, *args), w, dw,
+                                  dth_d, ddth_d, dddth_d)
         u_l, u_r = wheel_voltages(u1, u2)
         return ControlSample(saturate(u_l, u_max), saturate(u_r, u_max), x_d, y_d,
                              theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)

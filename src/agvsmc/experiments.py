@@ -20,7 +20,7 @@ import numpy as np
 
 from . import __version__
 from .errors import ParameterError
-from .output import figure_png, to_json, write_files
+from .output import check_directory, figure_png, to_json, write_files
 from .reaching import DoublePowerLaw, ImprovedLaw, QuickPowerLaw
 from .validation import Interval, OPEN_UNIT, check_real
 
@@ -135,6 +135,7 @@ def reproduce(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
         if name not in names:
             raise ParameterError(f"options given for {name!r}, which is not selected")
     resolved = {name: _resolve(name, settings.get(name)) for name in names}
+    check_directory(out_dir)
     results = [EXPERIMENTS[name].run(**resolved[name]) for name in names]
 
     files: dict[str, bytes | str] = {}
@@ -342,8 +343,8 @@ def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
 
     laws = [QuickPowerLaw(), DoublePowerLaw(), ImprovedLaw()]
     target = Setpoint(v_d=v_d, theta_d=theta_d)
-    runs = [(law.name, simulate(target, law=law, rate_hz=rate, duration=duration))
-            for law in laws]
+    runs = [(law.name, simulate(target, law=law, rate_hz=rate, duration=duration,
+                                controller="continuous")) for law in laws]
     metrics: dict[str, Any] = {"v_d": v_d, "theta_d": theta_d, "rate_hz": rate,
                                "duration": duration, "laws": {}}
     for law, (name, r) in zip(laws, runs):
@@ -443,8 +444,9 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> ExperimentResult:
                          "x0": [0.0, 0.0, 0.0], "references": {}}
     for name in names:
         ref = make_trajectory(name)
-        with_ff = simulate(ref, rate_hz=rate, duration=duration)
-        without = simulate(ref, rate_hz=rate, duration=duration, feedforward=False)
+        with_ff = simulate(ref, rate_hz=rate, duration=duration, controller="continuous")
+        without = simulate(ref, rate_hz=rate, duration=duration, feedforward=False,
+                           controller="continuous")
         runs.append((TRAJECTORIES[name][2], with_ff, without))
         metrics["references"][name] = {
             "feedforward": {k: with_ff.metrics[k] for k in keys},
@@ -481,7 +483,108 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> ExperimentResult:
     report = "\n".join([
         "## Fig 6: trajectory tracking (Eq 53-55)",
         "", "![Fig 6](fig6_tracking.png)", "",
-        f"Improved law (paper parameters), our gains, {rate:g} Hz, {duration:g} s, from rest "
-        "at the pose (0, 0, 0), 24 V limit.", "", *rows, "", paragraph])
+        f"Improved law (paper parameters), our gains, the paper's continuous-time controller "
+        f"(Eq 49-50) evaluated at {rate:g} Hz, {duration:g} s, from rest at the pose (0, 0, 0), "
+        "24 V limit. The discrete-time design is compared in the sampling study.", "", *rows,
+        "", paragraph])
     return ExperimentResult(name="fig6", figures={"fig6_tracking.png": fig}, metrics=metrics,
+                            report=report)
+
+
+# --------------------------------------------------------------------------------------
+# Sampling study: continuous emulation against the discrete-time design
+# --------------------------------------------------------------------------------------
+
+SAMPLING_RATES = (100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10_000.0)
+
+
+@register("sampling", "Sampling study: late error and chattering against the controller rate",
+          duration=Option(20.0, Interval(10.0, 600.0, low_open=False, high_open=False),
+                          "run length, s (late error over its second half)"))
+def sampling(*, duration: float = 20.0) -> ExperimentResult:
+    """Sine (Eq 54) tracked at 100 Hz - 10 kHz by both controller designs and three laws.
+
+    Returns
+    -------
+    ExperimentResult
+        ``sampling.png`` (log-log); per mode, law and rate: late error (max position
+        error over the second half, m), chattering index (V/s, mean of both wheels),
+        peak voltage (V) and time in saturation (s).
+    """
+    from .plots import plot_sampling
+    from .simulator import simulate
+    from .trajectories import make_trajectory
+
+    ref = make_trajectory("sine")
+    laws = [QuickPowerLaw(), DoublePowerLaw(), ImprovedLaw()]
+    table: dict[str, Any] = {}
+    finals: dict[float, float] = {}
+    for mode in ("continuous", "discrete"):
+        table[mode] = {}
+        for law in laws:
+            rows = []
+            for rate in SAMPLING_RATES:
+                mm = simulate(ref, law=law, rate_hz=rate, duration=duration,
+                              controller=mode).metrics
+                if mode == "discrete" and law.name == "improved":
+                    finals[rate] = mm["position_error_final"]
+                rows.append({"rate_hz": rate, "late_error": mm["position_error_late_max"],
+                             "chattering": 0.5 * (mm["chattering_left"] + mm["chattering_right"]),
+                             "peak_voltage": mm["peak_voltage"],
+                             "saturation_time": mm["saturation_time_left"]
+                             + mm["saturation_time_right"]})
+            table[mode][law.name] = rows
+    fig = plot_sampling(table, title=f"Sine (Eq 54), {duration:g} s from rest at the origin")
+    metrics = {"reference": "sine", "duration": duration, "rates_hz": list(SAMPLING_RATES),
+               "modes": table}
+
+    def at(mode, law, rate):
+        return next(r for r in table[mode][law] if r["rate_hz"] == rate)
+
+    header = "| mode | law | " + " | ".join(f"{r:g} Hz" for r in SAMPLING_RATES) + " |"
+    rule = "|---|---|" + "---:|" * len(SAMPLING_RATES)
+    late_rows, chat_rows = [header, rule], [header, rule]
+    for mode in table:
+        for law in table[mode]:
+            late_rows.append(f"| {mode} | {law} | " + " | ".join(
+                f"{r['late_error']:.2e}" for r in table[mode][law]) + " |")
+            chat_rows.append(f"| {mode} | {law} | " + " | ".join(
+                f"{r['chattering']:.2f}" for r in table[mode][law]) + " |")
+    imp_d1k, imp_d100 = at("discrete", "improved", 1000.0), at("discrete", "improved", 100.0)
+    imp_c1k, imp_c100 = at("continuous", "improved", 1000.0), at("continuous", "improved", 100.0)
+    peak = max(r["peak_voltage"] for m in table.values() for rows in m.values() for r in rows)
+    ratio_10k = (at("continuous", "improved", 10_000.0)["late_error"]
+                 / at("discrete", "improved", 10_000.0)["late_error"])
+    disc = [r["late_error"] for r in table["discrete"]["improved"]]
+    plateau = next(rate for rate, e in zip(SAMPLING_RATES, disc)
+                   if all(abs(x - e) <= 0.1 * e for x in disc[SAMPLING_RATES.index(rate):]))
+    imp_d1k_final = finals[1000.0]
+    sat = {mode: sum(r["saturation_time"] for rows in table[mode].values() for r in rows)
+           for mode in table}
+
+    def verdict(value, target):
+        return f"{value:.3g} m ({'meets' if value <= target else 'misses'} the target {target:g} m)"
+
+    paragraph = (
+        "Evaluating the paper's continuous-time law once per sample ('continuous') degrades "
+        "as the rate drops, because the motors' electrical time constant (1 ms) is as short "
+        "as the sample period. The discrete-time design uses the exact zero-order-hold model "
+        "and makes the sliding variables follow s(k+1) = s(k) + T R(s(k)). With the improved "
+        f"law its late error is {verdict(imp_d1k['late_error'], 2e-4)} at 1 kHz and "
+        f"{verdict(imp_d100['late_error'], 1.5e-3)} at 100 Hz, against "
+        f"{imp_c1k['late_error']:.3g} m and {imp_c100['late_error']:.3g} m for the continuous "
+        f"law at the same rates. The largest voltage in the study is {peak:.1f} V (limit "
+        f"24 V); time in saturation summed over all runs: {sat['discrete']:.3g} s (discrete), "
+        f"{sat['continuous']:.3g} s (continuous). Even at 10 kHz the continuous law's late "
+        f"error is {ratio_10k:.3g} times the discrete design's, which is why discrete is the "
+        f"default at every rate. From {plateau:g} Hz up the discrete late error no longer "
+        f"falls: what remains in the window is the decaying transient of the start from "
+        f"rest (final error at 20 s: {imp_d1k_final:.2g} m at 1 kHz).")
+    report = "\n".join([
+        "## Sampling study (digital implementation)", "", "![Sampling](sampling.png)", "",
+        f"Sine (Eq 54), {duration:g} s from rest at the origin, paper law parameters, our "
+        "gains, 24 V limit. Late error: max position error over the second half [m].", "",
+        *late_rows, "", "Chattering index (total variation of the voltage per second, mean of "
+        "the two wheels) [V/s]:", "", *chat_rows, "", paragraph])
+    return ExperimentResult(name="sampling", figures={"sampling.png": fig}, metrics=metrics,
                             report=report)

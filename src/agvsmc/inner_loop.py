@@ -1,4 +1,5 @@
-"""Inner speed and attitude loop: sliding surfaces and control (paper Eq 45-50).
+"""Inner speed and attitude loop: sliding surfaces and control (paper Eq 45-50), and
+its discrete-time counterpart.
 
 Plain-float functions, one per equation. ``R3``, ``R4`` are the reaching-law
 rates ``R(s_3)``, ``R(s_4)`` from :mod:`agvsmc.reaching`. Voltages in V.
@@ -7,7 +8,8 @@ rates ``R(s_3)``, ``R(s_4)`` from :mod:`agvsmc.reaching`. Voltages in V.
 from __future__ import annotations
 
 __all__ = ["speed_surface", "attitude_surface", "speed_voltage", "attitude_voltage",
-           "wheel_voltages", "saturate"]
+           "wheel_voltages", "saturate", "discrete_reaching_target", "taylor_step",
+           "discrete_speed_voltage", "discrete_attitude_voltage"]
 
 
 def speed_surface(c0: float, e_v: float, de_v: float) -> float:
@@ -60,3 +62,67 @@ def saturate(u: float, u_max: float) -> float:
     if u < -u_max:
         return -u_max
     return u
+
+
+# --------------------------------------------------------------------------------------
+# Discrete-time design (docs/discrete.md): the voltages that make the sliding variables
+# of the exact zero-order-hold model follow s_{k+1} = s_k + T R(s_k).
+# --------------------------------------------------------------------------------------
+
+def discrete_reaching_target(s: float, T: float, R: float) -> float:
+    """Next sliding variable of the discrete reaching law, ``s + T R(s)``, clamped at 0.
+
+    If one step of the law would cross the surface (``T |R| >= |s|``), the target is
+    exactly 0: the sliding variable lands on the surface instead of chattering around it.
+    """
+    nxt = s + T * R
+    if nxt * s <= 0.0:
+        return 0.0
+    return nxt
+
+
+def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple[float, float, float]:
+    """One-sample prediction of a signal from its derivatives.
+
+    Returns
+    -------
+    increment, rate, acceleration : float
+        ``x(t+T) - x(t)`` to third order, ``dx/dt(t+T)`` to second order and
+        ``d2x/dt2(t+T)`` to first order.
+    """
+    return (T * (dx + T * (0.5 * ddx + T * dddx / 6.0)),
+            dx + T * (ddx + 0.5 * T * dddx),
+            ddx + T * dddx)
+
+
+def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv: float,
+                           v_d_next: float, dv_d_next: float) -> float:
+    """``u'_1`` (V) that makes ``s_3`` of the exact ZOH speed model equal ``target`` at
+    the next sample.
+
+    ``s_3' = c_0 (v' - v_d') + (dv/dt' - dv_d/dt')`` with ``[v, dv/dt]' = phi_v [v, dv/dt]
+    + gam_v u'_1``, solved for ``u'_1``.
+    """
+    (p00, p01), (p10, p11) = phi_v
+    g0, g1 = gam_v
+    free = c0 * (p00 * v + p01 * dv) + (p10 * v + p11 * dv)
+    return (target + c0 * v_d_next + dv_d_next - free) / (c0 * g0 + g1)
+
+
+def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
+                              e_theta: float, omega: float, domega: float,
+                              theta_d_increment: float, dtheta_d_next: float,
+                              ddtheta_d_next: float) -> float:
+    """``u'_2`` (V) that makes ``s_4`` of the exact ZOH attitude model equal ``target`` at
+    the next sample.
+
+    The heading is a pure integrator, so ``theta' - theta = phi_a[0,1] omega +
+    phi_a[0,2] domega/dt + gam_a[0] u'_2`` and ``e_theta' = e_theta + (theta' - theta)
+    - (theta_d' - theta_d)``, which keeps the wrapped error free of ``theta``'s magnitude.
+    """
+    (_, a01, a02), (_, a11, a12), (_, a21, a22) = phi_a
+    h0, h1, h2 = gam_a
+    free = (c1 * (e_theta + a01 * omega + a02 * domega - theta_d_increment)
+            + c2 * (a11 * omega + a12 * domega - dtheta_d_next)
+            + (a21 * omega + a22 * domega - ddtheta_d_next))
+    return (target - free) / (c1 * h0 + c2 * h1 + h2)

@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["figure_png", "to_json", "write_files"]
+__all__ = ["figure_png", "to_json", "check_directory", "write_files"]
 
 
 def figure_png(fig, *, dpi: int = 120) -> bytes:
@@ -42,6 +42,23 @@ def to_json(value: Any) -> str:
     return json.dumps(_jsonable(value), indent=2, allow_nan=False) + "\n"
 
 
+def check_directory(directory: str | os.PathLike) -> Path:
+    """Fail early (before any work) if ``directory`` cannot be an output directory.
+
+    Raises
+    ------
+    NotADirectoryError
+        If it, or its nearest existing ancestor, is not a directory.
+    """
+    out = Path(directory)
+    probe = out
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise NotADirectoryError(f"{probe} exists and is not a directory")
+    return out
+
+
 def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) -> list[Path]:
     """Write ``{file name: content}`` into ``directory`` (created if missing).
 
@@ -56,9 +73,7 @@ def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) 
         If the directory cannot be created or written; files already renamed
         into place by this call are removed again.
     """
-    out = Path(directory)
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"{out} exists and is not a directory")
+    out = check_directory(directory)
     out.mkdir(parents=True, exist_ok=True)
     umask = os.umask(0)
     os.umask(umask)

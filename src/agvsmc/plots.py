@@ -10,7 +10,7 @@ from typing import Sequence
 
 from matplotlib.figure import Figure
 
-__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses"]
+__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -173,6 +173,37 @@ def plot_responses(runs, *, title: str | None = None) -> Figure:
         ax.legend(fontsize="small")
     for ax in (ax_s3, ax_s4):
         ax.set_xlabel("t  [s]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_sampling(table, *, title: str | None = None) -> Figure:
+    """Late error and chattering index against the controller rate (log-log).
+
+    Parameters
+    ----------
+    table : dict
+        ``{mode: {law: [{"rate_hz", "late_error", "chattering", ...}, ...]}}``.
+    """
+    fig = Figure(figsize=(11.0, 4.5), layout="constrained")
+    ax_e, ax_c = fig.subplots(1, 2)
+    styles = {"continuous": "--", "discrete": "-"}
+    for mode, laws in table.items():
+        for j, (law, rows) in enumerate(laws.items()):
+            rates = [r["rate_hz"] for r in rows]
+            kw = dict(linestyle=styles.get(mode, "-"), marker="o", color=f"C{j}",
+                      label=f"{mode}, {law}")
+            ax_e.loglog(rates, [max(r["late_error"], 1e-12) for r in rows], **kw)
+            ax_c.loglog(rates, [max(r["chattering"], 1e-12) for r in rows], **kw)
+    ax_e.set_ylabel("late position error  [m]")
+    ax_c.set_ylabel("chattering index  [V/s]")
+    ax_e.set_title("(a) max position error over the second half")
+    ax_c.set_title("(b) total variation of the voltages per second")
+    for ax in (ax_e, ax_c):
+        ax.set_xlabel("controller rate  [Hz]")
+        ax.grid(True, which="both", alpha=0.3)
+    ax_e.legend(fontsize="small")
     if title:
         fig.suptitle(title)
     return fig

@@ -107,7 +107,7 @@ def simulate(reference, *, law: ReachingLaw | None = None,
              vehicle: VehicleParams | None = None, gains: Gains | None = None,
              rate_hz: float = 1000.0, duration: float = 20.0,
              x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
-             plant: VehicleParams | None = None) -> SimulationResult:
+             plant: VehicleParams | None = None, controller: str = "discrete") -> SimulationResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
@@ -129,6 +129,8 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
     plant : VehicleParams, optional
         True parameters of the simulated vehicle, if they differ from ``vehicle``.
+    controller : {"discrete", "continuous"}
+        Controller design (default discrete; see :class:`agvsmc.controller.SMCController`).
 
     Returns
     -------
@@ -150,7 +152,7 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     gains = Gains() if gains is None else gains
     plant_params = vehicle if plant is None else plant
     ctrl = SMCController(reference, law=law, vehicle=vehicle, gains=gains, rate_hz=rate_hz,
-                         feedforward=feedforward)
+                         feedforward=feedforward, controller=controller)
     duration = check_real(duration, "duration")
     if duration <= 0:
         raise ParameterError(f"duration must be > 0, got {duration:g}")
@@ -208,7 +210,7 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         "vehicle": vehicle.as_dict(),
         "plant": plant_params.as_dict(),
         "gains": gains.as_dict(),
-        "controller": "continuous",
+        "controller": ctrl.mode,
         "rate_hz": ctrl.rate_hz,
         "duration": n * dt,
         "feedforward": ctrl.feedforward,

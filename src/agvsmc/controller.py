@@ -33,12 +33,12 @@ from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_v
                          speed_surface, speed_voltage, taylor_step, wheel_voltages)
 from .outer_loop import (desired_heading, heading_jerk, heading_rates, position_jerk,
                          position_rates, speed_profile, travel_direction, virtual_input)
-from .reaching import ImprovedLaw, ReachingLaw
+from .reaching import ImprovedLaw, ReachingLaw, rate_by_code
 from .validation import POSITIVE, Validated, check_real, param
 from .vehicle import STATE_NAMES, DiscretePlant, VehicleParams, linear_model
 
-__all__ = ["Gains", "Setpoint", "ControlSample", "SMCController", "MIN_RATE_HZ", "MAX_RATE_HZ",
-           "CONTROLLER_MODES"]
+__all__ = ["Gains", "Setpoint", "ControlSample", "SMCController", "control_law",
+           "MIN_RATE_HZ", "MAX_RATE_HZ", "CONTROLLER_MODES"]
 
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100_000.0
@@ -186,9 +186,11 @@ class SMCController:
         self._motor = (p.S_v, p.S_theta, p.k_T, p.k_R, p.k_e, p.l, p.r, p.u_max)
         g = self.gains
         self._g = (g.kx, g.ky, g.c0, g.c1, g.c2)
-        self._rate = type(self.law).rate_kernel
-        self._rate_args = self.law.kernel_args
+        self._law_code = self.law.code
+        self._law_params = self.law.kernel_params
+        self._sp = ((reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0))
         self._T = 1.0 / self.rate_hz
+        self._phi_v, self._gam_v, self._phi_a, self._gam_a = _ZERO2, (0.0, 0.0), _ZERO3, (0.0, 0.0, 0.0)
         if self._discrete:
             dp = DiscretePlant.from_params(p, self._T)
             self._phi_v, self._gam_v = dp.phi_v, dp.gam_v
@@ -237,72 +239,106 @@ class SMCController:
         return d
 
     def _compute(self, t, X, Y, th, v, dv, w, dw) -> ControlSample:
-        kx, ky, c0, c1, c2 = self._g
-        S_v, S_th, k_T, k_R, k_e, l, r, u_max = self._motor
-        rate, args = self._rate, self._rate_args
-        ff = self.feedforward
-
         if self._setpoint:
-            sp = self.reference
-            x_d = y_d = e_x = e_y = math.nan
-            theta_d = sp.theta_d
-            e_th = wrap_angle_scalar(th - theta_d)
-            v_d, dv_d, ddv_d = sp.v_d, 0.0, 0.0
-            dth_d = ddth_d = dddth_d = 0.0
-            z = ddz = 0j
-            wz = dwz = 0j
+            xd = yd = _NO_REFERENCE
+            has_prev, prev = True, 0.0
         else:
             xd, yd = self.reference.derivatives(t)
-            x_d, y_d = xd[0], yd[0]
-            e_x, e_y = X - x_d, Y - y_d
-            dP, ddP = position_rates(th, v, dv, w)
-            z = complex(virtual_input(kx, X, xd[0], xd[1]), virtual_input(ky, Y, yd[0], yd[1]))
-            dz = complex(virtual_input(kx, dP.real, xd[1], xd[2]),
-                         virtual_input(ky, dP.imag, yd[1], yd[2]))
-            ddz = complex(virtual_input(kx, ddP.real, xd[2], xd[3]),
-                          virtual_input(ky, ddP.imag, yd[2], yd[3]))
-            prev = th if self._theta_d_prev is None else self._theta_d_prev
-            theta_d = desired_heading(z, prev)
-            self._theta_d_prev = theta_d
-            e_th = wrap_angle_scalar(th - theta_d)
-            wz, dwz = heading_rates(z, dz, ddz) if ff else (0j, 0j)
-            v_d, dv_d, ddv_d = speed_profile(travel_direction(e_th), z, wz, dwz)
-            dth_d, ddth_d = wz.imag, dwz.imag
+            has_prev = self._theta_d_prev is not None
+            prev = self._theta_d_prev if has_prev else 0.0
+        out = control_law(X, Y, th, v, dv, w, dw, xd, yd, has_prev, prev, self._setpoint,
+                          self._sp, self.feedforward, self._discrete, self._T, self._g,
+                          self._motor, self._ddv_coef, self._law_code, self._law_params,
+                          self._phi_v, self._gam_v, self._phi_a, self._gam_a)
+        if not self._setpoint:
+            self._theta_d_prev = out[4]
+        return ControlSample(*out)
 
-        # speed channel (Eq 45, 49 or its discrete counterpart)
-        e_v = v - v_d
-        s3 = speed_surface(c0, e_v, dv - dv_d)
-        if self._discrete:
-            T = self._T
-            inc, dv_d_next, _ = taylor_step(v_d, dv_d, ddv_d, 0.0, T)
-            u1 = discrete_speed_voltage(self._phi_v, self._gam_v, c0,
-                                        discrete_reaching_target(s3, T, rate(s3, *args)),
-                                        v, dv, v_d + inc, dv_d_next)
+
+_NO_REFERENCE = (0.0, 0.0, 0.0, 0.0, 0.0)
+_ZERO2 = ((0.0, 0.0), (0.0, 0.0))
+_ZERO3 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def control_law(X, Y, th, v, dv, w, dw, xd, yd, has_prev, theta_d_prev, setpoint, sp,
+                ff, discrete, T, gains, motor, ddv_coef, law_code, law_params,
+                phi_v, gam_v, phi_a, gam_a):
+    """One step of the double closed-loop SMC as a pure function of plain numbers.
+
+    The single implementation behind :meth:`SMCController.step` and the compiled batch
+    kernel. Arguments: the state; the reference derivatives ``xd, yd`` (5 each, ignored
+    for a setpoint); the held desired heading (``has_prev``, ``theta_d_prev``);
+    ``setpoint`` and ``sp = (v_d, theta_d)``; the flags ``ff`` (feedforward) and
+    ``discrete``; the sample period ``T``; ``gains = (kx, ky, c0, c1, c2)``;
+    ``motor = (S_v, S_theta, k_T, k_R, k_e, l, r, u_max)``; ``ddv_coef`` (Eq 31 as
+    ``d2v/dt2 = a10 v + a11 dv/dt + b1 u'_1``); the law's code and 6 parameters
+    (:func:`agvsmc.reaching.rate_by_code`); the discrete model (zeros when continuous).
+
+    Returns
+    -------
+    tuple of 12 floats
+        The fields of :class:`ControlSample`, in order.
+    """
+    kx, ky, c0, c1, c2 = gains
+    S_v, S_th, k_T, k_R, k_e, l, r, u_max = motor
+
+    if setpoint:
+        x_d = y_d = e_x = e_y = math.nan
+        theta_d = sp[1]
+        e_th = wrap_angle_scalar(th - theta_d)
+        v_d, dv_d, ddv_d = sp[0], 0.0, 0.0
+        dth_d = ddth_d = dddth_d = 0.0
+        z = ddz = 0j
+        wz = dwz = 0j
+    else:
+        x_d, y_d = xd[0], yd[0]
+        e_x, e_y = X - x_d, Y - y_d
+        dP, ddP = position_rates(th, v, dv, w)
+        z = complex(virtual_input(kx, X, xd[0], xd[1]), virtual_input(ky, Y, yd[0], yd[1]))
+        dz = complex(virtual_input(kx, dP.real, xd[1], xd[2]),
+                     virtual_input(ky, dP.imag, yd[1], yd[2]))
+        ddz = complex(virtual_input(kx, ddP.real, xd[2], xd[3]),
+                      virtual_input(ky, ddP.imag, yd[2], yd[3]))
+        theta_d = desired_heading(z, theta_d_prev if has_prev else th)
+        e_th = wrap_angle_scalar(th - theta_d)
+        if ff:
+            wz, dwz = heading_rates(z, dz, ddz)
         else:
-            u1 = speed_voltage(S_v, k_T, k_R, k_e, r, c0, rate(s3, *args), v, dv, dv_d, ddv_d)
+            wz, dwz = 0j, 0j
+        v_d, dv_d, ddv_d = speed_profile(travel_direction(e_th), z, wz, dwz)
+        dth_d, ddth_d = wz.imag, dwz.imag
+        dddth_d = 0.0
 
-        # d3theta_d/dt3 needs d2v/dt2, which this step's u'_1 determines (model, Eq 31)
-        if ff and not self._setpoint:
-            a10, a11, b1 = self._ddv_coef
-            ddv = a10 * v + a11 * dv + b1 * u1
-            dddP = position_jerk(th, v, dv, ddv, w, dw)
-            dddz = complex(virtual_input(kx, dddP.real, xd[3], xd[4]),
-                           virtual_input(ky, dddP.imag, yd[3], yd[4]))
-            dddth_d = heading_jerk(z, ddz, dddz, wz, dwz)
-        elif not self._setpoint:
-            dddth_d = 0.0
+    # speed channel (Eq 45, 49 or its discrete counterpart)
+    e_v = v - v_d
+    s3 = speed_surface(c0, e_v, dv - dv_d)
+    R3 = rate_by_code(law_code, law_params, s3)
+    if discrete:
+        inc, dv_d_next, _ = taylor_step(v_d, dv_d, ddv_d, 0.0, T)
+        u1 = discrete_speed_voltage(phi_v, gam_v, c0, discrete_reaching_target(s3, T, R3),
+                                    v, dv, v_d + inc, dv_d_next)
+    else:
+        u1 = speed_voltage(S_v, k_T, k_R, k_e, r, c0, R3, v, dv, dv_d, ddv_d)
 
-        # attitude channel (Eq 46, 50 or its discrete counterpart)
-        de_th, dde_th = w - dth_d, dw - ddth_d
-        s4 = attitude_surface(c1, c2, e_th, de_th, dde_th)
-        if self._discrete:
-            inc, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)
-            u2 = discrete_attitude_voltage(self._phi_a, self._gam_a, c1, c2,
-                                           discrete_reaching_target(s4, T, rate(s4, *args)),
-                                           e_th, w, dw, inc, dth_next, ddth_next)
-        else:
-            u2 = attitude_voltage(S_th, k_T, k_R, k_e, l, r, c1, c2, rate(s4, *args), w, dw,
-                                  dth_d, ddth_d, dddth_d)
-        u_l, u_r = wheel_voltages(u1, u2)
-        return ControlSample(saturate(u_l, u_max), saturate(u_r, u_max), x_d, y_d,
-                             theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)
+    # d3theta_d/dt3 needs d2v/dt2, which this step's u'_1 determines (model, Eq 31)
+    if ff and not setpoint:
+        ddv = ddv_coef[0] * v + ddv_coef[1] * dv + ddv_coef[2] * u1
+        dddP = position_jerk(th, v, dv, ddv, w, dw)
+        dddz = complex(virtual_input(kx, dddP.real, xd[3], xd[4]),
+                       virtual_input(ky, dddP.imag, yd[3], yd[4]))
+        dddth_d = heading_jerk(z, ddz, dddz, wz, dwz)
+
+    # attitude channel (Eq 46, 50 or its discrete counterpart)
+    s4 = attitude_surface(c1, c2, e_th, w - dth_d, dw - ddth_d)
+    R4 = rate_by_code(law_code, law_params, s4)
+    if discrete:
+        inc, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)
+        u2 = discrete_attitude_voltage(phi_a, gam_a, c1, c2,
+                                       discrete_reaching_target(s4, T, R4),
+                                       e_th, w, dw, inc, dth_next, ddth_next)
+    else:
+        u2 = attitude_voltage(S_th, k_T, k_R, k_e, l, r, c1, c2, R4, w, dw,
+                              dth_d, ddth_d, dddth_d)
+    u_l, u_r = wheel_voltages(u1, u2)
+    return (saturate(u_l, u_max), saturate(u_r, u_max), x_d, y_d, theta_d, v_d,
+            e_x, e_y, e_th, e_v, s3, s4)

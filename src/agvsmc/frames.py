@@ -31,7 +31,7 @@ def wrap_angle_scalar(a: float) -> float:
     """
     if -math.pi < a <= math.pi:
         return a
-    w = math.fmod(a + math.pi, _TWO_PI)
+    w = (a + math.pi) % _TWO_PI  # in [0, 2 pi), Python's (and numba's) float modulo
     if w <= 0.0:
         w += _TWO_PI
     return w - math.pi

@@ -36,6 +36,7 @@ __all__ = [
     "double_power_rate", "improved_rate",
     "ReachingLaw", "ConstantLaw", "ExponentialLaw", "PowerLaw", "QuickPowerLaw",
     "DoublePowerLaw", "ImprovedLaw", "ReachingTrajectory", "LAWS", "make_law",
+    "LAW_CODES", "rate_by_code",
 ]
 
 # --------------------------------------------------------------------------------------
@@ -156,6 +157,30 @@ def improved_rate(s: float, k1: float, k2: float, alpha: float, beta: float,
     a = abs(s)
     return (power_rate(s, 2.0 * (k1 * logistic(c1 * (a - 1.0))), alpha)
             + power_rate(s, 2.0 * (k2 * logistic(-c2 * (a - 1.0))), beta))
+
+
+#: Law codes for :func:`rate_by_code` (compiled kernels cannot take a Python object).
+LAW_CODES = {"constant": 0, "exponential": 1, "power": 2, "quick-power": 3,
+             "double-power": 4, "improved": 5}
+
+
+def rate_by_code(code: int, p: tuple, s: float) -> float:
+    """``R(s)`` of the law with code ``code`` (:data:`LAW_CODES`) and parameters ``p``.
+
+    ``p`` holds the law's parameters in declaration order, padded to 6 entries
+    (:attr:`ReachingLaw.kernel_params`).
+    """
+    if code == 5:
+        return improved_rate(s, p[0], p[1], p[2], p[3], p[4], p[5])
+    if code == 4:
+        return double_power_rate(s, p[0], p[1], p[2], p[3])
+    if code == 3:
+        return quick_power_rate(s, p[0], p[1], p[2])
+    if code == 2:
+        return power_rate(s, p[0], p[1])
+    if code == 1:
+        return exponential_rate(s, p[0], p[1])
+    return constant_rate(s, p[0])
 
 
 # --------------------------------------------------------------------------------------
@@ -285,6 +310,17 @@ class ReachingLaw(Validated, abc.ABC):
     def kernel_args(self) -> tuple[float, ...]:
         """Arguments after ``s`` of :attr:`rate_kernel`, in order."""
         return tuple(getattr(self, name) for name in self.parameter_names())
+
+    @property
+    def code(self) -> int:
+        """This law's code for :func:`rate_by_code`."""
+        return LAW_CODES[self.name]
+
+    @property
+    def kernel_params(self) -> tuple[float, float, float, float, float, float]:
+        """:attr:`kernel_args` padded with zeros to 6 entries (for :func:`rate_by_code`)."""
+        args = self.kernel_args
+        return args + (0.0,) * (6 - len(args))
 
     @property
     def zero_order(self) -> float:

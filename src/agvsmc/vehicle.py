@@ -23,7 +23,7 @@ import numpy as np
 from .validation import POSITIVE, Validated, param
 
 __all__ = ["VehicleParams", "linear_model", "state_derivative", "DiscretePlant",
-           "zoh_step", "STATE_NAMES"]
+           "zoh_step", "zoh_advance", "STATE_NAMES"]
 
 STATE_NAMES = ("X", "Y", "theta", "v", "dv_dt", "omega", "domega_dt")
 
@@ -221,20 +221,25 @@ def zoh_step(plant: DiscretePlant, X: float, Y: float, theta: float, v: float, d
     tuple of 7 floats
         The state after ``plant.dt``.
     """
+    return zoh_advance(plant.phi_v, plant.gam_v, plant.phi_a, plant.gam_a, plant.nodes,
+                       X, Y, theta, v, dv, w, dw, u_left, u_right)
+
+
+def zoh_advance(phi_v, gam_v, phi_a, gam_a, nodes, X: float, Y: float, theta: float,
+                v: float, dv: float, w: float, dw: float, u_left: float,
+                u_right: float) -> tuple[float, ...]:
+    """:func:`zoh_step` on the bare coefficients (tuples, or arrays in a compiled kernel)."""
     u1 = u_left + u_right
     u2 = u_right - u_left
-    for wt, cv0, cv1, gv, ca0, ca1, ca2, ga in plant.nodes:
-        vj = cv0 * v + cv1 * dv + gv * u1
-        thj = ca0 * theta + ca1 * w + ca2 * dw + ga * u2
-        X += wt * vj * math.cos(thj)
-        Y += wt * vj * math.sin(thj)
-    (p00, p01), (p10, p11) = plant.phi_v
-    g0, g1 = plant.gam_v
-    v_new = p00 * v + p01 * dv + g0 * u1
-    dv_new = p10 * v + p11 * dv + g1 * u1
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = plant.phi_a
-    h0, h1, h2 = plant.gam_a
-    th_new = a00 * theta + a01 * w + a02 * dw + h0 * u2
-    w_new = a10 * theta + a11 * w + a12 * dw + h1 * u2
-    dw_new = a20 * theta + a21 * w + a22 * dw + h2 * u2
+    for j in range(len(nodes)):
+        nd = nodes[j]
+        vj = nd[1] * v + nd[2] * dv + nd[3] * u1
+        thj = nd[4] * theta + nd[5] * w + nd[6] * dw + nd[7] * u2
+        X += nd[0] * vj * math.cos(thj)
+        Y += nd[0] * vj * math.sin(thj)
+    v_new = phi_v[0][0] * v + phi_v[0][1] * dv + gam_v[0] * u1
+    dv_new = phi_v[1][0] * v + phi_v[1][1] * dv + gam_v[1] * u1
+    th_new = phi_a[0][0] * theta + phi_a[0][1] * w + phi_a[0][2] * dw + gam_a[0] * u2
+    w_new = phi_a[1][0] * theta + phi_a[1][1] * w + phi_a[1][2] * dw + gam_a[1] * u2
+    dw_new = phi_a[2][0] * theta + phi_a[2][1] * w + phi_a[2][2] * dw + gam_a[2] * u2
     return X, Y, th_new, v_new, dv_new, w_new, dw_new

@@ -192,3 +192,12 @@ def test_discrete_beats_continuous_on_the_late_error(name, rate):
     disc = simulate(ref, rate_hz=rate, controller="discrete").metrics
     cont = simulate(ref, rate_hz=rate, controller="continuous").metrics
     assert disc["position_error_late_max"] < cont["position_error_late_max"]
+
+
+@pytest.mark.parametrize("rate,target", [(1000.0, 2e-4), (100.0, 1.5e-3)])
+def test_discrete_meets_the_digital_targets_on_the_sine(rate, target):
+    """Issue-4 targets: sine, 20 s, improved law, 24 V, from rest at the origin."""
+    m = simulate(make_trajectory("sine"), rate_hz=rate, controller="discrete").metrics
+    assert m["position_error_late_max"] <= target
+    assert m["peak_voltage"] < 24.0
+    assert m["saturation_time_left"] == m["saturation_time_right"] == 0.0

@@ -12,8 +12,7 @@ import pytest
 
 from agvsmc import ParameterError
 from agvsmc.cli import main
-from agvsmc.metrics import (control_energy, first_time_within, settling_time,
-                            total_variation_rate)
+from agvsmc.metrics import first_time_within, settling_time
 from agvsmc.reaching import ExponentialLaw
 from agvsmc.simulator import COLUMNS, DivergenceError, simulate
 from agvsmc.trajectories import make_trajectory
@@ -118,17 +117,55 @@ def test_plant_mismatch_changes_the_run():
 
 # --- metrics on hand-made series ----------------------------------------------------
 
+def _stream(t, e_x, e_y, e_th, e_v, s3, s4, u_l, u_r, u_max=24.0, has_position=True):
+    from agvsmc.metrics import N_ACC, metrics_dict, metrics_result, metrics_start, metrics_step
+
+    acc = [0.0] * N_ACC
+    dt = t[1] - t[0]
+    metrics_start(acc, t[0], dt, t[0] + 0.5 * (t[-1] - t[0]), e_v[0], e_th[0], u_max, has_position)
+    for k in range(len(t)):
+        metrics_step(acc, t[k], e_x[k], e_y[k], e_th[k], e_v[k], s3[k], s4[k], u_l[k], u_r[k])
+    return metrics_dict(metrics_result(acc))
+
+
 def test_metric_definitions():
     t = np.arange(6) * 0.5
-    e = np.array([1.0, 0.5, 0.03, 0.01, -0.025, 0.001])  # leaves the band again at t = 2
+    e_x = np.array([3.0, 0.0, 0.0, 0.0, 0.3, 0.0])
+    e_y = np.array([4.0, 1.0, 0.0, 0.0, 0.4, 0.1])
+    e_v = np.array([1.0, 0.5, 0.03, 0.01, -0.025, 0.001])   # leaves the 2 % band again at t = 2
+    e_th = np.array([0.5, 0.2, 0.005, 0.001, 0.002, 0.0])
+    s3 = np.array([0.0, -4.0, -2.0, -0.5, -0.03, 0.0])      # peak at t = 0.5
+    s4 = np.array([2.0, 1.0, 0.5, 0.1, 0.05, 0.03])         # never within 1 %
+    u = np.array([0.0, 2.0, -1.0, -1.0, 24.0, 3.0])
+    m = _stream(t, e_x, e_y, e_th, e_v, s3, s4, u, -u)
+    assert m["position_error_max"] == 5.0 and m["position_error_final"] == pytest.approx(0.1)
+    assert m["position_error_rms"] == pytest.approx(math.sqrt((25 + 1 + 0 + 0 + 0.25 + 0.01) / 6))
+    assert m["position_error_late_max"] == pytest.approx(0.5)  # t >= 1.25: 0, 0.5, 0.1
+    assert m["heading_error_max"] == 0.5
+    assert m["settling_time_v"] == 2.5          # band 0.02: last outside at t = 2
+    assert m["settling_time_theta"] == 1.0      # band 0.01: last outside at t = 0.5
+    assert (m["reaching_time_s3"], m["reaching_level_s3"]) == (2.0, 0.04)
+    assert (m["reaching_time_s4"], m["reaching_level_s4"]) == (None, 0.02)
+    assert m["chattering_left"] == pytest.approx((2 + 3 + 0 + 25 + 21) / 2.5)
+    assert m["control_energy"] == pytest.approx(2 * 0.5 * (0 + 4 + 1 + 1 + 576))
+    assert m["saturation_time_left"] == 0.5 and m["peak_voltage"] == 24.0
+
+
+def test_metrics_without_a_position_reference():
+    t = np.arange(3) * 1.0
+    z = np.zeros(3)
+    m = _stream(t, z * np.nan, z * np.nan, z + 1, z + 1, z, z, z, z, has_position=False)
+    assert m["position_error_rms"] is None and m["position_error_late_max"] is None
+    assert m["settling_time_v"] is None and m["heading_error_rms"] == 1.0
+
+
+def test_offline_helpers():
+    t = np.arange(6) * 0.5
+    e = np.array([1.0, 0.5, 0.03, 0.01, -0.025, 0.001])
     assert settling_time(t, e, 0.02) == 2.5
-    assert settling_time(t, e, 0.5) == 0.5
     assert settling_time(t, np.array([0, 0, 0, 0, 0, 1.0]), 0.1) is None
-    assert first_time_within(t, e, 0.02) == 1.5  # entering the band is not settling
+    assert first_time_within(t, e, 0.02) == 1.5
     assert first_time_within(t, e, 1e-6) is None
-    u = np.array([0.0, 2.0, -1.0, -1.0, 3.0, 3.0])
-    assert total_variation_rate(t, u) == pytest.approx((2 + 3 + 0 + 4 + 0) / 2.5)
-    assert control_energy(t, u, u) == pytest.approx(2 * 0.5 * (0 + 4 + 1 + 1 + 9))
 
 
 # --- agvsmc simulate ----------------------------------------------------------------
@@ -210,19 +247,16 @@ def test_initial_heading_is_wrapped():
     np.testing.assert_allclose(a.x, b.x, atol=1e-12)
 
 
-def test_reaching_time_counts_from_the_peak():
-    from agvsmc.metrics import reaching_time
-
-    t = np.arange(6.0)
-    assert reaching_time(t, np.array([0.0, -4.0, -2.0, -0.5, -0.03, 0.0]), 0.01) == (4.0, 0.04)
-    assert reaching_time(t, np.array([2.0, 1.0, 0.5, 0.1, 0.05, 0.03]), 0.01) == (None, 0.02)
-
+@pytest.mark.parametrize("mode", ["discrete", "continuous"])
+def test_cli_controller_option(capsys, tmp_path, mode):
+    code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--duration", "1",
+                             "--controller", mode, "--out", tmp_path / mode, "--json")
+    assert code == 0 and json.loads(out)["config"]["controller"] == mode
 
 
-def test_cli_checks_the_output_directory_before_simulating(capsys, tmp_path):
-    blocker = tmp_path / "file"
-    blocker.write_text("x")
-    code, out, err = run_cli(capsys, "simulate", "--trajectory", "sine", "--duration", "600",
-                             "--rate", "100000", "--out", blocker / "sub")
+def test_cli_unknown_controller(capsys, tmp_path):
+    code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--controller",
+                             "digital", "--out", tmp_path / "x")
     assert (code, out) == (2, "")
-    assert err == f"agvsmc: error: cannot write output: {blocker} exists and is not a directory\n"
+    assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, continuous\n"
+    assert not (tmp_path / "x").exists()

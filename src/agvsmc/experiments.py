@@ -563,6 +563,8 @@ def sampling(*, duration: float = 20.0) -> ExperimentResult:
            for mode in table}
 
     def verdict(value, target):
+        if duration != 20.0:  # the targets are defined on 20 s runs
+            return f"{value:.3g} m"
         return f"{value:.3g} m ({'meets' if value <= target else 'misses'} the target {target:g} m)"
 
     paragraph = (
@@ -577,9 +579,11 @@ def sampling(*, duration: float = 20.0) -> ExperimentResult:
         f"24 V); time in saturation summed over all runs: {sat['discrete']:.3g} s (discrete), "
         f"{sat['continuous']:.3g} s (continuous). Even at 10 kHz the continuous law's late "
         f"error is {ratio_10k:.3g} times the discrete design's, which is why discrete is the "
-        f"default at every rate. From {plateau:g} Hz up the discrete late error no longer "
-        f"falls: what remains in the window is the decaying transient of the start from "
-        f"rest (final error at 20 s: {imp_d1k_final:.2g} m at 1 kHz).")
+        f"default (below about 20 Hz neither design fits the 24 V limit; docs/discrete.md)."
+        + (f" From {plateau:g} Hz up the discrete late error no longer falls: what remains "
+           f"in the window is the decaying transient of the start from rest (final error at "
+           f"{duration:g} s: {imp_d1k_final:.2g} m at 1 kHz)."
+           if plateau < SAMPLING_RATES[-1] else ""))
     report = "\n".join([
         "## Sampling study (digital implementation)", "", "![Sampling](sampling.png)", "",
         f"Sine (Eq 54), {duration:g} s from rest at the origin, paper law parameters, our "

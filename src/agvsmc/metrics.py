@@ -1,7 +1,24 @@
 """Performance metrics of a closed-loop run (SI units, plain floats; ``None`` = never).
 
-All functions take time series sampled at the controller instants ``t`` (shape
-``(n,)``); voltages are taken as held over each sample period (zero-order hold).
+One implementation, streaming: :func:`metrics_start`, :func:`metrics_step` once per
+controller sample and :func:`metrics_result` at the end. The single-run simulator and the
+compiled batch kernel both run exactly these functions (the batch needs no stored time
+series), so their metrics agree to rounding. Voltages are taken as held over each sample
+period (zero-order hold).
+
+Definitions:
+
+* position error ``e_p = hypot(e_x, e_y)``: RMS over the samples, max, final, and max over
+  the second half of the run (``t >= duration / 2``, the "late error");
+* heading error: RMS and max of ``|e_theta|``;
+* settling time of ``v`` and ``theta``: the sample after the last one at which the error is
+  outside 2 % of its initial value (``None`` if the run ends outside; the start time if it
+  never leaves the band);
+* reaching time of ``s3``, ``s4``: the first sample after the peak of ``|s|`` at which
+  ``|s| <= 1 %`` of that peak (normally the peak is ``s(0)``);
+* chattering index: total variation ``sum |u_{k+1} - u_k|`` per second, per wheel;
+* control energy ``integral (u_L^2 + u_R^2) dt``; peak voltage; time each wheel is held at
+  the limit.
 """
 
 from __future__ import annotations
@@ -10,23 +27,167 @@ import math
 
 import numpy as np
 
-__all__ = ["settling_time", "first_time_within", "reaching_time", "rms", "total_variation_rate",
-           "control_energy", "tracking_metrics"]
+__all__ = ["METRIC_NAMES", "N_ACC", "metrics_start", "metrics_step", "metrics_result",
+           "metrics_dict", "settling_time", "first_time_within"]
 
-#: Settling band: 2 % of the largest deviation.
+#: Settling band: 2 % of the initial error.
 SETTLING_BAND = 0.02
-#: Reaching level for s3, s4: 1 % of the largest |s| (normally |s(0)|).
+#: Reaching level for s3, s4: 1 % of the peak of |s|.
 REACHING_FRACTION = 0.01
 
+#: Names of the values :func:`metrics_result` returns, in order.
+METRIC_NAMES = (
+    "position_error_rms", "position_error_max", "position_error_final",
+    "position_error_late_max", "heading_error_rms", "heading_error_max",
+    "settling_time_v", "settling_time_theta", "reaching_time_s3", "reaching_level_s3",
+    "reaching_time_s4", "reaching_level_s4", "chattering_left", "chattering_right",
+    "saturation_time_left", "saturation_time_right", "control_energy", "peak_voltage",
+)
+
+# accumulator slots
+A_N = 0            # samples seen
+A_T0 = 1           # first sample time
+A_T = 2            # last sample time
+A_DT = 3           # sample period
+A_EP2 = 4          # sum e_p^2
+A_EPMAX = 5
+A_EPLAST = 6
+A_EPLATE = 7
+A_TLATE = 8        # start of the late window
+A_ETH2 = 9
+A_ETHMAX = 10
+A_BANDV = 11
+A_BANDTH = 12
+A_OUTV = 13        # last sample index outside the band (-1: never)
+A_OUTTH = 14
+A_PEAK3 = 15
+A_HIT3 = 16        # reaching time candidate (NaN: none yet)
+A_PEAK4 = 17
+A_HIT4 = 18
+A_TVL = 19
+A_TVR = 20
+A_UL = 21          # previous voltages
+A_UR = 22
+A_SATL = 23        # held samples at the limit
+A_SATR = 24
+A_ENERGY = 25      # sum (u_L^2 + u_R^2) over held samples
+A_PEAKU = 26
+A_UMAX = 27
+A_HASPOS = 28
+N_ACC = 29
+
+
+def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: float,
+                  u_max: float, has_position: bool) -> None:
+    """Reset the accumulator ``acc`` (length :data:`N_ACC`) for a run starting at ``t0``."""
+    for j in range(N_ACC):
+        acc[j] = 0.0
+    acc[A_T0] = t0
+    acc[A_DT] = dt
+    acc[A_TLATE] = t_late
+    acc[A_BANDV] = SETTLING_BAND * abs(e_v0)
+    acc[A_BANDTH] = SETTLING_BAND * abs(e_th0)
+    acc[A_OUTV] = -1.0
+    acc[A_OUTTH] = -1.0
+    acc[A_HIT3] = math.nan
+    acc[A_HIT4] = math.nan
+    acc[A_UMAX] = u_max
+    acc[A_HASPOS] = 1.0 if has_position else 0.0
+
+
+def _reach(acc, i_peak: int, i_hit: int, s: float, t: float) -> None:
+    a = abs(s)
+    if a > acc[i_peak]:
+        acc[i_peak] = a
+        acc[i_hit] = math.nan
+    if acc[i_hit] != acc[i_hit] and a <= REACHING_FRACTION * acc[i_peak]:
+        acc[i_hit] = t
+
+
+def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
+                 s3: float, s4: float, u_l: float, u_r: float) -> None:
+    """Add one controller sample to ``acc``."""
+    k = acc[A_N]
+    if acc[A_HASPOS] != 0.0:
+        ep = math.hypot(e_x, e_y)
+        acc[A_EP2] += ep * ep
+        if ep > acc[A_EPMAX]:
+            acc[A_EPMAX] = ep
+        acc[A_EPLAST] = ep
+        if t >= acc[A_TLATE] and ep > acc[A_EPLATE]:
+            acc[A_EPLATE] = ep
+    a = abs(e_th)
+    acc[A_ETH2] += a * a
+    if a > acc[A_ETHMAX]:
+        acc[A_ETHMAX] = a
+    if abs(e_v) > acc[A_BANDV]:
+        acc[A_OUTV] = k
+    if a > acc[A_BANDTH]:
+        acc[A_OUTTH] = k
+    _reach(acc, A_PEAK3, A_HIT3, s3, t)
+    _reach(acc, A_PEAK4, A_HIT4, s4, t)
+    if k > 0:
+        acc[A_TVL] += abs(u_l - acc[A_UL])
+        acc[A_TVR] += abs(u_r - acc[A_UR])
+        # the previous sample's voltages were held over one period
+        acc[A_ENERGY] += (acc[A_UL] * acc[A_UL] + acc[A_UR] * acc[A_UR]) * acc[A_DT]
+        if abs(acc[A_UL]) >= acc[A_UMAX]:
+            acc[A_SATL] += 1.0
+        if abs(acc[A_UR]) >= acc[A_UMAX]:
+            acc[A_SATR] += 1.0
+    m = max(abs(u_l), abs(u_r))
+    if m > acc[A_PEAKU]:
+        acc[A_PEAKU] = m
+    acc[A_UL] = u_l
+    acc[A_UR] = u_r
+    acc[A_T] = t
+    acc[A_N] = k + 1.0
+
+
+def _settled(acc, i_out: int) -> float:
+    last = acc[i_out]
+    if last < 0.0:
+        return acc[A_T0]
+    if last >= acc[A_N] - 1.0:
+        return math.nan
+    return acc[A_T0] + (last + 1.0) * acc[A_DT]
+
+
+def metrics_result(acc) -> tuple:
+    """The metrics, in the order of :data:`METRIC_NAMES` (NaN where a value is undefined)."""
+    n = acc[A_N]
+    duration = acc[A_T] - acc[A_T0]
+    nan = math.nan
+    has_pos = acc[A_HASPOS] != 0.0
+    rate = 1.0 / duration if duration > 0.0 else 0.0
+    return (
+        math.sqrt(acc[A_EP2] / n) if has_pos else nan,
+        acc[A_EPMAX] if has_pos else nan,
+        acc[A_EPLAST] if has_pos else nan,
+        acc[A_EPLATE] if has_pos else nan,
+        math.sqrt(acc[A_ETH2] / n),
+        acc[A_ETHMAX],
+        _settled(acc, A_OUTV),
+        _settled(acc, A_OUTTH),
+        acc[A_HIT3], REACHING_FRACTION * acc[A_PEAK3],
+        acc[A_HIT4], REACHING_FRACTION * acc[A_PEAK4],
+        acc[A_TVL] * rate, acc[A_TVR] * rate,
+        acc[A_SATL] * acc[A_DT], acc[A_SATR] * acc[A_DT],
+        acc[A_ENERGY], acc[A_PEAKU],
+    )
+
+
+def metrics_dict(values) -> dict:
+    """:func:`metrics_result` values as a JSON-ready dict (NaN and inf become ``None``)."""
+    return {name: (float(v) if math.isfinite(v) else None)
+            for name, v in zip(METRIC_NAMES, values)}
+
+
+# --- offline helpers (for step responses and tests) -------------------------------------
 
 def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
-    """Earliest time after which ``|error| <= band`` for the rest of the run.
-
-    Returns
-    -------
-    float or None
-        s; ``None`` if the error is outside the band at the last sample.
-    """
+    """Earliest time after which ``|error| <= band`` for the rest of the run (``None`` if
+    the error is outside the band at the last sample)."""
     outside = np.abs(error) > band
     if not np.any(outside):
         return float(t[0])
@@ -40,80 +201,3 @@ def first_time_within(t: np.ndarray, x: np.ndarray, level: float) -> float | Non
     """First time ``|x| <= level`` (s), ``None`` if never."""
     hit = np.flatnonzero(np.abs(x) <= level)
     return float(t[hit[0]]) if hit.size else None
-
-
-def rms(x: np.ndarray) -> float:
-    """Root mean square over the samples (scaled, so huge values do not overflow)."""
-    scale = float(np.max(np.abs(x))) if len(x) else 0.0
-    if scale == 0.0 or not math.isfinite(scale):
-        return scale
-    return scale * float(np.sqrt(np.mean(np.square(x / scale))))
-
-
-def reaching_time(t: np.ndarray, s: np.ndarray, fraction: float) -> tuple[float | None, float]:
-    """First time after the peak of ``|s|`` at which ``|s| <= fraction * max|s|``.
-
-    Returns
-    -------
-    time : float or None
-        s; ``None`` if ``|s|`` never comes back within the level.
-    level : float
-        The level used.
-    """
-    mag = np.abs(s)
-    peak = int(np.argmax(mag))
-    level = fraction * float(mag[peak])
-    hit = np.flatnonzero(mag[peak:] <= level)
-    return (float(t[peak + hit[0]]) if hit.size else None), level
-
-
-def total_variation_rate(t: np.ndarray, u: np.ndarray) -> float:
-    """Chattering index: total variation ``sum |u_{k+1} - u_k|`` per second of run (V/s)."""
-    duration = float(t[-1] - t[0])
-    return float(np.sum(np.abs(np.diff(u))) / duration) if duration > 0 else 0.0
-
-
-def control_energy(t: np.ndarray, u_left: np.ndarray, u_right: np.ndarray) -> float:
-    """``integral (u_L^2 + u_R^2) dt`` with the voltages held between samples (V^2 s)."""
-    dt = np.diff(t)
-    return float(np.sum((u_left[:-1] ** 2 + u_right[:-1] ** 2) * dt))
-
-
-def tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max) -> dict:
-    """All metrics of a run as a JSON-ready dict.
-
-    Position metrics are ``None`` for runs without a position reference (NaN errors).
-    Settling times use a band of 2 % of the largest deviation of ``e_v`` and
-    ``e_theta``; reaching times of ``s3``, ``s4`` the level 1 % of the largest ``|s|``,
-    counted from when that peak occurs (normally ``t = 0``).
-    """
-    with np.errstate(over="ignore", invalid="ignore"):
-        return _tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max)
-
-
-def _tracking_metrics(t, e_x, e_y, e_theta, e_v, s3, s4, u_left, u_right, u_max) -> dict:
-    out: dict = {}
-    e_p = np.hypot(e_x, e_y)
-    if np.all(np.isfinite(e_p)):
-        late = t >= t[0] + 0.5 * (t[-1] - t[0])
-        out.update(position_error_rms=rms(e_p), position_error_max=float(np.max(e_p)),
-                   position_error_final=float(e_p[-1]),
-                   position_error_late_max=float(np.max(e_p[late])))
-    else:
-        out.update(position_error_rms=None, position_error_max=None,
-                   position_error_final=None, position_error_late_max=None)
-    out.update(heading_error_rms=rms(e_theta), heading_error_max=float(np.max(np.abs(e_theta))))
-    for name, e in (("v", e_v), ("theta", e_theta)):
-        peak = float(np.max(np.abs(e)))
-        out[f"settling_time_{name}"] = settling_time(t, e, SETTLING_BAND * peak) if peak > 0 else float(t[0])
-    for name, s in (("s3", s3), ("s4", s4)):
-        out[f"reaching_time_{name}"], out[f"reaching_level_{name}"] = reaching_time(
-            t, s, REACHING_FRACTION)
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    for side, u in (("left", u_left), ("right", u_right)):
-        out[f"chattering_{side}"] = total_variation_rate(t, u)
-        held = np.abs(u[:-1]) >= u_max
-        out[f"saturation_time_{side}"] = float(np.count_nonzero(held) * dt)
-    out["control_energy"] = control_energy(t, u_left, u_right)
-    out["peak_voltage"] = float(max(np.max(np.abs(u_left)), np.max(np.abs(u_right))))
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}

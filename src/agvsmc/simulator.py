@@ -19,7 +19,7 @@ import numpy as np
 from .controller import Gains, SMCController, Setpoint
 from .errors import NumericalError, ParameterError
 from .frames import wrap_angle
-from .metrics import tracking_metrics
+from .metrics import N_ACC, metrics_dict, metrics_result, metrics_start, metrics_step
 from .reaching import ImprovedLaw, ReachingLaw
 from .validation import check_real
 from .vehicle import STATE_NAMES, DiscretePlant, VehicleParams, zoh_step
@@ -52,7 +52,7 @@ class SimulationResult:
     config : dict
         Everything the run was configured with (JSON-ready).
     metrics : dict
-        :func:`agvsmc.metrics.tracking_metrics` of the run.
+        The metrics of the run (:mod:`agvsmc.metrics`).
     """
 
     t: np.ndarray
@@ -173,6 +173,8 @@ def simulate(reference, *, law: ReachingLaw | None = None,
 
     state = (X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     rows = array("d")  # 17 floats per sample, packed
+    acc = [0.0] * N_ACC
+    has_position = not isinstance(reference, Setpoint)
     step_detail = ctrl.step_detail
     for k in range(n + 1):
         t = k * dt
@@ -182,6 +184,9 @@ def simulate(reference, *, law: ReachingLaw | None = None,
             if k == 0:
                 raise
             raise DivergenceError(f"simulation diverged at t = {t:.6g} s: {exc}") from None
+        if k == 0:
+            metrics_start(acc, 0.0, dt, 0.5 * n * dt, d[9], d[8], vehicle.u_max, has_position)
+        metrics_step(acc, t, d[6], d[7], d[8], d[9], d[10], d[11], d[0], d[1])
         rows.extend((state[0], state[1], state[2], state[3], state[5], *d[2:], d[0], d[1]))
         if k < n:
             new = zoh_step(dplant, *state, d[0], d[1])
@@ -216,8 +221,6 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         "feedforward": ctrl.feedforward,
         "x0": [X0, Y0, th0],
     }
-    metrics = tracking_metrics(t_grid, cols["e_x"], cols["e_y"], cols["e_theta"], cols["e_v"],
-                               cols["s3"], cols["s4"], cols["u_left"], cols["u_right"],
-                               vehicle.u_max)
+    metrics = metrics_dict(metrics_result(acc))
     return SimulationResult(**{name: cols[name] for name in COLUMNS}, config=config,
                             metrics=metrics)

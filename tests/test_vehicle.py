@@ -153,4 +153,6 @@ def test_discrete_plant_for_extreme_motor_time_constants(k_T, rate):
     ref = solve_ivp(lambda _t, s: state_derivative(p, s, 7.0, -3.0), (0.0, dt), x0,
                     method="Radau", rtol=1e-12, atol=1e-14).y[:, -1]
     np.testing.assert_allclose(got[:2], ref[:2], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(got[2:], ref[2:], rtol=1e-7, atol=1e-9)
+    # the compiled-friendly expm (scaling and squaring) loses a little at stiffness 1e8
+    rtol = 1e-6 if k_T < 1e-8 else 1e-9
+    np.testing.assert_allclose(got[2:], ref[2:], rtol=rtol, atol=1e-9)

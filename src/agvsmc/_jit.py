@@ -41,7 +41,11 @@ TWINNED = (
     ("inner_loop", "wheel_voltages"), ("inner_loop", "saturate"),
     ("inner_loop", "discrete_reaching_target"), ("inner_loop", "taylor_step"),
     ("inner_loop", "discrete_speed_voltage"), ("inner_loop", "discrete_attitude_voltage"),
-    ("vehicle", "zoh_advance"),
+    ("vehicle", "zoh_advance"), ("vehicle", "speed_inertia"), ("vehicle", "attitude_inertia"),
+    ("vehicle", "model_coefficients"), ("vehicle", "_matmul"), ("vehicle", "expm_small"),
+    ("vehicle", "_zoh_channel"), ("vehicle", "plant_coefficients"),
+    ("metrics", "metrics_start"), ("metrics", "_reach"), ("metrics", "metrics_step"),
+    ("metrics", "_settled"), ("metrics", "metrics_result"),
     ("controller", "control_law"),
     ("batch", "run_kernel"),
 )

@@ -22,7 +22,9 @@ import numpy as np
 
 from .validation import POSITIVE, Validated, param
 
-__all__ = ["VehicleParams", "linear_model", "state_derivative", "DiscretePlant",
+__all__ = ["VehicleParams", "PHYSICAL", "speed_inertia", "attitude_inertia",
+           "model_coefficients", "linear_model", "state_derivative", "DiscretePlant",
+           "expm_small", "plant_coefficients", "quadrature_nodes",
            "zoh_step", "zoh_advance", "STATE_NAMES"]
 
 STATE_NAMES = ("X", "Y", "theta", "v", "dv_dt", "omega", "domega_dt")
@@ -57,17 +59,48 @@ class VehicleParams(Validated):
     @property
     def S_v(self) -> float:
         """``S_v = 2 J/r + 2 m r + r M`` (kg m): derived sign, see docs/paper-notes.md."""
-        return 2.0 * self.J / self.r + 2.0 * self.m * self.r + self.r * self.M
+        return speed_inertia(self.r, self.J, self.M, self.m)
 
     @property
     def S_theta(self) -> float:
         """``S_theta = J l/r + r m l + 2 r J_z / l`` (kg m^2): derived sign."""
-        return self.J * self.l / self.r + self.r * self.m * self.l + 2.0 * self.r * self.J_z / self.l
+        return attitude_inertia(self.r, self.l, self.J, self.m, self.J_z)
+
+    @property
+    def physical(self) -> tuple[float, ...]:
+        """``(r, l, J, M, m, J_z, k_T, k_R, k_e)``: the arguments of :func:`model_coefficients`."""
+        return (self.r, self.l, self.J, self.M, self.m, self.J_z, self.k_T, self.k_R, self.k_e)
 
     @property
     def electrical_time_constant(self) -> float:
         """``k_T / k_R``, s."""
         return self.k_T / self.k_R
+
+
+#: Names of :attr:`VehicleParams.physical`, in order.
+PHYSICAL = ("r", "l", "J", "M", "m", "J_z", "k_T", "k_R", "k_e")
+
+
+def speed_inertia(r: float, J: float, M: float, m: float) -> float:
+    """``S_v = 2 J/r + 2 m r + r M`` (Eq 29 with the derived sign), kg m."""
+    return 2.0 * J / r + 2.0 * m * r + r * M
+
+
+def attitude_inertia(r: float, l: float, J: float, m: float, J_z: float) -> float:
+    """``S_theta = J l/r + r m l + 2 r J_z / l`` (Eq 30 with the derived sign), kg m^2."""
+    return J * l / r + r * m * l + 2.0 * r * J_z / l
+
+
+def model_coefficients(r, l, J, M, m, J_z, k_T, k_R, k_e) -> tuple[float, ...]:
+    """Coefficients of Eq 31-32: ``(a_v, b, g_v, a_a, g_a)`` with
+
+    ``d2v/dt2 = -a_v v - b dv/dt + g_v u'_1`` and
+    ``d3theta/dt3 = -a_a omega - b domega/dt + g_a u'_2``.
+    """
+    S_v = speed_inertia(r, J, M, m)
+    S_th = attitude_inertia(r, l, J, m, J_z)
+    return (2.0 * k_e / (r * k_T * S_v), k_R / k_T, 1.0 / (k_T * S_v),
+            k_e * l / (r * k_T * S_th), 1.0 / (k_T * S_th))
 
 
 def linear_model(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
@@ -80,20 +113,120 @@ def linear_model(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     A : ndarray, shape (5, 5)
     B : ndarray, shape (5, 2)
     """
-    b = p.k_R / p.k_T
+    a_v, b, g_v, a_a, g_a = model_coefficients(*p.physical)
     A = np.zeros((5, 5))
     A[0, 1] = 1.0
-    A[1, 0] = -2.0 * p.k_e / (p.r * p.k_T * p.S_v)
+    A[1, 0] = -a_v
     A[1, 1] = -b
     A[2, 3] = 1.0
     A[3, 4] = 1.0
-    A[4, 3] = -p.k_e * p.l / (p.r * p.k_T * p.S_theta)
+    A[4, 3] = -a_a
     A[4, 4] = -b
     B = np.zeros((5, 2))
-    B[1, :] = 1.0 / (p.k_T * p.S_v)
-    B[4, 0] = -1.0 / (p.k_T * p.S_theta)
-    B[4, 1] = 1.0 / (p.k_T * p.S_theta)
+    B[1, :] = g_v
+    B[4, 0] = -g_a
+    B[4, 1] = g_a
     return A, B
+
+
+def _matmul(a, b):
+    n, k, m = a.shape[0], a.shape[1], b.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for q in range(k):
+                acc += a[i, q] * b[q, j]
+            out[i, j] = acc
+    return out
+
+
+def expm_small(a):
+    """Matrix exponential of a small square matrix (scaling and squaring, Taylor order 18).
+
+    Plain loops, so that it compiles with numba and runs per vehicle in the batch kernel.
+    """
+    n = a.shape[0]
+    norm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(n):
+            col += abs(a[i, j])
+        norm = max(norm, col)
+    squarings = 0
+    if norm > 0.5:
+        squarings = int(math.ceil(math.log2(norm / 0.5)))
+    x = a * (0.5 ** squarings)
+    result = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, 19):
+        term = _matmul(term, x) / k
+        result = result + term
+    for _ in range(squarings):
+        result = _matmul(result, result)
+    return result
+
+
+def _zoh_channel(A, g, tau):
+    """``(e^{A tau}, integral_0^tau e^{A s} ds [0, .., 0, g])`` for one channel."""
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    for i in range(n):
+        for j in range(n):
+            aug[i, j] = A[i, j] * tau
+    aug[n - 1, n] = g * tau
+    e = expm_small(aug)
+    return e[:n, :n].copy(), e[:n, n].copy()
+
+
+def plant_coefficients(coef, dt, node_tau, node_weight):
+    """Exact ZOH coefficients of the plant with model coefficients ``coef``
+    (:func:`model_coefficients`) for the hold ``dt`` and the quadrature nodes
+    ``node_tau`` (s, within ``[0, dt]``) with weights ``node_weight`` (s).
+
+    Returns
+    -------
+    phi_v (2, 2), gam_v (2,), phi_a (3, 3), gam_a (3,), nodes (len(node_tau), 8) : ndarray
+        As the attributes of :class:`DiscretePlant`.
+    """
+    a_v, b, g_v, a_a, g_a = coef[0], coef[1], coef[2], coef[3], coef[4]
+    Av = np.zeros((2, 2))
+    Av[0, 1] = 1.0
+    Av[1, 0] = -a_v
+    Av[1, 1] = -b
+    Aa = np.zeros((3, 3))
+    Aa[0, 1] = 1.0
+    Aa[1, 2] = 1.0
+    Aa[2, 1] = -a_a
+    Aa[2, 2] = -b
+    phi_v, gam_v = _zoh_channel(Av, g_v, dt)
+    phi_a, gam_a = _zoh_channel(Aa, g_a, dt)
+    nodes = np.zeros((len(node_tau), 8))
+    for j in range(len(node_tau)):
+        pv, gv = _zoh_channel(Av, g_v, node_tau[j])
+        pa, ga = _zoh_channel(Aa, g_a, node_tau[j])
+        nodes[j, 0] = node_weight[j]
+        nodes[j, 1] = pv[0, 0]
+        nodes[j, 2] = pv[0, 1]
+        nodes[j, 3] = gv[0]
+        nodes[j, 4] = pa[0, 0]
+        nodes[j, 5] = pa[0, 1]
+        nodes[j, 6] = pa[0, 2]
+        nodes[j, 7] = ga[0]
+    return phi_v, gam_v, phi_a, gam_a, nodes
+
+
+def quadrature_nodes(p: VehicleParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Node times (s) and weights (s) of the position quadrature over one hold ``dt``,
+    graded on the fastest time constant of ``p`` (see :data:`_GL_NODES`)."""
+    A, _ = linear_model(p)
+    tau_fast = 1.0 / float(np.max(np.abs(np.linalg.eigvals(A))))
+    x, w = np.polynomial.legendre.leggauss(_GL_NODES)
+    taus, weights = [], []
+    for start, h in _substeps(dt, tau_fast):
+        taus += [start + 0.5 * h * (xj + 1.0) for xj in x]
+        weights += [0.5 * h * wj for wj in w]
+    return np.array(taus), np.array(weights)
 
 
 def state_derivative(p: VehicleParams, state, u_left: float, u_right: float) -> np.ndarray:
@@ -174,33 +307,9 @@ class DiscretePlant:
     @classmethod
     def from_params(cls, p: VehicleParams, dt: float) -> "DiscretePlant":
         """Discretise the plant of ``p`` for the hold interval ``dt`` (s)."""
-        from scipy.linalg import expm
-
-        A, B = linear_model(p)
-        Bs = np.array([[0.0], [B[1, 0]]])              # speed channel, input u'_1
-        Ba = np.array([[0.0], [0.0], [B[4, 1]]])       # attitude channel, input u'_2
-        Av, Aa = A[:2, :2], A[2:, 2:]
-
-        def zoh(Ach, Bch, tau):
-            n = Ach.shape[0]
-            aug = np.zeros((n + 1, n + 1))
-            aug[:n, :n] = Ach * tau
-            aug[:n, n:] = Bch * tau
-            e = expm(aug)
-            return e[:n, :n], e[:n, n]
-
-        phi_v, gam_v = zoh(Av, Bs, dt)
-        phi_a, gam_a = zoh(Aa, Ba, dt)
-        tau_fast = 1.0 / float(np.max(np.abs(np.linalg.eigvals(A))))
-        x, w = np.polynomial.legendre.leggauss(_GL_NODES)
-        nodes = []
-        for start, h in _substeps(dt, tau_fast):
-            for xj, wj in zip(x, w):
-                tau = start + 0.5 * h * (xj + 1.0)
-                pv, gv = zoh(Av, Bs, tau)
-                pa, ga = zoh(Aa, Ba, tau)
-                nodes.append((0.5 * h * wj, pv[0, 0], pv[0, 1], gv[0],
-                              pa[0, 0], pa[0, 1], pa[0, 2], ga[0]))
+        taus, weights = quadrature_nodes(p, dt)
+        phi_v, gam_v, phi_a, gam_a, nodes = plant_coefficients(
+            model_coefficients(*p.physical), float(dt), taus, weights)
         as_tuple = lambda a: tuple(map(float, a)) if a.ndim == 1 else tuple(  # noqa: E731
             tuple(map(float, row)) for row in a)
         return cls(dt=float(dt), phi_v=as_tuple(phi_v), gam_v=as_tuple(gam_v),

@@ -1,4 +1,4 @@
-"""Command line: ``agvsmc reaching``, ``agvsmc simulate`` and ``agvsmc reproduce``.
+"""Command line: ``agvsmc reaching``, ``simulate``, ``montecarlo`` and ``reproduce``.
 
 A thin shell over the library. Bad input of any kind ends in one line on
 stderr, ``agvsmc: error: ...``, and exit code 2, with nothing written.
@@ -162,6 +162,38 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output directory")
     sim.add_argument("--json", action="store_true", help="also print the summary as JSON")
 
+    mc = sub.add_parser(
+        "montecarlo", help="robustness study: N uncertain vehicles; runs.parquet, summary.json, "
+                           "montecarlo.png",
+        description="Simulate N vehicles whose true parameters, initial pose, load "
+                    "disturbance and noise differ, all under the same nominal controller "
+                    "design, with the compiled batch engine. Writes DIR/runs.parquet (one row "
+                    "per vehicle: parameters and metrics), DIR/summary.json (quantiles, "
+                    "failures) and DIR/montecarlo.png (all or nothing).",
+        epilog="disturbance SPEC: none | constant:A | sine:A,F | random:A  (load torque per "
+               "wheel, A in N m, F in Hz)\nnoise SPEC: NAME=STD,... with NAME in voltage (V), "
+               "position (m), heading (rad),\n  speed (m/s), acceleration (m/s^2), yaw_rate "
+               "(rad/s), yaw_acceleration (rad/s^2)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    mc.add_argument("--trajectory", required=True, metavar="NAME", help="a built-in reference")
+    mc.add_argument("--law", default="improved", metavar="LAW", help="reaching law (default improved)")
+    mc.add_argument("-p", "--param", type=_assignment, action="append", default=[],
+                    metavar="NAME=VALUE", help="set a reaching-law parameter (repeatable)")
+    mc.add_argument("--runs", type=int, required=True, metavar="N", help="number of vehicles")
+    mc.add_argument("--uncertainty", type=number, default=0.0, metavar="REL",
+                    help="relative parameter error (half-width, default 0)")
+    mc.add_argument("--distribution", default="uniform", metavar="uniform|normal",
+                    help="distribution of the parameter errors (default uniform)")
+    mc.add_argument("--disturbance", default="none", metavar="SPEC", help="load torque (see below)")
+    mc.add_argument("--noise", default=None, metavar="SPEC", help="noise std devs (see below)")
+    mc.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    mc.add_argument("--duration", type=number, default=20.0, metavar="S", help="run length, s")
+    mc.add_argument("--rate", type=number, default=1000.0, metavar="HZ", help="controller rate, Hz")
+    mc.add_argument("--controller", default="discrete", metavar="MODE",
+                    help="discrete (default) or continuous")
+    mc.add_argument("--out", type=_directory, required=True, metavar="DIR", help="output directory")
+    mc.add_argument("--json", action="store_true", help="also print the summary as JSON")
+
     r = sub.add_parser(
         "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
         description="Run the registered experiments and write DIR/<figures>.png, "
@@ -244,6 +276,38 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_montecarlo(args) -> int:
+    import io
+
+    from .montecarlo import Uncertainty, parse_disturbance, parse_noise, run_montecarlo
+    from .output import check_directory, figure_png, to_json, write_files
+    from .trajectories import make_trajectory
+
+    check_directory(args.out)
+    law = make_law(args.law, **_params(args.param))
+    reference = make_trajectory(args.trajectory)
+    uncertainty = Uncertainty(args.uncertainty, args.distribution)
+    disturbance = parse_disturbance(args.disturbance)
+    noise = parse_noise(args.noise) if args.noise else None
+    progress = None
+    if sys.stderr.isatty():
+        def progress(done, total):
+            print(f"\r{done}/{total} vehicles", end="" if done < total else "\n",
+                  file=sys.stderr, flush=True)
+    result = run_montecarlo(reference, runs=args.runs, seed=args.seed, uncertainty=uncertainty,
+                            disturbance=disturbance, noise=noise, law=law,
+                            rate_hz=args.rate, duration=args.duration,
+                            controller=args.controller, progress=progress)
+    table = io.BytesIO()
+    result.to_frame().to_parquet(table, index=False)
+    summary = to_json(result.summary())
+    write_files(args.out, {"runs.parquet": table.getvalue(), "summary.json": summary,
+                           "montecarlo.png": figure_png(result.plot())})
+    if args.json:
+        print(summary, end="")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from .experiments import reproduce
 
@@ -277,7 +341,7 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     try:
         args = parser.parse_args(argv)
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
-                    "reproduce": _cmd_reproduce}
+                    "montecarlo": _cmd_montecarlo, "reproduce": _cmd_reproduce}
         return commands[args.command](args)
     except (UsageError, AgvsmcError) as exc:
         print(f"agvsmc: error: {exc}", file=sys.stderr)

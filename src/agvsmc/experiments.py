@@ -592,3 +592,101 @@ def sampling(*, duration: float = 20.0) -> ExperimentResult:
         "the two wheels) [V/s]:", "", *chat_rows, "", paragraph])
     return ExperimentResult(name="sampling", figures={"sampling.png": fig}, metrics=metrics,
                             report=report)
+
+
+# --------------------------------------------------------------------------------------
+# Robustness: Monte Carlo over uncertain vehicles
+# --------------------------------------------------------------------------------------
+
+@register("robustness", "Robustness: 1,000 uncertain vehicles under each law and design",
+          runs=Option(1000.0, Interval(10.0, 1e6, low_open=False, high_open=False),
+                      "vehicles per configuration"),
+          uncertainty=Option(0.2, Interval(0.0, 0.9, low_open=False, high_open=False),
+                             "relative parameter error (uniform half-width)"),
+          load=Option(0.1, Interval(0.0, 10.0, low_open=False, high_open=False),
+                      "constant load torque per wheel, N m"),
+          seed=Option(0.0, Interval(0.0, 2 ** 31, low_open=False), "random seed"))
+def robustness(*, runs: float = 1000.0, uncertainty: float = 0.2, load: float = 0.1,
+               seed: float = 0.0) -> ExperimentResult:
+    """The sine (Eq 54) at 1 kHz, 20 s, for the three laws and both controller designs,
+    on vehicles with uniform parameter errors and a constant load torque.
+
+    Returns
+    -------
+    ExperimentResult
+        ``robustness.png``; per design and law: failures and the median and 95th
+        percentile of late error, reaching times of s3 and s4, chattering, peak voltage.
+    """
+    from .montecarlo import Disturbance, Uncertainty, run_montecarlo
+    from .plots import plot_robustness
+    from .trajectories import make_trajectory
+
+    ref = make_trajectory("sine")
+    keys = ("position_error_late_max", "reaching_time_s3", "reaching_time_s4",
+            "chattering_left", "peak_voltage")
+    metrics: dict[str, Any] = {"reference": "sine", "rate_hz": 1000.0, "duration": 20.0,
+                               "runs": int(runs), "uncertainty": uncertainty,
+                               "load_torque": load, "seed": int(seed), "results": {}}
+    late_by: dict[str, Any] = {}
+    for mode in ("discrete", "continuous"):
+        metrics["results"][mode] = {}
+        for law in (QuickPowerLaw(), DoublePowerLaw(), ImprovedLaw()):
+            res = run_montecarlo(ref, runs=int(runs), seed=int(seed), law=law,
+                                 uncertainty=Uncertainty(uncertainty),
+                                 disturbance=Disturbance("constant", load),
+                                 controller=mode, duration=20.0)
+            summ = res.summary()
+            metrics["results"][mode][law.name] = {
+                "failures": summ["failures"],
+                **{k: {q: summ["metrics"][k].get(q) for q in ("q50", "q95", "count")}
+                   for k in keys}}
+            from .metrics import METRIC_NAMES
+            late_by[f"{mode}, {law.name}"] = res.metrics[
+                ~res.failed, METRIC_NAMES.index("position_error_late_max")]
+    fig = plot_robustness(late_by, title=f"Sine, {int(runs)} vehicles, +-{100 * uncertainty:g} % "
+                                         f"parameters, {load:g} N m load")
+    # the same vehicles without uncertainty or load: the nominal reference point
+    nominal = {}
+    for mode in ("discrete", "continuous"):
+        m = run_montecarlo(ref, runs=1, controller=mode, duration=20.0).summary()
+        nominal[mode] = m["metrics"]["position_error_late_max"]["q50"]
+    metrics["nominal_late_error"] = nominal
+
+    def cell(d, k, q):
+        v = d[k][q]
+        return "n/a" if v is None else f"{v:.3g}"
+
+    rows = ["| design | law | failures | late error median / 95 % [m] | s3 reach median [s] | "
+            "s4 reach median [s] | chattering median / 95 % [V/s] | peak voltage median [V] |",
+            "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for mode, laws in metrics["results"].items():
+        for name, d in laws.items():
+            rows.append(f"| {mode} | {name} | {d['failures']} | "
+                        f"{cell(d, 'position_error_late_max', 'q50')} / "
+                        f"{cell(d, 'position_error_late_max', 'q95')} | "
+                        f"{cell(d, 'reaching_time_s3', 'q50')} | {cell(d, 'reaching_time_s4', 'q50')} | "
+                        f"{cell(d, 'chattering_left', 'q50')} / {cell(d, 'chattering_left', 'q95')} | "
+                        f"{cell(d, 'peak_voltage', 'q50')} |")
+    res_d = metrics["results"]["discrete"]
+    med = {name: d["position_error_late_max"]["q50"] for name, d in res_d.items()}
+    best = min(med, key=lambda k: med[k] if med[k] is not None else math.inf)
+    paragraph = (
+        f"With +-{100 * uncertainty:g} % errors on every physical parameter and a "
+        f"{load:g} N m load on each wheel, the median late error of the discrete design is "
+        + ", ".join(f"{name} {v:.3g} m" for name, v in med.items() if v is not None)
+        + f" (nominal vehicle: {nominal['discrete']:.3g} m); the best law here is {best}. "
+        "The controller cancels the nominal model exactly (Eq 49-50 and their discrete "
+        "counterpart); the likely cause is that a mismatch in the large k_R S dv/dt and "
+        "back-EMF terms acts as a disturbance far larger than the paper's reaching-law gains "
+        "(k1 = 1.5, k2 = 1.2) can reject, so the surfaces do not reach zero (median s3 "
+        f"reaching time {res_d[best]['reaching_time_s3']['q50']:.3g} s against about 1.6 s "
+        "nominal) and the voltages sit at the limit. The paper's claims concern the nominal "
+        "model; the robustness it gives as the reason for sliding mode control is not "
+        "delivered with these gains.")
+    report = "\n".join([
+        "## Robustness (Monte Carlo)", "", "![Robustness](robustness.png)", "",
+        f"Sine (Eq 54), 1 kHz, 20 s, from rest at the origin, {int(runs)} vehicles per row, "
+        f"parameters uniform within +-{100 * uncertainty:g} % of nominal, constant load "
+        f"torque {load:g} N m per wheel, seed {int(seed)}.", "", *rows, "", paragraph])
+    return ExperimentResult(name="robustness", figures={"robustness.png": fig},
+                            metrics=metrics, report=report)

@@ -10,7 +10,7 @@ from typing import Sequence
 
 from matplotlib.figure import Figure
 
-__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling"]
+__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling", "plot_montecarlo", "plot_robustness"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -206,4 +206,65 @@ def plot_sampling(table, *, title: str | None = None) -> Figure:
     ax_e.legend(fontsize="small")
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_montecarlo(result, *, title: str | None = None) -> Figure:
+    """Histograms of the late position error and of the chattering index over the vehicles.
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+    """
+    import numpy as np
+
+    from .metrics import METRIC_NAMES
+
+    fig = Figure(figsize=(11.0, 4.5), layout="constrained")
+    ax_e, ax_c = fig.subplots(1, 2)
+    ok = ~result.failed
+    late = result.metrics[ok, METRIC_NAMES.index("position_error_late_max")]
+    chat = 0.5 * (result.metrics[ok, METRIC_NAMES.index("chattering_left")]
+                  + result.metrics[ok, METRIC_NAMES.index("chattering_right")])
+    for ax, values, label in ((ax_e, late, "late position error  [m]"),
+                              (ax_c, chat, "chattering index  [V/s]")):
+        values = values[np.isfinite(values) & (values > 0)]
+        if values.size:
+            lo, hi = np.log10(values.min()), np.log10(values.max())
+            bins = np.logspace(lo, hi if hi > lo else lo + 1, 40)
+            ax.hist(values, bins=bins)
+            ax.set_xscale("log")
+            for q, style in ((0.5, "-"), (0.95, "--")):
+                ax.axvline(np.quantile(values, q), color="k", linestyle=style, linewidth=1,
+                           label=f"{int(100 * q)} %: {np.quantile(values, q):.3g}")
+            ax.legend(fontsize="small")
+        ax.set_xlabel(label)
+        ax.set_ylabel("vehicles")
+        ax.grid(True, alpha=0.3)
+    n_fail = int(np.count_nonzero(result.failed))
+    fig.suptitle(title or f"{len(result.failed)} vehicles, {n_fail} failed")
+    return fig
+
+
+def plot_robustness(late_by: dict, *, title: str | None = None) -> Figure:
+    """Box plot of the late position error per configuration (log scale).
+
+    Parameters
+    ----------
+    late_by : dict of str to ndarray
+        Late errors (m) of the vehicles of each configuration.
+    """
+    import numpy as np
+
+    fig = Figure(figsize=(9.0, 4.5), layout="constrained")
+    ax = fig.subplots()
+    labels = list(late_by)
+    data = [np.maximum(np.asarray(late_by[k])[np.isfinite(late_by[k])], 1e-12) for k in labels]
+    ax.boxplot(data, whis=(5, 95), showfliers=False)
+    ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, ha="right", fontsize="small")
+    ax.set_yscale("log")
+    ax.set_ylabel("late position error  [m]  (box: quartiles, whiskers: 5-95 %)")
+    ax.grid(True, which="both", alpha=0.3)
+    if title:
+        ax.set_title(title)
     return fig

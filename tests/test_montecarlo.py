@@ -1,0 +1,134 @@
+"""Monte Carlo engine: reproducibility, invariances, specs, CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numba
+import numpy as np
+import pandas as pd
+import pytest
+
+from agvsmc import ParameterError, make_trajectory, simulate
+from agvsmc.cli import main
+from agvsmc.metrics import METRIC_NAMES
+from agvsmc.montecarlo import (Disturbance, Noise, Uncertainty, parse_disturbance,
+                               parse_noise, run_montecarlo)
+from agvsmc.vehicle import PHYSICAL, VehicleParams
+
+REF = make_trajectory("sine")
+SPEC = dict(runs=12, seed=7, uncertainty=Uncertainty(0.2),
+            disturbance=Disturbance("random", 0.1), noise=Noise(voltage=0.05, position=1e-3),
+            duration=1.0)
+
+
+def test_seed_gives_identical_results_whatever_threads_and_chunks():
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        a = run_montecarlo(REF, **SPEC, chunk=5)
+        numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS))
+        b = run_montecarlo(REF, **SPEC, chunk=4096)
+    finally:
+        numba.set_num_threads(before)
+    assert np.array_equal(a.metrics, b.metrics, equal_nan=True)
+    assert np.array_equal(a.final, b.final) and np.array_equal(a.params, b.params)
+    c = run_montecarlo(REF, **{**SPEC, "seed": 8})
+    assert not np.array_equal(a.metrics, c.metrics, equal_nan=True)
+
+
+def test_python_and_compiled_kernels_agree_with_noise():
+    spec = {**SPEC, "runs": 3, "duration": 0.3}
+    a = run_montecarlo(REF, **spec, compiled=True)
+    b = run_montecarlo(REF, **spec, compiled=False)
+    np.testing.assert_allclose(a.metrics, b.metrics, rtol=1e-12, atol=1e-15)
+
+
+def test_a_nominal_vehicle_is_the_single_run():
+    res = run_montecarlo(REF, runs=1, duration=2.0, record=1, decimate=1)
+    run = simulate(REF, duration=2.0)
+    for j, name in enumerate(METRIC_NAMES):
+        expected = run.metrics[name]
+        assert (np.isnan(res.metrics[0, j]) if expected is None
+                else res.metrics[0, j] == pytest.approx(expected, rel=1e-12, abs=1e-15)), name
+    np.testing.assert_allclose(res.series[0, :, 10], run.u_left, atol=1e-12)
+
+
+def test_parameter_draws_follow_the_specification():
+    res = run_montecarlo(REF, runs=2000, seed=3, uncertainty=Uncertainty({"M": 0.1, "k_e": 0.05}),
+                         duration=0.01)
+    nominal = np.asarray(VehicleParams().physical)
+    factors = res.params / nominal
+    m, ke = PHYSICAL.index("M"), PHYSICAL.index("k_e")
+    assert np.all(np.abs(factors[:, m] - 1) <= 0.1) and np.all(np.abs(factors[:, ke] - 1) <= 0.05)
+    assert np.std(factors[:, m]) == pytest.approx(0.1 / np.sqrt(3), rel=0.05)  # uniform
+    others = [j for j in range(len(PHYSICAL)) if j not in (m, ke)]
+    assert np.all(factors[:, others] == 1.0)
+    normal = run_montecarlo(REF, runs=4000, seed=3, uncertainty=Uncertainty(0.1, "normal"),
+                            duration=0.01)
+    f = normal.params / nominal
+    assert np.std(f[:, m]) == pytest.approx(0.1, rel=0.05) and np.max(np.abs(f - 1)) <= 0.3 + 1e-12
+
+
+def test_constant_load_slows_a_vehicle_by_k_R_T_over_k_e():
+    """A held load T on each wheel acts as the voltage k_R T: the straight-line speed of an
+    open loop drops by r k_R T / k_e. Checked through the tracking error it causes."""
+    free = run_montecarlo(REF, runs=1, duration=3.0)
+    loaded = run_montecarlo(REF, runs=1, duration=3.0, disturbance=Disturbance("constant", 2.0))
+    late = METRIC_NAMES.index("position_error_late_max")
+    assert loaded.metrics[0, late] > 10 * free.metrics[0, late]
+
+
+@pytest.mark.parametrize("text,expected", [
+    ("none", Disturbance()), ("constant:0.5", Disturbance("constant", 0.5)),
+    ("sine:0.5,2", Disturbance("sine", 0.5, 2.0)), ("random:0.1", Disturbance("random", 0.1)),
+])
+def test_parse_disturbance(text, expected):
+    assert parse_disturbance(text) == expected
+
+
+@pytest.mark.parametrize("call,message", [
+    (lambda: parse_disturbance("sine:1"), "disturbance: expected none, constant:A, sine:A,F or "
+                                          "random:A, got 'sine:1'"),
+    (lambda: parse_noise("volt=1"), "noise: expected NAME=STD with NAME one of voltage, position, "
+     "heading, speed, acceleration, yaw_rate, yaw_acceleration; got 'volt=1'"),
+    (lambda: parse_noise("voltage=-1"), "noise: voltage must be >= 0, got -1"),
+    (lambda: Uncertainty(1.0), "uncertainty: r error 1 would allow a non-positive parameter"),
+    (lambda: Uncertainty({"mass": 0.1}).relative(), "uncertainty: unknown parameter 'mass'; "
+     "choose from r, l, J, M, m, J_z, k_T, k_R, k_e"),
+    (lambda: run_montecarlo(REF, runs=0), "runs must be an integer in [1, 1000000], got 0"),
+])
+def test_bad_specs(call, message):
+    with pytest.raises(ParameterError) as exc:
+        call()
+    assert str(exc.value) == message
+
+
+def test_cli_montecarlo(capsys, tmp_path):
+    out = tmp_path / "mc"
+    code = main(["montecarlo", "--trajectory", "line", "--runs", "20", "--uncertainty", "0.1",
+                 "--disturbance", "sine:0.1,1", "--noise", "voltage=0.02", "--seed", "4",
+                 "--duration", "1", "--out", str(out), "--json"])
+    stdout, err = capsys.readouterr()
+    assert (code, err) == (0, "")  # no progress bar when stderr is not a terminal
+    assert sorted(os.listdir(out)) == ["montecarlo.png", "runs.parquet", "summary.json"]
+    df = pd.read_parquet(out / "runs.parquet")
+    assert len(df) == 20 and list(df.columns[:10]) == ["vehicle", *PHYSICAL]
+    summary = json.loads((out / "summary.json").read_text())
+    assert json.loads(stdout) == summary and summary["runs"] == 20
+    late = df["position_error_late_max"]
+    assert summary["metrics"]["position_error_late_max"]["q50"] == pytest.approx(late.median())
+    again = run_montecarlo(make_trajectory("line"), runs=20, seed=4, uncertainty=Uncertainty(0.1),
+                           disturbance=Disturbance("sine", 0.1, 1.0), noise=Noise(voltage=0.02),
+                           duration=1.0)
+    np.testing.assert_array_equal(late.to_numpy(), again.metrics[:, METRIC_NAMES.index(
+        "position_error_late_max")])
+
+
+def test_cli_montecarlo_bad_input(capsys, tmp_path):
+    code = main(["montecarlo", "--trajectory", "line", "--runs", "5", "--noise", "x=1",
+                 "--out", str(tmp_path / "mc")])
+    _, err = capsys.readouterr()
+    assert code == 2 and err.startswith("agvsmc: error: noise: expected NAME=STD")
+    assert not (tmp_path / "mc").exists()

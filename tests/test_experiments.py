@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 
 from agvsmc.controller import Setpoint
@@ -24,9 +26,11 @@ def test_all_files(outputs):
     out, paths, metrics, report = outputs
     assert sorted(p.name for p in paths) == ["fig4_reaching.png", "fig5_attitude.png",
                                              "fig6_tracking.png", "metrics.json", "report.md",
-                                             "sampling.png"]
-    assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling"]
-    for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png"):
+                                             "robustness.png", "sampling.png"]
+    assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling",
+                                                  "robustness"]
+    for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png",
+                 "robustness.png"):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
@@ -87,3 +91,23 @@ def test_sampling_numbers(outputs):
     for law in m["discrete"]:
         for d, c in zip(m["discrete"][law], m["continuous"][law]):
             assert d["late_error"] < c["late_error"]
+
+
+def test_robustness_numbers(outputs):
+    from agvsmc.metrics import METRIC_NAMES
+    from agvsmc.montecarlo import Disturbance, Uncertainty, run_montecarlo
+
+    _, _, metrics, report = outputs
+    m = metrics["robustness"]
+    assert (m["runs"], m["uncertainty"], m["load_torque"]) == (1000, 0.2, 0.1)
+    again = run_montecarlo(make_trajectory("sine"), runs=1000, seed=0, law=make_law("improved"),
+                           uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1),
+                           controller="discrete")
+    late = again.metrics[~again.failed, METRIC_NAMES.index("position_error_late_max")]
+    row = m["results"]["discrete"]["improved"]
+    assert row["position_error_late_max"]["q50"] == pytest.approx(float(np.quantile(late, 0.5)))
+    assert row["failures"] == int(np.count_nonzero(again.failed))
+    assert f"| discrete | improved | {row['failures']} | " in report
+    # the nominal reference point is the single-run result
+    assert m["nominal_late_error"]["discrete"] == pytest.approx(
+        simulate(make_trajectory("sine")).metrics["position_error_late_max"], rel=1e-12)

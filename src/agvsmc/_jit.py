@@ -32,7 +32,8 @@ TWINNED = (
     ("reaching", "exponential_rate"), ("reaching", "quick_power_rate"),
     ("reaching", "double_power_rate"), ("reaching", "improved_rate"),
     ("reaching", "rate_by_code"),
-    ("outer_loop", "virtual_input"), ("outer_loop", "position_rates"),
+    ("outer_loop", "virtual_input"), ("outer_loop", "heading_phasor"),
+    ("outer_loop", "position_rates"),
     ("outer_loop", "position_jerk"), ("outer_loop", "desired_heading"),
     ("outer_loop", "travel_direction"), ("outer_loop", "heading_rates"),
     ("outer_loop", "heading_jerk"), ("outer_loop", "speed_profile"),
@@ -65,7 +66,7 @@ def cache_dir() -> Path:
 
     ``$AGVSMC_CACHE_DIR`` or ``~/.cache/agvsmc``, then ``numba-<hash of the sources>``.
     """
-    h = hashlib.sha256()
+    h = hashlib.sha256(Path(__file__).read_bytes())  # the compile options live here
     for name, mod in sorted(_modules().items()):
         h.update(name.encode())
         h.update(Path(mod.__file__).read_bytes())

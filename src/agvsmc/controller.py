@@ -31,8 +31,9 @@ from .frames import wrap_angle_scalar
 from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_voltage,
                          discrete_reaching_target, discrete_speed_voltage, saturate,
                          speed_surface, speed_voltage, taylor_step, wheel_voltages)
-from .outer_loop import (desired_heading, heading_jerk, heading_rates, position_jerk,
-                         position_rates, speed_profile, travel_direction, virtual_input)
+from .outer_loop import (desired_heading, heading_jerk, heading_phasor, heading_rates,
+                         position_jerk, position_rates, speed_profile, travel_direction,
+                         virtual_input)
 from .reaching import ImprovedLaw, ReachingLaw, rate_by_code
 from .validation import POSITIVE, Validated, check_real, param
 from .vehicle import STATE_NAMES, DiscretePlant, VehicleParams, linear_model
@@ -290,10 +291,12 @@ def control_law(X, Y, th, v, dv, w, dw, xd, yd, has_prev, theta_d_prev, setpoint
         dth_d = ddth_d = dddth_d = 0.0
         z = ddz = 0j
         wz = dwz = 0j
+        rot = 1.0 + 0j
     else:
         x_d, y_d = xd[0], yd[0]
         e_x, e_y = X - x_d, Y - y_d
-        dP, ddP = position_rates(th, v, dv, w)
+        rot = heading_phasor(th)
+        dP, ddP = position_rates(rot, v, dv, w)
         z = complex(virtual_input(kx, X, xd[0], xd[1]), virtual_input(ky, Y, yd[0], yd[1]))
         dz = complex(virtual_input(kx, dP.real, xd[1], xd[2]),
                      virtual_input(ky, dP.imag, yd[1], yd[2]))
@@ -323,7 +326,7 @@ def control_law(X, Y, th, v, dv, w, dw, xd, yd, has_prev, theta_d_prev, setpoint
     # d3theta_d/dt3 needs d2v/dt2, which this step's u'_1 determines (model, Eq 31)
     if ff and not setpoint:
         ddv = ddv_coef[0] * v + ddv_coef[1] * dv + ddv_coef[2] * u1
-        dddP = position_jerk(th, v, dv, ddv, w, dw)
+        dddP = position_jerk(rot, v, dv, ddv, w, dw)
         dddz = complex(virtual_input(kx, dddP.real, xd[3], xd[4]),
                        virtual_input(ky, dddP.imag, yd[3], yd[4]))
         dddth_d = heading_jerk(z, ddz, dddz, wz, dwz)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["virtual_input", "position_rates", "position_jerk", "desired_heading",
+__all__ = ["virtual_input", "heading_phasor", "position_rates", "position_jerk", "desired_heading",
            "travel_direction", "heading_rates", "heading_jerk", "speed_profile"]
 
 #: Below this |z| (m/s) the desired heading is undefined and is held.
@@ -45,22 +45,26 @@ def virtual_input(k: float, position: float, reference: float, reference_rate: f
     return reference_rate - k * (position - reference)
 
 
-def position_rates(theta: float, v: float, dv: float, omega: float) -> tuple[complex, complex]:
-    """Eq 3-4 and their derivative in complex form.
+def heading_phasor(theta: float) -> complex:
+    """``e^{i theta}``: the unit vector of the heading (computed once per step)."""
+    return complex(math.cos(theta), math.sin(theta))
+
+
+def position_rates(rot: complex, v: float, dv: float, omega: float) -> tuple[complex, complex]:
+    """Eq 3-4 and their derivative in complex form, with ``rot = e^{i theta}``.
 
     Returns
     -------
     dP, d2P : complex
         ``v e^{i theta}`` and ``(dv/dt + i v omega) e^{i theta}``, m/s and m/s^2.
     """
-    rot = complex(math.cos(theta), math.sin(theta))
     return v * rot, complex(dv, v * omega) * rot
 
 
-def position_jerk(theta: float, v: float, dv: float, ddv: float, omega: float,
+def position_jerk(rot: complex, v: float, dv: float, ddv: float, omega: float,
                   domega: float) -> complex:
-    """``d3P/dt3 = (d2v/dt2 - v omega^2 + i (2 dv/dt omega + v domega/dt)) e^{i theta}``, m/s^3."""
-    rot = complex(math.cos(theta), math.sin(theta))
+    """``d3P/dt3 = (d2v/dt2 - v omega^2 + i (2 dv/dt omega + v domega/dt)) e^{i theta}``, m/s^3,
+    with ``rot = e^{i theta}``."""
     return complex(ddv - v * omega * omega, 2.0 * dv * omega + v * domega) * rot
 
 

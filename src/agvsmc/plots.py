@@ -52,6 +52,18 @@ def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure
     return fig
 
 
+class _Decimated:
+    """Every k-th sample of a SimulationResult's series (plots need no more than ~4000)."""
+
+    def __init__(self, result, most: int):
+        self._r = result
+        self._k = max(1, len(result.t) // most)
+        self.config = result.config
+
+    def __getattr__(self, name):
+        return getattr(self._r, name)[:: self._k]
+
+
 def plot_tracking(result, *, title: str | None = None) -> Figure:
     """One closed-loop run: path against reference, errors, sliding variables, voltages.
 
@@ -65,9 +77,12 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     """
     import numpy as np
 
-    fig = Figure(figsize=(11.0, 8.0), layout="constrained")
+    # a fixed layout: constrained layout would cost a second draw (this plot is on the
+    # path of every `agvsmc simulate`)
+    fig = Figure(figsize=(11.0, 8.0))
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
     (ax_p, ax_e), (ax_s, ax_u) = fig.subplots(2, 2)
-    r = result
+    r = _Decimated(result, 4000)
     if np.all(np.isfinite(r.x_d)):
         ax_p.plot(r.x_d, r.y_d, "k--", linewidth=1, label="reference")
     ax_p.plot(r.x, r.y, label="AGV")

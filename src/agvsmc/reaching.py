@@ -154,9 +154,13 @@ def improved_rate(s: float, k1: float, k2: float, alpha: float, beta: float,
     c1, c2 : float
         Steepness of the dynamic coefficients, ``> 0``.
     """
+    if s == 0.0:
+        return 0.0
     a = abs(s)
-    return (power_rate(s, 2.0 * (k1 * logistic(c1 * (a - 1.0))), alpha)
-            + power_rate(s, 2.0 * (k2 * logistic(-c2 * (a - 1.0))), beta))
+    la = math.log(a)  # one logarithm for both powers
+    mag = (2.0 * (k1 * logistic(c1 * (a - 1.0))) * math.exp(alpha * la)
+           + 2.0 * (k2 * logistic(-c2 * (a - 1.0))) * math.exp(beta * la))
+    return -mag if s > 0.0 else mag
 
 
 #: Law codes for :func:`rate_by_code` (compiled kernels cannot take a Python object).

@@ -83,8 +83,25 @@ class SimulationResult:
         return pd.DataFrame({name: getattr(self, name) for name in COLUMNS})
 
     def to_csv(self, path: str | os.PathLike | None = None) -> str | None:
-        """Write (or, without ``path``, return) the time series as CSV with a header row."""
-        return self.to_frame().to_csv(path, index=False, float_format="%.10g")
+        """Write (or, without ``path``, return) the time series as CSV with a header row.
+
+        Numbers are written with full double precision (shortest round-trip form).
+        """
+        import io
+
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+
+        table = pa.table({name: getattr(self, name) for name in COLUMNS})
+        buf = io.BytesIO()
+        pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
+                                                       quoting_style="none"))
+        text = ",".join(COLUMNS) + "\n" + buf.getvalue().decode("ascii")
+        if path is None:
+            return text
+        with open(path, "w", encoding="ascii") as fh:
+            fh.write(text)
+        return None
 
     def summary(self) -> dict:
         """``{"config": ..., "metrics": ...}`` (JSON-ready)."""

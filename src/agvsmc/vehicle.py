@@ -258,7 +258,7 @@ def state_derivative(p: VehicleParams, state, u_left: float, u_right: float) -> 
 # twice the previous, none longer than _MAX_SUBSTEP. That keeps the error near 1e-13 m
 # per step (tested against solve_ivp at rtol 1e-11) with O(log(dt / tau)) nodes.
 _GL_NODES = 4
-_FIRST_SUBSTEP_TAU = 0.5
+_FIRST_SUBSTEP_TAU = 1.0
 _MAX_SUBSTEP = 2e-3
 
 

@@ -1,0 +1,85 @@
+"""Benchmarks of the batch engine (run by `make bench`; reported, never asserted).
+
+* throughput in vehicle-steps per second (vehicles x controller samples / wall time) of
+  the compiled kernel for N = 1, 1,000, 10,000, 100,000 (discrete controller, 1 kHz,
+  sine, 20 % parameter uncertainty, constant load), against the project's single-run
+  pure-Python path;
+* first-ever compile time (fresh cache, separate process) and the warm cold start of
+  `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
+* peak memory (max RSS) of a process running N = 100,000 vehicles.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numba
+
+from agvsmc import make_trajectory, simulate
+from agvsmc.montecarlo import Disturbance, Uncertainty, run_montecarlo
+
+REF = make_trajectory("sine")
+SPEC = dict(uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1), seed=1)
+
+
+def throughput(n_vehicles: int, duration: float) -> float:
+    run_montecarlo(REF, runs=1, duration=0.01, **SPEC)  # load the compiled kernel
+    t0 = time.perf_counter()
+    run_montecarlo(REF, runs=n_vehicles, duration=duration, **SPEC)
+    wall = time.perf_counter() - t0
+    return n_vehicles * (int(round(duration * 1000)) + 1) / wall
+
+
+def subprocess_seconds(code: str, env: dict | None = None) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    print(f"agvsmc batch benchmarks on {platform.machine()}, {os.cpu_count()} cores "
+          f"({numba.get_num_threads()} numba threads), Python {platform.python_version()}, "
+          f"numba {numba.__version__}")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, AGVSMC_CACHE_DIR=cache)
+        first = subprocess_seconds(
+            "from agvsmc.montecarlo import run_montecarlo; from agvsmc import make_trajectory;"
+            "run_montecarlo(make_trajectory('sine'), runs=1, duration=0.01)", env)
+    print(f"  first-ever compile (fresh cache, whole process): {first:.1f} s")
+    t0 = time.perf_counter()
+    simulate(REF, duration=20.0)
+    single = 20_001 / (time.perf_counter() - t0)
+    print(f"  single-run pure-Python path: {single:.3g} vehicle-steps/s")
+    for n_vehicles, duration in ((1, 20.0), (1000, 20.0), (10_000, 5.0), (100_000, 0.5)):
+        rate = throughput(n_vehicles, duration)
+        print(f"  N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {rate:.3g} vehicle-steps/s "
+              f"({rate / single:.0f}x the single-run path)")
+    with tempfile.TemporaryDirectory() as out:
+        starts = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            subprocess.run([os.path.join(os.path.dirname(sys.executable), "agvsmc"), "simulate",
+                            "--trajectory", "sine", "--out", out], check=True,
+                           stdout=subprocess.DEVNULL)
+            starts.append(time.perf_counter() - t0)
+    print(f"  cold start of `agvsmc simulate` (20 s at 1 kHz, whole process, median of 3): "
+          f"{statistics.median(starts):.2f} s")
+    out = subprocess.run([sys.executable, "-c",
+                          "import resource\n"
+                          "from agvsmc.montecarlo import run_montecarlo\n"
+                          "from agvsmc import make_trajectory\n"
+                          "run_montecarlo(make_trajectory('sine'), runs=100_000, duration=0.2)\n"
+                          "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
+                         check=True, capture_output=True, text=True)
+    print(f"  peak memory, N = 100,000 vehicles: {int(out.stdout.split()[-1]) / 1024:.0f} MB "
+          "(max RSS of the whole process)")
+
+
+if __name__ == "__main__":
+    main()

@@ -292,7 +292,9 @@ def _cmd_montecarlo(args) -> int:
     progress = None
     if sys.stderr.isatty():
         def progress(done, total):
-            print(f"\r{done}/{total} vehicles", end="" if done < total else "\n",
+            filled = int(30 * done / total)
+            bar = "#" * filled + "." * (30 - filled)
+            print(f"\r[{bar}] {done}/{total} vehicles", end="" if done < total else "\n",
                   file=sys.stderr, flush=True)
     result = run_montecarlo(reference, runs=args.runs, seed=args.seed, uncertainty=uncertainty,
                             disturbance=disturbance, noise=noise, law=law,

@@ -646,27 +646,31 @@ def robustness(*, runs: float = 1000.0, uncertainty: float = 0.2, load: float = 
     fig = plot_robustness(late_by, title=f"Sine, {int(runs)} vehicles, +-{100 * uncertainty:g} % "
                                          f"parameters, {load:g} N m load")
     # the same vehicles without uncertainty or load: the nominal reference point
-    nominal = {}
+    nominal, nominal_reach = {}, {}
     for mode in ("discrete", "continuous"):
         m = run_montecarlo(ref, runs=1, controller=mode, duration=20.0).summary()
         nominal[mode] = m["metrics"]["position_error_late_max"]["q50"]
+        nominal_reach[mode] = m["metrics"]["reaching_time_s3"].get("q50")
     metrics["nominal_late_error"] = nominal
+    metrics["nominal_reaching_time_s3"] = nominal_reach
 
     def cell(d, k, q):
         v = d[k][q]
         return "n/a" if v is None else f"{v:.3g}"
 
-    rows = ["| design | law | failures | late error median / 95 % [m] | s3 reach median [s] | "
-            "s4 reach median [s] | chattering median / 95 % [V/s] | peak voltage median [V] |",
+    rows = ["| design | law | failures | late error [m] | s3 reaching [s] | s4 reaching [s] | "
+            "chattering (left) [V/s] | peak voltage [V] |",
             "|---|---|---:|---:|---:|---:|---:|---:|"]
+
+    def both(d, k):
+        return f"{cell(d, k, 'q50')} / {cell(d, k, 'q95')}"
+
     for mode, laws in metrics["results"].items():
         for name, d in laws.items():
             rows.append(f"| {mode} | {name} | {d['failures']} | "
-                        f"{cell(d, 'position_error_late_max', 'q50')} / "
-                        f"{cell(d, 'position_error_late_max', 'q95')} | "
-                        f"{cell(d, 'reaching_time_s3', 'q50')} | {cell(d, 'reaching_time_s4', 'q50')} | "
-                        f"{cell(d, 'chattering_left', 'q50')} / {cell(d, 'chattering_left', 'q95')} | "
-                        f"{cell(d, 'peak_voltage', 'q50')} |")
+                        f"{both(d, 'position_error_late_max')} | {both(d, 'reaching_time_s3')} | "
+                        f"{both(d, 'reaching_time_s4')} | {both(d, 'chattering_left')} | "
+                        f"{both(d, 'peak_voltage')} |")
     res_d = metrics["results"]["discrete"]
     med = {name: d["position_error_late_max"]["q50"] for name, d in res_d.items()}
     best = min(med, key=lambda k: med[k] if med[k] is not None else math.inf)
@@ -679,14 +683,17 @@ def robustness(*, runs: float = 1000.0, uncertainty: float = 0.2, load: float = 
         "counterpart); the likely cause is that a mismatch in the large k_R S dv/dt and "
         "back-EMF terms acts as a disturbance far larger than the paper's reaching-law gains "
         "(k1 = 1.5, k2 = 1.2) can reject, so the surfaces do not reach zero (median s3 "
-        f"reaching time {res_d[best]['reaching_time_s3']['q50']:.3g} s against about 1.6 s "
-        "nominal) and the voltages sit at the limit. The paper's claims concern the nominal "
+        f"reaching time {res_d[best]['reaching_time_s3']['q50']:.3g} s against "
+        f"{nominal_reach['discrete']:.3g} s for the nominal vehicle) and the voltages sit at "
+        "the limit. The paper's claims concern the nominal "
         "model; the robustness it gives as the reason for sliding mode control is not "
         "delivered with these gains.")
     report = "\n".join([
         "## Robustness (Monte Carlo)", "", "![Robustness](robustness.png)", "",
         f"Sine (Eq 54), 1 kHz, 20 s, from rest at the origin, {int(runs)} vehicles per row, "
         f"parameters uniform within +-{100 * uncertainty:g} % of nominal, constant load "
-        f"torque {load:g} N m per wheel, seed {int(seed)}.", "", *rows, "", paragraph])
+        f"torque {load:g} N m per wheel, seed {int(seed)}. Each cell: median / 95th "
+        "percentile over the vehicles (reaching times over those that reach 1 % of the peak "
+        "of |s|).", "", *rows, "", paragraph])
     return ExperimentResult(name="robustness", figures={"robustness.png": fig},
                             metrics=metrics, report=report)

@@ -278,8 +278,8 @@ def plot_robustness(late_by: dict, *, title: str | None = None) -> Figure:
     ax.boxplot(data, whis=(5, 95), showfliers=False)
     ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, ha="right", fontsize="small")
     ax.set_yscale("log")
-    ax.set_ylabel("late position error  [m]  (box: quartiles, whiskers: 5-95 %)")
+    ax.set_ylabel("late position error  [m]")
     ax.grid(True, which="both", alpha=0.3)
-    if title:
-        ax.set_title(title)
+    ax.set_title((title + "\n" if title else "") + "box: quartiles and median, whiskers: 5-95 %",
+                 fontsize="medium")
     return fig

@@ -2,8 +2,9 @@
 
 * throughput in vehicle-steps per second (vehicles x controller samples / wall time) of
   the compiled kernel for N = 1, 1,000, 10,000, 100,000 (discrete controller, 1 kHz,
-  sine, 20 % parameter uncertainty, constant load), against the project's single-run
-  pure-Python path;
+  sine, 20 % parameter uncertainty, constant load; these vehicles lose the path, see the
+  robustness report, which does not change the cost of a step), against the project's
+  single-run pure-Python path, and once with noise (random draws cost);
 * first-ever compile time (fresh cache, separate process) and the warm cold start of
   `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
 * peak memory (max RSS) of a process running N = 100,000 vehicles.
@@ -22,16 +23,17 @@ import time
 import numba
 
 from agvsmc import make_trajectory, simulate
-from agvsmc.montecarlo import Disturbance, Uncertainty, run_montecarlo
+from agvsmc.montecarlo import Disturbance, Noise, Uncertainty, run_montecarlo
 
 REF = make_trajectory("sine")
 SPEC = dict(uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1), seed=1)
+NOISY = dict(SPEC, noise=Noise(voltage=0.05), disturbance=Disturbance("random", 0.1))
 
 
-def throughput(n_vehicles: int, duration: float) -> float:
-    run_montecarlo(REF, runs=1, duration=0.01, **SPEC)  # load the compiled kernel
+def throughput(n_vehicles: int, duration: float, spec: dict = SPEC) -> float:
+    run_montecarlo(REF, runs=1, duration=0.01, **spec)  # load the compiled kernel
     t0 = time.perf_counter()
-    run_montecarlo(REF, runs=n_vehicles, duration=duration, **SPEC)
+    run_montecarlo(REF, runs=n_vehicles, duration=duration, **spec)
     wall = time.perf_counter() - t0
     return n_vehicles * (int(round(duration * 1000)) + 1) / wall
 
@@ -60,6 +62,9 @@ def main() -> None:
         rate = throughput(n_vehicles, duration)
         print(f"  N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {rate:.3g} vehicle-steps/s "
               f"({rate / single:.0f}x the single-run path)")
+    rate = throughput(10_000, 5.0, NOISY)
+    print(f"  N =   10000,  5.0 s at 1 kHz, with voltage noise and a random load: "
+          f"{rate:.3g} vehicle-steps/s")
     with tempfile.TemporaryDirectory() as out:
         starts = []
         for _ in range(3):

@@ -64,9 +64,15 @@ def test_compiled_rate_twins_equal_python(name):
         assert fast(law.code, law.kernel_params, s) == rate_by_code(law.code, law.kernel_params, s)
 
 
-def test_every_twin_compiles_from_its_source():
+def test_every_twin_is_built_from_the_original_code():
+    import importlib
+
     twins = compiled()
-    assert all(hasattr(twins, fn) for _, fn in TWINNED)
+    for mod, fn in TWINNED:
+        original = getattr(importlib.import_module(f"agvsmc.{mod}"), fn)
+        assert getattr(twins, fn).py_func.__code__ is original.__code__, fn
+    run_batch(make_trajectory("sine"), [[0.0, 0.0, 0.0]], duration=0.01)
+    assert twins.run_kernel.signatures  # compiled (or loaded from the cache) and run
 
 
 def test_bad_batch_input():

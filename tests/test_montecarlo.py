@@ -71,13 +71,18 @@ def test_parameter_draws_follow_the_specification():
     assert np.std(f[:, m]) == pytest.approx(0.1, rel=0.05) and np.max(np.abs(f - 1)) <= 0.3 + 1e-12
 
 
-def test_constant_load_slows_a_vehicle_by_k_R_T_over_k_e():
-    """A held load T on each wheel acts as the voltage k_R T: the straight-line speed of an
-    open loop drops by r k_R T / k_e. Checked through the tracking error it causes."""
-    free = run_montecarlo(REF, runs=1, duration=3.0)
-    loaded = run_montecarlo(REF, runs=1, duration=3.0, disturbance=Disturbance("constant", 2.0))
+def test_a_load_holds_the_vehicle_back_and_a_negative_one_pushes_it():
+    """A positive load opposes the motion (it acts as the voltage -k_R T on each wheel): on
+    the line (motion towards +X, +Y) the loaded vehicle ends behind the free one, and one
+    driven by a negative load ends ahead; the tracking error grows either way."""
+    line = make_trajectory("line")
+    free = run_montecarlo(line, runs=1, duration=3.0)
+    held = run_montecarlo(line, runs=1, duration=3.0, disturbance=Disturbance("constant", 0.05))
+    pushed = run_montecarlo(line, runs=1, duration=3.0, disturbance=Disturbance("constant", -0.05))
+    assert held.final[0, 0] < free.final[0, 0] < pushed.final[0, 0]
+    assert held.final[0, 1] < free.final[0, 1] < pushed.final[0, 1]
     late = METRIC_NAMES.index("position_error_late_max")
-    assert loaded.metrics[0, late] > 10 * free.metrics[0, late]
+    assert min(held.metrics[0, late], pushed.metrics[0, late]) > 1.5 * free.metrics[0, late]
 
 
 @pytest.mark.parametrize("text,expected", [
@@ -98,6 +103,9 @@ def test_parse_disturbance(text, expected):
     (lambda: Uncertainty({"mass": 0.1}).relative(), "uncertainty: unknown parameter 'mass'; "
      "choose from r, l, J, M, m, J_z, k_T, k_R, k_e"),
     (lambda: run_montecarlo(REF, runs=0), "runs must be an integer in [1, 1000000], got 0"),
+    (lambda: run_montecarlo(REF, runs=1, seed=-1), "seed must be an integer in [0, 2**63), got -1"),
+    (lambda: Disturbance("random", -1.0), "disturbance: the random amplitude is a standard "
+                                          "deviation and must be >= 0, got -1"),
 ])
 def test_bad_specs(call, message):
     with pytest.raises(ParameterError) as exc:

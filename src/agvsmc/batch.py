@@ -107,14 +107,21 @@ def run_kernel(ref, x0, phys, seeds, n, T, ff, discrete, gains, motor, ddv_coef,
             xd = (ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], ref[k, 4])
             yd = (ref[k, 5], ref[k, 6], ref[k, 7], ref[k, 8], ref[k, 9])
             mX, mY, mth, mv, mdv, mw, mdw = X, Y, th, v, dv, w, dw
-            if noisy:
-                mX += meas_noise[0] * np.random.standard_normal()
-                mY += meas_noise[1] * np.random.standard_normal()
-                mth += meas_noise[2] * np.random.standard_normal()
-                mv += meas_noise[3] * np.random.standard_normal()
-                mdv += meas_noise[4] * np.random.standard_normal()
-                mw += meas_noise[5] * np.random.standard_normal()
-                mdw += meas_noise[6] * np.random.standard_normal()
+            if noisy:  # draw only for the entries that have noise
+                if meas_noise[0] > 0.0:
+                    mX += meas_noise[0] * np.random.standard_normal()
+                if meas_noise[1] > 0.0:
+                    mY += meas_noise[1] * np.random.standard_normal()
+                if meas_noise[2] > 0.0:
+                    mth += meas_noise[2] * np.random.standard_normal()
+                if meas_noise[3] > 0.0:
+                    mv += meas_noise[3] * np.random.standard_normal()
+                if meas_noise[4] > 0.0:
+                    mdv += meas_noise[4] * np.random.standard_normal()
+                if meas_noise[5] > 0.0:
+                    mw += meas_noise[5] * np.random.standard_normal()
+                if meas_noise[6] > 0.0:
+                    mdw += meas_noise[6] * np.random.standard_normal()
             out = control_law(mX, mY, mth, mv, mdv, mw, mdw, xd, yd, has_prev, prev, False,  # noqa: F821
                               (0.0, 0.0), ff, discrete, T, g, mo, dd, law_code, lp,
                               pv, gv, pa, ga)

@@ -674,20 +674,42 @@ def robustness(*, runs: float = 1000.0, uncertainty: float = 0.2, load: float = 
     res_d = metrics["results"]["discrete"]
     med = {name: d["position_error_late_max"]["q50"] for name, d in res_d.items()}
     best = min(med, key=lambda k: med[k] if med[k] is not None else math.inf)
+    # the two causes apart (improved law, discrete design)
+    apart = {}
+    for label, unc, dist in (("load only", Uncertainty(0.0), Disturbance("constant", load)),
+                             ("uncertainty only", Uncertainty(uncertainty), Disturbance())):
+        summ = run_montecarlo(ref, runs=int(runs), seed=int(seed), law=ImprovedLaw(),
+                              uncertainty=unc, disturbance=dist, duration=20.0).summary()
+        apart[label] = summ["metrics"]["position_error_late_max"].get("q50")
+    metrics["causes_apart_late_error_median"] = apart
+    # a constant load T on both wheels adds 2 k_R T / (k_T S_v) to d2v/dt2 (Eq 31): on the
+    # surface the reaching law must supply it, which it does only at a large |s3|
+    from scipy.optimize import brentq
+
+    from .vehicle import VehicleParams
+
+    p = VehicleParams()
+    push = 2.0 * p.k_R * load / (p.k_T * p.S_v)
+    s_eq = (brentq(lambda x: abs(ImprovedLaw().rate(x)) - push, 0.0, 1e6) if push > 0 else 0.0)
+    metrics["load_equivalent_jerk"] = push
+    metrics["s3_to_balance_load"] = s_eq
     paragraph = (
         f"With +-{100 * uncertainty:g} % errors on every physical parameter and a "
         f"{load:g} N m load on each wheel, the median late error of the discrete design is "
         + ", ".join(f"{name} {v:.3g} m" for name, v in med.items() if v is not None)
         + f" (nominal vehicle: {nominal['discrete']:.3g} m); the best law here is {best}. "
-        "The controller cancels the nominal model exactly (Eq 49-50 and their discrete "
-        "counterpart); the likely cause is that a mismatch in the large k_R S dv/dt and "
-        "back-EMF terms acts as a disturbance far larger than the paper's reaching-law gains "
-        "(k1 = 1.5, k2 = 1.2) can reject, so the surfaces do not reach zero (median s3 "
+        f"Taken apart (improved law): the load alone gives a median of "
+        f"{apart['load only']:.3g} m, the parameter errors alone {apart['uncertainty only']:.3g} m; "
+        f"either breaks tracking. The controller cancels the nominal model exactly (Eq 49-50 "
+        f"and their discrete counterpart) and leaves everything else to the reaching law: a "
+        f"{load:g} N m load adds {push:.3g} m/s^3 to d2v/dt2 (Eq 31), which the improved law "
+        f"balances only at |s3| = {s_eq:.3g}, so the surface is never reached (median s3 "
         f"reaching time {res_d[best]['reaching_time_s3']['q50']:.3g} s against "
-        f"{nominal_reach['discrete']:.3g} s for the nominal vehicle) and the voltages sit at "
-        "the limit. The paper's claims concern the nominal "
-        "model; the robustness it gives as the reason for sliding mode control is not "
-        "delivered with these gains.")
+        f"{nominal_reach['discrete']:.3g} s nominal) and the voltages sit at the limit; a "
+        "mismatched model leaves residuals of the same kind in the large k_R S dv/dt and "
+        "back-EMF terms. The paper's claims concern the nominal model; the robustness it "
+        "gives as the reason for sliding mode control is not delivered with its reaching-law "
+        "gains (k1 = 1.5, k2 = 1.2).")
     report = "\n".join([
         "## Robustness (Monte Carlo)", "", "![Robustness](robustness.png)", "",
         f"Sine (Eq 54), 1 kHz, 20 s, from rest at the origin, {int(runs)} vehicles per row, "

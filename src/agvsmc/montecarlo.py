@@ -7,8 +7,9 @@ number of threads or the chunk size), runs the compiled batch kernel
 returns a :class:`MonteCarloResult`: one row per vehicle (its parameters and the metrics
 of :mod:`agvsmc.metrics`), quantiles, decimated series of a few vehicles.
 
-Memory: about 0.3 kB per vehicle for the results (9 parameters, 18 metrics, 7 final state
-values, flags) plus, per recorded vehicle, 96 bytes per recorded sample.
+Memory: about 0.4 kB per vehicle for the results (9 parameters, 3 pose values, 18 metrics,
+7 final state values, seed, flag and the draws) plus, per recorded vehicle, 96 bytes per
+recorded sample; the command's table and Parquet buffer about double that.
 """
 
 from __future__ import annotations
@@ -94,7 +95,10 @@ class Disturbance:
         if self.kind not in _DIST_KINDS:
             raise ParameterError(f"disturbance: kind must be one of {', '.join(_DIST_KINDS)}, "
                                  f"got {self.kind!r}")
-        check_real(self.amplitude, "amplitude", owner="disturbance")
+        a = check_real(self.amplitude, "amplitude", owner="disturbance")
+        if self.kind == "random" and a < 0:
+            raise ParameterError(f"disturbance: the random amplitude is a standard deviation "
+                                 f"and must be >= 0, got {a:g}")
         f = check_real(self.frequency, "frequency", owner="disturbance")
         if f < 0:
             raise ParameterError(f"disturbance: frequency must be >= 0, got {f:g}")
@@ -259,6 +263,8 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or not 1 <= runs <= MAX_RUNS:
         raise ParameterError(f"runs must be an integer in [1, {MAX_RUNS}], got {runs!r}")
     runs = int(runs)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2 ** 63:
+        raise ParameterError(f"seed must be an integer in [0, 2**63), got {seed!r}")
     uncertainty = uncertainty or Uncertainty()
     disturbance = disturbance or Disturbance()
     noise = noise or Noise()

@@ -269,8 +269,8 @@ def _cmd_simulate(args) -> int:
                       duration=args.duration, x0=args.x0,
                       feedforward=not args.no_feedforward, controller=args.controller)
     summary = to_json(result.summary())
-    write_files(args.out, {"timeseries.csv": result.to_csv(), "summary.json": summary,
-                           "tracking.png": figure_png(result.plot())})
+    write_files(args.out, {"timeseries.csv": result.csv_bytes(), "summary.json": summary,
+                           "tracking.png": figure_png(result.plot(), dpi=100)})
     if args.json:
         print(summary, end="")
     return 0

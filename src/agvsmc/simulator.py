@@ -87,6 +87,15 @@ class SimulationResult:
 
         Numbers are written with full double precision (shortest round-trip form).
         """
+        data = self.csv_bytes()
+        if path is None:
+            return data.decode("ascii")
+        with open(path, "wb") as fh:
+            fh.write(data)
+        return None
+
+    def csv_bytes(self) -> bytes:
+        """The CSV of :meth:`to_csv` as bytes (what `agvsmc simulate` writes)."""
         import io
 
         import pyarrow as pa
@@ -94,14 +103,10 @@ class SimulationResult:
 
         table = pa.table({name: getattr(self, name) for name in COLUMNS})
         buf = io.BytesIO()
+        buf.write((",".join(COLUMNS) + "\n").encode("ascii"))
         pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
                                                        quoting_style="none"))
-        text = ",".join(COLUMNS) + "\n" + buf.getvalue().decode("ascii")
-        if path is None:
-            return text
-        with open(path, "w", encoding="ascii") as fh:
-            fh.write(text)
-        return None
+        return buf.getvalue()
 
     def summary(self) -> dict:
         """``{"config": ..., "metrics": ...}`` (JSON-ready)."""

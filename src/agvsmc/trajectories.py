@@ -123,7 +123,7 @@ def _compile(x: str, y: str, name: str) -> Trajectory:
     derivs = []
     for e in (ex, ey):
         d = e
-        for k in range(ORDER + 1):
+        for _ in range(ORDER + 1):
             derivs.append(d.replace(sp.DiracDelta, lambda *a: sp.Integer(0)))
             d = sp.diff(d, t)
     scalar = sp.lambdify(t, derivs, modules="math")

@@ -30,12 +30,17 @@ SPEC = dict(uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.
 NOISY = dict(SPEC, noise=Noise(voltage=0.05), disturbance=Disturbance("random", 0.1))
 
 
-def throughput(n_vehicles: int, duration: float, spec: dict = SPEC) -> float:
+def throughput(n_vehicles: int, duration: float, spec: dict = SPEC,
+               repeat: int = 3) -> tuple[float, float]:
+    """(median, best) over ``repeat`` runs, vehicle-steps per second."""
     run_montecarlo(REF, runs=1, duration=0.01, **spec)  # load the compiled kernel
-    t0 = time.perf_counter()
-    run_montecarlo(REF, runs=n_vehicles, duration=duration, **spec)
-    wall = time.perf_counter() - t0
-    return n_vehicles * (int(round(duration * 1000)) + 1) / wall
+    rates = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        run_montecarlo(REF, runs=n_vehicles, duration=duration, **spec)
+        wall = time.perf_counter() - t0
+        rates.append(n_vehicles * (int(round(duration * 1000)) + 1) / wall)
+    return statistics.median(rates), max(rates)
 
 
 def subprocess_seconds(code: str, env: dict | None = None) -> float:
@@ -58,13 +63,14 @@ def main() -> None:
     simulate(REF, duration=20.0)
     single = 20_001 / (time.perf_counter() - t0)
     print(f"  single-run pure-Python path: {single:.3g} vehicle-steps/s")
+    print("  throughput, vehicle-steps/s (median / best of 3):")
     for n_vehicles, duration in ((1, 20.0), (1000, 20.0), (10_000, 5.0), (100_000, 0.5)):
-        rate = throughput(n_vehicles, duration)
-        print(f"  N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {rate:.3g} vehicle-steps/s "
-              f"({rate / single:.0f}x the single-run path)")
-    rate = throughput(10_000, 5.0, NOISY)
-    print(f"  N =   10000,  5.0 s at 1 kHz, with voltage noise and a random load: "
-          f"{rate:.3g} vehicle-steps/s")
+        med, best = throughput(n_vehicles, duration)
+        print(f"    N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {med:.3g} / {best:.3g} "
+              f"({med / single:.0f}x the single-run path)")
+    med, best = throughput(10_000, 5.0, NOISY)
+    print(f"    N =   10000,  5.0 s at 1 kHz, voltage noise and a random load: "
+          f"{med:.3g} / {best:.3g}")
     with tempfile.TemporaryDirectory() as out:
         starts = []
         for _ in range(3):

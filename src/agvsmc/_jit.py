@@ -48,7 +48,7 @@ TWINNED = (
     ("metrics", "metrics_start"), ("metrics", "_reach"), ("metrics", "metrics_step"),
     ("metrics", "_settled"), ("metrics", "metrics_result"),
     ("controller", "control_law"),
-    ("batch", "run_kernel"),
+    ("batch", "matrix2"), ("batch", "matrix3"), ("batch", "run_kernel"),
 )
 
 _PARALLEL = {"run_kernel"}

@@ -33,6 +33,17 @@ SERIES = ("t", "x", "y", "theta", "v", "omega", "e_x", "e_y", "s3", "s4", "u_lef
 DIST_NONE, DIST_CONSTANT, DIST_SINE, DIST_RANDOM = 0, 1, 2, 3
 
 
+def matrix2(a):
+    """A (2, 2) array as nested tuples (what the scalar functions take)."""
+    return ((a[0, 0], a[0, 1]), (a[1, 0], a[1, 1]))
+
+
+def matrix3(a):
+    """A (3, 3) array as nested tuples."""
+    return ((a[0, 0], a[0, 1], a[0, 2]), (a[1, 0], a[1, 1], a[1, 2]),
+            (a[2, 0], a[2, 1], a[2, 2]))
+
+
 def run_kernel(ref, x0, phys, seeds, n, T, ff, discrete, gains, motor, ddv_coef, law_code,
                law_params, phi_v, gam_v, phi_a, gam_a, node_tau, node_w, dist_kind,
                dist_amp, dist_freq, volt_noise, meas_noise, n_record, decimate, series_out,
@@ -79,19 +90,17 @@ def run_kernel(ref, x0, phys, seeds, n, T, ff, discrete, gains, motor, ddv_coef,
         dd = (ddv_coef[0], ddv_coef[1], ddv_coef[2])
         lp = (law_params[0], law_params[1], law_params[2], law_params[3], law_params[4],
               law_params[5])
-        pv = ((phi_v[0, 0], phi_v[0, 1]), (phi_v[1, 0], phi_v[1, 1]))
+        pv = matrix2(phi_v)
         gv = (gam_v[0], gam_v[1])
-        pa = ((phi_a[0, 0], phi_a[0, 1], phi_a[0, 2]), (phi_a[1, 0], phi_a[1, 1], phi_a[1, 2]),
-              (phi_a[2, 0], phi_a[2, 1], phi_a[2, 2]))
+        pa = matrix3(phi_a)
         ga = (gam_a[0], gam_a[1], gam_a[2])
         # this vehicle's own plant
         coef = model_coefficients(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 3],  # noqa: F821
                                   phys[i, 4], phys[i, 5], phys[i, 6], phys[i, 7], phys[i, 8])
         qphi_v, qgam_v, qphi_a, qgam_a, nodes = plant_coefficients(coef, T, node_tau, node_w)  # noqa: F821
-        qv = ((qphi_v[0, 0], qphi_v[0, 1]), (qphi_v[1, 0], qphi_v[1, 1]))
+        qv = matrix2(qphi_v)
         hv = (qgam_v[0], qgam_v[1])
-        qa = ((qphi_a[0, 0], qphi_a[0, 1], qphi_a[0, 2]), (qphi_a[1, 0], qphi_a[1, 1], qphi_a[1, 2]),
-              (qphi_a[2, 0], qphi_a[2, 1], qphi_a[2, 2]))
+        qa = matrix3(qphi_a)
         ha = (qgam_a[0], qgam_a[1], qgam_a[2])
         k_R_true = phys[i, 7]
         if noisy:
@@ -206,9 +215,18 @@ def kernel_inputs(ctrl: SMCController, reference, duration: float):
 def kernel(compiled: bool = True):
     """The compiled kernel, or the Python one (the reference implementation)."""
     if compiled:
+        import numba
+
         from ._jit import compiled as twins
 
-        return twins().run_kernel
+        fast = twins().run_kernel
+
+        def run(*args):
+            # dynamic scheduling in blocks of 16 vehicles: runs differ in cost (a vehicle
+            # that saturates or fails), so a static split would leave a thread idle
+            with numba.parallel_chunksize(16):
+                fast(*args)
+        return run
     from . import controller, metrics, vehicle, frames
 
     env = globals()

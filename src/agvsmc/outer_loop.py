@@ -94,15 +94,16 @@ def heading_rates(z: complex, dz: complex, ddz: complex) -> tuple[complex, compl
     """``w = (dz/dt)/z`` and ``dw/dt = (d2z/dt2)/z - w^2`` (1/s, 1/s^2); zero if ``|z| < Z_MIN``."""
     if abs(z) < Z_MIN:
         return 0j, 0j
-    w = dz / z
-    return w, ddz / z - w * w
+    r = 1.0 / z  # one complex division for both
+    w = dz * r
+    return w, ddz * r - w * w
 
 
 def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: complex) -> float:
     """``d3theta_d/dt3 = Im(d2w/dt2)``, rad/s^3; zero if ``|z| < Z_MIN``."""
     if abs(z) < Z_MIN:
         return 0.0
-    ddw = dddz / z - (ddz / z) * w - 2.0 * w * dw
+    ddw = (dddz - ddz * w) / z - 2.0 * w * dw
     return ddw.imag
 
 

@@ -340,12 +340,24 @@ def zoh_advance(phi_v, gam_v, phi_a, gam_a, nodes, X: float, Y: float, theta: fl
     """:func:`zoh_step` on the bare coefficients (tuples, or arrays in a compiled kernel)."""
     u1 = u_left + u_right
     u2 = u_right - u_left
+    c0 = math.cos(theta)
+    s0 = math.sin(theta)
     for j in range(len(nodes)):
         nd = nodes[j]
         vj = nd[1] * v + nd[2] * dv + nd[3] * u1
-        thj = nd[4] * theta + nd[5] * w + nd[6] * dw + nd[7] * u2
-        X += nd[0] * vj * math.cos(thj)
-        Y += nd[0] * vj * math.sin(thj)
+        # heading at the node relative to the start of the hold (the heading is a pure
+        # integrator: nd[4] = 1), then cos/sin by angle addition; within a millisecond the
+        # increment is tiny and its 7th-order series is exact to rounding
+        d = (nd[4] - 1.0) * theta + nd[5] * w + nd[6] * dw + nd[7] * u2
+        if abs(d) < 1e-2:
+            d2 = d * d
+            cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 / 720.0))
+            sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
+        else:
+            cd = math.cos(d)
+            sd = math.sin(d)
+        X += nd[0] * vj * (c0 * cd - s0 * sd)
+        Y += nd[0] * vj * (s0 * cd + c0 * sd)
     v_new = phi_v[0][0] * v + phi_v[0][1] * dv + gam_v[0] * u1
     dv_new = phi_v[1][0] * v + phi_v[1][1] * dv + gam_v[1] * u1
     th_new = phi_a[0][0] * theta + phi_a[0][1] * w + phi_a[0][2] * dw + gam_a[0] * u2

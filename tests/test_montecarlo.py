@@ -140,3 +140,17 @@ def test_cli_montecarlo_bad_input(capsys, tmp_path):
     _, err = capsys.readouterr()
     assert code == 2 and err.startswith("agvsmc: error: noise: expected NAME=STD")
     assert not (tmp_path / "mc").exists()
+
+
+def test_cli_initial_pose_spread(capsys, tmp_path):
+    code = main(["montecarlo", "--trajectory", "line", "--runs", "50", "--duration", "0.1",
+                 "--x0", "1,2,0.5", "--x0-spread", "0.1,0.05", "--out", str(tmp_path / "a")])
+    assert code == 0
+    df = pd.read_parquet(tmp_path / "a" / "runs.parquet")
+    assert abs(df["x0"].mean() - 1.0) < 0.05 and abs(df["theta0"].mean() - 0.5) < 0.03
+    assert 0.05 < df["y0"].std() < 0.15
+    code = main(["montecarlo", "--trajectory", "line", "--runs", "5", "--x0-spread", "1",
+                 "--out", str(tmp_path / "b")])
+    _, err = capsys.readouterr()
+    assert code == 2 and err == ("agvsmc: error: argument --x0-spread: expected two numbers "
+                                 "A,B, got '1'\n")

@@ -89,6 +89,13 @@ def _triple(text: str) -> tuple[float, float, float]:
     return tuple(number(p) for p in parts)
 
 
+def _pair(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected two numbers A,B, got {text!r}")
+    return tuple(number(p) for p in parts)
+
+
 def _simulate_epilog() -> str:
     from .controller import Gains
     from .trajectories import TRAJECTORIES
@@ -187,6 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--disturbance", default="none", metavar="SPEC", help="load torque (see below)")
     mc.add_argument("--noise", default=None, metavar="SPEC", help="noise std devs (see below)")
     mc.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    mc.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
+                    help="mean initial pose in m, m, rad (default 0,0,0)")
+    mc.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
+                    help="std of the initial position (m) and heading (rad), default 0,0")
     mc.add_argument("--duration", type=number, default=20.0, metavar="S", help="run length, s")
     mc.add_argument("--rate", type=number, default=1000.0, metavar="HZ", help="controller rate, Hz")
     mc.add_argument("--controller", default="discrete", metavar="MODE",
@@ -299,7 +310,8 @@ def _cmd_montecarlo(args) -> int:
     result = run_montecarlo(reference, runs=args.runs, seed=args.seed, uncertainty=uncertainty,
                             disturbance=disturbance, noise=noise, law=law,
                             rate_hz=args.rate, duration=args.duration,
-                            controller=args.controller, progress=progress)
+                            controller=args.controller, x0=args.x0,
+                            x0_spread=args.x0_spread, progress=progress)
     table = io.BytesIO()
     result.to_frame().to_parquet(table, index=False)
     summary = to_json(result.summary())

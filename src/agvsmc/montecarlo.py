@@ -279,6 +279,8 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
     x0 = tuple(check_real(v, n) for v, n in zip(x0, ("x0.X", "x0.Y", "x0.theta")))
     spread = tuple(check_real(v, n) for v, n in zip(x0_spread, ("x0_spread.position",
                                                                  "x0_spread.heading")))
+    if min(spread) < 0:
+        raise ParameterError(f"x0_spread must be >= 0, got {spread}")
     record = max(0, min(int(record), runs))
     decimate = max(1, int(decimate))
     chunk = max(1, int(chunk))

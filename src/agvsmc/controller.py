@@ -192,8 +192,11 @@ class SMCController:
         self._sp = ((reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0))
         self._T = 1.0 / self.rate_hz
         self._phi_v, self._gam_v, self._phi_a, self._gam_a = _ZERO2, (0.0, 0.0), _ZERO3, (0.0, 0.0, 0.0)
+        #: The exact ZOH model of the nominal vehicle the discrete design uses (None when
+        #: continuous); the simulator reuses it for a nominal plant instead of recomputing it.
+        self.design_plant: DiscretePlant | None = None
         if self._discrete:
-            dp = DiscretePlant.from_params(p, self._T)
+            dp = self.design_plant = DiscretePlant.from_params(p, self._T)
             self._phi_v, self._gam_v = dp.phi_v, dp.gam_v
             self._phi_a, self._gam_a = dp.phi_a, dp.gam_a
         self.reset()

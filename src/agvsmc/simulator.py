@@ -191,7 +191,10 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     t_grid = np.arange(n + 1) * dt
     if not isinstance(reference, Setpoint):
         reference.check_finite(t_grid)
-    dplant = DiscretePlant.from_params(plant_params, dt)
+    if plant is None and ctrl.design_plant is not None:
+        dplant = ctrl.design_plant  # the same nominal model, already discretised
+    else:
+        dplant = DiscretePlant.from_params(plant_params, dt)
 
     state = (X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     rows = array("d")  # 17 floats per sample, packed

@@ -1,29 +1,26 @@
-"""Batch engine groundwork: the compiled kernel is the single-run simulator, vehicle by vehicle."""
+"""The batch engine: the compiled closed loop is the single-run simulator, vehicle by vehicle."""
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import pytest
 
 from agvsmc import ParameterError, Setpoint, make_trajectory, simulate
-from agvsmc._jit import TWINNED, compiled
-from agvsmc.batch import SERIES, run_batch
-from agvsmc.metrics import METRIC_NAMES
-from agvsmc.reaching import LAWS, rate_by_code
+from agvsmc._jit import compiled, twins
+from agvsmc.laws import LAWS, rate_by_code
+from agvsmc.sim import COLUMNS, METRIC_NAMES, run_batch
 
 
 @pytest.mark.parametrize("mode", ["discrete", "continuous"])
 def test_one_vehicle_equals_the_single_run_simulator(mode):
     ref = make_trajectory("function")
     r = simulate(ref, duration=2.0, controller=mode, x0=(0.1, -0.2, 0.3))
-    final, metrics, series = run_batch(ref, [[0.1, -0.2, 0.3]], duration=2.0, controller=mode)
-    u = series[..., [SERIES.index("u_left"), SERIES.index("u_right")]]
-    assert np.max(np.abs(u[0, :, 0] - r.u_left)) <= 1e-12
-    assert np.max(np.abs(u[0, :, 1] - r.u_right)) <= 1e-12
-    assert final[0, 0] == pytest.approx(r.x[-1], abs=1e-12)
-    assert final[0, 1] == pytest.approx(r.y[-1], abs=1e-12)
-    for name, value in zip(METRIC_NAMES, metrics[0]):
+    b = run_batch(ref, [[0.1, -0.2, 0.3]], duration=2.0, controller=mode)
+    assert np.array_equal(b.t, r.t)
+    for j, name in enumerate(COLUMNS):
+        assert np.max(np.abs(b.data[0, :, j] - getattr(r, name))) <= 1e-12, name
+    np.testing.assert_allclose(b.final[0], r.final[0], rtol=0, atol=1e-12)
+    for name, value in zip(METRIC_NAMES, b.metric_table[0]):
         expected = r.metrics[name]
         if expected is None:
             assert np.isnan(value), name
@@ -34,26 +31,37 @@ def test_one_vehicle_equals_the_single_run_simulator(mode):
 def test_each_vehicle_is_its_own_run_and_threads_do_not_matter():
     ref = make_trajectory("sine")
     x0 = np.array([[0.0, 0.0, 0.0], [0.5, -0.3, 1.0], [-1.0, 0.2, -2.5]])
-    before = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        one, _, u1 = run_batch(ref, x0, duration=1.0, n_record=3)
-        numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS))
-        many, _, u2 = run_batch(ref, x0, duration=1.0, n_record=3)
-    finally:
-        numba.set_num_threads(before)
-    assert np.array_equal(one, many) and np.array_equal(u1, u2)
+    from agvsmc.sim import RunConfig, run_vehicles
+
+    config = RunConfig(reference=ref, duration=1.0, runs=3)
+    params = np.tile(np.asarray(config.vehicle.physical), (3, 1))
+    seeds = np.zeros(3, dtype=np.int64)
+    one = run_vehicles(config, x0, params, seeds, record=3, decimate=1, threads=1, block=1)
+    many = run_vehicles(config, x0, params, seeds, record=3, decimate=1, threads=2, block=1)
+    assert np.array_equal(one.final, many.final) and np.array_equal(one.data, many.data)
     for i in range(3):
         r = simulate(ref, duration=1.0, x0=tuple(x0[i]))
-        assert np.max(np.abs(u1[i, :, SERIES.index("u_left")] - r.u_left)) <= 1e-12
+        assert np.max(np.abs(one.u_left[i] - r.u_left)) <= 1e-12
 
 
 def test_python_kernel_equals_compiled_kernel():
     ref = make_trajectory("circle")
-    a, ma, ua = run_batch(ref, [[0.2, 0.1, 0.0]], duration=0.5, compiled=True)
-    b, mb, ub = run_batch(ref, [[0.2, 0.1, 0.0]], duration=0.5, compiled=False)
-    assert np.max(np.abs(ua - ub)) <= 1e-12 and np.max(np.abs(a - b)) <= 1e-12
-    np.testing.assert_allclose(ma, mb, rtol=1e-12, atol=1e-15)
+    a = run_batch(ref, [[0.2, 0.1, 0.0]], duration=0.5, compiled=True)
+    b = run_batch(ref, [[0.2, 0.1, 0.0]], duration=0.5, compiled=False)
+    assert np.max(np.abs(a.data - b.data)) <= 1e-12 and np.max(np.abs(a.final - b.final)) <= 1e-12
+    np.testing.assert_allclose(a.metric_table, b.metric_table, rtol=1e-12, atol=1e-15)
+
+
+def test_setpoints_run_in_the_batch_engine_too():
+    sp = Setpoint(v_d=1.0, theta_d=0.5)
+    r = simulate(sp, duration=1.0, rate_hz=500.0)
+    from agvsmc.sim import RunConfig, run_vehicles
+
+    config = RunConfig(reference=sp, duration=1.0, rate_hz=500.0)
+    b = run_vehicles(config, np.zeros((1, 3)), np.asarray([config.vehicle.physical]),
+                     np.zeros(1, dtype=np.int64), record=1, decimate=1)
+    assert np.max(np.abs(b.s3[0] - r.s3)) <= 1e-12 and np.max(np.abs(b.s4[0] - r.s4)) <= 1e-12
+    assert np.all(np.isnan(b.x_d[0]))
 
 
 @pytest.mark.parametrize("name", list(LAWS))
@@ -61,24 +69,36 @@ def test_compiled_rate_twins_equal_python(name):
     law = LAWS[name]()
     fast = compiled().rate_by_code
     for s in (-1e12, -3.0, -1e-9, 0.0, 0.4, 1.0, 7.5, 1e12):
-        assert fast(law.code, law.kernel_params, s) == rate_by_code(law.code, law.kernel_params, s)
+        expected = law.rate(s)
+        assert rate_by_code(law.code, law.kernel_params, s) == expected
+        assert fast(law.code, law.kernel_params, s) == expected
+
+
+def test_rate_by_code_refuses_an_unknown_code():
+    law = LAWS["improved"]()
+    with pytest.raises(ParameterError) as exc:
+        rate_by_code(len(LAWS), law.kernel_params, 1.0)
+    assert str(exc.value) == f"unknown reaching-law code {len(LAWS)}; the codes are 0 to {len(LAWS) - 1}"
+    with pytest.raises(ValueError, match="unknown reaching-law code"):
+        compiled().rate_by_code(len(LAWS), law.kernel_params, 1.0)
+    with pytest.raises(ValueError, match="unknown reaching-law code"):
+        compiled().rate_by_code(-1, law.kernel_params, 1.0)
 
 
 def test_every_twin_is_built_from_the_original_code():
-    import importlib
-
-    twins = compiled()
-    for mod, fn in TWINNED:
-        original = getattr(importlib.import_module(f"agvsmc.{mod}"), fn)
-        assert getattr(twins, fn).py_func.__code__ is original.__code__, fn
+    ns = compiled()
+    for fn in twins():
+        assert getattr(ns, fn.__name__).py_func.__code__ is fn.__code__, fn.__name__
     run_batch(make_trajectory("sine"), [[0.0, 0.0, 0.0]], duration=0.01)
-    assert twins.run_kernel.signatures  # compiled (or loaded from the cache) and run
+    from agvsmc.control import SMCController
+    from agvsmc.sim import loop, loop_for
+
+    kernel = loop_for(SMCController, compiled=True).run_chunk
+    assert kernel.py_func.__code__ is loop.run_chunk.__code__
+    assert kernel.signatures  # compiled (or loaded from the cache) and run
 
 
 def test_bad_batch_input():
     with pytest.raises(ParameterError) as exc:
         run_batch(make_trajectory("sine"), [[0.0, 0.0]], duration=0.1)
     assert str(exc.value) == "x0 must be finite poses of shape (N, 3), got (1, 2)"
-    with pytest.raises(ParameterError) as exc:
-        run_batch(Setpoint(), [[0.0, 0.0, 0.0]], duration=0.1)
-    assert str(exc.value) == "run_batch: setpoint references are not supported yet"

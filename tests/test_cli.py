@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from agvsmc.cli import main
-from agvsmc.reaching import LAWS, make_law
+from agvsmc.laws import LAWS, make_law
 
 LAW_NAMES = ["constant", "exponential", "power", "quick-power", "double-power", "improved"]
 QP = {"k1": 1.5, "k2": 1.2, "beta": 0.9}
@@ -144,9 +144,10 @@ QP1 = "quick-power --s0 1 "
 REACHING_ERRORS = [
     ("foo --s0 1", BAD_LAW),
     (QP1 + "-p x=1", "quick-power: unknown parameter 'x'; its parameters are k1, k2, beta"),
-    ("improved --s0 1 -p alpha=0.9", "improved: alpha must be > 1, got 0.9"),
+    ("improved --s0 1 -p alpha=0.9", "improved: alpha must be in (1, 100], got 0.9"),
     (QP1 + "-p beta=1.5", "quick-power: beta must be in (0, 1), got 1.5"),
-    (QP1 + "-p k1=-1", "quick-power: k1 must be > 0, got -1"),
+    (QP1 + "-p k1=-1", "quick-power: k1 must be in [1e-100, 1e+300], got -1"),
+    ("improved --s0 10 -p k1=1e-308", "improved: k1 must be in [1e-100, 1e+300], got 1e-308"),
     (QP1 + "-p k1=nan", "quick-power: k1 must be finite, got nan"),
     (QP1 + "-p k1=abc", "argument -p/--param: k1: expected a number, got 'abc'"),
     (QP1 + "-p k1", "argument -p/--param: expected NAME=VALUE, got 'k1'"),

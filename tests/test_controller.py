@@ -9,11 +9,12 @@ import pytest
 import sympy as sp
 
 from agvsmc import ParameterError
-from agvsmc.controller import Gains, SMCController, Setpoint
-from agvsmc.outer_loop import heading_jerk, heading_rates, speed_profile, travel_direction
-from agvsmc.reaching import DoublePowerLaw, ImprovedLaw, QuickPowerLaw
-from agvsmc.simulator import simulate
-from agvsmc.trajectories import Trajectory, make_trajectory
+from agvsmc.control import Gains, SMCController
+from agvsmc.paths import Setpoint
+from agvsmc.control.outer_loop import heading_jerk, heading_rates, speed_profile, travel_direction
+from agvsmc.laws import DoublePowerLaw, ImprovedLaw, QuickPowerLaw
+from agvsmc.sim import simulate
+from agvsmc.paths import Trajectory, make_trajectory
 
 
 def test_heading_and_speed_derivatives_against_sympy():
@@ -74,9 +75,9 @@ def test_step_loop_reproduces_the_simulator(mode):
     ref = make_trajectory("function")
     r = simulate(ref, rate_hz=500.0, duration=2.0, controller=mode)
     assert r.config["controller"] == mode
-    from agvsmc.vehicle import DiscretePlant, VehicleParams
+    from agvsmc.plant import DiscretePlant, VehicleParams
 
-    ctrl = SMCController(ref, rate_hz=500.0, controller=mode)
+    ctrl = SMCController(ref, rate_hz=500.0, mode=mode)
     plant = DiscretePlant.from_params(VehicleParams(), ctrl.dt)
     state = (0.0,) * 7
     for k in range(len(r.t)):
@@ -116,8 +117,10 @@ def test_bad_state_is_named(state, message):
     ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
     ({"rate_hz": 2e5}, "rate_hz must be in [10, 100000], got 200000"),
     ({"law": "improved"}, "law must be a ReachingLaw, got 'improved'"),
-    ({"controller": "digital"}, "unknown controller 'digital'; choose from discrete, "
-                                "continuous"),
+    ({"mode": "digital"}, "unknown SMC mode 'digital'; choose from discrete, continuous"),
+    ({"gains": 5}, "gains must be a Gains, got 5"),
+    ({"vehicle": {}}, "vehicle must be a VehicleParams, got {}"),
+    ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
 ])
 def test_bad_controller_arguments(kwargs, message):
     with pytest.raises(ParameterError) as exc:
@@ -167,7 +170,7 @@ def test_discrete_attitude_channel_follows_the_discrete_law():
 
 def test_discrete_law_lands_on_the_surface_without_chattering():
     """The constant law would chatter by +-T k around 0; the clamp lands it exactly."""
-    from agvsmc.reaching import ConstantLaw
+    from agvsmc.laws import ConstantLaw
 
     r = simulate(Setpoint(v_d=1.0, theta_d=0.0), law=ConstantLaw(k=2.0), rate_hz=100.0,
                  duration=3.0, controller="discrete")
@@ -177,21 +180,30 @@ def test_discrete_law_lands_on_the_surface_without_chattering():
     assert np.max(np.abs(r.s3[150:])) < 1e-12
 
 
-LATE_CASES = [(name, rate) for name in ("line", "sine", "function") for rate in (100.0, 1000.0)]
-
-
-@pytest.mark.parametrize("name,rate", [
-    pytest.param(n, r, marks=pytest.mark.xfail(strict=True, reason=(
-        "late window [10, 20] s still holds the e^-t outer-loop transient from the "
-        "1 m initial offset: discrete 1.83e-4 m vs continuous 6.33e-5 m, whose 1 kHz "
-        "sampling error happens to shorten the reaching phase (continuous at 10 kHz: "
-        "1.74e-4 m); see the closing note")))
-    if (n, r) == ("line", 1000.0) else (n, r) for n, r in LATE_CASES])
-def test_discrete_beats_continuous_on_the_late_error(name, rate):
+@pytest.mark.parametrize("name", ["sine", "function"])
+@pytest.mark.parametrize("rate", [100.0, 1000.0])
+def test_discrete_beats_continuous_on_the_curved_references(name, rate):
     ref = make_trajectory(name)
     disc = simulate(ref, rate_hz=rate, controller="discrete").metrics
     cont = simulate(ref, rate_hz=rate, controller="continuous").metrics
     assert disc["position_error_late_max"] < cont["position_error_late_max"]
+
+
+def test_on_the_line_both_designs_are_exact_once_the_start_has_decayed():
+    """The line's only error is the transient of the start from rest (e^-t, outer loop):
+    the late window of a 20 s run measures that transient, in which the continuous design
+    happens to be ahead at 1 kHz (6.3e-5 m against 1.8e-4 m from the origin, 4.0e-5 m
+    against 9.9e-5 m from rest on the reference; reported by the sampling study). After 40 s
+    both are at rounding level; at 100 Hz the discrete design is ahead from either start."""
+    ref = make_trajectory("line")
+    on_ref = (1.0, 0.0, math.pi / 4)
+    for x0 in ((0.0, 0.0, 0.0), on_ref):
+        d = simulate(ref, rate_hz=100.0, controller="discrete", x0=x0).metrics
+        c = simulate(ref, rate_hz=100.0, controller="continuous", x0=x0).metrics
+        assert d["position_error_late_max"] < 1e-3 < 0.1 < c["position_error_late_max"]
+    for mode in ("discrete", "continuous"):
+        m = simulate(ref, rate_hz=1000.0, controller=mode, duration=40.0).metrics
+        assert m["position_error_final"] < 1e-10
 
 
 @pytest.mark.parametrize("rate,target", [(1000.0, 2e-4), (100.0, 1.5e-3)])

@@ -8,11 +8,12 @@ import numpy as np
 
 import pytest
 
-from agvsmc.controller import Setpoint
-from agvsmc.experiments import EXPERIMENTS, reproduce
-from agvsmc.reaching import make_law
-from agvsmc.simulator import simulate
-from agvsmc.trajectories import make_trajectory
+from agvsmc.paths import Setpoint
+from agvsmc.report import reproduce
+from agvsmc.studies import EXPERIMENTS
+from agvsmc.laws import make_law
+from agvsmc.sim import simulate
+from agvsmc.paths import make_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -66,11 +67,12 @@ def test_fig6_numbers(outputs):
 
 
 def test_fig5_degenerate_targets_do_not_crash():
-    from agvsmc.experiments import run_experiment
+    from agvsmc.report.sections import SECTIONS
+    from agvsmc.studies import run_experiment
 
     res = run_experiment("fig5", v_d=0.0, theta_d=0.0, duration=1.0, rate=1000.0)
     assert res.metrics["laws"]["improved"]["settling_time_v"] == 0.0
-    assert "no run has a reaching phase to compare" in res.report
+    assert "no run has a reaching phase to compare" in SECTIONS["fig5"](res).text
 
 
 def test_sampling_numbers(outputs):
@@ -94,8 +96,8 @@ def test_sampling_numbers(outputs):
 
 
 def test_robustness_numbers(outputs):
-    from agvsmc.metrics import METRIC_NAMES
-    from agvsmc.montecarlo import Disturbance, Uncertainty, run_montecarlo
+    from agvsmc.sim.metrics import METRIC_NAMES
+    from agvsmc.sim import Disturbance, Uncertainty, run_montecarlo
 
     _, _, metrics, report = outputs
     m = metrics["robustness"]
@@ -103,7 +105,7 @@ def test_robustness_numbers(outputs):
     again = run_montecarlo(make_trajectory("sine"), runs=1000, seed=0, law=make_law("improved"),
                            uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1),
                            controller="discrete")
-    late = again.metrics[~again.failed, METRIC_NAMES.index("position_error_late_max")]
+    late = again.metric_table[~again.failed, METRIC_NAMES.index("position_error_late_max")]
     row = m["results"]["discrete"]["improved"]
     assert row["position_error_late_max"]["q50"] == pytest.approx(float(np.quantile(late, 0.5)))
     assert row["failures"] == int(np.count_nonzero(again.failed))

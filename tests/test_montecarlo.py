@@ -5,17 +5,16 @@ from __future__ import annotations
 import json
 import os
 
-import numba
 import numpy as np
 import pandas as pd
 import pytest
 
 from agvsmc import ParameterError, make_trajectory, simulate
 from agvsmc.cli import main
-from agvsmc.metrics import METRIC_NAMES
-from agvsmc.montecarlo import (Disturbance, Noise, Uncertainty, parse_disturbance,
+from agvsmc.sim.metrics import METRIC_NAMES
+from agvsmc.sim import (Disturbance, Noise, Uncertainty, parse_disturbance,
                                parse_noise, run_montecarlo)
-from agvsmc.vehicle import PHYSICAL, VehicleParams
+from agvsmc.plant import PHYSICAL, VehicleParams
 
 REF = make_trajectory("sine")
 SPEC = dict(runs=12, seed=7, uncertainty=Uncertainty(0.2),
@@ -24,25 +23,21 @@ SPEC = dict(runs=12, seed=7, uncertainty=Uncertainty(0.2),
 
 
 def test_seed_gives_identical_results_whatever_threads_and_chunks():
-    before = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        a = run_montecarlo(REF, **SPEC, chunk=5)
-        numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS))
-        b = run_montecarlo(REF, **SPEC, chunk=4096)
-    finally:
-        numba.set_num_threads(before)
-    assert np.array_equal(a.metrics, b.metrics, equal_nan=True)
-    assert np.array_equal(a.final, b.final) and np.array_equal(a.params, b.params)
-    c = run_montecarlo(REF, **{**SPEC, "seed": 8})
-    assert not np.array_equal(a.metrics, c.metrics, equal_nan=True)
+    a = run_montecarlo(REF, **SPEC, chunk=5, threads=1)
+    b = run_montecarlo(REF, **SPEC, chunk=4096, threads=2)
+    c = run_montecarlo(REF, **SPEC, chunk=1, threads=2)
+    for other in (b, c):
+        assert np.array_equal(a.metric_table, other.metric_table, equal_nan=True)
+        assert np.array_equal(a.final, other.final) and np.array_equal(a.params, other.params)
+    d = run_montecarlo(REF, **{**SPEC, "seed": 8})
+    assert not np.array_equal(a.metric_table, d.metric_table, equal_nan=True)
 
 
 def test_python_and_compiled_kernels_agree_with_noise():
     spec = {**SPEC, "runs": 3, "duration": 0.3}
     a = run_montecarlo(REF, **spec, compiled=True)
     b = run_montecarlo(REF, **spec, compiled=False)
-    np.testing.assert_allclose(a.metrics, b.metrics, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(a.metric_table, b.metric_table, rtol=1e-12, atol=1e-15)
 
 
 def test_a_nominal_vehicle_is_the_single_run():
@@ -50,9 +45,9 @@ def test_a_nominal_vehicle_is_the_single_run():
     run = simulate(REF, duration=2.0)
     for j, name in enumerate(METRIC_NAMES):
         expected = run.metrics[name]
-        assert (np.isnan(res.metrics[0, j]) if expected is None
-                else res.metrics[0, j] == pytest.approx(expected, rel=1e-12, abs=1e-15)), name
-    np.testing.assert_allclose(res.series[0, :, 10], run.u_left, atol=1e-12)
+        assert (np.isnan(res.metric_table[0, j]) if expected is None
+                else res.metric_table[0, j] == pytest.approx(expected, rel=1e-12, abs=1e-15)), name
+    np.testing.assert_allclose(res.u_left[0], run.u_left, atol=1e-12)
 
 
 def test_parameter_draws_follow_the_specification():
@@ -82,7 +77,8 @@ def test_a_load_holds_the_vehicle_back_and_a_negative_one_pushes_it():
     assert held.final[0, 0] < free.final[0, 0] < pushed.final[0, 0]
     assert held.final[0, 1] < free.final[0, 1] < pushed.final[0, 1]
     late = METRIC_NAMES.index("position_error_late_max")
-    assert min(held.metrics[0, late], pushed.metrics[0, late]) > 1.5 * free.metrics[0, late]
+    assert (min(held.metric_table[0, late], pushed.metric_table[0, late])
+            > 1.5 * free.metric_table[0, late])
 
 
 @pytest.mark.parametrize("text,expected", [
@@ -98,12 +94,21 @@ def test_parse_disturbance(text, expected):
                                           "random:A, got 'sine:1'"),
     (lambda: parse_noise("volt=1"), "noise: expected NAME=STD with NAME one of voltage, position, "
      "heading, speed, acceleration, yaw_rate, yaw_acceleration; got 'volt=1'"),
-    (lambda: parse_noise("voltage=-1"), "noise: voltage must be >= 0, got -1"),
+    (lambda: parse_noise("voltage=-1"), "noise: voltage must be in [0, 1e+06], got -1"),
     (lambda: Uncertainty(1.0), "uncertainty: r error 1 would allow a non-positive parameter"),
     (lambda: Uncertainty({"mass": 0.1}).relative(), "uncertainty: unknown parameter 'mass'; "
      "choose from r, l, J, M, m, J_z, k_T, k_R, k_e"),
-    (lambda: run_montecarlo(REF, runs=0), "runs must be an integer in [1, 1000000], got 0"),
-    (lambda: run_montecarlo(REF, runs=1, seed=-1), "seed must be an integer in [0, 2**63), got -1"),
+    (lambda: run_montecarlo(REF, runs=0), "runs must be in [1, 1e+06], got 0"),
+    (lambda: run_montecarlo(REF, runs=10.5), "runs must be an integer, got 10.5"),
+    (lambda: run_montecarlo(REF, runs=1, seed=-1), "seed must be in [0, 9.22337e+18), got -1"),
+    (lambda: run_montecarlo(REF, runs=1, duration=1e9), "duration * rate_hz must be at most "
+                                                        "5e+06 samples, got 1e+12"),
+    (lambda: run_montecarlo(REF, runs=1, x0=(0, 0.5)), "x0 must be X,Y,THETA (3 numbers), got 2"),
+    (lambda: run_montecarlo(REF, runs=1, x0_spread=(1e308, 0)),
+     "x0_spread.position must be in [0, 1e+07], got 1e+308"),
+    (lambda: parse_noise("voltage=1,voltage=2"), "noise: voltage given twice"),
+    (lambda: parse_noise(""), "noise: expected NAME=STD with NAME one of voltage, position, "
+     "heading, speed, acceleration, yaw_rate, yaw_acceleration; got ''"),
     (lambda: Disturbance("random", -1.0), "disturbance: the random amplitude is a standard "
                                           "deviation and must be >= 0, got -1"),
 ])
@@ -119,7 +124,8 @@ def test_cli_montecarlo(capsys, tmp_path):
                  "--disturbance", "sine:0.1,1", "--noise", "voltage=0.02", "--seed", "4",
                  "--duration", "1", "--out", str(out), "--json"])
     stdout, err = capsys.readouterr()
-    assert (code, err) == (0, "")  # no progress bar when stderr is not a terminal
+    # no progress bar when stderr is not a terminal; one line if the engine compiles first
+    assert code == 0 and err in ("", "agvsmc: compiling the batch engine (once, about 15 s)\n")
     assert sorted(os.listdir(out)) == ["montecarlo.png", "runs.parquet", "summary.json"]
     df = pd.read_parquet(out / "runs.parquet")
     assert len(df) == 20 and list(df.columns[:10]) == ["vehicle", *PHYSICAL]
@@ -130,8 +136,7 @@ def test_cli_montecarlo(capsys, tmp_path):
     again = run_montecarlo(make_trajectory("line"), runs=20, seed=4, uncertainty=Uncertainty(0.1),
                            disturbance=Disturbance("sine", 0.1, 1.0), noise=Noise(voltage=0.02),
                            duration=1.0)
-    np.testing.assert_array_equal(late.to_numpy(), again.metrics[:, METRIC_NAMES.index(
-        "position_error_late_max")])
+    np.testing.assert_array_equal(late.to_numpy(), again.metrics["position_error_late_max"])
 
 
 def test_cli_montecarlo_bad_input(capsys, tmp_path):

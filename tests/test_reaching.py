@@ -12,8 +12,10 @@ from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
 from agvsmc import ParameterError
-from agvsmc.experiments import fig4
-from agvsmc.reaching import (
+from agvsmc.laws import timing
+from agvsmc.report.sections import SECTIONS
+from agvsmc.studies import run_experiment
+from agvsmc.laws import (
     LAWS, ConstantLaw, DoublePowerLaw, ExponentialLaw, ImprovedLaw, PowerLaw,
     QuickPowerLaw, make_law,
 )
@@ -106,7 +108,7 @@ def test_improved_reaching_time_for_huge_s0():
 def test_closed_forms_against_quadrature(cls, a_hi, a_lo):
     law = cls()
     assert law._travel_time(a_hi, a_lo) == pytest.approx(
-        law._quadrature_time(a_hi, a_lo), rel=1e-11)
+        timing.quadrature_time(law, a_hi, a_lo), rel=1e-11)
 
 
 def test_closed_forms_by_hand():
@@ -181,7 +183,7 @@ def test_solve_against_solve_ivp(law, s0):
 def test_closed_form_inverse_against_generic_ode(cls):
     law = cls()
     t = np.linspace(0.0, 0.999 * law.reaching_time(10.0), 300)
-    np.testing.assert_allclose(law._magnitude_at(10.0, t), law._ode_magnitude(10.0, t),
+    np.testing.assert_allclose(law._magnitude_at(10.0, t), timing.ode_magnitude(law, 10.0, t),
                                rtol=0, atol=1e-10)
 
 
@@ -262,12 +264,14 @@ def test_property_bound_and_monotone_time_to(law, s0, fracs):
 # --- invalid input ----------------------------------------------------------------------
 
 @pytest.mark.parametrize("cls,kwargs,msg", [
-    (ImprovedLaw, {"alpha": 1.0}, "improved: alpha must be > 1, got 1"),
-    (DoublePowerLaw, {"alpha": 0.5}, "double-power: alpha must be > 1, got 0.5"),
+    (ImprovedLaw, {"alpha": 1.0}, "improved: alpha must be in (1, 100], got 1"),
+    (DoublePowerLaw, {"alpha": 0.5}, "double-power: alpha must be in (1, 100], got 0.5"),
+    (DoublePowerLaw, {"alpha": 500.0}, "double-power: alpha must be in (1, 100], got 500"),
     (QuickPowerLaw, {"beta": 1.0}, "quick-power: beta must be in (0, 1), got 1"),
     (PowerLaw, {"beta": 0.0}, "power: beta must be in (0, 1), got 0"),
-    (ImprovedLaw, {"k2": 0.0}, "improved: k2 must be > 0, got 0"),
-    (ImprovedLaw, {"c1": -1.0}, "improved: c1 must be > 0, got -1"),
+    (ImprovedLaw, {"k2": 0.0}, "improved: k2 must be in [1e-100, 1e+300], got 0"),
+    (ImprovedLaw, {"k1": 1e-308}, "improved: k1 must be in [1e-100, 1e+300], got 1e-308"),
+    (ImprovedLaw, {"c1": -1.0}, "improved: c1 must be in (0, 1e+06], got -1"),
     (ConstantLaw, {"k": float("inf")}, "constant: k must be finite, got inf"),
     (ExponentialLaw, {"epsilon": float("nan")}, "exponential: epsilon must be finite, got nan"),
     (ExponentialLaw, {"k": "2"}, "exponential: k must be a real number, got '2'"),
@@ -318,12 +322,13 @@ def test_invalid_arguments(call, msg):
 # --- the Fig 4 numbers that go into report.md --------------------------------------------
 
 def test_fig4_metrics_are_the_verified_values():
-    res = fig4(s0=10.0, band=0.01)
+    res = run_experiment("fig4", s0=10.0, band=0.01)
+    section = SECTIONS["fig4"](res)
     for name, m in res.metrics["laws"].items():
         law = make_law(name)
         assert m["params"] == law.as_dict()
         assert m["reaching_time"] == pytest.approx(_mp_time(law, 10.0), rel=1e-9)
         assert m["time_to_level"] == pytest.approx(_ivp_time_to(law, 10.0, 0.1), rel=1e-8)
         assert m["bound"] >= m["reaching_time"]
-        assert f"| {name} | {m['reaching_time']:.6g} |" in res.report
-    assert set(res.figures) == {"fig4_reaching.png"}
+        assert f"| {name} | {m['reaching_time']:.6g} |" in section.text
+    assert set(section.figures) == {"fig4_reaching.png"}

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from agvsmc.reaching import (
+from agvsmc.laws import (
     DoublePowerLaw, ExponentialLaw, ImprovedLaw, PowerLaw, QuickPowerLaw,
 )
 

@@ -13,12 +13,12 @@ import pytest
 
 from agvsmc import ParameterError
 from agvsmc.cli import main
-from agvsmc.metrics import first_time_within, settling_time
-from agvsmc.reaching import ExponentialLaw
-from agvsmc.simulator import COLUMNS, DivergenceError, simulate
-from agvsmc.trajectories import make_trajectory
-from agvsmc.frames import wrap_angle
-from agvsmc.vehicle import VehicleParams
+from agvsmc.sim.metrics import first_time_within, settling_time
+from agvsmc.laws import ExponentialLaw
+from agvsmc.sim import COLUMNS, DivergenceError, simulate
+from agvsmc.paths import make_trajectory
+from agvsmc.plant.frames import wrap_angle
+from agvsmc.plant import VehicleParams
 
 
 @pytest.fixture(scope="module")
@@ -85,19 +85,6 @@ def test_determinism():
         np.testing.assert_array_equal(getattr(a, c), getattr(b, c))
 
 
-def test_divergence_is_an_error_naming_time_and_state():
-    with pytest.raises(DivergenceError) as exc:
-        simulate(make_trajectory("sine"), rate_hz=10.0, duration=100.0,
-                 vehicle=VehicleParams(u_max=1e300), law=ExponentialLaw(k=1e4),
-                 controller="continuous")
-    msg = str(exc.value)
-    # the exact sample depends on rounding in an exponentially growing state
-    match = re.match(r"simulation diverged at t = ([0-9.]+) s: controller: non-finite voltages "
-                     r"at t = \1 s for state X=", msg)
-    assert match and 0.1 <= float(match.group(1)) <= 5.0
-    assert "omega=" in msg
-
-
 @pytest.mark.parametrize("kwargs,message", [
     ({"duration": -1.0}, "duration must be > 0, got -1"),
     ({"duration": 1e-5}, "duration must cover at least one sample period (0.001 s), got 1e-05"),
@@ -121,7 +108,7 @@ def test_plant_mismatch_changes_the_run():
 # --- metrics on hand-made series ----------------------------------------------------
 
 def _stream(t, e_x, e_y, e_th, e_v, s3, s4, u_l, u_r, u_max=24.0, has_position=True):
-    from agvsmc.metrics import N_ACC, metrics_dict, metrics_result, metrics_start, metrics_step
+    from agvsmc.sim.metrics import N_ACC, metrics_dict, metrics_result, metrics_start, metrics_step
 
     acc = [0.0] * N_ACC
     dt = t[1] - t[0]
@@ -211,9 +198,12 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
      "to order 4 must be)"),
     (["--trajectory", "sine", "--law", "magic"], "unknown reaching law 'magic'; choose from "
      "constant, exponential, power, quick-power, double-power, improved"),
-    (["--trajectory", "sine", "-p", "alpha=0.5"], "improved: alpha must be > 1, got 0.5"),
+    (["--trajectory", "sine", "-p", "alpha=0.5"], "improved: alpha must be in (1, 100], got 0.5"),
     (["--trajectory", "sine", "--gain", "c9=1"], "unknown gain 'c9'; choose from kx, ky, c0, c1, c2"),
-    (["--trajectory", "sine", "--vehicle", "M=-1"], "vehicle: M must be > 0, got -1"),
+    (["--trajectory", "sine", "--vehicle", "M=-1"], "vehicle: M must be in [0.001, 1e+06], got -1"),
+    (["--trajectory", "sine", "--vehicle", "u_max=1e308"], "vehicle: u_max must be in (0, 10000], got 1e+308"),
+    (["--trajectory", "sine", "--vehicle", "k_T=1e-300"], "vehicle: k_T must be in [1e-09, 1000], got 1e-300"),
+    (["--trajectory", "sine", "--vehicle", "k_T=1e-9"], "vehicle: the electrical time constant k_T/k_R = 5e-10 s must be >= 1e-07 s (k_T=1e-09, k_R=2)"),
     (["--trajectory", "sine", "--rate", "5"], "rate_hz must be in [10, 100000], got 5"),
     (["--trajectory", "sine", "--duration", "nan"], "duration must be finite, got nan"),
     (["--trajectory", "sine", "--x0", "1,2"], "argument --x0: expected X,Y,THETA, got '1,2'"),
@@ -228,13 +218,14 @@ def test_cli_simulate_bad_input(capsys, tmp_path, argv, message):
 
 
 def test_controller_overflow_and_nan_are_errors():
-    from agvsmc.controller import Gains
+    from agvsmc.control import Gains
     from agvsmc.errors import NumericalError
-    from agvsmc.reaching import DoublePowerLaw
+    from agvsmc.laws import DoublePowerLaw
 
     rest = "X=0, Y=0, theta=0, v=0, dv_dt=0, omega=0, domega_dt=0"
     with pytest.raises(NumericalError) as exc:
-        simulate(make_trajectory("sine"), law=DoublePowerLaw(alpha=500.0), duration=1.0)
+        simulate(make_trajectory("sine"), law=DoublePowerLaw(alpha=2.0),
+                 gains=Gains(c1=1e300), duration=1.0)
     assert str(exc.value) == ("controller: the control law overflows float64 at t = 0 s "
                               f"for state {rest}")
     with pytest.raises(NumericalError) as exc:

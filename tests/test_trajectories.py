@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from agvsmc import ParameterError
-from agvsmc.expressions import ExpressionError, parse_expression
-from agvsmc.trajectories import TRAJECTORIES, Trajectory, make_trajectory
+from agvsmc.paths.expressions import ExpressionError, parse_expression
+from agvsmc.paths import TRAJECTORIES, Trajectory, make_trajectory, sample_reference
 
 ALLOWED = ("(use numbers, t, pi, e, + - * / ** and sin, cos, tan, exp, log, sqrt, abs, "
            "tanh, sinh, cosh, atan, asin, acos)")
@@ -72,7 +72,7 @@ def test_user_expression_derivatives():
 def test_undefined_reference_is_reported_with_time():
     tr = Trajectory.from_expressions("t", "sqrt(t - 1)")
     with pytest.raises(ParameterError) as exc:
-        tr.check_finite(np.linspace(0, 2, 5))
+        sample_reference(tr, np.linspace(0, 2, 5))
     assert str(exc.value) == ("trajectory custom: not finite at t = 0 s "
                               "(derivatives up to order 4 must be)")
     with pytest.raises(ParameterError) as exc:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from agvsmc.frames import vehicle_to_world, world_to_vehicle, wrap_angle, wrap_angle_scalar
-from agvsmc.simulator import simulate
-from agvsmc.trajectories import make_trajectory
-from agvsmc.vehicle import DiscretePlant, VehicleParams, linear_model, state_derivative
+from agvsmc.plant.frames import vehicle_to_world, world_to_vehicle, wrap_angle, wrap_angle_scalar
+from agvsmc.sim import simulate
+from agvsmc.paths import make_trajectory
+from agvsmc.plant import DiscretePlant, VehicleParams, linear_model, state_derivative
 
 
 # --- frames -------------------------------------------------------------------------
@@ -138,10 +138,10 @@ def test_discrete_plant_one_long_hold(rate):
 def test_vehicle_parameters_validated():
     with pytest.raises(ValueError) as exc:
         VehicleParams(J_z=0.0)
-    assert str(exc.value) == "vehicle: J_z must be > 0, got 0"
+    assert str(exc.value) == "vehicle: J_z must be in [1e-06, 1e+08], got 0"
 
 
-@pytest.mark.parametrize("k_T,rate", [(1e-7, 1000.0), (1e-9, 10.0), (0.2, 1000.0)])
+@pytest.mark.parametrize("k_T,rate", [(2e-7, 1000.0), (2e-7, 10.0), (0.2, 1000.0)])
 def test_discrete_plant_for_extreme_motor_time_constants(k_T, rate):
     """Graded sub-steps keep a stiff (or a slow) motor exact and cheap."""
     p = VehicleParams(k_T=k_T)
@@ -154,5 +154,5 @@ def test_discrete_plant_for_extreme_motor_time_constants(k_T, rate):
                     method="Radau", rtol=1e-12, atol=1e-14).y[:, -1]
     np.testing.assert_allclose(got[:2], ref[:2], rtol=0, atol=1e-9)
     # the compiled-friendly expm (scaling and squaring) loses a little at stiffness 1e8
-    rtol = 1e-6 if k_T < 1e-8 else 1e-9
+    rtol = 1e-9
     np.testing.assert_allclose(got[2:], ref[2:], rtol=rtol, atol=1e-9)

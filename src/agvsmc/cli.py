@@ -1,45 +1,67 @@
 """Command line: ``agvsmc reaching``, ``simulate``, ``montecarlo`` and ``reproduce``.
 
-A thin shell over the library. Bad input of any kind ends in one line on
-stderr, ``agvsmc: error: ...``, and exit code 2, with nothing written.
+A thin shell over the library. Bad input of any kind ends in one line on stderr,
+``agvsmc: error: ...``, and exit code 2, with nothing written; Ctrl-C ends in
+``agvsmc: interrupted`` and exit code 130 (SIGTERM: ``agvsmc: terminated``, 143), with
+every output file as it was or complete.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import re
+import signal
 import sys
+import threading
 import warnings
 from typing import Sequence
 
 from . import __version__
-from .errors import AgvsmcError
-from .reaching import LAWS, make_law
+from .errors import AgvsmcError, NumericalError
+from .laws import LAWS, make_law
+from .validation import parse_number
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser"]
 
 
 class UsageError(Exception):
     """A command-line usage error (reported in one line, exit code 2)."""
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived (raised by the handler the command line installs)."""
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # noqa: D401 - argparse hook
         raise UsageError(message)
 
 
-_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(inf|infinity|nan)",
-                     re.IGNORECASE)
-
-
 def number(text: str) -> float:
-    """A decimal number as typed: ``12``, ``-1.5e-3``, ``.5`` (and ``inf``/``nan``,
-    which the validation then rejects by name). Nothing is evaluated."""
-    t = text.strip()
-    if not _NUMBER.fullmatch(t):
+    """A decimal number as typed: ``12``, ``-1.5e-3``, ``.5`` (and ``inf``/``nan``, which the
+    validation then rejects by name). ASCII digits only; nothing is evaluated."""
+    x = parse_number(text)
+    if x is None:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
-    return float(t)
+    return x
+
+
+_INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
+
+
+def integer(text: str) -> int:
+    """A decimal integer as typed (ASCII digits only)."""
+    t = text.strip()
+    if not _INTEGER.fullmatch(t) or len(t) > 30:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
+    return int(t)
 
 
 def _assignment(text: str) -> tuple[str, float]:
@@ -48,38 +70,16 @@ def _assignment(text: str) -> tuple[str, float]:
     name = name.strip()
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    try:
-        return name, number(value)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(
-            f"{name}: expected a number, got {value.strip()!r}") from None
+    x = parse_number(value)
+    if x is None:
+        raise argparse.ArgumentTypeError(f"{name}: expected a number, got {value.strip()!r}")
+    return name, x
 
 
 def _directory(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError("must not be empty")
     return text
-
-
-def _laws_epilog() -> str:
-    lines = ["reaching laws and their parameters (-p NAME=VALUE):"]
-    for name, cls in LAWS.items():
-        lines.append(f"  {name}: {cls.equation}")
-        for pname, doc in cls.parameter_docs().items():
-            lines.append(f"      {pname:<8s}{doc}")
-    return "\n".join(lines)
-
-
-def _experiments_epilog() -> str:
-    from .experiments import EXPERIMENTS
-
-    lines = ["experiments and their options (--set EXPERIMENT.OPTION=VALUE):"]
-    for name, exp in EXPERIMENTS.items():
-        lines.append(f"  {name}: {exp.title}")
-        for oname, opt in exp.options.items():
-            lines.append(f"      {oname:<8s}{opt.doc} ({opt.constraint.describe()}, "
-                         f"default {opt.default:g})")
-    return "\n".join(lines)
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -96,22 +96,93 @@ def _pair(text: str) -> tuple[float, float]:
     return tuple(number(p) for p in parts)
 
 
-def _simulate_epilog() -> str:
-    from .controller import Gains
-    from .trajectories import TRAJECTORIES
-    from .vehicle import VehicleParams
+def _entries(items, width: int = 10) -> list[str]:
+    """``name  description`` lines with the description in its own column."""
+    return [f"  {name:<{width}s}  {doc}" for name, doc in items]
+
+
+def _laws_epilog() -> str:
+    lines = ["reaching laws and their parameters (-p NAME=VALUE):"]
+    for name, cls in LAWS.items():
+        lines.append(f"  {name}: {cls.equation}")
+        lines += ["    " + line for line in _entries(cls.parameter_docs().items(), 6)]
+    return "\n".join(lines)
+
+
+def _experiments_epilog() -> str:
+    from .studies import EXPERIMENTS
+
+    lines = ["experiments and their options (--set EXPERIMENT.OPTION=VALUE):"]
+    for name, exp in EXPERIMENTS.items():
+        lines.append(f"  {name}: {exp.title}")
+        lines += ["    " + line for line in _entries(
+            ((oname, f"{opt.doc} ({'integer ' if opt.integer else ''}"
+                     f"{opt.constraint.describe()}, default {opt.default:g})")
+             for oname, opt in exp.options.items()), 11)]
+    return "\n".join(lines)
+
+
+def _run_epilog(montecarlo: bool) -> str:
+    from .control import CONTROLLERS, Gains
+    from .paths import TRAJECTORIES
+    from .plant import VehicleParams
 
     lines = ["built-in trajectories (--trajectory):"]
-    lines += [f"  {name:<13s}{desc}" for name, (_, _, desc) in TRAJECTORIES.items()]
+    lines += _entries(((name, desc) for name, (_, _, desc) in TRAJECTORIES.items()), 12)
     lines += ["", "expressions (--x, --y): numbers, t, pi, e, + - * / ** ( ) and the functions",
               "  sin cos tan exp log sqrt abs tanh sinh cosh atan asin acos,",
               "  e.g. --x \"t\" --y \"sin(0.5*t) + 0.5*t + 1\"", "",
-              "controller gains (--gain):"]
-    lines += [f"  {n:<8s}{d}" for n, d in Gains.parameter_docs().items()]
-    lines += ["", "vehicle parameters (--vehicle):"]
-    lines += [f"  {n:<8s}{d}" for n, d in VehicleParams.parameter_docs().items()]
-    lines += ["", "reaching laws and their parameters: see 'agvsmc reaching --help'."]
+              "controllers (--controller):"]
+    lines += _entries(((name, spec.description) for name, spec in CONTROLLERS.items()), 12)
+    lines += ["", "controller gains (--gain NAME=VALUE):"]
+    lines += _entries(Gains.parameter_docs().items(), 6)
+    lines += ["", "vehicle parameters (--vehicle NAME=VALUE):"]
+    lines += _entries(VehicleParams.parameter_docs().items(), 6)
+    lines += ["", "load (--disturbance SPEC): none | constant:A | sine:A,F | random:A",
+              "  (torque on each wheel, A in N m, F in Hz)",
+              "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
+              "  heading (rad), speed (m/s), acceleration (m/s^2), yaw_rate (rad/s),",
+              "  yaw_acceleration (rad/s^2)", "",
+              "reaching laws and their parameters: see 'agvsmc reaching --help'."]
+    if montecarlo:
+        lines += ["", "The first run compiles the batch engine (once, about 15 s; cached in",
+                  "$AGVSMC_CACHE_DIR or ~/.cache/agvsmc)."]
     return "\n".join(lines)
+
+
+def _run_options() -> argparse.ArgumentParser:
+    """The options ``simulate`` and ``montecarlo`` share (an argparse parent)."""
+    p = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
+    src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
+    p.add_argument("--y", metavar="EXPR", help="Y_d(t) as an expression in t (with --x)")
+    p.add_argument("--law", default="improved", metavar="LAW",
+                   help=f"reaching law (default improved): {', '.join(LAWS)}")
+    p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="set a reaching-law parameter (repeatable)")
+    p.add_argument("--gain", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="set a controller gain: kx, ky, c0, c1, c2")
+    p.add_argument("--vehicle", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="set a nominal vehicle parameter (see below)")
+    p.add_argument("--duration", type=number, default=20.0, metavar="S",
+                   help="run length, s (default 20)")
+    p.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
+                   help="controller rate, 10 to 100000 Hz (default 1000)")
+    p.add_argument("--controller", default="discrete", metavar="NAME",
+                   help="controller (default discrete; see below)")
+    p.add_argument("--no-feedforward", action="store_true",
+                   help="take the derivatives of v_d and theta_d as 0 (naive reading)")
+    p.add_argument("--disturbance", default="none", metavar="SPEC",
+                   help="load torque on each wheel (see below; default none)")
+    p.add_argument("--noise", default=None, metavar="SPEC",
+                   help="noise standard deviations (see below; default none)")
+    p.add_argument("--seed", type=integer, default=0, metavar="S",
+                   help="seed of every random draw (default 0)")
+    p.add_argument("--out", type=_directory, required=True, metavar="DIR",
+                   help="output directory")
+    p.add_argument("--json", action="store_true", help="also print the summary as JSON")
+    return p
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,13 +191,15 @@ def build_parser() -> argparse.ArgumentParser:
                      description="Sliding mode trajectory-tracking control of "
                                  "differential-drive AGVs (Han, Cheng, Xu 2019).")
     parser.add_argument("--version", action="version", version=f"agvsmc {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_Parser)
+    raw = argparse.RawDescriptionHelpFormatter
 
     p = sub.add_parser(
         "reaching", help="reaching time, bound and time to a level of one reaching law",
         description="Exact reaching time of ds/dt = R(s) from s(0) = S0, the theory's "
                     "upper bound and, with --to, the time until |s| = LEVEL.",
-        epilog=_laws_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=_laws_epilog(), formatter_class=raw)
     p.add_argument("law", metavar="LAW", help=f"one of: {', '.join(LAWS)}")
     p.add_argument("--s0", type=number, required=True, help="initial sliding variable s(0)")
     p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
@@ -135,81 +208,45 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also the time until |s| = LEVEL (0 <= LEVEL <= |s0|)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
+    shared = _run_options()
     sim = sub.add_parser(
-        "simulate", help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
+        "simulate", parents=[shared],
+        help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
         description="Simulate the double closed-loop SMC tracking a reference from rest at "
                     "the pose --x0, with the controller sampled at --rate (zero-order hold) "
                     "and the plant propagated exactly. Writes DIR/timeseries.csv, "
                     "DIR/summary.json and DIR/tracking.png (all or nothing).",
-        epilog=_simulate_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    src = sim.add_mutually_exclusive_group(required=True)
-    src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
-    src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
-    sim.add_argument("--y", metavar="EXPR", help="Y_d(t) as an expression in t (with --x)")
-    sim.add_argument("--law", default="improved", metavar="LAW",
-                     help=f"reaching law (default improved): {', '.join(LAWS)}")
-    sim.add_argument("-p", "--param", type=_assignment, action="append", default=[],
-                     metavar="NAME=VALUE", help="set a reaching-law parameter (repeatable)")
-    sim.add_argument("--gain", type=_assignment, action="append", default=[],
-                     metavar="NAME=VALUE", help="set a controller gain: kx, ky, c0, c1, c2")
-    sim.add_argument("--vehicle", type=_assignment, action="append", default=[],
-                     metavar="NAME=VALUE", help="set a vehicle parameter (see below)")
-    sim.add_argument("--duration", type=number, default=20.0, metavar="S",
-                     help="run length, s (default 20)")
-    sim.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
-                     help="controller rate, 10 to 100000 Hz (default 1000)")
-    sim.add_argument("--controller", default="discrete", metavar="MODE",
-                     help="discrete (default: exact zero-order-hold design) or continuous "
-                          "(the paper's Eq 49-50 evaluated once per sample)")
-    sim.add_argument("--no-feedforward", action="store_true",
-                     help="take the derivatives of v_d and theta_d as 0 (naive reading)")
+        epilog=_run_epilog(False), formatter_class=raw)
     sim.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
                      help="initial pose in m, m, rad (default 0,0,0); the AGV starts at rest")
-    sim.add_argument("--out", type=_directory, required=True, metavar="DIR",
-                     help="output directory")
-    sim.add_argument("--json", action="store_true", help="also print the summary as JSON")
 
     mc = sub.add_parser(
-        "montecarlo", help="robustness study: N uncertain vehicles; runs.parquet, summary.json, "
-                           "montecarlo.png",
+        "montecarlo", parents=[shared],
+        help="robustness study: N uncertain vehicles; runs.parquet, summary.json, "
+             "montecarlo.png",
         description="Simulate N vehicles whose true parameters, initial pose, load "
                     "disturbance and noise differ, all under the same nominal controller "
                     "design, with the compiled batch engine. Writes DIR/runs.parquet (one row "
                     "per vehicle: parameters and metrics), DIR/summary.json (quantiles, "
                     "failures) and DIR/montecarlo.png (all or nothing).",
-        epilog="disturbance SPEC: none | constant:A | sine:A,F | random:A  (load torque per "
-               "wheel, A in N m, F in Hz)\nnoise SPEC: NAME=STD,... with NAME in voltage (V), "
-               "position (m), heading (rad),\n  speed (m/s), acceleration (m/s^2), yaw_rate "
-               "(rad/s), yaw_acceleration (rad/s^2)",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    mc.add_argument("--trajectory", required=True, metavar="NAME", help="a built-in reference")
-    mc.add_argument("--law", default="improved", metavar="LAW", help="reaching law (default improved)")
-    mc.add_argument("-p", "--param", type=_assignment, action="append", default=[],
-                    metavar="NAME=VALUE", help="set a reaching-law parameter (repeatable)")
-    mc.add_argument("--runs", type=int, required=True, metavar="N", help="number of vehicles")
+        epilog=_run_epilog(True), formatter_class=raw)
+    mc.add_argument("--runs", type=integer, required=True, metavar="N",
+                    help="number of vehicles, 1 to 1000000")
     mc.add_argument("--uncertainty", type=number, default=0.0, metavar="REL",
-                    help="relative parameter error (half-width, default 0)")
+                    help="relative error of every physical parameter (uniform half-width or "
+                         "normal std, default 0)")
     mc.add_argument("--distribution", default="uniform", metavar="uniform|normal",
                     help="distribution of the parameter errors (default uniform)")
-    mc.add_argument("--disturbance", default="none", metavar="SPEC", help="load torque (see below)")
-    mc.add_argument("--noise", default=None, metavar="SPEC", help="noise std devs (see below)")
-    mc.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     mc.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
                     help="mean initial pose in m, m, rad (default 0,0,0)")
     mc.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
                     help="std of the initial position (m) and heading (rad), default 0,0")
-    mc.add_argument("--duration", type=number, default=20.0, metavar="S", help="run length, s")
-    mc.add_argument("--rate", type=number, default=1000.0, metavar="HZ", help="controller rate, Hz")
-    mc.add_argument("--controller", default="discrete", metavar="MODE",
-                    help="discrete (default) or continuous")
-    mc.add_argument("--out", type=_directory, required=True, metavar="DIR", help="output directory")
-    mc.add_argument("--json", action="store_true", help="also print the summary as JSON")
 
     r = sub.add_parser(
         "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
         description="Run the registered experiments and write DIR/<figures>.png, "
                     "DIR/metrics.json and DIR/report.md (all or nothing).",
-        epilog=_experiments_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=_experiments_epilog(), formatter_class=raw)
     r.add_argument("--out", type=_directory, required=True, metavar="DIR",
                    help="output directory")
     r.add_argument("--only", metavar="NAME,...", help="comma-separated experiment names")
@@ -232,19 +269,22 @@ def _cmd_reaching(args) -> int:
     reaching_time = law.reaching_time(args.s0)
     bound = law.reaching_time_bound(args.s0)
     time_to = None if args.to is None else law.time_to(args.s0, args.to)
+    if not all(math.isfinite(x) for x in (reaching_time, bound, time_to or 0.0)):
+        raise NumericalError(f"{law.name}: a time is not finite in double precision")
     if args.json:
-        print(json.dumps({"law": law.name, "params": law.as_dict(), "s0": args.s0,
+        _emit(json.dumps({"law": law.name, "params": law.as_dict(), "s0": args.s0,
                           "reaching_time": reaching_time, "bound": bound,
-                          "time_to": time_to}, allow_nan=False))
+                          "time_to": time_to}, allow_nan=False) + "\n")
         return 0
     params = ", ".join(f"{k}={v:.12g}" for k, v in law.as_dict().items())
-    print(f"law            {law.name}  ({law.equation})")
-    print(f"parameters     {params}")
-    print(f"s0             {args.s0:.12g}")
-    print(f"reaching time  {reaching_time:.12g} s")
-    print(f"bound          {bound:.12g} s  ({law.bound_formula})")
+    lines = [f"law            {law.name}  ({law.equation})",
+             f"parameters     {params}",
+             f"s0             {args.s0:.12g}",
+             f"reaching time  {reaching_time:.12g} s",
+             f"bound          {bound:.12g} s  ({law.bound_formula})"]
     if time_to is not None:
-        print(f"time to {args.to:.12g}".ljust(15) + f"{time_to:.12g} s")
+        lines.append(f"time to {args.to:.12g}".ljust(15) + f"{time_to:.12g} s")
+    _emit("\n".join(lines) + "\n")
     return 0
 
 
@@ -257,49 +297,92 @@ def _named(cls, pairs, what: str):
     return cls(**values)
 
 
-def _cmd_simulate(args) -> int:
-    from .controller import Gains
-    from .output import check_directory, figure_png, to_json, write_files
-    from .simulator import simulate
-    from .trajectories import Trajectory, make_trajectory
-    from .vehicle import VehicleParams
+def _reference(args):
+    from .paths import Trajectory, make_trajectory
 
-    check_directory(args.out)
-    law = make_law(args.law, **_params(args.param))
-    gains = _named(Gains, args.gain, "gain")
-    vehicle = _named(VehicleParams, args.vehicle, "vehicle parameter")
     if args.trajectory is not None:
         if args.y is not None:
             raise UsageError("--y goes with --x, not with --trajectory")
-        reference = make_trajectory(args.trajectory)
-    else:
-        if args.y is None:
-            raise UsageError("--x needs --y")
-        reference = Trajectory.from_expressions(args.x, args.y)
-    result = simulate(reference, law=law, vehicle=vehicle, gains=gains, rate_hz=args.rate,
-                      duration=args.duration, x0=args.x0,
-                      feedforward=not args.no_feedforward, controller=args.controller)
+        return make_trajectory(args.trajectory)
+    if args.y is None:
+        raise UsageError("--x needs --y")
+    return Trajectory.from_expressions(args.x, args.y)
+
+
+def _config(args, **extra):
+    from .control import Gains
+    from .plant import VehicleParams
+    from .sim import Noise, RunConfig, parse_disturbance, parse_noise
+
+    law = make_law(args.law, **_params(args.param))
+    gains = _named(Gains, args.gain, "gain")
+    vehicle = _named(VehicleParams, args.vehicle, "vehicle parameter")
+    reference = _reference(args)
+    return RunConfig(reference=reference, controller=args.controller, law=law,
+                     vehicle=vehicle, gains=gains, rate_hz=args.rate, duration=args.duration,
+                     feedforward=not args.no_feedforward, x0=args.x0,
+                     disturbance=parse_disturbance(args.disturbance),
+                     noise=parse_noise(args.noise) if args.noise is not None else Noise(),
+                     seed=args.seed, **extra)
+
+
+def _emit(text: str) -> None:
+    """Write ``text`` to stdout and flush; a failure (a full disk, a closed pipe) is an
+    error of this command, reported before any file is put in place."""
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except OSError as exc:
+        try:  # later flushes (at exit) must not fail again
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+        raise _OutputError(f"cannot write to standard output: {exc.strerror or exc}") from None
+
+
+class _OutputError(Exception):
+    pass
+
+
+def _finish(out_dir, files: dict, summary_text: str | None) -> None:
+    """Stage ``files``, print the JSON summary (if asked), then put the files in place."""
+    from .output import stage_files
+
+    staged = stage_files(out_dir, files)
+    try:
+        if summary_text is not None:
+            _emit(summary_text)
+    except BaseException:
+        staged.discard()
+        raise
+    staged.commit()
+
+
+def _cmd_simulate(args) -> int:
+    from .output import check_targets, figure_png, to_json
+    from .sim import run_single
+
+    names = ("timeseries.csv", "summary.json", "tracking.png")
+    check_targets(args.out, names)
+    result = run_single(_config(args))
     summary = to_json(result.summary())
-    write_files(args.out, {"timeseries.csv": result.csv_bytes(), "summary.json": summary,
-                           "tracking.png": figure_png(result.plot(), dpi=100)})
-    if args.json:
-        print(summary, end="")
+    files = {"timeseries.csv": result.csv_bytes(), "summary.json": summary,
+             "tracking.png": figure_png(result.plot(), dpi=100)}
+    _finish(args.out, files, summary if args.json else None)
     return 0
 
 
 def _cmd_montecarlo(args) -> int:
     import io
 
-    from .montecarlo import Uncertainty, parse_disturbance, parse_noise, run_montecarlo
-    from .output import check_directory, figure_png, to_json, write_files
-    from .trajectories import make_trajectory
+    from .output import check_targets, figure_png, to_json
+    from .sim import Uncertainty, batch_engine_ready, montecarlo
 
-    check_directory(args.out)
-    law = make_law(args.law, **_params(args.param))
-    reference = make_trajectory(args.trajectory)
-    uncertainty = Uncertainty(args.uncertainty, args.distribution)
-    disturbance = parse_disturbance(args.disturbance)
-    noise = parse_noise(args.noise) if args.noise else None
+    names = ("runs.parquet", "summary.json", "montecarlo.png")
+    check_targets(args.out, names)
+    config = _config(args, runs=args.runs, x0_spread=args.x0_spread,
+                     uncertainty=Uncertainty(args.uncertainty, args.distribution))
     progress = None
     if sys.stderr.isatty():
         def progress(done, total):
@@ -307,23 +390,21 @@ def _cmd_montecarlo(args) -> int:
             bar = "#" * filled + "." * (30 - filled)
             print(f"\r[{bar}] {done}/{total} vehicles", end="" if done < total else "\n",
                   file=sys.stderr, flush=True)
-    result = run_montecarlo(reference, runs=args.runs, seed=args.seed, uncertainty=uncertainty,
-                            disturbance=disturbance, noise=noise, law=law,
-                            rate_hz=args.rate, duration=args.duration,
-                            controller=args.controller, x0=args.x0,
-                            x0_spread=args.x0_spread, progress=progress)
+    if not batch_engine_ready(config.controller):
+        print("agvsmc: compiling the batch engine (once, about 15 s)", file=sys.stderr,
+              flush=True)
+    result = montecarlo(config, progress=progress)
     table = io.BytesIO()
-    result.to_frame().to_parquet(table, index=False)
+    result.runs_frame().to_parquet(table, index=False)
     summary = to_json(result.summary())
-    write_files(args.out, {"runs.parquet": table.getvalue(), "summary.json": summary,
-                           "montecarlo.png": figure_png(result.plot())})
-    if args.json:
-        print(summary, end="")
+    files = {"runs.parquet": table.getvalue(), "summary.json": summary,
+             "montecarlo.png": figure_png(result.plot())}
+    _finish(args.out, files, summary if args.json else None)
     return 0
 
 
 def _cmd_reproduce(args) -> int:
-    from .experiments import reproduce
+    from .report import reproduce
 
     only = None
     if args.only is not None:
@@ -336,19 +417,39 @@ def _cmd_reproduce(args) -> int:
         if option in settings.setdefault(exp, {}):
             raise UsageError(f"--set {key} given twice")
         settings[exp][option] = value
-    for path in reproduce(args.out, only=only, settings=settings):
-        print(path)
+    paths = reproduce(args.out, only=only, settings=settings)
+    _emit("".join(f"{path}\n" for path in paths))
     return 0
 
 
+def _on_sigterm(signum, frame):  # pragma: no cover - exercised in a subprocess test
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 success, 2 bad input)."""
-    parser = build_parser()
-    with warnings.catch_warnings():
-        # numpy/matplotlib warnings on extreme values are not errors of the user's input;
-        # the command reports problems in one line of its own
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return _run(parser, argv)
+    """Run the command line; returns the exit code (0 success, 2 bad input, 130 Ctrl-C,
+    143 SIGTERM)."""
+    if os.environ.get("AGVSMC_CACHE_DIR") and not os.environ.get("MPLCONFIGDIR"):
+        # keep matplotlib's font cache with agvsmc's own (README: files outside --out)
+        os.environ["MPLCONFIGDIR"] = os.path.join(os.environ["AGVSMC_CACHE_DIR"], "matplotlib")
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    try:
+        parser = build_parser()
+        with warnings.catch_warnings():
+            # numpy/matplotlib warnings on extreme values are not errors of the user's
+            # input; the command reports problems in one line of its own
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return _run(parser, argv)
+    except KeyboardInterrupt:
+        print("agvsmc: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("agvsmc: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
@@ -357,7 +458,7 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
                     "montecarlo": _cmd_montecarlo, "reproduce": _cmd_reproduce}
         return commands[args.command](args)
-    except (UsageError, AgvsmcError) as exc:
+    except (UsageError, AgvsmcError, _OutputError) as exc:
         print(f"agvsmc: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

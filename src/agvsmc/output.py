@@ -1,8 +1,14 @@
-"""Writing result files all-or-nothing.
+"""Writing result files as one set: all new, or all as they were.
 
-Outputs are rendered to bytes first and written only when every one of them
-exists, each through a temporary file renamed into place, so a failure never
-leaves a half-written file or a partial set behind.
+Outputs are rendered to bytes first. :func:`stage_files` writes each under a temporary name
+in the target directory (checking first that no target is a directory);
+:meth:`StagedFiles.commit` then moves the old versions aside, moves the new ones into
+place and only then deletes the old ones. If anything fails (or the process is
+interrupted) before the commit completes, every file of this set is restored to its old
+version or, if it is new, removed, and the temporary files are deleted: a file that was
+there before is either untouched or replaced by its complete new version, and no set is
+left half old, half new. Interrupt signals are held back during the commit (a few renames),
+so the commit itself is never cut in half.
 """
 
 from __future__ import annotations
@@ -11,15 +17,31 @@ import io
 import json
 import math
 import os
+import signal
 import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["figure_png", "to_json", "check_directory", "write_files"]
+__all__ = ["figure_png", "to_json", "check_directory", "check_targets", "stage_files",
+           "StagedFiles", "write_files"]
+
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def figure_png(fig, *, dpi: int = 120) -> bytes:
-    """Render a matplotlib figure to PNG bytes."""
+    """Render a matplotlib figure to PNG bytes.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    dpi : int
+        Resolution.
+
+    Returns
+    -------
+    bytes
+    """
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
@@ -38,12 +60,31 @@ def _jsonable(value: Any) -> Any:
 
 
 def to_json(value: Any) -> str:
-    """Serialise to JSON (indented, non-finite floats as ``null``, numpy scalars as numbers)."""
+    """Serialise to JSON (indented, non-finite floats as ``null``, numpy scalars as numbers).
+
+    Parameters
+    ----------
+    value : object
+        Dicts, lists, numbers, strings.
+
+    Returns
+    -------
+    str
+    """
     return json.dumps(_jsonable(value), indent=2, allow_nan=False) + "\n"
 
 
 def check_directory(directory: str | os.PathLike) -> Path:
     """Fail early (before any work) if ``directory`` cannot be an output directory.
+
+    Parameters
+    ----------
+    directory : path
+        The output directory (it need not exist yet).
+
+    Returns
+    -------
+    Path
 
     Raises
     ------
@@ -59,8 +100,160 @@ def check_directory(directory: str | os.PathLike) -> Path:
     return out
 
 
+def check_targets(directory: str | os.PathLike, names) -> Path:
+    """:func:`check_directory`, and that none of the files ``names`` exists as anything
+    but a regular file (a directory of that name would fail the commit).
+
+    Parameters
+    ----------
+    directory : path
+        The output directory.
+    names : iterable of str
+        The file names to be written.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    NotADirectoryError
+        The directory is not one.
+    IsADirectoryError
+        A target exists and is a directory (or another non-regular file).
+    """
+    out = check_directory(directory)
+    for name in names:
+        target = out / name
+        if target.exists() and not target.is_file():
+            raise IsADirectoryError(f"{target} exists and is not a regular file")
+    return out
+
+
+class StagedFiles:
+    """New files written under temporary names, not yet in place (see :func:`stage_files`)."""
+
+    def __init__(self, directory: Path, staged: list[tuple[Path, Path]]):
+        self.directory = directory
+        self._staged = staged
+
+    @property
+    def targets(self) -> list[Path]:
+        """The final paths, in the order given."""
+        return [target for target, _ in self._staged]
+
+    def discard(self) -> None:
+        """Delete the temporary files; nothing in place changes."""
+        for _, tmp in self._staged:
+            tmp.unlink(missing_ok=True)
+        self._staged = []
+
+    def commit(self) -> list[Path]:
+        """Put every new file in place, or (on any failure) none.
+
+        Returns
+        -------
+        list of Path
+            The paths written.
+
+        Raises
+        ------
+        OSError
+            If a rename fails; every target is then as it was before.
+        """
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        backups: list[tuple[Path, Path | None]] = []  # (target, its old version or None)
+        try:
+            try:
+                for target, tmp in self._staged:
+                    backup = None
+                    if target.exists():
+                        backup = target.with_name(f".{target.name}.{os.getpid()}.old")
+                        os.replace(target, backup)
+                    backups.append((target, backup))
+                    os.replace(tmp, target)
+            except BaseException:
+                for target, backup in reversed(backups):
+                    if backup is not None:
+                        if backup.exists():
+                            os.replace(backup, target)
+                    else:
+                        target.unlink(missing_ok=True)
+                self.discard()
+                raise
+            for _, backup in backups:
+                if backup is not None:
+                    backup.unlink(missing_ok=True)
+            done = self.targets
+            self._staged = []
+            return done
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+
+def stage_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) -> StagedFiles:
+    """Write ``{file name: content}`` under temporary names in ``directory`` (created if
+    missing, with its parents).
+
+    Parameters
+    ----------
+    directory : path
+        The output directory.
+    files : mapping of str to bytes or str
+        Contents by file name (str is written as UTF-8).
+
+    Returns
+    -------
+    StagedFiles
+        Call :meth:`~StagedFiles.commit` to put them in place, or
+        :meth:`~StagedFiles.discard`.
+
+    Raises
+    ------
+    OSError
+        If the directory cannot be created or written, or a target is a directory; any
+        temporary file already written is deleted (and a directory this call created is
+        removed again).
+    """
+    out = check_targets(directory, files)
+    created = []
+    probe = out
+    while not probe.exists():
+        created.append(probe)
+        probe = probe.parent
+    umask = os.umask(0)
+    os.umask(umask)
+    staged: list[tuple[Path, Path]] = []
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, content in files.items():
+            data = content.encode("utf-8") if isinstance(content, str) else content
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
+            staged.append((out / name, Path(tmp)))
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual mode
+    except BaseException:
+        for _, tmp in staged:
+            tmp.unlink(missing_ok=True)
+        for path in created:  # innermost first; only if still empty
+            try:
+                path.rmdir()
+            except OSError:
+                break
+        raise
+    return StagedFiles(out, staged)
+
+
 def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) -> list[Path]:
-    """Write ``{file name: content}`` into ``directory`` (created if missing).
+    """Write ``{file name: content}`` into ``directory`` as one set (stage, then commit).
+
+    Parameters
+    ----------
+    directory : path
+        The output directory (created if missing).
+    files : mapping of str to bytes or str
+        Contents by file name.
 
     Returns
     -------
@@ -70,31 +263,6 @@ def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) 
     Raises
     ------
     OSError
-        If the directory cannot be created or written; files already renamed
-        into place by this call are removed again.
+        If anything cannot be written; the directory is then as it was.
     """
-    out = check_directory(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    umask = os.umask(0)
-    os.umask(umask)
-    staged: list[tuple[str, Path]] = []
-    done: list[Path] = []
-    try:
-        for name, content in files.items():
-            data = content.encode("utf-8") if isinstance(content, str) else content
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual mode
-            staged.append((name, Path(tmp)))
-        for name, tmp in staged:
-            target = out / name
-            os.replace(tmp, target)
-            done.append(target)
-    except BaseException:
-        for _, tmp in staged:
-            tmp.unlink(missing_ok=True)
-        for target in done:
-            target.unlink(missing_ok=True)
-        raise
-    return done
+    return stage_files(directory, files).commit()

@@ -1,9 +1,20 @@
 """Validated, frozen parameter objects.
 
-A parameter set is a frozen, keyword-only dataclass whose fields carry an
-:class:`Interval` in their metadata. :class:`Validated` checks every such field on
-construction and stores it as a plain ``float``, so a parameter object can never
-hold an invalid or non-finite value.
+A parameter set is a frozen, keyword-only dataclass whose fields are declared with one of
+the field helpers below; :class:`Validated` checks every such field on construction and
+stores it in its canonical type, so a parameter object can never hold an invalid value:
+
+* :func:`param`: a finite real inside an :class:`Interval` (stored as ``float``);
+* :func:`integer`: an integer inside an :class:`Interval` (``int``; ``10.5`` and ``True``
+  are refused);
+* :func:`choice`: one of a fixed set of strings;
+* :func:`flag`: a ``bool`` (``"no"`` or ``1`` are refused, not read as true);
+* :func:`record`: a nested parameter object of a given class;
+* :func:`vector`: a fixed number of named finite reals (stored as a tuple of floats).
+
+:meth:`Validated.as_dict` gives the values in declaration order, nested records as
+dictionaries (JSON-ready); :meth:`Validated.from_dict` builds an object back from such a
+dictionary, naming any unknown key.
 """
 
 from __future__ import annotations
@@ -12,13 +23,15 @@ import dataclasses
 import functools
 import math
 import numbers
+import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
 __all__ = ["Interval", "POSITIVE", "NON_NEGATIVE", "GREATER_THAN_ONE", "OPEN_UNIT",
-           "param", "check_real", "Validated"]
+           "param", "integer", "choice", "flag", "record", "vector", "check_real",
+           "check_int", "check_flag", "check_instance", "parse_number", "Validated"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +52,7 @@ class Interval:
     high_open: bool = True
 
     def contains(self, x: float) -> bool:
+        """Whether ``x`` satisfies the constraint."""
         above = x > self.low if self.low_open else x >= self.low
         below = x < self.high if self.high_open else x <= self.high
         return above and below
@@ -61,26 +75,78 @@ NON_NEGATIVE = Interval(low=0.0, low_open=False)
 GREATER_THAN_ONE = Interval(low=1.0)
 OPEN_UNIT = Interval(low=0.0, high=1.0)
 
+_ANY = Interval()
+
 
 def param(default: float, constraint: Interval, doc: str) -> Any:
     """A dataclass field for a real parameter with its constraint and documentation."""
-    return dataclasses.field(default=default,
-                             metadata={"constraint": constraint, "doc": doc})
+    return dataclasses.field(default=default, metadata={"kind": "real", "constraint": constraint,
+                                                        "doc": doc})
 
 
-def check_real(value: Any, name: str, constraint: Interval = Interval(), *,
+def integer(default: int, constraint: Interval, doc: str) -> Any:
+    """A dataclass field for an integer parameter."""
+    return dataclasses.field(default=default, metadata={"kind": "int", "constraint": constraint,
+                                                        "doc": doc})
+
+
+def choice(default: str, choices: Sequence[str], doc: str) -> Any:
+    """A dataclass field whose value is one of ``choices``."""
+    return dataclasses.field(default=default, metadata={"kind": "choice",
+                                                        "choices": tuple(choices), "doc": doc})
+
+
+def flag(default: bool, doc: str) -> Any:
+    """A dataclass field holding a ``bool``."""
+    return dataclasses.field(default=default, metadata={"kind": "flag", "doc": doc})
+
+
+def record(cls: type, doc: str, *, optional: bool = False) -> Any:
+    """A dataclass field holding a nested parameter object of class ``cls`` (default:
+    ``cls()``, or ``None`` if ``optional``)."""
+    factory = (lambda: None) if optional else cls
+    return dataclasses.field(default_factory=factory,
+                             metadata={"kind": "record", "cls": cls, "optional": optional,
+                                       "doc": doc})
+
+
+def vector(default: Sequence[float], names: Sequence[str], doc: str,
+           constraint: Interval = _ANY) -> Any:
+    """A dataclass field holding ``len(names)`` finite reals, each inside ``constraint``."""
+    return dataclasses.field(default=tuple(float(v) for v in default),
+                             metadata={"kind": "vector", "names": tuple(names),
+                                       "constraint": constraint, "doc": doc})
+
+
+def check_real(value: Any, name: str, constraint: Interval = _ANY, *,
                owner: str | None = None) -> float:
     """Return ``value`` as a finite float inside ``constraint``.
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    name : str
+        Its name in error messages.
+    constraint : Interval, optional
+        The admissible values (default: any finite real).
+    owner : str, optional
+        Prefix of error messages (e.g. ``"vehicle"``).
+
+    Returns
+    -------
+    float
 
     Raises
     ------
     ParameterError
-        If ``value`` is not a real number, is not finite or violates the
-        constraint; the message names ``owner``, ``name`` and the constraint.
+        If ``value`` is not a real number (``bool`` and strings are not), is not finite
+        or violates the constraint; the message names ``owner``, ``name`` and the
+        constraint.
     """
     prefix = f"{owner}: " if owner else ""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{prefix}{name} must be a real number, got {value!r}")
+        raise ParameterError(f"{prefix}{name} must be a real number, got {_show(value)}")
     x = float(value)
     if not math.isfinite(x):
         raise ParameterError(f"{prefix}{name} must be finite, got {x!r}")
@@ -89,13 +155,148 @@ def check_real(value: Any, name: str, constraint: Interval = Interval(), *,
     return x
 
 
+def check_int(value: Any, name: str, constraint: Interval = _ANY, *,
+              owner: str | None = None) -> int:
+    """Return ``value`` as an ``int`` inside ``constraint``.
+
+    Parameters
+    ----------
+    value : object
+        The value to check: an integer (``numpy`` integers too); ``bool`` and
+        non-integral numbers are refused.
+    name : str
+        Its name in error messages.
+    constraint : Interval, optional
+        The admissible values.
+    owner : str, optional
+        Prefix of error messages.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        Not an integer, or outside ``constraint``.
+    """
+    prefix = f"{owner}: " if owner else ""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(f"{prefix}{name} must be an integer, got {_show(value)}")
+    k = int(value)
+    if not constraint.contains(k):
+        raise ParameterError(f"{prefix}{name} must be {constraint.describe()}, got {k}")
+    return k
+
+
+def check_flag(value: Any, name: str, *, owner: str | None = None) -> bool:
+    """Return ``value`` if it is a ``bool`` (``numpy.bool_`` too).
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    name : str
+        Its name in error messages.
+    owner : str, optional
+        Prefix of error messages.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    ParameterError
+        For anything else (``"no"``, ``0``, ``None``): none of them is read as a truth value.
+    """
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    prefix = f"{owner}: " if owner else ""
+    raise ParameterError(f"{prefix}{name} must be True or False, got {_show(value)}")
+
+
+def check_instance(value: Any, cls: type | tuple, name: str, *, owner: str | None = None,
+                   what: str | None = None) -> Any:
+    """Return ``value`` if it is an instance of ``cls``.
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    cls : type or tuple of types
+        The accepted class(es).
+    name : str
+        Its name in error messages.
+    owner : str, optional
+        Prefix of error messages.
+    what : str, optional
+        How the accepted class reads in the message (default: its name).
+
+    Returns
+    -------
+    object
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` is not an instance of ``cls``.
+    """
+    if isinstance(value, cls):
+        return value
+    prefix = f"{owner}: " if owner else ""
+    if what is None:
+        names = [c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,))]
+        what = " or ".join(names)
+    raise ParameterError(f"{prefix}{name} must be {_article(what)}, got {_show(value)}")
+
+
+_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(inf|infinity|nan)",
+                     re.IGNORECASE | re.ASCII)
+
+
+def parse_number(text: str) -> float | None:
+    """A decimal number as typed (``12``, ``-1.5e-3``, ``.5``; ``inf`` and ``nan``, which the
+    validation then refuses by name), or ``None``.
+
+    Only ASCII digits: ``float()`` also reads other scripts' digits, underscores and
+    hexadecimal forms, none of which a parameter file or command line should contain.
+    Nothing is evaluated.
+
+    Parameters
+    ----------
+    text : str
+        The text to read.
+
+    Returns
+    -------
+    float or None
+    """
+    if not isinstance(text, str):
+        return None
+    t = text.strip()
+    if not _NUMBER.fullmatch(t):
+        return None
+    return float(t)
+
+
+def _article(what: str) -> str:
+    return ("an " if what[:1].lower() in "aeiou" else "a ") + what
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 @functools.cache
-def _parameter_names(cls: type) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls) if "constraint" in f.metadata)
+def _declared(cls: type) -> tuple[dataclasses.Field, ...]:
+    return tuple(f for f in dataclasses.fields(cls) if "kind" in f.metadata)
 
 
 class Validated:
-    """Mixin for frozen dataclasses whose fields are declared with :func:`param`.
+    """Mixin for frozen dataclasses whose fields are declared with the field helpers.
 
     Subclasses set the class attribute ``label`` (used in error messages) and may
     override :meth:`_check` for constraints that involve several fields.
@@ -104,12 +305,10 @@ class Validated:
     label = "parameters"
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            constraint = f.metadata.get("constraint")
-            if constraint is None:
-                continue
-            x = check_real(getattr(self, f.name), f.name, constraint, owner=self.label)
-            object.__setattr__(self, f.name, x)
+        owner = self.label
+        for f in _declared(type(self)):
+            value = getattr(self, f.name)
+            object.__setattr__(self, f.name, _coerce(f, value, owner))
         self._check()
 
     def _check(self) -> None:
@@ -117,19 +316,100 @@ class Validated:
 
     @classmethod
     def parameter_names(cls) -> tuple[str, ...]:
-        """Names of the validated fields, in declaration order."""
-        return _parameter_names(cls)
+        """Names of the real-valued fields (:func:`param`), in declaration order."""
+        return tuple(f.name for f in _declared(cls) if f.metadata["kind"] == "real")
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of every declared field, in declaration order."""
+        return tuple(f.name for f in _declared(cls))
 
     @classmethod
     def parameter_docs(cls) -> dict[str, str]:
-        """``{name: "doc (constraint, default)"}`` for help texts."""
+        """``{name: "doc (constraint, default)"}`` of the declared fields, for help texts."""
         out = {}
-        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-            if "constraint" in f.metadata:
-                out[f.name] = (f"{f.metadata['doc']} ({f.metadata['constraint'].describe()}, "
-                               f"default {f.default:g})")
+        for f in _declared(cls):
+            kind = f.metadata["kind"]
+            doc = f.metadata["doc"]
+            if kind in ("real", "int"):
+                out[f.name] = f"{doc} ({f.metadata['constraint'].describe()}, default {f.default:g})"
+            elif kind == "choice":
+                out[f.name] = f"{doc} (one of {', '.join(f.metadata['choices'])}, default {f.default})"
+            elif kind == "flag":
+                out[f.name] = f"{doc} (true or false, default {str(f.default).lower()})"
+            elif kind == "vector":
+                out[f.name] = (f"{doc} ({','.join(f.metadata['names'])}, default "
+                               f"{','.join(f'{v:g}' for v in f.default)})")
+            else:
+                out[f.name] = doc
         return out
 
-    def as_dict(self) -> dict[str, float]:
-        """The parameter values by name, in declaration order."""
-        return {name: getattr(self, name) for name in self.parameter_names()}
+    def as_dict(self) -> dict[str, Any]:
+        """The declared fields by name, in declaration order; nested records as dicts,
+        vectors as lists (JSON-ready)."""
+        out: dict[str, Any] = {}
+        for f in _declared(type(self)):
+            value = getattr(self, f.name)
+            kind = f.metadata["kind"]
+            if kind == "record":
+                value = None if value is None else value.as_dict()
+            elif kind == "vector":
+                value = list(value)
+            out[f.name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]):
+        """Build an object from :meth:`as_dict`-style data (missing keys take their defaults).
+
+        Raises
+        ------
+        ParameterError
+            If ``data`` is not a mapping, has an unknown key, or a value is invalid.
+        """
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"{cls.label}: expected a table of values, got {_show(data)}")
+        fields = {f.name: f for f in _declared(cls)}
+        kwargs = {}
+        for key, value in data.items():
+            if key not in fields:
+                raise ParameterError(f"{cls.label}: unknown key {key!r}; its keys are "
+                                     f"{', '.join(fields)}")
+            f = fields[key]
+            if f.metadata["kind"] == "record" and isinstance(value, Mapping):
+                value = f.metadata["cls"].from_dict(value)
+            kwargs[key] = value
+        return cls(**kwargs)
+
+
+def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
+    kind = f.metadata["kind"]
+    if kind == "real":
+        return check_real(value, f.name, f.metadata["constraint"], owner=owner)
+    if kind == "int":
+        return check_int(value, f.name, f.metadata["constraint"], owner=owner)
+    if kind == "flag":
+        return check_flag(value, f.name, owner=owner)
+    if kind == "choice":
+        choices = f.metadata["choices"]
+        if not isinstance(value, str) or value not in choices:
+            raise ParameterError(f"{owner}: {f.name} must be one of {', '.join(choices)}, "
+                                 f"got {_show(value)}")
+        return value
+    if kind == "record":
+        if value is None and f.metadata["optional"]:
+            return None
+        return check_instance(value, f.metadata["cls"], f.name, owner=owner)
+    if kind == "vector":
+        names = f.metadata["names"]
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) \
+                and not hasattr(value, "__array__"):
+            raise ParameterError(f"{owner}: {f.name} must be {len(names)} numbers "
+                                 f"({', '.join(names)}), got {_show(value)}")
+        items = list(value)
+        if len(items) != len(names):
+            raise ParameterError(f"{owner}: {f.name} must be {len(names)} numbers "
+                                 f"({', '.join(names)}), got {len(items)}")
+        return tuple(check_real(v, f"{f.name}.{n}", f.metadata["constraint"], owner=owner)
+                     for v, n in zip(items, names))
+    raise AssertionError(kind)  # pragma: no cover

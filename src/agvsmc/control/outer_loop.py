@@ -3,7 +3,7 @@
 Positions are handled as complex numbers ``P = X + iY``. The virtual inputs
 ``z = u_1 + i u_2`` of Eq 7-8 give the desired heading ``theta_d = arg z`` (Eq 15,
 with ``atan2``) and the desired speed ``v_d = +-|z|`` (Eq 16). The inner loop also
-needs the derivatives of ``theta_d`` and ``v_d`` (DIGEST.md section 6); with
+needs the derivatives of ``theta_d`` and ``v_d`` (docs/controller.md); with
 ``w = (dz/dt)/z``:
 
 * ``dtheta_d/dt = Im w``, ``d|z|/dt = |z| Re w``,
@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+from .. import _jit
+
 __all__ = ["virtual_input", "heading_phasor", "position_rates", "position_jerk", "desired_heading",
            "travel_direction", "heading_rates", "heading_jerk", "speed_profile"]
 
@@ -24,6 +26,7 @@ __all__ = ["virtual_input", "heading_phasor", "position_rates", "position_jerk",
 Z_MIN = 1e-9
 
 
+@_jit.twin
 def virtual_input(k: float, position: float, reference: float, reference_rate: float) -> float:
     """Eq 7-8: ``u = dX_d/dt - k (X - X_d)`` for one axis.
 
@@ -45,11 +48,13 @@ def virtual_input(k: float, position: float, reference: float, reference_rate: f
     return reference_rate - k * (position - reference)
 
 
+@_jit.twin
 def heading_phasor(theta: float) -> complex:
     """``e^{i theta}``: the unit vector of the heading (computed once per step)."""
     return complex(math.cos(theta), math.sin(theta))
 
 
+@_jit.twin
 def position_rates(rot: complex, v: float, dv: float, omega: float) -> tuple[complex, complex]:
     """Eq 3-4 and their derivative in complex form, with ``rot = e^{i theta}``.
 
@@ -61,6 +66,7 @@ def position_rates(rot: complex, v: float, dv: float, omega: float) -> tuple[com
     return v * rot, complex(dv, v * omega) * rot
 
 
+@_jit.twin
 def position_jerk(rot: complex, v: float, dv: float, ddv: float, omega: float,
                   domega: float) -> complex:
     """``d3P/dt3 = (d2v/dt2 - v omega^2 + i (2 dv/dt omega + v domega/dt)) e^{i theta}``, m/s^3,
@@ -68,6 +74,7 @@ def position_jerk(rot: complex, v: float, dv: float, ddv: float, omega: float,
     return complex(ddv - v * omega * omega, 2.0 * dv * omega + v * domega) * rot
 
 
+@_jit.twin
 def desired_heading(z: complex, previous: float) -> float:
     """Eq 15 with ``atan2``: ``theta_d = arg z``; ``previous`` when ``|z| < Z_MIN``. rad."""
     if abs(z) < Z_MIN:
@@ -75,6 +82,7 @@ def desired_heading(z: complex, previous: float) -> float:
     return math.atan2(z.imag, z.real)
 
 
+@_jit.twin
 def travel_direction(e_theta: float) -> float:
     """Sign of ``v_d`` in Eq 16 for the wrapped heading error ``e_theta`` (rad).
 
@@ -90,6 +98,7 @@ def travel_direction(e_theta: float) -> float:
     return -1.0
 
 
+@_jit.twin
 def heading_rates(z: complex, dz: complex, ddz: complex) -> tuple[complex, complex]:
     """``w = (dz/dt)/z`` and ``dw/dt = (d2z/dt2)/z - w^2`` (1/s, 1/s^2); zero if ``|z| < Z_MIN``."""
     if abs(z) < Z_MIN:
@@ -99,6 +108,7 @@ def heading_rates(z: complex, dz: complex, ddz: complex) -> tuple[complex, compl
     return w, ddz * r - w * w
 
 
+@_jit.twin
 def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: complex) -> float:
     """``d3theta_d/dt3 = Im(d2w/dt2)``, rad/s^3; zero if ``|z| < Z_MIN``."""
     if abs(z) < Z_MIN:
@@ -107,6 +117,7 @@ def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: comple
     return ddw.imag
 
 
+@_jit.twin
 def speed_profile(direction: float, z: complex, w: complex, dw: complex) -> tuple[float, float, float]:
     """Eq 16 and its derivatives: ``v_d = direction |z|``.
 

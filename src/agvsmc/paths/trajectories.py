@@ -1,11 +1,11 @@
 """Reference trajectories ``(X_d(t), Y_d(t))`` with derivatives up to order 4.
 
-The paper's three (Eq 53 ``line``, Eq 54 ``sine``, Eq 55 ``function``), a
-``circle`` and a ``figure-eight``, and any user pair of expressions in ``t``. All
-are defined by expressions: parsed by :mod:`agvsmc.expressions`, differentiated
-symbolically by sympy, compiled to plain-``math`` code for the controller (one
-call per sample) and to numpy code for whole time grids. Positions in m, time
-in s.
+The paper's three (Eq 53 ``line``, Eq 54 ``sine``, Eq 55 ``function``), a ``circle`` and
+a ``figure-eight``, and any user pair of expressions in ``t``. All are defined by
+expressions: parsed by :mod:`agvsmc.paths.expressions`, differentiated symbolically by
+sympy, compiled to plain-``math`` code for the controller (one call per sample) and to
+numpy code for whole time grids. Positions in m, time in s. A :class:`Trajectory` follows
+the reference protocol of :mod:`agvsmc.paths.base`.
 """
 
 from __future__ import annotations
@@ -16,13 +16,11 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
+from .base import ORDER
 from .expressions import parse_expression
 
 __all__ = ["Trajectory", "TRAJECTORIES", "make_trajectory", "ORDER"]
-
-#: Highest derivative supplied (the feedforward of Eq 50 needs the 4th).
-ORDER = 4
 
 #: Built-in references: name -> (X_d(t), Y_d(t), description).
 TRAJECTORIES: Mapping[str, tuple[str, str, str]] = {
@@ -61,6 +59,17 @@ class Trajectory:
     def from_expressions(cls, x: str, y: str, *, name: str = "custom") -> "Trajectory":
         """Compile a reference from expressions in ``t``.
 
+        Parameters
+        ----------
+        x, y : str
+            ``X_d(t)`` and ``Y_d(t)`` (m), e.g. ``"t"`` and ``"sin(0.5*t) + 0.5*t + 1"``.
+        name : str
+            Name in reports and error messages.
+
+        Returns
+        -------
+        Trajectory
+
         Raises
         ------
         ExpressionError
@@ -69,13 +78,30 @@ class Trajectory:
         """
         return _compile(x, y, name)
 
+    def __reduce__(self):
+        # the compiled functions are rebuilt from the expressions (pickling, processes)
+        return (_compile, (self.x, self.y, self.name))
+
+    def describe(self) -> dict:
+        """``{"name": ..., "x": ..., "y": ...}`` (JSON-ready)."""
+        return {"name": self.name, "x": self.x, "y": self.y}
+
     def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``((X_d, X_d', ..., X_d''''), (Y_d, ..., Y_d''''))`` at time ``t`` (plain floats).
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+
+        Returns
+        -------
+        tuple of two tuples of 5 floats
 
         Raises
         ------
         ParameterError
-            If the reference is not defined (or not finite) at ``t``.
+            If the reference is not defined at ``t``.
         """
         try:
             v = self._scalar(t)
@@ -90,6 +116,7 @@ class Trajectory:
         Parameters
         ----------
         t : array_like, shape (n,)
+            Times, s.
 
         Returns
         -------
@@ -102,16 +129,6 @@ class Trajectory:
             rows = [np.broadcast_to(np.asarray(v, dtype=float), t.shape)
                     for v in self._vector(t)]
         return np.stack(rows).reshape(2, ORDER + 1, *t.shape)
-
-    def check_finite(self, t) -> None:
-        """Raise :class:`ParameterError` naming the first time in ``t`` where any
-        derivative up to order 4 is not finite."""
-        values = self.evaluate(t)
-        bad = ~np.all(np.isfinite(values), axis=(0, 1))
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            raise ParameterError(f"trajectory {self.name}: not finite at t = {float(t[k]):g} s "
-                                 f"(derivatives up to order {ORDER} must be)")
 
 
 def _compile(x: str, y: str, name: str) -> Trajectory:
@@ -140,6 +157,15 @@ def _builtin(name: str) -> Trajectory:
 
 def make_trajectory(name: str) -> Trajectory:
     """A built-in reference by name: one of :data:`TRAJECTORIES`.
+
+    Parameters
+    ----------
+    name : str
+        ``line``, ``sine``, ``function``, ``circle`` or ``figure-eight``.
+
+    Returns
+    -------
+    Trajectory
 
     Raises
     ------

@@ -2,21 +2,25 @@
 its discrete-time counterpart.
 
 Plain-float functions, one per equation. ``R3``, ``R4`` are the reaching-law
-rates ``R(s_3)``, ``R(s_4)`` from :mod:`agvsmc.reaching`. Voltages in V.
+rates ``R(s_3)``, ``R(s_4)`` from :mod:`agvsmc.laws`. Voltages in V.
 """
 
 from __future__ import annotations
+
+from .. import _jit
 
 __all__ = ["speed_surface", "attitude_surface", "speed_voltage", "attitude_voltage",
            "wheel_voltages", "saturate", "discrete_reaching_target", "taylor_step",
            "discrete_speed_voltage", "discrete_attitude_voltage"]
 
 
+@_jit.twin
 def speed_surface(c0: float, e_v: float, de_v: float) -> float:
     """Eq 45: ``s_3 = c_0 e_v + de_v/dt`` (m/s^2), ``e_v = v - v_d``, ``c_0 > 0`` (1/s)."""
     return c0 * e_v + de_v
 
 
+@_jit.twin
 def attitude_surface(c1: float, c2: float, e: float, de: float, dde: float) -> float:
     """Eq 46: ``s_4 = c_1 e_theta + c_2 de_theta/dt + d2e_theta/dt2`` (rad/s^2).
 
@@ -26,6 +30,7 @@ def attitude_surface(c1: float, c2: float, e: float, de: float, dde: float) -> f
     return c1 * e + c2 * de + dde
 
 
+@_jit.twin
 def speed_voltage(S_v: float, k_T: float, k_R: float, k_e: float, r: float, c0: float,
                   R3: float, v: float, dv: float, dv_d: float, ddv_d: float) -> float:
     """Eq 49: the sum ``u'_1 = u_L + u_R`` that makes ``ds_3/dt = R(s_3)`` (V).
@@ -36,6 +41,7 @@ def speed_voltage(S_v: float, k_T: float, k_R: float, k_e: float, r: float, c0: 
             + 2.0 * k_e / r * v)
 
 
+@_jit.twin
 def attitude_voltage(S_theta: float, k_T: float, k_R: float, k_e: float, l: float, r: float,
                      c1: float, c2: float, R4: float, omega: float, domega: float,
                      dtheta_d: float, ddtheta_d: float, dddtheta_d: float) -> float:
@@ -50,11 +56,13 @@ def attitude_voltage(S_theta: float, k_T: float, k_R: float, k_e: float, l: floa
             + k_R * S_theta * domega + k_e * l / r * omega)
 
 
+@_jit.twin
 def wheel_voltages(u1: float, u2: float) -> tuple[float, float]:
     """``u_L = (u'_1 - u'_2)/2``, ``u_R = (u'_1 + u'_2)/2`` (V)."""
     return 0.5 * (u1 - u2), 0.5 * (u1 + u2)
 
 
+@_jit.twin
 def saturate(u: float, u_max: float) -> float:
     """Clip a voltage to ``[-u_max, u_max]``."""
     if u > u_max:
@@ -69,6 +77,7 @@ def saturate(u: float, u_max: float) -> float:
 # of the exact zero-order-hold model follow s_{k+1} = s_k + T R(s_k).
 # --------------------------------------------------------------------------------------
 
+@_jit.twin
 def discrete_reaching_target(s: float, T: float, R: float) -> float:
     """Next sliding variable of the discrete reaching law, ``s + T R(s)``, clamped at 0.
 
@@ -81,6 +90,7 @@ def discrete_reaching_target(s: float, T: float, R: float) -> float:
     return nxt
 
 
+@_jit.twin
 def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple[float, float, float]:
     """One-sample prediction of a signal from its derivatives.
 
@@ -95,6 +105,7 @@ def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple
             ddx + T * dddx)
 
 
+@_jit.twin
 def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv: float,
                            v_d_next: float, dv_d_next: float) -> float:
     """``u'_1`` (V) that makes ``s_3`` of the exact ZOH speed model equal ``target`` at
@@ -109,6 +120,7 @@ def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv:
     return (target + c0 * v_d_next + dv_d_next - free) / (c0 * g0 + g1)
 
 
+@_jit.twin
 def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
                               e_theta: float, omega: float, domega: float,
                               theta_d_increment: float, dtheta_d_next: float,

@@ -27,6 +27,8 @@ import math
 
 import numpy as np
 
+from .. import _jit
+
 __all__ = ["METRIC_NAMES", "N_ACC", "metrics_start", "metrics_step", "metrics_result",
            "metrics_dict", "settling_time", "first_time_within"]
 
@@ -77,6 +79,7 @@ A_HASPOS = 28
 N_ACC = 29
 
 
+@_jit.twin
 def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: float,
                   u_max: float, has_position: bool) -> None:
     """Reset the accumulator ``acc`` (length :data:`N_ACC`) for a run starting at ``t0``."""
@@ -95,6 +98,7 @@ def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: 
     acc[A_HASPOS] = 1.0 if has_position else 0.0
 
 
+@_jit.twin
 def _reach(acc, i_peak: int, i_hit: int, s: float, t: float) -> None:
     a = abs(s)
     if a > acc[i_peak]:
@@ -104,6 +108,7 @@ def _reach(acc, i_peak: int, i_hit: int, s: float, t: float) -> None:
         acc[i_hit] = t
 
 
+@_jit.twin
 def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
                  s3: float, s4: float, u_l: float, u_r: float) -> None:
     """Add one controller sample to ``acc``."""
@@ -144,6 +149,7 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
     acc[A_N] = k + 1.0
 
 
+@_jit.twin
 def _settled(acc, i_out: int) -> float:
     last = acc[i_out]
     if last < 0.0:
@@ -153,6 +159,7 @@ def _settled(acc, i_out: int) -> float:
     return acc[A_T0] + (last + 1.0) * acc[A_DT]
 
 
+@_jit.twin
 def metrics_result(acc) -> tuple:
     """The metrics, in the order of :data:`METRIC_NAMES` (NaN where a value is undefined)."""
     n = acc[A_N]

@@ -15,7 +15,7 @@ import ast
 import math
 from typing import Any
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = ["ExpressionError", "parse_expression", "MAX_LENGTH", "FUNCTIONS"]
 

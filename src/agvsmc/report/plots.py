@@ -229,18 +229,19 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
 
     Parameters
     ----------
-    result : MonteCarloResult
+    result : SimulationResult
+        A Monte Carlo result.
     """
     import numpy as np
 
-    from .metrics import METRIC_NAMES
+    from ..sim.metrics import METRIC_NAMES
 
     fig = Figure(figsize=(11.0, 4.5), layout="constrained")
     ax_e, ax_c = fig.subplots(1, 2)
     ok = ~result.failed
-    late = result.metrics[ok, METRIC_NAMES.index("position_error_late_max")]
-    chat = 0.5 * (result.metrics[ok, METRIC_NAMES.index("chattering_left")]
-                  + result.metrics[ok, METRIC_NAMES.index("chattering_right")])
+    late = result.metric_table[ok, METRIC_NAMES.index("position_error_late_max")]
+    chat = 0.5 * (result.metric_table[ok, METRIC_NAMES.index("chattering_left")]
+                  + result.metric_table[ok, METRIC_NAMES.index("chattering_right")])
     for ax, values, label in ((ax_e, late, "late position error  [m]"),
                               (ax_c, chat, "chattering index  [V/s]")):
         values = values[np.isfinite(values) & (values > 0)]

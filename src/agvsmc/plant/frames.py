@@ -11,11 +11,14 @@ import math
 
 import numpy as np
 
+from .. import _jit
+
 __all__ = ["wrap_angle", "wrap_angle_scalar", "world_to_vehicle", "vehicle_to_world"]
 
 _TWO_PI = 2.0 * math.pi
 
 
+@_jit.twin
 def wrap_angle_scalar(a: float) -> float:
     """Wrap one angle to ``(-pi, pi]`` (plain ``float``, no numpy).
 

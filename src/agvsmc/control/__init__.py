@@ -1,0 +1,14 @@
+"""Controllers: the contract and registry (:mod:`.base`), the outer position loop (Eq 5-16,
+:mod:`.outer_loop`), the inner sliding mode loop (Eq 45-50 and the discrete-time design,
+:mod:`.inner_loop`) and the double closed-loop SMC built from them (:mod:`.smc`)."""
+
+from .base import (CONTROLLERS, ControlOutput, Controller, ControllerSpec, MAX_RATE_HZ,
+                   MIN_RATE_HZ, check_state, controller_spec, make_controller,
+                   register_controller)
+from .._jit import twin
+from .smc import Gains, HeldHeading, NominalDrive, SMCController, SMCDesign, ZOHModel, smc_step
+
+__all__ = ["CONTROLLERS", "ControlOutput", "Controller", "ControllerSpec", "MAX_RATE_HZ",
+           "MIN_RATE_HZ", "check_state", "controller_spec", "make_controller",
+           "register_controller", "Gains", "HeldHeading", "NominalDrive", "SMCController",
+           "SMCDesign", "ZOHModel", "smc_step", "twin"]

@@ -1,0 +1,312 @@
+"""What a controller is: the contract every controller follows, and the registry.
+
+A controller is one module: a class derived from :class:`Controller` plus a call of
+:func:`register_controller`. The class supplies
+
+* ``__init__(reference, *, vehicle, rate_hz, **options)``: the **design** from parameters
+  (nominal vehicle, sample rate and the controller's own options), validated, stored as a
+  named record (a ``NamedTuple`` of numbers, nested records and tuples) in :attr:`design`;
+* :meth:`initial_memory`: the controller's state between samples (a ``NamedTuple``; a
+  controller without memory returns an empty one);
+* ``kernel_step``: a plain-float function ``kernel_step(design, memory, t, x, xd, yd)``
+  returning ``(ControlOutput, memory)`` -- ``x`` the measured :class:`~agvsmc.plant.State`,
+  ``xd, yd`` the reference's position and derivatives up to order 4 at ``t``. It must use
+  only :mod:`math`, named records, module constants and other compiled twins
+  (:func:`agvsmc._jit.twin`), so that it compiles unchanged for the batch engine.
+
+The base class provides the rest of the contract: :meth:`reset`, :meth:`step` and
+:meth:`step_detail` (input checks, the reference at ``t``, the call of ``kernel_step``),
+and the closed loop (:mod:`agvsmc.sim.loop`) runs any registered controller in
+:func:`agvsmc.simulate`, in the batch engine and compiled. docs/controller.md has the
+contract and a worked example.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
+
+from ..errors import NumericalError, ParameterError
+from ..paths.base import check_reference, is_setpoint
+from ..plant.vehicle import STATE_NAMES, State, VehicleParams
+from ..validation import Interval, check_instance, check_real
+
+__all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS",
+           "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
+           "MAX_RATE_HZ", "check_state", "NO_REFERENCE"]
+
+MIN_RATE_HZ = 10.0
+MAX_RATE_HZ = 100_000.0
+_RATE = Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False)
+
+#: The reference argument of ``kernel_step`` for a setpoint (ignored there).
+NO_REFERENCE = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class ControlOutput(NamedTuple):
+    """Everything one controller step computed (SI units).
+
+    ``u_left, u_right`` are the voltages to apply (V, within the supply limit); the other
+    fields are the controller's internal signals, NaN where a controller has no such
+    signal (e.g. ``x_d``, ``y_d``, ``e_x``, ``e_y`` for a setpoint).
+    """
+
+    u_left: float
+    u_right: float
+    x_d: float
+    y_d: float
+    theta_d: float
+    v_d: float
+    e_x: float
+    e_y: float
+    e_theta: float
+    e_v: float
+    s3: float
+    s4: float
+
+
+def check_state(state: Any) -> State:
+    """``state`` as a :class:`State` of 7 finite floats.
+
+    Raises
+    ------
+    ParameterError
+        If ``state`` is not a sequence of 7 real numbers (strings, mappings, booleans and
+        complex numbers are not), or an entry is not finite; the message names the entry.
+    """
+    if type(state) is tuple and len(state) == 7:  # fast path: seven finite floats
+        for value in state:
+            if type(value) is not float or not math.isfinite(value):
+                break
+        else:
+            return State(*state)
+    names = ", ".join(STATE_NAMES)
+    if isinstance(state, (str, bytes, Mapping)) or not hasattr(state, "__len__") \
+            or not hasattr(state, "__getitem__"):
+        raise ParameterError(f"state must be a sequence of 7 numbers ({names}), "
+                             f"got {_short(state)}")
+    n = len(state)
+    if n != 7:
+        raise ParameterError(f"state must have 7 entries ({names}), got {n}")
+    out = []
+    for name, value in zip(STATE_NAMES, state):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ParameterError(f"state entry {name} must be a number, got {_short(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise ParameterError(f"state entry {name} must be finite, got {x!r}")
+        out.append(x)
+    return State(*out)
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _show(state: Sequence[float]) -> str:
+    return ", ".join(f"{n}={x:.6g}" for n, x in zip(STATE_NAMES, state))
+
+
+class Controller(abc.ABC):
+    """Base class of the controllers (the contract is in the module documentation).
+
+    Parameters
+    ----------
+    reference : Reference or Setpoint
+        The path to track (or, if the controller supports it, inner-loop setpoints).
+    vehicle : VehicleParams, optional
+        Nominal parameters the controller is designed with (default: the paper's vehicle).
+    rate_hz : float
+        Sample rate, 10 Hz to 100 kHz.
+    """
+
+    #: The step as a plain-float function (see the module documentation).
+    kernel_step: ClassVar[Callable]
+    #: Whether the controller accepts a :class:`~agvsmc.paths.Setpoint`.
+    supports_setpoint: ClassVar[bool] = False
+    #: The options of a :class:`~agvsmc.sim.RunConfig` (besides ``vehicle`` and ``rate_hz``)
+    #: that the constructor takes.
+    config_options: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, reference, *, vehicle: VehicleParams | None = None,
+                 rate_hz: float = 1000.0):
+        self.reference = check_reference(reference)
+        if is_setpoint(reference) and not self.supports_setpoint:
+            raise ParameterError(f"{type(self).__name__} needs a path, not a setpoint")
+        self.vehicle = VehicleParams() if vehicle is None else check_instance(
+            vehicle, VehicleParams, "vehicle")
+        self.rate_hz = check_real(rate_hz, "rate_hz", _RATE)
+        self._setpoint = is_setpoint(reference)
+        self._memory: Any = None
+
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return 1.0 / self.rate_hz
+
+    @property
+    @abc.abstractmethod
+    def design(self) -> NamedTuple:
+        """The design as the kernel takes it (a named record of numbers)."""
+
+    @abc.abstractmethod
+    def initial_memory(self) -> NamedTuple:
+        """The controller's memory at the start of a run."""
+
+    @property
+    def memory(self) -> NamedTuple:
+        """The controller's memory now (what the next step starts from)."""
+        return self._memory
+
+    def describe(self) -> dict:
+        """The controller's configuration (JSON-ready)."""
+        return {"controller": type(self).__name__}
+
+    def reset(self) -> None:
+        """Return to the initial memory (call before a new run)."""
+        self._memory = self.initial_memory()
+
+    def step(self, t: float, state: Sequence[float]) -> tuple[float, float]:
+        """Voltages ``(u_left, u_right)`` (V) for the measured ``state`` at time ``t`` (s).
+
+        Parameters
+        ----------
+        t : float
+            Time, s (the reference is evaluated there).
+        state : sequence of 7 floats
+            Measured ``(X, Y, theta, v, dv/dt, omega, domega/dt)``, SI units.
+
+        Returns
+        -------
+        tuple of 2 floats
+
+        Raises
+        ------
+        ParameterError
+            If ``t`` or ``state`` is invalid (the message names the entry).
+        NumericalError
+            If the control law overflows or yields non-finite voltages for this state.
+        """
+        d = self.step_detail(t, state)
+        return d.u_left, d.u_right
+
+    def step_detail(self, t: float, state: Sequence[float]) -> ControlOutput:
+        """As :meth:`step`, returning every signal of the step as a :class:`ControlOutput`.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        state : sequence of 7 floats
+            Measured state.
+
+        Returns
+        -------
+        ControlOutput
+
+        Raises
+        ------
+        ParameterError
+            Bad ``t`` or ``state``.
+        NumericalError
+            If the control law overflows or yields non-finite voltages for this state.
+        """
+        if type(t) is not float or not math.isfinite(t):
+            t = check_real(t, "t")
+        x = check_state(state)
+        if self._setpoint:
+            xd = yd = NO_REFERENCE
+        else:
+            xd, yd = self.reference.derivatives(t)
+        try:
+            out, memory = type(self).kernel_step(self.design, self._memory, t, x, xd, yd)
+        except (OverflowError, ZeroDivisionError):
+            raise NumericalError(f"controller: the control law overflows float64 at "
+                                 f"t = {t:g} s for state {_show(x)}") from None
+        if not math.isfinite(out.u_left + out.u_right):
+            raise NumericalError(f"controller: non-finite voltages at t = {t:g} s "
+                                 f"for state {_show(x)}")
+        self._memory = memory
+        return out
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registered controller: its class, fixed options and a one-line description."""
+
+    name: str
+    cls: type
+    options: Mapping[str, Any]
+    description: str
+
+    def build(self, reference, **kwargs) -> Controller:
+        """An instance for ``reference`` (``kwargs``: vehicle, rate_hz and the class's options)."""
+        return self.cls(reference, **{**kwargs, **self.options})
+
+
+#: Registered controllers by name (``controller=`` of simulate, ``--controller``).
+CONTROLLERS: dict[str, ControllerSpec] = {}
+
+
+def register_controller(name: str, cls: type, *, description: str, **options: Any) -> None:
+    """Register ``cls`` (a :class:`Controller`) under ``name``, built with ``options``.
+
+    Parameters
+    ----------
+    name : str
+        Registry name (``controller=name``, ``--controller name``).
+    cls : type
+        The controller class.
+    description : str
+        One line for help texts.
+    **options
+        Keyword arguments always passed to ``cls`` for this name (e.g. a design variant).
+    """
+    if name in CONTROLLERS:
+        raise RuntimeError(f"controller {name!r} registered twice")
+    if not (isinstance(cls, type) and issubclass(cls, Controller)):
+        raise TypeError(f"{cls!r} is not a Controller")
+    CONTROLLERS[name] = ControllerSpec(name, cls, dict(options), description)
+
+
+def controller_spec(name: str) -> ControllerSpec:
+    """The registered controller ``name``.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (the message lists the registered ones).
+    """
+    spec = CONTROLLERS.get(name) if isinstance(name, str) else None
+    if spec is None:
+        raise ParameterError(f"unknown controller {name!r}; choose from "
+                             f"{', '.join(CONTROLLERS)}")
+    return spec
+
+
+def make_controller(name: str, reference, **kwargs) -> Controller:
+    """Build the registered controller ``name`` for ``reference``.
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`CONTROLLERS`.
+    reference : Reference or Setpoint
+        What to track.
+    **kwargs
+        ``vehicle``, ``rate_hz`` and the controller's own options.
+
+    Returns
+    -------
+    Controller
+
+    Raises
+    ------
+    ParameterError
+        Unknown name or invalid option.
+    """
+    return controller_spec(name).build(reference, **kwargs)

@@ -1,0 +1,15 @@
+"""References: the protocol a path follows, expression paths and the inner-loop setpoint.
+
+:mod:`.base` defines the reference protocol (``derivatives(t)``, optional ``evaluate``)
+and :class:`Setpoint`; :mod:`.trajectories` the paper's references (Eq 53-55) and any
+pair of expressions in ``t``, parsed by the whitelist parser of :mod:`.expressions`.
+"""
+
+from .base import (ORDER, Reference, Setpoint, check_reference, describe_reference,
+                   is_setpoint, reference_name, sample_reference)
+from .expressions import ExpressionError, parse_expression
+from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
+
+__all__ = ["ORDER", "Reference", "Setpoint", "check_reference", "describe_reference",
+           "is_setpoint", "reference_name", "sample_reference", "ExpressionError",
+           "parse_expression", "TRAJECTORIES", "Trajectory", "make_trajectory"]

@@ -1,0 +1,184 @@
+"""What a reference is: the protocol every path follows, and the inner-loop setpoint.
+
+A **reference path** is any object with a method
+
+``derivatives(t) -> ((X_d, X_d', X_d'', X_d''', X_d''''), (Y_d, ..., Y_d''''))``
+
+giving, at the time ``t`` (s), the desired position (m) and its first four time
+derivatives (the feedforward of Eq 49-50 needs the fourth) as plain floats. That is all
+that is required: the simulator, the controller object and the batch engine sample it
+through :func:`sample_reference`, which checks every value. Optional, used when present:
+
+* ``evaluate(t)`` with ``t`` an array of shape ``(n,)``: the same values as an array of
+  shape ``(2, 5, n)`` (``[axis, order, time]``), for fast sampling of long runs in the
+  batch engine;
+* ``name`` (str) and ``describe()`` (a JSON-ready dict), for the run's configuration.
+
+:class:`agvsmc.paths.Trajectory` (expressions in ``t``) follows the protocol;
+docs/paths.md has a worked example of a user's own reference. A :class:`Setpoint` is the
+other kind of reference: constant ``v_d``, ``theta_d`` for the inner loop alone (Fig 5).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..validation import Interval, Validated, param
+
+__all__ = ["Reference", "Setpoint", "is_setpoint", "check_reference", "sample_reference",
+           "reference_name", "describe_reference", "ORDER"]
+
+#: Highest derivative a reference supplies (the feedforward of Eq 50 needs the 4th).
+ORDER = 4
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """The protocol of a reference path (see the module documentation)."""
+
+    def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``((X_d, ..., X_d''''), (Y_d, ..., Y_d''''))`` at ``t`` (s), in m, m/s, ..."""
+
+
+_SETPOINT_SPEED = Interval(-100.0, 100.0, low_open=False, high_open=False)
+_SETPOINT_HEADING = Interval(-1e6, 1e6, low_open=False, high_open=False)
+
+
+@dataclass(frozen=True)
+class Setpoint(Validated):
+    """Constant targets for the inner loop alone (no outer loop), as in Fig 5.
+
+    Attributes
+    ----------
+    v_d : float
+        Desired speed, m/s.
+    theta_d : float
+        Desired heading, rad.
+    """
+
+    label = "setpoint"
+
+    v_d: float = param(1.0, _SETPOINT_SPEED, "desired speed, m/s")
+    theta_d: float = param(1.0, _SETPOINT_HEADING, "desired heading, rad")
+
+    @property
+    def name(self) -> str:
+        """``"setpoint"``."""
+        return "setpoint"
+
+    def describe(self) -> dict:
+        """``{"setpoint": {"v_d": ..., "theta_d": ...}}``."""
+        return {"setpoint": self.as_dict()}
+
+
+def is_setpoint(reference: Any) -> bool:
+    """Whether ``reference`` is an inner-loop :class:`Setpoint`."""
+    return isinstance(reference, Setpoint)
+
+
+def check_reference(reference: Any) -> Any:
+    """Return ``reference`` if it is a :class:`Setpoint` or follows :class:`Reference`.
+
+    Raises
+    ------
+    ParameterError
+        Otherwise, naming what is missing.
+    """
+    if is_setpoint(reference):
+        return reference
+    if not callable(getattr(reference, "derivatives", None)):
+        raise ParameterError(f"reference must be a path with a derivatives(t) method or a "
+                             f"Setpoint, got {_short(reference)}")
+    return reference
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def reference_name(reference: Any) -> str:
+    """The reference's ``name``, or its class name."""
+    name = getattr(reference, "name", None)
+    return name if isinstance(name, str) else type(reference).__name__
+
+
+def describe_reference(reference: Any) -> dict:
+    """A JSON-ready description of the reference for a run's configuration."""
+    describe = getattr(reference, "describe", None)
+    if callable(describe):
+        out = describe()
+        if isinstance(out, dict):
+            return out
+    return {"name": reference_name(reference)}
+
+
+def _row(reference: Any, t: float) -> list[float]:
+    try:
+        xd, yd = reference.derivatives(t)
+        values = [float(v) for v in xd] + [float(v) for v in yd]
+        if len(xd) != ORDER + 1 or len(yd) != ORDER + 1:
+            raise ValueError
+    except ParameterError:
+        raise
+    except (TypeError, ValueError, OverflowError, ZeroDivisionError):
+        raise ParameterError(
+            f"reference {reference_name(reference)}: derivatives({t:g}) must return two "
+            f"sequences of {ORDER + 1} numbers (the position and its derivatives up to "
+            f"order {ORDER})") from None
+    return values
+
+
+def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarray:
+    """The reference's derivatives at the times ``t``, checked.
+
+    Parameters
+    ----------
+    reference : Reference
+        A path (not a :class:`Setpoint`).
+    t : array_like, shape (n,)
+        Sample times, s.
+    vectorized : bool
+        Use the reference's ``evaluate`` when it has one (default); otherwise, or when
+        False, call ``derivatives`` at every time (what the controller object does, so a
+        simulation sampled this way equals a loop over its ``step`` bit for bit).
+
+    Returns
+    -------
+    ndarray, shape (n, 10)
+        ``X_d .. X_d'''', Y_d .. Y_d''''`` per sample.
+
+    Raises
+    ------
+    ParameterError
+        If the reference returns the wrong shape, or a value that is not finite (the
+        message names the first such time).
+    """
+    t = np.asarray(t, dtype=float)
+    evaluate = getattr(reference, "evaluate", None)
+    out = None
+    if callable(evaluate):  # checked this way first, so that every path words it alike
+        values = np.asarray(evaluate(t), dtype=float)
+        if values.shape != (2, ORDER + 1, t.size):
+            raise ParameterError(
+                f"reference {reference_name(reference)}: evaluate(t) must return an array of "
+                f"shape (2, {ORDER + 1}, {t.size}), got {values.shape}")
+        out = np.ascontiguousarray(values.reshape(2 * (ORDER + 1), t.size).T)
+        _check_finite(reference, t, out)
+    if out is None or not vectorized:
+        out = np.array([_row(reference, float(tk)) for tk in t.tolist()], dtype=float)
+        out = out.reshape(t.size, 2 * (ORDER + 1))
+        _check_finite(reference, t, out)
+    return out
+
+
+def _check_finite(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
+    bad = ~np.all(np.isfinite(values), axis=1)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "
+                             f"t = {float(t[k]):g} s (derivatives up to order {ORDER} must be)")

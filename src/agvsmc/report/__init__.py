@@ -1,0 +1,13 @@
+"""Reports: figures (:mod:`.plots`), Markdown tables (:mod:`.tables`), one section per
+experiment with the verdicts on the paper's claims (:mod:`.sections`), and
+:func:`reproduce`, which runs the experiments and writes everything at once."""
+
+from .plots import (plot_montecarlo, plot_paths, plot_reaching, plot_responses,
+                    plot_robustness, plot_sampling, plot_tracking)
+from .reproduce import render_report, reproduce
+from .sections import SECTIONS, Section
+from .tables import markdown_table
+
+__all__ = ["plot_montecarlo", "plot_paths", "plot_reaching", "plot_responses",
+           "plot_robustness", "plot_sampling", "plot_tracking", "render_report", "reproduce",
+           "SECTIONS", "Section", "markdown_table"]

@@ -1,0 +1,17 @@
+"""Simulation: the configuration of a run (:mod:`.config`), the closed loop written once
+(:mod:`.loop`), its metrics (:mod:`.metrics`), running one vehicle or a batch
+(:mod:`.engine`, :mod:`.simulate`) and the result (:mod:`.results`)."""
+
+from .config import (MAX_RUNS, MAX_SAMPLES, Disturbance, Noise, RunConfig, Uncertainty,
+                     parse_disturbance, parse_noise)
+from .engine import DivergenceError, batch_engine_ready, run_single, run_vehicles
+from .loop import SERIES, LoopSpec, VehicleRun, loop_for
+from .metrics import METRIC_NAMES
+from .results import COLUMNS, SimulationResult
+from .simulate import montecarlo, run_batch, run_montecarlo, simulate
+
+__all__ = ["MAX_RUNS", "MAX_SAMPLES", "Disturbance", "Noise", "RunConfig", "Uncertainty",
+           "parse_disturbance", "parse_noise", "DivergenceError", "batch_engine_ready",
+           "run_single", "run_vehicles", "SERIES", "LoopSpec", "VehicleRun", "loop_for",
+           "METRIC_NAMES", "COLUMNS", "SimulationResult", "montecarlo", "run_batch",
+           "run_montecarlo", "simulate"]

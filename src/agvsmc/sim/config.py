@@ -1,0 +1,409 @@
+"""The validated configuration of a run: one vehicle or a Monte Carlo of many.
+
+:class:`RunConfig` holds everything a run needs (reference, controller design, duration,
+initial pose, the true vehicle, load, noise, seed, and for a Monte Carlo the number of
+vehicles and the spread of their parameters and poses). :func:`agvsmc.simulate`,
+:func:`agvsmc.run_montecarlo` and the command line build one and run it, so defaults,
+limits and checks exist once. :meth:`RunConfig.as_dict` is the schema of the
+``config`` entry of ``summary.json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, controller_spec
+from ..control.smc import Gains
+from ..errors import ParameterError
+from ..laws.base import ReachingLaw, make_law
+from ..laws.improved import ImprovedLaw
+from ..paths.base import check_reference, describe_reference, is_setpoint
+from ..plant.vehicle import PHYSICAL, VehicleParams
+from ..validation import (Interval, POSITIVE, Validated, check_real, choice, flag, integer,
+                          param, parse_number, record, vector)
+from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
+
+__all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
+           "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
+           "LOAD_KINDS"]
+
+#: Most vehicles in one Monte Carlo.
+MAX_RUNS = 1_000_000
+#: Longest run, in controller samples. A single run records 18 series (about 0.3 kB per
+#: sample with a working copy, 1.5 GB at the limit); the batch engine keeps the reference
+#: (80 bytes per sample) and the recorded vehicles' series.
+MAX_SAMPLES = 5_000_000
+#: Largest initial |X|, |Y| (m): beyond it double precision leaves no digits for the motion.
+MAX_POSITION = 1e7
+
+LOAD_KINDS = {"none": LOAD_NONE, "constant": LOAD_CONSTANT, "sine": LOAD_SINE,
+              "random": LOAD_RANDOM}
+NOISE_FIELDS = ("voltage", "position", "heading", "speed", "acceleration", "yaw_rate",
+                "yaw_acceleration")
+
+_BOUNDED = Interval(0.0, 1e6, low_open=False, high_open=False)
+
+
+@dataclass(frozen=True)
+class Uncertainty(Validated):
+    """Relative errors of the true vehicle parameters against the nominal ones.
+
+    Attributes
+    ----------
+    rel : float or mapping
+        Half-width (uniform) or standard deviation (normal) of the relative error, for
+        every physical parameter (``r, l, J, M, m, J_z, k_T, k_R, k_e``) or per name.
+    distribution : {"uniform", "normal"}
+        Normal draws are truncated to +-3 standard deviations.
+    """
+
+    label = "uncertainty"
+
+    rel: Any = 0.0
+    distribution: str = choice("uniform", ("uniform", "normal"), "distribution of the errors")
+
+    def _check(self) -> None:
+        limit = 1.0 if self.distribution == "uniform" else 1.0 / 3.0
+        for name, value in self.relative().items():
+            if value >= limit:
+                raise ParameterError(f"uncertainty: {name} error {value:g} would allow a "
+                                     f"non-positive parameter")
+
+    def relative(self) -> dict[str, float]:
+        """``{parameter: relative error}`` for the nine physical parameters."""
+        if isinstance(self.rel, Mapping):
+            unknown = set(self.rel) - set(PHYSICAL)
+            if unknown:
+                raise ParameterError(f"uncertainty: unknown parameter {sorted(unknown)[0]!r}; "
+                                     f"choose from {', '.join(PHYSICAL)}")
+            out = {p: check_real(self.rel.get(p, 0.0), p, owner="uncertainty")
+                   for p in PHYSICAL}
+        else:
+            value = check_real(self.rel, "rel", owner="uncertainty")
+            out = {p: value for p in PHYSICAL}
+        for name, value in out.items():
+            if value < 0:
+                raise ParameterError(f"uncertainty: {name} must be >= 0, got {value:g}")
+        return out
+
+    def as_dict(self) -> dict:
+        """``{"distribution": ..., "rel": {parameter: relative error}}``."""
+        return {"distribution": self.distribution, "rel": self.relative()}
+
+    @property
+    def any(self) -> bool:
+        """Whether any parameter is uncertain."""
+        return any(v > 0 for v in self.relative().values())
+
+
+@dataclass(frozen=True)
+class Disturbance(Validated):
+    """Load torque on each driven wheel (N m), held over each sample.
+
+    ``kind``: ``none``; ``constant`` (``amplitude``); ``sine``
+    (``amplitude sin(2 pi frequency t)``, Hz); ``random`` (white, standard deviation
+    ``amplitude``, independent per wheel and sample). The load enters the motor equation
+    ``u = k_T dT/dt + k_R T + k_e omega`` as the voltage ``-k_R T_load`` (a positive load
+    opposes the motion); for the sine and random loads the ``k_T dT_load/dt`` term is
+    dropped (docs/batch.md).
+    """
+
+    label = "disturbance"
+
+    kind: str = choice("none", tuple(LOAD_KINDS), "kind of load")
+    amplitude: float = param(0.0, Interval(-1e4, 1e4, low_open=False, high_open=False),
+                             "amplitude (standard deviation for random), N m")
+    frequency: float = param(0.0, _BOUNDED, "frequency of the sine, Hz")
+
+    def _check(self) -> None:
+        if self.kind == "random" and self.amplitude < 0:
+            raise ParameterError(f"disturbance: the random amplitude is a standard deviation "
+                                 f"and must be >= 0, got {self.amplitude:g}")
+
+    @property
+    def code(self) -> int:
+        """The loop's code of :attr:`kind`."""
+        return LOAD_KINDS[self.kind]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Noise(Validated):
+    """Standard deviations of additive noise: ``voltage`` (V, each wheel) and the
+    measured state fed to the controller (m, rad, m/s, m/s^2, rad/s, rad/s^2; the
+    ``position`` value applies to X and Y). Each entry draws only if its std is above 0."""
+
+    label = "noise"
+
+    voltage: float = param(0.0, _BOUNDED, "voltage noise on each wheel, V")
+    position: float = param(0.0, _BOUNDED, "measured X and Y, m")
+    heading: float = param(0.0, _BOUNDED, "measured heading, rad")
+    speed: float = param(0.0, _BOUNDED, "measured speed, m/s")
+    acceleration: float = param(0.0, _BOUNDED, "measured dv/dt, m/s^2")
+    yaw_rate: float = param(0.0, _BOUNDED, "measured yaw rate, rad/s")
+    yaw_acceleration: float = param(0.0, _BOUNDED, "measured domega/dt, rad/s^2")
+
+    def state_std(self) -> tuple[float, ...]:
+        """Per-entry std of the measured state ``(X, Y, theta, v, dv, omega, domega)``."""
+        return (self.position, self.position, self.heading, self.speed, self.acceleration,
+                self.yaw_rate, self.yaw_acceleration)
+
+    @property
+    def any(self) -> bool:
+        """Whether any noise is drawn."""
+        return any(v > 0 for v in self.as_dict().values())
+
+
+def parse_disturbance(text: str) -> Disturbance:
+    """``none``, ``constant:A``, ``sine:A,F`` or ``random:A`` (A in N m, F in Hz).
+
+    Parameters
+    ----------
+    text : str
+        The specification.
+
+    Returns
+    -------
+    Disturbance
+
+    Raises
+    ------
+    ParameterError
+        Malformed text or invalid values.
+    """
+    kind, _, rest = text.strip().partition(":")
+    values = [v for v in rest.split(",") if v.strip()] if rest else []
+    need = {"none": 0, "constant": 1, "sine": 2, "random": 1}
+    if kind not in need or len(values) != need[kind] or (rest and not values) or (
+            rest and len(rest.split(",")) != len(values)):
+        raise ParameterError(f"disturbance: expected none, constant:A, sine:A,F or random:A, "
+                             f"got {text!r}")
+    nums = []
+    for v in values:
+        x = parse_number(v)
+        if x is None:
+            raise ParameterError(f"disturbance: expected numbers in {text!r}")
+        nums.append(x)
+    return Disturbance(kind, *(nums + [0.0, 0.0])[:2])
+
+
+def parse_noise(text: str) -> Noise:
+    """``NAME=STD,...`` with names voltage, position, heading, speed, acceleration,
+    yaw_rate, yaw_acceleration (each at most once).
+
+    Parameters
+    ----------
+    text : str
+        The specification.
+
+    Returns
+    -------
+    Noise
+
+    Raises
+    ------
+    ParameterError
+        Malformed text, unknown or repeated name, or an invalid value.
+    """
+    values: dict[str, float] = {}
+    for part in text.split(","):
+        name, sep, value = part.partition("=")
+        name = name.strip()
+        if not sep or name not in NOISE_FIELDS:
+            raise ParameterError(f"noise: expected NAME=STD with NAME one of "
+                                 f"{', '.join(NOISE_FIELDS)}; got {part.strip()!r}")
+        if name in values:
+            raise ParameterError(f"noise: {name} given twice")
+        x = parse_number(value)
+        if x is None:
+            raise ParameterError(f"noise: {name}: expected a number, got {value.strip()!r}")
+        values[name] = x
+    return Noise(**values)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunConfig(Validated):
+    """Everything one run needs: a single vehicle (``runs = 1``) or a Monte Carlo.
+
+    The controller is designed with the nominal ``vehicle``. A single run simulates
+    ``plant`` (default: the nominal vehicle); a Monte Carlo draws each vehicle's true
+    parameters around the nominal ones (``uncertainty``) and its initial pose around
+    ``x0`` (``x0_spread``). Every vehicle starts at rest.
+
+    Attributes
+    ----------
+    reference : Reference or Setpoint
+        What to track (:mod:`agvsmc.paths`).
+    controller : str
+        A registered controller (:data:`agvsmc.control.CONTROLLERS`).
+    law : ReachingLaw
+        Reaching law of the sliding surfaces.
+    vehicle : VehicleParams
+        Nominal parameters of the design.
+    gains : Gains
+        Controller gains.
+    rate_hz : float
+        Controller rate, 10 Hz to 100 kHz.
+    duration : float
+        Length of the run, s (``duration * rate_hz`` is rounded to whole samples).
+    feedforward : bool
+        Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
+    x0 : (X, Y, theta)
+        Initial pose, m, m, rad (``theta`` is wrapped).
+    plant : VehicleParams or None
+        True parameters of a single run's vehicle (None: the nominal ones).
+    disturbance : Disturbance
+        Load torque on each wheel.
+    noise : Noise
+        Voltage and measurement noise.
+    seed : int
+        Seed of every random draw.
+    runs : int
+        Number of vehicles (1 for a single run).
+    uncertainty : Uncertainty
+        Monte Carlo: relative errors of the true parameters.
+    x0_spread : (position, heading)
+        Monte Carlo: std of the initial position (m) and heading (rad).
+    """
+
+    label = ""
+
+    reference: Any = None
+    controller: str = "discrete"
+    law: ReachingLaw = field(default_factory=ImprovedLaw)
+    vehicle: VehicleParams = record(VehicleParams, "nominal vehicle of the design")
+    gains: Gains = record(Gains, "controller gains")
+    rate_hz: float = param(1000.0, Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False,
+                                            high_open=False), "controller rate, Hz")
+    duration: float = param(20.0, POSITIVE, "run length, s")
+    feedforward: bool = flag(True, "exact derivatives of v_d and theta_d")
+    x0: tuple = vector((0.0, 0.0, 0.0), ("X", "Y", "theta"), "initial pose, m, m, rad")
+    plant: VehicleParams | None = record(VehicleParams, "true vehicle of a single run",
+                                         optional=True)
+    disturbance: Disturbance = record(Disturbance, "load torque on each wheel")
+    noise: Noise = record(Noise, "voltage and measurement noise")
+    seed: int = integer(0, Interval(0, 2 ** 63, low_open=False), "random seed")
+    runs: int = integer(1, Interval(1, MAX_RUNS, low_open=False, high_open=False),
+                        "number of vehicles")
+    uncertainty: Uncertainty = record(Uncertainty, "relative parameter errors")
+    x0_spread: tuple = vector((0.0, 0.0), ("position", "heading"),
+                              "std of the initial position (m) and heading (rad)",
+                              Interval(0.0, MAX_POSITION, low_open=False, high_open=False))
+
+    def _check(self) -> None:
+        check_reference(self.reference)
+        controller_spec(self.controller)
+        if not isinstance(self.law, ReachingLaw):
+            raise ParameterError(f"law must be a ReachingLaw, got {self.law!r}")
+        for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
+            if abs(value) > MAX_POSITION:
+                raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
+                                     f"m, got {value:g}")
+        n = self.samples
+        if n < 1:
+            raise ParameterError(f"duration must cover at least one sample period "
+                                 f"({1.0 / self.rate_hz:g} s), got {self.duration:g}")
+        if n > MAX_SAMPLES:
+            raise ParameterError(f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, "
+                                 f"got {n:g}")
+        if self.runs > 1 and self.plant is not None:
+            raise ParameterError("plant is the true vehicle of a single run; a Monte Carlo "
+                                 "draws its vehicles with uncertainty")
+        if is_setpoint(self.reference) and self.runs > 1:
+            raise ParameterError("a Monte Carlo needs a path reference, not a setpoint")
+
+    @property
+    def samples(self) -> int:
+        """Samples after ``t = 0`` (the run records ``samples + 1``)."""
+        return int(round(self.duration * self.rate_hz))
+
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """The initial pose with the heading wrapped to ``(-pi, pi]``."""
+        from ..plant.frames import wrap_angle_scalar
+
+        return (self.x0[0], self.x0[1], wrap_angle_scalar(self.x0[2]))
+
+    def build_controller(self):
+        """The controller this configuration designs (nominal vehicle)."""
+        spec = controller_spec(self.controller)
+        options = {name: getattr(self, name) for name in spec.cls.config_options}
+        return spec.build(self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz, **options)
+
+    def as_dict(self) -> dict:
+        """The configuration in the schema of ``summary.json`` (JSON-ready)."""
+        out = {
+            "reference": describe_reference(self.reference),
+            "controller": self.controller,
+            "law": {"name": self.law.name, "params": self.law.as_dict()},
+            "vehicle": self.vehicle.as_dict(),
+            "gains": self.gains.as_dict(),
+            "rate_hz": self.rate_hz,
+            "duration": self.samples * self.dt,
+            "feedforward": self.feedforward,
+            "x0": list(self.pose),
+        }
+        if self.runs == 1:
+            out["plant"] = (self.plant or self.vehicle).as_dict()
+        out["disturbance"] = self.disturbance.as_dict()
+        out["noise"] = self.noise.as_dict()
+        out["seed"] = self.seed
+        if self.runs > 1 or self.uncertainty.any:
+            out["runs"] = self.runs
+            out["uncertainty"] = self.uncertainty.as_dict()
+            out["x0_spread"] = list(self.x0_spread)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "RunConfig":
+        """Rebuild a configuration from :meth:`as_dict` data (e.g. a ``summary.json``).
+
+        Raises
+        ------
+        ParameterError
+            Unknown keys or invalid values (the message names the key).
+        """
+        from ..paths.base import Setpoint
+        from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory
+
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"configuration: expected a table, got {data!r}")
+        known = {f for f in cls.field_names()} | {"reference", "controller", "law"}
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key not in known:
+                raise ParameterError(f"configuration: unknown key {key!r}")
+            kwargs[key] = value
+        ref = kwargs.get("reference")
+        if isinstance(ref, Mapping):
+            if "setpoint" in ref:
+                kwargs["reference"] = Setpoint.from_dict(ref["setpoint"])
+            elif ref.get("name") in TRAJECTORIES and set(ref) <= {"name", "x", "y"} and (
+                    "x" not in ref or ref["x"] == TRAJECTORIES[ref["name"]][0]):
+                kwargs["reference"] = make_trajectory(ref["name"])
+            elif "x" in ref and "y" in ref:
+                kwargs["reference"] = Trajectory.from_expressions(
+                    ref["x"], ref["y"], name=ref.get("name", "custom"))
+            else:
+                raise ParameterError(f"configuration: reference: expected a name, x and y, "
+                                     f"or a setpoint; got {dict(ref)!r}")
+        law = kwargs.get("law")
+        if isinstance(law, Mapping):
+            kwargs["law"] = make_law(law.get("name", "improved"), **law.get("params", {}))
+        for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("plant", VehicleParams),
+                         ("noise", Noise), ("disturbance", Disturbance)):
+            if isinstance(kwargs.get(key), Mapping):
+                kwargs[key] = sub.from_dict(kwargs[key])
+        unc = kwargs.get("uncertainty")
+        if isinstance(unc, Mapping):
+            kwargs["uncertainty"] = Uncertainty(unc.get("rel", 0.0),
+                                                unc.get("distribution", "uniform"))
+        for key in ("x0", "x0_spread"):
+            if isinstance(kwargs.get(key), list):
+                kwargs[key] = tuple(kwargs[key])
+        return cls(**kwargs)

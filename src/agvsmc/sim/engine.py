@@ -1,0 +1,233 @@
+"""Running a configuration: one vehicle in Python, many in the batch engine.
+
+:func:`run_single` simulates one vehicle with the Python closed loop
+(:func:`agvsmc.sim.loop.run_vehicle`), recording every sample. :func:`run_vehicles`
+simulates many, each with its own true parameters, initial pose and seed, with the
+compiled closed loop (:func:`agvsmc.sim.loop.run_chunk`) on a pool of threads (the
+compiled code releases the GIL), block by block so that Ctrl-C stops it between blocks.
+Both return a :class:`~agvsmc.sim.results.SimulationResult`.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from typing import Callable
+
+import numpy as np
+
+from .. import _jit
+from ..errors import NumericalError, ParameterError
+from ..paths.base import is_setpoint, sample_reference
+from ..plant.discrete import DiscretePlant, quadrature_nodes
+from ..plant.vehicle import STATE_NAMES, State
+from .config import RunConfig
+from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, loop_for
+from .metrics import METRIC_NAMES, N_ACC, metrics_result
+from .results import SimulationResult
+
+__all__ = ["DivergenceError", "run_single", "run_vehicles", "batch_engine_ready",
+           "DEFAULT_BLOCK"]
+
+#: Vehicles per block of work in the batch engine (runs differ in cost -- a vehicle that
+#: saturates or fails -- so blocks are handed out dynamically).
+DEFAULT_BLOCK = 16
+
+
+class DivergenceError(NumericalError):
+    """The closed loop diverged: the state or the controller's voltages became non-finite."""
+
+
+def _spec(config: RunConfig, decimate: int) -> LoopSpec:
+    noise = config.noise
+    dist = config.disturbance
+    noisy = noise.any or dist.kind == "random"
+    return LoopSpec(config.samples, config.dt, config.vehicle.u_max,
+                    not is_setpoint(config.reference), decimate, dist.code,
+                    float(dist.amplitude), float(dist.frequency), float(noise.voltage),
+                    tuple(float(v) for v in noise.state_std()), bool(noisy))
+
+
+def _reference_grid(config: RunConfig, t: np.ndarray, vectorized: bool) -> np.ndarray:
+    """The reference at the samples, shape ``(n + 1, 10)`` (zeros for a setpoint)."""
+    if is_setpoint(config.reference):
+        return np.zeros((t.size, 10))
+    return sample_reference(config.reference, t, vectorized=vectorized)
+
+
+def _show(state) -> str:
+    return ", ".join(f"{n}={x:.6g}" for n, x in zip(STATE_NAMES, state))
+
+
+def run_single(config: RunConfig) -> SimulationResult:
+    """Simulate one vehicle (``config.plant``, or the nominal one) from rest at ``x0``.
+
+    Parameters
+    ----------
+    config : RunConfig
+        With ``runs == 1``.
+
+    Returns
+    -------
+    SimulationResult
+        Every sample recorded.
+
+    Raises
+    ------
+    ParameterError
+        A reference not finite at a sample time.
+    DivergenceError
+        The state, or the controller's voltages, became non-finite (message: time, state).
+    NumericalError
+        The controller cannot be evaluated at the initial state.
+    """
+    if config.runs != 1:
+        raise ParameterError(f"run_single: runs must be 1, got {config.runs}")
+    ctrl = config.build_controller()
+    n, dt = config.samples, config.dt
+    t_grid = np.arange(n + 1) * dt
+    # sampled as the controller object samples it, so that step() reproduces this run
+    ref = _reference_grid(config, t_grid, vectorized=False).tolist()
+    true = config.plant or config.vehicle
+    design_plant = getattr(ctrl, "design_plant", None)
+    if config.plant is None and design_plant is not None:
+        plant = design_plant  # the same nominal model, already discretised
+    else:
+        plant = DiscretePlant.from_params(true, dt)
+    spec = _spec(config, 1)
+    X0, Y0, th0 = config.pose
+    series = np.empty((n + 1, len(SERIES)))
+    acc = [0.0] * N_ACC
+    state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
+    run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
+    saved = np.random.get_state() if spec.noisy else None
+    try:
+        res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, true.k_R, state0,
+                          ref, config.seed, series, acc)
+    finally:
+        if saved is not None:
+            np.random.set_state(saved)
+    if res.status == CONTROL_NON_FINITE:
+        if res.k == 0:
+            ctrl.reset()
+            ctrl.step_detail(0.0, state0)  # raises the controller's own message
+        t = res.k * dt
+        raise DivergenceError(f"simulation diverged at t = {t:.6g} s: controller: non-finite "
+                              f"voltages at t = {t:g} s for state {_show(res.state)}")
+    if res.status != OK:
+        t = res.k * dt
+        raise DivergenceError(
+            f"simulation diverged at t = {t:.6g} s: the state became non-finite (last finite "
+            f"state at t = {t - dt:.6g} s: {_show(res.state)}; voltages "
+            f"u_left={res.control.u_left:.6g} V, u_right={res.control.u_right:.6g} V)")
+    table = np.array([metrics_result(acc)], dtype=float)
+    return SimulationResult(t=t_grid, data=series[None], metric_table=table,
+                            status=np.zeros(1, dtype=np.int64),
+                            params=np.array([true.physical]), x0=np.array([[X0, Y0, th0]]),
+                            final=np.array([tuple(res.state)]), config=config.as_dict())
+
+
+def batch_engine_ready(controller: str = "discrete") -> bool:
+    """Whether the compiled batch engine for ``controller`` is in the cache (if not, its
+    first use compiles it, about 15 s)."""
+    from ..control.base import controller_spec
+
+    return _jit.is_cached(controller_spec(controller).cls.__name__)
+
+
+def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,
+                 *, record: int = 0, decimate: int = 10, block: int = DEFAULT_BLOCK,
+                 threads: int | None = None, progress: Callable[[int, int], None] | None = None,
+                 compiled: bool = True) -> SimulationResult:
+    """Simulate the vehicles given by their initial poses, true parameters and seeds.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The design, reference, duration, load and noise (``runs``, ``uncertainty`` and
+        ``x0_spread`` are not used here).
+    poses : ndarray, shape (N, 3)
+        Initial poses; every vehicle starts at rest.
+    params : ndarray, shape (N, 9)
+        True physical parameters (:data:`agvsmc.plant.PHYSICAL`).
+    seeds : ndarray of int, shape (N,)
+        Per-vehicle seeds of the noise and random-load draws.
+    record, decimate : int
+        Keep every ``decimate``-th sample of the series of the first ``record`` vehicles.
+    block : int
+        Vehicles per block of work (results do not depend on it).
+    threads : int, optional
+        Worker threads (default: the number of CPUs; results do not depend on it).
+    progress : callable, optional
+        Called as ``progress(done, total)`` as blocks complete.
+    compiled : bool
+        The numba closed loop (default) or the same code as Python (slow; for checks).
+
+    Returns
+    -------
+    SimulationResult
+        With ``ensemble = True``.
+    """
+    ctrl = config.build_controller()
+    n, dt = config.samples, config.dt
+    N = len(poses)
+    t_grid = np.arange(n + 1) * dt
+    ref = _reference_grid(config, t_grid, vectorized=True)
+    node_tau, node_w = quadrature_nodes(config.vehicle, dt)
+    spec = _spec(config, decimate)
+    n_samples = n // decimate + 1
+    record = max(0, min(int(record), N))
+    if record * n_samples > 5_000_000:
+        raise ParameterError(f"record * samples must be at most 5e+06 (memory), got "
+                             f"{record * n_samples:g}; record fewer vehicles or decimate more")
+    series = np.zeros((record, n_samples, len(SERIES)))
+    metrics = np.empty((N, len(METRIC_NAMES)))
+    final = np.empty((N, 7))
+    status = np.empty(N, dtype=np.int64)
+    poses = np.ascontiguousarray(poses, dtype=float)
+    params = np.ascontiguousarray(params, dtype=float)
+    seeds = np.ascontiguousarray(seeds, dtype=np.int64)
+    run_chunk = loop_for(type(ctrl), compiled=compiled).run_chunk
+    stop = np.zeros(1, dtype=np.int64)
+    args = (spec, ctrl.design, ctrl.initial_memory(), ref, poses, params, seeds, node_tau,
+            node_w, series, metrics, final, status, stop)
+    block = max(1, int(block))
+    blocks = [(lo, min(N, lo + block)) for lo in range(0, N, block)]
+    threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
+    saved = None if compiled or not spec.noisy else np.random.get_state()
+    try:
+        _run_blocks(run_chunk, args, blocks, N, threads if compiled else 1, progress, stop)
+    finally:
+        if saved is not None:
+            np.random.set_state(saved)
+    return SimulationResult(t=t_grid[::decimate], data=series, metric_table=metrics,
+                            status=status, params=params, x0=poses, final=final,
+                            config=config.as_dict(), ensemble=True)
+
+
+def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop) -> None:
+    done = 0
+    run_chunk(0, 0, *args)  # compile (or load from the cache) here, not in the threads
+    if threads == 1 or len(blocks) == 1:
+        for lo, hi in blocks:
+            run_chunk(lo, hi, *args)
+            done += hi - lo
+            if progress is not None:
+                progress(done, total)
+        return
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="agvsmc")
+    try:
+        pending = {pool.submit(run_chunk, lo, hi, *args): hi - lo for lo, hi in blocks}
+        while pending:
+            finished, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                fut.result()
+                done += pending.pop(fut)
+            if finished and progress is not None:
+                progress(done, total)
+    except BaseException:
+        stop[0] = 1  # Ctrl-C or an error: the running blocks stop before their next vehicle
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+

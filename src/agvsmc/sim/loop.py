@@ -1,0 +1,281 @@
+"""The closed loop, written once.
+
+:func:`run_vehicle` is one vehicle over one run, sample by sample: measure (with noise),
+control (``controller_step``), metrics (:mod:`agvsmc.sim.metrics`), record, load and
+voltage noise, propagate the plant exactly (:func:`agvsmc.plant.plant_step`), check for
+divergence. :func:`run_chunk` runs it for a block of vehicles of a batch, each with its
+own true parameters (its own exact discretisation), initial pose and seed.
+
+Both are plain Python over plain numbers. ``controller_step`` is a placeholder:
+:func:`loop_for` binds it to a controller's ``kernel_step`` (:func:`agvsmc._jit.bound`),
+as Python for :func:`agvsmc.simulate` and the reference path of the batch engine, or
+compiled for the batch engine. The loop is therefore the same for every controller and
+every path, and the compiled engine equals the single run to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import _jit
+from ..control.base import ControlOutput
+from ..plant.discrete import DiscretePlant, matrix2, matrix3, plant_coefficients, plant_step
+from ..plant.frames import wrap_angle_scalar
+from ..plant.vehicle import State, model_coefficients
+from .metrics import N_ACC, metrics_result, metrics_start, metrics_step
+
+__all__ = ["SERIES", "LoopSpec", "VehicleRun", "run_vehicle", "run_chunk", "loop_for",
+           "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
+           "CONTROL_NON_FINITE", "STATE_NON_FINITE"]
+
+#: Recorded series, in this order (SI units: s, m, rad, m/s, rad/s, V). Positions,
+#: heading, speeds and the errors are the true vehicle's; theta and theta_d are wrapped.
+SERIES = ("t", "x", "y", "theta", "v", "omega", "x_d", "y_d", "theta_d", "v_d",
+          "e_x", "e_y", "e_theta", "e_v", "s3", "s4", "u_left", "u_right")
+
+LOAD_NONE, LOAD_CONSTANT, LOAD_SINE, LOAD_RANDOM = 0, 1, 2, 3
+#: :attr:`VehicleRun.status`: completed; the controller's voltages became non-finite;
+#: the state became non-finite.
+OK, CONTROL_NON_FINITE, STATE_NON_FINITE = 0, 1, 2
+
+
+class LoopSpec(NamedTuple):
+    """What is common to every vehicle of a run."""
+
+    n: int                  # samples after t = 0 (the run has n + 1)
+    T: float                # sample period, s
+    u_max: float            # supply limit, V (time at the limit in the metrics)
+    has_position: bool      # a path (position metrics) or a setpoint
+    decimate: int           # record every decimate-th sample
+    load_kind: int          # LOAD_*
+    load_amplitude: float   # N m per wheel (std for LOAD_RANDOM)
+    load_frequency: float   # Hz (LOAD_SINE)
+    voltage_noise: float    # std of additive noise on each applied voltage, V
+    state_noise: tuple      # std of the noise on each measured state entry (7)
+    noisy: bool             # whether anything is drawn at all
+
+
+class VehicleRun(NamedTuple):
+    """How :func:`run_vehicle` ended."""
+
+    status: int             # OK, CONTROL_NON_FINITE or STATE_NON_FINITE
+    k: int                  # the last sample reached
+    state: State            # the last finite state
+    control: ControlOutput  # the last control output
+
+
+def controller_step(design, memory, t, x, xd, yd):
+    """Placeholder for a controller's ``kernel_step``; :func:`loop_for` binds it."""
+    raise NotImplementedError("the closed loop is built for a controller by loop_for()")
+
+
+def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
+    """One vehicle over one run.
+
+    Parameters
+    ----------
+    spec : LoopSpec
+        Length, period, limit, recording, load and noise.
+    design, memory
+        The controller's design and initial memory.
+    plant : DiscretePlant
+        The true vehicle's exact discretisation for ``spec.T``.
+    k_R : float
+        The true vehicle's ``k_R`` (a load torque ``T`` acts as the voltage ``-k_R T``).
+    x : State
+        Initial state.
+    ref : array or list, shape (n + 1, 10)
+        Reference derivatives at the samples, ``X_d .. X_d'''', Y_d .. Y_d''''``.
+    seed : int
+        Seed of this vehicle's noise and random load.
+    series : array, shape (rows, len(SERIES))
+        Every ``decimate``-th sample is written here if ``rows > 0``.
+    acc : array or list, length N_ACC
+        The metrics accumulator (reset here).
+
+    Returns
+    -------
+    VehicleRun
+    """
+    n = spec.n
+    T = spec.T
+    noise = spec.state_noise
+    if spec.noisy:
+        np.random.seed(seed)
+    record = series.shape[0] > 0
+    out = ControlOutput(0.0, 0.0, math.nan, math.nan, math.nan, math.nan, math.nan,
+                        math.nan, math.nan, math.nan, math.nan, math.nan)
+    for k in range(n + 1):
+        t = k * T
+        row = ref[k]
+        xd = (row[0], row[1], row[2], row[3], row[4])
+        yd = (row[5], row[6], row[7], row[8], row[9])
+        m = x
+        if spec.noisy:  # draw only for the entries that have noise
+            m = State(x.X + noise[0] * np.random.standard_normal() if noise[0] > 0.0 else x.X,
+                      x.Y + noise[1] * np.random.standard_normal() if noise[1] > 0.0 else x.Y,
+                      x.theta + noise[2] * np.random.standard_normal()
+                      if noise[2] > 0.0 else x.theta,
+                      x.v + noise[3] * np.random.standard_normal() if noise[3] > 0.0 else x.v,
+                      x.dv_dt + noise[4] * np.random.standard_normal()
+                      if noise[4] > 0.0 else x.dv_dt,
+                      x.omega + noise[5] * np.random.standard_normal()
+                      if noise[5] > 0.0 else x.omega,
+                      x.domega_dt + noise[6] * np.random.standard_normal()
+                      if noise[6] > 0.0 else x.domega_dt)
+        out, memory = controller_step(design, memory, t, m, xd, yd)
+        if not (math.isfinite(out.u_left) and math.isfinite(out.u_right)):
+            return VehicleRun(CONTROL_NON_FINITE, k, x, out)
+        # tracking errors of the true vehicle
+        e_x = x.X - out.x_d
+        e_y = x.Y - out.y_d
+        e_th = wrap_angle_scalar(x.theta - out.theta_d)
+        e_v = x.v - out.v_d
+        if k == 0:
+            metrics_start(acc, 0.0, T, 0.5 * n * T, e_v, e_th, spec.u_max, spec.has_position)
+        metrics_step(acc, t, e_x, e_y, e_th, e_v, out.s3, out.s4, out.u_left, out.u_right)
+        if record and k % spec.decimate == 0:
+            r = k // spec.decimate
+            series[r, 0] = t
+            series[r, 1] = x.X
+            series[r, 2] = x.Y
+            series[r, 3] = wrap_angle_scalar(x.theta)
+            series[r, 4] = x.v
+            series[r, 5] = x.omega
+            series[r, 6] = out.x_d
+            series[r, 7] = out.y_d
+            series[r, 8] = wrap_angle_scalar(out.theta_d)
+            series[r, 9] = out.v_d
+            series[r, 10] = e_x
+            series[r, 11] = e_y
+            series[r, 12] = e_th
+            series[r, 13] = e_v
+            series[r, 14] = out.s3
+            series[r, 15] = out.s4
+            series[r, 16] = out.u_left
+            series[r, 17] = out.u_right
+        if k < n:
+            u_l, u_r = out.u_left, out.u_right
+            if spec.voltage_noise > 0.0:
+                u_l += spec.voltage_noise * np.random.standard_normal()
+                u_r += spec.voltage_noise * np.random.standard_normal()
+            if spec.load_kind == LOAD_CONSTANT:
+                u_l -= k_R * spec.load_amplitude
+                u_r -= k_R * spec.load_amplitude
+            elif spec.load_kind == LOAD_SINE:
+                load = spec.load_amplitude * math.sin(2.0 * math.pi * spec.load_frequency * t)
+                u_l -= k_R * load
+                u_r -= k_R * load
+            elif spec.load_kind == LOAD_RANDOM:
+                u_l -= k_R * spec.load_amplitude * np.random.standard_normal()
+                u_r -= k_R * spec.load_amplitude * np.random.standard_normal()
+            new = plant_step(plant, x, u_l, u_r)
+            if not math.isfinite(new.X + new.Y + new.theta + new.v + new.dv_dt + new.omega
+                                 + new.domega_dt):
+                return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
+            x = new
+    return VehicleRun(OK, n, x, out)
+
+
+def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node_w,
+              series, metrics, final, status, stop):
+    """Vehicles ``lo .. hi-1`` of a batch (each with its own plant, pose and seed).
+
+    Parameters
+    ----------
+    lo, hi : int
+        The block of vehicles.
+    spec, design, memory, ref
+        As for :func:`run_vehicle` (``memory``: the controller's initial memory).
+    x0 : array, shape (N, 3)
+        Initial poses; every vehicle starts at rest.
+    phys : array, shape (N, 9)
+        True ``(r, l, J, M, m, J_z, k_T, k_R, k_e)`` of each vehicle.
+    seeds : array of int64, shape (N,)
+        Per-vehicle seeds.
+    node_tau, node_w : array
+        Quadrature nodes of the position over one hold
+        (:func:`agvsmc.plant.quadrature_nodes`).
+    series : array, shape (n_record, rows, len(SERIES))
+        Recorded series of the vehicles ``0 .. n_record-1``.
+    metrics : array, shape (N, len(METRIC_NAMES)); final : (N, 7); status : (N,)
+        Outputs: NaN metrics for a vehicle whose run diverged.
+    stop : array of int64, shape (1,)
+        Set to non-zero by another thread to stop before the next vehicle (Ctrl-C).
+    """
+    acc = np.zeros(N_ACC)
+    nothing = np.zeros((0, series.shape[2]))
+    T = spec.T
+    for i in range(lo, hi):
+        if stop[0] != 0:
+            return
+        coef = model_coefficients(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 3], phys[i, 4],
+                                  phys[i, 5], phys[i, 6], phys[i, 7], phys[i, 8])
+        phi_v, gam_v, phi_a, gam_a, nodes = plant_coefficients(coef, T, node_tau, node_w)
+        plant = DiscretePlant(T, matrix2(phi_v), (gam_v[0], gam_v[1]), matrix3(phi_a),
+                              (gam_a[0], gam_a[1], gam_a[2]), nodes)
+        x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
+        rec = series[i] if i < series.shape[0] else nothing
+        res = run_vehicle(spec, design, memory, plant, phys[i, 7], x, ref, seeds[i], rec, acc)
+        if res.status == OK:
+            values = metrics_result(acc)
+            for j in range(metrics.shape[1]):
+                metrics[i, j] = values[j]
+        else:
+            for j in range(metrics.shape[1]):
+                metrics[i, j] = math.nan
+        s = res.state
+        final[i, 0] = s.X
+        final[i, 1] = s.Y
+        final[i, 2] = s.theta
+        final[i, 3] = s.v
+        final[i, 4] = s.dv_dt
+        final[i, 5] = s.omega
+        final[i, 6] = s.domega_dt
+        status[i] = res.status
+
+
+def _safe_python_step(kernel):
+    """The Python kernel step with numba's floating-point semantics: an overflow or a
+    division by zero gives non-finite voltages (which the loop reports), not an exception."""
+    def step(design, memory, t, x, xd, yd):
+        try:
+            return kernel(design, memory, t, x, xd, yd)
+        except (OverflowError, ZeroDivisionError):
+            nan = math.nan
+            return ControlOutput(nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan,
+                                 nan), memory
+    step.__name__ = kernel.__name__
+    return step
+
+
+_PYTHON_STEPS: dict = {}
+
+
+def loop_for(controller_cls: type, *, compiled: bool):
+    """:func:`run_vehicle` and :func:`run_chunk` for a controller class.
+
+    Parameters
+    ----------
+    controller_cls : type
+        A :class:`~agvsmc.control.Controller` subclass (its ``kernel_step`` is bound).
+    compiled : bool
+        numba-compiled (cached on disk) or plain Python.
+
+    Returns
+    -------
+    types.SimpleNamespace
+        ``run_vehicle`` and ``run_chunk``.
+    """
+    kernel = controller_cls.kernel_step
+    if compiled:
+        step = kernel
+    else:
+        step = _PYTHON_STEPS.get(kernel)
+        if step is None:
+            step = _PYTHON_STEPS[kernel] = _safe_python_step(kernel)
+    return _jit.bound((run_vehicle, run_chunk), {"controller_step": step},
+                      tag=controller_cls.__name__, compiled=compiled)

@@ -1,0 +1,188 @@
+"""The result of a run: one vehicle or many, one type (as python-control's
+``TimeResponseData``).
+
+A :class:`SimulationResult` holds the recorded series of the recorded vehicles, the
+metrics, final state, true parameters and initial pose of every vehicle, and the run's
+configuration. For a single run the series read as 1-D arrays (``result.x``) and the
+metrics as a dict of floats; for a Monte Carlo the series have a leading axis over the
+recorded vehicles and each metric is an array over all vehicles.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..plant.vehicle import PHYSICAL, STATE_NAMES
+from .loop import OK, SERIES
+from .metrics import METRIC_NAMES, metrics_dict
+
+__all__ = ["SimulationResult", "COLUMNS", "QUANTILES"]
+
+#: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
+COLUMNS = SERIES
+#: Quantiles in a Monte Carlo summary.
+QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Time series, metrics and configuration of one run or of a Monte Carlo.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_samples,)
+        Recorded times, s.
+    data : ndarray, shape (n_record, n_samples, len(COLUMNS))
+        Recorded series of the first ``n_record`` vehicles (see :data:`COLUMNS`); each is
+        also an attribute (``result.x``, ``result.u_left``, ...), 1-D for a single run.
+    metric_table : ndarray, shape (runs, len(METRIC_NAMES))
+        Metrics per vehicle (NaN where undefined or where the run diverged).
+    status : ndarray of int, shape (runs,)
+        0: completed; 1: non-finite voltages; 2: non-finite state
+        (:data:`agvsmc.sim.loop.OK` ...).
+    params : ndarray, shape (runs, 9)
+        True physical parameters of each vehicle (:data:`agvsmc.plant.PHYSICAL`).
+    x0 : ndarray, shape (runs, 3)
+        Initial poses.
+    final : ndarray, shape (runs, 7)
+        Final (or last finite) state of each vehicle.
+    config : dict
+        The run's configuration (:meth:`agvsmc.sim.RunConfig.as_dict`).
+    ensemble : bool
+        Whether this is a Monte Carlo (its summary gives quantiles).
+    """
+
+    t: np.ndarray
+    data: np.ndarray
+    metric_table: np.ndarray
+    status: np.ndarray
+    params: np.ndarray
+    x0: np.ndarray
+    final: np.ndarray
+    config: dict = field(default_factory=dict)
+    ensemble: bool = False
+
+    def __getattr__(self, name: str):
+        if name in COLUMNS and "data" in self.__dict__:
+            series = self.data[..., COLUMNS.index(name)]
+            return series[0] if not self.ensemble and series.shape[0] == 1 else series
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def runs(self) -> int:
+        """Number of vehicles."""
+        return int(self.status.shape[0])
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Per vehicle: the run diverged (non-finite voltages or state)."""
+        return self.status != OK
+
+    @property
+    def metrics(self) -> dict:
+        """The metrics by name: floats (``None`` where undefined) for a single run, arrays
+        over the vehicles for a Monte Carlo."""
+        if not self.ensemble:
+            return metrics_dict(self.metric_table[0])
+        return {name: self.metric_table[:, j] for j, name in enumerate(METRIC_NAMES)}
+
+    def to_frame(self):
+        """The recorded time series as a :class:`pandas.DataFrame`: columns :data:`COLUMNS`,
+        and a leading ``run`` column for a Monte Carlo."""
+        import pandas as pd
+
+        if not self.ensemble:
+            return pd.DataFrame({name: getattr(self, name) for name in COLUMNS})
+        n_rec, n_t = self.data.shape[:2]
+        cols: dict[str, Any] = {"run": np.repeat(np.arange(n_rec), n_t)}
+        for j, name in enumerate(COLUMNS):
+            cols[name] = self.data[:, :, j].ravel()
+        return pd.DataFrame(cols)
+
+    def runs_frame(self):
+        """One row per vehicle: ``vehicle``, parameters, initial pose, ``failed``, metrics
+        (what ``runs.parquet`` holds)."""
+        import pandas as pd
+
+        cols: dict[str, Any] = {"vehicle": np.arange(self.runs)}
+        for j, name in enumerate(PHYSICAL):
+            cols[name] = self.params[:, j]
+        for j, name in enumerate(("x0", "y0", "theta0")):
+            cols[name] = self.x0[:, j]
+        cols["failed"] = self.failed
+        for j, name in enumerate(METRIC_NAMES):
+            cols[name] = self.metric_table[:, j]
+        return pd.DataFrame(cols)
+
+    def csv_bytes(self) -> bytes:
+        """The time series of :meth:`to_frame` as CSV bytes with a header row (numbers in
+        full double precision, shortest round-trip form)."""
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+
+        if self.ensemble:
+            frame = self.to_frame()
+            names = list(frame.columns)
+            table = pa.table({name: frame[name].to_numpy() for name in names})
+        else:
+            names = list(COLUMNS)
+            table = pa.table({name: getattr(self, name) for name in COLUMNS})
+        buf = io.BytesIO()
+        buf.write((",".join(names) + "\n").encode("ascii"))
+        pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
+                                                       quoting_style="none"))
+        return buf.getvalue()
+
+    def to_csv(self, path: str | os.PathLike | None = None) -> str | None:
+        """Write (or, without ``path``, return) the time series as CSV with a header row.
+
+        Parameters
+        ----------
+        path : path, optional
+            File to write.
+
+        Returns
+        -------
+        str or None
+            The CSV text when no ``path`` is given.
+        """
+        data = self.csv_bytes()
+        if path is None:
+            return data.decode("ascii")
+        with open(path, "wb") as fh:
+            fh.write(data)
+        return None
+
+    def summary(self) -> dict:
+        """JSON-ready summary. Single run: ``{"config", "metrics"}``. Monte Carlo:
+        ``{"config", "runs", "failures", "metrics"}`` with the count, mean and quantiles
+        (5, 25, 50, 75, 95 %) of each metric over the vehicles that did not diverge."""
+        if not self.ensemble:
+            return {"config": self.config, "metrics": self.metrics}
+        stats = {}
+        ok = ~self.failed
+        for j, name in enumerate(METRIC_NAMES):
+            col = self.metric_table[ok, j]
+            col = col[np.isfinite(col)]
+            stats[name] = ({"count": int(col.size), "mean": float(np.mean(col)),
+                            **{f"q{int(100 * q):02d}": float(np.quantile(col, q))
+                               for q in QUANTILES}}
+                           if col.size else {"count": 0})
+        return {"config": self.config, "runs": self.runs,
+                "failures": int(np.count_nonzero(self.failed)), "metrics": stats}
+
+    def plot(self):
+        """A matplotlib Figure: path, errors, sliding variables and voltages of a single run;
+        distributions of the late error and the chattering index of a Monte Carlo."""
+        from ..report.plots import plot_montecarlo, plot_tracking
+
+        return plot_montecarlo(self) if self.ensemble else plot_tracking(self)
+
+    def final_state(self, run: int = 0) -> dict:
+        """The final state of vehicle ``run`` by name."""
+        return dict(zip(STATE_NAMES, map(float, self.final[run])))

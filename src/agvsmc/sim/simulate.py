@@ -1,0 +1,255 @@
+"""Sampled-data closed-loop simulation of one vehicle (:func:`simulate`) and of many
+(:func:`run_montecarlo`, :func:`run_batch`).
+
+The controller runs at a fixed rate; its voltages are held between samples (zero-order
+hold), and the plant is propagated exactly over each hold interval. One row is recorded
+per controller sample, ``t_k = k / rate`` for ``k = 0 .. n``. The Monte Carlo draws each
+vehicle's true parameters, initial pose and seed from one
+:class:`numpy.random.Generator`, so a seed gives bit-identical results whatever the number
+of threads or the block size.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..control.smc import Gains
+from ..errors import ParameterError
+from ..laws.base import ReachingLaw
+from ..laws.improved import ImprovedLaw
+from ..plant.vehicle import PHYSICAL, VehicleParams
+from .config import Disturbance, Noise, RunConfig, Uncertainty
+from .engine import DEFAULT_BLOCK, run_single, run_vehicles
+from .results import SimulationResult
+
+__all__ = ["simulate", "run_montecarlo", "run_batch"]
+
+
+def _pose(x0, name: str = "x0"):
+    if x0 is None or isinstance(x0, (str, bytes)) or not hasattr(x0, "__len__"):
+        raise ParameterError(f"{name} must be X,Y,THETA (3 numbers), got {x0!r}")
+    if len(x0) != 3:
+        raise ParameterError(f"{name} must be X,Y,THETA (3 numbers), got {len(x0)}")
+    return tuple(x0)
+
+
+def simulate(reference, *, law: ReachingLaw | None = None,
+             vehicle: VehicleParams | None = None, gains: Gains | None = None,
+             rate_hz: float = 1000.0, duration: float = 20.0,
+             x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
+             plant: VehicleParams | None = None, controller: str = "discrete",
+             disturbance: Disturbance | None = None, noise: Noise | None = None,
+             seed: int = 0) -> SimulationResult:
+    """Simulate the closed loop from rest at the pose ``x0``.
+
+    Parameters
+    ----------
+    reference : Reference or Setpoint
+        A path (:mod:`agvsmc.paths`) or inner-loop setpoints.
+    law : ReachingLaw, optional
+        Default: the improved law with the paper's parameters.
+    vehicle : VehicleParams, optional
+        Nominal parameters the controller is designed with (and, unless ``plant`` is
+        given, the plant simulated).
+    gains : Gains, optional
+        Controller gains.
+    rate_hz : float
+        Controller rate, 10 Hz to 100 kHz (default 1 kHz).
+    duration : float
+        Length of the run, s; ``duration * rate_hz`` is rounded to whole samples.
+    x0 : (X, Y, theta)
+        Initial pose, m, m, rad; the vehicle starts at rest.
+    feedforward : bool
+        Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
+    plant : VehicleParams, optional
+        True parameters of the simulated vehicle, if they differ from ``vehicle``.
+    controller : str
+        A registered controller (default ``discrete``; see
+        :data:`agvsmc.control.CONTROLLERS`).
+    disturbance : Disturbance, optional
+        Load torque on each wheel (default none).
+    noise : Noise, optional
+        Voltage and measurement noise (default none).
+    seed : int
+        Seed of the noise and random-load draws.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ParameterError
+        Invalid input, or a reference not finite at a sample time.
+    DivergenceError
+        If the state, or the controller's voltages, become non-finite during the run
+        (message: time and state).
+    NumericalError
+        If the controller cannot be evaluated at the initial state (e.g. overflow).
+    """
+    config = RunConfig(reference=reference, controller=controller,
+                       law=ImprovedLaw() if law is None else law,
+                       vehicle=VehicleParams() if vehicle is None else vehicle,
+                       gains=Gains() if gains is None else gains, rate_hz=rate_hz,
+                       duration=duration, feedforward=feedforward, x0=_pose(x0), plant=plant,
+                       disturbance=Disturbance() if disturbance is None else disturbance,
+                       noise=Noise() if noise is None else noise, seed=seed)
+    return run_single(config)
+
+
+def run_montecarlo(reference, *, runs: int, seed: int = 0,
+                   uncertainty: Uncertainty | None = None,
+                   disturbance: Disturbance | None = None, noise: Noise | None = None,
+                   law: ReachingLaw | None = None, vehicle: VehicleParams | None = None,
+                   gains: Gains | None = None, rate_hz: float = 1000.0,
+                   duration: float = 20.0, controller: str = "discrete",
+                   feedforward: bool = True, x0: Sequence[float] = (0.0, 0.0, 0.0),
+                   x0_spread: Sequence[float] = (0.0, 0.0), record: int = 0,
+                   decimate: int = 10, chunk: int = DEFAULT_BLOCK, threads: int | None = None,
+                   progress: Callable[[int, int], None] | None = None,
+                   compiled: bool = True) -> SimulationResult:
+    """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
+
+    Parameters
+    ----------
+    reference : Reference
+        A path.
+    runs : int
+        Number of vehicles, 1 to 1,000,000.
+    seed : int
+        Seed of every random draw (parameters, poses, disturbances, noise).
+    uncertainty : Uncertainty, optional
+        Relative parameter errors (default none).
+    disturbance : Disturbance, optional
+        Load torque on each wheel (default none).
+    noise : Noise, optional
+        Voltage and measurement noise (default none).
+    law, vehicle, gains, rate_hz, duration, controller, feedforward
+        The nominal design, as for :func:`simulate`.
+    x0 : (X, Y, theta)
+        Mean initial pose.
+    x0_spread : (position, heading)
+        Standard deviations of the initial position (m, each axis) and heading (rad).
+    record, decimate : int
+        Keep every ``decimate``-th sample of the series of the first ``record`` vehicles.
+    chunk : int
+        Vehicles per block of work (results do not depend on it).
+    threads : int, optional
+        Worker threads (default: the number of CPUs; results do not depend on it).
+    progress : callable, optional
+        Called as ``progress(done, total)`` as blocks complete.
+    compiled : bool
+        Run the numba closed loop (default) or the same code as Python (slow; for checks).
+
+    Returns
+    -------
+    SimulationResult
+        A Monte Carlo result (``ensemble = True``).
+
+    Raises
+    ------
+    ParameterError
+        Invalid input (named), before anything is allocated or run.
+    """
+    config = RunConfig(reference=reference, controller=controller,
+                       law=ImprovedLaw() if law is None else law,
+                       vehicle=VehicleParams() if vehicle is None else vehicle,
+                       gains=Gains() if gains is None else gains, rate_hz=rate_hz,
+                       duration=duration, feedforward=feedforward, x0=_pose(x0),
+                       disturbance=Disturbance() if disturbance is None else disturbance,
+                       noise=Noise() if noise is None else noise, seed=seed, runs=runs,
+                       uncertainty=Uncertainty() if uncertainty is None else uncertainty,
+                       x0_spread=_spread(x0_spread))
+    return montecarlo(config, record=record, decimate=decimate, chunk=chunk, threads=threads,
+                      progress=progress, compiled=compiled)
+
+
+def _spread(value):
+    if value is None or isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise ParameterError(f"x0_spread must be two numbers (position, heading), got {value!r}")
+    return tuple(value)
+
+
+def _count(value, name: str, low: int) -> int:
+    from ..validation import Interval, check_int
+
+    return check_int(value, name, Interval(low, 2 ** 31, low_open=False))
+
+
+def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
+               chunk: int = DEFAULT_BLOCK, threads: int | None = None,
+               progress: Callable[[int, int], None] | None = None,
+               compiled: bool = True) -> SimulationResult:
+    """Run the Monte Carlo that ``config`` describes (see :func:`run_montecarlo`).
+
+    Parameters
+    ----------
+    config : RunConfig
+        The study (``runs``, ``seed``, ``uncertainty``, ``x0_spread`` ...).
+    record, decimate, chunk, threads, progress, compiled
+        As for :func:`run_montecarlo`.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    record = _count(record, "record", 0)
+    decimate = _count(decimate, "decimate", 1)
+    chunk = _count(chunk, "chunk", 1)
+    runs = config.runs
+    rng = np.random.default_rng(config.seed)
+    rel = config.uncertainty.relative()
+    widths = np.array([rel[p] for p in PHYSICAL])
+    if config.uncertainty.distribution == "uniform":
+        factors = 1.0 + widths * rng.uniform(-1.0, 1.0, size=(runs, len(PHYSICAL)))
+    else:
+        factors = 1.0 + widths * np.clip(rng.standard_normal((runs, len(PHYSICAL))), -3.0, 3.0)
+    params = np.asarray(config.vehicle.physical) * factors
+    X0, Y0, th0 = config.x0
+    spread_p, spread_h = config.x0_spread
+    poses = np.empty((runs, 3))
+    poses[:, 0] = X0 + spread_p * rng.standard_normal(runs)
+    poses[:, 1] = Y0 + spread_p * rng.standard_normal(runs)
+    poses[:, 2] = th0 + spread_h * rng.standard_normal(runs)
+    seeds = rng.integers(0, 2 ** 31 - 1, size=runs, dtype=np.int64)
+    return run_vehicles(config, poses, params, seeds, record=record, decimate=decimate,
+                        block=chunk, threads=threads, progress=progress, compiled=compiled)
+
+
+def run_batch(reference, x0, *, law: ReachingLaw | None = None,
+              vehicle: VehicleParams | None = None, gains: Gains | None = None,
+              rate_hz: float = 1000.0, duration: float = 20.0, feedforward: bool = True,
+              controller: str = "discrete", n_record: int = 1,
+              compiled: bool = True) -> SimulationResult:
+    """Nominal vehicles from the initial poses ``x0``, no load or noise.
+
+    Parameters
+    ----------
+    reference : Reference
+        A path.
+    x0 : array_like, shape (N, 3)
+        Initial poses.
+    law, vehicle, gains, rate_hz, duration, feedforward, controller
+        The design, as for :func:`simulate`.
+    n_record : int
+        Vehicles whose every sample is recorded.
+    compiled : bool
+        numba (default) or Python.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    poses = np.atleast_2d(np.asarray(x0, dtype=float))
+    if poses.ndim != 2 or poses.shape[1] != 3 or not np.all(np.isfinite(poses)):
+        raise ParameterError(f"x0 must be finite poses of shape (N, 3), got {poses.shape}")
+    config = RunConfig(reference=reference, controller=controller,
+                       law=ImprovedLaw() if law is None else law,
+                       vehicle=VehicleParams() if vehicle is None else vehicle,
+                       gains=Gains() if gains is None else gains, rate_hz=rate_hz,
+                       duration=duration, feedforward=feedforward, runs=len(poses))
+    params = np.tile(np.asarray(config.vehicle.physical), (len(poses), 1))
+    return run_vehicles(config, poses, params, np.zeros(len(poses), dtype=np.int64),
+                        record=n_record, decimate=1, compiled=compiled)

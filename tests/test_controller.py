@@ -94,6 +94,33 @@ def test_held_heading_when_the_reference_stands_still():
     assert (d.s3, d.s4, d.u_left, d.u_right) == (0.0, 0.0, 0.0, 0.0)
 
 
+def test_time_must_be_a_real_number():
+    ctrl = SMCController(make_trajectory("sine"))
+    with pytest.raises(ParameterError) as exc:
+        ctrl.step("0", (0.0,) * 7)
+    assert str(exc.value) == "t must be a real number, got '0'"
+    with pytest.raises(ParameterError) as exc:
+        ctrl.step(float("nan"), (0.0,) * 7)
+    assert str(exc.value) == "t must be finite, got nan"
+    assert ctrl.step(np.float64(0.0), np.zeros(7)) == ctrl.step(0, [0] * 7)
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"vehicle": {}}, "vehicle must be a VehicleParams, got {}"),
+    ({"gains": 5}, "gains must be a Gains, got 5"),
+    ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
+    ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
+    ({"controller": 3}, "unknown controller 3; choose from discrete, continuous"),
+    ({"plant": "heavy"}, "plant must be a VehicleParams, got 'heavy'"),
+    ({"noise": 0.1}, "noise must be a Noise, got 0.1"),
+    ({"seed": 1.5}, "seed must be an integer, got 1.5"),
+])
+def test_simulate_refuses_wrong_types_by_name(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        simulate(make_trajectory("sine"), duration=0.1, **kwargs)
+    assert str(exc.value) == message
+
+
 def test_voltages_are_clipped():
     ctrl = SMCController(Setpoint(v_d=5.0, theta_d=0.0), law=QuickPowerLaw(k1=1e5))
     u = ctrl.step(0.0, (0.0,) * 7)
@@ -106,6 +133,15 @@ def test_voltages_are_clipped():
     ((0.0, 0.0, 0.0, "fast", 0.0, 0.0, 0.0), "state entry v must be a number, got 'fast'"),
     (None, "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
            "got None"),
+    ("1234567", "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, "
+                "domega_dt), got '1234567'"),
+    (dict.fromkeys("abcdefg", 0.0), "state must be a sequence of 7 numbers (X, Y, theta, v, "
+                                    "dv_dt, omega, domega_dt), got {'a': 0.0, 'b': 0.0, 'c': "
+                                    "0.0, 'd': 0.0, 'e': 0.0, 'f': 0..."),
+    (True, "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
+           "got True"),
+    ((0.0, 0.0, 1j, 0.0, 0.0, 0.0, 0.0), "state entry theta must be a number, got 1j"),
+    ((0.0, True, 0.0, 0.0, 0.0, 0.0, 0.0), "state entry Y must be a number, got True"),
 ])
 def test_bad_state_is_named(state, message):
     with pytest.raises(ParameterError) as exc:
@@ -213,3 +249,18 @@ def test_discrete_meets_the_digital_targets_on_the_sine(rate, target):
     assert m["position_error_late_max"] <= target
     assert m["peak_voltage"] < 24.0
     assert m["saturation_time_left"] == m["saturation_time_right"] == 0.0
+
+
+def test_the_discrete_design_follows_the_discrete_law_on_a_moving_reference():
+    """On the circle at 1 kHz (outer loop active, references moving, heading turning) s3
+    follows s3[k+1] = s3[k] + T R(s3[k]) to 1e-4 (measured 8.9e-6: what is left is the
+    O(T^2) error of the one-sample-ahead prediction of v_d)."""
+    law = ImprovedLaw()
+    r = simulate(make_trajectory("circle"), rate_hz=1000.0, duration=10.0)
+    T = 1e-3
+    predicted = np.array([s + T * law.rate(float(s)) for s in r.s3[:-1]])
+    clamp = predicted * r.s3[:-1] <= 0.0
+    predicted[clamp] = 0.0
+    gap = np.max(np.abs(r.s3[1:] - predicted))
+    assert gap <= 1e-4
+    assert abs(r.s3[0]) > 1.0 and r.metrics["peak_voltage"] < 24.0  # a real reaching phase

@@ -113,3 +113,30 @@ def test_robustness_numbers(outputs):
     # the nominal reference point is the single-run result
     assert m["nominal_late_error"]["discrete"] == pytest.approx(
         simulate(make_trajectory("sine")).metrics["position_error_late_max"], rel=1e-12)
+
+
+def test_robustness_renders_with_no_uncertainty_and_nothing_reached():
+    """0 is an allowed uncertainty; with the load alone s3 is never reached (median None)."""
+    from agvsmc.report.sections import SECTIONS
+    from agvsmc.studies import run_experiment
+
+    res = run_experiment("robustness", runs=10, uncertainty=0.0, load=0.1)
+    assert res.options == {"runs": 10, "uncertainty": 0.0, "load": 0.1, "seed": 0}
+    assert res.metrics["results"]["discrete"]["improved"]["reaching_time_s3"]["q50"] is None
+    text = SECTIONS["robustness"](res).text
+    assert "the median vehicle never reaches it" in text
+    assert "| discrete | improved | 0 | " in text
+
+
+@pytest.mark.parametrize("settings,message", [
+    ({"runs": 10.5}, "robustness: runs must be an integer, got 10.5"),
+    ({"runs": 5}, "robustness: runs must be in [10, 1e+06], got 5"),
+    ({"seed": -1}, "robustness: seed must be in [0, 2.14748e+09), got -1"),
+])
+def test_integer_options_refuse_fractions(settings, message):
+    from agvsmc import ParameterError
+    from agvsmc.studies import run_experiment
+
+    with pytest.raises(ParameterError) as exc:
+        run_experiment("robustness", **settings)
+    assert str(exc.value) == message

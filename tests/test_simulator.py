@@ -254,3 +254,16 @@ def test_cli_unknown_controller(capsys, tmp_path):
     assert (code, out) == (2, "")
     assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, continuous\n"
     assert not (tmp_path / "x").exists()
+
+
+def test_rms_error_does_not_overflow_for_huge_finite_errors():
+    """e_p up to 1e300 m: the RMS is accumulated scaled by the running maximum (no null)."""
+    big = np.array([1e300, 3e299, 0.0, 2e300])
+    t = np.arange(4) * 1.0
+    z = np.zeros(4)
+    m = _stream(t, big, z, z, z, z, z, z, z)
+    expected = 1e300 * math.sqrt((1 + 0.09 + 0 + 4) / 4)
+    assert m["position_error_rms"] == pytest.approx(expected, rel=1e-15)
+    assert m["position_error_max"] == 2e300
+    small = _stream(t, big * 1e-300, z, z, z, z, z, z, z)["position_error_rms"]
+    assert small == pytest.approx(expected * 1e-300, rel=1e-15)

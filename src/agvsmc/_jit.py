@@ -46,8 +46,19 @@ _OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
 
 
 def twin(fn: Callable) -> Callable:
-    """Mark ``fn`` (a plain-``float`` function using :mod:`math` and its own module's
-    constants, named records and twins) for compilation; returns ``fn`` unchanged."""
+    """Mark ``fn`` for compilation; returns ``fn`` unchanged.
+
+    Parameters
+    ----------
+    fn : callable
+        A plain-``float`` function using :mod:`math`, its own module's numeric constants
+        and named records, and other twins.
+
+    Returns
+    -------
+    callable
+        ``fn``.
+    """
     name = fn.__name__
     other = _TWINS.get(name)
     if other is not None and other.__code__ is not fn.__code__:

@@ -15,6 +15,7 @@ import os
 import re
 import signal
 import sys
+import textwrap
 import threading
 import warnings
 from typing import Sequence
@@ -38,6 +39,8 @@ class Terminated(BaseException):
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)
+        if kwargs.get("description"):  # the epilogs are preformatted: wrap this by hand
+            kwargs["description"] = textwrap.fill(kwargs["description"], 88)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse hook
@@ -212,9 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser(
         "simulate", parents=[shared],
         help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
-        description="Simulate the double closed-loop SMC tracking a reference from rest at "
-                    "the pose --x0, with the controller sampled at --rate (zero-order hold) "
-                    "and the plant propagated exactly. Writes DIR/timeseries.csv, "
+        description="Simulate a controller (default: the double closed-loop SMC, discrete "
+                    "design) tracking a reference from rest at the pose --x0, sampled at "
+                    "--rate (zero-order hold), with the plant propagated exactly. "
+                    "Writes DIR/timeseries.csv, "
                     "DIR/summary.json and DIR/tracking.png (all or nothing).",
         epilog=_run_epilog(False), formatter_class=raw)
     sim.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",

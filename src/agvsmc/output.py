@@ -131,7 +131,15 @@ def check_targets(directory: str | os.PathLike, names) -> Path:
 
 
 class StagedFiles:
-    """New files written under temporary names, not yet in place (see :func:`stage_files`)."""
+    """New files written under temporary names, not yet in place (see :func:`stage_files`).
+
+    Parameters
+    ----------
+    directory : Path
+        The output directory.
+    staged : list of (Path, Path)
+        Each target and its temporary file.
+    """
 
     def __init__(self, directory: Path, staged: list[tuple[Path, Path]]):
         self.directory = directory

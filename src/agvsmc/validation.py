@@ -52,7 +52,17 @@ class Interval:
     high_open: bool = True
 
     def contains(self, x: float) -> bool:
-        """Whether ``x`` satisfies the constraint."""
+        """Whether ``x`` satisfies the constraint.
+
+        Parameters
+        ----------
+        x : float
+            The value.
+
+        Returns
+        -------
+        bool
+        """
         above = x > self.low if self.low_open else x >= self.low
         below = x < self.high if self.high_open else x <= self.high
         return above and below
@@ -79,31 +89,98 @@ _ANY = Interval()
 
 
 def param(default: float, constraint: Interval, doc: str) -> Any:
-    """A dataclass field for a real parameter with its constraint and documentation."""
+    """A dataclass field for a real parameter.
+
+    Parameters
+    ----------
+    default : float
+        Default value.
+    constraint : Interval
+        Admissible values.
+    doc : str
+        One line for help texts (with the unit).
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     return dataclasses.field(default=default, metadata={"kind": "real", "constraint": constraint,
                                                         "doc": doc})
 
 
 def integer(default: int, constraint: Interval, doc: str) -> Any:
-    """A dataclass field for an integer parameter."""
+    """A dataclass field for an integer parameter.
+
+    Parameters
+    ----------
+    default : int
+        Default value.
+    constraint : Interval
+        Admissible values.
+    doc : str
+        One line for help texts.
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     return dataclasses.field(default=default, metadata={"kind": "int", "constraint": constraint,
                                                         "doc": doc})
 
 
 def choice(default: str, choices: Sequence[str], doc: str) -> Any:
-    """A dataclass field whose value is one of ``choices``."""
+    """A dataclass field whose value is one of ``choices``.
+
+    Parameters
+    ----------
+    default : str
+        Default value.
+    choices : sequence of str
+        Admissible values.
+    doc : str
+        One line for help texts.
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     return dataclasses.field(default=default, metadata={"kind": "choice",
                                                         "choices": tuple(choices), "doc": doc})
 
 
 def flag(default: bool, doc: str) -> Any:
-    """A dataclass field holding a ``bool``."""
+    """A dataclass field holding a ``bool``.
+
+    Parameters
+    ----------
+    default : bool
+        Default value.
+    doc : str
+        One line for help texts.
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     return dataclasses.field(default=default, metadata={"kind": "flag", "doc": doc})
 
 
 def record(cls: type, doc: str, *, optional: bool = False) -> Any:
-    """A dataclass field holding a nested parameter object of class ``cls`` (default:
-    ``cls()``, or ``None`` if ``optional``)."""
+    """A dataclass field holding a nested parameter object.
+
+    Parameters
+    ----------
+    cls : type
+        Its class; the default is ``cls()``.
+    doc : str
+        One line for help texts.
+    optional : bool
+        Whether ``None`` is allowed (and the default).
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     factory = (lambda: None) if optional else cls
     return dataclasses.field(default_factory=factory,
                              metadata={"kind": "record", "cls": cls, "optional": optional,
@@ -112,7 +189,23 @@ def record(cls: type, doc: str, *, optional: bool = False) -> Any:
 
 def vector(default: Sequence[float], names: Sequence[str], doc: str,
            constraint: Interval = _ANY) -> Any:
-    """A dataclass field holding ``len(names)`` finite reals, each inside ``constraint``."""
+    """A dataclass field holding ``len(names)`` finite reals.
+
+    Parameters
+    ----------
+    default : sequence of float
+        Default values.
+    names : sequence of str
+        Names of the entries (in error messages: ``field.name``).
+    doc : str
+        One line for help texts.
+    constraint : Interval
+        Admissible values of each entry.
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     return dataclasses.field(default=tuple(float(v) for v in default),
                              metadata={"kind": "vector", "names": tuple(names),
                                        "constraint": constraint, "doc": doc})
@@ -361,6 +454,15 @@ class Validated:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]):
         """Build an object from :meth:`as_dict`-style data (missing keys take their defaults).
+
+        Parameters
+        ----------
+        data : mapping
+            Values by field name.
+
+        Returns
+        -------
+        Validated
 
         Raises
         ------

@@ -71,6 +71,15 @@ class ControlOutput(NamedTuple):
 def check_state(state: Any) -> State:
     """``state`` as a :class:`State` of 7 finite floats.
 
+    Parameters
+    ----------
+    state : sequence of 7 numbers
+        ``(X, Y, theta, v, dv/dt, omega, domega/dt)``.
+
+    Returns
+    -------
+    State
+
     Raises
     ------
     ParameterError
@@ -244,7 +253,19 @@ class ControllerSpec:
     description: str
 
     def build(self, reference, **kwargs) -> Controller:
-        """An instance for ``reference`` (``kwargs``: vehicle, rate_hz and the class's options)."""
+        """An instance for ``reference``.
+
+        Parameters
+        ----------
+        reference : Reference or Setpoint
+            What to track.
+        **kwargs
+            ``vehicle``, ``rate_hz`` and the class's options (the registered ones win).
+
+        Returns
+        -------
+        Controller
+        """
         return self.cls(reference, **{**kwargs, **self.options})
 
 
@@ -275,6 +296,15 @@ def register_controller(name: str, cls: type, *, description: str, **options: An
 
 def controller_spec(name: str) -> ControllerSpec:
     """The registered controller ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`CONTROLLERS`.
+
+    Returns
+    -------
+    ControllerSpec
 
     Raises
     ------

@@ -16,7 +16,19 @@ __all__ = ["speed_surface", "attitude_surface", "speed_voltage", "attitude_volta
 
 @_jit.twin
 def speed_surface(c0: float, e_v: float, de_v: float) -> float:
-    """Eq 45: ``s_3 = c_0 e_v + de_v/dt`` (m/s^2), ``e_v = v - v_d``, ``c_0 > 0`` (1/s)."""
+    """Eq 45: ``s_3 = c_0 e_v + de_v/dt`` (m/s^2).
+
+    Parameters
+    ----------
+    c0 : float
+        Surface coefficient ``c_0 > 0``, 1/s.
+    e_v, de_v : float
+        Speed error ``v - v_d`` (m/s) and its rate (m/s^2).
+
+    Returns
+    -------
+    float
+    """
     return c0 * e_v + de_v
 
 
@@ -24,8 +36,16 @@ def speed_surface(c0: float, e_v: float, de_v: float) -> float:
 def attitude_surface(c1: float, c2: float, e: float, de: float, dde: float) -> float:
     """Eq 46: ``s_4 = c_1 e_theta + c_2 de_theta/dt + d2e_theta/dt2`` (rad/s^2).
 
-    ``p^2 + c_2 p + c_1`` must be Hurwitz (``c_1, c_2 > 0``); ``e`` is the wrapped
-    heading error, rad.
+    Parameters
+    ----------
+    c1, c2 : float
+        Surface coefficients (1/s^2, 1/s); ``p^2 + c_2 p + c_1`` must be Hurwitz.
+    e, de, dde : float
+        The wrapped heading error (rad) and its first two rates.
+
+    Returns
+    -------
+    float
     """
     return c1 * e + c2 * de + dde
 
@@ -36,6 +56,23 @@ def speed_voltage(S_v: float, k_T: float, k_R: float, k_e: float, r: float, c0: 
     """Eq 49: the sum ``u'_1 = u_L + u_R`` that makes ``ds_3/dt = R(s_3)`` (V).
 
     ``u'_1 = k_T S_v [R(s_3) - c_0 (dv/dt - dv_d/dt) + d2v_d/dt2] + k_R S_v dv/dt + (2 k_e / r) v``.
+
+    Parameters
+    ----------
+    S_v, k_T, k_R, k_e, r : float
+        The nominal drive (kg m, V s/(N m), V/(N m), V s/rad, m).
+    c0 : float
+        Surface coefficient, 1/s.
+    R3 : float
+        The reaching law's rate ``R(s_3)``.
+    v, dv : float
+        Speed (m/s) and its rate (m/s^2).
+    dv_d, ddv_d : float
+        First and second derivative of ``v_d``.
+
+    Returns
+    -------
+    float
     """
     return (k_T * S_v * (R3 - c0 * (dv - dv_d) + ddv_d) + k_R * S_v * dv
             + 2.0 * k_e / r * v)
@@ -50,6 +87,23 @@ def attitude_voltage(S_theta: float, k_T: float, k_R: float, k_e: float, l: floa
     ``u'_2 = k_T S_th [R(s_4) - c_1 (omega - dtheta_d/dt) - c_2 (domega/dt - d2theta_d/dt2)
     + d3theta_d/dt3] + k_R S_th domega/dt + (k_e l / r) omega`` (without the paper's stray
     ``1/r`` in the last term).
+
+    Parameters
+    ----------
+    S_theta, k_T, k_R, k_e, l, r : float
+        The nominal drive (kg m^2, V s/(N m), V/(N m), V s/rad, m, m).
+    c1, c2 : float
+        Surface coefficients.
+    R4 : float
+        The reaching law's rate ``R(s_4)``.
+    omega, domega : float
+        Yaw rate (rad/s) and its rate (rad/s^2).
+    dtheta_d, ddtheta_d, dddtheta_d : float
+        First three derivatives of ``theta_d``.
+
+    Returns
+    -------
+    float
     """
     return (k_T * S_theta * (R4 - c1 * (omega - dtheta_d) - c2 * (domega - ddtheta_d)
                              + dddtheta_d)
@@ -58,13 +112,33 @@ def attitude_voltage(S_theta: float, k_T: float, k_R: float, k_e: float, l: floa
 
 @_jit.twin
 def wheel_voltages(u1: float, u2: float) -> tuple[float, float]:
-    """``u_L = (u'_1 - u'_2)/2``, ``u_R = (u'_1 + u'_2)/2`` (V)."""
+    """``u_L = (u'_1 - u'_2)/2``, ``u_R = (u'_1 + u'_2)/2`` (V).
+
+    Parameters
+    ----------
+    u1, u2 : float
+        Sum and difference of the wheel voltages, V.
+
+    Returns
+    -------
+    tuple of 2 floats
+    """
     return 0.5 * (u1 - u2), 0.5 * (u1 + u2)
 
 
 @_jit.twin
 def saturate(u: float, u_max: float) -> float:
-    """Clip a voltage to ``[-u_max, u_max]``."""
+    """Clip a voltage to ``[-u_max, u_max]``.
+
+    Parameters
+    ----------
+    u, u_max : float
+        The voltage and the limit, V.
+
+    Returns
+    -------
+    float
+    """
     if u > u_max:
         return u_max
     if u < -u_max:
@@ -83,6 +157,19 @@ def discrete_reaching_target(s: float, T: float, R: float) -> float:
 
     If one step of the law would cross the surface (``T |R| >= |s|``), the target is
     exactly 0: the sliding variable lands on the surface instead of chattering around it.
+
+    Parameters
+    ----------
+    s : float
+        The sliding variable now.
+    T : float
+        Sample period, s.
+    R : float
+        The reaching law's rate at ``s``.
+
+    Returns
+    -------
+    float
     """
     nxt = s + T * R
     if nxt * s <= 0.0:
@@ -93,6 +180,13 @@ def discrete_reaching_target(s: float, T: float, R: float) -> float:
 @_jit.twin
 def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple[float, float, float]:
     """One-sample prediction of a signal from its derivatives.
+
+    Parameters
+    ----------
+    x, dx, ddx, dddx : float
+        The signal and its first three derivatives now.
+    T : float
+        Sample period, s.
 
     Returns
     -------
@@ -113,6 +207,23 @@ def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv:
 
     ``s_3' = c_0 (v' - v_d') + (dv/dt' - dv_d/dt')`` with ``[v, dv/dt]' = phi_v [v, dv/dt]
     + gam_v u'_1``, solved for ``u'_1``.
+
+    Parameters
+    ----------
+    phi_v, gam_v : tuple
+        The exact ZOH speed channel (:class:`~agvsmc.plant.DiscretePlant`).
+    c0 : float
+        Surface coefficient, 1/s.
+    target : float
+        ``s_3`` wanted at the next sample.
+    v, dv : float
+        Speed and its rate now.
+    v_d_next, dv_d_next : float
+        ``v_d`` and its rate at the next sample.
+
+    Returns
+    -------
+    float
     """
     (p00, p01), (p10, p11) = phi_v
     g0, g1 = gam_v
@@ -131,6 +242,24 @@ def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
     The heading is a pure integrator, so ``theta' - theta = phi_a[0,1] omega +
     phi_a[0,2] domega/dt + gam_a[0] u'_2`` and ``e_theta' = e_theta + (theta' - theta)
     - (theta_d' - theta_d)``, which keeps the wrapped error free of ``theta``'s magnitude.
+
+    Parameters
+    ----------
+    phi_a, gam_a : tuple
+        The exact ZOH attitude channel (:class:`~agvsmc.plant.DiscretePlant`).
+    c1, c2 : float
+        Surface coefficients.
+    target : float
+        ``s_4`` wanted at the next sample.
+    e_theta, omega, domega : float
+        Wrapped heading error, yaw rate and its rate now.
+    theta_d_increment, dtheta_d_next, ddtheta_d_next : float
+        ``theta_d' - theta_d`` and the first two derivatives of ``theta_d`` at the next
+        sample.
+
+    Returns
+    -------
+    float
     """
     (_, a01, a02), (_, a11, a12), (_, a21, a22) = phi_a
     h0, h1, h2 = gam_a

@@ -50,13 +50,32 @@ def virtual_input(k: float, position: float, reference: float, reference_rate: f
 
 @_jit.twin
 def heading_phasor(theta: float) -> complex:
-    """``e^{i theta}``: the unit vector of the heading (computed once per step)."""
+    """``e^{i theta}``: the unit vector of the heading (computed once per step).
+
+    Parameters
+    ----------
+    theta : float
+        Heading, rad.
+
+    Returns
+    -------
+    complex
+    """
     return complex(math.cos(theta), math.sin(theta))
 
 
 @_jit.twin
 def position_rates(rot: complex, v: float, dv: float, omega: float) -> tuple[complex, complex]:
     """Eq 3-4 and their derivative in complex form, with ``rot = e^{i theta}``.
+
+    Parameters
+    ----------
+    rot : complex
+        ``e^{i theta}``.
+    v, dv : float
+        Speed and its rate.
+    omega : float
+        Yaw rate, rad/s.
 
     Returns
     -------
@@ -69,14 +88,39 @@ def position_rates(rot: complex, v: float, dv: float, omega: float) -> tuple[com
 @_jit.twin
 def position_jerk(rot: complex, v: float, dv: float, ddv: float, omega: float,
                   domega: float) -> complex:
-    """``d3P/dt3 = (d2v/dt2 - v omega^2 + i (2 dv/dt omega + v domega/dt)) e^{i theta}``, m/s^3,
-    with ``rot = e^{i theta}``."""
+    """``d3P/dt3 = (d2v/dt2 - v omega^2 + i (2 dv/dt omega + v domega/dt)) e^{i theta}``, m/s^3.
+
+    Parameters
+    ----------
+    rot : complex
+        ``e^{i theta}``.
+    v, dv, ddv : float
+        Speed and its first two rates.
+    omega, domega : float
+        Yaw rate and its rate.
+
+    Returns
+    -------
+    complex
+    """
     return complex(ddv - v * omega * omega, 2.0 * dv * omega + v * domega) * rot
 
 
 @_jit.twin
 def desired_heading(z: complex, previous: float) -> float:
-    """Eq 15 with ``atan2``: ``theta_d = arg z``; ``previous`` when ``|z| < Z_MIN``. rad."""
+    """Eq 15 with ``atan2``: ``theta_d = arg z``; ``previous`` when ``|z| < Z_MIN``. rad.
+
+    Parameters
+    ----------
+    z : complex
+        Virtual inputs ``u_1 + i u_2``, m/s.
+    previous : float
+        The heading to hold where ``z`` has none, rad.
+
+    Returns
+    -------
+    float
+    """
     if abs(z) < Z_MIN:
         return previous
     return math.atan2(z.imag, z.real)
@@ -88,6 +132,15 @@ def travel_direction(e_theta: float) -> float:
 
     ``+1`` (forwards) if ``|e_theta| < pi/2``, ``0`` (stop and turn) if equal,
     ``-1`` (backwards) otherwise.
+
+    Parameters
+    ----------
+    e_theta : float
+        Wrapped heading error, rad.
+
+    Returns
+    -------
+    float
     """
     a = abs(e_theta)
     half = 0.5 * math.pi
@@ -100,7 +153,17 @@ def travel_direction(e_theta: float) -> float:
 
 @_jit.twin
 def heading_rates(z: complex, dz: complex, ddz: complex) -> tuple[complex, complex]:
-    """``w = (dz/dt)/z`` and ``dw/dt = (d2z/dt2)/z - w^2`` (1/s, 1/s^2); zero if ``|z| < Z_MIN``."""
+    """``w = (dz/dt)/z`` and ``dw/dt = (d2z/dt2)/z - w^2`` (1/s, 1/s^2); zero if ``|z| < Z_MIN``.
+
+    Parameters
+    ----------
+    z, dz, ddz : complex
+        Virtual inputs and their first two derivatives.
+
+    Returns
+    -------
+    tuple of 2 complex
+    """
     if abs(z) < Z_MIN:
         return 0j, 0j
     r = 1.0 / z  # one complex division for both
@@ -110,7 +173,19 @@ def heading_rates(z: complex, dz: complex, ddz: complex) -> tuple[complex, compl
 
 @_jit.twin
 def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: complex) -> float:
-    """``d3theta_d/dt3 = Im(d2w/dt2)``, rad/s^3; zero if ``|z| < Z_MIN``."""
+    """``d3theta_d/dt3 = Im(d2w/dt2)``, rad/s^3; zero if ``|z| < Z_MIN``.
+
+    Parameters
+    ----------
+    z, ddz, dddz : complex
+        Virtual inputs and their second and third derivatives.
+    w, dw : complex
+        :func:`heading_rates`.
+
+    Returns
+    -------
+    float
+    """
     if abs(z) < Z_MIN:
         return 0.0
     ddw = (dddz - ddz * w) / z - 2.0 * w * dw
@@ -120,6 +195,15 @@ def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: comple
 @_jit.twin
 def speed_profile(direction: float, z: complex, w: complex, dw: complex) -> tuple[float, float, float]:
     """Eq 16 and its derivatives: ``v_d = direction |z|``.
+
+    Parameters
+    ----------
+    direction : float
+        :func:`travel_direction`.
+    z : complex
+        Virtual inputs.
+    w, dw : complex
+        :func:`heading_rates`.
 
     Returns
     -------

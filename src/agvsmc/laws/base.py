@@ -288,6 +288,15 @@ class ReachingLaw(Validated, abc.ABC):
         where ``|R|`` exceeds double precision. This generic version goes through
         :attr:`rate_kernel` (``a`` is held at 1e-300 where ``e^la`` underflows); laws
         integrated numerically override it with a form that is exact for every ``la``.
+
+        Parameters
+        ----------
+        la : float
+            ``ln |s|`` (may be ``-inf``).
+
+        Returns
+        -------
+        float
         """
         a = max(timing.exp_capped(la), _TINY)
         if a == math.inf:
@@ -308,6 +317,15 @@ class ReachingLaw(Validated, abc.ABC):
 
     def travel_time(self, a_hi: float, a_lo: float) -> float:
         """Time (s) for ``|s|`` to fall from ``a_hi`` to ``a_lo`` (``0 <= a_lo <= a_hi``).
+
+        Parameters
+        ----------
+        a_hi, a_lo : float
+            The two levels of ``|s|``.
+
+        Returns
+        -------
+        float
 
         Raises
         ------

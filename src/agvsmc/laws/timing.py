@@ -36,12 +36,32 @@ _LOG_GRID = frozenset({-64.0, -16.0, -4.0, -1.0, 1.0, 4.0, 16.0, 64.0})
 
 
 def exp_capped(x: float) -> float:
-    """``exp(x)``, ``inf`` instead of OverflowError."""
+    """``exp(x)``, ``inf`` instead of OverflowError.
+
+    Parameters
+    ----------
+    x : float
+        Exponent.
+
+    Returns
+    -------
+    float
+    """
     return math.exp(x) if x < _EXP_MAX else math.inf
 
 
 def logaddexp(x: float, y: float) -> float:
-    """``ln(e^x + e^y)`` without overflow (either may be ``-inf``)."""
+    """``ln(e^x + e^y)`` without overflow (either may be ``-inf``).
+
+    Parameters
+    ----------
+    x, y : float
+        Logarithms.
+
+    Returns
+    -------
+    float
+    """
     hi, lo = (x, y) if x >= y else (y, x)
     if lo == -math.inf:
         return hi
@@ -49,13 +69,33 @@ def logaddexp(x: float, y: float) -> float:
 
 
 def log0(x: float) -> float:
-    """``ln x``, ``-inf`` at ``x = 0``."""
+    """``ln x``, ``-inf`` at ``x = 0``.
+
+    Parameters
+    ----------
+    x : float
+        A number ``>= 0``.
+
+    Returns
+    -------
+    float
+    """
     return math.log(x) if x > 0.0 else -math.inf
 
 
 def crossover_points(k1: float, k2: float, alpha: float, beta: float) -> set:
     """``ln|s|`` around where ``k1 |s|^alpha`` overtakes ``k2 |s|^beta``; the crossover
-    sharpens like ``1/(alpha - beta)`` (quadrature breakpoints)."""
+    sharpens like ``1/(alpha - beta)`` (quadrature breakpoints).
+
+    Parameters
+    ----------
+    k1, k2, alpha, beta : float
+        The two terms' gains and exponents.
+
+    Returns
+    -------
+    set of float
+    """
     gap = alpha - beta
     center = (math.log(k2) - math.log(k1)) / gap
     return {center + k / gap for k in (-16.0, -4.0, -1.0, 0.0, 1.0, 4.0, 16.0)
@@ -63,7 +103,17 @@ def crossover_points(k1: float, k2: float, alpha: float, beta: float) -> set:
 
 
 def power_difference(hi: float, lo: float, p: float) -> float:
-    """``hi^p - lo^p`` for ``0 <= lo <= hi`` without cancellation."""
+    """``hi^p - lo^p`` for ``0 <= lo <= hi`` without cancellation.
+
+    Parameters
+    ----------
+    hi, lo, p : float
+        The two bases and the exponent.
+
+    Returns
+    -------
+    float
+    """
     if lo <= 0.0:
         return hi ** p
     ln_ratio = math.log1p((lo - hi) / hi) if lo > 0.5 * hi else math.log(lo) - math.log(hi)
@@ -72,7 +122,19 @@ def power_difference(hi: float, lo: float, p: float) -> float:
 
 def log_ratio(ln_d: float, hi: float, lo: float, delta: float) -> float:
     """``ln((d + hi) / (d + lo))`` with ``d = e^ln_d``, ``delta = hi - lo >= 0`` given
-    accurately; exact to rounding whether the ratio is near 1 or astronomically large."""
+    accurately; exact to rounding whether the ratio is near 1 or astronomically large.
+
+    Parameters
+    ----------
+    ln_d : float
+        ``ln d``.
+    hi, lo, delta : float
+        The two values and their difference.
+
+    Returns
+    -------
+    float
+    """
     ln_lo = logaddexp(ln_d, log0(lo))
     ln_x = log0(delta) - ln_lo          # ln(delta / (d + lo))
     if ln_x <= 0.0:
@@ -88,6 +150,17 @@ def quadrature_time(law: "ReachingLaw", a_hi: float, a_lo: float) -> float:
     (down to ``-inf``; the tail decays like ``e^y`` whatever ``b``), above 1 in ``la``,
     and a narrow interval (``a_lo > a_hi / 2``) directly in ``a``, so that its width is
     not lost to rounding. Breakpoints mark where the law's coefficients change fast.
+
+    Parameters
+    ----------
+    law : ReachingLaw
+        The law (its :meth:`~ReachingLaw.log_reduced` and :meth:`~ReachingLaw.breakpoints`).
+    a_hi, a_lo : float
+        The two levels of ``|s|``.
+
+    Returns
+    -------
+    float
 
     Raises
     ------
@@ -147,6 +220,19 @@ def ode_magnitude(law: "ReachingLaw", a0: float, t: np.ndarray) -> np.ndarray:
     ``u = |s|^p`` (``du/dt = -p g``), which is regular at the surface (``u`` crosses 0
     with finite speed). The hand-over time comes from the quadrature of the tail, so the
     two phases share the exact reaching time.
+
+    Parameters
+    ----------
+    law : ReachingLaw
+        The law.
+    a0 : float
+        ``|s(0)|``.
+    t : ndarray
+        Sorted times before the reaching time, s.
+
+    Returns
+    -------
+    ndarray
     """
     from scipy.integrate import solve_ivp
 

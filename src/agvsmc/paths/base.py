@@ -41,7 +41,18 @@ class Reference(Protocol):
     """The protocol of a reference path (see the module documentation)."""
 
     def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """``((X_d, ..., X_d''''), (Y_d, ..., Y_d''''))`` at ``t`` (s), in m, m/s, ..."""
+        """The position and its derivatives up to order 4.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+
+        Returns
+        -------
+        tuple of two tuples of 5 floats
+            ``((X_d, ..., X_d''''), (Y_d, ..., Y_d''''))`` in m, m/s, m/s^2, ...
+        """
 
 
 _SETPOINT_SPEED = Interval(-100.0, 100.0, low_open=False, high_open=False)
@@ -76,12 +87,32 @@ class Setpoint(Validated):
 
 
 def is_setpoint(reference: Any) -> bool:
-    """Whether ``reference`` is an inner-loop :class:`Setpoint`."""
+    """Whether ``reference`` is an inner-loop :class:`Setpoint`.
+
+    Parameters
+    ----------
+    reference : object
+        A reference.
+
+    Returns
+    -------
+    bool
+    """
     return isinstance(reference, Setpoint)
 
 
 def check_reference(reference: Any) -> Any:
     """Return ``reference`` if it is a :class:`Setpoint` or follows :class:`Reference`.
+
+    Parameters
+    ----------
+    reference : object
+        A candidate reference.
+
+    Returns
+    -------
+    object
+        ``reference``.
 
     Raises
     ------
@@ -102,13 +133,33 @@ def _short(value: Any) -> str:
 
 
 def reference_name(reference: Any) -> str:
-    """The reference's ``name``, or its class name."""
+    """The reference's ``name``, or its class name.
+
+    Parameters
+    ----------
+    reference : object
+        A reference.
+
+    Returns
+    -------
+    str
+    """
     name = getattr(reference, "name", None)
     return name if isinstance(name, str) else type(reference).__name__
 
 
 def describe_reference(reference: Any) -> dict:
-    """A JSON-ready description of the reference for a run's configuration."""
+    """A JSON-ready description of the reference for a run's configuration.
+
+    Parameters
+    ----------
+    reference : object
+        A reference (its ``describe()`` if it has one, else its name).
+
+    Returns
+    -------
+    dict
+    """
     describe = getattr(reference, "describe", None)
     if callable(describe):
         out = describe()

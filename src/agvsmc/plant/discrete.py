@@ -59,7 +59,18 @@ class DiscretePlant(NamedTuple):
 
     @classmethod
     def from_params(cls, p: VehicleParams, dt: float) -> "DiscretePlant":
-        """Discretise the plant of ``p`` for the hold interval ``dt`` (s).
+        """Discretise the plant of ``p`` for the hold interval ``dt``.
+
+        Parameters
+        ----------
+        p : VehicleParams
+            The vehicle.
+        dt : float
+            Hold interval, s.
+
+        Returns
+        -------
+        DiscretePlant
 
         Raises
         ------
@@ -75,19 +86,51 @@ class DiscretePlant(NamedTuple):
                    nodes=tuple(tuple(map(float, nd)) for nd in nodes))
 
     def step(self, state, u_left: float, u_right: float) -> State:
-        """Propagate ``state`` (7 floats) over ``dt`` with the voltages (V) held."""
+        """Propagate ``state`` over ``dt`` with the voltages held.
+
+        Parameters
+        ----------
+        state : sequence of 7 floats
+            ``(X, Y, theta, v, dv/dt, omega, domega/dt)``.
+        u_left, u_right : float
+            The held voltages, V.
+
+        Returns
+        -------
+        State
+        """
         return plant_step(self, State(*state), u_left, u_right)
 
 
 @_jit.twin
 def matrix2(a):
-    """A (2, 2) array as nested tuples of floats (what the scalar functions take)."""
+    """A (2, 2) array as nested tuples of floats (what the scalar functions take).
+
+    Parameters
+    ----------
+    a : ndarray, shape (2, 2)
+        The matrix.
+
+    Returns
+    -------
+    tuple of tuples
+    """
     return ((float(a[0, 0]), float(a[0, 1])), (float(a[1, 0]), float(a[1, 1])))
 
 
 @_jit.twin
 def matrix3(a):
-    """A (3, 3) array as nested tuples of floats."""
+    """A (3, 3) array as nested tuples of floats.
+
+    Parameters
+    ----------
+    a : ndarray, shape (3, 3)
+        The matrix.
+
+    Returns
+    -------
+    tuple of tuples
+    """
     return ((float(a[0, 0]), float(a[0, 1]), float(a[0, 2])),
             (float(a[1, 0]), float(a[1, 1]), float(a[1, 2])),
             (float(a[2, 0]), float(a[2, 1]), float(a[2, 2])))
@@ -159,6 +202,15 @@ def expm_small(a):
     """Matrix exponential of a small square matrix (scaling and squaring, Taylor order 18).
 
     Plain loops, so that it compiles with numba and runs per vehicle in the batch kernel.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        The matrix.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
     """
     n = a.shape[0]
     norm = 0.0
@@ -199,6 +251,15 @@ def plant_coefficients(coef, dt, node_tau, node_weight):
     """Exact ZOH coefficients of the plant with model coefficients ``coef``
     (:func:`~agvsmc.plant.vehicle.model_coefficients`) for the hold ``dt`` and the
     quadrature nodes ``node_tau`` (s, within ``[0, dt]``) with weights ``node_weight`` (s).
+
+    Parameters
+    ----------
+    coef : sequence of 5 floats
+        ``(a_v, b, g_v, a_a, g_a)``.
+    dt : float
+        Hold interval, s.
+    node_tau, node_weight : ndarray
+        Quadrature nodes (:func:`quadrature_nodes`).
 
     Returns
     -------
@@ -264,6 +325,17 @@ def fastest_time_constant(p: VehicleParams) -> float:
 def quadrature_nodes(p: VehicleParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Node times (s) and weights (s) of the position quadrature over one hold ``dt``,
     graded on the fastest time constant of ``p``.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        The vehicle.
+    dt : float
+        Hold interval, s.
+
+    Returns
+    -------
+    node_tau, node_weight : ndarray
 
     Raises
     ------

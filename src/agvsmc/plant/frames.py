@@ -86,7 +86,19 @@ def world_to_vehicle(X, Y, x_c, y_c, theta):
 def vehicle_to_world(x, y, x_c, y_c, theta):
     """Eq 2: ``[X, Y, 1]^T = Trans(x_c, y_c) Rot(theta) [x, y, 1]^T``.
 
-    Parameters and returns as :func:`world_to_vehicle`, with the frames swapped.
+    Parameters
+    ----------
+    x, y : float or array_like
+        Point in the vehicle frame, m.
+    x_c, y_c : float or array_like
+        Origin of the vehicle frame in the world frame, m.
+    theta : float or array_like
+        Heading of the vehicle frame, rad.
+
+    Returns
+    -------
+    X, Y : float or ndarray
+        The point in the world frame, m.
     """
     c, s = np.cos(theta), np.sin(theta)
     return x_c + c * np.asarray(x) - s * np.asarray(y), y_c + s * np.asarray(x) + c * np.asarray(y)

@@ -115,13 +115,34 @@ PHYSICAL = ("r", "l", "J", "M", "m", "J_z", "k_T", "k_R", "k_e")
 
 @_jit.twin
 def speed_inertia(r: float, J: float, M: float, m: float) -> float:
-    """``S_v = 2 J/r + 2 m r + r M`` (Eq 29 with the derived sign), kg m."""
+    """``S_v = 2 J/r + 2 m r + r M`` (Eq 29 with the derived sign), kg m.
+
+    Parameters
+    ----------
+    r, J, M, m : float
+        Wheel radius (m), wheel inertia (kg m^2), body and wheel mass (kg).
+
+    Returns
+    -------
+    float
+    """
     return 2.0 * J / r + 2.0 * m * r + r * M
 
 
 @_jit.twin
 def attitude_inertia(r: float, l: float, J: float, m: float, J_z: float) -> float:
-    """``S_theta = J l/r + r m l + 2 r J_z / l`` (Eq 30 with the derived sign), kg m^2."""
+    """``S_theta = J l/r + r m l + 2 r J_z / l`` (Eq 30 with the derived sign), kg m^2.
+
+    Parameters
+    ----------
+    r, l, J, m, J_z : float
+        Wheel radius and track (m), wheel inertia (kg m^2), wheel mass (kg), body yaw
+        inertia (kg m^2).
+
+    Returns
+    -------
+    float
+    """
     return J * l / r + r * m * l + 2.0 * r * J_z / l
 
 
@@ -131,6 +152,15 @@ def model_coefficients(r, l, J, M, m, J_z, k_T, k_R, k_e) -> tuple[float, ...]:
 
     ``d2v/dt2 = -a_v v - b dv/dt + g_v u'_1`` and
     ``d3theta/dt3 = -a_a omega - b domega/dt + g_a u'_2``.
+
+    Parameters
+    ----------
+    r, l, J, M, m, J_z, k_T, k_R, k_e : float
+        :attr:`VehicleParams.physical`.
+
+    Returns
+    -------
+    tuple of 5 floats
     """
     S_v = speed_inertia(r, J, M, m)
     S_th = attitude_inertia(r, l, J, m, J_z)

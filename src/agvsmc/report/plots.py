@@ -71,6 +71,9 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     ----------
     result : SimulationResult
 
+    title : str, optional
+        Figure title.
+
     Returns
     -------
     Figure
@@ -129,6 +132,12 @@ def plot_paths(runs, *, title: str | None = None) -> Figure:
     ----------
     runs : sequence of (label, SimulationResult, SimulationResult or None)
         Per reference: a label, the run with feedforward and optionally one without.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
     """
     import numpy as np
 
@@ -163,6 +172,12 @@ def plot_responses(runs, *, title: str | None = None) -> Figure:
     Parameters
     ----------
     runs : sequence of (label, SimulationResult)
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
     """
     fig = Figure(figsize=(11.0, 7.0), layout="constrained")
     (ax_v, ax_th), (ax_s3, ax_s4) = fig.subplots(2, 2, sharex=True)
@@ -200,6 +215,12 @@ def plot_sampling(table, *, title: str | None = None) -> Figure:
     ----------
     table : dict
         ``{mode: {law: [{"rate_hz", "late_error", "chattering", ...}, ...]}}``.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
     """
     fig = Figure(figsize=(11.0, 4.5), layout="constrained")
     ax_e, ax_c = fig.subplots(1, 2)
@@ -231,6 +252,12 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
     ----------
     result : SimulationResult
         A Monte Carlo result.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
     """
     import numpy as np
 
@@ -269,6 +296,12 @@ def plot_robustness(late_by: dict, *, title: str | None = None) -> Figure:
     ----------
     late_by : dict of str to ndarray
         Late errors (m) of the vehicles of each configuration.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
     """
     import numpy as np
 

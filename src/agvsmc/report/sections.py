@@ -27,8 +27,15 @@ LOST_TRACKING = 0.1
 
 
 class Section:
-    """A rendered section: Markdown text (starting with a ``##`` heading) and figures
-    by file name."""
+    """A rendered section.
+
+    Parameters
+    ----------
+    text : str
+        Markdown, starting with a ``##`` heading.
+    figures : mapping of str to Figure
+        Figures by file name.
+    """
 
     def __init__(self, text: str, figures: Mapping[str, Any]):
         self.text = text

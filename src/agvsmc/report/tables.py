@@ -34,10 +34,34 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]],
 
 
 def fmt(x, spec: str = ".3g", none: str = "n/a") -> str:
-    """``format(x, spec)``, or ``none`` for ``None``."""
+    """``format(x, spec)``, or ``none`` for ``None``.
+
+    Parameters
+    ----------
+    x : float or None
+        The value.
+    spec : str
+        Format specification.
+    none : str
+        Text for ``None``.
+
+    Returns
+    -------
+    str
+    """
     return none if x is None else format(x, spec)
 
 
 def seconds(x: float) -> str:
-    """A time in seconds for prose."""
+    """A time in seconds for prose.
+
+    Parameters
+    ----------
+    x : float
+        Time, s.
+
+    Returns
+    -------
+    str
+    """
     return f"{x:.6g} s"

@@ -363,6 +363,15 @@ class RunConfig(Validated):
     def from_dict(cls, data: Mapping[str, Any]) -> "RunConfig":
         """Rebuild a configuration from :meth:`as_dict` data (e.g. a ``summary.json``).
 
+        Parameters
+        ----------
+        data : mapping
+            The configuration.
+
+        Returns
+        -------
+        RunConfig
+
         Raises
         ------
         ParameterError

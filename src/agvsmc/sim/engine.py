@@ -129,7 +129,17 @@ def run_single(config: RunConfig) -> SimulationResult:
 
 def batch_engine_ready(controller: str = "discrete") -> bool:
     """Whether the compiled batch engine for ``controller`` is in the cache (if not, its
-    first use compiles it, about 15 s)."""
+    first use compiles it, about 15 s).
+
+    Parameters
+    ----------
+    controller : str
+        A registered controller.
+
+    Returns
+    -------
+    bool
+    """
     from ..control.base import controller_spec
 
     return _jit.is_cached(controller_spec(controller).cls.__name__)

@@ -201,8 +201,12 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
         (:func:`agvsmc.plant.quadrature_nodes`).
     series : array, shape (n_record, rows, len(SERIES))
         Recorded series of the vehicles ``0 .. n_record-1``.
-    metrics : array, shape (N, len(METRIC_NAMES)); final : (N, 7); status : (N,)
-        Outputs: NaN metrics for a vehicle whose run diverged.
+    metrics : array, shape (N, len(METRIC_NAMES))
+        Output: the metrics (NaN for a vehicle whose run diverged).
+    final : array, shape (N, 7)
+        Output: the final (or last finite) state.
+    status : array of int64, shape (N,)
+        Output: :attr:`VehicleRun.status`.
     stop : array of int64, shape (1,)
         Set to non-zero by another thread to stop before the next vehicle (Ctrl-C).
     """

@@ -51,8 +51,8 @@ A_N = 0            # samples seen
 A_T0 = 1           # first sample time
 A_T = 2            # last sample time
 A_DT = 3           # sample period
-A_EP2 = 4          # sum e_p^2
-A_EPMAX = 5
+A_EP2 = 4          # sum (e_p / max e_p)^2: scaled, so that it cannot overflow
+A_EPMAX = 5        # max e_p so far (the scale)
 A_EPLAST = 6
 A_EPLATE = 7
 A_TLATE = 8        # start of the late window
@@ -82,7 +82,21 @@ N_ACC = 29
 @_jit.twin
 def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: float,
                   u_max: float, has_position: bool) -> None:
-    """Reset the accumulator ``acc`` (length :data:`N_ACC`) for a run starting at ``t0``."""
+    """Reset the accumulator for a run.
+
+    Parameters
+    ----------
+    acc : list or array of float, length N_ACC
+        The accumulator.
+    t0, dt, t_late : float
+        First sample time, sample period, start of the late window (s).
+    e_v0, e_th0 : float
+        Initial speed and heading errors (for the settling bands).
+    u_max : float
+        Supply limit, V.
+    has_position : bool
+        Whether position errors are defined (a path, not a setpoint).
+    """
     for j in range(N_ACC):
         acc[j] = 0.0
     acc[A_T0] = t0
@@ -111,13 +125,32 @@ def _reach(acc, i_peak: int, i_hit: int, s: float, t: float) -> None:
 @_jit.twin
 def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
                  s3: float, s4: float, u_l: float, u_r: float) -> None:
-    """Add one controller sample to ``acc``."""
+    """Add one controller sample to ``acc``.
+
+    Parameters
+    ----------
+    acc : list or array of float
+        The accumulator.
+    t : float
+        Sample time, s.
+    e_x, e_y, e_th, e_v : float
+        Errors of the true vehicle (m, m, rad, m/s).
+    s3, s4 : float
+        Sliding variables.
+    u_l, u_r : float
+        Voltages applied from this sample on, V.
+    """
     k = acc[A_N]
     if acc[A_HASPOS] != 0.0:
         ep = math.hypot(e_x, e_y)
-        acc[A_EP2] += ep * ep
-        if ep > acc[A_EPMAX]:
+        scale = acc[A_EPMAX]
+        if ep > scale:  # rescale the sum to the new maximum (as LAPACK's dnrm2 does)
+            ratio = scale / ep
+            acc[A_EP2] = acc[A_EP2] * ratio * ratio + 1.0
             acc[A_EPMAX] = ep
+        elif ep > 0.0:
+            ratio = ep / scale
+            acc[A_EP2] += ratio * ratio
         acc[A_EPLAST] = ep
         if t >= acc[A_TLATE] and ep > acc[A_EPLATE]:
             acc[A_EPLATE] = ep
@@ -161,14 +194,24 @@ def _settled(acc, i_out: int) -> float:
 
 @_jit.twin
 def metrics_result(acc) -> tuple:
-    """The metrics, in the order of :data:`METRIC_NAMES` (NaN where a value is undefined)."""
+    """The metrics, in the order of :data:`METRIC_NAMES` (NaN where a value is undefined).
+
+    Parameters
+    ----------
+    acc : list or array of float
+        The accumulator after the last sample.
+
+    Returns
+    -------
+    tuple of float
+    """
     n = acc[A_N]
     duration = acc[A_T] - acc[A_T0]
     nan = math.nan
     has_pos = acc[A_HASPOS] != 0.0
     rate = 1.0 / duration if duration > 0.0 else 0.0
     return (
-        math.sqrt(acc[A_EP2] / n) if has_pos else nan,
+        acc[A_EPMAX] * math.sqrt(acc[A_EP2] / n) if has_pos else nan,
         acc[A_EPMAX] if has_pos else nan,
         acc[A_EPLAST] if has_pos else nan,
         acc[A_EPLATE] if has_pos else nan,
@@ -185,7 +228,17 @@ def metrics_result(acc) -> tuple:
 
 
 def metrics_dict(values) -> dict:
-    """:func:`metrics_result` values as a JSON-ready dict (NaN and inf become ``None``)."""
+    """:func:`metrics_result` values as a JSON-ready dict (NaN and inf become ``None``).
+
+    Parameters
+    ----------
+    values : sequence of float
+        In the order of :data:`METRIC_NAMES`.
+
+    Returns
+    -------
+    dict
+    """
     return {name: (float(v) if math.isfinite(v) else None)
             for name, v in zip(METRIC_NAMES, values)}
 
@@ -193,8 +246,20 @@ def metrics_dict(values) -> dict:
 # --- offline helpers (for step responses and tests) -------------------------------------
 
 def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
-    """Earliest time after which ``|error| <= band`` for the rest of the run (``None`` if
-    the error is outside the band at the last sample)."""
+    """Earliest time after which ``|error| <= band`` for the rest of the run.
+
+    Parameters
+    ----------
+    t, error : ndarray
+        Times (s) and the error.
+    band : float
+        Half-width of the band.
+
+    Returns
+    -------
+    float or None
+        ``None`` if the error is outside the band at the last sample.
+    """
     outside = np.abs(error) > band
     if not np.any(outside):
         return float(t[0])
@@ -205,6 +270,19 @@ def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None
 
 
 def first_time_within(t: np.ndarray, x: np.ndarray, level: float) -> float | None:
-    """First time ``|x| <= level`` (s), ``None`` if never."""
+    """First time ``|x| <= level``.
+
+    Parameters
+    ----------
+    t, x : ndarray
+        Times (s) and the signal.
+    level : float
+        The level.
+
+    Returns
+    -------
+    float or None
+        ``None`` if never.
+    """
     hit = np.flatnonzero(np.abs(x) <= level)
     return float(t[hit[0]]) if hit.size else None

@@ -184,5 +184,15 @@ class SimulationResult:
         return plot_montecarlo(self) if self.ensemble else plot_tracking(self)
 
     def final_state(self, run: int = 0) -> dict:
-        """The final state of vehicle ``run`` by name."""
+        """The final state of one vehicle by name.
+
+        Parameters
+        ----------
+        run : int
+            Vehicle index.
+
+        Returns
+        -------
+        dict
+        """
         return dict(zip(STATE_NAMES, map(float, self.final[run])))

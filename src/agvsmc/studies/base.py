@@ -41,7 +41,24 @@ class Option:
     integer: bool = False
 
     def check(self, value: Any, name: str, owner: str) -> float | int:
-        """``value`` checked against this option (ParameterError naming ``owner``, ``name``)."""
+        """``value`` checked against this option.
+
+        Parameters
+        ----------
+        value : object
+            The value given.
+        name, owner : str
+            The option's and the experiment's name (for the message).
+
+        Returns
+        -------
+        float or int
+
+        Raises
+        ------
+        ParameterError
+            If the value is not admissible.
+        """
         if self.integer:
             if isinstance(value, float) and value.is_integer():
                 value = int(value)  # e.g. 1000.0 from the command line's number()
@@ -113,6 +130,17 @@ def register_experiment(name: str, title: str, **options: Option):
 def resolve_options(name: str, settings: Mapping[str, Any] | None) -> dict[str, Any]:
     """Every option of experiment ``name``: the ``settings`` given, checked, the rest at
     their defaults.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name.
+    settings : mapping, optional
+        Option values given.
+
+    Returns
+    -------
+    dict
 
     Raises
     ------

@@ -23,7 +23,7 @@ import time
 import numba
 
 from agvsmc import make_trajectory, simulate
-from agvsmc.montecarlo import Disturbance, Noise, Uncertainty, run_montecarlo
+from agvsmc.sim import Disturbance, Noise, Uncertainty, run_montecarlo
 
 REF = make_trajectory("sine")
 SPEC = dict(uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1), seed=1)
@@ -51,12 +51,12 @@ def subprocess_seconds(code: str, env: dict | None = None) -> float:
 
 def main() -> None:
     print(f"agvsmc batch benchmarks on {platform.machine()}, {os.cpu_count()} cores "
-          f"({numba.get_num_threads()} numba threads), Python {platform.python_version()}, "
+          f"({os.cpu_count()} worker threads), Python {platform.python_version()}, "
           f"numba {numba.__version__}")
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, AGVSMC_CACHE_DIR=cache)
         first = subprocess_seconds(
-            "from agvsmc.montecarlo import run_montecarlo; from agvsmc import make_trajectory;"
+            "from agvsmc.sim import run_montecarlo; from agvsmc import make_trajectory;"
             "run_montecarlo(make_trajectory('sine'), runs=1, duration=0.01)", env)
     print(f"  first-ever compile (fresh cache, whole process): {first:.1f} s")
     t0 = time.perf_counter()
@@ -83,7 +83,7 @@ def main() -> None:
           f"{statistics.median(starts):.2f} s")
     out = subprocess.run([sys.executable, "-c",
                           "import resource\n"
-                          "from agvsmc.montecarlo import run_montecarlo\n"
+                          "from agvsmc.sim import run_montecarlo\n"
                           "from agvsmc import make_trajectory\n"
                           "run_montecarlo(make_trajectory('sine'), runs=100_000, duration=0.2)\n"
                           "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],

@@ -18,14 +18,14 @@ import statistics
 import time
 
 from agvsmc import SMCController, VehicleParams, make_trajectory, simulate
-from agvsmc.vehicle import DiscretePlant
+from agvsmc.plant import DiscretePlant
 
 TARGETS = {("discrete", 1000.0): 2e-4, ("discrete", 100.0): 1.5e-3}
 
 
 def step_times(mode: str, n: int = 50_000) -> tuple[float, float]:
     ref = make_trajectory("sine")
-    ctrl = SMCController(ref, rate_hz=1000.0, controller=mode)
+    ctrl = SMCController(ref, rate_hz=1000.0, mode=mode)
     plant = DiscretePlant.from_params(VehicleParams(), ctrl.dt)
     state = (0.0,) * 7
     times = []

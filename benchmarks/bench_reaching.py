@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from agvsmc.experiments import run_experiment
-from agvsmc.reaching import DoublePowerLaw, ImprovedLaw, QuickPowerLaw, improved_rate
+from agvsmc.studies import run_experiment
+from agvsmc.laws import DoublePowerLaw, ImprovedLaw, QuickPowerLaw, improved_rate
 
 
 def median_time(fn, *, repeat: int, number: int) -> float:

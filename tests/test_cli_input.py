@@ -102,12 +102,17 @@ def _interrupt(argv, sig, tmp_path, wait):
     """Start ``agvsmc argv``, send ``sig`` after ``wait`` s; (code, stderr, seconds to end)."""
     proc = subprocess.Popen([*_exe(), *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env={**os.environ, "MPLBACKEND": "Agg"}, cwd=tmp_path)
-    time.sleep(wait)
-    assert proc.poll() is None, "the run ended before the signal"
-    sent = time.perf_counter()
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    return proc.returncode, err, time.perf_counter() - sent
+    try:
+        time.sleep(wait)
+        assert proc.poll() is None, "the run ended before the signal"
+        sent = time.perf_counter()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        return proc.returncode, err, time.perf_counter() - sent
+    finally:
+        if proc.poll() is None:  # never leave a runaway job behind
+            proc.kill()
+            proc.communicate()
 
 
 @pytest.mark.parametrize("sig,code,line", [(signal.SIGINT, 130, "agvsmc: interrupted"),

@@ -38,7 +38,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 __all__ = ["twin", "twins", "register_dispatch", "compiled", "compiled_twin", "bound",
-           "cache_dir", "is_cached", "source_files"]
+           "cache_dir", "is_cached", "source_files", "kernel_tag"]
 
 _TWINS: dict[str, Callable] = {}
 _DISPATCH: dict[str, Callable] = {}
@@ -124,12 +124,22 @@ def _recreate(fn: Callable, ns: dict, qualname: str | None = None) -> types.Func
     return g
 
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _in_package(fn: Callable) -> bool:
+    return _PACKAGE in Path(inspect.getsourcefile(fn)).resolve().parents
+
+
 def source_files() -> list[Path]:
-    """The source files whose code the compiled functions are built from."""
+    """The package's source files that the compiled functions are built from (a twin
+    defined outside the package, such as a user's controller, is not among them: see
+    :func:`kernel_tag`)."""
     _load()
     files = {Path(__file__)}
     for fn in _TWINS.values():
-        files.add(Path(inspect.getsourcefile(fn)))
+        if _in_package(fn):
+            files.add(Path(inspect.getsourcefile(fn)))
     for builder in _DISPATCH.values():
         files.add(Path(inspect.getsourcefile(builder)))
     from .sim import loop
@@ -138,19 +148,48 @@ def source_files() -> list[Path]:
     return sorted(files)
 
 
-def cache_dir() -> Path:
-    """numba cache directory for this exact set of sources.
+def kernel_tag(name: str, step: Callable) -> str:
+    """The name of a closed loop compiled for a controller whose kernel step is ``step``.
 
-    ``$AGVSMC_CACHE_DIR`` or ``$XDG_CACHE_HOME/agvsmc`` (default ``~/.cache/agvsmc``),
-    then ``numba-<hash of the sources>``.
+    For a controller of the package, ``name``; for one defined elsewhere, ``name`` and a
+    hash of the file that defines ``step``, so that a change there compiles anew (a cached
+    function does not notice changes in its callees).
+
+    Parameters
+    ----------
+    name : str
+        The controller class's name.
+    step : callable
+        Its kernel step.
+
+    Returns
+    -------
+    str
     """
+    if _in_package(step):
+        return name
+    digest = hashlib.sha256(Path(inspect.getsourcefile(step)).read_bytes()).hexdigest()[:10]
+    return f"{name}_{digest}"
+
+
+@functools.cache
+def _source_hash() -> str:
     h = hashlib.sha256()
     for path in source_files():
         h.update(path.name.encode())
         h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """numba cache directory for this exact set of sources.
+
+    ``$AGVSMC_CACHE_DIR`` or ``$XDG_CACHE_HOME/agvsmc`` (default ``~/.cache/agvsmc``),
+    then ``numba-<hash of the package's sources>``.
+    """
     base = os.environ.get("AGVSMC_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "agvsmc")
-    return Path(base) / f"numba-{h.hexdigest()[:16]}"
+    return Path(base) / f"numba-{_source_hash()}"
 
 
 def is_cached(tag: str) -> bool:

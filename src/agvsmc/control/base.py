@@ -86,12 +86,13 @@ def check_state(state: Any) -> State:
         If ``state`` is not a sequence of 7 real numbers (strings, mappings, booleans and
         complex numbers are not), or an entry is not finite; the message names the entry.
     """
-    if type(state) is tuple and len(state) == 7:  # fast path: seven finite floats
+    if (type(state) is tuple or type(state) is State) and len(state) == 7:
+        # fast path: seven finite floats
         for value in state:
             if type(value) is not float or not math.isfinite(value):
                 break
         else:
-            return State(*state)
+            return state if type(state) is State else State(*state)
     names = ", ".join(STATE_NAMES)
     if isinstance(state, (str, bytes, Mapping)) or not hasattr(state, "__len__") \
             or not hasattr(state, "__getitem__"):

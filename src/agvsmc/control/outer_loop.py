@@ -24,6 +24,8 @@ __all__ = ["virtual_input", "heading_phasor", "position_rates", "position_jerk",
 
 #: Below this |z| (m/s) the desired heading is undefined and is held.
 Z_MIN = 1e-9
+#: The test ``|z| < Z_MIN`` is made on ``|z|^2`` (no square root, a hypot, per call).
+_Z_MIN2 = Z_MIN * Z_MIN
 
 
 @_jit.twin
@@ -121,7 +123,7 @@ def desired_heading(z: complex, previous: float) -> float:
     -------
     float
     """
-    if abs(z) < Z_MIN:
+    if z.real * z.real + z.imag * z.imag < _Z_MIN2:
         return previous
     return math.atan2(z.imag, z.real)
 
@@ -164,7 +166,7 @@ def heading_rates(z: complex, dz: complex, ddz: complex) -> tuple[complex, compl
     -------
     tuple of 2 complex
     """
-    if abs(z) < Z_MIN:
+    if z.real * z.real + z.imag * z.imag < _Z_MIN2:
         return 0j, 0j
     r = 1.0 / z  # one complex division for both
     w = dz * r
@@ -186,7 +188,7 @@ def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: comple
     -------
     float
     """
-    if abs(z) < Z_MIN:
+    if z.real * z.real + z.imag * z.imag < _Z_MIN2:
         return 0.0
     ddw = (dddz - ddz * w) / z - 2.0 * w * dw
     return ddw.imag

@@ -150,7 +150,7 @@ def smc_step(d, memory, t, x, xd, yd):
     ControlOutput, HeldHeading
         The step's signals and the memory for the next step.
     """
-    X, Y, th, v, dv, w, dw = x.X, x.Y, x.theta, x.v, x.dv_dt, x.omega, x.domega_dt
+    X, Y, th, v, dv, w, dw = x  # State, in its field order
     kx, ky, c0, c1, c2 = d.kx, d.ky, d.c0, d.c1, d.c2
     dr = d.drive
     T = d.T

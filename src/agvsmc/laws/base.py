@@ -47,6 +47,22 @@ LAWS: dict[str, type["ReachingLaw"]] = {}
 #: Law name to the code :func:`rate_by_code` takes.
 LAW_CODES: dict[str, int] = {}
 _KERNELS: list[Callable[..., float]] = []  # by code
+_ADAPTERS: list[Callable[[float, tuple], float]] = []  # by code: kernel(s, p[0], ...)
+
+
+def _adapter(kernel: Callable[..., float]) -> Callable[[float, tuple], float]:
+    n = kernel.__code__.co_argcount - 1
+    if n == 1:
+        return lambda s, p: kernel(s, p[0])
+    if n == 2:
+        return lambda s, p: kernel(s, p[0], p[1])
+    if n == 3:
+        return lambda s, p: kernel(s, p[0], p[1], p[2])
+    if n == 4:
+        return lambda s, p: kernel(s, p[0], p[1], p[2], p[3])
+    if n == 5:
+        return lambda s, p: kernel(s, p[0], p[1], p[2], p[3], p[4])
+    return lambda s, p: kernel(s, p[0], p[1], p[2], p[3], p[4], p[5])
 
 
 def register_law(cls: type["ReachingLaw"]) -> type["ReachingLaw"]:
@@ -72,6 +88,7 @@ def register_law(cls: type["ReachingLaw"]) -> type["ReachingLaw"]:
         raise RuntimeError(f"{name}: at most {MAX_LAW_PARAMS} parameters")
     LAW_CODES[name] = len(_KERNELS)
     _KERNELS.append(cls.rate_kernel)
+    _ADAPTERS.append(_adapter(cls.rate_kernel))
     _jit.twin(cls.rate_kernel)
     LAWS[name] = cls
     return cls
@@ -99,11 +116,10 @@ def rate_by_code(code: int, p: tuple, s: float) -> float:
     ParameterError
         For a code no law has (the compiled twin raises ``ValueError``).
     """
-    if not 0 <= code < len(_KERNELS):
-        raise ParameterError(f"unknown reaching-law code {code!r}; the codes are "
-                             f"0 to {len(_KERNELS) - 1}")
-    kernel = _KERNELS[code]
-    return kernel(s, *p[:kernel.__code__.co_argcount - 1])
+    if 0 <= code < len(_ADAPTERS):
+        return _ADAPTERS[code](s, p)
+    raise ParameterError(f"unknown reaching-law code {code!r}; the codes are "
+                         f"0 to {len(_KERNELS) - 1}")
 
 
 # --- the compiled rate_by_code: a chain of links, one per law, built from templates ---

@@ -211,20 +211,28 @@ def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarra
     """
     t = np.asarray(t, dtype=float)
     evaluate = getattr(reference, "evaluate", None)
-    out = None
-    if callable(evaluate):  # checked this way first, so that every path words it alike
-        values = np.asarray(evaluate(t), dtype=float)
-        if values.shape != (2, ORDER + 1, t.size):
-            raise ParameterError(
-                f"reference {reference_name(reference)}: evaluate(t) must return an array of "
-                f"shape (2, {ORDER + 1}, {t.size}), got {values.shape}")
-        out = np.ascontiguousarray(values.reshape(2 * (ORDER + 1), t.size).T)
+    if vectorized and callable(evaluate):
+        out = _evaluated(reference, evaluate, t)
         _check_finite(reference, t, out)
-    if out is None or not vectorized:
+        return out
+    try:
         out = np.array([_row(reference, float(tk)) for tk in t.tolist()], dtype=float)
-        out = out.reshape(t.size, 2 * (ORDER + 1))
-        _check_finite(reference, t, out)
+    except ParameterError:
+        if callable(evaluate):  # word the error as the vectorised path does, if it can
+            _check_finite(reference, t, _evaluated(reference, evaluate, t))
+        raise
+    out = out.reshape(t.size, 2 * (ORDER + 1))
+    _check_finite(reference, t, out)
     return out
+
+
+def _evaluated(reference: Any, evaluate, t: np.ndarray) -> np.ndarray:
+    values = np.asarray(evaluate(t), dtype=float)
+    if values.shape != (2, ORDER + 1, t.size):
+        raise ParameterError(
+            f"reference {reference_name(reference)}: evaluate(t) must return an array of "
+            f"shape (2, {ORDER + 1}, {t.size}), got {values.shape}")
+    return np.ascontiguousarray(values.reshape(2 * (ORDER + 1), t.size).T)
 
 
 def _check_finite(reference: Any, t: np.ndarray, values: np.ndarray) -> None:

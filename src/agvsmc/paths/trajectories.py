@@ -6,6 +6,12 @@ expressions: parsed by :mod:`agvsmc.paths.expressions`, differentiated symbolica
 sympy, compiled to plain-``math`` code for the controller (one call per sample) and to
 numpy code for whole time grids. Positions in m, time in s. A :class:`Trajectory` follows
 the reference protocol of :mod:`agvsmc.paths.base`.
+
+Preparing a pair of expressions (parsing, four derivatives each, code generation) is
+bounded by the cost limits of :mod:`agvsmc.paths.expressions` (structure of the
+expression, size of the derivatives, a time budget): anything accepted is prepared in
+well under 2 s, and anything beyond them is refused with an
+:class:`~agvsmc.paths.expressions.ExpressionError` naming ``--x`` or ``--y``.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .base import ORDER
-from .expressions import parse_expression
+from .expressions import derivatives, parse_expression
 
 __all__ = ["Trajectory", "TRAJECTORIES", "make_trajectory", "ORDER"]
 
@@ -73,8 +79,9 @@ class Trajectory:
         Raises
         ------
         ExpressionError
-            If an expression is malformed or not on the whitelist; the message
-            names ``--x`` or ``--y`` and the offending token.
+            If an expression is malformed, not on the whitelist, or over a cost limit
+            (too costly to differentiate); the message names ``--x`` or ``--y`` and
+            the offending token or the limit.
         """
         return _compile(x, y, name)
 
@@ -108,7 +115,11 @@ class Trajectory:
         except (ValueError, OverflowError, ZeroDivisionError, TypeError) as exc:
             raise ParameterError(
                 f"trajectory {self.name}: not defined at t = {t:g} s ({exc})") from None
-        return tuple(map(float, v[:ORDER + 1])), tuple(map(float, v[ORDER + 1:]))
+        try:
+            return tuple(map(float, v[:ORDER + 1])), tuple(map(float, v[ORDER + 1:]))
+        except TypeError:  # a complex value, e.g. (t - 5)**0.5 at t = 1
+            raise ParameterError(f"trajectory {self.name}: not defined at t = {t:g} s "
+                                 f"(not a real number)") from None
 
     def evaluate(self, t) -> np.ndarray:
         """All derivatives on a time grid.
@@ -134,15 +145,15 @@ class Trajectory:
 def _compile(x: str, y: str, name: str) -> Trajectory:
     import sympy as sp
 
-    ex = parse_expression(x, name="--x" if name == "custom" else f"{name}.x")
-    ey = parse_expression(y, name="--y" if name == "custom" else f"{name}.y")
+    nx, ny = ("--x", "--y") if name == "custom" else (f"{name}.x", f"{name}.y")
+    ex = parse_expression(x, name=nx)
+    ey = parse_expression(y, name=ny)
     t = sp.Symbol("t", real=True)
     derivs = []
-    for e in (ex, ey):
-        d = e
-        for _ in range(ORDER + 1):
+    for e, n in ((ex, nx), (ey, ny)):
+        # bounded in size (and time): see the cost limits of agvsmc.paths.expressions
+        for d in derivatives(e, ORDER, name=n):
             derivs.append(d.replace(sp.DiracDelta, lambda *a: sp.Integer(0)))
-            d = sp.diff(d, t)
     scalar = sp.lambdify(t, derivs, modules="math")
     vector = sp.lambdify(t, derivs, modules="numpy")
     return Trajectory(name=name, x=x, y=y, _scalar=scalar, _vector=vector,

@@ -155,7 +155,7 @@ def plant_step(plant, x, u_left: float, u_right: float):
         The state after ``plant.dt``.
     """
     phi_v, gam_v, phi_a, gam_a, nodes = plant.phi_v, plant.gam_v, plant.phi_a, plant.gam_a, plant.nodes
-    X, Y, theta, v, dv, w, dw = x.X, x.Y, x.theta, x.v, x.dv_dt, x.omega, x.domega_dt
+    X, Y, theta, v, dv, w, dw = x  # State, in its field order
     u1 = u_left + u_right
     u2 = u_right - u_left
     c0 = math.cos(theta)
@@ -185,23 +185,23 @@ def plant_step(plant, x, u_left: float, u_right: float):
 
 
 @_jit.twin
-def _matmul(a, b):
-    n, k, m = a.shape[0], a.shape[1], b.shape[1]
-    out = np.zeros((n, m))
+def _matmul_into(a, b, out):
+    """``out = a @ b`` for small square matrices (plain loops, no allocation)."""
+    n = a.shape[0]
     for i in range(n):
-        for j in range(m):
+        for j in range(n):
             acc = 0.0
-            for q in range(k):
+            for q in range(n):
                 acc += a[i, q] * b[q, j]
             out[i, j] = acc
-    return out
 
 
 @_jit.twin
 def expm_small(a):
     """Matrix exponential of a small square matrix (scaling and squaring, Taylor order 18).
 
-    Plain loops, so that it compiles with numba and runs per vehicle in the batch kernel.
+    Plain loops on three work arrays, so that it compiles with numba and runs per vehicle
+    in the batch kernel without allocating in the loop.
 
     Parameters
     ----------
@@ -225,11 +225,18 @@ def expm_small(a):
     x = a * (0.5 ** squarings)
     result = np.eye(n)
     term = np.eye(n)
+    work = np.empty((n, n))
     for k in range(1, 19):
-        term = _matmul(term, x) / k
-        result = result + term
+        _matmul_into(term, x, work)
+        for i in range(n):
+            for j in range(n):
+                term[i, j] = work[i, j] / k
+                result[i, j] = result[i, j] + term[i, j]
     for _ in range(squarings):
-        result = _matmul(result, result)
+        _matmul_into(result, result, work)
+        for i in range(n):
+            for j in range(n):
+                result[i, j] = work[i, j]
     return result
 
 

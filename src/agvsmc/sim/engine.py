@@ -11,7 +11,8 @@ Both return a :class:`~agvsmc.sim.results.SimulationResult`.
 from __future__ import annotations
 
 import os
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+import queue
+import threading
 from typing import Callable
 
 import numpy as np
@@ -96,7 +97,7 @@ def run_single(config: RunConfig) -> SimulationResult:
         plant = DiscretePlant.from_params(true, dt)
     spec = _spec(config, 1)
     X0, Y0, th0 = config.pose
-    series = np.empty((n + 1, len(SERIES)))
+    series = [[0.0] * len(SERIES) for _ in range(n + 1)]  # lists: fast to fill from Python
     acc = [0.0] * N_ACC
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
@@ -121,7 +122,7 @@ def run_single(config: RunConfig) -> SimulationResult:
             f"state at t = {t - dt:.6g} s: {_show(res.state)}; voltages "
             f"u_left={res.control.u_left:.6g} V, u_right={res.control.u_right:.6g} V)")
     table = np.array([metrics_result(acc)], dtype=float)
-    return SimulationResult(t=t_grid, data=series[None], metric_table=table,
+    return SimulationResult(t=t_grid, data=np.array(series)[None], metric_table=table,
                             status=np.zeros(1, dtype=np.int64),
                             params=np.array([true.physical]), x0=np.array([[X0, Y0, th0]]),
                             final=np.array([tuple(res.state)]), config=config.as_dict())
@@ -142,7 +143,8 @@ def batch_engine_ready(controller: str = "discrete") -> bool:
     """
     from ..control.base import controller_spec
 
-    return _jit.is_cached(controller_spec(controller).cls.__name__)
+    cls = controller_spec(controller).cls
+    return _jit.is_cached(_jit.kernel_tag(cls.__name__, cls.kernel_step))
 
 
 def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,
@@ -225,19 +227,44 @@ def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop) -> None
             if progress is not None:
                 progress(done, total)
         return
-    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="agvsmc")
+    # Worker threads take blocks from a shared iterator and report to a queue. The main
+    # thread only ever waits on that queue (a C-level wait that a signal interrupts
+    # cleanly: no lock shared with the workers is held when Ctrl-C raises there).
+    todo = iter(blocks)
+    take = threading.Lock()
+    reports: queue.SimpleQueue = queue.SimpleQueue()
+
+    def work():
+        while stop[0] == 0:
+            with take:
+                block = next(todo, None)
+            if block is None:
+                return
+            try:
+                run_chunk(block[0], block[1], *args)
+            except BaseException as exc:  # pragma: no cover - a bug in the kernel
+                reports.put(exc)
+                return
+            reports.put(block[1] - block[0])
+
+    workers = [threading.Thread(target=work, name=f"agvsmc-{j}", daemon=True)
+               for j in range(threads)]
+    for w in workers:
+        w.start()
     try:
-        pending = {pool.submit(run_chunk, lo, hi, *args): hi - lo for lo, hi in blocks}
-        while pending:
-            finished, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                fut.result()
-                done += pending.pop(fut)
-            if finished and progress is not None:
+        while done < total:
+            try:
+                item = reports.get(timeout=0.25)
+            except queue.Empty:
+                continue
+            if isinstance(item, BaseException):  # pragma: no cover
+                raise item
+            done += item
+            if progress is not None:
                 progress(done, total)
     except BaseException:
-        stop[0] = 1  # Ctrl-C or an error: the running blocks stop before their next vehicle
+        stop[0] = 1  # Ctrl-C or an error: the workers stop before their next vehicle
         raise
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
+        for w in workers:
+            w.join()

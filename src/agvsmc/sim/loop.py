@@ -91,7 +91,7 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
         Reference derivatives at the samples, ``X_d .. X_d'''', Y_d .. Y_d''''``.
     seed : int
         Seed of this vehicle's noise and random load.
-    series : array, shape (rows, len(SERIES))
+    series : array or list of lists, shape (rows, len(SERIES))
         Every ``decimate``-th sample is written here if ``rows > 0``.
     acc : array or list, length N_ACC
         The metrics accumulator (reset here).
@@ -103,9 +103,15 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
     n = spec.n
     T = spec.T
     noise = spec.state_noise
-    if spec.noisy:
+    noisy = spec.noisy
+    decimate = spec.decimate
+    volt_noise = spec.voltage_noise
+    load_kind = spec.load_kind
+    load_amp = spec.load_amplitude
+    omega_load = 2.0 * math.pi * spec.load_frequency
+    if noisy:
         np.random.seed(seed)
-    record = series.shape[0] > 0
+    record = len(series) > 0
     out = ControlOutput(0.0, 0.0, math.nan, math.nan, math.nan, math.nan, math.nan,
                         math.nan, math.nan, math.nan, math.nan, math.nan)
     for k in range(n + 1):
@@ -114,7 +120,7 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
         xd = (row[0], row[1], row[2], row[3], row[4])
         yd = (row[5], row[6], row[7], row[8], row[9])
         m = x
-        if spec.noisy:  # draw only for the entries that have noise
+        if noisy:  # draw only for the entries that have noise
             m = State(x.X + noise[0] * np.random.standard_normal() if noise[0] > 0.0 else x.X,
                       x.Y + noise[1] * np.random.standard_normal() if noise[1] > 0.0 else x.Y,
                       x.theta + noise[2] * np.random.standard_normal()
@@ -137,44 +143,44 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
         if k == 0:
             metrics_start(acc, 0.0, T, 0.5 * n * T, e_v, e_th, spec.u_max, spec.has_position)
         metrics_step(acc, t, e_x, e_y, e_th, e_v, out.s3, out.s4, out.u_left, out.u_right)
-        if record and k % spec.decimate == 0:
-            r = k // spec.decimate
-            series[r, 0] = t
-            series[r, 1] = x.X
-            series[r, 2] = x.Y
-            series[r, 3] = wrap_angle_scalar(x.theta)
-            series[r, 4] = x.v
-            series[r, 5] = x.omega
-            series[r, 6] = out.x_d
-            series[r, 7] = out.y_d
-            series[r, 8] = wrap_angle_scalar(out.theta_d)
-            series[r, 9] = out.v_d
-            series[r, 10] = e_x
-            series[r, 11] = e_y
-            series[r, 12] = e_th
-            series[r, 13] = e_v
-            series[r, 14] = out.s3
-            series[r, 15] = out.s4
-            series[r, 16] = out.u_left
-            series[r, 17] = out.u_right
+        if record and k % decimate == 0:
+            rec = series[k // decimate]
+            rec[0] = t
+            rec[1] = x.X
+            rec[2] = x.Y
+            rec[3] = wrap_angle_scalar(x.theta)
+            rec[4] = x.v
+            rec[5] = x.omega
+            rec[6] = out.x_d
+            rec[7] = out.y_d
+            rec[8] = wrap_angle_scalar(out.theta_d)
+            rec[9] = out.v_d
+            rec[10] = e_x
+            rec[11] = e_y
+            rec[12] = e_th
+            rec[13] = e_v
+            rec[14] = out.s3
+            rec[15] = out.s4
+            rec[16] = out.u_left
+            rec[17] = out.u_right
         if k < n:
             u_l, u_r = out.u_left, out.u_right
-            if spec.voltage_noise > 0.0:
-                u_l += spec.voltage_noise * np.random.standard_normal()
-                u_r += spec.voltage_noise * np.random.standard_normal()
-            if spec.load_kind == LOAD_CONSTANT:
-                u_l -= k_R * spec.load_amplitude
-                u_r -= k_R * spec.load_amplitude
-            elif spec.load_kind == LOAD_SINE:
-                load = spec.load_amplitude * math.sin(2.0 * math.pi * spec.load_frequency * t)
+            if volt_noise > 0.0:
+                u_l += volt_noise * np.random.standard_normal()
+                u_r += volt_noise * np.random.standard_normal()
+            if load_kind == LOAD_CONSTANT:
+                u_l -= k_R * load_amp
+                u_r -= k_R * load_amp
+            elif load_kind == LOAD_SINE:
+                load = load_amp * math.sin(omega_load * t)
                 u_l -= k_R * load
                 u_r -= k_R * load
-            elif spec.load_kind == LOAD_RANDOM:
-                u_l -= k_R * spec.load_amplitude * np.random.standard_normal()
-                u_r -= k_R * spec.load_amplitude * np.random.standard_normal()
+            elif load_kind == LOAD_RANDOM:
+                u_l -= k_R * load_amp * np.random.standard_normal()
+                u_r -= k_R * load_amp * np.random.standard_normal()
             new = plant_step(plant, x, u_l, u_r)
-            if not math.isfinite(new.X + new.Y + new.theta + new.v + new.dv_dt + new.omega
-                                 + new.domega_dt):
+            X, Y, th, v, dv, w, dw = new
+            if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
             x = new
     return VehicleRun(OK, n, x, out)
@@ -282,4 +288,5 @@ def loop_for(controller_cls: type, *, compiled: bool):
         if step is None:
             step = _PYTHON_STEPS[kernel] = _safe_python_step(kernel)
     return _jit.bound((run_vehicle, run_chunk), {"controller_step": step},
-                      tag=controller_cls.__name__, compiled=compiled)
+                      tag=_jit.kernel_tag(controller_cls.__name__, kernel),
+                      compiled=compiled)

@@ -131,7 +131,8 @@ class SimulationResult:
             table = pa.table({name: frame[name].to_numpy() for name in names})
         else:
             names = list(COLUMNS)
-            table = pa.table({name: getattr(self, name) for name in COLUMNS})
+            table = pa.table({name: np.ascontiguousarray(getattr(self, name))
+                              for name in COLUMNS})
         buf = io.BytesIO()
         buf.write((",".join(names) + "\n").encode("ascii"))
         pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,

@@ -97,12 +97,12 @@ def test_bad_simulation_arguments(kwargs, message):
     assert str(exc.value) == message
 
 
-def test_plant_mismatch_changes_the_run():
-    ref = make_trajectory("sine")
-    nominal = simulate(ref, duration=3.0)
-    heavy = simulate(ref, duration=3.0, plant=VehicleParams(M=30.0))
+def test_plant_mismatch_is_recorded_in_the_configuration():
+    """The true plant and the nominal design are both in the configuration; what the
+    mismatch does to the run is asserted in numbers in test_derivations.py."""
+    heavy = simulate(make_trajectory("sine"), duration=0.5, plant=VehicleParams(M=30.0))
     assert heavy.config["plant"]["M"] == 30.0 and heavy.config["vehicle"]["M"] == 20.0
-    assert not np.array_equal(nominal.x, heavy.x)
+    assert heavy.params[0].tolist() == list(VehicleParams(M=30.0).physical)
 
 
 # --- metrics on hand-made series ----------------------------------------------------

@@ -19,8 +19,12 @@ Two further mechanisms, both explicit:
   therefore written once for every controller.
 
 numba caches compiled code on disk; since a cached function does not notice changes to
-callees in other files, the cache directory is keyed by a hash of all the source files
-involved (:func:`cache_dir`).
+callees, the cache directory is keyed by a hash of the package's sources and of the code of
+every twin defined outside the package that the package's own compiled code can reach
+(a user's reaching law, through ``rate_by_code``): :func:`cache_dir`. The closed loop
+compiled for a controller defined outside the package is named by a hash of its code
+(:func:`kernel_tag`). Registering a twin after the first compilation (a user's law or
+controller) rebuilds the compiled namespace on next use, so nothing stale is called.
 """
 
 from __future__ import annotations
@@ -28,9 +32,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib
-import inspect
 import math
 import os
+import threading
 import types
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
@@ -38,33 +42,54 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 __all__ = ["twin", "twins", "register_dispatch", "compiled", "compiled_twin", "bound",
-           "cache_dir", "is_cached", "source_files", "kernel_tag"]
+           "cache_dir", "is_cached", "kernel_tag"]
 
 _TWINS: dict[str, Callable] = {}
+_DISPATCHED: set[str] = set()  # twins that a dispatch builder calls by code
 _DISPATCH: dict[str, Callable] = {}
 _OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
+_GENERATION = [0]  # bumped whenever the set of twins or dispatchers changes
+_LOCK = threading.RLock()
 
 
-def twin(fn: Callable) -> Callable:
+def twin(fn: Callable, *, dispatched: bool = False) -> Callable:
     """Mark ``fn`` for compilation; returns ``fn`` unchanged.
+
+    Twins share one namespace, so their names must be unique; defining the same function
+    again (same module and qualified name: a notebook cell run twice, a reloaded module)
+    replaces it.
 
     Parameters
     ----------
     fn : callable
         A plain-``float`` function using :mod:`math`, its own module's numeric constants
         and named records, and other twins.
+    dispatched : bool
+        Called by a dispatch builder (:func:`register_dispatch`) rather than by name: a
+        reaching law's kernel.
 
     Returns
     -------
     callable
         ``fn``.
+
+    Raises
+    ------
+    RuntimeError
+        Another function of that name is a twin already.
     """
     name = fn.__name__
-    other = _TWINS.get(name)
-    if other is not None and other.__code__ is not fn.__code__:
-        raise RuntimeError(f"two compiled twins are named {name!r}: "
-                           f"{other.__module__} and {fn.__module__}")
-    _TWINS[name] = fn
+    with _LOCK:
+        other = _TWINS.get(name)
+        if other is not None and other.__code__ is not fn.__code__ and (
+                other.__module__, other.__qualname__) != (fn.__module__, fn.__qualname__):
+            raise RuntimeError(f"two compiled twins are named {name!r}: "
+                               f"{other.__module__} and {fn.__module__}")
+        if other is not fn:
+            _TWINS[name] = fn
+            _GENERATION[0] += 1
+        if dispatched:
+            _DISPATCHED.add(name)
     return fn
 
 
@@ -75,9 +100,21 @@ def twins() -> tuple[Callable, ...]:
 
 
 def register_dispatch(name: str, builder: Callable) -> None:
-    """Register ``builder(namespace, make) -> function`` that builds the compiled function
-    ``name`` over the namespace of the twins (``make`` re-creates and compiles a function)."""
-    _DISPATCH[name] = builder
+    """Register a builder of the compiled function ``name`` (such as ``rate_by_code``).
+
+    Parameters
+    ----------
+    name : str
+        The name the compiled function gets in the twins' namespace.
+    builder : callable
+        ``builder(namespace, make) -> function``: builds it over the namespace of the
+        compiled twins; ``make(template, names, qualname)`` re-creates ``template`` over
+        that namespace plus ``names`` and compiles it. The twins it calls by code are
+        marked ``dispatched`` (:func:`twin`).
+    """
+    with _LOCK:
+        _DISPATCH[name] = builder
+        _GENERATION[0] += 1
 
 
 def _load() -> None:
@@ -96,10 +133,7 @@ def _globals_of(fn: Callable, names: Mapping[str, object]) -> dict:
         if key in names or key not in fn.__globals__:
             continue
         value = fn.__globals__[key]
-        if isinstance(value, types.ModuleType) or _is_record(value) or (
-                isinstance(value, (int, float)) and not isinstance(value, bool)):
-            out[key] = value
-        elif isinstance(value, bool):
+        if isinstance(value, (types.ModuleType, int, float)) or _is_record(value):
             out[key] = value
     return out
 
@@ -128,32 +162,68 @@ _PACKAGE = Path(__file__).resolve().parent
 
 
 def _in_package(fn: Callable) -> bool:
-    return _PACKAGE in Path(inspect.getsourcefile(fn)).resolve().parents
+    try:
+        return _PACKAGE in Path(fn.__code__.co_filename).resolve().parents
+    except (OSError, ValueError):
+        return False
 
 
-def source_files() -> list[Path]:
-    """The package's source files that the compiled functions are built from (a twin
-    defined outside the package, such as a user's controller, is not among them: see
-    :func:`kernel_tag`)."""
-    _load()
-    files = {Path(__file__)}
-    for fn in _TWINS.values():
-        if _in_package(fn):
-            files.add(Path(inspect.getsourcefile(fn)))
-    for builder in _DISPATCH.values():
-        files.add(Path(inspect.getsourcefile(builder)))
-    from .sim import loop
+def _hash_code(h, code: types.CodeType) -> None:
+    h.update(code.co_code)
+    h.update(repr((code.co_names, code.co_varnames, code.co_argcount)).encode())
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            _hash_code(h, const)
+        else:
+            h.update(repr(const).encode())
 
-    files.add(Path(loop.__file__))
-    return sorted(files)
+
+def _fingerprint(fn: Callable) -> str:
+    """A hash of a function's code and of the numeric constants and records it reads (what
+    its compiled twin depends on, short of its callees); no source file is read."""
+    h = hashlib.sha256(f"{fn.__module__}.{fn.__qualname__}".encode())
+    _hash_code(h, fn.__code__)
+    h.update(repr(fn.__defaults__).encode())
+    for key, value in sorted(_globals_of(fn, {}).items()):
+        shown = value._fields if _is_record(value) else (
+            value.__name__ if isinstance(value, types.ModuleType) else value)
+        h.update(f"{key}={shown!r}".encode())
+    return h.hexdigest()
+
+
+def _reachable(roots: Sequence[Callable]) -> list[Callable]:
+    """``roots`` and the twins they call by name, transitively."""
+    seen: dict[str, Callable] = {}
+    todo = list(roots)
+    while todo:
+        fn = todo.pop()
+        key = f"{fn.__module__}.{fn.__qualname__}"
+        if key in seen:
+            continue
+        seen[key] = fn
+        todo.extend(_TWINS[n] for n in fn.__code__.co_names if n in _TWINS)
+    return [seen[k] for k in sorted(seen)]
+
+
+def _outside_digest(roots: Sequence[Callable]) -> str:
+    """A hash of the twins defined outside the package among ``roots`` and their callees
+    (empty if there are none)."""
+    outside = [fn for fn in _reachable(roots) if not _in_package(fn)]
+    if not outside:
+        return ""
+    h = hashlib.sha256()
+    for fn in outside:
+        h.update(_fingerprint(fn).encode())
+    return h.hexdigest()[:10]
 
 
 def kernel_tag(name: str, step: Callable) -> str:
     """The name of a closed loop compiled for a controller whose kernel step is ``step``.
 
     For a controller of the package, ``name``; for one defined elsewhere, ``name`` and a
-    hash of the file that defines ``step``, so that a change there compiles anew (a cached
-    function does not notice changes in its callees).
+    hash of the code of ``step`` and of the twins it calls that are defined elsewhere too,
+    so that a change there compiles anew (a cached function does not notice changes in
+    its callees). No source file is read: it works in an interactive session.
 
     Parameters
     ----------
@@ -166,17 +236,15 @@ def kernel_tag(name: str, step: Callable) -> str:
     -------
     str
     """
-    if _in_package(step):
-        return name
-    digest = hashlib.sha256(Path(inspect.getsourcefile(step)).read_bytes()).hexdigest()[:10]
-    return f"{name}_{digest}"
+    digest = _outside_digest([step])
+    return f"{name}_{digest}" if digest else name
 
 
 @functools.cache
 def _source_hash() -> str:
     h = hashlib.sha256()
-    for path in source_files():
-        h.update(path.name.encode())
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        h.update(path.relative_to(_PACKAGE).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
@@ -185,16 +253,30 @@ def cache_dir() -> Path:
     """numba cache directory for this exact set of sources.
 
     ``$AGVSMC_CACHE_DIR`` or ``$XDG_CACHE_HOME/agvsmc`` (default ``~/.cache/agvsmc``),
-    then ``numba-<hash of the package's sources>``.
+    then ``numba-<hash of the package's sources>``, and ``-<hash>`` of the reaching-law
+    kernels defined outside the package (and the twins they call), if any.
     """
     base = os.environ.get("AGVSMC_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "agvsmc")
-    return Path(base) / f"numba-{_source_hash()}"
+    with _LOCK:
+        extra = _outside_digest([_TWINS[n] for n in sorted(_DISPATCHED)])
+    return Path(base) / (f"numba-{_source_hash()}-{extra}" if extra
+                         else f"numba-{_source_hash()}")
 
 
 def is_cached(tag: str) -> bool:
     """Whether the compiled closed loop for the controller ``tag`` is in the cache
-    (if not, its first use compiles it: about 15 s)."""
+    (if not, its first use compiles it: about 15 s).
+
+    Parameters
+    ----------
+    tag : str
+        :func:`kernel_tag` of the controller.
+
+    Returns
+    -------
+    bool
+    """
     folder = cache_dir()
     return folder.is_dir() and any(folder.rglob(f"*.run_chunk__{_safe(tag)}-*.nbi"))
 
@@ -203,61 +285,88 @@ def _safe(tag: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in tag)
 
 
-def _jit(g: Callable) -> Callable:
+def _jit(g: Callable, folder: Path) -> Callable:
     import numba
 
-    numba.config.CACHE_DIR = str(cache_dir())
-    return numba.njit(**_OPTIONS)(g)
+    # numba can cache only a function whose code comes from a file (not one typed at a
+    # prompt); it reads CACHE_DIR when the dispatcher is created
+    cache = _OPTIONS["cache"] and os.path.isfile(g.__code__.co_filename)
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(folder)
+    try:
+        return numba.njit(**{**_OPTIONS, "cache": cache})(g)
+    finally:
+        numba.config.CACHE_DIR = saved
 
 
-@functools.cache
+_BUILT: dict = {}  # generation -> namespace
+
+
 def compiled() -> types.SimpleNamespace:
     """The compiled twins, as attributes named like the originals (compiled lazily on
-    first call, loaded from the cache when present)."""
+    first call, loaded from the cache when present; rebuilt when a twin was registered
+    since the last call)."""
     _load()
-    functions = list(_TWINS.values())
-    ns = _namespace(functions, {})
-    out = {}
-    for fn in functions:
-        out[fn.__name__] = ns[fn.__name__] = _jit(_recreate(fn, ns))
+    with _LOCK:
+        generation = _GENERATION[0]
+        found = _BUILT.get(generation)
+        if found is not None:
+            return found
+        folder = cache_dir()
+        functions = list(_TWINS.values())
+        ns = _namespace(functions, {})
+        out = {}
+        for fn in functions:
+            out[fn.__name__] = ns[fn.__name__] = _jit(_recreate(fn, ns), folder)
 
-    def make(template: Callable, names: Mapping[str, object], qualname: str) -> Callable:
-        local = dict(ns)
-        local.update(names)
-        return _jit(_recreate(template, local, qualname))
+        def make(template: Callable, names: Mapping[str, object], qualname: str) -> Callable:
+            local = dict(ns)
+            local.update(names)
+            return _jit(_recreate(template, local, qualname), folder)
 
-    for name, builder in _DISPATCH.items():
-        out[name] = ns[name] = builder(ns, make)
-    out["_namespace"] = ns
-    return types.SimpleNamespace(**out)
+        for name, builder in _DISPATCH.items():
+            out[name] = ns[name] = builder(ns, make)
+        out["_namespace"] = ns
+        out["_generation"] = generation
+        out["_folder"] = folder
+        _BUILT.clear()
+        _BUILT[generation] = built = types.SimpleNamespace(**out)
+        return built
 
 
-_compiled = compiled
-_LATE: dict = {}
+_compiled = compiled  # (``bound`` has an argument named ``compiled``)
 
 
 def compiled_twin(fn: Callable) -> Callable:
-    """The compiled twin of ``fn``: from :func:`compiled`, or, for a function marked with
-    :func:`twin` after the twins were first compiled (a user's own controller), compiled
-    now over the same namespace."""
-    twin_ns = _compiled()
-    found = getattr(twin_ns, fn.__name__, None)
-    if found is not None and found.py_func.__code__ is fn.__code__:
-        return found
-    if fn.__code__ not in _LATE:
-        if _TWINS.get(fn.__name__) is not fn:
-            raise RuntimeError(f"{fn.__module__}.{fn.__name__} is not marked as a compiled "
-                               f"twin (agvsmc._jit.twin)")
-        ns = _namespace([fn], twin_ns._namespace)
-        _LATE[fn.__code__] = ns[fn.__name__] = _jit(_recreate(fn, ns))
-    return _LATE[fn.__code__]
+    """The compiled twin of ``fn`` (a function marked with :func:`twin`).
+
+    Parameters
+    ----------
+    fn : callable
+        The Python function.
+
+    Returns
+    -------
+    numba dispatcher
+
+    Raises
+    ------
+    RuntimeError
+        ``fn`` is not marked with :func:`twin`.
+    """
+    found = getattr(compiled(), fn.__name__, None)
+    if found is None or found.py_func.__code__ is not fn.__code__:
+        raise RuntimeError(f"{fn.__module__}.{fn.__name__} is not marked as a compiled "
+                           f"twin (agvsmc._jit.twin)")
+    return found
 
 
 @functools.cache
-def _bound_cached(functions: tuple, bindings: tuple, tag: str, is_compiled: bool):
+def _bound_cached(functions: tuple, bindings: tuple, tag: str, generation: int | None):
     extra = dict(bindings)
-    if is_compiled:
-        base = dict(compiled()._namespace)
+    if generation is not None:
+        built = compiled()
+        base = dict(built._namespace)
         base.update(extra)
         ns = _namespace(functions, base)
     else:
@@ -267,8 +376,11 @@ def _bound_cached(functions: tuple, bindings: tuple, tag: str, is_compiled: bool
         ns.update(extra)
     out = {}
     for fn in functions:
-        g = _recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}" if is_compiled else None)
-        out[fn.__name__] = ns[fn.__name__] = _jit(g) if is_compiled else g
+        if generation is None:
+            g = _recreate(fn, ns)
+        else:
+            g = _jit(_recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}"), built._folder)
+        out[fn.__name__] = ns[fn.__name__] = g
     return types.SimpleNamespace(**out)
 
 
@@ -294,7 +406,7 @@ def bound(functions: Sequence[Callable], bindings: Mapping[str, Callable], *, ta
         The re-created functions by name.
     """
     if compiled:
-        resolved = tuple((k, compiled_twin(v)) for k, v in bindings.items())
-    else:
-        resolved = tuple(bindings.items())
-    return _bound_cached(tuple(functions), resolved, tag, compiled)
+        with _LOCK:
+            resolved = tuple((k, compiled_twin(v)) for k, v in bindings.items())
+            return _bound_cached(tuple(functions), resolved, tag, _compiled()._generation)
+    return _bound_cached(tuple(functions), tuple(bindings.items()), tag, None)

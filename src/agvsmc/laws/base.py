@@ -69,7 +69,9 @@ def register_law(cls: type["ReachingLaw"]) -> type["ReachingLaw"]:
     """Class decorator: register a reaching law under ``cls.name``.
 
     Assigns the next integer code, marks ``cls.rate_kernel`` as a compiled twin and adds
-    the class to :data:`LAWS`.
+    the class to :data:`LAWS`. Registering the same class again (same module and
+    qualified name: a notebook cell run twice) replaces it and keeps its code; the
+    compiled engine is rebuilt on its next use.
 
     Parameters
     ----------
@@ -82,14 +84,21 @@ def register_law(cls: type["ReachingLaw"]) -> type["ReachingLaw"]:
         ``cls``, unchanged.
     """
     name = cls.name
-    if name in LAWS:
+    other = LAWS.get(name)
+    if other is not None and (other.__module__, other.__qualname__) != (
+            cls.__module__, cls.__qualname__):
         raise RuntimeError(f"reaching law {name!r} registered twice")
     if len(cls.parameter_names()) > MAX_LAW_PARAMS:
         raise RuntimeError(f"{name}: at most {MAX_LAW_PARAMS} parameters")
-    LAW_CODES[name] = len(_KERNELS)
-    _KERNELS.append(cls.rate_kernel)
-    _ADAPTERS.append(_adapter(cls.rate_kernel))
-    _jit.twin(cls.rate_kernel)
+    _jit.twin(cls.rate_kernel, dispatched=True)
+    if other is None:  # a new law: the next code
+        LAW_CODES[name] = len(_KERNELS)
+        _KERNELS.append(cls.rate_kernel)
+        _ADAPTERS.append(_adapter(cls.rate_kernel))
+    else:  # the same class defined again (a notebook cell run twice): it replaces the old
+        code = LAW_CODES[name]
+        _KERNELS[code] = cls.rate_kernel
+        _ADAPTERS[code] = _adapter(cls.rate_kernel)
     LAWS[name] = cls
     return cls
 

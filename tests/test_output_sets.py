@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import pytest
@@ -118,3 +119,44 @@ def test_discard_leaves_no_trace(tmp_path):
     assert len(list(tmp_path.iterdir())) == 6  # three old, three staged
     staged.discard()
     assert _contents(tmp_path) == _old(tmp_path)
+
+
+def test_discard_removes_the_directories_staging_made(tmp_path):
+    staged = stage_files(tmp_path / "new" / "deeper", NEW)
+    staged.discard()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_commit_removes_the_directories_staging_made(tmp_path, monkeypatch):
+    real = os.replace
+    calls = []
+
+    def flaky(src, dst):
+        calls.append(src)
+        if len(calls) == 2:
+            raise OSError("disk full")
+        return real(src, dst)
+
+    staged = stage_files(tmp_path / "new", NEW)
+    monkeypatch.setattr(output.os, "replace", flaky)
+    with pytest.raises(OSError):
+        staged.commit()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_reproduce_checks_every_target_before_any_experiment_runs(tmp_path, monkeypatch):
+    from agvsmc.report import output_names, reproduce
+    from agvsmc.studies import EXPERIMENTS
+
+    assert output_names(["fig4", "robustness"]) == ["fig4_reaching.png", "robustness.png",
+                                                    "metrics.json", "report.md"]
+    ran = []
+    monkeypatch.setitem(EXPERIMENTS, "fig4", dataclasses.replace(
+        EXPERIMENTS["fig4"], run=lambda **kw: ran.append(kw)))
+    for name in ("fig4_reaching.png", "report.md"):
+        (tmp_path / name).mkdir()
+        with pytest.raises(IsADirectoryError) as exc:
+            reproduce(tmp_path, only=["fig4"])
+        assert str(exc.value) == f"{tmp_path / name} exists and is not a regular file"
+        (tmp_path / name).rmdir()
+    assert ran == []

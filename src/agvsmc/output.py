@@ -20,7 +20,7 @@ import os
 import signal
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 __all__ = ["figure_png", "to_json", "check_directory", "check_targets", "stage_files",
            "StagedFiles", "write_files"]
@@ -139,11 +139,16 @@ class StagedFiles:
         The output directory.
     staged : list of (Path, Path)
         Each target and its temporary file.
+    created : sequence of Path
+        Directories created to hold them, innermost first (removed again by
+        :meth:`discard` if still empty).
     """
 
-    def __init__(self, directory: Path, staged: list[tuple[Path, Path]]):
+    def __init__(self, directory: Path, staged: list[tuple[Path, Path]],
+                 created: Sequence[Path] = ()):
         self.directory = directory
         self._staged = staged
+        self._created = list(created)  # directories stage_files made, innermost first
 
     @property
     def targets(self) -> list[Path]:
@@ -151,10 +156,13 @@ class StagedFiles:
         return [target for target, _ in self._staged]
 
     def discard(self) -> None:
-        """Delete the temporary files; nothing in place changes."""
+        """Delete the temporary files, and the directories created for them if they are
+        empty; nothing in place changes."""
         for _, tmp in self._staged:
             tmp.unlink(missing_ok=True)
         self._staged = []
+        _remove_empty(self._created)
+        self._created = []
 
     def commit(self) -> list[Path]:
         """Put every new file in place, or (on any failure) none.
@@ -193,7 +201,7 @@ class StagedFiles:
                 if backup is not None:
                     backup.unlink(missing_ok=True)
             done = self.targets
-            self._staged = []
+            self._staged, self._created = [], []
             return done
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
@@ -242,15 +250,17 @@ def stage_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) 
                 fh.write(data)
             os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual mode
     except BaseException:
-        for _, tmp in staged:
-            tmp.unlink(missing_ok=True)
-        for path in created:  # innermost first; only if still empty
-            try:
-                path.rmdir()
-            except OSError:
-                break
+        StagedFiles(out, staged, created).discard()
         raise
-    return StagedFiles(out, staged)
+    return StagedFiles(out, staged, created)
+
+
+def _remove_empty(directories: Sequence[Path]) -> None:
+    for path in directories:  # innermost first; only while empty
+        try:
+            path.rmdir()
+        except OSError:
+            break
 
 
 def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) -> list[Path]:

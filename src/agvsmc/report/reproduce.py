@@ -1,4 +1,4 @@
-"""``agvsmc reproduce``: run experiments, render their sections, write everything at once."""
+"""``agvsmc reproduce``: run experiments, render their sections, write everything as one set."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from typing import Iterable, Mapping, Sequence
 
 from .. import __version__
 from ..errors import ParameterError
-from ..output import check_directory, figure_png, to_json, write_files
+from ..output import StagedFiles, check_targets, figure_png, stage_files, to_json
 from ..studies.base import EXPERIMENTS, StudyResult, resolve_options
-from .sections import SECTIONS
+from .sections import SECTION_FIGURES, SECTIONS
 
-__all__ = ["reproduce", "render_report"]
+__all__ = ["reproduce", "stage_reproduction", "render_report", "output_names"]
 
 
 def render_report(results: Sequence[StudyResult]) -> tuple[str, dict]:
@@ -48,6 +48,64 @@ def render_report(results: Sequence[StudyResult]) -> tuple[str, dict]:
     return "\n".join(lines), figures
 
 
+def output_names(names: Iterable[str]) -> list[str]:
+    """The files :func:`reproduce` writes for the experiments ``names``.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Experiment names.
+
+    Returns
+    -------
+    list of str
+        The figures of each, then ``metrics.json`` and ``report.md``.
+    """
+    return [fig for name in names for fig in SECTION_FIGURES[name]] + ["metrics.json",
+                                                                       "report.md"]
+
+
+def stage_reproduction(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
+                       settings: Mapping[str, Mapping[str, float]] | None = None
+                       ) -> StagedFiles:
+    """Run experiments and stage their figures, ``metrics.json`` and ``report.md``.
+
+    The files are written under temporary names and put in place by
+    :meth:`~agvsmc.output.StagedFiles.commit` (or removed by its ``discard``).
+
+    Parameters
+    ----------
+    out_dir, only, settings
+        As for :func:`reproduce`.
+
+    Returns
+    -------
+    StagedFiles
+    """
+    names = list(EXPERIMENTS) if only is None else list(dict.fromkeys(only))
+    if not names:
+        raise ParameterError("only: no experiment selected")
+    settings = dict(settings or {})
+    for name in [*names, *settings]:
+        if name not in EXPERIMENTS:
+            raise ParameterError(
+                f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
+    for name in settings:
+        if name not in names:
+            raise ParameterError(f"options given for {name!r}, which is not selected")
+    resolved = {name: resolve_options(name, settings.get(name)) for name in names}
+    target = check_targets(out_dir, output_names(names))  # before minutes of work
+    results = []
+    for name in names:
+        res = EXPERIMENTS[name].run(**resolved[name])
+        results.append(StudyResult(res.name, res.metrics, res.data, resolved[name]))
+    report, figures = render_report(results)
+    files: dict[str, bytes | str] = {fname: figure_png(fig) for fname, fig in figures.items()}
+    files["metrics.json"] = to_json({res.name: res.metrics for res in results})
+    files["report.md"] = report
+    return stage_files(target, files)
+
+
 def reproduce(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
               settings: Mapping[str, Mapping[str, float]] | None = None) -> list[Path]:
     """Run experiments and write their figures, ``metrics.json`` and ``report.md``.
@@ -64,32 +122,14 @@ def reproduce(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
     Returns
     -------
     list of Path
-        The files written. Nothing is written if any experiment fails.
+        The files written (:func:`output_names`). Nothing is written if any experiment
+        fails.
 
     Raises
     ------
     ParameterError
         Unknown experiment or option, or an invalid value (before anything runs).
+    IsADirectoryError
+        One of the files to be written exists as a directory (before anything runs).
     """
-    names = list(EXPERIMENTS) if only is None else list(dict.fromkeys(only))
-    if not names:
-        raise ParameterError("only: no experiment selected")
-    settings = dict(settings or {})
-    for name in [*names, *settings]:
-        if name not in EXPERIMENTS:
-            raise ParameterError(
-                f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
-    for name in settings:
-        if name not in names:
-            raise ParameterError(f"options given for {name!r}, which is not selected")
-    resolved = {name: resolve_options(name, settings.get(name)) for name in names}
-    target = check_directory(out_dir)
-    results = []
-    for name in names:
-        res = EXPERIMENTS[name].run(**resolved[name])
-        results.append(StudyResult(res.name, res.metrics, res.data, resolved[name]))
-    report, figures = render_report(results)
-    files: dict[str, bytes | str] = {fname: figure_png(fig) for fname, fig in figures.items()}
-    files["metrics.json"] = to_json({res.name: res.metrics for res in results})
-    files["report.md"] = report
-    return write_files(target, files)
+    return stage_reproduction(out_dir, only=only, settings=settings).commit()

@@ -43,11 +43,23 @@ class Section:
 
 
 SECTIONS: dict[str, Callable[[StudyResult], Section]] = {}
+#: The figure files each section renders (known before anything runs, so that the output
+#: directory can be checked first).
+SECTION_FIGURES: dict[str, tuple[str, ...]] = {}
 
 
-def _section(name: str):
+def _section(name: str, *figures: str):
     def deco(fn):
-        SECTIONS[name] = fn
+        def render(result: StudyResult) -> Section:
+            section = fn(result)
+            if sorted(section.figures) != sorted(figures):  # pragma: no cover - a bug here
+                raise RuntimeError(f"section {name!r} rendered {sorted(section.figures)}, "
+                                   f"declared {sorted(figures)}")
+            return section
+
+        render.__name__, render.__doc__ = fn.__name__, fn.__doc__
+        SECTIONS[name] = render
+        SECTION_FIGURES[name] = figures
         return fn
     return deco
 
@@ -86,7 +98,7 @@ def _claim_significantly_faster(rel: float) -> str:
     return f"holds (the improved law is {100 * rel:.1f} % faster than the better of the two)"
 
 
-@_section("fig4")
+@_section("fig4", "fig4_reaching.png")
 def fig4_section(res: StudyResult) -> Section:
     """Fig 4: reaching times, bounds and the verdict on the paper's two claims."""
     from .plots import plot_reaching
@@ -141,7 +153,7 @@ def fig4_section(res: StudyResult) -> Section:
     return Section(text, {"fig4_reaching.png": fig})
 
 
-@_section("fig5")
+@_section("fig5", "fig5_attitude.png")
 def fig5_section(res: StudyResult) -> Section:
     """Fig 5: settling and reaching times of the inner loop, and the verdict."""
     from .plots import plot_responses
@@ -196,7 +208,7 @@ def fig5_section(res: StudyResult) -> Section:
     return Section(text, {"fig5_attitude.png": fig})
 
 
-@_section("fig6")
+@_section("fig6", "fig6_tracking.png")
 def fig6_section(res: StudyResult) -> Section:
     """Fig 6: tracking errors with and without feedforward, and the verdict."""
     from .plots import plot_paths
@@ -242,7 +254,7 @@ def fig6_section(res: StudyResult) -> Section:
     return Section(text, {"fig6_tracking.png": fig})
 
 
-@_section("sampling")
+@_section("sampling", "sampling.png")
 def sampling_section(res: StudyResult) -> Section:
     """The sampling study: late error and chattering against the rate, the two designs
     compared on every reference, and the verdict."""
@@ -313,8 +325,8 @@ def sampling_section(res: StudyResult) -> Section:
     curved = [(n, r) for n in origin if n != "line" for r in d_rates]
     wins = [(n, r) for n, r in curved
             if origin[n]["discrete"][r] < origin[n]["continuous"][r]]
-    line_losses = [f"{r} Hz from {start} ({d['discrete'][r]:.2g} m against "
-                   f"{d['continuous'][r]:.2g} m)"
+    line_losses = [f"at {r} Hz from {start} ({d['discrete'][r]:.2g} m discrete, "
+                   f"{d['continuous'][r]:.2g} m continuous)"
                    for start, d in (("the origin", origin["line"]),
                                     ("the reference", designs["line_on_reference"]))
                    for r in d_rates if d["discrete"][r] >= d["continuous"][r]]
@@ -325,8 +337,8 @@ def sampling_section(res: StudyResult) -> Section:
         "different: its only error is the decaying transient of the start from rest, which "
         "the outer loop removes as e^-t whatever the design, so the late window measures how "
         "the start went, not how the path is tracked. "
-        + (("The continuous design's transient happens to be the smaller one at "
-            + "; ".join(line_losses) + ". ") if line_losses else "")
+        + (("The continuous design's transient happens to be the smaller one "
+            + " and ".join(line_losses) + ". ") if line_losses else "")
         + f"Once the transient has decayed both designs track the line exactly: after "
         f"{metrics['steady_duration']:g} s at 1 kHz the error is "
         f"{steady['discrete']:.2g} m (discrete) and {steady['continuous']:.2g} m (continuous), "
@@ -343,7 +355,7 @@ def sampling_section(res: StudyResult) -> Section:
     return Section(text, {"sampling.png": fig})
 
 
-@_section("robustness")
+@_section("robustness", "robustness.png")
 def robustness_section(res: StudyResult) -> Section:
     """The robustness Monte Carlo: the table, the causes apart and the verdict."""
     from .plots import plot_robustness

@@ -36,8 +36,8 @@ def test_each_vehicle_is_its_own_run_and_threads_do_not_matter():
     config = RunConfig(reference=ref, duration=1.0, runs=3)
     params = np.tile(np.asarray(config.vehicle.physical), (3, 1))
     seeds = np.zeros(3, dtype=np.int64)
-    one = run_vehicles(config, x0, params, seeds, record=3, decimate=1, threads=1, block=1)
-    many = run_vehicles(config, x0, params, seeds, record=3, decimate=1, threads=2, block=1)
+    one = run_vehicles(config, x0, params, seeds, record=3, decimate=1, threads=1, chunk=1)
+    many = run_vehicles(config, x0, params, seeds, record=3, decimate=1, threads=2, chunk=1)
     assert np.array_equal(one.final, many.final) and np.array_equal(one.data, many.data)
     for i in range(3):
         r = simulate(ref, duration=1.0, x0=tuple(x0[i]))
@@ -102,3 +102,72 @@ def test_bad_batch_input():
     with pytest.raises(ParameterError) as exc:
         run_batch(make_trajectory("sine"), [[0.0, 0.0]], duration=0.1)
     assert str(exc.value) == "x0 must be finite poses of shape (N, 3), got (1, 2)"
+    with pytest.raises(ParameterError) as exc:
+        run_batch(make_trajectory("sine"), [["a", 0.0, 0.0]], duration=0.1)
+    assert str(exc.value) == "x0 must be finite poses of shape (N, 3), got [['a', 0.0, 0.0]]"
+    with pytest.raises(ParameterError) as exc:
+        run_batch(make_trajectory("sine"), [[0.0, 0.0, 0.0]], duration=0.1, record=1.5)
+    assert str(exc.value) == "record must be an integer, got 1.5"
+
+
+def _one_vehicle_kernel(duration):
+    from agvsmc.sim import RunConfig, loop_for
+    from agvsmc.sim.engine import _reference_grid, _spec
+    from agvsmc.sim.metrics import N_ACC
+    from agvsmc.plant import DiscretePlant, State
+
+    config = RunConfig(reference=make_trajectory("sine"), duration=duration)
+    ctrl = config.build_controller()
+    ref = _reference_grid(config, np.arange(config.samples + 1) * config.dt, True)
+    plant = DiscretePlant.from_params(config.vehicle, config.dt)
+    args = (_spec(config, 1), ctrl.design, ctrl.initial_memory(), plant, config.vehicle.k_R,
+            State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ref, 0, np.zeros((0, len(COLUMNS))),
+            np.zeros(N_ACC))
+    return loop_for(type(ctrl), compiled=True).run_vehicle, args
+
+
+def test_the_stop_flag_ends_a_running_vehicle():
+    from agvsmc.sim.loop import INTERRUPTED, OK, STOP_EVERY
+
+    run_vehicle, args = _one_vehicle_kernel(1.0)
+    done = run_vehicle(*args, np.zeros(1, dtype=np.int64))
+    assert (done.status, done.k) == (OK, 1000)
+    stopped = run_vehicle(*args, np.ones(1, dtype=np.int64))
+    assert (stopped.status, stopped.k) == (INTERRUPTED, 0)
+    assert STOP_EVERY & (STOP_EVERY - 1) == 0
+
+
+class _Interrupt(Exception):
+    pass
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_ctrl_c_stops_even_one_compiled_vehicle_at_once(threads):
+    import signal
+    import threading
+    import time
+
+    from agvsmc import run_montecarlo
+
+    ref = make_trajectory("sine")
+    run_montecarlo(ref, runs=1, duration=0.01)  # compiled (or loaded) before the clock runs
+    sent = []
+
+    def on_sigint(signum, frame):
+        raise _Interrupt()
+
+    def fire():
+        sent.append(time.perf_counter())
+        signal.raise_signal(signal.SIGINT)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    timer = threading.Timer(1.0, fire)
+    try:
+        timer.start()
+        with pytest.raises(_Interrupt):  # one vehicle of 3e6 samples: about 2 s of work
+            run_montecarlo(ref, runs=1, duration=3000.0, threads=threads)
+        latency = time.perf_counter() - sent[0]
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+    assert latency < 0.5

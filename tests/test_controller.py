@@ -264,3 +264,43 @@ def test_the_discrete_design_follows_the_discrete_law_on_a_moving_reference():
     gap = np.max(np.abs(r.s3[1:] - predicted))
     assert gap <= 1e-4
     assert abs(r.s3[0]) > 1.0 and r.metrics["peak_voltage"] < 24.0  # a real reaching phase
+
+
+def test_numbers_beyond_the_float_range_are_refused_by_name():
+    ctrl = SMCController(make_trajectory("sine"))
+    with pytest.raises(ParameterError) as exc:
+        ctrl.step(10 ** 400, (0.0,) * 7)
+    assert str(exc.value) == "t must be finite, got " + "1" + "0" * 56 + "..."
+    with pytest.raises(ParameterError) as exc:
+        ctrl.step(0.0, (0.0, 10 ** 400, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert str(exc.value) == "state entry Y must be finite, got " + "1" + "0" * 56 + "..."
+
+
+class _ShortPath:
+    def derivatives(self, t):
+        return (0.0,) * 4, (0.0,) * 5
+
+
+class _InfinitePath:
+    def derivatives(self, t):
+        return (0.0,) * 5, (0.0, math.inf, 0.0, 0.0, 0.0) if t > 0.5 else (0.0,) * 5
+
+
+def test_the_controller_object_checks_what_the_path_returns():
+    with pytest.raises(ParameterError) as exc:
+        SMCController(_ShortPath()).step(0.0, (0.0,) * 7)
+    assert str(exc.value) == ("reference _ShortPath: derivatives(0) must return two sequences "
+                              "of 5 numbers (the position and its derivatives up to order 4)")
+    ctrl = SMCController(_InfinitePath())
+    ctrl.step(0.0, (0.0,) * 7)
+    memory = ctrl.memory
+    with pytest.raises(ParameterError) as exc:
+        ctrl.step(0.75, (0.0,) * 7)
+    assert str(exc.value) == ("trajectory _InfinitePath: not finite at t = 0.75 s "
+                              "(derivatives up to order 4 must be)")
+    assert ctrl.memory == memory  # a refused step changes nothing
+
+
+def test_numpy_booleans_are_flags():
+    r = simulate(make_trajectory("sine"), duration=0.01, feedforward=np.False_)
+    assert r.config["feedforward"] is False

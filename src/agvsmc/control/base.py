@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
 
 from ..errors import NumericalError, ParameterError
-from ..paths.base import check_reference, is_setpoint
+from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
 from ..validation import Interval, check_instance, check_real
 
@@ -105,9 +105,12 @@ def check_state(state: Any) -> State:
     for name, value in zip(STATE_NAMES, state):
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ParameterError(f"state entry {name} must be a number, got {_short(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond the float range
+            x = math.inf
         if not math.isfinite(x):
-            raise ParameterError(f"state entry {name} must be finite, got {x!r}")
+            raise ParameterError(f"state entry {name} must be finite, got {_short(value)}")
         out.append(x)
     return State(*out)
 
@@ -221,7 +224,7 @@ class Controller(abc.ABC):
         Raises
         ------
         ParameterError
-            Bad ``t`` or ``state``.
+            Bad ``t`` or ``state``, or the path returns a malformed or non-finite value.
         NumericalError
             If the control law overflows or yields non-finite voltages for this state.
         """
@@ -231,7 +234,7 @@ class Controller(abc.ABC):
         if self._setpoint:
             xd = yd = NO_REFERENCE
         else:
-            xd, yd = self.reference.derivatives(t)
+            xd, yd = reference_at(self.reference, t)
         try:
             out, memory = type(self).kernel_step(self.design, self._memory, t, x, xd, yd)
         except (OverflowError, ZeroDivisionError):

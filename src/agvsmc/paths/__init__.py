@@ -6,10 +6,12 @@ pair of expressions in ``t``, parsed by the whitelist parser of :mod:`.expressio
 """
 
 from .base import (ORDER, Reference, Setpoint, check_reference, describe_reference,
-                   is_setpoint, reference_name, sample_reference)
+                   is_setpoint, reference_at, reference_name, reference_row,
+                   sample_reference)
 from .expressions import ExpressionError, parse_expression
 from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
 
 __all__ = ["ORDER", "Reference", "Setpoint", "check_reference", "describe_reference",
-           "is_setpoint", "reference_name", "sample_reference", "ExpressionError",
+           "is_setpoint", "reference_at", "reference_name", "reference_row", "sample_reference",
+           "ExpressionError",
            "parse_expression", "TRAJECTORIES", "Trajectory", "make_trajectory"]

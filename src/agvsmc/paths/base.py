@@ -21,6 +21,7 @@ other kind of reference: constant ``v_d``, ``theta_d`` for the inner loop alone 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -30,7 +31,7 @@ from ..errors import ParameterError
 from ..validation import Interval, Validated, param
 
 __all__ = ["Reference", "Setpoint", "is_setpoint", "check_reference", "sample_reference",
-           "reference_name", "describe_reference", "ORDER"]
+           "reference_at", "reference_row", "reference_name", "describe_reference", "ORDER"]
 
 #: Highest derivative a reference supplies (the feedforward of Eq 50 needs the 4th).
 ORDER = 4
@@ -182,6 +183,58 @@ def _row(reference: Any, t: float) -> list[float]:
             f"sequences of {ORDER + 1} numbers (the position and its derivatives up to "
             f"order {ORDER})") from None
     return values
+
+
+def reference_row(reference: Any, t: float) -> list[float]:
+    """The reference's derivatives at one time ``t``, checked, as one flat list.
+
+    Parameters
+    ----------
+    reference : Reference
+        A path (not a :class:`Setpoint`).
+    t : float
+        Time, s.
+
+    Returns
+    -------
+    list of 10 floats
+        ``X_d .. X_d, Y_d .. Y_d``.
+
+    Raises
+    ------
+    ParameterError
+        If the reference returns the wrong shape or a value that is not finite.
+    """
+    values = _row(reference, t)
+    if not all(map(math.isfinite, values)):
+        raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "
+                             f"t = {t:g} s (derivatives up to order {ORDER} must be)")
+    return values
+
+
+def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The reference's derivatives at one time ``t``, checked (what the controller object
+    reads at every step).
+
+    Parameters
+    ----------
+    reference : Reference
+        A path (not a :class:`Setpoint`).
+    t : float
+        Time, s.
+
+    Returns
+    -------
+    xd, yd : tuple of 5 floats
+        ``X_d .. X_d`` and ``Y_d .. Y_d``.
+
+    Raises
+    ------
+    ParameterError
+        As :func:`reference_row`.
+    """
+    values = reference_row(reference, t)
+    return tuple(values[:ORDER + 1]), tuple(values[ORDER + 1:])
 
 
 def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarray:

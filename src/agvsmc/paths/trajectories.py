@@ -183,7 +183,7 @@ def make_trajectory(name: str) -> Trajectory:
     ParameterError
         For an unknown name.
     """
-    if name not in TRAJECTORIES:
+    if not isinstance(name, str) or name not in TRAJECTORIES:
         raise ParameterError(
             f"unknown trajectory {name!r}; choose from {', '.join(TRAJECTORIES)}")
     return _builtin(name)

@@ -30,9 +30,10 @@ __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbanc
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
-#: Longest run, in controller samples. A single run records 18 series (about 0.3 kB per
-#: sample with a working copy, 1.5 GB at the limit); the batch engine keeps the reference
-#: (80 bytes per sample) and the recorded vehicles' series.
+#: Longest run, in controller samples. A single run records 18 series (measured peak
+#: 170 bytes per sample: 0.85 GB at the limit; ``to_frame`` needs about 0.4 kB per sample
+#: more); the batch engine keeps the reference grid (80 bytes per sample) and the
+#: recorded vehicles' series.
 MAX_SAMPLES = 5_000_000
 #: Largest initial |X|, |Y| (m): beyond it double precision leaves no digits for the motion.
 MAX_POSITION = 1e7

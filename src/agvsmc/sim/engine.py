@@ -4,7 +4,8 @@
 (:func:`agvsmc.sim.loop.run_vehicle`), recording every sample. :func:`run_vehicles`
 simulates many, each with its own true parameters, initial pose and seed, with the
 compiled closed loop (:func:`agvsmc.sim.loop.run_chunk`) on a pool of threads (the
-compiled code releases the GIL), block by block so that Ctrl-C stops it between blocks.
+compiled code releases the GIL), block by block; Ctrl-C stops the running vehicles within
+:data:`~agvsmc.sim.loop.STOP_EVERY` samples.
 Both return a :class:`~agvsmc.sim.results.SimulationResult`.
 """
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from .. import _jit
 from ..errors import NumericalError, ParameterError
-from ..paths.base import is_setpoint, sample_reference
+from ..paths.base import is_setpoint, reference_row, sample_reference
 from ..plant.discrete import DiscretePlant, quadrature_nodes
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
@@ -43,10 +44,12 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
     noise = config.noise
     dist = config.disturbance
     noisy = noise.any or dist.kind == "random"
-    return LoopSpec(config.samples, config.dt, config.vehicle.u_max,
-                    not is_setpoint(config.reference), decimate, dist.code,
-                    float(dist.amplitude), float(dist.frequency), float(noise.voltage),
-                    tuple(float(v) for v in noise.state_std()), bool(noisy))
+    return LoopSpec(n=config.samples, T=config.dt, u_max=config.vehicle.u_max,
+                    has_position=not is_setpoint(config.reference), decimate=decimate,
+                    load_kind=dist.code, load_amplitude=float(dist.amplitude),
+                    load_frequency=float(dist.frequency), voltage_noise=float(noise.voltage),
+                    state_noise=tuple(float(v) for v in noise.state_std()),
+                    noisy=bool(noisy))
 
 
 def _reference_grid(config: RunConfig, t: np.ndarray, vectorized: bool) -> np.ndarray:
@@ -54,6 +57,29 @@ def _reference_grid(config: RunConfig, t: np.ndarray, vectorized: bool) -> np.nd
     if is_setpoint(config.reference):
         return np.zeros((t.size, 10))
     return sample_reference(config.reference, t, vectorized=vectorized)
+
+
+class _Rows:
+    """The reference at sample ``k`` (time ``k dt``) as a checked list of Python floats,
+    computed when the loop reads it."""
+
+    __slots__ = ("_reference", "_dt")
+
+    def __init__(self, reference, dt: float):
+        self._reference, self._dt = reference, dt
+
+    def __getitem__(self, k: int) -> list:
+        return reference_row(self._reference, k * self._dt)
+
+
+class _Zeros:
+    __slots__ = ()
+
+    def __getitem__(self, k: int) -> list:
+        return [0.0] * 10
+
+
+_ZERO_ROWS = _Zeros()
 
 
 def _show(state) -> str:
@@ -87,8 +113,14 @@ def run_single(config: RunConfig) -> SimulationResult:
     ctrl = config.build_controller()
     n, dt = config.samples, config.dt
     t_grid = np.arange(n + 1) * dt
-    # sampled as the controller object samples it, so that step() reproduces this run
-    ref = _reference_grid(config, t_grid, vectorized=False).tolist()
+    # sampled at each step as the controller object samples it, so that a loop over its
+    # step() reproduces this run bit for bit (and no grid of the reference is held)
+    if is_setpoint(config.reference):
+        ref = _ZERO_ROWS
+    else:
+        if callable(getattr(config.reference, "evaluate", None)):
+            sample_reference(config.reference, t_grid)  # fails fast, before the run
+        ref = _Rows(config.reference, dt)
     true = config.plant or config.vehicle
     design_plant = getattr(ctrl, "design_plant", None)
     if config.plant is None and design_plant is not None:
@@ -97,14 +129,14 @@ def run_single(config: RunConfig) -> SimulationResult:
         plant = DiscretePlant.from_params(true, dt)
     spec = _spec(config, 1)
     X0, Y0, th0 = config.pose
-    series = [[0.0] * len(SERIES) for _ in range(n + 1)]  # lists: fast to fill from Python
+    series = np.zeros((n + 1, len(SERIES)))
     acc = [0.0] * N_ACC
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
     saved = np.random.get_state() if spec.noisy else None
     try:
         res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, true.k_R, state0,
-                          ref, config.seed, series, acc)
+                          ref, config.seed, series, acc, np.zeros(1, dtype=np.int64))
     finally:
         if saved is not None:
             np.random.set_state(saved)
@@ -122,7 +154,7 @@ def run_single(config: RunConfig) -> SimulationResult:
             f"state at t = {t - dt:.6g} s: {_show(res.state)}; voltages "
             f"u_left={res.control.u_left:.6g} V, u_right={res.control.u_right:.6g} V)")
     table = np.array([metrics_result(acc)], dtype=float)
-    return SimulationResult(t=t_grid, data=np.array(series)[None], metric_table=table,
+    return SimulationResult(t=t_grid, data=series[None], metric_table=table,
                             status=np.zeros(1, dtype=np.int64),
                             params=np.array([true.physical]), x0=np.array([[X0, Y0, th0]]),
                             final=np.array([tuple(res.state)]), config=config.as_dict())
@@ -148,7 +180,7 @@ def batch_engine_ready(controller: str = "discrete") -> bool:
 
 
 def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,
-                 *, record: int = 0, decimate: int = 10, block: int = DEFAULT_BLOCK,
+                 *, record: int = 0, decimate: int = 10, chunk: int = DEFAULT_BLOCK,
                  threads: int | None = None, progress: Callable[[int, int], None] | None = None,
                  compiled: bool = True) -> SimulationResult:
     """Simulate the vehicles given by their initial poses, true parameters and seeds.
@@ -166,7 +198,7 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
         Per-vehicle seeds of the noise and random-load draws.
     record, decimate : int
         Keep every ``decimate``-th sample of the series of the first ``record`` vehicles.
-    block : int
+    chunk : int
         Vehicles per block of work (results do not depend on it).
     threads : int, optional
         Worker threads (default: the number of CPUs; results do not depend on it).
@@ -203,12 +235,12 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     stop = np.zeros(1, dtype=np.int64)
     args = (spec, ctrl.design, ctrl.initial_memory(), ref, poses, params, seeds, node_tau,
             node_w, series, metrics, final, status, stop)
-    block = max(1, int(block))
-    blocks = [(lo, min(N, lo + block)) for lo in range(0, N, block)]
+    chunk = max(1, int(chunk))
+    blocks = [(lo, min(N, lo + chunk)) for lo in range(0, N, chunk)]
     threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
     saved = None if compiled or not spec.noisy else np.random.get_state()
     try:
-        _run_blocks(run_chunk, args, blocks, N, threads if compiled else 1, progress, stop)
+        _run_blocks(run_chunk, args, blocks, N, threads, progress, stop, compiled)
     finally:
         if saved is not None:
             np.random.set_state(saved)
@@ -217,19 +249,22 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
                             config=config.as_dict(), ensemble=True)
 
 
-def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop) -> None:
-    done = 0
+def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop,
+                compiled: bool) -> None:
     run_chunk(0, 0, *args)  # compile (or load from the cache) here, not in the threads
-    if threads == 1 or len(blocks) == 1:
+    if not compiled:  # Python: in this thread (Ctrl-C raises here directly)
+        done = 0
         for lo, hi in blocks:
             run_chunk(lo, hi, *args)
             done += hi - lo
             if progress is not None:
                 progress(done, total)
         return
-    # Worker threads take blocks from a shared iterator and report to a queue. The main
-    # thread only ever waits on that queue (a C-level wait that a signal interrupts
-    # cleanly: no lock shared with the workers is held when Ctrl-C raises there).
+    # Compiled code does not see Ctrl-C, so it always runs in worker threads, even one.
+    # They take blocks from a shared iterator and report to a queue; the main thread only
+    # ever waits on that queue (a C-level wait that a signal interrupts cleanly: no lock
+    # shared with the workers is held when Ctrl-C raises there), and on Ctrl-C sets
+    # ``stop``, which the running vehicles see within STOP_EVERY samples.
     todo = iter(blocks)
     take = threading.Lock()
     reports: queue.SimpleQueue = queue.SimpleQueue()
@@ -248,9 +283,10 @@ def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop) -> None
             reports.put(block[1] - block[0])
 
     workers = [threading.Thread(target=work, name=f"agvsmc-{j}", daemon=True)
-               for j in range(threads)]
+               for j in range(max(1, min(threads, len(blocks))))]
     for w in workers:
         w.start()
+    done = 0
     try:
         while done < total:
             try:
@@ -263,7 +299,7 @@ def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop) -> None
             if progress is not None:
                 progress(done, total)
     except BaseException:
-        stop[0] = 1  # Ctrl-C or an error: the workers stop before their next vehicle
+        stop[0] = 1  # Ctrl-C or an error: the workers stop within STOP_EVERY samples
         raise
     finally:
         for w in workers:

@@ -24,12 +24,12 @@ from .. import _jit
 from ..control.base import ControlOutput
 from ..plant.discrete import DiscretePlant, matrix2, matrix3, plant_coefficients, plant_step
 from ..plant.frames import wrap_angle_scalar
-from ..plant.vehicle import State, model_coefficients
+from ..plant.vehicle import PHYSICAL, State, model_coefficients
 from .metrics import N_ACC, metrics_result, metrics_start, metrics_step
 
 __all__ = ["SERIES", "LoopSpec", "VehicleRun", "run_vehicle", "run_chunk", "loop_for",
            "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
-           "CONTROL_NON_FINITE", "STATE_NON_FINITE"]
+           "CONTROL_NON_FINITE", "STATE_NON_FINITE", "INTERRUPTED", "STOP_EVERY"]
 
 #: Recorded series, in this order (SI units: s, m, rad, m/s, rad/s, V). Positions,
 #: heading, speeds and the errors are the true vehicle's; theta and theta_d are wrapped.
@@ -38,8 +38,12 @@ SERIES = ("t", "x", "y", "theta", "v", "omega", "x_d", "y_d", "theta_d", "v_d",
 
 LOAD_NONE, LOAD_CONSTANT, LOAD_SINE, LOAD_RANDOM = 0, 1, 2, 3
 #: :attr:`VehicleRun.status`: completed; the controller's voltages became non-finite;
-#: the state became non-finite.
-OK, CONTROL_NON_FINITE, STATE_NON_FINITE = 0, 1, 2
+#: the state became non-finite; stopped by the ``stop`` flag (Ctrl-C).
+OK, CONTROL_NON_FINITE, STATE_NON_FINITE, INTERRUPTED = 0, 1, 2, 3
+#: Column of ``k_R`` in a row of true physical parameters (:data:`agvsmc.plant.PHYSICAL`).
+PHYS_K_R = PHYSICAL.index("k_R")
+#: Samples between two looks at the ``stop`` flag (a power of two).
+STOP_EVERY = 4096
 
 
 class LoopSpec(NamedTuple):
@@ -61,7 +65,7 @@ class LoopSpec(NamedTuple):
 class VehicleRun(NamedTuple):
     """How :func:`run_vehicle` ended."""
 
-    status: int             # OK, CONTROL_NON_FINITE or STATE_NON_FINITE
+    status: int             # OK, CONTROL_NON_FINITE, STATE_NON_FINITE or INTERRUPTED
     k: int                  # the last sample reached
     state: State            # the last finite state
     control: ControlOutput  # the last control output
@@ -72,7 +76,7 @@ def controller_step(design, memory, t, x, xd, yd):
     raise NotImplementedError("the closed loop is built for a controller by loop_for()")
 
 
-def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
+def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, stop):
     """One vehicle over one run.
 
     Parameters
@@ -91,10 +95,13 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
         Reference derivatives at the samples, ``X_d .. X_d'''', Y_d .. Y_d''''``.
     seed : int
         Seed of this vehicle's noise and random load.
-    series : array or list of lists, shape (rows, len(SERIES))
+    series : array, shape (rows, len(SERIES))
         Every ``decimate``-th sample is written here if ``rows > 0``.
     acc : array or list, length N_ACC
         The metrics accumulator (reset here).
+    stop : array of int64, shape (1,)
+        Looked at every :data:`STOP_EVERY` samples: non-zero (set by another thread on
+        Ctrl-C) ends the run with status ``INTERRUPTED``.
 
     Returns
     -------
@@ -115,6 +122,8 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc):
     out = ControlOutput(0.0, 0.0, math.nan, math.nan, math.nan, math.nan, math.nan,
                         math.nan, math.nan, math.nan, math.nan, math.nan)
     for k in range(n + 1):
+        if k % STOP_EVERY == 0 and stop[0] != 0:
+            return VehicleRun(INTERRUPTED, k, x, out)
         t = k * T
         row = ref[k]
         xd = (row[0], row[1], row[2], row[3], row[4])
@@ -205,8 +214,8 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
     node_tau, node_w : array
         Quadrature nodes of the position over one hold
         (:func:`agvsmc.plant.quadrature_nodes`).
-    series : array, shape (n_record, rows, len(SERIES))
-        Recorded series of the vehicles ``0 .. n_record-1``.
+    series : array, shape (n_recorded, rows, len(SERIES))
+        Recorded series of the vehicles ``0 .. n_recorded-1``.
     metrics : array, shape (N, len(METRIC_NAMES))
         Output: the metrics (NaN for a vehicle whose run diverged).
     final : array, shape (N, 7)
@@ -214,7 +223,9 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
     status : array of int64, shape (N,)
         Output: :attr:`VehicleRun.status`.
     stop : array of int64, shape (1,)
-        Set to non-zero by another thread to stop before the next vehicle (Ctrl-C).
+        Set to non-zero by another thread to stop (Ctrl-C): the vehicle running ends
+        within :data:`STOP_EVERY` samples (status ``INTERRUPTED``), no other starts (their
+        outputs are left as they were).
     """
     acc = np.zeros(N_ACC)
     nothing = np.zeros((0, series.shape[2]))
@@ -229,7 +240,11 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
                               (gam_a[0], gam_a[1], gam_a[2]), nodes)
         x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
         rec = series[i] if i < series.shape[0] else nothing
-        res = run_vehicle(spec, design, memory, plant, phys[i, 7], x, ref, seeds[i], rec, acc)
+        res = run_vehicle(spec, design, memory, plant, phys[i, PHYS_K_R], x, ref, seeds[i], rec,
+                          acc, stop)
+        if res.status == INTERRUPTED:
+            status[i] = INTERRUPTED
+            return
         if res.status == OK:
             values = metrics_result(acc)
             for j in range(metrics.shape[1]):
@@ -287,6 +302,6 @@ def loop_for(controller_cls: type, *, compiled: bool):
         step = _PYTHON_STEPS.get(kernel)
         if step is None:
             step = _PYTHON_STEPS[kernel] = _safe_python_step(kernel)
-    return _jit.bound((run_vehicle, run_chunk), {"controller_step": step},
-                      tag=_jit.kernel_tag(controller_cls.__name__, kernel),
+    tag = _jit.kernel_tag(controller_cls.__name__, kernel) if compiled else "python"
+    return _jit.bound((run_vehicle, run_chunk), {"controller_step": step}, tag=tag,
                       compiled=compiled)

@@ -7,19 +7,15 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import pkgutil
 import re
 
 import pytest
 
 import agvsmc
 
-MODULES = ["agvsmc", "agvsmc.laws", "agvsmc.laws.base", "agvsmc.laws.timing", "agvsmc.plant",
-           "agvsmc.plant.discrete", "agvsmc.plant.frames", "agvsmc.control",
-           "agvsmc.control.base", "agvsmc.control.outer_loop", "agvsmc.control.inner_loop",
-           "agvsmc.control.smc", "agvsmc.paths", "agvsmc.paths.base", "agvsmc.sim",
-           "agvsmc.sim.config", "agvsmc.sim.engine", "agvsmc.sim.loop", "agvsmc.sim.metrics",
-           "agvsmc.sim.results", "agvsmc.studies", "agvsmc.report", "agvsmc.report.tables",
-           "agvsmc.output", "agvsmc.validation"]
+#: Every module of the package (its __all__ is its public API).
+MODULES = ["agvsmc"] + sorted(m.name for m in pkgutil.walk_packages(agvsmc.__path__, "agvsmc."))
 
 _SECTION = re.compile(r"^\s*Parameters\s*\n\s*-{3,}\s*\n", re.MULTILINE)
 _ENTRY = re.compile(r"^(\s*)(\*{0,2}[A-Za-z_][A-Za-z0-9_]*(?:\s*,\s*\*{0,2}[A-Za-z_][A-Za-z0-9_]*)*)"
@@ -93,7 +89,9 @@ CASES = sorted(public_callables(), key=lambda c: c[0])
 
 def test_the_public_api_is_found():
     names = [name for name, _ in CASES]
-    assert "agvsmc.sim.simulate.simulate" in names and len(names) > 100
+    assert "agvsmc.sim.simulate.simulate" in names and "agvsmc.cli.main" in names
+    assert {"agvsmc.cli", "agvsmc._jit", "agvsmc.studies.robustness"} <= set(MODULES)
+    assert len(names) > 150
 
 
 @pytest.mark.parametrize("name,obj", CASES, ids=[c[0] for c in CASES])

@@ -306,3 +306,24 @@ def test_report_verdicts_follow_the_numbers(capsys, tmp_path, s0, exact_claim_2)
     gain = (best_other - m["improved"]["reaching_time"]) / best_other
     assert f"{100 * gain:.1f} %" in exact_claim_2
     assert exact_claim_2 in (tmp_path / "report.md").read_text()
+
+
+def test_values_that_start_with_a_minus_are_values(capsys, tmp_path):
+    d = reaching_json(capsys, "improved", "--s0", "-1e3")
+    assert d["s0"] == -1000.0
+    assert d["reaching_time"] == LAWS["improved"]().reaching_time(-1000.0)
+    code, out, err = run(capsys, "simulate", "--trajectory", "sine", "--x0", "-1,0,-.5",
+                         "--duration", "0.1", "--out", tmp_path, "--json")
+    assert (code, err) == (0, "")
+    assert json.loads(out)["config"]["x0"] == [-1.0, 0.0, -0.5]
+    code, _, err = run(capsys, "reaching", "improved", "--s0", "-x")
+    assert (code, err) == (2, "agvsmc: error: argument --s0: expected one argument\n")
+
+
+def test_reproduce_refuses_a_directory_where_a_file_goes_before_running(capsys, tmp_path):
+    (tmp_path / "fig6_tracking.png").mkdir()
+    code, stdout, err = run(capsys, "reproduce", "--only", "fig6", "--out", tmp_path)
+    assert (code, stdout) == (2, "")
+    assert err == (f"agvsmc: error: cannot write output: {tmp_path / 'fig6_tracking.png'} "
+                   f"exists and is not a regular file\n")
+    assert os.listdir(tmp_path) == ["fig6_tracking.png"]

@@ -111,6 +111,16 @@ def test_parse_disturbance(text, expected):
      "heading, speed, acceleration, yaw_rate, yaw_acceleration; got ''"),
     (lambda: Disturbance("random", -1.0), "disturbance: the random amplitude is a standard "
                                           "deviation and must be >= 0, got -1"),
+    (lambda: run_montecarlo(REF, runs=1, x0_spread=(1, 2, 3)),
+     "x0_spread must be 2 numbers (position, heading), got 3"),
+    (lambda: run_montecarlo(REF, runs=1, threads=0), "threads must be in [1, 2.14748e+09), got 0"),
+    (lambda: run_montecarlo(REF, runs=200, duration=0.01, uncertainty=Uncertainty({"r": 0.9999})),
+     "uncertainty: vehicle 95 of the Monte Carlo draws r = 4.79965e-05, which must be in "
+     "[0.001, 10]; narrow the uncertainty of r"),
+    (lambda: run_montecarlo(REF, runs=200, duration=0.01, vehicle=VehicleParams(k_T=3e-7),
+                            uncertainty=Uncertainty({"k_T": 0.5})),
+     "uncertainty: vehicle 7 of the Monte Carlo draws k_T/k_R = 9.08243e-08 s, which must be "
+     ">= 1e-07 s; narrow the uncertainty of k_T and k_R"),
 ])
 def test_bad_specs(call, message):
     with pytest.raises(ParameterError) as exc:

@@ -36,12 +36,18 @@ class Terminated(BaseException):
     """SIGTERM arrived (raised by the handler the command line installs)."""
 
 
+_NUMBER_LIKE = re.compile(r"^-\.?[0-9]")
+
+
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)
         if kwargs.get("description"):  # the epilogs are preformatted: wrap this by hand
             kwargs["description"] = textwrap.fill(kwargs["description"], 88)
         super().__init__(*args, **kwargs)
+        # a value that starts like a number is a value, not an option: "--x0 -1,0,0",
+        # "--s0 -1e3" (argparse's own test accepts only plain "-1" and "-1.5")
+        self._negative_number_matcher = _NUMBER_LIKE
 
     def error(self, message: str):  # noqa: D401 - argparse hook
         raise UsageError(message)
@@ -353,10 +359,15 @@ def _finish(out_dir, files: dict, summary_text: str | None) -> None:
     """Stage ``files``, print the JSON summary (if asked), then put the files in place."""
     from .output import stage_files
 
-    staged = stage_files(out_dir, files)
+    _commit_after(stage_files(out_dir, files), summary_text)
+
+
+def _commit_after(staged, text: str | None) -> None:
+    """Print ``text`` (if any), then put the staged files in place (or discard them if
+    printing fails or is interrupted)."""
     try:
-        if summary_text is not None:
-            _emit(summary_text)
+        if text is not None:
+            _emit(text)
     except BaseException:
         staged.discard()
         raise
@@ -408,7 +419,7 @@ def _cmd_montecarlo(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .report import reproduce
+    from .report import stage_reproduction
 
     only = None
     if args.only is not None:
@@ -421,8 +432,8 @@ def _cmd_reproduce(args) -> int:
         if option in settings.setdefault(exp, {}):
             raise UsageError(f"--set {key} given twice")
         settings[exp][option] = value
-    paths = reproduce(args.out, only=only, settings=settings)
-    _emit("".join(f"{path}\n" for path in paths))
+    staged = stage_reproduction(args.out, only=only, settings=settings)
+    _commit_after(staged, "".join(f"{path}\n" for path in staged.targets))
     return 0
 
 
@@ -431,8 +442,18 @@ def _on_sigterm(signum, frame):  # pragma: no cover - exercised in a subprocess 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 success, 2 bad input, 130 Ctrl-C,
-    143 SIGTERM)."""
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program name (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0 success, 2 bad input, 130 Ctrl-C, 143 SIGTERM.
+    """
     if os.environ.get("AGVSMC_CACHE_DIR") and not os.environ.get("MPLCONFIGDIR"):
         # keep matplotlib's font cache with agvsmc's own (README: files outside --out)
         os.environ["MPLCONFIGDIR"] = os.path.join(os.environ["AGVSMC_CACHE_DIR"], "matplotlib")

@@ -27,6 +27,8 @@ import re
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from .errors import ParameterError
 
 __all__ = ["Interval", "POSITIVE", "NON_NEGATIVE", "GREATER_THAN_ONE", "OPEN_UNIT",
@@ -240,9 +242,12 @@ def check_real(value: Any, name: str, constraint: Interval = _ANY, *,
     prefix = f"{owner}: " if owner else ""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(f"{prefix}{name} must be a real number, got {_show(value)}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond the float range
+        x = math.inf
     if not math.isfinite(x):
-        raise ParameterError(f"{prefix}{name} must be finite, got {x!r}")
+        raise ParameterError(f"{prefix}{name} must be finite, got {_show(value)}")
     if not constraint.contains(x):
         raise ParameterError(f"{prefix}{name} must be {constraint.describe()}, got {x:g}")
     return x
@@ -303,7 +308,7 @@ def check_flag(value: Any, name: str, *, owner: str | None = None) -> bool:
     ParameterError
         For anything else (``"no"``, ``0``, ``None``): none of them is read as a truth value.
     """
-    if isinstance(value, bool) or type(value).__name__ == "bool_":
+    if isinstance(value, (bool, np.bool_)):
         return bool(value)
     prefix = f"{owner}: " if owner else ""
     raise ParameterError(f"{prefix}{name} must be True or False, got {_show(value)}")
@@ -504,13 +509,14 @@ def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
         return check_instance(value, f.metadata["cls"], f.name, owner=owner)
     if kind == "vector":
         names = f.metadata["names"]
+        prefix = f"{owner}: " if owner else ""
         if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) \
                 and not hasattr(value, "__array__"):
-            raise ParameterError(f"{owner}: {f.name} must be {len(names)} numbers "
+            raise ParameterError(f"{prefix}{f.name} must be {len(names)} numbers "
                                  f"({', '.join(names)}), got {_show(value)}")
         items = list(value)
         if len(items) != len(names):
-            raise ParameterError(f"{owner}: {f.name} must be {len(names)} numbers "
+            raise ParameterError(f"{prefix}{f.name} must be {len(names)} numbers "
                                  f"({', '.join(names)}), got {len(items)}")
         return tuple(check_real(v, f"{f.name}.{n}", f.metadata["constraint"], owner=owner)
                      for v, n in zip(items, names))

@@ -37,8 +37,8 @@ class SimulationResult:
     ----------
     t : ndarray, shape (n_samples,)
         Recorded times, s.
-    data : ndarray, shape (n_record, n_samples, len(COLUMNS))
-        Recorded series of the first ``n_record`` vehicles (see :data:`COLUMNS`); each is
+    data : ndarray, shape (n_recorded, n_samples, len(COLUMNS))
+        Recorded series of the first ``n_recorded`` vehicles (see :data:`COLUMNS`); each is
         also an attribute (``result.x``, ``result.u_left``, ...), 1-D for a single run.
     metric_table : ndarray, shape (runs, len(METRIC_NAMES))
         Metrics per vehicle (NaN where undefined or where the run diverged).

@@ -11,15 +11,17 @@ of threads or the block size.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable, Sequence
 
 import numpy as np
 
 from ..control.smc import Gains
 from ..errors import ParameterError
+from ..validation import _show
 from ..laws.base import ReachingLaw
 from ..laws.improved import ImprovedLaw
-from ..plant.vehicle import PHYSICAL, VehicleParams
+from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, VehicleParams
 from .config import Disturbance, Noise, RunConfig, Uncertainty
 from .engine import DEFAULT_BLOCK, run_single, run_vehicles
 from .results import SimulationResult
@@ -198,6 +200,7 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
     record = _count(record, "record", 0)
     decimate = _count(decimate, "decimate", 1)
     chunk = _count(chunk, "chunk", 1)
+    threads = None if threads is None else _count(threads, "threads", 1)
     runs = config.runs
     rng = np.random.default_rng(config.seed)
     rel = config.uncertainty.relative()
@@ -207,6 +210,7 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
     else:
         factors = 1.0 + widths * np.clip(rng.standard_normal((runs, len(PHYSICAL))), -3.0, 3.0)
     params = np.asarray(config.vehicle.physical) * factors
+    _check_drawn(params)
     X0, Y0, th0 = config.x0
     spread_p, spread_h = config.x0_spread
     poses = np.empty((runs, 3))
@@ -215,13 +219,36 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
     poses[:, 2] = th0 + spread_h * rng.standard_normal(runs)
     seeds = rng.integers(0, 2 ** 31 - 1, size=runs, dtype=np.int64)
     return run_vehicles(config, poses, params, seeds, record=record, decimate=decimate,
-                        block=chunk, threads=threads, progress=progress, compiled=compiled)
+                        chunk=chunk, threads=threads, progress=progress, compiled=compiled)
+
+
+def _check_drawn(params: np.ndarray) -> None:
+    """Every drawn vehicle within the ranges :class:`VehicleParams` admits (a wide
+    uncertainty can draw a wheel of no mass or a motor with no electrical time constant)."""
+    fields = {f.name: f for f in dataclasses.fields(VehicleParams)}
+    for j, name in enumerate(PHYSICAL):
+        c = fields[name].metadata["constraint"]
+        col = params[:, j]
+        low = col > c.low if c.low_open else col >= c.low
+        high = col < c.high if c.high_open else col <= c.high
+        bad = np.flatnonzero(~(low & high))
+        if bad.size:
+            raise ParameterError(f"uncertainty: vehicle {bad[0]} of the Monte Carlo draws "
+                                 f"{name} = {col[bad[0]]:g}, which must be {c.describe()}; "
+                                 f"narrow the uncertainty of {name}")
+    tau = params[:, PHYSICAL.index("k_T")] / params[:, PHYSICAL.index("k_R")]
+    bad = np.flatnonzero(tau < MIN_ELECTRICAL_TIME_CONSTANT)
+    if bad.size:
+        raise ParameterError(f"uncertainty: vehicle {bad[0]} of the Monte Carlo draws "
+                             f"k_T/k_R = {tau[bad[0]]:g} s, which must be >= "
+                             f"{MIN_ELECTRICAL_TIME_CONSTANT:g} s; narrow the uncertainty of "
+                             f"k_T and k_R")
 
 
 def run_batch(reference, x0, *, law: ReachingLaw | None = None,
               vehicle: VehicleParams | None = None, gains: Gains | None = None,
               rate_hz: float = 1000.0, duration: float = 20.0, feedforward: bool = True,
-              controller: str = "discrete", n_record: int = 1,
+              controller: str = "discrete", record: int = 1,
               compiled: bool = True) -> SimulationResult:
     """Nominal vehicles from the initial poses ``x0``, no load or noise.
 
@@ -233,8 +260,8 @@ def run_batch(reference, x0, *, law: ReachingLaw | None = None,
         Initial poses.
     law, vehicle, gains, rate_hz, duration, feedforward, controller
         The design, as for :func:`simulate`.
-    n_record : int
-        Vehicles whose every sample is recorded.
+    record : int
+        Vehicles whose every sample is recorded (the first ``record``).
     compiled : bool
         numba (default) or Python.
 
@@ -242,9 +269,14 @@ def run_batch(reference, x0, *, law: ReachingLaw | None = None,
     -------
     SimulationResult
     """
-    poses = np.atleast_2d(np.asarray(x0, dtype=float))
+    try:
+        poses = np.atleast_2d(np.asarray(x0, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError(f"x0 must be finite poses of shape (N, 3), got "
+                             f"{_show(x0)}") from None
     if poses.ndim != 2 or poses.shape[1] != 3 or not np.all(np.isfinite(poses)):
         raise ParameterError(f"x0 must be finite poses of shape (N, 3), got {poses.shape}")
+    record = _count(record, "record", 0)
     config = RunConfig(reference=reference, controller=controller,
                        law=ImprovedLaw() if law is None else law,
                        vehicle=VehicleParams() if vehicle is None else vehicle,
@@ -252,4 +284,4 @@ def run_batch(reference, x0, *, law: ReachingLaw | None = None,
                        duration=duration, feedforward=feedforward, runs=len(poses))
     params = np.tile(np.asarray(config.vehicle.physical), (len(poses), 1))
     return run_vehicles(config, poses, params, np.zeros(len(poses), dtype=np.int64),
-                        record=n_record, decimate=1, compiled=compiled)
+                        record=record, decimate=1, compiled=compiled)

@@ -244,7 +244,8 @@ def test_on_the_line_both_designs_are_exact_once_the_start_has_decayed():
 
 @pytest.mark.parametrize("rate,target", [(1000.0, 2e-4), (100.0, 1.5e-3)])
 def test_discrete_meets_the_digital_targets_on_the_sine(rate, target):
-    """Issue-4 targets: sine, 20 s, improved law, 24 V, from rest at the origin."""
+    """The digital targets (DIGITAL_TARGETS): sine, 20 s, improved law, 24 V, from rest at
+    the origin."""
     m = simulate(make_trajectory("sine"), rate_hz=rate, controller="discrete").metrics
     assert m["position_error_late_max"] <= target
     assert m["peak_voltage"] < 24.0

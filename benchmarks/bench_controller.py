@@ -5,8 +5,8 @@ Run by `make bench`; the numbers are reported, never asserted in tests.
 * `SMCController.step` cost in pure Python, median and 99th percentile, measured inside
   a real closed loop (the plant stepped between calls, untimed).
 * The digital targets (2e-4 m at 1 kHz, 1.5e-3 m at 100 Hz) on the sine (Eq 54), 20 s,
-  improved law, 24 V limit, from rest at the origin: late error (max position error over [10, 20] s) of both controller designs at
-  1 kHz and 100 Hz.
+  improved law, 24 V limit, from rest at the origin: late error (max position error over
+  [10, 20] s) of both controller designs at 1 kHz and 100 Hz.
 * Wall time of one 20 s single run at 1 kHz.
 """
 

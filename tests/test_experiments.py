@@ -105,7 +105,7 @@ def test_robustness_numbers(outputs):
     again = run_montecarlo(make_trajectory("sine"), runs=1000, seed=0, law=make_law("improved"),
                            uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1),
                            controller="discrete")
-    late = again.metric_table[~again.failed, METRIC_NAMES.index("position_error_late_max")]
+    late = again.metric_table[~again.diverged, METRIC_NAMES.index("position_error_late_max")]
     row = m["results"]["discrete"]["improved"]
     assert row["position_error_late_max"]["q50"] == pytest.approx(float(np.quantile(late, 0.5)))
     assert row["failures"] == int(np.count_nonzero(again.failed))
@@ -125,7 +125,7 @@ def test_robustness_renders_with_no_uncertainty_and_nothing_reached():
     assert res.metrics["results"]["discrete"]["improved"]["reaching_time_s3"]["q50"] is None
     text = SECTIONS["robustness"](res).text
     assert "the median vehicle never reaches it" in text
-    assert "| discrete | improved | 0 | " in text
+    assert "| discrete | improved | 10 | " in text  # the load alone loses the path
 
 
 @pytest.mark.parametrize("settings,message", [

@@ -141,6 +141,20 @@ def test_metric_definitions():
     assert m["saturation_time_left"] == 0.5 and m["peak_voltage"] == 24.0
 
 
+def test_time_at_the_limit_after_the_first_second():
+    """Each sample's voltage is held for one period (the last one for none); the late count
+    takes the samples from t = 1 s on (inclusive) where either wheel is at the limit."""
+    t = np.arange(6) * 0.5
+    z = np.zeros(6)
+    u_l = np.array([24.0, 24.0, 24.0, 0.0, 0.0, 0.0])
+    u_r = np.array([0.0, 0.0, 0.0, -24.0, 0.0, -24.0])
+    m = _stream(t, z, z, z, z, z, z, u_l, u_r)
+    assert (m["saturation_time_left"], m["saturation_time_right"]) == (1.5, 0.5)
+    assert m["saturation_time_after_1s"] == 1.0     # left at t = 1, right at t = 1.5
+    both = _stream(t, z, z, z, z, z, z, u_l, -u_l)  # both wheels at once count once
+    assert both["saturation_time_after_1s"] == 0.5
+
+
 def test_metrics_without_a_position_reference():
     t = np.arange(3) * 1.0
     z = np.zeros(3)

@@ -265,7 +265,7 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
 
     fig = Figure(figsize=(11.0, 4.5), layout="constrained")
     ax_e, ax_c = fig.subplots(1, 2)
-    ok = ~result.failed
+    ok = ~result.diverged
     late = result.metric_table[ok, METRIC_NAMES.index("position_error_late_max")]
     chat = 0.5 * (result.metric_table[ok, METRIC_NAMES.index("chattering_left")]
                   + result.metric_table[ok, METRIC_NAMES.index("chattering_right")])
@@ -285,7 +285,8 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
         ax.set_ylabel("vehicles")
         ax.grid(True, alpha=0.3)
     n_fail = int(np.count_nonzero(result.failed))
-    fig.suptitle(title or f"{len(result.failed)} vehicles, {n_fail} failed")
+    fig.suptitle(title or f"{len(result.failed)} vehicles, {n_fail} failed (lost the path "
+                          f"or diverged)")
     return fig
 
 

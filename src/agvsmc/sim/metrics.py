@@ -18,7 +18,8 @@ Definitions:
   ``|s| <= 1 %`` of that peak (normally the peak is ``s(0)``);
 * chattering index: total variation ``sum |u_{k+1} - u_k|`` per second, per wheel;
 * control energy ``integral (u_L^2 + u_R^2) dt``; peak voltage; time each wheel is held at
-  the limit.
+  the limit, and the time either wheel is at the limit from ``t = 1 s`` on (after the start
+  from rest).
 """
 
 from __future__ import annotations
@@ -44,7 +45,11 @@ METRIC_NAMES = (
     "settling_time_v", "settling_time_theta", "reaching_time_s3", "reaching_level_s3",
     "reaching_time_s4", "reaching_level_s4", "chattering_left", "chattering_right",
     "saturation_time_left", "saturation_time_right", "control_energy", "peak_voltage",
+    "saturation_time_after_1s",
 )
+
+#: Start of the window of ``saturation_time_after_1s``, s.
+SATURATION_WINDOW_START = 1.0
 
 # accumulator slots
 A_N = 0            # samples seen
@@ -76,7 +81,8 @@ A_ENERGY = 25      # sum (u_L^2 + u_R^2) over held samples
 A_PEAKU = 26
 A_UMAX = 27
 A_HASPOS = 28
-N_ACC = 29
+A_SATLATE = 29     # held samples with either wheel at the limit from t = 1 s on
+N_ACC = 30
 
 
 @_jit.twin
@@ -173,6 +179,9 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
             acc[A_SATL] += 1.0
         if abs(acc[A_UR]) >= acc[A_UMAX]:
             acc[A_SATR] += 1.0
+        if acc[A_T] >= SATURATION_WINDOW_START and max(abs(acc[A_UL]), abs(acc[A_UR])) \
+                >= acc[A_UMAX]:
+            acc[A_SATLATE] += 1.0
     m = max(abs(u_l), abs(u_r))
     if m > acc[A_PEAKU]:
         acc[A_PEAKU] = m
@@ -224,6 +233,7 @@ def metrics_result(acc) -> tuple:
         acc[A_TVL] * rate, acc[A_TVR] * rate,
         acc[A_SATL] * acc[A_DT], acc[A_SATR] * acc[A_DT],
         acc[A_ENERGY], acc[A_PEAKU],
+        acc[A_SATLATE] * acc[A_DT],
     )
 
 

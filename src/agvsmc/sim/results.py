@@ -21,12 +21,15 @@ from ..plant.vehicle import PHYSICAL, STATE_NAMES
 from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
 
-__all__ = ["SimulationResult", "COLUMNS", "QUANTILES"]
+__all__ = ["SimulationResult", "COLUMNS", "QUANTILES", "LOST_TRACKING"]
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
 #: Quantiles in a Monte Carlo summary.
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+#: A vehicle whose late error (max position error over the second half of the run) is
+#: above this, m, has lost the path: it counts as failed, as does one whose run diverged.
+LOST_TRACKING = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,9 +82,17 @@ class SimulationResult:
         return int(self.status.shape[0])
 
     @property
-    def failed(self) -> np.ndarray:
+    def diverged(self) -> np.ndarray:
         """Per vehicle: the run diverged (non-finite voltages or state)."""
         return self.status != OK
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Per vehicle: the run diverged or lost the path (late error above
+        :data:`LOST_TRACKING`; a setpoint run fails only by diverging)."""
+        late = self.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
+        with np.errstate(invalid="ignore"):
+            return self.diverged | (late > LOST_TRACKING)
 
     @property
     def metrics(self) -> dict:
@@ -115,6 +126,7 @@ class SimulationResult:
         for j, name in enumerate(("x0", "y0", "theta0")):
             cols[name] = self.x0[:, j]
         cols["failed"] = self.failed
+        cols["diverged"] = self.diverged
         for j, name in enumerate(METRIC_NAMES):
             cols[name] = self.metric_table[:, j]
         return pd.DataFrame(cols)
@@ -161,12 +173,15 @@ class SimulationResult:
 
     def summary(self) -> dict:
         """JSON-ready summary. Single run: ``{"config", "metrics"}``. Monte Carlo:
-        ``{"config", "runs", "failures", "metrics"}`` with the count, mean and quantiles
-        (5, 25, 50, 75, 95 %) of each metric over the vehicles that did not diverge."""
+        ``{"config", "runs", "failures", "diverged", "lost_tracking", "metrics"}``:
+        ``failures`` counts the vehicles that lost the path (late error above
+        ``lost_tracking``, m) or diverged, ``diverged`` those whose run became non-finite;
+        per metric the count, mean and quantiles (5, 25, 50, 75, 95 %) over the vehicles
+        that did not diverge."""
         if not self.ensemble:
             return {"config": self.config, "metrics": self.metrics}
         stats = {}
-        ok = ~self.failed
+        ok = ~self.diverged
         for j, name in enumerate(METRIC_NAMES):
             col = self.metric_table[ok, j]
             col = col[np.isfinite(col)]
@@ -175,7 +190,9 @@ class SimulationResult:
                                for q in QUANTILES}}
                            if col.size else {"count": 0})
         return {"config": self.config, "runs": self.runs,
-                "failures": int(np.count_nonzero(self.failed)), "metrics": stats}
+                "failures": int(np.count_nonzero(self.failed)),
+                "diverged": int(np.count_nonzero(self.diverged)),
+                "lost_tracking": LOST_TRACKING, "metrics": stats}
 
     def plot(self):
         """A matplotlib Figure: path, errors, sliding variables and voltages of a single run;

@@ -72,7 +72,7 @@ def robustness(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
                 "failures": summ["failures"],
                 **{k: {q: summ["metrics"][k].get(q) for q in ("q50", "q95", "count")}
                    for k in ROBUSTNESS_METRICS}}
-            late_by[f"{mode}, {law.name}"] = res.metric_table[~res.failed, late]
+            late_by[f"{mode}, {law.name}"] = res.metric_table[~res.diverged, late]
     # the nominal vehicle without uncertainty or load: the reference point
     nominal, nominal_reach = {}, {}
     for mode in ("discrete", "continuous"):

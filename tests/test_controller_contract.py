@@ -150,8 +150,8 @@ def test_registry_errors(registered):
         register_controller("not-a-controller", dict, description="no")
     with pytest.raises(ParameterError) as exc:
         RunConfig(reference=make_trajectory(LINE), controller="nope")
-    assert str(exc.value).startswith("unknown controller 'nope'; choose from discrete, "
-                                     "continuous, test-speed")
+    assert str(exc.value).startswith("unknown controller 'nope'; choose from discrete, ")
+    assert str(exc.value).endswith(", continuous-eso, test-speed, test-nan, test-wild")
     with pytest.raises(ParameterError) as exc:
         SpeedController(__import__("agvsmc").Setpoint())
     assert str(exc.value) == "SpeedController needs a path, not a setpoint"

@@ -386,12 +386,14 @@ def test_a_heavier_plant_accelerates_less_under_the_same_voltages():
 
 @pytest.fixture(scope="module")
 def sine_runs():
+    # the plain design (no disturbance estimation): the mismatch acts unopposed
     ref = make_trajectory("sine")
-    return simulate(ref, duration=3.0), simulate(ref, duration=3.0, plant=HEAVY)
+    return (simulate(ref, duration=3.0, controller="discrete-nominal"),
+            simulate(ref, duration=3.0, plant=HEAVY, controller="discrete-nominal"))
 
 
 def test_the_heavier_vehicle_lags_in_the_closed_loop(sine_runs):
-    """Closed loop on the sine, controller designed for the nominal 20 kg vehicle:
+    """Closed loop on the sine, plain discrete design for the nominal 20 kg vehicle:
 
     * at t = 0 both vehicles measure the same state and get the same voltages, so after
       the first sample each is where its own plant takes it from rest (closed form);

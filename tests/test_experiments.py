@@ -122,10 +122,11 @@ def test_robustness_renders_with_no_uncertainty_and_nothing_reached():
 
     res = run_experiment("robustness", runs=10, uncertainty=0.0, load=0.1)
     assert res.options == {"runs": 10, "uncertainty": 0.0, "load": 0.1, "seed": 0}
-    assert res.metrics["results"]["discrete"]["improved"]["reaching_time_s3"]["q50"] is None
+    # the continuous law does not reach s3 under the load; the default design does
+    assert res.metrics["results"]["continuous"]["improved"]["reaching_time_s3"]["q50"] is None
+    assert res.metrics["results"]["discrete"]["improved"]["reaching_time_s3"]["q50"] < 2.0
     text = SECTIONS["robustness"](res).text
-    assert "the median vehicle never reaches it" in text
-    assert "| discrete | improved | 10 | " in text  # the load alone loses the path
+    assert "| discrete | improved | 0 | " in text  # the default design estimates the load
 
 
 @pytest.mark.parametrize("settings,message", [

@@ -69,11 +69,13 @@ def test_parameter_draws_follow_the_specification():
 def test_a_load_holds_the_vehicle_back_and_a_negative_one_pushes_it():
     """A positive load opposes the motion (it acts as the voltage -k_R T on each wheel): on
     the line (motion towards +X, +Y) the loaded vehicle ends behind the free one, and one
-    driven by a negative load ends ahead; the tracking error grows either way."""
+    driven by a negative load ends ahead; the tracking error grows either way (the plain
+    design, which does not estimate the load)."""
     line = make_trajectory("line")
-    free = run_montecarlo(line, runs=1, duration=3.0)
-    held = run_montecarlo(line, runs=1, duration=3.0, disturbance=Disturbance("constant", 0.05))
-    pushed = run_montecarlo(line, runs=1, duration=3.0, disturbance=Disturbance("constant", -0.05))
+    plain = dict(runs=1, duration=3.0, controller="discrete-nominal")
+    free = run_montecarlo(line, **plain)
+    held = run_montecarlo(line, **plain, disturbance=Disturbance("constant", 0.05))
+    pushed = run_montecarlo(line, **plain, disturbance=Disturbance("constant", -0.05))
     assert held.final[0, 0] < free.final[0, 0] < pushed.final[0, 0]
     assert held.final[0, 1] < free.final[0, 1] < pushed.final[0, 1]
     late = METRIC_NAMES.index("position_error_late_max")

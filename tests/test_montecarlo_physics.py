@@ -273,9 +273,10 @@ def test_a_nominal_vehicle_with_a_sine_load_is_the_single_run(compiled):
             assert math.isnan(mc.metric_table[0, j]), name
         else:
             assert mc.metric_table[0, j] == pytest.approx(expected, rel=1e-12, abs=1e-12), name
-    # and the load did act: the free run is elsewhere
+    # and the load did act: the controller's voltages differ from the free run's (the
+    # default design estimates the load and compensates it, so the paths hardly differ)
     free = simulate(REF, duration=2.0)
-    assert np.max(np.abs(free.final[0] - run.final[0])) > 1e-3
+    assert np.max(np.abs(free.u_left - run.u_left)) > 0.1
 
 
 def test_an_uncertain_vehicle_is_the_single_run_of_its_plant():

@@ -132,7 +132,7 @@ def _experiments_epilog() -> str:
 
 
 def _run_epilog(montecarlo: bool) -> str:
-    from .control import CONTROLLERS, Gains
+    from .control import CONTROLLERS, Gains, RobustTuning
     from .paths import TRAJECTORIES
     from .plant import VehicleParams
 
@@ -147,6 +147,8 @@ def _run_epilog(montecarlo: bool) -> str:
     lines += _entries(Gains.parameter_docs().items(), 6)
     lines += ["", "vehicle parameters (--vehicle NAME=VALUE):"]
     lines += _entries(VehicleParams.parameter_docs().items(), 6)
+    lines += ["", "tuning of the robust designs (--robust NAME=VALUE; docs/robust.md):"]
+    lines += _entries(RobustTuning.parameter_docs().items(), 18)
     lines += ["", "load (--disturbance SPEC): none | constant:A | sine:A,F | random:A",
               "  (torque on each wheel, A in N m, F in Hz)",
               "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
@@ -174,6 +176,8 @@ def _run_options() -> argparse.ArgumentParser:
                    metavar="NAME=VALUE", help="set a controller gain: kx, ky, c0, c1, c2")
     p.add_argument("--vehicle", type=_assignment, action="append", default=[],
                    metavar="NAME=VALUE", help="set a nominal vehicle parameter (see below)")
+    p.add_argument("--robust", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="tune the robust designs (see below)")
     p.add_argument("--duration", type=number, default=20.0, metavar="S",
                    help="run length, s (default 20)")
     p.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
@@ -320,20 +324,21 @@ def _reference(args):
 
 
 def _config(args, **extra):
-    from .control import Gains
+    from .control import Gains, RobustTuning
     from .plant import VehicleParams
     from .sim import Noise, RunConfig, parse_disturbance, parse_noise
 
     law = make_law(args.law, **_params(args.param))
     gains = _named(Gains, args.gain, "gain")
     vehicle = _named(VehicleParams, args.vehicle, "vehicle parameter")
+    robust = _named(RobustTuning, args.robust, "robust setting")
     reference = _reference(args)
     return RunConfig(reference=reference, controller=args.controller, law=law,
                      vehicle=vehicle, gains=gains, rate_hz=args.rate, duration=args.duration,
                      feedforward=not args.no_feedforward, x0=args.x0,
                      disturbance=parse_disturbance(args.disturbance),
                      noise=parse_noise(args.noise) if args.noise is not None else Noise(),
-                     seed=args.seed, **extra)
+                     seed=args.seed, robust=robust, **extra)
 
 
 def _emit(text: str) -> None:

@@ -6,9 +6,11 @@ from .base import (CONTROLLERS, ControlOutput, Controller, ControllerSpec, MAX_R
                    MIN_RATE_HZ, check_state, controller_spec, make_controller,
                    register_controller)
 from .._jit import twin
-from .smc import Gains, HeldHeading, NominalDrive, SMCController, SMCDesign, ZOHModel, smc_step
+from .robust import Envelope, RobustTuning, disturbance_bounds
+from .smc import Gains, NominalDrive, SMCController, SMCDesign, SMCMemory, ZOHModel, smc_step
 
 __all__ = ["CONTROLLERS", "ControlOutput", "Controller", "ControllerSpec", "MAX_RATE_HZ",
            "MIN_RATE_HZ", "check_state", "controller_spec", "make_controller",
-           "register_controller", "Gains", "HeldHeading", "NominalDrive", "SMCController",
+           "register_controller", "Gains", "SMCMemory", "NominalDrive", "SMCController",
+           "RobustTuning", "Envelope", "disturbance_bounds",
            "SMCDesign", "ZOHModel", "smc_step", "twin"]

@@ -11,7 +11,8 @@ from .. import _jit
 
 __all__ = ["speed_surface", "attitude_surface", "speed_voltage", "attitude_voltage",
            "wheel_voltages", "saturate", "discrete_reaching_target", "taylor_step",
-           "discrete_speed_voltage", "discrete_attitude_voltage"]
+           "discrete_speed_voltage", "discrete_attitude_voltage", "discrete_speed_prediction",
+           "discrete_attitude_prediction"]
 
 
 @_jit.twin
@@ -200,13 +201,41 @@ def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple
 
 
 @_jit.twin
+def discrete_speed_prediction(phi_v, gam_v, c0: float, v: float, dv: float, u1: float,
+                              v_d_next: float, dv_d_next: float) -> float:
+    """``s_3`` of the exact ZOH speed model at the next sample for the voltage sum ``u'_1``.
+
+    ``s_3' = c_0 (v' - v_d') + (dv/dt' - dv_d/dt')`` with ``[v, dv/dt]' = phi_v [v, dv/dt]
+    + gam_v u'_1``.
+
+    Parameters
+    ----------
+    phi_v, gam_v : tuple
+        The exact ZOH speed channel (:class:`~agvsmc.plant.DiscretePlant`).
+    c0 : float
+        Surface coefficient, 1/s.
+    v, dv : float
+        Speed and its rate now.
+    u1 : float
+        ``u_L + u_R`` held over the sample, V.
+    v_d_next, dv_d_next : float
+        ``v_d`` and its rate at the next sample.
+
+    Returns
+    -------
+    float
+    """
+    (p00, p01), (p10, p11) = phi_v
+    g0, g1 = gam_v
+    return c0 * (p00 * v + p01 * dv + g0 * u1 - v_d_next) + (p10 * v + p11 * dv + g1 * u1
+                                                             - dv_d_next)
+
+
+@_jit.twin
 def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv: float,
                            v_d_next: float, dv_d_next: float) -> float:
     """``u'_1`` (V) that makes ``s_3`` of the exact ZOH speed model equal ``target`` at
-    the next sample.
-
-    ``s_3' = c_0 (v' - v_d') + (dv/dt' - dv_d/dt')`` with ``[v, dv/dt]' = phi_v [v, dv/dt]
-    + gam_v u'_1``, solved for ``u'_1``.
+    the next sample: :func:`discrete_speed_prediction` is affine in ``u'_1``, solved.
 
     Parameters
     ----------
@@ -225,10 +254,43 @@ def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv:
     -------
     float
     """
-    (p00, p01), (p10, p11) = phi_v
-    g0, g1 = gam_v
-    free = c0 * (p00 * v + p01 * dv) + (p10 * v + p11 * dv)
-    return (target + c0 * v_d_next + dv_d_next - free) / (c0 * g0 + g1)
+    free = discrete_speed_prediction(phi_v, gam_v, c0, v, dv, 0.0, v_d_next, dv_d_next)
+    return (target - free) / (c0 * gam_v[0] + gam_v[1])
+
+
+@_jit.twin
+def discrete_attitude_prediction(phi_a, gam_a, e_theta: float, omega: float, domega: float,
+                                 u2: float, theta_d_increment: float, dtheta_d_next: float,
+                                 ddtheta_d_next: float) -> tuple[float, float, float]:
+    """The heading error and its first two rates of the exact ZOH attitude model at the next
+    sample for the voltage difference ``u'_2``.
+
+    The heading is a pure integrator, so ``theta' - theta = phi_a[0,1] omega +
+    phi_a[0,2] domega/dt + gam_a[0] u'_2`` and ``e_theta' = e_theta + (theta' - theta)
+    - (theta_d' - theta_d)``, which keeps the wrapped error free of ``theta``'s magnitude.
+
+    Parameters
+    ----------
+    phi_a, gam_a : tuple
+        The exact ZOH attitude channel (:class:`~agvsmc.plant.DiscretePlant`).
+    e_theta, omega, domega : float
+        Wrapped heading error, yaw rate and its rate now.
+    u2 : float
+        ``u_R - u_L`` held over the sample, V.
+    theta_d_increment, dtheta_d_next, ddtheta_d_next : float
+        ``theta_d' - theta_d`` and the first two derivatives of ``theta_d`` at the next
+        sample.
+
+    Returns
+    -------
+    e, de, dde : float
+        ``e_theta'``, ``de_theta/dt'``, ``d2e_theta/dt2'``.
+    """
+    (_, a01, a02), (_, a11, a12), (_, a21, a22) = phi_a
+    h0, h1, h2 = gam_a
+    return (e_theta + a01 * omega + a02 * domega + h0 * u2 - theta_d_increment,
+            a11 * omega + a12 * domega + h1 * u2 - dtheta_d_next,
+            a21 * omega + a22 * domega + h2 * u2 - ddtheta_d_next)
 
 
 @_jit.twin
@@ -237,11 +299,8 @@ def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
                               theta_d_increment: float, dtheta_d_next: float,
                               ddtheta_d_next: float) -> float:
     """``u'_2`` (V) that makes ``s_4`` of the exact ZOH attitude model equal ``target`` at
-    the next sample.
-
-    The heading is a pure integrator, so ``theta' - theta = phi_a[0,1] omega +
-    phi_a[0,2] domega/dt + gam_a[0] u'_2`` and ``e_theta' = e_theta + (theta' - theta)
-    - (theta_d' - theta_d)``, which keeps the wrapped error free of ``theta``'s magnitude.
+    the next sample: ``s_4' = c_1 e' + c_2 de' + dde'`` of
+    :func:`discrete_attitude_prediction` is affine in ``u'_2``, solved.
 
     Parameters
     ----------
@@ -261,9 +320,8 @@ def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
     -------
     float
     """
-    (_, a01, a02), (_, a11, a12), (_, a21, a22) = phi_a
+    e, de, dde = discrete_attitude_prediction(phi_a, gam_a, e_theta, omega, domega, 0.0,
+                                              theta_d_increment, dtheta_d_next,
+                                              ddtheta_d_next)
     h0, h1, h2 = gam_a
-    free = (c1 * (e_theta + a01 * omega + a02 * domega - theta_d_increment)
-            + c2 * (a11 * omega + a12 * domega - dtheta_d_next)
-            + (a21 * omega + a22 * domega - ddtheta_d_next))
-    return (target - free) / (c1 * h0 + c2 * h1 + h2)
+    return (target - (c1 * e + c2 * de + dde)) / (c1 * h0 + c2 * h1 + h2)

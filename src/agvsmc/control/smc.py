@@ -38,18 +38,27 @@ from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams, linear_model
 from ..validation import POSITIVE, Validated, check_flag, check_instance, param
 from .base import ControlOutput, Controller, register_controller
-from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_voltage,
-                         discrete_reaching_target, discrete_speed_voltage, saturate,
+from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_prediction,
+                         discrete_attitude_voltage, discrete_reaching_target,
+                         discrete_speed_prediction, discrete_speed_voltage, saturate,
                          speed_surface, speed_voltage, taylor_step, wheel_voltages)
+from .robust import (RobustTuning, delay_prediction, eso_gains, eso_update,
+                     estimate_filter_gain, switching_term)
 from .outer_loop import (desired_heading, heading_jerk, heading_phasor, heading_rates,
                          position_jerk, position_rates, speed_profile, travel_direction,
                          virtual_input)
 
-__all__ = ["Gains", "SMCController", "SMCDesign", "NominalDrive", "ZOHModel", "HeldHeading",
-           "smc_step", "SMC_MODES"]
+__all__ = ["Gains", "SMCController", "SMCDesign", "NominalDrive", "ZOHModel", "SMCMemory",
+           "smc_step", "SMC_MODES", "ESTIMATORS", "SWITCHING"]
 
-#: The two designs of :class:`SMCController` (the registered controllers of the same names).
+#: The two designs of :class:`SMCController`.
 SMC_MODES = ("discrete", "continuous")
+#: Estimators of the lumped disturbance: none, the one-sample-delayed estimate of the
+#: discrete design, the extended state observer of the continuous design.
+ESTIMATORS = ("none", "delay", "eso")
+#: Switching term added to the reaching law: none, ``-K sgn(s)``, ``-K sat(s / phi)``.
+SWITCHING = ("none", "sign", "boundary")
+_NONE, _DELAY, _ESO = 0, 1, 2
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,13 +124,41 @@ class SMCDesign(NamedTuple):
     law_code: int
     law_params: tuple
     zoh: ZOHModel
+    estimator: int      # 0 none, 1 delayed estimate (discrete), 2 observer (continuous)
+    alpha: float        # per-sample gain of the estimate's low-pass (1: none)
+    l1: float           # observer gains (continuous)
+    l2: float
+    K3: float           # switching gains (0: none) and boundary layers (0: sign)
+    K4: float
+    phi3: float
+    phi4: float
 
 
-class HeldHeading(NamedTuple):
-    """The SMC's memory: the last desired heading (held while ``u_1 = u_2 = 0``, Eq 15)."""
+class SMCMemory(NamedTuple):
+    """The SMC's memory between samples."""
 
-    valid: bool
-    theta_d: float
+    held: bool          # a desired heading is held (Eq 15 when u_1 = u_2 = 0)
+    theta_d: float      # the last desired heading, rad
+    predicted: bool     # the predictions below are those of the last sample
+    s3_pred: float      # delayed estimate: the nominal model's s3, e_theta, de, dde now
+    e_pred: float
+    de_pred: float
+    dde_pred: float
+    n_est: int          # delayed estimates made so far
+    f3: float           # the last two filtered estimates of each channel
+    f3b: float
+    f4: float
+    f4b: float
+    z3: float           # observer: estimates of s3 and D3, and the nominal ds3/dt
+    w3: float
+    r3: float
+    z4: float
+    w4: float
+    r4: float
+
+
+_START = SMCMemory(False, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                   0.0, 0.0, 0.0, 0.0)
 
 
 _ZERO_ZOH = ZOHModel(((0.0, 0.0), (0.0, 0.0)), (0.0, 0.0),
@@ -136,8 +173,8 @@ def smc_step(d, memory, t, x, xd, yd):
     ----------
     d : SMCDesign
         The design.
-    memory : HeldHeading
-        The held desired heading.
+    memory : SMCMemory
+        The held desired heading and the disturbance estimator's state.
     t : float
         Time, s (unused: the reference is already evaluated).
     x : State
@@ -147,7 +184,7 @@ def smc_step(d, memory, t, x, xd, yd):
 
     Returns
     -------
-    ControlOutput, HeldHeading
+    ControlOutput, SMCMemory
         The step's signals and the memory for the next step.
     """
     X, Y, th, v, dv, w, dw = x  # State, in its field order
@@ -175,7 +212,7 @@ def smc_step(d, memory, t, x, xd, yd):
                      virtual_input(ky, dP.imag, yd[1], yd[2]))
         ddz = complex(virtual_input(kx, ddP.real, xd[2], xd[3]),
                       virtual_input(ky, ddP.imag, yd[2], yd[3]))
-        theta_d = desired_heading(z, memory.theta_d if memory.valid else th)
+        theta_d = desired_heading(z, memory.theta_d if memory.held else th)
         e_th = wrap_angle_scalar(th - theta_d)
         if ff:
             wz, dwz = heading_rates(z, dz, ddz)
@@ -185,16 +222,33 @@ def smc_step(d, memory, t, x, xd, yd):
         dth_d, ddth_d = wz.imag, dwz.imag
         dddth_d = 0.0
 
+    est = d.estimator
+    held, theta_held = memory.held, memory.theta_d
+    if not d.setpoint:
+        held, theta_held = True, theta_d
+
     # speed channel (Eq 45, 49 or its discrete counterpart)
     e_v = v - v_d
     s3 = speed_surface(c0, e_v, dv - dv_d)
-    R3 = rate_by_code(d.law_code, d.law_params, s3)
+    R3 = rate_by_code(d.law_code, d.law_params, s3) + switching_term(s3, d.K3, d.phi3)
+    p3 = f3 = 0.0
+    z3 = w3 = 0.0
+    if est == _DELAY and memory.predicted:
+        p3, f3 = delay_prediction(s3 - memory.s3_pred, memory.f3, memory.f3b, memory.n_est,
+                                  d.alpha)
+    elif est == _ESO:
+        if memory.predicted:
+            z3, w3 = eso_update(memory.z3, memory.w3, memory.r3, s3, d.l1, d.l2, T)
+        else:
+            z3 = s3
+        R3 = R3 - w3
     if d.discrete:
         inc, dv_d_next, _ = taylor_step(v_d, dv_d, ddv_d, 0.0, T)
         u1 = discrete_speed_voltage(d.zoh.phi_v, d.zoh.gam_v, c0,
-                                    discrete_reaching_target(s3, T, R3),
+                                    discrete_reaching_target(s3, T, R3) - p3,
                                     v, dv, v_d + inc, dv_d_next)
     else:
+        inc = dv_d_next = 0.0
         u1 = speed_voltage(dr.S_v, dr.k_T, dr.k_R, dr.k_e, dr.r, c0, R3, v, dv, dv_d, ddv_d)
 
     # d3theta_d/dt3 needs d2v/dt2, which this step's u'_1 determines (model, Eq 31)
@@ -206,22 +260,53 @@ def smc_step(d, memory, t, x, xd, yd):
         dddth_d = heading_jerk(z, ddz, dddz, wz, dwz)
 
     # attitude channel (Eq 46, 50 or its discrete counterpart)
-    s4 = attitude_surface(c1, c2, e_th, w - dth_d, dw - ddth_d)
-    R4 = rate_by_code(d.law_code, d.law_params, s4)
+    de_th, dde_th = w - dth_d, dw - ddth_d
+    s4 = attitude_surface(c1, c2, e_th, de_th, dde_th)
+    R4 = rate_by_code(d.law_code, d.law_params, s4) + switching_term(s4, d.K4, d.phi4)
+    p4 = f4 = 0.0
+    z4 = w4 = 0.0
+    if est == _DELAY and memory.predicted:
+        # the heading error is compared wrapped: a turn through +-pi is not a disturbance
+        delta4 = (c1 * wrap_angle_scalar(e_th - memory.e_pred) + c2 * (de_th - memory.de_pred)
+                  + (dde_th - memory.dde_pred))
+        p4, f4 = delay_prediction(delta4, memory.f4, memory.f4b, memory.n_est, d.alpha)
+    elif est == _ESO:
+        if memory.predicted:
+            z4, w4 = eso_update(memory.z4, memory.w4, memory.r4, s4, d.l1, d.l2, T)
+        else:
+            z4 = s4
+        R4 = R4 - w4
     if d.discrete:
-        inc, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)
+        inc4, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)
         u2 = discrete_attitude_voltage(d.zoh.phi_a, d.zoh.gam_a, c1, c2,
-                                       discrete_reaching_target(s4, T, R4),
-                                       e_th, w, dw, inc, dth_next, ddth_next)
+                                       discrete_reaching_target(s4, T, R4) - p4,
+                                       e_th, w, dw, inc4, dth_next, ddth_next)
     else:
+        inc4 = dth_next = ddth_next = 0.0
         u2 = attitude_voltage(dr.S_theta, dr.k_T, dr.k_R, dr.k_e, dr.l, dr.r, c1, c2, R4,
                               w, dw, dth_d, ddth_d, dddth_d)
     u_l, u_r = wheel_voltages(u1, u2)
-    out = ControlOutput(saturate(u_l, dr.u_max), saturate(u_r, dr.u_max), x_d, y_d,
-                        theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)
-    if d.setpoint:
-        return out, memory
-    return out, HeldHeading(True, theta_d)
+    u_l, u_r = saturate(u_l, dr.u_max), saturate(u_r, dr.u_max)
+    out = ControlOutput(u_l, u_r, x_d, y_d, theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)
+    if est == _NONE:
+        return out, SMCMemory(held, theta_held, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0,
+                              0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    # what the nominal model makes of the voltages actually applied (clipped)
+    u1a, u2a = u_l + u_r, u_r - u_l
+    if est == _DELAY:
+        s3_next = discrete_speed_prediction(d.zoh.phi_v, d.zoh.gam_v, c0, v, dv, u1a,
+                                            v_d + inc, dv_d_next)
+        e_next, de_next, dde_next = discrete_attitude_prediction(
+            d.zoh.phi_a, d.zoh.gam_a, e_th, w, dw, u2a, inc4, dth_next, ddth_next)
+        n_est = memory.n_est + 1 if memory.predicted else 0
+        return out, SMCMemory(held, theta_held, True, s3_next, e_next, de_next, dde_next,
+                              n_est, f3, memory.f3, f4, memory.f4, 0.0, 0.0, 0.0, 0.0, 0.0,
+                              0.0)
+    # observer: the rate asked for, corrected for clipping (du'/dR = k_T S, Eq 49-50)
+    r3 = R3 + (u1a - u1) / (dr.k_T * dr.S_v)
+    r4 = R4 + (u2a - u2) / (dr.k_T * dr.S_theta)
+    return out, SMCMemory(held, theta_held, True, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0,
+                          z3, w3, r3, z4, w4, r4)
 
 
 class SMCController(Controller):
@@ -248,29 +333,69 @@ class SMCController(Controller):
         (docs/discrete.md). ``continuous``: the paper's Eq 49-50 evaluated at each sample
         (emulation); its error grows with the sample period (sampling study: 20 times the
         discrete design's late error even at 10 kHz).
+    estimator : {"delay", "eso", "none"}, optional
+        Estimate of the lumped disturbance, subtracted (docs/robust.md): ``delay``, the
+        one-sample-delayed estimate from the exact nominal ZOH model, predicted one sample
+        ahead (discrete design only; its default); ``eso``, an extended state observer of
+        each sliding variable (continuous design only); ``none`` (the continuous design's
+        default: the paper's law as printed).
+    switching : {"none", "sign", "boundary"}
+        A switching term added to the reaching law: ``-K sgn(s)`` or, with a boundary
+        layer, ``-K sat(s / phi)`` (gains and layer from ``robust``).
+    robust : RobustTuning, optional
+        Switching gains, boundary layer, the estimate's filter and the observer's bandwidth.
 
     Notes
     -----
     :meth:`step` takes the state ``(X, Y, theta, v, dv/dt, omega, domega/dt)`` as plain
-    floats and returns ``(u_left, u_right)`` in volts, clipped to ``+-u_max``. The only
-    memory between steps is the last desired heading (:class:`HeldHeading`, held while
-    ``u_1 = u_2 = 0``); :meth:`reset` clears it.
+    floats and returns ``(u_left, u_right)`` in volts, clipped to ``+-u_max``. The memory
+    between steps (:class:`SMCMemory`) is the last desired heading (held while
+    ``u_1 = u_2 = 0``) and the disturbance estimator's state; :meth:`reset` clears it.
     """
 
     kernel_step = staticmethod(smc_step)
     supports_setpoint = True
-    config_options = ("law", "gains", "feedforward")
+    config_options = ("law", "gains", "feedforward", "robust")
 
     def __init__(self, reference, *, law: ReachingLaw | None = None,
                  vehicle: VehicleParams | None = None, gains: Gains | None = None,
-                 rate_hz: float = 1000.0, feedforward: bool = True, mode: str = "discrete"):
+                 rate_hz: float = 1000.0, feedforward: bool = True, mode: str = "discrete",
+                 estimator: str | None = None, switching: str = "none",
+                 robust: RobustTuning | None = None):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         self.law = ImprovedLaw() if law is None else check_instance(law, ReachingLaw, "law")
         self.gains = Gains() if gains is None else check_instance(gains, Gains, "gains")
         self.feedforward = check_flag(feedforward, "feedforward")
+        self.robust = RobustTuning() if robust is None else check_instance(
+            robust, RobustTuning, "robust")
         if mode not in SMC_MODES:
             raise _unknown_mode(mode)
-        self.mode = mode
+        if estimator is None:
+            estimator = "delay" if mode == "discrete" else "none"
+        if estimator not in ESTIMATORS:
+            raise ParameterError(f"unknown estimator {estimator!r}; choose from "
+                                 f"{', '.join(ESTIMATORS)}")
+        if switching not in SWITCHING:
+            raise ParameterError(f"unknown switching {switching!r}; choose from "
+                                 f"{', '.join(SWITCHING)}")
+        if estimator == "delay" and mode != "discrete":
+            raise ParameterError("estimator 'delay' needs the discrete design (it predicts "
+                                 "with the exact zero-order-hold model)")
+        if estimator == "eso" and mode != "continuous":
+            raise ParameterError("estimator 'eso' is the continuous design's observer; the "
+                                 "discrete design uses 'delay'")
+        self.mode, self.estimator, self.switching = mode, estimator, switching
+        T = self.dt
+        tune = self.robust
+        alpha = estimate_filter_gain(tune.estimate_bandwidth, T)
+        l1 = l2 = 0.0
+        if estimator == "eso":
+            l1, l2 = eso_gains(tune.observer_bandwidth, T)
+        K3 = K4 = phi3 = phi4 = 0.0
+        if switching != "none":
+            K3, K4 = tune.K_speed, tune.K_attitude
+            if switching == "boundary":
+                phi3, phi4 = tune.boundary_layer * K3 * T, tune.boundary_layer * K4 * T
         p = self.vehicle
         A, B = linear_model(p)
         drive = NominalDrive(p.S_v, p.S_theta, p.k_T, p.k_R, p.k_e, p.l, p.r, p.u_max,
@@ -280,13 +405,16 @@ class SMCController(Controller):
         self.design_plant: DiscretePlant | None = None
         zoh = _ZERO_ZOH
         if mode == "discrete":
-            dp = self.design_plant = DiscretePlant.from_params(p, self.dt)
+            dp = self.design_plant = DiscretePlant.from_params(p, T)
             zoh = ZOHModel(dp.phi_v, dp.gam_v, dp.phi_a, dp.gam_a)
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         g = self.gains
-        self._design = SMCDesign(mode == "discrete", self.feedforward, self._setpoint,
-                                 sp[0], sp[1], 1.0 / self.rate_hz, g.kx, g.ky, g.c0, g.c1,
-                                 g.c2, drive, self.law.code, self.law.kernel_params, zoh)
+        self._design = SMCDesign(
+            discrete=mode == "discrete", feedforward=self.feedforward, setpoint=self._setpoint,
+            v_d=sp[0], theta_d=sp[1], T=T, kx=g.kx, ky=g.ky, c0=g.c0, c1=g.c1, c2=g.c2,
+            drive=drive, law_code=self.law.code, law_params=self.law.kernel_params, zoh=zoh,
+            estimator=ESTIMATORS.index(estimator), alpha=alpha, l1=l1, l2=l2, K3=K3, K4=K4,
+            phi3=phi3, phi4=phi4)
         self.reset()
 
     @property
@@ -294,25 +422,40 @@ class SMCController(Controller):
         """The design record :func:`smc_step` takes."""
         return self._design
 
-    def initial_memory(self) -> HeldHeading:
-        """No held heading yet (the first step holds the vehicle's own heading if ``z = 0``)."""
-        return HeldHeading(False, 0.0)
+    def initial_memory(self) -> SMCMemory:
+        """No held heading and no estimate yet (the first step holds the vehicle's own
+        heading if ``z = 0``)."""
+        return _START
 
     def describe(self) -> dict:
-        """Mode, law, gains, nominal vehicle, rate and feedforward (JSON-ready)."""
-        return {"controller": self.mode, "law": {"name": self.law.name,
-                                                 "params": self.law.as_dict()},
-                "gains": self.gains.as_dict(), "vehicle": self.vehicle.as_dict(),
-                "rate_hz": self.rate_hz, "feedforward": self.feedforward}
+        """Mode, estimator, switching, law, gains, tuning, nominal vehicle, rate and
+        feedforward (JSON-ready)."""
+        return {"mode": self.mode, "estimator": self.estimator, "switching": self.switching,
+                "law": {"name": self.law.name, "params": self.law.as_dict()},
+                "gains": self.gains.as_dict(), "robust": self.robust.as_dict(),
+                "vehicle": self.vehicle.as_dict(), "rate_hz": self.rate_hz,
+                "feedforward": self.feedforward}
 
 
 def _unknown_mode(mode) -> ParameterError:
     return ParameterError(f"unknown SMC mode {mode!r}; choose from {', '.join(SMC_MODES)}")
 
 
-register_controller("discrete", SMCController, mode="discrete",
+register_controller("discrete", SMCController, mode="discrete", estimator="delay",
                     description="SMC, discrete-time design for the exact zero-order-hold "
-                                "model (default)")
+                                "model with disturbance estimation (default)")
+register_controller("discrete-nominal", SMCController, mode="discrete", estimator="none",
+                    description="SMC, discrete-time design for the exact zero-order-hold "
+                                "model of the nominal vehicle, no estimation")
 register_controller("continuous", SMCController, mode="continuous",
                     description="SMC, the paper's continuous-time Eq 49-50 evaluated once "
                                 "per sample")
+register_controller("continuous-switching", SMCController, mode="continuous",
+                    switching="sign", description="the paper's law plus a switching gain "
+                                                  "sized from the uncertainty bound")
+register_controller("continuous-boundary", SMCController, mode="continuous",
+                    switching="boundary", description="the paper's law plus a switching "
+                                                      "gain with a boundary layer")
+register_controller("continuous-eso", SMCController, mode="continuous", estimator="eso",
+                    description="the paper's law plus an extended state observer of the "
+                                "lumped disturbance, compensated")

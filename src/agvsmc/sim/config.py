@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, controller_spec
+from ..control.robust import RobustTuning
 from ..control.smc import Gains
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, make_law
@@ -243,6 +244,9 @@ class RunConfig(Validated):
         Nominal parameters of the design.
     gains : Gains
         Controller gains.
+    robust : RobustTuning
+        Switching gains, boundary layer, estimate filter, observer bandwidth (used by the
+        robust designs only).
     rate_hz : float
         Controller rate, 10 Hz to 100 kHz.
     duration : float
@@ -274,6 +278,7 @@ class RunConfig(Validated):
     law: ReachingLaw = field(default_factory=ImprovedLaw)
     vehicle: VehicleParams = record(VehicleParams, "nominal vehicle of the design")
     gains: Gains = record(Gains, "controller gains")
+    robust: RobustTuning = record(RobustTuning, "tuning of the robust designs")
     rate_hz: float = param(1000.0, Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False,
                                             high_open=False), "controller rate, Hz")
     duration: float = param(20.0, POSITIVE, "run length, s")
@@ -344,6 +349,7 @@ class RunConfig(Validated):
             "law": {"name": self.law.name, "params": self.law.as_dict()},
             "vehicle": self.vehicle.as_dict(),
             "gains": self.gains.as_dict(),
+            "robust": self.robust.as_dict(),
             "rate_hz": self.rate_hz,
             "duration": self.samples * self.dt,
             "feedforward": self.feedforward,
@@ -405,7 +411,8 @@ class RunConfig(Validated):
         law = kwargs.get("law")
         if isinstance(law, Mapping):
             kwargs["law"] = make_law(law.get("name", "improved"), **law.get("params", {}))
-        for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("plant", VehicleParams),
+        for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("robust", RobustTuning),
+                         ("plant", VehicleParams),
                          ("noise", Noise), ("disturbance", Disturbance)):
             if isinstance(kwargs.get(key), Mapping):
                 kwargs[key] = sub.from_dict(kwargs[key])

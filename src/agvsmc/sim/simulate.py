@@ -16,17 +16,28 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..control.robust import RobustTuning
 from ..control.smc import Gains
 from ..errors import ParameterError
-from ..validation import _show
 from ..laws.base import ReachingLaw
-from ..laws.improved import ImprovedLaw
 from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, VehicleParams
+from ..validation import _show
 from .config import Disturbance, Noise, RunConfig, Uncertainty
 from .engine import DEFAULT_BLOCK, run_single, run_vehicles
 from .results import SimulationResult
 
 __all__ = ["simulate", "run_montecarlo", "run_batch"]
+
+
+#: Arguments whose ``None`` (their default) stands for RunConfig's default record.
+_NONE_IS_DEFAULT = frozenset({"law", "vehicle", "gains", "disturbance", "noise", "uncertainty",
+                              "robust"})
+
+
+def _config(**given) -> RunConfig:
+    """A :class:`RunConfig` of the arguments given (``None`` for a record: its default)."""
+    return RunConfig(**{key: value for key, value in given.items()
+                        if value is not None or key not in _NONE_IS_DEFAULT})
 
 
 def _pose(x0, name: str = "x0"):
@@ -43,7 +54,7 @@ def simulate(reference, *, law: ReachingLaw | None = None,
              x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
              plant: VehicleParams | None = None, controller: str = "discrete",
              disturbance: Disturbance | None = None, noise: Noise | None = None,
-             seed: int = 0) -> SimulationResult:
+             seed: int = 0, robust: RobustTuning | None = None) -> SimulationResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
@@ -76,6 +87,8 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         Voltage and measurement noise (default none).
     seed : int
         Seed of the noise and random-load draws.
+    robust : RobustTuning, optional
+        Tuning of the robust designs (switching gains, boundary layer, filters).
 
     Returns
     -------
@@ -91,13 +104,10 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     NumericalError
         If the controller cannot be evaluated at the initial state (e.g. overflow).
     """
-    config = RunConfig(reference=reference, controller=controller,
-                       law=ImprovedLaw() if law is None else law,
-                       vehicle=VehicleParams() if vehicle is None else vehicle,
-                       gains=Gains() if gains is None else gains, rate_hz=rate_hz,
-                       duration=duration, feedforward=feedforward, x0=_pose(x0), plant=plant,
-                       disturbance=Disturbance() if disturbance is None else disturbance,
-                       noise=Noise() if noise is None else noise, seed=seed)
+    config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
+                     gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
+                     x0=_pose(x0), plant=plant, disturbance=disturbance, noise=noise,
+                     seed=seed, robust=robust)
     return run_single(config)
 
 
@@ -111,7 +121,7 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
                    x0_spread: Sequence[float] = (0.0, 0.0), record: int = 0,
                    decimate: int = 10, chunk: int = DEFAULT_BLOCK, threads: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   compiled: bool = True) -> SimulationResult:
+                   compiled: bool = True, robust: RobustTuning | None = None) -> SimulationResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
 
     Parameters
@@ -144,6 +154,8 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
         Called as ``progress(done, total)`` as blocks complete.
     compiled : bool
         Run the numba closed loop (default) or the same code as Python (slow; for checks).
+    robust : RobustTuning, optional
+        Tuning of the robust designs.
 
     Returns
     -------
@@ -155,15 +167,10 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
     ParameterError
         Invalid input (named), before anything is allocated or run.
     """
-    config = RunConfig(reference=reference, controller=controller,
-                       law=ImprovedLaw() if law is None else law,
-                       vehicle=VehicleParams() if vehicle is None else vehicle,
-                       gains=Gains() if gains is None else gains, rate_hz=rate_hz,
-                       duration=duration, feedforward=feedforward, x0=_pose(x0),
-                       disturbance=Disturbance() if disturbance is None else disturbance,
-                       noise=Noise() if noise is None else noise, seed=seed, runs=runs,
-                       uncertainty=Uncertainty() if uncertainty is None else uncertainty,
-                       x0_spread=_spread(x0_spread))
+    config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
+                     gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
+                     x0=_pose(x0), disturbance=disturbance, noise=noise, seed=seed, runs=runs,
+                     uncertainty=uncertainty, x0_spread=_spread(x0_spread), robust=robust)
     return montecarlo(config, record=record, decimate=decimate, chunk=chunk, threads=threads,
                       progress=progress, compiled=compiled)
 
@@ -277,11 +284,9 @@ def run_batch(reference, x0, *, law: ReachingLaw | None = None,
     if poses.ndim != 2 or poses.shape[1] != 3 or not np.all(np.isfinite(poses)):
         raise ParameterError(f"x0 must be finite poses of shape (N, 3), got {poses.shape}")
     record = _count(record, "record", 0)
-    config = RunConfig(reference=reference, controller=controller,
-                       law=ImprovedLaw() if law is None else law,
-                       vehicle=VehicleParams() if vehicle is None else vehicle,
-                       gains=Gains() if gains is None else gains, rate_hz=rate_hz,
-                       duration=duration, feedforward=feedforward, runs=len(poses))
+    config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
+                     gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
+                     runs=len(poses))
     params = np.tile(np.asarray(config.vehicle.physical), (len(poses), 1))
     return run_vehicles(config, poses, params, np.zeros(len(poses), dtype=np.int64),
                         record=record, decimate=1, compiled=compiled)

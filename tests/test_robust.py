@@ -1,0 +1,236 @@
+"""The robust designs (docs/robust.md): the disturbance estimate, the switching gains sized
+from the bound, the observer; one implementation in every path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agvsmc import (Disturbance, Noise, ParameterError, Setpoint, SMCController, Uncertainty,
+                   VehicleParams, make_trajectory, run_batch, run_montecarlo, simulate)
+from agvsmc.control import Envelope, RobustTuning, disturbance_bounds
+from agvsmc.control.robust import SLOPE_WEIGHT, delay_prediction, eso_gains
+from agvsmc.laws import ImprovedLaw
+from agvsmc.sim import COLUMNS, METRIC_NAMES
+
+ROBUST = ("discrete", "continuous-switching", "continuous-boundary", "continuous-eso")
+
+
+def _follows(s, law, T):
+    """``max |s[k+1] - target(s[k])|`` with the clamped discrete law as target."""
+    nxt = np.array([x + T * law.rate(float(x)) for x in s[:-1]])
+    nxt[nxt * s[:-1] <= 0.0] = 0.0
+    return np.abs(s[1:] - nxt)
+
+
+# --- the disturbance estimate on a linear channel ----------------------------------------
+
+def test_a_constant_load_is_estimated_exactly_from_the_second_sample():
+    """Speed channel alone (setpoint, nominal vehicle), a constant 0.1 N m load: a constant
+    matched disturbance of an exact linear model. The estimate is the last sample's
+    disturbance, exact from the second sample on (and its slope zero), so from there s3
+    follows s3[k+1] = s3[k] + T R(s3[k]) again, to rounding (measured 1.8e-15); the first
+    step misses by T times the load's 55 m/s^3 in s3 (0.055)."""
+    law, T = ImprovedLaw(), 1e-3
+    load = Disturbance("constant", 0.1)
+    robust = simulate(Setpoint(1.0, 0.0), duration=3.0, disturbance=load)
+    gap = _follows(robust.s3, law, T)
+    assert np.max(gap[1:]) <= 1e-9 and gap[0] > 0.05     # the first sample does not know it
+    plain = simulate(Setpoint(1.0, 0.0), duration=3.0, disturbance=load,
+                     controller="discrete-nominal")
+    assert np.min(_follows(plain.s3, law, T)[3:]) > 0.05   # 87 m/s^3 * T, unopposed
+
+
+def test_a_sine_load_is_followed_to_the_second_order_of_the_period():
+    """A 0.1 N m load at 2 Hz: the two-sample slope predicts it to O((omega T)^2) of its
+    size in s (T * 87 m/s^3 = 0.087 at 1 kHz): measured 1.3e-5 after the first second."""
+    law, T = ImprovedLaw(), 1e-3
+    r = simulate(Setpoint(1.0, 0.0), duration=3.0, disturbance=Disturbance("sine", 0.1, 2.0))
+    assert np.max(_follows(r.s3, law, T)[1000:]) <= 5e-5
+
+
+def test_the_two_sample_slope_is_stable_for_every_input_gain_error_below_one():
+    """The estimate feeds back through an input-gain error eps: delta[k+1] = -eps p[k]
+    (docs/robust.md). Iterated with the library's own predictor, the loop decays for
+    |eps| < 1; the linear extrapolation 2 delta[k] - delta[k-1] grows for eps > 1/3."""
+    def run(eps, predict, n=400):
+        d1 = d2 = 0.0
+        n_est, delta, peak = 0, 1.0, 0.0
+        for _ in range(n):
+            p, f = predict(delta, d1, d2, n_est)
+            d1, d2, n_est = f, d1, n_est + 1
+            delta = -eps * p
+            peak = abs(delta)
+        return peak
+
+    ours = lambda delta, f1, f2, n: delay_prediction(delta, f1, f2, n, 1.0)  # noqa: E731
+
+    def linear(delta, f1, f2, n):
+        return (2.0 * delta - f1 if n >= 1 else delta), delta
+
+    for eps in (-0.95, -0.5, 0.3, 0.5, 0.8, 0.95):
+        assert run(eps, ours) < 1e-3, eps
+    assert run(0.5, linear) > 1e3 and run(0.3, linear) < 1e-3
+    assert SLOPE_WEIGHT == 0.5
+
+
+# --- parameter errors, the designs side by side -------------------------------------------
+
+def test_a_fixed_uncertain_vehicle_is_held_at_the_nominal_accuracy():
+    """+-20 % on every parameter (fixed, mixed signs) and 0.1 N m: the robust design's late
+    error is within a factor 2 of the nominal vehicle's; the plain design loses the path."""
+    p = VehicleParams()
+    plant = VehicleParams(r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016,
+                          k_R=2.4, k_e=0.4)
+    assert all(abs(a / b - 1) == pytest.approx(0.2) for a, b in zip(plant.physical, p.physical))
+    ref, load = make_trajectory("sine"), Disturbance("constant", 0.1)
+    nominal = simulate(ref).metrics["position_error_late_max"]
+    robust = simulate(ref, plant=plant, disturbance=load).metrics
+    plain = simulate(ref, plant=plant, disturbance=load, controller="discrete-nominal").metrics
+    assert robust["position_error_late_max"] <= 2.0 * nominal
+    assert robust["saturation_time_after_1s"] == 0.0
+    assert plain["position_error_late_max"] > 0.1
+
+
+def test_the_default_design_on_the_nominal_vehicle_is_no_worse_than_the_plain_one():
+    ref = make_trajectory("sine")
+    for rate in (1000.0, 100.0):
+        robust = simulate(ref, rate_hz=rate).metrics
+        plain = simulate(ref, rate_hz=rate, controller="discrete-nominal").metrics
+        assert robust["position_error_late_max"] <= plain["position_error_late_max"]
+        chat = lambda m: 0.5 * (m["chattering_left"] + m["chattering_right"])  # noqa: E731
+        assert chat(robust) <= 1.5 * chat(plain)
+
+
+def test_the_default_switching_gains_are_the_documented_bound():
+    """K = 1.1 x the bound of |D| for the paper's vehicle, +-20 %, 0.1 N m, the sine's
+    envelope (nominal continuous run), rounded up to 10."""
+    run = simulate(make_trajectory("sine"), controller="continuous")
+    d3, d4 = disturbance_bounds(VehicleParams(), 0.2, 0.1, Envelope.of(run))
+    tune = RobustTuning()
+    assert tune.K_speed == 10 * math.ceil(1.1 * d3 / 10)
+    assert tune.K_attitude == 10 * math.ceil(1.1 * d4 / 10)
+    # the bound grows with the error and the load, and is 0 without either
+    assert disturbance_bounds(VehicleParams(), 0.0, 0.0, Envelope.of(run)) == (0.0, 0.0)
+    assert disturbance_bounds(VehicleParams(), 0.3, 0.1, Envelope.of(run))[0] > d3
+
+
+def test_the_observer_has_its_poles_where_asked():
+    T, w = 1e-3, 800.0
+    l1, l2 = eso_gains(w, T)
+    # error dynamics of the current observer: (I - L C) A, A = [[1, T], [0, 1]]
+    M = np.array([[1 - l1, (1 - l1) * T], [-l2, 1 - l2 * T]])
+    np.testing.assert_allclose(sorted(np.abs(np.linalg.eigvals(M))), [math.exp(-w * T)] * 2,
+                               rtol=1e-6)
+    assert eso_gains(0.0, T) == eso_gains(0.5 * math.pi / T, T)  # the default bandwidth
+
+
+# --- one implementation in every path ----------------------------------------------------
+
+@pytest.mark.parametrize("name", ROBUST)
+def test_each_design_is_the_same_in_simulate_the_object_and_the_batch(name):
+    ref = make_trajectory("function")
+    plant = VehicleParams(M=23.0, k_R=1.8)
+    r = simulate(ref, duration=1.0, controller=name, x0=(0.1, -0.2, 0.3))
+    b = run_batch(ref, [[0.1, -0.2, 0.3]], duration=1.0, controller=name)
+    for j, col in enumerate(COLUMNS):
+        np.testing.assert_allclose(b.data[0, :, j], getattr(r, col), rtol=0, atol=1e-12,
+                                   equal_nan=True, err_msg=col)
+    for jm, metric in enumerate(METRIC_NAMES):
+        expected = r.metrics[metric]
+        value = b.metric_table[0, jm]
+        assert np.isnan(value) if expected is None else value == pytest.approx(
+            expected, rel=1e-12, abs=1e-12), metric
+    # the controller object, stepped by hand on the true plant, is the simulation
+    from agvsmc.control import make_controller
+    from agvsmc.plant import DiscretePlant
+
+    mismatch = simulate(ref, duration=0.5, controller=name, plant=plant)
+    ctrl = make_controller(name, ref, rate_hz=1000.0)
+    dp = DiscretePlant.from_params(plant, ctrl.dt)
+    state = (0.0,) * 7
+    for k in range(len(mismatch.t)):
+        u = ctrl.step(k * ctrl.dt, state)
+        assert u == (mismatch.u_left[k], mismatch.u_right[k]), k
+        state = dp.step(state, *u)
+
+
+@pytest.mark.parametrize("name", ROBUST)
+def test_python_and_compiled_agree_with_noise_and_uncertainty(name):
+    spec = dict(runs=3, seed=5, duration=0.4, uncertainty=Uncertainty(0.2), controller=name,
+                disturbance=Disturbance("random", 0.1), noise=Noise(voltage=0.05, speed=1e-3,
+                                                                    yaw_acceleration=1e-2))
+    a = run_montecarlo(make_trajectory("sine"), **spec, compiled=True)
+    b = run_montecarlo(make_trajectory("sine"), **spec, compiled=False)
+    np.testing.assert_allclose(a.metric_table, b.metric_table, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.final, b.final, rtol=0, atol=1e-12)
+
+
+def test_failures_count_lost_paths_and_divergences_apart():
+    r = run_montecarlo(make_trajectory("sine"), runs=4, seed=1, uncertainty=Uncertainty(0.2),
+                       disturbance=Disturbance("constant", 0.1), controller="discrete-nominal")
+    s = r.summary()
+    assert s["failures"] == 4 and s["diverged"] == 0 and s["lost_tracking"] == 0.1
+    assert r.failed.all() and not r.diverged.any()
+    frame = r.runs_frame()
+    assert frame["failed"].all() and not frame["diverged"].any()
+    ok = run_montecarlo(make_trajectory("sine"), runs=4, seed=1, uncertainty=Uncertainty(0.2),
+                        disturbance=Disturbance("constant", 0.1)).summary()
+    assert ok["failures"] == 0
+
+
+# --- bad tuning -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"robust": RobustTuning(observer_bandwidth=5000.0), "mode": "continuous",
+      "estimator": "eso"},
+     "robust: observer_bandwidth must be below the Nyquist frequency pi * rate = 3141.59 "
+     "rad/s, got 5000"),
+    ({"robust": RobustTuning(estimate_bandwidth=4000.0)},
+     "robust: estimate_bandwidth must be below the Nyquist frequency pi * rate = 3141.59 "
+     "rad/s, got 4000"),
+    ({"estimator": "eso"}, "estimator 'eso' is the continuous design's observer; the "
+                           "discrete design uses 'delay'"),
+    ({"estimator": "delay", "mode": "continuous"}, "estimator 'delay' needs the discrete "
+     "design (it predicts with the exact zero-order-hold model)"),
+    ({"estimator": "kalman"}, "unknown estimator 'kalman'; choose from none, delay, eso"),
+    ({"switching": "smooth"}, "unknown switching 'smooth'; choose from none, sign, boundary"),
+    ({"robust": {"K_speed": 1.0}}, "robust must be a RobustTuning, got {'K_speed': 1.0}"),
+])
+def test_bad_design_options_are_named(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        SMCController(make_trajectory("sine"), **kwargs)
+    assert str(exc.value) == message
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"estimate_bandwidth": -1.0}, "robust: estimate_bandwidth must be >= 0, got -1"),
+    ({"observer_bandwidth": float("nan")}, "robust: observer_bandwidth must be finite, got nan"),
+    ({"K_speed": float("inf")}, "robust: K_speed must be finite, got inf"),
+    ({"K_attitude": -5.0}, "robust: K_attitude must be in [0, 1e+09], got -5"),
+    ({"boundary_layer": "thin"}, "robust: boundary_layer must be a real number, got 'thin'"),
+])
+def test_bad_tuning_values_are_named(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        RobustTuning(**kwargs)
+    assert str(exc.value) == message
+
+
+def test_cli_robust_tuning(capsys, tmp_path):
+    import json
+
+    from agvsmc.cli import main
+
+    code = main(["simulate", "--trajectory", "sine", "--duration", "0.5", "--controller",
+                 "continuous-eso", "--robust", "observer_bandwidth=800", "--out",
+                 str(tmp_path / "o"), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0 and json.loads(out)["config"]["robust"]["observer_bandwidth"] == 800.0
+    code = main(["simulate", "--trajectory", "sine", "--robust", "omega=1", "--out",
+                 str(tmp_path / "p")])
+    out, err = capsys.readouterr()
+    assert code == 2 and err == ("agvsmc: error: unknown robust setting 'omega'; choose from "
+                                 "K_speed, K_attitude, boundary_layer, estimate_bandwidth, "
+                                 "observer_bandwidth\n")

@@ -18,8 +18,10 @@ from agvsmc.paths import make_trajectory
 
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
+    # every experiment at its defaults but the robustness Monte Carlo, at 100 vehicles a
+    # row (its 1,000-vehicle figures are make reproduce's; the renderer is the same)
     out = tmp_path_factory.mktemp("results")
-    paths = reproduce(out)
+    paths = reproduce(out, settings={"robustness": {"runs": 100}})
     return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
 
 
@@ -96,37 +98,49 @@ def test_sampling_numbers(outputs):
 
 
 def test_robustness_numbers(outputs):
-    from agvsmc.sim.metrics import METRIC_NAMES
     from agvsmc.sim import Disturbance, Uncertainty, run_montecarlo
 
     _, _, metrics, report = outputs
     m = metrics["robustness"]
-    assert (m["runs"], m["uncertainty"], m["load_torque"]) == (1000, 0.2, 0.1)
-    again = run_montecarlo(make_trajectory("sine"), runs=1000, seed=0, law=make_law("improved"),
+    assert (m["runs"], m["uncertainty"], m["load_torque"]) == (100, 0.2, 0.1)
+    assert list(m["designs"]) == ["discrete-nominal", "discrete", "continuous",
+                                  "continuous-switching", "continuous-boundary",
+                                  "continuous-eso"]
+    again = run_montecarlo(make_trajectory("sine"), runs=100, seed=0, law=make_law("improved"),
                            uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1),
                            controller="discrete")
-    late = again.metric_table[~again.diverged, METRIC_NAMES.index("position_error_late_max")]
-    row = m["results"]["discrete"]["improved"]
-    assert row["position_error_late_max"]["q50"] == pytest.approx(float(np.quantile(late, 0.5)))
-    assert row["failures"] == int(np.count_nonzero(again.failed))
-    assert f"| discrete | improved | {row['failures']} | " in report
+    late = again.metrics["position_error_late_max"][~again.diverged]
+    row = m["designs"]["discrete"]
+    assert row["late_error"]["q50"] == pytest.approx(float(np.quantile(late, 0.5)), rel=1e-12)
+    assert row["late_error"]["max"] == pytest.approx(float(np.max(late)), rel=1e-12)
+    assert row["failures"] == int(np.count_nonzero(again.failed)) == 0
+    lost = int(np.count_nonzero(again.failed & ~again.diverged))
+    assert f"| robust discrete | {lost} / {int(np.count_nonzero(again.diverged))} | " in report
+    assert "| plain discrete | 100 / 0 | " in report
+    # the plain design loses every vehicle (lost the path counts as failed)
+    assert m["designs"]["discrete-nominal"]["failures"] == 100
+    assert m["designs"]["discrete-nominal"]["diverged"] == 0
     # the nominal reference point is the single-run result
-    assert m["nominal_late_error"]["discrete"] == pytest.approx(
+    assert m["nominal"]["discrete"]["late_error"] == pytest.approx(
         simulate(make_trajectory("sine")).metrics["position_error_late_max"], rel=1e-12)
+    assert m["nominal"]["discrete-nominal"]["late_error"] == pytest.approx(
+        simulate(make_trajectory("sine"), controller="discrete-nominal").metrics[
+            "position_error_late_max"], rel=1e-12)
+    assert "Options: runs = 100, uncertainty = 0.2, load = 0.1, seed = 0." in report
 
 
 def test_robustness_renders_with_no_uncertainty_and_nothing_reached():
-    """0 is an allowed uncertainty; with the load alone s3 is never reached (median None)."""
+    """0 is an allowed uncertainty; with the load alone the plain design never reaches s3
+    (median None), the robust one holds."""
     from agvsmc.report.sections import SECTIONS
     from agvsmc.studies import run_experiment
 
     res = run_experiment("robustness", runs=10, uncertainty=0.0, load=0.1)
     assert res.options == {"runs": 10, "uncertainty": 0.0, "load": 0.1, "seed": 0}
-    # the continuous law does not reach s3 under the load; the default design does
-    assert res.metrics["results"]["continuous"]["improved"]["reaching_time_s3"]["q50"] is None
-    assert res.metrics["results"]["discrete"]["improved"]["reaching_time_s3"]["q50"] < 2.0
+    assert res.metrics["designs"]["discrete-nominal"]["reaching_time_s3"]["q50"] is None
     text = SECTIONS["robustness"](res).text
-    assert "| discrete | improved | 0 | " in text  # the default design estimates the load
+    assert res.metrics["designs"]["discrete"]["failures"] == 0
+    assert "| robust discrete | 0 / 0 | " in text
 
 
 @pytest.mark.parametrize("settings,message", [

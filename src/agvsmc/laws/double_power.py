@@ -55,8 +55,14 @@ class DoublePowerLaw(ReachingLaw):
     alpha: float = param(1.02, FAR_EXPONENT, "exponent far from the surface")
     beta: float = param(0.9, SURFACE_EXPONENT, "exponent near the surface")
 
+    @property
+    def far_stage_bound(self) -> float:
+        """``1/(k1 (alpha-1))``, s: the bound's term for the stage ``|s| > 1`` (carried
+        whatever ``s(0)``)."""
+        return 1.0 / (self.k1 * (self.alpha - 1.0))
+
     def _bound(self, a0):
-        return 1.0 / (self.k1 * (self.alpha - 1.0)) + 1.0 / (self.k2 * (1.0 - self.beta))
+        return self.far_stage_bound + 1.0 / (self.k2 * (1.0 - self.beta))
 
     def log_reduced(self, la):
         # |R| / a^beta = k2 + k1 a^(alpha - beta)

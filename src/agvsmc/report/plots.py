@@ -290,7 +290,8 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
     return fig
 
 
-def plot_robustness(late_by: dict, *, title: str | None = None) -> Figure:
+def plot_robustness(late_by: dict, *, title: str | None = None,
+                    reference: tuple[str, float] | None = None) -> Figure:
     """Box plot of the late position error per configuration (log scale).
 
     Parameters
@@ -299,6 +300,8 @@ def plot_robustness(late_by: dict, *, title: str | None = None) -> Figure:
         Late errors (m) of the vehicles of each configuration.
     title : str, optional
         Figure title.
+    reference : (str, float), optional
+        A labelled horizontal line, e.g. the nominal vehicle's late error.
 
     Returns
     -------
@@ -306,13 +309,16 @@ def plot_robustness(late_by: dict, *, title: str | None = None) -> Figure:
     """
     import numpy as np
 
-    fig = Figure(figsize=(9.0, 4.5), layout="constrained")
+    fig = Figure(figsize=(9.0, 4.8), layout="constrained")
     ax = fig.subplots()
     labels = list(late_by)
     data = [np.maximum(np.asarray(late_by[k])[np.isfinite(late_by[k])], 1e-12) for k in labels]
     ax.boxplot(data, whis=(5, 95), showfliers=False)
     ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, ha="right", fontsize="small")
     ax.set_yscale("log")
+    if reference is not None:
+        ax.axhline(reference[1], color="C3", linestyle="--", linewidth=1, label=reference[0])
+        ax.legend(fontsize="small", loc="upper right")
     ax.set_ylabel("late position error  [m]")
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title((title + "\n" if title else "") + "box: quartiles and median, whiskers: 5-95 %",

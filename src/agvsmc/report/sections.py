@@ -7,7 +7,8 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Mapping
 
-from ..laws.improved import ImprovedLaw
+from ..laws.double_power import DoublePowerLaw
+from ..sim.results import LOST_TRACKING
 from ..studies.base import StudyResult
 from .tables import fmt, markdown_table, seconds
 
@@ -22,8 +23,7 @@ SIGNIFICANT = 0.20
 TRACKED = 2e-2
 #: Late error targets of the discrete design on the sine (20 s runs): rate -> m.
 DIGITAL_TARGETS = {1000.0: 2e-4, 100.0: 1.5e-3}
-#: Late error above which a vehicle has lost the path, m.
-LOST_TRACKING = 0.1
+
 
 
 class Section:
@@ -125,7 +125,7 @@ def fig4_section(res: StudyResult) -> Section:
         sentences.append(f"On the {what}, {'; '.join(parts)}. So the first claim {claim_1}, "
                          f"and the second {claim_2}.")
     dp = m[d]["params"]
-    alpha_term = 1.0 / (dp["k1"] * (dp["alpha"] - 1.0))
+    alpha_term = DoublePowerLaw(**dp).far_stage_bound
     if s0 > 1.0:
         alpha_note = (f"the double-power bound is dominated by its alpha-stage term "
                       f"1/(k1 (alpha-1)) = {alpha_term:.3g} s, large because alpha = "
@@ -355,68 +355,156 @@ def sampling_section(res: StudyResult) -> Section:
     return Section(text, {"sampling.png": fig})
 
 
+#: How the designs read in the report.
+DESIGN_LABELS = {"discrete-nominal": "plain discrete", "discrete": "robust discrete",
+                 "continuous": "paper law", "continuous-switching": "paper law + switching",
+                 "continuous-boundary": "paper law + boundary layer",
+                 "continuous-eso": "paper law + ESO"}
+#: Targets of the robust discrete design (1,000 vehicles, +-20 %, 0.1 N m): median and
+#: 95th percentile of the late error at 1 kHz, the largest late error, the median at
+#: 100 Hz, m.
+ROBUST_TARGETS = {"median": 2e-4, "q95": 5e-4, "max": 1e-2, "median_100": 1.5e-3}
+
+
 @_section("robustness", "robustness.png")
 def robustness_section(res: StudyResult) -> Section:
-    """The robustness Monte Carlo: the table, the causes apart and the verdict."""
+    """The robustness Monte Carlo: the designs side by side, the robust discrete design
+    at 100 Hz, under time-varying loads, larger errors and noise, and the verdict."""
     from .plots import plot_robustness
 
-    metrics = res.metrics
-    runs, uncertainty, load, seed = (metrics["runs"], metrics["uncertainty"],
-                                     metrics["load_torque"], metrics["seed"])
-    fig = plot_robustness(res.data["late_by"],
-                          title=f"Sine, {runs} vehicles, +-{100 * uncertainty:g} % "
-                                f"parameters, {load:g} N m load")
-
-    def both(d, k):
-        return f"{fmt(d[k]['q50'])} / {fmt(d[k]['q95'])}"
-
+    m = res.metrics
+    runs, uncertainty, load, seed = m["runs"], m["uncertainty"], m["load_torque"], m["seed"]
+    designs, nominal = m["designs"], m["nominal"]
+    label = DESIGN_LABELS
+    fig = plot_robustness({label[k]: v for k, v in res.data["late_by"].items()},
+                          title=f"Sine, 1 kHz, {runs} vehicles, +-{100 * uncertainty:g} % "
+                                f"parameters, {load:g} N m load",
+                          reference=("nominal vehicle, plain discrete",
+                                     nominal["discrete-nominal"]["late_error"]))
     rows = markdown_table(
-        ["design", "law", "failures", "late error [m]", "s3 reaching [s]", "s4 reaching [s]",
-         "chattering (left) [V/s]", "peak voltage [V]"],
-        [[mode, name, str(d["failures"]), both(d, "position_error_late_max"),
-          both(d, "reaching_time_s3"), both(d, "reaching_time_s4"), both(d, "chattering_left"),
-          both(d, "peak_voltage")]
-         for mode, laws in metrics["results"].items() for name, d in laws.items()],
-        align="llrrrrrr")
-    res_d = metrics["results"]["discrete"]
-    med = {name: d["position_error_late_max"]["q50"] for name, d in res_d.items()}
-    best = min(med, key=lambda k: med[k] if med[k] is not None else math.inf)
-    nominal, nominal_reach = metrics["nominal_late_error"], metrics["nominal_reaching_time_s3"]
-    apart = metrics["causes_apart_late_error_median"]
-    push, s_eq = metrics["load_equivalent_jerk"], metrics["s3_to_balance_load"]
-    reach_best = res_d[best]["reaching_time_s3"]["q50"]
-    reach_text = ("the median vehicle never reaches it" if reach_best is None
-                  else f"median s3 reaching time {reach_best:.3g} s")
-    lost = {k: v is not None and v > LOST_TRACKING for k, v in apart.items()}
-    causes = ("either breaks tracking" if all(lost.values()) else
-              "neither alone breaks tracking" if not any(lost.values()) else
-              f"only the {next(k for k, v in lost.items() if v).split()[0]} breaks tracking")
-    held = all(v is not None and v <= LOST_TRACKING for v in med.values())
-    verdict = ("The robustness it gives as the reason for sliding mode control holds here: "
-               f"every law keeps the median late error below {LOST_TRACKING:g} m."
-               if held else
-               "The paper's claims concern the nominal model; the robustness it gives as the "
-               "reason for sliding mode control is not delivered with its reaching-law gains "
-               f"(k1 = {ImprovedLaw().k1:g}, k2 = {ImprovedLaw().k2:g}): the median late "
-               f"error exceeds {LOST_TRACKING:g} m, where we call tracking lost.")
-    paragraph = (
-        f"With +-{100 * uncertainty:g} % errors on every physical parameter and a "
-        f"{load:g} N m load on each wheel, the median late error of the discrete design is "
-        + ", ".join(f"{name} {fmt(v)} m" for name, v in med.items())
-        + f" (nominal vehicle: {fmt(nominal['discrete'])} m); the best law here is {best}. "
-        f"Taken apart (improved law): the load alone gives a median of "
-        f"{fmt(apart['load only'])} m, the parameter errors alone "
-        f"{fmt(apart['uncertainty only'])} m; {causes}. The controller cancels the nominal "
-        f"model exactly (Eq 49-50 and their discrete counterpart) and leaves everything else "
-        f"to the reaching law: a {load:g} N m load adds {push:.3g} m/s^3 to d2v/dt2 (Eq 31), "
-        f"which the improved law balances only at |s3| = {s_eq:.3g} ({reach_text}, against "
-        f"{fmt(nominal_reach['discrete'])} s nominal); a mismatched model leaves residuals of "
-        f"the same kind in the large k_R S dv/dt and back-EMF terms. {verdict}")
+        ["design", "failures: lost / diverged", "late error [m] median / 95 % / max",
+         "chattering [V/s] median", "peak voltage [V] median",
+         "at the limit after 1 s [s] median / max", "nominal late error [m]",
+         "nominal chattering [V/s]"],
+        [[label[k], f"{d['failures'] - d['diverged']} / {d['diverged']}",
+          f"{fmt(d['late_error']['q50'])} / {fmt(d['late_error']['q95'])} / "
+          f"{fmt(d['late_error']['max'])}", fmt(d["chattering"]["q50"]),
+          fmt(d["peak_voltage"]["q50"]),
+          f"{fmt(d['saturation_after_1s']['q50'])} / {fmt(d['saturation_after_1s']['max'])}",
+          fmt(nominal[k]["late_error"]), fmt(nominal[k]["chattering"])]
+         for k, d in designs.items()], align="lrrrrrrr")
+    rob, plain = designs["discrete"], designs["discrete-nominal"]
+    late = rob["late_error"]
+    t = ROBUST_TARGETS
+    r100 = m["rate_100"]["discrete"]
+
+    def meets(value, target):
+        return "meets" if value is not None and value <= target else "misses"
+
+    target_text = (
+        f"The robust discrete design's late error over {runs} vehicles is "
+        f"{fmt(late['q50'])} m median ({meets(late['q50'], t['median'])} the target "
+        f"{t['median']:g} m), {fmt(late['q95'])} m at the 95th percentile "
+        f"({meets(late['q95'], t['q95'])} {t['q95']:g} m) and {fmt(late['max'])} m at most "
+        f"({meets(late['max'], t['max'])} {t['max']:g} m); the voltage is at the limit for "
+        f"{fmt(rob['saturation_after_1s']['max'])} s at most after the first second. At "
+        f"100 Hz the median is {fmt(r100['late_error']['q50'])} m "
+        f"({meets(r100['late_error']['q50'], t['median_100'])} {t['median_100']:g} m; "
+        f"plain discrete: {fmt(m['rate_100']['discrete-nominal']['late_error']['q50'])} m). "
+        f"On the nominal vehicle it is {fmt(nominal['discrete']['late_error'])} m at 1 kHz "
+        f"and {fmt(r100['nominal_late_error'])} m at 100 Hz, against "
+        f"{fmt(nominal['discrete-nominal']['late_error'])} m and "
+        f"{fmt(m['rate_100']['discrete-nominal']['nominal_late_error'])} m for the plain "
+        f"design, with a chattering index of {fmt(nominal['discrete']['chattering'])} V/s "
+        f"against {fmt(nominal['discrete-nominal']['chattering'])} V/s.")
+    loads = m["loads"]
+    load_text = "Under time-varying loads the robust discrete design's median late error is " + \
+        ", ".join(f"{fmt(d['late_error']['q50'])} m ({d['kind']}, {d['amplitude']:g} N m"
+                  + (f" at {d['frequency']:g} Hz" if d["kind"] == "sine" else "")
+                  + f"; {d['failures']} failures)" for d in loads.values()) + "."
+    sw = m["uncertainty_sweep"]
+    sweep_text = (
+        f"With larger parameter errors ({sw['runs']} vehicles each, the same load): "
+        + ", ".join(f"+-{100 * float(rel):g} %: median {fmt(d['late_error']['q50'])} m, max "
+                    f"{fmt(d['late_error']['max'])} m, {d['failures']} failures"
+                    for rel, d in sw["results"].items())
+        + ". The largest error it holds (median <= 2e-4 m, none above 1e-2 m, no failure) is "
+        + (f"+-{100 * sw['largest_held']:g} %" if sw["largest_held"] is not None else
+           "below +-20 %") + ".")
+    noise = m["noise"]
+    noise_rows = []
+    for name, setting in noise["settings"].items():
+        for row in setting["rows"]:
+            value = row[setting["parameter"]]
+            noise_rows.append([label[name], f"{setting['parameter']} = "
+                               + (f"{value:g} rad/s" if value else "default"),
+                               fmt(row["nominal"]["late_error"]),
+                               fmt(row["nominal"]["chattering"]),
+                               fmt(row["uncertain"]["late_error"]),
+                               fmt(row["uncertain"]["chattering"])])
+    noise_rows.append([label["discrete-nominal"], "-", fmt(noise["discrete-nominal"]["late_error"]),
+                       fmt(noise["discrete-nominal"]["chattering"]), "-", "-"])
+    noise_table = markdown_table(
+        ["design", "setting", "nominal: late error [m]", "nominal: chattering [V/s]",
+         f"+-{100 * uncertainty:g} %, {load:g} N m: late error [m]", "chattering [V/s]"],
+        noise_rows, align="llrrrr")
+    lv = noise["levels"]
+    noise_intro = (
+        f"Noise ({noise['runs']} vehicles each, medians): {lv['voltage']:g} V on each "
+        f"voltage, and on the measured state {lv['position']:g} m, {lv['heading']:g} rad, "
+        f"{lv['speed']:g} m/s, {lv['acceleration']:g} m/s^2, {lv['yaw_rate']:g} rad/s, "
+        f"{lv['yaw_acceleration']:g} rad/s^2.")
+    robust_rows = [label[k] for k, d in designs.items()
+                   if d["late_error"]["q50"] is not None
+                   and d["late_error"]["q50"] <= LOST_TRACKING and d["failures"] == 0]
+    apart = m["causes_apart_late_error_median"]
+    push, s_eq = m["load_equivalent_jerk"], m["s3_to_balance_load"]
+    sw_d, bl_d, eso_d = (designs["continuous-switching"], designs["continuous-boundary"],
+                         designs["continuous-eso"])
+    switching_text = (
+        f"The switching gain sized from the uncertainty bound gives a median late error of "
+        f"{fmt(sw_d['late_error']['q50'])} m with a chattering index of "
+        f"{fmt(sw_d['chattering']['q50'])} V/s and {fmt(sw_d['saturation_after_1s']['q50'])} s at "
+        f"the voltage limit (median); with the boundary layer "
+        f"{fmt(bl_d['late_error']['q50'])} m and {fmt(bl_d['chattering']['q50'])} V/s; the "
+        f"observer {fmt(eso_d['late_error']['q50'])} m and {fmt(eso_d['chattering']['q50'])} V/s.")
+    back = (late["q50"] is not None and late["q50"] <= 2.0 * nominal["discrete"]["late_error"])
+    calm = nominal["discrete"]["chattering"] <= 1.5 * nominal["discrete-nominal"]["chattering"]
+    unfiltered = noise["settings"]["discrete"]["rows"][0]["nominal"]["chattering"]
+    noisy_plain = noise["discrete-nominal"]["chattering"]
+    robust_text = (
+        "The robust discrete design " + ("brings the uncertain vehicles back to the nominal "
+                                         "accuracy" if back else "does not bring the uncertain "
+                                         "vehicles back to the nominal accuracy")
+        + f" (median {fmt(late['q50'])} m against {fmt(nominal['discrete']['late_error'])} m "
+        f"nominal), " + ("at no cost in chattering on the noise-free vehicle"
+                          if calm else "at a cost in chattering on the noise-free vehicle")
+        + f" ({fmt(nominal['discrete']['chattering'])} against "
+        f"{fmt(nominal['discrete-nominal']['chattering'])} V/s). Its price is noise: with the "
+        f"measurement noise above its unfiltered estimate passes the noise to the voltages "
+        f"(chattering {fmt(unfiltered)} V/s against {fmt(noisy_plain)} V/s for the plain "
+        f"design), and filtering the estimate trades that chattering for robustness (table "
+        f"above).")
+    plain_lost = plain["failures"] > 0.5 * runs
+    verdict = (
+        f"The plain designs {'lose' if plain_lost else 'mostly hold'} the path (median late "
+        f"error {fmt(plain['late_error']['q50'])} m discrete, "
+        f"{fmt(designs['continuous']['late_error']['q50'])} m continuous): they "
+        f"cancel the nominal model and leave the rest to the reaching law; the load alone "
+        f"gives {fmt(apart['load only'])} m, the parameter errors alone "
+        f"{fmt(apart['uncertainty only'])} m (a {load:g} N m load adds {push:.3g} m/s^3 to "
+        f"d2v/dt2, which the improved law balances only at |s3| = {s_eq:.3g}). "
+        + ("Of the designs, " + ", ".join(robust_rows) + " keep every vehicle on the path "
+           f"(late error below {LOST_TRACKING:g} m). " if robust_rows else
+           "No design keeps every vehicle on the path. ")
+        + switching_text + " " + robust_text)
     text = "\n".join([
         "## Robustness (Monte Carlo)", "", "![Robustness](robustness.png)", "",
-        f"Sine (Eq 54), 1 kHz, 20 s, from rest at the origin, {runs} vehicles per row, "
-        f"parameters uniform within +-{100 * uncertainty:g} % of nominal, constant load "
-        f"torque {load:g} N m per wheel, seed {seed}. Each cell: median / 95th "
-        "percentile over the vehicles (reaching times over those that reach 1 % of the peak "
-        "of |s|).", "", *rows, "", paragraph])
+        f"Sine (Eq 54), 1 kHz, 20 s, improved law, from rest at the origin, {runs} vehicles "
+        f"per row, parameters uniform within +-{100 * uncertainty:g} % of nominal, constant "
+        f"load torque {load:g} N m per wheel, seed {seed}. Failures: vehicles that lost the "
+        f"path (late error above {LOST_TRACKING:g} m) or diverged. Chattering: total "
+        "variation of the voltage per second, mean of the two wheels. Designs: "
+        "docs/robust.md.", "", *rows, "", target_text, "", load_text, "", sweep_text, "",
+        noise_intro, "", *noise_table, "", verdict])
     return Section(text, {"robustness.png": fig})

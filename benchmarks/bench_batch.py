@@ -1,10 +1,11 @@
 """Benchmarks of the batch engine (run by `make bench`; reported, never asserted).
 
 * throughput in vehicle-steps per second (vehicles x controller samples / wall time) of
-  the compiled kernel for N = 1, 1,000, 10,000, 100,000 (discrete controller, 1 kHz,
+  the compiled kernel for N = 1, 1,000, 10,000, 100,000 (plain discrete design, 1 kHz,
   sine, 20 % parameter uncertainty, constant load; these vehicles lose the path, see the
   robustness report, which does not change the cost of a step), against the project's
-  single-run pure-Python path, and once with noise (random draws cost);
+  single-run pure-Python path, once with noise (random draws cost), and for each robust
+  design;
 * first-ever compile time (fresh cache, separate process) and the warm cold start of
   `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
 * peak memory (max RSS) of a process running N = 100,000 vehicles.
@@ -31,13 +32,13 @@ NOISY = dict(SPEC, noise=Noise(voltage=0.05), disturbance=Disturbance("random", 
 
 
 def throughput(n_vehicles: int, duration: float, spec: dict = SPEC,
-               repeat: int = 3) -> tuple[float, float]:
+               repeat: int = 3, controller: str = "discrete-nominal") -> tuple[float, float]:
     """(median, best) over ``repeat`` runs, vehicle-steps per second."""
-    run_montecarlo(REF, runs=1, duration=0.01, **spec)  # load the compiled kernel
+    run_montecarlo(REF, runs=1, duration=0.01, controller=controller, **spec)  # load it
     rates = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        run_montecarlo(REF, runs=n_vehicles, duration=duration, **spec)
+        run_montecarlo(REF, runs=n_vehicles, duration=duration, controller=controller, **spec)
         wall = time.perf_counter() - t0
         rates.append(n_vehicles * (int(round(duration * 1000)) + 1) / wall)
     return statistics.median(rates), max(rates)
@@ -63,7 +64,7 @@ def main() -> None:
     simulate(REF, duration=20.0)
     single = 20_001 / (time.perf_counter() - t0)
     print(f"  single-run pure-Python path: {single:.3g} vehicle-steps/s")
-    print("  throughput, vehicle-steps/s (median / best of 3):")
+    print("  throughput, vehicle-steps/s (median / best of 3), plain discrete design:")
     for n_vehicles, duration in ((1, 20.0), (1000, 20.0), (10_000, 5.0), (100_000, 0.5)):
         med, best = throughput(n_vehicles, duration)
         print(f"    N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {med:.3g} / {best:.3g} "
@@ -71,6 +72,10 @@ def main() -> None:
     med, best = throughput(10_000, 5.0, NOISY)
     print(f"    N =   10000,  5.0 s at 1 kHz, voltage noise and a random load: "
           f"{med:.3g} / {best:.3g}")
+    print("  throughput of the robust designs, N = 10000, 5.0 s at 1 kHz (target >= 8e6):")
+    for name in ("discrete", "continuous-switching", "continuous-boundary", "continuous-eso"):
+        med, best = throughput(10_000, 5.0, controller=name)
+        print(f"    {name:<22s} {med:.3g} / {best:.3g}")
     with tempfile.TemporaryDirectory() as out:
         starts = []
         for _ in range(3):

@@ -17,16 +17,23 @@ import platform
 import statistics
 import time
 
-from agvsmc import SMCController, VehicleParams, make_trajectory, simulate
+from agvsmc import VehicleParams, make_trajectory, simulate
 from agvsmc.plant import DiscretePlant
 
-TARGETS = {("discrete", 1000.0): 2e-4, ("discrete", 100.0): 1.5e-3}
+TARGETS = {("discrete", 1000.0): 2e-4, ("discrete", 100.0): 1.5e-3,
+           ("discrete-nominal", 1000.0): 2e-4, ("discrete-nominal", 100.0): 1.5e-3}
 
 
-def step_times(mode: str, n: int = 50_000) -> tuple[float, float]:
+def step_times(name: str, n: int = 50_000) -> tuple[float, float]:
+    from agvsmc import make_controller
+
     ref = make_trajectory("sine")
-    ctrl = SMCController(ref, rate_hz=1000.0, mode=mode)
+    ctrl = make_controller(name, ref, rate_hz=1000.0)
     plant = DiscretePlant.from_params(VehicleParams(), ctrl.dt)
+    state = (0.0,) * 7
+    for k in range(2000):  # warm-up (caches, allocator), not timed
+        state = plant.step(state, *ctrl.step(k * 1e-3, state))
+    ctrl.reset()
     state = (0.0,) * 7
     times = []
     clock = time.perf_counter_ns
@@ -42,19 +49,19 @@ def step_times(mode: str, n: int = 50_000) -> tuple[float, float]:
 def main() -> None:
     print(f"agvsmc controller benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
-    for mode in ("discrete", "continuous"):
-        med, p99 = step_times(mode)
-        print(f"  step() {mode:<10s} median {med:6.2f} us   p99 {p99:6.2f} us   "
+    for name in ("discrete", "discrete-nominal", "continuous", "continuous-eso"):
+        med, p99 = step_times(name)
+        print(f"  step() {name:<16s} median {med:6.2f} us   p99 {p99:6.2f} us   "
               f"(target: median <= 20 us)")
     ref = make_trajectory("sine")
     print("  sine, 20 s, improved law: late error = max position error over [10, 20] s")
-    for mode in ("discrete", "continuous"):
+    for mode in ("discrete", "discrete-nominal", "continuous"):
         for rate in (1000.0, 100.0):
             m = simulate(ref, rate_hz=rate, controller=mode).metrics
             target = TARGETS.get((mode, rate))
             verdict = "" if target is None else (
                 f"  target <= {target:g}: {'met' if m['position_error_late_max'] <= target else 'MISSED'}")
-            print(f"    {mode:<10s} {rate:6.0f} Hz  late error {m['position_error_late_max']:.3e} m"
+            print(f"    {mode:<16s} {rate:6.0f} Hz  late error {m['position_error_late_max']:.3e} m"
                   f"  peak {m['peak_voltage']:5.2f} V  saturated "
                   f"{m['saturation_time_left'] + m['saturation_time_right']:.3g} s{verdict}")
     runs = []

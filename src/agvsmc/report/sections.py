@@ -366,6 +366,10 @@ DESIGN_LABELS = {"discrete-nominal": "plain discrete", "discrete": "robust discr
 ROBUST_TARGETS = {"median": 2e-4, "q95": 5e-4, "max": 1e-2, "median_100": 1.5e-3}
 
 
+def _failures(n: int) -> str:
+    return f"{n} failure" if n == 1 else f"{n} failures"
+
+
 @_section("robustness", "robustness.png")
 def robustness_section(res: StudyResult) -> Section:
     """The robustness Monte Carlo: the designs side by side, the robust discrete design
@@ -421,12 +425,12 @@ def robustness_section(res: StudyResult) -> Section:
     load_text = "Under time-varying loads the robust discrete design's median late error is " + \
         ", ".join(f"{fmt(d['late_error']['q50'])} m ({d['kind']}, {d['amplitude']:g} N m"
                   + (f" at {d['frequency']:g} Hz" if d["kind"] == "sine" else "")
-                  + f"; {d['failures']} failures)" for d in loads.values()) + "."
+                  + f"; {_failures(d['failures'])})" for d in loads.values()) + "."
     sw = m["uncertainty_sweep"]
     sweep_text = (
         f"With larger parameter errors ({sw['runs']} vehicles each, the same load): "
         + ", ".join(f"+-{100 * float(rel):g} %: median {fmt(d['late_error']['q50'])} m, max "
-                    f"{fmt(d['late_error']['max'])} m, {d['failures']} failures"
+                    f"{fmt(d['late_error']['max'])} m, {_failures(d['failures'])}"
                     for rel, d in sw["results"].items())
         + ". The largest error it holds (median <= 2e-4 m, none above 1e-2 m, no failure) is "
         + (f"+-{100 * sw['largest_held']:g} %" if sw["largest_held"] is not None else

@@ -4,8 +4,8 @@
   the compiled kernel for N = 1, 1,000, 10,000, 100,000 (plain discrete design, 1 kHz,
   sine, 20 % parameter uncertainty, constant load; these vehicles lose the path, see the
   robustness report, which does not change the cost of a step), against the project's
-  single-run pure-Python path, once with noise (random draws cost), and for each robust
-  design;
+  single-run pure-Python path, once with noise (random draws cost), and every design
+  in turn (plain and robust, interleaved round by round: the machine's drift hits all alike);
 * first-ever compile time (fresh cache, separate process) and the warm cold start of
   `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
 * peak memory (max RSS) of a process running N = 100,000 vehicles.
@@ -44,6 +44,28 @@ def throughput(n_vehicles: int, duration: float, spec: dict = SPEC,
     return statistics.median(rates), max(rates)
 
 
+DESIGNS = ("discrete-nominal", "discrete", "continuous-switching", "continuous-boundary",
+           "continuous-eso")
+
+
+def compare_designs(names, n_vehicles: int, duration: float, rounds: int = 5) -> dict:
+    """Per design ``(median, best, median ratio to names[0])`` of the throughput, the designs
+    run in turn within each round so that the machine's drift hits them alike."""
+    for name in names:
+        run_montecarlo(REF, runs=1, duration=0.01, controller=name, **SPEC)  # load it
+    rates = {name: [] for name in names}
+    for _ in range(rounds):
+        for name in names:
+            t0 = time.perf_counter()
+            run_montecarlo(REF, runs=n_vehicles, duration=duration, controller=name, **SPEC)
+            rates[name].append(n_vehicles * (int(round(duration * 1000)) + 1)
+                               / (time.perf_counter() - t0))
+    base = rates[names[0]]
+    return {name: (statistics.median(r), max(r),
+                   statistics.median(a / b for a, b in zip(r, base)))
+            for name, r in rates.items()}
+
+
 def subprocess_seconds(code: str, env: dict | None = None) -> float:
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
@@ -72,10 +94,11 @@ def main() -> None:
     med, best = throughput(10_000, 5.0, NOISY)
     print(f"    N =   10000,  5.0 s at 1 kHz, voltage noise and a random load: "
           f"{med:.3g} / {best:.3g}")
-    print("  throughput of the robust designs, N = 10000, 5.0 s at 1 kHz (target >= 8e6):")
-    for name in ("discrete", "continuous-switching", "continuous-boundary", "continuous-eso"):
-        med, best = throughput(10_000, 5.0, controller=name)
-        print(f"    {name:<22s} {med:.3g} / {best:.3g}")
+    print("  each design, N = 10000, 5.0 s at 1 kHz, interleaved (one run of each per round, "
+          "5 rounds;\n  target >= 1e7 plain, >= 8e6 robust): median / best, and the median "
+          "per-round ratio to the plain design")
+    for name, (med, best, ratio) in compare_designs(DESIGNS, 10_000, 5.0).items():
+        print(f"    {name:<22s} {med:.3g} / {best:.3g}   x{ratio:.2f}")
     with tempfile.TemporaryDirectory() as out:
         starts = []
         for _ in range(3):

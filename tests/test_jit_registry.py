@@ -121,3 +121,14 @@ def test_compiled_twin_refuses_a_function_that_is_not_a_twin():
         _jit.compiled_twin(not_a_twin)
     assert str(exc.value) == (f"{__name__}.not_a_twin is not marked as a compiled twin "
                               f"(agvsmc._jit.twin)")
+
+
+def test_the_controller_step_is_compiled_into_the_loop_and_others_are_not():
+    """smc_step is an inlined twin (numba inline="always"); an ordinary twin is not. That it
+    gives the same numbers is the batch = single-run tests' job."""
+    import agvsmc.sim  # noqa: F401  (registers the loop's twins)
+
+    built = _jit.compiled()
+    assert built.smc_step.targetoptions.get("inline") == "always"
+    assert "inline" not in built.plant_step.targetoptions
+    assert "inline" not in built.metrics_step.targetoptions

@@ -46,6 +46,7 @@ __all__ = ["twin", "twins", "register_dispatch", "compiled", "compiled_twin", "b
 
 _TWINS: dict[str, Callable] = {}
 _DISPATCHED: set[str] = set()  # twins that a dispatch builder calls by code
+_INLINED: set[str] = set()  # twins compiled into their callers (numba inline="always")
 _DISPATCH: dict[str, Callable] = {}
 _OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
 _GENERATION = [0]  # bumped whenever the set of twins or dispatchers changes
@@ -78,6 +79,28 @@ def twin(fn: Callable, *, dispatched: bool = False) -> Callable:
     RuntimeError
         Another function of that name is a twin already.
     """
+    return _register(fn, dispatched=dispatched, inline=False)
+
+
+def inlined_twin(fn: Callable) -> Callable:
+    """:func:`twin` compiled into each caller (numba ``inline="always"``), for a large
+    function called once per sample from the batch loop (a controller's step): the call,
+    its record arguments and results then cost nothing. Same numbers.
+
+    Parameters
+    ----------
+    fn : callable
+        As for :func:`twin`.
+
+    Returns
+    -------
+    callable
+        ``fn``.
+    """
+    return _register(fn, dispatched=False, inline=True)
+
+
+def _register(fn: Callable, *, dispatched: bool, inline: bool) -> Callable:
     name = fn.__name__
     with _LOCK:
         other = _TWINS.get(name)
@@ -90,6 +113,10 @@ def twin(fn: Callable, *, dispatched: bool = False) -> Callable:
             _GENERATION[0] += 1
         if dispatched:
             _DISPATCHED.add(name)
+        if inline:
+            _INLINED.add(name)
+        else:
+            _INLINED.discard(name)
     return fn
 
 
@@ -294,7 +321,8 @@ def _jit(g: Callable, folder: Path) -> Callable:
     saved = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(folder)
     try:
-        return numba.njit(**{**_OPTIONS, "cache": cache})(g)
+        inline = {"inline": "always"} if g.__name__ in _INLINED else {}
+        return numba.njit(**{**_OPTIONS, "cache": cache, **inline})(g)
     finally:
         numba.config.CACHE_DIR = saved
 

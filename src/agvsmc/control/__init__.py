@@ -5,7 +5,7 @@
 from .base import (CONTROLLERS, ControlOutput, Controller, ControllerSpec, MAX_RATE_HZ,
                    MIN_RATE_HZ, check_state, controller_spec, make_controller,
                    register_controller)
-from .._jit import twin
+from .._jit import inlined_twin, twin
 from .robust import Envelope, RobustTuning, disturbance_bounds
 from .smc import Gains, NominalDrive, SMCController, SMCDesign, SMCMemory, ZOHModel, smc_step
 
@@ -13,4 +13,4 @@ __all__ = ["CONTROLLERS", "ControlOutput", "Controller", "ControllerSpec", "MAX_
            "MIN_RATE_HZ", "check_state", "controller_spec", "make_controller",
            "register_controller", "Gains", "SMCMemory", "NominalDrive", "SMCController",
            "RobustTuning", "Envelope", "disturbance_bounds",
-           "SMCDesign", "ZOHModel", "smc_step", "twin"]
+           "SMCDesign", "ZOHModel", "smc_step", "twin", "inlined_twin"]

@@ -165,7 +165,7 @@ _ZERO_ZOH = ZOHModel(((0.0, 0.0), (0.0, 0.0)), (0.0, 0.0),
                      ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
 
 
-@_jit.twin
+@_jit.inlined_twin
 def smc_step(d, memory, t, x, xd, yd):
     """One step of the double closed-loop SMC as a pure function of plain numbers.
 

@@ -109,6 +109,10 @@ def main() -> None:
             starts.append(time.perf_counter() - t0)
     print(f"  cold start of `agvsmc simulate` (20 s at 1 kHz, whole process, median of 3): "
           f"{statistics.median(starts):.2f} s")
+    # a process of its own that only loads the kernel first: a compile would count otherwise
+    subprocess_seconds("from agvsmc.sim import run_montecarlo; from agvsmc import "
+                       "make_trajectory; run_montecarlo(make_trajectory('sine'), runs=1, "
+                       "duration=0.01)")
     out = subprocess.run([sys.executable, "-c",
                           "import resource\n"
                           "from agvsmc.sim import run_montecarlo\n"

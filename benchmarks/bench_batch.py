@@ -8,6 +8,8 @@
   in turn (plain and robust, interleaved round by round: the machine's drift hits all alike);
 * first-ever compile time (fresh cache, separate process) and the warm cold start of
   `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
+* a waypoint route (warehouse-loop) in the batch engine, and the time to build a
+  1,000-waypoint route;
 * peak memory (max RSS) of a process running N = 100,000 vehicles.
 """
 
@@ -22,8 +24,10 @@ import tempfile
 import time
 
 import numba
+import numpy as np
 
 from agvsmc import make_trajectory, simulate
+from agvsmc.paths import from_waypoints
 from agvsmc.sim import Disturbance, Noise, Uncertainty, run_montecarlo
 
 REF = make_trajectory("sine")
@@ -99,6 +103,24 @@ def main() -> None:
           "per-round ratio to the plain design")
     for name, (med, best, ratio) in compare_designs(DESIGNS, 10_000, 5.0).items():
         print(f"    {name:<22s} {med:.3g} / {best:.3g}   x{ratio:.2f}")
+    route = make_trajectory("warehouse-loop")
+    rates = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run_montecarlo(route, runs=10_000, duration=5.0, **SPEC)
+        rates.append(10_000 * 5001 / (time.perf_counter() - t0))
+    print(f"  waypoint route (warehouse-loop), N = 10000, 5.0 s at 1 kHz, robust discrete "
+          f"(target >= 7e6): {statistics.median(rates):.3g} / {max(rates):.3g}")
+    rng = np.random.default_rng(0)
+    heading = np.cumsum(rng.uniform(-1.5, 1.5, 999))
+    steps = rng.uniform(1.0, 5.0, 999)[:, None] * np.c_[np.cos(heading), np.sin(heading)]
+    points = np.vstack([[0.0, 0.0], np.cumsum(steps, axis=0)])
+    builds = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        from_waypoints(points)
+        builds.append(time.perf_counter() - t0)
+    print(f"  building a 1,000-waypoint route (target <= 1 s): {statistics.median(builds):.3f} s")
     with tempfile.TemporaryDirectory() as out:
         starts = []
         for _ in range(3):

@@ -202,7 +202,7 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
 
 @pytest.mark.parametrize("argv,message", [
     (["--trajectory", "spiral"], "unknown trajectory 'spiral'; choose from line, sine, function, "
-                                 "circle, figure-eight"),
+                                 "circle, figure-eight, l-turn, lane-change, warehouse-loop"),
     (["--x", "t"], "--x needs --y"),
     (["--trajectory", "sine", "--y", "t"], "--y goes with --x, not with --trajectory"),
     (["--x", "t", "--y", "t.__class__"], "--y: attribute access 't.__class__' at column 1 is "

@@ -84,7 +84,7 @@ def test_unknown_trajectory():
     with pytest.raises(ParameterError) as exc:
         make_trajectory("spiral")
     assert str(exc.value) == ("unknown trajectory 'spiral'; choose from line, sine, function, "
-                              "circle, figure-eight")
+                              "circle, figure-eight, l-turn, lane-change, warehouse-loop")
 
 
 @pytest.mark.parametrize("text,message", [

@@ -24,7 +24,8 @@ from .laws import (  # noqa: E402
     QuickPowerLaw, ReachingLaw, ReachingTrajectory, make_law, register_law,
 )
 from .plant import DiscretePlant, State, VehicleParams  # noqa: E402
-from .paths import Reference, Setpoint, Trajectory, make_trajectory  # noqa: E402
+from .paths import (Reference, Setpoint, Trajectory, WaypointPath,  # noqa: E402
+                    make_trajectory)
 from .control import (  # noqa: E402
     CONTROLLERS, ControlOutput, Controller, Gains, SMCController, make_controller,
     register_controller,
@@ -39,7 +40,7 @@ __all__ = [
     "LAWS", "ReachingLaw", "ReachingTrajectory", "make_law", "register_law", "ConstantLaw",
     "ExponentialLaw", "PowerLaw", "QuickPowerLaw", "DoublePowerLaw", "ImprovedLaw",
     "VehicleParams", "State", "DiscretePlant",
-    "Reference", "Setpoint", "Trajectory", "make_trajectory",
+    "Reference", "Setpoint", "Trajectory", "WaypointPath", "make_trajectory",
     "CONTROLLERS", "Controller", "ControlOutput", "Gains", "SMCController",
     "make_controller", "register_controller",
     "DivergenceError", "Disturbance", "Noise", "RunConfig", "SimulationResult",

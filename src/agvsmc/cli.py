@@ -133,11 +133,12 @@ def _experiments_epilog() -> str:
 
 def _run_epilog(montecarlo: bool) -> str:
     from .control import CONTROLLERS, Gains, RobustTuning
-    from .paths import TRAJECTORIES
+    from .paths import ROUTES, TRAJECTORIES
     from .plant import VehicleParams
 
     lines = ["built-in trajectories (--trajectory):"]
-    lines += _entries(((name, desc) for name, (_, _, desc) in TRAJECTORIES.items()), 12)
+    lines += _entries(((name, desc) for name, (_, _, desc) in TRAJECTORIES.items()), 16)
+    lines += _entries(((name, f"route: {desc}") for name, (_, desc) in ROUTES.items()), 16)
     lines += ["", "expressions (--x, --y): numbers, t, pi, e, + - * / ** ( ) and the functions",
               "  sin cos tan exp log sqrt abs tanh sinh cosh atan asin acos,",
               "  e.g. --x \"t\" --y \"sin(0.5*t) + 0.5*t + 1\"", "",
@@ -167,7 +168,16 @@ def _run_options() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
     src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
+    src.add_argument("--waypoints", metavar="CSV",
+                     help="a route through the waypoints of a CSV file (x,y[,v_max]; "
+                          "docs/paths.md)")
     p.add_argument("--y", metavar="EXPR", help="Y_d(t) as an expression in t (with --x)")
+    for flag, what, unit, default in (
+            ("--v-max", "speed", "m/s", 1.0), ("--a-max", "acceleration", "m/s^2", 0.5),
+            ("--j-max", "jerk", "m/s^3", 1.0),
+            ("--corner-tolerance", "corner tolerance", "m", 0.1)):
+        p.add_argument(flag, type=number, default=None, metavar=flag[2].upper(),
+                       help=f"route {what} limit, {unit} (routes only; default {default:g})")
     p.add_argument("--law", default="improved", metavar="LAW",
                    help=f"reaching law (default improved): {', '.join(LAWS)}")
     p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
@@ -312,12 +322,23 @@ def _named(cls, pairs, what: str):
 
 
 def _reference(args):
-    from .paths import Trajectory, make_trajectory
+    from .paths import ROUTES, Trajectory, make_trajectory, route_from_csv
 
+    limits = {key: getattr(args, key) for key in ("v_max", "a_max", "j_max",
+                                                 "corner_tolerance")
+              if getattr(args, key) is not None}
+    route = args.waypoints is not None or args.trajectory in ROUTES
+    if limits and not route:
+        flags = ", ".join("--" + key.replace("_", "-") for key in limits)
+        raise UsageError(f"{flags}: for waypoint routes only (--waypoints or a route name)")
+    if args.waypoints is not None:
+        if args.y is not None:
+            raise UsageError("--y goes with --x, not with --waypoints")
+        return route_from_csv(args.waypoints, **limits)
     if args.trajectory is not None:
         if args.y is not None:
             raise UsageError("--y goes with --x, not with --trajectory")
-        return make_trajectory(args.trajectory)
+        return make_trajectory(args.trajectory, **limits)
     if args.y is None:
         raise UsageError("--x needs --y")
     return Trajectory.from_expressions(args.x, args.y)

@@ -2,7 +2,8 @@
 
 :mod:`.base` defines the reference protocol (``derivatives(t)``, optional ``evaluate``)
 and :class:`Setpoint`; :mod:`.trajectories` the paper's references (Eq 53-55) and any
-pair of expressions in ``t``, parsed by the whitelist parser of :mod:`.expressions`.
+pair of expressions in ``t``, parsed by the whitelist parser of :mod:`.expressions`;
+:mod:`.waypoints` routes through waypoints (CSV files, built-in routes), from rest to rest.
 """
 
 from .base import (ORDER, Reference, Setpoint, check_reference, describe_reference,
@@ -10,8 +11,12 @@ from .base import (ORDER, Reference, Setpoint, check_reference, describe_referen
                    sample_reference)
 from .expressions import ExpressionError, parse_expression
 from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
+from .waypoints import (ROUTES, WaypointError, WaypointPath, from_waypoints, make_route,
+                        read_waypoints, route_from_csv)
 
 __all__ = ["ORDER", "Reference", "Setpoint", "check_reference", "describe_reference",
            "is_setpoint", "reference_at", "reference_name", "reference_row", "sample_reference",
            "ExpressionError",
-           "parse_expression", "TRAJECTORIES", "Trajectory", "make_trajectory"]
+           "parse_expression", "TRAJECTORIES", "Trajectory", "make_trajectory", "ROUTES",
+           "WaypointError", "WaypointPath", "from_waypoints", "make_route", "read_waypoints",
+           "route_from_csv"]

@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import ParameterError
 from .base import ORDER
 from .expressions import derivatives, parse_expression
+from .waypoints import ROUTES, from_waypoints, make_route
 
 __all__ = ["Trajectory", "TRAJECTORIES", "make_trajectory", "ORDER"]
 
@@ -84,6 +85,34 @@ class Trajectory:
             the offending token or the limit.
         """
         return _compile(x, y, name)
+
+    @staticmethod
+    def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
+                       corner_tolerance: float = 0.1, name: str = "waypoints"):
+        """A route through waypoints, from rest to rest, C^4 in time: see
+        :func:`agvsmc.paths.waypoints.from_waypoints` (the same parameters).
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 2)
+            Waypoints, m.
+        v_max : float or sequence of float, optional
+            Speed limit (per segment or for the route), m/s.
+        a_max : float, optional
+            Acceleration limit, m/s^2.
+        j_max : float, optional
+            Jerk limit, m/s^3.
+        corner_tolerance : float, optional
+            Largest distance from an interior waypoint, m.
+        name : str, optional
+            Name in reports and error messages.
+
+        Returns
+        -------
+        WaypointPath
+        """
+        return from_waypoints(points, v_max=v_max, a_max=a_max, j_max=j_max,
+                              corner_tolerance=corner_tolerance, name=name)
 
     def __reduce__(self):
         # the compiled functions are rebuilt from the expressions (pickling, processes)
@@ -166,24 +195,34 @@ def _builtin(name: str) -> Trajectory:
     return _compile(x, y, name)
 
 
-def make_trajectory(name: str) -> Trajectory:
-    """A built-in reference by name: one of :data:`TRAJECTORIES`.
+def make_trajectory(name: str, **limits):
+    """A built-in reference by name: one of :data:`TRAJECTORIES` or a route of
+    :data:`~agvsmc.paths.waypoints.ROUTES`.
 
     Parameters
     ----------
     name : str
-        ``line``, ``sine``, ``function``, ``circle`` or ``figure-eight``.
+        ``line``, ``sine``, ``function``, ``circle``, ``figure-eight``, or a route:
+        ``l-turn``, ``lane-change``, ``warehouse-loop``.
+    **limits
+        For a route only: ``v_max``, ``a_max``, ``j_max``, ``corner_tolerance``
+        (:func:`~agvsmc.paths.waypoints.from_waypoints`).
 
     Returns
     -------
-    Trajectory
+    Trajectory or WaypointPath
 
     Raises
     ------
     ParameterError
-        For an unknown name.
+        For an unknown name, or limits given for an expression path.
     """
+    if isinstance(name, str) and name in ROUTES:
+        return make_route(name, **limits)
     if not isinstance(name, str) or name not in TRAJECTORIES:
-        raise ParameterError(
-            f"unknown trajectory {name!r}; choose from {', '.join(TRAJECTORIES)}")
+        raise ParameterError(f"unknown trajectory {name!r}; choose from "
+                             f"{', '.join([*TRAJECTORIES, *ROUTES])}")
+    if limits:
+        raise ParameterError(f"trajectory {name}: {', '.join(limits)} apply to waypoint "
+                             f"routes only")
     return _builtin(name)

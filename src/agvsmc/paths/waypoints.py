@@ -1,0 +1,634 @@
+"""Waypoint routes: from rest at the first waypoint to rest at the last, C^4 in time.
+
+A route is built in two steps (docs/paths.md has the derivation):
+
+* **Geometry, in arc length** ``s``. Straight segments between the waypoints; at each
+  interior waypoint a symmetric corner blend whose curvature is a smooth bump,
+  ``kappa(s) = (dtheta / L) b(s / L)`` with ``b(u) = 140 u^3 (1 - u)^3`` (unit area), so
+  that ``kappa``, ``kappa'`` and ``kappa''`` vanish where the blend meets the straights:
+  the position is C^4 in arc length. The blend length ``L`` is the largest for which the
+  path passes within ``corner_tolerance`` of the waypoint and takes at most 40 % of either
+  adjacent segment.
+* **Timing** ``s(t)``. The speed changes only on straights, by a degree-9 smoothstep
+  ``v0 + (v1 - v0) h(tau / T)`` whose derivatives up to the 4th vanish at both ends (so
+  ``s(t)`` is C^5), its duration ``T`` the shortest that keeps ``|a| <= a_max`` and
+  ``|j| <= j_max``; corners are driven at constant speed, slow enough that the centripetal
+  acceleration ``v^2 kappa <= a_max`` and the jerk ``v^3 sqrt(kappa'^2 + kappa^4) <=
+  j_max``. Forward and backward passes make every speed change fit its straight.
+
+The time derivatives of the position are exact (Faa di Bruno on ``p(s(t))`` with the
+Frenet relations ``T' = kappa N``, ``N' = -kappa T``); a blend's position is the integral
+of its heading, by 24-point Gauss-Legendre quadrature (exact to rounding for these smooth
+integrands). Before ``t = 0`` and after :attr:`WaypointPath.end_time` the reference rests
+at the first and last waypoint.
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from numpy.polynomial import Polynomial
+
+from ..errors import ParameterError
+from .base import ORDER
+
+__all__ = ["WaypointPath", "WaypointError", "from_waypoints", "read_waypoints",
+           "route_from_csv", "ROUTES", "make_route", "MAX_WAYPOINTS", "MAX_TURN_DEG"]
+
+#: Most waypoints a route (or a CSV file) may have.
+MAX_WAYPOINTS = 100_000
+#: Sharpest turn a corner blend can round, degrees (a U-turn has no symmetric blend).
+MAX_TURN_DEG = 170.0
+#: Share of a segment one corner blend may take (the rest is straight, for speed changes).
+_CORNER_SHARE = 0.4
+#: Shortest segment, m: consecutive waypoints closer than this are "repeated".
+_MIN_SEGMENT = 1e-6
+#: The limits are planned to this relative margin below a_max and j_max (the peaks of the
+#: corner bump are found on a grid).
+_MARGIN = 1e-6
+
+# curvature bump b (unit area), its derivatives and integral B; smoothstep h and H = int h
+_B = Polynomial([0, 0, 0, 1, -3, 3, -1]) * 140.0          # 140 u^3 (1 - u)^3
+_DB, _DDB = _B.deriv(), _B.deriv(2)
+_BI = _B.integ()                                          # B(0) = 0, B(1) = 1
+_DH = Polynomial([0, 0, 0, 0, 1, -4, 6, -4, 1]) * 630.0   # h' = 630 u^4 (1 - u)^4
+_H = _DH.integ()                                          # h(0) = 0, h(1) = 1
+_HI = _H.integ()                                          # H(1) = 1/2
+_DDH, _DDDH = _DH.deriv(), _DH.deriv(2)
+_GRID = np.linspace(0.0, 1.0, 4001)
+_H1 = float(np.max(np.abs(_DH(_GRID))))                   # max h' = 630/256
+_H2 = float(np.max(np.abs(_DDH(_GRID))))                  # max h''
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
+_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W           # on [0, 1]
+
+#: Built-in routes: name -> (waypoints in m, description).
+ROUTES = {
+    "l-turn": (((0.0, 0.0), (10.0, 0.0), (10.0, 8.0)),
+               "10 m straight, a 90 degree left corner, 8 m"),
+    "lane-change": (((0.0, 0.0), (10.0, 0.0), (20.0, 3.5), (30.0, 3.5)),
+                    "10 m, a 3.5 m lane change over 10 m, 10 m"),
+    "warehouse-loop": (((0.0, 0.0), (20.0, 0.0), (20.0, 4.0), (2.0, 4.0), (2.0, 8.0),
+                        (20.0, 8.0), (20.0, 12.0), (0.0, 12.0), (0.0, 0.0)),
+                       "a closed loop of aisles 20 m long and 4 m apart, back at the start"),
+}
+
+
+class WaypointError(ParameterError):
+    """A route that cannot be built, or a waypoint file that cannot be read."""
+
+
+def _blend_shape(turn: float) -> tuple[float, float, float, float]:
+    """For a blend of unit length turning by ``turn`` (rad): the tangent distance (from the
+    waypoint to where the blend starts), the distance of its midpoint from the waypoint,
+    the largest curvature and the largest ``sqrt(kappa'^2 + kappa^4)``."""
+    a = abs(turn)
+    # chord along the bisector: int_0^1 cos(turn (B(u) - 1/2)) du; tangent distance d
+    chord = float(np.sum(_GL_W * np.cos(a * (_BI(_GL_X) - 0.5))))
+    d = chord / (2.0 * math.cos(0.5 * a))
+    # midpoint of the blend, frame: start at (-d, 0) heading +x, turning left
+    u = 0.5 * _GL_X
+    th = a * _BI(u)
+    mx = -d + 0.5 * float(np.sum(_GL_W * np.cos(th)))
+    my = 0.5 * float(np.sum(_GL_W * np.sin(th)))
+    k = a * _B(_GRID)
+    dk = a * _DB(_GRID)
+    return d, math.hypot(mx, my), float(np.max(k)), float(np.max(np.sqrt(dk**2 + k**4)))
+
+
+def _transition_time(v0: float, v1: float, a_max: float, j_max: float) -> float:
+    dv = abs(v1 - v0)
+    return max(dv * _H1 / a_max, math.sqrt(dv * _H2 / j_max))
+
+
+def _transition_length(v0: float, v1: float, a_max: float, j_max: float) -> float:
+    return _transition_time(v0, v1, a_max, j_max) * 0.5 * (v0 + v1)
+
+
+def _reach(v0: float, cap: float, length: float, a_max: float, j_max: float) -> float:
+    """The highest speed ``<= cap`` that a speed change from ``v0`` reaches within
+    ``length``."""
+    if cap <= v0 or _transition_length(v0, cap, a_max, j_max) <= length:
+        return cap  # (slowing down is the other pass's business)
+    lo, hi = v0, cap
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if _transition_length(v0, mid, a_max, j_max) <= length:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _cruise(v_in: float, v_out: float, cap: float, length: float, a_max: float,
+            j_max: float) -> float:
+    """The highest speed ``<= cap`` with both speed changes within ``length``."""
+    def fits(v):
+        return (_transition_length(v_in, v, a_max, j_max)
+                + _transition_length(v, v_out, a_max, j_max)) <= length
+
+    lo = max(v_in, v_out)
+    if fits(cap):
+        return cap
+    hi = cap
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if fits(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass(frozen=True, eq=False)
+class WaypointPath:
+    """A route through waypoints, timed from rest to rest (build with
+    :func:`from_waypoints`, ``Trajectory.from_waypoints`` or :func:`make_route`).
+
+    Attributes
+    ----------
+    name : str
+    points : ndarray, shape (n, 2)
+        The waypoints, m.
+    v_max, a_max, j_max : float
+        The limits the timing respects: speed (m/s; the largest of the segments' limits),
+        acceleration (m/s^2, tangential and centripetal) and jerk (m/s^3).
+    corner_tolerance : float
+        The path passes within this distance of each interior waypoint, m.
+    """
+
+    name: str
+    points: np.ndarray
+    v_max: float
+    a_max: float
+    j_max: float
+    corner_tolerance: float
+    segment_v_max: tuple = field(repr=False)
+    # geometry pieces (arc length): start s, length, start x, y, heading, turn (0: straight)
+    _ps: np.ndarray = field(repr=False)
+    _pl: np.ndarray = field(repr=False)
+    _px: np.ndarray = field(repr=False)
+    _py: np.ndarray = field(repr=False)
+    _pth: np.ndarray = field(repr=False)
+    _pturn: np.ndarray = field(repr=False)
+    # timing phases: start t, duration, start s, start speed, speed change
+    _tt: np.ndarray = field(repr=False)
+    _td: np.ndarray = field(repr=False)
+    _ts: np.ndarray = field(repr=False)
+    _tv: np.ndarray = field(repr=False)
+    _tdv: np.ndarray = field(repr=False)
+
+    @property
+    def length(self) -> float:
+        """Arc length of the route, m."""
+        return float(self._ps[-1] + self._pl[-1])
+
+    @property
+    def end_time(self) -> float:
+        """When the reference comes to rest at the last waypoint, s."""
+        return float(self._tt[-1] + self._td[-1])
+
+    @property
+    def end_pose(self) -> tuple[float, float, float]:
+        """``(X, Y, heading)`` at rest at the end: the last waypoint and the heading of
+        the last segment (m, m, rad)."""
+        (x0, y0), (x1, y1) = self.points[-2], self.points[-1]
+        return float(x1), float(y1), math.atan2(y1 - y0, x1 - x0)
+
+    def describe(self) -> dict:
+        """JSON-ready: name, waypoints and limits."""
+        return {"name": self.name, "waypoints": self.points.tolist(),
+                "v_max": list(self.segment_v_max), "a_max": self.a_max, "j_max": self.j_max,
+                "corner_tolerance": self.corner_tolerance}
+
+    def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``((X_d, ..., X_d''''), (Y_d, ..., Y_d''''))`` at time ``t`` (plain floats).
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+
+        Returns
+        -------
+        tuple of two tuples of 5 floats
+        """
+        return _scalar_derivatives(self, float(t))
+
+    def evaluate(self, t) -> np.ndarray:
+        """All derivatives on a time grid.
+
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+            Times, s.
+
+        Returns
+        -------
+        ndarray, shape (2, 5, n)
+            ``[axis (X, Y), derivative order, time]``.
+        """
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1:
+            raise ParameterError(f"{self.name}: evaluate needs times of shape (n,), got "
+                                 f"{t.shape}")
+        out = np.empty((2, ORDER + 1, len(t)))
+        for k, tk in enumerate(t.tolist()):  # the scalar path: one implementation
+            out[0, :, k], out[1, :, k] = _scalar_derivatives(self, tk)
+        return out
+
+
+def _horner(coef: tuple, u: float) -> float:
+    acc = 0.0
+    for c in coef:
+        acc = acc * u + c
+    return acc
+
+
+# the polynomials as plain tuples, highest degree first (for the scalar path)
+_C = {name: tuple(float(c) for c in poly.coef[::-1]) for name, poly in
+      (("B", _B), ("DB", _DB), ("DDB", _DDB), ("BI", _BI), ("H", _H), ("DH", _DH),
+       ("HI", _HI), ("DDH", _DDH), ("DDDH", _DDDH))}
+_NODES = tuple(zip(map(float, _GL_X), map(float, _GL_W)))
+
+
+def _scalar_derivatives(path: WaypointPath, t: float):
+    """:meth:`WaypointPath.derivatives` in plain floats, also behind
+    :meth:`WaypointPath.evaluate` (one implementation: a single run and the batch engine
+    see the same numbers to the bit).
+
+    ``s(t)`` and its derivatives from the timing phase; the geometry at ``s`` (heading,
+    curvature and its two derivatives; the position by quadrature); then Faa di Bruno with
+    ``p' = T, p'' = k N, p''' = k' N - k^2 T, p'''' = (k'' - k^3) N - 3 k k' T``:
+    ``x' = p' s'``, ``x'' = p'' s'^2 + p' s''``,
+    ``x''' = p''' s'^3 + 3 p'' s' s'' + p' s'''``,
+    ``x'''' = p'''' s'^4 + 6 p''' s'^2 s'' + p'' (3 s''^2 + 4 s' s''') + p' s''''``.
+    """
+    if t <= 0.0 or t >= path.end_time:
+        x, y = (path.points[0] if t <= 0.0 else path.points[-1])
+        return (float(x), 0.0, 0.0, 0.0, 0.0), (float(y), 0.0, 0.0, 0.0, 0.0)
+    tt = path._tt
+    j = min(max(bisect.bisect_right(tt, t) - 1, 0), len(tt) - 1)
+    D, v0, dv = float(path._td[j]), float(path._tv[j]), float(path._tdv[j])
+    u = min(max((t - float(tt[j])) / D, 0.0), 1.0)
+    s = float(path._ts[j]) + v0 * u * D + dv * D * _horner(_C["HI"], u)
+    s1 = v0 + dv * _horner(_C["H"], u)
+    s2 = dv * _horner(_C["DH"], u) / D
+    s3 = dv * _horner(_C["DDH"], u) / D**2
+    s4 = dv * _horner(_C["DDDH"], u) / D**3
+    s = min(max(s, 0.0), path.length)
+    ps = path._ps
+    i = min(max(bisect.bisect_right(ps, s) - 1, 0), len(ps) - 1)
+    sig = s - float(ps[i])
+    L, th0, turn = float(path._pl[i]), float(path._pth[i]), float(path._pturn[i])
+    if turn != 0.0:
+        u = sig / L
+        th = th0 + turn * _horner(_C["BI"], u)
+        k = turn / L * _horner(_C["B"], u)
+        dk = turn / L**2 * _horner(_C["DB"], u)
+        ddk = turn / L**3 * _horner(_C["DDB"], u)
+        cx = cy = 0.0
+        for xg, wg in _NODES:
+            a = th0 + turn * _horner(_C["BI"], u * xg)
+            cx += wg * math.cos(a)
+            cy += wg * math.sin(a)
+        x, y = float(path._px[i]) + sig * cx, float(path._py[i]) + sig * cy
+    else:
+        th, k, dk, ddk = th0, 0.0, 0.0, 0.0
+        x = float(path._px[i]) + sig * math.cos(th0)
+        y = float(path._py[i]) + sig * math.sin(th0)
+    T = (math.cos(th), math.sin(th))
+    N = (-T[1], T[0])
+    out = []
+    for a in range(2):
+        p2 = k * N[a]
+        p3 = dk * N[a] - k * k * T[a]
+        p4 = (ddk - k**3) * N[a] - 3.0 * k * dk * T[a]
+        out.append(((x, y)[a], T[a] * s1, p2 * s1**2 + T[a] * s2,
+                    p3 * s1**3 + 3.0 * p2 * s1 * s2 + T[a] * s3,
+                    p4 * s1**4 + 6.0 * p3 * s1**2 * s2 + p2 * (3.0 * s2**2 + 4.0 * s1 * s3)
+                    + T[a] * s4))
+    return out[0], out[1]
+
+
+def _positive(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise WaypointError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise WaypointError(f"{name} must be positive and finite, got {value:g}")
+    return value
+
+
+def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
+                   corner_tolerance: float = 0.1, name: str = "waypoints",
+                   source: str | None = None) -> WaypointPath:
+    """A route through ``points`` from rest to rest (see the module documentation).
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 2)
+        Waypoints ``(x, y)``, m; at least 2, at most :data:`MAX_WAYPOINTS`, no two
+        consecutive ones equal.
+    v_max : float or sequence of float, optional
+        Speed limit, m/s: one for the route, or one per segment (``n - 1``). Default 1.
+    a_max : float, optional
+        Acceleration limit (tangential and centripetal), m/s^2. Default 0.5.
+    j_max : float, optional
+        Jerk limit, m/s^3. Default 1.
+    corner_tolerance : float, optional
+        Largest distance of the path from an interior waypoint, m. Default 0.1.
+    name : str, optional
+        Name in reports and error messages.
+    source : str, optional
+        Where the points come from (a file name), for error messages.
+
+    Returns
+    -------
+    WaypointPath
+
+    Raises
+    ------
+    WaypointError
+        Fewer than 2 or more than :data:`MAX_WAYPOINTS` points, a non-finite value, a
+        repeated consecutive point, a turn sharper than :data:`MAX_TURN_DEG`, or a limit
+        that is not positive and finite.
+    """
+    where = source or name
+    try:
+        pts = np.array(points, dtype=float)
+    except (TypeError, ValueError):
+        raise WaypointError(f"{where}: waypoints must be pairs of numbers (x, y)") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise WaypointError(f"{where}: waypoints must be pairs of numbers (x, y), got shape "
+                            f"{pts.shape}")
+    n = len(pts)
+    if n < 2:
+        raise WaypointError(f"{where}: a route needs at least 2 waypoints, got {n}")
+    if n > MAX_WAYPOINTS:
+        raise WaypointError(f"{where}: at most {MAX_WAYPOINTS} waypoints, got {n}")
+    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
+    if bad.size:
+        x, y = pts[bad[0]]
+        raise WaypointError(f"{where}: waypoint {bad[0] + 1} is not finite: ({x:g}, {y:g})")
+    a_max = _positive("a_max", a_max)
+    j_max = _positive("j_max", j_max)
+    a_plan, j_plan = a_max * (1.0 - _MARGIN), j_max * (1.0 - _MARGIN)
+    tol = _positive("corner_tolerance", corner_tolerance)
+    if np.ndim(v_max) == 0:
+        caps = np.full(n - 1, _positive("v_max", v_max))
+    else:
+        caps = np.array([_positive(f"v_max of segment {i + 1}", v) for i, v in enumerate(v_max)])
+        if len(caps) != n - 1:
+            raise WaypointError(f"{where}: v_max needs one value per segment ({n - 1}), "
+                                f"got {len(caps)}")
+    seg = np.diff(pts, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    short = np.flatnonzero(lengths < _MIN_SEGMENT)
+    if short.size:
+        i = short[0]
+        raise WaypointError(f"{where}: waypoint {i + 2} repeats waypoint {i + 1} "
+                            f"({pts[i, 0]:g}, {pts[i, 1]:g})")
+    heading = np.arctan2(seg[:, 1], seg[:, 0])
+
+    # corners: turn, blend length, tangent distance, constant speed
+    m = n - 2
+    turn = np.zeros(m)
+    d_tan = np.zeros(m)
+    L_blend = np.zeros(m)
+    v_corner = np.zeros(m)
+    for c in range(m):
+        a = math.remainder(heading[c + 1] - heading[c], 2.0 * math.pi)
+        if abs(a) < 1e-12:
+            continue
+        if math.degrees(abs(a)) > MAX_TURN_DEG:
+            raise WaypointError(
+                f"{where}: the corner at waypoint {c + 2} turns {math.degrees(abs(a)):.1f} "
+                f"degrees, more than {MAX_TURN_DEG:g}: it cannot be rounded within "
+                f"corner_tolerance = {tol:g} m")
+        d1, e1, k1, j1 = _blend_shape(a)
+        room = _CORNER_SHARE * min(lengths[c], lengths[c + 1])
+        L = min(tol / e1, room / d1)
+        turn[c], L_blend[c], d_tan[c] = a, L, d1 * L
+        v_corner[c] = min(caps[c], caps[c + 1], math.sqrt(a_plan * L / k1),
+                          (j_plan * L**2 / j1) ** (1.0 / 3.0))
+    for c in range(m):  # a straight (collinear) waypoint: no blend, the slower cap
+        if turn[c] == 0.0:
+            v_corner[c] = min(caps[c], caps[c + 1])
+
+    # straights between corners, and the speeds at their ends
+    start_cut = np.concatenate([[0.0], d_tan])
+    end_cut = np.concatenate([d_tan, [0.0]])
+    straight = lengths - start_cut - end_cut
+    v_in = np.concatenate([[0.0], v_corner])
+    v_out = np.concatenate([v_corner, [0.0]])
+    for i in range(n - 1):  # forward: reachable from the speed before
+        v_out[i] = min(v_out[i], _reach(v_in[i], v_out[i], straight[i], a_plan, j_plan))
+        if i + 1 < n - 1:
+            v_in[i + 1] = v_out[i]
+    for i in range(n - 2, -1, -1):  # backward: able to slow down to the speed after
+        v_in[i] = min(v_in[i], _reach(v_out[i], v_in[i], straight[i], a_plan, j_plan))
+        if i > 0:
+            v_out[i - 1] = v_in[i]
+    v_corner = v_in[1:]
+
+    # phases of the timing, and pieces of the geometry
+    tt, td, ts, tv, tdv = [], [], [], [], []
+    ps, pl, px, py, pth, pturn = [], [], [], [], [], []
+    t_now = s_now = 0.0
+
+    def phase(duration, v0, v1):
+        nonlocal t_now, s_now
+        if duration <= 0.0:
+            return
+        tt.append(t_now), td.append(duration), ts.append(s_now), tv.append(v0)
+        tdv.append(v1 - v0)
+        t_now += duration
+        s_now += duration * 0.5 * (v0 + v1)
+
+    def move(length, v0, v1):
+        if length <= 0.0:
+            return
+        if v0 == v1:
+            if v0 <= 0.0:
+                raise WaypointError(f"{where}: cannot move {length:g} m at zero speed")
+            phase(length / v0, v0, v0)
+        else:
+            phase(_transition_time(v0, v1, a_plan, j_plan), v0, v1)
+
+    for i in range(n - 1):
+        x0, y0 = pts[i] + start_cut[i] * seg[i] / lengths[i]
+        ps.append(s_now), pl.append(straight[i]), px.append(x0), py.append(y0)
+        pth.append(heading[i]), pturn.append(0.0)
+        vc = _cruise(v_in[i], v_out[i], caps[i], straight[i], a_plan, j_plan)
+        up = _transition_length(v_in[i], vc, a_plan, j_plan)
+        down = _transition_length(vc, v_out[i], a_plan, j_plan)
+        s_end = s_now + straight[i]
+        move(up, v_in[i], vc)
+        move(max(straight[i] - up - down, 0.0), vc, vc)
+        move(down, vc, v_out[i])
+        s_now = s_end  # rounding of the sums above: the geometry is the reference
+        if i < m and turn[i] != 0.0:
+            xc, yc = pts[i + 1] - d_tan[i] * seg[i] / lengths[i]
+            ps.append(s_now), pl.append(L_blend[i]), px.append(xc), py.append(yc)
+            pth.append(heading[i]), pturn.append(turn[i])
+            move(L_blend[i], v_corner[i], v_corner[i])
+    if not tt:
+        raise WaypointError(f"{where}: the route has no length")
+    arr = np.asarray
+    keep = arr(pl) > 0.0
+    return WaypointPath(
+        name=name, points=pts, v_max=float(np.max(caps)), a_max=a_max, j_max=j_max,
+        corner_tolerance=tol, segment_v_max=tuple(map(float, caps)),
+        _ps=arr(ps)[keep], _pl=arr(pl)[keep], _px=arr(px)[keep], _py=arr(py)[keep],
+        _pth=arr(pth)[keep], _pturn=arr(pturn)[keep],
+        _tt=arr(tt), _td=arr(td), _ts=arr(ts), _tv=arr(tv), _tdv=arr(tdv))
+
+
+def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
+    """Waypoints from a CSV file (format in docs/paths.md).
+
+    A header row names the columns: ``x`` and ``y`` (m), optional ``v_max`` (m/s, the
+    limit of the segment that starts at that row; empty: none given, the last row's is
+    not used). Blank lines and lines starting with ``#`` are skipped.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    points : ndarray, shape (n, 2)
+    v_max : ndarray, shape (n - 1,), or None
+        Per segment, NaN where the file gives none; None without a ``v_max`` column.
+
+    Raises
+    ------
+    WaypointError
+        One line naming the file, the line and the column: unreadable file, missing
+        column, non-numeric or non-finite value, fewer than 2 or more than
+        :data:`MAX_WAYPOINTS` rows.
+    """
+    name = os.fspath(path)
+    try:
+        handle = open(name, newline="", encoding="utf-8")
+    except OSError as exc:
+        raise WaypointError(f"{name}: cannot read ({exc.strerror or exc})") from None
+    rows, speeds = [], []
+    with handle:
+        reader = csv.reader(handle)
+        header = None
+        try:
+            for record in reader:
+                line = reader.line_num
+                if not record or not "".join(record).strip() or \
+                        record[0].lstrip().startswith("#"):
+                    continue
+                if header is None:
+                    header = [h.strip().lower() for h in record]
+                    for col in ("x", "y"):
+                        if col not in header:
+                            raise WaypointError(f"{name}: line {line}: missing column {col!r} "
+                                                f"(the header must name x and y)")
+                    ix, iy = header.index("x"), header.index("y")
+                    iv = header.index("v_max") if "v_max" in header else None
+                    continue
+                if len(rows) >= MAX_WAYPOINTS:
+                    raise WaypointError(f"{name}: more than {MAX_WAYPOINTS} waypoints")
+                values = []
+                for col, j in (("x", ix), ("y", iy), ("v_max", iv)):
+                    if j is None:
+                        continue
+                    text = record[j].strip() if j < len(record) else ""
+                    if col == "v_max" and text == "":
+                        values.append(math.nan)
+                        continue
+                    try:
+                        if not text.isascii() or "_" in text:
+                            raise ValueError
+                        value = float(text)
+                    except ValueError:
+                        raise WaypointError(f"{name}: line {line}, column {col}: not a number: "
+                                            f"{text!r}") from None
+                    if not math.isfinite(value) or (col == "v_max" and value <= 0.0):
+                        raise WaypointError(f"{name}: line {line}, column {col}: must be "
+                                            f"{'positive and ' if col == 'v_max' else ''}"
+                                            f"finite, got {text!r}")
+                    values.append(value)
+                rows.append((values[0], values[1], line))
+                if iv is not None:
+                    speeds.append(values[2])
+        except csv.Error as exc:
+            raise WaypointError(f"{name}: line {reader.line_num}: {exc}") from None
+        except UnicodeDecodeError:
+            raise WaypointError(f"{name}: not a UTF-8 text file") from None
+    if header is None:
+        raise WaypointError(f"{name}: empty (a header x,y and at least 2 waypoints)")
+    if len(rows) < 2:
+        raise WaypointError(f"{name}: a route needs at least 2 waypoints, got {len(rows)}")
+    for (xa, ya, _), (xb, yb, line) in zip(rows, rows[1:]):
+        if math.hypot(xb - xa, yb - ya) < _MIN_SEGMENT:
+            raise WaypointError(f"{name}: line {line}: repeats the waypoint before it "
+                                f"({xb:g}, {yb:g})")
+    points = np.array([(x, y) for x, y, _ in rows])
+    return points, (np.array(speeds[:-1]) if header and "v_max" in header else None)
+
+
+def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float = 0.5,
+                   j_max: float = 1.0, corner_tolerance: float = 0.1) -> WaypointPath:
+    """:func:`read_waypoints` then :func:`from_waypoints`; a segment without its own
+    ``v_max`` in the file gets ``v_max``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV file.
+    v_max, a_max, j_max, corner_tolerance : float, optional
+        As for :func:`from_waypoints` (``v_max``: where the file gives none).
+
+    Returns
+    -------
+    WaypointPath
+
+    Raises
+    ------
+    WaypointError
+        As :func:`read_waypoints` and :func:`from_waypoints`, naming the file.
+    """
+    points, speeds = read_waypoints(path)
+    cap = _positive("v_max", v_max)
+    caps = cap if speeds is None else np.where(np.isnan(speeds), cap, speeds)
+    name = os.path.splitext(os.path.basename(os.fspath(path)))[0] or "waypoints"
+    return from_waypoints(points, v_max=caps, a_max=a_max, j_max=j_max,
+                          corner_tolerance=corner_tolerance, name=name,
+                          source=os.fspath(path))
+
+
+def make_route(name: str, **limits) -> WaypointPath:
+    """A built-in route of :data:`ROUTES` (``l-turn``, ``lane-change``, ``warehouse-loop``).
+
+    Parameters
+    ----------
+    name : str
+        The route.
+    **limits
+        ``v_max``, ``a_max``, ``j_max``, ``corner_tolerance`` as for :func:`from_waypoints`.
+
+    Returns
+    -------
+    WaypointPath
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name.
+    """
+    if name not in ROUTES:
+        raise ParameterError(f"unknown route {name!r}; choose from {', '.join(ROUTES)}")
+    return from_waypoints(ROUTES[name][0], name=name, **limits)

@@ -1,0 +1,284 @@
+"""Waypoint routes (agvsmc.paths.waypoints, docs/paths.md): exact derivatives, C^4 at every
+knot, the limits, the corners, the CSV format and its errors, and arriving at rest."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from agvsmc import Trajectory, WaypointPath, make_trajectory, run_batch, simulate
+from agvsmc.paths import ROUTES, WaypointError, from_waypoints, read_waypoints, route_from_csv
+from agvsmc.paths.waypoints import MAX_WAYPOINTS
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module", params=[*ROUTES, "csv"])
+def route(request):
+    if request.param == "csv":
+        return route_from_csv(DATA / "route.csv")
+    return make_trajectory(request.param)
+
+
+def _knots(r: WaypointPath) -> np.ndarray:
+    return np.append(r._tt, r.end_time)
+
+
+def test_each_derivative_is_the_time_derivative_of_the_one_before(route):
+    """Central differences (h = 1e-4 s, error O(h^2) of the next derivative) at 400 times
+    inside the phases, corners included."""
+    rng = np.random.default_rng(1)
+    knots = _knots(route)
+    j = rng.integers(0, len(knots) - 1, 400)
+    t = knots[j] + rng.uniform(0.05, 0.95, 400) * (knots[j + 1] - knots[j])
+    h = 1e-4
+    d = route.evaluate(t)
+    dp, dm = route.evaluate(t + h), route.evaluate(t - h)
+    numeric = (dp - dm) / (2 * h)
+    for order in range(4):
+        scale = max(1.0, np.max(np.abs(d[:, order + 1])))
+        np.testing.assert_allclose(numeric[:, order], d[:, order + 1], rtol=0,
+                                   atol=2e-5 * scale, err_msg=f"order {order + 1}")
+
+
+def test_every_derivative_is_continuous_at_every_knot(route):
+    """C^4 in time: each of the five values jumps by no more than the next derivative
+    allows over +-1e-7 s (the 4th: its own slope, bounded by j_max-like terms)."""
+    knots = _knots(route)[1:-1]
+    eps = 1e-7
+    left, right = route.evaluate(knots - eps), route.evaluate(knots + eps)
+    scale = np.max(np.abs(route.evaluate(np.linspace(0, route.end_time, 4001))), axis=2)
+    jump = np.max(np.abs(right - left), axis=2)
+    assert np.all(jump <= 1e-4 * np.maximum(scale, 1.0)), jump
+
+
+def test_the_limits_hold_and_the_route_starts_and_ends_at_rest(route):
+    t = np.linspace(0.0, route.end_time, 200_001)
+    d = route.evaluate(t)
+    speed, acc, jerk = (np.hypot(d[0, k], d[1, k]) for k in (1, 2, 3))
+    assert speed.max() <= route.v_max * (1 + 1e-12)
+    assert acc.max() <= route.a_max * (1 + 1e-9)
+    assert jerk.max() <= route.j_max * (1 + 1e-9)
+    assert speed.max() > 0.5 * route.v_max  # and it is not crawling
+    for tk, (x, y) in ((0.0, route.points[0]), (route.end_time, route.points[-1])):
+        (X, *dX), (Y, *dY) = route.derivatives(tk)
+        assert (X, Y) == pytest.approx((x, y), abs=1e-12)
+        assert max(map(abs, dX + dY)) <= 1e-12
+    # after the end it rests at the last waypoint
+    assert route.derivatives(route.end_time + 5.0) == (
+        (route.points[-1][0], 0.0, 0.0, 0.0, 0.0), (route.points[-1][1], 0.0, 0.0, 0.0, 0.0))
+
+
+def test_the_path_passes_within_the_tolerance_of_each_corner(route):
+    """Sampled every 0.2 mm or less of path: the sampled gap overstates the true one by
+    less than 1e-6 m."""
+    d = route.evaluate(np.linspace(0.0, route.end_time, 200_001))
+    for p in route.points[1:-1]:
+        gap = np.min(np.hypot(d[0, 0] - p[0], d[1, 0] - p[1]))
+        assert gap <= route.corner_tolerance + 1e-6
+
+
+def test_the_l_turn_uses_its_whole_tolerance_and_its_blend_is_symmetric():
+    r = make_trajectory("l-turn")
+    d = r.evaluate(np.linspace(0.0, r.end_time, 400_001))
+    gap = np.hypot(d[0, 0] - 10.0, d[1, 0])
+    assert np.min(gap) == pytest.approx(0.1, rel=1e-4)
+    # the blend leaves the first straight at (10 - a, 0) and meets the second at (10, a)
+    i = np.flatnonzero(r._pturn != 0.0)[0]
+    a = 10.0 - r._px[i]
+    end = r._ps[i] + r._pl[i]
+    j = np.searchsorted(r._ps, end)
+    assert r._py[i] == 0.0 and (r._px[j], r._py[j]) == pytest.approx((10.0, a), abs=1e-12)
+
+
+def test_scalar_and_vector_paths_are_the_same_numbers(route):
+    t = np.linspace(-1.0, route.end_time + 1.0, 997)
+    d = route.evaluate(t)
+    for k in range(0, len(t), 37):
+        assert route.derivatives(t[k]) == (tuple(d[0, :, k]), tuple(d[1, :, k]))
+
+
+def test_a_route_pickles_and_follows_the_reference_protocol(route):
+    from agvsmc import Reference
+
+    again = pickle.loads(pickle.dumps(route))
+    assert again.derivatives(3.3) == route.derivatives(3.3)
+    assert isinstance(route, Reference)
+    assert route.describe()["waypoints"] == route.points.tolist()
+
+
+def test_the_end_pose_is_the_last_waypoint_with_the_last_segment_heading():
+    r = make_trajectory("l-turn")
+    assert r.end_pose == (10.0, 8.0, math.pi / 2)
+    assert Trajectory.from_waypoints([(0, 0), (-3, 0)]).end_pose == (-3.0, 0.0, math.pi)
+
+
+def test_per_segment_speed_limits():
+    r = route_from_csv(DATA / "route.csv", v_max=1.0)
+    assert r.segment_v_max == (1.0, 0.6, 1.0)
+    d = r.evaluate(np.linspace(0.0, r.end_time, 100_001))
+    speed = np.hypot(d[0, 1], d[1, 1])
+    on_second = (np.abs(d[0, 0] - 6.0) < 1e-9) & (d[1, 0] > 0.5) & (d[1, 0] < 2.5)
+    assert on_second.any() and speed[on_second].max() <= 0.6 * (1 + 1e-12)
+    assert speed.max() > 0.9
+
+
+def test_a_thousand_waypoints_build():
+    rng = np.random.default_rng(0)
+    heading = np.cumsum(rng.uniform(-1.5, 1.5, 1000))
+    steps = rng.uniform(1.0, 5.0, 1000)[:, None] * np.c_[np.cos(heading), np.sin(heading)]
+    r = from_waypoints(np.vstack([[0.0, 0.0], np.cumsum(steps, axis=0)]))
+    assert len(r.points) == 1001 and r.end_time > r.length / r.v_max
+
+
+# --- bad input ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("points,kwargs,message", [
+    ([(0, 0)], {}, "waypoints: a route needs at least 2 waypoints, got 1"),
+    ([(0, 0), (1, 0), (1, 0)], {}, "waypoints: waypoint 3 repeats waypoint 2 (1, 0)"),
+    ([(0, 0), (math.nan, 1)], {}, "waypoints: waypoint 2 is not finite: (nan, 1)"),
+    ([(0, 0), (1, 0), (0, 0.01)], {},
+     "waypoints: the corner at waypoint 2 turns 179.4 degrees, more than 170: it cannot be "
+     "rounded within corner_tolerance = 0.1 m"),
+    ([(0, 0), (1, 0)], {"a_max": 0}, "a_max must be positive and finite, got 0"),
+    ([(0, 0), (1, 0)], {"j_max": math.inf}, "j_max must be positive and finite, got inf"),
+    ([(0, 0), (1, 0)], {"v_max": "fast"}, "v_max must be a number, got 'fast'"),
+    ([(0, 0), (1, 0), (2, 1)], {"v_max": [1.0]},
+     "waypoints: v_max needs one value per segment (2), got 1"),
+    ([(0, 0, 0), (1, 0, 0)], {}, "waypoints: waypoints must be pairs of numbers (x, y), got "
+     "shape (2, 3)"),
+])
+def test_bad_routes_are_named(points, kwargs, message):
+    with pytest.raises(WaypointError) as exc:
+        from_waypoints(points, **kwargs)
+    assert str(exc.value) == message
+
+
+@pytest.mark.parametrize("text,message", [
+    ("x,z\n0,0\n1,1\n", "line 1: missing column 'y' (the header must name x and y)"),
+    ("x,y\n0,0\n1,abc\n", "line 3, column y: not a number: 'abc'"),
+    ("x,y\n0,0\n1,inf\n", "line 3, column y: must be finite, got 'inf'"),
+    ("x,y\n0,0\n\u0661,1\n", "line 3, column x: not a number: '\u0661'"),
+    ("x,y,v_max\n0,0,-1\n1,1,\n", "line 2, column v_max: must be positive and finite, got '-1'"),
+    ("x,y\n0,0\n", "a route needs at least 2 waypoints, got 1"),
+    ("x,y\n0,0\n1,1\n1,1\n", "line 4: repeats the waypoint before it (1, 1)"),
+    ("", "empty (a header x,y and at least 2 waypoints)"),
+])
+def test_bad_csv_files_name_the_file_line_and_column(tmp_path, text, message):
+    f = tmp_path / "route.csv"
+    f.write_text(text, encoding="utf-8")
+    with pytest.raises(WaypointError) as exc:
+        read_waypoints(f)
+    assert str(exc.value) == f"{f}: {message}"
+
+
+def test_too_many_rows_are_refused_without_reading_on(tmp_path):
+    f = tmp_path / "big.csv"
+    f.write_text("x,y\n" + "".join(f"{i},0\n" for i in range(MAX_WAYPOINTS + 5)))
+    with pytest.raises(WaypointError) as exc:
+        read_waypoints(f)
+    assert str(exc.value) == f"{f}: more than {MAX_WAYPOINTS} waypoints"
+
+
+def test_a_missing_file_is_named(tmp_path):
+    with pytest.raises(WaypointError) as exc:
+        read_waypoints(tmp_path / "nope.csv")
+    assert str(exc.value).startswith(f"{tmp_path / 'nope.csv'}: cannot read (")
+
+
+def test_limits_belong_to_routes_only():
+    from agvsmc import ParameterError
+
+    with pytest.raises(ParameterError) as exc:
+        make_trajectory("sine", v_max=2.0)
+    assert str(exc.value) == "trajectory sine: v_max apply to waypoint routes only"
+    assert make_trajectory("l-turn", v_max=0.5).v_max == 0.5
+
+
+# --- in the loop: arriving and stopping --------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["l-turn", "lane-change", "csv"])
+@pytest.mark.parametrize("rate", [1000.0, 100.0])
+def test_the_vehicle_stops_at_the_goal(name, rate):
+    """Nominal vehicle, default (discrete) design, from rest at the start: final error
+    <= 5 mm, heading within 2 degrees of the last segment, speed below 1 mm/s from 1 s after
+    the reference stops, heading within 10 degrees of the last segment's from the end of
+    the last corner on, never at the voltage limit; while moving, the error after the
+    first 2 s is <= 2e-3 m at 1 kHz."""
+    r = route_from_csv(DATA / "route.csv") if name == "csv" else make_trajectory(name)
+    res = simulate(r, duration=r.end_time + 5.0, rate_hz=rate)
+    X, Y, goal_heading = r.end_pose
+    t, x, y, th, v = (np.asarray(getattr(res, k)) for k in ("t", "x", "y", "theta", "v"))
+    assert math.hypot(x[-1] - X, y[-1] - Y) <= 5e-3
+    off = np.degrees(np.abs(np.remainder(th - goal_heading + np.pi, 2 * np.pi) - np.pi))
+    assert off[-1] <= 2.0
+    assert np.max(np.abs(v[t >= r.end_time + 1.0])) < 1e-3
+    s_last = r._ps[-1]  # the last piece is the last straight
+    ref = r.evaluate(t)
+    # distance travelled along the reference (it never backs up): the times on the last
+    # straight, and from then on
+    along = np.cumsum(np.r_[0.0, np.hypot(np.diff(ref[0, 0]), np.diff(ref[1, 0]))])
+    assert r._pturn[-1] == 0.0 and 0.0 < s_last < r.length
+    assert np.max(off[along >= s_last]) <= 10.0
+    m = res.metrics
+    assert m["saturation_time_left"] == m["saturation_time_right"] == 0.0
+    if rate == 1000.0:
+        moving = (t >= 2.0) & (t <= r.end_time)
+        assert np.max(np.hypot(res.e_x, res.e_y)[moving]) <= 2e-3
+
+
+def test_batch_equals_the_single_run_on_a_route():
+    r = make_trajectory("lane-change")
+    one = simulate(r, duration=10.0)
+    batch = run_batch(r, np.zeros((1, 3)), duration=10.0)
+    for key, value in one.metrics.items():
+        if value is not None:
+            assert batch.metrics[key][0] == pytest.approx(value, rel=1e-12, abs=1e-300), key
+
+
+# --- the command line ---------------------------------------------------------------------------
+
+def _cli(capsys, *argv):
+    from agvsmc.cli import main
+
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_runs_a_csv_route_with_its_limits(capsys, tmp_path):
+    import json
+
+    out = tmp_path / "o"
+    code, stdout, err = _cli(capsys, "simulate", "--waypoints", DATA / "route.csv", "--v-max",
+                             "0.8", "--rate", "100", "--duration", "30", "--out", out, "--json")
+    assert (code, err) == (0, "")
+    summary = json.loads((out / "summary.json").read_text())
+    ref = summary["config"]["reference"]
+    assert ref["name"] == "route" and ref["waypoints"][1] == [6.0, 0.0]
+    assert ref["v_max"] == [0.8, 0.6, 0.8]
+    expected = simulate(route_from_csv(DATA / "route.csv", v_max=0.8), rate_hz=100.0,
+                        duration=30.0).metrics
+    assert summary["metrics"]["position_error_final"] == pytest.approx(
+        expected["position_error_final"], rel=1e-12)
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--trajectory", "sine", "--v-max", "2"],
+     "--v-max: for waypoint routes only (--waypoints or a route name)"),
+    (["--waypoints", "{bad}"], "{bad}: line 3, column y: not a number: 'zz'"),
+    (["--trajectory", "l-turn", "--corner-tolerance", "-1"],
+     "corner_tolerance must be positive and finite, got -1"),
+    (["--waypoints", "{bad}", "--y", "t"], "--y goes with --x, not with --waypoints"),
+])
+def test_cli_bad_routes(capsys, tmp_path, argv, message):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y\n0,0\n1,zz\n")
+    argv = [a.replace("{bad}", str(bad)) for a in argv]
+    code, out, err = _cli(capsys, "simulate", *argv, "--out", tmp_path / "o")
+    assert (code, out) == (2, "")
+    assert err == f"agvsmc: error: {message.replace('{bad}', str(bad))}\n"
+    assert not (tmp_path / "o").exists()

@@ -313,9 +313,9 @@ def test_values_that_start_with_a_minus_are_values(capsys, tmp_path):
     assert d["s0"] == -1000.0
     assert d["reaching_time"] == LAWS["improved"]().reaching_time(-1000.0)
     code, out, err = run(capsys, "simulate", "--trajectory", "sine", "--x0", "-1,0,-.5",
-                         "--duration", "0.1", "--out", tmp_path, "--json")
-    assert (code, err) == (0, "")
-    assert json.loads(out)["config"]["x0"] == [-1.0, 0.0, -0.5]
+                         "--duration", "0.1", "--out", tmp_path, "--json", "--quiet")
+    assert code == 0 and err.startswith("agvsmc: warning: tracking was lost")  # 0.1 s
+    assert json.loads(out)["config"]["x0"] == [-1.0, 0.0, -0.5]  # --json wins over --quiet
     code, _, err = run(capsys, "reaching", "improved", "--s0", "-x")
     assert (code, err) == (2, "agvsmc: error: argument --s0: expected one argument\n")
 

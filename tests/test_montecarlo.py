@@ -136,14 +136,19 @@ def test_cli_montecarlo(capsys, tmp_path):
                  "--disturbance", "sine:0.1,1", "--noise", "voltage=0.02", "--seed", "4",
                  "--duration", "1", "--out", str(out), "--json"])
     stdout, err = capsys.readouterr()
-    # no progress bar when stderr is not a terminal; one line if the engine compiles first
-    assert code == 0 and err in ("", "agvsmc: compiling the batch engine (once, about 15 s)\n")
+    # no progress bar when stderr is not a terminal; one line if the engine compiles first;
+    # the vehicles start 1 m behind the line and have not caught up after 1 s
+    warning = "agvsmc: warning: 20 of 20 vehicles lost tracking (late error above 0.1 m)\n"
+    assert code == 0 and err in (warning,
+                                 "agvsmc: compiling the batch engine (once, about 15 s)\n"
+                                 + warning)
     assert sorted(os.listdir(out)) == ["montecarlo.png", "runs.parquet", "summary.json"]
     df = pd.read_parquet(out / "runs.parquet")
     assert len(df) == 20 and list(df.columns[:10]) == ["vehicle", *PHYSICAL]
     summary = json.loads((out / "summary.json").read_text())
     assert json.loads(stdout) == summary and summary["runs"] == 20
     late = df["position_error_late_max"]
+    assert late.min() > 0.1
     assert summary["metrics"]["position_error_late_max"]["q50"] == pytest.approx(late.median())
     again = run_montecarlo(make_trajectory("line"), runs=20, seed=4, uncertainty=Uncertainty(0.1),
                            disturbance=Disturbance("sine", 0.1, 1.0), noise=Noise(voltage=0.02),
@@ -166,6 +171,7 @@ def test_cli_initial_pose_spread(capsys, tmp_path):
     df = pd.read_parquet(tmp_path / "a" / "runs.parquet")
     assert abs(df["x0"].mean() - 1.0) < 0.05 and abs(df["theta0"].mean() - 0.5) < 0.03
     assert 0.05 < df["y0"].std() < 0.15
+    capsys.readouterr()
     code = main(["montecarlo", "--trajectory", "line", "--runs", "5", "--x0-spread", "1",
                  "--out", str(tmp_path / "b")])
     _, err = capsys.readouterr()

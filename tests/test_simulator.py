@@ -184,9 +184,12 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
     out = tmp_path / "o"
     code, stdout, err = run_cli(capsys, "simulate", "--x", "t", "--y", "sin(t)", "--duration",
                                 "3", "--rate", "500", "--x0", "0,0.1,0.2", "--out", out, "--json")
-    assert (code, err) == (0, "")
     assert sorted(os.listdir(out)) == ["summary.json", "timeseries.csv", "tracking.png"]
     summary = json.loads((out / "summary.json").read_text())
+    # 3 s from rest behind a reference that starts at 1.4 m/s: still catching up late on
+    late = summary["metrics"]["position_error_late_max"]
+    assert late > 0.1 and (code, err) == (
+        0, f"agvsmc: warning: tracking was lost: late error {late:.3g} m (above 0.1 m)\n")
     assert json.loads(stdout) == summary
     lib = simulate(make_trajectory("sine"), duration=3.0, rate_hz=500.0, x0=(0.0, 0.1, 0.2))
     for key, value in lib.metrics.items():

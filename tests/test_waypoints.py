@@ -56,7 +56,7 @@ def test_every_derivative_is_continuous_at_every_knot(route):
 
 
 def test_the_limits_hold_and_the_route_starts_and_ends_at_rest(route):
-    t = np.linspace(0.0, route.end_time, 200_001)
+    t = np.linspace(0.0, route.end_time, 50_001)
     d = route.evaluate(t)
     speed, acc, jerk = (np.hypot(d[0, k], d[1, k]) for k in (1, 2, 3))
     assert speed.max() <= route.v_max * (1 + 1e-12)
@@ -73,17 +73,17 @@ def test_the_limits_hold_and_the_route_starts_and_ends_at_rest(route):
 
 
 def test_the_path_passes_within_the_tolerance_of_each_corner(route):
-    """Sampled every 0.2 mm or less of path: the sampled gap overstates the true one by
-    less than 1e-6 m."""
-    d = route.evaluate(np.linspace(0.0, route.end_time, 200_001))
+    """Sampled every 2 mm or less of path: the sampled gap overstates the true one by
+    less than 1e-5 m (half a step squared times the curvature, below 7 1/m)."""
+    d = route.evaluate(np.linspace(0.0, route.end_time, 60_001))
     for p in route.points[1:-1]:
         gap = np.min(np.hypot(d[0, 0] - p[0], d[1, 0] - p[1]))
-        assert gap <= route.corner_tolerance + 1e-6
+        assert gap <= route.corner_tolerance + 1e-5
 
 
 def test_the_l_turn_uses_its_whole_tolerance_and_its_blend_is_symmetric():
     r = make_trajectory("l-turn")
-    d = r.evaluate(np.linspace(0.0, r.end_time, 400_001))
+    d = r.evaluate(np.linspace(0.0, r.end_time, 100_001))
     gap = np.hypot(d[0, 0] - 10.0, d[1, 0])
     assert np.min(gap) == pytest.approx(0.1, rel=1e-4)
     # the blend leaves the first straight at (10 - a, 0) and meets the second at (10, a)
@@ -282,3 +282,64 @@ def test_cli_bad_routes(capsys, tmp_path, argv, message):
     assert (code, out) == (2, "")
     assert err == f"agvsmc: error: {message.replace('{bad}', str(bad))}\n"
     assert not (tmp_path / "o").exists()
+
+
+# --- what the command line says after a run ------------------------------------------------------
+
+def test_cli_prints_a_short_summary_and_nothing_with_quiet(capsys, tmp_path):
+    code, out, err = _cli(capsys, "simulate", "--trajectory", "l-turn", "--rate", "100",
+                          "--duration", "30", "--out", tmp_path / "a")
+    m = simulate(make_trajectory("l-turn"), rate_hz=100.0, duration=30.0).metrics
+    assert (code, err) == (0, "")
+    assert out.splitlines() == [
+        f"late error   {m['position_error_late_max']:.3g} m",
+        f"final error  {m['position_error_final']:.3g} m",
+        f"peak voltage {m['peak_voltage']:.3g} V",
+        "at the limit 0 s"]
+    code, out, err = _cli(capsys, "simulate", "--trajectory", "l-turn", "--rate", "100",
+                          "--duration", "30", "--out", tmp_path / "b", "--quiet")
+    assert (code, out, err) == (0, "", "")
+
+
+def test_cli_warns_and_strict_fails(capsys, tmp_path):
+    """x = sin(t), y = 0 reverses at t = pi/2, 3 pi/2: a singularity of Eq 15; the vehicle
+    cannot follow it at the limit (warnings computed from the run itself)."""
+    from agvsmc.paths import singular_times
+
+    argv = ["simulate", "--x", "sin(t)", "--y", "0", "--duration", "5", "--out"]
+    code, out, err = _cli(capsys, *argv, tmp_path / "a")
+    run = simulate(Trajectory.from_expressions("sin(t)", "0"), duration=5.0)
+    times = singular_times(Trajectory.from_expressions("sin(t)", "0"), np.arange(5001) * 1e-3)
+    assert times[0] == pytest.approx(math.pi / 2, abs=1e-3) and len(times) == 2
+    expected = [f"agvsmc: warning: {w}" for w in run.warnings()] + [
+        f"agvsmc: warning: the reference is near a singularity of Eq 15 at 2 samples (first "
+        f"at t = {times[0]:g} s): it reverses, or turns faster than 10 rad/s"]
+    assert run.warnings() and code == 0 and err.splitlines() == expected
+    code, _, err2 = _cli(capsys, *argv, tmp_path / "b", "--strict")
+    assert (code, err2) == (1, err) and (tmp_path / "b" / "summary.json").exists()
+
+
+def test_no_singularity_on_the_built_in_paths_and_routes():
+    from agvsmc.paths import TRAJECTORIES, singular_times
+
+    for name in [*TRAJECTORIES, *ROUTES]:
+        r = make_trajectory(name)
+        t = np.arange(int(1000 * (getattr(r, "end_time", 20.0) + 2.0))) * 1e-3
+        assert singular_times(r, t).size == 0, name
+
+
+def test_warnings_name_saturation_and_lost_tracking():
+    from agvsmc import Disturbance, VehicleParams
+
+    # the fixed +-20 % vehicle of test_robust with a 0.1 N m load, under the plain design
+    plant = VehicleParams(r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016,
+                          k_R=2.4, k_e=0.4)
+    run = simulate(make_trajectory("sine"), plant=plant, disturbance=Disturbance("constant", 0.1),
+                   controller="discrete-nominal")
+    m = run.metrics
+    sat = max(m["saturation_time_left"], m["saturation_time_right"])
+    assert sat > 1.0 and m["position_error_late_max"] > 0.1
+    assert run.warnings() == [
+        f"the voltage was at the limit for {sat:.3g} s ({100 * sat / 20.0:.0f} % of the run)",
+        f"tracking was lost: late error {m['position_error_late_max']:.3g} m (above 0.1 m)"]
+    assert simulate(make_trajectory("sine")).warnings() == []

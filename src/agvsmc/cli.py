@@ -204,7 +204,13 @@ def _run_options() -> argparse.ArgumentParser:
                    help="seed of every random draw (default 0)")
     p.add_argument("--out", type=_directory, required=True, metavar="DIR",
                    help="output directory")
-    p.add_argument("--json", action="store_true", help="also print the summary as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print summary.json instead of the short summary")
+    p.add_argument("--quiet", action="store_true",
+                   help="print no summary (warnings still go to stderr)")
+    p.add_argument("--strict", action="store_true",
+                   help="exit with 1 after a warning (voltage at the limit for more than 5 %% "
+                        "of the run, tracking lost, a singular reference)")
     return p
 
 
@@ -388,6 +394,28 @@ def _finish(out_dir, files: dict, summary_text: str | None) -> None:
     _commit_after(stage_files(out_dir, files), summary_text)
 
 
+def _finish_run(args, config, result, files: dict, summary: str) -> int:
+    """Write the files, print the short summary (or the JSON with ``--json``, nothing with
+    ``--quiet``), then the warnings on stderr; 1 with ``--strict`` after a warning."""
+    import numpy as np
+
+    from .paths import SINGULAR_HEADING_RATE, singular_times
+    from .report import run_summary
+
+    text = summary if args.json else None if args.quiet else run_summary(result)
+    _finish(args.out, files, text)
+    warnings = result.warnings()
+    times = singular_times(config.reference, np.arange(config.samples + 1) * config.dt)
+    if times.size:
+        warnings.append(
+            f"the reference is near a singularity of Eq 15 at {times.size} sample"
+            f"{'s' if times.size > 1 else ''} (first at t = {times[0]:g} s): it reverses, "
+            f"or turns faster than {SINGULAR_HEADING_RATE:g} rad/s")
+    for line in warnings:
+        print(f"agvsmc: warning: {line}", file=sys.stderr, flush=True)
+    return 1 if warnings and args.strict else 0
+
+
 def _commit_after(staged, text: str | None) -> None:
     """Print ``text`` (if any), then put the staged files in place (or discard them if
     printing fails or is interrupted)."""
@@ -406,12 +434,12 @@ def _cmd_simulate(args) -> int:
 
     names = ("timeseries.csv", "summary.json", "tracking.png")
     check_targets(args.out, names)
-    result = run_single(_config(args))
+    config = _config(args)
+    result = run_single(config)
     summary = to_json(result.summary())
     files = {"timeseries.csv": result.csv_bytes(), "summary.json": summary,
              "tracking.png": figure_png(result.plot(), dpi=100)}
-    _finish(args.out, files, summary if args.json else None)
-    return 0
+    return _finish_run(args, config, result, files, summary)
 
 
 def _cmd_montecarlo(args) -> int:
@@ -440,8 +468,7 @@ def _cmd_montecarlo(args) -> int:
     summary = to_json(result.summary())
     files = {"runs.parquet": table.getvalue(), "summary.json": summary,
              "montecarlo.png": figure_png(result.plot())}
-    _finish(args.out, files, summary if args.json else None)
-    return 0
+    return _finish_run(args, config, result, files, summary)
 
 
 def _cmd_reproduce(args) -> int:

@@ -6,9 +6,9 @@ pair of expressions in ``t``, parsed by the whitelist parser of :mod:`.expressio
 :mod:`.waypoints` routes through waypoints (CSV files, built-in routes), from rest to rest.
 """
 
-from .base import (ORDER, Reference, Setpoint, check_reference, describe_reference,
-                   is_setpoint, reference_at, reference_name, reference_row,
-                   sample_reference)
+from .base import (ORDER, REST_SPEED, SINGULAR_HEADING_RATE, Reference, Setpoint,
+                   check_reference, describe_reference, is_setpoint, reference_at, reference_name, reference_row, sample_reference,
+                   singular_times)
 from .expressions import ExpressionError, parse_expression
 from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
 from .waypoints import (ROUTES, WaypointError, WaypointPath, from_waypoints, make_route,
@@ -16,6 +16,7 @@ from .waypoints import (ROUTES, WaypointError, WaypointPath, from_waypoints, mak
 
 __all__ = ["ORDER", "Reference", "Setpoint", "check_reference", "describe_reference",
            "is_setpoint", "reference_at", "reference_name", "reference_row", "sample_reference",
+           "singular_times", "SINGULAR_HEADING_RATE", "REST_SPEED",
            "ExpressionError",
            "parse_expression", "TRAJECTORIES", "Trajectory", "make_trajectory", "ROUTES",
            "WaypointError", "WaypointPath", "from_waypoints", "make_route", "read_waypoints",

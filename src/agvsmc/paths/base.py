@@ -31,7 +31,8 @@ from ..errors import ParameterError
 from ..validation import Interval, Validated, param
 
 __all__ = ["Reference", "Setpoint", "is_setpoint", "check_reference", "sample_reference",
-           "reference_at", "reference_row", "reference_name", "describe_reference", "ORDER"]
+           "reference_at", "reference_row", "reference_name", "describe_reference", "ORDER",
+           "singular_times", "SINGULAR_HEADING_RATE", "REST_SPEED"]
 
 #: Highest derivative a reference supplies (the feedforward of Eq 50 needs the 4th).
 ORDER = 4
@@ -294,3 +295,51 @@ def _check_finite(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
         k = int(np.argmax(bad))
         raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "
                              f"t = {float(t[k]):g} s (derivatives up to order {ORDER} must be)")
+
+
+#: A reference is "near a singularity" of Eq 15 (the desired heading ``arg z``) where the
+#: direction of its velocity turns faster than this between two samples at which it moves
+#: (rad/s): it reverses, passes a cusp, or turns on the spot. A reference that comes to
+#: rest (a waypoint route at its end) is not singular.
+SINGULAR_HEADING_RATE = 10.0
+#: Below this speed (m/s) a reference is at rest, its direction undefined and not compared.
+REST_SPEED = 1e-12
+_SCAN_BLOCK = 65536
+
+
+def singular_times(reference: Any, t) -> np.ndarray:
+    """The sample times at which a path is near a singularity of Eq 15: its direction of
+    travel turned by more than ``SINGULAR_HEADING_RATE * dt`` since the previous sample at
+    which it moved (see :data:`SINGULAR_HEADING_RATE`).
+
+    Parameters
+    ----------
+    reference : Reference
+        A path (a :class:`Setpoint` has none: empty result).
+    t : array_like, shape (n,)
+        Sample times in increasing order, s (evaluated in blocks: bounded memory).
+
+    Returns
+    -------
+    ndarray
+        The singular times, s, in order.
+    """
+    t = np.asarray(t, dtype=float)
+    if is_setpoint(reference):
+        return t[:0]
+    found = []
+    last = None  # (t, vx, vy) of the last moving sample of the blocks before
+    for lo in range(0, t.size, _SCAN_BLOCK):
+        block = t[lo:lo + _SCAN_BLOCK]
+        d = sample_reference(reference, block)
+        moving = np.hypot(d[:, 1], d[:, 6]) > REST_SPEED
+        tm, vx, vy = block[moving], d[moving, 1], d[moving, 6]
+        if last is not None:
+            tm, vx, vy = np.r_[last[0], tm], np.r_[last[1], vx], np.r_[last[2], vy]
+        if tm.size >= 2:
+            turn = np.arctan2(np.abs(vx[:-1] * vy[1:] - vy[:-1] * vx[1:]),
+                              vx[:-1] * vx[1:] + vy[:-1] * vy[1:])
+            found.append(tm[1:][turn > SINGULAR_HEADING_RATE * np.diff(tm)])
+        if tm.size:
+            last = (tm[-1], vx[-1], vy[-1])
+    return np.concatenate(found) if found else t[:0]

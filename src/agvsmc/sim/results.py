@@ -21,7 +21,7 @@ from ..plant.vehicle import PHYSICAL, STATE_NAMES
 from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
 
-__all__ = ["SimulationResult", "COLUMNS", "QUANTILES", "LOST_TRACKING"]
+__all__ = ["SimulationResult", "COLUMNS", "QUANTILES", "LOST_TRACKING", "SATURATION_WARNING"]
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
@@ -30,6 +30,9 @@ QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 #: A vehicle whose late error (max position error over the second half of the run) is
 #: above this, m, has lost the path: it counts as failed, as does one whose run diverged.
 LOST_TRACKING = 0.1
+#: :meth:`SimulationResult.warnings` speaks up when a wheel's voltage was at the limit for
+#: more than this share of the run.
+SATURATION_WARNING = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,6 +173,45 @@ class SimulationResult:
         with open(path, "wb") as fh:
             fh.write(data)
         return None
+
+    def warnings(self) -> list[str]:
+        """What a user should know about this result, one sentence each (empty if all is
+        well): the voltage at the limit for more than :data:`SATURATION_WARNING` of the
+        run, tracking lost (late error above :data:`LOST_TRACKING`) or a diverged run.
+
+        Returns
+        -------
+        list of str
+        """
+        out = []
+        duration = float(self.config.get("duration") or 0.0)
+        sat = np.fmax(self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
+                      self.metric_table[:, METRIC_NAMES.index("saturation_time_right")])
+        late = self.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
+        lost = self.failed & ~self.diverged
+        if not self.ensemble:
+            if self.diverged[0]:
+                out.append("the run diverged (non-finite voltages or state)")
+            if duration > 0 and sat[0] > SATURATION_WARNING * duration:
+                out.append(f"the voltage was at the limit for {sat[0]:.3g} s "
+                           f"({100 * sat[0] / duration:.0f} % of the run)")
+            if lost[0]:
+                out.append(f"tracking was lost: late error {late[0]:.3g} m (above "
+                           f"{LOST_TRACKING:g} m)")
+            return out
+        n = self.runs
+        with np.errstate(invalid="ignore"):
+            saturated = int(np.count_nonzero(sat > SATURATION_WARNING * duration)) \
+                if duration > 0 else 0
+        if saturated:
+            out.append(f"{saturated} of {n} vehicles were at the voltage limit for more "
+                       f"than {100 * SATURATION_WARNING:g} % of the run")
+        if np.any(lost):
+            out.append(f"{int(np.count_nonzero(lost))} of {n} vehicles lost tracking "
+                       f"(late error above {LOST_TRACKING:g} m)")
+        if np.any(self.diverged):
+            out.append(f"{int(np.count_nonzero(self.diverged))} of {n} vehicles diverged")
+        return out
 
     def summary(self) -> dict:
         """JSON-ready summary. Single run: ``{"config", "metrics"}``. Monte Carlo:

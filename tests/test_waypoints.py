@@ -343,3 +343,18 @@ def test_warnings_name_saturation_and_lost_tracking():
         f"the voltage was at the limit for {sat:.3g} s ({100 * sat / 20.0:.0f} % of the run)",
         f"tracking was lost: late error {m['position_error_late_max']:.3g} m (above 0.1 m)"]
     assert simulate(make_trajectory("sine")).warnings() == []
+
+
+def test_figures_state_the_scenario():
+    from agvsmc import Disturbance, Noise
+    from agvsmc.report.plots import scenario
+
+    run = simulate(make_trajectory("l-turn"), rate_hz=100.0, duration=1.0,
+                   disturbance=Disturbance("sine", 0.05, 2.0), noise=Noise(voltage=0.05),
+                   x0=(0.0, 0.1, 0.0))
+    text = ("l-turn, discrete, improved law, 100 Hz, sine load 0.05 N m at 2 Hz, "
+            "noise voltage 0.05 V, from (0, 0.1, 0)")
+    assert scenario(run.config) == text
+    assert run.plot()._suptitle.get_text() == text
+    assert scenario(simulate(make_trajectory("sine"), duration=0.1).config) == (
+        "sine, discrete, improved law, 1000 Hz")

@@ -10,7 +10,8 @@ from typing import Sequence
 
 from matplotlib.figure import Figure
 
-__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling", "plot_montecarlo", "plot_robustness"]
+__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling",
+           "plot_montecarlo", "plot_robustness", "scenario"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -64,6 +65,50 @@ class _Decimated:
         return getattr(self._r, name)[:: self._k]
 
 
+_NOISE_UNITS = {"voltage": "V", "position": "m", "heading": "rad", "speed": "m/s",
+                "acceleration": "m/s^2", "yaw_rate": "rad/s", "yaw_acceleration": "rad/s^2"}
+
+
+def scenario(config: dict) -> str:
+    """One line naming a run's configuration: reference, controller, law, rate, and what
+    differs from the nominal case (plant, load, noise, parameter draws, start pose).
+
+    Parameters
+    ----------
+    config : dict
+        ``SimulationResult.config`` (:meth:`agvsmc.sim.RunConfig.as_dict`).
+
+    Returns
+    -------
+    str
+        Empty for an empty configuration.
+    """
+    if not config:
+        return ""
+    ref = config.get("reference", {})
+    law = config.get("law", {})
+    parts = [str(ref.get("name", "reference")), str(config.get("controller", "")),
+             f"{law.get('name', '')} law", f"{config.get('rate_hz', 0):g} Hz"]
+    if config.get("plant") not in (None, config.get("vehicle")):
+        parts.append("true plant differs")
+    rel = config.get("uncertainty", {}).get("rel", {})
+    if rel and max(rel.values()) > 0:
+        spread = sorted(set(rel.values()))
+        parts.append(f"parameters +-{100 * spread[-1]:g} % "
+                     f"{config['uncertainty'].get('distribution', '')}".rstrip())
+    load = config.get("disturbance", {})
+    if load.get("kind", "none") != "none":
+        freq = f" at {load['frequency']:g} Hz" if load["kind"] == "sine" else ""
+        parts.append(f"{load['kind']} load {load['amplitude']:g} N m{freq}")
+    noise = {k: v for k, v in config.get("noise", {}).items() if v}
+    if noise:
+        parts.append("noise " + ", ".join(f"{k} {v:g} {_NOISE_UNITS.get(k, '')}".rstrip()
+                                          for k, v in noise.items()))
+    if any(config.get("x0", [0.0, 0.0, 0.0])):
+        parts.append("from ({:g}, {:g}, {:g})".format(*config["x0"]))
+    return ", ".join(p for p in parts if p)
+
+
 def plot_tracking(result, *, title: str | None = None) -> Figure:
     """One closed-loop run: path against reference, errors, sliding variables, voltages.
 
@@ -72,7 +117,7 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     result : SimulationResult
 
     title : str, optional
-        Figure title.
+        Figure title (default: the configuration, :func:`scenario`).
 
     Returns
     -------
@@ -84,7 +129,10 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     # path of every `agvsmc simulate`)
     fig = Figure(figsize=(11.0, 8.0))
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
-    (ax_p, ax_e), (ax_s, ax_u) = fig.subplots(2, 2)
+    grid = fig.add_gridspec(2, 2)
+    ax_p, ax_s, ax_u = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]), \
+        fig.add_subplot(grid[1, 1])
+    ax_e, ax_h, ax_v = grid[0, 1].subgridspec(3, 1, hspace=0.08).subplots(sharex=True)
     r = _Decimated(result, 4000)
     if np.all(np.isfinite(r.x_d)):
         ax_p.plot(r.x_d, r.y_d, "k--", linewidth=1, label="reference")
@@ -97,12 +145,14 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     ax_p.set_title("(a) path")
     e_p = np.hypot(r.e_x, r.e_y)
     if np.all(np.isfinite(e_p)):
-        ax_e.semilogy(r.t, np.maximum(e_p, 1e-12), label="position error [m]")
-    ax_e.semilogy(r.t, np.maximum(np.abs(r.e_theta), 1e-12), label="|heading error| [rad]")
-    ax_e.semilogy(r.t, np.maximum(np.abs(r.e_v), 1e-12), label="|speed error| [m/s]")
-    ax_e.set_xlabel("t  [s]")
-    ax_e.legend()
-    ax_e.set_title("(b) errors")
+        ax_e.semilogy(r.t, np.maximum(e_p, 1e-12), color="C0")
+    ax_e.set_ylabel("position\n[m]", fontsize="small")
+    ax_h.semilogy(r.t, np.maximum(np.abs(r.e_theta), 1e-12), color="C1")
+    ax_h.set_ylabel("heading\n[rad]", fontsize="small")
+    ax_v.semilogy(r.t, np.maximum(np.abs(r.e_v), 1e-12), color="C2")
+    ax_v.set_ylabel("speed\n[m/s]", fontsize="small")
+    ax_v.set_xlabel("t  [s]")
+    ax_e.set_title("(b) errors (absolute values)")
     ax_s.plot(r.t, r.s3, label="s3 (speed)")
     ax_s.plot(r.t, r.s4, label="s4 (attitude)")
     ax_s.set_xlabel("t  [s]")
@@ -118,8 +168,9 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     ax_u.set_ylabel("V")
     ax_u.legend()
     ax_u.set_title("(d) armature voltages")
-    for ax in (ax_p, ax_e, ax_s, ax_u):
+    for ax in (ax_p, ax_e, ax_h, ax_v, ax_s, ax_u):
         ax.grid(True, alpha=0.3)
+    title = title or scenario(result.config)
     if title:
         fig.suptitle(title)
     return fig
@@ -286,7 +337,7 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
         ax.grid(True, alpha=0.3)
     n_fail = int(np.count_nonzero(result.failed))
     fig.suptitle(title or f"{len(result.failed)} vehicles, {n_fail} failed (lost the path "
-                          f"or diverged)")
+                          f"or diverged)\n{scenario(result.config)}")
     return fig
 
 

@@ -216,7 +216,8 @@ def fig6_section(res: StudyResult) -> Section:
     metrics = res.metrics
     rate, duration = metrics["rate_hz"], metrics["duration"]
     fig = plot_paths(res.data["runs"],
-                     title=f"Fig 6: improved law, {rate:g} Hz, from rest at the origin")
+                     title=f"Fig 6: controller {metrics['controller']} (Eq 49-50), improved "
+                           f"reaching law, {rate:g} Hz, from rest at the origin")
     m = metrics["references"]
     names = list(m)
     rows = markdown_table(

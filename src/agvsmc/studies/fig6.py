@@ -18,6 +18,10 @@ FIG6_METRICS = ("position_error_rms", "position_error_max", "position_error_fina
                 "chattering_left", "chattering_right")
 
 
+#: Fig 6 is the paper's design: the continuous-time law (Eq 49-50), as printed.
+FIG6_CONTROLLER = "continuous"
+
+
 @register_experiment(
     "fig6", "Fig 6: tracking of the line, sine and function references",
     rate=Option(1000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False),
@@ -41,13 +45,14 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
         the second half), heading error RMS, peak voltage, chattering index; data: the runs.
     """
     runs, metrics = [], {"rate_hz": rate, "duration": duration, "law": "improved",
-                         "x0": list(FIG6_POSE), "references": {}}
+                         "controller": FIG6_CONTROLLER, "x0": list(FIG6_POSE),
+                         "references": {}}
     for name in PAPER_REFERENCES:
         ref = make_trajectory(name)
-        with_ff = simulate(ref, rate_hz=rate, duration=duration, controller="continuous",
+        with_ff = simulate(ref, rate_hz=rate, duration=duration, controller=FIG6_CONTROLLER,
                            x0=FIG6_POSE)
         without = simulate(ref, rate_hz=rate, duration=duration, feedforward=False,
-                           controller="continuous", x0=FIG6_POSE)
+                           controller=FIG6_CONTROLLER, x0=FIG6_POSE)
         runs.append((TRAJECTORIES[name][2], with_ff, without))
         metrics["references"][name] = {
             "feedforward": {k: with_ff.metrics[k] for k in FIG6_METRICS},

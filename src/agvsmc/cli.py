@@ -165,7 +165,10 @@ def _run_epilog(montecarlo: bool) -> str:
 def _run_options() -> argparse.ArgumentParser:
     """The options ``simulate`` and ``montecarlo`` share (an argparse parent)."""
     p = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
-    src = p.add_mutually_exclusive_group(required=True)
+    p.add_argument("--config", metavar="FILE",
+                   help="take the run from a TOML file or a summary.json (docs/config.md); "
+                        "options given here override it")
+    src = p.add_mutually_exclusive_group()
     src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
     src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
     src.add_argument("--waypoints", metavar="CSV",
@@ -188,6 +191,8 @@ def _run_options() -> argparse.ArgumentParser:
                    metavar="NAME=VALUE", help="set a nominal vehicle parameter (see below)")
     p.add_argument("--robust", type=_assignment, action="append", default=[],
                    metavar="NAME=VALUE", help="tune the robust designs (see below)")
+    p.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
+                   help="initial pose in m, m, rad (montecarlo: the mean; default 0,0,0)")
     p.add_argument("--duration", type=number, default=20.0, metavar="S",
                    help="run length, s (default 20)")
     p.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
@@ -247,8 +252,6 @@ def build_parser() -> argparse.ArgumentParser:
                     "Writes DIR/timeseries.csv, "
                     "DIR/summary.json and DIR/tracking.png (all or nothing).",
         epilog=_run_epilog(False), formatter_class=raw)
-    sim.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
-                     help="initial pose in m, m, rad (default 0,0,0); the AGV starts at rest")
 
     mc = sub.add_parser(
         "montecarlo", parents=[shared],
@@ -260,15 +263,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "per vehicle: parameters and metrics), DIR/summary.json (quantiles, "
                     "failures) and DIR/montecarlo.png (all or nothing).",
         epilog=_run_epilog(True), formatter_class=raw)
-    mc.add_argument("--runs", type=integer, required=True, metavar="N",
-                    help="number of vehicles, 1 to 1000000")
+    mc.add_argument("--runs", type=integer, default=None, metavar="N",
+                    help="number of vehicles, 1 to 1000000 (required without --config)")
     mc.add_argument("--uncertainty", type=number, default=0.0, metavar="REL",
                     help="relative error of every physical parameter (uniform half-width or "
                          "normal std, default 0)")
     mc.add_argument("--distribution", default="uniform", metavar="uniform|normal",
                     help="distribution of the parameter errors (default uniform)")
-    mc.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
-                    help="mean initial pose in m, m, rad (default 0,0,0)")
     mc.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
                     help="std of the initial position (m) and heading (rad), default 0,0")
 
@@ -318,13 +319,13 @@ def _cmd_reaching(args) -> int:
     return 0
 
 
-def _named(cls, pairs, what: str):
+def _named(cls, pairs, what: str, base=None):
     values = _params(pairs)
     known = cls.parameter_names()
     for name in values:
         if name not in known:
             raise UsageError(f"unknown {what} {name!r}; choose from {', '.join(known)}")
-    return cls(**values)
+    return cls(**{**({} if base is None else base.as_dict()), **values})
 
 
 def _reference(args):
@@ -350,22 +351,70 @@ def _reference(args):
     return Trajectory.from_expressions(args.x, args.y)
 
 
-def _config(args, **extra):
+_SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corner_tolerance")
+
+
+def _config(args, *, montecarlo: bool = False):
+    """The run's :class:`RunConfig`: from the options, or from ``--config`` with the options
+    given on the command line (``args.given``) overriding the file."""
+    from dataclasses import replace
+
     from .control import Gains, RobustTuning
     from .plant import VehicleParams
-    from .sim import Noise, RunConfig, parse_disturbance, parse_noise
+    from .sim import Noise, RunConfig, Uncertainty, load_config, parse_disturbance, parse_noise
 
-    law = make_law(args.law, **_params(args.param))
-    gains = _named(Gains, args.gain, "gain")
-    vehicle = _named(VehicleParams, args.vehicle, "vehicle parameter")
-    robust = _named(RobustTuning, args.robust, "robust setting")
-    reference = _reference(args)
-    return RunConfig(reference=reference, controller=args.controller, law=law,
-                     vehicle=vehicle, gains=gains, rate_hz=args.rate, duration=args.duration,
-                     feedforward=not args.no_feedforward, x0=args.x0,
-                     disturbance=parse_disturbance(args.disturbance),
-                     noise=parse_noise(args.noise) if args.noise is not None else Noise(),
-                     seed=args.seed, robust=robust, **extra)
+    base = None if args.config is None else load_config(args.config)
+    given = args.given
+
+    def want(*dests: str) -> bool:
+        return base is None or any(d in given for d in dests)
+
+    kw: dict = {}
+    if base is None and args.trajectory is None and args.x is None and args.waypoints is None:
+        raise UsageError("one of --trajectory, --x, --waypoints or --config is required")
+    if want(*_SOURCE):
+        if base is not None and not {"trajectory", "x", "waypoints"} & given:
+            flags = ", ".join("--" + d.replace("_", "-") for d in _SOURCE if d in given)
+            raise UsageError(f"{flags}: give the reference too (--trajectory, --x or "
+                             f"--waypoints)")
+        kw["reference"] = _reference(args)
+    if want("law", "param"):
+        fresh = base is None or "law" in given
+        params = {} if fresh else base.law.as_dict()
+        params.update(_params(args.param))
+        kw["law"] = make_law(args.law if fresh else base.law.name, **params)
+    for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
+                                   ("vehicle", VehicleParams, "vehicle parameter", "vehicle"),
+                                   ("robust", RobustTuning, "robust setting", "robust")):
+        if want(dest):
+            kw[field] = _named(cls, getattr(args, dest), what,
+                               base=None if base is None else getattr(base, field))
+    for dest, field in (("rate", "rate_hz"), ("duration", "duration"),
+                        ("controller", "controller"), ("x0", "x0"), ("seed", "seed")):
+        if want(dest):
+            kw[field] = getattr(args, dest)
+    if want("no_feedforward"):
+        kw["feedforward"] = not args.no_feedforward
+    if want("disturbance"):
+        kw["disturbance"] = parse_disturbance(args.disturbance)
+    if want("noise"):
+        kw["noise"] = parse_noise(args.noise) if args.noise is not None else Noise()
+    if montecarlo:
+        if want("runs"):
+            if args.runs is None:
+                raise UsageError("--runs is required (or a --config that sets runs)")
+            kw["runs"] = args.runs
+        if want("x0_spread"):
+            kw["x0_spread"] = args.x0_spread
+        if want("uncertainty", "distribution"):
+            fresh = base is None or "uncertainty" in given
+            kw["uncertainty"] = Uncertainty(args.uncertainty if fresh else base.uncertainty.rel,
+                                            args.distribution if base is None or "distribution"
+                                            in given else base.uncertainty.distribution)
+    elif base is not None and base.runs != 1:
+        raise UsageError(f"{args.config}: a Monte Carlo configuration (runs = {base.runs}); "
+                         f"run it with agvsmc montecarlo")
+    return RunConfig(**kw) if base is None else replace(base, **kw)
 
 
 def _emit(text: str) -> None:
@@ -446,12 +495,11 @@ def _cmd_montecarlo(args) -> int:
     import io
 
     from .output import check_targets, figure_png, to_json
-    from .sim import Uncertainty, batch_engine_ready, montecarlo
+    from .sim import batch_engine_ready, montecarlo
 
     names = ("runs.parquet", "summary.json", "montecarlo.png")
     check_targets(args.out, names)
-    config = _config(args, runs=args.runs, x0_spread=args.x0_spread,
-                     uncertainty=Uncertainty(args.uncertainty, args.distribution))
+    config = _config(args, montecarlo=True)
     progress = None
     if sys.stderr.isatty():
         def progress(done, total):
@@ -530,9 +578,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _given(parser: argparse.ArgumentParser, args, argv: list) -> set:
+    """The destinations of the options given on the command line (not defaults)."""
+    command = getattr(args, "command", None)
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not command or not subs:
+        return set()
+    options = subs[0].choices[command]._option_string_actions
+    given = set()
+    for token in argv:
+        if token == "--":
+            break
+        action = options.get(str(token).split("=", 1)[0]) if str(token).startswith("-") \
+            else None
+        if action is not None:
+            given.add(action.dest)
+    return given
+
+
 def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     try:
         args = parser.parse_args(argv)
+        args.given = _given(parser, args, sys.argv[1:] if argv is None else list(argv))
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
                     "montecarlo": _cmd_montecarlo, "reproduce": _cmd_reproduce}
         return commands[args.command](args)

@@ -386,6 +386,9 @@ class RunConfig(Validated):
         """
         from ..paths.base import Setpoint
         from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory
+        from ..paths.waypoints import ROUTES, make_route, route_from_csv
+
+        _ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance")
 
         if not isinstance(data, Mapping):
             raise ParameterError(f"configuration: expected a table, got {data!r}")
@@ -402,12 +405,32 @@ class RunConfig(Validated):
             elif ref.get("name") in TRAJECTORIES and set(ref) <= {"name", "x", "y"} and (
                     "x" not in ref or ref["x"] == TRAJECTORIES[ref["name"]][0]):
                 kwargs["reference"] = make_trajectory(ref["name"])
+            elif "csv" in ref or (ref.get("name") in ROUTES and "waypoints" not in ref):
+                limits = {k: ref[k] for k in _ROUTE_LIMITS if k in ref}
+                extra = set(ref) - {"name", "csv", *_ROUTE_LIMITS}
+                if extra:
+                    raise ParameterError(f"configuration: reference: unknown key "
+                                         f"{sorted(extra)[0]!r} of a waypoint route")
+                kwargs["reference"] = (route_from_csv(ref["csv"], **limits) if "csv" in ref
+                                       else make_route(ref["name"], **limits))
+            elif "waypoints" in ref:
+                from ..paths.waypoints import from_waypoints
+
+                extra = set(ref) - {"name", "waypoints", "v_max", "a_max", "j_max",
+                                    "corner_tolerance"}
+                if extra:
+                    raise ParameterError(f"configuration: reference: unknown key "
+                                         f"{sorted(extra)[0]!r} of a waypoint route")
+                kwargs["reference"] = from_waypoints(
+                    ref["waypoints"], name=str(ref.get("name", "waypoints")),
+                    **{k: ref[k] for k in ("v_max", "a_max", "j_max", "corner_tolerance")
+                       if k in ref})
             elif "x" in ref and "y" in ref:
                 kwargs["reference"] = Trajectory.from_expressions(
                     ref["x"], ref["y"], name=ref.get("name", "custom"))
             else:
                 raise ParameterError(f"configuration: reference: expected a name, x and y, "
-                                     f"or a setpoint; got {dict(ref)!r}")
+                                     f"waypoints, or a setpoint; got {dict(ref)!r}")
         law = kwargs.get("law")
         if isinstance(law, Mapping):
             kwargs["law"] = make_law(law.get("name", "improved"), **law.get("params", {}))

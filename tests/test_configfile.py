@@ -122,3 +122,26 @@ def test_cli_config_errors(capsys, tmp_path):
     assert (code, err) == (2, "agvsmc: error: --v-max: give the reference too (--trajectory, "
                               "--x or --waypoints)\n")
     assert not (tmp_path / "o").exists()
+
+
+def test_the_output_options_can_come_from_the_file_too(capsys, tmp_path):
+    out = tmp_path / "from-file"
+    (tmp_path / "run.toml").write_text(RUN_TOML.replace("duration = 30.0", "duration = 2.0")
+                                       + f"\n[output]\nout = {str(out)!r}\njson = true\n")
+    code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml")
+    assert code == 0 and json.loads(stdout) == _summary(out)
+    code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out",
+                           tmp_path / "cli", "--quiet")
+    assert code == 0 and (tmp_path / "cli" / "summary.json").exists()
+    assert json.loads(stdout) == _summary(tmp_path / "cli")  # json from the file wins
+    (tmp_path / "bad.toml").write_text("[output]\nout = \"x\"\ncolour = true\n")
+    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "bad.toml")
+    assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'bad.toml'}: line 3: output: "
+                              f"unknown key 'colour'; choose from out, json, quiet, strict\n")
+    (tmp_path / "bad.toml").write_text("[output]\nstrict = 1\n")
+    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "bad.toml")
+    assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'bad.toml'}: line 2: output: "
+                              f"strict must be true or false, got 1\n")
+    code, _, err = _cli(capsys, "simulate", "--trajectory", "sine")
+    assert (code, err) == (2, "agvsmc: error: --out is required (or out in the [output] table "
+                              "of --config)\n")

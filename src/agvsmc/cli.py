@@ -207,8 +207,8 @@ def _run_options() -> argparse.ArgumentParser:
                    help="noise standard deviations (see below; default none)")
     p.add_argument("--seed", type=integer, default=0, metavar="S",
                    help="seed of every random draw (default 0)")
-    p.add_argument("--out", type=_directory, required=True, metavar="DIR",
-                   help="output directory")
+    p.add_argument("--out", type=_directory, default=None, metavar="DIR",
+                   help="output directory (required, here or in --config's [output])")
     p.add_argument("--json", action="store_true",
                    help="print summary.json instead of the short summary")
     p.add_argument("--quiet", action="store_true",
@@ -351,6 +351,19 @@ def _reference(args):
     return Trajectory.from_expressions(args.x, args.y)
 
 
+def _output_options(args) -> None:
+    """``--out``, ``--json``, ``--quiet``, ``--strict`` from the ``[output]`` table of
+    ``--config`` where the command line does not give them."""
+    if args.config is not None:
+        from .sim import load_output
+
+        for key, value in load_output(args.config).items():
+            if key not in args.given:
+                setattr(args, key, value)
+    if args.out is None:
+        raise UsageError("--out is required (or out in the [output] table of --config)")
+
+
 _SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corner_tolerance")
 
 
@@ -482,6 +495,7 @@ def _cmd_simulate(args) -> int:
     from .sim import run_single
 
     names = ("timeseries.csv", "summary.json", "tracking.png")
+    _output_options(args)
     check_targets(args.out, names)
     config = _config(args)
     result = run_single(config)
@@ -498,6 +512,7 @@ def _cmd_montecarlo(args) -> int:
     from .sim import batch_engine_ready, montecarlo
 
     names = ("runs.parquet", "summary.json", "montecarlo.png")
+    _output_options(args)
     check_targets(args.out, names)
     config = _config(args, montecarlo=True)
     progress = None

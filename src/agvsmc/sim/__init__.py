@@ -4,14 +4,14 @@
 
 from .config import (MAX_RUNS, MAX_SAMPLES, Disturbance, Noise, RunConfig, Uncertainty,
                      parse_disturbance, parse_noise)
-from .configfile import ConfigFileError, load_config
+from .configfile import ConfigFileError, load_config, load_output
 from .engine import DivergenceError, batch_engine_ready, run_single, run_vehicles
 from .loop import SERIES, LoopSpec, VehicleRun, loop_for
 from .metrics import METRIC_NAMES
 from .results import COLUMNS, LOST_TRACKING, SimulationResult
 from .simulate import montecarlo, run_batch, run_montecarlo, simulate
 
-__all__ = ["ConfigFileError", "load_config", "MAX_RUNS", "MAX_SAMPLES", "Disturbance", "Noise", "RunConfig", "Uncertainty",
+__all__ = ["ConfigFileError", "load_config", "load_output", "MAX_RUNS", "MAX_SAMPLES", "Disturbance", "Noise", "RunConfig", "Uncertainty",
            "parse_disturbance", "parse_noise", "DivergenceError", "batch_engine_ready",
            "run_single", "run_vehicles", "SERIES", "LoopSpec", "VehicleRun", "loop_for",
            "METRIC_NAMES", "COLUMNS", "LOST_TRACKING", "SimulationResult", "montecarlo",

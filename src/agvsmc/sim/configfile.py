@@ -16,7 +16,7 @@ from typing import Any
 from ..errors import ParameterError
 from .config import RunConfig
 
-__all__ = ["ConfigFileError", "load_config", "MAX_CONFIG_BYTES"]
+__all__ = ["ConfigFileError", "load_config", "load_output", "OUTPUT_KEYS", "MAX_CONFIG_BYTES"]
 
 #: Largest configuration file read, bytes (a route's waypoints inline fit easily).
 MAX_CONFIG_BYTES = 20_000_000
@@ -38,28 +38,10 @@ def _line_of(text: str, key: str) -> int | None:
 _KEY = re.compile(r"^(?:configuration: )?'?([A-Za-z_][\w.]*)'?")
 
 
-def load_config(path: str | os.PathLike) -> RunConfig:
-    """A :class:`RunConfig` from a TOML file or a ``summary.json``.
-
-    Parameters
-    ----------
-    path : str or path-like
-        ``*.json``: a ``summary.json`` of ``agvsmc simulate`` or ``montecarlo`` (its
-        ``config``) or the configuration itself; anything else is read as TOML.
-
-    Returns
-    -------
-    RunConfig
-
-    Raises
-    ------
-    ConfigFileError
-        One line naming the file: unreadable, too large, not valid TOML or JSON (with its
-        line), or an invalid configuration (the key, and for TOML its line).
-    """
+def _read(name: str):
+    """``(data, text, is_json)`` of a configuration file; a summary.json gives its config."""
     import tomllib
 
-    name = os.fspath(path)
     try:
         size = os.path.getsize(name)
         if size > MAX_CONFIG_BYTES:
@@ -80,6 +62,74 @@ def load_config(path: str | os.PathLike) -> RunConfig:
         raise ConfigFileError(f"{name}: invalid TOML: {exc}") from None
     if is_json and isinstance(data, dict) and "config" in data:
         data = data["config"]
+    return data, text, is_json
+
+
+#: The ``[output]`` table of a TOML file: the command line's output options.
+OUTPUT_KEYS = {"out": str, "json": bool, "quiet": bool, "strict": bool}
+
+
+def load_output(path: str | os.PathLike) -> dict:
+    """The ``[output]`` table of a TOML configuration (``out``, ``json``, ``quiet``,
+    ``strict``: what ``--out``, ``--json``, ``--quiet`` and ``--strict`` set); empty for
+    JSON files and files without one.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ConfigFileError
+        An unknown key or a value of the wrong type (named, with its line).
+    """
+    name = os.fspath(path)
+    data, text, is_json = _read(name)
+    table = data.get("output", {}) if isinstance(data, dict) and not is_json else {}
+    if not isinstance(table, dict):
+        raise ConfigFileError(f"{name}: line {_line_of(text, 'output')}: output must be a "
+                              f"table")
+    for key, value in table.items():
+        kind = OUTPUT_KEYS.get(key)
+        where = f"{name}: line {_line_of(text, key)}: output"
+        if kind is None:
+            raise ConfigFileError(f"{where}: unknown key {key!r}; choose from "
+                                  f"{', '.join(OUTPUT_KEYS)}")
+        if not isinstance(value, kind) or (kind is str and not value.strip()):
+            raise ConfigFileError(f"{where}: {key} must be "
+                                  f"{'true or false' if kind is bool else 'a directory name'}"
+                                  f", got {value!r}")
+    return dict(table)
+
+
+def load_config(path: str | os.PathLike) -> RunConfig:
+    """A :class:`RunConfig` from a TOML file or a ``summary.json``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        ``*.json``: a ``summary.json`` of ``agvsmc simulate`` or ``montecarlo`` (its
+        ``config``) or the configuration itself; anything else is read as TOML.
+
+    Returns
+    -------
+    RunConfig
+
+    Raises
+    ------
+    ConfigFileError
+        One line naming the file: unreadable, too large, not valid TOML or JSON (with its
+        line), or an invalid configuration (the key, and for TOML its line).
+    """
+    name = os.fspath(path)
+    data, text, is_json = _read(name)
+    if isinstance(data, dict) and not is_json:  # [output] is the command line's business
+        data = {k: v for k, v in data.items() if k != "output"}
     try:
         return RunConfig.from_dict(data)
     except ParameterError as exc:

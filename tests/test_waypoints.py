@@ -358,3 +358,13 @@ def test_figures_state_the_scenario():
     assert run.plot()._suptitle.get_text() == text
     assert scenario(simulate(make_trajectory("sine"), duration=0.1).config) == (
         "sine, discrete, improved law, 1000 Hz")
+
+
+def test_a_corner_that_cannot_be_rounded_is_named_by_its_line(tmp_path):
+    f = tmp_path / "hairpin.csv"
+    f.write_text("x,y\n# start\n0,0\n5,0\n\n0,0.05\n")
+    with pytest.raises(WaypointError) as exc:
+        route_from_csv(f)
+    assert str(exc.value) == (f"{f}: line 4: the corner at waypoint 2 turns 179.4 degrees, "
+                              f"more than 170: it cannot be rounded within "
+                              f"corner_tolerance = 0.1 m")

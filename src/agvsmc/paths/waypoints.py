@@ -29,6 +29,7 @@ import bisect
 import csv
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -515,7 +516,12 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
         column, non-numeric or non-finite value, fewer than 2 or more than
         :data:`MAX_WAYPOINTS` rows.
     """
-    name = os.fspath(path)
+    points, speeds, _ = _read_rows(os.fspath(path))
+    return points, speeds
+
+
+def _read_rows(name: str):
+    """:func:`read_waypoints` with the file line of each waypoint."""
     try:
         handle = open(name, newline="", encoding="utf-8")
     except OSError as exc:
@@ -577,7 +583,8 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
             raise WaypointError(f"{name}: line {line}: repeats the waypoint before it "
                                 f"({xb:g}, {yb:g})")
     points = np.array([(x, y) for x, y, _ in rows])
-    return points, (np.array(speeds[:-1]) if header and "v_max" in header else None)
+    return (points, np.array(speeds[:-1]) if header and "v_max" in header else None,
+            tuple(line for _, _, line in rows))
 
 
 def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float = 0.5,
@@ -601,13 +608,20 @@ def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float 
     WaypointError
         As :func:`read_waypoints` and :func:`from_waypoints`, naming the file.
     """
-    points, speeds = read_waypoints(path)
+    points, speeds, lines = _read_rows(os.fspath(path))
     cap = _positive("v_max", v_max)
     caps = cap if speeds is None else np.where(np.isnan(speeds), cap, speeds)
     name = os.path.splitext(os.path.basename(os.fspath(path)))[0] or "waypoints"
-    return from_waypoints(points, v_max=caps, a_max=a_max, j_max=j_max,
-                          corner_tolerance=corner_tolerance, name=name,
-                          source=os.fspath(path))
+    try:
+        return from_waypoints(points, v_max=caps, a_max=a_max, j_max=j_max,
+                              corner_tolerance=corner_tolerance, name=name,
+                              source=os.fspath(path))
+    except WaypointError as exc:  # name the file's line of the corner that cannot be rounded
+        found = re.match(r"^(.*?): (the corner at waypoint (\d+) .*)$", str(exc))
+        if found is None or int(found.group(3)) > len(lines):
+            raise
+        raise WaypointError(f"{found.group(1)}: line {lines[int(found.group(3)) - 1]}: "
+                            f"{found.group(2)}") from None
 
 
 def make_route(name: str, **limits) -> WaypointPath:

@@ -89,17 +89,39 @@ def test_a_monte_carlo_reruns_from_its_summary(capsys, tmp_path):
                               f"Carlo configuration (runs = 6); run it with agvsmc montecarlo\n")
 
 
+SINE = "\n[reference]\nname = \"sine\"\n"
+
+
 @pytest.mark.parametrize("text,message", [
-    ("rate_hz = 5\n", "line 1: rate_hz must be in [10, 100000], got 5"),
-    ("duration = 3\nfoo = 5\n", "line 2: configuration: unknown key 'foo'"),
+    ("rate_hz = 5\n" + SINE, "line 1: rate_hz must be in [10, 100000], got 5"),
+    ("duration = 3\nfoo = 5\n" + SINE, "line 2: configuration: unknown key 'foo'"),
     ("rate_hz = \n", "invalid TOML: Invalid value (at line 1, column 11)"),
-    ("[vehicle]\nM = \"heavy\"\n", "line 2: vehicle: M must be a real number, got 'heavy'"),
+    ("[vehicle]\nM = \"heavy\"\n" + SINE,
+     "line 2: vehicle: M must be a real number, got 'heavy'"),
+    ("[vehicle]\nM = 22\n[plant]\nM = -5\n" + SINE,
+     "line 4: plant: M must be in [0.001, 1e+06], got -5"),
     ("[reference]\nname = \"l-turn\"\nspeed = 2\n",
-     "line 3: configuration: reference: unknown key 'speed' of a waypoint route"),
+     "line 3: configuration: reference: unknown key 'speed'; choose from a_max, "
+     "corner_tolerance, j_max, name, v_max"),
+    ("[law]\nname = \"improved\"\nprams = {k1 = 2}\n" + SINE,
+     "line 3: configuration: law: unknown key 'prams'; choose from name, params"),
+    ("[reference]\nwaypoints = [[\"0\", \"0\"], [\"1_0\", \"0\"]]\n",
+     "line 2: configuration: reference: waypoints must be a list of [x, y] pairs of numbers"),
+    ("[reference]\ncsv = 5\n", "line 2: configuration: reference: csv must be a string, "
+     "got 5"),
+    ("seed = 1\n", "configuration: reference: missing (a table, or --trajectory, --x or "
+     "--waypoints on the command line)"),
+    ("seed = " + "9" * 5000 + "\n", None),
+    ("a = " + "[" * 600 + "]" * 600 + "\n", None),
 ])
 def test_bad_files_name_the_key_and_the_line(tmp_path, text, message):
     f = tmp_path / "run.toml"
     f.write_text(text)
+    if message is None:  # refused in one line, whatever the parser's words
+        with pytest.raises(ConfigFileError) as exc:
+            load_config(f)
+        assert str(exc.value).startswith(f"{f}: ") and "\n" not in str(exc.value)
+        return
     with pytest.raises(ConfigFileError) as exc:
         load_config(f)
     assert str(exc.value) == f"{f}: {message}"
@@ -132,8 +154,11 @@ def test_the_output_options_can_come_from_the_file_too(capsys, tmp_path):
     assert code == 0 and json.loads(stdout) == _summary(out)
     code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out",
                            tmp_path / "cli", "--quiet")
-    assert code == 0 and (tmp_path / "cli" / "summary.json").exists()
-    assert json.loads(stdout) == _summary(tmp_path / "cli")  # json from the file wins
+    assert (code, stdout) == (0, "")  # the command line's --quiet beats the file's json
+    assert (tmp_path / "cli" / "summary.json").exists()
+    code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out",
+                           tmp_path / "cli2", "--no-json")
+    assert code == 0 and stdout.startswith("late error")
     (tmp_path / "bad.toml").write_text("[output]\nout = \"x\"\ncolour = true\n")
     code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "bad.toml")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'bad.toml'}: line 3: output: "
@@ -145,3 +170,57 @@ def test_the_output_options_can_come_from_the_file_too(capsys, tmp_path):
     code, _, err = _cli(capsys, "simulate", "--trajectory", "sine")
     assert (code, err) == (2, "agvsmc: error: --out is required (or out in the [output] table "
                               "of --config)\n")
+
+
+
+def test_not_a_regular_file_and_no_name(tmp_path):
+    import os
+
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigFileError) as exc:
+        load_config(fifo)
+    assert str(exc.value) == f"{str(fifo)!r}: not a regular file"
+    with pytest.raises(ConfigFileError) as exc:
+        load_config("")
+    assert str(exc.value) == "--config: the file name is empty"
+
+
+def test_the_command_line_completes_a_file_without_a_reference(capsys, tmp_path):
+    (tmp_path / "run.toml").write_text("rate_hz = 100.0\nduration = 1.0\n")
+    code, _, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--trajectory",
+                      "sine", "--out", tmp_path / "o", "--quiet")
+    config = _summary(tmp_path / "o")["config"]
+    assert code == 0 and config["reference"]["name"] == "sine" and config["rate_hz"] == 100.0
+
+
+def test_plant_and_spread_belong_to_their_own_command(capsys, tmp_path):
+    (tmp_path / "a.toml").write_text("[plant]\nM = 40.0\n" + SINE)
+    code, _, err = _cli(capsys, "montecarlo", "--config", tmp_path / "a.toml", "--runs", "2",
+                        "--out", tmp_path / "o")
+    assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'a.toml'}: plant: a Monte Carlo "
+                              f"draws its true vehicles from vehicle and uncertainty; remove "
+                              f"plant\n")
+    (tmp_path / "b.toml").write_text("x0_spread = [1.0, 1.0]\n" + SINE)
+    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "b.toml", "--out",
+                        tmp_path / "o")
+    assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'b.toml'}: x0_spread: only a Monte "
+                              f"Carlo spreads the start\n")
+
+
+def test_a_glued_short_option_overrides_and_a_rerun_changes_design_and_plant(capsys, tmp_path):
+    _cli(capsys, "simulate", "--trajectory", "sine", "--duration", "1", "--out", tmp_path / "a",
+         "--quiet")
+    _cli(capsys, "simulate", "--config", tmp_path / "a" / "summary.json", "-pk1=3",
+         "--vehicle", "M=30", "--out", tmp_path / "b", "--quiet")
+    config = _summary(tmp_path / "b")["config"]
+    assert config["law"]["params"]["k1"] == 3.0
+    assert config["vehicle"]["M"] == 30.0 and config["plant"] is None  # no hidden mismatch
+
+
+def test_an_error_stays_on_one_line(capsys, tmp_path):
+    (tmp_path / "n.toml").write_text('[reference]\nname = "evil\\nagvsmc: error: fake"\n'
+                                     'waypoints = [[0, 0], [0, 0]]\n')
+    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "n.toml", "--out",
+                        tmp_path / "o")
+    assert code == 2 and err.count("\n") == 1 and "evil\\nagvsmc" in err

@@ -141,9 +141,14 @@ def test_a_thousand_waypoints_build():
     ([(0, 0), (1, 0), (1, 0)], {}, "waypoints: waypoint 3 repeats waypoint 2 (1, 0)"),
     ([(0, 0), (math.nan, 1)], {}, "waypoints: waypoint 2 is not finite: (nan, 1)"),
     ([(0, 0), (1, 0), (0, 0.01)], {},
-     "waypoints: the corner at waypoint 2 turns 179.4 degrees, more than 170: it cannot be "
-     "rounded within corner_tolerance = 0.1 m"),
+     "waypoints: the corner at waypoint 2 turns 179.4 degrees, more than 170: a symmetric "
+     "corner blend cannot round it (split the turn with a waypoint in between)"),
     ([(0, 0), (1, 0)], {"a_max": 0}, "a_max must be positive and finite, got 0"),
+    ([(0, 0), (1, 0)], {"v_max": 1e-300}, "v_max must be in [0.001, 100], got 1e-300"),
+    ([(0, 0), (1, 0)], {"v_max": 1e100}, "v_max must be in [0.001, 100], got 1e+100"),
+    ([(0, 0), (1, 0)], {"corner_tolerance": 1e-300},
+     "corner_tolerance must be in [1e-06, 1000], got 1e-300"),
+    ([(0, 0), (2e7, 0)], {}, "waypoints: waypoint 2 is beyond 1e+07 m: (2e+07, 0)"),
     ([(0, 0), (1, 0)], {"j_max": math.inf}, "j_max must be positive and finite, got inf"),
     ([(0, 0), (1, 0)], {"v_max": "fast"}, "v_max must be a number, got 'fast'"),
     ([(0, 0), (1, 0), (2, 1)], {"v_max": [1.0]},
@@ -166,6 +171,11 @@ def test_bad_routes_are_named(points, kwargs, message):
     ("x,y\n0,0\n", "a route needs at least 2 waypoints, got 1"),
     ("x,y\n0,0\n1,1\n1,1\n", "line 4: repeats the waypoint before it (1, 1)"),
     ("", "empty (a header x,y and at least 2 waypoints)"),
+    ("x,x,y\n0,0,0\n1,1,1\n", "line 1: column 'x' appears twice"),
+    ("x,y\n0,0\n5,0,7\n", "line 3: 3 fields, the header has 2"),
+    ("x,y\n-1e308,0\n1e308,0\n", "line 2, column x: beyond 1e+07 m, got '-1e308'"),
+    ("x,y,v_max\n0,0,1e-300\n5,0,\n",
+     "line 2, column v_max: must be in [0.001, 100], got '1e-300'"),
 ])
 def test_bad_csv_files_name_the_file_line_and_column(tmp_path, text, message):
     f = tmp_path / "route.csv"
@@ -366,5 +376,15 @@ def test_a_corner_that_cannot_be_rounded_is_named_by_its_line(tmp_path):
     with pytest.raises(WaypointError) as exc:
         route_from_csv(f)
     assert str(exc.value) == (f"{f}: line 4: the corner at waypoint 2 turns 179.4 degrees, "
-                              f"more than 170: it cannot be rounded within "
-                              f"corner_tolerance = 0.1 m")
+                              f"more than 170: a symmetric corner blend cannot round it "
+                              f"(split the turn with a waypoint in between)")
+
+
+
+def test_a_byte_order_mark_is_fine_and_a_device_is_refused(tmp_path):
+    f = tmp_path / "excel.csv"
+    f.write_bytes("\ufeffx,y\r\n0,0\r\n3,4\r\n".encode("utf-8"))
+    assert read_waypoints(f)[0].tolist() == [[0.0, 0.0], [3.0, 4.0]]
+    with pytest.raises(WaypointError) as exc:
+        read_waypoints("/dev/zero")
+    assert str(exc.value) == "'/dev/zero': not a regular file"

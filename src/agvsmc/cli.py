@@ -199,8 +199,9 @@ def _run_options() -> argparse.ArgumentParser:
                    help="controller rate, 10 to 100000 Hz (default 1000)")
     p.add_argument("--controller", default="discrete", metavar="NAME",
                    help="controller (default discrete; see below)")
-    p.add_argument("--no-feedforward", action="store_true",
-                   help="take the derivatives of v_d and theta_d as 0 (naive reading)")
+    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=True,
+                   help="the derivatives of v_d and theta_d in the control law (default; "
+                        "--no-feedforward takes them as 0, the naive reading)")
     p.add_argument("--disturbance", default="none", metavar="SPEC",
                    help="load torque on each wheel (see below; default none)")
     p.add_argument("--noise", default=None, metavar="SPEC",
@@ -209,11 +210,11 @@ def _run_options() -> argparse.ArgumentParser:
                    help="seed of every random draw (default 0)")
     p.add_argument("--out", type=_directory, default=None, metavar="DIR",
                    help="output directory (required, here or in --config's [output])")
-    p.add_argument("--json", action="store_true",
+    p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
                    help="print summary.json instead of the short summary")
-    p.add_argument("--quiet", action="store_true",
+    p.add_argument("--quiet", action=argparse.BooleanOptionalAction, default=False,
                    help="print no summary (warnings still go to stderr)")
-    p.add_argument("--strict", action="store_true",
+    p.add_argument("--strict", action=argparse.BooleanOptionalAction, default=False,
                    help="exit with 1 after a warning (voltage at the limit for more than 5 %% "
                         "of the run, tracking lost, a singular reference)")
     return p
@@ -357,8 +358,9 @@ def _output_options(args) -> None:
     if args.config is not None:
         from .sim import load_output
 
+        exclusive = {"json": "quiet", "quiet": "json"}  # what the command line says wins
         for key, value in load_output(args.config).items():
-            if key not in args.given:
+            if key not in args.given and exclusive.get(key) not in args.given:
                 setattr(args, key, value)
     if args.out is None:
         raise UsageError("--out is required (or out in the [output] table of --config)")
@@ -376,8 +378,11 @@ def _config(args, *, montecarlo: bool = False):
     from .plant import VehicleParams
     from .sim import Noise, RunConfig, Uncertainty, load_config, parse_disturbance, parse_noise
 
-    base = None if args.config is None else load_config(args.config)
     given = args.given
+    cli_reference = None
+    if args.config is not None and {"trajectory", "x", "waypoints"} & given:
+        cli_reference = _reference(args)
+    base = None if args.config is None else load_config(args.config, reference=cli_reference)
 
     def want(*dests: str) -> bool:
         return base is None or any(d in given for d in dests)
@@ -390,7 +395,7 @@ def _config(args, *, montecarlo: bool = False):
             flags = ", ".join("--" + d.replace("_", "-") for d in _SOURCE if d in given)
             raise UsageError(f"{flags}: give the reference too (--trajectory, --x or "
                              f"--waypoints)")
-        kw["reference"] = _reference(args)
+        kw["reference"] = cli_reference if cli_reference is not None else _reference(args)
     if want("law", "param"):
         fresh = base is None or "law" in given
         params = {} if fresh else base.law.as_dict()
@@ -406,8 +411,8 @@ def _config(args, *, montecarlo: bool = False):
                         ("controller", "controller"), ("x0", "x0"), ("seed", "seed")):
         if want(dest):
             kw[field] = getattr(args, dest)
-    if want("no_feedforward"):
-        kw["feedforward"] = not args.no_feedforward
+    if want("feedforward"):
+        kw["feedforward"] = args.feedforward
     if want("disturbance"):
         kw["disturbance"] = parse_disturbance(args.disturbance)
     if want("noise"):
@@ -427,6 +432,11 @@ def _config(args, *, montecarlo: bool = False):
     elif base is not None and base.runs != 1:
         raise UsageError(f"{args.config}: a Monte Carlo configuration (runs = {base.runs}); "
                          f"run it with agvsmc montecarlo")
+    if montecarlo and base is not None and base.plant is not None:
+        raise UsageError(f"{args.config}: plant: a Monte Carlo draws its true vehicles from "
+                         f"vehicle and uncertainty; remove plant")
+    if not montecarlo and base is not None and any(base.x0_spread):
+        raise UsageError(f"{args.config}: x0_spread: only a Monte Carlo spreads the start")
     return RunConfig(**kw) if base is None else replace(base, **kw)
 
 
@@ -474,7 +484,7 @@ def _finish_run(args, config, result, files: dict, summary: str) -> int:
             f"{'s' if times.size > 1 else ''} (first at t = {times[0]:g} s): it reverses, "
             f"or turns faster than {SINGULAR_HEADING_RATE:g} rad/s")
     for line in warnings:
-        print(f"agvsmc: warning: {line}", file=sys.stderr, flush=True)
+        print(f"agvsmc: warning: {_one_line(line)}", file=sys.stderr, flush=True)
     return 1 if warnings and args.strict else 0
 
 
@@ -593,6 +603,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _one_line(message) -> str:
+    """A message as one line: a name or path with a line break in it cannot spoof more."""
+    return str(message).replace("\r", "\\r").replace("\n", "\\n")
+
+
 def _given(parser: argparse.ArgumentParser, args, argv: list) -> set:
     """The destinations of the options given on the command line (not defaults)."""
     command = getattr(args, "command", None)
@@ -604,8 +619,12 @@ def _given(parser: argparse.ArgumentParser, args, argv: list) -> set:
     for token in argv:
         if token == "--":
             break
-        action = options.get(str(token).split("=", 1)[0]) if str(token).startswith("-") \
-            else None
+        token = str(token)
+        if not token.startswith("-"):
+            continue
+        action = options.get(token.split("=", 1)[0])
+        if action is None and not token.startswith("--"):  # "-pk1=3": a short option glued
+            action = options.get(token[:2])
         if action is not None:
             given.add(action.dest)
     return given
@@ -619,7 +638,7 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
                     "montecarlo": _cmd_montecarlo, "reproduce": _cmd_reproduce}
         return commands[args.command](args)
     except (UsageError, AgvsmcError, _OutputError) as exc:
-        print(f"agvsmc: error: {exc}", file=sys.stderr)
+        print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"agvsmc: error: cannot write output: {exc}", file=sys.stderr)

@@ -44,6 +44,8 @@ __all__ = ["WaypointPath", "WaypointError", "from_waypoints", "read_waypoints",
 
 #: Most waypoints a route (or a CSV file) may have.
 MAX_WAYPOINTS = 100_000
+#: Largest waypoint file read, bytes.
+MAX_CSV_BYTES = 20_000_000
 #: Sharpest turn a corner blend can round, degrees (a U-turn has no symmetric blend).
 MAX_TURN_DEG = 170.0
 #: Share of a segment one corner blend may take (the rest is straight, for speed changes).
@@ -317,12 +319,22 @@ def _scalar_derivatives(path: WaypointPath, t: float):
     return out[0], out[1]
 
 
+#: Admissible limits (the planner's numbers stay well inside floating point there).
+LIMIT_RANGES = {"v_max": (1e-3, 100.0), "a_max": (1e-3, 1e3), "j_max": (1e-3, 1e4),
+                "corner_tolerance": (1e-6, 1e3)}
+#: Largest waypoint coordinate, m.
+MAX_COORDINATE = 1e7
+
+
 def _positive(name: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise WaypointError(f"{name} must be a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value) or value <= 0.0:
         raise WaypointError(f"{name} must be positive and finite, got {value:g}")
+    low, high = LIMIT_RANGES[name.split(" ")[0]]
+    if not low <= value <= high:
+        raise WaypointError(f"{name} must be in [{low:g}, {high:g}], got {value:g}")
     return value
 
 
@@ -377,6 +389,11 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     if bad.size:
         x, y = pts[bad[0]]
         raise WaypointError(f"{where}: waypoint {bad[0] + 1} is not finite: ({x:g}, {y:g})")
+    far = np.flatnonzero((np.abs(pts) > MAX_COORDINATE).any(axis=1))
+    if far.size:
+        x, y = pts[far[0]]
+        raise WaypointError(f"{where}: waypoint {far[0] + 1} is beyond {MAX_COORDINATE:g} m: "
+                            f"({x:g}, {y:g})")
     a_max = _positive("a_max", a_max)
     j_max = _positive("j_max", j_max)
     a_plan, j_plan = a_max * (1.0 - _MARGIN), j_max * (1.0 - _MARGIN)
@@ -410,8 +427,8 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
         if math.degrees(abs(a)) > MAX_TURN_DEG:
             raise WaypointError(
                 f"{where}: the corner at waypoint {c + 2} turns {math.degrees(abs(a)):.1f} "
-                f"degrees, more than {MAX_TURN_DEG:g}: it cannot be rounded within "
-                f"corner_tolerance = {tol:g} m")
+                f"degrees, more than {MAX_TURN_DEG:g}: a symmetric corner blend cannot round "
+                f"it (split the turn with a waypoint in between)")
         d1, e1, k1, j1 = _blend_shape(a)
         room = _CORNER_SHARE * min(lengths[c], lengths[c + 1])
         L = min(tol / e1, room / d1)
@@ -522,8 +539,15 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
 
 def _read_rows(name: str):
     """:func:`read_waypoints` with the file line of each waypoint."""
+    if not name.strip():
+        raise WaypointError("waypoints: the file name is empty")
     try:
-        handle = open(name, newline="", encoding="utf-8")
+        if not os.path.isfile(name):
+            raise WaypointError(f"{name!r}: not a regular file" if os.path.exists(name)
+                                else f"{name}: cannot read (No such file or directory)")
+        if os.path.getsize(name) > MAX_CSV_BYTES:
+            raise WaypointError(f"{name}: larger than {MAX_CSV_BYTES} bytes")
+        handle = open(name, newline="", encoding="utf-8-sig")  # a BOM (Excel) is fine
     except OSError as exc:
         raise WaypointError(f"{name}: cannot read ({exc.strerror or exc})") from None
     rows, speeds = [], []
@@ -538,6 +562,10 @@ def _read_rows(name: str):
                     continue
                 if header is None:
                     header = [h.strip().lower() for h in record]
+                    for col in ("x", "y", "v_max"):
+                        if header.count(col) > 1:
+                            raise WaypointError(f"{name}: line {line}: column {col!r} appears "
+                                                f"twice")
                     for col in ("x", "y"):
                         if col not in header:
                             raise WaypointError(f"{name}: line {line}: missing column {col!r} "
@@ -547,6 +575,9 @@ def _read_rows(name: str):
                     continue
                 if len(rows) >= MAX_WAYPOINTS:
                     raise WaypointError(f"{name}: more than {MAX_WAYPOINTS} waypoints")
+                if len(record) > len(header):
+                    raise WaypointError(f"{name}: line {line}: {len(record)} fields, the header "
+                                        f"has {len(header)}")
                 values = []
                 for col, j in (("x", ix), ("y", iy), ("v_max", iv)):
                     if j is None:
@@ -562,10 +593,18 @@ def _read_rows(name: str):
                     except ValueError:
                         raise WaypointError(f"{name}: line {line}, column {col}: not a number: "
                                             f"{text!r}") from None
+                    if col != "v_max" and math.isfinite(value) and \
+                            abs(value) > MAX_COORDINATE:
+                        raise WaypointError(f"{name}: line {line}, column {col}: beyond "
+                                            f"{MAX_COORDINATE:g} m, got {text!r}")
                     if not math.isfinite(value) or (col == "v_max" and value <= 0.0):
                         raise WaypointError(f"{name}: line {line}, column {col}: must be "
                                             f"{'positive and ' if col == 'v_max' else ''}"
                                             f"finite, got {text!r}")
+                    low, high = LIMIT_RANGES["v_max"]
+                    if col == "v_max" and not low <= value <= high:
+                        raise WaypointError(f"{name}: line {line}, column v_max: must be in "
+                                            f"[{low:g}, {high:g}], got {text!r}")
                     values.append(value)
                 rows.append((values[0], values[1], line))
                 if iv is not None:

@@ -355,8 +355,8 @@ class RunConfig(Validated):
             "feedforward": self.feedforward,
             "x0": list(self.pose),
         }
-        if self.runs == 1:
-            out["plant"] = (self.plant or self.vehicle).as_dict()
+        if self.runs == 1:  # None: the true vehicle is the nominal one
+            out["plant"] = None if self.plant is None else self.plant.as_dict()
         out["disturbance"] = self.disturbance.as_dict()
         out["noise"] = self.noise.as_dict()
         out["seed"] = self.seed
@@ -367,13 +367,15 @@ class RunConfig(Validated):
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "RunConfig":
+    def from_dict(cls, data: Mapping[str, Any], *, reference: Any = None) -> "RunConfig":
         """Rebuild a configuration from :meth:`as_dict` data (e.g. a ``summary.json``).
 
         Parameters
         ----------
         data : mapping
             The configuration.
+        reference : Reference, optional
+            The reference to use where ``data`` has none.
 
         Returns
         -------
@@ -384,12 +386,6 @@ class RunConfig(Validated):
         ParameterError
             Unknown keys or invalid values (the message names the key).
         """
-        from ..paths.base import Setpoint
-        from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory
-        from ..paths.waypoints import ROUTES, make_route, route_from_csv
-
-        _ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance")
-
         if not isinstance(data, Mapping):
             raise ParameterError(f"configuration: expected a table, got {data!r}")
         known = {f for f in cls.field_names()} | {"reference", "controller", "law"}
@@ -399,51 +395,110 @@ class RunConfig(Validated):
                 raise ParameterError(f"configuration: unknown key {key!r}")
             kwargs[key] = value
         ref = kwargs.get("reference")
-        if isinstance(ref, Mapping):
-            if "setpoint" in ref:
-                kwargs["reference"] = Setpoint.from_dict(ref["setpoint"])
-            elif ref.get("name") in TRAJECTORIES and set(ref) <= {"name", "x", "y"} and (
-                    "x" not in ref or ref["x"] == TRAJECTORIES[ref["name"]][0]):
-                kwargs["reference"] = make_trajectory(ref["name"])
-            elif "csv" in ref or (ref.get("name") in ROUTES and "waypoints" not in ref):
-                limits = {k: ref[k] for k in _ROUTE_LIMITS if k in ref}
-                extra = set(ref) - {"name", "csv", *_ROUTE_LIMITS}
-                if extra:
-                    raise ParameterError(f"configuration: reference: unknown key "
-                                         f"{sorted(extra)[0]!r} of a waypoint route")
-                kwargs["reference"] = (route_from_csv(ref["csv"], **limits) if "csv" in ref
-                                       else make_route(ref["name"], **limits))
-            elif "waypoints" in ref:
-                from ..paths.waypoints import from_waypoints
-
-                extra = set(ref) - {"name", "waypoints", "v_max", "a_max", "j_max",
-                                    "corner_tolerance"}
-                if extra:
-                    raise ParameterError(f"configuration: reference: unknown key "
-                                         f"{sorted(extra)[0]!r} of a waypoint route")
-                kwargs["reference"] = from_waypoints(
-                    ref["waypoints"], name=str(ref.get("name", "waypoints")),
-                    **{k: ref[k] for k in ("v_max", "a_max", "j_max", "corner_tolerance")
-                       if k in ref})
-            elif "x" in ref and "y" in ref:
-                kwargs["reference"] = Trajectory.from_expressions(
-                    ref["x"], ref["y"], name=ref.get("name", "custom"))
-            else:
-                raise ParameterError(f"configuration: reference: expected a name, x and y, "
-                                     f"waypoints, or a setpoint; got {dict(ref)!r}")
+        if "reference" not in kwargs:
+            if reference is None:
+                raise ParameterError("configuration: reference: missing (a table, or "
+                                     "--trajectory, --x or --waypoints on the command line)")
+            kwargs["reference"] = reference
+        elif isinstance(ref, Mapping):
+            kwargs["reference"] = _reference_from_dict(ref)
+        elif "reference" in kwargs:
+            raise ParameterError(f"configuration: reference must be a table, got {ref!r}")
         law = kwargs.get("law")
-        if isinstance(law, Mapping):
-            kwargs["law"] = make_law(law.get("name", "improved"), **law.get("params", {}))
+        if "law" in kwargs:
+            if not isinstance(law, Mapping):
+                raise ParameterError(f"configuration: law must be a table, got {law!r}")
+            _only(law, {"name", "params"}, "law")
+            params = law.get("params", {})
+            if not isinstance(params, Mapping):
+                raise ParameterError(f"configuration: law: params must be a table, got "
+                                     f"{params!r}")
+            name = law.get("name", "improved")
+            if not isinstance(name, str):
+                raise ParameterError(f"configuration: law: name must be a string, got {name!r}")
+            kwargs["law"] = make_law(name, **params)
         for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("robust", RobustTuning),
                          ("plant", VehicleParams),
                          ("noise", Noise), ("disturbance", Disturbance)):
             if isinstance(kwargs.get(key), Mapping):
-                kwargs[key] = sub.from_dict(kwargs[key])
+                try:
+                    kwargs[key] = sub.from_dict(kwargs[key])
+                except ParameterError as exc:  # VehicleParams speaks of "vehicle"
+                    text = str(exc)
+                    if key == "plant" and text.startswith("vehicle: "):
+                        raise ParameterError("plant: " + text[len("vehicle: "):]) from None
+                    raise
         unc = kwargs.get("uncertainty")
         if isinstance(unc, Mapping):
+            _only(unc, {"rel", "distribution"}, "uncertainty")
             kwargs["uncertainty"] = Uncertainty(unc.get("rel", 0.0),
                                                 unc.get("distribution", "uniform"))
         for key in ("x0", "x0_spread"):
             if isinstance(kwargs.get(key), list):
                 kwargs[key] = tuple(kwargs[key])
         return cls(**kwargs)
+
+
+_ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance")
+
+
+def _only(table: Mapping, allowed: set, where: str) -> None:
+    extra = sorted(str(k) for k in set(table) - set(allowed))
+    if extra:
+        raise ParameterError(f"configuration: {where}: unknown key {extra[0]!r}; choose from "
+                             f"{', '.join(sorted(allowed))}")
+
+
+def _string(table: Mapping, key: str, where: str) -> str:
+    value = table[key]
+    if not isinstance(value, str):
+        raise ParameterError(f"configuration: {where}: {key} must be a string, got {value!r}")
+    return value
+
+
+def _reference_from_dict(ref: Mapping):
+    """A reference from its ``describe()`` table (or the friendlier forms of docs/config.md)."""
+    from ..paths.base import Setpoint
+    from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory
+    from ..paths.waypoints import ROUTES, from_waypoints, make_route, route_from_csv
+
+    name = _string(ref, "name", "reference") if "name" in ref else None
+    limits = {k: ref[k] for k in _ROUTE_LIMITS if k in ref}
+    if "setpoint" in ref:
+        _only(ref, {"setpoint"}, "reference")
+        if not isinstance(ref["setpoint"], Mapping):
+            raise ParameterError(f"configuration: reference: setpoint must be a table, got "
+                                 f"{ref['setpoint']!r}")
+        return Setpoint.from_dict(ref["setpoint"])
+    if "csv" in ref:
+        _only(ref, {"name", "csv", *_ROUTE_LIMITS}, "reference")
+        path = _string(ref, "csv", "reference")
+        if not path.strip():
+            raise ParameterError("configuration: reference: csv must name a file")
+        return route_from_csv(path, **limits)
+    if "waypoints" in ref:
+        _only(ref, {"name", "waypoints", *_ROUTE_LIMITS}, "reference")
+        points = ref["waypoints"]
+        if not isinstance(points, (list, tuple)) or not all(
+                isinstance(p, (list, tuple)) and len(p) == 2 and all(
+                    isinstance(c, (int, float)) and not isinstance(c, bool) for c in p)
+                for p in points):
+            raise ParameterError("configuration: reference: waypoints must be a list of "
+                                 "[x, y] pairs of numbers")
+        return from_waypoints(points, name=name or "waypoints", **limits)
+    if name in ROUTES:
+        _only(ref, {"name", *_ROUTE_LIMITS}, "reference")
+        return make_route(name, **limits)
+    if "x" in ref or "y" in ref:
+        _only(ref, {"name", "x", "y"}, "reference")
+        if "x" not in ref or "y" not in ref:
+            raise ParameterError("configuration: reference: x and y go together")
+        x, y = _string(ref, "x", "reference"), _string(ref, "y", "reference")
+        if name in TRAJECTORIES and (x, y) == TRAJECTORIES[name][:2]:
+            return make_trajectory(name)
+        return Trajectory.from_expressions(x, y, name=name or "custom")
+    if name in TRAJECTORIES:
+        _only(ref, {"name"}, "reference")
+        return make_trajectory(name)
+    raise ParameterError(f"configuration: reference: expected a built-in name, x and y, "
+                         f"waypoints, csv, or a setpoint; got {dict(ref)!r}")

@@ -26,13 +26,19 @@ class ConfigFileError(ParameterError):
     """A configuration file that cannot be read or holds an invalid configuration."""
 
 
-def _line_of(text: str, key: str) -> int | None:
-    """The first line of ``text`` that assigns ``key`` (its last dotted part), 1-based."""
+def _line_of(text: str, key: str, table: str | None = None) -> int | None:
+    """The first line of ``text`` that assigns ``key`` (within ``[table]`` if given; else
+    anywhere), 1-based."""
     leaf = re.escape(key.split(".")[-1])
+    inside = table is None
     for number, line in enumerate(text.splitlines(), start=1):
-        if re.match(rf"\s*(\[\s*)?(\"?){leaf}\2\s*(=|\])", line):
+        header = re.match(r"\s*\[\s*([\w.\"]+)\s*\]", line)
+        if table is not None and header:
+            inside = header.group(1).strip('"') == table
+            continue
+        if inside and re.match(rf"\s*(\[\s*)?(\"?){leaf}\2\s*(=|\])", line):
             return number
-    return None
+    return None if table is None else _line_of(text, key)
 
 
 _KEY = re.compile(r"^(?:configuration: )?'?([A-Za-z_][\w.]*)'?")
@@ -42,13 +48,17 @@ def _read(name: str):
     """``(data, text, is_json)`` of a configuration file; a summary.json gives its config."""
     import tomllib
 
+    if not name.strip():
+        raise ConfigFileError("--config: the file name is empty")
     try:
-        size = os.path.getsize(name)
-        if size > MAX_CONFIG_BYTES:
-            raise ConfigFileError(f"{name}: larger than {MAX_CONFIG_BYTES} bytes")
+        if not os.path.isfile(name):
+            raise ConfigFileError(f"{name!r}: not a regular file" if os.path.exists(name)
+                                  else f"{name}: cannot read (No such file or directory)")
         with open(name, "rb") as handle:
-            raw = handle.read()
-        text = raw.decode("utf-8")
+            raw = handle.read(MAX_CONFIG_BYTES + 1)
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigFileError(f"{name}: larger than {MAX_CONFIG_BYTES} bytes")
+        text = raw.decode("utf-8-sig")  # a byte-order mark is fine
     except OSError as exc:
         raise ConfigFileError(f"{name}: cannot read ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
@@ -60,6 +70,10 @@ def _read(name: str):
         raise ConfigFileError(f"{name}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigFileError(f"{name}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigFileError(f"{name}: nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise ConfigFileError(f"{name}: a value cannot be read ({exc})") from None
     if is_json and isinstance(data, dict) and "config" in data:
         data = data["config"]
     return data, text, is_json
@@ -107,7 +121,7 @@ def load_output(path: str | os.PathLike) -> dict:
     return dict(table)
 
 
-def load_config(path: str | os.PathLike) -> RunConfig:
+def load_config(path: str | os.PathLike, *, reference: Any = None) -> RunConfig:
     """A :class:`RunConfig` from a TOML file or a ``summary.json``.
 
     Parameters
@@ -115,6 +129,8 @@ def load_config(path: str | os.PathLike) -> RunConfig:
     path : str or path-like
         ``*.json``: a ``summary.json`` of ``agvsmc simulate`` or ``montecarlo`` (its
         ``config``) or the configuration itself; anything else is read as TOML.
+    reference : Reference, optional
+        The reference where the file has none (the command line's).
 
     Returns
     -------
@@ -131,15 +147,17 @@ def load_config(path: str | os.PathLike) -> RunConfig:
     if isinstance(data, dict) and not is_json:  # [output] is the command line's business
         data = {k: v for k, v in data.items() if k != "output"}
     try:
-        return RunConfig.from_dict(data)
+        return RunConfig.from_dict(data, reference=reference)
     except ParameterError as exc:
         message = str(exc)
         where = ""
         # the key: "unknown key 'foo'", "vehicle: M must be ...", "rate_hz must be ..."
-        found = (re.search(r"unknown key '(\w+)'", message)
-                 or re.match(r"^\w+: (\w+) must", message) or _KEY.match(message))
+        # "plant: M must be ...", "configuration: reference: csv must be ..."
+        nested = re.match(r"^(?:configuration: )?(\w+): (\w+) must", message)
+        found = re.search(r"unknown key '(\w+)'", message) or nested or _KEY.match(message)
         if found and not is_json:
-            line = _line_of(text, found.group(1))
+            line = (_line_of(text, nested.group(2), nested.group(1)) if found is nested
+                    else _line_of(text, found.group(1)))
             if line is not None:
                 where = f"line {line}: "
         raise ConfigFileError(f"{name}: {where}{message}") from None

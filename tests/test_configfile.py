@@ -8,7 +8,6 @@ import json
 import pandas as pd
 import pytest
 
-from agvsmc.cli import main
 from agvsmc.sim import ConfigFileError, load_config
 
 RUN_TOML = """\
@@ -31,37 +30,33 @@ amplitude = 0.02
 """
 
 
-def _cli(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def _summary(directory):
     return json.loads((directory / "summary.json").read_text())
 
 
-def test_a_toml_file_is_the_same_run_as_its_options(capsys, tmp_path):
+def test_a_toml_file_is_the_same_run_as_its_options(cli, tmp_path):
     (tmp_path / "run.toml").write_text(RUN_TOML)
-    assert _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out",
+    assert cli("simulate", "--config", tmp_path / "run.toml", "--out",
                 tmp_path / "a", "--quiet")[0] == 0
-    assert _cli(capsys, "simulate", "--trajectory", "l-turn", "--v-max", "0.8", "--rate", "100",
+    assert cli("simulate", "--trajectory", "l-turn", "--v-max", "0.8", "--rate", "100",
                 "--duration", "30", "--x0", "0,0.05,0", "--vehicle", "M=22",
                 "--disturbance", "constant:0.02", "--out", tmp_path / "b", "--quiet")[0] == 0
     assert _summary(tmp_path / "a") == _summary(tmp_path / "b")
 
 
-def test_summary_json_reruns_a_run_exactly_and_options_override_it(capsys, tmp_path):
+def test_summary_json_reruns_a_run_exactly_and_options_override_it(cli, tmp_path):
     (tmp_path / "run.toml").write_text(RUN_TOML)
-    _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out", tmp_path / "a")
+    cli("simulate", "--config", tmp_path / "run.toml", "--out", tmp_path / "a")
     first = _summary(tmp_path / "a")
-    assert _cli(capsys, "simulate", "--config", tmp_path / "a" / "summary.json", "--out",
+    assert cli("simulate", "--config", tmp_path / "a" / "summary.json", "--out",
                 tmp_path / "b", "--quiet") == (0, "", "")
     again = _summary(tmp_path / "b")
     assert again == first  # every metric, and the configuration
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "a" / "timeseries.csv"),
                                   pd.read_csv(tmp_path / "b" / "timeseries.csv"))
-    _cli(capsys, "simulate", "--config", tmp_path / "a" / "summary.json", "--rate", "1000",
+    cli("simulate", "--config", tmp_path / "a" / "summary.json", "--rate", "1000",
          "--vehicle", "m=1.5", "--out", tmp_path / "c", "--quiet")
     changed = _summary(tmp_path / "c")["config"]
     assert changed["rate_hz"] == 1000.0
@@ -69,21 +64,21 @@ def test_summary_json_reruns_a_run_exactly_and_options_override_it(capsys, tmp_p
     assert changed["reference"] == first["config"]["reference"]
 
 
-def test_a_monte_carlo_reruns_from_its_summary(capsys, tmp_path):
+def test_a_monte_carlo_reruns_from_its_summary(cli, tmp_path):
     argv = ["--trajectory", "sine", "--runs", "6", "--uncertainty", "0.2", "--disturbance",
             "random:0.1", "--noise", "voltage=0.05", "--seed", "3", "--duration", "2"]
-    assert _cli(capsys, "montecarlo", *argv, "--out", tmp_path / "a", "--quiet")[0] == 0
-    code, _, _ = _cli(capsys, "montecarlo", "--config", tmp_path / "a" / "summary.json",
+    assert cli("montecarlo", *argv, "--out", tmp_path / "a", "--quiet")[0] == 0
+    code, _, _ = cli("montecarlo", "--config", tmp_path / "a" / "summary.json",
                       "--out", tmp_path / "b", "--quiet")
     assert code == 0 and _summary(tmp_path / "a") == _summary(tmp_path / "b")
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "a" / "runs.parquet"),
                                   pd.read_parquet(tmp_path / "b" / "runs.parquet"))
     # --distribution alone keeps the file's 20 %
-    _cli(capsys, "montecarlo", "--config", tmp_path / "a" / "summary.json", "--distribution",
+    cli("montecarlo", "--config", tmp_path / "a" / "summary.json", "--distribution",
          "normal", "--out", tmp_path / "c", "--quiet")
     unc = _summary(tmp_path / "c")["config"]["uncertainty"]
     assert unc["distribution"] == "normal" and set(unc["rel"].values()) == {0.2}
-    code, out, err = _cli(capsys, "simulate", "--config", tmp_path / "a" / "summary.json",
+    code, out, err = cli("simulate", "--config", tmp_path / "a" / "summary.json",
                           "--out", tmp_path / "d")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'a' / 'summary.json'}: a Monte "
                               f"Carlo configuration (runs = 6); run it with agvsmc montecarlo\n")
@@ -127,47 +122,47 @@ def test_bad_files_name_the_key_and_the_line(tmp_path, text, message):
     assert str(exc.value) == f"{f}: {message}"
 
 
-def test_cli_config_errors(capsys, tmp_path):
-    code, out, err = _cli(capsys, "simulate", "--config", tmp_path / "none.toml", "--out",
+def test_cli_config_errors(cli, tmp_path):
+    code, out, err = cli("simulate", "--config", tmp_path / "none.toml", "--out",
                           tmp_path / "o")
     assert (code, out) == (2, "") and err.startswith(
         f"agvsmc: error: {tmp_path / 'none.toml'}: cannot read (")
-    code, _, err = _cli(capsys, "simulate", "--out", tmp_path / "o")
+    code, _, err = cli("simulate", "--out", tmp_path / "o")
     assert (code, err) == (2, "agvsmc: error: one of --trajectory, --x, --waypoints or "
                               "--config is required\n")
-    code, _, err = _cli(capsys, "montecarlo", "--trajectory", "sine", "--out", tmp_path / "o")
+    code, _, err = cli("montecarlo", "--trajectory", "sine", "--out", tmp_path / "o")
     assert (code, err) == (2, "agvsmc: error: --runs is required (or a --config that sets "
                               "runs)\n")
     (tmp_path / "run.toml").write_text(RUN_TOML)
-    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--v-max", "2",
+    code, _, err = cli("simulate", "--config", tmp_path / "run.toml", "--v-max", "2",
                         "--out", tmp_path / "o")
     assert (code, err) == (2, "agvsmc: error: --v-max: give the reference too (--trajectory, "
                               "--x or --waypoints)\n")
     assert not (tmp_path / "o").exists()
 
 
-def test_the_output_options_can_come_from_the_file_too(capsys, tmp_path):
+def test_the_output_options_can_come_from_the_file_too(cli, tmp_path):
     out = tmp_path / "from-file"
     (tmp_path / "run.toml").write_text(RUN_TOML.replace("duration = 30.0", "duration = 2.0")
                                        + f"\n[output]\nout = {str(out)!r}\njson = true\n")
-    code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml")
+    code, stdout, _ = cli("simulate", "--config", tmp_path / "run.toml")
     assert code == 0 and json.loads(stdout) == _summary(out)
-    code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out",
+    code, stdout, _ = cli("simulate", "--config", tmp_path / "run.toml", "--out",
                            tmp_path / "cli", "--quiet")
     assert (code, stdout) == (0, "")  # the command line's --quiet beats the file's json
     assert (tmp_path / "cli" / "summary.json").exists()
-    code, stdout, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--out",
+    code, stdout, _ = cli("simulate", "--config", tmp_path / "run.toml", "--out",
                            tmp_path / "cli2", "--no-json")
     assert code == 0 and stdout.startswith("late error")
     (tmp_path / "bad.toml").write_text("[output]\nout = \"x\"\ncolour = true\n")
-    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "bad.toml")
+    code, _, err = cli("simulate", "--config", tmp_path / "bad.toml")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'bad.toml'}: line 3: output: "
                               f"unknown key 'colour'; choose from out, json, quiet, strict\n")
     (tmp_path / "bad.toml").write_text("[output]\nstrict = 1\n")
-    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "bad.toml")
+    code, _, err = cli("simulate", "--config", tmp_path / "bad.toml")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'bad.toml'}: line 2: output: "
                               f"strict must be true or false, got 1\n")
-    code, _, err = _cli(capsys, "simulate", "--trajectory", "sine")
+    code, _, err = cli("simulate", "--trajectory", "sine")
     assert (code, err) == (2, "agvsmc: error: --out is required (or out in the [output] table "
                               "of --config)\n")
 
@@ -186,41 +181,41 @@ def test_not_a_regular_file_and_no_name(tmp_path):
     assert str(exc.value) == "--config: the file name is empty"
 
 
-def test_the_command_line_completes_a_file_without_a_reference(capsys, tmp_path):
+def test_the_command_line_completes_a_file_without_a_reference(cli, tmp_path):
     (tmp_path / "run.toml").write_text("rate_hz = 100.0\nduration = 1.0\n")
-    code, _, _ = _cli(capsys, "simulate", "--config", tmp_path / "run.toml", "--trajectory",
+    code, _, _ = cli("simulate", "--config", tmp_path / "run.toml", "--trajectory",
                       "sine", "--out", tmp_path / "o", "--quiet")
     config = _summary(tmp_path / "o")["config"]
     assert code == 0 and config["reference"]["name"] == "sine" and config["rate_hz"] == 100.0
 
 
-def test_plant_and_spread_belong_to_their_own_command(capsys, tmp_path):
+def test_plant_and_spread_belong_to_their_own_command(cli, tmp_path):
     (tmp_path / "a.toml").write_text("[plant]\nM = 40.0\n" + SINE)
-    code, _, err = _cli(capsys, "montecarlo", "--config", tmp_path / "a.toml", "--runs", "2",
+    code, _, err = cli("montecarlo", "--config", tmp_path / "a.toml", "--runs", "2",
                         "--out", tmp_path / "o")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'a.toml'}: plant: a Monte Carlo "
                               f"draws its true vehicles from vehicle and uncertainty; remove "
                               f"plant\n")
     (tmp_path / "b.toml").write_text("x0_spread = [1.0, 1.0]\n" + SINE)
-    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "b.toml", "--out",
+    code, _, err = cli("simulate", "--config", tmp_path / "b.toml", "--out",
                         tmp_path / "o")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'b.toml'}: x0_spread: only a Monte "
                               f"Carlo spreads the start\n")
 
 
-def test_a_glued_short_option_overrides_and_a_rerun_changes_design_and_plant(capsys, tmp_path):
-    _cli(capsys, "simulate", "--trajectory", "sine", "--duration", "1", "--out", tmp_path / "a",
+def test_a_glued_short_option_overrides_and_a_rerun_changes_design_and_plant(cli, tmp_path):
+    cli("simulate", "--trajectory", "sine", "--duration", "1", "--out", tmp_path / "a",
          "--quiet")
-    _cli(capsys, "simulate", "--config", tmp_path / "a" / "summary.json", "-pk1=3",
+    cli("simulate", "--config", tmp_path / "a" / "summary.json", "-pk1=3",
          "--vehicle", "M=30", "--out", tmp_path / "b", "--quiet")
     config = _summary(tmp_path / "b")["config"]
     assert config["law"]["params"]["k1"] == 3.0
     assert config["vehicle"]["M"] == 30.0 and config["plant"] is None  # no hidden mismatch
 
 
-def test_an_error_stays_on_one_line(capsys, tmp_path):
+def test_an_error_stays_on_one_line(cli, tmp_path):
     (tmp_path / "n.toml").write_text('[reference]\nname = "evil\\nagvsmc: error: fake"\n'
                                      'waypoints = [[0, 0], [0, 0]]\n')
-    code, _, err = _cli(capsys, "simulate", "--config", tmp_path / "n.toml", "--out",
+    code, _, err = cli("simulate", "--config", tmp_path / "n.toml", "--out",
                         tmp_path / "o")
     assert code == 2 and err.count("\n") == 1 and "evil\\nagvsmc" in err

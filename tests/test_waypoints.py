@@ -251,19 +251,13 @@ def test_batch_equals_the_single_run_on_a_route():
 
 # --- the command line ---------------------------------------------------------------------------
 
-def _cli(capsys, *argv):
-    from agvsmc.cli import main
-
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
-def test_cli_runs_a_csv_route_with_its_limits(capsys, tmp_path):
+def test_cli_runs_a_csv_route_with_its_limits(cli, tmp_path):
     import json
 
     out = tmp_path / "o"
-    code, stdout, err = _cli(capsys, "simulate", "--waypoints", DATA / "route.csv", "--v-max",
+    code, stdout, err = cli("simulate", "--waypoints", DATA / "route.csv", "--v-max",
                              "0.8", "--rate", "100", "--duration", "30", "--out", out, "--json")
     assert (code, err) == (0, "")
     summary = json.loads((out / "summary.json").read_text())
@@ -284,11 +278,11 @@ def test_cli_runs_a_csv_route_with_its_limits(capsys, tmp_path):
      "corner_tolerance must be positive and finite, got -1"),
     (["--waypoints", "{bad}", "--y", "t"], "--y goes with --x, not with --waypoints"),
 ])
-def test_cli_bad_routes(capsys, tmp_path, argv, message):
+def test_cli_bad_routes(cli, tmp_path, argv, message):
     bad = tmp_path / "bad.csv"
     bad.write_text("x,y\n0,0\n1,zz\n")
     argv = [a.replace("{bad}", str(bad)) for a in argv]
-    code, out, err = _cli(capsys, "simulate", *argv, "--out", tmp_path / "o")
+    code, out, err = cli("simulate", *argv, "--out", tmp_path / "o")
     assert (code, out) == (2, "")
     assert err == f"agvsmc: error: {message.replace('{bad}', str(bad))}\n"
     assert not (tmp_path / "o").exists()
@@ -296,8 +290,8 @@ def test_cli_bad_routes(capsys, tmp_path, argv, message):
 
 # --- what the command line says after a run ------------------------------------------------------
 
-def test_cli_prints_a_short_summary_and_nothing_with_quiet(capsys, tmp_path):
-    code, out, err = _cli(capsys, "simulate", "--trajectory", "l-turn", "--rate", "100",
+def test_cli_prints_a_short_summary_and_nothing_with_quiet(cli, tmp_path):
+    code, out, err = cli("simulate", "--trajectory", "l-turn", "--rate", "100",
                           "--duration", "30", "--out", tmp_path / "a")
     m = simulate(make_trajectory("l-turn"), rate_hz=100.0, duration=30.0).metrics
     assert (code, err) == (0, "")
@@ -306,18 +300,18 @@ def test_cli_prints_a_short_summary_and_nothing_with_quiet(capsys, tmp_path):
         f"final error  {m['position_error_final']:.3g} m",
         f"peak voltage {m['peak_voltage']:.3g} V",
         "at the limit 0 s"]
-    code, out, err = _cli(capsys, "simulate", "--trajectory", "l-turn", "--rate", "100",
+    code, out, err = cli("simulate", "--trajectory", "l-turn", "--rate", "100",
                           "--duration", "30", "--out", tmp_path / "b", "--quiet")
     assert (code, out, err) == (0, "", "")
 
 
-def test_cli_warns_and_strict_fails(capsys, tmp_path):
+def test_cli_warns_and_strict_fails(cli, tmp_path):
     """x = sin(t), y = 0 reverses at t = pi/2, 3 pi/2: a singularity of Eq 15; the vehicle
     cannot follow it at the limit (warnings computed from the run itself)."""
     from agvsmc.paths import singular_times
 
     argv = ["simulate", "--x", "sin(t)", "--y", "0", "--duration", "5", "--out"]
-    code, out, err = _cli(capsys, *argv, tmp_path / "a")
+    code, out, err = cli(*argv, tmp_path / "a")
     run = simulate(Trajectory.from_expressions("sin(t)", "0"), duration=5.0)
     times = singular_times(Trajectory.from_expressions("sin(t)", "0"), np.arange(5001) * 1e-3)
     assert times[0] == pytest.approx(math.pi / 2, abs=1e-3) and len(times) == 2
@@ -325,7 +319,7 @@ def test_cli_warns_and_strict_fails(capsys, tmp_path):
         f"agvsmc: warning: the reference is near a singularity of Eq 15 at 2 samples (first "
         f"at t = {times[0]:g} s): it reverses, or turns faster than 10 rad/s"]
     assert run.warnings() and code == 0 and err.splitlines() == expected
-    code, _, err2 = _cli(capsys, *argv, tmp_path / "b", "--strict")
+    code, _, err2 = cli(*argv, tmp_path / "b", "--strict")
     assert (code, err2) == (1, err) and (tmp_path / "b" / "summary.json").exists()
 
 

@@ -521,3 +521,33 @@ def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
         return tuple(check_real(v, f"{f.name}.{n}", f.metadata["constraint"], owner=owner)
                      for v, n in zip(items, names))
     raise AssertionError(kind)  # pragma: no cover
+
+
+def check_input_file(name: str, *, limit: int, error: type, empty: str) -> None:
+    """Refuse an input file before it is opened: an empty name, something that is not a
+    regular file (a directory, a device, a pipe: it could hang or never end) or a file over
+    ``limit`` bytes, as ``error`` (a :class:`ParameterError`) with one line naming it.
+
+    Parameters
+    ----------
+    name : str
+        The path.
+    limit : int
+        Largest size, bytes.
+    error : type
+        The exception to raise.
+    empty : str
+        The message for an empty name.
+    """
+    import os
+
+    if not name.strip():
+        raise error(empty)
+    try:
+        if not os.path.isfile(name):
+            raise error(f"{name!r}: not a regular file" if os.path.exists(name)
+                        else f"{name}: cannot read (No such file or directory)")
+        if os.path.getsize(name) > limit:
+            raise error(f"{name}: larger than {limit} bytes")
+    except OSError as exc:
+        raise error(f"{name}: cannot read ({exc.strerror or exc})") from None

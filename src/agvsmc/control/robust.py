@@ -204,14 +204,18 @@ def delay_prediction(delta: float, f1: float, f2: float, n: int, alpha: float):
 
 
 @_jit.twin
-def eso_update(z: float, w: float, rate: float, s: float, l1: float, l2: float, T: float):
+def eso_update(started: bool, z: float, w: float, rate: float, s: float, l1: float,
+               l2: float, T: float):
     """One step of the extended state observer of ``ds/dt = rate + D``.
 
     Predict ``z^- = z + T (rate + w)``, correct with the measured ``s``:
-    ``z = z^- + l1 (s - z^-)``, ``w = w + l2 (s - z^-)`` (:func:`eso_gains`).
+    ``z = z^- + l1 (s - z^-)``, ``w = w + l2 (s - z^-)`` (:func:`eso_gains`). At the first
+    sample (not ``started``) the observer starts at ``z = s``, ``w = 0``.
 
     Parameters
     ----------
+    started : bool
+        Whether ``z``, ``w`` and ``rate`` are those of a previous sample.
     z, w : float
         Estimates of ``s`` and ``D`` at the last sample.
     rate : float
@@ -228,6 +232,8 @@ def eso_update(z: float, w: float, rate: float, s: float, l1: float, l2: float, 
     -------
     z, w : float
     """
+    if not started:
+        return s, 0.0
     z_pred = z + T * (rate + w)
     e = s - z_pred
     return z_pred + l1 * e, w + l2 * e

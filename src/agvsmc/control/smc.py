@@ -237,10 +237,8 @@ def smc_step(d, memory, t, x, xd, yd):
         p3, f3 = delay_prediction(s3 - memory.s3_pred, memory.f3, memory.f3b, memory.n_est,
                                   d.alpha)
     elif est == _ESO:
-        if memory.predicted:
-            z3, w3 = eso_update(memory.z3, memory.w3, memory.r3, s3, d.l1, d.l2, T)
-        else:
-            z3 = s3
+        z3, w3 = eso_update(memory.predicted, memory.z3, memory.w3, memory.r3, s3,
+                                d.l1, d.l2, T)
         R3 = R3 - w3
     if d.discrete:
         inc, dv_d_next, _ = taylor_step(v_d, dv_d, ddv_d, 0.0, T)
@@ -271,10 +269,8 @@ def smc_step(d, memory, t, x, xd, yd):
                   + (dde_th - memory.dde_pred))
         p4, f4 = delay_prediction(delta4, memory.f4, memory.f4b, memory.n_est, d.alpha)
     elif est == _ESO:
-        if memory.predicted:
-            z4, w4 = eso_update(memory.z4, memory.w4, memory.r4, s4, d.l1, d.l2, T)
-        else:
-            z4 = s4
+        z4, w4 = eso_update(memory.predicted, memory.z4, memory.w4, memory.r4, s4,
+                                d.l1, d.l2, T)
         R4 = R4 - w4
     if d.discrete:
         inc4, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)

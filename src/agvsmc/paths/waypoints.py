@@ -37,6 +37,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 
 from ..errors import ParameterError
+from ..validation import check_input_file
 from .base import ORDER
 
 __all__ = ["WaypointPath", "WaypointError", "from_waypoints", "read_waypoints",
@@ -539,14 +540,9 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
 
 def _read_rows(name: str):
     """:func:`read_waypoints` with the file line of each waypoint."""
-    if not name.strip():
-        raise WaypointError("waypoints: the file name is empty")
+    check_input_file(name, limit=MAX_CSV_BYTES, error=WaypointError,
+                     empty="waypoints: the file name is empty")
     try:
-        if not os.path.isfile(name):
-            raise WaypointError(f"{name!r}: not a regular file" if os.path.exists(name)
-                                else f"{name}: cannot read (No such file or directory)")
-        if os.path.getsize(name) > MAX_CSV_BYTES:
-            raise WaypointError(f"{name}: larger than {MAX_CSV_BYTES} bytes")
         handle = open(name, newline="", encoding="utf-8-sig")  # a BOM (Excel) is fine
     except OSError as exc:
         raise WaypointError(f"{name}: cannot read ({exc.strerror or exc})") from None

@@ -14,6 +14,7 @@ import re
 from typing import Any
 
 from ..errors import ParameterError
+from ..validation import check_input_file
 from .config import RunConfig
 
 __all__ = ["ConfigFileError", "load_config", "load_output", "OUTPUT_KEYS", "MAX_CONFIG_BYTES"]
@@ -48,13 +49,10 @@ def _read(name: str):
     """``(data, text, is_json)`` of a configuration file; a summary.json gives its config."""
     import tomllib
 
-    if not name.strip():
-        raise ConfigFileError("--config: the file name is empty")
+    check_input_file(name, limit=MAX_CONFIG_BYTES, error=ConfigFileError,
+                     empty="--config: the file name is empty")
     try:
-        if not os.path.isfile(name):
-            raise ConfigFileError(f"{name!r}: not a regular file" if os.path.exists(name)
-                                  else f"{name}: cannot read (No such file or directory)")
-        with open(name, "rb") as handle:
+        with open(name, "rb") as handle:  # read at most the limit, whatever the file does
             raw = handle.read(MAX_CONFIG_BYTES + 1)
         if len(raw) > MAX_CONFIG_BYTES:
             raise ConfigFileError(f"{name}: larger than {MAX_CONFIG_BYTES} bytes")

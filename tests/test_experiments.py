@@ -19,9 +19,11 @@ from agvsmc.paths import make_trajectory
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
     # every experiment at its defaults but the robustness Monte Carlo, at 100 vehicles a
-    # row (its 1,000-vehicle figures are make reproduce's; the renderer is the same)
+    # row, and the sampling study's runs at its shortest, 10 s (make reproduce has the full
+    # figures; the studies and renderers are the same); this keeps make test under 5 min
     out = tmp_path_factory.mktemp("results")
-    paths = reproduce(out, settings={"robustness": {"runs": 100}})
+    paths = reproduce(out, settings={"robustness": {"runs": 100},
+                                     "sampling": {"duration": 10.0}})
     return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
 
 
@@ -81,8 +83,10 @@ def test_sampling_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["sampling"]["modes"]
     assert set(m) == {"continuous", "discrete"}
+    duration = metrics["sampling"]["duration"]
     for rate in (100.0, 1000.0):
-        run = simulate(make_trajectory("sine"), rate_hz=rate, controller="discrete").metrics
+        run = simulate(make_trajectory("sine"), rate_hz=rate, duration=duration,
+                       controller="discrete").metrics
         row = next(r for r in m["discrete"]["improved"] if r["rate_hz"] == rate)
         assert row["late_error"] == run["position_error_late_max"]
     for mode in m:

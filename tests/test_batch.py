@@ -157,15 +157,21 @@ def test_ctrl_c_stops_even_one_compiled_vehicle_at_once(threads):
         raise _Interrupt()
 
     def fire():
+        # once the compiled vehicle runs (its worker thread exists; the reference has been
+        # sampled), not while the main thread is still in a long numpy call
+        while not any(t.name.startswith("agvsmc-") for t in threading.enumerate()):
+            time.sleep(0.005)
+        time.sleep(0.2)
         sent.append(time.perf_counter())
         signal.raise_signal(signal.SIGINT)
 
     previous = signal.signal(signal.SIGINT, on_sigint)
-    timer = threading.Timer(1.0, fire)
+    timer = threading.Timer(0.0, fire)
     try:
         timer.start()
-        with pytest.raises(_Interrupt):  # one vehicle of 3e6 samples: about 2 s of work
-            run_montecarlo(ref, runs=1, duration=3000.0, threads=threads)
+        # one vehicle of 5e6 samples (the most a run may have): 2-3 s of work on a fast day
+        with pytest.raises(_Interrupt):
+            run_montecarlo(ref, runs=1, duration=4999.0, threads=threads)
         latency = time.perf_counter() - sent[0]
     finally:
         timer.cancel()

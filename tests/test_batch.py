@@ -112,7 +112,8 @@ def test_bad_batch_input():
 
 def _one_vehicle_kernel(duration):
     from agvsmc.sim import RunConfig, loop_for
-    from agvsmc.sim.engine import _reference_grid, _spec
+    from agvsmc.sim.engine import _estimator, _reference_grid, _spec
+    from agvsmc.sim.loop import Truth
     from agvsmc.sim.metrics import N_ACC
     from agvsmc.plant import DiscretePlant, State
 
@@ -120,19 +121,26 @@ def _one_vehicle_kernel(duration):
     ctrl = config.build_controller()
     ref = _reference_grid(config, np.arange(config.samples + 1) * config.dt, True)
     plant = DiscretePlant.from_params(config.vehicle, config.dt)
-    args = (_spec(config, 1), ctrl.design, ctrl.initial_memory(), plant, config.vehicle.k_R,
-            State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ref, 0, np.zeros((0, len(COLUMNS))),
-            np.zeros(N_ACC))
-    return loop_for(type(ctrl), compiled=True).run_vehicle, args
+    v = config.vehicle
+    estimator, size, slots = _estimator(config, array_nodes=True)
+    run_vehicle = loop_for(type(ctrl), compiled=True).run_vehicle
+
+    def run(stop):
+        return run_vehicle(_spec(config, 1), ctrl.design, ctrl.initial_memory(), plant,
+                           Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta),
+                           State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ref, 0,
+                           np.zeros((0, len(COLUMNS))), np.zeros(N_ACC), stop, estimator,
+                           np.zeros(size), np.zeros((slots, 4)))
+    return run
 
 
 def test_the_stop_flag_ends_a_running_vehicle():
     from agvsmc.sim.loop import INTERRUPTED, OK, STOP_EVERY
 
-    run_vehicle, args = _one_vehicle_kernel(1.0)
-    done = run_vehicle(*args, np.zeros(1, dtype=np.int64))
+    run = _one_vehicle_kernel(1.0)
+    done = run(np.zeros(1, dtype=np.int64))
     assert (done.status, done.k) == (OK, 1000)
-    stopped = run_vehicle(*args, np.ones(1, dtype=np.int64))
+    stopped = run(np.ones(1, dtype=np.int64))
     assert (stopped.status, stopped.k) == (INTERRUPTED, 0)
     assert STOP_EVERY & (STOP_EVERY - 1) == 0
 

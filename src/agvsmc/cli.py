@@ -133,6 +133,7 @@ def _experiments_epilog() -> str:
 
 def _run_epilog(montecarlo: bool) -> str:
     from .control import CONTROLLERS, Gains, RobustTuning
+    from .sensing import EstimatorTuning
     from .paths import ROUTES, TRAJECTORIES
     from .plant import VehicleParams
 
@@ -154,8 +155,16 @@ def _run_epilog(montecarlo: bool) -> str:
               "  (torque on each wheel, A in N m, F in Hz)",
               "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
               "  heading (rad), speed (m/s), acceleration (m/s^2), yaw_rate (rad/s),",
-              "  yaw_acceleration (rad/s^2)", "",
-              "reaching laws and their parameters: see 'agvsmc reaching --help'."]
+              "  yaw_acceleration (rad/s^2); with --sensors only voltage applies", "",
+              "sensors (--sensors SPEC; docs/estimation.md): exact | default | a list of",
+              "  encoders=COUNTS (per wheel revolution, inf: no quantisation; always there),",
+              "  gyro=NOISE[:BIAS] (rad/s/sqrt(Hz), rad/s), current=NOISE[:STEP] (N m per",
+              "  wheel), pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]] (Hz, m, degrees, s);",
+              "  default = encoders=4096,gyro=0.005,pose=20:0.01:0.5:0.02. The controller is",
+              "  then given the state estimator's estimate.", "",
+              "tuning of the state estimator (--estimator NAME=VALUE):"]
+    lines += _entries(EstimatorTuning.parameter_docs().items(), 20)
+    lines += ["", "reaching laws and their parameters: see 'agvsmc reaching --help'."]
     if montecarlo:
         lines += ["", "The first run compiles the batch engine (once, about 15 s; cached in",
                   "$AGVSMC_CACHE_DIR or ~/.cache/agvsmc)."]
@@ -206,6 +215,11 @@ def _run_options() -> argparse.ArgumentParser:
                    help="load torque on each wheel (see below; default none)")
     p.add_argument("--noise", default=None, metavar="SPEC",
                    help="noise standard deviations (see below; default none)")
+    p.add_argument("--sensors", default="exact", metavar="SPEC",
+                   help="what the vehicle measures (see below; default exact: the true "
+                        "state)")
+    p.add_argument("--estimator", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="tune the state estimator (see below)")
     p.add_argument("--seed", type=integer, default=0, metavar="S",
                    help="seed of every random draw (default 0)")
     p.add_argument("--out", type=_directory, default=None, metavar="DIR",
@@ -376,6 +390,7 @@ def _config(args, *, montecarlo: bool = False):
 
     from .control import Gains, RobustTuning
     from .plant import VehicleParams
+    from .sensing import EstimatorTuning, parse_sensors
     from .sim import Noise, RunConfig, Uncertainty, load_config, parse_disturbance, parse_noise
 
     given = args.given
@@ -403,7 +418,9 @@ def _config(args, *, montecarlo: bool = False):
         kw["law"] = make_law(args.law if fresh else base.law.name, **params)
     for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
                                    ("vehicle", VehicleParams, "vehicle parameter", "vehicle"),
-                                   ("robust", RobustTuning, "robust setting", "robust")):
+                                   ("robust", RobustTuning, "robust setting", "robust"),
+                                   ("estimator", EstimatorTuning, "estimator setting",
+                                    "estimator")):
         if want(dest):
             kw[field] = _named(cls, getattr(args, dest), what,
                                base=None if base is None else getattr(base, field))
@@ -417,6 +434,8 @@ def _config(args, *, montecarlo: bool = False):
         kw["disturbance"] = parse_disturbance(args.disturbance)
     if want("noise"):
         kw["noise"] = parse_noise(args.noise) if args.noise is not None else Noise()
+    if want("sensors"):
+        kw["sensors"] = parse_sensors(args.sensors)
     if montecarlo:
         if want("runs"):
             if args.runs is None:

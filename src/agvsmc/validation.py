@@ -71,6 +71,8 @@ class Interval:
 
     def describe(self) -> str:
         """The constraint as it reads in an error message, e.g. ``"> 0"``."""
+        if self.high == math.inf and not self.high_open:  # +inf admitted
+            return f"{'>' if self.low_open else '>='} {self.low:g} (inf admitted)"
         if math.isinf(self.high):
             if math.isinf(self.low):
                 return "finite"
@@ -215,7 +217,8 @@ def vector(default: Sequence[float], names: Sequence[str], doc: str,
 
 def check_real(value: Any, name: str, constraint: Interval = _ANY, *,
                owner: str | None = None) -> float:
-    """Return ``value`` as a finite float inside ``constraint``.
+    """Return ``value`` as a finite float inside ``constraint`` (``+inf`` only where the
+    constraint's upper bound is a closed infinity).
 
     Parameters
     ----------
@@ -246,7 +249,8 @@ def check_real(value: Any, name: str, constraint: Interval = _ANY, *,
         x = float(value)
     except OverflowError:  # an integer beyond the float range
         x = math.inf
-    if not math.isfinite(x):
+    if not math.isfinite(x) and not (x == math.inf and constraint.high == math.inf
+                                     and not constraint.high_open):
         raise ParameterError(f"{prefix}{name} must be finite, got {_show(value)}")
     if not constraint.contains(x):
         raise ParameterError(f"{prefix}{name} must be {constraint.describe()}, got {x:g}")

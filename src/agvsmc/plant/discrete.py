@@ -19,7 +19,7 @@ from .. import _jit
 from ..errors import ParameterError
 from .vehicle import State, VehicleParams, linear_model, model_coefficients
 
-__all__ = ["DiscretePlant", "plant_step", "plant_coefficients", "quadrature_nodes",
+__all__ = ["DiscretePlant", "plant_step", "distance_step", "plant_coefficients", "quadrature_nodes",
            "expm_small", "matrix2", "matrix3", "MAX_STIFFNESS"]
 
 #: Largest accepted ratio of the hold interval to the fastest time constant of the drive.
@@ -182,6 +182,32 @@ def plant_step(plant, x, u_left: float, u_right: float):
     w_new = phi_a[1][0] * theta + phi_a[1][1] * w + phi_a[1][2] * dw + gam_a[1] * u2
     dw_new = phi_a[2][0] * theta + phi_a[2][1] * w + phi_a[2][2] * dw + gam_a[2] * u2
     return State(X, Y, th_new, v_new, dv_new, w_new, dw_new)
+
+
+@_jit.twin
+def distance_step(plant, x, u_left: float, u_right: float) -> float:
+    """The distance travelled over one hold, ``integral v dt`` (m), by the position
+    quadrature of :func:`plant_step` (what the wheel encoders count).
+
+    Parameters
+    ----------
+    plant : DiscretePlant
+    x : State
+        The state at the start of the hold.
+    u_left, u_right : float
+        The voltages held, V.
+
+    Returns
+    -------
+    float
+    """
+    nodes = plant.nodes
+    u1 = u_left + u_right
+    out = 0.0
+    for j in range(len(nodes)):
+        nd = nodes[j]
+        out += nd[0] * (nd[1] * x.v + nd[2] * x.dv_dt + nd[3] * u1)
+    return out
 
 
 @_jit.twin

@@ -21,6 +21,8 @@ from ..laws.base import ReachingLaw, make_law
 from ..laws.improved import ImprovedLaw
 from ..paths.base import check_reference, describe_reference, is_setpoint
 from ..plant.vehicle import PHYSICAL, VehicleParams
+from ..sensing.estimator import EstimatorTuning
+from ..sensing.sensors import Sensors
 from ..validation import (Interval, POSITIVE, Validated, check_real, choice, flag, integer,
                           param, parse_number, record, vector)
 from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
@@ -260,7 +262,11 @@ class RunConfig(Validated):
     disturbance : Disturbance
         Load torque on each wheel.
     noise : Noise
-        Voltage and measurement noise.
+        Voltage noise, and noise on the measured state (exact sensors only).
+    sensors : Sensors
+        What the vehicle measures (default: exact, the controller sees the true state).
+    estimator : EstimatorTuning
+        Process noises of the state estimator (sensors other than exact).
     seed : int
         Seed of every random draw.
     runs : int
@@ -288,6 +294,8 @@ class RunConfig(Validated):
                                          optional=True)
     disturbance: Disturbance = record(Disturbance, "load torque on each wheel")
     noise: Noise = record(Noise, "voltage and measurement noise")
+    sensors: Sensors = record(Sensors, "sensors (default exact: the true state)")
+    estimator: EstimatorTuning = record(EstimatorTuning, "tuning of the state estimator")
     seed: int = integer(0, Interval(0, 2 ** 63, low_open=False), "random seed")
     runs: int = integer(1, Interval(1, MAX_RUNS, low_open=False, high_open=False),
                         "number of vehicles")
@@ -317,6 +325,11 @@ class RunConfig(Validated):
                                  "draws its vehicles with uncertainty")
         if is_setpoint(self.reference) and self.runs > 1:
             raise ParameterError("a Monte Carlo needs a path reference, not a setpoint")
+        self.sensors.check_run(self.rate_hz, self.samples * self.dt)
+        if not self.sensors.exact and any(v > 0 for v in self.noise.state_std()):
+            raise ParameterError("noise: the measured-state noises (position ... "
+                                 "yaw_acceleration) apply to exact sensors; with sensors "
+                                 "the sensors' own noises apply")
 
     @property
     def samples(self) -> int:
@@ -359,6 +372,9 @@ class RunConfig(Validated):
             out["plant"] = None if self.plant is None else self.plant.as_dict()
         out["disturbance"] = self.disturbance.as_dict()
         out["noise"] = self.noise.as_dict()
+        out["sensors"] = self.sensors.as_dict()
+        if not self.sensors.exact:
+            out["estimator"] = self.estimator.as_dict()
         out["seed"] = self.seed
         if self.runs > 1 or self.uncertainty.any:
             out["runs"] = self.runs
@@ -419,7 +435,8 @@ class RunConfig(Validated):
             kwargs["law"] = make_law(name, **params)
         for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("robust", RobustTuning),
                          ("plant", VehicleParams),
-                         ("noise", Noise), ("disturbance", Disturbance)):
+                         ("noise", Noise), ("disturbance", Disturbance),
+                         ("sensors", Sensors), ("estimator", EstimatorTuning)):
             if isinstance(kwargs.get(key), Mapping):
                 try:
                     kwargs[key] = sub.from_dict(kwargs[key])
@@ -428,6 +445,10 @@ class RunConfig(Validated):
                     if key == "plant" and text.startswith("vehicle: "):
                         raise ParameterError("plant: " + text[len("vehicle: "):]) from None
                     raise
+        if isinstance(kwargs.get("sensors"), str):  # the command-line form
+            from ..sensing.sensors import parse_sensors
+
+            kwargs["sensors"] = parse_sensors(kwargs["sensors"])
         unc = kwargs.get("uncertainty")
         if isinstance(unc, Mapping):
             _only(unc, {"rel", "distribution"}, "uncertainty")

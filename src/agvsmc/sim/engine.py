@@ -24,7 +24,9 @@ from ..paths.base import is_setpoint, reference_row, sample_reference
 from ..plant.discrete import DiscretePlant, quadrature_nodes
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
-from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, loop_for
+from ..sensing.estimator import buffer_size, design_estimator
+from ..sensing.sensors import Sensors, SensorSpec, fix_slots
+from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, Truth, loop_for
 from .metrics import METRIC_NAMES, N_ACC, metrics_result
 from .results import SimulationResult
 
@@ -43,13 +45,26 @@ class DivergenceError(NumericalError):
 def _spec(config: RunConfig, decimate: int) -> LoopSpec:
     noise = config.noise
     dist = config.disturbance
-    noisy = noise.any or dist.kind == "random"
+    noisy = noise.any or dist.kind == "random" or config.sensors.noisy
     return LoopSpec(n=config.samples, T=config.dt, u_max=config.vehicle.u_max,
                     has_position=not is_setpoint(config.reference), decimate=decimate,
                     load_kind=dist.code, load_amplitude=float(dist.amplitude),
                     load_frequency=float(dist.frequency), voltage_noise=float(noise.voltage),
                     state_noise=tuple(float(v) for v in noise.state_std()),
-                    noisy=bool(noisy))
+                    noisy=bool(noisy), sensors=SensorSpec.of(config.sensors, config.dt))
+
+
+def _estimator(config: RunConfig, *, array_nodes: bool):
+    """The estimator's design (a placeholder of the same type with exact sensors: the
+    compiled loop is typed once), its work-buffer size and the slots of fixes in flight."""
+    sensors = config.sensors
+    design = design_estimator(Sensors.default() if sensors.exact else sensors,
+                              config.vehicle, config.rate_hz, config.estimator)
+    if array_nodes:  # an array: the compiled loop's type does not depend on the rate
+        design = design._replace(plant=design.plant._replace(
+            nodes=np.array(design.plant.nodes, dtype=float)))
+    spec = SensorSpec.of(sensors, config.dt)
+    return design, buffer_size(design), fix_slots(spec)
 
 
 def _reference_grid(config: RunConfig, t: np.ndarray, vectorized: bool) -> np.ndarray:
@@ -133,10 +148,13 @@ def run_single(config: RunConfig) -> SimulationResult:
     acc = [0.0] * N_ACC
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
+    estimator, work_size, slots = _estimator(config, array_nodes=False)
+    truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta)
     saved = np.random.get_state() if spec.noisy else None
     try:
-        res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, true.k_R, state0,
-                          ref, config.seed, series, acc, np.zeros(1, dtype=np.int64))
+        res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, truth, state0,
+                          ref, config.seed, series, acc, np.zeros(1, dtype=np.int64),
+                          estimator, [0.0] * work_size, np.zeros((slots, 4)))
     finally:
         if saved is not None:
             np.random.set_state(saved)
@@ -233,8 +251,9 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     seeds = np.ascontiguousarray(seeds, dtype=np.int64)
     run_chunk = loop_for(type(ctrl), compiled=compiled).run_chunk
     stop = np.zeros(1, dtype=np.int64)
+    estimator, work_size, slots = _estimator(config, array_nodes=compiled)
     args = (spec, ctrl.design, ctrl.initial_memory(), ref, poses, params, seeds, node_tau,
-            node_w, series, metrics, final, status, stop)
+            node_w, series, metrics, final, status, stop, estimator, work_size, slots)
     chunk = max(1, int(chunk))
     blocks = [(lo, min(N, lo + chunk)) for lo in range(0, N, chunk)]
     threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))

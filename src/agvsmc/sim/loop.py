@@ -22,19 +22,26 @@ import numpy as np
 
 from .. import _jit
 from ..control.base import ControlOutput
-from ..plant.discrete import DiscretePlant, matrix2, matrix3, plant_coefficients, plant_step
+from ..plant.discrete import (DiscretePlant, distance_step, matrix2, matrix3,
+                              plant_coefficients, plant_step)
 from ..plant.frames import wrap_angle_scalar
-from ..plant.vehicle import PHYSICAL, State, model_coefficients
+from ..plant.vehicle import (PHYSICAL, State, attitude_inertia, model_coefficients,
+                             speed_inertia)
+from ..sensing.estimator import estimator_start, estimator_step
+from ..sensing.sensors import measure
 from .metrics import N_ACC, metrics_result, metrics_start, metrics_step
 
-__all__ = ["SERIES", "LoopSpec", "VehicleRun", "run_vehicle", "run_chunk", "loop_for",
+__all__ = ["SERIES", "LoopSpec", "VehicleRun", "Truth", "run_vehicle", "run_chunk", "loop_for",
            "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
            "CONTROL_NON_FINITE", "STATE_NON_FINITE", "INTERRUPTED", "STOP_EVERY"]
 
 #: Recorded series, in this order (SI units: s, m, rad, m/s, rad/s, V). Positions,
 #: heading, speeds and the errors are the true vehicle's; theta and theta_d are wrapped.
+#: The ``_hat`` series are what the controller was given: the estimate with sensors,
+#: the (noisy) measured state without.
 SERIES = ("t", "x", "y", "theta", "v", "omega", "x_d", "y_d", "theta_d", "v_d",
-          "e_x", "e_y", "e_theta", "e_v", "s3", "s4", "u_left", "u_right")
+          "e_x", "e_y", "e_theta", "e_v", "s3", "s4", "u_left", "u_right",
+          "x_hat", "y_hat", "theta_hat", "v_hat", "omega_hat")
 
 LOAD_NONE, LOAD_CONSTANT, LOAD_SINE, LOAD_RANDOM = 0, 1, 2, 3
 #: :attr:`VehicleRun.status`: completed; the controller's voltages became non-finite;
@@ -60,6 +67,7 @@ class LoopSpec(NamedTuple):
     voltage_noise: float    # std of additive noise on each applied voltage, V
     state_noise: tuple      # std of the noise on each measured state entry (7)
     noisy: bool             # whether anything is drawn at all
+    sensors: object         # SensorSpec (exact: the controller sees the state)
 
 
 class VehicleRun(NamedTuple):
@@ -76,7 +84,18 @@ def controller_step(design, memory, t, x, xd, yd):
     raise NotImplementedError("the closed loop is built for a controller by loop_for()")
 
 
-def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, stop):
+class Truth(NamedTuple):
+    """What the sensors need of the true vehicle (SI units)."""
+
+    k_R: float      # a load torque T acts as the voltage -k_R T
+    r: float
+    l: float
+    S_v: float
+    S_theta: float
+
+
+def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, stop,
+                estimator, work, pending):
     """One vehicle over one run.
 
     Parameters
@@ -87,8 +106,8 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, sto
         The controller's design and initial memory.
     plant : DiscretePlant
         The true vehicle's exact discretisation for ``spec.T``.
-    k_R : float
-        The true vehicle's ``k_R`` (a load torque ``T`` acts as the voltage ``-k_R T``).
+    truth : Truth
+        The true vehicle's ``k_R``, geometry and inertias.
     x : State
         Initial state.
     ref : array or list, shape (n + 1, 10)
@@ -102,6 +121,12 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, sto
     stop : array of int64, shape (1,)
         Looked at every :data:`STOP_EVERY` samples: non-zero (set by another thread on
         Ctrl-C) ends the run with status ``INTERRUPTED``.
+    estimator : EstimatorDesign
+        The state estimator (not used with exact sensors).
+    work : array or list
+        Its work buffer (:func:`agvsmc.sensing.estimator.buffer_size`).
+    pending : array, shape (slots, 4)
+        The pose fixes in flight (:func:`agvsmc.sensing.sensors.fix_slots`).
 
     Returns
     -------
@@ -116,6 +141,15 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, sto
     load_kind = spec.load_kind
     load_amp = spec.load_amplitude
     omega_load = 2.0 * math.pi * spec.load_frequency
+    sensors = spec.sensors
+    exact = sensors.exact
+    k_R = truth.k_R
+    theta0 = x.theta
+    s_true = 0.0
+    load_l = 0.0
+    load_r = 0.0
+    u_l = 0.0
+    u_r = 0.0
     if noisy:
         np.random.seed(seed)
     record = len(series) > 0
@@ -129,7 +163,14 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, sto
         xd = (row[0], row[1], row[2], row[3], row[4])
         yd = (row[5], row[6], row[7], row[8], row[9])
         m = x
-        if noisy:  # draw only for the entries that have noise
+        if not exact:
+            meas = measure(sensors, k, x, theta0, s_true, truth.r, truth.l, truth.S_v,
+                           truth.S_theta, load_l, load_r, pending, len(pending))
+            if k == 0:
+                m = estimator_start(estimator, work, x.X, x.Y, x.theta, meas)
+            else:
+                m = estimator_step(estimator, work, k, meas, u_l, u_r)
+        elif noisy:  # draw only for the entries that have noise
             m = State(x.X + noise[0] * np.random.standard_normal() if noise[0] > 0.0 else x.X,
                       x.Y + noise[1] * np.random.standard_normal() if noise[1] > 0.0 else x.Y,
                       x.theta + noise[2] * np.random.standard_normal()
@@ -172,22 +213,31 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, sto
             rec[15] = out.s4
             rec[16] = out.u_left
             rec[17] = out.u_right
+            rec[18] = m.X
+            rec[19] = m.Y
+            rec[20] = wrap_angle_scalar(m.theta)
+            rec[21] = m.v
+            rec[22] = m.omega
         if k < n:
-            u_l, u_r = out.u_left, out.u_right
+            u_l, u_r = out.u_left, out.u_right  # what the estimator is told next
+            a_l, a_r = u_l, u_r
             if volt_noise > 0.0:
-                u_l += volt_noise * np.random.standard_normal()
-                u_r += volt_noise * np.random.standard_normal()
+                a_l += volt_noise * np.random.standard_normal()
+                a_r += volt_noise * np.random.standard_normal()
             if load_kind == LOAD_CONSTANT:
-                u_l -= k_R * load_amp
-                u_r -= k_R * load_amp
+                load_l = load_amp
+                load_r = load_amp
             elif load_kind == LOAD_SINE:
-                load = load_amp * math.sin(omega_load * t)
-                u_l -= k_R * load
-                u_r -= k_R * load
+                load_l = load_amp * math.sin(omega_load * t)
+                load_r = load_l
             elif load_kind == LOAD_RANDOM:
-                u_l -= k_R * load_amp * np.random.standard_normal()
-                u_r -= k_R * load_amp * np.random.standard_normal()
-            new = plant_step(plant, x, u_l, u_r)
+                load_l = load_amp * np.random.standard_normal()
+                load_r = load_amp * np.random.standard_normal()
+            a_l -= k_R * load_l
+            a_r -= k_R * load_r
+            if not exact:
+                s_true += distance_step(plant, x, a_l, a_r)
+            new = plant_step(plant, x, a_l, a_r)
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
@@ -196,7 +246,7 @@ def run_vehicle(spec, design, memory, plant, k_R, x, ref, seed, series, acc, sto
 
 
 def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node_w,
-              series, metrics, final, status, stop):
+              series, metrics, final, status, stop, estimator, work_size, pending_slots):
     """Vehicles ``lo .. hi-1`` of a batch (each with its own plant, pose and seed).
 
     Parameters
@@ -226,8 +276,15 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
         Set to non-zero by another thread to stop (Ctrl-C): the vehicle running ends
         within :data:`STOP_EVERY` samples (status ``INTERRUPTED``), no other starts (their
         outputs are left as they were).
+    estimator : EstimatorDesign
+        The state estimator (the same for every vehicle: it is designed on the nominal
+        one).
+    work_size, pending_slots : int
+        Sizes of its work buffer and of the ring of pose fixes in flight.
     """
     acc = np.zeros(N_ACC)
+    work = np.zeros(work_size)
+    pending = np.zeros((pending_slots, 4))
     nothing = np.zeros((0, series.shape[2]))
     T = spec.T
     for i in range(lo, hi):
@@ -240,8 +297,12 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
                               (gam_a[0], gam_a[1], gam_a[2]), nodes)
         x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
         rec = series[i] if i < series.shape[0] else nothing
-        res = run_vehicle(spec, design, memory, plant, phys[i, PHYS_K_R], x, ref, seeds[i], rec,
-                          acc, stop)
+        truth = Truth(phys[i, PHYS_K_R], phys[i, 0], phys[i, 1],
+                      speed_inertia(phys[i, 0], phys[i, 2], phys[i, 3], phys[i, 4]),
+                      attitude_inertia(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 4],
+                                       phys[i, 5]))
+        res = run_vehicle(spec, design, memory, plant, truth, x, ref, seeds[i], rec,
+                          acc, stop, estimator, work, pending)
         if res.status == INTERRUPTED:
             status[i] = INTERRUPTED
             return

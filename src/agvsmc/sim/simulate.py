@@ -22,6 +22,8 @@ from ..errors import ParameterError
 from ..laws.base import ReachingLaw
 from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, VehicleParams
 from ..validation import _show
+from ..sensing.estimator import EstimatorTuning
+from ..sensing.sensors import Sensors
 from .config import Disturbance, Noise, RunConfig, Uncertainty
 from .engine import DEFAULT_BLOCK, run_single, run_vehicles
 from .results import SimulationResult
@@ -31,7 +33,7 @@ __all__ = ["simulate", "run_montecarlo", "run_batch"]
 
 #: Arguments whose ``None`` (their default) stands for RunConfig's default record.
 _NONE_IS_DEFAULT = frozenset({"law", "vehicle", "gains", "disturbance", "noise", "uncertainty",
-                              "robust"})
+                              "robust", "sensors", "estimator"})
 
 
 def _config(**given) -> RunConfig:
@@ -54,7 +56,9 @@ def simulate(reference, *, law: ReachingLaw | None = None,
              x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
              plant: VehicleParams | None = None, controller: str = "discrete",
              disturbance: Disturbance | None = None, noise: Noise | None = None,
-             seed: int = 0, robust: RobustTuning | None = None) -> SimulationResult:
+             seed: int = 0, robust: RobustTuning | None = None,
+             sensors: Sensors | None = None,
+             estimator: EstimatorTuning | None = None) -> SimulationResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
@@ -89,6 +93,11 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         Seed of the noise and random-load draws.
     robust : RobustTuning, optional
         Tuning of the robust designs (switching gains, boundary layer, filters).
+    sensors : Sensors, optional
+        What the vehicle measures (default: exact, the controller sees the true state);
+        otherwise the state estimator gives the controller its state.
+    estimator : EstimatorTuning, optional
+        Process noises of the state estimator.
 
     Returns
     -------
@@ -107,7 +116,7 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
                      gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
                      x0=_pose(x0), plant=plant, disturbance=disturbance, noise=noise,
-                     seed=seed, robust=robust)
+                     seed=seed, robust=robust, sensors=sensors, estimator=estimator)
     return run_single(config)
 
 
@@ -121,7 +130,9 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
                    x0_spread: Sequence[float] = (0.0, 0.0), record: int = 0,
                    decimate: int = 10, chunk: int = DEFAULT_BLOCK, threads: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   compiled: bool = True, robust: RobustTuning | None = None) -> SimulationResult:
+                   compiled: bool = True, robust: RobustTuning | None = None,
+                   sensors: Sensors | None = None,
+                   estimator: EstimatorTuning | None = None) -> SimulationResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
 
     Parameters
@@ -156,6 +167,10 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
         Run the numba closed loop (default) or the same code as Python (slow; for checks).
     robust : RobustTuning, optional
         Tuning of the robust designs.
+    sensors : Sensors, optional
+        What each vehicle measures (default: exact).
+    estimator : EstimatorTuning, optional
+        Process noises of the state estimator.
 
     Returns
     -------
@@ -170,7 +185,8 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
     config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
                      gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
                      x0=_pose(x0), disturbance=disturbance, noise=noise, seed=seed, runs=runs,
-                     uncertainty=uncertainty, x0_spread=_spread(x0_spread), robust=robust)
+                     uncertainty=uncertainty, x0_spread=_spread(x0_spread), robust=robust,
+                     sensors=sensors, estimator=estimator)
     return montecarlo(config, record=record, decimate=decimate, chunk=chunk, threads=threads,
                       progress=progress, compiled=compiled)
 

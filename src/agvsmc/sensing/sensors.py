@@ -1,0 +1,365 @@
+"""What a real AGV measures: wheel encoders, a gyro, motor currents and pose fixes.
+
+:class:`Sensors` is the validated description of the sensors (SI units; documented
+defaults). ``Sensors()`` is ``exact``: the controller sees the true state, as before
+sensors existed. ``Sensors.default()`` is a typical vehicle: 4096-count encoders, a gyro,
+pose fixes at 20 Hz. :func:`parse_sensors` reads the command-line form.
+
+The measurement model is :func:`measure` (plain floats, compiled for the batch engine
+like every equation), called by the closed loop (:mod:`agvsmc.sim.loop`) at each control
+sample; :func:`fix_taken` says at which samples a pose fix is taken. docs/estimation.md
+has the models and how to set the parameters from data sheets.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import _jit
+from ..errors import ParameterError
+from ..validation import Interval, NON_NEGATIVE, Validated, flag, param, parse_number
+
+__all__ = ["Sensors", "SensorSpec", "Measurements", "parse_sensors", "measure", "fix_taken",
+           "SENSOR_NAMES", "NO_MEASUREMENTS"]
+
+SENSOR_NAMES = ("encoders", "gyro", "current", "pose")
+_COUNTS = Interval(0.0, math.inf, low_open=True, high_open=False)
+_STD = Interval(0.0, 1e6, low_open=False, high_open=False)
+_RATE = Interval(0.0, 1e6, low_open=True, high_open=False)
+_LATENCY = Interval(0.0, 1e4, low_open=False, high_open=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Sensors(Validated):
+    """The vehicle's sensors and their errors (SI units).
+
+    With ``exact = True`` (the default) the controller is given the true state and the
+    other fields are not used. Otherwise the wheel encoders are always there (the
+    estimator needs them), the gyro, the current sensors and the pose fixes each when
+    their flag is set. The pose fix heading noise is in rad here; the command line takes
+    degrees (:func:`parse_sensors`).
+    """
+
+    label = "sensors"
+
+    exact: bool = flag(True, "the controller sees the true state (no sensors, no estimator)")
+    encoder_counts: float = param(4096.0, _COUNTS, "encoder counts per wheel revolution "
+                                  "(inf: no quantisation)")
+    gyro: bool = flag(False, "a yaw-rate gyro")
+    gyro_noise: float = param(0.005, _STD, "gyro white-noise density, rad/s/sqrt(Hz)")
+    gyro_bias: float = param(0.0, Interval(-10.0, 10.0, low_open=False, high_open=False),
+                             "gyro constant bias, rad/s")
+    current: bool = flag(False, "armature-current sensors, read as wheel torque")
+    current_noise: float = param(0.01, _STD, "torque-equivalent current noise per wheel "
+                                 "(std per sample), N m")
+    current_step: float = param(0.0, _STD, "torque-equivalent quantisation step, N m "
+                                "(0: none)")
+    pose: bool = flag(False, "pose fixes (X, Y, theta) from a localisation system")
+    pose_rate: float = param(20.0, _RATE, "pose fix rate, Hz")
+    pose_position_noise: float = param(0.01, _STD, "pose fix position noise (each axis), m")
+    pose_heading_noise: float = param(math.radians(0.5), _STD, "pose fix heading noise, rad")
+    pose_latency: float = param(0.02, _LATENCY, "pose fix latency, s")
+
+    @classmethod
+    def default(cls) -> "Sensors":
+        """Encoders (4096 counts), a gyro (0.005 rad/s/sqrt(Hz)) and pose fixes (20 Hz,
+        10 mm, 0.5 degree, 20 ms): the ``default`` of ``--sensors``."""
+        return cls(exact=False, gyro=True, pose=True)
+
+    def check_run(self, rate_hz: float, duration: float) -> None:
+        """Checks that need the run: the fix rate and latency against the control rate
+        and the run's length.
+
+        Parameters
+        ----------
+        rate_hz : float
+            Control rate, Hz.
+        duration : float
+            Length of the run, s.
+
+        Raises
+        ------
+        ParameterError
+            A fix rate above the control rate, or a latency not shorter than the run.
+        """
+        if self.exact or not self.pose:
+            return
+        if self.pose_rate > rate_hz:
+            raise ParameterError(f"sensors: pose_rate {self.pose_rate:g} Hz must be at most "
+                                 f"the control rate {rate_hz:g} Hz")
+        if self.pose_latency >= duration:
+            raise ParameterError(f"sensors: pose_latency {self.pose_latency:g} s must be "
+                                 f"shorter than the run ({duration:g} s)")
+
+    def describe(self) -> str:
+        """The command-line form (``exact`` or ``encoders=...,gyro=...``)."""
+        if self.exact:
+            return "exact"
+        parts = [f"encoders={self.encoder_counts:g}"]
+        if self.gyro:
+            parts.append(f"gyro={self.gyro_noise:g}:{self.gyro_bias:g}")
+        if self.current:
+            parts.append(f"current={self.current_noise:g}:{self.current_step:g}")
+        if self.pose:
+            parts.append(f"pose={self.pose_rate:g}:{self.pose_position_noise:g}:"
+                         f"{math.degrees(self.pose_heading_noise):g}:{self.pose_latency:g}")
+        return ",".join(parts)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the sensors draw random numbers."""
+        return not self.exact and (
+            (self.gyro and self.gyro_noise > 0) or (self.current and self.current_noise > 0)
+            or (self.pose and (self.pose_position_noise > 0 or self.pose_heading_noise > 0)))
+
+
+_FORMS = {"encoders": ("COUNTS", ("encoder_counts",)),
+          "gyro": ("NOISE[:BIAS]", ("gyro_noise", "gyro_bias")),
+          "current": ("NOISE[:STEP]", ("current_noise", "current_step")),
+          "pose": ("RATE[:POSITION[:HEADING_DEG[:LATENCY]]]",
+                   ("pose_rate", "pose_position_noise", "pose_heading_noise", "pose_latency"))}
+
+
+def parse_sensors(text: str) -> Sensors:
+    """The command-line form of :class:`Sensors`.
+
+    ``exact`` (the true state), ``default`` (:meth:`Sensors.default`), or a comma-separated
+    list of ``encoders=COUNTS``, ``gyro=NOISE[:BIAS]`` (rad/s/sqrt(Hz), rad/s),
+    ``current=NOISE[:STEP]`` (N m), ``pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]`` (Hz, m,
+    degrees, s); values left out take their defaults, and the encoders are always there.
+
+    Parameters
+    ----------
+    text : str
+        The specification.
+
+    Returns
+    -------
+    Sensors
+
+    Raises
+    ------
+    ParameterError
+        Malformed text, an unknown or repeated sensor, or an invalid value (named).
+    """
+    text = text.strip()
+    if text == "exact":
+        return Sensors()
+    if text == "default":
+        return Sensors.default()
+    values: dict = {"exact": False}
+    seen = set()
+    for part in text.split(","):
+        name, sep, rest = part.partition("=")
+        name = name.strip()
+        if not sep or name not in _FORMS:
+            raise ParameterError(f"sensors: expected exact, default or a list of "
+                                 f"{', '.join(f'{n}={f[0]}' for n, f in _FORMS.items())}; "
+                                 f"got {part.strip()!r}")
+        if name in seen:
+            raise ParameterError(f"sensors: {name} given twice")
+        seen.add(name)
+        form, fields = _FORMS[name]
+        items = rest.split(":")
+        if len(items) > len(fields) or not rest.strip():
+            raise ParameterError(f"sensors: {name}: expected {name}={form}, got {part.strip()!r}")
+        for field, item in zip(fields, items):
+            x = parse_number(item)
+            if x is None:
+                raise ParameterError(f"sensors: {name}: expected a number, got {item.strip()!r}")
+            if field == "pose_heading_noise":
+                x = math.radians(x)
+            values[field] = x
+        if name != "encoders":
+            values[name] = True
+    return Sensors(**values)
+
+
+class SensorSpec(NamedTuple):
+    """The sensors as the closed loop uses them (numbers only)."""
+
+    exact: bool
+    counts: float           # per revolution (inf: no quantisation)
+    gyro: bool
+    gyro_std: float         # per sample, rad/s (noise density / sqrt(T))
+    gyro_bias: float        # rad/s
+    current: bool
+    current_std: float      # N m per wheel
+    current_step: float     # N m (0: none)
+    pose: bool
+    pose_every: float       # fixes per sample (pose_rate T)
+    pose_std: float         # m
+    heading_std: float      # rad
+    latency: int            # samples
+
+    @classmethod
+    def of(cls, sensors: Sensors, T: float) -> "SensorSpec":
+        """The spec of ``sensors`` at the sample period ``T``.
+
+        Parameters
+        ----------
+        sensors : Sensors
+        T : float
+            Sample period, s.
+
+        Returns
+        -------
+        SensorSpec
+        """
+        return cls(bool(sensors.exact), float(sensors.encoder_counts), bool(sensors.gyro),
+                   float(sensors.gyro_noise / math.sqrt(T)), float(sensors.gyro_bias),
+                   bool(sensors.current), float(sensors.current_noise),
+                   float(sensors.current_step), bool(sensors.pose),
+                   float(sensors.pose_rate * T), float(sensors.pose_position_noise),
+                   float(sensors.pose_heading_noise), latency_samples(sensors.pose_latency, T))
+
+
+def latency_samples(latency: float, T: float) -> int:
+    """A latency (s) in whole samples (rounded)."""
+    return int(round(latency / T))
+
+
+class Measurements(NamedTuple):
+    """What the sensors report at one control sample (SI units).
+
+    ``phi_left, phi_right``: the wheel angles the encoders count (rad, quantised, zero at
+    the start of the run); ``gyro``: yaw rate (rad/s, NaN without a gyro);
+    ``torque_left, torque_right``: the wheel torques the current sensors read (N m, NaN
+    without them); ``fix``: whether a pose fix arrives now, taken at sample ``fix_k``
+    (``fix_x, fix_y, fix_theta``: m, m, rad).
+    """
+
+    phi_left: float
+    phi_right: float
+    gyro: float
+    torque_left: float
+    torque_right: float
+    fix: bool
+    fix_k: int
+    fix_x: float
+    fix_y: float
+    fix_theta: float
+
+
+NO_MEASUREMENTS = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0,
+                               0.0)
+
+
+@_jit.twin
+def fix_taken(k: int, every: float) -> bool:
+    """Whether a pose fix is taken at sample ``k``: at ``k = 0`` and where ``k every``
+    passes a whole number.
+
+    Parameters
+    ----------
+    k : int
+        Sample index.
+    every : float
+        Fixes per sample (fix rate times sample period, at most 1).
+
+    Returns
+    -------
+    bool
+    """
+    if k == 0:
+        return True
+    return math.floor(k * every + 1e-9) > math.floor((k - 1) * every + 1e-9)
+
+
+@_jit.twin
+def _quantise(x: float, step: float) -> float:
+    if step > 0.0 and step < math.inf:
+        return step * math.floor(x / step + 0.5)
+    return x
+
+
+@_jit.twin
+def measure(spec, k: int, x, theta0: float, s: float, r: float, l: float, S_v: float,
+            S_th: float, load_left: float, load_right: float, pending, n_pending: int):
+    """The measurements at sample ``k`` of the true state ``x``.
+
+    Parameters
+    ----------
+    spec : SensorSpec
+    k : int
+        Sample index.
+    x : State
+        True state.
+    theta0 : float
+        True heading at the start (the encoders count from there).
+    s : float
+        True distance travelled since the start (integral of v), m.
+    r, l, S_v, S_th : float
+        The true vehicle's wheel radius, track and inertias (:class:`VehicleParams`).
+    load_left, load_right : float
+        Load torque on each wheel over the last hold, N m (the current sensors read the
+        motor torque, which carries it).
+    pending : array, shape (slots, 4)
+        Fixes taken and not yet delivered: ``(k_taken, X, Y, theta)``, a ring by
+        ``k_taken`` (see :func:`fix_slots`).
+    n_pending : int
+        Slots of ``pending``.
+
+    Returns
+    -------
+    Measurements
+        The random draws, in this order: gyro, torque left, torque right, then the fix
+        (X, Y, theta) when one is taken.
+    """
+    half = 0.5 * l * (x.theta - theta0)
+    step = 2.0 * math.pi / spec.counts
+    phi_l = _quantise((s - half) / r, step)
+    phi_r = _quantise((s + half) / r, step)
+    gyro = math.nan
+    if spec.gyro:
+        gyro = x.omega + spec.gyro_bias
+        if spec.gyro_std > 0.0:
+            gyro += spec.gyro_std * np.random.standard_normal()
+    tl = math.nan
+    tr = math.nan
+    if spec.current:
+        t_sum = S_v * x.dv_dt
+        t_diff = S_th * x.domega_dt
+        tl = 0.5 * (t_sum - t_diff) + load_left
+        tr = 0.5 * (t_sum + t_diff) + load_right
+        if spec.current_std > 0.0:
+            tl += spec.current_std * np.random.standard_normal()
+            tr += spec.current_std * np.random.standard_normal()
+        tl = _quantise(tl, spec.current_step)
+        tr = _quantise(tr, spec.current_step)
+    fix = False
+    fix_k = 0
+    fx = 0.0
+    fy = 0.0
+    fth = 0.0
+    if spec.pose:
+        if fix_taken(k, spec.pose_every):
+            slot = pending[int(math.floor(k * spec.pose_every + 1e-9)) % n_pending]
+            slot[0] = k
+            slot[1] = x.X + (spec.pose_std * np.random.standard_normal()
+                             if spec.pose_std > 0.0 else 0.0)
+            slot[2] = x.Y + (spec.pose_std * np.random.standard_normal()
+                             if spec.pose_std > 0.0 else 0.0)
+            th = x.theta + (spec.heading_std * np.random.standard_normal()
+                            if spec.heading_std > 0.0 else 0.0)
+            slot[3] = math.atan2(math.sin(th), math.cos(th))
+        j = k - spec.latency
+        if j >= 0 and fix_taken(j, spec.pose_every):
+            slot = pending[int(math.floor(j * spec.pose_every + 1e-9)) % n_pending]
+            fix = True
+            fix_k = j
+            fx = slot[1]
+            fy = slot[2]
+            fth = slot[3]
+    return Measurements(phi_l, phi_r, gyro, tl, tr, fix, fix_k, fx, fy, fth)
+
+
+def fix_slots(spec: SensorSpec) -> int:
+    """Slots of the ring of pending fixes: enough for every fix taken within the latency."""
+    if not spec.pose:
+        return 1
+    return int(math.floor(spec.latency * spec.pose_every)) + 2

@@ -1,0 +1,300 @@
+"""Sensors and the state estimator: the Kalman filter against a textbook one, the Riccati
+solution, exact sensors reproduce the exact-state loop, latency by replay, every path
+(simulate, the objects, the batch engine) the same, and bad parameters."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agvsmc import ParameterError, make_trajectory, simulate
+from agvsmc.plant import VehicleParams
+from agvsmc.sensing import Estimator, EstimatorTuning, Measurements, Sensors, parse_sensors
+from agvsmc.sensing.estimator import channel_filters, kalman_gain
+
+VEHICLE = VehicleParams()
+ALL = Sensors(exact=False, gyro=True, current=True, current_step=0.001)
+
+
+def _channel_run(sensors, n, rng):
+    """A linear run of both channels (the filter's own model, a load on the disturbance
+    states) and the sensor readings it gives."""
+    T = 1e-3
+    (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a) = \
+        channel_filters(sensors, VEHICLE, 1000.0, EstimatorTuning())
+    xv = np.zeros(4)
+    xa = np.zeros(phi_a.shape[0])
+    xv[3], xa[3] = -0.4, 0.1  # a load: voltage-like disturbances on both channels
+    if sensors.gyro:
+        xa[4] = 0.02  # gyro bias
+    us, ys = [], []
+    for k in range(n):
+        if k:
+            u = rng.uniform(-8, 8, size=2)
+            xv = phi_v @ xv + gam_v * (u[0] + u[1])
+            xa = phi_a @ xa + gam_a * (u[1] - u[0])
+        else:
+            u = np.zeros(2)
+        yv = H_v @ xv + rng.standard_normal(len(R_v)) * np.sqrt(np.diag(R_v))
+        ya = H_a @ xa + rng.standard_normal(len(R_a)) * np.sqrt(np.diag(R_a))
+        if k == 0:  # the encoders count from their first reading
+            yv[0] = ya[0] = 0.0
+        us.append(u)
+        ys.append((yv, ya))
+    return (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a), \
+        us, ys
+
+
+def _readings(sensors, yv, ya):
+    """The sensors' readings of the channel measurements (``s``, ``psi``, gyro, torques)."""
+    r, l = VEHICLE.r, VEHICLE.l
+    s, psi = yv[0], ya[0]
+    gyro = ya[1] if sensors.gyro else math.nan
+    tl = tr = math.nan
+    if sensors.current:
+        t_sum, t_diff = yv[1], ya[-1]
+        tl, tr = 0.5 * (t_sum - t_diff), 0.5 * (t_sum + t_diff)
+    return Measurements((s - 0.5 * l * psi) / r, (s + 0.5 * l * psi) / r, float(gyro),
+                        float(tl), float(tr), False, 0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("sensors", [Sensors(exact=False), ALL], ids=["encoders", "all"])
+def test_the_channel_filters_are_the_textbook_kalman_filter(sensors):
+    rng = np.random.default_rng(3)
+    speed, att, us, ys = _channel_run(sensors, 400, rng)
+    est = Estimator(sensors, vehicle=VEHICLE)
+    # the textbook filter (Simon, Optimal State Estimation, 5.1), started in steady state
+    books = []
+    for phi, gam, H, _, P, Q, R in (speed, att):
+        books.append([np.zeros(len(gam)), P.copy(), phi, gam, H, Q, R])
+    books[1][0][0] = 0.0
+    worst = 0.0
+    for k, (u, (yv, ya)) in enumerate(zip(us, ys)):
+        out = est.update(k * 1e-3, _readings(sensors, yv, ya), tuple(u))
+        for book, y, inp in ((books[0], yv, u[0] + u[1]), (books[1], ya, u[1] - u[0])):
+            x, P, phi, gam, H, Q, R = book
+            if k:
+                x = phi @ x + gam * inp
+                P = phi @ P @ phi.T + Q
+            Kk = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            if k:
+                x = x + Kk @ (y - H @ x)
+            book[0] = x
+            book[1] = (np.eye(len(x)) - Kk @ H) @ P
+        worst = max(worst, abs(out.v - books[0][0][1]), abs(out.dv_dt - books[0][0][2]),
+                    abs(out.omega - books[1][0][1]), abs(out.domega_dt - books[1][0][2]),
+                    abs(out.theta - books[1][0][0]))
+    assert worst <= 1e-12
+    # the disturbance is estimated, within 4 standard deviations of the filter's own
+    _, _, H, K, P = speed[:5]
+    std = math.sqrt(((np.eye(4) - K @ H) @ P)[3, 3])
+    assert abs(books[0][0][3] + 0.4) <= 4.0 * std
+
+
+def test_the_steady_state_covariance_is_the_riccati_solution():
+    (phi, _, H, K, P, Q, R), _ = channel_filters(ALL, VEHICLE, 1000.0, EstimatorTuning())
+    Pk = np.eye(4) * 1e-6
+    for _ in range(20000):  # the textbook recursion of the prior covariance
+        Pk = phi @ (Pk - Pk @ H.T @ np.linalg.inv(H @ Pk @ H.T + R) @ H @ Pk) @ phi.T + Q
+    np.testing.assert_allclose(Pk, P, rtol=1e-6, atol=1e-30)
+    Kr, Pr = kalman_gain(phi, H, Q, R)
+    np.testing.assert_array_equal(K, Kr)
+    # and it solves the Riccati equation
+    S = H @ P @ H.T + R
+    np.testing.assert_allclose(phi @ (P - P @ H.T @ np.linalg.solve(S, H @ P)) @ phi.T + Q, P,
+                               rtol=1e-9, atol=1e-30)
+
+
+@pytest.mark.parametrize("rate", [1000.0, 100.0])
+def test_exact_readings_reproduce_the_exact_state_loop(rate):
+    ref = make_trajectory("sine")
+    perfect = Sensors(exact=False, encoder_counts=math.inf, gyro=True, gyro_noise=0.0,
+                      current=True, current_noise=0.0)
+    a = simulate(ref, duration=5.0, rate_hz=rate)
+    b = simulate(ref, duration=5.0, rate_hz=rate, sensors=perfect)
+    for name in ("x", "y", "theta", "v", "omega", "e_x", "e_y"):
+        assert np.max(np.abs(getattr(a, name) - getattr(b, name))) <= 1e-9, name
+    for name in ("position_error_late_max", "position_error_rms", "chattering_left",
+                 "peak_voltage"):
+        assert b.metrics[name] == pytest.approx(a.metrics[name], rel=1e-9), name
+    # the discrete design divides by the input column of one sample, so the voltages carry
+    # the estimate's rounding (1e-12 m) amplified: 1e-7 V at 1 kHz
+    assert np.max(np.abs(a.u_left - b.u_left)) <= 1e-6
+    for hat, true in (("x_hat", "x"), ("y_hat", "y"), ("v_hat", "v")):
+        assert np.max(np.abs(getattr(b, hat) - getattr(b, true))) <= 1e-9, hat
+
+
+def _fix_sequence(delay):
+    """An estimator fed a fixed measurement sequence with one pose fix taken at sample 30,
+    delivered ``delay`` samples later."""
+    sensors = Sensors(exact=False, gyro=True, pose=True, pose_latency=0.01)
+    est = Estimator(sensors, vehicle=VEHICLE)
+    rng = np.random.default_rng(5)
+    out = []
+    for k in range(60):
+        phi = 0.002 * k * k
+        fix = k == 30 + delay
+        m = Measurements(phi + 0.01 * rng.standard_normal(), phi + 0.3 + 0.01 * rng.standard_normal(),
+                         0.1 * rng.standard_normal(), math.nan, math.nan, fix, 30 if fix else 0,
+                         0.12, -0.05, 0.07)
+        out.append(est.update(k * 1e-3, m, (3.0, 4.0)))
+    return np.array(out)
+
+
+def test_a_delayed_fix_gives_the_estimate_of_an_undelayed_one_replayed():
+    late, now = _fix_sequence(7), _fix_sequence(0)
+    np.testing.assert_allclose(late[37:], now[37:], rtol=0, atol=1e-12)
+    assert np.array_equal(late[:30], now[:30])
+    assert np.max(np.abs(late[30:37] - now[30:37])) > 1e-4  # before it arrives it is not known
+
+
+def test_every_path_runs_the_same_estimator():
+    from agvsmc.control import SMCController
+    from agvsmc.plant import DiscretePlant, State
+    from agvsmc.plant.discrete import distance_step, plant_step
+    from agvsmc.sensing.sensors import SensorSpec, fix_slots, measure
+    from agvsmc.sim import run_batch, run_vehicles, RunConfig
+
+    ref = make_trajectory("sine")
+    sensors = Sensors.default()
+    r = simulate(ref, duration=1.0, sensors=sensors, seed=11)
+    # the objects in a real-time loop, with the sensor model of the simulator
+    ctrl = SMCController(ref)
+    est = Estimator(sensors)
+    plant = DiscretePlant.from_params(VEHICLE, 1e-3)
+    spec = SensorSpec.of(sensors, 1e-3)
+    pending = np.zeros((fix_slots(spec), 4))
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s, u, us = 0.0, (0.0, 0.0), []
+    saved = np.random.get_state()
+    np.random.seed(11)
+    try:
+        for k in range(1001):
+            m = measure(spec, k, x, 0.0, s, VEHICLE.r, VEHICLE.l, VEHICLE.S_v,
+                        VEHICLE.S_theta, 0.0, 0.0, pending, len(pending))
+            u = ctrl.step(k * 1e-3, est.update(k * 1e-3, m, u))
+            us.append(u)
+            s += distance_step(plant, x, *u)
+            x = plant_step(plant, x, *u)
+    finally:
+        np.random.set_state(saved)
+    us = np.array(us)
+    assert np.max(np.abs(us[:, 0] - r.u_left)) <= 1e-12
+    assert np.max(np.abs(us[:, 1] - r.u_right)) <= 1e-12
+    # the batch engine, compiled, on any number of threads
+    config = RunConfig(reference=ref, duration=1.0, sensors=sensors, runs=3)
+    params = np.tile(np.asarray(VEHICLE.physical), (3, 1))
+    seeds = np.array([11, 12, 13])
+    poses = np.zeros((3, 3))
+    one = run_vehicles(config, poses, params, seeds, record=3, decimate=1, threads=1, chunk=1)
+    two = run_vehicles(config, poses, params, seeds, record=3, decimate=1, threads=2, chunk=1)
+    assert np.array_equal(one.data, two.data)
+    assert np.array_equal(one.metric_table, two.metric_table, equal_nan=True)
+    assert np.max(np.abs(one.data[0] - r.data[0])) <= 1e-12
+    assert np.max(np.abs(one.data[1] - one.data[0])) > 1e-6  # its own noise stream
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(encoder_counts=0), "sensors: encoder_counts must be > 0 (inf admitted), got 0"),
+    (dict(encoder_counts=-10), "sensors: encoder_counts must be > 0 (inf admitted), got -10"),
+    (dict(gyro_noise=-1e-3), "sensors: gyro_noise must be in [0, 1e+06], got -0.001"),
+    (dict(pose_position_noise=-0.01), "sensors: pose_position_noise must be in [0, 1e+06], "
+                                      "got -0.01"),
+    (dict(current_noise=math.nan), "sensors: current_noise must be finite, got nan"),
+    (dict(pose_rate=0), "sensors: pose_rate must be in (0, 1e+06], got 0"),
+])
+def test_bad_sensor_parameters_are_named(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        Sensors(exact=False, **kwargs)
+    assert str(exc.value) == message
+
+
+def test_sensors_that_do_not_fit_the_run_are_named():
+    ref = make_trajectory("sine")
+    with pytest.raises(ParameterError) as exc:
+        simulate(ref, rate_hz=100.0, sensors=Sensors(exact=False, pose=True, pose_rate=200.0))
+    assert str(exc.value) == ("sensors: pose_rate 200 Hz must be at most the control rate "
+                              "100 Hz")
+    with pytest.raises(ParameterError) as exc:
+        simulate(ref, duration=0.5, sensors=Sensors(exact=False, pose=True, pose_latency=0.5))
+    assert str(exc.value) == "sensors: pose_latency 0.5 s must be shorter than the run (0.5 s)"
+    from agvsmc.sim import Noise
+    with pytest.raises(ParameterError) as exc:
+        simulate(ref, duration=0.5, sensors=Sensors.default(), noise=Noise(speed=0.1))
+    assert str(exc.value).startswith("noise: the measured-state noises")
+
+
+@pytest.mark.parametrize("text,expected", [
+    ("exact", Sensors()),
+    ("default", Sensors.default()),
+    ("encoders=1024", Sensors(exact=False, encoder_counts=1024)),
+    ("encoders=inf,gyro=0.01:0.002", Sensors(exact=False, encoder_counts=math.inf, gyro=True,
+                                             gyro_noise=0.01, gyro_bias=0.002)),
+    ("encoders=4096,gyro=0.005,pose=20:0.01:0.5:0.02", Sensors.default()),
+    ("pose=10:0.02", Sensors(exact=False, pose=True, pose_rate=10, pose_position_noise=0.02)),
+    ("current=0.02:0.001", Sensors(exact=False, current=True, current_noise=0.02,
+                                   current_step=0.001)),
+])
+def test_the_command_line_form(text, expected):
+    assert parse_sensors(text) == expected
+    assert parse_sensors(expected.describe()) == expected
+
+
+@pytest.mark.parametrize("text,message", [
+    ("", "sensors: expected exact, default or a list of encoders=COUNTS, gyro=NOISE[:BIAS], "
+         "current=NOISE[:STEP], pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got ''"),
+    ("lidar=1", "sensors: expected exact, default or a list of encoders=COUNTS, "
+                "gyro=NOISE[:BIAS], current=NOISE[:STEP], "
+                "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'lidar=1'"),
+    ("gyro=0.1,gyro=0.2", "sensors: gyro given twice"),
+    ("gyro=abc", "sensors: gyro: expected a number, got 'abc'"),
+    ("pose=20:0.01:0.5:0.02:9", "sensors: pose: expected "
+                                "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]], got "
+                                "'pose=20:0.01:0.5:0.02:9'"),
+    ("encoders=0", "sensors: encoder_counts must be > 0 (inf admitted), got 0"),
+])
+def test_malformed_command_line_forms_are_named(text, message):
+    with pytest.raises(ParameterError) as exc:
+        parse_sensors(text)
+    assert str(exc.value) == message
+
+
+def test_the_estimator_object_refuses_what_it_cannot_use():
+    est = Estimator(Sensors(exact=False, pose=True))
+    zero = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0, 0.0)
+    est.update(0.0, zero, (0.0, 0.0))
+    with pytest.raises(ParameterError) as exc:
+        est.update(0.002, zero, (0.0, 0.0))
+    assert str(exc.value) == ("estimator: t = 0.002 s is not one sample (0.001 s) after the "
+                              "last update at 0 s")
+    with pytest.raises(ParameterError) as exc:
+        est.update(0.001, zero._replace(phi_left=math.inf), (0.0, 0.0))
+    assert str(exc.value) == "estimator: measurements: phi_left must be finite, got inf"
+    with pytest.raises(ParameterError) as exc:
+        est.update(0.001, zero._replace(fix=True, fix_k=5), (0.0, 0.0))
+    assert str(exc.value) == ("estimator: measurements: fix_k = 5 must be a sample index "
+                              "after the last fix fused and within the last 21 samples (this "
+                              "sample is 1)")
+    with pytest.raises(ParameterError) as exc:
+        est.update(0.001, zero, (math.nan, 0.0))
+    assert str(exc.value) == "estimator: u_left must be finite, got nan"
+    with pytest.raises(ParameterError) as exc:
+        Estimator(Sensors())
+    assert str(exc.value) == "estimator: the sensors are exact; there is nothing to estimate"
+
+
+def test_the_run_records_the_estimate_and_the_configuration_round_trips():
+    from agvsmc.sim import RunConfig
+
+    ref = make_trajectory("sine")
+    r = simulate(ref, duration=2.0, sensors=Sensors.default(), seed=4)
+    err = np.hypot(r.x_hat - r.x, r.y_hat - r.y)
+    assert 1e-5 < np.max(err) < 0.05  # fixes of 10 mm noise: an estimate, not the truth
+    config = RunConfig.from_dict(r.config, reference=None)
+    assert config.sensors == Sensors.default()
+    assert config.estimator == EstimatorTuning()
+    again = simulate(ref, duration=2.0, sensors=config.sensors, seed=4)
+    assert np.array_equal(again.data, r.data)
+    assert RunConfig.from_dict({**r.config, "sensors": "default"}).sensors == Sensors.default()

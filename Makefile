@@ -29,6 +29,7 @@ bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_reaching.py
 	$(BIN)/python benchmarks/bench_controller.py
 	$(BIN)/python benchmarks/bench_batch.py
+	$(BIN)/python benchmarks/bench_sensing.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis build src/*.egg-info

@@ -23,7 +23,8 @@ def outputs(tmp_path_factory):
     # figures; the studies and renderers are the same); this keeps make test under 5 min
     out = tmp_path_factory.mktemp("results")
     paths = reproduce(out, settings={"robustness": {"runs": 100},
-                                     "sampling": {"duration": 10.0}})
+                                     "sampling": {"duration": 10.0},
+                                     "sensing": {"runs": 100}})
     return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
 
 
@@ -31,11 +32,11 @@ def test_all_files(outputs):
     out, paths, metrics, report = outputs
     assert sorted(p.name for p in paths) == ["fig4_reaching.png", "fig5_attitude.png",
                                              "fig6_tracking.png", "metrics.json", "report.md",
-                                             "robustness.png", "sampling.png"]
+                                             "robustness.png", "sampling.png", "sensing.png"]
     assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling",
-                                                  "robustness"]
+                                                  "robustness", "sensing"]
     for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png",
-                 "robustness.png"):
+                 "robustness.png", "sensing.png"):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
@@ -159,3 +160,30 @@ def test_integer_options_refuse_fractions(settings, message):
     with pytest.raises(ParameterError) as exc:
         run_experiment("robustness", **settings)
     assert str(exc.value) == message
+
+
+def test_sensing_numbers(outputs):
+    from agvsmc.sensing import EstimatorTuning, Sensors
+    from agvsmc.sim import Disturbance, Uncertainty, run_montecarlo
+
+    _, _, metrics, report = outputs
+    m = metrics["sensing"]
+    # the nominal encoders-only run is the single run the library gives
+    row = m["nominal"]["encoders @ 1000 Hz"]["on"]
+    again = simulate(make_trajectory("sine"), sensors=Sensors(exact=False))
+    assert row["late_error"] == pytest.approx(again.metrics["position_error_late_max"],
+                                              rel=1e-12)
+    assert row["late_rms"] == pytest.approx(again.metrics["position_error_late_rms"],
+                                            rel=1e-12)
+    # the realistic case: 100 vehicles of the same draw, and the report says what it found
+    on = m["realistic"]["estimator on"]
+    res = run_montecarlo(make_trajectory("sine"), runs=100, seed=0,
+                         uncertainty=Uncertainty(m["uncertainty"]),
+                         disturbance=Disturbance("constant", 0.1),
+                         sensors=Sensors.default(), estimator=EstimatorTuning())
+    assert on["late_rms"] == float(np.median(res.metrics["position_error_late_rms"]))
+    assert on["failures"] == int(np.count_nonzero(res.failed))
+    assert f"the median late RMS error is {on['late_rms']:.3g} m" in report
+    # without the estimator, finite differences at 1 kHz lose the path
+    assert m["realistic"]["estimator off"]["failures"] == 100
+    assert [r["fix_rate"] for r in m["fix_rate"]["rows"]] == [5.0, 10.0, 20.0, 50.0, 100.0]

@@ -298,3 +298,61 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
     again = simulate(ref, duration=2.0, sensors=config.sensors, seed=4)
     assert np.array_equal(again.data, r.data)
     assert RunConfig.from_dict({**r.config, "sensors": "default"}).sensors == Sensors.default()
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--sensors", "encoders=0"], "sensors: encoder_counts must be > 0 (inf admitted), got 0"),
+    (["--sensors", "gyro=-1"], "sensors: gyro_noise must be in [0, 1e+06], got -1"),
+    (["--sensors", "pose=2000"], "sensors: pose_rate 2000 Hz must be at most the control "
+                                 "rate 1000 Hz"),
+    (["--sensors", "pose=20:0.01:0.5:30", "--duration", "20"],
+     "sensors: pose_latency 30 s must be shorter than the run (20 s)"),
+    (["--sensors", "sonar=1"], "sensors: expected exact, default or a list of "
+                               "encoders=COUNTS, gyro=NOISE[:BIAS], current=NOISE[:STEP], "
+                               "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'sonar=1'"),
+    (["--sensors", "default", "--estimator", "method=raw2"],
+     "estimator: method must be one of kalman, raw, got 'raw2'"),
+    (["--sensors", "default", "--estimator", "q=1"],
+     "unknown estimator setting 'q'; choose from method, disturbance_noise, bias_noise, "
+     "odometry_noise, heading_noise, initial_position_std, initial_heading_std, "
+     "distance_scale_std, heading_scale_std"),
+    (["--sensors", "default", "--noise", "speed=0.1"],
+     "noise: the measured-state noises (position ... yaw_acceleration) apply to exact "
+     "sensors; with sensors the sensors' own noises apply"),
+])
+def test_bad_sensor_options_are_one_line_exit_2_and_write_nothing(cli, tmp_path, argv, message):
+    out = tmp_path / "o"
+    code, stdout, err = cli("simulate", "--trajectory", "sine", *argv, "--out", out)
+    assert (code, stdout, err) == (2, "", f"agvsmc: error: {message}\n")
+    assert not out.exists()
+
+
+def test_simulate_and_montecarlo_take_sensors_from_options_and_files(cli, tmp_path):
+    import json
+
+    import pandas as pd
+
+    code, _, err = cli("simulate", "--trajectory", "sine", "--duration", "2", "--sensors",
+                       "default", "--out", tmp_path / "a", "--quiet")
+    assert code == 0  # (a 2 s run is mostly the transient from rest: maybe a warning)
+    frame = pd.read_csv(tmp_path / "a" / "timeseries.csv")
+    assert list(frame.columns[-5:]) == ["x_hat", "y_hat", "theta_hat", "v_hat", "omega_hat"]
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["config"]["sensors"] == Sensors.default().as_dict()
+    # a TOML [sensors] table, the command-line form in a file, and a rerun of the summary
+    (tmp_path / "run.toml").write_text('duration = 2.0\nsensors = "default"\n')
+    code, _, err = cli("simulate", "--trajectory", "sine", "--config", tmp_path / "run.toml",
+                       "--out", tmp_path / "b", "--quiet")
+    assert code == 0
+    code, _, err = cli("simulate", "--config", tmp_path / "a" / "summary.json", "--out",
+                       tmp_path / "c", "--quiet")
+    assert code == 0
+    for d in ("b", "c"):
+        again = pd.read_csv(tmp_path / d / "timeseries.csv")
+        pd.testing.assert_frame_equal(again, frame)
+    code, _, err = cli("montecarlo", "--trajectory", "sine", "--runs", "4", "--duration", "1",
+                       "--sensors", "encoders=1024,gyro=0.01", "--uncertainty", "0.05",
+                       "--out", tmp_path / "m", "--quiet")
+    assert code == 0  # (a 1 s run is all transient: a warning that the path was lost)
+    runs = pd.read_parquet(tmp_path / "m" / "runs.parquet")
+    assert len(runs) == 4 and runs["position_error_late_rms"].notna().all()

@@ -73,16 +73,26 @@ def integer(text: str) -> int:
     return int(t)
 
 
-def _assignment(text: str) -> tuple[str, float]:
-    """Parse ``NAME=VALUE`` with a real VALUE."""
+def _assignment(text: str, *, words: bool = False) -> tuple[str, float | str]:
+    """Parse ``NAME=VALUE`` with a real VALUE (or, with ``words``, a word: a choice such
+    as ``method=raw``, which the record checks)."""
     name, sep, value = text.partition("=")
     name = name.strip()
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
     x = parse_number(value)
     if x is None:
-        raise argparse.ArgumentTypeError(f"{name}: expected a number, got {value.strip()!r}")
+        word = value.strip()
+        if words and word.isidentifier():
+            return name, word
+        raise argparse.ArgumentTypeError(f"{name}: expected a number"
+                                         f"{' or a word' if words else ''}, got {word!r}")
     return name, x
+
+
+def _setting(text: str) -> tuple[str, float | str]:
+    """``NAME=VALUE`` with a number or a word (:func:`_assignment`)."""
+    return _assignment(text, words=True)
 
 
 def _directory(text: str) -> str:
@@ -218,7 +228,7 @@ def _run_options() -> argparse.ArgumentParser:
     p.add_argument("--sensors", default="exact", metavar="SPEC",
                    help="what the vehicle measures (see below; default exact: the true "
                         "state)")
-    p.add_argument("--estimator", type=_assignment, action="append", default=[],
+    p.add_argument("--estimator", type=_setting, action="append", default=[],
                    metavar="NAME=VALUE", help="tune the state estimator (see below)")
     p.add_argument("--seed", type=integer, default=0, metavar="S",
                    help="seed of every random draw (default 0)")
@@ -336,7 +346,7 @@ def _cmd_reaching(args) -> int:
 
 def _named(cls, pairs, what: str, base=None):
     values = _params(pairs)
-    known = cls.parameter_names()
+    known = cls.field_names()
     for name in values:
         if name not in known:
             raise UsageError(f"unknown {what} {name!r}; choose from {', '.join(known)}")

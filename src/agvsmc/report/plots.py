@@ -11,7 +11,7 @@ from typing import Sequence
 from matplotlib.figure import Figure
 
 __all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling",
-           "plot_montecarlo", "plot_robustness", "scenario"]
+           "plot_montecarlo", "plot_robustness", "plot_sensing", "scenario"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -374,4 +374,51 @@ def plot_robustness(late_by: dict, *, title: str | None = None,
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title((title + "\n" if title else "") + "box: quartiles and median, whiskers: 5-95 %",
                  fontsize="medium")
+    return fig
+
+
+def plot_sensing(metrics: dict, *, title: str | None = None) -> Figure:
+    """The realistic case's median late RMS error against the fix rate and the fix noise,
+    estimator on and off (log scales).
+
+    Parameters
+    ----------
+    metrics : dict
+        The ``sensing`` experiment's metrics (``fix_rate``, ``fix_noise``).
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+    """
+    from matplotlib.ticker import NullFormatter
+
+    fig = Figure(figsize=(11.0, 4.5), layout="constrained")
+    ax_r, ax_n = fig.subplots(1, 2)
+    labels = {"on": "estimator on", "off": "estimator off (dead reckoning, differences)"}
+    for ax, key, scale, unit in ((ax_r, "fix_rate", 1.0, "Hz"),
+                                 (ax_n, "fix_noise", 1e3, "mm")):
+        rows = metrics[key]["rows"]
+        x = [r[key] * scale for r in rows]
+        for j, method in enumerate(("on", "off")):
+            y = [r[method]["late_rms"] for r in rows]
+            ax.loglog(x, [max(v, 1e-9) if v is not None else float("nan") for v in y],
+                      marker="o", color=f"C{j}", label=labels[method])
+        ax.set_xlabel(("pose fix rate" if key == "fix_rate" else "pose fix position noise")
+                      + f"  [{unit}]")
+        ax.set_xticks(x, [f"{v:g}" for v in x])
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.grid(True, which="both", alpha=0.3)
+    ax_n.loglog([r["fix_noise"] * 1e3 for r in metrics["fix_noise"]["rows"]],
+                [r["fix_noise"] / 2 for r in metrics["fix_noise"]["rows"]], "k--", lw=1,
+                label="half the fix noise (the target)")
+    ax_r.axhline(0.005, color="k", linestyle="--", linewidth=1, label="5 mm (the target)")
+    ax_r.set_ylabel("median RMS position error over [10, 20] s  [m]")
+    ax_r.set_title("(a) against the fix rate (10 mm, 0.5 degree)")
+    ax_n.set_title("(b) against the fix noise (20 Hz)")
+    ax_r.legend(fontsize="small")
+    ax_n.legend(fontsize="small")
+    if title:
+        fig.suptitle(title)
     return fig

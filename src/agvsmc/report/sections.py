@@ -513,3 +513,81 @@ def robustness_section(res: StudyResult) -> Section:
         "docs/robust.md.", "", *rows, "", target_text, "", load_text, "", sweep_text, "",
         noise_intro, "", *noise_table, "", verdict])
     return Section(text, {"robustness.png": fig})
+
+
+#: Targets of the sensing experiment: the nominal vehicle on encoders alone (late error at
+#: 1 kHz and 100 Hz, m), the fixes against encoders alone (ratio), and the realistic case
+#: (median late RMS error and median late max error against the fix noise).
+SENSING_TARGETS = {"encoders_1000": 2e-4, "encoders_100": 1.5e-3, "fix_ratio": 1.5,
+                   "rms_fraction": 0.5, "max_fraction": 1.0}
+
+
+@_section("sensing", "sensing.png")
+def sensing_section(res: StudyResult) -> Section:
+    """Sensors and the state estimator: the nominal vehicle per sensor set, the realistic
+    Monte Carlo, the sweeps over the fix rate and noise, and the verdict."""
+    from .plots import plot_sensing
+
+    m = res.metrics
+    t = SENSING_TARGETS
+    nominal, real = m["nominal"], m["realistic"]
+    runs = m["runs"]
+    fig = plot_sensing(m, title=f"Sine, 1 kHz, robust discrete design, "
+                                f"{m['fix_rate']['runs']} vehicles a point: r, l +-2 %, the "
+                                f"rest +-20 %, 0.1 N m load")
+
+    def meets(value, target):
+        return "meets" if value is not None and value <= target else "misses"
+
+    rows = markdown_table(
+        ["sensors", "rate [Hz]", "late error [m] on / off", "late RMS [m] on / off",
+         "chattering [V/s] on / off"],
+        [[r["sensors"], f"{r['rate_hz']:g}",
+          " / ".join(fmt(r[k]["late_error"]) if k in r else "-" for k in ("on", "off")),
+          " / ".join(fmt(r[k]["late_rms"]) if k in r else "-" for k in ("on", "off")),
+          " / ".join(fmt(r[k]["chattering"]) if k in r else "-" for k in ("on", "off"))]
+         for r in nominal.values()], align="lrrrr")
+    real_rows = markdown_table(
+        ["case", "failures: lost / diverged", "late RMS [m] median",
+         "late error [m] median / max", "chattering [V/s] median"],
+        [[label, f"{d['failures'] - d['diverged']} / {d['diverged']}", fmt(d["late_rms"]),
+          f"{fmt(d['late_error'])} / {fmt(d['late_error_max'])}", fmt(d["chattering"])]
+         for label, d in real.items()], align="lrrrr")
+    enc1 = nominal["encoders @ 1000 Hz"]["on"]["late_error"]
+    enc100 = nominal["encoders @ 100 Hz"]["on"]["late_error"]
+    fix1 = nominal["encoders + gyro + fixes @ 1000 Hz"]["on"]["late_error"]
+    exact1 = nominal["exact state @ 1000 Hz"]["on"]["late_error"]
+    noise = 0.01  # the default fix noise, m
+    on = real["estimator on"]
+    ratio = fix1 / enc1 if enc1 else math.inf
+    verdict = (
+        f"On the nominal vehicle, encoders alone: {fmt(enc1)} m at 1 kHz "
+        f"({meets(enc1, t['encoders_1000'])} {t['encoders_1000']:g} m; exact state "
+        f"{fmt(exact1)} m) and {fmt(enc100)} m at 100 Hz ({meets(enc100, t['encoders_100'])} "
+        f"{t['encoders_100']:g} m). With the gyro and the pose fixes at their defaults it is "
+        f"{fmt(fix1)} m at 1 kHz, {ratio:.3g} times encoders alone "
+        f"({'meets' if ratio <= t['fix_ratio'] else 'misses'} the {t['fix_ratio']:g} times "
+        "asked): fixes of 10 mm noise cannot improve an odometry that is exact, and an "
+        "estimator that must learn the odometry's scale from them (the realistic case "
+        "below) lets part of their noise through (docs/estimation.md). In the realistic "
+        f"case ({runs} vehicles) the median late RMS error is {fmt(on['late_rms'])} m "
+        f"({meets(on['late_rms'], t['rms_fraction'] * noise)} {t['rms_fraction'] * noise:g} m, "
+        f"half the fix noise), the median late max error {fmt(on['late_error'])} m "
+        f"({meets(on['late_error'], t['max_fraction'] * noise)} {t['max_fraction'] * noise:g} "
+        f"m) with {_failures(on['failures'])}; without the estimator (dead reckoning reset "
+        f"by each fix, rates by differences) {fmt(real['estimator off']['late_rms'])} m and "
+        f"{_failures(real['estimator off']['failures'])}.")
+    text = "\n".join([
+        "## Sensing (sensors and the state estimator)", "", "![Sensing](sensing.png)", "",
+        f"Sine (Eq 54), 20 s from rest at a known start pose, improved law, robust discrete "
+        f"design. The controller is given the state estimator's estimate ('on') or dead "
+        f"reckoning from the encoders, reset to each fix on arrival, with speeds and "
+        f"accelerations by finite differences ('off'). Default sensors: "
+        f"{m['default_sensors']} (pose: rate Hz : position m : heading degrees : latency s). "
+        "Errors are the true vehicle's: late error = max position error over [10, 20] s, "
+        "late RMS = RMS over [10, 20] s.", "",
+        "Nominal vehicle:", "", *rows, "",
+        f"Realistic case: {runs} vehicles, r and l within +-2 % (calibrated), the other "
+        "parameters +-20 %, 0.1 N m load on each wheel, 1 kHz:", "", *real_rows, "",
+        verdict])
+    return Section(text, {"sensing.png": fig})

@@ -37,7 +37,7 @@ from .. import _jit
 from ..errors import ParameterError
 from ..plant.discrete import DiscretePlant, plant_step
 from ..plant.vehicle import State, VehicleParams, model_coefficients
-from ..validation import Interval, Validated, check_instance, check_real, param
+from ..validation import Interval, Validated, check_instance, check_real, choice, param
 from .sensors import Measurements, Sensors, latency_samples
 
 __all__ = ["EstimatorTuning", "EstimatorDesign", "Estimator", "design_estimator",
@@ -84,6 +84,9 @@ class EstimatorTuning(Validated):
 
     label = "estimator"
 
+    method: str = choice("kalman", ("kalman", "raw"), "kalman: the filters; raw: no "
+                         "estimator (dead reckoning from the encoders, reset to each fix "
+                         "on arrival, rates by finite differences)")
     disturbance_noise: float = param(1.0, _POSITIVE_STD, "random walk of the lumped "
                                      "disturbance, V/sqrt(s)")
     bias_noise: float = param(1e-4, _POSITIVE_STD, "random walk of the gyro bias, "
@@ -127,6 +130,7 @@ class EstimatorDesign(NamedTuple):
     p0_scale: float         # prior variance of the distance scale error
     p0_hscale: float        # prior variance of the heading scale error
     slots: int              # ring buffer of odometry poses
+    raw: bool               # no estimator: dead reckoning and finite differences
 
 
 def channel_models(vehicle: VehicleParams, T: float):
@@ -344,7 +348,7 @@ def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
         p0_pos=tuning.initial_position_std ** 2, p0_head=tuning.initial_heading_std ** 2,
         p0_scale=tuning.distance_scale_std ** 2 if sensors.pose else 0.0,
         p0_hscale=tuning.heading_scale_std ** 2 if sensors.pose else 0.0,
-        slots=latency + 2)
+        slots=latency + 2, raw=tuning.method == "raw")
 
 
 def buffer_size(design: EstimatorDesign) -> int:
@@ -439,6 +443,8 @@ def estimator_start(design, buf, X0: float, Y0: float, theta0: float, m):
     buf[_P + 24] = design.p0_hscale
     buf[_K] = 0.0
     _store(design, buf, 0)
+    if design.raw:
+        return State(X0, Y0, theta0, 0.0, 0.0, 0.0, 0.0)
     if m.fix:
         _fix_update(design, buf, m)
     return _output(buf)
@@ -469,6 +475,8 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     State
         The estimate at sample ``k``.
     """
+    if design.raw:
+        return _raw_step(design, buf, m)
     u1 = u_left + u_right
     u2 = u_right - u_left
     s_old = buf[_XV]
@@ -554,6 +562,34 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     if m.fix:
         _fix_update(design, buf, m)
     return _output(buf)
+
+
+@_jit.twin
+def _raw_step(design, buf, m):
+    """No estimator: the pose by dead reckoning from the encoder increments (midpoint
+    heading), replaced by each fix as it arrives (its latency ignored); speeds and
+    accelerations by finite differences of the encoder readings."""
+    T = design.T
+    s, psi = _encoder_readings(design, buf, m)
+    ds = s - buf[_XV]
+    dpsi = psi - buf[_XA]
+    v = ds / T
+    w = dpsi / T
+    heading = buf[_XA] + buf[_D + 2] + 0.5 * dpsi
+    buf[_XO] += ds * math.cos(heading)
+    buf[_XO + 1] += ds * math.sin(heading)
+    buf[_XV + 2] = (v - buf[_XV + 1]) / T
+    buf[_XA + 2] = (w - buf[_XA + 1]) / T
+    buf[_XV] = s
+    buf[_XV + 1] = v
+    buf[_XA] = psi
+    buf[_XA + 1] = w
+    if m.fix and design.pose:
+        buf[_XO] = m.fix_x
+        buf[_XO + 1] = m.fix_y
+        buf[_D + 2] = m.fix_theta - psi
+    return State(buf[_XO], buf[_XO + 1], psi + buf[_D + 2], v, buf[_XV + 2], w,
+                 buf[_XA + 2])
 
 
 @_jit.twin

@@ -8,8 +8,9 @@ period (zero-order hold).
 
 Definitions:
 
-* position error ``e_p = hypot(e_x, e_y)``: RMS over the samples, max, final, and max over
-  the second half of the run (``t >= duration / 2``, the "late error");
+* position error ``e_p = hypot(e_x, e_y)``: RMS over the samples, max, final, and max and
+  RMS over the second half of the run (``t >= duration / 2``; the max is the "late
+  error");
 * heading error: RMS and max of ``|e_theta|``;
 * settling time of ``v`` and ``theta``: the sample after the last one at which the error is
   outside 2 % of its initial value (``None`` if the run ends outside; the start time if it
@@ -45,7 +46,7 @@ METRIC_NAMES = (
     "settling_time_v", "settling_time_theta", "reaching_time_s3", "reaching_level_s3",
     "reaching_time_s4", "reaching_level_s4", "chattering_left", "chattering_right",
     "saturation_time_left", "saturation_time_right", "control_energy", "peak_voltage",
-    "saturation_time_after_1s",
+    "saturation_time_after_1s", "position_error_late_rms",
 )
 
 #: Start of the window of ``saturation_time_after_1s``, s.
@@ -82,7 +83,9 @@ A_PEAKU = 26
 A_UMAX = 27
 A_HASPOS = 28
 A_SATLATE = 29     # held samples with either wheel at the limit from t = 1 s on
-N_ACC = 30
+A_EP2LATE = 30     # sum e_p^2 over the late window
+A_NLATE = 31       # samples in the late window
+N_ACC = 32
 
 
 @_jit.twin
@@ -158,8 +161,11 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
             ratio = ep / scale
             acc[A_EP2] += ratio * ratio
         acc[A_EPLAST] = ep
-        if t >= acc[A_TLATE] and ep > acc[A_EPLATE]:
-            acc[A_EPLATE] = ep
+        if t >= acc[A_TLATE]:
+            if ep > acc[A_EPLATE]:
+                acc[A_EPLATE] = ep
+            acc[A_EP2LATE] += ep * ep
+            acc[A_NLATE] += 1.0
     a = abs(e_th)
     acc[A_ETH2] += a * a
     if a > acc[A_ETHMAX]:
@@ -234,6 +240,7 @@ def metrics_result(acc) -> tuple:
         acc[A_SATL] * acc[A_DT], acc[A_SATR] * acc[A_DT],
         acc[A_ENERGY], acc[A_PEAKU],
         acc[A_SATLATE] * acc[A_DT],
+        math.sqrt(acc[A_EP2LATE] / acc[A_NLATE]) if has_pos and acc[A_NLATE] > 0.0 else nan,
     )
 
 

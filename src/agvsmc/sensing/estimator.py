@@ -87,12 +87,12 @@ class EstimatorTuning(Validated):
     method: str = choice("kalman", ("kalman", "raw"), "kalman: the filters; raw: no "
                          "estimator (dead reckoning from the encoders, reset to each fix "
                          "on arrival, rates by finite differences)")
-    disturbance_noise: float = param(1.0, _POSITIVE_STD, "random walk of the lumped "
+    disturbance_noise: float = param(0.3, _POSITIVE_STD, "random walk of the lumped "
                                      "disturbance, V/sqrt(s)")
     bias_noise: float = param(1e-4, _POSITIVE_STD, "random walk of the gyro bias, "
                               "rad/s/sqrt(s)")
-    odometry_noise: float = param(5e-3, _STD, "odometry position drift, m/sqrt(m)")
-    heading_noise: float = param(6e-3, _STD, "odometry heading drift, rad/sqrt(rad)")
+    odometry_noise: float = param(0.02, _STD, "odometry position drift, m/sqrt(m)")
+    heading_noise: float = param(3e-3, _STD, "odometry heading drift, rad/sqrt(rad)")
     initial_position_std: float = param(1e-3, _STD, "initial pose position std, m")
     initial_heading_std: float = param(1e-3, _STD, "initial pose heading std, rad")
     distance_scale_std: float = param(0.02, Interval(0.0, 0.5, low_open=False,

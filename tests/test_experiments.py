@@ -89,7 +89,8 @@ def test_sampling_numbers(outputs):
         run = simulate(make_trajectory("sine"), rate_hz=rate, duration=duration,
                        controller="discrete").metrics
         row = next(r for r in m["discrete"]["improved"] if r["rate_hz"] == rate)
-        assert row["late_error"] == run["position_error_late_max"]
+        # the study runs the compiled batch engine: the single run's numbers to rounding
+        assert row["late_error"] == pytest.approx(run["position_error_late_max"], rel=1e-12)
     for mode in m:
         for law, rows in m[mode].items():
             assert [r["rate_hz"] for r in rows] == [100.0, 200.0, 500.0, 1000.0, 2000.0,

@@ -10,6 +10,7 @@ loops, so that every vehicle of a batch is discretised inside the compiled kerne
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -77,13 +78,7 @@ class DiscretePlant(NamedTuple):
         ParameterError
             If the drive is too stiff for ``dt`` (see :func:`quadrature_nodes`).
         """
-        taus, weights = quadrature_nodes(p, dt)
-        phi_v, gam_v, phi_a, gam_a, nodes = plant_coefficients(
-            model_coefficients(*p.physical), float(dt), taus, weights)
-        return cls(dt=float(dt), phi_v=matrix2(phi_v), gam_v=(float(gam_v[0]), float(gam_v[1])),
-                   phi_a=matrix3(phi_a),
-                   gam_a=(float(gam_a[0]), float(gam_a[1]), float(gam_a[2])),
-                   nodes=tuple(tuple(map(float, nd)) for nd in nodes))
+        return _discretised(p, float(dt))
 
     def step(self, state, u_left: float, u_right: float) -> State:
         """Propagate ``state`` over ``dt`` with the voltages held.
@@ -100,6 +95,19 @@ class DiscretePlant(NamedTuple):
         State
         """
         return plant_step(self, State(*state), u_left, u_right)
+
+
+@functools.lru_cache(maxsize=64)
+def _discretised(p: VehicleParams, dt: float) -> DiscretePlant:
+    """:meth:`DiscretePlant.from_params`, remembered: the record is immutable, and the
+    controller, the estimator and the simulator of a run all discretise the same vehicle."""
+    taus, weights = quadrature_nodes(p, dt)
+    phi_v, gam_v, phi_a, gam_a, nodes = plant_coefficients(
+        model_coefficients(*p.physical), dt, taus, weights)
+    return DiscretePlant(dt=dt, phi_v=matrix2(phi_v), gam_v=(float(gam_v[0]), float(gam_v[1])),
+                         phi_a=matrix3(phi_a),
+                         gam_a=(float(gam_a[0]), float(gam_a[1]), float(gam_a[2])),
+                         nodes=tuple(tuple(map(float, nd)) for nd in nodes))
 
 
 @_jit.twin

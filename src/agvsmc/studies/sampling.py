@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from ..paths.trajectories import make_trajectory
-from ..sim.simulate import simulate
+from ..sim.simulate import run_montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
 from .paper import PAPER_REFERENCES, paper_laws
@@ -20,6 +20,20 @@ DESIGN_RATES = (100.0, 1000.0)
 #: Length of the run whose final error measures the line's steady state, s.
 STEADY_DURATION = 40.0
 _MODES = ("continuous", "discrete")
+
+
+def simulate(ref, **options) -> "_Metrics":
+    """One nominal run in the compiled batch engine (the single-run simulator's numbers to
+    rounding, a test checks it; two orders of magnitude faster at 10 kHz)."""
+    return _Metrics({name: float(v[0]) for name, v in
+                     run_montecarlo(ref, runs=1, **options).metrics.items()})
+
+
+class _Metrics:
+    __slots__ = ("metrics",)
+
+    def __init__(self, metrics: dict):
+        self.metrics = metrics
 
 
 def _row(m: dict, rate: float) -> dict:

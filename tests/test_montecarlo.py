@@ -140,7 +140,7 @@ def test_cli_montecarlo(capsys, tmp_path):
     # the vehicles start 1 m behind the line and have not caught up after 1 s
     warning = "agvsmc: warning: 20 of 20 vehicles lost tracking (late error above 0.1 m)\n"
     assert code == 0 and err in (warning,
-                                 "agvsmc: compiling the batch engine (once, about 15 s)\n"
+                                 "agvsmc: compiling the batch engine (once, about 20 s)\n"
                                  + warning)
     assert sorted(os.listdir(out)) == ["montecarlo.png", "runs.parquet", "summary.json"]
     df = pd.read_parquet(out / "runs.parquet")

@@ -293,7 +293,7 @@ def cache_dir() -> Path:
 
 def is_cached(tag: str) -> bool:
     """Whether the compiled closed loop for the controller ``tag`` is in the cache
-    (if not, its first use compiles it: about 15 s).
+    (if not, its first use compiles it: about 20 s).
 
     Parameters
     ----------

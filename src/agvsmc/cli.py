@@ -176,7 +176,7 @@ def _run_epilog(montecarlo: bool) -> str:
     lines += _entries(EstimatorTuning.parameter_docs().items(), 20)
     lines += ["", "reaching laws and their parameters: see 'agvsmc reaching --help'."]
     if montecarlo:
-        lines += ["", "The first run compiles the batch engine (once, about 15 s; cached in",
+        lines += ["", "The first run compiles the batch engine (once, about 20 s; cached in",
                   "$AGVSMC_CACHE_DIR or ~/.cache/agvsmc)."]
     return "\n".join(lines)
 
@@ -562,7 +562,7 @@ def _cmd_montecarlo(args) -> int:
             print(f"\r[{bar}] {done}/{total} vehicles", end="" if done < total else "\n",
                   file=sys.stderr, flush=True)
     if not batch_engine_ready(config.controller):
-        print("agvsmc: compiling the batch engine (once, about 15 s)", file=sys.stderr,
+        print("agvsmc: compiling the batch engine (once, about 20 s)", file=sys.stderr,
               flush=True)
     result = montecarlo(config, progress=progress)
     table = io.BytesIO()

@@ -180,7 +180,7 @@ def run_single(config: RunConfig) -> SimulationResult:
 
 def batch_engine_ready(controller: str = "discrete") -> bool:
     """Whether the compiled batch engine for ``controller`` is in the cache (if not, its
-    first use compiles it, about 15 s).
+    first use compiles it, about 20 s).
 
     Parameters
     ----------

@@ -356,3 +356,49 @@ def test_simulate_and_montecarlo_take_sensors_from_options_and_files(cli, tmp_pa
     assert code == 0  # (a 1 s run is all transient: a warning that the path was lost)
     runs = pd.read_parquet(tmp_path / "m" / "runs.parquet")
     assert len(runs) == 4 and runs["position_error_late_rms"].notna().all()
+
+
+def test_the_controllers_disturbance_estimate_is_the_estimators():
+    """With the estimator in the loop, the robust SMC's one-sample disturbance of s3 is the
+    estimator's disturbance state through the same input column plus the filter's
+    correction: ``c0 (Gamma_v d + dv) + (Gamma_a d + da)`` (docs/estimation.md). On
+    inner-loop setpoints, where ``v_d`` does not move with the estimated position."""
+    from agvsmc import Setpoint
+    from agvsmc.control import SMCController
+    from agvsmc.plant import DiscretePlant, State
+    from agvsmc.plant.discrete import distance_step, plant_step
+    from agvsmc.sensing.sensors import SensorSpec, fix_slots, measure
+
+    ref = Setpoint(v_d=1.0, theta_d=0.5)
+    sensors = Sensors(exact=False)
+    ctrl = SMCController(ref)  # the robust discrete design
+    est = Estimator(sensors)
+    d = est.design
+    phi = np.array(d.phi_v).reshape(4, 4)
+    gam = np.array(d.gam_v)
+    plant = DiscretePlant.from_params(VEHICLE, 1e-3)
+    spec = SensorSpec.of(sensors, 1e-3)
+    pending = np.zeros((fix_slots(spec), 4))
+    load = 0.1  # N m on each wheel: the voltage -k_R T on each motor
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s, u, worst, dist = 0.0, (0.0, 0.0), 0.0, []
+    c0 = ctrl.gains.c0
+    for k in range(2001):
+        before = np.array(est._work[:4])
+        m = measure(spec, k, x, 0.0, s, VEHICLE.r, VEHICLE.l, VEHICLE.S_v, VEHICLE.S_theta,
+                    load, load, pending, len(pending))
+        xhat = est.update(k * 1e-3, m, u)
+        after = np.array(est._work[:4])
+        u_prev = u
+        u = ctrl.step(k * 1e-3, xhat)
+        if k >= 2:
+            corr = after - (phi @ before + gam * (u_prev[0] + u_prev[1]))
+            expected = c0 * (gam[1] * before[3] + corr[1]) + (gam[2] * before[3] + corr[2])
+            worst = max(worst, abs(ctrl.memory.f3 - expected) / (1.0 + abs(expected)))
+        dist.append(after[3])
+        applied = (u[0] - VEHICLE.k_R * load, u[1] - VEHICLE.k_R * load)
+        s += distance_step(plant, x, *applied)
+        x = plant_step(plant, x, *applied)
+    assert worst <= 1e-9
+    # and the estimator's disturbance is the load: -k_R (T_L + T_R) = -0.4 V on u'_1
+    assert np.mean(dist[-500:]) == pytest.approx(-2 * VEHICLE.k_R * load, abs=0.02)

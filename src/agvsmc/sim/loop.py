@@ -1,9 +1,11 @@
 """The closed loop, written once.
 
-:func:`run_vehicle` is one vehicle over one run, sample by sample: measure (with noise),
-control (``controller_step``), metrics (:mod:`agvsmc.sim.metrics`), record, load and
-voltage noise, propagate the plant exactly (:func:`agvsmc.plant.plant_step`), check for
-divergence. :func:`run_chunk` runs it for a block of vehicles of a batch, each with its
+:func:`run_vehicle` is one vehicle over one run, sample by sample: measure (the true
+state with noise, or with sensors the sensor readings, :func:`agvsmc.sensing.sensors.measure`,
+turned into the controller's state by the estimator,
+:func:`agvsmc.sensing.estimator.estimator_step`), control (``controller_step``), metrics
+(:mod:`agvsmc.sim.metrics`), record, load and voltage noise, propagate the plant exactly
+(:func:`agvsmc.plant.plant_step`), check for divergence. :func:`run_chunk` runs it for a block of vehicles of a batch, each with its
 own true parameters (its own exact discretisation), initial pose and seed.
 
 Both are plain Python over plain numbers. ``controller_step`` is a placeholder:

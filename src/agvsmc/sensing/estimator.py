@@ -67,8 +67,9 @@ _PH = 66
 _S = 81
 _SI = 90
 _G = 99
-_RING = 114     # per slot: X_o, Y_o, psi, q_pos, q_head
-_SLOT = 5
+_AC = 114       # heading-scale sensitivities of the odometry displacement: A (2), B (2)
+_RING = 118     # per slot: X_o, Y_o, psi, q_pos, q_head, A, B
+_SLOT = 9
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,8 +92,8 @@ class EstimatorTuning(Validated):
                                      "disturbance, V/sqrt(s)")
     bias_noise: float = param(1e-4, _POSITIVE_STD, "random walk of the gyro bias, "
                               "rad/s/sqrt(s)")
-    odometry_noise: float = param(0.02, _STD, "odometry position drift, m/sqrt(m)")
-    heading_noise: float = param(3e-3, _STD, "odometry heading drift, rad/sqrt(rad)")
+    odometry_noise: float = param(1e-3, _STD, "odometry position drift, m/sqrt(m)")
+    heading_noise: float = param(1e-3, _STD, "odometry heading drift, rad/sqrt(rad)")
     initial_position_std: float = param(1e-3, _STD, "initial pose position std, m")
     initial_heading_std: float = param(1e-3, _STD, "initial pose heading std, rad")
     distance_scale_std: float = param(0.02, Interval(0.0, 0.5, low_open=False,
@@ -374,18 +375,37 @@ def _encoder_readings(design, buf, m):
 
 
 @_jit.twin
-def _world_pose(buf):
-    """The odometry pose under the correction: ``X_w = X_0 + dX + (1 + eps_s) R(dtheta)
-    (X_o - X_0)``, ``theta_w = psi + dtheta + eps_theta (psi - theta_0)``."""
+def _corrected(buf, x: float, y: float, ax: float, ay: float, bx: float, by: float):
+    """The odometry displacement ``(x, y)`` from the start, in the world:
+    ``W = (1 + eps_s) R(dtheta) V``, ``V = D + eps_theta A + eps_theta^2 B``.
+
+    ``A``, ``B`` are the first- and second-order sensitivities of the displacement to the
+    heading-scale error (``sum ds e (-sin psi, cos psi)`` and ``sum ds e^2 / 2 (-cos psi,
+    -sin psi)`` with ``e = psi - theta_0``): integrated from the odometry alone, so that the
+    world pose of any past sample follows from its stored values and the correction now.
+
+    Returns
+    -------
+    wx, wy, vx, vy, c, s, k : float
+        ``W``, ``V``, ``cos dtheta``, ``sin dtheta`` and ``1 + eps_s``.
+    """
+    e = buf[_D + 4]
+    vx = x + e * (ax + e * bx)
+    vy = y + e * (ay + e * by)
     c = math.cos(buf[_D + 2])
     s = math.sin(buf[_D + 2])
     k = 1.0 + buf[_D + 3]
-    x = buf[_XO] - buf[_X0]
-    y = buf[_XO + 1] - buf[_X0 + 1]
-    X = buf[_X0] + buf[_D] + k * (c * x - s * y)
-    Y = buf[_X0 + 1] + buf[_D + 1] + k * (s * x + c * y)
+    return k * (c * vx - s * vy), k * (s * vx + c * vy), vx, vy, c, s, k
+
+
+@_jit.twin
+def _world_pose(buf):
+    """The odometry pose under the correction: ``X_w = X_0 + dX + W`` (:func:`_corrected`),
+    ``theta_w = psi + dtheta + eps_theta (psi - theta_0)``."""
+    wx, wy, _, _, _, _, _ = _corrected(buf, buf[_XO] - buf[_X0], buf[_XO + 1] - buf[_X0 + 1],
+                                       buf[_AC], buf[_AC + 1], buf[_AC + 2], buf[_AC + 3])
     th = buf[_XA] + buf[_D + 2] + buf[_D + 4] * (buf[_XA] - buf[_X0 + 2])
-    return X, Y, th
+    return buf[_X0] + buf[_D] + wx, buf[_X0 + 1] + buf[_D + 1] + wy, th
 
 
 @_jit.twin
@@ -406,6 +426,8 @@ def _store(design, buf, k: int) -> None:
     buf[base + 2] = buf[_XA]
     buf[base + 3] = buf[_QC]
     buf[base + 4] = buf[_QC + 1]
+    for i in range(4):
+        buf[base + 5 + i] = buf[_AC + i]
 
 
 @_jit.twin
@@ -555,8 +577,19 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     buf[_XO] = nxt.X + ds * math.cos(psi)
     buf[_XO + 1] = nxt.Y + ds * math.sin(psi)
     # drift of the odometry from the world: process noise of the correction transform
-    buf[_QC] += design.q_pos * abs(buf[_XV] - s_old)
+    step = buf[_XV] - s_old
+    buf[_QC] += design.q_pos * abs(step)
     buf[_QC + 1] += design.q_head * abs(psi - psi_old)
+    # the displacement's sensitivity to the heading scale (midpoint heading)
+    mid = 0.5 * (psi + psi_old)
+    e = mid - buf[_X0 + 2]
+    cm = math.cos(mid)
+    sm = math.sin(mid)
+    buf[_AC] -= step * e * sm
+    buf[_AC + 1] += step * e * cm
+    half = 0.5 * step * e * e
+    buf[_AC + 2] -= half * cm
+    buf[_AC + 3] -= half * sm
     buf[_K] = k
     _store(design, buf, k)
     if m.fix:
@@ -606,28 +639,29 @@ def _fix_update(design, buf, m) -> None:
     buf[_P] += dq_p
     buf[_P + 6] += dq_p
     buf[_P + 12] += dq_h
-    c = math.cos(buf[_D + 2])
-    s = math.sin(buf[_D + 2])
-    k = 1.0 + buf[_D + 3]
-    x = buf[base] - buf[_X0]
-    y = buf[base + 1] - buf[_X0 + 1]
-    dx = c * x - s * y  # the rotated odometry displacement from the start
-    dy = s * x + c * y
+    wx, wy, vx, vy, c, s, k = _corrected(
+        buf, buf[base] - buf[_X0], buf[base + 1] - buf[_X0 + 1], buf[base + 5],
+        buf[base + 6], buf[base + 7], buf[base + 8])
     dpsi = buf[base + 2] - buf[_X0 + 2]
+    e = buf[_D + 4]
+    gx = buf[base + 5] + 2.0 * e * buf[base + 7]  # d V / d eps_theta
+    gy = buf[base + 6] + 2.0 * e * buf[base + 8]
     # innovation
-    r0 = m.fix_x - (buf[_X0] + buf[_D] + k * dx)
-    r1 = m.fix_y - (buf[_X0 + 1] + buf[_D + 1] + k * dy)
-    r2 = m.fix_theta - (buf[base + 2] + buf[_D + 2] + buf[_D + 4] * dpsi)
+    r0 = m.fix_x - (buf[_X0] + buf[_D] + wx)
+    r1 = m.fix_y - (buf[_X0 + 1] + buf[_D + 1] + wy)
+    r2 = m.fix_theta - (buf[base + 2] + buf[_D + 2] + e * dpsi)
     r2 = math.atan2(math.sin(r2), math.cos(r2))
     # Jacobian of the fix with respect to the correction
     for i in range(15):
         buf[_H + i] = 0.0
     buf[_H] = 1.0
-    buf[_H + 2] = -k * dy
-    buf[_H + 3] = dx
+    buf[_H + 2] = -wy
+    buf[_H + 3] = c * vx - s * vy
+    buf[_H + 4] = k * (c * gx - s * gy)
     buf[_H + 6] = 1.0
-    buf[_H + 7] = k * dx
-    buf[_H + 8] = dy
+    buf[_H + 7] = wx
+    buf[_H + 8] = s * vx + c * vy
+    buf[_H + 9] = k * (s * gx + c * gy)
     buf[_H + 12] = 1.0
     buf[_H + 14] = dpsi
     # P H^T (5 x 3) and S = H P H^T + R (3 x 3)

@@ -197,8 +197,8 @@ def test_every_path_runs_the_same_estimator():
 
 
 @pytest.mark.parametrize("kwargs,message", [
-    (dict(encoder_counts=0), "sensors: encoder_counts must be > 0 (inf admitted), got 0"),
-    (dict(encoder_counts=-10), "sensors: encoder_counts must be > 0 (inf admitted), got -10"),
+    (dict(encoder_counts=0), "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
+    (dict(encoder_counts=-10), "sensors: encoder_counts must be >= 1 (inf admitted), got -10"),
     (dict(gyro_noise=-1e-3), "sensors: gyro_noise must be in [0, 1e+06], got -0.001"),
     (dict(pose_position_noise=-0.01), "sensors: pose_position_noise must be in [0, 1e+06], "
                                       "got -0.01"),
@@ -253,7 +253,7 @@ def test_the_command_line_form(text, expected):
     ("pose=20:0.01:0.5:0.02:9", "sensors: pose: expected "
                                 "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]], got "
                                 "'pose=20:0.01:0.5:0.02:9'"),
-    ("encoders=0", "sensors: encoder_counts must be > 0 (inf admitted), got 0"),
+    ("encoders=0", "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
 ])
 def test_malformed_command_line_forms_are_named(text, message):
     with pytest.raises(ParameterError) as exc:
@@ -301,12 +301,18 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
 
 
 @pytest.mark.parametrize("argv,message", [
-    (["--sensors", "encoders=0"], "sensors: encoder_counts must be > 0 (inf admitted), got 0"),
+    (["--sensors", "encoders=0"], "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
     (["--sensors", "gyro=-1"], "sensors: gyro_noise must be in [0, 1e+06], got -1"),
     (["--sensors", "pose=2000"], "sensors: pose_rate 2000 Hz must be at most the control "
                                  "rate 1000 Hz"),
-    (["--sensors", "pose=20:0.01:0.5:30", "--duration", "20"],
-     "sensors: pose_latency 30 s must be shorter than the run (20 s)"),
+    (["--sensors", "pose=20:0.01:0.5:0.8", "--duration", "0.5"],
+     "sensors: pose_latency 0.8 s must be shorter than the run (0.5 s)"),
+    (["--sensors", "pose=20:0.01:0.5:30"], "sensors: pose_latency must be in [0, 1], got 30"),
+    (["--sensors", "encoders=1e-300"],
+     "sensors: encoder_counts must be >= 1 (inf admitted), got 1e-300"),
+    (["--estimator", "odometry_noise=0.1"],
+     "estimator: the sensors are exact (the controller sees the true state), so no "
+     "estimator runs; choose sensors (--sensors) or leave the estimator's tuning alone"),
     (["--sensors", "sonar=1"], "sensors: expected exact, default or a list of "
                                "encoders=COUNTS, gyro=NOISE[:BIAS], current=NOISE[:STEP], "
                                "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'sonar=1'"),
@@ -402,3 +408,111 @@ def test_the_controllers_disturbance_estimate_is_the_estimators():
     assert worst <= 1e-9
     # and the estimator's disturbance is the load: -k_R (T_L + T_R) = -0.4 V on u'_1
     assert np.mean(dist[-500:]) == pytest.approx(-2 * VEHICLE.k_R * load, abs=0.02)
+
+
+@pytest.mark.parametrize("rate", [10.0, 20.0, 50.0, 1000.0])
+def test_the_process_noise_is_the_integral_at_every_rate(rate):
+    from scipy.integrate import quad_vec
+    from scipy.linalg import expm
+
+    from agvsmc.sensing.estimator import _process_noise, channel_models
+
+    (A, _, _, _), _ = channel_models(VEHICLE, 1.0 / rate)
+    G = np.zeros((4, 1))
+    G[3, 0] = 0.3
+    T = 1.0 / rate
+    ref, _ = quad_vec(lambda t: expm(A * t) @ G @ G.T @ expm(A.T * t), 0.0, T,
+                      epsrel=1e-12, epsabs=0.0, limit=400)
+    Q = _process_noise(A, G, T)
+    np.testing.assert_allclose(Q, ref, rtol=1e-8, atol=1e-12 * np.max(np.abs(ref)))
+    assert np.min(np.linalg.eigvalsh(Q)) >= -1e-12 * np.max(np.abs(Q))
+
+
+@pytest.mark.parametrize("rate", [10.0, 20.0])
+def test_slow_rates_run_with_exact_sensors_and_with_the_estimator(rate):
+    ref = make_trajectory("sine")
+    exact = simulate(ref, rate_hz=rate, duration=20.0)
+    sensed = simulate(ref, rate_hz=rate, duration=20.0, sensors=Sensors(exact=False))
+    assert np.isfinite(sensed.metrics["position_error_late_max"])
+    assert sensed.metrics["position_error_late_max"] < 2.0 * exact.metrics[
+        "position_error_late_max"] + 1e-3
+
+
+def test_infinite_counts_survive_a_summary_and_exact_sensors_take_no_tuning(tmp_path):
+    from agvsmc.sim import RunConfig
+
+    perfect = Sensors(exact=False, encoder_counts=math.inf)
+    r = simulate(make_trajectory("sine"), duration=1.0, sensors=perfect)
+    assert r.config["sensors"]["encoder_counts"] == "inf"
+    import json
+    again = RunConfig.from_dict(json.loads(json.dumps(r.config)))
+    assert again.sensors == perfect
+    with pytest.raises(ParameterError) as exc:
+        simulate(make_trajectory("sine"), duration=1.0,
+                 estimator=EstimatorTuning(odometry_noise=0.1))
+    assert str(exc.value).startswith("estimator: the sensors are exact")
+    with pytest.raises(ParameterError) as exc:
+        Sensors(exact=False, pose=True, pose_latency=2.0)
+    assert str(exc.value) == "sensors: pose_latency must be in [0, 1], got 2"
+
+
+def test_a_fix_update_is_the_extended_kalman_update():
+    """`_fix_update` against the EKF written out in numpy, its Jacobian by differences of
+    the measurement model, the covariance carried from the last fix with the drift
+    accumulated since (the heading's moment arms included)."""
+    from agvsmc.sensing import estimator as E
+
+    rng = np.random.default_rng(7)
+    design = design_estimator_for_test()
+    buf = [0.0] * E.buffer_size(design)
+    X0 = np.array([1.0, -2.0, 0.3])
+    buf[E._X0:E._X0 + 3] = X0
+    c = np.array([0.01, -0.02, 0.004, 0.003, -0.006])
+    buf[E._D:E._D + 5] = c
+    L = rng.standard_normal((5, 5)) * 1e-2
+    P = L @ L.T + np.eye(5) * 1e-6
+    buf[E._P:E._P + 25] = P.ravel()
+    q_base = rng.uniform(0, 1e-4, size=E._NQ)
+    buf[E._QB:E._QB + E._NQ] = q_base
+    j = 3
+    base = E._RING + E._SLOT * (j % design.slots)
+    odo = np.array([4.0, 1.5, 0.9])               # X_o, Y_o, psi at the fix's sample
+    AB = rng.standard_normal(4) * 0.1              # A, B
+    q_slot = q_base + rng.uniform(0, 1e-4, size=E._NQ)
+    buf[base:base + 3] = odo
+    buf[base + 3:base + 7] = AB
+    buf[base + 7:base + 7 + E._NQ] = q_slot
+    fix = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, True, j, 4.3, -0.2, 1.25)
+
+    def h(cc):  # the fix's model: the odometry pose of sample j under the correction cc
+        dx, dy = odo[0] - X0[0], odo[1] - X0[1]
+        vx = dx + cc[4] * (AB[0] + cc[4] * AB[2])
+        vy = dy + cc[4] * (AB[1] + cc[4] * AB[3])
+        k, ct, st = 1 + cc[3], math.cos(cc[2]), math.sin(cc[2])
+        return np.array([X0[0] + cc[0] + k * (ct * vx - st * vy),
+                         X0[1] + cc[1] + k * (st * vx + ct * vy),
+                         odo[2] + cc[2] + cc[4] * (odo[2] - X0[2])])
+
+    H = np.array([(h(c + d) - h(c - d)) / 2e-7 for d in np.eye(5) * 1e-7]).T
+    dq = q_slot - q_base
+    ct, st, k = math.cos(c[2]), math.sin(c[2]), 1 + c[3]
+    R = np.array([[ct, -st], [st, ct]])
+    M = np.array([[dq[2], dq[3]], [dq[3], dq[4]]])
+    Q = np.zeros((5, 5))
+    Q[:2, :2] = np.eye(2) * dq[0] + k * k * R @ M @ R.T
+    Q[:2, 2] = Q[2, :2] = k * R @ dq[5:7]
+    Q[2, 2] = dq[1]
+    Pj = P + Q
+    Rm = np.diag([design.r_pos, design.r_pos, design.r_head])
+    K = Pj @ H.T @ np.linalg.inv(H @ Pj @ H.T + Rm)
+    innov = np.array([fix.fix_x, fix.fix_y, fix.fix_theta]) - h(c)
+    E._fix_update(design, buf, fix)
+    np.testing.assert_allclose(buf[E._D:E._D + 5], c + K @ innov, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(np.reshape(buf[E._P:E._P + 25], (5, 5)),
+                               (np.eye(5) - K @ H) @ Pj, rtol=1e-6, atol=1e-12)
+    np.testing.assert_array_equal(buf[E._QB:E._QB + E._NQ], q_slot)
+
+
+def design_estimator_for_test():
+    from agvsmc.sensing import design_estimator
+    return design_estimator(Sensors.default(), VEHICLE, 1000.0)

@@ -559,7 +559,7 @@ def sensing_section(res: StudyResult) -> Section:
     exact1 = nominal["exact state @ 1000 Hz"]["on"]["late_error"]
     noise = 0.01  # the default fix noise, m
     on = real["estimator on"]
-    ratio = fix1 / enc1 if enc1 else math.inf
+    ratio = fix1 / enc1 if fix1 is not None and enc1 else math.inf
     verdict = (
         f"On the nominal vehicle, encoders alone: {fmt(enc1)} m at 1 kHz "
         f"({meets(enc1, t['encoders_1000'])} {t['encoders_1000']:g} m; exact state "
@@ -567,9 +567,12 @@ def sensing_section(res: StudyResult) -> Section:
         f"{t['encoders_100']:g} m). With the gyro and the pose fixes at their defaults it is "
         f"{fmt(fix1)} m at 1 kHz, {ratio:.3g} times encoders alone "
         f"({'meets' if ratio <= t['fix_ratio'] else 'misses'} the {t['fix_ratio']:g} times "
-        "asked): fixes of 10 mm noise cannot improve an odometry that is exact, and an "
-        "estimator that must learn the odometry's scale from them (the realistic case "
-        "below) lets part of their noise through (docs/estimation.md). In the realistic "
+        "asked)"
+        + ("" if ratio <= t["fix_ratio"] else
+           ": fixes of 10 mm noise cannot improve an odometry that is exact, and an "
+           "estimator that must learn the odometry's scale from them (the realistic case "
+           "below) lets part of their noise through (docs/estimation.md)")
+        + ". In the realistic "
         f"case ({runs} vehicles) the median late RMS error is {fmt(on['late_rms'])} m "
         f"({meets(on['late_rms'], t['rms_fraction'] * noise)} {t['rms_fraction'] * noise:g} m, "
         f"half the fix noise), the median late max error {fmt(on['late_error'])} m "

@@ -28,6 +28,7 @@ state lives in a flat work buffer (a list in Python, an array compiled).
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -57,19 +58,19 @@ _D = 9          # pose correction: dX, dY, dtheta, eps_s, eps_theta
 _ND = 5
 _P = 14         # its covariance, 5 x 5 row-major
 _XO = 39        # odometry X, Y
-_QC = 41        # cumulative process noise: position (m^2), heading (rad^2)
-_QB = 43        # the cumulative process noise at the time of P
-_OFF = 45       # encoder offsets: s, psi
-_K = 47         # last sample index
-_X0 = 48        # start pose X, Y, theta
-_H = 51         # scratch: H (3 x 5), P H^T (5 x 3), S and its inverse (3 x 3), K (5 x 3)
-_PH = 66
-_S = 81
-_SI = 90
-_G = 99
-_AC = 114       # heading-scale sensitivities of the odometry displacement: A (2), B (2)
-_RING = 118     # per slot: X_o, Y_o, psi, q_pos, q_head, A, B
-_SLOT = 9
+_OFF = 41       # encoder offsets: s, psi
+_X0 = 43        # start pose X, Y, theta
+_H = 46         # scratch: H (3 x 5), P H^T (5 x 3), S and its inverse (3 x 3), K (5 x 3)
+_PH = 61
+_S = 76
+_SI = 85
+_G = 94
+_AC = 109       # heading-scale sensitivities of the odometry displacement: A (2), B (2)
+_QC = 113       # cumulative process noise (_NQ values, below)
+_NQ = 7         # position (m^2), heading (rad^2), and the heading's moment arms M (3), m (2)
+_QB = 120       # the cumulative process noise at the time of P
+_RING = 127     # per slot: X_o, Y_o, psi, A (4), the cumulative process noise (_NQ)
+_SLOT = 7 + _NQ
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -176,17 +177,30 @@ def channel_models(vehicle: VehicleParams, T: float):
 
 
 def _process_noise(A: np.ndarray, G: np.ndarray, T: float) -> np.ndarray:
-    """Van Loan: the covariance over ``T`` of white noise of intensity ``G G^T``."""
+    """The covariance over ``T`` of white noise of intensity ``G G^T`` driving
+    ``dx/dt = A x``: ``integral_0^T e^{A t} G G^T e^{A^T t} dt``.
+
+    Van Loan's block exponential over a step ``h = T / 2^m`` short enough that its
+    ``e^{-A h}`` block stays accurate (``||A|| h <= 1/2``; over the whole ``T`` it holds
+    ``e^{+k_R T / k_T}``, which loses every digit below about 25 Hz), then doubled ``m``
+    times: ``Q_{2h} = Q_h + Phi_h Q_h Phi_h^T``.
+    """
     from scipy.linalg import expm
 
     n = A.shape[0]
-    m = np.zeros((2 * n, 2 * n))
-    m[:n, :n] = -A * T
-    m[:n, n:] = G @ G.T * T
-    m[n:, n:] = A.T * T
-    e = expm(m)
+    norm = float(np.max(np.sum(np.abs(A), axis=0)))
+    m = max(0, int(math.ceil(math.log2(max(norm * T, 1e-300) / 0.5))))
+    h = T / 2.0 ** m
+    block = np.zeros((2 * n, 2 * n))
+    block[:n, :n] = -A * h
+    block[:n, n:] = G @ G.T * h
+    block[n:, n:] = A.T * h
+    e = expm(block)
     phi = e[n:, n:].T
     Q = phi @ e[:n, n:]
+    for _ in range(m):
+        Q = Q + phi @ Q @ phi.T
+        phi = phi @ phi
     return 0.5 * (Q + Q.T)
 
 
@@ -310,6 +324,8 @@ def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
         raise ParameterError("estimator: the sensors are exact; there is nothing to estimate")
     tuning = EstimatorTuning() if tuning is None else check_instance(
         tuning, EstimatorTuning, "tuning")
+    if tuning.method == "raw":  # no filters: only the geometry and the rate are used
+        return placeholder_design(vehicle, rate_hz, sensors=sensors)
     T = 1.0 / rate_hz
     try:
         speed, att = channel_filters(sensors, vehicle, rate_hz, tuning)
@@ -350,6 +366,36 @@ def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
         p0_scale=tuning.distance_scale_std ** 2 if sensors.pose else 0.0,
         p0_hscale=tuning.heading_scale_std ** 2 if sensors.pose else 0.0,
         slots=latency + 2, raw=tuning.method == "raw")
+
+
+def placeholder_design(vehicle: VehicleParams, rate_hz: float, *,
+                       sensors: Sensors | None = None) -> EstimatorDesign:
+    """An estimator design with no filters (zero gains): the ``raw`` method's, and the
+    compiled loop's placeholder when the sensors are exact (its type is the same).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        Nominal vehicle (its geometry and its plant).
+    rate_hz : float
+        Control rate, Hz.
+    sensors : Sensors, optional
+        For the ``raw`` method: which sensors there are (default: none but the encoders).
+
+    Returns
+    -------
+    EstimatorDesign
+    """
+    T = 1.0 / rate_hz
+    pose = bool(sensors is not None and not sensors.exact and sensors.pose)
+    latency = latency_samples(sensors.pose_latency, T) if pose else 0
+    return EstimatorDesign(
+        T=T, r=vehicle.r, l=vehicle.l, phi_v=(0.0,) * 16, gam_v=(0.0,) * 4, h_v=(0.0,) * 8,
+        k_v=(0.0,) * 8, phi_a=(0.0,) * 25, gam_a=(0.0,) * 5, h_a=(0.0,) * 15,
+        k_a=(0.0,) * 15, gyro=False, current=False,
+        plant=DiscretePlant.from_params(vehicle, T), pose=pose, q_pos=0.0, q_head=0.0,
+        r_pos=1.0, r_head=1.0, p0_pos=0.0, p0_head=0.0, p0_scale=0.0, p0_hscale=0.0,
+        slots=latency + 2, raw=True)
 
 
 def buffer_size(design: EstimatorDesign) -> int:
@@ -424,10 +470,10 @@ def _store(design, buf, k: int) -> None:
     buf[base] = buf[_XO]
     buf[base + 1] = buf[_XO + 1]
     buf[base + 2] = buf[_XA]
-    buf[base + 3] = buf[_QC]
-    buf[base + 4] = buf[_QC + 1]
     for i in range(4):
-        buf[base + 5 + i] = buf[_AC + i]
+        buf[base + 3 + i] = buf[_AC + i]
+    for i in range(_NQ):
+        buf[base + 7 + i] = buf[_QC + i]
 
 
 @_jit.twin
@@ -463,7 +509,6 @@ def estimator_start(design, buf, X0: float, Y0: float, theta0: float, m):
     buf[_P + 12] = design.p0_head
     buf[_P + 18] = design.p0_scale
     buf[_P + 24] = design.p0_hscale
-    buf[_K] = 0.0
     _store(design, buf, 0)
     if design.raw:
         return State(X0, Y0, theta0, 0.0, 0.0, 0.0, 0.0)
@@ -535,25 +580,16 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     # attitude channel
     p = design.phi_a
     g = design.gam_a
-    pred0 = 0.0
-    pred1 = 0.0
-    pred2 = 0.0
-    pred3 = 0.0
-    pred4 = 0.0
-    for i in range(5):
-        acc = g[i] * u2
-        for j in range(5):
-            acc += p[5 * i + j] * buf[_XA + j]
-        if i == 0:
-            pred0 = acc
-        elif i == 1:
-            pred1 = acc
-        elif i == 2:
-            pred2 = acc
-        elif i == 3:
-            pred3 = acc
-        else:
-            pred4 = acc
+    a0 = buf[_XA]
+    a1 = buf[_XA + 1]
+    a2 = buf[_XA + 2]
+    a3 = buf[_XA + 3]
+    a4 = buf[_XA + 4]
+    pred0 = p[0] * a0 + p[1] * a1 + p[2] * a2 + p[3] * a3 + p[4] * a4 + g[0] * u2
+    pred1 = p[5] * a0 + p[6] * a1 + p[7] * a2 + p[8] * a3 + p[9] * a4 + g[1] * u2
+    pred2 = p[10] * a0 + p[11] * a1 + p[12] * a2 + p[13] * a3 + p[14] * a4 + g[2] * u2
+    pred3 = p[15] * a0 + p[16] * a1 + p[17] * a2 + p[18] * a3 + p[19] * a4 + g[3] * u2
+    pred4 = p[20] * a0 + p[21] * a1 + p[22] * a2 + p[23] * a3 + p[24] * a4 + g[4] * u2
     h = design.h_a
     K = design.k_a
     f0 = psi_meas - (h[0] * pred0 + h[1] * pred1 + h[2] * pred2 + h[3] * pred3 + h[4] * pred4)
@@ -576,10 +612,21 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     psi = buf[_XA]
     buf[_XO] = nxt.X + ds * math.cos(psi)
     buf[_XO + 1] = nxt.Y + ds * math.sin(psi)
-    # drift of the odometry from the world: process noise of the correction transform
+    # drift of the odometry from the world: process noise of the correction. A heading
+    # drift turns the path about where the vehicle is, not about the start: in the
+    # correction's terms a turn dtheta with the translation (D_y, -D_x) dtheta, D the
+    # odometry displacement from the start (rotated to the world at the next fix)
     step = buf[_XV] - s_old
+    qh = design.q_head * abs(psi - psi_old)
+    dx = buf[_XO] - buf[_X0]
+    dy = buf[_XO + 1] - buf[_X0 + 1]
     buf[_QC] += design.q_pos * abs(step)
-    buf[_QC + 1] += design.q_head * abs(psi - psi_old)
+    buf[_QC + 1] += qh
+    buf[_QC + 2] += qh * dy * dy
+    buf[_QC + 3] -= qh * dx * dy
+    buf[_QC + 4] += qh * dx * dx
+    buf[_QC + 5] += qh * dy
+    buf[_QC + 6] -= qh * dx
     # the displacement's sensitivity to the heading scale (midpoint heading)
     mid = 0.5 * (psi + psi_old)
     e = mid - buf[_X0 + 2]
@@ -590,7 +637,6 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     half = 0.5 * step * e * e
     buf[_AC + 2] -= half * cm
     buf[_AC + 3] -= half * sm
-    buf[_K] = k
     _store(design, buf, k)
     if m.fix:
         _fix_update(design, buf, m)
@@ -633,19 +679,38 @@ def _fix_update(design, buf, m) -> None:
     if not design.pose:
         return
     base = _RING + _SLOT * (m.fix_k % design.slots)
-    # the covariance at the fix's sample: the last one plus the drift since
-    dq_p = buf[base + 3] - buf[_QB]
-    dq_h = buf[base + 4] - buf[_QB + 1]
-    buf[_P] += dq_p
-    buf[_P + 6] += dq_p
-    buf[_P + 12] += dq_h
     wx, wy, vx, vy, c, s, k = _corrected(
-        buf, buf[base] - buf[_X0], buf[base + 1] - buf[_X0 + 1], buf[base + 5],
-        buf[base + 6], buf[base + 7], buf[base + 8])
+        buf, buf[base] - buf[_X0], buf[base + 1] - buf[_X0 + 1], buf[base + 3],
+        buf[base + 4], buf[base + 5], buf[base + 6])
+    # the covariance at the fix's sample: the last one plus the drift since, the heading's
+    # moment arms rotated and scaled to the world by the correction now
+    qs = base + 7  # the slot's cumulative process noise
+    dq_p = buf[qs] - buf[_QB]
+    dq_h = buf[qs + 1] - buf[_QB + 1]
+    m00 = buf[qs + 2] - buf[_QB + 2]
+    m01 = buf[qs + 3] - buf[_QB + 3]
+    m11 = buf[qs + 4] - buf[_QB + 4]
+    n0 = buf[qs + 5] - buf[_QB + 5]
+    n1 = buf[qs + 6] - buf[_QB + 6]
+    # R M R^T (k^2) and R n (k)
+    r00 = c * (c * m00 - s * m01) - s * (c * m01 - s * m11)
+    r01 = c * (s * m00 + c * m01) - s * (s * m01 + c * m11)
+    r11 = s * (s * m00 + c * m01) + c * (s * m01 + c * m11)
+    buf[_P] += dq_p + k * k * r00
+    buf[_P + 1] += k * k * r01
+    buf[_P + 5] += k * k * r01
+    buf[_P + 6] += dq_p + k * k * r11
+    t0 = k * (c * n0 - s * n1)
+    t1 = k * (s * n0 + c * n1)
+    buf[_P + 2] += t0
+    buf[_P + 10] += t0
+    buf[_P + 7] += t1
+    buf[_P + 11] += t1
+    buf[_P + 12] += dq_h
     dpsi = buf[base + 2] - buf[_X0 + 2]
     e = buf[_D + 4]
-    gx = buf[base + 5] + 2.0 * e * buf[base + 7]  # d V / d eps_theta
-    gy = buf[base + 6] + 2.0 * e * buf[base + 8]
+    gx = buf[base + 3] + 2.0 * e * buf[base + 5]  # d V / d eps_theta
+    gy = buf[base + 4] + 2.0 * e * buf[base + 6]
     # innovation
     r0 = m.fix_x - (buf[_X0] + buf[_D] + wx)
     r1 = m.fix_y - (buf[_X0 + 1] + buf[_D + 1] + wy)
@@ -723,8 +788,8 @@ def _fix_update(design, buf, m) -> None:
             mean = 0.5 * (buf[_P + _ND * i + j] + buf[_P + _ND * j + i])
             buf[_P + _ND * i + j] = mean
             buf[_P + _ND * j + i] = mean
-    buf[_QB] = buf[base + 3]
-    buf[_QB + 1] = buf[base + 4]
+    for i in range(_NQ):
+        buf[_QB + i] = buf[qs + i]
 
 
 class Estimator:
@@ -843,10 +908,17 @@ class Estimator:
         for name in names:
             check_real(getattr(m, name), name, owner="estimator: measurements")
         if m.fix:
+            if not self.sensors.pose:
+                raise ParameterError("estimator: measurements: a pose fix, but the sensors "
+                                     "have no pose fixes (Sensors.pose)")
             k = self._k + 1
-            j = m.fix_k
-            if not isinstance(j, int) or j > k or j < k - (self.design.slots - 1) \
-                    or j <= self._last_fix:
+            try:
+                j = operator.index(m.fix_k)
+            except TypeError:
+                raise ParameterError(f"estimator: measurements: fix_k must be an integer "
+                                     f"sample index, got {m.fix_k!r}") from None
+            m = m._replace(fix_k=j)
+            if j > k or j < k - (self.design.slots - 1) or j <= self._last_fix:
                 raise ParameterError(
                     f"estimator: measurements: fix_k = {j!r} must be a sample index after "
                     f"the last fix fused and within the last {self.design.slots - 1} samples "

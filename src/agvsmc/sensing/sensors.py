@@ -27,10 +27,12 @@ __all__ = ["Sensors", "SensorSpec", "Measurements", "parse_sensors", "measure", 
            "SENSOR_NAMES", "NO_MEASUREMENTS"]
 
 SENSOR_NAMES = ("encoders", "gyro", "current", "pose")
-_COUNTS = Interval(0.0, math.inf, low_open=True, high_open=False)
+_COUNTS = Interval(1.0, math.inf, low_open=False, high_open=False)
 _STD = Interval(0.0, 1e6, low_open=False, high_open=False)
 _RATE = Interval(0.0, 1e6, low_open=True, high_open=False)
-_LATENCY = Interval(0.0, 1e4, low_open=False, high_open=False)
+#: Longest pose latency, s (the estimator keeps one odometry pose per sample of it).
+MAX_LATENCY = 1.0
+_LATENCY = Interval(0.0, MAX_LATENCY, low_open=False, high_open=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -63,6 +65,31 @@ class Sensors(Validated):
     pose_position_noise: float = param(0.01, _STD, "pose fix position noise (each axis), m")
     pose_heading_noise: float = param(math.radians(0.5), _STD, "pose fix heading noise, rad")
     pose_latency: float = param(0.02, _LATENCY, "pose fix latency, s")
+
+    def as_dict(self) -> dict:
+        """The fields by name (JSON-ready: infinite encoder counts as ``"inf"``)."""
+        out = super().as_dict()
+        if math.isinf(out["encoder_counts"]):
+            out["encoder_counts"] = "inf"
+        return out
+
+    @classmethod
+    def from_dict(cls, data):
+        """From :meth:`as_dict` data (``"inf"`` encoder counts admitted).
+
+        Parameters
+        ----------
+        data : mapping
+            Values by field name.
+
+        Returns
+        -------
+        Sensors
+        """
+        if isinstance(data, dict) and isinstance(data.get("encoder_counts"), str) \
+                and data["encoder_counts"].strip().lower() in ("inf", "infinity"):
+            data = {**data, "encoder_counts": math.inf}
+        return super().from_dict(data)
 
     @classmethod
     def default(cls) -> "Sensors":

@@ -326,6 +326,10 @@ class RunConfig(Validated):
         if is_setpoint(self.reference) and self.runs > 1:
             raise ParameterError("a Monte Carlo needs a path reference, not a setpoint")
         self.sensors.check_run(self.rate_hz, self.samples * self.dt)
+        if self.sensors.exact and self.estimator != EstimatorTuning():
+            raise ParameterError("estimator: the sensors are exact (the controller sees the "
+                                 "true state), so no estimator runs; choose sensors "
+                                 "(--sensors) or leave the estimator's tuning alone")
         if not self.sensors.exact and any(v > 0 for v in self.noise.state_std()):
             raise ParameterError("noise: the measured-state noises (position ... "
                                  "yaw_acceleration) apply to exact sensors; with sensors "

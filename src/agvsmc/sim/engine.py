@@ -24,8 +24,8 @@ from ..paths.base import is_setpoint, reference_row, sample_reference
 from ..plant.discrete import DiscretePlant, quadrature_nodes
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
-from ..sensing.estimator import buffer_size, design_estimator
-from ..sensing.sensors import Sensors, SensorSpec, fix_slots
+from ..sensing.estimator import buffer_size, design_estimator, placeholder_design
+from ..sensing.sensors import SensorSpec, fix_slots
 from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, Truth, loop_for
 from .metrics import METRIC_NAMES, N_ACC, metrics_result
 from .results import SimulationResult
@@ -58,8 +58,10 @@ def _estimator(config: RunConfig, *, array_nodes: bool):
     """The estimator's design (a placeholder of the same type with exact sensors: the
     compiled loop is typed once), its work-buffer size and the slots of fixes in flight."""
     sensors = config.sensors
-    design = design_estimator(Sensors.default() if sensors.exact else sensors,
-                              config.vehicle, config.rate_hz, config.estimator)
+    if sensors.exact:
+        design = placeholder_design(config.vehicle, config.rate_hz)
+    else:
+        design = design_estimator(sensors, config.vehicle, config.rate_hz, config.estimator)
     if array_nodes:  # an array: the compiled loop's type does not depend on the rate
         design = design._replace(plant=design.plant._replace(
             nodes=np.array(design.plant.nodes, dtype=float)))

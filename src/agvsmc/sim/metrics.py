@@ -83,7 +83,7 @@ A_PEAKU = 26
 A_UMAX = 27
 A_HASPOS = 28
 A_SATLATE = 29     # held samples with either wheel at the limit from t = 1 s on
-A_EP2LATE = 30     # sum e_p^2 over the late window
+A_EP2LATE = 30     # sum (e_p / late max e_p)^2 over the late window
 A_NLATE = 31       # samples in the late window
 N_ACC = 32
 
@@ -161,10 +161,15 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
             ratio = ep / scale
             acc[A_EP2] += ratio * ratio
         acc[A_EPLAST] = ep
-        if t >= acc[A_TLATE]:
-            if ep > acc[A_EPLATE]:
+        if t >= acc[A_TLATE]:  # the late window: its max is the scale of its sum
+            late = acc[A_EPLATE]
+            if ep > late:
+                ratio = late / ep
+                acc[A_EP2LATE] = acc[A_EP2LATE] * ratio * ratio + 1.0
                 acc[A_EPLATE] = ep
-            acc[A_EP2LATE] += ep * ep
+            elif ep > 0.0:
+                ratio = ep / late
+                acc[A_EP2LATE] += ratio * ratio
             acc[A_NLATE] += 1.0
     a = abs(e_th)
     acc[A_ETH2] += a * a
@@ -240,7 +245,8 @@ def metrics_result(acc) -> tuple:
         acc[A_SATL] * acc[A_DT], acc[A_SATR] * acc[A_DT],
         acc[A_ENERGY], acc[A_PEAKU],
         acc[A_SATLATE] * acc[A_DT],
-        math.sqrt(acc[A_EP2LATE] / acc[A_NLATE]) if has_pos and acc[A_NLATE] > 0.0 else nan,
+        acc[A_EPLATE] * math.sqrt(acc[A_EP2LATE] / acc[A_NLATE])
+        if has_pos and acc[A_NLATE] > 0.0 else nan,
     )
 
 

@@ -22,18 +22,12 @@ STEADY_DURATION = 40.0
 _MODES = ("continuous", "discrete")
 
 
-def simulate(ref, **options) -> "_Metrics":
-    """One nominal run in the compiled batch engine (the single-run simulator's numbers to
-    rounding, a test checks it; two orders of magnitude faster at 10 kHz)."""
-    return _Metrics({name: float(v[0]) for name, v in
-                     run_montecarlo(ref, runs=1, **options).metrics.items()})
-
-
-class _Metrics:
-    __slots__ = ("metrics",)
-
-    def __init__(self, metrics: dict):
-        self.metrics = metrics
+def _nominal(ref, **options) -> dict:
+    """The metrics of one nominal run, from the compiled batch engine (the single-run
+    simulator's numbers to rounding, a test checks it; two orders of magnitude faster at
+    10 kHz)."""
+    return {name: float(v[0]) for name, v in
+            run_montecarlo(ref, runs=1, **options).metrics.items()}
 
 
 def _row(m: dict, rate: float) -> dict:
@@ -78,28 +72,28 @@ def sampling(*, duration: float = 20.0) -> StudyResult:
         table[mode] = {}
         for law in paper_laws():
             table[mode][law.name] = [
-                _row(simulate(ref, law=law, rate_hz=rate, duration=duration,
-                              controller=mode).metrics, rate) for rate in SAMPLING_RATES]
+                _row(_nominal(ref, law=law, rate_hz=rate, duration=duration,
+                              controller=mode), rate) for rate in SAMPLING_RATES]
     designs: dict[str, Any] = {"from_origin": {}, "line_on_reference": {}, "line_steady": {}}
     for name in PAPER_REFERENCES:
         path = make_trajectory(name)
         designs["from_origin"][name] = {
             mode: {f"{rate:g}": (table[mode]["improved"][SAMPLING_RATES.index(rate)]["late_error"]
                                  if name == "sine" else
-                                 simulate(path, rate_hz=rate, duration=duration,
-                                          controller=mode).metrics["position_error_late_max"])
+                                 _nominal(path, rate_hz=rate, duration=duration,
+                                          controller=mode)["position_error_late_max"])
                    for rate in DESIGN_RATES} for mode in _MODES}
     line = make_trajectory("line")
     pose = _on_reference(line)
     designs["line_pose"] = list(pose)
     for mode in _MODES:
         designs["line_on_reference"][mode] = {
-            f"{rate:g}": simulate(line, rate_hz=rate, duration=duration, controller=mode,
-                                  x0=pose).metrics["position_error_late_max"]
+            f"{rate:g}": _nominal(line, rate_hz=rate, duration=duration, controller=mode,
+                                  x0=pose)["position_error_late_max"]
             for rate in DESIGN_RATES}
-        designs["line_steady"][mode] = simulate(
+        designs["line_steady"][mode] = _nominal(
             line, rate_hz=1000.0, duration=STEADY_DURATION, controller=mode
-        ).metrics["position_error_final"]
+        )["position_error_final"]
     metrics = {"reference": "sine", "duration": duration, "rates_hz": list(SAMPLING_RATES),
                "modes": table, "designs": designs, "steady_duration": STEADY_DURATION}
     return StudyResult("sampling", metrics, {"table": table})

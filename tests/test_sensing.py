@@ -469,6 +469,7 @@ def test_a_fix_update_is_the_extended_kalman_update():
     buf[E._X0:E._X0 + 3] = X0
     c = np.array([0.01, -0.02, 0.004, 0.003, -0.006])
     buf[E._D:E._D + 5] = c
+    buf[E._CS:E._CS + 2] = [math.cos(c[2]), math.sin(c[2])]  # kept with dtheta
     L = rng.standard_normal((5, 5)) * 1e-2
     P = L @ L.T + np.eye(5) * 1e-6
     buf[E._P:E._P + 25] = P.ravel()

@@ -69,7 +69,8 @@ _AC = 109       # heading-scale sensitivities of the odometry displacement: A (2
 _QC = 113       # cumulative process noise (_NQ values, below)
 _NQ = 7         # position (m^2), heading (rad^2), and the heading's moment arms M (3), m (2)
 _QB = 120       # the cumulative process noise at the time of P
-_RING = 127     # per slot: X_o, Y_o, psi, A (4), the cumulative process noise (_NQ)
+_CS = 127       # cos and sin of dtheta (it changes only at a fix)
+_RING = 129     # per slot: X_o, Y_o, psi, A (4), the cumulative process noise (_NQ)
 _SLOT = 7 + _NQ
 
 
@@ -438,8 +439,8 @@ def _corrected(buf, x: float, y: float, ax: float, ay: float, bx: float, by: flo
     e = buf[_D + 4]
     vx = x + e * (ax + e * bx)
     vy = y + e * (ay + e * by)
-    c = math.cos(buf[_D + 2])
-    s = math.sin(buf[_D + 2])
+    c = buf[_CS]
+    s = buf[_CS + 1]
     k = 1.0 + buf[_D + 3]
     return k * (c * vx - s * vy), k * (s * vx + c * vy), vx, vy, c, s, k
 
@@ -504,6 +505,7 @@ def estimator_start(design, buf, X0: float, Y0: float, theta0: float, m):
     buf[_X0] = X0
     buf[_X0 + 1] = Y0
     buf[_X0 + 2] = theta0
+    buf[_CS] = 1.0
     buf[_P] = design.p0_pos
     buf[_P + 6] = design.p0_pos
     buf[_P + 12] = design.p0_head
@@ -607,11 +609,15 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     buf[_XA + 2] = pred2 + K[6] * f0 + K[7] * f1 + K[8] * f2
     buf[_XA + 3] = pred3 + K[9] * f0 + K[10] * f1 + K[11] * f2
     buf[_XA + 4] = pred4 + K[12] * f0 + K[13] * f1 + K[14] * f2
-    # odometry: the quadrature's position, moved along the heading by the correction of s
+    # odometry: the quadrature's position, moved along the (midpoint) heading by the
+    # correction of s
     ds = buf[_XV] - y0
     psi = buf[_XA]
-    buf[_XO] = nxt.X + ds * math.cos(psi)
-    buf[_XO + 1] = nxt.Y + ds * math.sin(psi)
+    mid = 0.5 * (psi + psi_old)
+    cm = math.cos(mid)
+    sm = math.sin(mid)
+    buf[_XO] = nxt.X + ds * cm
+    buf[_XO + 1] = nxt.Y + ds * sm
     # drift of the odometry from the world: process noise of the correction. A heading
     # drift turns the path about where the vehicle is, not about the start: in the
     # correction's terms a turn dtheta with the translation (D_y, -D_x) dtheta, D the
@@ -628,10 +634,7 @@ def estimator_step(design, buf, k: int, m, u_left: float, u_right: float):
     buf[_QC + 5] += qh * dy
     buf[_QC + 6] -= qh * dx
     # the displacement's sensitivity to the heading scale (midpoint heading)
-    mid = 0.5 * (psi + psi_old)
     e = mid - buf[_X0 + 2]
-    cm = math.cos(mid)
-    sm = math.sin(mid)
     buf[_AC] -= step * e * sm
     buf[_AC + 1] += step * e * cm
     half = 0.5 * step * e * e
@@ -777,6 +780,8 @@ def _fix_update(design, buf, m) -> None:
             buf[_G + 3 * i + j] = acc
     for i in range(_ND):
         buf[_D + i] += buf[_G + 3 * i] * r0 + buf[_G + 3 * i + 1] * r1 + buf[_G + 3 * i + 2] * r2
+    buf[_CS] = math.cos(buf[_D + 2])
+    buf[_CS + 1] = math.sin(buf[_D + 2])
     for i in range(_ND):
         for j in range(_ND):
             acc = 0.0

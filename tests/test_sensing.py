@@ -311,8 +311,8 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
     (["--sensors", "encoders=1e-300"],
      "sensors: encoder_counts must be >= 1 (inf admitted), got 1e-300"),
     (["--estimator", "odometry_noise=0.1"],
-     "estimator: the sensors are exact (the controller sees the true state), so no "
-     "estimator runs; choose sensors (--sensors) or leave the estimator's tuning alone"),
+     "--estimator: the sensors are exact (the controller sees the true state), so no "
+     "estimator runs; choose sensors with --sensors"),
     (["--sensors", "sonar=1"], "sensors: expected exact, default or a list of "
                                "encoders=COUNTS, gyro=NOISE[:BIAS], current=NOISE[:STEP], "
                                "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'sonar=1'"),
@@ -322,6 +322,14 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
      "unknown estimator setting 'q'; choose from method, disturbance_noise, bias_noise, "
      "odometry_noise, heading_noise, initial_position_std, initial_heading_std, "
      "distance_scale_std, heading_scale_std"),
+    (["--estimator", "method=kalman"],
+     "--estimator: the sensors are exact (the controller sees the true state), so no "
+     "estimator runs; choose sensors with --sensors"),
+    (["--sensors", "default,"], "sensors: default stands alone, not in a list; got 'default,'"),
+    (["--sensors", "encoders=1e400"], "sensors: encoders: 1e400 is beyond the range of a "
+                                      "float (write inf for no quantisation)"),
+    (["--sensors", "pose=20:0.01:-1"], "sensors: pose: the heading noise must be in [0, "
+                                       "1e+06] degrees, got -1"),
     (["--sensors", "default", "--noise", "speed=0.1"],
      "noise: the measured-state noises (position ... yaw_acceleration) apply to exact "
      "sensors; with sensors the sensors' own noises apply"),
@@ -353,6 +361,14 @@ def test_simulate_and_montecarlo_take_sensors_from_options_and_files(cli, tmp_pa
     code, _, err = cli("simulate", "--config", tmp_path / "a" / "summary.json", "--out",
                        tmp_path / "c", "--quiet")
     assert code == 0
+    # a rerun with exact sensors drops a stored tuning that only the estimator used
+    code, _, err = cli("simulate", "--trajectory", "sine", "--duration", "1", "--sensors",
+                       "default", "--estimator", "method=raw", "--out", tmp_path / "r",
+                       "--quiet")
+    code, _, err = cli("simulate", "--config", tmp_path / "r" / "summary.json", "--sensors",
+                       "exact", "--out", tmp_path / "e", "--quiet")
+    assert code == 0 and "estimator" not in json.loads(
+        (tmp_path / "e" / "summary.json").read_text())["config"]
     for d in ("b", "c"):
         again = pd.read_csv(tmp_path / d / "timeseries.csv")
         pd.testing.assert_frame_equal(again, frame)

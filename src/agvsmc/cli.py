@@ -171,8 +171,10 @@ def _run_epilog(montecarlo: bool) -> str:
               "  gyro=NOISE[:BIAS] (rad/s/sqrt(Hz), rad/s), current=NOISE[:STEP] (N m per",
               "  wheel), pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]] (Hz, m, degrees, s);",
               "  default = encoders=4096,gyro=0.005,pose=20:0.01:0.5:0.02. The controller is",
-              "  then given the state estimator's estimate.", "",
-              "tuning of the state estimator (--estimator NAME=VALUE):"]
+              "  then given the state estimator's estimate. The fix rate must not exceed the",
+              "  control rate; the latency is at most 1 s and shorter than the run.", "",
+              "tuning of the state estimator (--estimator NAME=VALUE, one per flag, with",
+              "sensors other than exact):"]
     lines += _entries(EstimatorTuning.parameter_docs().items(), 20)
     lines += ["", "reaching laws and their parameters: see 'agvsmc reaching --help'."]
     if montecarlo:
@@ -446,6 +448,12 @@ def _config(args, *, montecarlo: bool = False):
         kw["noise"] = parse_noise(args.noise) if args.noise is not None else Noise()
     if want("sensors"):
         kw["sensors"] = parse_sensors(args.sensors)
+        if kw["sensors"].exact and "estimator" not in given:
+            kw["estimator"] = EstimatorTuning()  # a rerun with exact sensors drops the tuning
+    if "estimator" in given and (kw.get("sensors") or (base.sensors if base else None)
+                                 or parse_sensors(args.sensors)).exact:
+        raise UsageError("--estimator: the sensors are exact (the controller sees the true "
+                         "state), so no estimator runs; choose sensors with --sensors")
     if montecarlo:
         if want("runs"):
             if args.runs is None:

@@ -332,7 +332,8 @@ def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
         speed, att = channel_filters(sensors, vehicle, rate_hz, tuning)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ParameterError(f"estimator: no steady-state Kalman filter for these sensors "
-                             f"and noises ({exc})") from None
+                             f"and noises (disturbance_noise={tuning.disturbance_noise:g}, "
+                             f"bias_noise={tuning.bias_noise:g}: {exc})") from None
     phi_v, gam_v, H_v, K_v = speed[:4]
     ph, ga, H_a, K_a = att[:4]
     n = ph.shape[0]

@@ -183,6 +183,9 @@ def parse_sensors(text: str) -> Sensors:
     for part in text.split(","):
         name, sep, rest = part.partition("=")
         name = name.strip()
+        if name in ("exact", "default") and not sep:
+            raise ParameterError(f"sensors: {name} stands alone, not in a list; got "
+                                 f"{text!r}")
         if not sep or name not in _FORMS:
             raise ParameterError(f"sensors: expected exact, default or a list of "
                                  f"{', '.join(f'{n}={f[0]}' for n, f in _FORMS.items())}; "
@@ -198,7 +201,13 @@ def parse_sensors(text: str) -> Sensors:
             x = parse_number(item)
             if x is None:
                 raise ParameterError(f"sensors: {name}: expected a number, got {item.strip()!r}")
+            if math.isinf(x) and item.strip().lower().lstrip("+") not in ("inf", "infinity"):
+                raise ParameterError(f"sensors: {name}: {item.strip()} is beyond the range of "
+                                     f"a float (write inf for no quantisation)")
             if field == "pose_heading_noise":
+                if not 0.0 <= x <= 1e6:
+                    raise ParameterError(f"sensors: pose: the heading noise must be in [0, "
+                                         f"1e+06] degrees, got {x:g}")
                 x = math.radians(x)
             values[field] = x
         if name != "encoders":

@@ -453,6 +453,11 @@ class RunConfig(Validated):
             from ..sensing.sensors import parse_sensors
 
             kwargs["sensors"] = parse_sensors(kwargs["sensors"])
+        for key, what in (("sensors", 'a table or a string such as "default"'),
+                          ("estimator", "a table")):
+            value = kwargs.get(key)
+            if key in kwargs and not isinstance(value, (Mapping, Sensors, EstimatorTuning)):
+                raise ParameterError(f"configuration: {key} must be {what}, got {value!r}")
         unc = kwargs.get("uncertainty")
         if isinstance(unc, Mapping):
             _only(unc, {"rel", "distribution"}, "uncertainty")

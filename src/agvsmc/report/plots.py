@@ -407,13 +407,15 @@ def plot_sensing(metrics: dict, *, title: str | None = None) -> Figure:
                       marker="o", color=f"C{j}", label=labels[method])
         ax.set_xlabel(("pose fix rate" if key == "fix_rate" else "pose fix position noise")
                       + f"  [{unit}]")
-        ax.set_xticks(x, [f"{v:g}" for v in x])
-        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
     ax_n.loglog([r["fix_noise"] * 1e3 for r in metrics["fix_noise"]["rows"]],
                 [r["fix_noise"] / 2 for r in metrics["fix_noise"]["rows"]], "k--", lw=1,
                 label="half the fix noise (the target)")
     ax_r.axhline(0.005, color="k", linestyle="--", linewidth=1, label="5 mm (the target)")
+    for ax, key, scale in ((ax_r, "fix_rate", 1.0), (ax_n, "fix_noise", 1e3)):
+        x = [r[key] * scale for r in metrics[key]["rows"]]  # after the last loglog call
+        ax.set_xticks(x, [f"{v:g}" for v in x])
+        ax.xaxis.set_minor_formatter(NullFormatter())
     ax_r.set_ylabel("median RMS position error over [10, 20] s  [m]")
     ax_r.set_title("(a) against the fix rate (10 mm, 0.5 degree)")
     ax_n.set_title("(b) against the fix noise (20 Hz)")

@@ -450,8 +450,7 @@ def _config(args, *, montecarlo: bool = False):
         kw["sensors"] = parse_sensors(args.sensors)
         if kw["sensors"].exact and "estimator" not in given:
             kw["estimator"] = EstimatorTuning()  # a rerun with exact sensors drops the tuning
-    if "estimator" in given and (kw.get("sensors") or (base.sensors if base else None)
-                                 or parse_sensors(args.sensors)).exact:
+    if "estimator" in given and (kw["sensors"] if "sensors" in kw else base.sensors).exact:
         raise UsageError("--estimator: the sensors are exact (the controller sees the true "
                          "state), so no estimator runs; choose sensors with --sensors")
     if montecarlo:

@@ -249,12 +249,16 @@ def check_real(value: Any, name: str, constraint: Interval = _ANY, *,
         x = float(value)
     except OverflowError:  # an integer beyond the float range
         x = math.inf
-    if not math.isfinite(x) and not (x == math.inf and constraint.high == math.inf
-                                     and not constraint.high_open):
+    if not math.isfinite(x) and not (x == math.inf and _admits_inf(constraint)):
         raise ParameterError(f"{prefix}{name} must be finite, got {_show(value)}")
     if not constraint.contains(x):
         raise ParameterError(f"{prefix}{name} must be {constraint.describe()}, got {x:g}")
     return x
+
+
+def _admits_inf(constraint: Interval) -> bool:
+    """Whether ``+inf`` is admitted: an upper bound that is a closed infinity."""
+    return constraint.high == math.inf and not constraint.high_open
 
 
 def check_int(value: Any, name: str, constraint: Interval = _ANY, *,
@@ -457,6 +461,8 @@ class Validated:
                 value = None if value is None else value.as_dict()
             elif kind == "vector":
                 value = list(value)
+            elif kind == "real" and value == math.inf:
+                value = "inf"  # JSON has no infinity (where a constraint admits it)
             out[f.name] = value
         return out
 
@@ -489,6 +495,9 @@ class Validated:
             f = fields[key]
             if f.metadata["kind"] == "record" and isinstance(value, Mapping):
                 value = f.metadata["cls"].from_dict(value)
+            elif f.metadata["kind"] == "real" and _admits_inf(f.metadata["constraint"]) \
+                    and isinstance(value, str) and value.strip().lower() in ("inf", "infinity"):
+                value = math.inf  # as :meth:`as_dict` writes it
             kwargs[key] = value
         return cls(**kwargs)
 

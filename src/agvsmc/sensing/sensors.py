@@ -66,31 +66,6 @@ class Sensors(Validated):
     pose_heading_noise: float = param(math.radians(0.5), _STD, "pose fix heading noise, rad")
     pose_latency: float = param(0.02, _LATENCY, "pose fix latency, s")
 
-    def as_dict(self) -> dict:
-        """The fields by name (JSON-ready: infinite encoder counts as ``"inf"``)."""
-        out = super().as_dict()
-        if math.isinf(out["encoder_counts"]):
-            out["encoder_counts"] = "inf"
-        return out
-
-    @classmethod
-    def from_dict(cls, data):
-        """From :meth:`as_dict` data (``"inf"`` encoder counts admitted).
-
-        Parameters
-        ----------
-        data : mapping
-            Values by field name.
-
-        Returns
-        -------
-        Sensors
-        """
-        if isinstance(data, dict) and isinstance(data.get("encoder_counts"), str) \
-                and data["encoder_counts"].strip().lower() in ("inf", "infinity"):
-            data = {**data, "encoder_counts": math.inf}
-        return super().from_dict(data)
-
     @classmethod
     def default(cls) -> "Sensors":
         """Encoders (4096 counts), a gyro (0.005 rad/s/sqrt(Hz)) and pose fixes (20 Hz,

@@ -3,6 +3,7 @@ estimator, against the exact state (docs/estimation.md)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -115,12 +116,11 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
         rows = []
         for value in values:
             if key == "fix_rate":
-                sensors = Sensors.from_dict({**default.as_dict(), "pose_rate": value})
+                sensors = replace(default, pose_rate=value)
             else:
-                scale = value / default.pose_position_noise
-                sensors = Sensors.from_dict({
-                    **default.as_dict(), "pose_position_noise": value,
-                    "pose_heading_noise": default.pose_heading_noise * scale})
+                sensors = replace(default, pose_position_noise=value,
+                                  pose_heading_noise=default.pose_heading_noise * value
+                                  / default.pose_position_noise)
             row: dict[str, Any] = {key: value}
             for method, tuning in _METHODS.items():
                 res = run_montecarlo(ref, runs=few, uncertainty=unc, disturbance=load,

@@ -127,7 +127,7 @@ def _one_vehicle_kernel(duration):
 
     def run(stop):
         return run_vehicle(_spec(config, 1), ctrl.design, ctrl.initial_memory(), plant,
-                           Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta),
+                           Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta, v.k_e),
                            State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ref, 0,
                            np.zeros((0, len(COLUMNS))), np.zeros(N_ACC), stop, estimator,
                            np.zeros(size), np.zeros((slots, 4)))

@@ -112,7 +112,7 @@ def test_time_must_be_a_real_number():
     ({"gains": 5}, "gains must be a Gains, got 5"),
     ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
     ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
-    ({"controller": 3}, "unknown controller 3; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso"),
+    ({"controller": 3}, "unknown controller 3; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, smc-sign, smc-boundary, kanayama, pure-pursuit, lqr"),
     ({"plant": "heavy"}, "plant must be a VehicleParams, got 'heavy'"),
     ({"noise": 0.1}, "noise must be a Noise, got 0.1"),
     ({"seed": 1.5}, "seed must be an integer, got 1.5"),

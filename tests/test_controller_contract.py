@@ -151,7 +151,7 @@ def test_registry_errors(registered):
     with pytest.raises(ParameterError) as exc:
         RunConfig(reference=make_trajectory(LINE), controller="nope")
     assert str(exc.value).startswith("unknown controller 'nope'; choose from discrete, ")
-    assert str(exc.value).endswith(", continuous-eso, test-speed, test-nan, test-wild")
+    assert str(exc.value).endswith(", lqr, test-speed, test-nan, test-wild")
     with pytest.raises(ParameterError) as exc:
         SpeedController(__import__("agvsmc").Setpoint())
     assert str(exc.value) == "SpeedController needs a path, not a setpoint"

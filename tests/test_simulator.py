@@ -269,7 +269,7 @@ def test_cli_unknown_controller(capsys, tmp_path):
     code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--controller",
                              "digital", "--out", tmp_path / "x")
     assert (code, out) == (2, "")
-    assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso\n"
+    assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, smc-sign, smc-boundary, kanayama, pure-pursuit, lqr\n"
     assert not (tmp_path / "x").exists()
 
 

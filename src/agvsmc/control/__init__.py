@@ -8,9 +8,14 @@ from .base import (CONTROLLERS, ControlOutput, Controller, ControllerSpec, MAX_R
 from .._jit import inlined_twin, twin
 from .robust import Envelope, RobustTuning, disturbance_bounds
 from .smc import Gains, NominalDrive, SMCController, SMCDesign, SMCMemory, ZOHModel, smc_step
+from .baseline import BaselineTuning
+from .kanayama import KanayamaController
+from .pure_pursuit import PurePursuitController
+from .lqr import LQRController
 
 __all__ = ["CONTROLLERS", "ControlOutput", "Controller", "ControllerSpec", "MAX_RATE_HZ",
            "MIN_RATE_HZ", "check_state", "controller_spec", "make_controller",
            "register_controller", "Gains", "SMCMemory", "NominalDrive", "SMCController",
            "RobustTuning", "Envelope", "disturbance_bounds",
-           "SMCDesign", "ZOHModel", "smc_step", "twin", "inlined_twin"]
+           "SMCDesign", "ZOHModel", "smc_step", "twin", "inlined_twin", "BaselineTuning",
+           "KanayamaController", "PurePursuitController", "LQRController"]

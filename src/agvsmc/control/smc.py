@@ -32,6 +32,7 @@ from typing import NamedTuple
 from .. import _jit
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, rate_by_code
+from ..laws.classic import ConstantLaw
 from ..laws.improved import ImprovedLaw
 from ..plant.discrete import DiscretePlant
 from ..plant.frames import wrap_angle_scalar
@@ -455,3 +456,12 @@ register_controller("continuous-boundary", SMCController, mode="continuous",
 register_controller("continuous-eso", SMCController, mode="continuous", estimator="eso",
                     description="the paper's law plus an extended state observer of the "
                                 "lumped disturbance, compensated")
+
+# the conventional first-order SMC (baselines, docs/baselines.md): the same surfaces, the
+# constant reaching law plus the switching gain sized from the uncertainty bound
+register_controller("smc-sign", SMCController, mode="continuous", switching="sign",
+                    law=ConstantLaw(), description="conventional first-order SMC: ds/dt = "
+                                                   "-(k + K) sgn(s) (baseline)")
+register_controller("smc-boundary", SMCController, mode="continuous", switching="boundary",
+                    law=ConstantLaw(), description="conventional first-order SMC with a "
+                                                   "boundary layer (baseline)")

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, controller_spec
 from ..control.robust import RobustTuning
+from ..control.baseline import BaselineTuning
 from ..control.smc import Gains
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, make_law
@@ -249,6 +250,9 @@ class RunConfig(Validated):
     robust : RobustTuning
         Switching gains, boundary layer, estimate filter, observer bandwidth (used by the
         robust designs only).
+    baseline : BaselineTuning
+        The gain rule of the baseline controllers (kanayama, pure-pursuit, lqr; used by
+        them only).
     rate_hz : float
         Controller rate, 10 Hz to 100 kHz.
     duration : float
@@ -285,6 +289,7 @@ class RunConfig(Validated):
     vehicle: VehicleParams = record(VehicleParams, "nominal vehicle of the design")
     gains: Gains = record(Gains, "controller gains")
     robust: RobustTuning = record(RobustTuning, "tuning of the robust designs")
+    baseline: BaselineTuning = record(BaselineTuning, "tuning of the baseline controllers")
     rate_hz: float = param(1000.0, Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False,
                                             high_open=False), "controller rate, Hz")
     duration: float = param(20.0, POSITIVE, "run length, s")
@@ -306,9 +311,16 @@ class RunConfig(Validated):
 
     def _check(self) -> None:
         check_reference(self.reference)
-        controller_spec(self.controller)
+        spec = controller_spec(self.controller)
         if not isinstance(self.law, ReachingLaw):
             raise ParameterError(f"law must be a ReachingLaw, got {self.law!r}")
+        fixed = spec.options.get("law")
+        if fixed is not None and self.law != fixed:
+            if self.law != ImprovedLaw():
+                raise ParameterError(f"law: the controller {self.controller} uses the "
+                                     f"{fixed.name} law; for another law choose another "
+                                     f"controller (e.g. continuous-switching)")
+            object.__setattr__(self, "law", fixed)  # the default gives way to it
         for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
             if abs(value) > MAX_POSITION:
                 raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
@@ -367,6 +379,11 @@ class RunConfig(Validated):
             "vehicle": self.vehicle.as_dict(),
             "gains": self.gains.as_dict(),
             "robust": self.robust.as_dict(),
+        }
+        if "baseline" in controller_spec(self.controller).cls.config_options \
+                or self.baseline != BaselineTuning():
+            out["baseline"] = self.baseline.as_dict()
+        out |= {
             "rate_hz": self.rate_hz,
             "duration": self.samples * self.dt,
             "feedforward": self.feedforward,
@@ -438,6 +455,7 @@ class RunConfig(Validated):
                 raise ParameterError(f"configuration: law: name must be a string, got {name!r}")
             kwargs["law"] = make_law(name, **params)
         for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("robust", RobustTuning),
+                         ("baseline", BaselineTuning),
                          ("plant", VehicleParams),
                          ("noise", Noise), ("disturbance", Disturbance),
                          ("sensors", Sensors), ("estimator", EstimatorTuning)):

@@ -151,7 +151,7 @@ def run_single(config: RunConfig) -> SimulationResult:
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
     estimator, work_size, slots = _estimator(config, array_nodes=False)
-    truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta)
+    truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta, true.k_e)
     saved = np.random.get_state() if spec.noisy else None
     try:
         res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, truth, state0,

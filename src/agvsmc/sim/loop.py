@@ -31,11 +31,11 @@ from ..plant.vehicle import (PHYSICAL, State, attitude_inertia, model_coefficien
                              speed_inertia)
 from ..sensing.estimator import estimator_start, estimator_step
 from ..sensing.sensors import measure
-from .metrics import N_ACC, metrics_result, metrics_start, metrics_step
+from .metrics import N_ACC, metrics_energy, metrics_result, metrics_start, metrics_step
 
 __all__ = ["SERIES", "LoopSpec", "VehicleRun", "Truth", "run_vehicle", "run_chunk", "loop_for",
            "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
-           "CONTROL_NON_FINITE", "STATE_NON_FINITE", "INTERRUPTED", "STOP_EVERY"]
+           "CONTROL_NON_FINITE", "STATE_NON_FINITE", "INTERRUPTED", "STOP_EVERY", "python_step"]
 
 #: Recorded series, in this order (SI units: s, m, rad, m/s, rad/s, V). Positions,
 #: heading, speeds and the errors are the true vehicle's; theta and theta_d are wrapped.
@@ -51,6 +51,7 @@ LOAD_NONE, LOAD_CONSTANT, LOAD_SINE, LOAD_RANDOM = 0, 1, 2, 3
 OK, CONTROL_NON_FINITE, STATE_NON_FINITE, INTERRUPTED = 0, 1, 2, 3
 #: Column of ``k_R`` in a row of true physical parameters (:data:`agvsmc.plant.PHYSICAL`).
 PHYS_K_R = PHYSICAL.index("k_R")
+PHYS_K_E = PHYSICAL.index("k_e")
 #: Samples between two looks at the ``stop`` flag (a power of two).
 STOP_EVERY = 4096
 
@@ -94,6 +95,7 @@ class Truth(NamedTuple):
     l: float
     S_v: float
     S_theta: float
+    k_e: float      # back-EMF constant = torque constant (SI): the current is T / k_e
 
 
 def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, stop,
@@ -235,6 +237,7 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
             elif load_kind == LOAD_RANDOM:
                 load_l = load_amp * np.random.standard_normal()
                 load_r = load_amp * np.random.standard_normal()
+            u_l_hold, u_r_hold = a_l, a_r  # at the terminals, over the hold
             a_l -= k_R * load_l
             a_r -= k_R * load_r
             if not exact:
@@ -243,6 +246,13 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
+            # the electrical energy of the hold, exactly: the motor torques drive the
+            # vehicle (T_L + T_R = S_v dv/dt, T_R - T_L = S_theta domega/dt) and carry the
+            # load, i = T / k_e, so int i dt follows from the change of v and omega
+            q_sum = truth.S_v * (v - x.v)
+            q_dif = truth.S_theta * (w - x.omega)
+            metrics_energy(acc, (u_l_hold * (0.5 * (q_sum - q_dif) + T * load_l)
+                                 + u_r_hold * (0.5 * (q_sum + q_dif) + T * load_r)) / truth.k_e)
             x = new
     return VehicleRun(OK, n, x, out)
 
@@ -302,7 +312,7 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
         truth = Truth(phys[i, PHYS_K_R], phys[i, 0], phys[i, 1],
                       speed_inertia(phys[i, 0], phys[i, 2], phys[i, 3], phys[i, 4]),
                       attitude_inertia(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 4],
-                                       phys[i, 5]))
+                                       phys[i, 5]), phys[i, PHYS_K_E])
         res = run_vehicle(spec, design, memory, plant, truth, x, ref, seeds[i], rec,
                           acc, stop, estimator, work, pending)
         if res.status == INTERRUPTED:
@@ -343,6 +353,26 @@ def _safe_python_step(kernel):
 _PYTHON_STEPS: dict = {}
 
 
+def python_step(kernel):
+    """The (memoised) Python kernel step with numba's floating-point semantics: an
+    overflow or a division by zero gives non-finite voltages (which the loop reports), not
+    an exception.
+
+    Parameters
+    ----------
+    kernel : callable
+        A controller's ``kernel_step``.
+
+    Returns
+    -------
+    callable
+    """
+    step = _PYTHON_STEPS.get(kernel)
+    if step is None:
+        step = _PYTHON_STEPS[kernel] = _safe_python_step(kernel)
+    return step
+
+
 def loop_for(controller_cls: type, *, compiled: bool):
     """:func:`run_vehicle` and :func:`run_chunk` for a controller class.
 
@@ -359,12 +389,7 @@ def loop_for(controller_cls: type, *, compiled: bool):
         ``run_vehicle`` and ``run_chunk``.
     """
     kernel = controller_cls.kernel_step
-    if compiled:
-        step = kernel
-    else:
-        step = _PYTHON_STEPS.get(kernel)
-        if step is None:
-            step = _PYTHON_STEPS[kernel] = _safe_python_step(kernel)
+    step = kernel if compiled else python_step(kernel)
     tag = _jit.kernel_tag(controller_cls.__name__, kernel) if compiled else "python"
     return _jit.bound((run_vehicle, run_chunk), {"controller_step": step}, tag=tag,
                       compiled=compiled)

@@ -31,7 +31,8 @@ import numpy as np
 
 from .. import _jit
 
-__all__ = ["METRIC_NAMES", "N_ACC", "metrics_start", "metrics_step", "metrics_result",
+__all__ = ["METRIC_NAMES", "N_ACC", "metrics_start", "metrics_step", "metrics_energy",
+           "metrics_result",
            "metrics_dict", "settling_time", "first_time_within"]
 
 #: Settling band: 2 % of the initial error.
@@ -46,7 +47,7 @@ METRIC_NAMES = (
     "settling_time_v", "settling_time_theta", "reaching_time_s3", "reaching_level_s3",
     "reaching_time_s4", "reaching_level_s4", "chattering_left", "chattering_right",
     "saturation_time_left", "saturation_time_right", "control_energy", "peak_voltage",
-    "saturation_time_after_1s", "position_error_late_rms",
+    "saturation_time_after_1s", "position_error_late_rms", "electrical_energy",
 )
 
 #: Start of the window of ``saturation_time_after_1s``, s.
@@ -85,7 +86,8 @@ A_HASPOS = 28
 A_SATLATE = 29     # held samples with either wheel at the limit from t = 1 s on
 A_EP2LATE = 30     # sum (e_p / late max e_p)^2 over the late window
 A_NLATE = 31       # samples in the late window
-N_ACC = 32
+A_EUI = 32         # electrical energy int u i dt over the held samples so far, J
+N_ACC = 33
 
 
 @_jit.twin
@@ -203,6 +205,20 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
 
 
 @_jit.twin
+def metrics_energy(acc, energy: float) -> None:
+    """Add the electrical energy of one held sample (J) to ``acc``.
+
+    Parameters
+    ----------
+    acc : list or array of float
+        The accumulator.
+    energy : float
+        ``int (u_L i_L + u_R i_R) dt`` over the hold, J.
+    """
+    acc[A_EUI] += energy
+
+
+@_jit.twin
 def _settled(acc, i_out: int) -> float:
     last = acc[i_out]
     if last < 0.0:
@@ -247,6 +263,7 @@ def metrics_result(acc) -> tuple:
         acc[A_SATLATE] * acc[A_DT],
         acc[A_EPLATE] * math.sqrt(acc[A_EP2LATE] / acc[A_NLATE])
         if has_pos and acc[A_NLATE] > 0.0 else nan,
+        acc[A_EUI],
     )
 
 

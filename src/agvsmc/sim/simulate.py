@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..control.baseline import BaselineTuning
 from ..control.robust import RobustTuning
 from ..control.smc import Gains
 from ..errors import ParameterError
@@ -33,7 +34,7 @@ __all__ = ["simulate", "run_montecarlo", "run_batch"]
 
 #: Arguments whose ``None`` (their default) stands for RunConfig's default record.
 _NONE_IS_DEFAULT = frozenset({"law", "vehicle", "gains", "disturbance", "noise", "uncertainty",
-                              "robust", "sensors", "estimator"})
+                              "robust", "sensors", "estimator", "baseline"})
 
 
 def _config(**given) -> RunConfig:
@@ -58,7 +59,8 @@ def simulate(reference, *, law: ReachingLaw | None = None,
              disturbance: Disturbance | None = None, noise: Noise | None = None,
              seed: int = 0, robust: RobustTuning | None = None,
              sensors: Sensors | None = None,
-             estimator: EstimatorTuning | None = None) -> SimulationResult:
+             estimator: EstimatorTuning | None = None,
+             baseline: BaselineTuning | None = None) -> SimulationResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
@@ -98,6 +100,8 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         otherwise the state estimator gives the controller its state.
     estimator : EstimatorTuning, optional
         Process noises of the state estimator.
+    baseline : BaselineTuning, optional
+        The gain rule of the baseline controllers (docs/baselines.md).
 
     Returns
     -------
@@ -116,7 +120,8 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
                      gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
                      x0=_pose(x0), plant=plant, disturbance=disturbance, noise=noise,
-                     seed=seed, robust=robust, sensors=sensors, estimator=estimator)
+                     seed=seed, robust=robust, sensors=sensors, estimator=estimator,
+                     baseline=baseline)
     return run_single(config)
 
 
@@ -132,7 +137,8 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
                    progress: Callable[[int, int], None] | None = None,
                    compiled: bool = True, robust: RobustTuning | None = None,
                    sensors: Sensors | None = None,
-                   estimator: EstimatorTuning | None = None) -> SimulationResult:
+                   estimator: EstimatorTuning | None = None,
+                   baseline: BaselineTuning | None = None) -> SimulationResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
 
     Parameters
@@ -171,6 +177,8 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
         What each vehicle measures (default: exact).
     estimator : EstimatorTuning, optional
         Process noises of the state estimator.
+    baseline : BaselineTuning, optional
+        The gain rule of the baseline controllers.
 
     Returns
     -------
@@ -186,7 +194,7 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
                      gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
                      x0=_pose(x0), disturbance=disturbance, noise=noise, seed=seed, runs=runs,
                      uncertainty=uncertainty, x0_spread=_spread(x0_spread), robust=robust,
-                     sensors=sensors, estimator=estimator)
+                     sensors=sensors, estimator=estimator, baseline=baseline)
     return montecarlo(config, record=record, decimate=decimate, chunk=chunk, threads=threads,
                       progress=progress, compiled=compiled)
 

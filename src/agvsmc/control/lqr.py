@@ -1,0 +1,211 @@
+"""Linear state feedback: LQR on the linearised tracking-error dynamics of the full model,
+with the drive's feedforward (a baseline).
+
+The errors of the vehicle relative to the reference, in the path's frame
+(``e_a`` along, ``e_l`` across, ``e_theta``) and of the drive (``e_v = v - v_r``,
+``de_v``, ``e_omega = omega - omega_r``, ``de_omega``), linearised on a line at the design
+speed ``v`` (Eq 3-4 and Eq 33), split into two channels:
+
+* along the path, ``[e_a, e_v, de_v]``: ``de_a/dt = e_v`` and the speed channel of
+  Eq 31 driven by ``delta u'_1``;
+* across, ``[e_l, e_theta, e_omega, de_omega]``: ``de_l/dt = v e_theta``,
+  ``de_theta/dt = e_omega`` and the attitude channel of Eq 32 driven by ``delta u'_2``.
+
+Each is discretised exactly (zero-order hold at the sample rate) and closed by the
+discrete LQR gain (Riccati equation, :func:`scipy.linalg.solve_discrete_are`) with
+Bryson's weights: ``Q = diag(1 / e_max^2)`` for the largest acceptable errors of
+:class:`~agvsmc.control.baseline.BaselineTuning` (the accelerations unweighted) and
+``R = 1 / (2 u_max)^2`` (the range of ``u'_1``, ``u'_2``). The voltages are the
+feedforward along the path (:func:`.baseline.drive_feedforward`) plus ``-K e``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import _jit
+from ..errors import ParameterError
+from ..plant.frames import wrap_angle_scalar
+from ..plant.vehicle import model_coefficients
+from .base import ControlOutput, register_controller
+from .baseline import (BaselineController, BaselineTuning, DriveDesign, drive_design,
+                       drive_feedforward, reference_motion)
+from .inner_loop import saturate, wheel_voltages
+
+__all__ = ["LQRController", "LQRDesign", "LQRMemory", "lqr_step", "lqr_gains",
+           "error_model"]
+
+
+class LQRDesign(NamedTuple):
+    """The two channels' gains and the drive (feedforward)."""
+
+    k_along: tuple      # on (e_a, e_v, de_v): V/m, V s/m, V s^2/m
+    k_across: tuple     # on (e_l, e_theta, e_omega, de_omega)
+    drive: DriveDesign
+
+
+class LQRMemory(NamedTuple):
+    """The held path heading."""
+
+    started: bool
+    theta_r: float
+
+
+def error_model(vehicle, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                np.ndarray]:
+    """The linearised error dynamics of both channels (continuous time).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The nominal vehicle.
+    speed : float
+        Design speed, m/s.
+
+    Returns
+    -------
+    A_along, B_along, A_across, B_across : ndarray
+        Shapes (3, 3), (3, 1), (4, 4), (4, 1).
+    """
+    a_v, b, g_v, a_a, g_a = model_coefficients(*vehicle.physical)
+    A1 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -a_v, -b]])
+    B1 = np.array([[0.0], [0.0], [g_v]])
+    A2 = np.array([[0.0, speed, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                   [0.0, 0.0, -a_a, -b]])
+    B2 = np.array([[0.0], [0.0], [0.0], [g_a]])
+    return A1, B1, A2, B2
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg import expm
+
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A * T, B * T
+    E = expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def _dlqr(A, B, Q, R) -> np.ndarray:
+    from scipy.linalg import solve_discrete_are
+
+    P = solve_discrete_are(A, B, Q, R)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, tuple]:
+    """The discrete LQR gains of both channels (Bryson's weights).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The nominal vehicle.
+    rate_hz : float
+        Sample rate, Hz.
+    tuning : BaselineTuning
+        Design speed and the largest acceptable errors.
+
+    Returns
+    -------
+    k_along, k_across : tuple of float
+        3 and 4 gains (V per unit of each error).
+
+    Raises
+    ------
+    ParameterError
+        If the Riccati equation has no stabilising solution for these weights.
+    """
+    T = 1.0 / rate_hz
+    A1, B1, A2, B2 = error_model(vehicle, tuning.design_speed)
+    r = np.array([[1.0 / (2.0 * vehicle.u_max) ** 2]]) if vehicle.u_max > 0 else None
+    if r is None:
+        raise ParameterError("lqr: the vehicle's u_max must be positive (Bryson's weight "
+                             "on the voltages is 1 / (2 u_max)^2)")
+    Q1 = np.diag([tuning.lqr_position ** -2, tuning.lqr_speed ** -2, 0.0])
+    Q2 = np.diag([tuning.lqr_position ** -2, tuning.lqr_heading ** -2,
+                  tuning.lqr_yaw_rate ** -2, 0.0])
+    try:
+        K1 = _dlqr(*_zoh(A1, B1, T), Q1, r)
+        K2 = _dlqr(*_zoh(A2, B2, T), Q2, r)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ParameterError(f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with "
+                             f"these weights ({exc})") from None
+    return tuple(float(k) for k in K1[0]), tuple(float(k) for k in K2[0])
+
+
+@_jit.inlined_twin
+def lqr_step(d, memory, t, x, xd, yd):
+    """One step of the LQR tracker (the controller's ``kernel_step``).
+
+    Parameters
+    ----------
+    d : LQRDesign
+        Gains and drive.
+    memory : LQRMemory
+        Held heading.
+    t : float
+        Time, s (unused).
+    x : State
+        The measured state.
+    xd, yd : tuple of 5 floats
+        The path's derivatives at ``t``.
+
+    Returns
+    -------
+    ControlOutput, LQRMemory
+    """
+    X, Y, th, v, dv, w, dw = x
+    ref = reference_motion(xd, yd, memory.theta_r if memory.started else th)
+    c, s = math.cos(ref.theta), math.sin(ref.theta)
+    dx, dy = X - ref.x, Y - ref.y
+    e_a = c * dx + s * dy
+    e_l = -s * dx + c * dy
+    e_th = wrap_angle_scalar(th - ref.theta)
+    ka, kl = d.k_along, d.k_across
+    u1_ff, u2_ff = drive_feedforward(d.drive, ref.v, ref.dv, ref.ddv, ref.omega, ref.domega,
+                                     ref.ddomega)
+    u1 = u1_ff - (ka[0] * e_a + ka[1] * (v - ref.v) + ka[2] * (dv - ref.dv))
+    u2 = u2_ff - (kl[0] * e_l + kl[1] * e_th + kl[2] * (w - ref.omega)
+                  + kl[3] * (dw - ref.domega))
+    u_l, u_r = wheel_voltages(u1, u2)
+    u_max = d.drive.u_max
+    u_l, u_r = saturate(u_l, u_max), saturate(u_r, u_max)
+    out = ControlOutput(u_l, u_r, ref.x, ref.y, ref.theta, ref.v, dx, dy, e_th, v - ref.v,
+                        math.nan, math.nan)
+    return out, LQRMemory(True, ref.theta)
+
+
+class LQRController(BaselineController):
+    """LQR on the linearised tracking errors of kinematics and drive, with feedforward.
+
+    Parameters
+    ----------
+    reference : Reference
+        The path.
+    vehicle : VehicleParams, optional
+        Nominal vehicle (model, feedforward and supply limit).
+    rate_hz : float
+        Sample rate, Hz (the design is discrete at this rate).
+    baseline : BaselineTuning, optional
+        Design speed and Bryson's largest errors (docs/baselines.md).
+    """
+
+    kernel_step = staticmethod(lqr_step)
+    uses_drive_loops = False
+
+    def make_design(self) -> LQRDesign:
+        """The discrete LQR gains of both channels (:func:`lqr_gains`) and the drive."""
+        k1, k2 = lqr_gains(self.vehicle, self.rate_hz, self.baseline)
+        return LQRDesign(k1, k2, drive_design(self.vehicle, self.rate_hz, self.baseline))
+
+    def initial_memory(self) -> LQRMemory:
+        """No path heading yet."""
+        return LQRMemory(False, 0.0)
+
+
+register_controller("lqr", LQRController,
+                    description="LQR on the linearised tracking errors of kinematics and "
+                                "drive, with feedforward (baseline)")

@@ -1,0 +1,388 @@
+"""The baseline controllers (Kanayama, pure pursuit, LQR, conventional SMC): their
+equations against closed forms and independent computations, the gain rule, the drive
+loops' anti-windup, the floor of the issue (a textbook Kanayama + PI written here
+independently) and the batch engine against the clear Python loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agvsmc import (ConstantLaw, ParameterError, RunConfig, VehicleParams, make_law,
+                    make_trajectory, run_montecarlo, simulate)
+from agvsmc.control import CONTROLLERS, make_controller
+from agvsmc.control.baseline import (BaselineTuning, DriveMemory, drive_design,
+                                     drive_feedforward, drive_step, pi_gains,
+                                     reference_motion, tracking_errors)
+from agvsmc.control.inner_loop import wheel_voltages
+from agvsmc.control.lqr import _zoh, error_model, lqr_gains
+from agvsmc.control.pure_pursuit import arc_point
+from agvsmc.paths.base import reference_at, sample_reference
+from agvsmc.plant.discrete import DiscretePlant, plant_step
+from agvsmc.plant.frames import wrap_angle_scalar
+from agvsmc.plant.vehicle import State
+from agvsmc.sim.config import Disturbance, Uncertainty
+
+P = VehicleParams()
+CIRCLE = make_trajectory("circle")      # radius 2 m at 1 m/s: omega = 0.5 rad/s
+SINE = make_trajectory("sine")
+BASELINES = ("kanayama", "pure-pursuit", "lqr")
+
+
+# ---------------------------------------------------------------- the reference's motion
+
+def test_reference_motion_on_the_circle_is_the_closed_form():
+    for t in (0.0, 1.3, 7.0):
+        xd, yd = reference_at(CIRCLE, t)
+        m = reference_motion(xd, yd, 0.0)
+        assert m.v == pytest.approx(1.0, abs=1e-14) and m.omega == pytest.approx(0.5, abs=1e-14)
+        assert wrap_angle_scalar(m.theta - 0.5 * t) == pytest.approx(0.0, abs=1e-14)
+        assert max(abs(m.dv), abs(m.ddv), abs(m.domega), abs(m.ddomega)) < 1e-13
+
+
+def test_reference_motion_rates_are_the_derivatives_of_its_values():
+    ref = make_trajectory("figure-eight")
+    h = 1e-4
+    for t in (0.7, 2.9, 5.1):
+        f = [reference_motion(*reference_at(ref, t + k * h), 0.0) for k in (-1, 0, 1)]
+        assert (f[2].v - f[0].v) / (2 * h) == pytest.approx(f[1].dv, abs=1e-7)
+        assert (f[2].dv - f[0].dv) / (2 * h) == pytest.approx(f[1].ddv, abs=1e-7)
+        assert wrap_angle_scalar(f[2].theta - f[0].theta) / (2 * h) == pytest.approx(
+            f[1].omega, abs=1e-7)
+        assert (f[2].omega - f[0].omega) / (2 * h) == pytest.approx(f[1].domega, abs=1e-7)
+        assert (f[2].domega - f[0].domega) / (2 * h) == pytest.approx(f[1].ddomega, abs=1e-6)
+
+
+def test_reference_motion_holds_the_heading_where_the_path_stops():
+    still = (1.0, 0.0, 0.0, 0.0, 0.0)
+    m = reference_motion(still, (2.0, 0.0, 0.0, 0.0, 0.0), 0.75)
+    assert (m.x, m.y, m.theta, m.v, m.omega) == (1.0, 2.0, 0.75, 0.0, 0.0)
+
+
+def test_tracking_errors_are_the_reference_in_the_vehicle_frame():
+    ex, ey, eth = tracking_errors(1.0, 1.0, math.pi / 2, 1.0, 3.0, math.pi / 2 + 0.1)
+    assert (ex, ey, eth) == pytest.approx((2.0, 0.0, 0.1), abs=1e-15)
+    ex, ey, _ = tracking_errors(0.0, 0.0, math.pi / 2, 1.0, 0.0, 0.0)
+    assert (ex, ey) == pytest.approx((0.0, -1.0), abs=1e-15)  # to the right
+
+
+# ---------------------------------------------------------------- drive loops
+
+def test_feedforward_keeps_the_nominal_vehicle_on_the_circle():
+    """The inverted drive model along the circle, applied to the exact plant from the
+    circle's own state, stays on the circle: the feedforward is the model's inverse."""
+    T = 1e-3
+    drive = drive_design(P, 1000.0, BaselineTuning())
+    plant = DiscretePlant.from_params(P, T)
+    x = State(0.0, 0.0, 0.0, 1.0, 0.0, 0.5, 0.0)
+    for k in range(5000):
+        m = reference_motion(*reference_at(CIRCLE, k * T), 0.0)
+        assert math.hypot(x.X - m.x, x.Y - m.y) < 1e-10
+        u_l, u_r = wheel_voltages(*drive_feedforward(drive, m.v, m.dv, m.ddv, m.omega,
+                                                     m.domega, m.ddomega))
+        x = plant_step(plant, x, u_l, u_r)
+    # the steady voltages are the back-EMF's: u'_1 = (2 k_e / r) v, u'_2 = (k_e l / r) omega
+    assert u_l + u_r == pytest.approx(2 * P.k_e / P.r * 1.0, rel=1e-12)
+    assert u_r - u_l == pytest.approx(P.k_e * P.l / P.r * 0.5, rel=1e-12)
+
+
+def test_pi_gains_place_a_double_pole_at_the_bandwidth():
+    for inertia, beta in ((P.S_v, 2 * P.k_e / P.r), (P.S_theta, P.k_e * P.l / P.r)):
+        kp, ki = pi_gains(inertia, P.k_R, beta, 100.0)
+        roots = np.roots([inertia * P.k_R, beta + kp, ki])
+        np.testing.assert_allclose(roots, [-100.0, -100.0], rtol=1e-6)
+    assert pi_gains(P.S_v, P.k_R, 10.0, 0.1)[0] == 0.0  # never a negative gain
+
+
+def test_drive_bandwidth_is_capped_by_the_sample_rate():
+    tune = BaselineTuning()
+    assert tune.bandwidth(1000.0) == 100.0 and tune.bandwidth(100.0) == pytest.approx(30.0)
+    assert drive_design(P, 50.0, tune).kt == pytest.approx(15.0)
+
+
+def test_anti_windup_keeps_the_integrators_bounded_while_clipped():
+    d = drive_design(P, 1000.0, BaselineTuning())
+    mem = DriveMemory(0.0, 0.0)
+    history = []
+    for k in range(4000):  # 100 m/s asked: both wheels stay at the limit
+        u_l, u_r, mem = drive_step(d, mem, 100.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+        history.append(mem.i_v)
+    assert (u_l, u_r) == (P.u_max, P.u_max)
+    assert history[-1] == pytest.approx(history[1999], rel=1e-9)  # settled, not growing
+    free = d._replace(kt=0.0)
+    mem = DriveMemory(0.0, 0.0)
+    for k in range(4000):
+        _, _, mem = drive_step(free, mem, 100.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    assert mem.i_v > 50 * history[-1]  # without it the integrator winds up
+
+
+# ---------------------------------------------------------------- the kinematic laws
+
+def _state_on(ref, t) -> State:
+    m = reference_motion(*reference_at(ref, t), 0.0)
+    return State(m.x, m.y, m.theta, m.v, m.dv, m.omega, m.domega), m
+
+
+@pytest.mark.parametrize("name", ["kanayama", "pure-pursuit", "lqr"])
+def test_on_the_circle_every_baseline_applies_the_feedforward(name):
+    """On the reference with its motion, every error is zero: the voltages are the
+    drive's feedforward (pure pursuit's lookahead on the circle gives its curvature)."""
+    ctrl = make_controller(name, CIRCLE, vehicle=P, rate_hz=1000.0)
+    x, m = _state_on(CIRCLE, 3.0)
+    out = ctrl.step_detail(3.0, x)
+    drive = drive_design(P, 1000.0, BaselineTuning())
+    u_l, u_r = wheel_voltages(*drive_feedforward(drive, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0))
+    assert (out.u_left, out.u_right) == pytest.approx((u_l, u_r), abs=1e-12)
+    assert out.v_d == pytest.approx(1.0, abs=1e-12) and out.e_theta == pytest.approx(0, abs=1e-14)
+
+
+def test_kanayama_gain_rule_places_the_lateral_modes():
+    ctrl = make_controller("kanayama", SINE, baseline=BaselineTuning(position_rate=2.0,
+                                                                     design_speed=1.5))
+    d = ctrl.design
+    assert d.kx == 2.0
+    roots = np.roots([1.0, 1.5 * d.ktheta, 1.5 ** 2 * d.ky])
+    np.testing.assert_allclose(roots, [-2.0, -2.0], rtol=1e-6)
+
+
+def test_kanayama_law_against_its_formula():
+    ctrl = make_controller("kanayama", SINE)
+    d = ctrl.design
+    xd, yd = reference_at(SINE, 1.0)
+    m = reference_motion(xd, yd, 0.0)
+    x = State(m.x - 0.1, m.y + 0.05, m.theta + 0.2, 1.0, 0.0, 0.1, 0.0)
+    out = ctrl.step_detail(1.0, x)
+    ex, ey, eth = tracking_errors(x.X, x.Y, x.theta, m.x, m.y, m.theta)
+    assert out.v_d == pytest.approx(m.v * math.cos(eth) + d.kx * ex, rel=1e-14)
+
+
+def test_arc_point_lies_on_the_circle():
+    for kappa in (0.5, -2.0, 1e-7, 0.0):
+        for length in (0.3, 1.414):
+            px, py = arc_point(length, kappa)
+            if kappa == 0.0:
+                assert (px, py) == (length, 0.0)
+                continue
+            # the circle through the origin, tangent to the x axis, centre (0, 1/kappa)
+            assert math.hypot(px, py - 1 / kappa) == pytest.approx(abs(1 / kappa), rel=1e-12)
+    # the series branch (below a turn of 1e-4 rad) is the closed form there
+    kappa = 0.9999e-4
+    closed = (math.sin(kappa) / kappa, (1.0 - math.cos(kappa)) / kappa)
+    assert arc_point(1.0, kappa) == pytest.approx(closed, rel=1e-7)
+
+
+def test_pure_pursuit_lookahead_follows_the_gain_rule():
+    ctrl = make_controller("pure-pursuit", SINE, baseline=BaselineTuning(position_rate=0.5))
+    assert ctrl.design.lookahead == pytest.approx(math.sqrt(2.0) / 0.5)
+
+
+def test_lqr_gains_are_python_controls_dlqr():
+    import control
+
+    tune = BaselineTuning()
+    for rate in (100.0, 1000.0):
+        k1, k2 = lqr_gains(P, rate, tune)
+        A1, B1, A2, B2 = error_model(P, tune.design_speed)
+        r = np.array([[1.0 / (2 * P.u_max) ** 2]])
+        for (A, B), K, q in (((A1, B1), k1, [1e4, 100.0, 0.0]),
+                             ((A2, B2), k2, [1e4, 400.0, 4.0, 0.0])):
+            Ad, Bd = _zoh(A, B, 1.0 / rate)
+            ref, _, _ = control.dlqr(Ad, Bd, np.diag(q), r)
+            np.testing.assert_allclose(K, np.ravel(ref), rtol=1e-7)
+            assert np.all(np.abs(np.linalg.eigvals(Ad - Bd @ np.array([K]))) < 1.0)
+
+
+def test_lqr_error_model_is_the_linearised_plant():
+    """Finite differences of the true plant's error dynamics on a straight line."""
+    from agvsmc.plant.vehicle import state_derivative
+
+    v = 1.0
+    base = np.array([0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0])  # on the x axis, reference at x = 0
+
+    def errors(s):   # (e_a, e_v, de_v, e_l, e_theta, e_omega, de_omega), reference at rest
+        return np.array([s[0], s[3] - v, s[4], s[1], s[2], s[5], s[6]])
+
+    A1, _, A2, _ = error_model(P, v)
+    h = 1e-6
+    J = np.zeros((7, 7))
+    for j in range(7):
+        e = np.zeros(7)
+        e[j] = h
+        J[:, j] = (state_derivative(P, base + e, 5.0, 5.0) - state_derivative(P, base - e, 5.0,
+                                                                               5.0)) / (2 * h)
+    # the error map is linear: d(errors)/dt = E J E^-1 errors, E the map's matrix
+    E = np.array([errors(np.eye(7)[j]) - errors(np.zeros(7)) for j in range(7)]).T
+    F = E @ J @ np.linalg.inv(E)
+    np.testing.assert_allclose(F[:3, :3], A1, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(F[3:, 3:], A2, rtol=1e-6, atol=1e-6)
+
+
+# ---------------------------------------------------------------- the floor of the issue
+
+def _floor_late_error(plant: VehicleParams, load: float) -> float:
+    """The issue's floor, written here independently of the package's baselines: a plain
+    textbook Kanayama (kx = 1, ky = 2, ktheta = 2) over a PI loop per wheel (bandwidth
+    100 rad/s by cancelling the wheel's mechanical pole, back-EMF feedforward, no
+    anti-windup), on the sine at 1 kHz for 20 s from rest at the origin."""
+    T, n = 1e-3, 20000
+    ref = sample_reference(SINE, np.arange(n + 1) * T)
+    dp = DiscretePlant.from_params(plant, T)
+    J = P.S_v * P.r / 2
+    kp = 100.0 * P.k_R * J
+    ki = kp * P.k_e / (P.k_R * J)
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    integ = [0.0, 0.0]
+    late = 0.0
+    for k in range(n + 1):
+        xr, dxr, ddxr, yr, dyr, ddyr = ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 5], ref[k, 6], \
+            ref[k, 7]
+        vr, thr = math.hypot(dxr, dyr), math.atan2(dyr, dxr)
+        wr = (dxr * ddyr - dyr * ddxr) / vr ** 2
+        c, s = math.cos(x.theta), math.sin(x.theta)
+        ex, ey = c * (xr - x.X) + s * (yr - x.Y), -s * (xr - x.X) + c * (yr - x.Y)
+        eth = wrap_angle_scalar(thr - x.theta)
+        vc, wc = vr * math.cos(eth) + ex, wr + vr * (2 * ey + 2 * math.sin(eth))
+        if k >= n // 2:
+            late = max(late, math.hypot(xr - x.X, yr - x.Y))
+        u = []
+        for j, sign in enumerate((-1.0, 1.0)):
+            w_ref = (vc + sign * wc * P.l / 2) / P.r
+            e = w_ref - (x.v + sign * x.omega * P.l / 2) / P.r
+            u.append(min(max(P.k_e * w_ref + kp * e + integ[j], -P.u_max), P.u_max))
+            integ[j] += T * ki * e
+        if k < n:
+            x = plant_step(dp, x, u[0] - plant.k_R * load, u[1] - plant.k_R * load)
+    return late
+
+
+def test_kanayama_does_at_least_as_well_as_the_textbook_floor():
+    rng = np.random.default_rng(11)
+    plants = [P] + [VehicleParams(**{k: v * (1 + rng.uniform(-0.2, 0.2))
+                                     for k, v in P.as_dict().items() if k != "u_max"})
+                    for _ in range(2)]
+    for plant, load in zip(plants, (0.0, 0.1, 0.1)):
+        floor = _floor_late_error(plant, load)
+        ours = simulate(SINE, controller="kanayama", plant=plant,
+                        disturbance=Disturbance("constant", load)).metrics
+        assert ours["position_error_late_max"] <= floor
+        # and the issue's own figures for its floor: 7.3e-4 m nominal, <= 7.0e-4 m loaded
+        assert ours["position_error_late_max"] <= (7.3e-4 if load == 0 else 5.7e-4)
+
+
+# ---------------------------------------------------------------- conventional SMC
+
+def test_conventional_smc_is_the_constant_law_with_the_switching_gain():
+    for name, switching in (("smc-sign", "sign"), ("smc-boundary", "boundary")):
+        config = RunConfig(reference=SINE, controller=name)
+        ctrl = config.build_controller()
+        assert config.law == ConstantLaw() and ctrl.law == ConstantLaw()
+        assert (ctrl.mode, ctrl.switching, ctrl.estimator) == ("continuous", switching, "none")
+    with pytest.raises(ParameterError) as err:
+        RunConfig(reference=SINE, controller="smc-sign", law=make_law("power"))
+    assert str(err.value) == ("law: the controller smc-sign uses the constant law; for another "
+                              "law choose another controller (e.g. continuous-switching)")
+
+
+def test_every_baseline_is_registered():
+    for name in BASELINES + ("smc-sign", "smc-boundary"):
+        assert name in CONTROLLERS and "baseline" in CONTROLLERS[name].description
+
+
+def test_baselines_refuse_a_setpoint():
+    from agvsmc import Setpoint
+
+    for name in BASELINES:
+        with pytest.raises(ParameterError, match="needs a path, not a setpoint"):
+            make_controller(name, Setpoint(1.0, 0.0))
+
+
+# ---------------------------------------------------------------- all paths, one loop
+
+@pytest.mark.parametrize("name", BASELINES + ("smc-boundary",))
+def test_compiled_batch_equals_the_python_loop(name):
+    spec = dict(runs=3, seed=5, uncertainty=Uncertainty(0.2), controller=name,
+                disturbance=Disturbance("random", 0.1), duration=0.5)
+    a = run_montecarlo(SINE, **spec, compiled=True)
+    b = run_montecarlo(SINE, **spec, compiled=False)
+    np.testing.assert_allclose(a.metric_table, b.metric_table, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(a.final, b.final, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_a_baseline_runs_with_the_sensors_and_the_estimator(name):
+    from agvsmc.sensing import parse_sensors
+
+    exact = simulate(SINE, controller=name, duration=10.0).metrics
+    sensed = simulate(SINE, controller=name, duration=10.0, sensors=parse_sensors("default"))
+    assert np.any(sensed.x_hat != sensed.x)  # the controller was given the estimate
+    late = sensed.metrics["position_error_late_max"]
+    assert late < exact["position_error_late_max"] + 0.01
+
+
+def test_the_single_run_is_the_controller_objects_loop():
+    """simulate() with a baseline equals calling the controller object's step() and the
+    exact plant, sample by sample."""
+    T, n = 1e-3, 300
+    res = simulate(SINE, controller="lqr", duration=n * T)
+    ctrl = make_controller("lqr", SINE)
+    dp = DiscretePlant.from_params(P, T)
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(n + 1):
+        u_l, u_r = ctrl.step(k * T, x)
+        assert (u_l, u_r) == pytest.approx((res.u_left[k], res.u_right[k]), abs=1e-12)
+        x = plant_step(dp, x, u_l, u_r)
+
+
+# ---------------------------------------------------------------- the energy metric
+
+def test_electrical_energy_is_the_integral_of_u_times_i():
+    """Against a fine quadrature of u i over each hold: the motor torques from the
+    accelerations (T_L + T_R = S_v dv/dt, T_R - T_L = S_theta domega/dt, the exact plant
+    over 50 sub-steps) plus the load, i = T / k_e; and the energy balance."""
+    from scipy.integrate import trapezoid
+
+    T, n, load, sub = 1e-2, 200, 0.1, 50
+    res = simulate(SINE, controller="smc-sign", rate_hz=100.0, duration=n * T,
+                   disturbance=Disturbance("constant", load))  # chattering: every hold differs
+    dp = DiscretePlant.from_params(P, T / sub)
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    energy = 0.0
+    for k in range(n):
+        u_l, u_r = res.u_left[k], res.u_right[k]
+        p = []
+        for j in range(sub + 1):
+            t_l = 0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt) + load
+            t_r = 0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt) + load
+            p.append((u_l * t_l + u_r * t_r) / P.k_e)
+            if j < sub:
+                x = plant_step(dp, x, u_l - P.k_R * load, u_r - P.k_R * load)
+        energy += trapezoid(p, dx=T / sub)
+    assert res.metrics["electrical_energy"] == pytest.approx(energy, rel=1e-3)
+    # more than the kinetic energy gained (the rest: resistive losses and the load)
+    assert energy > 0.5 * (P.S_v / P.r) * res.v[-1] ** 2
+
+
+# ---------------------------------------------------------------- command line
+
+def test_cli_runs_a_baseline_and_records_its_tuning(cli, tmp_path):
+    import json
+
+    code, out, err = cli("simulate", "--trajectory", "sine", "--duration", "10",
+                         "--controller", "kanayama", "--baseline", "position_rate=2",
+                         "--out", tmp_path / "k", "--quiet")
+    assert (code, err) == (0, "")
+    summary = json.loads((tmp_path / "k" / "summary.json").read_text())
+    assert summary["config"]["baseline"]["position_rate"] == 2.0
+    code, out, err = cli("simulate", "--config", tmp_path / "k" / "summary.json", "--out",
+                         tmp_path / "k2", "--quiet")
+    again = json.loads((tmp_path / "k2" / "summary.json").read_text())
+    assert code == 0 and again["metrics"] == summary["metrics"]
+
+
+def test_cli_refuses_an_unknown_baseline_setting(cli, tmp_path):
+    code, out, err = cli("simulate", "--trajectory", "sine", "--controller", "lqr",
+                         "--baseline", "gain=2", "--out", tmp_path / "x")
+    assert code == 2 and err.count("\n") == 1 and "gain" in err
+    assert not (tmp_path / "x").exists()

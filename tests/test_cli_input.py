@@ -47,8 +47,10 @@ def _exe():
      "x0_spread.position must be in [0, 1e+07], got 1e+308"),
     (["montecarlo", "--trajectory", "sine", "--runs", "2", "--disturbance", "sine:1,"],
      "disturbance: expected none, constant:A, sine:A,F or random:A, got 'sine:1,'"),
-    (["simulate", "--trajectory", "sine", "--controller", "kanayama"],
-     "unknown controller 'kanayama'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso"),
+    (["simulate", "--trajectory", "sine", "--controller", "pid"],
+     "unknown controller 'pid'; choose from discrete, discrete-nominal, continuous, "
+     "continuous-switching, continuous-boundary, continuous-eso, smc-sign, smc-boundary, "
+     "kanayama, pure-pursuit, lqr"),
     (["simulate", "--trajectory", "sine", "--x0", "1e300,0,0"],
      "x0.X must be in [-1e+07, 1e+07] m, got 1e+300"),
     (["reproduce", "--set", "robustness.runs=10.5"],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -24,19 +25,21 @@ def outputs(tmp_path_factory):
     out = tmp_path_factory.mktemp("results")
     paths = reproduce(out, settings={"robustness": {"runs": 100},
                                      "sampling": {"duration": 10.0},
-                                     "sensing": {"runs": 100}})
+                                     "sensing": {"runs": 100},
+                                     "compare": {"runs": 10}})
     return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
 
 
 def test_all_files(outputs):
     out, paths, metrics, report = outputs
-    assert sorted(p.name for p in paths) == ["fig4_reaching.png", "fig5_attitude.png",
-                                             "fig6_tracking.png", "metrics.json", "report.md",
-                                             "robustness.png", "sampling.png", "sensing.png"]
+    assert sorted(p.name for p in paths) == ["compare.png", "fig4_reaching.png",
+                                             "fig5_attitude.png", "fig6_tracking.png",
+                                             "metrics.json", "report.md", "robustness.png",
+                                             "sampling.png", "sensing.png"]
     assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling",
-                                                  "robustness", "sensing"]
+                                                  "robustness", "sensing", "compare"]
     for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png",
-                 "robustness.png", "sensing.png"):
+                 "robustness.png", "sensing.png", "compare.png"):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
@@ -188,3 +191,70 @@ def test_sensing_numbers(outputs):
     # without the estimator, finite differences at 1 kHz lose the path
     assert m["realistic"]["estimator off"]["failures"] == 100
     assert [r["fix_rate"] for r in m["fix_rate"]["rows"]] == [5.0, 10.0, 20.0, 50.0, 100.0]
+
+
+def test_compare_numbers(outputs):
+    """The comparison's rows are the runs themselves, and its verdict is the rows' ranking
+    recomputed here."""
+    from agvsmc import run_montecarlo
+    from agvsmc.sim.config import Disturbance, Uncertainty
+
+    _, _, metrics, report = outputs
+    m = metrics["compare"]
+    rows = m["rows"]
+    assert len(rows) == 7 * 4 * 2 * 2 and m["runs"] == 10
+    # one row recomputed: kanayama on the sine at 100 Hz, Monte Carlo
+    row = next(r for r in rows if (r["path"], r["controller"], r["rate_hz"], r["case"])
+               == ("sine", "kanayama", 100.0, "monte carlo"))
+    res = run_montecarlo(make_trajectory("sine"), runs=10, controller="kanayama", rate_hz=100.0,
+                         uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1))
+    late = res.metrics["position_error_late_max"]
+    assert row["late_error"] == pytest.approx(float(np.median(late)), rel=1e-12)
+    assert row["late_error_q95"] == pytest.approx(float(np.quantile(late, 0.95)), rel=1e-12)
+    assert row["failures"] == int(np.count_nonzero(res.failed))
+    # the verdict: rank by (failures, error) per case
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["path"], r["rate_hz"], r["case"]), []).append(r)
+
+    def score(r):
+        e = r["late_error"] if r["case"] == "nominal" else r["late_error_q95"]
+        return (r["failures"], math.inf if e is None else e)
+
+    wins = sum(min(score(r) for r in g) == score(next(r for r in g if r["controller"] ==
+                                                       "discrete")) for g in groups.values())
+    assert (m["verdict"]["wins"], m["verdict"]["cases"]) == (wins, 16)
+    assert len(m["verdict"]["beaten"]) == 16 - wins
+    assert f"ranks first in {wins} of 16 cases" in report
+    assert "](compare.png)" in report
+
+
+def test_compare_command_writes_its_files(cli, tmp_path):
+    import pandas as pd
+
+    code, out, err = cli("compare", "--trajectory", "circle", "--controllers",
+                         "kanayama,lqr", "--runs", "3", "--duration", "6", "--rate", "200",
+                         "--out", tmp_path / "c")
+    assert code == 0 and out.endswith("(see compare.md)\n")
+    frame = pd.read_csv(tmp_path / "c" / "compare.csv")
+    assert list(frame["controller"]) == ["kanayama", "kanayama", "lqr", "lqr"]
+    assert list(frame["case"]) == ["nominal", "monte carlo"] * 2
+    assert set(frame["runs"]) == {1, 3} and set(frame["rate_hz"]) == {200.0}
+    summary = json.loads((tmp_path / "c" / "compare.json").read_text())
+    assert summary["verdict"]["reference"] == "kanayama"  # no SMC listed: the first
+    assert summary["config"]["disturbance"] == {"kind": "constant", "amplitude": 0.1,
+                                                "frequency": 0.0}
+    assert (tmp_path / "c" / "compare.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--controllers", "discrete,pid"], "unknown controller 'pid'; choose from discrete"),
+    (["--controllers", "discrete,,lqr"], "--controllers: expected NAME,..., got "
+                                         "'discrete,,lqr'"),
+    (["--controllers", "lqr,lqr"], "controllers: lqr, lqr names one twice"),
+    (["--runs", "0"], "runs must be in [1, 1e+06], got 0"),
+])
+def test_compare_command_refuses_bad_input(cli, tmp_path, args, message):
+    code, out, err = cli("compare", "--trajectory", "sine", *args, "--out", tmp_path / "c")
+    assert (code, out) == (2, "") and err.startswith(f"agvsmc: error: {message}")
+    assert err.count("\n") == 1 and not (tmp_path / "c").exists()

@@ -142,7 +142,7 @@ def _experiments_epilog() -> str:
 
 
 def _run_epilog(montecarlo: bool) -> str:
-    from .control import CONTROLLERS, Gains, RobustTuning
+    from .control import CONTROLLERS, BaselineTuning, Gains, RobustTuning
     from .sensing import EstimatorTuning
     from .paths import ROUTES, TRAJECTORIES
     from .plant import VehicleParams
@@ -161,6 +161,9 @@ def _run_epilog(montecarlo: bool) -> str:
     lines += _entries(VehicleParams.parameter_docs().items(), 6)
     lines += ["", "tuning of the robust designs (--robust NAME=VALUE; docs/robust.md):"]
     lines += _entries(RobustTuning.parameter_docs().items(), 18)
+    lines += ["", "gain rule of the baseline controllers (--baseline NAME=VALUE; "
+                  "docs/baselines.md):"]
+    lines += _entries(BaselineTuning.parameter_docs().items(), 15)
     lines += ["", "load (--disturbance SPEC): none | constant:A | sine:A,F | random:A",
               "  (torque on each wheel, A in N m, F in Hz)",
               "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
@@ -212,6 +215,9 @@ def _run_options() -> argparse.ArgumentParser:
                    metavar="NAME=VALUE", help="set a nominal vehicle parameter (see below)")
     p.add_argument("--robust", type=_assignment, action="append", default=[],
                    metavar="NAME=VALUE", help="tune the robust designs (see below)")
+    p.add_argument("--baseline", type=_assignment, action="append", default=[],
+                   metavar="NAME=VALUE", help="the gain rule of the baseline controllers "
+                                              "(see below)")
     p.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
                    help="initial pose in m, m, rad (montecarlo: the mean; default 0,0,0)")
     p.add_argument("--duration", type=number, default=20.0, metavar="S",
@@ -248,6 +254,8 @@ def _run_options() -> argparse.ArgumentParser:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``agvsmc`` argument parser."""
+    from .studies.compare import COMPARED
+
     parser = _Parser(prog="agvsmc",
                      description="Sliding mode trajectory-tracking control of "
                                  "differential-drive AGVs (Han, Cheng, Xu 2019).")
@@ -299,6 +307,33 @@ def build_parser() -> argparse.ArgumentParser:
                     help="distribution of the parameter errors (default uniform)")
     mc.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
                     help="std of the initial position (m) and heading (rad), default 0,0")
+
+    cmp = sub.add_parser(
+        "compare", parents=[shared],
+        help="controllers side by side on one case; compare.csv, compare.json, compare.png, "
+             "compare.md",
+        description="Run the case (reference, rate, vehicle, sensors, ...) for each of "
+                    "--controllers, on the nominal vehicle and in a Monte Carlo of --runs "
+                    "uncertain vehicles (defaults: 1000 vehicles, +-20 %% on every parameter, "
+                    "a constant 0.1 N m load: --disturbance constant:0.1), with the same "
+                    "metrics for every controller and a verdict on --controllers' first SMC "
+                    "(discrete if listed). --controller is ignored. Writes DIR/compare.csv "
+                    "(one row per controller and case), DIR/compare.json (the rows, the "
+                    "verdict and the case), DIR/compare.png (late error against chattering) "
+                    "and DIR/compare.md (all or nothing). docs/baselines.md.",
+        epilog=_run_epilog(True), formatter_class=raw)
+    cmp.add_argument("--controllers", metavar="NAME,...", default=",".join(COMPARED),
+                     help=f"comma-separated registered controllers (default "
+                          f"{','.join(COMPARED)})")
+    cmp.add_argument("--runs", type=integer, default=1000, metavar="N",
+                     help="vehicles of the Monte Carlo, 1 (nominal only) to 1000000 "
+                          "(default 1000)")
+    cmp.add_argument("--uncertainty", type=number, default=0.2, metavar="REL",
+                     help="relative error of every physical parameter (default 0.2)")
+    cmp.add_argument("--distribution", default="uniform", metavar="uniform|normal",
+                     help="distribution of the parameter errors (default uniform)")
+    cmp.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
+                     help="std of the initial position (m) and heading (rad), default 0,0")
 
     r = sub.add_parser(
         "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
@@ -400,7 +435,7 @@ def _config(args, *, montecarlo: bool = False):
     given on the command line (``args.given``) overriding the file."""
     from dataclasses import replace
 
-    from .control import Gains, RobustTuning
+    from .control import BaselineTuning, Gains, RobustTuning
     from .plant import VehicleParams
     from .sensing import EstimatorTuning, parse_sensors
     from .sim import Noise, RunConfig, Uncertainty, load_config, parse_disturbance, parse_noise
@@ -431,6 +466,8 @@ def _config(args, *, montecarlo: bool = False):
     for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
                                    ("vehicle", VehicleParams, "vehicle parameter", "vehicle"),
                                    ("robust", RobustTuning, "robust setting", "robust"),
+                                   ("baseline", BaselineTuning, "baseline setting",
+                                    "baseline"),
                                    ("estimator", EstimatorTuning, "estimator setting",
                                     "estimator")):
         if want(dest):
@@ -580,6 +617,60 @@ def _cmd_montecarlo(args) -> int:
     return _finish_run(args, config, result, files, summary)
 
 
+#: The load of ``agvsmc compare`` unless --disturbance or --config says otherwise.
+COMPARE_LOAD = "constant:0.1"
+
+
+def _cmd_compare(args) -> int:
+    import io
+
+    from .control import controller_spec
+    from .output import check_targets, figure_png, to_json
+    from .report.sections import comparison_section
+    from .sim import batch_engine_ready
+    from .studies.compare import compare_controllers
+
+    names = ("compare.csv", "compare.json", "compare.png", "compare.md")
+    _output_options(args)
+    check_targets(args.out, names)
+    controllers = [c.strip() for c in args.controllers.split(",")]
+    if not all(controllers):
+        raise UsageError(f"--controllers: expected NAME,..., got {args.controllers!r}")
+    if args.config is None and "disturbance" not in args.given:
+        args.disturbance = COMPARE_LOAD  # (not a parser default: the parent's is shared)
+    config = _config(args, montecarlo=True)
+    for name in controllers:
+        controller_spec(name)  # an unknown name before anything runs
+    for name in controllers:
+        if not batch_engine_ready(name):
+            print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
+                  file=sys.stderr, flush=True)
+            break
+    result = compare_controllers(config, controllers=controllers)
+    table = io.StringIO()
+    result.to_frame().to_csv(table, index=False)
+    section = comparison_section(result, config.runs, _uncertainty_label(config),
+                                 config.disturbance.amplitude)
+    files = {"compare.csv": table.getvalue(),
+             "compare.json": to_json({"config": config.as_dict(), "controllers": controllers,
+                                      "rows": [r._asdict() for r in result.rows],
+                                      "verdict": result.verdict()}),
+             "compare.png": figure_png(section.figures["compare.png"]),
+             "compare.md": section.text + "\n"}
+    verdict = result.verdict()
+    text = None if args.quiet else (
+        files["compare.json"] if args.json else
+        f"{verdict['reference']} ranks first in {verdict['wins']} of {verdict['cases']} "
+        f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n")
+    _finish(args.out, files, text)
+    return 0
+
+
+def _uncertainty_label(config) -> float:
+    """The largest relative parameter error of a configuration (for the report's text)."""
+    return max(config.uncertainty.relative().values())
+
+
 def _cmd_reproduce(args) -> int:
     from .report import stage_reproduction
 
@@ -671,7 +762,8 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         args = parser.parse_args(argv)
         args.given = _given(parser, args, sys.argv[1:] if argv is None else list(argv))
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
-                    "montecarlo": _cmd_montecarlo, "reproduce": _cmd_reproduce}
+                    "montecarlo": _cmd_montecarlo, "compare": _cmd_compare,
+                    "reproduce": _cmd_reproduce}
         return commands[args.command](args)
     except (UsageError, AgvsmcError, _OutputError) as exc:
         print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)

@@ -11,7 +11,7 @@ from typing import Sequence
 from matplotlib.figure import Figure
 
 __all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling",
-           "plot_montecarlo", "plot_robustness", "plot_sensing", "scenario"]
+           "plot_montecarlo", "plot_robustness", "plot_sensing", "plot_comparison", "scenario"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -421,6 +421,68 @@ def plot_sensing(metrics: dict, *, title: str | None = None) -> Figure:
     ax_n.set_title("(b) against the fix noise (20 Hz)")
     ax_r.legend(fontsize="small")
     ax_n.legend(fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_comparison(comparison, *, title: str | None = None) -> Figure:
+    """Late error against chattering, one marker per controller and case: the nominal
+    vehicle (left) and the Monte Carlo's 95th percentile (right), log scales. Colour: the
+    controller; marker: the path; filled: the highest rate, open: the others. A failed
+    case (a vehicle lost or diverged) is drawn at the top edge with a cross.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        :func:`agvsmc.studies.compare.compare_controllers` or the ``compare`` experiment.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+    """
+    import math
+
+    from ..sim.results import LOST_TRACKING
+
+    rows = comparison.rows
+    cases = [c for c in ("nominal", "monte carlo") if any(r.case == c for r in rows)]
+    controllers = list(dict.fromkeys(r.controller for r in rows))
+    paths = list(dict.fromkeys(r.path for r in rows))
+    top_rate = max(r.rate_hz for r in rows)
+    markers = "osD^vP*X"
+    fig = Figure(figsize=(5.5 * len(cases) + 2.5, 5.0), layout="constrained")
+    axes = fig.subplots(1, len(cases), squeeze=False)[0]
+    ceiling = 10 * LOST_TRACKING
+    for ax, case in zip(axes, cases):
+        for r in rows:
+            if r.case != case:
+                continue
+            err = r.late_error if case == "nominal" else r.late_error_q95
+            chat = r.chattering if math.isfinite(r.chattering) and r.chattering > 0 else 1e-3
+            lost = r.failures > 0 or not math.isfinite(err)
+            color = f"C{controllers.index(r.controller) % 10}"
+            marker = "x" if lost else markers[paths.index(r.path) % len(markers)]
+            filled = r.rate_hz == top_rate
+            ax.loglog(chat, min(err, ceiling) if math.isfinite(err) else ceiling, marker,
+                      color=color, markersize=7,
+                      markerfacecolor=color if filled or lost else "none")
+        ax.set_xlabel("chattering: total variation rate of the voltages  [V/s]")
+        ax.set_ylabel("late error  [m]" if case == "nominal"
+                      else "late error, 95th percentile  [m]")
+        ax.set_title("nominal vehicle" if case == "nominal" else
+                     f"Monte Carlo ({max(r.runs for r in rows)} vehicles)")
+        ax.grid(True, which="both", alpha=0.3)
+    handles = [axes[0].plot([], [], "o", color=f"C{j % 10}", label=name)[0]
+               for j, name in enumerate(controllers)]
+    handles += [axes[0].plot([], [], markers[j % len(markers)], color="grey",
+                             markerfacecolor="none", label=name)[0]
+                for j, name in enumerate(paths)]
+    handles.append(axes[0].plot([], [], "x", color="grey", label="lost / diverged")[0])
+    fig.legend(handles=handles, loc="outside right center", fontsize=8,
+               title=f"filled: {top_rate:g} Hz", title_fontsize=8)
     if title:
         fig.suptitle(title)
     return fig

@@ -594,3 +594,74 @@ def sensing_section(res: StudyResult) -> Section:
         "parameters +-20 %, 0.1 N m load on each wheel, 1 kHz:", "", *real_rows, "",
         verdict])
     return Section(text, {"sensing.png": fig})
+
+
+@_section("compare", "compare.png")
+def compare_section(res: StudyResult) -> Section:
+    """The SMC against the baselines: one table, the figure and the verdict."""
+    m = res.metrics
+    comparison = res.data["comparison"]
+    return comparison_section(comparison, m["runs"], m["uncertainty"], m["load_torque"])
+
+
+def comparison_section(comparison, runs: int, uncertainty: float, load: float) -> Section:
+    """A comparison (:class:`agvsmc.studies.compare.Comparison`) as a report section.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        The rows.
+    runs : int
+        Vehicles of each Monte Carlo.
+    uncertainty, load : float
+        Its relative parameter error and load torque (N m).
+
+    Returns
+    -------
+    Section
+    """
+    rows = comparison.rows
+    v = comparison.verdict()
+    ref = v["reference"]
+    fig = comparison.plot()
+    table = markdown_table(
+        ["path", "rate [Hz]", "case", "controller", "failures", "late error [m]",
+         "late error q95 [m]", "RMS error [m]", "chattering [V/s]", "energy [J]",
+         "peak voltage [V]", "saturated [s]", "step [us]"],
+        [[r.path, f"{r.rate_hz:g}", r.case, r.controller, f"{r.failures} / {r.runs}",
+          fmt(r.late_error), fmt(r.late_error_q95), fmt(r.rms_error), fmt(r.chattering),
+          fmt(r.energy), fmt(r.peak_voltage), fmt(r.saturation_time), fmt(r.step_time_us)]
+         for r in rows], align="lrllrrrrrrrrr")
+    lines = [f"The SMC as built ({ref}) ranks first in {v['wins']} of {v['cases']} cases "
+             "(ranked by failures, then by the late error: the nominal value, the 95th "
+             "percentile over the Monte Carlo)."]
+    if v["beaten"]:
+        n = len(v["beaten"])
+        lines.append(f"It is beaten in {n} case{'s' if n > 1 else ''}:")
+        lines += [f"- {b['case']}: {ref} {fmt(b['ours'][1])} m"
+                  + (f" ({b['ours'][0]} failures)" if b["ours"][0] else "") + "; "
+                  + ", ".join(f"{o['controller']} {fmt(o['error'])} m"
+                              + (f" ({o['failures']} failures)" if o["failures"] else "")
+                              for o in b["by"])
+                  for b in v["beaten"]]
+        lines.append(f"Where it is beaten, it chatters less than every controller that beats "
+                     f"it in {v['calmer_where_beaten']} of these {n} cases, uses less "
+                     f"electrical energy in {v['less_energy_where_beaten']} and has a lower "
+                     f"peak voltage in {v['lower_peak_where_beaten']}.")
+    else:
+        lines.append("No controller beats it in any case.")
+    lines.append("First-ranked cases per controller: " + ", ".join(
+        f"{name} {count}" for name, count in v["firsts"].items()) + ".")
+    text = "\n".join([
+        "## Is sliding mode worth it? (the SMC against the baselines)", "",
+        "![Comparison](compare.png)", "",
+        "Every controller in the same harness: same vehicle, voltage limit, rate, metrics and "
+        "batch engine, from rest at the origin, exact state. Gains by one rule for every "
+        "controller (docs/baselines.md). Nominal: the nominal vehicle, no load. Monte Carlo: "
+        f"{runs} vehicles, every physical parameter within +-{100 * uncertainty:g} % "
+        f"(uniform), {load:g} N m load on each wheel; the values are medians but the 95th "
+        "percentile. Late error = max position error over the second half of the run; "
+        f"a vehicle fails if it diverges or its late error exceeds {LOST_TRACKING:g} m. Step = "
+        "median compute time of one `Controller.step` in Python.", "",
+        *table, "", "Verdict:", "", *lines])
+    return Section(text, {"compare.png": fig})

@@ -1,0 +1,314 @@
+"""Is sliding mode worth it? Every controller in the same harness (docs/baselines.md).
+
+:func:`compare_controllers` runs one case (a :class:`~agvsmc.sim.RunConfig`: path, rate,
+vehicle, sensors, uncertainty, load) for several registered controllers, on the nominal
+vehicle and in its Monte Carlo, and returns a :class:`Comparison`: one row per controller
+and case, the same metrics for everyone, and a verdict computed from the numbers. The
+``compare`` experiment of ``agvsmc reproduce`` does it on the line, the sine, the function
+and the l-turn route at 100 Hz and 1 kHz.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Sequence
+
+import numpy as np
+
+from ..control.base import controller_spec
+from ..errors import ParameterError
+from ..paths.base import is_setpoint, reference_name
+from ..paths.trajectories import make_trajectory
+from ..paths.waypoints import make_route
+from ..plant.vehicle import State
+from ..sim.config import Disturbance, RunConfig, Uncertainty
+from ..sim.results import LOST_TRACKING
+from ..sim.simulate import montecarlo
+from ..validation import Interval
+from .base import Option, StudyResult, register_experiment
+
+__all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
+           "compare_controllers", "compare", "REFERENCE_CONTROLLER"]
+
+#: The controllers of the ``compare`` experiment: the SMC as built (the default), the
+#: paper's continuous design, the baselines and the conventional SMC.
+COMPARED = ("discrete", "continuous", "kanayama", "pure-pursuit", "lqr", "smc-sign",
+            "smc-boundary")
+#: The SMC the verdict is about (the package's default controller).
+REFERENCE_CONTROLLER = "discrete"
+#: Paths and rates of the ``compare`` experiment.
+COMPARE_PATHS = ("line", "sine", "function", "l-turn")
+COMPARE_RATES = (100.0, 1000.0)
+#: Route runs last this long after the route's end, s (it arrives and stops).
+ROUTE_SETTLE = 2.0
+#: Samples of ``Controller.step`` timed for the compute time per step.
+TIMED_STEPS = 300
+
+
+class ComparisonRow(NamedTuple):
+    """One controller in one case (SI units; the Monte Carlo values are medians)."""
+
+    path: str
+    controller: str
+    rate_hz: float
+    case: str               # "nominal" or "monte carlo"
+    runs: int
+    failures: int           # diverged or lost (late error above LOST_TRACKING)
+    late_error: float       # late max position error, m (median over the vehicles)
+    late_error_q95: float   # its 95th percentile, m (the nominal value for one vehicle)
+    rms_error: float        # RMS position error over the run, m
+    chattering: float       # mean of the wheels' total variation rate, V/s
+    energy: float           # electrical energy, J
+    peak_voltage: float     # V
+    saturation_time: float  # time either wheel is at the limit, s
+    step_time_us: float     # median compute time of Controller.step (Python), us
+
+
+def _median(values, ok) -> float:
+    v = np.asarray(values, dtype=float)[ok]
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else math.nan
+
+
+def _quantile(values, ok, q: float) -> float:
+    v = np.asarray(values, dtype=float)[ok]
+    v = np.where(np.isfinite(v), v, math.inf)
+    return float(np.quantile(v, q)) if v.size else math.nan
+
+
+def _step_time(config: RunConfig) -> float:
+    """Median wall time of one ``Controller.step`` along the path, us."""
+    from ..control.baseline import reference_motion
+    from ..paths.base import reference_at
+
+    ctrl = config.build_controller()
+    T = config.dt
+    calls = []
+    for k in range(TIMED_STEPS):
+        t = k * T
+        m = reference_motion(*reference_at(config.reference, t), 0.0)
+        x = State(m.x + 0.01, m.y - 0.01, m.theta + 0.01, m.v, m.dv, m.omega, m.domega)
+        start = time.perf_counter()
+        ctrl.step(t, x)
+        calls.append(time.perf_counter() - start)
+    return float(np.median(calls) * 1e6)
+
+
+def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float
+         ) -> ComparisonRow:
+    m = res.metrics
+    ok = ~res.diverged
+    with np.errstate(invalid="ignore"):
+        sat = np.fmax(m["saturation_time_left"], m["saturation_time_right"])
+    return ComparisonRow(
+        path, name, config.rate_hz, case, res.runs, int(np.count_nonzero(res.failed)),
+        _median(m["position_error_late_max"], ok),
+        _quantile(m["position_error_late_max"], np.ones(res.runs, bool), 0.95),
+        _median(m["position_error_rms"], ok),
+        _median(0.5 * (m["chattering_left"] + m["chattering_right"]), ok),
+        _median(m["electrical_energy"], ok), _median(m["peak_voltage"], ok),
+        _median(sat, ok), step_us)
+
+
+def _for_controller(config: RunConfig, name: str) -> RunConfig:
+    """``config`` with controller ``name`` (and the law it fixes, if any)."""
+    spec = controller_spec(name)
+    changes: dict[str, Any] = {"controller": name}
+    if "law" in spec.options:
+        changes["law"] = spec.options["law"]
+    return dataclasses.replace(config, **changes)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Controllers side by side: one :class:`ComparisonRow` per controller and case.
+
+    Attributes
+    ----------
+    rows : tuple of ComparisonRow
+        In the order run.
+    reference_controller : str
+        The controller the verdict is about.
+    """
+
+    rows: tuple
+    reference_controller: str = REFERENCE_CONTROLLER
+
+    def to_frame(self):
+        """The rows as a pandas DataFrame (one column per field of :class:`ComparisonRow`)."""
+        import pandas as pd
+
+        return pd.DataFrame(list(self.rows), columns=list(ComparisonRow._fields))
+
+    def verdict(self) -> dict:
+        """Where the reference controller wins and where it does not, from the numbers.
+
+        In each case (path, rate, nominal or Monte Carlo) the controllers are ranked by
+        failures, then by late error (the nominal value; the 95th percentile over the
+        Monte Carlo). A controller *beats* the reference where it ranks above it.
+
+        Returns
+        -------
+        dict
+            ``cases``: the number of cases; ``wins``: cases the reference controller ranks
+            first in; ``best``: the first-ranked controller per case; ``beaten``: per
+            case the controllers that beat the reference with both values; ``firsts``:
+            per controller, the cases it ranks first in; ``calmer_where_beaten``,
+            ``less_energy_where_beaten``, ``lower_peak_where_beaten``: the cases where the
+            reference chatters less, uses less electrical energy, or has a lower peak
+            voltage than every controller that beats it.
+        """
+        ref = self.reference_controller
+        groups: dict[tuple, list[ComparisonRow]] = {}
+        for r in self.rows:
+            groups.setdefault((r.path, r.rate_hz, r.case), []).append(r)
+        best, beaten, wins = {}, [], 0
+        calmer = frugal = gentler = 0
+        for key, rows in groups.items():
+            def score(r: ComparisonRow):
+                err = r.late_error if r.case == "nominal" else r.late_error_q95
+                return (r.failures, err if math.isfinite(err) else math.inf)
+
+            ranked = sorted(rows, key=score)
+            label = f"{key[0]} @ {key[1]:g} Hz, {key[2]}"
+            best[label] = ranked[0].controller
+            mine = [r for r in rows if r.controller == ref]
+            if not mine:
+                continue
+            me = mine[0]
+            if ranked[0].controller == ref or score(ranked[0]) == score(me):
+                wins += 1
+            better = [r for r in ranked if score(r) < score(me)]
+            if better:
+                beaten.append({"case": label, "ours": list(score(me)),
+                               "by": [{"controller": r.controller,
+                                       "failures": r.failures, "error": score(r)[1]}
+                                      for r in better]})
+                calmer += all(me.chattering < r.chattering for r in better)
+                frugal += all(me.energy < r.energy for r in better)
+                gentler += all(me.peak_voltage < r.peak_voltage for r in better)
+        firsts = {name: sum(1 for b in best.values() if b == name)
+                  for name in dict.fromkeys(r.controller for r in self.rows)}
+        return {"reference": ref, "cases": len(groups), "wins": wins, "best": best,
+                "firsts": firsts, "beaten": beaten, "calmer_where_beaten": int(calmer),
+                "less_energy_where_beaten": int(frugal),
+                "lower_peak_where_beaten": int(gentler)}
+
+    def plot(self):
+        """Late error against chattering, one marker per controller and case.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from ..report.plots import plot_comparison
+
+        return plot_comparison(self)
+
+
+def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPARED,
+                        path: str | None = None, nominal: bool = True) -> Comparison:
+    """Run ``config`` for each of ``controllers``: nominal vehicle and Monte Carlo.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case: path, rate, duration, nominal vehicle, sensors, and for the Monte Carlo
+        its ``runs``, ``uncertainty``, ``disturbance`` and ``x0_spread``. Its controller
+        is replaced by each of ``controllers`` (with the law a controller fixes).
+    controllers : sequence of str
+        Registered controllers.
+    path : str, optional
+        The path's label in the rows (default: the reference's name).
+    nominal : bool
+        Also run the nominal vehicle alone (no parameter error, no load, no spread).
+
+    Returns
+    -------
+    Comparison
+
+    Raises
+    ------
+    ParameterError
+        An unknown or repeated controller, no controller, or a setpoint reference.
+    """
+    names = list(controllers)
+    if not names:
+        raise ParameterError("controllers: give at least one")
+    for name in names:
+        controller_spec(name)
+    if len(set(names)) != len(names):
+        raise ParameterError(f"controllers: {', '.join(names)} names one twice")
+    if is_setpoint(config.reference):
+        raise ParameterError("compare needs a path, not a setpoint")
+    label = path or reference_name(config.reference)
+    rows = []
+    for name in names:
+        cfg = _for_controller(config, name)
+        step_us = _step_time(cfg)
+        if nominal:
+            one = dataclasses.replace(cfg, runs=1, uncertainty=Uncertainty(),
+                                      disturbance=Disturbance(), x0_spread=(0.0, 0.0))
+            rows.append(_row(label, name, "nominal", one, montecarlo(one), step_us))
+        if config.runs > 1:
+            rows.append(_row(label, name, "monte carlo", cfg, montecarlo(cfg), step_us))
+    return Comparison(tuple(rows), REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in names
+                      else names[0])
+
+
+def _reference(name: str):
+    if name == "l-turn":
+        route = make_route(name)
+        return route, route.end_time + ROUTE_SETTLE
+    return make_trajectory(name), 20.0
+
+
+@register_experiment(
+    "compare", "Is sliding mode worth it? The SMC against the baselines, same harness",
+    runs=Option(1000, Interval(1, 1e6, low_open=False, high_open=False),
+                "vehicles of each Monte Carlo", integer=True),
+    uncertainty=Option(0.2, Interval(0.0, 0.9, low_open=False, high_open=False),
+                       "relative parameter error of the Monte Carlo (uniform half-width)"),
+    load=Option(0.1, Interval(0.0, 10.0, low_open=False, high_open=False),
+                "constant load torque per wheel of the Monte Carlo, N m"),
+    seed=Option(0, Interval(0, 2 ** 31, low_open=False), "random seed", integer=True))
+def compare(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
+            seed: int = 0) -> StudyResult:
+    """Every controller of :data:`COMPARED` on :data:`COMPARE_PATHS` at
+    :data:`COMPARE_RATES`, from rest at the origin, exact state, improved law for the SMC.
+
+    Parameters
+    ----------
+    runs : int
+        Vehicles of each Monte Carlo.
+    uncertainty : float
+        Relative error of every physical parameter (uniform).
+    load : float
+        Constant load torque per wheel, N m.
+    seed : int
+        Seed of the draws (the same vehicles for every controller).
+
+    Returns
+    -------
+    StudyResult
+        ``rows``: every :class:`ComparisonRow` as a dict; ``verdict``:
+        :meth:`Comparison.verdict`; ``data["comparison"]``: the :class:`Comparison`.
+    """
+    rows: list = []
+    for name in COMPARE_PATHS:
+        ref, duration = _reference(name)
+        for rate in COMPARE_RATES:
+            config = RunConfig(reference=ref, rate_hz=rate, duration=duration, seed=seed,
+                               runs=runs, uncertainty=Uncertainty(uncertainty),
+                               disturbance=Disturbance("constant", load))
+            rows += compare_controllers(config, path=name).rows
+    result = Comparison(tuple(rows))
+    metrics = {"controllers": list(COMPARED), "paths": list(COMPARE_PATHS),
+               "rates_hz": list(COMPARE_RATES), "runs": int(runs),
+               "uncertainty": uncertainty, "load_torque": load, "seed": int(seed),
+               "lost_tracking": LOST_TRACKING,
+               "rows": [r._asdict() for r in rows], "verdict": result.verdict()}
+    return StudyResult("compare", metrics, {"comparison": result})

@@ -1,0 +1,559 @@
+"""The AGV, its controllers and their closed loop as python-control systems.
+
+* :func:`drive_ss`: the linear drive (Eq 33) as a continuous-time :func:`control.ss`,
+  states ``v, dv_dt, theta, omega, domega_dt`` (m/s, m/s^2, rad, rad/s, rad/s^2), inputs
+  ``u_left, u_right`` (V), outputs the states; :func:`drive_ss_discrete`: its exact
+  zero-order-hold discretisation (:func:`control.sample_system`, ``method="zoh"``), the
+  linear part of :class:`~agvsmc.plant.DiscretePlant`.
+* :func:`plant_system`: the full nonlinear vehicle as a discrete-time
+  :func:`control.nlsys` whose update is exactly :func:`agvsmc.plant.plant_step`: states
+  and outputs ``X, Y, theta, v, dv_dt, omega, domega_dt``, inputs ``u_left, u_right`` (and,
+  with ``load=True``, the load torques ``load_left, load_right``).
+* :func:`controller_system`: any controller (any entry of
+  :data:`agvsmc.control.CONTROLLERS`) as a discrete-time :func:`control.nlsys`: inputs the
+  measured ``X .. domega_dt`` (the plant's output names), outputs ``u_left, u_right`` (or
+  any :class:`~agvsmc.control.ControlOutput` signals), state the controller's memory
+  flattened to floats (:func:`memory_vector`).
+* :func:`closed_loop`: :func:`control.interconnect` of the two (signals connected by
+  name); :func:`initial_state` is its state at rest at a pose. Simulated with
+  :func:`control.input_output_response` at ``t_k = k T`` it reproduces
+  :func:`agvsmc.simulate` to rounding.
+
+Discrete-time semantics (python-control): the output at sample ``k`` is a function of the
+state and the input at ``k``; the update gives the state at ``k + 1``. The controller's
+output is its ``kernel_step`` of (memory ``k``, the reference at ``t_k``, measured state
+``k``) and its update is the memory that step returns, so the controller has direct
+feedthrough and the plant (output = state) has none, as in the simulator: the voltages
+computed at ``t_k`` are held over ``[t_k, t_k + T)``.
+
+This module alone imports python-control (``pip install agvsmc[control]``);
+docs/interop-control.md has a worked example.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any, Sequence
+
+import numpy as np
+
+try:
+    import control as ct
+except ImportError as exc:  # pragma: no cover - exercised by a test with control hidden
+    raise ImportError("agvsmc.interop.control needs python-control (>= 0.10.1): "
+                      "pip install agvsmc[control]") from exc
+if not hasattr(ct, "nlsys"):  # pragma: no cover - python-control before 0.10
+    raise ImportError(f"agvsmc.interop.control needs python-control >= 0.10.1 (found "
+                      f"{getattr(ct, '__version__', '?')}): pip install agvsmc[control]")
+
+from ..control.base import NO_REFERENCE, ControlOutput, Controller
+from ..errors import NumericalError, ParameterError
+from ..paths.base import is_setpoint, reference_at
+from ..plant.discrete import DiscretePlant, plant_step
+from ..plant.frames import wrap_angle_scalar
+from ..plant.vehicle import STATE_NAMES, State, VehicleParams, linear_model
+from ..validation import POSITIVE, check_instance, check_real
+
+__all__ = ["DRIVE_STATES", "VOLTAGES", "LOADS", "SIGNALS", "drive_ss", "drive_ss_discrete",
+           "plant_system", "controller_system", "closed_loop", "initial_state",
+           "memory_vector", "memory_from_vector"]
+
+#: States (and outputs) of :func:`drive_ss`: m/s, m/s^2, rad, rad/s, rad/s^2.
+DRIVE_STATES = ("v", "dv_dt", "theta", "omega", "domega_dt")
+#: The armature voltages, V: the plant's inputs, the controller's outputs.
+VOLTAGES = ("u_left", "u_right")
+#: Load torque on each driven wheel, N m (``plant_system(load=True)``): it acts as the
+#: armature voltage ``-k_R T_load``, as :class:`agvsmc.Disturbance` does in the simulator.
+LOADS = ("load_left", "load_right")
+#: The signals a controller block can output (:class:`~agvsmc.control.ControlOutput`).
+SIGNALS = ControlOutput._fields
+
+#: Kernel results remembered per controller block (python-control evaluates the output
+#: several times per sample while it resolves the interconnection, then the update).
+_CACHE_SIZE = 8
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _vehicle(vehicle: Any, name: str = "vehicle") -> VehicleParams:
+    return VehicleParams() if vehicle is None else check_instance(vehicle, VehicleParams, name)
+
+
+def _period(dt: Any) -> float:
+    return check_real(dt, "dt", POSITIVE)
+
+
+def _name(name: Any) -> str:
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"name must be a non-empty string, got {_show(name)}")
+    return name
+
+
+def _controller(controller: Any) -> Controller:
+    if not isinstance(controller, Controller):
+        raise ParameterError(f"controller must be a Controller instance (e.g. "
+                             f"RunConfig(...).build_controller()), got {_show(controller)}")
+    return controller
+
+
+def _signals(signals: Any) -> tuple[str, ...]:
+    names = ", ".join(SIGNALS)
+    if isinstance(signals, (str, bytes)) or not isinstance(signals, Sequence) or not signals:
+        raise ParameterError(f"signals must be a non-empty sequence of names from {names}; "
+                             f"got {_show(signals)}")
+    for s in signals:
+        if not isinstance(s, str) or s not in SIGNALS:
+            raise ParameterError(f"signals: unknown signal {_show(s)}; choose from {names}")
+    if len(set(signals)) != len(signals):
+        raise ParameterError(f"signals must not repeat a name, got {_show(tuple(signals))}")
+    return tuple(signals)
+
+
+# --- the linear drive ---------------------------------------------------------------------
+
+def drive_ss(vehicle: VehicleParams | None = None, *, name: str = "drive"):
+    """The linear drive (Eq 33) as a continuous-time state-space system.
+
+    ``d/dt [v, dv/dt, theta, omega, domega/dt] = A [...] + B [u_L, u_R]``
+    (:func:`agvsmc.plant.linear_model`), every state an output.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The vehicle (default: the paper's).
+    name : str
+        The system's name.
+
+    Returns
+    -------
+    control.StateSpace
+        States and outputs :data:`DRIVE_STATES` (m/s, m/s^2, rad, rad/s, rad/s^2), inputs
+        :data:`VOLTAGES` (V), ``dt = 0``.
+
+    Raises
+    ------
+    ParameterError
+        ``vehicle`` not a :class:`~agvsmc.plant.VehicleParams`, or a bad ``name``.
+    """
+    p = _vehicle(vehicle)
+    A, B = linear_model(p)
+    return ct.ss(A, B, np.eye(5), np.zeros((5, 2)), states=list(DRIVE_STATES),
+                 inputs=list(VOLTAGES), outputs=list(DRIVE_STATES), name=_name(name))
+
+
+def drive_ss_discrete(vehicle: VehicleParams | None = None, *, dt: float,
+                      name: str = "drive"):
+    """The exact zero-order-hold discretisation of :func:`drive_ss` for the period ``dt``.
+
+    ``x[k+1] = A_d x[k] + B_d u[k]`` with the voltages held over ``dt``; ``A_d`` is the
+    block diagonal of :attr:`DiscretePlant.phi_v <agvsmc.plant.DiscretePlant>` and
+    ``phi_a``, the columns of ``B_d`` are ``gam_v`` and ``-+gam_a`` (``u'_1 = u_L + u_R``,
+    ``u'_2 = u_R - u_L``).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The vehicle (default: the paper's).
+    dt : float
+        Sample period, s (> 0).
+    name : str
+        The system's name.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete time (``dt``), signals as :func:`drive_ss`.
+
+    Raises
+    ------
+    ParameterError
+        A bad ``vehicle``, ``dt`` or ``name``.
+    """
+    T = _period(dt)
+    name = _name(name)
+    return ct.sample_system(drive_ss(vehicle, name=name), T, method="zoh", name=name)
+
+
+# --- the plant ----------------------------------------------------------------------------
+
+def plant_system(vehicle: VehicleParams | None = None, *, dt: float, load: bool = False,
+                 name: str = "plant"):
+    """The full nonlinear vehicle as a discrete-time python-control system.
+
+    Its update is :func:`agvsmc.plant.plant_step` on
+    :meth:`DiscretePlant.from_params(vehicle, dt) <agvsmc.plant.DiscretePlant.from_params>`:
+    the exact propagation over one period with the inputs held, the one the simulator uses.
+    Its output is its state (no feedthrough).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        The (true) vehicle (default: the paper's).
+    dt : float
+        Sample period, s (> 0).
+    load : bool
+        Add the inputs :data:`LOADS`, the load torque on each wheel (N m, held over the
+        period; a positive load opposes the motion): the applied voltage is then
+        ``u - k_R T_load``, as for :class:`agvsmc.Disturbance` in the simulator.
+    name : str
+        The system's name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete time (``dt``); states and outputs ``X, Y, theta, v, dv_dt, omega,
+        domega_dt`` (m, m, rad, m/s, m/s^2, rad/s, rad/s^2; :class:`~agvsmc.plant.State`),
+        inputs ``u_left, u_right`` (V) [, ``load_left, load_right`` (N m)].
+
+    Raises
+    ------
+    ParameterError
+        A bad ``vehicle``, ``dt``, ``load`` or ``name``, or a drive too stiff for ``dt``.
+    """
+    p = _vehicle(vehicle)
+    T = _period(dt)
+    if not isinstance(load, (bool, np.bool_)):
+        raise ParameterError(f"load must be True or False, got {_show(load)}")
+    dp = DiscretePlant.from_params(p, T)
+    k_R = p.k_R
+
+    if load:
+        def update(t, x, u, params):
+            u_l, u_r, load_l, load_r = u.tolist()
+            return np.array(plant_step(dp, State(*x.tolist()), u_l - k_R * load_l,
+                                       u_r - k_R * load_r))
+    else:
+        def update(t, x, u, params):
+            u_l, u_r = u.tolist()
+            return np.array(plant_step(dp, State(*x.tolist()), u_l, u_r))
+
+    inputs = list(VOLTAGES) + (list(LOADS) if load else [])
+    return ct.nlsys(update, None, states=list(STATE_NAMES), inputs=inputs,
+                    outputs=list(STATE_NAMES), dt=T, name=_name(name))
+
+
+# --- the controller's memory as a state vector --------------------------------------------
+
+def _leaf_kind(value: Any) -> str | None:
+    if isinstance(value, (bool, np.bool_)):
+        return "bool"
+    if isinstance(value, numbers.Integral):
+        return "int"
+    if isinstance(value, numbers.Real):
+        return "float"
+    return None
+
+
+def _layout(template: Any, path: str, names: list) -> Any:
+    """The names of the leaves of ``template`` (appended to ``names``) and a function that
+    rebuilds a record of its structure and field types from an iterator of floats."""
+    kind = _leaf_kind(template)
+    if kind == "bool":
+        names.append(path)
+        return lambda it: next(it) != 0.0
+    if kind == "int":
+        names.append(path)
+        return lambda it: int(next(it))
+    if kind == "float":
+        names.append(path)
+        return lambda it: float(next(it))
+    if isinstance(template, tuple):
+        cls = type(template)
+        fields = getattr(cls, "_fields", None)
+        if fields is not None:
+            parts = [_layout(v, f"{path}_{f}" if path else f, names)
+                     for f, v in zip(fields, template)]
+            return lambda it: cls(*[part(it) for part in parts])
+        parts = [_layout(v, f"{path}[{i}]", names) for i, v in enumerate(template)]
+        return lambda it: tuple([part(it) for part in parts])
+    raise ParameterError(f"controller: memory entry {path or '(the memory)'} is "
+                         f"{type(template).__name__}; a state holds numbers (bool, int, "
+                         f"float) and tuples of them")
+
+
+class _Memory:
+    """The layout of a controller's memory: names of the flattened entries, rebuild."""
+
+    __slots__ = ("names", "build", "size")
+
+    def __init__(self, template: Any):
+        if not isinstance(template, tuple):
+            raise ParameterError(f"controller: initial_memory() must return a NamedTuple, "
+                                 f"got {type(template).__name__}")
+        names: list[str] = []
+        self.build = _layout(template, "", names)
+        self.names = names
+        self.size = len(names)
+
+    def flatten(self, memory: Any) -> np.ndarray:
+        out: list[float] = []
+        try:
+            _flatten_into(memory, out)
+        except (TypeError, ValueError):
+            raise ParameterError(f"controller: a memory must hold numbers and tuples of "
+                                 f"them, got {_show(memory)}") from None
+        if len(out) != self.size:
+            raise ParameterError(f"controller: the memory has {len(out)} entries, the initial "
+                                 f"memory {self.size}")
+        return np.array(out, dtype=float)
+
+    def rebuild(self, values: Sequence[float]) -> Any:
+        return self.build(iter(values))
+
+
+def _flatten_into(value: Any, out: list) -> None:
+    if isinstance(value, tuple):
+        for v in value:
+            _flatten_into(v, out)
+    else:
+        out.append(float(value))
+
+
+def memory_vector(controller: Controller, memory: Any = None) -> np.ndarray:
+    """A controller's memory as the state vector of :func:`controller_system`.
+
+    Every number of the memory record (nested records and tuples depth first) as a float:
+    a flag as 0 or 1, an integer exactly (up to 2**53).
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller (its :meth:`~agvsmc.control.Controller.initial_memory` is the
+        template).
+    memory : NamedTuple, optional
+        A memory of that controller (default: its initial memory).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+
+    Raises
+    ------
+    ParameterError
+        Not a controller, or ``memory`` not shaped as the initial memory.
+    """
+    ctrl = _controller(controller)
+    template = ctrl.initial_memory()
+    return _Memory(template).flatten(template if memory is None else memory)
+
+
+def memory_from_vector(controller: Controller, vector: Any) -> Any:
+    """The controller's memory record from a state vector of :func:`controller_system`
+    (the inverse of :func:`memory_vector`; field types as in the initial memory).
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller.
+    vector : array_like, shape (n,)
+        The flattened memory.
+
+    Returns
+    -------
+    NamedTuple
+        Of the type of ``controller.initial_memory()``.
+
+    Raises
+    ------
+    ParameterError
+        Not a controller, or ``vector`` of the wrong length.
+    """
+    layout = _Memory(_controller(controller).initial_memory())
+    try:
+        values = np.asarray(vector, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"vector must be {layout.size} numbers (the controller's "
+                             f"memory), got {_show(vector)}") from None
+    if values.size != layout.size:
+        raise ParameterError(f"vector must have {layout.size} entries (the controller's "
+                             f"memory), got {values.size}")
+    return layout.rebuild(values.tolist())
+
+
+# --- the controller -----------------------------------------------------------------------
+
+def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAGES,
+                      name: str = "controller"):
+    """A controller as a discrete-time python-control system (period ``controller.dt``).
+
+    At sample ``k`` (time ``t``, as python-control passes it) the output is the
+    controller class's ``kernel_step(design, memory[k], t, measured[k], xd, yd)`` with the
+    reference's derivatives ``xd, yd`` at ``t`` (:func:`agvsmc.paths.reference_at`;
+    none for a setpoint), and the update is the memory that step returns. The kernel is
+    deterministic; its result is remembered for the few evaluations python-control makes
+    per sample.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller, e.g. ``RunConfig(...).build_controller()`` or
+        :func:`agvsmc.make_controller`; its current memory is not used (the system's state
+        is the memory, :func:`memory_vector` gives the initial one).
+    signals : sequence of str
+        Outputs, from :data:`SIGNALS` (default ``u_left, u_right``, V). A signal the
+        controller leaves NaN (e.g. ``x_d`` for a setpoint) makes an interconnection
+        fail: python-control sums every output into every input through its
+        connection matrix.
+    name : str
+        The system's name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete time; inputs ``X, Y, theta, v, dv_dt, omega, domega_dt`` (the measured
+        state, SI units), outputs ``signals``, states the memory entries
+        (:func:`memory_vector`; names: the record's field names, ``outer_inner`` for a
+        nested record, ``field[i]`` for a tuple).
+
+    Raises
+    ------
+    ParameterError
+        Not a controller, a memory that is not numbers and tuples, bad ``signals`` or
+        ``name``.
+
+    Notes
+    -----
+    If the control law overflows, the outputs are NaN (as in the simulator's loop); the
+    update then raises :class:`~agvsmc.NumericalError` (in an interconnection
+    python-control usually stops first, reporting an algebraic loop: NaN never compares
+    equal).
+    """
+    ctrl = _controller(controller)
+    signals = _signals(signals)
+    layout = _Memory(ctrl.initial_memory())
+    name = _name(name)
+    design = ctrl.design
+    kernel = type(ctrl).kernel_step
+    reference = ctrl.reference
+    setpoint = is_setpoint(reference)
+    picks = [SIGNALS.index(s) for s in signals]
+    failed = ControlOutput(*([math.nan] * len(SIGNALS)))
+    cache: dict = {}
+
+    def evaluate(t, x, u):
+        key = (t, x.tobytes(), u.tobytes())
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+        t = float(t)
+        memory = layout.rebuild(x.tolist())
+        measured = State(*u.tolist())
+        xd, yd = (NO_REFERENCE, NO_REFERENCE) if setpoint else reference_at(reference, t)
+        try:
+            out, new = kernel(design, memory, t, measured, xd, yd)
+            new_x = layout.flatten(new)
+        except (OverflowError, ZeroDivisionError):
+            out, new_x = failed, np.array(x, dtype=float)
+        if len(cache) >= _CACHE_SIZE:
+            cache.clear()
+        hit = cache[key] = (np.array([out[j] for j in picks]), out, new_x, measured)
+        return hit
+
+    def output(t, x, u, params):
+        return evaluate(t, x, u)[0]
+
+    def update(t, x, u, params):
+        _, out, new_x, measured = evaluate(t, x, u)
+        if not math.isfinite(out.u_left + out.u_right):
+            state = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, measured))
+            raise NumericalError(f"controller: non-finite voltages at t = {float(t):g} s "
+                                 f"for state {state}")
+        return new_x
+
+    return ct.nlsys(update, output, states=list(layout.names), inputs=list(STATE_NAMES),
+                    outputs=list(signals), dt=ctrl.dt, name=name)
+
+
+# --- the closed loop ----------------------------------------------------------------------
+
+def closed_loop(controller: Controller, *, plant: VehicleParams | None = None,
+                load: bool = False, signals: Sequence[str] = VOLTAGES,
+                name: str = "closed_loop"):
+    """The plant and the controller interconnected (:func:`control.interconnect`).
+
+    The subsystems are :func:`plant_system` (named ``plant``, the true vehicle) and
+    :func:`controller_system` (named ``controller``), connected by signal name: the plant's
+    outputs ``X .. domega_dt`` to the controller's inputs, the controller's ``u_left,
+    u_right`` to the plant's. The state is the plant's 7 then the controller's memory
+    (:func:`initial_state`). Simulated with :func:`control.input_output_response` on the
+    times ``t_k = k * controller.dt`` it is :func:`agvsmc.simulate` with exact sensors,
+    no noise (and the same load).
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller (its ``vehicle`` is the nominal design, its ``dt`` the
+        sample period).
+    plant : VehicleParams, optional
+        The true vehicle (default: the controller's nominal ``vehicle``).
+    load : bool
+        Inputs :data:`LOADS`, the load torque on each wheel, N m (default: no input).
+    signals : sequence of str
+        The controller's outputs (:func:`controller_system`), also outputs of the loop.
+    name : str
+        The system's name.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Discrete time; outputs ``X, Y, theta, v, dv_dt, omega, domega_dt`` (SI units; the
+        heading not wrapped) then ``signals``; inputs none or ``load_left, load_right``.
+
+    Raises
+    ------
+    ParameterError
+        A bad ``controller``, ``plant``, ``load``, ``signals`` or ``name``.
+    """
+    ctrl = _controller(controller)
+    true = ctrl.vehicle if plant is None else check_instance(plant, VehicleParams, "plant")
+    signals = _signals(signals)
+    name = _name(name)
+    if "u_left" not in signals or "u_right" not in signals:
+        raise ParameterError("signals of a closed loop must include u_left and u_right "
+                             f"(the plant's inputs), got {_show(signals)}")
+    P = plant_system(true, dt=ctrl.dt, load=load, name="plant")
+    C = controller_system(ctrl, signals=signals, name="controller")
+    inputs = list(LOADS) if load else []
+    return ct.interconnect([P, C], inputs=inputs, outputs=list(STATE_NAMES) + list(signals),
+                           dt=ctrl.dt, name=name)
+
+
+def initial_state(controller: Controller, x0: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """The state of :func:`closed_loop` at the start of a run.
+
+    Parameters
+    ----------
+    controller : Controller
+        The controller of the loop (its initial memory).
+    x0 : sequence of 3 or 7 numbers
+        The pose ``(X, Y, theta)`` (m, m, rad) at rest, the heading wrapped to
+        ``(-pi, pi]`` as :func:`agvsmc.simulate` does; or a full
+        :class:`~agvsmc.plant.State` (taken as given).
+
+    Returns
+    -------
+    ndarray, shape (7 + n,)
+        The plant's state then :func:`memory_vector` of the initial memory.
+
+    Raises
+    ------
+    ParameterError
+        Not a controller, or ``x0`` not 3 or 7 finite numbers.
+    """
+    ctrl = _controller(controller)
+    if isinstance(x0, (str, bytes)) or not isinstance(x0, Sequence) and not isinstance(
+            x0, np.ndarray):
+        raise ParameterError(f"x0 must be X,Y,THETA (3 numbers) or a State (7), got "
+                             f"{_show(x0)}")
+    if len(x0) not in (3, 7):
+        raise ParameterError(f"x0 must be X,Y,THETA (3 numbers) or a State (7), got "
+                             f"{len(x0)} entries")
+    names = ("X", "Y", "theta") if len(x0) == 3 else STATE_NAMES
+    values = [check_real(v, f"x0 entry {n}") for n, v in zip(names, x0)]
+    if len(values) == 3:
+        values = [values[0], values[1], wrap_angle_scalar(values[2]), 0.0, 0.0, 0.0, 0.0]
+    return np.concatenate([np.array(values, dtype=float), memory_vector(ctrl)])

@@ -25,11 +25,12 @@ reproduce: $(VENV)/.installed
 test: $(VENV)/.installed-test
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
-bench: $(VENV)/.installed
+bench: $(VENV)/.installed-test
 	$(BIN)/python benchmarks/bench_reaching.py
 	$(BIN)/python benchmarks/bench_controller.py
 	$(BIN)/python benchmarks/bench_batch.py
 	$(BIN)/python benchmarks/bench_sensing.py
+	$(BIN)/python benchmarks/bench_gym.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis build src/*.egg-info

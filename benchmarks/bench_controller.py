@@ -3,7 +3,8 @@
 Run by `make bench`; the numbers are reported, never asserted in tests.
 
 * `SMCController.step` cost in pure Python, median and 99th percentile, measured inside
-  a real closed loop (the plant stepped between calls, untimed).
+  a real closed loop (the plant stepped between calls, untimed); the same for the
+  baseline controllers.
 * The digital targets (2e-4 m at 1 kHz, 1.5e-3 m at 100 Hz) on the sine (Eq 54), 20 s,
   improved law, 24 V limit, from rest at the origin: late error (max position error over
   [10, 20] s) of both controller designs at 1 kHz and 100 Hz.
@@ -53,6 +54,9 @@ def main() -> None:
         med, p99 = step_times(name)
         print(f"  step() {name:<16s} median {med:6.2f} us   p99 {p99:6.2f} us   "
               f"(target: median <= 20 us)")
+    for name in ("kanayama", "pure-pursuit", "lqr"):  # the baselines (docs/baselines.md)
+        med, p99 = step_times(name)
+        print(f"  step() {name:<16s} median {med:6.2f} us   p99 {p99:6.2f} us   (baseline)")
     ref = make_trajectory("sine")
     print("  sine, 20 s, improved law: late error = max position error over [10, 20] s")
     for mode in ("discrete", "discrete-nominal", "continuous"):

@@ -17,7 +17,7 @@ from agvsmc.control.baseline import (BaselineTuning, DriveMemory, drive_design,
                                      drive_feedforward, drive_step, pi_gains,
                                      reference_motion, tracking_errors)
 from agvsmc.control.inner_loop import wheel_voltages
-from agvsmc.control.lqr import _zoh, error_model, lqr_gains
+from agvsmc.control.lqr import error_model, lqr_gains, lqr_weights
 from agvsmc.control.pure_pursuit import arc_point
 from agvsmc.paths.base import reference_at, sample_reference
 from agvsmc.plant.discrete import DiscretePlant, plant_step
@@ -148,14 +148,31 @@ def test_kanayama_gain_rule_places_the_lateral_modes():
 
 
 def test_kanayama_law_against_its_formula():
+    """Both laws of Kanayama's paper and the first step's voltages, written out here."""
     ctrl = make_controller("kanayama", SINE)
     d = ctrl.design
     xd, yd = reference_at(SINE, 1.0)
     m = reference_motion(xd, yd, 0.0)
-    x = State(m.x - 0.1, m.y + 0.05, m.theta + 0.2, 1.0, 0.0, 0.1, 0.0)
+    x = State(m.x - 1e-3, m.y + 5e-4, m.theta + 2e-3, m.v - 1e-3, 0.0, m.omega + 2e-4, 0.0)
     out = ctrl.step_detail(1.0, x)
-    ex, ey, eth = tracking_errors(x.X, x.Y, x.theta, m.x, m.y, m.theta)
-    assert out.v_d == pytest.approx(m.v * math.cos(eth) + d.kx * ex, rel=1e-14)
+    c, s = math.cos(x.theta), math.sin(x.theta)
+    ex = c * (m.x - x.X) + s * (m.y - x.Y)
+    ey = -s * (m.x - x.X) + c * (m.y - x.Y)
+    eth = m.theta - x.theta
+    v_c = m.v * math.cos(eth) + 1.0 * ex                              # K_x = 1
+    w_c = m.omega + m.v * (1.0 * ey + 2.0 * math.sin(eth))            # K_y = 1, K_theta = 2
+    assert out.v_d == pytest.approx(v_c, rel=1e-14)
+    # the drive: back-EMF at the command, inertia of the path, PI with empty integrators
+    beta_v, beta_a = 2 * P.k_e / P.r, P.k_e * P.l / P.r
+    kp_v = 2 * 100.0 * P.S_v * P.k_R - beta_v
+    kp_a = 2 * 100.0 * P.S_theta * P.k_R - beta_a
+    u1 = (beta_v * v_c + P.k_R * P.S_v * m.dv + P.k_T * P.S_v * m.ddv
+          + kp_v * (v_c - x.v))
+    u2 = (beta_a * w_c + P.k_R * P.S_theta * m.domega + P.k_T * P.S_theta * m.ddomega
+          + kp_a * (w_c - x.omega))
+    assert (out.u_left, out.u_right) == pytest.approx(((u1 - u2) / 2, (u1 + u2) / 2),
+                                                      rel=1e-12)
+    assert max(abs(out.u_left), abs(out.u_right)) < P.u_max  # (not clipped)
 
 
 def test_arc_point_lies_on_the_circle():
@@ -178,20 +195,27 @@ def test_pure_pursuit_lookahead_follows_the_gain_rule():
     assert ctrl.design.lookahead == pytest.approx(math.sqrt(2.0) / 0.5)
 
 
-def test_lqr_gains_are_python_controls_dlqr():
+def test_lqr_gains_are_python_controls_dlqr_for_the_rule():
+    """The gains are python-control's dlqr of the weights on scipy's own zero-order hold,
+    and the weights put each channel's slowest mode at the position rate."""
     import control
+    from scipy.signal import cont2discrete
 
-    tune = BaselineTuning()
-    for rate in (100.0, 1000.0):
-        k1, k2 = lqr_gains(P, rate, tune)
-        A1, B1, A2, B2 = error_model(P, tune.design_speed)
-        r = np.array([[1.0 / (2 * P.u_max) ** 2]])
-        for (A, B), K, q in (((A1, B1), k1, [1e4, 100.0, 0.0]),
-                             ((A2, B2), k2, [1e4, 400.0, 4.0, 0.0])):
-            Ad, Bd = _zoh(A, B, 1.0 / rate)
-            ref, _, _ = control.dlqr(Ad, Bd, np.diag(q), r)
-            np.testing.assert_allclose(K, np.ravel(ref), rtol=1e-7)
-            assert np.all(np.abs(np.linalg.eigvals(Ad - Bd @ np.array([K]))) < 1.0)
+    for tune in (BaselineTuning(), BaselineTuning(position_rate=2.0, lqr_heading=0.1)):
+        for rate in (100.0, 1000.0):
+            k1, k2 = lqr_gains(P, rate, tune)
+            Q1, Q2, r = lqr_weights(P, rate, tune)
+            assert r[0, 0] == 1.0 / (2 * P.u_max) ** 2
+            assert Q1[1, 1] == tune.lqr_speed ** -2 and Q2[1, 1] == tune.lqr_heading ** -2
+            A1, B1, A2, B2 = error_model(P, tune.design_speed)
+            for A, B, K, Q in ((A1, B1, k1, Q1), (A2, B2, k2, Q2)):
+                n = A.shape[0]
+                Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, 1))), 1.0 / rate,
+                                           method="zoh")
+                ref, _, _ = control.dlqr(Ad, Bd, Q, r)
+                np.testing.assert_allclose(K, np.ravel(ref), rtol=1e-7)
+                z = np.abs(np.linalg.eigvals(Ad - Bd @ np.array([K])))
+                assert -math.log(z.max()) * rate == pytest.approx(tune.position_rate, rel=1e-6)
 
 
 def test_lqr_error_model_is_the_linearised_plant():
@@ -277,12 +301,26 @@ def test_conventional_smc_is_the_constant_law_with_the_switching_gain():
     for name, switching in (("smc-sign", "sign"), ("smc-boundary", "boundary")):
         config = RunConfig(reference=SINE, controller=name)
         ctrl = config.build_controller()
-        assert config.law == ConstantLaw() and ctrl.law == ConstantLaw()
+        assert config.effective_law == ConstantLaw() and ctrl.law == ConstantLaw()
+        assert config.as_dict()["law"] == {"name": "constant", "params": {"k": 1.5}}
         assert (ctrl.mode, ctrl.switching, ctrl.estimator) == ("continuous", switching, "none")
     with pytest.raises(ParameterError) as err:
         RunConfig(reference=SINE, controller="smc-sign", law=make_law("power"))
     assert str(err.value) == ("law: the controller smc-sign uses the constant law; for another "
                               "law choose another controller (e.g. continuous-switching)")
+
+
+def test_a_law_fixed_by_one_controller_does_not_leak_into_the_others():
+    """A configuration of an smc-sign run (its summary.json says law = constant) compared
+    with the SMC: the SMC runs the default law, as in a run of its own."""
+    from agvsmc.studies.compare import compare_controllers
+
+    fixed = RunConfig.from_dict(RunConfig(reference=CIRCLE, controller="smc-sign",
+                                          duration=2.0).as_dict())
+    assert fixed.law == ConstantLaw()
+    row = compare_controllers(fixed, controllers=["discrete"]).rows[0]
+    alone = simulate(CIRCLE, duration=2.0).metrics
+    assert row.late_error == alone["position_error_late_max"]
 
 
 def test_every_baseline_is_registered():
@@ -337,31 +375,45 @@ def test_the_single_run_is_the_controller_objects_loop():
 
 # ---------------------------------------------------------------- the energy metric
 
-def test_electrical_energy_is_the_integral_of_u_times_i():
-    """Against a fine quadrature of u i over each hold: the motor torques from the
-    accelerations (T_L + T_R = S_v dv/dt, T_R - T_L = S_theta domega/dt, the exact plant
-    over 50 sub-steps) plus the load, i = T / k_e; and the energy balance."""
+def test_electrical_energy_balances_losses_stored_energy_and_load_work():
+    """Energy conservation, independent of the metric's formula: the supply's int u i dt
+    equals the copper losses int R i^2 dt (R = k_R k_e), the change of the inductors'
+    L i^2 / 2 (L = k_T k_e), the kinetic energy gained and the work against the load
+    (i = T / k_e, the motor torques T_L + T_R = S_v dv/dt + 2 T_load, T_R - T_L =
+    S_theta domega/dt), integrated over 40 sub-steps of each hold."""
     from scipy.integrate import trapezoid
 
-    T, n, load, sub = 1e-2, 200, 0.1, 50
-    res = simulate(SINE, controller="smc-sign", rate_hz=100.0, duration=n * T,
-                   disturbance=Disturbance("constant", load))  # chattering: every hold differs
+    T, n, load, sub = 1e-2, 300, 0.1, 40
+    res = simulate(SINE, controller="smc-boundary", rate_hz=100.0, duration=n * T,
+                   disturbance=Disturbance("constant", load))
     dp = DiscretePlant.from_params(P, T / sub)
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    energy = 0.0
+    R, L = P.k_R * P.k_e, P.k_T * P.k_e
+
+    def currents(x):
+        return ((0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt) + load) / P.k_e,
+                (0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt) + load) / P.k_e)
+
+    i0 = currents(x)
+    copper, distance = 0.0, 0.0
     for k in range(n):
         u_l, u_r = res.u_left[k], res.u_right[k]
-        p = []
+        loss, speed = [], []
         for j in range(sub + 1):
-            t_l = 0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt) + load
-            t_r = 0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt) + load
-            p.append((u_l * t_l + u_r * t_r) / P.k_e)
+            i_l, i_r = currents(x)
+            loss.append(R * (i_l ** 2 + i_r ** 2))
+            speed.append(x.v)
             if j < sub:
                 x = plant_step(dp, x, u_l - P.k_R * load, u_r - P.k_R * load)
-        energy += trapezoid(p, dx=T / sub)
-    assert res.metrics["electrical_energy"] == pytest.approx(energy, rel=1e-3)
-    # more than the kinetic energy gained (the rest: resistive losses and the load)
-    assert energy > 0.5 * (P.S_v / P.r) * res.v[-1] ** 2
+        copper += trapezoid(loss, dx=T / sub)
+        distance += trapezoid(speed, dx=T / sub)
+    i1 = currents(x)
+    inductors = 0.5 * L * (i1[0] ** 2 + i1[1] ** 2 - i0[0] ** 2 - i0[1] ** 2)
+    kinetic = 0.5 * (P.S_v / P.r) * x.v ** 2 + 0.5 * (P.S_theta * P.l / (2 * P.r)) * x.omega ** 2
+    work = load * 2.0 * distance / P.r  # both wheels turn through distance / r
+    assert res.metrics["electrical_energy"] == pytest.approx(copper + inductors + kinetic
+                                                             + work, rel=1e-4)
+    assert copper > 0.1 * res.metrics["electrical_energy"]  # every term matters here
 
 
 # ---------------------------------------------------------------- command line
@@ -386,3 +438,18 @@ def test_cli_refuses_an_unknown_baseline_setting(cli, tmp_path):
                          "--baseline", "gain=2", "--out", tmp_path / "x")
     assert code == 2 and err.count("\n") == 1 and "gain" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_cli_montecarlo_runs_a_baseline(cli, tmp_path):
+    import pandas as pd
+
+    code, out, err = cli("montecarlo", "--trajectory", "sine", "--controller", "pure-pursuit",
+                         "--runs", "4", "--uncertainty", "0.2", "--duration", "10",
+                         "--out", tmp_path / "m", "--quiet")
+    assert code == 0
+    runs = pd.read_parquet(tmp_path / "m" / "runs.parquet")
+    again = run_montecarlo(SINE, runs=4, uncertainty=Uncertainty(0.2), duration=10.0,
+                           controller="pure-pursuit")
+    np.testing.assert_array_equal(runs["position_error_late_max"],
+                                  again.metrics["position_error_late_max"])
+    assert np.all(runs["position_error_late_max"] < 0.05)

@@ -202,7 +202,7 @@ def test_compare_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["compare"]
     rows = m["rows"]
-    assert len(rows) == 7 * 4 * 2 * 2 and m["runs"] == 10
+    assert len(rows) == 11 * 4 * 2 * 2 and m["runs"] == 10
     # one row recomputed: kanayama on the sine at 100 Hz, Monte Carlo
     row = next(r for r in rows if (r["path"], r["controller"], r["rate_hz"], r["case"])
                == ("sine", "kanayama", 100.0, "monte carlo"))
@@ -238,6 +238,12 @@ def test_compare_command_writes_its_files(cli, tmp_path):
     assert code == 0 and out.endswith("(see compare.md)\n")
     frame = pd.read_csv(tmp_path / "c" / "compare.csv")
     assert list(frame["controller"]) == ["kanayama", "kanayama", "lqr", "lqr"]
+    # the spelling: smc is the SMC as built
+    code, out, err = cli("compare", "--trajectory", "circle", "--controllers", "smc,lqr",
+                         "--runs", "1", "--duration", "2", "--out", tmp_path / "s", "--json")
+    assert code == 0 and json.loads(out)["controllers"] == ["smc", "lqr"]
+    assert list(pd.read_csv(tmp_path / "s" / "compare.csv")["controller"]) == ["discrete",
+                                                                              "lqr"]
     assert list(frame["case"]) == ["nominal", "monte carlo"] * 2
     assert set(frame["runs"]) == {1, 3} and set(frame["rate_hz"]) == {200.0}
     summary = json.loads((tmp_path / "c" / "compare.json").read_text())
@@ -252,6 +258,7 @@ def test_compare_command_writes_its_files(cli, tmp_path):
     (["--controllers", "discrete,,lqr"], "--controllers: expected NAME,..., got "
                                          "'discrete,,lqr'"),
     (["--controllers", "lqr,lqr"], "controllers: lqr, lqr names one twice"),
+    (["--controllers", "smc,discrete"], "controllers: smc, discrete names one twice"),
     (["--runs", "0"], "runs must be in [1, 1e+06], got 0"),
 ])
 def test_compare_command_refuses_bad_input(cli, tmp_path, args, message):

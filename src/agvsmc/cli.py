@@ -143,6 +143,7 @@ def _experiments_epilog() -> str:
 
 def _run_epilog(montecarlo: bool) -> str:
     from .control import CONTROLLERS, BaselineTuning, Gains, RobustTuning
+    from .control.base import CONTROLLER_ALIASES
     from .sensing import EstimatorTuning
     from .paths import ROUTES, TRAJECTORIES
     from .plant import VehicleParams
@@ -155,6 +156,8 @@ def _run_epilog(montecarlo: bool) -> str:
               "  e.g. --x \"t\" --y \"sin(0.5*t) + 0.5*t + 1\"", "",
               "controllers (--controller):"]
     lines += _entries(((name, spec.description) for name, spec in CONTROLLERS.items()), 12)
+    lines += _entries(((alias, f"the same as {name}") for alias, name
+                       in CONTROLLER_ALIASES.items()), 12)
     lines += ["", "controller gains (--gain NAME=VALUE):"]
     lines += _entries(Gains.parameter_docs().items(), 6)
     lines += ["", "vehicle parameters (--vehicle NAME=VALUE):"]
@@ -316,15 +319,18 @@ def build_parser() -> argparse.ArgumentParser:
                     "--controllers, on the nominal vehicle and in a Monte Carlo of --runs "
                     "uncertain vehicles (defaults: 1000 vehicles, +-20 %% on every parameter, "
                     "a constant 0.1 N m load: --disturbance constant:0.1), with the same "
-                    "metrics for every controller and a verdict on --controllers' first SMC "
-                    "(discrete if listed). --controller is ignored. Writes DIR/compare.csv "
+                    "metrics for every controller and a verdict on discrete (the SMC as "
+                    "built, also smc) if listed, else on the first of --controllers. The "
+                    "switching gains of the switching designs are sized for the case "
+                    "(docs/robust.md) unless --robust or --config gives them. Writes "
+                    "DIR/compare.csv "
                     "(one row per controller and case), DIR/compare.json (the rows, the "
                     "verdict and the case), DIR/compare.png (late error against chattering) "
                     "and DIR/compare.md (all or nothing). docs/baselines.md.",
         epilog=_run_epilog(True), formatter_class=raw)
     cmp.add_argument("--controllers", metavar="NAME,...", default=",".join(COMPARED),
-                     help=f"comma-separated registered controllers (default "
-                          f"{','.join(COMPARED)})")
+                     help=f"comma-separated registered controllers, smc for discrete "
+                          f"(default {','.join(COMPARED)})")
     cmp.add_argument("--runs", type=integer, default=1000, metavar="N",
                      help="vehicles of the Monte Carlo, 1 (nominal only) to 1000000 "
                           "(default 1000)")
@@ -628,7 +634,9 @@ def _cmd_compare(args) -> int:
     from .output import check_targets, figure_png, to_json
     from .report.sections import comparison_section
     from .sim import batch_engine_ready
-    from .studies.compare import compare_controllers
+    from dataclasses import replace
+
+    from .studies.compare import compare_controllers, sized_switching_gains
 
     names = ("compare.csv", "compare.json", "compare.png", "compare.md")
     _output_options(args)
@@ -636,11 +644,15 @@ def _cmd_compare(args) -> int:
     controllers = [c.strip() for c in args.controllers.split(",")]
     if not all(controllers):
         raise UsageError(f"--controllers: expected NAME,..., got {args.controllers!r}")
+    if "controller" in args.given:
+        raise UsageError("--controller: compare runs each of --controllers")
     if args.config is None and "disturbance" not in args.given:
         args.disturbance = COMPARE_LOAD  # (not a parser default: the parent's is shared)
     config = _config(args, montecarlo=True)
     for name in controllers:
         controller_spec(name)  # an unknown name before anything runs
+    if "robust" not in args.given and args.config is None:  # the recipe of docs/robust.md
+        config = replace(config, robust=sized_switching_gains(config))
     for name in controllers:
         if not batch_engine_ready(name):
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
@@ -649,8 +661,7 @@ def _cmd_compare(args) -> int:
     result = compare_controllers(config, controllers=controllers)
     table = io.StringIO()
     result.to_frame().to_csv(table, index=False)
-    section = comparison_section(result, config.runs, _uncertainty_label(config),
-                                 config.disturbance.amplitude)
+    section = comparison_section(result)
     files = {"compare.csv": table.getvalue(),
              "compare.json": to_json({"config": config.as_dict(), "controllers": controllers,
                                       "rows": [r._asdict() for r in result.rows],
@@ -664,11 +675,6 @@ def _cmd_compare(args) -> int:
         f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n")
     _finish(args.out, files, text)
     return 0
-
-
-def _uncertainty_label(config) -> float:
-    """The largest relative parameter error of a configuration (for the report's text)."""
-    return max(config.uncertainty.relative().values())
 
 
 def _cmd_reproduce(args) -> int:

@@ -34,7 +34,7 @@ from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
 from ..validation import Interval, check_instance, check_real
 
-__all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS",
+__all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS", "CONTROLLER_ALIASES",
            "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
            "MAX_RATE_HZ", "check_state", "NO_REFERENCE"]
 
@@ -275,6 +275,8 @@ class ControllerSpec:
 
 #: Registered controllers by name (``controller=`` of simulate, ``--controller``).
 CONTROLLERS: dict[str, ControllerSpec] = {}
+#: Other names of registered controllers: ``smc`` is the SMC as built (``discrete``).
+CONTROLLER_ALIASES: dict[str, str] = {"smc": "discrete"}
 
 
 def register_controller(name: str, cls: type, *, description: str, **options: Any) -> None:
@@ -304,7 +306,7 @@ def controller_spec(name: str) -> ControllerSpec:
     Parameters
     ----------
     name : str
-        A name of :data:`CONTROLLERS`.
+        A name of :data:`CONTROLLERS` or of :data:`CONTROLLER_ALIASES`.
 
     Returns
     -------
@@ -315,7 +317,8 @@ def controller_spec(name: str) -> ControllerSpec:
     ParameterError
         For an unknown name (the message lists the registered ones).
     """
-    spec = CONTROLLERS.get(name) if isinstance(name, str) else None
+    spec = CONTROLLERS.get(CONTROLLER_ALIASES.get(name, name)) if isinstance(name, str) \
+        else None
     if spec is None:
         raise ParameterError(f"unknown controller {name!r}; choose from "
                              f"{', '.join(CONTROLLERS)}")

@@ -45,7 +45,7 @@ __all__ = ["BaselineTuning", "BaselineController", "CascadeController", "Referen
            "CASCADE_START"]
 
 #: The drive loops' bandwidth is at most this times the sample rate, rad/s per Hz
-#: (``omega_b T <= 0.3``: about 20 samples per closed-loop time constant, the rule of
+#: (``omega_b T <= 0.3``: about 20 samples per period at the bandwidth, the rule of
 #: thumb of Astrom and Wittenmark, *Computer-Controlled Systems*, Sec 7.2).
 MAX_BANDWIDTH_PER_SAMPLE = 0.3
 
@@ -62,8 +62,8 @@ class BaselineTuning(Validated):
     The position-error modes of every controller decay at ``position_rate`` (the SMC's
     outer loop: ``kx = ky = 1 1/s``), linearised at ``design_speed``; the wheel-speed
     loops close at ``drive_bandwidth`` (capped at ``0.3`` times the sample rate); the LQR
-    weights follow Bryson's rule from the largest acceptable errors below and the supply
-    limit.
+    weighs the other errors by Bryson's rule from the largest acceptable errors below and
+    the supply limit, and its position errors so that they decay at ``position_rate``.
     """
 
     label = "baseline"
@@ -74,8 +74,6 @@ class BaselineTuning(Validated):
     drive_bandwidth: float = param(100.0, Interval(1e-1, 1e5, low_open=False,
                                                    high_open=False),
                                    "wheel-speed loop bandwidth, rad/s (at most 0.3 rate)")
-    lqr_position: float = param(0.01, Interval(1e-6, 1e3, low_open=False, high_open=False),
-                                "LQR: largest acceptable position error, m")
     lqr_heading: float = param(0.05, Interval(1e-6, 10.0, low_open=False, high_open=False),
                                "LQR: largest acceptable heading error, rad")
     lqr_speed: float = param(0.1, Interval(1e-6, 1e3, low_open=False, high_open=False),
@@ -234,7 +232,9 @@ def pi_gains(inertia: float, k_R: float, back_emf: float, bandwidth: float
     Returns
     -------
     k_p, k_i : float
-        ``k_p = max(2 omega_b S k_R - beta, 0)``, ``k_i = omega_b^2 S k_R``.
+        ``k_p = max(2 omega_b S k_R - beta, 0)``, ``k_i = omega_b^2 S k_R``. Below
+        ``omega_b = beta / (2 S k_R)`` the back-EMF alone damps more than the double pole
+        needs: ``k_p = 0`` and the poles are no longer double.
     """
     a = inertia * k_R
     return max(2.0 * bandwidth * a - back_emf, 0.0), bandwidth * bandwidth * a
@@ -261,7 +261,8 @@ def drive_design(vehicle: VehicleParams, rate_hz: float, tuning: BaselineTuning)
     beta_v, beta_a = 2.0 * p.k_e / p.r, p.k_e * p.l / p.r
     kp_v, ki_v = pi_gains(p.S_v, p.k_R, beta_v, wb)
     kp_a, ki_a = pi_gains(p.S_theta, p.k_R, beta_a, wb)
-    # tracking time T_t = sqrt(T_i T_s) ~ T_i / 2 for these loops: 1 / omega_b
+    # back-calculation tracking time T_t = 1 / omega_b: half the integral time
+    # T_i = k_p / k_i = 2 / omega_b (Astrom and Hagglund take T_t below T_i)
     return DriveDesign(1.0 / rate_hz, p.u_max, p.k_T * p.S_v, p.k_R * p.S_v, beta_v,
                        p.k_T * p.S_theta, p.k_R * p.S_theta, beta_a, kp_v, ki_v, kp_a, ki_a,
                        wb)

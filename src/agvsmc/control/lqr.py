@@ -12,15 +12,18 @@ speed ``v`` (Eq 3-4 and Eq 33), split into two channels:
   ``de_theta/dt = e_omega`` and the attitude channel of Eq 32 driven by ``delta u'_2``.
 
 Each is discretised exactly (zero-order hold at the sample rate) and closed by the
-discrete LQR gain (Riccati equation, :func:`scipy.linalg.solve_discrete_are`) with
-Bryson's weights: ``Q = diag(1 / e_max^2)`` for the largest acceptable errors of
-:class:`~agvsmc.control.baseline.BaselineTuning` (the accelerations unweighted) and
-``R = 1 / (2 u_max)^2`` (the range of ``u'_1``, ``u'_2``). The voltages are the
+discrete LQR gain (Riccati equation, :func:`scipy.linalg.solve_discrete_are`). The
+weights follow the gain rule of :class:`~agvsmc.control.baseline.BaselineTuning`:
+Bryson's ``1 / e_max^2`` on the heading, speed and yaw-rate errors (the accelerations
+unweighted) and ``R = 1 / (2 u_max)^2`` (the range of ``u'_1``, ``u'_2``); the weight on
+the position error is the one that makes the channel's slowest mode decay at the
+position rate, as every controller's position-error modes do. The voltages are the
 feedforward along the path (:func:`.baseline.drive_feedforward`) plus ``-K e``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -36,7 +39,7 @@ from .baseline import (BaselineController, BaselineTuning, DriveDesign, drive_de
 from .inner_loop import saturate, wheel_voltages
 
 __all__ = ["LQRController", "LQRDesign", "LQRMemory", "lqr_step", "lqr_gains",
-           "error_model"]
+           "lqr_weights", "error_model", "slowest_rate"]
 
 
 class LQRDesign(NamedTuple):
@@ -96,8 +99,56 @@ def _dlqr(A, B, Q, R) -> np.ndarray:
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
 
-def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, tuple]:
-    """The discrete LQR gains of both channels (Bryson's weights).
+def slowest_rate(A: np.ndarray, B: np.ndarray, K: np.ndarray, T: float) -> float:
+    """The decay rate of the slowest mode of the sampled loop ``x+ = (A_d - B_d K) x``, 1/s.
+
+    Parameters
+    ----------
+    A, B : ndarray
+        A channel's discrete model (:func:`error_model` after the zero-order hold).
+    K : ndarray, shape (1, n)
+        Its gain.
+    T : float
+        Sample period, s.
+
+    Returns
+    -------
+    float
+        ``min(-ln |z|) / T`` over the closed-loop eigenvalues ``z``.
+    """
+    z = np.abs(np.linalg.eigvals(A - B @ K))
+    return float(-np.log(np.max(z)) / T) if np.all(z > 0) else math.inf
+
+
+def _position_weight(A, B, Q, r, T: float, rate: float) -> float:
+    """The position weight that puts the slowest mode at ``rate`` (a root of the rate
+    against the weight's logarithm, which it grows with)."""
+    from scipy.optimize import brentq
+
+    def excess(log_q):
+        Qq = Q.copy()
+        Qq[0, 0] = 10.0 ** log_q
+        return slowest_rate(A, B, _dlqr(A, B, Qq, r), T) - rate
+
+    lo, hi = -12.0, 16.0
+    top = excess(hi)
+    if top < 0.0:
+        raise ParameterError(f"lqr: no position weight makes the slowest mode decay at "
+                             f"{rate:g} 1/s at {1.0 / T:g} Hz (at most {top + rate:.3g} 1/s)")
+    if excess(lo) >= 0.0:
+        return 10.0 ** lo
+    return 10.0 ** brentq(excess, lo, hi, xtol=1e-9, rtol=1e-12)
+
+
+@functools.lru_cache(maxsize=64)
+def lqr_weights(vehicle, rate_hz: float, tuning: BaselineTuning
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The LQR weights of both channels, by the gain rule.
+
+    Bryson's ``1 / e_max^2`` on the heading, speed and yaw-rate errors (the accelerations
+    unweighted) and ``1 / (2 u_max)^2`` on the voltage; the weight on each channel's
+    position error is the one that makes its slowest closed-loop mode decay at
+    ``tuning.position_rate`` (the rate of every controller's position-error modes).
 
     Parameters
     ----------
@@ -106,7 +157,46 @@ def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     rate_hz : float
         Sample rate, Hz.
     tuning : BaselineTuning
-        Design speed and the largest acceptable errors.
+        Position rate, design speed and the largest acceptable errors.
+
+    Returns
+    -------
+    Q_along, Q_across, R : ndarray
+        Shapes (3, 3), (4, 4), (1, 1) (memoised: do not modify).
+
+    Raises
+    ------
+    ParameterError
+        If the supply limit is zero, or no position weight reaches the position rate.
+    """
+    T = 1.0 / rate_hz
+    A1, B1, A2, B2 = error_model(vehicle, tuning.design_speed)
+    if not vehicle.u_max > 0:
+        raise ParameterError("lqr: the vehicle's u_max must be positive (Bryson's weight "
+                             "on the voltages is 1 / (2 u_max)^2)")
+    r = np.array([[1.0 / (2.0 * vehicle.u_max) ** 2]])
+    Q1 = np.diag([0.0, tuning.lqr_speed ** -2, 0.0])
+    Q2 = np.diag([0.0, tuning.lqr_heading ** -2, tuning.lqr_yaw_rate ** -2, 0.0])
+    try:
+        Q1[0, 0] = _position_weight(*_zoh(A1, B1, T), Q1, r, T, tuning.position_rate)
+        Q2[0, 0] = _position_weight(*_zoh(A2, B2, T), Q2, r, T, tuning.position_rate)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ParameterError(f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with "
+                             f"these weights ({exc})") from None
+    return Q1, Q2, r
+
+
+def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, tuple]:
+    """The discrete LQR gains of both channels for :func:`lqr_weights`.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The nominal vehicle.
+    rate_hz : float
+        Sample rate, Hz.
+    tuning : BaselineTuning
+        Position rate, design speed and the largest acceptable errors.
 
     Returns
     -------
@@ -116,23 +206,13 @@ def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     Raises
     ------
     ParameterError
-        If the Riccati equation has no stabilising solution for these weights.
+        As :func:`lqr_weights`.
     """
     T = 1.0 / rate_hz
     A1, B1, A2, B2 = error_model(vehicle, tuning.design_speed)
-    r = np.array([[1.0 / (2.0 * vehicle.u_max) ** 2]]) if vehicle.u_max > 0 else None
-    if r is None:
-        raise ParameterError("lqr: the vehicle's u_max must be positive (Bryson's weight "
-                             "on the voltages is 1 / (2 u_max)^2)")
-    Q1 = np.diag([tuning.lqr_position ** -2, tuning.lqr_speed ** -2, 0.0])
-    Q2 = np.diag([tuning.lqr_position ** -2, tuning.lqr_heading ** -2,
-                  tuning.lqr_yaw_rate ** -2, 0.0])
-    try:
-        K1 = _dlqr(*_zoh(A1, B1, T), Q1, r)
-        K2 = _dlqr(*_zoh(A2, B2, T), Q2, r)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ParameterError(f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with "
-                             f"these weights ({exc})") from None
+    Q1, Q2, r = lqr_weights(vehicle, rate_hz, tuning)
+    K1 = _dlqr(*_zoh(A1, B1, T), Q1, r)
+    K2 = _dlqr(*_zoh(A2, B2, T), Q2, r)
     return tuple(float(k) for k in K1[0]), tuple(float(k) for k in K2[0])
 
 

@@ -453,6 +453,10 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
     paths = list(dict.fromkeys(r.path for r in rows))
     top_rate = max(r.rate_hz for r in rows)
     markers = "osD^vP*X"
+    from matplotlib import colormaps
+
+    palette = [f"C{j}" for j in range(10)] if len(controllers) <= 10 else list(
+        colormaps["tab20"].colors)
     fig = Figure(figsize=(5.5 * len(cases) + 2.5, 5.0), layout="constrained")
     axes = fig.subplots(1, len(cases), squeeze=False)[0]
     ceiling = 10 * LOST_TRACKING
@@ -463,7 +467,7 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
             err = r.late_error if case == "nominal" else r.late_error_q95
             chat = r.chattering if math.isfinite(r.chattering) and r.chattering > 0 else 1e-3
             lost = r.failures > 0 or not math.isfinite(err)
-            color = f"C{controllers.index(r.controller) % 10}"
+            color = palette[controllers.index(r.controller) % len(palette)]
             marker = "x" if lost else markers[paths.index(r.path) % len(markers)]
             filled = r.rate_hz == top_rate
             ax.loglog(chat, min(err, ceiling) if math.isfinite(err) else ceiling, marker,
@@ -475,7 +479,7 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
         ax.set_title("nominal vehicle" if case == "nominal" else
                      f"Monte Carlo ({max(r.runs for r in rows)} vehicles)")
         ax.grid(True, which="both", alpha=0.3)
-    handles = [axes[0].plot([], [], "o", color=f"C{j % 10}", label=name)[0]
+    handles = [axes[0].plot([], [], "o", color=palette[j % len(palette)], label=name)[0]
                for j, name in enumerate(controllers)]
     handles += [axes[0].plot([], [], markers[j % len(markers)], color="grey",
                              markerfacecolor="none", label=name)[0]

@@ -599,22 +599,24 @@ def sensing_section(res: StudyResult) -> Section:
 @_section("compare", "compare.png")
 def compare_section(res: StudyResult) -> Section:
     """The SMC against the baselines: one table, the figure and the verdict."""
-    m = res.metrics
-    comparison = res.data["comparison"]
-    return comparison_section(comparison, m["runs"], m["uncertainty"], m["load_torque"])
+    gains = res.metrics["switching_gains"]
+    return comparison_section(res.data["comparison"], note=(
+        "The switching gains of the switching designs (continuous-switching, "
+        "continuous-boundary, smc-sign, smc-boundary) are sized per path by the recipe of "
+        "docs/robust.md (K_speed, K_attitude): " + ", ".join(
+            f"{path} {g['K_speed']:g}, {g['K_attitude']:g}" for path, g in gains.items())
+        + "."))
 
 
-def comparison_section(comparison, runs: int, uncertainty: float, load: float) -> Section:
+def comparison_section(comparison, *, note: str = "") -> Section:
     """A comparison (:class:`agvsmc.studies.compare.Comparison`) as a report section.
 
     Parameters
     ----------
     comparison : Comparison
-        The rows.
-    runs : int
-        Vehicles of each Monte Carlo.
-    uncertainty, load : float
-        Its relative parameter error and load torque (N m).
+        The rows, the controller of the verdict and the case.
+    note : str
+        A sentence to add to the description.
 
     Returns
     -------
@@ -632,7 +634,8 @@ def comparison_section(comparison, runs: int, uncertainty: float, load: float) -
           fmt(r.late_error), fmt(r.late_error_q95), fmt(r.rms_error), fmt(r.chattering),
           fmt(r.energy), fmt(r.peak_voltage), fmt(r.saturation_time), fmt(r.step_time_us)]
          for r in rows], align="lrllrrrrrrrrr")
-    lines = [f"The SMC as built ({ref}) ranks first in {v['wins']} of {v['cases']} cases "
+    who = f"The SMC as built ({ref})" if ref == "discrete" else ref
+    lines = [f"{who} ranks first in {v['wins']} of {v['cases']} cases "
              "(ranked by failures, then by the late error: the nominal value, the 95th "
              "percentile over the Monte Carlo)."]
     if v["beaten"]:
@@ -656,12 +659,11 @@ def comparison_section(comparison, runs: int, uncertainty: float, load: float) -
         "## Is sliding mode worth it? (the SMC against the baselines)", "",
         "![Comparison](compare.png)", "",
         "Every controller in the same harness: same vehicle, voltage limit, rate, metrics and "
-        "batch engine, from rest at the origin, exact state. Gains by one rule for every "
-        "controller (docs/baselines.md). Nominal: the nominal vehicle, no load. Monte Carlo: "
-        f"{runs} vehicles, every physical parameter within +-{100 * uncertainty:g} % "
-        f"(uniform), {load:g} N m load on each wheel; the values are medians but the 95th "
-        "percentile. Late error = max position error over the second half of the run; "
-        f"a vehicle fails if it diverges or its late error exceeds {LOST_TRACKING:g} m. Step = "
-        "median compute time of one `Controller.step` in Python.", "",
+        "batch engine, gains by one rule for every controller (docs/baselines.md). "
+        f"{comparison.case} The Monte Carlo values are medians but the 95th percentile. "
+        "Late error = max position error over the second half of the run; a vehicle fails "
+        f"if it diverges or its late error exceeds {LOST_TRACKING:g} m. Step = median "
+        "compute time of the control law (`kernel_step`, Python) along the path. "
+        + note, "",
         *table, "", "Verdict:", "", *lines])
     return Section(text, {"compare.png": fig})

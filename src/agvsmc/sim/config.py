@@ -312,15 +312,14 @@ class RunConfig(Validated):
     def _check(self) -> None:
         check_reference(self.reference)
         spec = controller_spec(self.controller)
+        object.__setattr__(self, "controller", spec.name)  # an alias: the registered name
         if not isinstance(self.law, ReachingLaw):
             raise ParameterError(f"law must be a ReachingLaw, got {self.law!r}")
         fixed = spec.options.get("law")
-        if fixed is not None and self.law != fixed:
-            if self.law != ImprovedLaw():
-                raise ParameterError(f"law: the controller {self.controller} uses the "
-                                     f"{fixed.name} law; for another law choose another "
-                                     f"controller (e.g. continuous-switching)")
-            object.__setattr__(self, "law", fixed)  # the default gives way to it
+        if fixed is not None and self.law not in (fixed, ImprovedLaw()):
+            raise ParameterError(f"law: the controller {self.controller} uses the "
+                                 f"{fixed.name} law; for another law choose another "
+                                 f"controller (e.g. continuous-switching)")
         for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
             if abs(value) > MAX_POSITION:
                 raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
@@ -364,6 +363,12 @@ class RunConfig(Validated):
 
         return (self.x0[0], self.x0[1], wrap_angle_scalar(self.x0[2]))
 
+    @property
+    def effective_law(self) -> ReachingLaw:
+        """The law the controller runs: :attr:`law`, or the one its registration fixes
+        (``smc-sign``, ``smc-boundary``: the constant law)."""
+        return controller_spec(self.controller).options.get("law", self.law)
+
     def build_controller(self):
         """The controller this configuration designs (nominal vehicle)."""
         spec = controller_spec(self.controller)
@@ -375,7 +380,7 @@ class RunConfig(Validated):
         out = {
             "reference": describe_reference(self.reference),
             "controller": self.controller,
-            "law": {"name": self.law.name, "params": self.law.as_dict()},
+            "law": {"name": self.effective_law.name, "params": self.effective_law.as_dict()},
             "vehicle": self.vehicle.as_dict(),
             "gains": self.gains.as_dict(),
             "robust": self.robust.as_dict(),

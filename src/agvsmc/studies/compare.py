@@ -19,24 +19,32 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from ..control.base import controller_spec
+from ..control.robust import Envelope, RobustTuning, disturbance_bounds
 from ..errors import ParameterError
+from ..laws.improved import ImprovedLaw
 from ..paths.base import is_setpoint, reference_name
 from ..paths.trajectories import make_trajectory
 from ..paths.waypoints import make_route
 from ..plant.vehicle import State
-from ..sim.config import Disturbance, RunConfig, Uncertainty
+from ..sensing.estimator import EstimatorTuning
+from ..sensing.sensors import Sensors
+from ..sim.config import Disturbance, Noise, RunConfig, Uncertainty
+from ..sim.engine import run_single
 from ..sim.results import LOST_TRACKING
 from ..sim.simulate import montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
 
 __all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
-           "compare_controllers", "compare", "REFERENCE_CONTROLLER"]
+           "compare_controllers", "compare", "REFERENCE_CONTROLLER", "sized_switching_gains",
+           "describe_case"]
 
-#: The controllers of the ``compare`` experiment: the SMC as built (the default), the
-#: paper's continuous design, the baselines and the conventional SMC.
-COMPARED = ("discrete", "continuous", "kanayama", "pure-pursuit", "lqr", "smc-sign",
-            "smc-boundary")
+#: The controllers of the ``compare`` experiment, every one of the package: the SMC as
+#: built (the default) and its variants (docs/robust.md), the baselines and the
+#: conventional SMC (docs/baselines.md).
+COMPARED = ("discrete", "discrete-nominal", "continuous", "continuous-switching",
+            "continuous-boundary", "continuous-eso", "kanayama", "pure-pursuit", "lqr",
+            "smc-sign", "smc-boundary")
 #: The SMC the verdict is about (the package's default controller).
 REFERENCE_CONTROLLER = "discrete"
 #: Paths and rates of the ``compare`` experiment.
@@ -44,8 +52,8 @@ COMPARE_PATHS = ("line", "sine", "function", "l-turn")
 COMPARE_RATES = (100.0, 1000.0)
 #: Route runs last this long after the route's end, s (it arrives and stops).
 ROUTE_SETTLE = 2.0
-#: Samples of ``Controller.step`` timed for the compute time per step.
-TIMED_STEPS = 300
+#: Samples of the control law timed for the compute time per step.
+TIMED_STEPS = 1000
 
 
 class ComparisonRow(NamedTuple):
@@ -64,7 +72,7 @@ class ComparisonRow(NamedTuple):
     energy: float           # electrical energy, J
     peak_voltage: float     # V
     saturation_time: float  # time either wheel is at the limit, s
-    step_time_us: float     # median compute time of Controller.step (Python), us
+    step_time_us: float     # median compute time of the control law (Python), us
 
 
 def _median(values, ok) -> float:
@@ -80,19 +88,21 @@ def _quantile(values, ok, q: float) -> float:
 
 
 def _step_time(config: RunConfig) -> float:
-    """Median wall time of one ``Controller.step`` along the path, us."""
+    """Median wall time of the control law (the controller's ``kernel_step`` in Python) at
+    :data:`TIMED_STEPS` samples spread over the run, next to the path, us."""
     from ..control.baseline import reference_motion
     from ..paths.base import reference_at
 
     ctrl = config.build_controller()
-    T = config.dt
+    step, design, memory = type(ctrl).kernel_step, ctrl.design, ctrl.initial_memory()
     calls = []
-    for k in range(TIMED_STEPS):
-        t = k * T
-        m = reference_motion(*reference_at(config.reference, t), 0.0)
+    for t in np.linspace(0.0, config.samples * config.dt, TIMED_STEPS):
+        t = float(t)
+        xd, yd = reference_at(config.reference, t)
+        m = reference_motion(xd, yd, 0.0)
         x = State(m.x + 0.01, m.y - 0.01, m.theta + 0.01, m.v, m.dv, m.omega, m.domega)
         start = time.perf_counter()
-        ctrl.step(t, x)
+        _, memory = step(design, memory, t, x, xd, yd)
         calls.append(time.perf_counter() - start)
     return float(np.median(calls) * 1e6)
 
@@ -113,13 +123,88 @@ def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float
         _median(sat, ok), step_us)
 
 
+def sized_switching_gains(config: RunConfig) -> RobustTuning:
+    """``config.robust`` with the switching gains sized for ``config``'s case.
+
+    The recipe of docs/robust.md: 1.1 times the bound of the lumped disturbance
+    (:func:`agvsmc.control.robust.disturbance_bounds`) over the operating envelope of the
+    nominal continuous closed loop on the reference (at 1 kHz) and the parameter box of
+    the case's largest relative error, with its load amplitude; rounded up to 10.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case (reference, duration, nominal vehicle, uncertainty, disturbance).
+
+    Returns
+    -------
+    RobustTuning
+
+    Raises
+    ------
+    NumericalError
+        If the nominal continuous loop diverges on the reference (no envelope).
+    """
+    nominal = dataclasses.replace(config, controller="continuous", law=ImprovedLaw(),
+                                  rate_hz=1000.0, runs=1, uncertainty=Uncertainty(),
+                                  disturbance=Disturbance(), sensors=Sensors(),
+                                  estimator=EstimatorTuning(), x0_spread=(0.0, 0.0),
+                                  noise=Noise(), plant=None)
+    run = run_single(nominal)
+    rel = max(config.uncertainty.relative().values())
+    d3, d4 = disturbance_bounds(config.vehicle, rel, abs(config.disturbance.amplitude),
+                                Envelope.of(run))
+    return dataclasses.replace(config.robust, K_speed=10.0 * math.ceil(1.1 * d3 / 10.0),
+                               K_attitude=10.0 * math.ceil(1.1 * d4 / 10.0))
+
+
+def describe_case(config: RunConfig) -> str:
+    """One sentence on what a comparison ran (start, sensors, the Monte Carlo's spread).
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case.
+
+    Returns
+    -------
+    str
+    """
+    X, Y, theta = config.pose
+    sensors = ("the exact state" if config.sensors.exact else
+               f"sensors {config.sensors.describe()} and the state estimator")
+    text = (f"From rest at ({X:g} m, {Y:g} m, {theta:g} rad), with {sensors}. Nominal: the "
+            "nominal vehicle, no load.")
+    if config.runs > 1:
+        rel = config.uncertainty.relative()
+        width = max(rel.values())
+        spread = (f"every physical parameter within +-{100 * width:g} % (uniform)"
+                  if config.uncertainty.distribution == "uniform" else
+                  f"every physical parameter with a standard deviation of {100 * width:g} % "
+                  "(normal, truncated at 3)")
+        if len(set(rel.values())) > 1:
+            spread = spread.replace("every physical parameter", "the physical parameters") \
+                .replace("within", "within up to").replace("of ", "of up to ")
+        d = config.disturbance
+        load = {"none": "no load",
+                "constant": f"a constant {d.amplitude:g} N m load on each wheel",
+                "sine": f"a sine load of {d.amplitude:g} N m at {d.frequency:g} Hz",
+                "random": f"a random load of {d.amplitude:g} N m standard deviation"}[d.kind]
+        text += f" Monte Carlo: {config.runs} vehicles, {spread}, {load}"
+        if any(config.x0_spread):
+            text += (f", start spread {config.x0_spread[0]:g} m and "
+                     f"{config.x0_spread[1]:g} rad")
+        text += "; the same vehicles for every controller."
+    return text
+
+
 def _for_controller(config: RunConfig, name: str) -> RunConfig:
-    """``config`` with controller ``name`` (and the law it fixes, if any)."""
-    spec = controller_spec(name)
-    changes: dict[str, Any] = {"controller": name}
-    if "law" in spec.options:
-        changes["law"] = spec.options["law"]
-    return dataclasses.replace(config, **changes)
+    """``config`` with controller ``name``. A law that ``config``'s own controller fixes
+    (a configuration of an ``smc-sign`` run) is not passed on: the others get the default."""
+    law = config.law
+    if law == controller_spec(config.controller).options.get("law"):
+        law = ImprovedLaw()
+    return dataclasses.replace(config, controller=name, law=law)
 
 
 @dataclass(frozen=True)
@@ -132,10 +217,13 @@ class Comparison:
         In the order run.
     reference_controller : str
         The controller the verdict is about.
+    case : str
+        What was run (:func:`describe_case`).
     """
 
     rows: tuple
     reference_controller: str = REFERENCE_CONTROLLER
+    case: str = ""
 
     def to_frame(self):
         """The rows as a pandas DataFrame (one column per field of :class:`ComparisonRow`)."""
@@ -220,7 +308,7 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
         its ``runs``, ``uncertainty``, ``disturbance`` and ``x0_spread``. Its controller
         is replaced by each of ``controllers`` (with the law a controller fixes).
     controllers : sequence of str
-        Registered controllers.
+        Registered controllers (or aliases: ``smc`` is ``discrete``).
     path : str, optional
         The path's label in the rows (default: the reference's name).
     nominal : bool
@@ -235,13 +323,12 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
     ParameterError
         An unknown or repeated controller, no controller, or a setpoint reference.
     """
-    names = list(controllers)
-    if not names:
+    given = list(controllers)
+    if not given:
         raise ParameterError("controllers: give at least one")
-    for name in names:
-        controller_spec(name)
+    names = [controller_spec(name).name for name in given]  # aliases: registered names
     if len(set(names)) != len(names):
-        raise ParameterError(f"controllers: {', '.join(names)} names one twice")
+        raise ParameterError(f"controllers: {', '.join(given)} names one twice")
     if is_setpoint(config.reference):
         raise ParameterError("compare needs a path, not a setpoint")
     label = path or reference_name(config.reference)
@@ -256,7 +343,7 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
         if config.runs > 1:
             rows.append(_row(label, name, "monte carlo", cfg, montecarlo(cfg), step_us))
     return Comparison(tuple(rows), REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in names
-                      else names[0])
+                      else names[0], describe_case(config))
 
 
 def _reference(name: str):
@@ -278,7 +365,8 @@ def _reference(name: str):
 def compare(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
             seed: int = 0) -> StudyResult:
     """Every controller of :data:`COMPARED` on :data:`COMPARE_PATHS` at
-    :data:`COMPARE_RATES`, from rest at the origin, exact state, improved law for the SMC.
+    :data:`COMPARE_RATES`, from rest at the origin, exact state, improved law for the SMC;
+    the switching gains sized per path (:func:`sized_switching_gains`).
 
     Parameters
     ----------
@@ -298,17 +386,22 @@ def compare(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
         :meth:`Comparison.verdict`; ``data["comparison"]``: the :class:`Comparison`.
     """
     rows: list = []
+    gains: dict = {}
     for name in COMPARE_PATHS:
         ref, duration = _reference(name)
         for rate in COMPARE_RATES:
             config = RunConfig(reference=ref, rate_hz=rate, duration=duration, seed=seed,
                                runs=runs, uncertainty=Uncertainty(uncertainty),
                                disturbance=Disturbance("constant", load))
+            if rate == COMPARE_RATES[0]:  # one envelope per path
+                robust = sized_switching_gains(config)
+                gains[name] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
+            config = dataclasses.replace(config, robust=robust)
             rows += compare_controllers(config, path=name).rows
-    result = Comparison(tuple(rows))
+    result = Comparison(tuple(rows), case=describe_case(config))
     metrics = {"controllers": list(COMPARED), "paths": list(COMPARE_PATHS),
                "rates_hz": list(COMPARE_RATES), "runs": int(runs),
                "uncertainty": uncertainty, "load_torque": load, "seed": int(seed),
-               "lost_tracking": LOST_TRACKING,
+               "lost_tracking": LOST_TRACKING, "switching_gains": gains,
                "rows": [r._asdict() for r in rows], "verdict": result.verdict()}
     return StudyResult("compare", metrics, {"comparison": result})

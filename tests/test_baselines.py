@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from agvsmc import (ConstantLaw, ParameterError, RunConfig, VehicleParams, make_law,
+from agvsmc import (ConstantLaw, Gains, ParameterError, RunConfig, VehicleParams, make_law,
                     make_trajectory, run_montecarlo, simulate)
 from agvsmc.control import CONTROLLERS, make_controller
 from agvsmc.control.baseline import (BaselineTuning, DriveMemory, drive_design,
@@ -453,3 +453,49 @@ def test_cli_montecarlo_runs_a_baseline(cli, tmp_path):
     np.testing.assert_array_equal(runs["position_error_late_max"],
                                   again.metrics["position_error_late_max"])
     assert np.all(runs["position_error_late_max"] < 0.05)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"controller": "kanayama", "law": make_law("power")},
+     "law: the controller kanayama does not use it (its options: baseline)"),
+    ({"controller": "lqr", "gains": Gains(kx=2.0)},
+     "gains: the controller lqr does not use it (its options: baseline)"),
+    ({"controller": "discrete", "baseline": BaselineTuning(position_rate=2.0)},
+     "baseline: the controller discrete does not use it (its options: law, gains, "
+     "feedforward, robust)"),
+])
+def test_an_option_the_controller_does_not_take_is_refused(kwargs, message):
+    with pytest.raises(ParameterError) as err:
+        RunConfig(reference=SINE, **kwargs)
+    assert str(err.value) == message
+
+
+def test_the_lqr_designs_at_every_rate():
+    """Below about 25 Hz the sampling cannot make the slowest mode decay at 1 1/s: the
+    design takes the fastest it allows (and still tracks)."""
+    from agvsmc.control.lqr import _zoh, slowest_rate
+
+    for rate in (10.0, 20.0):
+        k1, k2 = lqr_gains(P, rate, BaselineTuning())
+        A1, B1, *_ = error_model(P, 1.0)
+        assert 0.1 < slowest_rate(*_zoh(A1, B1, 1.0 / rate), np.array([k1]), 1.0 / rate) < 1.0
+    res = simulate(SINE, controller="lqr", rate_hz=10.0)
+    assert res.metrics["position_error_late_max"] < 0.05
+
+
+def test_compare_controllers_refuses_bad_input():
+    from agvsmc.studies.compare import compare_controllers
+
+    case = RunConfig(reference=SINE, duration=1.0)
+    for kwargs, message in (
+            ({"controllers": "discrete"}, "controllers must be a list of names, got "
+                                          "'discrete'"),
+            ({"controllers": []}, "controllers: give at least one"),
+            ({"controllers": ["lqr"], "nominal": False},
+             "compare: nothing to run (nominal=False and runs = 1)"),
+            ({"controllers": ["lqr"], "path": 3}, "path must be a string, got 3")):
+        with pytest.raises(ParameterError) as err:
+            compare_controllers(case, **kwargs)
+        assert str(err.value) == message
+    with pytest.raises(ParameterError, match="^config must be a RunConfig"):
+        compare_controllers({"reference": "sine"}, controllers=["lqr"])

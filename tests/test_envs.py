@@ -244,13 +244,18 @@ def test_the_smc_as_policy_is_simulate():
      "randomize_vehicle: 0.5 can draw r = 0.00075, which must be in [0.001, 10]"),
     ({"start_spread": 0.5}, "start_spread must be (position m, heading rad): two numbers "
      ">= 0, got 0.5"),
-    ({"start_spread": (0.5, -1.0)}, "start_spread[1] must be >= 0, got -1"),
+    ({"start_spread": (0.5, -1.0)}, "start_spread[1] must be in [0, 1000], got -1"),
     ({"preview": (0.5, -0.1)}, "preview[1] must be in [0, 3600], got -0.1"),
     ({"preview": tuple(range(17))}, "preview must have at most 16 times, got 17"),
     ({"max_error": 0.0}, "max_error must be > 0, got 0"),
     ({"reward_weights": (1.0, 0.1)}, "reward_weights must be (position 1/m^2, heading "
      "1/rad^2, voltage) weights: three numbers >= 0, got (1.0, 0.1)"),
-    ({"reward_weights": (1.0, 0.1, -1.0)}, "reward_weights[2] must be >= 0, got -1"),
+    ({"reward_weights": (1.0, 0.1, -1.0)}, "reward_weights[2] must be in [0, 1e+06], got -1"),
+    ({"reward_weights": (1e308, 0.1, 1.0)}, "reward_weights[0] must be in [0, 1e+06], got "
+                                            "1e+308"),
+    ({"start_spread": (1e300, 0.1)}, "start_spread[0] must be in [0, 1000], got 1e+300"),
+    ({"controller_options": {"foo": 1}}, "controller_options: SMCController.__init__() got "
+                                         "an unexpected keyword argument 'foo'"),
     ({"render_mode": "human"}, "render_mode must be None or 'ansi', got 'human'"),
 ])
 def test_invalid_arguments(kwargs, message):
@@ -265,11 +270,17 @@ def test_invalid_actions_and_calls():
     env.reset(seed=0)
     for action, message in ((np.zeros(3), "action must have shape (2,), got (3,)"),
                             ([0.0, math.nan], "action must be finite"),
-                            ("go", "action must be numbers of shape (2,), got 'go'")):
+                            ("go", "action must be numbers of shape (2,), got 'go'"),
+                            (np.array([1j, 0.0]), "action must be real numbers, got a "
+                                                  "complex array")):
         with pytest.raises(ParameterError, match="^" + re.escape(message) + "$"):
             env.step(action)
     with pytest.raises(ParameterError, match=r"^options: AGVTrackingEnv takes none"):
         env.reset(options={"x0": (0, 0, 0)})
+    with pytest.raises(ParameterError, match=r"^options must be a dict or None, got 3$"):
+        env.reset(options=3)
+    with pytest.raises(ParameterError, match=r"^num_envs: 1000000 sub-environments need "):
+        AGVTrackingVectorEnv(1_000_000, randomize_vehicle=0.1, rate_hz=10.0)
     venv = AGVTrackingVectorEnv(2, episode_duration=0.1, compiled=False)
     with pytest.raises(RuntimeError, match=r"^AGVTrackingVectorEnv: call reset\(\)"):
         venv.step(np.zeros((2, 2)))

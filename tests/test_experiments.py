@@ -241,7 +241,7 @@ def test_compare_command_writes_its_files(cli, tmp_path):
     # the spelling: smc is the SMC as built
     code, out, err = cli("compare", "--trajectory", "circle", "--controllers", "smc,lqr",
                          "--runs", "1", "--duration", "2", "--out", tmp_path / "s", "--json")
-    assert code == 0 and json.loads(out)["controllers"] == ["smc", "lqr"]
+    assert code == 0 and json.loads(out)["controllers"] == ["discrete", "lqr"]
     assert list(pd.read_csv(tmp_path / "s" / "compare.csv")["controller"]) == ["discrete",
                                                                               "lqr"]
     assert list(frame["case"]) == ["nominal", "monte carlo"] * 2
@@ -257,8 +257,12 @@ def test_compare_command_writes_its_files(cli, tmp_path):
     (["--controllers", "discrete,pid"], "unknown controller 'pid'; choose from discrete"),
     (["--controllers", "discrete,,lqr"], "--controllers: expected NAME,..., got "
                                          "'discrete,,lqr'"),
-    (["--controllers", "lqr,lqr"], "controllers: lqr, lqr names one twice"),
-    (["--controllers", "smc,discrete"], "controllers: smc, discrete names one twice"),
+    (["--controllers", "lqr,lqr"], "controllers: lqr is named twice (lqr, lqr)"),
+    (["--controllers", "smc,discrete"], "controllers: discrete is named twice (smc, "
+                                        "discrete)"),
+    (["--duration", "0.002", "--controllers", "smc-sign"],
+     "compare: the run (0.002 s) is too short to size the switching gains"),
+    (["--controller", "lqr"], "--controller: compare runs each of --controllers"),
     (["--runs", "0"], "runs must be in [1, 1e+06], got 0"),
 ])
 def test_compare_command_refuses_bad_input(cli, tmp_path, args, message):

@@ -356,6 +356,13 @@ def test_bad_input_is_named_in_one_line():
         "dt must be a real number, got '0.001'")
     assert _message(lambda: ic.drive_ss_discrete(dt=math.inf)) == "dt must be finite, got inf"
     assert _message(lambda: ic.drive_ss(3)) == "vehicle must be a VehicleParams, got 3"
+    assert _message(lambda: ic.plant_system(dt=1000.0)) == (
+        "dt must be in [1e-05, 0.1] s (10 Hz to 100 kHz), got 1000")
+    assert _message(lambda: ic.drive_ss_discrete(dt=1e300)) == (
+        "dt must be in [1e-05, 0.1] s (10 Hz to 100 kHz), got 1e+300")
+    assert _message(lambda: ic.drive_ss(name="a.b")) == (
+        "name must not contain '.' (python-control's separator of system and signal), "
+        "got 'a.b'")
     assert _message(lambda: ic.closed_loop(ctrl, plant="heavy")) == (
         "plant must be a VehicleParams, got 'heavy'")
     assert _message(lambda: ic.plant_system(dt=1e-3, load=1)) == (
@@ -379,6 +386,8 @@ def test_bad_input_is_named_in_one_line():
     n = len(ic.memory_vector(ctrl))
     assert _message(lambda: ic.memory_from_vector(ctrl, [1.0])) == (
         f"vector must have {n} entries (the controller's memory), got 1")
+    assert _message(lambda: ic.memory_from_vector(ctrl, [math.nan] * n)) == (
+        "vector entry held must be finite, got nan")
     assert _message(lambda: ic.memory_vector(ctrl, (1.0, 2.0))) == (
         f"controller: the memory has 2 entries, the initial memory {n}")
     assert _message(lambda: ic.memory_vector(ctrl, ("held",))) == (

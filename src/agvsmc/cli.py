@@ -317,12 +317,14 @@ def build_parser() -> argparse.ArgumentParser:
              "compare.md",
         description="Run the case (reference, rate, vehicle, sensors, ...) for each of "
                     "--controllers, on the nominal vehicle and in a Monte Carlo of --runs "
-                    "uncertain vehicles (defaults: 1000 vehicles, +-20 %% on every parameter, "
+                    "uncertain vehicles (defaults: 1000 vehicles, +-20 % on every parameter, "
                     "a constant 0.1 N m load: --disturbance constant:0.1), with the same "
                     "metrics for every controller and a verdict on discrete (the SMC as "
                     "built, also smc) if listed, else on the first of --controllers. The "
                     "switching gains of the switching designs are sized for the case "
-                    "(docs/robust.md) unless --robust or --config gives them. Writes "
+                    "(docs/robust.md) unless --robust or --config gives them. With "
+                    "--config, the file's case is compared as it is (its runs, uncertainty "
+                    "and load; the defaults above are the command line's). Writes "
                     "DIR/compare.csv "
                     "(one row per controller and case), DIR/compare.json (the rows, the "
                     "verdict and the case), DIR/compare.png (late error against chattering) "
@@ -651,8 +653,10 @@ def _cmd_compare(args) -> int:
     config = _config(args, montecarlo=True)
     for name in controllers:
         controller_spec(name)  # an unknown name before anything runs
-    if "robust" not in args.given and args.config is None:  # the recipe of docs/robust.md
-        config = replace(config, robust=sized_switching_gains(config))
+    switching = any(controller_spec(name).options.get("switching", "none") != "none"
+                    for name in controllers)
+    if switching and "robust" not in args.given and args.config is None:
+        config = replace(config, robust=sized_switching_gains(config))  # docs/robust.md
     for name in controllers:
         if not batch_engine_ready(name):
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
@@ -663,7 +667,9 @@ def _cmd_compare(args) -> int:
     result.to_frame().to_csv(table, index=False)
     section = comparison_section(result)
     files = {"compare.csv": table.getvalue(),
-             "compare.json": to_json({"config": config.as_dict(), "controllers": controllers,
+             "compare.json": to_json({"config": config.as_dict(),
+                                      "controllers": [controller_spec(c).name
+                                                      for c in controllers],
                                       "rows": [r._asdict() for r in result.rows],
                                       "verdict": result.verdict()}),
              "compare.png": figure_png(section.figures["compare.png"]),

@@ -131,10 +131,8 @@ def _position_weight(A, B, Q, r, T: float, rate: float) -> float:
         return slowest_rate(A, B, _dlqr(A, B, Qq, r), T) - rate
 
     lo, hi = -12.0, 16.0
-    top = excess(hi)
-    if top < 0.0:
-        raise ParameterError(f"lqr: no position weight makes the slowest mode decay at "
-                             f"{rate:g} 1/s at {1.0 / T:g} Hz (at most {top + rate:.3g} 1/s)")
+    if excess(hi) < 0.0:  # slow sampling: as fast as it allows (docs/baselines.md)
+        return 10.0 ** hi
     if excess(lo) >= 0.0:
         return 10.0 ** lo
     return 10.0 ** brentq(excess, lo, hi, xtol=1e-9, rtol=1e-12)
@@ -148,7 +146,9 @@ def lqr_weights(vehicle, rate_hz: float, tuning: BaselineTuning
     Bryson's ``1 / e_max^2`` on the heading, speed and yaw-rate errors (the accelerations
     unweighted) and ``1 / (2 u_max)^2`` on the voltage; the weight on each channel's
     position error is the one that makes its slowest closed-loop mode decay at
-    ``tuning.position_rate`` (the rate of every controller's position-error modes).
+    ``tuning.position_rate`` (the rate of every controller's position-error modes). Where
+    the sampling is too slow for that (below about 25 Hz with the defaults), the weight is
+    the largest tried, 1e16, and the slowest mode decays as fast as the sampling allows.
 
     Parameters
     ----------

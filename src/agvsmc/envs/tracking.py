@@ -278,11 +278,17 @@ def _reference(reference):
     return check_reference(reference)
 
 
+#: Largest start spread (m, rad) and reward weight accepted (beyond them a reward is not
+#: finite in double precision).
+_START_SPREAD = Interval(0.0, 1e3, low_open=False, high_open=False)
+_WEIGHT = Interval(0.0, 1e6, low_open=False, high_open=False)
+
+
 def _pair(value, name: str, what: str) -> tuple[float, float]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
         raise ParameterError(f"{name} must be {what}, got {value!r}")
-    return (check_real(value[0], f"{name}[0]", NON_NEGATIVE),
-            check_real(value[1], f"{name}[1]", NON_NEGATIVE))
+    return (check_real(value[0], f"{name}[0]", _START_SPREAD),
+            check_real(value[1], f"{name}[1]", _START_SPREAD))
 
 
 def _preview(value) -> tuple[float, ...]:
@@ -351,8 +357,11 @@ class _Setup:
         controller_spec(controller)  # a registered name (the message lists them)
         self.vehicle = VehicleParams() if vehicle is None else check_instance(
             vehicle, VehicleParams, "vehicle")
-        self.controller = make_controller(controller, self.reference, vehicle=self.vehicle,
-                                          rate_hz=self.rate_hz, **dict(controller_options))
+        try:
+            self.controller = make_controller(controller, self.reference, vehicle=self.vehicle,
+                                              rate_hz=self.rate_hz, **dict(controller_options))
+        except TypeError as exc:  # an option the controller does not take
+            raise ParameterError(f"controller_options: {exc}") from None
         self.controller_cls = type(self.controller)
         self.design = self.controller.design
         self.memory0 = self.controller.initial_memory()
@@ -367,7 +376,7 @@ class _Setup:
             raise ParameterError(f"reward_weights must be (position 1/m^2, heading 1/rad^2, "
                                  f"voltage) weights: three numbers >= 0, got "
                                  f"{reward_weights!r}")
-        self.reward_weights = tuple(check_real(w, f"reward_weights[{j}]", NON_NEGATIVE)
+        self.reward_weights = tuple(check_real(w, f"reward_weights[{j}]", _WEIGHT)
                                     for j, w in enumerate(reward_weights))
         if render_mode is not None and render_mode != "ansi":
             raise ParameterError(f"render_mode must be None or 'ansi', got {render_mode!r}")
@@ -460,6 +469,8 @@ class _Setup:
 
 
 def _check_action(action, u_shape: tuple, name: str) -> np.ndarray:
+    if np.iscomplexobj(action):
+        raise ParameterError(f"{name} must be real numbers, got a complex array")
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
@@ -545,13 +556,15 @@ class AGVTrackingEnv(gym.Env):
     randomize_vehicle : float
         Relative spread (0 to 0.5) of the true parameters, drawn per episode.
     start_spread : (float, float)
-        Half-widths of the uniform start offsets: position (m, each axis), heading (rad).
+        Half-widths of the uniform start offsets: position (m, each axis), heading (rad);
+        each 0 to 1000.
     preview : sequence of float
         Preview times, s (at most 16, each >= 0).
     max_error : float
         Lost tracking beyond this position error, m.
     reward_weights : (float, float, float)
-        ``(w_p, w_h, w_u)``: position (1/(m^2 s)), heading (1/(rad^2 s)), voltage (1/s).
+        ``(w_p, w_h, w_u)``: position (1/(m^2 s)), heading (1/(rad^2 s)), voltage (1/s);
+        each 0 to 1e6.
     render_mode : {None, "ansi"}
         ``"ansi"``: :meth:`render` returns one line of text.
 
@@ -647,6 +660,8 @@ class AGVTrackingEnv(gym.Env):
             ``t`` (s), ``state``, ``vehicle``.
         """
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ParameterError(f"options must be a dict or None, got {options!r}")
         if options:
             raise ParameterError(f"options: AGVTrackingEnv takes none, got {sorted(options)}")
         s = self._setup

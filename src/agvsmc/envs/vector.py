@@ -36,10 +36,12 @@ from .tracking import (_ENV_FUNCTIONS, DEFAULT_RATE_HZ, ENV_STATUS_CONTROL,
                        ENV_STATUS_OK, _check_action, _env_advance, _env_control,
                        _env_discretise, _env_observe, _env_plant, _python_step, _Setup)
 
-__all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS"]
+__all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS", "MAX_BYTES"]
 
 #: Most sub-environments of one vector environment.
 MAX_ENVS = 1_000_000
+#: Most memory the state of one vector environment may take, bytes.
+MAX_BYTES = 4 * 2 ** 30
 _SEED = Interval(0, 2 ** 63, low_open=False)
 
 
@@ -202,6 +204,13 @@ class AGVTrackingVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": s.rate_hz}
         self._kernel = vector_kernel(s.controller_cls, compiled=self._compiled)
         M = N if s.spec.randomized else 1
+        need = M * (s.nominal_coef.nbytes + s.nominal_nodes.nbytes) + N * 8 * (
+            s.observation_space.shape[0] + 32)
+        if need > MAX_BYTES:
+            raise ParameterError(f"num_envs: {N} sub-environments need about "
+                                 f"{need / 2 ** 30:.3g} GiB, more than "
+                                 f"{MAX_BYTES / 2 ** 30:g} GiB (fewer, or without "
+                                 "randomize_vehicle: one plant for all)")
         self._coef = np.ascontiguousarray(np.tile(s.nominal_coef, (M, 1)))
         self._nodes = np.ascontiguousarray(np.tile(s.nominal_nodes, (M, 1, 1)))
         if self._compiled:
@@ -295,6 +304,8 @@ class AGVTrackingVectorEnv(VectorEnv):
         """
         N = self.num_envs
         mask = np.ones(N, dtype=np.bool_)
+        if options is not None and not isinstance(options, Mapping):
+            raise ParameterError(f"options must be a dict or None, got {options!r}")
         options = dict(options or {})
         if "reset_mask" in options:
             mask = options.pop("reset_mask")

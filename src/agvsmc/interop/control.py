@@ -47,7 +47,7 @@ if not hasattr(ct, "nlsys"):  # pragma: no cover - python-control before 0.10
     raise ImportError(f"agvsmc.interop.control needs python-control >= 0.10.1 (found "
                       f"{getattr(ct, '__version__', '?')}): pip install agvsmc[control]")
 
-from ..control.base import NO_REFERENCE, ControlOutput, Controller
+from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, NO_REFERENCE, ControlOutput, Controller
 from ..errors import NumericalError, ParameterError
 from ..paths.base import is_setpoint, reference_at
 from ..plant.discrete import DiscretePlant, plant_step
@@ -84,12 +84,20 @@ def _vehicle(vehicle: Any, name: str = "vehicle") -> VehicleParams:
 
 
 def _period(dt: Any) -> float:
-    return check_real(dt, "dt", POSITIVE)
+    """A sample period of the controllers' range (10 Hz to 100 kHz)."""
+    dt = check_real(dt, "dt", POSITIVE)
+    if not 1.0 / MAX_RATE_HZ <= dt <= 1.0 / MIN_RATE_HZ:
+        raise ParameterError(f"dt must be in [{1.0 / MAX_RATE_HZ:g}, {1.0 / MIN_RATE_HZ:g}] s "
+                             f"(10 Hz to 100 kHz), got {dt:g}")
+    return dt
 
 
 def _name(name: Any) -> str:
     if not isinstance(name, str) or not name:
         raise ParameterError(f"name must be a non-empty string, got {_show(name)}")
+    if "." in name:
+        raise ParameterError(f"name must not contain '.' (python-control's separator of "
+                             f"system and signal), got {_show(name)}")
     return name
 
 
@@ -371,6 +379,10 @@ def memory_from_vector(controller: Controller, vector: Any) -> Any:
     if values.size != layout.size:
         raise ParameterError(f"vector must have {layout.size} entries (the controller's "
                              f"memory), got {values.size}")
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise ParameterError(f"vector entry {layout.names[bad[0]]} must be finite, got "
+                             f"{values[bad[0]]:g}")
     return layout.rebuild(values.tolist())
 
 
@@ -446,8 +458,8 @@ def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAG
         try:
             out, new = kernel(design, memory, t, measured, xd, yd)
             new_x = layout.flatten(new)
-        except (OverflowError, ZeroDivisionError):
-            out, new_x = failed, np.array(x, dtype=float)
+        except (OverflowError, ZeroDivisionError, ValueError):  # (ValueError: a NaN, an
+            out, new_x = failed, np.array(x, dtype=float)         # inf in math.cos, ...)
         if len(cache) >= _CACHE_SIZE:
             cache.clear()
         hit = cache[key] = (np.array([out[j] for j in picks]), out, new_x, measured)

@@ -430,7 +430,8 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
     """Late error against chattering, one marker per controller and case: the nominal
     vehicle (left) and the Monte Carlo's 95th percentile (right), log scales. Colour: the
     controller; marker: the path; filled: the highest rate, open: the others. A failed
-    case (a vehicle lost or diverged) is drawn at the top edge with a cross.
+    case (a vehicle lost or diverged) is drawn at the top edge with a cross; errors below
+    1 nm are drawn at 1 nm.
 
     Parameters
     ----------
@@ -470,7 +471,8 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
             color = palette[controllers.index(r.controller) % len(palette)]
             marker = "x" if lost else markers[paths.index(r.path) % len(markers)]
             filled = r.rate_hz == top_rate
-            ax.loglog(chat, min(err, ceiling) if math.isfinite(err) else ceiling, marker,
+            y = min(max(err, 1e-9), ceiling) if math.isfinite(err) else ceiling
+            ax.loglog(chat, y, marker,
                       color=color, markersize=7,
                       markerfacecolor=color if filled or lost else "none")
         ax.set_xlabel("chattering: total variation rate of the voltages  [V/s]")

@@ -226,6 +226,11 @@ def parse_noise(text: str) -> Noise:
     return Noise(**values)
 
 
+#: The options of a controller's design in a RunConfig and their defaults: one that the
+#: controller does not take (``config_options``) must be left at its default.
+_CONTROLLER_OPTIONS = {"law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning}
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunConfig(Validated):
     """Everything one run needs: a single vehicle (``runs = 1``) or a Monte Carlo.
@@ -315,6 +320,11 @@ class RunConfig(Validated):
         object.__setattr__(self, "controller", spec.name)  # an alias: the registered name
         if not isinstance(self.law, ReachingLaw):
             raise ParameterError(f"law must be a ReachingLaw, got {self.law!r}")
+        for name, default in _CONTROLLER_OPTIONS.items():
+            if name not in spec.cls.config_options and getattr(self, name) != default():
+                takes = ", ".join(spec.cls.config_options) or "none of them"
+                raise ParameterError(f"{name}: the controller {self.controller} does not use "
+                                     f"it (its options: {takes})")
         fixed = spec.options.get("law")
         if fixed is not None and self.law not in (fixed, ImprovedLaw()):
             raise ParameterError(f"law: the controller {self.controller} uses the "

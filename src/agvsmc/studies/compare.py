@@ -19,6 +19,8 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from ..control.base import controller_spec
+from ..control.baseline import BaselineTuning
+from ..control.smc import Gains
 from ..control.robust import Envelope, RobustTuning, disturbance_bounds
 from ..errors import ParameterError
 from ..laws.improved import ImprovedLaw
@@ -32,7 +34,7 @@ from ..sim.config import Disturbance, Noise, RunConfig, Uncertainty
 from ..sim.engine import run_single
 from ..sim.results import LOST_TRACKING
 from ..sim.simulate import montecarlo
-from ..validation import Interval
+from ..validation import Interval, check_instance
 from .base import Option, StudyResult, register_experiment
 
 __all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
@@ -129,7 +131,8 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
     The recipe of docs/robust.md: 1.1 times the bound of the lumped disturbance
     (:func:`agvsmc.control.robust.disturbance_bounds`) over the operating envelope of the
     nominal continuous closed loop on the reference (at 1 kHz) and the parameter box of
-    the case's largest relative error, with its load amplitude; rounded up to 10.
+    the case's largest relative error, with its load amplitude; rounded up to 10. The
+    nominal run is at 1 kHz, or at the case's rate if it is faster.
 
     Parameters
     ----------
@@ -142,11 +145,19 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
 
     Raises
     ------
+    ParameterError
+        If the run is shorter than three samples of the nominal run.
     NumericalError
         If the nominal continuous loop diverges on the reference (no envelope).
     """
+    rate = max(1000.0, config.rate_hz)
+    if round(config.samples * config.dt * rate) < 3:
+        raise ParameterError(f"compare: the run ({config.samples * config.dt:g} s) is too "
+                             f"short to size the switching gains (3 samples at {rate:g} Hz); "
+                             "give them (--robust K_speed=...,K_attitude=...)")
     nominal = dataclasses.replace(config, controller="continuous", law=ImprovedLaw(),
-                                  rate_hz=1000.0, runs=1, uncertainty=Uncertainty(),
+                                  gains=Gains(), baseline=BaselineTuning(),
+                                  rate_hz=rate, runs=1, uncertainty=Uncertainty(),
                                   disturbance=Disturbance(), sensors=Sensors(),
                                   estimator=EstimatorTuning(), x0_spread=(0.0, 0.0),
                                   noise=Noise(), plant=None)
@@ -199,12 +210,17 @@ def describe_case(config: RunConfig) -> str:
 
 
 def _for_controller(config: RunConfig, name: str) -> RunConfig:
-    """``config`` with controller ``name``. A law that ``config``'s own controller fixes
-    (a configuration of an ``smc-sign`` run) is not passed on: the others get the default."""
+    """``config`` with controller ``name``: the design options it does not take at their
+    defaults, and a law that ``config``'s own controller fixes (a configuration of an
+    ``smc-sign`` run) not passed on."""
     law = config.law
     if law == controller_spec(config.controller).options.get("law"):
         law = ImprovedLaw()
-    return dataclasses.replace(config, controller=name, law=law)
+    takes = controller_spec(name).cls.config_options
+    return dataclasses.replace(
+        config, controller=name, law=law if "law" in takes else ImprovedLaw(),
+        gains=config.gains if "gains" in takes else Gains(),
+        baseline=config.baseline if "baseline" in takes else BaselineTuning())
 
 
 @dataclass(frozen=True)
@@ -321,20 +337,31 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
     Raises
     ------
     ParameterError
-        An unknown or repeated controller, no controller, or a setpoint reference.
+        An unknown or repeated controller, no controller, a setpoint reference, nothing
+        to run, or a controller that cannot be designed for the case (before any run).
     """
+    check_instance(config, RunConfig, "config")
+    if isinstance(controllers, str) or not isinstance(controllers, Sequence):
+        raise ParameterError(f"controllers must be a list of names, got {controllers!r}")
     given = list(controllers)
     if not given:
         raise ParameterError("controllers: give at least one")
     names = [controller_spec(name).name for name in given]  # aliases: registered names
-    if len(set(names)) != len(names):
-        raise ParameterError(f"controllers: {', '.join(given)} names one twice")
+    for j, name in enumerate(names):
+        if name in names[:j]:
+            raise ParameterError(f"controllers: {name} is named twice ({', '.join(given)})")
     if is_setpoint(config.reference):
         raise ParameterError("compare needs a path, not a setpoint")
+    if not nominal and config.runs == 1:
+        raise ParameterError("compare: nothing to run (nominal=False and runs = 1)")
+    if path is not None and not isinstance(path, str):
+        raise ParameterError(f"path must be a string, got {path!r}")
     label = path or reference_name(config.reference)
+    configs = [_for_controller(config, name) for name in names]
+    for cfg in configs:
+        cfg.build_controller()  # every design first: a failing one before minutes of work
     rows = []
-    for name in names:
-        cfg = _for_controller(config, name)
+    for name, cfg in zip(names, configs):
         step_us = _step_time(cfg)
         if nominal:
             one = dataclasses.replace(cfg, runs=1, uncertainty=Uncertainty(),

@@ -470,15 +470,17 @@ def test_an_option_the_controller_does_not_take_is_refused(kwargs, message):
     assert str(err.value) == message
 
 
-def test_the_lqr_designs_at_every_rate():
-    """Below about 25 Hz the sampling cannot make the slowest mode decay at 1 1/s: the
-    design takes the fastest it allows (and still tracks)."""
+def test_the_lqr_follows_the_rule_at_every_rate():
+    """At 10 and 20 Hz too (where the slowest mode's rate is not monotonic in the
+    position weight) both channels' slowest modes decay at the position rate."""
     from agvsmc.control.lqr import _zoh, slowest_rate
 
-    for rate in (10.0, 20.0):
+    for rate in (10.0, 20.0, 100_000.0):
         k1, k2 = lqr_gains(P, rate, BaselineTuning())
-        A1, B1, *_ = error_model(P, 1.0)
-        assert 0.1 < slowest_rate(*_zoh(A1, B1, 1.0 / rate), np.array([k1]), 1.0 / rate) < 1.0
+        A1, B1, A2, B2 = error_model(P, 1.0)
+        for A, B, K in ((A1, B1, k1), (A2, B2, k2)):
+            assert slowest_rate(*_zoh(A, B, 1.0 / rate), np.array([K]), 1.0 / rate) == \
+                pytest.approx(1.0, rel=1e-6)
     res = simulate(SINE, controller="lqr", rate_hz=10.0)
     assert res.metrics["position_error_late_max"] < 0.05
 
@@ -499,3 +501,51 @@ def test_compare_controllers_refuses_bad_input():
         assert str(err.value) == message
     with pytest.raises(ParameterError, match="^config must be a RunConfig"):
         compare_controllers({"reference": "sine"}, controllers=["lqr"])
+
+
+def test_switching_gains_are_sized_by_the_documented_recipe():
+    """On the sine with +-20 % and 0.1 N m the recipe gives RobustTuning's defaults (which
+    tests/test_robust.py derives), and it grows with the uncertainty."""
+    from agvsmc.control import RobustTuning
+    from agvsmc.studies.compare import sized_switching_gains
+
+    case = RunConfig(reference=SINE, runs=10, uncertainty=Uncertainty(0.2),
+                     disturbance=Disturbance("constant", 0.1))
+    tune = sized_switching_gains(case)
+    assert (tune.K_speed, tune.K_attitude) == (RobustTuning().K_speed,
+                                               RobustTuning().K_attitude)
+    wider = sized_switching_gains(RunConfig(reference=SINE, runs=10,
+                                            uncertainty=Uncertainty(0.3),
+                                            disturbance=Disturbance("constant", 0.1)))
+    assert wider.K_speed > tune.K_speed and wider.K_attitude > tune.K_attitude
+
+
+def test_cli_gives_each_controller_the_options_it_takes(cli, tmp_path):
+    """compare hands --law and --baseline to the controllers that take them; a rerun of a
+    summary with another controller drops what the new one does not take (and a law the
+    old one fixed)."""
+    import json
+
+    code, out, err = cli("compare", "--trajectory", "circle", "--controllers",
+                         "discrete,kanayama,smc-boundary", "--baseline", "position_rate=2",
+                         "--law", "power", "--runs", "1", "--duration", "2", "--out",
+                         tmp_path / "c", "--json", "--quiet")
+    assert code == 0
+    rows = {r["controller"]: r for r in json.loads(
+        (tmp_path / "c" / "compare.json").read_text())["rows"]}
+    fast = simulate(CIRCLE, controller="kanayama", duration=2.0,
+                    baseline=BaselineTuning(position_rate=2.0)).metrics
+    power = simulate(CIRCLE, law=make_law("power"), duration=2.0).metrics
+    assert rows["kanayama"]["late_error"] == fast["position_error_late_max"]
+    assert rows["discrete"]["late_error"] == power["position_error_late_max"]
+    for first, then in (("smc-boundary", "continuous-switching"), ("kanayama", "discrete")):
+        code, _, err = cli("simulate", "--trajectory", "circle", "--controller", first,
+                           "--baseline" if first == "kanayama" else "--seed",
+                           "position_rate=2" if first == "kanayama" else "0",
+                           "--duration", "1", "--out", tmp_path / first, "--quiet")
+        assert code == 0
+        code, _, err = cli("simulate", "--config", tmp_path / first / "summary.json",
+                           "--controller", then, "--out", tmp_path / then, "--quiet")
+        config = json.loads((tmp_path / then / "summary.json").read_text())["config"]
+        assert code == 0 and config["law"]["name"] == "improved"
+        assert "baseline" not in config

@@ -214,7 +214,7 @@ def test_the_smc_as_policy_is_simulate():
 
     smc.reset()
     ep = run_episode(env, policy, seed=5)
-    assert against_simulate(ep, env.reference, "discrete", 8.0) <= TOL
+    assert against_simulate(ep, env.reference, "discrete", 8.0) == 0.0  # bit for bit
 
 
 # ----------------------------------------------------------------------------------------

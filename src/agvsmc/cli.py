@@ -322,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "metrics for every controller and a verdict on discrete (the SMC as "
                     "built, also smc) if listed, else on the first of --controllers. The "
                     "switching gains of the switching designs are sized for the case "
-                    "(docs/robust.md) unless --robust or --config gives them. With "
+                    "(docs/robust.md) unless --robust or --config is given. --law, -p, "
+                    "--gain and --baseline go to the controllers that take them. With "
                     "--config, the file's case is compared as it is (its runs, uncertainty "
                     "and load; the defaults above are the command line's). Writes "
                     "DIR/compare.csv "
@@ -438,7 +439,7 @@ def _output_options(args) -> None:
 _SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corner_tolerance")
 
 
-def _config(args, *, montecarlo: bool = False):
+def _config(args, *, montecarlo: bool = False, design: bool = True):
     """The run's :class:`RunConfig`: from the options, or from ``--config`` with the options
     given on the command line (``args.given``) overriding the file."""
     from dataclasses import replace
@@ -447,6 +448,7 @@ def _config(args, *, montecarlo: bool = False):
     from .plant import VehicleParams
     from .sensing import EstimatorTuning, parse_sensors
     from .sim import Noise, RunConfig, Uncertainty, load_config, parse_disturbance, parse_noise
+    from .sim.config import options_for
 
     given = args.given
     cli_reference = None
@@ -466,7 +468,7 @@ def _config(args, *, montecarlo: bool = False):
             raise UsageError(f"{flags}: give the reference too (--trajectory, --x or "
                              f"--waypoints)")
         kw["reference"] = cli_reference if cli_reference is not None else _reference(args)
-    if want("law", "param"):
+    if design and want("law", "param"):
         fresh = base is None or "law" in given
         params = {} if fresh else base.law.as_dict()
         params.update(_params(args.param))
@@ -478,7 +480,7 @@ def _config(args, *, montecarlo: bool = False):
                                     "baseline"),
                                    ("estimator", EstimatorTuning, "estimator setting",
                                     "estimator")):
-        if want(dest):
+        if want(dest) and (design or dest not in ("gain", "baseline")):
             kw[field] = _named(cls, getattr(args, dest), what,
                                base=None if base is None else getattr(base, field))
     for dest, field in (("rate", "rate_hz"), ("duration", "duration"),
@@ -518,7 +520,31 @@ def _config(args, *, montecarlo: bool = False):
                          f"vehicle and uncertainty; remove plant")
     if not montecarlo and base is not None and any(base.x0_spread):
         raise UsageError(f"{args.config}: x0_spread: only a Monte Carlo spreads the start")
+    if base is not None and "controller" in given:
+        # another controller than the file's: the design options it does not take (and a
+        # law the file's controller fixes) go back to their defaults unless given here
+        for name, value in options_for(base, kw["controller"]).items():
+            kw.setdefault(name, value)
     return RunConfig(**kw) if base is None else replace(base, **kw)
+
+
+def _design_options(args, config) -> dict:
+    """The design options given on the command line (``--law``/``-p``, ``--gain``,
+    ``--baseline``), for the controllers of a comparison that take them."""
+    from .control import BaselineTuning, Gains
+
+    out: dict = {}
+    if {"law", "param"} & args.given:
+        fresh = args.config is None or "law" in args.given
+        params = {} if fresh else config.law.as_dict()
+        params.update(_params(args.param))
+        out["law"] = make_law(args.law if fresh else config.law.name, **params)
+    for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
+                                   ("baseline", BaselineTuning, "baseline setting",
+                                    "baseline")):
+        if dest in args.given:
+            out[field] = _named(cls, getattr(args, dest), what, base=getattr(config, field))
+    return out
 
 
 def _emit(text: str) -> None:
@@ -650,7 +676,8 @@ def _cmd_compare(args) -> int:
         raise UsageError("--controller: compare runs each of --controllers")
     if args.config is None and "disturbance" not in args.given:
         args.disturbance = COMPARE_LOAD  # (not a parser default: the parent's is shared)
-    config = _config(args, montecarlo=True)
+    config = _config(args, montecarlo=True, design=False)
+    design = _design_options(args, config)  # for the controllers that take them
     for name in controllers:
         controller_spec(name)  # an unknown name before anything runs
     switching = any(controller_spec(name).options.get("switching", "none") != "none"
@@ -662,7 +689,7 @@ def _cmd_compare(args) -> int:
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
                   file=sys.stderr, flush=True)
             break
-    result = compare_controllers(config, controllers=controllers)
+    result = compare_controllers(config, controllers=controllers, design=design)
     table = io.StringIO()
     result.to_frame().to_csv(table, index=False)
     section = comparison_section(result)

@@ -121,8 +121,9 @@ def slowest_rate(A: np.ndarray, B: np.ndarray, K: np.ndarray, T: float) -> float
 
 
 def _position_weight(A, B, Q, r, T: float, rate: float) -> float:
-    """The position weight that puts the slowest mode at ``rate`` (a root of the rate
-    against the weight's logarithm, which it grows with)."""
+    """The smallest position weight that puts the slowest mode at ``rate``: the first
+    crossing on a grid of its logarithm (the rate is not monotonic in it at low sample
+    rates), refined as a root; without a crossing, the weight of the fastest mode found."""
     from scipy.optimize import brentq
 
     def excess(log_q):
@@ -130,12 +131,14 @@ def _position_weight(A, B, Q, r, T: float, rate: float) -> float:
         Qq[0, 0] = 10.0 ** log_q
         return slowest_rate(A, B, _dlqr(A, B, Qq, r), T) - rate
 
-    lo, hi = -12.0, 16.0
-    if excess(hi) < 0.0:  # slow sampling: as fast as it allows (docs/baselines.md)
-        return 10.0 ** hi
-    if excess(lo) >= 0.0:
-        return 10.0 ** lo
-    return 10.0 ** brentq(excess, lo, hi, xtol=1e-9, rtol=1e-12)
+    grid = np.arange(-12.0, 16.0 + 1e-9, 0.5)
+    values = [excess(g) for g in grid]
+    if values[0] >= 0.0:
+        return 10.0 ** grid[0]
+    for j in range(1, len(grid)):
+        if values[j] >= 0.0:
+            return 10.0 ** brentq(excess, grid[j - 1], grid[j], xtol=1e-9, rtol=1e-12)
+    return 10.0 ** grid[int(np.argmax(values))]
 
 
 @functools.lru_cache(maxsize=64)
@@ -146,9 +149,9 @@ def lqr_weights(vehicle, rate_hz: float, tuning: BaselineTuning
     Bryson's ``1 / e_max^2`` on the heading, speed and yaw-rate errors (the accelerations
     unweighted) and ``1 / (2 u_max)^2`` on the voltage; the weight on each channel's
     position error is the one that makes its slowest closed-loop mode decay at
-    ``tuning.position_rate`` (the rate of every controller's position-error modes). Where
-    the sampling is too slow for that (below about 25 Hz with the defaults), the weight is
-    the largest tried, 1e16, and the slowest mode decays as fast as the sampling allows.
+    ``tuning.position_rate`` (the rate of every controller's position-error modes): the
+    smallest such weight, found on a grid of its logarithm (1e-12 to 1e16) and refined.
+    If no weight reaches the rate, the one of the fastest slowest mode on the grid.
 
     Parameters
     ----------

@@ -30,7 +30,7 @@ from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
            "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
-           "LOAD_KINDS"]
+           "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for"]
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
@@ -228,7 +228,40 @@ def parse_noise(text: str) -> Noise:
 
 #: The options of a controller's design in a RunConfig and their defaults: one that the
 #: controller does not take (``config_options``) must be left at its default.
-_CONTROLLER_OPTIONS = {"law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning}
+CONTROLLER_OPTIONS = {"law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning,
+                      "robust": RobustTuning, "feedforward": lambda: True}
+
+
+def options_for(config: "RunConfig", controller: str, **given: Any) -> dict:
+    """The design options (:data:`CONTROLLER_OPTIONS`) of ``config`` for another
+    ``controller``: those it takes from ``given`` or ``config``, the others at their
+    defaults; a law that ``config``'s own controller fixes is not passed on.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The configuration the options come from.
+    controller : str
+        A registered controller.
+    **given
+        Options that take precedence over ``config``'s.
+
+    Returns
+    -------
+    dict
+        Keyword arguments for :func:`dataclasses.replace` of ``config``.
+    """
+    takes = controller_spec(controller).cls.config_options
+    out = {}
+    for name, default in CONTROLLER_OPTIONS.items():
+        value = given[name] if name in given else getattr(config, name)
+        if name == "law" and name not in given and value == controller_spec(
+                config.controller).options.get("law"):
+            value = default()  # smc-sign's constant law is smc-sign's alone
+        out[name] = value if name in takes else default()
+    if "law" in controller_spec(controller).options:
+        out["law"] = ImprovedLaw()  # the registration fixes it (effective_law)
+    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -320,7 +353,7 @@ class RunConfig(Validated):
         object.__setattr__(self, "controller", spec.name)  # an alias: the registered name
         if not isinstance(self.law, ReachingLaw):
             raise ParameterError(f"law must be a ReachingLaw, got {self.law!r}")
-        for name, default in _CONTROLLER_OPTIONS.items():
+        for name, default in CONTROLLER_OPTIONS.items():
             if name not in spec.cls.config_options and getattr(self, name) != default():
                 takes = ", ".join(spec.cls.config_options) or "none of them"
                 raise ParameterError(f"{name}: the controller {self.controller} does not use "

@@ -14,7 +14,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -30,11 +30,12 @@ from ..paths.waypoints import make_route
 from ..plant.vehicle import State
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
-from ..sim.config import Disturbance, Noise, RunConfig, Uncertainty
+from ..sim.config import (CONTROLLER_OPTIONS, Disturbance, Noise, RunConfig, Uncertainty,
+                          options_for)
 from ..sim.engine import run_single
 from ..sim.results import LOST_TRACKING
 from ..sim.simulate import montecarlo
-from ..validation import Interval, check_instance
+from ..validation import Interval, check_flag, check_instance
 from .base import Option, StudyResult, register_experiment
 
 __all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
@@ -150,6 +151,7 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
     NumericalError
         If the nominal continuous loop diverges on the reference (no envelope).
     """
+    check_instance(config, RunConfig, "config")
     rate = max(1000.0, config.rate_hz)
     if round(config.samples * config.dt * rate) < 3:
         raise ParameterError(f"compare: the run ({config.samples * config.dt:g} s) is too "
@@ -165,8 +167,13 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
     rel = max(config.uncertainty.relative().values())
     d3, d4 = disturbance_bounds(config.vehicle, rel, abs(config.disturbance.amplitude),
                                 Envelope.of(run))
-    return dataclasses.replace(config.robust, K_speed=10.0 * math.ceil(1.1 * d3 / 10.0),
-                               K_attitude=10.0 * math.ceil(1.1 * d4 / 10.0))
+    K3, K4 = 10.0 * math.ceil(1.1 * d3 / 10.0), 10.0 * math.ceil(1.1 * d4 / 10.0)
+    try:
+        return dataclasses.replace(config.robust, K_speed=K3, K_attitude=K4)
+    except ParameterError as exc:
+        raise ParameterError(f"compare: the switching gains sized for this case ({K3:g}, "
+                             f"{K4:g}) are out of range ({exc}); give them with --robust or "
+                             "leave the switching designs out") from None
 
 
 def describe_case(config: RunConfig) -> str:
@@ -181,6 +188,7 @@ def describe_case(config: RunConfig) -> str:
     -------
     str
     """
+    check_instance(config, RunConfig, "config")
     X, Y, theta = config.pose
     sensors = ("the exact state" if config.sensors.exact else
                f"sensors {config.sensors.describe()} and the state estimator")
@@ -193,7 +201,9 @@ def describe_case(config: RunConfig) -> str:
                   if config.uncertainty.distribution == "uniform" else
                   f"every physical parameter with a standard deviation of {100 * width:g} % "
                   "(normal, truncated at 3)")
-        if len(set(rel.values())) > 1:
+        if width == 0.0:
+            spread = "no parameter error"
+        elif len(set(rel.values())) > 1:
             spread = spread.replace("every physical parameter", "the physical parameters") \
                 .replace("within", "within up to").replace("of ", "of up to ")
         d = config.disturbance
@@ -209,18 +219,10 @@ def describe_case(config: RunConfig) -> str:
     return text
 
 
-def _for_controller(config: RunConfig, name: str) -> RunConfig:
-    """``config`` with controller ``name``: the design options it does not take at their
-    defaults, and a law that ``config``'s own controller fixes (a configuration of an
-    ``smc-sign`` run) not passed on."""
-    law = config.law
-    if law == controller_spec(config.controller).options.get("law"):
-        law = ImprovedLaw()
-    takes = controller_spec(name).cls.config_options
-    return dataclasses.replace(
-        config, controller=name, law=law if "law" in takes else ImprovedLaw(),
-        gains=config.gains if "gains" in takes else Gains(),
-        baseline=config.baseline if "baseline" in takes else BaselineTuning())
+def _for_controller(config: RunConfig, name: str, design: Mapping[str, Any]) -> RunConfig:
+    """``config`` for controller ``name``: the design options it takes (``design`` first),
+    the others at their defaults (:func:`agvsmc.sim.config.options_for`)."""
+    return dataclasses.replace(config, controller=name, **options_for(config, name, **design))
 
 
 @dataclass(frozen=True)
@@ -314,7 +316,8 @@ class Comparison:
 
 
 def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPARED,
-                        path: str | None = None, nominal: bool = True) -> Comparison:
+                        path: str | None = None, nominal: bool = True,
+                        design: Mapping[str, Any] | None = None) -> Comparison:
     """Run ``config`` for each of ``controllers``: nominal vehicle and Monte Carlo.
 
     Parameters
@@ -329,6 +332,10 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
         The path's label in the rows (default: the reference's name).
     nominal : bool
         Also run the nominal vehicle alone (no parameter error, no load, no spread).
+    design : mapping, optional
+        Design options (``law``, ``gains``, ``baseline``, ``robust``, ``feedforward``)
+        given to the controllers that take them, before ``config``'s own; the others run
+        with the defaults.
 
     Returns
     -------
@@ -352,12 +359,18 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
             raise ParameterError(f"controllers: {name} is named twice ({', '.join(given)})")
     if is_setpoint(config.reference):
         raise ParameterError("compare needs a path, not a setpoint")
+    nominal = check_flag(nominal, "nominal")
     if not nominal and config.runs == 1:
         raise ParameterError("compare: nothing to run (nominal=False and runs = 1)")
     if path is not None and not isinstance(path, str):
         raise ParameterError(f"path must be a string, got {path!r}")
     label = path or reference_name(config.reference)
-    configs = [_for_controller(config, name) for name in names]
+    design = dict(design or {})
+    unknown = sorted(set(design) - set(CONTROLLER_OPTIONS))
+    if unknown:
+        raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
+                             f"{', '.join(CONTROLLER_OPTIONS)}")
+    configs = [_for_controller(config, name, design) for name in names]
     for cfg in configs:
         cfg.build_controller()  # every design first: a failing one before minutes of work
     rows = []

@@ -483,7 +483,38 @@ def _check_action(action, u_shape: tuple, name: str) -> np.ndarray:
     return a
 
 
-class AGVTrackingEnv(gym.Env):
+class _SetupView:
+    """What the single and the vector environment read of their validated set-up."""
+
+    _setup: _Setup
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """The names of an observation's entries, in order."""
+        return self._setup.names
+
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return self._setup.T
+
+    @property
+    def max_steps(self) -> int:
+        """Steps of a whole episode (it is truncated after them)."""
+        return self._setup.n
+
+    @property
+    def reference(self):
+        """The reference path."""
+        return self._setup.reference
+
+    @property
+    def controller(self):
+        """The base controller (a :class:`~agvsmc.control.Controller`, nominal design)."""
+        return self._setup.controller
+
+
+class AGVTrackingEnv(_SetupView, gym.Env):
     """Trajectory tracking of one differential-drive AGV (registered as
     ``agvsmc/AGVTracking-v0``).
 
@@ -604,31 +635,7 @@ class AGVTrackingEnv(gym.Env):
         self._u = (0.0, 0.0)
         self._done = False
 
-    # -- properties -----------------------------------------------------------------
-    @property
-    def observation_names(self) -> tuple[str, ...]:
-        """The names of the observation's entries, in order."""
-        return self._setup.names
-
-    @property
-    def dt(self) -> float:
-        """Sample period, s."""
-        return self._setup.T
-
-    @property
-    def max_steps(self) -> int:
-        """Steps of a whole episode (it is truncated after them)."""
-        return self._setup.n
-
-    @property
-    def reference(self):
-        """The reference path."""
-        return self._setup.reference
-
-    @property
-    def controller(self):
-        """The base controller (a :class:`~agvsmc.control.Controller`, nominal design)."""
-        return self._setup.controller
+    # -- properties: those of _SetupView, and -------------------------------------
 
     @property
     def state(self) -> State:

@@ -34,7 +34,8 @@ from ..plant.vehicle import State, VehicleParams
 from ..validation import Interval, check_flag, check_int
 from .tracking import (_ENV_FUNCTIONS, DEFAULT_RATE_HZ, ENV_STATUS_CONTROL,
                        ENV_STATUS_OK, _check_action, _env_advance, _env_control,
-                       _env_discretise, _env_observe, _env_plant, _python_step, _Setup)
+                       _env_discretise, _env_observe, _env_plant, _python_step, _Setup,
+                       _SetupView)
 
 __all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS", "MAX_BYTES"]
 
@@ -150,7 +151,7 @@ def vector_kernel(controller_cls: type, *, compiled: bool):
                       compiled=False)._vector_step
 
 
-class AGVTrackingVectorEnv(VectorEnv):
+class AGVTrackingVectorEnv(_SetupView, VectorEnv):
     """``num_envs`` independent :class:`~agvsmc.envs.AGVTrackingEnv`, stepped together
     in one compiled call (gymnasium ``make_vec("agvsmc/AGVTracking-v0", num_envs=N)``).
 
@@ -237,22 +238,7 @@ class AGVTrackingVectorEnv(VectorEnv):
         self._rngs: list = [None] * N
         self._started = False
 
-    # -- properties -----------------------------------------------------------------
-    @property
-    def observation_names(self) -> tuple[str, ...]:
-        """The names of an observation's entries, in order."""
-        return self._setup.names
-
-    @property
-    def dt(self) -> float:
-        """Sample period, s."""
-        return self._setup.T
-
-    @property
-    def max_steps(self) -> int:
-        """Steps of a whole episode."""
-        return self._setup.n
-
+    # -- properties: those of _SetupView, and -------------------------------------
     @property
     def states(self) -> np.ndarray:
         """The plant states now, shape ``(num_envs, 7)`` (a copy; SI units)."""

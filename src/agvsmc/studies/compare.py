@@ -90,13 +90,12 @@ def _quantile(values, ok, q: float) -> float:
     return float(np.quantile(v, q)) if v.size else math.nan
 
 
-def _step_time(config: RunConfig) -> float:
-    """Median wall time of the control law (the controller's ``kernel_step`` in Python) at
-    :data:`TIMED_STEPS` samples spread over the run, next to the path, us."""
+def _step_time(config: RunConfig, ctrl) -> float:
+    """Median wall time of the control law (``ctrl``'s ``kernel_step`` in Python) at
+    :data:`TIMED_STEPS` samples spread over ``config``'s run, next to the path, us."""
     from ..control.baseline import reference_motion
     from ..paths.base import reference_at
 
-    ctrl = config.build_controller()
     step, design, memory = type(ctrl).kernel_step, ctrl.design, ctrl.initial_memory()
     calls = []
     for t in np.linspace(0.0, config.samples * config.dt, TIMED_STEPS):
@@ -371,11 +370,11 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
         raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
                              f"{', '.join(CONTROLLER_OPTIONS)}")
     configs = [_for_controller(config, name, design) for name in names]
-    for cfg in configs:
-        cfg.build_controller()  # every design first: a failing one before minutes of work
+    # every design first: a failing one before minutes of work
+    controllers_built = [cfg.build_controller() for cfg in configs]
     rows = []
-    for name, cfg in zip(names, configs):
-        step_us = _step_time(cfg)
+    for name, cfg, ctrl in zip(names, configs, controllers_built):
+        step_us = _step_time(cfg, ctrl)
         if nominal:
             one = dataclasses.replace(cfg, runs=1, uncertainty=Uncertainty(),
                                       disturbance=Disturbance(), x0_spread=(0.0, 0.0))

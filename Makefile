@@ -21,16 +21,19 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 
 reproduce: $(VENV)/.installed
 	$(BIN)/agvsmc reproduce --out $(OUT)
+	$(BIN)/agvsmc tune examples/heavy-vehicle.toml --out $(OUT)/heavy-vehicle
 
 test: $(VENV)/.installed-test
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow"
 
 bench: $(VENV)/.installed-test
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m slow
 	$(BIN)/python benchmarks/bench_reaching.py
 	$(BIN)/python benchmarks/bench_controller.py
 	$(BIN)/python benchmarks/bench_batch.py
 	$(BIN)/python benchmarks/bench_sensing.py
 	$(BIN)/python benchmarks/bench_gym.py
+	$(BIN)/python benchmarks/bench_sweep.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis build src/*.egg-info

@@ -30,6 +30,7 @@ def outputs(tmp_path_factory):
     return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_all_files(outputs):
     out, paths, metrics, report = outputs
     assert sorted(p.name for p in paths) == ["compare.png", "fig4_reaching.png",
@@ -44,6 +45,7 @@ def test_all_files(outputs):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_fig5_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["fig5"]
@@ -61,6 +63,7 @@ def test_fig5_numbers(outputs):
         assert f"| {name} | {v['settling_time_v']:.3f} | {v['settling_time_theta']:.3f} |" in report
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_fig6_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["fig6"]["references"]
@@ -83,6 +86,7 @@ def test_fig5_degenerate_targets_do_not_crash():
     assert "no run has a reaching phase to compare" in SECTIONS["fig5"](res).text
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_sampling_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["sampling"]["modes"]
@@ -106,6 +110,7 @@ def test_sampling_numbers(outputs):
             assert d["late_error"] < c["late_error"]
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_robustness_numbers(outputs):
     from agvsmc.sim import Disturbance, Uncertainty, run_montecarlo
 
@@ -166,6 +171,7 @@ def test_integer_options_refuse_fractions(settings, message):
     assert str(exc.value) == message
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_sensing_numbers(outputs):
     from agvsmc.sensing import EstimatorTuning, Sensors
     from agvsmc.sim import Disturbance, Uncertainty, run_montecarlo
@@ -193,6 +199,7 @@ def test_sensing_numbers(outputs):
     assert [r["fix_rate"] for r in m["fix_rate"]["rows"]] == [5.0, 10.0, 20.0, 50.0, 100.0]
 
 
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_compare_numbers(outputs):
     """The comparison's rows are the runs themselves, and its verdict is the rows' ranking
     recomputed here."""

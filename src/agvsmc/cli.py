@@ -18,6 +18,7 @@ import sys
 import textwrap
 import threading
 import warnings
+from pathlib import Path
 from typing import Sequence
 
 from . import __version__
@@ -343,6 +344,48 @@ def build_parser() -> argparse.ArgumentParser:
                      help="distribution of the parameter errors (default uniform)")
     cmp.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
                      help="std of the initial position (m) and heading (rad), default 0,0")
+
+    for name in ("sweep", "tune"):
+        tuning = name == "tune"
+        st = sub.add_parser(
+            name,
+            help=("tune a controller's gains for a robust objective (optuna, on Dask); "
+                  "best.toml, trials.parquet, tuning.png, tuning.md") if tuning else
+                 ("a Monte Carlo per cell of a grid or list of cases, on Dask; runs/, "
+                  "cells.parquet, sweep.png, sweep.md"),
+            description=(
+                "Optimise the parameters of the study file's [tune.space] (gains, law or "
+                "observer parameters) with optuna's seeded TPE for [tune] objective (default "
+                "the 95th percentile of the late error) over a Monte Carlo of uncertain "
+                "vehicles, under its constraints; trials run in parallel on a Dask cluster "
+                "(a LocalCluster by default). The best and the defaults are rerun on "
+                "held-out vehicles. Writes DIR/best.toml (for simulate/montecarlo "
+                "--config), DIR/trials.parquet, DIR/tuning.png and DIR/tuning.md (all or "
+                "nothing). docs/sweeps.md." if tuning else
+                "Run a Monte Carlo for each cell of the study file's [sweep] (a grid of "
+                "axes and/or a list of cases over any configuration key) in chunks of "
+                "vehicles on a Dask cluster (a LocalCluster of one single-threaded worker "
+                "per core by default, or --scheduler). Writes, as cells complete, "
+                "DIR/runs/cell-NNNNNN.parquet (one row per vehicle, a Parquet dataset) and "
+                "DIR/cells.parquet (per-cell statistics), then DIR/sweep.png and "
+                "DIR/sweep.md. Rerunning the same command resumes: complete cells are "
+                "skipped. docs/sweeps.md."),
+            formatter_class=raw)
+        st.add_argument("study", metavar="STUDY.toml", help="the study file")
+        st.add_argument("--out", type=_directory, required=True, metavar="DIR",
+                        help="output directory")
+        if tuning:
+            st.add_argument("--trials", type=integer, default=None, metavar="N",
+                            help="trials, 1 to 100000 (default: [tune] trials)")
+        st.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                        help="an existing Dask scheduler (default: start a LocalCluster)")
+        st.add_argument("--workers", type=integer, default=None, metavar="N",
+                        help="worker processes of the LocalCluster, 1 to 256 (default: one "
+                             "per core)")
+        st.add_argument("--yes", action="store_true",
+                        help="run a study of more than 1e9 vehicle-runs")
+        st.add_argument("--quiet", action="store_true",
+                        help="print nothing on success (no progress, no summary)")
 
     r = sub.add_parser(
         "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
@@ -710,6 +753,141 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cluster(args):
+    """The Dask cluster of ``sweep`` and ``tune`` (connected and checked: nothing is
+    written before)."""
+    from .studies.cluster import Cluster
+
+    if args.scheduler is not None and args.workers is not None:
+        raise UsageError("--workers: the workers of --scheduler are the cluster's own")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise UsageError(f"--workers must be in [1, 256], got {args.workers}")
+    return Cluster(args.scheduler, workers=args.workers)
+
+
+class _Progress:
+    """Progress of a study on stderr: a bar on a terminal, else a line every 30 s."""
+
+    def __init__(self, what: str, quiet: bool = False):
+        self.what, self.tty, self.last, self.quiet = what, sys.stderr.isatty(), 0.0, quiet
+
+    def show(self, fraction: float, text: str, final: bool) -> None:
+        import time
+
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if self.tty:
+            filled = int(30 * min(1.0, fraction))
+            print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}\033[K",
+                  end="\n" if final else "", file=sys.stderr, flush=True)
+        elif final or now - self.last >= 30.0:
+            print(f"agvsmc: {self.what}: {text}", file=sys.stderr, flush=True)
+            self.last = now
+
+
+def _eta(done: float, total: float, elapsed: float) -> str:
+    if done <= 0 or elapsed <= 0:
+        return "ETA -"
+    left = elapsed * (total - done) / done
+    return f"ETA {left:.0f} s" if left < 120 else f"ETA {left / 60:.0f} min"
+
+
+def _study(args):
+    from .studies.studyfile import load_study
+
+    study = load_study(args.study)
+    if (study.sweep if args.command == "sweep" else study.tune) is None:
+        raise UsageError(f"{args.study}: no [{args.command}] table; agvsmc "
+                         f"{'tune' if args.command == 'sweep' else 'sweep'} runs this file")
+    return study
+
+
+def _cmd_sweep(args) -> int:
+    from .output import check_targets, figure_png, write_files
+    from .report.sections import sweep_section
+    from .studies.sweep import _manifest, _prepare_directory, check_size, run_sweep
+
+    study = _study(args)
+    check_size(study.sweep.vehicle_runs, confirmed=args.yes)
+    cells = study.cells()  # every cell checked before anything runs
+    check_targets(args.out, ("sweep.png", "sweep.md", "cells.parquet", "study.json"))
+    _prepare_directory(Path(args.out), _manifest(study, cells))
+    bar = _Progress("sweep", args.quiet)
+
+    def progress(p) -> None:
+        rate = p.vehicles_done / p.elapsed if p.elapsed > 0 else 0.0
+        final = p.cells_done == p.cells_total
+        bar.show(p.cells_done / p.cells_total,
+                 f"cells {p.cells_done}/{p.cells_total}, vehicles "
+                 f"{p.vehicles_done}/{p.vehicles_total}, {rate:.3g} vehicles/s, "
+                 f"{_eta(p.vehicles_done, p.vehicles_total, p.elapsed)}", final)
+
+    with _cluster(args) as cluster:
+        result = run_sweep(study, args.out, cluster=cluster, progress=progress, yes=True)
+    section = sweep_section(result, source=os.path.basename(args.study))
+    write_files(args.out, {"sweep.png": figure_png(section.figures["sweep.png"]),
+                           "sweep.md": section.text + "\n"})
+    if not args.quiet:
+        from .studies.studyfile import describe
+
+        best = result.best
+        _emit(f"{len(result.cells)} cells ({result.skipped} already done); best cell "
+              f"{int(best['cell'])} ({describe({a: best[a] for a in result.axes})}): "
+              f"{result.objective.label} = {best['objective']:.4g}; see "
+              f"{os.path.join(args.out, 'sweep.md')}\n")
+    return 0
+
+
+def _cmd_tune(args) -> int:
+    import io
+
+    from .output import check_targets, figure_png
+    from .report.sections import tuning_section
+    from .studies.tune import tune
+
+    names = ("best.toml", "trials.parquet", "tuning.png", "tuning.md")
+    study = _study(args)
+    check_targets(args.out, names)
+    bar = _Progress("tune", args.quiet)
+
+    def progress(p) -> None:
+        bar.show(p.done / p.total, f"trials {p.done}/{p.total}, best {p.best:.4g}, "
+                                   f"{_eta(p.done, p.total, p.elapsed)}", p.done == p.total)
+
+    from .studies.tune import _check_space
+    from .studies.sweep import check_size
+
+    spec = study.tune
+    trials = args.trials if args.trials is not None else spec.trials
+    if trials is None:
+        raise UsageError(f"{args.study}: tune: the number of trials is missing (give "
+                         f"--trials or trials = N in [tune])")
+    if not 1 <= trials <= 100_000:
+        raise UsageError(f"--trials must be in [1, 100000], got {trials}")
+    if trials is not None:
+        check_size((trials + 1) * spec.runs + 2 * spec.holdout, confirmed=args.yes,
+                   what="tuning")
+    _check_space(study)
+    with _cluster(args) as cluster:
+        result = tune(study, cluster=cluster, trials=args.trials, progress=progress,
+                      yes=args.yes)
+    section = tuning_section(result, source=os.path.basename(args.study))
+    table = io.BytesIO()
+    result.to_frame().to_parquet(table, index=False)
+    files = {"best.toml": result.best_toml(), "trials.parquet": table.getvalue(),
+             "tuning.png": figure_png(section.figures["tuning.png"]),
+             "tuning.md": section.text + "\n"}
+    held = result.holdout
+    text = None if args.quiet else (
+        f"best of {len(result.trials)} trials: {result.objective.label} "
+        f"{result.best_value:.4g} (defaults {result.default_value:.4g}); held-out "
+        f"{held['tuned'].value:.4g} (defaults {held['defaults'].value:.4g}); "
+        f"{os.path.join(args.out, 'best.toml')}\n")
+    _finish(args.out, files, text)
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from .report import stage_reproduction
 
@@ -802,7 +980,7 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         args.given = _given(parser, args, sys.argv[1:] if argv is None else list(argv))
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
                     "montecarlo": _cmd_montecarlo, "compare": _cmd_compare,
-                    "reproduce": _cmd_reproduce}
+                    "sweep": _cmd_sweep, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
         return commands[args.command](args)
     except (UsageError, AgvsmcError, _OutputError) as exc:
         print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)

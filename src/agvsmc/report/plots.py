@@ -492,3 +492,136 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _axis_labels(values) -> tuple[list, bool]:
+    """The distinct values of an axis in order, and whether they are numbers."""
+    import numpy as np
+
+    distinct = list(dict.fromkeys(values.tolist()))
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in distinct)
+    return (sorted(distinct) if numeric else distinct), numeric and len(distinct) > 1 and (
+        np.all(np.isfinite(np.asarray(distinct, dtype=float))))
+
+
+def plot_sweep(sweep, *, title: str | None = None) -> Figure:
+    """A sweep's objective against its plot axes, the best cell marked.
+
+    One axis: the objective against it (a line, log scale on the objective). Two axes: a
+    heat map over both (log colour scale where every value is positive). Cells of other
+    axes are those of the best cell. Cells without a finite objective (every vehicle
+    diverged) are left blank.
+
+    Parameters
+    ----------
+    sweep : SweepResult
+        :func:`agvsmc.studies.sweep.run_sweep`.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+    """
+    import numpy as np
+    from matplotlib.colors import LogNorm
+
+    cells = sweep.cells
+    best = sweep.best
+    plot_axes = list(sweep.plot_axes)
+    others = [a for a in sweep.axes if a not in plot_axes]
+    shown = cells
+    for a in others:  # the slice through the best cell
+        shown = shown[shown[a] == best[a]]
+    label = f"{sweep.objective.metric}, {sweep.objective.statistic}"
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    ax = fig.subplots()
+    values = shown["objective"].to_numpy(dtype=float)
+    positive = bool(np.all(values[np.isfinite(values)] > 0)) and np.isfinite(values).any()
+    if len(plot_axes) == 1:
+        a = plot_axes[0]
+        xs, numeric = _axis_labels(shown[a])
+        ys = [float(shown.loc[shown[a] == x, "objective"].iloc[0]) for x in xs]
+        pos = xs if numeric else list(range(len(xs)))
+        ax.plot(pos, ys, "o-", color="C0")
+        bx = best[a] if numeric else xs.index(best[a])
+        ax.plot([bx], [best["objective"]], "*", color="C3", markersize=16,
+                label=f"best: {a} = {best[a]}")
+        if not numeric:
+            ax.set_xticks(pos, [str(x) for x in xs])
+        ax.set_xlabel(a)
+        ax.set_ylabel(label)
+        if positive:
+            ax.set_yscale("log")
+        ax.legend()
+    else:
+        a, b = plot_axes
+        xs, _ = _axis_labels(shown[a])
+        ys, _ = _axis_labels(shown[b])
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for _, row in shown.iterrows():
+            grid[ys.index(row[b]), xs.index(row[a])] = row["objective"]
+        finite = grid[np.isfinite(grid)]
+        norm = LogNorm(finite.min(), finite.max()) if positive and finite.size and \
+            finite.min() < finite.max() else None
+        image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto",
+                          norm=norm, cmap="viridis")
+        fig.colorbar(image, ax=ax, label=label)
+        ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, float) else str(x)
+                                       for x in xs])
+        ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y)
+                                       for y in ys])
+        ax.plot([xs.index(best[a])], [ys.index(best[b])], "*", color="C3", markersize=18,
+                markeredgecolor="white", label="best cell")
+        ax.set_xlabel(a)
+        ax.set_ylabel(b)
+        ax.legend(loc="upper right")
+    fixed = ", ".join(f"{a} = {best[a]}" for a in others)
+    ax.set_title(title or (f"sweep: {label}" + (f" ({fixed})" if fixed else "")),
+                 fontsize=10)
+    return fig
+
+
+def plot_tuning(tuning, *, title: str | None = None) -> Figure:
+    """A tuning's objective against the trial (feasible trials filled, infeasible open)
+    and the best feasible so far (a step line), log scale where positive.
+
+    Parameters
+    ----------
+    tuning : TuningResult
+        :func:`agvsmc.studies.tune.tune`.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+    """
+    import numpy as np
+
+    trials = tuning.trials
+    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    ax = fig.subplots()
+    n = trials["trial"].to_numpy()
+    value = trials["value"].to_numpy(dtype=float)
+    feasible = trials["feasible"].to_numpy(dtype=bool)
+    ax.plot(n[feasible], value[feasible], "o", color="C0", label="trial (feasible)")
+    if (~feasible).any():
+        ax.plot(n[~feasible], value[~feasible], "o", color="C1", markerfacecolor="none",
+                label="trial (violates a constraint)")
+    best = np.where(feasible & np.isfinite(value), value, np.inf)
+    best = np.minimum.accumulate(best)
+    shown = np.isfinite(best)
+    ax.step(n[shown], best[shown], where="post", color="C3", label="best so far")
+    default = tuning.default_value
+    if np.isfinite(default):
+        ax.axhline(default, color="0.4", linestyle="--", label="defaults")
+    finite = value[np.isfinite(value)]
+    if finite.size and np.all(finite > 0):
+        ax.set_yscale("log")
+    ax.set_xlabel("trial")
+    ax.set_ylabel(f"{tuning.objective.metric}, {tuning.objective.statistic}")
+    ax.set_title(title or f"tuning: {tuning.trials.shape[0]} trials on "
+                          f"{tuning.runs} vehicles each", fontsize=10)
+    ax.legend()
+    return fig

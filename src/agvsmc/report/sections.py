@@ -667,3 +667,125 @@ def comparison_section(comparison, *, note: str = "") -> Section:
         + note, "",
         *table, "", "Verdict:", "", *lines])
     return Section(text, {"compare.png": fig})
+
+
+def sweep_section(sweep, *, source: str = "") -> Section:
+    """A sweep (:class:`agvsmc.studies.sweep.SweepResult`) as ``sweep.md``'s text and
+    ``sweep.png``: the best cell, and every cell (the 30 best of a larger sweep).
+
+    Parameters
+    ----------
+    sweep : SweepResult
+    source : str
+        The study file's name, for the text.
+
+    Returns
+    -------
+    Section
+    """
+    from ..studies.studyfile import describe
+
+    cells = sweep.cells.sort_values("objective", kind="stable")
+    best = sweep.best
+    label = sweep.objective.label
+    shown = cells.head(30)
+    metric = sweep.objective.metric
+    extra = [f"{metric}_q50"] if f"{metric}_q50" in cells else []
+    table = markdown_table(
+        ["cell", *sweep.axes, "failures", label, *(c.replace("_q50", " median")
+                                                   for c in extra)],
+        [[str(int(r["cell"])), *(_cell(r[a]) for a in sweep.axes),
+          f"{int(r['failures'])} / {int(r['runs'])}", fmt(r["objective"]),
+          *(fmt(r[c]) for c in extra)] for _, r in shown.iterrows()],
+        align="r" + "l" * len(sweep.axes) + "rr" + "r" * len(extra))
+    runs = int(best["runs"])
+    text = "\n".join([
+        "## Sweep" + (f": {source}" if source else ""), "",
+        "![Sweep](sweep.png)", "",
+        f"{len(cells)} cells of {runs} vehicles each ({len(cells) * runs} vehicle-runs), the "
+        f"same vehicles in every cell (common random numbers). Ranked by {label} (lower is "
+        f"better; a diverged vehicle counts as the worst value). A vehicle fails if it "
+        f"diverges or its late error exceeds {LOST_TRACKING:g} m.", "",
+        f"Best cell: {int(best['cell'])} ({describe({a: _plain(best[a]) for a in sweep.axes})})"
+        f", {label} = {fmt(best['objective'])}, {int(best['failures'])} of {runs} failed.", "",
+        ("Cells, best first:" if len(cells) <= 30 else
+         f"The 30 best of {len(cells)} cells (all in cells.parquet):"), "",
+        *table])
+    return Section(text, {"sweep.png": sweep.plot()})
+
+
+def _plain(value):
+    return value.item() if hasattr(value, "item") else value
+
+
+def _cell(value) -> str:
+    value = _plain(value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def tuning_section(tuning, *, source: str = "") -> Section:
+    """A tuning (:class:`agvsmc.studies.tune.TuningResult`) as ``tuning.md``'s text and
+    ``tuning.png``: the best parameters against the defaults, on the tuning vehicles and on
+    the held-out ones, and whether the tuned configuration beats the defaults there.
+
+    Parameters
+    ----------
+    tuning : TuningResult
+    source : str
+        The study file's name, for the text.
+
+    Returns
+    -------
+    Section
+    """
+    from ..studies.sweep import value_at
+
+    label = tuning.objective.label
+    base = tuning.best_config.as_dict()
+    trials = tuning.trials
+    given = tuning.default_config.as_dict()  # the value [base] gives each parameter
+    defaults = {p.key: value_at(given, p.key) for p in tuning.space}
+    params = markdown_table(
+        ["parameter", "search space", "default", "tuned"],
+        [[p.key, (", ".join(map(str, p.choices)) if p.choices is not None else
+                  f"{p.low:g} to {p.high:g}" + (" (log)" if p.log else "")),
+          _cell(defaults[p.key]) if defaults[p.key] is not None else "n/a",
+          _cell(tuning.best_params[p.key])] for p in tuning.space], align="llrr")
+    held = tuning.holdout
+    heads = ["", f"{label}, tuning vehicles", f"{label}, held-out", "failures (held-out)"]
+    heads += [f"{c.label} (max {c.max:g}), held-out" for c in tuning.constraints]
+    rows = []
+    for name, value in (("tuned", tuning.best_value), ("defaults", tuning.default_value)):
+        ev = held[name]
+        rows.append([name, fmt(value), fmt(ev.value), f"{ev.failures} / {ev.runs}",
+                     *(fmt(v) for v in ev.constraints)])
+    beats = held["tuned"].value < held["defaults"].value and held["tuned"].feasible
+    ratio = held["defaults"].value / held["tuned"].value if held["tuned"].value > 0 else \
+        math.inf
+    verdict = (f"The tuned configuration beats the defaults on the held-out vehicles: "
+               f"{label} {fmt(held['tuned'].value)} against {fmt(held['defaults'].value)} "
+               f"({ratio:.3g} times lower)." if beats else
+               f"The tuned configuration does not beat the defaults on the held-out "
+               f"vehicles ({fmt(held['tuned'].value)} against "
+               f"{fmt(held['defaults'].value)}" +
+               ("" if held["tuned"].feasible else ", and it violates a constraint there")
+               + ").")
+    constraints = "; ".join(
+        f"{c.label} <= {c.max:g}" + (f" (penalty {c.penalty:g} per unit above)"
+                                    if c.penalty > 0 else "")
+        for c in tuning.constraints) or "none"
+    n_feasible = int(trials["feasible"].sum())
+    text = "\n".join([
+        "## Tuning" + (f": {source}" if source else ""), "",
+        "![Tuning](tuning.png)", "",
+        f"{len(trials)} trials of optuna's TPE (seed {tuning.seed}), each a Monte Carlo of "
+        f"the same {tuning.runs} vehicles; objective: {label} (lower is better; a diverged "
+        f"vehicle counts as the worst); constraints: {constraints}. {n_feasible} trials "
+        f"were feasible. The best and the defaults were rerun on {tuning.holdout_runs} new "
+        f"vehicles (seed {tuning.holdout_seed}).", "",
+        *params, "", *markdown_table(heads, rows, align="l" + "r" * (len(heads) - 1)), "",
+        verdict, "",
+        f"Case: {base['reference'].get('name', 'route')}, controller "
+        f"{base['controller']}, {base['rate_hz']:g} Hz, vehicle "
+        + ", ".join(f"{k} = {v:g}" for k, v in base["vehicle"].items()) + "."])
+    return Section(text, {"tuning.png": tuning.plot()})

@@ -9,10 +9,10 @@ from .engine import DivergenceError, batch_engine_ready, run_single, run_vehicle
 from .loop import SERIES, LoopSpec, VehicleRun, loop_for
 from .metrics import METRIC_NAMES
 from .results import COLUMNS, LOST_TRACKING, SimulationResult
-from .simulate import montecarlo, run_batch, run_montecarlo, simulate
+from .simulate import Vehicles, draw_vehicles, montecarlo, run_batch, run_montecarlo, simulate
 
 __all__ = ["ConfigFileError", "load_config", "load_output", "MAX_RUNS", "MAX_SAMPLES", "Disturbance", "Noise", "RunConfig", "Uncertainty",
            "parse_disturbance", "parse_noise", "DivergenceError", "batch_engine_ready",
            "run_single", "run_vehicles", "SERIES", "LoopSpec", "VehicleRun", "loop_for",
            "METRIC_NAMES", "COLUMNS", "LOST_TRACKING", "SimulationResult", "montecarlo",
-           "run_batch", "run_montecarlo", "simulate"]
+           "run_batch", "run_montecarlo", "simulate", "draw_vehicles", "Vehicles"]

@@ -17,7 +17,8 @@ from ..errors import ParameterError
 from ..validation import check_input_file
 from .config import RunConfig
 
-__all__ = ["ConfigFileError", "load_config", "load_output", "OUTPUT_KEYS", "MAX_CONFIG_BYTES"]
+__all__ = ["ConfigFileError", "load_config", "load_output", "dump_toml", "OUTPUT_KEYS",
+           "MAX_CONFIG_BYTES"]
 
 #: Largest configuration file read, bytes (a route's waypoints inline fit easily).
 MAX_CONFIG_BYTES = 20_000_000
@@ -159,3 +160,56 @@ def load_config(path: str | os.PathLike, *, reference: Any = None) -> RunConfig:
             if line is not None:
                 where = f"line {line}: "
         raise ConfigFileError(f"{name}: {where}{message}") from None
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if value != value:
+            return "nan"
+        if value in (float("inf"), float("-inf")):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)  # JSON's escapes are TOML's
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}"
+                               for k, v in value.items() if v is not None) + "}"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def _toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
+def dump_toml(data: dict) -> str:
+    """A configuration dict (:meth:`RunConfig.as_dict`) as TOML text that
+    :func:`load_config` reads back to the same configuration: scalars first, each table
+    as a ``[table]`` (tables inside it inline); ``None`` values are left out.
+
+    Parameters
+    ----------
+    data : dict
+
+    Returns
+    -------
+    str
+    """
+    lines, tables = [], []
+    for key, value in data.items():
+        if value is None:
+            continue
+        if isinstance(value, dict):
+            tables.append((key, value))
+        else:
+            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    for key, table in tables:
+        lines += ["", f"[{_toml_key(key)}]"]
+        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items()
+                  if v is not None]
+    return "\n".join(lines) + "\n"

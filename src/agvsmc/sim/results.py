@@ -21,7 +21,7 @@ from ..plant.vehicle import PHYSICAL, STATE_NAMES
 from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
 
-__all__ = ["SimulationResult", "COLUMNS", "QUANTILES", "LOST_TRACKING", "SATURATION_WARNING"]
+__all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING", "SATURATION_WARNING"]
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
@@ -33,6 +33,28 @@ LOST_TRACKING = 0.1
 #: :meth:`SimulationResult.warnings` speaks up when a wheel's voltage was at the limit for
 #: more than this share of the run.
 SATURATION_WARNING = 0.05
+
+
+def metric_stats(values) -> dict:
+    """``{"count", "mean", "q05", ..., "q95"}`` of a metric over the vehicles given, NaN
+    (undefined) values left out; ``{"count": 0}`` if none is defined (the statistics of a
+    Monte Carlo summary, of a sweep's cells and of a tuning's objective).
+
+    Parameters
+    ----------
+    values : array_like
+        The metric of each vehicle (the diverged ones already left out).
+
+    Returns
+    -------
+    dict
+    """
+    col = np.asarray(values, dtype=float)
+    col = col[np.isfinite(col)]
+    if not col.size:
+        return {"count": 0}
+    return {"count": int(col.size), "mean": float(np.mean(col)),
+            **{f"q{int(100 * q):02d}": float(np.quantile(col, q)) for q in QUANTILES}}
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,15 +244,9 @@ class SimulationResult:
         that did not diverge."""
         if not self.ensemble:
             return {"config": self.config, "metrics": self.metrics}
-        stats = {}
         ok = ~self.diverged
-        for j, name in enumerate(METRIC_NAMES):
-            col = self.metric_table[ok, j]
-            col = col[np.isfinite(col)]
-            stats[name] = ({"count": int(col.size), "mean": float(np.mean(col)),
-                            **{f"q{int(100 * q):02d}": float(np.quantile(col, q))
-                               for q in QUANTILES}}
-                           if col.size else {"count": 0})
+        stats = {name: metric_stats(self.metric_table[ok, j])
+                 for j, name in enumerate(METRIC_NAMES)}
         return {"config": self.config, "runs": self.runs,
                 "failures": int(np.count_nonzero(self.failed)),
                 "diverged": int(np.count_nonzero(self.diverged)),

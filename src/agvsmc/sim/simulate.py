@@ -12,7 +12,7 @@ of threads or the block size.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -29,7 +29,7 @@ from .config import Disturbance, Noise, RunConfig, Uncertainty
 from .engine import DEFAULT_BLOCK, run_single, run_vehicles
 from .results import SimulationResult
 
-__all__ = ["simulate", "run_montecarlo", "run_batch"]
+__all__ = ["simulate", "run_montecarlo", "run_batch", "draw_vehicles", "Vehicles"]
 
 
 #: Arguments whose ``None`` (their default) stands for RunConfig's default record.
@@ -232,6 +232,38 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
     decimate = _count(decimate, "decimate", 1)
     chunk = _count(chunk, "chunk", 1)
     threads = None if threads is None else _count(threads, "threads", 1)
+    poses, params, seeds = draw_vehicles(config)
+    return run_vehicles(config, poses, params, seeds, record=record, decimate=decimate,
+                        chunk=chunk, threads=threads, progress=progress, compiled=compiled)
+
+
+class Vehicles(NamedTuple):
+    """The vehicles of a Monte Carlo (:func:`draw_vehicles`)."""
+
+    poses: np.ndarray   #: (N, 3) initial poses, m, m, rad
+    params: np.ndarray  #: (N, 9) true physical parameters (:data:`agvsmc.plant.PHYSICAL`)
+    seeds: np.ndarray   #: (N,) per-vehicle seeds of the noise and random-load draws
+
+
+def draw_vehicles(config: RunConfig) -> Vehicles:
+    """The ``config.runs`` vehicles of the Monte Carlo ``config`` describes: true parameters
+    (``uncertainty``), initial poses (``x0``, ``x0_spread``) and seeds, all from
+    ``config.seed``. Vehicle ``i`` is the same whatever part of the Monte Carlo is run, so
+    a chunk of vehicles ``lo:hi`` run on its own gives the rows ``lo:hi`` of the whole.
+
+    Parameters
+    ----------
+    config : RunConfig
+
+    Returns
+    -------
+    Vehicles
+
+    Raises
+    ------
+    ParameterError
+        A drawn vehicle outside the ranges :class:`~agvsmc.plant.VehicleParams` admits.
+    """
     runs = config.runs
     rng = np.random.default_rng(config.seed)
     rel = config.uncertainty.relative()
@@ -249,8 +281,7 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
     poses[:, 1] = Y0 + spread_p * rng.standard_normal(runs)
     poses[:, 2] = th0 + spread_h * rng.standard_normal(runs)
     seeds = rng.integers(0, 2 ** 31 - 1, size=runs, dtype=np.int64)
-    return run_vehicles(config, poses, params, seeds, record=record, decimate=decimate,
-                        chunk=chunk, threads=threads, progress=progress, compiled=compiled)
+    return Vehicles(poses, params, seeds)
 
 
 def _check_drawn(params: np.ndarray) -> None:

@@ -1,0 +1,352 @@
+"""Gain tuning for a user's vehicle: optuna's seeded TPE on a robust Monte Carlo objective.
+
+:func:`tune` optimises the parameters of a study file's ``[tune.space]`` (gains, law and
+observer parameters: any dotted key of the configuration) for a statistic of a metric
+over a Monte Carlo of uncertain vehicles (default: the 95th percentile of the late error),
+under constraints or penalties on other statistics (chattering, peak voltage, time
+saturated ...), all named in ``[tune]`` (docs/sweeps.md).
+
+Every trial runs the same ``runs`` vehicles (the same seed: common random numbers, so
+trials differ only by their parameters), chunked on the Dask cluster; ``batch`` trials are
+asked of the optimiser at once and evaluated in parallel, and told in trial order, so the
+same seed gives the same trials whatever the number of workers. The best configuration
+and the defaults (``[base]``) are then rerun on ``holdout`` new vehicles (``holdout_seed``):
+the figures a user can trust are those, not the tuning's own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, NamedTuple
+
+import numpy as np
+
+from ..errors import AgvsmcError, ParameterError
+from ..sim.config import RunConfig
+from .cluster import ChunkResult, Cluster, chunks_of
+from .studyfile import Objective, Parameter, Study, StudyFileError, describe
+from .sweep import cell_result, check_size, statistic, with_derived
+
+__all__ = ["tune", "TuningResult", "TuneProgress", "TuningError", "evaluate"]
+
+
+class TuningError(AgvsmcError):
+    """A tuning that cannot give a result (no trial met the constraints)."""
+
+
+class TuneProgress(NamedTuple):
+    """Trials done of the total, the best feasible objective so far, seconds elapsed."""
+
+    done: int
+    total: int
+    best: float
+    elapsed: float
+
+
+class Evaluation(NamedTuple):
+    """A configuration's Monte Carlo: the objective (penalties included), the value of
+    each constraint's statistic, feasibility and the failures."""
+
+    value: float
+    objective: float
+    constraints: tuple
+    feasible: bool
+    failures: int
+    runs: int
+
+
+def evaluate(frame, objective: Objective, constraints) -> Evaluation:
+    """The objective and constraints over a runs frame (:func:`with_derived` columns).
+
+    A constraint's statistic above its ``max`` makes the configuration infeasible, or,
+    with ``penalty > 0``, adds ``penalty * (value - max)`` to the objective. A statistic
+    that is not finite (every vehicle diverged) violates its constraint.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A runs frame (:func:`~agvsmc.studies.sweep.with_derived`).
+    objective : Objective
+        What is minimised.
+    constraints : sequence of Objective
+        Bounds (``max``) and penalties.
+    """
+    raw = statistic(frame, objective)
+    value = raw
+    values, feasible = [], True
+    for c in constraints:
+        v = statistic(frame, c)
+        values.append(v)
+        excess = v - c.max if math.isfinite(v) else math.inf
+        if excess > 0:
+            if c.penalty > 0:
+                value += c.penalty * excess
+            else:
+                feasible = False
+    return Evaluation(value, raw, tuple(values), feasible, int(frame["failed"].sum()),
+                      len(frame))
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """What a tuning found.
+
+    Attributes
+    ----------
+    trials : pandas.DataFrame
+        One row per trial (``trials.parquet``): ``trial``, the parameters, ``value`` (the
+        objective with penalties), ``objective``, each constraint's statistic,
+        ``feasible``, ``failures``, ``state`` (``COMPLETE``, or ``FAIL`` for a
+        configuration that is invalid or has no finite objective) and ``seconds``.
+    best_params : dict
+        The best feasible trial's parameters.
+    best_config : RunConfig
+        ``[base]`` with them (the tuning's Monte Carlo: its runs and seed).
+    default_config : RunConfig
+        ``[base]`` itself (the defaults), on the same vehicles.
+    default_value : float
+        The defaults' (``[base]``'s) value on the tuning vehicles.
+    holdout : dict
+        ``{"tuned": Evaluation, "defaults": Evaluation}`` on the held-out vehicles.
+    objective, constraints, space
+        As in the study file.
+    runs, holdout_runs, seed, holdout_seed : int
+    """
+
+    trials: Any
+    best_params: dict
+    best_config: RunConfig
+    default_config: RunConfig
+    default_value: float
+    holdout: dict
+    objective: Objective
+    constraints: tuple
+    space: tuple
+    runs: int
+    holdout_runs: int
+    seed: int
+    holdout_seed: int
+
+    def to_frame(self):
+        """The trials as a :class:`pandas.DataFrame` (a copy)."""
+        return self.trials.copy()
+
+    @property
+    def best_value(self) -> float:
+        """The best trial's value on the tuning vehicles."""
+        return float(self.trials.loc[self.trials["best"], "value"].iloc[0])
+
+    def plot(self):
+        """Objective against trial, best so far (a Figure)."""
+        from ..report.plots import plot_tuning
+
+        return plot_tuning(self)
+
+    def best_toml(self) -> str:
+        """The tuned configuration as TOML that ``simulate --config`` and
+        ``montecarlo --config`` accept (without ``runs``, ``seed`` and ``x0_spread``:
+        ``montecarlo --config best.toml --runs N --seed S`` reruns a Monte Carlo)."""
+        from ..sim.configfile import dump_toml
+
+        data = self.best_config.as_dict()
+        for key in ("runs", "seed", "x0_spread"):
+            data.pop(key, None)
+        head = (f"# agvsmc tune: the best of {len(self.trials)} trials, "
+                f"{self.objective.label} = {self.best_value:.6g} on {self.runs} vehicles "
+                f"(seed {self.seed}); on {self.holdout_runs} held-out vehicles (seed "
+                f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
+                f"{self.holdout['defaults'].value:.6g}\n"
+                f"# tuned: {describe(self.best_params)}\n")
+        return head + dump_toml(data)
+
+
+def _distribution(p: Parameter):
+    import optuna
+
+    if p.choices is not None:
+        return optuna.distributions.CategoricalDistribution(list(p.choices))
+    if p.integer:
+        return optuna.distributions.IntDistribution(int(p.low), int(p.high), log=p.log)
+    return optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
+
+
+def _check_space(study: Study) -> None:
+    """Each parameter at its bounds (or each choice) on ``[base]``: a key the
+    configuration does not have, or a value it refuses, before anything runs."""
+    spec = study.tune
+    for p in spec.space:
+        for value in (p.choices if p.choices is not None else
+                      ((int(p.low), int(p.high)) if p.integer else (p.low, p.high))):
+            try:
+                study.config({p.key: value}, runs=spec.runs, seed=spec.seed)
+            except ParameterError as exc:
+                raise StudyFileError(f"{study.path}: tune.space: {p.key} = {value!r}: "
+                                     f"{exc}") from None
+
+
+@contextlib.contextmanager
+def _quiet_optuna():
+    import optuna
+
+    level = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(logging.WARNING)
+    try:
+        yield
+    finally:
+        optuna.logging.set_verbosity(level)
+
+
+def _run(cluster: Cluster, configs: list[dict], runs: int, chunk: int) -> list:
+    """The runs frames of the Monte Carlos of ``configs``, in that order."""
+    parts: list[list[ChunkResult]] = [[] for _ in configs]
+    chunks, owner = [], {}
+    for j, config in enumerate(configs):
+        for c in chunks_of(config, runs, chunk, prefix=f"agvsmc-tune{j}"):
+            chunks.append(c)
+            owner[c.key] = j
+
+    def on_result(c, result):
+        got = parts[owner[c.key]]
+        if not any(p.lo == result.lo for p in got):
+            got.append(result)
+
+    cluster.map(chunks, on_result)
+    return [with_derived(cell_result(config, p).runs_frame())
+            for config, p in zip(configs, parts)]
+
+
+def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
+         progress: Callable[[TuneProgress], None] | None = None,
+         yes: bool = False) -> TuningResult:
+    """Tune ``study``'s ``[tune.space]`` on ``cluster``.
+
+    Parameters
+    ----------
+    study : Study
+        With a ``[tune]`` (:func:`~agvsmc.studies.studyfile.load_study`).
+    cluster : Cluster
+        Where the Monte Carlos run.
+    trials : int, optional
+        Trials (default: the file's ``trials``).
+    progress : callable, optional
+        Called with a :class:`TuneProgress` after each batch of trials.
+    yes : bool
+        Run more than :data:`~agvsmc.studies.studyfile.CONFIRM_VEHICLE_RUNS` vehicle-runs.
+
+    Returns
+    -------
+    TuningResult
+
+    Raises
+    ------
+    StudyFileError
+        No ``[tune]``, no trial count, or a parameter the configuration refuses.
+    SweepError
+        Too many vehicle-runs without ``yes``.
+    TuningError
+        No trial met the constraints.
+    """
+    import optuna
+    import pandas as pd
+
+    spec = study.tune
+    if spec is None:
+        raise StudyFileError(f"{study.path}: no [tune] table")
+    n = trials if trials is not None else spec.trials
+    if n is None:
+        raise StudyFileError(f"{study.path}: tune: the number of trials is missing (give "
+                             f"--trials or trials = N in [tune])")
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
+        raise ParameterError(f"trials must be an integer in [1, 100000], got {n!r}")
+    check_size((n + 1) * spec.runs + 2 * spec.holdout, confirmed=yes, what="tuning")
+    _check_space(study)
+    base = study.config({}, runs=spec.runs, seed=spec.seed)
+    dists = {p.key: _distribution(p) for p in spec.space}
+    start = time.monotonic()
+    with _quiet_optuna():
+        sampler = optuna.samplers.TPESampler(seed=spec.seed % 2 ** 32)
+        opt = optuna.create_study(direction="minimize", sampler=sampler)
+        from .sweep import _compile_first
+        from .studyfile import Cell
+
+        _compile_first([Cell(0, {}, base)], cluster)
+        rows: list[dict] = []
+        default: Evaluation | None = None
+        best = math.inf
+        done = 0
+        while done < n:
+            asked = [opt.ask(dists) for _ in range(min(spec.batch, n - done))]
+            configs, valid = [], []
+            for t in asked:
+                try:
+                    configs.append(study.config(t.params, runs=spec.runs,
+                                                seed=spec.seed).as_dict())
+                    valid.append(t)
+                except ParameterError as exc:
+                    t.set_user_attr("error", str(exc))
+            first = default is None
+            batch_start = time.monotonic()
+            frames = _run(cluster, ([base.as_dict()] if first else []) + configs,
+                          spec.runs, spec.chunk)
+            seconds = (time.monotonic() - batch_start) / max(1, len(frames))
+            if first:
+                default = evaluate(frames.pop(0), spec.objective, spec.constraints)
+            results = dict(zip((t.number for t in valid), frames))
+            for t in asked:
+                row = {"trial": t.number, **t.params}
+                frame = results.get(t.number)
+                if frame is None:
+                    opt.tell(t, state=optuna.trial.TrialState.FAIL)
+                    row.update(value=math.nan, objective=math.nan, feasible=False,
+                               failures=-1, state="FAIL", seconds=0.0,
+                               error=t.user_attrs["error"])
+                else:
+                    ev = evaluate(frame, spec.objective, spec.constraints)
+                    for j, (v, c) in enumerate(zip(ev.constraints, spec.constraints)):
+                        if c.penalty == 0:  # TPE's feasibility: <= 0
+                            t.set_constraint(f"{j}:{c.label}",
+                                             v - c.max if math.isfinite(v) else 1e300)
+                    ok = math.isfinite(ev.value)
+                    if ok:
+                        opt.tell(t, ev.value)
+                    else:
+                        opt.tell(t, state=optuna.trial.TrialState.FAIL)
+                    row.update(value=ev.value, objective=ev.objective,
+                               feasible=bool(ev.feasible and ok), failures=ev.failures,
+                               state="COMPLETE" if ok else "FAIL", seconds=seconds,
+                               error="")
+                    for c, v in zip(spec.constraints, ev.constraints):
+                        row[f"{c.metric}_{c.statistic}"] = v
+                    if row["feasible"] and ev.value < best:
+                        best = ev.value
+                rows.append(row)
+            done += len(asked)
+            if progress is not None:
+                progress(TuneProgress(done, n, best, time.monotonic() - start))
+    frame = pd.DataFrame(rows)
+    usable = frame[frame["feasible"]]
+    if usable.empty:
+        raise TuningError(f"no trial of {n} met the constraints with a finite objective; "
+                          f"widen tune.space or loosen tune.constraints")
+    top = int(usable["value"].to_numpy(dtype=float).argmin())
+    best_trial = int(usable["trial"].iloc[top])
+    frame["best"] = frame["trial"] == best_trial
+    best_params = {p.key: _plain(frame.loc[frame["best"], p.key].iloc[0]) for p in spec.space}
+    best_config = study.config(best_params, runs=spec.runs, seed=spec.seed)
+    held = [study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
+            study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()]
+    tuned_h, default_h = (evaluate(f, spec.objective, spec.constraints)
+                          for f in _run(cluster, held, spec.holdout, spec.chunk))
+    return TuningResult(frame, best_params, best_config, base, default.value,
+                        {"tuned": tuned_h, "defaults": default_h}, spec.objective,
+                        spec.constraints, spec.space, spec.runs, spec.holdout, spec.seed,
+                        spec.holdout_seed)
+
+
+def _plain(value: Any) -> Any:
+    """A numpy scalar from the frame as the Python number (or string) it was."""
+    return value.item() if hasattr(value, "item") else value

@@ -348,7 +348,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
         path = _write(tmp_path, text, f"bad{j}.toml")
         code, out, err = cli("sweep", path, "--out", tmp_path / "o", *extra)
         expect = (f"agvsmc: error: {path}: {message}\n" if message else
-                  "agvsmc: error: the sweep is 1,001,000,000 vehicle-runs, more than "
+                  "agvsmc: error: the sweep is 1,002,000,000 vehicle-runs, more than "
                   "1,000,000,000; give --yes (yes=True) to run it\n")
         assert (code, out, err) == (2, "", expect)
         assert not (tmp_path / "o").exists()

@@ -48,6 +48,7 @@ _TWINS: dict[str, Callable] = {}
 _DISPATCHED: set[str] = set()  # twins that a dispatch builder calls by code
 _INLINED: set[str] = set()  # twins compiled into their callers (numba inline="always")
 _DISPATCH: dict[str, Callable] = {}
+_DISPATCH_KEYS: dict[str, Callable[[], str]] = {}  # what else a dispatch's code depends on
 _OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
 _GENERATION = [0]  # bumped whenever the set of twins or dispatchers changes
 _LOCK = threading.RLock()
@@ -126,7 +127,8 @@ def twins() -> tuple[Callable, ...]:
     return tuple(_TWINS.values())
 
 
-def register_dispatch(name: str, builder: Callable) -> None:
+def register_dispatch(name: str, builder: Callable, *, key: Callable[[], str] | None = None
+                      ) -> None:
     """Register a builder of the compiled function ``name`` (such as ``rate_by_code``).
 
     Parameters
@@ -138,9 +140,16 @@ def register_dispatch(name: str, builder: Callable) -> None:
         compiled twins; ``make(template, names, qualname)`` re-creates ``template`` over
         that namespace plus ``names`` and compiles it. The twins it calls by code are
         marked ``dispatched`` (:func:`twin`).
+    key : callable, optional
+        ``key() -> str``: what the built code depends on besides the twins' code (such as
+        which code each law has); part of the cache folder's name when twins from outside
+        the package are dispatched, so that a cache compiled for another assignment is
+        never loaded.
     """
     with _LOCK:
         _DISPATCH[name] = builder
+        if key is not None:
+            _DISPATCH_KEYS[name] = key
         _GENERATION[0] += 1
 
 
@@ -287,6 +296,9 @@ def cache_dir() -> Path:
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "agvsmc")
     with _LOCK:
         extra = _outside_digest([_TWINS[n] for n in sorted(_DISPATCHED)])
+        if extra:  # and how the dispatches are wired (the codes of the laws)
+            wiring = "|".join(f"{n}:{_DISPATCH_KEYS[n]()}" for n in sorted(_DISPATCH_KEYS))
+            extra += hashlib.sha256(wiring.encode()).hexdigest()[:6]
     return Path(base) / (f"numba-{_source_hash()}-{extra}" if extra
                          else f"numba-{_source_hash()}")
 

@@ -189,7 +189,9 @@ def _build_rate_dispatch(ns: Mapping[str, Any], make: Callable) -> Callable:
     return head
 
 
-_jit.register_dispatch("rate_by_code", _build_rate_dispatch)
+_jit.register_dispatch("rate_by_code", _build_rate_dispatch,
+                       key=lambda: ",".join(f"{k.__module__}.{k.__qualname__}"
+                                            for k in _KERNELS))
 
 
 @dataclass(frozen=True)

@@ -7,9 +7,10 @@ parameter and a 0.1 N m load: 4e7 vehicle-steps) run
 * on a LocalCluster of 1 worker process and of 2 worker processes, one compute thread
   each (``agvsmc sweep``'s default), the Parquet files written as in a real sweep.
 
-Each is timed 3 times after a warm-up run (the workers have loaded the compiled engine);
-the median and the best are printed, in vehicle-steps per second, with the ratios the
-issue asks for (2 workers / 1 worker >= 1.6, 2 workers / one process >= 0.8).
+After a warm-up run (the workers load the compiled engine), five rounds each run the three
+in turn, so that the machine's drift hits them alike. Printed: the median and best
+vehicle-steps per second, and the medians of the rounds' ratios the issue asks for
+(2 workers / 1 worker >= 1.6, 2 workers / one process >= 0.8).
 """
 
 from __future__ import annotations
@@ -34,56 +35,59 @@ STUDY = {
     "sweep": {"runs": 1000, "seed": 1, "chunk": 250,
               "grid": {"gains.kx": [0.5, 1.0, 2.0, 4.0]}},
 }
-REPEAT = 3
+ROUNDS = 5
 
 
 def steps(study) -> int:
-    cells = study.cells()
-    return sum(c.config.runs * (c.config.samples + 1) for c in cells)
+    return sum(c.config.runs * (c.config.samples + 1) for c in study.cells())
 
 
-def in_process(study) -> list[float]:
-    cells = study.cells()
-    montecarlo(replace(cells[0].config, runs=1))  # load the engine
-    rates = []
-    for _ in range(REPEAT):
+def in_process(study) -> float:
+    """One run of every cell by the batch engine in this process on two threads, s."""
+    t0 = time.perf_counter()
+    for cell in study.cells():
+        montecarlo(cell.config, threads=2)
+    return time.perf_counter() - t0
+
+
+def on_cluster(study, cluster) -> float:
+    """One sweep on ``cluster``, its files written to a temporary directory, s."""
+    out = tempfile.mkdtemp(prefix="agvsmc-bench-sweep-")
+    try:
         t0 = time.perf_counter()
-        for cell in cells:
-            montecarlo(cell.config, threads=2)
-        rates.append(steps(study) / (time.perf_counter() - t0))
-    return rates
-
-
-def on_cluster(study, workers: int) -> list[float]:
-    rates = []
-    with Cluster(workers=workers) as cluster:
-        for j in range(REPEAT + 1):
-            out = tempfile.mkdtemp(prefix="agvsmc-bench-sweep-")
-            try:
-                t0 = time.perf_counter()
-                run_sweep(study, out, cluster=cluster)
-                wall = time.perf_counter() - t0
-            finally:
-                shutil.rmtree(out, ignore_errors=True)
-            if j:  # the first run is the warm-up (the workers load the engine)
-                rates.append(steps(study) / wall)
-    return rates
+        run_sweep(study, out, cluster=cluster)
+        return time.perf_counter() - t0
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
 
 
 def main() -> None:
     study = parse_study(STUDY, name="bench")
+    total = steps(study)
     print(f"sweep benchmark: {len(study.cells())} cells x {study.sweep.runs} vehicles, "
-          f"{steps(study):.3g} vehicle-steps, {os.cpu_count()} cores, "
-          f"median and best of {REPEAT}")
-    results = {"one process, 2 threads": in_process(study),
-               "LocalCluster, 1 worker": on_cluster(study, 1),
-               "LocalCluster, 2 workers": on_cluster(study, 2)}
-    med = {k: statistics.median(v) for k, v in results.items()}
-    for name, rates in results.items():
-        print(f"  {name:26s} {med[name]:.3g} / {max(rates):.3g} vehicle-steps/s")
-    two, one = med["LocalCluster, 2 workers"], med["LocalCluster, 1 worker"]
-    print(f"  2 workers / 1 worker:      {two / one:.2f} (target >= 1.6)")
-    print(f"  2 workers / one process:   {two / med['one process, 2 threads']:.2f} "
+          f"{total:.3g} vehicle-steps, {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.2f} at the start; {ROUNDS} rounds, each running the three "
+          f"in turn (the machine's drift hits them alike)")
+    montecarlo(replace(study.cells()[0].config, runs=1))  # load the engine here
+    rates = {"one process, 2 threads": [], "LocalCluster, 1 worker": [],
+             "LocalCluster, 2 workers": []}
+    with Cluster(workers=1) as one, Cluster(workers=2) as two:
+        on_cluster(study, one), on_cluster(study, two)  # warm-up: the workers load it
+        for _ in range(ROUNDS):
+            rates["one process, 2 threads"].append(total / in_process(study))
+            rates["LocalCluster, 1 worker"].append(total / on_cluster(study, one))
+            rates["LocalCluster, 2 workers"].append(total / on_cluster(study, two))
+    for name, r in rates.items():
+        print(f"  {name:26s} {statistics.median(r):.3g} / {max(r):.3g} vehicle-steps/s "
+              f"(median / best)")
+    two_r, one_r, here = (rates[k] for k in ("LocalCluster, 2 workers",
+                                             "LocalCluster, 1 worker",
+                                             "one process, 2 threads"))
+    scale = statistics.median(a / b for a, b in zip(two_r, one_r))
+    cost = statistics.median(a / b for a, b in zip(two_r, here))
+    print(f"  2 workers / 1 worker, median of the rounds' ratios:      {scale:.2f} "
+          f"(target >= 1.6)")
+    print(f"  2 workers / one process, median of the rounds' ratios:   {cost:.2f} "
           f"(target >= 0.8)")
 
 

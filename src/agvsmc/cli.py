@@ -18,7 +18,6 @@ import sys
 import textwrap
 import threading
 import warnings
-from pathlib import Path
 from typing import Sequence
 
 from . import __version__
@@ -806,13 +805,11 @@ def _study(args):
 def _cmd_sweep(args) -> int:
     from .output import check_targets, figure_png, write_files
     from .report.sections import sweep_section
-    from .studies.sweep import _manifest, _prepare_directory, check_size, run_sweep
+    from .studies.sweep import prepare_sweep
 
     study = _study(args)
-    check_size(study.sweep.vehicle_runs, confirmed=args.yes)
-    cells = study.cells()  # every cell checked before anything runs
     check_targets(args.out, ("sweep.png", "sweep.md", "cells.parquet", "study.json"))
-    _prepare_directory(Path(args.out), _manifest(study, cells))
+    plan = prepare_sweep(study, args.out, yes=args.yes)  # every cell, before any cluster
     bar = _Progress("sweep", args.quiet)
 
     def progress(p) -> None:
@@ -824,7 +821,7 @@ def _cmd_sweep(args) -> int:
                  f"{_eta(p.vehicles_done, p.vehicles_total, p.elapsed)}", final)
 
     with _cluster(args) as cluster:
-        result = run_sweep(study, args.out, cluster=cluster, progress=progress, yes=True)
+        result = plan.run(cluster, progress=progress)
     section = sweep_section(result, source=os.path.basename(args.study))
     write_files(args.out, {"sweep.png": figure_png(section.figures["sweep.png"]),
                            "sweep.md": section.text + "\n"})
@@ -844,7 +841,7 @@ def _cmd_tune(args) -> int:
 
     from .output import check_targets, figure_png
     from .report.sections import tuning_section
-    from .studies.tune import tune
+    from .studies.tune import check_tuning, tune
 
     names = ("best.toml", "trials.parquet", "tuning.png", "tuning.md")
     study = _study(args)
@@ -855,22 +852,11 @@ def _cmd_tune(args) -> int:
         bar.show(p.done / p.total, f"trials {p.done}/{p.total}, best {p.best:.4g}, "
                                    f"{_eta(p.done, p.total, p.elapsed)}", p.done == p.total)
 
-    from .studies.tune import _check_space
-    from .studies.sweep import check_size
-
-    spec = study.tune
-    trials = args.trials if args.trials is not None else spec.trials
-    if trials is None:
-        raise UsageError(f"{args.study}: tune: the number of trials is missing (give "
-                         f"--trials or trials = N in [tune])")
-    if not 1 <= trials <= 100_000:
-        raise UsageError(f"--trials must be in [1, 100000], got {trials}")
-    if trials is not None:
-        check_size((trials + 1) * spec.runs + 2 * spec.holdout, confirmed=args.yes,
-                   what="tuning")
-    _check_space(study)
+    if args.trials is not None and not 1 <= args.trials <= 100_000:
+        raise UsageError(f"--trials must be in [1, 100000], got {args.trials}")
+    trials = check_tuning(study, trials=args.trials, yes=args.yes)  # before any cluster
     with _cluster(args) as cluster:
-        result = tune(study, cluster=cluster, trials=args.trials, progress=progress,
+        result = tune(study, cluster=cluster, trials=trials, progress=progress,
                       yes=args.yes)
     section = tuning_section(result, source=os.path.basename(args.study))
     table = io.BytesIO()

@@ -19,13 +19,14 @@ import json
 import logging
 import os
 import time
-from typing import Callable, Iterable, NamedTuple
+from typing import Any, Callable, Iterable, NamedTuple
 
 import numpy as np
 
 from ..errors import AgvsmcError
+from ..sim.results import SimulationResult
 
-__all__ = ["Cluster", "ClusterError", "Chunk", "ChunkResult", "run_chunk", "chunks_of",
+__all__ = ["Cluster", "ClusterError", "Chunk", "ChunkResult", "run_chunk", "chunks_of", "assemble",
            "CONNECT_TIMEOUT", "config_key"]
 
 #: Seconds to reach a scheduler, and then to see a worker, before giving up.
@@ -120,6 +121,39 @@ def run_chunk(config: dict, lo: int, hi: int) -> ChunkResult:
     res = run_vehicles(cfg, vehicles.poses[part], vehicles.params[part],
                        vehicles.seeds[part], threads=1)
     return ChunkResult(lo, hi, res.metric_table, res.status, res.params, res.x0, res.final)
+
+
+def assemble(config: dict, parts: list[ChunkResult]) -> SimulationResult:
+    """One Monte Carlo's result from its chunks (in vehicle order; no series recorded).
+
+    Parameters
+    ----------
+    config : dict
+        The Monte Carlo's configuration.
+    parts : list of ChunkResult
+        Its chunks, in any order.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    from ..plant.vehicle import STATE_NAMES
+    from ..sim.loop import SERIES
+    from ..sim.metrics import METRIC_NAMES
+
+    parts = sorted(parts, key=lambda p: p.lo)
+
+    def cat(name, width):
+        arrays = [getattr(p, name) for p in parts]
+        return np.concatenate(arrays) if arrays else np.empty((0, width))
+
+    status = (np.concatenate([p.status for p in parts]) if parts
+              else np.empty(0, dtype=np.int64))
+    return SimulationResult(t=np.empty(0), data=np.empty((0, 0, len(SERIES))),
+                            metric_table=cat("metric_table", len(METRIC_NAMES)),
+                            status=status, params=cat("params", 9), x0=cat("x0", 3),
+                            final=cat("final", len(STATE_NAMES)), config=config,
+                            ensemble=True)
 
 
 def _probe_function():
@@ -258,16 +292,16 @@ class Cluster:
         window = window or 4 * self.threads
         running = {}
 
-        def submit() -> bool:
+        def submit():
             chunk = next(todo, None)
             if chunk is None:
-                return False
+                return None
             future = self.client.submit(run_chunk, chunk.config, chunk.lo, chunk.hi,
                                         key=chunk.key)
             running[future] = chunk
-            return True
+            return future
 
-        while len(running) < window and submit():
+        while len(running) < window and submit() is not None:
             pass
         pending = as_completed(list(running))
         try:
@@ -281,12 +315,60 @@ class Cluster:
                 finally:
                     future.release()
                 on_result(chunk, result)
-                while len(running) < window and submit():
-                    pending.add(next(reversed(running)))
+                while len(running) < window and (new := submit()) is not None:
+                    pending.add(new)
         finally:
             for future in list(running):
                 future.cancel()
             running.clear()
+
+    def montecarlos(self, configs: Iterable[tuple[Any, dict]], *, chunk: int,
+                    on_done: Callable[[Any, SimulationResult], None],
+                    on_chunk: Callable[[int], None] | None = None) -> None:
+        """Run the Monte Carlos of ``configs`` in chunks of vehicles, calling
+        ``on_done(tag, result)`` here as each one completes (its vehicles in order, each
+        chunk's result taken once, whichever workers ran them).
+
+        Parameters
+        ----------
+        configs : iterable of (tag, dict)
+            A tag of the caller's and :meth:`RunConfig.as_dict` of each Monte Carlo (its
+            ``runs`` and ``seed`` draw the vehicles).
+        chunk : int
+            Vehicles per task (the results do not depend on it).
+        on_done : callable
+            ``on_done(tag, result)`` with a :class:`~agvsmc.sim.SimulationResult` (no
+            series recorded).
+        on_chunk : callable, optional
+            ``on_chunk(vehicles)`` as each chunk completes (after ``on_done`` for the
+            chunk that completes a Monte Carlo).
+
+        Raises
+        ------
+        ClusterError
+            A task failed on its worker.
+        """
+        owner: dict[str, tuple] = {}
+        parts: dict[int, list[ChunkResult]] = {}
+
+        def tasks():
+            for j, (tag, config) in enumerate(configs):
+                for c in chunks_of(config, config["runs"], chunk, prefix=f"agvsmc-{j}"):
+                    owner[c.key] = (j, tag, config["runs"])
+                    yield c
+
+        def on_result(c: Chunk, result: ChunkResult) -> None:
+            j, tag, runs = owner[c.key]
+            got = parts.setdefault(j, [])
+            if any(p.lo == result.lo for p in got):  # a task's result is taken once
+                return
+            got.append(result)
+            if sum(p.hi - p.lo for p in got) == runs:
+                on_done(tag, assemble(c.config, parts.pop(j)))
+            if on_chunk is not None:  # after on_done: a completed Monte Carlo is counted
+                on_chunk(result.hi - result.lo)
+
+        self.map(tasks(), on_result)
 
     def close(self) -> None:
         """Close the client, and the ``LocalCluster`` if this started one."""

@@ -31,17 +31,15 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from ..errors import AgvsmcError
-from ..plant.vehicle import STATE_NAMES
-from ..sim.loop import SERIES
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import SimulationResult, metric_stats
-from .cluster import Chunk, ChunkResult, Cluster, chunks_of
+from .cluster import Cluster
 from .studyfile import (CONFIRM_VEHICLE_RUNS, DERIVED_METRICS, STATISTICS, Cell, Objective,
-                        Study, StudyFileError, describe)
+                        Study, StudyFileError)
 
-__all__ = ["run_sweep", "SweepResult", "SweepProgress", "SweepError", "statistic",
-           "cell_result", "with_derived", "value_at", "RUNS_DIR", "CELLS_FILE",
-           "MANIFEST", "check_size"]
+__all__ = ["run_sweep", "prepare_sweep", "SweepPlan", "SweepResult", "SweepProgress",
+           "SweepError", "statistic", "with_derived", "value_at", "compile_first",
+           "RUNS_DIR", "CELLS_FILE", "MANIFEST", "check_size"]
 
 RUNS_DIR = "runs"
 CELLS_FILE = "cells.parquet"
@@ -108,31 +106,6 @@ def statistic(frame, objective: Objective) -> float:
     with np.errstate(invalid="ignore"):
         found = float(np.quantile(values, q))
     return math.inf if math.isnan(found) else found  # (between two diverged vehicles)
-
-
-def cell_result(config: dict, parts: list[ChunkResult]) -> SimulationResult:
-    """One Monte Carlo's result from its chunks (in vehicle order; no series recorded).
-
-    Parameters
-    ----------
-    config : dict
-        The Monte Carlo's configuration.
-    parts : list of ChunkResult
-        Its chunks, in any order.
-    """
-    parts = sorted(parts, key=lambda p: p.lo)
-
-    def cat(name, width):
-        arrays = [getattr(p, name) for p in parts]
-        return np.concatenate(arrays) if arrays else np.empty((0, width))
-
-    status = (np.concatenate([p.status for p in parts]) if parts
-              else np.empty(0, dtype=np.int64))
-    return SimulationResult(t=np.empty(0), data=np.empty((0, 0, len(SERIES))),
-                            metric_table=cat("metric_table", len(METRIC_NAMES)),
-                            status=status, params=cat("params", 9), x0=cat("x0", 3),
-                            final=cat("final", len(STATE_NAMES)), config=config,
-                            ensemble=True)
 
 
 def value_at(data: dict, key: str) -> Any:
@@ -279,10 +252,133 @@ def _cell_file(i: int) -> str:
     return f"cell-{i:06d}.parquet"
 
 
+@dataclass(frozen=True)
+class SweepPlan:
+    """A sweep checked and ready to run (:func:`prepare_sweep`): nothing is written yet.
+
+    Attributes
+    ----------
+    study : Study
+    out : Path
+        The output directory.
+    cells : list of Cell
+        Every cell, validated.
+    manifest : dict
+        What ``study.json`` holds.
+    done : frozenset of int
+        Cells complete in ``out`` from an earlier run (skipped).
+    """
+
+    study: Study
+    out: Path
+    cells: list
+    manifest: dict
+    done: frozenset
+
+    def run(self, cluster: Cluster, *,
+            progress: Callable[[SweepProgress], None] | None = None) -> SweepResult:
+        """Run the cells not done on ``cluster``, writing each as it completes.
+
+        Parameters
+        ----------
+        cluster : Cluster
+            Where the chunks run.
+        progress : callable, optional
+            Called with a :class:`SweepProgress` as chunks complete.
+
+        Returns
+        -------
+        SweepResult
+
+        Raises
+        ------
+        ClusterError
+            A task failed on the cluster.
+        """
+        from ..output import write_files
+
+        spec, out, cells, done = self.study.sweep, self.out, self.cells, self.done
+        write_files(out, {MANIFEST: json.dumps(self.manifest, indent=1) + "\n"})
+        kinds = {a: _kind([_axis_value(c, a) for c in cells]) for a in spec.axes}
+        rows: dict[int, dict] = {}
+        for i in sorted(done):  # resumed: the statistics of the cells already there
+            rows[i] = _cell_row(cells[i], _read_cell(out, i), spec, kinds)
+        todo = [c for c in cells if c.index not in done]
+        compile_first([c.config for c in todo], cluster)
+        start = time.monotonic()
+        state = {"vehicles": 0, "cells": 0, "written": time.monotonic()}
+
+        def report() -> None:
+            if progress is not None:
+                progress(SweepProgress(len(done) + state["cells"], len(cells),
+                                       state["vehicles"], spec.runs * len(todo), len(done),
+                                       time.monotonic() - start))
+
+        def on_chunk(vehicles: int) -> None:
+            state["vehicles"] += vehicles
+            report()
+
+        def on_done(cell: Cell, result: SimulationResult) -> None:
+            frame = _frame(cell, result, kinds)
+            buffer = io.BytesIO()
+            frame.to_parquet(buffer, index=False)
+            write_files(out / RUNS_DIR, {_cell_file(cell.index): buffer.getvalue()})
+            rows[cell.index] = _cell_row(cell, frame, spec, kinds)
+            state["cells"] += 1
+            if time.monotonic() - state["written"] > CELLS_EVERY:
+                _write_cells(out, rows)
+                state["written"] = time.monotonic()
+
+        report()
+        try:
+            cluster.montecarlos(((c, c.config.as_dict()) for c in todo), chunk=spec.chunk,
+                                on_done=on_done, on_chunk=on_chunk)
+        finally:
+            _write_cells(out, rows)  # what is complete, also after an interrupt
+        return SweepResult(_cells_frame(rows), spec.axes, spec.objective, spec.plot, out,
+                           skipped=len(done))
+
+
+def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) -> SweepPlan:
+    """Check the sweep of ``study`` into ``out`` (every cell, the size, the directory) and
+    find the cells already complete there; nothing is written.
+
+    Parameters
+    ----------
+    study : Study
+        With a ``[sweep]`` (:func:`~agvsmc.studies.studyfile.load_study`).
+    out : path
+        Output directory: new, empty, or holding this same sweep (resumed).
+    yes : bool
+        Allow a sweep of more than :data:`CONFIRM_VEHICLE_RUNS` vehicle-runs.
+
+    Returns
+    -------
+    SweepPlan
+
+    Raises
+    ------
+    StudyFileError
+        No ``[sweep]``, or a cell's configuration is invalid.
+    SweepError
+        Too large without ``yes``, or ``out`` holds something else.
+    """
+    spec = study.sweep
+    if spec is None:
+        raise StudyFileError(f"{study.path}: no [sweep] table")
+    check_size(spec.vehicle_runs, confirmed=yes)
+    cells = study.cells()
+    out = Path(out)
+    manifest = _manifest(study, cells)
+    return SweepPlan(study, out, cells, manifest,
+                     frozenset(_prepare_directory(out, manifest)))
+
+
 def run_sweep(study: Study, out: str | os.PathLike, *, cluster: Cluster,
               progress: Callable[[SweepProgress], None] | None = None,
               yes: bool = False) -> SweepResult:
-    """Run (or resume) the sweep of ``study`` on ``cluster``, writing into ``out``.
+    """Run (or resume) the sweep of ``study`` on ``cluster``, writing into ``out``:
+    :func:`prepare_sweep`, then :meth:`SweepPlan.run`.
 
     Parameters
     ----------
@@ -310,81 +406,30 @@ def run_sweep(study: Study, out: str | os.PathLike, *, cluster: Cluster,
     ClusterError
         A task failed on the cluster.
     """
-    from ..output import write_files
-
-    spec = study.sweep
-    if spec is None:
-        raise StudyFileError(f"{study.path}: no [sweep] table")
-    check_size(spec.vehicle_runs, confirmed=yes)
-    cells = study.cells()
-    out = Path(out)
-    manifest = _manifest(study, cells)
-    done = set(_prepare_directory(out, manifest))
-    write_files(out, {MANIFEST: json.dumps(manifest, indent=1) + "\n"})
-    kinds = {a: _kind([_axis_value(c, a) for c in cells]) for a in spec.axes}
-    rows: dict[int, dict] = {}
-    for i in sorted(done):  # resumed: the statistics of the cells already there
-        rows[i] = _cell_row(cells[i], _read_cell(out, i), spec, kinds)
-    todo = [c for c in cells if c.index not in done]
-    _compile_first(todo, cluster)
-    start = time.monotonic()
-    vehicles_total = spec.runs * len(todo)
-    state = {"vehicles": 0, "cells": 0, "written": time.monotonic()}
-    parts: dict[int, list[ChunkResult]] = {}
-    by_key = {}
-    chunks: list[Chunk] = []
-    for cell in todo:
-        config = cell.config.as_dict()
-        for chunk in chunks_of(config, spec.runs, spec.chunk, prefix=f"agvsmc-cell{cell.index}"):
-            by_key[chunk.key] = cell
-            chunks.append(chunk)
-
-    def report() -> None:
-        if progress is not None:
-            progress(SweepProgress(len(done) + state["cells"], len(cells), state["vehicles"],
-                                   vehicles_total, len(done), time.monotonic() - start))
-
-    def on_result(chunk: Chunk, result: ChunkResult) -> None:
-        cell = by_key[chunk.key]
-        got = parts.setdefault(cell.index, [])
-        if any(p.lo == result.lo for p in got):  # a task's result is taken once
-            return
-        got.append(result)
-        state["vehicles"] += result.hi - result.lo
-        if sum(p.hi - p.lo for p in got) == spec.runs:
-            frame = _frame(cell, cell_result(chunk.config, parts.pop(cell.index)), kinds)
-            buffer = io.BytesIO()
-            frame.to_parquet(buffer, index=False)
-            write_files(out / RUNS_DIR, {_cell_file(cell.index): buffer.getvalue()})
-            rows[cell.index] = _cell_row(cell, frame, spec, kinds)
-            state["cells"] += 1
-            if time.monotonic() - state["written"] > CELLS_EVERY:
-                _write_cells(out, rows)
-                state["written"] = time.monotonic()
-        report()
-
-    report()
-    try:
-        cluster.map(chunks, on_result)
-    finally:
-        _write_cells(out, rows)  # what is complete, also after an interrupt
-    return SweepResult(_cells_frame(rows), spec.axes, spec.objective, spec.plot, out,
-                       skipped=len(done))
+    return prepare_sweep(study, out, yes=yes).run(cluster, progress=progress)
 
 
-def _compile_first(cells: list[Cell], cluster: Cluster) -> None:
+def compile_first(configs, cluster: Cluster) -> None:
     """On a LocalCluster, compile (or load) each controller's batch engine here first, so
-    that the workers load it from the cache instead of each compiling it."""
-    if cluster.is_local and cells:
-        from ..sim import run_vehicles
+    that the workers load it from the cache instead of each compiling it.
 
-        seen = set()
-        for cell in cells:
-            name = cell.config.controller
-            if name not in seen:
-                seen.add(name)
-                empty = np.empty((0, 3)), np.empty((0, 9)), np.empty(0, dtype=np.int64)
-                run_vehicles(cell.config, *empty, threads=1)
+    Parameters
+    ----------
+    configs : iterable of RunConfig
+        What will run.
+    cluster : Cluster
+        Where it will run.
+    """
+    if not cluster.is_local:
+        return
+    from ..sim import run_vehicles
+
+    seen = set()
+    for config in configs:
+        if config.controller not in seen:
+            seen.add(config.controller)
+            empty = np.empty((0, 3)), np.empty((0, 9)), np.empty(0, dtype=np.int64)
+            run_vehicles(config, *empty, threads=1)
 
 
 def _axis_value(cell: Cell, axis: str) -> Any:
@@ -442,7 +487,3 @@ def _write_cells(out: Path, rows: dict) -> None:
     _cells_frame(rows).to_parquet(buffer, index=False)
     write_files(out, {CELLS_FILE: buffer.getvalue()})
 
-
-def describe_cell(row, axes) -> str:
-    """A cell's axis values as one line."""
-    return describe({a: row[a] for a in axes})

@@ -27,11 +27,11 @@ import numpy as np
 
 from ..errors import AgvsmcError, ParameterError
 from ..sim.config import RunConfig
-from .cluster import ChunkResult, Cluster, chunks_of
+from .cluster import Cluster
 from .studyfile import Objective, Parameter, Study, StudyFileError, describe
-from .sweep import cell_result, check_size, statistic, with_derived
+from .sweep import check_size, compile_first, statistic, with_derived
 
-__all__ = ["tune", "TuningResult", "TuneProgress", "TuningError", "evaluate"]
+__all__ = ["tune", "check_tuning", "TuningResult", "TuneProgress", "TuningError", "evaluate"]
 
 
 class TuningError(AgvsmcError):
@@ -200,23 +200,55 @@ def _quiet_optuna():
         optuna.logging.set_verbosity(level)
 
 
-def _run(cluster: Cluster, configs: list[dict], runs: int, chunk: int) -> list:
+def _run(cluster: Cluster, configs: list[dict], chunk: int) -> list:
     """The runs frames of the Monte Carlos of ``configs``, in that order."""
-    parts: list[list[ChunkResult]] = [[] for _ in configs]
-    chunks, owner = [], {}
-    for j, config in enumerate(configs):
-        for c in chunks_of(config, runs, chunk, prefix=f"agvsmc-tune{j}"):
-            chunks.append(c)
-            owner[c.key] = j
+    frames: dict[int, Any] = {}
 
-    def on_result(c, result):
-        got = parts[owner[c.key]]
-        if not any(p.lo == result.lo for p in got):
-            got.append(result)
+    def on_done(j: int, result) -> None:
+        frames[j] = with_derived(result.runs_frame())
 
-    cluster.map(chunks, on_result)
-    return [with_derived(cell_result(config, p).runs_frame())
-            for config, p in zip(configs, parts)]
+    cluster.montecarlos(enumerate(configs), chunk=chunk, on_done=on_done)
+    return [frames[j] for j in range(len(configs))]
+
+
+def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) -> int:
+    """Check the tuning of ``study`` before anything runs: the trial count, the size and
+    the search space; the number of trials.
+
+    Parameters
+    ----------
+    study : Study
+        With a ``[tune]``.
+    trials : int, optional
+        Trials (default: the file's ``trials``).
+    yes : bool
+        Allow more than :data:`~agvsmc.studies.studyfile.CONFIRM_VEHICLE_RUNS` vehicle-runs.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    StudyFileError
+        No ``[tune]``, no trial count, or a parameter the configuration refuses.
+    ParameterError
+        A trial count out of range.
+    SweepError
+        Too many vehicle-runs without ``yes``.
+    """
+    spec = study.tune
+    if spec is None:
+        raise StudyFileError(f"{study.path}: no [tune] table")
+    n = trials if trials is not None else spec.trials
+    if n is None:
+        raise StudyFileError(f"{study.path}: tune: the number of trials is missing (give "
+                             f"--trials or trials = N in [tune])")
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
+        raise ParameterError(f"trials must be an integer in [1, 100000], got {n!r}")
+    check_size((n + 1) * spec.runs + 2 * spec.holdout, confirmed=yes, what="tuning")
+    _check_space(study)
+    return n
 
 
 def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
@@ -253,27 +285,15 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     import optuna
     import pandas as pd
 
+    n = check_tuning(study, trials=trials, yes=yes)
     spec = study.tune
-    if spec is None:
-        raise StudyFileError(f"{study.path}: no [tune] table")
-    n = trials if trials is not None else spec.trials
-    if n is None:
-        raise StudyFileError(f"{study.path}: tune: the number of trials is missing (give "
-                             f"--trials or trials = N in [tune])")
-    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
-        raise ParameterError(f"trials must be an integer in [1, 100000], got {n!r}")
-    check_size((n + 1) * spec.runs + 2 * spec.holdout, confirmed=yes, what="tuning")
-    _check_space(study)
     base = study.config({}, runs=spec.runs, seed=spec.seed)
     dists = {p.key: _distribution(p) for p in spec.space}
     start = time.monotonic()
     with _quiet_optuna():
         sampler = optuna.samplers.TPESampler(seed=spec.seed % 2 ** 32)
         opt = optuna.create_study(direction="minimize", sampler=sampler)
-        from .sweep import _compile_first
-        from .studyfile import Cell
-
-        _compile_first([Cell(0, {}, base)], cluster)
+        compile_first([base], cluster)
         rows: list[dict] = []
         default: Evaluation | None = None
         best = math.inf
@@ -291,7 +311,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
             first = default is None
             batch_start = time.monotonic()
             frames = _run(cluster, ([base.as_dict()] if first else []) + configs,
-                          spec.runs, spec.chunk)
+                          spec.chunk)
             seconds = (time.monotonic() - batch_start) / max(1, len(frames))
             if first:
                 default = evaluate(frames.pop(0), spec.objective, spec.constraints)
@@ -340,7 +360,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     held = [study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
             study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()]
     tuned_h, default_h = (evaluate(f, spec.objective, spec.constraints)
-                          for f in _run(cluster, held, spec.holdout, spec.chunk))
+                          for f in _run(cluster, held, spec.chunk))
     return TuningResult(frame, best_params, best_config, base, default.value,
                         {"tuned": tuned_h, "defaults": default_h}, spec.objective,
                         spec.constraints, spec.space, spec.runs, spec.holdout, spec.seed,

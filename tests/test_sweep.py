@@ -374,3 +374,18 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
     assert not (tmp_path / "o").exists()
     with pytest.raises(ClusterError, match="--workers|workers must be"):
         Cluster(workers=0)
+
+
+def test_a_sweep_where_every_vehicle_diverges_still_reports(tmp_path, cli, two_workers):
+    path = _write(tmp_path, SMALL.replace("CHUNK", "15").replace("[0.5, 2.0]", "[1e308]"))
+    code, out, err = cli("sweep", path, "--out", tmp_path / "d", "--scheduler",
+                         two_workers.address)
+    assert (code, out) == (0, "")
+    assert err.splitlines()[-1] == (
+        f"agvsmc: warning: no cell has a finite position_error_late_max q95 (vehicles "
+        f"diverged); see {tmp_path / 'd' / 'sweep.md'}")
+    assert err.splitlines()[-2].startswith("agvsmc: sweep: cells 2/2, vehicles 60/60, ")
+    cells = pd.read_parquet(tmp_path / "d" / "cells.parquet")
+    assert (cells["diverged"] == 30).all() and np.isinf(cells["objective"]).all()
+    assert ("No cell has a finite position_error_late_max q95: in every cell, vehicles "
+            "diverged where the statistic falls.") in (tmp_path / "d" / "sweep.md").read_text()

@@ -825,7 +825,10 @@ def _cmd_sweep(args) -> int:
     section = sweep_section(result, source=os.path.basename(args.study))
     write_files(args.out, {"sweep.png": figure_png(section.figures["sweep.png"]),
                            "sweep.md": section.text + "\n"})
-    if not args.quiet:
+    if not result.found:
+        print(f"agvsmc: warning: no cell has a finite {result.objective.label} (vehicles "
+              f"diverged); see {os.path.join(args.out, 'sweep.md')}", file=sys.stderr)
+    elif not args.quiet:
         from .studies.studyfile import describe
 
         best = result.best

@@ -509,8 +509,8 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
 
     One axis: the objective against it (a line, log scale on the objective). Two axes: a
     heat map over both (log colour scale where every value is positive). Cells of other
-    axes are those of the best cell. Cells without a finite objective (every vehicle
-    diverged) are left blank.
+    axes are those of the best cell. Cells without a finite objective (diverged vehicles
+    where the statistic falls) are left blank; if no cell has one, nothing is marked.
 
     Parameters
     ----------
@@ -527,7 +527,8 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
     from matplotlib.colors import LogNorm
 
     cells = sweep.cells
-    best = sweep.best
+    found = sweep.found
+    best = sweep.best if found else cells.iloc[0]  # (nothing to mark: no finite value)
     plot_axes = list(sweep.plot_axes)
     others = [a for a in sweep.axes if a not in plot_axes]
     shown = cells
@@ -544,16 +545,17 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
         ys = [float(shown.loc[shown[a] == x, "objective"].iloc[0]) for x in xs]
         pos = xs if numeric else list(range(len(xs)))
         ax.plot(pos, ys, "o-", color="C0")
-        bx = best[a] if numeric else xs.index(best[a])
-        ax.plot([bx], [best["objective"]], "*", color="C3", markersize=16,
-                label=f"best: {a} = {best[a]}")
+        if found:
+            bx = best[a] if numeric else xs.index(best[a])
+            ax.plot([bx], [best["objective"]], "*", color="C3", markersize=16,
+                    label=f"best: {a} = {best[a]}")
+            ax.legend()
         if not numeric:
             ax.set_xticks(pos, [str(x) for x in xs])
         ax.set_xlabel(a)
         ax.set_ylabel(label)
         if positive:
             ax.set_yscale("log")
-        ax.legend()
     else:
         a, b = plot_axes
         xs, _ = _axis_labels(shown[a])
@@ -571,11 +573,12 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
                                        for x in xs])
         ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y)
                                        for y in ys])
-        ax.plot([xs.index(best[a])], [ys.index(best[b])], "*", color="C3", markersize=18,
-                markeredgecolor="white", label="best cell")
+        if found:
+            ax.plot([xs.index(best[a])], [ys.index(best[b])], "*", color="C3",
+                    markersize=18, markeredgecolor="white", label="best cell")
+            ax.legend(loc="upper right")
         ax.set_xlabel(a)
         ax.set_ylabel(b)
-        ax.legend(loc="upper right")
     fixed = ", ".join(f"{a} = {best[a]}" for a in others)
     ax.set_title(title or (f"sweep: {label}" + (f" ({fixed})" if fixed else "")),
                  fontsize=10)

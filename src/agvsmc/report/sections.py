@@ -686,7 +686,8 @@ def sweep_section(sweep, *, source: str = "") -> Section:
     from ..studies.studyfile import describe
 
     cells = sweep.cells.sort_values("objective", kind="stable")
-    best = sweep.best
+    found = sweep.found
+    best = sweep.best if found else None
     label = sweep.objective.label
     shown = cells.head(30)
     metric = sweep.objective.metric
@@ -698,7 +699,7 @@ def sweep_section(sweep, *, source: str = "") -> Section:
           f"{int(r['failures'])} / {int(r['runs'])}", fmt(r["objective"]),
           *(fmt(r[c]) for c in extra)] for _, r in shown.iterrows()],
         align="r" + "l" * len(sweep.axes) + "rr" + "r" * len(extra))
-    runs = int(best["runs"])
+    runs = int(cells["runs"].iloc[0])
     text = "\n".join([
         "## Sweep" + (f": {source}" if source else ""), "",
         "![Sweep](sweep.png)", "",
@@ -706,8 +707,11 @@ def sweep_section(sweep, *, source: str = "") -> Section:
         f"same vehicles in every cell (common random numbers). Ranked by {label} (lower is "
         f"better; a diverged vehicle counts as the worst value). A vehicle fails if it "
         f"diverges or its late error exceeds {LOST_TRACKING:g} m.", "",
-        f"Best cell: {int(best['cell'])} ({describe({a: _plain(best[a]) for a in sweep.axes})})"
-        f", {label} = {fmt(best['objective'])}, {int(best['failures'])} of {runs} failed.", "",
+        (f"Best cell: {int(best['cell'])} ({describe({a: _plain(best[a]) for a in sweep.axes})})"
+         f", {label} = {fmt(best['objective'])}, {int(best['failures'])} of {runs} failed."
+         if found else
+         f"No cell has a finite {label}: in every cell, vehicles diverged where the "
+         f"statistic falls."), "",
         ("Cells, best first:" if len(cells) <= 30 else
          f"The 30 best of {len(cells)} cells (all in cells.parquet):"), "",
         *table])

@@ -351,7 +351,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
         count *= len(_values(w, axis, values, "sweep.grid"))
         grid_axes.append(axis)
         if count > MAX_CELLS:
-            raise w.error("sweep.grid", axis, f"the sweep has more than {MAX_CELLS:g} cells")
+            raise w.error("sweep.grid", axis, f"the sweep has more than {MAX_CELLS:,} cells")
     axes += grid_axes
     settings = []
     for case in cases or [{}]:

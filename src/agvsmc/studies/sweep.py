@@ -181,6 +181,12 @@ class SweepResult:
         return frame.sort_values(["cell", "vehicle"], kind="stable").reset_index(drop=True)
 
     @property
+    def found(self) -> bool:
+        """Whether any cell has a finite objective (else every cell had diverged vehicles
+        where its statistic falls)."""
+        return bool(np.isfinite(self.cells["objective"].to_numpy(dtype=float)).any())
+
+    @property
     def best(self):
         """The row of the cell with the lowest objective (a :class:`pandas.Series`)."""
         values = self.cells["objective"].to_numpy(dtype=float)

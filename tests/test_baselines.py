@@ -19,7 +19,7 @@ from agvsmc.control.baseline import (BaselineTuning, DriveMemory, drive_design,
 from agvsmc.control.inner_loop import wheel_voltages
 from agvsmc.control.lqr import error_model, lqr_gains, lqr_weights
 from agvsmc.control.pure_pursuit import arc_point
-from agvsmc.paths.base import reference_at, sample_reference
+from agvsmc.paths.base import NO_HEADING, reference_at, sample_reference
 from agvsmc.plant.discrete import DiscretePlant, plant_step
 from agvsmc.plant.frames import wrap_angle_scalar
 from agvsmc.plant.vehicle import State
@@ -35,8 +35,8 @@ BASELINES = ("kanayama", "pure-pursuit", "lqr")
 
 def test_reference_motion_on_the_circle_is_the_closed_form():
     for t in (0.0, 1.3, 7.0):
-        xd, yd = reference_at(CIRCLE, t)
-        m = reference_motion(xd, yd, 0.0)
+        xd, yd, hd = reference_at(CIRCLE, t)
+        m = reference_motion(xd, yd, hd, 0.0)
         assert m.v == pytest.approx(1.0, abs=1e-14) and m.omega == pytest.approx(0.5, abs=1e-14)
         assert wrap_angle_scalar(m.theta - 0.5 * t) == pytest.approx(0.0, abs=1e-14)
         assert max(abs(m.dv), abs(m.ddv), abs(m.domega), abs(m.ddomega)) < 1e-13
@@ -57,7 +57,7 @@ def test_reference_motion_rates_are_the_derivatives_of_its_values():
 
 def test_reference_motion_holds_the_heading_where_the_path_stops():
     still = (1.0, 0.0, 0.0, 0.0, 0.0)
-    m = reference_motion(still, (2.0, 0.0, 0.0, 0.0, 0.0), 0.75)
+    m = reference_motion(still, (2.0, 0.0, 0.0, 0.0, 0.0), NO_HEADING, 0.75)
     assert (m.x, m.y, m.theta, m.v, m.omega) == (1.0, 2.0, 0.75, 0.0, 0.0)
 
 
@@ -151,8 +151,8 @@ def test_kanayama_law_against_its_formula():
     """Both laws of Kanayama's paper and the first step's voltages, written out here."""
     ctrl = make_controller("kanayama", SINE)
     d = ctrl.design
-    xd, yd = reference_at(SINE, 1.0)
-    m = reference_motion(xd, yd, 0.0)
+    xd, yd, hd = reference_at(SINE, 1.0)
+    m = reference_motion(xd, yd, hd, 0.0)
     x = State(m.x - 1e-3, m.y + 5e-4, m.theta + 2e-3, m.v - 1e-3, 0.0, m.omega + 2e-4, 0.0)
     out = ctrl.step_detail(1.0, x)
     c, s = math.cos(x.theta), math.sin(x.theta)

@@ -229,7 +229,7 @@ def test_reproduce(capsys, tmp_path, argv, s0):
 
 
 REPRODUCE_ERRORS = [
-    (["--only", "nope"], "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare"),
+    (["--only", "nope"], "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival"),
     (["--only", ","], "only: no experiment selected"),
     (["--set", "fig4.nope=1"], "fig4: unknown option 'nope'; its options are s0, band"),
     (["--set", "fig4.s0=-1"], "fig4: s0 must be in (0, 1e+12], got -1"),
@@ -237,7 +237,7 @@ REPRODUCE_ERRORS = [
     (["--set", "fig4.band=1"], "fig4: band must be in (0, 1), got 1"),
     (["--set", "fig4.s0=nan"], "fig4: s0 must be finite, got nan"),
     (["--set", "fig4s0=1"], "--set expects EXPERIMENT.OPTION=VALUE, got 'fig4s0'"),
-    (["--set", "fig9.s0=1"], "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare"),
+    (["--set", "fig9.s0=1"], "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival"),
     (["--only", "fig4", "--set", "fig5.rate=1"], "options given for 'fig5', which is not selected"),
     (["--only", "fig5", "--set", "fig5.rate=1"], "fig5: rate must be in [10, 100000], got 1"),
     (["--set", "fig4.s0=1", "--set", "fig4.s0=2"], "--set fig4.s0 given twice"),

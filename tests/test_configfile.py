@@ -96,8 +96,8 @@ SINE = "\n[reference]\nname = \"sine\"\n"
     ("[vehicle]\nM = 22\n[plant]\nM = -5\n" + SINE,
      "line 4: plant: M must be in [0.001, 1e+06], got -5"),
     ("[reference]\nname = \"l-turn\"\nspeed = 2\n",
-     "line 3: configuration: reference: unknown key 'speed'; choose from a_max, "
-     "corner_tolerance, j_max, name, v_max"),
+     "line 3: configuration: reference: unknown key 'speed'; choose from a_max, alpha_max, "
+     "corner_tolerance, j_max, name, omega_max, v_max"),
     ("[law]\nname = \"improved\"\nprams = {k1 = 2}\n" + SINE,
      "line 3: configuration: law: unknown key 'prams'; choose from name, params"),
     ("[reference]\nwaypoints = [[\"0\", \"0\"], [\"1_0\", \"0\"]]\n",
@@ -153,7 +153,7 @@ def test_the_output_options_can_come_from_the_file_too(cli, tmp_path):
     assert (tmp_path / "cli" / "summary.json").exists()
     code, stdout, _ = cli("simulate", "--config", tmp_path / "run.toml", "--out",
                            tmp_path / "cli2", "--no-json")
-    assert code == 0 and stdout.startswith("late error")
+    assert code == 0 and stdout.splitlines()[1].startswith("late error")
     (tmp_path / "bad.toml").write_text("[output]\nout = \"x\"\ncolour = true\n")
     code, _, err = cli("simulate", "--config", tmp_path / "bad.toml")
     assert (code, err) == (2, f"agvsmc: error: {tmp_path / 'bad.toml'}: line 3: output: "

@@ -31,7 +31,7 @@ class SpeedMemory(NamedTuple):
 
 
 @twin
-def speed_step(d, memory, t, x, xd, yd):
+def speed_step(d, memory, t, x, xd, yd, hd):
     """A wheel-speed PI loop that drives straight at ``v_d`` (no steering)."""
     e_v = x.v - d.v_d
     integral = memory.integral + e_v

@@ -18,9 +18,12 @@ import pytest
 import sympy as sp
 
 from agvsmc import DiscretePlant, VehicleParams, make_trajectory, simulate
-from agvsmc.control.outer_loop import (heading_jerk, heading_phasor, heading_rates,
-                                       position_jerk, position_rates, speed_profile,
-                                       virtual_input)
+from agvsmc.control.outer_loop import (blend_rates, blend_weight, heading_jerk,
+                                       heading_phasor, heading_rates, phasor_rates,
+                                       position_jerk, position_rates, projected_speed,
+                                       speed_profile, virtual_input)
+from agvsmc.control.reference import reference_motion
+from agvsmc.paths import NO_HEADING
 from agvsmc.plant import (PHYSICAL, State, attitude_inertia, linear_model, model_coefficients,
                           speed_inertia)
 
@@ -161,6 +164,90 @@ def test_heading_jerk_along_the_motion_against_sympy(heading_chain, t0, pos):
         assert speed_profile(1.0, z[0], wz, dwz) == pytest.approx(tuple(mag), rel=1e-13)
     # d3theta_d/dt3 is of order one here (not a near-zero value compared relatively)
     assert abs(th[3]) > 1e-2
+
+
+# --- 1b. near and at rest: the blend of the parking law (docs/controller.md) -------------
+
+# a path speed below the blend speed, a path heading, and a complex virtual input, smooth
+S_OF_T = sp.Rational(1, 10) + sp.Rational(1, 20) * sp.sin(t) + sp.Rational(1, 100) * t ** 2
+V_BLEND = 0.2
+THP_OF_T = sp.Rational(1, 3) + sp.Rational(1, 2) * t - sp.Rational(1, 7) * t ** 2
+Z_OF_T = (sp.Rational(3, 10) + sp.cos(t) / 5) + sp.I * (sp.Rational(-1, 10) + t / 4
+                                                      - sp.sin(2 * t) / 10)
+SMOOTHSTEP = (126 * sp.Symbol("u") ** 5 - 420 * sp.Symbol("u") ** 6 + 540 * sp.Symbol("u") ** 7
+              - 315 * sp.Symbol("u") ** 8 + 70 * sp.Symbol("u") ** 9)
+
+
+def _lambda_of_t():
+    return SMOOTHSTEP.subs(sp.Symbol("u"), S_OF_T / sp.Float(V_BLEND, 40))
+
+
+@pytest.mark.parametrize("t0", TIMES)
+def test_the_blend_weight_and_its_rates_against_sympy(t0):
+    """``lambda = h(v_p / v_blend)`` with the degree-9 smoothstep, and three rates through
+    the chain rule on the path speed, against sympy."""
+    lam = _lambda_of_t()
+    speed = [_num(sp.diff(S_OF_T, t, k), t0) for k in range(4)]
+    got = blend_weight(*speed, V_BLEND)
+    for k in range(4):
+        assert got[k] == pytest.approx(_num(sp.diff(lam, t, k), t0), rel=1e-12, abs=1e-14), k
+    assert blend_weight(0.25, 1.0, 2.0, 3.0, V_BLEND) == (1.0, 0.0, 0.0, 0.0)
+    # h is C^4 at both ends: its first four derivatives vanish at u = 0 and u = 1
+    u = sp.Symbol("u")
+    for k in range(1, 5):
+        assert sp.diff(SMOOTHSTEP, u, k).subs(u, 0) == 0 == sp.diff(SMOOTHSTEP, u, k).subs(u, 1)
+
+
+@pytest.mark.parametrize("t0", TIMES)
+def test_the_heading_phasor_blend_and_projection_against_sympy(t0):
+    """``tau = e^{i theta_p}``, ``zeta = sig lambda z + v_blend (1 - lambda) tau`` and
+    ``v_d = Re(z e^{-i arg zeta})``, each with its rates, against sympy; and ``arg zeta``'s
+    rates through ``heading_rates`` / ``heading_jerk`` (the chain the controller runs)."""
+    lam = _lambda_of_t()
+    tau = sp.exp(sp.I * THP_OF_T)
+    th = [_num(sp.diff(THP_OF_T, t, k), t0) for k in range(4)]
+    got_tau = phasor_rates(*th)
+    for k in range(4):
+        assert _close(got_tau[k], _cnum(sp.diff(tau, t, k), t0), 1e-13), k
+    lam_num = tuple(_num(sp.diff(lam, t, k), t0) for k in range(4))
+    zs = [_cnum(sp.diff(Z_OF_T, t, k), t0) for k in range(4)]
+    for sig in (1.0, -1.0):
+        zeta = sig * lam * Z_OF_T + V_BLEND * (1 - lam) * tau
+        got = blend_rates(lam_num, sig, V_BLEND, got_tau, *zs)
+        want = [_cnum(sp.diff(zeta, t, k), t0) for k in range(4)]
+        for k in range(4):
+            assert _close(got[k], want[k], 1e-12), (sig, k, got[k], want[k])
+        theta_d = sp.atan2(sp.im(zeta), sp.re(zeta))
+        w, dw = heading_rates(got[0], got[1], got[2])
+        assert w.imag == pytest.approx(_num(sp.diff(theta_d, t), t0), rel=1e-11)
+        assert dw.imag == pytest.approx(_num(sp.diff(theta_d, t, 2), t0), rel=1e-11)
+        assert heading_jerk(got[0], got[2], got[3], w, dw) == pytest.approx(
+            _num(sp.diff(theta_d, t, 3), t0), rel=1e-10)
+        v_d = sp.re(Z_OF_T * sp.exp(-sp.I * theta_d))
+        got_v = projected_speed(1.0, zs[0], zs[1], zs[2], math.atan2(got[0].imag, got[0].real),
+                                w.imag, dw.imag)
+        for k in range(3):
+            assert got_v[k] == pytest.approx(_num(sp.diff(v_d, t, k), t0), rel=1e-11), k
+
+
+@pytest.mark.parametrize("t0", TIMES)
+def test_the_reference_motion_against_sympy(t0):
+    """The path's speed with three rates and its heading with three rates
+    (``reference_motion``), from the path's derivatives, against sympy."""
+    xd = tuple(_num(sp.diff(XD_OF_T, t, k), t0) for k in range(5))
+    yd = tuple(_num(sp.diff(YD_OF_T, t, k), t0) for k in range(5))
+    m = reference_motion(xd, yd, NO_HEADING, 0.0)
+    speed = sp.sqrt(sp.diff(XD_OF_T, t) ** 2 + sp.diff(YD_OF_T, t) ** 2)
+    heading = sp.atan2(sp.diff(YD_OF_T, t), sp.diff(XD_OF_T, t))
+    for k, got in enumerate((m.v, m.dv, m.ddv, m.dddv)):
+        assert got == pytest.approx(_num(sp.diff(speed, t, k), t0), rel=1e-12), k
+    assert m.theta == pytest.approx(_num(heading, t0), rel=1e-14)
+    for k, got in enumerate((m.omega, m.domega, m.ddomega), start=1):
+        assert got == pytest.approx(_num(sp.diff(heading, t, k), t0), rel=1e-11), k
+    # backwards (a heading channel facing away): the signed speed and its rates flip sign
+    back = reference_motion(xd, yd, (m.theta + math.pi, m.omega, m.domega, m.ddomega, -1.0),
+                            0.0)
+    assert (back.v, back.dv, back.ddv, back.dddv) == (-m.v, -m.dv, -m.ddv, -m.dddv)
 
 
 # --- 2. the model from Lagrange's equations -------------------------------------------

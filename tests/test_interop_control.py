@@ -268,7 +268,7 @@ class _Gain(NamedTuple):
     k: float
 
 
-def _nested_step(d, memory, t, x, xd, yd):
+def _nested_step(d, memory, t, x, xd, yd, hd):
     e_v = x.v - 1.0
     integral = memory.integral + e_v
     bias = 0.5 if memory.counters.odd else 0.0
@@ -397,7 +397,7 @@ def test_bad_input_is_named_in_one_line():
         "and tuples of them")
 
 
-def _overflowing_step(d, memory, t, x, xd, yd):
+def _overflowing_step(d, memory, t, x, xd, yd, hd):
     u = math.exp(x.v)  # OverflowError for v > 709.78
     return ControlOutput(u, u, *([math.nan] * 10)), memory
 

@@ -106,7 +106,7 @@ def test_twins_of_one_name_from_two_modules_are_refused(restore_registries):
 
 def test_the_compiled_loop_of_an_outside_controller_is_named_by_its_code(restore_registries):
     assert _jit.kernel_tag("SMCController", SMCController.kernel_step) == "SMCController"
-    step = "from agvsmc._jit import twin\n@twin\ndef my_step(d, m, t, x, xd, yd):\n    return {}\n"
+    step = "from agvsmc._jit import twin\n@twin\ndef my_step(d, m, t, x, xd, yd, hd):\n    return {}\n"
     one = _jit.kernel_tag("Mine", _define(step.format("x"))["my_step"])  # no file to read
     two = _jit.kernel_tag("Mine", _define(step.format("m"))["my_step"])
     assert one.startswith("Mine_") and two.startswith("Mine_") and one != two

@@ -207,8 +207,8 @@ def test_each_noise_field_reaches_exactly_its_own_entry(monkeypatch, field):
     recorded = []
     original = SMCController.kernel_step
 
-    def recording_step(design, memory, t, x, xd, yd):
-        out, memory = original(design, memory, t, x, xd, yd)
+    def recording_step(design, memory, t, x, xd, yd, hd):
+        out, memory = original(design, memory, t, x, xd, yd, hd)
         recorded.append((tuple(x), (out.u_left, out.u_right)))
         return out, memory
 

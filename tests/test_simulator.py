@@ -205,7 +205,7 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
 
 @pytest.mark.parametrize("argv,message", [
     (["--trajectory", "spiral"], "unknown trajectory 'spiral'; choose from line, sine, function, "
-                                 "circle, figure-eight, l-turn, lane-change, warehouse-loop"),
+                                 "circle, figure-eight, l-turn, lane-change, warehouse-loop, dock"),
     (["--x", "t"], "--x needs --y"),
     (["--trajectory", "sine", "--y", "t"], "--y goes with --x, not with --trajectory"),
     (["--x", "t", "--y", "t.__class__"], "--y: attribute access 't.__class__' at column 1 is "
@@ -216,7 +216,8 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
     (["--trajectory", "sine", "--law", "magic"], "unknown reaching law 'magic'; choose from "
      "constant, exponential, power, quick-power, double-power, improved"),
     (["--trajectory", "sine", "-p", "alpha=0.5"], "improved: alpha must be in (1, 100], got 0.5"),
-    (["--trajectory", "sine", "--gain", "c9=1"], "unknown gain 'c9'; choose from kx, ky, c0, c1, c2"),
+    (["--trajectory", "sine", "--gain", "c9=1"], "unknown gain 'c9'; choose from kx, ky, c0, c1, c2, "
+     "v_blend"),
     (["--trajectory", "sine", "--vehicle", "M=-1"], "vehicle: M must be in [0.001, 1e+06], got -1"),
     (["--trajectory", "sine", "--vehicle", "u_max=1e308"], "vehicle: u_max must be in (0, 10000], got 1e+308"),
     (["--trajectory", "sine", "--vehicle", "k_T=1e-300"], "vehicle: k_T must be in [1e-09, 1000], got 1e-300"),

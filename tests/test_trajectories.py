@@ -84,7 +84,7 @@ def test_unknown_trajectory():
     with pytest.raises(ParameterError) as exc:
         make_trajectory("spiral")
     assert str(exc.value) == ("unknown trajectory 'spiral'; choose from line, sine, function, "
-                              "circle, figure-eight, l-turn, lane-change, warehouse-loop")
+                              "circle, figure-eight, l-turn, lane-change, warehouse-loop, dock")
 
 
 @pytest.mark.parametrize("text,message", [

@@ -142,7 +142,8 @@ def test_a_thousand_waypoints_build():
     ([(0, 0), (math.nan, 1)], {}, "waypoints: waypoint 2 is not finite: (nan, 1)"),
     ([(0, 0), (1, 0), (0, 0.01)], {},
      "waypoints: the corner at waypoint 2 turns 179.4 degrees, more than 170: a symmetric "
-     "corner blend cannot round it (split the turn with a waypoint in between)"),
+     "corner blend cannot round it (split the turn with a waypoint in between, or stop "
+     "there with a dwell to turn on the spot)"),
     ([(0, 0), (1, 0)], {"a_max": 0}, "a_max must be positive and finite, got 0"),
     ([(0, 0), (1, 0)], {"v_max": 1e-300}, "v_max must be in [0.001, 100], got 1e-300"),
     ([(0, 0), (1, 0)], {"v_max": 1e100}, "v_max must be in [0.001, 100], got 1e+100"),
@@ -295,11 +296,21 @@ def test_cli_prints_a_short_summary_and_nothing_with_quiet(cli, tmp_path):
                           "--duration", "30", "--out", tmp_path / "a")
     m = simulate(make_trajectory("l-turn"), rate_hz=100.0, duration=30.0).metrics
     assert (code, err) == (0, "")
+    deg = 180 / math.pi
     assert out.splitlines() == [
+        f"route end    {make_trajectory('l-turn').end_time:.6g} s (the run: 30 s)",
         f"late error   {m['position_error_late_max']:.3g} m",
         f"final error  {m['position_error_final']:.3g} m",
         f"peak voltage {m['peak_voltage']:.3g} V",
-        "at the limit 0 s"]
+        "at the limit 0 s",
+        f"moving error {m['moving_error_max']:.3g} m",
+        f"heading goal {m['final_heading_error'] * deg:.3g} deg",
+        "settled in   0 s (5 mm, 2 deg)",
+        f"parked pos   {m['parked_position_max']:.3g} m",
+        f"parked head  {m['parked_heading_max'] * deg:.3g} deg",
+        f"parked volt  {m['parked_peak_voltage']:.3g} V",
+        "parked limit 0 s",
+        f"parked speed {m['parked_speed_max']:.3g} m/s"]
     code, out, err = cli("simulate", "--trajectory", "l-turn", "--rate", "100",
                           "--duration", "30", "--out", tmp_path / "b", "--quiet")
     assert (code, out, err) == (0, "", "")
@@ -371,7 +382,8 @@ def test_a_corner_that_cannot_be_rounded_is_named_by_its_line(tmp_path):
         route_from_csv(f)
     assert str(exc.value) == (f"{f}: line 4: the corner at waypoint 2 turns 179.4 degrees, "
                               f"more than 170: a symmetric corner blend cannot round it "
-                              f"(split the turn with a waypoint in between)")
+                              f"(split the turn with a waypoint in between, or stop there "
+                              f"with a dwell to turn on the spot)")
 
 
 

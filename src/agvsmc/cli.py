@@ -199,13 +199,15 @@ def _run_options() -> argparse.ArgumentParser:
     src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
     src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
     src.add_argument("--waypoints", metavar="CSV",
-                     help="a route through the waypoints of a CSV file (x,y[,v_max]; "
-                          "docs/paths.md)")
+                     help="a route through the waypoints of a CSV file (x,y[,v_max,dwell,"
+                          "direction]; docs/paths.md)")
     p.add_argument("--y", metavar="EXPR", help="Y_d(t) as an expression in t (with --x)")
     for flag, what, unit, default in (
             ("--v-max", "speed", "m/s", 1.0), ("--a-max", "acceleration", "m/s^2", 0.5),
             ("--j-max", "jerk", "m/s^3", 1.0),
-            ("--corner-tolerance", "corner tolerance", "m", 0.1)):
+            ("--corner-tolerance", "corner tolerance", "m", 0.1),
+            ("--omega-max", "yaw rate (turns on the spot)", "rad/s", 1.0),
+            ("--alpha-max", "yaw acceleration (turns on the spot)", "rad/s^2", 1.0)):
         p.add_argument(flag, type=number, default=None, metavar=flag[2].upper(),
                        help=f"route {what} limit, {unit} (routes only; default {default:g})")
     p.add_argument("--law", default="improved", metavar="LAW",
@@ -223,8 +225,9 @@ def _run_options() -> argparse.ArgumentParser:
                                               "(see below)")
     p.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
                    help="initial pose in m, m, rad (montecarlo: the mean; default 0,0,0)")
-    p.add_argument("--duration", type=number, default=20.0, metavar="S",
-                   help="run length, s (default 20)")
+    p.add_argument("--duration", type=number, default=None, metavar="S",
+                   help="run length, s (default: a route's end time plus 5 s at the goal; "
+                        "20 for a path that does not stop)")
     p.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
                    help="controller rate, 10 to 100000 Hz (default 1000)")
     p.add_argument("--controller", default="discrete", metavar="NAME",
@@ -251,7 +254,9 @@ def _run_options() -> argparse.ArgumentParser:
                    help="print no summary (warnings still go to stderr)")
     p.add_argument("--strict", action=argparse.BooleanOptionalAction, default=False,
                    help="exit with 1 after a warning (voltage at the limit for more than 5 %% "
-                        "of the run, tracking lost, a singular reference)")
+                        "of the run, tracking lost, a singular reference, a heading at the "
+                        "goal off by more than 10 degrees); a --duration that ends before "
+                        "the route does is refused")
     return p
 
 
@@ -445,7 +450,7 @@ def _reference(args):
     from .paths import ROUTES, Trajectory, make_trajectory, route_from_csv
 
     limits = {key: getattr(args, key) for key in ("v_max", "a_max", "j_max",
-                                                 "corner_tolerance")
+                                                 "corner_tolerance", "omega_max", "alpha_max")
               if getattr(args, key) is not None}
     route = args.waypoints is not None or args.trajectory in ROUTES
     if limits and not route:
@@ -478,7 +483,8 @@ def _output_options(args) -> None:
         raise UsageError("--out is required (or out in the [output] table of --config)")
 
 
-_SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corner_tolerance")
+_SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corner_tolerance",
+           "omega_max", "alpha_max")
 
 
 def _config(args, *, montecarlo: bool = False, design: bool = True):
@@ -637,6 +643,15 @@ def _finish_run(args, config, result, files: dict, summary: str) -> int:
     return 1 if warnings and args.strict else 0
 
 
+def _check_route_duration(args, config) -> None:
+    """With ``--strict``, a run that would end before its route does is refused."""
+    from .sim.results import route_end_warning
+
+    early = route_end_warning(config.as_dict())
+    if early is not None and args.strict:
+        raise UsageError(f"--strict: {early}")
+
+
 def _commit_after(staged, text: str | None) -> None:
     """Print ``text`` (if any), then put the staged files in place (or discard them if
     printing fails or is interrupted)."""
@@ -657,6 +672,7 @@ def _cmd_simulate(args) -> int:
     _output_options(args)
     check_targets(args.out, names)
     config = _config(args)
+    _check_route_duration(args, config)
     result = run_single(config)
     summary = to_json(result.summary())
     files = {"timeseries.csv": result.csv_bytes(), "summary.json": summary,
@@ -674,6 +690,7 @@ def _cmd_montecarlo(args) -> int:
     _output_options(args)
     check_targets(args.out, names)
     config = _config(args, montecarlo=True)
+    _check_route_duration(args, config)
     progress = None
     if sys.stderr.isatty():
         def progress(done, total):

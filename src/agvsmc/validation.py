@@ -92,24 +92,27 @@ OPEN_UNIT = Interval(low=0.0, high=1.0)
 _ANY = Interval()
 
 
-def param(default: float, constraint: Interval, doc: str) -> Any:
+def param(default: float | None, constraint: Interval, doc: str, *,
+          optional: bool = False) -> Any:
     """A dataclass field for a real parameter.
 
     Parameters
     ----------
-    default : float
-        Default value.
+    default : float or None
+        Default value (None only if ``optional``).
     constraint : Interval
         Admissible values.
     doc : str
-        One line for help texts (with the unit).
+        One line for help texts (with the unit; for an optional field, what None means).
+    optional : bool
+        Whether ``None`` is allowed (the owner then decides the value).
 
     Returns
     -------
     dataclasses.Field
     """
     return dataclasses.field(default=default, metadata={"kind": "real", "constraint": constraint,
-                                                        "doc": doc})
+                                                        "doc": doc, "optional": optional})
 
 
 def integer(default: int, constraint: Interval, doc: str) -> Any:
@@ -437,8 +440,11 @@ class Validated:
         for f in _declared(cls):
             kind = f.metadata["kind"]
             doc = f.metadata["doc"]
-            if kind in ("real", "int"):
-                out[f.name] = f"{doc} ({f.metadata['constraint'].describe()}, default {f.default:g})"
+            if kind in ("real", "int") and f.default is None:
+                out[f.name] = f"{doc} ({f.metadata['constraint'].describe()})"
+            elif kind in ("real", "int"):
+                out[f.name] = (f"{doc} ({f.metadata['constraint'].describe()}, "
+                               f"default {f.default:g})")
             elif kind == "choice":
                 out[f.name] = f"{doc} (one of {', '.join(f.metadata['choices'])}, default {f.default})"
             elif kind == "flag":
@@ -505,6 +511,8 @@ class Validated:
 def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
     kind = f.metadata["kind"]
     if kind == "real":
+        if value is None and f.metadata.get("optional"):
+            return None
         return check_real(value, f.name, f.metadata["constraint"], owner=owner)
     if kind == "int":
         return check_int(value, f.name, f.metadata["constraint"], owner=owner)

@@ -8,9 +8,11 @@ A controller is one module: a class derived from :class:`Controller` plus a call
   named record (a ``NamedTuple`` of numbers, nested records and tuples) in :attr:`design`;
 * :meth:`initial_memory`: the controller's state between samples (a ``NamedTuple``; a
   controller without memory returns an empty one);
-* ``kernel_step``: a plain-float function ``kernel_step(design, memory, t, x, xd, yd)``
+* ``kernel_step``: a plain-float function ``kernel_step(design, memory, t, x, xd, yd, hd)``
   returning ``(ControlOutput, memory)`` -- ``x`` the measured :class:`~agvsmc.plant.State`,
-  ``xd, yd`` the reference's position and derivatives up to order 4 at ``t``. It must use
+  ``xd, yd`` the reference's position and derivatives up to order 4 at ``t``, ``hd`` its
+  heading channel (``Reference.heading``; :data:`~agvsmc.paths.NO_HEADING` where the path
+  has none; :func:`agvsmc.control.reference.reference_motion` reads all three). It must use
   only :mod:`math`, named records, module constants and other compiled twins
   (:func:`agvsmc._jit.twin`), so that it compiles unchanged for the batch engine.
 
@@ -30,13 +32,14 @@ from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Sequence
 
 from ..errors import NumericalError, ParameterError
+from ..paths.base import NO_HEADING
 from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
 from ..validation import Interval, check_instance, check_real
 
 __all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS", "CONTROLLER_ALIASES",
            "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
-           "MAX_RATE_HZ", "check_state", "NO_REFERENCE"]
+           "MAX_RATE_HZ", "check_state", "NO_REFERENCE", "NO_HEADING"]
 
 MIN_RATE_HZ = 10.0
 MAX_RATE_HZ = 100_000.0
@@ -233,10 +236,11 @@ class Controller(abc.ABC):
         x = check_state(state)
         if self._setpoint:
             xd = yd = NO_REFERENCE
+            hd = NO_HEADING
         else:
-            xd, yd = reference_at(self.reference, t)
+            xd, yd, hd = reference_at(self.reference, t)
         try:
-            out, memory = type(self).kernel_step(self.design, self._memory, t, x, xd, yd)
+            out, memory = type(self).kernel_step(self.design, self._memory, t, x, xd, yd, hd)
         except (OverflowError, ZeroDivisionError):
             raise NumericalError(f"controller: the control law overflows float64 at "
                                  f"t = {t:g} s for state {_show(x)}") from None

@@ -7,10 +7,10 @@ equations and the one rule that sets every gain. Each is a :class:`~agvsmc.contr
 like the SMC, so it runs in :func:`agvsmc.simulate`, the batch engine (compiled), with the
 sensors and the estimator, and in every study.
 
-* **The reference's motion** (:func:`reference_motion`): the heading ``theta_r``, speed
-  ``v_r`` and yaw rate ``omega_r`` of a vehicle that follows the path exactly, with their
-  first two derivatives, from the path's derivatives up to order 4 (the same complex
-  algebra as the SMC's outer loop, :mod:`.outer_loop`, with ``z = dP_d/dt``).
+* **The reference's motion** (:func:`.reference.reference_motion`): the heading
+  ``theta_r``, signed speed ``v_r`` and yaw rate ``omega_r`` of a vehicle that follows the
+  path exactly, with their derivatives, from the path's derivatives up to order 4 and its
+  heading channel (backwards on a reverse segment, turning on the spot at a stop).
 * **The drive's feedforward** (:func:`drive_feedforward`): Eq 31-32 inverted along a
   motion, ``u'_1 = k_T S_v d2v/dt2 + k_R S_v dv/dt + (2 k_e / r) v`` and
   ``u'_2 = k_T S_theta d2omega/dt2 + k_R S_theta domega/dt + (k_e l / r) omega``.
@@ -36,21 +36,19 @@ from ..plant.vehicle import VehicleParams
 from ..validation import Interval, Validated, check_instance, param
 from .base import ControlOutput, Controller
 from .inner_loop import saturate, wheel_voltages
-from .outer_loop import heading_jerk, heading_rates
+from .reference import ReferenceMotion, reference_motion
 
 __all__ = ["BaselineTuning", "BaselineController", "CascadeController", "ReferenceMotion",
            "DriveDesign", "DriveMemory", "CascadeMemory", "reference_motion",
            "tracking_errors", "drive_feedforward", "drive_step", "cascade_output",
-           "drive_design", "pi_gains", "MAX_BANDWIDTH_PER_SAMPLE", "DRIVE_START",
+           "drive_design", "pi_gains", "rest_yaw_rate", "MAX_BANDWIDTH_PER_SAMPLE",
+           "DRIVE_START",
            "CASCADE_START"]
 
 #: The drive loops' bandwidth is at most this times the sample rate, rad/s per Hz
 #: (``omega_b T <= 0.3``: about 20 samples per period at the bandwidth, the rule of
 #: thumb of Astrom and Wittenmark, *Computer-Controlled Systems*, Sec 7.2).
 MAX_BANDWIDTH_PER_SAMPLE = 0.3
-
-#: Below this path speed squared (m^2/s^2) the path's heading is held.
-_STOPPED2 = 1e-18
 
 _RATE = Interval(1e-3, 1e3, low_open=False, high_open=False)
 
@@ -97,54 +95,6 @@ class BaselineTuning(Validated):
         return min(self.drive_bandwidth, MAX_BANDWIDTH_PER_SAMPLE * rate_hz)
 
 
-class ReferenceMotion(NamedTuple):
-    """The motion of a vehicle that follows the path exactly (SI units)."""
-
-    x: float
-    y: float
-    theta: float        # heading, rad (held where the path stops)
-    v: float            # speed and its two rates, m/s, m/s^2, m/s^3
-    dv: float
-    ddv: float
-    omega: float        # yaw rate and its two rates, rad/s, rad/s^2, rad/s^3
-    domega: float
-    ddomega: float
-
-
-@_jit.twin
-def reference_motion(xd, yd, theta_held: float) -> ReferenceMotion:
-    """Heading, speed and yaw rate along the path, with two derivatives each.
-
-    With ``z = dP_d/dt`` and ``w = (dz/dt)/z``: ``theta_r = arg z``, ``v_r = |z|``,
-    ``omega_r = Im w`` and the rates of :mod:`.outer_loop` (``v_r`` is never negative:
-    the path is followed forwards).
-
-    Parameters
-    ----------
-    xd, yd : tuple of 5 floats
-        ``X_d .. X_d''''`` and ``Y_d .. Y_d''''`` at the sample, m, m/s, ...
-    theta_held : float
-        The heading to keep where the path's speed is zero, rad.
-
-    Returns
-    -------
-    ReferenceMotion
-    """
-    z = complex(xd[1], yd[1])
-    dz = complex(xd[2], yd[2])
-    ddz = complex(xd[3], yd[3])
-    dddz = complex(xd[4], yd[4])
-    w, dw = heading_rates(z, dz, ddz)
-    speed = abs(z)
-    if z.real * z.real + z.imag * z.imag < _STOPPED2:
-        theta = theta_held
-    else:
-        theta = math.atan2(z.imag, z.real)
-    ddw = heading_jerk(z, ddz, dddz, w, dw)
-    return ReferenceMotion(xd[0], yd[0], theta, speed, speed * w.real,
-                           speed * (w.real * w.real + dw.real), w.imag, dw.imag, ddw)
-
-
 @_jit.twin
 def tracking_errors(X: float, Y: float, theta: float, x_r: float, y_r: float,
                     theta_r: float) -> tuple[float, float, float]:
@@ -168,6 +118,32 @@ def tracking_errors(X: float, Y: float, theta: float, x_r: float, y_r: float,
     dx = x_r - X
     dy = y_r - Y
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle_scalar(theta_r - theta)
+
+
+@_jit.twin
+def rest_yaw_rate(ref: ReferenceMotion, e_theta: float, k: float) -> float:
+    """The yaw rate that holds, and turns, the heading while the path rests.
+
+    A kinematic tracking law steers through the path's speed; at a stop (the goal, a
+    dwell, a turn on the spot) there is none, and its heading would be left to drift (a
+    neutral mode). There the baselines command the path's own yaw rate plus a heading
+    feedback, ``omega_r + k sin(e_theta)``, with ``k`` the position rate of the gain rule.
+
+    Parameters
+    ----------
+    ref : ReferenceMotion
+        The path's motion (at rest: its heading and how it turns on the spot).
+    e_theta : float
+        The path's heading minus the vehicle's, rad.
+    k : float
+        Rate of the heading's decay, 1/s.
+
+    Returns
+    -------
+    float
+        rad/s.
+    """
+    return ref.omega + k * math.sin(e_theta)
 
 
 class DriveDesign(NamedTuple):

@@ -11,14 +11,16 @@ speed ``v`` (Eq 3-4 and Eq 33), split into two channels:
 * across, ``[e_l, e_theta, e_omega, de_omega]``: ``de_l/dt = v e_theta``,
   ``de_theta/dt = e_omega`` and the attitude channel of Eq 32 driven by ``delta u'_2``.
 
-Each is discretised exactly (zero-order hold at the sample rate) and closed by the
-discrete LQR gain (Riccati equation, :func:`scipy.linalg.solve_discrete_are`). The
-weights follow the gain rule of :class:`~agvsmc.control.baseline.BaselineTuning`:
-Bryson's ``1 / e_max^2`` on the heading, speed and yaw-rate errors (the accelerations
-unweighted) and ``R = 1 / (2 u_max)^2`` (the range of ``u'_1``, ``u'_2``); the weight on
-the position error is the one that makes the channel's slowest mode decay at the
-position rate, as every controller's position-error modes do. The voltages are the
-feedforward along the path (:func:`.baseline.drive_feedforward`) plus ``-K e``.
+Backwards (a reverse segment) ``de_l/dt = -v e_theta``, which is the same model for
+``-e_l``: the gain on ``e_l`` takes the sign of the direction. Each channel is discretised
+exactly (zero-order hold at the sample rate) and closed by the discrete LQR gain (Riccati
+equation, :func:`scipy.linalg.solve_discrete_are`). The weights follow the gain rule of
+:class:`~agvsmc.control.baseline.BaselineTuning`: Bryson's ``1 / e_max^2`` on the heading,
+speed and yaw-rate errors (the accelerations unweighted) and ``R = 1 / (2 u_max)^2`` (the
+range of ``u'_1``, ``u'_2``); the weight on the position error is the one that makes the
+channel's slowest mode decay at the position rate, as every controller's position-error
+modes do. The voltages are the feedforward along the path
+(:func:`.baseline.drive_feedforward`) plus ``-K e``.
 """
 
 from __future__ import annotations
@@ -220,7 +222,7 @@ def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
 
 
 @_jit.inlined_twin
-def lqr_step(d, memory, t, x, xd, yd):
+def lqr_step(d, memory, t, x, xd, yd, hd):
     """One step of the LQR tracker (the controller's ``kernel_step``).
 
     Parameters
@@ -233,15 +235,15 @@ def lqr_step(d, memory, t, x, xd, yd):
         Time, s (unused).
     x : State
         The measured state.
-    xd, yd : tuple of 5 floats
-        The path's derivatives at ``t``.
+    xd, yd, hd : tuple of 5 floats
+        The path's derivatives and heading channel at ``t``.
 
     Returns
     -------
     ControlOutput, LQRMemory
     """
     X, Y, th, v, dv, w, dw = x
-    ref = reference_motion(xd, yd, memory.theta_r if memory.started else th)
+    ref = reference_motion(xd, yd, hd, memory.theta_r if memory.started else th)
     c, s = math.cos(ref.theta), math.sin(ref.theta)
     dx, dy = X - ref.x, Y - ref.y
     e_a = c * dx + s * dy
@@ -251,7 +253,8 @@ def lqr_step(d, memory, t, x, xd, yd):
     u1_ff, u2_ff = drive_feedforward(d.drive, ref.v, ref.dv, ref.ddv, ref.omega, ref.domega,
                                      ref.ddomega)
     u1 = u1_ff - (ka[0] * e_a + ka[1] * (v - ref.v) + ka[2] * (dv - ref.dv))
-    u2 = u2_ff - (kl[0] * e_l + kl[1] * e_th + kl[2] * (w - ref.omega)
+    # backwards, de_l/dt = v e_theta with v < 0: the model holds for the mirrored e_l
+    u2 = u2_ff - (kl[0] * ref.direction * e_l + kl[1] * e_th + kl[2] * (w - ref.omega)
                   + kl[3] * (dw - ref.domega))
     u_l, u_r = wheel_voltages(u1, u2)
     u_max = d.drive.u_max

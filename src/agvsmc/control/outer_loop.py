@@ -20,7 +20,8 @@ import math
 from .. import _jit
 
 __all__ = ["virtual_input", "heading_phasor", "position_rates", "position_jerk", "desired_heading",
-           "travel_direction", "heading_rates", "heading_jerk", "speed_profile"]
+           "travel_direction", "heading_rates", "heading_jerk", "speed_profile",
+           "blend_weight", "phasor_rates", "projected_speed", "blend_rates"]
 
 #: Below this |z| (m/s) the desired heading is undefined and is held.
 Z_MIN = 1e-9
@@ -215,3 +216,136 @@ def speed_profile(direction: float, z: complex, w: complex, dw: complex) -> tupl
     """
     mag = direction * abs(z)
     return mag, mag * w.real, mag * (w.real * w.real + dw.real)
+
+
+# --------------------------------------------------------------------------------------
+# Near and at rest: the low-speed blend and the parking law (docs/controller.md, "Parking")
+# --------------------------------------------------------------------------------------
+
+@_jit.twin
+def blend_weight(speed: float, dspeed: float, ddspeed: float, dddspeed: float,
+                 v_blend: float) -> tuple[float, float, float, float]:
+    """The weight ``lambda`` of Eq 15-16 against the parking law, with three rates.
+
+    ``lambda = h(|v_p| / v_blend)`` below ``v_blend``, 1 above, with ``h`` the degree-9
+    smoothstep ``h(u) = 126 u^5 - 420 u^6 + 540 u^7 - 315 u^8 + 70 u^9`` (``h(0) = 0``,
+    ``h(1) = 1``, its first four derivatives zero at both ends: ``lambda`` is C^4 in the
+    path speed). The rates follow by the chain rule, with
+    ``h' = 630 u^4 (1 - u)^4``, ``h'' = 2520 u^3 (1 - u)^3 (1 - 2 u)``,
+    ``h''' = 2520 u^2 (1 - u)^2 (3 - 14 u + 14 u^2)``.
+
+    Parameters
+    ----------
+    speed, dspeed, ddspeed, dddspeed : float
+        The path speed ``|dP_d/dt|`` (m/s) and its first three rates.
+    v_blend : float
+        The blend speed, m/s (> 0).
+
+    Returns
+    -------
+    tuple of 4 floats
+        ``lambda`` and its first three time derivatives (1/s, 1/s^2, 1/s^3).
+    """
+    if speed >= v_blend:
+        return 1.0, 0.0, 0.0, 0.0
+    u = speed / v_blend
+    u1, u2, u3 = dspeed / v_blend, ddspeed / v_blend, dddspeed / v_blend
+    m = 1.0 - u
+    h = u ** 5 * (126.0 + u * (-420.0 + u * (540.0 + u * (-315.0 + 70.0 * u))))
+    h1 = 630.0 * (u * m) ** 4
+    h2 = 2520.0 * (u * m) ** 3 * (1.0 - 2.0 * u)
+    h3 = 2520.0 * (u * m) ** 2 * (3.0 - 14.0 * u + 14.0 * u * u)
+    return h, h1 * u1, h2 * u1 * u1 + h1 * u2, h3 * u1 * u1 * u1 + 3.0 * h2 * u1 * u2 + h1 * u3
+
+
+@_jit.twin
+def phasor_rates(theta: float, omega: float, domega: float, ddomega: float
+                 ) -> tuple[complex, complex, complex, complex]:
+    """``tau = e^{i theta}`` and its first three time derivatives.
+
+    ``tau' = i omega tau``, ``tau'' = (i omega' - omega^2) tau``,
+    ``tau''' = (i omega'' - 3 omega omega' - i omega^3) tau``.
+
+    Parameters
+    ----------
+    theta, omega, domega, ddomega : float
+        An angle (rad) and its first three rates.
+
+    Returns
+    -------
+    tuple of 4 complex
+    """
+    tau = complex(math.cos(theta), math.sin(theta))
+    return (tau, complex(0.0, omega) * tau, complex(-omega * omega, domega) * tau,
+            complex(-3.0 * omega * domega, ddomega - omega * omega * omega) * tau)
+
+
+@_jit.twin
+def projected_speed(direction: float, z: complex, dz: complex, ddz: complex,
+                    theta_d: float, dtheta_d: float, ddtheta_d: float
+                    ) -> tuple[float, float, float]:
+    """``v_d = direction Re(z e^{-i theta_d})`` and its two rates: the virtual input projected
+    on the desired heading (Eq 16 where ``theta_d = arg z``: ``direction |z|``).
+
+    With ``q = z e^{-i theta_d}``: ``q' = (z' - i theta_d' z) e^{-i theta_d}``,
+    ``q'' = (z'' - 2 i theta_d' z' - i theta_d'' z - theta_d'^2 z) e^{-i theta_d}``.
+
+    Parameters
+    ----------
+    direction : float
+        :func:`travel_direction`.
+    z, dz, ddz : complex
+        Virtual inputs and their first two derivatives, m/s, m/s^2, m/s^3.
+    theta_d, dtheta_d, ddtheta_d : float
+        Desired heading and its first two rates.
+
+    Returns
+    -------
+    v_d, dv_d, ddv_d : float
+        m/s, m/s^2, m/s^3.
+    """
+    r = complex(math.cos(theta_d), -math.sin(theta_d))
+    i_w = complex(0.0, dtheta_d)
+    q = z * r
+    q1 = (dz - i_w * z) * r
+    q2 = (ddz - 2.0 * i_w * dz - complex(dtheta_d * dtheta_d, ddtheta_d) * z) * r
+    return direction * q.real, direction * q1.real, direction * q2.real
+
+
+@_jit.twin
+def blend_rates(lam, sig: float, v_blend: float, tau, z: complex, dz: complex, ddz: complex,
+                dddz: complex) -> tuple[complex, complex, complex, complex]:
+    """The heading phasor of the outer loop near rest and its first three derivatives:
+    ``zeta = sig lambda z + v_blend (1 - lambda) tau`` (docs/controller.md, "Parking").
+
+    ``theta_d = arg zeta``: Eq 15 (``zeta = z``) where ``lambda = 1`` forwards, the path's
+    heading ``arg tau`` at rest (``lambda = 0``), a smooth blend in between; backwards
+    (``sig = -1``) ``arg(-z)``, the heading that drives ``z`` in reverse.
+
+    Parameters
+    ----------
+    lam : tuple of 4 floats
+        ``lambda`` and its first three rates (:func:`blend_weight`).
+    sig : float
+        Direction of the path, ``+1`` or ``-1``.
+    v_blend : float
+        The blend speed, m/s.
+    tau : tuple of 4 complex
+        ``e^{i theta_p}`` and its first three rates (:func:`phasor_rates`).
+    z, dz, ddz, dddz : complex
+        The virtual inputs of Eq 7-8 and their first three derivatives.
+
+    Returns
+    -------
+    tuple of 4 complex
+        ``zeta`` and its first three time derivatives (m/s ... m/s^4).
+    """
+    l0, l1, l2, l3 = lam
+    t0, t1, t2, t3 = tau
+    m0 = 1.0 - l0
+    return (sig * l0 * z + v_blend * m0 * t0,
+            sig * (l1 * z + l0 * dz) + v_blend * (m0 * t1 - l1 * t0),
+            sig * (l2 * z + 2.0 * l1 * dz + l0 * ddz)
+            + v_blend * (m0 * t2 - 2.0 * l1 * t1 - l2 * t0),
+            sig * (l3 * z + 3.0 * l2 * dz + 3.0 * l1 * ddz + l0 * dddz)
+            + v_blend * (m0 * t3 - 3.0 * l1 * t2 - 3.0 * l2 * t1 - l3 * t0))

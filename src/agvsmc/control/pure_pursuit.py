@@ -4,7 +4,10 @@ Coulter, "Implementation of the pure pursuit path tracking algorithm", CMU-RI-TR
 1992. The vehicle steers onto the arc through a lookahead point ``(x_L, y_L)`` (vehicle
 frame) at distance ``L`` ahead on the path: curvature ``kappa = 2 y_L / (x_L^2 + y_L^2)``,
 ``omega_c = v_c kappa``. On a time-parameterised path the speed also holds the schedule:
-``v_c = v_r cos(e_theta) + K_x e_x`` (as Kanayama's). The drive's PI loops
+``v_c = v_r cos(e_theta) + K_x e_x`` (as Kanayama's). Backwards (a reverse segment,
+``v_r < 0``) the lookahead point lies behind the vehicle, at arc length ``-L``. Where the
+path rests (a stop, a turn on the spot) the heading is held and turned by
+``omega_c = omega_r + K_x sin(e_theta)`` (:func:`.baseline.rest_yaw_rate`). The drive's PI loops
 (:func:`.baseline.drive_step`) follow ``(v_c, omega_c)``.
 
 The lookahead point is taken on the path's osculating circle at the reference point
@@ -23,7 +26,7 @@ from typing import NamedTuple
 from .. import _jit
 from .base import register_controller
 from .baseline import (CascadeController, DriveDesign, cascade_output, drive_design,
-                       reference_motion, tracking_errors)
+                       reference_motion, rest_yaw_rate, tracking_errors)
 
 __all__ = ["PurePursuitController", "PurePursuitDesign", "pure_pursuit_step", "arc_point"]
 
@@ -63,7 +66,7 @@ def arc_point(length: float, curvature: float) -> tuple[float, float]:
 
 
 @_jit.inlined_twin
-def pure_pursuit_step(d, memory, t, x, xd, yd):
+def pure_pursuit_step(d, memory, t, x, xd, yd, hd):
     """One step of pure pursuit and the drive loops (the controller's ``kernel_step``).
 
     Parameters
@@ -76,24 +79,28 @@ def pure_pursuit_step(d, memory, t, x, xd, yd):
         Time, s (unused).
     x : State
         The measured state.
-    xd, yd : tuple of 5 floats
-        The path's derivatives at ``t``.
+    xd, yd, hd : tuple of 5 floats
+        The path's derivatives and heading channel at ``t``.
 
     Returns
     -------
     ControlOutput, CascadeMemory
     """
     X, Y, th = x.X, x.Y, x.theta
-    ref = reference_motion(xd, yd, memory.theta_r if memory.started else th)
+    ref = reference_motion(xd, yd, hd, memory.theta_r if memory.started else th)
     ex, ey, eth = tracking_errors(X, Y, th, ref.x, ref.y, ref.theta)
     v_c = ref.v * math.cos(eth) + d.kx * ex
-    kappa_r = ref.omega / ref.v if ref.v > 0.0 else 0.0
-    ax, ay = arc_point(d.lookahead, kappa_r)
+    kappa_r = ref.omega / ref.v if ref.v != 0.0 else 0.0
+    # the lookahead point lies ahead in the direction of travel (behind, in reverse)
+    ax, ay = arc_point(ref.direction * d.lookahead, kappa_r)
     cr, sr = math.cos(ref.theta), math.sin(ref.theta)
     gx, gy, _ = tracking_errors(X, Y, th, ref.x + cr * ax - sr * ay, ref.y + sr * ax + cr * ay,
                                 0.0)
     dist2 = gx * gx + gy * gy
-    w_c = v_c * 2.0 * gy / dist2 if dist2 > 0.0 else 0.0
+    if not ref.moving:  # at rest no lookahead point leads anywhere: hold (turn) the heading
+        w_c = rest_yaw_rate(ref, eth, d.kx)
+    else:
+        w_c = v_c * 2.0 * gy / dist2 if dist2 > 0.0 else 0.0
     return cascade_output(d.drive, memory, ref, x, v_c, w_c, eth)
 
 

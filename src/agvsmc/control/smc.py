@@ -37,7 +37,7 @@ from ..laws.improved import ImprovedLaw
 from ..plant.discrete import DiscretePlant
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams, linear_model
-from ..validation import POSITIVE, Validated, check_flag, check_instance, param
+from ..validation import POSITIVE, Interval, Validated, check_flag, check_instance, param
 from .base import ControlOutput, Controller, register_controller
 from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_prediction,
                          discrete_attitude_voltage, discrete_reaching_target,
@@ -45,8 +45,11 @@ from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_p
                          speed_surface, speed_voltage, taylor_step, wheel_voltages)
 from .robust import (RobustTuning, delay_prediction, eso_gains, eso_update,
                      estimate_filter_gain, switching_term)
-from .outer_loop import (desired_heading, heading_jerk, heading_phasor, heading_rates,
-                         position_jerk, position_rates, speed_profile, travel_direction,
+from .reference import reference_motion
+from .outer_loop import (blend_rates, blend_weight, desired_heading, heading_jerk,
+                         heading_phasor,
+                         heading_rates, phasor_rates, position_jerk, position_rates,
+                         projected_speed, speed_profile, travel_direction,
                          virtual_input)
 
 __all__ = ["Gains", "SMCController", "SMCDesign", "NominalDrive", "ZOHModel", "SMCMemory",
@@ -68,7 +71,9 @@ class Gains(Validated):
 
     ``kx, ky`` (outer loop, Eq 7-8) set the position-error decay ``e^{-k t}``; ``c0``
     (Eq 45) the speed-error decay on the surface; ``c1, c2`` (Eq 46) the heading-error
-    dynamics ``p^2 + c2 p + c1`` on the surface (defaults: double pole at -5 1/s).
+    dynamics ``p^2 + c2 p + c1`` on the surface (defaults: double pole at -5 1/s);
+    ``v_blend``: below this path speed the outer loop blends from Eq 15-16 into the
+    parking law, which holds the path's heading at rest (docs/controller.md, "Parking").
     """
 
     label = "gains"
@@ -78,6 +83,9 @@ class Gains(Validated):
     c0: float = param(3.0, POSITIVE, "speed surface coefficient c_0, 1/s")
     c1: float = param(25.0, POSITIVE, "attitude surface coefficient c_1, 1/s^2")
     c2: float = param(10.0, POSITIVE, "attitude surface coefficient c_2, 1/s")
+    v_blend: float = param(0.2, Interval(1e-3, 100.0, low_open=False, high_open=False),
+                           "path speed below which the outer loop blends from Eq 15-16 "
+                           "into the parking law, m/s")
 
 
 class NominalDrive(NamedTuple):
@@ -121,6 +129,7 @@ class SMCDesign(NamedTuple):
     c0: float
     c1: float
     c2: float
+    v_blend: float      # path speed below which the outer loop blends into parking, m/s
     drive: NominalDrive
     law_code: int
     law_params: tuple
@@ -140,6 +149,7 @@ class SMCMemory(NamedTuple):
 
     held: bool          # a desired heading is held (Eq 15 when u_1 = u_2 = 0)
     theta_d: float      # the last desired heading, rad
+    theta_p: float      # the last heading of the path (held where it rests), rad
     predicted: bool     # the predictions below are those of the last sample
     s3_pred: float      # delayed estimate: the nominal model's s3, e_theta, de, dde now
     e_pred: float
@@ -158,8 +168,8 @@ class SMCMemory(NamedTuple):
     r4: float
 
 
-_START = SMCMemory(False, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                   0.0, 0.0, 0.0, 0.0)
+_START = SMCMemory(False, 0.0, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                   0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 _ZERO_ZOH = ZOHModel(((0.0, 0.0), (0.0, 0.0)), (0.0, 0.0),
@@ -167,7 +177,7 @@ _ZERO_ZOH = ZOHModel(((0.0, 0.0), (0.0, 0.0)), (0.0, 0.0),
 
 
 @_jit.inlined_twin
-def smc_step(d, memory, t, x, xd, yd):
+def smc_step(d, memory, t, x, xd, yd, hd):
     """One step of the double closed-loop SMC as a pure function of plain numbers.
 
     Parameters
@@ -180,8 +190,9 @@ def smc_step(d, memory, t, x, xd, yd):
         Time, s (unused: the reference is already evaluated).
     x : State
         The measured state.
-    xd, yd : tuple of 5 floats
-        ``X_d .. X_d''''`` and ``Y_d .. Y_d''''`` at ``t`` (ignored for a setpoint).
+    xd, yd, hd : tuple of 5 floats
+        ``X_d .. X_d''''``, ``Y_d .. Y_d''''`` and the heading channel at ``t`` (ignored
+        for a setpoint).
 
     Returns
     -------
@@ -194,13 +205,20 @@ def smc_step(d, memory, t, x, xd, yd):
     T = d.T
     ff = d.feedforward
 
+    # the outer loop: Eq 7-8 for z; zeta = z for the heading (Eq 15-16) while the path
+    # moves faster than v_blend (forwards), the parking law at rest, a blend in between
+    paper = True
+    lam = (1.0, 0.0, 0.0, 0.0)
+    tau = (0j, 0j, 0j, 0j)
+    sig = 1.0
+    z = dz = ddz = zeta = dzeta = ddzeta = 0j
+    theta_p = memory.theta_p
     if d.setpoint:
         x_d = y_d = e_x = e_y = math.nan
         theta_d = d.theta_d
         e_th = wrap_angle_scalar(th - theta_d)
         v_d, dv_d, ddv_d = d.v_d, 0.0, 0.0
         dth_d = ddth_d = dddth_d = 0.0
-        z = ddz = 0j
         wz = dwz = 0j
         rot = 1.0 + 0j
     else:
@@ -213,14 +231,31 @@ def smc_step(d, memory, t, x, xd, yd):
                      virtual_input(ky, dP.imag, yd[1], yd[2]))
         ddz = complex(virtual_input(kx, ddP.real, xd[2], xd[3]),
                       virtual_input(ky, ddP.imag, yd[2], yd[3]))
-        theta_d = desired_heading(z, memory.theta_d if memory.held else th)
+        ref = reference_motion(xd, yd, hd, memory.theta_p if memory.held else th)
+        theta_p = ref.theta
+        sig = ref.direction
+        lam = blend_weight(sig * ref.v, sig * ref.dv, sig * ref.ddv, sig * ref.dddv,
+                           d.v_blend)
+        if lam[0] == 1.0 and sig == 1.0:
+            zeta, dzeta, ddzeta = z, dz, ddz
+        else:
+            paper = False
+            tau = phasor_rates(ref.theta, ref.omega, ref.domega, ref.ddomega)
+            zeta, dzeta, ddzeta, _ = blend_rates(lam, sig, d.v_blend, tau, z, dz, ddz, 0j)
+        theta_d = desired_heading(zeta, memory.theta_d if memory.held else th)
         e_th = wrap_angle_scalar(th - theta_d)
         if ff:
-            wz, dwz = heading_rates(z, dz, ddz)
+            wz, dwz = heading_rates(zeta, dzeta, ddzeta)
         else:
             wz, dwz = 0j, 0j
-        v_d, dv_d, ddv_d = speed_profile(travel_direction(e_th), z, wz, dwz)
         dth_d, ddth_d = wz.imag, dwz.imag
+        if paper:
+            v_d, dv_d, ddv_d = speed_profile(travel_direction(e_th), z, wz, dwz)
+        else:
+            v_d, dv_d, ddv_d = projected_speed(travel_direction(e_th), z, dz, ddz, theta_d,
+                                               dth_d, ddth_d)
+            if not ff:
+                dv_d = ddv_d = 0.0
         dddth_d = 0.0
 
     est = d.estimator
@@ -256,7 +291,11 @@ def smc_step(d, memory, t, x, xd, yd):
         dddP = position_jerk(rot, v, dv, ddv, w, dw)
         dddz = complex(virtual_input(kx, dddP.real, xd[3], xd[4]),
                        virtual_input(ky, dddP.imag, yd[3], yd[4]))
-        dddth_d = heading_jerk(z, ddz, dddz, wz, dwz)
+        if paper:
+            dddzeta = dddz
+        else:
+            dddzeta = blend_rates(lam, sig, d.v_blend, tau, z, dz, ddz, dddz)[3]
+        dddth_d = heading_jerk(zeta, ddzeta, dddzeta, wz, dwz)
 
     # attitude channel (Eq 46, 50 or its discrete counterpart)
     de_th, dde_th = w - dth_d, dw - ddth_d
@@ -286,8 +325,8 @@ def smc_step(d, memory, t, x, xd, yd):
     u_l, u_r = saturate(u_l, dr.u_max), saturate(u_r, dr.u_max)
     out = ControlOutput(u_l, u_r, x_d, y_d, theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)
     if est == _NONE:
-        return out, SMCMemory(held, theta_held, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0,
-                              0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return out, SMCMemory(held, theta_held, theta_p, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0,
+                              0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     # what the nominal model makes of the voltages actually applied (clipped)
     u1a, u2a = u_l + u_r, u_r - u_l
     if est == _DELAY:
@@ -296,14 +335,14 @@ def smc_step(d, memory, t, x, xd, yd):
         e_next, de_next, dde_next = discrete_attitude_prediction(
             d.zoh.phi_a, d.zoh.gam_a, e_th, w, dw, u2a, inc4, dth_next, ddth_next)
         n_est = memory.n_est + 1 if memory.predicted else 0
-        return out, SMCMemory(held, theta_held, True, s3_next, e_next, de_next, dde_next,
-                              n_est, f3, memory.f3, f4, memory.f4, 0.0, 0.0, 0.0, 0.0, 0.0,
-                              0.0)
+        return out, SMCMemory(held, theta_held, theta_p, True, s3_next, e_next, de_next,
+                              dde_next, n_est, f3, memory.f3, f4, memory.f4, 0.0, 0.0, 0.0,
+                              0.0, 0.0, 0.0)
     # observer: the rate asked for, corrected for clipping (du'/dR = k_T S, Eq 49-50)
     r3 = R3 + (u1a - u1) / (dr.k_T * dr.S_v)
     r4 = R4 + (u2a - u2) / (dr.k_T * dr.S_theta)
-    return out, SMCMemory(held, theta_held, True, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0,
-                          z3, w3, r3, z4, w4, r4)
+    return out, SMCMemory(held, theta_held, theta_p, True, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0,
+                          0.0, 0.0, z3, w3, r3, z4, w4, r4)
 
 
 class SMCController(Controller):
@@ -409,6 +448,7 @@ class SMCController(Controller):
         self._design = SMCDesign(
             discrete=mode == "discrete", feedforward=self.feedforward, setpoint=self._setpoint,
             v_d=sp[0], theta_d=sp[1], T=T, kx=g.kx, ky=g.ky, c0=g.c0, c1=g.c1, c2=g.c2,
+            v_blend=g.v_blend,
             drive=drive, law_code=self.law.code, law_params=self.law.kernel_params, zoh=zoh,
             estimator=ESTIMATORS.index(estimator), alpha=alpha, l1=l1, l2=l2, K3=K3, K4=K4,
             phi3=phi3, phi4=phi4)

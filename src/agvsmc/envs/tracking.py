@@ -121,7 +121,7 @@ def observation_names(n_preview: int, residual: bool) -> tuple[str, ...]:
 # One sample, as plain-float functions (run as Python here, compiled in .vector)
 
 
-def controller_step(design, memory, t, x, xd, yd):
+def controller_step(design, memory, t, x, xd, yd, hd):
     """Placeholder for the base controller's ``kernel_step`` (bound by :func:`_jit.bound`)."""
     raise NotImplementedError("bound to a controller's kernel_step by agvsmc._jit.bound")
 
@@ -170,7 +170,8 @@ def _env_control(spec, design, memory, x, k, ref):
     row = ref[k]
     xd = (float(row[0]), float(row[1]), float(row[2]), float(row[3]), float(row[4]))
     yd = (float(row[5]), float(row[6]), float(row[7]), float(row[8]), float(row[9]))
-    out, memory = controller_step(design, memory, k * spec.T, x, xd, yd)
+    hd = (float(row[10]), float(row[11]), float(row[12]), float(row[13]), float(row[14]))
+    out, memory = controller_step(design, memory, k * spec.T, x, xd, yd, hd)
     finite = math.isfinite(out.u_left) and math.isfinite(out.u_right)
     return out.u_left, out.u_right, memory, finite
 
@@ -300,8 +301,9 @@ def _preview(value) -> tuple[float, ...]:
 
 
 def _path_motion(ref: np.ndarray) -> np.ndarray:
-    """Per sample: the path's heading (rad; held where it rests, the first moving heading
-    before it starts, 0 if it never moves), speed (m/s) and yaw rate (rad/s)."""
+    """Per sample: the path's heading (rad; its heading channel where it has one, else held
+    where it rests, the first moving heading before it starts, 0 if it never moves), signed
+    speed (m/s; negative backwards) and yaw rate (rad/s)."""
     vx, vy, ax, ay = ref[:, 1], ref[:, 6], ref[:, 2], ref[:, 7]
     speed2 = vx * vx + vy * vy
     moving = np.sqrt(speed2) > REST_SPEED
@@ -315,10 +317,11 @@ def _path_motion(ref: np.ndarray) -> np.ndarray:
         heading = theta[idx]
     with np.errstate(divide="ignore", invalid="ignore"):
         omega = np.where(moving, (vx * ay - vy * ax) / np.where(moving, speed2, 1.0), 0.0)
+    given = ~np.isnan(ref[:, 10])
     out = np.empty((len(ref), ENV_PATH_COLUMNS))
-    out[:, 0] = heading
-    out[:, 1] = np.sqrt(speed2)
-    out[:, 2] = omega
+    out[:, 0] = np.where(given, ref[:, 10], heading)
+    out[:, 1] = np.sqrt(speed2) * np.where(given, ref[:, 14], 1.0)
+    out[:, 2] = np.where(given, ref[:, 11], omega)
     return out
 
 

@@ -47,7 +47,8 @@ if not hasattr(ct, "nlsys"):  # pragma: no cover - python-control before 0.10
     raise ImportError(f"agvsmc.interop.control needs python-control >= 0.10.1 (found "
                       f"{getattr(ct, '__version__', '?')}): pip install agvsmc[control]")
 
-from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, NO_REFERENCE, ControlOutput, Controller
+from ..control.base import (MAX_RATE_HZ, MIN_RATE_HZ, NO_HEADING, NO_REFERENCE, ControlOutput,
+                            Controller)
 from ..errors import NumericalError, ParameterError
 from ..paths.base import is_setpoint, reference_at
 from ..plant.discrete import DiscretePlant, plant_step
@@ -393,11 +394,11 @@ def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAG
     """A controller as a discrete-time python-control system (period ``controller.dt``).
 
     At sample ``k`` (time ``t``, as python-control passes it) the output is the
-    controller class's ``kernel_step(design, memory[k], t, measured[k], xd, yd)`` with the
-    reference's derivatives ``xd, yd`` at ``t`` (:func:`agvsmc.paths.reference_at`;
-    none for a setpoint), and the update is the memory that step returns. The kernel is
-    deterministic; its result is remembered for the few evaluations python-control makes
-    per sample.
+    controller class's ``kernel_step(design, memory[k], t, measured[k], xd, yd, hd)`` with
+    the reference's derivatives and heading channel ``xd, yd, hd`` at ``t``
+    (:func:`agvsmc.paths.reference_at`; none for a setpoint), and the update is the memory
+    that step returns. The kernel is deterministic; its result is remembered for the few
+    evaluations python-control makes per sample.
 
     Parameters
     ----------
@@ -454,9 +455,10 @@ def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAG
         t = float(t)
         memory = layout.rebuild(x.tolist())
         measured = State(*u.tolist())
-        xd, yd = (NO_REFERENCE, NO_REFERENCE) if setpoint else reference_at(reference, t)
+        xd, yd, hd = (NO_REFERENCE, NO_REFERENCE, NO_HEADING) if setpoint else \
+            reference_at(reference, t)
         try:
-            out, new = kernel(design, memory, t, measured, xd, yd)
+            out, new = kernel(design, memory, t, measured, xd, yd, hd)
             new_x = layout.flatten(new)
         except (OverflowError, ZeroDivisionError, ValueError):  # (ValueError: a NaN, an
             out, new_x = failed, np.array(x, dtype=float)         # inf in math.cos, ...)

@@ -12,6 +12,15 @@ through :func:`sample_reference`, which checks every value. Optional, used when 
 * ``evaluate(t)`` with ``t`` an array of shape ``(n,)``: the same values as an array of
   shape ``(2, 5, n)`` (``[axis, order, time]``), for fast sampling of long runs in the
   batch engine;
+* ``heading(t)``: the vehicle's heading along the path, ``(theta_p, theta_p',
+  theta_p'', theta_p''', direction)`` (rad, rad/s, rad/s^2, rad/s^3; direction ``+1``
+  forwards, ``-1`` backwards): while the path moves, the direction of its velocity (plus
+  ``pi`` backwards); while it rests, the heading to hold there, and how it turns on the
+  spot. A path without it is driven forwards, and its heading at rest is the last one it
+  moved along (the controllers hold it). :class:`agvsmc.paths.WaypointPath` has one
+  (stops, dwells, reverse segments and turns on the spot);
+* ``evaluate_heading(t)`` with ``t`` an array of shape ``(n,)``: the same, shape ``(5, n)``;
+* ``end_time`` (s): when the path comes to rest for good (a route's run covers it);
 * ``name`` (str) and ``describe()`` (a JSON-ready dict), for the run's configuration.
 
 :class:`agvsmc.paths.Trajectory` (expressions in ``t``) follows the protocol;
@@ -32,10 +41,19 @@ from ..validation import Interval, Validated, param
 
 __all__ = ["Reference", "Setpoint", "is_setpoint", "check_reference", "sample_reference",
            "reference_at", "reference_row", "reference_name", "describe_reference", "ORDER",
-           "singular_times", "SINGULAR_HEADING_RATE", "REST_SPEED"]
+           "singular_times", "SINGULAR_HEADING_RATE", "REST_SPEED", "REF_WIDTH",
+           "HEADING_COLUMN", "NO_HEADING", "path_end_time"]
 
 #: Highest derivative a reference supplies (the feedforward of Eq 50 needs the 4th).
 ORDER = 4
+#: First column of the heading channel in a sampled reference row.
+HEADING_COLUMN = 2 * (ORDER + 1)
+#: Columns of a sampled reference: ``X_d .. X_d''''``, ``Y_d .. Y_d''''`` and the heading
+#: channel ``theta_p, theta_p', theta_p'', theta_p''', direction`` (``Reference.heading``).
+REF_WIDTH = HEADING_COLUMN + 5
+#: The heading channel of a path that has none: the heading is not given (NaN: the
+#: controllers take it from the velocity and hold it at rest), driven forwards.
+NO_HEADING = (math.nan, 0.0, 0.0, 0.0, 1.0)
 
 
 @runtime_checkable
@@ -183,7 +201,39 @@ def _row(reference: Any, t: float) -> list[float]:
             f"reference {reference_name(reference)}: derivatives({t:g}) must return two "
             f"sequences of {ORDER + 1} numbers (the position and its derivatives up to "
             f"order {ORDER})") from None
-    return values
+    heading = getattr(reference, "heading", None)
+    if not callable(heading):
+        return values + list(NO_HEADING)
+    try:
+        hd = [float(v) for v in heading(t)]
+        if len(hd) != 5:
+            raise ValueError
+    except ParameterError:
+        raise
+    except (TypeError, ValueError, OverflowError, ZeroDivisionError):
+        raise ParameterError(
+            f"reference {reference_name(reference)}: heading({t:g}) must return 5 numbers "
+            f"(the heading, its three rates and the direction +1 or -1)") from None
+    return values + hd
+
+
+def _bad_heading(hd) -> bool:
+    return not math.isnan(hd[0]) and not (all(map(math.isfinite, hd))
+                                          and hd[4] in (1.0, -1.0))
+
+
+def _check_heading(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
+    """A given heading channel is finite with direction +1 or -1 (NaN heading: none)."""
+    hd = values[:, HEADING_COLUMN:]
+    given = ~np.isnan(hd[:, 0])
+    if not np.any(given):
+        return
+    g = hd[given]
+    bad = ~(np.all(np.isfinite(g), axis=1) & ((g[:, 4] == 1.0) | (g[:, 4] == -1.0)))
+    if np.any(bad):
+        k = int(np.flatnonzero(given)[int(np.argmax(bad))])
+        raise ParameterError(f"reference {reference_name(reference)}: heading at t = "
+                             f"{float(t[k]):g} s must be finite, with direction +1 or -1")
 
 
 def reference_row(reference: Any, t: float) -> list[float]:
@@ -198,8 +248,9 @@ def reference_row(reference: Any, t: float) -> list[float]:
 
     Returns
     -------
-    list of 10 floats
-        ``X_d .. X_d, Y_d .. Y_d``.
+    list of REF_WIDTH (15) floats
+        ``X_d .. X_d'''', Y_d .. Y_d''''`` and the heading channel (:data:`NO_HEADING`
+        for a path without one).
 
     Raises
     ------
@@ -207,15 +258,19 @@ def reference_row(reference: Any, t: float) -> list[float]:
         If the reference returns the wrong shape or a value that is not finite.
     """
     values = _row(reference, t)
-    if not all(map(math.isfinite, values)):
+    if not all(map(math.isfinite, values[:HEADING_COLUMN])):
         raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "
                              f"t = {t:g} s (derivatives up to order {ORDER} must be)")
+    if _bad_heading(values[HEADING_COLUMN:]):
+        raise ParameterError(f"reference {reference_name(reference)}: heading at t = {t:g} s "
+                             f"must be finite, with direction +1 or -1")
     return values
 
 
-def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The reference's derivatives at one time ``t``, checked (what the controller object
-    reads at every step).
+def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[float, ...],
+                                                  tuple[float, ...]]:
+    """The reference's derivatives and heading channel at one time ``t``, checked (what
+    the controller object reads at every step).
 
     Parameters
     ----------
@@ -226,8 +281,9 @@ def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[flo
 
     Returns
     -------
-    xd, yd : tuple of 5 floats
-        ``X_d .. X_d`` and ``Y_d .. Y_d``.
+    xd, yd, hd : tuple of 5 floats
+        ``X_d .. X_d''''``, ``Y_d .. Y_d''''`` and the heading channel
+        (``Reference.heading``; :data:`NO_HEADING` for a path without one).
 
     Raises
     ------
@@ -235,7 +291,8 @@ def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[flo
         As :func:`reference_row`.
     """
     values = reference_row(reference, t)
-    return tuple(values[:ORDER + 1]), tuple(values[ORDER + 1:])
+    return (tuple(values[:ORDER + 1]), tuple(values[ORDER + 1:HEADING_COLUMN]),
+            tuple(values[HEADING_COLUMN:]))
 
 
 def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarray:
@@ -254,8 +311,8 @@ def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarra
 
     Returns
     -------
-    ndarray, shape (n, 10)
-        ``X_d .. X_d'''', Y_d .. Y_d''''`` per sample.
+    ndarray, shape (n, REF_WIDTH)
+        ``X_d .. X_d'''', Y_d .. Y_d''''`` and the heading channel, per sample.
 
     Raises
     ------
@@ -266,8 +323,11 @@ def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarra
     t = np.asarray(t, dtype=float)
     evaluate = getattr(reference, "evaluate", None)
     if vectorized and callable(evaluate):
-        out = _evaluated(reference, evaluate, t)
+        out = np.empty((t.size, REF_WIDTH))
+        out[:, :HEADING_COLUMN] = _evaluated(reference, evaluate, t)
         _check_finite(reference, t, out)
+        out[:, HEADING_COLUMN:] = _headings(reference, t)
+        _check_heading(reference, t, out)
         return out
     try:
         out = np.array([_row(reference, float(tk)) for tk in t.tolist()], dtype=float)
@@ -275,9 +335,45 @@ def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarra
         if callable(evaluate):  # word the error as the vectorised path does, if it can
             _check_finite(reference, t, _evaluated(reference, evaluate, t))
         raise
-    out = out.reshape(t.size, 2 * (ORDER + 1))
+    out = out.reshape(t.size, REF_WIDTH)
     _check_finite(reference, t, out)
+    _check_heading(reference, t, out)
     return out
+
+
+def _headings(reference: Any, t: np.ndarray) -> np.ndarray:
+    """The heading channel at the times ``t``, shape ``(n, 5)``."""
+    vector = getattr(reference, "evaluate_heading", None)
+    if callable(vector):
+        values = np.asarray(vector(t), dtype=float)
+        if values.shape != (5, t.size):
+            raise ParameterError(
+                f"reference {reference_name(reference)}: evaluate_heading(t) must return an "
+                f"array of shape (5, {t.size}), got {values.shape}")
+        return values.T
+    if callable(getattr(reference, "heading", None)):
+        return np.array([_row(reference, float(tk))[HEADING_COLUMN:] for tk in t.tolist()],
+                        dtype=float).reshape(t.size, 5)
+    return np.tile(np.array(NO_HEADING), (t.size, 1))
+
+
+def path_end_time(reference: Any) -> float | None:
+    """When a path comes to rest for good (its ``end_time``, s), or None if it does not
+    say (it does not stop, or is not a route).
+
+    Parameters
+    ----------
+    reference : object
+        A reference.
+
+    Returns
+    -------
+    float or None
+    """
+    end = getattr(reference, "end_time", None)
+    if isinstance(end, (int, float)) and not isinstance(end, bool) and math.isfinite(end):
+        return float(end)
+    return None
 
 
 def _evaluated(reference: Any, evaluate, t: np.ndarray) -> np.ndarray:
@@ -290,7 +386,7 @@ def _evaluated(reference: Any, evaluate, t: np.ndarray) -> np.ndarray:
 
 
 def _check_finite(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
-    bad = ~np.all(np.isfinite(values), axis=1)
+    bad = ~np.all(np.isfinite(values[:, :HEADING_COLUMN]), axis=1)
     if np.any(bad):
         k = int(np.argmax(bad))
         raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "

@@ -87,32 +87,24 @@ class Trajectory:
         return _compile(x, y, name)
 
     @staticmethod
-    def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
-                       corner_tolerance: float = 0.1, name: str = "waypoints"):
+    def from_waypoints(points, **options):
         """A route through waypoints, from rest to rest, C^4 in time: see
-        :func:`agvsmc.paths.waypoints.from_waypoints` (the same parameters).
+        :func:`agvsmc.paths.waypoints.from_waypoints` (the same parameters: ``v_max``,
+        ``a_max``, ``j_max``, ``corner_tolerance``, ``dwell``, ``direction``,
+        ``omega_max``, ``alpha_max``, ``name``).
 
         Parameters
         ----------
         points : array_like, shape (n, 2)
             Waypoints, m.
-        v_max : float or sequence of float, optional
-            Speed limit (per segment or for the route), m/s.
-        a_max : float, optional
-            Acceleration limit, m/s^2.
-        j_max : float, optional
-            Jerk limit, m/s^3.
-        corner_tolerance : float, optional
-            Largest distance from an interior waypoint, m.
-        name : str, optional
-            Name in reports and error messages.
+        **options
+            As for :func:`agvsmc.paths.waypoints.from_waypoints`.
 
         Returns
         -------
         WaypointPath
         """
-        return from_waypoints(points, v_max=v_max, a_max=a_max, j_max=j_max,
-                              corner_tolerance=corner_tolerance, name=name)
+        return from_waypoints(points, **options)
 
     def __reduce__(self):
         # the compiled functions are rebuilt from the expressions (pickling, processes)
@@ -205,7 +197,8 @@ def make_trajectory(name: str, **limits):
         ``line``, ``sine``, ``function``, ``circle``, ``figure-eight``, or a route:
         ``l-turn``, ``lane-change``, ``warehouse-loop``.
     **limits
-        For a route only: ``v_max``, ``a_max``, ``j_max``, ``corner_tolerance``
+        For a route only: ``v_max``, ``a_max``, ``j_max``, ``corner_tolerance``,
+        ``omega_max``, ``alpha_max``
         (:func:`~agvsmc.paths.waypoints.from_waypoints`).
 
     Returns

@@ -31,14 +31,14 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.polynomial import Polynomial
 
 from ..errors import ParameterError
 from ..validation import check_input_file
-from .base import ORDER
+from .base import ORDER, _short
 
 __all__ = ["WaypointPath", "WaypointError", "from_waypoints", "read_waypoints",
            "route_from_csv", "ROUTES", "make_route", "MAX_WAYPOINTS", "MAX_TURN_DEG"]
@@ -80,7 +80,13 @@ ROUTES = {
     "warehouse-loop": (((0.0, 0.0), (20.0, 0.0), (20.0, 4.0), (2.0, 4.0), (2.0, 8.0),
                         (20.0, 8.0), (20.0, 12.0), (0.0, 12.0), (0.0, 0.0)),
                        "a closed loop of aisles 20 m long and 4 m apart, back at the start"),
+    "dock": (((0.0, 0.0), (10.0, 0.0), (10.0, 4.0), (14.0, 4.0), (14.0, 1.0)),
+             "10 m, a corner, a 5 s stop, a turn on the spot, and 3 m backwards into a "
+             "dock"),
 }
+#: The built-in routes' stops and directions (the keywords of :func:`from_waypoints`).
+ROUTE_OPTIONS = {"dock": {"dwell": (0.0, 0.0, 0.0, 5.0, 0.0),
+                          "direction": ("forward", "forward", "forward", "reverse")}}
 
 
 class WaypointError(ParameterError):
@@ -163,7 +169,15 @@ class WaypointPath:
         The limits the timing respects: speed (m/s; the largest of the segments' limits),
         acceleration (m/s^2, tangential and centripetal) and jerk (m/s^3).
     corner_tolerance : float
-        The path passes within this distance of each interior waypoint, m.
+        The path passes within this distance of each interior waypoint where it does not
+        stop, m.
+    dwell : tuple of float
+        Time at rest at each waypoint, s (the last is 0: the route ends there).
+    direction : tuple of int
+        Per segment, ``+1`` (driven forwards) or ``-1`` (backwards, e.g. into a dock).
+    omega_max, alpha_max : float
+        The limits of a turn on the spot at a stop: yaw rate (rad/s) and yaw acceleration
+        (rad/s^2).
     """
 
     name: str
@@ -173,6 +187,10 @@ class WaypointPath:
     j_max: float
     corner_tolerance: float
     segment_v_max: tuple = field(repr=False)
+    dwell: tuple = field(repr=False)
+    direction: tuple = field(repr=False)
+    omega_max: float = field(repr=False)
+    alpha_max: float = field(repr=False)
     # geometry pieces (arc length): start s, length, start x, y, heading, turn (0: straight)
     _ps: np.ndarray = field(repr=False)
     _pl: np.ndarray = field(repr=False)
@@ -180,12 +198,31 @@ class WaypointPath:
     _py: np.ndarray = field(repr=False)
     _pth: np.ndarray = field(repr=False)
     _pturn: np.ndarray = field(repr=False)
-    # timing phases: start t, duration, start s, start speed, speed change
+    # timing phases: start t, duration, start s, start speed, speed change; and kind
+    # (MOVE, DWELL or TURN), direction (+1/-1: of the motion, or of the next one at rest),
+    # the vehicle's heading at the start of a rest phase and the turn of a TURN phase
     _tt: np.ndarray = field(repr=False)
     _td: np.ndarray = field(repr=False)
     _ts: np.ndarray = field(repr=False)
     _tv: np.ndarray = field(repr=False)
     _tdv: np.ndarray = field(repr=False)
+    _tkind: np.ndarray = field(repr=False)
+    _tdir: np.ndarray = field(repr=False)
+    _th0: np.ndarray = field(repr=False)
+    _tdth: np.ndarray = field(repr=False)
+    # the first and last geometry piece of each phase's leg (a cusp between legs must not
+    # be crossed by rounding)
+    _tp0: np.ndarray = field(repr=False)
+    _tp1: np.ndarray = field(repr=False)
+    _stops: tuple = field(repr=False)
+    # the vehicle's heading at rest before t = 0 and after the end
+    _start_heading: float = field(repr=False)
+    _end_heading: float = field(repr=False)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_last_table", None)  # a sampled grid is not part of the route
+        return state
 
     @property
     def length(self) -> float:
@@ -199,16 +236,34 @@ class WaypointPath:
 
     @property
     def end_pose(self) -> tuple[float, float, float]:
-        """``(X, Y, heading)`` at rest at the end: the last waypoint and the heading of
-        the last segment (m, m, rad)."""
-        (x0, y0), (x1, y1) = self.points[-2], self.points[-1]
-        return float(x1), float(y1), math.atan2(y1 - y0, x1 - x0)
+        """``(X, Y, heading)`` at rest at the end: the last waypoint and the vehicle's
+        heading along the last segment (its direction, plus ``pi`` if it is driven
+        backwards: the dock heading), m, m, rad."""
+        x1, y1 = self.points[-1]
+        return float(x1), float(y1), self._end_heading
+
+    @property
+    def stops(self) -> tuple[tuple[float, float, float, float, float], ...]:
+        """The stops between the start and the end: ``(arrival, departure, X, Y,
+        heading on arrival)`` for each waypoint where the route comes to rest (a dwell,
+        a change of direction), s, s, m, m, rad."""
+        return self._stops
 
     def describe(self) -> dict:
-        """JSON-ready: name, waypoints and limits."""
-        return {"name": self.name, "waypoints": self.points.tolist(),
-                "v_max": list(self.segment_v_max), "a_max": self.a_max, "j_max": self.j_max,
-                "corner_tolerance": self.corner_tolerance}
+        """JSON-ready: name, waypoints, limits, dwells and directions, and the end time
+        (computed, for reading)."""
+        out = {"name": self.name, "waypoints": self.points.tolist(),
+               "v_max": list(self.segment_v_max), "a_max": self.a_max, "j_max": self.j_max,
+               "corner_tolerance": self.corner_tolerance}
+        if any(self.dwell):
+            out["dwell"] = list(self.dwell)
+        if any(d < 0 for d in self.direction):
+            out["direction"] = [DIRECTIONS[d] for d in self.direction]
+        if any(self.dwell) or any(d < 0 for d in self.direction) or \
+                self.omega_max != DEFAULT_OMEGA_MAX or self.alpha_max != DEFAULT_ALPHA_MAX:
+            out["omega_max"], out["alpha_max"] = self.omega_max, self.alpha_max
+        out["end_time"] = self.end_time
+        return out
 
     def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``((X_d, ..., X_d''''), (Y_d, ..., Y_d''''))`` at time ``t`` (plain floats).
@@ -224,6 +279,23 @@ class WaypointPath:
         """
         return _scalar_derivatives(self, float(t))
 
+    def heading(self, t: float) -> tuple[float, float, float, float, float]:
+        """The vehicle's heading along the route at ``t`` and its three rates, and the
+        direction of travel (the path protocol's heading channel, docs/paths.md).
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+
+        Returns
+        -------
+        tuple of 5 floats
+            ``(theta_p, theta_p', theta_p'', theta_p''', direction)``: rad, rad/s,
+            rad/s^2, rad/s^3 and ``+1`` (forwards) or ``-1`` (backwards).
+        """
+        return _scalar_heading(self, float(t))
+
     def evaluate(self, t) -> np.ndarray:
         """All derivatives on a time grid.
 
@@ -237,14 +309,69 @@ class WaypointPath:
         ndarray, shape (2, 5, n)
             ``[axis (X, Y), derivative order, time]``.
         """
+        table = self._table(self._grid(t))
+        return table[:2 * (ORDER + 1)].reshape(2, ORDER + 1, -1).copy()
+
+    def evaluate_heading(self, t) -> np.ndarray:
+        """:meth:`heading` on a time grid.
+
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+            Times, s.
+
+        Returns
+        -------
+        ndarray, shape (5, n)
+        """
+        return self._table(self._grid(t))[2 * (ORDER + 1):].copy()
+
+    def _table(self, t: np.ndarray) -> np.ndarray:
+        """The derivatives and the heading channel at the times ``t``, shape ``(15, n)``,
+        by the scalar path (one implementation). Where the route rests (before the start,
+        in a dwell, after the end) the scalar path gives one value, filled at once; the
+        last grid is kept (a Monte Carlo samples the same grid for every chunk)."""
+        cached = self.__dict__.get("_last_table")
+        if cached is not None and cached[0].shape == t.shape and np.array_equal(cached[0], t):
+            return cached[1]
+        width = 2 * (ORDER + 1)
+        out = np.empty((width + 5, t.size))
+        rest = np.zeros(t.size, dtype=bool)
+        spans = [(-math.inf, 0.0), (self.end_time, math.inf)]
+        spans += [(float(a), float(a + d)) for a, d, k in zip(self._tt, self._td, self._tkind)
+                  if k == DWELL]
+        for lo, hi in spans:  # [lo, hi) as the scalar path reads it; t <= 0 rests too
+            mask = (t >= lo) & (t < hi) if lo > -math.inf else (t <= hi)
+            if np.any(mask):
+                t0 = float(t[mask][0])
+                xd, yd = _scalar_derivatives(self, t0)
+                out[:, mask] = np.array([*xd, *yd, *_scalar_heading(self, t0)])[:, None]
+                rest |= mask
+        for k in np.flatnonzero(~rest).tolist():
+            tk = float(t[k])
+            xd, yd = _scalar_derivatives(self, tk)
+            out[:width, k] = (*xd, *yd)
+            out[width:, k] = _scalar_heading(self, tk)
+        object.__setattr__(self, "_last_table", (t.copy(), out))
+        return out
+
+    def _grid(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         if t.ndim != 1:
             raise ParameterError(f"{self.name}: evaluate needs times of shape (n,), got "
                                  f"{t.shape}")
-        out = np.empty((2, ORDER + 1, len(t)))
-        for k, tk in enumerate(t.tolist()):  # the scalar path: one implementation
-            out[0, :, k], out[1, :, k] = _scalar_derivatives(self, tk)
-        return out
+        return t
+
+
+#: Kinds of timing phase: moving, at rest, turning on the spot at rest.
+MOVE, DWELL, TURN = 0, 1, 2
+#: Names of the directions of a segment (CSV column ``direction``, ``describe()``).
+DIRECTIONS = {1: "forward", -1: "reverse"}
+#: Default limits of a turn on the spot: yaw rate (rad/s) and yaw acceleration (rad/s^2).
+DEFAULT_OMEGA_MAX = 1.0
+DEFAULT_ALPHA_MAX = 1.0
+#: Longest dwell at a waypoint, s.
+MAX_DWELL = 1e6
 
 
 def _horner(coef: tuple, u: float) -> float:
@@ -261,21 +388,8 @@ _C = {name: tuple(float(c) for c in poly.coef[::-1]) for name, poly in
 _NODES = tuple(zip(map(float, _GL_X), map(float, _GL_W)))
 
 
-def _scalar_derivatives(path: WaypointPath, t: float):
-    """:meth:`WaypointPath.derivatives` in plain floats, also behind
-    :meth:`WaypointPath.evaluate` (one implementation: a single run and the batch engine
-    see the same numbers to the bit).
-
-    ``s(t)`` and its derivatives from the timing phase; the geometry at ``s`` (heading,
-    curvature and its two derivatives; the position by quadrature); then Faa di Bruno with
-    ``p' = T, p'' = k N, p''' = k' N - k^2 T, p'''' = (k'' - k^3) N - 3 k k' T``:
-    ``x' = p' s'``, ``x'' = p'' s'^2 + p' s''``,
-    ``x''' = p''' s'^3 + 3 p'' s' s'' + p' s'''``,
-    ``x'''' = p'''' s'^4 + 6 p''' s'^2 s'' + p'' (3 s''^2 + 4 s' s''') + p' s''''``.
-    """
-    if t <= 0.0 or t >= path.end_time:
-        x, y = (path.points[0] if t <= 0.0 else path.points[-1])
-        return (float(x), 0.0, 0.0, 0.0, 0.0), (float(y), 0.0, 0.0, 0.0, 0.0)
+def _timing(path: WaypointPath, t: float):
+    """The phase at ``t`` (``0 < t < end_time``) and ``s(t)`` with four derivatives."""
     tt = path._tt
     j = min(max(bisect.bisect_right(tt, t) - 1, 0), len(tt) - 1)
     D, v0, dv = float(path._td[j]), float(path._tv[j]), float(path._tdv[j])
@@ -285,27 +399,58 @@ def _scalar_derivatives(path: WaypointPath, t: float):
     s2 = dv * _horner(_C["DH"], u) / D
     s3 = dv * _horner(_C["DDH"], u) / D**2
     s4 = dv * _horner(_C["DDDH"], u) / D**3
-    s = min(max(s, 0.0), path.length)
+    return j, u, min(max(s, 0.0), path.length), s1, s2, s3, s4
+
+
+def _piece(path: WaypointPath, s: float, j: int):
+    """The geometry piece at arc length ``s`` within the leg of phase ``j``: its index,
+    the offset into it, and the tangent heading, curvature and its two derivatives."""
     ps = path._ps
-    i = min(max(bisect.bisect_right(ps, s) - 1, 0), len(ps) - 1)
-    sig = s - float(ps[i])
+    lo, hi = int(path._tp0[j]), int(path._tp1[j])
+    i = min(max(bisect.bisect_right(ps, s, lo, hi + 1) - 1, lo), hi)
+    sig = min(max(s - float(ps[i]), 0.0), float(path._pl[i]))
     L, th0, turn = float(path._pl[i]), float(path._pth[i]), float(path._pturn[i])
-    if turn != 0.0:
-        u = sig / L
-        th = th0 + turn * _horner(_C["BI"], u)
-        k = turn / L * _horner(_C["B"], u)
-        dk = turn / L**2 * _horner(_C["DB"], u)
-        ddk = turn / L**3 * _horner(_C["DDB"], u)
-        cx = cy = 0.0
-        for xg, wg in _NODES:
-            a = th0 + turn * _horner(_C["BI"], u * xg)
-            cx += wg * math.cos(a)
-            cy += wg * math.sin(a)
-        x, y = float(path._px[i]) + sig * cx, float(path._py[i]) + sig * cy
-    else:
-        th, k, dk, ddk = th0, 0.0, 0.0, 0.0
-        x = float(path._px[i]) + sig * math.cos(th0)
-        y = float(path._py[i]) + sig * math.sin(th0)
+    if turn == 0.0:
+        return i, sig, th0, 0.0, 0.0, 0.0
+    u = sig / L
+    return (i, sig, th0 + turn * _horner(_C["BI"], u), turn / L * _horner(_C["B"], u),
+            turn / L**2 * _horner(_C["DB"], u), turn / L**3 * _horner(_C["DDB"], u))
+
+
+def _piece_position(path: WaypointPath, i: int, sig: float) -> tuple[float, float]:
+    """The position at ``sig`` into piece ``i`` (a blend: by quadrature of its heading)."""
+    th0, turn = float(path._pth[i]), float(path._pturn[i])
+    if turn == 0.0:
+        return (float(path._px[i]) + sig * math.cos(th0),
+                float(path._py[i]) + sig * math.sin(th0))
+    u = sig / float(path._pl[i])
+    cx = cy = 0.0
+    for xg, wg in _NODES:
+        a = th0 + turn * _horner(_C["BI"], u * xg)
+        cx += wg * math.cos(a)
+        cy += wg * math.sin(a)
+    return float(path._px[i]) + sig * cx, float(path._py[i]) + sig * cy
+
+
+def _scalar_derivatives(path: WaypointPath, t: float):
+    """:meth:`WaypointPath.derivatives` in plain floats, also behind
+    :meth:`WaypointPath.evaluate` (one implementation: a single run and the batch engine
+    see the same numbers to the bit).
+
+    ``s(t)`` and its derivatives from the timing phase (zero in a rest phase); the
+    geometry at ``s`` (heading, curvature and its two derivatives; the position by
+    quadrature); then Faa di Bruno with
+    ``p' = T, p'' = k N, p''' = k' N - k^2 T, p'''' = (k'' - k^3) N - 3 k k' T``:
+    ``x' = p' s'``, ``x'' = p'' s'^2 + p' s''``,
+    ``x''' = p''' s'^3 + 3 p'' s' s'' + p' s'''``,
+    ``x'''' = p'''' s'^4 + 6 p''' s'^2 s'' + p'' (3 s''^2 + 4 s' s''') + p' s''''``.
+    """
+    if t <= 0.0 or t >= path.end_time:
+        x, y = (path.points[0] if t <= 0.0 else path.points[-1])
+        return (float(x), 0.0, 0.0, 0.0, 0.0), (float(y), 0.0, 0.0, 0.0, 0.0)
+    j, _, s, s1, s2, s3, s4 = _timing(path, t)
+    i, sig, th, k, dk, ddk = _piece(path, s, j)
+    x, y = _piece_position(path, i, sig)
     T = (math.cos(th), math.sin(th))
     N = (-T[1], T[0])
     out = []
@@ -320,9 +465,44 @@ def _scalar_derivatives(path: WaypointPath, t: float):
     return out[0], out[1]
 
 
+def _scalar_heading(path: WaypointPath, t: float):
+    """:meth:`WaypointPath.heading` in plain floats.
+
+    Moving: the tangent's heading ``th`` (plus ``pi`` backwards) and its rates along the
+    motion, ``th' = k s'``, ``th'' = k' s'^2 + k s''``, ``th''' = k'' s'^3 + 3 k' s' s''
+    + k s'''``. At rest: the heading held (the last motion's, the first segment's before
+    the start); turning on the spot: ``th0 + dth h(u)`` with ``u`` the phase's share.
+    """
+    if t <= 0.0:
+        return path._start_heading, 0.0, 0.0, 0.0, float(path._tdir[0])
+    if t >= path.end_time:
+        return path._end_heading, 0.0, 0.0, 0.0, float(path._tdir[-1])
+    j, u, s, s1, s2, s3, _ = _timing(path, t)
+    kind, direction = int(path._tkind[j]), float(path._tdir[j])
+    if kind == DWELL:
+        return float(path._th0[j]), 0.0, 0.0, 0.0, direction
+    if kind == TURN:
+        D, dth = float(path._td[j]), float(path._tdth[j])
+        return (_wrap(float(path._th0[j]) + dth * _horner(_C["H"], u)),
+                dth * _horner(_C["DH"], u) / D, dth * _horner(_C["DDH"], u) / D**2,
+                dth * _horner(_C["DDDH"], u) / D**3, direction)
+    _, _, th, k, dk, ddk = _piece(path, s, j)
+    if direction < 0.0:
+        th += math.pi
+    return (_wrap(th), k * s1, dk * s1 * s1 + k * s2,
+            ddk * s1**3 + 3.0 * dk * s1 * s2 + k * s3, direction)
+
+
+def _wrap(a: float) -> float:
+    """``a`` wrapped to ``(-pi, pi]``."""
+    r = math.remainder(a, 2.0 * math.pi)
+    return math.pi if r == -math.pi else r
+
+
 #: Admissible limits (the planner's numbers stay well inside floating point there).
 LIMIT_RANGES = {"v_max": (1e-3, 100.0), "a_max": (1e-3, 1e3), "j_max": (1e-3, 1e4),
-                "corner_tolerance": (1e-6, 1e3)}
+                "corner_tolerance": (1e-6, 1e3), "omega_max": (1e-3, 100.0),
+                "alpha_max": (1e-3, 1e4)}
 #: Largest waypoint coordinate, m.
 MAX_COORDINATE = 1e7
 
@@ -339,9 +519,169 @@ def _positive(name: str, value) -> float:
     return value
 
 
+def _dwells(dwell, n: int, where: str) -> np.ndarray:
+    """Per-waypoint dwell times, checked (a number: every interior waypoint)."""
+    if dwell is None:
+        return np.zeros(n)
+    if np.ndim(dwell) == 0:
+        value = _dwell_value(dwell, "dwell")
+        out = np.full(n, value)
+        out[0] = out[-1] = 0.0
+        return out
+    values = list(dwell)
+    if len(values) != n:
+        raise WaypointError(f"{where}: dwell needs one value per waypoint ({n}), got "
+                            f"{len(values)}")
+    out = np.array([_dwell_value(v, f"dwell of waypoint {i + 1}") for i, v in enumerate(values)])
+    if out[-1] != 0.0:
+        raise WaypointError(f"{where}: dwell of the last waypoint must be 0 (the route ends "
+                            f"there at rest; the run's duration sets how long it holds), got "
+                            f"{out[-1]:g}")
+    return out
+
+
+def _dwell_value(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise WaypointError(f"{name} must be a number of seconds, got {value!r}")
+    value = float(value)
+    if not (math.isfinite(value) and 0.0 <= value <= MAX_DWELL):
+        raise WaypointError(f"{name} must be in [0, {MAX_DWELL:g}] s, got {value:g}")
+    return value
+
+
+def _directions(direction, m: int, where: str) -> np.ndarray:
+    """Per-segment directions as +1/-1 (``"forward"``/``"reverse"``; one for all)."""
+    def code(value, name):
+        if isinstance(value, str) and value.strip().lower() in ("forward", "reverse"):
+            return 1 if value.strip().lower() == "forward" else -1
+        raise WaypointError(f"{name} must be 'forward' or 'reverse', got {value!r}")
+
+    if isinstance(direction, str):
+        return np.full(m, code(direction, "direction"), dtype=int)
+    values = list(direction)
+    if len(values) != m:
+        raise WaypointError(f"{where}: direction needs one value per segment ({m}), got "
+                            f"{len(values)}")
+    return np.array([code(v, f"direction of segment {i + 1}") for i, v in enumerate(values)],
+                    dtype=int)
+
+
+class _Plan:
+    """The pieces and phases of a route being built (appended leg by leg)."""
+
+    def __init__(self):
+        self.tt, self.td, self.ts, self.tv, self.tdv = [], [], [], [], []
+        self.kind, self.dir, self.th0, self.dth = [], [], [], []
+        self.ps, self.pl, self.px, self.py, self.pth, self.pturn = [], [], [], [], [], []
+        self.p0, self.p1 = [], []   # each phase's leg: its first and last piece
+        self.stops = []
+        self.t = self.s = 0.0
+        self._leg = (0, 0)
+
+    def leg(self):
+        """Start a leg: the phases from here on (its stop before it included) belong to
+        the pieces added until :meth:`close`."""
+        self._leg = (len(self.tt), len(self.ps))
+
+    def close(self):
+        phases, pieces = self._leg
+        for _ in range(phases, len(self.tt)):
+            self.p0.append(pieces)
+            self.p1.append(len(self.ps) - 1)
+
+    def phase(self, duration, v0, v1, kind=MOVE, direction=1, th0=0.0, dth=0.0):
+        if duration <= 0.0:
+            return
+        self.tt.append(self.t), self.td.append(duration), self.ts.append(self.s)
+        self.tv.append(v0), self.tdv.append(v1 - v0), self.kind.append(kind)
+        self.dir.append(direction), self.th0.append(th0), self.dth.append(dth)
+        self.t += duration
+        self.s += duration * 0.5 * (v0 + v1)
+
+    def piece(self, length, x, y, heading, turn):
+        self.ps.append(self.s), self.pl.append(length), self.px.append(x)
+        self.py.append(y), self.pth.append(heading), self.pturn.append(turn)
+
+
+def _plan_leg(plan: _Plan, pts, caps, lengths, seg, heading, first: int, direction: int,
+              a_plan: float, j_plan: float, tol: float, where: str) -> None:
+    """Plan one leg (from rest at ``pts[0]`` to rest at ``pts[-1]``, one direction, no
+    stop inside): corner blends, speeds and their timing; ``first`` is the global index of
+    its first waypoint (for messages)."""
+    n = len(pts)
+    m = n - 2
+    turn = np.zeros(m)
+    d_tan = np.zeros(m)
+    L_blend = np.zeros(m)
+    v_corner = np.zeros(m)
+    for c in range(m):
+        a = math.remainder(heading[c + 1] - heading[c], 2.0 * math.pi)
+        if abs(a) < 1e-12:
+            continue
+        if math.degrees(abs(a)) > MAX_TURN_DEG:
+            raise WaypointError(
+                f"{where}: the corner at waypoint {first + c + 2} turns "
+                f"{math.degrees(abs(a)):.1f} degrees, more than {MAX_TURN_DEG:g}: a symmetric "
+                f"corner blend cannot round it (split the turn with a waypoint in between, "
+                f"or stop there with a dwell to turn on the spot)")
+        d1, e1, k1, j1 = _blend_shape(a)
+        room = _CORNER_SHARE * min(lengths[c], lengths[c + 1])
+        L = min(tol / e1, room / d1)
+        turn[c], L_blend[c], d_tan[c] = a, L, d1 * L
+        v_corner[c] = min(caps[c], caps[c + 1], math.sqrt(a_plan * L / k1),
+                          (j_plan * L**2 / j1) ** (1.0 / 3.0))
+    for c in range(m):  # a straight (collinear) waypoint: no blend, the slower cap
+        if turn[c] == 0.0:
+            v_corner[c] = min(caps[c], caps[c + 1])
+
+    # straights between corners, and the speeds at their ends
+    start_cut = np.concatenate([[0.0], d_tan])
+    end_cut = np.concatenate([d_tan, [0.0]])
+    straight = lengths - start_cut - end_cut
+    v_in = np.concatenate([[0.0], v_corner])
+    v_out = np.concatenate([v_corner, [0.0]])
+    for i in range(n - 1):  # forward: reachable from the speed before
+        v_out[i] = min(v_out[i], _reach(v_in[i], v_out[i], straight[i], a_plan, j_plan))
+        if i + 1 < n - 1:
+            v_in[i + 1] = v_out[i]
+    for i in range(n - 2, -1, -1):  # backward: able to slow down to the speed after
+        v_in[i] = min(v_in[i], _reach(v_out[i], v_in[i], straight[i], a_plan, j_plan))
+        if i > 0:
+            v_out[i - 1] = v_in[i]
+    v_corner = v_in[1:]
+
+    def move(length, v0, v1):
+        if length <= 0.0:
+            return
+        if v0 == v1:
+            if v0 <= 0.0:
+                raise WaypointError(f"{where}: cannot move {length:g} m at zero speed")
+            plan.phase(length / v0, v0, v0, direction=direction)
+        else:
+            plan.phase(_transition_time(v0, v1, a_plan, j_plan), v0, v1,
+                       direction=direction)
+
+    for i in range(n - 1):
+        x0, y0 = pts[i] + start_cut[i] * seg[i] / lengths[i]
+        plan.piece(straight[i], x0, y0, heading[i], 0.0)
+        vc = _cruise(v_in[i], v_out[i], caps[i], straight[i], a_plan, j_plan)
+        up = _transition_length(v_in[i], vc, a_plan, j_plan)
+        down = _transition_length(vc, v_out[i], a_plan, j_plan)
+        s_end = plan.s + straight[i]
+        move(up, v_in[i], vc)
+        move(max(straight[i] - up - down, 0.0), vc, vc)
+        move(down, vc, v_out[i])
+        plan.s = s_end  # rounding of the sums above: the geometry is the reference
+        if i < m and turn[i] != 0.0:
+            xc, yc = pts[i + 1] - d_tan[i] * seg[i] / lengths[i]
+            plan.piece(L_blend[i], xc, yc, heading[i], turn[i])
+            move(L_blend[i], v_corner[i], v_corner[i])
+
+
 def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
-                   corner_tolerance: float = 0.1, name: str = "waypoints",
-                   source: str | None = None) -> WaypointPath:
+                   corner_tolerance: float = 0.1, dwell=None, direction="forward",
+                   omega_max: float = DEFAULT_OMEGA_MAX, alpha_max: float = DEFAULT_ALPHA_MAX,
+                   name: str = "waypoints", source: str | None = None) -> WaypointPath:
     """A route through ``points`` from rest to rest (see the module documentation).
 
     Parameters
@@ -356,7 +696,18 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     j_max : float, optional
         Jerk limit, m/s^3. Default 1.
     corner_tolerance : float, optional
-        Largest distance of the path from an interior waypoint, m. Default 0.1.
+        Largest distance of the path from an interior waypoint where it does not stop, m.
+        Default 0.1.
+    dwell : float or sequence of float, optional
+        Time at rest at a waypoint, s: one per waypoint (the last must be 0), or one for
+        every interior waypoint. The route stops there (no corner blend), waits, turns on
+        the spot to the next segment's heading if it differs, and departs. Default none.
+    direction : str or sequence of str, optional
+        ``"forward"`` or ``"reverse"``: for the route, or one per segment. A segment driven
+        in reverse is followed with the vehicle facing away from its direction of travel;
+        the route stops where the direction changes. Default ``"forward"``.
+    omega_max, alpha_max : float, optional
+        Yaw rate (rad/s) and yaw acceleration (rad/s^2) of a turn on the spot. Default 1.
     name : str, optional
         Name in reports and error messages.
     source : str, optional
@@ -370,8 +721,9 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     ------
     WaypointError
         Fewer than 2 or more than :data:`MAX_WAYPOINTS` points, a non-finite value, a
-        repeated consecutive point, a turn sharper than :data:`MAX_TURN_DEG`, or a limit
-        that is not positive and finite.
+        repeated consecutive point, a turn sharper than :data:`MAX_TURN_DEG` where the
+        route does not stop, a limit that is not positive and finite, a dwell that is
+        negative or on the last waypoint, or a direction other than forward and reverse.
     """
     where = source or name
     try:
@@ -399,6 +751,8 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     j_max = _positive("j_max", j_max)
     a_plan, j_plan = a_max * (1.0 - _MARGIN), j_max * (1.0 - _MARGIN)
     tol = _positive("corner_tolerance", corner_tolerance)
+    omega_max = _positive("omega_max", omega_max)
+    alpha_max = _positive("alpha_max", alpha_max)
     if np.ndim(v_max) == 0:
         caps = np.full(n - 1, _positive("v_max", v_max))
     else:
@@ -406,6 +760,8 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
         if len(caps) != n - 1:
             raise WaypointError(f"{where}: v_max needs one value per segment ({n - 1}), "
                                 f"got {len(caps)}")
+    dwells = _dwells(dwell, n, where)
+    dirs = _directions(direction, n - 1, where)
     seg = np.diff(pts, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
     short = np.flatnonzero(lengths < _MIN_SEGMENT)
@@ -414,99 +770,48 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
         raise WaypointError(f"{where}: waypoint {i + 2} repeats waypoint {i + 1} "
                             f"({pts[i, 0]:g}, {pts[i, 1]:g})")
     heading = np.arctan2(seg[:, 1], seg[:, 0])
+    vehicle_heading = [_wrap(float(h) + (math.pi if d < 0 else 0.0))
+                       for h, d in zip(heading, dirs)]
 
-    # corners: turn, blend length, tangent distance, constant speed
-    m = n - 2
-    turn = np.zeros(m)
-    d_tan = np.zeros(m)
-    L_blend = np.zeros(m)
-    v_corner = np.zeros(m)
-    for c in range(m):
-        a = math.remainder(heading[c + 1] - heading[c], 2.0 * math.pi)
-        if abs(a) < 1e-12:
-            continue
-        if math.degrees(abs(a)) > MAX_TURN_DEG:
-            raise WaypointError(
-                f"{where}: the corner at waypoint {c + 2} turns {math.degrees(abs(a)):.1f} "
-                f"degrees, more than {MAX_TURN_DEG:g}: a symmetric corner blend cannot round "
-                f"it (split the turn with a waypoint in between)")
-        d1, e1, k1, j1 = _blend_shape(a)
-        room = _CORNER_SHARE * min(lengths[c], lengths[c + 1])
-        L = min(tol / e1, room / d1)
-        turn[c], L_blend[c], d_tan[c] = a, L, d1 * L
-        v_corner[c] = min(caps[c], caps[c + 1], math.sqrt(a_plan * L / k1),
-                          (j_plan * L**2 / j1) ** (1.0 / 3.0))
-    for c in range(m):  # a straight (collinear) waypoint: no blend, the slower cap
-        if turn[c] == 0.0:
-            v_corner[c] = min(caps[c], caps[c + 1])
-
-    # straights between corners, and the speeds at their ends
-    start_cut = np.concatenate([[0.0], d_tan])
-    end_cut = np.concatenate([d_tan, [0.0]])
-    straight = lengths - start_cut - end_cut
-    v_in = np.concatenate([[0.0], v_corner])
-    v_out = np.concatenate([v_corner, [0.0]])
-    for i in range(n - 1):  # forward: reachable from the speed before
-        v_out[i] = min(v_out[i], _reach(v_in[i], v_out[i], straight[i], a_plan, j_plan))
-        if i + 1 < n - 1:
-            v_in[i + 1] = v_out[i]
-    for i in range(n - 2, -1, -1):  # backward: able to slow down to the speed after
-        v_in[i] = min(v_in[i], _reach(v_out[i], v_in[i], straight[i], a_plan, j_plan))
-        if i > 0:
-            v_out[i - 1] = v_in[i]
-    v_corner = v_in[1:]
-
-    # phases of the timing, and pieces of the geometry
-    tt, td, ts, tv, tdv = [], [], [], [], []
-    ps, pl, px, py, pth, pturn = [], [], [], [], [], []
-    t_now = s_now = 0.0
-
-    def phase(duration, v0, v1):
-        nonlocal t_now, s_now
-        if duration <= 0.0:
-            return
-        tt.append(t_now), td.append(duration), ts.append(s_now), tv.append(v0)
-        tdv.append(v1 - v0)
-        t_now += duration
-        s_now += duration * 0.5 * (v0 + v1)
-
-    def move(length, v0, v1):
-        if length <= 0.0:
-            return
-        if v0 == v1:
-            if v0 <= 0.0:
-                raise WaypointError(f"{where}: cannot move {length:g} m at zero speed")
-            phase(length / v0, v0, v0)
-        else:
-            phase(_transition_time(v0, v1, a_plan, j_plan), v0, v1)
-
-    for i in range(n - 1):
-        x0, y0 = pts[i] + start_cut[i] * seg[i] / lengths[i]
-        ps.append(s_now), pl.append(straight[i]), px.append(x0), py.append(y0)
-        pth.append(heading[i]), pturn.append(0.0)
-        vc = _cruise(v_in[i], v_out[i], caps[i], straight[i], a_plan, j_plan)
-        up = _transition_length(v_in[i], vc, a_plan, j_plan)
-        down = _transition_length(vc, v_out[i], a_plan, j_plan)
-        s_end = s_now + straight[i]
-        move(up, v_in[i], vc)
-        move(max(straight[i] - up - down, 0.0), vc, vc)
-        move(down, vc, v_out[i])
-        s_now = s_end  # rounding of the sums above: the geometry is the reference
-        if i < m and turn[i] != 0.0:
-            xc, yc = pts[i + 1] - d_tan[i] * seg[i] / lengths[i]
-            ps.append(s_now), pl.append(L_blend[i]), px.append(xc), py.append(yc)
-            pth.append(heading[i]), pturn.append(turn[i])
-            move(L_blend[i], v_corner[i], v_corner[i])
-    if not tt:
+    # legs between the stops: where the route dwells or changes direction
+    stops = [0] + [w for w in range(1, n - 1) if dwells[w] > 0.0 or dirs[w - 1] != dirs[w]] \
+        + [n - 1]
+    plan = _Plan()
+    for a, b in zip(stops, stops[1:]):
+        plan.leg()
+        if a == 0:
+            plan.phase(dwells[0], 0.0, 0.0, DWELL, int(dirs[0]), vehicle_heading[0])
+        else:  # the stop at waypoint a: dwell, then turn on the spot
+            arrive, depart = vehicle_heading[a - 1], vehicle_heading[a]
+            t_arrive = plan.t
+            plan.phase(dwells[a], 0.0, 0.0, DWELL, int(dirs[a]), arrive)
+            dth = math.remainder(depart - arrive, 2.0 * math.pi)
+            if abs(dth) > 1e-12:
+                plan.phase(_transition_time(0.0, abs(dth), omega_max, alpha_max), 0.0, 0.0,
+                           TURN, int(dirs[a]), arrive, dth)
+            plan.stops.append((float(t_arrive), float(plan.t), float(pts[a, 0]),
+                               float(pts[a, 1]), arrive))
+        _plan_leg(plan, pts[a:b + 1], caps[a:b], lengths[a:b], seg[a:b], heading[a:b], a,
+                  int(dirs[a]), a_plan, j_plan, tol, where)
+        plan.close()
+    if not any(k == MOVE for k in plan.kind):
         raise WaypointError(f"{where}: the route has no length")
     arr = np.asarray
-    keep = arr(pl) > 0.0
+    keep = arr(plan.pl) > 0.0
+    index = np.cumsum(keep) - 1  # a piece's index once the empty ones are dropped
+    p0 = index[arr(plan.p0)] + ~keep[arr(plan.p0)]  # an empty first piece: the next one
+    p1 = index[arr(plan.p1)]
     return WaypointPath(
         name=name, points=pts, v_max=float(np.max(caps)), a_max=a_max, j_max=j_max,
         corner_tolerance=tol, segment_v_max=tuple(map(float, caps)),
-        _ps=arr(ps)[keep], _pl=arr(pl)[keep], _px=arr(px)[keep], _py=arr(py)[keep],
-        _pth=arr(pth)[keep], _pturn=arr(pturn)[keep],
-        _tt=arr(tt), _td=arr(td), _ts=arr(ts), _tv=arr(tv), _tdv=arr(tdv))
+        dwell=tuple(map(float, dwells)), direction=tuple(int(d) for d in dirs),
+        omega_max=omega_max, alpha_max=alpha_max,
+        _ps=arr(plan.ps)[keep], _pl=arr(plan.pl)[keep], _px=arr(plan.px)[keep],
+        _py=arr(plan.py)[keep], _pth=arr(plan.pth)[keep], _pturn=arr(plan.pturn)[keep],
+        _tt=arr(plan.tt), _td=arr(plan.td), _ts=arr(plan.ts), _tv=arr(plan.tv),
+        _tdv=arr(plan.tdv), _tkind=arr(plan.kind, dtype=int), _tdir=arr(plan.dir, dtype=int),
+        _th0=arr(plan.th0), _tdth=arr(plan.dth), _tp0=p0, _tp1=p1, _stops=tuple(plan.stops),
+        _start_heading=vehicle_heading[0], _end_heading=vehicle_heading[-1])
 
 
 def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
@@ -514,7 +819,9 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
 
     A header row names the columns: ``x`` and ``y`` (m), optional ``v_max`` (m/s, the
     limit of the segment that starts at that row; empty: none given, the last row's is
-    not used). Blank lines and lines starting with ``#`` are skipped.
+    not used), ``dwell`` (s at rest at that waypoint; empty: 0) and ``direction``
+    (``forward`` or ``reverse``, of the segment that starts at that row; empty: forward).
+    Blank lines and lines starting with ``#`` are skipped.
 
     Parameters
     ----------
@@ -526,6 +833,7 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
     points : ndarray, shape (n, 2)
     v_max : ndarray, shape (n - 1,), or None
         Per segment, NaN where the file gives none; None without a ``v_max`` column.
+        (:func:`route_from_csv` also reads ``dwell`` and ``direction``.)
 
     Raises
     ------
@@ -534,19 +842,30 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
         column, non-numeric or non-finite value, fewer than 2 or more than
         :data:`MAX_WAYPOINTS` rows.
     """
-    points, speeds, _ = _read_rows(os.fspath(path))
-    return points, speeds
+    table = _read_rows(os.fspath(path))
+    return table.points, table.v_max
 
 
-def _read_rows(name: str):
-    """:func:`read_waypoints` with the file line of each waypoint."""
+class _Table(NamedTuple):
+    points: np.ndarray
+    v_max: np.ndarray | None    # per segment, NaN: not given; None: no column
+    dwell: np.ndarray           # per waypoint, s
+    direction: list             # per segment, "forward" / "reverse"
+    lines: tuple                # the file line of each waypoint
+
+
+_COLUMNS = ("x", "y", "v_max", "dwell", "direction")
+
+
+def _read_rows(name: str) -> _Table:
+    """The columns of a waypoint file, checked, with the file line of each waypoint."""
     check_input_file(name, limit=MAX_CSV_BYTES, error=WaypointError,
                      empty="waypoints: the file name is empty")
     try:
         handle = open(name, newline="", encoding="utf-8-sig")  # a BOM (Excel) is fine
     except OSError as exc:
         raise WaypointError(f"{name}: cannot read ({exc.strerror or exc})") from None
-    rows, speeds = [], []
+    rows, speeds, dwells, dirs = [], [], [], []
     with handle:
         reader = csv.reader(handle)
         header = None
@@ -558,7 +877,7 @@ def _read_rows(name: str):
                     continue
                 if header is None:
                     header = [h.strip().lower() for h in record]
-                    for col in ("x", "y", "v_max"):
+                    for col in _COLUMNS:
                         if header.count(col) > 1:
                             raise WaypointError(f"{name}: line {line}: column {col!r} appears "
                                                 f"twice")
@@ -566,45 +885,24 @@ def _read_rows(name: str):
                         if col not in header:
                             raise WaypointError(f"{name}: line {line}: missing column {col!r} "
                                                 f"(the header must name x and y)")
-                    ix, iy = header.index("x"), header.index("y")
-                    iv = header.index("v_max") if "v_max" in header else None
+                    where = {col: header.index(col) if col in header else None
+                             for col in _COLUMNS}
                     continue
                 if len(rows) >= MAX_WAYPOINTS:
                     raise WaypointError(f"{name}: more than {MAX_WAYPOINTS} waypoints")
                 if len(record) > len(header):
                     raise WaypointError(f"{name}: line {line}: {len(record)} fields, the header "
                                         f"has {len(header)}")
-                values = []
-                for col, j in (("x", ix), ("y", iy), ("v_max", iv)):
+                values = {}
+                for col, j in where.items():
                     if j is None:
                         continue
                     text = record[j].strip() if j < len(record) else ""
-                    if col == "v_max" and text == "":
-                        values.append(math.nan)
-                        continue
-                    try:
-                        if not text.isascii() or "_" in text:
-                            raise ValueError
-                        value = float(text)
-                    except ValueError:
-                        raise WaypointError(f"{name}: line {line}, column {col}: not a number: "
-                                            f"{text!r}") from None
-                    if col != "v_max" and math.isfinite(value) and \
-                            abs(value) > MAX_COORDINATE:
-                        raise WaypointError(f"{name}: line {line}, column {col}: beyond "
-                                            f"{MAX_COORDINATE:g} m, got {text!r}")
-                    if not math.isfinite(value) or (col == "v_max" and value <= 0.0):
-                        raise WaypointError(f"{name}: line {line}, column {col}: must be "
-                                            f"{'positive and ' if col == 'v_max' else ''}"
-                                            f"finite, got {text!r}")
-                    low, high = LIMIT_RANGES["v_max"]
-                    if col == "v_max" and not low <= value <= high:
-                        raise WaypointError(f"{name}: line {line}, column v_max: must be in "
-                                            f"[{low:g}, {high:g}], got {text!r}")
-                    values.append(value)
-                rows.append((values[0], values[1], line))
-                if iv is not None:
-                    speeds.append(values[2])
+                    values[col] = _cell(name, line, col, text)
+                rows.append((values["x"], values["y"], line))
+                speeds.append(values.get("v_max", math.nan))
+                dwells.append(values.get("dwell", 0.0))
+                dirs.append(values.get("direction", "forward"))
         except csv.Error as exc:
             raise WaypointError(f"{name}: line {reader.line_num}: {exc}") from None
         except UnicodeDecodeError:
@@ -617,21 +915,66 @@ def _read_rows(name: str):
         if math.hypot(xb - xa, yb - ya) < _MIN_SEGMENT:
             raise WaypointError(f"{name}: line {line}: repeats the waypoint before it "
                                 f"({xb:g}, {yb:g})")
+    if dwells[-1] != 0.0:
+        raise WaypointError(f"{name}: line {rows[-1][2]}, column dwell: the last waypoint "
+                            f"ends the route at rest (the run's duration sets how long it "
+                            f"holds), so its dwell must be 0 or empty, got {dwells[-1]:g}")
     points = np.array([(x, y) for x, y, _ in rows])
-    return (points, np.array(speeds[:-1]) if header and "v_max" in header else None,
-            tuple(line for _, _, line in rows))
+    return _Table(points, np.array(speeds[:-1]) if where["v_max"] is not None else None,
+                  np.array(dwells), dirs[:-1], tuple(line for _, _, line in rows))
+
+
+def _cell(name: str, line: int, col: str, text: str):
+    """One cell of a waypoint file, checked (empty optional cells: their default)."""
+    if col == "direction":
+        word = text.lower()
+        if word in ("", "forward", "reverse"):
+            return word or "forward"
+        raise WaypointError(f"{name}: line {line}, column direction: must be forward or "
+                            f"reverse, got {_short(text)}")
+    if col in ("v_max", "dwell") and text == "":
+        return math.nan if col == "v_max" else 0.0
+    try:
+        if not text.isascii() or "_" in text:
+            raise ValueError
+        value = float(text)
+    except ValueError:
+        raise WaypointError(f"{name}: line {line}, column {col}: not a number: "
+                            f"{_short(text)}") from None
+    if col in ("x", "y"):
+        if math.isfinite(value) and abs(value) > MAX_COORDINATE:
+            raise WaypointError(f"{name}: line {line}, column {col}: beyond "
+                                f"{MAX_COORDINATE:g} m, got {text!r}")
+        if not math.isfinite(value):
+            raise WaypointError(f"{name}: line {line}, column {col}: must be finite, got "
+                                f"{text!r}")
+    elif col == "v_max":
+        if not math.isfinite(value) or value <= 0.0:
+            raise WaypointError(f"{name}: line {line}, column v_max: must be positive and "
+                                f"finite, got {text!r}")
+        low, high = LIMIT_RANGES["v_max"]
+        if not low <= value <= high:
+            raise WaypointError(f"{name}: line {line}, column v_max: must be in "
+                                f"[{low:g}, {high:g}], got {text!r}")
+    elif not (math.isfinite(value) and 0.0 <= value <= MAX_DWELL):
+        raise WaypointError(f"{name}: line {line}, column dwell: must be in "
+                            f"[0, {MAX_DWELL:g}] s, got {text!r}")
+    return value
 
 
 def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float = 0.5,
-                   j_max: float = 1.0, corner_tolerance: float = 0.1) -> WaypointPath:
-    """:func:`read_waypoints` then :func:`from_waypoints`; a segment without its own
-    ``v_max`` in the file gets ``v_max``.
+                   j_max: float = 1.0, corner_tolerance: float = 0.1,
+                   omega_max: float = DEFAULT_OMEGA_MAX,
+                   alpha_max: float = DEFAULT_ALPHA_MAX) -> WaypointPath:
+    """:func:`read_waypoints` (with the ``dwell`` and ``direction`` columns) then
+    :func:`from_waypoints`; a segment without its own ``v_max`` in the file gets
+    ``v_max``.
 
     Parameters
     ----------
     path : str or path-like
         The CSV file.
-    v_max, a_max, j_max, corner_tolerance : float, optional
+    v_max, a_max, j_max, corner_tolerance, omega_max, alpha_max : float, optional
         As for :func:`from_waypoints` (``v_max``: where the file gives none).
 
     Returns
@@ -643,14 +986,16 @@ def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float 
     WaypointError
         As :func:`read_waypoints` and :func:`from_waypoints`, naming the file.
     """
-    points, speeds, lines = _read_rows(os.fspath(path))
+    table = _read_rows(os.fspath(path))
     cap = _positive("v_max", v_max)
-    caps = cap if speeds is None else np.where(np.isnan(speeds), cap, speeds)
+    caps = cap if table.v_max is None else np.where(np.isnan(table.v_max), cap, table.v_max)
     name = os.path.splitext(os.path.basename(os.fspath(path)))[0] or "waypoints"
+    lines = table.lines
     try:
-        return from_waypoints(points, v_max=caps, a_max=a_max, j_max=j_max,
-                              corner_tolerance=corner_tolerance, name=name,
-                              source=os.fspath(path))
+        return from_waypoints(table.points, v_max=caps, a_max=a_max, j_max=j_max,
+                              corner_tolerance=corner_tolerance, dwell=table.dwell,
+                              direction=table.direction, omega_max=omega_max,
+                              alpha_max=alpha_max, name=name, source=os.fspath(path))
     except WaypointError as exc:  # name the file's line of the corner that cannot be rounded
         found = re.match(r"^(.*?): (the corner at waypoint (\d+) .*)$", str(exc))
         if found is None or int(found.group(3)) > len(lines):
@@ -660,14 +1005,16 @@ def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float 
 
 
 def make_route(name: str, **limits) -> WaypointPath:
-    """A built-in route of :data:`ROUTES` (``l-turn``, ``lane-change``, ``warehouse-loop``).
+    """A built-in route of :data:`ROUTES` (``l-turn``, ``lane-change``, ``warehouse-loop``,
+    ``dock``).
 
     Parameters
     ----------
     name : str
         The route.
     **limits
-        ``v_max``, ``a_max``, ``j_max``, ``corner_tolerance`` as for :func:`from_waypoints`.
+        ``v_max``, ``a_max``, ``j_max``, ``corner_tolerance``, ``omega_max``, ``alpha_max``
+        as for :func:`from_waypoints`.
 
     Returns
     -------
@@ -680,4 +1027,4 @@ def make_route(name: str, **limits) -> WaypointPath:
     """
     if name not in ROUTES:
         raise ParameterError(f"unknown route {name!r}; choose from {', '.join(ROUTES)}")
-    return from_waypoints(ROUTES[name][0], name=name, **limits)
+    return from_waypoints(ROUTES[name][0], name=name, **ROUTE_OPTIONS.get(name, {}), **limits)

@@ -11,7 +11,8 @@ from typing import Sequence
 from matplotlib.figure import Figure
 
 __all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling",
-           "plot_montecarlo", "plot_robustness", "plot_sensing", "plot_comparison", "scenario"]
+           "plot_montecarlo", "plot_robustness", "plot_sensing", "plot_comparison", "scenario",
+           "plot_arrival"]
 
 
 def plot_reaching(trajectories: Sequence, *, title: str | None = None) -> Figure:
@@ -627,4 +628,60 @@ def plot_tuning(tuning, *, title: str | None = None) -> Figure:
     ax.set_title(title or f"tuning: {tuning.trials.shape[0]} trials on "
                           f"{tuning.runs} vehicles each", fontsize=10)
     ax.legend()
+    return fig
+
+
+def plot_arrival(series: dict, route, *, title: str | None = None) -> Figure:
+    """Arrival and the parked phase of each controller's nominal run on a route: the path
+    (with the vehicle's headings at the stop and the goal), then the position error and the
+    heading error against the path's from the stop at the goal on (log scales).
+
+    Parameters
+    ----------
+    series : dict
+        Controller name -> a single vehicle's recorded result (``run_montecarlo`` with
+        ``record=1``) on ``route``.
+    route : WaypointPath
+        The route (its ``end_time`` and ``end_pose``).
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+    """
+    import numpy as np
+
+    fig = Figure(figsize=(13.0, 4.5), layout="constrained")
+    ax_p, ax_e, ax_h = fig.subplots(1, 3)
+    end = route.end_time
+    x_g, y_g, th_g = route.end_pose
+    for j, (name, res) in enumerate(series.items()):
+        t = res.t
+        x, y, th = res.x[0], res.y[0], res.theta[0]
+        ax_p.plot(x, y, color=f"C{j}", lw=1, label=name)
+        after = t >= end
+        e = np.hypot(x[after] - x_g, y[after] - y_g)
+        h = np.abs(np.angle(np.exp(1j * (th[after] - th_g)))) * 180.0 / np.pi
+        ax_e.semilogy(t[after] - end, np.maximum(e, 1e-12), color=f"C{j}", label=name)
+        ax_h.semilogy(t[after] - end, np.maximum(h, 1e-12), color=f"C{j}", label=name)
+    first = next(iter(series.values()))
+    ax_p.plot(first.x_d[0], first.y_d[0], "k--", lw=0.8, label="reference")
+    ax_p.annotate("", (x_g + 0.8 * np.cos(th_g), y_g + 0.8 * np.sin(th_g)), (x_g, y_g),
+                  arrowprops={"arrowstyle": "->", "color": "k"})
+    ax_p.set_aspect("equal", adjustable="datalim")
+    ax_p.set_xlabel("X  [m]")
+    ax_p.set_ylabel("Y  [m]")
+    ax_p.set_title("(a) the route (arrow: the goal's heading)")
+    ax_e.set_xlabel("time after the route ends  [s]")
+    ax_e.set_ylabel("distance from the goal  [m]")
+    ax_e.set_title("(b) position at the goal")
+    ax_h.set_xlabel("time after the route ends  [s]")
+    ax_h.set_ylabel("|heading - goal heading|  [degrees]")
+    ax_h.set_title("(c) heading at the goal")
+    for ax in (ax_p, ax_e, ax_h):
+        ax.grid(True, which="both", alpha=0.3)
+    ax_p.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
     return fig

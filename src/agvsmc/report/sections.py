@@ -793,3 +793,76 @@ def tuning_section(tuning, *, source: str = "") -> Section:
         f"{base['controller']}, {base['rate_hz']:g} Hz, vehicle "
         + ", ".join(f"{k} = {v:g}" for k, v in base["vehicle"].items()) + "."])
     return Section(text, {"tuning.png": tuning.plot()})
+
+
+#: The parking targets (docs/controller.md, "Parking"): final position error (m), heading
+#: at the goal (degrees), the parked phase's largest heading error (degrees), speed from
+#: 1 s after the stop (m/s), the voltage above the load's holding voltage (V).
+ARRIVAL_TARGETS = {"final_error": 5e-3, "final_heading_deg": 2.0, "parked_heading_deg": 10.0,
+                   "parked_speed": 1e-3, "volts_above_holding": 1.0}
+
+
+@_section("arrival", "arrival.png")
+def arrival_section(res: StudyResult) -> Section:
+    """Arrival, parking and holding by controller: the table, the figure and the verdict."""
+    from .plots import plot_arrival
+
+    m = res.metrics
+    t = ARRIVAL_TARGETS
+    fig = plot_arrival(res.data["series"], res.data["route"],
+                       title=f"The {m['route']} route at {m['rate_hz']:g} Hz, nominal vehicle, "
+                             f"held {m['hold']:g} s after the stop")
+    holding = m["load_torque"] * 2.0 * 1.2  # k_R T of the heaviest drawn motor (+20 %)
+
+    def row(name, case, d):
+        return [name, case, fmt(d["final_error"]["max"]),
+                fmt(d["final_heading_deg"]["max"]), fmt(d["settling_time"]["max"]),
+                fmt(d["parked_heading_deg"]["max"]), fmt(d["parked_peak_voltage"]["max"]),
+                fmt(d["parked_saturation_time"]["max"]), fmt(d["parked_speed"]["max"]),
+                fmt(d["moving_error"]["max"])]
+
+    rows = []
+    for name, d in m["controllers"].items():
+        rows.append(row(name, "nominal", d["nominal"]))
+        rows.append(row(name, f"{d['uncertain']['runs']} uncertain", d["uncertain"]))
+    table = markdown_table(
+        ["controller", "vehicles", "final error [m]", "heading at the goal [deg]",
+         "settling [s]", "parked heading max [deg]", "peak voltage parked [V]",
+         "at the limit parked [s]", "speed parked [m/s]", "moving error [m]"],
+        rows, align="llrrrrrrrr")
+
+    def held(d, load):
+        return (d["final_error"]["max"] is not None
+                and d["final_error"]["max"] <= t["final_error"]
+                and d["final_heading_deg"]["max"] <= t["final_heading_deg"]
+                and d["parked_heading_deg"]["max"] <= t["parked_heading_deg"]
+                and d["parked_saturation_time"]["max"] == 0.0
+                and d["parked_speed"]["max"] <= t["parked_speed"]
+                and d["parked_peak_voltage"]["max"] <= load + t["volts_above_holding"])
+
+    good = [n for n, d in m["controllers"].items()
+            if held(d["nominal"], 0.0) and held(d["uncertain"], holding)]
+    bad = [n for n in m["controllers"] if n not in good]
+    verdict = (
+        f"Every controller parks within all targets: {', '.join(good)}." if not bad else
+        f"Within all targets: {', '.join(good) or 'none'}; outside at least one: "
+        f"{', '.join(bad)}.")
+    text = "\n".join([
+        "## Arrival (start, stop, turn on the spot, reverse into a dock, hold)", "",
+        "![Arrival](arrival.png)", "",
+        f"The `{m['route']}` route (10 m, a corner, a 5 s stop at "
+        f"{m['stop'][0]:.4g} s with a turn on the spot, then 3 m backwards into a dock; it "
+        f"ends at {m['end_time']:.4g} s facing out of the dock), {m['rate_hz']:g} Hz, exact "
+        f"state, held {m['hold']:g} s after it ends. The nominal vehicle, and "
+        f"{m['runs']} vehicles with +-{100 * m['uncertainty']:g} % on every parameter and a "
+        f"{m['load_torque']:g} N m load on each wheel. Maxima over the vehicles. Parked: the "
+        "samples at which the route rests after moving (the stop and the goal, not the turn); "
+        "heading errors against the path's heading there; settling: from the goal's stop to "
+        "within 5 mm and 2 degrees for good; speed from 1 s after each stop.", "",
+        *table, "",
+        f"Targets: final error <= {t['final_error'] * 1e3:g} mm, heading at the goal <= "
+        f"{t['final_heading_deg']:g} degrees and never more than "
+        f"{t['parked_heading_deg']:g} off while parked, no time at the limit, speed <= "
+        f"{t['parked_speed'] * 1e3:g} mm/s, peak voltage <= the load's holding voltage "
+        f"(k_R T, at most {holding:.3g} V here) + {t['volts_above_holding']:g} V. {verdict}"])
+    return Section(text, {"arrival.png": fig})

@@ -20,7 +20,7 @@ from ..control.smc import Gains
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, make_law
 from ..laws.improved import ImprovedLaw
-from ..paths.base import check_reference, describe_reference, is_setpoint
+from ..paths.base import check_reference, describe_reference, is_setpoint, path_end_time
 from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
@@ -30,7 +30,8 @@ from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
            "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
-           "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for"]
+           "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for", "DEFAULT_DURATION",
+           "ROUTE_HOLD"]
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
@@ -41,6 +42,10 @@ MAX_RUNS = 1_000_000
 MAX_SAMPLES = 5_000_000
 #: Largest initial |X|, |Y| (m): beyond it double precision leaves no digits for the motion.
 MAX_POSITION = 1e7
+#: Length of a run by default, s, for a reference that does not come to rest.
+DEFAULT_DURATION = 20.0
+#: By default a route's run holds the vehicle at the goal this long after the route ends, s.
+ROUTE_HOLD = 5.0
 
 LOAD_KINDS = {"none": LOAD_NONE, "constant": LOAD_CONSTANT, "sine": LOAD_SINE,
               "random": LOAD_RANDOM}
@@ -293,8 +298,11 @@ class RunConfig(Validated):
         them only).
     rate_hz : float
         Controller rate, 10 Hz to 100 kHz.
-    duration : float
-        Length of the run, s (``duration * rate_hz`` is rounded to whole samples).
+    duration : float or None
+        Length of the run, s (``duration * rate_hz`` is rounded to whole samples). None
+        (the default): a path that comes to rest (a route: its ``end_time``) runs to its
+        end and holds :data:`ROUTE_HOLD` s more; any other reference
+        :data:`DEFAULT_DURATION` s (:attr:`run_duration`).
     feedforward : bool
         Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
     x0 : (X, Y, theta)
@@ -330,7 +338,8 @@ class RunConfig(Validated):
     baseline: BaselineTuning = record(BaselineTuning, "tuning of the baseline controllers")
     rate_hz: float = param(1000.0, Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False,
                                             high_open=False), "controller rate, Hz")
-    duration: float = param(20.0, POSITIVE, "run length, s")
+    duration: float | None = param(None, POSITIVE, "run length, s (default: a route's end "
+                                   "time plus 5 s of holding, otherwise 20 s)", optional=True)
     feedforward: bool = flag(True, "exact derivatives of v_d and theta_d")
     x0: tuple = vector((0.0, 0.0, 0.0), ("X", "Y", "theta"), "initial pose, m, m, rad")
     plant: VehicleParams | None = record(VehicleParams, "true vehicle of a single run",
@@ -370,7 +379,7 @@ class RunConfig(Validated):
         n = self.samples
         if n < 1:
             raise ParameterError(f"duration must cover at least one sample period "
-                                 f"({1.0 / self.rate_hz:g} s), got {self.duration:g}")
+                                 f"({1.0 / self.rate_hz:g} s), got {self.run_duration:g}")
         if n > MAX_SAMPLES:
             raise ParameterError(f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, "
                                  f"got {n:g}")
@@ -390,9 +399,23 @@ class RunConfig(Validated):
                                  "the sensors' own noises apply")
 
     @property
+    def run_duration(self) -> float:
+        """The length of the run, s: :attr:`duration`, or by default the route's end time
+        plus :data:`ROUTE_HOLD` (a path that comes to rest), else :data:`DEFAULT_DURATION`."""
+        if self.duration is not None:
+            return self.duration
+        end = path_end_time(self.reference)
+        return DEFAULT_DURATION if end is None else end + ROUTE_HOLD
+
+    @property
+    def route_end(self) -> float | None:
+        """When the reference comes to rest for good (a route's end time), s, or None."""
+        return path_end_time(self.reference)
+
+    @property
     def samples(self) -> int:
         """Samples after ``t = 0`` (the run records ``samples + 1``)."""
-        return int(round(self.duration * self.rate_hz))
+        return int(round(self.run_duration * self.rate_hz))
 
     @property
     def dt(self) -> float:
@@ -535,7 +558,11 @@ class RunConfig(Validated):
         return cls(**kwargs)
 
 
-_ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance")
+_ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance", "omega_max", "alpha_max")
+#: A route's keys besides its limits: per-waypoint dwells, per-segment directions (``csv``
+#: routes take them from the file) and ``end_time``, which ``describe()`` writes for
+#: reading and a rerun ignores (it follows from the rest).
+_ROUTE_KEYS = ("dwell", "direction")
 
 
 def _only(table: Mapping, allowed: set, where: str) -> None:
@@ -558,6 +585,8 @@ def _reference_from_dict(ref: Mapping):
     from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory
     from ..paths.waypoints import ROUTES, from_waypoints, make_route, route_from_csv
 
+    if "end_time" in ref and ("waypoints" in ref or "csv" in ref or ref.get("name") in ROUTES):
+        ref = {k: v for k, v in ref.items() if k != "end_time"}  # computed: not an input
     name = _string(ref, "name", "reference") if "name" in ref else None
     limits = {k: ref[k] for k in _ROUTE_LIMITS if k in ref}
     if "setpoint" in ref:
@@ -573,7 +602,7 @@ def _reference_from_dict(ref: Mapping):
             raise ParameterError("configuration: reference: csv must name a file")
         return route_from_csv(path, **limits)
     if "waypoints" in ref:
-        _only(ref, {"name", "waypoints", *_ROUTE_LIMITS}, "reference")
+        _only(ref, {"name", "waypoints", *_ROUTE_LIMITS, *_ROUTE_KEYS}, "reference")
         points = ref["waypoints"]
         if not isinstance(points, (list, tuple)) or not all(
                 isinstance(p, (list, tuple)) and len(p) == 2 and all(
@@ -581,7 +610,12 @@ def _reference_from_dict(ref: Mapping):
                 for p in points):
             raise ParameterError("configuration: reference: waypoints must be a list of "
                                  "[x, y] pairs of numbers")
-        return from_waypoints(points, name=name or "waypoints", **limits)
+        extra = {k: ref[k] for k in _ROUTE_KEYS if k in ref}
+        for key, value in extra.items():
+            if not isinstance(value, (list, tuple, str, int, float)) or isinstance(value, bool):
+                raise ParameterError(f"configuration: reference: {key} must be a list, got "
+                                     f"{value!r}")
+        return from_waypoints(points, name=name or "waypoints", **limits, **extra)
     if name in ROUTES:
         _only(ref, {"name", *_ROUTE_LIMITS}, "reference")
         return make_route(name, **limits)

@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import _jit
 from ..errors import NumericalError, ParameterError
-from ..paths.base import is_setpoint, reference_row, sample_reference
+from ..paths.base import NO_HEADING, REF_WIDTH, is_setpoint, reference_row, sample_reference
 from ..plant.discrete import DiscretePlant, quadrature_nodes
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
@@ -70,9 +70,9 @@ def _estimator(config: RunConfig, *, array_nodes: bool):
 
 
 def _reference_grid(config: RunConfig, t: np.ndarray, vectorized: bool) -> np.ndarray:
-    """The reference at the samples, shape ``(n + 1, 10)`` (zeros for a setpoint)."""
+    """The reference at the samples, shape ``(n + 1, REF_WIDTH)`` (zeros for a setpoint)."""
     if is_setpoint(config.reference):
-        return np.zeros((t.size, 10))
+        return np.tile(np.array(_SETPOINT_ROW), (t.size, 1))
     return sample_reference(config.reference, t, vectorized=vectorized)
 
 
@@ -89,11 +89,15 @@ class _Rows:
         return reference_row(self._reference, k * self._dt)
 
 
+#: The reference row of a setpoint (not read by the controller).
+_SETPOINT_ROW = (0.0,) * (REF_WIDTH - len(NO_HEADING)) + NO_HEADING
+
+
 class _Zeros:
     __slots__ = ()
 
     def __getitem__(self, k: int) -> list:
-        return [0.0] * 10
+        return list(_SETPOINT_ROW)
 
 
 _ZERO_ROWS = _Zeros()

@@ -31,7 +31,8 @@ from ..plant.vehicle import (PHYSICAL, State, attitude_inertia, model_coefficien
                              speed_inertia)
 from ..sensing.estimator import estimator_start, estimator_step
 from ..sensing.sensors import measure
-from .metrics import N_ACC, metrics_energy, metrics_result, metrics_start, metrics_step
+from .metrics import (N_ACC, metrics_energy, metrics_path, metrics_result, metrics_start,
+                      metrics_step)
 
 __all__ = ["SERIES", "LoopSpec", "VehicleRun", "Truth", "run_vehicle", "run_chunk", "loop_for",
            "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
@@ -82,7 +83,12 @@ class VehicleRun(NamedTuple):
     control: ControlOutput  # the last control output
 
 
-def controller_step(design, memory, t, x, xd, yd):
+#: Below this reference speed squared (m^2/s^2) the reference rests
+#: (:data:`agvsmc.control.reference.REST_SPEED` squared).
+_REST2 = 1e-24
+
+
+def controller_step(design, memory, t, x, xd, yd, hd):
     """Placeholder for a controller's ``kernel_step``; :func:`loop_for` binds it."""
     raise NotImplementedError("the closed loop is built for a controller by loop_for()")
 
@@ -114,8 +120,9 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
         The true vehicle's ``k_R``, geometry and inertias.
     x : State
         Initial state.
-    ref : array or list, shape (n + 1, 10)
-        Reference derivatives at the samples, ``X_d .. X_d'''', Y_d .. Y_d''''``.
+    ref : array or list, shape (n + 1, 15)
+        Reference derivatives at the samples, ``X_d .. X_d'''', Y_d .. Y_d''''``, and the
+        heading channel (:data:`agvsmc.paths.REF_WIDTH` columns).
     seed : int
         Seed of this vehicle's noise and random load.
     series : array, shape (rows, len(SERIES))
@@ -159,6 +166,10 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
     record = len(series) > 0
     out = ControlOutput(0.0, 0.0, math.nan, math.nan, math.nan, math.nan, math.nan,
                         math.nan, math.nan, math.nan, math.nan, math.nan)
+    # the reference's phase (route metrics): whether it has moved, its last velocity
+    moved = False
+    last_vx = 1.0
+    last_vy = 0.0
     for k in range(n + 1):
         if k % STOP_EVERY == 0 and stop[0] != 0:
             return VehicleRun(INTERRUPTED, k, x, out)
@@ -166,6 +177,7 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
         row = ref[k]
         xd = (row[0], row[1], row[2], row[3], row[4])
         yd = (row[5], row[6], row[7], row[8], row[9])
+        hd = (row[10], row[11], row[12], row[13], row[14])
         m = x
         if not exact:
             meas = measure(sensors, k, x, theta0, s_true, truth.r, truth.l, truth.S_v,
@@ -186,7 +198,7 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
                       if noise[5] > 0.0 else x.omega,
                       x.domega_dt + noise[6] * np.random.standard_normal()
                       if noise[6] > 0.0 else x.domega_dt)
-        out, memory = controller_step(design, memory, t, m, xd, yd)
+        out, memory = controller_step(design, memory, t, m, xd, yd, hd)
         if not (math.isfinite(out.u_left) and math.isfinite(out.u_right)):
             return VehicleRun(CONTROL_NON_FINITE, k, x, out)
         # tracking errors of the true vehicle
@@ -197,6 +209,20 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
         if k == 0:
             metrics_start(acc, 0.0, T, 0.5 * n * T, e_v, e_th, spec.u_max, spec.has_position)
         metrics_step(acc, t, e_x, e_y, e_th, e_v, out.s3, out.s4, out.u_left, out.u_right)
+        if spec.has_position:
+            # the true errors against the reference (a controller's own x_d may differ)
+            e_p = math.hypot(x.X - row[0], x.Y - row[5])
+            moving = row[1] * row[1] + row[6] * row[6] >= _REST2
+            if moving:
+                moved = True
+                last_vx = row[1]
+                last_vy = row[6]
+            parked = moved and not moving and row[11] == 0.0 and row[12] == 0.0
+            e_h = 0.0
+            if parked:  # against the path's heading: given, or the last one it moved along
+                theta_p = row[10] if row[10] == row[10] else math.atan2(last_vy, last_vx)
+                e_h = wrap_angle_scalar(x.theta - theta_p)
+            metrics_path(acc, t, moving, parked, e_p, e_h, x.v, out.u_left, out.u_right)
         if record and k % decimate == 0:
             rec = series[k // decimate]
             rec[0] = t
@@ -339,9 +365,9 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
 def _safe_python_step(kernel):
     """The Python kernel step with numba's floating-point semantics: an overflow or a
     division by zero gives non-finite voltages (which the loop reports), not an exception."""
-    def step(design, memory, t, x, xd, yd):
+    def step(design, memory, t, x, xd, yd, hd):
         try:
-            return kernel(design, memory, t, x, xd, yd)
+            return kernel(design, memory, t, x, xd, yd, hd)
         except (OverflowError, ZeroDivisionError):
             nan = math.nan
             return ControlOutput(nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan,

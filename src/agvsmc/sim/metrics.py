@@ -21,6 +21,25 @@ Definitions:
 * control energy ``integral (u_L^2 + u_R^2) dt``; peak voltage; time each wheel is held at
   the limit, and the time either wheel is at the limit from ``t = 1 s`` on (after the start
   from rest).
+
+For a path that comes to rest (a route: its stops and its goal), apart, by the phase of
+the reference at each sample (:func:`metrics_path`):
+
+* **moving**: max and RMS of the position error over the samples from ``t = 2 s`` on at
+  which the reference moves (``moving_error_max``, ``moving_error_rms``);
+* **parked**: the samples at which the reference rests after it has moved (at a dwell or
+  at the goal; not while it turns on the spot): the largest position error (the distance
+  from the stop), the largest heading error against the path's heading there
+  (``theta - theta_p``: the final segment's at the goal), the peak voltage, the time
+  either wheel is at the limit, and the largest speed from 1 s after each stop;
+* **arrival**, at the goal (the last sample, if the reference rests there): the final
+  heading error against the path's heading (the position error is
+  ``position_error_final``), and the settling time: from the stop to the time from which
+  the vehicle stays within 5 mm and 2 degrees (0 if it never leaves the band, NaN if it
+  ends outside).
+
+The parked and arrival metrics are NaN for a path that never rests after moving (a sine,
+a circle); there the moving error is the error from ``t = 2 s`` on.
 """
 
 from __future__ import annotations
@@ -31,8 +50,9 @@ import numpy as np
 
 from .. import _jit
 
-__all__ = ["METRIC_NAMES", "N_ACC", "metrics_start", "metrics_step", "metrics_energy",
-           "metrics_result",
+__all__ = ["METRIC_NAMES", "ROUTE_METRICS", "N_ACC", "metrics_start", "metrics_step",
+           "metrics_path", "metrics_energy", "metrics_result", "MOVING_WINDOW_START",
+           "ARRIVAL_POSITION_BAND", "ARRIVAL_HEADING_BAND", "PARKED_SPEED_DELAY",
            "metrics_dict", "settling_time", "first_time_within"]
 
 #: Settling band: 2 % of the initial error.
@@ -48,7 +68,20 @@ METRIC_NAMES = (
     "reaching_time_s4", "reaching_level_s4", "chattering_left", "chattering_right",
     "saturation_time_left", "saturation_time_right", "control_energy", "peak_voltage",
     "saturation_time_after_1s", "position_error_late_rms", "electrical_energy",
+    "moving_error_max", "moving_error_rms", "final_heading_error", "arrival_settling_time",
+    "parked_position_max", "parked_heading_max", "parked_peak_voltage",
+    "parked_saturation_time", "parked_speed_max",
 )
+#: The metrics of a path that comes to rest (NaN otherwise), see the module documentation.
+ROUTE_METRICS = METRIC_NAMES[METRIC_NAMES.index("moving_error_max"):]
+
+#: Start of the window of the moving error, s (after the start from rest).
+MOVING_WINDOW_START = 2.0
+#: The arrival settles within this distance (m) and heading error (rad) of the goal.
+ARRIVAL_POSITION_BAND = 5e-3
+ARRIVAL_HEADING_BAND = math.radians(2.0)
+#: The parked speed counts from this long after each stop, s.
+PARKED_SPEED_DELAY = 1.0
 
 #: Start of the window of ``saturation_time_after_1s``, s.
 SATURATION_WINDOW_START = 1.0
@@ -87,7 +120,19 @@ A_SATLATE = 29     # held samples with either wheel at the limit from t = 1 s on
 A_EP2LATE = 30     # sum (e_p / late max e_p)^2 over the late window
 A_NLATE = 31       # samples in the late window
 A_EUI = 32         # electrical energy int u i dt over the held samples so far, J
-N_ACC = 33
+A_MOVN = 33        # moving samples from MOVING_WINDOW_START on
+A_MOVMAX = 34      # their max position error (the scale of the sum below)
+A_MOV2 = 35        # sum (e_p / max)^2 over them
+A_PKN = 36         # parked samples
+A_PKPOS = 37       # their max position error, max |heading error|, peak voltage
+A_PKHEAD = 38
+A_PKU = 39
+A_PKSAT = 40       # parked samples with either wheel at the limit
+A_PKV = 41         # max |v| from PARKED_SPEED_DELAY after each stop (NaN: none yet)
+A_PKSTART = 42     # start of the current parked phase (NaN: not parked)
+A_PKOUT = 43       # last parked sample of this phase outside the arrival band (NaN: none)
+A_PKLAST = 44      # heading error of the last sample if parked (NaN: not parked)
+N_ACC = 45
 
 
 @_jit.twin
@@ -121,6 +166,10 @@ def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: 
     acc[A_HIT4] = math.nan
     acc[A_UMAX] = u_max
     acc[A_HASPOS] = 1.0 if has_position else 0.0
+    acc[A_PKV] = math.nan
+    acc[A_PKSTART] = math.nan
+    acc[A_PKOUT] = math.nan
+    acc[A_PKLAST] = math.nan
 
 
 @_jit.twin
@@ -131,6 +180,20 @@ def _reach(acc, i_peak: int, i_hit: int, s: float, t: float) -> None:
         acc[i_hit] = math.nan
     if acc[i_hit] != acc[i_hit] and a <= REACHING_FRACTION * acc[i_peak]:
         acc[i_hit] = t
+
+
+@_jit.twin
+def _scaled_add(acc, i_sum: int, i_max: int, x: float) -> None:
+    """Add ``x >= 0`` to the sum of squares kept as ``sum (x / max)^2`` with its scale
+    ``max`` (rescaled to a new maximum as LAPACK's dnrm2 does: it cannot overflow)."""
+    scale = acc[i_max]
+    if x > scale:
+        ratio = scale / x
+        acc[i_sum] = acc[i_sum] * ratio * ratio + 1.0
+        acc[i_max] = x
+    elif x > 0.0:
+        ratio = x / scale
+        acc[i_sum] += ratio * ratio
 
 
 @_jit.twin
@@ -154,24 +217,10 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
     k = acc[A_N]
     if acc[A_HASPOS] != 0.0:
         ep = math.hypot(e_x, e_y)
-        scale = acc[A_EPMAX]
-        if ep > scale:  # rescale the sum to the new maximum (as LAPACK's dnrm2 does)
-            ratio = scale / ep
-            acc[A_EP2] = acc[A_EP2] * ratio * ratio + 1.0
-            acc[A_EPMAX] = ep
-        elif ep > 0.0:
-            ratio = ep / scale
-            acc[A_EP2] += ratio * ratio
+        _scaled_add(acc, A_EP2, A_EPMAX, ep)
         acc[A_EPLAST] = ep
         if t >= acc[A_TLATE]:  # the late window: its max is the scale of its sum
-            late = acc[A_EPLATE]
-            if ep > late:
-                ratio = late / ep
-                acc[A_EP2LATE] = acc[A_EP2LATE] * ratio * ratio + 1.0
-                acc[A_EPLATE] = ep
-            elif ep > 0.0:
-                ratio = ep / late
-                acc[A_EP2LATE] += ratio * ratio
+            _scaled_add(acc, A_EP2LATE, A_EPLATE, ep)
             acc[A_NLATE] += 1.0
     a = abs(e_th)
     acc[A_ETH2] += a * a
@@ -202,6 +251,57 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
     acc[A_UR] = u_r
     acc[A_T] = t
     acc[A_N] = k + 1.0
+
+
+@_jit.twin
+def metrics_path(acc, t: float, moving: bool, parked: bool, e_p: float, e_h: float,
+                 v: float, u_l: float, u_r: float) -> None:
+    """Add one sample's route metrics (moving, parked, arrival) to ``acc``.
+
+    Parameters
+    ----------
+    acc : list or array of float
+        The accumulator.
+    t : float
+        Sample time, s.
+    moving : bool
+        The reference moves at this sample.
+    parked : bool
+        The reference rests at this sample after it has moved, and does not turn.
+    e_p : float
+        Position error of the true vehicle, m.
+    e_h : float
+        Its heading minus the path's, wrapped, rad (used when parked).
+    v : float
+        Its speed, m/s.
+    u_l, u_r : float
+        Voltages applied from this sample on, V.
+    """
+    if moving and t >= MOVING_WINDOW_START:
+        _scaled_add(acc, A_MOV2, A_MOVMAX, e_p)
+        acc[A_MOVN] += 1.0
+    if not parked:
+        acc[A_PKSTART] = math.nan
+        acc[A_PKOUT] = math.nan
+        acc[A_PKLAST] = math.nan
+        return
+    if acc[A_PKSTART] != acc[A_PKSTART]:  # a stop begins
+        acc[A_PKSTART] = t
+    acc[A_PKN] += 1.0
+    a = abs(e_h)
+    acc[A_PKPOS] = max(acc[A_PKPOS], e_p)
+    acc[A_PKHEAD] = max(acc[A_PKHEAD], a)
+    m = max(abs(u_l), abs(u_r))
+    acc[A_PKU] = max(acc[A_PKU], m)
+    if m >= acc[A_UMAX]:
+        acc[A_PKSAT] += 1.0
+    if t - acc[A_PKSTART] >= PARKED_SPEED_DELAY:
+        speed = abs(v)
+        if not speed <= acc[A_PKV]:  # NaN (none yet) or larger
+            acc[A_PKV] = speed
+    if e_p > ARRIVAL_POSITION_BAND or a > ARRIVAL_HEADING_BAND:
+        acc[A_PKOUT] = t
+    acc[A_PKLAST] = a
 
 
 @_jit.twin
@@ -264,6 +364,33 @@ def metrics_result(acc) -> tuple:
         acc[A_EPLATE] * math.sqrt(acc[A_EP2LATE] / acc[A_NLATE])
         if has_pos and acc[A_NLATE] > 0.0 else nan,
         acc[A_EUI],
+    ) + _route_result(acc)
+
+
+@_jit.twin
+def _route_result(acc) -> tuple:
+    nan = math.nan
+    moved = acc[A_MOVN] > 0.0
+    parked = acc[A_PKN] > 0.0
+    arrived = acc[A_PKLAST] == acc[A_PKLAST]
+    if not arrived:
+        settle = nan
+    elif acc[A_PKOUT] != acc[A_PKOUT]:
+        settle = 0.0
+    elif acc[A_PKOUT] >= acc[A_T]:
+        settle = nan  # outside the band at the last sample
+    else:
+        settle = acc[A_PKOUT] + acc[A_DT] - acc[A_PKSTART]
+    return (
+        acc[A_MOVMAX] if moved else nan,
+        acc[A_MOVMAX] * math.sqrt(acc[A_MOV2] / acc[A_MOVN]) if moved else nan,
+        acc[A_PKLAST],
+        settle,
+        acc[A_PKPOS] if parked else nan,
+        acc[A_PKHEAD] if parked else nan,
+        acc[A_PKU] if parked else nan,
+        acc[A_PKSAT] * acc[A_DT] if parked else nan,
+        acc[A_PKV],
     )
 
 

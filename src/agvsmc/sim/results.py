@@ -11,6 +11,7 @@ recorded vehicles and each metric is an array over all vehicles.
 from __future__ import annotations
 
 import io
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,7 +22,8 @@ from ..plant.vehicle import PHYSICAL, STATE_NAMES
 from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
 
-__all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING", "SATURATION_WARNING"]
+__all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING",
+           "SATURATION_WARNING", "HEADING_WARNING", "route_end_warning"]
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
@@ -33,6 +35,9 @@ LOST_TRACKING = 0.1
 #: :meth:`SimulationResult.warnings` speaks up when a wheel's voltage was at the limit for
 #: more than this share of the run.
 SATURATION_WARNING = 0.05
+#: ... and when the heading at the goal, or while parked, is off the path's by more than
+#: this, rad.
+HEADING_WARNING = math.radians(10.0)
 
 
 def metric_stats(values) -> dict:
@@ -55,6 +60,29 @@ def metric_stats(values) -> dict:
         return {"count": 0}
     return {"count": int(col.size), "mean": float(np.mean(col)),
             **{f"q{int(100 * q):02d}": float(np.quantile(col, q)) for q in QUANTILES}}
+
+
+def route_end_warning(config: dict) -> str | None:
+    """The warning for a run that ends before its route does, or None.
+
+    Parameters
+    ----------
+    config : dict
+        A run's configuration (:meth:`agvsmc.sim.RunConfig.as_dict`).
+
+    Returns
+    -------
+    str or None
+    """
+    reference = config.get("reference")
+    end = reference.get("end_time") if isinstance(reference, dict) else None
+    duration = config.get("duration")
+    if not isinstance(end, (int, float)) or not isinstance(duration, (int, float)) \
+            or duration >= end:
+        return None
+    return (f"the run ends at {duration:g} s, before the route does ({end:.6g} s): its final "
+            f"error is a point on the way; leave the duration out (the route's end plus 5 s) "
+            f"or give at least {end:.6g} s")
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,8 +226,11 @@ class SimulationResult:
 
     def warnings(self) -> list[str]:
         """What a user should know about this result, one sentence each (empty if all is
-        well): the voltage at the limit for more than :data:`SATURATION_WARNING` of the
-        run, tracking lost (late error above :data:`LOST_TRACKING`) or a diverged run.
+        well): a run that ends before its route does, the voltage at the limit for more
+        than :data:`SATURATION_WARNING` of the run, tracking lost (late error above
+        :data:`LOST_TRACKING`), a diverged run, and at a route's goal a heading off the
+        final segment's by more than :data:`HEADING_WARNING` (at the end, or at any time
+        while parked).
 
         Returns
         -------
@@ -207,6 +238,10 @@ class SimulationResult:
         """
         out = []
         duration = float(self.config.get("duration") or 0.0)
+        early = route_end_warning(self.config)
+        if early is not None:
+            out.append(early)
+        out += self._heading_warnings()
         sat = np.fmax(self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
                       self.metric_table[:, METRIC_NAMES.index("saturation_time_right")])
         late = self.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
@@ -233,6 +268,31 @@ class SimulationResult:
                        f"(late error above {LOST_TRACKING:g} m)")
         if np.any(self.diverged):
             out.append(f"{int(np.count_nonzero(self.diverged))} of {n} vehicles diverged")
+        return out
+
+    def _heading_warnings(self) -> list[str]:
+        final = self.metric_table[:, METRIC_NAMES.index("final_heading_error")]
+        parked = self.metric_table[:, METRIC_NAMES.index("parked_heading_max")]
+        with np.errstate(invalid="ignore"):
+            off, turned = final > HEADING_WARNING, parked > HEADING_WARNING
+        out = []
+        if not self.ensemble:
+            if off[0]:
+                out.append(f"the heading at the goal is {math.degrees(final[0]):.3g} degrees "
+                           f"off the path's")
+            if turned[0]:
+                out.append(f"while parked the heading was up to {math.degrees(parked[0]):.3g} "
+                           f"degrees off the path's")
+            return out
+        n = self.runs
+        if np.any(off):
+            out.append(f"{int(np.count_nonzero(off))} of {n} vehicles end with a heading more "
+                       f"than {math.degrees(HEADING_WARNING):g} degrees off the path's at the "
+                       f"goal")
+        if np.any(turned):
+            out.append(f"{int(np.count_nonzero(turned))} of {n} vehicles turned more than "
+                       f"{math.degrees(HEADING_WARNING):g} degrees off the path's heading while "
+                       f"parked")
         return out
 
     def summary(self) -> dict:

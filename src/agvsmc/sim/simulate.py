@@ -53,7 +53,7 @@ def _pose(x0, name: str = "x0"):
 
 def simulate(reference, *, law: ReachingLaw | None = None,
              vehicle: VehicleParams | None = None, gains: Gains | None = None,
-             rate_hz: float = 1000.0, duration: float = 20.0,
+             rate_hz: float = 1000.0, duration: float | None = None,
              x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
              plant: VehicleParams | None = None, controller: str = "discrete",
              disturbance: Disturbance | None = None, noise: Noise | None = None,
@@ -76,8 +76,10 @@ def simulate(reference, *, law: ReachingLaw | None = None,
         Controller gains.
     rate_hz : float
         Controller rate, 10 Hz to 100 kHz (default 1 kHz).
-    duration : float
-        Length of the run, s; ``duration * rate_hz`` is rounded to whole samples.
+    duration : float, optional
+        Length of the run, s; ``duration * rate_hz`` is rounded to whole samples. Default:
+        a route's end time plus 5 s at the goal (``RunConfig.run_duration``), 20 s for a
+        path that does not stop.
     x0 : (X, Y, theta)
         Initial pose, m, m, rad; the vehicle starts at rest.
     feedforward : bool
@@ -130,7 +132,7 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
                    disturbance: Disturbance | None = None, noise: Noise | None = None,
                    law: ReachingLaw | None = None, vehicle: VehicleParams | None = None,
                    gains: Gains | None = None, rate_hz: float = 1000.0,
-                   duration: float = 20.0, controller: str = "discrete",
+                   duration: float | None = None, controller: str = "discrete",
                    feedforward: bool = True, x0: Sequence[float] = (0.0, 0.0, 0.0),
                    x0_spread: Sequence[float] = (0.0, 0.0), record: int = 0,
                    decimate: int = 10, chunk: int = DEFAULT_BLOCK, threads: int | None = None,
@@ -309,7 +311,7 @@ def _check_drawn(params: np.ndarray) -> None:
 
 def run_batch(reference, x0, *, law: ReachingLaw | None = None,
               vehicle: VehicleParams | None = None, gains: Gains | None = None,
-              rate_hz: float = 1000.0, duration: float = 20.0, feedforward: bool = True,
+              rate_hz: float = 1000.0, duration: float | None = None, feedforward: bool = True,
               controller: str = "discrete", record: int = 1,
               compiled: bool = True) -> SimulationResult:
     """Nominal vehicles from the initial poses ``x0``, no load or noise.

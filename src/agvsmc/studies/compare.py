@@ -93,18 +93,18 @@ def _quantile(values, ok, q: float) -> float:
 def _step_time(config: RunConfig, ctrl) -> float:
     """Median wall time of the control law (``ctrl``'s ``kernel_step`` in Python) at
     :data:`TIMED_STEPS` samples spread over ``config``'s run, next to the path, us."""
-    from ..control.baseline import reference_motion
+    from ..control.reference import reference_motion
     from ..paths.base import reference_at
 
     step, design, memory = type(ctrl).kernel_step, ctrl.design, ctrl.initial_memory()
     calls = []
     for t in np.linspace(0.0, config.samples * config.dt, TIMED_STEPS):
         t = float(t)
-        xd, yd = reference_at(config.reference, t)
-        m = reference_motion(xd, yd, 0.0)
+        xd, yd, hd = reference_at(config.reference, t)
+        m = reference_motion(xd, yd, hd, 0.0)
         x = State(m.x + 0.01, m.y - 0.01, m.theta + 0.01, m.v, m.dv, m.omega, m.domega)
         start = time.perf_counter()
-        _, memory = step(design, memory, t, x, xd, yd)
+        _, memory = step(design, memory, t, x, xd, yd, hd)
         calls.append(time.perf_counter() - start)
     return float(np.median(calls) * 1e6)
 

@@ -224,8 +224,9 @@ def test_compare_numbers(outputs):
     for r in rows:
         groups.setdefault((r["path"], r["rate_hz"], r["case"]), []).append(r)
 
-    def score(r):
-        e = r["late_error"] if r["case"] == "nominal" else r["late_error_q95"]
+    def score(r):  # a route (it stops) on its moving error, any other path its late error
+        key = "moving_error" if r["goal_heading"] is not None else "late_error"
+        e = r[key] if r["case"] == "nominal" else r[key + "_q95"]
         return (r["failures"], math.inf if e is None else e)
 
     wins = sum(min(score(r) for r in g) == score(next(r for r in g if r["controller"] ==

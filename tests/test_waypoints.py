@@ -16,10 +16,12 @@ from agvsmc.paths.waypoints import MAX_WAYPOINTS
 DATA = __import__("pathlib").Path(__file__).parent / "data"
 
 
-@pytest.fixture(scope="module", params=[*ROUTES, "csv"])
+@pytest.fixture(scope="module", params=[*ROUTES, "csv", "dock-csv"])
 def route(request):
     if request.param == "csv":
         return route_from_csv(DATA / "route.csv")
+    if request.param == "dock-csv":  # a stop with a dwell and a turn, a reverse leg
+        return route_from_csv(DATA / "dock.csv")
     return make_trajectory(request.param)
 
 
@@ -394,3 +396,111 @@ def test_a_byte_order_mark_is_fine_and_a_device_is_refused(tmp_path):
     with pytest.raises(WaypointError) as exc:
         read_waypoints("/dev/zero")
     assert str(exc.value) == "'/dev/zero': not a regular file"
+
+
+# ------------------------------------------ stops, dwells, reverse and turns on the spot
+
+def test_the_heading_channel_is_the_vehicle_heading_and_its_rates(route):
+    """Moving: the velocity's direction (plus pi backwards); each rate the central
+    difference of the value before (h = 1e-4 s at 400 times inside the phases, the turns
+    on the spot included); no jump anywhere (at the stops and turns too)."""
+    t = np.linspace(0.0, route.end_time, 40_001)
+    h = route.evaluate_heading(t)
+    d = route.evaluate(t)
+    moving = np.hypot(d[0, 1], d[1, 1]) > 1e-6
+    tangent = np.arctan2(d[1, 1], d[0, 1]) + np.where(h[4] < 0, np.pi, 0.0)
+    assert np.max(np.abs(np.angle(np.exp(1j * (tangent - h[0])))[moving])) < 1e-9
+    assert set(np.unique(h[4])) <= {1.0, -1.0}
+    assert np.max(np.abs(np.diff(np.unwrap(h[0])))) < 0.01  # no jump: 10 mrad a step at most
+    rng = np.random.default_rng(2)
+    knots = _knots(route)
+    j = rng.integers(0, len(knots) - 1, 400)
+    tk = knots[j] + rng.uniform(0.05, 0.95, 400) * (knots[j + 1] - knots[j])
+    step = 1e-4
+    plus, minus, mid = (route.evaluate_heading(tk + x) for x in (step, -step, 0.0))
+    for k in range(1, 4):
+        a, b = plus[k - 1], minus[k - 1]
+        if k == 1:  # the heading itself: across the wrap
+            a, b = np.angle(np.exp(1j * (a - b))), 0.0
+        numeric = (a - b) / (2 * step)
+        scale = max(1.0, np.max(np.abs(mid[k])))
+        np.testing.assert_allclose(numeric, mid[k], atol=1e-5 * scale, err_msg=f"rate {k}")
+
+
+def test_a_csv_route_stops_dwells_turns_on_the_spot_and_reverses():
+    r = route_from_csv(DATA / "dock.csv")
+    assert r.dwell == (0.0, 0.0, 5.0, 0.0) and r.direction == (1, 1, -1)
+    assert r.end_pose == (11.0, -8.0, pytest.approx(math.pi / 2))  # facing out of the dock
+    (arrive, depart, x, y, heading), = r.stops
+    assert (x, y) == (11.0, -4.0) and heading == pytest.approx(math.atan2(-4.0, 3.0))
+    # at rest: the arrival heading through the dwell, then a turn of 143.1 degrees timed by
+    # the yaw limits (the smoothstep's peak rate 630/256 and acceleration, on a grid)
+    turn = math.pi / 2 - math.atan2(-4.0, 3.0)
+    u = np.linspace(0.0, 1.0, 200_001)
+    h1 = 630.0 / 256.0
+    h2 = np.max(np.abs(np.gradient(630.0 * u ** 4 * (1 - u) ** 4, u)))
+    expected = max(turn * h1 / r.omega_max, math.sqrt(turn * h2 / r.alpha_max))
+    assert depart - arrive == pytest.approx(5.0 + expected, rel=1e-6)
+    during = np.linspace(arrive, depart, 2001)[1:-1]
+    h = r.evaluate_heading(during)
+    d = r.evaluate(during)
+    assert np.all(d[:, 1:] == 0.0) and np.all(d[0, 0] == 11.0) and np.all(d[1, 0] == -4.0)
+    assert np.all(h[0][during < arrive + 5.0] == heading)
+    assert np.max(np.abs(h[1])) <= r.omega_max * (1 + 1e-6)
+    assert np.max(np.abs(h[2])) <= r.alpha_max * (1 + 1e-6)
+
+
+def test_a_route_rerun_from_its_description_is_the_same_route():
+    from agvsmc.sim import RunConfig
+
+    r = route_from_csv(DATA / "dock.csv")
+    again = RunConfig.from_dict({"reference": r.describe()}).reference
+    t = np.linspace(-1.0, r.end_time + 1.0, 3001)
+    assert np.array_equal(again.evaluate(t), r.evaluate(t))
+    assert np.array_equal(again.evaluate_heading(t), r.evaluate_heading(t))
+
+
+@pytest.mark.parametrize("text,message", [
+    ("x,y,direction\n0,0,backwards\n1,0,\n",
+     "line 2, column direction: must be forward or reverse, got 'backwards'"),
+    ("x,y,dwell\n0,0,\n1,0,-1\n2,0,\n", "line 3, column dwell: must be in [0, 1e+06] s, got '-1'"),
+    ("x,y,dwell\n0,0,\n1,0,nan\n2,0,\n", "line 3, column dwell: must be in [0, 1e+06] s, got 'nan'"),
+    ("x,y,dwell\n0,0,\n1,0,soon\n2,0,\n", "line 3, column dwell: not a number: 'soon'"),
+    ("x,y,dwell\n0,0,\n1,0,3\n", "line 3, column dwell: the last waypoint ends the route at "
+     "rest (the run's duration sets how long it holds), so its dwell must be 0 or empty, got 3"),
+    ("x,y,dwell,dwell\n0,0,,\n1,0,,\n", "line 1: column 'dwell' appears twice"),
+])
+def test_bad_dwell_and_direction_cells_are_named(tmp_path, text, message):
+    f = tmp_path / "r.csv"
+    f.write_text(text)
+    with pytest.raises(WaypointError) as exc:
+        route_from_csv(f)
+    assert str(exc.value) == f"{f}: {message}"
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"dwell": [0, 1]}, "waypoints: dwell needs one value per waypoint (3), got 2"),
+    ({"dwell": [0, 1, 2]}, "waypoints: dwell of the last waypoint must be 0 (the route ends "
+     "there at rest; the run's duration sets how long it holds), got 2"),
+    ({"dwell": [0, -1, 0]}, "dwell of waypoint 2 must be in [0, 1e+06] s, got -1"),
+    ({"dwell": math.inf}, "dwell must be in [0, 1e+06] s, got inf"),
+    ({"direction": "up"}, "direction must be 'forward' or 'reverse', got 'up'"),
+    ({"direction": ["forward"]}, "waypoints: direction needs one value per segment (2), got 1"),
+    ({"omega_max": 0.0}, "omega_max must be positive and finite, got 0"),
+    ({"alpha_max": 1e9}, "alpha_max must be in [0.001, 10000], got 1e+09"),
+])
+def test_bad_stops_are_named(kwargs, message):
+    with pytest.raises(WaypointError) as exc:
+        from_waypoints([(0, 0), (2, 0), (2, 3)], **kwargs)
+    assert str(exc.value) == message
+
+
+def test_a_direction_change_stops_and_a_stop_rounds_any_corner():
+    """Forwards then straight back (a 180 degree reversal: no corner blend could round
+    it, a stop does), and a U-turn with a dwell turning on the spot."""
+    back = from_waypoints([(0, 0), (6, 0), (2, 0)], direction=["forward", "reverse"])
+    (arrive, depart, x, y, heading), = back.stops
+    assert (x, y, heading, depart - arrive) == (6.0, 0.0, 0.0, 0.0)  # no turn: it reverses
+    assert back.end_pose == (2.0, 0.0, 0.0)
+    u_turn = from_waypoints([(0, 0), (6, 0), (6, 1), (0, 1)], dwell=[0, 1, 1, 0])
+    assert len(u_turn.stops) == 2 and u_turn.end_pose[2] == pytest.approx(math.pi)

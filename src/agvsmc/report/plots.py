@@ -466,7 +466,7 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
         for r in rows:
             if r.case != case:
                 continue
-            err = r.late_error if case == "nominal" else r.late_error_q95
+            err = r.error
             chat = r.chattering if math.isfinite(r.chattering) and r.chattering > 0 else 1e-3
             lost = r.failures > 0 or not math.isfinite(err)
             color = palette[controllers.index(r.controller) % len(palette)]

@@ -628,16 +628,19 @@ def comparison_section(comparison, *, note: str = "") -> Section:
     fig = comparison.plot()
     table = markdown_table(
         ["path", "rate [Hz]", "case", "controller", "failures", "late error [m]",
-         "late error q95 [m]", "RMS error [m]", "chattering [V/s]", "energy [J]",
-         "peak voltage [V]", "saturated [s]", "step [us]"],
+         "late error q95 [m]", "moving error q95 [m]", "RMS error [m]", "chattering [V/s]",
+         "energy [J]", "peak voltage [V]", "saturated [s]", "heading at goal max [deg]",
+         "parked peak [V]", "step [us]"],
         [[r.path, f"{r.rate_hz:g}", r.case, r.controller, f"{r.failures} / {r.runs}",
-          fmt(r.late_error), fmt(r.late_error_q95), fmt(r.rms_error), fmt(r.chattering),
-          fmt(r.energy), fmt(r.peak_voltage), fmt(r.saturation_time), fmt(r.step_time_us)]
-         for r in rows], align="lrllrrrrrrrrr")
+          fmt(r.late_error), fmt(r.late_error_q95), fmt(r.moving_error_q95),
+          fmt(r.rms_error), fmt(r.chattering), fmt(r.energy), fmt(r.peak_voltage),
+          fmt(r.saturation_time), fmt(math.degrees(r.goal_heading)),
+          fmt(r.parked_peak_voltage), fmt(r.step_time_us)]
+         for r in rows], align="lrllrrrrrrrrrrrr")
     who = f"The SMC as built ({ref})" if ref == "discrete" else ref
     lines = [f"{who} ranks first in {v['wins']} of {v['cases']} cases "
-             "(ranked by failures, then by the late error: the nominal value, the 95th "
-             "percentile over the Monte Carlo)."]
+             "(ranked by failures, then by the error: the late error, on a route the "
+             "moving error; the nominal value, the 95th percentile over the Monte Carlo)."]
     if v["beaten"]:
         n = len(v["beaten"])
         lines.append(f"It is beaten in {n} case{'s' if n > 1 else ''}:")
@@ -661,7 +664,9 @@ def comparison_section(comparison, *, note: str = "") -> Section:
         "Every controller in the same harness: same vehicle, voltage limit, rate, metrics and "
         "batch engine, gains by one rule for every controller (docs/baselines.md). "
         f"{comparison.case} The Monte Carlo values are medians but the 95th percentile. "
-        "Late error = max position error over the second half of the run; a vehicle fails "
+        "Late error = max position error over the second half of the run; on a route the "
+        "moving error = max position error from 2 s to the stop, and the goal's heading and "
+        "the voltage after arrival are shown; a vehicle fails "
         f"if it diverges or its late error exceeds {LOST_TRACKING:g} m. Step = median "
         "compute time of the control law (`kernel_step`, Python) along the path. "
         + note, "",

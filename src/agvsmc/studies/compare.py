@@ -30,8 +30,8 @@ from ..paths.waypoints import make_route
 from ..plant.vehicle import State
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
-from ..sim.config import (CONTROLLER_OPTIONS, Disturbance, Noise, RunConfig, Uncertainty,
-                          options_for)
+from ..sim.config import (CONTROLLER_OPTIONS, DEFAULT_DURATION, Disturbance, Noise, RunConfig,
+                          Uncertainty, options_for)
 from ..sim.engine import run_single
 from ..sim.results import LOST_TRACKING
 from ..sim.simulate import montecarlo
@@ -76,12 +76,35 @@ class ComparisonRow(NamedTuple):
     peak_voltage: float     # V
     saturation_time: float  # time either wheel is at the limit, s
     step_time_us: float     # median compute time of the control law (Python), us
+    moving_error: float     # a route's moving error (max from 2 s to the stop), m (median)
+    moving_error_q95: float  # its 95th percentile (NaN: a path that does not stop)
+    goal_heading: float     # a route's largest heading error at the goal, rad
+    parked_peak_voltage: float  # a route's largest voltage after arrival, V
+
+    @property
+    def stops(self) -> bool:
+        """Whether the path comes to rest (a route: ranked on its moving error)."""
+        return math.isfinite(self.moving_error) and math.isfinite(self.goal_heading)
+
+    @property
+    def error(self) -> float:
+        """The error the verdict ranks on: for a route the moving error, for any other path
+        the late error; the nominal value, or the 95th percentile of a Monte Carlo, m."""
+        if self.stops:
+            return self.moving_error if self.case == "nominal" else self.moving_error_q95
+        return self.late_error if self.case == "nominal" else self.late_error_q95
 
 
 def _median(values, ok) -> float:
     v = np.asarray(values, dtype=float)[ok]
     v = v[np.isfinite(v)]
     return float(np.median(v)) if v.size else math.nan
+
+
+def _largest(values, ok) -> float:
+    v = np.asarray(values, dtype=float)[ok]
+    v = v[np.isfinite(v)]
+    return float(np.max(v)) if v.size else math.nan
 
 
 def _quantile(values, ok, q: float) -> float:
@@ -122,7 +145,9 @@ def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float
         _median(m["position_error_rms"], ok),
         _median(0.5 * (m["chattering_left"] + m["chattering_right"]), ok),
         _median(m["electrical_energy"], ok), _median(m["peak_voltage"], ok),
-        _median(sat, ok), step_us)
+        _median(sat, ok), step_us, _median(m["moving_error_max"], ok),
+        _quantile(m["moving_error_max"], np.ones(res.runs, bool), 0.95),
+        _largest(m["final_heading_error"], ok), _largest(m["parked_peak_voltage"], ok))
 
 
 def sized_switching_gains(config: RunConfig) -> RobustTuning:
@@ -252,8 +277,9 @@ class Comparison:
         """Where the reference controller wins and where it does not, from the numbers.
 
         In each case (path, rate, nominal or Monte Carlo) the controllers are ranked by
-        failures, then by late error (the nominal value; the 95th percentile over the
-        Monte Carlo). A controller *beats* the reference where it ranks above it.
+        failures, then by the error (:attr:`ComparisonRow.error`: the late error, or on a
+        route the moving error; the nominal value, the 95th percentile over the Monte
+        Carlo). A controller *beats* the reference where it ranks above it.
 
         Returns
         -------
@@ -274,7 +300,7 @@ class Comparison:
         calmer = frugal = gentler = 0
         for key, rows in groups.items():
             def score(r: ComparisonRow):
-                err = r.late_error if r.case == "nominal" else r.late_error_q95
+                err = r.error
                 return (r.failures, err if math.isfinite(err) else math.inf)
 
             ranked = sorted(rows, key=score)
@@ -389,7 +415,7 @@ def _reference(name: str):
     if name == "l-turn":
         route = make_route(name)
         return route, route.end_time + ROUTE_SETTLE
-    return make_trajectory(name), 20.0
+    return make_trajectory(name), DEFAULT_DURATION
 
 
 @register_experiment(

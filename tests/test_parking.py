@@ -114,11 +114,14 @@ def _holding_voltage(params: np.ndarray) -> np.ndarray:
     return params[:, 7] * LOAD
 
 
-def _check_parked(res, *, volts, position=5e-3, heading=2 * DEG):
+def _check_parked(res, *, volts, position=5e-3, heading=2 * DEG, goal=True):
     m = res.metrics
     assert not np.any(res.diverged)
     assert np.all(m["position_error_final"] <= position)
-    assert np.all(m["final_heading_error"] <= heading)
+    if goal:  # (a run that ends during a stop has no arrival)
+        assert np.all(m["final_heading_error"] <= heading)
+    else:
+        assert np.all(np.isnan(m["final_heading_error"]))
     assert np.all(m["parked_heading_max"] <= 10 * DEG)
     assert np.all(m["parked_saturation_time"] == 0.0)
     assert np.all(m["parked_peak_voltage"] <= volts + 1.0)
@@ -195,8 +198,8 @@ def test_a_dwell_holds_like_the_goal_and_departs_like_the_route_without_it():
     for rate in (100.0, 1000.0):
         a = run_montecarlo(plain, runs=1, rate_hz=rate).metrics
         b = run_montecarlo(dwell, runs=1, rate_hz=rate, duration=arrive + 5.0)
-        # (the dwell alone: parked from the stop on)
-        _check_parked(b, volts=0.0)
+        # (the dwell alone: parked from the stop on, not at the goal)
+        _check_parked(b, volts=0.0, goal=False)
         c = run_montecarlo(dwell, runs=1, rate_hz=rate).metrics
         assert c["moving_error_max"][0] <= a["moving_error_max"][0] * 1.01
         assert c["parked_heading_max"][0] < 1e-3
@@ -262,6 +265,52 @@ def test_a_route_runs_to_its_end_and_five_seconds_more():
         make_route("l-turn"), rate_hz=100.0).warnings())
 
 
+def test_a_run_that_ends_in_a_stop_has_no_arrival():
+    """Ending inside the dock route's interior stop: parked there, but not at the goal."""
+    ref = make_route("dock")
+    (arrive, depart, *_), = ref.stops
+    m = run_montecarlo(ref, runs=1, rate_hz=100.0, duration=0.5 * (arrive + depart)).metrics
+    assert m["parked_position_max"][0] < 1e-3
+    assert math.isnan(m["final_heading_error"][0]) and math.isnan(
+        m["arrival_settling_time"][0])
+
+
+def test_a_rerun_with_another_route_takes_that_routes_default_length():
+    """summary.json stores the length that ran and that it was the default: a rerun of
+    the same route gives it again, another route its own, an edited length is kept."""
+    a, b = make_route("l-turn"), make_route("dock")
+    stored = RunConfig(reference=a, rate_hz=100.0).as_dict()
+    assert stored["duration_default"] is True
+    again = RunConfig.from_dict(stored)
+    assert again.as_dict() == stored and again.duration is None
+    other = RunConfig.from_dict({k: v for k, v in stored.items() if k != "reference"},
+                                reference=b)
+    assert other.run_duration == pytest.approx(b.end_time + 5.0)
+    edited = RunConfig.from_dict({**stored, "duration": 12.0})
+    assert edited.duration == 12.0
+    with pytest.raises(__import__("agvsmc").ParameterError,
+                       match="duration_default must be true or false"):
+        RunConfig.from_dict({**stored, "duration_default": "yes"})
+
+
+def test_a_start_facing_away_from_the_route_is_warned_about():
+    ref = from_waypoints([(0, 0), (5, 0)], direction="reverse")
+    assert ref.heading(0.0)[0] == pytest.approx(math.pi)
+    res = run_montecarlo(ref, runs=1, rate_hz=100.0, duration=1.0)
+    assert any("starts 180 degrees off the route's heading at its start (180 degrees: the "
+               "first segment is driven in reverse)" in w for w in res.warnings())
+    res = run_montecarlo(ref, runs=1, rate_hz=100.0, duration=1.0, x0=(0, 0, math.pi))
+    assert not any("starts" in w for w in res.warnings())
+
+
+def test_the_default_length_is_named_when_it_is_too_long():
+    ref = from_waypoints([(0, 0), (5, 0), (9, 0)], dwell=[0, 1e6, 0])
+    with pytest.raises(__import__("agvsmc").ParameterError) as exc:
+        RunConfig(reference=ref, rate_hz=100.0)
+    assert str(exc.value).startswith("the run would last 1.00002e+06 s (the route's end "
+                                     "time plus 5 s) at 100 Hz")
+
+
 def test_the_cli_prints_the_route_end_and_refuses_a_short_run_with_strict(cli, tmp_path):
     code, out, err = cli("simulate", "--waypoints", DATA / "dock.csv", "--rate", "50",
                          "--out", tmp_path / "a")
@@ -275,7 +324,8 @@ def test_the_cli_prints_the_route_end_and_refuses_a_short_run_with_strict(cli, t
                          "--duration", "20", "--strict", "--out", tmp_path / "c")
     assert code == 2 and out == "" and not (tmp_path / "c").exists()
     assert err.startswith("agvsmc: error: --strict: the run ends at 20 s, before the route "
-                          "does (40.0114 s)")
+                          "does (40.01137943 s)")
+    assert "or give at least 40.02 s" in err
 
 
 # --------------------------------------------------------------------- the route metrics
@@ -298,8 +348,8 @@ def test_the_route_metrics_against_a_hand_computation():
     metrics_start(acc, 0.0, T, 4.5, 0.0, 0.0, 24.0, True)
     for k in range(t.size):
         metrics_step(acc, t[k], e_p[k], 0.0, 0.0, 0.0, 0.0, 0.0, u[k], u[k])
-        metrics_path(acc, t[k], bool(moving[k]), bool(parked[k]), e_p[k], e_h[k], v[k],
-                     u[k], u[k])
+        metrics_path(acc, t[k], bool(moving[k]), bool(parked[k]), bool(parked[k]), e_p[k],
+                     e_h[k], v[k], u[k], u[k])
     got = dict(zip(METRIC_NAMES, metrics_result(acc)))
     window = moving & (t >= MOVING_WINDOW_START)
     assert got["moving_error_max"] == pytest.approx(e_p[window].max(), rel=1e-15)

@@ -469,6 +469,10 @@ def test_a_route_rerun_from_its_description_is_the_same_route():
     ("x,y,dwell\n0,0,\n1,0,3\n", "line 3, column dwell: the last waypoint ends the route at "
      "rest (the run's duration sets how long it holds), so its dwell must be 0 or empty, got 3"),
     ("x,y,dwell,dwell\n0,0,,\n1,0,,\n", "line 1: column 'dwell' appears twice"),
+    ("x,y,dwel\n0,0,\n1,0,5\n2,0,\n", "line 1: unknown column 'dwel'; the columns are x, y, "
+     "v_max, dwell, direction"),
+    ("x;y\n0;0\n1;0\n", "line 1: missing column 'x' (the header must name x and y; the "
+     "columns must be separated by commas, not ';')"),
 ])
 def test_bad_dwell_and_direction_cells_are_named(tmp_path, text, message):
     f = tmp_path / "r.csv"
@@ -486,6 +490,10 @@ def test_bad_dwell_and_direction_cells_are_named(tmp_path, text, message):
     ({"dwell": math.inf}, "dwell must be in [0, 1e+06] s, got inf"),
     ({"direction": "up"}, "direction must be 'forward' or 'reverse', got 'up'"),
     ({"direction": ["forward"]}, "waypoints: direction needs one value per segment (2), got 1"),
+    ({"direction": None}, "direction must be 'forward', 'reverse' or one of them per segment, "
+     "got None"),
+    ({"direction": b"reverse"}, "direction must be 'forward', 'reverse' or one of them per "
+     "segment, got b'reverse'"),
     ({"omega_max": 0.0}, "omega_max must be positive and finite, got 0"),
     ({"alpha_max": 1e9}, "alpha_max must be in [0.001, 10000], got 1e+09"),
 ])
@@ -504,3 +512,20 @@ def test_a_direction_change_stops_and_a_stop_rounds_any_corner():
     assert back.end_pose == (2.0, 0.0, 0.0)
     u_turn = from_waypoints([(0, 0), (6, 0), (6, 1), (0, 1)], dwell=[0, 1, 1, 0])
     assert len(u_turn.stops) == 2 and u_turn.end_pose[2] == pytest.approx(math.pi)
+
+
+def test_a_planned_reversal_is_not_a_singularity_and_a_time_must_be_finite():
+    """A change of direction at a stop keeps the vehicle's heading: no singularity of
+    Eq 15 to warn about (the velocity flips, the heading channel's direction with it);
+    the same reversal by an expression (sin t) is one."""
+    from agvsmc.paths import singular_times
+
+    back = from_waypoints([(0, 0), (5, 0), (0, 0)], direction=["forward", "reverse"])
+    for rate in (100.0, 1000.0):
+        assert singular_times(back, np.arange(0.0, back.end_time, 1 / rate)).size == 0
+    wobble = Trajectory.from_expressions("sin(t)", "0")
+    assert singular_times(wobble, np.arange(0.0, 5.0, 0.01)).size > 0
+    for t in (math.nan, math.inf):
+        for method in (back.derivatives, back.heading):
+            with pytest.raises(WaypointError, match="the time must be finite"):
+                method(t)

@@ -231,17 +231,24 @@ def smc_step(d, memory, t, x, xd, yd, hd):
                      virtual_input(ky, dP.imag, yd[1], yd[2]))
         ddz = complex(virtual_input(kx, ddP.real, xd[2], xd[3]),
                       virtual_input(ky, ddP.imag, yd[2], yd[3]))
-        ref = reference_motion(xd, yd, hd, memory.theta_p if memory.held else th)
-        theta_p = ref.theta
-        sig = ref.direction
-        lam = blend_weight(sig * ref.v, sig * ref.dv, sig * ref.ddv, sig * ref.dddv,
-                           d.v_blend)
-        if lam[0] == 1.0 and sig == 1.0:
+        if hd[4] == 1.0 and xd[1] * xd[1] + yd[1] * yd[1] >= d.v_blend * d.v_blend:
+            # forwards at v_blend or faster: lambda = 1, Eq 15-16 (what reference_motion
+            # and blend_weight give there, without their cost on every sample)
+            theta_p = hd[0] if hd[0] == hd[0] else math.atan2(yd[1], xd[1])
             zeta, dzeta, ddzeta = z, dz, ddz
         else:
-            paper = False
-            tau = phasor_rates(ref.theta, ref.omega, ref.domega, ref.ddomega)
-            zeta, dzeta, ddzeta, _ = blend_rates(lam, sig, d.v_blend, tau, z, dz, ddz, 0j)
+            ref = reference_motion(xd, yd, hd, memory.theta_p if memory.held else th)
+            theta_p = ref.theta
+            sig = ref.direction
+            lam = blend_weight(sig * ref.v, sig * ref.dv, sig * ref.ddv, sig * ref.dddv,
+                               d.v_blend)
+            if lam[0] == 1.0 and sig == 1.0:
+                zeta, dzeta, ddzeta = z, dz, ddz
+            else:
+                paper = False
+                tau = phasor_rates(ref.theta, ref.omega, ref.domega, ref.ddomega)
+                zeta, dzeta, ddzeta, _ = blend_rates(lam, sig, d.v_blend, tau, z, dz, ddz,
+                                                     0j)
         theta_d = desired_heading(zeta, memory.theta_d if memory.held else th)
         e_th = wrap_angle_scalar(th - theta_d)
         if ff:

@@ -406,7 +406,9 @@ _SCAN_BLOCK = 65536
 def singular_times(reference: Any, t) -> np.ndarray:
     """The sample times at which a path is near a singularity of Eq 15: its direction of
     travel turned by more than ``SINGULAR_HEADING_RATE * dt`` since the previous sample at
-    which it moved (see :data:`SINGULAR_HEADING_RATE`).
+    which it moved (see :data:`SINGULAR_HEADING_RATE`). The direction is the velocity's
+    times the heading channel's direction: a reversal the path plans (a route's change of
+    direction at a stop) keeps the vehicle's heading and is not singular.
 
     Parameters
     ----------
@@ -429,7 +431,8 @@ def singular_times(reference: Any, t) -> np.ndarray:
         block = t[lo:lo + _SCAN_BLOCK]
         d = sample_reference(reference, block)
         moving = np.hypot(d[:, 1], d[:, 6]) > REST_SPEED
-        tm, vx, vy = block[moving], d[moving, 1], d[moving, 6]
+        sign = d[moving, HEADING_COLUMN + 4]  # +1 forwards, -1 a planned reverse
+        tm, vx, vy = block[moving], sign * d[moving, 1], sign * d[moving, 6]
         if last is not None:
             tm, vx, vy = np.r_[last[0], tm], np.r_[last[1], vx], np.r_[last[2], vy]
         if tm.size >= 2:

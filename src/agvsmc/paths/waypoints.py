@@ -31,7 +31,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -81,7 +81,7 @@ ROUTES = {
                         (20.0, 8.0), (20.0, 12.0), (0.0, 12.0), (0.0, 0.0)),
                        "a closed loop of aisles 20 m long and 4 m apart, back at the start"),
     "dock": (((0.0, 0.0), (10.0, 0.0), (10.0, 4.0), (14.0, 4.0), (14.0, 1.0)),
-             "10 m, a corner, a 5 s stop, a turn on the spot, and 3 m backwards into a "
+             "10 m, two corners, a 5 s stop, a turn on the spot, and 3 m backwards into a "
              "dock"),
 }
 #: The built-in routes' stops and directions (the keywords of :func:`from_waypoints`).
@@ -250,8 +250,8 @@ class WaypointPath:
         return self._stops
 
     def describe(self) -> dict:
-        """JSON-ready: name, waypoints, limits, dwells and directions, and the end time
-        (computed, for reading)."""
+        """JSON-ready: name, waypoints, limits, dwells and directions, and the vehicle's
+        heading at the start and the end time (computed, for reading)."""
         out = {"name": self.name, "waypoints": self.points.tolist(),
                "v_max": list(self.segment_v_max), "a_max": self.a_max, "j_max": self.j_max,
                "corner_tolerance": self.corner_tolerance}
@@ -262,7 +262,7 @@ class WaypointPath:
         if any(self.dwell) or any(d < 0 for d in self.direction) or \
                 self.omega_max != DEFAULT_OMEGA_MAX or self.alpha_max != DEFAULT_ALPHA_MAX:
             out["omega_max"], out["alpha_max"] = self.omega_max, self.alpha_max
-        out["end_time"] = self.end_time
+        out["start_heading"], out["end_time"] = self._start_heading, self.end_time
         return out
 
     def derivatives(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -276,8 +276,13 @@ class WaypointPath:
         Returns
         -------
         tuple of two tuples of 5 floats
+
+        Raises
+        ------
+        WaypointError
+            If ``t`` is not a finite number.
         """
-        return _scalar_derivatives(self, float(t))
+        return _scalar_derivatives(self, self._time(t))
 
     def heading(self, t: float) -> tuple[float, float, float, float, float]:
         """The vehicle's heading along the route at ``t`` and its three rates, and the
@@ -293,8 +298,19 @@ class WaypointPath:
         tuple of 5 floats
             ``(theta_p, theta_p', theta_p'', theta_p''', direction)``: rad, rad/s,
             rad/s^2, rad/s^3 and ``+1`` (forwards) or ``-1`` (backwards).
+
+        Raises
+        ------
+        WaypointError
+            If ``t`` is not a finite number.
         """
-        return _scalar_heading(self, float(t))
+        return _scalar_heading(self, self._time(t))
+
+    def _time(self, t) -> float:
+        t = float(t)
+        if not math.isfinite(t):
+            raise WaypointError(f"{self.name}: the time must be finite, got {t:g}")
+        return t
 
     def evaluate(self, t) -> np.ndarray:
         """All derivatives on a time grid.
@@ -558,6 +574,9 @@ def _directions(direction, m: int, where: str) -> np.ndarray:
 
     if isinstance(direction, str):
         return np.full(m, code(direction, "direction"), dtype=int)
+    if isinstance(direction, (bytes, bytearray)) or not isinstance(direction, Sequence):
+        raise WaypointError(f"direction must be 'forward', 'reverse' or one of them per "
+                            f"segment, got {_short(direction)}")
     values = list(direction)
     if len(values) != m:
         raise WaypointError(f"{where}: direction needs one value per segment ({m}), got "
@@ -883,8 +902,16 @@ def _read_rows(name: str) -> _Table:
                                                 f"twice")
                     for col in ("x", "y"):
                         if col not in header:
+                            hint = next((f"; the columns must be separated by commas, not "
+                                         f"{sep!r}" for sep in (";", "\t", "|")
+                                         if len(header) == 1 and sep in header[0]), "")
                             raise WaypointError(f"{name}: line {line}: missing column {col!r} "
-                                                f"(the header must name x and y)")
+                                                f"(the header must name x and y{hint})")
+                    unknown = [h for h in header if h and h not in _COLUMNS]
+                    if unknown:
+                        raise WaypointError(f"{name}: line {line}: unknown column "
+                                            f"{_short(unknown[0])}; the columns are "
+                                            f"{', '.join(_COLUMNS)}")
                     where = {col: header.index(col) if col in header else None
                              for col in _COLUMNS}
                     continue

@@ -10,6 +10,7 @@ limits and checks exist once. :meth:`RunConfig.as_dict` is the schema of the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -381,6 +382,11 @@ class RunConfig(Validated):
             raise ParameterError(f"duration must cover at least one sample period "
                                  f"({1.0 / self.rate_hz:g} s), got {self.run_duration:g}")
         if n > MAX_SAMPLES:
+            if self.duration is None:
+                raise ParameterError(
+                    f"the run would last {self.run_duration:g} s (the route's end time plus "
+                    f"{ROUTE_HOLD:g} s) at {self.rate_hz:g} Hz, {n:g} samples: at most "
+                    f"{MAX_SAMPLES:g}; give a shorter duration or a lower rate")
             raise ParameterError(f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, "
                                  f"got {n:g}")
         if self.runs > 1 and self.plant is not None:
@@ -442,7 +448,10 @@ class RunConfig(Validated):
         return spec.build(self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz, **options)
 
     def as_dict(self) -> dict:
-        """The configuration in the schema of ``summary.json`` (JSON-ready)."""
+        """The configuration in the schema of ``summary.json`` (JSON-ready). ``duration`` is
+        the run's length; ``duration_default: true`` says it was not given (a route's end
+        plus :data:`ROUTE_HOLD`), so that a rerun with another reference takes that
+        reference's default."""
         out = {
             "reference": describe_reference(self.reference),
             "controller": self.controller,
@@ -457,6 +466,7 @@ class RunConfig(Validated):
         out |= {
             "rate_hz": self.rate_hz,
             "duration": self.samples * self.dt,
+            **({"duration_default": True} if self.duration is None else {}),
             "feedforward": self.feedforward,
             "x0": list(self.pose),
         }
@@ -496,12 +506,17 @@ class RunConfig(Validated):
         """
         if not isinstance(data, Mapping):
             raise ParameterError(f"configuration: expected a table, got {data!r}")
-        known = {f for f in cls.field_names()} | {"reference", "controller", "law"}
+        known = {f for f in cls.field_names()} | {"reference", "controller", "law",
+                                                  "duration_default"}
         kwargs: dict[str, Any] = {}
         for key, value in data.items():
             if key not in known:
                 raise ParameterError(f"configuration: unknown key {key!r}")
             kwargs[key] = value
+        default = kwargs.pop("duration_default", False)
+        if not isinstance(default, bool):
+            raise ParameterError(f"configuration: duration_default must be true or false, "
+                                 f"got {default!r}")
         ref = kwargs.get("reference")
         if "reference" not in kwargs:
             if reference is None:
@@ -555,6 +570,13 @@ class RunConfig(Validated):
         for key in ("x0", "x0_spread"):
             if isinstance(kwargs.get(key), list):
                 kwargs[key] = tuple(kwargs[key])
+        if default:  # the length was the default: the default again (of the reference that
+            # runs), unless the file's duration was edited away from its own reference's
+            given = kwargs.pop("duration", None)
+            config = cls(**kwargs)
+            if given is None or "reference" not in data or given == config.samples * config.dt:
+                return config
+            kwargs["duration"] = given
         return cls(**kwargs)
 
 
@@ -563,6 +585,7 @@ _ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance", "omega_max", "al
 #: routes take them from the file) and ``end_time``, which ``describe()`` writes for
 #: reading and a rerun ignores (it follows from the rest).
 _ROUTE_KEYS = ("dwell", "direction")
+_ROUTE_COMPUTED = ("start_heading", "end_time")
 
 
 def _only(table: Mapping, allowed: set, where: str) -> None:
@@ -585,8 +608,13 @@ def _reference_from_dict(ref: Mapping):
     from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory
     from ..paths.waypoints import ROUTES, from_waypoints, make_route, route_from_csv
 
-    if "end_time" in ref and ("waypoints" in ref or "csv" in ref or ref.get("name") in ROUTES):
-        ref = {k: v for k, v in ref.items() if k != "end_time"}  # computed: not an input
+    if "waypoints" in ref or "csv" in ref or ref.get("name") in ROUTES:
+        for key in _ROUTE_COMPUTED:  # computed, for reading: checked, then not an input
+            if key in ref and (isinstance(ref[key], bool) or not isinstance(
+                    ref[key], (int, float)) or not math.isfinite(ref[key])):
+                raise ParameterError(f"configuration: reference: {key} must be a number "
+                                     f"(it is computed; leave it out), got {ref[key]!r}")
+        ref = {k: v for k, v in ref.items() if k not in _ROUTE_COMPUTED}
     name = _string(ref, "name", "reference") if "name" in ref else None
     limits = {k: ref[k] for k in _ROUTE_LIMITS if k in ref}
     if "setpoint" in ref:

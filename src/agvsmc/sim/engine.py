@@ -51,7 +51,8 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
                     load_kind=dist.code, load_amplitude=float(dist.amplitude),
                     load_frequency=float(dist.frequency), voltage_noise=float(noise.voltage),
                     state_noise=tuple(float(v) for v in noise.state_std()),
-                    noisy=bool(noisy), sensors=SensorSpec.of(config.sensors, config.dt))
+                    noisy=bool(noisy), sensors=SensorSpec.of(config.sensors, config.dt),
+                    route_end=float(config.route_end or 0.0))
 
 
 def _estimator(config: RunConfig, *, array_nodes: bool):

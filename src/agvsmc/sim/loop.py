@@ -72,6 +72,7 @@ class LoopSpec(NamedTuple):
     state_noise: tuple      # std of the noise on each measured state entry (7)
     noisy: bool             # whether anything is drawn at all
     sensors: object         # SensorSpec (exact: the controller sees the state)
+    route_end: float        # when the path comes to rest for good, s (0: any stop)
 
 
 class VehicleRun(NamedTuple):
@@ -222,7 +223,8 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
             if parked:  # against the path's heading: given, or the last one it moved along
                 theta_p = row[10] if row[10] == row[10] else math.atan2(last_vy, last_vx)
                 e_h = wrap_angle_scalar(x.theta - theta_p)
-            metrics_path(acc, t, moving, parked, e_p, e_h, x.v, out.u_left, out.u_right)
+            metrics_path(acc, t, moving, parked, parked and t >= spec.route_end, e_p, e_h,
+                         x.v, out.u_left, out.u_right)
         if record and k % decimate == 0:
             rec = series[k // decimate]
             rec[0] = t

@@ -32,11 +32,12 @@ the reference at each sample (:func:`metrics_path`):
   from the stop), the largest heading error against the path's heading there
   (``theta - theta_p``: the final segment's at the goal), the peak voltage, the time
   either wheel is at the limit, and the largest speed from 1 s after each stop;
-* **arrival**, at the goal (the last sample, if the reference rests there): the final
-  heading error against the path's heading (the position error is
-  ``position_error_final``), and the settling time: from the stop to the time from which
-  the vehicle stays within 5 mm and 2 degrees (0 if it never leaves the band, NaN if it
-  ends outside).
+* **arrival**, at the goal (the last sample, if the reference rests there after its end
+  time; for a path that does not say when it ends, at its last stop): the final heading
+  error against the path's heading (the position error is ``position_error_final``), and
+  the settling time: from the stop at the goal to the time from which the vehicle stays
+  within 5 mm and 2 degrees (0 if it never leaves the band, NaN if it ends outside). A
+  run that ends during an interior stop has no arrival (NaN).
 
 The parked and arrival metrics are NaN for a path that never rests after moving (a sine,
 a circle); there the moving error is the error from ``t = 2 s`` on.
@@ -131,8 +132,9 @@ A_PKSAT = 40       # parked samples with either wheel at the limit
 A_PKV = 41         # max |v| from PARKED_SPEED_DELAY after each stop (NaN: none yet)
 A_PKSTART = 42     # start of the current parked phase (NaN: not parked)
 A_PKOUT = 43       # last parked sample of this phase outside the arrival band (NaN: none)
-A_PKLAST = 44      # heading error of the last sample if parked (NaN: not parked)
-N_ACC = 45
+A_PKLAST = 44      # heading error of the last sample if parked at the goal (NaN: not)
+A_GOALSTART = 45   # when the vehicle's stop at the goal began (NaN: not at the goal)
+N_ACC = 46
 
 
 @_jit.twin
@@ -170,6 +172,7 @@ def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: 
     acc[A_PKSTART] = math.nan
     acc[A_PKOUT] = math.nan
     acc[A_PKLAST] = math.nan
+    acc[A_GOALSTART] = math.nan
 
 
 @_jit.twin
@@ -254,8 +257,8 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
 
 
 @_jit.twin
-def metrics_path(acc, t: float, moving: bool, parked: bool, e_p: float, e_h: float,
-                 v: float, u_l: float, u_r: float) -> None:
+def metrics_path(acc, t: float, moving: bool, parked: bool, at_goal: bool, e_p: float,
+                 e_h: float, v: float, u_l: float, u_r: float) -> None:
     """Add one sample's route metrics (moving, parked, arrival) to ``acc``.
 
     Parameters
@@ -268,6 +271,9 @@ def metrics_path(acc, t: float, moving: bool, parked: bool, e_p: float, e_h: flo
         The reference moves at this sample.
     parked : bool
         The reference rests at this sample after it has moved, and does not turn.
+    at_goal : bool
+        Parked at the goal (the route has ended; for a path that does not say when it
+        ends, any stop): the arrival's samples.
     e_p : float
         Position error of the true vehicle, m.
     e_h : float
@@ -284,6 +290,7 @@ def metrics_path(acc, t: float, moving: bool, parked: bool, e_p: float, e_h: flo
         acc[A_PKSTART] = math.nan
         acc[A_PKOUT] = math.nan
         acc[A_PKLAST] = math.nan
+        acc[A_GOALSTART] = math.nan
         return
     if acc[A_PKSTART] != acc[A_PKSTART]:  # a stop begins
         acc[A_PKSTART] = t
@@ -299,6 +306,10 @@ def metrics_path(acc, t: float, moving: bool, parked: bool, e_p: float, e_h: flo
         speed = abs(v)
         if not speed <= acc[A_PKV]:  # NaN (none yet) or larger
             acc[A_PKV] = speed
+    if not at_goal:
+        return
+    if acc[A_GOALSTART] != acc[A_GOALSTART]:  # the arrival at the goal
+        acc[A_GOALSTART] = t
     if e_p > ARRIVAL_POSITION_BAND or a > ARRIVAL_HEADING_BAND:
         acc[A_PKOUT] = t
     acc[A_PKLAST] = a
@@ -380,7 +391,7 @@ def _route_result(acc) -> tuple:
     elif acc[A_PKOUT] >= acc[A_T]:
         settle = nan  # outside the band at the last sample
     else:
-        settle = acc[A_PKOUT] + acc[A_DT] - acc[A_PKSTART]
+        settle = acc[A_PKOUT] + acc[A_DT] - acc[A_GOALSTART]
     return (
         acc[A_MOVMAX] if moved else nan,
         acc[A_MOVMAX] * math.sqrt(acc[A_MOV2] / acc[A_MOVN]) if moved else nan,

@@ -23,7 +23,8 @@ from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
 
 __all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING",
-           "SATURATION_WARNING", "HEADING_WARNING", "route_end_warning"]
+           "SATURATION_WARNING", "HEADING_WARNING", "route_end_warning",
+           "start_heading_warning"]
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
@@ -77,12 +78,47 @@ def route_end_warning(config: dict) -> str | None:
     reference = config.get("reference")
     end = reference.get("end_time") if isinstance(reference, dict) else None
     duration = config.get("duration")
+    rate = config.get("rate_hz")
     if not isinstance(end, (int, float)) or not isinstance(duration, (int, float)) \
             or duration >= end:
         return None
-    return (f"the run ends at {duration:g} s, before the route does ({end:.6g} s): its final "
-            f"error is a point on the way; leave the duration out (the route's end plus 5 s) "
-            f"or give at least {end:.6g} s")
+    least = end  # the shortest duration whose last sample is at or after the end
+    if isinstance(rate, (int, float)) and rate > 0:
+        least = math.ceil(end * rate * (1 - 1e-15)) / rate
+    return (f"the run ends at {duration:.10g} s, before the route does ({end:.10g} s): its "
+            f"final error is a point on the way; leave the duration out (the route's end plus "
+            f"5 s) or give at least {least:.10g} s")
+
+
+def start_heading_warning(config: dict) -> str | None:
+    """The warning for a vehicle that starts facing away from its route's heading there
+    (more than :data:`HEADING_WARNING`), or None.
+
+    Parameters
+    ----------
+    config : dict
+        A run's configuration (:meth:`agvsmc.sim.RunConfig.as_dict`).
+
+    Returns
+    -------
+    str or None
+    """
+    reference = config.get("reference")
+    start = reference.get("start_heading") if isinstance(reference, dict) else None
+    x0 = config.get("x0")
+    if not isinstance(start, (int, float)) or not isinstance(x0, (list, tuple)) \
+            or len(x0) != 3:
+        return None
+    off = abs(math.remainder(x0[2] - start, 2.0 * math.pi))
+    if off <= HEADING_WARNING:
+        return None
+    directions = reference.get("direction")
+    backwards = isinstance(directions, list) and directions[:1] == ["reverse"]
+    return (f"the vehicle starts {math.degrees(off):.3g} degrees off the route's heading at "
+            f"its start ({math.degrees(start):.4g} degrees"
+            f"{': the first segment is driven in reverse' if backwards else ''}); a "
+            f"controller turns it on the spot first or cannot follow the route: start it at "
+            f"that heading (--x0)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,9 +274,9 @@ class SimulationResult:
         """
         out = []
         duration = float(self.config.get("duration") or 0.0)
-        early = route_end_warning(self.config)
-        if early is not None:
-            out.append(early)
+        for early in (route_end_warning(self.config), start_heading_warning(self.config)):
+            if early is not None:
+                out.append(early)
         out += self._heading_warnings()
         sat = np.fmax(self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
                       self.metric_table[:, METRIC_NAMES.index("saturation_time_right")])

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+import mpmath
 import numpy as np
 import pytest
 import sympy as sp
@@ -57,6 +58,13 @@ def _motion_state(t0: float):
     return (_num(THETA_OF_T, t0), _num(V_OF_T, t0), _num(sp.diff(V_OF_T, t), t0),
             _num(sp.diff(V_OF_T, t, 2), t0), _num(sp.diff(THETA_OF_T, t), t0),
             _num(sp.diff(THETA_OF_T, t, 2), t0))
+
+
+def _mpdiff(expr, t0: float, k: int) -> float:
+    """``d^k expr / dt^k`` at ``t0`` by mpmath's numerical differentiation at 30 digits (an
+    independent reference where sympy's symbolic derivative swells)."""
+    with mpmath.workdps(30):
+        return float(mpmath.diff(sp.lambdify(t, expr, "mpmath"), mpmath.mpf(t0), k))
 
 
 def _close(actual: complex, expected: complex, rel: float) -> bool:
@@ -217,17 +225,22 @@ def test_the_heading_phasor_blend_and_projection_against_sympy(t0):
         want = [_cnum(sp.diff(zeta, t, k), t0) for k in range(4)]
         for k in range(4):
             assert _close(got[k], want[k], 1e-12), (sig, k, got[k], want[k])
-        theta_d = sp.atan2(sp.im(zeta), sp.re(zeta))
+        # theta_d and v_d: their defining real-valued expressions, differentiated by
+        # mpmath at 30 digits (sympy's symbolic third derivative takes minutes)
+        zx, zy = sp.re(Z_OF_T), sp.im(Z_OF_T)
+        zeta_x = sig * lam * zx + V_BLEND * (1 - lam) * sp.cos(THP_OF_T)
+        zeta_y = sig * lam * zy + V_BLEND * (1 - lam) * sp.sin(THP_OF_T)
+        theta_d = sp.atan2(zeta_y, zeta_x)
         w, dw = heading_rates(got[0], got[1], got[2])
-        assert w.imag == pytest.approx(_num(sp.diff(theta_d, t), t0), rel=1e-11)
-        assert dw.imag == pytest.approx(_num(sp.diff(theta_d, t, 2), t0), rel=1e-11)
+        assert w.imag == pytest.approx(_mpdiff(theta_d, t0, 1), rel=1e-11)
+        assert dw.imag == pytest.approx(_mpdiff(theta_d, t0, 2), rel=1e-11)
         assert heading_jerk(got[0], got[2], got[3], w, dw) == pytest.approx(
-            _num(sp.diff(theta_d, t, 3), t0), rel=1e-10)
-        v_d = sp.re(Z_OF_T * sp.exp(-sp.I * theta_d))
+            _mpdiff(theta_d, t0, 3), rel=1e-10)
+        v_d = zx * sp.cos(theta_d) + zy * sp.sin(theta_d)
         got_v = projected_speed(1.0, zs[0], zs[1], zs[2], math.atan2(got[0].imag, got[0].real),
                                 w.imag, dw.imag)
         for k in range(3):
-            assert got_v[k] == pytest.approx(_num(sp.diff(v_d, t, k), t0), rel=1e-11), k
+            assert got_v[k] == pytest.approx(_mpdiff(v_d, t0, k), rel=1e-11), k
 
 
 @pytest.mark.parametrize("t0", TIMES)

@@ -219,3 +219,32 @@ def test_an_error_stays_on_one_line(cli, tmp_path):
     code, _, err = cli("simulate", "--config", tmp_path / "n.toml", "--out",
                         tmp_path / "o")
     assert code == 2 and err.count("\n") == 1 and "evil\\nagvsmc" in err
+
+
+OVERFLOW = "duration * rate_hz must be at most 5e+06 samples, got inf"
+
+
+@pytest.mark.parametrize("command,text,extra,message", [
+    ("simulate", None, ["--trajectory", "sine", "--duration", "1e308"], OVERFLOW),
+    ("montecarlo", None, ["--trajectory", "sine", "--runs", "3", "--duration", "1e308"],
+     OVERFLOW),
+    ("simulate", "duration = 1e308\n" + SINE, ["--duration", "1"], "F: line 1: " + OVERFLOW),
+    ("montecarlo", "duration = 1e308\nruns = 2\n" + SINE, ["--duration", "1"],
+     "F: line 1: " + OVERFLOW),
+    ("sweep", ('[base]\nduration = 1e308\nreference = {name = "sine"}\n[sweep]\nruns = 2\n'
+               '[sweep.grid]\n"gains.kx" = [1.0, 2.0]\n'), [], "F: line 2: base: " + OVERFLOW),
+    ("sweep", ('[base]\nreference = {name = "sine"}\n[sweep]\nruns = 2\n[sweep.grid]\n'
+               'duration = [1.0, 1e308]\n'), [],
+     "F: sweep: cell 1 (duration = 1e+308): " + OVERFLOW),
+])
+def test_a_duration_that_overflows_is_one_line(cli, tmp_path, command, text, extra, message):
+    """Issue 21, item 14: 1e308 s at 1000 Hz is inf samples (an OverflowError before)."""
+    args = list(extra)
+    if text is not None:
+        (tmp_path / "f.toml").write_text(text)
+        args = ([tmp_path / "f.toml"] if command == "sweep" else
+                ["--config", tmp_path / "f.toml"]) + args
+    code, out, err = cli(command, *args, "--out", tmp_path / "o")
+    expect = f"agvsmc: error: {message.replace('F', str(tmp_path / 'f.toml'))}\n"
+    assert (code, out, err) == (2, "", expect)
+    assert not (tmp_path / "o").exists()

@@ -411,3 +411,13 @@ def test_vector_seeding_autoreset_and_masks(compiled):
     o2, _ = a.reset(options={"reset_mask": mask})
     assert np.array_equal(a.states[~mask], before[~mask])
     assert np.all(a.times[mask] == 0.0) and np.all(a.times[~mask] == 0.01)
+
+
+def test_an_episode_duration_that_overflows_is_a_parameter_error():
+    """Issue 21, item 14: 1e308 s at the default rate is inf samples."""
+    from agvsmc.errors import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        AGVTrackingEnv(episode_duration=1e308)
+    assert str(info.value) == ("episode_duration * rate_hz must be at most 1e+06 samples, "
+                               "got inf")

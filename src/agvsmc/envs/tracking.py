@@ -35,6 +35,7 @@ from ..control.base import (MAX_RATE_HZ, MIN_RATE_HZ, controller_spec,
 from ..errors import NumericalError, ParameterError
 from ..paths.base import REST_SPEED, check_reference, is_setpoint, sample_reference
 from ..paths.trajectories import make_trajectory
+from ..sim.config import sample_count
 from ..sim.loop import python_step as _python_step
 from ..plant.discrete import DiscretePlant, plant_coefficients, plant_step, quadrature_nodes
 from ..plant.frames import wrap_angle_scalar
@@ -341,7 +342,7 @@ class _Setup:
                 end, bool) and math.isfinite(end) and end > 0.0 else DEFAULT_DURATION
         else:
             duration = check_real(episode_duration, "episode_duration", POSITIVE)
-        n = int(round(duration * self.rate_hz))
+        n = sample_count(duration, self.rate_hz)  # inf for 1e308 s: refused below
         if n < 1:
             raise ParameterError(f"episode_duration must cover at least one sample period "
                                  f"({T:g} s), got {duration:g}")

@@ -32,7 +32,7 @@ from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
            "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
            "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for", "DEFAULT_DURATION",
-           "ROUTE_HOLD"]
+           "ROUTE_HOLD", "sample_count"]
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
@@ -47,6 +47,25 @@ MAX_POSITION = 1e7
 DEFAULT_DURATION = 20.0
 #: By default a route's run holds the vehicle at the goal this long after the route ends, s.
 ROUTE_HOLD = 5.0
+
+def sample_count(duration: float, rate_hz: float) -> int | float:
+    """``round(duration * rate_hz)``, the samples of a run, or ``inf`` where the product
+    overflows (a duration of 1e308 s): for a limit check to refuse in one line.
+
+    Parameters
+    ----------
+    duration : float
+        Length, s.
+    rate_hz : float
+        Sample rate, Hz.
+
+    Returns
+    -------
+    int or float
+    """
+    length = duration * rate_hz
+    return int(round(length)) if math.isfinite(length) else math.inf
+
 
 LOAD_KINDS = {"none": LOAD_NONE, "constant": LOAD_CONSTANT, "sine": LOAD_SINE,
               "random": LOAD_RANDOM}
@@ -101,6 +120,16 @@ class Uncertainty(Validated):
     def as_dict(self) -> dict:
         """``{"distribution": ..., "rel": {parameter: relative error}}``."""
         return {"distribution": self.distribution, "rel": self.relative()}
+
+    def __eq__(self, other: object) -> bool:
+        """Equal to an uncertainty of the same distribution and relative errors (``rel =
+        0.1`` equals ``rel = {r: 0.1, l: 0.1, ...}``: what :meth:`as_dict` writes)."""
+        if not isinstance(other, Uncertainty):
+            return NotImplemented
+        return self.as_dict() == other.as_dict()
+
+    def __hash__(self) -> int:
+        return hash((self.distribution, tuple(self.relative().values())))
 
     @property
     def any(self) -> bool:
@@ -373,6 +402,8 @@ class RunConfig(Validated):
             raise ParameterError(f"law: the controller {self.controller} uses the "
                                  f"{fixed.name} law; for another law choose another "
                                  f"controller (e.g. continuous-switching)")
+        if fixed is not None:  # the law that runs (and that as_dict writes)
+            object.__setattr__(self, "law", fixed)
         for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
             if abs(value) > MAX_POSITION:
                 raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
@@ -421,7 +452,7 @@ class RunConfig(Validated):
     @property
     def samples(self) -> int:
         """Samples after ``t = 0`` (the run records ``samples + 1``)."""
-        return int(round(self.run_duration * self.rate_hz))
+        return sample_count(self.run_duration, self.rate_hz)
 
     @property
     def dt(self) -> float:
@@ -449,9 +480,12 @@ class RunConfig(Validated):
 
     def as_dict(self) -> dict:
         """The configuration in the schema of ``summary.json`` (JSON-ready). ``duration`` is
-        the run's length; ``duration_default: true`` says it was not given (a route's end
-        plus :data:`ROUTE_HOLD`), so that a rerun with another reference takes that
-        reference's default."""
+        the run's length (whole samples); ``duration_default: true`` says it was not given
+        (a route's end plus :data:`ROUTE_HOLD`), so that a rerun with another reference
+        takes that reference's default. Every field is written that a rerun needs:
+        ``from_dict(as_dict(c)) == c`` (a duration between two samples comes back as the
+        run's length, the same samples); ``runs`` always, ``uncertainty`` and
+        ``x0_spread`` for a Monte Carlo or where they are set, ``x0`` as given."""
         out = {
             "reference": describe_reference(self.reference),
             "controller": self.controller,
@@ -465,10 +499,10 @@ class RunConfig(Validated):
             out["baseline"] = self.baseline.as_dict()
         out |= {
             "rate_hz": self.rate_hz,
-            "duration": self.samples * self.dt,
+            "duration": self.samples / self.rate_hz,  # n / rate: a duration of n samples
             **({"duration_default": True} if self.duration is None else {}),
             "feedforward": self.feedforward,
-            "x0": list(self.pose),
+            "x0": list(self.x0),  # as given: a Monte Carlo draws around it unwrapped
         }
         if self.runs == 1:  # None: the true vehicle is the nominal one
             out["plant"] = None if self.plant is None else self.plant.as_dict()
@@ -478,8 +512,8 @@ class RunConfig(Validated):
         if not self.sensors.exact:
             out["estimator"] = self.estimator.as_dict()
         out["seed"] = self.seed
-        if self.runs > 1 or self.uncertainty.any:
-            out["runs"] = self.runs
+        out["runs"] = self.runs
+        if self.runs > 1 or self.uncertainty != Uncertainty() or any(self.x0_spread):
             out["uncertainty"] = self.uncertainty.as_dict()
             out["x0_spread"] = list(self.x0_spread)
         return out
@@ -574,7 +608,8 @@ class RunConfig(Validated):
             # runs), unless the file's duration was edited away from its own reference's
             given = kwargs.pop("duration", None)
             config = cls(**kwargs)
-            if given is None or "reference" not in data or given == config.samples * config.dt:
+            if given is None or "reference" not in data or given in (
+                    config.samples / config.rate_hz, config.samples * config.dt):  # (older)
                 return config
             kwargs["duration"] = given
         return cls(**kwargs)

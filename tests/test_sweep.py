@@ -389,3 +389,74 @@ def test_a_sweep_where_every_vehicle_diverges_still_reports(tmp_path, cli, two_w
     assert (cells["diverged"] == 30).all() and np.isinf(cells["objective"]).all()
     assert ("No cell has a finite position_error_late_max q95: in every cell, vehicles "
             "diverged where the statistic falls.") in (tmp_path / "d" / "sweep.md").read_text()
+
+
+ONE = """
+[base]
+reference = {name = "sine"}
+rate_hz = 100.0
+duration = 0.5
+"""
+
+
+def test_one_vehicle_per_cell_or_trial_with_no_uncertainty_runs(tmp_path, cli, two_workers):
+    """Issue 21, item 15: runs = 1 and no uncertainty (summary.json had no runs)."""
+    path = _write(tmp_path, ONE + '[sweep]\nruns = 1\n[sweep.grid]\n"gains.kx" = [1.0, 2.0]\n'
+                  '[tune]\nruns = 1\nholdout = 1\n[tune.space]\n'
+                  '"gains.kx" = {low = 0.5, high = 2.0}\n')
+    code, out, err = cli("sweep", path, "--out", tmp_path / "s", "--scheduler",
+                         two_workers.address, "--quiet")
+    assert (code, out) == (0, ""), err
+    cells = pd.read_parquet(tmp_path / "s" / "cells.parquet")
+    assert cells["runs"].tolist() == [1, 1] and cells["gains.kx"].tolist() == [1.0, 2.0]
+    alone = montecarlo(load_study(path).cells()[1].config).runs_frame()
+    assert cells["position_error_late_max_q95"][1] == alone["position_error_late_max"][0]
+    code, out, err = cli("tune", path, "--trials", "2", "--out", tmp_path / "t",
+                         "--scheduler", two_workers.address, "--quiet")
+    assert (code, out) == (0, ""), err
+    assert len(pd.read_parquet(tmp_path / "t" / "trials.parquet")) == 2
+
+
+def test_an_axis_of_the_initial_pose_names_its_parts(tmp_path):
+    """Issue 21, item 16: an axis "x0" (or "vehicle") is a column of the vehicles' rows:
+    refused before any cell runs; its parts can be swept."""
+    for axis, parts in (("x0", ("its parts x0.X, x0.Y, x0.theta (x0 is the column of each "
+                                 "vehicle's initial X)")),
+                        ("vehicle", ("its parameters vehicle.M, vehicle.J_z, ... (vehicle is "
+                                     "the column of each vehicle's number)"))):
+        value = "[[0, 0, 0], [0.1, 0, 0]]" if axis == "x0" else "[{M = 20.0}, {M = 30.0}]"
+        path = _write(tmp_path, ONE + f'[sweep]\nruns = 2\n[sweep.grid]\n"{axis}" = {value}\n')
+        with pytest.raises(StudyFileError) as info:
+            load_study(path)
+        assert str(info.value) == (f"{path}: line 9: sweep.grid: axis {axis!r} would be a "
+                                   f"column of the vehicles' rows; sweep {parts}")
+    path = _write(tmp_path, ONE + 'x0 = [0.0, 0.2, 0.0]\nx0_spread = [0.01, 0.0]\n[sweep]\n'
+                  'runs = 2\n[sweep.grid]\n"x0.theta" = [0.0, 0.1]\n'
+                  '"x0_spread.heading" = [0.0, 0.3]\n')
+    cells = load_study(path).cells()
+    assert [(c.config.x0, c.config.x0_spread) for c in cells] == [
+        ((0.0, 0.2, 0.0), (0.01, 0.0)), ((0.0, 0.2, 0.0), (0.01, 0.3)),
+        ((0.0, 0.2, 0.1), (0.01, 0.0)), ((0.0, 0.2, 0.1), (0.01, 0.3))]
+    assert load_study(_write(tmp_path, ONE.replace("duration", "x0 = [1, 2, 3]\nduration")
+                             + '[sweep]\nruns = 2\n[sweep.grid]\n"x0.Y" = [5.0]\n')
+                      ).cells()[0].config.x0 == (1.0, 5.0, 3.0)
+
+
+def test_a_boolean_axis_and_the_summary_line(tmp_path, cli, two_workers):
+    """Issue 21, item 17: numpy's bool (and the other scalars) in the summary line."""
+    from agvsmc.studies.studyfile import describe
+
+    assert describe({"feedforward": np.bool_(False), "gains.c0": np.int64(3),
+                     "rate_hz": np.float64(100.0)}) == (
+        "feedforward = false, gains.c0 = 3, rate_hz = 100")
+    path = _write(tmp_path, ONE + '[sweep]\nruns = 2\n[sweep.grid]\n'
+                  'feedforward = [true, false]\n"x0.theta" = [0.0, 0.1]\n')
+    code, out, err = cli("sweep", path, "--out", tmp_path / "s", "--scheduler",
+                         two_workers.address)
+    assert code == 0, err
+    cells = pd.read_parquet(tmp_path / "s" / "cells.parquet")
+    best = cells.loc[cells["objective"].idxmin()]
+    assert out == (f"4 cells (0 already done); best cell {best['cell']} (feedforward = "
+                   f"{'true' if best['feedforward'] else 'false'}, x0.theta = "
+                   f"{best['x0.theta']:g}): position_error_late_max q95 = "
+                   f"{best['objective']:.4g}; see {tmp_path / 's' / 'sweep.md'}\n")

@@ -15,6 +15,7 @@ the constraints and the search space. Errors are one line naming the file and th
 from __future__ import annotations
 
 import copy
+import dataclasses
 import itertools
 import json
 import math
@@ -22,6 +23,8 @@ import os
 from dataclasses import dataclass
 import re
 from typing import Any, Mapping, NamedTuple
+
+import numpy as np
 
 from ..errors import ParameterError
 from ..plant.vehicle import PHYSICAL
@@ -50,6 +53,16 @@ _METRICS = METRIC_NAMES + DERIVED_METRICS + ("failures",)
 #: Tuning: trials asked of the optimiser at once and evaluated in parallel, default.
 DEFAULT_BATCH = 4
 _MONTECARLO_KEYS = ("runs", "seed")
+#: The configuration's vectors (``x0``, ``x0_spread``): their default and the names of
+#: their parts, which an axis or a tuned parameter may name (``x0.theta``).
+_VECTORS = {f.name: (f.default, f.metadata["names"]) for f in dataclasses.fields(RunConfig)
+            if f.metadata.get("kind") == "vector"}
+#: Axes that are also columns of a cell's vehicles (``runs/cell-*.parquet``): what to
+#: sweep instead.
+_ROW_COLUMNS = {"x0": "its parts x0.X, x0.Y, x0.theta (x0 is the column of each "
+                      "vehicle's initial X)",
+                "vehicle": "its parameters vehicle.M, vehicle.J_z, ... (vehicle is the "
+                           "column of each vehicle's number)"}
 
 
 class StudyFileError(ConfigFileError):
@@ -172,11 +185,13 @@ def describe(settings: Mapping[str, Any]) -> str:
 
 
 def _show(value: Any) -> str:
+    if isinstance(value, np.generic):  # a value read back from a table: numpy's bool ...
+        value = value.item()
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, str):
         return repr(value)
-    return json.dumps(value, separators=(",", ":"))
+    return json.dumps(value, separators=(",", ":"), default=str)
 
 
 def apply_setting(data: dict, key: str, value: Any) -> None:
@@ -184,7 +199,8 @@ def apply_setting(data: dict, key: str, value: Any) -> None:
 
     Two short forms: ``uncertainty = REL`` (a number) sets every physical parameter's
     relative error, as ``--uncertainty``; ``reference = NAME`` (a string) is
-    ``{name = NAME}``.
+    ``{name = NAME}``. A part of a vector is named: ``x0.X``, ``x0.Y``, ``x0.theta``,
+    ``x0_spread.position``, ``x0_spread.heading``.
 
     Parameters
     ----------
@@ -202,6 +218,13 @@ def apply_setting(data: dict, key: str, value: Any) -> None:
     elif key == "reference" and isinstance(value, str):
         value = {"name": value}
     parts = key.split(".")
+    if len(parts) == 2 and parts[1] in _VECTORS.get(parts[0], ((), ()))[1]:
+        default, names = _VECTORS[parts[0]]
+        vector = list(data.get(parts[0]) or default)
+        if len(vector) == len(names):  # (else the configuration names the wrong length)
+            vector[names.index(parts[1])] = copy.deepcopy(value)
+        data[parts[0]] = vector
+        return
     target = data
     for j, part in enumerate(parts[:-1]):
         inner = target.get(part)
@@ -312,6 +335,9 @@ def _check_axis(w: _Where, axis: str, where: str) -> None:
     if parts[0] in _MONTECARLO_KEYS:
         raise w.error(where, axis, f"{parts[0]} is set by the sweep ([sweep] runs and seed"
                                    f"), not an axis")
+    if axis in _ROW_COLUMNS and where.startswith("sweep"):
+        raise w.error(where, axis, f"axis {axis!r} would be a column of the vehicles' rows; "
+                                   f"sweep {_ROW_COLUMNS[axis]}")
 
 
 def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:

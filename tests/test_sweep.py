@@ -348,8 +348,9 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
         path = _write(tmp_path, text, f"bad{j}.toml")
         code, out, err = cli("sweep", path, "--out", tmp_path / "o", *extra)
         expect = (f"agvsmc: error: {path}: {message}\n" if message else
-                  "agvsmc: error: the sweep is 1,002,000,000 vehicle-runs, more than "
-                  "1,000,000,000; give --yes (yes=True) to run it\n")
+                  "agvsmc: error: the sweep is 200,400,000,000 vehicle-steps (vehicles x "
+                  "samples), more than 100,000,000,000: about 5.57 h at 1e+07 "
+                  "vehicle-steps/s; give --yes (yes=True) to run it\n")
         assert (code, out, err) == (2, "", expect)
         assert not (tmp_path / "o").exists()
     start = time.monotonic()

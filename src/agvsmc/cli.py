@@ -315,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="distribution of the parameter errors (default uniform)")
     mc.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
                     help="std of the initial position (m) and heading (rad), default 0,0")
+    mc.add_argument("--yes", action="store_true",
+                    help="run more than 1e11 vehicle-steps (vehicles x samples)")
 
     cmp = sub.add_parser(
         "compare", parents=[shared],
@@ -387,7 +389,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="worker processes of the LocalCluster, 1 to 256 (default: one "
                              "per core)")
         st.add_argument("--yes", action="store_true",
-                        help="run a study of more than 1e9 vehicle-runs")
+                        help="run a study of more than 1e11 vehicle-steps (vehicles x "
+                             "samples)")
         st.add_argument("--quiet", action="store_true",
                         help="print nothing on success (no progress, no summary)")
 
@@ -614,23 +617,25 @@ class _OutputError(Exception):
     pass
 
 
-def _finish(out_dir, files: dict, summary_text: str | None) -> None:
-    """Stage ``files``, print the JSON summary (if asked), then put the files in place."""
-    from .output import stage_files
+def _finish(out_dir, files: dict, summary_text: str | None, writers=None) -> None:
+    """Stage ``files`` (and ``writers``' files, written in pieces), print the JSON summary
+    (if asked), then put the files in place."""
+    from .output import stage_streamed
 
-    _commit_after(stage_files(out_dir, files), summary_text)
+    _commit_after(stage_streamed(out_dir, files, writers or {}), summary_text)
 
 
-def _finish_run(args, config, result, files: dict, summary: str) -> int:
-    """Write the files, print the short summary (or the JSON with ``--json``, nothing with
-    ``--quiet``), then the warnings on stderr; 1 with ``--strict`` after a warning."""
+def _finish_run(args, config, result, files: dict, summary: str, writers=None) -> int:
+    """Write the files (and ``writers``': :func:`_finish`), print the short summary (or
+    the JSON with ``--json``, nothing with ``--quiet``), then the warnings on stderr; 1
+    with ``--strict`` after a warning."""
     import numpy as np
 
     from .paths import SINGULAR_HEADING_RATE, singular_times
     from .report import run_summary
 
     text = summary if args.json else None if args.quiet else run_summary(result)
-    _finish(args.out, files, text)
+    _finish(args.out, files, text, writers)
     warnings = result.warnings()
     times = singular_times(config.reference, np.arange(config.samples + 1) * config.dt)
     if times.size:
@@ -675,9 +680,9 @@ def _cmd_simulate(args) -> int:
     _check_route_duration(args, config)
     result = run_single(config)
     summary = to_json(result.summary())
-    files = {"timeseries.csv": result.csv_bytes(), "summary.json": summary,
-             "tracking.png": figure_png(result.plot(), dpi=100)}
-    return _finish_run(args, config, result, files, summary)
+    files = {"summary.json": summary, "tracking.png": figure_png(result.plot(), dpi=100)}
+    return _finish_run(args, config, result, files, summary,  # the CSV in chunks
+                       {"timeseries.csv": result.write_csv})
 
 
 def _cmd_montecarlo(args) -> int:
@@ -685,12 +690,16 @@ def _cmd_montecarlo(args) -> int:
 
     from .output import check_targets, figure_png, to_json
     from .sim import batch_engine_ready, montecarlo
+    from .sim.config import size_error
 
     names = ("runs.parquet", "summary.json", "montecarlo.png")
     _output_options(args)
     check_targets(args.out, names)
     config = _config(args, montecarlo=True)
     _check_route_duration(args, config)
+    too_large = size_error(config.runs * config.samples, "Monte Carlo")
+    if too_large is not None and not args.yes:
+        raise UsageError(too_large)
     progress = None
     if sys.stderr.isatty():
         def progress(done, total):

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 __all__ = ["figure_png", "to_json", "check_directory", "check_targets", "stage_files",
-           "StagedFiles", "write_files"]
+           "StagedFiles", "write_files", "stage_streamed"]
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
@@ -284,3 +284,45 @@ def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) 
         If anything cannot be written; the directory is then as it was.
     """
     return stage_files(directory, files).commit()
+
+
+def stage_streamed(directory: str | os.PathLike, files: Mapping[str, bytes | str],
+                   writers: Mapping[str, Any]) -> StagedFiles:
+    """:func:`stage_files` of ``files``, and the files of ``writers`` written in pieces:
+    ``{file name: write}``, where ``write(handle)`` writes the file's bytes to a binary
+    file (a large CSV goes to the disk a chunk at a time, never whole in memory). They are
+    one set: :meth:`~StagedFiles.commit` puts all in place, or none.
+
+    Parameters
+    ----------
+    directory : path
+        The output directory.
+    files : mapping of str to bytes or str
+        Contents by file name.
+    writers : mapping of str to callable
+        ``write(handle)`` by file name.
+
+    Returns
+    -------
+    StagedFiles
+
+    Raises
+    ------
+    OSError
+        As :func:`stage_files`; whatever was staged is deleted again.
+    """
+    check_targets(directory, writers)
+    staged = stage_files(directory, files)
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        for name, write in writers.items():
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=staged.directory)
+            staged._staged.append((staged.directory / name, Path(tmp)))
+            with os.fdopen(fd, "wb") as fh:
+                write(fh)
+            os.chmod(tmp, 0o666 & ~umask)
+    except BaseException:
+        staged.discard()
+        raise
+    return staged

@@ -32,15 +32,24 @@ from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
            "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
            "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for", "DEFAULT_DURATION",
-           "ROUTE_HOLD", "sample_count"]
+           "ROUTE_HOLD", "sample_count", "size_error", "CONFIRM_VEHICLE_STEPS",
+           "STEPS_PER_SECOND"]
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
-#: Longest run, in controller samples. A single run records 18 series (measured peak
-#: 170 bytes per sample: 0.85 GB at the limit; ``to_frame`` needs about 0.4 kB per sample
-#: more); the batch engine keeps the reference grid (80 bytes per sample) and the
-#: recorded vehicles' series.
+#: Longest run, in controller samples. ``agvsmc simulate`` at the limit (50 s at 100 kHz)
+#: peaks at 1.2 GB of resident memory: about 200 bytes per sample (the recorded series and
+#: the reference grid) and 0.2 GB for the process, with the CSV (2.25 GB) written to the
+#: disk in chunks (benchmarks/bench_memory.py; ``csv_bytes`` holds it in memory, 0.45 kB
+#: per sample more). The batch engine keeps the reference grid (120 bytes per sample) and
+#: the recorded vehicles' series.
 MAX_SAMPLES = 5_000_000
+#: Runs of more vehicle-steps than this need confirmation (``--yes``): vehicles x samples,
+#: summed over a study's Monte Carlos; about 3 h at :data:`STEPS_PER_SECOND`.
+CONFIRM_VEHICLE_STEPS = 100_000_000_000
+#: Vehicle-steps per second behind the time a size error estimates: the batch engine on
+#: two threads (docs/batch.md, 1.05e7 for the plain discrete design).
+STEPS_PER_SECOND = 1e7
 #: Largest initial |X|, |Y| (m): beyond it double precision leaves no digits for the motion.
 MAX_POSITION = 1e7
 #: Length of a run by default, s, for a reference that does not come to rest.
@@ -65,6 +74,34 @@ def sample_count(duration: float, rate_hz: float) -> int | float:
     """
     length = duration * rate_hz
     return int(round(length)) if math.isfinite(length) else math.inf
+
+
+def size_error(vehicle_steps: int, what: str, confirm: str = "--yes") -> str | None:
+    """The one-line refusal of a run of more than :data:`CONFIRM_VEHICLE_STEPS`
+    vehicle-steps, with the time it would take, or None if it is smaller.
+
+    Parameters
+    ----------
+    vehicle_steps : int
+        Vehicles x samples, summed over the run's Monte Carlos.
+    what : str
+        ``Monte Carlo``, ``sweep`` or ``tuning``, for the message.
+    confirm : str
+        How to confirm, for the message.
+
+    Returns
+    -------
+    str or None
+    """
+    if vehicle_steps <= CONFIRM_VEHICLE_STEPS:
+        return None
+    seconds = vehicle_steps / STEPS_PER_SECOND
+    took = next(f"{seconds / unit:.3g} {name}" for unit, name in (
+        (86400.0, "days"), (3600.0, "h"), (60.0, "min"), (1.0, "s"))
+        if seconds >= unit or unit == 1.0)
+    return (f"the {what} is {vehicle_steps:,} vehicle-steps (vehicles x samples), more "
+            f"than {CONFIRM_VEHICLE_STEPS:,}: about {took} at {STEPS_PER_SECOND:.3g} "
+            f"vehicle-steps/s; give {confirm} to run it")
 
 
 LOAD_KINDS = {"none": LOAD_NONE, "constant": LOAD_CONSTANT, "sine": LOAD_SINE,

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..plant.vehicle import PHYSICAL, STATE_NAMES
 from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
@@ -28,6 +29,9 @@ __all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRA
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
+#: Rows of a CSV formatted at a time (:meth:`SimulationResult.write_csv`): about 8 MB of
+#: text.
+CSV_CHUNK = 16384
 #: Quantiles in a Monte Carlo summary.
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 #: A vehicle whose late error (max position error over the second half of the run) is
@@ -220,28 +224,49 @@ class SimulationResult:
             cols[name] = self.metric_table[:, j]
         return pd.DataFrame(cols)
 
-    def csv_bytes(self) -> bytes:
-        """The time series of :meth:`to_frame` as CSV bytes with a header row (numbers in
-        full double precision, shortest round-trip form)."""
+    def write_csv(self, handle, *, chunk: int = CSV_CHUNK) -> None:
+        """Write the time series of :meth:`to_frame` as CSV with a header row to the binary
+        file ``handle``, :data:`CSV_CHUNK` rows at a time (numbers in full double
+        precision, shortest round-trip form): the text is never whole in memory.
+
+        Parameters
+        ----------
+        handle : binary file
+            Where to write (its ``write`` takes bytes).
+        chunk : int
+            Rows formatted at a time (the file does not depend on it).
+        """
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
-        if self.ensemble:
-            frame = self.to_frame()
-            names = list(frame.columns)
-            table = pa.table({name: frame[name].to_numpy() for name in names})
-        else:
-            names = list(COLUMNS)
-            table = pa.table({name: np.ascontiguousarray(getattr(self, name))
-                              for name in COLUMNS})
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise ParameterError(f"chunk must be an integer >= 1, got {chunk!r}")
+        names = (["run"] if self.ensemble else []) + list(COLUMNS)
+        handle.write((",".join(names) + "\n").encode("ascii"))
+        options = pacsv.WriteOptions(include_header=False, quoting_style="none")
+        n_rec, n_t = self.data.shape[:2]
+        for k in range(n_rec if self.ensemble else min(n_rec, 1)):
+            for lo in range(0, n_t, chunk):
+                block = self.data[k, lo:lo + chunk]
+                cols = {name: np.ascontiguousarray(block[:, j])
+                        for j, name in enumerate(COLUMNS)}
+                if self.ensemble:
+                    cols = {"run": np.full(block.shape[0], k, dtype=np.int64), **cols}
+                buf = io.BytesIO()
+                pacsv.write_csv(pa.table(cols), buf, options)
+                handle.write(buf.getbuffer())
+
+    def csv_bytes(self) -> bytes:
+        """The CSV of :meth:`write_csv` as bytes (all in memory: for a long run, write it
+        to a file with :meth:`to_csv`)."""
         buf = io.BytesIO()
-        buf.write((",".join(names) + "\n").encode("ascii"))
-        pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
-                                                       quoting_style="none"))
+        self.write_csv(buf)
         return buf.getvalue()
 
     def to_csv(self, path: str | os.PathLike | None = None) -> str | None:
         """Write (or, without ``path``, return) the time series as CSV with a header row.
+        The file is written in chunks under a temporary name, then renamed into place: it
+        is either whole or as it was.
 
         Parameters
         ----------
@@ -253,11 +278,13 @@ class SimulationResult:
         str or None
             The CSV text when no ``path`` is given.
         """
-        data = self.csv_bytes()
         if path is None:
-            return data.decode("ascii")
-        with open(path, "wb") as fh:
-            fh.write(data)
+            return self.csv_bytes().decode("ascii")
+        from ..output import stage_streamed
+
+        path = os.path.abspath(os.fspath(path))
+        stage_streamed(os.path.dirname(path), {},
+                       {os.path.basename(path): self.write_csv}).commit()
         return None
 
     def warnings(self) -> list[str]:

@@ -28,20 +28,18 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..plant.vehicle import PHYSICAL
-from ..sim.config import MAX_RUNS, RunConfig
+from ..sim.config import CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
 
 __all__ = ["StudyFileError", "Study", "SweepSpec", "TuneSpec", "Cell", "Objective",
            "Parameter", "load_study", "parse_study", "apply_setting", "STATISTICS",
-           "DERIVED_METRICS", "MAX_CELLS", "CONFIRM_VEHICLE_RUNS"]
+           "DERIVED_METRICS", "MAX_CELLS", "CONFIRM_VEHICLE_STEPS"]
 
-#: Most cells a sweep may have (each is a Monte Carlo; a grid is checked before it is
-#: expanded).
-MAX_CELLS = 1_000_000
-#: Sweeps and tunings of more vehicle-runs than this need ``--yes``.
-CONFIRM_VEHICLE_RUNS = 1_000_000_000
+#: Most cells a sweep may have (each is a Monte Carlo; counted before the grid is
+#: expanded). Checking a cell's configuration takes about 1.5 ms: 2-3 min at the limit.
+MAX_CELLS = 100_000
 #: Statistics of a metric over a cell's vehicles: quantiles of the Monte Carlo summary
 #: (over the vehicles that did not diverge), the mean, and ``failures`` (the share of
 #: vehicles that lost the path or diverged).
@@ -378,6 +376,8 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
         grid_axes.append(axis)
         if count > MAX_CELLS:
             raise w.error("sweep.grid", axis, f"the sweep has more than {MAX_CELLS:,} cells")
+    if count > MAX_CELLS:
+        raise w.error("sweep", "cases", f"the sweep has more than {MAX_CELLS:,} cells")
     axes += grid_axes
     settings = []
     for case in cases or [{}]:

@@ -31,11 +31,12 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from ..errors import AgvsmcError
+from ..sim.config import size_error
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import SimulationResult, metric_stats
 from .cluster import Cluster
-from .studyfile import (CONFIRM_VEHICLE_RUNS, DERIVED_METRICS, STATISTICS, Cell, Objective,
-                        Study, StudyFileError)
+from .studyfile import (DERIVED_METRICS, STATISTICS, Cell, Objective, Study,
+                        StudyFileError)
 
 __all__ = ["run_sweep", "prepare_sweep", "SweepPlan", "SweepResult", "SweepProgress",
            "SweepError", "statistic", "with_derived", "value_at", "compile_first",
@@ -202,21 +203,22 @@ class SweepResult:
         return plot_sweep(self)
 
 
-def check_size(vehicle_runs: int, *, confirmed: bool, what: str = "sweep") -> None:
-    """Refuse more than :data:`CONFIRM_VEHICLE_RUNS` vehicle-runs unless ``confirmed``.
+def check_size(vehicle_steps: int, *, confirmed: bool, what: str = "sweep") -> None:
+    """Refuse more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps
+    (vehicles x samples, summed over the Monte Carlos) unless ``confirmed``.
 
     Parameters
     ----------
-    vehicle_runs : int
+    vehicle_steps : int
         The study's size.
     confirmed : bool
         ``--yes``.
     what : str
         ``sweep`` or ``tuning``, for the message.
     """
-    if vehicle_runs > CONFIRM_VEHICLE_RUNS and not confirmed:
-        raise SweepError(f"the {what} is {vehicle_runs:,} vehicle-runs, more than "
-                         f"{CONFIRM_VEHICLE_RUNS:,}; give --yes (yes=True) to run it")
+    message = size_error(vehicle_steps, what, "--yes (yes=True)")
+    if message is not None and not confirmed:
+        raise SweepError(message)
 
 
 def _manifest(study: Study, cells: list[Cell]) -> dict:
@@ -356,7 +358,8 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
     out : path
         Output directory: new, empty, or holding this same sweep (resumed).
     yes : bool
-        Allow a sweep of more than :data:`CONFIRM_VEHICLE_RUNS` vehicle-runs.
+        Allow a sweep of more than
+        :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps.
 
     Returns
     -------
@@ -372,8 +375,8 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
     spec = study.sweep
     if spec is None:
         raise StudyFileError(f"{study.path}: no [sweep] table")
-    check_size(spec.vehicle_runs, confirmed=yes)
-    cells = study.cells()
+    cells = study.cells()  # (at most MAX_CELLS, counted before the grid is expanded)
+    check_size(sum(c.config.runs * c.config.samples for c in cells), confirmed=yes)
     out = Path(out)
     manifest = _manifest(study, cells)
     return SweepPlan(study, out, cells, manifest,
@@ -397,7 +400,8 @@ def run_sweep(study: Study, out: str | os.PathLike, *, cluster: Cluster,
     progress : callable, optional
         Called with a :class:`SweepProgress` as chunks complete.
     yes : bool
-        Run a sweep of more than :data:`CONFIRM_VEHICLE_RUNS` vehicle-runs.
+        Run a sweep of more than
+        :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps.
 
     Returns
     -------

@@ -174,18 +174,26 @@ def _distribution(p: Parameter):
     return optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
 
 
-def _check_space(study: Study) -> None:
+def _check_space(study: Study) -> float:
     """Each parameter at its bounds (or each choice) on ``[base]``: a key the
-    configuration does not have, or a value it refuses, before anything runs."""
+    configuration does not have, or a value it refuses, before anything runs. Returns the
+    most samples a trial can have: ``[base]``'s, times for each parameter the most its
+    values give over ``[base]``'s (a rate and a duration multiply)."""
     spec = study.tune
+    base = study.config({}, runs=spec.runs, seed=spec.seed).samples
+    samples = float(base)
     for p in spec.space:
+        most = base
         for value in (p.choices if p.choices is not None else
                       ((int(p.low), int(p.high)) if p.integer else (p.low, p.high))):
             try:
-                study.config({p.key: value}, runs=spec.runs, seed=spec.seed)
+                config = study.config({p.key: value}, runs=spec.runs, seed=spec.seed)
             except ParameterError as exc:
                 raise StudyFileError(f"{study.path}: tune.space: {p.key} = {value!r}: "
                                      f"{exc}") from None
+            most = max(most, config.samples)
+        samples *= most / base
+    return samples
 
 
 @contextlib.contextmanager
@@ -222,7 +230,7 @@ def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) 
     trials : int, optional
         Trials (default: the file's ``trials``).
     yes : bool
-        Allow more than :data:`~agvsmc.studies.studyfile.CONFIRM_VEHICLE_RUNS` vehicle-runs.
+        Allow more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps.
 
     Returns
     -------
@@ -235,7 +243,7 @@ def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) 
     ParameterError
         A trial count out of range.
     SweepError
-        Too many vehicle-runs without ``yes``.
+        Too many vehicle-steps without ``yes``.
     """
     spec = study.tune
     if spec is None:
@@ -246,8 +254,9 @@ def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) 
                              f"--trials or trials = N in [tune])")
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
         raise ParameterError(f"trials must be an integer in [1, 100000], got {n!r}")
-    check_size((n + 1) * spec.runs + 2 * spec.holdout, confirmed=yes, what="tuning")
-    _check_space(study)
+    samples = _check_space(study)  # (the most a trial has)
+    check_size(math.ceil(((n + 1) * spec.runs + 2 * spec.holdout) * samples), confirmed=yes,
+               what="tuning")
     return n
 
 
@@ -267,7 +276,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     progress : callable, optional
         Called with a :class:`TuneProgress` after each batch of trials.
     yes : bool
-        Run more than :data:`~agvsmc.studies.studyfile.CONFIRM_VEHICLE_RUNS` vehicle-runs.
+        Run more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps.
 
     Returns
     -------
@@ -278,7 +287,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     StudyFileError
         No ``[tune]``, no trial count, or a parameter the configuration refuses.
     SweepError
-        Too many vehicle-runs without ``yes``.
+        Too many vehicle-steps without ``yes``.
     TuningError
         No trial met the constraints.
     """

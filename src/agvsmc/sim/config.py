@@ -32,21 +32,77 @@ from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
            "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
            "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for", "DEFAULT_DURATION",
-           "ROUTE_HOLD"]
+           "ROUTE_HOLD", "sample_count", "size_error", "CONFIRM_VEHICLE_STEPS",
+           "STEPS_PER_SECOND"]
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
-#: Longest run, in controller samples. A single run records 18 series (measured peak
-#: 170 bytes per sample: 0.85 GB at the limit; ``to_frame`` needs about 0.4 kB per sample
-#: more); the batch engine keeps the reference grid (80 bytes per sample) and the
-#: recorded vehicles' series.
+#: Longest run, in controller samples. ``agvsmc simulate`` at the limit (50 s at 100 kHz)
+#: peaks at 1.2 GB of resident memory: about 200 bytes per sample (the recorded series and
+#: the reference grid) and 0.2 GB for the process, with the CSV (2.25 GB) written to the
+#: disk in chunks (benchmarks/bench_memory.py; ``csv_bytes`` holds it in memory, 0.45 kB
+#: per sample more). The batch engine keeps the reference grid (120 bytes per sample) and
+#: the recorded vehicles' series.
 MAX_SAMPLES = 5_000_000
+#: Runs of more vehicle-steps than this need confirmation (``--yes``): vehicles x samples,
+#: summed over a study's Monte Carlos; about 3 h at :data:`STEPS_PER_SECOND`.
+CONFIRM_VEHICLE_STEPS = 100_000_000_000
+#: Vehicle-steps per second behind the time a size error estimates: the batch engine on
+#: two threads (docs/batch.md, 1.05e7 for the plain discrete design).
+STEPS_PER_SECOND = 1e7
 #: Largest initial |X|, |Y| (m): beyond it double precision leaves no digits for the motion.
 MAX_POSITION = 1e7
 #: Length of a run by default, s, for a reference that does not come to rest.
 DEFAULT_DURATION = 20.0
 #: By default a route's run holds the vehicle at the goal this long after the route ends, s.
 ROUTE_HOLD = 5.0
+
+def sample_count(duration: float, rate_hz: float) -> int | float:
+    """``round(duration * rate_hz)``, the samples of a run, or ``inf`` where the product
+    overflows (a duration of 1e308 s): for a limit check to refuse in one line.
+
+    Parameters
+    ----------
+    duration : float
+        Length, s.
+    rate_hz : float
+        Sample rate, Hz.
+
+    Returns
+    -------
+    int or float
+    """
+    length = duration * rate_hz
+    return int(round(length)) if math.isfinite(length) else math.inf
+
+
+def size_error(vehicle_steps: int, what: str, confirm: str = "--yes") -> str | None:
+    """The one-line refusal of a run of more than :data:`CONFIRM_VEHICLE_STEPS`
+    vehicle-steps, with the time it would take, or None if it is smaller.
+
+    Parameters
+    ----------
+    vehicle_steps : int
+        Vehicles x samples, summed over the run's Monte Carlos.
+    what : str
+        ``Monte Carlo``, ``sweep`` or ``tuning``, for the message.
+    confirm : str
+        How to confirm, for the message.
+
+    Returns
+    -------
+    str or None
+    """
+    if vehicle_steps <= CONFIRM_VEHICLE_STEPS:
+        return None
+    seconds = vehicle_steps / STEPS_PER_SECOND
+    took = next(f"{seconds / unit:.3g} {name}" for unit, name in (
+        (86400.0, "days"), (3600.0, "h"), (60.0, "min"), (1.0, "s"))
+        if seconds >= unit or unit == 1.0)
+    return (f"the {what} is {vehicle_steps:,} vehicle-steps (vehicles x samples), more "
+            f"than {CONFIRM_VEHICLE_STEPS:,}: about {took} at {STEPS_PER_SECOND:.3g} "
+            f"vehicle-steps/s; give {confirm} to run it")
+
 
 LOAD_KINDS = {"none": LOAD_NONE, "constant": LOAD_CONSTANT, "sine": LOAD_SINE,
               "random": LOAD_RANDOM}
@@ -101,6 +157,16 @@ class Uncertainty(Validated):
     def as_dict(self) -> dict:
         """``{"distribution": ..., "rel": {parameter: relative error}}``."""
         return {"distribution": self.distribution, "rel": self.relative()}
+
+    def __eq__(self, other: object) -> bool:
+        """Equal to an uncertainty of the same distribution and relative errors (``rel =
+        0.1`` equals ``rel = {r: 0.1, l: 0.1, ...}``: what :meth:`as_dict` writes)."""
+        if not isinstance(other, Uncertainty):
+            return NotImplemented
+        return self.as_dict() == other.as_dict()
+
+    def __hash__(self) -> int:
+        return hash((self.distribution, tuple(self.relative().values())))
 
     @property
     def any(self) -> bool:
@@ -373,6 +439,8 @@ class RunConfig(Validated):
             raise ParameterError(f"law: the controller {self.controller} uses the "
                                  f"{fixed.name} law; for another law choose another "
                                  f"controller (e.g. continuous-switching)")
+        if fixed is not None:  # the law that runs (and that as_dict writes)
+            object.__setattr__(self, "law", fixed)
         for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
             if abs(value) > MAX_POSITION:
                 raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
@@ -421,7 +489,7 @@ class RunConfig(Validated):
     @property
     def samples(self) -> int:
         """Samples after ``t = 0`` (the run records ``samples + 1``)."""
-        return int(round(self.run_duration * self.rate_hz))
+        return sample_count(self.run_duration, self.rate_hz)
 
     @property
     def dt(self) -> float:
@@ -449,9 +517,12 @@ class RunConfig(Validated):
 
     def as_dict(self) -> dict:
         """The configuration in the schema of ``summary.json`` (JSON-ready). ``duration`` is
-        the run's length; ``duration_default: true`` says it was not given (a route's end
-        plus :data:`ROUTE_HOLD`), so that a rerun with another reference takes that
-        reference's default."""
+        the run's length (whole samples); ``duration_default: true`` says it was not given
+        (a route's end plus :data:`ROUTE_HOLD`), so that a rerun with another reference
+        takes that reference's default. Every field is written that a rerun needs:
+        ``from_dict(as_dict(c)) == c`` (a duration between two samples comes back as the
+        run's length, the same samples); ``runs`` always, ``uncertainty`` and
+        ``x0_spread`` for a Monte Carlo or where they are set, ``x0`` as given."""
         out = {
             "reference": describe_reference(self.reference),
             "controller": self.controller,
@@ -465,10 +536,10 @@ class RunConfig(Validated):
             out["baseline"] = self.baseline.as_dict()
         out |= {
             "rate_hz": self.rate_hz,
-            "duration": self.samples * self.dt,
+            "duration": self.samples / self.rate_hz,  # n / rate: a duration of n samples
             **({"duration_default": True} if self.duration is None else {}),
             "feedforward": self.feedforward,
-            "x0": list(self.pose),
+            "x0": list(self.x0),  # as given: a Monte Carlo draws around it unwrapped
         }
         if self.runs == 1:  # None: the true vehicle is the nominal one
             out["plant"] = None if self.plant is None else self.plant.as_dict()
@@ -478,8 +549,8 @@ class RunConfig(Validated):
         if not self.sensors.exact:
             out["estimator"] = self.estimator.as_dict()
         out["seed"] = self.seed
-        if self.runs > 1 or self.uncertainty.any:
-            out["runs"] = self.runs
+        out["runs"] = self.runs
+        if self.runs > 1 or self.uncertainty != Uncertainty() or any(self.x0_spread):
             out["uncertainty"] = self.uncertainty.as_dict()
             out["x0_spread"] = list(self.x0_spread)
         return out
@@ -574,7 +645,8 @@ class RunConfig(Validated):
             # runs), unless the file's duration was edited away from its own reference's
             given = kwargs.pop("duration", None)
             config = cls(**kwargs)
-            if given is None or "reference" not in data or given == config.samples * config.dt:
+            if given is None or "reference" not in data or given in (
+                    config.samples / config.rate_hz, config.samples * config.dt):  # (older)
                 return config
             kwargs["duration"] = given
         return cls(**kwargs)

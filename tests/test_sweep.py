@@ -293,8 +293,8 @@ def test_cli_sweep_and_tune_write_their_files(tmp_path, cli, two_workers):
                    + TUNE.split("[tune]", 1)[1])
     code, out, err = cli("sweep", study, "--out", tmp_path / "s", "--workers", "1")
     assert code == 0, err
-    assert sorted(os.listdir(tmp_path / "s")) == ["cells.parquet", "runs", "study.json",
-                                                  "sweep.md", "sweep.png"]
+    assert sorted(os.listdir(tmp_path / "s")) == ["cells.jsonl", "cells.parquet", "runs",
+                                                  "study.json", "sweep.md", "sweep.png"]
     cells = pd.read_parquet(tmp_path / "s" / "cells.parquet")
     best = cells.loc[cells["objective"].idxmin()]
     assert out.startswith(f"4 cells (0 already done); best cell {best['cell']} ")

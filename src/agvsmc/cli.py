@@ -9,6 +9,7 @@ every output file as it was or complete.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -819,14 +820,39 @@ def _study(args):
     return study
 
 
+@contextlib.contextmanager
+def _locked(out, command: str):
+    """Hold the output directory's lock (a stale lock taken over is noted on stderr)."""
+    from .output import DirectoryLock
+
+    with DirectoryLock(out, command) as lock:
+        if lock.note is not None:
+            _note(lock.note)
+        yield lock
+
+
+def _note(text: str) -> None:
+    print(f"agvsmc: note: {_one_line(text)}", file=sys.stderr, flush=True)
+
+
 def _cmd_sweep(args) -> int:
-    from .output import check_targets, figure_png, write_files
+    from .output import check_targets
+    from .studies.sweep import CELLS_FILE, CHECKSUMS, MANIFEST
+
+    study = _study(args)
+    check_targets(args.out, ("sweep.png", "sweep.md", CELLS_FILE, MANIFEST, CHECKSUMS))
+    with _locked(args.out, "sweep"):  # until every file is written, however it ends
+        return _sweep(args, study)
+
+
+def _sweep(args, study) -> int:
+    from .output import figure_png, write_files
     from .report.sections import sweep_section
     from .studies.sweep import prepare_sweep
 
-    study = _study(args)
-    check_targets(args.out, ("sweep.png", "sweep.md", "cells.parquet", "study.json"))
     plan = prepare_sweep(study, args.out, yes=args.yes)  # every cell, before any cluster
+    for note in plan.notes:
+        _note(note)
     bar = _Progress("sweep", args.quiet)
 
     def progress(p) -> None:
@@ -857,11 +883,8 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    import io
-
-    from .output import check_targets, figure_png
-    from .report.sections import tuning_section
-    from .studies.tune import check_tuning, tune
+    from .output import check_targets
+    from .studies.tune import check_tuning
 
     names = ("best.toml", "trials.parquet", "tuning.png", "tuning.md")
     study = _study(args)
@@ -875,6 +898,17 @@ def _cmd_tune(args) -> int:
     if args.trials is not None and not 1 <= args.trials <= 100_000:
         raise UsageError(f"--trials must be in [1, 100000], got {args.trials}")
     trials = check_tuning(study, trials=args.trials, yes=args.yes)  # before any cluster
+    with _locked(args.out, "tune"):  # until every file is written, however it ends
+        return _tune(args, study, trials, progress)
+
+
+def _tune(args, study, trials: int, progress) -> int:
+    import io
+
+    from .output import figure_png
+    from .report.sections import tuning_section
+    from .studies.tune import tune
+
     with _cluster(args) as cluster:
         result = tune(study, cluster=cluster, trials=trials, progress=progress,
                       yes=args.yes)

@@ -8,12 +8,16 @@ of vehicles on a :class:`~agvsmc.studies.cluster.Cluster` and writes, as cells c
   together a Parquet dataset (``pandas.read_parquet(DIR / "runs")``);
 - ``DIR/cells.parquet``: one row per completed cell, its axis values, failures and the
   statistics of every metric (:data:`~agvsmc.studies.studyfile.STATISTICS`);
-- ``DIR/study.json``: what the sweep is, so that a rerun into ``DIR`` resumes it.
+- ``DIR/study.json``: what the sweep is, so that a rerun into ``DIR`` resumes it;
+- ``DIR/cells.jsonl``: one line per cell file put in place: its rows and its sha256.
 
 Each cell's file is put in place whole, once all its vehicles are in: an interrupted sweep
-loses at most the cells in flight, and a rerun skips the cells already there. The rows are
+loses at most the cells in flight, and a rerun skips the cells already there, once each
+has passed its check (its rows, its ``cell`` column, its vehicle ids and its checksum); a
+cell that fails it runs again, and the run says so (:attr:`SweepPlan.notes`). The rows are
 bit for bit those of ``montecarlo`` on the cell's configuration, whatever the chunk size,
-the workers and the order of completion.
+the workers and the order of completion. The output directory is locked while the sweep
+runs (:class:`~agvsmc.output.DirectoryLock`).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
@@ -39,11 +43,16 @@ from .studyfile import (CONFIRM_VEHICLE_RUNS, DERIVED_METRICS, STATISTICS, Cell,
 
 __all__ = ["run_sweep", "prepare_sweep", "SweepPlan", "SweepResult", "SweepProgress",
            "SweepError", "statistic", "with_derived", "value_at", "compile_first",
-           "RUNS_DIR", "CELLS_FILE", "MANIFEST", "check_size"]
+           "RUNS_DIR", "CELLS_FILE", "MANIFEST", "CHECKSUMS", "check_size"]
 
 RUNS_DIR = "runs"
 CELLS_FILE = "cells.parquet"
 MANIFEST = "study.json"
+#: One JSON line per cell file put in place: ``cell``, ``file``, ``rows``, ``sha256`` and
+#: the ``study`` digest of ``study.json``.
+CHECKSUMS = "cells.jsonl"
+#: At most this many cells that failed their check are named one by one in the notes.
+NOTED_CELLS = 10
 #: cells.parquet is rewritten at most this often while a sweep runs, s.
 CELLS_EVERY = 2.0
 
@@ -160,6 +169,9 @@ class SweepResult:
     directory : Path
     skipped : int
         Cells found complete from an earlier run.
+    notes : tuple of str
+        A stale lock taken over, and the cell files that failed their check and ran
+        again (:attr:`SweepPlan.notes`).
     """
 
     cells: Any
@@ -168,6 +180,7 @@ class SweepResult:
     plot_axes: tuple
     directory: Path
     skipped: int = 0
+    notes: tuple = ()
 
     def to_frame(self):
         """The cells as a :class:`pandas.DataFrame` (a copy)."""
@@ -229,10 +242,11 @@ def _manifest(study: Study, cells: list[Cell]) -> dict:
 
 
 def _prepare_directory(out: Path, manifest: dict) -> list[int]:
-    """The cells already complete in ``out`` (after checking it holds this sweep)."""
-    from ..output import check_directory
+    """The cells with a file in ``out`` (after checking it can be written and holds this
+    sweep); :func:`_verify_cells` checks the files."""
+    from ..output import LOCK_FILE, check_writable
 
-    check_directory(out)
+    check_writable(out)
     path = out / MANIFEST
     if path.exists():
         try:
@@ -242,7 +256,7 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
         if found != json.loads(json.dumps(manifest)):
             raise SweepError(f"{out} holds another sweep ({MANIFEST} differs: other cells, "
                              f"runs or seed); give another --out")
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and any(p.name != LOCK_FILE for p in out.iterdir()):
         raise SweepError(f"{out} is not empty and holds no sweep ({MANIFEST}); give an "
                          f"empty or new --out")
     runs = out / RUNS_DIR
@@ -252,6 +266,83 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
             if (runs / _cell_file(i)).is_file():
                 done.append(i)
     return done
+
+
+def _read_checksums(out: Path, digest: str) -> dict[int, dict]:
+    """The entries of ``cells.jsonl`` of this sweep (``digest``), the last one of each
+    cell; a line cut short or not this sweep's is left out (its cell then runs again)."""
+    entries: dict[int, dict] = {}
+    try:
+        with open(out / CHECKSUMS, "rb") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return entries
+    for line in lines:
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            continue
+        if (isinstance(entry, dict) and entry.get("study") == digest
+                and isinstance(entry.get("cell"), int) and isinstance(entry.get("sha256"), str)):
+            entries[entry["cell"]] = entry
+    return entries
+
+
+def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
+    """``(row, None)`` for a cell file that passes its check (its rows, its ``cell``
+    column, its vehicle ids, its checksum), else ``(None, why)``."""
+    import pandas as pd
+
+    path = out / RUNS_DIR / _cell_file(cell.index)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, f"cannot read it: {exc.strerror or exc}"
+    try:
+        frame = pd.read_parquet(io.BytesIO(data))
+    except Exception:  # noqa: BLE001 - anything that is not a Parquet file of ours
+        return None, "not a readable Parquet file"
+    if len(frame) != spec.runs:
+        return None, f"rows {len(frame)}, expected {spec.runs}"
+    if "cell" not in frame or "vehicle" not in frame:
+        return None, "no cell or vehicle column"
+    wrong = frame["cell"].to_numpy()[frame["cell"].to_numpy() != cell.index]
+    if wrong.size:
+        return None, f"its cell column says {wrong[0]}, expected {cell.index}"
+    if not np.array_equal(frame["vehicle"].to_numpy(), np.arange(spec.runs)):
+        return None, f"its vehicle ids are not 0 to {spec.runs - 1} in order"
+    if entry is None:
+        return None, "no checksum was recorded when it was written"
+    if entry.get("sha256") != hashlib.sha256(data).hexdigest():
+        return None, "its sha256 is not the one recorded when it was written"
+    try:
+        return _cell_row(cell, frame, spec, kinds), None
+    except Exception:  # noqa: BLE001 - a column missing or of another type
+        return None, "its columns are not those of this sweep"
+
+
+def _verify_cells(out: Path, manifest: dict, cells: list[Cell], spec, kinds: dict,
+                  present: list[int]) -> tuple[dict, dict, list[str]]:
+    """The rows (``cells.parquet``) and ``cells.jsonl`` entries of the cell files that pass
+    their check, and a note for those that fail it (they run again)."""
+    entries = _read_checksums(out, manifest["digest"])
+    rows, checks, failed = {}, {}, []
+    for i in present:
+        row, why = _check_cell(out, cells[i], spec, kinds, entries.get(i))
+        if row is None:
+            failed.append((i, why))
+        else:
+            rows[i], checks[i] = row, entries[i]
+    notes = [f"cell {i}: {RUNS_DIR}/{_cell_file(i)} failed its check ({why}); it runs "
+             f"again" for i, why in failed[:NOTED_CELLS]]
+    if len(failed) > NOTED_CELLS:
+        notes.append(f"{len(failed) - NOTED_CELLS} more cells failed their check; they run "
+                     f"again")
+    return rows, checks, notes
+
+
+def _kinds(spec, cells: list[Cell]) -> dict:
+    return {a: _kind([_axis_value(c, a) for c in cells]) for a in spec.axes}
 
 
 def _cell_file(i: int) -> str:
@@ -272,7 +363,11 @@ class SweepPlan:
     manifest : dict
         What ``study.json`` holds.
     done : frozenset of int
-        Cells complete in ``out`` from an earlier run (skipped).
+        Cells complete in ``out`` from an earlier run, whose files passed their check
+        (skipped).
+    notes : tuple of str
+        The cell files that failed their check (they run again): ``cell 3:
+        runs/cell-000003.parquet failed its check (rows 10, expected 20); it runs again``.
     """
 
     study: Study
@@ -280,10 +375,16 @@ class SweepPlan:
     cells: list
     manifest: dict
     done: frozenset
+    notes: tuple = ()
+    _rows: dict = field(default_factory=dict, repr=False, compare=False)
+    _checks: dict = field(default_factory=dict, repr=False, compare=False)
+    _hold: Any = field(default=None, repr=False, compare=False)
 
     def run(self, cluster: Cluster, *,
             progress: Callable[[SweepProgress], None] | None = None) -> SweepResult:
-        """Run the cells not done on ``cluster``, writing each as it completes.
+        """Run the cells not done on ``cluster``, writing each as it completes, with the
+        output directory locked (:class:`~agvsmc.output.DirectoryLock`; if the plan was
+        not made under the same lock, the directory is checked again first).
 
         Parameters
         ----------
@@ -298,17 +399,30 @@ class SweepPlan:
 
         Raises
         ------
+        OutputDirectoryError
+            Another command holds the output directory.
         ClusterError
             A task failed on the cluster.
+        OSError
+            A file cannot be written (named); ``cells.parquet`` is then that of the cell
+            files in place, or removed if it cannot be written.
         """
-        from ..output import write_files
+        from ..output import DirectoryLock, _hold_of
+
+        with DirectoryLock(self.out, "sweep") as lock:
+            plan = self
+            if self._hold is None or self._hold is not _hold_of(self.out):
+                plan = _plan(self.study, self.out, self.cells, self.manifest)
+            notes = ((lock.note,) if lock.note else ()) + plan.notes
+            return plan._run(cluster, progress, notes)
+
+    def _run(self, cluster: Cluster, progress, notes: tuple) -> SweepResult:
+        from ..output import _signals_held, stage_files
 
         spec, out, cells, done = self.study.sweep, self.out, self.cells, self.done
-        write_files(out, {MANIFEST: json.dumps(self.manifest, indent=1) + "\n"})
-        kinds = {a: _kind([_axis_value(c, a) for c in cells]) for a in spec.axes}
-        rows: dict[int, dict] = {}
-        for i in sorted(done):  # resumed: the statistics of the cells already there
-            rows[i] = _cell_row(cells[i], _read_cell(out, i), spec, kinds)
+        kinds = _kinds(spec, cells)
+        rows, checks = dict(self._rows), dict(self._checks)
+        _start_files(out, self.manifest, rows, checks)
         todo = [c for c in cells if c.index not in done]
         compile_first([c.config for c in todo], cluster)
         start = time.monotonic()
@@ -328,7 +442,14 @@ class SweepPlan:
             frame = _frame(cell, result, kinds)
             buffer = io.BytesIO()
             frame.to_parquet(buffer, index=False)
-            write_files(out / RUNS_DIR, {_cell_file(cell.index): buffer.getvalue()})
+            data = buffer.getvalue()
+            entry = {"cell": cell.index, "file": _cell_file(cell.index), "rows": len(frame),
+                     "sha256": hashlib.sha256(data).hexdigest(),
+                     "study": self.manifest["digest"]}
+            staged = stage_files(out / RUNS_DIR, {_cell_file(cell.index): data})
+            with _signals_held():  # the file and its checksum, or (on a failure) neither
+                staged.commit()
+                _append_checksum(out, entry)
             rows[cell.index] = _cell_row(cell, frame, spec, kinds)
             state["cells"] += 1
             if time.monotonic() - state["written"] > CELLS_EVERY:
@@ -339,15 +460,30 @@ class SweepPlan:
         try:
             cluster.montecarlos(((c, c.config.as_dict()) for c in todo), chunk=spec.chunk,
                                 on_done=on_done, on_chunk=on_chunk)
-        finally:
-            _write_cells(out, rows)  # what is complete, also after an interrupt
+        except BaseException:
+            _settle_cells(out, rows)  # what is complete, also after an interrupt
+            raise
+        _settle_cells(out, rows, strict=True)
         return SweepResult(_cells_frame(rows), spec.axes, spec.objective, spec.plot, out,
-                           skipped=len(done))
+                           skipped=len(done), notes=notes)
+
+
+def _plan(study: Study, out: Path, cells: list[Cell], manifest: dict) -> SweepPlan:
+    """The plan of a sweep into ``out``: the cell files there, checked."""
+    from ..output import _hold_of
+
+    present = _prepare_directory(out, manifest)
+    rows, checks, notes = _verify_cells(out, manifest, cells, study.sweep,
+                                        _kinds(study.sweep, cells), present)
+    return SweepPlan(study, out, cells, manifest, frozenset(rows), tuple(notes), rows,
+                     checks, _hold_of(out))
 
 
 def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) -> SweepPlan:
-    """Check the sweep of ``study`` into ``out`` (every cell, the size, the directory) and
-    find the cells already complete there; nothing is written.
+    """Check the sweep of ``study`` into ``out`` (every cell, the size, the directory:
+    writable, and new, empty or holding this sweep) and find the cells already complete
+    there, each file checked (:attr:`SweepPlan.notes` names those that fail); nothing is
+    written.
 
     Parameters
     ----------
@@ -368,6 +504,8 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
         No ``[sweep]``, or a cell's configuration is invalid.
     SweepError
         Too large without ``yes``, or ``out`` holds something else.
+    OutputDirectoryError
+        ``out`` cannot be written.
     """
     spec = study.sweep
     if spec is None:
@@ -375,16 +513,14 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
     check_size(spec.vehicle_runs, confirmed=yes)
     cells = study.cells()
     out = Path(out)
-    manifest = _manifest(study, cells)
-    return SweepPlan(study, out, cells, manifest,
-                     frozenset(_prepare_directory(out, manifest)))
+    return _plan(study, out, cells, _manifest(study, cells))
 
 
 def run_sweep(study: Study, out: str | os.PathLike, *, cluster: Cluster,
               progress: Callable[[SweepProgress], None] | None = None,
               yes: bool = False) -> SweepResult:
     """Run (or resume) the sweep of ``study`` on ``cluster``, writing into ``out``:
-    :func:`prepare_sweep`, then :meth:`SweepPlan.run`.
+    :func:`prepare_sweep`, then :meth:`SweepPlan.run`, with ``out`` locked throughout.
 
     Parameters
     ----------
@@ -409,10 +545,18 @@ def run_sweep(study: Study, out: str | os.PathLike, *, cluster: Cluster,
         A cell's configuration is invalid (checked for every cell before any runs).
     SweepError
         Too large without ``yes``, or ``out`` holds something else.
+    OutputDirectoryError
+        ``out`` cannot be written, or another command holds it.
     ClusterError
         A task failed on the cluster.
     """
-    return prepare_sweep(study, out, yes=yes).run(cluster, progress=progress)
+    from ..output import DirectoryLock
+
+    with DirectoryLock(out, "sweep") as lock:  # the plan made under the run's lock
+        result = prepare_sweep(study, out, yes=yes).run(cluster, progress=progress)
+    if lock.note is not None:
+        result = replace(result, notes=(lock.note,) + result.notes)
+    return result
 
 
 def compile_first(configs, cluster: Cluster) -> None:
@@ -452,16 +596,6 @@ def _frame(cell: Cell, result: SimulationResult, kinds: dict):
     return frame
 
 
-def _read_cell(out: Path, i: int):
-    import pandas as pd
-
-    try:
-        return pd.read_parquet(out / RUNS_DIR / _cell_file(i))
-    except Exception as exc:  # noqa: BLE001 - a damaged file is named
-        raise SweepError(f"{out / RUNS_DIR / _cell_file(i)}: cannot read it ({exc}); "
-                         f"delete it to run that cell again") from None
-
-
 def _cell_row(cell: Cell, frame, spec, kinds: dict) -> dict:
     row: dict[str, Any] = {"cell": cell.index}
     for axis, kind in kinds.items():
@@ -484,12 +618,72 @@ def _cells_frame(rows: dict):
     return pd.DataFrame([rows[i] for i in sorted(rows)])
 
 
+def _cells_bytes(rows: dict) -> bytes:
+    buffer = io.BytesIO()
+    _cells_frame(rows).to_parquet(buffer, index=False)
+    return buffer.getvalue()
+
+
 def _write_cells(out: Path, rows: dict) -> None:
+    """``cells.parquet`` of ``rows`` (removed if there are none)."""
     from ..output import write_files
 
     if not rows:
+        (out / CELLS_FILE).unlink(missing_ok=True)
         return
-    buffer = io.BytesIO()
-    _cells_frame(rows).to_parquet(buffer, index=False)
-    write_files(out, {CELLS_FILE: buffer.getvalue()})
+    write_files(out, {CELLS_FILE: _cells_bytes(rows)})
 
+
+def _settle_cells(out: Path, rows: dict, *, strict: bool = False) -> None:
+    """Write ``cells.parquet`` of the cells in place; if it cannot be written, remove it
+    (never stale), and raise the error if ``strict``."""
+    try:
+        _write_cells(out, rows)
+    except OSError:
+        try:
+            (out / CELLS_FILE).unlink(missing_ok=True)
+        except OSError:
+            pass
+        if strict:
+            raise
+
+
+def _start_files(out: Path, manifest: dict, rows: dict, checks: dict) -> None:
+    """At the start of a run: ``study.json``, ``cells.jsonl`` of the cell files that
+    passed their check and ``cells.parquet`` of them, as one set."""
+    from ..output import write_files
+
+    files = {MANIFEST: json.dumps(manifest, indent=1) + "\n",
+             CHECKSUMS: "".join(json.dumps(checks[i], sort_keys=True) + "\n"
+                                for i in sorted(checks))}
+    if rows:
+        files[CELLS_FILE] = _cells_bytes(rows)
+    try:
+        write_files(out, files)
+        if not rows:
+            (out / CELLS_FILE).unlink(missing_ok=True)
+    except OSError:
+        _settle_cells(out, {})  # (the old one may be stale)
+        raise
+
+
+def _append_checksum(out: Path, entry: dict) -> None:
+    """Add a cell's line to ``cells.jsonl`` (after its file is in place); if that fails,
+    the cell file is removed again (a cell file without its checksum would run again)."""
+    path = out / CHECKSUMS
+    line = (json.dumps(entry, sort_keys=True) + "\n").encode()
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        try:
+            if os.write(fd, line) != len(line):
+                raise OSError(28, os.strerror(28))
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        try:
+            (out / RUNS_DIR / entry["file"]).unlink(missing_ok=True)
+        except OSError:
+            pass
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise

@@ -193,6 +193,60 @@ def test_the_lock_is_released_on_an_interrupt_and_on_an_error(tmp_path, cli, stu
     assert LOCK_FILE not in os.listdir(out)
 
 
+def test_hostile_lock_files_are_one_line_or_taken_over(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    lock = out / LOCK_FILE
+    for content, note in (
+            ("garbage {", f"{out}: replaced an unreadable lock file ({lock})"),
+            (json.dumps({"pid": 10 ** 30, "host": HOST}),
+             f"{out}: took over the lock of agvsmc ? (pid {10 ** 30} on {HOST}, started ?), "
+             f"which no longer runs")):
+        lock.write_text(content)
+        with DirectoryLock(out, "sweep") as held:
+            assert held.note == note
+        assert os.listdir(out) == []
+    lock.write_text(json.dumps({"pid": 1, "host": HOST, "command": "\x1b[2Jx\n"}))
+    with pytest.raises(OutputDirectoryError) as exc:  # pid 1 runs: its word is taken
+        DirectoryLock(out, "sweep").acquire()
+    assert str(exc.value) == (
+        f"{out} is locked by agvsmc \\x1b[2Jx\\n (pid 1 on {HOST}, started ?), which still "
+        f"runs; if it is not an agvsmc command writing there, delete {lock}")
+    lock.unlink()
+    lock.mkdir()
+    with pytest.raises(OutputDirectoryError) as exc:
+        DirectoryLock(out, "sweep").acquire()
+    assert str(exc.value) == f"{lock}: cannot create the lock file (Is a directory)"
+    assert output._HELD == {}
+
+
+def test_hostile_checksum_lines_and_cell_files(tmp_path, study_file, in_process):
+    out = tmp_path / "out"
+    study = load_study(study_file)
+    run_sweep(study, out, cluster=in_process)
+    lines = (out / "cells.jsonl").read_text().splitlines()
+    good = json.loads(lines[0])
+    with open(out / "cells.jsonl", "a") as fh:
+        fh.write("x" * 10000 + "\n")                        # longer than any line of ours
+        fh.write("[" * 3000 + "]" * 3000 + "\n")             # nested too deeply
+        fh.write(json.dumps({**good, "bytes": True, "sha256": "0"}) + "\n")  # not ours
+        fh.write(json.dumps({**good, "study": "another"}) + "\n")
+        fh.write('{"cell": 1e400}\n\x00\xff\n')
+    plan = prepare_sweep(study, out)
+    assert (plan.done, plan.notes) == ({0, 1, 2, 3}, ())
+    (out / "runs" / "cell-000001.parquet").write_bytes(bytes(3 * 2 ** 20))
+    plan = prepare_sweep(study, out)
+    written = next(entry["bytes"] for entry in map(json.loads, lines) if entry["cell"] == 1)
+    assert plan.notes == (f"cell 1: runs/cell-000001.parquet failed its check ({3 * 2 ** 20} "
+                          f"bytes, where {written} were written); it runs again",)
+    (out / "runs" / "cell-000002.parquet").unlink()
+    (out / "runs" / "cell-000002.parquet").mkdir()
+    with pytest.raises(SweepError) as exc:
+        prepare_sweep(study, out)
+    assert str(exc.value) == (f"{out / 'runs' / 'cell-000002.parquet'} exists and is not a "
+                              f"regular file; remove it")
+
+
 @pytest.mark.parametrize("signum, code, message", [
     (signal.SIGINT, 130, "agvsmc: interrupted"), (signal.SIGTERM, 143, "agvsmc: terminated")])
 def test_a_signal_releases_the_lock(tmp_path, study_file, signum, code, message):

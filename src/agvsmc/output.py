@@ -410,7 +410,7 @@ def _alive(info: dict) -> bool:
         return False
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError):
         return False
     except OSError:  # (another user's process: it exists)
         pass
@@ -422,8 +422,13 @@ def _alive(info: dict) -> bool:
 def _describe(info: dict | None) -> str:
     if not info:
         return "another agvsmc command"
-    return (f"agvsmc {info.get('command', '?')} (pid {info.get('pid', '?')} on "
-            f"{info.get('host', '?')}, started {info.get('started', '?')})")
+
+    def shown(key: str) -> str:  # what a file says, printable and short
+        text = str(info.get(key, "?"))[:80]
+        return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+    return (f"agvsmc {shown('command')} (pid {shown('pid')} on {shown('host')}, started "
+            f"{shown('started')})")
 
 
 class DirectoryLock:
@@ -569,7 +574,9 @@ class DirectoryLock:
                 f"{self.directory} is locked by {_describe(info)}, on another host: agvsmc "
                 f"cannot tell whether it still runs; if it does not, delete {self.path}")
         if info.get("pid") != os.getpid() and _alive(info):  # (no flock, or not here)
-            raise self._busy(info)
+            raise OutputDirectoryError(
+                f"{self.directory} is locked by {_describe(info)}, which still runs; if it "
+                f"is not an agvsmc command writing there, delete {self.path}")
         return (f"{self.directory}: took over the lock of {_describe(info)}, which no "
                 f"longer runs")
 

@@ -48,8 +48,8 @@ __all__ = ["run_sweep", "prepare_sweep", "SweepPlan", "SweepResult", "SweepProgr
 RUNS_DIR = "runs"
 CELLS_FILE = "cells.parquet"
 MANIFEST = "study.json"
-#: One JSON line per cell file put in place: ``cell``, ``file``, ``rows``, ``sha256`` and
-#: the ``study`` digest of ``study.json``.
+#: One JSON line per cell file put in place: ``cell``, ``file``, ``rows``, ``bytes``,
+#: ``sha256`` and the ``study`` digest of ``study.json``.
 CHECKSUMS = "cells.jsonl"
 #: At most this many cells that failed their check are named one by one in the notes.
 NOTED_CELLS = 10
@@ -263,8 +263,11 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
     done = []
     if runs.is_dir():
         for i in range(manifest["cells"]):
-            if (runs / _cell_file(i)).is_file():
+            cell = runs / _cell_file(i)
+            if cell.is_file():
                 done.append(i)
+            elif cell.exists() or cell.is_symlink():
+                raise SweepError(f"{cell} exists and is not a regular file; remove it")
     return done
 
 
@@ -274,18 +277,25 @@ def _read_checksums(out: Path, digest: str) -> dict[int, dict]:
     entries: dict[int, dict] = {}
     try:
         with open(out / CHECKSUMS, "rb") as fh:
-            lines = fh.read().splitlines()
+            while line := fh.readline(_LINE):
+                if len(line) == _LINE and not line.endswith(b"\n"):  # not ours: skip it
+                    while (line := fh.readline(_LINE)) and not line.endswith(b"\n"):
+                        pass
+                    continue
+                try:
+                    entry = json.loads(line)
+                except (ValueError, RecursionError):
+                    continue
+                if (isinstance(entry, dict) and entry.get("study") == digest
+                        and all(type(entry.get(k)) is int for k in ("cell", "bytes"))
+                        and isinstance(entry.get("sha256"), str)):
+                    entries[entry["cell"]] = entry
     except OSError:
-        return entries
-    for line in lines:
-        try:
-            entry = json.loads(line)
-        except ValueError:
-            continue
-        if (isinstance(entry, dict) and entry.get("study") == digest
-                and isinstance(entry.get("cell"), int) and isinstance(entry.get("sha256"), str)):
-            entries[entry["cell"]] = entry
+        return {}
     return entries
+
+
+_LINE = 4096  # a line of cells.jsonl is about 250 bytes
 
 
 def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
@@ -294,7 +304,12 @@ def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
     import pandas as pd
 
     path = out / RUNS_DIR / _cell_file(cell.index)
+    if entry is None:
+        return None, "no checksum was recorded when it was written"
     try:
+        size = path.stat().st_size
+        if size > 2 * entry["bytes"] + 2 ** 20:  # not what was written: not read at all
+            return None, f"{size} bytes, where {entry['bytes']} were written"
         data = path.read_bytes()
     except OSError as exc:
         return None, f"cannot read it: {exc.strerror or exc}"
@@ -311,9 +326,7 @@ def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
         return None, f"its cell column says {wrong[0]}, expected {cell.index}"
     if not np.array_equal(frame["vehicle"].to_numpy(), np.arange(spec.runs)):
         return None, f"its vehicle ids are not 0 to {spec.runs - 1} in order"
-    if entry is None:
-        return None, "no checksum was recorded when it was written"
-    if entry.get("sha256") != hashlib.sha256(data).hexdigest():
+    if entry["sha256"] != hashlib.sha256(data).hexdigest():
         return None, "its sha256 is not the one recorded when it was written"
     try:
         return _cell_row(cell, frame, spec, kinds), None
@@ -444,7 +457,7 @@ class SweepPlan:
             frame.to_parquet(buffer, index=False)
             data = buffer.getvalue()
             entry = {"cell": cell.index, "file": _cell_file(cell.index), "rows": len(frame),
-                     "sha256": hashlib.sha256(data).hexdigest(),
+                     "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(),
                      "study": self.manifest["digest"]}
             staged = stage_files(out / RUNS_DIR, {_cell_file(cell.index): data})
             with _signals_held():  # the file and its checksum, or (on a failure) neither

@@ -196,6 +196,41 @@ def test_every_path_runs_the_same_estimator():
     assert np.max(np.abs(one.data[1] - one.data[0])) > 1e-6  # its own noise stream
 
 
+def test_fine_encoders_quantise_to_the_same_bits_in_python_and_compiled():
+    # the count x / step beyond int64 (encoders=1e19) or beyond the float range
+    # (encoders=1e308): the compiled floor was an int64 and wrapped, Python's overflowed
+    from agvsmc import _jit
+    from agvsmc.sensing.sensors import _quantise
+
+    fast = _jit.compiled_twin(_quantise)
+    for counts in (4096.0, 2.0 ** 32, 1e19, 1e300, 1e308):
+        step = 2.0 * math.pi / counts
+        for x in (0.0, 3.0, -3.0, 30.0, 1e6, -1e6, 2.0 ** 52 * step, 2.0 ** 63 * step,
+                  1e300):
+            q = x / step + 0.5
+            expected = step * math.floor(q) if math.isfinite(q) else x  # the exact count
+            assert _quantise(x, step) == expected, (counts, x)
+            assert fast(x, step) == expected, (counts, x)
+    assert _quantise(30.0, 2.0 * math.pi / 1e19) == 29.999999999999996
+    assert _quantise(30.0, 2.0 * math.pi / 1e308) == 30.0  # finer than the float: unchanged
+
+
+@pytest.mark.parametrize("counts", [1e19, 1e308])
+def test_fine_encoders_run_the_same_in_simulate_and_the_batch_engine(counts):
+    from agvsmc.sim import RunConfig, run_vehicles
+
+    ref = make_trajectory("sine")
+    sensors = Sensors(exact=False, encoder_counts=counts)
+    r = simulate(ref, duration=1.0, sensors=sensors, seed=11)
+    config = RunConfig(reference=ref, duration=1.0, sensors=sensors, runs=1)
+    batch = run_vehicles(config, np.zeros((1, 3)), np.asarray(VEHICLE.physical)[None, :],
+                         np.array([11]), record=1, decimate=1, threads=1, chunk=1)
+    assert np.array_equal(batch.data[0], r.data[0])
+    exact = simulate(ref, duration=1.0, sensors=Sensors(exact=False,
+                                                        encoder_counts=math.inf), seed=11)
+    assert np.max(np.abs(r.data[0] - exact.data[0])) < 1e-7  # as fine as no quantisation
+
+
 @pytest.mark.parametrize("kwargs,message", [
     (dict(encoder_counts=0), "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
     (dict(encoder_counts=-10), "sensors: encoder_counts must be >= 1 (inf admitted), got -10"),

@@ -281,10 +281,25 @@ def fix_taken(k: int, every: float) -> bool:
     return math.floor(k * every + 1e-9) > math.floor((k - 1) * every + 1e-9)
 
 
+#: Above this (2**52) a float is a whole number already: ``floor`` would change nothing.
+_WHOLE = 4503599627370496.0
+
+
 @_jit.twin
 def _quantise(x: float, step: float) -> float:
+    """``x`` rounded to a multiple of ``step`` (unchanged for a step of 0 or inf).
+
+    The count ``x / step`` is rounded as a float: a whole-number count beyond 2**52 is
+    kept as it is, and one beyond the float range (a step below ``x``'s resolution)
+    leaves ``x`` unquantised, so that the Python run and the compiled batch (whose
+    ``floor`` is an int64) give the same bits for any count.
+    """
     if step > 0.0 and step < math.inf:
-        return step * math.floor(x / step + 0.5)
+        q = x / step + 0.5
+        if abs(q) < _WHOLE:
+            return step * math.floor(q)
+        if abs(q) < math.inf:
+            return step * q
     return x
 
 

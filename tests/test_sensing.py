@@ -296,6 +296,63 @@ def test_malformed_command_line_forms_are_named(text, message):
     assert str(exc.value) == message
 
 
+BIG = Measurements(1e308, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("measurements,voltages,message", [
+    (None, (1e308, 1e308), "estimator: u_left must be in [-1e+09, 1e+09], got 1e+308"),
+    (None, (0.0, -2e9), "estimator: u_right must be in [-1e+09, 1e+09], got -2e+09"),
+    (BIG, (0.0, 0.0), ("estimator: measurements: phi_left must be in [-1e+09, 1e+09], "
+                       "got 1e+308")),
+    (BIG._replace(phi_left=0.0, gyro=-1e300), (0.0, 0.0),
+     "estimator: measurements: gyro must be in [-1e+09, 1e+09], got -1e+300"),
+    (BIG._replace(phi_left=0.0, torque_right=1e10), (0.0, 0.0),
+     "estimator: measurements: torque_right must be in [-1e+09, 1e+09], got 1e+10"),
+    (BIG._replace(phi_left=0.0, fix=True, fix_k=1, fix_y=1e308), (0.0, 0.0),
+     "estimator: measurements: fix_y must be in [-1e+09, 1e+09], got 1e+308"),
+    (BIG._replace(phi_left=0.0, fix="yes"), (0.0, 0.0),
+     "estimator: measurements: fix must be True or False, got 'yes'"),
+    (None, None, "estimator: applied_voltages must be (u_left, u_right), got None"),
+    (None, (1.0, 2.0, 3.0), ("estimator: applied_voltages must be (u_left, u_right), got 3 "
+                             "values")),
+    (None, "12", "estimator: applied_voltages must be (u_left, u_right), got '12'"),
+])
+def test_the_estimator_refuses_a_non_physical_input_and_stays_as_it_was(measurements,
+                                                                       voltages, message):
+    sensors = Sensors(exact=False, gyro=True, current=True, pose=True)
+    zero = Measurements(0.0, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
+    moving = zero._replace(phi_left=0.01, phi_right=0.012, gyro=0.1, fix=True, fix_k=1,
+                           fix_x=0.001)
+    est, clean = Estimator(sensors), Estimator(sensors)
+    for e in (est, clean):
+        e.update(0.0, zero, (0.0, 0.0))
+    before = (list(est._work), est._k, est._t, est._last_fix)
+    with pytest.raises(ParameterError) as exc:
+        est.update(1e-3, zero if measurements is None else measurements, voltages)
+    assert str(exc.value) == message
+    assert (est._work, est._k, est._t, est._last_fix) == before
+    # the next valid sample gives what it gives without the refused call
+    got = est.update(1e-3, moving, (3.0, 4.0))
+    assert got == clean.update(1e-3, moving, (3.0, 4.0))
+    assert all(math.isfinite(v) for v in got)
+
+
+def test_the_estimator_takes_readings_up_to_the_bound():
+    from agvsmc.sensing.estimator import MAX_READING
+
+    B = MAX_READING
+    est = Estimator(Sensors(exact=False, gyro=True, current=True, pose=True), x0=(B, -B, B))
+    m = Measurements(B, -B, B, -B, B, False, 0, B, -B, B)
+    for k in range(2000):
+        sign = (-1) ** k
+        out = est.update(k * 1e-3, m._replace(phi_left=sign * B, gyro=-sign * B,
+                                              fix=k % 50 == 1, fix_k=k), (sign * B, -B))
+    assert all(math.isfinite(v) for v in out)
+    with pytest.raises(ParameterError) as exc:
+        Estimator(Sensors(exact=False), x0=(0.0, 2e9, 0.0))
+    assert str(exc.value) == "estimator: x0.Y must be in [-1e+09, 1e+09], got 2e+09"
+
+
 def test_the_estimator_object_refuses_what_it_cannot_use():
     est = Estimator(Sensors(exact=False, pose=True))
     zero = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0, 0.0)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -38,18 +38,32 @@ from .. import _jit
 from ..errors import ParameterError
 from ..plant.discrete import DiscretePlant, plant_step
 from ..plant.vehicle import State, VehicleParams, model_coefficients
-from ..validation import Interval, Validated, check_instance, check_real, choice, param
+from ..validation import (
+    Interval,
+    Validated,
+    _show,
+    check_flag,
+    check_instance,
+    check_real,
+    choice,
+    param,
+)
 from .sensors import Measurements, Sensors, latency_samples
 
 __all__ = ["EstimatorTuning", "EstimatorDesign", "Estimator", "design_estimator",
            "estimator_start", "estimator_step", "channel_models", "buffer_size",
-           "kalman_gain"]
+           "kalman_gain", "MAX_READING"]
 
 _POSITIVE_STD = Interval(0.0, 1e9, low_open=True, high_open=False)
 _STD = Interval(0.0, 1e9, low_open=False, high_open=False)
 #: Smallest measurement standard deviation the filter assumes (an exact measurement
 #: still has rounding), in the measurement's unit.
 MIN_STD = 1e-9
+#: Largest magnitude :meth:`Estimator.update` takes of a measurement, a voltage or a start
+#: coordinate, in its SI unit (rad, rad/s, N m, m, V): far beyond any vehicle, and far
+#: below where the filter's arithmetic overflows into NaN (about 1e150).
+MAX_READING = 1e9
+_READING = Interval(-MAX_READING, MAX_READING, low_open=False, high_open=False)
 
 # layout of the work buffer
 _XV = 0         # speed channel: s, v, dv/dt, d_v
@@ -835,7 +849,7 @@ class Estimator:
             MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False), owner="estimator")
         if isinstance(x0, (str, bytes)) or not hasattr(x0, "__len__") or len(x0) != 3:
             raise ParameterError(f"estimator: x0 must be X,Y,THETA (3 numbers), got {x0!r}")
-        self.x0 = tuple(check_real(v, f"x0.{n}", owner="estimator")
+        self.x0 = tuple(check_real(v, f"x0.{n}", _READING, owner="estimator")
                         for v, n in zip(x0, ("X", "Y", "theta")))
         self.design = design_estimator(self.sensors, self.vehicle, self.rate_hz, tuning)
         self._work = [0.0] * buffer_size(self.design)
@@ -877,20 +891,18 @@ class Estimator:
         Raises
         ------
         ParameterError
-            A time that is not the next sample, a non-finite measurement or voltage, a
-            fix from the future, out of order or older than the buffer (the latency it
-            was designed for).
+            A time that is not the next sample; a measurement or voltage that is not a
+            finite real of magnitude at most :data:`MAX_READING` (1e9, SI units), a fix
+            flag that is not a ``bool``; a fix from the future, out of order or older
+            than the buffer (the latency it was designed for). The message names the
+            input, and the estimator is left as it was.
         """
         m = self._check(t, measurements)
+        u_l, u_r = _voltages(applied_voltages)
         if self._k < 0:
             out = estimator_start(self.design, self._work, self.x0[0], self.x0[1],
                                   self.x0[2], m)
         else:
-            if isinstance(applied_voltages, (str, bytes)) or len(applied_voltages) != 2:
-                raise ParameterError(f"estimator: applied_voltages must be (u_left, u_right), "
-                                     f"got {applied_voltages!r}")
-            u_l = check_real(applied_voltages[0], "u_left", owner="estimator")
-            u_r = check_real(applied_voltages[1], "u_right", owner="estimator")
             out = estimator_step(self.design, self._work, self._k + 1, m, u_l, u_r)
         self._k += 1
         self._t = float(t)
@@ -912,7 +924,9 @@ class Estimator:
         if self.sensors.current:
             names += ["torque_left", "torque_right"]
         for name in names:
-            check_real(getattr(m, name), name, owner="estimator: measurements")
+            check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
+        if type(m.fix) is not bool:  # numpy's bool: as a bool; "yes", 1: refused
+            m = m._replace(fix=check_flag(m.fix, "fix", owner="estimator: measurements"))
         if m.fix:
             if not self.sensors.pose:
                 raise ParameterError("estimator: measurements: a pose fix, but the sensors "
@@ -930,5 +944,21 @@ class Estimator:
                     f"the last fix fused and within the last {self.design.slots - 1} samples "
                     f"(this sample is {k})")
             for name in ("fix_x", "fix_y", "fix_theta"):
-                check_real(getattr(m, name), name, owner="estimator: measurements")
+                check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
         return m
+
+
+def _voltages(u) -> tuple[float, float]:
+    """``(u_left, u_right)`` as two floats within :data:`MAX_READING` (V)."""
+    try:
+        if isinstance(u, (str, bytes, Mapping)):
+            raise TypeError
+        u = list(u)
+    except TypeError:
+        raise ParameterError(f"estimator: applied_voltages must be (u_left, u_right), "
+                             f"got {_show(u)}") from None
+    if len(u) != 2:
+        raise ParameterError(f"estimator: applied_voltages must be (u_left, u_right), "
+                             f"got {len(u)} values")
+    return (check_real(u[0], "u_left", _READING, owner="estimator"),
+            check_real(u[1], "u_right", _READING, owner="estimator"))

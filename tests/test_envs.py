@@ -263,6 +263,69 @@ def test_invalid_arguments(kwargs, message):
         AGVTrackingEnv(**kwargs)
 
 
+@pytest.mark.parametrize("seed", [2 ** 63, 2 ** 64, 10 ** 30, np.uint64(2 ** 64 - 1)])
+def test_the_single_and_the_vector_env_take_the_same_seeds(seed):
+    # gymnasium's convention: any integer >= 0 (the vector env wanted seeds below 2**63)
+    env = AGVTrackingEnv(episode_duration=0.1, randomize_vehicle=0.1)
+    venv = AGVTrackingVectorEnv(2, episode_duration=0.1, randomize_vehicle=0.1,
+                                compiled=False)
+    obs, _ = venv.reset(seed=seed)
+    assert np.array_equal(obs[0], env.reset(seed=seed)[0])
+    assert np.array_equal(obs[1], env.reset(seed=int(seed) + 1)[0])
+    obs, _ = venv.reset(seed=[int(seed) + 1, None])
+    assert np.array_equal(obs[0], env.reset(seed=int(seed) + 1)[0])
+
+
+@pytest.mark.parametrize("seed,single,vector", [
+    (-1, "seed must be >= 0, got -1", "seed must be >= 0, got -1"),
+    (True, "seed must be an integer, got True",
+     "seed must be an integer >= 0, a sequence of them (or None) or None, got True"),
+    ("1", "seed must be an integer, got '1'",
+     "seed must be an integer >= 0, a sequence of them (or None) or None, got '1'"),
+    (1.0, "seed must be an integer, got 1.0",
+     "seed must be an integer >= 0, a sequence of them (or None) or None, got 1.0"),
+])
+def test_the_single_and_the_vector_env_refuse_the_same_seeds(seed, single, vector):
+    env = AGVTrackingEnv(episode_duration=0.1)
+    venv = AGVTrackingVectorEnv(2, episode_duration=0.1, compiled=False)
+    with pytest.raises(ParameterError) as exc:
+        env.reset(seed=seed)
+    assert str(exc.value) == single
+    with pytest.raises(ParameterError) as exc:
+        venv.reset(seed=seed)
+    assert str(exc.value) == vector
+    with pytest.raises(ParameterError) as exc:
+        venv.reset(seed=[0, seed])
+    assert str(exc.value) == single.replace("seed", "seed[1]", 1)
+
+
+@pytest.mark.parametrize("action,message", [
+    (["1", "2"], "must be numbers of shape {shape}, got {action!r}"),
+    ([True, False], "must be numbers of shape {shape}, got {action!r}"),
+    (np.array(["1.5", "2"]), "must be numbers of shape {shape}, got {action!r}"),
+    ([10 ** 400, 0], "must be finite"),
+    ([0, -(2 ** 1100)], "must be finite"),
+    (None, "must be numbers of shape {shape}, got None"),
+])
+def test_an_action_that_is_not_two_real_numbers_is_named(action, message):
+    env = AGVTrackingEnv(episode_duration=0.1)
+    env.reset(seed=0)
+    with pytest.raises(ParameterError) as exc:
+        env.step(action)
+    assert str(exc.value) == "action " + message.format(shape=(2,), action=action)
+    venv = AGVTrackingVectorEnv(1, episode_duration=0.1, compiled=False)
+    venv.reset(seed=0)
+    actions = None if action is None else [action]
+    with pytest.raises(ParameterError) as exc:
+        venv.step(actions)
+    assert str(exc.value) == "actions " + message.format(shape=(1, 2), action=actions)
+    # integers (of any size within the float range) and numpy floats are numbers
+    obs = env.step([2 ** 64, np.float32(1.0)])[0]
+    again = AGVTrackingEnv(episode_duration=0.1)
+    again.reset(seed=0)
+    assert np.array_equal(obs, again.step([float(2 ** 64), 1.0])[0])
+
+
 def test_invalid_actions_and_calls():
     env = AGVTrackingEnv(episode_duration=0.1)
     with pytest.raises(RuntimeError, match=r"^AGVTrackingEnv: call reset\(\) before step"):

@@ -40,8 +40,8 @@ from ..plant.discrete import DiscretePlant, plant_coefficients, plant_step, quad
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import (MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, State, VehicleParams,
                              model_coefficients)
-from ..validation import (NON_NEGATIVE, POSITIVE, Interval, check_flag, check_instance,
-                          check_real)
+from ..validation import (NON_NEGATIVE, POSITIVE, Interval, _show, check_flag,
+                          check_instance, check_int, check_real)
 
 __all__ = ["AGVTrackingEnv", "TrackingSpec", "observation_names", "STATUS_NAMES",
            "DEFAULT_RATE_HZ", "DEFAULT_DURATION", "OBS_LIMIT", "MAX_PREVIEW",
@@ -471,16 +471,36 @@ class _Setup:
                 f"u = ({u[0]:+.2f}, {u[1]:+.2f}) V")
 
 
+#: Seeds of :meth:`AGVTrackingEnv.reset` and the vector environment's: gymnasium's
+#: convention, any integer >= 0 (``numpy`` integers too; not ``bool``).
+SEED = Interval(0, math.inf, low_open=False)
+
+
+def check_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as an ``int`` >= 0, or None (:data:`SEED`); ParameterError otherwise."""
+    return None if seed is None else check_int(seed, name, SEED)
+
+
 def _check_action(action, u_shape: tuple, name: str) -> np.ndarray:
+    """``action`` as float64 numbers of shape ``u_shape``: real numbers only (not strings,
+    ``bool`` or complex), finite (an integer beyond the float range is not)."""
     if np.iscomplexobj(action):
         raise ParameterError(f"{name} must be real numbers, got a complex array")
     try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
+        raw = np.asarray(action)
+    except (TypeError, ValueError, OverflowError):
+        raw = None
+    if raw is None or raw.dtype.kind not in "iufO" or raw.dtype.kind == "O" and not all(
+            isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+            for v in raw.flat):
         raise ParameterError(f"{name} must be numbers of shape {u_shape}, got "
-                             f"{action!r}") from None
-    if a.shape != u_shape:
-        raise ParameterError(f"{name} must have shape {u_shape}, got {a.shape}")
+                             f"{_show(action)}")
+    if raw.shape != u_shape:
+        raise ParameterError(f"{name} must have shape {u_shape}, got {raw.shape}")
+    try:
+        a = raw.astype(np.float64)
+    except OverflowError:  # an integer beyond the float range
+        raise ParameterError(f"{name} must be finite") from None
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name} must be finite")
     return a
@@ -659,7 +679,7 @@ class AGVTrackingEnv(_SetupView, gym.Env):
         Parameters
         ----------
         seed : int, optional
-            Seeds :attr:`np_random` (default: continue its stream).
+            Seeds :attr:`np_random`: any integer >= 0 (default: continue its stream).
         options : dict, optional
             None or empty (no options are defined).
 
@@ -669,7 +689,7 @@ class AGVTrackingEnv(_SetupView, gym.Env):
         info : dict
             ``t`` (s), ``state``, ``vehicle``.
         """
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         if options is not None and not isinstance(options, Mapping):
             raise ParameterError(f"options must be a dict or None, got {options!r}")
         if options:

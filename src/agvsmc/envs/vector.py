@@ -35,7 +35,7 @@ from ..validation import Interval, check_flag, check_int
 from .tracking import (_ENV_FUNCTIONS, DEFAULT_RATE_HZ, ENV_STATUS_CONTROL,
                        ENV_STATUS_OK, _check_action, _env_advance, _env_control,
                        _env_discretise, _env_observe, _env_plant, _python_step, _Setup,
-                       _SetupView)
+                       _SetupView, check_seed)
 
 __all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS", "MAX_BYTES"]
 
@@ -43,7 +43,6 @@ __all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS", "MAX_BYTES"]
 MAX_ENVS = 1_000_000
 #: Most memory the state of one vector environment may take, bytes.
 MAX_BYTES = 4 * 2 ** 30
-_SEED = Interval(0, 2 ** 63, low_open=False)
 
 
 def _vector_step(spec, design, memory0, memories, state, k, base, voltages, coef, nodes,
@@ -277,7 +276,9 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         seed : int or sequence of int or None, optional
             ``s``: sub-environment ``i`` is seeded with ``s + i``; a sequence gives each
             its seed (None: continue its stream); None continues every stream (a
-            sub-environment never seeded gets a random seed).
+            sub-environment never seeded gets a random seed). Seeds are integers >= 0,
+            of any size, as for :class:`~agvsmc.envs.AGVTrackingEnv` (gymnasium's
+            convention).
         options : dict, optional
             ``reset_mask``: a boolean array of shape ``(num_envs,)``, the
             sub-environments to reset (the others are left as they are).
@@ -307,7 +308,7 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         if seed is None:
             seeds = [None] * N
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            first = check_int(seed, "seed", _SEED)
+            first = check_seed(seed)
             seeds = [first + i for i in range(N)]
             super().reset(seed=first)
         else:
@@ -317,8 +318,7 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
             if len(seed) != N:
                 raise ParameterError(f"seed: a sequence of seeds must have num_envs = {N} "
                                      f"entries, got {len(seed)}")
-            seeds = [None if v is None else check_int(v, f"seed[{i}]", _SEED)
-                     for i, v in enumerate(seed)]
+            seeds = [check_seed(v, f"seed[{i}]") for i, v in enumerate(seed)]
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]

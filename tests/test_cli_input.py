@@ -100,6 +100,37 @@ def test_json_to_a_full_disk_is_an_error_and_writes_nothing(tmp_path):
     assert not out.exists() or not any(out.iterdir())
 
 
+@pytest.mark.parametrize("extra", [[], ["--json"]])
+def test_a_closed_stdout_runs_and_writes_the_files(tmp_path, extra):
+    # `agvsmc simulate ... >&-`: file descriptor 1 closed (not /dev/null), so that Python's
+    # sys.stdout is None (was: AttributeError 'NoneType' object has no attribute 'write')
+    out = tmp_path / "o"
+    argv = [*_exe(), "simulate", "--trajectory", "line", "--duration", "0.1", "--out",
+            str(out), *extra]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run(argv, stderr=subprocess.PIPE, text=True, timeout=120, env=env,
+                          preexec_fn=lambda: os.close(1), check=False)
+    assert proc.returncode == 0
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv",
+                                                     "tracking.png"]
+    again = subprocess.run([*argv[:-1 - len(extra)], str(tmp_path / "p"), *extra],
+                           capture_output=True, text=True, timeout=120, env=env, check=False)
+    assert again.returncode == 0 and again.stdout
+    assert proc.stderr == again.stderr  # the warnings, on stderr as always
+    assert (out / "summary.json").read_text() == (tmp_path / "p" / "summary.json").read_text()
+    assert (out / "timeseries.csv").read_bytes() == (tmp_path / "p" / "timeseries.csv"
+                                                     ).read_bytes()
+
+
+def test_a_closed_stdout_and_stderr_still_give_the_exit_code(tmp_path):
+    proc = subprocess.run([*_exe(), "simulate", "--trajectory", "line", "--duration", "-1",
+                           "--out", str(tmp_path / "o")], timeout=120,
+                          env={**os.environ, "MPLBACKEND": "Agg"},
+                          preexec_fn=lambda: (os.close(1), os.close(2)), check=False)
+    assert proc.returncode == 2
+    assert not (tmp_path / "o").exists()
+
+
 def _interrupt(argv, sig, tmp_path, wait):
     """Start ``agvsmc argv``, send ``sig`` after ``wait`` s; (code, stderr, seconds to end)."""
     proc = subprocess.Popen([*_exe(), *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -935,7 +935,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ["MPLCONFIGDIR"] = os.path.join(os.environ["AGVSMC_CACHE_DIR"], "matplotlib")
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    streams = sys.stdout, sys.stderr
     try:
+        _open_closed_streams()
         parser = build_parser()
         with warnings.catch_warnings():
             # numpy/matplotlib warnings on extreme values are not errors of the user's
@@ -949,8 +951,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("agvsmc: terminated", file=sys.stderr)
         return 143
     finally:
+        sys.stdout, sys.stderr = streams
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _open_closed_streams() -> None:
+    """A closed standard output or error (``>&-``) as ``/dev/null``: the command runs and
+    writes its files, printing nothing there. The descriptor is opened too, so that no file
+    the command opens takes its number (and a worker process's output)."""
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        if getattr(sys, name) is not None:
+            continue
+        try:
+            os.fstat(fd)
+        except OSError:  # closed: take the number with /dev/null
+            null = os.open(os.devnull, os.O_WRONLY)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115
 
 
 def _one_line(message) -> str:

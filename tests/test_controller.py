@@ -139,7 +139,7 @@ def test_voltages_are_clipped():
                 "domega_dt), got '1234567'"),
     (dict.fromkeys("abcdefg", 0.0), "state must be a sequence of 7 numbers (X, Y, theta, v, "
                                     "dv_dt, omega, domega_dt), got {'a': 0.0, 'b': 0.0, 'c': "
-                                    "0.0, 'd': 0.0, 'e': 0.0, 'f': 0..."),
+                                    "0.0, 'd': 0.0, 'e': 0.0, 'f': 0.0, 'g': 0.0}"),
     (True, "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
            "got True"),
     ((0.0, 0.0, 1j, 0.0, 0.0, 0.0, 0.0), "state entry theta must be a number, got 1j"),
@@ -273,10 +273,12 @@ def test_numbers_beyond_the_float_range_are_refused_by_name():
     ctrl = SMCController(make_trajectory("sine"))
     with pytest.raises(ParameterError) as exc:
         ctrl.step(10 ** 400, (0.0,) * 7)
-    assert str(exc.value) == "t must be finite, got " + "1" + "0" * 56 + "..."
+    assert str(exc.value) == ("t must be finite, got " + "1" + "0" * 79
+                              + "... (401 characters)")
     with pytest.raises(ParameterError) as exc:
         ctrl.step(0.0, (0.0, 10 ** 400, 0.0, 0.0, 0.0, 0.0, 0.0))
-    assert str(exc.value) == "state entry Y must be finite, got " + "1" + "0" * 56 + "..."
+    assert str(exc.value) == ("state entry Y must be finite, got " + "1" + "0" * 79
+                              + "... (401 characters)")
 
 
 class _ShortPath:

@@ -68,8 +68,8 @@ HOSTILE = [
     ("(t+1)**101", HIGH.format("(t+1)**101", 101)),
     ("(e**999999)**(999999*log(3*t))", "'(e**999999)**(999999*log(3*t))' is not finite in "
                                        "double precision"),
-    ("*".join(["999999"] * 58) + "*t", "'999999*999999*999999*999999...' is not finite in "
-                                       "double precision"),
+    ("*".join(["999999"] * 58) + "*t", "'999999*999999*999999*999999*99'... (407 characters) "
+                                       "is not finite in double precision"),
     ("1e-300*1e-300*t", "'1e-300*1e-300*t' needs numbers beyond double precision"),
     ("+".join(["t*t*t*t*t*t*t*t*t"] * 25), "too many operations (224; the limit is 200)"),
 ]

@@ -23,7 +23,7 @@ from typing import Sequence
 from . import __version__
 from .errors import AgvsmcError, NumericalError
 from .laws import LAWS, make_law
-from .validation import parse_number
+from .validation import echo, parse_number
 
 __all__ = ["main", "build_parser"]
 
@@ -973,9 +973,15 @@ def _open_closed_streams() -> None:
         setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115
 
 
+#: Longest message line the command prints (a last guard: messages cut what they echo).
+MAX_MESSAGE = 1000
+
+
 def _one_line(message) -> str:
-    """A message as one line: a name or path with a line break in it cannot spoof more."""
-    return str(message).replace("\r", "\\r").replace("\n", "\\n")
+    """A message as one line of at most :data:`MAX_MESSAGE` characters, control characters
+    escaped: a name or path with a line break or an ANSI escape in it cannot spoof more
+    lines or rewrite the terminal."""
+    return echo(str(message), quote=False, limit=MAX_MESSAGE)
 
 
 def _given(parser: argparse.ArgumentParser, args, argv: list) -> set:
@@ -1012,7 +1018,7 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"agvsmc: error: cannot write output: {exc}", file=sys.stderr)
+        print(f"agvsmc: error: cannot write output: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

@@ -33,7 +33,8 @@ from .errors import ParameterError
 
 __all__ = ["Interval", "POSITIVE", "NON_NEGATIVE", "GREATER_THAN_ONE", "OPEN_UNIT",
            "param", "integer", "choice", "flag", "record", "vector", "check_real",
-           "check_int", "check_flag", "check_instance", "parse_number", "Validated"]
+           "check_int", "check_flag", "check_instance", "parse_number", "Validated", "echo",
+           "ECHO_LIMIT"]
 
 
 @dataclass(frozen=True)
@@ -394,9 +395,47 @@ def _article(what: str) -> str:
     return ("an " if what[:1].lower() in "aeiou" else "a ") + what
 
 
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+#: Most characters of a value an error message echoes (then ``... (N characters)``).
+ECHO_LIMIT = 80
+
+
+def echo(value: Any, *, quote: bool = True, limit: int = ECHO_LIMIT) -> str:
+    """A value the user gave, as an error message shows it: its ``repr`` (or, with
+    ``quote=False``, a string as it is: a file name), control characters escaped (an ANSI
+    escape or a line break in a file name cannot rewrite the user's screen or spoof a
+    line) and cut to ``limit`` characters, with its length: ``'abc'... (1000000
+    characters)``.
+
+    Parameters
+    ----------
+    value : object
+        The value.
+    quote : bool
+        Show a string's ``repr`` (default) rather than the string.
+    limit : int
+        Most characters shown of it (a string's quotes not counted).
+
+    Returns
+    -------
+    str
+    """
+    quoted = quote and isinstance(value, str)
+    text = repr(value) if quote or not isinstance(value, str) else value
+    q = text[0] if quoted else ""
+    body = text[1:-1] if quoted else text
+    out = []
+    used = 0
+    for ch in body:
+        if used >= limit:
+            n = len(value) if isinstance(value, str) else len(text)
+            return f"{q}{''.join(out)}{q}... ({n} characters)"
+        piece = ch if ch.isprintable() else repr(ch)[1:-1]
+        out.append(piece)
+        used += len(piece)
+    return f"{q}{''.join(out)}{q}"
+
+
+_show = echo
 
 
 @functools.cache
@@ -564,11 +603,12 @@ def check_input_file(name: str, *, limit: int, error: type, empty: str) -> None:
 
     if not name.strip():
         raise error(empty)
+    shown = echo(name, quote=False)
     try:
         if not os.path.isfile(name):
-            raise error(f"{name!r}: not a regular file" if os.path.exists(name)
-                        else f"{name}: cannot read (No such file or directory)")
+            raise error(f"{echo(name)}: not a regular file" if os.path.exists(name)
+                        else f"{shown}: cannot read (No such file or directory)")
         if os.path.getsize(name) > limit:
-            raise error(f"{name}: larger than {limit} bytes")
+            raise error(f"{shown}: larger than {limit} bytes")
     except OSError as exc:
-        raise error(f"{name}: cannot read ({exc.strerror or exc})") from None
+        raise error(f"{shown}: cannot read ({exc.strerror or exc})") from None

@@ -36,6 +36,7 @@ from ..paths.base import NO_HEADING
 from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
 from ..validation import Interval, check_instance, check_real
+from ..validation import echo as _short
 
 __all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS", "CONTROLLER_ALIASES",
            "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
@@ -116,11 +117,6 @@ def check_state(state: Any) -> State:
             raise ParameterError(f"state entry {name} must be finite, got {_short(value)}")
         out.append(x)
     return State(*out)
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _show(state: Sequence[float]) -> str:

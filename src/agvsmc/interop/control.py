@@ -55,6 +55,7 @@ from ..plant.discrete import DiscretePlant, plant_step
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams, linear_model
 from ..validation import POSITIVE, check_instance, check_real
+from ..validation import echo as _show
 
 __all__ = ["DRIVE_STATES", "VOLTAGES", "LOADS", "SIGNALS", "drive_ss", "drive_ss_discrete",
            "plant_system", "controller_system", "closed_loop", "initial_state",
@@ -73,11 +74,6 @@ SIGNALS = ControlOutput._fields
 #: Kernel results remembered per controller block (python-control evaluates the output
 #: several times per sample while it resolves the interconnection, then the update).
 _CACHE_SIZE = 8
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _vehicle(vehicle: Any, name: str = "vehicle") -> VehicleParams:

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..validation import Interval, Validated, param
+from ..validation import echo as _short
 
 __all__ = ["Reference", "Setpoint", "is_setpoint", "check_reference", "sample_reference",
            "reference_at", "reference_row", "reference_name", "describe_reference", "ORDER",
@@ -145,11 +146,6 @@ def check_reference(reference: Any) -> Any:
         raise ParameterError(f"reference must be a path with a derivatives(t) method or a "
                              f"Setpoint, got {_short(reference)}")
     return reference
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def reference_name(reference: Any) -> str:

@@ -68,6 +68,7 @@ import time
 from typing import Any
 
 from ..errors import ParameterError
+from ..validation import echo
 
 __all__ = ["ExpressionError", "parse_expression", "derivatives", "MAX_LENGTH",
            "FUNCTIONS", "MAX_DEPTH", "MAX_OPERATIONS", "MAX_EXP_DEPTH", "MAX_CALL_DEPTH",
@@ -238,14 +239,11 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
     inert = _inert_functions()
 
     def token(node: ast.AST) -> str:
-        seg = ast.get_source_segment(text.strip(), node) or _describe(node)
-        if len(seg) > 30:
-            seg = seg[:27] + "..."
-        return seg
+        return echo(ast.get_source_segment(text.strip(), node) or _describe(node), limit=30)
 
     def reject(node: ast.AST, what: str) -> ExpressionError:
         col = getattr(node, "col_offset", 0) + 1 + offset
-        return ExpressionError(f"{name}: {what} {token(node)!r} at column {col} is not "
+        return ExpressionError(f"{name}: {what} {token(node)} at column {col} is not "
                                f"allowed (use numbers, t, pi, e, + - * / ** and "
                                f"{', '.join(FUNCTIONS)})")
 
@@ -281,7 +279,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
                 hint = " ('^' is not a power: use '**')" if isinstance(node.op, ast.BitXor) else ""
                 raise ExpressionError(
                     f"{name}: operator {type(node.op).__name__} at column "
-                    f"{node.col_offset + 1 + offset} in {token(node)!r} is not allowed{hint}")
+                    f"{node.col_offset + 1 + offset} in {token(node)} is not allowed{hint}")
             operations += 1
             lt, le, lc = check(node.left, depth + 1)
             rt, re_, rc = check(node.right, depth + 1)
@@ -313,13 +311,13 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
                               f"of calls on t; the limit is {MAX_CALL_DEPTH})")
 
     # -- pass 2: build the sympy expression, keeping exact arithmetic cheap -----------
-    whole = text.strip() if len(text.strip()) <= 30 else text.strip()[:27] + "..."
+    whole = echo(text.strip(), limit=30)
 
     def not_finite() -> ExpressionError:
-        return ExpressionError(f"{name}: {whole!r} is not finite in double precision")
+        return ExpressionError(f"{name}: {whole} is not finite in double precision")
 
     def too_high(node: ast.AST, exponent) -> ExpressionError:
-        return ExpressionError(f"{name}: power too high in {token(node)!r} (exponent "
+        return ExpressionError(f"{name}: power too high in {token(node)} (exponent "
                                f"{_number(exponent)}; the limit is {MAX_EXPONENT} unless "
                                f"base and exponent are numbers)")
 
@@ -337,14 +335,14 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             except OverflowError:
                 raise not_finite() from None
             if max(p.bit_length(), q.bit_length()) > MAX_BITS:
-                raise ExpressionError(f"{name}: {whole!r} needs numbers beyond "
+                raise ExpressionError(f"{name}: {whole} needs numbers beyond "
                                       f"double precision")
         elif e.is_Float:
             value = float(e)
             if not math.isfinite(value):
                 raise not_finite()
             if value == 0 and e != 0:  # an underflow that sympy keeps, e.g. 1e-300*1e-300
-                raise ExpressionError(f"{name}: {whole!r} needs numbers beyond "
+                raise ExpressionError(f"{name}: {whole} needs numbers beyond "
                                       f"double precision")
         elif e.is_Number or e is sp.zoo:  # nan, oo, 1/0
             raise not_finite()
@@ -389,7 +387,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             return value
         if value.is_Number or value.has(sp.zoo):
             raise not_finite()
-        raise ExpressionError(f"{name}: {token(node)!r} at column "
+        raise ExpressionError(f"{name}: {token(node)} at column "
                               f"{node.col_offset + 1 + offset} is not a real number")
 
     def build(node: ast.AST):
@@ -439,7 +437,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
         raise
     except (ArithmeticError, TypeError, ValueError, RecursionError):
         # sympy's own arithmetic giving up on a pathological constant
-        raise ExpressionError(f"{name}: {whole!r} cannot be evaluated") from None
+        raise ExpressionError(f"{name}: {whole} cannot be evaluated") from None
     audit(expr, tree)
     if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
         raise not_finite()

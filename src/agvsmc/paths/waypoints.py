@@ -37,7 +37,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 
 from ..errors import ParameterError
-from ..validation import check_input_file
+from ..validation import check_input_file, echo
 from .base import ORDER, _short
 
 __all__ = ["WaypointPath", "WaypointError", "from_waypoints", "read_waypoints",
@@ -525,7 +525,7 @@ MAX_COORDINATE = 1e7
 
 def _positive(name: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise WaypointError(f"{name} must be a number, got {value!r}")
+        raise WaypointError(f"{name} must be a number, got {_short(value)}")
     value = float(value)
     if not math.isfinite(value) or value <= 0.0:
         raise WaypointError(f"{name} must be positive and finite, got {value:g}")
@@ -558,7 +558,7 @@ def _dwells(dwell, n: int, where: str) -> np.ndarray:
 
 def _dwell_value(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise WaypointError(f"{name} must be a number of seconds, got {value!r}")
+        raise WaypointError(f"{name} must be a number of seconds, got {_short(value)}")
     value = float(value)
     if not (math.isfinite(value) and 0.0 <= value <= MAX_DWELL):
         raise WaypointError(f"{name} must be in [0, {MAX_DWELL:g}] s, got {value:g}")
@@ -570,7 +570,7 @@ def _directions(direction, m: int, where: str) -> np.ndarray:
     def code(value, name):
         if isinstance(value, str) and value.strip().lower() in ("forward", "reverse"):
             return 1 if value.strip().lower() == "forward" else -1
-        raise WaypointError(f"{name} must be 'forward' or 'reverse', got {value!r}")
+        raise WaypointError(f"{name} must be 'forward' or 'reverse', got {_short(value)}")
 
     if isinstance(direction, str):
         return np.full(m, code(direction, "direction"), dtype=int)
@@ -744,7 +744,7 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
         route does not stop, a limit that is not positive and finite, a dwell that is
         negative or on the last waypoint, or a direction other than forward and reverse.
     """
-    where = source or name
+    where = echo(source or name, quote=False)
     try:
         pts = np.array(points, dtype=float)
     except (TypeError, ValueError):
@@ -880,10 +880,11 @@ def _read_rows(name: str) -> _Table:
     """The columns of a waypoint file, checked, with the file line of each waypoint."""
     check_input_file(name, limit=MAX_CSV_BYTES, error=WaypointError,
                      empty="waypoints: the file name is empty")
+    shown = echo(name, quote=False)  # in messages: escaped, cut
     try:
         handle = open(name, newline="", encoding="utf-8-sig")  # a BOM (Excel) is fine
     except OSError as exc:
-        raise WaypointError(f"{name}: cannot read ({exc.strerror or exc})") from None
+        raise WaypointError(f"{shown}: cannot read ({exc.strerror or exc})") from None
     rows, speeds, dwells, dirs = [], [], [], []
     with handle:
         reader = csv.reader(handle)
@@ -898,52 +899,52 @@ def _read_rows(name: str) -> _Table:
                     header = [h.strip().lower() for h in record]
                     for col in _COLUMNS:
                         if header.count(col) > 1:
-                            raise WaypointError(f"{name}: line {line}: column {col!r} appears "
+                            raise WaypointError(f"{shown}: line {line}: column {col!r} appears "
                                                 f"twice")
                     for col in ("x", "y"):
                         if col not in header:
                             hint = next((f"; the columns must be separated by commas, not "
                                          f"{sep!r}" for sep in (";", "\t", "|")
                                          if len(header) == 1 and sep in header[0]), "")
-                            raise WaypointError(f"{name}: line {line}: missing column {col!r} "
+                            raise WaypointError(f"{shown}: line {line}: missing column {col!r} "
                                                 f"(the header must name x and y{hint})")
                     unknown = [h for h in header if h and h not in _COLUMNS]
                     if unknown:
-                        raise WaypointError(f"{name}: line {line}: unknown column "
+                        raise WaypointError(f"{shown}: line {line}: unknown column "
                                             f"{_short(unknown[0])}; the columns are "
                                             f"{', '.join(_COLUMNS)}")
                     where = {col: header.index(col) if col in header else None
                              for col in _COLUMNS}
                     continue
                 if len(rows) >= MAX_WAYPOINTS:
-                    raise WaypointError(f"{name}: more than {MAX_WAYPOINTS} waypoints")
+                    raise WaypointError(f"{shown}: more than {MAX_WAYPOINTS} waypoints")
                 if len(record) > len(header):
-                    raise WaypointError(f"{name}: line {line}: {len(record)} fields, the header "
+                    raise WaypointError(f"{shown}: line {line}: {len(record)} fields, the header "
                                         f"has {len(header)}")
                 values = {}
                 for col, j in where.items():
                     if j is None:
                         continue
                     text = record[j].strip() if j < len(record) else ""
-                    values[col] = _cell(name, line, col, text)
+                    values[col] = _cell(shown, line, col, text)
                 rows.append((values["x"], values["y"], line))
                 speeds.append(values.get("v_max", math.nan))
                 dwells.append(values.get("dwell", 0.0))
                 dirs.append(values.get("direction", "forward"))
         except csv.Error as exc:
-            raise WaypointError(f"{name}: line {reader.line_num}: {exc}") from None
+            raise WaypointError(f"{shown}: line {reader.line_num}: {exc}") from None
         except UnicodeDecodeError:
-            raise WaypointError(f"{name}: not a UTF-8 text file") from None
+            raise WaypointError(f"{shown}: not a UTF-8 text file") from None
     if header is None:
-        raise WaypointError(f"{name}: empty (a header x,y and at least 2 waypoints)")
+        raise WaypointError(f"{shown}: empty (a header x,y and at least 2 waypoints)")
     if len(rows) < 2:
-        raise WaypointError(f"{name}: a route needs at least 2 waypoints, got {len(rows)}")
+        raise WaypointError(f"{shown}: a route needs at least 2 waypoints, got {len(rows)}")
     for (xa, ya, _), (xb, yb, line) in zip(rows, rows[1:]):
         if math.hypot(xb - xa, yb - ya) < _MIN_SEGMENT:
-            raise WaypointError(f"{name}: line {line}: repeats the waypoint before it "
+            raise WaypointError(f"{shown}: line {line}: repeats the waypoint before it "
                                 f"({xb:g}, {yb:g})")
     if dwells[-1] != 0.0:
-        raise WaypointError(f"{name}: line {rows[-1][2]}, column dwell: the last waypoint "
+        raise WaypointError(f"{shown}: line {rows[-1][2]}, column dwell: the last waypoint "
                             f"ends the route at rest (the run's duration sets how long it "
                             f"holds), so its dwell must be 0 or empty, got {dwells[-1]:g}")
     points = np.array([(x, y) for x, y, _ in rows])
@@ -971,21 +972,21 @@ def _cell(name: str, line: int, col: str, text: str):
     if col in ("x", "y"):
         if math.isfinite(value) and abs(value) > MAX_COORDINATE:
             raise WaypointError(f"{name}: line {line}, column {col}: beyond "
-                                f"{MAX_COORDINATE:g} m, got {text!r}")
+                                f"{MAX_COORDINATE:g} m, got {_short(text)}")
         if not math.isfinite(value):
             raise WaypointError(f"{name}: line {line}, column {col}: must be finite, got "
-                                f"{text!r}")
+                                f"{_short(text)}")
     elif col == "v_max":
         if not math.isfinite(value) or value <= 0.0:
             raise WaypointError(f"{name}: line {line}, column v_max: must be positive and "
-                                f"finite, got {text!r}")
+                                f"finite, got {_short(text)}")
         low, high = LIMIT_RANGES["v_max"]
         if not low <= value <= high:
             raise WaypointError(f"{name}: line {line}, column v_max: must be in "
-                                f"[{low:g}, {high:g}], got {text!r}")
+                                f"[{low:g}, {high:g}], got {_short(text)}")
     elif not (math.isfinite(value) and 0.0 <= value <= MAX_DWELL):
         raise WaypointError(f"{name}: line {line}, column dwell: must be in "
-                            f"[0, {MAX_DWELL:g}] s, got {text!r}")
+                            f"[0, {MAX_DWELL:g}] s, got {_short(text)}")
     return value
 
 

@@ -14,7 +14,7 @@ import re
 from typing import Any
 
 from ..errors import ParameterError
-from ..validation import check_input_file
+from ..validation import check_input_file, echo
 from .config import RunConfig
 
 __all__ = ["ConfigFileError", "load_config", "load_output", "dump_toml", "OUTPUT_KEYS",
@@ -52,27 +52,28 @@ def _read(name: str):
 
     check_input_file(name, limit=MAX_CONFIG_BYTES, error=ConfigFileError,
                      empty="--config: the file name is empty")
+    shown = echo(name, quote=False)  # in messages: escaped, cut
     try:
         with open(name, "rb") as handle:  # read at most the limit, whatever the file does
             raw = handle.read(MAX_CONFIG_BYTES + 1)
         if len(raw) > MAX_CONFIG_BYTES:
-            raise ConfigFileError(f"{name}: larger than {MAX_CONFIG_BYTES} bytes")
+            raise ConfigFileError(f"{shown}: larger than {MAX_CONFIG_BYTES} bytes")
         text = raw.decode("utf-8-sig")  # a byte-order mark is fine
     except OSError as exc:
-        raise ConfigFileError(f"{name}: cannot read ({exc.strerror or exc})") from None
+        raise ConfigFileError(f"{shown}: cannot read ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
-        raise ConfigFileError(f"{name}: not a UTF-8 text file") from None
+        raise ConfigFileError(f"{shown}: not a UTF-8 text file") from None
     is_json = name.lower().endswith(".json")
     try:
         data: Any = json.loads(text) if is_json else tomllib.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigFileError(f"{name}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
+        raise ConfigFileError(f"{shown}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigFileError(f"{name}: invalid TOML: {exc}") from None
+        raise ConfigFileError(f"{shown}: invalid TOML: {exc}") from None
     except RecursionError:
-        raise ConfigFileError(f"{name}: nested too deeply") from None
+        raise ConfigFileError(f"{shown}: nested too deeply") from None
     except ValueError as exc:  # e.g. an integer of thousands of digits
-        raise ConfigFileError(f"{name}: a value cannot be read ({exc})") from None
+        raise ConfigFileError(f"{shown}: a value cannot be read ({exc})") from None
     if is_json and isinstance(data, dict) and "config" in data:
         data = data["config"]
     return data, text, is_json
@@ -102,21 +103,22 @@ def load_output(path: str | os.PathLike) -> dict:
         An unknown key or a value of the wrong type (named, with its line).
     """
     name = os.fspath(path)
+    shown = echo(name, quote=False)
     data, text, is_json = _read(name)
     table = data.get("output", {}) if isinstance(data, dict) and not is_json else {}
     if not isinstance(table, dict):
-        raise ConfigFileError(f"{name}: line {_line_of(text, 'output')}: output must be a "
+        raise ConfigFileError(f"{shown}: line {_line_of(text, 'output')}: output must be a "
                               f"table")
     for key, value in table.items():
         kind = OUTPUT_KEYS.get(key)
-        where = f"{name}: line {_line_of(text, key)}: output"
+        where = f"{shown}: line {_line_of(text, key)}: output"
         if kind is None:
-            raise ConfigFileError(f"{where}: unknown key {key!r}; choose from "
+            raise ConfigFileError(f"{where}: unknown key {echo(key)}; choose from "
                                   f"{', '.join(OUTPUT_KEYS)}")
         if not isinstance(value, kind) or (kind is str and not value.strip()):
             raise ConfigFileError(f"{where}: {key} must be "
                                   f"{'true or false' if kind is bool else 'a directory name'}"
-                                  f", got {value!r}")
+                                  f", got {echo(value)}")
     return dict(table)
 
 
@@ -142,6 +144,7 @@ def load_config(path: str | os.PathLike, *, reference: Any = None) -> RunConfig:
         line), or an invalid configuration (the key, and for TOML its line).
     """
     name = os.fspath(path)
+    shown = echo(name, quote=False)
     data, text, is_json = _read(name)
     if isinstance(data, dict) and not is_json:  # [output] is the command line's business
         data = {k: v for k, v in data.items() if k != "output"}
@@ -159,7 +162,7 @@ def load_config(path: str | os.PathLike, *, reference: Any = None) -> RunConfig:
                     else _line_of(text, found.group(1)))
             if line is not None:
                 where = f"line {line}: "
-        raise ConfigFileError(f"{name}: {where}{message}") from None
+        raise ConfigFileError(f"{shown}: {where}{message}") from None
 
 
 def _toml_value(value: Any) -> str:

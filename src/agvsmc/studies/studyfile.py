@@ -29,6 +29,7 @@ from ..sim.config import MAX_RUNS, RunConfig
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
+from ..validation import echo
 
 __all__ = ["StudyFileError", "Study", "SweepSpec", "TuneSpec", "Cell", "Objective",
            "Parameter", "load_study", "parse_study", "apply_setting", "STATISTICS",
@@ -154,13 +155,13 @@ class Study:
     def cells(self) -> list[Cell]:
         """Every cell of the sweep, validated."""
         if self.sweep is None:
-            raise StudyFileError(f"{self.path}: no [sweep] table")
+            raise StudyFileError(f"{echo(self.path, quote=False)}: no [sweep] table")
         out = []
         for i, settings in enumerate(self.sweep.settings):
             try:
                 config = self.config(settings, runs=self.sweep.runs, seed=self.sweep.seed)
             except ParameterError as exc:
-                raise StudyFileError(f"{self.path}: sweep: cell {i} "
+                raise StudyFileError(f"{echo(self.path, quote=False)}: sweep: cell {i} "
                                      f"({describe(settings)}): {exc}") from None
             out.append(Cell(i, dict(settings), config))
         return out
@@ -175,8 +176,8 @@ def _show(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, str):
-        return repr(value)
-    return json.dumps(value, separators=(",", ":"))
+        return echo(value)
+    return echo(json.dumps(value, separators=(",", ":")), quote=False)
 
 
 def apply_setting(data: dict, key: str, value: Any) -> None:
@@ -224,7 +225,7 @@ class _Where:
     """Errors that name the file, the table and the key's line."""
 
     def __init__(self, name: str, text: str):
-        self.name, self.text = name, text
+        self.name, self.text = echo(name, quote=False), text  # name: as messages show it
 
     def line(self, table: str, key: str) -> int | None:
         """The line of ``key`` (bare or quoted) in ``[table]`` or ``[[table]]``."""
@@ -247,7 +248,7 @@ class _Where:
 def _only(w: _Where, table: Mapping, allowed, where: str) -> None:
     for key in table:
         if key not in allowed:
-            raise w.error(where, key, f"unknown key {key!r}; choose from "
+            raise w.error(where, key, f"unknown key {echo(key)}; choose from "
                                       f"{', '.join(allowed)}")
 
 
@@ -258,14 +259,14 @@ def _int(w: _Where, table: Mapping, key: str, where: str, default, low: int,
         return None
     if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
         raise w.error(where, key, f"{key} must be an integer in [{low}, {high}], got "
-                                  f"{value!r}")
+                                  f"{echo(value)}")
     return value
 
 
 def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Objective:
     if not isinstance(table, dict):
         raise w.error(where, None, f"must be a table {{metric = ..., statistic = ...}}, got "
-                                   f"{table!r}")
+                                   f"{echo(table)}")
     keys = ("metric", "statistic", "max", "penalty") if constraint else ("metric",
                                                                          "statistic")
     _only(w, table, keys, where)
@@ -273,41 +274,41 @@ def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Object
                        else None)
     if metric not in _METRICS:
         raise w.error(where, "metric", f"metric must be one of {', '.join(_METRICS)}, got "
-                                       f"{metric!r}")
+                                       f"{echo(metric)}")
     statistic = table.get("statistic", "q95")
     if metric == "failures":
         statistic = table.get("statistic", "share")
         if statistic != "share":
             raise w.error(where, "statistic", f"the statistic of failures is 'share' (the "
-                                              f"share of vehicles), got {statistic!r}")
+                                              f"share of vehicles), got {echo(statistic)}")
     elif statistic not in STATISTICS:
         raise w.error(where, "statistic", f"statistic must be one of "
-                                          f"{', '.join(STATISTICS)}, got {statistic!r}")
+                                          f"{', '.join(STATISTICS)}, got {echo(statistic)}")
     bound, penalty = math.inf, 0.0
     if constraint:
         bound = table.get("max")
         if not _is_number(bound) or not math.isfinite(bound):
-            raise w.error(where, "max", f"max must be a finite number, got {bound!r}")
+            raise w.error(where, "max", f"max must be a finite number, got {echo(bound)}")
         penalty = table.get("penalty", 0.0)
         if not _is_number(penalty) or not 0.0 <= penalty < math.inf:
             raise w.error(where, "penalty", f"penalty must be a finite number >= 0, got "
-                                            f"{penalty!r}")
+                                            f"{echo(penalty)}")
     return Objective(metric, statistic, float(bound), float(penalty))
 
 
 def _values(w: _Where, axis: str, values: Any, where: str) -> list:
     if not isinstance(values, list):
-        raise w.error(where, axis, f"axis {axis!r} must be a list of values, got "
-                                   f"{values!r}")
+        raise w.error(where, axis, f"axis {echo(axis)} must be a list of values, got "
+                                   f"{echo(values)}")
     if not values:
-        raise w.error(where, axis, f"axis {axis!r} is empty: give it at least one value")
+        raise w.error(where, axis, f"axis {echo(axis)} is empty: give it at least one value")
     return values
 
 
 def _check_axis(w: _Where, axis: str, where: str) -> None:
     parts = axis.split(".")
     if not all(p.replace("_", "a").isalnum() for p in parts):
-        raise w.error(where, axis, f"axis {axis!r} is not a dotted key of the "
+        raise w.error(where, axis, f"axis {echo(axis)} is not a dotted key of the "
                                    f"configuration (docs/config.md)")
     if parts[0] in _MONTECARLO_KEYS:
         raise w.error(where, axis, f"{parts[0]} is set by the sweep ([sweep] runs and seed"
@@ -347,7 +348,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     for axis, values in grid.items():
         _check_axis(w, axis, "sweep.grid")
         if axis in axes:
-            raise w.error("sweep.grid", axis, f"axis {axis!r} is in the cases too")
+            raise w.error("sweep.grid", axis, f"axis {echo(axis)} is in the cases too")
         count *= len(_values(w, axis, values, "sweep.grid"))
         grid_axes.append(axis)
         if count > MAX_CELLS:
@@ -367,7 +368,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
         if (not isinstance(plot, list) or not 1 <= len(plot) <= 2
                 or any(p not in axes for p in plot)):
             raise w.error(where, "plot", f"plot must be one or two of the axes "
-                                         f"{', '.join(axes)}, got {plot!r}")
+                                         f"{', '.join(axes)}, got {echo(plot)}")
         plot = tuple(plot)
     return SweepSpec(tuple(axes), tuple(settings), runs, seed, chunk, objective, plot)
 
@@ -379,7 +380,7 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
         spec = {"choices": spec}
     if not isinstance(spec, dict):
         raise w.error(where, key, f"{key} must be {{low = ..., high = ...}} or a list of "
-                                  f"choices, got {spec!r}")
+                                  f"choices, got {echo(spec)}")
     if "choices" in spec:
         _only(w, spec, ("choices",), f"tune.space.{key}")
         choices = spec["choices"]
@@ -393,7 +394,7 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
     if not (_is_number(low) and _is_number(high) and math.isfinite(low)
             and math.isfinite(high) and low < high):
         raise w.error(where, key, f"{key}: low and high must be finite numbers with low < "
-                                  f"high, got {low!r} and {high!r}")
+                                  f"high, got {echo(low)} and {echo(high)}")
     if not isinstance(log, bool) or (log and low <= 0):
         raise w.error(where, key, f"{key}: log must be true or false, and low > 0 with log")
     integer = isinstance(low, int) and isinstance(high, int)
@@ -454,13 +455,13 @@ def parse_study(data: Any, text: str = "", *, name: str = "study") -> Study:
     """
     w = _Where(name, text)
     if not isinstance(data, dict):
-        raise StudyFileError(f"{name}: a study file is a TOML table")
+        raise StudyFileError(f"{w.name}: a study file is a TOML table")
     _only(w, data, ("base", "sweep", "tune"), "study")
     base = data.get("base", {})
     if not isinstance(base, dict):
         raise w.error("base", None, "must be a table (a run configuration)")
     if "sweep" not in data and "tune" not in data:
-        raise StudyFileError(f"{name}: neither [sweep] nor [tune]: nothing to run")
+        raise StudyFileError(f"{w.name}: neither [sweep] nor [tune]: nothing to run")
     try:
         RunConfig.from_dict(base)
     except ParameterError as exc:
@@ -495,5 +496,6 @@ def load_study(path: str | os.PathLike) -> Study:
     except ConfigFileError as exc:
         raise StudyFileError(str(exc).replace("--config:", "study file:")) from None
     if is_json:
-        raise StudyFileError(f"{name}: a study file is TOML (docs/sweeps.md), not JSON")
+        raise StudyFileError(f"{echo(name, quote=False)}: a study file is TOML "
+                             f"(docs/sweeps.md), not JSON")
     return parse_study(data, text, name=name)

@@ -389,3 +389,91 @@ def test_a_sweep_where_every_vehicle_diverges_still_reports(tmp_path, cli, two_w
     assert (cells["diverged"] == 30).all() and np.isinf(cells["objective"]).all()
     assert ("No cell has a finite position_error_late_max q95: in every cell, vehicles "
             "diverged where the statistic falls.") in (tmp_path / "d" / "sweep.md").read_text()
+
+
+def _tune_error(text, name="t.toml"):
+    with pytest.raises(StudyFileError) as info:
+        parse_study(__import__("tomllib").loads(text), text, name=name)
+    return str(info.value)
+
+
+BIG = "1" + "0" * 400  # beyond int64 and the float range
+SHOWN = "1" + "0" * 79 + "... (401 characters)"
+
+
+@pytest.mark.parametrize("edit,message", [
+    # the seed the user wrote, not the holdout_seed derived from it
+    (("seed = 3", "seed = 9223372036854775808"),
+     ("line 9: tune: seed must be an integer in [0, 9223372036854775807], got "
+      "9223372036854775808")),
+    (('"gains.c0" = {low = 1, high = 9}', "runs = {low = 1, high = 9}"),
+     ("line 15: tune.space: runs is set by the tuning ([tune] runs, seed, holdout and "
+      "holdout_seed), not a parameter to tune")),
+    # beyond int64 or exact floats: refused at parse, not an OverflowError (or a failure
+    # writing trials.parquet after the whole tuning)
+    (("low = 1, high = 9", f"low = 1, high = {BIG}"),
+     (f"line 15: tune.space: gains.c0: low and high must be finite numbers with low < high, "
+      f"got 1 and {SHOWN}")),
+    (("low = 0.3, high = 3.0", f"low = 0.3, high = {BIG}"),
+     (f"line 14: tune.space: gains.kx: low and high must be finite numbers with low < high, "
+      f"got 0.3 and {SHOWN}")),
+    (("low = 1, high = 9", "low = 1, high = 100000000000000000000000"),
+     ("line 15: tune.space: gains.c0: integer bounds must be within +-2**53 "
+      "(9007199254740992), got 1 and 100000000000000000000000 (write a float, such as "
+      "1e23, for a real range)")),
+    (('"law.name" = ["improved", "exponential"]', f'"law.name" = [1, {BIG}]'),
+     (f"line 16: tune.space: law.name: an integer choice must be within +-2**53 "
+      f"(9007199254740992), got {SHOWN}")),
+    (("max = 1e6", f"max = {BIG}"),
+     f"line 19: tune.constraints: max must be a finite number, got {SHOWN}"),
+    (("max = 1e6", f"max = 1e6\npenalty = {BIG}"),
+     f"line 20: tune.constraints: penalty must be a finite number >= 0, got {SHOWN}"),
+])
+def test_tuning_files_name_what_the_user_wrote(edit, message):
+    assert _tune_error(TUNE.replace(*edit)) == "t.toml: " + message
+
+
+def test_the_largest_seeds_are_those_a_run_takes():
+    tomllib = __import__("tomllib")
+    text = TUNE.replace("seed = 3", "seed = 9223372036854775807")
+    spec = parse_study(tomllib.loads(text), text, name="t.toml").tune
+    assert (spec.seed, spec.holdout_seed) == (2 ** 63 - 1, 2 ** 63 - 2)  # seed + 1 is not
+    text = SMALL.replace("CHUNK", "10").replace("seed = 5", "seed = 9223372036854775807")
+    assert parse_study(tomllib.loads(text), text, name="s.toml").sweep.seed == 2 ** 63 - 1
+    # [sweep] seed = 2**63 passed the sweep's own check and failed in every cell
+    text = SMALL.replace("CHUNK", "10").replace("seed = 5", "seed = 9223372036854775808")
+    assert _tune_error(text, "s.toml") == (
+        "s.toml: line 12: sweep: seed must be an integer in [0, 9223372036854775807], got "
+        "9223372036854775808")
+
+
+def test_a_failed_task_names_its_cell(tmp_path, one_thread, monkeypatch):
+    from agvsmc.studies import cluster as cluster_module
+
+    real = cluster_module.run_chunk
+
+    def flaky(config, lo, hi):
+        if config["gains"]["kx"] == 2.0 and lo > 0:
+            raise RuntimeError("boom\nsecond line")
+        return real(config, lo, hi)
+
+    monkeypatch.setattr(cluster_module, "run_chunk", flaky)
+    study = load_study(_write(tmp_path, SMALL.replace("CHUNK", "10")))
+    with pytest.raises(ClusterError) as info:
+        run_sweep(study, tmp_path / "o", cluster=one_thread)
+    assert str(info.value) in (
+        f"cell {i} (gains.kx = 2, law.name = '{law}'): a task of vehicles {lo}-{lo + 9} "
+        f"failed: boom" for i, law in ((2, "improved"), (3, "exponential")) for lo in (10, 20))
+
+
+def test_a_tuning_without_constraints_does_not_blame_them(tmp_path, one_thread):
+    text = TUNE.split("[[tune.constraints]]")[0].replace(
+        '"gains.kx" = {low = 0.3, high = 3.0, log = true}',
+        '"gains.kx" = {low = 1e307, high = 1e308}').replace("duration = 4.0", "duration = 0.5")
+    text = text.replace("runs = 16", "runs = 2").replace("holdout = 24", "holdout = 2")
+    study = load_study(_write(tmp_path, text))
+    with pytest.raises(Exception) as info:
+        tune(study, cluster=one_thread, trials=2)
+    assert str(info.value) == ("no trial of 2 has a finite objective (each was refused, or "
+                               "its position_error_late_max q95 is not finite); change "
+                               "tune.space")

@@ -268,7 +268,7 @@ class Cluster:
                           self.client.scheduler_info(n_workers=-1)["workers"].values()))
 
     def map(self, chunks: Iterable[Chunk], on_result: Callable[[Chunk, ChunkResult], None],
-            *, window: int | None = None) -> None:
+            *, window: int | None = None, name: Callable[[Chunk], str] | None = None) -> None:
         """Run ``chunks`` on the cluster, at most ``window`` in flight (default four per
         worker thread), calling ``on_result(chunk, result)`` here as each completes.
 
@@ -280,6 +280,9 @@ class Cluster:
             Called as ``on_result(chunk, result)`` in this thread.
         window : int, optional
             Tasks in flight at most.
+        name : callable, optional
+            ``name(chunk)``: what the chunk belongs to (``"cell 3 (gains.kx = 2)"``), to
+            begin the error of a failed task.
 
         Raises
         ------
@@ -310,7 +313,8 @@ class Cluster:
                 try:
                     result = future.result()
                 except Exception as exc:  # noqa: BLE001 - the task's error, named
-                    raise ClusterError(f"a task of vehicles {chunk.lo}-{chunk.hi - 1} "
+                    whose = f"{name(chunk)}: " if name is not None else ""
+                    raise ClusterError(f"{whose}a task of vehicles {chunk.lo}-{chunk.hi - 1} "
                                        f"failed: {_first_line(exc)}") from None
                 finally:
                     future.release()
@@ -324,7 +328,8 @@ class Cluster:
 
     def montecarlos(self, configs: Iterable[tuple[Any, dict]], *, chunk: int,
                     on_done: Callable[[Any, SimulationResult], None],
-                    on_chunk: Callable[[int], None] | None = None) -> None:
+                    on_chunk: Callable[[int], None] | None = None,
+                    name: Callable[[Any], str] | None = None) -> None:
         """Run the Monte Carlos of ``configs`` in chunks of vehicles, calling
         ``on_done(tag, result)`` here as each one completes (its vehicles in order, each
         chunk's result taken once, whichever workers ran them).
@@ -342,6 +347,8 @@ class Cluster:
         on_chunk : callable, optional
             ``on_chunk(vehicles)`` as each chunk completes (after ``on_done`` for the
             chunk that completes a Monte Carlo).
+        name : callable, optional
+            ``name(tag)``: the Monte Carlo as the error of a failed task names it.
 
         Raises
         ------
@@ -368,7 +375,8 @@ class Cluster:
             if on_chunk is not None:  # after on_done: a completed Monte Carlo is counted
                 on_chunk(result.hi - result.lo)
 
-        self.map(tasks(), on_result)
+        self.map(tasks(), on_result,
+                 name=None if name is None else (lambda c: name(owner[c.key][1])))
 
     def close(self) -> None:
         """Close the client, and the ``LocalCluster`` if this started one."""

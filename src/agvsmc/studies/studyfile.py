@@ -51,6 +51,11 @@ _METRICS = METRIC_NAMES + DERIVED_METRICS + ("failures",)
 #: Tuning: trials asked of the optimiser at once and evaluated in parallel, default.
 DEFAULT_BATCH = 4
 _MONTECARLO_KEYS = ("runs", "seed")
+#: Largest seed of ``[sweep]`` and ``[tune]``: that of :class:`RunConfig` (below 2**63).
+MAX_SEED = 2 ** 63 - 1
+#: Largest magnitude of an integer bound or choice of ``[tune.space]`` (2**53): exact as a
+#: float, and an integer column of ``trials.parquet``.
+MAX_TUNE_INT = 2 ** 53
 
 
 class StudyFileError(ConfigFileError):
@@ -219,6 +224,18 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _real(value: Any) -> float | None:
+    """``value`` as a finite float; None if it is not a number or is beyond the float
+    range (a TOML integer of 400 digits)."""
+    if not _is_number(value):
+        return None
+    try:
+        x = float(value)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
 # ---------------------------------------------------------------------------- parsing
 
 class _Where:
@@ -287,10 +304,10 @@ def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Object
     bound, penalty = math.inf, 0.0
     if constraint:
         bound = table.get("max")
-        if not _is_number(bound) or not math.isfinite(bound):
+        if _real(bound) is None:
             raise w.error(where, "max", f"max must be a finite number, got {echo(bound)}")
         penalty = table.get("penalty", 0.0)
-        if not _is_number(penalty) or not 0.0 <= penalty < math.inf:
+        if _real(penalty) is None or not penalty >= 0.0:
             raise w.error(where, "penalty", f"penalty must be a finite number >= 0, got "
                                             f"{echo(penalty)}")
     return Objective(metric, statistic, float(bound), float(penalty))
@@ -310,6 +327,9 @@ def _check_axis(w: _Where, axis: str, where: str) -> None:
     if not all(p.replace("_", "a").isalnum() for p in parts):
         raise w.error(where, axis, f"axis {echo(axis)} is not a dotted key of the "
                                    f"configuration (docs/config.md)")
+    if parts[0] in _MONTECARLO_KEYS and where.startswith("tune"):
+        raise w.error(where, axis, f"{parts[0]} is set by the tuning ([tune] runs, seed, "
+                                   f"holdout and holdout_seed), not a parameter to tune")
     if parts[0] in _MONTECARLO_KEYS:
         raise w.error(where, axis, f"{parts[0]} is set by the sweep ([sweep] runs and seed"
                                    f"), not an axis")
@@ -323,7 +343,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     runs = _int(w, table, "runs", where, base.get("runs"), 1, MAX_RUNS)
     if runs is None:
         raise w.error(where, None, "runs (vehicles per cell) is missing")
-    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, 2 ** 63)
+    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     chunk = _int(w, table, "chunk", where, 250, 1, MAX_RUNS)
     objective = _objective(w, table.get("objective", {}), "sweep.objective",
                            constraint=False)
@@ -388,16 +408,23 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
             raise w.error(where, key, f"{key}: choices must be a non-empty list")
         if not all(isinstance(c, (str, int, float, bool)) for c in choices):
             raise w.error(where, key, f"{key}: choices must be numbers, strings or booleans")
+        big = next((c for c in choices if isinstance(c, int) and abs(c) > MAX_TUNE_INT), None)
+        if big is not None:
+            raise w.error(where, key, f"{key}: an integer choice must be within +-2**53 "
+                                      f"({MAX_TUNE_INT}), got {echo(big)}")
         return Parameter(key, choices=tuple(choices))
     _only(w, spec, ("low", "high", "log"), f"tune.space.{key}")
     low, high, log = spec.get("low"), spec.get("high"), spec.get("log", False)
-    if not (_is_number(low) and _is_number(high) and math.isfinite(low)
-            and math.isfinite(high) and low < high):
+    if _real(low) is None or _real(high) is None or not low < high:
         raise w.error(where, key, f"{key}: low and high must be finite numbers with low < "
                                   f"high, got {echo(low)} and {echo(high)}")
     if not isinstance(log, bool) or (log and low <= 0):
         raise w.error(where, key, f"{key}: log must be true or false, and low > 0 with log")
     integer = isinstance(low, int) and isinstance(high, int)
+    if integer and max(abs(low), abs(high)) > MAX_TUNE_INT:
+        raise w.error(where, key, f"{key}: integer bounds must be within +-2**53 "
+                                  f"({MAX_TUNE_INT}), got {echo(low)} and {echo(high)} (write "
+                                  f"a float, such as 1e23, for a real range)")
     return Parameter(key, float(low), float(high), log, integer)
 
 
@@ -410,9 +437,10 @@ def _tune(w: _Where, table: Any, base: dict) -> TuneSpec:
     runs = _int(w, table, "runs", where, base.get("runs"), 1, MAX_RUNS)
     if runs is None:
         raise w.error(where, None, "runs (vehicles of each trial's Monte Carlo) is missing")
-    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, 2 ** 63)
+    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     holdout = _int(w, table, "holdout", where, 1000, 1, MAX_RUNS)
-    holdout_seed = _int(w, table, "holdout_seed", where, seed + 1, 0, 2 ** 63)
+    holdout_seed = _int(w, table, "holdout_seed", where,
+                        seed + 1 if seed < MAX_SEED else seed - 1, 0, MAX_SEED)
     if holdout_seed == seed:
         raise w.error(where, "holdout_seed", "holdout_seed must differ from seed (the "
                                              "held-out vehicles are new ones)")

@@ -35,7 +35,7 @@ from ..sim.metrics import METRIC_NAMES
 from ..sim.results import SimulationResult, metric_stats
 from .cluster import Cluster
 from .studyfile import (CONFIRM_VEHICLE_RUNS, DERIVED_METRICS, STATISTICS, Cell, Objective,
-                        Study, StudyFileError)
+                        Study, StudyFileError, describe)
 
 __all__ = ["run_sweep", "prepare_sweep", "SweepPlan", "SweepResult", "SweepProgress",
            "SweepError", "statistic", "with_derived", "value_at", "compile_first",
@@ -338,7 +338,8 @@ class SweepPlan:
         report()
         try:
             cluster.montecarlos(((c, c.config.as_dict()) for c in todo), chunk=spec.chunk,
-                                on_done=on_done, on_chunk=on_chunk)
+                                on_done=on_done, on_chunk=on_chunk,
+                                name=lambda c: f"cell {c.index} ({describe(c.values)})")
         finally:
             _write_cells(out, rows)  # what is complete, also after an interrupt
         return SweepResult(_cells_frame(rows), spec.axes, spec.objective, spec.plot, out,

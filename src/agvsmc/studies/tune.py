@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import AgvsmcError, ParameterError
 from ..sim.config import RunConfig
+from ..validation import echo
 from .cluster import Cluster
 from .studyfile import Objective, Parameter, Study, StudyFileError, describe
 from .sweep import check_size, compile_first, statistic, with_derived
@@ -184,8 +185,8 @@ def _check_space(study: Study) -> None:
             try:
                 study.config({p.key: value}, runs=spec.runs, seed=spec.seed)
             except ParameterError as exc:
-                raise StudyFileError(f"{study.path}: tune.space: {p.key} = {value!r}: "
-                                     f"{exc}") from None
+                raise StudyFileError(f"{echo(study.path, quote=False)}: tune.space: "
+                                     f"{p.key} = {echo(value)}: {exc}") from None
 
 
 @contextlib.contextmanager
@@ -200,14 +201,16 @@ def _quiet_optuna():
         optuna.logging.set_verbosity(level)
 
 
-def _run(cluster: Cluster, configs: list[dict], chunk: int) -> list:
-    """The runs frames of the Monte Carlos of ``configs``, in that order."""
+def _run(cluster: Cluster, configs: list[dict], chunk: int, names: list[str]) -> list:
+    """The runs frames of the Monte Carlos of ``configs``, in that order (``names``: each
+    one as the error of a failed task names it)."""
     frames: dict[int, Any] = {}
 
     def on_done(j: int, result) -> None:
         frames[j] = with_derived(result.runs_frame())
 
-    cluster.montecarlos(enumerate(configs), chunk=chunk, on_done=on_done)
+    cluster.montecarlos(enumerate(configs), chunk=chunk, on_done=on_done,
+                        name=names.__getitem__)
     return [frames[j] for j in range(len(configs))]
 
 
@@ -239,13 +242,13 @@ def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) 
     """
     spec = study.tune
     if spec is None:
-        raise StudyFileError(f"{study.path}: no [tune] table")
+        raise StudyFileError(f"{echo(study.path, quote=False)}: no [tune] table")
     n = trials if trials is not None else spec.trials
     if n is None:
-        raise StudyFileError(f"{study.path}: tune: the number of trials is missing (give "
-                             f"--trials or trials = N in [tune])")
+        raise StudyFileError(f"{echo(study.path, quote=False)}: tune: the number of trials "
+                             f"is missing (give --trials or trials = N in [tune])")
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
-        raise ParameterError(f"trials must be an integer in [1, 100000], got {n!r}")
+        raise ParameterError(f"trials must be an integer in [1, 100000], got {echo(n)}")
     check_size((n + 1) * spec.runs + 2 * spec.holdout, confirmed=yes, what="tuning")
     _check_space(study)
     return n
@@ -280,7 +283,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     SweepError
         Too many vehicle-runs without ``yes``.
     TuningError
-        No trial met the constraints.
+        No trial met the constraints (or, without constraints, has a finite objective).
     """
     import optuna
     import pandas as pd
@@ -311,7 +314,8 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
             first = default is None
             batch_start = time.monotonic()
             frames = _run(cluster, ([base.as_dict()] if first else []) + configs,
-                          spec.chunk)
+                          spec.chunk, (["the defaults"] if first else [])
+                          + [f"trial {t.number} ({describe(t.params)})" for t in valid])
             seconds = (time.monotonic() - batch_start) / max(1, len(frames))
             if first:
                 default = evaluate(frames.pop(0), spec.objective, spec.constraints)
@@ -349,9 +353,12 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
                 progress(TuneProgress(done, n, best, time.monotonic() - start))
     frame = pd.DataFrame(rows)
     usable = frame[frame["feasible"]]
-    if usable.empty:
+    if usable.empty and spec.constraints:
         raise TuningError(f"no trial of {n} met the constraints with a finite objective; "
                           f"widen tune.space or loosen tune.constraints")
+    if usable.empty:
+        raise TuningError(f"no trial of {n} has a finite objective (each was refused, or "
+                          f"its {spec.objective.label} is not finite); change tune.space")
     top = int(usable["value"].to_numpy(dtype=float).argmin())
     best_trial = int(usable["trial"].iloc[top])
     frame["best"] = frame["trial"] == best_trial
@@ -360,7 +367,9 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     held = [study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
             study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()]
     tuned_h, default_h = (evaluate(f, spec.objective, spec.constraints)
-                          for f in _run(cluster, held, spec.chunk))
+                          for f in _run(cluster, held, spec.chunk,
+                                        [f"the held-out run of trial {best_trial}",
+                                         "the held-out run of the defaults"]))
     return TuningResult(frame, best_params, best_config, base, default.value,
                         {"tuned": tuned_h, "defaults": default_h}, spec.objective,
                         spec.constraints, spec.space, spec.runs, spec.holdout, spec.seed,

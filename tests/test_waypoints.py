@@ -273,6 +273,30 @@ def test_cli_runs_a_csv_route_with_its_limits(cli, tmp_path):
         expected["position_error_final"], rel=1e-12)
 
 
+def test_a_long_route_is_recorded_whole_and_reruns_without_its_file(cli, tmp_path):
+    # docs/paths.md, "Cost of a long route": summary.json holds the route itself (about
+    # 72 bytes a waypoint), so that --config summary.json reruns it when the CSV is gone
+    import json
+
+    n = 2000
+    x = np.arange(n) * 0.5
+    csv = tmp_path / "long.csv"
+    csv.write_text("x,y\n" + "".join(f"{a:.6f},{3 * np.sin(0.05 * a):.6f}\n" for a in x))
+    code, _, _ = cli("simulate", "--waypoints", csv, "--duration", "2", "--rate", "100",
+                     "--out", tmp_path / "a", "--quiet")
+    assert code == 0
+    text = (tmp_path / "a" / "summary.json").read_text()
+    empty = len(json.dumps({**json.loads(text), "config": {}}, indent=2))
+    assert len(json.loads(text)["config"]["reference"]["waypoints"]) == n
+    assert len(text) - empty < 80 * n
+    csv.unlink()
+    code, _, _ = cli("simulate", "--config", tmp_path / "a" / "summary.json", "--out",
+                     tmp_path / "b", "--quiet")
+    assert code == 0
+    again = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert again["metrics"] == json.loads(text)["metrics"]
+
+
 @pytest.mark.parametrize("argv,message", [
     (["--trajectory", "sine", "--v-max", "2"],
      "--v-max: for waypoint routes only (--waypoints or a route name)"),

@@ -196,6 +196,41 @@ def test_every_path_runs_the_same_estimator():
     assert np.max(np.abs(one.data[1] - one.data[0])) > 1e-6  # its own noise stream
 
 
+def test_fine_encoders_quantise_to_the_same_bits_in_python_and_compiled():
+    # the count x / step beyond int64 (encoders=1e19) or beyond the float range
+    # (encoders=1e308): the compiled floor was an int64 and wrapped, Python's overflowed
+    from agvsmc import _jit
+    from agvsmc.sensing.sensors import _quantise
+
+    fast = _jit.compiled_twin(_quantise)
+    for counts in (4096.0, 2.0 ** 32, 1e19, 1e300, 1e308):
+        step = 2.0 * math.pi / counts
+        for x in (0.0, 3.0, -3.0, 30.0, 1e6, -1e6, 2.0 ** 52 * step, 2.0 ** 63 * step,
+                  1e300):
+            q = x / step + 0.5
+            expected = step * math.floor(q) if math.isfinite(q) else x  # the exact count
+            assert _quantise(x, step) == expected, (counts, x)
+            assert fast(x, step) == expected, (counts, x)
+    assert _quantise(30.0, 2.0 * math.pi / 1e19) == 29.999999999999996
+    assert _quantise(30.0, 2.0 * math.pi / 1e308) == 30.0  # finer than the float: unchanged
+
+
+@pytest.mark.parametrize("counts", [1e19, 1e308])
+def test_fine_encoders_run_the_same_in_simulate_and_the_batch_engine(counts):
+    from agvsmc.sim import RunConfig, run_vehicles
+
+    ref = make_trajectory("sine")
+    sensors = Sensors(exact=False, encoder_counts=counts)
+    r = simulate(ref, duration=1.0, sensors=sensors, seed=11)
+    config = RunConfig(reference=ref, duration=1.0, sensors=sensors, runs=1)
+    batch = run_vehicles(config, np.zeros((1, 3)), np.asarray(VEHICLE.physical)[None, :],
+                         np.array([11]), record=1, decimate=1, threads=1, chunk=1)
+    assert np.array_equal(batch.data[0], r.data[0])
+    exact = simulate(ref, duration=1.0, sensors=Sensors(exact=False,
+                                                        encoder_counts=math.inf), seed=11)
+    assert np.max(np.abs(r.data[0] - exact.data[0])) < 1e-7  # as fine as no quantisation
+
+
 @pytest.mark.parametrize("kwargs,message", [
     (dict(encoder_counts=0), "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
     (dict(encoder_counts=-10), "sensors: encoder_counts must be >= 1 (inf admitted), got -10"),
@@ -259,6 +294,63 @@ def test_malformed_command_line_forms_are_named(text, message):
     with pytest.raises(ParameterError) as exc:
         parse_sensors(text)
     assert str(exc.value) == message
+
+
+BIG = Measurements(1e308, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("measurements,voltages,message", [
+    (None, (1e308, 1e308), "estimator: u_left must be in [-1e+09, 1e+09], got 1e+308"),
+    (None, (0.0, -2e9), "estimator: u_right must be in [-1e+09, 1e+09], got -2e+09"),
+    (BIG, (0.0, 0.0), ("estimator: measurements: phi_left must be in [-1e+09, 1e+09], "
+                       "got 1e+308")),
+    (BIG._replace(phi_left=0.0, gyro=-1e300), (0.0, 0.0),
+     "estimator: measurements: gyro must be in [-1e+09, 1e+09], got -1e+300"),
+    (BIG._replace(phi_left=0.0, torque_right=1e10), (0.0, 0.0),
+     "estimator: measurements: torque_right must be in [-1e+09, 1e+09], got 1e+10"),
+    (BIG._replace(phi_left=0.0, fix=True, fix_k=1, fix_y=1e308), (0.0, 0.0),
+     "estimator: measurements: fix_y must be in [-1e+09, 1e+09], got 1e+308"),
+    (BIG._replace(phi_left=0.0, fix="yes"), (0.0, 0.0),
+     "estimator: measurements: fix must be True or False, got 'yes'"),
+    (None, None, "estimator: applied_voltages must be (u_left, u_right), got None"),
+    (None, (1.0, 2.0, 3.0), ("estimator: applied_voltages must be (u_left, u_right), got 3 "
+                             "values")),
+    (None, "12", "estimator: applied_voltages must be (u_left, u_right), got '12'"),
+])
+def test_the_estimator_refuses_a_non_physical_input_and_stays_as_it_was(measurements,
+                                                                       voltages, message):
+    sensors = Sensors(exact=False, gyro=True, current=True, pose=True)
+    zero = Measurements(0.0, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
+    moving = zero._replace(phi_left=0.01, phi_right=0.012, gyro=0.1, fix=True, fix_k=1,
+                           fix_x=0.001)
+    est, clean = Estimator(sensors), Estimator(sensors)
+    for e in (est, clean):
+        e.update(0.0, zero, (0.0, 0.0))
+    before = (list(est._work), est._k, est._t, est._last_fix)
+    with pytest.raises(ParameterError) as exc:
+        est.update(1e-3, zero if measurements is None else measurements, voltages)
+    assert str(exc.value) == message
+    assert (est._work, est._k, est._t, est._last_fix) == before
+    # the next valid sample gives what it gives without the refused call
+    got = est.update(1e-3, moving, (3.0, 4.0))
+    assert got == clean.update(1e-3, moving, (3.0, 4.0))
+    assert all(math.isfinite(v) for v in got)
+
+
+def test_the_estimator_takes_readings_up_to_the_bound():
+    from agvsmc.sensing.estimator import MAX_READING
+
+    B = MAX_READING
+    est = Estimator(Sensors(exact=False, gyro=True, current=True, pose=True), x0=(B, -B, B))
+    m = Measurements(B, -B, B, -B, B, False, 0, B, -B, B)
+    for k in range(2000):
+        sign = (-1) ** k
+        out = est.update(k * 1e-3, m._replace(phi_left=sign * B, gyro=-sign * B,
+                                              fix=k % 50 == 1, fix_k=k), (sign * B, -B))
+    assert all(math.isfinite(v) for v in out)
+    with pytest.raises(ParameterError) as exc:
+        Estimator(Sensors(exact=False), x0=(0.0, 2e9, 0.0))
+    assert str(exc.value) == "estimator: x0.Y must be in [-1e+09, 1e+09], got 2e+09"
 
 
 def test_the_estimator_object_refuses_what_it_cannot_use():

@@ -24,7 +24,7 @@ from typing import Sequence
 from . import __version__
 from .errors import AgvsmcError, NumericalError
 from .laws import LAWS, make_law
-from .validation import parse_number
+from .validation import echo, parse_number
 
 __all__ = ["main", "build_parser"]
 
@@ -978,7 +978,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ["MPLCONFIGDIR"] = os.path.join(os.environ["AGVSMC_CACHE_DIR"], "matplotlib")
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    streams = sys.stdout, sys.stderr
     try:
+        _open_closed_streams()
         parser = build_parser()
         with warnings.catch_warnings():
             # numpy/matplotlib warnings on extreme values are not errors of the user's
@@ -992,13 +994,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("agvsmc: terminated", file=sys.stderr)
         return 143
     finally:
+        sys.stdout, sys.stderr = streams
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _open_closed_streams() -> None:
+    """A closed standard output or error (``>&-``) as ``/dev/null``: the command runs and
+    writes its files, printing nothing there. The descriptor is opened too, so that no file
+    the command opens takes its number (and a worker process's output)."""
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        if getattr(sys, name) is not None:
+            continue
+        try:
+            os.fstat(fd)
+        except OSError:  # closed: take the number with /dev/null
+            null = os.open(os.devnull, os.O_WRONLY)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # noqa: SIM115
+
+
+#: Longest message line the command prints (a last guard: messages cut what they echo).
+MAX_MESSAGE = 1000
+
+
 def _one_line(message) -> str:
-    """A message as one line: a name or path with a line break in it cannot spoof more."""
-    return str(message).replace("\r", "\\r").replace("\n", "\\n")
+    """A message as one line of at most :data:`MAX_MESSAGE` characters, control characters
+    escaped: a name or path with a line break or an ANSI escape in it cannot spoof more
+    lines or rewrite the terminal."""
+    return echo(str(message), quote=False, limit=MAX_MESSAGE)
 
 
 def _given(parser: argparse.ArgumentParser, args, argv: list) -> set:
@@ -1035,7 +1061,7 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"agvsmc: error: cannot write output: {exc}", file=sys.stderr)
+        print(f"agvsmc: error: cannot write output: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

@@ -32,6 +32,7 @@ from ..sim.config import CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
+from ..validation import echo
 
 __all__ = ["StudyFileError", "Study", "SweepSpec", "TuneSpec", "Cell", "Objective",
            "Parameter", "load_study", "parse_study", "apply_setting", "STATISTICS",
@@ -61,6 +62,11 @@ _ROW_COLUMNS = {"x0": "its parts x0.X, x0.Y, x0.theta (x0 is the column of each 
                       "vehicle's initial X)",
                 "vehicle": "its parameters vehicle.M, vehicle.J_z, ... (vehicle is the "
                            "column of each vehicle's number)"}
+#: Largest seed of ``[sweep]`` and ``[tune]``: that of :class:`RunConfig` (below 2**63).
+MAX_SEED = 2 ** 63 - 1
+#: Largest magnitude of an integer bound or choice of ``[tune.space]`` (2**53): exact as a
+#: float, and an integer column of ``trials.parquet``.
+MAX_TUNE_INT = 2 ** 53
 
 
 class StudyFileError(ConfigFileError):
@@ -165,13 +171,13 @@ class Study:
     def cells(self) -> list[Cell]:
         """Every cell of the sweep, validated."""
         if self.sweep is None:
-            raise StudyFileError(f"{self.path}: no [sweep] table")
+            raise StudyFileError(f"{echo(self.path, quote=False)}: no [sweep] table")
         out = []
         for i, settings in enumerate(self.sweep.settings):
             try:
                 config = self.config(settings, runs=self.sweep.runs, seed=self.sweep.seed)
             except ParameterError as exc:
-                raise StudyFileError(f"{self.path}: sweep: cell {i} "
+                raise StudyFileError(f"{echo(self.path, quote=False)}: sweep: cell {i} "
                                      f"({describe(settings)}): {exc}") from None
             out.append(Cell(i, dict(settings), config))
         return out
@@ -188,8 +194,8 @@ def _show(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, str):
-        return repr(value)
-    return json.dumps(value, separators=(",", ":"), default=str)
+        return echo(value)
+    return echo(json.dumps(value, separators=(",", ":"), default=str), quote=False)
 
 
 def apply_setting(data: dict, key: str, value: Any) -> None:
@@ -239,13 +245,25 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _real(value: Any) -> float | None:
+    """``value`` as a finite float; None if it is not a number or is beyond the float
+    range (a TOML integer of 400 digits)."""
+    if not _is_number(value):
+        return None
+    try:
+        x = float(value)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
 # ---------------------------------------------------------------------------- parsing
 
 class _Where:
     """Errors that name the file, the table and the key's line."""
 
     def __init__(self, name: str, text: str):
-        self.name, self.text = name, text
+        self.name, self.text = echo(name, quote=False), text  # name: as messages show it
 
     def line(self, table: str, key: str) -> int | None:
         """The line of ``key`` (bare or quoted) in ``[table]`` or ``[[table]]``."""
@@ -268,7 +286,7 @@ class _Where:
 def _only(w: _Where, table: Mapping, allowed, where: str) -> None:
     for key in table:
         if key not in allowed:
-            raise w.error(where, key, f"unknown key {key!r}; choose from "
+            raise w.error(where, key, f"unknown key {echo(key)}; choose from "
                                       f"{', '.join(allowed)}")
 
 
@@ -279,14 +297,14 @@ def _int(w: _Where, table: Mapping, key: str, where: str, default, low: int,
         return None
     if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
         raise w.error(where, key, f"{key} must be an integer in [{low}, {high}], got "
-                                  f"{value!r}")
+                                  f"{echo(value)}")
     return value
 
 
 def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Objective:
     if not isinstance(table, dict):
         raise w.error(where, None, f"must be a table {{metric = ..., statistic = ...}}, got "
-                                   f"{table!r}")
+                                   f"{echo(table)}")
     keys = ("metric", "statistic", "max", "penalty") if constraint else ("metric",
                                                                          "statistic")
     _only(w, table, keys, where)
@@ -294,42 +312,45 @@ def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Object
                        else None)
     if metric not in _METRICS:
         raise w.error(where, "metric", f"metric must be one of {', '.join(_METRICS)}, got "
-                                       f"{metric!r}")
+                                       f"{echo(metric)}")
     statistic = table.get("statistic", "q95")
     if metric == "failures":
         statistic = table.get("statistic", "share")
         if statistic != "share":
             raise w.error(where, "statistic", f"the statistic of failures is 'share' (the "
-                                              f"share of vehicles), got {statistic!r}")
+                                              f"share of vehicles), got {echo(statistic)}")
     elif statistic not in STATISTICS:
         raise w.error(where, "statistic", f"statistic must be one of "
-                                          f"{', '.join(STATISTICS)}, got {statistic!r}")
+                                          f"{', '.join(STATISTICS)}, got {echo(statistic)}")
     bound, penalty = math.inf, 0.0
     if constraint:
         bound = table.get("max")
-        if not _is_number(bound) or not math.isfinite(bound):
-            raise w.error(where, "max", f"max must be a finite number, got {bound!r}")
+        if _real(bound) is None:
+            raise w.error(where, "max", f"max must be a finite number, got {echo(bound)}")
         penalty = table.get("penalty", 0.0)
-        if not _is_number(penalty) or not 0.0 <= penalty < math.inf:
+        if _real(penalty) is None or not penalty >= 0.0:
             raise w.error(where, "penalty", f"penalty must be a finite number >= 0, got "
-                                            f"{penalty!r}")
+                                            f"{echo(penalty)}")
     return Objective(metric, statistic, float(bound), float(penalty))
 
 
 def _values(w: _Where, axis: str, values: Any, where: str) -> list:
     if not isinstance(values, list):
-        raise w.error(where, axis, f"axis {axis!r} must be a list of values, got "
-                                   f"{values!r}")
+        raise w.error(where, axis, f"axis {echo(axis)} must be a list of values, got "
+                                   f"{echo(values)}")
     if not values:
-        raise w.error(where, axis, f"axis {axis!r} is empty: give it at least one value")
+        raise w.error(where, axis, f"axis {echo(axis)} is empty: give it at least one value")
     return values
 
 
 def _check_axis(w: _Where, axis: str, where: str) -> None:
     parts = axis.split(".")
     if not all(p.replace("_", "a").isalnum() for p in parts):
-        raise w.error(where, axis, f"axis {axis!r} is not a dotted key of the "
+        raise w.error(where, axis, f"axis {echo(axis)} is not a dotted key of the "
                                    f"configuration (docs/config.md)")
+    if parts[0] in _MONTECARLO_KEYS and where.startswith("tune"):
+        raise w.error(where, axis, f"{parts[0]} is set by the tuning ([tune] runs, seed, "
+                                   f"holdout and holdout_seed), not a parameter to tune")
     if parts[0] in _MONTECARLO_KEYS:
         raise w.error(where, axis, f"{parts[0]} is set by the sweep ([sweep] runs and seed"
                                    f"), not an axis")
@@ -346,7 +367,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     runs = _int(w, table, "runs", where, base.get("runs"), 1, MAX_RUNS)
     if runs is None:
         raise w.error(where, None, "runs (vehicles per cell) is missing")
-    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, 2 ** 63)
+    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     chunk = _int(w, table, "chunk", where, 250, 1, MAX_RUNS)
     objective = _objective(w, table.get("objective", {}), "sweep.objective",
                            constraint=False)
@@ -371,7 +392,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     for axis, values in grid.items():
         _check_axis(w, axis, "sweep.grid")
         if axis in axes:
-            raise w.error("sweep.grid", axis, f"axis {axis!r} is in the cases too")
+            raise w.error("sweep.grid", axis, f"axis {echo(axis)} is in the cases too")
         count *= len(_values(w, axis, values, "sweep.grid"))
         grid_axes.append(axis)
         if count > MAX_CELLS:
@@ -393,7 +414,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
         if (not isinstance(plot, list) or not 1 <= len(plot) <= 2
                 or any(p not in axes for p in plot)):
             raise w.error(where, "plot", f"plot must be one or two of the axes "
-                                         f"{', '.join(axes)}, got {plot!r}")
+                                         f"{', '.join(axes)}, got {echo(plot)}")
         plot = tuple(plot)
     return SweepSpec(tuple(axes), tuple(settings), runs, seed, chunk, objective, plot)
 
@@ -405,7 +426,7 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
         spec = {"choices": spec}
     if not isinstance(spec, dict):
         raise w.error(where, key, f"{key} must be {{low = ..., high = ...}} or a list of "
-                                  f"choices, got {spec!r}")
+                                  f"choices, got {echo(spec)}")
     if "choices" in spec:
         _only(w, spec, ("choices",), f"tune.space.{key}")
         choices = spec["choices"]
@@ -413,16 +434,23 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
             raise w.error(where, key, f"{key}: choices must be a non-empty list")
         if not all(isinstance(c, (str, int, float, bool)) for c in choices):
             raise w.error(where, key, f"{key}: choices must be numbers, strings or booleans")
+        big = next((c for c in choices if isinstance(c, int) and abs(c) > MAX_TUNE_INT), None)
+        if big is not None:
+            raise w.error(where, key, f"{key}: an integer choice must be within +-2**53 "
+                                      f"({MAX_TUNE_INT}), got {echo(big)}")
         return Parameter(key, choices=tuple(choices))
     _only(w, spec, ("low", "high", "log"), f"tune.space.{key}")
     low, high, log = spec.get("low"), spec.get("high"), spec.get("log", False)
-    if not (_is_number(low) and _is_number(high) and math.isfinite(low)
-            and math.isfinite(high) and low < high):
+    if _real(low) is None or _real(high) is None or not low < high:
         raise w.error(where, key, f"{key}: low and high must be finite numbers with low < "
-                                  f"high, got {low!r} and {high!r}")
+                                  f"high, got {echo(low)} and {echo(high)}")
     if not isinstance(log, bool) or (log and low <= 0):
         raise w.error(where, key, f"{key}: log must be true or false, and low > 0 with log")
     integer = isinstance(low, int) and isinstance(high, int)
+    if integer and max(abs(low), abs(high)) > MAX_TUNE_INT:
+        raise w.error(where, key, f"{key}: integer bounds must be within +-2**53 "
+                                  f"({MAX_TUNE_INT}), got {echo(low)} and {echo(high)} (write "
+                                  f"a float, such as 1e23, for a real range)")
     return Parameter(key, float(low), float(high), log, integer)
 
 
@@ -435,9 +463,10 @@ def _tune(w: _Where, table: Any, base: dict) -> TuneSpec:
     runs = _int(w, table, "runs", where, base.get("runs"), 1, MAX_RUNS)
     if runs is None:
         raise w.error(where, None, "runs (vehicles of each trial's Monte Carlo) is missing")
-    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, 2 ** 63)
+    seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     holdout = _int(w, table, "holdout", where, 1000, 1, MAX_RUNS)
-    holdout_seed = _int(w, table, "holdout_seed", where, seed + 1, 0, 2 ** 63)
+    holdout_seed = _int(w, table, "holdout_seed", where,
+                        seed + 1 if seed < MAX_SEED else seed - 1, 0, MAX_SEED)
     if holdout_seed == seed:
         raise w.error(where, "holdout_seed", "holdout_seed must differ from seed (the "
                                              "held-out vehicles are new ones)")
@@ -480,13 +509,13 @@ def parse_study(data: Any, text: str = "", *, name: str = "study") -> Study:
     """
     w = _Where(name, text)
     if not isinstance(data, dict):
-        raise StudyFileError(f"{name}: a study file is a TOML table")
+        raise StudyFileError(f"{w.name}: a study file is a TOML table")
     _only(w, data, ("base", "sweep", "tune"), "study")
     base = data.get("base", {})
     if not isinstance(base, dict):
         raise w.error("base", None, "must be a table (a run configuration)")
     if "sweep" not in data and "tune" not in data:
-        raise StudyFileError(f"{name}: neither [sweep] nor [tune]: nothing to run")
+        raise StudyFileError(f"{w.name}: neither [sweep] nor [tune]: nothing to run")
     try:
         RunConfig.from_dict(base)
     except ParameterError as exc:
@@ -521,5 +550,6 @@ def load_study(path: str | os.PathLike) -> Study:
     except ConfigFileError as exc:
         raise StudyFileError(str(exc).replace("--config:", "study file:")) from None
     if is_json:
-        raise StudyFileError(f"{name}: a study file is TOML (docs/sweeps.md), not JSON")
+        raise StudyFileError(f"{echo(name, quote=False)}: a study file is TOML "
+                             f"(docs/sweeps.md), not JSON")
     return parse_study(data, text, name=name)

@@ -4,6 +4,8 @@ axis values and expressions, and the command line's printer as a last guard."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from agvsmc.errors import ParameterError
@@ -15,8 +17,10 @@ ESC = "\x1b"
 @pytest.mark.parametrize("value,kwargs,shown", [
     ("abc", {}, "'abc'"),
     ("abc", {"quote": False}, "abc"),
+    (Path("/a/b c"), {"quote": False}, "/a/b c"),  # a path object as its text
     ("a" * 100, {}, "'" + "a" * 80 + "'... (100 characters)"),
-    ("a" * 100, {"quote": False}, "a" * 80 + "... (100 characters)"),
+    ("a" * 100, {"quote": False}, "a" * 100),  # a file name: whole, to PATH_ECHO_LIMIT
+    ("a" * 5000, {"quote": False}, "a" * 4096 + "... (5000 characters)"),
     ("a" * 30, {"limit": 30}, "'" + "a" * 30 + "'"),
     (f"r{ESC}[31m.csv\nx", {"quote": False}, "r\\x1b[31m.csv\\nx"),
     ("\u202eevil\t", {"quote": False}, "\\u202eevil\\t"),

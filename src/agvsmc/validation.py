@@ -23,6 +23,7 @@ import dataclasses
 import functools
 import math
 import numbers
+import os
 import re
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
@@ -34,7 +35,7 @@ from .errors import ParameterError
 __all__ = ["Interval", "POSITIVE", "NON_NEGATIVE", "GREATER_THAN_ONE", "OPEN_UNIT",
            "param", "integer", "choice", "flag", "record", "vector", "check_real",
            "check_int", "check_flag", "check_instance", "parse_number", "Validated", "echo",
-           "ECHO_LIMIT"]
+           "ECHO_LIMIT", "PATH_ECHO_LIMIT"]
 
 
 @dataclass(frozen=True)
@@ -397,9 +398,12 @@ def _article(what: str) -> str:
 
 #: Most characters of a value an error message echoes (then ``... (N characters)``).
 ECHO_LIMIT = 80
+#: Most characters of a file name an error message echoes: the path the user must find,
+#: whole up to Linux's PATH_MAX.
+PATH_ECHO_LIMIT = 4096
 
 
-def echo(value: Any, *, quote: bool = True, limit: int = ECHO_LIMIT) -> str:
+def echo(value: Any, *, quote: bool = True, limit: int | None = None) -> str:
     """A value the user gave, as an error message shows it: its ``repr`` (or, with
     ``quote=False``, a string as it is: a file name), control characters escaped (an ANSI
     escape or a line break in a file name cannot rewrite the user's screen or spoof a
@@ -412,13 +416,19 @@ def echo(value: Any, *, quote: bool = True, limit: int = ECHO_LIMIT) -> str:
         The value.
     quote : bool
         Show a string's ``repr`` (default) rather than the string.
-    limit : int
-        Most characters shown of it (a string's quotes not counted).
+    limit : int, optional
+        Most characters shown of it (a string's quotes not counted): by default
+        :data:`ECHO_LIMIT` for a value, :data:`PATH_ECHO_LIMIT` for a file name
+        (``quote=False``; a path object is shown as its text), which the user needs whole.
 
     Returns
     -------
     str
     """
+    if not quote and isinstance(value, os.PathLike):
+        value = os.fsdecode(os.fspath(value))
+    if limit is None:
+        limit = ECHO_LIMIT if quote else PATH_ECHO_LIMIT
     quoted = quote and isinstance(value, str)
     text = repr(value) if quote or not isinstance(value, str) else value
     q = text[0] if quoted else ""
@@ -606,7 +616,7 @@ def check_input_file(name: str, *, limit: int, error: type, empty: str) -> None:
     shown = echo(name, quote=False)
     try:
         if not os.path.isfile(name):
-            raise error(f"{echo(name)}: not a regular file" if os.path.exists(name)
+            raise error(f"{echo(name, limit=PATH_ECHO_LIMIT)}: not a regular file" if os.path.exists(name)
                         else f"{shown}: cannot read (No such file or directory)")
         if os.path.getsize(name) > limit:
             raise error(f"{shown}: larger than {limit} bytes")

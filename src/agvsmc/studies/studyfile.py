@@ -32,7 +32,7 @@ from ..sim.config import CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
-from ..validation import echo
+from ..validation import ECHO_LIMIT, echo
 
 __all__ = ["StudyFileError", "Study", "SweepSpec", "TuneSpec", "Cell", "Objective",
            "Parameter", "load_study", "parse_study", "apply_setting", "STATISTICS",
@@ -195,7 +195,8 @@ def _show(value: Any) -> str:
         return f"{value:g}"
     if isinstance(value, str):
         return echo(value)
-    return echo(json.dumps(value, separators=(",", ":"), default=str), quote=False)
+    return echo(json.dumps(value, separators=(",", ":"), default=str), quote=False,
+                limit=ECHO_LIMIT)
 
 
 def apply_setting(data: dict, key: str, value: Any) -> None:

@@ -10,6 +10,7 @@ import errno
 import io
 import json
 import os
+import stat
 import signal
 import socket
 import subprocess
@@ -217,6 +218,28 @@ def test_hostile_lock_files_are_one_line_or_taken_over(tmp_path):
     with pytest.raises(OutputDirectoryError) as exc:
         DirectoryLock(out, "sweep").acquire()
     assert str(exc.value) == f"{lock}: cannot create the lock file (Is a directory)"
+    lock.rmdir()
+    # nested past json's depth: unreadable, taken over (was a RecursionError traceback)
+    lock.write_text("[" * 3000 + "]" * 3000)
+    with DirectoryLock(out, "sweep") as held:
+        assert held.note == f"{out}: replaced an unreadable lock file ({lock})"
+    # a symbolic link is never written through (it overwrote the file it points to)
+    keep = tmp_path / "keep.txt"
+    keep.write_text("keep")
+    for target in (keep, tmp_path / "dangling"):
+        lock.symlink_to(target)
+        with pytest.raises(OutputDirectoryError) as exc:
+            DirectoryLock(out, "tune").acquire()
+        assert str(exc.value) == f"{lock}: a symbolic link, not agvsmc's lock file; remove it"
+        assert lock.is_symlink() and keep.read_text() == "keep"
+        lock.unlink()
+    assert not (tmp_path / "dangling").exists()
+    # a FIFO (or any other file that is not a regular one) is refused and left in place
+    os.mkfifo(lock)
+    with pytest.raises(OutputDirectoryError) as exc:
+        DirectoryLock(out, "sweep").acquire()
+    assert str(exc.value) == f"{lock}: not a regular file, not agvsmc's lock file; remove it"
+    assert stat.S_ISFIFO(os.lstat(lock).st_mode)
     assert output._HELD == {}
 
 

@@ -25,6 +25,7 @@ import math
 import os
 import signal
 import socket
+import stat
 import tempfile
 import threading
 from pathlib import Path
@@ -564,12 +565,19 @@ class DirectoryLock:
 
         path = self.path
         for _ in range(100):  # (another process replaced the file: open it again)
+            if os.path.islink(path):  # (never written through: it may point anywhere)
+                raise OutputDirectoryError(f"{path}: a symbolic link, not agvsmc's lock "
+                                           f"file; remove it")
             try:
-                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW
+                             | os.O_NONBLOCK, 0o644)
             except OSError as exc:
                 raise OutputDirectoryError(f"{path}: cannot create the lock file "
                                            f"({exc.strerror or exc})") from None
             try:
+                if not stat.S_ISREG(os.fstat(fd).st_mode):
+                    raise OutputDirectoryError(f"{path}: not a regular file, not agvsmc's "
+                                               f"lock file; remove it")
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
@@ -577,7 +585,7 @@ class DirectoryLock:
                 except OSError:  # a file system without flock: the file's word only
                     pass
                 try:
-                    same = os.stat(path).st_ino == os.fstat(fd).st_ino
+                    same = os.lstat(path).st_ino == os.fstat(fd).st_ino
                 except FileNotFoundError:
                     same = False
                 if not same:  # released (and removed) while we opened it
@@ -660,6 +668,6 @@ def _read_info(fd: int) -> dict | None:
         return None
     try:
         info = json.loads(raw)
-    except ValueError:
+    except (ValueError, RecursionError):  # (not JSON, or nested past the parser's depth)
         return {}
     return info if isinstance(info, dict) else {}

@@ -77,6 +77,31 @@ def test_one_cell_of_days_needs_yes(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_large_grid_too_big_in_its_first_cells_is_refused_at_them(tmp_path, monkeypatch):
+    """100,000 cells of 5e11 vehicle-steps each: refused at the first cell (it took 116 s
+    to validate every cell first), saying the size is at least that."""
+    from agvsmc.studies.studyfile import Study
+
+    kx = ", ".join(str(0.5 + k / 1000) for k in range(1000))
+    ky = ", ".join(str(0.5 + k / 100) for k in range(100))
+    text = STUDY.replace("runs = 1000000", "runs = 100000").replace(
+        '"gains.kx" = [1.0]', f'"gains.kx" = [{kx}]\n"gains.ky" = [{ky}]')
+    (tmp_path / "g.toml").write_text(text)
+    study = load_study(tmp_path / "g.toml")
+    made = []
+    real = Study.config
+    monkeypatch.setattr(Study, "config", lambda self, *a, **k: made.append(1) or real(
+        self, *a, **k))
+    with pytest.raises(SweepError) as info:
+        prepare_sweep(study, tmp_path / "o")
+    n = len(study.sweep.settings)
+    assert n == 100_000 and len(made) == 1
+    assert str(info.value) == (
+        f"the sweep is at least 500,000,000,000 vehicle-steps (vehicles x samples; its first "
+        f"1 of {n:,} cells alone), more than 100,000,000,000: at least about 13.9 h at 1e+07 "
+        f"vehicle-steps/s; give --yes (yes=True) to run it")
+
+
 def test_a_tuning_is_sized_at_its_longest_trial(tmp_path):
     """(trials + 1) * runs + 2 * holdout Monte Carlos of the most samples a trial has: a
     tuned rate and duration multiply."""

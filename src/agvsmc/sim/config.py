@@ -76,7 +76,8 @@ def sample_count(duration: float, rate_hz: float) -> int | float:
     return int(round(length)) if math.isfinite(length) else math.inf
 
 
-def size_error(vehicle_steps: int, what: str, confirm: str = "--yes") -> str | None:
+def size_error(vehicle_steps: int, what: str, confirm: str = "--yes", *,
+               counted: str = "") -> str | None:
     """The one-line refusal of a run of more than :data:`CONFIRM_VEHICLE_STEPS`
     vehicle-steps, with the time it would take, or None if it is smaller.
 
@@ -88,6 +89,9 @@ def size_error(vehicle_steps: int, what: str, confirm: str = "--yes") -> str | N
         ``Monte Carlo``, ``sweep`` or ``tuning``, for the message.
     confirm : str
         How to confirm, for the message.
+    counted : str
+        If not empty, ``vehicle_steps`` counts only part of the run, which this names
+        (``"its first 3 of 100000 cells"``): the message says "at least".
 
     Returns
     -------
@@ -99,8 +103,10 @@ def size_error(vehicle_steps: int, what: str, confirm: str = "--yes") -> str | N
     took = next(f"{seconds / unit:.3g} {name}" for unit, name in (
         (86400.0, "days"), (3600.0, "h"), (60.0, "min"), (1.0, "s"))
         if seconds >= unit or unit == 1.0)
-    return (f"the {what} is {vehicle_steps:,} vehicle-steps (vehicles x samples), more "
-            f"than {CONFIRM_VEHICLE_STEPS:,}: about {took} at {STEPS_PER_SECOND:.3g} "
+    size = (f"at least {vehicle_steps:,} vehicle-steps (vehicles x samples; {counted} "
+            f"alone)" if counted else f"{vehicle_steps:,} vehicle-steps (vehicles x samples)")
+    return (f"the {what} is {size}, more than {CONFIRM_VEHICLE_STEPS:,}: "
+            f"{'at least ' if counted else ''}about {took} at {STEPS_PER_SECOND:.3g} "
             f"vehicle-steps/s; give {confirm} to run it")
 
 

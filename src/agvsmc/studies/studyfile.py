@@ -22,7 +22,7 @@ import math
 import os
 from dataclasses import dataclass
 import re
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Iterator, Mapping, NamedTuple
 
 import numpy as np
 
@@ -170,17 +170,20 @@ class Study:
 
     def cells(self) -> list[Cell]:
         """Every cell of the sweep, validated."""
+        return list(self.iter_cells())
+
+    def iter_cells(self) -> Iterator[Cell]:
+        """The cells of the sweep one at a time, each validated as it comes (a size check
+        can stop at the first cells that are too many vehicle-steps already)."""
         if self.sweep is None:
             raise StudyFileError(f"{echo(self.path, quote=False)}: no [sweep] table")
-        out = []
         for i, settings in enumerate(self.sweep.settings):
             try:
                 config = self.config(settings, runs=self.sweep.runs, seed=self.sweep.seed)
             except ParameterError as exc:
                 raise StudyFileError(f"{echo(self.path, quote=False)}: sweep: cell {i} "
                                      f"({describe(settings)}): {exc}") from None
-            out.append(Cell(i, dict(settings), config))
-        return out
+            yield Cell(i, dict(settings), config)
 
 
 def describe(settings: Mapping[str, Any]) -> str:

@@ -216,7 +216,8 @@ class SweepResult:
         return plot_sweep(self)
 
 
-def check_size(vehicle_steps: int, *, confirmed: bool, what: str = "sweep") -> None:
+def check_size(vehicle_steps: int, *, confirmed: bool, what: str = "sweep",
+               counted: str = "") -> None:
     """Refuse more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps
     (vehicles x samples, summed over the Monte Carlos) unless ``confirmed``.
 
@@ -228,8 +229,11 @@ def check_size(vehicle_steps: int, *, confirmed: bool, what: str = "sweep") -> N
         ``--yes``.
     what : str
         ``sweep`` or ``tuning``, for the message.
+    counted : str
+        The part of the study that ``vehicle_steps`` counts, if not all of it
+        (:func:`~agvsmc.sim.config.size_error`).
     """
-    message = size_error(vehicle_steps, what, "--yes (yes=True)")
+    message = size_error(vehicle_steps, what, "--yes (yes=True)", counted=counted)
     if message is not None and not confirmed:
         raise SweepError(message)
 
@@ -527,8 +531,17 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
     spec = study.sweep
     if spec is None:
         raise StudyFileError(f"{study.path}: no [sweep] table")
-    cells = study.cells()  # (at most MAX_CELLS, counted before the grid is expanded)
-    check_size(sum(c.config.runs * c.config.samples for c in cells), confirmed=yes)
+    # (at most MAX_CELLS, counted before the grid is expanded); without --yes the size
+    # check stops at the first cells that are too many vehicle-steps already
+    cells, steps = [], 0
+    total = len(spec.settings)
+    for cell in study.iter_cells():
+        cells.append(cell)
+        steps += cell.config.runs * cell.config.samples
+        if not yes and len(cells) < total and size_error(steps, "sweep") is not None:
+            check_size(steps, confirmed=yes,
+                       counted=f"its first {len(cells):,} of {total:,} cells")
+    check_size(steps, confirmed=yes)
     out = Path(out)
     return _plan(study, out, cells, _manifest(study, cells))
 

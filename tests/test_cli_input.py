@@ -168,3 +168,13 @@ def test_ctrl_c_during_a_single_run(tmp_path):
                               "--rate", "1000", "--out", str(out)], signal.SIGINT, tmp_path, 3.0)
     assert (got, err) == (130, "agvsmc: interrupted\n")
     assert not out.exists()
+
+
+def test_python_dash_m_runs_the_command_line():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "agvsmc", "simulate", "--rate", "5"],
+                          capture_output=True, text=True, timeout=120)
+    assert (done.returncode, done.stdout, done.stderr) == (
+        2, "", "agvsmc: error: --out is required (or out in the [output] table of --config)\n")

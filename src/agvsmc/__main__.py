@@ -2,4 +2,5 @@
 
 from .cli import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # (importing the module, as a docs walk does, runs nothing)
+    raise SystemExit(main())

@@ -348,9 +348,11 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
         path = _write(tmp_path, text, f"bad{j}.toml")
         code, out, err = cli("sweep", path, "--out", tmp_path / "o", *extra)
         expect = (f"agvsmc: error: {path}: {message}\n" if message else
-                  "agvsmc: error: the sweep is 200,400,000,000 vehicle-steps (vehicles x "
-                  "samples), more than 100,000,000,000: about 5.57 h at 1e+07 "
-                  "vehicle-steps/s; give --yes (yes=True) to run it\n")
+                  # 1,002 cells of 2e8 vehicle-steps: refused at the 501st
+                  "agvsmc: error: the sweep is at least 100,200,000,000 vehicle-steps "
+                  "(vehicles x samples; its first 501 of 1,002 cells alone), more than "
+                  "100,000,000,000: at least about 2.78 h at 1e+07 vehicle-steps/s; give "
+                  "--yes (yes=True) to run it\n")
         assert (code, out, err) == (2, "", expect)
         assert not (tmp_path / "o").exists()
     start = time.monotonic()

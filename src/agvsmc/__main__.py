@@ -1,6 +1,6 @@
 """``python -m agvsmc``: the command line (the same as the ``agvsmc`` script)."""
 
-from .cli import main
+from .cli import console
 
 if __name__ == "__main__":  # (importing the module, as a docs walk does, runs nothing)
-    raise SystemExit(main())
+    console()

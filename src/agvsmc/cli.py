@@ -1065,5 +1065,25 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         return 2
 
 
+def console() -> None:  # pragma: no cover - exercised in subprocess tests
+    """The ``agvsmc`` program (``python -m agvsmc``): :func:`main`, then the end of the
+    process at once with its code, once its output is flushed. The interpreter's own
+    shutdown is skipped: Dask's exit handlers and threads run in it, and a signal there
+    (a Ctrl-C just after "agvsmc: interrupted") ended the process with no code of ours."""
+    code = main()
+    finalizers = getattr(sys.modules.get("multiprocessing.util"), "_run_finalizers", None)
+    if finalizers is not None:  # release what multiprocessing holds, as Python's exit does
+        try:
+            finalizers(0)
+        except Exception:  # noqa: BLE001 - nothing left to report it to
+            pass
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed or broken stream: nothing to add
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

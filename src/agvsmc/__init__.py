@@ -19,21 +19,41 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0+unknown"
 
 from .errors import AgvsmcError, NumericalError, ParameterError  # noqa: E402
-from .laws import (  # noqa: E402
-    LAWS, ConstantLaw, DoublePowerLaw, ExponentialLaw, ImprovedLaw, PowerLaw,
-    QuickPowerLaw, ReachingLaw, ReachingTrajectory, make_law, register_law,
-)
-from .plant import DiscretePlant, State, VehicleParams  # noqa: E402
-from .paths import (Reference, Setpoint, Trajectory, WaypointPath,  # noqa: E402
-                    make_trajectory)
-from .control import (  # noqa: E402
-    CONTROLLERS, ControlOutput, Controller, Gains, SMCController, make_controller,
-    register_controller,
-)
-from .sim import (  # noqa: E402
-    DivergenceError, Disturbance, Noise, RunConfig, SimulationResult, Uncertainty,
-    run_batch, run_montecarlo, simulate,
-)
+
+#: Where each public name lives: imported on first use (PEP 562), so that ``import
+#: agvsmc`` and the command line's first instant load no numerics.
+_PUBLIC = {
+    "laws": ("LAWS", "ConstantLaw", "DoublePowerLaw", "ExponentialLaw", "ImprovedLaw",
+             "PowerLaw", "QuickPowerLaw", "ReachingLaw", "ReachingTrajectory", "make_law",
+             "register_law"),
+    "plant": ("DiscretePlant", "State", "VehicleParams"),
+    "paths": ("Reference", "Setpoint", "Trajectory", "WaypointPath", "make_trajectory"),
+    "control": ("CONTROLLERS", "ControlOutput", "Controller", "Gains", "SMCController",
+                "make_controller", "register_controller"),
+    "sim": ("DivergenceError", "Disturbance", "Noise", "RunConfig", "SimulationResult",
+            "Uncertainty", "run_batch", "run_montecarlo", "simulate"),
+}
+_HOME = {name: module for module, names in _PUBLIC.items() for name in names}
+_SUBPACKAGES = ("laws", "plant", "paths", "control", "sensing", "sim", "studies", "report",
+                "envs", "interop")
+
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _HOME:
+        value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'agvsmc' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "__version__", "AgvsmcError", "NumericalError", "ParameterError",

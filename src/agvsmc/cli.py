@@ -387,8 +387,13 @@ def build_parser() -> argparse.ArgumentParser:
         st.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                         help="an existing Dask scheduler (default: start a LocalCluster)")
         st.add_argument("--workers", type=integer, default=None, metavar="N",
-                        help="worker processes of the LocalCluster, 1 to 256 (default: one "
+                        help="worker processes of the LocalCluster, 1 to 256, at most "
+                             "what the memory holds at about 300 MB each (default: one "
                              "per core)")
+        st.add_argument("--no-workers-timeout", type=number, default=60.0, metavar="S",
+                        help="seconds the cluster may have no worker while tasks wait "
+                             "before the command stops, keeping the finished work "
+                             "(default: 60)")
         st.add_argument("--yes", action="store_true",
                         help="run a study of more than 1e11 vehicle-steps (vehicles x "
                              "samples)")
@@ -788,7 +793,31 @@ def _cluster(args):
         raise UsageError("--workers: the workers of --scheduler are the cluster's own")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must be in [1, 256], got {args.workers}")
-    return Cluster(args.scheduler, workers=args.workers)
+    if not 0 < args.no_workers_timeout < 1e9:
+        raise UsageError(f"--no-workers-timeout must be in (0, 1e9) s, got "
+                         f"{args.no_workers_timeout}")
+    return Cluster(args.scheduler, workers=args.workers,
+                   no_workers_timeout=args.no_workers_timeout, log_level=args.dask_log)
+
+
+#: The environment variable that lets Dask's own log messages through (a level name:
+#: ``WARNING``, ``INFO``, ``DEBUG``); by default the command prints only its own lines.
+DASK_LOG = "AGVSMC_DASK_LOG"
+
+
+def _dask_log_level() -> int:
+    """The level of Dask's log messages to print (:data:`DASK_LOG`; default none), set
+    here on the loggers of Dask and its event loop (tornado, asyncio)."""
+    import logging
+
+    name = os.environ.get(DASK_LOG, "").strip().upper()
+    level = logging.getLevelName(name) if name else logging.CRITICAL + 1
+    if not isinstance(level, int):
+        raise UsageError(f"{DASK_LOG}: expected a log level (WARNING, INFO, DEBUG), got "
+                         f"{echo(name)}")
+    for logger in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(logger).setLevel(level)
+    return level
 
 
 class _Progress:
@@ -848,6 +877,7 @@ def _cmd_sweep(args) -> int:
     from .output import check_targets
     from .studies.sweep import CELLS_FILE, CHECKSUMS, MANIFEST
 
+    args.dask_log = _dask_log_level()
     study = _study(args)
     check_targets(args.out, ("sweep.png", "sweep.md", CELLS_FILE, MANIFEST, CHECKSUMS))
     with _locked(args.out, "sweep"):  # until every file is written, however it ends
@@ -896,6 +926,7 @@ def _cmd_tune(args) -> int:
     from .studies.tune import check_tuning
 
     names = ("best.toml", "trials.parquet", "tuning.png", "tuning.md")
+    args.dask_log = _dask_log_level()
     study = _study(args)
     check_targets(args.out, names)
     bar = _Progress("tune", args.quiet)
@@ -978,7 +1009,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ["MPLCONFIGDIR"] = os.path.join(os.environ["AGVSMC_CACHE_DIR"], "matplotlib")
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
-    streams = sys.stdout, sys.stderr
+    streams, hook = (sys.stdout, sys.stderr), sys.unraisablehook
+    sys.unraisablehook = _unraisable
     try:
         _open_closed_streams()
         parser = build_parser()
@@ -987,16 +1019,56 @@ def main(argv: Sequence[str] | None = None) -> int:
             # input; the command reports problems in one line of its own
             warnings.simplefilter("ignore", RuntimeWarning)
             return _run(parser, argv)
-    except KeyboardInterrupt:
-        print("agvsmc: interrupted", file=sys.stderr)
-        return 130
-    except Terminated:
-        print("agvsmc: terminated", file=sys.stderr)
-        return 143
+    except BaseException as exc:  # noqa: BLE001 - a signal, however a library wrapped it
+        code = _signal_code(exc)
+        if code is None:
+            raise
+        print("agvsmc: interrupted" if code == 130 else "agvsmc: terminated",
+              file=sys.stderr)
+        return code
     finally:
         sys.stdout, sys.stderr = streams
+        sys.unraisablehook = hook
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _signal_code(exc: BaseException) -> int | None:
+    """130 or 143 when ``exc`` is a Ctrl-C or a SIGTERM, or was raised while handling one
+    (Dask re-raises an interrupted wait as its own error), else None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return 130
+        if isinstance(exc, Terminated):
+            return 143
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _unraisable(info) -> None:  # pragma: no cover - exercised in subprocess tests
+    """An exception Python cannot raise (in a finaliser or a garbage-collection callback:
+    Dask has several). A Ctrl-C or SIGTERM that landed there is sent again a moment later,
+    from another thread, so that it stops the command (raised here it would be lost
+    again); any other is Dask's to report (:data:`DASK_LOG`)."""
+    try:
+        code = _signal_code(info.exc_value) if info.exc_value is not None else None
+        if code is None:
+            if os.environ.get(DASK_LOG):
+                sys.__unraisablehook__(info)
+            return
+    except BaseException as exc:  # noqa: BLE001 - a signal in this very hook
+        code = _signal_code(exc)
+        if code is None:
+            return
+    _resend(signal.SIGINT if code == 130 else signal.SIGTERM)
+
+
+def _resend(signum) -> None:  # pragma: no cover - exercised in subprocess tests
+    timer = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
 
 
 def _open_closed_streams() -> None:
@@ -1070,7 +1142,16 @@ def console() -> None:  # pragma: no cover - exercised in subprocess tests
     process at once with its code, once its output is flushed. The interpreter's own
     shutdown is skipped: Dask's exit handlers and threads run in it, and a signal there
     (a Ctrl-C just after "agvsmc: interrupted") ended the process with no code of ours."""
-    code = main()
+    try:
+        code = main()
+    except KeyboardInterrupt:  # in the instant after main's own handler: still one line
+        print("agvsmc: interrupted", file=sys.stderr)
+        code = 130
+    except Terminated:
+        print("agvsmc: terminated", file=sys.stderr)
+        code = 143
+    for signum in (signal.SIGINT, signal.SIGTERM):  # the code is decided: nothing to stop
+        signal.signal(signum, signal.SIG_IGN)
     finalizers = getattr(sys.modules.get("multiprocessing.util"), "_run_finalizers", None)
     if finalizers is not None:  # release what multiprocessing holds, as Python's exit does
         try:

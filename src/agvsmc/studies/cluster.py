@@ -13,24 +13,48 @@ connects to a scheduler, and checks that the workers run this agvsmc before any 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
 import logging
+import math
 import os
+import queue
+import signal
+import socket
+import struct
 import time
 from typing import Any, Callable, Iterable, NamedTuple
 
 import numpy as np
 
 from ..errors import AgvsmcError
+from ..validation import echo
 from ..sim.results import SimulationResult
 
 __all__ = ["Cluster", "ClusterError", "Chunk", "ChunkResult", "run_chunk", "chunks_of", "assemble",
-           "CONNECT_TIMEOUT", "config_key"]
+           "CONNECT_TIMEOUT", "NO_WORKERS_TIMEOUT", "WORKER_MEMORY", "config_key",
+           "check_local_workers"]
 
-#: Seconds to reach a scheduler, and then to see a worker, before giving up.
-CONNECT_TIMEOUT = 5.0
+#: Seconds, in all, to reach a scheduler, read its Dask greeting, register with it, see a
+#: worker and check the workers' agvsmc: one deadline for every stage.
+CONNECT_TIMEOUT = 10.0
+
+#: Seconds without a worker, while tasks wait, before a study stops (the finished cells
+#: and trials are kept).
+NO_WORKERS_TIMEOUT = 60.0
+
+#: Memory of one LocalCluster worker process, bytes: measured 240 MB resident after a
+#: sweep's chunks (the interpreter, numpy, numba, Dask and one controller's compiled batch
+#: engine), about 280 MB with several controllers' engines.
+WORKER_MEMORY = 300e6
+
+#: Seconds between checks of a running map (a finished task, the workers, the scheduler).
+_POLL = 0.5
+
+#: Longest greeting a scheduler sends (its handshake is a few hundred bytes).
+_MAX_GREETING = 1 << 16
 
 
 class ClusterError(AgvsmcError):
@@ -182,75 +206,103 @@ class Cluster:
         ``LocalCluster`` on this machine.
     workers : int, optional
         Worker processes of the ``LocalCluster`` (default: one per core), each with one
-        thread. Not used with ``scheduler``.
+        thread; at most as many as the machine's available memory holds at
+        :data:`WORKER_MEMORY` each (:func:`check_local_workers`). Not used with
+        ``scheduler``.
     processes : bool
         ``LocalCluster`` workers in processes (default) or as threads of this process.
     timeout : float
-        Seconds to reach the scheduler and then to see a worker.
+        Seconds, in all, to reach the scheduler, read its greeting, see a worker and check
+        the workers (:data:`CONNECT_TIMEOUT`).
+    no_workers_timeout : float
+        Seconds with no worker while tasks wait before :meth:`map` gives up
+        (:data:`NO_WORKERS_TIMEOUT`).
+    log_level : int
+        The level of Dask's own log messages that the ``LocalCluster``'s workers print
+        (default: none; ``logging.WARNING`` shows Dask's usual messages).
 
     Raises
     ------
     ClusterError
-        The scheduler cannot be reached within ``timeout`` (the address is named), it has
-        no worker, or a worker cannot import agvsmc or runs other sources than this
-        process.
+        The scheduler cannot be reached within ``timeout`` (the address is named), is not
+        a Dask scheduler, has no worker, or a worker cannot import agvsmc or runs other
+        sources than this process; more ``workers`` than the memory holds.
 
     Notes
     -----
     Use as a context manager; :meth:`close` closes the client and a cluster it started.
+    The ``LocalCluster``'s processes start with SIGINT and SIGTERM blocked: a Ctrl-C at the
+    terminal reaches this process alone, which stops the work and closes them.
     """
 
     def __init__(self, scheduler: str | None = None, *, workers: int | None = None,
-                 processes: bool = True, timeout: float = CONNECT_TIMEOUT):
+                 processes: bool = True, timeout: float = CONNECT_TIMEOUT,
+                 no_workers_timeout: float = NO_WORKERS_TIMEOUT,
+                 log_level: int = logging.CRITICAL + 1):
         from distributed import Client, LocalCluster
 
         self._local = None
         self.client = None
         self.address = scheduler
+        self.no_workers_timeout = _seconds("no_workers_timeout", no_workers_timeout)
+        timeout = _seconds("timeout", timeout)
         #: Whether the workers are this machine's LocalCluster (sharing its numba cache).
         self.is_local = scheduler is None
+        deadline = time.monotonic() + timeout
         try:
             if scheduler is None:
                 n = workers if workers is not None else (os.cpu_count() or 1)
-                if not isinstance(n, int) or n < 1:
+                if isinstance(n, bool) or not isinstance(n, int) or n < 1:
                     raise ClusterError(f"workers must be a positive integer, got {workers!r}")
-                self._local = LocalCluster(n_workers=n, threads_per_worker=1,
-                                           processes=processes, dashboard_address=":0",
-                                           silence_logs=logging.ERROR)
-                self.address = self._local.scheduler_address
-                self.client = Client(self._local, timeout=timeout)
+                if processes:
+                    check_local_workers(n)
+                with _signals_blocked(processes):  # Dask's thread and processes inherit it
+                    self._local = LocalCluster(n_workers=n, threads_per_worker=1,
+                                               processes=processes, dashboard_address=":0",
+                                               silence_logs=log_level)
+                    self.address = self._local.scheduler_address
+                    self.client = Client(self._local, timeout=timeout)
+                deadline = time.monotonic() + timeout  # from a started cluster
             else:
-                self.client = self._connect(Client, scheduler, timeout)
-            self._check_workers(timeout)
+                self.client = self._connect(Client, scheduler, deadline)
+            self._check_workers(deadline, timeout)
         except BaseException:
             self.close()
             raise
 
     @staticmethod
-    def _connect(Client, address: str, timeout: float):
+    def _connect(Client, address: str, deadline: float):
         if not isinstance(address, str) or not address.strip():
-            raise ClusterError(f"--scheduler: expected tcp://HOST:PORT, got {address!r}")
+            raise ClusterError(f"--scheduler: expected tcp://HOST:PORT, got {echo(address)}")
         start = time.monotonic()
         try:
-            return Client(address, timeout=timeout)
+            _check_greeting(address, deadline)
+            with _signals_blocked():  # the client's loop thread leaves the signals to this one
+                return Client(address, timeout=max(0.1, deadline - time.monotonic()))
         except (OSError, TimeoutError) as exc:
             raise ClusterError(
-                f"cannot reach the Dask scheduler at {address} (gave up after "
-                f"{time.monotonic() - start:.0f} s: {_first_line(exc)})") from None
+                f"cannot reach the Dask scheduler at {echo(address, quote=False)} (gave up "
+                f"after {time.monotonic() - start:.0f} s: {_first_line(exc)})") from None
         except (ValueError, TypeError) as exc:
-            raise ClusterError(f"--scheduler: {address!r} is not a scheduler address "
+            raise ClusterError(f"--scheduler: {echo(address)} is not a scheduler address "
                                f"({_first_line(exc)})") from None
 
-    def _check_workers(self, timeout: float) -> None:
+    def _check_workers(self, deadline: float, timeout: float) -> None:
         try:
-            self.client.wait_for_workers(1, timeout=timeout)
+            self.client.wait_for_workers(1, timeout=max(0.1, deadline - time.monotonic()))
         except (TimeoutError, OSError):
             raise ClusterError(f"the Dask scheduler at {self.address} has no worker (none "
                                f"joined within {timeout:g} s)") from None
         from .. import __version__, _jit
 
         mine = {"version": __version__, "sources": _jit._source_hash()}
-        for worker, found in sorted(self.client.run(_probe_function()).items()):
+        try:  # Client.run passes callback_timeout on to its sync(): the same deadline
+            found_all = self.client.run(_probe_function(), callback_timeout=max(
+                0.1, deadline - time.monotonic()))
+        except (TimeoutError, OSError):
+            raise ClusterError(f"the Dask workers of {self.address} did not answer within "
+                               f"{timeout:g} s") from None
+        for worker, found in sorted(found_all.items()):
             if "error" in found:
                 raise ClusterError(f"the Dask worker {worker} cannot import agvsmc "
                                    f"({_first_line(found['error'])}); install agvsmc "
@@ -260,6 +312,13 @@ class Cluster:
                     f"the Dask worker {worker} runs agvsmc {found['version']} (sources "
                     f"{found['sources']}), this is {__version__} (sources "
                     f"{mine['sources']}); install the same agvsmc on every worker")
+
+    def _workers(self) -> int:
+        """Workers the scheduler has now (as the client last heard, every 2 s), or -1 when
+        the client has lost the scheduler."""
+        if self.client is None or self.client.status != "running":
+            return -1
+        return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
 
     @property
     def threads(self) -> int:
@@ -287,29 +346,37 @@ class Cluster:
         Raises
         ------
         ClusterError
-            A task failed on its worker (or its workers kept dying).
+            A task failed on its worker (or its workers kept dying), or the cluster had no
+            worker for :attr:`no_workers_timeout` s.
         """
-        from distributed import as_completed
-
         todo = iter(chunks)
         window = window or 4 * self.threads
-        running = {}
+        running: dict = {}
+        ready: queue.Queue = queue.Queue()  # futures as they finish (Dask's callback thread)
 
-        def submit():
+        def submit() -> bool:
             chunk = next(todo, None)
             if chunk is None:
-                return None
+                return False
             future = self.client.submit(run_chunk, chunk.config, chunk.lo, chunk.hi,
                                         key=chunk.key)
             running[future] = chunk
-            return future
+            future.add_done_callback(ready.put)
+            return True
 
-        while len(running) < window and submit() is not None:
+        while len(running) < window and submit():
             pass
-        pending = as_completed(list(running))
+        alone_since = None  # when the cluster was last seen with no worker
         try:
-            for future in pending:
-                chunk = running.pop(future)
+            while running:
+                try:
+                    future = ready.get(timeout=_POLL)
+                except queue.Empty:
+                    alone_since = self._watch(alone_since)
+                    continue
+                chunk = running.pop(future, None)
+                if chunk is None:
+                    continue
                 try:
                     result = future.result()
                 except Exception as exc:  # noqa: BLE001 - the task's error, named
@@ -319,12 +386,28 @@ class Cluster:
                 finally:
                     future.release()
                 on_result(chunk, result)
-                while len(running) < window and (new := submit()) is not None:
-                    pending.add(new)
+                while len(running) < window and submit():
+                    pass
         finally:
             for future in list(running):
                 future.cancel()
             running.clear()
+
+    def _watch(self, alone_since: float | None) -> float | None:
+        """Check, while tasks wait, that the cluster has workers; give up after
+        :attr:`no_workers_timeout` s without any."""
+        workers = self._workers()
+        if workers > 0:
+            return None
+        now = time.monotonic()
+        if alone_since is None:
+            return now
+        if now - alone_since >= self.no_workers_timeout:
+            what = ("the client lost the scheduler" if workers < 0 else
+                    "the scheduler has none")
+            raise ClusterError(f"no Dask workers for {self.no_workers_timeout:g} s ({what}: "
+                               f"{self.address}); stopped, the finished work is kept")
+        return alone_since
 
     def montecarlos(self, configs: Iterable[tuple[Any, dict]], *, chunk: int,
                     on_done: Callable[[Any, SimulationResult], None],
@@ -353,7 +436,8 @@ class Cluster:
         Raises
         ------
         ClusterError
-            A task failed on its worker.
+            A task failed on its worker, or the cluster had no worker for
+            :attr:`no_workers_timeout` s.
         """
         owner: dict[str, tuple] = {}
         parts: dict[int, list[ChunkResult]] = {}
@@ -399,3 +483,129 @@ class Cluster:
 def _first_line(exc) -> str:
     text = str(exc).strip() or type(exc).__name__
     return text.splitlines()[0]
+
+
+def check_local_workers(workers: int, available: float | None = None) -> None:
+    """Refuse more ``LocalCluster`` worker processes than the memory holds.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes asked for.
+    available : float, optional
+        Bytes of memory available (default: this machine's, as ``psutil`` reports it).
+
+    Raises
+    ------
+    ClusterError
+        ``workers`` times :data:`WORKER_MEMORY` is more than ``available``; the message
+        gives the estimate and the most workers that fit.
+    """
+    if available is None:
+        import psutil
+
+        available = float(psutil.virtual_memory().available)
+    need = workers * WORKER_MEMORY
+    if need > available:
+        fit = max(1, int(available // WORKER_MEMORY))
+        raise ClusterError(
+            f"{workers} worker processes need about {need / 1e9:.1f} GB (about "
+            f"{WORKER_MEMORY / 1e6:.0f} MB each), and {available / 1e9:.1f} GB of memory is "
+            f"available: give at most {fit} workers")
+
+
+def _seconds(name: str, value) -> float:
+    try:
+        seconds = float(value)
+    except (TypeError, ValueError):
+        seconds = math.nan
+    if isinstance(value, bool) or not (0 < seconds < 1e9):
+        raise ClusterError(f"{name} must be a number of seconds in (0, 1e9), got "
+                           f"{echo(value)}")
+    return seconds
+
+
+@contextlib.contextmanager
+def _signals_blocked(processes: bool = False):
+    """SIGINT and SIGTERM blocked in this thread (and in the threads and processes it
+    starts), when it is the main thread: Dask's loop thread and the LocalCluster's
+    processes inherit the mask, so a Ctrl-C at the terminal, or a SIGTERM to the process
+    group, is this process's alone; it stops the work and closes the workers (Dask stops
+    them through a queue, and kills them after a few seconds, with SIGKILL)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if processes:
+        from multiprocessing import resource_tracker
+
+        # started here first: started by a thread of Dask's, it would unblock SIGINT in
+        # that thread (it blocks, then unblocks, SIGINT and SIGTERM around its own start)
+        resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _read_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
+    data = bytearray()
+    while len(data) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        part = sock.recv(n - len(data))
+        if not part:
+            raise EOFError(bytes(data))
+        data += part
+    return bytes(data)
+
+
+def _check_greeting(address: str, deadline: float) -> None:
+    """Connect to the scheduler at ``address`` and read the greeting that a Dask server
+    sends first on a TCP connection (its comm handshake: an 8-byte length, a frame count
+    and lengths, msgpack frames naming its ``pickle-protocol``), all before ``deadline``.
+    Other protocols (``tls://``, ...) are left to Dask's own connect.
+
+    Raises
+    ------
+    OSError, TimeoutError
+        The address cannot be reached by ``deadline``.
+    ClusterError
+        It accepts connections but is not a Dask scheduler (or sends nothing by then).
+    ValueError
+        ``address`` is not an address.
+    """
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme != "tcp":
+        return
+    host, port = parse_host_port(location)
+    shown = echo(address, quote=False)
+    start = time.monotonic()
+    left = deadline - time.monotonic()
+    with socket.create_connection((host, port), timeout=max(0.1, left)) as sock:
+        try:
+            head = _read_exactly(sock, 8, deadline)
+            (size,) = struct.unpack("<Q", head)
+            if not 16 <= size <= _MAX_GREETING:
+                raise EOFError(head + sock.recv(72))
+            body = _read_exactly(sock, size, deadline)
+        except TimeoutError:
+            raise ClusterError(
+                f"{shown} is not a Dask scheduler: it accepted the connection and sent "
+                f"nothing within {time.monotonic() - start:.0f} s"
+            ) from None
+        except EOFError as exc:
+            got = exc.args[0] if exc.args else b""
+            said = (f"it answered {echo(got[:80].decode('latin-1'))}" if got else
+                    "it closed the connection without a greeting")
+            raise ClusterError(f"{shown} is not a Dask scheduler: {said}") from None
+    (frames,) = struct.unpack_from("<Q", body)
+    if not 1 <= frames <= 64 or 8 * (1 + frames) > size or b"pickle-protocol" not in body:
+        raise ClusterError(f"{shown} is not a Dask scheduler: it answered "
+                           f"{echo(body[:80].decode('latin-1'))}")

@@ -432,3 +432,28 @@ def test_a_bad_dask_log_level_is_refused_before_anything(tmp_path, cli, monkeypa
     assert (code, out, err) == (2, "", "agvsmc: error: AGVSMC_DASK_LOG: expected a log "
                                        "level (WARNING, INFO, DEBUG), got 'LOUD'\n")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_signal_wrapped_in_another_error_is_still_the_signal():
+    """Dask re-raises an interrupted wait as an error of its own: the command looks for the
+    Ctrl-C or SIGTERM behind it (the cause, the context, and theirs)."""
+    from agvsmc.cli import Terminated, _signal_code
+
+    def wrapped(inner, via):
+        try:
+            try:
+                raise inner
+            except BaseException as exc:
+                if via == "cause":
+                    raise RuntimeError("wait failed") from exc
+                raise OSError("closed")
+        except Exception as outer:  # noqa: BLE001
+            return outer
+
+    assert _signal_code(wrapped(KeyboardInterrupt(), "context")) == 130
+    assert _signal_code(wrapped(Terminated(), "cause")) == 143
+    assert _signal_code(wrapped(ValueError("bad"), "cause")) is None
+    looped = RuntimeError("a")
+    looped.__context__ = OSError("b")
+    looped.__context__.__context__ = looped  # a cycle ends the walk
+    assert _signal_code(looped) is None

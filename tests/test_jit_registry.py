@@ -132,3 +132,21 @@ def test_the_controller_step_is_compiled_into_the_loop_and_others_are_not():
     assert built.smc_step.targetoptions.get("inline") == "always"
     assert "inline" not in built.plant_step.targetoptions
     assert "inline" not in built.metrics_step.targetoptions
+
+
+def test_every_twin_is_registered_without_importing_the_package_first():
+    """``import agvsmc`` loads its subpackages on first use: the compiled namespace must
+    still hold every twin, as it does once every subpackage is imported."""
+    import subprocess
+    import sys
+
+    code = ("from agvsmc import _jit\n"
+            "first = sorted(f.__name__ for f in _jit.twins())\n"
+            "import agvsmc.control, agvsmc.laws, agvsmc.paths, agvsmc.plant, agvsmc.sensing, "
+            "agvsmc.sim, agvsmc.studies, agvsmc.report\n"
+            "assert first == sorted(f.__name__ for f in _jit.twins()), 'missing twins'\n"
+            "print(len(first))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout) > 50

@@ -154,7 +154,9 @@ def register_dispatch(name: str, builder: Callable, *, key: Callable[[], str] | 
 
 
 def _load() -> None:
-    importlib.import_module("agvsmc")  # every module that defines twins
+    # every module that defines twins (``import agvsmc`` alone loads them on first use)
+    for name in ("laws", "plant", "paths", "control", "sim"):
+        importlib.import_module(f"agvsmc.{name}")
 
 
 def _is_record(value) -> bool:

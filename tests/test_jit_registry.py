@@ -54,6 +54,7 @@ def _define(source: str, module: str = "notebook") -> dict:
 
 @pytest.fixture
 def restore_registries():
+    _jit.twins()  # every module's twins registered first: the restore keeps them
     saved = (dict(law_base.LAWS), dict(law_base.LAW_CODES), list(law_base._KERNELS),
              list(law_base._ADAPTERS), dict(_jit._TWINS), set(_jit._DISPATCHED))
     try:

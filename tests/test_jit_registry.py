@@ -71,21 +71,24 @@ def restore_registries():
 
 def test_a_law_registered_after_compilation_reaches_the_compiled_dispatch(restore_registries):
     before = _jit.compiled()
-    package_dir = _jit.cache_dir()
+    package_key = before.rate_by_code._agvsmc_key
     law = _define(NOTEBOOK_LAW.format(scale=2.0))["ScaledLaw"]()
     assert law.code == len(law_base.LAWS) - 1
     fast = _jit.compiled()
     assert fast is not before and fast.rate_by_code(law.code, law.kernel_params, 1.0) == -3.0
     assert law.rate(-1.0) == 3.0
-    # the package's own compiled code calls the new law: it cannot share the package's cache
-    first_dir = _jit.cache_dir()
-    assert first_dir != package_dir and first_dir.name.startswith(package_dir.name + "-")
+    # the package's own compiled code calls the new law: it cannot share the package's
+    # cache entries (the dispatch and every kernel that calls it are keyed anew)
+    first_key = fast.rate_by_code._agvsmc_key
+    assert first_key != package_key
+    assert fast.smc_step._agvsmc_key != before.smc_step._agvsmc_key
+    assert fast.plant_step._agvsmc_key == before.plant_step._agvsmc_key  # calls no law
 
     # the cell run again with other code: the law is replaced under its code, not stale
     again = _define(NOTEBOOK_LAW.format(scale=5.0))["ScaledLaw"]()
     assert again.code == law.code
     assert _jit.compiled().rate_by_code(again.code, again.kernel_params, 1.0) == -7.5
-    assert _jit.cache_dir() not in (package_dir, first_dir)
+    assert _jit.compiled().rate_by_code._agvsmc_key not in (package_key, first_key)
 
 
 def test_a_law_of_that_name_from_elsewhere_is_refused(restore_registries):
@@ -151,3 +154,88 @@ def test_every_twin_is_registered_without_importing_the_package_first():
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert int(done.stdout) > 50
+
+
+_KEYS_SCRIPT = """
+import json
+from agvsmc import _jit
+from agvsmc.control.base import CONTROLLERS, controller_spec
+from agvsmc.sim.loop import loop_for
+
+built = _jit.compiled()  # dispatchers only: nothing is compiled until called
+keys = {name: getattr(value, "_agvsmc_key") for name, value in vars(built).items()
+        if hasattr(value, "_agvsmc_key")}
+for name in sorted(CONTROLLERS):
+    loop = loop_for(controller_spec(name).cls, compiled=True)
+    keys["run_chunk:" + name] = loop.run_chunk._agvsmc_key
+print(json.dumps(keys))
+"""
+
+
+def _keys_of(tree) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(tree), "AGVSMC_CACHE_DIR": str(tree / "cache")}
+    done = subprocess.run([sys.executable, "-c", _KEYS_SCRIPT], capture_output=True,
+                          text=True, timeout=120, env=env, cwd=tree)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_the_cache_keys_follow_the_code_each_kernel_reaches(tmp_path):
+    """An edit to the command line or a report changes no key (nothing is compiled again);
+    an edit to one reaching law changes the keys of the kernels that can call a law, and
+    not the others."""
+    import shutil
+    from pathlib import Path
+
+    source = Path(_jit.__file__).resolve().parent
+    tree = tmp_path / "tree"
+    shutil.copytree(source, tree / "agvsmc", ignore=shutil.ignore_patterns("__pycache__"))
+    before = _keys_of(tree)
+    assert len(before) > 60  # (the SMC modes share one class, and so one loop and key)
+
+    for name in ("cli.py", "report/sections.py", "studies/sweep.py"):
+        path = tree / "agvsmc" / name
+        path.write_text(path.read_text() + "\n# an edit\nEDITED = 1\n")
+    assert _keys_of(tree) == before
+
+    law = tree / "agvsmc" / "laws" / "classic.py"
+    text = law.read_text()
+    assert text.count("@_jit.twin\ndef ") == 1
+    head, rest = text.split("@_jit.twin\ndef ", 1)
+    signature, body = rest.split(":\n", 1)
+    law.write_text(f"{head}@_jit.twin\ndef {signature}:\n    edited = 1.0  # noqa: F841\n{body}")
+    after = _keys_of(tree)
+    changed = {name for name in before if after[name] != before[name]}
+    assert "rate_by_code" in changed and "smc_step" in changed
+    assert "run_chunk:discrete" in changed
+    assert "plant_step" not in changed and "run_chunk:kanayama" not in changed
+    assert len(changed) < len(before) / 2
+
+
+def test_prune_keeps_the_newest_versions_of_each_function(tmp_path):
+    import os
+
+    cache = tmp_path / "numba"
+    sub = cache / "sim_0123"
+    sub.mkdir(parents=True)
+    (tmp_path / "numba-0528e5ae9c76c3dd").mkdir()  # the layout before keys
+    names = []
+    for age, key in enumerate(["a" * 12, "b" * 12, "c" * 12, "d" * 12, "e" * 12]):
+        base = f"loop.run_chunk__SMCController__k{key}-300.py311"
+        for suffix in (".nbi", ".0.nbc", ".1.nbc"):
+            path = sub / (base + suffix)
+            path.write_text("x")
+            os.utime(path, (1e9 - age * 100, 1e9 - age * 100))  # a is the newest
+        names.append(base)
+    (sub / "other.f-10.py311.nbi").write_text("x")  # not keyed: not ours to prune
+    removed = _jit.prune_cache(cache, keep=3)
+    assert removed == 1 + 2 * 3
+    left = sorted(p.name for p in sub.iterdir())
+    assert left == sorted([n + s for n in names[:3] for s in (".nbi", ".0.nbc", ".1.nbc")]
+                          + ["other.f-10.py311.nbi"])
+    assert not (tmp_path / "numba-0528e5ae9c76c3dd").exists()

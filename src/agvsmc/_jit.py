@@ -18,22 +18,27 @@ Two further mechanisms, both explicit:
   which that name is a given controller's kernel step, compiled or as Python. The loop is
   therefore written once for every controller.
 
-numba caches compiled code on disk; since a cached function does not notice changes to
-callees, the cache directory is keyed by a hash of the package's sources and of the code of
-every twin defined outside the package that the package's own compiled code can reach
-(a user's reaching law, through ``rate_by_code``): :func:`cache_dir`. The closed loop
-compiled for a controller defined outside the package is named by a hash of its code
-(:func:`kernel_tag`). Registering a twin after the first compilation (a user's law or
+numba caches compiled code on disk, one entry per compiled function; since a cached
+function does not notice changes to its callees, each entry is named by a key of the code it
+reaches (:func:`_key`): its own code, constants and records, and, transitively, those of every
+twin, bound function and dispatch it can call. An edit to the command line, a report or a
+study changes no key, and nothing is compiled again; an edit to one law changes the keys of
+the kernels that can call it, and only those are compiled again. The cache is one folder
+(:func:`cache_dir`); the newest :data:`KEEP_VERSIONS` entries of each function are kept and
+older ones pruned. Registering a twin after the first compilation (a user's law or
 controller) rebuilds the compiled namespace on next use, so nothing stale is called.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib
+import glob
 import math
 import os
+import re
 import threading
 import types
 from pathlib import Path
@@ -42,7 +47,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 __all__ = ["twin", "twins", "register_dispatch", "compiled", "compiled_twin", "bound",
-           "cache_dir", "is_cached", "kernel_tag"]
+           "cache_dir", "is_cached", "kernel_tag", "prune_cache", "KEEP_VERSIONS"]
 
 _TWINS: dict[str, Callable] = {}
 _DISPATCHED: set[str] = set()  # twins that a dispatch builder calls by code
@@ -255,6 +260,78 @@ def _outside_digest(roots: Sequence[Callable]) -> str:
     return h.hexdigest()[:10]
 
 
+#: Part of every cache key: bump it when the way code is compiled changes (numba's options
+#: are in the key already).
+_KEY_SALT = "agvsmc-jit-1"
+
+#: Versions of each compiled function kept in the cache (the newest, by modification time).
+KEEP_VERSIONS = 3
+
+_KEY_ATTR = "_agvsmc_key"
+
+
+def _names(code: types.CodeType) -> set:
+    """Every global name ``code`` and its nested code objects read."""
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _names(const)
+    return names
+
+
+def _key(fn: Callable, bindings: Mapping[str, object] | None = None,
+         peers: Mapping[str, Callable] | None = None, *, _memo: dict | None = None) -> str:
+    """The cache key of ``fn`` compiled with ``bindings`` (names bound to values: compiled
+    functions carry their key, numbers are part of it) among ``peers`` (functions compiled
+    together, calling each other): a hash of its code (:func:`_fingerprint`), numba's
+    options, and the key of each twin, binding, peer or dispatch it can call by name."""
+    memo = {} if _memo is None else _memo
+    bindings, peers = bindings or {}, peers or {}
+    ident = (fn.__module__, fn.__qualname__, id(fn.__code__))
+    if ident in memo:
+        return memo[ident]
+    memo[ident] = "cycle"  # (numba compiles no mutual recursion; a guard, not a value)
+    h = hashlib.sha256(_KEY_SALT.encode())
+    h.update(repr(sorted(_OPTIONS.items())).encode())
+    h.update(_fingerprint(fn).encode())
+    h.update(repr(fn.__name__ in _INLINED).encode())
+    for name in sorted(_names(fn.__code__)):
+        if name in bindings:
+            value = bindings[name]
+            part = getattr(value, _KEY_ATTR, None)
+            if part is None:
+                py = getattr(value, "py_func", value)
+                part = (_key(py, {}, {}, _memo=memo) if isinstance(py, types.FunctionType)
+                        else repr(value))
+        elif name in peers:
+            part = _key(peers[name], bindings, peers, _memo=memo)
+        elif name in _TWINS:
+            part = _key(_TWINS[name], {}, {}, _memo=memo)
+        elif name in _DISPATCH:
+            part = _dispatch_key(name, memo)
+        else:
+            continue
+        h.update(f"{name}={part};".encode())
+    memo[ident] = key = h.hexdigest()[:12]
+    return key
+
+
+def _dispatch_key(name: str, memo: dict) -> str:
+    """The key of a dispatch (``rate_by_code``): its builder's module (the templates it
+    re-creates), its wiring (:func:`register_dispatch` ``key``) and the keys of the twins
+    it calls by code."""
+    builder = _DISPATCH[name]
+    h = hashlib.sha256(_KEY_SALT.encode())
+    with contextlib.suppress(OSError, TypeError):
+        h.update(Path(builder.__code__.co_filename).read_bytes())
+    h.update(_fingerprint(builder).encode())
+    if name in _DISPATCH_KEYS:
+        h.update(_DISPATCH_KEYS[name]().encode())
+    for twin_name in sorted(_DISPATCHED):
+        h.update(f"{twin_name}={_key(_TWINS[twin_name], _memo=memo)};".encode())
+    return h.hexdigest()[:12]
+
+
 def kernel_tag(name: str, step: Callable) -> str:
     """The name of a closed loop compiled for a controller whose kernel step is ``step``.
 
@@ -288,47 +365,97 @@ def _source_hash() -> str:
 
 
 def cache_dir() -> Path:
-    """numba cache directory for this exact set of sources.
-
-    ``$AGVSMC_CACHE_DIR`` or ``$XDG_CACHE_HOME/agvsmc`` (default ``~/.cache/agvsmc``),
-    then ``numba-<hash of the package's sources>``, and ``-<hash>`` of the reaching-law
-    kernels defined outside the package (and the twins they call), if any.
-    """
+    """The numba cache directory: ``$AGVSMC_CACHE_DIR`` or ``$XDG_CACHE_HOME/agvsmc``
+    (default ``~/.cache/agvsmc``), then ``numba``. Each compiled function's entry is named
+    by its key (:func:`_key`), so one folder serves every version of the code."""
     base = os.environ.get("AGVSMC_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "agvsmc")
-    with _LOCK:
-        extra = _outside_digest([_TWINS[n] for n in sorted(_DISPATCHED)])
-        if extra:  # and how the dispatches are wired (the codes of the laws)
-            wiring = "|".join(f"{n}:{_DISPATCH_KEYS[n]()}" for n in sorted(_DISPATCH_KEYS))
-            extra += hashlib.sha256(wiring.encode()).hexdigest()[:6]
-    return Path(base) / (f"numba-{_source_hash()}-{extra}" if extra
-                         else f"numba-{_source_hash()}")
+    return Path(base) / "numba"
 
 
-def is_cached(tag: str) -> bool:
-    """Whether the compiled closed loop for the controller ``tag`` is in the cache
-    (if not, its first use compiles it: about 20 s).
+_KEYED = re.compile(r"^(?P<head>.+)__k[0-9a-f]{12}(?P<tail>-\d+\.py\d+.*)$")
+
+
+def prune_cache(folder: Path | None = None, *, keep: int = KEEP_VERSIONS) -> int:
+    """Remove all but the newest ``keep`` versions (keys) of each compiled function from the
+    cache, and the folders of the cache layout before keys (``numba-<hash>``).
 
     Parameters
     ----------
-    tag : str
-        :func:`kernel_tag` of the controller.
+    folder : Path, optional
+        The cache (default :func:`cache_dir`).
+    keep : int
+        Versions kept per function.
+
+    Returns
+    -------
+    int
+        Files and folders removed.
+    """
+    import shutil
+
+    folder = cache_dir() if folder is None else Path(folder)
+    removed = 0
+    for old in folder.parent.glob("numba-*"):  # the layout of agvsmc <= 0.1.0
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+            removed += 1
+    if not folder.is_dir():
+        return removed
+    for sub in [folder, *[d for d in folder.iterdir() if d.is_dir()]]:
+        groups: dict[str, list] = {}
+        for index in sub.glob("*.nbi"):
+            match = _KEYED.match(index.name[:-4])
+            if match:
+                groups.setdefault(match["head"] + match["tail"], []).append(index)
+        for versions in groups.values():
+            versions.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+            for index in versions[keep:]:
+                base = index.name[:-4]
+                for path in [index, *sub.glob(f"{glob.escape(base)}.*.nbc")]:
+                    with contextlib.suppress(OSError):
+                        path.unlink()
+                        removed += 1
+    return removed
+
+
+_PRUNED: set = set()
+
+
+def is_cached(function) -> bool:
+    """Whether a compiled function (a dispatcher made here, such as a controller's closed
+    loop) is in the cache; if not, its first use compiles it (about 20 s for a loop).
+
+    Parameters
+    ----------
+    function : numba dispatcher
+        A compiled function of :func:`compiled` or :func:`bound`.
 
     Returns
     -------
     bool
     """
     folder = cache_dir()
-    return folder.is_dir() and any(folder.rglob(f"*.run_chunk__{_safe(tag)}-*.nbi"))
+    name = _safe_qualname(function.py_func.__qualname__)
+    return folder.is_dir() and any(folder.rglob(f"*.{glob.escape(name)}-*.nbi"))
+
+
+def _safe_qualname(qualname: str) -> str:
+    return qualname.replace("<", "").replace(">", "")
 
 
 def _safe(tag: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in tag)
 
 
-def _jit(g: Callable, folder: Path) -> Callable:
+def _jit(g: Callable, folder: Path, key: str) -> Callable:
     import numba
 
+    if folder not in _PRUNED:  # once per process and folder
+        _PRUNED.add(folder)
+        with contextlib.suppress(OSError):
+            prune_cache(folder)
+    g.__qualname__ = f"{g.__qualname__}__k{key}"  # the cache entry's name
     # numba can cache only a function whose code comes from a file (not one typed at a
     # prompt); it reads CACHE_DIR when the dispatcher is created
     cache = _OPTIONS["cache"] and os.path.isfile(g.__code__.co_filename)
@@ -336,9 +463,11 @@ def _jit(g: Callable, folder: Path) -> Callable:
     numba.config.CACHE_DIR = str(folder)
     try:
         inline = {"inline": "always"} if g.__name__ in _INLINED else {}
-        return numba.njit(**{**_OPTIONS, "cache": cache, **inline})(g)
+        dispatcher = numba.njit(**{**_OPTIONS, "cache": cache, **inline})(g)
     finally:
         numba.config.CACHE_DIR = saved
+    setattr(dispatcher, _KEY_ATTR, key)
+    return dispatcher
 
 
 _BUILT: dict = {}  # generation -> namespace
@@ -358,13 +487,15 @@ def compiled() -> types.SimpleNamespace:
         functions = list(_TWINS.values())
         ns = _namespace(functions, {})
         out = {}
+        memo: dict = {}
         for fn in functions:
-            out[fn.__name__] = ns[fn.__name__] = _jit(_recreate(fn, ns), folder)
+            out[fn.__name__] = ns[fn.__name__] = _jit(_recreate(fn, ns), folder,
+                                                       _key(fn, _memo=memo))
 
         def make(template: Callable, names: Mapping[str, object], qualname: str) -> Callable:
             local = dict(ns)
             local.update(names)
-            return _jit(_recreate(template, local, qualname), folder)
+            return _jit(_recreate(template, local, qualname), folder, _key(template, names))
 
         for name, builder in _DISPATCH.items():
             out[name] = ns[name] = builder(ns, make)
@@ -417,11 +548,13 @@ def _bound_cached(functions: tuple, bindings: tuple, tag: str, generation: int |
             ns.update(fn.__globals__)
         ns.update(extra)
     out = {}
+    peers = {fn.__name__: fn for fn in functions}
     for fn in functions:
         if generation is None:
             g = _recreate(fn, ns)
         else:
-            g = _jit(_recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}"), built._folder)
+            g = _jit(_recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}"), built._folder,
+                     _key(fn, extra, peers))
         out[fn.__name__] = ns[fn.__name__] = g
     return types.SimpleNamespace(**out)
 

@@ -199,9 +199,9 @@ def batch_engine_ready(controller: str = "discrete") -> bool:
     bool
     """
     from ..control.base import controller_spec
+    from .loop import loop_for
 
-    cls = controller_spec(controller).cls
-    return _jit.is_cached(_jit.kernel_tag(cls.__name__, cls.kernel_step))
+    return _jit.is_cached(loop_for(controller_spec(controller).cls, compiled=True).run_chunk)
 
 
 def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,

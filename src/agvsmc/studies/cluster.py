@@ -378,7 +378,9 @@ class Cluster:
                 if chunk is None:
                     continue
                 try:
-                    result = future.result()
+                    result, alone_since = self._result(future, alone_since)
+                except ClusterError:  # no workers while it was fetched
+                    raise
                 except Exception as exc:  # noqa: BLE001 - the task's error, named
                     whose = f"{name(chunk)}: " if name is not None else ""
                     raise ClusterError(f"{whose}a task of vehicles {chunk.lo}-{chunk.hi - 1} "
@@ -392,6 +394,18 @@ class Cluster:
             for future in list(running):
                 future.cancel()
             running.clear()
+
+    def _result(self, future, alone_since: float | None):
+        """The result of a finished task, watching the workers while it is fetched: a
+        worker can die between finishing a task and sending its result, and the task then
+        runs again (Dask's "Couldn't gather ... rescheduling"), perhaps on no worker."""
+        while True:
+            try:
+                return future.result(timeout=_POLL), alone_since
+            except TimeoutError:
+                if future.status in ("error", "cancelled"):
+                    raise
+                alone_since = self._watch(alone_since)
 
     def _watch(self, alone_since: float | None) -> float | None:
         """Check, while tasks wait, that the cluster has workers; give up after

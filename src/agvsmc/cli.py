@@ -815,8 +815,13 @@ def _dask_log_level() -> int:
     if not isinstance(level, int):
         raise UsageError(f"{DASK_LOG}: expected a log level (WARNING, INFO, DEBUG), got "
                          f"{echo(name)}")
-    for logger in ("distributed", "tornado", "asyncio"):
-        logging.getLogger(logger).setLevel(level)
+    import distributed  # noqa: F401 - it configures its loggers when first imported
+
+    for name in list(logging.root.manager.loggerDict):  # the children have levels of their own
+        if name.split(".", 1)[0] in ("distributed", "tornado", "asyncio"):
+            logging.getLogger(name).setLevel(level)
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(level)
     return level
 
 

@@ -430,7 +430,7 @@ def test_a_bad_dask_log_level_is_refused_before_anything(tmp_path, cli, monkeypa
     monkeypatch.setenv("AGVSMC_DASK_LOG", "loud")
     code, out, err = cli("sweep", study, "--out", tmp_path / "o")
     assert (code, out, err) == (2, "", "agvsmc: error: AGVSMC_DASK_LOG: expected a log "
-                                       "level (WARNING, INFO, DEBUG), got 'LOUD'\n")
+                                       "level (WARNING, INFO, DEBUG), got 'loud'\n")
     assert not (tmp_path / "o").exists()
 
 
@@ -457,3 +457,60 @@ def test_a_signal_wrapped_in_another_error_is_still_the_signal():
     looped.__context__ = OSError("b")
     looped.__context__.__context__ = looped  # a cycle ends the walk
     assert _signal_code(looped) is None
+
+
+def test_a_port_out_of_range_is_not_an_address():
+    with pytest.raises(ClusterError) as info:
+        Cluster("tcp://127.0.0.1:99999", timeout=2.0)
+    assert str(info.value) == ("--scheduler: 'tcp://127.0.0.1:99999' is not a scheduler "
+                               "address (port 99999 is out of range (1-65535))")
+
+
+def test_a_scheduler_that_dies_mid_sweep_is_one_line_keeping_the_cells(tmp_path):
+    info = tmp_path / "scheduler.json"
+    scheduler = _popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                        "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                        info])
+    worker = sweep = None
+    try:
+        _wait(lambda: info.exists() and info.stat().st_size > 0, 60, "the scheduler")
+        time.sleep(0.2)
+        address = json.loads(info.read_text())["address"]
+        worker = _popen([sys.executable, "-m", "distributed.cli.dask_worker",
+                         "--scheduler-file", info, "--nthreads", "1", "--no-nanny",
+                         "--no-dashboard"])
+        study = tmp_path / "s.toml"
+        study.write_text(STUDY.replace("RUNS", "200"))
+        out = tmp_path / "o"
+        sweep = _popen([sys.executable, "-m", "agvsmc", "sweep", study, "--out", out,
+                        "--scheduler", address, "--quiet"])
+        _wait(lambda: _cells_done(out) >= 1 or sweep.poll() is not None, 120,
+              "the first cell")
+        assert sweep.poll() is None, sweep.communicate()
+        os.killpg(scheduler.pid, signal.SIGKILL)
+        outs, err = sweep.communicate(timeout=90)
+    finally:
+        for proc in (sweep, worker, scheduler):
+            if proc is not None:
+                _end(proc)
+    assert (sweep.returncode, outs, err) == (
+        2, "", f"agvsmc: error: lost the Dask scheduler at {address}; stopped, the finished "
+               f"work is kept\n")
+    import pandas as pd
+
+    assert len(pd.read_parquet(out / "cells.parquet")) == _cells_done(out) >= 1
+
+
+def test_a_printed_line_shows_control_characters_escaped(capsys):
+    from agvsmc.cli import _emit
+
+    _emit("see x\x1b[31mred/sweep.md\tok\nnext \x07line\u2028\n")
+    assert capsys.readouterr().out == "see x\\x1b[31mred/sweep.md\tok\nnext \\x07line\\u2028\n"
+
+
+def test_importing_the_package_loads_no_numerics():
+    done = subprocess.run([sys.executable, "-c", "import sys, agvsmc; print(sorted(m for m "
+                           "in ('numpy', 'numba', 'distributed', 'agvsmc.sim') if m in "
+                           "sys.modules)); print(agvsmc.simulate.__module__)"],
+                          capture_output=True, text=True, timeout=60)
+    assert (done.returncode, done.stdout, done.stderr) == (0, "[]\nagvsmc.sim.simulate\n", "")

@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import shutil
 import time
 
 import pandas as pd
@@ -339,7 +340,7 @@ def test_a_copied_cut_or_overwritten_cell_file_is_recomputed(tmp_path, study_fil
     cut = json.loads(lines[-1])["cell"]
     plan = prepare_sweep(study, out)
     assert plan.notes == (f"cell {cut}: runs/cell-{cut:06d}.parquet failed its check (no "
-                          f"checksum was recorded when it was written); it runs again",)
+                          f"checksum is recorded for it in cells.jsonl); it runs again",)
     _equal_to_clean(plan.run(in_process), clean)
 
 
@@ -474,3 +475,70 @@ def test_a_nul_byte_in_an_output_path_is_one_line_naming_it(tmp_path, cli, study
         with pytest.raises(ParameterError) as exc:
             call()
         assert str(exc.value) == expect
+
+
+def _snapshot(out):
+    return {p.relative_to(out).as_posix(): (p.read_bytes() if p.is_file() else None)
+            for p in sorted(out.rglob("*"))}
+
+
+def test_a_runs_folder_that_is_not_one_or_holds_foreign_files_is_refused_untouched(
+        tmp_path, study_file, in_process):
+    """Refused when the plan is made: before anything is written (the manifest, cells.jsonl
+    and cells.parquet were rewritten first, and then the run failed on runs/)."""
+    study = load_study(study_file)
+    done = tmp_path / "done"
+    run_sweep(study, done, cluster=in_process)
+    cases = {
+        "file": lambda out: (shutil.rmtree(out / "runs"), (out / "runs").write_text("x")),
+        "link": lambda out: (shutil.move(out / "runs", tmp_path / "elsewhere"),
+                             (out / "runs").symlink_to(tmp_path / "elsewhere")),
+        "foreign": lambda out: shutil.copy(out / "runs" / "cell-000001.parquet",
+                                           out / "runs" / "cell-000099.parquet"),
+        "stray": lambda out: (out / "runs" / "notes.txt").write_text("mine"),
+    }
+    for case, make in cases.items():
+        out = tmp_path / case
+        shutil.copytree(done, out)
+        make(out)
+        before = _snapshot(out)
+        with pytest.raises(SweepError) as info:
+            prepare_sweep(study, out)
+        runs = out / "runs"
+        expect = {
+            "file": f"{runs} exists and is not a directory; remove it",
+            "link": f"{runs} exists and is not a directory; remove it",
+            "foreign": f"{runs / 'cell-000099.parquet'} is not a cell file of this sweep "
+                       f"(cells 0-3): reading {runs} as a dataset would mix it in; remove it",
+            "stray": f"{runs / 'notes.txt'} is not a cell file of this sweep (cells 0-3): "
+                     f"reading {runs} as a dataset would mix it in; remove it",
+        }[case]
+        assert str(info.value) == expect
+        assert _snapshot(out) == before, case
+    # a staging file left by a killed run is not a cell, and no reader takes it
+    out = tmp_path / "staged"
+    shutil.copytree(done, out)
+    (out / "runs" / ".cell-000001.parquet.1234.tmp").write_bytes(b"partial")
+    assert prepare_sweep(study, out).done == {0, 1, 2, 3}
+
+
+def test_a_huge_study_record_is_refused_unread(tmp_path, study_file, in_process):
+    study = load_study(study_file)
+    out = tmp_path / "out"
+    run_sweep(study, out, cluster=in_process)
+    with open(out / "study.json", "r+b") as fh:  # 3 GB, sparse: nothing is written to disk
+        fh.truncate(3 << 30)
+    start = time.monotonic()
+    with pytest.raises(SweepError) as info:
+        prepare_sweep(study, out)
+    assert time.monotonic() - start < 5
+    assert str(info.value) == (f"{out / 'study.json'}: 3,221,225,472 bytes, more than the "
+                               f"record of a sweep can be (1,048,576); not a sweep's, give "
+                               f"another --out")
+
+
+def test_a_lock_that_names_no_host_says_so():
+    from agvsmc.output import _describe
+
+    assert _describe({"command": "sweep", "pid": 7, "host": " ", "started": "noon"}) == (
+        "agvsmc sweep (pid 7 on ?, started noon)")

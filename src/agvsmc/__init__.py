@@ -11,14 +11,7 @@ paper's experiments) and :mod:`agvsmc.report` (figures and the report). The name
 are the public API.
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
-
-try:
-    __version__ = _version("agvsmc")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0+unknown"
-
-from .errors import AgvsmcError, NumericalError, ParameterError  # noqa: E402
+from .errors import AgvsmcError, NumericalError, ParameterError
 
 #: Where each public name lives: imported on first use (PEP 562), so that ``import
 #: agvsmc`` and the command line's first instant load no numerics.
@@ -41,7 +34,14 @@ _SUBPACKAGES = ("laws", "plant", "paths", "control", "sensing", "sim", "studies"
 def __getattr__(name: str):
     import importlib
 
-    if name in _HOME:
+    if name == "__version__":  # (importlib.metadata costs 20 ms: not at import)
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("agvsmc")
+        except PackageNotFoundError:  # pragma: no cover - running from a source tree
+            value = "0+unknown"
+    elif name in _HOME:
         value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
     elif name in _SUBPACKAGES:
         value = importlib.import_module(f".{name}", __name__)

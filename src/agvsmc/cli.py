@@ -604,9 +604,16 @@ def _design_options(args, config) -> dict:
     return out
 
 
+#: Control characters (but tab and line feed) a printed line shows escaped: a file name in
+#: a summary line cannot rewrite the terminal.
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029]")
+
+
 def _emit(text: str) -> None:
-    """Write ``text`` to stdout and flush; a failure (a full disk, a closed pipe) is an
-    error of this command, reported before any file is put in place."""
+    """Write ``text`` to stdout, its control characters escaped (:data:`_CONTROL`), and
+    flush; a failure (a full disk, a closed pipe) is an error of this command, reported
+    before any file is put in place."""
+    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
     try:
         sys.stdout.write(text)
         sys.stdout.flush()
@@ -810,11 +817,12 @@ def _dask_log_level() -> int:
     here on the loggers of Dask and its event loop (tornado, asyncio)."""
     import logging
 
-    name = os.environ.get(DASK_LOG, "").strip().upper()
+    given = os.environ.get(DASK_LOG, "")
+    name = given.strip().upper()
     level = logging.getLevelName(name) if name else logging.CRITICAL + 1
     if not isinstance(level, int):
         raise UsageError(f"{DASK_LOG}: expected a log level (WARNING, INFO, DEBUG), got "
-                         f"{echo(name)}")
+                         f"{echo(given)}")
     import distributed  # noqa: F401 - it configures its loggers when first imported
 
     for name in list(logging.root.manager.loggerDict):  # the children have levels of their own
@@ -914,7 +922,8 @@ def _sweep(args, study) -> int:
                            "sweep.md": section.text + "\n"})
     if not result.found:
         print(f"agvsmc: warning: no cell has a finite {result.objective.label} (vehicles "
-              f"diverged); see {os.path.join(args.out, 'sweep.md')}", file=sys.stderr)
+              f"diverged); see {echo(os.path.join(args.out, 'sweep.md'), quote=False)}",
+              file=sys.stderr)
     elif not args.quiet:
         from .studies.studyfile import describe
 

@@ -468,7 +468,8 @@ def _describe(info: dict | None) -> str:
         return "another agvsmc command"
 
     def shown(key: str) -> str:  # what a file says, printable and short
-        text = str(info.get(key, "?"))[:80]
+        value = info.get(key)
+        text = "?" if value is None or str(value).strip() == "" else str(value)[:80]
         return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
     return (f"agvsmc {shown('command')} (pid {shown('pid')} on {shown('host')}, started "

@@ -291,6 +291,9 @@ class Cluster:
         try:
             self.client.wait_for_workers(1, timeout=max(0.1, deadline - time.monotonic()))
         except (TimeoutError, OSError):
+            if self._workers() < 0:
+                raise ClusterError(f"lost the Dask scheduler at {self.address} while "
+                                   f"waiting for a worker") from None
             raise ClusterError(f"the Dask scheduler at {self.address} has no worker (none "
                                f"joined within {timeout:g} s)") from None
         from .. import __version__, _jit
@@ -382,6 +385,8 @@ class Cluster:
                 except ClusterError:  # no workers while it was fetched
                     raise
                 except Exception as exc:  # noqa: BLE001 - the task's error, named
+                    if self._workers() < 0:  # not the task's: the scheduler is gone
+                        raise self._lost() from None
                     whose = f"{name(chunk)}: " if name is not None else ""
                     raise ClusterError(f"{whose}a task of vehicles {chunk.lo}-{chunk.hi - 1} "
                                        f"failed: {_first_line(exc)}") from None
@@ -394,6 +399,10 @@ class Cluster:
             for future in list(running):
                 future.cancel()
             running.clear()
+
+    def _lost(self) -> ClusterError:
+        return ClusterError(f"lost the Dask scheduler at {self.address}; stopped, the "
+                            f"finished work is kept")
 
     def _result(self, future, alone_since: float | None):
         """The result of a finished task, watching the workers while it is fetched: a
@@ -417,10 +426,11 @@ class Cluster:
         if alone_since is None:
             return now
         if now - alone_since >= self.no_workers_timeout:
-            what = ("the client lost the scheduler" if workers < 0 else
-                    "the scheduler has none")
-            raise ClusterError(f"no Dask workers for {self.no_workers_timeout:g} s ({what}: "
-                               f"{self.address}); stopped, the finished work is kept")
+            if workers < 0:
+                raise self._lost()
+            raise ClusterError(f"no Dask workers for {self.no_workers_timeout:g} s (the "
+                               f"scheduler has none: {self.address}); stopped, the finished "
+                               f"work is kept")
         return alone_since
 
     def montecarlos(self, configs: Iterable[tuple[Any, dict]], *, chunk: int,
@@ -599,6 +609,8 @@ def _check_greeting(address: str, deadline: float) -> None:
     if scheme != "tcp":
         return
     host, port = parse_host_port(location)
+    if not 0 < int(port) < 65536:
+        raise ValueError(f"port {port} is out of range (1-65535)")
     shown = echo(address, quote=False)
     start = time.monotonic()
     left = deadline - time.monotonic()

@@ -256,6 +256,11 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
     path = out / MANIFEST
     if path.exists():
         try:
+            size = path.stat().st_size
+            if size > _MAX_MANIFEST:
+                raise SweepError(f"{path}: {size:,} bytes, more than the record of a sweep "
+                                 f"can be ({_MAX_MANIFEST:,}); not a sweep's, give another "
+                                 f"--out")
             found = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise SweepError(f"{path}: cannot read the sweep it holds ({exc})") from None
@@ -266,6 +271,8 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
         raise SweepError(f"{out} is not empty and holds no sweep ({MANIFEST}); give an "
                          f"empty or new --out")
     runs = out / RUNS_DIR
+    if runs.is_symlink() or (runs.exists() and not runs.is_dir()):
+        raise SweepError(f"{runs} exists and is not a directory; remove it")
     done = []
     if runs.is_dir():
         for i in range(manifest["cells"]):
@@ -274,7 +281,17 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
                 done.append(i)
             elif cell.exists() or cell.is_symlink():
                 raise SweepError(f"{cell} exists and is not a regular file; remove it")
+        ours = {_cell_file(i) for i in range(manifest["cells"])}
+        for entry in runs.iterdir():  # the dataset holds this sweep's cells, nothing else
+            if entry.name not in ours and not entry.name.startswith((".", "_")):
+                raise SweepError(f"{entry} is not a cell file of this sweep (cells 0-"
+                                 f"{manifest['cells'] - 1}): reading {runs} as a dataset "
+                                 f"would mix it in; remove it")
     return done
+
+
+#: Largest ``study.json`` read (a sweep's is a few hundred bytes: its digest, not its cells).
+_MAX_MANIFEST = 1 << 20
 
 
 def _read_checksums(out: Path, digest: str) -> dict[int, dict]:
@@ -311,7 +328,7 @@ def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
 
     path = out / RUNS_DIR / _cell_file(cell.index)
     if entry is None:
-        return None, "no checksum was recorded when it was written"
+        return None, "no checksum is recorded for it in cells.jsonl"
     try:
         size = path.stat().st_size
         if size > 2 * entry["bytes"] + 2 ** 20:  # not what was written: not read at all

@@ -357,7 +357,8 @@ def test_a_signal_the_library_swallowed_still_stops_the_command(tmp_path):
 @pytest.mark.parametrize("when, code, line", [
     ("import", 130, "agvsmc: interrupted\n"),  # Ctrl-C while the library loads
     ("import-term", 143, "agvsmc: terminated\n"),
-    ("after", 143, "agvsmc: terminated\n")])  # SIGTERM as the command returns
+    ("after", 143, "agvsmc: terminated\n"),  # SIGTERM as the command returns
+    ("script", 130, "agvsmc: interrupted\n")])  # between the script's import and its call
 def test_a_signal_before_or_after_the_command_is_one_line(tmp_path, when, code, line):
     proc = _script(tmp_path, f"""
         import os, signal, sys, time
@@ -372,6 +373,11 @@ def test_a_signal_before_or_after_the_command_is_one_line(tmp_path, when, code, 
                     time.sleep(20)
                 return None
 
+        if when == "script":  # what pip's agvsmc script does: import, then call
+            sys.argv = ["/some/bin/agvsmc", "reaching"]
+            from agvsmc.__main__ import console
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(20)
         if when != "after":
             sys.meta_path.insert(0, Stop())
         else:

@@ -11,11 +11,11 @@ paper's experiments) and :mod:`agvsmc.report` (figures and the report). The name
 are the public API.
 """
 
-from .errors import AgvsmcError, NumericalError, ParameterError
 
 #: Where each public name lives: imported on first use (PEP 562), so that ``import
 #: agvsmc`` and the command line's first instant load no numerics.
 _PUBLIC = {
+    "errors": ("AgvsmcError", "NumericalError", "ParameterError"),
     "laws": ("LAWS", "ConstantLaw", "DoublePowerLaw", "ExponentialLaw", "ImprovedLaw",
              "PowerLaw", "QuickPowerLaw", "ReachingLaw", "ReachingTrajectory", "make_law",
              "register_law"),

@@ -1,28 +1,15 @@
 """``python -m agvsmc`` and the ``agvsmc`` program: the command line.
 
-This module loads nothing but the standard library before it has made a Ctrl-C or a
-SIGTERM end in one line: one that arrives while the library loads (the first fraction of
-a second) ends the process with ``agvsmc: interrupted`` (130) or ``agvsmc: terminated``
-(143), as one later does.
+Its first statements make a Ctrl-C or a SIGTERM end in one line: one that arrives while
+the library loads (the first fraction of a second) ends the process with ``agvsmc:
+interrupted`` (130) or ``agvsmc: terminated`` (143), as one later does. (A signal before
+Python itself has started, its first ~20 ms, is Python's.) Importing this module, as a
+docs walk does, changes nothing.
 """
 
+import _signal  # (the C module: ``signal`` imports enum, a few milliseconds)
 import os
-import signal
 import sys
-
-
-def console() -> None:  # pragma: no cover - exercised in subprocess tests
-    """Load the command line and run it (:func:`agvsmc.cli.console`)."""
-    signal.signal(signal.SIGTERM, _terminated_early)
-    try:
-        from .cli import console as run
-    except KeyboardInterrupt:
-        _leave("agvsmc: interrupted", 130)
-    run()
-
-
-def _terminated_early(signum, frame):  # pragma: no cover - exercised in subprocess tests
-    _leave("agvsmc: terminated", 143)
 
 
 def _leave(text: str, code: int):  # pragma: no cover - exercised in subprocess tests
@@ -34,5 +21,33 @@ def _leave(text: str, code: int):  # pragma: no cover - exercised in subprocess 
     os._exit(code)
 
 
-if __name__ == "__main__":  # (importing the module, as a docs walk does, runs nothing)
+def _early(signum, frame):  # pragma: no cover - exercised in subprocess tests
+    if signum == _signal.SIGINT:
+        _leave("agvsmc: interrupted", 130)
+    _leave("agvsmc: terminated", 143)
+
+
+def _install() -> None:
+    _signal.signal(_signal.SIGINT, _early)
+    _signal.signal(_signal.SIGTERM, _early)
+
+
+# at once when this is the program: ``python -m agvsmc``, or the ``agvsmc`` script (which
+# imports this module, then calls console)
+if __name__ == "__main__" or os.path.basename(sys.argv[0] if sys.argv else "") == "agvsmc":
+    _install()
+
+
+def console() -> None:  # pragma: no cover - exercised in subprocess tests
+    """Load the command line and run it (:func:`agvsmc.cli.console`)."""
+    _install()
+    try:
+        from .cli import console as run
+    except KeyboardInterrupt:  # (a library's own handler, while it loaded)
+        _leave("agvsmc: interrupted", 130)
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)  # main's: KeyboardInterrupt
+    run()
+
+
+if __name__ == "__main__":
     console()

@@ -150,7 +150,6 @@ def test_kanayama_gain_rule_places_the_lateral_modes():
 def test_kanayama_law_against_its_formula():
     """Both laws of Kanayama's paper and the first step's voltages, written out here."""
     ctrl = make_controller("kanayama", SINE)
-    d = ctrl.design
     xd, yd, hd = reference_at(SINE, 1.0)
     m = reference_motion(xd, yd, hd, 0.0)
     x = State(m.x - 1e-3, m.y + 5e-4, m.theta + 2e-3, m.v - 1e-3, 0.0, m.omega + 2e-4, 0.0)

@@ -178,3 +178,15 @@ def test_python_dash_m_runs_the_command_line():
                           capture_output=True, text=True, timeout=120)
     assert (done.returncode, done.stdout, done.stderr) == (
         2, "", "agvsmc: error: --out is required (or out in the [output] table of --config)\n")
+
+
+def test_version_is_the_installed_distributions():
+    import subprocess
+    import sys
+    from importlib.metadata import version
+
+    done = subprocess.run([sys.executable, "-m", "agvsmc", "--version"], capture_output=True,
+                          text=True, timeout=60)
+    assert (done.returncode, done.stdout, done.stderr) == (0, f"agvsmc {version('agvsmc')}\n",
+                                                           "")
+    assert version("agvsmc") == "0.2.0"  # (pyproject.toml; CHANGELOG.md says the same)

@@ -15,7 +15,7 @@ from agvsmc import DivergenceError, ParameterError, make_trajectory, run_batch, 
 from agvsmc.control import CONTROLLERS, ControlOutput, Controller, register_controller, twin
 from agvsmc.control import SMCController
 from agvsmc.plant import DiscretePlant, VehicleParams
-from agvsmc.sim import COLUMNS, METRIC_NAMES, RunConfig, run_vehicles
+from agvsmc.sim import COLUMNS, METRIC_NAMES, RunConfig
 
 
 class SpeedDesign(NamedTuple):

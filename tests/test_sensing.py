@@ -21,7 +21,6 @@ ALL = Sensors(exact=False, gyro=True, current=True, current_step=0.001)
 def _channel_run(sensors, n, rng):
     """A linear run of both channels (the filter's own model, a load on the disturbance
     states) and the sensor readings it gives."""
-    T = 1e-3
     (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a) = \
         channel_filters(sensors, VEHICLE, 1000.0, EstimatorTuning())
     xv = np.zeros(4)
@@ -155,7 +154,7 @@ def test_every_path_runs_the_same_estimator():
     from agvsmc.plant import DiscretePlant, State
     from agvsmc.plant.discrete import distance_step, plant_step
     from agvsmc.sensing.sensors import SensorSpec, fix_slots, measure
-    from agvsmc.sim import run_batch, run_vehicles, RunConfig
+    from agvsmc.sim import run_vehicles, RunConfig
 
     ref = make_trajectory("sine")
     sensors = Sensors.default()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import os
 
 import numpy as np
@@ -14,8 +13,7 @@ import pytest
 from agvsmc import ParameterError
 from agvsmc.cli import main
 from agvsmc.sim.metrics import first_time_within, settling_time
-from agvsmc.laws import ExponentialLaw
-from agvsmc.sim import COLUMNS, DivergenceError, simulate
+from agvsmc.sim import COLUMNS, simulate
 from agvsmc.paths import make_trajectory
 from agvsmc.plant.frames import wrap_angle
 from agvsmc.plant import VehicleParams

@@ -373,7 +373,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
     worker = err.split("the Dask worker ", 1)[-1].split(" ", 1)[0]
     assert (code, out, err) == (2, "", f"agvsmc: error: the Dask worker {worker} cannot "
                                        f"import agvsmc (ModuleNotFoundError: No module "
-                                       f"named 'agvsmc'); install agvsmc 0.1.0 there\n")
+                                       f"named 'agvsmc'); install agvsmc 0.2.0 there\n")
     assert not (tmp_path / "o").exists()
     with pytest.raises(ClusterError, match="--workers|workers must be"):
         Cluster(workers=0)

@@ -287,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     shared = _run_options()
-    sim = sub.add_parser(
+    sub.add_parser(
         "simulate", parents=[shared],
         help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
         description="Simulate a controller (default: the double closed-loop SMC, discrete "

@@ -624,3 +624,48 @@ def test_a_fix_update_is_the_extended_kalman_update():
 def design_estimator_for_test():
     from agvsmc.sensing import design_estimator
     return design_estimator(Sensors.default(), VEHICLE, 1000.0)
+
+
+def _measure_straight(spec, s, omega=0.0):
+    """One reading of ``spec`` on a vehicle that went ``s`` m straight ahead, turning at
+    ``omega`` rad/s now (no fix, no load)."""
+    from agvsmc.plant import State
+    from agvsmc.sensing.sensors import measure
+
+    x = State(s, 0.0, 0.0, 0.5, 0.0, omega, 0.0)
+    return measure(spec, 7, x, 0.0, s, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0,
+                   np.zeros((1, 4)), 1)
+
+
+@pytest.mark.parametrize("counts", [1024.0, 4096.0])
+def test_an_encoder_reads_the_nearest_of_its_counts(counts):
+    """An encoder of N counts per revolution reads the wheel angle as a whole number of
+    2 pi / N rad, the nearest one (written out here with integers)."""
+    from agvsmc.sensing.sensors import SensorSpec
+
+    spec = SensorSpec.of(Sensors(exact=False, encoder_counts=counts), 1e-3)
+    step = 2 * math.pi / counts
+    seen = set()
+    for s in np.linspace(0.0, 0.05, 2001):
+        phi = s / VEHICLE.r
+        got = _measure_straight(spec, s).phi_left
+        whole = int(math.floor(phi / step + 0.5))
+        assert got == pytest.approx(whole * step, abs=1e-12)
+        assert abs(got - phi) <= step / 2 + 1e-12
+        seen.add(whole)
+    # 0.05 m of wheel travel is 0.05 / r rad: every count from 0 to the nearest to it
+    assert seen == set(range(int(math.floor(0.05 / VEHICLE.r / step + 0.5)) + 1))
+
+
+def test_the_gyro_noise_per_sample_is_its_density_over_the_root_of_the_period():
+    from agvsmc.sensing.sensors import SensorSpec
+
+    density, rate = 0.005, 400.0
+    spec = SensorSpec.of(Sensors(exact=False, gyro=True, gyro_noise=density), 1.0 / rate)
+    np.random.seed(11)
+    noise = np.array([_measure_straight(spec, 0.1, omega=0.3).gyro - 0.3
+                      for _ in range(20000)])
+    expected = density * math.sqrt(rate)  # sigma / sqrt(T) = 0.1 rad/s
+    assert abs(noise.mean()) < 4 * expected / math.sqrt(noise.size)
+    # the sample std of 20,000 normal draws is within 2 % of sigma (about 4 standard errors)
+    assert noise.std() == pytest.approx(expected, rel=0.02)

@@ -551,3 +551,21 @@ def test_a_tuning_without_constraints_does_not_blame_them(tmp_path, one_thread):
     assert str(info.value) == ("no trial of 2 has a finite objective (each was refused, or "
                                "its position_error_late_max q95 is not finite); change "
                                "tune.space")
+
+
+def test_a_last_chunk_of_one_vehicle_and_noisy_cells_are_montecarlos(tmp_path, one_thread):
+    """31 vehicles in chunks of 10: the last chunk holds vehicle 30 alone. With noise and
+    sensors the rows are still each cell's montecarlo (seeds per vehicle, not per chunk)."""
+    text = SMALL.replace("CHUNK", "10").replace("runs = 30", "runs = 31").replace(
+        'x0_spread = [0.01, 0.01]',
+        'x0_spread = [0.01, 0.01]\nnoise = {voltage = 0.05}\n'
+        'sensors = {exact = false, encoder_counts = 2048.0, gyro = true}')
+    study = load_study(_write(tmp_path, text, "noisy.toml"))
+    result = run_sweep(study, tmp_path / "n", cluster=one_thread)
+    runs = result.runs()
+    for cell in study.cells():
+        mine = runs[runs["cell"] == cell.index].reset_index(drop=True)
+        assert mine["vehicle"].tolist() == list(range(31))
+        ref = with_derived(montecarlo(cell.config).runs_frame())
+        pd.testing.assert_frame_equal(mine[list(ref.columns)], ref)
+    assert (result.to_frame()["runs"] == 31).all()

@@ -669,3 +669,32 @@ def test_the_gyro_noise_per_sample_is_its_density_over_the_root_of_the_period():
     assert abs(noise.mean()) < 4 * expected / math.sqrt(noise.size)
     # the sample std of 20,000 normal draws is within 2 % of sigma (about 4 standard errors)
     assert noise.std() == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.parametrize("rate, pose_rate, latency", [(100.0, 20.0, 0.02), (1000.0, 50.0, 0.035),
+                                                      (200.0, 200.0, 0.0)])
+def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(rate, pose_rate,
+                                                                           latency):
+    """Fixes taken every rate / pose_rate samples, each delivered round(latency * rate)
+    samples later (counted here by hand) with the true pose of the sample it was taken
+    at (no noise): no sample early, none late."""
+    from agvsmc.plant import State
+    from agvsmc.sensing.sensors import SensorSpec, fix_slots, measure
+
+    sensors = Sensors(exact=False, pose=True, pose_rate=pose_rate, pose_latency=latency,
+                      pose_position_noise=0.0, pose_heading_noise=0.0)
+    spec = SensorSpec.of(sensors, 1.0 / rate)
+    every, late = round(rate / pose_rate), round(latency * rate)
+    pending = np.zeros((fix_slots(spec), 4))
+    poses = {}
+    for k in range(200):
+        x = State(0.01 * k, -0.002 * k, 0.001 * k, 0.5, 0.0, 0.1, 0.0)
+        poses[k] = (x.X, x.Y, x.theta)
+        m = measure(spec, k, x, 0.0, 0.01 * k, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0,
+                    pending, len(pending))
+        taken = k - late
+        due = taken >= 0 and taken % every == 0
+        assert m.fix == due, k
+        if due:
+            assert m.fix_k == taken
+            assert (m.fix_x, m.fix_y, m.fix_theta) == pytest.approx(poses[taken], abs=1e-15)

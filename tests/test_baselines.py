@@ -200,14 +200,20 @@ def test_lqr_gains_are_python_controls_dlqr_for_the_rule():
     import control
     from scipy.signal import cont2discrete
 
-    for tune in (BaselineTuning(), BaselineTuning(position_rate=2.0, lqr_heading=0.1)):
+    for tune in (BaselineTuning(), BaselineTuning(position_rate=2.0, lqr_heading=0.1,
+                                                  lqr_yaw_rate=0.7)):
         for rate in (100.0, 1000.0):
             k1, k2 = lqr_gains(P, rate, tune)
             Q1, Q2, r = lqr_weights(P, rate, tune)
             assert r[0, 0] == 1.0 / (2 * P.u_max) ** 2
-            assert Q1[1, 1] == tune.lqr_speed ** -2 and Q2[1, 1] == tune.lqr_heading ** -2
+            # every entry, built here from the rule (the position weight is the one the
+            # slowest-mode check below pins): Bryson's 1 / e_max^2, the accelerations 0
+            mine1 = np.diag([Q1[0, 0], tune.lqr_speed ** -2, 0.0])
+            mine2 = np.diag([Q2[0, 0], tune.lqr_heading ** -2, tune.lqr_yaw_rate ** -2, 0.0])
+            np.testing.assert_array_equal(Q1, mine1)
+            np.testing.assert_array_equal(Q2, mine2)
             A1, B1, A2, B2 = error_model(P, tune.design_speed)
-            for A, B, K, Q in ((A1, B1, k1, Q1), (A2, B2, k2, Q2)):
+            for A, B, K, Q in ((A1, B1, k1, mine1), (A2, B2, k2, mine2)):
                 n = A.shape[0]
                 Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, 1))), 1.0 / rate,
                                            method="zoh")

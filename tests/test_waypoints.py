@@ -553,3 +553,44 @@ def test_a_planned_reversal_is_not_a_singularity_and_a_time_must_be_finite():
         for method in (back.derivatives, back.heading):
             with pytest.raises(WaypointError, match="the time must be finite"):
                 method(t)
+
+
+def _sampled(path, n=20001):
+    """Speed, centripetal acceleration, jerk and position on ``n`` times of the route."""
+    t = np.linspace(0.0, path.end_time, n)
+    d = [path.derivatives(x) for x in t]
+    X = np.array([a for a, _ in d])
+    Y = np.array([b for _, b in d])
+    v = np.hypot(X[:, 1], Y[:, 1])
+    kappa = np.abs(X[:, 1] * Y[:, 2] - Y[:, 1] * X[:, 2]) / np.maximum(v, 1e-12) ** 3
+    return v, v ** 2 * kappa, np.hypot(X[:, 3], Y[:, 3]), kappa, X[:, 0]
+
+
+@pytest.mark.parametrize("turn, tolerance, v_max", [
+    (30.0, 0.05, 1.0), (30.0, 0.5, 0.3), (90.0, 0.05, 1.0), (90.0, 0.5, 1.0),
+    (150.0, 0.05, 0.3), (150.0, 0.5, 1.0)])
+def test_a_corner_is_driven_as_fast_as_its_limits_allow(turn, tolerance, v_max):
+    """In a corner blend the speed is the largest that keeps v^2 kappa <= a_max, the jerk
+    <= j_max and v <= v_max: none is exceeded (from above), and one of them is reached
+    (from below: a plan slower than the limits fails)."""
+    a = math.radians(turn)
+    path = from_waypoints([(0.0, 0.0), (10.0, 0.0), (10.0 + 8 * math.cos(a), 8 * math.sin(a))],
+                          v_max=v_max, a_max=0.5, j_max=1.0, corner_tolerance=tolerance)
+    v, lateral, jerk, kappa, _ = _sampled(path)
+    corner = kappa > 1e-3
+    ratios = (v[corner].max() / v_max, lateral[corner].max() / 0.5, jerk[corner].max() / 1.0)
+    assert max(ratios) <= 1.0 + 1e-6
+    assert max(ratios) >= 0.99, ratios
+
+
+def test_collinear_segments_keep_each_their_own_speed_limit():
+    """Entering a 0.3 m/s segment is done at 0.3 m/s at most, and each segment reaches its
+    own limit (from below too)."""
+    path = from_waypoints([(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)], v_max=[1.0, 0.3],
+                          a_max=0.5, j_max=1.0)
+    v, _, _, _, x = _sampled(path)
+    first, second = x < 5.0, x >= 5.0
+    assert v[second].max() <= 0.3 + 1e-9
+    assert v[second].max() == pytest.approx(0.3, rel=1e-6)
+    assert v[first].max() == pytest.approx(1.0, rel=1e-3)
+    assert v[first].max() <= 1.0 + 1e-9

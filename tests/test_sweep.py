@@ -569,3 +569,12 @@ def test_a_last_chunk_of_one_vehicle_and_noisy_cells_are_montecarlos(tmp_path, o
         ref = with_derived(montecarlo(cell.config).runs_frame())
         pd.testing.assert_frame_equal(mine[list(ref.columns)], ref)
     assert (result.to_frame()["runs"] == 31).all()
+
+
+def test_the_two_wheel_metrics_are_the_mean_and_the_worst_of_the_wheels():
+    frame = pd.DataFrame({"chattering_left": [2.0, 10.0], "chattering_right": [4.0, 0.0],
+                          "saturation_time_left": [0.5, 0.0],
+                          "saturation_time_right": [0.1, 0.3]})
+    got = with_derived(frame)
+    assert got["chattering"].tolist() == [3.0, 5.0]  # the mean of the wheels' V/s
+    assert got["saturation_time"].tolist() == [0.5, 0.3]  # the longer of the two

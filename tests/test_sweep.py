@@ -202,6 +202,9 @@ def test_tuning_is_reproducible_and_its_best_toml_runs(tmp_path, one_thread, two
     held = study.config(a.best_params, runs=24, seed=4)
     assert a.holdout["tuned"] == evaluate(with_derived(montecarlo(held).runs_frame()),
                                           Objective(), study.tune.constraints)
+    defaults = study.config({}, runs=24, seed=4)  # the [base] defaults, on those vehicles
+    assert a.holdout["defaults"] == evaluate(with_derived(montecarlo(defaults).runs_frame()),
+                                             Objective(), study.tune.constraints)
     path = tmp_path / "best.toml"
     path.write_text(a.best_toml())
     loaded = load_config(path)

@@ -698,3 +698,30 @@ def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(rate,
         if due:
             assert m.fix_k == taken
             assert (m.fix_x, m.fix_y, m.fix_theta) == pytest.approx(poses[taken], abs=1e-15)
+
+
+def test_the_estimator_learns_a_wheel_radius_error_between_sparse_fixes():
+    """A true wheel radius 2 % over the nominal, pose fixes at 1 Hz: dead reckoning with
+    the nominal radius drifts 2 % of the distance between two fixes (about 24 mm at the
+    sine's 1.2 m/s), which an estimator without its scale state shows; with it the late
+    estimate stays within a quarter of that drift."""
+    from agvsmc.plant import VehicleParams
+
+    true = VehicleParams(r=VEHICLE.r * 1.02)
+    sensors = Sensors(exact=False, encoder_counts=4096.0, gyro=True, pose=True,
+                      pose_rate=1.0, pose_position_noise=0.002, pose_latency=0.0)
+    errors, speed = {}, {}
+    for scale in (0.02, 0.0):
+        res = simulate(make_trajectory("sine"), rate_hz=200.0, duration=40.0, plant=true,
+                       sensors=sensors, estimator=EstimatorTuning(distance_scale_std=scale),
+                       seed=1)
+        late = res.t > 20.0
+        errors[scale] = np.hypot(res.x_hat - res.x, res.y_hat - res.y)[late].max()
+        speed[scale] = np.abs(res.v_hat - res.v)[late].mean()
+        v_mean = float(np.mean(res.v[late]))
+    drift = 0.02 * v_mean * 1.0  # per fix interval, m (and the speed's error, m/s)
+    assert errors[0.0] > drift  # the scenario needs the scale state
+    assert errors[0.02] < 0.25 * drift
+    # the speed it gives the controller: 2 % off without the scale, corrected with it
+    assert speed[0.0] == pytest.approx(drift, rel=0.1)
+    assert speed[0.02] < 0.1 * drift

@@ -470,6 +470,10 @@ def test_a_port_out_of_range_is_not_an_address():
         Cluster("tcp://127.0.0.1:99999", timeout=2.0)
     assert str(info.value) == ("--scheduler: 'tcp://127.0.0.1:99999' is not a scheduler "
                                "address (port 99999 is out of range (1-65535))")
+    for port in ("+80", "\u0668\u0667", " 80"):  # int() would take them
+        with pytest.raises(ClusterError) as info:
+            Cluster(f"tcp://127.0.0.1:{port}", timeout=2.0)
+        assert str(info.value).endswith(f"(port {port!r} is not a number of ASCII digits)")
 
 
 def test_a_scheduler_that_dies_mid_sweep_is_one_line_keeping_the_cells(tmp_path):
@@ -512,6 +516,9 @@ def test_a_printed_line_shows_control_characters_escaped(capsys):
 
     _emit("see x\x1b[31mred/sweep.md\tok\nnext \x07line\u2028\n")
     assert capsys.readouterr().out == "see x\\x1b[31mred/sweep.md\tok\nnext \\x07line\\u2028\n"
+    _emit("right-to-left \u202e, C1 \x85, DEL \x7f, ok: \u00b0 \u00b1\n")
+    assert capsys.readouterr().out == ("right-to-left \\u202e, C1 \\x85, DEL \\x7f, ok: "
+                                       "\u00b0 \u00b1\n")
 
 
 def test_importing_the_package_loads_no_numerics():

@@ -581,3 +581,14 @@ def test_the_two_wheel_metrics_are_the_mean_and_the_worst_of_the_wheels():
     got = with_derived(frame)
     assert got["chattering"].tolist() == [3.0, 5.0]  # the mean of the wheels' V/s
     assert got["saturation_time"].tolist() == [0.5, 0.3]  # the longer of the two
+
+
+def test_the_summary_line_escapes_the_directory_it_names(tmp_path, cli, two_workers):
+    """A --out with a line break, an ANSI escape and a right-to-left override: the summary
+    is one line, and shows them escaped."""
+    study = _write(tmp_path, SMALL.replace("CHUNK", "10"))
+    out = tmp_path / "a\nb\x1b[31m\u202ec"
+    code, printed, err = cli("sweep", study, "--out", out, "--scheduler", two_workers.address)
+    assert code == 0 and "\x1b" not in err and "\u202e" not in err  # (progress lines)
+    assert printed.count("\n") == 1
+    assert printed.endswith(f"; see {tmp_path}/a\\nb\\x1b[31m\\u202ec/sweep.md\n")

@@ -542,3 +542,14 @@ def test_a_lock_that_names_no_host_says_so():
 
     assert _describe({"command": "sweep", "pid": 7, "host": " ", "started": "noon"}) == (
         "agvsmc sweep (pid 7 on ?, started noon)")
+
+
+def test_a_study_record_nested_too_deeply_is_one_line(tmp_path, study_file, in_process):
+    study = load_study(study_file)
+    out = tmp_path / "out"
+    run_sweep(study, out, cluster=in_process)
+    (out / "study.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(SweepError) as info:
+        prepare_sweep(study, out)
+    assert str(info.value) == (f"{out / 'study.json'}: cannot read the sweep it holds "
+                               f"(nested too deeply)")

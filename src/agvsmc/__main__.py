@@ -3,8 +3,9 @@
 Its first statements make a Ctrl-C or a SIGTERM end in one line: one that arrives while
 the library loads (the first fraction of a second) ends the process with ``agvsmc:
 interrupted`` (130) or ``agvsmc: terminated`` (143), as one later does. (A signal before
-Python itself has started, its first ~20 ms, is Python's.) Importing this module, as a
-docs walk does, changes nothing.
+Python itself has started, its first ~10 ms, is Python's; so is one in the first lines of
+the script pip writes for ``agvsmc``, which imports ``re`` before this module.) Importing
+this module, as a docs walk does, changes nothing.
 """
 
 import _signal  # (the C module: ``signal`` imports enum, a few milliseconds)

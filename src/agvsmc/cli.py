@@ -604,16 +604,25 @@ def _design_options(args, config) -> dict:
     return out
 
 
-#: Control characters (but tab and line feed) a printed line shows escaped: a file name in
-#: a summary line cannot rewrite the terminal.
-_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029]")
+#: ASCII control characters (but tab and line feed) a printed line shows escaped.
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f]")
+
+
+def _printable(text: str) -> str:
+    """``text`` with every character that is not printable escaped, but its tabs and line
+    breaks: a control character or a Unicode format character (a right-to-left override)
+    in a value cannot rewrite the terminal. The paths a line shows are escaped whole where
+    it is built (:func:`~agvsmc.validation.echo`), line breaks included."""
+    if text.isascii():
+        return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+    return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in text)
 
 
 def _emit(text: str) -> None:
-    """Write ``text`` to stdout, its control characters escaped (:data:`_CONTROL`), and
+    """Write ``text`` to stdout, what is not printable escaped (:func:`_printable`), and
     flush; a failure (a full disk, a closed pipe) is an error of this command, reported
     before any file is put in place."""
-    text = _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+    text = _printable(text)
     try:
         sys.stdout.write(text)
         sys.stdout.flush()
@@ -931,7 +940,7 @@ def _sweep(args, study) -> int:
         _emit(f"{len(result.cells)} cells ({result.skipped} already done); best cell "
               f"{int(best['cell'])} ({describe({a: best[a] for a in result.axes})}): "
               f"{result.objective.label} = {best['objective']:.4g}; see "
-              f"{os.path.join(args.out, 'sweep.md')}\n")
+              f"{echo(os.path.join(args.out, 'sweep.md'), quote=False)}\n")
     return 0
 
 
@@ -977,7 +986,7 @@ def _tune(args, study, trials: int, progress) -> int:
         f"best of {len(result.trials)} trials: {result.objective.label} "
         f"{result.best_value:.4g} (defaults {result.default_value:.4g}); held-out "
         f"{held['tuned'].value:.4g} (defaults {held['defaults'].value:.4g}); "
-        f"{os.path.join(args.out, 'best.toml')}\n")
+        f"{echo(os.path.join(args.out, 'best.toml'), quote=False)}\n")
     _finish(args.out, files, text)
     return 0
 

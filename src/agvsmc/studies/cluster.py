@@ -293,7 +293,7 @@ class Cluster:
         except (TimeoutError, OSError):
             if self._workers() < 0:
                 raise ClusterError(f"lost the Dask scheduler at {self.address} while "
-                                   f"waiting for a worker") from None
+                                   f"waiting for a worker; nothing was run") from None
             raise ClusterError(f"the Dask scheduler at {self.address} has no worker (none "
                                f"joined within {timeout:g} s)") from None
         from .. import __version__, _jit
@@ -609,6 +609,9 @@ def _check_greeting(address: str, deadline: float) -> None:
     if scheme != "tcp":
         return
     host, port = parse_host_port(location)
+    text = location.rsplit(":", 1)[-1]
+    if not (text.isascii() and text.isdigit()):
+        raise ValueError(f"port {echo(text)} is not a number of ASCII digits")
     if not 0 < int(port) < 65536:
         raise ValueError(f"port {port} is out of range (1-65535)")
     shown = echo(address, quote=False)

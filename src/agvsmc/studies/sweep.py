@@ -262,6 +262,9 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
                                  f"can be ({_MAX_MANIFEST:,}); not a sweep's, give another "
                                  f"--out")
             found = json.loads(path.read_text(encoding="utf-8"))
+        except RecursionError:
+            raise SweepError(f"{path}: cannot read the sweep it holds (nested too deeply)"
+                             ) from None
         except (OSError, ValueError) as exc:
             raise SweepError(f"{path}: cannot read the sweep it holds ({exc})") from None
         if found != json.loads(json.dumps(manifest)):

@@ -352,10 +352,12 @@ def test_cli_warns_and_strict_fails(cli, tmp_path):
     run = simulate(Trajectory.from_expressions("sin(t)", "0"), duration=5.0)
     times = singular_times(Trajectory.from_expressions("sin(t)", "0"), np.arange(5001) * 1e-3)
     assert times[0] == pytest.approx(math.pi / 2, abs=1e-3) and len(times) == 2
-    expected = [f"agvsmc: warning: {w}" for w in run.warnings()] + [
-        f"agvsmc: warning: the reference is near a singularity of Eq 15 at 2 samples (first "
-        f"at t = {times[0]:g} s): it reverses, or turns faster than 10 rad/s"]
-    assert run.warnings() and code == 0 and err.splitlines() == expected
+    singular = (f"the reference is near a singularity of Eq 15 at 2 samples (first at t = "
+                f"{times[0]:g} s): it reverses, or turns faster than 10 rad/s")
+    assert singular in run.warnings()  # the Python result says it too, not only the CLI
+    assert len(run.warnings()) > 1  # (the vehicle cannot follow the reversal either)
+    expected = [f"agvsmc: warning: {w}" for w in run.warnings()]
+    assert code == 0 and err.splitlines() == expected
     code, _, err2 = cli(*argv, tmp_path / "b", "--strict")
     assert (code, err2) == (1, err) and (tmp_path / "b" / "summary.json").exists()
 

@@ -651,20 +651,11 @@ def _finish_run(args, config, result, files: dict, summary: str, writers=None) -
     """Write the files (and ``writers``': :func:`_finish`), print the short summary (or
     the JSON with ``--json``, nothing with ``--quiet``), then the warnings on stderr; 1
     with ``--strict`` after a warning."""
-    import numpy as np
-
-    from .paths import SINGULAR_HEADING_RATE, singular_times
     from .report import run_summary
 
     text = summary if args.json else None if args.quiet else run_summary(result)
     _finish(args.out, files, text, writers)
     warnings = result.warnings()
-    times = singular_times(config.reference, np.arange(config.samples + 1) * config.dt)
-    if times.size:
-        warnings.append(
-            f"the reference is near a singularity of Eq 15 at {times.size} sample"
-            f"{'s' if times.size > 1 else ''} (first at t = {times[0]:g} s): it reverses, "
-            f"or turns faster than {SINGULAR_HEADING_RATE:g} rad/s")
     for line in warnings:
         print(f"agvsmc: warning: {_one_line(line)}", file=sys.stderr, flush=True)
     return 1 if warnings and args.strict else 0

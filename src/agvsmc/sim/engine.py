@@ -182,7 +182,8 @@ def run_single(config: RunConfig) -> SimulationResult:
     return SimulationResult(t=t_grid, data=series[None], metric_table=table,
                             status=np.zeros(1, dtype=np.int64),
                             params=np.array([true.physical]), x0=np.array([[X0, Y0, th0]]),
-                            final=np.array([tuple(res.state)]), config=config.as_dict())
+                            final=np.array([tuple(res.state)]), config=config.as_dict(),
+                            reference=config.reference)
 
 
 def batch_engine_ready(controller: str = "discrete") -> bool:

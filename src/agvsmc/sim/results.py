@@ -151,6 +151,8 @@ class SimulationResult:
         The run's configuration (:meth:`agvsmc.sim.RunConfig.as_dict`).
     ensemble : bool
         Whether this is a Monte Carlo (its summary gives quantiles).
+    reference : path, optional
+        The reference a single run followed (for :meth:`warnings`; not compared).
     """
 
     t: np.ndarray
@@ -162,6 +164,7 @@ class SimulationResult:
     final: np.ndarray
     config: dict = field(default_factory=dict)
     ensemble: bool = False
+    reference: Any = field(default=None, repr=False, compare=False)
 
     def __getattr__(self, name: str):
         if name in COLUMNS and "data" in self.__dict__:
@@ -287,9 +290,29 @@ class SimulationResult:
                        {os.path.basename(path): self.write_csv}).commit()
         return None
 
+    def _singular_warning(self) -> str | None:
+        """A single run's reference near a singularity of Eq 15 at a sample, or None."""
+        if self.ensemble or self.reference is None:
+            return None
+        from ..paths import SINGULAR_HEADING_RATE, singular_times
+
+        rate = float(self.config.get("rate_hz") or 0.0)
+        duration = float(self.config.get("duration") or 0.0)
+        if not rate > 0:
+            return None
+        samples = int(round(duration * rate))
+        times = singular_times(self.reference, np.arange(samples + 1) / rate)
+        if not times.size:
+            return None
+        return (f"the reference is near a singularity of Eq 15 at {times.size} sample"
+                f"{'s' if times.size > 1 else ''} (first at t = {times[0]:g} s): it "
+                f"reverses, or turns faster than {SINGULAR_HEADING_RATE:g} rad/s")
+
     def warnings(self) -> list[str]:
         """What a user should know about this result, one sentence each (empty if all is
-        well): a run that ends before its route does, the voltage at the limit for more
+        well): a single run's reference near a singularity of Eq 15 (it reverses, or turns
+        on the spot, where the desired heading is undefined), a run that ends before its
+        route does, the voltage at the limit for more
         than :data:`SATURATION_WARNING` of the run, tracking lost (late error above
         :data:`LOST_TRACKING`), a diverged run, and at a route's goal a heading off the
         final segment's by more than :data:`HEADING_WARNING` (at the end, or at any time
@@ -304,6 +327,9 @@ class SimulationResult:
         for early in (route_end_warning(self.config), start_heading_warning(self.config)):
             if early is not None:
                 out.append(early)
+        singular = self._singular_warning()
+        if singular is not None:
+            out.append(singular)
         out += self._heading_warnings()
         sat = np.fmax(self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
                       self.metric_table[:, METRIC_NAMES.index("saturation_time_right")])

@@ -24,7 +24,7 @@ reproduce: $(VENV)/.installed
 	$(BIN)/agvsmc tune examples/heavy-vehicle.toml --out $(OUT)/heavy-vehicle
 
 test: $(VENV)/.installed-test
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks scripts/agvsmc
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow" -n auto --dist loadfile
 
 bench: $(VENV)/.installed-test

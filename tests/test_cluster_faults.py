@@ -527,3 +527,35 @@ def test_importing_the_package_loads_no_numerics():
                            "sys.modules)); print(agvsmc.simulate.__module__)"],
                           capture_output=True, text=True, timeout=60)
     assert (done.returncode, done.stdout, done.stderr) == (0, "[]\nagvsmc.sim.simulate\n", "")
+
+
+@pytest.mark.parametrize("signum, code, line", [
+    (signal.SIGINT, 130, "agvsmc: interrupted\n"), (signal.SIGTERM, 143, "agvsmc: terminated\n")])
+def test_the_agvsmc_script_answers_a_signal_before_it_imports_agvsmc(tmp_path, signum, code,
+                                                                     line):
+    """The installed program is a script of its own (scripts/agvsmc): a signal while it
+    imports agvsmc, its first import, is one line."""
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "agvsmc"
+    installed = Path(sys.executable).parent / "agvsmc"
+    assert installed.read_text().splitlines()[1:] == script.read_text().splitlines()[1:]
+    proc = _script(tmp_path, f"""
+        import os, runpy, sys, time
+
+        class Stop:
+            def find_spec(self, name, path=None, target=None):
+                if name == "agvsmc.__main__":
+                    os.kill(os.getpid(), {int(signum)})
+                    time.sleep(20)
+                return None
+
+        sys.meta_path.insert(0, Stop())
+        sys.argv = [{str(script)!r}, "--version"]
+        runpy.run_path({str(script)!r}, run_name="__main__")
+        """)
+    try:
+        out, err = proc.communicate(timeout=60)
+    finally:
+        _end(proc)
+    assert (proc.returncode, out, err) == (code, "", line)

@@ -3,9 +3,9 @@
 Its first statements make a Ctrl-C or a SIGTERM end in one line: one that arrives while
 the library loads (the first fraction of a second) ends the process with ``agvsmc:
 interrupted`` (130) or ``agvsmc: terminated`` (143), as one later does. (A signal before
-Python itself has started, its first ~10 ms, is Python's; so is one in the first lines of
-the script pip writes for ``agvsmc``, which imports ``re`` before this module.) Importing
-this module, as a docs walk does, changes nothing.
+Python itself has started, its first ~10 ms, is Python's. The ``agvsmc`` program is the
+script ``scripts/agvsmc``, which installs its handlers before it imports this module.)
+Importing this module, as a docs walk does, changes nothing.
 """
 
 import _signal  # (the C module: ``signal`` imports enum, a few milliseconds)
@@ -33,8 +33,8 @@ def _install() -> None:
     _signal.signal(_signal.SIGTERM, _early)
 
 
-# at once when this is the program: ``python -m agvsmc``, or the ``agvsmc`` script (which
-# imports this module, then calls console)
+# at once when this is the program: ``python -m agvsmc``, or the ``agvsmc`` script
+# (scripts/agvsmc, which imports this module, then calls console)
 if __name__ == "__main__" or os.path.basename(sys.argv[0] if sys.argv else "") == "agvsmc":
     _install()
 

@@ -33,14 +33,15 @@ def outputs(tmp_path_factory):
 @pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_all_files(outputs):
     out, paths, metrics, report = outputs
-    assert sorted(p.name for p in paths) == ["compare.png", "fig4_reaching.png",
-                                             "fig5_attitude.png", "fig6_tracking.png",
-                                             "metrics.json", "report.md", "robustness.png",
-                                             "sampling.png", "sensing.png"]
+    assert sorted(p.name for p in paths) == ["arrival.png", "compare.png",
+                                             "fig4_reaching.png", "fig5_attitude.png",
+                                             "fig6_tracking.png", "metrics.json", "report.md",
+                                             "robustness.png", "sampling.png", "sensing.png"]
     assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling",
-                                                  "robustness", "sensing", "compare"]
+                                                  "robustness", "sensing", "compare",
+                                                  "arrival"]
     for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png",
-                 "robustness.png", "sensing.png", "compare.png"):
+                 "robustness.png", "sensing.png", "compare.png", "arrival.png"):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 

@@ -554,3 +554,23 @@ def test_cli_gives_each_controller_the_options_it_takes(cli, tmp_path):
         config = json.loads((tmp_path / then / "summary.json").read_text())["config"]
         assert code == 0 and config["law"]["name"] == "improved"
         assert "baseline" not in config
+
+
+def test_a_comparison_case_gets_the_load_and_the_sized_gains_only_where_it_sets_none():
+    """The policy of `agvsmc compare`, in the study: a 0.1 N m constant load, and the
+    switching gains sized for the loaded case when a controller switches."""
+    from dataclasses import replace
+
+    from agvsmc.sim import Disturbance, RunConfig
+    from agvsmc.studies.compare import compare_case, sized_switching_gains
+
+    base = RunConfig.from_dict({"reference": {"name": "sine"}, "rate_hz": 100.0,
+                                "duration": 5.0, "runs": 10,
+                                "uncertainty": {"rel": {"M": 0.2, "J_z": 0.2}}})
+    loaded = replace(base, disturbance=Disturbance(kind="constant", amplitude=0.1))
+    case = compare_case(base, ["smc-sign", "kanayama"])
+    assert case.disturbance == Disturbance(kind="constant", amplitude=0.1)
+    assert case.robust == sized_switching_gains(loaded) != base.robust
+    assert compare_case(base, ["discrete", "kanayama"]).robust == base.robust  # none switch
+    assert compare_case(base, ["smc-sign"], load=False, size_gains=False) == base
+    assert compare_case(loaded, ["smc-sign"], load=False).robust == case.robust

@@ -732,8 +732,6 @@ def _cmd_montecarlo(args) -> int:
     return _finish_run(args, config, result, files, summary)
 
 
-#: The load of ``agvsmc compare`` unless --disturbance or --config says otherwise.
-COMPARE_LOAD = "constant:0.1"
 
 
 def _cmd_compare(args) -> int:
@@ -743,9 +741,7 @@ def _cmd_compare(args) -> int:
     from .output import check_targets, figure_png, to_json
     from .report.sections import comparison_section
     from .sim import batch_engine_ready
-    from dataclasses import replace
-
-    from .studies.compare import compare_controllers, sized_switching_gains
+    from .studies.compare import compare_case, compare_controllers
 
     names = ("compare.csv", "compare.json", "compare.png", "compare.md")
     _output_options(args)
@@ -755,16 +751,13 @@ def _cmd_compare(args) -> int:
         raise UsageError(f"--controllers: expected NAME,..., got {args.controllers!r}")
     if "controller" in args.given:
         raise UsageError("--controller: compare runs each of --controllers")
-    if args.config is None and "disturbance" not in args.given:
-        args.disturbance = COMPARE_LOAD  # (not a parser default: the parent's is shared)
     config = _config(args, montecarlo=True, design=False)
     design = _design_options(args, config)  # for the controllers that take them
     for name in controllers:
         controller_spec(name)  # an unknown name before anything runs
-    switching = any(controller_spec(name).options.get("switching", "none") != "none"
-                    for name in controllers)
-    if switching and "robust" not in args.given and args.config is None:
-        config = replace(config, robust=sized_switching_gains(config))  # docs/robust.md
+    config = compare_case(  # the study's defaults where neither the flags nor a file speak
+        config, controllers, load=args.config is None and "disturbance" not in args.given,
+        size_gains=args.config is None and "robust" not in args.given)
     for name in controllers:
         if not batch_engine_ready(name):
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",

@@ -40,7 +40,11 @@ from .base import Option, StudyResult, register_experiment
 
 __all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
            "compare_controllers", "compare", "REFERENCE_CONTROLLER", "sized_switching_gains",
-           "describe_case"]
+           "describe_case", "COMPARE_LOAD", "compare_case"]
+
+#: The load of a comparison when the case gives none (``agvsmc compare`` without
+#: ``--disturbance`` or ``--config``): a constant 0.1 N m on each wheel.
+COMPARE_LOAD = Disturbance(kind="constant", amplitude=0.1)
 
 #: The controllers of the ``compare`` experiment, every one of the package: the SMC as
 #: built (the default) and its variants (docs/robust.md), the baselines and the
@@ -148,6 +152,42 @@ def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float
         _median(sat, ok), step_us, _median(m["moving_error_max"], ok),
         _quantile(m["moving_error_max"], np.ones(res.runs, bool), 0.95),
         _largest(m["final_heading_error"], ok), _largest(m["parked_peak_voltage"], ok))
+
+
+def compare_case(config: RunConfig, controllers: Sequence[str], *, load: bool = True,
+                 size_gains: bool = True) -> RunConfig:
+    """The case of a comparison as ``agvsmc compare`` runs it: with the load
+    :data:`COMPARE_LOAD` (``load``, for a case that sets none of its own), and, when any
+    of ``controllers`` has a switching term, the switching gains sized for the case
+    (``size_gains``, for a case that does not set them: :func:`sized_switching_gains`,
+    docs/robust.md).
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case.
+    controllers : sequence of str
+        The registered controllers compared.
+    load, size_gains : bool
+        Apply the default load; size the switching gains.
+
+    Returns
+    -------
+    RunConfig
+
+    Raises
+    ------
+    ParameterError
+        An unknown controller, or a case the gains cannot be sized for.
+    """
+    check_instance(config, RunConfig, "config")
+    if load:
+        config = dataclasses.replace(config, disturbance=COMPARE_LOAD)
+    switching = any(controller_spec(name).options.get("switching", "none") != "none"
+                    for name in controllers)
+    if size_gains and switching:
+        config = dataclasses.replace(config, robust=sized_switching_gains(config))
+    return config
 
 
 def sized_switching_gains(config: RunConfig) -> RobustTuning:

@@ -9,6 +9,7 @@ group at the end of the test, so that a test that fails leaves nothing running.
 import contextlib
 import json
 import os
+from types import SimpleNamespace
 import signal
 import socket
 import subprocess
@@ -559,3 +560,68 @@ def test_the_agvsmc_script_answers_a_signal_before_it_imports_agvsmc(tmp_path, s
     finally:
         _end(proc)
     assert (proc.returncode, out, err) == (code, "", line)
+
+
+def test_a_sweep_runs_through_the_installed_program(tmp_path):
+    """The LocalCluster's worker processes start by "spawn", which runs the program's main
+    file again in each: the script must do nothing there."""
+    from pathlib import Path
+
+    study = tmp_path / "s.toml"
+    study.write_text(STUDY.replace("RUNS", "20").replace(
+        '"gains.kx" = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]', '"gains.kx" = [0.5, 1.0]'))
+    proc = _popen([Path(sys.executable).parent / "agvsmc", "sweep", study, "--out",
+                   tmp_path / "o", "--workers", "1", "--quiet"])
+    try:
+        out, err = proc.communicate(timeout=180)
+    finally:
+        _end(proc)
+    assert (proc.returncode, out, err) == (0, "", "")
+    assert len((tmp_path / "o" / "cells.jsonl").read_text().splitlines()) == 2
+
+
+def test_an_error_raised_while_a_signal_was_handled_is_the_signal(tmp_path):
+    """Dask's CommClosedError is an OSError: raised as a Ctrl-C is handled, the command
+    ends as interrupted, not as an output error."""
+    proc = _script(tmp_path, """
+        import sys
+        import agvsmc.cli as cli
+
+        def command(args):
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt:
+                raise OSError("connection closed")
+
+        cli._cmd_reaching = command
+        sys.argv = ["agvsmc", "reaching", "improved", "--s0", "1"]
+        cli.console()
+        """)
+    try:
+        out, err = proc.communicate(timeout=60)
+    finally:
+        _end(proc)
+    assert (proc.returncode, out, err) == (130, "", "agvsmc: interrupted\n")
+
+
+def test_the_worker_count_is_what_the_client_last_heard_without_a_call():
+    from types import SimpleNamespace
+
+    cluster = Cluster.__new__(Cluster)  # (no cluster: the client below has no methods)
+    cluster.client = SimpleNamespace(status="running", _scheduler_identity={"n_workers": 3})
+    assert cluster._workers() == 3
+    cluster.client.status = "closed"
+    assert cluster._workers() == -1
+
+
+def test_the_default_worker_count_fits_the_memory(monkeypatch):
+    import psutil
+
+    from agvsmc.studies import cluster as module
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: SimpleNamespace(available=1.0e9))
+    assert module._default_workers(True) == 3  # 1 GB at 300 MB each, not 64
+    assert module._default_workers(False) == 64  # threads of this process
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: SimpleNamespace(available=1e6))
+    assert module._default_workers(True) == 1

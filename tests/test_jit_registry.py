@@ -226,7 +226,7 @@ def test_prune_keeps_the_newest_versions_of_each_function(tmp_path):
     (tmp_path / "numba-0528e5ae9c76c3dd").mkdir()  # the layout before keys
     names = []
     for age, key in enumerate(["a" * 12, "b" * 12, "c" * 12, "d" * 12, "e" * 12]):
-        base = f"loop.run_chunk__SMCController__k{key}-300.py311"
+        base = f"loop.run_chunk__SMCController__k{key}-{300 + 7 * age}.py311"  # lines move
         for suffix in (".nbi", ".0.nbc", ".1.nbc"):
             path = sub / (base + suffix)
             path.write_text("x")

@@ -285,3 +285,20 @@ def test_rms_error_does_not_overflow_for_huge_finite_errors():
     assert m["position_error_max"] == 2e300
     small = _stream(t, big * 1e-300, z, z, z, z, z, z, z)["position_error_rms"]
     assert small == pytest.approx(expected * 1e-300, rel=1e-15)
+
+
+def test_a_single_run_pickles_whatever_its_path():
+    """A result keeps its reference for its warnings, but a pickle leaves it behind (a
+    path class defined in a function cannot be pickled)."""
+    import pickle
+
+    from agvsmc import Trajectory
+
+    class Local(Trajectory):
+        pass
+
+    run = simulate(make_trajectory("sine"), duration=1.0)
+    object.__setattr__(run, "reference", Local.__new__(Local))
+    back = pickle.loads(pickle.dumps(run))
+    assert back.reference is None
+    np.testing.assert_array_equal(back.x, run.x)

@@ -373,7 +373,7 @@ def cache_dir() -> Path:
     return Path(base) / "numba"
 
 
-_KEYED = re.compile(r"^(?P<head>.+)__k[0-9a-f]{12}(?P<tail>-\d+\.py\d+.*)$")
+_KEYED = re.compile(r"^(?P<head>.+)__k[0-9a-f]{12}-\d+(?P<tail>\.py\d+.*)$")
 
 
 def prune_cache(folder: Path | None = None, *, keep: int = KEEP_VERSIONS) -> int:

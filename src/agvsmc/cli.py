@@ -1136,11 +1136,13 @@ def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
                     "montecarlo": _cmd_montecarlo, "compare": _cmd_compare,
                     "sweep": _cmd_sweep, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
         return commands[args.command](args)
-    except (UsageError, AgvsmcError, _OutputError) as exc:
-        print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"agvsmc: error: cannot write output: {_one_line(exc)}", file=sys.stderr)
+    except (UsageError, AgvsmcError, _OutputError, OSError) as exc:
+        if _signal_code(exc) is not None:  # raised while a signal was handled: the signal
+            raise
+        if isinstance(exc, OSError):
+            print(f"agvsmc: error: cannot write output: {_one_line(exc)}", file=sys.stderr)
+        else:
+            print(f"agvsmc: error: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

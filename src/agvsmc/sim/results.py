@@ -166,6 +166,11 @@ class SimulationResult:
     ensemble: bool = False
     reference: Any = field(default=None, repr=False, compare=False)
 
+    def __getstate__(self) -> dict:
+        # the reference stays behind (a user's path class need not pickle): a result read
+        # back gives the warnings of its series and configuration, not the singular one
+        return {**self.__dict__, "reference": None}
+
     def __getattr__(self, name: str):
         if name in COLUMNS and "data" in self.__dict__:
             series = self.data[..., COLUMNS.index(name)]

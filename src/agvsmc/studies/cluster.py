@@ -205,8 +205,8 @@ class Cluster:
         The address of a running scheduler (``tcp://HOST:PORT``). Default: start a
         ``LocalCluster`` on this machine.
     workers : int, optional
-        Worker processes of the ``LocalCluster`` (default: one per core), each with one
-        thread; at most as many as the machine's available memory holds at
+        Worker processes of the ``LocalCluster`` (default: one per core, as many as the
+        memory holds), each with one thread; at most as many as the available memory holds at
         :data:`WORKER_MEMORY` each (:func:`check_local_workers`). Not used with
         ``scheduler``.
     processes : bool
@@ -251,7 +251,7 @@ class Cluster:
         deadline = time.monotonic() + timeout
         try:
             if scheduler is None:
-                n = workers if workers is not None else (os.cpu_count() or 1)
+                n = workers if workers is not None else _default_workers(processes)
                 if isinstance(n, bool) or not isinstance(n, int) or n < 1:
                     raise ClusterError(f"workers must be a positive integer, got {workers!r}")
                 if processes:
@@ -317,11 +317,14 @@ class Cluster:
                     f"{mine['sources']}); install the same agvsmc on every worker")
 
     def _workers(self) -> int:
-        """Workers the scheduler has now (as the client last heard, every 2 s), or -1 when
-        the client has lost the scheduler."""
+        """Workers the scheduler has now, as the client last heard (it asks every 2 s; no
+        call here, which a wedged scheduler could hold), or -1 when the client has lost
+        the scheduler."""
         if self.client is None or self.client.status != "running":
             return -1
-        return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        identity = getattr(self.client, "_scheduler_identity", None) or {}
+        count = identity.get("n_workers")
+        return int(count) if isinstance(count, int) else len(identity.get("workers", {}))
 
     @property
     def threads(self) -> int:
@@ -409,8 +412,8 @@ class Cluster:
         worker can die between finishing a task and sending its result, and the task then
         runs again (Dask's "Couldn't gather ... rescheduling"), perhaps on no worker."""
         while True:
-            try:
-                return future.result(timeout=_POLL), alone_since
+            try:  # (a timeout cancels the fetch under way: not every poll, then)
+                return future.result(timeout=max(_POLL, self.no_workers_timeout)), alone_since
             except TimeoutError:
                 if future.status in ("error", "cancelled"):
                     raise
@@ -536,6 +539,16 @@ def check_local_workers(workers: int, available: float | None = None) -> None:
             f"{workers} worker processes need about {need / 1e9:.1f} GB (about "
             f"{WORKER_MEMORY / 1e6:.0f} MB each), and {available / 1e9:.1f} GB of memory is "
             f"available: give at most {fit} workers")
+
+
+def _default_workers(processes: bool) -> int:
+    """One worker per core, as many as the available memory holds (at least one)."""
+    n = os.cpu_count() or 1
+    if processes:
+        import psutil
+
+        n = min(n, max(1, int(psutil.virtual_memory().available // WORKER_MEMORY)))
+    return n
 
 
 def _seconds(name: str, value) -> float:

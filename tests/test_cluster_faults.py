@@ -625,3 +625,29 @@ def test_the_default_worker_count_fits_the_memory(monkeypatch):
     assert module._default_workers(False) == 64  # threads of this process
     monkeypatch.setattr(psutil, "virtual_memory", lambda: SimpleNamespace(available=1e6))
     assert module._default_workers(True) == 1
+
+
+def test_a_broken_fetch_is_the_scheduler_lost_only_when_its_port_is_closed():
+    # The scheduler killed while a result is fetched: the fetch fails with Dask's
+    # CommClosedError before the client has noticed (CI saw this as "a task failed").
+    from distributed.comm.core import CommClosedError
+
+    def cluster(address):
+        probe = object.__new__(Cluster)
+        probe.address = address
+        probe.client = SimpleNamespace(status="running", _scheduler_identity={"n_workers": 1})
+        return probe
+
+    with socket.socket() as closed:
+        closed.bind(("127.0.0.1", 0))
+        gone = f"tcp://127.0.0.1:{closed.getsockname()[1]}"  # bound, never listening
+        assert cluster(gone)._scheduler_gone(CommClosedError("Stream is closed"))
+        assert not cluster(gone)._scheduler_gone(ValueError("the task's own error"))
+    with socket.socket() as alive:
+        alive.bind(("127.0.0.1", 0))
+        alive.listen()
+        there = f"tcp://127.0.0.1:{alive.getsockname()[1]}"
+        assert not cluster(there)._scheduler_gone(CommClosedError("Stream is closed"))
+        seen_gone = cluster(there)
+        seen_gone.client.status = "closed"
+        assert seen_gone._scheduler_gone(ValueError("any"))

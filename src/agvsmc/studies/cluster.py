@@ -54,6 +54,7 @@ WORKER_MEMORY = 300e6
 _POLL = 0.5
 
 #: Longest greeting a scheduler sends (its handshake is a few hundred bytes).
+_GONE_TIMEOUT = 2.0  # s, a connection to the scheduler's port after a broken fetch
 _MAX_GREETING = 1 << 16
 
 
@@ -388,7 +389,7 @@ class Cluster:
                 except ClusterError:  # no workers while it was fetched
                     raise
                 except Exception as exc:  # noqa: BLE001 - the task's error, named
-                    if self._workers() < 0:  # not the task's: the scheduler is gone
+                    if self._scheduler_gone(exc):  # not the task's error
                         raise self._lost() from None
                     whose = f"{name(chunk)}: " if name is not None else ""
                     raise ClusterError(f"{whose}a task of vehicles {chunk.lo}-{chunk.hi - 1} "
@@ -402,6 +403,30 @@ class Cluster:
             for future in list(running):
                 future.cancel()
             running.clear()
+
+    def _scheduler_gone(self, exc: BaseException) -> bool:
+        """Whether ``exc``, raised fetching a result, means the scheduler is gone: the
+        client has seen it go, or ``exc`` is a broken connection (Dask's
+        ``CommClosedError`` is an ``OSError``; the client may not have noticed yet) and the
+        scheduler's port no longer answers."""
+        if self._workers() < 0:
+            return True
+        if not isinstance(exc, OSError):
+            return False
+        from distributed.comm.addressing import parse_address, parse_host_port
+
+        try:
+            scheme, location = parse_address(self.address)
+            host, port = parse_host_port(location)
+        except (ValueError, TypeError):
+            return False
+        if scheme != "tcp":
+            return False
+        try:
+            with socket.create_connection((host, port), timeout=_GONE_TIMEOUT):
+                return self._workers() < 0
+        except OSError:
+            return True
 
     def _lost(self) -> ClusterError:
         return ClusterError(f"lost the Dask scheduler at {self.address}; stopped, the "

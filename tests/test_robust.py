@@ -127,6 +127,74 @@ def test_the_observer_has_its_poles_where_asked():
     assert eso_gains(0.0, T) == eso_gains(0.5 * math.pi / T, T)  # the default bandwidth
 
 
+def _load_in_s3(vehicle: VehicleParams, torque: float) -> float:
+    """What a load ``torque`` on each wheel puts into ds3/dt, m/s^3: ``2 k_R T_load /
+    (k_T S_v)``, ``S_v = 2 J / r + 2 m r + r M`` (docs/robust.md; 87 m/s^3 for 0.1 N m on
+    the paper's vehicle), written here from the vehicle's data."""
+    p = vehicle
+    S_v = 2.0 * p.J / p.r + 2.0 * p.m * p.r + p.r * p.M
+    return 2.0 * p.k_R * torque / (p.k_T * S_v)
+
+
+@pytest.mark.parametrize("rate", [200.0, 1000.0])
+def test_the_boundary_layer_holds_a_constant_load_where_its_slope_meets_it(rate):
+    """Inside the layer the switching term is linear, -K s / phi with phi = K T: a
+    constant load D3 then rests s3 where R(s3) - s3 / T = D3 (a root found here), not at
+    the sign function's chattering. Speed channel alone, a heavier vehicle, 20 s."""
+    from scipy.optimize import brentq
+
+    vehicle = VehicleParams(M=26.0)
+    D3, T = _load_in_s3(vehicle, 0.1), 1.0 / rate
+    law, K = ImprovedLaw(), RobustTuning().K_speed
+    expected = brentq(lambda s: law.rate(s) - K * s / (K * T) - D3, -1e3, 0.0, xtol=1e-15)
+    r = simulate(Setpoint(1.0, 0.0), duration=20.0, rate_hz=rate, plant=vehicle,
+                 vehicle=vehicle, disturbance=Disturbance("constant", 0.1),
+                 controller="continuous-boundary")
+    late = r.s3[len(r.t) // 2:]
+    np.testing.assert_allclose(late, expected, rtol=1e-6)
+    assert abs(expected) == pytest.approx(D3 * T, rel=0.02)  # the slope 1/T dominates R (1.4 %
+    # of the root is R at 200 Hz)
+
+
+@pytest.mark.parametrize("rate", [200.0, 1000.0])
+def test_the_observer_takes_a_constant_load_out_of_the_sliding_variable(rate):
+    """The extended state observer integrates what the model misses: a constant load
+    leaves no offset in s3 (the design without it rests where the reaching law meets the
+    load, tens of m/s^2 away), and its estimate of the disturbance is the load's."""
+    vehicle = VehicleParams(M=26.0)
+    load = Disturbance("constant", 0.1)
+    spec = dict(duration=20.0, rate_hz=rate, plant=vehicle, vehicle=vehicle,
+                disturbance=load)
+    observed = simulate(Setpoint(1.0, 0.0), controller="continuous-eso", **spec)
+    plain = simulate(Setpoint(1.0, 0.0), controller="continuous", **spec)
+    half = len(observed.t) // 2
+    assert np.max(np.abs(observed.s3[half:])) <= 1e-9
+    assert np.min(np.abs(plain.s3[half:])) > 10.0
+
+
+def test_the_observer_converges_to_a_constant_disturbance_at_its_poles():
+    """eso_update on ds/dt = rate + D with D constant and the rate known: the estimation
+    error (s - z, D - w) evolves by the current observer's error matrix, written here,
+    and w reaches D."""
+    from agvsmc.control.robust import eso_update
+
+    T, D, bandwidth = 2e-3, -37.5, 600.0
+    l1, l2 = eso_gains(bandwidth, T)
+    M = np.array([[1 - l1, (1 - l1) * T], [-l2, 1 - l2 * T]])
+    rng = np.random.default_rng(3)
+    s, z, w, rate = 0.4, 0.0, 0.0, 0.0
+    z, w = eso_update(False, z, w, rate, s, l1, l2, T)
+    assert (z, w) == (s, 0.0)
+    error = np.array([0.0, D])
+    for k in range(60):
+        rate = float(rng.normal(0.0, 50.0))
+        s = s + T * (rate + D)
+        z, w = eso_update(True, z, w, rate, s, l1, l2, T)
+        error = M @ error
+        np.testing.assert_allclose([s - z, D - w], error, rtol=1e-9, atol=1e-9, err_msg=k)
+    assert w == pytest.approx(D, rel=1e-9)
+
+
 # --- one implementation in every path ----------------------------------------------------
 
 @pytest.mark.parametrize("name", ROBUST)

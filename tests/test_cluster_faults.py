@@ -627,10 +627,17 @@ def test_the_default_worker_count_fits_the_memory(monkeypatch):
     assert module._default_workers(True) == 1
 
 
-def test_a_broken_fetch_is_the_scheduler_lost_only_when_its_port_is_closed():
+def test_a_broken_fetch_is_the_scheduler_lost_only_when_it_no_longer_greets(
+        scheduler, monkeypatch):
     # The scheduler killed while a result is fetched: the fetch fails with Dask's
-    # CommClosedError before the client has noticed (CI saw this as "a task failed").
+    # CommClosedError before the client has noticed (CI saw this as "a task failed"),
+    # and the dying process may still accept a connection (seen 3 times in 25 under load).
     from distributed.comm.core import CommClosedError
+
+    from agvsmc.studies import cluster as module
+
+    monkeypatch.setattr(module, "_GONE_TIMEOUT", 0.5)
+    broken = CommClosedError("in <TCP ConnectionPool.gather>: Stream is closed")
 
     def cluster(address):
         probe = object.__new__(Cluster)
@@ -639,15 +646,15 @@ def test_a_broken_fetch_is_the_scheduler_lost_only_when_its_port_is_closed():
         return probe
 
     with socket.socket() as closed:
-        closed.bind(("127.0.0.1", 0))
-        gone = f"tcp://127.0.0.1:{closed.getsockname()[1]}"  # bound, never listening
-        assert cluster(gone)._scheduler_gone(CommClosedError("Stream is closed"))
+        closed.bind(("127.0.0.1", 0))  # bound, never listening: refused
+        gone = f"tcp://127.0.0.1:{closed.getsockname()[1]}"
+        assert cluster(gone)._scheduler_gone(broken)
         assert not cluster(gone)._scheduler_gone(ValueError("the task's own error"))
-    with socket.socket() as alive:
-        alive.bind(("127.0.0.1", 0))
-        alive.listen()
-        there = f"tcp://127.0.0.1:{alive.getsockname()[1]}"
-        assert not cluster(there)._scheduler_gone(CommClosedError("Stream is closed"))
-        seen_gone = cluster(there)
-        seen_gone.client.status = "closed"
-        assert seen_gone._scheduler_gone(ValueError("any"))
+    with _server(lambda connection: None) as dying:  # accepts, never greets
+        start = time.monotonic()
+        assert cluster(dying)._scheduler_gone(broken)
+        assert 0.4 <= time.monotonic() - start <= 3.0
+    alive = cluster(scheduler[0])
+    assert not alive._scheduler_gone(broken)  # it greets: the task's error stands
+    alive.client.status = "closed"  # the client has seen it go
+    assert alive._scheduler_gone(ValueError("any"))

@@ -54,7 +54,7 @@ WORKER_MEMORY = 300e6
 _POLL = 0.5
 
 #: Longest greeting a scheduler sends (its handshake is a few hundred bytes).
-_GONE_TIMEOUT = 2.0  # s, a connection to the scheduler's port after a broken fetch
+_GONE_TIMEOUT = 2.0  # s, for the scheduler's greeting after a broken fetch
 _MAX_GREETING = 1 << 16
 
 
@@ -408,25 +408,18 @@ class Cluster:
         """Whether ``exc``, raised fetching a result, means the scheduler is gone: the
         client has seen it go, or ``exc`` is a broken connection (Dask's
         ``CommClosedError`` is an ``OSError``; the client may not have noticed yet) and the
-        scheduler's port no longer answers."""
+        scheduler no longer greets a new connection within :data:`_GONE_TIMEOUT` s (a
+        process being killed can still accept one: its listening socket outlives the
+        connection that broke)."""
         if self._workers() < 0:
             return True
         if not isinstance(exc, OSError):
             return False
-        from distributed.comm.addressing import parse_address, parse_host_port
-
         try:
-            scheme, location = parse_address(self.address)
-            host, port = parse_host_port(location)
-        except (ValueError, TypeError):
-            return False
-        if scheme != "tcp":
-            return False
-        try:
-            with socket.create_connection((host, port), timeout=_GONE_TIMEOUT):
-                return self._workers() < 0
-        except OSError:
+            _check_greeting(self.address, time.monotonic() + _GONE_TIMEOUT)
+        except (OSError, TimeoutError, ValueError, ClusterError):
             return True
+        return self._workers() < 0
 
     def _lost(self) -> ClusterError:
         return ClusterError(f"lost the Dask scheduler at {self.address}; stopped, the "

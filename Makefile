@@ -12,7 +12,7 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(VENV)/.installed: pyproject.toml scripts/agvsmc | $(BIN)/python
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e .
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[studies]'
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml scripts/agvsmc | $(BIN)/python

@@ -5,6 +5,7 @@ refused before it is expanded; the time series CSV is written in chunks."""
 from __future__ import annotations
 
 import io
+import math
 
 import numpy as np
 import pytest
@@ -148,16 +149,14 @@ def _ensemble(n_rec=3, n_t=11):
 
 
 def _whole_table_csv(result) -> bytes:
-    """The CSV as the whole table in one write (the former csv_bytes)."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
+    """The CSV written here, number by number: each float in Python's shortest form that
+    reads back the same (``repr``), ``nan`` for a NaN, the run index as an integer."""
     frame = result.to_frame()
-    buf = io.BytesIO()
-    buf.write((",".join(frame.columns) + "\n").encode("ascii"))
-    pacsv.write_csv(pa.table({c: frame[c].to_numpy() for c in frame.columns}), buf,
-                    pacsv.WriteOptions(include_header=False, quoting_style="none"))
-    return buf.getvalue()
+    lines = [",".join(frame.columns)]
+    for row in frame.itertuples(index=False):
+        lines.append(",".join(str(v) if isinstance(v, int) else
+                              ("nan" if math.isnan(v) else repr(float(v))) for v in row))
+    return ("\n".join(lines) + "\n").encode("ascii")
 
 
 class _Writes(io.BytesIO):

@@ -59,6 +59,21 @@ def test_vector_evaluation_matches_scalar(name):
         np.testing.assert_allclose(values[1, :, k], yd, rtol=1e-14, atol=1e-14)
 
 
+@pytest.mark.parametrize("name", list(TRAJECTORIES))
+def test_the_written_builtins_are_what_sympy_derives_from_their_expressions(name):
+    """The five are written out with their derivatives (no sympy at run time); derived
+    again from their expression strings by sympy, they are the same numbers, bit for bit,
+    in the controller's scalar form and the grid's vector form."""
+    x, y, _ = TRAJECTORIES[name]
+    derived = Trajectory.from_expressions(x, y, name="derived")
+    written = make_trajectory(name)
+    for t in np.linspace(-40.0, 400.0, 2201):
+        assert written.derivatives(float(t)) == derived.derivatives(float(t)), t
+    grid = np.linspace(-40.0, 400.0, 4403)
+    assert np.array_equal(written.evaluate(grid), derived.evaluate(grid))
+    assert written.describe() == {"name": name, "x": x, "y": y}
+
+
 def test_user_expression_derivatives():
     tr = Trajectory.from_expressions("t**3 - 2*t", "exp(-t) * cos(2*t)")
     xd, yd = tr.derivatives(1.5)

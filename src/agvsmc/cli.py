@@ -22,6 +22,7 @@ import warnings
 from typing import Sequence
 
 from . import __version__
+from ._extras import check
 from .errors import AgvsmcError, NumericalError
 from .laws import LAWS, make_law
 from .validation import echo, parse_number
@@ -706,6 +707,7 @@ def _cmd_montecarlo(args) -> int:
     from .sim.config import size_error
 
     names = ("runs.parquet", "summary.json", "montecarlo.png")
+    check(("pyarrow",), "agvsmc montecarlo (its runs.parquet)")
     _output_options(args)
     check_targets(args.out, names)
     config = _config(args, montecarlo=True)
@@ -883,6 +885,7 @@ def _cmd_sweep(args) -> int:
     from .output import check_targets
     from .studies.sweep import CELLS_FILE, CHECKSUMS, MANIFEST
 
+    check(("dask", "distributed", "pyarrow"), "agvsmc sweep")
     args.dask_log = _dask_log_level()
     study = _study(args)
     check_targets(args.out, ("sweep.png", "sweep.md", CELLS_FILE, MANIFEST, CHECKSUMS))
@@ -933,6 +936,7 @@ def _cmd_tune(args) -> int:
     from .studies.tune import check_tuning
 
     names = ("best.toml", "trials.parquet", "tuning.png", "tuning.md")
+    check(("optuna", "dask", "distributed", "pyarrow"), "agvsmc tune")
     args.dask_log = _dask_log_level()
     study = _study(args)
     check_targets(args.out, names)

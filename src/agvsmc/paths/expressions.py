@@ -104,7 +104,9 @@ class ExpressionError(ParameterError):
 
 
 def _sympy_tables():
-    import sympy as sp
+    from .._extras import require
+
+    sp = require("sympy", "expressions", "a path given by expressions (--x, --y)")
 
     t = sp.Symbol("t", real=True)
     functions = {"sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log,
@@ -126,7 +128,9 @@ def _inert_functions() -> dict:
     names of the functions they stand for, so they print, evaluate (``evalf``) and
     compile (``lambdify``, math and numpy) as those.
     """
-    import sympy as sp
+    from .._extras import require
+
+    sp = require("sympy", "expressions", "a path given by expressions (--x, --y)")
 
     def derivative(rule):
         def fdiff(self, argindex=1):
@@ -540,7 +544,9 @@ def derivatives(expr, order: int, *, name: str = "expression") -> list:
     ExpressionError
         Naming ``name`` and the limit exceeded.
     """
-    import sympy as sp
+    from .._extras import require
+
+    sp = require("sympy", "expressions", "a path given by expressions (--x, --y)")
 
     start = time.perf_counter()
     t = sp.Symbol("t", real=True)

@@ -1,10 +1,13 @@
 """Reference trajectories ``(X_d(t), Y_d(t))`` with derivatives up to order 4.
 
 The paper's three (Eq 53 ``line``, Eq 54 ``sine``, Eq 55 ``function``), a ``circle`` and
-a ``figure-eight``, and any user pair of expressions in ``t``. All are defined by
-expressions: parsed by :mod:`agvsmc.paths.expressions`, differentiated symbolically by
-sympy, compiled to plain-``math`` code for the controller (one call per sample) and to
-numpy code for whole time grids. Positions in m, time in s. A :class:`Trajectory` follows
+a ``figure-eight``, and any user pair of expressions in ``t``. A user's expressions are
+parsed by :mod:`agvsmc.paths.expressions`, differentiated symbolically by sympy (the
+``expressions`` extra: ``pip install 'agvsmc[expressions]'``), compiled to plain-``math``
+code for the controller (one call per sample) and to numpy code for whole time grids. The
+built-in five are written out with their derivatives here (:data:`BUILTIN_DERIVATIVES`,
+the expressions sympy gives for them, term for term; a test derives them again with
+sympy), so they need no sympy. Positions in m, time in s. A :class:`Trajectory` follows
 the reference protocol of :mod:`agvsmc.paths.base`.
 
 Preparing a pair of expressions (parsing, four derivatives each, code generation) is
@@ -17,6 +20,7 @@ well under 2 s, and anything beyond them is refused with an
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
@@ -24,10 +28,9 @@ import numpy as np
 
 from ..errors import ParameterError
 from .base import ORDER
-from .expressions import derivatives, parse_expression
 from .waypoints import ROUTES, from_waypoints, make_route
 
-__all__ = ["Trajectory", "TRAJECTORIES", "make_trajectory", "ORDER"]
+__all__ = ["Trajectory", "TRAJECTORIES", "BUILTIN_DERIVATIVES", "make_trajectory", "ORDER"]
 
 #: Built-in references: name -> (X_d(t), Y_d(t), description).
 TRAJECTORIES: Mapping[str, tuple[str, str, str]] = {
@@ -39,6 +42,38 @@ TRAJECTORIES: Mapping[str, tuple[str, str, str]] = {
     "figure-eight": ("2*sin(0.5*t)", "sin(t)",
                      "lemniscate of Gerono, 4 m by 2 m, through the origin, period 4 pi s"),
 }
+
+
+def _line(t, m):
+    return [t + 1, 1, 0, 0, 0, t, 1, 0, 0, 0]
+
+
+def _sine(t, m):
+    return [t, 1, 0, 0, 0, m.sin(t), m.cos(t), -m.sin(t), -m.cos(t), m.sin(t)]
+
+
+def _function(t, m):
+    return [t, 1, 0, 0, 0, 0.5*t + m.sin(0.5*t) + 1, 0.5*m.cos(0.5*t) + 0.5,
+            -0.25*m.sin(0.5*t), -0.125*m.cos(0.5*t), 0.0625*m.sin(0.5*t)]
+
+
+def _circle(t, m):
+    return [2*m.sin(0.5*t), 1.0*m.cos(0.5*t), -0.5*m.sin(0.5*t), -0.25*m.cos(0.5*t),
+            0.125*m.sin(0.5*t), 2 - 2*m.cos(0.5*t), 1.0*m.sin(0.5*t), 0.5*m.cos(0.5*t),
+            -0.25*m.sin(0.5*t), -0.125*m.cos(0.5*t)]
+
+
+def _figure_eight(t, m):
+    return [2*m.sin(0.5*t), 1.0*m.cos(0.5*t), -0.5*m.sin(0.5*t), -0.25*m.cos(0.5*t),
+            0.125*m.sin(0.5*t), m.sin(t), m.cos(t), -m.sin(t), -m.cos(t), m.sin(t)]
+
+
+#: The built-in references with their derivatives written out: name -> ``f(t, m)``, the
+#: list ``[X_d, X_d', ..., X_d, Y_d, ..., Y_d]`` with ``m`` the module of the
+#: functions (:mod:`math` for a float, :mod:`numpy` for an array).
+BUILTIN_DERIVATIVES: Mapping[str, Callable] = {
+    "line": _line, "sine": _sine, "function": _function, "circle": _circle,
+    "figure-eight": _figure_eight}
 
 
 @dataclass(frozen=True)
@@ -59,8 +94,6 @@ class Trajectory:
     y: str
     _scalar: Callable = field(repr=False, compare=False)
     _vector: Callable = field(repr=False, compare=False)
-    x_expr: object = field(repr=False, compare=False)
-    y_expr: object = field(repr=False, compare=False)
 
     @classmethod
     def from_expressions(cls, x: str, y: str, *, name: str = "custom") -> "Trajectory":
@@ -83,6 +116,8 @@ class Trajectory:
             If an expression is malformed, not on the whitelist, or over a cost limit
             (too costly to differentiate); the message names ``--x`` or ``--y`` and
             the offending token or the limit.
+        MissingExtraError
+            If sympy (the ``expressions`` extra) is not installed.
         """
         return _compile(x, y, name)
 
@@ -107,7 +142,9 @@ class Trajectory:
         return from_waypoints(points, **options)
 
     def __reduce__(self):
-        # the compiled functions are rebuilt from the expressions (pickling, processes)
+        # the compiled functions are rebuilt (pickling, processes): a built-in by name
+        if self.name in TRAJECTORIES and (self.x, self.y) == TRAJECTORIES[self.name][:2]:
+            return (_builtin, (self.name,))
         return (_compile, (self.x, self.y, self.name))
 
     def describe(self) -> dict:
@@ -164,8 +201,10 @@ class Trajectory:
 
 
 def _compile(x: str, y: str, name: str) -> Trajectory:
-    import sympy as sp
+    from .._extras import require
+    from .expressions import derivatives, parse_expression
 
+    sp = require("sympy", "expressions", "a path given by expressions (--x, --y)")
     nx, ny = ("--x", "--y") if name == "custom" else (f"{name}.x", f"{name}.y")
     ex = parse_expression(x, name=nx)
     ey = parse_expression(y, name=ny)
@@ -177,14 +216,15 @@ def _compile(x: str, y: str, name: str) -> Trajectory:
             derivs.append(d.replace(sp.DiracDelta, lambda *a: sp.Integer(0)))
     scalar = sp.lambdify(t, derivs, modules="math")
     vector = sp.lambdify(t, derivs, modules="numpy")
-    return Trajectory(name=name, x=x, y=y, _scalar=scalar, _vector=vector,
-                      x_expr=ex, y_expr=ey)
+    return Trajectory(name=name, x=x, y=y, _scalar=scalar, _vector=vector)
 
 
 @functools.cache
 def _builtin(name: str) -> Trajectory:
     x, y, _ = TRAJECTORIES[name]
-    return _compile(x, y, name)
+    written = BUILTIN_DERIVATIVES[name]
+    return Trajectory(name=name, x=x, y=y, _scalar=functools.partial(written, m=math),
+                      _vector=functools.partial(written, m=np))
 
 
 def make_trajectory(name: str, **limits):

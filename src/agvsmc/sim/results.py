@@ -244,25 +244,23 @@ class SimulationResult:
         chunk : int
             Rows formatted at a time (the file does not depend on it).
         """
-        import pyarrow as pa
-        import pyarrow.csv as pacsv
+        import pandas as pd
 
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise ParameterError(f"chunk must be an integer >= 1, got {chunk!r}")
         names = (["run"] if self.ensemble else []) + list(COLUMNS)
         handle.write((",".join(names) + "\n").encode("ascii"))
-        options = pacsv.WriteOptions(include_header=False, quoting_style="none")
         n_rec, n_t = self.data.shape[:2]
         for k in range(n_rec if self.ensemble else min(n_rec, 1)):
             for lo in range(0, n_t, chunk):
                 block = self.data[k, lo:lo + chunk]
-                cols = {name: np.ascontiguousarray(block[:, j])
-                        for j, name in enumerate(COLUMNS)}
+                cols = {name: block[:, j] for j, name in enumerate(COLUMNS)}
                 if self.ensemble:
                     cols = {"run": np.full(block.shape[0], k, dtype=np.int64), **cols}
-                buf = io.BytesIO()
-                pacsv.write_csv(pa.table(cols), buf, options)
-                handle.write(buf.getbuffer())
+                # floats in their shortest form that reads back the same (repr)
+                text = pd.DataFrame(cols).to_csv(header=False, index=False, na_rep="nan",
+                                                 lineterminator="\n")
+                handle.write(text.encode("ascii"))
 
     def csv_bytes(self) -> bytes:
         """The CSV of :meth:`write_csv` as bytes (all in memory: for a long run, write it

@@ -240,6 +240,9 @@ class Cluster:
                  processes: bool = True, timeout: float = CONNECT_TIMEOUT,
                  no_workers_timeout: float = NO_WORKERS_TIMEOUT,
                  log_level: int = logging.CRITICAL + 1):
+        from .._extras import check
+
+        check(("dask", "distributed"), "a Dask cluster")
         from distributed import Client, LocalCluster
 
         self._local = None

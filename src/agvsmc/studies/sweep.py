@@ -548,6 +548,9 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
     OutputDirectoryError
         ``out`` cannot be written.
     """
+    from .._extras import check
+
+    check(("dask", "distributed", "pyarrow"), "a sweep (agvsmc sweep)")
     spec = study.sweep
     if spec is None:
         raise StudyFileError(f"{study.path}: no [sweep] table")

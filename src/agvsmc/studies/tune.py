@@ -223,7 +223,8 @@ def _run(cluster: Cluster, configs: list[dict], chunk: int, names: list[str]) ->
 
 def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) -> int:
     """Check the tuning of ``study`` before anything runs: the trial count, the size and
-    the search space; the number of trials.
+    the search space; the number of trials. Tuning needs the ``studies`` extra
+    (optuna, Dask, pyarrow).
 
     Parameters
     ----------
@@ -247,6 +248,9 @@ def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) 
     SweepError
         Too many vehicle-steps without ``yes``.
     """
+    from .._extras import check
+
+    check(("optuna", "dask", "distributed", "pyarrow"), "tuning (agvsmc tune)")
     spec = study.tune
     if spec is None:
         raise StudyFileError(f"{echo(study.path, quote=False)}: no [tune] table")
@@ -293,10 +297,10 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     TuningError
         No trial met the constraints (or, without constraints, has a finite objective).
     """
+    n = check_tuning(study, trials=trials, yes=yes)
     import optuna
     import pandas as pd
 
-    n = check_tuning(study, trials=trials, yes=yes)
     spec = study.tune
     base = study.config({}, runs=spec.runs, seed=spec.seed)
     dists = {p.key: _distribution(p) for p in spec.space}

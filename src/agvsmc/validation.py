@@ -94,6 +94,14 @@ OPEN_UNIT = Interval(low=0.0, high=1.0)
 _ANY = Interval()
 
 
+#: The sample rates agvsmc supports, Hz: every sampled part (a controller, the sensors and
+#: their estimator, the sampled plant) runs at one of them.
+MIN_RATE_HZ = 10.0
+MAX_RATE_HZ = 100_000.0
+#: :data:`MIN_RATE_HZ` to :data:`MAX_RATE_HZ`, both included.
+RATE_HZ = Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False)
+
+
 def param(default: float | None, constraint: Interval, doc: str, *,
           optional: bool = False) -> Any:
     """A dataclass field for a real parameter.

@@ -35,16 +35,14 @@ from ..errors import NumericalError, ParameterError
 from ..paths.base import NO_HEADING
 from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
-from ..validation import Interval, check_instance, check_real
+from ..validation import MAX_RATE_HZ, MIN_RATE_HZ, RATE_HZ, check_instance, check_real
 from ..validation import echo as _short
 
 __all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS", "CONTROLLER_ALIASES",
            "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
            "MAX_RATE_HZ", "check_state", "NO_REFERENCE", "NO_HEADING"]
 
-MIN_RATE_HZ = 10.0
-MAX_RATE_HZ = 100_000.0
-_RATE = Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False)
+_RATE = RATE_HZ
 
 #: The reference argument of ``kernel_step`` for a setpoint (ignored there).
 NO_REFERENCE = (0.0, 0.0, 0.0, 0.0, 0.0)

@@ -229,7 +229,7 @@ class ReachingTrajectory:
 
     def plot(self):
         """Plot ``s(t)`` and ``ds/dt(t)``; returns a :class:`matplotlib.figure.Figure`."""
-        from ..report.plots import plot_reaching
+        from .plots import plot_reaching
 
         return plot_reaching([self])
 

@@ -39,6 +39,7 @@ from ..errors import ParameterError
 from ..plant.discrete import DiscretePlant, plant_step
 from ..plant.vehicle import State, VehicleParams, model_coefficients
 from ..validation import (
+    RATE_HZ,
     Interval,
     Validated,
     _show,
@@ -840,13 +841,11 @@ class Estimator:
     def __init__(self, sensors: Sensors, *, vehicle: VehicleParams | None = None,
                  rate_hz: float = 1000.0, tuning: EstimatorTuning | None = None,
                  x0: Sequence[float] = (0.0, 0.0, 0.0)):
-        from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ
-
         self.sensors = check_instance(sensors, Sensors, "sensors")
         self.vehicle = VehicleParams() if vehicle is None else check_instance(
             vehicle, VehicleParams, "vehicle")
-        self.rate_hz = check_real(rate_hz, "rate_hz", Interval(
-            MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False), owner="estimator")
+        self.rate_hz = check_real(rate_hz, "rate_hz", RATE_HZ,
+                                  owner="estimator")
         if isinstance(x0, (str, bytes)) or not hasattr(x0, "__len__") or len(x0) != 3:
             raise ParameterError(f"estimator: x0 must be X,Y,THETA (3 numbers), got {x0!r}")
         self.x0 = tuple(check_real(v, f"x0.{n}", _READING, owner="estimator")

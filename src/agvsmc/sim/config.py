@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, controller_spec
+from ..control.base import controller_spec
 from ..control.robust import RobustTuning
 from ..control.baseline import BaselineTuning
 from ..control.smc import Gains
@@ -25,8 +25,8 @@ from ..paths.base import check_reference, describe_reference, is_setpoint, path_
 from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
-from ..validation import (Interval, POSITIVE, Validated, check_real, choice, flag, integer,
-                          param, parse_number, record, vector)
+from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, POSITIVE, Interval, Validated, check_real,
+                          choice, flag, integer, param, parse_number, record, vector)
 from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",

@@ -407,7 +407,7 @@ class SimulationResult:
     def plot(self):
         """A matplotlib Figure: path, errors, sliding variables and voltages of a single run;
         distributions of the late error and the chattering index of a Monte Carlo."""
-        from ..report.plots import plot_montecarlo, plot_tracking
+        from .plots import plot_montecarlo, plot_tracking
 
         return plot_montecarlo(self) if self.ensemble else plot_tracking(self)
 

@@ -375,7 +375,7 @@ class Comparison:
         -------
         matplotlib.figure.Figure
         """
-        from ..report.plots import plot_comparison
+        from .plots import plot_comparison
 
         return plot_comparison(self)
 

@@ -211,7 +211,7 @@ class SweepResult:
 
     def plot(self):
         """The objective against one or two axes, the best cell marked (a Figure)."""
-        from ..report.plots import plot_sweep
+        from .plots import plot_sweep
 
         return plot_sweep(self)
 

@@ -142,7 +142,7 @@ class TuningResult:
 
     def plot(self):
         """Objective against trial, best so far (a Figure)."""
-        from ..report.plots import plot_tuning
+        from .plots import plot_tuning
 
         return plot_tuning(self)
 

@@ -102,7 +102,7 @@ def robustness(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
         of every design for the figure.
     """
     ref = make_trajectory("sine")
-    base = dict(seed=seed, law=ImprovedLaw(), duration=20.0)
+    base: dict[str, Any] = dict(seed=seed, law=ImprovedLaw(), duration=20.0)
     unc = Uncertainty(uncertainty)
     const = Disturbance("constant", load)
     sweep_runs, noise_runs = max(10, runs // 5), max(10, runs // 10)

@@ -83,7 +83,7 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
         case's medians against the fix rate and the fix noise, estimator on and off.
     """
     ref = make_trajectory("sine")
-    base = dict(law=ImprovedLaw(), duration=20.0, controller="discrete")
+    base: dict[str, Any] = dict(law=ImprovedLaw(), duration=20.0, controller="discrete")
     metrics: dict[str, Any] = {"reference": "sine", "duration": 20.0, "runs": int(runs),
                                "seed": int(seed), "lost_tracking": LOST_TRACKING,
                                "uncertainty": CALIBRATED, "load_torque": 0.1,
@@ -91,7 +91,7 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
     nominal: dict[str, Any] = {}
     for label, sensors in SENSOR_SETS.items():
         for rate in (1000.0, 100.0):
-            row = {}
+            row: dict[str, Any] = {}
             for method, tuning in _METHODS.items():
                 if sensors.exact and method == "off":
                     continue
@@ -121,7 +121,7 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
                 sensors = replace(default, pose_position_noise=value,
                                   pose_heading_noise=default.pose_heading_noise * value
                                   / default.pose_position_noise)
-            row: dict[str, Any] = {key: value}
+            row = {key: value}
             for method, tuning in _METHODS.items():
                 res = run_montecarlo(ref, runs=few, uncertainty=unc, disturbance=load,
                                      seed=seed, sensors=sensors, estimator=tuning, **base)

@@ -169,6 +169,7 @@ def _distribution(p: Parameter):
 
     if p.choices is not None:
         return optuna.distributions.CategoricalDistribution(list(p.choices))
+    assert p.low is not None and p.high is not None  # a range: both bounds (studyfile)
     if p.integer:
         return optuna.distributions.IntDistribution(int(p.low), int(p.high), log=p.log)
     return optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
@@ -180,6 +181,7 @@ def _check_space(study: Study) -> float:
     most samples a trial can have: ``[base]``'s, times for each parameter the most its
     values give over ``[base]``'s (a rate and a duration multiply)."""
     spec = study.tune
+    assert spec is not None  # check_tuning refused a study without [tune]
     base = study.config({}, runs=spec.runs, seed=spec.seed).samples
     samples = float(base)
     for p in spec.space:
@@ -302,6 +304,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     import pandas as pd
 
     spec = study.tune
+    assert spec is not None  # check_tuning refused a study without [tune]
     base = study.config({}, runs=spec.runs, seed=spec.seed)
     dists = {p.key: _distribution(p) for p in spec.space}
     start = time.monotonic()
@@ -382,6 +385,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
                           for f in _run(cluster, held, spec.chunk,
                                         [f"the held-out run of trial {best_trial}",
                                          "the held-out run of the defaults"]))
+    assert default is not None  # the first batch ran the defaults (n >= 1)
     return TuningResult(frame, best_params, best_config, base, default.value,
                         {"tuned": tuned_h, "defaults": default_h}, spec.objective,
                         spec.constraints, spec.space, spec.runs, spec.holdout, spec.seed,

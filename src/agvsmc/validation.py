@@ -26,7 +26,7 @@ import numbers
 import os
 import re
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -441,7 +441,7 @@ def echo(value: Any, *, quote: bool = True, limit: int | None = None) -> str:
     text = repr(value) if quote or not isinstance(value, str) else value
     q = text[0] if quoted else ""
     body = text[1:-1] if quoted else text
-    out = []
+    out: list[str] = []
     used = 0
     for ch in body:
         if used >= limit:
@@ -456,9 +456,12 @@ def echo(value: Any, *, quote: bool = True, limit: int | None = None) -> str:
 _show = echo
 
 
-@functools.cache
-def _declared(cls: type) -> tuple[dataclasses.Field, ...]:
+def _declared_fields(cls: type) -> tuple[dataclasses.Field, ...]:
     return tuple(f for f in dataclasses.fields(cls) if "kind" in f.metadata)
+
+
+# (declared a function of a class: mypy takes a class for no Hashable, python/mypy#11470)
+_declared: Callable[[type], tuple[dataclasses.Field, ...]] = functools.cache(_declared_fields)
 
 
 class Validated:
@@ -507,6 +510,7 @@ class Validated:
             elif kind == "flag":
                 out[f.name] = f"{doc} (true or false, default {str(f.default).lower()})"
             elif kind == "vector":
+                assert f.default is not dataclasses.MISSING  # vector() gives a default
                 out[f.name] = (f"{doc} ({','.join(f.metadata['names'])}, default "
                                f"{','.join(f'{v:g}' for v in f.default)})")
             else:

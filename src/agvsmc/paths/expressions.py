@@ -380,7 +380,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             return inert["exp"](right)
         return left ** right
 
-    def constant(result, node: ast.AST):
+    def constant(result, node: ast.expr):
         """A compound constant as a number: sympy decides the sign of symbolic constants
         (``log(asin(pi))``, ``log(2) + log(3) - log(6)``) by numerical evaluation, which
         can take minutes; pi and e alone are kept (printed exactly by lambdify)."""
@@ -399,6 +399,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             return build(node.body)
         if isinstance(node, ast.Constant):
             value = node.value
+            assert isinstance(value, (int, float))  # check() refused any other constant
             if isinstance(value, int) and abs(value) <= 10 ** 6:
                 return sp.Integer(value)
             try:
@@ -426,6 +427,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             audit(result, node)
             return result
         # a call of a whitelisted function
+        assert isinstance(node, ast.Call) and isinstance(node.func, ast.Name)  # (check())
         arg = build(node.args[0])
         if arg.free_symbols:
             fname = "Abs" if node.func.id == "abs" else node.func.id
@@ -466,7 +468,7 @@ class _Sizer:
     subexpressions, however large the tree.
     """
 
-    def __init__(self, t):
+    def __init__(self, t) -> None:
         self.t = t
         self._size: dict = {}
         self._dep: dict = {}

@@ -42,7 +42,7 @@ import re
 import threading
 import types
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -54,7 +54,7 @@ _DISPATCHED: set[str] = set()  # twins that a dispatch builder calls by code
 _INLINED: set[str] = set()  # twins compiled into their callers (numba inline="always")
 _DISPATCH: dict[str, Callable] = {}
 _DISPATCH_KEYS: dict[str, Callable[[], str]] = {}  # what else a dispatch's code depends on
-_OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
+_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy", "nogil": True}
 _GENERATION = [0]  # bumped whenever the set of twins or dispatchers changes
 _LOCK = threading.RLock()
 
@@ -459,13 +459,14 @@ def _jit(g: Callable, folder: Path, key: str) -> Callable:
     # numba can cache only a function whose code comes from a file (not one typed at a
     # prompt); it reads CACHE_DIR when the dispatcher is created
     cache = _OPTIONS["cache"] and os.path.isfile(g.__code__.co_filename)
-    saved = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(folder)
+    config: Any = numba.config  # (its settings are made at run time: no stub declares them)
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(folder)
     try:
         inline = {"inline": "always"} if g.__name__ in _INLINED else {}
         dispatcher = numba.njit(**{**_OPTIONS, "cache": cache, **inline})(g)
     finally:
-        numba.config.CACHE_DIR = saved
+        config.CACHE_DIR = saved
     setattr(dispatcher, _KEY_ATTR, key)
     return dispatcher
 
@@ -486,7 +487,7 @@ def compiled() -> types.SimpleNamespace:
         folder = cache_dir()
         functions = list(_TWINS.values())
         ns = _namespace(functions, {})
-        out = {}
+        out: dict[str, Any] = {}
         memo: dict = {}
         for fn in functions:
             out[fn.__name__] = ns[fn.__name__] = _jit(_recreate(fn, ns), folder,
@@ -551,7 +552,7 @@ def _bound_cached(functions: tuple, bindings: tuple, tag: str, generation: int |
     peers = {fn.__name__: fn for fn in functions}
     for fn in functions:
         if generation is None:
-            g = _recreate(fn, ns)
+            g: Callable = _recreate(fn, ns)
         else:
             g = _jit(_recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}"), built._folder,
                      _key(fn, extra, peers))

@@ -228,6 +228,9 @@ class Controller(abc.ABC):
         if type(t) is not float or not math.isfinite(t):
             t = check_real(t, "t")
         x = check_state(state)
+        xd: tuple[float, ...]
+        yd: tuple[float, ...]
+        hd: tuple[float, ...]
         if self._setpoint:
             xd = yd = NO_REFERENCE
             hd = NO_HEADING
@@ -250,7 +253,7 @@ class ControllerSpec:
     """A registered controller: its class, fixed options and a one-line description."""
 
     name: str
-    cls: type
+    cls: type[Controller]
     options: Mapping[str, Any]
     description: str
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass
-from typing import ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 from .. import _jit
 from ..plant.frames import wrap_angle_scalar
@@ -337,7 +337,7 @@ class BaselineController(Controller):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         self.baseline = BaselineTuning() if baseline is None else check_instance(
             baseline, BaselineTuning, "baseline")
-        self._design = self.make_design()
+        self._design: Any = self.make_design()  # a baseline's record: gains and .drive
         self.reset()
 
     @abc.abstractmethod

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from ..control.base import controller_spec
 from ..control.robust import RobustTuning
@@ -306,7 +306,7 @@ def parse_noise(text: str) -> Noise:
 
 #: The options of a controller's design in a RunConfig and their defaults: one that the
 #: controller does not take (``config_options``) must be left at its default.
-CONTROLLER_OPTIONS = {"law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning,
+CONTROLLER_OPTIONS: dict[str, Callable[[], Any]] = {"law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning,
                       "robust": RobustTuning, "feedforward": lambda: True}
 
 
@@ -451,7 +451,7 @@ class RunConfig(Validated):
             if abs(value) > MAX_POSITION:
                 raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
                                      f"m, got {value:g}")
-        n = self.samples
+        n = sample_count(self.run_duration, self.rate_hz)  # (inf where it overflows)
         if n < 1:
             raise ParameterError(f"duration must cover at least one sample period "
                                  f"({1.0 / self.rate_hz:g} s), got {self.run_duration:g}")
@@ -495,7 +495,9 @@ class RunConfig(Validated):
     @property
     def samples(self) -> int:
         """Samples after ``t = 0`` (the run records ``samples + 1``)."""
-        return sample_count(self.run_duration, self.rate_hz)
+        n = sample_count(self.run_duration, self.rate_hz)
+        assert isinstance(n, int)  # _check refused more than MAX_SAMPLES (and inf)
+        return n
 
     @property
     def dt(self) -> float:
@@ -529,7 +531,7 @@ class RunConfig(Validated):
         ``from_dict(as_dict(c)) == c`` (a duration between two samples comes back as the
         run's length, the same samples); ``runs`` always, ``uncertainty`` and
         ``x0_spread`` for a Monte Carlo or where they are set, ``x0`` as given."""
-        out = {
+        out: dict[str, Any] = {
             "reference": describe_reference(self.reference),
             "controller": self.controller,
             "law": {"name": self.effective_law.name, "params": self.effective_law.as_dict()},
@@ -730,10 +732,10 @@ def _reference_from_dict(ref: Mapping):
         if "x" not in ref or "y" not in ref:
             raise ParameterError("configuration: reference: x and y go together")
         x, y = _string(ref, "x", "reference"), _string(ref, "y", "reference")
-        if name in TRAJECTORIES and (x, y) == TRAJECTORIES[name][:2]:
+        if name is not None and name in TRAJECTORIES and (x, y) == TRAJECTORIES[name][:2]:
             return make_trajectory(name)
         return Trajectory.from_expressions(x, y, name=name or "custom")
-    if name in TRAJECTORIES:
+    if name is not None and name in TRAJECTORIES:
         _only(ref, {"name"}, "reference")
         return make_trajectory(name)
     raise ParameterError(f"configuration: reference: expected a built-in name, x and y, "

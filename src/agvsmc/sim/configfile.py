@@ -118,7 +118,7 @@ def load_output(path: str | os.PathLike) -> dict:
         if kind is str and isinstance(value, str) and "\0" in value:
             raise ConfigFileError(f"{where}: {key} must not contain a NUL byte, got "
                                   f"{value!r}")
-        if not isinstance(value, kind) or (kind is str and not value.strip()):
+        if not isinstance(value, kind) or (isinstance(value, str) and not value.strip()):
             raise ConfigFileError(f"{where}: {key} must be "
                                   f"{'true or false' if kind is bool else 'a directory name'}"
                                   f", got {echo(value)}")

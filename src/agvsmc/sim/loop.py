@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _jit
-from ..control.base import ControlOutput
+from ..control.base import ControlOutput, Controller
 from ..plant.discrete import (DiscretePlant, distance_step, matrix2, matrix3,
                               plant_coefficients, plant_step)
 from ..plant.frames import wrap_angle_scalar
@@ -401,7 +401,7 @@ def python_step(kernel):
     return step
 
 
-def loop_for(controller_cls: type, *, compiled: bool):
+def loop_for(controller_cls: type[Controller], *, compiled: bool):
     """:func:`run_vehicle` and :func:`run_chunk` for a controller class.
 
     Parameters

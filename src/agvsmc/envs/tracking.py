@@ -338,8 +338,10 @@ class _Setup:
         T = self.T = 1.0 / self.rate_hz
         if episode_duration is None:
             end = getattr(self.reference, "end_time", None)
+            # (the ignore: numbers.Real declares < and <= only; each concrete real has >)
             duration = float(end) if isinstance(end, numbers.Real) and not isinstance(
-                end, bool) and math.isfinite(end) and end > 0.0 else DEFAULT_DURATION
+                end, bool) and math.isfinite(end) and (
+                    end > 0.0) else DEFAULT_DURATION  # type: ignore[operator]
         else:
             duration = check_real(episode_duration, "episode_duration", POSITIVE)
         n = sample_count(duration, self.rate_hz)  # inf for 1e308 s: refused below
@@ -349,6 +351,7 @@ class _Setup:
         if n > MAX_EPISODE_SAMPLES:
             raise ParameterError(f"episode_duration * rate_hz must be at most "
                                  f"{MAX_EPISODE_SAMPLES:g} samples, got {n:g}")
+        assert isinstance(n, int)  # (inf refused above)
         self.n = n
         self.duration = n * T
         self.residual = check_flag(residual, "residual")

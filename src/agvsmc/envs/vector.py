@@ -29,6 +29,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import _jit
+from ..control.base import Controller
 from ..errors import NumericalError, ParameterError
 from ..plant.vehicle import State, VehicleParams
 from ..validation import Interval, check_flag, check_int
@@ -127,7 +128,7 @@ def _vector_step(spec, design, memory0, memories, state, k, base, voltages, coef
 _FUNCTIONS = (_vector_step,) + _ENV_FUNCTIONS
 
 
-def vector_kernel(controller_cls: type, *, compiled: bool):
+def vector_kernel(controller_cls: type[Controller], *, compiled: bool):
     """The kernel :func:`_vector_step` for a base controller class.
 
     Parameters
@@ -305,14 +306,16 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
                                      "sub-environment")
         if options:
             raise ParameterError(f"options: unknown {sorted(options)} (only reset_mask)")
+        seeds: list[int | None]
         if seed is None:
             seeds = [None] * N
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             first = check_seed(seed)
+            assert first is not None  # (seed is not None)
             seeds = [first + i for i in range(N)]
             super().reset(seed=first)
         else:
-            if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+            if isinstance(seed, (bool, str, bytes)) or not hasattr(seed, "__len__"):
                 raise ParameterError(f"seed must be an integer >= 0, a sequence of them (or "
                                      f"None) or None, got {seed!r}")
             if len(seed) != N:
@@ -377,7 +380,7 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
                                       self._voltages[i]) for i in range(self.num_envs))
 
     # -- internals --------------------------------------------------------------------
-    def _draw(self, i: int) -> None:
+    def _draw(self, i: int | np.integer) -> None:
         """Draw sub-environment ``i``'s next start pose and vehicle from its generator."""
         s = self._setup
         pose, phys = s.start_from_draws(self._rngs[i].uniform(-1.0, 1.0, size=s.draw_size))
@@ -400,5 +403,5 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
                 raise NumericalError(f"AGVTrackingVectorEnv: the base controller gives "
                                      f"non-finite voltages at the start pose "
                                      f"{tuple(self._next_pose[i])} of sub-environment {i}")
-            for i in done:
-                self._draw(int(i))
+            for j in done:
+                self._draw(int(j))

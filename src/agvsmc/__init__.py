@@ -34,6 +34,7 @@ _SUBPACKAGES = ("laws", "plant", "paths", "control", "sensing", "sim", "studies"
 def __getattr__(name: str):
     import importlib
 
+    value: object
     if name == "__version__":  # (importlib.metadata costs 20 ms: not at import)
         from importlib.metadata import PackageNotFoundError, version
 

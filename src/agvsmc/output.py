@@ -515,7 +515,7 @@ class DirectoryLock:
         """The lock file."""
         return self.directory / LOCK_FILE
 
-    def acquire(self) -> DirectoryLock:
+    def acquire(self) -> Self:
         """Take the lock (see the class).
 
         Returns

@@ -267,7 +267,7 @@ class ReachingLaw(Validated, abc.ABC):
         return LAW_CODES[self.name]
 
     @property
-    def kernel_params(self) -> tuple[float, float, float, float, float, float]:
+    def kernel_params(self) -> tuple[float, ...]:
         """:attr:`kernel_args` padded with zeros to 6 entries (for :func:`rate_by_code`)."""
         args = self.kernel_args
         return args + (0.0,) * (MAX_LAW_PARAMS - len(args))

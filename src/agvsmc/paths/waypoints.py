@@ -31,7 +31,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -85,8 +85,9 @@ ROUTES = {
              "dock"),
 }
 #: The built-in routes' stops and directions (the keywords of :func:`from_waypoints`).
-ROUTE_OPTIONS = {"dock": {"dwell": (0.0, 0.0, 0.0, 5.0, 0.0),
-                          "direction": ("forward", "forward", "forward", "reverse")}}
+ROUTE_OPTIONS: dict[str, dict[str, Any]] = {
+    "dock": {"dwell": (0.0, 0.0, 0.0, 5.0, 0.0),
+             "direction": ("forward", "forward", "forward", "reverse")}}
 
 
 class WaypointError(ParameterError):
@@ -885,7 +886,8 @@ def _read_rows(name: str) -> _Table:
         handle = open(name, newline="", encoding="utf-8-sig")  # a BOM (Excel) is fine
     except OSError as exc:
         raise WaypointError(f"{shown}: cannot read ({exc.strerror or exc})") from None
-    rows, speeds, dwells, dirs = [], [], [], []
+    rows: list[tuple[float, float, int]] = []  # x, y, file line
+    speeds, dwells, dirs = [], [], []
     with handle:
         reader = csv.reader(handle)
         header = None

@@ -48,7 +48,8 @@ class DiscretePlant(NamedTuple):
         Per quadrature node ``tau_j``: ``(weight, cv0, cv1, gv, ca0, ca1, ca2, ga)``:
         ``v(tau_j) = cv0 v + cv1 dv/dt + gv u'_1``,
         ``theta(tau_j) = ca0 theta + ca1 omega + ca2 domega/dt + ga u'_2`` and the weight
-        (s) of ``v cos(theta)`` in ``X_{k+1} - X_k``.
+        (s) of ``v cos(theta)`` in ``X_{k+1} - X_k``. (An array of that shape in the batch
+        engine's estimator design.)
     """
 
     dt: float
@@ -56,7 +57,7 @@ class DiscretePlant(NamedTuple):
     gam_v: tuple
     phi_a: tuple
     gam_a: tuple
-    nodes: tuple
+    nodes: tuple | np.ndarray
 
     @classmethod
     def from_params(cls, p: VehicleParams, dt: float) -> "DiscretePlant":

@@ -280,12 +280,12 @@ def channel_filters(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
     G = np.zeros((4, 1))
     G[3, 0] = qd
     Q_v = _process_noise(A_v, G, T)
-    H_v = [[1.0, 0.0, 0.0, 0.0]]
-    R_v = [var_s]
+    h_v = [[1.0, 0.0, 0.0, 0.0]]
+    r_v = [var_s]
     if sensors.current:
-        H_v.append([0.0, 0.0, vehicle.S_v, -1.0 / vehicle.k_R])
-        R_v.append(var_t)
-    H_v, R_v = np.array(H_v), np.diag(R_v)
+        h_v.append([0.0, 0.0, vehicle.S_v, -1.0 / vehicle.k_R])
+        r_v.append(var_t)
+    H_v, R_v = np.array(h_v), np.diag(r_v)
     K_v, P_v = kalman_gain(phi_v, H_v, Q_v, R_v)
     # attitude channel
     n = 5 if sensors.gyro else 4
@@ -296,15 +296,15 @@ def channel_filters(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
         G[4, 1] = tuning.bias_noise
     Q_a = _process_noise(A, G, T)
     ph = phi_a[:n, :n]
-    H_a = [[1.0, 0.0, 0.0, 0.0, 0.0][:n]]
-    R_a = [var_psi]
+    h_a = [[1.0, 0.0, 0.0, 0.0, 0.0][:n]]
+    r_a = [var_psi]
     if sensors.gyro:
-        H_a.append([0.0, 1.0, 0.0, 0.0, 1.0])
-        R_a.append(var_g)
+        h_a.append([0.0, 1.0, 0.0, 0.0, 1.0])
+        r_a.append(var_g)
     if sensors.current:
-        H_a.append([0.0, 0.0, vehicle.S_theta, -1.0 / vehicle.k_R, 0.0][:n])
-        R_a.append(var_t)
-    H_a, R_a = np.array(H_a), np.diag(R_a)
+        h_a.append([0.0, 0.0, vehicle.S_theta, -1.0 / vehicle.k_R, 0.0][:n])
+        r_a.append(var_t)
+    H_a, R_a = np.array(h_a), np.diag(r_a)
     K_a, P_a = kalman_gain(ph, H_a, Q_a, R_a)
     return ((phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v),
             (ph, gam_a[:n], H_a, K_a, P_a, Q_a, R_a))
@@ -405,7 +405,7 @@ def placeholder_design(vehicle: VehicleParams, rate_hz: float, *,
     """
     T = 1.0 / rate_hz
     pose = bool(sensors is not None and not sensors.exact and sensors.pose)
-    latency = latency_samples(sensors.pose_latency, T) if pose else 0
+    latency = latency_samples(sensors.pose_latency, T) if pose and sensors is not None else 0
     return EstimatorDesign(
         T=T, r=vehicle.r, l=vehicle.l, phi_v=(0.0,) * 16, gam_v=(0.0,) * 4, h_v=(0.0,) * 8,
         k_v=(0.0,) * 8, phi_a=(0.0,) * 25, gam_a=(0.0,) * 5, h_a=(0.0,) * 15,

@@ -306,8 +306,9 @@ def parse_noise(text: str) -> Noise:
 
 #: The options of a controller's design in a RunConfig and their defaults: one that the
 #: controller does not take (``config_options``) must be left at its default.
-CONTROLLER_OPTIONS: dict[str, Callable[[], Any]] = {"law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning,
-                      "robust": RobustTuning, "feedforward": lambda: True}
+CONTROLLER_OPTIONS: dict[str, Callable[[], Any]] = {
+    "law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning, "robust": RobustTuning,
+    "feedforward": lambda: True}
 
 
 def options_for(config: "RunConfig", controller: str, **given: Any) -> dict:

@@ -137,6 +137,7 @@ def run_single(config: RunConfig) -> SimulationResult:
     t_grid = np.arange(n + 1) * dt
     # sampled at each step as the controller object samples it, so that a loop over its
     # step() reproduces this run bit for bit (and no grid of the reference is held)
+    ref: _Rows | _Zeros
     if is_setpoint(config.reference):
         ref = _ZERO_ROWS
     else:

@@ -90,7 +90,8 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     grid = fig.add_gridspec(2, 2)
     ax_p, ax_s, ax_u = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]), \
         fig.add_subplot(grid[1, 1])
-    ax_e, ax_h, ax_v = grid[0, 1].subgridspec(3, 1, hspace=0.08).subplots(sharex=True)
+    ax_e, ax_h, ax_v = grid[0, 1].subgridspec(3, 1, hspace=0.08).subplots(
+        sharex=True, squeeze=False)[:, 0]
     r = _Decimated(result, 4000)
     if np.all(np.isfinite(r.x_d)):
         ax_p.plot(r.x_d, r.y_d, "k--", linewidth=1, label="reference")

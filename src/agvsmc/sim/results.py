@@ -110,8 +110,8 @@ def start_heading_warning(config: dict) -> str | None:
     reference = config.get("reference")
     start = reference.get("start_heading") if isinstance(reference, dict) else None
     x0 = config.get("x0")
-    if not isinstance(start, (int, float)) or not isinstance(x0, (list, tuple)) \
-            or len(x0) != 3:
+    if not isinstance(reference, dict) or not isinstance(start, (int, float)) \
+            or not isinstance(x0, (list, tuple)) or len(x0) != 3:
         return None
     off = abs(math.remainder(x0[2] - start, 2.0 * math.pi))
     if off <= HEADING_WARNING:

@@ -41,8 +41,9 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
     markers = "osD^vP*X"
     from matplotlib import colormaps
 
+    # (the ignore: the registry gives a Colormap; tab20 is a ListedColormap, with .colors)
     palette = [f"C{j}" for j in range(10)] if len(controllers) <= 10 else list(
-        colormaps["tab20"].colors)
+        colormaps["tab20"].colors)  # type: ignore[attr-defined]
     fig = Figure(figsize=(5.5 * len(cases) + 2.5, 5.0), layout="constrained")
     axes = fig.subplots(1, len(cases), squeeze=False)[0]
     ceiling = 10 * LOST_TRACKING
@@ -85,7 +86,7 @@ def _axis_labels(values) -> tuple[list, bool]:
 
     distinct = list(dict.fromkeys(values.tolist()))
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in distinct)
-    return (sorted(distinct) if numeric else distinct), numeric and len(distinct) > 1 and (
+    return (sorted(distinct) if numeric else distinct), numeric and len(distinct) > 1 and bool(
         np.all(np.isfinite(np.asarray(distinct, dtype=float))))
 
 

@@ -8,6 +8,8 @@ they can be saved from scripts, servers and tests alike.
 
 from __future__ import annotations
 
+from typing import Mapping
+
 from matplotlib.figure import Figure
 
 from ..laws.plots import plot_reaching
@@ -175,13 +177,13 @@ def plot_robustness(late_by: dict, *, title: str | None = None,
     return fig
 
 
-def plot_sensing(metrics: dict, *, title: str | None = None) -> Figure:
+def plot_sensing(metrics: Mapping, *, title: str | None = None) -> Figure:
     """The realistic case's median late RMS error against the fix rate and the fix noise,
     estimator on and off (log scales).
 
     Parameters
     ----------
-    metrics : dict
+    metrics : mapping
         The ``sensing`` experiment's metrics (``fix_rate``, ``fix_noise``).
     title : str, optional
         Figure title.

@@ -714,7 +714,7 @@ def sweep_section(sweep, *, source: str = "") -> Section:
         f"diverges or its late error exceeds {LOST_TRACKING:g} m.", "",
         (f"Best cell: {int(best['cell'])} ({describe({a: _plain(best[a]) for a in sweep.axes})})"
          f", {label} = {fmt(best['objective'])}, {int(best['failures'])} of {runs} failed."
-         if found else
+         if best is not None else
          f"No cell has a finite {label}: in every cell, vehicles diverged where the "
          f"statistic falls."), "",
         ("Cells, best first:" if len(cells) <= 30 else

@@ -292,6 +292,7 @@ class Cluster:
                                f"({_first_line(exc)})") from None
 
     def _check_workers(self, deadline: float, timeout: float) -> None:
+        assert self.client is not None  # (__init__ has just connected it)
         try:
             self.client.wait_for_workers(1, timeout=max(0.1, deadline - time.monotonic()))
         except (TimeoutError, OSError):
@@ -333,6 +334,7 @@ class Cluster:
     @property
     def threads(self) -> int:
         """Worker threads of the cluster now."""
+        assert self.client is not None  # (an open cluster)
         return max(1, sum(w.get("nthreads", 1) for w in
                           self.client.scheduler_info(n_workers=-1)["workers"].values()))
 
@@ -368,6 +370,7 @@ class Cluster:
             chunk = next(todo, None)
             if chunk is None:
                 return False
+            assert self.client is not None  # (an open cluster)
             future = self.client.submit(run_chunk, chunk.config, chunk.lo, chunk.hi,
                                         key=chunk.key)
             running[future] = chunk
@@ -418,6 +421,7 @@ class Cluster:
             return True
         if not isinstance(exc, OSError):
             return False
+        assert self.address is not None  # (the scheduler's, once __init__ has started)
         try:
             _check_greeting(self.address, time.monotonic() + _GONE_TIMEOUT)
         except (OSError, TimeoutError, ValueError, ClusterError):

@@ -44,9 +44,10 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
         Per reference and feedforward setting: position error (RMS, max, final, max over
         the second half), heading error RMS, peak voltage, chattering index; data: the runs.
     """
-    runs, metrics = [], {"rate_hz": rate, "duration": duration, "law": "improved",
-                         "controller": FIG6_CONTROLLER, "x0": list(FIG6_POSE),
-                         "references": {}}
+    runs = []
+    metrics: dict[str, Any] = {"rate_hz": rate, "duration": duration, "law": "improved",
+                               "controller": FIG6_CONTROLLER, "x0": list(FIG6_POSE),
+                               "references": {}}
     for name in PAPER_REFERENCES:
         ref = make_trajectory(name)
         with_ff = simulate(ref, rate_hz=rate, duration=duration, controller=FIG6_CONTROLLER,

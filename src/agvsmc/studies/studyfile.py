@@ -22,7 +22,7 @@ import math
 import os
 from dataclasses import dataclass
 import re
-from typing import Any, Iterator, Mapping, NamedTuple
+from typing import Any, Iterator, Mapping, NamedTuple, overload
 
 import numpy as np
 
@@ -54,8 +54,9 @@ DEFAULT_BATCH = 4
 _MONTECARLO_KEYS = ("runs", "seed")
 #: The configuration's vectors (``x0``, ``x0_spread``): their default and the names of
 #: their parts, which an axis or a tuned parameter may name (``x0.theta``).
-_VECTORS = {f.name: (f.default, f.metadata["names"]) for f in dataclasses.fields(RunConfig)
-            if f.metadata.get("kind") == "vector"}
+_VECTORS: dict[str, tuple[Any, tuple[str, ...]]] = {
+    f.name: (f.default, f.metadata["names"]) for f in dataclasses.fields(RunConfig)
+    if f.metadata.get("kind") == "vector"}
 #: Axes that are also columns of a cell's vehicles (``runs/cell-*.parquet``): what to
 #: sweep instead.
 _ROW_COLUMNS = {"x0": "its parts x0.X, x0.Y, x0.theta (x0 is the column of each "
@@ -76,7 +77,7 @@ class StudyFileError(ConfigFileError):
 class Cell(NamedTuple):
     """One cell of a sweep: its number, the axis values and its configuration."""
 
-    index: int
+    index: int  # type: ignore[assignment]  # (a field: shadows tuple.index, not called)
     values: dict          #: axis name -> value, as in the file
     config: RunConfig     #: the cell's Monte Carlo (runs and seed of the sweep)
 
@@ -294,8 +295,18 @@ def _only(w: _Where, table: Mapping, allowed, where: str) -> None:
                                       f"{', '.join(allowed)}")
 
 
-def _int(w: _Where, table: Mapping, key: str, where: str, default, low: int,
-         high: int) -> int:
+@overload
+def _int(w: _Where, table: Mapping, key: str, where: str, default: int, low: int,
+         high: int) -> int: ...
+
+
+@overload
+def _int(w: _Where, table: Mapping, key: str, where: str, default: int | None, low: int,
+         high: int) -> int | None: ...
+
+
+def _int(w: _Where, table: Mapping, key: str, where: str, default: int | None, low: int,
+         high: int) -> int | None:
     value = table.get(key, default)
     if value is None:
         return None
@@ -326,7 +337,8 @@ def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Object
     elif statistic not in STATISTICS:
         raise w.error(where, "statistic", f"statistic must be one of "
                                           f"{', '.join(STATISTICS)}, got {echo(statistic)}")
-    bound, penalty = math.inf, 0.0
+    bound: Any = math.inf  # (TOML values, checked below)
+    penalty: Any = 0.0
     if constraint:
         bound = table.get("max")
         if _real(bound) is None:
@@ -444,6 +456,8 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
                                       f"({MAX_TUNE_INT}), got {echo(big)}")
         return Parameter(key, choices=tuple(choices))
     _only(w, spec, ("low", "high", "log"), f"tune.space.{key}")
+    low: Any
+    high: Any  # (TOML values, checked below)
     low, high, log = spec.get("low"), spec.get("high"), spec.get("log", False)
     if _real(low) is None or _real(high) is None or not low < high:
         raise w.error(where, key, f"{key}: low and high must be finite numbers with low < "

@@ -240,6 +240,7 @@ def check_size(vehicle_steps: int, *, confirmed: bool, what: str = "sweep",
 
 def _manifest(study: Study, cells: list[Cell]) -> dict:
     spec = study.sweep
+    assert spec is not None  # prepare_sweep refused a study without [sweep]
     digest = hashlib.sha256()
     for c in cells:
         digest.update(json.dumps(c.config.as_dict(), sort_keys=True).encode())
@@ -459,13 +460,14 @@ class SweepPlan:
         from ..output import _signals_held, stage_files
 
         spec, out, cells, done = self.study.sweep, self.out, self.cells, self.done
+        assert spec is not None  # prepare_sweep refused a study without [sweep]
         kinds = _kinds(spec, cells)
         rows, checks = dict(self._rows), dict(self._checks)
         _start_files(out, self.manifest, rows, checks)
         todo = [c for c in cells if c.index not in done]
         compile_first([c.config for c in todo], cluster)
         start = time.monotonic()
-        state = {"vehicles": 0, "cells": 0, "written": time.monotonic()}
+        state: dict[str, Any] = {"vehicles": 0, "cells": 0, "written": time.monotonic()}
 
         def report() -> None:
             if progress is not None:
@@ -707,9 +709,9 @@ def _start_files(out: Path, manifest: dict, rows: dict, checks: dict) -> None:
     passed their check and ``cells.parquet`` of them, as one set."""
     from ..output import write_files
 
-    files = {MANIFEST: json.dumps(manifest, indent=1) + "\n",
-             CHECKSUMS: "".join(json.dumps(checks[i], sort_keys=True) + "\n"
-                                for i in sorted(checks))}
+    files: dict[str, str | bytes] = {
+        MANIFEST: json.dumps(manifest, indent=1) + "\n",
+        CHECKSUMS: "".join(json.dumps(checks[i], sort_keys=True) + "\n" for i in sorted(checks))}
     if rows:
         files[CELLS_FILE] = _cells_bytes(rows)
     try:

@@ -103,14 +103,14 @@ def _directory(text: str) -> str:
     return text
 
 
-def _triple(text: str) -> tuple[float, float, float]:
+def _triple(text: str) -> tuple[float, ...]:
     parts = text.split(",")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"expected X,Y,THETA, got {text!r}")
     return tuple(number(p) for p in parts)
 
 
-def _pair(text: str) -> tuple[float, float]:
+def _pair(text: str) -> tuple[float, ...]:
     parts = text.split(",")
     if len(parts) != 2:
         raise argparse.ArgumentTypeError(f"expected two numbers A,B, got {text!r}")
@@ -191,9 +191,9 @@ def _run_epilog(montecarlo: bool) -> str:
     return "\n".join(lines)
 
 
-def _run_options() -> argparse.ArgumentParser:
+def _run_options() -> _Parser:
     """The options ``simulate`` and ``montecarlo`` share (an argparse parent)."""
-    p = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    p = _Parser(add_help=False, allow_abbrev=False)
     p.add_argument("--config", metavar="FILE",
                    help="take the run from a TOML file or a summary.json (docs/config.md); "
                         "options given here override it")
@@ -527,10 +527,10 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
                              f"--waypoints)")
         kw["reference"] = cli_reference if cli_reference is not None else _reference(args)
     if design and want("law", "param"):
-        fresh = base is None or "law" in given
-        params = {} if fresh else base.law.as_dict()
+        kept = None if base is None or "law" in given else base.law  # the file's law
+        params = {} if kept is None else kept.as_dict()
         params.update(_params(args.param))
-        kw["law"] = make_law(args.law if fresh else base.law.name, **params)
+        kw["law"] = make_law(args.law if kept is None else kept.name, **params)
     for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
                                    ("vehicle", VehicleParams, "vehicle parameter", "vehicle"),
                                    ("robust", RobustTuning, "robust setting", "robust"),
@@ -555,7 +555,9 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
         kw["sensors"] = parse_sensors(args.sensors)
         if kw["sensors"].exact and "estimator" not in given:
             kw["estimator"] = EstimatorTuning()  # a rerun with exact sensors drops the tuning
-    if "estimator" in given and (kw["sensors"] if "sensors" in kw else base.sensors).exact:
+    # (without a base, kw has the sensors)
+    if "estimator" in given and (kw["sensors"] if "sensors" in kw or base is None
+                                 else base.sensors).exact:
         raise UsageError("--estimator: the sensors are exact (the controller sees the true "
                          "state), so no estimator runs; choose sensors with --sensors")
     if montecarlo:
@@ -566,8 +568,9 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
         if want("x0_spread"):
             kw["x0_spread"] = args.x0_spread
         if want("uncertainty", "distribution"):
-            fresh = base is None or "uncertainty" in given
-            kw["uncertainty"] = Uncertainty(args.uncertainty if fresh else base.uncertainty.rel,
+            rel = args.uncertainty if base is None or "uncertainty" in given \
+                else base.uncertainty.rel
+            kw["uncertainty"] = Uncertainty(rel,
                                             args.distribution if base is None or "distribution"
                                             in given else base.uncertainty.distribution)
     elif base is not None and base.runs != 1:
@@ -769,17 +772,16 @@ def _cmd_compare(args) -> int:
     table = io.StringIO()
     result.to_frame().to_csv(table, index=False)
     section = comparison_section(result)
-    files = {"compare.csv": table.getvalue(),
-             "compare.json": to_json({"config": config.as_dict(),
-                                      "controllers": [controller_spec(c).name
-                                                      for c in controllers],
-                                      "rows": [r._asdict() for r in result.rows],
-                                      "verdict": result.verdict()}),
+    summary = to_json({"config": config.as_dict(),
+                       "controllers": [controller_spec(c).name for c in controllers],
+                       "rows": [r._asdict() for r in result.rows],
+                       "verdict": result.verdict()})
+    files = {"compare.csv": table.getvalue(), "compare.json": summary,
              "compare.png": figure_png(section.figures["compare.png"]),
              "compare.md": section.text + "\n"}
     verdict = result.verdict()
     text = None if args.quiet else (
-        files["compare.json"] if args.json else
+        summary if args.json else
         f"{verdict['reference']} ranks first in {verdict['wins']} of {verdict['cases']} "
         f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n")
     _finish(args.out, files, text)
@@ -1044,7 +1046,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _signal_code(exc: BaseException) -> int | None:
+def _signal_code(exc: BaseException | None) -> int | None:
     """130 or 143 when ``exc`` is a Ctrl-C or a SIGTERM, or was raised while handling one
     (Dask re-raises an interrupted wait as its own error), else None."""
     seen = set()

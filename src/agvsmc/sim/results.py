@@ -14,7 +14,7 @@ import io
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from ..errors import ParameterError
 from ..plant.vehicle import PHYSICAL, STATE_NAMES
 from .loop import OK, SERIES
 from .metrics import METRIC_NAMES, metrics_dict
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 __all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING",
            "SATURATION_WARNING", "HEADING_WARNING", "route_end_warning",
@@ -203,7 +206,7 @@ class SimulationResult:
             return metrics_dict(self.metric_table[0])
         return {name: self.metric_table[:, j] for j, name in enumerate(METRIC_NAMES)}
 
-    def to_frame(self):
+    def to_frame(self) -> pd.DataFrame:
         """The recorded time series as a :class:`pandas.DataFrame`: columns :data:`COLUMNS`,
         and a leading ``run`` column for a Monte Carlo."""
         import pandas as pd
@@ -216,7 +219,7 @@ class SimulationResult:
             cols[name] = self.data[:, :, j].ravel()
         return pd.DataFrame(cols)
 
-    def runs_frame(self):
+    def runs_frame(self) -> pd.DataFrame:
         """One row per vehicle: ``vehicle``, parameters, initial pose, ``failed``, metrics
         (what ``runs.parquet`` holds)."""
         import pandas as pd

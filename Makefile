@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= results
 
-.PHONY: reproduce test bench clean
+.PHONY: reproduce test wheel-check bench clean
 
 # The virtual environment, rebuilt only when pyproject.toml changes
 # (the package is installed in editable mode, so source edits need no reinstall).
@@ -26,6 +26,25 @@ reproduce: $(VENV)/.installed
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks scripts/agvsmc
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow" -n auto --dist loadfile
+
+# The wheel as a user gets it (.ci/run runs this after make test): built without its
+# dependencies (from a copy of what goes into it, so that setuptools writes no build/ or
+# egg-info here), installed with the core ones only (no extra) in a fresh venv, and run
+# from a folder outside the source tree by .ci/wheel-smoke. Its temporary folders are
+# removed.
+WHEEL_INPUTS := pyproject.toml README.md LICENSE scripts src
+
+wheel-check:
+	@set -eu; start=$$(date +%s); tmp=$$(mktemp -d); \
+	trap 'code=$$?; rm -rf "$$tmp"; [ $$code = 0 ] && r=passed || r=FAILED; \
+	      echo "wheel-check: $$r in $$(($$(date +%s) - start)) s"' EXIT; \
+	mkdir "$$tmp/tree" && cp -R $(WHEEL_INPUTS) "$$tmp/tree"; \
+	rm -rf "$$tmp"/tree/src/*.egg-info; \
+	$(PYTHON) -m venv "$$tmp/venv"; \
+	pip() { "$$tmp/venv/bin/python" -m pip --quiet --disable-pip-version-check "$$@"; }; \
+	pip wheel --no-deps --wheel-dir "$$tmp/dist" "$$tmp/tree"; \
+	pip install "$$tmp"/dist/agvsmc-*.whl; \
+	.ci/wheel-smoke "$$tmp/venv" "$$tmp/run"
 
 bench: $(VENV)/.installed-test
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m slow

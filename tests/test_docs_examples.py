@@ -396,10 +396,11 @@ def _runs(path: str, slow: bool) -> bool:
 
 
 def _run_file(path: str, tmp_path: Path, slow: bool = False) -> None:
+    import agvsmc
+
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    if (ROOT / "src" / "agvsmc").is_dir():  # this tree's agvsmc, installed or not
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT / "src"),
-                                                          env.get("PYTHONPATH")]))
+    where = str(Path(agvsmc.__file__).resolve().parents[1])  # the agvsmc this test imports
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [where, env.get("PYTHONPATH")]))
     # warnings are errors, as in the rest of the suite (pyproject.toml)
     argv = [sys.executable, "-W", "error", __file__, path] + (["--slow"] if slow else [])
     proc = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True,

@@ -306,11 +306,13 @@ def test_conventional_smc_is_the_constant_law_with_the_switching_gain():
     for name, switching in (("smc-sign", "sign"), ("smc-boundary", "boundary")):
         config = RunConfig(reference=SINE, controller=name)
         ctrl = config.build_controller()
-        assert config.effective_law == ConstantLaw() and ctrl.law == ConstantLaw()
-        assert config.as_dict()["law"] == {"name": "constant", "params": {"k": 1.5}}
+        assert config.law == ConstantLaw() and ctrl.law == ConstantLaw()
+        assert config.as_dict()["controller"]["options"]["law"] == {"name": "constant",
+                                                                    "params": {"k": 1.5}}
         assert (ctrl.mode, ctrl.switching, ctrl.estimator) == ("continuous", switching, "none")
     with pytest.raises(ParameterError) as err:
-        RunConfig(reference=SINE, controller="smc-sign", law=make_law("power"))
+        RunConfig(reference=SINE, controller={"name": "smc-sign",
+                                              "options": {"law": {"name": "power"}}})
     assert str(err.value) == ("law: the controller smc-sign uses the constant law; for another "
                               "law choose another controller (e.g. continuous-switching)")
 
@@ -431,7 +433,8 @@ def test_cli_runs_a_baseline_and_records_its_tuning(cli, tmp_path):
                          "--out", tmp_path / "k", "--quiet")
     assert (code, err) == (0, "")
     summary = json.loads((tmp_path / "k" / "summary.json").read_text())
-    assert summary["config"]["baseline"]["position_rate"] == 2.0
+    assert summary["config"]["controller"] == {"name": "kanayama", "options": {
+        "baseline": {**BaselineTuning().as_dict(), "position_rate": 2.0}}}
     code, out, err = cli("simulate", "--config", tmp_path / "k" / "summary.json", "--out",
                          tmp_path / "k2", "--quiet")
     again = json.loads((tmp_path / "k2" / "summary.json").read_text())
@@ -460,18 +463,29 @@ def test_cli_montecarlo_runs_a_baseline(cli, tmp_path):
     assert np.all(runs["position_error_late_max"] < 0.05)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"controller": "kanayama", "law": make_law("power")},
-     "law: the controller kanayama does not use it (its options: baseline)"),
-    ({"controller": "lqr", "gains": Gains(kx=2.0)},
-     "gains: the controller lqr does not use it (its options: baseline)"),
-    ({"controller": "discrete", "baseline": BaselineTuning(position_rate=2.0)},
-     "baseline: the controller discrete does not use it (its options: law, gains, "
-     "feedforward, robust)"),
+@pytest.mark.parametrize("name, options, message", [
+    ("kanayama", {"law": make_law("power")},
+     "law: the controller kanayama does not take it (its options: baseline)"),
+    ("lqr", {"gains": Gains(kx=2.0)},
+     "gains: the controller lqr does not take it (its options: baseline)"),
+    ("discrete", {"baseline": BaselineTuning(position_rate=2.0)},
+     "baseline: the controller discrete does not take it (its options: law, gains, "
+     "robust, feedforward)"),
 ])
-def test_an_option_the_controller_does_not_take_is_refused(kwargs, message):
+def test_an_option_the_controller_does_not_take_is_refused(name, options, message):
+    # by simulate's keywords; in the controller's table; in a file of agvsmc 0.1
     with pytest.raises(ParameterError) as err:
-        RunConfig(reference=SINE, **kwargs)
+        simulate(SINE, controller=name, duration=0.1, **options)
+    assert str(err.value) == message
+    key, value = next(iter(options.items()))
+    table = value.as_dict() if key != "law" else {"name": "power"}
+    with pytest.raises(ParameterError) as err:
+        RunConfig(reference=SINE, controller={"name": name, "options": {key: table}})
+    record = CONTROLLERS[name].options_type
+    assert str(err.value) == (f"controller.options: unknown key {key!r}; its keys are "
+                              f"{', '.join(record.field_names())}")
+    with pytest.raises(ParameterError) as err:
+        RunConfig.from_dict({"reference": {"name": "sine"}, "controller": name, key: table})
     assert str(err.value) == message
 
 
@@ -552,8 +566,9 @@ def test_cli_gives_each_controller_the_options_it_takes(cli, tmp_path):
         code, _, err = cli("simulate", "--config", tmp_path / first / "summary.json",
                            "--controller", then, "--out", tmp_path / then, "--quiet")
         config = json.loads((tmp_path / then / "summary.json").read_text())["config"]
-        assert code == 0 and config["law"]["name"] == "improved"
-        assert "baseline" not in config
+        options = config["controller"]["options"]
+        assert code == 0 and options["law"]["name"] == "improved"
+        assert "baseline" not in options
 
 
 def test_a_comparison_case_gets_the_load_and_the_sized_gains_only_where_it_sets_none():
@@ -568,9 +583,9 @@ def test_a_comparison_case_gets_the_load_and_the_sized_gains_only_where_it_sets_
                                 "duration": 5.0, "runs": 10,
                                 "uncertainty": {"rel": {"M": 0.2, "J_z": 0.2}}})
     loaded = replace(base, disturbance=Disturbance(kind="constant", amplitude=0.1))
-    case = compare_case(base, ["smc-sign", "kanayama"])
+    case, design = compare_case(base, ["smc-sign", "kanayama"])
     assert case.disturbance == Disturbance(kind="constant", amplitude=0.1)
-    assert case.robust == sized_switching_gains(loaded) != base.robust
-    assert compare_case(base, ["discrete", "kanayama"]).robust == base.robust  # none switch
-    assert compare_case(base, ["smc-sign"], load=False, size_gains=False) == base
-    assert compare_case(loaded, ["smc-sign"], load=False).robust == case.robust
+    assert design["robust"] == sized_switching_gains(loaded) != base.options.robust
+    assert compare_case(base, ["discrete", "kanayama"])[1] == {}  # none switches
+    assert compare_case(base, ["smc-sign"], load=False, size_gains=False) == (base, {})
+    assert compare_case(loaded, ["smc-sign"], load=False)[1] == design

@@ -49,8 +49,8 @@ def _exe():
      "disturbance: expected none, constant:A, sine:A,F or random:A, got 'sine:1,'"),
     (["simulate", "--trajectory", "sine", "--controller", "pid"],
      "unknown controller 'pid'; choose from discrete, discrete-nominal, continuous, "
-     "continuous-switching, continuous-boundary, continuous-eso, smc-sign, smc-boundary, "
-     "kanayama, pure-pursuit, lqr"),
+     "continuous-switching, continuous-boundary, continuous-eso, kanayama, pure-pursuit, "
+     "lqr, smc-sign, smc-boundary"),
     (["simulate", "--trajectory", "sine", "--x0", "1e300,0,0"],
      "x0.X must be in [-1e+07, 1e+07] m, got 1e+300"),
     (["reproduce", "--set", "robustness.runs=10.5"],
@@ -70,8 +70,9 @@ def test_montecarlo_takes_every_option_simulate_takes(capsys, tmp_path):
                          "--json")
     assert code == 0
     config = json.loads(out)["config"]
-    assert config["vehicle"]["M"] == 22.0 and config["gains"]["c0"] == 4.0
-    assert config["law"]["params"]["k1"] == 2.0 and config["controller"] == "continuous"
+    options = config["controller"]["options"]
+    assert config["vehicle"]["M"] == 22.0 and options["gains"]["c0"] == 4.0
+    assert options["law"]["params"]["k1"] == 2.0 and config["controller"]["name"] == "continuous"
     assert config["reference"] == {"name": "custom", "x": "t", "y": "sin(t)"}
 
 

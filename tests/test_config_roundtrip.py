@@ -13,7 +13,7 @@ import pandas as pd
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from agvsmc.control import CONTROLLERS, BaselineTuning, Gains, RobustTuning
+from agvsmc.control import CONTROLLERS, BaselineTuning, ControllerChoice, Gains, RobustTuning
 from agvsmc.errors import ParameterError
 from agvsmc.laws.base import LAWS, make_law
 from agvsmc.output import to_json
@@ -65,23 +65,30 @@ def configs(draw):
     """A random valid RunConfig: a single run or a Monte Carlo."""
     runs = draw(st.sampled_from([1, 1, 2, 7]))
     controller = draw(st.sampled_from(sorted(CONTROLLERS)))
-    kw = {"reference": draw(references(single=runs == 1)), "controller": controller,
-          "runs": runs, "seed": draw(st.integers(0, 2 ** 63)),
-          "rate_hz": draw(st.sampled_from([100.0, 250.0, 1000.0, 1234.5]))}
-    takes = CONTROLLERS[controller].cls.config_options
+    kw: dict = {"reference": draw(references(single=runs == 1)), "runs": runs,
+                "seed": draw(st.integers(0, 2 ** 63)),
+                "rate_hz": draw(st.sampled_from([100.0, 250.0, 1000.0, 1234.5]))}
+    record = CONTROLLERS[controller].options_type
+    takes = record.field_names()
+    options: dict = {}
     if "law" in takes and draw(st.booleans()):
         name = draw(st.sampled_from(sorted(LAWS)))
-        kw["law"] = make_law(name, k=1.7) if name in ("constant", "exponential", "power") \
+        options["law"] = make_law(name, k=1.7) if name in ("constant", "exponential",
+                                                           "power") \
             else make_law(name, k1=draw(st.floats(1.0, 2.0)))
     if "gains" in takes:
-        kw["gains"] = _scaled(draw, Gains)
+        options["gains"] = _scaled(draw, Gains)
     if "robust" in takes:
-        kw["robust"] = _scaled(draw, RobustTuning, ["K_speed", "K_attitude",
-                                                    "boundary_layer"])
+        options["robust"] = _scaled(draw, RobustTuning, ["K_speed", "K_attitude",
+                                                         "boundary_layer"])
     if "feedforward" in takes:
-        kw["feedforward"] = draw(st.booleans())
+        options["feedforward"] = draw(st.booleans())
     if "baseline" in takes:
-        kw["baseline"] = _scaled(draw, BaselineTuning)
+        options["baseline"] = _scaled(draw, BaselineTuning)
+    try:
+        kw["controller"] = ControllerChoice(controller, record(**options))
+    except ParameterError:  # a law the controller fixes otherwise
+        assume(False)
     kw["vehicle"] = _scaled(draw, VehicleParams, ["M", "m", "J_z", "k_R"])
     if runs == 1 and draw(st.booleans()):
         kw["plant"] = _scaled(draw, VehicleParams, ["M", "m", "J_z", "k_R"])
@@ -147,7 +154,7 @@ def test_the_monte_carlo_fields_are_written_for_one_vehicle_too():
 
 def test_a_fixed_law_is_the_configuration_s_law():
     config = RunConfig(reference=make_trajectory("sine"), controller="smc-sign")
-    assert config.law == make_law("constant") == config.effective_law
+    assert config.law == make_law("constant") == config.options.law
     assert RunConfig.from_dict(config.as_dict()) == config
 
 

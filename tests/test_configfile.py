@@ -209,7 +209,7 @@ def test_a_glued_short_option_overrides_and_a_rerun_changes_design_and_plant(cli
     cli("simulate", "--config", tmp_path / "a" / "summary.json", "-pk1=3",
          "--vehicle", "M=30", "--out", tmp_path / "b", "--quiet")
     config = _summary(tmp_path / "b")["config"]
-    assert config["law"]["params"]["k1"] == 3.0
+    assert config["controller"]["options"]["law"]["params"]["k1"] == 3.0
     assert config["vehicle"]["M"] == 30.0 and config["plant"] is None  # no hidden mismatch
 
 

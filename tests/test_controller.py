@@ -74,7 +74,7 @@ def test_feedforward_off_breaks_the_reaching_law_on_a_curve():
 def test_step_loop_reproduces_the_simulator(mode):
     ref = make_trajectory("function")
     r = simulate(ref, rate_hz=500.0, duration=2.0, controller=mode)
-    assert r.config["controller"] == mode
+    assert r.config["controller"]["name"] == mode
     from agvsmc.plant import DiscretePlant, VehicleParams
 
     ctrl = SMCController(ref, rate_hz=500.0, mode=mode)
@@ -109,10 +109,10 @@ def test_time_must_be_a_real_number():
 
 @pytest.mark.parametrize("kwargs,message", [
     ({"vehicle": {}}, "vehicle must be a VehicleParams, got {}"),
-    ({"gains": 5}, "gains must be a Gains, got 5"),
+    ({"gains": 5}, "controller.options: gains must be a Gains, got 5"),
     ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
-    ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
-    ({"controller": 3}, "unknown controller 3; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, smc-sign, smc-boundary, kanayama, pure-pursuit, lqr"),
+    ({"feedforward": "no"}, "controller.options: feedforward must be True or False, got 'no'"),
+    ({"controller": 3}, "unknown controller 3; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, kanayama, pure-pursuit, lqr, smc-sign, smc-boundary"),
     ({"plant": "heavy"}, "plant must be a VehicleParams, got 'heavy'"),
     ({"noise": 0.1}, "noise must be a Noise, got 0.1"),
     ({"seed": 1.5}, "seed must be an integer, got 1.5"),
@@ -308,4 +308,4 @@ def test_the_controller_object_checks_what_the_path_returns():
 
 def test_numpy_booleans_are_flags():
     r = simulate(make_trajectory("sine"), duration=0.01, feedforward=np.False_)
-    assert r.config["feedforward"] is False
+    assert r.config["controller"]["options"]["feedforward"] is False

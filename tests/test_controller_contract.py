@@ -86,7 +86,7 @@ LINE = "line"
 
 def test_a_new_controller_runs_in_simulate_and_settles(registered):
     r = simulate(make_trajectory(LINE), controller="test-speed", duration=5.0)
-    assert r.config["controller"] == "test-speed"
+    assert r.config["controller"] == {"name": "test-speed", "options": {}}
     assert r.v[-1] == pytest.approx(1.0, abs=1e-3)  # the PI loop holds v_d
     assert np.max(np.abs(r.theta)) < 1e-12 and np.max(np.abs(r.y)) < 1e-12  # straight
 
@@ -151,7 +151,7 @@ def test_registry_errors(registered):
     with pytest.raises(ParameterError) as exc:
         RunConfig(reference=make_trajectory(LINE), controller="nope")
     assert str(exc.value).startswith("unknown controller 'nope'; choose from discrete, ")
-    assert str(exc.value).endswith(", lqr, test-speed, test-nan, test-wild")
+    assert str(exc.value).endswith(", smc-boundary, test-speed, test-nan, test-wild")
     with pytest.raises(ParameterError) as exc:
         SpeedController(__import__("agvsmc").Setpoint())
     assert str(exc.value) == "SpeedController needs a path, not a setpoint"

@@ -295,10 +295,11 @@ def test_cli_robust_tuning(capsys, tmp_path):
                  "continuous-eso", "--robust", "observer_bandwidth=800", "--out",
                  str(tmp_path / "o"), "--json"])
     out, err = capsys.readouterr()
-    assert code == 0 and json.loads(out)["config"]["robust"]["observer_bandwidth"] == 800.0
+    assert code == 0 and json.loads(out)["config"]["controller"]["options"]["robust"][
+        "observer_bandwidth"] == 800.0
     code = main(["simulate", "--trajectory", "sine", "--robust", "omega=1", "--out",
                  str(tmp_path / "p")])
     out, err = capsys.readouterr()
-    assert code == 2 and err == ("agvsmc: error: unknown robust setting 'omega'; choose from "
+    assert code == 2 and err == ("agvsmc: error: robust: unknown key 'omega'; its keys are "
                                  "K_speed, K_attitude, boundary_layer, estimate_bandwidth, "
                                  "observer_bandwidth\n")

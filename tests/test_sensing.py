@@ -410,7 +410,7 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
     (["--sensors", "default", "--estimator", "method=raw2"],
      "estimator: method must be one of kalman, raw, got 'raw2'"),
     (["--sensors", "default", "--estimator", "q=1"],
-     "unknown estimator setting 'q'; choose from method, disturbance_noise, bias_noise, "
+     "estimator: unknown key 'q'; its keys are method, disturbance_noise, bias_noise, "
      "odometry_noise, heading_noise, initial_position_std, initial_heading_std, "
      "distance_scale_std, heading_scale_std"),
     (["--estimator", "method=kalman"],

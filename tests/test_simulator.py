@@ -71,7 +71,7 @@ def test_frame_csv_and_summary(paper_runs, tmp_path):
     np.testing.assert_allclose(back["u_left"], r.u_left, rtol=1e-9, atol=1e-12)
     s = r.summary()
     assert s["config"]["reference"] == {"name": "line", "x": "t + 1", "y": "t"}
-    assert s["config"]["law"]["name"] == "improved"
+    assert s["config"]["controller"]["options"]["law"]["name"] == "improved"
     assert s["config"]["rate_hz"] == 1000.0 and s["config"]["duration"] == 20.0
     json.dumps(s, allow_nan=False)
 
@@ -214,8 +214,8 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
     (["--trajectory", "sine", "--law", "magic"], "unknown reaching law 'magic'; choose from "
      "constant, exponential, power, quick-power, double-power, improved"),
     (["--trajectory", "sine", "-p", "alpha=0.5"], "improved: alpha must be in (1, 100], got 0.5"),
-    (["--trajectory", "sine", "--gain", "c9=1"], "unknown gain 'c9'; choose from kx, ky, c0, c1, c2, "
-     "v_blend"),
+    (["--trajectory", "sine", "--gain", "c9=1"], "gains: unknown key 'c9'; its keys are kx, ky, c0, "
+     "c1, c2, v_blend"),
     (["--trajectory", "sine", "--vehicle", "M=-1"], "vehicle: M must be in [0.001, 1e+06], got -1"),
     (["--trajectory", "sine", "--vehicle", "u_max=1e308"], "vehicle: u_max must be in (0, 10000], got 1e+308"),
     (["--trajectory", "sine", "--vehicle", "k_T=1e-300"], "vehicle: k_T must be in [1e-09, 1000], got 1e-300"),
@@ -263,14 +263,14 @@ def test_initial_heading_is_wrapped():
 def test_cli_controller_option(capsys, tmp_path, mode):
     code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--duration", "1",
                              "--controller", mode, "--out", tmp_path / mode, "--json")
-    assert code == 0 and json.loads(out)["config"]["controller"] == mode
+    assert code == 0 and json.loads(out)["config"]["controller"]["name"] == mode
 
 
 def test_cli_unknown_controller(capsys, tmp_path):
     code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--controller",
                              "digital", "--out", tmp_path / "x")
     assert (code, out) == (2, "")
-    assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, smc-sign, smc-boundary, kanayama, pure-pursuit, lqr\n"
+    assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, kanayama, pure-pursuit, lqr, smc-sign, smc-boundary\n"
     assert not (tmp_path / "x").exists()
 
 

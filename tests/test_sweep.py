@@ -88,12 +88,14 @@ def test_rows_are_those_of_montecarlo_whatever_the_workers_and_chunks(tmp_path, 
         ref = with_derived(montecarlo(cell.config).runs_frame())
         pd.testing.assert_frame_equal(mine[list(ref.columns)], ref)
     # the axis columns: the cases' keys, then the grid's; a case without a key has the
-    # configuration's value there (kanayama's gains.kx is the default 1.0)
+    # configuration's value there, NaN where its controller has no such option (kanayama
+    # has no gains)
     assert list(runs_a.columns[:4]) == ["cell", "controller", "gains.kx", "rate_hz"]
     cells = a.to_frame()
-    assert cells[["controller", "gains.kx", "rate_hz"]].values.tolist() == [
-        ["discrete", 2.0, 100.0], ["discrete", 2.0, 200.0],
-        ["kanayama", 1.0, 100.0], ["kanayama", 1.0, 200.0]]
+    assert cells[["controller", "rate_hz"]].values.tolist() == [
+        ["discrete", 100.0], ["discrete", 200.0], ["kanayama", 100.0], ["kanayama", 200.0]]
+    assert cells["gains.kx"].tolist()[:2] == [2.0, 2.0]
+    assert np.isnan(cells["gains.kx"].tolist()[2:]).all()
     # cells.parquet is what the runs give
     first = runs_a[runs_a["cell"] == 0]
     assert cells.loc[0, "objective"] == statistic(first, Objective())
@@ -213,7 +215,7 @@ def test_tuning_is_reproducible_and_its_best_toml_runs(tmp_path, one_thread, two
     for key in ("runs", "seed", "x0_spread", "plant"):
         expect.pop(key, None), got.pop(key, None)
     assert got == expect
-    assert loaded.gains.kx == a.best_params["gains.kx"]
+    assert loaded.options.gains.kx == a.best_params["gains.kx"]
 
 
 def test_statistics_count_a_diverged_vehicle_as_the_worst():
@@ -530,7 +532,7 @@ def test_a_failed_task_names_its_cell(tmp_path, one_thread, monkeypatch):
     real = cluster_module.run_chunk
 
     def flaky(config, lo, hi):
-        if config["gains"]["kx"] == 2.0 and lo > 0:
+        if config["controller"]["options"]["gains"]["kx"] == 2.0 and lo > 0:
             raise RuntimeError("boom\nsecond line")
         return real(config, lo, hi)
 

@@ -19,7 +19,7 @@ import sys
 import textwrap
 import threading
 import warnings
-from typing import Sequence
+from typing import Any, Sequence
 
 from . import __version__
 from ._extras import check
@@ -144,7 +144,7 @@ def _experiments_epilog() -> str:
 
 
 def _run_epilog(montecarlo: bool) -> str:
-    from .control import CONTROLLERS, BaselineTuning, Gains, RobustTuning
+    from .control import CONTROLLERS
     from .control.base import CONTROLLER_ALIASES
     from .sensing import EstimatorTuning
     from .paths import ROUTES, TRAJECTORIES
@@ -160,15 +160,21 @@ def _run_epilog(montecarlo: bool) -> str:
     lines += _entries(((name, spec.description) for name, spec in CONTROLLERS.items()), 12)
     lines += _entries(((alias, f"the same as {name}") for alias, name
                        in CONTROLLER_ALIASES.items()), 12)
-    lines += ["", "controller gains (--gain NAME=VALUE):"]
-    lines += _entries(Gains.parameter_docs().items(), 6)
+    for f, owners in _option_fields():
+        kind, cli, doc = f.metadata["kind"], f.metadata.get("cli"), f.metadata["doc"]
+        if kind == "record":
+            how = f"--{cli} NAME=VALUE or " if cli else ""
+            lines += ["", f"{doc} ({how}-o {f.name}.NAME=VALUE; {_owners(owners)}):"]
+            docs = f.metadata["cls"].parameter_docs()
+            lines += _entries(docs.items(), max(map(len, docs), default=6))
+        elif kind == "object" and cli:
+            lines += ["", f"{f.name} ({cli['flag']} NAME, {'/'.join(cli['params'])} "
+                          f"NAME=VALUE; {_owners(owners)}): {doc}"]
+        elif kind != "flag":
+            lines += ["", f"{f.name} (-o {f.name}=VALUE; {_owners(owners)}): "
+                          f"{f.metadata['doc']}"]
     lines += ["", "vehicle parameters (--vehicle NAME=VALUE):"]
     lines += _entries(VehicleParams.parameter_docs().items(), 6)
-    lines += ["", "tuning of the robust designs (--robust NAME=VALUE; docs/robust.md):"]
-    lines += _entries(RobustTuning.parameter_docs().items(), 18)
-    lines += ["", "gain rule of the baseline controllers (--baseline NAME=VALUE; "
-                  "docs/baselines.md):"]
-    lines += _entries(BaselineTuning.parameter_docs().items(), 15)
     lines += ["", "load (--disturbance SPEC): none | constant:A | sine:A,F | random:A",
               "  (torque on each wheel, A in N m, F in Hz)",
               "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
@@ -189,6 +195,60 @@ def _run_epilog(montecarlo: bool) -> str:
         lines += ["", "The first run compiles the batch engine (once, about 20 s; cached in",
                   "$AGVSMC_CACHE_DIR or ~/.cache/agvsmc)."]
     return "\n".join(lines)
+
+
+def _option_fields() -> list[tuple[Any, list[str]]]:
+    """Every field of the registered controllers' ``Options`` records, once by name, with
+    the controllers that take it."""
+
+    from .control import CONTROLLERS
+
+    fields: dict[str, tuple[Any, list[str]]] = {}
+    for name, spec in CONTROLLERS.items():
+        for f in spec.options_type.declared_fields():
+            if "kind" in f.metadata:
+                fields.setdefault(f.name, (f, []))[1].append(name)
+    return list(fields.values())
+
+
+def _controller_options(p: argparse.ArgumentParser) -> None:
+    """``--controller`` and the controllers' options, generated from their ``Options``
+    records: ``-o/--option NAME=VALUE`` for any of them by its dotted name, and the flag a
+    field declares (``--gain``, ``--robust``, ``--baseline``, ``--law`` with ``-p``,
+    ``--[no-]feedforward``)."""
+    p.add_argument("--controller", default="discrete", metavar="NAME",
+                   help="controller (default discrete; see below)")
+    p.add_argument("-o", "--option", type=_setting, action="append", default=[],
+                   metavar="NAME=VALUE",
+                   help="set one of the controller's own options by its dotted name in "
+                        "[controller.options] (e.g. gains.c0=50; see below; repeatable)")
+    for f, owners in _option_fields():
+        kind, cli, doc = f.metadata["kind"], f.metadata.get("cli"), f.metadata["doc"]
+        takes = _owners(owners)
+        if kind == "record" and cli:
+            p.add_argument(f"--{cli}", dest=f"opt_{f.name}", type=_assignment,
+                           action="append", default=[], metavar="NAME=VALUE",
+                           help=f"set a field of the {doc} (-o {f.name}.NAME=VALUE; {takes}; "
+                                f"see below)")
+        elif kind == "flag":
+            p.add_argument(f"--{f.name.replace('_', '-')}", dest=f"opt_{f.name}",
+                           action=argparse.BooleanOptionalAction, default=None,
+                           help=f"{doc} (default {str(f.default).lower()}; {takes})")
+        elif kind == "object" and cli:
+            p.add_argument(cli["flag"], dest=f"opt_{f.name}", default=None, metavar="NAME",
+                           help=f"{doc}: by name, default {f.default_factory().name} "
+                                f"({takes}; see 'agvsmc reaching --help')")
+            p.add_argument(*cli["params"], dest=f"opt_{f.name}_params", type=_assignment,
+                           action="append", default=[], metavar="NAME=VALUE",
+                           help=f"set a parameter of the {cli['flag'][2:]} (repeatable)")
+
+
+def _owners(names: list[str]) -> str:
+    from .control import CONTROLLERS
+
+    if len(names) == len(CONTROLLERS):
+        return "every controller"
+    return "controllers " + ", ".join(names)
 
 
 def _run_options() -> _Parser:
@@ -212,19 +272,9 @@ def _run_options() -> _Parser:
             ("--alpha-max", "yaw acceleration (turns on the spot)", "rad/s^2", 1.0)):
         p.add_argument(flag, type=number, default=None, metavar=flag[2].upper(),
                        help=f"route {what} limit, {unit} (routes only; default {default:g})")
-    p.add_argument("--law", default="improved", metavar="LAW",
-                   help=f"reaching law (default improved): {', '.join(LAWS)}")
-    p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
-                   metavar="NAME=VALUE", help="set a reaching-law parameter (repeatable)")
-    p.add_argument("--gain", type=_assignment, action="append", default=[],
-                   metavar="NAME=VALUE", help="set a controller gain: kx, ky, c0, c1, c2")
+    _controller_options(p)
     p.add_argument("--vehicle", type=_assignment, action="append", default=[],
                    metavar="NAME=VALUE", help="set a nominal vehicle parameter (see below)")
-    p.add_argument("--robust", type=_assignment, action="append", default=[],
-                   metavar="NAME=VALUE", help="tune the robust designs (see below)")
-    p.add_argument("--baseline", type=_assignment, action="append", default=[],
-                   metavar="NAME=VALUE", help="the gain rule of the baseline controllers "
-                                              "(see below)")
     p.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
                    help="initial pose in m, m, rad (montecarlo: the mean; default 0,0,0)")
     p.add_argument("--duration", type=number, default=None, metavar="S",
@@ -232,11 +282,6 @@ def _run_options() -> _Parser:
                         "20 for a path that does not stop)")
     p.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
                    help="controller rate, 10 to 100000 Hz (default 1000)")
-    p.add_argument("--controller", default="discrete", metavar="NAME",
-                   help="controller (default discrete; see below)")
-    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=True,
-                   help="the derivatives of v_d and theta_d in the control law (default; "
-                        "--no-feedforward takes them as 0, the naive reading)")
     p.add_argument("--disturbance", default="none", metavar="SPEC",
                    help="load torque on each wheel (see below; default none)")
     p.add_argument("--noise", default=None, metavar="SPEC",
@@ -447,15 +492,6 @@ def _cmd_reaching(args) -> int:
     return 0
 
 
-def _named(cls, pairs, what: str, base=None):
-    values = _params(pairs)
-    known = cls.field_names()
-    for name in values:
-        if name not in known:
-            raise UsageError(f"unknown {what} {name!r}; choose from {', '.join(known)}")
-    return cls(**{**({} if base is None else base.as_dict()), **values})
-
-
 def _reference(args):
     from .paths import ROUTES, Trajectory, make_trajectory, route_from_csv
 
@@ -498,81 +534,65 @@ _SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corn
 
 
 def _config(args, *, montecarlo: bool = False, design: bool = True):
-    """The run's :class:`RunConfig`: from the options, or from ``--config`` with the options
-    given on the command line (``args.given``) overriding the file."""
-    from dataclasses import replace
-
-    from .control import BaselineTuning, Gains, RobustTuning
-    from .plant import VehicleParams
-    from .sensing import EstimatorTuning, parse_sensors
+    """The run's :class:`RunConfig`: the options as dotted-key overrides of ``--config``'s
+    file (only those given on the command line, ``args.given``, when there is one), read
+    by :meth:`RunConfig.from_sources`, which holds every rule between them."""
+    from .sensing import parse_sensors
     from .sim import Noise, RunConfig, Uncertainty, load_config, parse_disturbance, parse_noise
-    from .sim.config import options_for
 
     given = args.given
+    fresh = args.config is None
     cli_reference = None
-    if args.config is not None and {"trajectory", "x", "waypoints"} & given:
+    if not fresh and {"trajectory", "x", "waypoints"} & given:
         cli_reference = _reference(args)
-    base = None if args.config is None else load_config(args.config, reference=cli_reference)
+    if fresh and args.trajectory is None and args.x is None and args.waypoints is None:
+        raise UsageError("one of --trajectory, --x, --waypoints or --config is required")
 
     def want(*dests: str) -> bool:
-        return base is None or any(d in given for d in dests)
+        return fresh or any(d in given for d in dests)
 
-    kw: dict = {}
-    if base is None and args.trajectory is None and args.x is None and args.waypoints is None:
-        raise UsageError("one of --trajectory, --x, --waypoints or --config is required")
+    over: dict[str, Any] = {}
     if want(*_SOURCE):
-        if base is not None and not {"trajectory", "x", "waypoints"} & given:
+        if not fresh and not {"trajectory", "x", "waypoints"} & given:
             flags = ", ".join("--" + d.replace("_", "-") for d in _SOURCE if d in given)
             raise UsageError(f"{flags}: give the reference too (--trajectory, --x or "
                              f"--waypoints)")
-        kw["reference"] = cli_reference if cli_reference is not None else _reference(args)
-    if design and want("law", "param"):
-        kept = None if base is None or "law" in given else base.law  # the file's law
-        params = {} if kept is None else kept.as_dict()
-        params.update(_params(args.param))
-        kw["law"] = make_law(args.law if kept is None else kept.name, **params)
-    for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
-                                   ("vehicle", VehicleParams, "vehicle parameter", "vehicle"),
-                                   ("robust", RobustTuning, "robust setting", "robust"),
-                                   ("baseline", BaselineTuning, "baseline setting",
-                                    "baseline"),
-                                   ("estimator", EstimatorTuning, "estimator setting",
-                                    "estimator")):
-        if want(dest) and (design or dest not in ("gain", "baseline")):
-            kw[field] = _named(cls, getattr(args, dest), what,
-                               base=None if base is None else getattr(base, field))
-    for dest, field in (("rate", "rate_hz"), ("duration", "duration"),
-                        ("controller", "controller"), ("x0", "x0"), ("seed", "seed")):
+        over["reference"] = cli_reference if cli_reference is not None else _reference(args)
+    if design:
+        over |= _option_overrides(args, fresh)
+    for dest, field in (("vehicle", "vehicle"), ("estimator", "estimator")):
+        for name, value in _params(getattr(args, dest)).items():
+            over[f"{field}.{name}"] = value
+    for dest, field in (("rate", "rate_hz"), ("duration", "duration"), ("x0", "x0"),
+                        ("seed", "seed")):
         if want(dest):
-            kw[field] = getattr(args, dest)
-    if want("feedforward"):
-        kw["feedforward"] = args.feedforward
+            over[field] = getattr(args, dest)
     if want("disturbance"):
-        kw["disturbance"] = parse_disturbance(args.disturbance)
+        over["disturbance"] = parse_disturbance(args.disturbance)
     if want("noise"):
-        kw["noise"] = parse_noise(args.noise) if args.noise is not None else Noise()
+        over["noise"] = parse_noise(args.noise) if args.noise is not None else Noise()
     if want("sensors"):
-        kw["sensors"] = parse_sensors(args.sensors)
-        if kw["sensors"].exact and "estimator" not in given:
-            kw["estimator"] = EstimatorTuning()  # a rerun with exact sensors drops the tuning
-    # (without a base, kw has the sensors)
-    if "estimator" in given and (kw["sensors"] if "sensors" in kw or base is None
-                                 else base.sensors).exact:
+        over["sensors"] = parse_sensors(args.sensors)
+    base = None if fresh else load_config(args.config, reference=cli_reference)
+    sensors = over["sensors"] if "sensors" in over else (
+        base.sensors if base is not None else None)
+    if "estimator" in given and (sensors is None or sensors.exact):
         raise UsageError("--estimator: the sensors are exact (the controller sees the true "
                          "state), so no estimator runs; choose sensors with --sensors")
     if montecarlo:
         if want("runs"):
             if args.runs is None:
                 raise UsageError("--runs is required (or a --config that sets runs)")
-            kw["runs"] = args.runs
+            over["runs"] = args.runs
         if want("x0_spread"):
-            kw["x0_spread"] = args.x0_spread
-        if want("uncertainty", "distribution"):
-            rel = args.uncertainty if base is None or "uncertainty" in given \
-                else base.uncertainty.rel
-            kw["uncertainty"] = Uncertainty(rel,
-                                            args.distribution if base is None or "distribution"
-                                            in given else base.uncertainty.distribution)
+            over["x0_spread"] = args.x0_spread
+        if fresh:
+            over["uncertainty"] = Uncertainty(args.uncertainty, args.distribution)
+        else:
+            if "uncertainty" in given:
+                over["uncertainty"] = args.uncertainty  # every parameter, as the flag says
+            if "distribution" in given:
+                over["uncertainty.distribution"] = args.distribution
     elif base is not None and base.runs != 1:
         raise UsageError(f"{args.config}: a Monte Carlo configuration (runs = {base.runs}); "
                          f"run it with agvsmc montecarlo")
@@ -581,30 +601,63 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
                          f"vehicle and uncertainty; remove plant")
     if not montecarlo and base is not None and any(base.x0_spread):
         raise UsageError(f"{args.config}: x0_spread: only a Monte Carlo spreads the start")
-    if base is not None and "controller" in given:
-        # another controller than the file's: the design options it does not take (and a
-        # law the file's controller fixes) go back to their defaults unless given here
-        for name, value in options_for(base, kw["controller"]).items():
-            kw.setdefault(name, value)
-    return RunConfig(**kw) if base is None else replace(base, **kw)
+    return RunConfig.from_sources(base, over)
+
+
+def _option_overrides(args, fresh: bool) -> dict[str, Any]:
+    """The controller and its options as the command line gives them, as dotted keys
+    (``controller.name``, ``controller.options.gains.kx`` ...)."""
+    over: dict[str, Any] = {}
+    if fresh or "controller" in args.given:
+        over["controller.name"] = args.controller
+    for f, _ in _option_fields():
+        kind, cli = f.metadata["kind"], f.metadata.get("cli")
+        key = f"controller.options.{f.name}"
+        if kind == "record" and cli:
+            for name, value in _params(getattr(args, f"opt_{f.name}")).items():
+                over[f"{key}.{name}"] = value
+        elif kind == "flag" and getattr(args, f"opt_{f.name}") is not None:
+            over[key] = getattr(args, f"opt_{f.name}")
+        elif kind == "object" and cli:
+            name = getattr(args, f"opt_{f.name}")
+            params = _params(getattr(args, f"opt_{f.name}_params"))
+            if name is not None:
+                over[key] = {"name": name, "params": params}
+            for pname, value in ({} if name is not None else params).items():
+                over[f"{key}.params.{pname}"] = value
+    for name, value in _params(args.option).items():
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            value = value.lower() == "true"  # a flag
+        over[f"controller.options.{name}"] = value
+    return over
 
 
 def _design_options(args, config) -> dict:
-    """The design options given on the command line (``--law``/``-p``, ``--gain``,
-    ``--baseline``), for the controllers of a comparison that take them."""
-    from .control import BaselineTuning, Gains
+    """The controllers' options given on the command line (``--law``/``-p``, ``--gain``,
+    ``--baseline``, ``-o`` ...), each option whole (over ``config``'s where its controller
+    has it), for the controllers of a comparison that take them."""
+    from .control import ControllerChoice, controller_spec
+    from .sim.config import apply_setting
 
+    over = {k: v for k, v in _option_overrides(args, False).items()
+            if k.startswith("controller.options.")}
     out: dict = {}
-    if {"law", "param"} & args.given:
-        fresh = args.config is None or "law" in args.given
-        params = {} if fresh else config.law.as_dict()
-        params.update(_params(args.param))
-        out["law"] = make_law(args.law if fresh else config.law.name, **params)
-    for dest, cls, what, field in (("gain", Gains, "gain", "gains"),
-                                   ("baseline", BaselineTuning, "baseline setting",
-                                    "baseline")):
-        if dest in args.given:
-            out[field] = _named(cls, getattr(args, dest), what, base=getattr(config, field))
+    for f, owners in _option_fields():
+        mine = {k: v for k, v in over.items()
+                if k == f"controller.options.{f.name}"
+                or k.startswith(f"controller.options.{f.name}.")}
+        if not mine:
+            continue
+        owner = config.controller.name if config.controller.name in owners else owners[0]
+        options = (config.options.as_dict() if owner == config.controller.name else
+                   controller_spec(owner).options_type().as_dict())
+        data: dict = {"controller": {"name": owner, "options": {f.name: options[f.name]}}}
+        for key, value in mine.items():
+            apply_setting(data, key, value)
+        out[f.name] = getattr(ControllerChoice.of(data["controller"]).options, f.name)
+    unknown = sorted({k.split(".")[2] for k in over} - {f.name for f, _ in _option_fields()})
+    if unknown:
+        raise UsageError(f"-o {unknown[0]}: no controller has this option")
     return out
 
 
@@ -760,9 +813,9 @@ def _cmd_compare(args) -> int:
     design = _design_options(args, config)  # for the controllers that take them
     for name in controllers:
         controller_spec(name)  # an unknown name before anything runs
-    config = compare_case(  # the study's defaults where neither the flags nor a file speak
+    config, design = compare_case(  # the study's defaults where no flag nor file speaks
         config, controllers, load=args.config is None and "disturbance" not in args.given,
-        size_gains=args.config is None and "robust" not in args.given)
+        size_gains=args.config is None and "robust" not in args.given, design=design)
     for name in controllers:
         if not batch_engine_ready(name):
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",

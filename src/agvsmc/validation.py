@@ -33,9 +33,9 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = ["Interval", "POSITIVE", "NON_NEGATIVE", "GREATER_THAN_ONE", "OPEN_UNIT",
-           "param", "integer", "choice", "flag", "record", "vector", "check_real",
+           "param", "integer", "choice", "flag", "record", "converted", "vector", "check_real",
            "check_int", "check_flag", "check_instance", "parse_number", "Validated", "echo",
-           "ECHO_LIMIT", "PATH_ECHO_LIMIT"]
+           "ECHO_LIMIT", "PATH_ECHO_LIMIT", "MIN_RATE_HZ", "MAX_RATE_HZ", "RATE_HZ"]
 
 
 @dataclass(frozen=True)
@@ -182,7 +182,7 @@ def flag(default: bool, doc: str) -> Any:
     return dataclasses.field(default=default, metadata={"kind": "flag", "doc": doc})
 
 
-def record(cls: type, doc: str, *, optional: bool = False) -> Any:
+def record(cls: type, doc: str, *, optional: bool = False, cli: str | None = None) -> Any:
     """A dataclass field holding a nested parameter object.
 
     Parameters
@@ -193,6 +193,9 @@ def record(cls: type, doc: str, *, optional: bool = False) -> Any:
         One line for help texts.
     optional : bool
         Whether ``None`` is allowed (and the default).
+    cli : str, optional
+        The command-line flag that sets its fields, ``--CLI NAME=VALUE`` (a controller's
+        options; default ``--option FIELD.NAME=VALUE`` only).
 
     Returns
     -------
@@ -201,7 +204,36 @@ def record(cls: type, doc: str, *, optional: bool = False) -> Any:
     factory = (lambda: None) if optional else cls
     return dataclasses.field(default_factory=factory,
                              metadata={"kind": "record", "cls": cls, "optional": optional,
-                                       "doc": doc})
+                                       "doc": doc, "cli": cli})
+
+
+def converted(factory: Any, cls: type, doc: str, *, to_dict: Any, from_dict: Any,
+              cli: Mapping[str, Any] | None = None) -> Any:
+    """A dataclass field holding an object of ``cls`` that is not itself a record (e.g. a
+    reaching law), written by ``to_dict`` and read by ``from_dict``.
+
+    Parameters
+    ----------
+    factory : callable
+        Makes the default.
+    cls : type
+        The class (or base class) of the value.
+    doc : str
+        One line for help texts.
+    to_dict, from_dict : callable
+        ``to_dict(value)`` gives its JSON-ready form, ``from_dict(data)`` reads it back
+        (raising :class:`ParameterError` for bad data).
+    cli : mapping, optional
+        How the command line sets it (read by the command line).
+
+    Returns
+    -------
+    dataclasses.Field
+    """
+    return dataclasses.field(default_factory=factory,
+                             metadata={"kind": "object", "cls": cls, "doc": doc,
+                                       "to_dict": to_dict, "from_dict": from_dict,
+                                       "cli": dict(cli or {})})
 
 
 def vector(default: Sequence[float], names: Sequence[str], doc: str,
@@ -489,6 +521,11 @@ class Validated:
         return tuple(f.name for f in _declared(cls) if f.metadata["kind"] == "real")
 
     @classmethod
+    def declared_fields(cls) -> tuple[dataclasses.Field, ...]:
+        """The declared fields (with their metadata: kind, doc, ...), in order."""
+        return _declared(cls)
+
+    @classmethod
     def field_names(cls) -> tuple[str, ...]:
         """Names of every declared field, in declaration order."""
         return tuple(f.name for f in _declared(cls))
@@ -528,6 +565,8 @@ class Validated:
                 value = None if value is None else value.as_dict()
             elif kind == "vector":
                 value = list(value)
+            elif kind == "object":
+                value = f.metadata["to_dict"](value)
             elif kind == "real" and value == math.inf:
                 value = "inf"  # JSON has no infinity (where a constraint admits it)
             out[f.name] = value
@@ -562,6 +601,8 @@ class Validated:
             f = fields[key]
             if f.metadata["kind"] == "record" and isinstance(value, Mapping):
                 value = f.metadata["cls"].from_dict(value)
+            elif f.metadata["kind"] == "object" and not isinstance(value, f.metadata["cls"]):
+                value = f.metadata["from_dict"](value)
             elif f.metadata["kind"] == "real" and _admits_inf(f.metadata["constraint"]) \
                     and isinstance(value, str) and value.strip().lower() in ("inf", "infinity"):
                 value = math.inf  # as :meth:`as_dict` writes it
@@ -588,6 +629,10 @@ def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
     if kind == "record":
         if value is None and f.metadata["optional"]:
             return None
+        return check_instance(value, f.metadata["cls"], f.name, owner=owner)
+    if kind == "object":  # anything else is read as its table (or name) form
+        if not isinstance(value, f.metadata["cls"]):
+            value = f.metadata["from_dict"](value)
         return check_instance(value, f.metadata["cls"], f.name, owner=owner)
     if kind == "vector":
         names = f.metadata["names"]

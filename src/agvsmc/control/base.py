@@ -3,6 +3,12 @@
 A controller is one module: a class derived from :class:`Controller` plus a call of
 :func:`register_controller`. The class supplies
 
+* ``Options``: the controller's own options, a validated record (a frozen dataclass of
+  :class:`~agvsmc.validation.Validated`; default :class:`NoOptions`) whose fields are
+  keyword arguments of the constructor. Configuration files (``[controller.options]``),
+  ``summary.json``, study-file keys (``controller.options.gains.c0``), the command line
+  (``--option``, and a record field's own flag such as ``--gain``) and the help are all
+  generated from it;
 * ``__init__(reference, *, vehicle, rate_hz, **options)``: the **design** from parameters
   (nominal vehicle, sample rate and the controller's own options), validated, stored as a
   named record (a ``NamedTuple`` of numbers, nested records and tuples) in :attr:`design`;
@@ -16,6 +22,11 @@ A controller is one module: a class derived from :class:`Controller` plus a call
   only :mod:`math`, named records, module constants and other compiled twins
   (:func:`agvsmc._jit.twin`), so that it compiles unchanged for the batch engine.
 
+A registration (:func:`register_controller`) names a class with fixed constructor
+arguments (a design variant), a label for reports, and whether ``compare`` runs it by
+default; a run's choice of controller is a :class:`ControllerChoice`: a registered name and
+an ``Options`` record.
+
 The base class provides the rest of the contract: :meth:`reset`, :meth:`step` and
 :meth:`step_detail` (input checks, the reference at ``t``, the call of ``kernel_step``),
 and the closed loop (:mod:`agvsmc.sim.loop`) runs any registered controller in
@@ -26,6 +37,7 @@ contract and a worked example.
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -35,12 +47,14 @@ from ..errors import NumericalError, ParameterError
 from ..paths.base import NO_HEADING
 from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
-from ..validation import MAX_RATE_HZ, MIN_RATE_HZ, RATE_HZ, check_instance, check_real
+from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, RATE_HZ, Validated, check_instance,
+                          check_real, echo)
 from ..validation import echo as _short
 
 __all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS", "CONTROLLER_ALIASES",
            "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
-           "MAX_RATE_HZ", "check_state", "NO_REFERENCE", "NO_HEADING"]
+           "MAX_RATE_HZ", "check_state", "NO_REFERENCE", "NO_HEADING", "NoOptions",
+           "ControllerChoice"]
 
 _RATE = RATE_HZ
 
@@ -121,6 +135,13 @@ def _show(state: Sequence[float]) -> str:
     return ", ".join(f"{n}={x:.6g}" for n, x in zip(STATE_NAMES, state))
 
 
+@dataclass(frozen=True, kw_only=True)
+class NoOptions(Validated):
+    """The options of a controller that has none of its own."""
+
+    label = "controller.options"
+
+
 class Controller(abc.ABC):
     """Base class of the controllers (the contract is in the module documentation).
 
@@ -138,9 +159,9 @@ class Controller(abc.ABC):
     kernel_step: ClassVar[Callable]
     #: Whether the controller accepts a :class:`~agvsmc.paths.Setpoint`.
     supports_setpoint: ClassVar[bool] = False
-    #: The options of a :class:`~agvsmc.sim.RunConfig` (besides ``vehicle`` and ``rate_hz``)
-    #: that the constructor takes.
-    config_options: ClassVar[tuple[str, ...]] = ()
+    #: The controller's own options: a validated record whose fields are keyword
+    #: arguments of the constructor (and attributes of the instance).
+    Options: ClassVar[type[Validated]] = NoOptions
 
     def __init__(self, reference, *, vehicle: VehicleParams | None = None,
                  rate_hz: float = 1000.0):
@@ -166,6 +187,12 @@ class Controller(abc.ABC):
     @abc.abstractmethod
     def initial_memory(self) -> NamedTuple:
         """The controller's memory at the start of a run."""
+
+    @property
+    def options(self) -> Validated:
+        """The controller's own options as its :attr:`Options` record."""
+        cls = type(self).Options
+        return cls(**{name: getattr(self, name) for name in cls.field_names()})
 
     @property
     def memory(self) -> NamedTuple:
@@ -250,12 +277,27 @@ class Controller(abc.ABC):
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """A registered controller: its class, fixed options and a one-line description."""
+    """A registered controller: its class, fixed constructor arguments, a one-line
+    description, its label in reports and whether ``compare`` runs it by default."""
 
     name: str
     cls: type[Controller]
     options: Mapping[str, Any]
     description: str
+    label: str = ""
+    compared: bool = True
+
+    @property
+    def options_type(self) -> type[Validated]:
+        """The record of the options a run may set (the class's :attr:`Controller.Options`)."""
+        return self.cls.Options
+
+    @property
+    def fixed(self) -> dict[str, Any]:
+        """The fields of :attr:`options_type` that the registration fixes (``smc-sign``'s
+        constant law)."""
+        fields = self.options_type.field_names()
+        return {k: v for k, v in self.options.items() if k in fields}
 
     def build(self, reference, **kwargs) -> Controller:
         """An instance for ``reference``.
@@ -280,7 +322,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {}
 CONTROLLER_ALIASES: dict[str, str] = {"smc": "discrete"}
 
 
-def register_controller(name: str, cls: type, *, description: str, **options: Any) -> None:
+def register_controller(name: str, cls: type, *, description: str, label: str | None = None,
+                        compared: bool = True, **options: Any) -> None:
     """Register ``cls`` (a :class:`Controller`) under ``name``, built with ``options``.
 
     Parameters
@@ -291,6 +334,10 @@ def register_controller(name: str, cls: type, *, description: str, **options: An
         The controller class.
     description : str
         One line for help texts.
+    label : str, optional
+        How reports name it (default: ``name``).
+    compared : bool
+        Whether ``compare`` runs it by default (default true).
     **options
         Keyword arguments always passed to ``cls`` for this name (e.g. a design variant).
     """
@@ -298,7 +345,178 @@ def register_controller(name: str, cls: type, *, description: str, **options: An
         raise RuntimeError(f"controller {name!r} registered twice")
     if not (isinstance(cls, type) and issubclass(cls, Controller)):
         raise TypeError(f"{cls!r} is not a Controller")
-    CONTROLLERS[name] = ControllerSpec(name, cls, dict(options), description)
+    record = getattr(cls, "Options", None)
+    if not (isinstance(record, type) and issubclass(record, Validated)):
+        raise TypeError(f"{cls.__name__}.Options must be a Validated record")
+    CONTROLLERS[name] = ControllerSpec(name, cls, dict(options), description,
+                                       label or name, bool(compared))
+
+
+@dataclass(frozen=True)
+class ControllerChoice:
+    """A run's controller: a registered ``name`` and its ``options`` record (the class's
+    :attr:`Controller.Options`; a table of them, or None for the defaults, is read into
+    it). Options the registration fixes (``smc-sign``'s constant law) take the fixed value;
+    another value is refused.
+
+    Build one with :meth:`of` from a name, a ``{"name", "options"}`` table, a choice or a
+    controller instance.
+    """
+
+    name: str
+    options: Any = None
+
+    def __post_init__(self) -> None:
+        spec = controller_spec(self.name)
+        object.__setattr__(self, "name", spec.name)  # an alias: the registered name
+        record = spec.options_type
+        options = self.options
+        if options is None:
+            options = record()
+        elif isinstance(options, Mapping):
+            options = record.from_dict(options)
+        elif not isinstance(options, record):
+            raise ParameterError(f"controller.options: the controller {spec.name} takes "
+                                 f"{record.__name__} options, got {echo(options)}")
+        fixed = spec.fixed
+        if fixed:
+            default = record()
+            for key, value in fixed.items():
+                given = getattr(options, key)
+                if given not in (value, getattr(default, key)):
+                    free = {k: v for k, v in spec.options.items() if k not in fixed}
+                    twin = next((s.name for s in CONTROLLERS.values() if s.cls is spec.cls
+                                 and dict(s.options) == free), None)
+                    hint = f" (e.g. {twin})" if twin else ""
+                    raise ParameterError(
+                        f"{key}: the controller {spec.name} uses {_describe(value)}; for "
+                        f"another {key} choose another controller{hint}")
+            options = dataclasses.replace(options, **fixed)
+        object.__setattr__(self, "options", options)
+
+    @property
+    def spec(self) -> ControllerSpec:
+        """The registration."""
+        return CONTROLLERS[self.name]
+
+    @classmethod
+    def of(cls, value: Any) -> "ControllerChoice":
+        """A choice from a registered name, a ``{"name": ..., "options": {...}}`` table, a
+        choice, or a controller instance built by a registration (its class and fixed
+        arguments name it; its options are the instance's).
+
+        Parameters
+        ----------
+        value : str, mapping, ControllerChoice or Controller
+            What names the controller.
+
+        Returns
+        -------
+        ControllerChoice
+
+        Raises
+        ------
+        ParameterError
+            An unknown name, a bad table, or an instance no registration builds.
+        """
+        if isinstance(value, ControllerChoice):
+            return value
+        if isinstance(value, Controller):
+            return cls(_registered_name(value), value.options)
+        if isinstance(value, Mapping):
+            extra = sorted(str(k) for k in set(value) - {"name", "options"})
+            if extra:
+                raise ParameterError(f"configuration: controller: unknown key {extra[0]!r}; "
+                                     f"choose from name, options")
+            if "name" not in value:
+                raise ParameterError("configuration: controller: name is missing")
+            return cls(value["name"], value.get("options"))
+        return cls(value)
+
+    def as_dict(self) -> dict[str, Any]:
+        """``{"name": ..., "options": {...}}`` (JSON-ready)."""
+        return {"name": self.name, "options": self.options.as_dict()}
+
+    def for_controller(self, name: str, **given: Any) -> "ControllerChoice":
+        """The choice of another controller ``name`` carrying this one's options that it
+        shares (same field, same kind of value; not a value this registration fixes), the
+        others at their defaults; ``given`` options win. What ``name``'s registration fixes
+        is its own (``smc-sign``'s law).
+
+        Parameters
+        ----------
+        name : str
+            A registered controller.
+        **given
+            Options of ``name`` that take precedence.
+
+        Returns
+        -------
+        ControllerChoice
+        """
+        other = controller_spec(name)
+        record = other.options_type
+        fixed = self.spec.fixed
+        carried: dict[str, Any] = {}
+        for f in record.declared_fields():
+            if f.name in other.fixed:
+                continue
+            if f.name in given:
+                carried[f.name] = given[f.name]
+            elif f.name in self.options.field_names() and f.name not in fixed:
+                value = getattr(self.options, f.name)
+                kind = f.metadata.get("cls")
+                if kind is None or isinstance(value, kind):
+                    carried[f.name] = value
+        unknown = sorted(set(given) - {f.name for f in record.declared_fields()})
+        if unknown:
+            raise ParameterError(f"{unknown[0]}: the controller {other.name} does not take "
+                                 f"it (its options: {_names(record)})")
+        return ControllerChoice(other.name, record(**carried))
+
+    def build(self, reference, *, vehicle: VehicleParams | None = None,
+              rate_hz: float = 1000.0) -> Controller:
+        """The controller for ``reference``.
+
+        Parameters
+        ----------
+        reference : Reference or Setpoint
+            What to track.
+        vehicle : VehicleParams, optional
+            The nominal vehicle of the design.
+        rate_hz : float
+            Sample rate, Hz.
+
+        Returns
+        -------
+        Controller
+        """
+        kwargs = {name: getattr(self.options, name) for name in self.options.field_names()}
+        return self.spec.build(reference, vehicle=vehicle, rate_hz=rate_hz, **kwargs)
+
+
+def _names(record: type[Validated]) -> str:
+    return ", ".join(record.field_names()) or "none"
+
+
+def _describe(value: Any) -> str:
+    name = getattr(value, "name", None)
+    return f"the {name} law" if isinstance(name, str) else echo(value)
+
+
+def _registered_name(controller: Controller) -> str:
+    """The registration that builds ``controller``: its class, with the fixed arguments
+    the instance has (the first of several)."""
+    for spec in CONTROLLERS.values():
+        if type(controller) is spec.cls and all(
+                getattr(controller, key, _MISSING) == value
+                for key, value in spec.options.items()):
+            return spec.name
+    raise ParameterError(f"controller: no registration builds this {type(controller).__name__} "
+                         f"(register_controller it first)")
+
+
+_MISSING = object()
 
 
 def controller_spec(name: str) -> ControllerSpec:

@@ -33,12 +33,12 @@ from typing import Any, ClassVar, NamedTuple
 from .. import _jit
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams
-from ..validation import Interval, Validated, check_instance, param
+from ..validation import Interval, Validated, check_instance, param, record
 from .base import ControlOutput, Controller
 from .inner_loop import saturate, wheel_voltages
 from .reference import ReferenceMotion, reference_motion
 
-__all__ = ["BaselineTuning", "BaselineController", "CascadeController", "ReferenceMotion",
+__all__ = ["BaselineTuning", "BaselineOptions", "BaselineController", "CascadeController", "ReferenceMotion",
            "DriveDesign", "DriveMemory", "CascadeMemory", "reference_motion",
            "tracking_errors", "drive_feedforward", "drive_step", "cascade_output",
            "drive_design", "pi_gains", "rest_yaw_rate", "MAX_BANDWIDTH_PER_SAMPLE",
@@ -310,6 +310,18 @@ def drive_step(d: DriveDesign, memory: DriveMemory, v_c: float, omega_c: float,
     return u_l, u_r, DriveMemory(i_v, i_a)
 
 
+@dataclass(frozen=True, kw_only=True)
+class BaselineOptions(Validated):
+    """The baselines' own options (``kanayama``, ``pure-pursuit``, ``lqr``):
+    ``[controller.options.baseline]`` of a configuration file, ``--baseline`` on the
+    command line."""
+
+    label = "controller.options"
+
+    baseline: BaselineTuning = record(BaselineTuning, "the gain rule of the baselines "
+                                      "(docs/baselines.md)", cli="baseline")
+
+
 class BaselineController(Controller):
     """Base class of the baselines: the ``baseline`` option (the gain rule) and the design.
 
@@ -327,7 +339,7 @@ class BaselineController(Controller):
         The gain rule (docs/baselines.md).
     """
 
-    config_options = ("baseline",)
+    Options = BaselineOptions
     #: Whether the voltages come from the wheel-speed PI loops (else only their
     #: feedforward is used).
     uses_drive_loops: ClassVar[bool] = True

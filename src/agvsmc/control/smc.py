@@ -31,13 +31,13 @@ from typing import NamedTuple
 
 from .. import _jit
 from ..errors import ParameterError
-from ..laws.base import ReachingLaw, rate_by_code
-from ..laws.classic import ConstantLaw
+from ..laws.base import ReachingLaw, law_as_dict, law_from_dict, rate_by_code
 from ..laws.improved import ImprovedLaw
 from ..plant.discrete import DiscretePlant
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams, linear_model
-from ..validation import POSITIVE, Interval, Validated, check_flag, check_instance, param
+from ..validation import (POSITIVE, Interval, Validated, check_flag, check_instance, converted,
+                          flag, param, record)
 from .base import ControlOutput, Controller, register_controller
 from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_prediction,
                          discrete_attitude_voltage, discrete_reaching_target,
@@ -53,7 +53,7 @@ from .outer_loop import (blend_rates, blend_weight, desired_heading, heading_jer
                          virtual_input)
 
 __all__ = ["Gains", "SMCController", "SMCDesign", "NominalDrive", "ZOHModel", "SMCMemory",
-           "smc_step", "SMC_MODES", "ESTIMATORS", "SWITCHING"]
+           "smc_step", "SMC_MODES", "ESTIMATORS", "SWITCHING", "SMCOptions"]
 
 #: The two designs of :class:`SMCController`.
 SMC_MODES = ("discrete", "continuous")
@@ -86,6 +86,24 @@ class Gains(Validated):
     v_blend: float = param(0.2, Interval(1e-3, 100.0, low_open=False, high_open=False),
                            "path speed below which the outer loop blends from Eq 15-16 "
                            "into the parking law, m/s")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SMCOptions(Validated):
+    """The SMC's own options (every SMC registration: ``discrete``, ``continuous-eso``,
+    ``smc-sign`` ...): ``[controller.options]`` of a configuration file."""
+
+    label = "controller.options"
+
+    law: ReachingLaw = converted(ImprovedLaw, ReachingLaw,
+                                 "reaching law of both surfaces (name and params)",
+                                 to_dict=law_as_dict, from_dict=law_from_dict,
+                                 cli={"flag": "--law", "params": ("-p", "--param")})
+    gains: Gains = record(Gains, "surface and outer-loop gains", cli="gain")
+    robust: RobustTuning = record(RobustTuning, "tuning of the robust designs",
+                                  cli="robust")
+    feedforward: bool = flag(True, "exact derivatives of v_d and theta_d (false: taken as "
+                                   "0, the naive reading)")
 
 
 class NominalDrive(NamedTuple):
@@ -398,7 +416,7 @@ class SMCController(Controller):
 
     kernel_step = staticmethod(smc_step)
     supports_setpoint = True
-    config_options = ("law", "gains", "feedforward", "robust")
+    Options = SMCOptions
 
     def __init__(self, reference, *, law: ReachingLaw | None = None,
                  vehicle: VehicleParams | None = None, gains: Gains | None = None,
@@ -486,29 +504,24 @@ def _unknown_mode(mode) -> ParameterError:
 
 
 register_controller("discrete", SMCController, mode="discrete", estimator="delay",
+                    label="robust discrete",
                     description="SMC, discrete-time design for the exact zero-order-hold "
                                 "model with disturbance estimation (default)")
 register_controller("discrete-nominal", SMCController, mode="discrete", estimator="none",
+                    label="plain discrete",
                     description="SMC, discrete-time design for the exact zero-order-hold "
                                 "model of the nominal vehicle, no estimation")
-register_controller("continuous", SMCController, mode="continuous",
+register_controller("continuous", SMCController, mode="continuous", label="paper law",
                     description="SMC, the paper's continuous-time Eq 49-50 evaluated once "
                                 "per sample")
 register_controller("continuous-switching", SMCController, mode="continuous",
-                    switching="sign", description="the paper's law plus a switching gain "
-                                                  "sized from the uncertainty bound")
+                    switching="sign", label="paper law + switching",
+                    description="the paper's law plus a switching gain sized from the "
+                                "uncertainty bound")
 register_controller("continuous-boundary", SMCController, mode="continuous",
-                    switching="boundary", description="the paper's law plus a switching "
-                                                      "gain with a boundary layer")
+                    switching="boundary", label="paper law + boundary layer",
+                    description="the paper's law plus a switching gain with a boundary layer")
 register_controller("continuous-eso", SMCController, mode="continuous", estimator="eso",
+                    label="paper law + ESO",
                     description="the paper's law plus an extended state observer of the "
                                 "lumped disturbance, compensated")
-
-# the conventional first-order SMC (baselines, docs/baselines.md): the same surfaces, the
-# constant reaching law plus the switching gain sized from the uncertainty bound
-register_controller("smc-sign", SMCController, mode="continuous", switching="sign",
-                    law=ConstantLaw(), description="conventional first-order SMC: ds/dt = "
-                                                   "-(k + K) sgn(s) (baseline)")
-register_controller("smc-boundary", SMCController, mode="continuous", switching="boundary",
-                    law=ConstantLaw(), description="conventional first-order SMC with a "
-                                                   "boundary layer (baseline)")

@@ -35,7 +35,7 @@ from ..validation import Validated, check_real
 from . import timing
 
 __all__ = ["ReachingLaw", "ReachingTrajectory", "register_law", "LAWS", "LAW_CODES",
-           "make_law", "rate_by_code", "MAX_LAW_PARAMS"]
+           "make_law", "rate_by_code", "MAX_LAW_PARAMS", "law_as_dict", "law_from_dict"]
 
 #: Most parameters a law may have (``kernel_params`` is padded to this length).
 MAX_LAW_PARAMS = 6
@@ -529,3 +529,49 @@ def make_law(name: str, **params: float) -> ReachingLaw:
             raise ParameterError(
                 f"{key}: unknown parameter {p!r}; its parameters are {', '.join(known)}")
     return cls(**params)
+
+
+def law_as_dict(law: ReachingLaw) -> dict:
+    """``{"name": ..., "params": {...}}``: a law as configuration files write it.
+
+    Parameters
+    ----------
+    law : ReachingLaw
+
+    Returns
+    -------
+    dict
+    """
+    return {"name": law.name, "params": law.as_dict()}
+
+
+def law_from_dict(data: Any) -> ReachingLaw:
+    """The law of a ``{"name": ..., "params": {...}}`` table (:func:`law_as_dict`; the name
+    defaults to ``improved``, each parameter to its default).
+
+    Parameters
+    ----------
+    data : mapping
+
+    Returns
+    -------
+    ReachingLaw
+
+    Raises
+    ------
+    ParameterError
+        A table that is not one, an unknown key, law or parameter, or an invalid value.
+    """
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"configuration: law must be a table, got {data!r}")
+    extra = sorted(str(k) for k in set(data) - {"name", "params"})
+    if extra:
+        raise ParameterError(f"configuration: law: unknown key {extra[0]!r}; choose from "
+                             f"name, params")
+    params = data.get("params", {})
+    if not isinstance(params, Mapping):
+        raise ParameterError(f"configuration: law: params must be a table, got {params!r}")
+    name = data.get("name", "improved")
+    if not isinstance(name, str):
+        raise ParameterError(f"configuration: law: name must be a string, got {name!r}")
+    return make_law(name, **params)

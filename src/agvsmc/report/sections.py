@@ -356,11 +356,12 @@ def sampling_section(res: StudyResult) -> Section:
     return Section(text, {"sampling.png": fig})
 
 
-#: How the designs read in the report.
-DESIGN_LABELS = {"discrete-nominal": "plain discrete", "discrete": "robust discrete",
-                 "continuous": "paper law", "continuous-switching": "paper law + switching",
-                 "continuous-boundary": "paper law + boundary layer",
-                 "continuous-eso": "paper law + ESO"}
+def design_labels() -> dict[str, str]:
+    """How the controllers read in the report: each registration's ``label``
+    (``register_controller(..., label=...)``; its name by default)."""
+    from ..control import CONTROLLERS
+
+    return {name: spec.label for name, spec in CONTROLLERS.items()}
 #: Targets of the robust discrete design (1,000 vehicles, +-20 %, 0.1 N m): median and
 #: 95th percentile of the late error at 1 kHz, the largest late error, the median at
 #: 100 Hz, m.
@@ -380,7 +381,7 @@ def robustness_section(res: StudyResult) -> Section:
     m = res.metrics
     runs, uncertainty, load, seed = m["runs"], m["uncertainty"], m["load_torque"], m["seed"]
     designs, nominal = m["designs"], m["nominal"]
-    label = DESIGN_LABELS
+    label = design_labels()
     fig = plot_robustness({label[k]: v for k, v in res.data["late_by"].items()},
                           title=f"Sine, 1 kHz, {runs} vehicles, +-{100 * uncertainty:g} % "
                                 f"parameters, {load:g} N m load",

@@ -10,28 +10,27 @@ limits and checks exist once. :meth:`RunConfig.as_dict` is the schema of the
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
-from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+import os
+from dataclasses import dataclass
+from typing import Any, Mapping
 
-from ..control.base import controller_spec
-from ..control.robust import RobustTuning
-from ..control.baseline import BaselineTuning
-from ..control.smc import Gains
+from ..control.base import CONTROLLERS, ControllerChoice, controller_spec
 from ..errors import ParameterError
-from ..laws.base import ReachingLaw, make_law
-from ..laws.improved import ImprovedLaw
+from ..laws.base import ReachingLaw
 from ..paths.base import check_reference, describe_reference, is_setpoint, path_end_time
 from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
 from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, POSITIVE, Interval, Validated, check_real,
-                          choice, flag, integer, param, parse_number, record, vector)
+                          choice, converted, integer, param, parse_number, record, vector)
 from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
            "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
-           "LOAD_KINDS", "CONTROLLER_OPTIONS", "options_for", "DEFAULT_DURATION",
+           "LOAD_KINDS", "DEFAULT_DURATION", "OLD_OPTION_KEYS", "apply_setting",
            "ROUTE_HOLD", "sample_count", "size_error", "CONFIRM_VEHICLE_STEPS",
            "STEPS_PER_SECOND"]
 
@@ -304,45 +303,6 @@ def parse_noise(text: str) -> Noise:
     return Noise(**values)
 
 
-#: The options of a controller's design in a RunConfig and their defaults: one that the
-#: controller does not take (``config_options``) must be left at its default.
-CONTROLLER_OPTIONS: dict[str, Callable[[], Any]] = {
-    "law": ImprovedLaw, "gains": Gains, "baseline": BaselineTuning, "robust": RobustTuning,
-    "feedforward": lambda: True}
-
-
-def options_for(config: "RunConfig", controller: str, **given: Any) -> dict:
-    """The design options (:data:`CONTROLLER_OPTIONS`) of ``config`` for another
-    ``controller``: those it takes from ``given`` or ``config``, the others at their
-    defaults; a law that ``config``'s own controller fixes is not passed on.
-
-    Parameters
-    ----------
-    config : RunConfig
-        The configuration the options come from.
-    controller : str
-        A registered controller.
-    **given
-        Options that take precedence over ``config``'s.
-
-    Returns
-    -------
-    dict
-        Keyword arguments for :func:`dataclasses.replace` of ``config``.
-    """
-    takes = controller_spec(controller).cls.config_options
-    out = {}
-    for name, default in CONTROLLER_OPTIONS.items():
-        value = given[name] if name in given else getattr(config, name)
-        if name == "law" and name not in given and value == controller_spec(
-                config.controller).options.get("law"):
-            value = default()  # smc-sign's constant law is smc-sign's alone
-        out[name] = value if name in takes else default()
-    if "law" in controller_spec(controller).options:
-        out["law"] = ImprovedLaw()  # the registration fixes it (effective_law)
-    return out
-
-
 @dataclass(frozen=True, kw_only=True)
 class RunConfig(Validated):
     """Everything one run needs: a single vehicle (``runs = 1``) or a Monte Carlo.
@@ -356,20 +316,14 @@ class RunConfig(Validated):
     ----------
     reference : Reference or Setpoint
         What to track (:mod:`agvsmc.paths`).
-    controller : str
-        A registered controller (:data:`agvsmc.control.CONTROLLERS`).
-    law : ReachingLaw
-        Reaching law of the sliding surfaces.
+    controller : ControllerChoice
+        A registered controller (:data:`agvsmc.control.CONTROLLERS`) and its own options
+        (:attr:`agvsmc.control.Controller.Options`: the SMC's law, gains, robust tuning and
+        feedforward; the baselines' gain rule): a name, a ``{"name", "options"}`` table or
+        a :class:`~agvsmc.control.ControllerChoice` (the default: ``discrete``, its
+        default options).
     vehicle : VehicleParams
         Nominal parameters of the design.
-    gains : Gains
-        Controller gains.
-    robust : RobustTuning
-        Switching gains, boundary layer, estimate filter, observer bandwidth (used by the
-        robust designs only).
-    baseline : BaselineTuning
-        The gain rule of the baseline controllers (kanayama, pure-pursuit, lqr; used by
-        them only).
     rate_hz : float
         Controller rate, 10 Hz to 100 kHz.
     duration : float or None
@@ -377,8 +331,6 @@ class RunConfig(Validated):
         (the default): a path that comes to rest (a route: its ``end_time``) runs to its
         end and holds :data:`ROUTE_HOLD` s more; any other reference
         :data:`DEFAULT_DURATION` s (:attr:`run_duration`).
-    feedforward : bool
-        Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
     x0 : (X, Y, theta)
         Initial pose, m, m, rad (``theta`` is wrapped).
     plant : VehicleParams or None
@@ -404,17 +356,15 @@ class RunConfig(Validated):
     label = ""
 
     reference: Any = None
-    controller: str = "discrete"
-    law: ReachingLaw = field(default_factory=ImprovedLaw)
+    controller: ControllerChoice = converted(
+        lambda: ControllerChoice("discrete"), ControllerChoice,
+        "the controller: a registered name and its own options",
+        to_dict=ControllerChoice.as_dict, from_dict=ControllerChoice.of)
     vehicle: VehicleParams = record(VehicleParams, "nominal vehicle of the design")
-    gains: Gains = record(Gains, "controller gains")
-    robust: RobustTuning = record(RobustTuning, "tuning of the robust designs")
-    baseline: BaselineTuning = record(BaselineTuning, "tuning of the baseline controllers")
     rate_hz: float = param(1000.0, Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False,
                                             high_open=False), "controller rate, Hz")
     duration: float | None = param(None, POSITIVE, "run length, s (default: a route's end "
                                    "time plus 5 s of holding, otherwise 20 s)", optional=True)
-    feedforward: bool = flag(True, "exact derivatives of v_d and theta_d")
     x0: tuple = vector((0.0, 0.0, 0.0), ("X", "Y", "theta"), "initial pose, m, m, rad")
     plant: VehicleParams | None = record(VehicleParams, "true vehicle of a single run",
                                          optional=True)
@@ -432,22 +382,6 @@ class RunConfig(Validated):
 
     def _check(self) -> None:
         check_reference(self.reference)
-        spec = controller_spec(self.controller)
-        object.__setattr__(self, "controller", spec.name)  # an alias: the registered name
-        if not isinstance(self.law, ReachingLaw):
-            raise ParameterError(f"law must be a ReachingLaw, got {self.law!r}")
-        for name, default in CONTROLLER_OPTIONS.items():
-            if name not in spec.cls.config_options and getattr(self, name) != default():
-                takes = ", ".join(spec.cls.config_options) or "none of them"
-                raise ParameterError(f"{name}: the controller {self.controller} does not use "
-                                     f"it (its options: {takes})")
-        fixed = spec.options.get("law")
-        if fixed is not None and self.law not in (fixed, ImprovedLaw()):
-            raise ParameterError(f"law: the controller {self.controller} uses the "
-                                 f"{fixed.name} law; for another law choose another "
-                                 f"controller (e.g. continuous-switching)")
-        if fixed is not None:  # the law that runs (and that as_dict writes)
-            object.__setattr__(self, "law", fixed)
         for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
             if abs(value) > MAX_POSITION:
                 raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
@@ -513,16 +447,20 @@ class RunConfig(Validated):
         return (self.x0[0], self.x0[1], wrap_angle_scalar(self.x0[2]))
 
     @property
-    def effective_law(self) -> ReachingLaw:
-        """The law the controller runs: :attr:`law`, or the one its registration fixes
-        (``smc-sign``, ``smc-boundary``: the constant law)."""
-        return controller_spec(self.controller).options.get("law", self.law)
+    def options(self) -> Validated:
+        """The controller's own options (``controller.options``)."""
+        return self.controller.options
+
+    @property
+    def law(self) -> ReachingLaw | None:
+        """The reaching law the controller runs (its registration may fix it: ``smc-sign``'s
+        constant law), or None for a controller without one."""
+        return getattr(self.controller.options, "law", None)
 
     def build_controller(self):
         """The controller this configuration designs (nominal vehicle)."""
-        spec = controller_spec(self.controller)
-        options = {name: getattr(self, name) for name in spec.cls.config_options}
-        return spec.build(self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz, **options)
+        return self.controller.build(self.reference, vehicle=self.vehicle,
+                                     rate_hz=self.rate_hz)
 
     def as_dict(self) -> dict:
         """The configuration in the schema of ``summary.json`` (JSON-ready). ``duration`` is
@@ -534,20 +472,11 @@ class RunConfig(Validated):
         ``x0_spread`` for a Monte Carlo or where they are set, ``x0`` as given."""
         out: dict[str, Any] = {
             "reference": describe_reference(self.reference),
-            "controller": self.controller,
-            "law": {"name": self.effective_law.name, "params": self.effective_law.as_dict()},
+            "controller": self.controller.as_dict(),
             "vehicle": self.vehicle.as_dict(),
-            "gains": self.gains.as_dict(),
-            "robust": self.robust.as_dict(),
-        }
-        if "baseline" in controller_spec(self.controller).cls.config_options \
-                or self.baseline != BaselineTuning():
-            out["baseline"] = self.baseline.as_dict()
-        out |= {
             "rate_hz": self.rate_hz,
             "duration": self.samples / self.rate_hz,  # n / rate: a duration of n samples
             **({"duration_default": True} if self.duration is None else {}),
-            "feedforward": self.feedforward,
             "x0": list(self.x0),  # as given: a Monte Carlo draws around it unwrapped
         }
         if self.runs == 1:  # None: the true vehicle is the nominal one
@@ -563,6 +492,65 @@ class RunConfig(Validated):
             out["uncertainty"] = self.uncertainty.as_dict()
             out["x0_spread"] = list(self.x0_spread)
         return out
+
+    @classmethod
+    def from_sources(cls, base: "RunConfig | str | os.PathLike | None" = None,
+                     overrides: Mapping[str, Any] | None = None, *,
+                     reference: Any = None) -> "RunConfig":
+        """A configuration from a file (or a configuration) with overrides by dotted key,
+        as a study file names them (``rate_hz``, ``controller.name``,
+        ``controller.options.gains.c0``, ``vehicle.M``, ``x0.theta``; :func:`apply_setting`);
+        a value may be a table or the object itself (a reference, a ``Noise``...).
+
+        The rules between the overrides and the file: another ``controller.name`` keeps
+        the file's options that controller shares and leaves the others at their
+        defaults; exact ``sensors`` without ``estimator`` overrides drop the file's
+        estimator tuning (none runs). Everything else is :meth:`from_dict`'s.
+
+        Parameters
+        ----------
+        base : RunConfig, path or None
+            The configuration, or a TOML file or ``summary.json`` to read it from
+            (:func:`~agvsmc.sim.load_config`), or None for the defaults.
+        overrides : mapping, optional
+            Dotted key -> value, applied in order.
+        reference : Reference, optional
+            The reference where neither has one.
+
+        Returns
+        -------
+        RunConfig
+
+        Raises
+        ------
+        ParameterError
+            An invalid override or result (:class:`~agvsmc.sim.ConfigFileError`, naming
+            the file and line, for the file itself).
+        """
+        if base is not None and not isinstance(base, RunConfig):
+            from .configfile import load_config
+
+            base = load_config(base, reference=reference)
+        data: dict[str, Any] = {}
+        if base is not None:
+            data = base.as_dict()
+            data["reference"] = base.reference  # as it is (not read again)
+            data.pop("duration_default", None)
+            data["duration"] = base.duration  # None: the default of whichever reference
+        over = dict(overrides or {})
+        name = over.pop("controller.name", None)
+        if name is None and isinstance(over.get("controller"), str):
+            name = over.pop("controller")
+        if name is not None:
+            current = data.get("controller", "discrete")
+            data["controller"] = ControllerChoice.of(current).for_controller(name).as_dict()
+        sensors = over.get("sensors")
+        if getattr(sensors, "exact", False) and not any(
+                k == "estimator" or k.startswith("estimator.") for k in over):
+            data.pop("estimator", None)
+        for key, value in over.items():
+            apply_setting(data, key, value)
+        return cls.from_dict(data, reference=reference)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, reference: Any = None) -> "RunConfig":
@@ -586,8 +574,8 @@ class RunConfig(Validated):
         """
         if not isinstance(data, Mapping):
             raise ParameterError(f"configuration: expected a table, got {data!r}")
-        known = {f for f in cls.field_names()} | {"reference", "controller", "law",
-                                                  "duration_default"}
+        data = migrate(data)
+        known = {f for f in cls.field_names()} | {"reference", "duration_default"}
         kwargs: dict[str, Any] = {}
         for key, value in data.items():
             if key not in known:
@@ -605,24 +593,13 @@ class RunConfig(Validated):
             kwargs["reference"] = reference
         elif isinstance(ref, Mapping):
             kwargs["reference"] = _reference_from_dict(ref)
+        elif ref is not None and not isinstance(ref, (str, int, float, list, tuple)):
+            check_reference(ref)  # a reference object as it is
         elif "reference" in kwargs:
             raise ParameterError(f"configuration: reference must be a table, got {ref!r}")
-        law = kwargs.get("law")
-        if "law" in kwargs:
-            if not isinstance(law, Mapping):
-                raise ParameterError(f"configuration: law must be a table, got {law!r}")
-            _only(law, {"name", "params"}, "law")
-            params = law.get("params", {})
-            if not isinstance(params, Mapping):
-                raise ParameterError(f"configuration: law: params must be a table, got "
-                                     f"{params!r}")
-            name = law.get("name", "improved")
-            if not isinstance(name, str):
-                raise ParameterError(f"configuration: law: name must be a string, got {name!r}")
-            kwargs["law"] = make_law(name, **params)
-        for key, sub in (("vehicle", VehicleParams), ("gains", Gains), ("robust", RobustTuning),
-                         ("baseline", BaselineTuning),
-                         ("plant", VehicleParams),
+        if "controller" in kwargs:
+            kwargs["controller"] = ControllerChoice.of(kwargs["controller"])
+        for key, sub in (("vehicle", VehicleParams), ("plant", VehicleParams),
                          ("noise", Noise), ("disturbance", Disturbance),
                          ("sensors", Sensors), ("estimator", EstimatorTuning)):
             if isinstance(kwargs.get(key), Mapping):
@@ -659,6 +636,151 @@ class RunConfig(Validated):
                 return config
             kwargs["duration"] = given
         return cls(**kwargs)
+
+
+#: The keys of a controller's options that files before 0.2.0 wrote at the top level
+#: (beside ``controller = NAME``); :func:`migrate` moves them into ``controller.options``.
+OLD_OPTION_KEYS = ("law", "gains", "robust", "baseline", "feedforward")
+
+
+def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
+    """A configuration table in today's schema: the controller a table ``{name, options}``,
+    and the options that older files (agvsmc 0.1) wrote at the top level (``law``,
+    ``gains``, ``robust``, ``baseline``, ``feedforward``: :data:`OLD_OPTION_KEYS`) moved
+    into ``controller.options`` (merged key by key over options given there; docs/config.md,
+    "Older files"). An old key the controller does not take is dropped if it holds the
+    default (0.1 wrote every key for every controller), and refused otherwise.
+
+    Parameters
+    ----------
+    data : mapping
+        A configuration table.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ParameterError
+        An old key with a value the controller cannot take, or a malformed table.
+    """
+    old = {k: data[k] for k in OLD_OPTION_KEYS if k in data}
+    out = {k: v for k, v in data.items() if k not in OLD_OPTION_KEYS}
+    if not old:
+        return out
+    table = out.get("controller", "discrete")
+    if isinstance(table, ControllerChoice):
+        table = table.as_dict()
+    if isinstance(table, str):
+        table = {"name": table}
+    if not isinstance(table, Mapping) or not isinstance(table.get("name", "discrete"), str):
+        return out | old  # (refused by name below)
+    name = controller_spec(table.get("name", "discrete")).name
+    options = table.get("options") or {}
+    if not isinstance(options, Mapping):
+        return out
+    options = dict(options)
+    takes = CONTROLLERS[name].options_type.field_names()
+    for key, value in old.items():
+        if key in takes:
+            options[key] = _merge(options.get(key), value)
+        elif not _is_default(key, value):
+            raise ParameterError(f"{key}: the controller {name} does not take it (its "
+                                 f"options: {', '.join(takes) or 'none'})")
+    out["controller"] = {**table, "name": name, "options": options}
+    return out
+
+
+def _merge(into: Any, value: Any) -> Any:
+    """``value`` over ``into``, tables key by key."""
+    if isinstance(into, Mapping) and isinstance(value, Mapping):
+        merged = dict(into)
+        for k, v in value.items():
+            merged[k] = _merge(merged.get(k), v)
+        return merged
+    return value
+
+
+def _is_default(key: str, value: Any) -> bool:
+    """Whether ``value`` of the old option ``key`` is its default, for the controllers
+    that take it (read as their Options record reads it)."""
+    for spec in CONTROLLERS.values():
+        record = spec.options_type
+        if key in record.field_names():
+            try:
+                given = record.from_dict({key: value})
+            except ParameterError:
+                return False
+            return getattr(given, key) == getattr(record(), key)
+    return False
+
+
+def apply_setting(data: dict, key: str, value: Any) -> None:
+    """Set the dotted ``key`` of a configuration dict to ``value`` (in place): the keys of
+    study files (``[sweep.grid]``, ``[tune.space]``) and of :meth:`RunConfig.from_sources`.
+
+    Short forms: ``uncertainty = REL`` (a number) sets every physical parameter's relative
+    error, as ``--uncertainty``; ``reference = NAME`` (a string) is ``{name = NAME}``;
+    ``controller = NAME`` (a string) names the controller and keeps the options there
+    (those it does not take are then refused). A part of a vector is named: ``x0.X``,
+    ``x0.Y``, ``x0.theta``, ``x0_spread.position``, ``x0_spread.heading``. An older key
+    (``gains.kx``) is moved into ``controller.options`` when the table is read
+    (:func:`migrate`).
+
+    Parameters
+    ----------
+    data : dict
+        A configuration dict (changed).
+    key : str
+        A dotted key, e.g. ``controller.options.gains.kx``.
+    value
+        The value.
+
+    Raises
+    ------
+    ParameterError
+        A key through something that is not a table.
+    """
+    if key == "uncertainty" and _is_number(value):
+        table = dict(data.get("uncertainty") or {})
+        table["rel"] = {p: float(value) for p in PHYSICAL}
+        value = table
+    elif key == "reference" and isinstance(value, str):
+        value = {"name": value}
+    elif key == "controller" and isinstance(value, str) and isinstance(
+            data.get("controller"), Mapping):
+        data["controller"] = {**data["controller"], "name": value}
+        return
+    parts = key.split(".")
+    if parts[0] == "controller" and len(parts) > 1 and isinstance(data.get("controller"), str):
+        data["controller"] = {"name": data["controller"]}
+    if len(parts) == 2 and parts[1] in _VECTORS.get(parts[0], ((), ()))[1]:
+        default, names = _VECTORS[parts[0]]
+        vector = list(data.get(parts[0]) or default)
+        if len(vector) == len(names):  # (else the configuration names the wrong length)
+            vector[names.index(parts[1])] = _copy(value)
+        data[parts[0]] = vector
+        return
+    target = data
+    for j, part in enumerate(parts[:-1]):
+        inner = target.get(part)
+        if inner is None:
+            inner = target[part] = {}
+        elif not isinstance(inner, dict):
+            raise ParameterError(f"{'.'.join(parts[:j + 1])} is not a table, so it has "
+                                 f"no key {parts[j + 1]!r}")
+        target = inner
+    target[parts[-1]] = _copy(value)
+
+
+def _copy(value: Any) -> Any:
+    """Tables and lists copied (the caller keeps its own); objects as they are."""
+    return copy.deepcopy(value) if isinstance(value, (dict, list)) else value
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 _ROUTE_LIMITS = ("v_max", "a_max", "j_max", "corner_tolerance", "omega_max", "alpha_max")
@@ -741,3 +863,10 @@ def _reference_from_dict(ref: Mapping):
         return make_trajectory(name)
     raise ParameterError(f"configuration: reference: expected a built-in name, x and y, "
                          f"waypoints, csv, or a setpoint; got {dict(ref)!r}")
+
+
+#: The configuration's vectors (``x0``, ``x0_spread``): their default and the names of
+#: their parts, which a dotted key may name (``x0.theta``).
+_VECTORS: dict[str, tuple[Any, tuple[str, ...]]] = {
+    f.name: (f.default, f.metadata["names"]) for f in dataclasses.fields(RunConfig)
+    if f.metadata.get("kind") == "vector"}

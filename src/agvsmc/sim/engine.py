@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import queue
 import threading
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -187,23 +187,24 @@ def run_single(config: RunConfig) -> SimulationResult:
                             reference=config.reference)
 
 
-def batch_engine_ready(controller: str = "discrete") -> bool:
+def batch_engine_ready(controller: Any = "discrete") -> bool:
     """Whether the compiled batch engine for ``controller`` is in the cache (if not, its
     first use compiles it, about 20 s).
 
     Parameters
     ----------
-    controller : str
+    controller : str or ControllerChoice
         A registered controller.
 
     Returns
     -------
     bool
     """
-    from ..control.base import controller_spec
+    from ..control.base import ControllerChoice
     from .loop import loop_for
 
-    return _jit.is_cached(loop_for(controller_spec(controller).cls, compiled=True).run_chunk)
+    cls = ControllerChoice.of(controller).spec.cls
+    return _jit.is_cached(loop_for(cls, compiled=True).run_chunk)
 
 
 def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,

@@ -44,9 +44,13 @@ def scenario(config: dict) -> str:
     if not config:
         return ""
     ref = config.get("reference", {})
-    law = config.get("law", {})
-    parts = [str(ref.get("name", "reference")), str(config.get("controller", "")),
-             f"{law.get('name', '')} law", f"{config.get('rate_hz', 0):g} Hz"]
+    controller = config.get("controller", {})
+    if not isinstance(controller, dict):  # a name only
+        controller = {"name": controller}
+    law = (controller.get("options") or {}).get("law")
+    parts = [str(ref.get("name", "reference")), str(controller.get("name", "")),
+             f"{law.get('name', '')} law" if isinstance(law, dict) else "",
+             f"{config.get('rate_hz', 0):g} Hz"]
     if config.get("plant") not in (None, config.get("vehicle")):
         parts.append("true plant differs")
     rel = config.get("uncertainty", {}).get("rel", {})

@@ -12,15 +12,12 @@ of threads or the block size.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, NamedTuple, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-from ..control.baseline import BaselineTuning
-from ..control.robust import RobustTuning
-from ..control.smc import Gains
+from ..control.base import Controller, ControllerChoice
 from ..errors import ParameterError
-from ..laws.base import ReachingLaw
 from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, VehicleParams
 from ..validation import _show
 from ..sensing.estimator import EstimatorTuning
@@ -33,13 +30,38 @@ __all__ = ["simulate", "run_montecarlo", "run_batch", "draw_vehicles", "Vehicles
 
 
 #: Arguments whose ``None`` (their default) stands for RunConfig's default record.
-_NONE_IS_DEFAULT = frozenset({"law", "vehicle", "gains", "disturbance", "noise", "uncertainty",
-                              "robust", "sensors", "estimator", "baseline"})
+_NONE_IS_DEFAULT = frozenset({"vehicle", "disturbance", "noise", "uncertainty", "sensors",
+                              "estimator", "rate_hz"})
 
 
-def _config(**given) -> RunConfig:
-    """A :class:`RunConfig` of the arguments given (``None`` for a record: its default)."""
-    return RunConfig(**{key: value for key, value in given.items()
+def _config(*, reference, controller, options: dict, **given) -> RunConfig:
+    """A :class:`RunConfig` of the arguments given (``None`` for a record: its default),
+    the controller's ``options`` (keyword arguments that are fields of its ``Options``
+    record; ``None``: its default) in its choice."""
+    if isinstance(controller, Controller):  # its design is the run's
+        if options:
+            raise ParameterError(f"{next(iter(options))}: give the options to the controller "
+                                 f"instance (it has them already)")
+        if controller.reference is not reference and controller.reference != reference:
+            raise ParameterError("controller: the instance was built for another reference")
+        for key, own in (("vehicle", controller.vehicle), ("rate_hz", controller.rate_hz)):
+            if given.get(key) is not None and given[key] != own:
+                raise ParameterError(f"{key}: the controller instance was designed with "
+                                     f"{key} = {_show(own)}, got {_show(given[key])}")
+            given[key] = own
+    choice = ControllerChoice.of(controller)
+    given_options = {k: v for k, v in options.items() if v is not None}
+    if given_options:
+        record = choice.spec.options_type
+        unknown = [k for k in given_options if k not in record.field_names()]
+        if unknown:
+            raise ParameterError(f"{unknown[0]}: the controller {choice.name} does not take "
+                                 f"it (its options: "
+                                 f"{', '.join(record.field_names()) or 'none'})")
+        choice = ControllerChoice(choice.name,
+                                  dataclasses.replace(choice.options, **given_options))
+    return RunConfig(reference=reference, controller=choice,
+                     **{key: value for key, value in given.items()
                         if value is not None or key not in _NONE_IS_DEFAULT})
 
 
@@ -51,59 +73,53 @@ def _pose(x0, name: str = "x0"):
     return tuple(x0)
 
 
-def simulate(reference, *, law: ReachingLaw | None = None,
-             vehicle: VehicleParams | None = None, gains: Gains | None = None,
-             rate_hz: float = 1000.0, duration: float | None = None,
-             x0: Sequence[float] = (0.0, 0.0, 0.0), feedforward: bool = True,
-             plant: VehicleParams | None = None, controller: str = "discrete",
-             disturbance: Disturbance | None = None, noise: Noise | None = None,
-             seed: int = 0, robust: RobustTuning | None = None,
-             sensors: Sensors | None = None,
+def simulate(reference, *, controller: Any = "discrete",
+             vehicle: VehicleParams | None = None, rate_hz: float | None = None,
+             duration: float | None = None, x0: Sequence[float] = (0.0, 0.0, 0.0),
+             plant: VehicleParams | None = None, disturbance: Disturbance | None = None,
+             noise: Noise | None = None, seed: int = 0, sensors: Sensors | None = None,
              estimator: EstimatorTuning | None = None,
-             baseline: BaselineTuning | None = None) -> SimulationResult:
+             **options: Any) -> SimulationResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
     ----------
     reference : Reference or Setpoint
         A path (:mod:`agvsmc.paths`) or inner-loop setpoints.
-    law : ReachingLaw, optional
-        Default: the improved law with the paper's parameters.
+    controller : str, mapping, ControllerChoice or Controller
+        A registered controller (default ``discrete``; see
+        :data:`agvsmc.control.CONTROLLERS`) by name, a ``{"name", "options"}`` table, a
+        :class:`~agvsmc.control.ControllerChoice`, or a controller instance built for
+        ``reference`` (its vehicle, rate and options are the run's).
     vehicle : VehicleParams, optional
         Nominal parameters the controller is designed with (and, unless ``plant`` is
         given, the plant simulated).
-    gains : Gains, optional
-        Controller gains.
-    rate_hz : float
-        Controller rate, 10 Hz to 100 kHz (default 1 kHz).
+    rate_hz : float, optional
+        Controller rate, 10 Hz to 100 kHz (default 1 kHz, or the instance's).
     duration : float, optional
         Length of the run, s; ``duration * rate_hz`` is rounded to whole samples. Default:
         a route's end time plus 5 s at the goal (``RunConfig.run_duration``), 20 s for a
         path that does not stop.
     x0 : (X, Y, theta)
         Initial pose, m, m, rad; the vehicle starts at rest.
-    feedforward : bool
-        Exact derivatives of ``v_d``, ``theta_d`` (default) or none.
     plant : VehicleParams, optional
         True parameters of the simulated vehicle, if they differ from ``vehicle``.
-    controller : str
-        A registered controller (default ``discrete``; see
-        :data:`agvsmc.control.CONTROLLERS`).
     disturbance : Disturbance, optional
         Load torque on each wheel (default none).
     noise : Noise, optional
         Voltage and measurement noise (default none).
     seed : int
         Seed of the noise and random-load draws.
-    robust : RobustTuning, optional
-        Tuning of the robust designs (switching gains, boundary layer, filters).
     sensors : Sensors, optional
         What the vehicle measures (default: exact, the controller sees the true state);
         otherwise the state estimator gives the controller its state.
     estimator : EstimatorTuning, optional
         Process noises of the state estimator.
-    baseline : BaselineTuning, optional
-        The gain rule of the baseline controllers (docs/baselines.md).
+    **options
+        The controller's own options (fields of its ``Options`` record), over those of
+        ``controller``: for the SMC ``law`` (a ReachingLaw), ``gains`` (Gains),
+        ``robust`` (RobustTuning), ``feedforward`` (bool); for the baselines ``baseline``
+        (BaselineTuning). ``None`` keeps the default.
 
     Returns
     -------
@@ -119,28 +135,25 @@ def simulate(reference, *, law: ReachingLaw | None = None,
     NumericalError
         If the controller cannot be evaluated at the initial state (e.g. overflow).
     """
-    config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
-                     gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
-                     x0=_pose(x0), plant=plant, disturbance=disturbance, noise=noise,
-                     seed=seed, robust=robust, sensors=sensors, estimator=estimator,
-                     baseline=baseline)
+    config = _config(reference=reference, controller=controller, options=options,
+                     vehicle=vehicle, rate_hz=rate_hz, duration=duration, x0=_pose(x0),
+                     plant=plant, disturbance=disturbance, noise=noise, seed=seed,
+                     sensors=sensors, estimator=estimator)
     return run_single(config)
 
 
 def run_montecarlo(reference, *, runs: int, seed: int = 0,
                    uncertainty: Uncertainty | None = None,
                    disturbance: Disturbance | None = None, noise: Noise | None = None,
-                   law: ReachingLaw | None = None, vehicle: VehicleParams | None = None,
-                   gains: Gains | None = None, rate_hz: float = 1000.0,
-                   duration: float | None = None, controller: str = "discrete",
-                   feedforward: bool = True, x0: Sequence[float] = (0.0, 0.0, 0.0),
+                   controller: Any = "discrete", vehicle: VehicleParams | None = None,
+                   rate_hz: float | None = None, duration: float | None = None,
+                   x0: Sequence[float] = (0.0, 0.0, 0.0),
                    x0_spread: Sequence[float] = (0.0, 0.0), record: int = 0,
                    decimate: int = 10, chunk: int = DEFAULT_BLOCK, threads: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   compiled: bool = True, robust: RobustTuning | None = None,
-                   sensors: Sensors | None = None,
+                   compiled: bool = True, sensors: Sensors | None = None,
                    estimator: EstimatorTuning | None = None,
-                   baseline: BaselineTuning | None = None) -> SimulationResult:
+                   **options: Any) -> SimulationResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
 
     Parameters
@@ -157,7 +170,7 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
         Load torque on each wheel (default none).
     noise : Noise, optional
         Voltage and measurement noise (default none).
-    law, vehicle, gains, rate_hz, duration, controller, feedforward
+    controller, vehicle, rate_hz, duration
         The nominal design, as for :func:`simulate`.
     x0 : (X, Y, theta)
         Mean initial pose.
@@ -173,14 +186,12 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
         Called as ``progress(done, total)`` as blocks complete.
     compiled : bool
         Run the numba closed loop (default) or the same code as Python (slow; for checks).
-    robust : RobustTuning, optional
-        Tuning of the robust designs.
     sensors : Sensors, optional
         What each vehicle measures (default: exact).
     estimator : EstimatorTuning, optional
         Process noises of the state estimator.
-    baseline : BaselineTuning, optional
-        The gain rule of the baseline controllers.
+    **options
+        The controller's own options, as for :func:`simulate`.
 
     Returns
     -------
@@ -192,11 +203,11 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
     ParameterError
         Invalid input (named), before anything is allocated or run.
     """
-    config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
-                     gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
-                     x0=_pose(x0), disturbance=disturbance, noise=noise, seed=seed, runs=runs,
-                     uncertainty=uncertainty, x0_spread=_spread(x0_spread), robust=robust,
-                     sensors=sensors, estimator=estimator, baseline=baseline)
+    config = _config(reference=reference, controller=controller, options=options,
+                     vehicle=vehicle, rate_hz=rate_hz, duration=duration, x0=_pose(x0),
+                     disturbance=disturbance, noise=noise, seed=seed, runs=runs,
+                     uncertainty=uncertainty, x0_spread=_spread(x0_spread), sensors=sensors,
+                     estimator=estimator)
     return montecarlo(config, record=record, decimate=decimate, chunk=chunk, threads=threads,
                       progress=progress, compiled=compiled)
 
@@ -309,11 +320,10 @@ def _check_drawn(params: np.ndarray) -> None:
                              f"k_T and k_R")
 
 
-def run_batch(reference, x0, *, law: ReachingLaw | None = None,
-              vehicle: VehicleParams | None = None, gains: Gains | None = None,
-              rate_hz: float = 1000.0, duration: float | None = None, feedforward: bool = True,
-              controller: str = "discrete", record: int = 1,
-              compiled: bool = True) -> SimulationResult:
+def run_batch(reference, x0, *, controller: Any = "discrete",
+              vehicle: VehicleParams | None = None, rate_hz: float | None = None,
+              duration: float | None = None, record: int = 1, compiled: bool = True,
+              **options: Any) -> SimulationResult:
     """Nominal vehicles from the initial poses ``x0``, no load or noise.
 
     Parameters
@@ -322,7 +332,7 @@ def run_batch(reference, x0, *, law: ReachingLaw | None = None,
         A path.
     x0 : array_like, shape (N, 3)
         Initial poses.
-    law, vehicle, gains, rate_hz, duration, feedforward, controller
+    controller, vehicle, rate_hz, duration, **options
         The design, as for :func:`simulate`.
     record : int
         Vehicles whose every sample is recorded (the first ``record``).
@@ -341,9 +351,8 @@ def run_batch(reference, x0, *, law: ReachingLaw | None = None,
     if poses.ndim != 2 or poses.shape[1] != 3 or not np.all(np.isfinite(poses)):
         raise ParameterError(f"x0 must be finite poses of shape (N, 3), got {poses.shape}")
     record = _count(record, "record", 0)
-    config = _config(reference=reference, controller=controller, law=law, vehicle=vehicle,
-                     gains=gains, rate_hz=rate_hz, duration=duration, feedforward=feedforward,
-                     runs=len(poses))
+    config = _config(reference=reference, controller=controller, options=options,
+                     vehicle=vehicle, rate_hz=rate_hz, duration=duration, runs=len(poses))
     params = np.tile(np.asarray(config.vehicle.physical), (len(poses), 1))
     return run_vehicles(config, poses, params, np.zeros(len(poses), dtype=np.int64),
                         record=record, decimate=1, compiled=compiled)

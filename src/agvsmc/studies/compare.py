@@ -18,27 +18,23 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from ..control.base import controller_spec
-from ..control.baseline import BaselineTuning
-from ..control.smc import Gains
+from ..control.base import CONTROLLERS, ControllerChoice, controller_spec
 from ..control.robust import Envelope, RobustTuning, disturbance_bounds
 from ..errors import ParameterError
-from ..laws.improved import ImprovedLaw
 from ..paths.base import is_setpoint, reference_name
 from ..paths.trajectories import make_trajectory
 from ..paths.waypoints import make_route
 from ..plant.vehicle import State
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
-from ..sim.config import (CONTROLLER_OPTIONS, DEFAULT_DURATION, Disturbance, Noise, RunConfig,
-                          Uncertainty, options_for)
+from ..sim.config import DEFAULT_DURATION, Disturbance, Noise, RunConfig, Uncertainty
 from ..sim.engine import run_single
 from ..sim.results import LOST_TRACKING
 from ..sim.simulate import montecarlo
 from ..validation import Interval, check_flag, check_instance
 from .base import Option, StudyResult, register_experiment
 
-__all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
+__all__ = ["COMPARED", "compared_controllers", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
            "compare_controllers", "compare", "REFERENCE_CONTROLLER", "sized_switching_gains",
            "describe_case", "COMPARE_LOAD", "compare_case"]
 
@@ -46,12 +42,19 @@ __all__ = ["COMPARED", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Compa
 #: ``--disturbance`` or ``--config``): a constant 0.1 N m on each wheel.
 COMPARE_LOAD = Disturbance(kind="constant", amplitude=0.1)
 
-#: The controllers of the ``compare`` experiment, every one of the package: the SMC as
-#: built (the default) and its variants (docs/robust.md), the baselines and the
-#: conventional SMC (docs/baselines.md).
-COMPARED = ("discrete", "discrete-nominal", "continuous", "continuous-switching",
-            "continuous-boundary", "continuous-eso", "kanayama", "pure-pursuit", "lqr",
-            "smc-sign", "smc-boundary")
+
+
+def compared_controllers() -> tuple[str, ...]:
+    """The controllers a comparison runs by default: every registered one that does not
+    opt out (``register_controller(..., compared=False)``), in the order registered: the
+    SMC as built (the default) and its variants (docs/robust.md), the baselines and the
+    conventional SMC (docs/baselines.md), then any registered since."""
+    return tuple(name for name, spec in CONTROLLERS.items() if spec.compared)
+
+
+#: The package's own controllers that ``compare`` runs (:func:`compared_controllers` at
+#: import: a controller registered later is compared too).
+COMPARED = compared_controllers()
 #: The SMC the verdict is about (the package's default controller).
 REFERENCE_CONTROLLER = "discrete"
 #: Paths and rates of the ``compare`` experiment.
@@ -155,7 +158,8 @@ def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float
 
 
 def compare_case(config: RunConfig, controllers: Sequence[str], *, load: bool = True,
-                 size_gains: bool = True) -> RunConfig:
+                 size_gains: bool = True,
+                 design: Mapping[str, Any] | None = None) -> tuple[RunConfig, dict]:
     """The case of a comparison as ``agvsmc compare`` runs it: with the load
     :data:`COMPARE_LOAD` (``load``, for a case that sets none of its own), and, when any
     of ``controllers`` has a switching term, the switching gains sized for the case
@@ -170,10 +174,13 @@ def compare_case(config: RunConfig, controllers: Sequence[str], *, load: bool = 
         The registered controllers compared.
     load, size_gains : bool
         Apply the default load; size the switching gains.
+    design : mapping, optional
+        Options for the controllers that take them (:func:`compare_controllers`).
 
     Returns
     -------
-    RunConfig
+    (RunConfig, dict)
+        The case, and the design options with the sized ``robust`` tuning.
 
     Raises
     ------
@@ -181,17 +188,20 @@ def compare_case(config: RunConfig, controllers: Sequence[str], *, load: bool = 
         An unknown controller, or a case the gains cannot be sized for.
     """
     check_instance(config, RunConfig, "config")
+    design = dict(design or {})
     if load:
         config = dataclasses.replace(config, disturbance=COMPARE_LOAD)
     switching = any(controller_spec(name).options.get("switching", "none") != "none"
                     for name in controllers)
     if size_gains and switching:
-        config = dataclasses.replace(config, robust=sized_switching_gains(config))
-    return config
+        design["robust"] = sized_switching_gains(config, design.get("robust"))
+    return config, design
 
 
-def sized_switching_gains(config: RunConfig) -> RobustTuning:
-    """``config.robust`` with the switching gains sized for ``config``'s case.
+def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None
+                          ) -> RobustTuning:
+    """``robust`` (default: the case's controller's, or the defaults) with the switching
+    gains sized for ``config``'s case.
 
     The recipe of docs/robust.md: 1.1 times the bound of the lumped disturbance
     (:func:`agvsmc.control.robust.disturbance_bounds`) over the operating envelope of the
@@ -203,6 +213,8 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
     ----------
     config : RunConfig
         The case (reference, duration, nominal vehicle, uncertainty, disturbance).
+    robust : RobustTuning, optional
+        The tuning whose switching gains are sized.
 
     Returns
     -------
@@ -221,8 +233,9 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
         raise ParameterError(f"compare: the run ({config.samples * config.dt:g} s) is too "
                              f"short to size the switching gains (3 samples at {rate:g} Hz); "
                              "give them (--robust K_speed=...,K_attitude=...)")
-    nominal = dataclasses.replace(config, controller="continuous", law=ImprovedLaw(),
-                                  gains=Gains(), baseline=BaselineTuning(),
+    if robust is None:
+        robust = getattr(config.controller.options, "robust", RobustTuning())
+    nominal = dataclasses.replace(config, controller=ControllerChoice("continuous"),
                                   rate_hz=rate, runs=1, uncertainty=Uncertainty(),
                                   disturbance=Disturbance(), sensors=Sensors(),
                                   estimator=EstimatorTuning(), x0_spread=(0.0, 0.0),
@@ -233,7 +246,7 @@ def sized_switching_gains(config: RunConfig) -> RobustTuning:
                                 Envelope.of(run))
     K3, K4 = 10.0 * math.ceil(1.1 * d3 / 10.0), 10.0 * math.ceil(1.1 * d4 / 10.0)
     try:
-        return dataclasses.replace(config.robust, K_speed=K3, K_attitude=K4)
+        return dataclasses.replace(robust, K_speed=K3, K_attitude=K4)
     except ParameterError as exc:
         raise ParameterError(f"compare: the switching gains sized for this case ({K3:g}, "
                              f"{K4:g}) are out of range ({exc}); give them with --robust or "
@@ -283,10 +296,17 @@ def describe_case(config: RunConfig) -> str:
     return text
 
 
-def _for_controller(config: RunConfig, name: str, design: Mapping[str, Any]) -> RunConfig:
-    """``config`` for controller ``name``: the design options it takes (``design`` first),
-    the others at their defaults (:func:`agvsmc.sim.config.options_for`)."""
-    return dataclasses.replace(config, controller=name, **options_for(config, name, **design))
+def _for_controller(config: RunConfig, controller: Any, design: Mapping[str, Any]) -> RunConfig:
+    """``config`` for ``controller``: a name takes the options of ``design`` it has, then
+    those of ``config``'s controller it shares, the others at their defaults
+    (:meth:`ControllerChoice.for_controller`); a choice or an instance keeps its own."""
+    if isinstance(controller, str):
+        takes = controller_spec(controller).options_type.field_names()
+        choice = config.controller.for_controller(
+            controller, **{k: v for k, v in design.items() if k in takes})
+    else:
+        choice = ControllerChoice.of(controller)
+    return dataclasses.replace(config, controller=choice)
 
 
 @dataclass(frozen=True)
@@ -380,7 +400,7 @@ class Comparison:
         return plot_comparison(self)
 
 
-def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPARED,
+def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None = None,
                         path: str | None = None, nominal: bool = True,
                         design: Mapping[str, Any] | None = None) -> Comparison:
     """Run ``config`` for each of ``controllers``: nominal vehicle and Monte Carlo.
@@ -390,17 +410,20 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
     config : RunConfig
         The case: path, rate, duration, nominal vehicle, sensors, and for the Monte Carlo
         its ``runs``, ``uncertainty``, ``disturbance`` and ``x0_spread``. Its controller
-        is replaced by each of ``controllers`` (with the law a controller fixes).
-    controllers : sequence of str
-        Registered controllers (or aliases: ``smc`` is ``discrete``).
+        is replaced by each of ``controllers`` (with the law a controller fixes), and its
+        options are carried to those that share them.
+    controllers : sequence, optional
+        Registered controllers by name (or alias: ``smc`` is ``discrete``), or each a
+        ``{"name", "options"}`` table, a :class:`~agvsmc.control.ControllerChoice` or a
+        controller instance (its own options). Default: :func:`compared_controllers`.
     path : str, optional
         The path's label in the rows (default: the reference's name).
     nominal : bool
         Also run the nominal vehicle alone (no parameter error, no load, no spread).
     design : mapping, optional
-        Design options (``law``, ``gains``, ``baseline``, ``robust``, ``feedforward``)
-        given to the controllers that take them, before ``config``'s own; the others run
-        with the defaults.
+        Options (fields of the controllers' ``Options`` records: ``law``, ``gains``,
+        ``robust``, ``feedforward``, ``baseline`` ...) given to the controllers named that
+        take them, before ``config``'s own; the others run with the defaults.
 
     Returns
     -------
@@ -413,15 +436,19 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
         to run, or a controller that cannot be designed for the case (before any run).
     """
     check_instance(config, RunConfig, "config")
+    if controllers is None:
+        controllers = compared_controllers()
     if isinstance(controllers, str) or not isinstance(controllers, Sequence):
         raise ParameterError(f"controllers must be a list of names, got {controllers!r}")
     given = list(controllers)
     if not given:
         raise ParameterError("controllers: give at least one")
-    names = [controller_spec(name).name for name in given]  # aliases: registered names
+    resolved = [controller_spec(c).name if isinstance(c, str) else c for c in given]
+    names = [c if isinstance(c, str) else ControllerChoice.of(c).name for c in resolved]
     for j, name in enumerate(names):
         if name in names[:j]:
-            raise ParameterError(f"controllers: {name} is named twice ({', '.join(given)})")
+            shown = ", ".join(c if isinstance(c, str) else n for c, n in zip(given, names))
+            raise ParameterError(f"controllers: {name} is named twice ({shown})")
     if is_setpoint(config.reference):
         raise ParameterError("compare needs a path, not a setpoint")
     nominal = check_flag(nominal, "nominal")
@@ -431,11 +458,12 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[str] = COMPA
         raise ParameterError(f"path must be a string, got {path!r}")
     label = path or reference_name(config.reference)
     design = dict(design or {})
-    unknown = sorted(set(design) - set(CONTROLLER_OPTIONS))
+    known = {k for spec in CONTROLLERS.values() for k in spec.options_type.field_names()}
+    unknown = sorted(set(design) - known)
     if unknown:
         raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
-                             f"{', '.join(CONTROLLER_OPTIONS)}")
-    configs = [_for_controller(config, name, design) for name in names]
+                             f"{', '.join(sorted(known))}")
+    configs = [_for_controller(config, c, design) for c in resolved]
     # every design first: a failing one before minutes of work
     controllers_built = [cfg.build_controller() for cfg in configs]
     rows = []
@@ -501,8 +529,8 @@ def compare(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
             if rate == COMPARE_RATES[0]:  # one envelope per path
                 robust = sized_switching_gains(config)
                 gains[name] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
-            config = dataclasses.replace(config, robust=robust)
-            rows += compare_controllers(config, path=name).rows
+            rows += compare_controllers(config, controllers=COMPARED, path=name,
+                                        design={"robust": robust}).rows
     result = Comparison(tuple(rows), case=describe_case(config))
     metrics = {"controllers": list(COMPARED), "paths": list(COMPARE_PATHS),
                "rates_hz": list(COMPARE_RATES), "runs": int(runs),

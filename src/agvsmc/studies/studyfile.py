@@ -15,7 +15,6 @@ the constraints and the search space. Errors are one line naming the file and th
 from __future__ import annotations
 
 import copy
-import dataclasses
 import itertools
 import json
 import math
@@ -27,8 +26,7 @@ from typing import Any, Iterator, Mapping, NamedTuple, overload
 import numpy as np
 
 from ..errors import ParameterError
-from ..plant.vehicle import PHYSICAL
-from ..sim.config import CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig
+from ..sim.config import CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig, _is_number, apply_setting
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
@@ -52,11 +50,6 @@ _METRICS = METRIC_NAMES + DERIVED_METRICS + ("failures",)
 #: Tuning: trials asked of the optimiser at once and evaluated in parallel, default.
 DEFAULT_BATCH = 4
 _MONTECARLO_KEYS = ("runs", "seed")
-#: The configuration's vectors (``x0``, ``x0_spread``): their default and the names of
-#: their parts, which an axis or a tuned parameter may name (``x0.theta``).
-_VECTORS: dict[str, tuple[Any, tuple[str, ...]]] = {
-    f.name: (f.default, f.metadata["names"]) for f in dataclasses.fields(RunConfig)
-    if f.metadata.get("kind") == "vector"}
 #: Axes that are also columns of a cell's vehicles (``runs/cell-*.parquet``): what to
 #: sweep instead.
 _ROW_COLUMNS = {"x0": "its parts x0.X, x0.Y, x0.theta (x0 is the column of each "
@@ -201,53 +194,6 @@ def _show(value: Any) -> str:
         return echo(value)
     return echo(json.dumps(value, separators=(",", ":"), default=str), quote=False,
                 limit=ECHO_LIMIT)
-
-
-def apply_setting(data: dict, key: str, value: Any) -> None:
-    """Set the dotted ``key`` of a configuration dict to ``value`` (in place).
-
-    Two short forms: ``uncertainty = REL`` (a number) sets every physical parameter's
-    relative error, as ``--uncertainty``; ``reference = NAME`` (a string) is
-    ``{name = NAME}``. A part of a vector is named: ``x0.X``, ``x0.Y``, ``x0.theta``,
-    ``x0_spread.position``, ``x0_spread.heading``.
-
-    Parameters
-    ----------
-    data : dict
-        A configuration dict (changed).
-    key : str
-        A dotted key, e.g. ``gains.kx``.
-    value
-        The value.
-    """
-    if key == "uncertainty" and _is_number(value):
-        table = dict(data.get("uncertainty") or {})
-        table["rel"] = {p: float(value) for p in PHYSICAL}
-        value = table
-    elif key == "reference" and isinstance(value, str):
-        value = {"name": value}
-    parts = key.split(".")
-    if len(parts) == 2 and parts[1] in _VECTORS.get(parts[0], ((), ()))[1]:
-        default, names = _VECTORS[parts[0]]
-        vector = list(data.get(parts[0]) or default)
-        if len(vector) == len(names):  # (else the configuration names the wrong length)
-            vector[names.index(parts[1])] = copy.deepcopy(value)
-        data[parts[0]] = vector
-        return
-    target = data
-    for j, part in enumerate(parts[:-1]):
-        inner = target.get(part)
-        if inner is None:
-            inner = target[part] = {}
-        elif not isinstance(inner, dict):
-            raise ParameterError(f"{'.'.join(parts[:j + 1])} is not a table, so it has "
-                                 f"no key {parts[j + 1]!r}")
-        target = inner
-    target[parts[-1]] = copy.deepcopy(value)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _real(value: Any) -> float | None:

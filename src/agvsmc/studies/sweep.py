@@ -119,26 +119,37 @@ def statistic(frame, objective: Objective) -> float:
 
 
 def value_at(data: dict, key: str) -> Any:
-    """The value at a dotted key of a configuration dict (None if absent).
+    """The value at a dotted key of a configuration dict (None if absent): ``controller``
+    is the controller's name, and an older key of a controller's option (``gains.kx``:
+    :data:`~agvsmc.sim.config.OLD_OPTION_KEYS`) is read in ``controller.options``.
 
     Parameters
     ----------
     data : dict
-        A configuration dict.
+        A configuration dict (:meth:`RunConfig.as_dict`).
     key : str
         A dotted key.
     """
-    for part in key.split("."):
+    from ..sim.config import OLD_OPTION_KEYS
+
+    parts = key.split(".")
+    if parts[0] in OLD_OPTION_KEYS and parts[0] not in data:
+        parts = ["controller", "options", *parts]
+    for part in parts:
         if not isinstance(data, dict) or part not in data:
             return None
         data = data[part]
+    if key == "controller" and isinstance(data, dict):
+        return data.get("name")
     return data
 
 
 def _kind(values: list) -> str:
     if all(isinstance(v, bool) for v in values):
         return "bool"
-    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+    numbers = [v for v in values if v is not None]  # a cell whose controller has no such
+    if numbers and all(isinstance(v, (int, float)) and not isinstance(v, bool)  # option
+                       for v in numbers):
         return "float"
     if all(isinstance(v, str) for v in values):
         return "str"
@@ -147,7 +158,7 @@ def _kind(values: list) -> str:
 
 def _column(value: Any, kind: str) -> Any:
     if kind == "float":
-        return float(value)
+        return math.nan if value is None else float(value)
     if kind == "json":
         return json.dumps(value, sort_keys=True, separators=(",", ":"))
     return value
@@ -632,8 +643,8 @@ def compile_first(configs, cluster: Cluster) -> None:
 
     seen = set()
     for config in configs:
-        if config.controller not in seen:
-            seen.add(config.controller)
+        if config.controller.spec.cls not in seen:  # one compile per class
+            seen.add(config.controller.spec.cls)
             empty = np.empty((0, 3)), np.empty((0, 9)), np.empty(0, dtype=np.int64)
             run_vehicles(config, *empty, threads=1)
 

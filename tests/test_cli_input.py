@@ -78,7 +78,7 @@ def test_montecarlo_takes_every_option_simulate_takes(capsys, tmp_path):
 
 def test_help_texts_keep_names_and_descriptions_apart():
     for command in ("reaching", "simulate", "montecarlo", "reproduce"):
-        text = build_parser()._subparsers._group_actions[0].choices[command].format_help()
+        text = build_parser().commands[command].format_help()
         for line in text.splitlines():
             # an option of an epilog table: "  name  description", never "namedescription"
             assert not re.search(r"\b(duration|rate|runs|uncertainty|load|seed|s0|band)"

@@ -42,17 +42,33 @@ _NUMBER_LIKE = re.compile(r"^-\.?[0-9]")
 
 
 class _Parser(argparse.ArgumentParser):
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("allow_abbrev", False)
         if kwargs.get("description"):  # the epilogs are preformatted: wrap this by hand
             kwargs["description"] = textwrap.fill(kwargs["description"], 88)
         super().__init__(*args, **kwargs)
-        # a value that starts like a number is a value, not an option: "--x0 -1,0,0",
-        # "--s0 -1e3" (argparse's own test accepts only plain "-1" and "-1.5")
-        self._negative_number_matcher = _NUMBER_LIKE
+        #: The commands' parsers by name (:func:`build_parser`).
+        self.commands: dict[str, _Parser] = {}
 
     def error(self, message: str):  # noqa: D401 - argparse hook
         raise UsageError(message)
+
+
+def _glue_numbers(argv: Sequence[str]) -> list[str]:
+    """``argv`` with a value that starts like a negative number glued to the long option
+    before it: ``--x0 -1,0,0`` is ``--x0=-1,0,0``, ``--s0 -1e3`` is ``--s0=-1e3``
+    (argparse takes only plain ``-1`` and ``-1.5`` for numbers, the rest for options; no
+    option of agvsmc starts with a digit)."""
+    out: list[str] = []
+    for token in map(str, argv):
+        if "--" in out:
+            out.append(token)
+        elif (_NUMBER_LIKE.match(token) and out and out[-1].startswith("--")
+              and "=" not in out[-1] and out[-1] != "--"):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
 
 
 def number(text: str) -> float:
@@ -307,7 +323,7 @@ def _run_options() -> _Parser:
     return p
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> _Parser:
     """The ``agvsmc`` argument parser."""
     from .studies.compare import COMPARED
 
@@ -317,9 +333,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"agvsmc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                 parser_class=_Parser)
+
+    def add(name: str, **kwargs) -> _Parser:
+        parser.commands[name] = command = sub.add_parser(name, **kwargs)
+        return command
     raw = argparse.RawDescriptionHelpFormatter
 
-    p = sub.add_parser(
+    p = add(
         "reaching", help="reaching time, bound and time to a level of one reaching law",
         description="Exact reaching time of ds/dt = R(s) from s(0) = S0, the theory's "
                     "upper bound and, with --to, the time until |s| = LEVEL.",
@@ -333,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     shared = _run_options()
-    sub.add_parser(
+    add(
         "simulate", parents=[shared],
         help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
         description="Simulate a controller (default: the double closed-loop SMC, discrete "
@@ -343,7 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "DIR/summary.json and DIR/tracking.png (all or nothing).",
         epilog=_run_epilog(False), formatter_class=raw)
 
-    mc = sub.add_parser(
+    mc = add(
         "montecarlo", parents=[shared],
         help="robustness study: N uncertain vehicles; runs.parquet, summary.json, "
              "montecarlo.png",
@@ -365,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--yes", action="store_true",
                     help="run more than 1e11 vehicle-steps (vehicles x samples)")
 
-    cmp = sub.add_parser(
+    cmp = add(
         "compare", parents=[shared],
         help="controllers side by side on one case; compare.csv, compare.json, compare.png, "
              "compare.md",
@@ -400,7 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for name in ("sweep", "tune"):
         tuning = name == "tune"
-        st = sub.add_parser(
+        st = add(
             name,
             help=("tune a controller's gains for a robust objective (optuna, on Dask); "
                   "best.toml, trials.parquet, tuning.png, tuning.md") if tuning else
@@ -446,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
         st.add_argument("--quiet", action="store_true",
                         help="print nothing on success (no progress, no summary)")
 
-    r = sub.add_parser(
+    r = add(
         "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
         description="Run the registered experiments and write DIR/<figures>.png, "
                     "DIR/metrics.json and DIR/report.md (all or nothing).",
@@ -1165,32 +1185,31 @@ def _one_line(message) -> str:
     return echo(str(message), quote=False, limit=MAX_MESSAGE)
 
 
-def _given(parser: argparse.ArgumentParser, args, argv: list) -> set:
-    """The destinations of the options given on the command line (not defaults)."""
+class _Unset(list):
+    """The value of an option before the command line gives it (a list, so that an
+    ``append`` option can append to it)."""
+
+
+def _given(parser: _Parser, args, argv: list[str]) -> set:
+    """The destinations of the options given on the command line (not defaults): the
+    command's arguments parsed again into a namespace where every destination is already
+    set (argparse then sets no default), and those still unset are not given."""
     command = getattr(args, "command", None)
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not command or not subs:
+    sub = parser.commands.get(command) if isinstance(command, str) else None
+    if sub is None or command is None:
         return set()
-    options = subs[0].choices[command]._option_string_actions
-    given = set()
-    for token in argv:
-        if token == "--":
-            break
-        token = str(token)
-        if not token.startswith("-"):
-            continue
-        action = options.get(token.split("=", 1)[0])
-        if action is None and not token.startswith("--"):  # "-pk1=3": a short option glued
-            action = options.get(token[:2])
-        if action is not None:
-            given.add(action.dest)
-    return given
+    rest = argv[argv.index(command) + 1:]
+    unset = {dest: _Unset() for dest in vars(args) if dest != "command"}
+    again = sub.parse_args(rest, namespace=argparse.Namespace(**unset))
+    return {dest for dest, value in vars(again).items()
+            if dest in unset and not (isinstance(value, _Unset) and not value)}
 
 
-def _run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
+def _run(parser: _Parser, argv: Sequence[str] | None) -> int:
     try:
+        argv = _glue_numbers(sys.argv[1:] if argv is None else argv)
         args = parser.parse_args(argv)
-        args.given = _given(parser, args, sys.argv[1:] if argv is None else list(argv))
+        args.given = _given(parser, args, argv)
         commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
                     "montecarlo": _cmd_montecarlo, "compare": _cmd_compare,
                     "sweep": _cmd_sweep, "tune": _cmd_tune, "reproduce": _cmd_reproduce}

@@ -25,11 +25,11 @@ from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
 from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, POSITIVE, Interval, Validated, check_real,
-                          choice, converted, integer, param, parse_number, record, vector)
+                          choice, converted, integer, param, record, vector)
 from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
-__all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "parse_disturbance",
-           "parse_noise", "MAX_RUNS", "MAX_SAMPLES", "MAX_POSITION", "NOISE_FIELDS",
+__all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "MAX_RUNS", "MAX_SAMPLES",
+           "MAX_POSITION", "NOISE_FIELDS",
            "LOAD_KINDS", "DEFAULT_DURATION", "OLD_OPTION_KEYS", "apply_setting",
            "ROUTE_HOLD", "sample_count", "size_error", "CONFIRM_VEHICLE_STEPS",
            "STEPS_PER_SECOND"]
@@ -234,73 +234,6 @@ class Noise(Validated):
     def any(self) -> bool:
         """Whether any noise is drawn."""
         return any(v > 0 for v in self.as_dict().values())
-
-
-def parse_disturbance(text: str) -> Disturbance:
-    """``none``, ``constant:A``, ``sine:A,F`` or ``random:A`` (A in N m, F in Hz).
-
-    Parameters
-    ----------
-    text : str
-        The specification.
-
-    Returns
-    -------
-    Disturbance
-
-    Raises
-    ------
-    ParameterError
-        Malformed text or invalid values.
-    """
-    kind, _, rest = text.strip().partition(":")
-    values = [v for v in rest.split(",") if v.strip()] if rest else []
-    need = {"none": 0, "constant": 1, "sine": 2, "random": 1}
-    if kind not in need or len(values) != need[kind] or (rest and not values) or (
-            rest and len(rest.split(",")) != len(values)):
-        raise ParameterError(f"disturbance: expected none, constant:A, sine:A,F or random:A, "
-                             f"got {text!r}")
-    nums = []
-    for v in values:
-        x = parse_number(v)
-        if x is None:
-            raise ParameterError(f"disturbance: expected numbers in {text!r}")
-        nums.append(x)
-    return Disturbance(kind, *(nums + [0.0, 0.0])[:2])
-
-
-def parse_noise(text: str) -> Noise:
-    """``NAME=STD,...`` with names voltage, position, heading, speed, acceleration,
-    yaw_rate, yaw_acceleration (each at most once).
-
-    Parameters
-    ----------
-    text : str
-        The specification.
-
-    Returns
-    -------
-    Noise
-
-    Raises
-    ------
-    ParameterError
-        Malformed text, unknown or repeated name, or an invalid value.
-    """
-    values: dict[str, float] = {}
-    for part in text.split(","):
-        name, sep, value = part.partition("=")
-        name = name.strip()
-        if not sep or name not in NOISE_FIELDS:
-            raise ParameterError(f"noise: expected NAME=STD with NAME one of "
-                                 f"{', '.join(NOISE_FIELDS)}; got {part.strip()!r}")
-        if name in values:
-            raise ParameterError(f"noise: {name} given twice")
-        x = parse_number(value)
-        if x is None:
-            raise ParameterError(f"noise: {name}: expected a number, got {value.strip()!r}")
-        values[name] = x
-    return Noise(**values)
 
 
 @dataclass(frozen=True, kw_only=True)

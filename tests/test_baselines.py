@@ -313,7 +313,8 @@ def test_conventional_smc_is_the_constant_law_with_the_switching_gain():
     with pytest.raises(ParameterError) as err:
         RunConfig(reference=SINE, controller={"name": "smc-sign",
                                               "options": {"law": {"name": "power"}}})
-    assert str(err.value) == ("law: the controller smc-sign uses the constant law; for another "
+    assert str(err.value) == ("law: the controller smc-sign fixes it (the constant law, k = "
+                              "1.5); for another "
                               "law choose another controller (e.g. continuous-switching)")
 
 

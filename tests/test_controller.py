@@ -112,7 +112,8 @@ def test_time_must_be_a_real_number():
     ({"gains": 5}, "controller.options: gains must be a Gains, got 5"),
     ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
     ({"feedforward": "no"}, "controller.options: feedforward must be True or False, got 'no'"),
-    ({"controller": 3}, "unknown controller 3; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, kanayama, pure-pursuit, lqr, smc-sign, smc-boundary"),
+    ({"controller": 3}, "controller must be a registered controller's name, a {name, "
+                        "options} table or a controller, got 3"),
     ({"plant": "heavy"}, "plant must be a VehicleParams, got 'heavy'"),
     ({"noise": 0.1}, "noise must be a Noise, got 0.1"),
     ({"seed": 1.5}, "seed must be an integer, got 1.5"),

@@ -244,12 +244,168 @@ def test_a_summary_of_agvsmc_0_1_loads_into_the_controller_s_options(tmp_path):
     smc = RunConfig.from_dict({**OLD_SUMMARY, "controller": "discrete", "baseline": {},
                                "gains": {"c0": 5.0}, "feedforward": False})
     assert smc.options.gains.c0 == 5.0 and smc.options.feedforward is False
-    # the new form and the old keys together: the old keys win, key by key
+    # the new form and the old keys together: merged key by key (a key in both: refused)
     both = RunConfig.from_dict({"reference": {"name": "sine"}, "gains": {"kx": 2.0},
                                 "controller": {"name": "discrete", "options": {
-                                    "gains": {"kx": 9.0, "c0": 4.0}}}})
+                                    "gains": {"c0": 4.0}}}})
     assert (both.options.gains.kx, both.options.gains.c0) == (2.0, 4.0)
     with pytest.raises(ParameterError) as err:
         RunConfig.from_dict({**OLD_SUMMARY, "gains": {"kx": 2.0}})
     assert str(err.value) == ("gains: the controller kanayama does not take it (its options: "
                               "baseline)")
+
+
+# --- found by a hostile trial of the options (each failed before its fix) ----------------
+
+def test_an_instance_runs_as_the_registration_that_builds_it_as_it_is():
+    from agvsmc.control import SMCController
+
+    for kwargs, name in (({"mode": "continuous", "switching": "sign"}, "continuous-switching"),
+                         ({"mode": "continuous", "estimator": "eso"}, "continuous-eso"),
+                         ({"mode": "continuous", "switching": "boundary"},
+                          "continuous-boundary"),
+                         ({"mode": "discrete", "estimator": "none"}, "discrete-nominal")):
+        mine = simulate(LINE, controller=SMCController(LINE, **kwargs), duration=1.0)
+        named = simulate(LINE, controller=name, duration=1.0)
+        assert mine.config["controller"]["name"] == name
+        np.testing.assert_array_equal(mine.u_left, named.u_left)
+
+
+def test_options_without_a_controller_name_are_the_default_controller_s(cli, tmp_path):
+    config = RunConfig.from_sources(None, {"controller.options.gains.c0": 5.0,
+                                           "reference": "sine"})
+    assert (config.controller.name, config.options.gains.c0) == ("discrete", 5.0)
+    (tmp_path / "g.toml").write_text('[reference]\nname = "line"\n'
+                                     '[controller.options.gains]\nc0 = 4.0\n')
+    code, _, err = cli("simulate", "--config", tmp_path / "g.toml", "--controller",
+                       "continuous", "--duration", "0.5", "--out", tmp_path / "o", "--quiet")
+    ran = json.loads((tmp_path / "o" / "summary.json").read_text())["config"]["controller"]
+    assert code == 0 and ran["name"] == "continuous" and ran["options"]["gains"]["c0"] == 4.0
+
+
+def test_a_fixed_law_named_in_a_table_or_a_keyword_is_refused_even_as_the_default(cli,
+                                                                                  tmp_path):
+    from agvsmc.laws import ImprovedLaw
+
+    message = ("law: the controller smc-sign fixes it (the constant law, k = 1.5); for "
+               "another law choose another controller (e.g. continuous-switching)")
+    for attempt in (lambda: ControllerChoice("smc-sign", {"law": {"name": "improved"}}),
+                    lambda: simulate(LINE, controller="smc-sign", law=ImprovedLaw(),
+                                     duration=0.1)):
+        with pytest.raises(ParameterError) as err:
+            attempt()
+        assert str(err.value) == message
+    code, out, err = cli("simulate", "--trajectory", "line", "--controller", "smc-sign",
+                         "--law", "improved", "--out", tmp_path / "x")
+    assert (code, err) == (2, f"agvsmc: error: {message}\n") and not (tmp_path / "x").exists()
+    assert ControllerChoice("smc-sign").options.law.name == "constant"  # not named: fixed
+
+
+def test_one_setting_named_twice_is_refused(cli, tmp_path):
+    from agvsmc.studies.studyfile import StudyFileError, load_study
+
+    with pytest.raises(ParameterError) as err:
+        RunConfig.from_dict({"reference": {"name": "sine"}, "gains": {"c0": 6.0},
+                             "controller": {"name": "discrete",
+                                            "options": {"gains": {"c0": 5.0}}}})
+    assert str(err.value) == ("gains.c0 is given twice, as gains.c0 = 6.0 and "
+                              "controller.options.gains.c0 = 5.0")
+    (tmp_path / "s.toml").write_text('[base]\nreference = {name = "sine"}\n[sweep]\nruns = 2\n'
+                                     '[sweep.grid]\n"gains.kx" = [1.0, 2.0]\n'
+                                     '"controller.options.gains.kx" = [1.0, 2.0]\n')
+    with pytest.raises(StudyFileError) as err:
+        load_study(tmp_path / "s.toml")
+    assert str(err.value).endswith("'controller.options.gains.kx' and 'gains.kx' name the "
+                                   "same setting (controller.options.gains.kx)")
+    code, _, err = cli("simulate", "--trajectory", "sine", "--gain", "c0=5", "-o",
+                       "gains.c0=6", "--out", tmp_path / "x")
+    assert (code, err) == (2, "agvsmc: error: -o gains.c0: gains.c0 is given twice (also by "
+                              "its own flag)\n")
+
+
+def test_a_new_law_by_its_dotted_name_takes_its_own_parameters(cli, tmp_path):
+    code, _, err = cli("simulate", "--trajectory", "sine", "--duration", "0.5", "-o",
+                       "law.name=power", "--out", tmp_path / "a", "--quiet")
+    law = json.loads((tmp_path / "a" / "summary.json").read_text())[
+        "config"]["controller"]["options"]["law"]
+    from agvsmc.laws import make_law
+
+    assert code == 0 and law == {"name": "power", "params": make_law("power").as_dict()}
+
+
+def test_a_comparison_records_and_reruns_the_options_that_ran(cli, tmp_path):
+    code, _, err = cli("compare", "--trajectory", "line", "--duration", "0.5", "--runs", "2",
+                       "--controllers", "discrete,kanayama", "--baseline", "position_rate=2",
+                       "--gain", "c0=5", "--out", tmp_path / "c", "--quiet")
+    first = json.loads((tmp_path / "c" / "compare.json").read_text())
+    ran = {c["name"]: c["options"] for c in first["controllers"]}
+    assert code == 0 and ran["discrete"]["gains"]["c0"] == 5.0
+    assert ran["kanayama"]["baseline"]["position_rate"] == 2.0
+    code, _, err = cli("compare", "--config", tmp_path / "c" / "compare.json", "--out",
+                       tmp_path / "d", "--quiet")
+    again = json.loads((tmp_path / "d" / "compare.json").read_text())
+
+    def numbers(rows):  # (the compute time per step is measured, not computed)
+        return [{k: v for k, v in r.items() if k != "step_time_us"} for r in rows]
+
+    assert code == 0 and numbers(again["rows"]) == numbers(first["rows"])
+    code, _, err = cli("compare", "--trajectory", "line", "--runs", "2", "--controllers",
+                       "kanayama,lqr", "--gain", "c0=5", "--out", tmp_path / "e")
+    assert (code, err) == (2, "agvsmc: error: design: gains: none of the controllers named "
+                              "(kanayama, lqr) takes it\n")
+
+
+def test_a_compared_instance_must_fit_the_case():
+    from agvsmc.control import SMCController
+    from agvsmc.studies.compare import compare_controllers
+
+    case = RunConfig(reference=LINE, duration=0.3)
+    with pytest.raises(ParameterError) as err:
+        compare_controllers(case, controllers=[SMCController(LINE, rate_hz=200.0)])
+    assert str(err.value) == ("controllers: the discrete instance was designed with rate_hz "
+                              "= 200.0, the case has 1000.0")
+    with pytest.raises(ParameterError) as err:
+        compare_controllers(case, controllers=[SMCController(make_trajectory("sine"))])
+    assert str(err.value) == ("controllers: the discrete instance was built for another "
+                              "reference than the case's")
+
+
+def test_bad_tables_and_overrides_are_parameter_errors():
+    from agvsmc.control import Gains
+
+    r = simulate(LINE, gains={"c0": 5.0}, duration=0.1)  # a table for a record option
+    assert r.config["controller"]["options"]["gains"] == {**Gains().as_dict(), "c0": 5.0}
+    for attempt, message in (
+            (lambda: RunConfig.from_sources(None, {3: 1}),
+             "overrides: a key must be a dotted name, got 3"),
+            (lambda: RunConfig.from_sources(None, "rate_hz=100"),
+             "overrides must be a table of dotted keys, got 'rate_hz=100'"),
+            (lambda: RunConfig.from_sources(3, {}),
+             "base must be a RunConfig or a file's path, got 3"),
+            (lambda: RunConfig.from_sources(None, {"controller.name": None}),
+             "controller.name must be a registered controller's name, got None"),
+            (lambda: RunConfig.from_dict({"reference": {"name": "sine"}, "feedforward": False,
+                                          "controller": {"name": "discrete", "options": []}}),
+             "configuration: controller.options must be a table, got []")):
+        with pytest.raises(ParameterError) as err:
+            attempt()
+        assert str(err.value) == message
+
+
+def test_a_sweep_of_cases_with_different_controllers_draws_and_reports(tmp_path):
+    from agvsmc.report.sections import sweep_section
+    from agvsmc.studies.cluster import Cluster
+    from agvsmc.studies.studyfile import load_study
+    from agvsmc.studies.sweep import run_sweep
+
+    (tmp_path / "s.toml").write_text(
+        '[base]\nreference = {name = "line"}\nduration = 1.0\nrate_hz = 200.0\n'
+        '[sweep]\nruns = 2\nplot = ["gains.kx", "baseline.position_rate"]\n'
+        '[[sweep.cases]]\ncontroller = "discrete"\n"gains.kx" = 2.0\n'
+        '[[sweep.cases]]\ncontroller = "kanayama"\n"baseline.position_rate" = 2.0\n')
+    with Cluster(workers=1, processes=False) as cluster:
+        result = run_sweep(load_study(tmp_path / "s.toml"), tmp_path / "o", cluster=cluster)
+    cells = result.to_frame()
+    assert cells["gains.kx"].tolist()[0] == 2.0 and np.isnan(cells["gains.kx"].tolist()[1])
+    section = sweep_section(result, source="s.toml")  # the heat map's axes have a "none"
+    assert section.figures["sweep.png"].axes and "kanayama" in section.text

@@ -244,7 +244,7 @@ def _controller_options(p: argparse.ArgumentParser) -> None:
         if kind == "record" and cli:
             p.add_argument(f"--{cli}", dest=f"opt_{f.name}", type=_assignment,
                            action="append", default=[], metavar="NAME=VALUE",
-                           help=f"set a field of the {doc} (-o {f.name}.NAME=VALUE; {takes}; "
+                           help=f"set one of the {f.name}: {doc} (-o {f.name}.NAME=VALUE; {takes}; "
                                 f"see below)")
         elif kind == "flag":
             p.add_argument(f"--{f.name.replace('_', '-')}", dest=f"opt_{f.name}",
@@ -648,7 +648,13 @@ def _option_overrides(args, fresh: bool) -> dict[str, Any]:
     for name, value in _params(args.option).items():
         if isinstance(value, str) and value.lower() in ("true", "false"):
             value = value.lower() == "true"  # a flag
-        over[f"controller.options.{name}"] = value
+        key = f"controller.options.{name}"
+        clash = next((k for k in over if k == key or k.startswith(key + ".")
+                      or key.startswith(k + ".")), None)
+        if clash is not None:
+            raise UsageError(f"-o {name}: {clash[len('controller.options.'):]} is given "
+                             f"twice (also by its own flag)")
+        over[key] = value
     return over
 
 
@@ -815,7 +821,7 @@ def _cmd_montecarlo(args) -> int:
 def _cmd_compare(args) -> int:
     import io
 
-    from .control import controller_spec
+    from .control import ControllerChoice
     from .output import check_targets, figure_png, to_json
     from .report.sections import comparison_section
     from .sim import batch_engine_ready
@@ -824,19 +830,20 @@ def _cmd_compare(args) -> int:
     names = ("compare.csv", "compare.json", "compare.png", "compare.md")
     _output_options(args)
     check_targets(args.out, names)
-    controllers = [c.strip() for c in args.controllers.split(",")]
+    controllers: list = [c.strip() for c in args.controllers.split(",")]
     if not all(controllers):
         raise UsageError(f"--controllers: expected NAME,..., got {args.controllers!r}")
     if "controller" in args.given:
         raise UsageError("--controller: compare runs each of --controllers")
     config = _config(args, montecarlo=True, design=False)
+    if args.config is not None and "controllers" not in args.given:
+        controllers = _ran(args.config) or controllers  # a compare.json's, as they ran
     design = _design_options(args, config)  # for the controllers that take them
-    for name in controllers:
-        controller_spec(name)  # an unknown name before anything runs
+    compared = [ControllerChoice.of(c).name for c in controllers]  # unknown ones: now
     config, design = compare_case(  # the study's defaults where no flag nor file speaks
-        config, controllers, load=args.config is None and "disturbance" not in args.given,
+        config, compared, load=args.config is None and "disturbance" not in args.given,
         size_gains=args.config is None and "robust" not in args.given, design=design)
-    for name in controllers:
+    for name in compared:
         if not batch_engine_ready(name):
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
                   file=sys.stderr, flush=True)
@@ -846,7 +853,7 @@ def _cmd_compare(args) -> int:
     result.to_frame().to_csv(table, index=False)
     section = comparison_section(result)
     summary = to_json({"config": config.as_dict(),
-                       "controllers": [controller_spec(c).name for c in controllers],
+                       "controllers": [c.as_dict() for c in result.controllers],
                        "rows": [r._asdict() for r in result.rows],
                        "verdict": result.verdict()})
     files = {"compare.csv": table.getvalue(), "compare.json": summary,
@@ -859,6 +866,22 @@ def _cmd_compare(args) -> int:
         f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n")
     _finish(args.out, files, text)
     return 0
+
+
+def _ran(path) -> list | None:
+    """The controllers of a ``compare.json`` as they ran (names and options), or None for
+    any other file."""
+    if not str(path).endswith(".json"):
+        return None
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError, RecursionError):
+        return None  # (the configuration's own reading names the problem)
+    ran = data.get("controllers") if isinstance(data, dict) else None
+    if isinstance(ran, list) and ran and all(isinstance(c, dict) for c in ran):
+        return ran
+    return None
 
 
 def _cluster(args):

@@ -629,6 +629,8 @@ def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
     if kind == "record":
         if value is None and f.metadata["optional"]:
             return None
+        if isinstance(value, Mapping):  # its table form
+            return f.metadata["cls"].from_dict(value)
         return check_instance(value, f.metadata["cls"], f.name, owner=owner)
     if kind == "object":  # anything else is read as its table (or name) form
         if not isinstance(value, f.metadata["cls"]):

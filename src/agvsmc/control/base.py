@@ -371,26 +371,23 @@ class ControllerChoice:
         object.__setattr__(self, "name", spec.name)  # an alias: the registered name
         record = spec.options_type
         options = self.options
+        given: set = set()  # options a table names (a record's may be its defaults)
         if options is None:
             options = record()
         elif isinstance(options, Mapping):
+            given = set(options)
             options = record.from_dict(options)
         elif not isinstance(options, record):
-            raise ParameterError(f"controller.options: the controller {spec.name} takes "
-                                 f"{record.__name__} options, got {echo(options)}")
+            raise ParameterError(f"controller.options: the controller {spec.name} takes a "
+                                 f"table of its options ({_names(record)}), got "
+                                 f"{echo(options)}")
         fixed = spec.fixed
         if fixed:
             default = record()
             for key, value in fixed.items():
-                given = getattr(options, key)
-                if given not in (value, getattr(default, key)):
-                    free = {k: v for k, v in spec.options.items() if k not in fixed}
-                    twin = next((s.name for s in CONTROLLERS.values() if s.cls is spec.cls
-                                 and dict(s.options) == free), None)
-                    hint = f" (e.g. {twin})" if twin else ""
-                    raise ParameterError(
-                        f"{key}: the controller {spec.name} uses {_describe(value)}; for "
-                        f"another {key} choose another controller{hint}")
+                mine = getattr(options, key)
+                if mine != value and (key in given or mine != getattr(default, key)):
+                    raise fixed_error(spec, key)
             options = dataclasses.replace(options, **fixed)
         object.__setattr__(self, "options", options)
 
@@ -428,9 +425,14 @@ class ControllerChoice:
             if extra:
                 raise ParameterError(f"configuration: controller: unknown key {extra[0]!r}; "
                                      f"choose from name, options")
-            if "name" not in value:
-                raise ParameterError("configuration: controller: name is missing")
-            return cls(value["name"], value.get("options"))
+            name = value.get("name", "discrete")  # as a missing controller: the default
+            if not isinstance(name, str):
+                raise ParameterError(f"configuration: controller: name must be a registered "
+                                     f"controller's name, got {echo(name)}")
+            return cls(name, value.get("options"))
+        if not isinstance(value, str):
+            raise ParameterError(f"controller must be a registered controller's name, a "
+                                 f"{{name, options}} table or a controller, got {echo(value)}")
         return cls(value)
 
     def as_dict(self) -> dict[str, Any]:
@@ -495,24 +497,48 @@ class ControllerChoice:
         return self.spec.build(reference, vehicle=vehicle, rate_hz=rate_hz, **kwargs)
 
 
+def fixed_error(spec: ControllerSpec, key: str) -> ParameterError:
+    """The error of another value for an option the registration ``spec`` fixes."""
+    value = spec.fixed[key]
+    free = {k: v for k, v in spec.options.items() if k not in spec.fixed}
+    twin = next((s.name for s in CONTROLLERS.values() if s.cls is spec.cls
+                 and dict(s.options) == free), None)
+    hint = f" (e.g. {twin})" if twin else ""
+    return ParameterError(f"{key}: the controller {spec.name} fixes it ({_describe(value)}); "
+                          f"for another {key} choose another controller{hint}")
+
+
 def _names(record: type[Validated]) -> str:
     return ", ".join(record.field_names()) or "none"
 
 
 def _describe(value: Any) -> str:
     name = getattr(value, "name", None)
-    return f"the {name} law" if isinstance(name, str) else echo(value)
+    if isinstance(name, str) and isinstance(value, Validated):  # a law: its parameters
+        params = ", ".join(f"{k} = {v:g}" for k, v in value.as_dict().items())
+        return f"the {name} law, {params}" if params else f"the {name} law"
+    return echo(value)
 
 
 def _registered_name(controller: Controller) -> str:
-    """The registration that builds ``controller``: its class, with the fixed arguments
-    the instance has (the first of several)."""
-    for spec in CONTROLLERS.values():
-        if type(controller) is spec.cls and all(
-                getattr(controller, key, _MISSING) == value
-                for key, value in spec.options.items()):
+    """The registration that builds ``controller`` as it is: its class, and every argument
+    any registration of the class fixes (``mode``, ``estimator``, ``switching`` ...) as the
+    instance has it, those a registration leaves free at what the class makes of them by
+    default (compared on an instance the registration builds)."""
+    cls = type(controller)
+    specs = [spec for spec in CONTROLLERS.values() if spec.cls is cls]
+    keys = {key for spec in specs for key in spec.options}
+    options = {name: getattr(controller, name) for name in cls.Options.field_names()}
+    for spec in specs:
+        try:
+            probe = spec.build(controller.reference, vehicle=controller.vehicle,
+                               rate_hz=controller.rate_hz, **options)
+        except ParameterError:
+            continue
+        if all(getattr(probe, key, _MISSING) == getattr(controller, key, _MISSING)
+               for key in keys):
             return spec.name
-    raise ParameterError(f"controller: no registration builds this {type(controller).__name__} "
+    raise ParameterError(f"controller: no registration builds this {cls.__name__} "
                          f"(register_controller it first)")
 
 

@@ -25,12 +25,12 @@ from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
 from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, POSITIVE, Interval, Validated, check_real,
-                          choice, converted, integer, param, record, vector)
+                          choice, converted, echo, integer, param, record, vector)
 from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
 __all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "MAX_RUNS", "MAX_SAMPLES",
            "MAX_POSITION", "NOISE_FIELDS",
-           "LOAD_KINDS", "DEFAULT_DURATION", "OLD_OPTION_KEYS", "apply_setting",
+           "LOAD_KINDS", "DEFAULT_DURATION", "OLD_OPTION_KEYS", "apply_setting", "canonical_key",
            "ROUTE_HOLD", "sample_count", "size_error", "CONFIRM_VEHICLE_STEPS",
            "STEPS_PER_SECOND"]
 
@@ -460,6 +460,15 @@ class RunConfig(Validated):
             An invalid override or result (:class:`~agvsmc.sim.ConfigFileError`, naming
             the file and line, for the file itself).
         """
+        if base is not None and not isinstance(base, (RunConfig, str, os.PathLike)):
+            raise ParameterError(f"base must be a RunConfig or a file's path, got "
+                                 f"{echo(base)}")
+        if overrides is not None and not isinstance(overrides, Mapping):
+            raise ParameterError(f"overrides must be a table of dotted keys, got "
+                                 f"{echo(overrides)}")
+        for key in overrides or {}:
+            if not isinstance(key, str) or not key:
+                raise ParameterError(f"overrides: a key must be a dotted name, got {echo(key)}")
         if base is not None and not isinstance(base, RunConfig):
             from .configfile import load_config
 
@@ -470,13 +479,18 @@ class RunConfig(Validated):
             data["reference"] = base.reference  # as it is (not read again)
             data.pop("duration_default", None)
             data["duration"] = base.duration  # None: the default of whichever reference
-        over = dict(overrides or {})
-        name = over.pop("controller.name", None)
-        if name is None and isinstance(over.get("controller"), str):
+        over = {canonical_key(k): v for k, v in (overrides or {}).items()}
+        name = over.pop("controller.name", _UNSET)
+        if name is _UNSET and isinstance(over.get("controller"), str):
             name = over.pop("controller")
-        if name is not None:
+        if name is not _UNSET:
+            if not isinstance(name, str):
+                raise ParameterError(f"controller.name must be a registered controller's "
+                                     f"name, got {echo(name)}")
             current = data.get("controller", "discrete")
             data["controller"] = ControllerChoice.of(current).for_controller(name).as_dict()
+        # a named thing's name before its parameters (a new name drops the old ones)
+        over = dict(sorted(over.items(), key=lambda kv: not kv[0].endswith(".name")))
         sensors = over.get("sensors")
         if getattr(sensors, "exact", False) and not any(
                 k == "estimator" or k.startswith("estimator.") for k in over):
@@ -580,8 +594,8 @@ def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
     """A configuration table in today's schema: the controller a table ``{name, options}``,
     and the options that older files (agvsmc 0.1) wrote at the top level (``law``,
     ``gains``, ``robust``, ``baseline``, ``feedforward``: :data:`OLD_OPTION_KEYS`) moved
-    into ``controller.options`` (merged key by key over options given there; docs/config.md,
-    "Older files"). An old key the controller does not take is dropped if it holds the
+    into ``controller.options`` (merged key by key with options given there, a setting
+    given in both with two values refused; docs/config.md, "Older files"). An old key the controller does not take is dropped if it holds the
     default (0.1 wrote every key for every controller), and refused otherwise.
 
     Parameters
@@ -608,16 +622,17 @@ def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(table, str):
         table = {"name": table}
     if not isinstance(table, Mapping) or not isinstance(table.get("name", "discrete"), str):
-        return out | old  # (refused by name below)
+        ControllerChoice.of(table)  # the controller's own error first
     name = controller_spec(table.get("name", "discrete")).name
-    options = table.get("options") or {}
+    options = table.get("options", {})
     if not isinstance(options, Mapping):
-        return out
+        raise ParameterError(f"configuration: controller.options must be a table, got "
+                             f"{echo(options)}")
     options = dict(options)
     takes = CONTROLLERS[name].options_type.field_names()
     for key, value in old.items():
         if key in takes:
-            options[key] = _merge(options.get(key), value)
+            options[key] = _merge(options.get(key, _UNSET), value, key)
         elif not _is_default(key, value):
             raise ParameterError(f"{key}: the controller {name} does not take it (its "
                                  f"options: {', '.join(takes) or 'none'})")
@@ -625,14 +640,38 @@ def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _merge(into: Any, value: Any) -> Any:
-    """``value`` over ``into``, tables key by key."""
+def _merge(into: Any, value: Any, path: str) -> Any:
+    """``value`` (an older key's) into ``into`` (the same option in ``controller.options``),
+    tables key by key; the same value twice is refused where the two differ."""
     if isinstance(into, Mapping) and isinstance(value, Mapping):
         merged = dict(into)
         for k, v in value.items():
-            merged[k] = _merge(merged.get(k), v)
+            merged[k] = _merge(merged.get(k, _UNSET), v, f"{path}.{k}")
         return merged
+    if into is not _UNSET and into != value:
+        raise ParameterError(f"{path} is given twice, as {path} = {echo(value)} and "
+                             f"controller.options.{path} = {echo(into)}")
     return value
+
+
+_UNSET: Any = object()
+
+
+def canonical_key(key: str) -> str:
+    """A dotted key in today's schema: an option's short form of agvsmc 0.1 (``gains.kx``,
+    ``law.name``: :data:`OLD_OPTION_KEYS`) in ``controller.options``, the others as they
+    are.
+
+    Parameters
+    ----------
+    key : str
+
+    Returns
+    -------
+    str
+    """
+    head = key.split(".", 1)[0]
+    return f"controller.options.{key}" if head in OLD_OPTION_KEYS else key
 
 
 def _is_default(key: str, value: Any) -> bool:
@@ -695,6 +734,8 @@ def apply_setting(data: dict, key: str, value: Any) -> None:
             vector[names.index(parts[1])] = _copy(value)
         data[parts[0]] = vector
         return
+    if not all(parts):
+        raise ParameterError(f"{echo(key)} is not a dotted key")
     target = data
     for j, part in enumerate(parts[:-1]):
         inner = target.get(part)
@@ -704,6 +745,9 @@ def apply_setting(data: dict, key: str, value: Any) -> None:
             raise ParameterError(f"{'.'.join(parts[:j + 1])} is not a table, so it has "
                                  f"no key {parts[j + 1]!r}")
         target = inner
+    if parts[-1] == "name" and isinstance(target.get("params"), dict) and \
+            target.get("name") != value:  # another law: its own parameters
+        target["params"] = {}
     target[parts[-1]] = _copy(value)
 
 

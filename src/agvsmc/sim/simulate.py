@@ -16,7 +16,7 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-from ..control.base import Controller, ControllerChoice
+from ..control.base import Controller, ControllerChoice, fixed_error
 from ..errors import ParameterError
 from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, VehicleParams
 from ..validation import _show
@@ -51,6 +51,9 @@ def _config(*, reference, controller, options: dict, **given) -> RunConfig:
             given[key] = own
     choice = ControllerChoice.of(controller)
     given_options = {k: v for k, v in options.items() if v is not None}
+    for key in given_options.keys() & choice.spec.fixed.keys():
+        if given_options[key] != choice.spec.fixed[key]:
+            raise fixed_error(choice.spec, key)
     if given_options:
         record = choice.spec.options_type
         unknown = [k for k in given_options if k not in record.field_names()]

@@ -18,7 +18,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from ..control.base import CONTROLLERS, ControllerChoice, controller_spec
+from ..control.base import CONTROLLERS, Controller, ControllerChoice, controller_spec
 from ..control.robust import Envelope, RobustTuning, disturbance_bounds
 from ..errors import ParameterError
 from ..paths.base import is_setpoint, reference_name
@@ -304,6 +304,17 @@ def _for_controller(config: RunConfig, controller: Any, design: Mapping[str, Any
         takes = controller_spec(controller).options_type.field_names()
         choice = config.controller.for_controller(
             controller, **{k: v for k, v in design.items() if k in takes})
+    elif isinstance(controller, Controller):  # its design is the run's: the case's too
+        choice = ControllerChoice.of(controller)
+        if controller.reference is not config.reference and \
+                controller.reference != config.reference:
+            raise ParameterError(f"controllers: the {choice.name} instance was built for "
+                                 f"another reference than the case's")
+        for key, own in (("vehicle", controller.vehicle), ("rate_hz", controller.rate_hz)):
+            if getattr(config, key) != own:
+                raise ParameterError(f"controllers: the {choice.name} instance was designed "
+                                     f"with {key} = {own!r}, the case has "
+                                     f"{getattr(config, key)!r}")
     else:
         choice = ControllerChoice.of(controller)
     return dataclasses.replace(config, controller=choice)
@@ -321,11 +332,14 @@ class Comparison:
         The controller the verdict is about.
     case : str
         What was run (:func:`describe_case`).
+    controllers : tuple of ControllerChoice
+        Each controller as it ran (its name and options), in order.
     """
 
     rows: tuple
     reference_controller: str = REFERENCE_CONTROLLER
     case: str = ""
+    controllers: tuple = ()
 
     def to_frame(self):
         """The rows as a pandas DataFrame (one column per field of :class:`ComparisonRow`)."""
@@ -457,12 +471,19 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None 
     if path is not None and not isinstance(path, str):
         raise ParameterError(f"path must be a string, got {path!r}")
     label = path or reference_name(config.reference)
+    if design is not None and not isinstance(design, Mapping):
+        raise ParameterError(f"design must be a table of options, got {design!r}")
     design = dict(design or {})
     known = {k for spec in CONTROLLERS.values() for k in spec.options_type.field_names()}
     unknown = sorted(set(design) - known)
     if unknown:
         raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
                              f"{', '.join(sorted(known))}")
+    named = [controller_spec(c) for c in resolved if isinstance(c, str)]
+    for key in design:
+        if not any(key in spec.options_type.field_names() for spec in named):
+            raise ParameterError(f"design: {key}: none of the controllers named "
+                                 f"({', '.join(s.name for s in named) or 'none'}) takes it")
     configs = [_for_controller(config, c, design) for c in resolved]
     # every design first: a failing one before minutes of work
     controllers_built = [cfg.build_controller() for cfg in configs]
@@ -476,7 +497,8 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None 
         if config.runs > 1:
             rows.append(_row(label, name, "monte carlo", cfg, montecarlo(cfg), step_us))
     return Comparison(tuple(rows), REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in names
-                      else names[0], describe_case(config))
+                      else names[0], describe_case(config),
+                      tuple(cfg.controller for cfg in configs))
 
 
 def _reference(name: str):

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from matplotlib.figure import Figure
 
+#: How a sweep's figure labels a cell whose controller has no option of that axis.
+NO_OPTION = "none"
+
 __all__ = ["plot_comparison", "plot_sweep", "plot_tuning"]
 
 
@@ -112,9 +115,13 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
     import numpy as np
     from matplotlib.colors import LogNorm
 
-    cells = sweep.cells
+    cells = sweep.cells.copy()
     found = sweep.found
-    best = sweep.best if found else cells.iloc[0]  # (nothing to mark: no finite value)
+    for a in sweep.axes:  # NaN: the cell's controller has no such option; a label instead
+        column = cells[a]
+        if column.dtype.kind == "f" and column.isna().any():
+            cells[a] = [NO_OPTION if v != v else v for v in column.tolist()]
+    best = cells.loc[sweep.best.name] if found else cells.iloc[0]  # (no finite value)
     plot_axes = list(sweep.plot_axes)
     others = [a for a in sweep.axes if a not in plot_axes]
     shown = cells

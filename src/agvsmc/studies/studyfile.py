@@ -26,7 +26,8 @@ from typing import Any, Iterator, Mapping, NamedTuple, overload
 import numpy as np
 
 from ..errors import ParameterError
-from ..sim.config import CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig, _is_number, apply_setting
+from ..sim.config import (CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig, _is_number,
+                          apply_setting, canonical_key, migrate)
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
@@ -155,9 +156,10 @@ class Study:
         runs, seed : int
             The Monte Carlo's vehicles and seed.
         """
-        data = copy.deepcopy(self.base)
-        for key, value in settings.items():
-            apply_setting(data, key, value)
+        data = migrate(copy.deepcopy(self.base))  # in today's schema: a short key applies
+        keys = sorted(settings, key=lambda k: not k.endswith(".name"))  # a name first
+        for key in keys:
+            apply_setting(data, canonical_key(key), settings[key])
         data["runs"] = runs
         data["seed"] = seed
         return RunConfig.from_dict(data)
@@ -321,6 +323,17 @@ def _check_axis(w: _Where, axis: str, where: str) -> None:
                                    f"sweep {_ROW_COLUMNS[axis]}")
 
 
+def _one_name_each(w: _Where, keys: list[str], where: str) -> None:
+    """Refuse two keys that name the same setting (``gains.kx`` is
+    ``controller.options.gains.kx``)."""
+    seen: dict[str, str] = {}
+    for key in keys:
+        same = seen.setdefault(canonical_key(key), key)
+        if same != key:
+            raise w.error(where, key, f"{echo(key)} and {echo(same)} name the same setting "
+                                      f"({canonical_key(key)})")
+
+
 def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     where = "sweep"
     if not isinstance(table, dict):
@@ -362,6 +375,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     if count > MAX_CELLS:
         raise w.error("sweep", "cases", f"the sweep has more than {MAX_CELLS:,} cells")
     axes += grid_axes
+    _one_name_each(w, axes, "sweep")
     settings = []
     for case in cases or [{}]:
         for combo in itertools.product(*(grid[a] for a in grid_axes)):
@@ -449,6 +463,7 @@ def _tune(w: _Where, table: Any, base: dict) -> TuneSpec:
         raise w.error(where, "space", "space must be a non-empty table of parameter = "
                                       "{low = ..., high = ...} (or a list of choices)")
     params = tuple(_parameter(w, key, spec) for key, spec in space.items())
+    _one_name_each(w, list(space), "tune.space")
     return TuneSpec(params, objective, constraints, runs, seed, holdout, holdout_seed,
                     trials, batch, chunk)
 

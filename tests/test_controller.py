@@ -108,7 +108,7 @@ def test_time_must_be_a_real_number():
 
 
 @pytest.mark.parametrize("kwargs,message", [
-    ({"vehicle": {}}, "vehicle must be a VehicleParams, got {}"),
+    ({"vehicle": []}, "vehicle must be a VehicleParams, got []"),
     ({"gains": 5}, "controller.options: gains must be a Gains, got 5"),
     ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
     ({"feedforward": "no"}, "controller.options: feedforward must be True or False, got 'no'"),
@@ -158,7 +158,7 @@ def test_bad_state_is_named(state, message):
     ({"law": "improved"}, "law must be a ReachingLaw, got 'improved'"),
     ({"mode": "digital"}, "unknown SMC mode 'digital'; choose from discrete, continuous"),
     ({"gains": 5}, "gains must be a Gains, got 5"),
-    ({"vehicle": {}}, "vehicle must be a VehicleParams, got {}"),
+    ({"vehicle": []}, "vehicle must be a VehicleParams, got []"),
     ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
 ])
 def test_bad_controller_arguments(kwargs, message):

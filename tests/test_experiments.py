@@ -250,7 +250,7 @@ def test_compare_command_writes_its_files(cli, tmp_path):
     # the spelling: smc is the SMC as built
     code, out, err = cli("compare", "--trajectory", "circle", "--controllers", "smc,lqr",
                          "--runs", "1", "--duration", "2", "--out", tmp_path / "s", "--json")
-    assert code == 0 and json.loads(out)["controllers"] == ["discrete", "lqr"]
+    assert code == 0 and [c["name"] for c in json.loads(out)["controllers"]] == ["discrete", "lqr"]
     assert list(pd.read_csv(tmp_path / "s" / "compare.csv")["controller"]) == ["discrete",
                                                                               "lqr"]
     assert list(frame["case"]) == ["nominal", "monte carlo"] * 2

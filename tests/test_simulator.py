@@ -302,3 +302,25 @@ def test_a_single_run_pickles_whatever_its_path():
     back = pickle.loads(pickle.dumps(run))
     assert back.reference is None
     np.testing.assert_array_equal(back.x, run.x)
+
+
+def test_a_run_and_a_monte_carlo_have_typed_series_of_their_shapes():
+    """simulate gives a RunResult whose series are 1-D attributes of the class (typed, seen
+    by IDEs and mypy), run_montecarlo an EnsembleResult whose series are 2-D: the recorded
+    vehicles' samples; both are the columns of the recorded data."""
+    import inspect
+
+    from agvsmc.sim import EnsembleResult, RunResult, SimulationResult, run_montecarlo
+
+    one = simulate(make_trajectory("sine"), duration=0.5)
+    many = run_montecarlo(make_trajectory("sine"), runs=3, record=2, decimate=5, duration=0.5)
+    assert type(one) is RunResult and type(many) is EnsembleResult
+    assert isinstance(one, SimulationResult) and not one.ensemble and many.ensemble
+    for j, name in enumerate(COLUMNS[1:], start=1):
+        assert name in vars(RunResult) and name in vars(EnsembleResult), name  # declared
+        assert inspect.getdoc(vars(RunResult)[name]), name
+        assert getattr(one, name).shape == (len(one.t),)
+        np.testing.assert_array_equal(getattr(one, name), one.data[0, :, j])
+        assert getattr(many, name).shape == (2, len(many.t))
+        np.testing.assert_array_equal(getattr(many, name), many.data[:, :, j])
+    assert one.to_frame()["u_left"].tolist() == one.u_left.tolist()

@@ -24,7 +24,8 @@ _PUBLIC = {
     "control": ("CONTROLLERS", "ControlOutput", "Controller", "Gains", "SMCController",
                 "make_controller", "register_controller"),
     "sim": ("DivergenceError", "Disturbance", "Noise", "RunConfig", "SimulationResult",
-            "Uncertainty", "run_batch", "run_montecarlo", "simulate"),
+            "RunResult", "EnsembleResult", "Uncertainty", "run_batch", "run_montecarlo",
+            "simulate"),
 }
 _HOME = {name: module for module, names in _PUBLIC.items() for name in names}
 _SUBPACKAGES = ("laws", "plant", "paths", "control", "sensing", "sim", "studies", "report",
@@ -64,6 +65,6 @@ __all__ = [
     "Reference", "Setpoint", "Trajectory", "WaypointPath", "make_trajectory",
     "CONTROLLERS", "Controller", "ControlOutput", "Gains", "SMCController",
     "make_controller", "register_controller",
-    "DivergenceError", "Disturbance", "Noise", "RunConfig", "SimulationResult",
-    "Uncertainty", "run_batch", "run_montecarlo", "simulate",
+    "DivergenceError", "Disturbance", "Noise", "RunConfig", "SimulationResult", "RunResult",
+    "EnsembleResult", "Uncertainty", "run_batch", "run_montecarlo", "simulate",
 ]

@@ -28,7 +28,7 @@ from ..sensing.estimator import buffer_size, design_estimator, placeholder_desig
 from ..sensing.sensors import SensorSpec, fix_slots
 from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, Truth, loop_for
 from .metrics import METRIC_NAMES, N_ACC, metrics_result
-from .results import SimulationResult
+from .results import EnsembleResult, RunResult
 
 __all__ = ["DivergenceError", "run_single", "run_vehicles", "batch_engine_ready",
            "DEFAULT_BLOCK"]
@@ -108,7 +108,7 @@ def _show(state) -> str:
     return ", ".join(f"{n}={x:.6g}" for n, x in zip(STATE_NAMES, state))
 
 
-def run_single(config: RunConfig) -> SimulationResult:
+def run_single(config: RunConfig) -> RunResult:
     """Simulate one vehicle (``config.plant``, or the nominal one) from rest at ``x0``.
 
     Parameters
@@ -180,7 +180,7 @@ def run_single(config: RunConfig) -> SimulationResult:
             f"state at t = {t - dt:.6g} s: {_show(res.state)}; voltages "
             f"u_left={res.control.u_left:.6g} V, u_right={res.control.u_right:.6g} V)")
     table = np.array([metrics_result(acc)], dtype=float)
-    return SimulationResult(t=t_grid, data=series[None], metric_table=table,
+    return RunResult(t=t_grid, data=series[None], metric_table=table,
                             status=np.zeros(1, dtype=np.int64),
                             params=np.array([true.physical]), x0=np.array([[X0, Y0, th0]]),
                             final=np.array([tuple(res.state)]), config=config.as_dict(),
@@ -210,7 +210,7 @@ def batch_engine_ready(controller: Any = "discrete") -> bool:
 def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,
                  *, record: int = 0, decimate: int = 10, chunk: int = DEFAULT_BLOCK,
                  threads: int | None = None, progress: Callable[[int, int], None] | None = None,
-                 compiled: bool = True) -> SimulationResult:
+                 compiled: bool = True) -> EnsembleResult:
     """Simulate the vehicles given by their initial poses, true parameters and seeds.
 
     Parameters
@@ -273,9 +273,9 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     finally:
         if saved is not None:
             np.random.set_state(saved)
-    return SimulationResult(t=t_grid[::decimate], data=series, metric_table=metrics,
-                            status=status, params=params, x0=poses, final=final,
-                            config=config.as_dict(), ensemble=True)
+    return EnsembleResult(t=t_grid[::decimate], data=series, metric_table=metrics,
+                          status=status, params=params, x0=poses, final=final,
+                          config=config.as_dict())
 
 
 def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop,

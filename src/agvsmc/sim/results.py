@@ -14,7 +14,7 @@ import io
 import math
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from .metrics import METRIC_NAMES, metrics_dict
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["SimulationResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING",
+__all__ = ["SimulationResult", "RunResult", "EnsembleResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING",
            "SATURATION_WARNING", "HEADING_WARNING", "route_end_warning",
            "start_heading_warning"]
 
@@ -130,7 +130,10 @@ def start_heading_warning(config: dict) -> str | None:
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """Time series, metrics and configuration of one run or of a Monte Carlo.
+    """Time series, metrics and configuration of one run or of a Monte Carlo: the common
+    base of :class:`RunResult` (a single run, 1-D series) and :class:`EnsembleResult` (a
+    Monte Carlo, 2-D series), which the simulations return; their series are typed
+    attributes.
 
     Attributes
     ----------
@@ -427,3 +430,93 @@ class SimulationResult:
         dict
         """
         return dict(zip(STATE_NAMES, map(float, self.final[run])))
+
+
+class _Series:
+    """A recorded series of a result by its name (:data:`COLUMNS`): a typed attribute,
+    ``result.x``, one vehicle's samples (:class:`RunResult`) or the recorded vehicles'
+    (:class:`EnsembleResult`)."""
+
+    def __init__(self, doc: str, *, ensemble: bool = False):
+        self.__doc__ = doc
+        self.ensemble = ensemble
+        self.index = -1
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.index = COLUMNS.index(name)
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> "_Series": ...
+
+    @overload
+    def __get__(self, obj: SimulationResult, owner: type | None = None) -> np.ndarray: ...
+
+    def __get__(self, obj: SimulationResult | None, owner: type | None = None):
+        if obj is None:
+            return self
+        if self.ensemble:
+            return obj.data[:, :, self.index]
+        return obj.data[0, :, self.index]
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult(SimulationResult):
+    """One closed-loop run (:func:`agvsmc.simulate`): each series a 1-D array of the
+    samples, shape ``(n_samples,)``, beside ``t`` (s); metrics as floats."""
+
+    ensemble: bool = False
+
+    x = _Series("X position, m")
+    y = _Series("Y position, m")
+    theta = _Series("heading, rad")
+    v = _Series("speed, m/s")
+    omega = _Series("yaw rate, rad/s")
+    x_d = _Series("reference X, m")
+    y_d = _Series("reference Y, m")
+    theta_d = _Series("desired heading, rad")
+    v_d = _Series("desired speed, m/s")
+    e_x = _Series("X error, m")
+    e_y = _Series("Y error, m")
+    e_theta = _Series("heading error, rad")
+    e_v = _Series("speed error, m/s")
+    s3 = _Series("sliding variable of the speed channel")
+    s4 = _Series("sliding variable of the attitude channel")
+    u_left = _Series("left wheel voltage, V")
+    u_right = _Series("right wheel voltage, V")
+    x_hat = _Series("estimated X, m (the true one with exact sensors)")
+    y_hat = _Series("estimated Y, m")
+    theta_hat = _Series("estimated heading, rad")
+    v_hat = _Series("estimated speed, m/s")
+    omega_hat = _Series("estimated yaw rate, rad/s")
+
+
+@dataclass(frozen=True, eq=False)
+class EnsembleResult(SimulationResult):
+    """A Monte Carlo (:func:`agvsmc.run_montecarlo`): per-vehicle arrays of metrics,
+    parameters and poses, and each recorded series a 2-D array, shape ``(n_recorded,
+    n_samples)`` (the first ``record`` vehicles, every ``decimate``-th sample)."""
+
+    ensemble: bool = True
+
+    x = _Series("X position, m", ensemble=True)
+    y = _Series("Y position, m", ensemble=True)
+    theta = _Series("heading, rad", ensemble=True)
+    v = _Series("speed, m/s", ensemble=True)
+    omega = _Series("yaw rate, rad/s", ensemble=True)
+    x_d = _Series("reference X, m", ensemble=True)
+    y_d = _Series("reference Y, m", ensemble=True)
+    theta_d = _Series("desired heading, rad", ensemble=True)
+    v_d = _Series("desired speed, m/s", ensemble=True)
+    e_x = _Series("X error, m", ensemble=True)
+    e_y = _Series("Y error, m", ensemble=True)
+    e_theta = _Series("heading error, rad", ensemble=True)
+    e_v = _Series("speed error, m/s", ensemble=True)
+    s3 = _Series("sliding variable of the speed channel", ensemble=True)
+    s4 = _Series("sliding variable of the attitude channel", ensemble=True)
+    u_left = _Series("left wheel voltage, V", ensemble=True)
+    u_right = _Series("right wheel voltage, V", ensemble=True)
+    x_hat = _Series("estimated X, m (the true one with exact sensors)", ensemble=True)
+    y_hat = _Series("estimated Y, m", ensemble=True)
+    theta_hat = _Series("estimated heading, rad", ensemble=True)
+    v_hat = _Series("estimated speed, m/s", ensemble=True)
+    omega_hat = _Series("estimated yaw rate, rad/s", ensemble=True)

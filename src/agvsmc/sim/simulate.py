@@ -24,7 +24,7 @@ from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
 from .config import Disturbance, Noise, RunConfig, Uncertainty
 from .engine import DEFAULT_BLOCK, run_single, run_vehicles
-from .results import SimulationResult
+from .results import EnsembleResult, RunResult
 
 __all__ = ["simulate", "run_montecarlo", "run_batch", "draw_vehicles", "Vehicles"]
 
@@ -82,7 +82,7 @@ def simulate(reference, *, controller: Any = "discrete",
              plant: VehicleParams | None = None, disturbance: Disturbance | None = None,
              noise: Noise | None = None, seed: int = 0, sensors: Sensors | None = None,
              estimator: EstimatorTuning | None = None,
-             **options: Any) -> SimulationResult:
+             **options: Any) -> RunResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
@@ -126,7 +126,7 @@ def simulate(reference, *, controller: Any = "discrete",
 
     Returns
     -------
-    SimulationResult
+    RunResult
 
     Raises
     ------
@@ -156,7 +156,7 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
                    progress: Callable[[int, int], None] | None = None,
                    compiled: bool = True, sensors: Sensors | None = None,
                    estimator: EstimatorTuning | None = None,
-                   **options: Any) -> SimulationResult:
+                   **options: Any) -> EnsembleResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
 
     Parameters
@@ -198,7 +198,7 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
 
     Returns
     -------
-    SimulationResult
+    EnsembleResult
         A Monte Carlo result (``ensemble = True``).
 
     Raises
@@ -230,7 +230,7 @@ def _count(value, name: str, low: int) -> int:
 def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
                chunk: int = DEFAULT_BLOCK, threads: int | None = None,
                progress: Callable[[int, int], None] | None = None,
-               compiled: bool = True) -> SimulationResult:
+               compiled: bool = True) -> EnsembleResult:
     """Run the Monte Carlo that ``config`` describes (see :func:`run_montecarlo`).
 
     Parameters
@@ -242,7 +242,7 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
 
     Returns
     -------
-    SimulationResult
+    EnsembleResult
     """
     record = _count(record, "record", 0)
     decimate = _count(decimate, "decimate", 1)
@@ -326,7 +326,7 @@ def _check_drawn(params: np.ndarray) -> None:
 def run_batch(reference, x0, *, controller: Any = "discrete",
               vehicle: VehicleParams | None = None, rate_hz: float | None = None,
               duration: float | None = None, record: int = 1, compiled: bool = True,
-              **options: Any) -> SimulationResult:
+              **options: Any) -> EnsembleResult:
     """Nominal vehicles from the initial poses ``x0``, no load or noise.
 
     Parameters
@@ -344,7 +344,7 @@ def run_batch(reference, x0, *, controller: Any = "discrete",
 
     Returns
     -------
-    SimulationResult
+    EnsembleResult
     """
     try:
         poses = np.atleast_2d(np.asarray(x0, dtype=float))

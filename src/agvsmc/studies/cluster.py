@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import AgvsmcError
 from ..validation import echo
-from ..sim.results import SimulationResult
+from ..sim.results import EnsembleResult, SimulationResult
 
 __all__ = ["Cluster", "ClusterError", "Chunk", "ChunkResult", "run_chunk", "chunks_of", "assemble",
            "CONNECT_TIMEOUT", "NO_WORKERS_TIMEOUT", "WORKER_MEMORY", "config_key",
@@ -148,7 +148,7 @@ def run_chunk(config: dict, lo: int, hi: int) -> ChunkResult:
     return ChunkResult(lo, hi, res.metric_table, res.status, res.params, res.x0, res.final)
 
 
-def assemble(config: dict, parts: list[ChunkResult]) -> SimulationResult:
+def assemble(config: dict, parts: list[ChunkResult]) -> EnsembleResult:
     """One Monte Carlo's result from its chunks (in vehicle order; no series recorded).
 
     Parameters
@@ -174,11 +174,10 @@ def assemble(config: dict, parts: list[ChunkResult]) -> SimulationResult:
 
     status = (np.concatenate([p.status for p in parts]) if parts
               else np.empty(0, dtype=np.int64))
-    return SimulationResult(t=np.empty(0), data=np.empty((0, 0, len(SERIES))),
-                            metric_table=cat("metric_table", len(METRIC_NAMES)),
-                            status=status, params=cat("params", 9), x0=cat("x0", 3),
-                            final=cat("final", len(STATE_NAMES)), config=config,
-                            ensemble=True)
+    return EnsembleResult(t=np.empty(0), data=np.empty((0, 0, len(SERIES))),
+                          metric_table=cat("metric_table", len(METRIC_NAMES)),
+                          status=status, params=cat("params", 9), x0=cat("x0", 3),
+                          final=cat("final", len(STATE_NAMES)), config=config)
 
 
 def _probe_function():

@@ -1,5 +1,6 @@
 """Reports: figures (:mod:`.plots`), Markdown tables (:mod:`.tables`), one section per
-experiment with the verdicts on the paper's claims (:mod:`.sections`), and
+experiment with the verdicts on the paper's claims in words (:mod:`.sections`; the
+experiments decide them, :mod:`agvsmc.studies.verdicts`), and
 :func:`reproduce`, which runs the experiments and writes everything at once."""
 
 from .plots import (plot_montecarlo, plot_paths, plot_reaching, plot_responses,

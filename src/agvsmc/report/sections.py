@@ -1,29 +1,19 @@
 """Report sections: one renderer per experiment, from its :class:`StudyResult` to
-Markdown and figures. The verdicts on the paper's claims are computed here, from the
-numbers, with the thresholds stated below."""
+Markdown and figures. The verdicts on the paper's claims are the experiment's
+(``metrics["verdict"]``, decided by :mod:`agvsmc.studies.verdicts`); a section only puts
+them, and the numbers they were decided on, into words."""
 
 from __future__ import annotations
 
 import math
 from typing import Any, Callable, Mapping
 
-from ..laws.double_power import DoublePowerLaw
 from ..sim.results import LOST_TRACKING
 from ..studies.base import StudyResult
 from .tables import fmt, markdown_table, seconds
 
-__all__ = ["SECTIONS", "Section", "SLIGHT", "SIGNIFICANT", "TRACKED", "DIGITAL_TARGETS",
-           "LOST_TRACKING"]
-
-#: A relative time difference below SLIGHT is "slight"; one of SIGNIFICANT or more is
-#: "significant" (docs/paper-notes.md, F2).
-SLIGHT = 0.10
-SIGNIFICANT = 0.20
-#: Final position error below which a reference counts as "tracked", m.
-TRACKED = 2e-2
-#: Late error targets of the discrete design on the sine (20 s runs): rate -> m.
-DIGITAL_TARGETS = {1000.0: 2e-4, 100.0: 1.5e-3}
-
+__all__ = ["SECTIONS", "Section", "SECTION_FIGURES", "comparison_section", "sweep_section",
+           "tuning_section"]
 
 
 class Section:
@@ -64,37 +54,38 @@ def _section(name: str, *figures: str):
     return deco
 
 
-def _gain(fast: float, slow: float) -> float:
-    """Relative time saved by ``fast`` against ``slow`` (negative if slower; 0 if both 0)."""
-    if slow == 0.0:
-        return 0.0 if fast == 0.0 else -math.inf
-    return (slow - fast) / slow
+#: How the laws of Fig 4 read in a sentence.
+_LAW_WORDS = {"quick-power": "quick power", "double-power": "double power",
+              "improved": "the improved law"}
 
 
-def _compare(a_name: str, a: float, b_name: str, b: float) -> str:
-    rel = _gain(a, b)
-    if rel > 0:
-        size = ("slightly " if rel < SLIGHT else "significantly " if rel >= SIGNIFICANT else "")
-        return (f"{a_name} is {size}faster than {b_name} ({seconds(a)} vs {seconds(b)}, "
+def _compare(c: Mapping[str, Any], a: float, b: float) -> str:
+    """A comparison of :func:`~agvsmc.studies.verdicts.fig4_verdict` in words (``a``,
+    ``b``: the two times)."""
+    a_name, b_name, rel = _LAW_WORDS[c["law"]], _LAW_WORDS[c["against"]], c["gain"]
+    if c["outcome"] != "not faster":
+        return (f"{a_name} is {c['outcome']} than {b_name} ({seconds(a)} vs {seconds(b)}, "
                 f"{100 * rel:.1f} % less)")
     return (f"{a_name} is not faster than {b_name} ({seconds(a)} vs {seconds(b)}, "
             f"{100 * -rel:.1f} % more)")
 
 
-def _claim_slightly_faster(rel: float) -> str:
-    if rel <= 0:
+def _claim_slightly_faster(claim: Mapping[str, Any]) -> str:
+    rel = claim["gain"]
+    if claim["outcome"] == "does not hold":
         return "does not hold (double power is not faster)"
-    if rel < SLIGHT:
+    if claim["outcome"] == "holds":
         return "holds"
     return f"holds in direction, but the margin ({100 * rel:.1f} %) is more than slight"
 
 
-def _claim_significantly_faster(rel: float) -> str:
-    if rel <= 0:
+def _claim_significantly_faster(claim: Mapping[str, Any], significant: float) -> str:
+    rel = claim["gain"]
+    if claim["outcome"] == "does not hold":
         return "does not hold (the improved law is not the fastest)"
-    if rel < SIGNIFICANT:
+    if claim["outcome"] == "direction only":
         return (f"holds in direction only: the improved law is the fastest, but by "
-                f"{100 * rel:.1f} %, short of the {100 * SIGNIFICANT:g} % we call significant")
+                f"{100 * rel:.1f} %, short of the {100 * significant:g} % we call significant")
     return f"holds (the improved law is {100 * rel:.1f} % faster than the better of the two)"
 
 
@@ -106,7 +97,7 @@ def fig4_section(res: StudyResult) -> Section:
     metrics = res.metrics
     s0, band, level = metrics["s0"], metrics["band"], metrics["level"]
     m = metrics["laws"]
-    q, d, i = "quick-power", "double-power", "improved"
+    d, i = "double-power", "improved"
     fig = plot_reaching(res.data["trajectories"],
                         title=f"(a) sliding variable s(t), s(0) = {s0:g}")
     rows = markdown_table(
@@ -115,18 +106,20 @@ def fig4_section(res: StudyResult) -> Section:
           f"{v['bound']:.6g} ({v['bound_formula']})"] for name, v in m.items()])
     readings = {"reaching_time": "exact reaching time",
                 "time_to_level": f"time to the {100 * band:g} % band"}
+    verdict = metrics["verdict"]
     sentences = []
     for key, what in readings.items():
-        parts = [_compare("double power", m[d][key], "quick power", m[q][key]),
-                 _compare("the improved law", m[i][key], "double power", m[d][key]),
-                 _compare("the improved law", m[i][key], "quick power", m[q][key])]
-        claim_1 = _claim_slightly_faster(_gain(m[d][key], m[q][key]))
-        claim_2 = _claim_significantly_faster(_gain(m[i][key], min(m[d][key], m[q][key])))
+        read = verdict["readings"][key]
+        parts = [_compare(c, m[c["law"]][key], m[c["against"]][key])
+                 for c in read["comparisons"]]
+        claim_1 = _claim_slightly_faster(read["claim_1"])
+        claim_2 = _claim_significantly_faster(read["claim_2"],
+                                              verdict["thresholds"]["significant"])
         sentences.append(f"On the {what}, {'; '.join(parts)}. So the first claim {claim_1}, "
                          f"and the second {claim_2}.")
     dp = m[d]["params"]
-    alpha_term = DoublePowerLaw(**dp).far_stage_bound
-    if s0 > 1.0:
+    alpha_term = verdict["alpha_stage_bound"]
+    if verdict["alpha_stage_reached"]:
         alpha_note = (f"the double-power bound is dominated by its alpha-stage term "
                       f"1/(k1 (alpha-1)) = {alpha_term:.3g} s, large because alpha = "
                       f"{dp['alpha']:g} is close to 1")
@@ -176,25 +169,25 @@ def fig5_section(res: StudyResult) -> Section:
           f"{cell(v['reaching_time_s3'])} ({v['law_time_s3']:.3f})",
           f"{cell(v['reaching_time_s4'])} ({v['law_time_s4']:.3f})",
           f"{v['peak_voltage']:.1f}"] for name, v in m.items()])
+    verdict = metrics["verdict"]
     sentences = []
     for key, what in (("settling_time_v", "speed"), ("settling_time_theta", "attitude")):
-        vals = {n: m[n][key] for n in (q, d, i)}
-        if any(x is None for x in vals.values()):
+        response = verdict["responses"][key]
+        if not response["settles"]:
             sentences.append(f"The {what} does not settle within {duration:g} s for every law.")
             continue
-        rel = _gain(vals[i], min(vals[q], vals[d]))
-        verdict = ("much faster (at least 20 % less time)" if rel >= SIGNIFICANT else
-                   "faster" if rel > 0 else "not faster")
+        vals = {n: m[n][key] for n in (q, d, i)}
+        rel = response["gain"]
+        outcome = (f"much faster (at least {100 * verdict['significant']:g} % less time)"
+                   if response["outcome"] == "much faster" else response["outcome"])
         sentences.append(
             f"The {what} settles (2 % band) in {vals[q]:.3f} s with quick power, "
             f"{vals[d]:.3f} s with double power and {vals[i]:.3f} s with the improved law, "
-            f"which is {verdict} than the better of the other two ({100 * rel:+.1f} %).")
-    gaps = [abs(v[f"reaching_time_{k}"] - v[f"law_time_{k}"]) / v[f"law_time_{k}"]
-            for v in m.values() for k in ("s3", "s4")
-            if v[f"reaching_time_{k}"] is not None and v[f"law_time_{k}"] > 0]
-    follow = (f"each run's time to 1 % of |s(0)| is within {100 * max(gaps):.1f} % of the "
+            f"which is {outcome} than the better of the other two ({100 * rel:+.1f} %).")
+    gap = verdict["reaching_gap_max"]
+    follow = (f"each run's time to 1 % of |s(0)| is within {100 * gap:.1f} % of the "
               f"law's exact time (in brackets); the gap is the sampled-data error of "
-              f"evaluating Eq 49-50 once per sample at {rate:g} Hz" if gaps else
+              f"evaluating Eq 49-50 once per sample at {rate:g} Hz" if gap is not None else
               "no run has a reaching phase to compare")
     paragraph = (
         "The paper claims (Sec IV-B) that the improved law gives a much faster attitude "
@@ -227,16 +220,16 @@ def fig6_section(res: StudyResult) -> Section:
           f"{v['position_error_late_max']:.3g}", f"{v['peak_voltage']:.1f}"]
          for name in names for key, label in (("feedforward", "exact"), ("no_feedforward", "none"))
          for v in (m[name][key],)], align="llrrrr")
-    tracked = [n for n in names if m[n]["feedforward"]["position_error_final"] < TRACKED]
-    better = [n for n in names if m[n]["feedforward"]["position_error_late_max"]
-              < m[n]["no_feedforward"]["position_error_late_max"]]
+    verdict = metrics["verdict"]
+    tracked, better, below = (verdict["tracked"], verdict["feedforward_lowers"],
+                              verdict["tracked_below"])
     x0 = metrics["x0"]
     paragraph = (
         "The paper claims (Sec IV-C) that the double closed loop tracks the different given "
         "trajectories effectively. With exact feedforward, "
-        + (f"all three end within {TRACKED:g} m of the reference"
-           if len(tracked) == len(names) else
-           f"{', '.join(tracked) or 'none'} of the three end within {TRACKED:g} m")
+        + (f"all three end within {below:g} m of the reference"
+           if verdict["all_tracked"] else
+           f"{', '.join(tracked) or 'none'} of the three end within {below:g} m")
         + f" after {duration:g} s (final errors "
         + ", ".join(f"{n} {m[n]['feedforward']['position_error_final']:.2g} m" for n in names)
         + "). Without it (the derivatives of v_d and theta_d taken as 0, the naive reading of "
@@ -277,31 +270,28 @@ def sampling_section(res: StudyResult) -> Section:
     chat_rows = markdown_table(header, [[mode, law] + [f"{r['chattering']:.2f}" for r in rows]
                                         for mode in table for law, rows in table[mode].items()],
                                align="ll" + "r" * len(rates))
-    imp_d1k, imp_d100 = at("discrete", "improved", 1000.0), at("discrete", "improved", 100.0)
+    found = metrics["verdict"]
+    imp_d1k = at("discrete", "improved", 1000.0)
     imp_c1k, imp_c100 = at("continuous", "improved", 1000.0), at("continuous", "improved", 100.0)
-    peak = max(r["peak_voltage"] for m in table.values() for rows in m.values() for r in rows)
-    ratio_10k = (at("continuous", "improved", 10_000.0)["late_error"]
-                 / at("discrete", "improved", 10_000.0)["late_error"])
-    disc = [r["late_error"] for r in table["discrete"]["improved"]]
-    plateau = next(rate for rate, e in zip(rates, disc)
-                   if all(abs(x - e) <= 0.1 * e for x in disc[rates.index(rate):]))
+    peak, ratio_10k = found["peak_voltage"], found["continuous_over_discrete_10k"]
+    plateau = found["plateau_hz"]
     final_1k = imp_d1k["final_error"]
-    sat = {mode: sum(r["saturation_time"] for rows in table[mode].values() for r in rows)
-           for mode in table}
+    sat = found["saturation_time"]
 
-    def verdict(value, rate):
-        target = DIGITAL_TARGETS[rate]
-        if duration != 20.0:  # the targets are defined on 20 s runs
-            return f"{value:.3g} m"
-        return f"{value:.3g} m ({'meets' if value <= target else 'misses'} the target {target:g} m)"
+    def verdict(rate):
+        v = found["targets"][rate]
+        if v["meets"] is None:  # the targets are defined on 20 s runs
+            return f"{v['value']:.3g} m"
+        return (f"{v['value']:.3g} m ({'meets' if v['meets'] else 'misses'} the target "
+                f"{v['target']:g} m)")
 
     paragraph = (
         "Evaluating the paper's continuous-time law once per sample ('continuous') degrades "
         "as the rate drops, because the motors' electrical time constant (1 ms) is as short "
         "as the sample period. The discrete-time design uses the exact zero-order-hold model "
         "and makes the sliding variables follow s(k+1) = s(k) + T R(s(k)). With the improved "
-        f"law its late error is {verdict(imp_d1k['late_error'], 1000.0)} at 1 kHz and "
-        f"{verdict(imp_d100['late_error'], 100.0)} at 100 Hz, against "
+        f"law its late error is {verdict('1000')} at 1 kHz and "
+        f"{verdict('100')} at 100 Hz, against "
         f"{imp_c1k['late_error']:.3g} m and {imp_c100['late_error']:.3g} m for the continuous "
         f"law at the same rates. The largest voltage in the study is {peak:.1f} V (limit "
         f"24 V); time in saturation summed over all runs: {sat['discrete']:.3g} s (discrete), "
@@ -311,7 +301,7 @@ def sampling_section(res: StudyResult) -> Section:
         + (f" From {plateau:g} Hz up the discrete late error no longer falls: what remains "
            f"in the window is the decaying transient of the start from rest (final error at "
            f"{duration:g} s: {final_1k:.2g} m at 1 kHz)."
-           if plateau < rates[-1] else ""))
+           if plateau is not None else ""))
     designs = metrics["designs"]
     origin = designs["from_origin"]
     d_rates = list(next(iter(origin.values()))["discrete"])
@@ -323,18 +313,19 @@ def sampling_section(res: StudyResult) -> Section:
             f"{designs['line_on_reference']['discrete'][r]:.3g}",
             f"{designs['line_on_reference']['continuous'][r]:.3g}"] for r in d_rates],
         align="llrr")
-    curved = [(n, r) for n in origin if n != "line" for r in d_rates]
-    wins = [(n, r) for n, r in curved
-            if origin[n]["discrete"][r] < origin[n]["continuous"][r]]
-    line_losses = [f"at {r} Hz from {start} ({d['discrete'][r]:.2g} m discrete, "
-                   f"{d['continuous'][r]:.2g} m continuous)"
-                   for start, d in (("the origin", origin["line"]),
-                                    ("the reference", designs["line_on_reference"]))
-                   for r in d_rates if d["discrete"][r] >= d["continuous"][r]]
+    compared = found["designs"]
+    line = {"origin": ("the origin", origin["line"]),
+            "reference": ("the reference", designs["line_on_reference"])}
+    line_losses = []
+    for loss in compared["line_losses"]:
+        (start, d), r = line[loss["start"]], loss["rate_hz"]
+        line_losses.append(f"at {r} Hz from {start} ({d['discrete'][r]:.2g} m discrete, "
+                           f"{d['continuous'][r]:.2g} m continuous)")
     steady = designs["line_steady"]
     design_paragraph = (
         f"On the curved references the discrete design has the smaller late error in "
-        f"{len(wins)} of {len(curved)} cases (rates {', '.join(d_rates)} Hz). The line is "
+        f"{compared['discrete_better']} of {compared['curved_cases']} cases (rates "
+        f"{', '.join(d_rates)} Hz). The line is "
         "different: its only error is the decaying transient of the start from rest, which "
         "the outer loop removes as e^-t whatever the design, so the late window measures how "
         "the start went, not how the path is tracked. "
@@ -362,10 +353,8 @@ def design_labels() -> dict[str, str]:
     from ..control import CONTROLLERS
 
     return {name: spec.label for name, spec in CONTROLLERS.items()}
-#: Targets of the robust discrete design (1,000 vehicles, +-20 %, 0.1 N m): median and
-#: 95th percentile of the late error at 1 kHz, the largest late error, the median at
-#: 100 Hz, m.
-ROBUST_TARGETS = {"median": 2e-4, "q95": 5e-4, "max": 1e-2, "median_100": 1.5e-3}
+
+
 
 
 def _failures(n: int) -> str:
@@ -401,21 +390,22 @@ def robustness_section(res: StudyResult) -> Section:
          for k, d in designs.items()], align="lrrrrrrr")
     rob, plain = designs["discrete"], designs["discrete-nominal"]
     late = rob["late_error"]
-    t = ROBUST_TARGETS
+    verdict = m["verdict"]
+    t = verdict["targets"]
     r100 = m["rate_100"]["discrete"]
 
-    def meets(value, target):
-        return "meets" if value is not None and value <= target else "misses"
+    def meets(key):
+        return "meets" if t[key]["meets"] else "misses"
 
     target_text = (
         f"The robust discrete design's late error over {runs} vehicles is "
-        f"{fmt(late['q50'])} m median ({meets(late['q50'], t['median'])} the target "
-        f"{t['median']:g} m), {fmt(late['q95'])} m at the 95th percentile "
-        f"({meets(late['q95'], t['q95'])} {t['q95']:g} m) and {fmt(late['max'])} m at most "
-        f"({meets(late['max'], t['max'])} {t['max']:g} m); the voltage is at the limit for "
+        f"{fmt(t['median']['value'])} m median ({meets('median')} the target "
+        f"{t['median']['target']:g} m), {fmt(t['q95']['value'])} m at the 95th percentile "
+        f"({meets('q95')} {t['q95']['target']:g} m) and {fmt(t['max']['value'])} m at most "
+        f"({meets('max')} {t['max']['target']:g} m); the voltage is at the limit for "
         f"{fmt(rob['saturation_after_1s']['max'])} s at most after the first second. At "
-        f"100 Hz the median is {fmt(r100['late_error']['q50'])} m "
-        f"({meets(r100['late_error']['q50'], t['median_100'])} {t['median_100']:g} m; "
+        f"100 Hz the median is {fmt(t['median_100']['value'])} m "
+        f"({meets('median_100')} {t['median_100']['target']:g} m; "
         f"plain discrete: {fmt(m['rate_100']['discrete-nominal']['late_error']['q50'])} m). "
         f"On the nominal vehicle it is {fmt(nominal['discrete']['late_error'])} m at 1 kHz "
         f"and {fmt(r100['nominal_late_error'])} m at 100 Hz, against "
@@ -460,9 +450,7 @@ def robustness_section(res: StudyResult) -> Section:
         f"voltage, and on the measured state {lv['position']:g} m, {lv['heading']:g} rad, "
         f"{lv['speed']:g} m/s, {lv['acceleration']:g} m/s^2, {lv['yaw_rate']:g} rad/s, "
         f"{lv['yaw_acceleration']:g} rad/s^2.")
-    robust_rows = [label[k] for k, d in designs.items()
-                   if d["late_error"]["q50"] is not None
-                   and d["late_error"]["q50"] <= LOST_TRACKING and d["failures"] == 0]
+    robust_rows = [label[k] for k in verdict["keep_every_vehicle"]]
     apart = m["causes_apart_late_error_median"]
     push, s_eq = m["load_equivalent_jerk"], m["s3_to_balance_load"]
     sw_d, bl_d, eso_d = (designs["continuous-switching"], designs["continuous-boundary"],
@@ -474,8 +462,7 @@ def robustness_section(res: StudyResult) -> Section:
         f"the voltage limit (median); with the boundary layer "
         f"{fmt(bl_d['late_error']['q50'])} m and {fmt(bl_d['chattering']['q50'])} V/s; the "
         f"observer {fmt(eso_d['late_error']['q50'])} m and {fmt(eso_d['chattering']['q50'])} V/s.")
-    back = (late["q50"] is not None and late["q50"] <= 2.0 * nominal["discrete"]["late_error"])
-    calm = nominal["discrete"]["chattering"] <= 1.5 * nominal["discrete-nominal"]["chattering"]
+    back, calm = verdict["back_to_nominal"], verdict["no_chattering_cost"]
     unfiltered = noise["settings"]["discrete"]["rows"][0]["nominal"]["chattering"]
     noisy_plain = noise["discrete-nominal"]["chattering"]
     robust_text = (
@@ -491,9 +478,9 @@ def robustness_section(res: StudyResult) -> Section:
         f"(chattering {fmt(unfiltered)} V/s against {fmt(noisy_plain)} V/s for the plain "
         f"design), and filtering the estimate trades that chattering for robustness (table "
         f"above).")
-    plain_lost = plain["failures"] > 0.5 * runs
-    verdict = (
-        f"The plain designs {'lose' if plain_lost else 'mostly hold'} the path (median late "
+    conclusion = (
+        f"The plain designs {'lose' if verdict['plain_lost'] else 'mostly hold'} the path "
+        f"(median late "
         f"error {fmt(plain['late_error']['q50'])} m discrete, "
         f"{fmt(designs['continuous']['late_error']['q50'])} m continuous): they "
         f"cancel the nominal model and leave the rest to the reaching law; the load alone "
@@ -501,7 +488,7 @@ def robustness_section(res: StudyResult) -> Section:
         f"{fmt(apart['uncertainty only'])} m (a {load:g} N m load adds {push:.3g} m/s^3 to "
         f"d2v/dt2, which the improved law balances only at |s3| = {s_eq:.3g}). "
         + ("Of the designs, " + ", ".join(robust_rows) + " keep every vehicle on the path "
-           f"(late error below {LOST_TRACKING:g} m). " if robust_rows else
+           f"(late error below {verdict['lost_tracking']:g} m). " if robust_rows else
            "No design keeps every vehicle on the path. ")
         + switching_text + " " + robust_text)
     text = "\n".join([
@@ -512,15 +499,8 @@ def robustness_section(res: StudyResult) -> Section:
         f"path (late error above {LOST_TRACKING:g} m) or diverged. Chattering: total "
         "variation of the voltage per second, mean of the two wheels. Designs: "
         "docs/robust.md.", "", *rows, "", target_text, "", load_text, "", sweep_text, "",
-        noise_intro, "", *noise_table, "", verdict])
+        noise_intro, "", *noise_table, "", conclusion])
     return Section(text, {"robustness.png": fig})
-
-
-#: Targets of the sensing experiment: the nominal vehicle on encoders alone (late error at
-#: 1 kHz and 100 Hz, m), the fixes against encoders alone (ratio), and the realistic case
-#: (median late RMS error and median late max error against the fix noise).
-SENSING_TARGETS = {"encoders_1000": 2e-4, "encoders_100": 1.5e-3, "fix_ratio": 1.5,
-                   "rms_fraction": 0.5, "max_fraction": 1.0}
 
 
 @_section("sensing", "sensing.png")
@@ -530,15 +510,15 @@ def sensing_section(res: StudyResult) -> Section:
     from .plots import plot_sensing
 
     m = res.metrics
-    t = SENSING_TARGETS
+    t = m["verdict"]["targets"]
     nominal, real = m["nominal"], m["realistic"]
     runs = m["runs"]
     fig = plot_sensing(m, title=f"Sine, 1 kHz, robust discrete design, "
                                 f"{m['fix_rate']['runs']} vehicles a point: r, l +-2 %, the "
                                 f"rest +-20 %, 0.1 N m load")
 
-    def meets(value, target):
-        return "meets" if value is not None and value <= target else "misses"
+    def meets(key):
+        return "meets" if t[key]["meets"] else "misses"
 
     rows = markdown_table(
         ["sensors", "rate [Hz]", "late error [m] on / off", "late RMS [m] on / off",
@@ -554,30 +534,27 @@ def sensing_section(res: StudyResult) -> Section:
         [[label, f"{d['failures'] - d['diverged']} / {d['diverged']}", fmt(d["late_rms"]),
           f"{fmt(d['late_error'])} / {fmt(d['late_error_max'])}", fmt(d["chattering"])]
          for label, d in real.items()], align="lrrrr")
-    enc1 = nominal["encoders @ 1000 Hz"]["on"]["late_error"]
-    enc100 = nominal["encoders @ 100 Hz"]["on"]["late_error"]
+    enc1, enc100 = t["encoders_1000"]["value"], t["encoders_100"]["value"]
     fix1 = nominal["encoders + gyro + fixes @ 1000 Hz"]["on"]["late_error"]
     exact1 = nominal["exact state @ 1000 Hz"]["on"]["late_error"]
-    noise = 0.01  # the default fix noise, m
     on = real["estimator on"]
-    ratio = fix1 / enc1 if fix1 is not None and enc1 else math.inf
+    ratio = t["fix_ratio"]["value"]
     verdict = (
         f"On the nominal vehicle, encoders alone: {fmt(enc1)} m at 1 kHz "
-        f"({meets(enc1, t['encoders_1000'])} {t['encoders_1000']:g} m; exact state "
-        f"{fmt(exact1)} m) and {fmt(enc100)} m at 100 Hz ({meets(enc100, t['encoders_100'])} "
-        f"{t['encoders_100']:g} m). With the gyro and the pose fixes at their defaults it is "
-        f"{fmt(fix1)} m at 1 kHz, {ratio:.3g} times encoders alone "
-        f"({'meets' if ratio <= t['fix_ratio'] else 'misses'} the {t['fix_ratio']:g} times "
-        "asked)"
-        + ("" if ratio <= t["fix_ratio"] else
+        f"({meets('encoders_1000')} {t['encoders_1000']['target']:g} m; exact state "
+        f"{fmt(exact1)} m) and {fmt(enc100)} m at 100 Hz ({meets('encoders_100')} "
+        f"{t['encoders_100']['target']:g} m). With the gyro and the pose fixes at their "
+        f"defaults it is {fmt(fix1)} m at 1 kHz, {ratio:.3g} times encoders alone "
+        f"({meets('fix_ratio')} the {t['fix_ratio']['target']:g} times asked)"
+        + ("" if t["fix_ratio"]["meets"] else
            ": fixes of 10 mm noise cannot improve an odometry that is exact, and an "
            "estimator that must learn the odometry's scale from them (the realistic case "
            "below) lets part of their noise through (docs/estimation.md)")
         + ". In the realistic "
-        f"case ({runs} vehicles) the median late RMS error is {fmt(on['late_rms'])} m "
-        f"({meets(on['late_rms'], t['rms_fraction'] * noise)} {t['rms_fraction'] * noise:g} m, "
-        f"half the fix noise), the median late max error {fmt(on['late_error'])} m "
-        f"({meets(on['late_error'], t['max_fraction'] * noise)} {t['max_fraction'] * noise:g} "
+        f"case ({runs} vehicles) the median late RMS error is {fmt(t['rms']['value'])} m "
+        f"({meets('rms')} {t['rms']['target']:g} m, "
+        f"half the fix noise), the median late max error {fmt(t['max']['value'])} m "
+        f"({meets('max')} {t['max']['target']:g} "
         f"m) with {_failures(on['failures'])}; without the estimator (dead reckoning reset "
         f"by each fix, rates by differences) {fmt(real['estimator off']['late_rms'])} m and "
         f"{_failures(real['estimator off']['failures'])}.")
@@ -769,16 +746,14 @@ def tuning_section(tuning, *, source: str = "") -> Section:
         ev = held[name]
         rows.append([name, fmt(value), fmt(ev.value), f"{ev.failures} / {ev.runs}",
                      *(fmt(v) for v in ev.constraints)])
-    beats = held["tuned"].value < held["defaults"].value and held["tuned"].feasible
-    ratio = held["defaults"].value / held["tuned"].value if held["tuned"].value > 0 else \
-        math.inf
+    found = tuning.verdict()
     verdict = (f"The tuned configuration beats the defaults on the held-out vehicles: "
                f"{label} {fmt(held['tuned'].value)} against {fmt(held['defaults'].value)} "
-               f"({ratio:.3g} times lower)." if beats else
+               f"({found['ratio']:.3g} times lower)." if found["beats"] else
                f"The tuned configuration does not beat the defaults on the held-out "
                f"vehicles ({fmt(held['tuned'].value)} against "
                f"{fmt(held['defaults'].value)}" +
-               ("" if held["tuned"].feasible else ", and it violates a constraint there")
+               ("" if found["feasible"] else ", and it violates a constraint there")
                + ").")
     constraints = "; ".join(
         f"{c.label} <= {c.max:g}" + (f" (penalty {c.penalty:g} per unit above)"
@@ -801,24 +776,18 @@ def tuning_section(tuning, *, source: str = "") -> Section:
     return Section(text, {"tuning.png": tuning.plot()})
 
 
-#: The parking targets (docs/controller.md, "Parking"): final position error (m), heading
-#: at the goal (degrees), the parked phase's largest heading error (degrees), speed from
-#: 1 s after the stop (m/s), the voltage above the load's holding voltage (V).
-ARRIVAL_TARGETS = {"final_error": 5e-3, "final_heading_deg": 2.0, "parked_heading_deg": 10.0,
-                   "parked_speed": 1e-3, "volts_above_holding": 1.0}
-
-
 @_section("arrival", "arrival.png")
 def arrival_section(res: StudyResult) -> Section:
     """Arrival, parking and holding by controller: the table, the figure and the verdict."""
     from .plots import plot_arrival
 
     m = res.metrics
-    t = ARRIVAL_TARGETS
+    found = m["verdict"]
+    t = found["targets"]
     fig = plot_arrival(res.data["series"], res.data["route"],
                        title=f"The {m['route']} route at {m['rate_hz']:g} Hz, nominal vehicle, "
                              f"held {m['hold']:g} s after the stop")
-    holding = m["load_torque"] * 2.0 * 1.2  # k_R T of the heaviest drawn motor (+20 %)
+    holding = found["holding_voltage"]
 
     def row(name, case, d):
         return [name, case, fmt(d["final_error"]["max"]),
@@ -837,18 +806,7 @@ def arrival_section(res: StudyResult) -> Section:
          "at the limit parked [s]", "speed parked [m/s]", "moving error [m]"],
         rows, align="llrrrrrrrr")
 
-    def held(d, load):
-        return (d["final_error"]["max"] is not None
-                and d["final_error"]["max"] <= t["final_error"]
-                and d["final_heading_deg"]["max"] <= t["final_heading_deg"]
-                and d["parked_heading_deg"]["max"] <= t["parked_heading_deg"]
-                and d["parked_saturation_time"]["max"] == 0.0
-                and d["parked_speed"]["max"] <= t["parked_speed"]
-                and d["parked_peak_voltage"]["max"] <= load + t["volts_above_holding"])
-
-    good = [n for n, d in m["controllers"].items()
-            if held(d["nominal"], 0.0) and held(d["uncertain"], holding)]
-    bad = [n for n in m["controllers"] if n not in good]
+    good, bad = found["within"], found["outside"]
     verdict = (
         f"Every controller parks within all targets: {', '.join(good)}." if not bad else
         f"Within all targets: {', '.join(good) or 'none'}; outside at least one: "

@@ -2,9 +2,10 @@
 
 Each module registers one experiment (:mod:`.fig4`, :mod:`.fig5`, :mod:`.fig6`,
 :mod:`.sampling`, :mod:`.robustness`, :mod:`.sensing`, :mod:`.compare`, :mod:`.arrival`);
-:mod:`.base` is the registry, :mod:`.paper` the paper's setup and :mod:`.parking` the
-linearisation of the loop at rest. Rendering (figures, tables, verdicts) is in
-:mod:`agvsmc.report`.
+:mod:`.base` is the registry, :mod:`.paper` the paper's setup, :mod:`.parking` the
+linearisation of the loop at rest and :mod:`.verdicts` the rules that decide the verdicts
+on the claims (each experiment's ``metrics["verdict"]``). Rendering (figures, tables, the
+verdicts in words) is in :mod:`agvsmc.report`.
 """
 
 from .base import (EXPERIMENTS, Experiment, Option, StudyResult, register_experiment,

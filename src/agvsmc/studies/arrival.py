@@ -13,6 +13,7 @@ from ..sim.config import Disturbance, Uncertainty
 from ..sim.simulate import run_montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
+from .verdicts import arrival_verdict
 
 __all__ = ["arrival", "ARRIVAL_CONTROLLERS", "ARRIVAL_ROUTE", "arrival_stats"]
 
@@ -95,7 +96,7 @@ def arrival(*, runs: int = 200, hold: float = 60.0, rate: float = 1000.0,
     -------
     StudyResult
         ``controllers``: per controller ``nominal`` and ``uncertain``
-        (:func:`arrival_stats`). Data: the nominal vehicle's series per controller.
+        (:func:`arrival_stats`); ``verdict``: :func:`~.verdicts.arrival_verdict`. Data: the nominal vehicle's series per controller.
     """
     ref = make_route(ARRIVAL_ROUTE)
     duration = ref.end_time + hold
@@ -115,4 +116,5 @@ def arrival(*, runs: int = 200, hold: float = 60.0, rate: float = 1000.0,
         metrics["controllers"][name] = {"nominal": arrival_stats(nominal),
                                         "uncertain": arrival_stats(uncertain)}
         series[name] = nominal
+    metrics["verdict"] = arrival_verdict(metrics)
     return StudyResult("arrival", metrics, {"series": series, "route": ref})

@@ -2,8 +2,9 @@
 
 An experiment is a function ``fn(**options) -> StudyResult`` that computes and returns
 data: JSON-ready ``metrics`` (what ``metrics.json`` holds) and ``data``, the objects its
-figures are drawn from (runs, trajectories). It writes nothing, draws nothing and judges
-nothing: :mod:`agvsmc.report` renders the figures and the report section from the result.
+figures are drawn from (runs, trajectories). Its verdicts on the claims are data too:
+``metrics["verdict"]``, decided by :mod:`.verdicts`. It writes nothing and draws nothing:
+:mod:`agvsmc.report` renders the figures and the report section from the result.
 Register one with :func:`register_experiment`, declaring its options with :class:`Option`.
 """
 

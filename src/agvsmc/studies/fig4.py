@@ -10,6 +10,7 @@ import numpy as np
 from ..validation import Interval, OPEN_UNIT
 from .base import Option, StudyResult, register_experiment
 from .paper import paper_laws
+from .verdicts import fig4_verdict
 
 __all__ = ["fig4"]
 
@@ -33,7 +34,7 @@ def fig4(*, s0: float = 10.0, band: float = 0.01) -> StudyResult:
     -------
     StudyResult
         Metrics per law: parameters, exact reaching time, time to the band and the theory's
-        bound, all in seconds; data: the trajectories ``s(t)``.
+        bound, all in seconds, and the ``verdict`` (:func:`~.verdicts.fig4_verdict`); data: the trajectories ``s(t)``.
     """
     laws = paper_laws()
     level = band * s0
@@ -49,4 +50,5 @@ def fig4(*, s0: float = 10.0, band: float = 0.01) -> StudyResult:
             "bound": law.reaching_time_bound(s0),
             "bound_formula": law.bound_formula,
         }
+    metrics["verdict"] = fig4_verdict(metrics)
     return StudyResult("fig4", metrics, {"trajectories": [law.solve(s0, t) for law in laws]})

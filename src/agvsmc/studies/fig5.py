@@ -10,6 +10,7 @@ from ..sim.simulate import simulate
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
 from .paper import paper_laws
+from .verdicts import fig5_verdict
 
 __all__ = ["fig5"]
 
@@ -41,7 +42,7 @@ def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
     StudyResult
         Per law: settling times of ``v`` and ``theta`` (2 % band), reaching times of
         ``s3``, ``s4`` (1 % of ``|s(0)|``) in the run and from the law's exact solution,
-        peak voltage; data: the runs.
+        peak voltage; the ``verdict`` (:func:`~.verdicts.fig5_verdict`); data: the runs.
     """
     laws = paper_laws()
     target = Setpoint(v_d=v_d, theta_d=theta_d)
@@ -61,4 +62,5 @@ def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
             "s3_0": float(r.s3[0]), "s4_0": float(r.s4[0]),
             "peak_voltage": mm["peak_voltage"],
         }
+    metrics["verdict"] = fig5_verdict(metrics)
     return StudyResult("fig5", metrics, {"runs": runs})

@@ -9,6 +9,7 @@ from ..sim.simulate import simulate
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
 from .paper import FIG6_POSE, PAPER_REFERENCES
+from .verdicts import fig6_verdict
 
 __all__ = ["fig6", "FIG6_METRICS"]
 
@@ -42,7 +43,8 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
     -------
     StudyResult
         Per reference and feedforward setting: position error (RMS, max, final, max over
-        the second half), heading error RMS, peak voltage, chattering index; data: the runs.
+        the second half), heading error RMS, peak voltage, chattering index; the
+        ``verdict`` (:func:`~.verdicts.fig6_verdict`); data: the runs.
     """
     runs = []
     metrics: dict[str, Any] = {"rate_hz": rate, "duration": duration, "law": "improved",
@@ -59,5 +61,6 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
             "feedforward": {k: with_ff.metrics[k] for k in FIG6_METRICS},
             "no_feedforward": {k: without.metrics[k] for k in FIG6_METRICS},
         }
+    metrics["verdict"] = fig6_verdict(metrics)
     data: dict[str, Any] = {"runs": runs}
     return StudyResult("fig6", metrics, data)

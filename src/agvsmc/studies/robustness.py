@@ -16,6 +16,7 @@ from ..sim.results import LOST_TRACKING
 from ..sim.simulate import run_montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
+from .verdicts import ROBUST_TARGETS, holds_uncertainty, robustness_verdict
 
 __all__ = ["robustness", "DESIGNS", "STUDY_NOISE", "STUDY_LOADS", "UNCERTAINTY_SWEEP",
            "FILTER_SWEEPS"]
@@ -36,8 +37,6 @@ UNCERTAINTY_SWEEP = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 #: the observer's bandwidth, rad/s (0: the default, none / half the Nyquist frequency).
 FILTER_SWEEPS = {"discrete": ("estimate_bandwidth", (0.0, 2000.0, 1000.0, 500.0, 200.0)),
                  "continuous-eso": ("observer_bandwidth", (0.0, 1000.0, 500.0, 200.0))}
-
-_TARGET_MEDIAN, _TARGET_WORST = 2e-4, 1e-2
 
 
 def _stats(res) -> dict:
@@ -98,7 +97,8 @@ def robustness(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
         design under time-varying loads; ``uncertainty_sweep``: under larger parameter
         errors, and the largest it holds; ``noise``: late error and chattering against the
         filter settings with voltage and measurement noise; ``causes_apart``: the plain
-        design's loss of the path, load and parameter errors apart. Data: the late errors
+        design's loss of the path, load and parameter errors apart; ``verdict``:
+        :func:`~.verdicts.robustness_verdict`. Data: the late errors
         of every design for the figure.
     """
     ref = make_trajectory("sine")
@@ -140,14 +140,12 @@ def robustness(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
         stats = _stats(run_montecarlo(ref, runs=sweep_runs, uncertainty=Uncertainty(rel),
                                       disturbance=const, controller="discrete", **base))
         sweep[f"{rel:g}"] = stats
-        ok = (stats["failures"] == 0 and stats["late_error"]["q50"] is not None
-              and stats["late_error"]["q50"] <= _TARGET_MEDIAN
-              and stats["late_error"]["max"] <= _TARGET_WORST)
-        if ok and (held is None or rel > held):
+        if holds_uncertainty(stats) and (held is None or rel > held):
             held = rel
     metrics["uncertainty_sweep"] = {"runs": sweep_runs, "results": sweep,
                                     "largest_held": held, "criterion": {
-                                        "median": _TARGET_MEDIAN, "max": _TARGET_WORST}}
+                                        "median": ROBUST_TARGETS["median"],
+                                        "max": ROBUST_TARGETS["max"]}}
     noise: dict[str, Any] = {"runs": noise_runs, "levels": STUDY_NOISE.as_dict(),
                              "settings": {}}
     for name, (key, values) in FILTER_SWEEPS.items():
@@ -188,4 +186,5 @@ def robustness(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
     s_eq = (brentq(lambda x: abs(ImprovedLaw().rate(x)) - push, 0.0, 1e6) if push > 0 else 0.0)
     metrics["load_equivalent_jerk"] = push
     metrics["s3_to_balance_load"] = s_eq
+    metrics["verdict"] = robustness_verdict(metrics)
     return StudyResult("robustness", metrics, {"late_by": late_by})

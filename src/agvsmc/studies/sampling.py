@@ -11,6 +11,7 @@ from ..sim.simulate import run_montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
 from .paper import PAPER_REFERENCES, paper_laws
+from .verdicts import sampling_verdict
 
 __all__ = ["sampling", "SAMPLING_RATES", "DESIGN_RATES", "STEADY_DURATION"]
 
@@ -65,6 +66,7 @@ def sampling(*, duration: float = 20.0) -> StudyResult:
         time in saturation (s) and final error (m). ``designs``: the improved law's late
         error per reference, rate and mode from rest at the origin, the line's also from
         rest on the reference, and its error after a 40 s run (steady state).
+        ``verdict``: :func:`~.verdicts.sampling_verdict`.
     """
     ref = make_trajectory("sine")
     table: dict[str, Any] = {}
@@ -96,4 +98,5 @@ def sampling(*, duration: float = 20.0) -> StudyResult:
         )["position_error_final"]
     metrics = {"reference": "sine", "duration": duration, "rates_hz": list(SAMPLING_RATES),
                "modes": table, "designs": designs, "steady_duration": STEADY_DURATION}
+    metrics["verdict"] = sampling_verdict(metrics)
     return StudyResult("sampling", metrics, {"table": table})

@@ -18,6 +18,7 @@ from ..sim.results import LOST_TRACKING
 from ..sim.simulate import run_montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
+from .verdicts import sensing_verdict
 
 __all__ = ["sensing", "SENSOR_SETS", "FIX_RATES", "FIX_NOISES", "CALIBRATED"]
 
@@ -80,7 +81,8 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
         and finite differences); ``realistic``: ``runs`` vehicles with r and l within
         +-2 %, the rest +-20 %, a 0.1 N m load, the default sensors, estimator on and off,
         and the exact state for reference; ``fix_rate``, ``fix_noise``: the realistic
-        case's medians against the fix rate and the fix noise, estimator on and off.
+        case's medians against the fix rate and the fix noise, estimator on and off;
+        ``verdict``: :func:`~.verdicts.sensing_verdict`.
     """
     ref = make_trajectory("sine")
     base: dict[str, Any] = dict(law=ImprovedLaw(), duration=20.0, controller="discrete")
@@ -128,4 +130,5 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
                 row[method] = _case(res)
             rows.append(row)
         metrics[key] = {"runs": few, "rows": rows}
+    metrics["verdict"] = sensing_verdict(metrics, fix_noise=default.pose_position_noise)
     return StudyResult("sensing", metrics)

@@ -140,6 +140,22 @@ class TuningResult:
         """The best trial's value on the tuning vehicles."""
         return float(self.trials.loc[self.trials["best"], "value"].iloc[0])
 
+    def verdict(self) -> dict:
+        """Whether the tuned configuration beats the defaults on the held-out vehicles.
+
+        Returns
+        -------
+        dict
+            ``beats``: its held-out value is lower than the defaults' and it meets every
+            constraint there; ``ratio``: the defaults' held-out value over its own (inf if
+            its own is not positive); ``feasible``: whether it meets every constraint on
+            the held-out vehicles.
+        """
+        tuned, defaults = self.holdout["tuned"], self.holdout["defaults"]
+        return {"beats": bool(tuned.value < defaults.value and tuned.feasible),
+                "ratio": defaults.value / tuned.value if tuned.value > 0 else math.inf,
+                "feasible": bool(tuned.feasible)}
+
     def plot(self):
         """Objective against trial, best so far (a Figure)."""
         from .plots import plot_tuning

@@ -14,14 +14,16 @@ from agvsmc.studies.tune import Evaluation, TuningResult
 
 up, down = (lambda x: math.nextafter(x, math.inf)), (lambda x: math.nextafter(x, -math.inf))
 EPS = 1e-9
+#: The thresholds as documented (written out, so that a wrong constant fails here).
+SLIGHT, SIGNIFICANT, TRACKED, PLATEAU = 0.10, 0.20, 2e-2, 0.1
 
 
 def test_gain_and_faster():
     assert V.gain(1.0, 2.0) == 0.5 and V.gain(3.0, 2.0) == -0.5
     assert V.gain(0.0, 0.0) == 0.0 and V.gain(1.0, 0.0) == -math.inf
-    assert V.faster(down(V.SLIGHT)) == "slightly faster"
-    assert V.faster(V.SLIGHT) == V.faster(down(V.SIGNIFICANT)) == "faster"
-    assert V.faster(V.SIGNIFICANT) == "significantly faster"
+    assert V.faster(down(SLIGHT)) == "slightly faster"
+    assert V.faster(SLIGHT) == V.faster(down(SIGNIFICANT)) == "faster"
+    assert V.faster(SIGNIFICANT) == "significantly faster"
     assert V.faster(0.0) == V.faster(-0.1) == V.faster(math.nan) == "not faster"
     assert V.faster(1e-12) == "slightly faster"
 
@@ -41,8 +43,8 @@ def _fig4(q, d, i, s0=10.0):
 @pytest.mark.parametrize("d, claim_1", [
     (1.0, "does not hold"),                          # not faster
     (1.0 + EPS, "does not hold"),                    # slower
-    (1.0 - V.SLIGHT + EPS, "holds"),                 # slightly: a saving just below 10 %
-    (1.0 - V.SLIGHT - EPS, "direction only"),        # just above: more than slight
+    (1.0 - SLIGHT + EPS, "holds"),                 # slightly: a saving just below 10 %
+    (1.0 - SLIGHT - EPS, "direction only"),        # just above: more than slight
 ])
 def test_fig4_claim_1_double_power_slightly_faster(d, claim_1):
     v = V.fig4_verdict(_fig4(1.0, d, 0.5 * d))
@@ -55,8 +57,8 @@ def test_fig4_claim_1_double_power_slightly_faster(d, claim_1):
 
 @pytest.mark.parametrize("i, claim_2", [
     (0.9, "does not hold"),                          # as fast as the better one
-    (0.9 * (1.0 - V.SIGNIFICANT) + EPS, "direction only"),  # a saving just below 20 %
-    (0.9 * (1.0 - V.SIGNIFICANT) - EPS, "holds"),           # just above
+    (0.9 * (1.0 - SIGNIFICANT) + EPS, "direction only"),  # a saving just below 20 %
+    (0.9 * (1.0 - SIGNIFICANT) - EPS, "holds"),           # just above
 ])
 def test_fig4_claim_2_improved_significantly_faster_than_the_better(i, claim_2):
     v = V.fig4_verdict(_fig4(1.0, 0.9, i))  # double power is the better of the two
@@ -87,8 +89,8 @@ def _fig5(q, d, i, reach=(1.0, 1.0)):
 
 
 @pytest.mark.parametrize("i, outcome", [
-    (0.8 * (1.0 - V.SIGNIFICANT) - EPS, "much faster"),
-    (0.8 * (1.0 - V.SIGNIFICANT) + EPS, "faster"),
+    (0.8 * (1.0 - SIGNIFICANT) - EPS, "much faster"),
+    (0.8 * (1.0 - SIGNIFICANT) + EPS, "faster"),
     (0.8, "not faster"),
     (0.9, "not faster"),
 ])
@@ -115,9 +117,9 @@ def test_fig6_tracked_below_the_threshold_and_feedforward_lowers():
                                 "position_error_late_max": late_ff},
                 "no_feedforward": {"position_error_late_max": late_none}}
 
-    m = {"references": {"line": ref(down(V.TRACKED), 0.1, up(0.1)),
-                        "sine": ref(V.TRACKED, 0.1, 0.1),
-                        "function": ref(up(V.TRACKED), up(0.1), 0.1)}}
+    m = {"references": {"line": ref(down(TRACKED), 0.1, up(0.1)),
+                        "sine": ref(TRACKED, 0.1, 0.1),
+                        "function": ref(up(TRACKED), up(0.1), 0.1)}}
     v = V.fig6_verdict(m)
     assert v["tracked"] == ["line"] and v["all_tracked"] is False
     assert v["feedforward_lowers"] == ["line"]
@@ -149,7 +151,7 @@ def _sampling(discrete, continuous=(1.0, 1.0, 1.0), duration=20.0):
 
 
 def test_sampling_digital_targets():
-    t100, t1k = V.DIGITAL_TARGETS[100.0], V.DIGITAL_TARGETS[1000.0]
+    t100, t1k = 1.5e-3, 2e-4
     v = V.sampling_verdict(_sampling([t100, up(t1k), 1e-4]))
     assert v["targets"] == {"1000": {"value": up(t1k), "target": 2e-4, "meets": False},
                             "100": {"value": t100, "target": 1.5e-3, "meets": True}}
@@ -162,10 +164,10 @@ def test_sampling_digital_targets():
 
 def test_sampling_plateau_and_the_summaries():
     # from 1 kHz up within 10 % (just): the plateau starts there
-    v = V.sampling_verdict(_sampling([1e-3, 1e-4, 1e-4 * (1.0 + V.PLATEAU * (1 - 1e-6))]))
+    v = V.sampling_verdict(_sampling([1e-3, 1e-4, 1e-4 * (1.0 + PLATEAU * (1 - 1e-6))]))
     assert v["plateau_hz"] == 1000.0
     # just beyond 10 %: only the highest rate, no plateau
-    v = V.sampling_verdict(_sampling([1e-3, 1e-4, 1e-4 * (1.0 + V.PLATEAU * (1 + 1e-6))]))
+    v = V.sampling_verdict(_sampling([1e-3, 1e-4, 1e-4 * (1.0 + PLATEAU * (1 + 1e-6))]))
     assert v["plateau_hz"] is None
     v = V.sampling_verdict(_sampling([1e-3, 1e-3, 1e-3], continuous=[1.0, 1.0, 0.5]))
     assert v["plateau_hz"] == 100.0
@@ -212,7 +214,6 @@ def _robustness(**over):
     ("designs__discrete__q50", "median", 2e-4), ("designs__discrete__q95", "q95", 5e-4),
     ("designs__discrete__max", "max", 1e-2), ("rate_100__discrete__q50", "median_100", 1.5e-3)])
 def test_robustness_targets(key, field, target):
-    assert V.ROBUST_TARGETS[field] == target
     at = V.robustness_verdict(_robustness(**{key: target}))["targets"][field]
     assert at == {"value": target, "target": target, "meets": True}
     above = V.robustness_verdict(_robustness(**{key: up(target)}))["targets"][field]
@@ -235,13 +236,13 @@ def test_robustness_back_to_nominal_chattering_and_the_plain_design_lost():
     v = V.robustness_verdict(m)
     assert (v["back_to_nominal"], v["no_chattering_cost"], v["plain_lost"]) == (True, True,
                                                                               True)
-    m["designs"]["discrete"]["late_error"]["q50"] = V.NOMINAL_ACCURACY * 1e-4
+    m["designs"]["discrete"]["late_error"]["q50"] = 2.0 * 1e-4
     assert V.robustness_verdict(m)["back_to_nominal"] is True
-    m["designs"]["discrete"]["late_error"]["q50"] = up(V.NOMINAL_ACCURACY * 1e-4)
+    m["designs"]["discrete"]["late_error"]["q50"] = up(2.0 * 1e-4)
     assert V.robustness_verdict(m)["back_to_nominal"] is False
     m["designs"]["discrete"]["late_error"]["q50"] = None
     assert V.robustness_verdict(m)["back_to_nominal"] is False
-    m["nominal"]["discrete"]["chattering"] = up(V.CHATTERING_COST * 1.0)
+    m["nominal"]["discrete"]["chattering"] = up(1.5)
     assert V.robustness_verdict(m)["no_chattering_cost"] is False
     m["designs"]["discrete-nominal"]["failures"] = 5  # half of 10: not more than half
     assert V.robustness_verdict(m)["plain_lost"] is False
@@ -311,10 +312,10 @@ def _arrival(nominal=None, uncertain=None):
         "lqr": {"nominal": nominal or _parked(), "uncertain": uncertain or _parked()}}}
 
 
-@pytest.mark.parametrize("field", ["final_error", "final_heading_deg", "parked_heading_deg",
-                                   "parked_speed"])
-def test_arrival_targets(field):
-    target = V.ARRIVAL_TARGETS[field]
+@pytest.mark.parametrize("field, target", [("final_error", 5e-3), ("final_heading_deg", 2.0),
+                                           ("parked_heading_deg", 10.0),
+                                           ("parked_speed", 1e-3)])
+def test_arrival_targets(field, target):
     for case in ("nominal", "uncertain"):
         v = V.arrival_verdict(_arrival(**{case: _parked(**{field: target})}))
         assert v["within"] == ["discrete", "lqr"] and v["outside"] == []
@@ -326,8 +327,10 @@ def test_arrival_voltage_saturation_and_divergence():
     # the holding voltage of the heaviest drawn motor: k_R T (1 + 20 %)
     v = V.arrival_verdict(_arrival())
     assert v["holding_voltage"] == pytest.approx(0.1 * 2.0 * 1.2, rel=1e-15)
-    assert v["targets"] == V.ARRIVAL_TARGETS
-    limit = v["holding_voltage"] + 1.0  # uncertain vehicles: holding + 1 V
+    assert v["targets"] == {"final_error": 5e-3, "final_heading_deg": 2.0,
+                            "parked_heading_deg": 10.0, "parked_speed": 1e-3,
+                            "volts_above_holding": 1.0}
+    limit = 0.1 * 2.0 * 1.2 + 1.0  # uncertain vehicles: holding + 1 V
     assert V.arrival_verdict(_arrival(uncertain=_parked(parked_peak_voltage=limit)))[
         "outside"] == []
     assert V.arrival_verdict(_arrival(uncertain=_parked(parked_peak_voltage=up(limit))))[

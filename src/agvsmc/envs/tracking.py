@@ -36,11 +36,10 @@ from ..errors import NumericalError, ParameterError
 from ..paths.base import REST_SPEED, check_reference, is_setpoint, sample_reference
 from ..paths.trajectories import make_trajectory
 from ..sim.config import sample_count
-from ..sim.loop import python_step as _python_step
-from ..plant.discrete import DiscretePlant, plant_coefficients, plant_step, quadrature_nodes
+from ..sim.loop import plant_record, python_step as _python_step, vehicle_coefficients
+from ..plant.discrete import DiscretePlant, plant_step, quadrature_nodes
 from ..plant.frames import wrap_angle_scalar
-from ..plant.vehicle import (MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, State, VehicleParams,
-                             model_coefficients)
+from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, State, VehicleParams
 from ..validation import (POSITIVE, Interval, _show, check_flag,
                           check_instance, check_int, check_real)
 
@@ -125,42 +124,6 @@ def observation_names(n_preview: int, residual: bool) -> tuple[str, ...]:
 def controller_step(design, memory, t, x, xd, yd, hd):
     """Placeholder for the base controller's ``kernel_step`` (bound by :func:`_jit.bound`)."""
     raise NotImplementedError("bound to a controller's kernel_step by agvsmc._jit.bound")
-
-
-def _env_plant(T, coef, nodes, j):
-    """The :class:`DiscretePlant` of coefficient row ``j`` (``nodes[j]`` an array)."""
-    c = coef[j]
-    return DiscretePlant(T, ((float(c[0]), float(c[1])), (float(c[2]), float(c[3]))),
-                         (float(c[4]), float(c[5])),
-                         ((float(c[6]), float(c[7]), float(c[8])),
-                          (float(c[9]), float(c[10]), float(c[11])),
-                          (float(c[12]), float(c[13]), float(c[14]))),
-                         (float(c[15]), float(c[16]), float(c[17])), nodes[j])
-
-
-def _env_discretise(T, phys, i, node_tau, node_w, coef, nodes):
-    """Discretise the vehicle ``phys[i]`` (true ``r, l, J, M, m, J_z, k_T, k_R, k_e``) for
-    the hold ``T`` on the given quadrature nodes, into ``coef[i]`` and ``nodes[i]``."""
-    mc = model_coefficients(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 3], phys[i, 4],
-                            phys[i, 5], phys[i, 6], phys[i, 7], phys[i, 8])
-    phi_v, gam_v, phi_a, gam_a, nd = plant_coefficients(mc, T, node_tau, node_w)
-    c = coef[i]
-    c[0] = phi_v[0, 0]
-    c[1] = phi_v[0, 1]
-    c[2] = phi_v[1, 0]
-    c[3] = phi_v[1, 1]
-    c[4] = gam_v[0]
-    c[5] = gam_v[1]
-    for r in range(3):
-        for q in range(3):
-            c[6 + 3 * r + q] = phi_a[r, q]
-    c[15] = gam_a[0]
-    c[16] = gam_a[1]
-    c[17] = gam_a[2]
-    out = nodes[i]
-    for r in range(nd.shape[0]):
-        for q in range(8):
-            out[r, q] = nd[r, q]
 
 
 def _env_control(spec, design, memory, x, k, ref):
@@ -263,8 +226,7 @@ def _env_advance(spec, design, memory, plant, x, k, base_l, base_r, a_l, a_r, re
     return new, memory, b_l, b_r, u_l, u_r, reward, terminated, truncated, status
 
 
-_ENV_FUNCTIONS = (_env_plant, _env_discretise, _env_control, _env_errors, _env_clip,
-                  _env_observe, _env_advance)
+_ENV_FUNCTIONS = (_env_control, _env_errors, _env_clip, _env_observe, _env_advance)
 
 
 # --------------------------------------------------------------------------------------
@@ -402,14 +364,15 @@ class _Setup:
             self.preview_grid[:, 2 * j + 1] = rows[:, 5]
         self.center = (float(self.ref[0, 0]), float(self.ref[0, 5]), float(self.path[0, 0]))
 
-        # the nominal plant; a randomised vehicle is discretised on the same nodes
+        # the nominal plant; a randomised vehicle is discretised on the same nodes, as a
+        # vehicle of a batch is (agvsmc.sim.loop.vehicle_coefficients, plant_record)
         self.node_tau, self.node_w = quadrature_nodes(self.vehicle, T)
         nominal = DiscretePlant.from_params(self.vehicle, T)
         self.nominal_plant = nominal
-        self.nominal_coef = np.array([*nominal.phi_v[0], *nominal.phi_v[1], *nominal.gam_v,
-                                      *nominal.phi_a[0], *nominal.phi_a[1], *nominal.phi_a[2],
-                                      *nominal.gam_a], dtype=float)
-        self.nominal_nodes = np.array(nominal.nodes, dtype=float)
+        # (its arrays, as vehicle_coefficients gives them: the vector environment's store)
+        self.nominal_coefficients = tuple(
+            np.array(a, dtype=float) for a in (nominal.phi_v, nominal.gam_v, nominal.phi_a,
+                                                nominal.gam_a, nominal.nodes))
         self.nominal_phys = np.array(self.vehicle.physical, dtype=float)
         w_p, w_h, w_u = self.reward_weights
         self.spec = TrackingSpec(n=n, T=T, u_max=self.vehicle.u_max, residual=self.residual,
@@ -651,8 +614,6 @@ class AGVTrackingEnv(_SetupView, gym.Env):
         self.render_mode = render_mode
         self.metadata = {**type(self).metadata, "render_fps": s.rate_hz}
         self._f = s.python_functions()
-        self._coef = s.nominal_coef[None].copy()
-        self._nodes = s.nominal_nodes[None].copy()
         self._plant = s.nominal_plant
         self._phys = s.nominal_phys.copy()
         self._x: State | None = None
@@ -703,11 +664,11 @@ class AGVTrackingEnv(_SetupView, gym.Env):
         pose, phys = s.start_from_draws(u)
         self._phys = phys
         if s.spec.randomized:
-            self._f._env_discretise(s.T, phys[None], 0, s.node_tau, s.node_w, self._coef,
-                                    self._nodes)
+            phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(phys, s.T, s.node_tau,
+                                                                     s.node_w)
             # (nodes as tuples of floats: the same numbers, faster in Python)
-            self._plant = self._f._env_plant(s.T, self._coef, self._nodes, 0)._replace(
-                nodes=tuple(tuple(map(float, row)) for row in self._nodes[0]))
+            self._plant = plant_record(s.T, phi_v, gam_v, phi_a, gam_a,
+                                       tuple(tuple(map(float, row)) for row in nodes))
         x = State(pose[0], pose[1], pose[2], 0.0, 0.0, 0.0, 0.0)
         b_l, b_r, memory, finite = self._f._env_control(s.spec, s.design, s.memory0, x, 0,
                                                         s.ref)

@@ -32,11 +32,11 @@ from .. import _jit
 from ..control.base import Controller
 from ..errors import NumericalError, ParameterError
 from ..plant.vehicle import State, VehicleParams
+from ..sim.loop import plant_record, vehicle_coefficients
 from ..validation import Interval, check_flag, check_int
 from .tracking import (_ENV_FUNCTIONS, DEFAULT_RATE_HZ, ENV_STATUS_CONTROL,
                        ENV_STATUS_OK, _check_action, _env_advance, _env_control,
-                       _env_discretise, _env_observe, _env_plant, _python_step, _Setup,
-                       _SetupView, check_seed)
+                       _env_observe, _python_step, _Setup, _SetupView, check_seed)
 
 __all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS", "MAX_BYTES"]
 
@@ -46,13 +46,16 @@ MAX_ENVS = 1_000_000
 MAX_BYTES = 4 * 2 ** 30
 
 
-def _vector_step(spec, design, memory0, memories, state, k, base, voltages, coef, nodes,
+def _vector_step(spec, design, memory0, memories, state, k, base, voltages, plants,
                  node_tau, node_w, next_pose, next_phys, pending, ref, path, preview,
                  actions, obs, reward, terminated, truncated, status, reset_done, reset_only):
     """Step every vehicle one sample, or reset those ``pending`` (all arrays by vehicle).
 
-    A vehicle with ``pending`` set starts a new episode at ``next_pose`` (at rest; with
-    ``spec.randomized`` discretised anew from ``next_phys``), its observation written and
+    ``plants`` are the exact discretisations, the arrays of
+    :func:`agvsmc.sim.loop.vehicle_coefficients` by vehicle (one, the nominal vehicle's,
+    without ``spec.randomized``). A vehicle with ``pending`` set starts a new episode at
+    ``next_pose`` (at rest; with ``spec.randomized`` discretised anew from ``next_phys``,
+    as a vehicle of a batch is), its observation written and
     ``reset_done`` set; the others, unless ``reset_only``, take the step of ``actions``
     (:func:`~agvsmc.envs.tracking._env_advance`) and become ``pending`` when their episode
     ends. Outputs: ``obs``, ``reward``, ``terminated``, ``truncated``, ``status``, and the
@@ -63,7 +66,13 @@ def _vector_step(spec, design, memory0, memories, state, k, base, voltages, coef
         reset_done[i] = False
         if pending[i]:
             if spec.randomized:
-                _env_discretise(T, next_phys, i, node_tau, node_w, coef, nodes)
+                phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(next_phys[i], T,
+                                                                         node_tau, node_w)
+                plants[0][i] = phi_v
+                plants[1][i] = gam_v
+                plants[2][i] = phi_a
+                plants[3][i] = gam_a
+                plants[4][i] = nodes
             x = State(float(next_pose[i, 0]), float(next_pose[i, 1]), float(next_pose[i, 2]),
                       0.0, 0.0, 0.0, 0.0)
             b_l, b_r, memory, finite = _env_control(spec, design, memory0, x, 0, ref)
@@ -92,7 +101,8 @@ def _vector_step(spec, design, memory0, memories, state, k, base, voltages, coef
         if reset_only:
             continue
         j = i if spec.randomized else 0
-        plant = _env_plant(T, coef, nodes, j)
+        plant = plant_record(T, plants[0][j], plants[1][j], plants[2][j], plants[3][j],
+                             plants[4][j])
         x = State(float(state[i, 0]), float(state[i, 1]), float(state[i, 2]),
                   float(state[i, 3]), float(state[i, 4]), float(state[i, 5]),
                   float(state[i, 6]))
@@ -205,15 +215,15 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": s.rate_hz}
         self._kernel = vector_kernel(s.controller_cls, compiled=self._compiled)
         M = N if s.spec.randomized else 1
-        need = M * (s.nominal_coef.nbytes + s.nominal_nodes.nbytes) + N * 8 * (
+        need = M * sum(a.nbytes for a in s.nominal_coefficients) + N * 8 * (
             s.observation_space.shape[0] + 32)
         if need > MAX_BYTES:
             raise ParameterError(f"num_envs: {N} sub-environments need about "
                                  f"{need / 2 ** 30:.3g} GiB, more than "
                                  f"{MAX_BYTES / 2 ** 30:g} GiB (fewer, or without "
                                  "randomize_vehicle: one plant for all)")
-        self._coef = np.ascontiguousarray(np.tile(s.nominal_coef, (M, 1)))
-        self._nodes = np.ascontiguousarray(np.tile(s.nominal_nodes, (M, 1, 1)))
+        # the plants by vehicle: the nominal one's arrays, M times
+        self._plants = tuple(np.repeat(a[None], M, axis=0) for a in s.nominal_coefficients)
         if self._compiled:
             from numba.typed import List
 
@@ -390,7 +400,7 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
     def _run(self, actions: np.ndarray, reset_only: bool) -> None:
         s = self._setup
         self._kernel(s.spec, s.design, s.memory0, self._memories, self._state, self._k,
-                     self._base, self._voltages, self._coef, self._nodes, s.node_tau, s.node_w,
+                     self._base, self._voltages, self._plants, s.node_tau, s.node_w,
                      self._next_pose, self._next_phys, self._pending, s.ref, s.path,
                      s.preview_grid, actions, self._obs, self._reward, self._terminated,
                      self._truncated, self._status, self._reset_done, reset_only)

@@ -5,8 +5,10 @@ state with noise, or with sensors the sensor readings, :func:`agvsmc.sensing.sen
 turned into the controller's state by the estimator,
 :func:`agvsmc.sensing.estimator.estimator_step`), control (``controller_step``), metrics
 (:mod:`agvsmc.sim.metrics`), record, load and voltage noise, propagate the plant exactly
-(:func:`agvsmc.plant.plant_step`), check for divergence. :func:`run_chunk` runs it for a block of vehicles of a batch, each with its
-own true parameters (its own exact discretisation), initial pose and seed.
+(:func:`agvsmc.plant.plant_step`), check for divergence. :func:`run_chunk` runs it for a
+block of vehicles of a batch, each with its own true parameters (its own exact
+discretisation: :func:`vehicle_coefficients` and :func:`plant_record`, which the
+Gymnasium environments use too), initial pose and seed.
 
 Both are plain Python over plain numbers. ``controller_step`` is a placeholder:
 :func:`loop_for` binds it to a controller's ``kernel_step`` (:func:`agvsmc._jit.bound`),
@@ -35,6 +37,7 @@ from .metrics import (N_ACC, metrics_energy, metrics_path, metrics_result, metri
                       metrics_step)
 
 __all__ = ["SERIES", "LoopSpec", "VehicleRun", "Truth", "run_vehicle", "run_chunk", "loop_for",
+           "vehicle_coefficients", "plant_record",
            "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
            "CONTROL_NON_FINITE", "STATE_NON_FINITE", "INTERRUPTED", "STOP_EVERY", "python_step"]
 
@@ -103,6 +106,52 @@ class Truth(NamedTuple):
     S_v: float
     S_theta: float
     k_e: float      # back-EMF constant = torque constant (SI): the current is T / k_e
+
+
+@_jit.twin
+def vehicle_coefficients(phys, T, node_tau, node_w):
+    """The exact zero-order-hold discretisation of one true vehicle of a batch.
+
+    Parameters
+    ----------
+    phys : array, shape (9,)
+        Its true ``(r, l, J, M, m, J_z, k_T, k_R, k_e)`` (a row of :func:`run_chunk`'s
+        ``phys``; :data:`agvsmc.plant.PHYSICAL`).
+    T : float
+        The hold, s.
+    node_tau, node_w : array
+        Quadrature nodes of the position over one hold: the nominal vehicle's
+        (:func:`agvsmc.plant.quadrature_nodes`), the same for every vehicle of a batch.
+
+    Returns
+    -------
+    phi_v, gam_v, phi_a, gam_a, nodes : ndarray
+        As :func:`agvsmc.plant.discrete.plant_coefficients` returns them; the record is
+        :func:`plant_record`.
+    """
+    coef = model_coefficients(phys[0], phys[1], phys[2], phys[3], phys[4], phys[5], phys[6],
+                              phys[7], phys[8])
+    return plant_coefficients(coef, T, node_tau, node_w)
+
+
+@_jit.twin
+def plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes):
+    """The :class:`~agvsmc.plant.DiscretePlant` of a vehicle's coefficient arrays.
+
+    Parameters
+    ----------
+    T : float
+        The hold, s.
+    phi_v, gam_v, phi_a, gam_a, nodes : array
+        What :func:`vehicle_coefficients` returns (or views of the same shapes).
+
+    Returns
+    -------
+    DiscretePlant
+        The matrices as tuples of floats, ``nodes`` the array given.
+    """
+    return DiscretePlant(T, matrix2(phi_v), (float(gam_v[0]), float(gam_v[1])), matrix3(phi_a),
+                         (float(gam_a[0]), float(gam_a[1]), float(gam_a[2])), nodes)
 
 
 def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, stop,
@@ -330,11 +379,8 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
     for i in range(lo, hi):
         if stop[0] != 0:
             return
-        coef = model_coefficients(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 3], phys[i, 4],
-                                  phys[i, 5], phys[i, 6], phys[i, 7], phys[i, 8])
-        phi_v, gam_v, phi_a, gam_a, nodes = plant_coefficients(coef, T, node_tau, node_w)
-        plant = DiscretePlant(T, matrix2(phi_v), (gam_v[0], gam_v[1]), matrix3(phi_a),
-                              (gam_a[0], gam_a[1], gam_a[2]), nodes)
+        phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(phys[i], T, node_tau, node_w)
+        plant = plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes)
         x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
         rec = series[i] if i < series.shape[0] else nothing
         truth = Truth(phys[i, PHYS_K_R], phys[i, 0], phys[i, 1],

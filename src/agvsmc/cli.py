@@ -825,7 +825,7 @@ def _cmd_compare(args) -> int:
     from .output import check_targets, figure_png, to_json
     from .report.sections import comparison_section
     from .sim import batch_engine_ready
-    from .studies.compare import compare_case, compare_controllers
+    from .studies.compare import check_design, compare_case, compare_controllers
 
     names = ("compare.csv", "compare.json", "compare.png", "compare.md")
     _output_options(args)
@@ -843,6 +843,7 @@ def _cmd_compare(args) -> int:
     config, design = compare_case(  # the study's defaults where no flag nor file speaks
         config, compared, load=args.config is None and "disturbance" not in args.given,
         size_gains=args.config is None and "robust" not in args.given, design=design)
+    check_design(controllers, design)  # before anything runs or compiles
     for name in compared:
         if not batch_engine_ready(name):
             print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",

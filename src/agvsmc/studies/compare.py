@@ -36,7 +36,7 @@ from .base import Option, StudyResult, register_experiment
 
 __all__ = ["COMPARED", "compared_controllers", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
            "compare_controllers", "compare", "REFERENCE_CONTROLLER", "sized_switching_gains",
-           "describe_case", "COMPARE_LOAD", "compare_case"]
+           "describe_case", "COMPARE_LOAD", "compare_case", "check_design"]
 
 #: The load of a comparison when the case gives none (``agvsmc compare`` without
 #: ``--disturbance`` or ``--config``): a constant 0.1 N m on each wheel.
@@ -471,19 +471,7 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None 
     if path is not None and not isinstance(path, str):
         raise ParameterError(f"path must be a string, got {path!r}")
     label = path or reference_name(config.reference)
-    if design is not None and not isinstance(design, Mapping):
-        raise ParameterError(f"design must be a table of options, got {design!r}")
-    design = dict(design or {})
-    known = {k for spec in CONTROLLERS.values() for k in spec.options_type.field_names()}
-    unknown = sorted(set(design) - known)
-    if unknown:
-        raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
-                             f"{', '.join(sorted(known))}")
-    named = [controller_spec(c) for c in resolved if isinstance(c, str)]
-    for key in design:
-        if not any(key in spec.options_type.field_names() for spec in named):
-            raise ParameterError(f"design: {key}: none of the controllers named "
-                                 f"({', '.join(s.name for s in named) or 'none'}) takes it")
+    design = check_design(resolved, design)
     configs = [_for_controller(config, c, design) for c in resolved]
     # every design first: a failing one before minutes of work
     controllers_built = [cfg.build_controller() for cfg in configs]
@@ -499,6 +487,42 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None 
     return Comparison(tuple(rows), REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in names
                       else names[0], describe_case(config),
                       tuple(cfg.controller for cfg in configs))
+
+
+def check_design(controllers: Sequence[Any], design: Mapping[str, Any] | None) -> dict:
+    """``design`` (the options of :func:`compare_controllers`) checked against
+    ``controllers``: each a known option that one of the controllers named takes.
+
+    Parameters
+    ----------
+    controllers : sequence
+        As for :func:`compare_controllers` (names, tables, choices, instances).
+    design : mapping or None
+        Option name -> value.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ParameterError
+        Not a table, an unknown option, or one no controller named takes.
+    """
+    if design is not None and not isinstance(design, Mapping):
+        raise ParameterError(f"design must be a table of options, got {design!r}")
+    design = dict(design or {})
+    known = {k for spec in CONTROLLERS.values() for k in spec.options_type.field_names()}
+    unknown = sorted(set(design) - known)
+    if unknown:
+        raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
+                             f"{', '.join(sorted(known))}")
+    named = [controller_spec(c) for c in controllers if isinstance(c, str)]
+    for key in design:
+        if not any(key in spec.options_type.field_names() for spec in named):
+            raise ParameterError(f"design: {key}: none of the controllers named "
+                                 f"({', '.join(s.name for s in named) or 'none'}) takes it")
+    return design
 
 
 def _reference(name: str):

@@ -112,6 +112,7 @@ def test_bad_batch_input():
 
 def _one_vehicle_kernel(duration):
     from agvsmc.sim import RunConfig, loop_for
+    from agvsmc.sensing.estimator_kernel import estimator_memory
     from agvsmc.sim.engine import _estimator, _reference_grid, _spec
     from agvsmc.sim.loop import Truth
     from agvsmc.sim.metrics import N_ACC
@@ -122,7 +123,7 @@ def _one_vehicle_kernel(duration):
     ref = _reference_grid(config, np.arange(config.samples + 1) * config.dt, True)
     plant = DiscretePlant.from_params(config.vehicle, config.dt)
     v = config.vehicle
-    estimator, size, slots = _estimator(config, array_nodes=True)
+    estimator, slots = _estimator(config, array_nodes=True)
     run_vehicle = loop_for(type(ctrl), compiled=True).run_vehicle
 
     def run(stop):
@@ -130,7 +131,7 @@ def _one_vehicle_kernel(duration):
                            Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta, v.k_e),
                            State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ref, 0,
                            np.zeros((0, len(COLUMNS))), np.zeros(N_ACC), stop, estimator,
-                           np.zeros(size), np.zeros((slots, 4)))
+                           estimator_memory(estimator.slots), np.zeros((slots, 4)))
     return run
 
 

@@ -4,6 +4,7 @@ solution, exact sensors reproduce the exact-state loop, latency by replay, every
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -325,11 +326,11 @@ def test_the_estimator_refuses_a_non_physical_input_and_stays_as_it_was(measurem
     est, clean = Estimator(sensors), Estimator(sensors)
     for e in (est, clean):
         e.update(0.0, zero, (0.0, 0.0))
-    before = (list(est._work), est._k, est._t, est._last_fix)
+    before = (copy.deepcopy(est._memory), est._k, est._t, est._last_fix)
     with pytest.raises(ParameterError) as exc:
         est.update(1e-3, zero if measurements is None else measurements, voltages)
     assert str(exc.value) == message
-    assert (est._work, est._k, est._t, est._last_fix) == before
+    assert (est._memory, est._k, est._t, est._last_fix) == before
     # the next valid sample gives what it gives without the refused call
     got = est.update(1e-3, moving, (3.0, 4.0))
     assert got == clean.update(1e-3, moving, (3.0, 4.0))
@@ -497,11 +498,11 @@ def test_the_controllers_disturbance_estimate_is_the_estimators():
     s, u, worst, dist = 0.0, (0.0, 0.0), 0.0, []
     c0 = ctrl.gains.c0
     for k in range(2001):
-        before = np.array(est._work[:4])
+        before = np.array(est._memory.state[0].xv)
         m = measure(spec, k, x, 0.0, s, VEHICLE.r, VEHICLE.l, VEHICLE.S_v, VEHICLE.S_theta,
                     load, load, pending, len(pending))
         xhat = est.update(k * 1e-3, m, u)
-        after = np.array(est._work[:4])
+        after = np.array(est._memory.state[0].xv)
         u_prev = u
         u = ctrl.step(k * 1e-3, xhat)
         if k >= 2:
@@ -522,7 +523,7 @@ def test_the_process_noise_is_the_integral_at_every_rate(rate):
     from scipy.integrate import quad_vec
     from scipy.linalg import expm
 
-    from agvsmc.sensing.estimator import _process_noise, channel_models
+    from agvsmc.sensing.estimator_design import _process_noise, channel_models
 
     (A, _, _, _), _ = channel_models(VEHICLE, 1.0 / rate)
     G = np.zeros((4, 1))
@@ -567,29 +568,31 @@ def test_a_fix_update_is_the_extended_kalman_update():
     """`_fix_update` against the EKF written out in numpy, its Jacobian by differences of
     the measurement model, the covariance carried from the last fix with the drift
     accumulated since (the heading's moment arms included)."""
-    from agvsmc.sensing import estimator as E
+    from agvsmc.sensing import estimator_kernel as E
 
     rng = np.random.default_rng(7)
     design = design_estimator_for_test()
-    buf = [0.0] * E.buffer_size(design)
+    memory = E.estimator_memory_lists(design.slots)
+    state, ring = memory.state[0], memory.ring
     X0 = np.array([1.0, -2.0, 0.3])
-    buf[E._X0:E._X0 + 3] = X0
+    state.start[:] = X0
     c = np.array([0.01, -0.02, 0.004, 0.003, -0.006])
-    buf[E._D:E._D + 5] = c
-    buf[E._CS:E._CS + 2] = [math.cos(c[2]), math.sin(c[2])]  # kept with dtheta
+    state.c[:] = c
+    state.cs[:] = [math.cos(c[2]), math.sin(c[2])]  # kept with dtheta
     L = rng.standard_normal((5, 5)) * 1e-2
     P = L @ L.T + np.eye(5) * 1e-6
-    buf[E._P:E._P + 25] = P.ravel()
-    q_base = rng.uniform(0, 1e-4, size=E._NQ)
-    buf[E._QB:E._QB + E._NQ] = q_base
+    for i in range(5):
+        state.P[i][:] = P[i]
+    q_base = rng.uniform(0, 1e-4, size=E.NQ)
+    state.q_fix[:] = q_base
     j = 3
-    base = E._RING + E._SLOT * (j % design.slots)
+    slot = ring[j % design.slots]
     odo = np.array([4.0, 1.5, 0.9])               # X_o, Y_o, psi at the fix's sample
     AB = rng.standard_normal(4) * 0.1              # A, B
-    q_slot = q_base + rng.uniform(0, 1e-4, size=E._NQ)
-    buf[base:base + 3] = odo
-    buf[base + 3:base + 7] = AB
-    buf[base + 7:base + 7 + E._NQ] = q_slot
+    q_slot = q_base + rng.uniform(0, 1e-4, size=E.NQ)
+    slot.pose[:] = odo
+    slot.ab[:] = AB
+    slot.q[:] = q_slot
     fix = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, True, j, 4.3, -0.2, 1.25)
 
     def h(cc):  # the fix's model: the odometry pose of sample j under the correction cc
@@ -614,11 +617,11 @@ def test_a_fix_update_is_the_extended_kalman_update():
     Rm = np.diag([design.r_pos, design.r_pos, design.r_head])
     K = Pj @ H.T @ np.linalg.inv(H @ Pj @ H.T + Rm)
     innov = np.array([fix.fix_x, fix.fix_y, fix.fix_theta]) - h(c)
-    E._fix_update(design, buf, fix)
-    np.testing.assert_allclose(buf[E._D:E._D + 5], c + K @ innov, rtol=1e-6, atol=1e-10)
-    np.testing.assert_allclose(np.reshape(buf[E._P:E._P + 25], (5, 5)),
-                               (np.eye(5) - K @ H) @ Pj, rtol=1e-6, atol=1e-12)
-    np.testing.assert_array_equal(buf[E._QB:E._QB + E._NQ], q_slot)
+    E._fix_update(design, state, ring, fix)
+    np.testing.assert_allclose(state.c, c + K @ innov, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(state.P, (np.eye(5) - K @ H) @ Pj, rtol=1e-6, atol=1e-12)
+    np.testing.assert_array_equal(state.q_fix, q_slot)
+    assert state.cs == [math.cos(state.c[2]), math.sin(state.c[2])]
 
 
 def design_estimator_for_test():

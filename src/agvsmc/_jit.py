@@ -69,8 +69,8 @@ def twin(fn: Callable, *, dispatched: bool = False) -> Callable:
     Parameters
     ----------
     fn : callable
-        A plain-``float`` function using :mod:`math`, its own module's numeric constants
-        and named records, and other twins.
+        A plain-``float`` function using :mod:`math`, its own module's numeric constants,
+        named records and numpy dtypes (of structured arrays), and other twins.
     dispatched : bool
         Called by a dispatch builder (:func:`register_dispatch`) rather than by name: a
         reaching law's kernel.
@@ -170,13 +170,14 @@ def _is_record(value) -> bool:
 
 def _globals_of(fn: Callable, names: Mapping[str, object]) -> dict:
     """The module globals ``fn`` reads that a compiled function may read too: modules,
-    numeric constants and named records (twins are added separately)."""
+    numeric constants, named records and numpy dtypes (of structured arrays; twins are
+    added separately)."""
     out = {}
     for key in fn.__code__.co_names:
         if key in names or key not in fn.__globals__:
             continue
         value = fn.__globals__[key]
-        if isinstance(value, (types.ModuleType, int, float)) or _is_record(value):
+        if isinstance(value, (types.ModuleType, int, float, np.dtype)) or _is_record(value):
             out[key] = value
     return out
 
@@ -222,8 +223,9 @@ def _hash_code(h, code: types.CodeType) -> None:
 
 
 def _fingerprint(fn: Callable) -> str:
-    """A hash of a function's code and of the numeric constants and records it reads (what
-    its compiled twin depends on, short of its callees); no source file is read."""
+    """A hash of a function's code and of the numeric constants, records and dtypes (their
+    fields and shapes) it reads (what its compiled twin depends on, short of its callees);
+    no source file is read."""
     h = hashlib.sha256(f"{fn.__module__}.{fn.__qualname__}".encode())
     _hash_code(h, fn.__code__)
     h.update(repr(fn.__defaults__).encode())

@@ -112,6 +112,19 @@ class Sensors(Validated):
         return ",".join(parts)
 
     @property
+    def readings(self) -> tuple[str, ...]:
+        """The :class:`Measurements` fields these sensors read at every sample (those of a
+        pose fix only when one arrives), which the estimator object checks."""
+        if self.exact:
+            return ()
+        names: tuple[str, ...] = ("phi_left", "phi_right")
+        if self.gyro:
+            names += ("gyro",)
+        if self.current:
+            names += ("torque_left", "torque_right")
+        return names
+
+    @property
     def noisy(self) -> bool:
         """Whether the sensors draw random numbers."""
         return not self.exact and (

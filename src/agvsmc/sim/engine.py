@@ -24,7 +24,8 @@ from ..paths.base import NO_HEADING, REF_WIDTH, is_setpoint, reference_row, samp
 from ..plant.discrete import DiscretePlant, quadrature_nodes
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
-from ..sensing.estimator import buffer_size, design_estimator, placeholder_design
+from ..sensing.estimator_design import design_estimator, placeholder_design
+from ..sensing.estimator_kernel import estimator_memory_lists
 from ..sensing.sensors import SensorSpec, fix_slots
 from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, Truth, loop_for
 from .metrics import METRIC_NAMES, N_ACC, metrics_result
@@ -57,7 +58,7 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
 
 def _estimator(config: RunConfig, *, array_nodes: bool):
     """The estimator's design (a placeholder of the same type with exact sensors: the
-    compiled loop is typed once), its work-buffer size and the slots of fixes in flight."""
+    compiled loop is typed once) and the slots of fixes in flight."""
     sensors = config.sensors
     if sensors.exact:
         design = placeholder_design(config.vehicle, config.rate_hz)
@@ -67,7 +68,7 @@ def _estimator(config: RunConfig, *, array_nodes: bool):
         design = design._replace(plant=design.plant._replace(
             nodes=np.array(design.plant.nodes, dtype=float)))
     spec = SensorSpec.of(sensors, config.dt)
-    return design, buffer_size(design), fix_slots(spec)
+    return design, fix_slots(spec)
 
 
 def _reference_grid(config: RunConfig, t: np.ndarray, vectorized: bool) -> np.ndarray:
@@ -156,13 +157,14 @@ def run_single(config: RunConfig) -> RunResult:
     acc = [0.0] * N_ACC
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
-    estimator, work_size, slots = _estimator(config, array_nodes=False)
+    estimator, slots = _estimator(config, array_nodes=False)
     truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta, true.k_e)
     saved = np.random.get_state() if spec.noisy else None
     try:
         res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, truth, state0,
                           ref, config.seed, series, acc, np.zeros(1, dtype=np.int64),
-                          estimator, [0.0] * work_size, np.zeros((slots, 4)))
+                          estimator, estimator_memory_lists(estimator.slots),
+                          np.zeros((slots, 4)))
     finally:
         if saved is not None:
             np.random.set_state(saved)
@@ -261,9 +263,9 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     seeds = np.ascontiguousarray(seeds, dtype=np.int64)
     run_chunk = loop_for(type(ctrl), compiled=compiled).run_chunk
     stop = np.zeros(1, dtype=np.int64)
-    estimator, work_size, slots = _estimator(config, array_nodes=compiled)
+    estimator, slots = _estimator(config, array_nodes=compiled)
     args = (spec, ctrl.design, ctrl.initial_memory(), ref, poses, params, seeds, node_tau,
-            node_w, series, metrics, final, status, stop, estimator, work_size, slots)
+            node_w, series, metrics, final, status, stop, estimator, slots)
     chunk = max(1, int(chunk))
     blocks = [(lo, min(N, lo + chunk)) for lo in range(0, N, chunk)]
     threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))

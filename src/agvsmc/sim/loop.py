@@ -3,7 +3,7 @@
 :func:`run_vehicle` is one vehicle over one run, sample by sample: measure (the true
 state with noise, or with sensors the sensor readings, :func:`agvsmc.sensing.sensors.measure`,
 turned into the controller's state by the estimator,
-:func:`agvsmc.sensing.estimator.estimator_step`), control (``controller_step``), metrics
+:func:`agvsmc.sensing.estimator_kernel.estimator_step`), control (``controller_step``), metrics
 (:mod:`agvsmc.sim.metrics`), record, load and voltage noise, propagate the plant exactly
 (:func:`agvsmc.plant.plant_step`), check for divergence. :func:`run_chunk` runs it for a
 block of vehicles of a batch, each with its own true parameters (its own exact
@@ -31,7 +31,8 @@ from ..plant.discrete import (DiscretePlant, distance_step, matrix2, matrix3,
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import (PHYSICAL, State, attitude_inertia, model_coefficients,
                              speed_inertia)
-from ..sensing.estimator import estimator_start, estimator_step
+from ..sensing.estimator_kernel import (estimator_memory, estimator_memory_lists,
+                                       estimator_start, estimator_step)
 from ..sensing.sensors import measure
 from .metrics import (N_ACC, metrics_energy, metrics_path, metrics_result, metrics_start,
                       metrics_step)
@@ -184,8 +185,9 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
         Ctrl-C) ends the run with status ``INTERRUPTED``.
     estimator : EstimatorDesign
         The state estimator (not used with exact sensors).
-    work : array or list
-        Its work buffer (:func:`agvsmc.sensing.estimator.buffer_size`).
+    work : EstimatorMemory
+        Its memory (:func:`agvsmc.sensing.estimator_kernel.estimator_memory`, or
+        ``estimator_memory_lists`` in Python).
     pending : array, shape (slots, 4)
         The pose fixes in flight (:func:`agvsmc.sensing.sensors.fix_slots`).
 
@@ -335,7 +337,7 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
 
 
 def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node_w,
-              series, metrics, final, status, stop, estimator, work_size, pending_slots):
+              series, metrics, final, status, stop, estimator, pending_slots):
     """Vehicles ``lo .. hi-1`` of a batch (each with its own plant, pose and seed).
 
     Parameters
@@ -368,11 +370,11 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
     estimator : EstimatorDesign
         The state estimator (the same for every vehicle: it is designed on the nominal
         one).
-    work_size, pending_slots : int
-        Sizes of its work buffer and of the ring of pose fixes in flight.
+    pending_slots : int
+        Size of the ring of pose fixes in flight.
     """
     acc = np.zeros(N_ACC)
-    work = np.zeros(work_size)
+    work = estimator_memory(estimator.slots)  # (Python: lists, loop_for)
     pending = np.zeros((pending_slots, 4))
     nothing = np.zeros((0, series.shape[2]))
     T = spec.T
@@ -465,5 +467,8 @@ def loop_for(controller_cls: type[Controller], *, compiled: bool):
     kernel = controller_cls.kernel_step
     step = kernel if compiled else python_step(kernel)
     tag = _jit.kernel_tag(controller_cls.__name__, kernel) if compiled else "python"
-    return _jit.bound((run_vehicle, run_chunk), {"controller_step": step}, tag=tag,
+    # the estimator's memory: numpy records compiled, Python lists (fastest there) in Python
+    memory = estimator_memory if compiled else estimator_memory_lists
+    return _jit.bound((run_vehicle, run_chunk),
+                      {"controller_step": step, "estimator_memory": memory}, tag=tag,
                       compiled=compiled)

@@ -162,7 +162,8 @@ def _experiments_epilog() -> str:
 def _run_epilog(montecarlo: bool) -> str:
     from .control import CONTROLLERS
     from .control.base import CONTROLLER_ALIASES
-    from .sensing import EstimatorTuning
+    from .sensing import EstimatorTuning, Sensors
+    from .sensing.sensors import sensor_forms
     from .paths import ROUTES, TRAJECTORIES
     from .plant import VehicleParams
 
@@ -196,13 +197,13 @@ def _run_epilog(montecarlo: bool) -> str:
               "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
               "  heading (rad), speed (m/s), acceleration (m/s^2), yaw_rate (rad/s),",
               "  yaw_acceleration (rad/s^2); with --sensors only voltage applies", "",
-              "sensors (--sensors SPEC; docs/estimation.md): exact | default | a list of",
-              "  encoders=COUNTS (per wheel revolution, inf: no quantisation; always there),",
-              "  gyro=NOISE[:BIAS] (rad/s/sqrt(Hz), rad/s), current=NOISE[:STEP] (N m per",
-              "  wheel), pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]] (Hz, m, degrees, s);",
-              "  default = encoders=4096,gyro=0.005,pose=20:0.01:0.5:0.02. The controller is",
-              "  then given the state estimator's estimate. The fix rate must not exceed the",
-              "  control rate; the latency is at most 1 s and shorter than the run.", "",
+              *textwrap.wrap(
+                  f"sensors (--sensors SPEC; docs/estimation.md): exact | default | a list of "
+                  f"{sensor_forms()}; default = {Sensors.default().describe()}. The controller "
+                  f"is then given the state estimator's estimate. The fix rate must not exceed "
+                  f"the control rate; the latency is at most 1 s and shorter than the run.",
+                  width=79, subsequent_indent="  ", break_on_hyphens=False,
+                  break_long_words=False), "",
               "tuning of the state estimator (--estimator NAME=VALUE, one per flag, with",
               "sensors other than exact):"]
     lines += _entries(EstimatorTuning.parameter_docs().items(), 20)

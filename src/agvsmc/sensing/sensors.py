@@ -23,8 +23,8 @@ from .. import _jit
 from ..errors import ParameterError
 from ..validation import Interval, Validated, flag, param, parse_number
 
-__all__ = ["Sensors", "SensorSpec", "Measurements", "parse_sensors", "measure", "fix_taken",
-           "SENSOR_NAMES", "NO_MEASUREMENTS"]
+__all__ = ["Sensors", "SensorSpec", "Measurements", "parse_sensors", "sensor_forms", "measure",
+           "fix_taken", "SENSOR_NAMES", "NO_MEASUREMENTS"]
 
 SENSOR_NAMES = ("encoders", "gyro", "current", "pose")
 _COUNTS = Interval(1.0, math.inf, low_open=False, high_open=False)
@@ -132,11 +132,26 @@ class Sensors(Validated):
             or (self.pose and (self.pose_position_noise > 0 or self.pose_heading_noise > 0)))
 
 
-_FORMS = {"encoders": ("COUNTS", ("encoder_counts",)),
-          "gyro": ("NOISE[:BIAS]", ("gyro_noise", "gyro_bias")),
-          "current": ("NOISE[:STEP]", ("current_noise", "current_step")),
+#: The command-line form of each sensor: its text, the fields it sets (in order) and their
+#: units (for --help, :func:`sensor_forms`).
+_FORMS = {"encoders": ("COUNTS", ("encoder_counts",),
+                       "per wheel revolution, inf: no quantisation; always there"),
+          "gyro": ("NOISE[:BIAS]", ("gyro_noise", "gyro_bias"), "rad/s/sqrt(Hz), rad/s"),
+          "current": ("NOISE[:STEP]", ("current_noise", "current_step"), "N m per wheel"),
           "pose": ("RATE[:POSITION[:HEADING_DEG[:LATENCY]]]",
-                   ("pose_rate", "pose_position_noise", "pose_heading_noise", "pose_latency"))}
+                   ("pose_rate", "pose_position_noise", "pose_heading_noise", "pose_latency"),
+                   "Hz, m, degrees, s")}
+
+
+def sensor_forms() -> str:
+    """The command-line forms of the sensors with their units, comma-separated (the
+    command line's --help).
+
+    Returns
+    -------
+    str
+    """
+    return ", ".join(f"{name}={form} ({units})" for name, (form, _, units) in _FORMS.items())
 
 
 def parse_sensors(text: str) -> Sensors:
@@ -181,7 +196,7 @@ def parse_sensors(text: str) -> Sensors:
         if name in seen:
             raise ParameterError(f"sensors: {name} given twice")
         seen.add(name)
-        form, fields = _FORMS[name]
+        form, fields, _ = _FORMS[name]
         items = rest.split(":")
         if len(items) > len(fields) or not rest.strip():
             raise ParameterError(f"sensors: {name}: expected {name}={form}, got {part.strip()!r}")

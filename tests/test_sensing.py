@@ -624,6 +624,96 @@ def test_a_fix_update_is_the_extended_kalman_update():
     assert state.cs == [math.cos(state.c[2]), math.sin(state.c[2])]
 
 
+def test_the_first_fix_is_fused_with_the_tunings_prior():
+    """At the start the correction's covariance is the tuning's prior, each variance in its
+    own entry and nothing off the diagonal; a fix at the first sample is then the textbook
+    EKF update from it (there the odometry is the start pose: H = [I 0], the scale errors
+    are not seen and keep their priors)."""
+    tuning = EstimatorTuning(initial_position_std=0.003, initial_heading_std=0.002,
+                             distance_scale_std=0.01, heading_scale_std=0.03)
+    sensors = Sensors(exact=False, pose=True, pose_position_noise=0.004,
+                      pose_heading_noise=0.001)
+    est = Estimator(sensors, tuning=tuning, x0=(1.0, -2.0, 0.3))
+    est.update(0.0, Measurements(0.0, 0.0, math.nan, math.nan, math.nan, True, 0, 1.002,
+                                 -2.003, 0.301), (0.0, 0.0))
+    state = est._memory.state[0]
+    P0 = np.diag([0.003 ** 2, 0.003 ** 2, 0.002 ** 2, 0.01 ** 2, 0.03 ** 2])
+    H = np.hstack([np.eye(3), np.zeros((3, 2))])
+    R = np.diag([0.004 ** 2, 0.004 ** 2, 0.001 ** 2])
+    K = P0 @ H.T @ np.linalg.inv(H @ P0 @ H.T + R)
+    np.testing.assert_allclose(state.c, K @ [0.002, -0.003, 0.001], rtol=1e-10, atol=1e-18)
+    np.testing.assert_allclose(state.P, (np.eye(5) - K @ H) @ P0, rtol=1e-10, atol=1e-20)
+
+
+def _fill(value, a):
+    """Every float of the nested lists ``a`` set to ``value``, in place."""
+    for i, x in enumerate(a):
+        if isinstance(x, list):
+            _fill(value, x)
+        else:
+            a[i] = value
+
+
+def test_the_start_clears_every_entry_of_the_memory():
+    """A memory full of another run's numbers (or garbage) starts as a fresh one, in
+    Python (lists) and compiled (numpy records): no field is left out of the start."""
+    from agvsmc import _jit
+    from agvsmc.sensing.estimator_kernel import (SLOT_FIELDS, STATE_FIELDS, estimator_memory,
+                                                 estimator_memory_lists, estimator_start)
+
+    design = design_estimator_for_test()
+    m = Measurements(0.01, 0.02, 0.1, math.nan, math.nan, True, 0, 0.1, 0.2, 0.3)
+    fresh = estimator_memory_lists(design.slots)
+    want = estimator_start(design, fresh, 1.0, 2.0, 0.5, m)
+    dirty = estimator_memory_lists(design.slots)
+    for record in [*dirty.state, *dirty.ring]:
+        for field in record:
+            _fill(7.0, field)
+    assert estimator_start(design, dirty, 1.0, 2.0, 0.5, m) == want
+    assert dirty == fresh
+    # compiled, on numpy records (the batch engine's design: its nodes an array)
+    design = design._replace(plant=design.plant._replace(
+        nodes=np.array(design.plant.nodes, dtype=float)))
+    memory = estimator_memory(design.slots)
+    assert (memory.state.shape, len(memory.ring)) == ((1,), design.slots)
+    for name, shape in STATE_FIELDS:
+        assert memory.state[name].shape == (1, *shape)
+        memory.state[name] = 7.0
+    for name, shape in SLOT_FIELDS:
+        assert memory.ring[name].shape == (design.slots, *shape)
+        memory.ring[name] = 7.0
+    start = _jit.compiled_twin(estimator_start)
+    assert tuple(start(design, memory, 1.0, 2.0, 0.5, m)) == pytest.approx(tuple(want),
+                                                                            rel=1e-15)
+    for name, _ in STATE_FIELDS:
+        np.testing.assert_array_equal(memory.state[name][0], getattr(fresh.state[0], name),
+                                      err_msg=name)
+    for name, _ in SLOT_FIELDS:
+        np.testing.assert_array_equal(memory.ring[name],
+                                      [getattr(slot, name) for slot in fresh.ring],
+                                      err_msg=name)
+
+
+def test_a_sensor_is_its_model_and_its_estimator_terms_in_three_files():
+    """docs/estimation.md, Adding a sensor: the gyro and the current sensors are named in
+    the package only by their model (sensing/sensors.py), their noise and rows
+    (sensing/estimator_design.py) and their innovations (sensing/estimator_kernel.py),
+    besides the studies and the report that run them as cases."""
+    import re
+    from pathlib import Path
+
+    import agvsmc
+
+    root = Path(agvsmc.__file__).parent
+    three = {"sensing/sensors.py", "sensing/estimator_design.py",
+             "sensing/estimator_kernel.py"}
+    for pattern in (r"\bgyro", r"torque_(left|right)|current_(noise|step)|\.current\b"):
+        found = {path.relative_to(root).as_posix() for path in root.rglob("*.py")
+                 if re.search(pattern, path.read_text())}
+        assert {f for f in found if f.split("/")[0] not in ("studies", "report")} == three, \
+            pattern
+
+
 def design_estimator_for_test():
     from agvsmc.sensing import design_estimator
     return design_estimator(Sensors.default(), VEHICLE, 1000.0)

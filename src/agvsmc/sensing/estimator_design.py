@@ -29,7 +29,7 @@ from .sensors import Sensors, latency_samples
 __all__ = ["EstimatorTuning", "EstimatorDesign", "design_estimator", "placeholder_design",
            "channel_models", "channel_measurements", "channel_filters", "kalman_gain",
            "MIN_STD", "YV_DISTANCE", "YV_TORQUE", "YV_ROWS", "YA_HEADING", "YA_GYRO",
-           "YA_TORQUE", "YA_ROWS"]
+           "YA_TORQUE", "YA_ROWS", "NV", "NA"]
 
 _POSITIVE_STD = Interval(0.0, 1e9, low_open=True, high_open=False)
 _STD = Interval(0.0, 1e9, low_open=False, high_open=False)
@@ -45,8 +45,9 @@ YV_ROWS = 2
 #: heading, the gyro, the torque difference of the current sensors.
 YA_HEADING, YA_GYRO, YA_TORQUE = 0, 1, 2
 YA_ROWS = 3
-#: States of each channel in the design (the attitude channel's bias is a state only with
-#: a gyro; without one its row and column are the identity's and zeros).
+#: States of each channel in the design. The attitude channel's fifth, the gyro bias, is a
+#: state only with a gyro: without one its row of ``phi_a`` is the identity's and its
+#: input and gains are zero.
 NV, NA = 4, 5
 
 

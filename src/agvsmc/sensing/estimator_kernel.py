@@ -52,9 +52,10 @@ from .estimator_design import NA, NV, YA_GYRO, YA_HEADING, YA_TORQUE, YV_DISTANC
 
 __all__ = ["EstimatorState", "RingSlot", "EstimatorMemory", "STATE_FIELDS", "SLOT_FIELDS",
            "STATE_DTYPE", "SLOT_DTYPE", "estimator_memory", "estimator_memory_lists",
-           "estimator_start", "estimator_step", "XV_S", "XV_V", "XV_DV", "XV_D", "XA_PSI", "XA_OMEGA",
-           "XA_DOMEGA", "XA_D", "XA_B", "C_DX", "C_DY", "C_DTHETA", "C_EPS_S", "C_EPS_THETA",
-           "NC", "Q_POS", "Q_HEAD", "Q_M00", "Q_M01", "Q_M11", "Q_N0", "Q_N1", "NQ"]
+           "estimator_start", "estimator_step", "XV_S", "XV_V", "XV_DV", "XV_D", "XA_PSI",
+           "XA_OMEGA", "XA_DOMEGA", "XA_D", "XA_B", "C_DX", "C_DY", "C_DTHETA", "C_EPS_S",
+           "C_EPS_THETA", "NC", "Q_POS", "Q_HEAD", "Q_M00", "Q_M01", "Q_M11", "Q_N0", "Q_N1",
+           "NQ"]
 
 #: Entries of the speed channel's state ``xv``: distance (m), speed, acceleration, the
 #: disturbance (V on ``u'_1``).
@@ -168,41 +169,43 @@ def estimator_memory_lists(slots: int) -> EstimatorMemory:
 
 
 @_jit.twin
-def _zero(a) -> None:
+def _zero_vector(a) -> None:
+    """Every entry of the vector ``a`` to zero."""
     for i in range(len(a)):
         a[i] = 0.0
 
 
 @_jit.twin
-def _zero_rows(a) -> None:
+def _zero_matrix(a) -> None:
+    """Every entry of the matrix ``a`` (rows) to zero."""
     for i in range(len(a)):
-        _zero(a[i])
+        _zero_vector(a[i])
 
 
 @_jit.twin
 def _clear(st, ring) -> None:
     """Every entry of the state ``st`` and of the ring to zero."""
-    _zero(st.xv)
-    _zero(st.xa)
-    _zero(st.c)
-    _zero_rows(st.P)
-    _zero(st.cs)
-    _zero(st.odo)
-    _zero(st.offset)
-    _zero(st.start)
-    _zero(st.ab)
-    _zero(st.q)
-    _zero(st.q_fix)
-    _zero_rows(st.H)
-    _zero_rows(st.PH)
-    _zero_rows(st.S)
-    _zero_rows(st.S_inv)
-    _zero_rows(st.G)
+    _zero_vector(st.xv)
+    _zero_vector(st.xa)
+    _zero_vector(st.c)
+    _zero_matrix(st.P)
+    _zero_vector(st.cs)
+    _zero_vector(st.odo)
+    _zero_vector(st.offset)
+    _zero_vector(st.start)
+    _zero_vector(st.ab)
+    _zero_vector(st.q)
+    _zero_vector(st.q_fix)
+    _zero_matrix(st.H)
+    _zero_matrix(st.PH)
+    _zero_matrix(st.S)
+    _zero_matrix(st.S_inv)
+    _zero_matrix(st.G)
     for i in range(len(ring)):
         slot = ring[i]
-        _zero(slot.pose)
-        _zero(slot.ab)
-        _zero(slot.q)
+        _zero_vector(slot.pose)
+        _zero_vector(slot.ab)
+        _zero_vector(slot.q)
 
 
 @_jit.twin
@@ -558,7 +561,7 @@ def _fix_update(design, st, ring, m) -> None:
     r2 = math.atan2(math.sin(r2), math.cos(r2))
     # Jacobian of the fix (rows X, Y, theta) with respect to the correction
     H = st.H
-    _zero_rows(H)
+    _zero_matrix(H)
     H[0][C_DX] = 1.0
     H[0][C_DTHETA] = -wy
     H[0][C_EPS_S] = c * vx - s * vy

@@ -25,6 +25,7 @@ reproduce: $(VENV)/.installed
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks scripts/agvsmc
+	$(BIN)/ruff format --check --quiet src tests benchmarks scripts/agvsmc
 	$(BIN)/mypy
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow" -n auto --dist loadfile
 

@@ -35,8 +35,13 @@ SPEC = dict(uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.
 NOISY = dict(SPEC, noise=Noise(voltage=0.05), disturbance=Disturbance("random", 0.1))
 
 
-def throughput(n_vehicles: int, duration: float, spec: dict = SPEC,
-               repeat: int = 3, controller: str = "discrete-nominal") -> tuple[float, float]:
+def throughput(
+    n_vehicles: int,
+    duration: float,
+    spec: dict = SPEC,
+    repeat: int = 3,
+    controller: str = "discrete-nominal",
+) -> tuple[float, float]:
     """(median, best) over ``repeat`` runs, vehicle-steps per second."""
     run_montecarlo(REF, runs=1, duration=0.01, controller=controller, **spec)  # load it
     rates = []
@@ -48,8 +53,13 @@ def throughput(n_vehicles: int, duration: float, spec: dict = SPEC,
     return statistics.median(rates), max(rates)
 
 
-DESIGNS = ("discrete-nominal", "discrete", "continuous-switching", "continuous-boundary",
-           "continuous-eso")
+DESIGNS = (
+    "discrete-nominal",
+    "discrete",
+    "continuous-switching",
+    "continuous-boundary",
+    "continuous-eso",
+)
 
 
 def compare_designs(names, n_vehicles: int, duration: float, rounds: int = 5) -> dict:
@@ -62,12 +72,14 @@ def compare_designs(names, n_vehicles: int, duration: float, rounds: int = 5) ->
         for name in names:
             t0 = time.perf_counter()
             run_montecarlo(REF, runs=n_vehicles, duration=duration, controller=name, **SPEC)
-            rates[name].append(n_vehicles * (int(round(duration * 1000)) + 1)
-                               / (time.perf_counter() - t0))
+            rates[name].append(
+                n_vehicles * (int(round(duration * 1000)) + 1) / (time.perf_counter() - t0)
+            )
     base = rates[names[0]]
-    return {name: (statistics.median(r), max(r),
-                   statistics.median(a / b for a, b in zip(r, base)))
-            for name, r in rates.items()}
+    return {
+        name: (statistics.median(r), max(r), statistics.median(a / b for a, b in zip(r, base)))
+        for name, r in rates.items()
+    }
 
 
 def subprocess_seconds(code: str, env: dict | None = None) -> float:
@@ -77,14 +89,18 @@ def subprocess_seconds(code: str, env: dict | None = None) -> float:
 
 
 def main() -> None:
-    print(f"agvsmc batch benchmarks on {platform.machine()}, {os.cpu_count()} cores "
-          f"({os.cpu_count()} worker threads), Python {platform.python_version()}, "
-          f"numba {numba.__version__}")
+    print(
+        f"agvsmc batch benchmarks on {platform.machine()}, {os.cpu_count()} cores "
+        f"({os.cpu_count()} worker threads), Python {platform.python_version()}, "
+        f"numba {numba.__version__}"
+    )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, AGVSMC_CACHE_DIR=cache)
         first = subprocess_seconds(
             "from agvsmc.sim import run_montecarlo; from agvsmc import make_trajectory;"
-            "run_montecarlo(make_trajectory('sine'), runs=1, duration=0.01)", env)
+            "run_montecarlo(make_trajectory('sine'), runs=1, duration=0.01)",
+            env,
+        )
     print(f"  first-ever compile (fresh cache, whole process): {first:.1f} s")
     t0 = time.perf_counter()
     simulate(REF, duration=20.0)
@@ -93,14 +109,19 @@ def main() -> None:
     print("  throughput, vehicle-steps/s (median / best of 3), plain discrete design:")
     for n_vehicles, duration in ((1, 20.0), (1000, 20.0), (10_000, 5.0), (100_000, 0.5)):
         med, best = throughput(n_vehicles, duration)
-        print(f"    N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {med:.3g} / {best:.3g} "
-              f"({med / single:.0f}x the single-run path)")
+        print(
+            f"    N = {n_vehicles:>7d}, {duration:4.1f} s at 1 kHz: {med:.3g} / {best:.3g} "
+            f"({med / single:.0f}x the single-run path)"
+        )
     med, best = throughput(10_000, 5.0, NOISY)
-    print(f"    N =   10000,  5.0 s at 1 kHz, voltage noise and a random load: "
-          f"{med:.3g} / {best:.3g}")
-    print("  each design, N = 10000, 5.0 s at 1 kHz, interleaved (one run of each per round, "
-          "5 rounds;\n  target >= 1e7 plain, >= 8e6 robust): median / best, and the median "
-          "per-round ratio to the plain design")
+    print(
+        f"    N =   10000,  5.0 s at 1 kHz, voltage noise and a random load: {med:.3g} / {best:.3g}"
+    )
+    print(
+        "  each design, N = 10000, 5.0 s at 1 kHz, interleaved (one run of each per round, "
+        "5 rounds;\n  target >= 1e7 plain, >= 8e6 robust): median / best, and the median "
+        "per-round ratio to the plain design"
+    )
     for name, (med, best, ratio) in compare_designs(DESIGNS, 10_000, 5.0).items():
         print(f"    {name:<22s} {med:.3g} / {best:.3g}   x{ratio:.2f}")
     route = make_trajectory("warehouse-loop")
@@ -109,8 +130,10 @@ def main() -> None:
         t0 = time.perf_counter()
         run_montecarlo(route, runs=10_000, duration=5.0, **SPEC)
         rates.append(10_000 * 5001 / (time.perf_counter() - t0))
-    print(f"  waypoint route (warehouse-loop), N = 10000, 5.0 s at 1 kHz, robust discrete "
-          f"(target >= 7e6): {statistics.median(rates):.3g} / {max(rates):.3g}")
+    print(
+        f"  waypoint route (warehouse-loop), N = 10000, 5.0 s at 1 kHz, robust discrete "
+        f"(target >= 7e6): {statistics.median(rates):.3g} / {max(rates):.3g}"
+    )
     rng = np.random.default_rng(0)
     heading = np.cumsum(rng.uniform(-1.5, 1.5, 999))
     steps = rng.uniform(1.0, 5.0, 999)[:, None] * np.c_[np.cos(heading), np.sin(heading)]
@@ -125,25 +148,47 @@ def main() -> None:
         starts = []
         for _ in range(3):
             t0 = time.perf_counter()
-            subprocess.run([os.path.join(os.path.dirname(sys.executable), "agvsmc"), "simulate",
-                            "--trajectory", "sine", "--out", out], check=True,
-                           stdout=subprocess.DEVNULL)
+            subprocess.run(
+                [
+                    os.path.join(os.path.dirname(sys.executable), "agvsmc"),
+                    "simulate",
+                    "--trajectory",
+                    "sine",
+                    "--out",
+                    out,
+                ],
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
             starts.append(time.perf_counter() - t0)
-    print(f"  cold start of `agvsmc simulate` (20 s at 1 kHz, whole process, median of 3): "
-          f"{statistics.median(starts):.2f} s")
+    print(
+        f"  cold start of `agvsmc simulate` (20 s at 1 kHz, whole process, median of 3): "
+        f"{statistics.median(starts):.2f} s"
+    )
     # a process of its own that only loads the kernel first: a compile would count otherwise
-    subprocess_seconds("from agvsmc.sim import run_montecarlo; from agvsmc import "
-                       "make_trajectory; run_montecarlo(make_trajectory('sine'), runs=1, "
-                       "duration=0.01)")
-    out = subprocess.run([sys.executable, "-c",
-                          "import resource\n"
-                          "from agvsmc.sim import run_montecarlo\n"
-                          "from agvsmc import make_trajectory\n"
-                          "run_montecarlo(make_trajectory('sine'), runs=100_000, duration=0.2)\n"
-                          "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
-                         check=True, capture_output=True, text=True)
-    print(f"  peak memory, N = 100,000 vehicles: {int(out.stdout.split()[-1]) / 1024:.0f} MB "
-          "(max RSS of the whole process)")
+    subprocess_seconds(
+        "from agvsmc.sim import run_montecarlo; from agvsmc import "
+        "make_trajectory; run_montecarlo(make_trajectory('sine'), runs=1, "
+        "duration=0.01)"
+    )
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import resource\n"
+            "from agvsmc.sim import run_montecarlo\n"
+            "from agvsmc import make_trajectory\n"
+            "run_montecarlo(make_trajectory('sine'), runs=100_000, duration=0.2)\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    print(
+        f"  peak memory, N = 100,000 vehicles: {int(out.stdout.split()[-1]) / 1024:.0f} MB "
+        "(max RSS of the whole process)"
+    )
 
 
 if __name__ == "__main__":

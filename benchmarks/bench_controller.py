@@ -21,8 +21,12 @@ import time
 from agvsmc import VehicleParams, make_trajectory, simulate
 from agvsmc.plant import DiscretePlant
 
-TARGETS = {("discrete", 1000.0): 2e-4, ("discrete", 100.0): 1.5e-3,
-           ("discrete-nominal", 1000.0): 2e-4, ("discrete-nominal", 100.0): 1.5e-3}
+TARGETS = {
+    ("discrete", 1000.0): 2e-4,
+    ("discrete", 100.0): 1.5e-3,
+    ("discrete-nominal", 1000.0): 2e-4,
+    ("discrete-nominal", 100.0): 1.5e-3,
+}
 
 
 def step_times(name: str, n: int = 50_000) -> tuple[float, float]:
@@ -48,12 +52,16 @@ def step_times(name: str, n: int = 50_000) -> tuple[float, float]:
 
 
 def main() -> None:
-    print(f"agvsmc controller benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}")
+    print(
+        f"agvsmc controller benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}"
+    )
     for name in ("discrete", "discrete-nominal", "continuous", "continuous-eso"):
         med, p99 = step_times(name)
-        print(f"  step() {name:<16s} median {med:6.2f} us   p99 {p99:6.2f} us   "
-              f"(target: median <= 20 us)")
+        print(
+            f"  step() {name:<16s} median {med:6.2f} us   p99 {p99:6.2f} us   "
+            f"(target: median <= 20 us)"
+        )
     for name in ("kanayama", "pure-pursuit", "lqr"):  # the baselines (docs/baselines.md)
         med, p99 = step_times(name)
         print(f"  step() {name:<16s} median {med:6.2f} us   p99 {p99:6.2f} us   (baseline)")
@@ -63,18 +71,27 @@ def main() -> None:
         for rate in (1000.0, 100.0):
             m = simulate(ref, rate_hz=rate, controller=mode).metrics
             target = TARGETS.get((mode, rate))
-            verdict = "" if target is None else (
-                f"  target <= {target:g}: {'met' if m['position_error_late_max'] <= target else 'MISSED'}")
-            print(f"    {mode:<16s} {rate:6.0f} Hz  late error {m['position_error_late_max']:.3e} m"
-                  f"  peak {m['peak_voltage']:5.2f} V  saturated "
-                  f"{m['saturation_time_left'] + m['saturation_time_right']:.3g} s{verdict}")
+            verdict = (
+                ""
+                if target is None
+                else (
+                    f"  target <= {target:g}: {'met' if m['position_error_late_max'] <= target else 'MISSED'}"
+                )
+            )
+            print(
+                f"    {mode:<16s} {rate:6.0f} Hz  late error {m['position_error_late_max']:.3e} m"
+                f"  peak {m['peak_voltage']:5.2f} V  saturated "
+                f"{m['saturation_time_left'] + m['saturation_time_right']:.3g} s{verdict}"
+            )
     runs = []
     for _ in range(3):
         t0 = time.perf_counter()
         simulate(ref, rate_hz=1000.0)
         runs.append(time.perf_counter() - t0)
-    print(f"  one 20 s run at 1 kHz (20,001 samples): {statistics.median(runs):.3f} s "
-          f"({20_001 / statistics.median(runs):.3g} vehicle-steps/s)")
+    print(
+        f"  one 20 s run at 1 kHz (20,001 samples): {statistics.median(runs):.3f} s "
+        f"({20_001 / statistics.median(runs):.3g} vehicle-steps/s)"
+    )
 
 
 if __name__ == "__main__":

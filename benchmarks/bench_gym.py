@@ -37,8 +37,9 @@ STEPS = 2000
 RUNS = 5
 
 
-def vector_throughput(n_envs: int, residual: bool, scale: float,
-                      steps: int = STEPS) -> tuple[float, float]:
+def vector_throughput(
+    n_envs: int, residual: bool, scale: float, steps: int = STEPS
+) -> tuple[float, float]:
     """(median, best) env-steps/s over :data:`RUNS` runs of ``steps`` steps."""
     env = AGVTrackingVectorEnv(n_envs, "sine", residual=residual)
     env.reset(seed=0)
@@ -73,31 +74,47 @@ def first_compile() -> float:
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, AGVSMC_CACHE_DIR=cache)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c",
-                        "import numpy as np\n"
-                        "from agvsmc.envs import AGVTrackingVectorEnv\n"
-                        "e = AGVTrackingVectorEnv(2, residual=True)\n"
-                        "e.reset(seed=0); e.step(np.zeros((2, 2)))\n"], check=True, env=env)
+        subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import numpy as np\n"
+                "from agvsmc.envs import AGVTrackingVectorEnv\n"
+                "e = AGVTrackingVectorEnv(2, residual=True)\n"
+                "e.reset(seed=0); e.step(np.zeros((2, 2)))\n",
+            ],
+            check=True,
+            env=env,
+        )
         return time.perf_counter() - t0
 
 
 def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"agvsmc gym benchmarks on {platform.machine()}, {os.cpu_count()} cores (the "
-          f"kernel runs on one), Python {platform.python_version()}, numba "
-          f"{numba.__version__}; load average {load:.2f} at the start")
-    print(f"  first-ever compile of the vector kernel (fresh cache, whole process): "
-          f"{first_compile():.1f} s")
-    print(f"  vector env, sine at 100 Hz, env-steps/s (median / best of {RUNS}; target >= 1e6 "
-          f"at 1,000 envs):")
+    print(
+        f"agvsmc gym benchmarks on {platform.machine()}, {os.cpu_count()} cores (the "
+        f"kernel runs on one), Python {platform.python_version()}, numba "
+        f"{numba.__version__}; load average {load:.2f} at the start"
+    )
+    print(
+        f"  first-ever compile of the vector kernel (fresh cache, whole process): "
+        f"{first_compile():.1f} s"
+    )
+    print(
+        f"  vector env, sine at 100 Hz, env-steps/s (median / best of {RUNS}; target >= 1e6 "
+        f"at 1,000 envs):"
+    )
     for n_envs, steps in ((1000, STEPS), (10_000, 400)):
-        for residual, scale, what in ((False, 24.0, "voltages, random actions   "),
-                                      (True, 2.4, "residual SMC, +-2.4 V random")):
+        for residual, scale, what in (
+            (False, 24.0, "voltages, random actions   "),
+            (True, 2.4, "residual SMC, +-2.4 V random"),
+        ):
             med, best = vector_throughput(n_envs, residual, scale, steps)
             print(f"    N = {n_envs:>6d}, {steps} steps, {what}: {med:.3g} / {best:.3g}")
     for residual in (False, True):
-        print(f"  single env (Python), residual={residual}: "
-              f"{single_throughput(residual):.3g} steps/s")
+        print(
+            f"  single env (Python), residual={residual}: {single_throughput(residual):.3g} steps/s"
+        )
 
 
 if __name__ == "__main__":

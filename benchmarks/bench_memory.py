@@ -31,16 +31,29 @@ def measure(samples: int) -> tuple[float, float, int]:
     out = tempfile.mkdtemp(prefix="agvsmc-bench-memory-")
     try:
         start = time.perf_counter()
-        child = subprocess.Popen([sys.executable, "-c", RUN, "simulate", "--trajectory",
-                                  "sine", "--rate", str(RATE), "--duration",
-                                  repr(samples / RATE), "--out", out, "--quiet"])
+        child = subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                RUN,
+                "simulate",
+                "--trajectory",
+                "sine",
+                "--rate",
+                str(RATE),
+                "--duration",
+                repr(samples / RATE),
+                "--out",
+                out,
+                "--quiet",
+            ]
+        )
         _, status, usage = os.wait4(child.pid, 0)
         child.returncode = os.waitstatus_to_exitcode(status)
         seconds = time.perf_counter() - start
         if child.returncode != 0:
             raise SystemExit(f"simulate of {samples} samples exited {child.returncode}")
-        return seconds, usage.ru_maxrss / 1024, os.path.getsize(os.path.join(
-            out, "timeseries.csv"))
+        return seconds, usage.ru_maxrss / 1024, os.path.getsize(os.path.join(out, "timeseries.csv"))
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
@@ -58,8 +71,10 @@ def main() -> None:
         print(f"{n:>10} {seconds:>8.1f} {peak:>8.0f} {csv / 1e6:>8.0f}")
     (n0, _, p0, _), (n1, _, p1, _) = rows[0], rows[-1]
     slope = (p1 - p0) * 1024 * 1024 / (n1 - n0)
-    print(f"{slope:.0f} bytes per sample; at MAX_SAMPLES = {MAX_SAMPLES:g}: "
-          f"{(p0 + slope * (MAX_SAMPLES - n0) / 1024 / 1024) / 1024:.2f} GB")
+    print(
+        f"{slope:.0f} bytes per sample; at MAX_SAMPLES = {MAX_SAMPLES:g}: "
+        f"{(p0 + slope * (MAX_SAMPLES - n0) / 1024 / 1024) / 1024:.2f} GB"
+    )
 
 
 if __name__ == "__main__":

@@ -34,25 +34,59 @@ def main() -> None:
     s = np.linspace(-1e3, 1e3, 100_000)
     grid = np.linspace(0.0, 7.0, 1501)
     rows = [
-        ("improved_rate kernel, one float", median_time(lambda: improved_rate(0.7, *args),
-                                                        repeat=7, number=100_000), 1e6, "us"),
-        ("ImprovedLaw.rate, one float", median_time(lambda: law.rate(0.7), repeat=7,
-                                                    number=20_000), 1e6, "us"),
-        ("ImprovedLaw.rate, 1e5 array", median_time(lambda: law.rate(s), repeat=5, number=1),
-         1e3, "ms"),
-        ("QuickPowerLaw.reaching_time (closed form)",
-         median_time(lambda: QuickPowerLaw().reaching_time(10.0), repeat=7, number=2000), 1e6, "us"),
-        ("DoublePowerLaw.reaching_time (quadrature)",
-         median_time(lambda: DoublePowerLaw().reaching_time(10.0), repeat=7, number=50), 1e3, "ms"),
-        ("ImprovedLaw.reaching_time (quadrature)",
-         median_time(lambda: law.reaching_time(10.0), repeat=7, number=50), 1e3, "ms"),
-        ("ImprovedLaw.solve, 1501-point grid (ODE)",
-         median_time(lambda: law.solve(10.0, grid), repeat=5, number=3), 1e3, "ms"),
-        ("experiment fig4 (no file output)",
-         median_time(lambda: run_experiment("fig4"), repeat=3, number=1), 1e3, "ms"),
+        (
+            "improved_rate kernel, one float",
+            median_time(lambda: improved_rate(0.7, *args), repeat=7, number=100_000),
+            1e6,
+            "us",
+        ),
+        (
+            "ImprovedLaw.rate, one float",
+            median_time(lambda: law.rate(0.7), repeat=7, number=20_000),
+            1e6,
+            "us",
+        ),
+        (
+            "ImprovedLaw.rate, 1e5 array",
+            median_time(lambda: law.rate(s), repeat=5, number=1),
+            1e3,
+            "ms",
+        ),
+        (
+            "QuickPowerLaw.reaching_time (closed form)",
+            median_time(lambda: QuickPowerLaw().reaching_time(10.0), repeat=7, number=2000),
+            1e6,
+            "us",
+        ),
+        (
+            "DoublePowerLaw.reaching_time (quadrature)",
+            median_time(lambda: DoublePowerLaw().reaching_time(10.0), repeat=7, number=50),
+            1e3,
+            "ms",
+        ),
+        (
+            "ImprovedLaw.reaching_time (quadrature)",
+            median_time(lambda: law.reaching_time(10.0), repeat=7, number=50),
+            1e3,
+            "ms",
+        ),
+        (
+            "ImprovedLaw.solve, 1501-point grid (ODE)",
+            median_time(lambda: law.solve(10.0, grid), repeat=5, number=3),
+            1e3,
+            "ms",
+        ),
+        (
+            "experiment fig4 (no file output)",
+            median_time(lambda: run_experiment("fig4"), repeat=3, number=1),
+            1e3,
+            "ms",
+        ),
     ]
-    print(f"agvsmc reaching-law benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}, numpy {np.__version__}")
+    print(
+        f"agvsmc reaching-law benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, numpy {np.__version__}"
+    )
     for label, seconds, scale, unit in rows:
         print(f"  {label:<45s} {seconds * scale:10.2f} {unit}")
 

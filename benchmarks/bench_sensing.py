@@ -44,8 +44,21 @@ def update_times(n: int = 20_000) -> tuple[float, float]:
     s, u, times = 0.0, (0.0, 0.0), []
     clock = time.perf_counter_ns
     for k in range(n):
-        m = measure(spec, k, x, 0.0, s, vehicle.r, vehicle.l, vehicle.S_v, vehicle.S_theta,
-                    0.0, 0.0, pending, len(pending))
+        m = measure(
+            spec,
+            k,
+            x,
+            0.0,
+            s,
+            vehicle.r,
+            vehicle.l,
+            vehicle.S_v,
+            vehicle.S_theta,
+            0.0,
+            0.0,
+            pending,
+            len(pending),
+        )
         t0 = clock()
         xhat = est.update(k * 1e-3, m, u)
         times.append(clock() - t0)
@@ -57,11 +70,15 @@ def update_times(n: int = 20_000) -> tuple[float, float]:
 
 
 def main() -> None:
-    print(f"agvsmc sensing benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}")
+    print(
+        f"agvsmc sensing benchmarks on {platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}"
+    )
     med, p99 = update_times()
-    print(f"  Estimator.update (default sensors) median {med:6.2f} us   p99 {p99:6.2f} us   "
-          f"(target: median <= 30 us)")
+    print(
+        f"  Estimator.update (default sensors) median {med:6.2f} us   p99 {p99:6.2f} us   "
+        f"(target: median <= 30 us)"
+    )
     cases = {"exact": Sensors(), "default": Sensors.default()}
     for sensors in cases.values():
         run_montecarlo(REF, runs=1, duration=0.1, sensors=sensors, **SPEC)  # load it
@@ -71,12 +88,13 @@ def main() -> None:
         for name, sensors in cases.items():
             t0 = time.perf_counter()
             run_montecarlo(REF, runs=n, duration=duration, sensors=sensors, **SPEC)
-            rates[name].append(n * (int(round(duration * 1000)) + 1)
-                               / (time.perf_counter() - t0))
+            rates[name].append(n * (int(round(duration * 1000)) + 1) / (time.perf_counter() - t0))
     for name, r in rates.items():
-        print(f"  batch, {name} sensors, N = {n:,}, 1 kHz: median {statistics.median(r):.3g}"
-              f" / best {max(r):.3g} vehicle-steps/s"
-              + ("   (target >= 4e6)" if name == "default" else ""))
+        print(
+            f"  batch, {name} sensors, N = {n:,}, 1 kHz: median {statistics.median(r):.3g}"
+            f" / best {max(r):.3g} vehicle-steps/s"
+            + ("   (target >= 4e6)" if name == "default" else "")
+        )
 
 
 if __name__ == "__main__":

@@ -28,12 +28,16 @@ from agvsmc.studies.studyfile import parse_study
 from agvsmc.studies.sweep import run_sweep
 
 STUDY = {
-    "base": {"reference": {"name": "sine"}, "rate_hz": 1000.0, "duration": 10.0,
-             "uncertainty": {"rel": {p: 0.2 for p in ("r", "l", "J", "M", "m", "J_z", "k_T",
-                                                      "k_R", "k_e")}},
-             "disturbance": {"kind": "constant", "amplitude": 0.1}},
-    "sweep": {"runs": 1000, "seed": 1, "chunk": 250,
-              "grid": {"gains.kx": [0.5, 1.0, 2.0, 4.0]}},
+    "base": {
+        "reference": {"name": "sine"},
+        "rate_hz": 1000.0,
+        "duration": 10.0,
+        "uncertainty": {
+            "rel": {p: 0.2 for p in ("r", "l", "J", "M", "m", "J_z", "k_T", "k_R", "k_e")}
+        },
+        "disturbance": {"kind": "constant", "amplitude": 0.1},
+    },
+    "sweep": {"runs": 1000, "seed": 1, "chunk": 250, "grid": {"gains.kx": [0.5, 1.0, 2.0, 4.0]}},
 }
 ROUNDS = 5
 
@@ -64,13 +68,18 @@ def on_cluster(study, cluster) -> float:
 def main() -> None:
     study = parse_study(STUDY, name="bench")
     total = steps(study)
-    print(f"sweep benchmark: {len(study.cells())} cells x {study.sweep.runs} vehicles, "
-          f"{total:.3g} vehicle-steps, {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.2f} at the start; {ROUNDS} rounds, each running the three "
-          f"in turn (the machine's drift hits them alike)")
+    print(
+        f"sweep benchmark: {len(study.cells())} cells x {study.sweep.runs} vehicles, "
+        f"{total:.3g} vehicle-steps, {os.cpu_count()} cores, load average "
+        f"{os.getloadavg()[0]:.2f} at the start; {ROUNDS} rounds, each running the three "
+        f"in turn (the machine's drift hits them alike)"
+    )
     montecarlo(replace(study.cells()[0].config, runs=1))  # load the engine here
-    rates = {"one process, 2 threads": [], "LocalCluster, 1 worker": [],
-             "LocalCluster, 2 workers": []}
+    rates = {
+        "one process, 2 threads": [],
+        "LocalCluster, 1 worker": [],
+        "LocalCluster, 2 workers": [],
+    }
     with Cluster(workers=1) as one, Cluster(workers=2) as two:
         on_cluster(study, one), on_cluster(study, two)  # warm-up: the workers load it
         for _ in range(ROUNDS):
@@ -78,17 +87,18 @@ def main() -> None:
             rates["LocalCluster, 1 worker"].append(total / on_cluster(study, one))
             rates["LocalCluster, 2 workers"].append(total / on_cluster(study, two))
     for name, r in rates.items():
-        print(f"  {name:26s} {statistics.median(r):.3g} / {max(r):.3g} vehicle-steps/s "
-              f"(median / best)")
-    two_r, one_r, here = (rates[k] for k in ("LocalCluster, 2 workers",
-                                             "LocalCluster, 1 worker",
-                                             "one process, 2 threads"))
+        print(
+            f"  {name:26s} {statistics.median(r):.3g} / {max(r):.3g} vehicle-steps/s "
+            f"(median / best)"
+        )
+    two_r, one_r, here = (
+        rates[k]
+        for k in ("LocalCluster, 2 workers", "LocalCluster, 1 worker", "one process, 2 threads")
+    )
     scale = statistics.median(a / b for a, b in zip(two_r, one_r))
     cost = statistics.median(a / b for a, b in zip(two_r, here))
-    print(f"  2 workers / 1 worker, median of the rounds' ratios:      {scale:.2f} "
-          f"(target >= 1.6)")
-    print(f"  2 workers / one process, median of the rounds' ratios:   {cost:.2f} "
-          f"(target >= 0.8)")
+    print(f"  2 workers / 1 worker, median of the rounds' ratios:      {scale:.2f} (target >= 1.6)")
+    print(f"  2 workers / one process, median of the rounds' ratios:   {cost:.2f} (target >= 0.8)")
 
 
 if __name__ == "__main__":

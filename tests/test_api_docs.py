@@ -18,8 +18,10 @@ import agvsmc
 MODULES = ["agvsmc"] + sorted(m.name for m in pkgutil.walk_packages(agvsmc.__path__, "agvsmc."))
 
 _SECTION = re.compile(r"^\s*Parameters\s*\n\s*-{3,}\s*\n", re.MULTILINE)
-_ENTRY = re.compile(r"^(\s*)(\*{0,2}[A-Za-z_][A-Za-z0-9_]*(?:\s*,\s*\*{0,2}[A-Za-z_][A-Za-z0-9_]*)*)"
-                    r"\s*(?::.*)?$")
+_ENTRY = re.compile(
+    r"^(\s*)(\*{0,2}[A-Za-z_][A-Za-z0-9_]*(?:\s*,\s*\*{0,2}[A-Za-z_][A-Za-z0-9_]*)*)"
+    r"\s*(?::.*)?$"
+)
 
 
 def documented(doc: str) -> list[str] | None:
@@ -27,14 +29,15 @@ def documented(doc: str) -> list[str] | None:
     m = _SECTION.search(doc or "")
     if not m:
         return None
-    lines = doc[m.end():].splitlines()
+    lines = doc[m.end() :].splitlines()
     names: list[str] = []
     indent = None
     for line in lines:
         if not line.strip():
             continue
-        if re.match(r"^\s*[A-Z][A-Za-z ]+\s*$", line) and lines[lines.index(line) + 1].strip(
-                ).startswith("---"):
+        if re.match(r"^\s*[A-Z][A-Za-z ]+\s*$", line) and lines[
+            lines.index(line) + 1
+        ].strip().startswith("---"):
             break  # the next section
         lead = len(line) - len(line.lstrip())
         if indent is None:
@@ -67,8 +70,11 @@ def public_callables():
             if inspect.isfunction(obj):
                 yield f"{obj.__module__}.{obj.__qualname__}", obj
             elif inspect.isclass(obj):
-                if issubclass(obj, tuple) or dataclasses.is_dataclass(obj) or getattr(
-                        obj, "_is_protocol", False):
+                if (
+                    issubclass(obj, tuple)
+                    or dataclasses.is_dataclass(obj)
+                    or getattr(obj, "_is_protocol", False)
+                ):
                     init = None  # fields are the signature; documented as Attributes
                 else:
                     init = obj.__init__ if "__init__" in vars(obj) else None
@@ -77,8 +83,10 @@ def public_callables():
                 for mname, member in vars(obj).items():
                     if mname.startswith("_") or not inspect.isfunction(member):
                         continue
-                    yield f"{obj.__module__}.{obj.__qualname__}.{mname}", (
-                        member, inspect.getdoc(getattr(obj, mname)))  # an override inherits
+                    yield (
+                        f"{obj.__module__}.{obj.__qualname__}.{mname}",
+                        (member, inspect.getdoc(getattr(obj, mname))),
+                    )  # an override inherits
                 for mname, member in vars(obj).items():
                     if isinstance(member, classmethod) and not mname.startswith("_"):
                         yield f"{obj.__module__}.{obj.__qualname__}.{mname}", member.__func__
@@ -104,4 +112,5 @@ def test_documented_parameters_match_the_signature(name, obj):
         return
     assert docs is not None, f"{name} has parameters {params} but no Parameters section"
     assert sorted(set(docs)) == sorted(set(params)), (
-        f"{name}: documented {docs}, signature {params}")
+        f"{name}: documented {docs}, signature {params}"
+    )

@@ -10,12 +10,28 @@ import math
 import numpy as np
 import pytest
 
-from agvsmc import (ConstantLaw, Gains, ParameterError, RunConfig, VehicleParams, make_law,
-                    make_trajectory, run_montecarlo, simulate)
+from agvsmc import (
+    ConstantLaw,
+    Gains,
+    ParameterError,
+    RunConfig,
+    VehicleParams,
+    make_law,
+    make_trajectory,
+    run_montecarlo,
+    simulate,
+)
 from agvsmc.control import CONTROLLERS, make_controller
-from agvsmc.control.baseline import (BaselineTuning, DriveMemory, drive_design,
-                                     drive_feedforward, drive_step, pi_gains,
-                                     reference_motion, tracking_errors)
+from agvsmc.control.baseline import (
+    BaselineTuning,
+    DriveMemory,
+    drive_design,
+    drive_feedforward,
+    drive_step,
+    pi_gains,
+    reference_motion,
+    tracking_errors,
+)
 from agvsmc.control.inner_loop import wheel_voltages
 from agvsmc.control.lqr import error_model, lqr_gains, lqr_weights
 from agvsmc.control.pure_pursuit import arc_point
@@ -26,12 +42,13 @@ from agvsmc.plant.vehicle import State
 from agvsmc.sim.config import Disturbance, Uncertainty
 
 P = VehicleParams()
-CIRCLE = make_trajectory("circle")      # radius 2 m at 1 m/s: omega = 0.5 rad/s
+CIRCLE = make_trajectory("circle")  # radius 2 m at 1 m/s: omega = 0.5 rad/s
 SINE = make_trajectory("sine")
 BASELINES = ("kanayama", "pure-pursuit", "lqr")
 
 
 # ---------------------------------------------------------------- the reference's motion
+
 
 def test_reference_motion_on_the_circle_is_the_closed_form():
     for t in (0.0, 1.3, 7.0):
@@ -50,7 +67,8 @@ def test_reference_motion_rates_are_the_derivatives_of_its_values():
         assert (f[2].v - f[0].v) / (2 * h) == pytest.approx(f[1].dv, abs=1e-7)
         assert (f[2].dv - f[0].dv) / (2 * h) == pytest.approx(f[1].ddv, abs=1e-7)
         assert wrap_angle_scalar(f[2].theta - f[0].theta) / (2 * h) == pytest.approx(
-            f[1].omega, abs=1e-7)
+            f[1].omega, abs=1e-7
+        )
         assert (f[2].omega - f[0].omega) / (2 * h) == pytest.approx(f[1].domega, abs=1e-7)
         assert (f[2].domega - f[0].domega) / (2 * h) == pytest.approx(f[1].ddomega, abs=1e-6)
 
@@ -70,6 +88,7 @@ def test_tracking_errors_are_the_reference_in_the_vehicle_frame():
 
 # ---------------------------------------------------------------- drive loops
 
+
 def test_feedforward_keeps_the_nominal_vehicle_on_the_circle():
     """The inverted drive model along the circle, applied to the exact plant from the
     circle's own state, stays on the circle: the feedforward is the model's inverse."""
@@ -80,8 +99,9 @@ def test_feedforward_keeps_the_nominal_vehicle_on_the_circle():
     for k in range(5000):
         m = reference_motion(*reference_at(CIRCLE, k * T), 0.0)
         assert math.hypot(x.X - m.x, x.Y - m.y) < 1e-10
-        u_l, u_r = wheel_voltages(*drive_feedforward(drive, m.v, m.dv, m.ddv, m.omega,
-                                                     m.domega, m.ddomega))
+        u_l, u_r = wheel_voltages(
+            *drive_feedforward(drive, m.v, m.dv, m.ddv, m.omega, m.domega, m.ddomega)
+        )
         x = plant_step(plant, x, u_l, u_r)
     # the steady voltages are the back-EMF's: u'_1 = (2 k_e / r) v, u'_2 = (k_e l / r) omega
     assert u_l + u_r == pytest.approx(2 * P.k_e / P.r * 1.0, rel=1e-12)
@@ -120,6 +140,7 @@ def test_anti_windup_keeps_the_integrators_bounded_while_clipped():
 
 # ---------------------------------------------------------------- the kinematic laws
 
+
 def _state_on(ref, t) -> State:
     m = reference_motion(*reference_at(ref, t), 0.0)
     return State(m.x, m.y, m.theta, m.v, m.dv, m.omega, m.domega), m
@@ -139,11 +160,12 @@ def test_on_the_circle_every_baseline_applies_the_feedforward(name):
 
 
 def test_kanayama_gain_rule_places_the_lateral_modes():
-    ctrl = make_controller("kanayama", SINE, baseline=BaselineTuning(position_rate=2.0,
-                                                                     design_speed=1.5))
+    ctrl = make_controller(
+        "kanayama", SINE, baseline=BaselineTuning(position_rate=2.0, design_speed=1.5)
+    )
     d = ctrl.design
     assert d.kx == 2.0
-    roots = np.roots([1.0, 1.5 * d.ktheta, 1.5 ** 2 * d.ky])
+    roots = np.roots([1.0, 1.5 * d.ktheta, 1.5**2 * d.ky])
     np.testing.assert_allclose(roots, [-2.0, -2.0], rtol=1e-6)
 
 
@@ -158,19 +180,21 @@ def test_kanayama_law_against_its_formula():
     ex = c * (m.x - x.X) + s * (m.y - x.Y)
     ey = -s * (m.x - x.X) + c * (m.y - x.Y)
     eth = m.theta - x.theta
-    v_c = m.v * math.cos(eth) + 1.0 * ex                              # K_x = 1
-    w_c = m.omega + m.v * (1.0 * ey + 2.0 * math.sin(eth))            # K_y = 1, K_theta = 2
+    v_c = m.v * math.cos(eth) + 1.0 * ex  # K_x = 1
+    w_c = m.omega + m.v * (1.0 * ey + 2.0 * math.sin(eth))  # K_y = 1, K_theta = 2
     assert out.v_d == pytest.approx(v_c, rel=1e-14)
     # the drive: back-EMF at the command, inertia of the path, PI with empty integrators
     beta_v, beta_a = 2 * P.k_e / P.r, P.k_e * P.l / P.r
     kp_v = 2 * 100.0 * P.S_v * P.k_R - beta_v
     kp_a = 2 * 100.0 * P.S_theta * P.k_R - beta_a
-    u1 = (beta_v * v_c + P.k_R * P.S_v * m.dv + P.k_T * P.S_v * m.ddv
-          + kp_v * (v_c - x.v))
-    u2 = (beta_a * w_c + P.k_R * P.S_theta * m.domega + P.k_T * P.S_theta * m.ddomega
-          + kp_a * (w_c - x.omega))
-    assert (out.u_left, out.u_right) == pytest.approx(((u1 - u2) / 2, (u1 + u2) / 2),
-                                                      rel=1e-12)
+    u1 = beta_v * v_c + P.k_R * P.S_v * m.dv + P.k_T * P.S_v * m.ddv + kp_v * (v_c - x.v)
+    u2 = (
+        beta_a * w_c
+        + P.k_R * P.S_theta * m.domega
+        + P.k_T * P.S_theta * m.ddomega
+        + kp_a * (w_c - x.omega)
+    )
+    assert (out.u_left, out.u_right) == pytest.approx(((u1 - u2) / 2, (u1 + u2) / 2), rel=1e-12)
     assert max(abs(out.u_left), abs(out.u_right)) < P.u_max  # (not clipped)
 
 
@@ -200,23 +224,26 @@ def test_lqr_gains_are_python_controls_dlqr_for_the_rule():
     import control
     from scipy.signal import cont2discrete
 
-    for tune in (BaselineTuning(), BaselineTuning(position_rate=2.0, lqr_heading=0.1,
-                                                  lqr_yaw_rate=0.7)):
+    for tune in (
+        BaselineTuning(),
+        BaselineTuning(position_rate=2.0, lqr_heading=0.1, lqr_yaw_rate=0.7),
+    ):
         for rate in (100.0, 1000.0):
             k1, k2 = lqr_gains(P, rate, tune)
             Q1, Q2, r = lqr_weights(P, rate, tune)
             assert r[0, 0] == 1.0 / (2 * P.u_max) ** 2
             # every entry, built here from the rule (the position weight is the one the
             # slowest-mode check below pins): Bryson's 1 / e_max^2, the accelerations 0
-            mine1 = np.diag([Q1[0, 0], tune.lqr_speed ** -2, 0.0])
-            mine2 = np.diag([Q2[0, 0], tune.lqr_heading ** -2, tune.lqr_yaw_rate ** -2, 0.0])
+            mine1 = np.diag([Q1[0, 0], tune.lqr_speed**-2, 0.0])
+            mine2 = np.diag([Q2[0, 0], tune.lqr_heading**-2, tune.lqr_yaw_rate**-2, 0.0])
             np.testing.assert_array_equal(Q1, mine1)
             np.testing.assert_array_equal(Q2, mine2)
             A1, B1, A2, B2 = error_model(P, tune.design_speed)
             for A, B, K, Q in ((A1, B1, k1, mine1), (A2, B2, k2, mine2)):
                 n = A.shape[0]
-                Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, 1))), 1.0 / rate,
-                                           method="zoh")
+                Ad, Bd, *_ = cont2discrete(
+                    (A, B, np.eye(n), np.zeros((n, 1))), 1.0 / rate, method="zoh"
+                )
                 ref, _, _ = control.dlqr(Ad, Bd, Q, r)
                 np.testing.assert_allclose(K, np.ravel(ref), rtol=1e-7)
                 z = np.abs(np.linalg.eigvals(Ad - Bd @ np.array([K])))
@@ -230,7 +257,7 @@ def test_lqr_error_model_is_the_linearised_plant():
     v = 1.0
     base = np.array([0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0])  # on the x axis, reference at x = 0
 
-    def errors(s):   # (e_a, e_v, de_v, e_l, e_theta, e_omega, de_omega), reference at rest
+    def errors(s):  # (e_a, e_v, de_v, e_l, e_theta, e_omega, de_omega), reference at rest
         return np.array([s[0], s[3] - v, s[4], s[1], s[2], s[5], s[6]])
 
     A1, _, A2, _ = error_model(P, v)
@@ -239,8 +266,9 @@ def test_lqr_error_model_is_the_linearised_plant():
     for j in range(7):
         e = np.zeros(7)
         e[j] = h
-        J[:, j] = (state_derivative(P, base + e, 5.0, 5.0) - state_derivative(P, base - e, 5.0,
-                                                                               5.0)) / (2 * h)
+        J[:, j] = (
+            state_derivative(P, base + e, 5.0, 5.0) - state_derivative(P, base - e, 5.0, 5.0)
+        ) / (2 * h)
     # the error map is linear: d(errors)/dt = E J E^-1 errors, E the map's matrix
     E = np.array([errors(np.eye(7)[j]) - errors(np.zeros(7)) for j in range(7)]).T
     F = E @ J @ np.linalg.inv(E)
@@ -249,6 +277,7 @@ def test_lqr_error_model_is_the_linearised_plant():
 
 
 # ---------------------------------------------------------------- the floor of the issue
+
 
 def _floor_late_error(plant: VehicleParams, load: float) -> float:
     """The issue's floor, written here independently of the package's baselines: a plain
@@ -265,10 +294,16 @@ def _floor_late_error(plant: VehicleParams, load: float) -> float:
     integ = [0.0, 0.0]
     late = 0.0
     for k in range(n + 1):
-        xr, dxr, ddxr, yr, dyr, ddyr = ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 5], ref[k, 6], \
-            ref[k, 7]
+        xr, dxr, ddxr, yr, dyr, ddyr = (
+            ref[k, 0],
+            ref[k, 1],
+            ref[k, 2],
+            ref[k, 5],
+            ref[k, 6],
+            ref[k, 7],
+        )
         vr, thr = math.hypot(dxr, dyr), math.atan2(dyr, dxr)
-        wr = (dxr * ddyr - dyr * ddxr) / vr ** 2
+        wr = (dxr * ddyr - dyr * ddxr) / vr**2
         c, s = math.cos(x.theta), math.sin(x.theta)
         ex, ey = c * (xr - x.X) + s * (yr - x.Y), -s * (xr - x.X) + c * (yr - x.Y)
         eth = wrap_angle_scalar(thr - x.theta)
@@ -288,13 +323,17 @@ def _floor_late_error(plant: VehicleParams, load: float) -> float:
 
 def test_kanayama_does_at_least_as_well_as_the_textbook_floor():
     rng = np.random.default_rng(11)
-    plants = [P] + [VehicleParams(**{k: v * (1 + rng.uniform(-0.2, 0.2))
-                                     for k, v in P.as_dict().items() if k != "u_max"})
-                    for _ in range(2)]
+    plants = [P] + [
+        VehicleParams(
+            **{k: v * (1 + rng.uniform(-0.2, 0.2)) for k, v in P.as_dict().items() if k != "u_max"}
+        )
+        for _ in range(2)
+    ]
     for plant, load in zip(plants, (0.0, 0.1, 0.1)):
         floor = _floor_late_error(plant, load)
-        ours = simulate(SINE, controller="kanayama", plant=plant,
-                        disturbance=Disturbance("constant", load)).metrics
+        ours = simulate(
+            SINE, controller="kanayama", plant=plant, disturbance=Disturbance("constant", load)
+        ).metrics
         assert ours["position_error_late_max"] <= floor
         # and the issue's own figures for its floor: 7.3e-4 m nominal, <= 7.0e-4 m loaded
         assert ours["position_error_late_max"] <= (7.3e-4 if load == 0 else 5.7e-4)
@@ -302,20 +341,26 @@ def test_kanayama_does_at_least_as_well_as_the_textbook_floor():
 
 # ---------------------------------------------------------------- conventional SMC
 
+
 def test_conventional_smc_is_the_constant_law_with_the_switching_gain():
     for name, switching in (("smc-sign", "sign"), ("smc-boundary", "boundary")):
         config = RunConfig(reference=SINE, controller=name)
         ctrl = config.build_controller()
         assert config.law == ConstantLaw() and ctrl.law == ConstantLaw()
-        assert config.as_dict()["controller"]["options"]["law"] == {"name": "constant",
-                                                                    "params": {"k": 1.5}}
+        assert config.as_dict()["controller"]["options"]["law"] == {
+            "name": "constant",
+            "params": {"k": 1.5},
+        }
         assert (ctrl.mode, ctrl.switching, ctrl.estimator) == ("continuous", switching, "none")
     with pytest.raises(ParameterError) as err:
-        RunConfig(reference=SINE, controller={"name": "smc-sign",
-                                              "options": {"law": {"name": "power"}}})
-    assert str(err.value) == ("law: the controller smc-sign fixes it (the constant law, k = "
-                              "1.5); for another "
-                              "law choose another controller (e.g. continuous-switching)")
+        RunConfig(
+            reference=SINE, controller={"name": "smc-sign", "options": {"law": {"name": "power"}}}
+        )
+    assert str(err.value) == (
+        "law: the controller smc-sign fixes it (the constant law, k = "
+        "1.5); for another "
+        "law choose another controller (e.g. continuous-switching)"
+    )
 
 
 def test_a_law_fixed_by_one_controller_does_not_leak_into_the_others():
@@ -323,8 +368,9 @@ def test_a_law_fixed_by_one_controller_does_not_leak_into_the_others():
     with the SMC: the SMC runs the default law, as in a run of its own."""
     from agvsmc.studies.compare import compare_controllers
 
-    fixed = RunConfig.from_dict(RunConfig(reference=CIRCLE, controller="smc-sign",
-                                          duration=2.0).as_dict())
+    fixed = RunConfig.from_dict(
+        RunConfig(reference=CIRCLE, controller="smc-sign", duration=2.0).as_dict()
+    )
     assert fixed.law == ConstantLaw()
     row = compare_controllers(fixed, controllers=["discrete"]).rows[0]
     alone = simulate(CIRCLE, duration=2.0).metrics
@@ -346,10 +392,17 @@ def test_baselines_refuse_a_setpoint():
 
 # ---------------------------------------------------------------- all paths, one loop
 
+
 @pytest.mark.parametrize("name", BASELINES + ("smc-boundary",))
 def test_compiled_batch_equals_the_python_loop(name):
-    spec = dict(runs=3, seed=5, uncertainty=Uncertainty(0.2), controller=name,
-                disturbance=Disturbance("random", 0.1), duration=0.5)
+    spec = dict(
+        runs=3,
+        seed=5,
+        uncertainty=Uncertainty(0.2),
+        controller=name,
+        disturbance=Disturbance("random", 0.1),
+        duration=0.5,
+    )
     a = run_montecarlo(SINE, **spec, compiled=True)
     b = run_montecarlo(SINE, **spec, compiled=False)
     np.testing.assert_allclose(a.metric_table, b.metric_table, rtol=1e-12, atol=1e-15)
@@ -383,6 +436,7 @@ def test_the_single_run_is_the_controller_objects_loop():
 
 # ---------------------------------------------------------------- the energy metric
 
+
 def test_electrical_energy_balances_losses_stored_energy_and_load_work():
     """Energy conservation, independent of the metric's formula: the supply's int u i dt
     equals the copper losses int R i^2 dt (R = k_R k_e), the change of the inductors'
@@ -392,15 +446,22 @@ def test_electrical_energy_balances_losses_stored_energy_and_load_work():
     from scipy.integrate import trapezoid
 
     T, n, load, sub = 1e-2, 300, 0.1, 40
-    res = simulate(SINE, controller="smc-boundary", rate_hz=100.0, duration=n * T,
-                   disturbance=Disturbance("constant", load))
+    res = simulate(
+        SINE,
+        controller="smc-boundary",
+        rate_hz=100.0,
+        duration=n * T,
+        disturbance=Disturbance("constant", load),
+    )
     dp = DiscretePlant.from_params(P, T / sub)
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     R, L = P.k_R * P.k_e, P.k_T * P.k_e
 
     def currents(x):
-        return ((0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt) + load) / P.k_e,
-                (0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt) + load) / P.k_e)
+        return (
+            (0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt) + load) / P.k_e,
+            (0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt) + load) / P.k_e,
+        )
 
     i0 = currents(x)
     copper, distance = 0.0, 0.0
@@ -409,7 +470,7 @@ def test_electrical_energy_balances_losses_stored_energy_and_load_work():
         loss, speed = [], []
         for j in range(sub + 1):
             i_l, i_r = currents(x)
-            loss.append(R * (i_l ** 2 + i_r ** 2))
+            loss.append(R * (i_l**2 + i_r**2))
             speed.append(x.v)
             if j < sub:
                 x = plant_step(dp, x, u_l - P.k_R * load, u_r - P.k_R * load)
@@ -417,34 +478,59 @@ def test_electrical_energy_balances_losses_stored_energy_and_load_work():
         distance += trapezoid(speed, dx=T / sub)
     i1 = currents(x)
     inductors = 0.5 * L * (i1[0] ** 2 + i1[1] ** 2 - i0[0] ** 2 - i0[1] ** 2)
-    kinetic = 0.5 * (P.S_v / P.r) * x.v ** 2 + 0.5 * (P.S_theta * P.l / (2 * P.r)) * x.omega ** 2
+    kinetic = 0.5 * (P.S_v / P.r) * x.v**2 + 0.5 * (P.S_theta * P.l / (2 * P.r)) * x.omega**2
     work = load * 2.0 * distance / P.r  # both wheels turn through distance / r
-    assert res.metrics["electrical_energy"] == pytest.approx(copper + inductors + kinetic
-                                                             + work, rel=1e-4)
+    assert res.metrics["electrical_energy"] == pytest.approx(
+        copper + inductors + kinetic + work, rel=1e-4
+    )
     assert copper > 0.1 * res.metrics["electrical_energy"]  # every term matters here
 
 
 # ---------------------------------------------------------------- command line
 
+
 def test_cli_runs_a_baseline_and_records_its_tuning(cli, tmp_path):
     import json
 
-    code, out, err = cli("simulate", "--trajectory", "sine", "--duration", "10",
-                         "--controller", "kanayama", "--baseline", "position_rate=2",
-                         "--out", tmp_path / "k", "--quiet")
+    code, out, err = cli(
+        "simulate",
+        "--trajectory",
+        "sine",
+        "--duration",
+        "10",
+        "--controller",
+        "kanayama",
+        "--baseline",
+        "position_rate=2",
+        "--out",
+        tmp_path / "k",
+        "--quiet",
+    )
     assert (code, err) == (0, "")
     summary = json.loads((tmp_path / "k" / "summary.json").read_text())
-    assert summary["config"]["controller"] == {"name": "kanayama", "options": {
-        "baseline": {**BaselineTuning().as_dict(), "position_rate": 2.0}}}
-    code, out, err = cli("simulate", "--config", tmp_path / "k" / "summary.json", "--out",
-                         tmp_path / "k2", "--quiet")
+    assert summary["config"]["controller"] == {
+        "name": "kanayama",
+        "options": {"baseline": {**BaselineTuning().as_dict(), "position_rate": 2.0}},
+    }
+    code, out, err = cli(
+        "simulate", "--config", tmp_path / "k" / "summary.json", "--out", tmp_path / "k2", "--quiet"
+    )
     again = json.loads((tmp_path / "k2" / "summary.json").read_text())
     assert code == 0 and again["metrics"] == summary["metrics"]
 
 
 def test_cli_refuses_an_unknown_baseline_setting(cli, tmp_path):
-    code, out, err = cli("simulate", "--trajectory", "sine", "--controller", "lqr",
-                         "--baseline", "gain=2", "--out", tmp_path / "x")
+    code, out, err = cli(
+        "simulate",
+        "--trajectory",
+        "sine",
+        "--controller",
+        "lqr",
+        "--baseline",
+        "gain=2",
+        "--out",
+        tmp_path / "x",
+    )
     assert code == 2 and err.count("\n") == 1 and "gain" in err
     assert not (tmp_path / "x").exists()
 
@@ -452,27 +538,54 @@ def test_cli_refuses_an_unknown_baseline_setting(cli, tmp_path):
 def test_cli_montecarlo_runs_a_baseline(cli, tmp_path):
     import pandas as pd
 
-    code, out, err = cli("montecarlo", "--trajectory", "sine", "--controller", "pure-pursuit",
-                         "--runs", "4", "--uncertainty", "0.2", "--duration", "10",
-                         "--out", tmp_path / "m", "--quiet")
+    code, out, err = cli(
+        "montecarlo",
+        "--trajectory",
+        "sine",
+        "--controller",
+        "pure-pursuit",
+        "--runs",
+        "4",
+        "--uncertainty",
+        "0.2",
+        "--duration",
+        "10",
+        "--out",
+        tmp_path / "m",
+        "--quiet",
+    )
     assert code == 0
     runs = pd.read_parquet(tmp_path / "m" / "runs.parquet")
-    again = run_montecarlo(SINE, runs=4, uncertainty=Uncertainty(0.2), duration=10.0,
-                           controller="pure-pursuit")
-    np.testing.assert_array_equal(runs["position_error_late_max"],
-                                  again.metrics["position_error_late_max"])
+    again = run_montecarlo(
+        SINE, runs=4, uncertainty=Uncertainty(0.2), duration=10.0, controller="pure-pursuit"
+    )
+    np.testing.assert_array_equal(
+        runs["position_error_late_max"], again.metrics["position_error_late_max"]
+    )
     assert np.all(runs["position_error_late_max"] < 0.05)
 
 
-@pytest.mark.parametrize("name, options, message", [
-    ("kanayama", {"law": make_law("power")},
-     "law: the controller kanayama does not take it (its options: baseline)"),
-    ("lqr", {"gains": Gains(kx=2.0)},
-     "gains: the controller lqr does not take it (its options: baseline)"),
-    ("discrete", {"baseline": BaselineTuning(position_rate=2.0)},
-     "baseline: the controller discrete does not take it (its options: law, gains, "
-     "robust, feedforward)"),
-])
+@pytest.mark.parametrize(
+    "name, options, message",
+    [
+        (
+            "kanayama",
+            {"law": make_law("power")},
+            "law: the controller kanayama does not take it (its options: baseline)",
+        ),
+        (
+            "lqr",
+            {"gains": Gains(kx=2.0)},
+            "gains: the controller lqr does not take it (its options: baseline)",
+        ),
+        (
+            "discrete",
+            {"baseline": BaselineTuning(position_rate=2.0)},
+            "baseline: the controller discrete does not take it (its options: law, gains, "
+            "robust, feedforward)",
+        ),
+    ],
+)
 def test_an_option_the_controller_does_not_take_is_refused(name, options, message):
     # by simulate's keywords; in the controller's table; in a file of agvsmc 0.1
     with pytest.raises(ParameterError) as err:
@@ -483,8 +596,9 @@ def test_an_option_the_controller_does_not_take_is_refused(name, options, messag
     with pytest.raises(ParameterError) as err:
         RunConfig(reference=SINE, controller={"name": name, "options": {key: table}})
     record = CONTROLLERS[name].options_type
-    assert str(err.value) == (f"controller.options: unknown key {key!r}; its keys are "
-                              f"{', '.join(record.field_names())}")
+    assert str(err.value) == (
+        f"controller.options: unknown key {key!r}; its keys are {', '.join(record.field_names())}"
+    )
     with pytest.raises(ParameterError) as err:
         RunConfig.from_dict({"reference": {"name": "sine"}, "controller": name, key: table})
     assert str(err.value) == message
@@ -499,8 +613,9 @@ def test_the_lqr_follows_the_rule_at_every_rate():
         k1, k2 = lqr_gains(P, rate, BaselineTuning())
         A1, B1, A2, B2 = error_model(P, 1.0)
         for A, B, K in ((A1, B1, k1), (A2, B2, k2)):
-            assert slowest_rate(*_zoh(A, B, 1.0 / rate), np.array([K]), 1.0 / rate) == \
-                pytest.approx(1.0, rel=1e-6)
+            assert slowest_rate(
+                *_zoh(A, B, 1.0 / rate), np.array([K]), 1.0 / rate
+            ) == pytest.approx(1.0, rel=1e-6)
     res = simulate(SINE, controller="lqr", rate_hz=10.0)
     assert res.metrics["position_error_late_max"] < 0.05
 
@@ -510,12 +625,14 @@ def test_compare_controllers_refuses_bad_input():
 
     case = RunConfig(reference=SINE, duration=1.0)
     for kwargs, message in (
-            ({"controllers": "discrete"}, "controllers must be a list of names, got "
-                                          "'discrete'"),
-            ({"controllers": []}, "controllers: give at least one"),
-            ({"controllers": ["lqr"], "nominal": False},
-             "compare: nothing to run (nominal=False and runs = 1)"),
-            ({"controllers": ["lqr"], "path": 3}, "path must be a string, got 3")):
+        ({"controllers": "discrete"}, "controllers must be a list of names, got 'discrete'"),
+        ({"controllers": []}, "controllers: give at least one"),
+        (
+            {"controllers": ["lqr"], "nominal": False},
+            "compare: nothing to run (nominal=False and runs = 1)",
+        ),
+        ({"controllers": ["lqr"], "path": 3}, "path must be a string, got 3"),
+    ):
         with pytest.raises(ParameterError) as err:
             compare_controllers(case, **kwargs)
         assert str(err.value) == message
@@ -529,14 +646,22 @@ def test_switching_gains_are_sized_by_the_documented_recipe():
     from agvsmc.control import RobustTuning
     from agvsmc.studies.compare import sized_switching_gains
 
-    case = RunConfig(reference=SINE, runs=10, uncertainty=Uncertainty(0.2),
-                     disturbance=Disturbance("constant", 0.1))
+    case = RunConfig(
+        reference=SINE,
+        runs=10,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+    )
     tune = sized_switching_gains(case)
-    assert (tune.K_speed, tune.K_attitude) == (RobustTuning().K_speed,
-                                               RobustTuning().K_attitude)
-    wider = sized_switching_gains(RunConfig(reference=SINE, runs=10,
-                                            uncertainty=Uncertainty(0.3),
-                                            disturbance=Disturbance("constant", 0.1)))
+    assert (tune.K_speed, tune.K_attitude) == (RobustTuning().K_speed, RobustTuning().K_attitude)
+    wider = sized_switching_gains(
+        RunConfig(
+            reference=SINE,
+            runs=10,
+            uncertainty=Uncertainty(0.3),
+            disturbance=Disturbance("constant", 0.1),
+        )
+    )
     assert wider.K_speed > tune.K_speed and wider.K_attitude > tune.K_attitude
 
 
@@ -546,26 +671,62 @@ def test_cli_gives_each_controller_the_options_it_takes(cli, tmp_path):
     old one fixed)."""
     import json
 
-    code, out, err = cli("compare", "--trajectory", "circle", "--controllers",
-                         "discrete,kanayama,smc-boundary", "--baseline", "position_rate=2",
-                         "--law", "power", "--runs", "1", "--duration", "2", "--out",
-                         tmp_path / "c", "--json", "--quiet")
+    code, out, err = cli(
+        "compare",
+        "--trajectory",
+        "circle",
+        "--controllers",
+        "discrete,kanayama,smc-boundary",
+        "--baseline",
+        "position_rate=2",
+        "--law",
+        "power",
+        "--runs",
+        "1",
+        "--duration",
+        "2",
+        "--out",
+        tmp_path / "c",
+        "--json",
+        "--quiet",
+    )
     assert code == 0
-    rows = {r["controller"]: r for r in json.loads(
-        (tmp_path / "c" / "compare.json").read_text())["rows"]}
-    fast = simulate(CIRCLE, controller="kanayama", duration=2.0,
-                    baseline=BaselineTuning(position_rate=2.0)).metrics
+    rows = {
+        r["controller"]: r
+        for r in json.loads((tmp_path / "c" / "compare.json").read_text())["rows"]
+    }
+    fast = simulate(
+        CIRCLE, controller="kanayama", duration=2.0, baseline=BaselineTuning(position_rate=2.0)
+    ).metrics
     power = simulate(CIRCLE, law=make_law("power"), duration=2.0).metrics
     assert rows["kanayama"]["late_error"] == fast["position_error_late_max"]
     assert rows["discrete"]["late_error"] == power["position_error_late_max"]
     for first, then in (("smc-boundary", "continuous-switching"), ("kanayama", "discrete")):
-        code, _, err = cli("simulate", "--trajectory", "circle", "--controller", first,
-                           "--baseline" if first == "kanayama" else "--seed",
-                           "position_rate=2" if first == "kanayama" else "0",
-                           "--duration", "1", "--out", tmp_path / first, "--quiet")
+        code, _, err = cli(
+            "simulate",
+            "--trajectory",
+            "circle",
+            "--controller",
+            first,
+            "--baseline" if first == "kanayama" else "--seed",
+            "position_rate=2" if first == "kanayama" else "0",
+            "--duration",
+            "1",
+            "--out",
+            tmp_path / first,
+            "--quiet",
+        )
         assert code == 0
-        code, _, err = cli("simulate", "--config", tmp_path / first / "summary.json",
-                           "--controller", then, "--out", tmp_path / then, "--quiet")
+        code, _, err = cli(
+            "simulate",
+            "--config",
+            tmp_path / first / "summary.json",
+            "--controller",
+            then,
+            "--out",
+            tmp_path / then,
+            "--quiet",
+        )
         config = json.loads((tmp_path / then / "summary.json").read_text())["config"]
         options = config["controller"]["options"]
         assert code == 0 and options["law"]["name"] == "improved"
@@ -580,9 +741,15 @@ def test_a_comparison_case_gets_the_load_and_the_sized_gains_only_where_it_sets_
     from agvsmc.sim import Disturbance, RunConfig
     from agvsmc.studies.compare import compare_case, sized_switching_gains
 
-    base = RunConfig.from_dict({"reference": {"name": "sine"}, "rate_hz": 100.0,
-                                "duration": 5.0, "runs": 10,
-                                "uncertainty": {"rel": {"M": 0.2, "J_z": 0.2}}})
+    base = RunConfig.from_dict(
+        {
+            "reference": {"name": "sine"},
+            "rate_hz": 100.0,
+            "duration": 5.0,
+            "runs": 10,
+            "uncertainty": {"rel": {"M": 0.2, "J_z": 0.2}},
+        }
+    )
     loaded = replace(base, disturbance=Disturbance(kind="constant", amplitude=0.1))
     case, design = compare_case(base, ["smc-sign", "kanayama"])
     assert case.disturbance == Disturbance(kind="constant", amplitude=0.1)

@@ -58,8 +58,14 @@ def test_setpoints_run_in_the_batch_engine_too():
     from agvsmc.sim import RunConfig, run_vehicles
 
     config = RunConfig(reference=sp, duration=1.0, rate_hz=500.0)
-    b = run_vehicles(config, np.zeros((1, 3)), np.asarray([config.vehicle.physical]),
-                     np.zeros(1, dtype=np.int64), record=1, decimate=1)
+    b = run_vehicles(
+        config,
+        np.zeros((1, 3)),
+        np.asarray([config.vehicle.physical]),
+        np.zeros(1, dtype=np.int64),
+        record=1,
+        decimate=1,
+    )
     assert np.max(np.abs(b.s3[0] - r.s3)) <= 1e-12 and np.max(np.abs(b.s4[0] - r.s4)) <= 1e-12
     assert np.all(np.isnan(b.x_d[0]))
 
@@ -78,7 +84,10 @@ def test_rate_by_code_refuses_an_unknown_code():
     law = LAWS["improved"]()
     with pytest.raises(ParameterError) as exc:
         rate_by_code(len(LAWS), law.kernel_params, 1.0)
-    assert str(exc.value) == f"unknown reaching-law code {len(LAWS)}; the codes are 0 to {len(LAWS) - 1}"
+    assert (
+        str(exc.value)
+        == f"unknown reaching-law code {len(LAWS)}; the codes are 0 to {len(LAWS) - 1}"
+    )
     with pytest.raises(ValueError, match="unknown reaching-law code"):
         compiled().rate_by_code(len(LAWS), law.kernel_params, 1.0)
     with pytest.raises(ValueError, match="unknown reaching-law code"):
@@ -127,11 +136,23 @@ def _one_vehicle_kernel(duration):
     run_vehicle = loop_for(type(ctrl), compiled=True).run_vehicle
 
     def run(stop):
-        return run_vehicle(_spec(config, 1), ctrl.design, ctrl.initial_memory(), plant,
-                           Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta, v.k_e),
-                           State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ref, 0,
-                           np.zeros((0, len(COLUMNS))), np.zeros(N_ACC), stop, estimator,
-                           estimator_memory(estimator.slots), np.zeros((slots, 4)))
+        return run_vehicle(
+            _spec(config, 1),
+            ctrl.design,
+            ctrl.initial_memory(),
+            plant,
+            Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta, v.k_e),
+            State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            ref,
+            0,
+            np.zeros((0, len(COLUMNS))),
+            np.zeros(N_ACC),
+            stop,
+            estimator,
+            estimator_memory(estimator.slots),
+            np.zeros((slots, 4)),
+        )
+
     return run
 
 

@@ -27,7 +27,7 @@ FILES = {"fig4_reaching.png", "metrics.json", "report.md"}
 def qp_time(s0, level=0.0, k1=1.5, k2=1.2, beta=0.9):
     """Quick power closed form: time for |s| to fall from |s0| to level."""
     p = 1.0 - beta
-    return math.log((k1 + k2 * abs(s0) ** p) / (k1 + k2 * level ** p)) / (k2 * p)
+    return math.log((k1 + k2 * abs(s0) ** p) / (k1 + k2 * level**p)) / (k2 * p)
 
 
 def run(capsys, *argv):
@@ -46,6 +46,7 @@ def reaching_json(capsys, *argv):
 
 
 # --- agvsmc reaching: values ---------------------------------------------------------
+
 
 @pytest.mark.parametrize("s0", [10.0, -3.5, 0.2])
 def test_quick_power_defaults(capsys, s0):
@@ -87,11 +88,14 @@ def test_double_power_bound(capsys):
     assert d["bound"] == pytest.approx(1 / (2 * 0.5) + 1 / (1.2 * 0.1), rel=1e-12)
 
 
-@pytest.mark.parametrize("s0, expected", [
-    (10.0, (1 - 10 ** (1 - 1.02)) / (1.5 * 0.02) + 1 / (1.2 * 0.1)),
-    (-10.0, (1 - 10 ** (1 - 1.02)) / (1.5 * 0.02) + 1 / (1.2 * 0.1)),
-    (0.5, 1 / (1.2 * 0.1)),
-])
+@pytest.mark.parametrize(
+    "s0, expected",
+    [
+        (10.0, (1 - 10 ** (1 - 1.02)) / (1.5 * 0.02) + 1 / (1.2 * 0.1)),
+        (-10.0, (1 - 10 ** (1 - 1.02)) / (1.5 * 0.02) + 1 / (1.2 * 0.1)),
+        (0.5, 1 / (1.2 * 0.1)),
+    ],
+)
 def test_improved_bound(capsys, s0, expected):
     d = reaching_json(capsys, "improved", "--s0", s0)
     assert d["params"] == IMP
@@ -113,8 +117,7 @@ def test_every_law_matches_library(capsys, name):
 
 
 def test_text_output(capsys):
-    code, out, err = run(capsys, "reaching", "quick-power", "--s0", 10, "-p", "k1=2",
-                         "--to", 1)
+    code, out, err = run(capsys, "reaching", "quick-power", "--s0", 10, "-p", "k1=2", "--to", 1)
     assert (code, err) == (0, "")
     lines = out.splitlines()
     assert lines[0].startswith("law            quick-power")
@@ -138,8 +141,10 @@ def test_help_lists_every_law(capsys):
 
 # --- agvsmc reaching: errors ---------------------------------------------------------
 
-BAD_LAW = ("unknown reaching law 'foo'; choose from "
-           "constant, exponential, power, quick-power, double-power, improved")
+BAD_LAW = (
+    "unknown reaching law 'foo'; choose from "
+    "constant, exponential, power, quick-power, double-power, improved"
+)
 QP1 = "quick-power --s0 1 "
 REACHING_ERRORS = [
     ("foo --s0 1", BAD_LAW),
@@ -171,15 +176,21 @@ def test_reaching_errors(capsys, argv, message, as_json):
 def test_subprocess_bad_law_exit_code(tmp_path):
     exe = shutil.which("agvsmc", path=os.path.dirname(sys.executable))
     cmd = [exe] if exe else [sys.executable, "-m", "agvsmc.cli"]
-    proc = subprocess.run([*cmd, "reaching", "foo", "--s0", "1"], capture_output=True,
-                          text=True, timeout=60, cwd=tmp_path,
-                          env={**os.environ, "MPLBACKEND": "Agg"})
+    proc = subprocess.run(
+        [*cmd, "reaching", "foo", "--s0", "1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert proc.stderr == f"agvsmc: error: {BAD_LAW}\n"
 
 
 # --- agvsmc reproduce ----------------------------------------------------------------
+
 
 def reproduce(capsys, out, *argv):
     code, stdout, err = run(capsys, "reproduce", "--out", out, *argv)
@@ -192,17 +203,22 @@ def reproduce(capsys, out, *argv):
 def check_report(report, fig4):
     assert "![Fig 4](fig4_reaching.png)" in report
     lines = report.splitlines()
-    assert f"| law | exact reaching time [s] | time to \\|s\\| = {fig4['level']:g} [s] | " \
-           "bound [s] |" in lines
+    assert (
+        f"| law | exact reaching time [s] | time to \\|s\\| = {fig4['level']:g} [s] | "
+        "bound [s] |" in lines
+    )
     for name, v in fig4["laws"].items():
-        row = (f"| {name} | {v['reaching_time']:.6g} | {v['time_to_level']:.6g} | "
-               f"{v['bound']:.6g} ({v['bound_formula']}) |")
+        row = (
+            f"| {name} | {v['reaching_time']:.6g} | {v['time_to_level']:.6g} | "
+            f"{v['bound']:.6g} ({v['bound_formula']}) |"
+        )
         assert row in lines
     assert f"Options: s0 = {fig4['s0']:g}, band = {fig4['band']:g}." in lines
 
 
-@pytest.mark.parametrize("argv, s0", [(["--only", "fig4"], 10.0),
-                                      (["--only", "fig4", "--set", "fig4.s0=5"], 5.0)])
+@pytest.mark.parametrize(
+    "argv, s0", [(["--only", "fig4"], 10.0), (["--only", "fig4", "--set", "fig4.s0=5"], 5.0)]
+)
 def test_reproduce(capsys, tmp_path, argv, s0):
     out = tmp_path / "a" / "b"  # parents are created
     metrics, report = reproduce(capsys, out, *argv)
@@ -221,7 +237,8 @@ def test_reproduce(capsys, tmp_path, argv, s0):
     assert qp["reaching_time"] == pytest.approx(qp_time(s0), rel=1e-12)
     assert qp["time_to_level"] == pytest.approx(qp_time(s0, s0 / 100), rel=1e-12)
     assert fig4["laws"]["double-power"]["bound"] == pytest.approx(
-        1 / (1.5 * 0.02) + 1 / (1.2 * 0.1), rel=1e-12)
+        1 / (1.5 * 0.02) + 1 / (1.2 * 0.1), rel=1e-12
+    )
     check_report(report, fig4)
     assert f"s(0) = {s0:g}" in report
     assert f"| quick-power | {qp_time(s0):.6g} |" in report
@@ -229,7 +246,10 @@ def test_reproduce(capsys, tmp_path, argv, s0):
 
 
 REPRODUCE_ERRORS = [
-    (["--only", "nope"], "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival"),
+    (
+        ["--only", "nope"],
+        "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival",
+    ),
     (["--only", ","], "only: no experiment selected"),
     (["--set", "fig4.nope=1"], "fig4: unknown option 'nope'; its options are s0, band"),
     (["--set", "fig4.s0=-1"], "fig4: s0 must be in (0, 1e+12], got -1"),
@@ -237,7 +257,10 @@ REPRODUCE_ERRORS = [
     (["--set", "fig4.band=1"], "fig4: band must be in (0, 1), got 1"),
     (["--set", "fig4.s0=nan"], "fig4: s0 must be finite, got nan"),
     (["--set", "fig4s0=1"], "--set expects EXPERIMENT.OPTION=VALUE, got 'fig4s0'"),
-    (["--set", "fig9.s0=1"], "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival"),
+    (
+        ["--set", "fig9.s0=1"],
+        "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival",
+    ),
     (["--only", "fig4", "--set", "fig5.rate=1"], "options given for 'fig5', which is not selected"),
     (["--only", "fig5", "--set", "fig5.rate=1"], "fig5: rate must be in [10, 100000], got 1"),
     (["--set", "fig4.s0=1", "--set", "fig4.s0=2"], "--set fig4.s0 given twice"),
@@ -284,23 +307,34 @@ def test_reaching_time_overflow_is_an_error_not_infinity(capsys):
     assert err == "agvsmc: error: constant: the time from |s| = 1e+308 to 0 overflows float64\n"
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["reaching", "improved", "--s0", "1_0"], "argument --s0: expected a number, got '1_0'"),
-    (["reaching", "improved", "--s0", "1", "-p", "k1=0x10"], "argument -p/--param: k1: expected a number, got '0x10'"),
-    (["reproduce", "--out", ""], "argument --out: must not be empty"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["reaching", "improved", "--s0", "1_0"], "argument --s0: expected a number, got '1_0'"),
+        (
+            ["reaching", "improved", "--s0", "1", "-p", "k1=0x10"],
+            "argument -p/--param: k1: expected a number, got '0x10'",
+        ),
+        (["reproduce", "--out", ""], "argument --out: must not be empty"),
+    ],
+)
 def test_strict_numbers_and_paths(capsys, argv, message):
     code, out, err = run(capsys, *argv)
     assert (code, out, err) == (2, "", f"agvsmc: error: {message}\n")
 
 
-@pytest.mark.parametrize("s0, exact_claim_2", [
-    (10.0, "the second holds in direction only: the improved law is the fastest, but by 9.0 %"),
-    (1e12, "the second holds (the improved law is 32.2 % faster than the better of the two)"),
-])
+@pytest.mark.parametrize(
+    "s0, exact_claim_2",
+    [
+        (10.0, "the second holds in direction only: the improved law is the fastest, but by 9.0 %"),
+        (1e12, "the second holds (the improved law is 32.2 % faster than the better of the two)"),
+    ],
+)
 def test_report_verdicts_follow_the_numbers(capsys, tmp_path, s0, exact_claim_2):
-    assert run(capsys, "reproduce", "--only", "fig4", "--out", tmp_path,
-               "--set", f"fig4.s0={s0}")[0] == 0
+    assert (
+        run(capsys, "reproduce", "--only", "fig4", "--out", tmp_path, "--set", f"fig4.s0={s0}")[0]
+        == 0
+    )
     m = json.loads((tmp_path / "metrics.json").read_text())["fig4"]["laws"]
     best_other = min(m["quick-power"]["reaching_time"], m["double-power"]["reaching_time"])
     gain = (best_other - m["improved"]["reaching_time"]) / best_other
@@ -312,8 +346,20 @@ def test_values_that_start_with_a_minus_are_values(capsys, tmp_path):
     d = reaching_json(capsys, "improved", "--s0", "-1e3")
     assert d["s0"] == -1000.0
     assert d["reaching_time"] == LAWS["improved"]().reaching_time(-1000.0)
-    code, out, err = run(capsys, "simulate", "--trajectory", "sine", "--x0", "-1,0,-.5",
-                         "--duration", "0.1", "--out", tmp_path, "--json", "--quiet")
+    code, out, err = run(
+        capsys,
+        "simulate",
+        "--trajectory",
+        "sine",
+        "--x0",
+        "-1,0,-.5",
+        "--duration",
+        "0.1",
+        "--out",
+        tmp_path,
+        "--json",
+        "--quiet",
+    )
     assert code == 0 and err.startswith("agvsmc: warning: tracking was lost")  # 0.1 s
     assert json.loads(out)["config"]["x0"] == [-1.0, 0.0, -0.5]  # --json wins over --quiet
     code, _, err = run(capsys, "reaching", "improved", "--s0", "-x")
@@ -324,6 +370,8 @@ def test_reproduce_refuses_a_directory_where_a_file_goes_before_running(capsys, 
     (tmp_path / "fig6_tracking.png").mkdir()
     code, stdout, err = run(capsys, "reproduce", "--only", "fig6", "--out", tmp_path)
     assert (code, stdout) == (2, "")
-    assert err == (f"agvsmc: error: cannot write output: {tmp_path / 'fig6_tracking.png'} "
-                   f"exists and is not a regular file\n")
+    assert err == (
+        f"agvsmc: error: cannot write output: {tmp_path / 'fig6_tracking.png'} "
+        f"exists and is not a regular file\n"
+    )
     assert os.listdir(tmp_path) == ["fig6_tracking.png"]

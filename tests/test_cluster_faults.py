@@ -20,8 +20,14 @@ import time
 
 import pytest
 
-from agvsmc.studies.cluster import (CONNECT_TIMEOUT, NO_WORKERS_TIMEOUT, WORKER_MEMORY,
-                                    Cluster, ClusterError, check_local_workers)
+from agvsmc.studies.cluster import (
+    CONNECT_TIMEOUT,
+    NO_WORKERS_TIMEOUT,
+    WORKER_MEMORY,
+    Cluster,
+    ClusterError,
+    check_local_workers,
+)
 
 STUDY = """
 [base]
@@ -74,9 +80,15 @@ def _server(answer):
 def _popen(argv, **kwargs) -> subprocess.Popen:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("AGVSMC_DASK_LOG", None)
-    return subprocess.Popen([str(a) for a in argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env=env, **kwargs)
+    return subprocess.Popen(
+        [str(a) for a in argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=env,
+        **kwargs,
+    )
 
 
 def _end(proc: subprocess.Popen) -> None:
@@ -116,8 +128,20 @@ def scheduler(tmp_path_factory):
     """A Dask scheduler in a process of its own: (address, the scheduler file)."""
     where = tmp_path_factory.mktemp("scheduler")
     info = where / "scheduler.json"
-    proc = _popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
-                   "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", info])
+    proc = _popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            info,
+        ]
+    )
     try:
         _wait(lambda: info.exists() and info.stat().st_size > 0, 60, "the scheduler")
         time.sleep(0.2)  # (written in one go, but let it settle)
@@ -128,15 +152,16 @@ def scheduler(tmp_path_factory):
 
 # -- 7. an address that is not a scheduler, or never answers ----------------------------
 
+
 def test_a_wrong_protocol_is_not_a_dask_scheduler_at_once():
     def http(connection):
         connection.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
 
-    for answer, said in ((http, "it answered 'HTTP/1.1 400 Bad Request\\r\\nContent-Length: "
-                                "0\\r\\n\\r\\n'"),
-                         (lambda c: c.close(), "it closed the connection without a greeting"),
-                         (lambda c: c.sendall(b"\x10" + b"\x00" * 7 + b"x" * 16),
-                          "it answered '" + "x" * 16 + "'")):
+    for answer, said in (
+        (http, "it answered 'HTTP/1.1 400 Bad Request\\r\\nContent-Length: 0\\r\\n\\r\\n'"),
+        (lambda c: c.close(), "it closed the connection without a greeting"),
+        (lambda c: c.sendall(b"\x10" + b"\x00" * 7 + b"x" * 16), "it answered '" + "x" * 16 + "'"),
+    ):
         with _server(answer) as address:
             start = time.monotonic()
             with pytest.raises(ClusterError) as info:
@@ -148,7 +173,9 @@ def test_a_wrong_protocol_is_not_a_dask_scheduler_at_once():
 def _connect_in_a_process(tmp_path, address: str, timeout: float):
     """``Cluster(address, timeout=timeout)`` in a process of its own (Dask's client leaves
     threads behind when it fails): (seconds taken, the ClusterError's message)."""
-    proc = _script(tmp_path, f"""
+    proc = _script(
+        tmp_path,
+        f"""
         import json, time
         from agvsmc.studies.cluster import Cluster, ClusterError
 
@@ -159,7 +186,8 @@ def _connect_in_a_process(tmp_path, address: str, timeout: float):
         except ClusterError as exc:
             message = str(exc)
         print(json.dumps([time.monotonic() - start, message]))
-        """)
+        """,
+    )
     try:
         out, err = proc.communicate(timeout=60)
     finally:
@@ -177,11 +205,17 @@ def test_every_stage_of_reaching_a_scheduler_keeps_one_deadline(tmp_path, schedu
             greeting += sock.recv(65536)
     assert b"pickle-protocol" in greeting
     # silent; greets, and then never answers the client
-    for answer, expect in ((lambda c: None, "{address} is not a Dask scheduler: it accepted "
-                                            "the connection and sent nothing within 2 s"),
-                           (lambda c: c.sendall(greeting), "cannot reach the Dask "
-                                                           "scheduler at {address} (gave "
-                                                           "up after 2 s: ")):
+    for answer, expect in (
+        (
+            lambda c: None,
+            "{address} is not a Dask scheduler: it accepted "
+            "the connection and sent nothing within 2 s",
+        ),
+        (
+            lambda c: c.sendall(greeting),
+            "cannot reach the Dask scheduler at {address} (gave up after 2 s: ",
+        ),
+    ):
         with _server(answer) as fake:
             elapsed, message = _connect_in_a_process(tmp_path, fake, 2.0)
         assert 1.9 < elapsed < 3.5
@@ -198,36 +232,74 @@ def test_the_command_gives_up_on_a_silent_address_after_10_s(tmp_path):
     study.write_text(STUDY.replace("RUNS", "20"))
     with _server(lambda c: None) as address:
         start = time.monotonic()
-        proc = _popen([sys.executable, "-m", "agvsmc", "sweep", study, "--out",
-                       tmp_path / "o", "--scheduler", address])
+        proc = _popen(
+            [
+                sys.executable,
+                "-m",
+                "agvsmc",
+                "sweep",
+                study,
+                "--out",
+                tmp_path / "o",
+                "--scheduler",
+                address,
+            ]
+        )
         try:
             out, err = proc.communicate(timeout=60)
         finally:
             _end(proc)
         elapsed = time.monotonic() - start
     assert (proc.returncode, out, err) == (
-        2, "", f"agvsmc: error: {address} is not a Dask scheduler: it accepted the "
-               f"connection and sent nothing within 10 s\n")
+        2,
+        "",
+        f"agvsmc: error: {address} is not a Dask scheduler: it accepted the "
+        f"connection and sent nothing within 10 s\n",
+    )
     assert 9.5 < elapsed < 20
     assert not (tmp_path / "o").exists()
 
 
 # -- 8. every worker gone ---------------------------------------------------------------
 
-def test_a_cluster_that_loses_its_workers_stops_in_one_line_keeping_the_cells(
-        tmp_path, scheduler):
+
+def test_a_cluster_that_loses_its_workers_stops_in_one_line_keeping_the_cells(tmp_path, scheduler):
     address, info = scheduler
     study = tmp_path / "s.toml"
     study.write_text(STUDY.replace("RUNS", "200"))
     out = tmp_path / "o"
-    worker = _popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
-                     info, "--nthreads", "1", "--no-nanny", "--no-dashboard"])
+    worker = _popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_worker",
+            "--scheduler-file",
+            info,
+            "--nthreads",
+            "1",
+            "--no-nanny",
+            "--no-dashboard",
+        ]
+    )
     sweep = None
     try:
-        sweep = _popen([sys.executable, "-m", "agvsmc", "sweep", study, "--out", out,
-                        "--scheduler", address, "--quiet", "--no-workers-timeout", "2"])
-        _wait(lambda: _cells_done(out) >= 1 or sweep.poll() is not None, 120,
-              "the first cell")
+        sweep = _popen(
+            [
+                sys.executable,
+                "-m",
+                "agvsmc",
+                "sweep",
+                study,
+                "--out",
+                out,
+                "--scheduler",
+                address,
+                "--quiet",
+                "--no-workers-timeout",
+                "2",
+            ]
+        )
+        _wait(lambda: _cells_done(out) >= 1 or sweep.poll() is not None, 120, "the first cell")
         assert sweep.poll() is None, sweep.communicate()
         os.killpg(worker.pid, signal.SIGKILL)  # the cluster's only worker
         killed = time.monotonic()
@@ -238,8 +310,11 @@ def test_a_cluster_that_loses_its_workers_stops_in_one_line_keeping_the_cells(
         if sweep is not None:
             _end(sweep)
     assert (sweep.returncode, outs, err) == (
-        2, "", f"agvsmc: error: no Dask workers for 2 s (the scheduler has none: "
-               f"{address}); stopped, the finished work is kept\n")
+        2,
+        "",
+        f"agvsmc: error: no Dask workers for 2 s (the scheduler has none: "
+        f"{address}); stopped, the finished work is kept\n",
+    )
     assert 2.0 < elapsed < 15.0  # 2 s, after the scheduler's news (every 2 s) and a poll
     import pandas as pd
 
@@ -251,37 +326,43 @@ def test_a_cluster_that_loses_its_workers_stops_in_one_line_keeping_the_cells(
 def test_the_no_workers_timeout_is_checked():
     assert NO_WORKERS_TIMEOUT == 60.0
     for bad in (0, -1, float("nan"), float("inf"), "soon", True):
-        with pytest.raises(ClusterError, match=r"^no_workers_timeout must be a number of "
-                                               r"seconds in \(0, 1e9\), got "):
+        with pytest.raises(
+            ClusterError,
+            match=r"^no_workers_timeout must be a number of "
+            r"seconds in \(0, 1e9\), got ",
+        ):
             Cluster("tcp://127.0.0.1:9", no_workers_timeout=bad)
 
 
 def test_the_command_refuses_a_bad_no_workers_timeout(tmp_path, cli):
     study = tmp_path / "s.toml"
     study.write_text(STUDY.replace("RUNS", "20"))
-    code, out, err = cli("sweep", study, "--out", tmp_path / "o", "--no-workers-timeout",
-                         "nan")
-    assert (code, out, err) == (2, "", "agvsmc: error: --no-workers-timeout must be in "
-                                       "(0, 1e9) s, got nan\n")
+    code, out, err = cli("sweep", study, "--out", tmp_path / "o", "--no-workers-timeout", "nan")
+    assert (code, out, err) == (
+        2,
+        "",
+        "agvsmc: error: --no-workers-timeout must be in (0, 1e9) s, got nan\n",
+    )
 
 
 # -- 9. Ctrl-C and SIGTERM: one line, always ---------------------------------------------
 
-@pytest.mark.parametrize("signum, code, line", [
-    (signal.SIGINT, 130, "agvsmc: interrupted\n"),
-    (signal.SIGTERM, 143, "agvsmc: terminated\n")])
-def test_a_signal_to_the_whole_process_group_ends_in_one_line(tmp_path, signum, code,
-                                                              line):
+
+@pytest.mark.parametrize(
+    "signum, code, line",
+    [(signal.SIGINT, 130, "agvsmc: interrupted\n"), (signal.SIGTERM, 143, "agvsmc: terminated\n")],
+)
+def test_a_signal_to_the_whole_process_group_ends_in_one_line(tmp_path, signum, code, line):
     """A Ctrl-C at a terminal reaches every process of the group: the LocalCluster's
     workers too. Only the command answers it, and nothing is left running."""
     study = tmp_path / "s.toml"
     study.write_text(STUDY.replace("RUNS", "400"))
     out = tmp_path / "o"
-    proc = _popen([sys.executable, "-m", "agvsmc", "sweep", study, "--out", out,
-                   "--workers", "2", "--quiet"])
+    proc = _popen(
+        [sys.executable, "-m", "agvsmc", "sweep", study, "--out", out, "--workers", "2", "--quiet"]
+    )
     try:
-        _wait(lambda: _cells_done(out) >= 1 or proc.poll() is not None, 120,
-              "the first cell")
+        _wait(lambda: _cells_done(out) >= 1 or proc.poll() is not None, 120, "the first cell")
         assert proc.poll() is None, proc.communicate()
         os.killpg(proc.pid, signum)
         outs, err = proc.communicate(timeout=60)
@@ -302,7 +383,9 @@ def test_dask_logs_stay_quiet_in_the_workers_unless_asked_for(tmp_path):
     by default; with a level (AGVSMC_DASK_LOG), it is."""
     results = {}
     for level in ("None", "logging.WARNING"):
-        proc = _script(tmp_path, f"""
+        proc = _script(
+            tmp_path,
+            f"""
             import logging
             from agvsmc.studies.cluster import Cluster
 
@@ -314,7 +397,8 @@ def test_dask_logs_stay_quiet_in_the_workers_unless_asked_for(tmp_path):
                 with Cluster(workers=1, **kwargs) as cluster:
                     cluster.client.run(shout)
                 print("done")
-            """)
+            """,
+        )
         try:
             results[level] = proc.communicate(timeout=120)
         finally:
@@ -327,7 +411,9 @@ def test_dask_logs_stay_quiet_in_the_workers_unless_asked_for(tmp_path):
 def test_a_signal_the_library_swallowed_still_stops_the_command(tmp_path):
     """A Ctrl-C that lands in a finaliser (Dask has several) is 'ignored' by Python; the
     command sends it again, and it ends in one line."""
-    proc = _script(tmp_path, """
+    proc = _script(
+        tmp_path,
+        """
         import sys, time
         import agvsmc.cli as cli
 
@@ -345,7 +431,8 @@ def test_a_signal_the_library_swallowed_still_stops_the_command(tmp_path):
         cli._cmd_reaching = command
         sys.argv = ["agvsmc", "reaching", "improved", "--s0", "1"]
         cli.console()
-        """)
+        """,
+    )
     start = time.monotonic()
     try:
         out, err = proc.communicate(timeout=60)
@@ -355,13 +442,19 @@ def test_a_signal_the_library_swallowed_still_stops_the_command(tmp_path):
     assert time.monotonic() - start < 15
 
 
-@pytest.mark.parametrize("when, code, line", [
-    ("import", 130, "agvsmc: interrupted\n"),  # Ctrl-C while the library loads
-    ("import-term", 143, "agvsmc: terminated\n"),
-    ("after", 143, "agvsmc: terminated\n"),  # SIGTERM as the command returns
-    ("script", 130, "agvsmc: interrupted\n")])  # between the script's import and its call
+@pytest.mark.parametrize(
+    "when, code, line",
+    [
+        ("import", 130, "agvsmc: interrupted\n"),  # Ctrl-C while the library loads
+        ("import-term", 143, "agvsmc: terminated\n"),
+        ("after", 143, "agvsmc: terminated\n"),  # SIGTERM as the command returns
+        ("script", 130, "agvsmc: interrupted\n"),
+    ],
+)  # between the script's import and its call
 def test_a_signal_before_or_after_the_command_is_one_line(tmp_path, when, code, line):
-    proc = _script(tmp_path, f"""
+    proc = _script(
+        tmp_path,
+        f"""
         import os, signal, sys, time
         when = {when!r}
 
@@ -393,7 +486,8 @@ def test_a_signal_before_or_after_the_command_is_one_line(tmp_path, when, code, 
             cli.main = main
         from agvsmc.__main__ import console
         console()
-        """)
+        """,
+    )
     try:
         out, err = proc.communicate(timeout=60)
     finally:
@@ -403,14 +497,17 @@ def test_a_signal_before_or_after_the_command_is_one_line(tmp_path, when, code, 
 
 # -- 10. more workers than the memory holds -----------------------------------------------
 
+
 def test_more_workers_than_the_memory_holds_are_refused_with_the_estimate():
     assert WORKER_MEMORY == 300e6
     check_local_workers(80, available=24e9)  # 24.0 GB: exactly 80 fit
     with pytest.raises(ClusterError) as info:
         check_local_workers(256, available=24e9)
-    assert str(info.value) == ("256 worker processes need about 76.8 GB (about 300 MB "
-                               "each), and 24.0 GB of memory is available: give at most "
-                               "80 workers")
+    assert str(info.value) == (
+        "256 worker processes need about 76.8 GB (about 300 MB "
+        "each), and 24.0 GB of memory is available: give at most "
+        "80 workers"
+    )
     with pytest.raises(ClusterError, match="give at most 1 workers"):
         check_local_workers(2, available=1e6)
 
@@ -426,8 +523,9 @@ def test_the_command_refuses_too_many_workers_before_starting_any(tmp_path, cli)
     code, out, err = cli("sweep", study, "--out", tmp_path / "o", "--workers", "256")
     assert time.monotonic() - start < 10
     assert code == 2 and out == "" and err.count("\n") == 1
-    assert err.startswith("agvsmc: error: 256 worker processes need about 76.8 GB (about "
-                          "300 MB each), and ")
+    assert err.startswith(
+        "agvsmc: error: 256 worker processes need about 76.8 GB (about 300 MB each), and "
+    )
     assert not (tmp_path / "o").exists()
 
 
@@ -436,8 +534,11 @@ def test_a_bad_dask_log_level_is_refused_before_anything(tmp_path, cli, monkeypa
     study.write_text(STUDY.replace("RUNS", "20"))
     monkeypatch.setenv("AGVSMC_DASK_LOG", "loud")
     code, out, err = cli("sweep", study, "--out", tmp_path / "o")
-    assert (code, out, err) == (2, "", "agvsmc: error: AGVSMC_DASK_LOG: expected a log "
-                                       "level (WARNING, INFO, DEBUG), got 'loud'\n")
+    assert (code, out, err) == (
+        2,
+        "",
+        "agvsmc: error: AGVSMC_DASK_LOG: expected a log level (WARNING, INFO, DEBUG), got 'loud'\n",
+    )
     assert not (tmp_path / "o").exists()
 
 
@@ -469,8 +570,10 @@ def test_a_signal_wrapped_in_another_error_is_still_the_signal():
 def test_a_port_out_of_range_is_not_an_address():
     with pytest.raises(ClusterError) as info:
         Cluster("tcp://127.0.0.1:99999", timeout=2.0)
-    assert str(info.value) == ("--scheduler: 'tcp://127.0.0.1:99999' is not a scheduler "
-                               "address (port 99999 is out of range (1-65535))")
+    assert str(info.value) == (
+        "--scheduler: 'tcp://127.0.0.1:99999' is not a scheduler "
+        "address (port 99999 is out of range (1-65535))"
+    )
     for port in ("+80", "\u0668\u0667", " 80"):  # int() would take them
         with pytest.raises(ClusterError) as info:
             Cluster(f"tcp://127.0.0.1:{port}", timeout=2.0)
@@ -479,24 +582,56 @@ def test_a_port_out_of_range_is_not_an_address():
 
 def test_a_scheduler_that_dies_mid_sweep_is_one_line_keeping_the_cells(tmp_path):
     info = tmp_path / "scheduler.json"
-    scheduler = _popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
-                        "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
-                        info])
+    scheduler = _popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            info,
+        ]
+    )
     worker = sweep = None
     try:
         _wait(lambda: info.exists() and info.stat().st_size > 0, 60, "the scheduler")
         time.sleep(0.2)
         address = json.loads(info.read_text())["address"]
-        worker = _popen([sys.executable, "-m", "distributed.cli.dask_worker",
-                         "--scheduler-file", info, "--nthreads", "1", "--no-nanny",
-                         "--no-dashboard"])
+        worker = _popen(
+            [
+                sys.executable,
+                "-m",
+                "distributed.cli.dask_worker",
+                "--scheduler-file",
+                info,
+                "--nthreads",
+                "1",
+                "--no-nanny",
+                "--no-dashboard",
+            ]
+        )
         study = tmp_path / "s.toml"
         study.write_text(STUDY.replace("RUNS", "200"))
         out = tmp_path / "o"
-        sweep = _popen([sys.executable, "-m", "agvsmc", "sweep", study, "--out", out,
-                        "--scheduler", address, "--quiet"])
-        _wait(lambda: _cells_done(out) >= 1 or sweep.poll() is not None, 120,
-              "the first cell")
+        sweep = _popen(
+            [
+                sys.executable,
+                "-m",
+                "agvsmc",
+                "sweep",
+                study,
+                "--out",
+                out,
+                "--scheduler",
+                address,
+                "--quiet",
+            ]
+        )
+        _wait(lambda: _cells_done(out) >= 1 or sweep.poll() is not None, 120, "the first cell")
         assert sweep.poll() is None, sweep.communicate()
         os.killpg(scheduler.pid, signal.SIGKILL)
         outs, err = sweep.communicate(timeout=90)
@@ -505,8 +640,11 @@ def test_a_scheduler_that_dies_mid_sweep_is_one_line_keeping_the_cells(tmp_path)
             if proc is not None:
                 _end(proc)
     assert (sweep.returncode, outs, err) == (
-        2, "", f"agvsmc: error: lost the Dask scheduler at {address}; stopped, the finished "
-               f"work is kept\n")
+        2,
+        "",
+        f"agvsmc: error: lost the Dask scheduler at {address}; stopped, the finished "
+        f"work is kept\n",
+    )
     import pandas as pd
 
     assert len(pd.read_parquet(out / "cells.parquet")) == _cells_done(out) >= 1
@@ -518,22 +656,32 @@ def test_a_printed_line_shows_control_characters_escaped(capsys):
     _emit("see x\x1b[31mred/sweep.md\tok\nnext \x07line\u2028\n")
     assert capsys.readouterr().out == "see x\\x1b[31mred/sweep.md\tok\nnext \\x07line\\u2028\n"
     _emit("right-to-left \u202e, C1 \x85, DEL \x7f, ok: \u00b0 \u00b1\n")
-    assert capsys.readouterr().out == ("right-to-left \\u202e, C1 \\x85, DEL \\x7f, ok: "
-                                       "\u00b0 \u00b1\n")
+    assert capsys.readouterr().out == (
+        "right-to-left \\u202e, C1 \\x85, DEL \\x7f, ok: \u00b0 \u00b1\n"
+    )
 
 
 def test_importing_the_package_loads_no_numerics():
-    done = subprocess.run([sys.executable, "-c", "import sys, agvsmc; print(sorted(m for m "
-                           "in ('numpy', 'numba', 'distributed', 'agvsmc.sim') if m in "
-                           "sys.modules)); print(agvsmc.simulate.__module__)"],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, agvsmc; print(sorted(m for m "
+            "in ('numpy', 'numba', 'distributed', 'agvsmc.sim') if m in "
+            "sys.modules)); print(agvsmc.simulate.__module__)",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert (done.returncode, done.stdout, done.stderr) == (0, "[]\nagvsmc.sim.simulate\n", "")
 
 
-@pytest.mark.parametrize("signum, code, line", [
-    (signal.SIGINT, 130, "agvsmc: interrupted\n"), (signal.SIGTERM, 143, "agvsmc: terminated\n")])
-def test_the_agvsmc_script_answers_a_signal_before_it_imports_agvsmc(tmp_path, signum, code,
-                                                                     line):
+@pytest.mark.parametrize(
+    "signum, code, line",
+    [(signal.SIGINT, 130, "agvsmc: interrupted\n"), (signal.SIGTERM, 143, "agvsmc: terminated\n")],
+)
+def test_the_agvsmc_script_answers_a_signal_before_it_imports_agvsmc(tmp_path, signum, code, line):
     """The installed program is a script of its own (scripts/agvsmc): a signal while it
     imports agvsmc, its first import, is one line."""
     from pathlib import Path
@@ -541,7 +689,9 @@ def test_the_agvsmc_script_answers_a_signal_before_it_imports_agvsmc(tmp_path, s
     script = Path(__file__).resolve().parents[1] / "scripts" / "agvsmc"
     installed = Path(sys.executable).parent / "agvsmc"
     assert installed.read_text().splitlines()[1:] == script.read_text().splitlines()[1:]
-    proc = _script(tmp_path, f"""
+    proc = _script(
+        tmp_path,
+        f"""
         import os, runpy, sys, time
 
         class Stop:
@@ -554,7 +704,8 @@ def test_the_agvsmc_script_answers_a_signal_before_it_imports_agvsmc(tmp_path, s
         sys.meta_path.insert(0, Stop())
         sys.argv = [{str(script)!r}, "--version"]
         runpy.run_path({str(script)!r}, run_name="__main__")
-        """)
+        """,
+    )
     try:
         out, err = proc.communicate(timeout=60)
     finally:
@@ -568,10 +719,23 @@ def test_a_sweep_runs_through_the_installed_program(tmp_path):
     from pathlib import Path
 
     study = tmp_path / "s.toml"
-    study.write_text(STUDY.replace("RUNS", "20").replace(
-        '"gains.kx" = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]', '"gains.kx" = [0.5, 1.0]'))
-    proc = _popen([Path(sys.executable).parent / "agvsmc", "sweep", study, "--out",
-                   tmp_path / "o", "--workers", "1", "--quiet"])
+    study.write_text(
+        STUDY.replace("RUNS", "20").replace(
+            '"gains.kx" = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]', '"gains.kx" = [0.5, 1.0]'
+        )
+    )
+    proc = _popen(
+        [
+            Path(sys.executable).parent / "agvsmc",
+            "sweep",
+            study,
+            "--out",
+            tmp_path / "o",
+            "--workers",
+            "1",
+            "--quiet",
+        ]
+    )
     try:
         out, err = proc.communicate(timeout=180)
     finally:
@@ -583,7 +747,9 @@ def test_a_sweep_runs_through_the_installed_program(tmp_path):
 def test_an_error_raised_while_a_signal_was_handled_is_the_signal(tmp_path):
     """Dask's CommClosedError is an OSError: raised as a Ctrl-C is handled, the command
     ends as interrupted, not as an output error."""
-    proc = _script(tmp_path, """
+    proc = _script(
+        tmp_path,
+        """
         import sys
         import agvsmc.cli as cli
 
@@ -596,7 +762,8 @@ def test_an_error_raised_while_a_signal_was_handled_is_the_signal(tmp_path):
         cli._cmd_reaching = command
         sys.argv = ["agvsmc", "reaching", "improved", "--s0", "1"]
         cli.console()
-        """)
+        """,
+    )
     try:
         out, err = proc.communicate(timeout=60)
     finally:
@@ -627,8 +794,7 @@ def test_the_default_worker_count_fits_the_memory(monkeypatch):
     assert module._default_workers(True) == 1
 
 
-def test_a_broken_fetch_is_the_scheduler_lost_only_when_it_no_longer_greets(
-        scheduler, monkeypatch):
+def test_a_broken_fetch_is_the_scheduler_lost_only_when_it_no_longer_greets(scheduler, monkeypatch):
     # The scheduler killed while a result is fetched: the fetch fails with Dask's
     # CommClosedError before the client has noticed (CI saw this as "a task failed"),
     # and the dying process may still accept a connection (seen 3 times in 25 under load).

@@ -20,34 +20,50 @@ from agvsmc.paths import Trajectory, make_trajectory
 def test_heading_and_speed_derivatives_against_sympy():
     """theta_d = atan2(u2, u1) and |z| differentiated symbolically along a known z(t)."""
     t = sp.Symbol("t", real=True)
-    u1 = 1 + 0.3 * t + 0.1 * t ** 2 - 0.02 * t ** 4
-    u2 = 0.5 - 0.2 * t + 0.05 * t ** 3
+    u1 = 1 + 0.3 * t + 0.1 * t**2 - 0.02 * t**4
+    u2 = 0.5 - 0.2 * t + 0.05 * t**3
     theta = sp.atan2(u2, u1)
-    mag = sp.sqrt(u1 ** 2 + u2 ** 2)
+    mag = sp.sqrt(u1**2 + u2**2)
     t0 = 0.7
     at = lambda e: float(e.subs(t, t0))  # noqa: E731
     z = [complex(at(sp.diff(u1, t, k)), at(sp.diff(u2, t, k))) for k in range(4)]
     w, dw = heading_rates(z[0], z[1], z[2])
     assert w.imag == pytest.approx(at(sp.diff(theta, t)), rel=1e-13)
     assert dw.imag == pytest.approx(at(sp.diff(theta, t, 2)), rel=1e-13)
-    assert heading_jerk(z[0], z[2], z[3], w, dw) == pytest.approx(at(sp.diff(theta, t, 3)), rel=1e-12)
+    assert heading_jerk(z[0], z[2], z[3], w, dw) == pytest.approx(
+        at(sp.diff(theta, t, 3)), rel=1e-12
+    )
     v, dv, ddv = speed_profile(1.0, z[0], w, dw)
-    assert (v, dv, ddv) == pytest.approx((at(mag), at(sp.diff(mag, t)), at(sp.diff(mag, t, 2))),
-                                         rel=1e-13)
+    assert (v, dv, ddv) == pytest.approx(
+        (at(mag), at(sp.diff(mag, t)), at(sp.diff(mag, t, 2))), rel=1e-13
+    )
     assert speed_profile(-1.0, z[0], w, dw) == pytest.approx((-v, -dv, -ddv))
 
 
-@pytest.mark.parametrize("e,sign", [(0.0, 1.0), (1.5, 1.0), (-1.5, 1.0), (math.pi / 2, 0.0),
-                                    (-math.pi / 2, 0.0), (2.0, -1.0), (math.pi, -1.0)])
+@pytest.mark.parametrize(
+    "e,sign",
+    [
+        (0.0, 1.0),
+        (1.5, 1.0),
+        (-1.5, 1.0),
+        (math.pi / 2, 0.0),
+        (-math.pi / 2, 0.0),
+        (2.0, -1.0),
+        (math.pi, -1.0),
+    ],
+)
 def test_travel_direction(e, sign):
     assert travel_direction(e) == sign
 
 
-@pytest.mark.parametrize("reference", [make_trajectory("sine"), make_trajectory("function"),
-                                       Setpoint(v_d=1.0, theta_d=1.0)],
-                         ids=["sine", "function", "setpoint"])
-@pytest.mark.parametrize("law", [ImprovedLaw(), QuickPowerLaw(), DoublePowerLaw()],
-                         ids=lambda x: x.name)
+@pytest.mark.parametrize(
+    "reference",
+    [make_trajectory("sine"), make_trajectory("function"), Setpoint(v_d=1.0, theta_d=1.0)],
+    ids=["sine", "function", "setpoint"],
+)
+@pytest.mark.parametrize(
+    "law", [ImprovedLaw(), QuickPowerLaw(), DoublePowerLaw()], ids=lambda x: x.name
+)
 def test_sliding_variables_follow_the_reaching_law(reference, law):
     """End-to-end proof of Eq 45-50: at 10 kHz with feedforward, s3(t), s4(t) follow the
     law's own solution from their initial values within 3 % of |s(0)|."""
@@ -64,8 +80,14 @@ def test_sliding_variables_follow_the_reaching_law(reference, law):
 def test_feedforward_off_breaks_the_reaching_law_on_a_curve():
     """Without feedforward s4 does not follow the law: the omitted terms act as a disturbance."""
     law = ImprovedLaw()
-    r = simulate(make_trajectory("sine"), law=law, rate_hz=10_000.0, duration=6.5,
-                 feedforward=False, controller="continuous")
+    r = simulate(
+        make_trajectory("sine"),
+        law=law,
+        rate_hz=10_000.0,
+        duration=6.5,
+        feedforward=False,
+        controller="continuous",
+    )
     expected = law.solve(r.s4[0], r.t).s
     assert np.max(np.abs(r.s4 - expected)) > 0.1 * abs(r.s4[0])
 
@@ -107,17 +129,23 @@ def test_time_must_be_a_real_number():
     assert first == ctrl.step(0, [0] * 7)
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"vehicle": []}, "vehicle must be a VehicleParams, got []"),
-    ({"gains": 5}, "controller.options: gains must be a Gains, got 5"),
-    ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
-    ({"feedforward": "no"}, "controller.options: feedforward must be True or False, got 'no'"),
-    ({"controller": 3}, "controller must be a registered controller's name, a {name, "
-                        "options} table or a controller, got 3"),
-    ({"plant": "heavy"}, "plant must be a VehicleParams, got 'heavy'"),
-    ({"noise": 0.1}, "noise must be a Noise, got 0.1"),
-    ({"seed": 1.5}, "seed must be an integer, got 1.5"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"vehicle": []}, "vehicle must be a VehicleParams, got []"),
+        ({"gains": 5}, "controller.options: gains must be a Gains, got 5"),
+        ({"x0": None}, "x0 must be X,Y,THETA (3 numbers), got None"),
+        ({"feedforward": "no"}, "controller.options: feedforward must be True or False, got 'no'"),
+        (
+            {"controller": 3},
+            "controller must be a registered controller's name, a {name, "
+            "options} table or a controller, got 3",
+        ),
+        ({"plant": "heavy"}, "plant must be a VehicleParams, got 'heavy'"),
+        ({"noise": 0.1}, "noise must be a Noise, got 0.1"),
+        ({"seed": 1.5}, "seed must be an integer, got 1.5"),
+    ],
+)
 def test_simulate_refuses_wrong_types_by_name(kwargs, message):
     with pytest.raises(ParameterError) as exc:
         simulate(make_trajectory("sine"), duration=0.1, **kwargs)
@@ -130,37 +158,55 @@ def test_voltages_are_clipped():
     assert u == (24.0, 24.0)
 
 
-@pytest.mark.parametrize("state,message", [
-    ((0.0,) * 6, "state must have 7 entries (X, Y, theta, v, dv_dt, omega, domega_dt), got 6"),
-    ((0.0, 0.0, float("nan"), 0.0, 0.0, 0.0, 0.0), "state entry theta must be finite, got nan"),
-    ((0.0, 0.0, 0.0, "fast", 0.0, 0.0, 0.0), "state entry v must be a number, got 'fast'"),
-    (None, "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
-           "got None"),
-    ("1234567", "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, "
-                "domega_dt), got '1234567'"),
-    (dict.fromkeys("abcdefg", 0.0), "state must be a sequence of 7 numbers (X, Y, theta, v, "
-                                    "dv_dt, omega, domega_dt), got {'a': 0.0, 'b': 0.0, 'c': "
-                                    "0.0, 'd': 0.0, 'e': 0.0, 'f': 0.0, 'g': 0.0}"),
-    (True, "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
-           "got True"),
-    ((0.0, 0.0, 1j, 0.0, 0.0, 0.0, 0.0), "state entry theta must be a number, got 1j"),
-    ((0.0, True, 0.0, 0.0, 0.0, 0.0, 0.0), "state entry Y must be a number, got True"),
-])
+@pytest.mark.parametrize(
+    "state,message",
+    [
+        ((0.0,) * 6, "state must have 7 entries (X, Y, theta, v, dv_dt, omega, domega_dt), got 6"),
+        ((0.0, 0.0, float("nan"), 0.0, 0.0, 0.0, 0.0), "state entry theta must be finite, got nan"),
+        ((0.0, 0.0, 0.0, "fast", 0.0, 0.0, 0.0), "state entry v must be a number, got 'fast'"),
+        (
+            None,
+            "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
+            "got None",
+        ),
+        (
+            "1234567",
+            "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, "
+            "domega_dt), got '1234567'",
+        ),
+        (
+            dict.fromkeys("abcdefg", 0.0),
+            "state must be a sequence of 7 numbers (X, Y, theta, v, "
+            "dv_dt, omega, domega_dt), got {'a': 0.0, 'b': 0.0, 'c': "
+            "0.0, 'd': 0.0, 'e': 0.0, 'f': 0.0, 'g': 0.0}",
+        ),
+        (
+            True,
+            "state must be a sequence of 7 numbers (X, Y, theta, v, dv_dt, omega, domega_dt), "
+            "got True",
+        ),
+        ((0.0, 0.0, 1j, 0.0, 0.0, 0.0, 0.0), "state entry theta must be a number, got 1j"),
+        ((0.0, True, 0.0, 0.0, 0.0, 0.0, 0.0), "state entry Y must be a number, got True"),
+    ],
+)
 def test_bad_state_is_named(state, message):
     with pytest.raises(ParameterError) as exc:
         SMCController(make_trajectory("sine")).step(0.0, state)
     assert str(exc.value) == message
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
-    ({"rate_hz": 2e5}, "rate_hz must be in [10, 100000], got 200000"),
-    ({"law": "improved"}, "law must be a ReachingLaw, got 'improved'"),
-    ({"mode": "digital"}, "unknown SMC mode 'digital'; choose from discrete, continuous"),
-    ({"gains": 5}, "gains must be a Gains, got 5"),
-    ({"vehicle": []}, "vehicle must be a VehicleParams, got []"),
-    ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
+        ({"rate_hz": 2e5}, "rate_hz must be in [10, 100000], got 200000"),
+        ({"law": "improved"}, "law must be a ReachingLaw, got 'improved'"),
+        ({"mode": "digital"}, "unknown SMC mode 'digital'; choose from discrete, continuous"),
+        ({"gains": 5}, "gains must be a Gains, got 5"),
+        ({"vehicle": []}, "vehicle must be a VehicleParams, got []"),
+        ({"feedforward": "no"}, "feedforward must be True or False, got 'no'"),
+    ],
+)
 def test_bad_controller_arguments(kwargs, message):
     with pytest.raises(ParameterError) as exc:
         SMCController(make_trajectory("sine"), **kwargs)
@@ -173,8 +219,8 @@ def test_gains_validated():
     assert str(exc.value) == "gains: c1 must be > 0, got -1"
 
 
-
 # --- discrete-time design -------------------------------------------------------------
+
 
 def _discrete_law_sequence(law, s0, T, n):
     out = [s0]
@@ -186,12 +232,14 @@ def _discrete_law_sequence(law, s0, T, n):
 
 
 @pytest.mark.parametrize("rate", [100.0, 1000.0])
-@pytest.mark.parametrize("law", [ImprovedLaw(), QuickPowerLaw(), DoublePowerLaw()],
-                         ids=lambda x: x.name)
+@pytest.mark.parametrize(
+    "law", [ImprovedLaw(), QuickPowerLaw(), DoublePowerLaw()], ids=lambda x: x.name
+)
 def test_discrete_speed_channel_follows_the_discrete_law(rate, law):
     """Speed channel alone (heading on target): s3_{k+1} = s3_k + T R(s3_k) to 1e-9."""
-    r = simulate(Setpoint(v_d=1.0, theta_d=0.0), law=law, rate_hz=rate, duration=8.0,
-                 controller="discrete")
+    r = simulate(
+        Setpoint(v_d=1.0, theta_d=0.0), law=law, rate_hz=rate, duration=8.0, controller="discrete"
+    )
     assert r.metrics["peak_voltage"] < 24.0 and not np.any(r.s4)
     expected = _discrete_law_sequence(law, r.s3[0], 1.0 / rate, len(r.t) - 1)
     assert np.max(np.abs(r.s3 - expected)) <= 1e-9
@@ -200,8 +248,9 @@ def test_discrete_speed_channel_follows_the_discrete_law(rate, law):
 
 def test_discrete_attitude_channel_follows_the_discrete_law():
     law = ImprovedLaw()
-    r = simulate(Setpoint(v_d=0.0, theta_d=1.0), law=law, rate_hz=200.0, duration=8.0,
-                 controller="discrete")
+    r = simulate(
+        Setpoint(v_d=0.0, theta_d=1.0), law=law, rate_hz=200.0, duration=8.0, controller="discrete"
+    )
     assert r.metrics["peak_voltage"] < 24.0 and not np.any(r.s3)
     expected = _discrete_law_sequence(law, r.s4[0], 1.0 / 200.0, len(r.t) - 1)
     assert np.max(np.abs(r.s4 - expected)) <= 1e-9
@@ -211,8 +260,13 @@ def test_discrete_law_lands_on_the_surface_without_chattering():
     """The constant law would chatter by +-T k around 0; the clamp lands it exactly."""
     from agvsmc.laws import ConstantLaw
 
-    r = simulate(Setpoint(v_d=1.0, theta_d=0.0), law=ConstantLaw(k=2.0), rate_hz=100.0,
-                 duration=3.0, controller="discrete")
+    r = simulate(
+        Setpoint(v_d=1.0, theta_d=0.0),
+        law=ConstantLaw(k=2.0),
+        rate_hz=100.0,
+        duration=3.0,
+        controller="discrete",
+    )
     # |s3(0)| = 3 falls by T k = 0.02 per sample and lands after 150 samples; from then on
     # |s3| is rounding (the state is measured, not the target), not a +-0.02 chatter
     assert r.s3[149] == pytest.approx(-0.02, abs=1e-12)
@@ -273,13 +327,13 @@ def test_the_discrete_design_follows_the_discrete_law_on_a_moving_reference():
 def test_numbers_beyond_the_float_range_are_refused_by_name():
     ctrl = SMCController(make_trajectory("sine"))
     with pytest.raises(ParameterError) as exc:
-        ctrl.step(10 ** 400, (0.0,) * 7)
-    assert str(exc.value) == ("t must be finite, got " + "1" + "0" * 79
-                              + "... (401 characters)")
+        ctrl.step(10**400, (0.0,) * 7)
+    assert str(exc.value) == ("t must be finite, got " + "1" + "0" * 79 + "... (401 characters)")
     with pytest.raises(ParameterError) as exc:
-        ctrl.step(0.0, (0.0, 10 ** 400, 0.0, 0.0, 0.0, 0.0, 0.0))
-    assert str(exc.value) == ("state entry Y must be finite, got " + "1" + "0" * 79
-                              + "... (401 characters)")
+        ctrl.step(0.0, (0.0, 10**400, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert str(exc.value) == (
+        "state entry Y must be finite, got " + "1" + "0" * 79 + "... (401 characters)"
+    )
 
 
 class _ShortPath:
@@ -295,15 +349,18 @@ class _InfinitePath:
 def test_the_controller_object_checks_what_the_path_returns():
     with pytest.raises(ParameterError) as exc:
         SMCController(_ShortPath()).step(0.0, (0.0,) * 7)
-    assert str(exc.value) == ("reference _ShortPath: derivatives(0) must return two sequences "
-                              "of 5 numbers (the position and its derivatives up to order 4)")
+    assert str(exc.value) == (
+        "reference _ShortPath: derivatives(0) must return two sequences "
+        "of 5 numbers (the position and its derivatives up to order 4)"
+    )
     ctrl = SMCController(_InfinitePath())
     ctrl.step(0.0, (0.0,) * 7)
     memory = ctrl.memory
     with pytest.raises(ParameterError) as exc:
         ctrl.step(0.75, (0.0,) * 7)
-    assert str(exc.value) == ("trajectory _InfinitePath: not finite at t = 0.75 s "
-                              "(derivatives up to order 4 must be)")
+    assert str(exc.value) == (
+        "trajectory _InfinitePath: not finite at t = 0.75 s (derivatives up to order 4 must be)"
+    )
     assert ctrl.memory == memory  # a refused step changes nothing
 
 

@@ -19,11 +19,11 @@ from agvsmc.sim import COLUMNS, METRIC_NAMES, RunConfig
 
 
 class SpeedDesign(NamedTuple):
-    k: float            # proportional gain on the speed error, V/(m/s)
-    ki: float           # integral gain, V/(m/s)/sample
-    v_d: float          # desired speed, m/s
-    u_limit: float      # clip, V
-    nan_after: float    # output NaN from this time on, s (to test divergence)
+    k: float  # proportional gain on the speed error, V/(m/s)
+    ki: float  # integral gain, V/(m/s)/sample
+    v_d: float  # desired speed, m/s
+    u_limit: float  # clip, V
+    nan_after: float  # output NaN from this time on, s (to test divergence)
 
 
 class SpeedMemory(NamedTuple):
@@ -43,8 +43,9 @@ def speed_step(d, memory, t, x, xd, yd, hd):
     if t >= d.nan_after:
         u = math.nan
     nan = math.nan
-    out = ControlOutput(u, u, xd[0], yd[0], 0.0, d.v_d, x.X - xd[0], x.Y - yd[0], nan, e_v,
-                        nan, nan)
+    out = ControlOutput(
+        u, u, xd[0], yd[0], 0.0, d.v_d, x.X - xd[0], x.Y - yd[0], nan, e_v, nan, nan
+    )
     return out, SpeedMemory(integral)
 
 
@@ -53,8 +54,18 @@ class SpeedController(Controller):
 
     kernel_step = staticmethod(speed_step)
 
-    def __init__(self, reference, *, vehicle=None, rate_hz=1000.0, v_d=1.0, k=40.0, ki=0.05,
-                 u_limit=None, nan_after=math.inf):
+    def __init__(
+        self,
+        reference,
+        *,
+        vehicle=None,
+        rate_hz=1000.0,
+        v_d=1.0,
+        k=40.0,
+        ki=0.05,
+        u_limit=None,
+        nan_after=math.inf,
+    ):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         limit = self.vehicle.u_max if u_limit is None else u_limit
         self._design = SpeedDesign(k, ki, v_d, limit, nan_after)
@@ -70,8 +81,11 @@ class SpeedController(Controller):
 
 @pytest.fixture
 def registered():
-    names = {"test-speed": {}, "test-nan": {"nan_after": 0.5},
-             "test-wild": {"k": 1e300, "u_limit": 1e308}}
+    names = {
+        "test-speed": {},
+        "test-nan": {"nan_after": 0.5},
+        "test-wild": {"k": 1e300, "u_limit": 1e308},
+    }
     for name, options in names.items():
         register_controller(name, SpeedController, description="test", **options)
     try:
@@ -110,24 +124,30 @@ def test_the_object_loop_reproduces_simulate_bit_for_bit(registered):
 def test_the_batch_engine_runs_it_too(registered, compiled):
     ref = make_trajectory(LINE)
     r = simulate(ref, controller="test-speed", duration=1.0, x0=(0.2, -0.1, 0.0))
-    b = run_batch(ref, [[0.2, -0.1, 0.0]], controller="test-speed", duration=1.0,
-                  compiled=compiled)
+    b = run_batch(ref, [[0.2, -0.1, 0.0]], controller="test-speed", duration=1.0, compiled=compiled)
     for j, name in enumerate(COLUMNS):
-        np.testing.assert_allclose(b.data[0, :, j], getattr(r, name), rtol=0, atol=1e-12,
-                                   equal_nan=True, err_msg=name)
+        np.testing.assert_allclose(
+            b.data[0, :, j], getattr(r, name), rtol=0, atol=1e-12, equal_nan=True, err_msg=name
+        )
     for name in METRIC_NAMES:
         expected = r.metrics[name]
         value = b.metrics[name][0]
-        assert np.isnan(value) if expected is None else value == pytest.approx(
-            expected, rel=1e-12, abs=1e-15), name
+        assert (
+            np.isnan(value)
+            if expected is None
+            else value == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        ), name
 
 
 def test_non_finite_voltages_are_a_divergence_naming_time_and_state(registered):
     with pytest.raises(DivergenceError) as exc:
         simulate(make_trajectory(LINE), controller="test-nan", duration=1.0)
-    assert re.fullmatch(r"simulation diverged at t = 0\.5 s: controller: non-finite voltages "
-                        r"at t = 0\.5 s for state X=[0-9.e+-]+, Y=0, theta=0, v=[0-9.e+-]+, "
-                        r"dv_dt=[0-9.e+-]+, omega=0, domega_dt=0", str(exc.value)), str(exc.value)
+    assert re.fullmatch(
+        r"simulation diverged at t = 0\.5 s: controller: non-finite voltages "
+        r"at t = 0\.5 s for state X=[0-9.e+-]+, Y=0, theta=0, v=[0-9.e+-]+, "
+        r"dv_dt=[0-9.e+-]+, omega=0, domega_dt=0",
+        str(exc.value),
+    ), str(exc.value)
     b = run_batch(make_trajectory(LINE), [[0.0, 0.0, 0.0]], controller="test-nan", duration=1.0)
     assert b.failed.tolist() == [True] and np.all(np.isnan(b.metric_table))
     assert b.status.tolist() == [1]
@@ -136,9 +156,12 @@ def test_non_finite_voltages_are_a_divergence_naming_time_and_state(registered):
 def test_a_non_finite_state_is_a_divergence_too(registered):
     with pytest.raises(DivergenceError) as exc:
         simulate(make_trajectory(LINE), controller="test-wild", duration=1.0)
-    assert re.fullmatch(r"simulation diverged at t = [0-9.e+-]+ s: the state became non-finite "
-                        r"\(last finite state at t = [0-9.e+-]+ s: X=.*; voltages "
-                        r"u_left=[-0-9.e+]+ V, u_right=[-0-9.e+]+ V\)", str(exc.value)), str(exc.value)
+    assert re.fullmatch(
+        r"simulation diverged at t = [0-9.e+-]+ s: the state became non-finite "
+        r"\(last finite state at t = [0-9.e+-]+ s: X=.*; voltages "
+        r"u_left=[-0-9.e+]+ V, u_right=[-0-9.e+]+ V\)",
+        str(exc.value),
+    ), str(exc.value)
     b = run_batch(make_trajectory(LINE), [[0.0, 0.0, 0.0]], controller="test-wild", duration=1.0)
     assert b.status.tolist() == [2] and np.all(np.isfinite(b.final))
 
@@ -172,8 +195,10 @@ def test_a_users_own_reference_object_works_everywhere():
 
         def derivatives(self, t):
             s, c = math.sin(0.5 * t), math.cos(0.5 * t)
-            return ((2 * s, c, -0.5 * s, -0.25 * c, 0.125 * s),
-                    (2 - 2 * c, s, 0.5 * c, -0.25 * s, -0.125 * c))
+            return (
+                (2 * s, c, -0.5 * s, -0.25 * c, 0.125 * s),
+                (2 - 2 * c, s, 0.5 * c, -0.25 * s, -0.125 * c),
+            )
 
     mine = simulate(Arc(), duration=2.0)
     builtin = simulate(make_trajectory("circle"), duration=2.0)

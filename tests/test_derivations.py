@@ -19,26 +19,45 @@ import pytest
 import sympy as sp
 
 from agvsmc import DiscretePlant, VehicleParams, make_trajectory, simulate
-from agvsmc.control.outer_loop import (blend_rates, blend_weight, heading_jerk,
-                                       heading_phasor, heading_rates, phasor_rates,
-                                       position_jerk, position_rates, projected_speed,
-                                       speed_profile, virtual_input)
+from agvsmc.control.outer_loop import (
+    blend_rates,
+    blend_weight,
+    heading_jerk,
+    heading_phasor,
+    heading_rates,
+    phasor_rates,
+    position_jerk,
+    position_rates,
+    projected_speed,
+    speed_profile,
+    virtual_input,
+)
 from agvsmc.control.reference import reference_motion
 from agvsmc.paths import NO_HEADING
-from agvsmc.plant import (PHYSICAL, State, attitude_inertia, linear_model, model_coefficients,
-                          speed_inertia)
+from agvsmc.plant import (
+    PHYSICAL,
+    State,
+    attitude_inertia,
+    linear_model,
+    model_coefficients,
+    speed_inertia,
+)
 
 t = sp.Symbol("t", real=True)
 
 # A symbolic motion: speed v(t) and heading theta(t), smooth and non-trivial (every
 # derivative up to the order used is non-zero and of order one on [0, 3]); the position
 # follows dX/dt = v cos(theta), dY/dt = v sin(theta) (Eq 3-4).
-V_OF_T = 1 + sp.Rational(2, 5) * t - sp.Rational(1, 10) * t ** 2 + sp.Rational(1, 20) * sp.sin(3 * t)
-THETA_OF_T = (sp.Rational(3, 10) + sp.Rational(4, 5) * t - sp.Rational(1, 4) * t ** 2
-              + sp.Rational(1, 10) * sp.cos(2 * t))
+V_OF_T = 1 + sp.Rational(2, 5) * t - sp.Rational(1, 10) * t**2 + sp.Rational(1, 20) * sp.sin(3 * t)
+THETA_OF_T = (
+    sp.Rational(3, 10)
+    + sp.Rational(4, 5) * t
+    - sp.Rational(1, 4) * t**2
+    + sp.Rational(1, 10) * sp.cos(2 * t)
+)
 # A reference path (X_d, Y_d) and outer-loop gains for the heading chain.
 XD_OF_T = sp.Rational(1, 2) * t + sp.Rational(1, 5) * sp.sin(sp.Rational(3, 2) * t)
-YD_OF_T = sp.sin(t) + sp.Rational(1, 10) * t ** 2
+YD_OF_T = sp.sin(t) + sp.Rational(1, 10) * t**2
 KX, KY = 1.3, 0.7
 TIMES = (0.4, 1.3, 2.1)
 
@@ -55,9 +74,14 @@ def _cnum(expr, t0: float) -> complex:
 
 def _motion_state(t0: float):
     """``(theta, v, dv, ddv, omega, domega)`` of the symbolic motion at ``t0``."""
-    return (_num(THETA_OF_T, t0), _num(V_OF_T, t0), _num(sp.diff(V_OF_T, t), t0),
-            _num(sp.diff(V_OF_T, t, 2), t0), _num(sp.diff(THETA_OF_T, t), t0),
-            _num(sp.diff(THETA_OF_T, t, 2), t0))
+    return (
+        _num(THETA_OF_T, t0),
+        _num(V_OF_T, t0),
+        _num(sp.diff(V_OF_T, t), t0),
+        _num(sp.diff(V_OF_T, t, 2), t0),
+        _num(sp.diff(THETA_OF_T, t), t0),
+        _num(sp.diff(THETA_OF_T, t, 2), t0),
+    )
 
 
 def _mpdiff(expr, t0: float, k: int) -> float:
@@ -70,11 +94,11 @@ def _mpdiff(expr, t0: float, k: int) -> float:
 def _close(actual: complex, expected: complex, rel: float) -> bool:
     """Both components within ``rel * |expected|``."""
     scale = rel * abs(expected)
-    return (abs(actual.real - expected.real) <= scale
-            and abs(actual.imag - expected.imag) <= scale)
+    return abs(actual.real - expected.real) <= scale and abs(actual.imag - expected.imag) <= scale
 
 
 # --- 1. the derivative chain ----------------------------------------------------------
+
 
 @pytest.mark.parametrize("t0", TIMES)
 def test_position_rates_and_jerk_against_sympy(t0):
@@ -116,13 +140,17 @@ def _heading_chain_symbolic():
         return expr.subs({X: X0, Y: Y0})
 
     theta_d = sp.atan2(u2, u1)
-    mag = sp.sqrt(u1 ** 2 + u2 ** 2)
+    mag = sp.sqrt(u1**2 + u2**2)
     z = u1 + sp.I * u2
-    return X0, Y0, {
-        "theta_d": [along(sp.diff(theta_d, t, k)) for k in range(4)],
-        "mag": [along(sp.diff(mag, t, k)) for k in range(3)],
-        "z": [along(sp.diff(z, t, k)) for k in range(4)],
-    }
+    return (
+        X0,
+        Y0,
+        {
+            "theta_d": [along(sp.diff(theta_d, t, k)) for k in range(4)],
+            "mag": [along(sp.diff(mag, t, k)) for k in range(3)],
+            "z": [along(sp.diff(z, t, k)) for k in range(4)],
+        },
+    )
 
 
 @pytest.fixture(scope="module")
@@ -152,14 +180,16 @@ def test_heading_jerk_along_the_motion_against_sympy(heading_chain, t0, pos):
     rot = heading_phasor(theta)
     dP, ddP = position_rates(rot, v, dv, w)
     dddP = position_jerk(rot, v, dv, ddv, w, dw)
-    z_lib = [complex(virtual_input(KX, pos[0], xd[0], xd[1]),
-                     virtual_input(KY, pos[1], yd[0], yd[1])),
-             complex(virtual_input(KX, dP.real, xd[1], xd[2]),
-                     virtual_input(KY, dP.imag, yd[1], yd[2])),
-             complex(virtual_input(KX, ddP.real, xd[2], xd[3]),
-                     virtual_input(KY, ddP.imag, yd[2], yd[3])),
-             complex(virtual_input(KX, dddP.real, xd[3], xd[4]),
-                     virtual_input(KY, dddP.imag, yd[3], yd[4]))]
+    z_lib = [
+        complex(virtual_input(KX, pos[0], xd[0], xd[1]), virtual_input(KY, pos[1], yd[0], yd[1])),
+        complex(virtual_input(KX, dP.real, xd[1], xd[2]), virtual_input(KY, dP.imag, yd[1], yd[2])),
+        complex(
+            virtual_input(KX, ddP.real, xd[2], xd[3]), virtual_input(KY, ddP.imag, yd[2], yd[3])
+        ),
+        complex(
+            virtual_input(KX, dddP.real, xd[3], xd[4]), virtual_input(KY, dddP.imag, yd[3], yd[4])
+        ),
+    ]
     for k in range(4):
         assert _close(z_lib[k], z_sym[k], 1e-13), (k, z_lib[k], z_sym[k])
 
@@ -177,13 +207,19 @@ def test_heading_jerk_along_the_motion_against_sympy(heading_chain, t0, pos):
 # --- 1b. near and at rest: the blend of the parking law (docs/controller.md) -------------
 
 # a path speed below the blend speed, a path heading, and a complex virtual input, smooth
-S_OF_T = sp.Rational(1, 10) + sp.Rational(1, 20) * sp.sin(t) + sp.Rational(1, 100) * t ** 2
+S_OF_T = sp.Rational(1, 10) + sp.Rational(1, 20) * sp.sin(t) + sp.Rational(1, 100) * t**2
 V_BLEND = 0.2
-THP_OF_T = sp.Rational(1, 3) + sp.Rational(1, 2) * t - sp.Rational(1, 7) * t ** 2
-Z_OF_T = (sp.Rational(3, 10) + sp.cos(t) / 5) + sp.I * (sp.Rational(-1, 10) + t / 4
-                                                      - sp.sin(2 * t) / 10)
-SMOOTHSTEP = (126 * sp.Symbol("u") ** 5 - 420 * sp.Symbol("u") ** 6 + 540 * sp.Symbol("u") ** 7
-              - 315 * sp.Symbol("u") ** 8 + 70 * sp.Symbol("u") ** 9)
+THP_OF_T = sp.Rational(1, 3) + sp.Rational(1, 2) * t - sp.Rational(1, 7) * t**2
+Z_OF_T = (sp.Rational(3, 10) + sp.cos(t) / 5) + sp.I * (
+    sp.Rational(-1, 10) + t / 4 - sp.sin(2 * t) / 10
+)
+SMOOTHSTEP = (
+    126 * sp.Symbol("u") ** 5
+    - 420 * sp.Symbol("u") ** 6
+    + 540 * sp.Symbol("u") ** 7
+    - 315 * sp.Symbol("u") ** 8
+    + 70 * sp.Symbol("u") ** 9
+)
 
 
 def _lambda_of_t():
@@ -235,10 +271,12 @@ def test_the_heading_phasor_blend_and_projection_against_sympy(t0):
         assert w.imag == pytest.approx(_mpdiff(theta_d, t0, 1), rel=1e-11)
         assert dw.imag == pytest.approx(_mpdiff(theta_d, t0, 2), rel=1e-11)
         assert heading_jerk(got[0], got[2], got[3], w, dw) == pytest.approx(
-            _mpdiff(theta_d, t0, 3), rel=1e-10)
+            _mpdiff(theta_d, t0, 3), rel=1e-10
+        )
         v_d = zx * sp.cos(theta_d) + zy * sp.sin(theta_d)
-        got_v = projected_speed(1.0, zs[0], zs[1], zs[2], math.atan2(got[0].imag, got[0].real),
-                                w.imag, dw.imag)
+        got_v = projected_speed(
+            1.0, zs[0], zs[1], zs[2], math.atan2(got[0].imag, got[0].real), w.imag, dw.imag
+        )
         for k in range(3):
             assert got_v[k] == pytest.approx(_mpdiff(v_d, t0, k), rel=1e-11), k
 
@@ -258,8 +296,7 @@ def test_the_reference_motion_against_sympy(t0):
     for k, got in enumerate((m.omega, m.domega, m.ddomega), start=1):
         assert got == pytest.approx(_num(sp.diff(heading, t, k), t0), rel=1e-11), k
     # backwards (a heading channel facing away): the signed speed and its rates flip sign
-    back = reference_motion(xd, yd, (m.theta + math.pi, m.omega, m.domega, m.ddomega, -1.0),
-                            0.0)
+    back = reference_motion(xd, yd, (m.theta + math.pi, m.omega, m.domega, m.ddomega, -1.0), 0.0)
     assert (back.v, back.dv, back.ddv, back.dddv) == (-m.v, -m.dv, -m.ddv, -m.dddv)
 
 
@@ -297,8 +334,7 @@ def _lagrange_wheel_torques(wheel_yaw_coupling: bool = True):
     positions = sp.Matrix([X, Y])
 
     def velocity(p):
-        return sp.Matrix([sum(sp.diff(p[i], qj) * dqj for qj, dqj in zip(q, dq))
-                          for i in range(2)])
+        return sp.Matrix([sum(sp.diff(p[i], qj) * dqj for qj, dqj in zip(q, dq)) for i in range(2)])
 
     across = sp.Matrix([-sp.sin(th), sp.cos(th)])  # unit vector to the left of the heading
     if wheel_yaw_coupling:
@@ -307,32 +343,50 @@ def _lagrange_wheel_torques(wheel_yaw_coupling: bool = True):
     else:
         wheel_L = wheel_R = velocity(positions)
     body = velocity(positions)
-    T = (M * body.dot(body) / 2 + J_z * dth ** 2 / 2
-         + m * wheel_L.dot(wheel_L) / 2 + m * wheel_R.dot(wheel_R) / 2
-         + J * dpL ** 2 / 2 + J * dpR ** 2 / 2)
+    T = (
+        M * body.dot(body) / 2
+        + J_z * dth**2 / 2
+        + m * wheel_L.dot(wheel_L) / 2
+        + m * wheel_R.dot(wheel_R) / 2
+        + J * dpL**2 / 2
+        + J * dpR**2 / 2
+    )
 
     def ddt(expr):
-        return sum(sp.diff(expr, qj) * dqj + sp.diff(expr, dqj) * ddqj
-                   for qj, dqj, ddqj in zip(q, dq, ddq))
+        return sum(
+            sp.diff(expr, qj) * dqj + sp.diff(expr, dqj) * ddqj for qj, dqj, ddqj in zip(q, dq, ddq)
+        )
 
     lhs = [sp.expand(ddt(sp.diff(T, dqj)) - sp.diff(T, qj)) for qj, dqj in zip(q, dq)]
-    A = sp.Matrix([[sp.cos(th), sp.sin(th), 0, -r / 2, -r / 2],
-                   [0, 0, 1, r / l, -r / l],
-                   [-sp.sin(th), sp.cos(th), 0, 0, 0]])
+    A = sp.Matrix(
+        [
+            [sp.cos(th), sp.sin(th), 0, -r / 2, -r / 2],
+            [0, 0, 1, r / l, -r / l],
+            [-sp.sin(th), sp.cos(th), 0, 0, 0],
+        ]
+    )
     lam = sp.symbols("lambda1:4")
     T_L, T_R = sp.symbols("T_L T_R")
     Q = [0, 0, 0, T_L, T_R]
     # a motion that obeys the constraints, by its speed and yaw rate and their rates
     v, w, dv, dw = sp.symbols("v omega dv domega", real=True)
-    motion = {dX: v * sp.cos(th), dY: v * sp.sin(th), dth: w,
-              dpL: (v - w * l / 2) / r, dpR: (v + w * l / 2) / r,
-              ddX: dv * sp.cos(th) - v * w * sp.sin(th),
-              ddY: dv * sp.sin(th) + v * w * sp.cos(th), ddth: dw,
-              ddpL: (dv - dw * l / 2) / r, ddpR: (dv + dw * l / 2) / r}
+    motion = {
+        dX: v * sp.cos(th),
+        dY: v * sp.sin(th),
+        dth: w,
+        dpL: (v - w * l / 2) / r,
+        dpR: (v + w * l / 2) / r,
+        ddX: dv * sp.cos(th) - v * w * sp.sin(th),
+        ddY: dv * sp.sin(th) + v * w * sp.cos(th),
+        ddth: dw,
+        ddpL: (dv - dw * l / 2) / r,
+        ddpR: (dv + dw * l / 2) / r,
+    }
     for j in range(3):  # the constraints hold along the motion (and so do their rates)
         assert sp.simplify(sum(A[j, i] * dq[i] for i in range(5)).subs(motion)) == 0
-    eqs = [sp.Eq(lhs[i].subs(motion), Q[i] + sum(lam[a] * A[a, i] for a in range(3)))
-           for i in range(5)]
+    eqs = [
+        sp.Eq(lhs[i].subs(motion), Q[i] + sum(lam[a] * A[a, i] for a in range(3))) for i in range(5)
+    ]
     sol = sp.solve(eqs, [*lam, T_L, T_R], dict=True)
     assert len(sol) == 1
     return sp.simplify(sol[0][T_L]), sp.simplify(sol[0][T_R]), (v, w, dv, dw)
@@ -354,7 +408,8 @@ def test_lagrange_gives_the_documented_inertias(lagrange):
     r, l, J, M, m, J_z = (SYM[k] for k in ("r", "l", "J", "M", "m", "J_z"))
     assert sp.simplify(T_L + T_R - S_v * dv) == 0 and not (S_v.free_symbols & {v, w, dv, dw})
     assert sp.simplify(T_R - T_L - S_theta * dw) == 0 and not (
-        S_theta.free_symbols & {v, w, dv, dw})
+        S_theta.free_symbols & {v, w, dv, dw}
+    )
     assert sp.simplify(S_v - (2 * J / r + 2 * m * r + r * M)) == 0
     assert sp.simplify(S_theta - (J * l / r + r * m * l + 2 * r * J_z / l)) == 0
 
@@ -412,26 +467,36 @@ def test_library_model_equals_the_lagrangian_one(lagrange, p):
     assert S_v_num > 0 and S_th_num > 0
 
     ddv, ddw, (v, dv, w, dw, u1, u2) = _motor_model(S_v, S_theta)
-    coef = {name: float(sp.diff(expr, x).subs(values))
-            for name, expr, x in (("ddv_v", ddv, v), ("ddv_dv", ddv, dv), ("ddv_u", ddv, u1),
-                                  ("ddw_w", ddw, w), ("ddw_dw", ddw, dw), ("ddw_u", ddw, u2))}
+    coef = {
+        name: float(sp.diff(expr, x).subs(values))
+        for name, expr, x in (
+            ("ddv_v", ddv, v),
+            ("ddv_dv", ddv, dv),
+            ("ddv_u", ddv, u1),
+            ("ddw_w", ddw, w),
+            ("ddw_dw", ddw, dw),
+            ("ddw_u", ddw, u2),
+        )
+    }
     # linear: nothing else enters
     assert sp.simplify(ddv - sum(sp.diff(ddv, x) * x for x in (v, dv, u1))) == 0
     assert sp.simplify(ddw - sum(sp.diff(ddw, x) * x for x in (w, dw, u2))) == 0
     assert sp.diff(ddv, w) == 0 and sp.diff(ddw, v) == 0
     a_v, b, g_v, a_a, g_a = model_coefficients(*p.physical)
-    assert (-a_v, -b, g_v) == pytest.approx((coef["ddv_v"], coef["ddv_dv"], coef["ddv_u"]),
-                                            rel=1e-14)
-    assert (-a_a, -b, g_a) == pytest.approx((coef["ddw_w"], coef["ddw_dw"], coef["ddw_u"]),
-                                            rel=1e-14)
+    assert (-a_v, -b, g_v) == pytest.approx(
+        (coef["ddv_v"], coef["ddv_dv"], coef["ddv_u"]), rel=1e-14
+    )
+    assert (-a_a, -b, g_a) == pytest.approx(
+        (coef["ddw_w"], coef["ddw_dw"], coef["ddw_u"]), rel=1e-14
+    )
     A, B = linear_model(p)  # d/dt [v, dv, theta, omega, domega] = A x + B [u_L, u_R]
     expected_A = np.zeros((5, 5))
     expected_A[0, 1] = expected_A[2, 3] = expected_A[3, 4] = 1.0
     expected_A[1, 0], expected_A[1, 1] = coef["ddv_v"], coef["ddv_dv"]
     expected_A[4, 3], expected_A[4, 4] = coef["ddw_w"], coef["ddw_dw"]
     expected_B = np.zeros((5, 2))
-    expected_B[1] = coef["ddv_u"]                       # u'_1 = u_L + u_R
-    expected_B[4] = (-coef["ddw_u"], coef["ddw_u"])     # u'_2 = u_R - u_L
+    expected_B[1] = coef["ddv_u"]  # u'_1 = u_L + u_R
+    expected_B[4] = (-coef["ddw_u"], coef["ddw_u"])  # u'_2 = u_R - u_L
     np.testing.assert_allclose(A, expected_A, rtol=1e-14, atol=0)
     np.testing.assert_allclose(B, expected_B, rtol=1e-14, atol=0)
 
@@ -488,8 +553,10 @@ def test_a_heavier_plant_accelerates_less_under_the_same_voltages():
 def sine_runs():
     # the plain design (no disturbance estimation): the mismatch acts unopposed
     ref = make_trajectory("sine")
-    return (simulate(ref, duration=3.0, controller="discrete-nominal"),
-            simulate(ref, duration=3.0, plant=HEAVY, controller="discrete-nominal"))
+    return (
+        simulate(ref, duration=3.0, controller="discrete-nominal"),
+        simulate(ref, duration=3.0, plant=HEAVY, controller="discrete-nominal"),
+    )
 
 
 def test_the_heavier_vehicle_lags_in_the_closed_loop(sine_runs):
@@ -513,12 +580,12 @@ def test_the_heavier_vehicle_lags_in_the_closed_loop(sine_runs):
 
     i = int(round(0.5 * 1000))
     assert nom.t[i] == pytest.approx(0.5)
-    assert heavy.x[i] < 0.1 * nom.x[i]           # measured ratio 0.048
-    assert heavy.v[i] < 0.1 * nom.v[i]           # measured ratio 0.044
+    assert heavy.x[i] < 0.1 * nom.x[i]  # measured ratio 0.048
+    assert heavy.v[i] < 0.1 * nom.v[i]  # measured ratio 0.044
     # the heavy vehicle is never ahead of the nominal one along the path (X_d = t)
-    assert np.all(heavy.x[1:i + 1] < nom.x[1:i + 1])
+    assert np.all(heavy.x[1 : i + 1] < nom.x[1 : i + 1])
     late = [r.metrics["position_error_late_max"] for r in (nom, heavy)]
     rms = [r.metrics["position_error_rms"] for r in (nom, heavy)]
-    assert 0.3 < late[0] < 0.6                   # measured 0.4659 m
-    assert late[1] > 4.0 * late[0]               # measured ratio 5.61
-    assert rms[1] > 3.0 * rms[0]                 # measured ratio 4.18
+    assert 0.3 < late[0] < 0.6  # measured 0.4659 m
+    assert late[1] > 4.0 * late[0]  # measured ratio 5.61
+    assert rms[1] > 3.0 * rms[0]  # measured ratio 4.18

@@ -59,17 +59,25 @@ MARKDOWN = ["README.md"] + sorted(f"docs/{p.name}" for p in (ROOT / "docs").glob
 #: old occurs in the file). Each shortens a study that takes more than a few seconds.
 SHORTENED: dict[str, list[tuple[str, str, int]]] = {
     # a Monte Carlo of 10,000 vehicles (20 s at 1 kHz, 20 s to run): 100 vehicles
-    "README.md": [("runs=10_000", "runs=100", 1),
-                  # a tuning of 60 trials on 200 + 1,000 vehicles: 2 trials
-                  ("tune examples/heavy-vehicle.toml --out heavy",
-                   "tune examples/heavy-vehicle.toml --trials 2 --out heavy", 1)],
+    "README.md": [
+        ("runs=10_000", "runs=100", 1),
+        # a tuning of 60 trials on 200 + 1,000 vehicles: 2 trials
+        (
+            "tune examples/heavy-vehicle.toml --out heavy",
+            "tune examples/heavy-vehicle.toml --trials 2 --out heavy",
+            1,
+        ),
+    ],
     # a comparison on 1,000 vehicles: 50
     "docs/baselines.md": [("runs=1000", "runs=50", 1)],
     "docs/sweeps.md": [
         # gains.toml: 16 cells of 500 vehicles: 20 vehicles each
         ("runs = 500 ", "runs = 20 ", 1),
-        ("tune examples/heavy-vehicle.toml --out results/heavy-vehicle",
-         "tune examples/heavy-vehicle.toml --trials 2 --out results/heavy-vehicle", 1),
+        (
+            "tune examples/heavy-vehicle.toml --out results/heavy-vehicle",
+            "tune examples/heavy-vehicle.toml --trials 2 --out results/heavy-vehicle",
+            1,
+        ),
         ("trials=20)", "trials=2)", 1),
     ],
 }
@@ -86,28 +94,34 @@ RUN_FOR = "1"
 #: command, or a text that one ```python block of the file holds.
 SLOW: dict[tuple[str, str], str] = {
     ("README.md", "agvsmc sweep gains.toml --out sweep"): "a sweep",
-    ("README.md", "agvsmc tune examples/heavy-vehicle.toml --trials 2 --out heavy"):
-        "a tuning",
+    ("README.md", "agvsmc tune examples/heavy-vehicle.toml --trials 2 --out heavy"): "a tuning",
     ("docs/sweeps.md", "agvsmc sweep gains.toml --out results/gains"): "a sweep",
-    ("docs/sweeps.md", "agvsmc tune examples/heavy-vehicle.toml --trials 2 --out "
-                       "results/heavy-vehicle"): "a tuning",
-    ("docs/sweeps.md", 'pd.read_parquet("results/gains/runs")'):
-        "reads the sweep's output",
+    (
+        "docs/sweeps.md",
+        "agvsmc tune examples/heavy-vehicle.toml --trials 2 --out results/heavy-vehicle",
+    ): "a tuning",
+    ("docs/sweeps.md", 'pd.read_parquet("results/gains/runs")'): "reads the sweep's output",
     ("docs/sweeps.md", "with Cluster(workers=2) as cluster:"): "a sweep and a tuning",
 }
 
 #: Console commands that are not run, by file and command (as written, comment dropped).
 NOT_RUN: dict[tuple[str, str], str] = {
-    ("README.md", "agvsmc reproduce --out results"):
-        "every experiment, minutes; `make reproduce` runs it, and the slow tests share a "
-        "full run (`reproduce --only fig4` below is run)",
-    ("README.md", "agvsmc sweep gains.toml --scheduler tcp://host-a:8786 --out sweep"):
-        "needs a Dask scheduler on host-a (the same sweep on a LocalCluster is run in the "
-        "slow tests)",
-    ("docs/sweeps.md", "agvsmc tune examples/heavy-vehicle.toml --trials 200 --scheduler "
-                       "tcp://10.0.0.5:8786 --out results/heavy-200"):
-        "needs a Dask scheduler at 10.0.0.5 (the same tuning on a LocalCluster is run in "
-        "the slow tests)",
+    (
+        "README.md",
+        "agvsmc reproduce --out results",
+    ): "every experiment, minutes; `make reproduce` runs it, and the slow tests share a "
+    "full run (`reproduce --only fig4` below is run)",
+    (
+        "README.md",
+        "agvsmc sweep gains.toml --scheduler tcp://host-a:8786 --out sweep",
+    ): "needs a Dask scheduler on host-a (the same sweep on a LocalCluster is run in the "
+    "slow tests)",
+    (
+        "docs/sweeps.md",
+        "agvsmc tune examples/heavy-vehicle.toml --trials 200 --scheduler "
+        "tcp://10.0.0.5:8786 --out results/heavy-200",
+    ): "needs a Dask scheduler at 10.0.0.5 (the same tuning on a LocalCluster is run in "
+    "the slow tests)",
 }
 
 #: Blocks the markdown marks to be skipped, by file and the fence's line: the reason.
@@ -116,9 +130,12 @@ MARKED: dict[tuple[str, int], str] = {}
 #: Files the examples of a markdown file name, from the repository or a named block of
 #: another markdown file ("FILE#NAME").
 FILES: dict[str, dict[str, str]] = {
-    "README.md": {"run.toml": "docs/config.md#run.toml", "route.csv": "tests/data/route.csv",
-                  "gains.toml": "docs/sweeps.md#gains.toml",
-                  "examples/heavy-vehicle.toml": "examples/heavy-vehicle.toml"},
+    "README.md": {
+        "run.toml": "docs/config.md#run.toml",
+        "route.csv": "tests/data/route.csv",
+        "gains.toml": "docs/sweeps.md#gains.toml",
+        "examples/heavy-vehicle.toml": "examples/heavy-vehicle.toml",
+    },
     "docs/sweeps.md": {"examples/heavy-vehicle.toml": "examples/heavy-vehicle.toml"},
 }
 
@@ -150,10 +167,14 @@ class Example:
     """A ```python block, or one ``$ agvsmc ...`` command of a console block with the
     output shown below it (up to a blank line or the next prompt)."""
 
-    def __init__(self, block: Block, line: int, *, argv: list[str] | None = None,
-                 shown: str = ""):
-        self.path, self.block, self.line, self.argv, self.shown = block.path, block, line, \
-            argv, shown
+    def __init__(self, block: Block, line: int, *, argv: list[str] | None = None, shown: str = ""):
+        self.path, self.block, self.line, self.argv, self.shown = (
+            block.path,
+            block,
+            line,
+            argv,
+            shown,
+        )
         self.command = None if argv is None else shlex.join(argv)
 
     @property
@@ -189,8 +210,7 @@ def markdown_text(path: str) -> str:
     for old, new, count in SHORTENED.get(path, []):
         found = text.count(old)
         if found != count:
-            raise AssertionError(f"{path}: SHORTENED expects {old!r} {count} times, "
-                                 f"found {found}")
+            raise AssertionError(f"{path}: SHORTENED expects {old!r} {count} times, found {found}")
         text = text.replace(old, new)
     return text
 
@@ -208,12 +228,13 @@ def blocks(path: str) -> list[Block]:
         body = []
         i += 1
         while i < len(lines) and lines[i].strip() != "```":
-            body.append(lines[i][len(indent):] if lines[i].startswith(indent) else lines[i])
+            body.append(lines[i][len(indent) :] if lines[i].startswith(indent) else lines[i])
             i += 1
         before = next((ln for ln in reversed(lines[:start]) if ln.strip()), "")
         mark = _MARK.search(before)
-        out.append(Block(path, start + 1, lang, "\n".join(body) + "\n",
-                         mark.group(1) if mark else None))
+        out.append(
+            Block(path, start + 1, lang, "\n".join(body) + "\n", mark.group(1) if mark else None)
+        )
         i += 1
     return out
 
@@ -242,8 +263,14 @@ def examples(path: str) -> list[Example]:
             while i < len(lines) and lines[i].strip() and not _PROMPT.match(lines[i]):
                 shown.append(lines[i])
                 i += 1
-            out.append(Example(b, line, argv=shlex.split(command, comments=True),
-                               shown="".join(s + "\n" for s in shown)))
+            out.append(
+                Example(
+                    b,
+                    line,
+                    argv=shlex.split(command, comments=True),
+                    shown="".join(s + "\n" for s in shown),
+                )
+            )
     return out
 
 
@@ -260,6 +287,7 @@ def named_file(source: str) -> str:
 
 
 # --- the placeholders of a real-time loop -----------------------------------------------
+
 
 def placeholders(namespace: dict, samples: int = 300) -> None:
     """Define the docs' placeholders in ``namespace``: a simulated vehicle (the nominal
@@ -284,8 +312,18 @@ def placeholders(namespace: dict, samples: int = 300) -> None:
             assert sim["written"] == samples, "a loop did not write its voltages"
             sim.update(k=0, state=(0.0,) * 7, phi=(0.0, 0.0), written=0)
             return False
-        names = ("phi_left", "phi_right", "gyro", "torque_left", "torque_right",
-                 "fix_arrived", "fix_sample", "fix_x", "fix_y", "fix_theta")
+        names = (
+            "phi_left",
+            "phi_right",
+            "gyro",
+            "torque_left",
+            "torque_right",
+            "fix_arrived",
+            "fix_sample",
+            "fix_x",
+            "fix_y",
+            "fix_theta",
+        )
         namespace.update(zip(names, read_sensors()))
         return True
 
@@ -296,15 +334,22 @@ def placeholders(namespace: dict, samples: int = 300) -> None:
         assert all(isinstance(u, float) and abs(u) <= params.u_max for u in (u_left, u_right))
         state = plant.step(sim["state"], u_left, u_right)
         half = 0.5 * params.l * state[5]
-        sim["phi"] = (sim["phi"][0] + 1e-3 * (state[3] - half) / params.r,  # to first order
-                      sim["phi"][1] + 1e-3 * (state[3] + half) / params.r)
+        sim["phi"] = (
+            sim["phi"][0] + 1e-3 * (state[3] - half) / params.r,  # to first order
+            sim["phi"][1] + 1e-3 * (state[3] + half) / params.r,
+        )
         sim.update(k=sim["k"] + 1, state=state, written=sim["written"] + 1)
 
-    namespace.update(running=running, read_state=read_state, write_voltages=write_voltages,
-                     read_sensors=read_sensors)
+    namespace.update(
+        running=running,
+        read_state=read_state,
+        write_voltages=write_voltages,
+        read_sensors=read_sensors,
+    )
 
 
 # --- running one file's examples (in the process this file starts) -----------------------
+
 
 def run_command(argv: list[str]) -> tuple[int, str, str]:
     """``agvsmc ARGV`` in-process: (exit code, stdout, stderr)."""
@@ -331,8 +376,7 @@ def run_python(example: Example, namespace: dict) -> tuple[bool, str]:
     if re.search(r"^\s*>>> ", text, re.M):
         test = doctest.DocTestParser().get_doctest(text, namespace, example.where, path, line)
         report = io.StringIO()
-        runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS
-                                       | doctest.NORMALIZE_WHITESPACE)
+        runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         result = runner.run(test, out=report.write, clear_globs=False)
         print(report.getvalue(), end="")
         return result.failed == 0, f"doctest of {result.attempted} examples"
@@ -380,8 +424,7 @@ def run_examples(path: str, slow: bool) -> int:
             ok, what = not problems, "agvsmc " + shlex.join(argv)
             if problems:
                 print("\n".join(problems) + ("\nstderr:\n" + err if err else ""))
-        print(f"{ex.where}: {what}: {'ok' if ok else 'FAILED'} "
-              f"({time.perf_counter() - t0:.2f} s)")
+        print(f"{ex.where}: {what}: {'ok' if ok else 'FAILED'} ({time.perf_counter() - t0:.2f} s)")
         failures += not ok
     return failures
 
@@ -403,8 +446,7 @@ def _run_file(path: str, tmp_path: Path, slow: bool = False) -> None:
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [where, env.get("PYTHONPATH")]))
     # warnings are errors, as in the rest of the suite (pyproject.toml)
     argv = [sys.executable, "-W", "error", __file__, path] + (["--slow"] if slow else [])
-    proc = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=900)
+    proc = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     print(proc.stdout)
     assert proc.returncode == 0, f"{path}: examples failed\n{proc.stdout}\n{proc.stderr}"
 
@@ -424,10 +466,11 @@ def test_the_lists_name_what_the_docs_hold():
     """A listed replacement, command, block, skip marker or file that the docs no longer
     hold fails here."""
     found = {path: examples(path) for path in MARKDOWN}  # (checks SHORTENED's counts)
-    marked = {(b.path, b.line): b.skip for path in MARKDOWN for b in blocks(path)
-              if b.skip is not None}
+    marked = {
+        (b.path, b.line): b.skip for path in MARKDOWN for b in blocks(path) if b.skip is not None
+    }
     assert marked == MARKED
-    for (path, key) in list(NOT_RUN) + list(SLOW):
+    for path, key in list(NOT_RUN) + list(SLOW):
         assert sum(ex.matches(key) for ex in found[path]) == 1, (path, key)
     for files in FILES.values():
         for source in files.values():
@@ -439,8 +482,9 @@ def test_a_changed_digit_of_a_shown_output_fails():
     ex = next(ex for ex in examples("README.md") if re.search(r"\d", ex.shown))
     code, out, _ = run_command(ex.run_argv())
     assert code == 0 and shown_differs(ex.shown, out) is None
-    planted = re.sub(r"\d", lambda m: str((int(m.group()) + 1) % 10), ex.shown[::-1],
-                     count=1)[::-1]  # its last digit
+    planted = re.sub(r"\d", lambda m: str((int(m.group()) + 1) % 10), ex.shown[::-1], count=1)[
+        ::-1
+    ]  # its last digit
     assert shown_differs(planted, out) is not None
 
 

@@ -20,8 +20,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
-from agvsmc import (ParameterError, Setpoint, Trajectory, VehicleParams, make_controller,
-                    simulate)
+from agvsmc import ParameterError, Setpoint, Trajectory, VehicleParams, make_controller, simulate
 from agvsmc.envs import ENV_ID, STATUS_NAMES, AGVTrackingEnv, AGVTrackingVectorEnv
 from agvsmc.plant.frames import wrap_angle
 from agvsmc.sim.loop import SERIES
@@ -73,15 +72,16 @@ def against_simulate(episode, reference, controller, duration):
 
 
 def test_package_imports_without_gymnasium():
-    code = ("import sys\n"
-            "sys.modules['gymnasium'] = None\n"
-            "import agvsmc, agvsmc.cli, agvsmc.sim, agvsmc.report\n"
-            "try:\n"
-            "    import agvsmc.envs\n"
-            "except ImportError as exc:\n"
-            "    print(exc)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    code = (
+        "import sys\n"
+        "sys.modules['gymnasium'] = None\n"
+        "import agvsmc, agvsmc.cli, agvsmc.sim, agvsmc.report\n"
+        "try:\n"
+        "    import agvsmc.envs\n"
+        "except ImportError as exc:\n"
+        "    print(exc)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout == "agvsmc.envs needs gymnasium: pip install agvsmc[gym]\n"
 
 
@@ -96,12 +96,20 @@ def test_registered_with_gymnasium(compiled):
     assert obs.shape == (3, 15) and obs in venv.observation_space
 
 
-@pytest.mark.parametrize("kwargs", [
-    {},
-    {"reference": "l-turn", "residual": True, "randomize_vehicle": 0.2, "preview": ()},
-    {"reference": Trajectory.from_expressions("2*t", "0.5*t"), "residual": True,
-     "controller": "kanayama", "rate_hz": 50.0},
-], ids=["voltages", "residual-route-randomized", "custom-path-kanayama"])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"reference": "l-turn", "residual": True, "randomize_vehicle": 0.2, "preview": ()},
+        {
+            "reference": Trajectory.from_expressions("2*t", "0.5*t"),
+            "residual": True,
+            "controller": "kanayama",
+            "rate_hz": 50.0,
+        },
+    ],
+    ids=["voltages", "residual-route-randomized", "custom-path-kanayama"],
+)
 @pytest.mark.filterwarnings("ignore:.*recommend using a symmetric and normalized space")
 def test_passes_the_gymnasium_checker(kwargs):
     # (the action is in volts, +-u_max, as a drive takes it; gymnasium's checker only
@@ -117,9 +125,20 @@ def test_passes_the_gymnasium_checker(kwargs):
 def test_observation_layout():
     env = AGVTrackingEnv("sine", start_spread=(0.0, 0.0), preview=(0.5, 2.0))
     assert env.observation_names == (
-        "e_along", "e_lateral", "e_theta", "v", "omega", "dv_dt", "domega_dt", "v_ref",
-        "omega_ref", "preview0_along", "preview0_lateral", "preview1_along",
-        "preview1_lateral")
+        "e_along",
+        "e_lateral",
+        "e_theta",
+        "v",
+        "omega",
+        "dv_dt",
+        "domega_dt",
+        "v_ref",
+        "omega_ref",
+        "preview0_along",
+        "preview0_lateral",
+        "preview1_along",
+        "preview1_lateral",
+    )
     obs, info = env.reset(seed=0)
     # at rest at the reference's pose: (0, 0) heading pi/4, speed sqrt(2) m/s
     assert np.allclose(info["state"], [0.0, 0.0, math.pi / 4, 0, 0, 0, 0], atol=1e-15)
@@ -134,7 +153,7 @@ def test_observation_layout():
     obs, _ = res.reset(seed=0)
     assert obs.shape == (11,) and np.all(np.abs(obs[-2:]) <= 1.0)
     # one step of full voltage: the reward is the documented formula at the new sample
-    obs, reward, *_ , info = env.step(np.array([24.0, 12.0]))
+    obs, reward, *_, info = env.step(np.array([24.0, 12.0]))
     e2 = obs[0] ** 2 + obs[1] ** 2
     expected = -0.01 * (1.0 * e2 + 0.1 * obs[2] ** 2 + 0.01 * (1.0 + 0.25))
     assert reward == pytest.approx(expected, rel=1e-14)
@@ -194,12 +213,23 @@ def test_same_seed_same_episode():
 # a controller as the policy, or as the base of a residual: agvsmc.simulate
 
 
-@pytest.mark.parametrize("reference,controller", [
-    ("sine", "discrete"), ("l-turn", "discrete"), ("sine", "continuous"),
-    ("lane-change", "kanayama")])
+@pytest.mark.parametrize(
+    "reference,controller",
+    [
+        ("sine", "discrete"),
+        ("l-turn", "discrete"),
+        ("sine", "continuous"),
+        ("lane-change", "kanayama"),
+    ],
+)
 def test_residual_with_zero_action_is_simulate(reference, controller):
-    env = AGVTrackingEnv(reference, residual=True, controller=controller,
-                         episode_duration=8.0, start_spread=(0.3, 0.3))
+    env = AGVTrackingEnv(
+        reference,
+        residual=True,
+        controller=controller,
+        episode_duration=8.0,
+        start_spread=(0.3, 0.3),
+    )
     ep = run_episode(env, lambda obs, info: np.zeros(2), seed=5)
     assert ep["truncated"][-1] and not any(ep["terminated"])
     assert against_simulate(ep, env.reference, controller, 8.0) <= TOL
@@ -221,54 +251,80 @@ def test_the_smc_as_policy_is_simulate():
 # invalid input
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"reference": "nowhere"}, "unknown trajectory 'nowhere'; choose from line, sine, "
-     "function, circle, figure-eight, l-turn, lane-change, warehouse-loop"),
-    ({"reference": 3.0}, "reference must be a path with a derivatives(t) method or a "
-     "Setpoint, got 3.0"),
-    ({"reference": Setpoint()}, "reference must be a path, not a Setpoint (the environment "
-     "tracks positions)"),
-    ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
-    ({"episode_duration": -1.0}, "episode_duration must be > 0, got -1"),
-    ({"episode_duration": 0.001}, "episode_duration must cover at least one sample period "
-     "(0.01 s), got 0.001"),
-    ({"episode_duration": 20_000.0}, "episode_duration * rate_hz must be at most 1e+06 "
-     "samples, got 2e+06"),
-    ({"residual": 1}, "residual must be True or False, got 1"),
-    ({"controller": "pid"}, "unknown controller 'pid'; choose from "),
-    ({"controller_options": 3}, "controller_options must be a mapping of the controller's "
-     "options, got 3"),
-    ({"vehicle": "big"}, "vehicle must be a VehicleParams, got 'big'"),
-    ({"randomize_vehicle": 0.6}, "randomize_vehicle must be in [0, 0.5], got 0.6"),
-    ({"randomize_vehicle": 0.5, "vehicle": VehicleParams(r=1.5e-3)},
-     "randomize_vehicle: 0.5 can draw r = 0.00075, which must be in [0.001, 10]"),
-    ({"start_spread": 0.5}, "start_spread must be (position m, heading rad): two numbers "
-     ">= 0, got 0.5"),
-    ({"start_spread": (0.5, -1.0)}, "start_spread[1] must be in [0, 1000], got -1"),
-    ({"preview": (0.5, -0.1)}, "preview[1] must be in [0, 3600], got -0.1"),
-    ({"preview": tuple(range(17))}, "preview must have at most 16 times, got 17"),
-    ({"max_error": 0.0}, "max_error must be > 0, got 0"),
-    ({"reward_weights": (1.0, 0.1)}, "reward_weights must be (position 1/m^2, heading "
-     "1/rad^2, voltage) weights: three numbers >= 0, got (1.0, 0.1)"),
-    ({"reward_weights": (1.0, 0.1, -1.0)}, "reward_weights[2] must be in [0, 1e+06], got -1"),
-    ({"reward_weights": (1e308, 0.1, 1.0)}, "reward_weights[0] must be in [0, 1e+06], got "
-                                            "1e+308"),
-    ({"start_spread": (1e300, 0.1)}, "start_spread[0] must be in [0, 1000], got 1e+300"),
-    ({"controller_options": {"foo": 1}}, "controller_options: SMCController.__init__() got "
-                                         "an unexpected keyword argument 'foo'"),
-    ({"render_mode": "human"}, "render_mode must be None or 'ansi', got 'human'"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (
+            {"reference": "nowhere"},
+            "unknown trajectory 'nowhere'; choose from line, sine, "
+            "function, circle, figure-eight, l-turn, lane-change, warehouse-loop",
+        ),
+        (
+            {"reference": 3.0},
+            "reference must be a path with a derivatives(t) method or a Setpoint, got 3.0",
+        ),
+        (
+            {"reference": Setpoint()},
+            "reference must be a path, not a Setpoint (the environment tracks positions)",
+        ),
+        ({"rate_hz": 5.0}, "rate_hz must be in [10, 100000], got 5"),
+        ({"episode_duration": -1.0}, "episode_duration must be > 0, got -1"),
+        (
+            {"episode_duration": 0.001},
+            "episode_duration must cover at least one sample period (0.01 s), got 0.001",
+        ),
+        (
+            {"episode_duration": 20_000.0},
+            "episode_duration * rate_hz must be at most 1e+06 samples, got 2e+06",
+        ),
+        ({"residual": 1}, "residual must be True or False, got 1"),
+        ({"controller": "pid"}, "unknown controller 'pid'; choose from "),
+        (
+            {"controller_options": 3},
+            "controller_options must be a mapping of the controller's options, got 3",
+        ),
+        ({"vehicle": "big"}, "vehicle must be a VehicleParams, got 'big'"),
+        ({"randomize_vehicle": 0.6}, "randomize_vehicle must be in [0, 0.5], got 0.6"),
+        (
+            {"randomize_vehicle": 0.5, "vehicle": VehicleParams(r=1.5e-3)},
+            "randomize_vehicle: 0.5 can draw r = 0.00075, which must be in [0.001, 10]",
+        ),
+        (
+            {"start_spread": 0.5},
+            "start_spread must be (position m, heading rad): two numbers >= 0, got 0.5",
+        ),
+        ({"start_spread": (0.5, -1.0)}, "start_spread[1] must be in [0, 1000], got -1"),
+        ({"preview": (0.5, -0.1)}, "preview[1] must be in [0, 3600], got -0.1"),
+        ({"preview": tuple(range(17))}, "preview must have at most 16 times, got 17"),
+        ({"max_error": 0.0}, "max_error must be > 0, got 0"),
+        (
+            {"reward_weights": (1.0, 0.1)},
+            "reward_weights must be (position 1/m^2, heading "
+            "1/rad^2, voltage) weights: three numbers >= 0, got (1.0, 0.1)",
+        ),
+        ({"reward_weights": (1.0, 0.1, -1.0)}, "reward_weights[2] must be in [0, 1e+06], got -1"),
+        (
+            {"reward_weights": (1e308, 0.1, 1.0)},
+            "reward_weights[0] must be in [0, 1e+06], got 1e+308",
+        ),
+        ({"start_spread": (1e300, 0.1)}, "start_spread[0] must be in [0, 1000], got 1e+300"),
+        (
+            {"controller_options": {"foo": 1}},
+            "controller_options: SMCController.__init__() got an unexpected keyword argument 'foo'",
+        ),
+        ({"render_mode": "human"}, "render_mode must be None or 'ansi', got 'human'"),
+    ],
+)
 def test_invalid_arguments(kwargs, message):
     with pytest.raises(ParameterError, match="^" + re.escape(message)):
         AGVTrackingEnv(**kwargs)
 
 
-@pytest.mark.parametrize("seed", [2 ** 63, 2 ** 64, 10 ** 30, np.uint64(2 ** 64 - 1)])
+@pytest.mark.parametrize("seed", [2**63, 2**64, 10**30, np.uint64(2**64 - 1)])
 def test_the_single_and_the_vector_env_take_the_same_seeds(seed):
     # gymnasium's convention: any integer >= 0 (the vector env wanted seeds below 2**63)
     env = AGVTrackingEnv(episode_duration=0.1, randomize_vehicle=0.1)
-    venv = AGVTrackingVectorEnv(2, episode_duration=0.1, randomize_vehicle=0.1,
-                                compiled=False)
+    venv = AGVTrackingVectorEnv(2, episode_duration=0.1, randomize_vehicle=0.1, compiled=False)
     obs, _ = venv.reset(seed=seed)
     assert np.array_equal(obs[0], env.reset(seed=seed)[0])
     assert np.array_equal(obs[1], env.reset(seed=int(seed) + 1)[0])
@@ -276,15 +332,27 @@ def test_the_single_and_the_vector_env_take_the_same_seeds(seed):
     assert np.array_equal(obs[0], env.reset(seed=int(seed) + 1)[0])
 
 
-@pytest.mark.parametrize("seed,single,vector", [
-    (-1, "seed must be >= 0, got -1", "seed must be >= 0, got -1"),
-    (True, "seed must be an integer, got True",
-     "seed must be an integer >= 0, a sequence of them (or None) or None, got True"),
-    ("1", "seed must be an integer, got '1'",
-     "seed must be an integer >= 0, a sequence of them (or None) or None, got '1'"),
-    (1.0, "seed must be an integer, got 1.0",
-     "seed must be an integer >= 0, a sequence of them (or None) or None, got 1.0"),
-])
+@pytest.mark.parametrize(
+    "seed,single,vector",
+    [
+        (-1, "seed must be >= 0, got -1", "seed must be >= 0, got -1"),
+        (
+            True,
+            "seed must be an integer, got True",
+            "seed must be an integer >= 0, a sequence of them (or None) or None, got True",
+        ),
+        (
+            "1",
+            "seed must be an integer, got '1'",
+            "seed must be an integer >= 0, a sequence of them (or None) or None, got '1'",
+        ),
+        (
+            1.0,
+            "seed must be an integer, got 1.0",
+            "seed must be an integer >= 0, a sequence of them (or None) or None, got 1.0",
+        ),
+    ],
+)
 def test_the_single_and_the_vector_env_refuse_the_same_seeds(seed, single, vector):
     env = AGVTrackingEnv(episode_duration=0.1)
     venv = AGVTrackingVectorEnv(2, episode_duration=0.1, compiled=False)
@@ -299,14 +367,17 @@ def test_the_single_and_the_vector_env_refuse_the_same_seeds(seed, single, vecto
     assert str(exc.value) == single.replace("seed", "seed[1]", 1)
 
 
-@pytest.mark.parametrize("action,message", [
-    (["1", "2"], "must be numbers of shape {shape}, got {action!r}"),
-    ([True, False], "must be numbers of shape {shape}, got {action!r}"),
-    (np.array(["1.5", "2"]), "must be numbers of shape {shape}, got {action!r}"),
-    ([10 ** 400, 0], "must be finite"),
-    ([0, -(2 ** 1100)], "must be finite"),
-    (None, "must be numbers of shape {shape}, got None"),
-])
+@pytest.mark.parametrize(
+    "action,message",
+    [
+        (["1", "2"], "must be numbers of shape {shape}, got {action!r}"),
+        ([True, False], "must be numbers of shape {shape}, got {action!r}"),
+        (np.array(["1.5", "2"]), "must be numbers of shape {shape}, got {action!r}"),
+        ([10**400, 0], "must be finite"),
+        ([0, -(2**1100)], "must be finite"),
+        (None, "must be numbers of shape {shape}, got None"),
+    ],
+)
 def test_an_action_that_is_not_two_real_numbers_is_named(action, message):
     env = AGVTrackingEnv(episode_duration=0.1)
     env.reset(seed=0)
@@ -320,10 +391,10 @@ def test_an_action_that_is_not_two_real_numbers_is_named(action, message):
         venv.step(actions)
     assert str(exc.value) == "actions " + message.format(shape=(1, 2), action=actions)
     # integers (of any size within the float range) and numpy floats are numbers
-    obs = env.step([2 ** 64, np.float32(1.0)])[0]
+    obs = env.step([2**64, np.float32(1.0)])[0]
     again = AGVTrackingEnv(episode_duration=0.1)
     again.reset(seed=0)
-    assert np.array_equal(obs, again.step([float(2 ** 64), 1.0])[0])
+    assert np.array_equal(obs, again.step([float(2**64), 1.0])[0])
 
 
 def test_invalid_actions_and_calls():
@@ -331,11 +402,12 @@ def test_invalid_actions_and_calls():
     with pytest.raises(RuntimeError, match=r"^AGVTrackingEnv: call reset\(\) before step"):
         env.step(np.zeros(2))
     env.reset(seed=0)
-    for action, message in ((np.zeros(3), "action must have shape (2,), got (3,)"),
-                            ([0.0, math.nan], "action must be finite"),
-                            ("go", "action must be numbers of shape (2,), got 'go'"),
-                            (np.array([1j, 0.0]), "action must be real numbers, got a "
-                                                  "complex array")):
+    for action, message in (
+        (np.zeros(3), "action must have shape (2,), got (3,)"),
+        ([0.0, math.nan], "action must be finite"),
+        ("go", "action must be numbers of shape (2,), got 'go'"),
+        (np.array([1j, 0.0]), "action must be real numbers, got a complex array"),
+    ):
         with pytest.raises(ParameterError, match="^" + re.escape(message) + "$"):
             env.step(action)
     with pytest.raises(ParameterError, match=r"^options: AGVTrackingEnv takes none"):
@@ -354,8 +426,11 @@ def test_invalid_actions_and_calls():
         AGVTrackingVectorEnv(0)
     with pytest.raises(ParameterError, match=r"^options\['reset_mask'\] must be a boolean"):
         venv.reset(options={"reset_mask": np.ones(3, dtype=bool)})
-    with pytest.raises(ParameterError, match=r"^seed: a sequence of seeds must have "
-                                             r"num_envs = 2 entries, got 3$"):
+    with pytest.raises(
+        ParameterError,
+        match=r"^seed: a sequence of seeds must have "
+        r"num_envs = 2 entries, got 3$",
+    ):
         venv.reset(seed=[1, 2, 3])
     with pytest.raises(ParameterError, match=r"^seed\[1\] must be an integer, got 2.5$"):
         venv.reset(seed=[1, 2.5])
@@ -395,26 +470,42 @@ def vector_vs_single(kwargs, n_envs, steps, seed, action_scale):
             counts["terminated"] += te
             counts["truncated"] += tr
             assert (terms[i], truncs[i]) == (te, tr)
-            worst = max(worst, np.abs(obs[i] - o).max(), abs(rewards[i] - r),
-                        np.abs(venv.states[i] - np.array(env.state)).max())
+            worst = max(
+                worst,
+                np.abs(obs[i] - o).max(),
+                abs(rewards[i] - r),
+                np.abs(venv.states[i] - np.array(env.state)).max(),
+            )
             assert np.array_equal(venv.vehicles[i], vehicles[i])
     return worst, counts
 
 
 @pytest.mark.parametrize("residual", [False, True])
 def test_vector_env_is_single_envs(compiled, residual):
-    kwargs = dict(reference="sine", residual=residual, randomize_vehicle=0.2,
-                  episode_duration=0.4, max_error=0.45, start_spread=(0.4, 0.5))
-    worst, counts = vector_vs_single(kwargs, 3, 110, seed=21,
-                                     action_scale=14.4 if residual else 24.0)
+    kwargs = dict(
+        reference="sine",
+        residual=residual,
+        randomize_vehicle=0.2,
+        episode_duration=0.4,
+        max_error=0.45,
+        start_spread=(0.4, 0.5),
+    )
+    worst, counts = vector_vs_single(
+        kwargs, 3, 110, seed=21, action_scale=14.4 if residual else 24.0
+    )
     assert worst <= TOL
     # the run covers lost tracking, the end of episodes and the resets after both
     assert counts["terminated"] >= 1 and counts["truncated"] >= 1 and counts["resets"] >= 4
 
 
 def test_vector_env_is_gymnasium_sync_vector_env(compiled):
-    kwargs = dict(reference="l-turn", residual=True, randomize_vehicle=0.1,
-                  episode_duration=0.2, max_error=0.3)
+    kwargs = dict(
+        reference="l-turn",
+        residual=True,
+        randomize_vehicle=0.1,
+        episode_duration=0.2,
+        max_error=0.3,
+    )
     mine = gym.make_vec(ENV_ID, num_envs=3, **kwargs)
     sync = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="sync", **kwargs)
     assert isinstance(mine, AGVTrackingVectorEnv) and not isinstance(sync, AGVTrackingVectorEnv)
@@ -431,8 +522,7 @@ def test_vector_env_is_gymnasium_sync_vector_env(compiled):
 
 
 def test_vector_compiled_is_python(compiled):
-    kwargs = dict(reference="l-turn", residual=True, randomize_vehicle=0.1,
-                  episode_duration=0.3)
+    kwargs = dict(reference="l-turn", residual=True, randomize_vehicle=0.1, episode_duration=0.3)
     a = AGVTrackingVectorEnv(4, **kwargs)
     b = AGVTrackingVectorEnv(4, compiled=False, **kwargs)
     oa, _ = a.reset(seed=[3, 1, 4, 1])
@@ -482,5 +572,4 @@ def test_an_episode_duration_that_overflows_is_a_parameter_error():
 
     with pytest.raises(ParameterError) as info:
         AGVTrackingEnv(episode_duration=1e308)
-    assert str(info.value) == ("episode_duration * rate_hz must be at most 1e+06 samples, "
-                               "got inf")
+    assert str(info.value) == ("episode_duration * rate_hz must be at most 1e+06 samples, got inf")

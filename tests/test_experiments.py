@@ -23,25 +23,53 @@ def outputs(tmp_path_factory):
     # row, and the sampling study's runs at its shortest, 10 s (make reproduce has the full
     # figures; the studies and renderers are the same); this keeps make test under 5 min
     out = tmp_path_factory.mktemp("results")
-    paths = reproduce(out, settings={"robustness": {"runs": 100},
-                                     "sampling": {"duration": 10.0},
-                                     "sensing": {"runs": 100},
-                                     "compare": {"runs": 10}})
-    return out, paths, json.loads((out / "metrics.json").read_text()), (out / "report.md").read_text()
+    paths = reproduce(
+        out,
+        settings={
+            "robustness": {"runs": 100},
+            "sampling": {"duration": 10.0},
+            "sensing": {"runs": 100},
+            "compare": {"runs": 10},
+        },
+    )
+    return (
+        out,
+        paths,
+        json.loads((out / "metrics.json").read_text()),
+        (out / "report.md").read_text(),
+    )
 
 
 @pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
 def test_all_files(outputs):
     out, paths, metrics, report = outputs
-    assert sorted(p.name for p in paths) == ["arrival.png", "compare.png",
-                                             "fig4_reaching.png", "fig5_attitude.png",
-                                             "fig6_tracking.png", "metrics.json", "report.md",
-                                             "robustness.png", "sampling.png", "sensing.png"]
-    assert list(metrics) == list(EXPERIMENTS) == ["fig4", "fig5", "fig6", "sampling",
-                                                  "robustness", "sensing", "compare",
-                                                  "arrival"]
-    for name in ("fig4_reaching.png", "fig5_attitude.png", "fig6_tracking.png", "sampling.png",
-                 "robustness.png", "sensing.png", "compare.png", "arrival.png"):
+    assert sorted(p.name for p in paths) == [
+        "arrival.png",
+        "compare.png",
+        "fig4_reaching.png",
+        "fig5_attitude.png",
+        "fig6_tracking.png",
+        "metrics.json",
+        "report.md",
+        "robustness.png",
+        "sampling.png",
+        "sensing.png",
+    ]
+    assert (
+        list(metrics)
+        == list(EXPERIMENTS)
+        == ["fig4", "fig5", "fig6", "sampling", "robustness", "sensing", "compare", "arrival"]
+    )
+    for name in (
+        "fig4_reaching.png",
+        "fig5_attitude.png",
+        "fig6_tracking.png",
+        "sampling.png",
+        "robustness.png",
+        "sensing.png",
+        "compare.png",
+        "arrival.png",
+    ):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
@@ -51,12 +79,17 @@ def test_fig5_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["fig5"]
     assert (m["v_d"], m["theta_d"], m["rate_hz"]) == (1.0, 1.0, 10_000.0)
-    run = simulate(Setpoint(1.0, 1.0), law=make_law("improved"), rate_hz=10_000.0, duration=10.0,
-                   controller="continuous")
+    run = simulate(
+        Setpoint(1.0, 1.0),
+        law=make_law("improved"),
+        rate_hz=10_000.0,
+        duration=10.0,
+        controller="continuous",
+    )
     imp = m["laws"]["improved"]
     assert imp["settling_time_theta"] == run.metrics["settling_time_theta"]
     assert imp["s4_0"] == run.s4[0] == -25.0  # s4(0) = c1 e_theta(0) = 25 * (0 - 1)
-    assert imp["s3_0"] == run.s3[0] == -3.0   # s3(0) = c0 e_v(0) = 3 * (0 - 1)
+    assert imp["s3_0"] == run.s3[0] == -3.0  # s3(0) = c0 e_v(0) = 3 * (0 - 1)
     assert imp["law_time_s4"] == make_law("improved").time_to(-25.0, 0.25)
     for name, v in m["laws"].items():
         # the sampled loop reaches 1 % of |s(0)| close to the law's exact time
@@ -72,8 +105,10 @@ def test_fig6_numbers(outputs):
         ff = simulate(make_trajectory(name), controller="continuous").metrics
         assert m[name]["feedforward"]["position_error_final"] == ff["position_error_final"]
         assert ff["position_error_final"] < 2e-2
-        assert (m[name]["feedforward"]["position_error_late_max"]
-                < m[name]["no_feedforward"]["position_error_late_max"])
+        assert (
+            m[name]["feedforward"]["position_error_late_max"]
+            < m[name]["no_feedforward"]["position_error_late_max"]
+        )
     assert "all three end within 0.02 m of the reference" in report
     assert "feedforward lowers it on 3 of 3 references" in report
 
@@ -94,17 +129,27 @@ def test_sampling_numbers(outputs):
     assert set(m) == {"continuous", "discrete"}
     duration = metrics["sampling"]["duration"]
     for rate in (100.0, 1000.0):
-        run = simulate(make_trajectory("sine"), rate_hz=rate, duration=duration,
-                       controller="discrete").metrics
+        run = simulate(
+            make_trajectory("sine"), rate_hz=rate, duration=duration, controller="discrete"
+        ).metrics
         row = next(r for r in m["discrete"]["improved"] if r["rate_hz"] == rate)
         # the study runs the compiled batch engine: the single run's numbers to rounding
         assert row["late_error"] == pytest.approx(run["position_error_late_max"], rel=1e-12)
     for mode in m:
         for law, rows in m[mode].items():
-            assert [r["rate_hz"] for r in rows] == [100.0, 200.0, 500.0, 1000.0, 2000.0,
-                                                     5000.0, 10000.0]
-            assert f"| {mode} | {law} | " + " | ".join(
-                f"{r['late_error']:.2e}" for r in rows) + " |" in report
+            assert [r["rate_hz"] for r in rows] == [
+                100.0,
+                200.0,
+                500.0,
+                1000.0,
+                2000.0,
+                5000.0,
+                10000.0,
+            ]
+            assert (
+                f"| {mode} | {law} | " + " | ".join(f"{r['late_error']:.2e}" for r in rows) + " |"
+                in report
+            )
     # the digital design is better than emulation at every rate and law
     for law in m["discrete"]:
         for d, c in zip(m["discrete"][law], m["continuous"][law]):
@@ -118,12 +163,23 @@ def test_robustness_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["robustness"]
     assert (m["runs"], m["uncertainty"], m["load_torque"]) == (100, 0.2, 0.1)
-    assert list(m["designs"]) == ["discrete-nominal", "discrete", "continuous",
-                                  "continuous-switching", "continuous-boundary",
-                                  "continuous-eso"]
-    again = run_montecarlo(make_trajectory("sine"), runs=100, seed=0, law=make_law("improved"),
-                           uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1),
-                           controller="discrete")
+    assert list(m["designs"]) == [
+        "discrete-nominal",
+        "discrete",
+        "continuous",
+        "continuous-switching",
+        "continuous-boundary",
+        "continuous-eso",
+    ]
+    again = run_montecarlo(
+        make_trajectory("sine"),
+        runs=100,
+        seed=0,
+        law=make_law("improved"),
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+        controller="discrete",
+    )
     late = again.metrics["position_error_late_max"][~again.diverged]
     row = m["designs"]["discrete"]
     assert row["late_error"]["q50"] == pytest.approx(float(np.quantile(late, 0.5)), rel=1e-12)
@@ -137,10 +193,14 @@ def test_robustness_numbers(outputs):
     assert m["designs"]["discrete-nominal"]["diverged"] == 0
     # the nominal reference point is the single-run result
     assert m["nominal"]["discrete"]["late_error"] == pytest.approx(
-        simulate(make_trajectory("sine")).metrics["position_error_late_max"], rel=1e-12)
+        simulate(make_trajectory("sine")).metrics["position_error_late_max"], rel=1e-12
+    )
     assert m["nominal"]["discrete-nominal"]["late_error"] == pytest.approx(
         simulate(make_trajectory("sine"), controller="discrete-nominal").metrics[
-            "position_error_late_max"], rel=1e-12)
+            "position_error_late_max"
+        ],
+        rel=1e-12,
+    )
     assert "Options: runs = 100, uncertainty = 0.2, load = 0.1, seed = 0." in report
 
 
@@ -158,11 +218,14 @@ def test_robustness_renders_with_no_uncertainty_and_nothing_reached():
     assert "| robust discrete | 0 / 0 | " in text
 
 
-@pytest.mark.parametrize("settings,message", [
-    ({"runs": 10.5}, "robustness: runs must be an integer, got 10.5"),
-    ({"runs": 5}, "robustness: runs must be in [10, 1e+06], got 5"),
-    ({"seed": -1}, "robustness: seed must be in [0, 2.14748e+09), got -1"),
-])
+@pytest.mark.parametrize(
+    "settings,message",
+    [
+        ({"runs": 10.5}, "robustness: runs must be an integer, got 10.5"),
+        ({"runs": 5}, "robustness: runs must be in [10, 1e+06], got 5"),
+        ({"seed": -1}, "robustness: seed must be in [0, 2.14748e+09), got -1"),
+    ],
+)
 def test_integer_options_refuse_fractions(settings, message):
     from agvsmc import ParameterError
     from agvsmc.studies import run_experiment
@@ -182,16 +245,19 @@ def test_sensing_numbers(outputs):
     # the nominal encoders-only run is the single run the library gives
     row = m["nominal"]["encoders @ 1000 Hz"]["on"]
     again = simulate(make_trajectory("sine"), sensors=Sensors(exact=False))
-    assert row["late_error"] == pytest.approx(again.metrics["position_error_late_max"],
-                                              rel=1e-12)
-    assert row["late_rms"] == pytest.approx(again.metrics["position_error_late_rms"],
-                                            rel=1e-12)
+    assert row["late_error"] == pytest.approx(again.metrics["position_error_late_max"], rel=1e-12)
+    assert row["late_rms"] == pytest.approx(again.metrics["position_error_late_rms"], rel=1e-12)
     # the realistic case: 100 vehicles of the same draw, and the report says what it found
     on = m["realistic"]["estimator on"]
-    res = run_montecarlo(make_trajectory("sine"), runs=100, seed=0,
-                         uncertainty=Uncertainty(m["uncertainty"]),
-                         disturbance=Disturbance("constant", 0.1),
-                         sensors=Sensors.default(), estimator=EstimatorTuning())
+    res = run_montecarlo(
+        make_trajectory("sine"),
+        runs=100,
+        seed=0,
+        uncertainty=Uncertainty(m["uncertainty"]),
+        disturbance=Disturbance("constant", 0.1),
+        sensors=Sensors.default(),
+        estimator=EstimatorTuning(),
+    )
     assert on["late_rms"] == float(np.median(res.metrics["position_error_late_rms"]))
     assert on["failures"] == int(np.count_nonzero(res.failed))
     assert f"the median late RMS error is {on['late_rms']:.3g} m" in report
@@ -212,10 +278,20 @@ def test_compare_numbers(outputs):
     rows = m["rows"]
     assert len(rows) == 11 * 4 * 2 * 2 and m["runs"] == 10
     # one row recomputed: kanayama on the sine at 100 Hz, Monte Carlo
-    row = next(r for r in rows if (r["path"], r["controller"], r["rate_hz"], r["case"])
-               == ("sine", "kanayama", 100.0, "monte carlo"))
-    res = run_montecarlo(make_trajectory("sine"), runs=10, controller="kanayama", rate_hz=100.0,
-                         uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1))
+    row = next(
+        r
+        for r in rows
+        if (r["path"], r["controller"], r["rate_hz"], r["case"])
+        == ("sine", "kanayama", 100.0, "monte carlo")
+    )
+    res = run_montecarlo(
+        make_trajectory("sine"),
+        runs=10,
+        controller="kanayama",
+        rate_hz=100.0,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+    )
     late = res.metrics["position_error_late_max"]
     assert row["late_error"] == pytest.approx(float(np.median(late)), rel=1e-12)
     assert row["late_error_q95"] == pytest.approx(float(np.quantile(late, 0.95)), rel=1e-12)
@@ -230,8 +306,10 @@ def test_compare_numbers(outputs):
         e = r[key] if r["case"] == "nominal" else r[key + "_q95"]
         return (r["failures"], math.inf if e is None else e)
 
-    wins = sum(min(score(r) for r in g) == score(next(r for r in g if r["controller"] ==
-                                                       "discrete")) for g in groups.values())
+    wins = sum(
+        min(score(r) for r in g) == score(next(r for r in g if r["controller"] == "discrete"))
+        for g in groups.values()
+    )
     assert (m["verdict"]["wins"], m["verdict"]["cases"]) == (wins, 16)
     assert len(m["verdict"]["beaten"]) == 16 - wins
     assert f"ranks first in {wins} of 16 cases" in report
@@ -241,39 +319,71 @@ def test_compare_numbers(outputs):
 def test_compare_command_writes_its_files(cli, tmp_path):
     import pandas as pd
 
-    code, out, err = cli("compare", "--trajectory", "circle", "--controllers",
-                         "kanayama,lqr", "--runs", "3", "--duration", "6", "--rate", "200",
-                         "--out", tmp_path / "c")
+    code, out, err = cli(
+        "compare",
+        "--trajectory",
+        "circle",
+        "--controllers",
+        "kanayama,lqr",
+        "--runs",
+        "3",
+        "--duration",
+        "6",
+        "--rate",
+        "200",
+        "--out",
+        tmp_path / "c",
+    )
     assert code == 0 and out.endswith("(see compare.md)\n")
     frame = pd.read_csv(tmp_path / "c" / "compare.csv")
     assert list(frame["controller"]) == ["kanayama", "kanayama", "lqr", "lqr"]
     # the spelling: smc is the SMC as built
-    code, out, err = cli("compare", "--trajectory", "circle", "--controllers", "smc,lqr",
-                         "--runs", "1", "--duration", "2", "--out", tmp_path / "s", "--json")
+    code, out, err = cli(
+        "compare",
+        "--trajectory",
+        "circle",
+        "--controllers",
+        "smc,lqr",
+        "--runs",
+        "1",
+        "--duration",
+        "2",
+        "--out",
+        tmp_path / "s",
+        "--json",
+    )
     assert code == 0 and [c["name"] for c in json.loads(out)["controllers"]] == ["discrete", "lqr"]
-    assert list(pd.read_csv(tmp_path / "s" / "compare.csv")["controller"]) == ["discrete",
-                                                                              "lqr"]
+    assert list(pd.read_csv(tmp_path / "s" / "compare.csv")["controller"]) == ["discrete", "lqr"]
     assert list(frame["case"]) == ["nominal", "monte carlo"] * 2
     assert set(frame["runs"]) == {1, 3} and set(frame["rate_hz"]) == {200.0}
     summary = json.loads((tmp_path / "c" / "compare.json").read_text())
     assert summary["verdict"]["reference"] == "kanayama"  # no SMC listed: the first
-    assert summary["config"]["disturbance"] == {"kind": "constant", "amplitude": 0.1,
-                                                "frequency": 0.0}
+    assert summary["config"]["disturbance"] == {
+        "kind": "constant",
+        "amplitude": 0.1,
+        "frequency": 0.0,
+    }
     assert (tmp_path / "c" / "compare.png").read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--controllers", "discrete,pid"], "unknown controller 'pid'; choose from discrete"),
-    (["--controllers", "discrete,,lqr"], "--controllers: expected NAME,..., got "
-                                         "'discrete,,lqr'"),
-    (["--controllers", "lqr,lqr"], "controllers: lqr is named twice (lqr, lqr)"),
-    (["--controllers", "smc,discrete"], "controllers: discrete is named twice (smc, "
-                                        "discrete)"),
-    (["--duration", "0.002", "--controllers", "smc-sign"],
-     "compare: the run (0.002 s) is too short to size the switching gains"),
-    (["--controller", "lqr"], "--controller: compare runs each of --controllers"),
-    (["--runs", "0"], "runs must be in [1, 1e+06], got 0"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--controllers", "discrete,pid"], "unknown controller 'pid'; choose from discrete"),
+        (
+            ["--controllers", "discrete,,lqr"],
+            "--controllers: expected NAME,..., got 'discrete,,lqr'",
+        ),
+        (["--controllers", "lqr,lqr"], "controllers: lqr is named twice (lqr, lqr)"),
+        (["--controllers", "smc,discrete"], "controllers: discrete is named twice (smc, discrete)"),
+        (
+            ["--duration", "0.002", "--controllers", "smc-sign"],
+            "compare: the run (0.002 s) is too short to size the switching gains",
+        ),
+        (["--controller", "lqr"], "--controller: compare runs each of --controllers"),
+        (["--runs", "0"], "runs must be in [1, 1e+06], got 0"),
+    ],
+)
 def test_compare_command_refuses_bad_input(cli, tmp_path, args, message):
     code, out, err = cli("compare", "--trajectory", "sine", *args, "--out", tmp_path / "c")
     assert (code, out) == (2, "") and err.startswith(f"agvsmc: error: {message}")

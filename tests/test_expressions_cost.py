@@ -15,8 +15,12 @@ from hypothesis import strategies as st
 
 from agvsmc import ParameterError
 from agvsmc.paths import TRAJECTORIES, Trajectory
-from agvsmc.paths.expressions import (MAX_DERIVATIVE_SIZE, ExpressionError, derivatives,
-                                      parse_expression)
+from agvsmc.paths.expressions import (
+    MAX_DERIVATIVE_SIZE,
+    ExpressionError,
+    derivatives,
+    parse_expression,
+)
 
 #: Budget for preparing an accepted pair (parse, 4 derivatives each, lambdify, 1st value).
 BUDGET = 2.0
@@ -38,12 +42,14 @@ def prepare(x: str, y: str) -> float:
 TOWER = "**".join(["(t+1)"] * 30)
 PRODUCTS = "*".join(f"sin({i}*t+1)**(t+{i})" for i in range(1, 20))
 NESTED_EXP = "exp(" * 20 + "t" + ")" * 20
-EXP_DEPTH = "exponentials nested too deeply ({} levels of exp or ** with t in the exponent; " \
-            "the limit is 3)"
-TOO_COMPLEX = "expression too complex to differentiate (with its derivatives up to order {} " \
-              "it would have about {} terms; the limit is 3000)"
-HIGH = "power too high in {!r} (exponent {}; the limit is 100 unless base and exponent are " \
-       "numbers)"
+EXP_DEPTH = (
+    "exponentials nested too deeply ({} levels of exp or ** with t in the exponent; the limit is 3)"
+)
+TOO_COMPLEX = (
+    "expression too complex to differentiate (with its derivatives up to order {} "
+    "it would have about {} terms; the limit is 3000)"
+)
+HIGH = "power too high in {!r} (exponent {}; the limit is 100 unless base and exponent are numbers)"
 
 HOSTILE = [
     # the four examples of the issue
@@ -53,23 +59,28 @@ HOSTILE = [
     (NESTED_EXP, EXP_DEPTH.format(20)),
     # variants
     ("2**t**t**t**t", EXP_DEPTH.format(4)),
-    ("sin(sin(sin(sin(sin(t)))))",
-     "functions nested too deeply (5 levels of calls on t; the limit is 4)"),
+    (
+        "sin(sin(sin(sin(sin(t)))))",
+        "functions nested too deeply (5 levels of calls on t; the limit is 4)",
+    ),
     ("*".join(f"(t+{i})" for i in range(1, 60)), TOO_COMPLEX.format(1, 10563)),
     ("(t+1)**(t+1)**(t+1)**(t+1)", TOO_COMPLEX.format(4, 12049)),
     # sympy's own abs/sinh of an argument it cannot prove real: 17 s before
     ("abs(sinh(log(t-1)*(t+2+t**2+t**3)**100))", TOO_COMPLEX.format(4, 6002)),
     # symbolic constants whose sign sympy evaluates numerically again and again: 22 s
-    ("(9*(0.5-pi*t)*log(asin(pi))**abs(t*t))**3",
-     "'asin(pi)' at column 19 is not a real number"),
+    ("(9*(0.5-pi*t)*log(asin(pi))**abs(t*t))**3", "'asin(pi)' at column 19 is not a real number"),
     # exact big-integer arithmetic
     ("((3*t)**999999)**999999", HIGH.format("(3*t)**999999", 999999)),
     ("2**(t+999999)", HIGH.format("2**(t+999999)", 999999)),
     ("(t+1)**101", HIGH.format("(t+1)**101", 101)),
-    ("(e**999999)**(999999*log(3*t))", "'(e**999999)**(999999*log(3*t))' is not finite in "
-                                       "double precision"),
-    ("*".join(["999999"] * 58) + "*t", "'999999*999999*999999*999999*99'... (407 characters) "
-                                       "is not finite in double precision"),
+    (
+        "(e**999999)**(999999*log(3*t))",
+        "'(e**999999)**(999999*log(3*t))' is not finite in double precision",
+    ),
+    (
+        "*".join(["999999"] * 58) + "*t",
+        "'999999*999999*999999*999999*99'... (407 characters) is not finite in double precision",
+    ),
     ("1e-300*1e-300*t", "'1e-300*1e-300*t' needs numbers beyond double precision"),
     ("+".join(["t*t*t*t*t*t*t*t*t"] * 25), "too many operations (224; the limit is 200)"),
 ]
@@ -114,27 +125,39 @@ REALISTIC = [
     ("sin(0.5*t) + 0.5*t + 1", lambda t: sp.sin(t / 2) + t / 2 + 1),
     ("2*sin(0.5*t)", lambda t: 2 * sp.sin(t / 2)),
     ("(t+10-abs(t-10))/2", lambda t: (t + 10 - sp.Abs(t - 10)) / 2),
-    ("t**3 - 3*t", lambda t: t ** 3 - 3 * t),
+    ("t**3 - 3*t", lambda t: t**3 - 3 * t),
     ("exp(-t)*cos(2*t)", lambda t: sp.exp(-t) * sp.cos(2 * t)),
-    ("sqrt(1+t**2)", lambda t: sp.sqrt(1 + t ** 2)),
+    ("sqrt(1+t**2)", lambda t: sp.sqrt(1 + t**2)),
     ("tanh(t-5)*3", lambda t: 3 * sp.tanh(t - 5)),
-    (" + ".join(f"{k + 1}*t**{k}" for k in range(11)),
-     lambda t: sum((k + 1) * t ** k for k in range(11))),
-    ("t**10 - 0.5*t**7 + 0.25*t**3 - 2", lambda t: t ** 10 - t ** 7 / 2 + t ** 3 / 4 - 2),
-    (" + ".join(f"{k / 10}*sin({k}.5*t + {k / 10})" for k in range(1, 11)),
-     lambda t: sum(sp.Rational(k, 10) * sp.sin((k + sp.Rational(1, 2)) * t
-                                               + sp.Rational(k, 10)) for k in range(1, 11))),
+    (
+        " + ".join(f"{k + 1}*t**{k}" for k in range(11)),
+        lambda t: sum((k + 1) * t**k for k in range(11)),
+    ),
+    ("t**10 - 0.5*t**7 + 0.25*t**3 - 2", lambda t: t**10 - t**7 / 2 + t**3 / 4 - 2),
+    (
+        " + ".join(f"{k / 10}*sin({k}.5*t + {k / 10})" for k in range(1, 11)),
+        lambda t: sum(
+            sp.Rational(k, 10) * sp.sin((k + sp.Rational(1, 2)) * t + sp.Rational(k, 10))
+            for k in range(1, 11)
+        ),
+    ),
     ("10/(1 + exp(-(t-5)))", lambda t: 10 / (1 + sp.exp(5 - t))),
     ("log(1+t)*cos(t)", lambda t: sp.log(1 + t) * sp.cos(t)),
-    ("atan(t-5)*4 + asin(0.5*sin(t)) - acos(0.5*cos(t))",
-     lambda t: 4 * sp.atan(t - 5) + sp.asin(sp.sin(t) / 2) - sp.acos(sp.cos(t) / 2)),
-    ("sinh(0.1*t)*cosh(0.1*t) + tan(0.1*t)",
-     lambda t: sp.sinh(t / 10) * sp.cosh(t / 10) + sp.tan(t / 10)),
-    ("2*pi*t/20 + sqrt(2)*sin(t) + e**(0.1*t)",
-     lambda t: sp.pi * t / 10 + sp.sqrt(2) * sp.sin(t) + sp.exp(t / 10)),
+    (
+        "atan(t-5)*4 + asin(0.5*sin(t)) - acos(0.5*cos(t))",
+        lambda t: 4 * sp.atan(t - 5) + sp.asin(sp.sin(t) / 2) - sp.acos(sp.cos(t) / 2),
+    ),
+    (
+        "sinh(0.1*t)*cosh(0.1*t) + tan(0.1*t)",
+        lambda t: sp.sinh(t / 10) * sp.cosh(t / 10) + sp.tan(t / 10),
+    ),
+    (
+        "2*pi*t/20 + sqrt(2)*sin(t) + e**(0.1*t)",
+        lambda t: sp.pi * t / 10 + sp.sqrt(2) * sp.sin(t) + sp.exp(t / 10),
+    ),
     ("(t-1)*(t-2)*(t-3)*(t-4)", lambda t: (t - 1) * (t - 2) * (t - 3) * (t - 4)),
     ("exp(exp(-t))", lambda t: sp.exp(sp.exp(-t))),
-    ("t**t", lambda t: t ** t),
+    ("t**t", lambda t: t**t),
     ("sin(t + sin(t))", lambda t: sp.sin(t + sp.sin(t))),
     ("(log(2) + log(3) - log(6))*t + 1", lambda t: 1 + 0 * t),
 ]
@@ -147,8 +170,7 @@ def test_realistic_expression_is_accepted_with_right_derivatives(text, reference
     f = reference(T)
     for t0 in (0.7, 3.3):
         xd, yd = tr.derivatives(t0)
-        expected = [float(sp.diff(f, T, k).subs(T, sp.Rational(t0)).evalf(30))
-                    for k in range(5)]
+        expected = [float(sp.diff(f, T, k).subs(T, sp.Rational(t0)).evalf(30)) for k in range(5)]
         assert xd == pytest.approx(expected, rel=1e-12, abs=1e-12)
         assert yd == (t0, 1.0, 0.0, 0.0, 0.0)
 
@@ -160,12 +182,21 @@ def test_realistic_derivatives_by_hand():
     t = 1.3
     xd, yd = tr.derivatives(t)
     r = math.sqrt(1 + t * t)
-    assert xd == pytest.approx((r, t / r, r ** -3, -3 * t * r ** -5,
-                                (12 * t * t - 3) * r ** -7), rel=1e-13)
+    assert xd == pytest.approx(
+        (r, t / r, r**-3, -3 * t * r**-5, (12 * t * t - 3) * r**-7), rel=1e-13
+    )
     u = math.tanh(t - 5)
     s = 1 - u * u
-    assert yd == pytest.approx((3 * u, 3 * s, -6 * u * s, 3 * (-2 * s * s + 4 * u * u * s),
-                                3 * (16 * u * s * s - 8 * u ** 3 * s)), rel=1e-12)
+    assert yd == pytest.approx(
+        (
+            3 * u,
+            3 * s,
+            -6 * u * s,
+            3 * (-2 * s * s + 4 * u * u * s),
+            3 * (16 * u * s * s - 8 * u**3 * s),
+        ),
+        rel=1e-12,
+    )
     # the kink of abs: derivative of (t + 10 - |t - 10|)/2 is 1 before, 0 after
     ramp = Trajectory.from_expressions("(t+10-abs(t-10))/2", "t")
     assert ramp.derivatives(5.0)[0][:3] == (5.0, 1.0, 0.0)
@@ -208,10 +239,26 @@ def test_parsed_expressions_pickle():
 
 # -- property: whatever is accepted is prepared within the budget --------------------
 
-LEAVES = st.sampled_from(["t", "t", "t", "1", "2", "0.5", "3", "10", "pi", "e", "(t+1)",
-                          "999999", "1e300"])
-FUNCS = st.sampled_from(["sin", "cos", "tan", "exp", "log", "sqrt", "abs", "tanh", "sinh",
-                         "cosh", "atan", "asin", "acos"])
+LEAVES = st.sampled_from(
+    ["t", "t", "t", "1", "2", "0.5", "3", "10", "pi", "e", "(t+1)", "999999", "1e300"]
+)
+FUNCS = st.sampled_from(
+    [
+        "sin",
+        "cos",
+        "tan",
+        "exp",
+        "log",
+        "sqrt",
+        "abs",
+        "tanh",
+        "sinh",
+        "cosh",
+        "atan",
+        "asin",
+        "acos",
+    ]
+)
 OPS = st.sampled_from(["+", "-", "*", "/", "**"])
 
 

@@ -41,48 +41,83 @@ _BLOCKED = textwrap.dedent("""
 
 def _without(modules, *argv, mode="cli", cwd=None):
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    proc = subprocess.run([sys.executable, "-c", _BLOCKED, ",".join(modules), mode, *argv],
-                          capture_output=True, text=True, timeout=240, env=env, cwd=cwd)
+    proc = subprocess.run(
+        [sys.executable, "-c", _BLOCKED, ",".join(modules), mode, *argv],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env=env,
+        cwd=cwd,
+    )
     return proc.returncode, proc.stdout, proc.stderr
 
 
 def test_a_single_run_and_a_monte_carlo_need_nothing_optional(tmp_path):
-    code, out, err = _without(OPTIONAL, "simulate", "--trajectory", "figure-eight",
-                              "--duration", "2", "--rate", "200", "--out", tmp_path / "s")
+    code, out, err = _without(
+        OPTIONAL,
+        "simulate",
+        "--trajectory",
+        "figure-eight",
+        "--duration",
+        "2",
+        "--rate",
+        "200",
+        "--out",
+        tmp_path / "s",
+    )
     assert code == 0, err
     assert err.splitlines()[-1] == "LOADED []"
     assert {"timeseries.csv", "summary.json", "tracking.png"} <= set(os.listdir(tmp_path / "s"))
     header, first = (tmp_path / "s" / "timeseries.csv").read_text().splitlines()[:2]
     assert header.startswith("t,x,y,theta,") and first.startswith("0.0,0.0,0.0,")
-    code, out, err = _without(OPTIONAL, "import math\n"
-                              "from agvsmc import make_trajectory, run_montecarlo, Uncertainty\n"
-                              "r = run_montecarlo(make_trajectory('sine'), runs=3, seed=2,\n"
-                              "    duration=1.0, uncertainty=Uncertainty(0.2))\n"
-                              "frame = r.runs_frame()\n"
-                              "assert len(frame) == 3 and math.isfinite(frame['position_error_rms'][0])\n"
-                              "print(sorted(m for m in BLOCKED if m in sys.modules))",
-                              mode="python")
+    code, out, err = _without(
+        OPTIONAL,
+        "import math\n"
+        "from agvsmc import make_trajectory, run_montecarlo, Uncertainty\n"
+        "r = run_montecarlo(make_trajectory('sine'), runs=3, seed=2,\n"
+        "    duration=1.0, uncertainty=Uncertainty(0.2))\n"
+        "frame = r.runs_frame()\n"
+        "assert len(frame) == 3 and math.isfinite(frame['position_error_rms'][0])\n"
+        "print(sorted(m for m in BLOCKED if m in sys.modules))",
+        mode="python",
+    )
     assert (code, out.strip()) == (0, "[]"), err
 
 
-@pytest.mark.parametrize("argv, missing, message", [
-    (["simulate", "--x", "t", "--y", "sin(2*t)"], ("sympy",),
-     "a path given by expressions (--x, --y) needs sympy, which is not installed: "
-     "pip install 'agvsmc[expressions]'"),
-    (["montecarlo", "--runs", "4"], ("pyarrow",),
-     "agvsmc montecarlo (its runs.parquet) needs pyarrow, which is not installed: "
-     "pip install 'agvsmc[parquet]'"),
-    (["sweep", "STUDY"], ("distributed",),
-     "agvsmc sweep needs distributed, which is not installed: pip install 'agvsmc[studies]'"),
-    (["tune", "TUNE"], ("optuna",),
-     "agvsmc tune needs optuna, which is not installed: pip install 'agvsmc[studies]'"),
-])
-def test_a_command_that_needs_an_extra_names_its_pip_install(tmp_path, argv, missing,
-                                                              message):
+@pytest.mark.parametrize(
+    "argv, missing, message",
+    [
+        (
+            ["simulate", "--x", "t", "--y", "sin(2*t)"],
+            ("sympy",),
+            "a path given by expressions (--x, --y) needs sympy, which is not installed: "
+            "pip install 'agvsmc[expressions]'",
+        ),
+        (
+            ["montecarlo", "--runs", "4"],
+            ("pyarrow",),
+            "agvsmc montecarlo (its runs.parquet) needs pyarrow, which is not installed: "
+            "pip install 'agvsmc[parquet]'",
+        ),
+        (
+            ["sweep", "STUDY"],
+            ("distributed",),
+            "agvsmc sweep needs distributed, which is not installed: pip install 'agvsmc[studies]'",
+        ),
+        (
+            ["tune", "TUNE"],
+            ("optuna",),
+            "agvsmc tune needs optuna, which is not installed: pip install 'agvsmc[studies]'",
+        ),
+    ],
+)
+def test_a_command_that_needs_an_extra_names_its_pip_install(tmp_path, argv, missing, message):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     study = tmp_path / "s.toml"
-    study.write_text('[base]\nreference = {name = "sine"}\nduration = 1.0\n'
-                     '[sweep]\nruns = 2\n[sweep.grid]\n"gains.kx" = [1.0, 2.0]\n')
+    study.write_text(
+        '[base]\nreference = {name = "sine"}\nduration = 1.0\n'
+        '[sweep]\nruns = 2\n[sweep.grid]\n"gains.kx" = [1.0, 2.0]\n'
+    )
     tune = os.path.join(root, "examples", "heavy-vehicle.toml")
     argv = [{"STUDY": str(study), "TUNE": tune}.get(a, a) for a in argv]
     out_dir = tmp_path / "out"
@@ -94,8 +129,11 @@ def test_a_command_that_needs_an_extra_names_its_pip_install(tmp_path, argv, mis
 
 def test_require_and_check_name_the_extra():
     assert require("json", "none", "x") is json
-    with pytest.raises(MissingExtraError, match=r"^tuning needs nosuchmodule_42, which is "
-                       r"not installed: pip install 'agvsmc\[studies\]'$"):
+    with pytest.raises(
+        MissingExtraError,
+        match=r"^tuning needs nosuchmodule_42, which is "
+        r"not installed: pip install 'agvsmc\[studies\]'$",
+    ):
         require("nosuchmodule_42", "studies", "tuning")
     check((), "nothing")  # nothing to check: passes
     assert issubclass(MissingExtraError, ImportError)

@@ -18,14 +18,28 @@ from agvsmc import Disturbance, ParameterError, Setpoint, make_trajectory, simul
 from agvsmc.control import CONTROLLERS, ControlOutput, Controller  # noqa: E402
 from agvsmc.errors import NumericalError  # noqa: E402
 from agvsmc.interop import control as ic  # noqa: E402
-from agvsmc.plant import (STATE_NAMES, DiscretePlant, State, VehicleParams,  # noqa: E402
-                          linear_model, plant_step, wrap_angle)
+from agvsmc.plant import (  # noqa: E402
+    STATE_NAMES,
+    DiscretePlant,
+    State,
+    VehicleParams,
+    linear_model,
+    plant_step,
+    wrap_angle,
+)
 from agvsmc.sim import RunConfig  # noqa: E402
 
 #: The recorded series of simulate compared with the loop's outputs (simulate records the
 #: heading wrapped; the loop's is not).
-COMPARED = (("x", "X"), ("y", "Y"), ("theta", "theta"), ("v", "v"), ("omega", "omega"),
-            ("u_left", "u_left"), ("u_right", "u_right"))
+COMPARED = (
+    ("x", "X"),
+    ("y", "Y"),
+    ("theta", "theta"),
+    ("v", "v"),
+    ("omega", "omega"),
+    ("u_left", "u_left"),
+    ("u_right", "u_right"),
+)
 TOL = 1e-12
 
 
@@ -35,8 +49,10 @@ def _controller(name, reference, **config):
     try:
         return RunConfig(reference=reference, controller=name, **config).build_controller()
     except Exception as exc:  # noqa: BLE001 - reported, not skipped
-        pytest.fail(f"controller {name!r} does not build for {reference!r} with default "
-                    f"options: {type(exc).__name__}: {exc}")
+        pytest.fail(
+            f"controller {name!r} does not build for {reference!r} with default "
+            f"options: {type(exc).__name__}: {exc}"
+        )
 
 
 def _respond(system, ctrl, n, x0=(0.0, 0.0, 0.0), U=0.0):
@@ -61,6 +77,7 @@ def _worst(result, resp, outputs=COMPARED):
 
 # --- the linear drive ---------------------------------------------------------------------
 
+
 def test_drive_ss_is_the_linear_model_with_named_signals():
     p = VehicleParams(M=24.0)
     sys_c = ic.drive_ss(p)
@@ -75,15 +92,20 @@ def test_drive_ss_is_the_linear_model_with_named_signals():
     assert ic.drive_ss().A[1, 0] == linear_model(VehicleParams())[0][1, 0]
 
 
-@pytest.mark.parametrize("vehicle", [VehicleParams(), VehicleParams(M=24.0, k_T=0.01)],
-                         ids=["nominal", "heavy-slow-motor"])
+@pytest.mark.parametrize(
+    "vehicle",
+    [VehicleParams(), VehicleParams(M=24.0, k_T=0.01)],
+    ids=["nominal", "heavy-slow-motor"],
+)
 @pytest.mark.parametrize("dt", [1e-4, 1e-3, 2e-2])
 def test_drive_ss_discrete_is_the_discrete_plant(vehicle, dt):
     sys_d = ic.drive_ss_discrete(vehicle, dt=dt, name="zoh")
     dp = DiscretePlant.from_params(vehicle, dt)
     assert sys_d.dt == dt and sys_d.name == "zoh"
-    assert sys_d.state_labels == list(ic.DRIVE_STATES) and sys_d.input_labels == ["u_left",
-                                                                                  "u_right"]
+    assert sys_d.state_labels == list(ic.DRIVE_STATES) and sys_d.input_labels == [
+        "u_left",
+        "u_right",
+    ]
     A = np.zeros((5, 5))
     A[:2, :2] = dp.phi_v
     A[2:, 2:] = dp.phi_a
@@ -118,6 +140,7 @@ def test_drive_ss_discrete_propagates_the_linear_channels_as_plant_step():
 
 # --- the plant block ----------------------------------------------------------------------
 
+
 def test_plant_system_updates_by_plant_step_and_outputs_its_state():
     p = VehicleParams(M=24.0)
     dt = 1e-3
@@ -134,11 +157,11 @@ def test_plant_system_updates_by_plant_step_and_outputs_its_state():
     assert loaded.input_labels == ["u_left", "u_right", "load_left", "load_right"]
     assert loaded.name == "truck"
     got = loaded.dynamics(0.0, x, np.array([5.0, -7.5, 0.5, -0.25]))
-    assert got.tolist() == list(plant_step(dp, State(*x), 5.0 - p.k_R * 0.5,
-                                           -7.5 + p.k_R * 0.25))
+    assert got.tolist() == list(plant_step(dp, State(*x), 5.0 - p.k_R * 0.5, -7.5 + p.k_R * 0.25))
 
 
 # --- the controller block -----------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_controller_system_is_the_controller_objects_step(name):
@@ -175,6 +198,7 @@ def test_controller_system_is_the_controller_objects_step(name):
 
 # --- the closed loop against simulate -----------------------------------------------------
 
+
 def test_closed_loop_of_the_default_smc_reproduces_simulate():
     """The main case: the default SMC on the sine path at 1 kHz for 2 s, from rest at the
     origin, with the controller's sliding variables and desired heading as outputs."""
@@ -189,8 +213,11 @@ def test_closed_loop_of_the_default_smc_reproduces_simulate():
     result = simulate(ref, controller="discrete", rate_hz=rate, duration=duration)
     resp = _respond(loop, ctrl, len(result.t) - 1)
     np.testing.assert_array_equal(resp.time, result.t)
-    worst = _worst(result, resp, COMPARED + (("theta_d", "theta_d"), ("v_d", "v_d"),
-                                             ("s3", "s3"), ("s4", "s4")))
+    worst = _worst(
+        result,
+        resp,
+        COMPARED + (("theta_d", "theta_d"), ("v_d", "v_d"), ("s3", "s3"), ("s4", "s4")),
+    )
     assert max(worst.values()) <= TOL, worst
     # the vehicle moved and the controller worked: not a trivial agreement
     assert result.x[-1] > 1.0 and np.max(np.abs(result.u_right)) > 5.0
@@ -211,9 +238,14 @@ def test_closed_loop_of_every_controller_reproduces_simulate(name):
     assert np.max(np.abs(result.u_left)) > 0.0
 
 
-@pytest.mark.parametrize("name", ["discrete", "continuous",
-                                  *[n for n in CONTROLLERS if CONTROLLERS[n].cls.__name__
-                                    != "SMCController"][:1]])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "discrete",
+        "continuous",
+        *[n for n in CONTROLLERS if CONTROLLERS[n].cls.__name__ != "SMCController"][:1],
+    ],
+)
 def test_closed_loop_with_a_plant_that_is_not_the_nominal_vehicle(name):
     """The controller designed for the nominal vehicle, the plant heavier (M = 24 kg): the
     loop's plant block is the true vehicle, as simulate's ``plant``."""
@@ -232,8 +264,13 @@ def test_closed_loop_with_a_load_input_reproduces_a_constant_disturbance():
     ref = make_trajectory("sine")
     ctrl = _controller("discrete", ref, rate_hz=1000.0)
     load = 0.8  # N m on each wheel
-    result = simulate(ref, controller="discrete", rate_hz=1000.0, duration=0.5,
-                      disturbance=Disturbance(kind="constant", amplitude=load))
+    result = simulate(
+        ref,
+        controller="discrete",
+        rate_hz=1000.0,
+        duration=0.5,
+        disturbance=Disturbance(kind="constant", amplitude=load),
+    )
     loop = ic.closed_loop(ctrl, load=True)
     assert loop.input_labels == ["load_left", "load_right"]
     n = len(result.t) - 1
@@ -253,6 +290,7 @@ def test_closed_loop_on_a_setpoint_and_from_another_pose_reproduces_simulate():
 
 # --- any controller: memories of bools, ints, floats and nested tuples ----------------------
 
+
 class _Counters(NamedTuple):
     steps: int
     odd: bool
@@ -260,7 +298,7 @@ class _Counters(NamedTuple):
 
 class _Nested(NamedTuple):
     counters: _Counters
-    last: tuple          # (v, omega) at the previous sample
+    last: tuple  # (v, omega) at the previous sample
     integral: float
 
 
@@ -275,8 +313,7 @@ def _nested_step(d, memory, t, x, xd, yd, hd):
     u = -d.k * e_v - 0.01 * integral + 0.1 * memory.last[0] + bias
     steer = -2.0 * x.omega + 0.01 * memory.counters.steps % 3
     nan = math.nan
-    out = ControlOutput(u - steer, u + steer, xd[0], yd[0], nan, 1.0, nan, nan, nan, e_v,
-                        nan, nan)
+    out = ControlOutput(u - steer, u + steer, xd[0], yd[0], nan, 1.0, nan, nan, nan, e_v, nan, nan)
     steps = memory.counters.steps + 1
     return out, _Nested(_Counters(steps, steps % 2 == 1), (x.v, x.omega), integral)
 
@@ -302,8 +339,7 @@ def test_a_nested_memory_is_a_state_and_comes_back_with_its_types():
     ref = make_trajectory("line")
     ctrl = _NestedController(ref)
     C = ic.controller_system(ctrl)
-    assert C.state_labels == ["counters_steps", "counters_odd", "last[0]", "last[1]",
-                              "integral"]
+    assert C.state_labels == ["counters_steps", "counters_odd", "last[0]", "last[1]", "integral"]
     np.testing.assert_array_equal(ic.memory_vector(ctrl), np.zeros(5))
     n = 50
     resp = _respond(ic.closed_loop(ctrl, plant=VehicleParams(M=24.0)), ctrl, n)
@@ -325,6 +361,7 @@ def test_a_nested_memory_is_a_state_and_comes_back_with_its_types():
 
 
 # --- bad input ----------------------------------------------------------------------------
+
 
 class _Labelled(NamedTuple):
     label: str
@@ -348,53 +385,71 @@ def test_bad_input_is_named_in_one_line():
     ctrl = _controller("discrete", ref)
     assert _message(lambda: ic.controller_system("discrete")) == (
         "controller must be a Controller instance (e.g. RunConfig(...).build_controller()), "
-        "got 'discrete'")
+        "got 'discrete'"
+    )
     assert _message(lambda: ic.closed_loop(None)).endswith("got None")
     assert _message(lambda: ic.plant_system(dt=0.0)) == "dt must be > 0, got 0"
     assert _message(lambda: ic.plant_system(dt=-1e-3)) == "dt must be > 0, got -0.001"
     assert _message(lambda: ic.drive_ss_discrete(dt="0.001")) == (
-        "dt must be a real number, got '0.001'")
+        "dt must be a real number, got '0.001'"
+    )
     assert _message(lambda: ic.drive_ss_discrete(dt=math.inf)) == "dt must be finite, got inf"
     assert _message(lambda: ic.drive_ss(3)) == "vehicle must be a VehicleParams, got 3"
     assert _message(lambda: ic.plant_system(dt=1000.0)) == (
-        "dt must be in [1e-05, 0.1] s (10 Hz to 100 kHz), got 1000")
+        "dt must be in [1e-05, 0.1] s (10 Hz to 100 kHz), got 1000"
+    )
     assert _message(lambda: ic.drive_ss_discrete(dt=1e300)) == (
-        "dt must be in [1e-05, 0.1] s (10 Hz to 100 kHz), got 1e+300")
+        "dt must be in [1e-05, 0.1] s (10 Hz to 100 kHz), got 1e+300"
+    )
     assert _message(lambda: ic.drive_ss(name="a.b")) == (
-        "name must not contain '.' (python-control's separator of system and signal), "
-        "got 'a.b'")
+        "name must not contain '.' (python-control's separator of system and signal), got 'a.b'"
+    )
     assert _message(lambda: ic.closed_loop(ctrl, plant="heavy")) == (
-        "plant must be a VehicleParams, got 'heavy'")
+        "plant must be a VehicleParams, got 'heavy'"
+    )
     assert _message(lambda: ic.plant_system(dt=1e-3, load=1)) == (
-        "load must be True or False, got 1")
+        "load must be True or False, got 1"
+    )
     assert _message(lambda: ic.plant_system(dt=1e-3, name="")) == (
-        "name must be a non-empty string, got ''")
+        "name must be a non-empty string, got ''"
+    )
     fields = ", ".join(ControlOutput._fields)
     assert _message(lambda: ic.controller_system(ctrl, signals=("u_left", "bogus"))) == (
-        f"signals: unknown signal 'bogus'; choose from {fields}")
+        f"signals: unknown signal 'bogus'; choose from {fields}"
+    )
     assert _message(lambda: ic.controller_system(ctrl, signals="u_left")) == (
-        f"signals must be a non-empty sequence of names from {fields}; got 'u_left'")
+        f"signals must be a non-empty sequence of names from {fields}; got 'u_left'"
+    )
     assert _message(lambda: ic.controller_system(ctrl, signals=("s3", "s3"))) == (
-        "signals must not repeat a name, got ('s3', 's3')")
+        "signals must not repeat a name, got ('s3', 's3')"
+    )
     assert _message(lambda: ic.closed_loop(ctrl, signals=("u_left", "s3"))) == (
         "signals of a closed loop must include u_left and u_right (the plant's inputs), "
-        "got ('u_left', 's3')")
+        "got ('u_left', 's3')"
+    )
     assert _message(lambda: ic.initial_state(ctrl, (0.0, 0.0))) == (
-        "x0 must be X,Y,THETA (3 numbers) or a State (7), got 2 entries")
+        "x0 must be X,Y,THETA (3 numbers) or a State (7), got 2 entries"
+    )
     assert _message(lambda: ic.initial_state(ctrl, (0.0, 0.0, math.nan))) == (
-        "x0 entry theta must be finite, got nan")
+        "x0 entry theta must be finite, got nan"
+    )
     n = len(ic.memory_vector(ctrl))
     assert _message(lambda: ic.memory_from_vector(ctrl, [1.0])) == (
-        f"vector must have {n} entries (the controller's memory), got 1")
+        f"vector must have {n} entries (the controller's memory), got 1"
+    )
     assert _message(lambda: ic.memory_from_vector(ctrl, [math.nan] * n)) == (
-        "vector entry held must be finite, got nan")
+        "vector entry held must be finite, got nan"
+    )
     assert _message(lambda: ic.memory_vector(ctrl, (1.0, 2.0))) == (
-        f"controller: the memory has 2 entries, the initial memory {n}")
+        f"controller: the memory has 2 entries, the initial memory {n}"
+    )
     assert _message(lambda: ic.memory_vector(ctrl, ("held",))) == (
-        "controller: a memory must hold numbers and tuples of them, got ('held',)")
+        "controller: a memory must hold numbers and tuples of them, got ('held',)"
+    )
     assert _message(lambda: ic.controller_system(_StringMemory(ref))) == (
         "controller: memory entry label is str; a state holds numbers (bool, int, float) "
-        "and tuples of them")
+        "and tuples of them"
+    )
 
 
 def _overflowing_step(d, memory, t, x, xd, yd, hd):
@@ -415,12 +470,16 @@ def test_an_overflowing_law_gives_nan_outputs_and_a_numerical_error_on_update():
     np.testing.assert_array_equal(C.dynamics(0.0, x, fine), x)
     huge = np.array([0.0, 0.0, 0.0, 1e3, 0.0, 0.0, 0.0])
     assert np.isnan(C.output(0.5, x, huge)).all()
-    with pytest.raises(NumericalError, match=r"^controller: non-finite voltages at "
-                                             r"t = 0.5 s for state X=0, Y=0, theta=0, v=1000,"):
+    with pytest.raises(
+        NumericalError,
+        match=r"^controller: non-finite voltages at "
+        r"t = 0.5 s for state X=0, Y=0, theta=0, v=1000,",
+    ):
         C.dynamics(0.5, x, huge)
 
 
 # --- the optional dependency --------------------------------------------------------------
+
 
 def test_agvsmc_imports_without_python_control_and_the_bridge_says_how_to_install_it():
     code = (
@@ -432,9 +491,9 @@ def test_agvsmc_imports_without_python_control_and_the_bridge_says_how_to_instal
         "except ImportError as exc:\n"
         "    print(exc)\n"
         "else:\n"
-        "    raise SystemExit('imported without python-control')\n")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
+        "    raise SystemExit('imported without python-control')\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     message = run.stdout.strip()
     assert "\n" not in message and "pip install agvsmc[control]" in message

@@ -55,13 +55,28 @@ def _define(source: str, module: str = "notebook") -> dict:
 @pytest.fixture
 def restore_registries():
     _jit.twins()  # every module's twins registered first: the restore keeps them
-    saved = (dict(law_base.LAWS), dict(law_base.LAW_CODES), list(law_base._KERNELS),
-             list(law_base._ADAPTERS), dict(_jit._TWINS), set(_jit._DISPATCHED))
+    saved = (
+        dict(law_base.LAWS),
+        dict(law_base.LAW_CODES),
+        list(law_base._KERNELS),
+        list(law_base._ADAPTERS),
+        dict(_jit._TWINS),
+        set(_jit._DISPATCHED),
+    )
     try:
         yield
     finally:
-        for target, value in zip((law_base.LAWS, law_base.LAW_CODES, law_base._KERNELS,
-                                  law_base._ADAPTERS, _jit._TWINS, _jit._DISPATCHED), saved):
+        for target, value in zip(
+            (
+                law_base.LAWS,
+                law_base.LAW_CODES,
+                law_base._KERNELS,
+                law_base._ADAPTERS,
+                _jit._TWINS,
+                _jit._DISPATCHED,
+            ),
+            saved,
+        ):
             target.clear()
             target.update(value) if isinstance(target, (dict, set)) else target.extend(value)
         _jit._GENERATION[0] += 1
@@ -99,18 +114,23 @@ def test_a_law_of_that_name_from_elsewhere_is_refused(restore_registries):
 
 
 def test_twins_of_one_name_from_two_modules_are_refused(restore_registries):
-    first = _define("from agvsmc._jit import twin\n@twin\ndef helper_twin(x):\n    return x\n",
-                    module="a")
+    first = _define(
+        "from agvsmc._jit import twin\n@twin\ndef helper_twin(x):\n    return x\n", module="a"
+    )
     assert _jit._TWINS["helper_twin"] is first["helper_twin"]
     with pytest.raises(RuntimeError) as exc:
-        _define("from agvsmc._jit import twin\n@twin\ndef helper_twin(x):\n    return 2 * x\n",
-                module="b")
+        _define(
+            "from agvsmc._jit import twin\n@twin\ndef helper_twin(x):\n    return 2 * x\n",
+            module="b",
+        )
     assert str(exc.value) == "two compiled twins are named 'helper_twin': a and b"
 
 
 def test_the_compiled_loop_of_an_outside_controller_is_named_by_its_code(restore_registries):
     assert _jit.kernel_tag("SMCController", SMCController.kernel_step) == "SMCController"
-    step = "from agvsmc._jit import twin\n@twin\ndef my_step(d, m, t, x, xd, yd, hd):\n    return {}\n"
+    step = (
+        "from agvsmc._jit import twin\n@twin\ndef my_step(d, m, t, x, xd, yd, hd):\n    return {}\n"
+    )
     one = _jit.kernel_tag("Mine", _define(step.format("x"))["my_step"])  # no file to read
     two = _jit.kernel_tag("Mine", _define(step.format("m"))["my_step"])
     assert one.startswith("Mine_") and two.startswith("Mine_") and one != two
@@ -123,8 +143,9 @@ def test_compiled_twin_refuses_a_function_that_is_not_a_twin():
 
     with pytest.raises(RuntimeError) as exc:
         _jit.compiled_twin(not_a_twin)
-    assert str(exc.value) == (f"{__name__}.not_a_twin is not marked as a compiled twin "
-                              f"(agvsmc._jit.twin)")
+    assert str(exc.value) == (
+        f"{__name__}.not_a_twin is not marked as a compiled twin (agvsmc._jit.twin)"
+    )
 
 
 def test_the_controller_step_is_compiled_into_the_loop_and_others_are_not():
@@ -144,14 +165,15 @@ def test_every_twin_is_registered_without_importing_the_package_first():
     import subprocess
     import sys
 
-    code = ("from agvsmc import _jit\n"
-            "first = sorted(f.__name__ for f in _jit.twins())\n"
-            "import agvsmc.control, agvsmc.laws, agvsmc.paths, agvsmc.plant, agvsmc.sensing, "
-            "agvsmc.sim, agvsmc.studies, agvsmc.report\n"
-            "assert first == sorted(f.__name__ for f in _jit.twins()), 'missing twins'\n"
-            "print(len(first))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    code = (
+        "from agvsmc import _jit\n"
+        "first = sorted(f.__name__ for f in _jit.twins())\n"
+        "import agvsmc.control, agvsmc.laws, agvsmc.paths, agvsmc.plant, agvsmc.sensing, "
+        "agvsmc.sim, agvsmc.studies, agvsmc.report\n"
+        "assert first == sorted(f.__name__ for f in _jit.twins()), 'missing twins'\n"
+        "print(len(first))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert int(done.stdout) > 50
 
@@ -179,8 +201,14 @@ def _keys_of(tree) -> dict:
     import sys
 
     env = {**os.environ, "PYTHONPATH": str(tree), "AGVSMC_CACHE_DIR": str(tree / "cache")}
-    done = subprocess.run([sys.executable, "-c", _KEYS_SCRIPT], capture_output=True,
-                          text=True, timeout=120, env=env, cwd=tree)
+    done = subprocess.run(
+        [sys.executable, "-c", _KEYS_SCRIPT],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tree,
+    )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
 
@@ -236,6 +264,7 @@ def test_prune_keeps_the_newest_versions_of_each_function(tmp_path):
     removed = _jit.prune_cache(cache, keep=3)
     assert removed == 1 + 2 * 3
     left = sorted(p.name for p in sub.iterdir())
-    assert left == sorted([n + s for n in names[:3] for s in (".nbi", ".0.nbc", ".1.nbc")]
-                          + ["other.f-10.py311.nbi"])
+    assert left == sorted(
+        [n + s for n in names[:3] for s in (".nbi", ".0.nbc", ".1.nbc")] + ["other.f-10.py311.nbi"]
+    )
     assert not (tmp_path / "numba-0528e5ae9c76c3dd").exists()

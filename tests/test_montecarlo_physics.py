@@ -19,8 +19,14 @@ import math
 import numpy as np
 import pytest
 
-from agvsmc import (DiscretePlant, SMCController, VehicleParams, make_trajectory,
-                    run_montecarlo, simulate)
+from agvsmc import (
+    DiscretePlant,
+    SMCController,
+    VehicleParams,
+    make_trajectory,
+    run_montecarlo,
+    simulate,
+)
 from agvsmc.plant import PHYSICAL, State
 from agvsmc.sim import Disturbance, Noise, Uncertainty
 from agvsmc.sim.config import NOISE_FIELDS
@@ -45,8 +51,15 @@ def _load(disturbance: Disturbance, t: float) -> float:
     return 0.0
 
 
-def _plain_loop(params, x0, disturbance: Disturbance, duration: float = DURATION, *,
-                load_k_R: float | None = None, load_delay: float = 0.0):
+def _plain_loop(
+    params,
+    x0,
+    disturbance: Disturbance,
+    duration: float = DURATION,
+    *,
+    load_k_R: float | None = None,
+    load_delay: float = 0.0,
+):
     """One vehicle, written out: the true plant from ``params``, a controller designed on
     the nominal vehicle, the documented load; the errors of the true position.
 
@@ -71,9 +84,14 @@ def _plain_loop(params, x0, disturbance: Disturbance, duration: float = DURATION
             k_R = true.k_R if load_k_R is None else load_k_R
             state = plant.step(state, u_l - k_R * load, u_r - k_R * load)
     err, times = np.array(err), np.array(times)
-    return {"u": np.array(u), "final": np.array(state, dtype=float), "t": times,
-            "late": float(np.max(err[times >= 0.5 * duration])),
-            "rms": math.sqrt(float(np.mean(err ** 2))), "last": float(err[-1])}
+    return {
+        "u": np.array(u),
+        "final": np.array(state, dtype=float),
+        "t": times,
+        "late": float(np.max(err[times >= 0.5 * duration])),
+        "rms": math.sqrt(float(np.mean(err**2))),
+        "last": float(err[-1]),
+    }
 
 
 ALL_NINE = Uncertainty(0.2)
@@ -88,33 +106,58 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("name,disturbance,uncertainty,compiled", CASES,
-                         ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("name,disturbance,uncertainty,compiled", CASES, ids=[c[0] for c in CASES])
 def test_each_vehicle_equals_a_plain_loop_with_its_own_plant_and_load(
-        name, disturbance, uncertainty, compiled):
-    res = run_montecarlo(REF, runs=3, seed=11, uncertainty=uncertainty,
-                         disturbance=disturbance, duration=DURATION, record=3, decimate=1,
-                         compiled=compiled)
+    name, disturbance, uncertainty, compiled
+):
+    res = run_montecarlo(
+        REF,
+        runs=3,
+        seed=11,
+        uncertainty=uncertainty,
+        disturbance=disturbance,
+        duration=DURATION,
+        record=3,
+        decimate=1,
+        compiled=compiled,
+    )
     nominal = np.asarray(VehicleParams().physical)
     factors = res.params / nominal
     uncertain = [j for j, p in enumerate(PHYSICAL) if uncertainty.relative()[p] > 0]
     # the draws are far enough from nominal for a nominal-parameter bug to show: every
     # vehicle's k_R (the load's scale) and some other parameters are off by over 1 %
     assert np.all(np.abs(factors[:, PHYSICAL.index("k_R")] - 1.0) > 0.01), factors
-    assert np.all(np.sum(np.abs(factors[:, uncertain] - 1.0) > 0.01, axis=1)
-                  >= 0.5 * len(uncertain)), factors
+    assert np.all(
+        np.sum(np.abs(factors[:, uncertain] - 1.0) > 0.01, axis=1) >= 0.5 * len(uncertain)
+    ), factors
     assert np.all(factors[:, [j for j in range(9) if j not in uncertain]] == 1.0)
     assert np.all(res.status == 0)
-    np.testing.assert_allclose(res.t, np.arange(int(round(DURATION * RATE)) + 1) * DT,
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        res.t, np.arange(int(round(DURATION * RATE)) + 1) * DT, rtol=0, atol=1e-15
+    )
     for i in range(3):
         plain = _plain_loop(res.params[i], res.x0[i], disturbance)
-        np.testing.assert_allclose(res.u_left[i], plain["u"][:, 0], rtol=0, atol=1e-10,
-                                   err_msg=f"{name}: u_left of vehicle {i}")
-        np.testing.assert_allclose(res.u_right[i], plain["u"][:, 1], rtol=0, atol=1e-10,
-                                   err_msg=f"{name}: u_right of vehicle {i}")
-        np.testing.assert_allclose(res.final[i], plain["final"], rtol=0, atol=1e-10,
-                                   err_msg=f"{name}: final state of vehicle {i}")
+        np.testing.assert_allclose(
+            res.u_left[i],
+            plain["u"][:, 0],
+            rtol=0,
+            atol=1e-10,
+            err_msg=f"{name}: u_left of vehicle {i}",
+        )
+        np.testing.assert_allclose(
+            res.u_right[i],
+            plain["u"][:, 1],
+            rtol=0,
+            atol=1e-10,
+            err_msg=f"{name}: u_right of vehicle {i}",
+        )
+        np.testing.assert_allclose(
+            res.final[i],
+            plain["final"],
+            rtol=0,
+            atol=1e-10,
+            err_msg=f"{name}: final state of vehicle {i}",
+        )
         assert res.metric_table[i, LATE] == pytest.approx(plain["late"], rel=1e-10, abs=1e-12)
         assert res.metric_table[i, RMS] == pytest.approx(plain["rms"], rel=1e-10, abs=1e-12)
         assert res.metric_table[i, FINAL] == pytest.approx(plain["last"], rel=1e-10, abs=1e-12)
@@ -126,8 +169,17 @@ def test_the_plain_loop_sees_each_load_bug():
     the voltages by far more than the 1e-10 V tolerance (measured: 1.7 V for the late
     sine, 24 V or more for the others; the right loop: 5e-12 V)."""
     sine = Disturbance("sine", 0.1, 2.0)
-    res = run_montecarlo(REF, runs=1, seed=11, uncertainty=ALL_NINE, disturbance=sine,
-                         duration=DURATION, record=1, decimate=1, compiled=False)
+    res = run_montecarlo(
+        REF,
+        runs=1,
+        seed=11,
+        uncertainty=ALL_NINE,
+        disturbance=sine,
+        duration=DURATION,
+        record=1,
+        decimate=1,
+        compiled=False,
+    )
     params, x0 = res.params[0], res.x0[0]
     u = np.stack([res.u_left[0], res.u_right[0]], axis=1)
     nominal = VehicleParams()
@@ -147,8 +199,15 @@ def test_the_plain_loop_sees_each_load_bug():
 
 LEVEL = 1e-3  # SI units: V, m, rad, m/s, m/s^2, rad/s, rad/s^2
 #: the state entries (X, Y, theta, v, dv/dt, omega, domega/dt) each field is drawn for
-ENTRIES = {"voltage": (), "position": (0, 1), "heading": (2,), "speed": (3,),
-           "acceleration": (4,), "yaw_rate": (5,), "yaw_acceleration": (6,)}
+ENTRIES = {
+    "voltage": (),
+    "position": (0, 1),
+    "heading": (2,),
+    "speed": (3,),
+    "acceleration": (4,),
+    "yaw_rate": (5,),
+    "yaw_acceleration": (6,),
+}
 
 
 def test_noise_fields_are_the_documented_ones():
@@ -157,8 +216,7 @@ def test_noise_fields_are_the_documented_ones():
 
 def _noisy(field: str | None, compiled: bool):
     noise = Noise() if field is None else Noise(**{field: LEVEL})
-    return run_montecarlo(REF, runs=2, seed=5, noise=noise, duration=DURATION,
-                          compiled=compiled)
+    return run_montecarlo(REF, runs=2, seed=5, noise=noise, duration=DURATION, compiled=compiled)
 
 
 @pytest.fixture(scope="module")
@@ -174,8 +232,9 @@ def test_each_noise_field_changes_the_run_and_differently(noise_runs):
         # smallest measured difference of the final states over all pairs: 5.1e-4
         # (yaw_rate against yaw_acceleration)
         assert np.max(np.abs(ra.final - rb.final)) > 1e-6, (a, b)
-        assert not np.allclose(ra.metric_table, rb.metric_table, rtol=1e-10, atol=0,
-                               equal_nan=True), (a, b)
+        assert not np.allclose(
+            ra.metric_table, rb.metric_table, rtol=1e-10, atol=0, equal_nan=True
+        ), (a, b)
 
 
 @pytest.mark.parametrize("field", NOISE_FIELDS)
@@ -183,8 +242,7 @@ def test_compiled_and_python_agree_with_each_noise(noise_runs, field):
     compiled = noise_runs[field]
     python = _noisy(field, compiled=False)
     np.testing.assert_allclose(python.final, compiled.final, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(python.metric_table, compiled.metric_table, rtol=1e-12,
-                               atol=1e-15)
+    np.testing.assert_allclose(python.metric_table, compiled.metric_table, rtol=1e-12, atol=1e-15)
 
 
 def test_position_metrics_are_those_of_the_true_vehicle(noise_runs):
@@ -213,8 +271,9 @@ def test_each_noise_field_reaches_exactly_its_own_entry(monkeypatch, field):
         return out, memory
 
     monkeypatch.setattr(SMCController, "kernel_step", staticmethod(recording_step))
-    res = run_montecarlo(REF, runs=1, seed=5, noise=Noise(**{field: LEVEL}),
-                         duration=DURATION, compiled=False)
+    res = run_montecarlo(
+        REF, runs=1, seed=5, noise=Noise(**{field: LEVEL}), duration=DURATION, compiled=False
+    )
     monkeypatch.undo()
     n = int(round(DURATION * RATE))
     assert len(recorded) == n + 1
@@ -248,7 +307,7 @@ def test_each_noise_field_reaches_exactly_its_own_entry(monkeypatch, field):
         assert np.max(np.abs(diff[:, others])) <= 1e-12, (field, np.max(np.abs(diff), axis=0))
         columns = [diff[:, j] for j in ENTRIES[field]]
     for c in columns:
-        assert np.std(c) == pytest.approx(LEVEL, rel=0.15)       # ~n samples: 2 % spread
+        assert np.std(c) == pytest.approx(LEVEL, rel=0.15)  # ~n samples: 2 % spread
         assert abs(np.mean(c)) < 5 * LEVEL / math.sqrt(c.size)
     if len(columns) == 2:  # independent draws per axis / per wheel
         assert abs(np.corrcoef(columns[0], columns[1])[0, 1]) < 0.15
@@ -256,13 +315,15 @@ def test_each_noise_field_reaches_exactly_its_own_entry(monkeypatch, field):
 
 # --- the single run -------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("compiled", [False, True])
 def test_a_nominal_vehicle_with_a_sine_load_is_the_single_run(compiled):
     """Zero uncertainty: vehicle 0 of the Monte Carlo is ``simulate`` with the same load."""
     load = Disturbance("sine", 0.1, 1.0)
     run = simulate(REF, duration=2.0, disturbance=load)
-    mc = run_montecarlo(REF, runs=1, duration=2.0, disturbance=load, record=1, decimate=1,
-                        compiled=compiled)
+    mc = run_montecarlo(
+        REF, runs=1, duration=2.0, disturbance=load, record=1, decimate=1, compiled=compiled
+    )
     np.testing.assert_allclose(mc.params[0], VehicleParams().physical, rtol=0, atol=0)
     np.testing.assert_allclose(mc.u_left[0], run.u_left, rtol=0, atol=1e-12)
     np.testing.assert_allclose(mc.u_right[0], run.u_right, rtol=0, atol=1e-12)
@@ -284,13 +345,21 @@ def test_an_uncertain_vehicle_is_the_single_run_of_its_plant():
     ``simulate(plant=its parameters, x0=its pose)`` with the same load (1e-10: the batch
     grades the position quadrature on the nominal vehicle, the single run on its own)."""
     load = Disturbance("constant", 0.05)
-    mc = run_montecarlo(REF, runs=2, seed=3, uncertainty=ALL_NINE, disturbance=load,
-                        duration=DURATION, x0_spread=(0.1, 0.1), record=2, decimate=1,
-                        compiled=False)
+    mc = run_montecarlo(
+        REF,
+        runs=2,
+        seed=3,
+        uncertainty=ALL_NINE,
+        disturbance=load,
+        duration=DURATION,
+        x0_spread=(0.1, 0.1),
+        record=2,
+        decimate=1,
+        compiled=False,
+    )
     for i in range(2):
         plant = VehicleParams(**dict(zip(PHYSICAL, map(float, mc.params[i]))))
-        run = simulate(REF, duration=DURATION, plant=plant, x0=tuple(mc.x0[i]),
-                       disturbance=load)
+        run = simulate(REF, duration=DURATION, plant=plant, x0=tuple(mc.x0[i]), disturbance=load)
         np.testing.assert_allclose(mc.u_left[i], run.u_left, rtol=0, atol=1e-10)
         np.testing.assert_allclose(mc.final[i], run.final[0], rtol=0, atol=1e-10)
         for j in (LATE, RMS, FINAL):

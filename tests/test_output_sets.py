@@ -45,8 +45,9 @@ def test_an_old_set_is_replaced_whole(tmp_path):
 
 @pytest.mark.parametrize("fail_at", range(6))  # 3 backups + 3 moves into place
 @pytest.mark.parametrize("error", [OSError("disk full"), KeyboardInterrupt()])
-def test_a_failure_at_any_step_of_the_commit_leaves_the_old_set(tmp_path, monkeypatch,
-                                                                fail_at, error):
+def test_a_failure_at_any_step_of_the_commit_leaves_the_old_set(
+    tmp_path, monkeypatch, fail_at, error
+):
     _old_set(tmp_path)
     real = os.replace
     calls = []
@@ -148,11 +149,18 @@ def test_reproduce_checks_every_target_before_any_experiment_runs(tmp_path, monk
     from agvsmc.report import output_names, reproduce
     from agvsmc.studies import EXPERIMENTS
 
-    assert output_names(["fig4", "robustness"]) == ["fig4_reaching.png", "robustness.png",
-                                                    "metrics.json", "report.md"]
+    assert output_names(["fig4", "robustness"]) == [
+        "fig4_reaching.png",
+        "robustness.png",
+        "metrics.json",
+        "report.md",
+    ]
     ran = []
-    monkeypatch.setitem(EXPERIMENTS, "fig4", dataclasses.replace(
-        EXPERIMENTS["fig4"], run=lambda **kw: ran.append(kw)))
+    monkeypatch.setitem(
+        EXPERIMENTS,
+        "fig4",
+        dataclasses.replace(EXPERIMENTS["fig4"], run=lambda **kw: ran.append(kw)),
+    )
     for name in ("fig4_reaching.png", "report.md"):
         (tmp_path / name).mkdir()
         with pytest.raises(IsADirectoryError) as exc:

@@ -20,14 +20,23 @@ from agvsmc.laws.classic import ExponentialLaw
 from agvsmc.paths import from_waypoints, make_route, route_from_csv
 from agvsmc.sensing import Sensors
 from agvsmc.sim.config import Disturbance, RunConfig, Uncertainty
-from agvsmc.sim.metrics import (ARRIVAL_HEADING_BAND, ARRIVAL_POSITION_BAND, METRIC_NAMES,
-                                MOVING_WINDOW_START, N_ACC, PARKED_SPEED_DELAY, metrics_path,
-                                metrics_result, metrics_start, metrics_step)
+from agvsmc.sim.metrics import (
+    ARRIVAL_HEADING_BAND,
+    ARRIVAL_POSITION_BAND,
+    METRIC_NAMES,
+    MOVING_WINDOW_START,
+    N_ACC,
+    PARKED_SPEED_DELAY,
+    metrics_path,
+    metrics_result,
+    metrics_start,
+    metrics_step,
+)
 from agvsmc.studies.parking import rest_modes
 
 DATA = __import__("pathlib").Path(__file__).parent / "data"
 DEG = math.pi / 180.0
-LOAD = 0.1          # N m per wheel: the holding voltage is k_R * LOAD on each motor
+LOAD = 0.1  # N m per wheel: the holding voltage is k_R * LOAD on each motor
 #: The SMC designs with a linearisation at rest (a switching term's sgn has none).
 SMOOTH_SMC = ("discrete", "discrete-nominal", "continuous", "continuous-eso")
 
@@ -38,9 +47,16 @@ def _dock():
 
 # ------------------------------------------------------------ the linearisation at rest
 
-@pytest.mark.parametrize("name,rate", [(n, r) for n in SMOOTH_SMC
-                                       for r in (20.0, 50.0, 100.0, 1000.0, 10000.0)
-                                       if n.startswith("discrete") or r >= 100.0])
+
+@pytest.mark.parametrize(
+    "name,rate",
+    [
+        (n, r)
+        for n in SMOOTH_SMC
+        for r in (20.0, 50.0, 100.0, 1000.0, 10000.0)
+        if n.startswith("discrete") or r >= 100.0
+    ],
+)
 def test_the_rest_equilibrium_is_stable_at_every_rate(name, rate):
     """At a route's goal every mode of the sampled loop lies inside the unit circle except
     the lateral offset, which no smooth feedback can move at rest (its eigenvalue is exactly
@@ -74,18 +90,29 @@ def test_the_linearised_rest_loop_has_the_poles_of_the_surfaces(rate):
     surface reaching at ``1 - k T``, the lateral offset at 1 -- and nothing else."""
     T = 1.0 / rate
     k = 10.0
-    ctrl = make_controller("discrete-nominal", _dock(), rate_hz=rate,
-                           law=ExponentialLaw(epsilon=1e-100, k=k))
+    ctrl = make_controller(
+        "discrete-nominal", _dock(), rate_hz=rate, law=ExponentialLaw(epsilon=1e-100, k=k)
+    )
     m = rest_modes(ctrl, amplitude=1e-7)
     got = np.sort_complex(m.eigenvalues[np.abs(m.eigenvalues) > 1e-6])
-    expected = np.sort([1.0, math.exp(-T), math.exp(-3 * T), math.exp(-5 * T),
-                        math.exp(-5 * T), 1 - k * T, 1 - k * T])
+    expected = np.sort(
+        [
+            1.0,
+            math.exp(-T),
+            math.exp(-3 * T),
+            math.exp(-5 * T),
+            math.exp(-5 * T),
+            1 - k * T,
+            1 - k * T,
+        ]
+    )
     assert len(got) == len(expected)
     np.testing.assert_allclose(got.real, expected, atol=1e-4)
     assert np.max(np.abs(got.imag)) < 1e-3  # (the double pole splits by rounding)
 
 
 # ---------------------------------------------------------------- perturbations at rest
+
 
 def test_a_perturbation_at_rest_decays_and_a_lateral_offset_stays():
     """At rest (a long dwell before departure), along-track and heading perturbations of
@@ -108,6 +135,7 @@ def test_a_perturbation_at_rest_decays_and_a_lateral_offset_stays():
 
 
 # ------------------------------------------------------------------- long holds, compiled
+
 
 def _holding_voltage(params: np.ndarray) -> np.ndarray:
     """``k_R T`` of each vehicle: the voltage that holds it against the load."""
@@ -140,9 +168,15 @@ def test_a_ten_minute_hold_at_the_goal_in_the_compiled_engine(route, rate):
     _check_parked(nominal, volts=0.0)
     assert nominal.metrics["parked_heading_max"][0] < 1e-3  # no turn (a spin: pi)
     assert nominal.metrics["arrival_settling_time"][0] == 0.0
-    loaded = run_montecarlo(ref, runs=8, seed=3, rate_hz=rate, duration=duration,
-                            uncertainty=Uncertainty(0.2),
-                            disturbance=Disturbance("constant", LOAD))
+    loaded = run_montecarlo(
+        ref,
+        runs=8,
+        seed=3,
+        rate_hz=rate,
+        duration=duration,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", LOAD),
+    )
     _check_parked(loaded, volts=_holding_voltage(loaded.params))
 
 
@@ -172,9 +206,14 @@ def test_every_registered_controller_parks():
         for load in (0.0, LOAD):
             if load and name not in LOAD_REJECTING:
                 continue
-            res = run_montecarlo(ref, runs=1, rate_hz=1000.0, controller=name,
-                                 duration=ref.end_time + 60.0,
-                                 disturbance=Disturbance("constant", load))
+            res = run_montecarlo(
+                ref,
+                runs=1,
+                rate_hz=1000.0,
+                controller=name,
+                duration=ref.end_time + 60.0,
+                disturbance=Disturbance("constant", load),
+            )
             m = {k: float(v[0]) for k, v in res.metrics.items()}
             where = f"{name}, load {load}: {m}"
             assert not res.diverged[0], where
@@ -190,10 +229,11 @@ def test_every_registered_controller_parks():
 
 # -------------------------------------------------------------------- dwell and reverse
 
+
 def test_a_dwell_holds_like_the_goal_and_departs_like_the_route_without_it():
     plain = from_waypoints([(0, 0), (6, 0), (12, 0), (12, 6)])
     dwell = from_waypoints([(0, 0), (6, 0), (12, 0), (12, 6)], dwell=[0, 5, 0, 0])
-    (arrive, depart, x, y, heading), = dwell.stops
+    ((arrive, depart, x, y, heading),) = dwell.stops
     assert (x, y, heading, depart - arrive) == (6.0, 0.0, 0.0, pytest.approx(5.0))
     for rate in (100.0, 1000.0):
         a = run_montecarlo(plain, runs=1, rate_hz=rate).metrics
@@ -209,11 +249,17 @@ def test_reverse_docking_arrives_backwards_at_the_dock_heading():
     """The user's dock: the vehicle turns on the spot at the loading point, backs into the
     dock (its speed negative, never turning around) and ends facing out of it."""
     ref = _dock()
-    (_, depart, _, _, _), = ref.stops
+    ((_, depart, _, _, _),) = ref.stops
     for rate in (100.0, 1000.0):
-        mc = run_montecarlo(ref, runs=8, seed=5, rate_hz=rate, record=8,
-                            uncertainty=Uncertainty(0.2),
-                            disturbance=Disturbance("constant", LOAD))
+        mc = run_montecarlo(
+            ref,
+            runs=8,
+            seed=5,
+            rate_hz=rate,
+            record=8,
+            uncertainty=Uncertainty(0.2),
+            disturbance=Disturbance("constant", LOAD),
+        )
         _check_parked(mc, volts=_holding_voltage(mc.params))
         backwards = (mc.t > depart + 0.5) & (mc.t < ref.end_time - 0.5)
         assert np.all(mc.v[:, backwards] < 0.0)
@@ -226,7 +272,7 @@ def test_the_hand_over_at_a_stop_does_not_jump_the_voltages():
     """Arriving at the dwell, departing after the turn on the spot: the voltage moves no
     more from one sample to the next than it does while cruising."""
     ref = _dock()
-    (arrive, depart, _, _, _), = ref.stops
+    ((arrive, depart, _, _, _),) = ref.stops
     res = run_montecarlo(ref, runs=1, rate_hz=1000.0, record=1, decimate=1)
     du = np.maximum(np.abs(np.diff(res.u_left[0])), np.abs(np.diff(res.u_right[0])))
     t = res.t[1:]
@@ -238,41 +284,53 @@ def test_the_hand_over_at_a_stop_does_not_jump_the_voltages():
 
 # ------------------------------------------------------------------ the start from rest
 
+
 @pytest.mark.parametrize("sensors", [None, "default"])
 def test_leaving_the_first_waypoint_aligned_barely_turns_and_never_saturates(sensors):
-    ref = from_waypoints([(1.0, 2.0), (1.0 + 8 * math.cos(0.7), 2.0 + 8 * math.sin(0.7)),
-                          (-3.0, 9.0)])
+    ref = from_waypoints(
+        [(1.0, 2.0), (1.0 + 8 * math.cos(0.7), 2.0 + 8 * math.sin(0.7)), (-3.0, 9.0)]
+    )
     for rate in (20.0, 50.0, 100.0, 1000.0, 10000.0):
-        res = run_montecarlo(ref, runs=1, rate_hz=rate, duration=4.0, x0=(1.0, 2.0, 0.7),
-                             record=1, decimate=1,
-                             sensors=Sensors.default() if sensors else None)
+        res = run_montecarlo(
+            ref,
+            runs=1,
+            rate_hz=rate,
+            duration=4.0,
+            x0=(1.0, 2.0, 0.7),
+            record=1,
+            decimate=1,
+            sensors=Sensors.default() if sensors else None,
+        )
         assert np.max(np.abs(res.theta[0] - 0.7)) < 2 * DEG
         assert max(np.max(np.abs(res.u_left)), np.max(np.abs(res.u_right))) < 24.0
 
 
 # ---------------------------------------------------------------- a route's run length
 
+
 def test_a_route_runs_to_its_end_and_five_seconds_more():
     ref = _dock()
     assert RunConfig(reference=ref).run_duration == pytest.approx(ref.end_time + 5.0)
     assert RunConfig(reference=ref).as_dict()["duration"] == pytest.approx(
-        ref.end_time + 5.0, abs=1e-3)
+        ref.end_time + 5.0, abs=1e-3
+    )
     sine = RunConfig(reference=__import__("agvsmc").make_trajectory("sine"))
     assert sine.run_duration == 20.0
     early = simulate(ref, rate_hz=100.0, duration=20.0)
     assert any("before the route does" in w for w in early.warnings())
-    assert not any("before the route does" in w for w in simulate(
-        make_route("l-turn"), rate_hz=100.0).warnings())
+    assert not any(
+        "before the route does" in w
+        for w in simulate(make_route("l-turn"), rate_hz=100.0).warnings()
+    )
 
 
 def test_a_run_that_ends_in_a_stop_has_no_arrival():
     """Ending inside the dock route's interior stop: parked there, but not at the goal."""
     ref = make_route("dock")
-    (arrive, depart, *_), = ref.stops
+    ((arrive, depart, *_),) = ref.stops
     m = run_montecarlo(ref, runs=1, rate_hz=100.0, duration=0.5 * (arrive + depart)).metrics
     assert m["parked_position_max"][0] < 1e-3
-    assert math.isnan(m["final_heading_error"][0]) and math.isnan(
-        m["arrival_settling_time"][0])
+    assert math.isnan(m["final_heading_error"][0]) and math.isnan(m["arrival_settling_time"][0])
 
 
 def test_a_rerun_with_another_route_takes_that_routes_default_length():
@@ -283,13 +341,13 @@ def test_a_rerun_with_another_route_takes_that_routes_default_length():
     assert stored["duration_default"] is True
     again = RunConfig.from_dict(stored)
     assert again.as_dict() == stored and again.duration is None
-    other = RunConfig.from_dict({k: v for k, v in stored.items() if k != "reference"},
-                                reference=b)
+    other = RunConfig.from_dict({k: v for k, v in stored.items() if k != "reference"}, reference=b)
     assert other.run_duration == pytest.approx(b.end_time + 5.0)
     edited = RunConfig.from_dict({**stored, "duration": 12.0})
     assert edited.duration == 12.0
-    with pytest.raises(__import__("agvsmc").ParameterError,
-                       match="duration_default must be true or false"):
+    with pytest.raises(
+        __import__("agvsmc").ParameterError, match="duration_default must be true or false"
+    ):
         RunConfig.from_dict({**stored, "duration_default": "yes"})
 
 
@@ -297,8 +355,11 @@ def test_a_start_facing_away_from_the_route_is_warned_about():
     ref = from_waypoints([(0, 0), (5, 0)], direction="reverse")
     assert ref.heading(0.0)[0] == pytest.approx(math.pi)
     res = run_montecarlo(ref, runs=1, rate_hz=100.0, duration=1.0)
-    assert any("starts 180 degrees off the route's heading at its start (180 degrees: the "
-               "first segment is driven in reverse)" in w for w in res.warnings())
+    assert any(
+        "starts 180 degrees off the route's heading at its start (180 degrees: the "
+        "first segment is driven in reverse)" in w
+        for w in res.warnings()
+    )
     res = run_montecarlo(ref, runs=1, rate_hz=100.0, duration=1.0, x0=(0, 0, math.pi))
     assert not any("starts" in w for w in res.warnings())
 
@@ -307,28 +368,51 @@ def test_the_default_length_is_named_when_it_is_too_long():
     ref = from_waypoints([(0, 0), (5, 0), (9, 0)], dwell=[0, 1e6, 0])
     with pytest.raises(__import__("agvsmc").ParameterError) as exc:
         RunConfig(reference=ref, rate_hz=100.0)
-    assert str(exc.value).startswith("the run would last 1.00002e+06 s (the route's end "
-                                     "time plus 5 s) at 100 Hz")
+    assert str(exc.value).startswith(
+        "the run would last 1.00002e+06 s (the route's end time plus 5 s) at 100 Hz"
+    )
 
 
 def test_the_cli_prints_the_route_end_and_refuses_a_short_run_with_strict(cli, tmp_path):
-    code, out, err = cli("simulate", "--waypoints", DATA / "dock.csv", "--rate", "50",
-                         "--out", tmp_path / "a")
+    code, out, err = cli(
+        "simulate", "--waypoints", DATA / "dock.csv", "--rate", "50", "--out", tmp_path / "a"
+    )
     assert code == 0 and err == ""
     assert out.splitlines()[0] == "route end    40.0114 s (the run: 45.02 s)"
     assert "heading goal" in out and "parked speed" in out
-    code, out, err = cli("simulate", "--waypoints", DATA / "dock.csv", "--rate", "50",
-                         "--duration", "20", "--out", tmp_path / "b")
+    code, out, err = cli(
+        "simulate",
+        "--waypoints",
+        DATA / "dock.csv",
+        "--rate",
+        "50",
+        "--duration",
+        "20",
+        "--out",
+        tmp_path / "b",
+    )
     assert code == 0 and "agvsmc: warning: the run ends at 20 s, before the route does" in err
-    code, out, err = cli("simulate", "--waypoints", DATA / "dock.csv", "--rate", "100",
-                         "--duration", "20", "--strict", "--out", tmp_path / "c")
+    code, out, err = cli(
+        "simulate",
+        "--waypoints",
+        DATA / "dock.csv",
+        "--rate",
+        "100",
+        "--duration",
+        "20",
+        "--strict",
+        "--out",
+        tmp_path / "c",
+    )
     assert code == 2 and out == "" and not (tmp_path / "c").exists()
-    assert err.startswith("agvsmc: error: --strict: the run ends at 20 s, before the route "
-                          "does (40.01137943 s)")
+    assert err.startswith(
+        "agvsmc: error: --strict: the run ends at 20 s, before the route does (40.01137943 s)"
+    )
     assert "or give at least 40.02 s" in err
 
 
 # --------------------------------------------------------------------- the route metrics
+
 
 def test_the_route_metrics_against_a_hand_computation():
     """A synthetic run of 0.1 s samples: moving until 5 s, parked from 5 s (the goal), with
@@ -338,23 +422,33 @@ def test_the_route_metrics_against_a_hand_computation():
     moving = t < 5.0
     parked = ~moving
     rng = np.random.default_rng(4)
-    e_p = np.where(moving, 0.01 + 0.02 * rng.random(t.size),
-                   0.008 * np.exp(-(t - 5.0)))          # arrives 8 mm off, settles
+    e_p = np.where(
+        moving, 0.01 + 0.02 * rng.random(t.size), 0.008 * np.exp(-(t - 5.0))
+    )  # arrives 8 mm off, settles
     e_h = np.where(parked, 0.05 * np.exp(-2.0 * (t - 5.0)) * np.cos(3 * t), 0.0)
     v = np.where(parked, 0.004 * np.exp(-(t - 5.0)), 1.0)
     u = np.where(parked, 0.3 + 0.1 * np.sin(t), 5.0)
-    u[t == 6.0] = 24.0                                    # one sample at the limit
+    u[t == 6.0] = 24.0  # one sample at the limit
     acc = [0.0] * N_ACC
     metrics_start(acc, 0.0, T, 4.5, 0.0, 0.0, 24.0, True)
     for k in range(t.size):
         metrics_step(acc, t[k], e_p[k], 0.0, 0.0, 0.0, 0.0, 0.0, u[k], u[k])
-        metrics_path(acc, t[k], bool(moving[k]), bool(parked[k]), bool(parked[k]), e_p[k],
-                     e_h[k], v[k], u[k], u[k])
+        metrics_path(
+            acc,
+            t[k],
+            bool(moving[k]),
+            bool(parked[k]),
+            bool(parked[k]),
+            e_p[k],
+            e_h[k],
+            v[k],
+            u[k],
+            u[k],
+        )
     got = dict(zip(METRIC_NAMES, metrics_result(acc)))
     window = moving & (t >= MOVING_WINDOW_START)
     assert got["moving_error_max"] == pytest.approx(e_p[window].max(), rel=1e-15)
-    assert got["moving_error_rms"] == pytest.approx(np.sqrt(np.mean(e_p[window] ** 2)),
-                                                    rel=1e-12)
+    assert got["moving_error_rms"] == pytest.approx(np.sqrt(np.mean(e_p[window] ** 2)), rel=1e-12)
     assert got["parked_position_max"] == e_p[parked].max()
     assert got["parked_heading_max"] == np.abs(e_h[parked]).max()
     assert got["parked_peak_voltage"] == 24.0
@@ -369,11 +463,23 @@ def test_the_route_metrics_against_a_hand_computation():
 def test_route_metrics_are_undefined_for_a_path_that_never_stops():
     """A sine never rests: no arrival, no parked phase; its moving error is its error from
     2 s on."""
-    res = run_montecarlo(__import__("agvsmc").make_trajectory("sine"), runs=1,
-                         rate_hz=100.0, duration=5.0, record=1, decimate=1)
-    for name in ("final_heading_error", "parked_position_max", "parked_heading_max",
-                 "parked_peak_voltage", "parked_saturation_time", "arrival_settling_time",
-                 "parked_speed_max"):
+    res = run_montecarlo(
+        __import__("agvsmc").make_trajectory("sine"),
+        runs=1,
+        rate_hz=100.0,
+        duration=5.0,
+        record=1,
+        decimate=1,
+    )
+    for name in (
+        "final_heading_error",
+        "parked_position_max",
+        "parked_heading_max",
+        "parked_peak_voltage",
+        "parked_saturation_time",
+        "arrival_settling_time",
+        "parked_speed_max",
+    ):
         assert math.isnan(res.metrics[name][0]), name
     e = np.hypot(res.e_x[0], res.e_y[0])[res.t >= 2.0]
     assert res.metrics["moving_error_max"][0] == e.max()

@@ -16,14 +16,21 @@ from agvsmc.laws import timing
 from agvsmc.report.sections import SECTIONS
 from agvsmc.studies import run_experiment
 from agvsmc.laws import (
-    LAWS, ConstantLaw, DoublePowerLaw, ExponentialLaw, ImprovedLaw, PowerLaw,
-    QuickPowerLaw, make_law,
+    LAWS,
+    ConstantLaw,
+    DoublePowerLaw,
+    ExponentialLaw,
+    ImprovedLaw,
+    PowerLaw,
+    QuickPowerLaw,
+    make_law,
 )
 
 PAPER = dict(k1=1.5, k2=1.2, alpha=1.02, beta=0.9, c1=1.2, c2=1.4)
 
 
 # --- independent statements of the paper's formulas (mpmath, not our kernels) ----------
+
 
 def _mp_magnitude(name, p, a):
     """|ds/dt| at |s| = a, written straight from Eq 34-36 and the classic forms."""
@@ -40,8 +47,10 @@ def _mp_magnitude(name, p, a):
         return p["k1"] * a ** p["alpha"] + p["k2"] * a ** p["beta"]
     if name == "improved":
         x1, x2 = p["c1"] * (a - 1), p["c2"] * (a - 1)
-        return (2 * p["k1"] / (1 + mpmath.exp(-x1)) * a ** p["alpha"]
-                + 2 * p["k2"] * mpmath.exp(-x2) / (1 + mpmath.exp(-x2)) * a ** p["beta"])
+        return (
+            2 * p["k1"] / (1 + mpmath.exp(-x1)) * a ** p["alpha"]
+            + 2 * p["k2"] * mpmath.exp(-x2) / (1 + mpmath.exp(-x2)) * a ** p["beta"]
+        )
     raise AssertionError(name)
 
 
@@ -57,22 +66,35 @@ def _mp_time(law, a_hi, a_lo=0.0):
         if a_lo < 1.0:
             m = 20
             total += mpmath.quad(
-                lambda v: m * v ** (m - 1) / _mp_magnitude(law.name, p, v ** m),
-                [mpmath.mpf(a_lo) ** (mpmath.mpf(1) / m),
-                 mpmath.mpf(min(a_hi, 1.0)) ** (mpmath.mpf(1) / m)])
+                lambda v: m * v ** (m - 1) / _mp_magnitude(law.name, p, v**m),
+                [
+                    mpmath.mpf(a_lo) ** (mpmath.mpf(1) / m),
+                    mpmath.mpf(min(a_hi, 1.0)) ** (mpmath.mpf(1) / m),
+                ],
+            )
         if a_hi > 1.0:
-            total += mpmath.quad(lambda a: 1 / _mp_magnitude(law.name, p, a),
-                                 [max(a_lo, 1.0), a_hi])
+            total += mpmath.quad(
+                lambda a: 1 / _mp_magnitude(law.name, p, a), [max(a_lo, 1.0), a_hi]
+            )
         return float(total)
 
 
 def _ivp_time_to(law, s0, level):
     """Time until |s| = level by integrating ds/dt = R(s) with an event (solve_ivp)."""
+
     def event(_t, y):
         return abs(y[0]) - level
+
     event.terminal = True
-    sol = solve_ivp(lambda _t, y: [law.rate(y[0])], (0.0, 1e4), [s0], method="DOP853",
-                    events=event, rtol=1e-12, atol=1e-14)
+    sol = solve_ivp(
+        lambda _t, y: [law.rate(y[0])],
+        (0.0, 1e4),
+        [s0],
+        method="DOP853",
+        events=event,
+        rtol=1e-12,
+        atol=1e-14,
+    )
     assert sol.status == 1
     return float(sol.t_events[0][0])
 
@@ -82,6 +104,7 @@ IDS = list(LAWS)
 
 
 # --- reference values -------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("law", ALL_DEFAULT, ids=IDS)
 @pytest.mark.parametrize("s", [-1e12, -37.5, -1.0, -0.3, 1e-7, 0.5, 1.0, 2.0, 1e6, 1e12])
@@ -102,13 +125,15 @@ def test_improved_reaching_time_for_huge_s0():
     assert law.reaching_time(1e12) == pytest.approx(_mp_time(law, 1e12), rel=1e-9)
 
 
-@pytest.mark.parametrize("cls", [ConstantLaw, ExponentialLaw, PowerLaw, QuickPowerLaw],
-                         ids=lambda c: c.name)
+@pytest.mark.parametrize(
+    "cls", [ConstantLaw, ExponentialLaw, PowerLaw, QuickPowerLaw], ids=lambda c: c.name
+)
 @pytest.mark.parametrize("a_hi,a_lo", [(10.0, 0.0), (10.0, 0.1), (0.7, 0.2), (3e4, 2.0)])
 def test_closed_forms_against_quadrature(cls, a_hi, a_lo):
     law = cls()
     assert law._travel_time(a_hi, a_lo) == pytest.approx(
-        timing.quadrature_time(law, a_hi, a_lo), rel=1e-11)
+        timing.quadrature_time(law, a_hi, a_lo), rel=1e-11
+    )
 
 
 def test_closed_forms_by_hand():
@@ -117,7 +142,8 @@ def test_closed_forms_by_hand():
     assert QuickPowerLaw().reaching_time(10.0) == pytest.approx(expected, rel=1e-14)
     assert ConstantLaw(k=2.0).reaching_time(-7.0) == 3.5
     assert ExponentialLaw(epsilon=1.0, k=2.0).time_to(4.0, 1.0) == pytest.approx(
-        math.log(9.0 / 3.0) / 2.0, rel=1e-14)
+        math.log(9.0 / 3.0) / 2.0, rel=1e-14
+    )
     assert PowerLaw(k=2.0, beta=0.5).reaching_time(9.0) == pytest.approx(3.0, rel=1e-14)
 
 
@@ -141,7 +167,8 @@ def test_bounds_by_hand():
     assert ImprovedLaw().reaching_time_bound(10.0) == pytest.approx(eq44_far + near, rel=1e-14)
     assert ImprovedLaw().reaching_time_bound(-0.5) == pytest.approx(near, rel=1e-14)
     assert DoublePowerLaw().reaching_time_bound(0.1) == pytest.approx(
-        1 / (p["k1"] * (p["alpha"] - 1)) + near, rel=1e-14)
+        1 / (p["k1"] * (p["alpha"] - 1)) + near, rel=1e-14
+    )
     for law in (ConstantLaw(), ExponentialLaw(), PowerLaw(), QuickPowerLaw()):
         assert law.reaching_time_bound(3.0) == law.reaching_time(3.0)
 
@@ -156,10 +183,13 @@ def test_batch_inputs_keep_shape():
     assert times.shape == (2, 3) and times[0, 0] == law.reaching_time(2.0)
     assert isinstance(law.rate(0.5), float)
     assert law.reaching_time_bound([0.5, 10.0]).tolist() == [
-        law.reaching_time_bound(0.5), law.reaching_time_bound(10.0)]
+        law.reaching_time_bound(0.5),
+        law.reaching_time_bound(10.0),
+    ]
 
 
 # --- solve ------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("law", ALL_DEFAULT, ids=IDS)
 @pytest.mark.parametrize("s0", [10.0, -3.0, 0.4])
@@ -168,8 +198,15 @@ def test_solve_against_solve_ivp(law, s0):
     t = np.linspace(0.0, 1.3 * big_t, 400)
     tr = law.solve(s0, t)
     before = t < 0.98 * big_t  # solve_ivp in s is unreliable right at the non-Lipschitz point
-    ref = solve_ivp(lambda _t, y: [law.rate(y[0])], (0.0, t[before][-1]), [s0],
-                    method="DOP853", t_eval=t[before], rtol=1e-13, atol=1e-15)
+    ref = solve_ivp(
+        lambda _t, y: [law.rate(y[0])],
+        (0.0, t[before][-1]),
+        [s0],
+        method="DOP853",
+        t_eval=t[before],
+        rtol=1e-13,
+        atol=1e-15,
+    )
     np.testing.assert_allclose(tr.s[before], ref.y[0], rtol=0, atol=1e-8)
     assert np.all(tr.s[t >= big_t] == 0.0) and np.all(tr.ds_dt[t >= big_t] == 0.0)
     assert np.all(np.sign(tr.s[t < big_t]) == np.sign(s0))
@@ -178,13 +215,15 @@ def test_solve_against_solve_ivp(law, s0):
     assert tr.reaching_time == big_t
 
 
-@pytest.mark.parametrize("cls", [ConstantLaw, ExponentialLaw, PowerLaw, QuickPowerLaw],
-                         ids=lambda c: c.name)
+@pytest.mark.parametrize(
+    "cls", [ConstantLaw, ExponentialLaw, PowerLaw, QuickPowerLaw], ids=lambda c: c.name
+)
 def test_closed_form_inverse_against_generic_ode(cls):
     law = cls()
     t = np.linspace(0.0, 0.999 * law.reaching_time(10.0), 300)
-    np.testing.assert_allclose(law._magnitude_at(10.0, t), timing.ode_magnitude(law, 10.0, t),
-                               rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        law._magnitude_at(10.0, t), timing.ode_magnitude(law, 10.0, t), rtol=0, atol=1e-10
+    )
 
 
 @pytest.mark.parametrize("law", [DoublePowerLaw(), ImprovedLaw()], ids=lambda x: x.name)
@@ -210,12 +249,15 @@ def test_solve_result_frame():
     assert df["s"].iloc[0] == 2.0
 
 
-@pytest.mark.parametrize("t,msg", [
-    ([], "t must be a non-empty 1-D array, got shape (0,)"),
-    ([-1.0, 0.0], "t must start at >= 0, got t[0]=-1"),
-    ([0.0, 1.0, 1.0], "t must be strictly increasing"),
-    ([0.0, float("nan")], "t must be finite"),
-])
+@pytest.mark.parametrize(
+    "t,msg",
+    [
+        ([], "t must be a non-empty 1-D array, got shape (0,)"),
+        ([-1.0, 0.0], "t must start at >= 0, got t[0]=-1"),
+        ([0.0, 1.0, 1.0], "t must be strictly increasing"),
+        ([0.0, float("nan")], "t must be finite"),
+    ],
+)
 def test_solve_rejects_bad_grids(t, msg):
     with pytest.raises(ParameterError, match=None) as exc:
         ImprovedLaw().solve(1.0, t)
@@ -250,8 +292,11 @@ def test_property_sign_and_oddness(law, a):
 
 
 @settings(max_examples=60, deadline=None)
-@given(law=law_strategy, s0=st.floats(1e-3, 1e4), fracs=st.lists(st.floats(0, 1), min_size=2,
-                                                                      max_size=4))
+@given(
+    law=law_strategy,
+    s0=st.floats(1e-3, 1e4),
+    fracs=st.lists(st.floats(0, 1), min_size=2, max_size=4),
+)
 def test_property_bound_and_monotone_time_to(law, s0, fracs):
     exact = law.reaching_time(s0)
     assert law.reaching_time_bound(s0) >= exact * (1 - 1e-9)
@@ -263,20 +308,24 @@ def test_property_bound_and_monotone_time_to(law, s0, fracs):
 
 # --- invalid input ----------------------------------------------------------------------
 
-@pytest.mark.parametrize("cls,kwargs,msg", [
-    (ImprovedLaw, {"alpha": 1.0}, "improved: alpha must be in (1, 100], got 1"),
-    (DoublePowerLaw, {"alpha": 0.5}, "double-power: alpha must be in (1, 100], got 0.5"),
-    (DoublePowerLaw, {"alpha": 500.0}, "double-power: alpha must be in (1, 100], got 500"),
-    (QuickPowerLaw, {"beta": 1.0}, "quick-power: beta must be in (0, 1), got 1"),
-    (PowerLaw, {"beta": 0.0}, "power: beta must be in (0, 1), got 0"),
-    (ImprovedLaw, {"k2": 0.0}, "improved: k2 must be in [1e-100, 1e+300], got 0"),
-    (ImprovedLaw, {"k1": 1e-308}, "improved: k1 must be in [1e-100, 1e+300], got 1e-308"),
-    (ImprovedLaw, {"c1": -1.0}, "improved: c1 must be in (0, 1e+06], got -1"),
-    (ConstantLaw, {"k": float("inf")}, "constant: k must be finite, got inf"),
-    (ExponentialLaw, {"epsilon": float("nan")}, "exponential: epsilon must be finite, got nan"),
-    (ExponentialLaw, {"k": "2"}, "exponential: k must be a real number, got '2'"),
-    (ImprovedLaw, {"k1": True}, "improved: k1 must be a real number, got True"),
-])
+
+@pytest.mark.parametrize(
+    "cls,kwargs,msg",
+    [
+        (ImprovedLaw, {"alpha": 1.0}, "improved: alpha must be in (1, 100], got 1"),
+        (DoublePowerLaw, {"alpha": 0.5}, "double-power: alpha must be in (1, 100], got 0.5"),
+        (DoublePowerLaw, {"alpha": 500.0}, "double-power: alpha must be in (1, 100], got 500"),
+        (QuickPowerLaw, {"beta": 1.0}, "quick-power: beta must be in (0, 1), got 1"),
+        (PowerLaw, {"beta": 0.0}, "power: beta must be in (0, 1), got 0"),
+        (ImprovedLaw, {"k2": 0.0}, "improved: k2 must be in [1e-100, 1e+300], got 0"),
+        (ImprovedLaw, {"k1": 1e-308}, "improved: k1 must be in [1e-100, 1e+300], got 1e-308"),
+        (ImprovedLaw, {"c1": -1.0}, "improved: c1 must be in (0, 1e+06], got -1"),
+        (ConstantLaw, {"k": float("inf")}, "constant: k must be finite, got inf"),
+        (ExponentialLaw, {"epsilon": float("nan")}, "exponential: epsilon must be finite, got nan"),
+        (ExponentialLaw, {"k": "2"}, "exponential: k must be a real number, got '2'"),
+        (ImprovedLaw, {"k1": True}, "improved: k1 must be a real number, got True"),
+    ],
+)
 def test_invalid_parameters(cls, kwargs, msg):
     with pytest.raises(ValueError) as exc:
         cls(**kwargs)
@@ -287,12 +336,15 @@ def test_invalid_parameters(cls, kwargs, msg):
 def test_make_law_errors_and_aliases():
     with pytest.raises(ParameterError) as exc:
         make_law("sliding")
-    assert str(exc.value) == ("unknown reaching law 'sliding'; choose from constant, "
-                              "exponential, power, quick-power, double-power, improved")
+    assert str(exc.value) == (
+        "unknown reaching law 'sliding'; choose from constant, "
+        "exponential, power, quick-power, double-power, improved"
+    )
     with pytest.raises(ParameterError) as exc:
         make_law("improved", gamma=1.0)
-    assert str(exc.value) == ("improved: unknown parameter 'gamma'; its parameters are "
-                              "k1, k2, alpha, beta, c1, c2")
+    assert str(exc.value) == (
+        "improved: unknown parameter 'gamma'; its parameters are k1, k2, alpha, beta, c1, c2"
+    )
     assert make_law("Quick_Power", k1=2) == QuickPowerLaw(k1=2.0)
 
 
@@ -306,13 +358,16 @@ def test_law_objects_are_frozen_keyword_only_and_typed():
     assert ImprovedLaw() == ImprovedLaw(**PAPER)
 
 
-@pytest.mark.parametrize("call,msg", [
-    (lambda law: law.time_to(10.0, 11.0), "level must be in [0, |s0|] = [0, 10], got 11"),
-    (lambda law: law.time_to(-10.0, -1.0), "level must be in [0, |s0|] = [0, 10], got -1"),
-    (lambda law: law.reaching_time(float("nan")), "s0 must be finite, got nan"),
-    (lambda law: law.rate([1.0, float("inf")]), "s must be finite, got [1.0, inf]"),
-    (lambda law: law.rate("x"), "s must be real numbers, got 'x'"),
-])
+@pytest.mark.parametrize(
+    "call,msg",
+    [
+        (lambda law: law.time_to(10.0, 11.0), "level must be in [0, |s0|] = [0, 10], got 11"),
+        (lambda law: law.time_to(-10.0, -1.0), "level must be in [0, |s0|] = [0, 10], got -1"),
+        (lambda law: law.reaching_time(float("nan")), "s0 must be finite, got nan"),
+        (lambda law: law.rate([1.0, float("inf")]), "s must be finite, got [1.0, inf]"),
+        (lambda law: law.rate("x"), "s must be real numbers, got 'x'"),
+    ],
+)
 def test_invalid_arguments(call, msg):
     with pytest.raises(ParameterError) as exc:
         call(ImprovedLaw())
@@ -320,6 +375,7 @@ def test_invalid_arguments(call, msg):
 
 
 # --- the Fig 4 numbers that go into report.md --------------------------------------------
+
 
 def test_fig4_metrics_are_the_verified_values():
     res = run_experiment("fig4", s0=10.0, band=0.01)

@@ -8,8 +8,19 @@ import math
 import numpy as np
 import pytest
 
-from agvsmc import (Disturbance, Noise, ParameterError, Setpoint, SMCController, Uncertainty,
-                   VehicleParams, make_trajectory, run_batch, run_montecarlo, simulate)
+from agvsmc import (
+    Disturbance,
+    Noise,
+    ParameterError,
+    Setpoint,
+    SMCController,
+    Uncertainty,
+    VehicleParams,
+    make_trajectory,
+    run_batch,
+    run_montecarlo,
+    simulate,
+)
 from agvsmc.control import Envelope, RobustTuning, disturbance_bounds
 from agvsmc.control.robust import SLOPE_WEIGHT, delay_prediction, eso_gains
 from agvsmc.laws import ImprovedLaw
@@ -27,6 +38,7 @@ def _follows(s, law, T):
 
 # --- the disturbance estimate on a linear channel ----------------------------------------
 
+
 def test_a_constant_load_is_estimated_exactly_from_the_second_sample():
     """Speed channel alone (setpoint, nominal vehicle), a constant 0.1 N m load: a constant
     matched disturbance of an exact linear model. The estimate is the last sample's
@@ -37,10 +49,11 @@ def test_a_constant_load_is_estimated_exactly_from_the_second_sample():
     load = Disturbance("constant", 0.1)
     robust = simulate(Setpoint(1.0, 0.0), duration=3.0, disturbance=load)
     gap = _follows(robust.s3, law, T)
-    assert np.max(gap[1:]) <= 1e-9 and gap[0] > 0.05     # the first sample does not know it
-    plain = simulate(Setpoint(1.0, 0.0), duration=3.0, disturbance=load,
-                     controller="discrete-nominal")
-    assert np.min(_follows(plain.s3, law, T)[3:]) > 0.05   # 87 m/s^3 * T, unopposed
+    assert np.max(gap[1:]) <= 1e-9 and gap[0] > 0.05  # the first sample does not know it
+    plain = simulate(
+        Setpoint(1.0, 0.0), duration=3.0, disturbance=load, controller="discrete-nominal"
+    )
+    assert np.min(_follows(plain.s3, law, T)[3:]) > 0.05  # 87 m/s^3 * T, unopposed
 
 
 def test_a_sine_load_is_followed_to_the_second_order_of_the_period():
@@ -55,6 +68,7 @@ def test_the_two_sample_slope_is_stable_for_every_input_gain_error_below_one():
     """The estimate feeds back through an input-gain error eps: delta[k+1] = -eps p[k]
     (docs/robust.md). Iterated with the library's own predictor, the loop decays for
     |eps| < 1; the linear extrapolation 2 delta[k] - delta[k-1] grows for eps > 1/3."""
+
     def run(eps, predict, n=400):
         d1 = d2 = 0.0
         n_est, delta, peak = 0, 1.0, 0.0
@@ -78,12 +92,14 @@ def test_the_two_sample_slope_is_stable_for_every_input_gain_error_below_one():
 
 # --- parameter errors, the designs side by side -------------------------------------------
 
+
 def test_a_fixed_uncertain_vehicle_is_held_at_the_nominal_accuracy():
     """+-20 % on every parameter (fixed, mixed signs) and 0.1 N m: the robust design's late
     error is within a factor 2 of the nominal vehicle's; the plain design loses the path."""
     p = VehicleParams()
-    plant = VehicleParams(r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016,
-                          k_R=2.4, k_e=0.4)
+    plant = VehicleParams(
+        r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016, k_R=2.4, k_e=0.4
+    )
     assert all(abs(a / b - 1) == pytest.approx(0.2) for a, b in zip(plant.physical, p.physical))
     ref, load = make_trajectory("sine"), Disturbance("constant", 0.1)
     nominal = simulate(ref).metrics["position_error_late_max"]
@@ -122,8 +138,9 @@ def test_the_observer_has_its_poles_where_asked():
     l1, l2 = eso_gains(w, T)
     # error dynamics of the current observer: (I - L C) A, A = [[1, T], [0, 1]]
     M = np.array([[1 - l1, (1 - l1) * T], [-l2, 1 - l2 * T]])
-    np.testing.assert_allclose(sorted(np.abs(np.linalg.eigvals(M))), [math.exp(-w * T)] * 2,
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        sorted(np.abs(np.linalg.eigvals(M))), [math.exp(-w * T)] * 2, rtol=1e-6
+    )
     assert eso_gains(0.0, T) == eso_gains(0.5 * math.pi / T, T)  # the default bandwidth
 
 
@@ -147,10 +164,16 @@ def test_the_boundary_layer_holds_a_constant_load_where_its_slope_meets_it(rate)
     D3, T = _load_in_s3(vehicle, 0.1), 1.0 / rate
     law, K = ImprovedLaw(), RobustTuning().K_speed
     expected = brentq(lambda s: law.rate(s) - K * s / (K * T) - D3, -1e3, 0.0, xtol=1e-15)
-    r = simulate(Setpoint(1.0, 0.0), duration=20.0, rate_hz=rate, plant=vehicle,
-                 vehicle=vehicle, disturbance=Disturbance("constant", 0.1),
-                 controller="continuous-boundary")
-    late = r.s3[len(r.t) // 2:]
+    r = simulate(
+        Setpoint(1.0, 0.0),
+        duration=20.0,
+        rate_hz=rate,
+        plant=vehicle,
+        vehicle=vehicle,
+        disturbance=Disturbance("constant", 0.1),
+        controller="continuous-boundary",
+    )
+    late = r.s3[len(r.t) // 2 :]
     np.testing.assert_allclose(late, expected, rtol=1e-6)
     assert abs(expected) == pytest.approx(D3 * T, rel=0.02)  # the slope 1/T dominates R (1.4 %
     # of the root is R at 200 Hz)
@@ -163,8 +186,7 @@ def test_the_observer_takes_a_constant_load_out_of_the_sliding_variable(rate):
     load, tens of m/s^2 away), and its estimate of the disturbance is the load's."""
     vehicle = VehicleParams(M=26.0)
     load = Disturbance("constant", 0.1)
-    spec = dict(duration=20.0, rate_hz=rate, plant=vehicle, vehicle=vehicle,
-                disturbance=load)
+    spec = dict(duration=20.0, rate_hz=rate, plant=vehicle, vehicle=vehicle, disturbance=load)
     observed = simulate(Setpoint(1.0, 0.0), controller="continuous-eso", **spec)
     plain = simulate(Setpoint(1.0, 0.0), controller="continuous", **spec)
     half = len(observed.t) // 2
@@ -197,6 +219,7 @@ def test_the_observer_converges_to_a_constant_disturbance_at_its_poles():
 
 # --- one implementation in every path ----------------------------------------------------
 
+
 @pytest.mark.parametrize("name", ROBUST)
 def test_each_design_is_the_same_in_simulate_the_object_and_the_batch(name):
     ref = make_trajectory("function")
@@ -204,13 +227,17 @@ def test_each_design_is_the_same_in_simulate_the_object_and_the_batch(name):
     r = simulate(ref, duration=1.0, controller=name, x0=(0.1, -0.2, 0.3))
     b = run_batch(ref, [[0.1, -0.2, 0.3]], duration=1.0, controller=name)
     for j, col in enumerate(COLUMNS):
-        np.testing.assert_allclose(b.data[0, :, j], getattr(r, col), rtol=0, atol=1e-12,
-                                   equal_nan=True, err_msg=col)
+        np.testing.assert_allclose(
+            b.data[0, :, j], getattr(r, col), rtol=0, atol=1e-12, equal_nan=True, err_msg=col
+        )
     for jm, metric in enumerate(METRIC_NAMES):
         expected = r.metrics[metric]
         value = b.metric_table[0, jm]
-        assert np.isnan(value) if expected is None else value == pytest.approx(
-            expected, rel=1e-12, abs=1e-12), metric
+        assert (
+            np.isnan(value)
+            if expected is None
+            else value == pytest.approx(expected, rel=1e-12, abs=1e-12)
+        ), metric
     # the controller object, stepped by hand on the true plant, is the simulation
     from agvsmc.control import make_controller
     from agvsmc.plant import DiscretePlant
@@ -227,9 +254,15 @@ def test_each_design_is_the_same_in_simulate_the_object_and_the_batch(name):
 
 @pytest.mark.parametrize("name", ROBUST)
 def test_python_and_compiled_agree_with_noise_and_uncertainty(name):
-    spec = dict(runs=3, seed=5, duration=0.4, uncertainty=Uncertainty(0.2), controller=name,
-                disturbance=Disturbance("random", 0.1), noise=Noise(voltage=0.05, speed=1e-3,
-                                                                    yaw_acceleration=1e-2))
+    spec = dict(
+        runs=3,
+        seed=5,
+        duration=0.4,
+        uncertainty=Uncertainty(0.2),
+        controller=name,
+        disturbance=Disturbance("random", 0.1),
+        noise=Noise(voltage=0.05, speed=1e-3, yaw_acceleration=1e-2),
+    )
     a = run_montecarlo(make_trajectory("sine"), **spec, compiled=True)
     b = run_montecarlo(make_trajectory("sine"), **spec, compiled=False)
     np.testing.assert_allclose(a.metric_table, b.metric_table, rtol=1e-12, atol=1e-12)
@@ -237,49 +270,82 @@ def test_python_and_compiled_agree_with_noise_and_uncertainty(name):
 
 
 def test_failures_count_lost_paths_and_divergences_apart():
-    r = run_montecarlo(make_trajectory("sine"), runs=4, seed=1, uncertainty=Uncertainty(0.2),
-                       disturbance=Disturbance("constant", 0.1), controller="discrete-nominal")
+    r = run_montecarlo(
+        make_trajectory("sine"),
+        runs=4,
+        seed=1,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+        controller="discrete-nominal",
+    )
     s = r.summary()
     assert s["failures"] == 4 and s["diverged"] == 0 and s["lost_tracking"] == 0.1
     assert r.failed.all() and not r.diverged.any()
     frame = r.runs_frame()
     assert frame["failed"].all() and not frame["diverged"].any()
-    ok = run_montecarlo(make_trajectory("sine"), runs=4, seed=1, uncertainty=Uncertainty(0.2),
-                        disturbance=Disturbance("constant", 0.1)).summary()
+    ok = run_montecarlo(
+        make_trajectory("sine"),
+        runs=4,
+        seed=1,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+    ).summary()
     assert ok["failures"] == 0
 
 
 # --- bad tuning -----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"robust": RobustTuning(observer_bandwidth=5000.0), "mode": "continuous",
-      "estimator": "eso"},
-     "robust: observer_bandwidth must be below the Nyquist frequency pi * rate = 3141.59 "
-     "rad/s, got 5000"),
-    ({"robust": RobustTuning(estimate_bandwidth=4000.0)},
-     "robust: estimate_bandwidth must be below the Nyquist frequency pi * rate = 3141.59 "
-     "rad/s, got 4000"),
-    ({"estimator": "eso"}, "estimator 'eso' is the continuous design's observer; the "
-                           "discrete design uses 'delay'"),
-    ({"estimator": "delay", "mode": "continuous"}, "estimator 'delay' needs the discrete "
-     "design (it predicts with the exact zero-order-hold model)"),
-    ({"estimator": "kalman"}, "unknown estimator 'kalman'; choose from none, delay, eso"),
-    ({"switching": "smooth"}, "unknown switching 'smooth'; choose from none, sign, boundary"),
-    ({"robust": {"K_speed": 1.0}}, "robust must be a RobustTuning, got {'K_speed': 1.0}"),
-])
+
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (
+            {
+                "robust": RobustTuning(observer_bandwidth=5000.0),
+                "mode": "continuous",
+                "estimator": "eso",
+            },
+            "robust: observer_bandwidth must be below the Nyquist frequency pi * rate = 3141.59 "
+            "rad/s, got 5000",
+        ),
+        (
+            {"robust": RobustTuning(estimate_bandwidth=4000.0)},
+            "robust: estimate_bandwidth must be below the Nyquist frequency pi * rate = 3141.59 "
+            "rad/s, got 4000",
+        ),
+        (
+            {"estimator": "eso"},
+            "estimator 'eso' is the continuous design's observer; the discrete design uses 'delay'",
+        ),
+        (
+            {"estimator": "delay", "mode": "continuous"},
+            "estimator 'delay' needs the discrete "
+            "design (it predicts with the exact zero-order-hold model)",
+        ),
+        ({"estimator": "kalman"}, "unknown estimator 'kalman'; choose from none, delay, eso"),
+        ({"switching": "smooth"}, "unknown switching 'smooth'; choose from none, sign, boundary"),
+        ({"robust": {"K_speed": 1.0}}, "robust must be a RobustTuning, got {'K_speed': 1.0}"),
+    ],
+)
 def test_bad_design_options_are_named(kwargs, message):
     with pytest.raises(ParameterError) as exc:
         SMCController(make_trajectory("sine"), **kwargs)
     assert str(exc.value) == message
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"estimate_bandwidth": -1.0}, "robust: estimate_bandwidth must be >= 0, got -1"),
-    ({"observer_bandwidth": float("nan")}, "robust: observer_bandwidth must be finite, got nan"),
-    ({"K_speed": float("inf")}, "robust: K_speed must be finite, got inf"),
-    ({"K_attitude": -5.0}, "robust: K_attitude must be in [0, 1e+09], got -5"),
-    ({"boundary_layer": "thin"}, "robust: boundary_layer must be a real number, got 'thin'"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"estimate_bandwidth": -1.0}, "robust: estimate_bandwidth must be >= 0, got -1"),
+        (
+            {"observer_bandwidth": float("nan")},
+            "robust: observer_bandwidth must be finite, got nan",
+        ),
+        ({"K_speed": float("inf")}, "robust: K_speed must be finite, got inf"),
+        ({"K_attitude": -5.0}, "robust: K_attitude must be in [0, 1e+09], got -5"),
+        ({"boundary_layer": "thin"}, "robust: boundary_layer must be a real number, got 'thin'"),
+    ],
+)
 def test_bad_tuning_values_are_named(kwargs, message):
     with pytest.raises(ParameterError) as exc:
         RobustTuning(**kwargs)
@@ -291,15 +357,34 @@ def test_cli_robust_tuning(capsys, tmp_path):
 
     from agvsmc.cli import main
 
-    code = main(["simulate", "--trajectory", "sine", "--duration", "0.5", "--controller",
-                 "continuous-eso", "--robust", "observer_bandwidth=800", "--out",
-                 str(tmp_path / "o"), "--json"])
+    code = main(
+        [
+            "simulate",
+            "--trajectory",
+            "sine",
+            "--duration",
+            "0.5",
+            "--controller",
+            "continuous-eso",
+            "--robust",
+            "observer_bandwidth=800",
+            "--out",
+            str(tmp_path / "o"),
+            "--json",
+        ]
+    )
     out, err = capsys.readouterr()
-    assert code == 0 and json.loads(out)["config"]["controller"]["options"]["robust"][
-        "observer_bandwidth"] == 800.0
-    code = main(["simulate", "--trajectory", "sine", "--robust", "omega=1", "--out",
-                 str(tmp_path / "p")])
+    assert (
+        code == 0
+        and json.loads(out)["config"]["controller"]["options"]["robust"]["observer_bandwidth"]
+        == 800.0
+    )
+    code = main(
+        ["simulate", "--trajectory", "sine", "--robust", "omega=1", "--out", str(tmp_path / "p")]
+    )
     out, err = capsys.readouterr()
-    assert code == 2 and err == ("agvsmc: error: robust: unknown key 'omega'; its keys are "
-                                 "K_speed, K_attitude, boundary_layer, estimate_bandwidth, "
-                                 "observer_bandwidth\n")
+    assert code == 2 and err == (
+        "agvsmc: error: robust: unknown key 'omega'; its keys are "
+        "K_speed, K_attitude, boundary_layer, estimate_bandwidth, "
+        "observer_bandwidth\n"
+    )

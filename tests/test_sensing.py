@@ -22,8 +22,9 @@ ALL = Sensors(exact=False, gyro=True, current=True, current_step=0.001)
 def _channel_run(sensors, n, rng):
     """A linear run of both channels (the filter's own model, a load on the disturbance
     states) and the sensor readings it gives."""
-    (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a) = \
+    (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a) = (
         channel_filters(sensors, VEHICLE, 1000.0, EstimatorTuning())
+    )
     xv = np.zeros(4)
     xa = np.zeros(phi_a.shape[0])
     xv[3], xa[3] = -0.4, 0.1  # a load: voltage-like disturbances on both channels
@@ -43,8 +44,7 @@ def _channel_run(sensors, n, rng):
             yv[0] = ya[0] = 0.0
         us.append(u)
         ys.append((yv, ya))
-    return (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a), \
-        us, ys
+    return (phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (phi_a, gam_a, H_a, K_a, P_a, Q_a, R_a), us, ys
 
 
 def _readings(sensors, yv, ya):
@@ -56,8 +56,18 @@ def _readings(sensors, yv, ya):
     if sensors.current:
         t_sum, t_diff = yv[1], ya[-1]
         tl, tr = 0.5 * (t_sum - t_diff), 0.5 * (t_sum + t_diff)
-    return Measurements((s - 0.5 * l * psi) / r, (s + 0.5 * l * psi) / r, float(gyro),
-                        float(tl), float(tr), False, 0, 0.0, 0.0, 0.0)
+    return Measurements(
+        (s - 0.5 * l * psi) / r,
+        (s + 0.5 * l * psi) / r,
+        float(gyro),
+        float(tl),
+        float(tr),
+        False,
+        0,
+        0.0,
+        0.0,
+        0.0,
+    )
 
 
 @pytest.mark.parametrize("sensors", [Sensors(exact=False), ALL], ids=["encoders", "all"])
@@ -83,9 +93,14 @@ def test_the_channel_filters_are_the_textbook_kalman_filter(sensors):
                 x = x + Kk @ (y - H @ x)
             book[0] = x
             book[1] = (np.eye(len(x)) - Kk @ H) @ P
-        worst = max(worst, abs(out.v - books[0][0][1]), abs(out.dv_dt - books[0][0][2]),
-                    abs(out.omega - books[1][0][1]), abs(out.domega_dt - books[1][0][2]),
-                    abs(out.theta - books[1][0][0]))
+        worst = max(
+            worst,
+            abs(out.v - books[0][0][1]),
+            abs(out.dv_dt - books[0][0][2]),
+            abs(out.omega - books[1][0][1]),
+            abs(out.domega_dt - books[1][0][2]),
+            abs(out.theta - books[1][0][0]),
+        )
     assert worst <= 1e-12
     # the disturbance is estimated, within 4 standard deviations of the filter's own
     _, _, H, K, P = speed[:5]
@@ -103,21 +118,32 @@ def test_the_steady_state_covariance_is_the_riccati_solution():
     np.testing.assert_array_equal(K, Kr)
     # and it solves the Riccati equation
     S = H @ P @ H.T + R
-    np.testing.assert_allclose(phi @ (P - P @ H.T @ np.linalg.solve(S, H @ P)) @ phi.T + Q, P,
-                               rtol=1e-9, atol=1e-30)
+    np.testing.assert_allclose(
+        phi @ (P - P @ H.T @ np.linalg.solve(S, H @ P)) @ phi.T + Q, P, rtol=1e-9, atol=1e-30
+    )
 
 
 @pytest.mark.parametrize("rate", [1000.0, 100.0])
 def test_exact_readings_reproduce_the_exact_state_loop(rate):
     ref = make_trajectory("sine")
-    perfect = Sensors(exact=False, encoder_counts=math.inf, gyro=True, gyro_noise=0.0,
-                      current=True, current_noise=0.0)
+    perfect = Sensors(
+        exact=False,
+        encoder_counts=math.inf,
+        gyro=True,
+        gyro_noise=0.0,
+        current=True,
+        current_noise=0.0,
+    )
     a = simulate(ref, duration=5.0, rate_hz=rate)
     b = simulate(ref, duration=5.0, rate_hz=rate, sensors=perfect)
     for name in ("x", "y", "theta", "v", "omega", "e_x", "e_y"):
         assert np.max(np.abs(getattr(a, name) - getattr(b, name))) <= 1e-9, name
-    for name in ("position_error_late_max", "position_error_rms", "chattering_left",
-                 "peak_voltage"):
+    for name in (
+        "position_error_late_max",
+        "position_error_rms",
+        "chattering_left",
+        "peak_voltage",
+    ):
         assert b.metrics[name] == pytest.approx(a.metrics[name], rel=1e-9), name
     # the discrete design divides by the input column of one sample, so the voltages carry
     # the estimate's rounding (1e-12 m) amplified: 1e-7 V at 1 kHz
@@ -136,9 +162,18 @@ def _fix_sequence(delay):
     for k in range(60):
         phi = 0.002 * k * k
         fix = k == 30 + delay
-        m = Measurements(phi + 0.01 * rng.standard_normal(), phi + 0.3 + 0.01 * rng.standard_normal(),
-                         0.1 * rng.standard_normal(), math.nan, math.nan, fix, 30 if fix else 0,
-                         0.12, -0.05, 0.07)
+        m = Measurements(
+            phi + 0.01 * rng.standard_normal(),
+            phi + 0.3 + 0.01 * rng.standard_normal(),
+            0.1 * rng.standard_normal(),
+            math.nan,
+            math.nan,
+            fix,
+            30 if fix else 0,
+            0.12,
+            -0.05,
+            0.07,
+        )
         out.append(est.update(k * 1e-3, m, (3.0, 4.0)))
     return np.array(out)
 
@@ -172,8 +207,21 @@ def test_every_path_runs_the_same_estimator():
     np.random.seed(11)
     try:
         for k in range(1001):
-            m = measure(spec, k, x, 0.0, s, VEHICLE.r, VEHICLE.l, VEHICLE.S_v,
-                        VEHICLE.S_theta, 0.0, 0.0, pending, len(pending))
+            m = measure(
+                spec,
+                k,
+                x,
+                0.0,
+                s,
+                VEHICLE.r,
+                VEHICLE.l,
+                VEHICLE.S_v,
+                VEHICLE.S_theta,
+                0.0,
+                0.0,
+                pending,
+                len(pending),
+            )
             u = ctrl.step(k * 1e-3, est.update(k * 1e-3, m, u))
             us.append(u)
             s += distance_step(plant, x, *u)
@@ -203,10 +251,9 @@ def test_fine_encoders_quantise_to_the_same_bits_in_python_and_compiled():
     from agvsmc.sensing.sensors import _quantise
 
     fast = _jit.compiled_twin(_quantise)
-    for counts in (4096.0, 2.0 ** 32, 1e19, 1e300, 1e308):
+    for counts in (4096.0, 2.0**32, 1e19, 1e300, 1e308):
         step = 2.0 * math.pi / counts
-        for x in (0.0, 3.0, -3.0, 30.0, 1e6, -1e6, 2.0 ** 52 * step, 2.0 ** 63 * step,
-                  1e300):
+        for x in (0.0, 3.0, -3.0, 30.0, 1e6, -1e6, 2.0**52 * step, 2.0**63 * step, 1e300):
             q = x / step + 0.5
             expected = step * math.floor(q) if math.isfinite(q) else x  # the exact count
             assert _quantise(x, step) == expected, (counts, x)
@@ -223,23 +270,37 @@ def test_fine_encoders_run_the_same_in_simulate_and_the_batch_engine(counts):
     sensors = Sensors(exact=False, encoder_counts=counts)
     r = simulate(ref, duration=1.0, sensors=sensors, seed=11)
     config = RunConfig(reference=ref, duration=1.0, sensors=sensors, runs=1)
-    batch = run_vehicles(config, np.zeros((1, 3)), np.asarray(VEHICLE.physical)[None, :],
-                         np.array([11]), record=1, decimate=1, threads=1, chunk=1)
+    batch = run_vehicles(
+        config,
+        np.zeros((1, 3)),
+        np.asarray(VEHICLE.physical)[None, :],
+        np.array([11]),
+        record=1,
+        decimate=1,
+        threads=1,
+        chunk=1,
+    )
     assert np.array_equal(batch.data[0], r.data[0])
-    exact = simulate(ref, duration=1.0, sensors=Sensors(exact=False,
-                                                        encoder_counts=math.inf), seed=11)
+    exact = simulate(
+        ref, duration=1.0, sensors=Sensors(exact=False, encoder_counts=math.inf), seed=11
+    )
     assert np.max(np.abs(r.data[0] - exact.data[0])) < 1e-7  # as fine as no quantisation
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    (dict(encoder_counts=0), "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
-    (dict(encoder_counts=-10), "sensors: encoder_counts must be >= 1 (inf admitted), got -10"),
-    (dict(gyro_noise=-1e-3), "sensors: gyro_noise must be in [0, 1e+06], got -0.001"),
-    (dict(pose_position_noise=-0.01), "sensors: pose_position_noise must be in [0, 1e+06], "
-                                      "got -0.01"),
-    (dict(current_noise=math.nan), "sensors: current_noise must be finite, got nan"),
-    (dict(pose_rate=0), "sensors: pose_rate must be in (0, 1e+06], got 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(encoder_counts=0), "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
+        (dict(encoder_counts=-10), "sensors: encoder_counts must be >= 1 (inf admitted), got -10"),
+        (dict(gyro_noise=-1e-3), "sensors: gyro_noise must be in [0, 1e+06], got -0.001"),
+        (
+            dict(pose_position_noise=-0.01),
+            "sensors: pose_position_noise must be in [0, 1e+06], got -0.01",
+        ),
+        (dict(current_noise=math.nan), "sensors: current_noise must be finite, got nan"),
+        (dict(pose_rate=0), "sensors: pose_rate must be in (0, 1e+06], got 0"),
+    ],
+)
 def test_bad_sensor_parameters_are_named(kwargs, message):
     with pytest.raises(ParameterError) as exc:
         Sensors(exact=False, **kwargs)
@@ -250,46 +311,67 @@ def test_sensors_that_do_not_fit_the_run_are_named():
     ref = make_trajectory("sine")
     with pytest.raises(ParameterError) as exc:
         simulate(ref, rate_hz=100.0, sensors=Sensors(exact=False, pose=True, pose_rate=200.0))
-    assert str(exc.value) == ("sensors: pose_rate 200 Hz must be at most the control rate "
-                              "100 Hz")
+    assert str(exc.value) == ("sensors: pose_rate 200 Hz must be at most the control rate 100 Hz")
     with pytest.raises(ParameterError) as exc:
         simulate(ref, duration=0.5, sensors=Sensors(exact=False, pose=True, pose_latency=0.5))
     assert str(exc.value) == "sensors: pose_latency 0.5 s must be shorter than the run (0.5 s)"
     from agvsmc.sim import Noise
+
     with pytest.raises(ParameterError) as exc:
         simulate(ref, duration=0.5, sensors=Sensors.default(), noise=Noise(speed=0.1))
     assert str(exc.value).startswith("noise: the measured-state noises")
 
 
-@pytest.mark.parametrize("text,expected", [
-    ("exact", Sensors()),
-    ("default", Sensors.default()),
-    ("encoders=1024", Sensors(exact=False, encoder_counts=1024)),
-    ("encoders=inf,gyro=0.01:0.002", Sensors(exact=False, encoder_counts=math.inf, gyro=True,
-                                             gyro_noise=0.01, gyro_bias=0.002)),
-    ("encoders=4096,gyro=0.005,pose=20:0.01:0.5:0.02", Sensors.default()),
-    ("pose=10:0.02", Sensors(exact=False, pose=True, pose_rate=10, pose_position_noise=0.02)),
-    ("current=0.02:0.001", Sensors(exact=False, current=True, current_noise=0.02,
-                                   current_step=0.001)),
-])
+@pytest.mark.parametrize(
+    "text,expected",
+    [
+        ("exact", Sensors()),
+        ("default", Sensors.default()),
+        ("encoders=1024", Sensors(exact=False, encoder_counts=1024)),
+        (
+            "encoders=inf,gyro=0.01:0.002",
+            Sensors(
+                exact=False, encoder_counts=math.inf, gyro=True, gyro_noise=0.01, gyro_bias=0.002
+            ),
+        ),
+        ("encoders=4096,gyro=0.005,pose=20:0.01:0.5:0.02", Sensors.default()),
+        ("pose=10:0.02", Sensors(exact=False, pose=True, pose_rate=10, pose_position_noise=0.02)),
+        (
+            "current=0.02:0.001",
+            Sensors(exact=False, current=True, current_noise=0.02, current_step=0.001),
+        ),
+    ],
+)
 def test_the_command_line_form(text, expected):
     assert parse_sensors(text) == expected
     assert parse_sensors(expected.describe()) == expected
 
 
-@pytest.mark.parametrize("text,message", [
-    ("", "sensors: expected exact, default or a list of encoders=COUNTS, gyro=NOISE[:BIAS], "
-         "current=NOISE[:STEP], pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got ''"),
-    ("lidar=1", "sensors: expected exact, default or a list of encoders=COUNTS, "
-                "gyro=NOISE[:BIAS], current=NOISE[:STEP], "
-                "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'lidar=1'"),
-    ("gyro=0.1,gyro=0.2", "sensors: gyro given twice"),
-    ("gyro=abc", "sensors: gyro: expected a number, got 'abc'"),
-    ("pose=20:0.01:0.5:0.02:9", "sensors: pose: expected "
-                                "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]], got "
-                                "'pose=20:0.01:0.5:0.02:9'"),
-    ("encoders=0", "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        (
+            "",
+            "sensors: expected exact, default or a list of encoders=COUNTS, gyro=NOISE[:BIAS], "
+            "current=NOISE[:STEP], pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got ''",
+        ),
+        (
+            "lidar=1",
+            "sensors: expected exact, default or a list of encoders=COUNTS, "
+            "gyro=NOISE[:BIAS], current=NOISE[:STEP], "
+            "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'lidar=1'",
+        ),
+        ("gyro=0.1,gyro=0.2", "sensors: gyro given twice"),
+        ("gyro=abc", "sensors: gyro: expected a number, got 'abc'"),
+        (
+            "pose=20:0.01:0.5:0.02:9",
+            "sensors: pose: expected "
+            "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]], got "
+            "'pose=20:0.01:0.5:0.02:9'",
+        ),
+        ("encoders=0", "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
+    ],
+)
 def test_malformed_command_line_forms_are_named(text, message):
     with pytest.raises(ParameterError) as exc:
         parse_sensors(text)
@@ -299,30 +381,51 @@ def test_malformed_command_line_forms_are_named(text, message):
 BIG = Measurements(1e308, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("measurements,voltages,message", [
-    (None, (1e308, 1e308), "estimator: u_left must be in [-1e+09, 1e+09], got 1e+308"),
-    (None, (0.0, -2e9), "estimator: u_right must be in [-1e+09, 1e+09], got -2e+09"),
-    (BIG, (0.0, 0.0), ("estimator: measurements: phi_left must be in [-1e+09, 1e+09], "
-                       "got 1e+308")),
-    (BIG._replace(phi_left=0.0, gyro=-1e300), (0.0, 0.0),
-     "estimator: measurements: gyro must be in [-1e+09, 1e+09], got -1e+300"),
-    (BIG._replace(phi_left=0.0, torque_right=1e10), (0.0, 0.0),
-     "estimator: measurements: torque_right must be in [-1e+09, 1e+09], got 1e+10"),
-    (BIG._replace(phi_left=0.0, fix=True, fix_k=1, fix_y=1e308), (0.0, 0.0),
-     "estimator: measurements: fix_y must be in [-1e+09, 1e+09], got 1e+308"),
-    (BIG._replace(phi_left=0.0, fix="yes"), (0.0, 0.0),
-     "estimator: measurements: fix must be True or False, got 'yes'"),
-    (None, None, "estimator: applied_voltages must be (u_left, u_right), got None"),
-    (None, (1.0, 2.0, 3.0), ("estimator: applied_voltages must be (u_left, u_right), got 3 "
-                             "values")),
-    (None, "12", "estimator: applied_voltages must be (u_left, u_right), got '12'"),
-])
-def test_the_estimator_refuses_a_non_physical_input_and_stays_as_it_was(measurements,
-                                                                       voltages, message):
+@pytest.mark.parametrize(
+    "measurements,voltages,message",
+    [
+        (None, (1e308, 1e308), "estimator: u_left must be in [-1e+09, 1e+09], got 1e+308"),
+        (None, (0.0, -2e9), "estimator: u_right must be in [-1e+09, 1e+09], got -2e+09"),
+        (
+            BIG,
+            (0.0, 0.0),
+            ("estimator: measurements: phi_left must be in [-1e+09, 1e+09], got 1e+308"),
+        ),
+        (
+            BIG._replace(phi_left=0.0, gyro=-1e300),
+            (0.0, 0.0),
+            "estimator: measurements: gyro must be in [-1e+09, 1e+09], got -1e+300",
+        ),
+        (
+            BIG._replace(phi_left=0.0, torque_right=1e10),
+            (0.0, 0.0),
+            "estimator: measurements: torque_right must be in [-1e+09, 1e+09], got 1e+10",
+        ),
+        (
+            BIG._replace(phi_left=0.0, fix=True, fix_k=1, fix_y=1e308),
+            (0.0, 0.0),
+            "estimator: measurements: fix_y must be in [-1e+09, 1e+09], got 1e+308",
+        ),
+        (
+            BIG._replace(phi_left=0.0, fix="yes"),
+            (0.0, 0.0),
+            "estimator: measurements: fix must be True or False, got 'yes'",
+        ),
+        (None, None, "estimator: applied_voltages must be (u_left, u_right), got None"),
+        (
+            None,
+            (1.0, 2.0, 3.0),
+            ("estimator: applied_voltages must be (u_left, u_right), got 3 values"),
+        ),
+        (None, "12", "estimator: applied_voltages must be (u_left, u_right), got '12'"),
+    ],
+)
+def test_the_estimator_refuses_a_non_physical_input_and_stays_as_it_was(
+    measurements, voltages, message
+):
     sensors = Sensors(exact=False, gyro=True, current=True, pose=True)
     zero = Measurements(0.0, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
-    moving = zero._replace(phi_left=0.01, phi_right=0.012, gyro=0.1, fix=True, fix_k=1,
-                           fix_x=0.001)
+    moving = zero._replace(phi_left=0.01, phi_right=0.012, gyro=0.1, fix=True, fix_k=1, fix_x=0.001)
     est, clean = Estimator(sensors), Estimator(sensors)
     for e in (est, clean):
         e.update(0.0, zero, (0.0, 0.0))
@@ -345,8 +448,11 @@ def test_the_estimator_takes_readings_up_to_the_bound():
     m = Measurements(B, -B, B, -B, B, False, 0, B, -B, B)
     for k in range(2000):
         sign = (-1) ** k
-        out = est.update(k * 1e-3, m._replace(phi_left=sign * B, gyro=-sign * B,
-                                              fix=k % 50 == 1, fix_k=k), (sign * B, -B))
+        out = est.update(
+            k * 1e-3,
+            m._replace(phi_left=sign * B, gyro=-sign * B, fix=k % 50 == 1, fix_k=k),
+            (sign * B, -B),
+        )
     assert all(math.isfinite(v) for v in out)
     with pytest.raises(ParameterError) as exc:
         Estimator(Sensors(exact=False), x0=(0.0, 2e9, 0.0))
@@ -359,16 +465,19 @@ def test_the_estimator_object_refuses_what_it_cannot_use():
     est.update(0.0, zero, (0.0, 0.0))
     with pytest.raises(ParameterError) as exc:
         est.update(0.002, zero, (0.0, 0.0))
-    assert str(exc.value) == ("estimator: t = 0.002 s is not one sample (0.001 s) after the "
-                              "last update at 0 s")
+    assert str(exc.value) == (
+        "estimator: t = 0.002 s is not one sample (0.001 s) after the last update at 0 s"
+    )
     with pytest.raises(ParameterError) as exc:
         est.update(0.001, zero._replace(phi_left=math.inf), (0.0, 0.0))
     assert str(exc.value) == "estimator: measurements: phi_left must be finite, got inf"
     with pytest.raises(ParameterError) as exc:
         est.update(0.001, zero._replace(fix=True, fix_k=5), (0.0, 0.0))
-    assert str(exc.value) == ("estimator: measurements: fix_k = 5 must be a sample index "
-                              "after the last fix fused and within the last 21 samples (this "
-                              "sample is 1)")
+    assert str(exc.value) == (
+        "estimator: measurements: fix_k = 5 must be a sample index "
+        "after the last fix fused and within the last 21 samples (this "
+        "sample is 1)"
+    )
     with pytest.raises(ParameterError) as exc:
         est.update(0.001, zero, (math.nan, 0.0))
     assert str(exc.value) == "estimator: u_left must be finite, got nan"
@@ -392,40 +501,67 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
     assert RunConfig.from_dict({**r.config, "sensors": "default"}).sensors == Sensors.default()
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["--sensors", "encoders=0"], "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
-    (["--sensors", "gyro=-1"], "sensors: gyro_noise must be in [0, 1e+06], got -1"),
-    (["--sensors", "pose=2000"], "sensors: pose_rate 2000 Hz must be at most the control "
-                                 "rate 1000 Hz"),
-    (["--sensors", "pose=20:0.01:0.5:0.8", "--duration", "0.5"],
-     "sensors: pose_latency 0.8 s must be shorter than the run (0.5 s)"),
-    (["--sensors", "pose=20:0.01:0.5:30"], "sensors: pose_latency must be in [0, 1], got 30"),
-    (["--sensors", "encoders=1e-300"],
-     "sensors: encoder_counts must be >= 1 (inf admitted), got 1e-300"),
-    (["--estimator", "odometry_noise=0.1"],
-     "--estimator: the sensors are exact (the controller sees the true state), so no "
-     "estimator runs; choose sensors with --sensors"),
-    (["--sensors", "sonar=1"], "sensors: expected exact, default or a list of "
-                               "encoders=COUNTS, gyro=NOISE[:BIAS], current=NOISE[:STEP], "
-                               "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'sonar=1'"),
-    (["--sensors", "default", "--estimator", "method=raw2"],
-     "estimator: method must be one of kalman, raw, got 'raw2'"),
-    (["--sensors", "default", "--estimator", "q=1"],
-     "estimator: unknown key 'q'; its keys are method, disturbance_noise, bias_noise, "
-     "odometry_noise, heading_noise, initial_position_std, initial_heading_std, "
-     "distance_scale_std, heading_scale_std"),
-    (["--estimator", "method=kalman"],
-     "--estimator: the sensors are exact (the controller sees the true state), so no "
-     "estimator runs; choose sensors with --sensors"),
-    (["--sensors", "default,"], "sensors: default stands alone, not in a list; got 'default,'"),
-    (["--sensors", "encoders=1e400"], "sensors: encoders: 1e400 is beyond the range of a "
-                                      "float (write inf for no quantisation)"),
-    (["--sensors", "pose=20:0.01:-1"], "sensors: pose: the heading noise must be in [0, "
-                                       "1e+06] degrees, got -1"),
-    (["--sensors", "default", "--noise", "speed=0.1"],
-     "noise: the measured-state noises (position ... yaw_acceleration) apply to exact "
-     "sensors; with sensors the sensors' own noises apply"),
-])
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--sensors", "encoders=0"], "sensors: encoder_counts must be >= 1 (inf admitted), got 0"),
+        (["--sensors", "gyro=-1"], "sensors: gyro_noise must be in [0, 1e+06], got -1"),
+        (
+            ["--sensors", "pose=2000"],
+            "sensors: pose_rate 2000 Hz must be at most the control rate 1000 Hz",
+        ),
+        (
+            ["--sensors", "pose=20:0.01:0.5:0.8", "--duration", "0.5"],
+            "sensors: pose_latency 0.8 s must be shorter than the run (0.5 s)",
+        ),
+        (["--sensors", "pose=20:0.01:0.5:30"], "sensors: pose_latency must be in [0, 1], got 30"),
+        (
+            ["--sensors", "encoders=1e-300"],
+            "sensors: encoder_counts must be >= 1 (inf admitted), got 1e-300",
+        ),
+        (
+            ["--estimator", "odometry_noise=0.1"],
+            "--estimator: the sensors are exact (the controller sees the true state), so no "
+            "estimator runs; choose sensors with --sensors",
+        ),
+        (
+            ["--sensors", "sonar=1"],
+            "sensors: expected exact, default or a list of "
+            "encoders=COUNTS, gyro=NOISE[:BIAS], current=NOISE[:STEP], "
+            "pose=RATE[:POSITION[:HEADING_DEG[:LATENCY]]]; got 'sonar=1'",
+        ),
+        (
+            ["--sensors", "default", "--estimator", "method=raw2"],
+            "estimator: method must be one of kalman, raw, got 'raw2'",
+        ),
+        (
+            ["--sensors", "default", "--estimator", "q=1"],
+            "estimator: unknown key 'q'; its keys are method, disturbance_noise, bias_noise, "
+            "odometry_noise, heading_noise, initial_position_std, initial_heading_std, "
+            "distance_scale_std, heading_scale_std",
+        ),
+        (
+            ["--estimator", "method=kalman"],
+            "--estimator: the sensors are exact (the controller sees the true state), so no "
+            "estimator runs; choose sensors with --sensors",
+        ),
+        (["--sensors", "default,"], "sensors: default stands alone, not in a list; got 'default,'"),
+        (
+            ["--sensors", "encoders=1e400"],
+            "sensors: encoders: 1e400 is beyond the range of a "
+            "float (write inf for no quantisation)",
+        ),
+        (
+            ["--sensors", "pose=20:0.01:-1"],
+            "sensors: pose: the heading noise must be in [0, 1e+06] degrees, got -1",
+        ),
+        (
+            ["--sensors", "default", "--noise", "speed=0.1"],
+            "noise: the measured-state noises (position ... yaw_acceleration) apply to exact "
+            "sensors; with sensors the sensors' own noises apply",
+        ),
+    ],
+)
 def test_bad_sensor_options_are_one_line_exit_2_and_write_nothing(cli, tmp_path, argv, message):
     out = tmp_path / "o"
     code, stdout, err = cli("simulate", "--trajectory", "sine", *argv, "--out", out)
@@ -438,8 +574,18 @@ def test_simulate_and_montecarlo_take_sensors_from_options_and_files(cli, tmp_pa
 
     import pandas as pd
 
-    code, _, err = cli("simulate", "--trajectory", "sine", "--duration", "2", "--sensors",
-                       "default", "--out", tmp_path / "a", "--quiet")
+    code, _, err = cli(
+        "simulate",
+        "--trajectory",
+        "sine",
+        "--duration",
+        "2",
+        "--sensors",
+        "default",
+        "--out",
+        tmp_path / "a",
+        "--quiet",
+    )
     assert code == 0  # (a 2 s run is mostly the transient from rest: maybe a warning)
     frame = pd.read_csv(tmp_path / "a" / "timeseries.csv")
     assert list(frame.columns[-5:]) == ["x_hat", "y_hat", "theta_hat", "v_hat", "omega_hat"]
@@ -447,26 +593,69 @@ def test_simulate_and_montecarlo_take_sensors_from_options_and_files(cli, tmp_pa
     assert summary["config"]["sensors"] == Sensors.default().as_dict()
     # a TOML [sensors] table, the command-line form in a file, and a rerun of the summary
     (tmp_path / "run.toml").write_text('duration = 2.0\nsensors = "default"\n')
-    code, _, err = cli("simulate", "--trajectory", "sine", "--config", tmp_path / "run.toml",
-                       "--out", tmp_path / "b", "--quiet")
+    code, _, err = cli(
+        "simulate",
+        "--trajectory",
+        "sine",
+        "--config",
+        tmp_path / "run.toml",
+        "--out",
+        tmp_path / "b",
+        "--quiet",
+    )
     assert code == 0
-    code, _, err = cli("simulate", "--config", tmp_path / "a" / "summary.json", "--out",
-                       tmp_path / "c", "--quiet")
+    code, _, err = cli(
+        "simulate", "--config", tmp_path / "a" / "summary.json", "--out", tmp_path / "c", "--quiet"
+    )
     assert code == 0
     # a rerun with exact sensors drops a stored tuning that only the estimator used
-    code, _, err = cli("simulate", "--trajectory", "sine", "--duration", "1", "--sensors",
-                       "default", "--estimator", "method=raw", "--out", tmp_path / "r",
-                       "--quiet")
-    code, _, err = cli("simulate", "--config", tmp_path / "r" / "summary.json", "--sensors",
-                       "exact", "--out", tmp_path / "e", "--quiet")
-    assert code == 0 and "estimator" not in json.loads(
-        (tmp_path / "e" / "summary.json").read_text())["config"]
+    code, _, err = cli(
+        "simulate",
+        "--trajectory",
+        "sine",
+        "--duration",
+        "1",
+        "--sensors",
+        "default",
+        "--estimator",
+        "method=raw",
+        "--out",
+        tmp_path / "r",
+        "--quiet",
+    )
+    code, _, err = cli(
+        "simulate",
+        "--config",
+        tmp_path / "r" / "summary.json",
+        "--sensors",
+        "exact",
+        "--out",
+        tmp_path / "e",
+        "--quiet",
+    )
+    assert (
+        code == 0
+        and "estimator" not in json.loads((tmp_path / "e" / "summary.json").read_text())["config"]
+    )
     for d in ("b", "c"):
         again = pd.read_csv(tmp_path / d / "timeseries.csv")
         pd.testing.assert_frame_equal(again, frame)
-    code, _, err = cli("montecarlo", "--trajectory", "sine", "--runs", "4", "--duration", "1",
-                       "--sensors", "encoders=1024,gyro=0.01", "--uncertainty", "0.05",
-                       "--out", tmp_path / "m", "--quiet")
+    code, _, err = cli(
+        "montecarlo",
+        "--trajectory",
+        "sine",
+        "--runs",
+        "4",
+        "--duration",
+        "1",
+        "--sensors",
+        "encoders=1024,gyro=0.01",
+        "--uncertainty",
+        "0.05",
+        "--out",
+        tmp_path / "m",
+        "--quiet",
+    )
     assert code == 0  # (a 1 s run is all transient: a warning that the path was lost)
     runs = pd.read_parquet(tmp_path / "m" / "runs.parquet")
     assert len(runs) == 4 and runs["position_error_late_rms"].notna().all()
@@ -499,8 +688,21 @@ def test_the_controllers_disturbance_estimate_is_the_estimators():
     c0 = ctrl.gains.c0
     for k in range(2001):
         before = np.array(est._memory.state[0].xv)
-        m = measure(spec, k, x, 0.0, s, VEHICLE.r, VEHICLE.l, VEHICLE.S_v, VEHICLE.S_theta,
-                    load, load, pending, len(pending))
+        m = measure(
+            spec,
+            k,
+            x,
+            0.0,
+            s,
+            VEHICLE.r,
+            VEHICLE.l,
+            VEHICLE.S_v,
+            VEHICLE.S_theta,
+            load,
+            load,
+            pending,
+            len(pending),
+        )
         xhat = est.update(k * 1e-3, m, u)
         after = np.array(est._memory.state[0].xv)
         u_prev = u
@@ -529,8 +731,9 @@ def test_the_process_noise_is_the_integral_at_every_rate(rate):
     G = np.zeros((4, 1))
     G[3, 0] = 0.3
     T = 1.0 / rate
-    ref, _ = quad_vec(lambda t: expm(A * t) @ G @ G.T @ expm(A.T * t), 0.0, T,
-                      epsrel=1e-12, epsabs=0.0, limit=400)
+    ref, _ = quad_vec(
+        lambda t: expm(A * t) @ G @ G.T @ expm(A.T * t), 0.0, T, epsrel=1e-12, epsabs=0.0, limit=400
+    )
     Q = _process_noise(A, G, T)
     np.testing.assert_allclose(Q, ref, rtol=1e-8, atol=1e-12 * np.max(np.abs(ref)))
     assert np.min(np.linalg.eigvalsh(Q)) >= -1e-12 * np.max(np.abs(Q))
@@ -542,8 +745,10 @@ def test_slow_rates_run_with_exact_sensors_and_with_the_estimator(rate):
     exact = simulate(ref, rate_hz=rate, duration=20.0)
     sensed = simulate(ref, rate_hz=rate, duration=20.0, sensors=Sensors(exact=False))
     assert np.isfinite(sensed.metrics["position_error_late_max"])
-    assert sensed.metrics["position_error_late_max"] < 2.0 * exact.metrics[
-        "position_error_late_max"] + 1e-3
+    assert (
+        sensed.metrics["position_error_late_max"]
+        < 2.0 * exact.metrics["position_error_late_max"] + 1e-3
+    )
 
 
 def test_infinite_counts_survive_a_summary_and_exact_sensors_take_no_tuning(tmp_path):
@@ -553,11 +758,13 @@ def test_infinite_counts_survive_a_summary_and_exact_sensors_take_no_tuning(tmp_
     r = simulate(make_trajectory("sine"), duration=1.0, sensors=perfect)
     assert r.config["sensors"]["encoder_counts"] == "inf"
     import json
+
     again = RunConfig.from_dict(json.loads(json.dumps(r.config)))
     assert again.sensors == perfect
     with pytest.raises(ParameterError) as exc:
-        simulate(make_trajectory("sine"), duration=1.0,
-                 estimator=EstimatorTuning(odometry_noise=0.1))
+        simulate(
+            make_trajectory("sine"), duration=1.0, estimator=EstimatorTuning(odometry_noise=0.1)
+        )
     assert str(exc.value).startswith("estimator: the sensors are exact")
     with pytest.raises(ParameterError) as exc:
         Sensors(exact=False, pose=True, pose_latency=2.0)
@@ -587,8 +794,8 @@ def test_a_fix_update_is_the_extended_kalman_update():
     state.q_fix[:] = q_base
     j = 3
     slot = ring[j % design.slots]
-    odo = np.array([4.0, 1.5, 0.9])               # X_o, Y_o, psi at the fix's sample
-    AB = rng.standard_normal(4) * 0.1              # A, B
+    odo = np.array([4.0, 1.5, 0.9])  # X_o, Y_o, psi at the fix's sample
+    AB = rng.standard_normal(4) * 0.1  # A, B
     q_slot = q_base + rng.uniform(0, 1e-4, size=E.NQ)
     slot.pose[:] = odo
     slot.ab[:] = AB
@@ -600,9 +807,13 @@ def test_a_fix_update_is_the_extended_kalman_update():
         vx = dx + cc[4] * (AB[0] + cc[4] * AB[2])
         vy = dy + cc[4] * (AB[1] + cc[4] * AB[3])
         k, ct, st = 1 + cc[3], math.cos(cc[2]), math.sin(cc[2])
-        return np.array([X0[0] + cc[0] + k * (ct * vx - st * vy),
-                         X0[1] + cc[1] + k * (st * vx + ct * vy),
-                         odo[2] + cc[2] + cc[4] * (odo[2] - X0[2])])
+        return np.array(
+            [
+                X0[0] + cc[0] + k * (ct * vx - st * vy),
+                X0[1] + cc[1] + k * (st * vx + ct * vy),
+                odo[2] + cc[2] + cc[4] * (odo[2] - X0[2]),
+            ]
+        )
 
     H = np.array([(h(c + d) - h(c - d)) / 2e-7 for d in np.eye(5) * 1e-7]).T
     dq = q_slot - q_base
@@ -629,17 +840,23 @@ def test_the_first_fix_is_fused_with_the_tunings_prior():
     own entry and nothing off the diagonal; a fix at the first sample is then the textbook
     EKF update from it (there the odometry is the start pose: H = [I 0], the scale errors
     are not seen and keep their priors)."""
-    tuning = EstimatorTuning(initial_position_std=0.003, initial_heading_std=0.002,
-                             distance_scale_std=0.01, heading_scale_std=0.03)
-    sensors = Sensors(exact=False, pose=True, pose_position_noise=0.004,
-                      pose_heading_noise=0.001)
+    tuning = EstimatorTuning(
+        initial_position_std=0.003,
+        initial_heading_std=0.002,
+        distance_scale_std=0.01,
+        heading_scale_std=0.03,
+    )
+    sensors = Sensors(exact=False, pose=True, pose_position_noise=0.004, pose_heading_noise=0.001)
     est = Estimator(sensors, tuning=tuning, x0=(1.0, -2.0, 0.3))
-    est.update(0.0, Measurements(0.0, 0.0, math.nan, math.nan, math.nan, True, 0, 1.002,
-                                 -2.003, 0.301), (0.0, 0.0))
+    est.update(
+        0.0,
+        Measurements(0.0, 0.0, math.nan, math.nan, math.nan, True, 0, 1.002, -2.003, 0.301),
+        (0.0, 0.0),
+    )
     state = est._memory.state[0]
-    P0 = np.diag([0.003 ** 2, 0.003 ** 2, 0.002 ** 2, 0.01 ** 2, 0.03 ** 2])
+    P0 = np.diag([0.003**2, 0.003**2, 0.002**2, 0.01**2, 0.03**2])
     H = np.hstack([np.eye(3), np.zeros((3, 2))])
-    R = np.diag([0.004 ** 2, 0.004 ** 2, 0.001 ** 2])
+    R = np.diag([0.004**2, 0.004**2, 0.001**2])
     K = P0 @ H.T @ np.linalg.inv(H @ P0 @ H.T + R)
     np.testing.assert_allclose(state.c, K @ [0.002, -0.003, 0.001], rtol=1e-10, atol=1e-18)
     np.testing.assert_allclose(state.P, (np.eye(5) - K @ H) @ P0, rtol=1e-10, atol=1e-20)
@@ -658,8 +875,13 @@ def test_the_start_clears_every_entry_of_the_memory():
     """A memory full of another run's numbers (or garbage) starts as a fresh one, in
     Python (lists) and compiled (numpy records): no field is left out of the start."""
     from agvsmc import _jit
-    from agvsmc.sensing.estimator_kernel import (SLOT_FIELDS, STATE_FIELDS, estimator_memory,
-                                                 estimator_memory_lists, estimator_start)
+    from agvsmc.sensing.estimator_kernel import (
+        SLOT_FIELDS,
+        STATE_FIELDS,
+        estimator_memory,
+        estimator_memory_lists,
+        estimator_start,
+    )
 
     design = design_estimator_for_test()
     m = Measurements(0.01, 0.02, 0.1, math.nan, math.nan, True, 0, 0.1, 0.2, 0.3)
@@ -672,8 +894,9 @@ def test_the_start_clears_every_entry_of_the_memory():
     assert estimator_start(design, dirty, 1.0, 2.0, 0.5, m) == want
     assert dirty == fresh
     # compiled, on numpy records (the batch engine's design: its nodes an array)
-    design = design._replace(plant=design.plant._replace(
-        nodes=np.array(design.plant.nodes, dtype=float)))
+    design = design._replace(
+        plant=design.plant._replace(nodes=np.array(design.plant.nodes, dtype=float))
+    )
     memory = estimator_memory(design.slots)
     assert (memory.state.shape, len(memory.ring)) == ((1,), design.slots)
     for name, shape in STATE_FIELDS:
@@ -683,15 +906,15 @@ def test_the_start_clears_every_entry_of_the_memory():
         assert memory.ring[name].shape == (design.slots, *shape)
         memory.ring[name] = 7.0
     start = _jit.compiled_twin(estimator_start)
-    assert tuple(start(design, memory, 1.0, 2.0, 0.5, m)) == pytest.approx(tuple(want),
-                                                                            rel=1e-15)
+    assert tuple(start(design, memory, 1.0, 2.0, 0.5, m)) == pytest.approx(tuple(want), rel=1e-15)
     for name, _ in STATE_FIELDS:
-        np.testing.assert_array_equal(memory.state[name][0], getattr(fresh.state[0], name),
-                                      err_msg=name)
+        np.testing.assert_array_equal(
+            memory.state[name][0], getattr(fresh.state[0], name), err_msg=name
+        )
     for name, _ in SLOT_FIELDS:
-        np.testing.assert_array_equal(memory.ring[name],
-                                      [getattr(slot, name) for slot in fresh.ring],
-                                      err_msg=name)
+        np.testing.assert_array_equal(
+            memory.ring[name], [getattr(slot, name) for slot in fresh.ring], err_msg=name
+        )
 
 
 def test_a_sensor_is_its_model_and_its_estimator_terms_in_three_files():
@@ -705,17 +928,19 @@ def test_a_sensor_is_its_model_and_its_estimator_terms_in_three_files():
     import agvsmc
 
     root = Path(agvsmc.__file__).parent
-    three = {"sensing/sensors.py", "sensing/estimator_design.py",
-             "sensing/estimator_kernel.py"}
+    three = {"sensing/sensors.py", "sensing/estimator_design.py", "sensing/estimator_kernel.py"}
     for pattern in (r"\bgyro", r"torque_(left|right)|current_(noise|step)|\.current\b"):
-        found = {path.relative_to(root).as_posix() for path in root.rglob("*.py")
-                 if re.search(pattern, path.read_text())}
-        assert {f for f in found if f.split("/")[0] not in ("studies", "report")} == three, \
-            pattern
+        found = {
+            path.relative_to(root).as_posix()
+            for path in root.rglob("*.py")
+            if re.search(pattern, path.read_text())
+        }
+        assert {f for f in found if f.split("/")[0] not in ("studies", "report")} == three, pattern
 
 
 def design_estimator_for_test():
     from agvsmc.sensing import design_estimator
+
     return design_estimator(Sensors.default(), VEHICLE, 1000.0)
 
 
@@ -726,8 +951,9 @@ def _measure_straight(spec, s, omega=0.0):
     from agvsmc.sensing.sensors import measure
 
     x = State(s, 0.0, 0.0, 0.5, 0.0, omega, 0.0)
-    return measure(spec, 7, x, 0.0, s, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0,
-                   np.zeros((1, 4)), 1)
+    return measure(
+        spec, 7, x, 0.0, s, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0, np.zeros((1, 4)), 1
+    )
 
 
 @pytest.mark.parametrize("counts", [1024.0, 4096.0])
@@ -756,26 +982,33 @@ def test_the_gyro_noise_per_sample_is_its_density_over_the_root_of_the_period():
     density, rate = 0.005, 400.0
     spec = SensorSpec.of(Sensors(exact=False, gyro=True, gyro_noise=density), 1.0 / rate)
     np.random.seed(11)
-    noise = np.array([_measure_straight(spec, 0.1, omega=0.3).gyro - 0.3
-                      for _ in range(20000)])
+    noise = np.array([_measure_straight(spec, 0.1, omega=0.3).gyro - 0.3 for _ in range(20000)])
     expected = density * math.sqrt(rate)  # sigma / sqrt(T) = 0.1 rad/s
     assert abs(noise.mean()) < 4 * expected / math.sqrt(noise.size)
     # the sample std of 20,000 normal draws is within 2 % of sigma (about 4 standard errors)
     assert noise.std() == pytest.approx(expected, rel=0.02)
 
 
-@pytest.mark.parametrize("rate, pose_rate, latency", [(100.0, 20.0, 0.02), (1000.0, 50.0, 0.035),
-                                                      (200.0, 200.0, 0.0)])
-def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(rate, pose_rate,
-                                                                           latency):
+@pytest.mark.parametrize(
+    "rate, pose_rate, latency", [(100.0, 20.0, 0.02), (1000.0, 50.0, 0.035), (200.0, 200.0, 0.0)]
+)
+def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(
+    rate, pose_rate, latency
+):
     """Fixes taken every rate / pose_rate samples, each delivered round(latency * rate)
     samples later (counted here by hand) with the true pose of the sample it was taken
     at (no noise): no sample early, none late."""
     from agvsmc.plant import State
     from agvsmc.sensing.sensors import SensorSpec, fix_slots, measure
 
-    sensors = Sensors(exact=False, pose=True, pose_rate=pose_rate, pose_latency=latency,
-                      pose_position_noise=0.0, pose_heading_noise=0.0)
+    sensors = Sensors(
+        exact=False,
+        pose=True,
+        pose_rate=pose_rate,
+        pose_latency=latency,
+        pose_position_noise=0.0,
+        pose_heading_noise=0.0,
+    )
     spec = SensorSpec.of(sensors, 1.0 / rate)
     every, late = round(rate / pose_rate), round(latency * rate)
     pending = np.zeros((fix_slots(spec), 4))
@@ -783,8 +1016,21 @@ def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(rate,
     for k in range(200):
         x = State(0.01 * k, -0.002 * k, 0.001 * k, 0.5, 0.0, 0.1, 0.0)
         poses[k] = (x.X, x.Y, x.theta)
-        m = measure(spec, k, x, 0.0, 0.01 * k, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0,
-                    pending, len(pending))
+        m = measure(
+            spec,
+            k,
+            x,
+            0.0,
+            0.01 * k,
+            VEHICLE.r,
+            VEHICLE.l,
+            1.0,
+            1.0,
+            0.0,
+            0.0,
+            pending,
+            len(pending),
+        )
         taken = k - late
         due = taken >= 0 and taken % every == 0
         assert m.fix == due, k
@@ -801,13 +1047,26 @@ def test_the_estimator_learns_a_wheel_radius_error_between_sparse_fixes():
     from agvsmc.plant import VehicleParams
 
     true = VehicleParams(r=VEHICLE.r * 1.02)
-    sensors = Sensors(exact=False, encoder_counts=4096.0, gyro=True, pose=True,
-                      pose_rate=1.0, pose_position_noise=0.002, pose_latency=0.0)
+    sensors = Sensors(
+        exact=False,
+        encoder_counts=4096.0,
+        gyro=True,
+        pose=True,
+        pose_rate=1.0,
+        pose_position_noise=0.002,
+        pose_latency=0.0,
+    )
     errors, speed = {}, {}
     for scale in (0.02, 0.0):
-        res = simulate(make_trajectory("sine"), rate_hz=200.0, duration=40.0, plant=true,
-                       sensors=sensors, estimator=EstimatorTuning(distance_scale_std=scale),
-                       seed=1)
+        res = simulate(
+            make_trajectory("sine"),
+            rate_hz=200.0,
+            duration=40.0,
+            plant=true,
+            sensors=sensors,
+            estimator=EstimatorTuning(distance_scale_std=scale),
+            seed=1,
+        )
         late = res.t > 20.0
         errors[scale] = np.hypot(res.x_hat - res.x, res.y_hat - res.y)[late].max()
         speed[scale] = np.abs(res.v_hat - res.v)[late].mean()

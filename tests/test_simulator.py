@@ -25,8 +25,10 @@ def paper_runs():
     out = {}
     for name in ("line", "sine", "function"):
         ref = make_trajectory(name)
-        out[name] = (simulate(ref, controller="continuous"),
-                     simulate(ref, feedforward=False, controller="continuous"))
+        out[name] = (
+            simulate(ref, controller="continuous"),
+            simulate(ref, feedforward=False, controller="continuous"),
+        )
     return out
 
 
@@ -83,12 +85,15 @@ def test_determinism():
         np.testing.assert_array_equal(getattr(a, c), getattr(b, c))
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"duration": -1.0}, "duration must be > 0, got -1"),
-    ({"duration": 1e-5}, "duration must cover at least one sample period (0.001 s), got 1e-05"),
-    ({"x0": (0.0, 1.0)}, "x0 must be X,Y,THETA (3 numbers), got 2"),
-    ({"x0": (0.0, 1.0, float("inf"))}, "x0.theta must be finite, got inf"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"duration": -1.0}, "duration must be > 0, got -1"),
+        ({"duration": 1e-5}, "duration must cover at least one sample period (0.001 s), got 1e-05"),
+        ({"x0": (0.0, 1.0)}, "x0 must be X,Y,THETA (3 numbers), got 2"),
+        ({"x0": (0.0, 1.0, float("inf"))}, "x0.theta must be finite, got inf"),
+    ],
+)
 def test_bad_simulation_arguments(kwargs, message):
     with pytest.raises(ParameterError) as exc:
         simulate(make_trajectory("sine"), **kwargs)
@@ -105,6 +110,7 @@ def test_plant_mismatch_is_recorded_in_the_configuration():
 
 # --- metrics on hand-made series ----------------------------------------------------
 
+
 def _stream(t, e_x, e_y, e_th, e_v, s3, s4, u_l, u_r, u_max=24.0, has_position=True):
     from agvsmc.sim.metrics import N_ACC, metrics_dict, metrics_result, metrics_start, metrics_step
 
@@ -120,18 +126,18 @@ def test_metric_definitions():
     t = np.arange(6) * 0.5
     e_x = np.array([3.0, 0.0, 0.0, 0.0, 0.3, 0.0])
     e_y = np.array([4.0, 1.0, 0.0, 0.0, 0.4, 0.1])
-    e_v = np.array([1.0, 0.5, 0.03, 0.01, -0.025, 0.001])   # leaves the 2 % band again at t = 2
+    e_v = np.array([1.0, 0.5, 0.03, 0.01, -0.025, 0.001])  # leaves the 2 % band again at t = 2
     e_th = np.array([0.5, 0.2, 0.005, 0.001, 0.002, 0.0])
-    s3 = np.array([0.0, -4.0, -2.0, -0.5, -0.03, 0.0])      # peak at t = 0.5
-    s4 = np.array([2.0, 1.0, 0.5, 0.1, 0.05, 0.03])         # never within 1 %
+    s3 = np.array([0.0, -4.0, -2.0, -0.5, -0.03, 0.0])  # peak at t = 0.5
+    s4 = np.array([2.0, 1.0, 0.5, 0.1, 0.05, 0.03])  # never within 1 %
     u = np.array([0.0, 2.0, -1.0, -1.0, 24.0, 3.0])
     m = _stream(t, e_x, e_y, e_th, e_v, s3, s4, u, -u)
     assert m["position_error_max"] == 5.0 and m["position_error_final"] == pytest.approx(0.1)
     assert m["position_error_rms"] == pytest.approx(math.sqrt((25 + 1 + 0 + 0 + 0.25 + 0.01) / 6))
     assert m["position_error_late_max"] == pytest.approx(0.5)  # t >= 1.25: 0, 0.5, 0.1
     assert m["heading_error_max"] == 0.5
-    assert m["settling_time_v"] == 2.5          # band 0.02: last outside at t = 2
-    assert m["settling_time_theta"] == 1.0      # band 0.01: last outside at t = 0.5
+    assert m["settling_time_v"] == 2.5  # band 0.02: last outside at t = 2
+    assert m["settling_time_theta"] == 1.0  # band 0.01: last outside at t = 0.5
     assert (m["reaching_time_s3"], m["reaching_level_s3"]) == (2.0, 0.04)
     assert (m["reaching_time_s4"], m["reaching_level_s4"]) == (None, 0.02)
     assert m["chattering_left"] == pytest.approx((2 + 3 + 0 + 25 + 21) / 2.5)
@@ -148,7 +154,7 @@ def test_time_at_the_limit_after_the_first_second():
     u_r = np.array([0.0, 0.0, 0.0, -24.0, 0.0, -24.0])
     m = _stream(t, z, z, z, z, z, z, u_l, u_r)
     assert (m["saturation_time_left"], m["saturation_time_right"]) == (1.5, 0.5)
-    assert m["saturation_time_after_1s"] == 1.0     # left at t = 1, right at t = 1.5
+    assert m["saturation_time_after_1s"] == 1.0  # left at t = 1, right at t = 1.5
     both = _stream(t, z, z, z, z, z, z, u_l, -u_l)  # both wheels at once count once
     assert both["saturation_time_after_1s"] == 0.5
 
@@ -172,6 +178,7 @@ def test_offline_helpers():
 
 # --- agvsmc simulate ----------------------------------------------------------------
 
+
 def run_cli(capsys, *argv):
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
@@ -180,19 +187,39 @@ def run_cli(capsys, *argv):
 
 def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
     out = tmp_path / "o"
-    code, stdout, err = run_cli(capsys, "simulate", "--x", "t", "--y", "sin(t)", "--duration",
-                                "3", "--rate", "500", "--x0", "0,0.1,0.2", "--out", out, "--json")
+    code, stdout, err = run_cli(
+        capsys,
+        "simulate",
+        "--x",
+        "t",
+        "--y",
+        "sin(t)",
+        "--duration",
+        "3",
+        "--rate",
+        "500",
+        "--x0",
+        "0,0.1,0.2",
+        "--out",
+        out,
+        "--json",
+    )
     assert sorted(os.listdir(out)) == ["summary.json", "timeseries.csv", "tracking.png"]
     summary = json.loads((out / "summary.json").read_text())
     # 3 s from rest behind a reference that starts at 1.4 m/s: still catching up late on
     late = summary["metrics"]["position_error_late_max"]
     assert late > 0.1 and (code, err) == (
-        0, f"agvsmc: warning: tracking was lost: late error {late:.3g} m (above 0.1 m)\n")
+        0,
+        f"agvsmc: warning: tracking was lost: late error {late:.3g} m (above 0.1 m)\n",
+    )
     assert json.loads(stdout) == summary
     lib = simulate(make_trajectory("sine"), duration=3.0, rate_hz=500.0, x0=(0.0, 0.1, 0.2))
     for key, value in lib.metrics.items():
-        assert summary["metrics"][key] == pytest.approx(value, rel=1e-12, abs=1e-300) \
-            if value is not None else summary["metrics"][key] is None
+        assert (
+            summary["metrics"][key] == pytest.approx(value, rel=1e-12, abs=1e-300)
+            if value is not None
+            else summary["metrics"][key] is None
+        )
     assert summary["config"]["reference"] == {"name": "custom", "x": "t", "y": "sin(t)"}
     assert summary["config"]["x0"] == [0.0, 0.1, 0.2]
     df = pd.read_csv(out / "timeseries.csv")
@@ -201,31 +228,64 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
     assert (out / "tracking.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["--trajectory", "spiral"], "unknown trajectory 'spiral'; choose from line, sine, function, "
-                                 "circle, figure-eight, l-turn, lane-change, warehouse-loop, dock"),
-    (["--x", "t"], "--x needs --y"),
-    (["--trajectory", "sine", "--y", "t"], "--y goes with --x, not with --trajectory"),
-    (["--x", "t", "--y", "t.__class__"], "--y: attribute access 't.__class__' at column 1 is "
-     "not allowed (use numbers, t, pi, e, + - * / ** and sin, cos, tan, exp, log, sqrt, abs, "
-     "tanh, sinh, cosh, atan, asin, acos)"),
-    (["--x", "t", "--y", "log(t)"], "trajectory custom: not finite at t = 0 s (derivatives up "
-     "to order 4 must be)"),
-    (["--trajectory", "sine", "--law", "magic"], "unknown reaching law 'magic'; choose from "
-     "constant, exponential, power, quick-power, double-power, improved"),
-    (["--trajectory", "sine", "-p", "alpha=0.5"], "improved: alpha must be in (1, 100], got 0.5"),
-    (["--trajectory", "sine", "--gain", "c9=1"], "gains: unknown key 'c9'; its keys are kx, ky, c0, "
-     "c1, c2, v_blend"),
-    (["--trajectory", "sine", "--vehicle", "M=-1"], "vehicle: M must be in [0.001, 1e+06], got -1"),
-    (["--trajectory", "sine", "--vehicle", "u_max=1e308"], "vehicle: u_max must be in (0, 10000], got 1e+308"),
-    (["--trajectory", "sine", "--vehicle", "k_T=1e-300"], "vehicle: k_T must be in [1e-09, 1000], got 1e-300"),
-    (["--trajectory", "sine", "--vehicle", "k_T=1e-9"], "vehicle: the electrical time constant k_T/k_R = 5e-10 s must be >= 1e-07 s (k_T=1e-09, k_R=2)"),
-    (["--trajectory", "sine", "--rate", "5"], "rate_hz must be in [10, 100000], got 5"),
-    (["--trajectory", "sine", "--duration", "nan"], "duration must be finite, got nan"),
-    (["--trajectory", "sine", "--x0", "1,2"], "argument --x0: expected X,Y,THETA, got '1,2'"),
-    (["--trajectory", "sine", "--trajectory", "line", "--x", "t"],
-     "argument --x: not allowed with argument --trajectory"),
-])
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (
+            ["--trajectory", "spiral"],
+            "unknown trajectory 'spiral'; choose from line, sine, function, "
+            "circle, figure-eight, l-turn, lane-change, warehouse-loop, dock",
+        ),
+        (["--x", "t"], "--x needs --y"),
+        (["--trajectory", "sine", "--y", "t"], "--y goes with --x, not with --trajectory"),
+        (
+            ["--x", "t", "--y", "t.__class__"],
+            "--y: attribute access 't.__class__' at column 1 is "
+            "not allowed (use numbers, t, pi, e, + - * / ** and sin, cos, tan, exp, log, sqrt, abs, "
+            "tanh, sinh, cosh, atan, asin, acos)",
+        ),
+        (
+            ["--x", "t", "--y", "log(t)"],
+            "trajectory custom: not finite at t = 0 s (derivatives up to order 4 must be)",
+        ),
+        (
+            ["--trajectory", "sine", "--law", "magic"],
+            "unknown reaching law 'magic'; choose from "
+            "constant, exponential, power, quick-power, double-power, improved",
+        ),
+        (
+            ["--trajectory", "sine", "-p", "alpha=0.5"],
+            "improved: alpha must be in (1, 100], got 0.5",
+        ),
+        (
+            ["--trajectory", "sine", "--gain", "c9=1"],
+            "gains: unknown key 'c9'; its keys are kx, ky, c0, c1, c2, v_blend",
+        ),
+        (
+            ["--trajectory", "sine", "--vehicle", "M=-1"],
+            "vehicle: M must be in [0.001, 1e+06], got -1",
+        ),
+        (
+            ["--trajectory", "sine", "--vehicle", "u_max=1e308"],
+            "vehicle: u_max must be in (0, 10000], got 1e+308",
+        ),
+        (
+            ["--trajectory", "sine", "--vehicle", "k_T=1e-300"],
+            "vehicle: k_T must be in [1e-09, 1000], got 1e-300",
+        ),
+        (
+            ["--trajectory", "sine", "--vehicle", "k_T=1e-9"],
+            "vehicle: the electrical time constant k_T/k_R = 5e-10 s must be >= 1e-07 s (k_T=1e-09, k_R=2)",
+        ),
+        (["--trajectory", "sine", "--rate", "5"], "rate_hz must be in [10, 100000], got 5"),
+        (["--trajectory", "sine", "--duration", "nan"], "duration must be finite, got nan"),
+        (["--trajectory", "sine", "--x0", "1,2"], "argument --x0: expected X,Y,THETA, got '1,2'"),
+        (
+            ["--trajectory", "sine", "--trajectory", "line", "--x", "t"],
+            "argument --x: not allowed with argument --trajectory",
+        ),
+    ],
+)
 def test_cli_simulate_bad_input(capsys, tmp_path, argv, message):
     out = tmp_path / "o"
     code, stdout, err = run_cli(capsys, "simulate", *argv, "--out", out)
@@ -240,10 +300,15 @@ def test_controller_overflow_and_nan_are_errors():
 
     rest = "X=0, Y=0, theta=0, v=0, dv_dt=0, omega=0, domega_dt=0"
     with pytest.raises(NumericalError) as exc:
-        simulate(make_trajectory("sine"), law=DoublePowerLaw(alpha=2.0),
-                 gains=Gains(c1=1e300), duration=1.0)
-    assert str(exc.value) == ("controller: the control law overflows float64 at t = 0 s "
-                              f"for state {rest}")
+        simulate(
+            make_trajectory("sine"),
+            law=DoublePowerLaw(alpha=2.0),
+            gains=Gains(c1=1e300),
+            duration=1.0,
+        )
+    assert str(exc.value) == (
+        f"controller: the control law overflows float64 at t = 0 s for state {rest}"
+    )
     with pytest.raises(NumericalError) as exc:
         simulate(make_trajectory("sine"), gains=Gains(kx=1e300), duration=1.0)
     assert str(exc.value) == f"controller: non-finite voltages at t = 0 s for state {rest}"
@@ -261,16 +326,38 @@ def test_initial_heading_is_wrapped():
 
 @pytest.mark.parametrize("mode", ["discrete", "continuous"])
 def test_cli_controller_option(capsys, tmp_path, mode):
-    code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--duration", "1",
-                             "--controller", mode, "--out", tmp_path / mode, "--json")
+    code, out, err = run_cli(
+        capsys,
+        "simulate",
+        "--trajectory",
+        "line",
+        "--duration",
+        "1",
+        "--controller",
+        mode,
+        "--out",
+        tmp_path / mode,
+        "--json",
+    )
     assert code == 0 and json.loads(out)["config"]["controller"]["name"] == mode
 
 
 def test_cli_unknown_controller(capsys, tmp_path):
-    code, out, err = run_cli(capsys, "simulate", "--trajectory", "line", "--controller",
-                             "digital", "--out", tmp_path / "x")
+    code, out, err = run_cli(
+        capsys,
+        "simulate",
+        "--trajectory",
+        "line",
+        "--controller",
+        "digital",
+        "--out",
+        tmp_path / "x",
+    )
     assert (code, out) == (2, "")
-    assert err == "agvsmc: error: unknown controller 'digital'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, kanayama, pure-pursuit, lqr, smc-sign, smc-boundary\n"
+    assert (
+        err
+        == "agvsmc: error: unknown controller 'digital'; choose from discrete, discrete-nominal, continuous, continuous-switching, continuous-boundary, continuous-eso, kanayama, pure-pursuit, lqr, smc-sign, smc-boundary\n"
+    )
     assert not (tmp_path / "x").exists()
 
 

@@ -16,9 +16,19 @@ from agvsmc.plant import DiscretePlant, VehicleParams, linear_model, state_deriv
 
 # --- frames -------------------------------------------------------------------------
 
-@pytest.mark.parametrize("a,expected", [(0.0, 0.0), (math.pi, math.pi), (-math.pi, math.pi),
-                                        (3 * math.pi, math.pi), (2 * math.pi + 0.1, 0.1),
-                                        (-2.5 * math.pi, -0.5 * math.pi), (7.0, 7.0 - 2 * math.pi)])
+
+@pytest.mark.parametrize(
+    "a,expected",
+    [
+        (0.0, 0.0),
+        (math.pi, math.pi),
+        (-math.pi, math.pi),
+        (3 * math.pi, math.pi),
+        (2 * math.pi + 0.1, 0.1),
+        (-2.5 * math.pi, -0.5 * math.pi),
+        (7.0, 7.0 - 2 * math.pi),
+    ],
+)
 def test_wrap_angle(a, expected):
     assert wrap_angle_scalar(a) == pytest.approx(expected, abs=1e-15)
     assert wrap_angle(a) == wrap_angle_scalar(a)
@@ -49,11 +59,13 @@ def test_frames_known_point_and_identity():
 
 # --- model --------------------------------------------------------------------------
 
+
 def test_derived_inertia_terms():
     p = VehicleParams()
     assert p.S_v == pytest.approx(2 * 0.005 / 0.1 + 2 * 1 * 0.1 + 0.1 * 20, rel=1e-15)  # 2.3
-    assert p.S_theta == pytest.approx(0.005 * 0.8 / 0.1 + 0.1 * 1 * 0.8 + 2 * 0.1 * 6.4 / 0.8,
-                                      rel=1e-15)  # 1.72
+    assert p.S_theta == pytest.approx(
+        0.005 * 0.8 / 0.1 + 0.1 * 1 * 0.8 + 2 * 0.1 * 6.4 / 0.8, rel=1e-15
+    )  # 1.72
     assert p.electrical_time_constant == pytest.approx(1e-3)
 
 
@@ -102,8 +114,9 @@ def test_state_derivative_matches_model():
     d = state_derivative(p, state, 4.0, 6.0)
     A, B = linear_model(p)
     lin = A @ state[[3, 4, 2, 5, 6]] + B @ [4.0, 6.0]
-    np.testing.assert_allclose(d, [0.8 * math.cos(0.3), 0.8 * math.sin(0.3), -0.2, 0.1,
-                                   lin[1], 0.05, lin[4]], rtol=1e-14)
+    np.testing.assert_allclose(
+        d, [0.8 * math.cos(0.3), 0.8 * math.sin(0.3), -0.2, 0.1, lin[1], 0.05, lin[4]], rtol=1e-14
+    )
 
 
 def test_simulator_plant_against_tight_reference():
@@ -115,8 +128,14 @@ def test_simulator_plant_against_tight_reference():
     dt = 1e-3
     worst = 0.0
     for k in range(len(r.t) - 1):
-        sol = solve_ivp(lambda _t, s, ul=r.u_left[k], ur=r.u_right[k]: state_derivative(p, s, ul, ur),
-                        (0.0, dt), y, method="DOP853", rtol=1e-11, atol=1e-12)
+        sol = solve_ivp(
+            lambda _t, s, ul=r.u_left[k], ur=r.u_right[k]: state_derivative(p, s, ul, ur),
+            (0.0, dt),
+            y,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-12,
+        )
         y = sol.y[:, -1]
         worst = max(worst, abs(y[0] - r.x[k + 1]), abs(y[1] - r.y[k + 1]))
     assert worst < 1e-6
@@ -130,8 +149,14 @@ def test_discrete_plant_one_long_hold(rate):
     dt = 1.0 / rate
     x0 = np.array([0.5, -0.2, 0.4, 0.7, 0.3, 0.9, -2.0])
     got = DiscretePlant.from_params(p, dt).step(tuple(x0), 7.0, -3.0)
-    ref = solve_ivp(lambda _t, s: state_derivative(p, s, 7.0, -3.0), (0.0, dt), x0,
-                    method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    ref = solve_ivp(
+        lambda _t, s: state_derivative(p, s, 7.0, -3.0),
+        (0.0, dt),
+        x0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-13,
+    ).y[:, -1]
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-11)
 
 
@@ -150,8 +175,14 @@ def test_discrete_plant_for_extreme_motor_time_constants(k_T, rate):
     plant = DiscretePlant.from_params(p, dt)
     assert len(plant.nodes) < 400
     got = plant.step(tuple(x0), 7.0, -3.0)
-    ref = solve_ivp(lambda _t, s: state_derivative(p, s, 7.0, -3.0), (0.0, dt), x0,
-                    method="Radau", rtol=1e-12, atol=1e-14).y[:, -1]
+    ref = solve_ivp(
+        lambda _t, s: state_derivative(p, s, 7.0, -3.0),
+        (0.0, dt),
+        x0,
+        method="Radau",
+        rtol=1e-12,
+        atol=1e-14,
+    ).y[:, -1]
     np.testing.assert_allclose(got[:2], ref[:2], rtol=0, atol=1e-9)
     # the compiled-friendly expm (scaling and squaring) loses a little at stiffness 1e8
     rtol = 1e-9

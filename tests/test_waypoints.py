@@ -42,8 +42,13 @@ def test_each_derivative_is_the_time_derivative_of_the_one_before(route):
     numeric = (dp - dm) / (2 * h)
     for order in range(4):
         scale = max(1.0, np.max(np.abs(d[:, order + 1])))
-        np.testing.assert_allclose(numeric[:, order], d[:, order + 1], rtol=0,
-                                   atol=2e-5 * scale, err_msg=f"order {order + 1}")
+        np.testing.assert_allclose(
+            numeric[:, order],
+            d[:, order + 1],
+            rtol=0,
+            atol=2e-5 * scale,
+            err_msg=f"order {order + 1}",
+        )
 
 
 def test_every_derivative_is_continuous_at_every_knot(route):
@@ -71,7 +76,9 @@ def test_the_limits_hold_and_the_route_starts_and_ends_at_rest(route):
         assert max(map(abs, dX + dY)) <= 1e-12
     # after the end it rests at the last waypoint
     assert route.derivatives(route.end_time + 5.0) == (
-        (route.points[-1][0], 0.0, 0.0, 0.0, 0.0), (route.points[-1][1], 0.0, 0.0, 0.0, 0.0))
+        (route.points[-1][0], 0.0, 0.0, 0.0, 0.0),
+        (route.points[-1][1], 0.0, 0.0, 0.0, 0.0),
+    )
 
 
 def test_the_path_passes_within_the_tolerance_of_each_corner(route):
@@ -138,48 +145,72 @@ def test_a_thousand_waypoints_build():
 
 # --- bad input ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("points,kwargs,message", [
-    ([(0, 0)], {}, "waypoints: a route needs at least 2 waypoints, got 1"),
-    ([(0, 0), (1, 0), (1, 0)], {}, "waypoints: waypoint 3 repeats waypoint 2 (1, 0)"),
-    ([(0, 0), (math.nan, 1)], {}, "waypoints: waypoint 2 is not finite: (nan, 1)"),
-    ([(0, 0), (1, 0), (0, 0.01)], {},
-     "waypoints: the corner at waypoint 2 turns 179.4 degrees, more than 170: a symmetric "
-     "corner blend cannot round it (split the turn with a waypoint in between, or stop "
-     "there with a dwell to turn on the spot)"),
-    ([(0, 0), (1, 0)], {"a_max": 0}, "a_max must be positive and finite, got 0"),
-    ([(0, 0), (1, 0)], {"v_max": 1e-300}, "v_max must be in [0.001, 100], got 1e-300"),
-    ([(0, 0), (1, 0)], {"v_max": 1e100}, "v_max must be in [0.001, 100], got 1e+100"),
-    ([(0, 0), (1, 0)], {"corner_tolerance": 1e-300},
-     "corner_tolerance must be in [1e-06, 1000], got 1e-300"),
-    ([(0, 0), (2e7, 0)], {}, "waypoints: waypoint 2 is beyond 1e+07 m: (2e+07, 0)"),
-    ([(0, 0), (1, 0)], {"j_max": math.inf}, "j_max must be positive and finite, got inf"),
-    ([(0, 0), (1, 0)], {"v_max": "fast"}, "v_max must be a number, got 'fast'"),
-    ([(0, 0), (1, 0), (2, 1)], {"v_max": [1.0]},
-     "waypoints: v_max needs one value per segment (2), got 1"),
-    ([(0, 0, 0), (1, 0, 0)], {}, "waypoints: waypoints must be pairs of numbers (x, y), got "
-     "shape (2, 3)"),
-])
+
+@pytest.mark.parametrize(
+    "points,kwargs,message",
+    [
+        ([(0, 0)], {}, "waypoints: a route needs at least 2 waypoints, got 1"),
+        ([(0, 0), (1, 0), (1, 0)], {}, "waypoints: waypoint 3 repeats waypoint 2 (1, 0)"),
+        ([(0, 0), (math.nan, 1)], {}, "waypoints: waypoint 2 is not finite: (nan, 1)"),
+        (
+            [(0, 0), (1, 0), (0, 0.01)],
+            {},
+            "waypoints: the corner at waypoint 2 turns 179.4 degrees, more than 170: a symmetric "
+            "corner blend cannot round it (split the turn with a waypoint in between, or stop "
+            "there with a dwell to turn on the spot)",
+        ),
+        ([(0, 0), (1, 0)], {"a_max": 0}, "a_max must be positive and finite, got 0"),
+        ([(0, 0), (1, 0)], {"v_max": 1e-300}, "v_max must be in [0.001, 100], got 1e-300"),
+        ([(0, 0), (1, 0)], {"v_max": 1e100}, "v_max must be in [0.001, 100], got 1e+100"),
+        (
+            [(0, 0), (1, 0)],
+            {"corner_tolerance": 1e-300},
+            "corner_tolerance must be in [1e-06, 1000], got 1e-300",
+        ),
+        ([(0, 0), (2e7, 0)], {}, "waypoints: waypoint 2 is beyond 1e+07 m: (2e+07, 0)"),
+        ([(0, 0), (1, 0)], {"j_max": math.inf}, "j_max must be positive and finite, got inf"),
+        ([(0, 0), (1, 0)], {"v_max": "fast"}, "v_max must be a number, got 'fast'"),
+        (
+            [(0, 0), (1, 0), (2, 1)],
+            {"v_max": [1.0]},
+            "waypoints: v_max needs one value per segment (2), got 1",
+        ),
+        (
+            [(0, 0, 0), (1, 0, 0)],
+            {},
+            "waypoints: waypoints must be pairs of numbers (x, y), got shape (2, 3)",
+        ),
+    ],
+)
 def test_bad_routes_are_named(points, kwargs, message):
     with pytest.raises(WaypointError) as exc:
         from_waypoints(points, **kwargs)
     assert str(exc.value) == message
 
 
-@pytest.mark.parametrize("text,message", [
-    ("x,z\n0,0\n1,1\n", "line 1: missing column 'y' (the header must name x and y)"),
-    ("x,y\n0,0\n1,abc\n", "line 3, column y: not a number: 'abc'"),
-    ("x,y\n0,0\n1,inf\n", "line 3, column y: must be finite, got 'inf'"),
-    ("x,y\n0,0\n\u0661,1\n", "line 3, column x: not a number: '\u0661'"),
-    ("x,y,v_max\n0,0,-1\n1,1,\n", "line 2, column v_max: must be positive and finite, got '-1'"),
-    ("x,y\n0,0\n", "a route needs at least 2 waypoints, got 1"),
-    ("x,y\n0,0\n1,1\n1,1\n", "line 4: repeats the waypoint before it (1, 1)"),
-    ("", "empty (a header x,y and at least 2 waypoints)"),
-    ("x,x,y\n0,0,0\n1,1,1\n", "line 1: column 'x' appears twice"),
-    ("x,y\n0,0\n5,0,7\n", "line 3: 3 fields, the header has 2"),
-    ("x,y\n-1e308,0\n1e308,0\n", "line 2, column x: beyond 1e+07 m, got '-1e308'"),
-    ("x,y,v_max\n0,0,1e-300\n5,0,\n",
-     "line 2, column v_max: must be in [0.001, 100], got '1e-300'"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("x,z\n0,0\n1,1\n", "line 1: missing column 'y' (the header must name x and y)"),
+        ("x,y\n0,0\n1,abc\n", "line 3, column y: not a number: 'abc'"),
+        ("x,y\n0,0\n1,inf\n", "line 3, column y: must be finite, got 'inf'"),
+        ("x,y\n0,0\n\u0661,1\n", "line 3, column x: not a number: '\u0661'"),
+        (
+            "x,y,v_max\n0,0,-1\n1,1,\n",
+            "line 2, column v_max: must be positive and finite, got '-1'",
+        ),
+        ("x,y\n0,0\n", "a route needs at least 2 waypoints, got 1"),
+        ("x,y\n0,0\n1,1\n1,1\n", "line 4: repeats the waypoint before it (1, 1)"),
+        ("", "empty (a header x,y and at least 2 waypoints)"),
+        ("x,x,y\n0,0,0\n1,1,1\n", "line 1: column 'x' appears twice"),
+        ("x,y\n0,0\n5,0,7\n", "line 3: 3 fields, the header has 2"),
+        ("x,y\n-1e308,0\n1e308,0\n", "line 2, column x: beyond 1e+07 m, got '-1e308'"),
+        (
+            "x,y,v_max\n0,0,1e-300\n5,0,\n",
+            "line 2, column v_max: must be in [0.001, 100], got '1e-300'",
+        ),
+    ],
+)
 def test_bad_csv_files_name_the_file_line_and_column(tmp_path, text, message):
     f = tmp_path / "route.csv"
     f.write_text(text, encoding="utf-8")
@@ -212,6 +243,7 @@ def test_limits_belong_to_routes_only():
 
 
 # --- in the loop: arriving and stopping --------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", ["l-turn", "lane-change", "csv"])
 @pytest.mark.parametrize("rate", [1000.0, 100.0])
@@ -255,22 +287,35 @@ def test_batch_equals_the_single_run_on_a_route():
 # --- the command line ---------------------------------------------------------------------------
 
 
-
 def test_cli_runs_a_csv_route_with_its_limits(cli, tmp_path):
     import json
 
     out = tmp_path / "o"
-    code, stdout, err = cli("simulate", "--waypoints", DATA / "route.csv", "--v-max",
-                             "0.8", "--rate", "100", "--duration", "30", "--out", out, "--json")
+    code, stdout, err = cli(
+        "simulate",
+        "--waypoints",
+        DATA / "route.csv",
+        "--v-max",
+        "0.8",
+        "--rate",
+        "100",
+        "--duration",
+        "30",
+        "--out",
+        out,
+        "--json",
+    )
     assert (code, err) == (0, "")
     summary = json.loads((out / "summary.json").read_text())
     ref = summary["config"]["reference"]
     assert ref["name"] == "route" and ref["waypoints"][1] == [6.0, 0.0]
     assert ref["v_max"] == [0.8, 0.6, 0.8]
-    expected = simulate(route_from_csv(DATA / "route.csv", v_max=0.8), rate_hz=100.0,
-                        duration=30.0).metrics
+    expected = simulate(
+        route_from_csv(DATA / "route.csv", v_max=0.8), rate_hz=100.0, duration=30.0
+    ).metrics
     assert summary["metrics"]["position_error_final"] == pytest.approx(
-        expected["position_error_final"], rel=1e-12)
+        expected["position_error_final"], rel=1e-12
+    )
 
 
 def test_a_long_route_is_recorded_whole_and_reruns_without_its_file(cli, tmp_path):
@@ -282,29 +327,47 @@ def test_a_long_route_is_recorded_whole_and_reruns_without_its_file(cli, tmp_pat
     x = np.arange(n) * 0.5
     csv = tmp_path / "long.csv"
     csv.write_text("x,y\n" + "".join(f"{a:.6f},{3 * np.sin(0.05 * a):.6f}\n" for a in x))
-    code, _, _ = cli("simulate", "--waypoints", csv, "--duration", "2", "--rate", "100",
-                     "--out", tmp_path / "a", "--quiet")
+    code, _, _ = cli(
+        "simulate",
+        "--waypoints",
+        csv,
+        "--duration",
+        "2",
+        "--rate",
+        "100",
+        "--out",
+        tmp_path / "a",
+        "--quiet",
+    )
     assert code == 0
     text = (tmp_path / "a" / "summary.json").read_text()
     empty = len(json.dumps({**json.loads(text), "config": {}}, indent=2))
     assert len(json.loads(text)["config"]["reference"]["waypoints"]) == n
     assert len(text) - empty < 80 * n
     csv.unlink()
-    code, _, _ = cli("simulate", "--config", tmp_path / "a" / "summary.json", "--out",
-                     tmp_path / "b", "--quiet")
+    code, _, _ = cli(
+        "simulate", "--config", tmp_path / "a" / "summary.json", "--out", tmp_path / "b", "--quiet"
+    )
     assert code == 0
     again = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert again["metrics"] == json.loads(text)["metrics"]
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["--trajectory", "sine", "--v-max", "2"],
-     "--v-max: for waypoint routes only (--waypoints or a route name)"),
-    (["--waypoints", "{bad}"], "{bad}: line 3, column y: not a number: 'zz'"),
-    (["--trajectory", "l-turn", "--corner-tolerance", "-1"],
-     "corner_tolerance must be positive and finite, got -1"),
-    (["--waypoints", "{bad}", "--y", "t"], "--y goes with --x, not with --waypoints"),
-])
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (
+            ["--trajectory", "sine", "--v-max", "2"],
+            "--v-max: for waypoint routes only (--waypoints or a route name)",
+        ),
+        (["--waypoints", "{bad}"], "{bad}: line 3, column y: not a number: 'zz'"),
+        (
+            ["--trajectory", "l-turn", "--corner-tolerance", "-1"],
+            "corner_tolerance must be positive and finite, got -1",
+        ),
+        (["--waypoints", "{bad}", "--y", "t"], "--y goes with --x, not with --waypoints"),
+    ],
+)
 def test_cli_bad_routes(cli, tmp_path, argv, message):
     bad = tmp_path / "bad.csv"
     bad.write_text("x,y\n0,0\n1,zz\n")
@@ -317,9 +380,19 @@ def test_cli_bad_routes(cli, tmp_path, argv, message):
 
 # --- what the command line says after a run ------------------------------------------------------
 
+
 def test_cli_prints_a_short_summary_and_nothing_with_quiet(cli, tmp_path):
-    code, out, err = cli("simulate", "--trajectory", "l-turn", "--rate", "100",
-                          "--duration", "30", "--out", tmp_path / "a")
+    code, out, err = cli(
+        "simulate",
+        "--trajectory",
+        "l-turn",
+        "--rate",
+        "100",
+        "--duration",
+        "30",
+        "--out",
+        tmp_path / "a",
+    )
     m = simulate(make_trajectory("l-turn"), rate_hz=100.0, duration=30.0).metrics
     assert (code, err) == (0, "")
     deg = 180 / math.pi
@@ -336,9 +409,20 @@ def test_cli_prints_a_short_summary_and_nothing_with_quiet(cli, tmp_path):
         f"parked head  {m['parked_heading_max'] * deg:.3g} deg",
         f"parked volt  {m['parked_peak_voltage']:.3g} V",
         "parked limit 0 s",
-        f"parked speed {m['parked_speed_max']:.3g} m/s"]
-    code, out, err = cli("simulate", "--trajectory", "l-turn", "--rate", "100",
-                          "--duration", "30", "--out", tmp_path / "b", "--quiet")
+        f"parked speed {m['parked_speed_max']:.3g} m/s",
+    ]
+    code, out, err = cli(
+        "simulate",
+        "--trajectory",
+        "l-turn",
+        "--rate",
+        "100",
+        "--duration",
+        "30",
+        "--out",
+        tmp_path / "b",
+        "--quiet",
+    )
     assert (code, out, err) == (0, "", "")
 
 
@@ -352,8 +436,10 @@ def test_cli_warns_and_strict_fails(cli, tmp_path):
     run = simulate(Trajectory.from_expressions("sin(t)", "0"), duration=5.0)
     times = singular_times(Trajectory.from_expressions("sin(t)", "0"), np.arange(5001) * 1e-3)
     assert times[0] == pytest.approx(math.pi / 2, abs=1e-3) and len(times) == 2
-    singular = (f"the reference is near a singularity of Eq 15 at 2 samples (first at t = "
-                f"{times[0]:g} s): it reverses, or turns faster than 10 rad/s")
+    singular = (
+        f"the reference is near a singularity of Eq 15 at 2 samples (first at t = "
+        f"{times[0]:g} s): it reverses, or turns faster than 10 rad/s"
+    )
     assert singular in run.warnings()  # the Python result says it too, not only the CLI
     assert len(run.warnings()) > 1  # (the vehicle cannot follow the reversal either)
     expected = [f"agvsmc: warning: {w}" for w in run.warnings()]
@@ -375,16 +461,22 @@ def test_warnings_name_saturation_and_lost_tracking():
     from agvsmc import Disturbance, VehicleParams
 
     # the fixed +-20 % vehicle of test_robust with a 0.1 N m load, under the plain design
-    plant = VehicleParams(r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016,
-                          k_R=2.4, k_e=0.4)
-    run = simulate(make_trajectory("sine"), plant=plant, disturbance=Disturbance("constant", 0.1),
-                   controller="discrete-nominal")
+    plant = VehicleParams(
+        r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016, k_R=2.4, k_e=0.4
+    )
+    run = simulate(
+        make_trajectory("sine"),
+        plant=plant,
+        disturbance=Disturbance("constant", 0.1),
+        controller="discrete-nominal",
+    )
     m = run.metrics
     sat = max(m["saturation_time_left"], m["saturation_time_right"])
     assert sat > 1.0 and m["position_error_late_max"] > 0.1
     assert run.warnings() == [
         f"the voltage was at the limit for {sat:.3g} s ({100 * sat / 20.0:.0f} % of the run)",
-        f"tracking was lost: late error {m['position_error_late_max']:.3g} m (above 0.1 m)"]
+        f"tracking was lost: late error {m['position_error_late_max']:.3g} m (above 0.1 m)",
+    ]
     assert simulate(make_trajectory("sine")).warnings() == []
 
 
@@ -392,15 +484,23 @@ def test_figures_state_the_scenario():
     from agvsmc import Disturbance, Noise
     from agvsmc.report.plots import scenario
 
-    run = simulate(make_trajectory("l-turn"), rate_hz=100.0, duration=1.0,
-                   disturbance=Disturbance("sine", 0.05, 2.0), noise=Noise(voltage=0.05),
-                   x0=(0.0, 0.1, 0.0))
-    text = ("l-turn, discrete, improved law, 100 Hz, sine load 0.05 N m at 2 Hz, "
-            "noise voltage 0.05 V, from (0, 0.1, 0)")
+    run = simulate(
+        make_trajectory("l-turn"),
+        rate_hz=100.0,
+        duration=1.0,
+        disturbance=Disturbance("sine", 0.05, 2.0),
+        noise=Noise(voltage=0.05),
+        x0=(0.0, 0.1, 0.0),
+    )
+    text = (
+        "l-turn, discrete, improved law, 100 Hz, sine load 0.05 N m at 2 Hz, "
+        "noise voltage 0.05 V, from (0, 0.1, 0)"
+    )
     assert scenario(run.config) == text
     assert run.plot()._suptitle.get_text() == text
     assert scenario(simulate(make_trajectory("sine"), duration=0.1).config) == (
-        "sine, discrete, improved law, 1000 Hz")
+        "sine, discrete, improved law, 1000 Hz"
+    )
 
 
 def test_a_corner_that_cannot_be_rounded_is_named_by_its_line(tmp_path):
@@ -408,11 +508,12 @@ def test_a_corner_that_cannot_be_rounded_is_named_by_its_line(tmp_path):
     f.write_text("x,y\n# start\n0,0\n5,0\n\n0,0.05\n")
     with pytest.raises(WaypointError) as exc:
         route_from_csv(f)
-    assert str(exc.value) == (f"{f}: line 4: the corner at waypoint 2 turns 179.4 degrees, "
-                              f"more than 170: a symmetric corner blend cannot round it "
-                              f"(split the turn with a waypoint in between, or stop there "
-                              f"with a dwell to turn on the spot)")
-
+    assert str(exc.value) == (
+        f"{f}: line 4: the corner at waypoint 2 turns 179.4 degrees, "
+        f"more than 170: a symmetric corner blend cannot round it "
+        f"(split the turn with a waypoint in between, or stop there "
+        f"with a dwell to turn on the spot)"
+    )
 
 
 def test_a_byte_order_mark_is_fine_and_a_device_is_refused(tmp_path):
@@ -425,6 +526,7 @@ def test_a_byte_order_mark_is_fine_and_a_device_is_refused(tmp_path):
 
 
 # ------------------------------------------ stops, dwells, reverse and turns on the spot
+
 
 def test_the_heading_channel_is_the_vehicle_heading_and_its_rates(route):
     """Moving: the velocity's direction (plus pi backwards); each rate the central
@@ -457,14 +559,14 @@ def test_a_csv_route_stops_dwells_turns_on_the_spot_and_reverses():
     r = route_from_csv(DATA / "dock.csv")
     assert r.dwell == (0.0, 0.0, 5.0, 0.0) and r.direction == (1, 1, -1)
     assert r.end_pose == (11.0, -8.0, pytest.approx(math.pi / 2))  # facing out of the dock
-    (arrive, depart, x, y, heading), = r.stops
+    ((arrive, depart, x, y, heading),) = r.stops
     assert (x, y) == (11.0, -4.0) and heading == pytest.approx(math.atan2(-4.0, 3.0))
     # at rest: the arrival heading through the dwell, then a turn of 143.1 degrees timed by
     # the yaw limits (the smoothstep's peak rate 630/256 and acceleration, on a grid)
     turn = math.pi / 2 - math.atan2(-4.0, 3.0)
     u = np.linspace(0.0, 1.0, 200_001)
     h1 = 630.0 / 256.0
-    h2 = np.max(np.abs(np.gradient(630.0 * u ** 4 * (1 - u) ** 4, u)))
+    h2 = np.max(np.abs(np.gradient(630.0 * u**4 * (1 - u) ** 4, u)))
     expected = max(turn * h1 / r.omega_max, math.sqrt(turn * h2 / r.alpha_max))
     assert depart - arrive == pytest.approx(5.0 + expected, rel=1e-6)
     during = np.linspace(arrive, depart, 2001)[1:-1]
@@ -486,20 +588,39 @@ def test_a_route_rerun_from_its_description_is_the_same_route():
     assert np.array_equal(again.evaluate_heading(t), r.evaluate_heading(t))
 
 
-@pytest.mark.parametrize("text,message", [
-    ("x,y,direction\n0,0,backwards\n1,0,\n",
-     "line 2, column direction: must be forward or reverse, got 'backwards'"),
-    ("x,y,dwell\n0,0,\n1,0,-1\n2,0,\n", "line 3, column dwell: must be in [0, 1e+06] s, got '-1'"),
-    ("x,y,dwell\n0,0,\n1,0,nan\n2,0,\n", "line 3, column dwell: must be in [0, 1e+06] s, got 'nan'"),
-    ("x,y,dwell\n0,0,\n1,0,soon\n2,0,\n", "line 3, column dwell: not a number: 'soon'"),
-    ("x,y,dwell\n0,0,\n1,0,3\n", "line 3, column dwell: the last waypoint ends the route at "
-     "rest (the run's duration sets how long it holds), so its dwell must be 0 or empty, got 3"),
-    ("x,y,dwell,dwell\n0,0,,\n1,0,,\n", "line 1: column 'dwell' appears twice"),
-    ("x,y,dwel\n0,0,\n1,0,5\n2,0,\n", "line 1: unknown column 'dwel'; the columns are x, y, "
-     "v_max, dwell, direction"),
-    ("x;y\n0;0\n1;0\n", "line 1: missing column 'x' (the header must name x and y; the "
-     "columns must be separated by commas, not ';')"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        (
+            "x,y,direction\n0,0,backwards\n1,0,\n",
+            "line 2, column direction: must be forward or reverse, got 'backwards'",
+        ),
+        (
+            "x,y,dwell\n0,0,\n1,0,-1\n2,0,\n",
+            "line 3, column dwell: must be in [0, 1e+06] s, got '-1'",
+        ),
+        (
+            "x,y,dwell\n0,0,\n1,0,nan\n2,0,\n",
+            "line 3, column dwell: must be in [0, 1e+06] s, got 'nan'",
+        ),
+        ("x,y,dwell\n0,0,\n1,0,soon\n2,0,\n", "line 3, column dwell: not a number: 'soon'"),
+        (
+            "x,y,dwell\n0,0,\n1,0,3\n",
+            "line 3, column dwell: the last waypoint ends the route at "
+            "rest (the run's duration sets how long it holds), so its dwell must be 0 or empty, got 3",
+        ),
+        ("x,y,dwell,dwell\n0,0,,\n1,0,,\n", "line 1: column 'dwell' appears twice"),
+        (
+            "x,y,dwel\n0,0,\n1,0,5\n2,0,\n",
+            "line 1: unknown column 'dwel'; the columns are x, y, v_max, dwell, direction",
+        ),
+        (
+            "x;y\n0;0\n1;0\n",
+            "line 1: missing column 'x' (the header must name x and y; the "
+            "columns must be separated by commas, not ';')",
+        ),
+    ],
+)
 def test_bad_dwell_and_direction_cells_are_named(tmp_path, text, message):
     f = tmp_path / "r.csv"
     f.write_text(text)
@@ -508,21 +629,31 @@ def test_bad_dwell_and_direction_cells_are_named(tmp_path, text, message):
     assert str(exc.value) == f"{f}: {message}"
 
 
-@pytest.mark.parametrize("kwargs,message", [
-    ({"dwell": [0, 1]}, "waypoints: dwell needs one value per waypoint (3), got 2"),
-    ({"dwell": [0, 1, 2]}, "waypoints: dwell of the last waypoint must be 0 (the route ends "
-     "there at rest; the run's duration sets how long it holds), got 2"),
-    ({"dwell": [0, -1, 0]}, "dwell of waypoint 2 must be in [0, 1e+06] s, got -1"),
-    ({"dwell": math.inf}, "dwell must be in [0, 1e+06] s, got inf"),
-    ({"direction": "up"}, "direction must be 'forward' or 'reverse', got 'up'"),
-    ({"direction": ["forward"]}, "waypoints: direction needs one value per segment (2), got 1"),
-    ({"direction": None}, "direction must be 'forward', 'reverse' or one of them per segment, "
-     "got None"),
-    ({"direction": b"reverse"}, "direction must be 'forward', 'reverse' or one of them per "
-     "segment, got b'reverse'"),
-    ({"omega_max": 0.0}, "omega_max must be positive and finite, got 0"),
-    ({"alpha_max": 1e9}, "alpha_max must be in [0.001, 10000], got 1e+09"),
-])
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"dwell": [0, 1]}, "waypoints: dwell needs one value per waypoint (3), got 2"),
+        (
+            {"dwell": [0, 1, 2]},
+            "waypoints: dwell of the last waypoint must be 0 (the route ends "
+            "there at rest; the run's duration sets how long it holds), got 2",
+        ),
+        ({"dwell": [0, -1, 0]}, "dwell of waypoint 2 must be in [0, 1e+06] s, got -1"),
+        ({"dwell": math.inf}, "dwell must be in [0, 1e+06] s, got inf"),
+        ({"direction": "up"}, "direction must be 'forward' or 'reverse', got 'up'"),
+        ({"direction": ["forward"]}, "waypoints: direction needs one value per segment (2), got 1"),
+        (
+            {"direction": None},
+            "direction must be 'forward', 'reverse' or one of them per segment, got None",
+        ),
+        (
+            {"direction": b"reverse"},
+            "direction must be 'forward', 'reverse' or one of them per segment, got b'reverse'",
+        ),
+        ({"omega_max": 0.0}, "omega_max must be positive and finite, got 0"),
+        ({"alpha_max": 1e9}, "alpha_max must be in [0.001, 10000], got 1e+09"),
+    ],
+)
 def test_bad_stops_are_named(kwargs, message):
     with pytest.raises(WaypointError) as exc:
         from_waypoints([(0, 0), (2, 0), (2, 3)], **kwargs)
@@ -533,7 +664,7 @@ def test_a_direction_change_stops_and_a_stop_rounds_any_corner():
     """Forwards then straight back (a 180 degree reversal: no corner blend could round
     it, a stop does), and a U-turn with a dwell turning on the spot."""
     back = from_waypoints([(0, 0), (6, 0), (2, 0)], direction=["forward", "reverse"])
-    (arrive, depart, x, y, heading), = back.stops
+    ((arrive, depart, x, y, heading),) = back.stops
     assert (x, y, heading, depart - arrive) == (6.0, 0.0, 0.0, 0.0)  # no turn: it reverses
     assert back.end_pose == (2.0, 0.0, 0.0)
     u_turn = from_waypoints([(0, 0), (6, 0), (6, 1), (0, 1)], dwell=[0, 1, 1, 0])
@@ -565,19 +696,32 @@ def _sampled(path, n=20001):
     Y = np.array([b for _, b in d])
     v = np.hypot(X[:, 1], Y[:, 1])
     kappa = np.abs(X[:, 1] * Y[:, 2] - Y[:, 1] * X[:, 2]) / np.maximum(v, 1e-12) ** 3
-    return v, v ** 2 * kappa, np.hypot(X[:, 3], Y[:, 3]), kappa, X[:, 0]
+    return v, v**2 * kappa, np.hypot(X[:, 3], Y[:, 3]), kappa, X[:, 0]
 
 
-@pytest.mark.parametrize("turn, tolerance, v_max", [
-    (30.0, 0.05, 1.0), (30.0, 0.5, 0.3), (90.0, 0.05, 1.0), (90.0, 0.5, 1.0),
-    (150.0, 0.05, 0.3), (150.0, 0.5, 1.0)])
+@pytest.mark.parametrize(
+    "turn, tolerance, v_max",
+    [
+        (30.0, 0.05, 1.0),
+        (30.0, 0.5, 0.3),
+        (90.0, 0.05, 1.0),
+        (90.0, 0.5, 1.0),
+        (150.0, 0.05, 0.3),
+        (150.0, 0.5, 1.0),
+    ],
+)
 def test_a_corner_is_driven_as_fast_as_its_limits_allow(turn, tolerance, v_max):
     """In a corner blend the speed is the largest that keeps v^2 kappa <= a_max, the jerk
     <= j_max and v <= v_max: none is exceeded (from above), and one of them is reached
     (from below: a plan slower than the limits fails)."""
     a = math.radians(turn)
-    path = from_waypoints([(0.0, 0.0), (10.0, 0.0), (10.0 + 8 * math.cos(a), 8 * math.sin(a))],
-                          v_max=v_max, a_max=0.5, j_max=1.0, corner_tolerance=tolerance)
+    path = from_waypoints(
+        [(0.0, 0.0), (10.0, 0.0), (10.0 + 8 * math.cos(a), 8 * math.sin(a))],
+        v_max=v_max,
+        a_max=0.5,
+        j_max=1.0,
+        corner_tolerance=tolerance,
+    )
     v, lateral, jerk, kappa, _ = _sampled(path)
     corner = kappa > 1e-3
     ratios = (v[corner].max() / v_max, lateral[corner].max() / 0.5, jerk[corner].max() / 1.0)
@@ -588,8 +732,9 @@ def test_a_corner_is_driven_as_fast_as_its_limits_allow(turn, tolerance, v_max):
 def test_collinear_segments_keep_each_their_own_speed_limit():
     """Entering a 0.3 m/s segment is done at 0.3 m/s at most, and each segment reaches its
     own limit (from below too)."""
-    path = from_waypoints([(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)], v_max=[1.0, 0.3],
-                          a_max=0.5, j_max=1.0)
+    path = from_waypoints(
+        [(0.0, 0.0), (5.0, 0.0), (10.0, 0.0)], v_max=[1.0, 0.3], a_max=0.5, j_max=1.0
+    )
     v, _, _, _, x = _sampled(path)
     first, second = x < 5.0, x >= 5.0
     assert v[second].max() <= 0.3 + 1e-9

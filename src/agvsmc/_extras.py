@@ -39,8 +39,9 @@ class MissingExtraError(AgvsmcError, ImportError):
 
 def _missing(module: str, extra: str, purpose: str) -> MissingExtraError:
     package = EXTRAS.get(module, (module, extra))[0]
-    return MissingExtraError(f"{purpose} needs {package}, which is not installed: "
-                             f"pip install 'agvsmc[{extra}]'")
+    return MissingExtraError(
+        f"{purpose} needs {package}, which is not installed: pip install 'agvsmc[{extra}]'"
+    )
 
 
 def require(module: str, extra: str, purpose: str) -> ModuleType:

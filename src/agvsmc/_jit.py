@@ -46,8 +46,19 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["twin", "twins", "register_dispatch", "compiled", "compiled_twin", "bound",
-           "cache_dir", "is_cached", "kernel_tag", "prune_cache", "KEEP_VERSIONS"]
+__all__ = [
+    "twin",
+    "twins",
+    "register_dispatch",
+    "compiled",
+    "compiled_twin",
+    "bound",
+    "cache_dir",
+    "is_cached",
+    "kernel_tag",
+    "prune_cache",
+    "KEEP_VERSIONS",
+]
 
 _TWINS: dict[str, Callable] = {}
 _DISPATCHED: set[str] = set()  # twins that a dispatch builder calls by code
@@ -110,10 +121,14 @@ def _register(fn: Callable, *, dispatched: bool, inline: bool) -> Callable:
     name = fn.__name__
     with _LOCK:
         other = _TWINS.get(name)
-        if other is not None and other.__code__ is not fn.__code__ and (
-                other.__module__, other.__qualname__) != (fn.__module__, fn.__qualname__):
-            raise RuntimeError(f"two compiled twins are named {name!r}: "
-                               f"{other.__module__} and {fn.__module__}")
+        if (
+            other is not None
+            and other.__code__ is not fn.__code__
+            and (other.__module__, other.__qualname__) != (fn.__module__, fn.__qualname__)
+        ):
+            raise RuntimeError(
+                f"two compiled twins are named {name!r}: {other.__module__} and {fn.__module__}"
+            )
         if other is not fn:
             _TWINS[name] = fn
             _GENERATION[0] += 1
@@ -132,8 +147,9 @@ def twins() -> tuple[Callable, ...]:
     return tuple(_TWINS.values())
 
 
-def register_dispatch(name: str, builder: Callable, *, key: Callable[[], str] | None = None
-                      ) -> None:
+def register_dispatch(
+    name: str, builder: Callable, *, key: Callable[[], str] | None = None
+) -> None:
     """Register a builder of the compiled function ``name`` (such as ``rate_by_code``).
 
     Parameters
@@ -186,10 +202,14 @@ def _namespace(functions: Sequence[Callable], extra: Mapping[str, object]) -> di
     ns: dict = {"math": math, "np": np}
     for fn in functions:
         for key, value in _globals_of(fn, extra).items():
-            if key in ns and ns[key] is not value and not (
-                    isinstance(value, float) and ns[key] == value):
-                raise RuntimeError(f"compiled twins: the global {key!r} differs between "
-                                   f"modules ({fn.__module__})")
+            if (
+                key in ns
+                and ns[key] is not value
+                and not (isinstance(value, float) and ns[key] == value)
+            ):
+                raise RuntimeError(
+                    f"compiled twins: the global {key!r} differs between modules ({fn.__module__})"
+                )
             ns[key] = value
     ns.update(extra)
     return ns
@@ -230,8 +250,11 @@ def _fingerprint(fn: Callable) -> str:
     _hash_code(h, fn.__code__)
     h.update(repr(fn.__defaults__).encode())
     for key, value in sorted(_globals_of(fn, {}).items()):
-        shown = value._fields if _is_record(value) else (
-            value.__name__ if isinstance(value, types.ModuleType) else value)
+        shown = (
+            value._fields
+            if _is_record(value)
+            else (value.__name__ if isinstance(value, types.ModuleType) else value)
+        )
         h.update(f"{key}={shown!r}".encode())
     return h.hexdigest()
 
@@ -281,8 +304,13 @@ def _names(code: types.CodeType) -> set:
     return names
 
 
-def _key(fn: Callable, bindings: Mapping[str, object] | None = None,
-         peers: Mapping[str, Callable] | None = None, *, _memo: dict | None = None) -> str:
+def _key(
+    fn: Callable,
+    bindings: Mapping[str, object] | None = None,
+    peers: Mapping[str, Callable] | None = None,
+    *,
+    _memo: dict | None = None,
+) -> str:
     """The cache key of ``fn`` compiled with ``bindings`` (names bound to values: compiled
     functions carry their key, numbers are part of it) among ``peers`` (functions compiled
     together, calling each other): a hash of its code (:func:`_fingerprint`), numba's
@@ -303,8 +331,11 @@ def _key(fn: Callable, bindings: Mapping[str, object] | None = None,
             part = getattr(value, _KEY_ATTR, None)
             if part is None:
                 py = getattr(value, "py_func", value)
-                part = (_key(py, {}, {}, _memo=memo) if isinstance(py, types.FunctionType)
-                        else repr(value))
+                part = (
+                    _key(py, {}, {}, _memo=memo)
+                    if isinstance(py, types.FunctionType)
+                    else repr(value)
+                )
         elif name in peers:
             part = _key(peers[name], bindings, peers, _memo=memo)
         elif name in _TWINS:
@@ -371,7 +402,8 @@ def cache_dir() -> Path:
     (default ``~/.cache/agvsmc``), then ``numba``. Each compiled function's entry is named
     by its key (:func:`_key`), so one folder serves every version of the code."""
     base = os.environ.get("AGVSMC_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "agvsmc")
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "agvsmc"
+    )
     return Path(base) / "numba"
 
 
@@ -492,8 +524,9 @@ def compiled() -> types.SimpleNamespace:
         out: dict[str, Any] = {}
         memo: dict = {}
         for fn in functions:
-            out[fn.__name__] = ns[fn.__name__] = _jit(_recreate(fn, ns), folder,
-                                                       _key(fn, _memo=memo))
+            out[fn.__name__] = ns[fn.__name__] = _jit(
+                _recreate(fn, ns), folder, _key(fn, _memo=memo)
+            )
 
         def make(template: Callable, names: Mapping[str, object], qualname: str) -> Callable:
             local = dict(ns)
@@ -532,8 +565,9 @@ def compiled_twin(fn: Callable) -> Callable:
     """
     found = getattr(compiled(), fn.__name__, None)
     if found is None or found.py_func.__code__ is not fn.__code__:
-        raise RuntimeError(f"{fn.__module__}.{fn.__name__} is not marked as a compiled "
-                           f"twin (agvsmc._jit.twin)")
+        raise RuntimeError(
+            f"{fn.__module__}.{fn.__name__} is not marked as a compiled twin (agvsmc._jit.twin)"
+        )
     return found
 
 
@@ -556,14 +590,18 @@ def _bound_cached(functions: tuple, bindings: tuple, tag: str, generation: int |
         if generation is None:
             g: Callable = _recreate(fn, ns)
         else:
-            g = _jit(_recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}"), built._folder,
-                     _key(fn, extra, peers))
+            g = _jit(
+                _recreate(fn, ns, f"{fn.__qualname__}__{_safe(tag)}"),
+                built._folder,
+                _key(fn, extra, peers),
+            )
         out[fn.__name__] = ns[fn.__name__] = g
     return types.SimpleNamespace(**out)
 
 
-def bound(functions: Sequence[Callable], bindings: Mapping[str, Callable], *, tag: str,
-          compiled: bool) -> types.SimpleNamespace:
+def bound(
+    functions: Sequence[Callable], bindings: Mapping[str, Callable], *, tag: str, compiled: bool
+) -> types.SimpleNamespace:
     """Re-create ``functions`` over a namespace in which each name of ``bindings`` is the
     given function (its compiled twin if ``compiled``), the functions calling each other.
 

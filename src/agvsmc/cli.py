@@ -63,8 +63,13 @@ def _glue_numbers(argv: Sequence[str]) -> list[str]:
     for token in map(str, argv):
         if "--" in out:
             out.append(token)
-        elif (_NUMBER_LIKE.match(token) and out and out[-1].startswith("--")
-              and "=" not in out[-1] and out[-1] != "--"):
+        elif (
+            _NUMBER_LIKE.match(token)
+            and out
+            and out[-1].startswith("--")
+            and "=" not in out[-1]
+            and out[-1] != "--"
+        ):
             out[-1] = f"{out[-1]}={token}"
         else:
             out.append(token)
@@ -103,8 +108,9 @@ def _assignment(text: str, *, words: bool = False) -> tuple[str, float | str]:
         word = value.strip()
         if words and word.isidentifier():
             return name, word
-        raise argparse.ArgumentTypeError(f"{name}: expected a number"
-                                         f"{' or a word' if words else ''}, got {word!r}")
+        raise argparse.ArgumentTypeError(
+            f"{name}: expected a number{' or a word' if words else ''}, got {word!r}"
+        )
     return name, x
 
 
@@ -152,10 +158,20 @@ def _experiments_epilog() -> str:
     lines = ["experiments and their options (--set EXPERIMENT.OPTION=VALUE):"]
     for name, exp in EXPERIMENTS.items():
         lines.append(f"  {name}: {exp.title}")
-        lines += ["    " + line for line in _entries(
-            ((oname, f"{opt.doc} ({'integer ' if opt.integer else ''}"
-                     f"{opt.constraint.describe()}, default {opt.default:g})")
-             for oname, opt in exp.options.items()), 11)]
+        lines += [
+            "    " + line
+            for line in _entries(
+                (
+                    (
+                        oname,
+                        f"{opt.doc} ({'integer ' if opt.integer else ''}"
+                        f"{opt.constraint.describe()}, default {opt.default:g})",
+                    )
+                    for oname, opt in exp.options.items()
+                ),
+                11,
+            )
+        ]
     return "\n".join(lines)
 
 
@@ -170,13 +186,18 @@ def _run_epilog(montecarlo: bool) -> str:
     lines = ["built-in trajectories (--trajectory):"]
     lines += _entries(((name, desc) for name, (_, _, desc) in TRAJECTORIES.items()), 16)
     lines += _entries(((name, f"route: {desc}") for name, (_, desc) in ROUTES.items()), 16)
-    lines += ["", "expressions (--x, --y): numbers, t, pi, e, + - * / ** ( ) and the functions",
-              "  sin cos tan exp log sqrt abs tanh sinh cosh atan asin acos,",
-              "  e.g. --x \"t\" --y \"sin(0.5*t) + 0.5*t + 1\"", "",
-              "controllers (--controller):"]
+    lines += [
+        "",
+        "expressions (--x, --y): numbers, t, pi, e, + - * / ** ( ) and the functions",
+        "  sin cos tan exp log sqrt abs tanh sinh cosh atan asin acos,",
+        '  e.g. --x "t" --y "sin(0.5*t) + 0.5*t + 1"',
+        "",
+        "controllers (--controller):",
+    ]
     lines += _entries(((name, spec.description) for name, spec in CONTROLLERS.items()), 12)
-    lines += _entries(((alias, f"the same as {name}") for alias, name
-                       in CONTROLLER_ALIASES.items()), 12)
+    lines += _entries(
+        ((alias, f"the same as {name}") for alias, name in CONTROLLER_ALIASES.items()), 12
+    )
     for f, owners in _option_fields():
         kind, cli, doc = f.metadata["kind"], f.metadata.get("cli"), f.metadata["doc"]
         if kind == "record":
@@ -185,32 +206,45 @@ def _run_epilog(montecarlo: bool) -> str:
             docs = f.metadata["cls"].parameter_docs()
             lines += _entries(docs.items(), max(map(len, docs), default=6))
         elif kind == "object" and cli:
-            lines += ["", f"{f.name} ({cli['flag']} NAME, {'/'.join(cli['params'])} "
-                          f"NAME=VALUE; {_owners(owners)}): {doc}"]
+            lines += [
+                "",
+                f"{f.name} ({cli['flag']} NAME, {'/'.join(cli['params'])} "
+                f"NAME=VALUE; {_owners(owners)}): {doc}",
+            ]
         elif kind != "flag":
-            lines += ["", f"{f.name} (-o {f.name}=VALUE; {_owners(owners)}): "
-                          f"{f.metadata['doc']}"]
+            lines += ["", f"{f.name} (-o {f.name}=VALUE; {_owners(owners)}): {f.metadata['doc']}"]
     lines += ["", "vehicle parameters (--vehicle NAME=VALUE):"]
     lines += _entries(VehicleParams.parameter_docs().items(), 6)
-    lines += ["", "load (--disturbance SPEC): none | constant:A | sine:A,F | random:A",
-              "  (torque on each wheel, A in N m, F in Hz)",
-              "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
-              "  heading (rad), speed (m/s), acceleration (m/s^2), yaw_rate (rad/s),",
-              "  yaw_acceleration (rad/s^2); with --sensors only voltage applies", "",
-              *textwrap.wrap(
-                  f"sensors (--sensors SPEC; docs/estimation.md): exact | default | a list of "
-                  f"{sensor_forms()}; default = {Sensors.default().describe()}. The controller "
-                  f"is then given the state estimator's estimate. The fix rate must not exceed "
-                  f"the control rate; the latency is at most 1 s and shorter than the run.",
-                  width=79, subsequent_indent="  ", break_on_hyphens=False,
-                  break_long_words=False), "",
-              "tuning of the state estimator (--estimator NAME=VALUE, one per flag, with",
-              "sensors other than exact):"]
+    lines += [
+        "",
+        "load (--disturbance SPEC): none | constant:A | sine:A,F | random:A",
+        "  (torque on each wheel, A in N m, F in Hz)",
+        "noise (--noise SPEC): NAME=STD,... with NAME in voltage (V), position (m),",
+        "  heading (rad), speed (m/s), acceleration (m/s^2), yaw_rate (rad/s),",
+        "  yaw_acceleration (rad/s^2); with --sensors only voltage applies",
+        "",
+        *textwrap.wrap(
+            f"sensors (--sensors SPEC; docs/estimation.md): exact | default | a list of "
+            f"{sensor_forms()}; default = {Sensors.default().describe()}. The controller "
+            f"is then given the state estimator's estimate. The fix rate must not exceed "
+            f"the control rate; the latency is at most 1 s and shorter than the run.",
+            width=79,
+            subsequent_indent="  ",
+            break_on_hyphens=False,
+            break_long_words=False,
+        ),
+        "",
+        "tuning of the state estimator (--estimator NAME=VALUE, one per flag, with",
+        "sensors other than exact):",
+    ]
     lines += _entries(EstimatorTuning.parameter_docs().items(), 20)
     lines += ["", "reaching laws and their parameters: see 'agvsmc reaching --help'."]
     if montecarlo:
-        lines += ["", "The first run compiles the batch engine (once, about 20 s; cached in",
-                  "$AGVSMC_CACHE_DIR or ~/.cache/agvsmc)."]
+        lines += [
+            "",
+            "The first run compiles the batch engine (once, about 20 s; cached in",
+            "$AGVSMC_CACHE_DIR or ~/.cache/agvsmc).",
+        ]
     return "\n".join(lines)
 
 
@@ -233,31 +267,61 @@ def _controller_options(p: argparse.ArgumentParser) -> None:
     records: ``-o/--option NAME=VALUE`` for any of them by its dotted name, and the flag a
     field declares (``--gain``, ``--robust``, ``--baseline``, ``--law`` with ``-p``,
     ``--[no-]feedforward``)."""
-    p.add_argument("--controller", default="discrete", metavar="NAME",
-                   help="controller (default discrete; see below)")
-    p.add_argument("-o", "--option", type=_setting, action="append", default=[],
-                   metavar="NAME=VALUE",
-                   help="set one of the controller's own options by its dotted name in "
-                        "[controller.options] (e.g. gains.c0=50; see below; repeatable)")
+    p.add_argument(
+        "--controller",
+        default="discrete",
+        metavar="NAME",
+        help="controller (default discrete; see below)",
+    )
+    p.add_argument(
+        "-o",
+        "--option",
+        type=_setting,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set one of the controller's own options by its dotted name in "
+        "[controller.options] (e.g. gains.c0=50; see below; repeatable)",
+    )
     for f, owners in _option_fields():
         kind, cli, doc = f.metadata["kind"], f.metadata.get("cli"), f.metadata["doc"]
         takes = _owners(owners)
         if kind == "record" and cli:
-            p.add_argument(f"--{cli}", dest=f"opt_{f.name}", type=_assignment,
-                           action="append", default=[], metavar="NAME=VALUE",
-                           help=f"set one of the {f.name}: {doc} (-o {f.name}.NAME=VALUE; {takes}; "
-                                f"see below)")
+            p.add_argument(
+                f"--{cli}",
+                dest=f"opt_{f.name}",
+                type=_assignment,
+                action="append",
+                default=[],
+                metavar="NAME=VALUE",
+                help=f"set one of the {f.name}: {doc} (-o {f.name}.NAME=VALUE; {takes}; see below)",
+            )
         elif kind == "flag":
-            p.add_argument(f"--{f.name.replace('_', '-')}", dest=f"opt_{f.name}",
-                           action=argparse.BooleanOptionalAction, default=None,
-                           help=f"{doc} (default {str(f.default).lower()}; {takes})")
+            p.add_argument(
+                f"--{f.name.replace('_', '-')}",
+                dest=f"opt_{f.name}",
+                action=argparse.BooleanOptionalAction,
+                default=None,
+                help=f"{doc} (default {str(f.default).lower()}; {takes})",
+            )
         elif kind == "object" and cli:
-            p.add_argument(cli["flag"], dest=f"opt_{f.name}", default=None, metavar="NAME",
-                           help=f"{doc}: by name, default {f.default_factory().name} "
-                                f"({takes}; see 'agvsmc reaching --help')")
-            p.add_argument(*cli["params"], dest=f"opt_{f.name}_params", type=_assignment,
-                           action="append", default=[], metavar="NAME=VALUE",
-                           help=f"set a parameter of the {cli['flag'][2:]} (repeatable)")
+            p.add_argument(
+                cli["flag"],
+                dest=f"opt_{f.name}",
+                default=None,
+                metavar="NAME",
+                help=f"{doc}: by name, default {f.default_factory().name} "
+                f"({takes}; see 'agvsmc reaching --help')",
+            )
+            p.add_argument(
+                *cli["params"],
+                dest=f"opt_{f.name}_params",
+                type=_assignment,
+                action="append",
+                default=[],
+                metavar="NAME=VALUE",
+                help=f"set a parameter of the {cli['flag'][2:]} (repeatable)",
+            )
 
 
 def _owners(names: list[str]) -> str:
@@ -271,56 +335,125 @@ def _owners(names: list[str]) -> str:
 def _run_options() -> _Parser:
     """The options ``simulate`` and ``montecarlo`` share (an argparse parent)."""
     p = _Parser(add_help=False, allow_abbrev=False)
-    p.add_argument("--config", metavar="FILE",
-                   help="take the run from a TOML file or a summary.json (docs/config.md); "
-                        "options given here override it")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="take the run from a TOML file or a summary.json (docs/config.md); "
+        "options given here override it",
+    )
     src = p.add_mutually_exclusive_group()
     src.add_argument("--trajectory", metavar="NAME", help="a built-in reference (see below)")
     src.add_argument("--x", metavar="EXPR", help="X_d(t) as an expression in t (with --y)")
-    src.add_argument("--waypoints", metavar="CSV",
-                     help="a route through the waypoints of a CSV file (x,y[,v_max,dwell,"
-                          "direction]; docs/paths.md)")
+    src.add_argument(
+        "--waypoints",
+        metavar="CSV",
+        help="a route through the waypoints of a CSV file (x,y[,v_max,dwell,"
+        "direction]; docs/paths.md)",
+    )
     p.add_argument("--y", metavar="EXPR", help="Y_d(t) as an expression in t (with --x)")
     for flag, what, unit, default in (
-            ("--v-max", "speed", "m/s", 1.0), ("--a-max", "acceleration", "m/s^2", 0.5),
-            ("--j-max", "jerk", "m/s^3", 1.0),
-            ("--corner-tolerance", "corner tolerance", "m", 0.1),
-            ("--omega-max", "yaw rate (turns on the spot)", "rad/s", 1.0),
-            ("--alpha-max", "yaw acceleration (turns on the spot)", "rad/s^2", 1.0)):
-        p.add_argument(flag, type=number, default=None, metavar=flag[2].upper(),
-                       help=f"route {what} limit, {unit} (routes only; default {default:g})")
+        ("--v-max", "speed", "m/s", 1.0),
+        ("--a-max", "acceleration", "m/s^2", 0.5),
+        ("--j-max", "jerk", "m/s^3", 1.0),
+        ("--corner-tolerance", "corner tolerance", "m", 0.1),
+        ("--omega-max", "yaw rate (turns on the spot)", "rad/s", 1.0),
+        ("--alpha-max", "yaw acceleration (turns on the spot)", "rad/s^2", 1.0),
+    ):
+        p.add_argument(
+            flag,
+            type=number,
+            default=None,
+            metavar=flag[2].upper(),
+            help=f"route {what} limit, {unit} (routes only; default {default:g})",
+        )
     _controller_options(p)
-    p.add_argument("--vehicle", type=_assignment, action="append", default=[],
-                   metavar="NAME=VALUE", help="set a nominal vehicle parameter (see below)")
-    p.add_argument("--x0", type=_triple, default=(0.0, 0.0, 0.0), metavar="X,Y,THETA",
-                   help="initial pose in m, m, rad (montecarlo: the mean; default 0,0,0)")
-    p.add_argument("--duration", type=number, default=None, metavar="S",
-                   help="run length, s (default: a route's end time plus 5 s at the goal; "
-                        "20 for a path that does not stop)")
-    p.add_argument("--rate", type=number, default=1000.0, metavar="HZ",
-                   help="controller rate, 10 to 100000 Hz (default 1000)")
-    p.add_argument("--disturbance", default="none", metavar="SPEC",
-                   help="load torque on each wheel (see below; default none)")
-    p.add_argument("--noise", default=None, metavar="SPEC",
-                   help="noise standard deviations (see below; default none)")
-    p.add_argument("--sensors", default="exact", metavar="SPEC",
-                   help="what the vehicle measures (see below; default exact: the true "
-                        "state)")
-    p.add_argument("--estimator", type=_setting, action="append", default=[],
-                   metavar="NAME=VALUE", help="tune the state estimator (see below)")
-    p.add_argument("--seed", type=integer, default=0, metavar="S",
-                   help="seed of every random draw (default 0)")
-    p.add_argument("--out", type=_directory, default=None, metavar="DIR",
-                   help="output directory (required, here or in --config's [output])")
-    p.add_argument("--json", action=argparse.BooleanOptionalAction, default=False,
-                   help="print summary.json instead of the short summary")
-    p.add_argument("--quiet", action=argparse.BooleanOptionalAction, default=False,
-                   help="print no summary (warnings still go to stderr)")
-    p.add_argument("--strict", action=argparse.BooleanOptionalAction, default=False,
-                   help="exit with 1 after a warning (voltage at the limit for more than 5 %% "
-                        "of the run, tracking lost, a singular reference, a heading at the "
-                        "goal off by more than 10 degrees); a --duration that ends before "
-                        "the route does is refused")
+    p.add_argument(
+        "--vehicle",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a nominal vehicle parameter (see below)",
+    )
+    p.add_argument(
+        "--x0",
+        type=_triple,
+        default=(0.0, 0.0, 0.0),
+        metavar="X,Y,THETA",
+        help="initial pose in m, m, rad (montecarlo: the mean; default 0,0,0)",
+    )
+    p.add_argument(
+        "--duration",
+        type=number,
+        default=None,
+        metavar="S",
+        help="run length, s (default: a route's end time plus 5 s at the goal; "
+        "20 for a path that does not stop)",
+    )
+    p.add_argument(
+        "--rate",
+        type=number,
+        default=1000.0,
+        metavar="HZ",
+        help="controller rate, 10 to 100000 Hz (default 1000)",
+    )
+    p.add_argument(
+        "--disturbance",
+        default="none",
+        metavar="SPEC",
+        help="load torque on each wheel (see below; default none)",
+    )
+    p.add_argument(
+        "--noise",
+        default=None,
+        metavar="SPEC",
+        help="noise standard deviations (see below; default none)",
+    )
+    p.add_argument(
+        "--sensors",
+        default="exact",
+        metavar="SPEC",
+        help="what the vehicle measures (see below; default exact: the true state)",
+    )
+    p.add_argument(
+        "--estimator",
+        type=_setting,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="tune the state estimator (see below)",
+    )
+    p.add_argument(
+        "--seed", type=integer, default=0, metavar="S", help="seed of every random draw (default 0)"
+    )
+    p.add_argument(
+        "--out",
+        type=_directory,
+        default=None,
+        metavar="DIR",
+        help="output directory (required, here or in --config's [output])",
+    )
+    p.add_argument(
+        "--json",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="print summary.json instead of the short summary",
+    )
+    p.add_argument(
+        "--quiet",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="print no summary (warnings still go to stderr)",
+    )
+    p.add_argument(
+        "--strict",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="exit with 1 after a warning (voltage at the limit for more than 5 %% "
+        "of the run, tracking lost, a singular reference, a heading at the "
+        "goal off by more than 10 degrees); a --duration that ends before "
+        "the route does is refused",
+    )
     return p
 
 
@@ -328,105 +461,178 @@ def build_parser() -> _Parser:
     """The ``agvsmc`` argument parser."""
     from .studies.compare import COMPARED
 
-    parser = _Parser(prog="agvsmc",
-                     description="Sliding mode trajectory-tracking control of "
-                                 "differential-drive AGVs (Han, Cheng, Xu 2019).")
+    parser = _Parser(
+        prog="agvsmc",
+        description="Sliding mode trajectory-tracking control of "
+        "differential-drive AGVs (Han, Cheng, Xu 2019).",
+    )
     parser.add_argument("--version", action="version", version=f"agvsmc {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
-                                parser_class=_Parser)
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, parser_class=_Parser
+    )
 
     def add(name: str, **kwargs) -> _Parser:
         parser.commands[name] = command = sub.add_parser(name, **kwargs)
         return command
+
     raw = argparse.RawDescriptionHelpFormatter
 
     p = add(
-        "reaching", help="reaching time, bound and time to a level of one reaching law",
+        "reaching",
+        help="reaching time, bound and time to a level of one reaching law",
         description="Exact reaching time of ds/dt = R(s) from s(0) = S0, the theory's "
-                    "upper bound and, with --to, the time until |s| = LEVEL.",
-        epilog=_laws_epilog(), formatter_class=raw)
+        "upper bound and, with --to, the time until |s| = LEVEL.",
+        epilog=_laws_epilog(),
+        formatter_class=raw,
+    )
     p.add_argument("law", metavar="LAW", help=f"one of: {', '.join(LAWS)}")
     p.add_argument("--s0", type=number, required=True, help="initial sliding variable s(0)")
-    p.add_argument("-p", "--param", type=_assignment, action="append", default=[],
-                   metavar="NAME=VALUE", help="set a law parameter (repeatable)")
-    p.add_argument("--to", type=number, metavar="LEVEL",
-                   help="also the time until |s| = LEVEL (0 <= LEVEL <= |s0|)")
+    p.add_argument(
+        "-p",
+        "--param",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a law parameter (repeatable)",
+    )
+    p.add_argument(
+        "--to",
+        type=number,
+        metavar="LEVEL",
+        help="also the time until |s| = LEVEL (0 <= LEVEL <= |s0|)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     shared = _run_options()
     add(
-        "simulate", parents=[shared],
+        "simulate",
+        parents=[shared],
         help="one closed-loop run; write timeseries.csv, summary.json, tracking.png",
         description="Simulate a controller (default: the double closed-loop SMC, discrete "
-                    "design) tracking a reference from rest at the pose --x0, sampled at "
-                    "--rate (zero-order hold), with the plant propagated exactly. "
-                    "Writes DIR/timeseries.csv, "
-                    "DIR/summary.json and DIR/tracking.png (all or nothing).",
-        epilog=_run_epilog(False), formatter_class=raw)
+        "design) tracking a reference from rest at the pose --x0, sampled at "
+        "--rate (zero-order hold), with the plant propagated exactly. "
+        "Writes DIR/timeseries.csv, "
+        "DIR/summary.json and DIR/tracking.png (all or nothing).",
+        epilog=_run_epilog(False),
+        formatter_class=raw,
+    )
 
     mc = add(
-        "montecarlo", parents=[shared],
-        help="robustness study: N uncertain vehicles; runs.parquet, summary.json, "
-             "montecarlo.png",
+        "montecarlo",
+        parents=[shared],
+        help="robustness study: N uncertain vehicles; runs.parquet, summary.json, montecarlo.png",
         description="Simulate N vehicles whose true parameters, initial pose, load "
-                    "disturbance and noise differ, all under the same nominal controller "
-                    "design, with the compiled batch engine. Writes DIR/runs.parquet (one row "
-                    "per vehicle: parameters and metrics), DIR/summary.json (quantiles, "
-                    "failures) and DIR/montecarlo.png (all or nothing).",
-        epilog=_run_epilog(True), formatter_class=raw)
-    mc.add_argument("--runs", type=integer, default=None, metavar="N",
-                    help="number of vehicles, 1 to 1000000 (required without --config)")
-    mc.add_argument("--uncertainty", type=number, default=0.0, metavar="REL",
-                    help="relative error of every physical parameter (uniform half-width or "
-                         "normal std, default 0)")
-    mc.add_argument("--distribution", default="uniform", metavar="uniform|normal",
-                    help="distribution of the parameter errors (default uniform)")
-    mc.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
-                    help="std of the initial position (m) and heading (rad), default 0,0")
-    mc.add_argument("--yes", action="store_true",
-                    help="run more than 1e11 vehicle-steps (vehicles x samples)")
+        "disturbance and noise differ, all under the same nominal controller "
+        "design, with the compiled batch engine. Writes DIR/runs.parquet (one row "
+        "per vehicle: parameters and metrics), DIR/summary.json (quantiles, "
+        "failures) and DIR/montecarlo.png (all or nothing).",
+        epilog=_run_epilog(True),
+        formatter_class=raw,
+    )
+    mc.add_argument(
+        "--runs",
+        type=integer,
+        default=None,
+        metavar="N",
+        help="number of vehicles, 1 to 1000000 (required without --config)",
+    )
+    mc.add_argument(
+        "--uncertainty",
+        type=number,
+        default=0.0,
+        metavar="REL",
+        help="relative error of every physical parameter (uniform half-width or "
+        "normal std, default 0)",
+    )
+    mc.add_argument(
+        "--distribution",
+        default="uniform",
+        metavar="uniform|normal",
+        help="distribution of the parameter errors (default uniform)",
+    )
+    mc.add_argument(
+        "--x0-spread",
+        type=_pair,
+        default=(0.0, 0.0),
+        metavar="DXY,DTHETA",
+        help="std of the initial position (m) and heading (rad), default 0,0",
+    )
+    mc.add_argument(
+        "--yes", action="store_true", help="run more than 1e11 vehicle-steps (vehicles x samples)"
+    )
 
     cmp = add(
-        "compare", parents=[shared],
+        "compare",
+        parents=[shared],
         help="controllers side by side on one case; compare.csv, compare.json, compare.png, "
-             "compare.md",
+        "compare.md",
         description="Run the case (reference, rate, vehicle, sensors, ...) for each of "
-                    "--controllers, on the nominal vehicle and in a Monte Carlo of --runs "
-                    "uncertain vehicles (defaults: 1000 vehicles, +-20 % on every parameter, "
-                    "a constant 0.1 N m load: --disturbance constant:0.1), with the same "
-                    "metrics for every controller and a verdict on discrete (the SMC as "
-                    "built, also smc) if listed, else on the first of --controllers. The "
-                    "switching gains of the switching designs are sized for the case "
-                    "(docs/robust.md) unless --robust or --config is given. --law, -p, "
-                    "--gain and --baseline go to the controllers that take them. With "
-                    "--config, the file's case is compared as it is (its runs, uncertainty "
-                    "and load; the defaults above are the command line's). Writes "
-                    "DIR/compare.csv "
-                    "(one row per controller and case), DIR/compare.json (the rows, the "
-                    "verdict and the case), DIR/compare.png (late error against chattering) "
-                    "and DIR/compare.md (all or nothing). docs/baselines.md.",
-        epilog=_run_epilog(True), formatter_class=raw)
-    cmp.add_argument("--controllers", metavar="NAME,...", default=",".join(COMPARED),
-                     help=f"comma-separated registered controllers, smc for discrete "
-                          f"(default {','.join(COMPARED)})")
-    cmp.add_argument("--runs", type=integer, default=1000, metavar="N",
-                     help="vehicles of the Monte Carlo, 1 (nominal only) to 1000000 "
-                          "(default 1000)")
-    cmp.add_argument("--uncertainty", type=number, default=0.2, metavar="REL",
-                     help="relative error of every physical parameter (default 0.2)")
-    cmp.add_argument("--distribution", default="uniform", metavar="uniform|normal",
-                     help="distribution of the parameter errors (default uniform)")
-    cmp.add_argument("--x0-spread", type=_pair, default=(0.0, 0.0), metavar="DXY,DTHETA",
-                     help="std of the initial position (m) and heading (rad), default 0,0")
+        "--controllers, on the nominal vehicle and in a Monte Carlo of --runs "
+        "uncertain vehicles (defaults: 1000 vehicles, +-20 % on every parameter, "
+        "a constant 0.1 N m load: --disturbance constant:0.1), with the same "
+        "metrics for every controller and a verdict on discrete (the SMC as "
+        "built, also smc) if listed, else on the first of --controllers. The "
+        "switching gains of the switching designs are sized for the case "
+        "(docs/robust.md) unless --robust or --config is given. --law, -p, "
+        "--gain and --baseline go to the controllers that take them. With "
+        "--config, the file's case is compared as it is (its runs, uncertainty "
+        "and load; the defaults above are the command line's). Writes "
+        "DIR/compare.csv "
+        "(one row per controller and case), DIR/compare.json (the rows, the "
+        "verdict and the case), DIR/compare.png (late error against chattering) "
+        "and DIR/compare.md (all or nothing). docs/baselines.md.",
+        epilog=_run_epilog(True),
+        formatter_class=raw,
+    )
+    cmp.add_argument(
+        "--controllers",
+        metavar="NAME,...",
+        default=",".join(COMPARED),
+        help=f"comma-separated registered controllers, smc for discrete "
+        f"(default {','.join(COMPARED)})",
+    )
+    cmp.add_argument(
+        "--runs",
+        type=integer,
+        default=1000,
+        metavar="N",
+        help="vehicles of the Monte Carlo, 1 (nominal only) to 1000000 (default 1000)",
+    )
+    cmp.add_argument(
+        "--uncertainty",
+        type=number,
+        default=0.2,
+        metavar="REL",
+        help="relative error of every physical parameter (default 0.2)",
+    )
+    cmp.add_argument(
+        "--distribution",
+        default="uniform",
+        metavar="uniform|normal",
+        help="distribution of the parameter errors (default uniform)",
+    )
+    cmp.add_argument(
+        "--x0-spread",
+        type=_pair,
+        default=(0.0, 0.0),
+        metavar="DXY,DTHETA",
+        help="std of the initial position (m) and heading (rad), default 0,0",
+    )
 
     for name in ("sweep", "tune"):
         tuning = name == "tune"
         st = add(
             name,
-            help=("tune a controller's gains for a robust objective (optuna, on Dask); "
-                  "best.toml, trials.parquet, tuning.png, tuning.md") if tuning else
-                 ("a Monte Carlo per cell of a grid or list of cases, on Dask; runs/, "
-                  "cells.parquet, sweep.png, sweep.md"),
+            help=(
+                "tune a controller's gains for a robust objective (optuna, on Dask); "
+                "best.toml, trials.parquet, tuning.png, tuning.md"
+            )
+            if tuning
+            else (
+                "a Monte Carlo per cell of a grid or list of cases, on Dask; runs/, "
+                "cells.parquet, sweep.png, sweep.md"
+            ),
             description=(
                 "Optimise the parameters of the study file's [tune.space] (gains, law or "
                 "observer parameters) with optuna's seeded TPE for [tune] objective (default "
@@ -435,48 +641,85 @@ def build_parser() -> _Parser:
                 "(a LocalCluster by default). The best and the defaults are rerun on "
                 "held-out vehicles. Writes DIR/best.toml (for simulate/montecarlo "
                 "--config), DIR/trials.parquet, DIR/tuning.png and DIR/tuning.md (all or "
-                "nothing). docs/sweeps.md." if tuning else
-                "Run a Monte Carlo for each cell of the study file's [sweep] (a grid of "
+                "nothing). docs/sweeps.md."
+                if tuning
+                else "Run a Monte Carlo for each cell of the study file's [sweep] (a grid of "
                 "axes and/or a list of cases over any configuration key) in chunks of "
                 "vehicles on a Dask cluster (a LocalCluster of one single-threaded worker "
                 "per core by default, or --scheduler). Writes, as cells complete, "
                 "DIR/runs/cell-NNNNNN.parquet (one row per vehicle, a Parquet dataset) and "
                 "DIR/cells.parquet (per-cell statistics), then DIR/sweep.png and "
                 "DIR/sweep.md. Rerunning the same command resumes: complete cells are "
-                "skipped. docs/sweeps.md."),
-            formatter_class=raw)
+                "skipped. docs/sweeps.md."
+            ),
+            formatter_class=raw,
+        )
         st.add_argument("study", metavar="STUDY.toml", help="the study file")
-        st.add_argument("--out", type=_directory, required=True, metavar="DIR",
-                        help="output directory")
+        st.add_argument(
+            "--out", type=_directory, required=True, metavar="DIR", help="output directory"
+        )
         if tuning:
-            st.add_argument("--trials", type=integer, default=None, metavar="N",
-                            help="trials, 1 to 100000 (default: [tune] trials)")
-        st.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                        help="an existing Dask scheduler (default: start a LocalCluster)")
-        st.add_argument("--workers", type=integer, default=None, metavar="N",
-                        help="worker processes of the LocalCluster, 1 to 256, at most "
-                             "what the memory holds at about 300 MB each (default: one "
-                             "per core)")
-        st.add_argument("--no-workers-timeout", type=number, default=60.0, metavar="S",
-                        help="seconds the cluster may have no worker while tasks wait "
-                             "before the command stops, keeping the finished work "
-                             "(default: 60)")
-        st.add_argument("--yes", action="store_true",
-                        help="run a study of more than 1e11 vehicle-steps (vehicles x "
-                             "samples)")
-        st.add_argument("--quiet", action="store_true",
-                        help="print nothing on success (no progress, no summary)")
+            st.add_argument(
+                "--trials",
+                type=integer,
+                default=None,
+                metavar="N",
+                help="trials, 1 to 100000 (default: [tune] trials)",
+            )
+        st.add_argument(
+            "--scheduler",
+            metavar="tcp://HOST:PORT",
+            default=None,
+            help="an existing Dask scheduler (default: start a LocalCluster)",
+        )
+        st.add_argument(
+            "--workers",
+            type=integer,
+            default=None,
+            metavar="N",
+            help="worker processes of the LocalCluster, 1 to 256, at most "
+            "what the memory holds at about 300 MB each (default: one "
+            "per core)",
+        )
+        st.add_argument(
+            "--no-workers-timeout",
+            type=number,
+            default=60.0,
+            metavar="S",
+            help="seconds the cluster may have no worker while tasks wait "
+            "before the command stops, keeping the finished work "
+            "(default: 60)",
+        )
+        st.add_argument(
+            "--yes",
+            action="store_true",
+            help="run a study of more than 1e11 vehicle-steps (vehicles x samples)",
+        )
+        st.add_argument(
+            "--quiet",
+            action="store_true",
+            help="print nothing on success (no progress, no summary)",
+        )
 
     r = add(
-        "reproduce", help="run the paper's experiments; write figures, metrics.json, report.md",
+        "reproduce",
+        help="run the paper's experiments; write figures, metrics.json, report.md",
         description="Run the registered experiments and write DIR/<figures>.png, "
-                    "DIR/metrics.json and DIR/report.md (all or nothing).",
-        epilog=_experiments_epilog(), formatter_class=raw)
-    r.add_argument("--out", type=_directory, required=True, metavar="DIR",
-                   help="output directory")
+        "DIR/metrics.json and DIR/report.md (all or nothing).",
+        epilog=_experiments_epilog(),
+        formatter_class=raw,
+    )
+    r.add_argument("--out", type=_directory, required=True, metavar="DIR", help="output directory")
     r.add_argument("--only", metavar="NAME,...", help="comma-separated experiment names")
-    r.add_argument("--set", dest="settings", type=_assignment, action="append", default=[],
-                   metavar="EXP.OPTION=VALUE", help="set an experiment option (repeatable)")
+    r.add_argument(
+        "--set",
+        dest="settings",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="EXP.OPTION=VALUE",
+        help="set an experiment option (repeatable)",
+    )
     return parser
 
 
@@ -497,16 +740,29 @@ def _cmd_reaching(args) -> int:
     if not all(math.isfinite(x) for x in (reaching_time, bound, time_to or 0.0)):
         raise NumericalError(f"{law.name}: a time is not finite in double precision")
     if args.json:
-        _emit(json.dumps({"law": law.name, "params": law.as_dict(), "s0": args.s0,
-                          "reaching_time": reaching_time, "bound": bound,
-                          "time_to": time_to}, allow_nan=False) + "\n")
+        _emit(
+            json.dumps(
+                {
+                    "law": law.name,
+                    "params": law.as_dict(),
+                    "s0": args.s0,
+                    "reaching_time": reaching_time,
+                    "bound": bound,
+                    "time_to": time_to,
+                },
+                allow_nan=False,
+            )
+            + "\n"
+        )
         return 0
     params = ", ".join(f"{k}={v:.12g}" for k, v in law.as_dict().items())
-    lines = [f"law            {law.name}  ({law.equation})",
-             f"parameters     {params}",
-             f"s0             {args.s0:.12g}",
-             f"reaching time  {reaching_time:.12g} s",
-             f"bound          {bound:.12g} s  ({law.bound_formula})"]
+    lines = [
+        f"law            {law.name}  ({law.equation})",
+        f"parameters     {params}",
+        f"s0             {args.s0:.12g}",
+        f"reaching time  {reaching_time:.12g} s",
+        f"bound          {bound:.12g} s  ({law.bound_formula})",
+    ]
     if time_to is not None:
         lines.append(f"time to {args.to:.12g}".ljust(15) + f"{time_to:.12g} s")
     _emit("\n".join(lines) + "\n")
@@ -516,9 +772,11 @@ def _cmd_reaching(args) -> int:
 def _reference(args):
     from .paths import ROUTES, Trajectory, make_trajectory, route_from_csv
 
-    limits = {key: getattr(args, key) for key in ("v_max", "a_max", "j_max",
-                                                 "corner_tolerance", "omega_max", "alpha_max")
-              if getattr(args, key) is not None}
+    limits = {
+        key: getattr(args, key)
+        for key in ("v_max", "a_max", "j_max", "corner_tolerance", "omega_max", "alpha_max")
+        if getattr(args, key) is not None
+    }
     route = args.waypoints is not None or args.trajectory in ROUTES
     if limits and not route:
         flags = ", ".join("--" + key.replace("_", "-") for key in limits)
@@ -550,8 +808,18 @@ def _output_options(args) -> None:
         raise UsageError("--out is required (or out in the [output] table of --config)")
 
 
-_SOURCE = ("trajectory", "x", "y", "waypoints", "v_max", "a_max", "j_max", "corner_tolerance",
-           "omega_max", "alpha_max")
+_SOURCE = (
+    "trajectory",
+    "x",
+    "y",
+    "waypoints",
+    "v_max",
+    "a_max",
+    "j_max",
+    "corner_tolerance",
+    "omega_max",
+    "alpha_max",
+)
 
 
 def _config(args, *, montecarlo: bool = False, design: bool = True):
@@ -576,16 +844,19 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
     if want(*_SOURCE):
         if not fresh and not {"trajectory", "x", "waypoints"} & given:
             flags = ", ".join("--" + d.replace("_", "-") for d in _SOURCE if d in given)
-            raise UsageError(f"{flags}: give the reference too (--trajectory, --x or "
-                             f"--waypoints)")
+            raise UsageError(f"{flags}: give the reference too (--trajectory, --x or --waypoints)")
         over["reference"] = cli_reference if cli_reference is not None else _reference(args)
     if design:
         over |= _option_overrides(args, fresh)
     for dest, field in (("vehicle", "vehicle"), ("estimator", "estimator")):
         for name, value in _params(getattr(args, dest)).items():
             over[f"{field}.{name}"] = value
-    for dest, field in (("rate", "rate_hz"), ("duration", "duration"), ("x0", "x0"),
-                        ("seed", "seed")):
+    for dest, field in (
+        ("rate", "rate_hz"),
+        ("duration", "duration"),
+        ("x0", "x0"),
+        ("seed", "seed"),
+    ):
         if want(dest):
             over[field] = getattr(args, dest)
     if want("disturbance"):
@@ -595,11 +866,12 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
     if want("sensors"):
         over["sensors"] = parse_sensors(args.sensors)
     base = None if fresh else load_config(args.config, reference=cli_reference)
-    sensors = over["sensors"] if "sensors" in over else (
-        base.sensors if base is not None else None)
+    sensors = over["sensors"] if "sensors" in over else (base.sensors if base is not None else None)
     if "estimator" in given and (sensors is None or sensors.exact):
-        raise UsageError("--estimator: the sensors are exact (the controller sees the true "
-                         "state), so no estimator runs; choose sensors with --sensors")
+        raise UsageError(
+            "--estimator: the sensors are exact (the controller sees the true "
+            "state), so no estimator runs; choose sensors with --sensors"
+        )
     if montecarlo:
         if want("runs"):
             if args.runs is None:
@@ -615,11 +887,15 @@ def _config(args, *, montecarlo: bool = False, design: bool = True):
             if "distribution" in given:
                 over["uncertainty.distribution"] = args.distribution
     elif base is not None and base.runs != 1:
-        raise UsageError(f"{args.config}: a Monte Carlo configuration (runs = {base.runs}); "
-                         f"run it with agvsmc montecarlo")
+        raise UsageError(
+            f"{args.config}: a Monte Carlo configuration (runs = {base.runs}); "
+            f"run it with agvsmc montecarlo"
+        )
     if montecarlo and base is not None and base.plant is not None:
-        raise UsageError(f"{args.config}: plant: a Monte Carlo draws its true vehicles from "
-                         f"vehicle and uncertainty; remove plant")
+        raise UsageError(
+            f"{args.config}: plant: a Monte Carlo draws its true vehicles from "
+            f"vehicle and uncertainty; remove plant"
+        )
     if not montecarlo and base is not None and any(base.x0_spread):
         raise UsageError(f"{args.config}: x0_spread: only a Monte Carlo spreads the start")
     return RunConfig.from_sources(base, over)
@@ -650,11 +926,15 @@ def _option_overrides(args, fresh: bool) -> dict[str, Any]:
         if isinstance(value, str) and value.lower() in ("true", "false"):
             value = value.lower() == "true"  # a flag
         key = f"controller.options.{name}"
-        clash = next((k for k in over if k == key or k.startswith(key + ".")
-                      or key.startswith(k + ".")), None)
+        clash = next(
+            (k for k in over if k == key or k.startswith(key + ".") or key.startswith(k + ".")),
+            None,
+        )
         if clash is not None:
-            raise UsageError(f"-o {name}: {clash[len('controller.options.'):]} is given "
-                             f"twice (also by its own flag)")
+            raise UsageError(
+                f"-o {name}: {clash[len('controller.options.') :]} is given "
+                f"twice (also by its own flag)"
+            )
         over[key] = value
     return over
 
@@ -666,18 +946,26 @@ def _design_options(args, config) -> dict:
     from .control import ControllerChoice, controller_spec
     from .sim.config import apply_setting
 
-    over = {k: v for k, v in _option_overrides(args, False).items()
-            if k.startswith("controller.options.")}
+    over = {
+        k: v
+        for k, v in _option_overrides(args, False).items()
+        if k.startswith("controller.options.")
+    }
     out: dict = {}
     for f, owners in _option_fields():
-        mine = {k: v for k, v in over.items()
-                if k == f"controller.options.{f.name}"
-                or k.startswith(f"controller.options.{f.name}.")}
+        mine = {
+            k: v
+            for k, v in over.items()
+            if k == f"controller.options.{f.name}" or k.startswith(f"controller.options.{f.name}.")
+        }
         if not mine:
             continue
         owner = config.controller.name if config.controller.name in owners else owners[0]
-        options = (config.options.as_dict() if owner == config.controller.name else
-                   controller_spec(owner).options_type().as_dict())
+        options = (
+            config.options.as_dict()
+            if owner == config.controller.name
+            else controller_spec(owner).options_type().as_dict()
+        )
         data: dict = {"controller": {"name": owner, "options": {f.name: options[f.name]}}}
         for key, value in mine.items():
             apply_setting(data, key, value)
@@ -778,8 +1066,14 @@ def _cmd_simulate(args) -> int:
     result = run_single(config)
     summary = to_json(result.summary())
     files = {"summary.json": summary, "tracking.png": figure_png(result.plot(), dpi=100)}
-    return _finish_run(args, config, result, files, summary,  # the CSV in chunks
-                       {"timeseries.csv": result.write_csv})
+    return _finish_run(
+        args,
+        config,
+        result,
+        files,
+        summary,  # the CSV in chunks
+        {"timeseries.csv": result.write_csv},
+    )
 
 
 def _cmd_montecarlo(args) -> int:
@@ -800,23 +1094,29 @@ def _cmd_montecarlo(args) -> int:
         raise UsageError(too_large)
     progress = None
     if sys.stderr.isatty():
+
         def progress(done, total):
             filled = int(30 * done / total)
             bar = "#" * filled + "." * (30 - filled)
-            print(f"\r[{bar}] {done}/{total} vehicles", end="" if done < total else "\n",
-                  file=sys.stderr, flush=True)
+            print(
+                f"\r[{bar}] {done}/{total} vehicles",
+                end="" if done < total else "\n",
+                file=sys.stderr,
+                flush=True,
+            )
+
     if not batch_engine_ready(config.controller):
-        print("agvsmc: compiling the batch engine (once, about 20 s)", file=sys.stderr,
-              flush=True)
+        print("agvsmc: compiling the batch engine (once, about 20 s)", file=sys.stderr, flush=True)
     result = montecarlo(config, progress=progress)
     table = io.BytesIO()
     result.runs_frame().to_parquet(table, index=False)
     summary = to_json(result.summary())
-    files = {"runs.parquet": table.getvalue(), "summary.json": summary,
-             "montecarlo.png": figure_png(result.plot())}
+    files = {
+        "runs.parquet": table.getvalue(),
+        "summary.json": summary,
+        "montecarlo.png": figure_png(result.plot()),
+    }
     return _finish_run(args, config, result, files, summary)
-
-
 
 
 def _cmd_compare(args) -> int:
@@ -842,30 +1142,50 @@ def _cmd_compare(args) -> int:
     design = _design_options(args, config)  # for the controllers that take them
     compared = [ControllerChoice.of(c).name for c in controllers]  # unknown ones: now
     config, design = compare_case(  # the study's defaults where no flag nor file speaks
-        config, compared, load=args.config is None and "disturbance" not in args.given,
-        size_gains=args.config is None and "robust" not in args.given, design=design)
+        config,
+        compared,
+        load=args.config is None and "disturbance" not in args.given,
+        size_gains=args.config is None and "robust" not in args.given,
+        design=design,
+    )
     check_design(controllers, design)  # before anything runs or compiles
     for name in compared:
         if not batch_engine_ready(name):
-            print("agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
-                  file=sys.stderr, flush=True)
+            print(
+                "agvsmc: compiling the batch engine (once per controller, 4 to 20 s)",
+                file=sys.stderr,
+                flush=True,
+            )
             break
     result = compare_controllers(config, controllers=controllers, design=design)
     table = io.StringIO()
     result.to_frame().to_csv(table, index=False)
     section = comparison_section(result)
-    summary = to_json({"config": config.as_dict(),
-                       "controllers": [c.as_dict() for c in result.controllers],
-                       "rows": [r._asdict() for r in result.rows],
-                       "verdict": result.verdict()})
-    files = {"compare.csv": table.getvalue(), "compare.json": summary,
-             "compare.png": figure_png(section.figures["compare.png"]),
-             "compare.md": section.text + "\n"}
+    summary = to_json(
+        {
+            "config": config.as_dict(),
+            "controllers": [c.as_dict() for c in result.controllers],
+            "rows": [r._asdict() for r in result.rows],
+            "verdict": result.verdict(),
+        }
+    )
+    files = {
+        "compare.csv": table.getvalue(),
+        "compare.json": summary,
+        "compare.png": figure_png(section.figures["compare.png"]),
+        "compare.md": section.text + "\n",
+    }
     verdict = result.verdict()
-    text = None if args.quiet else (
-        summary if args.json else
-        f"{verdict['reference']} ranks first in {verdict['wins']} of {verdict['cases']} "
-        f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n")
+    text = (
+        None
+        if args.quiet
+        else (
+            summary
+            if args.json
+            else f"{verdict['reference']} ranks first in {verdict['wins']} of {verdict['cases']} "
+            f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n"
+        )
+    )
     _finish(args.out, files, text)
     return 0
 
@@ -896,10 +1216,15 @@ def _cluster(args):
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must be in [1, 256], got {args.workers}")
     if not 0 < args.no_workers_timeout < 1e9:
-        raise UsageError(f"--no-workers-timeout must be in (0, 1e9) s, got "
-                         f"{args.no_workers_timeout}")
-    return Cluster(args.scheduler, workers=args.workers,
-                   no_workers_timeout=args.no_workers_timeout, log_level=args.dask_log)
+        raise UsageError(
+            f"--no-workers-timeout must be in (0, 1e9) s, got {args.no_workers_timeout}"
+        )
+    return Cluster(
+        args.scheduler,
+        workers=args.workers,
+        no_workers_timeout=args.no_workers_timeout,
+        log_level=args.dask_log,
+    )
 
 
 #: The environment variable that lets Dask's own log messages through (a level name:
@@ -916,8 +1241,9 @@ def _dask_log_level() -> int:
     name = given.strip().upper()
     level = logging.getLevelName(name) if name else logging.CRITICAL + 1
     if not isinstance(level, int):
-        raise UsageError(f"{DASK_LOG}: expected a log level (WARNING, INFO, DEBUG), got "
-                         f"{echo(given)}")
+        raise UsageError(
+            f"{DASK_LOG}: expected a log level (WARNING, INFO, DEBUG), got {echo(given)}"
+        )
     import distributed  # noqa: F401 - it configures its loggers when first imported
 
     for name in list(logging.root.manager.loggerDict):  # the children have levels of their own
@@ -942,8 +1268,12 @@ class _Progress:
         now = time.monotonic()
         if self.tty:
             filled = int(30 * min(1.0, fraction))
-            print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}\033[K",
-                  end="\n" if final else "", file=sys.stderr, flush=True)
+            print(
+                f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}\033[K",
+                end="\n" if final else "",
+                file=sys.stderr,
+                flush=True,
+            )
         elif final or now - self.last >= 30.0:
             print(f"agvsmc: {self.what}: {text}", file=sys.stderr, flush=True)
             self.last = now
@@ -961,8 +1291,10 @@ def _study(args):
 
     study = load_study(args.study)
     if (study.sweep if args.command == "sweep" else study.tune) is None:
-        raise UsageError(f"{args.study}: no [{args.command}] table; agvsmc "
-                         f"{'tune' if args.command == 'sweep' else 'sweep'} runs this file")
+        raise UsageError(
+            f"{args.study}: no [{args.command}] table; agvsmc "
+            f"{'tune' if args.command == 'sweep' else 'sweep'} runs this file"
+        )
     return study
 
 
@@ -1006,28 +1338,37 @@ def _sweep(args, study) -> int:
     def progress(p) -> None:
         rate = p.vehicles_done / p.elapsed if p.elapsed > 0 else 0.0
         final = p.cells_done == p.cells_total
-        bar.show(p.cells_done / p.cells_total,
-                 f"cells {p.cells_done}/{p.cells_total}, vehicles "
-                 f"{p.vehicles_done}/{p.vehicles_total}, {rate:.3g} vehicles/s, "
-                 f"{_eta(p.vehicles_done, p.vehicles_total, p.elapsed)}", final)
+        bar.show(
+            p.cells_done / p.cells_total,
+            f"cells {p.cells_done}/{p.cells_total}, vehicles "
+            f"{p.vehicles_done}/{p.vehicles_total}, {rate:.3g} vehicles/s, "
+            f"{_eta(p.vehicles_done, p.vehicles_total, p.elapsed)}",
+            final,
+        )
 
     with _cluster(args) as cluster:
         result = plan.run(cluster, progress=progress)
     section = sweep_section(result, source=os.path.basename(args.study))
-    write_files(args.out, {"sweep.png": figure_png(section.figures["sweep.png"]),
-                           "sweep.md": section.text + "\n"})
+    write_files(
+        args.out,
+        {"sweep.png": figure_png(section.figures["sweep.png"]), "sweep.md": section.text + "\n"},
+    )
     if not result.found:
-        print(f"agvsmc: warning: no cell has a finite {result.objective.label} (vehicles "
-              f"diverged); see {echo(os.path.join(args.out, 'sweep.md'), quote=False)}",
-              file=sys.stderr)
+        print(
+            f"agvsmc: warning: no cell has a finite {result.objective.label} (vehicles "
+            f"diverged); see {echo(os.path.join(args.out, 'sweep.md'), quote=False)}",
+            file=sys.stderr,
+        )
     elif not args.quiet:
         from .studies.studyfile import describe
 
         best = result.best
-        _emit(f"{len(result.cells)} cells ({result.skipped} already done); best cell "
-              f"{int(best['cell'])} ({describe({a: best[a] for a in result.axes})}): "
-              f"{result.objective.label} = {best['objective']:.4g}; see "
-              f"{echo(os.path.join(args.out, 'sweep.md'), quote=False)}\n")
+        _emit(
+            f"{len(result.cells)} cells ({result.skipped} already done); best cell "
+            f"{int(best['cell'])} ({describe({a: best[a] for a in result.axes})}): "
+            f"{result.objective.label} = {best['objective']:.4g}; see "
+            f"{echo(os.path.join(args.out, 'sweep.md'), quote=False)}\n"
+        )
     return 0
 
 
@@ -1043,8 +1384,11 @@ def _cmd_tune(args) -> int:
     bar = _Progress("tune", args.quiet)
 
     def progress(p) -> None:
-        bar.show(p.done / p.total, f"trials {p.done}/{p.total}, best {p.best:.4g}, "
-                                   f"{_eta(p.done, p.total, p.elapsed)}", p.done == p.total)
+        bar.show(
+            p.done / p.total,
+            f"trials {p.done}/{p.total}, best {p.best:.4g}, {_eta(p.done, p.total, p.elapsed)}",
+            p.done == p.total,
+        )
 
     if args.trials is not None and not 1 <= args.trials <= 100_000:
         raise UsageError(f"--trials must be in [1, 100000], got {args.trials}")
@@ -1061,20 +1405,27 @@ def _tune(args, study, trials: int, progress) -> int:
     from .studies.tune import tune
 
     with _cluster(args) as cluster:
-        result = tune(study, cluster=cluster, trials=trials, progress=progress,
-                      yes=args.yes)
+        result = tune(study, cluster=cluster, trials=trials, progress=progress, yes=args.yes)
     section = tuning_section(result, source=os.path.basename(args.study))
     table = io.BytesIO()
     result.to_frame().to_parquet(table, index=False)
-    files = {"best.toml": result.best_toml(), "trials.parquet": table.getvalue(),
-             "tuning.png": figure_png(section.figures["tuning.png"]),
-             "tuning.md": section.text + "\n"}
+    files = {
+        "best.toml": result.best_toml(),
+        "trials.parquet": table.getvalue(),
+        "tuning.png": figure_png(section.figures["tuning.png"]),
+        "tuning.md": section.text + "\n",
+    }
     held = result.holdout
-    text = None if args.quiet else (
-        f"best of {len(result.trials)} trials: {result.objective.label} "
-        f"{result.best_value:.4g} (defaults {result.default_value:.4g}); held-out "
-        f"{held['tuned'].value:.4g} (defaults {held['defaults'].value:.4g}); "
-        f"{echo(os.path.join(args.out, 'best.toml'), quote=False)}\n")
+    text = (
+        None
+        if args.quiet
+        else (
+            f"best of {len(result.trials)} trials: {result.objective.label} "
+            f"{result.best_value:.4g} (defaults {result.default_value:.4g}); held-out "
+            f"{held['tuned'].value:.4g} (defaults {held['defaults'].value:.4g}); "
+            f"{echo(os.path.join(args.out, 'best.toml'), quote=False)}\n"
+        )
+    )
     _finish(args.out, files, text)
     return 0
 
@@ -1134,8 +1485,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = _signal_code(exc)
         if code is None:
             raise
-        print("agvsmc: interrupted" if code == 130 else "agvsmc: terminated",
-              file=sys.stderr)
+        print("agvsmc: interrupted" if code == 130 else "agvsmc: terminated", file=sys.stderr)
         return code
     finally:
         sys.stdout, sys.stderr = streams
@@ -1223,11 +1573,14 @@ def _given(parser: _Parser, args, argv: list[str]) -> set:
     sub = parser.commands.get(command) if isinstance(command, str) else None
     if sub is None or command is None:
         return set()
-    rest = argv[argv.index(command) + 1:]
+    rest = argv[argv.index(command) + 1 :]
     unset = {dest: _Unset() for dest in vars(args) if dest != "command"}
     again = sub.parse_args(rest, namespace=argparse.Namespace(**unset))
-    return {dest for dest, value in vars(again).items()
-            if dest in unset and not (isinstance(value, _Unset) and not value)}
+    return {
+        dest
+        for dest, value in vars(again).items()
+        if dest in unset and not (isinstance(value, _Unset) and not value)
+    }
 
 
 def _run(parser: _Parser, argv: Sequence[str] | None) -> int:
@@ -1235,9 +1588,15 @@ def _run(parser: _Parser, argv: Sequence[str] | None) -> int:
         argv = _glue_numbers(sys.argv[1:] if argv is None else argv)
         args = parser.parse_args(argv)
         args.given = _given(parser, args, argv)
-        commands = {"reaching": _cmd_reaching, "simulate": _cmd_simulate,
-                    "montecarlo": _cmd_montecarlo, "compare": _cmd_compare,
-                    "sweep": _cmd_sweep, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
+        commands = {
+            "reaching": _cmd_reaching,
+            "simulate": _cmd_simulate,
+            "montecarlo": _cmd_montecarlo,
+            "compare": _cmd_compare,
+            "sweep": _cmd_sweep,
+            "tune": _cmd_tune,
+            "reproduce": _cmd_reproduce,
+        }
         return commands[args.command](args)
     except (UsageError, AgvsmcError, _OutputError, OSError) as exc:
         if _signal_code(exc) is not None:  # raised while a signal was handled: the signal

@@ -33,9 +33,20 @@ from typing import Any, Mapping, Self, Sequence
 
 from .errors import AgvsmcError, ParameterError
 
-__all__ = ["figure_png", "to_json", "check_directory", "check_writable", "check_targets",
-           "stage_files", "StagedFiles", "write_files", "stage_streamed", "DirectoryLock",
-           "OutputDirectoryError", "LOCK_FILE"]
+__all__ = [
+    "figure_png",
+    "to_json",
+    "check_directory",
+    "check_writable",
+    "check_targets",
+    "stage_files",
+    "StagedFiles",
+    "write_files",
+    "stage_streamed",
+    "DirectoryLock",
+    "OutputDirectoryError",
+    "LOCK_FILE",
+]
 
 #: The lock file of :class:`DirectoryLock`, in the directory it locks.
 LOCK_FILE = ".agvsmc.lock"
@@ -124,8 +135,10 @@ def check_directory(directory: str | os.PathLike) -> Path:
         If it, or its nearest existing ancestor, is not a directory.
     """
     if "\0" in os.fsdecode(os.fspath(directory)):
-        raise ParameterError(f"output directory {os.fsdecode(os.fspath(directory))!r}: a "
-                             f"path cannot contain a NUL byte")
+        raise ParameterError(
+            f"output directory {os.fsdecode(os.fspath(directory))!r}: a "
+            f"path cannot contain a NUL byte"
+        )
     out = Path(directory)
     probe = _existing(out)
     if probe.exists() and not probe.is_dir():
@@ -232,8 +245,9 @@ class StagedFiles:
         :meth:`discard` if still empty).
     """
 
-    def __init__(self, directory: Path, staged: list[tuple[Path, Path]],
-                 created: Sequence[Path] = ()):
+    def __init__(
+        self, directory: Path, staged: list[tuple[Path, Path]], created: Sequence[Path] = ()
+    ):
         self.directory = directory
         self._staged = staged
         self._created = list(created)  # directories stage_files made, innermost first
@@ -374,8 +388,9 @@ def write_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) 
     return stage_files(directory, files).commit()
 
 
-def stage_streamed(directory: str | os.PathLike, files: Mapping[str, bytes | str],
-                   writers: Mapping[str, Any]) -> StagedFiles:
+def stage_streamed(
+    directory: str | os.PathLike, files: Mapping[str, bytes | str], writers: Mapping[str, Any]
+) -> StagedFiles:
     """:func:`stage_files` of ``files``, and the files of ``writers`` written in pieces:
     ``{file name: write}``, where ``write(handle)`` writes the file's bytes to a binary
     file (a large CSV goes to the disk a chunk at a time, never whole in memory). They are
@@ -472,8 +487,10 @@ def _describe(info: dict | None) -> str:
         text = "?" if value is None or str(value).strip() == "" else str(value)[:80]
         return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
-    return (f"agvsmc {shown('command')} (pid {shown('pid')} on {shown('host')}, started "
-            f"{shown('started')})")
+    return (
+        f"agvsmc {shown('command')} (pid {shown('pid')} on {shown('host')}, started "
+        f"{shown('started')})"
+    )
 
 
 class DirectoryLock:
@@ -536,8 +553,7 @@ class DirectoryLock:
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise OutputDirectoryError(f"{out}: cannot create it "
-                                       f"({exc.strerror or exc})") from None
+            raise OutputDirectoryError(f"{out}: cannot create it ({exc.strerror or exc})") from None
         key = os.path.realpath(out)
         with _HELD_GUARD, _signals_held():
             hold = _HELD.get(key)
@@ -558,8 +574,10 @@ class DirectoryLock:
         return self
 
     def _busy(self, info: dict | None) -> OutputDirectoryError:
-        return OutputDirectoryError(f"{self.directory} is in use by {_describe(info)}; "
-                                    f"wait for it to end or give another --out")
+        return OutputDirectoryError(
+            f"{self.directory} is in use by {_describe(info)}; "
+            f"wait for it to end or give another --out"
+        )
 
     def _take(self) -> tuple[int, dict, str | None]:
         import fcntl
@@ -567,18 +585,24 @@ class DirectoryLock:
         path = self.path
         for _ in range(100):  # (another process replaced the file: open it again)
             if os.path.islink(path):  # (never written through: it may point anywhere)
-                raise OutputDirectoryError(f"{path}: a symbolic link, not agvsmc's lock "
-                                           f"file; remove it")
+                raise OutputDirectoryError(
+                    f"{path}: a symbolic link, not agvsmc's lock file; remove it"
+                )
             try:
-                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW
-                             | os.O_NONBLOCK, 0o644)
+                fd = os.open(
+                    path,
+                    os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK,
+                    0o644,
+                )
             except OSError as exc:
-                raise OutputDirectoryError(f"{path}: cannot create the lock file "
-                                           f"({exc.strerror or exc})") from None
+                raise OutputDirectoryError(
+                    f"{path}: cannot create the lock file ({exc.strerror or exc})"
+                ) from None
             try:
                 if not stat.S_ISREG(os.fstat(fd).st_mode):
-                    raise OutputDirectoryError(f"{path}: not a regular file, not agvsmc's "
-                                               f"lock file; remove it")
+                    raise OutputDirectoryError(
+                        f"{path}: not a regular file, not agvsmc's lock file; remove it"
+                    )
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
@@ -593,11 +617,13 @@ class DirectoryLock:
                     os.close(fd)
                     continue
                 note = self._judge(_read_info(fd))
-                info = {"command": self.command, "pid": os.getpid(),
-                        "host": socket.gethostname(),
-                        "started": datetime.datetime.now().astimezone().isoformat(
-                            timespec="seconds"),
-                        "ticks": _start_ticks(os.getpid())}
+                info = {
+                    "command": self.command,
+                    "pid": os.getpid(),
+                    "host": socket.gethostname(),
+                    "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+                    "ticks": _start_ticks(os.getpid()),
+                }
                 data = (json.dumps(info) + "\n").encode()
                 try:
                     os.ftruncate(fd, 0)
@@ -605,14 +631,14 @@ class DirectoryLock:
                         raise OSError(28, os.strerror(28))
                 except OSError as exc:
                     os.unlink(path)
-                    raise OutputDirectoryError(f"{path}: cannot write the lock file "
-                                               f"({exc.strerror or exc})") from None
+                    raise OutputDirectoryError(
+                        f"{path}: cannot write the lock file ({exc.strerror or exc})"
+                    ) from None
                 return fd, info, note
             except BaseException:
                 os.close(fd)
                 raise
-        raise OutputDirectoryError(f"{path}: cannot take the lock (the file keeps "
-                                   f"changing)")
+        raise OutputDirectoryError(f"{path}: cannot take the lock (the file keeps changing)")
 
     def _judge(self, info: dict | None) -> str | None:
         """What an earlier holder's lock file says, once its flock is ours: None (free),
@@ -624,13 +650,14 @@ class DirectoryLock:
         if info.get("host") != socket.gethostname():
             raise OutputDirectoryError(
                 f"{self.directory} is locked by {_describe(info)}, on another host: agvsmc "
-                f"cannot tell whether it still runs; if it does not, delete {self.path}")
+                f"cannot tell whether it still runs; if it does not, delete {self.path}"
+            )
         if info.get("pid") != os.getpid() and _alive(info):  # (no flock, or not here)
             raise OutputDirectoryError(
                 f"{self.directory} is locked by {_describe(info)}, which still runs; if it "
-                f"is not an agvsmc command writing there, delete {self.path}")
-        return (f"{self.directory}: took over the lock of {_describe(info)}, which no "
-                f"longer runs")
+                f"is not an agvsmc command writing there, delete {self.path}"
+            )
+        return f"{self.directory}: took over the lock of {_describe(info)}, which no longer runs"
 
     def release(self) -> None:
         """Give the lock back (the last of this thread's holds removes the lock file)."""

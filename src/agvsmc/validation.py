@@ -32,10 +32,32 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Interval", "POSITIVE", "NON_NEGATIVE", "GREATER_THAN_ONE", "OPEN_UNIT",
-           "param", "integer", "choice", "flag", "record", "converted", "vector", "check_real",
-           "check_int", "check_flag", "check_instance", "parse_number", "Validated", "echo",
-           "ECHO_LIMIT", "PATH_ECHO_LIMIT", "MIN_RATE_HZ", "MAX_RATE_HZ", "RATE_HZ"]
+__all__ = [
+    "Interval",
+    "POSITIVE",
+    "NON_NEGATIVE",
+    "GREATER_THAN_ONE",
+    "OPEN_UNIT",
+    "param",
+    "integer",
+    "choice",
+    "flag",
+    "record",
+    "converted",
+    "vector",
+    "check_real",
+    "check_int",
+    "check_flag",
+    "check_instance",
+    "parse_number",
+    "Validated",
+    "echo",
+    "ECHO_LIMIT",
+    "PATH_ECHO_LIMIT",
+    "MIN_RATE_HZ",
+    "MAX_RATE_HZ",
+    "RATE_HZ",
+]
 
 
 @dataclass(frozen=True)
@@ -102,8 +124,7 @@ MAX_RATE_HZ = 100_000.0
 RATE_HZ = Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False)
 
 
-def param(default: float | None, constraint: Interval, doc: str, *,
-          optional: bool = False) -> Any:
+def param(default: float | None, constraint: Interval, doc: str, *, optional: bool = False) -> Any:
     """A dataclass field for a real parameter.
 
     Parameters
@@ -121,8 +142,10 @@ def param(default: float | None, constraint: Interval, doc: str, *,
     -------
     dataclasses.Field
     """
-    return dataclasses.field(default=default, metadata={"kind": "real", "constraint": constraint,
-                                                        "doc": doc, "optional": optional})
+    return dataclasses.field(
+        default=default,
+        metadata={"kind": "real", "constraint": constraint, "doc": doc, "optional": optional},
+    )
 
 
 def integer(default: int, constraint: Interval, doc: str) -> Any:
@@ -141,8 +164,9 @@ def integer(default: int, constraint: Interval, doc: str) -> Any:
     -------
     dataclasses.Field
     """
-    return dataclasses.field(default=default, metadata={"kind": "int", "constraint": constraint,
-                                                        "doc": doc})
+    return dataclasses.field(
+        default=default, metadata={"kind": "int", "constraint": constraint, "doc": doc}
+    )
 
 
 def choice(default: str, choices: Sequence[str], doc: str) -> Any:
@@ -161,8 +185,9 @@ def choice(default: str, choices: Sequence[str], doc: str) -> Any:
     -------
     dataclasses.Field
     """
-    return dataclasses.field(default=default, metadata={"kind": "choice",
-                                                        "choices": tuple(choices), "doc": doc})
+    return dataclasses.field(
+        default=default, metadata={"kind": "choice", "choices": tuple(choices), "doc": doc}
+    )
 
 
 def flag(default: bool, doc: str) -> Any:
@@ -202,13 +227,21 @@ def record(cls: type, doc: str, *, optional: bool = False, cli: str | None = Non
     dataclasses.Field
     """
     factory = (lambda: None) if optional else cls
-    return dataclasses.field(default_factory=factory,
-                             metadata={"kind": "record", "cls": cls, "optional": optional,
-                                       "doc": doc, "cli": cli})
+    return dataclasses.field(
+        default_factory=factory,
+        metadata={"kind": "record", "cls": cls, "optional": optional, "doc": doc, "cli": cli},
+    )
 
 
-def converted(factory: Any, cls: type, doc: str, *, to_dict: Any, from_dict: Any,
-              cli: Mapping[str, Any] | None = None) -> Any:
+def converted(
+    factory: Any,
+    cls: type,
+    doc: str,
+    *,
+    to_dict: Any,
+    from_dict: Any,
+    cli: Mapping[str, Any] | None = None,
+) -> Any:
     """A dataclass field holding an object of ``cls`` that is not itself a record (e.g. a
     reaching law), written by ``to_dict`` and read by ``from_dict``.
 
@@ -230,14 +263,22 @@ def converted(factory: Any, cls: type, doc: str, *, to_dict: Any, from_dict: Any
     -------
     dataclasses.Field
     """
-    return dataclasses.field(default_factory=factory,
-                             metadata={"kind": "object", "cls": cls, "doc": doc,
-                                       "to_dict": to_dict, "from_dict": from_dict,
-                                       "cli": dict(cli or {})})
+    return dataclasses.field(
+        default_factory=factory,
+        metadata={
+            "kind": "object",
+            "cls": cls,
+            "doc": doc,
+            "to_dict": to_dict,
+            "from_dict": from_dict,
+            "cli": dict(cli or {}),
+        },
+    )
 
 
-def vector(default: Sequence[float], names: Sequence[str], doc: str,
-           constraint: Interval = _ANY) -> Any:
+def vector(
+    default: Sequence[float], names: Sequence[str], doc: str, constraint: Interval = _ANY
+) -> Any:
     """A dataclass field holding ``len(names)`` finite reals.
 
     Parameters
@@ -255,13 +296,15 @@ def vector(default: Sequence[float], names: Sequence[str], doc: str,
     -------
     dataclasses.Field
     """
-    return dataclasses.field(default=tuple(float(v) for v in default),
-                             metadata={"kind": "vector", "names": tuple(names),
-                                       "constraint": constraint, "doc": doc})
+    return dataclasses.field(
+        default=tuple(float(v) for v in default),
+        metadata={"kind": "vector", "names": tuple(names), "constraint": constraint, "doc": doc},
+    )
 
 
-def check_real(value: Any, name: str, constraint: Interval = _ANY, *,
-               owner: str | None = None) -> float:
+def check_real(
+    value: Any, name: str, constraint: Interval = _ANY, *, owner: str | None = None
+) -> float:
     """Return ``value`` as a finite float inside ``constraint`` (``+inf`` only where the
     constraint's upper bound is a closed infinity).
 
@@ -306,8 +349,9 @@ def _admits_inf(constraint: Interval) -> bool:
     return constraint.high == math.inf and not constraint.high_open
 
 
-def check_int(value: Any, name: str, constraint: Interval = _ANY, *,
-              owner: str | None = None) -> int:
+def check_int(
+    value: Any, name: str, constraint: Interval = _ANY, *, owner: str | None = None
+) -> int:
     """Return ``value`` as an ``int`` inside ``constraint``.
 
     Parameters
@@ -367,8 +411,9 @@ def check_flag(value: Any, name: str, *, owner: str | None = None) -> bool:
     raise ParameterError(f"{prefix}{name} must be True or False, got {_show(value)}")
 
 
-def check_instance(value: Any, cls: type | tuple, name: str, *, owner: str | None = None,
-                   what: str | None = None) -> Any:
+def check_instance(
+    value: Any, cls: type | tuple, name: str, *, owner: str | None = None, what: str | None = None
+) -> Any:
     """Return ``value`` if it is an instance of ``cls``.
 
     Parameters
@@ -403,8 +448,10 @@ def check_instance(value: Any, cls: type | tuple, name: str, *, owner: str | Non
     raise ParameterError(f"{prefix}{name} must be {_article(what)}, got {_show(value)}")
 
 
-_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(inf|infinity|nan)",
-                     re.IGNORECASE | re.ASCII)
+_NUMBER = re.compile(
+    r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(inf|infinity|nan)",
+    re.IGNORECASE | re.ASCII,
+)
 
 
 def parse_number(text: str) -> float | None:
@@ -540,16 +587,21 @@ class Validated:
             if kind in ("real", "int") and f.default is None:
                 out[f.name] = f"{doc} ({f.metadata['constraint'].describe()})"
             elif kind in ("real", "int"):
-                out[f.name] = (f"{doc} ({f.metadata['constraint'].describe()}, "
-                               f"default {f.default:g})")
+                out[f.name] = (
+                    f"{doc} ({f.metadata['constraint'].describe()}, default {f.default:g})"
+                )
             elif kind == "choice":
-                out[f.name] = f"{doc} (one of {', '.join(f.metadata['choices'])}, default {f.default})"
+                out[f.name] = (
+                    f"{doc} (one of {', '.join(f.metadata['choices'])}, default {f.default})"
+                )
             elif kind == "flag":
                 out[f.name] = f"{doc} (true or false, default {str(f.default).lower()})"
             elif kind == "vector":
                 assert f.default is not dataclasses.MISSING  # vector() gives a default
-                out[f.name] = (f"{doc} ({','.join(f.metadata['names'])}, default "
-                               f"{','.join(f'{v:g}' for v in f.default)})")
+                out[f.name] = (
+                    f"{doc} ({','.join(f.metadata['names'])}, default "
+                    f"{','.join(f'{v:g}' for v in f.default)})"
+                )
             else:
                 out[f.name] = doc
         return out
@@ -596,15 +648,20 @@ class Validated:
         kwargs = {}
         for key, value in data.items():
             if key not in fields:
-                raise ParameterError(f"{cls.label}: unknown key {key!r}; its keys are "
-                                     f"{', '.join(fields)}")
+                raise ParameterError(
+                    f"{cls.label}: unknown key {key!r}; its keys are {', '.join(fields)}"
+                )
             f = fields[key]
             if f.metadata["kind"] == "record" and isinstance(value, Mapping):
                 value = f.metadata["cls"].from_dict(value)
             elif f.metadata["kind"] == "object" and not isinstance(value, f.metadata["cls"]):
                 value = f.metadata["from_dict"](value)
-            elif f.metadata["kind"] == "real" and _admits_inf(f.metadata["constraint"]) \
-                    and isinstance(value, str) and value.strip().lower() in ("inf", "infinity"):
+            elif (
+                f.metadata["kind"] == "real"
+                and _admits_inf(f.metadata["constraint"])
+                and isinstance(value, str)
+                and value.strip().lower() in ("inf", "infinity")
+            ):
                 value = math.inf  # as :meth:`as_dict` writes it
             kwargs[key] = value
         return cls(**kwargs)
@@ -623,8 +680,9 @@ def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
     if kind == "choice":
         choices = f.metadata["choices"]
         if not isinstance(value, str) or value not in choices:
-            raise ParameterError(f"{owner}: {f.name} must be one of {', '.join(choices)}, "
-                                 f"got {_show(value)}")
+            raise ParameterError(
+                f"{owner}: {f.name} must be one of {', '.join(choices)}, got {_show(value)}"
+            )
         return value
     if kind == "record":
         if value is None and f.metadata["optional"]:
@@ -639,16 +697,25 @@ def _coerce(f: dataclasses.Field, value: Any, owner: str) -> Any:
     if kind == "vector":
         names = f.metadata["names"]
         prefix = f"{owner}: " if owner else ""
-        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) \
-                and not hasattr(value, "__array__"):
-            raise ParameterError(f"{prefix}{f.name} must be {len(names)} numbers "
-                                 f"({', '.join(names)}), got {_show(value)}")
+        if (
+            isinstance(value, (str, bytes, Mapping))
+            or not isinstance(value, Sequence)
+            and not hasattr(value, "__array__")
+        ):
+            raise ParameterError(
+                f"{prefix}{f.name} must be {len(names)} numbers "
+                f"({', '.join(names)}), got {_show(value)}"
+            )
         items = list(value)
         if len(items) != len(names):
-            raise ParameterError(f"{prefix}{f.name} must be {len(names)} numbers "
-                                 f"({', '.join(names)}), got {len(items)}")
-        return tuple(check_real(v, f"{f.name}.{n}", f.metadata["constraint"], owner=owner)
-                     for v, n in zip(items, names))
+            raise ParameterError(
+                f"{prefix}{f.name} must be {len(names)} numbers "
+                f"({', '.join(names)}), got {len(items)}"
+            )
+        return tuple(
+            check_real(v, f"{f.name}.{n}", f.metadata["constraint"], owner=owner)
+            for v, n in zip(items, names)
+        )
     raise AssertionError(kind)  # pragma: no cover
 
 
@@ -675,8 +742,11 @@ def check_input_file(name: str, *, limit: int, error: type, empty: str) -> None:
     shown = echo(name, quote=False)
     try:
         if not os.path.isfile(name):
-            raise error(f"{echo(name, limit=PATH_ECHO_LIMIT)}: not a regular file" if os.path.exists(name)
-                        else f"{shown}: cannot read (No such file or directory)")
+            raise error(
+                f"{echo(name, limit=PATH_ECHO_LIMIT)}: not a regular file"
+                if os.path.exists(name)
+                else f"{shown}: cannot read (No such file or directory)"
+            )
         if os.path.getsize(name) > limit:
             raise error(f"{shown}: larger than {limit} bytes")
     except OSError as exc:

@@ -47,14 +47,34 @@ from ..errors import NumericalError, ParameterError
 from ..paths.base import NO_HEADING
 from ..paths.base import check_reference, is_setpoint, reference_at
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams
-from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, RATE_HZ, Validated, check_instance,
-                          check_real, echo)
+from ..validation import (
+    MAX_RATE_HZ,
+    MIN_RATE_HZ,
+    RATE_HZ,
+    Validated,
+    check_instance,
+    check_real,
+    echo,
+)
 from ..validation import echo as _short
 
-__all__ = ["Controller", "ControlOutput", "ControllerSpec", "CONTROLLERS", "CONTROLLER_ALIASES",
-           "register_controller", "make_controller", "controller_spec", "MIN_RATE_HZ",
-           "MAX_RATE_HZ", "check_state", "NO_REFERENCE", "NO_HEADING", "NoOptions",
-           "ControllerChoice"]
+__all__ = [
+    "Controller",
+    "ControlOutput",
+    "ControllerSpec",
+    "CONTROLLERS",
+    "CONTROLLER_ALIASES",
+    "register_controller",
+    "make_controller",
+    "controller_spec",
+    "MIN_RATE_HZ",
+    "MAX_RATE_HZ",
+    "check_state",
+    "NO_REFERENCE",
+    "NO_HEADING",
+    "NoOptions",
+    "ControllerChoice",
+]
 
 _RATE = RATE_HZ
 
@@ -110,10 +130,14 @@ def check_state(state: Any) -> State:
         else:
             return state if type(state) is State else State(*state)
     names = ", ".join(STATE_NAMES)
-    if isinstance(state, (str, bytes, Mapping)) or not hasattr(state, "__len__") \
-            or not hasattr(state, "__getitem__"):
-        raise ParameterError(f"state must be a sequence of 7 numbers ({names}), "
-                             f"got {_short(state)}")
+    if (
+        isinstance(state, (str, bytes, Mapping))
+        or not hasattr(state, "__len__")
+        or not hasattr(state, "__getitem__")
+    ):
+        raise ParameterError(
+            f"state must be a sequence of 7 numbers ({names}), got {_short(state)}"
+        )
     n = len(state)
     if n != 7:
         raise ParameterError(f"state must have 7 entries ({names}), got {n}")
@@ -163,13 +187,15 @@ class Controller(abc.ABC):
     #: arguments of the constructor (and attributes of the instance).
     Options: ClassVar[type[Validated]] = NoOptions
 
-    def __init__(self, reference, *, vehicle: VehicleParams | None = None,
-                 rate_hz: float = 1000.0):
+    def __init__(self, reference, *, vehicle: VehicleParams | None = None, rate_hz: float = 1000.0):
         self.reference = check_reference(reference)
         if is_setpoint(reference) and not self.supports_setpoint:
             raise ParameterError(f"{type(self).__name__} needs a path, not a setpoint")
-        self.vehicle = VehicleParams() if vehicle is None else check_instance(
-            vehicle, VehicleParams, "vehicle")
+        self.vehicle = (
+            VehicleParams()
+            if vehicle is None
+            else check_instance(vehicle, VehicleParams, "vehicle")
+        )
         self.rate_hz = check_real(rate_hz, "rate_hz", _RATE)
         self._setpoint = is_setpoint(reference)
         self._memory: Any = None
@@ -266,11 +292,13 @@ class Controller(abc.ABC):
         try:
             out, memory = type(self).kernel_step(self.design, self._memory, t, x, xd, yd, hd)
         except (OverflowError, ZeroDivisionError):
-            raise NumericalError(f"controller: the control law overflows float64 at "
-                                 f"t = {t:g} s for state {_show(x)}") from None
+            raise NumericalError(
+                f"controller: the control law overflows float64 at t = {t:g} s for state {_show(x)}"
+            ) from None
         if not math.isfinite(out.u_left + out.u_right):
-            raise NumericalError(f"controller: non-finite voltages at t = {t:g} s "
-                                 f"for state {_show(x)}")
+            raise NumericalError(
+                f"controller: non-finite voltages at t = {t:g} s for state {_show(x)}"
+            )
         self._memory = memory
         return out
 
@@ -322,8 +350,15 @@ CONTROLLERS: dict[str, ControllerSpec] = {}
 CONTROLLER_ALIASES: dict[str, str] = {"smc": "discrete"}
 
 
-def register_controller(name: str, cls: type, *, description: str, label: str | None = None,
-                        compared: bool = True, **options: Any) -> None:
+def register_controller(
+    name: str,
+    cls: type,
+    *,
+    description: str,
+    label: str | None = None,
+    compared: bool = True,
+    **options: Any,
+) -> None:
     """Register ``cls`` (a :class:`Controller`) under ``name``, built with ``options``.
 
     Parameters
@@ -348,8 +383,9 @@ def register_controller(name: str, cls: type, *, description: str, label: str | 
     record = getattr(cls, "Options", None)
     if not (isinstance(record, type) and issubclass(record, Validated)):
         raise TypeError(f"{cls.__name__}.Options must be a Validated record")
-    CONTROLLERS[name] = ControllerSpec(name, cls, dict(options), description,
-                                       label or name, bool(compared))
+    CONTROLLERS[name] = ControllerSpec(
+        name, cls, dict(options), description, label or name, bool(compared)
+    )
 
 
 @dataclass(frozen=True)
@@ -378,9 +414,11 @@ class ControllerChoice:
             given = set(options)
             options = record.from_dict(options)
         elif not isinstance(options, record):
-            raise ParameterError(f"controller.options: the controller {spec.name} takes a "
-                                 f"table of its options ({_names(record)}), got "
-                                 f"{echo(options)}")
+            raise ParameterError(
+                f"controller.options: the controller {spec.name} takes a "
+                f"table of its options ({_names(record)}), got "
+                f"{echo(options)}"
+            )
         fixed = spec.fixed
         if fixed:
             default = record()
@@ -423,16 +461,22 @@ class ControllerChoice:
         if isinstance(value, Mapping):
             extra = sorted(str(k) for k in set(value) - {"name", "options"})
             if extra:
-                raise ParameterError(f"configuration: controller: unknown key {extra[0]!r}; "
-                                     f"choose from name, options")
+                raise ParameterError(
+                    f"configuration: controller: unknown key {extra[0]!r}; "
+                    f"choose from name, options"
+                )
             name = value.get("name", "discrete")  # as a missing controller: the default
             if not isinstance(name, str):
-                raise ParameterError(f"configuration: controller: name must be a registered "
-                                     f"controller's name, got {echo(name)}")
+                raise ParameterError(
+                    f"configuration: controller: name must be a registered "
+                    f"controller's name, got {echo(name)}"
+                )
             return cls(name, value.get("options"))
         if not isinstance(value, str):
-            raise ParameterError(f"controller must be a registered controller's name, a "
-                                 f"{{name, options}} table or a controller, got {echo(value)}")
+            raise ParameterError(
+                f"controller must be a registered controller's name, a "
+                f"{{name, options}} table or a controller, got {echo(value)}"
+            )
         return cls(value)
 
     def as_dict(self) -> dict[str, Any]:
@@ -472,12 +516,15 @@ class ControllerChoice:
                     carried[f.name] = value
         unknown = sorted(set(given) - {f.name for f in record.declared_fields()})
         if unknown:
-            raise ParameterError(f"{unknown[0]}: the controller {other.name} does not take "
-                                 f"it (its options: {_names(record)})")
+            raise ParameterError(
+                f"{unknown[0]}: the controller {other.name} does not take "
+                f"it (its options: {_names(record)})"
+            )
         return ControllerChoice(other.name, record(**carried))
 
-    def build(self, reference, *, vehicle: VehicleParams | None = None,
-              rate_hz: float = 1000.0) -> Controller:
+    def build(
+        self, reference, *, vehicle: VehicleParams | None = None, rate_hz: float = 1000.0
+    ) -> Controller:
         """The controller for ``reference``.
 
         Parameters
@@ -501,11 +548,15 @@ def fixed_error(spec: ControllerSpec, key: str) -> ParameterError:
     """The error of another value for an option the registration ``spec`` fixes."""
     value = spec.fixed[key]
     free = {k: v for k, v in spec.options.items() if k not in spec.fixed}
-    twin = next((s.name for s in CONTROLLERS.values() if s.cls is spec.cls
-                 and dict(s.options) == free), None)
+    twin = next(
+        (s.name for s in CONTROLLERS.values() if s.cls is spec.cls and dict(s.options) == free),
+        None,
+    )
     hint = f" (e.g. {twin})" if twin else ""
-    return ParameterError(f"{key}: the controller {spec.name} fixes it ({_describe(value)}); "
-                          f"for another {key} choose another controller{hint}")
+    return ParameterError(
+        f"{key}: the controller {spec.name} fixes it ({_describe(value)}); "
+        f"for another {key} choose another controller{hint}"
+    )
 
 
 def _names(record: type[Validated]) -> str:
@@ -531,15 +582,19 @@ def _registered_name(controller: Controller) -> str:
     options = {name: getattr(controller, name) for name in cls.Options.field_names()}
     for spec in specs:
         try:
-            probe = spec.build(controller.reference, vehicle=controller.vehicle,
-                               rate_hz=controller.rate_hz, **options)
+            probe = spec.build(
+                controller.reference,
+                vehicle=controller.vehicle,
+                rate_hz=controller.rate_hz,
+                **options,
+            )
         except ParameterError:
             continue
-        if all(getattr(probe, key, _MISSING) == getattr(controller, key, _MISSING)
-               for key in keys):
+        if all(getattr(probe, key, _MISSING) == getattr(controller, key, _MISSING) for key in keys):
             return spec.name
-    raise ParameterError(f"controller: no registration builds this {cls.__name__} "
-                         f"(register_controller it first)")
+    raise ParameterError(
+        f"controller: no registration builds this {cls.__name__} (register_controller it first)"
+    )
 
 
 _MISSING = object()
@@ -562,11 +617,9 @@ def controller_spec(name: str) -> ControllerSpec:
     ParameterError
         For an unknown name (the message lists the registered ones).
     """
-    spec = CONTROLLERS.get(CONTROLLER_ALIASES.get(name, name)) if isinstance(name, str) \
-        else None
+    spec = CONTROLLERS.get(CONTROLLER_ALIASES.get(name, name)) if isinstance(name, str) else None
     if spec is None:
-        raise ParameterError(f"unknown controller {name!r}; choose from "
-                             f"{', '.join(CONTROLLERS)}")
+        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
     return spec
 
 

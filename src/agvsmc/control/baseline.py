@@ -38,12 +38,27 @@ from .base import ControlOutput, Controller
 from .inner_loop import saturate, wheel_voltages
 from .reference import ReferenceMotion, reference_motion
 
-__all__ = ["BaselineTuning", "BaselineOptions", "BaselineController", "CascadeController", "ReferenceMotion",
-           "DriveDesign", "DriveMemory", "CascadeMemory", "reference_motion",
-           "tracking_errors", "drive_feedforward", "drive_step", "cascade_output",
-           "drive_design", "pi_gains", "rest_yaw_rate", "MAX_BANDWIDTH_PER_SAMPLE",
-           "DRIVE_START",
-           "CASCADE_START"]
+__all__ = [
+    "BaselineTuning",
+    "BaselineOptions",
+    "BaselineController",
+    "CascadeController",
+    "ReferenceMotion",
+    "DriveDesign",
+    "DriveMemory",
+    "CascadeMemory",
+    "reference_motion",
+    "tracking_errors",
+    "drive_feedforward",
+    "drive_step",
+    "cascade_output",
+    "drive_design",
+    "pi_gains",
+    "rest_yaw_rate",
+    "MAX_BANDWIDTH_PER_SAMPLE",
+    "DRIVE_START",
+    "CASCADE_START",
+]
 
 #: The drive loops' bandwidth is at most this times the sample rate, rad/s per Hz
 #: (``omega_b T <= 0.3``: about 20 samples per period at the bandwidth, the rule of
@@ -67,17 +82,31 @@ class BaselineTuning(Validated):
     label = "baseline"
 
     position_rate: float = param(1.0, _RATE, "rate of the position-error modes, 1/s")
-    design_speed: float = param(1.0, Interval(1e-2, 1e2, low_open=False, high_open=False),
-                                "speed the lateral loops are designed for, m/s")
-    drive_bandwidth: float = param(100.0, Interval(1e-1, 1e5, low_open=False,
-                                                   high_open=False),
-                                   "wheel-speed loop bandwidth, rad/s (at most 0.3 rate)")
-    lqr_heading: float = param(0.05, Interval(1e-6, 10.0, low_open=False, high_open=False),
-                               "LQR: largest acceptable heading error, rad")
-    lqr_speed: float = param(0.1, Interval(1e-6, 1e3, low_open=False, high_open=False),
-                             "LQR: largest acceptable speed error, m/s")
-    lqr_yaw_rate: float = param(0.5, Interval(1e-6, 1e3, low_open=False, high_open=False),
-                                "LQR: largest acceptable yaw-rate error, rad/s")
+    design_speed: float = param(
+        1.0,
+        Interval(1e-2, 1e2, low_open=False, high_open=False),
+        "speed the lateral loops are designed for, m/s",
+    )
+    drive_bandwidth: float = param(
+        100.0,
+        Interval(1e-1, 1e5, low_open=False, high_open=False),
+        "wheel-speed loop bandwidth, rad/s (at most 0.3 rate)",
+    )
+    lqr_heading: float = param(
+        0.05,
+        Interval(1e-6, 10.0, low_open=False, high_open=False),
+        "LQR: largest acceptable heading error, rad",
+    )
+    lqr_speed: float = param(
+        0.1,
+        Interval(1e-6, 1e3, low_open=False, high_open=False),
+        "LQR: largest acceptable speed error, m/s",
+    )
+    lqr_yaw_rate: float = param(
+        0.5,
+        Interval(1e-6, 1e3, low_open=False, high_open=False),
+        "LQR: largest acceptable yaw-rate error, rad/s",
+    )
 
     def bandwidth(self, rate_hz: float) -> float:
         """The drive bandwidth used at ``rate_hz``, rad/s.
@@ -96,8 +125,9 @@ class BaselineTuning(Validated):
 
 
 @_jit.twin
-def tracking_errors(X: float, Y: float, theta: float, x_r: float, y_r: float,
-                    theta_r: float) -> tuple[float, float, float]:
+def tracking_errors(
+    X: float, Y: float, theta: float, x_r: float, y_r: float, theta_r: float
+) -> tuple[float, float, float]:
     """The reference pose in the vehicle frame (Kanayama's ``e_x, e_y, e_theta``).
 
     Parameters
@@ -149,19 +179,19 @@ def rest_yaw_rate(ref: ReferenceMotion, e_theta: float, k: float) -> float:
 class DriveDesign(NamedTuple):
     """The nominal drive and the PI loops' gains (SI units)."""
 
-    T: float            # sample period, s
-    u_max: float        # supply limit, V
-    Sv_kT: float        # k_T S_v, V s^2 / m ... the feedforward's coefficients
+    T: float  # sample period, s
+    u_max: float  # supply limit, V
+    Sv_kT: float  # k_T S_v, V s^2 / m ... the feedforward's coefficients
     Sv_kR: float
-    beta_v: float       # 2 k_e / r, V s / m
-    Sa_kT: float        # k_T S_theta
+    beta_v: float  # 2 k_e / r, V s / m
+    Sa_kT: float  # k_T S_theta
     Sa_kR: float
-    beta_a: float       # k_e l / r, V s / rad
-    kp_v: float         # speed loop, V s / m and V / m
+    beta_a: float  # k_e l / r, V s / rad
+    kp_v: float  # speed loop, V s / m and V / m
     ki_v: float
-    kp_a: float         # yaw-rate loop, V s / rad and V / rad
+    kp_a: float  # yaw-rate loop, V s / rad and V / rad
     ki_a: float
-    kt: float           # back-calculation gain, 1/s (1 / tracking time)
+    kt: float  # back-calculation gain, 1/s (1 / tracking time)
 
 
 class DriveMemory(NamedTuple):
@@ -177,17 +207,16 @@ DRIVE_START = DriveMemory(0.0, 0.0)
 class CascadeMemory(NamedTuple):
     """The memory of a kinematic law over the wheel-speed loops."""
 
-    started: bool       # a path heading has been seen (else the vehicle's is held)
-    theta_r: float      # the last path heading, rad (held where the path stops)
-    i_v: float          # the PI integrators, V
+    started: bool  # a path heading has been seen (else the vehicle's is held)
+    theta_r: float  # the last path heading, rad (held where the path stops)
+    i_v: float  # the PI integrators, V
     i_a: float
 
 
 CASCADE_START = CascadeMemory(False, 0.0, 0.0, 0.0)
 
 
-def pi_gains(inertia: float, k_R: float, back_emf: float, bandwidth: float
-             ) -> tuple[float, float]:
+def pi_gains(inertia: float, k_R: float, back_emf: float, bandwidth: float) -> tuple[float, float]:
     """PI gains placing a double pole at ``-bandwidth`` on the mechanical model of a channel.
 
     The channel ``u = S k_R dy/dt + beta y`` (the electrical lag neglected, Eq 31-32), with
@@ -239,14 +268,27 @@ def drive_design(vehicle: VehicleParams, rate_hz: float, tuning: BaselineTuning)
     kp_a, ki_a = pi_gains(p.S_theta, p.k_R, beta_a, wb)
     # back-calculation tracking time T_t = 1 / omega_b: half the integral time
     # T_i = k_p / k_i = 2 / omega_b (Astrom and Hagglund take T_t below T_i)
-    return DriveDesign(1.0 / rate_hz, p.u_max, p.k_T * p.S_v, p.k_R * p.S_v, beta_v,
-                       p.k_T * p.S_theta, p.k_R * p.S_theta, beta_a, kp_v, ki_v, kp_a, ki_a,
-                       wb)
+    return DriveDesign(
+        1.0 / rate_hz,
+        p.u_max,
+        p.k_T * p.S_v,
+        p.k_R * p.S_v,
+        beta_v,
+        p.k_T * p.S_theta,
+        p.k_R * p.S_theta,
+        beta_a,
+        kp_v,
+        ki_v,
+        kp_a,
+        ki_a,
+        wb,
+    )
 
 
 @_jit.twin
-def drive_feedforward(d: DriveDesign, v: float, dv: float, ddv: float, omega: float,
-                      domega: float, ddomega: float) -> tuple[float, float]:
+def drive_feedforward(
+    d: DriveDesign, v: float, dv: float, ddv: float, omega: float, domega: float, ddomega: float
+) -> tuple[float, float]:
     """The voltages ``(u'_1, u'_2)`` that drive the nominal vehicle along a motion (V).
 
     Parameters
@@ -263,14 +305,23 @@ def drive_feedforward(d: DriveDesign, v: float, dv: float, ddv: float, omega: fl
     tuple of 2 floats
         Sum and difference of the wheel voltages.
     """
-    return (d.Sv_kT * ddv + d.Sv_kR * dv + d.beta_v * v,
-            d.Sa_kT * ddomega + d.Sa_kR * domega + d.beta_a * omega)
+    return (
+        d.Sv_kT * ddv + d.Sv_kR * dv + d.beta_v * v,
+        d.Sa_kT * ddomega + d.Sa_kR * domega + d.beta_a * omega,
+    )
 
 
 @_jit.twin
-def drive_step(d: DriveDesign, memory: DriveMemory, v_c: float, omega_c: float,
-               u1_ff: float, u2_ff: float, v: float, omega: float
-               ) -> tuple[float, float, DriveMemory]:
+def drive_step(
+    d: DriveDesign,
+    memory: DriveMemory,
+    v_c: float,
+    omega_c: float,
+    u1_ff: float,
+    u2_ff: float,
+    v: float,
+    omega: float,
+) -> tuple[float, float, DriveMemory]:
     """The wheel-speed PI loops: voltages for the commanded speed and yaw rate.
 
     ``u'_1 = u1_ff + k_p,v (v_c - v) + i_v`` (and likewise ``u'_2`` for the yaw rate), the
@@ -318,8 +369,9 @@ class BaselineOptions(Validated):
 
     label = "controller.options"
 
-    baseline: BaselineTuning = record(BaselineTuning, "the gain rule of the baselines "
-                                      "(docs/baselines.md)", cli="baseline")
+    baseline: BaselineTuning = record(
+        BaselineTuning, "the gain rule of the baselines (docs/baselines.md)", cli="baseline"
+    )
 
 
 class BaselineController(Controller):
@@ -344,11 +396,20 @@ class BaselineController(Controller):
     #: feedforward is used).
     uses_drive_loops: ClassVar[bool] = True
 
-    def __init__(self, reference, *, vehicle=None, rate_hz: float = 1000.0,
-                 baseline: BaselineTuning | None = None):
+    def __init__(
+        self,
+        reference,
+        *,
+        vehicle=None,
+        rate_hz: float = 1000.0,
+        baseline: BaselineTuning | None = None,
+    ):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
-        self.baseline = BaselineTuning() if baseline is None else check_instance(
-            baseline, BaselineTuning, "baseline")
+        self.baseline = (
+            BaselineTuning()
+            if baseline is None
+            else check_instance(baseline, BaselineTuning, "baseline")
+        )
         self._design: Any = self.make_design()  # a baseline's record: gains and .drive
         self.reset()
 
@@ -363,18 +424,31 @@ class BaselineController(Controller):
 
     def describe(self) -> dict:
         """The design's gains, the tuning, the nominal vehicle and the rate (JSON-ready)."""
-        gains = {k: (list(v) if isinstance(v, tuple) else v)
-                 for k, v in self._design._asdict().items() if k != "drive"}
+        gains = {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in self._design._asdict().items()
+            if k != "drive"
+        }
         if self.uses_drive_loops:
             gains["drive_bandwidth"] = self._design.drive.kt
-        return {**gains, "baseline": self.baseline.as_dict(),
-                "vehicle": self.vehicle.as_dict(), "rate_hz": self.rate_hz}
+        return {
+            **gains,
+            "baseline": self.baseline.as_dict(),
+            "vehicle": self.vehicle.as_dict(),
+            "rate_hz": self.rate_hz,
+        }
 
 
 @_jit.twin
-def cascade_output(drive: DriveDesign, memory: CascadeMemory, ref: ReferenceMotion, x,
-                   v_c: float, omega_c: float, e_theta: float
-                   ) -> tuple[ControlOutput, CascadeMemory]:
+def cascade_output(
+    drive: DriveDesign,
+    memory: CascadeMemory,
+    ref: ReferenceMotion,
+    x,
+    v_c: float,
+    omega_c: float,
+    e_theta: float,
+) -> tuple[ControlOutput, CascadeMemory]:
     """The drive loops for a kinematic law's ``(v_c, omega_c)``, and the step's output.
 
     The feedforward takes the back-EMF at ``(v_c, omega_c)`` and the inertia of the path's
@@ -400,12 +474,24 @@ def cascade_output(drive: DriveDesign, memory: CascadeMemory, ref: ReferenceMoti
     -------
     ControlOutput, CascadeMemory
     """
-    u1_ff, u2_ff = drive_feedforward(drive, v_c, ref.dv, ref.ddv, omega_c, ref.domega,
-                                     ref.ddomega)
-    u_l, u_r, dm = drive_step(drive, DriveMemory(memory.i_v, memory.i_a), v_c, omega_c,
-                              u1_ff, u2_ff, x.v, x.omega)
-    out = ControlOutput(u_l, u_r, ref.x, ref.y, ref.theta, v_c, x.X - ref.x, x.Y - ref.y,
-                        -e_theta, x.v - v_c, math.nan, math.nan)
+    u1_ff, u2_ff = drive_feedforward(drive, v_c, ref.dv, ref.ddv, omega_c, ref.domega, ref.ddomega)
+    u_l, u_r, dm = drive_step(
+        drive, DriveMemory(memory.i_v, memory.i_a), v_c, omega_c, u1_ff, u2_ff, x.v, x.omega
+    )
+    out = ControlOutput(
+        u_l,
+        u_r,
+        ref.x,
+        ref.y,
+        ref.theta,
+        v_c,
+        x.X - ref.x,
+        x.Y - ref.y,
+        -e_theta,
+        x.v - v_c,
+        math.nan,
+        math.nan,
+    )
     return out, CascadeMemory(True, ref.theta, dm.i_v, dm.i_a)
 
 

@@ -11,9 +11,19 @@ from .smc import SMCController
 
 __all__: list[str] = []
 
-register_controller("smc-sign", SMCController, mode="continuous", switching="sign",
-                    law=ConstantLaw(), description="conventional first-order SMC: ds/dt = "
-                                                   "-(k + K) sgn(s) (baseline)")
-register_controller("smc-boundary", SMCController, mode="continuous", switching="boundary",
-                    law=ConstantLaw(), description="conventional first-order SMC with a "
-                                                   "boundary layer (baseline)")
+register_controller(
+    "smc-sign",
+    SMCController,
+    mode="continuous",
+    switching="sign",
+    law=ConstantLaw(),
+    description="conventional first-order SMC: ds/dt = -(k + K) sgn(s) (baseline)",
+)
+register_controller(
+    "smc-boundary",
+    SMCController,
+    mode="continuous",
+    switching="boundary",
+    law=ConstantLaw(),
+    description="conventional first-order SMC with a boundary layer (baseline)",
+)

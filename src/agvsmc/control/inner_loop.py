@@ -9,10 +9,20 @@ from __future__ import annotations
 
 from .. import _jit
 
-__all__ = ["speed_surface", "attitude_surface", "speed_voltage", "attitude_voltage",
-           "wheel_voltages", "saturate", "discrete_reaching_target", "taylor_step",
-           "discrete_speed_voltage", "discrete_attitude_voltage", "discrete_speed_prediction",
-           "discrete_attitude_prediction"]
+__all__ = [
+    "speed_surface",
+    "attitude_surface",
+    "speed_voltage",
+    "attitude_voltage",
+    "wheel_voltages",
+    "saturate",
+    "discrete_reaching_target",
+    "taylor_step",
+    "discrete_speed_voltage",
+    "discrete_attitude_voltage",
+    "discrete_speed_prediction",
+    "discrete_attitude_prediction",
+]
 
 
 @_jit.twin
@@ -52,8 +62,19 @@ def attitude_surface(c1: float, c2: float, e: float, de: float, dde: float) -> f
 
 
 @_jit.twin
-def speed_voltage(S_v: float, k_T: float, k_R: float, k_e: float, r: float, c0: float,
-                  R3: float, v: float, dv: float, dv_d: float, ddv_d: float) -> float:
+def speed_voltage(
+    S_v: float,
+    k_T: float,
+    k_R: float,
+    k_e: float,
+    r: float,
+    c0: float,
+    R3: float,
+    v: float,
+    dv: float,
+    dv_d: float,
+    ddv_d: float,
+) -> float:
     """Eq 49: the sum ``u'_1 = u_L + u_R`` that makes ``ds_3/dt = R(s_3)`` (V).
 
     ``u'_1 = k_T S_v [R(s_3) - c_0 (dv/dt - dv_d/dt) + d2v_d/dt2] + k_R S_v dv/dt + (2 k_e / r) v``.
@@ -75,14 +96,26 @@ def speed_voltage(S_v: float, k_T: float, k_R: float, k_e: float, r: float, c0: 
     -------
     float
     """
-    return (k_T * S_v * (R3 - c0 * (dv - dv_d) + ddv_d) + k_R * S_v * dv
-            + 2.0 * k_e / r * v)
+    return k_T * S_v * (R3 - c0 * (dv - dv_d) + ddv_d) + k_R * S_v * dv + 2.0 * k_e / r * v
 
 
 @_jit.twin
-def attitude_voltage(S_theta: float, k_T: float, k_R: float, k_e: float, l: float, r: float,
-                     c1: float, c2: float, R4: float, omega: float, domega: float,
-                     dtheta_d: float, ddtheta_d: float, dddtheta_d: float) -> float:
+def attitude_voltage(
+    S_theta: float,
+    k_T: float,
+    k_R: float,
+    k_e: float,
+    l: float,
+    r: float,
+    c1: float,
+    c2: float,
+    R4: float,
+    omega: float,
+    domega: float,
+    dtheta_d: float,
+    ddtheta_d: float,
+    dddtheta_d: float,
+) -> float:
     """Eq 50: the difference ``u'_2 = u_R - u_L`` that makes ``ds_4/dt = R(s_4)`` (V).
 
     ``u'_2 = k_T S_th [R(s_4) - c_1 (omega - dtheta_d/dt) - c_2 (domega/dt - d2theta_d/dt2)
@@ -106,9 +139,11 @@ def attitude_voltage(S_theta: float, k_T: float, k_R: float, k_e: float, l: floa
     -------
     float
     """
-    return (k_T * S_theta * (R4 - c1 * (omega - dtheta_d) - c2 * (domega - ddtheta_d)
-                             + dddtheta_d)
-            + k_R * S_theta * domega + k_e * l / r * omega)
+    return (
+        k_T * S_theta * (R4 - c1 * (omega - dtheta_d) - c2 * (domega - ddtheta_d) + dddtheta_d)
+        + k_R * S_theta * domega
+        + k_e * l / r * omega
+    )
 
 
 @_jit.twin
@@ -152,6 +187,7 @@ def saturate(u: float, u_max: float) -> float:
 # of the exact zero-order-hold model follow s_{k+1} = s_k + T R(s_k).
 # --------------------------------------------------------------------------------------
 
+
 @_jit.twin
 def discrete_reaching_target(s: float, T: float, R: float) -> float:
     """Next sliding variable of the discrete reaching law, ``s + T R(s)``, clamped at 0.
@@ -179,7 +215,9 @@ def discrete_reaching_target(s: float, T: float, R: float) -> float:
 
 
 @_jit.twin
-def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple[float, float, float]:
+def taylor_step(
+    x: float, dx: float, ddx: float, dddx: float, T: float
+) -> tuple[float, float, float]:
     """One-sample prediction of a signal from its derivatives.
 
     Parameters
@@ -195,14 +233,17 @@ def taylor_step(x: float, dx: float, ddx: float, dddx: float, T: float) -> tuple
         ``x(t+T) - x(t)`` to third order, ``dx/dt(t+T)`` to second order and
         ``d2x/dt2(t+T)`` to first order.
     """
-    return (T * (dx + T * (0.5 * ddx + T * dddx / 6.0)),
-            dx + T * (ddx + 0.5 * T * dddx),
-            ddx + T * dddx)
+    return (
+        T * (dx + T * (0.5 * ddx + T * dddx / 6.0)),
+        dx + T * (ddx + 0.5 * T * dddx),
+        ddx + T * dddx,
+    )
 
 
 @_jit.twin
-def discrete_speed_prediction(phi_v, gam_v, c0: float, v: float, dv: float, u1: float,
-                              v_d_next: float, dv_d_next: float) -> float:
+def discrete_speed_prediction(
+    phi_v, gam_v, c0: float, v: float, dv: float, u1: float, v_d_next: float, dv_d_next: float
+) -> float:
     """``s_3`` of the exact ZOH speed model at the next sample for the voltage sum ``u'_1``.
 
     ``s_3' = c_0 (v' - v_d') + (dv/dt' - dv_d/dt')`` with ``[v, dv/dt]' = phi_v [v, dv/dt]
@@ -227,13 +268,15 @@ def discrete_speed_prediction(phi_v, gam_v, c0: float, v: float, dv: float, u1: 
     """
     (p00, p01), (p10, p11) = phi_v
     g0, g1 = gam_v
-    return c0 * (p00 * v + p01 * dv + g0 * u1 - v_d_next) + (p10 * v + p11 * dv + g1 * u1
-                                                             - dv_d_next)
+    return c0 * (p00 * v + p01 * dv + g0 * u1 - v_d_next) + (
+        p10 * v + p11 * dv + g1 * u1 - dv_d_next
+    )
 
 
 @_jit.twin
-def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv: float,
-                           v_d_next: float, dv_d_next: float) -> float:
+def discrete_speed_voltage(
+    phi_v, gam_v, c0: float, target: float, v: float, dv: float, v_d_next: float, dv_d_next: float
+) -> float:
     """``u'_1`` (V) that makes ``s_3`` of the exact ZOH speed model equal ``target`` at
     the next sample: :func:`discrete_speed_prediction` is affine in ``u'_1``, solved.
 
@@ -259,9 +302,17 @@ def discrete_speed_voltage(phi_v, gam_v, c0: float, target: float, v: float, dv:
 
 
 @_jit.twin
-def discrete_attitude_prediction(phi_a, gam_a, e_theta: float, omega: float, domega: float,
-                                 u2: float, theta_d_increment: float, dtheta_d_next: float,
-                                 ddtheta_d_next: float) -> tuple[float, float, float]:
+def discrete_attitude_prediction(
+    phi_a,
+    gam_a,
+    e_theta: float,
+    omega: float,
+    domega: float,
+    u2: float,
+    theta_d_increment: float,
+    dtheta_d_next: float,
+    ddtheta_d_next: float,
+) -> tuple[float, float, float]:
     """The heading error and its first two rates of the exact ZOH attitude model at the next
     sample for the voltage difference ``u'_2``.
 
@@ -288,16 +339,27 @@ def discrete_attitude_prediction(phi_a, gam_a, e_theta: float, omega: float, dom
     """
     (_, a01, a02), (_, a11, a12), (_, a21, a22) = phi_a
     h0, h1, h2 = gam_a
-    return (e_theta + a01 * omega + a02 * domega + h0 * u2 - theta_d_increment,
-            a11 * omega + a12 * domega + h1 * u2 - dtheta_d_next,
-            a21 * omega + a22 * domega + h2 * u2 - ddtheta_d_next)
+    return (
+        e_theta + a01 * omega + a02 * domega + h0 * u2 - theta_d_increment,
+        a11 * omega + a12 * domega + h1 * u2 - dtheta_d_next,
+        a21 * omega + a22 * domega + h2 * u2 - ddtheta_d_next,
+    )
 
 
 @_jit.twin
-def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
-                              e_theta: float, omega: float, domega: float,
-                              theta_d_increment: float, dtheta_d_next: float,
-                              ddtheta_d_next: float) -> float:
+def discrete_attitude_voltage(
+    phi_a,
+    gam_a,
+    c1: float,
+    c2: float,
+    target: float,
+    e_theta: float,
+    omega: float,
+    domega: float,
+    theta_d_increment: float,
+    dtheta_d_next: float,
+    ddtheta_d_next: float,
+) -> float:
     """``u'_2`` (V) that makes ``s_4`` of the exact ZOH attitude model equal ``target`` at
     the next sample: ``s_4' = c_1 e' + c_2 de' + dde'`` of
     :func:`discrete_attitude_prediction` is affine in ``u'_2``, solved.
@@ -320,8 +382,8 @@ def discrete_attitude_voltage(phi_a, gam_a, c1: float, c2: float, target: float,
     -------
     float
     """
-    e, de, dde = discrete_attitude_prediction(phi_a, gam_a, e_theta, omega, domega, 0.0,
-                                              theta_d_increment, dtheta_d_next,
-                                              ddtheta_d_next)
+    e, de, dde = discrete_attitude_prediction(
+        phi_a, gam_a, e_theta, omega, domega, 0.0, theta_d_increment, dtheta_d_next, ddtheta_d_next
+    )
     h0, h1, h2 = gam_a
     return (target - (c1 * e + c2 * de + dde)) / (c1 * h0 + c2 * h1 + h2)

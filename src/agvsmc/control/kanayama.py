@@ -26,8 +26,15 @@ from typing import NamedTuple
 
 from .. import _jit
 from .base import register_controller
-from .baseline import (CascadeController, DriveDesign, cascade_output, drive_design,
-                       reference_motion, rest_yaw_rate, tracking_errors)
+from .baseline import (
+    CascadeController,
+    DriveDesign,
+    cascade_output,
+    drive_design,
+    reference_motion,
+    rest_yaw_rate,
+    tracking_errors,
+)
 
 __all__ = ["KanayamaController", "KanayamaDesign", "kanayama_step"]
 
@@ -81,10 +88,13 @@ class KanayamaController(CascadeController):
     def make_design(self) -> KanayamaDesign:
         """``K_x = k_p``, ``K_y = (k_p / v)^2``, ``K_theta = 2 k_p / v`` and the drive."""
         k, vd = self.baseline.position_rate, self.baseline.design_speed
-        return KanayamaDesign(k, (k / vd) ** 2, 2.0 * k / vd,
-                              drive_design(self.vehicle, self.rate_hz, self.baseline))
+        return KanayamaDesign(
+            k, (k / vd) ** 2, 2.0 * k / vd, drive_design(self.vehicle, self.rate_hz, self.baseline)
+        )
 
 
-register_controller("kanayama", KanayamaController,
-                    description="Kanayama's kinematic tracking law over PI wheel-speed loops "
-                                "(baseline)")
+register_controller(
+    "kanayama",
+    KanayamaController,
+    description="Kanayama's kinematic tracking law over PI wheel-speed loops (baseline)",
+)

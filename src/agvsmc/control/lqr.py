@@ -36,19 +36,33 @@ from ..errors import ParameterError
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import model_coefficients
 from .base import ControlOutput, register_controller
-from .baseline import (BaselineController, BaselineTuning, DriveDesign, drive_design,
-                       drive_feedforward, reference_motion)
+from .baseline import (
+    BaselineController,
+    BaselineTuning,
+    DriveDesign,
+    drive_design,
+    drive_feedforward,
+    reference_motion,
+)
 from .inner_loop import saturate, wheel_voltages
 
-__all__ = ["LQRController", "LQRDesign", "LQRMemory", "lqr_step", "lqr_gains",
-           "lqr_weights", "error_model", "slowest_rate"]
+__all__ = [
+    "LQRController",
+    "LQRDesign",
+    "LQRMemory",
+    "lqr_step",
+    "lqr_gains",
+    "lqr_weights",
+    "error_model",
+    "slowest_rate",
+]
 
 
 class LQRDesign(NamedTuple):
     """The two channels' gains and the drive (feedforward)."""
 
-    k_along: tuple      # on (e_a, e_v, de_v): V/m, V s/m, V s^2/m
-    k_across: tuple     # on (e_l, e_theta, e_omega, de_omega)
+    k_along: tuple  # on (e_a, e_v, de_v): V/m, V s/m, V s^2/m
+    k_across: tuple  # on (e_l, e_theta, e_omega, de_omega)
     drive: DriveDesign
 
 
@@ -59,8 +73,7 @@ class LQRMemory(NamedTuple):
     theta_r: float
 
 
-def error_model(vehicle, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                np.ndarray]:
+def error_model(vehicle, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The linearised error dynamics of both channels (continuous time).
 
     Parameters
@@ -78,8 +91,9 @@ def error_model(vehicle, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
     a_v, b, g_v, a_a, g_a = model_coefficients(*vehicle.physical)
     A1 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -a_v, -b]])
     B1 = np.array([[0.0], [0.0], [g_v]])
-    A2 = np.array([[0.0, speed, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                   [0.0, 0.0, -a_a, -b]])
+    A2 = np.array(
+        [[0.0, speed, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -a_a, -b]]
+    )
     B2 = np.array([[0.0], [0.0], [0.0], [g_a]])
     return A1, B1, A2, B2
 
@@ -130,7 +144,7 @@ def _position_weight(A, B, Q, r, T: float, rate: float) -> float:
 
     def excess(log_q):
         Qq = Q.copy()
-        Qq[0, 0] = 10.0 ** log_q
+        Qq[0, 0] = 10.0**log_q
         return slowest_rate(A, B, _dlqr(A, B, Qq, r), T) - rate
 
     grid = np.arange(-12.0, 16.0 + 1e-9, 0.5)
@@ -144,8 +158,9 @@ def _position_weight(A, B, Q, r, T: float, rate: float) -> float:
 
 
 @functools.lru_cache(maxsize=64)
-def lqr_weights(vehicle, rate_hz: float, tuning: BaselineTuning
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def lqr_weights(
+    vehicle, rate_hz: float, tuning: BaselineTuning
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The LQR weights of both channels, by the gain rule.
 
     Bryson's ``1 / e_max^2`` on the heading, speed and yaw-rate errors (the accelerations
@@ -177,17 +192,20 @@ def lqr_weights(vehicle, rate_hz: float, tuning: BaselineTuning
     T = 1.0 / rate_hz
     A1, B1, A2, B2 = error_model(vehicle, tuning.design_speed)
     if not vehicle.u_max > 0:
-        raise ParameterError("lqr: the vehicle's u_max must be positive (Bryson's weight "
-                             "on the voltages is 1 / (2 u_max)^2)")
+        raise ParameterError(
+            "lqr: the vehicle's u_max must be positive (Bryson's weight "
+            "on the voltages is 1 / (2 u_max)^2)"
+        )
     r = np.array([[1.0 / (2.0 * vehicle.u_max) ** 2]])
-    Q1 = np.diag([0.0, tuning.lqr_speed ** -2, 0.0])
-    Q2 = np.diag([0.0, tuning.lqr_heading ** -2, tuning.lqr_yaw_rate ** -2, 0.0])
+    Q1 = np.diag([0.0, tuning.lqr_speed**-2, 0.0])
+    Q2 = np.diag([0.0, tuning.lqr_heading**-2, tuning.lqr_yaw_rate**-2, 0.0])
     try:
         Q1[0, 0] = _position_weight(*_zoh(A1, B1, T), Q1, r, T, tuning.position_rate)
         Q2[0, 0] = _position_weight(*_zoh(A2, B2, T), Q2, r, T, tuning.position_rate)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ParameterError(f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with "
-                             f"these weights ({exc})") from None
+        raise ParameterError(
+            f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with these weights ({exc})"
+        ) from None
     return Q1, Q2, r
 
 
@@ -250,17 +268,23 @@ def lqr_step(d, memory, t, x, xd, yd, hd):
     e_l = -s * dx + c * dy
     e_th = wrap_angle_scalar(th - ref.theta)
     ka, kl = d.k_along, d.k_across
-    u1_ff, u2_ff = drive_feedforward(d.drive, ref.v, ref.dv, ref.ddv, ref.omega, ref.domega,
-                                     ref.ddomega)
+    u1_ff, u2_ff = drive_feedforward(
+        d.drive, ref.v, ref.dv, ref.ddv, ref.omega, ref.domega, ref.ddomega
+    )
     u1 = u1_ff - (ka[0] * e_a + ka[1] * (v - ref.v) + ka[2] * (dv - ref.dv))
     # backwards, de_l/dt = v e_theta with v < 0: the model holds for the mirrored e_l
-    u2 = u2_ff - (kl[0] * ref.direction * e_l + kl[1] * e_th + kl[2] * (w - ref.omega)
-                  + kl[3] * (dw - ref.domega))
+    u2 = u2_ff - (
+        kl[0] * ref.direction * e_l
+        + kl[1] * e_th
+        + kl[2] * (w - ref.omega)
+        + kl[3] * (dw - ref.domega)
+    )
     u_l, u_r = wheel_voltages(u1, u2)
     u_max = d.drive.u_max
     u_l, u_r = saturate(u_l, u_max), saturate(u_r, u_max)
-    out = ControlOutput(u_l, u_r, ref.x, ref.y, ref.theta, ref.v, dx, dy, e_th, v - ref.v,
-                        math.nan, math.nan)
+    out = ControlOutput(
+        u_l, u_r, ref.x, ref.y, ref.theta, ref.v, dx, dy, e_th, v - ref.v, math.nan, math.nan
+    )
     return out, LQRMemory(True, ref.theta)
 
 
@@ -292,6 +316,9 @@ class LQRController(BaselineController):
         return LQRMemory(False, 0.0)
 
 
-register_controller("lqr", LQRController,
-                    description="LQR on the linearised tracking errors of kinematics and "
-                                "drive, with feedforward (baseline)")
+register_controller(
+    "lqr",
+    LQRController,
+    description="LQR on the linearised tracking errors of kinematics and "
+    "drive, with feedforward (baseline)",
+)

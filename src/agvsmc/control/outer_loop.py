@@ -19,9 +19,21 @@ import math
 
 from .. import _jit
 
-__all__ = ["virtual_input", "heading_phasor", "position_rates", "position_jerk", "desired_heading",
-           "travel_direction", "heading_rates", "heading_jerk", "speed_profile",
-           "blend_weight", "phasor_rates", "projected_speed", "blend_rates"]
+__all__ = [
+    "virtual_input",
+    "heading_phasor",
+    "position_rates",
+    "position_jerk",
+    "desired_heading",
+    "travel_direction",
+    "heading_rates",
+    "heading_jerk",
+    "speed_profile",
+    "blend_weight",
+    "phasor_rates",
+    "projected_speed",
+    "blend_rates",
+]
 
 #: Below this |z| (m/s) the desired heading is undefined and is held.
 Z_MIN = 1e-9
@@ -89,8 +101,9 @@ def position_rates(rot: complex, v: float, dv: float, omega: float) -> tuple[com
 
 
 @_jit.twin
-def position_jerk(rot: complex, v: float, dv: float, ddv: float, omega: float,
-                  domega: float) -> complex:
+def position_jerk(
+    rot: complex, v: float, dv: float, ddv: float, omega: float, domega: float
+) -> complex:
     """``d3P/dt3 = (d2v/dt2 - v omega^2 + i (2 dv/dt omega + v domega/dt)) e^{i theta}``, m/s^3.
 
     Parameters
@@ -196,7 +209,9 @@ def heading_jerk(z: complex, ddz: complex, dddz: complex, w: complex, dw: comple
 
 
 @_jit.twin
-def speed_profile(direction: float, z: complex, w: complex, dw: complex) -> tuple[float, float, float]:
+def speed_profile(
+    direction: float, z: complex, w: complex, dw: complex
+) -> tuple[float, float, float]:
     """Eq 16 and its derivatives: ``v_d = direction |z|``.
 
     Parameters
@@ -222,9 +237,11 @@ def speed_profile(direction: float, z: complex, w: complex, dw: complex) -> tupl
 # Near and at rest: the low-speed blend and the parking law (docs/controller.md, "Parking")
 # --------------------------------------------------------------------------------------
 
+
 @_jit.twin
-def blend_weight(speed: float, dspeed: float, ddspeed: float, dddspeed: float,
-                 v_blend: float) -> tuple[float, float, float, float]:
+def blend_weight(
+    speed: float, dspeed: float, ddspeed: float, dddspeed: float, v_blend: float
+) -> tuple[float, float, float, float]:
     """The weight ``lambda`` of Eq 15-16 against the parking law, with three rates.
 
     ``lambda = h(|v_p| / v_blend)`` below ``v_blend``, 1 above, with ``h`` the degree-9
@@ -251,7 +268,7 @@ def blend_weight(speed: float, dspeed: float, ddspeed: float, dddspeed: float,
     u = speed / v_blend
     u1, u2, u3 = dspeed / v_blend, ddspeed / v_blend, dddspeed / v_blend
     m = 1.0 - u
-    h = u ** 5 * (126.0 + u * (-420.0 + u * (540.0 + u * (-315.0 + 70.0 * u))))
+    h = u**5 * (126.0 + u * (-420.0 + u * (540.0 + u * (-315.0 + 70.0 * u))))
     h1 = 630.0 * (u * m) ** 4
     h2 = 2520.0 * (u * m) ** 3 * (1.0 - 2.0 * u)
     h3 = 2520.0 * (u * m) ** 2 * (3.0 - 14.0 * u + 14.0 * u * u)
@@ -259,8 +276,9 @@ def blend_weight(speed: float, dspeed: float, ddspeed: float, dddspeed: float,
 
 
 @_jit.twin
-def phasor_rates(theta: float, omega: float, domega: float, ddomega: float
-                 ) -> tuple[complex, complex, complex, complex]:
+def phasor_rates(
+    theta: float, omega: float, domega: float, ddomega: float
+) -> tuple[complex, complex, complex, complex]:
     """``tau = e^{i theta}`` and its first three time derivatives.
 
     ``tau' = i omega tau``, ``tau'' = (i omega' - omega^2) tau``,
@@ -276,14 +294,24 @@ def phasor_rates(theta: float, omega: float, domega: float, ddomega: float
     tuple of 4 complex
     """
     tau = complex(math.cos(theta), math.sin(theta))
-    return (tau, complex(0.0, omega) * tau, complex(-omega * omega, domega) * tau,
-            complex(-3.0 * omega * domega, ddomega - omega * omega * omega) * tau)
+    return (
+        tau,
+        complex(0.0, omega) * tau,
+        complex(-omega * omega, domega) * tau,
+        complex(-3.0 * omega * domega, ddomega - omega * omega * omega) * tau,
+    )
 
 
 @_jit.twin
-def projected_speed(direction: float, z: complex, dz: complex, ddz: complex,
-                    theta_d: float, dtheta_d: float, ddtheta_d: float
-                    ) -> tuple[float, float, float]:
+def projected_speed(
+    direction: float,
+    z: complex,
+    dz: complex,
+    ddz: complex,
+    theta_d: float,
+    dtheta_d: float,
+    ddtheta_d: float,
+) -> tuple[float, float, float]:
     """``v_d = direction Re(z e^{-i theta_d})`` and its two rates: the virtual input projected
     on the desired heading (Eq 16 where ``theta_d = arg z``: ``direction |z|``).
 
@@ -313,8 +341,9 @@ def projected_speed(direction: float, z: complex, dz: complex, ddz: complex,
 
 
 @_jit.twin
-def blend_rates(lam, sig: float, v_blend: float, tau, z: complex, dz: complex, ddz: complex,
-                dddz: complex) -> tuple[complex, complex, complex, complex]:
+def blend_rates(
+    lam, sig: float, v_blend: float, tau, z: complex, dz: complex, ddz: complex, dddz: complex
+) -> tuple[complex, complex, complex, complex]:
     """The heading phasor of the outer loop near rest and its first three derivatives:
     ``zeta = sig lambda z + v_blend (1 - lambda) tau`` (docs/controller.md, "Parking").
 
@@ -343,9 +372,10 @@ def blend_rates(lam, sig: float, v_blend: float, tau, z: complex, dz: complex, d
     l0, l1, l2, l3 = lam
     t0, t1, t2, t3 = tau
     m0 = 1.0 - l0
-    return (sig * l0 * z + v_blend * m0 * t0,
-            sig * (l1 * z + l0 * dz) + v_blend * (m0 * t1 - l1 * t0),
-            sig * (l2 * z + 2.0 * l1 * dz + l0 * ddz)
-            + v_blend * (m0 * t2 - 2.0 * l1 * t1 - l2 * t0),
-            sig * (l3 * z + 3.0 * l2 * dz + 3.0 * l1 * ddz + l0 * dddz)
-            + v_blend * (m0 * t3 - 3.0 * l1 * t2 - 3.0 * l2 * t1 - l3 * t0))
+    return (
+        sig * l0 * z + v_blend * m0 * t0,
+        sig * (l1 * z + l0 * dz) + v_blend * (m0 * t1 - l1 * t0),
+        sig * (l2 * z + 2.0 * l1 * dz + l0 * ddz) + v_blend * (m0 * t2 - 2.0 * l1 * t1 - l2 * t0),
+        sig * (l3 * z + 3.0 * l2 * dz + 3.0 * l1 * ddz + l0 * dddz)
+        + v_blend * (m0 * t3 - 3.0 * l1 * t2 - 3.0 * l2 * t1 - l3 * t0),
+    )

@@ -25,8 +25,15 @@ from typing import NamedTuple
 
 from .. import _jit
 from .base import register_controller
-from .baseline import (CascadeController, DriveDesign, cascade_output, drive_design,
-                       reference_motion, rest_yaw_rate, tracking_errors)
+from .baseline import (
+    CascadeController,
+    DriveDesign,
+    cascade_output,
+    drive_design,
+    reference_motion,
+    rest_yaw_rate,
+    tracking_errors,
+)
 
 __all__ = ["PurePursuitController", "PurePursuitDesign", "pure_pursuit_step", "arc_point"]
 
@@ -94,8 +101,7 @@ def pure_pursuit_step(d, memory, t, x, xd, yd, hd):
     # the lookahead point lies ahead in the direction of travel (behind, in reverse)
     ax, ay = arc_point(ref.direction * d.lookahead, kappa_r)
     cr, sr = math.cos(ref.theta), math.sin(ref.theta)
-    gx, gy, _ = tracking_errors(X, Y, th, ref.x + cr * ax - sr * ay, ref.y + sr * ax + cr * ay,
-                                0.0)
+    gx, gy, _ = tracking_errors(X, Y, th, ref.x + cr * ax - sr * ay, ref.y + sr * ax + cr * ay, 0.0)
     dist2 = gx * gx + gy * gy
     if not ref.moving:  # at rest no lookahead point leads anywhere: hold (turn) the heading
         w_c = rest_yaw_rate(ref, eth, d.kx)
@@ -113,10 +119,13 @@ class PurePursuitController(CascadeController):
     def make_design(self) -> PurePursuitDesign:
         """``K_x = k_p``, lookahead ``L = sqrt(2) v / k_p`` and the drive."""
         k, vd = self.baseline.position_rate, self.baseline.design_speed
-        return PurePursuitDesign(k, math.sqrt(2.0) * vd / k,
-                                 drive_design(self.vehicle, self.rate_hz, self.baseline))
+        return PurePursuitDesign(
+            k, math.sqrt(2.0) * vd / k, drive_design(self.vehicle, self.rate_hz, self.baseline)
+        )
 
 
-register_controller("pure-pursuit", PurePursuitController,
-                    description="pure pursuit (lookahead) over PI wheel-speed loops "
-                                "(baseline)")
+register_controller(
+    "pure-pursuit",
+    PurePursuitController,
+    description="pure pursuit (lookahead) over PI wheel-speed loops (baseline)",
+)

@@ -38,21 +38,22 @@ class ReferenceMotion(NamedTuple):
 
     x: float
     y: float
-    theta: float        # the vehicle's heading on the path, rad (held where it rests)
-    v: float            # signed speed and its three rates, m/s .. m/s^4 (negative backwards)
+    theta: float  # the vehicle's heading on the path, rad (held where it rests)
+    v: float  # signed speed and its three rates, m/s .. m/s^4 (negative backwards)
     dv: float
     ddv: float
-    omega: float        # yaw rate and its two rates, rad/s, rad/s^2, rad/s^3
+    omega: float  # yaw rate and its two rates, rad/s, rad/s^2, rad/s^3
     domega: float
     ddomega: float
     dddv: float
-    direction: float    # +1 forwards, -1 backwards
-    moving: bool        # the path moves (speed at least REST_SPEED)
+    direction: float  # +1 forwards, -1 backwards
+    moving: bool  # the path moves (speed at least REST_SPEED)
 
 
 @_jit.twin
-def log_rates(z: complex, dz: complex, ddz: complex, dddz: complex
-              ) -> tuple[complex, complex, complex]:
+def log_rates(
+    z: complex, dz: complex, ddz: complex, dddz: complex
+) -> tuple[complex, complex, complex]:
     """``w = z'/z`` and its first two rates, for ``z != 0``.
 
     Parameters
@@ -94,8 +95,9 @@ def reference_motion(xd, yd, hd, theta_held: float) -> ReferenceMotion:
     speed = dspeed = ddspeed = dddspeed = 0.0
     w = dw = ddw = 0j
     if moving:
-        w, dw, ddw = log_rates(z, complex(xd[2], yd[2]), complex(xd[3], yd[3]),
-                               complex(xd[4], yd[4]))
+        w, dw, ddw = log_rates(
+            z, complex(xd[2], yd[2]), complex(xd[3], yd[3]), complex(xd[4], yd[4])
+        )
         speed = abs(z)
         a, b = w.real, dw.real
         dspeed = speed * a
@@ -107,6 +109,17 @@ def reference_motion(xd, yd, hd, theta_held: float) -> ReferenceMotion:
         direction = 1.0
         theta = math.atan2(z.imag, z.real) if moving else theta_held
         omega, domega, ddomega = w.imag, dw.imag, ddw.imag
-    return ReferenceMotion(xd[0], yd[0], theta, direction * speed, direction * dspeed,
-                           direction * ddspeed, omega, domega, ddomega,
-                           direction * dddspeed, direction, moving)
+    return ReferenceMotion(
+        xd[0],
+        yd[0],
+        theta,
+        direction * speed,
+        direction * dspeed,
+        direction * ddspeed,
+        omega,
+        domega,
+        ddomega,
+        direction * dddspeed,
+        direction,
+        moving,
+    )

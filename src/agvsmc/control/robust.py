@@ -33,8 +33,17 @@ from .. import _jit
 from ..errors import ParameterError
 from ..validation import Interval, NON_NEGATIVE, Validated, param
 
-__all__ = ["RobustTuning", "switching_term", "delay_prediction", "eso_update", "eso_gains",
-           "estimate_filter_gain", "disturbance_bounds", "Envelope", "SLOPE_WEIGHT"]
+__all__ = [
+    "RobustTuning",
+    "switching_term",
+    "delay_prediction",
+    "eso_update",
+    "eso_gains",
+    "estimate_filter_gain",
+    "disturbance_bounds",
+    "Envelope",
+    "SLOPE_WEIGHT",
+]
 
 _BOUNDED = Interval(0.0, 1e9, low_open=False, high_open=False)
 
@@ -64,14 +73,21 @@ class RobustTuning(Validated):
 
     K_speed: float = param(5290.0, _BOUNDED, "switching gain on s3, m/s^3")
     K_attitude: float = param(6620.0, _BOUNDED, "switching gain on s4, rad/s^3")
-    boundary_layer: float = param(1.0, Interval(0.0, 1e6, low_open=False, high_open=False),
-                                  "boundary layer, in samples of the switching term "
-                                  "(phi = boundary_layer K T; 0: sign)")
-    estimate_bandwidth: float = param(0.0, NON_NEGATIVE, "low-pass of the disturbance "
-                                      "estimate, rad/s (0: none)")
-    observer_bandwidth: float = param(0.0, NON_NEGATIVE, "bandwidth of the extended "
-                                      "state observer, rad/s (0: half the Nyquist "
-                                      "frequency, pi rate / 2)")
+    boundary_layer: float = param(
+        1.0,
+        Interval(0.0, 1e6, low_open=False, high_open=False),
+        "boundary layer, in samples of the switching term (phi = boundary_layer K T; 0: sign)",
+    )
+    estimate_bandwidth: float = param(
+        0.0, NON_NEGATIVE, "low-pass of the disturbance estimate, rad/s (0: none)"
+    )
+    observer_bandwidth: float = param(
+        0.0,
+        NON_NEGATIVE,
+        "bandwidth of the extended "
+        "state observer, rad/s (0: half the Nyquist "
+        "frequency, pi rate / 2)",
+    )
 
 
 def estimate_filter_gain(bandwidth: float, T: float) -> float:
@@ -132,8 +148,10 @@ def eso_gains(bandwidth: float, T: float) -> tuple[float, float]:
 def _check_nyquist(name: str, bandwidth: float, T: float) -> None:
     nyquist = math.pi / T
     if bandwidth >= nyquist:
-        raise ParameterError(f"robust: {name} must be below the Nyquist frequency "
-                             f"pi * rate = {nyquist:g} rad/s, got {bandwidth:g}")
+        raise ParameterError(
+            f"robust: {name} must be below the Nyquist frequency "
+            f"pi * rate = {nyquist:g} rad/s, got {bandwidth:g}"
+        )
 
 
 @_jit.twin
@@ -204,8 +222,9 @@ def delay_prediction(delta: float, f1: float, f2: float, n: int, alpha: float):
 
 
 @_jit.twin
-def eso_update(started: bool, z: float, w: float, rate: float, s: float, l1: float,
-               l2: float, T: float):
+def eso_update(
+    started: bool, z: float, w: float, rate: float, s: float, l1: float, l2: float, T: float
+):
     """One step of the extended state observer of ``ds/dt = rate + D``.
 
     Predict ``z^- = z + T (rate + w)``, correct with the measured ``s``:
@@ -268,13 +287,17 @@ class Envelope:
         dt = float(result.t[1] - result.t[0])
         v, w = np.asarray(result.v), np.asarray(result.omega)
         dv, dw = np.diff(v) / dt, np.diff(w) / dt
-        return cls(float(np.max(np.abs(v))), float(np.max(np.abs(dv))),
-                   float(np.max(np.abs(np.diff(dv) / dt))), float(np.max(np.abs(w))),
-                   float(np.max(np.abs(dw))), float(np.max(np.abs(np.diff(dw) / dt))))
+        return cls(
+            float(np.max(np.abs(v))),
+            float(np.max(np.abs(dv))),
+            float(np.max(np.abs(np.diff(dv) / dt))),
+            float(np.max(np.abs(w))),
+            float(np.max(np.abs(dw))),
+            float(np.max(np.abs(np.diff(dw) / dt))),
+        )
 
 
-def disturbance_bounds(vehicle, rel: float, load: float,
-                       envelope: Envelope) -> tuple[float, float]:
+def disturbance_bounds(vehicle, rel: float, load: float, envelope: Envelope) -> tuple[float, float]:
     """Bounds of the lumped disturbance ``|D|`` of the continuous design (m/s^3, rad/s^3).
 
     With the control of Eq 49, a true drive (primed) instead of the nominal one gives
@@ -309,19 +332,33 @@ def disturbance_bounds(vehicle, rel: float, load: float,
     def terms(p):
         r, l, J, M, m, J_z, k_T, k_R, k_e = p
         S_v, S_th = speed_inertia(r, J, M, m), attitude_inertia(r, l, J, m, J_z)
-        return (1.0 / (k_T * S_v), 1.0 / (k_T * S_th), k_R * S_v, k_R * S_th,
-                2.0 * k_e / r, k_e * l / r, k_R)
+        return (
+            1.0 / (k_T * S_v),
+            1.0 / (k_T * S_th),
+            k_R * S_v,
+            k_R * S_th,
+            2.0 * k_e / r,
+            k_e * l / r,
+            k_R,
+        )
 
     g_v, g_a, rs_v, rs_a, emf_v, emf_a, _ = terms(vehicle.physical)
     nominal = np.asarray(vehicle.physical, dtype=float)
     d3 = d4 = 0.0
     for signs in itertools.product((-1.0, 1.0), repeat=len(nominal)):
         tg_v, tg_a, trs_v, trs_a, temf_v, temf_a, tk_R = terms(
-            tuple(nominal * (1.0 + rel * np.asarray(signs))))
-        e3 = (abs(tg_v / g_v - 1.0) * envelope.ddv + tg_v * abs(rs_v - trs_v) * envelope.dv
-              + tg_v * abs(emf_v - temf_v) * envelope.v + 2.0 * tg_v * tk_R * abs(load))
-        e4 = (abs(tg_a / g_a - 1.0) * envelope.dddtheta
-              + tg_a * abs(rs_a - trs_a) * envelope.domega
-              + tg_a * abs(emf_a - temf_a) * envelope.omega)
+            tuple(nominal * (1.0 + rel * np.asarray(signs)))
+        )
+        e3 = (
+            abs(tg_v / g_v - 1.0) * envelope.ddv
+            + tg_v * abs(rs_v - trs_v) * envelope.dv
+            + tg_v * abs(emf_v - temf_v) * envelope.v
+            + 2.0 * tg_v * tk_R * abs(load)
+        )
+        e4 = (
+            abs(tg_a / g_a - 1.0) * envelope.dddtheta
+            + tg_a * abs(rs_a - trs_a) * envelope.domega
+            + tg_a * abs(emf_a - temf_a) * envelope.omega
+        )
         d3, d4 = max(d3, e3), max(d4, e4)
     return d3, d4

@@ -36,24 +36,70 @@ from ..laws.improved import ImprovedLaw
 from ..plant.discrete import DiscretePlant
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams, linear_model
-from ..validation import (POSITIVE, Interval, Validated, check_flag, check_instance, converted,
-                          flag, param, record)
+from ..validation import (
+    POSITIVE,
+    Interval,
+    Validated,
+    check_flag,
+    check_instance,
+    converted,
+    flag,
+    param,
+    record,
+)
 from .base import ControlOutput, Controller, register_controller
-from .inner_loop import (attitude_surface, attitude_voltage, discrete_attitude_prediction,
-                         discrete_attitude_voltage, discrete_reaching_target,
-                         discrete_speed_prediction, discrete_speed_voltage, saturate,
-                         speed_surface, speed_voltage, taylor_step, wheel_voltages)
-from .robust import (RobustTuning, delay_prediction, eso_gains, eso_update,
-                     estimate_filter_gain, switching_term)
+from .inner_loop import (
+    attitude_surface,
+    attitude_voltage,
+    discrete_attitude_prediction,
+    discrete_attitude_voltage,
+    discrete_reaching_target,
+    discrete_speed_prediction,
+    discrete_speed_voltage,
+    saturate,
+    speed_surface,
+    speed_voltage,
+    taylor_step,
+    wheel_voltages,
+)
+from .robust import (
+    RobustTuning,
+    delay_prediction,
+    eso_gains,
+    eso_update,
+    estimate_filter_gain,
+    switching_term,
+)
 from .reference import reference_motion
-from .outer_loop import (blend_rates, blend_weight, desired_heading, heading_jerk,
-                         heading_phasor,
-                         heading_rates, phasor_rates, position_jerk, position_rates,
-                         projected_speed, speed_profile, travel_direction,
-                         virtual_input)
+from .outer_loop import (
+    blend_rates,
+    blend_weight,
+    desired_heading,
+    heading_jerk,
+    heading_phasor,
+    heading_rates,
+    phasor_rates,
+    position_jerk,
+    position_rates,
+    projected_speed,
+    speed_profile,
+    travel_direction,
+    virtual_input,
+)
 
-__all__ = ["Gains", "SMCController", "SMCDesign", "NominalDrive", "ZOHModel", "SMCMemory",
-           "smc_step", "SMC_MODES", "ESTIMATORS", "SWITCHING", "SMCOptions"]
+__all__ = [
+    "Gains",
+    "SMCController",
+    "SMCDesign",
+    "NominalDrive",
+    "ZOHModel",
+    "SMCMemory",
+    "smc_step",
+    "SMC_MODES",
+    "ESTIMATORS",
+    "SWITCHING",
+    "SMCOptions",
+]
 
 #: The two designs of :class:`SMCController`.
 SMC_MODES = ("discrete", "continuous")
@@ -83,9 +129,11 @@ class Gains(Validated):
     c0: float = param(3.0, POSITIVE, "speed surface coefficient c_0, 1/s")
     c1: float = param(25.0, POSITIVE, "attitude surface coefficient c_1, 1/s^2")
     c2: float = param(10.0, POSITIVE, "attitude surface coefficient c_2, 1/s")
-    v_blend: float = param(0.2, Interval(1e-3, 100.0, low_open=False, high_open=False),
-                           "path speed below which the outer loop blends from Eq 15-16 "
-                           "into the parking law, m/s")
+    v_blend: float = param(
+        0.2,
+        Interval(1e-3, 100.0, low_open=False, high_open=False),
+        "path speed below which the outer loop blends from Eq 15-16 into the parking law, m/s",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,15 +143,19 @@ class SMCOptions(Validated):
 
     label = "controller.options"
 
-    law: ReachingLaw = converted(ImprovedLaw, ReachingLaw,
-                                 "reaching law of both surfaces (name and params)",
-                                 to_dict=law_as_dict, from_dict=law_from_dict,
-                                 cli={"flag": "--law", "params": ("-p", "--param")})
+    law: ReachingLaw = converted(
+        ImprovedLaw,
+        ReachingLaw,
+        "reaching law of both surfaces (name and params)",
+        to_dict=law_as_dict,
+        from_dict=law_from_dict,
+        cli={"flag": "--law", "params": ("-p", "--param")},
+    )
     gains: Gains = record(Gains, "surface and outer-loop gains", cli="gain")
-    robust: RobustTuning = record(RobustTuning, "tuning of the robust designs",
-                                  cli="robust")
-    feedforward: bool = flag(True, "exact derivatives of v_d and theta_d (false: taken as "
-                                   "0, the naive reading)")
+    robust: RobustTuning = record(RobustTuning, "tuning of the robust designs", cli="robust")
+    feedforward: bool = flag(
+        True, "exact derivatives of v_d and theta_d (false: taken as 0, the naive reading)"
+    )
 
 
 class NominalDrive(NamedTuple):
@@ -139,24 +191,24 @@ class SMCDesign(NamedTuple):
     discrete: bool
     feedforward: bool
     setpoint: bool
-    v_d: float          # setpoint speed, m/s (setpoint only)
-    theta_d: float      # setpoint heading, rad (setpoint only)
-    T: float            # sample period, s
+    v_d: float  # setpoint speed, m/s (setpoint only)
+    theta_d: float  # setpoint heading, rad (setpoint only)
+    T: float  # sample period, s
     kx: float
     ky: float
     c0: float
     c1: float
     c2: float
-    v_blend: float      # path speed below which the outer loop blends into parking, m/s
+    v_blend: float  # path speed below which the outer loop blends into parking, m/s
     drive: NominalDrive
     law_code: int
     law_params: tuple
     zoh: ZOHModel
-    estimator: int      # 0 none, 1 delayed estimate (discrete), 2 observer (continuous)
-    alpha: float        # per-sample gain of the estimate's low-pass (1: none)
-    l1: float           # observer gains (continuous)
+    estimator: int  # 0 none, 1 delayed estimate (discrete), 2 observer (continuous)
+    alpha: float  # per-sample gain of the estimate's low-pass (1: none)
+    l1: float  # observer gains (continuous)
     l2: float
-    K3: float           # switching gains (0: none) and boundary layers (0: sign)
+    K3: float  # switching gains (0: none) and boundary layers (0: sign)
     K4: float
     phi3: float
     phi4: float
@@ -165,20 +217,20 @@ class SMCDesign(NamedTuple):
 class SMCMemory(NamedTuple):
     """The SMC's memory between samples."""
 
-    held: bool          # a desired heading is held (Eq 15 when u_1 = u_2 = 0)
-    theta_d: float      # the last desired heading, rad
-    theta_p: float      # the last heading of the path (held where it rests), rad
-    predicted: bool     # the predictions below are those of the last sample
-    s3_pred: float      # delayed estimate: the nominal model's s3, e_theta, de, dde now
+    held: bool  # a desired heading is held (Eq 15 when u_1 = u_2 = 0)
+    theta_d: float  # the last desired heading, rad
+    theta_p: float  # the last heading of the path (held where it rests), rad
+    predicted: bool  # the predictions below are those of the last sample
+    s3_pred: float  # delayed estimate: the nominal model's s3, e_theta, de, dde now
     e_pred: float
     de_pred: float
     dde_pred: float
-    n_est: int          # delayed estimates made so far
-    f3: float           # the last two filtered estimates of each channel
+    n_est: int  # delayed estimates made so far
+    f3: float  # the last two filtered estimates of each channel
     f3b: float
     f4: float
     f4b: float
-    z3: float           # observer: estimates of s3 and D3, and the nominal ds3/dt
+    z3: float  # observer: estimates of s3 and D3, and the nominal ds3/dt
     w3: float
     r3: float
     z4: float
@@ -186,12 +238,17 @@ class SMCMemory(NamedTuple):
     r4: float
 
 
-_START = SMCMemory(False, 0.0, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                   0.0, 0.0, 0.0, 0.0, 0.0)
+_START = SMCMemory(
+    False, 0.0, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+)
 
 
-_ZERO_ZOH = ZOHModel(((0.0, 0.0), (0.0, 0.0)), (0.0, 0.0),
-                     ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
+_ZERO_ZOH = ZOHModel(
+    ((0.0, 0.0), (0.0, 0.0)),
+    (0.0, 0.0),
+    ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    (0.0, 0.0, 0.0),
+)
 
 
 @_jit.inlined_twin
@@ -245,10 +302,12 @@ def smc_step(d, memory, t, x, xd, yd, hd):
         rot = heading_phasor(th)
         dP, ddP = position_rates(rot, v, dv, w)
         z = complex(virtual_input(kx, X, xd[0], xd[1]), virtual_input(ky, Y, yd[0], yd[1]))
-        dz = complex(virtual_input(kx, dP.real, xd[1], xd[2]),
-                     virtual_input(ky, dP.imag, yd[1], yd[2]))
-        ddz = complex(virtual_input(kx, ddP.real, xd[2], xd[3]),
-                      virtual_input(ky, ddP.imag, yd[2], yd[3]))
+        dz = complex(
+            virtual_input(kx, dP.real, xd[1], xd[2]), virtual_input(ky, dP.imag, yd[1], yd[2])
+        )
+        ddz = complex(
+            virtual_input(kx, ddP.real, xd[2], xd[3]), virtual_input(ky, ddP.imag, yd[2], yd[3])
+        )
         if hd[4] == 1.0 and xd[1] * xd[1] + yd[1] * yd[1] >= d.v_blend * d.v_blend:
             # forwards at v_blend or faster: lambda = 1, Eq 15-16 (what reference_motion
             # and blend_weight give there, without their cost on every sample)
@@ -258,15 +317,13 @@ def smc_step(d, memory, t, x, xd, yd, hd):
             ref = reference_motion(xd, yd, hd, memory.theta_p if memory.held else th)
             theta_p = ref.theta
             sig = ref.direction
-            lam = blend_weight(sig * ref.v, sig * ref.dv, sig * ref.ddv, sig * ref.dddv,
-                               d.v_blend)
+            lam = blend_weight(sig * ref.v, sig * ref.dv, sig * ref.ddv, sig * ref.dddv, d.v_blend)
             if lam[0] == 1.0 and sig == 1.0:
                 zeta, dzeta, ddzeta = z, dz, ddz
             else:
                 paper = False
                 tau = phasor_rates(ref.theta, ref.omega, ref.domega, ref.ddomega)
-                zeta, dzeta, ddzeta, _ = blend_rates(lam, sig, d.v_blend, tau, z, dz, ddz,
-                                                     0j)
+                zeta, dzeta, ddzeta, _ = blend_rates(lam, sig, d.v_blend, tau, z, dz, ddz, 0j)
         theta_d = desired_heading(zeta, memory.theta_d if memory.held else th)
         e_th = wrap_angle_scalar(th - theta_d)
         if ff:
@@ -277,8 +334,9 @@ def smc_step(d, memory, t, x, xd, yd, hd):
         if paper:
             v_d, dv_d, ddv_d = speed_profile(travel_direction(e_th), z, wz, dwz)
         else:
-            v_d, dv_d, ddv_d = projected_speed(travel_direction(e_th), z, dz, ddz, theta_d,
-                                               dth_d, ddth_d)
+            v_d, dv_d, ddv_d = projected_speed(
+                travel_direction(e_th), z, dz, ddz, theta_d, dth_d, ddth_d
+            )
             if not ff:
                 dv_d = ddv_d = 0.0
         dddth_d = 0.0
@@ -295,17 +353,22 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     p3 = f3 = 0.0
     z3 = w3 = 0.0
     if est == _DELAY and memory.predicted:
-        p3, f3 = delay_prediction(s3 - memory.s3_pred, memory.f3, memory.f3b, memory.n_est,
-                                  d.alpha)
+        p3, f3 = delay_prediction(s3 - memory.s3_pred, memory.f3, memory.f3b, memory.n_est, d.alpha)
     elif est == _ESO:
-        z3, w3 = eso_update(memory.predicted, memory.z3, memory.w3, memory.r3, s3,
-                                d.l1, d.l2, T)
+        z3, w3 = eso_update(memory.predicted, memory.z3, memory.w3, memory.r3, s3, d.l1, d.l2, T)
         R3 = R3 - w3
     if d.discrete:
         inc, dv_d_next, _ = taylor_step(v_d, dv_d, ddv_d, 0.0, T)
-        u1 = discrete_speed_voltage(d.zoh.phi_v, d.zoh.gam_v, c0,
-                                    discrete_reaching_target(s3, T, R3) - p3,
-                                    v, dv, v_d + inc, dv_d_next)
+        u1 = discrete_speed_voltage(
+            d.zoh.phi_v,
+            d.zoh.gam_v,
+            c0,
+            discrete_reaching_target(s3, T, R3) - p3,
+            v,
+            dv,
+            v_d + inc,
+            dv_d_next,
+        )
     else:
         inc = dv_d_next = 0.0
         u1 = speed_voltage(dr.S_v, dr.k_T, dr.k_R, dr.k_e, dr.r, c0, R3, v, dv, dv_d, ddv_d)
@@ -314,8 +377,9 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     if ff and not d.setpoint:
         ddv = dr.ddv_v * v + dr.ddv_dv * dv + dr.ddv_u * u1
         dddP = position_jerk(rot, v, dv, ddv, w, dw)
-        dddz = complex(virtual_input(kx, dddP.real, xd[3], xd[4]),
-                       virtual_input(ky, dddP.imag, yd[3], yd[4]))
+        dddz = complex(
+            virtual_input(kx, dddP.real, xd[3], xd[4]), virtual_input(ky, dddP.imag, yd[3], yd[4])
+        )
         if paper:
             dddzeta = dddz
         else:
@@ -330,44 +394,128 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     z4 = w4 = 0.0
     if est == _DELAY and memory.predicted:
         # the heading error is compared wrapped: a turn through +-pi is not a disturbance
-        delta4 = (c1 * wrap_angle_scalar(e_th - memory.e_pred) + c2 * (de_th - memory.de_pred)
-                  + (dde_th - memory.dde_pred))
+        delta4 = (
+            c1 * wrap_angle_scalar(e_th - memory.e_pred)
+            + c2 * (de_th - memory.de_pred)
+            + (dde_th - memory.dde_pred)
+        )
         p4, f4 = delay_prediction(delta4, memory.f4, memory.f4b, memory.n_est, d.alpha)
     elif est == _ESO:
-        z4, w4 = eso_update(memory.predicted, memory.z4, memory.w4, memory.r4, s4,
-                                d.l1, d.l2, T)
+        z4, w4 = eso_update(memory.predicted, memory.z4, memory.w4, memory.r4, s4, d.l1, d.l2, T)
         R4 = R4 - w4
     if d.discrete:
         inc4, dth_next, ddth_next = taylor_step(theta_d, dth_d, ddth_d, dddth_d, T)
-        u2 = discrete_attitude_voltage(d.zoh.phi_a, d.zoh.gam_a, c1, c2,
-                                       discrete_reaching_target(s4, T, R4) - p4,
-                                       e_th, w, dw, inc4, dth_next, ddth_next)
+        u2 = discrete_attitude_voltage(
+            d.zoh.phi_a,
+            d.zoh.gam_a,
+            c1,
+            c2,
+            discrete_reaching_target(s4, T, R4) - p4,
+            e_th,
+            w,
+            dw,
+            inc4,
+            dth_next,
+            ddth_next,
+        )
     else:
         inc4 = dth_next = ddth_next = 0.0
-        u2 = attitude_voltage(dr.S_theta, dr.k_T, dr.k_R, dr.k_e, dr.l, dr.r, c1, c2, R4,
-                              w, dw, dth_d, ddth_d, dddth_d)
+        u2 = attitude_voltage(
+            dr.S_theta,
+            dr.k_T,
+            dr.k_R,
+            dr.k_e,
+            dr.l,
+            dr.r,
+            c1,
+            c2,
+            R4,
+            w,
+            dw,
+            dth_d,
+            ddth_d,
+            dddth_d,
+        )
     u_l, u_r = wheel_voltages(u1, u2)
     u_l, u_r = saturate(u_l, dr.u_max), saturate(u_r, dr.u_max)
     out = ControlOutput(u_l, u_r, x_d, y_d, theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)
     if est == _NONE:
-        return out, SMCMemory(held, theta_held, theta_p, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0,
-                              0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return out, SMCMemory(
+            held,
+            theta_held,
+            theta_p,
+            False,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
     # what the nominal model makes of the voltages actually applied (clipped)
     u1a, u2a = u_l + u_r, u_r - u_l
     if est == _DELAY:
-        s3_next = discrete_speed_prediction(d.zoh.phi_v, d.zoh.gam_v, c0, v, dv, u1a,
-                                            v_d + inc, dv_d_next)
+        s3_next = discrete_speed_prediction(
+            d.zoh.phi_v, d.zoh.gam_v, c0, v, dv, u1a, v_d + inc, dv_d_next
+        )
         e_next, de_next, dde_next = discrete_attitude_prediction(
-            d.zoh.phi_a, d.zoh.gam_a, e_th, w, dw, u2a, inc4, dth_next, ddth_next)
+            d.zoh.phi_a, d.zoh.gam_a, e_th, w, dw, u2a, inc4, dth_next, ddth_next
+        )
         n_est = memory.n_est + 1 if memory.predicted else 0
-        return out, SMCMemory(held, theta_held, theta_p, True, s3_next, e_next, de_next,
-                              dde_next, n_est, f3, memory.f3, f4, memory.f4, 0.0, 0.0, 0.0,
-                              0.0, 0.0, 0.0)
+        return out, SMCMemory(
+            held,
+            theta_held,
+            theta_p,
+            True,
+            s3_next,
+            e_next,
+            de_next,
+            dde_next,
+            n_est,
+            f3,
+            memory.f3,
+            f4,
+            memory.f4,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
     # observer: the rate asked for, corrected for clipping (du'/dR = k_T S, Eq 49-50)
     r3 = R3 + (u1a - u1) / (dr.k_T * dr.S_v)
     r4 = R4 + (u2a - u2) / (dr.k_T * dr.S_theta)
-    return out, SMCMemory(held, theta_held, theta_p, True, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0,
-                          0.0, 0.0, z3, w3, r3, z4, w4, r4)
+    return out, SMCMemory(
+        held,
+        theta_held,
+        theta_p,
+        True,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        z3,
+        w3,
+        r3,
+        z4,
+        w4,
+        r4,
+    )
 
 
 class SMCController(Controller):
@@ -418,33 +566,49 @@ class SMCController(Controller):
     supports_setpoint = True
     Options = SMCOptions
 
-    def __init__(self, reference, *, law: ReachingLaw | None = None,
-                 vehicle: VehicleParams | None = None, gains: Gains | None = None,
-                 rate_hz: float = 1000.0, feedforward: bool = True, mode: str = "discrete",
-                 estimator: str | None = None, switching: str = "none",
-                 robust: RobustTuning | None = None):
+    def __init__(
+        self,
+        reference,
+        *,
+        law: ReachingLaw | None = None,
+        vehicle: VehicleParams | None = None,
+        gains: Gains | None = None,
+        rate_hz: float = 1000.0,
+        feedforward: bool = True,
+        mode: str = "discrete",
+        estimator: str | None = None,
+        switching: str = "none",
+        robust: RobustTuning | None = None,
+    ):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         self.law = ImprovedLaw() if law is None else check_instance(law, ReachingLaw, "law")
         self.gains = Gains() if gains is None else check_instance(gains, Gains, "gains")
         self.feedforward = check_flag(feedforward, "feedforward")
-        self.robust = RobustTuning() if robust is None else check_instance(
-            robust, RobustTuning, "robust")
+        self.robust = (
+            RobustTuning() if robust is None else check_instance(robust, RobustTuning, "robust")
+        )
         if mode not in SMC_MODES:
             raise _unknown_mode(mode)
         if estimator is None:
             estimator = "delay" if mode == "discrete" else "none"
         if estimator not in ESTIMATORS:
-            raise ParameterError(f"unknown estimator {estimator!r}; choose from "
-                                 f"{', '.join(ESTIMATORS)}")
+            raise ParameterError(
+                f"unknown estimator {estimator!r}; choose from {', '.join(ESTIMATORS)}"
+            )
         if switching not in SWITCHING:
-            raise ParameterError(f"unknown switching {switching!r}; choose from "
-                                 f"{', '.join(SWITCHING)}")
+            raise ParameterError(
+                f"unknown switching {switching!r}; choose from {', '.join(SWITCHING)}"
+            )
         if estimator == "delay" and mode != "discrete":
-            raise ParameterError("estimator 'delay' needs the discrete design (it predicts "
-                                 "with the exact zero-order-hold model)")
+            raise ParameterError(
+                "estimator 'delay' needs the discrete design (it predicts "
+                "with the exact zero-order-hold model)"
+            )
         if estimator == "eso" and mode != "continuous":
-            raise ParameterError("estimator 'eso' is the continuous design's observer; the "
-                                 "discrete design uses 'delay'")
+            raise ParameterError(
+                "estimator 'eso' is the continuous design's observer; the "
+                "discrete design uses 'delay'"
+            )
         self.mode, self.estimator, self.switching = mode, estimator, switching
         T = self.dt
         tune = self.robust
@@ -459,8 +623,19 @@ class SMCController(Controller):
                 phi3, phi4 = tune.boundary_layer * K3 * T, tune.boundary_layer * K4 * T
         p = self.vehicle
         A, B = linear_model(p)
-        drive = NominalDrive(p.S_v, p.S_theta, p.k_T, p.k_R, p.k_e, p.l, p.r, p.u_max,
-                             float(A[1, 0]), float(A[1, 1]), float(B[1, 0]))
+        drive = NominalDrive(
+            p.S_v,
+            p.S_theta,
+            p.k_T,
+            p.k_R,
+            p.k_e,
+            p.l,
+            p.r,
+            p.u_max,
+            float(A[1, 0]),
+            float(A[1, 1]),
+            float(B[1, 0]),
+        )
         #: The exact ZOH model of the nominal vehicle the discrete design uses (None when
         #: continuous); the simulator reuses it for a nominal plant instead of recomputing it.
         self.design_plant: DiscretePlant | None = None
@@ -471,12 +646,31 @@ class SMCController(Controller):
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         g = self.gains
         self._design = SMCDesign(
-            discrete=mode == "discrete", feedforward=self.feedforward, setpoint=self._setpoint,
-            v_d=sp[0], theta_d=sp[1], T=T, kx=g.kx, ky=g.ky, c0=g.c0, c1=g.c1, c2=g.c2,
+            discrete=mode == "discrete",
+            feedforward=self.feedforward,
+            setpoint=self._setpoint,
+            v_d=sp[0],
+            theta_d=sp[1],
+            T=T,
+            kx=g.kx,
+            ky=g.ky,
+            c0=g.c0,
+            c1=g.c1,
+            c2=g.c2,
             v_blend=g.v_blend,
-            drive=drive, law_code=self.law.code, law_params=self.law.kernel_params, zoh=zoh,
-            estimator=ESTIMATORS.index(estimator), alpha=alpha, l1=l1, l2=l2, K3=K3, K4=K4,
-            phi3=phi3, phi4=phi4)
+            drive=drive,
+            law_code=self.law.code,
+            law_params=self.law.kernel_params,
+            zoh=zoh,
+            estimator=ESTIMATORS.index(estimator),
+            alpha=alpha,
+            l1=l1,
+            l2=l2,
+            K3=K3,
+            K4=K4,
+            phi3=phi3,
+            phi4=phi4,
+        )
         self.reset()
 
     @property
@@ -492,36 +686,70 @@ class SMCController(Controller):
     def describe(self) -> dict:
         """Mode, estimator, switching, law, gains, tuning, nominal vehicle, rate and
         feedforward (JSON-ready)."""
-        return {"mode": self.mode, "estimator": self.estimator, "switching": self.switching,
-                "law": {"name": self.law.name, "params": self.law.as_dict()},
-                "gains": self.gains.as_dict(), "robust": self.robust.as_dict(),
-                "vehicle": self.vehicle.as_dict(), "rate_hz": self.rate_hz,
-                "feedforward": self.feedforward}
+        return {
+            "mode": self.mode,
+            "estimator": self.estimator,
+            "switching": self.switching,
+            "law": {"name": self.law.name, "params": self.law.as_dict()},
+            "gains": self.gains.as_dict(),
+            "robust": self.robust.as_dict(),
+            "vehicle": self.vehicle.as_dict(),
+            "rate_hz": self.rate_hz,
+            "feedforward": self.feedforward,
+        }
 
 
 def _unknown_mode(mode) -> ParameterError:
     return ParameterError(f"unknown SMC mode {mode!r}; choose from {', '.join(SMC_MODES)}")
 
 
-register_controller("discrete", SMCController, mode="discrete", estimator="delay",
-                    label="robust discrete",
-                    description="SMC, discrete-time design for the exact zero-order-hold "
-                                "model with disturbance estimation (default)")
-register_controller("discrete-nominal", SMCController, mode="discrete", estimator="none",
-                    label="plain discrete",
-                    description="SMC, discrete-time design for the exact zero-order-hold "
-                                "model of the nominal vehicle, no estimation")
-register_controller("continuous", SMCController, mode="continuous", label="paper law",
-                    description="SMC, the paper's continuous-time Eq 49-50 evaluated once "
-                                "per sample")
-register_controller("continuous-switching", SMCController, mode="continuous",
-                    switching="sign", label="paper law + switching",
-                    description="the paper's law plus a switching gain sized from the "
-                                "uncertainty bound")
-register_controller("continuous-boundary", SMCController, mode="continuous",
-                    switching="boundary", label="paper law + boundary layer",
-                    description="the paper's law plus a switching gain with a boundary layer")
-register_controller("continuous-eso", SMCController, mode="continuous", estimator="eso",
-                    label="paper law + ESO",
-                    description="the paper's law plus an extended state observer of the "
-                                "lumped disturbance, compensated")
+register_controller(
+    "discrete",
+    SMCController,
+    mode="discrete",
+    estimator="delay",
+    label="robust discrete",
+    description="SMC, discrete-time design for the exact zero-order-hold "
+    "model with disturbance estimation (default)",
+)
+register_controller(
+    "discrete-nominal",
+    SMCController,
+    mode="discrete",
+    estimator="none",
+    label="plain discrete",
+    description="SMC, discrete-time design for the exact zero-order-hold "
+    "model of the nominal vehicle, no estimation",
+)
+register_controller(
+    "continuous",
+    SMCController,
+    mode="continuous",
+    label="paper law",
+    description="SMC, the paper's continuous-time Eq 49-50 evaluated once per sample",
+)
+register_controller(
+    "continuous-switching",
+    SMCController,
+    mode="continuous",
+    switching="sign",
+    label="paper law + switching",
+    description="the paper's law plus a switching gain sized from the uncertainty bound",
+)
+register_controller(
+    "continuous-boundary",
+    SMCController,
+    mode="continuous",
+    switching="boundary",
+    label="paper law + boundary layer",
+    description="the paper's law plus a switching gain with a boundary layer",
+)
+register_controller(
+    "continuous-eso",
+    SMCController,
+    mode="continuous",
+    estimator="eso",
+    label="paper law + ESO",
+    description="the paper's law plus an extended state observer of the "
+    "lumped disturbance, compensated",
+)

@@ -15,16 +15,31 @@ try:
 except ImportError:  # pragma: no cover - exercised in a subprocess by the tests
     raise ImportError("agvsmc.envs needs gymnasium: pip install agvsmc[gym]") from None
 
-from .tracking import (DEFAULT_DURATION, DEFAULT_RATE_HZ, STATUS_NAMES, AGVTrackingEnv,
-                       observation_names)
+from .tracking import (
+    DEFAULT_DURATION,
+    DEFAULT_RATE_HZ,
+    STATUS_NAMES,
+    AGVTrackingEnv,
+    observation_names,
+)
 from .vector import AGVTrackingVectorEnv
 
-__all__ = ["ENV_ID", "AGVTrackingEnv", "AGVTrackingVectorEnv", "observation_names",
-           "STATUS_NAMES", "DEFAULT_RATE_HZ", "DEFAULT_DURATION"]
+__all__ = [
+    "ENV_ID",
+    "AGVTrackingEnv",
+    "AGVTrackingVectorEnv",
+    "observation_names",
+    "STATUS_NAMES",
+    "DEFAULT_RATE_HZ",
+    "DEFAULT_DURATION",
+]
 
 #: The registered id: ``gymnasium.make(ENV_ID, **options)``.
 ENV_ID = "agvsmc/AGVTracking-v0"
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="agvsmc.envs.tracking:AGVTrackingEnv",
-                       vector_entry_point="agvsmc.envs.vector:AGVTrackingVectorEnv")
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="agvsmc.envs.tracking:AGVTrackingEnv",
+        vector_entry_point="agvsmc.envs.vector:AGVTrackingVectorEnv",
+    )

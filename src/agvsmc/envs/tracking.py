@@ -30,8 +30,7 @@ from gymnasium import spaces
 
 from .. import _jit
 from ..control.inner_loop import saturate
-from ..control.base import (MAX_RATE_HZ, MIN_RATE_HZ, controller_spec,
-                            make_controller)
+from ..control.base import MAX_RATE_HZ, MIN_RATE_HZ, controller_spec, make_controller
 from ..errors import NumericalError, ParameterError
 from ..paths.base import REST_SPEED, check_reference, is_setpoint, sample_reference
 from ..paths.trajectories import make_trajectory
@@ -40,12 +39,28 @@ from ..sim.loop import plant_record, python_step as _python_step, vehicle_coeffi
 from ..plant.discrete import DiscretePlant, plant_step, quadrature_nodes
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, State, VehicleParams
-from ..validation import (POSITIVE, Interval, _show, check_flag,
-                          check_instance, check_int, check_real)
+from ..validation import (
+    POSITIVE,
+    Interval,
+    _show,
+    check_flag,
+    check_instance,
+    check_int,
+    check_real,
+)
 
-__all__ = ["AGVTrackingEnv", "TrackingSpec", "observation_names", "STATUS_NAMES",
-           "DEFAULT_RATE_HZ", "DEFAULT_DURATION", "OBS_LIMIT", "MAX_PREVIEW",
-           "MAX_EPISODE_SAMPLES", "MAX_RANDOMIZE"]
+__all__ = [
+    "AGVTrackingEnv",
+    "TrackingSpec",
+    "observation_names",
+    "STATUS_NAMES",
+    "DEFAULT_RATE_HZ",
+    "DEFAULT_DURATION",
+    "OBS_LIMIT",
+    "MAX_PREVIEW",
+    "MAX_EPISODE_SAMPLES",
+    "MAX_RANDOMIZE",
+]
 
 #: Default control rate, Hz (the SMC's discrete design tracks as well at 100 Hz as at
 #: 1 kHz, and an episode of 20 s is then 2,000 steps).
@@ -81,17 +96,17 @@ _PREVIEW_TIME = Interval(0.0, 3600.0, low_open=False, high_open=False)
 class TrackingSpec(NamedTuple):
     """What the sample functions of an environment need besides the arrays (SI units)."""
 
-    n: int              # samples of an episode (it ends at t = n T)
-    T: float            # sample period, s
-    u_max: float        # supply limit, V (the action and the voltages are clipped to it)
-    residual: bool      # the action corrects the base controller's voltages
-    randomized: bool    # each episode draws its own vehicle (one plant per environment)
-    max_error: float    # lost tracking beyond this position error, m
-    w_position: float   # reward weights: 1/(m^2 s), 1/(rad^2 s), 1/s
+    n: int  # samples of an episode (it ends at t = n T)
+    T: float  # sample period, s
+    u_max: float  # supply limit, V (the action and the voltages are clipped to it)
+    residual: bool  # the action corrects the base controller's voltages
+    randomized: bool  # each episode draws its own vehicle (one plant per environment)
+    max_error: float  # lost tracking beyond this position error, m
+    w_position: float  # reward weights: 1/(m^2 s), 1/(rad^2 s), 1/s
     w_heading: float
     w_voltage: float
-    n_preview: int      # preview times
-    obs_limit: float    # the observation's envelope (OBS_LIMIT)
+    n_preview: int  # preview times
+    obs_limit: float  # the observation's envelope (OBS_LIMIT)
 
 
 def observation_names(n_preview: int, residual: bool) -> tuple[str, ...]:
@@ -108,8 +123,17 @@ def observation_names(n_preview: int, residual: bool) -> tuple[str, ...]:
     -------
     tuple of str
     """
-    names = ["e_along", "e_lateral", "e_theta", "v", "omega", "dv_dt", "domega_dt", "v_ref",
-             "omega_ref"]
+    names = [
+        "e_along",
+        "e_lateral",
+        "e_theta",
+        "v",
+        "omega",
+        "dv_dt",
+        "domega_dt",
+        "v_ref",
+        "omega_ref",
+    ]
     for j in range(n_preview):
         names += [f"preview{j}_along", f"preview{j}_lateral"]
     if residual:
@@ -147,8 +171,7 @@ def _env_errors(x, k, ref, path):
     s = math.sin(x.theta)
     dx = float(ref[k, 0]) - x.X
     dy = float(ref[k, 5]) - x.Y
-    return (c * dx + s * dy, c * dy - s * dx,
-            wrap_angle_scalar(float(path[k, 0]) - x.theta))
+    return (c * dx + s * dy, c * dy - s * dx, wrap_angle_scalar(float(path[k, 0]) - x.theta))
 
 
 def _env_clip(value, limit):
@@ -199,8 +222,7 @@ def _env_advance(spec, design, memory, plant, x, k, base_l, base_r, a_l, a_r, re
         u_r = saturate(a_r, u_max)
     status = ENV_STATUS_OK
     new = plant_step(plant, x, u_l, u_r)
-    if not math.isfinite(new.X + new.Y + new.theta + new.v + new.dv_dt + new.omega
-                         + new.domega_dt):
+    if not math.isfinite(new.X + new.Y + new.theta + new.v + new.dv_dt + new.omega + new.domega_dt):
         new = x  # the last finite state
         status = ENV_STATUS_STATE
     k1 = k + 1
@@ -208,8 +230,11 @@ def _env_advance(spec, design, memory, plant, x, k, base_l, base_r, a_l, a_r, re
     e2 = e_a * e_a + e_l * e_l
     q_l = u_l / u_max
     q_r = u_r / u_max
-    reward = -spec.T * (spec.w_position * e2 + spec.w_heading * e_th * e_th
-                        + spec.w_voltage * (q_l * q_l + q_r * q_r))
+    reward = -spec.T * (
+        spec.w_position * e2
+        + spec.w_heading * e_th * e_th
+        + spec.w_voltage * (q_l * q_l + q_r * q_r)
+    )
     if status == ENV_STATUS_OK and not e2 <= spec.max_error * spec.max_error:
         status = ENV_STATUS_LOST
     b_l, b_r, memory, finite = _env_control(spec, design, memory, new, k1, ref)
@@ -220,8 +245,7 @@ def _env_advance(spec, design, memory, plant, x, k, base_l, base_r, a_l, a_r, re
             status = ENV_STATUS_CONTROL
     terminated = status != ENV_STATUS_OK
     if terminated:  # as if the error stayed at max_error for the rest of the episode
-        reward -= (spec.T * spec.w_position * spec.max_error * spec.max_error
-                   * (spec.n - k1))
+        reward -= spec.T * spec.w_position * spec.max_error * spec.max_error * (spec.n - k1)
     truncated = k1 >= spec.n
     return new, memory, b_l, b_r, u_l, u_r, reward, terminated, truncated, status
 
@@ -237,8 +261,9 @@ def _reference(reference):
     if isinstance(reference, str):
         return make_trajectory(reference)
     if is_setpoint(reference):
-        raise ParameterError("reference must be a path, not a Setpoint (the environment "
-                             "tracks positions)")
+        raise ParameterError(
+            "reference must be a path, not a Setpoint (the environment tracks positions)"
+        )
     return check_reference(reference)
 
 
@@ -251,8 +276,10 @@ _WEIGHT = Interval(0.0, 1e6, low_open=False, high_open=False)
 def _pair(value, name: str, what: str) -> tuple[float, float]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
         raise ParameterError(f"{name} must be {what}, got {value!r}")
-    return (check_real(value[0], f"{name}[0]", _START_SPREAD),
-            check_real(value[1], f"{name}[1]", _START_SPREAD))
+    return (
+        check_real(value[0], f"{name}[0]", _START_SPREAD),
+        check_real(value[1], f"{name}[1]", _START_SPREAD),
+    )
 
 
 def _preview(value) -> tuple[float, ...]:
@@ -292,27 +319,50 @@ class _Setup:
     """The validated options of an environment and what they imply: the reference grids,
     the base controller, the nominal plant, the spaces."""
 
-    def __init__(self, owner: str, reference, rate_hz, episode_duration, residual,
-                 controller, controller_options, vehicle, randomize_vehicle, start_spread,
-                 preview, max_error, reward_weights, render_mode):
+    def __init__(
+        self,
+        owner: str,
+        reference,
+        rate_hz,
+        episode_duration,
+        residual,
+        controller,
+        controller_options,
+        vehicle,
+        randomize_vehicle,
+        start_spread,
+        preview,
+        max_error,
+        reward_weights,
+        render_mode,
+    ):
         self.reference = _reference(reference)
         self.rate_hz = check_real(rate_hz, "rate_hz", _RATE)
         T = self.T = 1.0 / self.rate_hz
         if episode_duration is None:
             end = getattr(self.reference, "end_time", None)
             # (the ignore: numbers.Real declares < and <= only; each concrete real has >)
-            duration = float(end) if isinstance(end, numbers.Real) and not isinstance(
-                end, bool) and math.isfinite(end) and (
-                    end > 0.0) else DEFAULT_DURATION  # type: ignore[operator]
+            duration = (
+                float(end)
+                if isinstance(end, numbers.Real)
+                and not isinstance(end, bool)
+                and math.isfinite(end)
+                and (end > 0.0)  # type: ignore[operator]
+                else DEFAULT_DURATION
+            )
         else:
             duration = check_real(episode_duration, "episode_duration", POSITIVE)
         n = sample_count(duration, self.rate_hz)  # inf for 1e308 s: refused below
         if n < 1:
-            raise ParameterError(f"episode_duration must cover at least one sample period "
-                                 f"({T:g} s), got {duration:g}")
+            raise ParameterError(
+                f"episode_duration must cover at least one sample period "
+                f"({T:g} s), got {duration:g}"
+            )
         if n > MAX_EPISODE_SAMPLES:
-            raise ParameterError(f"episode_duration * rate_hz must be at most "
-                                 f"{MAX_EPISODE_SAMPLES:g} samples, got {n:g}")
+            raise ParameterError(
+                f"episode_duration * rate_hz must be at most "
+                f"{MAX_EPISODE_SAMPLES:g} samples, got {n:g}"
+            )
         assert isinstance(n, int)  # (inf refused above)
         self.n = n
         self.duration = n * T
@@ -320,15 +370,25 @@ class _Setup:
         if controller_options is None:
             controller_options = {}
         elif not isinstance(controller_options, Mapping):
-            raise ParameterError(f"controller_options must be a mapping of the controller's "
-                                 f"options, got {controller_options!r}")
+            raise ParameterError(
+                f"controller_options must be a mapping of the controller's "
+                f"options, got {controller_options!r}"
+            )
         self.controller_name = controller
         controller_spec(controller)  # a registered name (the message lists them)
-        self.vehicle = VehicleParams() if vehicle is None else check_instance(
-            vehicle, VehicleParams, "vehicle")
+        self.vehicle = (
+            VehicleParams()
+            if vehicle is None
+            else check_instance(vehicle, VehicleParams, "vehicle")
+        )
         try:
-            self.controller = make_controller(controller, self.reference, vehicle=self.vehicle,
-                                              rate_hz=self.rate_hz, **dict(controller_options))
+            self.controller = make_controller(
+                controller,
+                self.reference,
+                vehicle=self.vehicle,
+                rate_hz=self.rate_hz,
+                **dict(controller_options),
+            )
         except TypeError as exc:  # an option the controller does not take
             raise ParameterError(f"controller_options: {exc}") from None
         self.controller_cls = type(self.controller)
@@ -336,17 +396,24 @@ class _Setup:
         self.memory0 = self.controller.initial_memory()
         self.randomize = check_real(randomize_vehicle, "randomize_vehicle", _SPREAD)
         self._check_randomized()
-        self.start_spread = _pair(start_spread, "start_spread",
-                                  "(position m, heading rad): two numbers >= 0")
+        self.start_spread = _pair(
+            start_spread, "start_spread", "(position m, heading rad): two numbers >= 0"
+        )
         self.preview = _preview(preview)
         self.max_error = check_real(max_error, "max_error", POSITIVE)
-        if isinstance(reward_weights, (str, bytes)) or not hasattr(
-                reward_weights, "__len__") or len(reward_weights) != 3:
-            raise ParameterError(f"reward_weights must be (position 1/m^2, heading 1/rad^2, "
-                                 f"voltage) weights: three numbers >= 0, got "
-                                 f"{reward_weights!r}")
-        self.reward_weights = tuple(check_real(w, f"reward_weights[{j}]", _WEIGHT)
-                                    for j, w in enumerate(reward_weights))
+        if (
+            isinstance(reward_weights, (str, bytes))
+            or not hasattr(reward_weights, "__len__")
+            or len(reward_weights) != 3
+        ):
+            raise ParameterError(
+                f"reward_weights must be (position 1/m^2, heading 1/rad^2, "
+                f"voltage) weights: three numbers >= 0, got "
+                f"{reward_weights!r}"
+            )
+        self.reward_weights = tuple(
+            check_real(w, f"reward_weights[{j}]", _WEIGHT) for j, w in enumerate(reward_weights)
+        )
         if render_mode is not None and render_mode != "ansi":
             raise ParameterError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         self.render_mode = render_mode
@@ -371,14 +438,24 @@ class _Setup:
         self.nominal_plant = nominal
         # (its arrays, as vehicle_coefficients gives them: the vector environment's store)
         self.nominal_coefficients = tuple(
-            np.array(a, dtype=float) for a in (nominal.phi_v, nominal.gam_v, nominal.phi_a,
-                                                nominal.gam_a, nominal.nodes))
+            np.array(a, dtype=float)
+            for a in (nominal.phi_v, nominal.gam_v, nominal.phi_a, nominal.gam_a, nominal.nodes)
+        )
         self.nominal_phys = np.array(self.vehicle.physical, dtype=float)
         w_p, w_h, w_u = self.reward_weights
-        self.spec = TrackingSpec(n=n, T=T, u_max=self.vehicle.u_max, residual=self.residual,
-                                 randomized=self.randomize > 0.0, max_error=self.max_error,
-                                 w_position=w_p, w_heading=w_h, w_voltage=w_u, n_preview=P,
-                                 obs_limit=OBS_LIMIT)
+        self.spec = TrackingSpec(
+            n=n,
+            T=T,
+            u_max=self.vehicle.u_max,
+            residual=self.residual,
+            randomized=self.randomize > 0.0,
+            max_error=self.max_error,
+            w_position=w_p,
+            w_heading=w_h,
+            w_voltage=w_u,
+            n_preview=P,
+            obs_limit=OBS_LIMIT,
+        )
         self.draw_size = 3 + (len(PHYSICAL) if self.spec.randomized else 0)
 
         self.names = observation_names(P, self.residual)
@@ -403,39 +480,51 @@ class _Setup:
             c = fields[name].metadata["constraint"]
             for bound in (value * (1.0 - s), value * (1.0 + s)):
                 if not c.contains(bound):
-                    raise ParameterError(f"randomize_vehicle: {s:g} can draw {name} = "
-                                         f"{bound:g}, which must be {c.describe()}")
+                    raise ParameterError(
+                        f"randomize_vehicle: {s:g} can draw {name} = "
+                        f"{bound:g}, which must be {c.describe()}"
+                    )
         tau = self.vehicle.k_T * (1.0 - s) / (self.vehicle.k_R * (1.0 + s))
         if tau < MIN_ELECTRICAL_TIME_CONSTANT:
-            raise ParameterError(f"randomize_vehicle: {s:g} can draw k_T/k_R = {tau:g} s, "
-                                 f"which must be >= {MIN_ELECTRICAL_TIME_CONSTANT:g} s")
+            raise ParameterError(
+                f"randomize_vehicle: {s:g} can draw k_T/k_R = {tau:g} s, "
+                f"which must be >= {MIN_ELECTRICAL_TIME_CONSTANT:g} s"
+            )
 
     def start_from_draws(self, u: np.ndarray) -> tuple[tuple[float, float, float], np.ndarray]:
         """The start pose and the true physical parameters from the uniform draws ``u``
         (in ``[-1, 1)``, :attr:`draw_size` of them)."""
         sp, sh = self.start_spread
         X0, Y0, th0 = self.center
-        pose = (X0 + sp * float(u[0]), Y0 + sp * float(u[1]),
-                wrap_angle_scalar(th0 + sh * float(u[2])))
+        pose = (
+            X0 + sp * float(u[0]),
+            Y0 + sp * float(u[1]),
+            wrap_angle_scalar(th0 + sh * float(u[2])),
+        )
         if self.spec.randomized:
-            phys = self.nominal_phys * (1.0 + self.randomize * u[3:3 + len(PHYSICAL)])
+            phys = self.nominal_phys * (1.0 + self.randomize * u[3 : 3 + len(PHYSICAL)])
         else:
             phys = self.nominal_phys.copy()
         return pose, phys
 
     def python_functions(self):
         """The sample functions as Python, ``controller_step`` bound to the base controller."""
-        return _jit.bound(_ENV_FUNCTIONS,
-                          {"controller_step": _python_step(self.controller_cls.kernel_step)},
-                          tag="python", compiled=False)
+        return _jit.bound(
+            _ENV_FUNCTIONS,
+            {"controller_step": _python_step(self.controller_cls.kernel_step)},
+            tag="python",
+            compiled=False,
+        )
 
     def describe_state(self, t: float, x, u) -> str:
         """One line of text about a state (the ``ansi`` rendering)."""
         k = min(self.n, max(0, int(round(t / self.T))))
         e_a, e_l, e_th = _env_errors(State(*map(float, x)), k, self.ref, self.path)
-        return (f"t = {t:8.3f} s  position error {math.hypot(e_a, e_l):.4f} m  heading error "
-                f"{e_th:+.4f} rad  v = {x[3]:+.3f} m/s  omega = {x[5]:+.3f} rad/s  "
-                f"u = ({u[0]:+.2f}, {u[1]:+.2f}) V")
+        return (
+            f"t = {t:8.3f} s  position error {math.hypot(e_a, e_l):.4f} m  heading error "
+            f"{e_th:+.4f} rad  v = {x[3]:+.3f} m/s  omega = {x[5]:+.3f} rad/s  "
+            f"u = ({u[0]:+.2f}, {u[1]:+.2f}) V"
+        )
 
 
 #: Seeds of :meth:`AGVTrackingEnv.reset` and the vector environment's: gymnasium's
@@ -457,11 +546,15 @@ def _check_action(action, u_shape: tuple, name: str) -> np.ndarray:
         raw = np.asarray(action)
     except (TypeError, ValueError, OverflowError):
         raw = None
-    if raw is None or raw.dtype.kind not in "iufO" or raw.dtype.kind == "O" and not all(
-            isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
-            for v in raw.flat):
-        raise ParameterError(f"{name} must be numbers of shape {u_shape}, got "
-                             f"{_show(action)}")
+    if (
+        raw is None
+        or raw.dtype.kind not in "iufO"
+        or raw.dtype.kind == "O"
+        and not all(
+            isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in raw.flat
+        )
+    ):
+        raise ParameterError(f"{name} must be numbers of shape {u_shape}, got {_show(action)}")
     if raw.shape != u_shape:
         raise ParameterError(f"{name} must have shape {u_shape}, got {raw.shape}")
     try:
@@ -597,18 +690,39 @@ class AGVTrackingEnv(_SetupView, gym.Env):
 
     metadata = {"render_modes": ["ansi"], "render_fps": DEFAULT_RATE_HZ}
 
-    def __init__(self, reference: Any = "sine", *, rate_hz: float = DEFAULT_RATE_HZ,
-                 episode_duration: float | None = None, residual: bool = False,
-                 controller: str = "discrete", controller_options: Mapping | None = None,
-                 vehicle: VehicleParams | None = None, randomize_vehicle: float = 0.0,
-                 start_spread: Sequence[float] = (0.5, 0.5),
-                 preview: Sequence[float] = (0.5, 1.0, 1.5), max_error: float = 2.0,
-                 reward_weights: Sequence[float] = (1.0, 0.1, 0.01),
-                 render_mode: str | None = None):
-        s = self._setup = _Setup("AGVTrackingEnv", reference, rate_hz, episode_duration,
-                                 residual, controller, controller_options, vehicle,
-                                 randomize_vehicle, start_spread, preview, max_error,
-                                 reward_weights, render_mode)
+    def __init__(
+        self,
+        reference: Any = "sine",
+        *,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        episode_duration: float | None = None,
+        residual: bool = False,
+        controller: str = "discrete",
+        controller_options: Mapping | None = None,
+        vehicle: VehicleParams | None = None,
+        randomize_vehicle: float = 0.0,
+        start_spread: Sequence[float] = (0.5, 0.5),
+        preview: Sequence[float] = (0.5, 1.0, 1.5),
+        max_error: float = 2.0,
+        reward_weights: Sequence[float] = (1.0, 0.1, 0.01),
+        render_mode: str | None = None,
+    ):
+        s = self._setup = _Setup(
+            "AGVTrackingEnv",
+            reference,
+            rate_hz,
+            episode_duration,
+            residual,
+            controller,
+            controller_options,
+            vehicle,
+            randomize_vehicle,
+            start_spread,
+            preview,
+            max_error,
+            reward_weights,
+            render_mode,
+        )
         self.observation_space = s.observation_space
         self.action_space = s.action_space
         self.render_mode = render_mode
@@ -664,21 +778,26 @@ class AGVTrackingEnv(_SetupView, gym.Env):
         pose, phys = s.start_from_draws(u)
         self._phys = phys
         if s.spec.randomized:
-            phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(phys, s.T, s.node_tau,
-                                                                     s.node_w)
+            phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(
+                phys, s.T, s.node_tau, s.node_w
+            )
             # (nodes as tuples of floats: the same numbers, faster in Python)
-            self._plant = plant_record(s.T, phi_v, gam_v, phi_a, gam_a,
-                                       tuple(tuple(map(float, row)) for row in nodes))
+            self._plant = plant_record(
+                s.T, phi_v, gam_v, phi_a, gam_a, tuple(tuple(map(float, row)) for row in nodes)
+            )
         x = State(pose[0], pose[1], pose[2], 0.0, 0.0, 0.0, 0.0)
-        b_l, b_r, memory, finite = self._f._env_control(s.spec, s.design, s.memory0, x, 0,
-                                                        s.ref)
+        b_l, b_r, memory, finite = self._f._env_control(s.spec, s.design, s.memory0, x, 0, s.ref)
         if not finite:
-            raise NumericalError(f"{s.owner}: the base controller gives non-finite voltages "
-                                 f"at the start pose {pose}")
+            raise NumericalError(
+                f"{s.owner}: the base controller gives non-finite voltages at the start pose {pose}"
+            )
         self._x, self._k, self._memory = x, 0, memory
         self._base, self._u, self._done = (b_l, b_r), (0.0, 0.0), False
-        return self._observe(), {"t": 0.0, "state": np.array(x, dtype=float),
-                                 "vehicle": phys.copy()}
+        return self._observe(), {
+            "t": 0.0,
+            "state": np.array(x, dtype=float),
+            "vehicle": phys.copy(),
+        }
 
     def step(self, action):
         """Apply ``action`` over one sample period (see the class documentation).
@@ -711,15 +830,31 @@ class AGVTrackingEnv(_SetupView, gym.Env):
             raise RuntimeError("AGVTrackingEnv: the episode has ended; call reset()")
         a = _check_action(action, (2,), "action")
         s = self._setup
-        (x, memory, b_l, b_r, u_l, u_r, reward, terminated, truncated,
-         status) = self._f._env_advance(s.spec, s.design, self._memory, self._plant, self._x,
-                                        self._k, self._base[0], self._base[1], float(a[0]),
-                                        float(a[1]), s.ref, s.path)
+        (x, memory, b_l, b_r, u_l, u_r, reward, terminated, truncated, status) = (
+            self._f._env_advance(
+                s.spec,
+                s.design,
+                self._memory,
+                self._plant,
+                self._x,
+                self._k,
+                self._base[0],
+                self._base[1],
+                float(a[0]),
+                float(a[1]),
+                s.ref,
+                s.path,
+            )
+        )
         self._x, self._memory, self._k = x, memory, self._k + 1
         self._base, self._u = (b_l, b_r), (u_l, u_r)
         self._done = bool(terminated or truncated)
-        info = {"t": self._k * s.T, "state": np.array(x, dtype=float),
-                "voltages": np.array([u_l, u_r]), "status": STATUS_NAMES[status]}
+        info = {
+            "t": self._k * s.T,
+            "state": np.array(x, dtype=float),
+            "voltages": np.array([u_l, u_r]),
+            "status": STATUS_NAMES[status],
+        }
         return self._observe(), float(reward), bool(terminated), bool(truncated), info
 
     def render(self):
@@ -738,6 +873,15 @@ class AGVTrackingEnv(_SetupView, gym.Env):
     def _observe(self) -> np.ndarray:
         s = self._setup
         out = np.empty(len(s.names))
-        self._f._env_observe(s.spec, self._x, self._k, self._base[0], self._base[1], s.ref,
-                             s.path, s.preview_grid, out)
+        self._f._env_observe(
+            s.spec,
+            self._x,
+            self._k,
+            self._base[0],
+            self._base[1],
+            s.ref,
+            s.path,
+            s.preview_grid,
+            out,
+        )
         return out

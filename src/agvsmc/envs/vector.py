@@ -34,21 +34,56 @@ from ..errors import NumericalError, ParameterError
 from ..plant.vehicle import State, VehicleParams
 from ..sim.loop import plant_record, vehicle_coefficients
 from ..validation import Interval, check_flag, check_int
-from .tracking import (_ENV_FUNCTIONS, DEFAULT_RATE_HZ, ENV_STATUS_CONTROL,
-                       ENV_STATUS_OK, _check_action, _env_advance, _env_control,
-                       _env_observe, _python_step, _Setup, _SetupView, check_seed)
+from .tracking import (
+    _ENV_FUNCTIONS,
+    DEFAULT_RATE_HZ,
+    ENV_STATUS_CONTROL,
+    ENV_STATUS_OK,
+    _check_action,
+    _env_advance,
+    _env_control,
+    _env_observe,
+    _python_step,
+    _Setup,
+    _SetupView,
+    check_seed,
+)
 
 __all__ = ["AGVTrackingVectorEnv", "vector_kernel", "MAX_ENVS", "MAX_BYTES"]
 
 #: Most sub-environments of one vector environment.
 MAX_ENVS = 1_000_000
 #: Most memory the state of one vector environment may take, bytes.
-MAX_BYTES = 4 * 2 ** 30
+MAX_BYTES = 4 * 2**30
 
 
-def _vector_step(spec, design, memory0, memories, state, k, base, voltages, plants,
-                 node_tau, node_w, next_pose, next_phys, pending, ref, path, preview,
-                 actions, obs, reward, terminated, truncated, status, reset_done, reset_only):
+def _vector_step(
+    spec,
+    design,
+    memory0,
+    memories,
+    state,
+    k,
+    base,
+    voltages,
+    plants,
+    node_tau,
+    node_w,
+    next_pose,
+    next_phys,
+    pending,
+    ref,
+    path,
+    preview,
+    actions,
+    obs,
+    reward,
+    terminated,
+    truncated,
+    status,
+    reset_done,
+    reset_only,
+):
     """Step every vehicle one sample, or reset those ``pending`` (all arrays by vehicle).
 
     ``plants`` are the exact discretisations, the arrays of
@@ -66,15 +101,23 @@ def _vector_step(spec, design, memory0, memories, state, k, base, voltages, plan
         reset_done[i] = False
         if pending[i]:
             if spec.randomized:
-                phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(next_phys[i], T,
-                                                                         node_tau, node_w)
+                phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(
+                    next_phys[i], T, node_tau, node_w
+                )
                 plants[0][i] = phi_v
                 plants[1][i] = gam_v
                 plants[2][i] = phi_a
                 plants[3][i] = gam_a
                 plants[4][i] = nodes
-            x = State(float(next_pose[i, 0]), float(next_pose[i, 1]), float(next_pose[i, 2]),
-                      0.0, 0.0, 0.0, 0.0)
+            x = State(
+                float(next_pose[i, 0]),
+                float(next_pose[i, 1]),
+                float(next_pose[i, 2]),
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            )
             b_l, b_r, memory, finite = _env_control(spec, design, memory0, x, 0, ref)
             if not finite:
                 b_l = 0.0
@@ -101,17 +144,34 @@ def _vector_step(spec, design, memory0, memories, state, k, base, voltages, plan
         if reset_only:
             continue
         j = i if spec.randomized else 0
-        plant = plant_record(T, plants[0][j], plants[1][j], plants[2][j], plants[3][j],
-                             plants[4][j])
-        x = State(float(state[i, 0]), float(state[i, 1]), float(state[i, 2]),
-                  float(state[i, 3]), float(state[i, 4]), float(state[i, 5]),
-                  float(state[i, 6]))
+        plant = plant_record(
+            T, plants[0][j], plants[1][j], plants[2][j], plants[3][j], plants[4][j]
+        )
+        x = State(
+            float(state[i, 0]),
+            float(state[i, 1]),
+            float(state[i, 2]),
+            float(state[i, 3]),
+            float(state[i, 4]),
+            float(state[i, 5]),
+            float(state[i, 6]),
+        )
         ki = int(k[i])
         memory = memories[i] if spec.residual else memory0  # (unused without residual)
-        (new, memory, b_l, b_r, u_l, u_r, r, term, trunc,
-         st) = _env_advance(spec, design, memory, plant, x, ki, float(base[i, 0]),
-                            float(base[i, 1]), float(actions[i, 0]), float(actions[i, 1]),
-                            ref, path)
+        (new, memory, b_l, b_r, u_l, u_r, r, term, trunc, st) = _env_advance(
+            spec,
+            design,
+            memory,
+            plant,
+            x,
+            ki,
+            float(base[i, 0]),
+            float(base[i, 1]),
+            float(actions[i, 0]),
+            float(actions[i, 1]),
+            ref,
+            path,
+        )
         if spec.residual:
             memories[i] = memory
         state[i, 0] = new.X
@@ -155,10 +215,12 @@ def vector_kernel(controller_cls: type[Controller], *, compiled: bool):
     kernel = controller_cls.kernel_step
     if compiled:
         tag = "gym_" + _jit.kernel_tag(controller_cls.__name__, kernel)
-        return _jit.bound(_FUNCTIONS, {"controller_step": kernel}, tag=tag,
-                          compiled=True)._vector_step
-    return _jit.bound(_FUNCTIONS, {"controller_step": _python_step(kernel)}, tag="python",
-                      compiled=False)._vector_step
+        return _jit.bound(
+            _FUNCTIONS, {"controller_step": kernel}, tag=tag, compiled=True
+        )._vector_step
+    return _jit.bound(
+        _FUNCTIONS, {"controller_step": _python_step(kernel)}, tag="python", compiled=False
+    )._vector_step
 
 
 class AGVTrackingVectorEnv(_SetupView, VectorEnv):
@@ -188,25 +250,51 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         Any invalid argument (the message names it).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["ansi"],
-                "render_fps": DEFAULT_RATE_HZ}
+    metadata = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": ["ansi"],
+        "render_fps": DEFAULT_RATE_HZ,
+    }
 
-    def __init__(self, num_envs: int = 1, reference: Any = "sine", *,
-                 rate_hz: float = DEFAULT_RATE_HZ, episode_duration: float | None = None,
-                 residual: bool = False, controller: str = "discrete",
-                 controller_options: Mapping | None = None,
-                 vehicle: VehicleParams | None = None, randomize_vehicle: float = 0.0,
-                 start_spread: Sequence[float] = (0.5, 0.5),
-                 preview: Sequence[float] = (0.5, 1.0, 1.5), max_error: float = 2.0,
-                 reward_weights: Sequence[float] = (1.0, 0.1, 0.01),
-                 render_mode: str | None = None, compiled: bool = True):
-        N = self.num_envs = check_int(num_envs, "num_envs",
-                                      Interval(1, MAX_ENVS, low_open=False, high_open=False))
+    def __init__(
+        self,
+        num_envs: int = 1,
+        reference: Any = "sine",
+        *,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        episode_duration: float | None = None,
+        residual: bool = False,
+        controller: str = "discrete",
+        controller_options: Mapping | None = None,
+        vehicle: VehicleParams | None = None,
+        randomize_vehicle: float = 0.0,
+        start_spread: Sequence[float] = (0.5, 0.5),
+        preview: Sequence[float] = (0.5, 1.0, 1.5),
+        max_error: float = 2.0,
+        reward_weights: Sequence[float] = (1.0, 0.1, 0.01),
+        render_mode: str | None = None,
+        compiled: bool = True,
+    ):
+        N = self.num_envs = check_int(
+            num_envs, "num_envs", Interval(1, MAX_ENVS, low_open=False, high_open=False)
+        )
         self._compiled = check_flag(compiled, "compiled")
-        s = self._setup = _Setup("AGVTrackingVectorEnv", reference, rate_hz, episode_duration,
-                                 residual, controller, controller_options, vehicle,
-                                 randomize_vehicle, start_spread, preview, max_error,
-                                 reward_weights, render_mode)
+        s = self._setup = _Setup(
+            "AGVTrackingVectorEnv",
+            reference,
+            rate_hz,
+            episode_duration,
+            residual,
+            controller,
+            controller_options,
+            vehicle,
+            randomize_vehicle,
+            start_spread,
+            preview,
+            max_error,
+            reward_weights,
+            render_mode,
+        )
         self.single_observation_space = s.observation_space
         self.single_action_space = s.action_space
         self.observation_space = batch_space(s.observation_space, N)
@@ -216,12 +304,15 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         self._kernel = vector_kernel(s.controller_cls, compiled=self._compiled)
         M = N if s.spec.randomized else 1
         need = M * sum(a.nbytes for a in s.nominal_coefficients) + N * 8 * (
-            s.observation_space.shape[0] + 32)
+            s.observation_space.shape[0] + 32
+        )
         if need > MAX_BYTES:
-            raise ParameterError(f"num_envs: {N} sub-environments need about "
-                                 f"{need / 2 ** 30:.3g} GiB, more than "
-                                 f"{MAX_BYTES / 2 ** 30:g} GiB (fewer, or without "
-                                 "randomize_vehicle: one plant for all)")
+            raise ParameterError(
+                f"num_envs: {N} sub-environments need about "
+                f"{need / 2**30:.3g} GiB, more than "
+                f"{MAX_BYTES / 2**30:g} GiB (fewer, or without "
+                "randomize_vehicle: one plant for all)"
+            )
         # the plants by vehicle: the nominal one's arrays, M times
         self._plants = tuple(np.repeat(a[None], M, axis=0) for a in s.nominal_coefficients)
         if self._compiled:
@@ -278,8 +369,7 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         return self._status.copy()
 
     # -- gymnasium API ----------------------------------------------------------------
-    def reset(self, *, seed: int | Sequence[int | None] | None = None,
-              options: dict | None = None):
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):
         """Reset every sub-environment (or those of ``options["reset_mask"]``).
 
         Parameters
@@ -307,13 +397,14 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         options = dict(options or {})
         if "reset_mask" in options:
             mask = options.pop("reset_mask")
-            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
-                    and mask.shape == (N,)):
-                raise ParameterError(f"options['reset_mask'] must be a boolean array of "
-                                     f"shape ({N},)")
+            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (N,)):
+                raise ParameterError(
+                    f"options['reset_mask'] must be a boolean array of shape ({N},)"
+                )
             if not self._started and not mask.all():
-                raise ParameterError("options['reset_mask']: the first reset resets every "
-                                     "sub-environment")
+                raise ParameterError(
+                    "options['reset_mask']: the first reset resets every sub-environment"
+                )
         if options:
             raise ParameterError(f"options: unknown {sorted(options)} (only reset_mask)")
         seeds: list[int | None]
@@ -326,11 +417,14 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
             super().reset(seed=first)
         else:
             if isinstance(seed, (bool, str, bytes)) or not hasattr(seed, "__len__"):
-                raise ParameterError(f"seed must be an integer >= 0, a sequence of them (or "
-                                     f"None) or None, got {seed!r}")
+                raise ParameterError(
+                    f"seed must be an integer >= 0, a sequence of them (or "
+                    f"None) or None, got {seed!r}"
+                )
             if len(seed) != N:
-                raise ParameterError(f"seed: a sequence of seeds must have num_envs = {N} "
-                                     f"entries, got {len(seed)}")
+                raise ParameterError(
+                    f"seed: a sequence of seeds must have num_envs = {N} entries, got {len(seed)}"
+                )
             seeds = [check_seed(v, f"seed[{i}]") for i, v in enumerate(seed)]
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
@@ -373,8 +467,13 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
             raise RuntimeError("AGVTrackingVectorEnv: call reset() before step()")
         a = np.ascontiguousarray(_check_action(actions, (self.num_envs, 2), "actions"))
         self._run(a, False)
-        return (self._obs.copy(), self._reward.copy(), self._terminated.copy(),
-                self._truncated.copy(), {})
+        return (
+            self._obs.copy(),
+            self._reward.copy(),
+            self._terminated.copy(),
+            self._truncated.copy(),
+            {},
+        )
 
     def render(self):
         """One line of text per sub-environment (``render_mode="ansi"``), else None.
@@ -386,8 +485,10 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
         if self.render_mode != "ansi":
             return None
         s = self._setup
-        return tuple(s.describe_state(float(self._k[i]) * s.T, self._state[i],
-                                      self._voltages[i]) for i in range(self.num_envs))
+        return tuple(
+            s.describe_state(float(self._k[i]) * s.T, self._state[i], self._voltages[i])
+            for i in range(self.num_envs)
+        )
 
     # -- internals --------------------------------------------------------------------
     def _draw(self, i: int | np.integer) -> None:
@@ -399,19 +500,43 @@ class AGVTrackingVectorEnv(_SetupView, VectorEnv):
 
     def _run(self, actions: np.ndarray, reset_only: bool) -> None:
         s = self._setup
-        self._kernel(s.spec, s.design, s.memory0, self._memories, self._state, self._k,
-                     self._base, self._voltages, self._plants, s.node_tau, s.node_w,
-                     self._next_pose, self._next_phys, self._pending, s.ref, s.path,
-                     s.preview_grid, actions, self._obs, self._reward, self._terminated,
-                     self._truncated, self._status, self._reset_done, reset_only)
+        self._kernel(
+            s.spec,
+            s.design,
+            s.memory0,
+            self._memories,
+            self._state,
+            self._k,
+            self._base,
+            self._voltages,
+            self._plants,
+            s.node_tau,
+            s.node_w,
+            self._next_pose,
+            self._next_phys,
+            self._pending,
+            s.ref,
+            s.path,
+            s.preview_grid,
+            actions,
+            self._obs,
+            self._reward,
+            self._terminated,
+            self._truncated,
+            self._status,
+            self._reset_done,
+            reset_only,
+        )
         done = np.flatnonzero(self._reset_done)
         if done.size:
             self._phys[done] = self._next_phys[done]
             failed = done[self._status[done] == ENV_STATUS_CONTROL]
             if failed.size:
                 i = int(failed[0])
-                raise NumericalError(f"AGVTrackingVectorEnv: the base controller gives "
-                                     f"non-finite voltages at the start pose "
-                                     f"{tuple(self._next_pose[i])} of sub-environment {i}")
+                raise NumericalError(
+                    f"AGVTrackingVectorEnv: the base controller gives "
+                    f"non-finite voltages at the start pose "
+                    f"{tuple(self._next_pose[i])} of sub-environment {i}"
+                )
             for j in done:
                 self._draw(int(j))

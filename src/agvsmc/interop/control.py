@@ -41,14 +41,23 @@ import numpy as np
 try:
     import control as ct
 except ImportError as exc:  # pragma: no cover - exercised by a test with control hidden
-    raise ImportError("agvsmc.interop.control needs python-control (>= 0.10.1): "
-                      "pip install agvsmc[control]") from exc
+    raise ImportError(
+        "agvsmc.interop.control needs python-control (>= 0.10.1): pip install agvsmc[control]"
+    ) from exc
 if not hasattr(ct, "nlsys"):  # pragma: no cover - python-control before 0.10
-    raise ImportError(f"agvsmc.interop.control needs python-control >= 0.10.1 (found "
-                      f"{getattr(ct, '__version__', '?')}): pip install agvsmc[control]")
+    raise ImportError(
+        f"agvsmc.interop.control needs python-control >= 0.10.1 (found "
+        f"{getattr(ct, '__version__', '?')}): pip install agvsmc[control]"
+    )
 
-from ..control.base import (MAX_RATE_HZ, MIN_RATE_HZ, NO_HEADING, NO_REFERENCE, ControlOutput,
-                            Controller)
+from ..control.base import (
+    MAX_RATE_HZ,
+    MIN_RATE_HZ,
+    NO_HEADING,
+    NO_REFERENCE,
+    ControlOutput,
+    Controller,
+)
 from ..errors import NumericalError, ParameterError
 from ..paths.base import is_setpoint, reference_at
 from ..plant.discrete import DiscretePlant, plant_step
@@ -57,9 +66,20 @@ from ..plant.vehicle import STATE_NAMES, State, VehicleParams, linear_model
 from ..validation import POSITIVE, check_instance, check_real
 from ..validation import echo as _show
 
-__all__ = ["DRIVE_STATES", "VOLTAGES", "LOADS", "SIGNALS", "drive_ss", "drive_ss_discrete",
-           "plant_system", "controller_system", "closed_loop", "initial_state",
-           "memory_vector", "memory_from_vector"]
+__all__ = [
+    "DRIVE_STATES",
+    "VOLTAGES",
+    "LOADS",
+    "SIGNALS",
+    "drive_ss",
+    "drive_ss_discrete",
+    "plant_system",
+    "controller_system",
+    "closed_loop",
+    "initial_state",
+    "memory_vector",
+    "memory_from_vector",
+]
 
 #: States (and outputs) of :func:`drive_ss`: m/s, m/s^2, rad, rad/s, rad/s^2.
 DRIVE_STATES = ("v", "dv_dt", "theta", "omega", "domega_dt")
@@ -84,8 +104,10 @@ def _period(dt: Any) -> float:
     """A sample period of the controllers' range (10 Hz to 100 kHz)."""
     dt = check_real(dt, "dt", POSITIVE)
     if not 1.0 / MAX_RATE_HZ <= dt <= 1.0 / MIN_RATE_HZ:
-        raise ParameterError(f"dt must be in [{1.0 / MAX_RATE_HZ:g}, {1.0 / MIN_RATE_HZ:g}] s "
-                             f"(10 Hz to 100 kHz), got {dt:g}")
+        raise ParameterError(
+            f"dt must be in [{1.0 / MAX_RATE_HZ:g}, {1.0 / MIN_RATE_HZ:g}] s "
+            f"(10 Hz to 100 kHz), got {dt:g}"
+        )
     return dt
 
 
@@ -93,23 +115,28 @@ def _name(name: Any) -> str:
     if not isinstance(name, str) or not name:
         raise ParameterError(f"name must be a non-empty string, got {_show(name)}")
     if "." in name:
-        raise ParameterError(f"name must not contain '.' (python-control's separator of "
-                             f"system and signal), got {_show(name)}")
+        raise ParameterError(
+            f"name must not contain '.' (python-control's separator of "
+            f"system and signal), got {_show(name)}"
+        )
     return name
 
 
 def _controller(controller: Any) -> Controller:
     if not isinstance(controller, Controller):
-        raise ParameterError(f"controller must be a Controller instance (e.g. "
-                             f"RunConfig(...).build_controller()), got {_show(controller)}")
+        raise ParameterError(
+            f"controller must be a Controller instance (e.g. "
+            f"RunConfig(...).build_controller()), got {_show(controller)}"
+        )
     return controller
 
 
 def _signals(signals: Any) -> tuple[str, ...]:
     names = ", ".join(SIGNALS)
     if isinstance(signals, (str, bytes)) or not isinstance(signals, Sequence) or not signals:
-        raise ParameterError(f"signals must be a non-empty sequence of names from {names}; "
-                             f"got {_show(signals)}")
+        raise ParameterError(
+            f"signals must be a non-empty sequence of names from {names}; got {_show(signals)}"
+        )
     for s in signals:
         if not isinstance(s, str) or s not in SIGNALS:
             raise ParameterError(f"signals: unknown signal {_show(s)}; choose from {names}")
@@ -119,6 +146,7 @@ def _signals(signals: Any) -> tuple[str, ...]:
 
 
 # --- the linear drive ---------------------------------------------------------------------
+
 
 def drive_ss(vehicle: VehicleParams | None = None, *, name: str = "drive"):
     """The linear drive (Eq 33) as a continuous-time state-space system.
@@ -146,12 +174,19 @@ def drive_ss(vehicle: VehicleParams | None = None, *, name: str = "drive"):
     """
     p = _vehicle(vehicle)
     A, B = linear_model(p)
-    return ct.ss(A, B, np.eye(5), np.zeros((5, 2)), states=list(DRIVE_STATES),
-                 inputs=list(VOLTAGES), outputs=list(DRIVE_STATES), name=_name(name))
+    return ct.ss(
+        A,
+        B,
+        np.eye(5),
+        np.zeros((5, 2)),
+        states=list(DRIVE_STATES),
+        inputs=list(VOLTAGES),
+        outputs=list(DRIVE_STATES),
+        name=_name(name),
+    )
 
 
-def drive_ss_discrete(vehicle: VehicleParams | None = None, *, dt: float,
-                      name: str = "drive"):
+def drive_ss_discrete(vehicle: VehicleParams | None = None, *, dt: float, name: str = "drive"):
     """The exact zero-order-hold discretisation of :func:`drive_ss` for the period ``dt``.
 
     ``x[k+1] = A_d x[k] + B_d u[k]`` with the voltages held over ``dt``; ``A_d`` is the
@@ -185,8 +220,10 @@ def drive_ss_discrete(vehicle: VehicleParams | None = None, *, dt: float,
 
 # --- the plant ----------------------------------------------------------------------------
 
-def plant_system(vehicle: VehicleParams | None = None, *, dt: float, load: bool = False,
-                 name: str = "plant"):
+
+def plant_system(
+    vehicle: VehicleParams | None = None, *, dt: float, load: bool = False, name: str = "plant"
+):
     """The full nonlinear vehicle as a discrete-time python-control system.
 
     Its update is :func:`agvsmc.plant.plant_step` on
@@ -227,21 +264,32 @@ def plant_system(vehicle: VehicleParams | None = None, *, dt: float, load: bool 
     k_R = p.k_R
 
     if load:
+
         def update(t, x, u, params):
             u_l, u_r, load_l, load_r = u.tolist()
-            return np.array(plant_step(dp, State(*x.tolist()), u_l - k_R * load_l,
-                                       u_r - k_R * load_r))
+            return np.array(
+                plant_step(dp, State(*x.tolist()), u_l - k_R * load_l, u_r - k_R * load_r)
+            )
     else:
+
         def update(t, x, u, params):
             u_l, u_r = u.tolist()
             return np.array(plant_step(dp, State(*x.tolist()), u_l, u_r))
 
     inputs = list(VOLTAGES) + (list(LOADS) if load else [])
-    return ct.nlsys(update, None, states=list(STATE_NAMES), inputs=inputs,
-                    outputs=list(STATE_NAMES), dt=T, name=_name(name))
+    return ct.nlsys(
+        update,
+        None,
+        states=list(STATE_NAMES),
+        inputs=inputs,
+        outputs=list(STATE_NAMES),
+        dt=T,
+        name=_name(name),
+    )
 
 
 # --- the controller's memory as a state vector --------------------------------------------
+
 
 def _leaf_kind(value: Any) -> str | None:
     if isinstance(value, (bool, np.bool_)):
@@ -270,14 +318,17 @@ def _layout(template: Any, path: str, names: list) -> Any:
         cls = type(template)
         fields = getattr(cls, "_fields", None)
         if fields is not None:
-            parts = [_layout(v, f"{path}_{f}" if path else f, names)
-                     for f, v in zip(fields, template)]
+            parts = [
+                _layout(v, f"{path}_{f}" if path else f, names) for f, v in zip(fields, template)
+            ]
             return lambda it: cls(*[part(it) for part in parts])
         parts = [_layout(v, f"{path}[{i}]", names) for i, v in enumerate(template)]
         return lambda it: tuple([part(it) for part in parts])
-    raise ParameterError(f"controller: memory entry {path or '(the memory)'} is "
-                         f"{type(template).__name__}; a state holds numbers (bool, int, "
-                         f"float) and tuples of them")
+    raise ParameterError(
+        f"controller: memory entry {path or '(the memory)'} is "
+        f"{type(template).__name__}; a state holds numbers (bool, int, "
+        f"float) and tuples of them"
+    )
 
 
 class _Memory:
@@ -287,8 +338,10 @@ class _Memory:
 
     def __init__(self, template: Any):
         if not isinstance(template, tuple):
-            raise ParameterError(f"controller: initial_memory() must return a NamedTuple, "
-                                 f"got {type(template).__name__}")
+            raise ParameterError(
+                f"controller: initial_memory() must return a NamedTuple, "
+                f"got {type(template).__name__}"
+            )
         names: list[str] = []
         self.build = _layout(template, "", names)
         self.names = names
@@ -299,11 +352,13 @@ class _Memory:
         try:
             _flatten_into(memory, out)
         except (TypeError, ValueError):
-            raise ParameterError(f"controller: a memory must hold numbers and tuples of "
-                                 f"them, got {_show(memory)}") from None
+            raise ParameterError(
+                f"controller: a memory must hold numbers and tuples of them, got {_show(memory)}"
+            ) from None
         if len(out) != self.size:
-            raise ParameterError(f"controller: the memory has {len(out)} entries, the initial "
-                                 f"memory {self.size}")
+            raise ParameterError(
+                f"controller: the memory has {len(out)} entries, the initial memory {self.size}"
+            )
         return np.array(out, dtype=float)
 
     def rebuild(self, values: Sequence[float]) -> Any:
@@ -371,22 +426,27 @@ def memory_from_vector(controller: Controller, vector: Any) -> Any:
     try:
         values = np.asarray(vector, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ParameterError(f"vector must be {layout.size} numbers (the controller's "
-                             f"memory), got {_show(vector)}") from None
+        raise ParameterError(
+            f"vector must be {layout.size} numbers (the controller's memory), got {_show(vector)}"
+        ) from None
     if values.size != layout.size:
-        raise ParameterError(f"vector must have {layout.size} entries (the controller's "
-                             f"memory), got {values.size}")
+        raise ParameterError(
+            f"vector must have {layout.size} entries (the controller's memory), got {values.size}"
+        )
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
-        raise ParameterError(f"vector entry {layout.names[bad[0]]} must be finite, got "
-                             f"{values[bad[0]]:g}")
+        raise ParameterError(
+            f"vector entry {layout.names[bad[0]]} must be finite, got {values[bad[0]]:g}"
+        )
     return layout.rebuild(values.tolist())
 
 
 # --- the controller -----------------------------------------------------------------------
 
-def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAGES,
-                      name: str = "controller"):
+
+def controller_system(
+    controller: Controller, *, signals: Sequence[str] = VOLTAGES, name: str = "controller"
+):
     """A controller as a discrete-time python-control system (period ``controller.dt``).
 
     At sample ``k`` (time ``t``, as python-control passes it) the output is the
@@ -451,13 +511,14 @@ def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAG
         t = float(t)
         memory = layout.rebuild(x.tolist())
         measured = State(*u.tolist())
-        xd, yd, hd = (NO_REFERENCE, NO_REFERENCE, NO_HEADING) if setpoint else \
-            reference_at(reference, t)
+        xd, yd, hd = (
+            (NO_REFERENCE, NO_REFERENCE, NO_HEADING) if setpoint else reference_at(reference, t)
+        )
         try:
             out, new = kernel(design, memory, t, measured, xd, yd, hd)
             new_x = layout.flatten(new)
         except (OverflowError, ZeroDivisionError, ValueError):  # (ValueError: a NaN, an
-            out, new_x = failed, np.array(x, dtype=float)         # inf in math.cos, ...)
+            out, new_x = failed, np.array(x, dtype=float)  # inf in math.cos, ...)
         if len(cache) >= _CACHE_SIZE:
             cache.clear()
         hit = cache[key] = (np.array([out[j] for j in picks]), out, new_x, measured)
@@ -470,19 +531,33 @@ def controller_system(controller: Controller, *, signals: Sequence[str] = VOLTAG
         _, out, new_x, measured = evaluate(t, x, u)
         if not math.isfinite(out.u_left + out.u_right):
             state = ", ".join(f"{n}={v:.6g}" for n, v in zip(STATE_NAMES, measured))
-            raise NumericalError(f"controller: non-finite voltages at t = {float(t):g} s "
-                                 f"for state {state}")
+            raise NumericalError(
+                f"controller: non-finite voltages at t = {float(t):g} s for state {state}"
+            )
         return new_x
 
-    return ct.nlsys(update, output, states=list(layout.names), inputs=list(STATE_NAMES),
-                    outputs=list(signals), dt=ctrl.dt, name=name)
+    return ct.nlsys(
+        update,
+        output,
+        states=list(layout.names),
+        inputs=list(STATE_NAMES),
+        outputs=list(signals),
+        dt=ctrl.dt,
+        name=name,
+    )
 
 
 # --- the closed loop ----------------------------------------------------------------------
 
-def closed_loop(controller: Controller, *, plant: VehicleParams | None = None,
-                load: bool = False, signals: Sequence[str] = VOLTAGES,
-                name: str = "closed_loop"):
+
+def closed_loop(
+    controller: Controller,
+    *,
+    plant: VehicleParams | None = None,
+    load: bool = False,
+    signals: Sequence[str] = VOLTAGES,
+    name: str = "closed_loop",
+):
     """The plant and the controller interconnected (:func:`control.interconnect`).
 
     The subsystems are :func:`plant_system` (named ``plant``, the true vehicle) and
@@ -523,13 +598,16 @@ def closed_loop(controller: Controller, *, plant: VehicleParams | None = None,
     signals = _signals(signals)
     name = _name(name)
     if "u_left" not in signals or "u_right" not in signals:
-        raise ParameterError("signals of a closed loop must include u_left and u_right "
-                             f"(the plant's inputs), got {_show(signals)}")
+        raise ParameterError(
+            "signals of a closed loop must include u_left and u_right "
+            f"(the plant's inputs), got {_show(signals)}"
+        )
     P = plant_system(true, dt=ctrl.dt, load=load, name="plant")
     C = controller_system(ctrl, signals=signals, name="controller")
     inputs = list(LOADS) if load else []
-    return ct.interconnect([P, C], inputs=inputs, outputs=list(STATE_NAMES) + list(signals),
-                           dt=ctrl.dt, name=name)
+    return ct.interconnect(
+        [P, C], inputs=inputs, outputs=list(STATE_NAMES) + list(signals), dt=ctrl.dt, name=name
+    )
 
 
 def initial_state(controller: Controller, x0: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -555,13 +633,16 @@ def initial_state(controller: Controller, x0: Sequence[float] = (0.0, 0.0, 0.0))
         Not a controller, or ``x0`` not 3 or 7 finite numbers.
     """
     ctrl = _controller(controller)
-    if isinstance(x0, (str, bytes)) or not isinstance(x0, Sequence) and not isinstance(
-            x0, np.ndarray):
-        raise ParameterError(f"x0 must be X,Y,THETA (3 numbers) or a State (7), got "
-                             f"{_show(x0)}")
+    if (
+        isinstance(x0, (str, bytes))
+        or not isinstance(x0, Sequence)
+        and not isinstance(x0, np.ndarray)
+    ):
+        raise ParameterError(f"x0 must be X,Y,THETA (3 numbers) or a State (7), got {_show(x0)}")
     if len(x0) not in (3, 7):
-        raise ParameterError(f"x0 must be X,Y,THETA (3 numbers) or a State (7), got "
-                             f"{len(x0)} entries")
+        raise ParameterError(
+            f"x0 must be X,Y,THETA (3 numbers) or a State (7), got {len(x0)} entries"
+        )
     names = ("X", "Y", "theta") if len(x0) == 3 else STATE_NAMES
     values = [check_real(v, f"x0 entry {n}") for n, v in zip(names, x0)]
     if len(values) == 3:

@@ -7,16 +7,46 @@ in :mod:`.timing`. Times are in seconds when ``s`` is in its own unit and ``t`` 
 seconds.
 """
 
-from .base import (LAW_CODES, LAWS, ReachingLaw, ReachingTrajectory, make_law, rate_by_code,
-                   register_law)
-from .classic import (ConstantLaw, ExponentialLaw, PowerLaw, constant_rate, exponential_rate,
-                      power_rate)
+from .base import (
+    LAW_CODES,
+    LAWS,
+    ReachingLaw,
+    ReachingTrajectory,
+    make_law,
+    rate_by_code,
+    register_law,
+)
+from .classic import (
+    ConstantLaw,
+    ExponentialLaw,
+    PowerLaw,
+    constant_rate,
+    exponential_rate,
+    power_rate,
+)
 from .quick_power import QuickPowerLaw, quick_power_rate
 from .double_power import DoublePowerLaw, double_power_rate
 from .improved import ImprovedLaw, improved_rate, logistic
 
-__all__ = ["LAWS", "LAW_CODES", "ReachingLaw", "ReachingTrajectory", "make_law",
-           "rate_by_code", "register_law", "ConstantLaw", "ExponentialLaw", "PowerLaw",
-           "QuickPowerLaw", "DoublePowerLaw", "ImprovedLaw", "constant_rate",
-           "exponential_rate", "power_rate", "quick_power_rate", "double_power_rate",
-           "improved_rate", "logistic"]
+__all__ = [
+    "LAWS",
+    "LAW_CODES",
+    "ReachingLaw",
+    "ReachingTrajectory",
+    "make_law",
+    "rate_by_code",
+    "register_law",
+    "ConstantLaw",
+    "ExponentialLaw",
+    "PowerLaw",
+    "QuickPowerLaw",
+    "DoublePowerLaw",
+    "ImprovedLaw",
+    "constant_rate",
+    "exponential_rate",
+    "power_rate",
+    "quick_power_rate",
+    "double_power_rate",
+    "improved_rate",
+    "logistic",
+]

@@ -34,8 +34,18 @@ from ..errors import NumericalError, ParameterError
 from ..validation import Validated, check_real
 from . import timing
 
-__all__ = ["ReachingLaw", "ReachingTrajectory", "register_law", "LAWS", "LAW_CODES",
-           "make_law", "rate_by_code", "MAX_LAW_PARAMS", "law_as_dict", "law_from_dict"]
+__all__ = [
+    "ReachingLaw",
+    "ReachingTrajectory",
+    "register_law",
+    "LAWS",
+    "LAW_CODES",
+    "make_law",
+    "rate_by_code",
+    "MAX_LAW_PARAMS",
+    "law_as_dict",
+    "law_from_dict",
+]
 
 #: Most parameters a law may have (``kernel_params`` is padded to this length).
 MAX_LAW_PARAMS = 6
@@ -86,7 +96,9 @@ def register_law(cls: type["ReachingLaw"]) -> type["ReachingLaw"]:
     name = cls.name
     other = LAWS.get(name)
     if other is not None and (other.__module__, other.__qualname__) != (
-            cls.__module__, cls.__qualname__):
+        cls.__module__,
+        cls.__qualname__,
+    ):
         raise RuntimeError(f"reaching law {name!r} registered twice")
     if len(cls.parameter_names()) > MAX_LAW_PARAMS:
         raise RuntimeError(f"{name}: at most {MAX_LAW_PARAMS} parameters")
@@ -127,8 +139,9 @@ def rate_by_code(code: int, p: tuple, s: float) -> float:
     """
     if 0 <= code < len(_ADAPTERS):
         return _ADAPTERS[code](s, p)
-    raise ParameterError(f"unknown reaching-law code {code!r}; the codes are "
-                         f"0 to {len(_KERNELS) - 1}")
+    raise ParameterError(
+        f"unknown reaching-law code {code!r}; the codes are 0 to {len(_KERNELS) - 1}"
+    )
 
 
 # --- the compiled rate_by_code: a chain of links, one per law, built from templates ---
@@ -184,14 +197,19 @@ def _build_rate_dispatch(ns: Mapping[str, Any], make: Callable) -> Callable:
         name = kernel.__name__
         nargs = kernel.__code__.co_argcount - 1
         call = make(_CALLS[nargs], {"LINK_KERNEL": ns[name]}, f"rate_by_code__call_{name}")
-        head = make(_rate_link, {"LINK_CODE": code, "LINK_CALL": call, "LINK_NEXT": head},
-                    f"rate_by_code__{name}")
+        head = make(
+            _rate_link,
+            {"LINK_CODE": code, "LINK_CALL": call, "LINK_NEXT": head},
+            f"rate_by_code__{name}",
+        )
     return head
 
 
-_jit.register_dispatch("rate_by_code", _build_rate_dispatch,
-                       key=lambda: ",".join(f"{k.__module__}.{k.__qualname__}"
-                                            for k in _KERNELS))
+_jit.register_dispatch(
+    "rate_by_code",
+    _build_rate_dispatch,
+    key=lambda: ",".join(f"{k.__module__}.{k.__qualname__}" for k in _KERNELS),
+)
 
 
 @dataclass(frozen=True)
@@ -329,7 +347,7 @@ class ReachingLaw(Validated, abc.ABC):
         if a == math.inf:
             return math.inf
         try:
-            return -self._rate(a) / a ** self.zero_order
+            return -self._rate(a) / a**self.zero_order
         except NumericalError:
             return math.inf
 
@@ -365,7 +383,8 @@ class ReachingLaw(Validated, abc.ABC):
             value = math.inf
         if not math.isfinite(value):
             raise NumericalError(
-                f"{self.name}: the time from |s| = {a_hi:g} to {a_lo:g} overflows float64")
+                f"{self.name}: the time from |s| = {a_hi:g} to {a_lo:g} overflows float64"
+            )
         return value
 
     def reaching_time(self, s0):
@@ -405,8 +424,7 @@ class ReachingLaw(Validated, abc.ABC):
         s0 = check_real(s0, "s0")
         level = check_real(level, "level")
         if not 0.0 <= level <= abs(s0):
-            raise ParameterError(
-                f"level must be in [0, |s0|] = [0, {abs(s0):g}], got {level:g}")
+            raise ParameterError(f"level must be in [0, |s0|] = [0, {abs(s0):g}], got {level:g}")
         return self.travel_time(abs(s0), level)
 
     def reaching_time_bound(self, s0):
@@ -474,8 +492,9 @@ class ReachingLaw(Validated, abc.ABC):
             mag[before] = np.maximum(self._magnitude_at(a0, t[before]), 0.0)
         mag[t == 0.0] = a0  # exactly the initial value, not its round-trip through u
         s = math.copysign(1.0, s0) * mag
-        return ReachingTrajectory(law=self, s0=s0, t=t, s=s, ds_dt=self.rate(s),
-                                  reaching_time=big_t)
+        return ReachingTrajectory(
+            law=self, s0=s0, t=t, s=s, ds_dt=self.rate(s), reaching_time=big_t
+        )
 
     def _magnitude_at(self, a0: float, t: np.ndarray) -> np.ndarray:
         """``|s(t)|`` for times before the reaching time (closed form or ODE)."""
@@ -520,14 +539,14 @@ def make_law(name: str, **params: float) -> ReachingLaw:
     """
     key = str(name).strip().lower().replace("_", "-")
     if key not in LAWS:
-        raise ParameterError(
-            f"unknown reaching law {name!r}; choose from {', '.join(LAWS)}")
+        raise ParameterError(f"unknown reaching law {name!r}; choose from {', '.join(LAWS)}")
     cls = LAWS[key]
     known = cls.parameter_names()
     for p in params:
         if p not in known:
             raise ParameterError(
-                f"{key}: unknown parameter {p!r}; its parameters are {', '.join(known)}")
+                f"{key}: unknown parameter {p!r}; its parameters are {', '.join(known)}"
+            )
     return cls(**params)
 
 
@@ -566,8 +585,9 @@ def law_from_dict(data: Any) -> ReachingLaw:
         raise ParameterError(f"configuration: law must be a table, got {data!r}")
     extra = sorted(str(k) for k in set(data) - {"name", "params"})
     if extra:
-        raise ParameterError(f"configuration: law: unknown key {extra[0]!r}; choose from "
-                             f"name, params")
+        raise ParameterError(
+            f"configuration: law: unknown key {extra[0]!r}; choose from name, params"
+        )
     params = data.get("params", {})
     if not isinstance(params, Mapping):
         raise ParameterError(f"configuration: law: params must be a table, got {params!r}")

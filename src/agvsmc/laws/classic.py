@@ -19,8 +19,14 @@ from .base import ReachingLaw, register_law
 from .bounds import GAIN, LINEAR_GAIN, SURFACE_EXPONENT
 from .timing import log_ratio, power_difference
 
-__all__ = ["constant_rate", "exponential_rate", "power_rate", "ConstantLaw",
-           "ExponentialLaw", "PowerLaw"]
+__all__ = [
+    "constant_rate",
+    "exponential_rate",
+    "power_rate",
+    "ConstantLaw",
+    "ExponentialLaw",
+    "PowerLaw",
+]
 
 
 def constant_rate(s: float, k: float) -> float:
@@ -85,9 +91,9 @@ def power_rate(s: float, k: float, beta: float) -> float:
     """
     a = abs(s)
     if s > 0.0:
-        return -k * a ** beta
+        return -k * a**beta
     if s < 0.0:
-        return k * a ** beta
+        return k * a**beta
     return 0.0
 
 
@@ -150,4 +156,4 @@ class PowerLaw(ReachingLaw):
         # a = (a0^p - k p t)^(1/p) = a0 exp(log1p(-k p t / a0^p) / p), without cancellation
         p = 1.0 - self.beta
         with np.errstate(divide="ignore", under="ignore"):
-            return a0 * np.exp(np.log1p(np.maximum(-self.k * p * t / a0 ** p, -1.0)) / p)
+            return a0 * np.exp(np.log1p(np.maximum(-self.k * p * t / a0**p, -1.0)) / p)

@@ -37,8 +37,9 @@ def logistic(x: float) -> float:
     return e / (1.0 + e)
 
 
-def improved_rate(s: float, k1: float, k2: float, alpha: float, beta: float,
-                  c1: float, c2: float) -> float:
+def improved_rate(
+    s: float, k1: float, k2: float, alpha: float, beta: float, c1: float, c2: float
+) -> float:
     """Improved reaching law with dynamic coefficients, Eq 36.
 
     ``ds/dt = -2 k1 sigma(c1 (|s| - 1)) |s|^alpha sgn(s)
@@ -68,8 +69,9 @@ def improved_rate(s: float, k1: float, k2: float, alpha: float, beta: float,
         return 0.0
     a = abs(s)
     la = math.log(a)  # one logarithm for both powers
-    mag = (2.0 * (k1 * logistic(c1 * (a - 1.0))) * math.exp(alpha * la)
-           + 2.0 * (k2 * logistic(-c2 * (a - 1.0))) * math.exp(beta * la))
+    mag = 2.0 * (k1 * logistic(c1 * (a - 1.0))) * math.exp(alpha * la) + 2.0 * (
+        k2 * logistic(-c2 * (a - 1.0))
+    ) * math.exp(beta * la)
     return -mag if s > 0.0 else mag
 
 
@@ -83,8 +85,10 @@ class ImprovedLaw(ReachingLaw):
     """
 
     name: ClassVar[str] = "improved"
-    equation: ClassVar[str] = ("Eq 36: ds/dt = -2 k1 sigma(c1(|s|-1)) |s|^alpha sgn(s)"
-                               " - 2 k2 sigma(-c2(|s|-1)) |s|^beta sgn(s)")
+    equation: ClassVar[str] = (
+        "Eq 36: ds/dt = -2 k1 sigma(c1(|s|-1)) |s|^alpha sgn(s)"
+        " - 2 k2 sigma(-c2(|s|-1)) |s|^beta sgn(s)"
+    )
     rate_kernel = staticmethod(improved_rate)
     bound_formula: ClassVar[str] = "Eq 44"
 
@@ -109,7 +113,9 @@ class ImprovedLaw(ReachingLaw):
         else:
             am1 = math.expm1(la)
             s1, s2 = logistic(self.c1 * am1), logistic(-self.c2 * am1)
-        return 2.0 * (self.k2 * s2) + 2.0 * (self.k1 * s1) * exp_capped((self.alpha - self.beta) * la)
+        return 2.0 * (self.k2 * s2) + 2.0 * (self.k1 * s1) * exp_capped(
+            (self.alpha - self.beta) * la
+        )
 
     def breakpoints(self):
         # the coefficients change over ||s| - 1| ~ 1/c around |s| = 1

@@ -59,11 +59,11 @@ class QuickPowerLaw(ReachingLaw):
         p = 1.0 - self.beta
         ln_d = math.log(self.k1) - math.log(self.k2)
         delta = power_difference(a_hi, a_lo, p)
-        return log_ratio(ln_d, a_hi ** p, a_lo ** p, delta) / (self.k2 * p)
+        return log_ratio(ln_d, a_hi**p, a_lo**p, delta) / (self.k2 * p)
 
     def _magnitude_at(self, a0, t):
         # u/u0 = 1 + expm1(-k2 p t) (1 + k1 / (k2 u0)); a = a0 (u/u0)^(1/p)
         p = 1.0 - self.beta
         with np.errstate(divide="ignore", under="ignore", over="ignore", invalid="ignore"):
-            q = np.expm1(-self.k2 * p * t) * (1.0 + self.k1 / (self.k2 * a0 ** p))
+            q = np.expm1(-self.k2 * p * t) * (1.0 + self.k1 / (self.k2 * a0**p))
             return a0 * np.exp(np.log1p(np.maximum(q, -1.0)) / p)

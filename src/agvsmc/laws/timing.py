@@ -21,8 +21,16 @@ from ..errors import NumericalError
 if TYPE_CHECKING:  # pragma: no cover
     from .base import ReachingLaw
 
-__all__ = ["quadrature_time", "ode_magnitude", "exp_capped", "logaddexp", "log0",
-           "power_difference", "log_ratio", "crossover_points"]
+__all__ = [
+    "quadrature_time",
+    "ode_magnitude",
+    "exp_capped",
+    "logaddexp",
+    "log0",
+    "power_difference",
+    "log_ratio",
+    "crossover_points",
+]
 
 # Integration tolerances: the quadrature is asked for 1e-12 and must report an error
 # estimate below 1e-10 (the promise is 1e-9); the ODE solver for `solve` is run near
@@ -31,7 +39,7 @@ _QUAD_EPSREL = 1e-12
 _QUAD_ACCEPT = 1e-10
 _ODE_RTOL = 1e-13
 _A_SWITCH = 1e-12  # solve(): below this |s| the ODE in ln|s| hands over to the one in u
-_EXP_MAX = 709.0   # math.exp overflows just above 709.78
+_EXP_MAX = 709.0  # math.exp overflows just above 709.78
 _LOG_GRID = frozenset({-64.0, -16.0, -4.0, -1.0, 1.0, 4.0, 16.0, 64.0})
 
 
@@ -98,8 +106,11 @@ def crossover_points(k1: float, k2: float, alpha: float, beta: float) -> set:
     """
     gap = alpha - beta
     center = (math.log(k2) - math.log(k1)) / gap
-    return {center + k / gap for k in (-16.0, -4.0, -1.0, 0.0, 1.0, 4.0, 16.0)
-            if abs(center + k / gap) < 1e300}
+    return {
+        center + k / gap
+        for k in (-16.0, -4.0, -1.0, 0.0, 1.0, 4.0, 16.0)
+        if abs(center + k / gap) < 1e300
+    }
 
 
 def power_difference(hi: float, lo: float, p: float) -> float:
@@ -115,9 +126,9 @@ def power_difference(hi: float, lo: float, p: float) -> float:
     float
     """
     if lo <= 0.0:
-        return hi ** p
+        return hi**p
     ln_ratio = math.log1p((lo - hi) / hi) if lo > 0.5 * hi else math.log(lo) - math.log(hi)
-    return -(hi ** p) * math.expm1(p * ln_ratio)
+    return -(hi**p) * math.expm1(p * ln_ratio)
 
 
 def log_ratio(ln_d: float, hi: float, lo: float, delta: float) -> float:
@@ -136,7 +147,7 @@ def log_ratio(ln_d: float, hi: float, lo: float, delta: float) -> float:
     float
     """
     ln_lo = logaddexp(ln_d, log0(lo))
-    ln_x = log0(delta) - ln_lo          # ln(delta / (d + lo))
+    ln_x = log0(delta) - ln_lo  # ln(delta / (d + lo))
     if ln_x <= 0.0:
         return math.log1p(math.exp(ln_x)) if ln_x > -math.inf else 0.0
     return logaddexp(ln_lo, log0(delta)) - ln_lo
@@ -179,8 +190,14 @@ def quadrature_time(law: "ReachingLaw", a_hi: float, a_lo: float) -> float:
     pieces = []  # (integrand, lo, hi, breakpoints)
     if a_lo > 0.5 * a_hi:
         ln_lo, ln_hi = math.log(a_lo), math.log(a_hi)
-        pieces.append((lambda a: 1.0 / (g(math.log(a)) * a ** b),
-                       a_lo, a_hi, [math.exp(x) for x in bps if ln_lo < x < ln_hi]))
+        pieces.append(
+            (
+                lambda a: 1.0 / (g(math.log(a)) * a**b),
+                a_lo,
+                a_hi,
+                [math.exp(x) for x in bps if ln_lo < x < ln_hi],
+            )
+        )
     else:
         ln_lo, ln_hi = log0(a_lo), math.log(a_hi)
         if ln_lo < 0.0:
@@ -192,8 +209,9 @@ def quadrature_time(law: "ReachingLaw", a_hi: float, a_lo: float) -> float:
                 y_lo = y_cut
             pieces.append((f_low, y_lo, y_hi, [p * x for x in bps]))
         if ln_hi > 0.0:
-            pieces.append((lambda la: exp_capped(p * la) / g(la), max(ln_lo, 0.0), ln_hi,
-                           list(bps)))
+            pieces.append(
+                (lambda la: exp_capped(p * la) / g(la), max(ln_lo, 0.0), ln_hi, list(bps))
+            )
     total, error = 0.0, 0.0
     for integrand, lo, hi, points in pieces:
         if not hi > lo:
@@ -201,14 +219,16 @@ def quadrature_time(law: "ReachingLaw", a_hi: float, a_lo: float) -> float:
         inner = sorted({x for x in points if lo < x < hi})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IntegrationWarning)
-            value, err = quad(integrand, lo, hi, epsabs=0.0, epsrel=_QUAD_EPSREL,
-                              limit=1000, points=inner or None)
+            value, err = quad(
+                integrand, lo, hi, epsabs=0.0, epsrel=_QUAD_EPSREL, limit=1000, points=inner or None
+            )
         total += value
         error += err
     if not (total > 0.0 and error <= _QUAD_ACCEPT * total):
         raise NumericalError(
             f"{law.name}: reaching-time quadrature did not converge "
-            f"(estimate {total:g}, error {error:g})")
+            f"(estimate {total:g}, error {error:g})"
+        )
     return total
 
 
@@ -244,11 +264,20 @@ def ode_magnitude(law: "ReachingLaw", a0: float, t: np.ndarray) -> np.ndarray:
         t_switch = law.travel_time(a0, 0.0) - law.travel_time(_A_SWITCH, 0.0)
         first = t < t_switch
         if np.any(first):
+
             def rhs_log(_t, y):
                 la = float(y[0])
                 return [-g(la) * exp_capped(-p * la)]
-            sol = solve_ivp(rhs_log, (0.0, float(t[first][-1])), [math.log(a0)],
-                            method="DOP853", t_eval=t[first], rtol=_ODE_RTOL, atol=1e-13)
+
+            sol = solve_ivp(
+                rhs_log,
+                (0.0, float(t[first][-1])),
+                [math.log(a0)],
+                method="DOP853",
+                t_eval=t[first],
+                rtol=_ODE_RTOL,
+                atol=1e-13,
+            )
             _ode_ok(sol, law.name)
             out[first] = np.exp(sol.y[0])
     else:
@@ -260,10 +289,18 @@ def ode_magnitude(law: "ReachingLaw", a0: float, t: np.ndarray) -> np.ndarray:
         def rhs_u(_t, y):
             u = float(y[0])
             return [-p * g(math.log(u) / p if u > 0.0 else -math.inf)]
+
         tr = t[rest] - t_switch
         if tr[-1] > 0.0:
-            sol = solve_ivp(rhs_u, (0.0, float(tr[-1])), [u0], method="DOP853",
-                            t_eval=tr, rtol=_ODE_RTOL, atol=1e-16 * max(u0, 1e-300))
+            sol = solve_ivp(
+                rhs_u,
+                (0.0, float(tr[-1])),
+                [u0],
+                method="DOP853",
+                t_eval=tr,
+                rtol=_ODE_RTOL,
+                atol=1e-16 * max(u0, 1e-300),
+            )
             _ode_ok(sol, law.name)
             u = np.maximum(sol.y[0], 0.0)
         else:

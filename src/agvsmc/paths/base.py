@@ -40,10 +40,25 @@ from ..errors import ParameterError
 from ..validation import Interval, Validated, param
 from ..validation import echo as _short
 
-__all__ = ["Reference", "Setpoint", "is_setpoint", "check_reference", "sample_reference",
-           "reference_at", "reference_row", "reference_name", "describe_reference", "ORDER",
-           "singular_times", "SINGULAR_HEADING_RATE", "REST_SPEED", "REF_WIDTH",
-           "HEADING_COLUMN", "NO_HEADING", "path_end_time"]
+__all__ = [
+    "Reference",
+    "Setpoint",
+    "is_setpoint",
+    "check_reference",
+    "sample_reference",
+    "reference_at",
+    "reference_row",
+    "reference_name",
+    "describe_reference",
+    "ORDER",
+    "singular_times",
+    "SINGULAR_HEADING_RATE",
+    "REST_SPEED",
+    "REF_WIDTH",
+    "HEADING_COLUMN",
+    "NO_HEADING",
+    "path_end_time",
+]
 
 #: Highest derivative a reference supplies (the feedforward of Eq 50 needs the 4th).
 ORDER = 4
@@ -143,8 +158,10 @@ def check_reference(reference: Any) -> Any:
     if is_setpoint(reference):
         return reference
     if not callable(getattr(reference, "derivatives", None)):
-        raise ParameterError(f"reference must be a path with a derivatives(t) method or a "
-                             f"Setpoint, got {_short(reference)}")
+        raise ParameterError(
+            f"reference must be a path with a derivatives(t) method or a "
+            f"Setpoint, got {_short(reference)}"
+        )
     return reference
 
 
@@ -196,7 +213,8 @@ def _row(reference: Any, t: float) -> list[float]:
         raise ParameterError(
             f"reference {reference_name(reference)}: derivatives({t:g}) must return two "
             f"sequences of {ORDER + 1} numbers (the position and its derivatives up to "
-            f"order {ORDER})") from None
+            f"order {ORDER})"
+        ) from None
     heading = getattr(reference, "heading", None)
     if not callable(heading):
         return values + list(NO_HEADING)
@@ -209,13 +227,13 @@ def _row(reference: Any, t: float) -> list[float]:
     except (TypeError, ValueError, OverflowError, ZeroDivisionError):
         raise ParameterError(
             f"reference {reference_name(reference)}: heading({t:g}) must return 5 numbers "
-            f"(the heading, its three rates and the direction +1 or -1)") from None
+            f"(the heading, its three rates and the direction +1 or -1)"
+        ) from None
     return values + hd
 
 
 def _bad_heading(hd) -> bool:
-    return not math.isnan(hd[0]) and not (all(map(math.isfinite, hd))
-                                          and hd[4] in (1.0, -1.0))
+    return not math.isnan(hd[0]) and not (all(map(math.isfinite, hd)) and hd[4] in (1.0, -1.0))
 
 
 def _check_heading(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
@@ -228,8 +246,10 @@ def _check_heading(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
     bad = ~(np.all(np.isfinite(g), axis=1) & ((g[:, 4] == 1.0) | (g[:, 4] == -1.0)))
     if np.any(bad):
         k = int(np.flatnonzero(given)[int(np.argmax(bad))])
-        raise ParameterError(f"reference {reference_name(reference)}: heading at t = "
-                             f"{float(t[k]):g} s must be finite, with direction +1 or -1")
+        raise ParameterError(
+            f"reference {reference_name(reference)}: heading at t = "
+            f"{float(t[k]):g} s must be finite, with direction +1 or -1"
+        )
 
 
 def reference_row(reference: Any, t: float) -> list[float]:
@@ -255,16 +275,21 @@ def reference_row(reference: Any, t: float) -> list[float]:
     """
     values = _row(reference, t)
     if not all(map(math.isfinite, values[:HEADING_COLUMN])):
-        raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "
-                             f"t = {t:g} s (derivatives up to order {ORDER} must be)")
+        raise ParameterError(
+            f"trajectory {reference_name(reference)}: not finite at "
+            f"t = {t:g} s (derivatives up to order {ORDER} must be)"
+        )
     if _bad_heading(values[HEADING_COLUMN:]):
-        raise ParameterError(f"reference {reference_name(reference)}: heading at t = {t:g} s "
-                             f"must be finite, with direction +1 or -1")
+        raise ParameterError(
+            f"reference {reference_name(reference)}: heading at t = {t:g} s "
+            f"must be finite, with direction +1 or -1"
+        )
     return values
 
 
-def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[float, ...],
-                                                  tuple[float, ...]]:
+def reference_at(
+    reference: Any, t: float
+) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
     """The reference's derivatives and heading channel at one time ``t``, checked (what
     the controller object reads at every step).
 
@@ -287,8 +312,11 @@ def reference_at(reference: Any, t: float) -> tuple[tuple[float, ...], tuple[flo
         As :func:`reference_row`.
     """
     values = reference_row(reference, t)
-    return (tuple(values[:ORDER + 1]), tuple(values[ORDER + 1:HEADING_COLUMN]),
-            tuple(values[HEADING_COLUMN:]))
+    return (
+        tuple(values[: ORDER + 1]),
+        tuple(values[ORDER + 1 : HEADING_COLUMN]),
+        tuple(values[HEADING_COLUMN:]),
+    )
 
 
 def sample_reference(reference: Any, t, *, vectorized: bool = True) -> np.ndarray:
@@ -345,11 +373,13 @@ def _headings(reference: Any, t: np.ndarray) -> np.ndarray:
         if values.shape != (5, t.size):
             raise ParameterError(
                 f"reference {reference_name(reference)}: evaluate_heading(t) must return an "
-                f"array of shape (5, {t.size}), got {values.shape}")
+                f"array of shape (5, {t.size}), got {values.shape}"
+            )
         return values.T
     if callable(getattr(reference, "heading", None)):
-        return np.array([_row(reference, float(tk))[HEADING_COLUMN:] for tk in t.tolist()],
-                        dtype=float).reshape(t.size, 5)
+        return np.array(
+            [_row(reference, float(tk))[HEADING_COLUMN:] for tk in t.tolist()], dtype=float
+        ).reshape(t.size, 5)
     return np.tile(np.array(NO_HEADING), (t.size, 1))
 
 
@@ -377,7 +407,8 @@ def _evaluated(reference: Any, evaluate, t: np.ndarray) -> np.ndarray:
     if values.shape != (2, ORDER + 1, t.size):
         raise ParameterError(
             f"reference {reference_name(reference)}: evaluate(t) must return an array of "
-            f"shape (2, {ORDER + 1}, {t.size}), got {values.shape}")
+            f"shape (2, {ORDER + 1}, {t.size}), got {values.shape}"
+        )
     return np.ascontiguousarray(values.reshape(2 * (ORDER + 1), t.size).T)
 
 
@@ -385,8 +416,10 @@ def _check_finite(reference: Any, t: np.ndarray, values: np.ndarray) -> None:
     bad = ~np.all(np.isfinite(values[:, :HEADING_COLUMN]), axis=1)
     if np.any(bad):
         k = int(np.argmax(bad))
-        raise ParameterError(f"trajectory {reference_name(reference)}: not finite at "
-                             f"t = {float(t[k]):g} s (derivatives up to order {ORDER} must be)")
+        raise ParameterError(
+            f"trajectory {reference_name(reference)}: not finite at "
+            f"t = {float(t[k]):g} s (derivatives up to order {ORDER} must be)"
+        )
 
 
 #: A reference is "near a singularity" of Eq 15 (the desired heading ``arg z``) where the
@@ -424,7 +457,7 @@ def singular_times(reference: Any, t) -> np.ndarray:
     found = []
     last = None  # (t, vx, vy) of the last moving sample of the blocks before
     for lo in range(0, t.size, _SCAN_BLOCK):
-        block = t[lo:lo + _SCAN_BLOCK]
+        block = t[lo : lo + _SCAN_BLOCK]
         d = sample_reference(reference, block)
         moving = np.hypot(d[:, 1], d[:, 6]) > REST_SPEED
         sign = d[moving, HEADING_COLUMN + 4]  # +1 forwards, -1 a planned reverse
@@ -432,8 +465,9 @@ def singular_times(reference: Any, t) -> np.ndarray:
         if last is not None:
             tm, vx, vy = np.r_[last[0], tm], np.r_[last[1], vx], np.r_[last[2], vy]
         if tm.size >= 2:
-            turn = np.arctan2(np.abs(vx[:-1] * vy[1:] - vy[:-1] * vx[1:]),
-                              vx[:-1] * vx[1:] + vy[:-1] * vy[1:])
+            turn = np.arctan2(
+                np.abs(vx[:-1] * vy[1:] - vy[:-1] * vx[1:]), vx[:-1] * vx[1:] + vy[:-1] * vy[1:]
+            )
             found.append(tm[1:][turn > SINGULAR_HEADING_RATE * np.diff(tm)])
         if tm.size:
             last = (tm[-1], vx[-1], vy[-1])

@@ -70,9 +70,21 @@ from typing import Any
 from ..errors import ParameterError
 from ..validation import echo
 
-__all__ = ["ExpressionError", "parse_expression", "derivatives", "MAX_LENGTH",
-           "FUNCTIONS", "MAX_DEPTH", "MAX_OPERATIONS", "MAX_EXP_DEPTH", "MAX_CALL_DEPTH",
-           "MAX_EXPONENT", "MAX_BITS", "MAX_DERIVATIVE_SIZE", "MAX_SECONDS"]
+__all__ = [
+    "ExpressionError",
+    "parse_expression",
+    "derivatives",
+    "MAX_LENGTH",
+    "FUNCTIONS",
+    "MAX_DEPTH",
+    "MAX_OPERATIONS",
+    "MAX_EXP_DEPTH",
+    "MAX_CALL_DEPTH",
+    "MAX_EXPONENT",
+    "MAX_BITS",
+    "MAX_DERIVATIVE_SIZE",
+    "MAX_SECONDS",
+]
 
 #: Longest accepted expression, characters.
 MAX_LENGTH = 500
@@ -95,8 +107,21 @@ MAX_DERIVATIVE_SIZE = 3000
 MAX_SECONDS = 1.0
 
 #: Function names accepted in expressions (all of one argument).
-FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "abs", "tanh", "sinh", "cosh",
-             "atan", "asin", "acos")
+FUNCTIONS = (
+    "sin",
+    "cos",
+    "tan",
+    "exp",
+    "log",
+    "sqrt",
+    "abs",
+    "tanh",
+    "sinh",
+    "cosh",
+    "atan",
+    "asin",
+    "acos",
+)
 
 
 class ExpressionError(ParameterError):
@@ -109,9 +134,21 @@ def _sympy_tables():
     sp = require("sympy", "expressions", "a path given by expressions (--x, --y)")
 
     t = sp.Symbol("t", real=True)
-    functions = {"sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log,
-                 "sqrt": sp.sqrt, "abs": sp.Abs, "tanh": sp.tanh, "sinh": sp.sinh,
-                 "cosh": sp.cosh, "atan": sp.atan, "asin": sp.asin, "acos": sp.acos}
+    functions = {
+        "sin": sp.sin,
+        "cos": sp.cos,
+        "tan": sp.tan,
+        "exp": sp.exp,
+        "log": sp.log,
+        "sqrt": sp.sqrt,
+        "abs": sp.Abs,
+        "tanh": sp.tanh,
+        "sinh": sp.sinh,
+        "cosh": sp.cosh,
+        "atan": sp.atan,
+        "asin": sp.asin,
+        "acos": sp.acos,
+    }
     names = {"t": t, "pi": sp.pi, "e": sp.E}
     return sp, t, functions, names
 
@@ -137,6 +174,7 @@ def _inert_functions() -> dict:
             if argindex != 1:
                 raise sp.ArgumentIndexError(self, argindex)
             return rule(self.args[0])
+
         return fdiff
 
     f: dict = {}
@@ -152,15 +190,22 @@ def _inert_functions() -> dict:
         "tanh": lambda x: 1 - f["tanh"](x) ** 2,
         "sinh": lambda x: f["cosh"](x),
         "cosh": lambda x: f["sinh"](x),
-        "atan": lambda x: 1 / (1 + x ** 2),
-        "asin": lambda x: 1 / f["sqrt"](1 - x ** 2),
-        "acos": lambda x: -1 / f["sqrt"](1 - x ** 2),
+        "atan": lambda x: 1 / (1 + x**2),
+        "asin": lambda x: 1 / f["sqrt"](1 - x**2),
+        "acos": lambda x: -1 / f["sqrt"](1 - x**2),
     }
     for fname, rule in rules.items():
-        f[fname] = type(fname, (sp.Function,), {
-            "nargs": 1, "fdiff": derivative(rule), "__module__": __name__,
-            "__qualname__": f"_INERT.{fname}",
-            "__doc__": f"``{fname}`` without automatic simplification."})
+        f[fname] = type(
+            fname,
+            (sp.Function,),
+            {
+                "nargs": 1,
+                "fdiff": derivative(rule),
+                "__module__": __name__,
+                "__qualname__": f"_INERT.{fname}",
+                "__doc__": f"``{fname}`` without automatic simplification.",
+            },
+        )
     return f
 
 
@@ -178,12 +223,24 @@ _INERT = _InertNamespace()
 
 
 def _describe(node: ast.AST) -> str:
-    kinds = {ast.Attribute: "attribute access", ast.Subscript: "subscript",
-             ast.Lambda: "lambda", ast.List: "list", ast.Tuple: "tuple", ast.Dict: "dict",
-             ast.Set: "set", ast.Compare: "comparison", ast.BoolOp: "boolean operator",
-             ast.IfExp: "conditional", ast.NamedExpr: "assignment", ast.Starred: "starred",
-             ast.JoinedStr: "f-string", ast.ListComp: "comprehension",
-             ast.GeneratorExp: "generator", ast.Await: "await"}
+    kinds = {
+        ast.Attribute: "attribute access",
+        ast.Subscript: "subscript",
+        ast.Lambda: "lambda",
+        ast.List: "list",
+        ast.Tuple: "tuple",
+        ast.Dict: "dict",
+        ast.Set: "set",
+        ast.Compare: "comparison",
+        ast.BoolOp: "boolean operator",
+        ast.IfExp: "conditional",
+        ast.NamedExpr: "assignment",
+        ast.Starred: "starred",
+        ast.JoinedStr: "f-string",
+        ast.ListComp: "comprehension",
+        ast.GeneratorExp: "generator",
+        ast.Await: "await",
+    }
     for cls, text in kinds.items():
         if isinstance(node, cls):
             return text
@@ -223,8 +280,9 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
     if not isinstance(text, str):
         raise ExpressionError(f"{name}: expected a string, got {type(text).__name__}")
     if len(text) > MAX_LENGTH:
-        raise ExpressionError(f"{name}: expression too long ({len(text)} characters; "
-                              f"the limit is {MAX_LENGTH})")
+        raise ExpressionError(
+            f"{name}: expression too long ({len(text)} characters; the limit is {MAX_LENGTH})"
+        )
     if not text.strip():
         raise ExpressionError(f"{name}: empty expression")
     if "\n" in text or "\r" in text:
@@ -233,8 +291,11 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         col = exc.offset or 0
-        where = (f"at column {col + len(text) - len(text.lstrip())}"
-                 if 0 < col <= len(text.strip()) else "at the end")
+        where = (
+            f"at column {col + len(text) - len(text.lstrip())}"
+            if 0 < col <= len(text.strip())
+            else "at the end"
+        )
         raise ExpressionError(f"{name}: syntax error {where}: {exc.msg}") from None
     except (RecursionError, MemoryError, ValueError):
         raise ExpressionError(f"{name}: expression cannot be parsed") from None
@@ -247,9 +308,11 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
 
     def reject(node: ast.AST, what: str) -> ExpressionError:
         col = getattr(node, "col_offset", 0) + 1 + offset
-        return ExpressionError(f"{name}: {what} {token(node)} at column {col} is not "
-                               f"allowed (use numbers, t, pi, e, + - * / ** and "
-                               f"{', '.join(FUNCTIONS)})")
+        return ExpressionError(
+            f"{name}: {what} {token(node)} at column {col} is not "
+            f"allowed (use numbers, t, pi, e, + - * / ** and "
+            f"{', '.join(FUNCTIONS)})"
+        )
 
     # -- pass 1: the whitelist, and the structural cost of the tree (no sympy) --------
     operations = 0
@@ -258,8 +321,9 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
         """(contains t, exponential depth, call depth) of an accepted node."""
         nonlocal operations
         if depth > MAX_DEPTH:
-            raise ExpressionError(f"{name}: expression nested too deeply "
-                                  f"(more than {MAX_DEPTH} levels)")
+            raise ExpressionError(
+                f"{name}: expression nested too deeply (more than {MAX_DEPTH} levels)"
+            )
         if isinstance(node, ast.Expression):
             return check(node.body, depth + 1)
         if isinstance(node, ast.Constant):
@@ -283,7 +347,8 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
                 hint = " ('^' is not a power: use '**')" if isinstance(node.op, ast.BitXor) else ""
                 raise ExpressionError(
                     f"{name}: operator {type(node.op).__name__} at column "
-                    f"{node.col_offset + 1 + offset} in {token(node)} is not allowed{hint}")
+                    f"{node.col_offset + 1 + offset} in {token(node)} is not allowed{hint}"
+                )
             operations += 1
             lt, le, lc = check(node.left, depth + 1)
             rt, re_, rc = check(node.right, depth + 1)
@@ -304,15 +369,20 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
 
     _, exp_depth, call_depth = check(tree, 0)
     if operations > MAX_OPERATIONS:
-        raise ExpressionError(f"{name}: too many operations ({operations}; "
-                              f"the limit is {MAX_OPERATIONS})")
+        raise ExpressionError(
+            f"{name}: too many operations ({operations}; the limit is {MAX_OPERATIONS})"
+        )
     if exp_depth > MAX_EXP_DEPTH:
-        raise ExpressionError(f"{name}: exponentials nested too deeply ({exp_depth} levels "
-                              f"of exp or ** with t in the exponent; the limit is "
-                              f"{MAX_EXP_DEPTH})")
+        raise ExpressionError(
+            f"{name}: exponentials nested too deeply ({exp_depth} levels "
+            f"of exp or ** with t in the exponent; the limit is "
+            f"{MAX_EXP_DEPTH})"
+        )
     if call_depth > MAX_CALL_DEPTH:
-        raise ExpressionError(f"{name}: functions nested too deeply ({call_depth} levels "
-                              f"of calls on t; the limit is {MAX_CALL_DEPTH})")
+        raise ExpressionError(
+            f"{name}: functions nested too deeply ({call_depth} levels "
+            f"of calls on t; the limit is {MAX_CALL_DEPTH})"
+        )
 
     # -- pass 2: build the sympy expression, keeping exact arithmetic cheap -----------
     whole = echo(text.strip(), limit=30)
@@ -321,9 +391,11 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
         return ExpressionError(f"{name}: {whole} is not finite in double precision")
 
     def too_high(node: ast.AST, exponent) -> ExpressionError:
-        return ExpressionError(f"{name}: power too high in {token(node)} (exponent "
-                               f"{_number(exponent)}; the limit is {MAX_EXPONENT} unless "
-                               f"base and exponent are numbers)")
+        return ExpressionError(
+            f"{name}: power too high in {token(node)} (exponent "
+            f"{_number(exponent)}; the limit is {MAX_EXPONENT} unless "
+            f"base and exponent are numbers)"
+        )
 
     checked: set = set()
 
@@ -339,15 +411,13 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             except OverflowError:
                 raise not_finite() from None
             if max(p.bit_length(), q.bit_length()) > MAX_BITS:
-                raise ExpressionError(f"{name}: {whole} needs numbers beyond "
-                                      f"double precision")
+                raise ExpressionError(f"{name}: {whole} needs numbers beyond double precision")
         elif e.is_Float:
             value = float(e)
             if not math.isfinite(value):
                 raise not_finite()
             if value == 0 and e != 0:  # an underflow that sympy keeps, e.g. 1e-300*1e-300
-                raise ExpressionError(f"{name}: {whole} needs numbers beyond "
-                                      f"double precision")
+                raise ExpressionError(f"{name}: {whole} needs numbers beyond double precision")
         elif e.is_Number or e is sp.zoo:  # nan, oo, 1/0
             raise not_finite()
         elif e.is_Pow and e.exp.is_Number:
@@ -372,13 +442,13 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             except (ValueError, ZeroDivisionError):  # (-8)**0.5, 0**-1: as sympy says
                 return sp.Float(left) ** sp.Float(right)
         if not left.free_symbols and not right.free_symbols:
-            return left ** right  # pi**2, e**3: made a number by constant()
+            return left**right  # pi**2, e**3: made a number by constant()
         if right.is_Number and abs(right) > MAX_EXPONENT:
             # sympy raises numbers exactly: (3*t)**n holds 3**n
             raise too_high(node, right)
         if left == sp.E and right.free_symbols:
             return inert["exp"](right)
-        return left ** right
+        return left**right
 
     def constant(result, node: ast.expr):
         """A compound constant as a number: sympy decides the sign of symbolic constants
@@ -391,8 +461,9 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
             return value
         if value.is_Number or value.has(sp.zoo):
             raise not_finite()
-        raise ExpressionError(f"{name}: {token(node)} at column "
-                              f"{node.col_offset + 1 + offset} is not a real number")
+        raise ExpressionError(
+            f"{name}: {token(node)} at column {node.col_offset + 1 + offset} is not a real number"
+        )
 
     def build(node: ast.AST):
         if isinstance(node, ast.Expression):
@@ -400,7 +471,7 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
         if isinstance(node, ast.Constant):
             value = node.value
             assert isinstance(value, (int, float))  # check() refused any other constant
-            if isinstance(value, int) and abs(value) <= 10 ** 6:
+            if isinstance(value, int) and abs(value) <= 10**6:
                 return sp.Integer(value)
             try:
                 return sp.Float(float(value))
@@ -453,9 +524,23 @@ def parse_expression(text: str, *, name: str = "expression") -> Any:
 # -- the cost of differentiating -------------------------------------------------------
 
 #: The derivative of f(a) has about K + M * size(f(a)) + size(a') terms: (K, M) by name.
-_OUTER = {"sin": (2, 1), "cos": (3, 1), "tan": (5, 1), "log": (2, 1), "sqrt": (4, 1),
-          "tanh": (6, 1), "sinh": (1, 1), "cosh": (1, 1), "atan": (6, 1), "asin": (8, 1),
-          "acos": (9, 1), "Abs": (1, 1), "sign": (3, 1), "DiracDelta": (3, 1), "exp": (0, 1)}
+_OUTER = {
+    "sin": (2, 1),
+    "cos": (3, 1),
+    "tan": (5, 1),
+    "log": (2, 1),
+    "sqrt": (4, 1),
+    "tanh": (6, 1),
+    "sinh": (1, 1),
+    "cosh": (1, 1),
+    "atan": (6, 1),
+    "asin": (8, 1),
+    "acos": (9, 1),
+    "Abs": (1, 1),
+    "sign": (3, 1),
+    "DiracDelta": (3, 1),
+    "exp": (0, 1),
+}
 
 
 class _Sizer:
@@ -557,8 +642,10 @@ def derivatives(expr, order: int, *, name: str = "expression") -> list:
     def too_large(k: int, n: int, would: bool) -> ExpressionError:
         what = f"with its derivatives up to order {k} it" if k else "it"
         verb = "would have about" if would else "has"
-        return ExpressionError(f"{name}: expression too complex to differentiate ({what} "
-                               f"{verb} {n} terms; the limit is {MAX_DERIVATIVE_SIZE})")
+        return ExpressionError(
+            f"{name}: expression too complex to differentiate ({what} "
+            f"{verb} {n} terms; the limit is {MAX_DERIVATIVE_SIZE})"
+        )
 
     try:
         out = [expr]
@@ -574,8 +661,9 @@ def derivatives(expr, order: int, *, name: str = "expression") -> list:
             if total > MAX_DERIVATIVE_SIZE:
                 raise too_large(k, total, False)
             if time.perf_counter() - start > MAX_SECONDS:
-                raise ExpressionError(f"{name}: expression too costly to differentiate "
-                                      f"(more than {MAX_SECONDS:g} s)")
+                raise ExpressionError(
+                    f"{name}: expression too costly to differentiate (more than {MAX_SECONDS:g} s)"
+                )
             out.append(d)
     except ExpressionError:
         raise

@@ -37,10 +37,16 @@ TRAJECTORIES: Mapping[str, tuple[str, str, str]] = {
     "line": ("t + 1", "t", "Eq 53: straight line x = t + 1, y = t (1.41 m/s)"),
     "sine": ("t", "sin(t)", "Eq 54: sine x = t, y = sin t"),
     "function": ("t", "sin(0.5*t) + 0.5*t + 1", "Eq 55: x = t, y = sin(0.5 t) + 0.5 t + 1"),
-    "circle": ("2*sin(0.5*t)", "2 - 2*cos(0.5*t)",
-               "circle of radius 2 m through the origin, 1 m/s, counter-clockwise"),
-    "figure-eight": ("2*sin(0.5*t)", "sin(t)",
-                     "lemniscate of Gerono, 4 m by 2 m, through the origin, period 4 pi s"),
+    "circle": (
+        "2*sin(0.5*t)",
+        "2 - 2*cos(0.5*t)",
+        "circle of radius 2 m through the origin, 1 m/s, counter-clockwise",
+    ),
+    "figure-eight": (
+        "2*sin(0.5*t)",
+        "sin(t)",
+        "lemniscate of Gerono, 4 m by 2 m, through the origin, period 4 pi s",
+    ),
 }
 
 
@@ -53,27 +59,60 @@ def _sine(t, m):
 
 
 def _function(t, m):
-    return [t, 1, 0, 0, 0, 0.5*t + m.sin(0.5*t) + 1, 0.5*m.cos(0.5*t) + 0.5,
-            -0.25*m.sin(0.5*t), -0.125*m.cos(0.5*t), 0.0625*m.sin(0.5*t)]
+    return [
+        t,
+        1,
+        0,
+        0,
+        0,
+        0.5 * t + m.sin(0.5 * t) + 1,
+        0.5 * m.cos(0.5 * t) + 0.5,
+        -0.25 * m.sin(0.5 * t),
+        -0.125 * m.cos(0.5 * t),
+        0.0625 * m.sin(0.5 * t),
+    ]
 
 
 def _circle(t, m):
-    return [2*m.sin(0.5*t), 1.0*m.cos(0.5*t), -0.5*m.sin(0.5*t), -0.25*m.cos(0.5*t),
-            0.125*m.sin(0.5*t), 2 - 2*m.cos(0.5*t), 1.0*m.sin(0.5*t), 0.5*m.cos(0.5*t),
-            -0.25*m.sin(0.5*t), -0.125*m.cos(0.5*t)]
+    return [
+        2 * m.sin(0.5 * t),
+        1.0 * m.cos(0.5 * t),
+        -0.5 * m.sin(0.5 * t),
+        -0.25 * m.cos(0.5 * t),
+        0.125 * m.sin(0.5 * t),
+        2 - 2 * m.cos(0.5 * t),
+        1.0 * m.sin(0.5 * t),
+        0.5 * m.cos(0.5 * t),
+        -0.25 * m.sin(0.5 * t),
+        -0.125 * m.cos(0.5 * t),
+    ]
 
 
 def _figure_eight(t, m):
-    return [2*m.sin(0.5*t), 1.0*m.cos(0.5*t), -0.5*m.sin(0.5*t), -0.25*m.cos(0.5*t),
-            0.125*m.sin(0.5*t), m.sin(t), m.cos(t), -m.sin(t), -m.cos(t), m.sin(t)]
+    return [
+        2 * m.sin(0.5 * t),
+        1.0 * m.cos(0.5 * t),
+        -0.5 * m.sin(0.5 * t),
+        -0.25 * m.cos(0.5 * t),
+        0.125 * m.sin(0.5 * t),
+        m.sin(t),
+        m.cos(t),
+        -m.sin(t),
+        -m.cos(t),
+        m.sin(t),
+    ]
 
 
 #: The built-in references with their derivatives written out: name -> ``f(t, m)``, the
 #: list ``[X_d, X_d', ..., X_d, Y_d, ..., Y_d]`` with ``m`` the module of the
 #: functions (:mod:`math` for a float, :mod:`numpy` for an array).
 BUILTIN_DERIVATIVES: Mapping[str, Callable] = {
-    "line": _line, "sine": _sine, "function": _function, "circle": _circle,
-    "figure-eight": _figure_eight}
+    "line": _line,
+    "sine": _sine,
+    "function": _function,
+    "circle": _circle,
+    "figure-eight": _figure_eight,
+}
 
 
 @dataclass(frozen=True)
@@ -172,12 +211,14 @@ class Trajectory:
             v = self._scalar(t)
         except (ValueError, OverflowError, ZeroDivisionError, TypeError) as exc:
             raise ParameterError(
-                f"trajectory {self.name}: not defined at t = {t:g} s ({exc})") from None
+                f"trajectory {self.name}: not defined at t = {t:g} s ({exc})"
+            ) from None
         try:
-            return tuple(map(float, v[:ORDER + 1])), tuple(map(float, v[ORDER + 1:]))
+            return tuple(map(float, v[: ORDER + 1])), tuple(map(float, v[ORDER + 1 :]))
         except TypeError:  # a complex value, e.g. (t - 5)**0.5 at t = 1
-            raise ParameterError(f"trajectory {self.name}: not defined at t = {t:g} s "
-                                 f"(not a real number)") from None
+            raise ParameterError(
+                f"trajectory {self.name}: not defined at t = {t:g} s (not a real number)"
+            ) from None
 
     def evaluate(self, t) -> np.ndarray:
         """All derivatives on a time grid.
@@ -195,8 +236,7 @@ class Trajectory:
         """
         t = np.asarray(t, dtype=float)
         with np.errstate(all="ignore"):
-            rows = [np.broadcast_to(np.asarray(v, dtype=float), t.shape)
-                    for v in self._vector(t)]
+            rows = [np.broadcast_to(np.asarray(v, dtype=float), t.shape) for v in self._vector(t)]
         return np.stack(rows).reshape(2, ORDER + 1, *t.shape)
 
 
@@ -223,8 +263,13 @@ def _compile(x: str, y: str, name: str) -> Trajectory:
 def _builtin(name: str) -> Trajectory:
     x, y, _ = TRAJECTORIES[name]
     written = BUILTIN_DERIVATIVES[name]
-    return Trajectory(name=name, x=x, y=y, _scalar=functools.partial(written, m=math),
-                      _vector=functools.partial(written, m=np))
+    return Trajectory(
+        name=name,
+        x=x,
+        y=y,
+        _scalar=functools.partial(written, m=math),
+        _vector=functools.partial(written, m=np),
+    )
 
 
 def make_trajectory(name: str, **limits):
@@ -253,9 +298,11 @@ def make_trajectory(name: str, **limits):
     if isinstance(name, str) and name in ROUTES:
         return make_route(name, **limits)
     if not isinstance(name, str) or name not in TRAJECTORIES:
-        raise ParameterError(f"unknown trajectory {name!r}; choose from "
-                             f"{', '.join([*TRAJECTORIES, *ROUTES])}")
+        raise ParameterError(
+            f"unknown trajectory {name!r}; choose from {', '.join([*TRAJECTORIES, *ROUTES])}"
+        )
     if limits:
-        raise ParameterError(f"trajectory {name}: {', '.join(limits)} apply to waypoint "
-                             f"routes only")
+        raise ParameterError(
+            f"trajectory {name}: {', '.join(limits)} apply to waypoint routes only"
+        )
     return _builtin(name)

@@ -40,8 +40,17 @@ from ..errors import ParameterError
 from ..validation import check_input_file, echo
 from .base import ORDER, _short
 
-__all__ = ["WaypointPath", "WaypointError", "from_waypoints", "read_waypoints",
-           "route_from_csv", "ROUTES", "make_route", "MAX_WAYPOINTS", "MAX_TURN_DEG"]
+__all__ = [
+    "WaypointPath",
+    "WaypointError",
+    "from_waypoints",
+    "read_waypoints",
+    "route_from_csv",
+    "ROUTES",
+    "make_route",
+    "MAX_WAYPOINTS",
+    "MAX_TURN_DEG",
+]
 
 #: Most waypoints a route (or a CSV file) may have.
 MAX_WAYPOINTS = 100_000
@@ -58,36 +67,55 @@ _MIN_SEGMENT = 1e-6
 _MARGIN = 1e-6
 
 # curvature bump b (unit area), its derivatives and integral B; smoothstep h and H = int h
-_B = Polynomial([0, 0, 0, 1, -3, 3, -1]) * 140.0          # 140 u^3 (1 - u)^3
+_B = Polynomial([0, 0, 0, 1, -3, 3, -1]) * 140.0  # 140 u^3 (1 - u)^3
 _DB, _DDB = _B.deriv(), _B.deriv(2)
-_BI = _B.integ()                                          # B(0) = 0, B(1) = 1
-_DH = Polynomial([0, 0, 0, 0, 1, -4, 6, -4, 1]) * 630.0   # h' = 630 u^4 (1 - u)^4
-_H = _DH.integ()                                          # h(0) = 0, h(1) = 1
-_HI = _H.integ()                                          # H(1) = 1/2
+_BI = _B.integ()  # B(0) = 0, B(1) = 1
+_DH = Polynomial([0, 0, 0, 0, 1, -4, 6, -4, 1]) * 630.0  # h' = 630 u^4 (1 - u)^4
+_H = _DH.integ()  # h(0) = 0, h(1) = 1
+_HI = _H.integ()  # H(1) = 1/2
 _DDH, _DDDH = _DH.deriv(), _DH.deriv(2)
 _GRID = np.linspace(0.0, 1.0, 4001)
-_H1 = float(np.max(np.abs(_DH(_GRID))))                   # max h' = 630/256
-_H2 = float(np.max(np.abs(_DDH(_GRID))))                  # max h''
+_H1 = float(np.max(np.abs(_DH(_GRID))))  # max h' = 630/256
+_H2 = float(np.max(np.abs(_DDH(_GRID))))  # max h''
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
-_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W           # on [0, 1]
+_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W  # on [0, 1]
 
 #: Built-in routes: name -> (waypoints in m, description).
 ROUTES = {
-    "l-turn": (((0.0, 0.0), (10.0, 0.0), (10.0, 8.0)),
-               "10 m straight, a 90 degree left corner, 8 m"),
-    "lane-change": (((0.0, 0.0), (10.0, 0.0), (20.0, 3.5), (30.0, 3.5)),
-                    "10 m, a 3.5 m lane change over 10 m, 10 m"),
-    "warehouse-loop": (((0.0, 0.0), (20.0, 0.0), (20.0, 4.0), (2.0, 4.0), (2.0, 8.0),
-                        (20.0, 8.0), (20.0, 12.0), (0.0, 12.0), (0.0, 0.0)),
-                       "a closed loop of aisles 20 m long and 4 m apart, back at the start"),
-    "dock": (((0.0, 0.0), (10.0, 0.0), (10.0, 4.0), (14.0, 4.0), (14.0, 1.0)),
-             "10 m, two corners, a 5 s stop, a turn on the spot, and 3 m backwards into a "
-             "dock"),
+    "l-turn": (
+        ((0.0, 0.0), (10.0, 0.0), (10.0, 8.0)),
+        "10 m straight, a 90 degree left corner, 8 m",
+    ),
+    "lane-change": (
+        ((0.0, 0.0), (10.0, 0.0), (20.0, 3.5), (30.0, 3.5)),
+        "10 m, a 3.5 m lane change over 10 m, 10 m",
+    ),
+    "warehouse-loop": (
+        (
+            (0.0, 0.0),
+            (20.0, 0.0),
+            (20.0, 4.0),
+            (2.0, 4.0),
+            (2.0, 8.0),
+            (20.0, 8.0),
+            (20.0, 12.0),
+            (0.0, 12.0),
+            (0.0, 0.0),
+        ),
+        "a closed loop of aisles 20 m long and 4 m apart, back at the start",
+    ),
+    "dock": (
+        ((0.0, 0.0), (10.0, 0.0), (10.0, 4.0), (14.0, 4.0), (14.0, 1.0)),
+        "10 m, two corners, a 5 s stop, a turn on the spot, and 3 m backwards into a dock",
+    ),
 }
 #: The built-in routes' stops and directions (the keywords of :func:`from_waypoints`).
 ROUTE_OPTIONS: dict[str, dict[str, Any]] = {
-    "dock": {"dwell": (0.0, 0.0, 0.0, 5.0, 0.0),
-             "direction": ("forward", "forward", "forward", "reverse")}}
+    "dock": {
+        "dwell": (0.0, 0.0, 0.0, 5.0, 0.0),
+        "direction": ("forward", "forward", "forward", "reverse"),
+    }
+}
 
 
 class WaypointError(ParameterError):
@@ -136,12 +164,15 @@ def _reach(v0: float, cap: float, length: float, a_max: float, j_max: float) -> 
     return lo
 
 
-def _cruise(v_in: float, v_out: float, cap: float, length: float, a_max: float,
-            j_max: float) -> float:
+def _cruise(
+    v_in: float, v_out: float, cap: float, length: float, a_max: float, j_max: float
+) -> float:
     """The highest speed ``<= cap`` with both speed changes within ``length``."""
+
     def fits(v):
-        return (_transition_length(v_in, v, a_max, j_max)
-                + _transition_length(v, v_out, a_max, j_max)) <= length
+        return (
+            _transition_length(v_in, v, a_max, j_max) + _transition_length(v, v_out, a_max, j_max)
+        ) <= length
 
     lo = max(v_in, v_out)
     if fits(cap):
@@ -253,15 +284,24 @@ class WaypointPath:
     def describe(self) -> dict:
         """JSON-ready: name, waypoints, limits, dwells and directions, and the vehicle's
         heading at the start and the end time (computed, for reading)."""
-        out = {"name": self.name, "waypoints": self.points.tolist(),
-               "v_max": list(self.segment_v_max), "a_max": self.a_max, "j_max": self.j_max,
-               "corner_tolerance": self.corner_tolerance}
+        out = {
+            "name": self.name,
+            "waypoints": self.points.tolist(),
+            "v_max": list(self.segment_v_max),
+            "a_max": self.a_max,
+            "j_max": self.j_max,
+            "corner_tolerance": self.corner_tolerance,
+        }
         if any(self.dwell):
             out["dwell"] = list(self.dwell)
         if any(d < 0 for d in self.direction):
             out["direction"] = [DIRECTIONS[d] for d in self.direction]
-        if any(self.dwell) or any(d < 0 for d in self.direction) or \
-                self.omega_max != DEFAULT_OMEGA_MAX or self.alpha_max != DEFAULT_ALPHA_MAX:
+        if (
+            any(self.dwell)
+            or any(d < 0 for d in self.direction)
+            or self.omega_max != DEFAULT_OMEGA_MAX
+            or self.alpha_max != DEFAULT_ALPHA_MAX
+        ):
             out["omega_max"], out["alpha_max"] = self.omega_max, self.alpha_max
         out["start_heading"], out["end_time"] = self._start_heading, self.end_time
         return out
@@ -327,7 +367,7 @@ class WaypointPath:
             ``[axis (X, Y), derivative order, time]``.
         """
         table = self._table(self._grid(t))
-        return table[:2 * (ORDER + 1)].reshape(2, ORDER + 1, -1).copy()
+        return table[: 2 * (ORDER + 1)].reshape(2, ORDER + 1, -1).copy()
 
     def evaluate_heading(self, t) -> np.ndarray:
         """:meth:`heading` on a time grid.
@@ -341,7 +381,7 @@ class WaypointPath:
         -------
         ndarray, shape (5, n)
         """
-        return self._table(self._grid(t))[2 * (ORDER + 1):].copy()
+        return self._table(self._grid(t))[2 * (ORDER + 1) :].copy()
 
     def _table(self, t: np.ndarray) -> np.ndarray:
         """The derivatives and the heading channel at the times ``t``, shape ``(15, n)``,
@@ -355,8 +395,11 @@ class WaypointPath:
         out = np.empty((width + 5, t.size))
         rest = np.zeros(t.size, dtype=bool)
         spans = [(-math.inf, 0.0), (self.end_time, math.inf)]
-        spans += [(float(a), float(a + d)) for a, d, k in zip(self._tt, self._td, self._tkind)
-                  if k == DWELL]
+        spans += [
+            (float(a), float(a + d))
+            for a, d, k in zip(self._tt, self._td, self._tkind)
+            if k == DWELL
+        ]
         for lo, hi in spans:  # [lo, hi) as the scalar path reads it; t <= 0 rests too
             mask = (t >= lo) & (t < hi) if lo > -math.inf else (t <= hi)
             if np.any(mask):
@@ -375,8 +418,7 @@ class WaypointPath:
     def _grid(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         if t.ndim != 1:
-            raise ParameterError(f"{self.name}: evaluate needs times of shape (n,), got "
-                                 f"{t.shape}")
+            raise ParameterError(f"{self.name}: evaluate needs times of shape (n,), got {t.shape}")
         return t
 
 
@@ -399,9 +441,20 @@ def _horner(coef: tuple, u: float) -> float:
 
 
 # the polynomials as plain tuples, highest degree first (for the scalar path)
-_C = {name: tuple(float(c) for c in poly.coef[::-1]) for name, poly in
-      (("B", _B), ("DB", _DB), ("DDB", _DDB), ("BI", _BI), ("H", _H), ("DH", _DH),
-       ("HI", _HI), ("DDH", _DDH), ("DDDH", _DDDH))}
+_C = {
+    name: tuple(float(c) for c in poly.coef[::-1])
+    for name, poly in (
+        ("B", _B),
+        ("DB", _DB),
+        ("DDB", _DDB),
+        ("BI", _BI),
+        ("H", _H),
+        ("DH", _DH),
+        ("HI", _HI),
+        ("DDH", _DDH),
+        ("DDDH", _DDDH),
+    )
+}
 _NODES = tuple(zip(map(float, _GL_X), map(float, _GL_W)))
 
 
@@ -430,16 +483,21 @@ def _piece(path: WaypointPath, s: float, j: int):
     if turn == 0.0:
         return i, sig, th0, 0.0, 0.0, 0.0
     u = sig / L
-    return (i, sig, th0 + turn * _horner(_C["BI"], u), turn / L * _horner(_C["B"], u),
-            turn / L**2 * _horner(_C["DB"], u), turn / L**3 * _horner(_C["DDB"], u))
+    return (
+        i,
+        sig,
+        th0 + turn * _horner(_C["BI"], u),
+        turn / L * _horner(_C["B"], u),
+        turn / L**2 * _horner(_C["DB"], u),
+        turn / L**3 * _horner(_C["DDB"], u),
+    )
 
 
 def _piece_position(path: WaypointPath, i: int, sig: float) -> tuple[float, float]:
     """The position at ``sig`` into piece ``i`` (a blend: by quadrature of its heading)."""
     th0, turn = float(path._pth[i]), float(path._pturn[i])
     if turn == 0.0:
-        return (float(path._px[i]) + sig * math.cos(th0),
-                float(path._py[i]) + sig * math.sin(th0))
+        return (float(path._px[i]) + sig * math.cos(th0), float(path._py[i]) + sig * math.sin(th0))
     u = sig / float(path._pl[i])
     cx = cy = 0.0
     for xg, wg in _NODES:
@@ -463,7 +521,7 @@ def _scalar_derivatives(path: WaypointPath, t: float):
     ``x'''' = p'''' s'^4 + 6 p''' s'^2 s'' + p'' (3 s''^2 + 4 s' s''') + p' s''''``.
     """
     if t <= 0.0 or t >= path.end_time:
-        x, y = (path.points[0] if t <= 0.0 else path.points[-1])
+        x, y = path.points[0] if t <= 0.0 else path.points[-1]
         return (float(x), 0.0, 0.0, 0.0, 0.0), (float(y), 0.0, 0.0, 0.0, 0.0)
     j, _, s, s1, s2, s3, s4 = _timing(path, t)
     i, sig, th, k, dk, ddk = _piece(path, s, j)
@@ -475,10 +533,15 @@ def _scalar_derivatives(path: WaypointPath, t: float):
         p2 = k * N[a]
         p3 = dk * N[a] - k * k * T[a]
         p4 = (ddk - k**3) * N[a] - 3.0 * k * dk * T[a]
-        out.append(((x, y)[a], T[a] * s1, p2 * s1**2 + T[a] * s2,
-                    p3 * s1**3 + 3.0 * p2 * s1 * s2 + T[a] * s3,
-                    p4 * s1**4 + 6.0 * p3 * s1**2 * s2 + p2 * (3.0 * s2**2 + 4.0 * s1 * s3)
-                    + T[a] * s4))
+        out.append(
+            (
+                (x, y)[a],
+                T[a] * s1,
+                p2 * s1**2 + T[a] * s2,
+                p3 * s1**3 + 3.0 * p2 * s1 * s2 + T[a] * s3,
+                p4 * s1**4 + 6.0 * p3 * s1**2 * s2 + p2 * (3.0 * s2**2 + 4.0 * s1 * s3) + T[a] * s4,
+            )
+        )
     return out[0], out[1]
 
 
@@ -500,14 +563,23 @@ def _scalar_heading(path: WaypointPath, t: float):
         return float(path._th0[j]), 0.0, 0.0, 0.0, direction
     if kind == TURN:
         D, dth = float(path._td[j]), float(path._tdth[j])
-        return (_wrap(float(path._th0[j]) + dth * _horner(_C["H"], u)),
-                dth * _horner(_C["DH"], u) / D, dth * _horner(_C["DDH"], u) / D**2,
-                dth * _horner(_C["DDDH"], u) / D**3, direction)
+        return (
+            _wrap(float(path._th0[j]) + dth * _horner(_C["H"], u)),
+            dth * _horner(_C["DH"], u) / D,
+            dth * _horner(_C["DDH"], u) / D**2,
+            dth * _horner(_C["DDDH"], u) / D**3,
+            direction,
+        )
     _, _, th, k, dk, ddk = _piece(path, s, j)
     if direction < 0.0:
         th += math.pi
-    return (_wrap(th), k * s1, dk * s1 * s1 + k * s2,
-            ddk * s1**3 + 3.0 * dk * s1 * s2 + k * s3, direction)
+    return (
+        _wrap(th),
+        k * s1,
+        dk * s1 * s1 + k * s2,
+        ddk * s1**3 + 3.0 * dk * s1 * s2 + k * s3,
+        direction,
+    )
 
 
 def _wrap(a: float) -> float:
@@ -517,9 +589,14 @@ def _wrap(a: float) -> float:
 
 
 #: Admissible limits (the planner's numbers stay well inside floating point there).
-LIMIT_RANGES = {"v_max": (1e-3, 100.0), "a_max": (1e-3, 1e3), "j_max": (1e-3, 1e4),
-                "corner_tolerance": (1e-6, 1e3), "omega_max": (1e-3, 100.0),
-                "alpha_max": (1e-3, 1e4)}
+LIMIT_RANGES = {
+    "v_max": (1e-3, 100.0),
+    "a_max": (1e-3, 1e3),
+    "j_max": (1e-3, 1e4),
+    "corner_tolerance": (1e-6, 1e3),
+    "omega_max": (1e-3, 100.0),
+    "alpha_max": (1e-3, 1e4),
+}
 #: Largest waypoint coordinate, m.
 MAX_COORDINATE = 1e7
 
@@ -547,13 +624,14 @@ def _dwells(dwell, n: int, where: str) -> np.ndarray:
         return out
     values = list(dwell)
     if len(values) != n:
-        raise WaypointError(f"{where}: dwell needs one value per waypoint ({n}), got "
-                            f"{len(values)}")
+        raise WaypointError(f"{where}: dwell needs one value per waypoint ({n}), got {len(values)}")
     out = np.array([_dwell_value(v, f"dwell of waypoint {i + 1}") for i, v in enumerate(values)])
     if out[-1] != 0.0:
-        raise WaypointError(f"{where}: dwell of the last waypoint must be 0 (the route ends "
-                            f"there at rest; the run's duration sets how long it holds), got "
-                            f"{out[-1]:g}")
+        raise WaypointError(
+            f"{where}: dwell of the last waypoint must be 0 (the route ends "
+            f"there at rest; the run's duration sets how long it holds), got "
+            f"{out[-1]:g}"
+        )
     return out
 
 
@@ -568,6 +646,7 @@ def _dwell_value(value, name: str) -> float:
 
 def _directions(direction, m: int, where: str) -> np.ndarray:
     """Per-segment directions as +1/-1 (``"forward"``/``"reverse"``; one for all)."""
+
     def code(value, name):
         if isinstance(value, str) and value.strip().lower() in ("forward", "reverse"):
             return 1 if value.strip().lower() == "forward" else -1
@@ -576,14 +655,18 @@ def _directions(direction, m: int, where: str) -> np.ndarray:
     if isinstance(direction, str):
         return np.full(m, code(direction, "direction"), dtype=int)
     if isinstance(direction, (bytes, bytearray)) or not isinstance(direction, Sequence):
-        raise WaypointError(f"direction must be 'forward', 'reverse' or one of them per "
-                            f"segment, got {_short(direction)}")
+        raise WaypointError(
+            f"direction must be 'forward', 'reverse' or one of them per "
+            f"segment, got {_short(direction)}"
+        )
     values = list(direction)
     if len(values) != m:
-        raise WaypointError(f"{where}: direction needs one value per segment ({m}), got "
-                            f"{len(values)}")
-    return np.array([code(v, f"direction of segment {i + 1}") for i, v in enumerate(values)],
-                    dtype=int)
+        raise WaypointError(
+            f"{where}: direction needs one value per segment ({m}), got {len(values)}"
+        )
+    return np.array(
+        [code(v, f"direction of segment {i + 1}") for i, v in enumerate(values)], dtype=int
+    )
 
 
 class _Plan:
@@ -593,7 +676,7 @@ class _Plan:
         self.tt, self.td, self.ts, self.tv, self.tdv = [], [], [], [], []
         self.kind, self.dir, self.th0, self.dth = [], [], [], []
         self.ps, self.pl, self.px, self.py, self.pth, self.pturn = [], [], [], [], [], []
-        self.p0, self.p1 = [], []   # each phase's leg: its first and last piece
+        self.p0, self.p1 = [], []  # each phase's leg: its first and last piece
         self.stops = []
         self.t = self.s = 0.0
         self._leg = (0, 0)
@@ -623,8 +706,20 @@ class _Plan:
         self.py.append(y), self.pth.append(heading), self.pturn.append(turn)
 
 
-def _plan_leg(plan: _Plan, pts, caps, lengths, seg, heading, first: int, direction: int,
-              a_plan: float, j_plan: float, tol: float, where: str) -> None:
+def _plan_leg(
+    plan: _Plan,
+    pts,
+    caps,
+    lengths,
+    seg,
+    heading,
+    first: int,
+    direction: int,
+    a_plan: float,
+    j_plan: float,
+    tol: float,
+    where: str,
+) -> None:
     """Plan one leg (from rest at ``pts[0]`` to rest at ``pts[-1]``, one direction, no
     stop inside): corner blends, speeds and their timing; ``first`` is the global index of
     its first waypoint (for messages)."""
@@ -643,13 +738,15 @@ def _plan_leg(plan: _Plan, pts, caps, lengths, seg, heading, first: int, directi
                 f"{where}: the corner at waypoint {first + c + 2} turns "
                 f"{math.degrees(abs(a)):.1f} degrees, more than {MAX_TURN_DEG:g}: a symmetric "
                 f"corner blend cannot round it (split the turn with a waypoint in between, "
-                f"or stop there with a dwell to turn on the spot)")
+                f"or stop there with a dwell to turn on the spot)"
+            )
         d1, e1, k1, j1 = _blend_shape(a)
         room = _CORNER_SHARE * min(lengths[c], lengths[c + 1])
         L = min(tol / e1, room / d1)
         turn[c], L_blend[c], d_tan[c] = a, L, d1 * L
-        v_corner[c] = min(caps[c], caps[c + 1], math.sqrt(a_plan * L / k1),
-                          (j_plan * L**2 / j1) ** (1.0 / 3.0))
+        v_corner[c] = min(
+            caps[c], caps[c + 1], math.sqrt(a_plan * L / k1), (j_plan * L**2 / j1) ** (1.0 / 3.0)
+        )
     for c in range(m):  # a straight (collinear) waypoint: no blend, the slower cap
         if turn[c] == 0.0:
             v_corner[c] = min(caps[c], caps[c + 1])
@@ -678,8 +775,7 @@ def _plan_leg(plan: _Plan, pts, caps, lengths, seg, heading, first: int, directi
                 raise WaypointError(f"{where}: cannot move {length:g} m at zero speed")
             plan.phase(length / v0, v0, v0, direction=direction)
         else:
-            plan.phase(_transition_time(v0, v1, a_plan, j_plan), v0, v1,
-                       direction=direction)
+            plan.phase(_transition_time(v0, v1, a_plan, j_plan), v0, v1, direction=direction)
 
     for i in range(n - 1):
         x0, y0 = pts[i] + start_cut[i] * seg[i] / lengths[i]
@@ -698,10 +794,20 @@ def _plan_leg(plan: _Plan, pts, caps, lengths, seg, heading, first: int, directi
             move(L_blend[i], v_corner[i], v_corner[i])
 
 
-def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
-                   corner_tolerance: float = 0.1, dwell=None, direction="forward",
-                   omega_max: float = DEFAULT_OMEGA_MAX, alpha_max: float = DEFAULT_ALPHA_MAX,
-                   name: str = "waypoints", source: str | None = None) -> WaypointPath:
+def from_waypoints(
+    points,
+    *,
+    v_max=1.0,
+    a_max: float = 0.5,
+    j_max: float = 1.0,
+    corner_tolerance: float = 0.1,
+    dwell=None,
+    direction="forward",
+    omega_max: float = DEFAULT_OMEGA_MAX,
+    alpha_max: float = DEFAULT_ALPHA_MAX,
+    name: str = "waypoints",
+    source: str | None = None,
+) -> WaypointPath:
     """A route through ``points`` from rest to rest (see the module documentation).
 
     Parameters
@@ -751,8 +857,9 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     except (TypeError, ValueError):
         raise WaypointError(f"{where}: waypoints must be pairs of numbers (x, y)") from None
     if pts.ndim != 2 or pts.shape[1] != 2:
-        raise WaypointError(f"{where}: waypoints must be pairs of numbers (x, y), got shape "
-                            f"{pts.shape}")
+        raise WaypointError(
+            f"{where}: waypoints must be pairs of numbers (x, y), got shape {pts.shape}"
+        )
     n = len(pts)
     if n < 2:
         raise WaypointError(f"{where}: a route needs at least 2 waypoints, got {n}")
@@ -765,8 +872,9 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     far = np.flatnonzero((np.abs(pts) > MAX_COORDINATE).any(axis=1))
     if far.size:
         x, y = pts[far[0]]
-        raise WaypointError(f"{where}: waypoint {far[0] + 1} is beyond {MAX_COORDINATE:g} m: "
-                            f"({x:g}, {y:g})")
+        raise WaypointError(
+            f"{where}: waypoint {far[0] + 1} is beyond {MAX_COORDINATE:g} m: ({x:g}, {y:g})"
+        )
     a_max = _positive("a_max", a_max)
     j_max = _positive("j_max", j_max)
     a_plan, j_plan = a_max * (1.0 - _MARGIN), j_max * (1.0 - _MARGIN)
@@ -778,8 +886,9 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     else:
         caps = np.array([_positive(f"v_max of segment {i + 1}", v) for i, v in enumerate(v_max)])
         if len(caps) != n - 1:
-            raise WaypointError(f"{where}: v_max needs one value per segment ({n - 1}), "
-                                f"got {len(caps)}")
+            raise WaypointError(
+                f"{where}: v_max needs one value per segment ({n - 1}), got {len(caps)}"
+            )
     dwells = _dwells(dwell, n, where)
     dirs = _directions(direction, n - 1, where)
     seg = np.diff(pts, axis=0)
@@ -787,15 +896,16 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     short = np.flatnonzero(lengths < _MIN_SEGMENT)
     if short.size:
         i = short[0]
-        raise WaypointError(f"{where}: waypoint {i + 2} repeats waypoint {i + 1} "
-                            f"({pts[i, 0]:g}, {pts[i, 1]:g})")
+        raise WaypointError(
+            f"{where}: waypoint {i + 2} repeats waypoint {i + 1} ({pts[i, 0]:g}, {pts[i, 1]:g})"
+        )
     heading = np.arctan2(seg[:, 1], seg[:, 0])
-    vehicle_heading = [_wrap(float(h) + (math.pi if d < 0 else 0.0))
-                       for h, d in zip(heading, dirs)]
+    vehicle_heading = [_wrap(float(h) + (math.pi if d < 0 else 0.0)) for h, d in zip(heading, dirs)]
 
     # legs between the stops: where the route dwells or changes direction
-    stops = [0] + [w for w in range(1, n - 1) if dwells[w] > 0.0 or dirs[w - 1] != dirs[w]] \
-        + [n - 1]
+    stops = (
+        [0] + [w for w in range(1, n - 1) if dwells[w] > 0.0 or dirs[w - 1] != dirs[w]] + [n - 1]
+    )
     plan = _Plan()
     for a, b in zip(stops, stops[1:]):
         plan.leg()
@@ -807,12 +917,32 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
             plan.phase(dwells[a], 0.0, 0.0, DWELL, int(dirs[a]), arrive)
             dth = math.remainder(depart - arrive, 2.0 * math.pi)
             if abs(dth) > 1e-12:
-                plan.phase(_transition_time(0.0, abs(dth), omega_max, alpha_max), 0.0, 0.0,
-                           TURN, int(dirs[a]), arrive, dth)
-            plan.stops.append((float(t_arrive), float(plan.t), float(pts[a, 0]),
-                               float(pts[a, 1]), arrive))
-        _plan_leg(plan, pts[a:b + 1], caps[a:b], lengths[a:b], seg[a:b], heading[a:b], a,
-                  int(dirs[a]), a_plan, j_plan, tol, where)
+                plan.phase(
+                    _transition_time(0.0, abs(dth), omega_max, alpha_max),
+                    0.0,
+                    0.0,
+                    TURN,
+                    int(dirs[a]),
+                    arrive,
+                    dth,
+                )
+            plan.stops.append(
+                (float(t_arrive), float(plan.t), float(pts[a, 0]), float(pts[a, 1]), arrive)
+            )
+        _plan_leg(
+            plan,
+            pts[a : b + 1],
+            caps[a:b],
+            lengths[a:b],
+            seg[a:b],
+            heading[a:b],
+            a,
+            int(dirs[a]),
+            a_plan,
+            j_plan,
+            tol,
+            where,
+        )
         plan.close()
     if not any(k == MOVE for k in plan.kind):
         raise WaypointError(f"{where}: the route has no length")
@@ -822,16 +952,38 @@ def from_waypoints(points, *, v_max=1.0, a_max: float = 0.5, j_max: float = 1.0,
     p0 = index[arr(plan.p0)] + ~keep[arr(plan.p0)]  # an empty first piece: the next one
     p1 = index[arr(plan.p1)]
     return WaypointPath(
-        name=name, points=pts, v_max=float(np.max(caps)), a_max=a_max, j_max=j_max,
-        corner_tolerance=tol, segment_v_max=tuple(map(float, caps)),
-        dwell=tuple(map(float, dwells)), direction=tuple(int(d) for d in dirs),
-        omega_max=omega_max, alpha_max=alpha_max,
-        _ps=arr(plan.ps)[keep], _pl=arr(plan.pl)[keep], _px=arr(plan.px)[keep],
-        _py=arr(plan.py)[keep], _pth=arr(plan.pth)[keep], _pturn=arr(plan.pturn)[keep],
-        _tt=arr(plan.tt), _td=arr(plan.td), _ts=arr(plan.ts), _tv=arr(plan.tv),
-        _tdv=arr(plan.tdv), _tkind=arr(plan.kind, dtype=int), _tdir=arr(plan.dir, dtype=int),
-        _th0=arr(plan.th0), _tdth=arr(plan.dth), _tp0=p0, _tp1=p1, _stops=tuple(plan.stops),
-        _start_heading=vehicle_heading[0], _end_heading=vehicle_heading[-1])
+        name=name,
+        points=pts,
+        v_max=float(np.max(caps)),
+        a_max=a_max,
+        j_max=j_max,
+        corner_tolerance=tol,
+        segment_v_max=tuple(map(float, caps)),
+        dwell=tuple(map(float, dwells)),
+        direction=tuple(int(d) for d in dirs),
+        omega_max=omega_max,
+        alpha_max=alpha_max,
+        _ps=arr(plan.ps)[keep],
+        _pl=arr(plan.pl)[keep],
+        _px=arr(plan.px)[keep],
+        _py=arr(plan.py)[keep],
+        _pth=arr(plan.pth)[keep],
+        _pturn=arr(plan.pturn)[keep],
+        _tt=arr(plan.tt),
+        _td=arr(plan.td),
+        _ts=arr(plan.ts),
+        _tv=arr(plan.tv),
+        _tdv=arr(plan.tdv),
+        _tkind=arr(plan.kind, dtype=int),
+        _tdir=arr(plan.dir, dtype=int),
+        _th0=arr(plan.th0),
+        _tdth=arr(plan.dth),
+        _tp0=p0,
+        _tp1=p1,
+        _stops=tuple(plan.stops),
+        _start_heading=vehicle_heading[0],
+        _end_heading=vehicle_heading[-1],
+    )
 
 
 def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
@@ -868,10 +1020,10 @@ def read_waypoints(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | No
 
 class _Table(NamedTuple):
     points: np.ndarray
-    v_max: np.ndarray | None    # per segment, NaN: not given; None: no column
-    dwell: np.ndarray           # per waypoint, s
-    direction: list             # per segment, "forward" / "reverse"
-    lines: tuple                # the file line of each waypoint
+    v_max: np.ndarray | None  # per segment, NaN: not given; None: no column
+    dwell: np.ndarray  # per waypoint, s
+    direction: list  # per segment, "forward" / "reverse"
+    lines: tuple  # the file line of each waypoint
 
 
 _COLUMNS = ("x", "y", "v_max", "dwell", "direction")
@@ -879,8 +1031,9 @@ _COLUMNS = ("x", "y", "v_max", "dwell", "direction")
 
 def _read_rows(name: str) -> _Table:
     """The columns of a waypoint file, checked, with the file line of each waypoint."""
-    check_input_file(name, limit=MAX_CSV_BYTES, error=WaypointError,
-                     empty="waypoints: the file name is empty")
+    check_input_file(
+        name, limit=MAX_CSV_BYTES, error=WaypointError, empty="waypoints: the file name is empty"
+    )
     shown = echo(name, quote=False)  # in messages: escaped, cut
     try:
         handle = open(name, newline="", encoding="utf-8-sig")  # a BOM (Excel) is fine
@@ -894,35 +1047,44 @@ def _read_rows(name: str) -> _Table:
         try:
             for record in reader:
                 line = reader.line_num
-                if not record or not "".join(record).strip() or \
-                        record[0].lstrip().startswith("#"):
+                if not record or not "".join(record).strip() or record[0].lstrip().startswith("#"):
                     continue
                 if header is None:
                     header = [h.strip().lower() for h in record]
                     for col in _COLUMNS:
                         if header.count(col) > 1:
-                            raise WaypointError(f"{shown}: line {line}: column {col!r} appears "
-                                                f"twice")
+                            raise WaypointError(
+                                f"{shown}: line {line}: column {col!r} appears twice"
+                            )
                     for col in ("x", "y"):
                         if col not in header:
-                            hint = next((f"; the columns must be separated by commas, not "
-                                         f"{sep!r}" for sep in (";", "\t", "|")
-                                         if len(header) == 1 and sep in header[0]), "")
-                            raise WaypointError(f"{shown}: line {line}: missing column {col!r} "
-                                                f"(the header must name x and y{hint})")
+                            hint = next(
+                                (
+                                    f"; the columns must be separated by commas, not {sep!r}"
+                                    for sep in (";", "\t", "|")
+                                    if len(header) == 1 and sep in header[0]
+                                ),
+                                "",
+                            )
+                            raise WaypointError(
+                                f"{shown}: line {line}: missing column {col!r} "
+                                f"(the header must name x and y{hint})"
+                            )
                     unknown = [h for h in header if h and h not in _COLUMNS]
                     if unknown:
-                        raise WaypointError(f"{shown}: line {line}: unknown column "
-                                            f"{_short(unknown[0])}; the columns are "
-                                            f"{', '.join(_COLUMNS)}")
-                    where = {col: header.index(col) if col in header else None
-                             for col in _COLUMNS}
+                        raise WaypointError(
+                            f"{shown}: line {line}: unknown column "
+                            f"{_short(unknown[0])}; the columns are "
+                            f"{', '.join(_COLUMNS)}"
+                        )
+                    where = {col: header.index(col) if col in header else None for col in _COLUMNS}
                     continue
                 if len(rows) >= MAX_WAYPOINTS:
                     raise WaypointError(f"{shown}: more than {MAX_WAYPOINTS} waypoints")
                 if len(record) > len(header):
-                    raise WaypointError(f"{shown}: line {line}: {len(record)} fields, the header "
-                                        f"has {len(header)}")
+                    raise WaypointError(
+                        f"{shown}: line {line}: {len(record)} fields, the header has {len(header)}"
+                    )
                 values = {}
                 for col, j in where.items():
                     if j is None:
@@ -943,15 +1105,23 @@ def _read_rows(name: str) -> _Table:
         raise WaypointError(f"{shown}: a route needs at least 2 waypoints, got {len(rows)}")
     for (xa, ya, _), (xb, yb, line) in zip(rows, rows[1:]):
         if math.hypot(xb - xa, yb - ya) < _MIN_SEGMENT:
-            raise WaypointError(f"{shown}: line {line}: repeats the waypoint before it "
-                                f"({xb:g}, {yb:g})")
+            raise WaypointError(
+                f"{shown}: line {line}: repeats the waypoint before it ({xb:g}, {yb:g})"
+            )
     if dwells[-1] != 0.0:
-        raise WaypointError(f"{shown}: line {rows[-1][2]}, column dwell: the last waypoint "
-                            f"ends the route at rest (the run's duration sets how long it "
-                            f"holds), so its dwell must be 0 or empty, got {dwells[-1]:g}")
+        raise WaypointError(
+            f"{shown}: line {rows[-1][2]}, column dwell: the last waypoint "
+            f"ends the route at rest (the run's duration sets how long it "
+            f"holds), so its dwell must be 0 or empty, got {dwells[-1]:g}"
+        )
     points = np.array([(x, y) for x, y, _ in rows])
-    return _Table(points, np.array(speeds[:-1]) if where["v_max"] is not None else None,
-                  np.array(dwells), dirs[:-1], tuple(line for _, _, line in rows))
+    return _Table(
+        points,
+        np.array(speeds[:-1]) if where["v_max"] is not None else None,
+        np.array(dwells),
+        dirs[:-1],
+        tuple(line for _, _, line in rows),
+    )
 
 
 def _cell(name: str, line: int, col: str, text: str):
@@ -960,8 +1130,9 @@ def _cell(name: str, line: int, col: str, text: str):
         word = text.lower()
         if word in ("", "forward", "reverse"):
             return word or "forward"
-        raise WaypointError(f"{name}: line {line}, column direction: must be forward or "
-                            f"reverse, got {_short(text)}")
+        raise WaypointError(
+            f"{name}: line {line}, column direction: must be forward or reverse, got {_short(text)}"
+        )
     if col in ("v_max", "dwell") and text == "":
         return math.nan if col == "v_max" else 0.0
     try:
@@ -969,33 +1140,49 @@ def _cell(name: str, line: int, col: str, text: str):
             raise ValueError
         value = float(text)
     except ValueError:
-        raise WaypointError(f"{name}: line {line}, column {col}: not a number: "
-                            f"{_short(text)}") from None
+        raise WaypointError(
+            f"{name}: line {line}, column {col}: not a number: {_short(text)}"
+        ) from None
     if col in ("x", "y"):
         if math.isfinite(value) and abs(value) > MAX_COORDINATE:
-            raise WaypointError(f"{name}: line {line}, column {col}: beyond "
-                                f"{MAX_COORDINATE:g} m, got {_short(text)}")
+            raise WaypointError(
+                f"{name}: line {line}, column {col}: beyond "
+                f"{MAX_COORDINATE:g} m, got {_short(text)}"
+            )
         if not math.isfinite(value):
-            raise WaypointError(f"{name}: line {line}, column {col}: must be finite, got "
-                                f"{_short(text)}")
+            raise WaypointError(
+                f"{name}: line {line}, column {col}: must be finite, got {_short(text)}"
+            )
     elif col == "v_max":
         if not math.isfinite(value) or value <= 0.0:
-            raise WaypointError(f"{name}: line {line}, column v_max: must be positive and "
-                                f"finite, got {_short(text)}")
+            raise WaypointError(
+                f"{name}: line {line}, column v_max: must be positive and "
+                f"finite, got {_short(text)}"
+            )
         low, high = LIMIT_RANGES["v_max"]
         if not low <= value <= high:
-            raise WaypointError(f"{name}: line {line}, column v_max: must be in "
-                                f"[{low:g}, {high:g}], got {_short(text)}")
+            raise WaypointError(
+                f"{name}: line {line}, column v_max: must be in "
+                f"[{low:g}, {high:g}], got {_short(text)}"
+            )
     elif not (math.isfinite(value) and 0.0 <= value <= MAX_DWELL):
-        raise WaypointError(f"{name}: line {line}, column dwell: must be in "
-                            f"[0, {MAX_DWELL:g}] s, got {_short(text)}")
+        raise WaypointError(
+            f"{name}: line {line}, column dwell: must be in "
+            f"[0, {MAX_DWELL:g}] s, got {_short(text)}"
+        )
     return value
 
 
-def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float = 0.5,
-                   j_max: float = 1.0, corner_tolerance: float = 0.1,
-                   omega_max: float = DEFAULT_OMEGA_MAX,
-                   alpha_max: float = DEFAULT_ALPHA_MAX) -> WaypointPath:
+def route_from_csv(
+    path: str | os.PathLike,
+    *,
+    v_max: float = 1.0,
+    a_max: float = 0.5,
+    j_max: float = 1.0,
+    corner_tolerance: float = 0.1,
+    omega_max: float = DEFAULT_OMEGA_MAX,
+    alpha_max: float = DEFAULT_ALPHA_MAX,
+) -> WaypointPath:
     """:func:`read_waypoints` (with the ``dwell`` and ``direction`` columns) then
     :func:`from_waypoints`; a segment without its own ``v_max`` in the file gets
     ``v_max``.
@@ -1022,16 +1209,26 @@ def route_from_csv(path: str | os.PathLike, *, v_max: float = 1.0, a_max: float 
     name = os.path.splitext(os.path.basename(os.fspath(path)))[0] or "waypoints"
     lines = table.lines
     try:
-        return from_waypoints(table.points, v_max=caps, a_max=a_max, j_max=j_max,
-                              corner_tolerance=corner_tolerance, dwell=table.dwell,
-                              direction=table.direction, omega_max=omega_max,
-                              alpha_max=alpha_max, name=name, source=os.fspath(path))
+        return from_waypoints(
+            table.points,
+            v_max=caps,
+            a_max=a_max,
+            j_max=j_max,
+            corner_tolerance=corner_tolerance,
+            dwell=table.dwell,
+            direction=table.direction,
+            omega_max=omega_max,
+            alpha_max=alpha_max,
+            name=name,
+            source=os.fspath(path),
+        )
     except WaypointError as exc:  # name the file's line of the corner that cannot be rounded
         found = re.match(r"^(.*?): (the corner at waypoint (\d+) .*)$", str(exc))
         if found is None or int(found.group(3)) > len(lines):
             raise
-        raise WaypointError(f"{found.group(1)}: line {lines[int(found.group(3)) - 1]}: "
-                            f"{found.group(2)}") from None
+        raise WaypointError(
+            f"{found.group(1)}: line {lines[int(found.group(3)) - 1]}: {found.group(2)}"
+        ) from None
 
 
 def make_route(name: str, **limits) -> WaypointPath:

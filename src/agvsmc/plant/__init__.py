@@ -9,14 +9,38 @@ with exactly this function.
 """
 
 from .frames import vehicle_to_world, world_to_vehicle, wrap_angle, wrap_angle_scalar
-from .vehicle import (MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, STATE_NAMES, State,
-                      VehicleParams, attitude_inertia, linear_model, model_coefficients,
-                      speed_inertia, state_derivative)
-from .discrete import (DiscretePlant, expm_small, plant_coefficients, plant_step,
-                       quadrature_nodes)
+from .vehicle import (
+    MIN_ELECTRICAL_TIME_CONSTANT,
+    PHYSICAL,
+    STATE_NAMES,
+    State,
+    VehicleParams,
+    attitude_inertia,
+    linear_model,
+    model_coefficients,
+    speed_inertia,
+    state_derivative,
+)
+from .discrete import DiscretePlant, expm_small, plant_coefficients, plant_step, quadrature_nodes
 
-__all__ = ["wrap_angle", "wrap_angle_scalar", "world_to_vehicle", "vehicle_to_world",
-           "VehicleParams", "State", "PHYSICAL", "STATE_NAMES", "MIN_ELECTRICAL_TIME_CONSTANT",
-           "speed_inertia", "attitude_inertia", "model_coefficients", "linear_model",
-           "state_derivative", "DiscretePlant", "plant_step", "plant_coefficients",
-           "quadrature_nodes", "expm_small"]
+__all__ = [
+    "wrap_angle",
+    "wrap_angle_scalar",
+    "world_to_vehicle",
+    "vehicle_to_world",
+    "VehicleParams",
+    "State",
+    "PHYSICAL",
+    "STATE_NAMES",
+    "MIN_ELECTRICAL_TIME_CONSTANT",
+    "speed_inertia",
+    "attitude_inertia",
+    "model_coefficients",
+    "linear_model",
+    "state_derivative",
+    "DiscretePlant",
+    "plant_step",
+    "plant_coefficients",
+    "quadrature_nodes",
+    "expm_small",
+]

@@ -20,8 +20,17 @@ from .. import _jit
 from ..errors import ParameterError
 from .vehicle import State, VehicleParams, linear_model, model_coefficients
 
-__all__ = ["DiscretePlant", "plant_step", "distance_step", "plant_coefficients", "quadrature_nodes",
-           "expm_small", "matrix2", "matrix3", "MAX_STIFFNESS"]
+__all__ = [
+    "DiscretePlant",
+    "plant_step",
+    "distance_step",
+    "plant_coefficients",
+    "quadrature_nodes",
+    "expm_small",
+    "matrix2",
+    "matrix3",
+    "MAX_STIFFNESS",
+]
 
 #: Largest accepted ratio of the hold interval to the fastest time constant of the drive.
 MAX_STIFFNESS = 1e8
@@ -104,11 +113,16 @@ def _discretised(p: VehicleParams, dt: float) -> DiscretePlant:
     controller, the estimator and the simulator of a run all discretise the same vehicle."""
     taus, weights = quadrature_nodes(p, dt)
     phi_v, gam_v, phi_a, gam_a, nodes = plant_coefficients(
-        model_coefficients(*p.physical), dt, taus, weights)
-    return DiscretePlant(dt=dt, phi_v=matrix2(phi_v), gam_v=(float(gam_v[0]), float(gam_v[1])),
-                         phi_a=matrix3(phi_a),
-                         gam_a=(float(gam_a[0]), float(gam_a[1]), float(gam_a[2])),
-                         nodes=tuple(tuple(map(float, nd)) for nd in nodes))
+        model_coefficients(*p.physical), dt, taus, weights
+    )
+    return DiscretePlant(
+        dt=dt,
+        phi_v=matrix2(phi_v),
+        gam_v=(float(gam_v[0]), float(gam_v[1])),
+        phi_a=matrix3(phi_a),
+        gam_a=(float(gam_a[0]), float(gam_a[1]), float(gam_a[2])),
+        nodes=tuple(tuple(map(float, nd)) for nd in nodes),
+    )
 
 
 @_jit.twin
@@ -140,9 +154,11 @@ def matrix3(a):
     -------
     tuple of tuples
     """
-    return ((float(a[0, 0]), float(a[0, 1]), float(a[0, 2])),
-            (float(a[1, 0]), float(a[1, 1]), float(a[1, 2])),
-            (float(a[2, 0]), float(a[2, 1]), float(a[2, 2])))
+    return (
+        (float(a[0, 0]), float(a[0, 1]), float(a[0, 2])),
+        (float(a[1, 0]), float(a[1, 1]), float(a[1, 2])),
+        (float(a[2, 0]), float(a[2, 1]), float(a[2, 2])),
+    )
 
 
 @_jit.twin
@@ -163,7 +179,13 @@ def plant_step(plant, x, u_left: float, u_right: float):
     State
         The state after ``plant.dt``.
     """
-    phi_v, gam_v, phi_a, gam_a, nodes = plant.phi_v, plant.gam_v, plant.phi_a, plant.gam_a, plant.nodes
+    phi_v, gam_v, phi_a, gam_a, nodes = (
+        plant.phi_v,
+        plant.gam_v,
+        plant.phi_a,
+        plant.gam_a,
+        plant.nodes,
+    )
     X, Y, theta, v, dv, w, dw = x  # State, in its field order
     u1 = u_left + u_right
     u2 = u_right - u_left
@@ -257,7 +279,7 @@ def expm_small(a):
     squarings = 0
     if norm > 0.5:
         squarings = int(math.ceil(math.log2(norm / 0.5)))
-    x = a * (0.5 ** squarings)
+    x = a * (0.5**squarings)
     result = np.eye(n)
     term = np.eye(n)
     work = np.empty((n, n))
@@ -389,7 +411,8 @@ def quadrature_nodes(p: VehicleParams, dt: float) -> tuple[np.ndarray, np.ndarra
     if dt > MAX_STIFFNESS * tau_fast:
         raise ParameterError(
             f"vehicle: the fastest mode of the drive (time constant {tau_fast:g} s) is too "
-            f"fast for the sample period {dt:g} s (ratio above {MAX_STIFFNESS:g})")
+            f"fast for the sample period {dt:g} s (ratio above {MAX_STIFFNESS:g})"
+        )
     x, w = np.polynomial.legendre.leggauss(_GL_NODES)
     taus, weights = [], []
     for start, h in _substeps(dt, tau_fast):

@@ -21,9 +21,18 @@ from .. import _jit
 from ..errors import ParameterError
 from ..validation import Interval, Validated, param
 
-__all__ = ["VehicleParams", "State", "PHYSICAL", "STATE_NAMES", "speed_inertia",
-           "attitude_inertia", "model_coefficients", "linear_model", "state_derivative",
-           "MIN_ELECTRICAL_TIME_CONSTANT"]
+__all__ = [
+    "VehicleParams",
+    "State",
+    "PHYSICAL",
+    "STATE_NAMES",
+    "speed_inertia",
+    "attitude_inertia",
+    "model_coefficients",
+    "linear_model",
+    "state_derivative",
+    "MIN_ELECTRICAL_TIME_CONSTANT",
+]
 
 
 class State(NamedTuple):
@@ -78,15 +87,17 @@ class VehicleParams(Validated):
     k_T: float = param(0.002, _range(1e-9, 1e3), "motor constant k_T = L/K_t, V s/(N m)")
     k_R: float = param(2.0, _range(1e-6, 1e6), "motor constant k_R = R/K_t, V/(N m)")
     k_e: float = param(0.5, _range(1e-6, 1e3), "back-EMF constant, V s/rad")
-    u_max: float = param(24.0, Interval(0.0, 1e4, high_open=False),
-                         "supply limit on each armature voltage, V")
+    u_max: float = param(
+        24.0, Interval(0.0, 1e4, high_open=False), "supply limit on each armature voltage, V"
+    )
 
     def _check(self) -> None:
         tau = self.k_T / self.k_R
         if tau < MIN_ELECTRICAL_TIME_CONSTANT:
             raise ParameterError(
                 f"vehicle: the electrical time constant k_T/k_R = {tau:g} s must be >= "
-                f"{MIN_ELECTRICAL_TIME_CONSTANT:g} s (k_T={self.k_T:g}, k_R={self.k_R:g})")
+                f"{MIN_ELECTRICAL_TIME_CONSTANT:g} s (k_T={self.k_T:g}, k_R={self.k_R:g})"
+            )
 
     @property
     def S_v(self) -> float:
@@ -164,8 +175,13 @@ def model_coefficients(r, l, J, M, m, J_z, k_T, k_R, k_e) -> tuple[float, ...]:
     """
     S_v = speed_inertia(r, J, M, m)
     S_th = attitude_inertia(r, l, J, m, J_z)
-    return (2.0 * k_e / (r * k_T * S_v), k_R / k_T, 1.0 / (k_T * S_v),
-            k_e * l / (r * k_T * S_th), 1.0 / (k_T * S_th))
+    return (
+        2.0 * k_e / (r * k_T * S_v),
+        k_R / k_T,
+        1.0 / (k_T * S_v),
+        k_e * l / (r * k_T * S_th),
+        1.0 / (k_T * S_th),
+    )
 
 
 def linear_model(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
@@ -219,5 +235,6 @@ def state_derivative(p: VehicleParams, state, u_left: float, u_right: float) -> 
     X, Y, theta, v, dv, w, dw = state
     A, B = linear_model(p)
     lin = A @ np.array([v, dv, theta, w, dw]) + B @ np.array([u_left, u_right])
-    return np.array([v * math.cos(theta), v * math.sin(theta), lin[2], lin[0], lin[1],
-                     lin[3], lin[4]])
+    return np.array(
+        [v * math.cos(theta), v * math.sin(theta), lin[2], lin[0], lin[1], lin[3], lin[4]]
+    )

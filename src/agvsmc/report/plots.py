@@ -16,9 +16,19 @@ from ..laws.plots import plot_reaching
 from ..sim.plots import plot_montecarlo, plot_tracking, scenario
 from ..studies.plots import plot_comparison
 
-__all__ = ["plot_reaching", "plot_tracking", "plot_paths", "plot_responses", "plot_sampling",
-           "plot_montecarlo", "plot_robustness", "plot_sensing", "plot_comparison", "scenario",
-           "plot_arrival"]
+__all__ = [
+    "plot_reaching",
+    "plot_tracking",
+    "plot_paths",
+    "plot_responses",
+    "plot_sampling",
+    "plot_montecarlo",
+    "plot_robustness",
+    "plot_sensing",
+    "plot_comparison",
+    "scenario",
+    "plot_arrival",
+]
 
 
 def plot_paths(runs, *, title: str | None = None) -> Figure:
@@ -43,12 +53,17 @@ def plot_paths(runs, *, title: str | None = None) -> Figure:
         ax, ax_e = axes[0, j], axes[1, j]
         ax.plot(run.x_d, run.y_d, "k--", linewidth=1, label="reference")
         ax.plot(run.x, run.y, label="with feedforward")
-        ax_e.semilogy(run.t, np.maximum(np.hypot(run.e_x, run.e_y), 1e-12),
-                      label="with feedforward")
+        ax_e.semilogy(
+            run.t, np.maximum(np.hypot(run.e_x, run.e_y), 1e-12), label="with feedforward"
+        )
         if naive is not None:
             ax.plot(naive.x, naive.y, alpha=0.7, label="without feedforward")
-            ax_e.semilogy(naive.t, np.maximum(np.hypot(naive.e_x, naive.e_y), 1e-12),
-                          alpha=0.7, label="without feedforward")
+            ax_e.semilogy(
+                naive.t,
+                np.maximum(np.hypot(naive.e_x, naive.e_y), 1e-12),
+                alpha=0.7,
+                label="without feedforward",
+            )
         ax.set_title(label)
         ax.set_xlabel("X  [m]")
         ax.set_ylabel("Y  [m]")
@@ -124,8 +139,9 @@ def plot_sampling(table, *, title: str | None = None) -> Figure:
     for mode, laws in table.items():
         for j, (law, rows) in enumerate(laws.items()):
             rates = [r["rate_hz"] for r in rows]
-            kw = dict(linestyle=styles.get(mode, "-"), marker="o", color=f"C{j}",
-                      label=f"{mode}, {law}")
+            kw = dict(
+                linestyle=styles.get(mode, "-"), marker="o", color=f"C{j}", label=f"{mode}, {law}"
+            )
             ax_e.loglog(rates, [max(r["late_error"], 1e-12) for r in rows], **kw)
             ax_c.loglog(rates, [max(r["chattering"], 1e-12) for r in rows], **kw)
     ax_e.set_ylabel("late position error  [m]")
@@ -141,8 +157,9 @@ def plot_sampling(table, *, title: str | None = None) -> Figure:
     return fig
 
 
-def plot_robustness(late_by: dict, *, title: str | None = None,
-                    reference: tuple[str, float] | None = None) -> Figure:
+def plot_robustness(
+    late_by: dict, *, title: str | None = None, reference: tuple[str, float] | None = None
+) -> Figure:
     """Box plot of the late position error per configuration (log scale).
 
     Parameters
@@ -172,8 +189,10 @@ def plot_robustness(late_by: dict, *, title: str | None = None,
         ax.legend(fontsize="small", loc="upper right")
     ax.set_ylabel("late position error  [m]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.set_title((title + "\n" if title else "") + "box: quartiles and median, whiskers: 5-95 %",
-                 fontsize="medium")
+    ax.set_title(
+        (title + "\n" if title else "") + "box: quartiles and median, whiskers: 5-95 %",
+        fontsize="medium",
+    )
     return fig
 
 
@@ -197,20 +216,29 @@ def plot_sensing(metrics: Mapping, *, title: str | None = None) -> Figure:
     fig = Figure(figsize=(11.0, 4.5), layout="constrained")
     ax_r, ax_n = fig.subplots(1, 2)
     labels = {"on": "estimator on", "off": "estimator off (dead reckoning, differences)"}
-    for ax, key, scale, unit in ((ax_r, "fix_rate", 1.0, "Hz"),
-                                 (ax_n, "fix_noise", 1e3, "mm")):
+    for ax, key, scale, unit in ((ax_r, "fix_rate", 1.0, "Hz"), (ax_n, "fix_noise", 1e3, "mm")):
         rows = metrics[key]["rows"]
         x = [r[key] * scale for r in rows]
         for j, method in enumerate(("on", "off")):
             y = [r[method]["late_rms"] for r in rows]
-            ax.loglog(x, [max(v, 1e-9) if v is not None else float("nan") for v in y],
-                      marker="o", color=f"C{j}", label=labels[method])
-        ax.set_xlabel(("pose fix rate" if key == "fix_rate" else "pose fix position noise")
-                      + f"  [{unit}]")
+            ax.loglog(
+                x,
+                [max(v, 1e-9) if v is not None else float("nan") for v in y],
+                marker="o",
+                color=f"C{j}",
+                label=labels[method],
+            )
+        ax.set_xlabel(
+            ("pose fix rate" if key == "fix_rate" else "pose fix position noise") + f"  [{unit}]"
+        )
         ax.grid(True, which="both", alpha=0.3)
-    ax_n.loglog([r["fix_noise"] * 1e3 for r in metrics["fix_noise"]["rows"]],
-                [r["fix_noise"] / 2 for r in metrics["fix_noise"]["rows"]], "k--", lw=1,
-                label="half the fix noise (the target)")
+    ax_n.loglog(
+        [r["fix_noise"] * 1e3 for r in metrics["fix_noise"]["rows"]],
+        [r["fix_noise"] / 2 for r in metrics["fix_noise"]["rows"]],
+        "k--",
+        lw=1,
+        label="half the fix noise (the target)",
+    )
     ax_r.axhline(0.005, color="k", linestyle="--", linewidth=1, label="5 mm (the target)")
     for ax, key, scale in ((ax_r, "fix_rate", 1.0), (ax_n, "fix_noise", 1e3)):
         x = [r[key] * scale for r in metrics[key]["rows"]]  # after the last loglog call
@@ -262,8 +290,12 @@ def plot_arrival(series: dict, route, *, title: str | None = None) -> Figure:
         ax_h.semilogy(t[after] - end, np.maximum(h, 1e-12), color=f"C{j}", label=name)
     first = next(iter(series.values()))
     ax_p.plot(first.x_d[0], first.y_d[0], "k--", lw=0.8, label="reference")
-    ax_p.annotate("", (x_g + 0.8 * np.cos(th_g), y_g + 0.8 * np.sin(th_g)), (x_g, y_g),
-                  arrowprops={"arrowstyle": "->", "color": "k"})
+    ax_p.annotate(
+        "",
+        (x_g + 0.8 * np.cos(th_g), y_g + 0.8 * np.sin(th_g)),
+        (x_g, y_g),
+        arrowprops={"arrowstyle": "->", "color": "k"},
+    )
     ax_p.set_aspect("equal", adjustable="datalim")
     ax_p.set_xlabel("X  [m]")
     ax_p.set_ylabel("Y  [m]")

@@ -61,13 +61,15 @@ def output_names(names: Iterable[str]) -> list[str]:
     list of str
         The figures of each, then ``metrics.json`` and ``report.md``.
     """
-    return [fig for name in names for fig in SECTION_FIGURES[name]] + ["metrics.json",
-                                                                       "report.md"]
+    return [fig for name in names for fig in SECTION_FIGURES[name]] + ["metrics.json", "report.md"]
 
 
-def stage_reproduction(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
-                       settings: Mapping[str, Mapping[str, float]] | None = None
-                       ) -> StagedFiles:
+def stage_reproduction(
+    out_dir: str | os.PathLike,
+    *,
+    only: Iterable[str] | None = None,
+    settings: Mapping[str, Mapping[str, float]] | None = None,
+) -> StagedFiles:
     """Run experiments and stage their figures, ``metrics.json`` and ``report.md``.
 
     The files are written under temporary names and put in place by
@@ -89,7 +91,8 @@ def stage_reproduction(out_dir: str | os.PathLike, *, only: Iterable[str] | None
     for name in [*names, *settings]:
         if name not in EXPERIMENTS:
             raise ParameterError(
-                f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
+                f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}"
+            )
     for name in settings:
         if name not in names:
             raise ParameterError(f"options given for {name!r}, which is not selected")
@@ -106,8 +109,12 @@ def stage_reproduction(out_dir: str | os.PathLike, *, only: Iterable[str] | None
     return stage_files(target, files)
 
 
-def reproduce(out_dir: str | os.PathLike, *, only: Iterable[str] | None = None,
-              settings: Mapping[str, Mapping[str, float]] | None = None) -> list[Path]:
+def reproduce(
+    out_dir: str | os.PathLike,
+    *,
+    only: Iterable[str] | None = None,
+    settings: Mapping[str, Mapping[str, float]] | None = None,
+) -> list[Path]:
     """Run experiments and write their figures, ``metrics.json`` and ``report.md``.
 
     Parameters

@@ -7,8 +7,9 @@ from typing import Sequence
 __all__ = ["markdown_table", "fmt", "seconds"]
 
 
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]],
-                   align: str | None = None) -> list[str]:
+def markdown_table(
+    header: Sequence[str], rows: Sequence[Sequence[str]], align: str | None = None
+) -> list[str]:
     """A Markdown table as lines.
 
     Parameters

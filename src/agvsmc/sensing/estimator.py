@@ -23,18 +23,48 @@ from typing import Mapping, Sequence
 from ..errors import ParameterError
 from ..plant.vehicle import State, VehicleParams
 from ..validation import RATE_HZ, Interval, _show, check_flag, check_instance, check_real
-from .estimator_design import (MIN_STD, EstimatorDesign, EstimatorTuning, channel_filters,
-                               channel_measurements, channel_models, design_estimator,
-                               kalman_gain, placeholder_design)
-from .estimator_kernel import (EstimatorMemory, EstimatorState, RingSlot, estimator_memory,
-                               estimator_memory_lists, estimator_start, estimator_step)
+from .estimator_design import (
+    MIN_STD,
+    EstimatorDesign,
+    EstimatorTuning,
+    channel_filters,
+    channel_measurements,
+    channel_models,
+    design_estimator,
+    kalman_gain,
+    placeholder_design,
+)
+from .estimator_kernel import (
+    EstimatorMemory,
+    EstimatorState,
+    RingSlot,
+    estimator_memory,
+    estimator_memory_lists,
+    estimator_start,
+    estimator_step,
+)
 from .sensors import Measurements, Sensors
 
-__all__ = ["EstimatorTuning", "EstimatorDesign", "EstimatorState", "RingSlot",
-           "EstimatorMemory", "Estimator", "design_estimator", "placeholder_design",
-           "estimator_start", "estimator_step", "estimator_memory", "estimator_memory_lists",
-           "channel_models",
-           "channel_measurements", "channel_filters", "kalman_gain", "MAX_READING", "MIN_STD"]
+__all__ = [
+    "EstimatorTuning",
+    "EstimatorDesign",
+    "EstimatorState",
+    "RingSlot",
+    "EstimatorMemory",
+    "Estimator",
+    "design_estimator",
+    "placeholder_design",
+    "estimator_start",
+    "estimator_step",
+    "estimator_memory",
+    "estimator_memory_lists",
+    "channel_models",
+    "channel_measurements",
+    "channel_filters",
+    "kalman_gain",
+    "MAX_READING",
+    "MIN_STD",
+]
 
 #: Largest magnitude :meth:`Estimator.update` takes of a measurement, a voltage or a start
 #: coordinate, in its SI unit (rad, rad/s, N m, m, V): far beyond any vehicle, and far
@@ -68,18 +98,28 @@ class Estimator:
     0.0
     """
 
-    def __init__(self, sensors: Sensors, *, vehicle: VehicleParams | None = None,
-                 rate_hz: float = 1000.0, tuning: EstimatorTuning | None = None,
-                 x0: Sequence[float] = (0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        sensors: Sensors,
+        *,
+        vehicle: VehicleParams | None = None,
+        rate_hz: float = 1000.0,
+        tuning: EstimatorTuning | None = None,
+        x0: Sequence[float] = (0.0, 0.0, 0.0),
+    ):
         self.sensors = check_instance(sensors, Sensors, "sensors")
-        self.vehicle = VehicleParams() if vehicle is None else check_instance(
-            vehicle, VehicleParams, "vehicle")
-        self.rate_hz = check_real(rate_hz, "rate_hz", RATE_HZ,
-                                  owner="estimator")
+        self.vehicle = (
+            VehicleParams()
+            if vehicle is None
+            else check_instance(vehicle, VehicleParams, "vehicle")
+        )
+        self.rate_hz = check_real(rate_hz, "rate_hz", RATE_HZ, owner="estimator")
         if isinstance(x0, (str, bytes)) or not hasattr(x0, "__len__") or len(x0) != 3:
             raise ParameterError(f"estimator: x0 must be X,Y,THETA (3 numbers), got {x0!r}")
-        self.x0 = tuple(check_real(v, f"x0.{n}", _READING, owner="estimator")
-                        for v, n in zip(x0, ("X", "Y", "theta")))
+        self.x0 = tuple(
+            check_real(v, f"x0.{n}", _READING, owner="estimator")
+            for v, n in zip(x0, ("X", "Y", "theta"))
+        )
         self.design = design_estimator(self.sensors, self.vehicle, self.rate_hz, tuning)
         self._memory = estimator_memory_lists(self.design.slots)
         self._k = -1
@@ -96,8 +136,9 @@ class Estimator:
         self._k = -1
         self._last_fix = -1
 
-    def update(self, t: float, measurements: Measurements,
-               applied_voltages: Sequence[float]) -> State:
+    def update(
+        self, t: float, measurements: Measurements, applied_voltages: Sequence[float]
+    ) -> State:
         """The state estimate at time ``t`` from this sample's measurements.
 
         Parameters
@@ -129,8 +170,7 @@ class Estimator:
         m = self._check(t, measurements)
         u_l, u_r = _voltages(applied_voltages)
         if self._k < 0:
-            out = estimator_start(self.design, self._memory, self.x0[0], self.x0[1],
-                                  self.x0[2], m)
+            out = estimator_start(self.design, self._memory, self.x0[0], self.x0[1], self.x0[2], m)
         else:
             out = estimator_step(self.design, self._memory, self._k + 1, m, u_l, u_r)
         self._k += 1
@@ -142,31 +182,39 @@ class Estimator:
     def _check(self, t, m) -> Measurements:
         t = check_real(t, "t", owner="estimator")
         if self._k >= 0 and abs(t - self._t - self.dt) > 1e-6 * self.dt:
-            raise ParameterError(f"estimator: t = {t:g} s is not one sample ({self.dt:g} s) "
-                                 f"after the last update at {self._t:g} s")
+            raise ParameterError(
+                f"estimator: t = {t:g} s is not one sample ({self.dt:g} s) "
+                f"after the last update at {self._t:g} s"
+            )
         if not isinstance(m, Measurements):
-            raise ParameterError(f"estimator: measurements must be a Measurements record, "
-                                 f"got {type(m).__name__}")
+            raise ParameterError(
+                f"estimator: measurements must be a Measurements record, got {type(m).__name__}"
+            )
         for name in self.sensors.readings:
             check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
         if type(m.fix) is not bool:  # numpy's bool: as a bool; "yes", 1: refused
             m = m._replace(fix=check_flag(m.fix, "fix", owner="estimator: measurements"))
         if m.fix:
             if not self.sensors.pose:
-                raise ParameterError("estimator: measurements: a pose fix, but the sensors "
-                                     "have no pose fixes (Sensors.pose)")
+                raise ParameterError(
+                    "estimator: measurements: a pose fix, but the sensors "
+                    "have no pose fixes (Sensors.pose)"
+                )
             k = self._k + 1
             try:
                 j = operator.index(m.fix_k)
             except TypeError:
-                raise ParameterError(f"estimator: measurements: fix_k must be an integer "
-                                     f"sample index, got {m.fix_k!r}") from None
+                raise ParameterError(
+                    f"estimator: measurements: fix_k must be an integer "
+                    f"sample index, got {m.fix_k!r}"
+                ) from None
             m = m._replace(fix_k=j)
             if j > k or j < k - (self.design.slots - 1) or j <= self._last_fix:
                 raise ParameterError(
                     f"estimator: measurements: fix_k = {j!r} must be a sample index after "
                     f"the last fix fused and within the last {self.design.slots - 1} samples "
-                    f"(this sample is {k})")
+                    f"(this sample is {k})"
+                )
             for name in ("fix_x", "fix_y", "fix_theta"):
                 check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
         return m
@@ -179,10 +227,14 @@ def _voltages(u) -> tuple[float, float]:
             raise TypeError
         u = list(u)
     except TypeError:
-        raise ParameterError(f"estimator: applied_voltages must be (u_left, u_right), "
-                             f"got {_show(u)}") from None
+        raise ParameterError(
+            f"estimator: applied_voltages must be (u_left, u_right), got {_show(u)}"
+        ) from None
     if len(u) != 2:
-        raise ParameterError(f"estimator: applied_voltages must be (u_left, u_right), "
-                             f"got {len(u)} values")
-    return (check_real(u[0], "u_left", _READING, owner="estimator"),
-            check_real(u[1], "u_right", _READING, owner="estimator"))
+        raise ParameterError(
+            f"estimator: applied_voltages must be (u_left, u_right), got {len(u)} values"
+        )
+    return (
+        check_real(u[0], "u_left", _READING, owner="estimator"),
+        check_real(u[1], "u_right", _READING, owner="estimator"),
+    )

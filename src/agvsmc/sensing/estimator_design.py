@@ -26,10 +26,26 @@ from ..plant.vehicle import VehicleParams, model_coefficients
 from ..validation import Interval, Validated, check_instance, choice, param
 from .sensors import Sensors, latency_samples
 
-__all__ = ["EstimatorTuning", "EstimatorDesign", "design_estimator", "placeholder_design",
-           "channel_models", "channel_measurements", "channel_filters", "kalman_gain",
-           "MIN_STD", "YV_DISTANCE", "YV_TORQUE", "YV_ROWS", "YA_HEADING", "YA_GYRO",
-           "YA_TORQUE", "YA_ROWS", "NV", "NA"]
+__all__ = [
+    "EstimatorTuning",
+    "EstimatorDesign",
+    "design_estimator",
+    "placeholder_design",
+    "channel_models",
+    "channel_measurements",
+    "channel_filters",
+    "kalman_gain",
+    "MIN_STD",
+    "YV_DISTANCE",
+    "YV_TORQUE",
+    "YV_ROWS",
+    "YA_HEADING",
+    "YA_GYRO",
+    "YA_TORQUE",
+    "YA_ROWS",
+    "NV",
+    "NA",
+]
 
 _POSITIVE_STD = Interval(0.0, 1e9, low_open=True, high_open=False)
 _STD = Interval(0.0, 1e9, low_open=False, high_open=False)
@@ -64,23 +80,32 @@ class EstimatorTuning(Validated):
 
     label = "estimator"
 
-    method: str = choice("kalman", ("kalman", "raw"), "kalman: the filters; raw: no "
-                         "estimator (dead reckoning from the encoders, reset to each fix "
-                         "on arrival, rates by finite differences)")
-    disturbance_noise: float = param(0.3, _POSITIVE_STD, "random walk of the lumped "
-                                     "disturbance, V/sqrt(s)")
-    bias_noise: float = param(1e-4, _POSITIVE_STD, "random walk of the gyro bias, "
-                              "rad/s/sqrt(s)")
+    method: str = choice(
+        "kalman",
+        ("kalman", "raw"),
+        "kalman: the filters; raw: no "
+        "estimator (dead reckoning from the encoders, reset to each fix "
+        "on arrival, rates by finite differences)",
+    )
+    disturbance_noise: float = param(
+        0.3, _POSITIVE_STD, "random walk of the lumped disturbance, V/sqrt(s)"
+    )
+    bias_noise: float = param(1e-4, _POSITIVE_STD, "random walk of the gyro bias, rad/s/sqrt(s)")
     odometry_noise: float = param(1e-3, _STD, "odometry position drift, m/sqrt(m)")
     heading_noise: float = param(1e-3, _STD, "odometry heading drift, rad/sqrt(rad)")
     initial_position_std: float = param(1e-3, _STD, "initial pose position std, m")
     initial_heading_std: float = param(1e-3, _STD, "initial pose heading std, rad")
-    distance_scale_std: float = param(0.02, Interval(0.0, 0.5, low_open=False,
-                                      high_open=False), "prior std of the odometry's "
-                                      "distance scale error (wheel radius), relative")
-    heading_scale_std: float = param(0.04, Interval(0.0, 0.5, low_open=False,
-                                     high_open=False), "prior std of the odometry's "
-                                     "heading scale error (radius / track), relative")
+    distance_scale_std: float = param(
+        0.02,
+        Interval(0.0, 0.5, low_open=False, high_open=False),
+        "prior std of the odometry's distance scale error (wheel radius), relative",
+    )
+    heading_scale_std: float = param(
+        0.04,
+        Interval(0.0, 0.5, low_open=False, high_open=False),
+        "prior std of the odometry's heading scale error (radius / track), relative",
+    )
+
 
 class EstimatorDesign(NamedTuple):
     """Everything the kernel (:func:`~agvsmc.sensing.estimator_kernel.estimator_step`)
@@ -88,30 +113,30 @@ class EstimatorDesign(NamedTuple):
     zero row in ``h`` and a zero column in ``k``."""
 
     T: float
-    r: float                # nominal wheel radius, m
-    l: float                # nominal track, m
-    phi_v: tuple            # (NV, NV): speed channel [s, v, dv/dt, d_v]
-    gam_v: tuple            # (NV,)
-    h_v: tuple              # (YV_ROWS, NV): encoder distance, torque sum
-    k_v: tuple              # (NV, YV_ROWS)
-    phi_a: tuple            # (NA, NA): attitude channel [psi, omega, domega/dt, d_a, b]
-    gam_a: tuple            # (NA,)
-    h_a: tuple              # (YA_ROWS, NA): encoder heading, gyro, torque difference
-    k_a: tuple              # (NA, YA_ROWS)
+    r: float  # nominal wheel radius, m
+    l: float  # nominal track, m
+    phi_v: tuple  # (NV, NV): speed channel [s, v, dv/dt, d_v]
+    gam_v: tuple  # (NV,)
+    h_v: tuple  # (YV_ROWS, NV): encoder distance, torque sum
+    k_v: tuple  # (NV, YV_ROWS)
+    phi_a: tuple  # (NA, NA): attitude channel [psi, omega, domega/dt, d_a, b]
+    gam_a: tuple  # (NA,)
+    h_a: tuple  # (YA_ROWS, NA): encoder heading, gyro, torque difference
+    k_a: tuple  # (NA, YA_ROWS)
     gyro: bool
     current: bool
-    plant: DiscretePlant    # the nominal plant (odometry quadrature)
+    plant: DiscretePlant  # the nominal plant (odometry quadrature)
     pose: bool
-    q_pos: float            # m^2 per m travelled
-    q_head: float           # rad^2 per rad turned
-    r_pos: float            # fix position variance, m^2
-    r_head: float           # fix heading variance, rad^2
+    q_pos: float  # m^2 per m travelled
+    q_head: float  # rad^2 per rad turned
+    r_pos: float  # fix position variance, m^2
+    r_head: float  # fix heading variance, rad^2
     p0_pos: float
     p0_head: float
-    p0_scale: float         # prior variance of the distance scale error
-    p0_hscale: float        # prior variance of the heading scale error
-    slots: int              # ring buffer of odometry poses
-    raw: bool               # no estimator: dead reckoning and finite differences
+    p0_scale: float  # prior variance of the distance scale error
+    p0_hscale: float  # prior variance of the heading scale error
+    slots: int  # ring buffer of odometry poses
+    raw: bool  # no estimator: dead reckoning and finite differences
 
 
 def channel_models(vehicle: VehicleParams, T: float):
@@ -169,7 +194,7 @@ def _process_noise(A: np.ndarray, G: np.ndarray, T: float) -> np.ndarray:
     n = A.shape[0]
     norm = float(np.max(np.sum(np.abs(A), axis=0)))
     m = max(0, int(math.ceil(math.log2(max(norm * T, 1e-300) / 0.5))))
-    h = T / 2.0 ** m
+    h = T / 2.0**m
     block = np.zeros((2 * n, 2 * n))
     block[:n, :n] = -A * h
     block[:n, n:] = G @ G.T * h
@@ -229,23 +254,24 @@ def channel_measurements(sensors: Sensors, vehicle: VehicleParams, T: float):
     """
     r, l = vehicle.r, vehicle.l
     step = 2.0 * math.pi / sensors.encoder_counts
-    speed = [(YV_DISTANCE, [1.0, 0.0, 0.0, 0.0], max((r * step) ** 2 / 24.0, MIN_STD ** 2))]
-    attitude = [(YA_HEADING, [1.0, 0.0, 0.0, 0.0, 0.0],
-                 max((r * step) ** 2 / (6.0 * l * l), MIN_STD ** 2))]
+    speed = [(YV_DISTANCE, [1.0, 0.0, 0.0, 0.0], max((r * step) ** 2 / 24.0, MIN_STD**2))]
+    attitude = [
+        (YA_HEADING, [1.0, 0.0, 0.0, 0.0, 0.0], max((r * step) ** 2 / (6.0 * l * l), MIN_STD**2))
+    ]
     if sensors.gyro:
-        var_g = max((sensors.gyro_noise / math.sqrt(T)) ** 2, MIN_STD ** 2)
+        var_g = max((sensors.gyro_noise / math.sqrt(T)) ** 2, MIN_STD**2)
         attitude.append((YA_GYRO, [0.0, 1.0, 0.0, 0.0, 1.0], var_g))
     if sensors.current:
-        var_t = 2.0 * (sensors.current_noise ** 2 + sensors.current_step ** 2 / 12.0)
-        var_t = max(var_t, MIN_STD ** 2)
+        var_t = 2.0 * (sensors.current_noise**2 + sensors.current_step**2 / 12.0)
+        var_t = max(var_t, MIN_STD**2)
         speed.append((YV_TORQUE, [0.0, 0.0, vehicle.S_v, -1.0 / vehicle.k_R], var_t))
-        attitude.append((YA_TORQUE, [0.0, 0.0, vehicle.S_theta, -1.0 / vehicle.k_R, 0.0],
-                         var_t))
+        attitude.append((YA_TORQUE, [0.0, 0.0, vehicle.S_theta, -1.0 / vehicle.k_R, 0.0], var_t))
     return speed, attitude
 
 
-def channel_filters(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
-                    tuning: EstimatorTuning):
+def channel_filters(
+    sensors: Sensors, vehicle: VehicleParams, rate_hz: float, tuning: EstimatorTuning
+):
     """The two channel filters: for each, ``(Phi, Gamma, H, K, P, Q, R)`` on the states
     and measurements the sensors have (the speed channel always 4 states; the attitude
     channel 5 with a gyro, else 4), the measurements in the order of
@@ -286,8 +312,7 @@ def channel_filters(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
     H_a = np.array([h[:n] for _, h, _ in attitude])
     R_a = np.diag([var for _, _, var in attitude])
     K_a, P_a = kalman_gain(ph, H_a, Q_a, R_a)
-    return ((phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v),
-            (ph, gam_a[:n], H_a, K_a, P_a, Q_a, R_a))
+    return ((phi_v, gam_v, H_v, K_v, P_v, Q_v, R_v), (ph, gam_a[:n], H_a, K_a, P_a, Q_a, R_a))
 
 
 def _rows(a) -> tuple:
@@ -299,8 +324,9 @@ def _vector(a) -> tuple:
     return tuple(float(x) for x in np.asarray(a))
 
 
-def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
-                     tuning: EstimatorTuning | None = None) -> EstimatorDesign:
+def design_estimator(
+    sensors: Sensors, vehicle: VehicleParams, rate_hz: float, tuning: EstimatorTuning | None = None
+) -> EstimatorDesign:
     """The estimator for ``sensors`` on the nominal ``vehicle`` at ``rate_hz``.
 
     Parameters
@@ -327,17 +353,20 @@ def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
     check_instance(sensors, Sensors, "sensors")
     if sensors.exact:
         raise ParameterError("estimator: the sensors are exact; there is nothing to estimate")
-    tuning = EstimatorTuning() if tuning is None else check_instance(
-        tuning, EstimatorTuning, "tuning")
+    tuning = (
+        EstimatorTuning() if tuning is None else check_instance(tuning, EstimatorTuning, "tuning")
+    )
     if tuning.method == "raw":  # no filters: only the geometry and the rate are used
         return placeholder_design(vehicle, rate_hz, sensors=sensors)
     T = 1.0 / rate_hz
     try:
         speed, att = channel_filters(sensors, vehicle, rate_hz, tuning)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ParameterError(f"estimator: no steady-state Kalman filter for these sensors "
-                             f"and noises (disturbance_noise={tuning.disturbance_noise:g}, "
-                             f"bias_noise={tuning.bias_noise:g}: {exc})") from None
+        raise ParameterError(
+            f"estimator: no steady-state Kalman filter for these sensors "
+            f"and noises (disturbance_noise={tuning.disturbance_noise:g}, "
+            f"bias_noise={tuning.bias_noise:g}: {exc})"
+        ) from None
     rows_v, rows_a = channel_measurements(sensors, vehicle, T)
     phi_v, gam_v, H_v, K_v = speed[:4]
     ph, ga, H_a, K_a = att[:4]
@@ -359,21 +388,37 @@ def design_estimator(sensors: Sensors, vehicle: VehicleParams, rate_hz: float,
         ka[:n, row] = K_a[:, j]
     latency = latency_samples(sensors.pose_latency, T) if sensors.pose else 0
     return EstimatorDesign(
-        T=T, r=vehicle.r, l=vehicle.l, phi_v=_rows(phi_v), gam_v=_vector(gam_v),
-        h_v=_rows(hv), k_v=_rows(kv), phi_a=_rows(phi_a), gam_a=_vector(gam_a),
-        h_a=_rows(ha), k_a=_rows(ka), gyro=bool(sensors.gyro), current=bool(sensors.current),
-        plant=DiscretePlant.from_params(vehicle, T), pose=bool(sensors.pose),
-        q_pos=tuning.odometry_noise ** 2, q_head=tuning.heading_noise ** 2,
+        T=T,
+        r=vehicle.r,
+        l=vehicle.l,
+        phi_v=_rows(phi_v),
+        gam_v=_vector(gam_v),
+        h_v=_rows(hv),
+        k_v=_rows(kv),
+        phi_a=_rows(phi_a),
+        gam_a=_vector(gam_a),
+        h_a=_rows(ha),
+        k_a=_rows(ka),
+        gyro=bool(sensors.gyro),
+        current=bool(sensors.current),
+        plant=DiscretePlant.from_params(vehicle, T),
+        pose=bool(sensors.pose),
+        q_pos=tuning.odometry_noise**2,
+        q_head=tuning.heading_noise**2,
         r_pos=max(sensors.pose_position_noise, MIN_STD) ** 2,
         r_head=max(sensors.pose_heading_noise, MIN_STD) ** 2,
-        p0_pos=tuning.initial_position_std ** 2, p0_head=tuning.initial_heading_std ** 2,
-        p0_scale=tuning.distance_scale_std ** 2 if sensors.pose else 0.0,
-        p0_hscale=tuning.heading_scale_std ** 2 if sensors.pose else 0.0,
-        slots=latency + 2, raw=tuning.method == "raw")
+        p0_pos=tuning.initial_position_std**2,
+        p0_head=tuning.initial_heading_std**2,
+        p0_scale=tuning.distance_scale_std**2 if sensors.pose else 0.0,
+        p0_hscale=tuning.heading_scale_std**2 if sensors.pose else 0.0,
+        slots=latency + 2,
+        raw=tuning.method == "raw",
+    )
 
 
-def placeholder_design(vehicle: VehicleParams, rate_hz: float, *,
-                       sensors: Sensors | None = None) -> EstimatorDesign:
+def placeholder_design(
+    vehicle: VehicleParams, rate_hz: float, *, sensors: Sensors | None = None
+) -> EstimatorDesign:
     """An estimator design with no filters (zero gains): the ``raw`` method's, and the
     compiled loop's placeholder when the sensors are exact (its type is the same).
 
@@ -395,9 +440,29 @@ def placeholder_design(vehicle: VehicleParams, rate_hz: float, *,
     latency = latency_samples(sensors.pose_latency, T) if pose and sensors is not None else 0
     zeros = lambda rows, cols: _rows(np.zeros((rows, cols)))  # noqa: E731
     return EstimatorDesign(
-        T=T, r=vehicle.r, l=vehicle.l, phi_v=zeros(NV, NV), gam_v=(0.0,) * NV,
-        h_v=zeros(YV_ROWS, NV), k_v=zeros(NV, YV_ROWS), phi_a=zeros(NA, NA),
-        gam_a=(0.0,) * NA, h_a=zeros(YA_ROWS, NA), k_a=zeros(NA, YA_ROWS), gyro=False,
-        current=False, plant=DiscretePlant.from_params(vehicle, T), pose=pose, q_pos=0.0,
-        q_head=0.0, r_pos=1.0, r_head=1.0, p0_pos=0.0, p0_head=0.0, p0_scale=0.0,
-        p0_hscale=0.0, slots=latency + 2, raw=True)
+        T=T,
+        r=vehicle.r,
+        l=vehicle.l,
+        phi_v=zeros(NV, NV),
+        gam_v=(0.0,) * NV,
+        h_v=zeros(YV_ROWS, NV),
+        k_v=zeros(NV, YV_ROWS),
+        phi_a=zeros(NA, NA),
+        gam_a=(0.0,) * NA,
+        h_a=zeros(YA_ROWS, NA),
+        k_a=zeros(NA, YA_ROWS),
+        gyro=False,
+        current=False,
+        plant=DiscretePlant.from_params(vehicle, T),
+        pose=pose,
+        q_pos=0.0,
+        q_head=0.0,
+        r_pos=1.0,
+        r_head=1.0,
+        p0_pos=0.0,
+        p0_head=0.0,
+        p0_scale=0.0,
+        p0_hscale=0.0,
+        slots=latency + 2,
+        raw=True,
+    )

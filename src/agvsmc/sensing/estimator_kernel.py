@@ -50,12 +50,42 @@ from ..plant.discrete import plant_step
 from ..plant.vehicle import State
 from .estimator_design import NA, NV, YA_GYRO, YA_HEADING, YA_TORQUE, YV_DISTANCE, YV_TORQUE
 
-__all__ = ["EstimatorState", "RingSlot", "EstimatorMemory", "STATE_FIELDS", "SLOT_FIELDS",
-           "STATE_DTYPE", "SLOT_DTYPE", "estimator_memory", "estimator_memory_lists",
-           "estimator_start", "estimator_step", "XV_S", "XV_V", "XV_DV", "XV_D", "XA_PSI",
-           "XA_OMEGA", "XA_DOMEGA", "XA_D", "XA_B", "C_DX", "C_DY", "C_DTHETA", "C_EPS_S",
-           "C_EPS_THETA", "NC", "Q_POS", "Q_HEAD", "Q_M00", "Q_M01", "Q_M11", "Q_N0", "Q_N1",
-           "NQ"]
+__all__ = [
+    "EstimatorState",
+    "RingSlot",
+    "EstimatorMemory",
+    "STATE_FIELDS",
+    "SLOT_FIELDS",
+    "STATE_DTYPE",
+    "SLOT_DTYPE",
+    "estimator_memory",
+    "estimator_memory_lists",
+    "estimator_start",
+    "estimator_step",
+    "XV_S",
+    "XV_V",
+    "XV_DV",
+    "XV_D",
+    "XA_PSI",
+    "XA_OMEGA",
+    "XA_DOMEGA",
+    "XA_D",
+    "XA_B",
+    "C_DX",
+    "C_DY",
+    "C_DTHETA",
+    "C_EPS_S",
+    "C_EPS_THETA",
+    "NC",
+    "Q_POS",
+    "Q_HEAD",
+    "Q_M00",
+    "Q_M01",
+    "Q_M11",
+    "Q_N0",
+    "Q_N1",
+    "NQ",
+]
 
 #: Entries of the speed channel's state ``xv``: distance (m), speed, acceleration, the
 #: disturbance (V on ``u'_1``).
@@ -75,12 +105,25 @@ NQ = 7
 
 #: The fields of :class:`EstimatorState` and their shapes.
 STATE_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
-    ("xv", (NV,)), ("xa", (NA,)), ("c", (NC,)), ("P", (NC, NC)), ("cs", (2,)), ("odo", (2,)),
-    ("offset", (2,)), ("start", (3,)), ("ab", (4,)), ("q", (NQ,)), ("q_fix", (NQ,)),
-    ("H", (3, NC)), ("PH", (NC, 3)), ("S", (3, 3)), ("S_inv", (3, 3)), ("G", (NC, 3)))
+    ("xv", (NV,)),
+    ("xa", (NA,)),
+    ("c", (NC,)),
+    ("P", (NC, NC)),
+    ("cs", (2,)),
+    ("odo", (2,)),
+    ("offset", (2,)),
+    ("start", (3,)),
+    ("ab", (4,)),
+    ("q", (NQ,)),
+    ("q_fix", (NQ,)),
+    ("H", (3, NC)),
+    ("PH", (NC, 3)),
+    ("S", (3, 3)),
+    ("S_inv", (3, 3)),
+    ("G", (NC, 3)),
+)
 #: The fields of :class:`RingSlot` and their shapes.
-SLOT_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
-    ("pose", (3,)), ("ab", (4,)), ("q", (NQ,)))
+SLOT_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (("pose", (3,)), ("ab", (4,)), ("q", (NQ,)))
 
 
 class EstimatorState(NamedTuple):
@@ -91,37 +134,37 @@ class EstimatorState(NamedTuple):
     matrices (rows).
     """
 
-    xv: Any         # (NV,) speed channel: s, v, dv/dt, d_v (XV_*)
-    xa: Any         # (NA,) attitude channel: psi, omega, domega/dt, d_a, b (XA_*)
-    c: Any          # (NC,) pose correction: dX, dY, dtheta, eps_s, eps_theta (C_*)
-    P: Any          # (NC, NC) its covariance (at the last fix)
-    cs: Any         # (2,) cos and sin of dtheta (it changes only at a fix)
-    odo: Any        # (2,) odometry position X_o, Y_o
-    offset: Any     # (2,) the encoder distance and heading at the start
-    start: Any      # (3,) the start pose X_0, Y_0, theta_0
-    ab: Any         # (4,) the displacement's heading-scale sensitivities A_x, A_y, B_x, B_y
-    q: Any          # (NQ,) cumulative process noise of the correction (Q_*)
-    q_fix: Any      # (NQ,) ``q`` at the time of ``P``
-    H: Any          # (3, NC) scratch of a fix: the Jacobian (rows: X, Y, theta)
-    PH: Any         # (NC, 3) P H^T
-    S: Any          # (3, 3) the innovation's covariance
-    S_inv: Any      # (3, 3) its inverse
-    G: Any          # (NC, 3) the gain
+    xv: Any  # (NV,) speed channel: s, v, dv/dt, d_v (XV_*)
+    xa: Any  # (NA,) attitude channel: psi, omega, domega/dt, d_a, b (XA_*)
+    c: Any  # (NC,) pose correction: dX, dY, dtheta, eps_s, eps_theta (C_*)
+    P: Any  # (NC, NC) its covariance (at the last fix)
+    cs: Any  # (2,) cos and sin of dtheta (it changes only at a fix)
+    odo: Any  # (2,) odometry position X_o, Y_o
+    offset: Any  # (2,) the encoder distance and heading at the start
+    start: Any  # (3,) the start pose X_0, Y_0, theta_0
+    ab: Any  # (4,) the displacement's heading-scale sensitivities A_x, A_y, B_x, B_y
+    q: Any  # (NQ,) cumulative process noise of the correction (Q_*)
+    q_fix: Any  # (NQ,) ``q`` at the time of ``P``
+    H: Any  # (3, NC) scratch of a fix: the Jacobian (rows: X, Y, theta)
+    PH: Any  # (NC, 3) P H^T
+    S: Any  # (3, 3) the innovation's covariance
+    S_inv: Any  # (3, 3) its inverse
+    G: Any  # (NC, 3) the gain
 
 
 class RingSlot(NamedTuple):
     """The odometry of one sample, kept for a pose fix taken then (slot ``k % slots``)."""
 
-    pose: Any       # (3,) X_o, Y_o, psi
-    ab: Any         # (4,) the state's ``ab``
-    q: Any          # (NQ,) the state's ``q``
+    pose: Any  # (3,) X_o, Y_o, psi
+    ab: Any  # (4,) the state's ``ab``
+    q: Any  # (NQ,) the state's ``q``
 
 
 class EstimatorMemory(NamedTuple):
     """Everything the estimator keeps between samples."""
 
-    state: Any      # one EstimatorState (a one-element array or list)
-    ring: Any       # ``slots`` RingSlot
+    state: Any  # one EstimatorState (a one-element array or list)
+    ring: Any  # ``slots`` RingSlot
 
 
 assert EstimatorState._fields == tuple(name for name, _ in STATE_FIELDS)
@@ -161,11 +204,14 @@ def estimator_memory_lists(slots: int) -> EstimatorMemory:
     -------
     EstimatorMemory
     """
+
     def zeros(fields):
         return [np.zeros(shape).tolist() for _, shape in fields]
 
-    return EstimatorMemory([EstimatorState(*zeros(STATE_FIELDS))],
-                           [RingSlot(*zeros(SLOT_FIELDS)) for _ in range(slots)])
+    return EstimatorMemory(
+        [EstimatorState(*zeros(STATE_FIELDS))],
+        [RingSlot(*zeros(SLOT_FIELDS)) for _ in range(slots)],
+    )
 
 
 @_jit.twin
@@ -246,8 +292,9 @@ def _world_pose(st):
     ``theta_w = psi + dtheta + eps_theta (psi - theta_0)``."""
     start = st.start
     ab = st.ab
-    wx, wy, _, _, _, _, _ = _corrected(st, st.odo[0] - start[0], st.odo[1] - start[1],
-                                       ab[0], ab[1], ab[2], ab[3])
+    wx, wy, _, _, _, _, _ = _corrected(
+        st, st.odo[0] - start[0], st.odo[1] - start[1], ab[0], ab[1], ab[2], ab[3]
+    )
     c = st.c
     psi = st.xa[XA_PSI]
     th = psi + c[C_DTHETA] + c[C_EPS_THETA] * (psi - start[2])
@@ -260,8 +307,9 @@ def _output(st):
     X, Y, th = _world_pose(st)
     ks = 1.0 + st.c[C_EPS_S]
     kh = 1.0 + st.c[C_EPS_THETA]
-    return State(X, Y, th, ks * st.xv[XV_V], ks * st.xv[XV_DV], kh * st.xa[XA_OMEGA],
-                 kh * st.xa[XA_DOMEGA])
+    return State(
+        X, Y, th, ks * st.xv[XV_V], ks * st.xv[XV_DV], kh * st.xa[XA_OMEGA], kh * st.xa[XA_DOMEGA]
+    )
 
 
 @_jit.twin
@@ -363,8 +411,7 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     # odometry over the hold: the plant's quadrature from the estimated channels
     dv = xv[XV_D]
     da = xa[XA_D]
-    x = State(st.odo[0], st.odo[1], xa[XA_PSI], xv[XV_V], xv[XV_DV], xa[XA_OMEGA],
-              xa[XA_DOMEGA])
+    x = State(st.odo[0], st.odo[1], xa[XA_PSI], xv[XV_V], xv[XV_DV], xa[XA_OMEGA], xa[XA_DOMEGA])
     nxt = plant_step(design.plant, x, u_left + 0.5 * (dv - da), u_right + 0.5 * (dv + da))
     # speed channel: predict and correct (with the innovation of each measurement, zero
     # for one the sensors lack)
@@ -388,8 +435,9 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     e_torque = 0.0
     if design.current:
         hv = design.h_v[YV_TORQUE]
-        e_torque = (m.torque_left + m.torque_right) - (hv[0] * y0 + hv[1] * y1 + hv[2] * y2
-                                                       + hv[3] * y3)
+        e_torque = (m.torque_left + m.torque_right) - (
+            hv[0] * y0 + hv[1] * y1 + hv[2] * y2 + hv[3] * y3
+        )
     Kv = design.k_v
     xv[0] = y0 + Kv[0][YV_DISTANCE] * e_dist + Kv[0][YV_TORQUE] * e_torque
     xv[1] = y1 + Kv[1][YV_DISTANCE] * e_dist + Kv[1][YV_TORQUE] * e_torque
@@ -414,19 +462,21 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     ra = p[4]
     pred4 = ra[0] * a0 + ra[1] * a1 + ra[2] * a2 + ra[3] * a3 + ra[4] * a4 + g[4] * u2
     ha = design.h_a[YA_HEADING]
-    f_head = psi_meas - (ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3
-                         + ha[4] * pred4)
+    f_head = psi_meas - (
+        ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
+    )
     f_gyro = 0.0
     f_torque = 0.0
     if design.gyro:
         ha = design.h_a[YA_GYRO]
-        f_gyro = m.gyro - (ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3
-                           + ha[4] * pred4)
+        f_gyro = m.gyro - (
+            ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
+        )
     if design.current:
         ha = design.h_a[YA_TORQUE]
-        f_torque = (m.torque_right - m.torque_left) - (ha[0] * pred0 + ha[1] * pred1
-                                                       + ha[2] * pred2 + ha[3] * pred3
-                                                       + ha[4] * pred4)
+        f_torque = (m.torque_right - m.torque_left) - (
+            ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
+        )
     Ka = design.k_a
     ka = Ka[0]
     xa[0] = pred0 + ka[YA_HEADING] * f_head + ka[YA_GYRO] * f_gyro + ka[YA_TORQUE] * f_torque
@@ -520,8 +570,9 @@ def _fix_update(design, st, ring, m) -> None:
     pose = slot.pose
     ab = slot.ab
     start = st.start
-    wx, wy, vx, vy, c, s, k = _corrected(st, pose[0] - start[0], pose[1] - start[1], ab[0],
-                                         ab[1], ab[2], ab[3])
+    wx, wy, vx, vy, c, s, k = _corrected(
+        st, pose[0] - start[0], pose[1] - start[1], ab[0], ab[1], ab[2], ab[3]
+    )
     # the covariance at the fix's sample: the last one plus the drift since, the heading's
     # moment arms rotated and scaled to the world by the correction now
     qs = slot.q  # the cumulative process noise at the fix's sample

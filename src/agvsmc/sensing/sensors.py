@@ -23,8 +23,17 @@ from .. import _jit
 from ..errors import ParameterError
 from ..validation import Interval, Validated, flag, param, parse_number
 
-__all__ = ["Sensors", "SensorSpec", "Measurements", "parse_sensors", "sensor_forms", "measure",
-           "fix_taken", "SENSOR_NAMES", "NO_MEASUREMENTS"]
+__all__ = [
+    "Sensors",
+    "SensorSpec",
+    "Measurements",
+    "parse_sensors",
+    "sensor_forms",
+    "measure",
+    "fix_taken",
+    "SENSOR_NAMES",
+    "NO_MEASUREMENTS",
+]
 
 SENSOR_NAMES = ("encoders", "gyro", "current", "pose")
 _COUNTS = Interval(1.0, math.inf, low_open=False, high_open=False)
@@ -49,17 +58,19 @@ class Sensors(Validated):
     label = "sensors"
 
     exact: bool = flag(True, "the controller sees the true state (no sensors, no estimator)")
-    encoder_counts: float = param(4096.0, _COUNTS, "encoder counts per wheel revolution "
-                                  "(inf: no quantisation)")
+    encoder_counts: float = param(
+        4096.0, _COUNTS, "encoder counts per wheel revolution (inf: no quantisation)"
+    )
     gyro: bool = flag(False, "a yaw-rate gyro")
     gyro_noise: float = param(0.005, _STD, "gyro white-noise density, rad/s/sqrt(Hz)")
-    gyro_bias: float = param(0.0, Interval(-10.0, 10.0, low_open=False, high_open=False),
-                             "gyro constant bias, rad/s")
+    gyro_bias: float = param(
+        0.0, Interval(-10.0, 10.0, low_open=False, high_open=False), "gyro constant bias, rad/s"
+    )
     current: bool = flag(False, "armature-current sensors, read as wheel torque")
-    current_noise: float = param(0.01, _STD, "torque-equivalent current noise per wheel "
-                                 "(std per sample), N m")
-    current_step: float = param(0.0, _STD, "torque-equivalent quantisation step, N m "
-                                "(0: none)")
+    current_noise: float = param(
+        0.01, _STD, "torque-equivalent current noise per wheel (std per sample), N m"
+    )
+    current_step: float = param(0.0, _STD, "torque-equivalent quantisation step, N m (0: none)")
     pose: bool = flag(False, "pose fixes (X, Y, theta) from a localisation system")
     pose_rate: float = param(20.0, _RATE, "pose fix rate, Hz")
     pose_position_noise: float = param(0.01, _STD, "pose fix position noise (each axis), m")
@@ -91,11 +102,15 @@ class Sensors(Validated):
         if self.exact or not self.pose:
             return
         if self.pose_rate > rate_hz:
-            raise ParameterError(f"sensors: pose_rate {self.pose_rate:g} Hz must be at most "
-                                 f"the control rate {rate_hz:g} Hz")
+            raise ParameterError(
+                f"sensors: pose_rate {self.pose_rate:g} Hz must be at most "
+                f"the control rate {rate_hz:g} Hz"
+            )
         if self.pose_latency >= duration:
-            raise ParameterError(f"sensors: pose_latency {self.pose_latency:g} s must be "
-                                 f"shorter than the run ({duration:g} s)")
+            raise ParameterError(
+                f"sensors: pose_latency {self.pose_latency:g} s must be "
+                f"shorter than the run ({duration:g} s)"
+            )
 
     def describe(self) -> str:
         """The command-line form (``exact`` or ``encoders=...,gyro=...``)."""
@@ -107,8 +122,10 @@ class Sensors(Validated):
         if self.current:
             parts.append(f"current={self.current_noise:g}:{self.current_step:g}")
         if self.pose:
-            parts.append(f"pose={self.pose_rate:g}:{self.pose_position_noise:g}:"
-                         f"{math.degrees(self.pose_heading_noise):g}:{self.pose_latency:g}")
+            parts.append(
+                f"pose={self.pose_rate:g}:{self.pose_position_noise:g}:"
+                f"{math.degrees(self.pose_heading_noise):g}:{self.pose_latency:g}"
+            )
         return ",".join(parts)
 
     @property
@@ -128,19 +145,28 @@ class Sensors(Validated):
     def noisy(self) -> bool:
         """Whether the sensors draw random numbers."""
         return not self.exact and (
-            (self.gyro and self.gyro_noise > 0) or (self.current and self.current_noise > 0)
-            or (self.pose and (self.pose_position_noise > 0 or self.pose_heading_noise > 0)))
+            (self.gyro and self.gyro_noise > 0)
+            or (self.current and self.current_noise > 0)
+            or (self.pose and (self.pose_position_noise > 0 or self.pose_heading_noise > 0))
+        )
 
 
 #: The command-line form of each sensor: its text, the fields it sets (in order) and their
 #: units (for --help, :func:`sensor_forms`).
-_FORMS = {"encoders": ("COUNTS", ("encoder_counts",),
-                       "per wheel revolution, inf: no quantisation; always there"),
-          "gyro": ("NOISE[:BIAS]", ("gyro_noise", "gyro_bias"), "rad/s/sqrt(Hz), rad/s"),
-          "current": ("NOISE[:STEP]", ("current_noise", "current_step"), "N m per wheel"),
-          "pose": ("RATE[:POSITION[:HEADING_DEG[:LATENCY]]]",
-                   ("pose_rate", "pose_position_noise", "pose_heading_noise", "pose_latency"),
-                   "Hz, m, degrees, s")}
+_FORMS = {
+    "encoders": (
+        "COUNTS",
+        ("encoder_counts",),
+        "per wheel revolution, inf: no quantisation; always there",
+    ),
+    "gyro": ("NOISE[:BIAS]", ("gyro_noise", "gyro_bias"), "rad/s/sqrt(Hz), rad/s"),
+    "current": ("NOISE[:STEP]", ("current_noise", "current_step"), "N m per wheel"),
+    "pose": (
+        "RATE[:POSITION[:HEADING_DEG[:LATENCY]]]",
+        ("pose_rate", "pose_position_noise", "pose_heading_noise", "pose_latency"),
+        "Hz, m, degrees, s",
+    ),
+}
 
 
 def sensor_forms() -> str:
@@ -187,12 +213,13 @@ def parse_sensors(text: str) -> Sensors:
         name, sep, rest = part.partition("=")
         name = name.strip()
         if name in ("exact", "default") and not sep:
-            raise ParameterError(f"sensors: {name} stands alone, not in a list; got "
-                                 f"{text!r}")
+            raise ParameterError(f"sensors: {name} stands alone, not in a list; got {text!r}")
         if not sep or name not in _FORMS:
-            raise ParameterError(f"sensors: expected exact, default or a list of "
-                                 f"{', '.join(f'{n}={f[0]}' for n, f in _FORMS.items())}; "
-                                 f"got {part.strip()!r}")
+            raise ParameterError(
+                f"sensors: expected exact, default or a list of "
+                f"{', '.join(f'{n}={f[0]}' for n, f in _FORMS.items())}; "
+                f"got {part.strip()!r}"
+            )
         if name in seen:
             raise ParameterError(f"sensors: {name} given twice")
         seen.add(name)
@@ -205,12 +232,15 @@ def parse_sensors(text: str) -> Sensors:
             if x is None:
                 raise ParameterError(f"sensors: {name}: expected a number, got {item.strip()!r}")
             if math.isinf(x) and item.strip().lower().lstrip("+") not in ("inf", "infinity"):
-                raise ParameterError(f"sensors: {name}: {item.strip()} is beyond the range of "
-                                     f"a float (write inf for no quantisation)")
+                raise ParameterError(
+                    f"sensors: {name}: {item.strip()} is beyond the range of "
+                    f"a float (write inf for no quantisation)"
+                )
             if field == "pose_heading_noise":
                 if not 0.0 <= x <= 1e6:
-                    raise ParameterError(f"sensors: pose: the heading noise must be in [0, "
-                                         f"1e+06] degrees, got {x:g}")
+                    raise ParameterError(
+                        f"sensors: pose: the heading noise must be in [0, 1e+06] degrees, got {x:g}"
+                    )
                 x = math.radians(x)
             values[field] = x
         if name != "encoders":
@@ -222,18 +252,18 @@ class SensorSpec(NamedTuple):
     """The sensors as the closed loop uses them (numbers only)."""
 
     exact: bool
-    counts: float           # per revolution (inf: no quantisation)
+    counts: float  # per revolution (inf: no quantisation)
     gyro: bool
-    gyro_std: float         # per sample, rad/s (noise density / sqrt(T))
-    gyro_bias: float        # rad/s
+    gyro_std: float  # per sample, rad/s (noise density / sqrt(T))
+    gyro_bias: float  # rad/s
     current: bool
-    current_std: float      # N m per wheel
-    current_step: float     # N m (0: none)
+    current_std: float  # N m per wheel
+    current_step: float  # N m (0: none)
     pose: bool
-    pose_every: float       # fixes per sample (pose_rate T)
-    pose_std: float         # m
-    heading_std: float      # rad
-    latency: int            # samples
+    pose_every: float  # fixes per sample (pose_rate T)
+    pose_std: float  # m
+    heading_std: float  # rad
+    latency: int  # samples
 
     @classmethod
     def of(cls, sensors: Sensors, T: float) -> "SensorSpec":
@@ -249,12 +279,21 @@ class SensorSpec(NamedTuple):
         -------
         SensorSpec
         """
-        return cls(bool(sensors.exact), float(sensors.encoder_counts), bool(sensors.gyro),
-                   float(sensors.gyro_noise / math.sqrt(T)), float(sensors.gyro_bias),
-                   bool(sensors.current), float(sensors.current_noise),
-                   float(sensors.current_step), bool(sensors.pose),
-                   float(sensors.pose_rate * T), float(sensors.pose_position_noise),
-                   float(sensors.pose_heading_noise), latency_samples(sensors.pose_latency, T))
+        return cls(
+            bool(sensors.exact),
+            float(sensors.encoder_counts),
+            bool(sensors.gyro),
+            float(sensors.gyro_noise / math.sqrt(T)),
+            float(sensors.gyro_bias),
+            bool(sensors.current),
+            float(sensors.current_noise),
+            float(sensors.current_step),
+            bool(sensors.pose),
+            float(sensors.pose_rate * T),
+            float(sensors.pose_position_noise),
+            float(sensors.pose_heading_noise),
+            latency_samples(sensors.pose_latency, T),
+        )
 
 
 def latency_samples(latency: float, T: float) -> int:
@@ -284,8 +323,7 @@ class Measurements(NamedTuple):
     fix_theta: float
 
 
-NO_MEASUREMENTS = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0,
-                               0.0)
+NO_MEASUREMENTS = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0, 0.0)
 
 
 @_jit.twin
@@ -332,8 +370,21 @@ def _quantise(x: float, step: float) -> float:
 
 
 @_jit.twin
-def measure(spec, k: int, x, theta0: float, s: float, r: float, l: float, S_v: float,
-            S_th: float, load_left: float, load_right: float, pending, n_pending: int):
+def measure(
+    spec,
+    k: int,
+    x,
+    theta0: float,
+    s: float,
+    r: float,
+    l: float,
+    S_v: float,
+    S_th: float,
+    load_left: float,
+    load_right: float,
+    pending,
+    n_pending: int,
+):
     """The measurements at sample ``k`` of the true state ``x``.
 
     Parameters
@@ -394,12 +445,15 @@ def measure(spec, k: int, x, theta0: float, s: float, r: float, l: float, S_v: f
         if fix_taken(k, spec.pose_every):
             slot = pending[int(math.floor(k * spec.pose_every + 1e-9)) % n_pending]
             slot[0] = k
-            slot[1] = x.X + (spec.pose_std * np.random.standard_normal()
-                             if spec.pose_std > 0.0 else 0.0)
-            slot[2] = x.Y + (spec.pose_std * np.random.standard_normal()
-                             if spec.pose_std > 0.0 else 0.0)
-            th = x.theta + (spec.heading_std * np.random.standard_normal()
-                            if spec.heading_std > 0.0 else 0.0)
+            slot[1] = x.X + (
+                spec.pose_std * np.random.standard_normal() if spec.pose_std > 0.0 else 0.0
+            )
+            slot[2] = x.Y + (
+                spec.pose_std * np.random.standard_normal() if spec.pose_std > 0.0 else 0.0
+            )
+            th = x.theta + (
+                spec.heading_std * np.random.standard_normal() if spec.heading_std > 0.0 else 0.0
+            )
             slot[3] = math.atan2(math.sin(th), math.cos(th))
         j = k - spec.latency
         if j >= 0 and fix_taken(j, spec.pose_every):

@@ -24,15 +24,43 @@ from ..paths.base import check_reference, describe_reference, is_setpoint, path_
 from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
-from ..validation import (MAX_RATE_HZ, MIN_RATE_HZ, POSITIVE, Interval, Validated, check_real,
-                          choice, converted, echo, integer, param, record, vector)
+from ..validation import (
+    MAX_RATE_HZ,
+    MIN_RATE_HZ,
+    POSITIVE,
+    Interval,
+    Validated,
+    check_real,
+    choice,
+    converted,
+    echo,
+    integer,
+    param,
+    record,
+    vector,
+)
 from .loop import LOAD_CONSTANT, LOAD_NONE, LOAD_RANDOM, LOAD_SINE
 
-__all__ = ["RunConfig", "Uncertainty", "Disturbance", "Noise", "MAX_RUNS", "MAX_SAMPLES",
-           "MAX_POSITION", "NOISE_FIELDS",
-           "LOAD_KINDS", "DEFAULT_DURATION", "OLD_OPTION_KEYS", "apply_setting", "canonical_key",
-           "ROUTE_HOLD", "sample_count", "size_error", "CONFIRM_VEHICLE_STEPS",
-           "STEPS_PER_SECOND"]
+__all__ = [
+    "RunConfig",
+    "Uncertainty",
+    "Disturbance",
+    "Noise",
+    "MAX_RUNS",
+    "MAX_SAMPLES",
+    "MAX_POSITION",
+    "NOISE_FIELDS",
+    "LOAD_KINDS",
+    "DEFAULT_DURATION",
+    "OLD_OPTION_KEYS",
+    "apply_setting",
+    "canonical_key",
+    "ROUTE_HOLD",
+    "sample_count",
+    "size_error",
+    "CONFIRM_VEHICLE_STEPS",
+    "STEPS_PER_SECOND",
+]
 
 #: Most vehicles in one Monte Carlo.
 MAX_RUNS = 1_000_000
@@ -56,6 +84,7 @@ DEFAULT_DURATION = 20.0
 #: By default a route's run holds the vehicle at the goal this long after the route ends, s.
 ROUTE_HOLD = 5.0
 
+
 def sample_count(duration: float, rate_hz: float) -> int | float:
     """``round(duration * rate_hz)``, the samples of a run, or ``inf`` where the product
     overflows (a duration of 1e308 s): for a limit check to refuse in one line.
@@ -75,8 +104,9 @@ def sample_count(duration: float, rate_hz: float) -> int | float:
     return int(round(length)) if math.isfinite(length) else math.inf
 
 
-def size_error(vehicle_steps: int, what: str, confirm: str = "--yes", *,
-               counted: str = "") -> str | None:
+def size_error(
+    vehicle_steps: int, what: str, confirm: str = "--yes", *, counted: str = ""
+) -> str | None:
     """The one-line refusal of a run of more than :data:`CONFIRM_VEHICLE_STEPS`
     vehicle-steps, with the time it would take, or None if it is smaller.
 
@@ -99,20 +129,38 @@ def size_error(vehicle_steps: int, what: str, confirm: str = "--yes", *,
     if vehicle_steps <= CONFIRM_VEHICLE_STEPS:
         return None
     seconds = vehicle_steps / STEPS_PER_SECOND
-    took = next(f"{seconds / unit:.3g} {name}" for unit, name in (
-        (86400.0, "days"), (3600.0, "h"), (60.0, "min"), (1.0, "s"))
-        if seconds >= unit or unit == 1.0)
-    size = (f"at least {vehicle_steps:,} vehicle-steps (vehicles x samples; {counted} "
-            f"alone)" if counted else f"{vehicle_steps:,} vehicle-steps (vehicles x samples)")
-    return (f"the {what} is {size}, more than {CONFIRM_VEHICLE_STEPS:,}: "
-            f"{'at least ' if counted else ''}about {took} at {STEPS_PER_SECOND:.3g} "
-            f"vehicle-steps/s; give {confirm} to run it")
+    took = next(
+        f"{seconds / unit:.3g} {name}"
+        for unit, name in ((86400.0, "days"), (3600.0, "h"), (60.0, "min"), (1.0, "s"))
+        if seconds >= unit or unit == 1.0
+    )
+    size = (
+        f"at least {vehicle_steps:,} vehicle-steps (vehicles x samples; {counted} alone)"
+        if counted
+        else f"{vehicle_steps:,} vehicle-steps (vehicles x samples)"
+    )
+    return (
+        f"the {what} is {size}, more than {CONFIRM_VEHICLE_STEPS:,}: "
+        f"{'at least ' if counted else ''}about {took} at {STEPS_PER_SECOND:.3g} "
+        f"vehicle-steps/s; give {confirm} to run it"
+    )
 
 
-LOAD_KINDS = {"none": LOAD_NONE, "constant": LOAD_CONSTANT, "sine": LOAD_SINE,
-              "random": LOAD_RANDOM}
-NOISE_FIELDS = ("voltage", "position", "heading", "speed", "acceleration", "yaw_rate",
-                "yaw_acceleration")
+LOAD_KINDS = {
+    "none": LOAD_NONE,
+    "constant": LOAD_CONSTANT,
+    "sine": LOAD_SINE,
+    "random": LOAD_RANDOM,
+}
+NOISE_FIELDS = (
+    "voltage",
+    "position",
+    "heading",
+    "speed",
+    "acceleration",
+    "yaw_rate",
+    "yaw_acceleration",
+)
 
 _BOUNDED = Interval(0.0, 1e6, low_open=False, high_open=False)
 
@@ -139,18 +187,20 @@ class Uncertainty(Validated):
         limit = 1.0 if self.distribution == "uniform" else 1.0 / 3.0
         for name, value in self.relative().items():
             if value >= limit:
-                raise ParameterError(f"uncertainty: {name} error {value:g} would allow a "
-                                     f"non-positive parameter")
+                raise ParameterError(
+                    f"uncertainty: {name} error {value:g} would allow a non-positive parameter"
+                )
 
     def relative(self) -> dict[str, float]:
         """``{parameter: relative error}`` for the nine physical parameters."""
         if isinstance(self.rel, Mapping):
             unknown = set(self.rel) - set(PHYSICAL)
             if unknown:
-                raise ParameterError(f"uncertainty: unknown parameter {sorted(unknown)[0]!r}; "
-                                     f"choose from {', '.join(PHYSICAL)}")
-            out = {p: check_real(self.rel.get(p, 0.0), p, owner="uncertainty")
-                   for p in PHYSICAL}
+                raise ParameterError(
+                    f"uncertainty: unknown parameter {sorted(unknown)[0]!r}; "
+                    f"choose from {', '.join(PHYSICAL)}"
+                )
+            out = {p: check_real(self.rel.get(p, 0.0), p, owner="uncertainty") for p in PHYSICAL}
         else:
             value = check_real(self.rel, "rel", owner="uncertainty")
             out = {p: value for p in PHYSICAL}
@@ -194,14 +244,19 @@ class Disturbance(Validated):
     label = "disturbance"
 
     kind: str = choice("none", tuple(LOAD_KINDS), "kind of load")
-    amplitude: float = param(0.0, Interval(-1e4, 1e4, low_open=False, high_open=False),
-                             "amplitude (standard deviation for random), N m")
+    amplitude: float = param(
+        0.0,
+        Interval(-1e4, 1e4, low_open=False, high_open=False),
+        "amplitude (standard deviation for random), N m",
+    )
     frequency: float = param(0.0, _BOUNDED, "frequency of the sine, Hz")
 
     def _check(self) -> None:
         if self.kind == "random" and self.amplitude < 0:
-            raise ParameterError(f"disturbance: the random amplitude is a standard deviation "
-                                 f"and must be >= 0, got {self.amplitude:g}")
+            raise ParameterError(
+                f"disturbance: the random amplitude is a standard deviation "
+                f"and must be >= 0, got {self.amplitude:g}"
+            )
 
     @property
     def code(self) -> int:
@@ -227,8 +282,15 @@ class Noise(Validated):
 
     def state_std(self) -> tuple[float, ...]:
         """Per-entry std of the measured state ``(X, Y, theta, v, dv, omega, domega)``."""
-        return (self.position, self.position, self.heading, self.speed, self.acceleration,
-                self.yaw_rate, self.yaw_acceleration)
+        return (
+            self.position,
+            self.position,
+            self.heading,
+            self.speed,
+            self.acceleration,
+            self.yaw_rate,
+            self.yaw_acceleration,
+        )
 
     @property
     def any(self) -> bool:
@@ -290,61 +352,87 @@ class RunConfig(Validated):
 
     reference: Any = None
     controller: ControllerChoice = converted(
-        lambda: ControllerChoice("discrete"), ControllerChoice,
+        lambda: ControllerChoice("discrete"),
+        ControllerChoice,
         "the controller: a registered name and its own options",
-        to_dict=ControllerChoice.as_dict, from_dict=ControllerChoice.of)
+        to_dict=ControllerChoice.as_dict,
+        from_dict=ControllerChoice.of,
+    )
     vehicle: VehicleParams = record(VehicleParams, "nominal vehicle of the design")
-    rate_hz: float = param(1000.0, Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False,
-                                            high_open=False), "controller rate, Hz")
-    duration: float | None = param(None, POSITIVE, "run length, s (default: a route's end "
-                                   "time plus 5 s of holding, otherwise 20 s)", optional=True)
+    rate_hz: float = param(
+        1000.0,
+        Interval(MIN_RATE_HZ, MAX_RATE_HZ, low_open=False, high_open=False),
+        "controller rate, Hz",
+    )
+    duration: float | None = param(
+        None,
+        POSITIVE,
+        "run length, s (default: a route's end time plus 5 s of holding, otherwise 20 s)",
+        optional=True,
+    )
     x0: tuple = vector((0.0, 0.0, 0.0), ("X", "Y", "theta"), "initial pose, m, m, rad")
-    plant: VehicleParams | None = record(VehicleParams, "true vehicle of a single run",
-                                         optional=True)
+    plant: VehicleParams | None = record(
+        VehicleParams, "true vehicle of a single run", optional=True
+    )
     disturbance: Disturbance = record(Disturbance, "load torque on each wheel")
     noise: Noise = record(Noise, "voltage and measurement noise")
     sensors: Sensors = record(Sensors, "sensors (default exact: the true state)")
     estimator: EstimatorTuning = record(EstimatorTuning, "tuning of the state estimator")
-    seed: int = integer(0, Interval(0, 2 ** 63, low_open=False), "random seed")
-    runs: int = integer(1, Interval(1, MAX_RUNS, low_open=False, high_open=False),
-                        "number of vehicles")
+    seed: int = integer(0, Interval(0, 2**63, low_open=False), "random seed")
+    runs: int = integer(
+        1, Interval(1, MAX_RUNS, low_open=False, high_open=False), "number of vehicles"
+    )
     uncertainty: Uncertainty = record(Uncertainty, "relative parameter errors")
-    x0_spread: tuple = vector((0.0, 0.0), ("position", "heading"),
-                              "std of the initial position (m) and heading (rad)",
-                              Interval(0.0, MAX_POSITION, low_open=False, high_open=False))
+    x0_spread: tuple = vector(
+        (0.0, 0.0),
+        ("position", "heading"),
+        "std of the initial position (m) and heading (rad)",
+        Interval(0.0, MAX_POSITION, low_open=False, high_open=False),
+    )
 
     def _check(self) -> None:
         check_reference(self.reference)
         for name, value in zip(("x0.X", "x0.Y"), self.x0[:2]):
             if abs(value) > MAX_POSITION:
-                raise ParameterError(f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] "
-                                     f"m, got {value:g}")
+                raise ParameterError(
+                    f"{name} must be in [-{MAX_POSITION:g}, {MAX_POSITION:g}] m, got {value:g}"
+                )
         n = sample_count(self.run_duration, self.rate_hz)  # (inf where it overflows)
         if n < 1:
-            raise ParameterError(f"duration must cover at least one sample period "
-                                 f"({1.0 / self.rate_hz:g} s), got {self.run_duration:g}")
+            raise ParameterError(
+                f"duration must cover at least one sample period "
+                f"({1.0 / self.rate_hz:g} s), got {self.run_duration:g}"
+            )
         if n > MAX_SAMPLES:
             if self.duration is None:
                 raise ParameterError(
                     f"the run would last {self.run_duration:g} s (the route's end time plus "
                     f"{ROUTE_HOLD:g} s) at {self.rate_hz:g} Hz, {n:g} samples: at most "
-                    f"{MAX_SAMPLES:g}; give a shorter duration or a lower rate")
-            raise ParameterError(f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, "
-                                 f"got {n:g}")
+                    f"{MAX_SAMPLES:g}; give a shorter duration or a lower rate"
+                )
+            raise ParameterError(
+                f"duration * rate_hz must be at most {MAX_SAMPLES:g} samples, got {n:g}"
+            )
         if self.runs > 1 and self.plant is not None:
-            raise ParameterError("plant is the true vehicle of a single run; a Monte Carlo "
-                                 "draws its vehicles with uncertainty")
+            raise ParameterError(
+                "plant is the true vehicle of a single run; a Monte Carlo "
+                "draws its vehicles with uncertainty"
+            )
         if is_setpoint(self.reference) and self.runs > 1:
             raise ParameterError("a Monte Carlo needs a path reference, not a setpoint")
         self.sensors.check_run(self.rate_hz, self.samples * self.dt)
         if self.sensors.exact and self.estimator != EstimatorTuning():
-            raise ParameterError("estimator: the sensors are exact (the controller sees the "
-                                 "true state), so no estimator runs; choose sensors "
-                                 "(--sensors) or leave the estimator's tuning alone")
+            raise ParameterError(
+                "estimator: the sensors are exact (the controller sees the "
+                "true state), so no estimator runs; choose sensors "
+                "(--sensors) or leave the estimator's tuning alone"
+            )
         if not self.sensors.exact and any(v > 0 for v in self.noise.state_std()):
-            raise ParameterError("noise: the measured-state noises (position ... "
-                                 "yaw_acceleration) apply to exact sensors; with sensors "
-                                 "the sensors' own noises apply")
+            raise ParameterError(
+                "noise: the measured-state noises (position ... "
+                "yaw_acceleration) apply to exact sensors; with sensors "
+                "the sensors' own noises apply"
+            )
 
     @property
     def run_duration(self) -> float:
@@ -392,8 +480,7 @@ class RunConfig(Validated):
 
     def build_controller(self):
         """The controller this configuration designs (nominal vehicle)."""
-        return self.controller.build(self.reference, vehicle=self.vehicle,
-                                     rate_hz=self.rate_hz)
+        return self.controller.build(self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz)
 
     def as_dict(self) -> dict:
         """The configuration in the schema of ``summary.json`` (JSON-ready). ``duration`` is
@@ -427,9 +514,13 @@ class RunConfig(Validated):
         return out
 
     @classmethod
-    def from_sources(cls, base: "RunConfig | str | os.PathLike | None" = None,
-                     overrides: Mapping[str, Any] | None = None, *,
-                     reference: Any = None) -> "RunConfig":
+    def from_sources(
+        cls,
+        base: "RunConfig | str | os.PathLike | None" = None,
+        overrides: Mapping[str, Any] | None = None,
+        *,
+        reference: Any = None,
+    ) -> "RunConfig":
         """A configuration from a file (or a configuration) with overrides by dotted key,
         as a study file names them (``rate_hz``, ``controller.name``,
         ``controller.options.gains.c0``, ``vehicle.M``, ``x0.theta``; :func:`apply_setting`);
@@ -461,11 +552,9 @@ class RunConfig(Validated):
             the file and line, for the file itself).
         """
         if base is not None and not isinstance(base, (RunConfig, str, os.PathLike)):
-            raise ParameterError(f"base must be a RunConfig or a file's path, got "
-                                 f"{echo(base)}")
+            raise ParameterError(f"base must be a RunConfig or a file's path, got {echo(base)}")
         if overrides is not None and not isinstance(overrides, Mapping):
-            raise ParameterError(f"overrides must be a table of dotted keys, got "
-                                 f"{echo(overrides)}")
+            raise ParameterError(f"overrides must be a table of dotted keys, got {echo(overrides)}")
         for key in overrides or {}:
             if not isinstance(key, str) or not key:
                 raise ParameterError(f"overrides: a key must be a dotted name, got {echo(key)}")
@@ -485,15 +574,17 @@ class RunConfig(Validated):
             name = over.pop("controller")
         if name is not _UNSET:
             if not isinstance(name, str):
-                raise ParameterError(f"controller.name must be a registered controller's "
-                                     f"name, got {echo(name)}")
+                raise ParameterError(
+                    f"controller.name must be a registered controller's name, got {echo(name)}"
+                )
             current = data.get("controller", "discrete")
             data["controller"] = ControllerChoice.of(current).for_controller(name).as_dict()
         # a named thing's name before its parameters (a new name drops the old ones)
         over = dict(sorted(over.items(), key=lambda kv: not kv[0].endswith(".name")))
         sensors = over.get("sensors")
         if getattr(sensors, "exact", False) and not any(
-                k == "estimator" or k.startswith("estimator.") for k in over):
+            k == "estimator" or k.startswith("estimator.") for k in over
+        ):
             data.pop("estimator", None)
         for key, value in over.items():
             apply_setting(data, key, value)
@@ -530,13 +621,16 @@ class RunConfig(Validated):
             kwargs[key] = value
         default = kwargs.pop("duration_default", False)
         if not isinstance(default, bool):
-            raise ParameterError(f"configuration: duration_default must be true or false, "
-                                 f"got {default!r}")
+            raise ParameterError(
+                f"configuration: duration_default must be true or false, got {default!r}"
+            )
         ref = kwargs.get("reference")
         if "reference" not in kwargs:
             if reference is None:
-                raise ParameterError("configuration: reference: missing (a table, or "
-                                     "--trajectory, --x or --waypoints on the command line)")
+                raise ParameterError(
+                    "configuration: reference: missing (a table, or "
+                    "--trajectory, --x or --waypoints on the command line)"
+                )
             kwargs["reference"] = reference
         elif isinstance(ref, Mapping):
             kwargs["reference"] = _reference_from_dict(ref)
@@ -546,31 +640,39 @@ class RunConfig(Validated):
             raise ParameterError(f"configuration: reference must be a table, got {ref!r}")
         if "controller" in kwargs:
             kwargs["controller"] = ControllerChoice.of(kwargs["controller"])
-        for key, sub in (("vehicle", VehicleParams), ("plant", VehicleParams),
-                         ("noise", Noise), ("disturbance", Disturbance),
-                         ("sensors", Sensors), ("estimator", EstimatorTuning)):
+        for key, sub in (
+            ("vehicle", VehicleParams),
+            ("plant", VehicleParams),
+            ("noise", Noise),
+            ("disturbance", Disturbance),
+            ("sensors", Sensors),
+            ("estimator", EstimatorTuning),
+        ):
             if isinstance(kwargs.get(key), Mapping):
                 try:
                     kwargs[key] = sub.from_dict(kwargs[key])
                 except ParameterError as exc:  # VehicleParams speaks of "vehicle"
                     text = str(exc)
                     if key == "plant" and text.startswith("vehicle: "):
-                        raise ParameterError("plant: " + text[len("vehicle: "):]) from None
+                        raise ParameterError("plant: " + text[len("vehicle: ") :]) from None
                     raise
         if isinstance(kwargs.get("sensors"), str):  # the command-line form
             from ..sensing.sensors import parse_sensors
 
             kwargs["sensors"] = parse_sensors(kwargs["sensors"])
-        for key, what in (("sensors", 'a table or a string such as "default"'),
-                          ("estimator", "a table")):
+        for key, what in (
+            ("sensors", 'a table or a string such as "default"'),
+            ("estimator", "a table"),
+        ):
             value = kwargs.get(key)
             if key in kwargs and not isinstance(value, (Mapping, Sensors, EstimatorTuning)):
                 raise ParameterError(f"configuration: {key} must be {what}, got {value!r}")
         unc = kwargs.get("uncertainty")
         if isinstance(unc, Mapping):
             _only(unc, {"rel", "distribution"}, "uncertainty")
-            kwargs["uncertainty"] = Uncertainty(unc.get("rel", 0.0),
-                                                unc.get("distribution", "uniform"))
+            kwargs["uncertainty"] = Uncertainty(
+                unc.get("rel", 0.0), unc.get("distribution", "uniform")
+            )
         for key in ("x0", "x0_spread"):
             if isinstance(kwargs.get(key), list):
                 kwargs[key] = tuple(kwargs[key])
@@ -578,8 +680,11 @@ class RunConfig(Validated):
             # runs), unless the file's duration was edited away from its own reference's
             given = kwargs.pop("duration", None)
             config = cls(**kwargs)
-            if given is None or "reference" not in data or given in (
-                    config.samples / config.rate_hz, config.samples * config.dt):  # (older)
+            if (
+                given is None
+                or "reference" not in data
+                or given in (config.samples / config.rate_hz, config.samples * config.dt)
+            ):  # (older)
                 return config
             kwargs["duration"] = given
         return cls(**kwargs)
@@ -626,16 +731,19 @@ def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
     name = controller_spec(table.get("name", "discrete")).name
     options = table.get("options", {})
     if not isinstance(options, Mapping):
-        raise ParameterError(f"configuration: controller.options must be a table, got "
-                             f"{echo(options)}")
+        raise ParameterError(
+            f"configuration: controller.options must be a table, got {echo(options)}"
+        )
     options = dict(options)
     takes = CONTROLLERS[name].options_type.field_names()
     for key, value in old.items():
         if key in takes:
             options[key] = _merge(options.get(key, _UNSET), value, key)
         elif not _is_default(key, value):
-            raise ParameterError(f"{key}: the controller {name} does not take it (its "
-                                 f"options: {', '.join(takes) or 'none'})")
+            raise ParameterError(
+                f"{key}: the controller {name} does not take it (its "
+                f"options: {', '.join(takes) or 'none'})"
+            )
     out["controller"] = {**table, "name": name, "options": options}
     return out
 
@@ -649,8 +757,10 @@ def _merge(into: Any, value: Any, path: str) -> Any:
             merged[k] = _merge(merged.get(k, _UNSET), v, f"{path}.{k}")
         return merged
     if into is not _UNSET and into != value:
-        raise ParameterError(f"{path} is given twice, as {path} = {echo(value)} and "
-                             f"controller.options.{path} = {echo(into)}")
+        raise ParameterError(
+            f"{path} is given twice, as {path} = {echo(value)} and "
+            f"controller.options.{path} = {echo(into)}"
+        )
     return value
 
 
@@ -720,8 +830,11 @@ def apply_setting(data: dict, key: str, value: Any) -> None:
         value = table
     elif key == "reference" and isinstance(value, str):
         value = {"name": value}
-    elif key == "controller" and isinstance(value, str) and isinstance(
-            data.get("controller"), Mapping):
+    elif (
+        key == "controller"
+        and isinstance(value, str)
+        and isinstance(data.get("controller"), Mapping)
+    ):
         data["controller"] = {**data["controller"], "name": value}
         return
     parts = key.split(".")
@@ -742,11 +855,15 @@ def apply_setting(data: dict, key: str, value: Any) -> None:
         if inner is None:
             inner = target[part] = {}
         elif not isinstance(inner, dict):
-            raise ParameterError(f"{'.'.join(parts[:j + 1])} is not a table, so it has "
-                                 f"no key {parts[j + 1]!r}")
+            raise ParameterError(
+                f"{'.'.join(parts[: j + 1])} is not a table, so it has no key {parts[j + 1]!r}"
+            )
         target = inner
-    if parts[-1] == "name" and isinstance(target.get("params"), dict) and \
-            target.get("name") != value:  # another law: its own parameters
+    if (
+        parts[-1] == "name"
+        and isinstance(target.get("params"), dict)
+        and target.get("name") != value
+    ):  # another law: its own parameters
         target["params"] = {}
     target[parts[-1]] = _copy(value)
 
@@ -771,8 +888,10 @@ _ROUTE_COMPUTED = ("start_heading", "end_time")
 def _only(table: Mapping, allowed: set, where: str) -> None:
     extra = sorted(str(k) for k in set(table) - set(allowed))
     if extra:
-        raise ParameterError(f"configuration: {where}: unknown key {extra[0]!r}; choose from "
-                             f"{', '.join(sorted(allowed))}")
+        raise ParameterError(
+            f"configuration: {where}: unknown key {extra[0]!r}; choose from "
+            f"{', '.join(sorted(allowed))}"
+        )
 
 
 def _string(table: Mapping, key: str, where: str) -> str:
@@ -790,18 +909,24 @@ def _reference_from_dict(ref: Mapping):
 
     if "waypoints" in ref or "csv" in ref or ref.get("name") in ROUTES:
         for key in _ROUTE_COMPUTED:  # computed, for reading: checked, then not an input
-            if key in ref and (isinstance(ref[key], bool) or not isinstance(
-                    ref[key], (int, float)) or not math.isfinite(ref[key])):
-                raise ParameterError(f"configuration: reference: {key} must be a number "
-                                     f"(it is computed; leave it out), got {ref[key]!r}")
+            if key in ref and (
+                isinstance(ref[key], bool)
+                or not isinstance(ref[key], (int, float))
+                or not math.isfinite(ref[key])
+            ):
+                raise ParameterError(
+                    f"configuration: reference: {key} must be a number "
+                    f"(it is computed; leave it out), got {ref[key]!r}"
+                )
         ref = {k: v for k, v in ref.items() if k not in _ROUTE_COMPUTED}
     name = _string(ref, "name", "reference") if "name" in ref else None
     limits = {k: ref[k] for k in _ROUTE_LIMITS if k in ref}
     if "setpoint" in ref:
         _only(ref, {"setpoint"}, "reference")
         if not isinstance(ref["setpoint"], Mapping):
-            raise ParameterError(f"configuration: reference: setpoint must be a table, got "
-                                 f"{ref['setpoint']!r}")
+            raise ParameterError(
+                f"configuration: reference: setpoint must be a table, got {ref['setpoint']!r}"
+            )
         return Setpoint.from_dict(ref["setpoint"])
     if "csv" in ref:
         _only(ref, {"name", "csv", *_ROUTE_LIMITS}, "reference")
@@ -813,16 +938,20 @@ def _reference_from_dict(ref: Mapping):
         _only(ref, {"name", "waypoints", *_ROUTE_LIMITS, *_ROUTE_KEYS}, "reference")
         points = ref["waypoints"]
         if not isinstance(points, (list, tuple)) or not all(
-                isinstance(p, (list, tuple)) and len(p) == 2 and all(
-                    isinstance(c, (int, float)) and not isinstance(c, bool) for c in p)
-                for p in points):
-            raise ParameterError("configuration: reference: waypoints must be a list of "
-                                 "[x, y] pairs of numbers")
+            isinstance(p, (list, tuple))
+            and len(p) == 2
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p)
+            for p in points
+        ):
+            raise ParameterError(
+                "configuration: reference: waypoints must be a list of [x, y] pairs of numbers"
+            )
         extra = {k: ref[k] for k in _ROUTE_KEYS if k in ref}
         for key, value in extra.items():
             if not isinstance(value, (list, tuple, str, int, float)) or isinstance(value, bool):
-                raise ParameterError(f"configuration: reference: {key} must be a list, got "
-                                     f"{value!r}")
+                raise ParameterError(
+                    f"configuration: reference: {key} must be a list, got {value!r}"
+                )
         return from_waypoints(points, name=name or "waypoints", **limits, **extra)
     if name in ROUTES:
         _only(ref, {"name", *_ROUTE_LIMITS}, "reference")
@@ -838,12 +967,16 @@ def _reference_from_dict(ref: Mapping):
     if name is not None and name in TRAJECTORIES:
         _only(ref, {"name"}, "reference")
         return make_trajectory(name)
-    raise ParameterError(f"configuration: reference: expected a built-in name, x and y, "
-                         f"waypoints, csv, or a setpoint; got {dict(ref)!r}")
+    raise ParameterError(
+        f"configuration: reference: expected a built-in name, x and y, "
+        f"waypoints, csv, or a setpoint; got {dict(ref)!r}"
+    )
 
 
 #: The configuration's vectors (``x0``, ``x0_spread``): their default and the names of
 #: their parts, which a dotted key may name (``x0.theta``).
 _VECTORS: dict[str, tuple[Any, tuple[str, ...]]] = {
-    f.name: (f.default, f.metadata["names"]) for f in dataclasses.fields(RunConfig)
-    if f.metadata.get("kind") == "vector"}
+    f.name: (f.default, f.metadata["names"])
+    for f in dataclasses.fields(RunConfig)
+    if f.metadata.get("kind") == "vector"
+}

@@ -17,8 +17,14 @@ from ..errors import ParameterError
 from ..validation import check_input_file, echo
 from .config import RunConfig
 
-__all__ = ["ConfigFileError", "load_config", "load_output", "dump_toml", "OUTPUT_KEYS",
-           "MAX_CONFIG_BYTES"]
+__all__ = [
+    "ConfigFileError",
+    "load_config",
+    "load_output",
+    "dump_toml",
+    "OUTPUT_KEYS",
+    "MAX_CONFIG_BYTES",
+]
 
 #: Largest configuration file read, bytes (a route's waypoints inline fit easily).
 MAX_CONFIG_BYTES = 20_000_000
@@ -50,8 +56,12 @@ def _read(name: str):
     """``(data, text, is_json)`` of a configuration file; a summary.json gives its config."""
     import tomllib
 
-    check_input_file(name, limit=MAX_CONFIG_BYTES, error=ConfigFileError,
-                     empty="--config: the file name is empty")
+    check_input_file(
+        name,
+        limit=MAX_CONFIG_BYTES,
+        error=ConfigFileError,
+        empty="--config: the file name is empty",
+    )
     shown = echo(name, quote=False)  # in messages: escaped, cut
     try:
         with open(name, "rb") as handle:  # read at most the limit, whatever the file does
@@ -107,21 +117,22 @@ def load_output(path: str | os.PathLike) -> dict:
     data, text, is_json = _read(name)
     table = data.get("output", {}) if isinstance(data, dict) and not is_json else {}
     if not isinstance(table, dict):
-        raise ConfigFileError(f"{shown}: line {_line_of(text, 'output')}: output must be a "
-                              f"table")
+        raise ConfigFileError(f"{shown}: line {_line_of(text, 'output')}: output must be a table")
     for key, value in table.items():
         kind = OUTPUT_KEYS.get(key)
         where = f"{shown}: line {_line_of(text, key)}: output"
         if kind is None:
-            raise ConfigFileError(f"{where}: unknown key {echo(key)}; choose from "
-                                  f"{', '.join(OUTPUT_KEYS)}")
+            raise ConfigFileError(
+                f"{where}: unknown key {echo(key)}; choose from {', '.join(OUTPUT_KEYS)}"
+            )
         if kind is str and isinstance(value, str) and "\0" in value:
-            raise ConfigFileError(f"{where}: {key} must not contain a NUL byte, got "
-                                  f"{value!r}")
+            raise ConfigFileError(f"{where}: {key} must not contain a NUL byte, got {value!r}")
         if not isinstance(value, kind) or (isinstance(value, str) and not value.strip()):
-            raise ConfigFileError(f"{where}: {key} must be "
-                                  f"{'true or false' if kind is bool else 'a directory name'}"
-                                  f", got {echo(value)}")
+            raise ConfigFileError(
+                f"{where}: {key} must be "
+                f"{'true or false' if kind is bool else 'a directory name'}"
+                f", got {echo(value)}"
+            )
     return dict(table)
 
 
@@ -161,8 +172,11 @@ def load_config(path: str | os.PathLike, *, reference: Any = None) -> RunConfig:
         nested = re.match(r"^(?:configuration: )?(\w+): (\w+) must", message)
         found = re.search(r"unknown key '(\w+)'", message) or nested or _KEY.match(message)
         if found and not is_json:
-            line = (_line_of(text, nested.group(2), nested.group(1)) if found is nested
-                    else _line_of(text, found.group(1)))
+            line = (
+                _line_of(text, nested.group(2), nested.group(1))
+                if found is nested
+                else _line_of(text, found.group(1))
+            )
             if line is not None:
                 where = f"line {line}: "
         raise ConfigFileError(f"{shown}: {where}{message}") from None
@@ -184,8 +198,13 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}"
-                               for k, v in value.items() if v is not None) + "}"
+        return (
+            "{"
+            + ", ".join(
+                f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items() if v is not None
+            )
+            + "}"
+        )
     raise TypeError(f"cannot write {value!r} as TOML")
 
 
@@ -216,6 +235,5 @@ def dump_toml(data: dict) -> str:
             lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
     for key, table in tables:
         lines += ["", f"[{_toml_key(key)}]"]
-        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items()
-                  if v is not None]
+        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items() if v is not None]
     return "\n".join(lines) + "\n"

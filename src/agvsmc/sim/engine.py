@@ -31,8 +31,7 @@ from .loop import CONTROL_NON_FINITE, OK, SERIES, LoopSpec, Truth, loop_for
 from .metrics import METRIC_NAMES, N_ACC, metrics_result
 from .results import EnsembleResult, RunResult
 
-__all__ = ["DivergenceError", "run_single", "run_vehicles", "batch_engine_ready",
-           "DEFAULT_BLOCK"]
+__all__ = ["DivergenceError", "run_single", "run_vehicles", "batch_engine_ready", "DEFAULT_BLOCK"]
 
 #: Vehicles per block of work in the batch engine (runs differ in cost -- a vehicle that
 #: saturates or fails -- so blocks are handed out dynamically).
@@ -47,13 +46,21 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
     noise = config.noise
     dist = config.disturbance
     noisy = noise.any or dist.kind == "random" or config.sensors.noisy
-    return LoopSpec(n=config.samples, T=config.dt, u_max=config.vehicle.u_max,
-                    has_position=not is_setpoint(config.reference), decimate=decimate,
-                    load_kind=dist.code, load_amplitude=float(dist.amplitude),
-                    load_frequency=float(dist.frequency), voltage_noise=float(noise.voltage),
-                    state_noise=tuple(float(v) for v in noise.state_std()),
-                    noisy=bool(noisy), sensors=SensorSpec.of(config.sensors, config.dt),
-                    route_end=float(config.route_end or 0.0))
+    return LoopSpec(
+        n=config.samples,
+        T=config.dt,
+        u_max=config.vehicle.u_max,
+        has_position=not is_setpoint(config.reference),
+        decimate=decimate,
+        load_kind=dist.code,
+        load_amplitude=float(dist.amplitude),
+        load_frequency=float(dist.frequency),
+        voltage_noise=float(noise.voltage),
+        state_noise=tuple(float(v) for v in noise.state_std()),
+        noisy=bool(noisy),
+        sensors=SensorSpec.of(config.sensors, config.dt),
+        route_end=float(config.route_end or 0.0),
+    )
 
 
 def _estimator(config: RunConfig, *, array_nodes: bool):
@@ -65,8 +72,9 @@ def _estimator(config: RunConfig, *, array_nodes: bool):
     else:
         design = design_estimator(sensors, config.vehicle, config.rate_hz, config.estimator)
     if array_nodes:  # an array: the compiled loop's type does not depend on the rate
-        design = design._replace(plant=design.plant._replace(
-            nodes=np.array(design.plant.nodes, dtype=float)))
+        design = design._replace(
+            plant=design.plant._replace(nodes=np.array(design.plant.nodes, dtype=float))
+        )
     spec = SensorSpec.of(sensors, config.dt)
     return design, fix_slots(spec)
 
@@ -161,10 +169,22 @@ def run_single(config: RunConfig) -> RunResult:
     truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta, true.k_e)
     saved = np.random.get_state() if spec.noisy else None
     try:
-        res = run_vehicle(spec, ctrl.design, ctrl.initial_memory(), plant, truth, state0,
-                          ref, config.seed, series, acc, np.zeros(1, dtype=np.int64),
-                          estimator, estimator_memory_lists(estimator.slots),
-                          np.zeros((slots, 4)))
+        res = run_vehicle(
+            spec,
+            ctrl.design,
+            ctrl.initial_memory(),
+            plant,
+            truth,
+            state0,
+            ref,
+            config.seed,
+            series,
+            acc,
+            np.zeros(1, dtype=np.int64),
+            estimator,
+            estimator_memory_lists(estimator.slots),
+            np.zeros((slots, 4)),
+        )
     finally:
         if saved is not None:
             np.random.set_state(saved)
@@ -173,20 +193,29 @@ def run_single(config: RunConfig) -> RunResult:
             ctrl.reset()
             ctrl.step_detail(0.0, state0)  # raises the controller's own message
         t = res.k * dt
-        raise DivergenceError(f"simulation diverged at t = {t:.6g} s: controller: non-finite "
-                              f"voltages at t = {t:g} s for state {_show(res.state)}")
+        raise DivergenceError(
+            f"simulation diverged at t = {t:.6g} s: controller: non-finite "
+            f"voltages at t = {t:g} s for state {_show(res.state)}"
+        )
     if res.status != OK:
         t = res.k * dt
         raise DivergenceError(
             f"simulation diverged at t = {t:.6g} s: the state became non-finite (last finite "
             f"state at t = {t - dt:.6g} s: {_show(res.state)}; voltages "
-            f"u_left={res.control.u_left:.6g} V, u_right={res.control.u_right:.6g} V)")
+            f"u_left={res.control.u_left:.6g} V, u_right={res.control.u_right:.6g} V)"
+        )
     table = np.array([metrics_result(acc)], dtype=float)
-    return RunResult(t=t_grid, data=series[None], metric_table=table,
-                            status=np.zeros(1, dtype=np.int64),
-                            params=np.array([true.physical]), x0=np.array([[X0, Y0, th0]]),
-                            final=np.array([tuple(res.state)]), config=config.as_dict(),
-                            reference=config.reference)
+    return RunResult(
+        t=t_grid,
+        data=series[None],
+        metric_table=table,
+        status=np.zeros(1, dtype=np.int64),
+        params=np.array([true.physical]),
+        x0=np.array([[X0, Y0, th0]]),
+        final=np.array([tuple(res.state)]),
+        config=config.as_dict(),
+        reference=config.reference,
+    )
 
 
 def batch_engine_ready(controller: Any = "discrete") -> bool:
@@ -209,10 +238,19 @@ def batch_engine_ready(controller: Any = "discrete") -> bool:
     return _jit.is_cached(loop_for(cls, compiled=True).run_chunk)
 
 
-def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds: np.ndarray,
-                 *, record: int = 0, decimate: int = 10, chunk: int = DEFAULT_BLOCK,
-                 threads: int | None = None, progress: Callable[[int, int], None] | None = None,
-                 compiled: bool = True) -> EnsembleResult:
+def run_vehicles(
+    config: RunConfig,
+    poses: np.ndarray,
+    params: np.ndarray,
+    seeds: np.ndarray,
+    *,
+    record: int = 0,
+    decimate: int = 10,
+    chunk: int = DEFAULT_BLOCK,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    compiled: bool = True,
+) -> EnsembleResult:
     """Simulate the vehicles given by their initial poses, true parameters and seeds.
 
     Parameters
@@ -252,8 +290,10 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     n_samples = n // decimate + 1
     record = max(0, min(int(record), N))
     if record * n_samples > 5_000_000:
-        raise ParameterError(f"record * samples must be at most 5e+06 (memory), got "
-                             f"{record * n_samples:g}; record fewer vehicles or decimate more")
+        raise ParameterError(
+            f"record * samples must be at most 5e+06 (memory), got "
+            f"{record * n_samples:g}; record fewer vehicles or decimate more"
+        )
     series = np.zeros((record, n_samples, len(SERIES)))
     metrics = np.empty((N, len(METRIC_NAMES)))
     final = np.empty((N, 7))
@@ -264,8 +304,24 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     run_chunk = loop_for(type(ctrl), compiled=compiled).run_chunk
     stop = np.zeros(1, dtype=np.int64)
     estimator, slots = _estimator(config, array_nodes=compiled)
-    args = (spec, ctrl.design, ctrl.initial_memory(), ref, poses, params, seeds, node_tau,
-            node_w, series, metrics, final, status, stop, estimator, slots)
+    args = (
+        spec,
+        ctrl.design,
+        ctrl.initial_memory(),
+        ref,
+        poses,
+        params,
+        seeds,
+        node_tau,
+        node_w,
+        series,
+        metrics,
+        final,
+        status,
+        stop,
+        estimator,
+        slots,
+    )
     chunk = max(1, int(chunk))
     blocks = [(lo, min(N, lo + chunk)) for lo in range(0, N, chunk)]
     threads = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
@@ -275,13 +331,19 @@ def run_vehicles(config: RunConfig, poses: np.ndarray, params: np.ndarray, seeds
     finally:
         if saved is not None:
             np.random.set_state(saved)
-    return EnsembleResult(t=t_grid[::decimate], data=series, metric_table=metrics,
-                          status=status, params=params, x0=poses, final=final,
-                          config=config.as_dict())
+    return EnsembleResult(
+        t=t_grid[::decimate],
+        data=series,
+        metric_table=metrics,
+        status=status,
+        params=params,
+        x0=poses,
+        final=final,
+        config=config.as_dict(),
+    )
 
 
-def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop,
-                compiled: bool) -> None:
+def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop, compiled: bool) -> None:
     run_chunk(0, 0, *args)  # compile (or load from the cache) here, not in the threads
     if not compiled:  # Python: in this thread (Ctrl-C raises here directly)
         done = 0
@@ -313,8 +375,10 @@ def _run_blocks(run_chunk, args, blocks, total, threads, progress, stop,
                 return
             reports.put(block[1] - block[0])
 
-    workers = [threading.Thread(target=work, name=f"agvsmc-{j}", daemon=True)
-               for j in range(max(1, min(threads, len(blocks))))]
+    workers = [
+        threading.Thread(target=work, name=f"agvsmc-{j}", daemon=True)
+        for j in range(max(1, min(threads, len(blocks))))
+    ]
     for w in workers:
         w.start()
     done = 0

@@ -26,29 +26,83 @@ import numpy as np
 
 from .. import _jit
 from ..control.base import ControlOutput, Controller
-from ..plant.discrete import (DiscretePlant, distance_step, matrix2, matrix3,
-                              plant_coefficients, plant_step)
+from ..plant.discrete import (
+    DiscretePlant,
+    distance_step,
+    matrix2,
+    matrix3,
+    plant_coefficients,
+    plant_step,
+)
 from ..plant.frames import wrap_angle_scalar
-from ..plant.vehicle import (PHYSICAL, State, attitude_inertia, model_coefficients,
-                             speed_inertia)
-from ..sensing.estimator_kernel import (estimator_memory, estimator_memory_lists,
-                                       estimator_start, estimator_step)
+from ..plant.vehicle import PHYSICAL, State, attitude_inertia, model_coefficients, speed_inertia
+from ..sensing.estimator_kernel import (
+    estimator_memory,
+    estimator_memory_lists,
+    estimator_start,
+    estimator_step,
+)
 from ..sensing.sensors import measure
-from .metrics import (N_ACC, metrics_energy, metrics_path, metrics_result, metrics_start,
-                      metrics_step)
+from .metrics import (
+    N_ACC,
+    metrics_energy,
+    metrics_path,
+    metrics_result,
+    metrics_start,
+    metrics_step,
+)
 
-__all__ = ["SERIES", "LoopSpec", "VehicleRun", "Truth", "run_vehicle", "run_chunk", "loop_for",
-           "vehicle_coefficients", "plant_record",
-           "LOAD_NONE", "LOAD_CONSTANT", "LOAD_SINE", "LOAD_RANDOM", "OK",
-           "CONTROL_NON_FINITE", "STATE_NON_FINITE", "INTERRUPTED", "STOP_EVERY", "python_step"]
+__all__ = [
+    "SERIES",
+    "LoopSpec",
+    "VehicleRun",
+    "Truth",
+    "run_vehicle",
+    "run_chunk",
+    "loop_for",
+    "vehicle_coefficients",
+    "plant_record",
+    "LOAD_NONE",
+    "LOAD_CONSTANT",
+    "LOAD_SINE",
+    "LOAD_RANDOM",
+    "OK",
+    "CONTROL_NON_FINITE",
+    "STATE_NON_FINITE",
+    "INTERRUPTED",
+    "STOP_EVERY",
+    "python_step",
+]
 
 #: Recorded series, in this order (SI units: s, m, rad, m/s, rad/s, V). Positions,
 #: heading, speeds and the errors are the true vehicle's; theta and theta_d are wrapped.
 #: The ``_hat`` series are what the controller was given: the estimate with sensors,
 #: the (noisy) measured state without.
-SERIES = ("t", "x", "y", "theta", "v", "omega", "x_d", "y_d", "theta_d", "v_d",
-          "e_x", "e_y", "e_theta", "e_v", "s3", "s4", "u_left", "u_right",
-          "x_hat", "y_hat", "theta_hat", "v_hat", "omega_hat")
+SERIES = (
+    "t",
+    "x",
+    "y",
+    "theta",
+    "v",
+    "omega",
+    "x_d",
+    "y_d",
+    "theta_d",
+    "v_d",
+    "e_x",
+    "e_y",
+    "e_theta",
+    "e_v",
+    "s3",
+    "s4",
+    "u_left",
+    "u_right",
+    "x_hat",
+    "y_hat",
+    "theta_hat",
+    "v_hat",
+    "omega_hat",
+)
 
 LOAD_NONE, LOAD_CONSTANT, LOAD_SINE, LOAD_RANDOM = 0, 1, 2, 3
 #: :attr:`VehicleRun.status`: completed; the controller's voltages became non-finite;
@@ -64,27 +118,27 @@ STOP_EVERY = 4096
 class LoopSpec(NamedTuple):
     """What is common to every vehicle of a run."""
 
-    n: int                  # samples after t = 0 (the run has n + 1)
-    T: float                # sample period, s
-    u_max: float            # supply limit, V (time at the limit in the metrics)
-    has_position: bool      # a path (position metrics) or a setpoint
-    decimate: int           # record every decimate-th sample
-    load_kind: int          # LOAD_*
-    load_amplitude: float   # N m per wheel (std for LOAD_RANDOM)
-    load_frequency: float   # Hz (LOAD_SINE)
-    voltage_noise: float    # std of additive noise on each applied voltage, V
-    state_noise: tuple      # std of the noise on each measured state entry (7)
-    noisy: bool             # whether anything is drawn at all
-    sensors: object         # SensorSpec (exact: the controller sees the state)
-    route_end: float        # when the path comes to rest for good, s (0: any stop)
+    n: int  # samples after t = 0 (the run has n + 1)
+    T: float  # sample period, s
+    u_max: float  # supply limit, V (time at the limit in the metrics)
+    has_position: bool  # a path (position metrics) or a setpoint
+    decimate: int  # record every decimate-th sample
+    load_kind: int  # LOAD_*
+    load_amplitude: float  # N m per wheel (std for LOAD_RANDOM)
+    load_frequency: float  # Hz (LOAD_SINE)
+    voltage_noise: float  # std of additive noise on each applied voltage, V
+    state_noise: tuple  # std of the noise on each measured state entry (7)
+    noisy: bool  # whether anything is drawn at all
+    sensors: object  # SensorSpec (exact: the controller sees the state)
+    route_end: float  # when the path comes to rest for good, s (0: any stop)
 
 
 class VehicleRun(NamedTuple):
     """How :func:`run_vehicle` ended."""
 
-    status: int             # OK, CONTROL_NON_FINITE, STATE_NON_FINITE or INTERRUPTED
-    k: int                  # the last sample reached
-    state: State            # the last finite state
+    status: int  # OK, CONTROL_NON_FINITE, STATE_NON_FINITE or INTERRUPTED
+    k: int  # the last sample reached
+    state: State  # the last finite state
     control: ControlOutput  # the last control output
 
 
@@ -101,12 +155,12 @@ def controller_step(design, memory, t, x, xd, yd, hd):
 class Truth(NamedTuple):
     """What the sensors need of the true vehicle (SI units)."""
 
-    k_R: float      # a load torque T acts as the voltage -k_R T
+    k_R: float  # a load torque T acts as the voltage -k_R T
     r: float
     l: float
     S_v: float
     S_theta: float
-    k_e: float      # back-EMF constant = torque constant (SI): the current is T / k_e
+    k_e: float  # back-EMF constant = torque constant (SI): the current is T / k_e
 
 
 @_jit.twin
@@ -130,8 +184,9 @@ def vehicle_coefficients(phys, T, node_tau, node_w):
         As :func:`agvsmc.plant.discrete.plant_coefficients` returns them; the record is
         :func:`plant_record`.
     """
-    coef = model_coefficients(phys[0], phys[1], phys[2], phys[3], phys[4], phys[5], phys[6],
-                              phys[7], phys[8])
+    coef = model_coefficients(
+        phys[0], phys[1], phys[2], phys[3], phys[4], phys[5], phys[6], phys[7], phys[8]
+    )
     return plant_coefficients(coef, T, node_tau, node_w)
 
 
@@ -151,12 +206,19 @@ def plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes):
     DiscretePlant
         The matrices as tuples of floats, ``nodes`` the array given.
     """
-    return DiscretePlant(T, matrix2(phi_v), (float(gam_v[0]), float(gam_v[1])), matrix3(phi_a),
-                         (float(gam_a[0]), float(gam_a[1]), float(gam_a[2])), nodes)
+    return DiscretePlant(
+        T,
+        matrix2(phi_v),
+        (float(gam_v[0]), float(gam_v[1])),
+        matrix3(phi_a),
+        (float(gam_a[0]), float(gam_a[1]), float(gam_a[2])),
+        nodes,
+    )
 
 
-def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, stop,
-                estimator, work, pending):
+def run_vehicle(
+    spec, design, memory, plant, truth, x, ref, seed, series, acc, stop, estimator, work, pending
+):
     """One vehicle over one run.
 
     Parameters
@@ -216,8 +278,20 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
     if noisy:
         np.random.seed(seed)
     record = len(series) > 0
-    out = ControlOutput(0.0, 0.0, math.nan, math.nan, math.nan, math.nan, math.nan,
-                        math.nan, math.nan, math.nan, math.nan, math.nan)
+    out = ControlOutput(
+        0.0,
+        0.0,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+        math.nan,
+    )
     # the reference's phase (route metrics): whether it has moved, its last velocity
     moved = False
     last_vx = 1.0
@@ -232,24 +306,37 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
         hd = (row[10], row[11], row[12], row[13], row[14])
         m = x
         if not exact:
-            meas = measure(sensors, k, x, theta0, s_true, truth.r, truth.l, truth.S_v,
-                           truth.S_theta, load_l, load_r, pending, len(pending))
+            meas = measure(
+                sensors,
+                k,
+                x,
+                theta0,
+                s_true,
+                truth.r,
+                truth.l,
+                truth.S_v,
+                truth.S_theta,
+                load_l,
+                load_r,
+                pending,
+                len(pending),
+            )
             if k == 0:
                 m = estimator_start(estimator, work, x.X, x.Y, x.theta, meas)
             else:
                 m = estimator_step(estimator, work, k, meas, u_l, u_r)
         elif noisy:  # draw only for the entries that have noise
-            m = State(x.X + noise[0] * np.random.standard_normal() if noise[0] > 0.0 else x.X,
-                      x.Y + noise[1] * np.random.standard_normal() if noise[1] > 0.0 else x.Y,
-                      x.theta + noise[2] * np.random.standard_normal()
-                      if noise[2] > 0.0 else x.theta,
-                      x.v + noise[3] * np.random.standard_normal() if noise[3] > 0.0 else x.v,
-                      x.dv_dt + noise[4] * np.random.standard_normal()
-                      if noise[4] > 0.0 else x.dv_dt,
-                      x.omega + noise[5] * np.random.standard_normal()
-                      if noise[5] > 0.0 else x.omega,
-                      x.domega_dt + noise[6] * np.random.standard_normal()
-                      if noise[6] > 0.0 else x.domega_dt)
+            m = State(
+                x.X + noise[0] * np.random.standard_normal() if noise[0] > 0.0 else x.X,
+                x.Y + noise[1] * np.random.standard_normal() if noise[1] > 0.0 else x.Y,
+                x.theta + noise[2] * np.random.standard_normal() if noise[2] > 0.0 else x.theta,
+                x.v + noise[3] * np.random.standard_normal() if noise[3] > 0.0 else x.v,
+                x.dv_dt + noise[4] * np.random.standard_normal() if noise[4] > 0.0 else x.dv_dt,
+                x.omega + noise[5] * np.random.standard_normal() if noise[5] > 0.0 else x.omega,
+                x.domega_dt + noise[6] * np.random.standard_normal()
+                if noise[6] > 0.0
+                else x.domega_dt,
+            )
         out, memory = controller_step(design, memory, t, m, xd, yd, hd)
         if not (math.isfinite(out.u_left) and math.isfinite(out.u_right)):
             return VehicleRun(CONTROL_NON_FINITE, k, x, out)
@@ -274,8 +361,18 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
             if parked:  # against the path's heading: given, or the last one it moved along
                 theta_p = row[10] if row[10] == row[10] else math.atan2(last_vy, last_vx)
                 e_h = wrap_angle_scalar(x.theta - theta_p)
-            metrics_path(acc, t, moving, parked, parked and t >= spec.route_end, e_p, e_h,
-                         x.v, out.u_left, out.u_right)
+            metrics_path(
+                acc,
+                t,
+                moving,
+                parked,
+                parked and t >= spec.route_end,
+                e_p,
+                e_h,
+                x.v,
+                out.u_left,
+                out.u_right,
+            )
         if record and k % decimate == 0:
             rec = series[k // decimate]
             rec[0] = t
@@ -330,14 +427,38 @@ def run_vehicle(spec, design, memory, plant, truth, x, ref, seed, series, acc, s
             # load, i = T / k_e, so int i dt follows from the change of v and omega
             q_sum = truth.S_v * (v - x.v)
             q_dif = truth.S_theta * (w - x.omega)
-            metrics_energy(acc, (u_l_hold * (0.5 * (q_sum - q_dif) + T * load_l)
-                                 + u_r_hold * (0.5 * (q_sum + q_dif) + T * load_r)) / truth.k_e)
+            metrics_energy(
+                acc,
+                (
+                    u_l_hold * (0.5 * (q_sum - q_dif) + T * load_l)
+                    + u_r_hold * (0.5 * (q_sum + q_dif) + T * load_r)
+                )
+                / truth.k_e,
+            )
             x = new
     return VehicleRun(OK, n, x, out)
 
 
-def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node_w,
-              series, metrics, final, status, stop, estimator, pending_slots):
+def run_chunk(
+    lo,
+    hi,
+    spec,
+    design,
+    memory,
+    ref,
+    x0,
+    phys,
+    seeds,
+    node_tau,
+    node_w,
+    series,
+    metrics,
+    final,
+    status,
+    stop,
+    estimator,
+    pending_slots,
+):
     """Vehicles ``lo .. hi-1`` of a batch (each with its own plant, pose and seed).
 
     Parameters
@@ -385,12 +506,30 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
         plant = plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes)
         x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
         rec = series[i] if i < series.shape[0] else nothing
-        truth = Truth(phys[i, PHYS_K_R], phys[i, 0], phys[i, 1],
-                      speed_inertia(phys[i, 0], phys[i, 2], phys[i, 3], phys[i, 4]),
-                      attitude_inertia(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 4],
-                                       phys[i, 5]), phys[i, PHYS_K_E])
-        res = run_vehicle(spec, design, memory, plant, truth, x, ref, seeds[i], rec,
-                          acc, stop, estimator, work, pending)
+        truth = Truth(
+            phys[i, PHYS_K_R],
+            phys[i, 0],
+            phys[i, 1],
+            speed_inertia(phys[i, 0], phys[i, 2], phys[i, 3], phys[i, 4]),
+            attitude_inertia(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 4], phys[i, 5]),
+            phys[i, PHYS_K_E],
+        )
+        res = run_vehicle(
+            spec,
+            design,
+            memory,
+            plant,
+            truth,
+            x,
+            ref,
+            seeds[i],
+            rec,
+            acc,
+            stop,
+            estimator,
+            work,
+            pending,
+        )
         if res.status == INTERRUPTED:
             status[i] = INTERRUPTED
             return
@@ -415,13 +554,14 @@ def run_chunk(lo, hi, spec, design, memory, ref, x0, phys, seeds, node_tau, node
 def _safe_python_step(kernel):
     """The Python kernel step with numba's floating-point semantics: an overflow or a
     division by zero gives non-finite voltages (which the loop reports), not an exception."""
+
     def step(design, memory, t, x, xd, yd, hd):
         try:
             return kernel(design, memory, t, x, xd, yd, hd)
         except (OverflowError, ZeroDivisionError):
             nan = math.nan
-            return ControlOutput(nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan,
-                                 nan), memory
+            return ControlOutput(nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan), memory
+
     step.__name__ = kernel.__name__
     return step
 
@@ -469,6 +609,9 @@ def loop_for(controller_cls: type[Controller], *, compiled: bool):
     tag = _jit.kernel_tag(controller_cls.__name__, kernel) if compiled else "python"
     # the estimator's memory: numpy records compiled, Python lists (fastest there) in Python
     memory = estimator_memory if compiled else estimator_memory_lists
-    return _jit.bound((run_vehicle, run_chunk),
-                      {"controller_step": step, "estimator_memory": memory}, tag=tag,
-                      compiled=compiled)
+    return _jit.bound(
+        (run_vehicle, run_chunk),
+        {"controller_step": step, "estimator_memory": memory},
+        tag=tag,
+        compiled=compiled,
+    )

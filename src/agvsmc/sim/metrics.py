@@ -51,10 +51,23 @@ import numpy as np
 
 from .. import _jit
 
-__all__ = ["METRIC_NAMES", "ROUTE_METRICS", "N_ACC", "metrics_start", "metrics_step",
-           "metrics_path", "metrics_energy", "metrics_result", "MOVING_WINDOW_START",
-           "ARRIVAL_POSITION_BAND", "ARRIVAL_HEADING_BAND", "PARKED_SPEED_DELAY",
-           "metrics_dict", "settling_time", "first_time_within"]
+__all__ = [
+    "METRIC_NAMES",
+    "ROUTE_METRICS",
+    "N_ACC",
+    "metrics_start",
+    "metrics_step",
+    "metrics_path",
+    "metrics_energy",
+    "metrics_result",
+    "MOVING_WINDOW_START",
+    "ARRIVAL_POSITION_BAND",
+    "ARRIVAL_HEADING_BAND",
+    "PARKED_SPEED_DELAY",
+    "metrics_dict",
+    "settling_time",
+    "first_time_within",
+]
 
 #: Settling band: 2 % of the initial error.
 SETTLING_BAND = 0.02
@@ -63,18 +76,39 @@ REACHING_FRACTION = 0.01
 
 #: Names of the values :func:`metrics_result` returns, in order.
 METRIC_NAMES = (
-    "position_error_rms", "position_error_max", "position_error_final",
-    "position_error_late_max", "heading_error_rms", "heading_error_max",
-    "settling_time_v", "settling_time_theta", "reaching_time_s3", "reaching_level_s3",
-    "reaching_time_s4", "reaching_level_s4", "chattering_left", "chattering_right",
-    "saturation_time_left", "saturation_time_right", "control_energy", "peak_voltage",
-    "saturation_time_after_1s", "position_error_late_rms", "electrical_energy",
-    "moving_error_max", "moving_error_rms", "final_heading_error", "arrival_settling_time",
-    "parked_position_max", "parked_heading_max", "parked_peak_voltage",
-    "parked_saturation_time", "parked_speed_max",
+    "position_error_rms",
+    "position_error_max",
+    "position_error_final",
+    "position_error_late_max",
+    "heading_error_rms",
+    "heading_error_max",
+    "settling_time_v",
+    "settling_time_theta",
+    "reaching_time_s3",
+    "reaching_level_s3",
+    "reaching_time_s4",
+    "reaching_level_s4",
+    "chattering_left",
+    "chattering_right",
+    "saturation_time_left",
+    "saturation_time_right",
+    "control_energy",
+    "peak_voltage",
+    "saturation_time_after_1s",
+    "position_error_late_rms",
+    "electrical_energy",
+    "moving_error_max",
+    "moving_error_rms",
+    "final_heading_error",
+    "arrival_settling_time",
+    "parked_position_max",
+    "parked_heading_max",
+    "parked_peak_voltage",
+    "parked_saturation_time",
+    "parked_speed_max",
 )
 #: The metrics of a path that comes to rest (NaN otherwise), see the module documentation.
-ROUTE_METRICS = METRIC_NAMES[METRIC_NAMES.index("moving_error_max"):]
+ROUTE_METRICS = METRIC_NAMES[METRIC_NAMES.index("moving_error_max") :]
 
 #: Start of the window of the moving error, s (after the start from rest).
 MOVING_WINDOW_START = 2.0
@@ -88,58 +122,66 @@ PARKED_SPEED_DELAY = 1.0
 SATURATION_WINDOW_START = 1.0
 
 # accumulator slots
-A_N = 0            # samples seen
-A_T0 = 1           # first sample time
-A_T = 2            # last sample time
-A_DT = 3           # sample period
-A_EP2 = 4          # sum (e_p / max e_p)^2: scaled, so that it cannot overflow
-A_EPMAX = 5        # max e_p so far (the scale)
+A_N = 0  # samples seen
+A_T0 = 1  # first sample time
+A_T = 2  # last sample time
+A_DT = 3  # sample period
+A_EP2 = 4  # sum (e_p / max e_p)^2: scaled, so that it cannot overflow
+A_EPMAX = 5  # max e_p so far (the scale)
 A_EPLAST = 6
 A_EPLATE = 7
-A_TLATE = 8        # start of the late window
+A_TLATE = 8  # start of the late window
 A_ETH2 = 9
 A_ETHMAX = 10
 A_BANDV = 11
 A_BANDTH = 12
-A_OUTV = 13        # last sample index outside the band (-1: never)
+A_OUTV = 13  # last sample index outside the band (-1: never)
 A_OUTTH = 14
 A_PEAK3 = 15
-A_HIT3 = 16        # reaching time candidate (NaN: none yet)
+A_HIT3 = 16  # reaching time candidate (NaN: none yet)
 A_PEAK4 = 17
 A_HIT4 = 18
 A_TVL = 19
 A_TVR = 20
-A_UL = 21          # previous voltages
+A_UL = 21  # previous voltages
 A_UR = 22
-A_SATL = 23        # held samples at the limit
+A_SATL = 23  # held samples at the limit
 A_SATR = 24
-A_ENERGY = 25      # sum (u_L^2 + u_R^2) over held samples
+A_ENERGY = 25  # sum (u_L^2 + u_R^2) over held samples
 A_PEAKU = 26
 A_UMAX = 27
 A_HASPOS = 28
-A_SATLATE = 29     # held samples with either wheel at the limit from t = 1 s on
-A_EP2LATE = 30     # sum (e_p / late max e_p)^2 over the late window
-A_NLATE = 31       # samples in the late window
-A_EUI = 32         # electrical energy int u i dt over the held samples so far, J
-A_MOVN = 33        # moving samples from MOVING_WINDOW_START on
-A_MOVMAX = 34      # their max position error (the scale of the sum below)
-A_MOV2 = 35        # sum (e_p / max)^2 over them
-A_PKN = 36         # parked samples
-A_PKPOS = 37       # their max position error, max |heading error|, peak voltage
+A_SATLATE = 29  # held samples with either wheel at the limit from t = 1 s on
+A_EP2LATE = 30  # sum (e_p / late max e_p)^2 over the late window
+A_NLATE = 31  # samples in the late window
+A_EUI = 32  # electrical energy int u i dt over the held samples so far, J
+A_MOVN = 33  # moving samples from MOVING_WINDOW_START on
+A_MOVMAX = 34  # their max position error (the scale of the sum below)
+A_MOV2 = 35  # sum (e_p / max)^2 over them
+A_PKN = 36  # parked samples
+A_PKPOS = 37  # their max position error, max |heading error|, peak voltage
 A_PKHEAD = 38
 A_PKU = 39
-A_PKSAT = 40       # parked samples with either wheel at the limit
-A_PKV = 41         # max |v| from PARKED_SPEED_DELAY after each stop (NaN: none yet)
-A_PKSTART = 42     # start of the current parked phase (NaN: not parked)
-A_PKOUT = 43       # last parked sample of this phase outside the arrival band (NaN: none)
-A_PKLAST = 44      # heading error of the last sample if parked at the goal (NaN: not)
-A_GOALSTART = 45   # when the vehicle's stop at the goal began (NaN: not at the goal)
+A_PKSAT = 40  # parked samples with either wheel at the limit
+A_PKV = 41  # max |v| from PARKED_SPEED_DELAY after each stop (NaN: none yet)
+A_PKSTART = 42  # start of the current parked phase (NaN: not parked)
+A_PKOUT = 43  # last parked sample of this phase outside the arrival band (NaN: none)
+A_PKLAST = 44  # heading error of the last sample if parked at the goal (NaN: not)
+A_GOALSTART = 45  # when the vehicle's stop at the goal began (NaN: not at the goal)
 N_ACC = 46
 
 
 @_jit.twin
-def metrics_start(acc, t0: float, dt: float, t_late: float, e_v0: float, e_th0: float,
-                  u_max: float, has_position: bool) -> None:
+def metrics_start(
+    acc,
+    t0: float,
+    dt: float,
+    t_late: float,
+    e_v0: float,
+    e_th0: float,
+    u_max: float,
+    has_position: bool,
+) -> None:
     """Reset the accumulator for a run.
 
     Parameters
@@ -200,8 +242,18 @@ def _scaled_add(acc, i_sum: int, i_max: int, x: float) -> None:
 
 
 @_jit.twin
-def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
-                 s3: float, s4: float, u_l: float, u_r: float) -> None:
+def metrics_step(
+    acc,
+    t: float,
+    e_x: float,
+    e_y: float,
+    e_th: float,
+    e_v: float,
+    s3: float,
+    s4: float,
+    u_l: float,
+    u_r: float,
+) -> None:
     """Add one controller sample to ``acc``.
 
     Parameters
@@ -244,8 +296,10 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
             acc[A_SATL] += 1.0
         if abs(acc[A_UR]) >= acc[A_UMAX]:
             acc[A_SATR] += 1.0
-        if acc[A_T] >= SATURATION_WINDOW_START and max(abs(acc[A_UL]), abs(acc[A_UR])) \
-                >= acc[A_UMAX]:
+        if (
+            acc[A_T] >= SATURATION_WINDOW_START
+            and max(abs(acc[A_UL]), abs(acc[A_UR])) >= acc[A_UMAX]
+        ):
             acc[A_SATLATE] += 1.0
     m = max(abs(u_l), abs(u_r))
     if m > acc[A_PEAKU]:
@@ -257,8 +311,18 @@ def metrics_step(acc, t: float, e_x: float, e_y: float, e_th: float, e_v: float,
 
 
 @_jit.twin
-def metrics_path(acc, t: float, moving: bool, parked: bool, at_goal: bool, e_p: float,
-                 e_h: float, v: float, u_l: float, u_r: float) -> None:
+def metrics_path(
+    acc,
+    t: float,
+    moving: bool,
+    parked: bool,
+    at_goal: bool,
+    e_p: float,
+    e_h: float,
+    v: float,
+    u_l: float,
+    u_r: float,
+) -> None:
     """Add one sample's route metrics (moving, parked, arrival) to ``acc``.
 
     Parameters
@@ -366,14 +430,20 @@ def metrics_result(acc) -> tuple:
         acc[A_ETHMAX],
         _settled(acc, A_OUTV),
         _settled(acc, A_OUTTH),
-        acc[A_HIT3], REACHING_FRACTION * acc[A_PEAK3],
-        acc[A_HIT4], REACHING_FRACTION * acc[A_PEAK4],
-        acc[A_TVL] * rate, acc[A_TVR] * rate,
-        acc[A_SATL] * acc[A_DT], acc[A_SATR] * acc[A_DT],
-        acc[A_ENERGY], acc[A_PEAKU],
+        acc[A_HIT3],
+        REACHING_FRACTION * acc[A_PEAK3],
+        acc[A_HIT4],
+        REACHING_FRACTION * acc[A_PEAK4],
+        acc[A_TVL] * rate,
+        acc[A_TVR] * rate,
+        acc[A_SATL] * acc[A_DT],
+        acc[A_SATR] * acc[A_DT],
+        acc[A_ENERGY],
+        acc[A_PEAKU],
         acc[A_SATLATE] * acc[A_DT],
         acc[A_EPLATE] * math.sqrt(acc[A_EP2LATE] / acc[A_NLATE])
-        if has_pos and acc[A_NLATE] > 0.0 else nan,
+        if has_pos and acc[A_NLATE] > 0.0
+        else nan,
         acc[A_EUI],
     ) + _route_result(acc)
 
@@ -417,11 +487,11 @@ def metrics_dict(values) -> dict:
     -------
     dict
     """
-    return {name: (float(v) if math.isfinite(v) else None)
-            for name, v in zip(METRIC_NAMES, values)}
+    return {name: (float(v) if math.isfinite(v) else None) for name, v in zip(METRIC_NAMES, values)}
 
 
 # --- offline helpers (for step responses and tests) -------------------------------------
+
 
 def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
     """Earliest time after which ``|error| <= band`` for the rest of the run.

@@ -23,8 +23,15 @@ class _Decimated:
         return getattr(self._r, name)[:: self._k]
 
 
-_NOISE_UNITS = {"voltage": "V", "position": "m", "heading": "rad", "speed": "m/s",
-                "acceleration": "m/s^2", "yaw_rate": "rad/s", "yaw_acceleration": "rad/s^2"}
+_NOISE_UNITS = {
+    "voltage": "V",
+    "position": "m",
+    "heading": "rad",
+    "speed": "m/s",
+    "acceleration": "m/s^2",
+    "yaw_rate": "rad/s",
+    "yaw_acceleration": "rad/s^2",
+}
 
 
 def scenario(config: dict) -> str:
@@ -48,24 +55,31 @@ def scenario(config: dict) -> str:
     if not isinstance(controller, dict):  # a name only
         controller = {"name": controller}
     law = (controller.get("options") or {}).get("law")
-    parts = [str(ref.get("name", "reference")), str(controller.get("name", "")),
-             f"{law.get('name', '')} law" if isinstance(law, dict) else "",
-             f"{config.get('rate_hz', 0):g} Hz"]
+    parts = [
+        str(ref.get("name", "reference")),
+        str(controller.get("name", "")),
+        f"{law.get('name', '')} law" if isinstance(law, dict) else "",
+        f"{config.get('rate_hz', 0):g} Hz",
+    ]
     if config.get("plant") not in (None, config.get("vehicle")):
         parts.append("true plant differs")
     rel = config.get("uncertainty", {}).get("rel", {})
     if rel and max(rel.values()) > 0:
         spread = sorted(set(rel.values()))
-        parts.append(f"parameters +-{100 * spread[-1]:g} % "
-                     f"{config['uncertainty'].get('distribution', '')}".rstrip())
+        parts.append(
+            f"parameters +-{100 * spread[-1]:g} % "
+            f"{config['uncertainty'].get('distribution', '')}".rstrip()
+        )
     load = config.get("disturbance", {})
     if load.get("kind", "none") != "none":
         freq = f" at {load['frequency']:g} Hz" if load["kind"] == "sine" else ""
         parts.append(f"{load['kind']} load {load['amplitude']:g} N m{freq}")
     noise = {k: v for k, v in config.get("noise", {}).items() if v}
     if noise:
-        parts.append("noise " + ", ".join(f"{k} {v:g} {_NOISE_UNITS.get(k, '')}".rstrip()
-                                          for k, v in noise.items()))
+        parts.append(
+            "noise "
+            + ", ".join(f"{k} {v:g} {_NOISE_UNITS.get(k, '')}".rstrip() for k, v in noise.items())
+        )
     if any(config.get("x0", [0.0, 0.0, 0.0])):
         parts.append("from ({:g}, {:g}, {:g})".format(*config["x0"]))
     return ", ".join(p for p in parts if p)
@@ -92,10 +106,14 @@ def plot_tracking(result, *, title: str | None = None) -> Figure:
     fig = Figure(figsize=(11.0, 8.0))
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
     grid = fig.add_gridspec(2, 2)
-    ax_p, ax_s, ax_u = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]), \
-        fig.add_subplot(grid[1, 1])
-    ax_e, ax_h, ax_v = grid[0, 1].subgridspec(3, 1, hspace=0.08).subplots(
-        sharex=True, squeeze=False)[:, 0]
+    ax_p, ax_s, ax_u = (
+        fig.add_subplot(grid[0, 0]),
+        fig.add_subplot(grid[1, 0]),
+        fig.add_subplot(grid[1, 1]),
+    )
+    ax_e, ax_h, ax_v = (
+        grid[0, 1].subgridspec(3, 1, hspace=0.08).subplots(sharex=True, squeeze=False)[:, 0]
+    )
     r = _Decimated(result, 4000)
     if np.all(np.isfinite(r.x_d)):
         ax_p.plot(r.x_d, r.y_d, "k--", linewidth=1, label="reference")
@@ -161,10 +179,14 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
     ax_e, ax_c = fig.subplots(1, 2)
     ok = ~result.diverged
     late = result.metric_table[ok, METRIC_NAMES.index("position_error_late_max")]
-    chat = 0.5 * (result.metric_table[ok, METRIC_NAMES.index("chattering_left")]
-                  + result.metric_table[ok, METRIC_NAMES.index("chattering_right")])
-    for ax, values, label in ((ax_e, late, "late position error  [m]"),
-                              (ax_c, chat, "chattering index  [V/s]")):
+    chat = 0.5 * (
+        result.metric_table[ok, METRIC_NAMES.index("chattering_left")]
+        + result.metric_table[ok, METRIC_NAMES.index("chattering_right")]
+    )
+    for ax, values, label in (
+        (ax_e, late, "late position error  [m]"),
+        (ax_c, chat, "chattering index  [V/s]"),
+    ):
         values = values[np.isfinite(values) & (values > 0)]
         if values.size:
             lo, hi = np.log10(values.min()), np.log10(values.max())
@@ -172,13 +194,21 @@ def plot_montecarlo(result, *, title: str | None = None) -> Figure:
             ax.hist(values, bins=bins)
             ax.set_xscale("log")
             for q, style in ((0.5, "-"), (0.95, "--")):
-                ax.axvline(np.quantile(values, q), color="k", linestyle=style, linewidth=1,
-                           label=f"{int(100 * q)} %: {np.quantile(values, q):.3g}")
+                ax.axvline(
+                    np.quantile(values, q),
+                    color="k",
+                    linestyle=style,
+                    linewidth=1,
+                    label=f"{int(100 * q)} %: {np.quantile(values, q):.3g}",
+                )
             ax.legend(fontsize="small")
         ax.set_xlabel(label)
         ax.set_ylabel("vehicles")
         ax.grid(True, alpha=0.3)
     n_fail = int(np.count_nonzero(result.failed))
-    fig.suptitle(title or f"{len(result.failed)} vehicles, {n_fail} failed (lost the path "
-                          f"or diverged)\n{scenario(result.config)}")
+    fig.suptitle(
+        title
+        or f"{len(result.failed)} vehicles, {n_fail} failed (lost the path "
+        f"or diverged)\n{scenario(result.config)}"
+    )
     return fig

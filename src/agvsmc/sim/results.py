@@ -26,9 +26,19 @@ from .metrics import METRIC_NAMES, metrics_dict
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["SimulationResult", "RunResult", "EnsembleResult", "metric_stats", "COLUMNS", "QUANTILES", "LOST_TRACKING",
-           "SATURATION_WARNING", "HEADING_WARNING", "route_end_warning",
-           "start_heading_warning"]
+__all__ = [
+    "SimulationResult",
+    "RunResult",
+    "EnsembleResult",
+    "metric_stats",
+    "COLUMNS",
+    "QUANTILES",
+    "LOST_TRACKING",
+    "SATURATION_WARNING",
+    "HEADING_WARNING",
+    "route_end_warning",
+    "start_heading_warning",
+]
 
 #: Columns of the recorded time series (:data:`agvsmc.sim.loop.SERIES`).
 COLUMNS = SERIES
@@ -66,8 +76,11 @@ def metric_stats(values) -> dict:
     col = col[np.isfinite(col)]
     if not col.size:
         return {"count": 0}
-    return {"count": int(col.size), "mean": float(np.mean(col)),
-            **{f"q{int(100 * q):02d}": float(np.quantile(col, q)) for q in QUANTILES}}
+    return {
+        "count": int(col.size),
+        "mean": float(np.mean(col)),
+        **{f"q{int(100 * q):02d}": float(np.quantile(col, q)) for q in QUANTILES},
+    }
 
 
 def route_end_warning(config: dict) -> str | None:
@@ -86,15 +99,20 @@ def route_end_warning(config: dict) -> str | None:
     end = reference.get("end_time") if isinstance(reference, dict) else None
     duration = config.get("duration")
     rate = config.get("rate_hz")
-    if not isinstance(end, (int, float)) or not isinstance(duration, (int, float)) \
-            or duration >= end:
+    if (
+        not isinstance(end, (int, float))
+        or not isinstance(duration, (int, float))
+        or duration >= end
+    ):
         return None
     least = end  # the shortest duration whose last sample is at or after the end
     if isinstance(rate, (int, float)) and rate > 0:
         least = math.ceil(end * rate * (1 - 1e-15)) / rate
-    return (f"the run ends at {duration:.10g} s, before the route does ({end:.10g} s): its "
-            f"final error is a point on the way; leave the duration out (the route's end plus "
-            f"5 s) or give at least {least:.10g} s")
+    return (
+        f"the run ends at {duration:.10g} s, before the route does ({end:.10g} s): its "
+        f"final error is a point on the way; leave the duration out (the route's end plus "
+        f"5 s) or give at least {least:.10g} s"
+    )
 
 
 def start_heading_warning(config: dict) -> str | None:
@@ -113,19 +131,25 @@ def start_heading_warning(config: dict) -> str | None:
     reference = config.get("reference")
     start = reference.get("start_heading") if isinstance(reference, dict) else None
     x0 = config.get("x0")
-    if not isinstance(reference, dict) or not isinstance(start, (int, float)) \
-            or not isinstance(x0, (list, tuple)) or len(x0) != 3:
+    if (
+        not isinstance(reference, dict)
+        or not isinstance(start, (int, float))
+        or not isinstance(x0, (list, tuple))
+        or len(x0) != 3
+    ):
         return None
     off = abs(math.remainder(x0[2] - start, 2.0 * math.pi))
     if off <= HEADING_WARNING:
         return None
     directions = reference.get("direction")
     backwards = isinstance(directions, list) and directions[:1] == ["reverse"]
-    return (f"the vehicle starts {math.degrees(off):.3g} degrees off the route's heading at "
-            f"its start ({math.degrees(start):.4g} degrees"
-            f"{': the first segment is driven in reverse' if backwards else ''}); a "
-            f"controller turns it on the spot first or cannot follow the route: start it at "
-            f"that heading (--x0)")
+    return (
+        f"the vehicle starts {math.degrees(off):.3g} degrees off the route's heading at "
+        f"its start ({math.degrees(start):.4g} degrees"
+        f"{': the first segment is driven in reverse' if backwards else ''}); a "
+        f"controller turns it on the spot first or cannot follow the route: start it at "
+        f"that heading (--x0)"
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -259,13 +283,14 @@ class SimulationResult:
         n_rec, n_t = self.data.shape[:2]
         for k in range(n_rec if self.ensemble else min(n_rec, 1)):
             for lo in range(0, n_t, chunk):
-                block = self.data[k, lo:lo + chunk]
+                block = self.data[k, lo : lo + chunk]
                 cols = {name: block[:, j] for j, name in enumerate(COLUMNS)}
                 if self.ensemble:
                     cols = {"run": np.full(block.shape[0], k, dtype=np.int64), **cols}
                 # floats in their shortest form that reads back the same (repr)
-                text = pd.DataFrame(cols).to_csv(header=False, index=False, na_rep="nan",
-                                                 lineterminator="\n")
+                text = pd.DataFrame(cols).to_csv(
+                    header=False, index=False, na_rep="nan", lineterminator="\n"
+                )
                 handle.write(text.encode("ascii"))
 
     def csv_bytes(self) -> bytes:
@@ -295,8 +320,7 @@ class SimulationResult:
         from ..output import stage_streamed
 
         path = os.path.abspath(os.fspath(path))
-        stage_streamed(os.path.dirname(path), {},
-                       {os.path.basename(path): self.write_csv}).commit()
+        stage_streamed(os.path.dirname(path), {}, {os.path.basename(path): self.write_csv}).commit()
         return None
 
     def _singular_warning(self) -> str | None:
@@ -313,9 +337,11 @@ class SimulationResult:
         times = singular_times(self.reference, np.arange(samples + 1) / rate)
         if not times.size:
             return None
-        return (f"the reference is near a singularity of Eq 15 at {times.size} sample"
-                f"{'s' if times.size > 1 else ''} (first at t = {times[0]:g} s): it "
-                f"reverses, or turns faster than {SINGULAR_HEADING_RATE:g} rad/s")
+        return (
+            f"the reference is near a singularity of Eq 15 at {times.size} sample"
+            f"{'s' if times.size > 1 else ''} (first at t = {times[0]:g} s): it "
+            f"reverses, or turns faster than {SINGULAR_HEADING_RATE:g} rad/s"
+        )
 
     def warnings(self) -> list[str]:
         """What a user should know about this result, one sentence each (empty if all is
@@ -340,30 +366,40 @@ class SimulationResult:
         if singular is not None:
             out.append(singular)
         out += self._heading_warnings()
-        sat = np.fmax(self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
-                      self.metric_table[:, METRIC_NAMES.index("saturation_time_right")])
+        sat = np.fmax(
+            self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
+            self.metric_table[:, METRIC_NAMES.index("saturation_time_right")],
+        )
         late = self.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
         lost = self.failed & ~self.diverged
         if not self.ensemble:
             if self.diverged[0]:
                 out.append("the run diverged (non-finite voltages or state)")
             if duration > 0 and sat[0] > SATURATION_WARNING * duration:
-                out.append(f"the voltage was at the limit for {sat[0]:.3g} s "
-                           f"({100 * sat[0] / duration:.0f} % of the run)")
+                out.append(
+                    f"the voltage was at the limit for {sat[0]:.3g} s "
+                    f"({100 * sat[0] / duration:.0f} % of the run)"
+                )
             if lost[0]:
-                out.append(f"tracking was lost: late error {late[0]:.3g} m (above "
-                           f"{LOST_TRACKING:g} m)")
+                out.append(
+                    f"tracking was lost: late error {late[0]:.3g} m (above {LOST_TRACKING:g} m)"
+                )
             return out
         n = self.runs
         with np.errstate(invalid="ignore"):
-            saturated = int(np.count_nonzero(sat > SATURATION_WARNING * duration)) \
-                if duration > 0 else 0
+            saturated = (
+                int(np.count_nonzero(sat > SATURATION_WARNING * duration)) if duration > 0 else 0
+            )
         if saturated:
-            out.append(f"{saturated} of {n} vehicles were at the voltage limit for more "
-                       f"than {100 * SATURATION_WARNING:g} % of the run")
+            out.append(
+                f"{saturated} of {n} vehicles were at the voltage limit for more "
+                f"than {100 * SATURATION_WARNING:g} % of the run"
+            )
         if np.any(lost):
-            out.append(f"{int(np.count_nonzero(lost))} of {n} vehicles lost tracking "
-                       f"(late error above {LOST_TRACKING:g} m)")
+            out.append(
+                f"{int(np.count_nonzero(lost))} of {n} vehicles lost tracking "
+                f"(late error above {LOST_TRACKING:g} m)"
+            )
         if np.any(self.diverged):
             out.append(f"{int(np.count_nonzero(self.diverged))} of {n} vehicles diverged")
         return out
@@ -376,21 +412,29 @@ class SimulationResult:
         out = []
         if not self.ensemble:
             if off[0]:
-                out.append(f"the heading at the goal is {math.degrees(final[0]):.3g} degrees "
-                           f"off the path's")
+                out.append(
+                    f"the heading at the goal is {math.degrees(final[0]):.3g} degrees "
+                    f"off the path's"
+                )
             if turned[0]:
-                out.append(f"while parked the heading was up to {math.degrees(parked[0]):.3g} "
-                           f"degrees off the path's")
+                out.append(
+                    f"while parked the heading was up to {math.degrees(parked[0]):.3g} "
+                    f"degrees off the path's"
+                )
             return out
         n = self.runs
         if np.any(off):
-            out.append(f"{int(np.count_nonzero(off))} of {n} vehicles end with a heading more "
-                       f"than {math.degrees(HEADING_WARNING):g} degrees off the path's at the "
-                       f"goal")
+            out.append(
+                f"{int(np.count_nonzero(off))} of {n} vehicles end with a heading more "
+                f"than {math.degrees(HEADING_WARNING):g} degrees off the path's at the "
+                f"goal"
+            )
         if np.any(turned):
-            out.append(f"{int(np.count_nonzero(turned))} of {n} vehicles turned more than "
-                       f"{math.degrees(HEADING_WARNING):g} degrees off the path's heading while "
-                       f"parked")
+            out.append(
+                f"{int(np.count_nonzero(turned))} of {n} vehicles turned more than "
+                f"{math.degrees(HEADING_WARNING):g} degrees off the path's heading while "
+                f"parked"
+            )
         return out
 
     def summary(self) -> dict:
@@ -403,12 +447,17 @@ class SimulationResult:
         if not self.ensemble:
             return {"config": self.config, "metrics": self.metrics}
         ok = ~self.diverged
-        stats = {name: metric_stats(self.metric_table[ok, j])
-                 for j, name in enumerate(METRIC_NAMES)}
-        return {"config": self.config, "runs": self.runs,
-                "failures": int(np.count_nonzero(self.failed)),
-                "diverged": int(np.count_nonzero(self.diverged)),
-                "lost_tracking": LOST_TRACKING, "metrics": stats}
+        stats = {
+            name: metric_stats(self.metric_table[ok, j]) for j, name in enumerate(METRIC_NAMES)
+        }
+        return {
+            "config": self.config,
+            "runs": self.runs,
+            "failures": int(np.count_nonzero(self.failed)),
+            "diverged": int(np.count_nonzero(self.diverged)),
+            "lost_tracking": LOST_TRACKING,
+            "metrics": stats,
+        }
 
     def plot(self):
         """A matplotlib Figure: path, errors, sliding variables and voltages of a single run;

@@ -30,8 +30,9 @@ __all__ = ["simulate", "run_montecarlo", "run_batch", "draw_vehicles", "Vehicles
 
 
 #: Arguments whose ``None`` (their default) stands for RunConfig's default record.
-_NONE_IS_DEFAULT = frozenset({"vehicle", "disturbance", "noise", "uncertainty", "sensors",
-                              "estimator", "rate_hz"})
+_NONE_IS_DEFAULT = frozenset(
+    {"vehicle", "disturbance", "noise", "uncertainty", "sensors", "estimator", "rate_hz"}
+)
 
 
 def _config(*, reference, controller, options: dict, **given) -> RunConfig:
@@ -40,14 +41,18 @@ def _config(*, reference, controller, options: dict, **given) -> RunConfig:
     record; ``None``: its default) in its choice."""
     if isinstance(controller, Controller):  # its design is the run's
         if options:
-            raise ParameterError(f"{next(iter(options))}: give the options to the controller "
-                                 f"instance (it has them already)")
+            raise ParameterError(
+                f"{next(iter(options))}: give the options to the controller "
+                f"instance (it has them already)"
+            )
         if controller.reference is not reference and controller.reference != reference:
             raise ParameterError("controller: the instance was built for another reference")
         for key, own in (("vehicle", controller.vehicle), ("rate_hz", controller.rate_hz)):
             if given.get(key) is not None and given[key] != own:
-                raise ParameterError(f"{key}: the controller instance was designed with "
-                                     f"{key} = {_show(own)}, got {_show(given[key])}")
+                raise ParameterError(
+                    f"{key}: the controller instance was designed with "
+                    f"{key} = {_show(own)}, got {_show(given[key])}"
+                )
             given[key] = own
     choice = ControllerChoice.of(controller)
     given_options = {k: v for k, v in options.items() if v is not None}
@@ -58,14 +63,21 @@ def _config(*, reference, controller, options: dict, **given) -> RunConfig:
         record = choice.spec.options_type
         unknown = [k for k in given_options if k not in record.field_names()]
         if unknown:
-            raise ParameterError(f"{unknown[0]}: the controller {choice.name} does not take "
-                                 f"it (its options: "
-                                 f"{', '.join(record.field_names()) or 'none'})")
-        choice = ControllerChoice(choice.name,
-                                  dataclasses.replace(choice.options, **given_options))
-    return RunConfig(reference=reference, controller=choice,
-                     **{key: value for key, value in given.items()
-                        if value is not None or key not in _NONE_IS_DEFAULT})
+            raise ParameterError(
+                f"{unknown[0]}: the controller {choice.name} does not take "
+                f"it (its options: "
+                f"{', '.join(record.field_names()) or 'none'})"
+            )
+        choice = ControllerChoice(choice.name, dataclasses.replace(choice.options, **given_options))
+    return RunConfig(
+        reference=reference,
+        controller=choice,
+        **{
+            key: value
+            for key, value in given.items()
+            if value is not None or key not in _NONE_IS_DEFAULT
+        },
+    )
 
 
 def _pose(x0, name: str = "x0"):
@@ -76,13 +88,22 @@ def _pose(x0, name: str = "x0"):
     return tuple(x0)
 
 
-def simulate(reference, *, controller: Any = "discrete",
-             vehicle: VehicleParams | None = None, rate_hz: float | None = None,
-             duration: float | None = None, x0: Sequence[float] = (0.0, 0.0, 0.0),
-             plant: VehicleParams | None = None, disturbance: Disturbance | None = None,
-             noise: Noise | None = None, seed: int = 0, sensors: Sensors | None = None,
-             estimator: EstimatorTuning | None = None,
-             **options: Any) -> RunResult:
+def simulate(
+    reference,
+    *,
+    controller: Any = "discrete",
+    vehicle: VehicleParams | None = None,
+    rate_hz: float | None = None,
+    duration: float | None = None,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    plant: VehicleParams | None = None,
+    disturbance: Disturbance | None = None,
+    noise: Noise | None = None,
+    seed: int = 0,
+    sensors: Sensors | None = None,
+    estimator: EstimatorTuning | None = None,
+    **options: Any,
+) -> RunResult:
     """Simulate the closed loop from rest at the pose ``x0``.
 
     Parameters
@@ -138,25 +159,48 @@ def simulate(reference, *, controller: Any = "discrete",
     NumericalError
         If the controller cannot be evaluated at the initial state (e.g. overflow).
     """
-    config = _config(reference=reference, controller=controller, options=options,
-                     vehicle=vehicle, rate_hz=rate_hz, duration=duration, x0=_pose(x0),
-                     plant=plant, disturbance=disturbance, noise=noise, seed=seed,
-                     sensors=sensors, estimator=estimator)
+    config = _config(
+        reference=reference,
+        controller=controller,
+        options=options,
+        vehicle=vehicle,
+        rate_hz=rate_hz,
+        duration=duration,
+        x0=_pose(x0),
+        plant=plant,
+        disturbance=disturbance,
+        noise=noise,
+        seed=seed,
+        sensors=sensors,
+        estimator=estimator,
+    )
     return run_single(config)
 
 
-def run_montecarlo(reference, *, runs: int, seed: int = 0,
-                   uncertainty: Uncertainty | None = None,
-                   disturbance: Disturbance | None = None, noise: Noise | None = None,
-                   controller: Any = "discrete", vehicle: VehicleParams | None = None,
-                   rate_hz: float | None = None, duration: float | None = None,
-                   x0: Sequence[float] = (0.0, 0.0, 0.0),
-                   x0_spread: Sequence[float] = (0.0, 0.0), record: int = 0,
-                   decimate: int = 10, chunk: int = DEFAULT_BLOCK, threads: int | None = None,
-                   progress: Callable[[int, int], None] | None = None,
-                   compiled: bool = True, sensors: Sensors | None = None,
-                   estimator: EstimatorTuning | None = None,
-                   **options: Any) -> EnsembleResult:
+def run_montecarlo(
+    reference,
+    *,
+    runs: int,
+    seed: int = 0,
+    uncertainty: Uncertainty | None = None,
+    disturbance: Disturbance | None = None,
+    noise: Noise | None = None,
+    controller: Any = "discrete",
+    vehicle: VehicleParams | None = None,
+    rate_hz: float | None = None,
+    duration: float | None = None,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    x0_spread: Sequence[float] = (0.0, 0.0),
+    record: int = 0,
+    decimate: int = 10,
+    chunk: int = DEFAULT_BLOCK,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    compiled: bool = True,
+    sensors: Sensors | None = None,
+    estimator: EstimatorTuning | None = None,
+    **options: Any,
+) -> EnsembleResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
 
     Parameters
@@ -206,13 +250,32 @@ def run_montecarlo(reference, *, runs: int, seed: int = 0,
     ParameterError
         Invalid input (named), before anything is allocated or run.
     """
-    config = _config(reference=reference, controller=controller, options=options,
-                     vehicle=vehicle, rate_hz=rate_hz, duration=duration, x0=_pose(x0),
-                     disturbance=disturbance, noise=noise, seed=seed, runs=runs,
-                     uncertainty=uncertainty, x0_spread=_spread(x0_spread), sensors=sensors,
-                     estimator=estimator)
-    return montecarlo(config, record=record, decimate=decimate, chunk=chunk, threads=threads,
-                      progress=progress, compiled=compiled)
+    config = _config(
+        reference=reference,
+        controller=controller,
+        options=options,
+        vehicle=vehicle,
+        rate_hz=rate_hz,
+        duration=duration,
+        x0=_pose(x0),
+        disturbance=disturbance,
+        noise=noise,
+        seed=seed,
+        runs=runs,
+        uncertainty=uncertainty,
+        x0_spread=_spread(x0_spread),
+        sensors=sensors,
+        estimator=estimator,
+    )
+    return montecarlo(
+        config,
+        record=record,
+        decimate=decimate,
+        chunk=chunk,
+        threads=threads,
+        progress=progress,
+        compiled=compiled,
+    )
 
 
 def _spread(value):
@@ -224,13 +287,19 @@ def _spread(value):
 def _count(value, name: str, low: int) -> int:
     from ..validation import Interval, check_int
 
-    return check_int(value, name, Interval(low, 2 ** 31, low_open=False))
+    return check_int(value, name, Interval(low, 2**31, low_open=False))
 
 
-def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
-               chunk: int = DEFAULT_BLOCK, threads: int | None = None,
-               progress: Callable[[int, int], None] | None = None,
-               compiled: bool = True) -> EnsembleResult:
+def montecarlo(
+    config: RunConfig,
+    *,
+    record: int = 0,
+    decimate: int = 10,
+    chunk: int = DEFAULT_BLOCK,
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    compiled: bool = True,
+) -> EnsembleResult:
     """Run the Monte Carlo that ``config`` describes (see :func:`run_montecarlo`).
 
     Parameters
@@ -249,16 +318,26 @@ def montecarlo(config: RunConfig, *, record: int = 0, decimate: int = 10,
     chunk = _count(chunk, "chunk", 1)
     threads = None if threads is None else _count(threads, "threads", 1)
     poses, params, seeds = draw_vehicles(config)
-    return run_vehicles(config, poses, params, seeds, record=record, decimate=decimate,
-                        chunk=chunk, threads=threads, progress=progress, compiled=compiled)
+    return run_vehicles(
+        config,
+        poses,
+        params,
+        seeds,
+        record=record,
+        decimate=decimate,
+        chunk=chunk,
+        threads=threads,
+        progress=progress,
+        compiled=compiled,
+    )
 
 
 class Vehicles(NamedTuple):
     """The vehicles of a Monte Carlo (:func:`draw_vehicles`)."""
 
-    poses: np.ndarray   #: (N, 3) initial poses, m, m, rad
+    poses: np.ndarray  #: (N, 3) initial poses, m, m, rad
     params: np.ndarray  #: (N, 9) true physical parameters (:data:`agvsmc.plant.PHYSICAL`)
-    seeds: np.ndarray   #: (N,) per-vehicle seeds of the noise and random-load draws
+    seeds: np.ndarray  #: (N,) per-vehicle seeds of the noise and random-load draws
 
 
 def draw_vehicles(config: RunConfig) -> Vehicles:
@@ -296,7 +375,7 @@ def draw_vehicles(config: RunConfig) -> Vehicles:
     poses[:, 0] = X0 + spread_p * rng.standard_normal(runs)
     poses[:, 1] = Y0 + spread_p * rng.standard_normal(runs)
     poses[:, 2] = th0 + spread_h * rng.standard_normal(runs)
-    seeds = rng.integers(0, 2 ** 31 - 1, size=runs, dtype=np.int64)
+    seeds = rng.integers(0, 2**31 - 1, size=runs, dtype=np.int64)
     return Vehicles(poses, params, seeds)
 
 
@@ -311,22 +390,34 @@ def _check_drawn(params: np.ndarray) -> None:
         high = col < c.high if c.high_open else col <= c.high
         bad = np.flatnonzero(~(low & high))
         if bad.size:
-            raise ParameterError(f"uncertainty: vehicle {bad[0]} of the Monte Carlo draws "
-                                 f"{name} = {col[bad[0]]:g}, which must be {c.describe()}; "
-                                 f"narrow the uncertainty of {name}")
+            raise ParameterError(
+                f"uncertainty: vehicle {bad[0]} of the Monte Carlo draws "
+                f"{name} = {col[bad[0]]:g}, which must be {c.describe()}; "
+                f"narrow the uncertainty of {name}"
+            )
     tau = params[:, PHYSICAL.index("k_T")] / params[:, PHYSICAL.index("k_R")]
     bad = np.flatnonzero(tau < MIN_ELECTRICAL_TIME_CONSTANT)
     if bad.size:
-        raise ParameterError(f"uncertainty: vehicle {bad[0]} of the Monte Carlo draws "
-                             f"k_T/k_R = {tau[bad[0]]:g} s, which must be >= "
-                             f"{MIN_ELECTRICAL_TIME_CONSTANT:g} s; narrow the uncertainty of "
-                             f"k_T and k_R")
+        raise ParameterError(
+            f"uncertainty: vehicle {bad[0]} of the Monte Carlo draws "
+            f"k_T/k_R = {tau[bad[0]]:g} s, which must be >= "
+            f"{MIN_ELECTRICAL_TIME_CONSTANT:g} s; narrow the uncertainty of "
+            f"k_T and k_R"
+        )
 
 
-def run_batch(reference, x0, *, controller: Any = "discrete",
-              vehicle: VehicleParams | None = None, rate_hz: float | None = None,
-              duration: float | None = None, record: int = 1, compiled: bool = True,
-              **options: Any) -> EnsembleResult:
+def run_batch(
+    reference,
+    x0,
+    *,
+    controller: Any = "discrete",
+    vehicle: VehicleParams | None = None,
+    rate_hz: float | None = None,
+    duration: float | None = None,
+    record: int = 1,
+    compiled: bool = True,
+    **options: Any,
+) -> EnsembleResult:
     """Nominal vehicles from the initial poses ``x0``, no load or noise.
 
     Parameters
@@ -349,13 +440,26 @@ def run_batch(reference, x0, *, controller: Any = "discrete",
     try:
         poses = np.atleast_2d(np.asarray(x0, dtype=float))
     except (TypeError, ValueError):
-        raise ParameterError(f"x0 must be finite poses of shape (N, 3), got "
-                             f"{_show(x0)}") from None
+        raise ParameterError(f"x0 must be finite poses of shape (N, 3), got {_show(x0)}") from None
     if poses.ndim != 2 or poses.shape[1] != 3 or not np.all(np.isfinite(poses)):
         raise ParameterError(f"x0 must be finite poses of shape (N, 3), got {poses.shape}")
     record = _count(record, "record", 0)
-    config = _config(reference=reference, controller=controller, options=options,
-                     vehicle=vehicle, rate_hz=rate_hz, duration=duration, runs=len(poses))
+    config = _config(
+        reference=reference,
+        controller=controller,
+        options=options,
+        vehicle=vehicle,
+        rate_hz=rate_hz,
+        duration=duration,
+        runs=len(poses),
+    )
     params = np.tile(np.asarray(config.vehicle.physical), (len(poses), 1))
-    return run_vehicles(config, poses, params, np.zeros(len(poses), dtype=np.int64),
-                        record=record, decimate=1, compiled=compiled)
+    return run_vehicles(
+        config,
+        poses,
+        params,
+        np.zeros(len(poses), dtype=np.int64),
+        record=record,
+        decimate=1,
+        compiled=compiled,
+    )

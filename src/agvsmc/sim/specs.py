@@ -32,10 +32,15 @@ def parse_disturbance(text: str) -> Disturbance:
     kind, _, rest = text.strip().partition(":")
     values = [v for v in rest.split(",") if v.strip()] if rest else []
     need = {"none": 0, "constant": 1, "sine": 2, "random": 1}
-    if kind not in need or len(values) != need[kind] or (rest and not values) or (
-            rest and len(rest.split(",")) != len(values)):
-        raise ParameterError(f"disturbance: expected none, constant:A, sine:A,F or random:A, "
-                             f"got {text!r}")
+    if (
+        kind not in need
+        or len(values) != need[kind]
+        or (rest and not values)
+        or (rest and len(rest.split(",")) != len(values))
+    ):
+        raise ParameterError(
+            f"disturbance: expected none, constant:A, sine:A,F or random:A, got {text!r}"
+        )
     nums = []
     for v in values:
         x = parse_number(v)
@@ -68,8 +73,10 @@ def parse_noise(text: str) -> Noise:
         name, sep, value = part.partition("=")
         name = name.strip()
         if not sep or name not in NOISE_FIELDS:
-            raise ParameterError(f"noise: expected NAME=STD with NAME one of "
-                                 f"{', '.join(NOISE_FIELDS)}; got {part.strip()!r}")
+            raise ParameterError(
+                f"noise: expected NAME=STD with NAME one of "
+                f"{', '.join(NOISE_FIELDS)}; got {part.strip()!r}"
+            )
         if name in values:
             raise ParameterError(f"noise: {name} given twice")
         x = parse_number(value)

@@ -8,10 +8,25 @@ on the claims (each experiment's ``metrics["verdict"]``). Rendering (figures, ta
 verdicts in words) is in :mod:`agvsmc.report`.
 """
 
-from .base import (EXPERIMENTS, Experiment, Option, StudyResult, register_experiment,
-                   resolve_options, run_experiment)
-from . import (fig4, fig5, fig6, sampling, robustness, sensing, compare,  # noqa: F401
-               arrival)  # (registration)
+from .base import (
+    EXPERIMENTS,
+    Experiment,
+    Option,
+    StudyResult,
+    register_experiment,
+    resolve_options,
+    run_experiment,
+)
 
-__all__ = ["EXPERIMENTS", "Experiment", "Option", "StudyResult", "register_experiment",
-           "resolve_options", "run_experiment"]
+# each experiment's module registers it, in the order of the report
+from . import fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival  # noqa: F401
+
+__all__ = [
+    "EXPERIMENTS",
+    "Experiment",
+    "Option",
+    "StudyResult",
+    "register_experiment",
+    "resolve_options",
+    "run_experiment",
+]

@@ -16,8 +16,15 @@ from typing import Any, Callable, Mapping
 from ..errors import ParameterError
 from ..validation import Interval, check_int, check_real
 
-__all__ = ["Option", "Experiment", "StudyResult", "EXPERIMENTS", "register_experiment",
-           "resolve_options", "run_experiment"]
+__all__ = [
+    "Option",
+    "Experiment",
+    "StudyResult",
+    "EXPERIMENTS",
+    "register_experiment",
+    "resolve_options",
+    "run_experiment",
+]
 
 
 @dataclass(frozen=True)
@@ -149,16 +156,17 @@ def resolve_options(name: str, settings: Mapping[str, Any] | None) -> dict[str, 
         Unknown experiment or option, or an invalid value.
     """
     if name not in EXPERIMENTS:
-        raise ParameterError(
-            f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
+        raise ParameterError(f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
     exp = EXPERIMENTS[name]
     settings = dict(settings or {})
     for key in settings:
         if key not in exp.options:
             known = ", ".join(exp.options) or "none"
             raise ParameterError(f"{name}: unknown option {key!r}; its options are {known}")
-    return {key: opt.check(settings.get(key, opt.default), key, name)
-            for key, opt in exp.options.items()}
+    return {
+        key: opt.check(settings.get(key, opt.default), key, name)
+        for key, opt in exp.options.items()
+    }
 
 
 def run_experiment(name: str, **settings: Any) -> StudyResult:
@@ -182,5 +190,4 @@ def run_experiment(name: str, **settings: Any) -> StudyResult:
     """
     options = resolve_options(name, settings)
     result = EXPERIMENTS[name].run(**options)
-    return StudyResult(name=result.name, metrics=result.metrics, data=result.data,
-                       options=options)
+    return StudyResult(name=result.name, metrics=result.metrics, data=result.data, options=options)

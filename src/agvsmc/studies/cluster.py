@@ -33,9 +33,20 @@ from ..errors import AgvsmcError
 from ..validation import echo
 from ..sim.results import EnsembleResult, SimulationResult
 
-__all__ = ["Cluster", "ClusterError", "Chunk", "ChunkResult", "run_chunk", "chunks_of", "assemble",
-           "CONNECT_TIMEOUT", "NO_WORKERS_TIMEOUT", "WORKER_MEMORY", "config_key",
-           "check_local_workers"]
+__all__ = [
+    "Cluster",
+    "ClusterError",
+    "Chunk",
+    "ChunkResult",
+    "run_chunk",
+    "chunks_of",
+    "assemble",
+    "CONNECT_TIMEOUT",
+    "NO_WORKERS_TIMEOUT",
+    "WORKER_MEMORY",
+    "config_key",
+    "check_local_workers",
+]
 
 #: Seconds, in all, to reach a scheduler, read its Dask greeting, register with it, see a
 #: worker and check the workers' agvsmc: one deadline for every stage.
@@ -111,8 +122,10 @@ def chunks_of(config: dict, runs: int, size: int, *, prefix: str = "agvsmc") -> 
         Start of the task keys.
     """
     key = config_key(config)
-    return [Chunk(f"{prefix}-{key}-{lo}-{min(runs, lo + size)}", config, lo,
-                  min(runs, lo + size)) for lo in range(0, runs, size)]
+    return [
+        Chunk(f"{prefix}-{key}-{lo}-{min(runs, lo + size)}", config, lo, min(runs, lo + size))
+        for lo in range(0, runs, size)
+    ]
 
 
 @functools.lru_cache(maxsize=4)
@@ -143,8 +156,9 @@ def run_chunk(config: dict, lo: int, hi: int) -> ChunkResult:
 
     cfg, vehicles = _prepared(json.dumps(config, sort_keys=True))
     part = slice(lo, hi)
-    res = run_vehicles(cfg, vehicles.poses[part], vehicles.params[part],
-                       vehicles.seeds[part], threads=1)
+    res = run_vehicles(
+        cfg, vehicles.poses[part], vehicles.params[part], vehicles.seeds[part], threads=1
+    )
     return ChunkResult(lo, hi, res.metric_table, res.status, res.params, res.x0, res.final)
 
 
@@ -172,12 +186,17 @@ def assemble(config: dict, parts: list[ChunkResult]) -> EnsembleResult:
         arrays = [getattr(p, name) for p in parts]
         return np.concatenate(arrays) if arrays else np.empty((0, width))
 
-    status = (np.concatenate([p.status for p in parts]) if parts
-              else np.empty(0, dtype=np.int64))
-    return EnsembleResult(t=np.empty(0), data=np.empty((0, 0, len(SERIES))),
-                          metric_table=cat("metric_table", len(METRIC_NAMES)),
-                          status=status, params=cat("params", 9), x0=cat("x0", 3),
-                          final=cat("final", len(STATE_NAMES)), config=config)
+    status = np.concatenate([p.status for p in parts]) if parts else np.empty(0, dtype=np.int64)
+    return EnsembleResult(
+        t=np.empty(0),
+        data=np.empty((0, 0, len(SERIES))),
+        metric_table=cat("metric_table", len(METRIC_NAMES)),
+        status=status,
+        params=cat("params", 9),
+        x0=cat("x0", 3),
+        final=cat("final", len(STATE_NAMES)),
+        config=config,
+    )
 
 
 def _probe_function():
@@ -188,6 +207,7 @@ def _probe_function():
         try:
             import agvsmc
             from agvsmc import _jit
+
             return {"version": agvsmc.__version__, "sources": _jit._source_hash()}
         except BaseException as exc:  # noqa: BLE001 - reported, not raised
             return {"error": f"{type(exc).__name__}: {exc}"}
@@ -235,10 +255,16 @@ class Cluster:
     terminal reaches this process alone, which stops the work and closes them.
     """
 
-    def __init__(self, scheduler: str | None = None, *, workers: int | None = None,
-                 processes: bool = True, timeout: float = CONNECT_TIMEOUT,
-                 no_workers_timeout: float = NO_WORKERS_TIMEOUT,
-                 log_level: int = logging.CRITICAL + 1):
+    def __init__(
+        self,
+        scheduler: str | None = None,
+        *,
+        workers: int | None = None,
+        processes: bool = True,
+        timeout: float = CONNECT_TIMEOUT,
+        no_workers_timeout: float = NO_WORKERS_TIMEOUT,
+        log_level: int = logging.CRITICAL + 1,
+    ):
         from .._extras import check
 
         check(("dask", "distributed"), "a Dask cluster")
@@ -260,9 +286,13 @@ class Cluster:
                 if processes:
                     check_local_workers(n)
                 with _signals_blocked(processes):  # Dask's thread and processes inherit it
-                    self._local = LocalCluster(n_workers=n, threads_per_worker=1,
-                                               processes=processes, dashboard_address=":0",
-                                               silence_logs=log_level)
+                    self._local = LocalCluster(
+                        n_workers=n,
+                        threads_per_worker=1,
+                        processes=processes,
+                        dashboard_address=":0",
+                        silence_logs=log_level,
+                    )
                     self.address = self._local.scheduler_address
                     self.client = Client(self._local, timeout=timeout)
                 deadline = time.monotonic() + timeout  # from a started cluster
@@ -285,10 +315,12 @@ class Cluster:
         except (OSError, TimeoutError) as exc:
             raise ClusterError(
                 f"cannot reach the Dask scheduler at {echo(address, quote=False)} (gave up "
-                f"after {time.monotonic() - start:.0f} s: {_first_line(exc)})") from None
+                f"after {time.monotonic() - start:.0f} s: {_first_line(exc)})"
+            ) from None
         except (ValueError, TypeError) as exc:
-            raise ClusterError(f"--scheduler: {echo(address)} is not a scheduler address "
-                               f"({_first_line(exc)})") from None
+            raise ClusterError(
+                f"--scheduler: {echo(address)} is not a scheduler address ({_first_line(exc)})"
+            ) from None
 
     def _check_workers(self, deadline: float, timeout: float) -> None:
         assert self.client is not None  # (__init__ has just connected it)
@@ -296,29 +328,38 @@ class Cluster:
             self.client.wait_for_workers(1, timeout=max(0.1, deadline - time.monotonic()))
         except (TimeoutError, OSError):
             if self._workers() < 0:
-                raise ClusterError(f"lost the Dask scheduler at {self.address} while "
-                                   f"waiting for a worker; nothing was run") from None
-            raise ClusterError(f"the Dask scheduler at {self.address} has no worker (none "
-                               f"joined within {timeout:g} s)") from None
+                raise ClusterError(
+                    f"lost the Dask scheduler at {self.address} while "
+                    f"waiting for a worker; nothing was run"
+                ) from None
+            raise ClusterError(
+                f"the Dask scheduler at {self.address} has no worker (none "
+                f"joined within {timeout:g} s)"
+            ) from None
         from .. import __version__, _jit
 
         mine = {"version": __version__, "sources": _jit._source_hash()}
         try:  # Client.run passes callback_timeout on to its sync(): the same deadline
-            found_all = self.client.run(_probe_function(), callback_timeout=max(
-                0.1, deadline - time.monotonic()))
+            found_all = self.client.run(
+                _probe_function(), callback_timeout=max(0.1, deadline - time.monotonic())
+            )
         except (TimeoutError, OSError):
-            raise ClusterError(f"the Dask workers of {self.address} did not answer within "
-                               f"{timeout:g} s") from None
+            raise ClusterError(
+                f"the Dask workers of {self.address} did not answer within {timeout:g} s"
+            ) from None
         for worker, found in sorted(found_all.items()):
             if "error" in found:
-                raise ClusterError(f"the Dask worker {worker} cannot import agvsmc "
-                                   f"({_first_line(found['error'])}); install agvsmc "
-                                   f"{__version__} there")
+                raise ClusterError(
+                    f"the Dask worker {worker} cannot import agvsmc "
+                    f"({_first_line(found['error'])}); install agvsmc "
+                    f"{__version__} there"
+                )
             if found != mine:
                 raise ClusterError(
                     f"the Dask worker {worker} runs agvsmc {found['version']} (sources "
                     f"{found['sources']}), this is {__version__} (sources "
-                    f"{mine['sources']}); install the same agvsmc on every worker")
+                    f"{mine['sources']}); install the same agvsmc on every worker"
+                )
 
     def _workers(self) -> int:
         """Workers the scheduler has now, as the client last heard (it asks every 2 s; no
@@ -334,11 +375,22 @@ class Cluster:
     def threads(self) -> int:
         """Worker threads of the cluster now."""
         assert self.client is not None  # (an open cluster)
-        return max(1, sum(w.get("nthreads", 1) for w in
-                          self.client.scheduler_info(n_workers=-1)["workers"].values()))
+        return max(
+            1,
+            sum(
+                w.get("nthreads", 1)
+                for w in self.client.scheduler_info(n_workers=-1)["workers"].values()
+            ),
+        )
 
-    def map(self, chunks: Iterable[Chunk], on_result: Callable[[Chunk, ChunkResult], None],
-            *, window: int | None = None, name: Callable[[Chunk], str] | None = None) -> None:
+    def map(
+        self,
+        chunks: Iterable[Chunk],
+        on_result: Callable[[Chunk, ChunkResult], None],
+        *,
+        window: int | None = None,
+        name: Callable[[Chunk], str] | None = None,
+    ) -> None:
         """Run ``chunks`` on the cluster, at most ``window`` in flight (default four per
         worker thread), calling ``on_result(chunk, result)`` here as each completes.
 
@@ -370,8 +422,7 @@ class Cluster:
             if chunk is None:
                 return False
             assert self.client is not None  # (an open cluster)
-            future = self.client.submit(run_chunk, chunk.config, chunk.lo, chunk.hi,
-                                        key=chunk.key)
+            future = self.client.submit(run_chunk, chunk.config, chunk.lo, chunk.hi, key=chunk.key)
             running[future] = chunk
             future.add_done_callback(ready.put)
             return True
@@ -397,8 +448,10 @@ class Cluster:
                     if self._scheduler_gone(exc):  # not the task's error
                         raise self._lost() from None
                     whose = f"{name(chunk)}: " if name is not None else ""
-                    raise ClusterError(f"{whose}a task of vehicles {chunk.lo}-{chunk.hi - 1} "
-                                       f"failed: {_first_line(exc)}") from None
+                    raise ClusterError(
+                        f"{whose}a task of vehicles {chunk.lo}-{chunk.hi - 1} "
+                        f"failed: {_first_line(exc)}"
+                    ) from None
                 finally:
                     future.release()
                 on_result(chunk, result)
@@ -428,8 +481,9 @@ class Cluster:
         return self._workers() < 0
 
     def _lost(self) -> ClusterError:
-        return ClusterError(f"lost the Dask scheduler at {self.address}; stopped, the "
-                            f"finished work is kept")
+        return ClusterError(
+            f"lost the Dask scheduler at {self.address}; stopped, the finished work is kept"
+        )
 
     def _result(self, future, alone_since: float | None):
         """The result of a finished task, watching the workers while it is fetched: a
@@ -455,15 +509,22 @@ class Cluster:
         if now - alone_since >= self.no_workers_timeout:
             if workers < 0:
                 raise self._lost()
-            raise ClusterError(f"no Dask workers for {self.no_workers_timeout:g} s (the "
-                               f"scheduler has none: {self.address}); stopped, the finished "
-                               f"work is kept")
+            raise ClusterError(
+                f"no Dask workers for {self.no_workers_timeout:g} s (the "
+                f"scheduler has none: {self.address}); stopped, the finished "
+                f"work is kept"
+            )
         return alone_since
 
-    def montecarlos(self, configs: Iterable[tuple[Any, dict]], *, chunk: int,
-                    on_done: Callable[[Any, SimulationResult], None],
-                    on_chunk: Callable[[int], None] | None = None,
-                    name: Callable[[Any], str] | None = None) -> None:
+    def montecarlos(
+        self,
+        configs: Iterable[tuple[Any, dict]],
+        *,
+        chunk: int,
+        on_done: Callable[[Any, SimulationResult], None],
+        on_chunk: Callable[[int], None] | None = None,
+        name: Callable[[Any], str] | None = None,
+    ) -> None:
         """Run the Monte Carlos of ``configs`` in chunks of vehicles, calling
         ``on_done(tag, result)`` here as each one completes (its vehicles in order, each
         chunk's result taken once, whichever workers ran them).
@@ -510,8 +571,9 @@ class Cluster:
             if on_chunk is not None:  # after on_done: a completed Monte Carlo is counted
                 on_chunk(result.hi - result.lo)
 
-        self.map(tasks(), on_result,
-                 name=None if name is None else (lambda c: name(owner[c.key][1])))
+        self.map(
+            tasks(), on_result, name=None if name is None else (lambda c: name(owner[c.key][1]))
+        )
 
     def close(self) -> None:
         """Close the client, and the ``LocalCluster`` if this started one."""
@@ -562,7 +624,8 @@ def check_local_workers(workers: int, available: float | None = None) -> None:
         raise ClusterError(
             f"{workers} worker processes need about {need / 1e9:.1f} GB (about "
             f"{WORKER_MEMORY / 1e6:.0f} MB each), and {available / 1e9:.1f} GB of memory is "
-            f"available: give at most {fit} workers")
+            f"available: give at most {fit} workers"
+        )
 
 
 def _default_workers(processes: bool) -> int:
@@ -581,8 +644,7 @@ def _seconds(name: str, value) -> float:
     except (TypeError, ValueError):
         seconds = math.nan
     if isinstance(value, bool) or not (0 < seconds < 1e9):
-        raise ClusterError(f"{name} must be a number of seconds in (0, 1e9), got "
-                           f"{echo(value)}")
+        raise ClusterError(f"{name} must be a number of seconds in (0, 1e9), got {echo(value)}")
     return seconds
 
 
@@ -668,10 +730,14 @@ def _check_greeting(address: str, deadline: float) -> None:
             ) from None
         except EOFError as exc:
             got = exc.args[0] if exc.args else b""
-            said = (f"it answered {echo(got[:80].decode('latin-1'))}" if got else
-                    "it closed the connection without a greeting")
+            said = (
+                f"it answered {echo(got[:80].decode('latin-1'))}"
+                if got
+                else "it closed the connection without a greeting"
+            )
             raise ClusterError(f"{shown} is not a Dask scheduler: {said}") from None
     (frames,) = struct.unpack_from("<Q", body)
     if not 1 <= frames <= 64 or 8 * (1 + frames) > size or b"pickle-protocol" not in body:
-        raise ClusterError(f"{shown} is not a Dask scheduler: it answered "
-                           f"{echo(body[:80].decode('latin-1'))}")
+        raise ClusterError(
+            f"{shown} is not a Dask scheduler: it answered {echo(body[:80].decode('latin-1'))}"
+        )

@@ -34,14 +34,26 @@ from ..sim.simulate import montecarlo
 from ..validation import Interval, check_flag, check_instance
 from .base import Option, StudyResult, register_experiment
 
-__all__ = ["COMPARED", "compared_controllers", "COMPARE_PATHS", "COMPARE_RATES", "ComparisonRow", "Comparison",
-           "compare_controllers", "compare", "REFERENCE_CONTROLLER", "sized_switching_gains",
-           "describe_case", "COMPARE_LOAD", "compare_case", "check_design"]
+__all__ = [
+    "COMPARED",
+    "compared_controllers",
+    "COMPARE_PATHS",
+    "COMPARE_RATES",
+    "ComparisonRow",
+    "Comparison",
+    "compare_controllers",
+    "compare",
+    "REFERENCE_CONTROLLER",
+    "sized_switching_gains",
+    "describe_case",
+    "COMPARE_LOAD",
+    "compare_case",
+    "check_design",
+]
 
 #: The load of a comparison when the case gives none (``agvsmc compare`` without
 #: ``--disturbance`` or ``--config``): a constant 0.1 N m on each wheel.
 COMPARE_LOAD = Disturbance(kind="constant", amplitude=0.1)
-
 
 
 def compared_controllers() -> tuple[str, ...]:
@@ -72,20 +84,20 @@ class ComparisonRow(NamedTuple):
     path: str
     controller: str
     rate_hz: float
-    case: str               # "nominal" or "monte carlo"
+    case: str  # "nominal" or "monte carlo"
     runs: int
-    failures: int           # diverged or lost (late error above LOST_TRACKING)
-    late_error: float       # late max position error, m (median over the vehicles)
-    late_error_q95: float   # its 95th percentile, m (the nominal value for one vehicle)
-    rms_error: float        # RMS position error over the run, m
-    chattering: float       # mean of the wheels' total variation rate, V/s
-    energy: float           # electrical energy, J
-    peak_voltage: float     # V
+    failures: int  # diverged or lost (late error above LOST_TRACKING)
+    late_error: float  # late max position error, m (median over the vehicles)
+    late_error_q95: float  # its 95th percentile, m (the nominal value for one vehicle)
+    rms_error: float  # RMS position error over the run, m
+    chattering: float  # mean of the wheels' total variation rate, V/s
+    energy: float  # electrical energy, J
+    peak_voltage: float  # V
     saturation_time: float  # time either wheel is at the limit, s
-    step_time_us: float     # median compute time of the control law (Python), us
-    moving_error: float     # a route's moving error (max from 2 s to the stop), m (median)
+    step_time_us: float  # median compute time of the control law (Python), us
+    moving_error: float  # a route's moving error (max from 2 s to the stop), m (median)
     moving_error_q95: float  # its 95th percentile (NaN: a path that does not stop)
-    goal_heading: float     # a route's largest heading error at the goal, rad
+    goal_heading: float  # a route's largest heading error at the goal, rad
     parked_peak_voltage: float  # a route's largest voltage after arrival, V
 
     @property
@@ -139,27 +151,41 @@ def _step_time(config: RunConfig, ctrl) -> float:
     return float(np.median(calls) * 1e6)
 
 
-def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float
-         ) -> ComparisonRow:
+def _row(path: str, name: str, case: str, config: RunConfig, res, step_us: float) -> ComparisonRow:
     m = res.metrics
     ok = ~res.diverged
     with np.errstate(invalid="ignore"):
         sat = np.fmax(m["saturation_time_left"], m["saturation_time_right"])
     return ComparisonRow(
-        path, name, config.rate_hz, case, res.runs, int(np.count_nonzero(res.failed)),
+        path,
+        name,
+        config.rate_hz,
+        case,
+        res.runs,
+        int(np.count_nonzero(res.failed)),
         _median(m["position_error_late_max"], ok),
         _quantile(m["position_error_late_max"], np.ones(res.runs, bool), 0.95),
         _median(m["position_error_rms"], ok),
         _median(0.5 * (m["chattering_left"] + m["chattering_right"]), ok),
-        _median(m["electrical_energy"], ok), _median(m["peak_voltage"], ok),
-        _median(sat, ok), step_us, _median(m["moving_error_max"], ok),
+        _median(m["electrical_energy"], ok),
+        _median(m["peak_voltage"], ok),
+        _median(sat, ok),
+        step_us,
+        _median(m["moving_error_max"], ok),
         _quantile(m["moving_error_max"], np.ones(res.runs, bool), 0.95),
-        _largest(m["final_heading_error"], ok), _largest(m["parked_peak_voltage"], ok))
+        _largest(m["final_heading_error"], ok),
+        _largest(m["parked_peak_voltage"], ok),
+    )
 
 
-def compare_case(config: RunConfig, controllers: Sequence[str], *, load: bool = True,
-                 size_gains: bool = True,
-                 design: Mapping[str, Any] | None = None) -> tuple[RunConfig, dict]:
+def compare_case(
+    config: RunConfig,
+    controllers: Sequence[str],
+    *,
+    load: bool = True,
+    size_gains: bool = True,
+    design: Mapping[str, Any] | None = None,
+) -> tuple[RunConfig, dict]:
     """The case of a comparison as ``agvsmc compare`` runs it: with the load
     :data:`COMPARE_LOAD` (``load``, for a case that sets none of its own), and, when any
     of ``controllers`` has a switching term, the switching gains sized for the case
@@ -191,15 +217,15 @@ def compare_case(config: RunConfig, controllers: Sequence[str], *, load: bool = 
     design = dict(design or {})
     if load:
         config = dataclasses.replace(config, disturbance=COMPARE_LOAD)
-    switching = any(controller_spec(name).options.get("switching", "none") != "none"
-                    for name in controllers)
+    switching = any(
+        controller_spec(name).options.get("switching", "none") != "none" for name in controllers
+    )
     if size_gains and switching:
         design["robust"] = sized_switching_gains(config, design.get("robust"))
     return config, design
 
 
-def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None
-                          ) -> RobustTuning:
+def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None) -> RobustTuning:
     """``robust`` (default: the case's controller's, or the defaults) with the switching
     gains sized for ``config``'s case.
 
@@ -230,27 +256,40 @@ def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None
     check_instance(config, RunConfig, "config")
     rate = max(1000.0, config.rate_hz)
     if round(config.samples * config.dt * rate) < 3:
-        raise ParameterError(f"compare: the run ({config.samples * config.dt:g} s) is too "
-                             f"short to size the switching gains (3 samples at {rate:g} Hz); "
-                             "give them (--robust K_speed=...,K_attitude=...)")
+        raise ParameterError(
+            f"compare: the run ({config.samples * config.dt:g} s) is too "
+            f"short to size the switching gains (3 samples at {rate:g} Hz); "
+            "give them (--robust K_speed=...,K_attitude=...)"
+        )
     if robust is None:
         robust = getattr(config.controller.options, "robust", RobustTuning())
-    nominal = dataclasses.replace(config, controller=ControllerChoice("continuous"),
-                                  rate_hz=rate, runs=1, uncertainty=Uncertainty(),
-                                  disturbance=Disturbance(), sensors=Sensors(),
-                                  estimator=EstimatorTuning(), x0_spread=(0.0, 0.0),
-                                  noise=Noise(), plant=None)
+    nominal = dataclasses.replace(
+        config,
+        controller=ControllerChoice("continuous"),
+        rate_hz=rate,
+        runs=1,
+        uncertainty=Uncertainty(),
+        disturbance=Disturbance(),
+        sensors=Sensors(),
+        estimator=EstimatorTuning(),
+        x0_spread=(0.0, 0.0),
+        noise=Noise(),
+        plant=None,
+    )
     run = run_single(nominal)
     rel = max(config.uncertainty.relative().values())
-    d3, d4 = disturbance_bounds(config.vehicle, rel, abs(config.disturbance.amplitude),
-                                Envelope.of(run))
+    d3, d4 = disturbance_bounds(
+        config.vehicle, rel, abs(config.disturbance.amplitude), Envelope.of(run)
+    )
     K3, K4 = 10.0 * math.ceil(1.1 * d3 / 10.0), 10.0 * math.ceil(1.1 * d4 / 10.0)
     try:
         return dataclasses.replace(robust, K_speed=K3, K_attitude=K4)
     except ParameterError as exc:
-        raise ParameterError(f"compare: the switching gains sized for this case ({K3:g}, "
-                             f"{K4:g}) are out of range ({exc}); give them with --robust or "
-                             "leave the switching designs out") from None
+        raise ParameterError(
+            f"compare: the switching gains sized for this case ({K3:g}, "
+            f"{K4:g}) are out of range ({exc}); give them with --robust or "
+            "leave the switching designs out"
+        ) from None
 
 
 def describe_case(config: RunConfig) -> str:
@@ -267,31 +306,42 @@ def describe_case(config: RunConfig) -> str:
     """
     check_instance(config, RunConfig, "config")
     X, Y, theta = config.pose
-    sensors = ("the exact state" if config.sensors.exact else
-               f"sensors {config.sensors.describe()} and the state estimator")
-    text = (f"From rest at ({X:g} m, {Y:g} m, {theta:g} rad), with {sensors}. Nominal: the "
-            "nominal vehicle, no load.")
+    sensors = (
+        "the exact state"
+        if config.sensors.exact
+        else f"sensors {config.sensors.describe()} and the state estimator"
+    )
+    text = (
+        f"From rest at ({X:g} m, {Y:g} m, {theta:g} rad), with {sensors}. Nominal: the "
+        "nominal vehicle, no load."
+    )
     if config.runs > 1:
         rel = config.uncertainty.relative()
         width = max(rel.values())
-        spread = (f"every physical parameter within +-{100 * width:g} % (uniform)"
-                  if config.uncertainty.distribution == "uniform" else
-                  f"every physical parameter with a standard deviation of {100 * width:g} % "
-                  "(normal, truncated at 3)")
+        spread = (
+            f"every physical parameter within +-{100 * width:g} % (uniform)"
+            if config.uncertainty.distribution == "uniform"
+            else f"every physical parameter with a standard deviation of {100 * width:g} % "
+            "(normal, truncated at 3)"
+        )
         if width == 0.0:
             spread = "no parameter error"
         elif len(set(rel.values())) > 1:
-            spread = spread.replace("every physical parameter", "the physical parameters") \
-                .replace("within", "within up to").replace("of ", "of up to ")
+            spread = (
+                spread.replace("every physical parameter", "the physical parameters")
+                .replace("within", "within up to")
+                .replace("of ", "of up to ")
+            )
         d = config.disturbance
-        load = {"none": "no load",
-                "constant": f"a constant {d.amplitude:g} N m load on each wheel",
-                "sine": f"a sine load of {d.amplitude:g} N m at {d.frequency:g} Hz",
-                "random": f"a random load of {d.amplitude:g} N m standard deviation"}[d.kind]
+        load = {
+            "none": "no load",
+            "constant": f"a constant {d.amplitude:g} N m load on each wheel",
+            "sine": f"a sine load of {d.amplitude:g} N m at {d.frequency:g} Hz",
+            "random": f"a random load of {d.amplitude:g} N m standard deviation",
+        }[d.kind]
         text += f" Monte Carlo: {config.runs} vehicles, {spread}, {load}"
         if any(config.x0_spread):
-            text += (f", start spread {config.x0_spread[0]:g} m and "
-                     f"{config.x0_spread[1]:g} rad")
+            text += f", start spread {config.x0_spread[0]:g} m and {config.x0_spread[1]:g} rad"
         text += "; the same vehicles for every controller."
     return text
 
@@ -303,18 +353,25 @@ def _for_controller(config: RunConfig, controller: Any, design: Mapping[str, Any
     if isinstance(controller, str):
         takes = controller_spec(controller).options_type.field_names()
         choice = config.controller.for_controller(
-            controller, **{k: v for k, v in design.items() if k in takes})
+            controller, **{k: v for k, v in design.items() if k in takes}
+        )
     elif isinstance(controller, Controller):  # its design is the run's: the case's too
         choice = ControllerChoice.of(controller)
-        if controller.reference is not config.reference and \
-                controller.reference != config.reference:
-            raise ParameterError(f"controllers: the {choice.name} instance was built for "
-                                 f"another reference than the case's")
+        if (
+            controller.reference is not config.reference
+            and controller.reference != config.reference
+        ):
+            raise ParameterError(
+                f"controllers: the {choice.name} instance was built for "
+                f"another reference than the case's"
+            )
         for key, own in (("vehicle", controller.vehicle), ("rate_hz", controller.rate_hz)):
             if getattr(config, key) != own:
-                raise ParameterError(f"controllers: the {choice.name} instance was designed "
-                                     f"with {key} = {own!r}, the case has "
-                                     f"{getattr(config, key)!r}")
+                raise ParameterError(
+                    f"controllers: the {choice.name} instance was designed "
+                    f"with {key} = {own!r}, the case has "
+                    f"{getattr(config, key)!r}"
+                )
     else:
         choice = ControllerChoice.of(controller)
     return dataclasses.replace(config, controller=choice)
@@ -373,6 +430,7 @@ class Comparison:
         best, beaten, wins = {}, [], 0
         calmer = frugal = gentler = 0
         for key, rows in groups.items():
+
             def score(r: ComparisonRow):
                 err = r.error
                 return (r.failures, err if math.isfinite(err) else math.inf)
@@ -388,19 +446,38 @@ class Comparison:
                 wins += 1
             better = [r for r in ranked if score(r) < score(me)]
             if better:
-                beaten.append({"case": label, "ours": list(score(me)),
-                               "by": [{"controller": r.controller,
-                                       "failures": r.failures, "error": score(r)[1]}
-                                      for r in better]})
+                beaten.append(
+                    {
+                        "case": label,
+                        "ours": list(score(me)),
+                        "by": [
+                            {
+                                "controller": r.controller,
+                                "failures": r.failures,
+                                "error": score(r)[1],
+                            }
+                            for r in better
+                        ],
+                    }
+                )
                 calmer += all(me.chattering < r.chattering for r in better)
                 frugal += all(me.energy < r.energy for r in better)
                 gentler += all(me.peak_voltage < r.peak_voltage for r in better)
-        firsts = {name: sum(1 for b in best.values() if b == name)
-                  for name in dict.fromkeys(r.controller for r in self.rows)}
-        return {"reference": ref, "cases": len(groups), "wins": wins, "best": best,
-                "firsts": firsts, "beaten": beaten, "calmer_where_beaten": int(calmer),
-                "less_energy_where_beaten": int(frugal),
-                "lower_peak_where_beaten": int(gentler)}
+        firsts = {
+            name: sum(1 for b in best.values() if b == name)
+            for name in dict.fromkeys(r.controller for r in self.rows)
+        }
+        return {
+            "reference": ref,
+            "cases": len(groups),
+            "wins": wins,
+            "best": best,
+            "firsts": firsts,
+            "beaten": beaten,
+            "calmer_where_beaten": int(calmer),
+            "less_energy_where_beaten": int(frugal),
+            "lower_peak_where_beaten": int(gentler),
+        }
 
     def plot(self):
         """Late error against chattering, one marker per controller and case.
@@ -414,9 +491,14 @@ class Comparison:
         return plot_comparison(self)
 
 
-def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None = None,
-                        path: str | None = None, nominal: bool = True,
-                        design: Mapping[str, Any] | None = None) -> Comparison:
+def compare_controllers(
+    config: RunConfig,
+    *,
+    controllers: Sequence[Any] | None = None,
+    path: str | None = None,
+    nominal: bool = True,
+    design: Mapping[str, Any] | None = None,
+) -> Comparison:
     """Run ``config`` for each of ``controllers``: nominal vehicle and Monte Carlo.
 
     Parameters
@@ -479,14 +561,22 @@ def compare_controllers(config: RunConfig, *, controllers: Sequence[Any] | None 
     for name, cfg, ctrl in zip(names, configs, controllers_built):
         step_us = _step_time(cfg, ctrl)
         if nominal:
-            one = dataclasses.replace(cfg, runs=1, uncertainty=Uncertainty(),
-                                      disturbance=Disturbance(), x0_spread=(0.0, 0.0))
+            one = dataclasses.replace(
+                cfg,
+                runs=1,
+                uncertainty=Uncertainty(),
+                disturbance=Disturbance(),
+                x0_spread=(0.0, 0.0),
+            )
             rows.append(_row(label, name, "nominal", one, montecarlo(one), step_us))
         if config.runs > 1:
             rows.append(_row(label, name, "monte carlo", cfg, montecarlo(cfg), step_us))
-    return Comparison(tuple(rows), REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in names
-                      else names[0], describe_case(config),
-                      tuple(cfg.controller for cfg in configs))
+    return Comparison(
+        tuple(rows),
+        REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in names else names[0],
+        describe_case(config),
+        tuple(cfg.controller for cfg in configs),
+    )
 
 
 def check_design(controllers: Sequence[Any], design: Mapping[str, Any] | None) -> dict:
@@ -515,13 +605,16 @@ def check_design(controllers: Sequence[Any], design: Mapping[str, Any] | None) -
     known = {k for spec in CONTROLLERS.values() for k in spec.options_type.field_names()}
     unknown = sorted(set(design) - known)
     if unknown:
-        raise ParameterError(f"design: unknown option {unknown[0]!r}; choose from "
-                             f"{', '.join(sorted(known))}")
+        raise ParameterError(
+            f"design: unknown option {unknown[0]!r}; choose from {', '.join(sorted(known))}"
+        )
     named = [controller_spec(c) for c in controllers if isinstance(c, str)]
     for key in design:
         if not any(key in spec.options_type.field_names() for spec in named):
-            raise ParameterError(f"design: {key}: none of the controllers named "
-                                 f"({', '.join(s.name for s in named) or 'none'}) takes it")
+            raise ParameterError(
+                f"design: {key}: none of the controllers named "
+                f"({', '.join(s.name for s in named) or 'none'}) takes it"
+            )
     return design
 
 
@@ -533,16 +626,29 @@ def _reference(name: str):
 
 
 @register_experiment(
-    "compare", "Is sliding mode worth it? The SMC against the baselines, same harness",
-    runs=Option(1000, Interval(1, 1e6, low_open=False, high_open=False),
-                "vehicles of each Monte Carlo", integer=True),
-    uncertainty=Option(0.2, Interval(0.0, 0.9, low_open=False, high_open=False),
-                       "relative parameter error of the Monte Carlo (uniform half-width)"),
-    load=Option(0.1, Interval(0.0, 10.0, low_open=False, high_open=False),
-                "constant load torque per wheel of the Monte Carlo, N m"),
-    seed=Option(0, Interval(0, 2 ** 31, low_open=False), "random seed", integer=True))
-def compare(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
-            seed: int = 0) -> StudyResult:
+    "compare",
+    "Is sliding mode worth it? The SMC against the baselines, same harness",
+    runs=Option(
+        1000,
+        Interval(1, 1e6, low_open=False, high_open=False),
+        "vehicles of each Monte Carlo",
+        integer=True,
+    ),
+    uncertainty=Option(
+        0.2,
+        Interval(0.0, 0.9, low_open=False, high_open=False),
+        "relative parameter error of the Monte Carlo (uniform half-width)",
+    ),
+    load=Option(
+        0.1,
+        Interval(0.0, 10.0, low_open=False, high_open=False),
+        "constant load torque per wheel of the Monte Carlo, N m",
+    ),
+    seed=Option(0, Interval(0, 2**31, low_open=False), "random seed", integer=True),
+)
+def compare(
+    *, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1, seed: int = 0
+) -> StudyResult:
     """Every controller of :data:`COMPARED` on :data:`COMPARE_PATHS` at
     :data:`COMPARE_RATES`, from rest at the origin, exact state, improved law for the SMC;
     the switching gains sized per path (:func:`sized_switching_gains`).
@@ -569,18 +675,33 @@ def compare(*, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1,
     for name in COMPARE_PATHS:
         ref, duration = _reference(name)
         for rate in COMPARE_RATES:
-            config = RunConfig(reference=ref, rate_hz=rate, duration=duration, seed=seed,
-                               runs=runs, uncertainty=Uncertainty(uncertainty),
-                               disturbance=Disturbance("constant", load))
+            config = RunConfig(
+                reference=ref,
+                rate_hz=rate,
+                duration=duration,
+                seed=seed,
+                runs=runs,
+                uncertainty=Uncertainty(uncertainty),
+                disturbance=Disturbance("constant", load),
+            )
             if rate == COMPARE_RATES[0]:  # one envelope per path
                 robust = sized_switching_gains(config)
                 gains[name] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
-            rows += compare_controllers(config, controllers=COMPARED, path=name,
-                                        design={"robust": robust}).rows
+            rows += compare_controllers(
+                config, controllers=COMPARED, path=name, design={"robust": robust}
+            ).rows
     result = Comparison(tuple(rows), case=describe_case(config))
-    metrics = {"controllers": list(COMPARED), "paths": list(COMPARE_PATHS),
-               "rates_hz": list(COMPARE_RATES), "runs": int(runs),
-               "uncertainty": uncertainty, "load_torque": load, "seed": int(seed),
-               "lost_tracking": LOST_TRACKING, "switching_gains": gains,
-               "rows": [r._asdict() for r in rows], "verdict": result.verdict()}
+    metrics = {
+        "controllers": list(COMPARED),
+        "paths": list(COMPARE_PATHS),
+        "rates_hz": list(COMPARE_RATES),
+        "runs": int(runs),
+        "uncertainty": uncertainty,
+        "load_torque": load,
+        "seed": int(seed),
+        "lost_tracking": LOST_TRACKING,
+        "switching_gains": gains,
+        "rows": [r._asdict() for r in rows],
+        "verdict": result.verdict(),
+    }
     return StudyResult("compare", metrics, {"comparison": result})

@@ -16,9 +16,11 @@ __all__ = ["fig4"]
 
 
 @register_experiment(
-    "fig4", "Fig 4: reaching of s under the quick power, double power and improved laws",
+    "fig4",
+    "Fig 4: reaching of s under the quick power, double power and improved laws",
     s0=Option(10.0, Interval(0.0, 1e12, high_open=False), "initial sliding variable s(0)"),
-    band=Option(0.01, OPEN_UNIT, "band |s| <= band * s(0) for the 'practical' reaching time"))
+    band=Option(0.01, OPEN_UNIT, "band |s| <= band * s(0) for the 'practical' reaching time"),
+)
 def fig4(*, s0: float = 10.0, band: float = 0.01) -> StudyResult:
     """``s(t)`` and ``ds/dt(t)`` for Eq 34, 35, 36 with the paper's parameters.
 

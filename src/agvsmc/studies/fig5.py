@@ -16,14 +16,18 @@ __all__ = ["fig5"]
 
 
 @register_experiment(
-    "fig5", "Fig 5: speed and attitude responses under the three laws (inner loop)",
+    "fig5",
+    "Fig 5: speed and attitude responses under the three laws (inner loop)",
     v_d=Option(1.0, Interval(-5.0, 5.0, low_open=False, high_open=False), "target speed, m/s"),
     theta_d=Option(1.0, Interval(-math.pi, math.pi, high_open=False), "target heading, rad"),
-    rate=Option(10_000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False),
-                "controller rate, Hz"),
-    duration=Option(10.0, Interval(0.0, 600.0, high_open=False), "run length, s"))
-def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
-         duration: float = 10.0) -> StudyResult:
+    rate=Option(
+        10_000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False), "controller rate, Hz"
+    ),
+    duration=Option(10.0, Interval(0.0, 600.0, high_open=False), "run length, s"),
+)
+def fig5(
+    *, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0, duration: float = 10.0
+) -> StudyResult:
     """From rest to ``v_d``, ``theta_d`` with the inner loop alone (continuous design).
 
     Parameters
@@ -46,10 +50,20 @@ def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
     """
     laws = paper_laws()
     target = Setpoint(v_d=v_d, theta_d=theta_d)
-    runs = [(law.name, simulate(target, law=law, rate_hz=rate, duration=duration,
-                                controller="continuous")) for law in laws]
-    metrics: dict[str, Any] = {"v_d": v_d, "theta_d": theta_d, "rate_hz": rate,
-                               "duration": duration, "laws": {}}
+    runs = [
+        (
+            law.name,
+            simulate(target, law=law, rate_hz=rate, duration=duration, controller="continuous"),
+        )
+        for law in laws
+    ]
+    metrics: dict[str, Any] = {
+        "v_d": v_d,
+        "theta_d": theta_d,
+        "rate_hz": rate,
+        "duration": duration,
+        "laws": {},
+    }
     for law, (name, r) in zip(laws, runs):
         mm = r.metrics
         metrics["laws"][name] = {
@@ -59,7 +73,8 @@ def fig5(*, v_d: float = 1.0, theta_d: float = 1.0, rate: float = 10_000.0,
             "reaching_time_s4": mm["reaching_time_s4"],
             "law_time_s3": law.time_to(r.s3[0], 0.01 * abs(r.s3[0])),
             "law_time_s4": law.time_to(r.s4[0], 0.01 * abs(r.s4[0])),
-            "s3_0": float(r.s3[0]), "s4_0": float(r.s4[0]),
+            "s3_0": float(r.s3[0]),
+            "s4_0": float(r.s4[0]),
             "peak_voltage": mm["peak_voltage"],
         }
     metrics["verdict"] = fig5_verdict(metrics)

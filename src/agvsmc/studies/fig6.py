@@ -14,9 +14,16 @@ from .verdicts import fig6_verdict
 __all__ = ["fig6", "FIG6_METRICS"]
 
 #: The metrics Fig 6 reports per run.
-FIG6_METRICS = ("position_error_rms", "position_error_max", "position_error_final",
-                "position_error_late_max", "heading_error_rms", "peak_voltage",
-                "chattering_left", "chattering_right")
+FIG6_METRICS = (
+    "position_error_rms",
+    "position_error_max",
+    "position_error_final",
+    "position_error_late_max",
+    "heading_error_rms",
+    "peak_voltage",
+    "chattering_left",
+    "chattering_right",
+)
 
 
 #: Fig 6 is the paper's design: the continuous-time law (Eq 49-50), as printed.
@@ -24,10 +31,13 @@ FIG6_CONTROLLER = "continuous"
 
 
 @register_experiment(
-    "fig6", "Fig 6: tracking of the line, sine and function references",
-    rate=Option(1000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False),
-                "controller rate, Hz"),
-    duration=Option(20.0, Interval(0.0, 600.0, high_open=False), "run length, s"))
+    "fig6",
+    "Fig 6: tracking of the line, sine and function references",
+    rate=Option(
+        1000.0, Interval(10.0, 100_000.0, low_open=False, high_open=False), "controller rate, Hz"
+    ),
+    duration=Option(20.0, Interval(0.0, 600.0, high_open=False), "run length, s"),
+)
 def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
     """Eq 53-55 tracked with the improved law (continuous design), with and without
     feedforward.
@@ -47,15 +57,27 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
         ``verdict`` (:func:`~.verdicts.fig6_verdict`); data: the runs.
     """
     runs = []
-    metrics: dict[str, Any] = {"rate_hz": rate, "duration": duration, "law": "improved",
-                               "controller": FIG6_CONTROLLER, "x0": list(FIG6_POSE),
-                               "references": {}}
+    metrics: dict[str, Any] = {
+        "rate_hz": rate,
+        "duration": duration,
+        "law": "improved",
+        "controller": FIG6_CONTROLLER,
+        "x0": list(FIG6_POSE),
+        "references": {},
+    }
     for name in PAPER_REFERENCES:
         ref = make_trajectory(name)
-        with_ff = simulate(ref, rate_hz=rate, duration=duration, controller=FIG6_CONTROLLER,
-                           x0=FIG6_POSE)
-        without = simulate(ref, rate_hz=rate, duration=duration, feedforward=False,
-                           controller=FIG6_CONTROLLER, x0=FIG6_POSE)
+        with_ff = simulate(
+            ref, rate_hz=rate, duration=duration, controller=FIG6_CONTROLLER, x0=FIG6_POSE
+        )
+        without = simulate(
+            ref,
+            rate_hz=rate,
+            duration=duration,
+            feedforward=False,
+            controller=FIG6_CONTROLLER,
+            x0=FIG6_POSE,
+        )
         runs.append((TRAJECTORIES[name][2], with_ff, without))
         metrics["references"][name] = {
             "feedforward": {k: with_ff.metrics[k] for k in FIG6_METRICS},

@@ -41,11 +41,11 @@ __all__ = ["RestModes", "rest_modes"]
 class RestModes(NamedTuple):
     """The linearised closed loop at rest at a route's goal."""
 
-    eigenvalues: np.ndarray     #: of the one-sample map, sorted by decreasing modulus
-    eigenvectors: np.ndarray    #: columns, in the order of ``eigenvalues``
-    names: tuple                #: the state entries: plant, then the controller's memory
-    jacobian: np.ndarray        #: the one-sample map's Jacobian
-    lateral: int                #: index (in ``eigenvalues``) of the lateral-offset mode
+    eigenvalues: np.ndarray  #: of the one-sample map, sorted by decreasing modulus
+    eigenvectors: np.ndarray  #: columns, in the order of ``eigenvalues``
+    names: tuple  #: the state entries: plant, then the controller's memory
+    jacobian: np.ndarray  #: the one-sample map's Jacobian
+    lateral: int  #: index (in ``eigenvalues``) of the lateral-offset mode
 
     @property
     def largest_other(self) -> float:
@@ -59,8 +59,9 @@ def _floats(memory) -> list[int]:
     return [j for j, v in enumerate(memory) if type(v) is float]
 
 
-def rest_modes(controller, plant=None, *, amplitude: float = 1e-9, settle: int = 2000,
-               load: float = 0.0) -> RestModes:
+def rest_modes(
+    controller, plant=None, *, amplitude: float = 1e-9, settle: int = 2000, load: float = 0.0
+) -> RestModes:
     """The eigenvalues of the closed loop parked at the goal of ``controller``'s route.
 
     Parameters
@@ -100,8 +101,9 @@ def rest_modes(controller, plant=None, *, amplitude: float = 1e-9, settle: int =
     # differences of positions of order 1 m would cost digits)
     xd, yd = (0.0,) + tuple(xd[1:]), (0.0,) + tuple(yd[1:])
     if not hd[0] == hd[0]:
-        raise ParameterError("rest_modes: the path has no heading channel at rest (a route "
-                             "has one)")
+        raise ParameterError(
+            "rest_modes: the path has no heading channel at rest (a route has one)"
+        )
     heading = hd[0]
     drop = true.k_R * load
 
@@ -139,6 +141,5 @@ def rest_modes(controller, plant=None, *, amplitude: float = 1e-9, settle: int =
     mu, vec = mu[order], vec[:, order]
     lateral_dir = np.zeros(base.size)
     lateral_dir[0], lateral_dir[1] = -math.sin(heading), math.cos(heading)
-    lateral = int(np.argmax(np.abs(vec.T.conj() @ lateral_dir)
-                            / np.linalg.norm(vec, axis=0)))
+    lateral = int(np.argmax(np.abs(vec.T.conj() @ lateral_dir) / np.linalg.norm(vec, axis=0)))
     return RestModes(mu, vec, names, J, lateral)

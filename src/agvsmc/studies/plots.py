@@ -45,8 +45,10 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
     from matplotlib import colormaps
 
     # (the ignore: the registry gives a Colormap; tab20 is a ListedColormap, with .colors)
-    palette = [f"C{j}" for j in range(10)] if len(controllers) <= 10 else list(
-        colormaps["tab20"].colors)  # type: ignore[attr-defined]
+    tab20 = colormaps["tab20"]
+    palette = (
+        [f"C{j}" for j in range(10)] if len(controllers) <= 10 else list(tab20.colors)  # type: ignore[attr-defined]
+    )
     fig = Figure(figsize=(5.5 * len(cases) + 2.5, 5.0), layout="constrained")
     axes = fig.subplots(1, len(cases), squeeze=False)[0]
     ceiling = 10 * LOST_TRACKING
@@ -61,23 +63,42 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
             marker = "x" if lost else markers[paths.index(r.path) % len(markers)]
             filled = r.rate_hz == top_rate
             y = min(max(err, 1e-9), ceiling) if math.isfinite(err) else ceiling
-            ax.loglog(chat, y, marker,
-                      color=color, markersize=7,
-                      markerfacecolor=color if filled or lost else "none")
+            ax.loglog(
+                chat,
+                y,
+                marker,
+                color=color,
+                markersize=7,
+                markerfacecolor=color if filled or lost else "none",
+            )
         ax.set_xlabel("chattering: total variation rate of the voltages  [V/s]")
-        ax.set_ylabel("late error  [m]" if case == "nominal"
-                      else "late error, 95th percentile  [m]")
-        ax.set_title("nominal vehicle" if case == "nominal" else
-                     f"Monte Carlo ({max(r.runs for r in rows)} vehicles)")
+        ax.set_ylabel(
+            "late error  [m]" if case == "nominal" else "late error, 95th percentile  [m]"
+        )
+        ax.set_title(
+            "nominal vehicle"
+            if case == "nominal"
+            else f"Monte Carlo ({max(r.runs for r in rows)} vehicles)"
+        )
         ax.grid(True, which="both", alpha=0.3)
-    handles = [axes[0].plot([], [], "o", color=palette[j % len(palette)], label=name)[0]
-               for j, name in enumerate(controllers)]
-    handles += [axes[0].plot([], [], markers[j % len(markers)], color="grey",
-                             markerfacecolor="none", label=name)[0]
-                for j, name in enumerate(paths)]
+    handles = [
+        axes[0].plot([], [], "o", color=palette[j % len(palette)], label=name)[0]
+        for j, name in enumerate(controllers)
+    ]
+    handles += [
+        axes[0].plot(
+            [], [], markers[j % len(markers)], color="grey", markerfacecolor="none", label=name
+        )[0]
+        for j, name in enumerate(paths)
+    ]
     handles.append(axes[0].plot([], [], "x", color="grey", label="lost / diverged")[0])
-    fig.legend(handles=handles, loc="outside right center", fontsize=8,
-               title=f"filled: {top_rate:g} Hz", title_fontsize=8)
+    fig.legend(
+        handles=handles,
+        loc="outside right center",
+        fontsize=8,
+        title=f"filled: {top_rate:g} Hz",
+        title_fontsize=8,
+    )
     if title:
         fig.suptitle(title)
     return fig
@@ -90,7 +111,8 @@ def _axis_labels(values) -> tuple[list, bool]:
     distinct = list(dict.fromkeys(values.tolist()))
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in distinct)
     return (sorted(distinct) if numeric else distinct), numeric and len(distinct) > 1 and bool(
-        np.all(np.isfinite(np.asarray(distinct, dtype=float))))
+        np.all(np.isfinite(np.asarray(distinct, dtype=float)))
+    )
 
 
 def plot_sweep(sweep, *, title: str | None = None) -> Figure:
@@ -140,8 +162,14 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
         ax.plot(pos, ys, "o-", color="C0")
         if found:
             bx = best[a] if numeric else xs.index(best[a])
-            ax.plot([bx], [best["objective"]], "*", color="C3", markersize=16,
-                    label=f"best: {a} = {best[a]}")
+            ax.plot(
+                [bx],
+                [best["objective"]],
+                "*",
+                color="C3",
+                markersize=16,
+                label=f"best: {a} = {best[a]}",
+            )
             ax.legend()
         if not numeric:
             ax.set_xticks(pos, [str(x) for x in xs])
@@ -157,24 +185,32 @@ def plot_sweep(sweep, *, title: str | None = None) -> Figure:
         for _, row in shown.iterrows():
             grid[ys.index(row[b]), xs.index(row[a])] = row["objective"]
         finite = grid[np.isfinite(grid)]
-        norm = LogNorm(finite.min(), finite.max()) if positive and finite.size and \
-            finite.min() < finite.max() else None
-        image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto",
-                          norm=norm, cmap="viridis")
+        norm = (
+            LogNorm(finite.min(), finite.max())
+            if positive and finite.size and finite.min() < finite.max()
+            else None
+        )
+        image = ax.imshow(
+            np.ma.masked_invalid(grid), origin="lower", aspect="auto", norm=norm, cmap="viridis"
+        )
         fig.colorbar(image, ax=ax, label=label)
-        ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, float) else str(x)
-                                       for x in xs])
-        ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y)
-                                       for y in ys])
+        ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, float) else str(x) for x in xs])
+        ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y) for y in ys])
         if found:
-            ax.plot([xs.index(best[a])], [ys.index(best[b])], "*", color="C3",
-                    markersize=18, markeredgecolor="white", label="best cell")
+            ax.plot(
+                [xs.index(best[a])],
+                [ys.index(best[b])],
+                "*",
+                color="C3",
+                markersize=18,
+                markeredgecolor="white",
+                label="best cell",
+            )
             ax.legend(loc="upper right")
         ax.set_xlabel(a)
         ax.set_ylabel(b)
     fixed = ", ".join(f"{a} = {best[a]}" for a in others)
-    ax.set_title(title or (f"sweep: {label}" + (f" ({fixed})" if fixed else "")),
-                 fontsize=10)
+    ax.set_title(title or (f"sweep: {label}" + (f" ({fixed})" if fixed else "")), fontsize=10)
     return fig
 
 
@@ -203,8 +239,14 @@ def plot_tuning(tuning, *, title: str | None = None) -> Figure:
     feasible = trials["feasible"].to_numpy(dtype=bool)
     ax.plot(n[feasible], value[feasible], "o", color="C0", label="trial (feasible)")
     if (~feasible).any():
-        ax.plot(n[~feasible], value[~feasible], "o", color="C1", markerfacecolor="none",
-                label="trial (violates a constraint)")
+        ax.plot(
+            n[~feasible],
+            value[~feasible],
+            "o",
+            color="C1",
+            markerfacecolor="none",
+            label="trial (violates a constraint)",
+        )
     best = np.where(feasible & np.isfinite(value), value, np.inf)
     best = np.minimum.accumulate(best)
     shown = np.isfinite(best)
@@ -217,7 +259,9 @@ def plot_tuning(tuning, *, title: str | None = None) -> Figure:
         ax.set_yscale("log")
     ax.set_xlabel("trial")
     ax.set_ylabel(f"{tuning.objective.metric}, {tuning.objective.statistic}")
-    ax.set_title(title or f"tuning: {tuning.trials.shape[0]} trials on "
-                          f"{tuning.runs} vehicles each", fontsize=10)
+    ax.set_title(
+        title or f"tuning: {tuning.trials.shape[0]} trials on {tuning.runs} vehicles each",
+        fontsize=10,
+    )
     ax.legend()
     return fig

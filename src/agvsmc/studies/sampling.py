@@ -27,16 +27,18 @@ def _nominal(ref, **options) -> dict:
     """The metrics of one nominal run, from the compiled batch engine (the single-run
     simulator's numbers to rounding, a test checks it; two orders of magnitude faster at
     10 kHz)."""
-    return {name: float(v[0]) for name, v in
-            run_montecarlo(ref, runs=1, **options).metrics.items()}
+    return {name: float(v[0]) for name, v in run_montecarlo(ref, runs=1, **options).metrics.items()}
 
 
 def _row(m: dict, rate: float) -> dict:
-    return {"rate_hz": rate, "late_error": m["position_error_late_max"],
-            "chattering": 0.5 * (m["chattering_left"] + m["chattering_right"]),
-            "peak_voltage": m["peak_voltage"],
-            "saturation_time": m["saturation_time_left"] + m["saturation_time_right"],
-            "final_error": m["position_error_final"]}
+    return {
+        "rate_hz": rate,
+        "late_error": m["position_error_late_max"],
+        "chattering": 0.5 * (m["chattering_left"] + m["chattering_right"]),
+        "peak_voltage": m["peak_voltage"],
+        "saturation_time": m["saturation_time_left"] + m["saturation_time_right"],
+        "final_error": m["position_error_final"],
+    }
 
 
 def _on_reference(ref) -> tuple[float, float, float]:
@@ -46,9 +48,14 @@ def _on_reference(ref) -> tuple[float, float, float]:
 
 
 @register_experiment(
-    "sampling", "Sampling study: late error and chattering against the controller rate",
-    duration=Option(20.0, Interval(10.0, 600.0, low_open=False, high_open=False),
-                    "run length, s (late error over its second half)"))
+    "sampling",
+    "Sampling study: late error and chattering against the controller rate",
+    duration=Option(
+        20.0,
+        Interval(10.0, 600.0, low_open=False, high_open=False),
+        "run length, s (late error over its second half)",
+    ),
+)
 def sampling(*, duration: float = 20.0) -> StudyResult:
     """The sine (Eq 54) tracked at 100 Hz - 10 kHz by both designs and three laws, and the
     designs compared on every paper reference.
@@ -74,29 +81,45 @@ def sampling(*, duration: float = 20.0) -> StudyResult:
         table[mode] = {}
         for law in paper_laws():
             table[mode][law.name] = [
-                _row(_nominal(ref, law=law, rate_hz=rate, duration=duration,
-                              controller=mode), rate) for rate in SAMPLING_RATES]
+                _row(_nominal(ref, law=law, rate_hz=rate, duration=duration, controller=mode), rate)
+                for rate in SAMPLING_RATES
+            ]
     designs: dict[str, Any] = {"from_origin": {}, "line_on_reference": {}, "line_steady": {}}
     for name in PAPER_REFERENCES:
         path = make_trajectory(name)
         designs["from_origin"][name] = {
-            mode: {f"{rate:g}": (table[mode]["improved"][SAMPLING_RATES.index(rate)]["late_error"]
-                                 if name == "sine" else
-                                 _nominal(path, rate_hz=rate, duration=duration,
-                                          controller=mode)["position_error_late_max"])
-                   for rate in DESIGN_RATES} for mode in _MODES}
+            mode: {
+                f"{rate:g}": (
+                    table[mode]["improved"][SAMPLING_RATES.index(rate)]["late_error"]
+                    if name == "sine"
+                    else _nominal(path, rate_hz=rate, duration=duration, controller=mode)[
+                        "position_error_late_max"
+                    ]
+                )
+                for rate in DESIGN_RATES
+            }
+            for mode in _MODES
+        }
     line = make_trajectory("line")
     pose = _on_reference(line)
     designs["line_pose"] = list(pose)
     for mode in _MODES:
         designs["line_on_reference"][mode] = {
-            f"{rate:g}": _nominal(line, rate_hz=rate, duration=duration, controller=mode,
-                                  x0=pose)["position_error_late_max"]
-            for rate in DESIGN_RATES}
+            f"{rate:g}": _nominal(line, rate_hz=rate, duration=duration, controller=mode, x0=pose)[
+                "position_error_late_max"
+            ]
+            for rate in DESIGN_RATES
+        }
         designs["line_steady"][mode] = _nominal(
             line, rate_hz=1000.0, duration=STEADY_DURATION, controller=mode
         )["position_error_final"]
-    metrics = {"reference": "sine", "duration": duration, "rates_hz": list(SAMPLING_RATES),
-               "modes": table, "designs": designs, "steady_duration": STEADY_DURATION}
+    metrics = {
+        "reference": "sine",
+        "duration": duration,
+        "rates_hz": list(SAMPLING_RATES),
+        "modes": table,
+        "designs": designs,
+        "steady_duration": STEADY_DURATION,
+    }
     metrics["verdict"] = sampling_verdict(metrics)
     return StudyResult("sampling", metrics, {"table": table})

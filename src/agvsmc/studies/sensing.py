@@ -23,9 +23,12 @@ from .verdicts import sensing_verdict
 __all__ = ["sensing", "SENSOR_SETS", "FIX_RATES", "FIX_NOISES", "CALIBRATED"]
 
 #: The sensor sets of the nominal comparison, by label.
-SENSOR_SETS = {"exact state": Sensors(), "encoders": Sensors(exact=False),
-               "encoders + gyro": Sensors(exact=False, gyro=True),
-               "encoders + gyro + fixes": Sensors.default()}
+SENSOR_SETS = {
+    "exact state": Sensors(),
+    "encoders": Sensors(exact=False),
+    "encoders + gyro": Sensors(exact=False, gyro=True),
+    "encoders + gyro + fixes": Sensors.default(),
+}
 #: Fix rates (Hz) and fix position noises (m, the heading noise scaled alike) of the sweeps.
 FIX_RATES = (5.0, 10.0, 20.0, 50.0, 100.0)
 FIX_NOISES = (0.002, 0.005, 0.01, 0.02, 0.05)
@@ -49,19 +52,27 @@ def _case(res) -> dict:
         v = v[np.isfinite(v)]
         return float(np.max(v)) if v.size else None
 
-    return {"late_rms": med(m["position_error_late_rms"]),
-            "late_error": med(m["position_error_late_max"]),
-            "late_error_max": top(m["position_error_late_max"]),
-            "failures": int(np.count_nonzero(res.failed)),
-            "diverged": int(np.count_nonzero(res.diverged)),
-            "chattering": med(0.5 * (m["chattering_left"] + m["chattering_right"]))}
+    return {
+        "late_rms": med(m["position_error_late_rms"]),
+        "late_error": med(m["position_error_late_max"]),
+        "late_error_max": top(m["position_error_late_max"]),
+        "failures": int(np.count_nonzero(res.failed)),
+        "diverged": int(np.count_nonzero(res.diverged)),
+        "chattering": med(0.5 * (m["chattering_left"] + m["chattering_right"])),
+    }
 
 
 @register_experiment(
-    "sensing", "Sensing: sensor readings through the state estimator, against the exact state",
-    runs=Option(1000, Interval(10, 1e6, low_open=False, high_open=False),
-                "vehicles of the realistic case (the sweeps use a tenth)", integer=True),
-    seed=Option(0, Interval(0, 2 ** 31, low_open=False), "random seed", integer=True))
+    "sensing",
+    "Sensing: sensor readings through the state estimator, against the exact state",
+    runs=Option(
+        1000,
+        Interval(10, 1e6, low_open=False, high_open=False),
+        "vehicles of the realistic case (the sweeps use a tenth)",
+        integer=True,
+    ),
+    seed=Option(0, Interval(0, 2**31, low_open=False), "random seed", integer=True),
+)
 def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
     """The sine (Eq 54), 20 s, improved law, robust discrete design, from rest at the
     origin (a known start pose).
@@ -86,10 +97,16 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
     """
     ref = make_trajectory("sine")
     base: dict[str, Any] = dict(law=ImprovedLaw(), duration=20.0, controller="discrete")
-    metrics: dict[str, Any] = {"reference": "sine", "duration": 20.0, "runs": int(runs),
-                               "seed": int(seed), "lost_tracking": LOST_TRACKING,
-                               "uncertainty": CALIBRATED, "load_torque": 0.1,
-                               "default_sensors": Sensors.default().describe()}
+    metrics: dict[str, Any] = {
+        "reference": "sine",
+        "duration": 20.0,
+        "runs": int(runs),
+        "seed": int(seed),
+        "lost_tracking": LOST_TRACKING,
+        "uncertainty": CALIBRATED,
+        "load_torque": 0.1,
+        "default_sensors": Sensors.default().describe(),
+    }
     nominal: dict[str, Any] = {}
     for label, sensors in SENSOR_SETS.items():
         for rate in (1000.0, 100.0):
@@ -97,19 +114,30 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
             for method, tuning in _METHODS.items():
                 if sensors.exact and method == "off":
                     continue
-                res = run_montecarlo(ref, runs=1, rate_hz=rate, sensors=sensors,
-                                     estimator=tuning, seed=seed, **base)
+                res = run_montecarlo(
+                    ref, runs=1, rate_hz=rate, sensors=sensors, estimator=tuning, seed=seed, **base
+                )
                 row[method] = _case(res)
             nominal[f"{label} @ {rate:g} Hz"] = {"sensors": label, "rate_hz": rate, **row}
     metrics["nominal"] = nominal
     unc = Uncertainty(CALIBRATED)
     load = Disturbance("constant", 0.1)
     realistic: dict[str, Any] = {}
-    for label, sensors, tuning in (("exact state", Sensors(), EstimatorTuning()),
-                                   ("estimator on", Sensors.default(), _METHODS["on"]),
-                                   ("estimator off", Sensors.default(), _METHODS["off"])):
-        res = run_montecarlo(ref, runs=runs, uncertainty=unc, disturbance=load, seed=seed,
-                             sensors=sensors, estimator=tuning, **base)
+    for label, sensors, tuning in (
+        ("exact state", Sensors(), EstimatorTuning()),
+        ("estimator on", Sensors.default(), _METHODS["on"]),
+        ("estimator off", Sensors.default(), _METHODS["off"]),
+    ):
+        res = run_montecarlo(
+            ref,
+            runs=runs,
+            uncertainty=unc,
+            disturbance=load,
+            seed=seed,
+            sensors=sensors,
+            estimator=tuning,
+            **base,
+        )
         realistic[label] = _case(res)
     metrics["realistic"] = realistic
     few = max(10, runs // 10)
@@ -120,13 +148,25 @@ def sensing(*, runs: int = 1000, seed: int = 0) -> StudyResult:
             if key == "fix_rate":
                 sensors = replace(default, pose_rate=value)
             else:
-                sensors = replace(default, pose_position_noise=value,
-                                  pose_heading_noise=default.pose_heading_noise * value
-                                  / default.pose_position_noise)
+                sensors = replace(
+                    default,
+                    pose_position_noise=value,
+                    pose_heading_noise=default.pose_heading_noise
+                    * value
+                    / default.pose_position_noise,
+                )
             row = {key: value}
             for method, tuning in _METHODS.items():
-                res = run_montecarlo(ref, runs=few, uncertainty=unc, disturbance=load,
-                                     seed=seed, sensors=sensors, estimator=tuning, **base)
+                res = run_montecarlo(
+                    ref,
+                    runs=few,
+                    uncertainty=unc,
+                    disturbance=load,
+                    seed=seed,
+                    sensors=sensors,
+                    estimator=tuning,
+                    **base,
+                )
                 row[method] = _case(res)
             rows.append(row)
         metrics[key] = {"runs": few, "rows": rows}

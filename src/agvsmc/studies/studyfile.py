@@ -26,16 +26,36 @@ from typing import Any, Iterator, Mapping, NamedTuple, overload
 import numpy as np
 
 from ..errors import ParameterError
-from ..sim.config import (CONFIRM_VEHICLE_STEPS, MAX_RUNS, RunConfig, _is_number,
-                          apply_setting, canonical_key, migrate)
+from ..sim.config import (
+    CONFIRM_VEHICLE_STEPS,
+    MAX_RUNS,
+    RunConfig,
+    _is_number,
+    apply_setting,
+    canonical_key,
+    migrate,
+)
 from ..sim.configfile import ConfigFileError, _read
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import QUANTILES
 from ..validation import ECHO_LIMIT, echo
 
-__all__ = ["StudyFileError", "Study", "SweepSpec", "TuneSpec", "Cell", "Objective",
-           "Parameter", "load_study", "parse_study", "apply_setting", "STATISTICS",
-           "DERIVED_METRICS", "MAX_CELLS", "CONFIRM_VEHICLE_STEPS"]
+__all__ = [
+    "StudyFileError",
+    "Study",
+    "SweepSpec",
+    "TuneSpec",
+    "Cell",
+    "Objective",
+    "Parameter",
+    "load_study",
+    "parse_study",
+    "apply_setting",
+    "STATISTICS",
+    "DERIVED_METRICS",
+    "MAX_CELLS",
+    "CONFIRM_VEHICLE_STEPS",
+]
 
 #: Most cells a sweep may have (each is a Monte Carlo; counted before the grid is
 #: expanded). Checking a cell's configuration takes about 1.5 ms: 2-3 min at the limit.
@@ -53,15 +73,16 @@ DEFAULT_BATCH = 4
 _MONTECARLO_KEYS = ("runs", "seed")
 #: Axes that are also columns of a cell's vehicles (``runs/cell-*.parquet``): what to
 #: sweep instead.
-_ROW_COLUMNS = {"x0": "its parts x0.X, x0.Y, x0.theta (x0 is the column of each "
-                      "vehicle's initial X)",
-                "vehicle": "its parameters vehicle.M, vehicle.J_z, ... (vehicle is the "
-                           "column of each vehicle's number)"}
+_ROW_COLUMNS = {
+    "x0": "its parts x0.X, x0.Y, x0.theta (x0 is the column of each vehicle's initial X)",
+    "vehicle": "its parameters vehicle.M, vehicle.J_z, ... (vehicle is the "
+    "column of each vehicle's number)",
+}
 #: Largest seed of ``[sweep]`` and ``[tune]``: that of :class:`RunConfig` (below 2**63).
-MAX_SEED = 2 ** 63 - 1
+MAX_SEED = 2**63 - 1
 #: Largest magnitude of an integer bound or choice of ``[tune.space]`` (2**53): exact as a
 #: float, and an integer column of ``trials.parquet``.
-MAX_TUNE_INT = 2 ** 53
+MAX_TUNE_INT = 2**53
 
 
 class StudyFileError(ConfigFileError):
@@ -72,8 +93,8 @@ class Cell(NamedTuple):
     """One cell of a sweep: its number, the axis values and its configuration."""
 
     index: int  # type: ignore[assignment]  # (a field: shadows tuple.index, not called)
-    values: dict          #: axis name -> value, as in the file
-    config: RunConfig     #: the cell's Monte Carlo (runs and seed of the sweep)
+    values: dict  #: axis name -> value, as in the file
+    config: RunConfig  #: the cell's Monte Carlo (runs and seed of the sweep)
 
 
 class Objective(NamedTuple):
@@ -108,13 +129,13 @@ class Parameter(NamedTuple):
 class SweepSpec:
     """The ``[sweep]`` table: axes, runs per cell, seed and what to plot."""
 
-    axes: tuple                  #: axis names, in the order of the columns
-    settings: tuple              #: per cell, a dict axis -> value
+    axes: tuple  #: axis names, in the order of the columns
+    settings: tuple  #: per cell, a dict axis -> value
     runs: int
     seed: int
     chunk: int
     objective: Objective
-    plot: tuple                  #: one or two axes of the figure
+    plot: tuple  #: one or two axes of the figure
 
     @property
     def vehicle_runs(self) -> int:
@@ -125,9 +146,9 @@ class SweepSpec:
 class TuneSpec:
     """The ``[tune]`` table: search space, objective, constraints and the Monte Carlos."""
 
-    space: tuple                 #: of Parameter
+    space: tuple  #: of Parameter
     objective: Objective
-    constraints: tuple           #: of Objective
+    constraints: tuple  #: of Objective
     runs: int
     seed: int
     holdout: int
@@ -142,7 +163,7 @@ class Study:
     """A study file: the base configuration and its sweep and tuning, if any."""
 
     path: str
-    base: dict                   #: the ``[base]`` table as written
+    base: dict  #: the ``[base]`` table as written
     sweep: SweepSpec | None
     tune: TuneSpec | None
 
@@ -177,8 +198,9 @@ class Study:
             try:
                 config = self.config(settings, runs=self.sweep.runs, seed=self.sweep.seed)
             except ParameterError as exc:
-                raise StudyFileError(f"{echo(self.path, quote=False)}: sweep: cell {i} "
-                                     f"({describe(settings)}): {exc}") from None
+                raise StudyFileError(
+                    f"{echo(self.path, quote=False)}: sweep: cell {i} ({describe(settings)}): {exc}"
+                ) from None
             yield Cell(i, dict(settings), config)
 
 
@@ -194,8 +216,9 @@ def _show(value: Any) -> str:
         return f"{value:g}"
     if isinstance(value, str):
         return echo(value)
-    return echo(json.dumps(value, separators=(",", ":"), default=str), quote=False,
-                limit=ECHO_LIMIT)
+    return echo(
+        json.dumps(value, separators=(",", ":"), default=str), quote=False, limit=ECHO_LIMIT
+    )
 
 
 def _real(value: Any) -> float | None:
@@ -211,6 +234,7 @@ def _real(value: Any) -> float | None:
 
 
 # ---------------------------------------------------------------------------- parsing
+
 
 class _Where:
     """Errors that name the file, the table and the key's line."""
@@ -239,52 +263,60 @@ class _Where:
 def _only(w: _Where, table: Mapping, allowed, where: str) -> None:
     for key in table:
         if key not in allowed:
-            raise w.error(where, key, f"unknown key {echo(key)}; choose from "
-                                      f"{', '.join(allowed)}")
+            raise w.error(where, key, f"unknown key {echo(key)}; choose from {', '.join(allowed)}")
 
 
 @overload
-def _int(w: _Where, table: Mapping, key: str, where: str, default: int, low: int,
-         high: int) -> int: ...
+def _int(
+    w: _Where, table: Mapping, key: str, where: str, default: int, low: int, high: int
+) -> int: ...
 
 
 @overload
-def _int(w: _Where, table: Mapping, key: str, where: str, default: int | None, low: int,
-         high: int) -> int | None: ...
+def _int(
+    w: _Where, table: Mapping, key: str, where: str, default: int | None, low: int, high: int
+) -> int | None: ...
 
 
-def _int(w: _Where, table: Mapping, key: str, where: str, default: int | None, low: int,
-         high: int) -> int | None:
+def _int(
+    w: _Where, table: Mapping, key: str, where: str, default: int | None, low: int, high: int
+) -> int | None:
     value = table.get(key, default)
     if value is None:
         return None
     if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
-        raise w.error(where, key, f"{key} must be an integer in [{low}, {high}], got "
-                                  f"{echo(value)}")
+        raise w.error(where, key, f"{key} must be an integer in [{low}, {high}], got {echo(value)}")
     return value
 
 
 def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Objective:
     if not isinstance(table, dict):
-        raise w.error(where, None, f"must be a table {{metric = ..., statistic = ...}}, got "
-                                   f"{echo(table)}")
-    keys = ("metric", "statistic", "max", "penalty") if constraint else ("metric",
-                                                                         "statistic")
+        raise w.error(
+            where, None, f"must be a table {{metric = ..., statistic = ...}}, got {echo(table)}"
+        )
+    keys = ("metric", "statistic", "max", "penalty") if constraint else ("metric", "statistic")
     _only(w, table, keys, where)
-    metric = table.get("metric", Objective._field_defaults["metric"] if not constraint
-                       else None)
+    metric = table.get("metric", Objective._field_defaults["metric"] if not constraint else None)
     if metric not in _METRICS:
-        raise w.error(where, "metric", f"metric must be one of {', '.join(_METRICS)}, got "
-                                       f"{echo(metric)}")
+        raise w.error(
+            where, "metric", f"metric must be one of {', '.join(_METRICS)}, got {echo(metric)}"
+        )
     statistic = table.get("statistic", "q95")
     if metric == "failures":
         statistic = table.get("statistic", "share")
         if statistic != "share":
-            raise w.error(where, "statistic", f"the statistic of failures is 'share' (the "
-                                              f"share of vehicles), got {echo(statistic)}")
+            raise w.error(
+                where,
+                "statistic",
+                f"the statistic of failures is 'share' (the "
+                f"share of vehicles), got {echo(statistic)}",
+            )
     elif statistic not in STATISTICS:
-        raise w.error(where, "statistic", f"statistic must be one of "
-                                          f"{', '.join(STATISTICS)}, got {echo(statistic)}")
+        raise w.error(
+            where,
+            "statistic",
+            f"statistic must be one of {', '.join(STATISTICS)}, got {echo(statistic)}",
+        )
     bound: Any = math.inf  # (TOML values, checked below)
     penalty: Any = 0.0
     if constraint:
@@ -293,15 +325,17 @@ def _objective(w: _Where, table: Any, where: str, *, constraint: bool) -> Object
             raise w.error(where, "max", f"max must be a finite number, got {echo(bound)}")
         penalty = table.get("penalty", 0.0)
         if _real(penalty) is None or not penalty >= 0.0:
-            raise w.error(where, "penalty", f"penalty must be a finite number >= 0, got "
-                                            f"{echo(penalty)}")
+            raise w.error(
+                where, "penalty", f"penalty must be a finite number >= 0, got {echo(penalty)}"
+            )
     return Objective(metric, statistic, float(bound), float(penalty))
 
 
 def _values(w: _Where, axis: str, values: Any, where: str) -> list:
     if not isinstance(values, list):
-        raise w.error(where, axis, f"axis {echo(axis)} must be a list of values, got "
-                                   f"{echo(values)}")
+        raise w.error(
+            where, axis, f"axis {echo(axis)} must be a list of values, got {echo(values)}"
+        )
     if not values:
         raise w.error(where, axis, f"axis {echo(axis)} is empty: give it at least one value")
     return values
@@ -310,17 +344,28 @@ def _values(w: _Where, axis: str, values: Any, where: str) -> list:
 def _check_axis(w: _Where, axis: str, where: str) -> None:
     parts = axis.split(".")
     if not all(p.replace("_", "a").isalnum() for p in parts):
-        raise w.error(where, axis, f"axis {echo(axis)} is not a dotted key of the "
-                                   f"configuration (docs/config.md)")
+        raise w.error(
+            where,
+            axis,
+            f"axis {echo(axis)} is not a dotted key of the configuration (docs/config.md)",
+        )
     if parts[0] in _MONTECARLO_KEYS and where.startswith("tune"):
-        raise w.error(where, axis, f"{parts[0]} is set by the tuning ([tune] runs, seed, "
-                                   f"holdout and holdout_seed), not a parameter to tune")
+        raise w.error(
+            where,
+            axis,
+            f"{parts[0]} is set by the tuning ([tune] runs, seed, "
+            f"holdout and holdout_seed), not a parameter to tune",
+        )
     if parts[0] in _MONTECARLO_KEYS:
-        raise w.error(where, axis, f"{parts[0]} is set by the sweep ([sweep] runs and seed"
-                                   f"), not an axis")
+        raise w.error(
+            where, axis, f"{parts[0]} is set by the sweep ([sweep] runs and seed), not an axis"
+        )
     if axis in _ROW_COLUMNS and where.startswith("sweep"):
-        raise w.error(where, axis, f"axis {axis!r} would be a column of the vehicles' rows; "
-                                   f"sweep {_ROW_COLUMNS[axis]}")
+        raise w.error(
+            where,
+            axis,
+            f"axis {axis!r} would be a column of the vehicles' rows; sweep {_ROW_COLUMNS[axis]}",
+        )
 
 
 def _one_name_each(w: _Where, keys: list[str], where: str) -> None:
@@ -330,8 +375,11 @@ def _one_name_each(w: _Where, keys: list[str], where: str) -> None:
     for key in keys:
         same = seen.setdefault(canonical_key(key), key)
         if same != key:
-            raise w.error(where, key, f"{echo(key)} and {echo(same)} name the same setting "
-                                      f"({canonical_key(key)})")
+            raise w.error(
+                where,
+                key,
+                f"{echo(key)} and {echo(same)} name the same setting ({canonical_key(key)})",
+            )
 
 
 def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
@@ -344,8 +392,7 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
         raise w.error(where, None, "runs (vehicles per cell) is missing")
     seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     chunk = _int(w, table, "chunk", where, 250, 1, MAX_RUNS)
-    objective = _objective(w, table.get("objective", {}), "sweep.objective",
-                           constraint=False)
+    objective = _objective(w, table.get("objective", {}), "sweep.objective", constraint=False)
     grid = table.get("grid", {})
     cases = table.get("cases", [])
     if not isinstance(grid, dict):
@@ -387,10 +434,16 @@ def _sweep(w: _Where, table: Any, base: dict) -> SweepSpec:
     else:
         if isinstance(plot, str):
             plot = [plot]
-        if (not isinstance(plot, list) or not 1 <= len(plot) <= 2
-                or any(p not in axes for p in plot)):
-            raise w.error(where, "plot", f"plot must be one or two of the axes "
-                                         f"{', '.join(axes)}, got {echo(plot)}")
+        if (
+            not isinstance(plot, list)
+            or not 1 <= len(plot) <= 2
+            or any(p not in axes for p in plot)
+        ):
+            raise w.error(
+                where,
+                "plot",
+                f"plot must be one or two of the axes {', '.join(axes)}, got {echo(plot)}",
+            )
         plot = tuple(plot)
     return SweepSpec(tuple(axes), tuple(settings), runs, seed, chunk, objective, plot)
 
@@ -401,8 +454,11 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
     if isinstance(spec, list):
         spec = {"choices": spec}
     if not isinstance(spec, dict):
-        raise w.error(where, key, f"{key} must be {{low = ..., high = ...}} or a list of "
-                                  f"choices, got {echo(spec)}")
+        raise w.error(
+            where,
+            key,
+            f"{key} must be {{low = ..., high = ...}} or a list of choices, got {echo(spec)}",
+        )
     if "choices" in spec:
         _only(w, spec, ("choices",), f"tune.space.{key}")
         choices = spec["choices"]
@@ -412,23 +468,35 @@ def _parameter(w: _Where, key: str, spec: Any) -> Parameter:
             raise w.error(where, key, f"{key}: choices must be numbers, strings or booleans")
         big = next((c for c in choices if isinstance(c, int) and abs(c) > MAX_TUNE_INT), None)
         if big is not None:
-            raise w.error(where, key, f"{key}: an integer choice must be within +-2**53 "
-                                      f"({MAX_TUNE_INT}), got {echo(big)}")
+            raise w.error(
+                where,
+                key,
+                f"{key}: an integer choice must be within +-2**53 "
+                f"({MAX_TUNE_INT}), got {echo(big)}",
+            )
         return Parameter(key, choices=tuple(choices))
     _only(w, spec, ("low", "high", "log"), f"tune.space.{key}")
     low: Any
     high: Any  # (TOML values, checked below)
     low, high, log = spec.get("low"), spec.get("high"), spec.get("log", False)
     if _real(low) is None or _real(high) is None or not low < high:
-        raise w.error(where, key, f"{key}: low and high must be finite numbers with low < "
-                                  f"high, got {echo(low)} and {echo(high)}")
+        raise w.error(
+            where,
+            key,
+            f"{key}: low and high must be finite numbers with low < "
+            f"high, got {echo(low)} and {echo(high)}",
+        )
     if not isinstance(log, bool) or (log and low <= 0):
         raise w.error(where, key, f"{key}: log must be true or false, and low > 0 with log")
     integer = isinstance(low, int) and isinstance(high, int)
     if integer and max(abs(low), abs(high)) > MAX_TUNE_INT:
-        raise w.error(where, key, f"{key}: integer bounds must be within +-2**53 "
-                                  f"({MAX_TUNE_INT}), got {echo(low)} and {echo(high)} (write "
-                                  f"a float, such as 1e23, for a real range)")
+        raise w.error(
+            where,
+            key,
+            f"{key}: integer bounds must be within +-2**53 "
+            f"({MAX_TUNE_INT}), got {echo(low)} and {echo(high)} (write "
+            f"a float, such as 1e23, for a real range)",
+        )
     return Parameter(key, float(low), float(high), log, integer)
 
 
@@ -436,18 +504,37 @@ def _tune(w: _Where, table: Any, base: dict) -> TuneSpec:
     where = "tune"
     if not isinstance(table, dict):
         raise w.error(where, None, "must be a table")
-    _only(w, table, ("runs", "seed", "holdout", "holdout_seed", "trials", "batch", "chunk",
-                     "objective", "constraints", "space"), where)
+    _only(
+        w,
+        table,
+        (
+            "runs",
+            "seed",
+            "holdout",
+            "holdout_seed",
+            "trials",
+            "batch",
+            "chunk",
+            "objective",
+            "constraints",
+            "space",
+        ),
+        where,
+    )
     runs = _int(w, table, "runs", where, base.get("runs"), 1, MAX_RUNS)
     if runs is None:
         raise w.error(where, None, "runs (vehicles of each trial's Monte Carlo) is missing")
     seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     holdout = _int(w, table, "holdout", where, 1000, 1, MAX_RUNS)
-    holdout_seed = _int(w, table, "holdout_seed", where,
-                        seed + 1 if seed < MAX_SEED else seed - 1, 0, MAX_SEED)
+    holdout_seed = _int(
+        w, table, "holdout_seed", where, seed + 1 if seed < MAX_SEED else seed - 1, 0, MAX_SEED
+    )
     if holdout_seed == seed:
-        raise w.error(where, "holdout_seed", "holdout_seed must differ from seed (the "
-                                             "held-out vehicles are new ones)")
+        raise w.error(
+            where,
+            "holdout_seed",
+            "holdout_seed must differ from seed (the held-out vehicles are new ones)",
+        )
     trials = _int(w, table, "trials", where, None, 1, 100_000)
     batch = _int(w, table, "batch", where, DEFAULT_BATCH, 1, 1024)
     chunk = _int(w, table, "chunk", where, 250, 1, MAX_RUNS)
@@ -460,12 +547,17 @@ def _tune(w: _Where, table: Any, base: dict) -> TuneSpec:
     constraints = tuple(_objective(w, c, "tune.constraints", constraint=True) for c in raw)
     space = table.get("space")
     if not isinstance(space, dict) or not space:
-        raise w.error(where, "space", "space must be a non-empty table of parameter = "
-                                      "{low = ..., high = ...} (or a list of choices)")
+        raise w.error(
+            where,
+            "space",
+            "space must be a non-empty table of parameter = "
+            "{low = ..., high = ...} (or a list of choices)",
+        )
     params = tuple(_parameter(w, key, spec) for key, spec in space.items())
     _one_name_each(w, list(space), "tune.space")
-    return TuneSpec(params, objective, constraints, runs, seed, holdout, holdout_seed,
-                    trials, batch, chunk)
+    return TuneSpec(
+        params, objective, constraints, runs, seed, holdout, holdout_seed, trials, batch, chunk
+    )
 
 
 def parse_study(data: Any, text: str = "", *, name: str = "study") -> Study:
@@ -529,6 +621,7 @@ def load_study(path: str | os.PathLike) -> Study:
     except ConfigFileError as exc:
         raise StudyFileError(str(exc).replace("--config:", "study file:")) from None
     if is_json:
-        raise StudyFileError(f"{echo(name, quote=False)}: a study file is TOML "
-                             f"(docs/sweeps.md), not JSON")
+        raise StudyFileError(
+            f"{echo(name, quote=False)}: a study file is TOML (docs/sweeps.md), not JSON"
+        )
     return parse_study(data, text, name=name)

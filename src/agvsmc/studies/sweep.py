@@ -39,12 +39,25 @@ from ..sim.config import size_error
 from ..sim.metrics import METRIC_NAMES
 from ..sim.results import SimulationResult, metric_stats
 from .cluster import Cluster
-from .studyfile import (DERIVED_METRICS, STATISTICS, Cell, Objective, Study,
-                        StudyFileError, describe)
+from .studyfile import DERIVED_METRICS, STATISTICS, Cell, Objective, Study, StudyFileError, describe
 
-__all__ = ["run_sweep", "prepare_sweep", "SweepPlan", "SweepResult", "SweepProgress",
-           "SweepError", "statistic", "with_derived", "value_at", "compile_first",
-           "RUNS_DIR", "CELLS_FILE", "MANIFEST", "CHECKSUMS", "check_size"]
+__all__ = [
+    "run_sweep",
+    "prepare_sweep",
+    "SweepPlan",
+    "SweepResult",
+    "SweepProgress",
+    "SweepError",
+    "statistic",
+    "with_derived",
+    "value_at",
+    "compile_first",
+    "RUNS_DIR",
+    "CELLS_FILE",
+    "MANIFEST",
+    "CHECKSUMS",
+    "check_size",
+]
 
 RUNS_DIR = "runs"
 CELLS_FILE = "cells.parquet"
@@ -85,8 +98,9 @@ def with_derived(frame):
     """
     frame = frame.copy()
     frame["chattering"] = 0.5 * (frame["chattering_left"] + frame["chattering_right"])
-    frame["saturation_time"] = np.fmax(frame["saturation_time_left"],
-                                       frame["saturation_time_right"])
+    frame["saturation_time"] = np.fmax(
+        frame["saturation_time_left"], frame["saturation_time_right"]
+    )
     return frame
 
 
@@ -148,8 +162,10 @@ def _kind(values: list) -> str:
     if all(isinstance(v, bool) for v in values):
         return "bool"
     numbers = [v for v in values if v is not None]  # a cell whose controller has no such
-    if numbers and all(isinstance(v, (int, float)) and not isinstance(v, bool)  # option
-                       for v in numbers):
+    if numbers and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool)  # option
+        for v in numbers
+    ):
         return "float"
     if all(isinstance(v, str) for v in values):
         return "str"
@@ -216,8 +232,9 @@ class SweepResult:
         """The row of the cell with the lowest objective (a :class:`pandas.Series`)."""
         values = self.cells["objective"].to_numpy(dtype=float)
         if not np.isfinite(values).any():
-            raise SweepError("no cell has a finite objective "
-                             f"({self.objective.label}); every vehicle diverged")
+            raise SweepError(
+                f"no cell has a finite objective ({self.objective.label}); every vehicle diverged"
+            )
         return self.cells.iloc[int(np.nanargmin(values))]
 
     def plot(self):
@@ -227,8 +244,9 @@ class SweepResult:
         return plot_sweep(self)
 
 
-def check_size(vehicle_steps: int, *, confirmed: bool, what: str = "sweep",
-               counted: str = "") -> None:
+def check_size(
+    vehicle_steps: int, *, confirmed: bool, what: str = "sweep", counted: str = ""
+) -> None:
     """Refuse more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS` vehicle-steps
     (vehicles x samples, summed over the Monte Carlos) unless ``confirmed``.
 
@@ -255,8 +273,14 @@ def _manifest(study: Study, cells: list[Cell]) -> dict:
     digest = hashlib.sha256()
     for c in cells:
         digest.update(json.dumps(c.config.as_dict(), sort_keys=True).encode())
-    return {"kind": "agvsmc sweep", "runs": spec.runs, "seed": spec.seed,
-            "axes": list(spec.axes), "cells": len(cells), "digest": digest.hexdigest()}
+    return {
+        "kind": "agvsmc sweep",
+        "runs": spec.runs,
+        "seed": spec.seed,
+        "axes": list(spec.axes),
+        "cells": len(cells),
+        "digest": digest.hexdigest(),
+    }
 
 
 def _prepare_directory(out: Path, manifest: dict) -> list[int]:
@@ -270,21 +294,27 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
         try:
             size = path.stat().st_size
             if size > _MAX_MANIFEST:
-                raise SweepError(f"{path}: {size:,} bytes, more than the record of a sweep "
-                                 f"can be ({_MAX_MANIFEST:,}); not a sweep's, give another "
-                                 f"--out")
+                raise SweepError(
+                    f"{path}: {size:,} bytes, more than the record of a sweep "
+                    f"can be ({_MAX_MANIFEST:,}); not a sweep's, give another "
+                    f"--out"
+                )
             found = json.loads(path.read_text(encoding="utf-8"))
         except RecursionError:
-            raise SweepError(f"{path}: cannot read the sweep it holds (nested too deeply)"
-                             ) from None
+            raise SweepError(
+                f"{path}: cannot read the sweep it holds (nested too deeply)"
+            ) from None
         except (OSError, ValueError) as exc:
             raise SweepError(f"{path}: cannot read the sweep it holds ({exc})") from None
         if found != json.loads(json.dumps(manifest)):
-            raise SweepError(f"{out} holds another sweep ({MANIFEST} differs: other cells, "
-                             f"runs or seed); give another --out")
+            raise SweepError(
+                f"{out} holds another sweep ({MANIFEST} differs: other cells, "
+                f"runs or seed); give another --out"
+            )
     elif out.exists() and any(p.name != LOCK_FILE for p in out.iterdir()):
-        raise SweepError(f"{out} is not empty and holds no sweep ({MANIFEST}); give an "
-                         f"empty or new --out")
+        raise SweepError(
+            f"{out} is not empty and holds no sweep ({MANIFEST}); give an empty or new --out"
+        )
     runs = out / RUNS_DIR
     if runs.is_symlink() or (runs.exists() and not runs.is_dir()):
         raise SweepError(f"{runs} exists and is not a directory; remove it")
@@ -299,9 +329,11 @@ def _prepare_directory(out: Path, manifest: dict) -> list[int]:
         ours = {_cell_file(i) for i in range(manifest["cells"])}
         for entry in runs.iterdir():  # the dataset holds this sweep's cells, nothing else
             if entry.name not in ours and not entry.name.startswith((".", "_")):
-                raise SweepError(f"{entry} is not a cell file of this sweep (cells 0-"
-                                 f"{manifest['cells'] - 1}): reading {runs} as a dataset "
-                                 f"would mix it in; remove it")
+                raise SweepError(
+                    f"{entry} is not a cell file of this sweep (cells 0-"
+                    f"{manifest['cells'] - 1}): reading {runs} as a dataset "
+                    f"would mix it in; remove it"
+                )
     return done
 
 
@@ -324,9 +356,12 @@ def _read_checksums(out: Path, digest: str) -> dict[int, dict]:
                     entry = json.loads(line)
                 except (ValueError, RecursionError):
                     continue
-                if (isinstance(entry, dict) and entry.get("study") == digest
-                        and all(type(entry.get(k)) is int for k in ("cell", "bytes"))
-                        and isinstance(entry.get("sha256"), str)):
+                if (
+                    isinstance(entry, dict)
+                    and entry.get("study") == digest
+                    and all(type(entry.get(k)) is int for k in ("cell", "bytes"))
+                    and isinstance(entry.get("sha256"), str)
+                ):
                     entries[entry["cell"]] = entry
     except OSError:
         return {}
@@ -346,7 +381,7 @@ def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
         return None, "no checksum is recorded for it in cells.jsonl"
     try:
         size = path.stat().st_size
-        if size > 2 * entry["bytes"] + 2 ** 20:  # not what was written: not read at all
+        if size > 2 * entry["bytes"] + 2**20:  # not what was written: not read at all
             return None, f"{size} bytes, where {entry['bytes']} were written"
         data = path.read_bytes()
     except OSError as exc:
@@ -372,8 +407,9 @@ def _check_cell(out: Path, cell: Cell, spec, kinds: dict, entry: dict | None):
         return None, "its columns are not those of this sweep"
 
 
-def _verify_cells(out: Path, manifest: dict, cells: list[Cell], spec, kinds: dict,
-                  present: list[int]) -> tuple[dict, dict, list[str]]:
+def _verify_cells(
+    out: Path, manifest: dict, cells: list[Cell], spec, kinds: dict, present: list[int]
+) -> tuple[dict, dict, list[str]]:
     """The rows (``cells.parquet``) and ``cells.jsonl`` entries of the cell files that pass
     their check, and a note for those that fail it (they run again)."""
     entries = _read_checksums(out, manifest["digest"])
@@ -384,11 +420,12 @@ def _verify_cells(out: Path, manifest: dict, cells: list[Cell], spec, kinds: dic
             failed.append((i, why))
         else:
             rows[i], checks[i] = row, entries[i]
-    notes = [f"cell {i}: {RUNS_DIR}/{_cell_file(i)} failed its check ({why}); it runs "
-             f"again" for i, why in failed[:NOTED_CELLS]]
+    notes = [
+        f"cell {i}: {RUNS_DIR}/{_cell_file(i)} failed its check ({why}); it runs again"
+        for i, why in failed[:NOTED_CELLS]
+    ]
     if len(failed) > NOTED_CELLS:
-        notes.append(f"{len(failed) - NOTED_CELLS} more cells failed their check; they run "
-                     f"again")
+        notes.append(f"{len(failed) - NOTED_CELLS} more cells failed their check; they run again")
     return rows, checks, notes
 
 
@@ -431,8 +468,9 @@ class SweepPlan:
     _checks: dict = field(default_factory=dict, repr=False, compare=False)
     _hold: Any = field(default=None, repr=False, compare=False)
 
-    def run(self, cluster: Cluster, *,
-            progress: Callable[[SweepProgress], None] | None = None) -> SweepResult:
+    def run(
+        self, cluster: Cluster, *, progress: Callable[[SweepProgress], None] | None = None
+    ) -> SweepResult:
         """Run the cells not done on ``cluster``, writing each as it completes, with the
         output directory locked (:class:`~agvsmc.output.DirectoryLock`; if the plan was
         not made under the same lock, the directory is checked again first).
@@ -482,9 +520,16 @@ class SweepPlan:
 
         def report() -> None:
             if progress is not None:
-                progress(SweepProgress(len(done) + state["cells"], len(cells),
-                                       state["vehicles"], spec.runs * len(todo), len(done),
-                                       time.monotonic() - start))
+                progress(
+                    SweepProgress(
+                        len(done) + state["cells"],
+                        len(cells),
+                        state["vehicles"],
+                        spec.runs * len(todo),
+                        len(done),
+                        time.monotonic() - start,
+                    )
+                )
 
         def on_chunk(vehicles: int) -> None:
             state["vehicles"] += vehicles
@@ -495,9 +540,14 @@ class SweepPlan:
             buffer = io.BytesIO()
             frame.to_parquet(buffer, index=False)
             data = buffer.getvalue()
-            entry = {"cell": cell.index, "file": _cell_file(cell.index), "rows": len(frame),
-                     "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(),
-                     "study": self.manifest["digest"]}
+            entry = {
+                "cell": cell.index,
+                "file": _cell_file(cell.index),
+                "rows": len(frame),
+                "bytes": len(data),
+                "sha256": hashlib.sha256(data).hexdigest(),
+                "study": self.manifest["digest"],
+            }
             staged = stage_files(out / RUNS_DIR, {_cell_file(cell.index): data})
             with _signals_held():  # the file and its checksum, or (on a failure) neither
                 staged.commit()
@@ -510,15 +560,26 @@ class SweepPlan:
 
         report()
         try:
-            cluster.montecarlos(((c, c.config.as_dict()) for c in todo), chunk=spec.chunk,
-                                on_done=on_done, on_chunk=on_chunk,
-                                name=lambda c: f"cell {c.index} ({describe(c.values)})")
+            cluster.montecarlos(
+                ((c, c.config.as_dict()) for c in todo),
+                chunk=spec.chunk,
+                on_done=on_done,
+                on_chunk=on_chunk,
+                name=lambda c: f"cell {c.index} ({describe(c.values)})",
+            )
         except BaseException:
             _settle_cells(out, rows)  # what is complete, also after an interrupt
             raise
         _settle_cells(out, rows, strict=True)
-        return SweepResult(_cells_frame(rows), spec.axes, spec.objective, spec.plot, out,
-                           skipped=len(done), notes=notes)
+        return SweepResult(
+            _cells_frame(rows),
+            spec.axes,
+            spec.objective,
+            spec.plot,
+            out,
+            skipped=len(done),
+            notes=notes,
+        )
 
 
 def _plan(study: Study, out: Path, cells: list[Cell], manifest: dict) -> SweepPlan:
@@ -526,10 +587,12 @@ def _plan(study: Study, out: Path, cells: list[Cell], manifest: dict) -> SweepPl
     from ..output import _hold_of
 
     present = _prepare_directory(out, manifest)
-    rows, checks, notes = _verify_cells(out, manifest, cells, study.sweep,
-                                        _kinds(study.sweep, cells), present)
-    return SweepPlan(study, out, cells, manifest, frozenset(rows), tuple(notes), rows,
-                     checks, _hold_of(out))
+    rows, checks, notes = _verify_cells(
+        out, manifest, cells, study.sweep, _kinds(study.sweep, cells), present
+    )
+    return SweepPlan(
+        study, out, cells, manifest, frozenset(rows), tuple(notes), rows, checks, _hold_of(out)
+    )
 
 
 def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) -> SweepPlan:
@@ -575,16 +638,20 @@ def prepare_sweep(study: Study, out: str | os.PathLike, *, yes: bool = False) ->
         cells.append(cell)
         steps += cell.config.runs * cell.config.samples
         if not yes and len(cells) < total and size_error(steps, "sweep") is not None:
-            check_size(steps, confirmed=yes,
-                       counted=f"its first {len(cells):,} of {total:,} cells")
+            check_size(steps, confirmed=yes, counted=f"its first {len(cells):,} of {total:,} cells")
     check_size(steps, confirmed=yes)
     out = Path(out)
     return _plan(study, out, cells, _manifest(study, cells))
 
 
-def run_sweep(study: Study, out: str | os.PathLike, *, cluster: Cluster,
-              progress: Callable[[SweepProgress], None] | None = None,
-              yes: bool = False) -> SweepResult:
+def run_sweep(
+    study: Study,
+    out: str | os.PathLike,
+    *,
+    cluster: Cluster,
+    progress: Callable[[SweepProgress], None] | None = None,
+    yes: bool = False,
+) -> SweepResult:
     """Run (or resume) the sweep of ``study`` on ``cluster``, writing into ``out``:
     :func:`prepare_sweep`, then :meth:`SweepPlan.run`, with ``out`` locked throughout.
 
@@ -722,7 +789,8 @@ def _start_files(out: Path, manifest: dict, rows: dict, checks: dict) -> None:
 
     files: dict[str, str | bytes] = {
         MANIFEST: json.dumps(manifest, indent=1) + "\n",
-        CHECKSUMS: "".join(json.dumps(checks[i], sort_keys=True) + "\n" for i in sorted(checks))}
+        CHECKSUMS: "".join(json.dumps(checks[i], sort_keys=True) + "\n" for i in sorted(checks)),
+    }
     if rows:
         files[CELLS_FILE] = _cells_bytes(rows)
     try:

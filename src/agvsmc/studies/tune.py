@@ -87,8 +87,7 @@ def evaluate(frame, objective: Objective, constraints) -> Evaluation:
                 value += c.penalty * excess
             else:
                 feasible = False
-    return Evaluation(value, raw, tuple(values), feasible, int(frame["failed"].sum()),
-                      len(frame))
+    return Evaluation(value, raw, tuple(values), feasible, int(frame["failed"].sum()), len(frame))
 
 
 @dataclass(frozen=True)
@@ -152,9 +151,11 @@ class TuningResult:
             the held-out vehicles.
         """
         tuned, defaults = self.holdout["tuned"], self.holdout["defaults"]
-        return {"beats": bool(tuned.value < defaults.value and tuned.feasible),
-                "ratio": defaults.value / tuned.value if tuned.value > 0 else math.inf,
-                "feasible": bool(tuned.feasible)}
+        return {
+            "beats": bool(tuned.value < defaults.value and tuned.feasible),
+            "ratio": defaults.value / tuned.value if tuned.value > 0 else math.inf,
+            "feasible": bool(tuned.feasible),
+        }
 
     def plot(self):
         """Objective against trial, best so far (a Figure)."""
@@ -171,12 +172,14 @@ class TuningResult:
         data = self.best_config.as_dict()
         for key in ("runs", "seed", "x0_spread"):
             data.pop(key, None)
-        head = (f"# agvsmc tune: the best of {len(self.trials)} trials, "
-                f"{self.objective.label} = {self.best_value:.6g} on {self.runs} vehicles "
-                f"(seed {self.seed}); on {self.holdout_runs} held-out vehicles (seed "
-                f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
-                f"{self.holdout['defaults'].value:.6g}\n"
-                f"# tuned: {describe(self.best_params)}\n")
+        head = (
+            f"# agvsmc tune: the best of {len(self.trials)} trials, "
+            f"{self.objective.label} = {self.best_value:.6g} on {self.runs} vehicles "
+            f"(seed {self.seed}); on {self.holdout_runs} held-out vehicles (seed "
+            f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
+            f"{self.holdout['defaults'].value:.6g}\n"
+            f"# tuned: {describe(self.best_params)}\n"
+        )
         return head + dump_toml(data)
 
 
@@ -202,13 +205,17 @@ def _check_space(study: Study) -> float:
     samples = float(base)
     for p in spec.space:
         most = base
-        for value in (p.choices if p.choices is not None else
-                      ((int(p.low), int(p.high)) if p.integer else (p.low, p.high))):
+        for value in (
+            p.choices
+            if p.choices is not None
+            else ((int(p.low), int(p.high)) if p.integer else (p.low, p.high))
+        ):
             try:
                 config = study.config({p.key: value}, runs=spec.runs, seed=spec.seed)
             except ParameterError as exc:
-                raise StudyFileError(f"{echo(study.path, quote=False)}: tune.space: "
-                                     f"{p.key} = {echo(value)}: {exc}") from None
+                raise StudyFileError(
+                    f"{echo(study.path, quote=False)}: tune.space: {p.key} = {echo(value)}: {exc}"
+                ) from None
             most = max(most, config.samples)
         samples *= most / base
     return samples
@@ -234,8 +241,7 @@ def _run(cluster: Cluster, configs: list[dict], chunk: int, names: list[str]) ->
     def on_done(j: int, result) -> None:
         frames[j] = with_derived(result.runs_frame())
 
-    cluster.montecarlos(enumerate(configs), chunk=chunk, on_done=on_done,
-                        name=names.__getitem__)
+    cluster.montecarlos(enumerate(configs), chunk=chunk, on_done=on_done, name=names.__getitem__)
     return [frames[j] for j in range(len(configs))]
 
 
@@ -274,19 +280,27 @@ def check_tuning(study: Study, *, trials: int | None = None, yes: bool = False) 
         raise StudyFileError(f"{echo(study.path, quote=False)}: no [tune] table")
     n = trials if trials is not None else spec.trials
     if n is None:
-        raise StudyFileError(f"{echo(study.path, quote=False)}: tune: the number of trials "
-                             f"is missing (give --trials or trials = N in [tune])")
+        raise StudyFileError(
+            f"{echo(study.path, quote=False)}: tune: the number of trials "
+            f"is missing (give --trials or trials = N in [tune])"
+        )
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 100_000:
         raise ParameterError(f"trials must be an integer in [1, 100000], got {echo(n)}")
     samples = _check_space(study)  # (the most a trial has)
-    check_size(math.ceil(((n + 1) * spec.runs + 2 * spec.holdout) * samples), confirmed=yes,
-               what="tuning")
+    check_size(
+        math.ceil(((n + 1) * spec.runs + 2 * spec.holdout) * samples), confirmed=yes, what="tuning"
+    )
     return n
 
 
-def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
-         progress: Callable[[TuneProgress], None] | None = None,
-         yes: bool = False) -> TuningResult:
+def tune(
+    study: Study,
+    *,
+    cluster: Cluster,
+    trials: int | None = None,
+    progress: Callable[[TuneProgress], None] | None = None,
+    yes: bool = False,
+) -> TuningResult:
     """Tune ``study``'s ``[tune.space]`` on ``cluster``.
 
     Parameters
@@ -325,7 +339,7 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     dists = {p.key: _distribution(p) for p in spec.space}
     start = time.monotonic()
     with _quiet_optuna():
-        sampler = optuna.samplers.TPESampler(seed=spec.seed % 2 ** 32)
+        sampler = optuna.samplers.TPESampler(seed=spec.seed % 2**32)
         opt = optuna.create_study(direction="minimize", sampler=sampler)
         compile_first([base], cluster)
         rows: list[dict] = []
@@ -337,16 +351,19 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
             configs, valid = [], []
             for t in asked:
                 try:
-                    configs.append(study.config(t.params, runs=spec.runs,
-                                                seed=spec.seed).as_dict())
+                    configs.append(study.config(t.params, runs=spec.runs, seed=spec.seed).as_dict())
                     valid.append(t)
                 except ParameterError as exc:
                     t.set_user_attr("error", str(exc))
             first = default is None
             batch_start = time.monotonic()
-            frames = _run(cluster, ([base.as_dict()] if first else []) + configs,
-                          spec.chunk, (["the defaults"] if first else [])
-                          + [f"trial {t.number} ({describe(t.params)})" for t in valid])
+            frames = _run(
+                cluster,
+                ([base.as_dict()] if first else []) + configs,
+                spec.chunk,
+                (["the defaults"] if first else [])
+                + [f"trial {t.number} ({describe(t.params)})" for t in valid],
+            )
             seconds = (time.monotonic() - batch_start) / max(1, len(frames))
             if first:
                 default = evaluate(frames.pop(0), spec.objective, spec.constraints)
@@ -356,24 +373,36 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
                 frame = results.get(t.number)
                 if frame is None:
                     opt.tell(t, state=optuna.trial.TrialState.FAIL)
-                    row.update(value=math.nan, objective=math.nan, feasible=False,
-                               failures=-1, state="FAIL", seconds=0.0,
-                               error=t.user_attrs["error"])
+                    row.update(
+                        value=math.nan,
+                        objective=math.nan,
+                        feasible=False,
+                        failures=-1,
+                        state="FAIL",
+                        seconds=0.0,
+                        error=t.user_attrs["error"],
+                    )
                 else:
                     ev = evaluate(frame, spec.objective, spec.constraints)
                     for j, (v, c) in enumerate(zip(ev.constraints, spec.constraints)):
                         if c.penalty == 0:  # TPE's feasibility: <= 0
-                            t.set_constraint(f"{j}:{c.label}",
-                                             v - c.max if math.isfinite(v) else 1e300)
+                            t.set_constraint(
+                                f"{j}:{c.label}", v - c.max if math.isfinite(v) else 1e300
+                            )
                     ok = math.isfinite(ev.value)
                     if ok:
                         opt.tell(t, ev.value)
                     else:
                         opt.tell(t, state=optuna.trial.TrialState.FAIL)
-                    row.update(value=ev.value, objective=ev.objective,
-                               feasible=bool(ev.feasible and ok), failures=ev.failures,
-                               state="COMPLETE" if ok else "FAIL", seconds=seconds,
-                               error="")
+                    row.update(
+                        value=ev.value,
+                        objective=ev.objective,
+                        feasible=bool(ev.feasible and ok),
+                        failures=ev.failures,
+                        state="COMPLETE" if ok else "FAIL",
+                        seconds=seconds,
+                        error="",
+                    )
                     for c, v in zip(spec.constraints, ev.constraints):
                         row[f"{c.metric}_{c.statistic}"] = v
                     if row["feasible"] and ev.value < best:
@@ -385,27 +414,49 @@ def tune(study: Study, *, cluster: Cluster, trials: int | None = None,
     frame = pd.DataFrame(rows)
     usable = frame[frame["feasible"]]
     if usable.empty and spec.constraints:
-        raise TuningError(f"no trial of {n} met the constraints with a finite objective; "
-                          f"widen tune.space or loosen tune.constraints")
+        raise TuningError(
+            f"no trial of {n} met the constraints with a finite objective; "
+            f"widen tune.space or loosen tune.constraints"
+        )
     if usable.empty:
-        raise TuningError(f"no trial of {n} has a finite objective (each was refused, or "
-                          f"its {spec.objective.label} is not finite); change tune.space")
+        raise TuningError(
+            f"no trial of {n} has a finite objective (each was refused, or "
+            f"its {spec.objective.label} is not finite); change tune.space"
+        )
     top = int(usable["value"].to_numpy(dtype=float).argmin())
     best_trial = int(usable["trial"].iloc[top])
     frame["best"] = frame["trial"] == best_trial
     best_params = {p.key: _plain(frame.loc[frame["best"], p.key].iloc[0]) for p in spec.space}
     best_config = study.config(best_params, runs=spec.runs, seed=spec.seed)
-    held = [study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
-            study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()]
-    tuned_h, default_h = (evaluate(f, spec.objective, spec.constraints)
-                          for f in _run(cluster, held, spec.chunk,
-                                        [f"the held-out run of trial {best_trial}",
-                                         "the held-out run of the defaults"]))
+    held = [
+        study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
+        study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
+    ]
+    tuned_h, default_h = (
+        evaluate(f, spec.objective, spec.constraints)
+        for f in _run(
+            cluster,
+            held,
+            spec.chunk,
+            [f"the held-out run of trial {best_trial}", "the held-out run of the defaults"],
+        )
+    )
     assert default is not None  # the first batch ran the defaults (n >= 1)
-    return TuningResult(frame, best_params, best_config, base, default.value,
-                        {"tuned": tuned_h, "defaults": default_h}, spec.objective,
-                        spec.constraints, spec.space, spec.runs, spec.holdout, spec.seed,
-                        spec.holdout_seed)
+    return TuningResult(
+        frame,
+        best_params,
+        best_config,
+        base,
+        default.value,
+        {"tuned": tuned_h, "defaults": default_h},
+        spec.objective,
+        spec.constraints,
+        spec.space,
+        spec.runs,
+        spec.holdout,
+        spec.seed,
+        spec.holdout_seed,
+    )
 
 
 def _plain(value: Any) -> Any:

@@ -21,11 +21,29 @@ from ..plant.vehicle import VehicleParams
 from ..sensing.sensors import Sensors
 from ..sim.results import LOST_TRACKING
 
-__all__ = ["SLIGHT", "SIGNIFICANT", "TRACKED", "DIGITAL_TARGETS", "PLATEAU",
-           "ROBUST_TARGETS", "NOMINAL_ACCURACY", "CHATTERING_COST", "LOST_SHARE",
-           "SENSING_TARGETS", "ARRIVAL_TARGETS", "gain", "faster", "holds_uncertainty",
-           "fig4_verdict", "fig5_verdict", "fig6_verdict", "sampling_verdict",
-           "robustness_verdict", "sensing_verdict", "arrival_verdict"]
+__all__ = [
+    "SLIGHT",
+    "SIGNIFICANT",
+    "TRACKED",
+    "DIGITAL_TARGETS",
+    "PLATEAU",
+    "ROBUST_TARGETS",
+    "NOMINAL_ACCURACY",
+    "CHATTERING_COST",
+    "LOST_SHARE",
+    "SENSING_TARGETS",
+    "ARRIVAL_TARGETS",
+    "gain",
+    "faster",
+    "holds_uncertainty",
+    "fig4_verdict",
+    "fig5_verdict",
+    "fig6_verdict",
+    "sampling_verdict",
+    "robustness_verdict",
+    "sensing_verdict",
+    "arrival_verdict",
+]
 
 #: A relative time difference below SLIGHT is "slight"; one of SIGNIFICANT or more is
 #: "significant" (docs/paper-notes.md, F2).
@@ -53,13 +71,23 @@ LOST_SHARE = 0.5
 #: Targets of the sensing experiment: the nominal vehicle on encoders alone (late error at
 #: 1 kHz and 100 Hz, m), the fixes against encoders alone (ratio), and the realistic case
 #: (median late RMS error and median late max error against the fix noise).
-SENSING_TARGETS = {"encoders_1000": 2e-4, "encoders_100": 1.5e-3, "fix_ratio": 1.5,
-                   "rms_fraction": 0.5, "max_fraction": 1.0}
+SENSING_TARGETS = {
+    "encoders_1000": 2e-4,
+    "encoders_100": 1.5e-3,
+    "fix_ratio": 1.5,
+    "rms_fraction": 0.5,
+    "max_fraction": 1.0,
+}
 #: The parking targets (docs/controller.md, "Parking"): final position error (m), heading
 #: at the goal (degrees), the parked phase's largest heading error (degrees), speed from
 #: 1 s after the stop (m/s), the voltage above the load's holding voltage (V).
-ARRIVAL_TARGETS = {"final_error": 5e-3, "final_heading_deg": 2.0, "parked_heading_deg": 10.0,
-                   "parked_speed": 1e-3, "volts_above_holding": 1.0}
+ARRIVAL_TARGETS = {
+    "final_error": 5e-3,
+    "final_heading_deg": 2.0,
+    "parked_heading_deg": 10.0,
+    "parked_speed": 1e-3,
+    "volts_above_holding": 1.0,
+}
 
 _Q, _D, _I = "quick-power", "double-power", "improved"
 
@@ -98,8 +126,13 @@ def faster(rel: float) -> str:
         (no saving).
     """
     if rel > 0:
-        return ("slightly faster" if rel < SLIGHT else
-                "significantly faster" if rel >= SIGNIFICANT else "faster")
+        return (
+            "slightly faster"
+            if rel < SLIGHT
+            else "significantly faster"
+            if rel >= SIGNIFICANT
+            else "faster"
+        )
     return "not faster"
 
 
@@ -145,17 +178,20 @@ def fig4_verdict(metrics: Mapping[str, Any]) -> dict:
             rel = gain(m[a][key], m[b][key])
             comparisons.append({"law": a, "against": b, "gain": rel, "outcome": faster(rel)})
         g1 = gain(m[_D][key], m[_Q][key])
-        claim_1 = ("does not hold" if g1 <= 0 else "holds" if g1 < SLIGHT else
-                   "direction only")
+        claim_1 = "does not hold" if g1 <= 0 else "holds" if g1 < SLIGHT else "direction only"
         g2 = gain(m[_I][key], min(m[_D][key], m[_Q][key]))
-        claim_2 = ("does not hold" if g2 <= 0 else "direction only" if g2 < SIGNIFICANT else
-                   "holds")
-        readings[key] = {"comparisons": comparisons,
-                         "claim_1": {"gain": g1, "outcome": claim_1},
-                         "claim_2": {"gain": g2, "outcome": claim_2}}
-    return {"readings": readings, "thresholds": {"slight": SLIGHT, "significant": SIGNIFICANT},
-            "alpha_stage_bound": DoublePowerLaw(**m[_D]["params"]).far_stage_bound,
-            "alpha_stage_reached": metrics["s0"] > 1.0}
+        claim_2 = "does not hold" if g2 <= 0 else "direction only" if g2 < SIGNIFICANT else "holds"
+        readings[key] = {
+            "comparisons": comparisons,
+            "claim_1": {"gain": g1, "outcome": claim_1},
+            "claim_2": {"gain": g2, "outcome": claim_2},
+        }
+    return {
+        "readings": readings,
+        "thresholds": {"slight": SLIGHT, "significant": SIGNIFICANT},
+        "alpha_stage_bound": DoublePowerLaw(**m[_D]["params"]).far_stage_bound,
+        "alpha_stage_reached": metrics["s0"] > 1.0,
+    }
 
 
 def fig5_verdict(metrics: Mapping[str, Any]) -> dict:
@@ -187,14 +223,24 @@ def fig5_verdict(metrics: Mapping[str, Any]) -> dict:
             responses[key] = {"settles": False, "gain": None, "outcome": None}
             continue
         rel = gain(vals[_I], min(vals[_Q], vals[_D]))
-        responses[key] = {"settles": True, "gain": rel,
-                          "outcome": ("much faster" if rel >= SIGNIFICANT else
-                                      "faster" if rel > 0 else "not faster")}
-    gaps = [abs(v[f"reaching_time_{k}"] - v[f"law_time_{k}"]) / v[f"law_time_{k}"]
-            for v in m.values() for k in ("s3", "s4")
-            if v[f"reaching_time_{k}"] is not None and v[f"law_time_{k}"] > 0]
-    return {"responses": responses, "reaching_gap_max": max(gaps) if gaps else None,
-            "significant": SIGNIFICANT}
+        responses[key] = {
+            "settles": True,
+            "gain": rel,
+            "outcome": (
+                "much faster" if rel >= SIGNIFICANT else "faster" if rel > 0 else "not faster"
+            ),
+        }
+    gaps = [
+        abs(v[f"reaching_time_{k}"] - v[f"law_time_{k}"]) / v[f"law_time_{k}"]
+        for v in m.values()
+        for k in ("s3", "s4")
+        if v[f"reaching_time_{k}"] is not None and v[f"law_time_{k}"] > 0
+    ]
+    return {
+        "responses": responses,
+        "reaching_gap_max": max(gaps) if gaps else None,
+        "significant": SIGNIFICANT,
+    }
 
 
 def fig6_verdict(metrics: Mapping[str, Any]) -> dict:
@@ -215,10 +261,18 @@ def fig6_verdict(metrics: Mapping[str, Any]) -> dict:
     """
     m = metrics["references"]
     tracked = [n for n in m if m[n]["feedforward"]["position_error_final"] < TRACKED]
-    better = [n for n in m if m[n]["feedforward"]["position_error_late_max"]
-              < m[n]["no_feedforward"]["position_error_late_max"]]
-    return {"tracked": tracked, "all_tracked": len(tracked) == len(m),
-            "feedforward_lowers": better, "tracked_below": TRACKED}
+    better = [
+        n
+        for n in m
+        if m[n]["feedforward"]["position_error_late_max"]
+        < m[n]["no_feedforward"]["position_error_late_max"]
+    ]
+    return {
+        "tracked": tracked,
+        "all_tracked": len(tracked) == len(m),
+        "feedforward_lowers": better,
+        "tracked_below": TRACKED,
+    }
 
 
 def sampling_verdict(metrics: Mapping[str, Any]) -> dict:
@@ -255,30 +309,49 @@ def sampling_verdict(metrics: Mapping[str, Any]) -> dict:
     targets = {}
     for rate, target in DIGITAL_TARGETS.items():
         value = at("discrete", "improved", rate)["late_error"]
-        targets[f"{rate:g}"] = {"value": value, "target": target,
-                                "meets": (value <= target) if duration == 20.0 else None}
+        targets[f"{rate:g}"] = {
+            "value": value,
+            "target": target,
+            "meets": (value <= target) if duration == 20.0 else None,
+        }
     peak = max(r["peak_voltage"] for m in table.values() for rows in m.values() for r in rows)
-    ratio_10k = (at("continuous", "improved", 10_000.0)["late_error"]
-                 / at("discrete", "improved", 10_000.0)["late_error"])
+    ratio_10k = (
+        at("continuous", "improved", 10_000.0)["late_error"]
+        / at("discrete", "improved", 10_000.0)["late_error"]
+    )
     disc = [r["late_error"] for r in table["discrete"]["improved"]]
-    plateau = next(rate for rate, e in zip(rates, disc)
-                   if all(abs(x - e) <= PLATEAU * e for x in disc[rates.index(rate):]))
-    sat = {mode: sum(r["saturation_time"] for rows in table[mode].values() for r in rows)
-           for mode in table}
+    plateau = next(
+        rate
+        for rate, e in zip(rates, disc)
+        if all(abs(x - e) <= PLATEAU * e for x in disc[rates.index(rate) :])
+    )
+    sat = {
+        mode: sum(r["saturation_time"] for rows in table[mode].values() for r in rows)
+        for mode in table
+    }
     designs = metrics["designs"]
     origin = designs["from_origin"]
     d_rates = list(next(iter(origin.values()))["discrete"])
     curved = [(n, r) for n in origin if n != "line" for r in d_rates]
     wins = [(n, r) for n, r in curved if origin[n]["discrete"][r] < origin[n]["continuous"][r]]
-    line_losses = [{"start": start, "rate_hz": r}
-                   for start, d in (("origin", origin["line"]),
-                                    ("reference", designs["line_on_reference"]))
-                   for r in d_rates if d["discrete"][r] >= d["continuous"][r]]
-    return {"targets": targets, "peak_voltage": peak, "saturation_time": sat,
-            "continuous_over_discrete_10k": ratio_10k,
-            "plateau_hz": plateau if plateau < rates[-1] else None,
-            "designs": {"curved_cases": len(curved), "discrete_better": len(wins),
-                        "line_losses": line_losses}}
+    line_losses = [
+        {"start": start, "rate_hz": r}
+        for start, d in (("origin", origin["line"]), ("reference", designs["line_on_reference"]))
+        for r in d_rates
+        if d["discrete"][r] >= d["continuous"][r]
+    ]
+    return {
+        "targets": targets,
+        "peak_voltage": peak,
+        "saturation_time": sat,
+        "continuous_over_discrete_10k": ratio_10k,
+        "plateau_hz": plateau if plateau < rates[-1] else None,
+        "designs": {
+            "curved_cases": len(curved),
+            "discrete_better": len(wins),
+            "line_losses": line_losses,
+        },
+    }
 
 
 def holds_uncertainty(stats: Mapping[str, Any]) -> bool:
@@ -295,8 +368,12 @@ def holds_uncertainty(stats: Mapping[str, Any]) -> bool:
     bool
     """
     late = stats["late_error"]
-    return (stats["failures"] == 0 and late["q50"] is not None
-            and late["q50"] <= ROBUST_TARGETS["median"] and late["max"] <= ROBUST_TARGETS["max"])
+    return (
+        stats["failures"] == 0
+        and late["q50"] is not None
+        and late["q50"] <= ROBUST_TARGETS["median"]
+        and late["max"] <= ROBUST_TARGETS["max"]
+    )
 
 
 def robustness_verdict(metrics: Mapping[str, Any]) -> dict:
@@ -325,20 +402,34 @@ def robustness_verdict(metrics: Mapping[str, Any]) -> dict:
     designs, nominal = metrics["designs"], metrics["nominal"]
     late = designs["discrete"]["late_error"]
     r100 = metrics["rate_100"]["discrete"]["late_error"]
-    keep = [k for k, d in designs.items()
-            if d["late_error"]["q50"] is not None
-            and d["late_error"]["q50"] <= LOST_TRACKING and d["failures"] == 0]
-    back = (late["q50"] is not None
-            and late["q50"] <= NOMINAL_ACCURACY * nominal["discrete"]["late_error"])
-    calm = (nominal["discrete"]["chattering"]
-            <= CHATTERING_COST * nominal["discrete-nominal"]["chattering"])
-    return {"targets": {"median": _target(late["q50"], t["median"]),
-                        "q95": _target(late["q95"], t["q95"]),
-                        "max": _target(late["max"], t["max"]),
-                        "median_100": _target(r100["q50"], t["median_100"])},
-            "keep_every_vehicle": keep, "lost_tracking": LOST_TRACKING,
-            "back_to_nominal": bool(back), "no_chattering_cost": bool(calm),
-            "plain_lost": designs["discrete-nominal"]["failures"] > LOST_SHARE * metrics["runs"]}
+    keep = [
+        k
+        for k, d in designs.items()
+        if d["late_error"]["q50"] is not None
+        and d["late_error"]["q50"] <= LOST_TRACKING
+        and d["failures"] == 0
+    ]
+    back = (
+        late["q50"] is not None
+        and late["q50"] <= NOMINAL_ACCURACY * nominal["discrete"]["late_error"]
+    )
+    calm = (
+        nominal["discrete"]["chattering"]
+        <= CHATTERING_COST * nominal["discrete-nominal"]["chattering"]
+    )
+    return {
+        "targets": {
+            "median": _target(late["q50"], t["median"]),
+            "q95": _target(late["q95"], t["q95"]),
+            "max": _target(late["max"], t["max"]),
+            "median_100": _target(r100["q50"], t["median_100"]),
+        },
+        "keep_every_vehicle": keep,
+        "lost_tracking": LOST_TRACKING,
+        "back_to_nominal": bool(back),
+        "no_chattering_cost": bool(calm),
+        "plain_lost": designs["discrete-nominal"]["failures"] > LOST_SHARE * metrics["runs"],
+    }
 
 
 def sensing_verdict(metrics: Mapping[str, Any], *, fix_noise: float | None = None) -> dict:
@@ -369,13 +460,20 @@ def sensing_verdict(metrics: Mapping[str, Any], *, fix_noise: float | None = Non
     enc100 = nominal["encoders @ 100 Hz"]["on"]["late_error"]
     fix1 = nominal["encoders + gyro + fixes @ 1000 Hz"]["on"]["late_error"]
     ratio = fix1 / enc1 if fix1 is not None and enc1 else math.inf
-    return {"targets": {"encoders_1000": _target(enc1, t["encoders_1000"]),
-                        "encoders_100": _target(enc100, t["encoders_100"]),
-                        "fix_ratio": {"value": ratio, "target": t["fix_ratio"],
-                                      "meets": ratio <= t["fix_ratio"]},
-                        "rms": _target(on["late_rms"], t["rms_fraction"] * noise),
-                        "max": _target(on["late_error"], t["max_fraction"] * noise)},
-            "fix_noise": noise}
+    return {
+        "targets": {
+            "encoders_1000": _target(enc1, t["encoders_1000"]),
+            "encoders_100": _target(enc100, t["encoders_100"]),
+            "fix_ratio": {
+                "value": ratio,
+                "target": t["fix_ratio"],
+                "meets": ratio <= t["fix_ratio"],
+            },
+            "rms": _target(on["late_rms"], t["rms_fraction"] * noise),
+            "max": _target(on["late_error"], t["max_fraction"] * noise),
+        },
+        "fix_noise": noise,
+    }
 
 
 def arrival_verdict(metrics: Mapping[str, Any]) -> dict:
@@ -401,16 +499,25 @@ def arrival_verdict(metrics: Mapping[str, Any]) -> dict:
     holding = metrics["load_torque"] * VehicleParams().k_R * (1.0 + metrics["uncertainty"])
 
     def held(d, load):
-        return (d["final_error"]["max"] is not None
-                and d["final_error"]["max"] <= t["final_error"]
-                and d["final_heading_deg"]["max"] <= t["final_heading_deg"]
-                and d["parked_heading_deg"]["max"] <= t["parked_heading_deg"]
-                and d["parked_saturation_time"]["max"] == 0.0
-                and d["parked_speed"]["max"] <= t["parked_speed"]
-                and d["parked_peak_voltage"]["max"] <= load + t["volts_above_holding"])
+        return (
+            d["final_error"]["max"] is not None
+            and d["final_error"]["max"] <= t["final_error"]
+            and d["final_heading_deg"]["max"] <= t["final_heading_deg"]
+            and d["parked_heading_deg"]["max"] <= t["parked_heading_deg"]
+            and d["parked_saturation_time"]["max"] == 0.0
+            and d["parked_speed"]["max"] <= t["parked_speed"]
+            and d["parked_peak_voltage"]["max"] <= load + t["volts_above_holding"]
+        )
 
     controllers = metrics["controllers"]
-    good = [n for n, d in controllers.items()
-            if held(d["nominal"], 0.0) and held(d["uncertain"], holding)]
-    return {"within": good, "outside": [n for n in controllers if n not in good],
-            "holding_voltage": holding, "targets": dict(t)}
+    good = [
+        n
+        for n, d in controllers.items()
+        if held(d["nominal"], 0.0) and held(d["uncertain"], holding)
+    ]
+    return {
+        "within": good,
+        "outside": [n for n in controllers if n not in good],
+        "holding_voltage": holding,
+        "targets": dict(t),
+    }

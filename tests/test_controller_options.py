@@ -605,3 +605,18 @@ def test_a_sweep_of_cases_with_different_controllers_draws_and_reports(tmp_path)
     assert cells["gains.kx"].tolist()[0] == 2.0 and np.isnan(cells["gains.kx"].tolist()[1])
     section = sweep_section(result, source="s.toml")  # the heat map's axes have a "none"
     assert section.figures["sweep.png"].axes and "kanayama" in section.text
+
+
+def test_a_sweep_axis_naming_one_controller_twice_is_refused(tmp_path):
+    from agvsmc.studies.studyfile import StudyFileError, load_study
+
+    (tmp_path / "s.toml").write_text(
+        '[base]\nreference = {name = "sine"}\n[sweep]\nruns = 2\n'
+        '[sweep.grid]\ncontroller = ["discrete", "kanayama", '
+        '"smc"]\n'
+    )
+    with pytest.raises(StudyFileError) as err:
+        load_study(tmp_path / "s.toml")
+    assert str(err.value).endswith(
+        "axis 'controller' names the controller 'discrete' twice (discrete, kanayama, smc)"
+    )

@@ -129,7 +129,10 @@ def _largest(values, ok) -> float:
 def _quantile(values, ok, q: float) -> float:
     v = np.asarray(values, dtype=float)[ok]
     v = np.where(np.isfinite(v), v, math.inf)
-    return float(np.quantile(v, q)) if v.size else math.nan
+    if not v.size:
+        return math.nan
+    with np.errstate(invalid="ignore"):  # between two failed (inf) vehicles: NaN, as before
+        return float(np.quantile(v, q))
 
 
 def _step_time(config: RunConfig, ctrl) -> float:

@@ -338,6 +338,18 @@ def _values(w: _Where, axis: str, values: Any, where: str) -> list:
         )
     if not values:
         raise w.error(where, axis, f"axis {echo(axis)} is empty: give it at least one value")
+    if axis in ("controller", "controller.name"):  # an alias is its controller: one cell
+        from ..control.base import CONTROLLER_ALIASES
+
+        names = [CONTROLLER_ALIASES.get(v, v) if isinstance(v, str) else v for v in values]
+        twice = next((n for j, n in enumerate(names) if n in names[:j]), None)
+        if twice is not None:
+            raise w.error(
+                where,
+                axis,
+                f"axis {echo(axis)} names the controller {echo(twice)} "
+                f"twice ({', '.join(map(str, values))})",
+            )
     return values
 
 

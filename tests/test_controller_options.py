@@ -620,3 +620,124 @@ def test_a_sweep_axis_naming_one_controller_twice_is_refused(tmp_path):
     assert str(err.value).endswith(
         "axis 'controller' names the controller 'discrete' twice (discrete, kanayama, smc)"
     )
+
+
+# --- found by a review of the day's diff (each failed before its fix) --------------------
+
+
+def test_compare_takes_the_switching_gains_given_and_reruns_with_options(cli, tmp_path):
+    code, _, err = cli(
+        "compare",
+        "--trajectory",
+        "circle",
+        "--duration",
+        "0.5",
+        "--runs",
+        "2",
+        "--controllers",
+        "continuous-switching,discrete",
+        "--robust",
+        "K_speed=100",
+        "--robust",
+        "K_attitude=200",
+        "--out",
+        tmp_path / "a",
+        "--quiet",
+    )
+    ran = {
+        c["name"]: c["options"]
+        for c in json.loads((tmp_path / "a" / "compare.json").read_text())["controllers"]
+    }
+    robust = ran["continuous-switching"]["robust"]
+    assert code == 0 and (robust["K_speed"], robust["K_attitude"]) == (100.0, 200.0)
+    code, _, err = cli(
+        "compare",
+        "--config",
+        tmp_path / "a" / "compare.json",
+        "--gain",
+        "kx=3",
+        "--out",
+        tmp_path / "b",
+        "--quiet",
+    )
+    again = {
+        c["name"]: c["options"]
+        for c in json.loads((tmp_path / "b" / "compare.json").read_text())["controllers"]
+    }
+    assert code == 0 and again["discrete"]["gains"]["kx"] == 3.0
+    assert again["continuous-switching"]["robust"]["K_speed"] == 100.0  # as it ran
+
+
+def test_compare_from_a_file_of_a_controller_with_a_fixed_law_takes_another_law(cli, tmp_path):
+    cli(
+        "simulate",
+        "--trajectory",
+        "circle",
+        "--controller",
+        "smc-sign",
+        "--duration",
+        "0.5",
+        "--out",
+        tmp_path / "s",
+        "--quiet",
+    )
+    code, _, err = cli(
+        "compare",
+        "--config",
+        tmp_path / "s" / "summary.json",
+        "--controllers",
+        "discrete,continuous",
+        "--law",
+        "power",
+        "--runs",
+        "1",
+        "--out",
+        tmp_path / "c",
+        "--quiet",
+    )
+    ran = {
+        c["name"]: c["options"]
+        for c in json.loads((tmp_path / "c" / "compare.json").read_text())["controllers"]
+    }
+    assert (code, err) == (0, "") and ran["discrete"]["law"]["name"] == "power"
+
+
+def test_an_instance_of_a_registration_that_fixes_more_is_named_by_it():
+    sign = CONTROLLERS["smc-sign"].build(LINE)
+    assert ControllerChoice.of(sign).name == "smc-sign"
+    assert (
+        ControllerChoice.of(CONTROLLERS["continuous-switching"].build(LINE)).name
+        == "continuous-switching"
+    )
+
+
+def test_a_study_names_the_controller_once_and_switches_it_as_the_command_line(tmp_path):
+    from agvsmc.studies.studyfile import StudyFileError, load_study
+
+    (tmp_path / "a.toml").write_text(
+        '[base]\nreference = {name = "sine"}\n[sweep]\nruns = 2\n'
+        '[sweep.grid]\ncontroller = ["discrete", "kanayama"]\n'
+        '"controller.name" = ["lqr", "pure-pursuit"]\n'
+    )
+    with pytest.raises(StudyFileError) as err:
+        load_study(tmp_path / "a.toml")
+    assert "name the same setting (controller)" in str(err.value)
+    (tmp_path / "b.toml").write_text(
+        '[base]\nreference = {name = "sine"}\n'
+        "[base.gains]\nc0 = 5.0\n[sweep]\nruns = 2\n"
+        '[sweep.grid]\ncontroller = ["discrete", "kanayama"]\n'
+    )
+    smc, baseline = (c.config for c in load_study(tmp_path / "b.toml").cells())
+    assert smc.options.gains.c0 == 5.0 and baseline.controller.name == "kanayama"
+    assert baseline.options.field_names() == ("baseline",)  # gains not carried to it
+
+
+def test_a_string_or_flag_axis_is_empty_where_the_controller_has_no_such_option():
+    from agvsmc.studies.sweep import _kind
+
+    assert (_kind(["constant", None]), _kind([False, None]), _kind([2.0, None])) == (
+        "str",
+        "bool",
+        "float",
+    )
+    assert _kind([None, None]) == "json"

@@ -960,10 +960,14 @@ def _design_options(args, config) -> dict:
         }
         if not mine:
             continue
-        owner = config.controller.name if config.controller.name in owners else owners[0]
+        free = [o for o in owners if f.name not in controller_spec(o).fixed]
+        if not free:
+            raise UsageError(f"{f.name}: every controller that has it fixes it")
+        mine_too = config.controller.name in free  # the file's value is the start
+        owner = config.controller.name if mine_too else free[0]
         options = (
             config.options.as_dict()
-            if owner == config.controller.name
+            if mine_too
             else controller_spec(owner).options_type().as_dict()
         )
         data: dict = {"controller": {"name": owner, "options": {f.name: options[f.name]}}}
@@ -1137,15 +1141,19 @@ def _cmd_compare(args) -> int:
     if "controller" in args.given:
         raise UsageError("--controller: compare runs each of --controllers")
     config = _config(args, montecarlo=True, design=False)
-    if args.config is not None and "controllers" not in args.given:
-        controllers = _ran(args.config) or controllers  # a compare.json's, as they ran
     design = _design_options(args, config)  # for the controllers that take them
+    ran = _ran(args.config) if args.config is not None and "controllers" not in args.given else None
+    if ran is not None:  # a compare.json's controllers as they ran, the options given over
+        choices = [ControllerChoice.of(c) for c in ran]
+        check_design([c.name for c in choices], design)
+        controllers = [_with_options(c, design) for c in choices]
+        design = {}
     compared = [ControllerChoice.of(c).name for c in controllers]  # unknown ones: now
     config, design = compare_case(  # the study's defaults where no flag nor file speaks
         config,
         compared,
         load=args.config is None and "disturbance" not in args.given,
-        size_gains=args.config is None and "robust" not in args.given,
+        size_gains=args.config is None and "robust" not in design,
         design=design,
     )
     check_design(controllers, design)  # before anything runs or compiles
@@ -1188,6 +1196,20 @@ def _cmd_compare(args) -> int:
     )
     _finish(args.out, files, text)
     return 0
+
+
+def _with_options(choice, design: dict):
+    """``choice`` with the options of ``design`` it takes (not those its registration
+    fixes)."""
+    import dataclasses
+
+    from .control import ControllerChoice
+
+    fields, fixed = choice.spec.options_type.field_names(), choice.spec.fixed
+    given = {k: v for k, v in design.items() if k in fields and k not in fixed}
+    if not given:
+        return choice
+    return ControllerChoice(choice.name, dataclasses.replace(choice.options, **given))
 
 
 def _ran(path) -> list | None:

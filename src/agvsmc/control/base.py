@@ -575,9 +575,13 @@ def _registered_name(controller: Controller) -> str:
     """The registration that builds ``controller`` as it is: its class, and every argument
     any registration of the class fixes (``mode``, ``estimator``, ``switching`` ...) as the
     instance has it, those a registration leaves free at what the class makes of them by
-    default (compared on an instance the registration builds)."""
+    default (compared on an instance the registration builds); of several, the one that
+    fixes the most (an ``smc-sign`` is not a ``continuous-switching`` with its law)."""
     cls = type(controller)
-    specs = [spec for spec in CONTROLLERS.values() if spec.cls is cls]
+    specs = sorted(
+        (spec for spec in CONTROLLERS.values() if spec.cls is cls),
+        key=lambda spec: -len(spec.options),
+    )
     keys = {key for spec in specs for key in spec.options}
     options = {name: getattr(controller, name) for name in cls.Options.field_names()}
     for spec in specs:

@@ -569,9 +569,11 @@ class RunConfig(Validated):
             data.pop("duration_default", None)
             data["duration"] = base.duration  # None: the default of whichever reference
         over = {canonical_key(k): v for k, v in (overrides or {}).items()}
-        name = over.pop("controller.name", _UNSET)
-        if name is _UNSET and isinstance(over.get("controller"), str):
-            name = over.pop("controller")
+        name = over.get("controller", _UNSET)  # (controller.name is controller: the name)
+        if name is not _UNSET and not isinstance(name, Mapping):
+            del over["controller"]
+        else:
+            name = _UNSET  # a whole table: applied below as it is
         if name is not _UNSET:
             if not isinstance(name, str):
                 raise ParameterError(
@@ -769,8 +771,8 @@ _UNSET: Any = object()
 
 def canonical_key(key: str) -> str:
     """A dotted key in today's schema: an option's short form of agvsmc 0.1 (``gains.kx``,
-    ``law.name``: :data:`OLD_OPTION_KEYS`) in ``controller.options``, the others as they
-    are.
+    ``law.name``: :data:`OLD_OPTION_KEYS`) in ``controller.options``, ``controller.name``
+    as ``controller`` (the name), the others as they are.
 
     Parameters
     ----------
@@ -780,6 +782,8 @@ def canonical_key(key: str) -> str:
     -------
     str
     """
+    if key == "controller.name":
+        return "controller"
     head = key.split(".", 1)[0]
     return f"controller.options.{key}" if head in OLD_OPTION_KEYS else key
 

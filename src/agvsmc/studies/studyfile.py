@@ -26,6 +26,7 @@ from typing import Any, Iterator, Mapping, NamedTuple, overload
 import numpy as np
 
 from ..errors import ParameterError
+from ..control.base import ControllerChoice
 from ..sim.config import (
     CONFIRM_VEHICLE_STEPS,
     MAX_RUNS,
@@ -178,9 +179,19 @@ class Study:
             The Monte Carlo's vehicles and seed.
         """
         data = migrate(copy.deepcopy(self.base))  # in today's schema: a short key applies
-        keys = sorted(settings, key=lambda k: not k.endswith(".name"))  # a name first
+        over = {canonical_key(k): v for k, v in settings.items()}
+        name = over.pop("controller", None)
+        if isinstance(name, str):  # another controller: the options it shares stay
+            data["controller"] = (
+                ControllerChoice.of(data.get("controller", "discrete"))
+                .for_controller(name)
+                .as_dict()
+            )
+        elif name is not None:
+            over["controller"] = name
+        keys = sorted(over, key=lambda k: not k.endswith(".name"))  # a name first
         for key in keys:
-            apply_setting(data, canonical_key(key), settings[key])
+            apply_setting(data, key, over[key])
         data["runs"] = runs
         data["seed"] = seed
         return RunConfig.from_dict(data)

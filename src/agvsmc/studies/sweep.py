@@ -159,15 +159,14 @@ def value_at(data: dict, key: str) -> Any:
 
 
 def _kind(values: list) -> str:
-    if all(isinstance(v, bool) for v in values):
+    given = [v for v in values if v is not None]  # None: the cell's controller has no such
+    if not given:  # option (a NaN, a None in the column)
+        return "json"
+    if all(isinstance(v, bool) for v in given):
         return "bool"
-    numbers = [v for v in values if v is not None]  # a cell whose controller has no such
-    if numbers and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool)  # option
-        for v in numbers
-    ):
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in given):
         return "float"
-    if all(isinstance(v, str) for v in values):
+    if all(isinstance(v, str) for v in given):
         return "str"
     return "json"
 

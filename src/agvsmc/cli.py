@@ -1200,16 +1200,9 @@ def _cmd_compare(args) -> int:
 
 def _with_options(choice, design: dict):
     """``choice`` with the options of ``design`` it takes (not those its registration
-    fixes)."""
-    import dataclasses
-
-    from .control import ControllerChoice
-
-    fields, fixed = choice.spec.options_type.field_names(), choice.spec.fixed
-    given = {k: v for k, v in design.items() if k in fields and k not in fixed}
-    if not given:
-        return choice
-    return ControllerChoice(choice.name, dataclasses.replace(choice.options, **given))
+    fixes: :meth:`~agvsmc.control.ControllerChoice.for_controller`)."""
+    fields = choice.spec.options_type.field_names()
+    return choice.for_controller(choice.name, **{k: v for k, v in design.items() if k in fields})
 
 
 def _ran(path) -> list | None:

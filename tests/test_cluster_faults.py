@@ -341,7 +341,7 @@ def test_the_command_refuses_a_bad_no_workers_timeout(tmp_path, cli):
     assert (code, out, err) == (
         2,
         "",
-        "agvsmc: error: --no-workers-timeout must be in (0, 1e9) s, got nan\n",
+        "agvsmc: error: no_workers_timeout must be a number of seconds in (0, 1e9), got nan\n",
     )
 
 
@@ -476,10 +476,11 @@ def test_a_signal_before_or_after_the_command_is_one_line(tmp_path, when, code, 
             sys.meta_path.insert(0, Stop())
         else:
             import agvsmc.cli as cli
+            from agvsmc import _program
 
             def main():
                 # main's handler is still ours when the signal comes
-                signal.signal(signal.SIGTERM, cli._on_sigterm)
+                signal.signal(signal.SIGTERM, _program.on_sigterm)
                 os.kill(os.getpid(), signal.SIGTERM)
                 return 0
 
@@ -545,7 +546,8 @@ def test_a_bad_dask_log_level_is_refused_before_anything(tmp_path, cli, monkeypa
 def test_a_signal_wrapped_in_another_error_is_still_the_signal():
     """Dask re-raises an interrupted wait as an error of its own: the command looks for the
     Ctrl-C or SIGTERM behind it (the cause, the context, and theirs)."""
-    from agvsmc.cli import Terminated, _signal_code
+    from agvsmc._program import Terminated
+    from agvsmc._program import signal_code as _signal_code
 
     def wrapped(inner, via):
         try:
@@ -651,7 +653,7 @@ def test_a_scheduler_that_dies_mid_sweep_is_one_line_keeping_the_cells(tmp_path)
 
 
 def test_a_printed_line_shows_control_characters_escaped(capsys):
-    from agvsmc.cli import _emit
+    from agvsmc._program import emit as _emit
 
     _emit("see x\x1b[31mred/sweep.md\tok\nnext \x07line\u2028\n")
     assert capsys.readouterr().out == "see x\\x1b[31mred/sweep.md\tok\nnext \\x07line\\u2028\n"

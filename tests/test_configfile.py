@@ -147,7 +147,8 @@ def test_a_monte_carlo_reruns_from_its_summary(cli, tmp_path):
     assert (code, err) == (
         2,
         f"agvsmc: error: {tmp_path / 'a' / 'summary.json'}: a Monte "
-        f"Carlo configuration (runs = 6); run it with agvsmc montecarlo\n",
+        f"Carlo configuration (runs = 6); run it as a Monte Carlo (montecarlo, agvsmc "
+        f"montecarlo)\n",
     )
 
 

@@ -31,6 +31,8 @@ LAYERS = {
     "envs": 5,
     "report": 6,
     "cli": 7,
+    "cli_parser": 7,
+    "_program": 7,
     "__main__": 7,
     "__init__": 7,
 }

@@ -521,8 +521,8 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
         ),
         (
             ["--estimator", "odometry_noise=0.1"],
-            "--estimator: the sensors are exact (the controller sees the true state), so no "
-            "estimator runs; choose sensors with --sensors",
+            "estimator: the sensors are exact (the controller sees the true state), so no "
+            "estimator runs; choose sensors (--sensors) or leave the estimator's tuning alone",
         ),
         (
             ["--sensors", "sonar=1"],
@@ -542,8 +542,8 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
         ),
         (
             ["--estimator", "method=kalman"],
-            "--estimator: the sensors are exact (the controller sees the true state), so no "
-            "estimator runs; choose sensors with --sensors",
+            "estimator: the sensors are exact (the controller sees the true state), so no "
+            "estimator runs; choose sensors (--sensors) or leave the estimator's tuning alone",
         ),
         (["--sensors", "default,"], "sensors: default stands alone, not in a list; got 'default,'"),
         (

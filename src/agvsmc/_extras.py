@@ -18,7 +18,12 @@ from types import ModuleType
 
 from .errors import AgvsmcError
 
-__all__ = ["MissingExtraError", "EXTRAS", "require", "check"]
+#: The environment variable that lets Dask's own log messages through (a level name:
+#: ``WARNING``, ``INFO``, ``DEBUG``; :func:`agvsmc.studies.cluster.dask_log_level`); by
+#: default the command line prints only its own lines.
+DASK_LOG = "AGVSMC_DASK_LOG"
+
+__all__ = ["DASK_LOG", "MissingExtraError", "EXTRAS", "require", "check"]
 
 #: Module -> (the PyPI distribution, the extra of agvsmc that installs it).
 EXTRAS: dict[str, tuple[str, str]] = {

@@ -305,6 +305,29 @@ class StagedFiles:
             self._staged, self._created = [], []
             return done
 
+    def commit_after(self, announce: Any = None) -> list[Path]:
+        """Call ``announce()`` (a command printing its summary), then :meth:`commit`; if
+        it fails or is interrupted, :meth:`discard` instead: the summary is printed and
+        the files are in place, or neither.
+
+        Parameters
+        ----------
+        announce : callable, optional
+            Called with no arguments before the files are put in place.
+
+        Returns
+        -------
+        list of Path
+            The paths written.
+        """
+        try:
+            if announce is not None:
+                announce()
+        except BaseException:
+            self.discard()
+            raise
+        return self.commit()
+
 
 def stage_files(directory: str | os.PathLike, files: Mapping[str, bytes | str]) -> StagedFiles:
     """Write ``{file name: content}`` under temporary names in ``directory`` (created if

@@ -50,6 +50,10 @@ __all__ = [
     "check_flag",
     "check_instance",
     "parse_number",
+    "parse_real",
+    "parse_integer",
+    "parse_numbers",
+    "parse_assignment",
     "Validated",
     "echo",
     "ECHO_LIMIT",
@@ -477,6 +481,99 @@ def parse_number(text: str) -> float | None:
     if not _NUMBER.fullmatch(t):
         return None
     return float(t)
+
+
+def parse_integer(text: str) -> int:
+    """A decimal integer as typed (ASCII digits, at most 30).
+
+    Parameters
+    ----------
+    text : str
+        The text.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        ``expected an integer, got '...'``.
+    """
+    t = text.strip() if isinstance(text, str) else ""
+    if not re.fullmatch(r"[+-]?[0-9]{1,30}", t, re.ASCII):
+        raise ParameterError(f"expected an integer, got {text!r}")
+    return int(t)
+
+
+def parse_real(text: str) -> float:
+    """:func:`parse_number`, or a :class:`ParameterError` ``expected a number, got '...'``.
+
+    Parameters
+    ----------
+    text : str
+        The text.
+
+    Returns
+    -------
+    float
+    """
+    x = parse_number(text)
+    if x is None:
+        raise ParameterError(f"expected a number, got {text!r}")
+    return x
+
+
+def parse_numbers(text: str, count: int, shape: str) -> tuple[float, ...]:
+    """``count`` comma-separated numbers.
+
+    Parameters
+    ----------
+    text : str
+        The text.
+    count : int
+        How many.
+    shape : str
+        Their names in the error (``X,Y,THETA``).
+
+    Returns
+    -------
+    tuple of float
+    """
+    parts = text.split(",")
+    if len(parts) != count:
+        raise ParameterError(f"expected {shape}, got {text!r}")
+    return tuple(parse_real(p) for p in parts)
+
+
+def parse_assignment(text: str, *, words: bool = False) -> tuple[str, float | str]:
+    """``NAME=VALUE`` with a real VALUE, or with ``words`` also a word (``method=raw``: the
+    record that takes it checks it).
+
+    Parameters
+    ----------
+    text : str
+        The text.
+    words : bool
+        Take a word too.
+
+    Returns
+    -------
+    (str, float or str)
+
+    Raises
+    ------
+    ParameterError
+        ``expected NAME=VALUE, got '...'`` or ``NAME: expected a number, got '...'``.
+    """
+    name, sep, value = (part.strip() for part in text.partition("="))
+    if not sep or not name:
+        raise ParameterError(f"expected NAME=VALUE, got {text!r}")
+    x = parse_number(value)
+    if x is None and not (words and value.isidentifier()):
+        kind = "a number or a word" if words else "a number"
+        raise ParameterError(f"{name}: expected {kind}, got {value!r}")
+    return name, value if x is None else x
 
 
 def _article(what: str) -> str:

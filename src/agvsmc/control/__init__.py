@@ -14,6 +14,7 @@ from .base import (
     check_state,
     controller_spec,
     make_controller,
+    option_fields,
     register_controller,
 )
 from .._jit import inlined_twin, twin
@@ -43,6 +44,7 @@ __all__ = [
     "MIN_RATE_HZ",
     "check_state",
     "controller_spec",
+    "option_fields",
     "make_controller",
     "register_controller",
     "Gains",

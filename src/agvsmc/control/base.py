@@ -67,6 +67,7 @@ __all__ = [
     "register_controller",
     "make_controller",
     "controller_spec",
+    "option_fields",
     "MIN_RATE_HZ",
     "MAX_RATE_HZ",
     "check_state",
@@ -625,6 +626,24 @@ def controller_spec(name: str) -> ControllerSpec:
     if spec is None:
         raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
     return spec
+
+
+def option_fields() -> list[tuple[Any, list[str]]]:
+    """Every field of the registered controllers' ``Options`` records that declares how it
+    is set (``kind`` in its metadata), once by name, with the controllers that take it:
+    what ``--help``, the command line's option flags and ``compare``'s options are made of.
+
+    Returns
+    -------
+    list of (dataclasses.Field, list of str)
+        In registration order.
+    """
+    fields: dict[str, tuple[Any, list[str]]] = {}
+    for name, spec in CONTROLLERS.items():
+        for f in spec.options_type.declared_fields():
+            if "kind" in f.metadata:
+                fields.setdefault(f.name, (f, []))[1].append(name)
+    return list(fields.values())
 
 
 def make_controller(name: str, reference, **kwargs) -> Controller:

@@ -1,4 +1,4 @@
-"""The few lines ``agvsmc simulate`` and ``montecarlo`` print after a run."""
+"""The few lines ``agvsmc reaching``, ``simulate`` and ``montecarlo`` print."""
 
 from __future__ import annotations
 
@@ -6,10 +6,60 @@ import math
 
 import numpy as np
 
+from ..errors import NumericalError
 from ..sim.metrics import METRIC_NAMES
 from .tables import fmt
 
-__all__ = ["run_summary"]
+__all__ = ["run_summary", "reaching_summary"]
+
+
+def reaching_summary(law, s0: float, level: float | None = None) -> tuple[dict, str]:
+    """A reaching law's exact reaching time from ``s(0) = s0``, the theory's bound and,
+    with ``level``, the time until ``|s| = level``, as a table (``agvsmc reaching --json``)
+    and as lines of text.
+
+    Parameters
+    ----------
+    law : ReachingLaw
+        The law.
+    s0 : float
+        The initial sliding variable.
+    level : float, optional
+        A level ``0 <= level <= |s0|``.
+
+    Returns
+    -------
+    (dict, str)
+
+    Raises
+    ------
+    NumericalError
+        A time is not finite in double precision.
+    """
+    reaching_time = law.reaching_time(s0)
+    bound = law.reaching_time_bound(s0)
+    time_to = None if level is None else law.time_to(s0, level)
+    if not all(math.isfinite(x) for x in (reaching_time, bound, time_to or 0.0)):
+        raise NumericalError(f"{law.name}: a time is not finite in double precision")
+    table = {
+        "law": law.name,
+        "params": law.as_dict(),
+        "s0": s0,
+        "reaching_time": reaching_time,
+        "bound": bound,
+        "time_to": time_to,
+    }
+    params = ", ".join(f"{k}={v:.12g}" for k, v in law.as_dict().items())
+    lines = [
+        f"law            {law.name}  ({law.equation})",
+        f"parameters     {params}",
+        f"s0             {s0:.12g}",
+        f"reaching time  {reaching_time:.12g} s",
+        f"bound          {bound:.12g} s  ({law.bound_formula})",
+    ]
+    if time_to is not None:
+        lines.append(f"time to {level:.12g}".ljust(15) + f"{time_to:.12g} s")
+    return table, "\n".join(lines) + "\n"
 
 
 def run_summary(result) -> str:

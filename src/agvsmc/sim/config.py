@@ -298,6 +298,44 @@ class Noise(Validated):
         return any(v > 0 for v in self.as_dict().values())
 
 
+_EXACT_ESTIMATOR = (
+    "estimator: the sensors are exact (the controller sees the true state), so no estimator "
+    "runs; choose sensors (--sensors) or leave the estimator's tuning alone"
+)
+
+
+def _read_specs(table: dict) -> None:
+    """The command-line forms of ``sensors``, ``disturbance`` and ``noise`` in ``table``
+    (``"default"``, ``"constant:0.1"``, ``"voltage=0.05"``) read into their records."""
+    from ..sensing.sensors import parse_sensors
+    from .specs import parse_disturbance, parse_noise
+
+    for key, parse in (
+        ("sensors", parse_sensors),
+        ("disturbance", parse_disturbance),
+        ("noise", parse_noise),
+    ):
+        if isinstance(table.get(key), str):
+            table[key] = parse(table[key])
+
+
+def _check_purpose(base: "RunConfig", ensemble: bool, source: str) -> None:
+    """``base`` (read from ``source``) is a single run's (``ensemble`` False) or a Monte
+    Carlo's (True) configuration."""
+    if not ensemble and base.runs != 1:
+        raise ParameterError(
+            f"{source}: a Monte Carlo configuration (runs = {base.runs}); run it as a "
+            f"Monte Carlo (montecarlo, agvsmc montecarlo)"
+        )
+    if not ensemble and any(base.x0_spread):
+        raise ParameterError(f"{source}: x0_spread: only a Monte Carlo spreads the start")
+    if ensemble and base.plant is not None:
+        raise ParameterError(
+            f"{source}: plant: a Monte Carlo draws its true vehicles from vehicle and "
+            f"uncertainty; remove plant"
+        )
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunConfig(Validated):
     """Everything one run needs: a single vehicle (``runs = 1``) or a Monte Carlo.
@@ -422,11 +460,7 @@ class RunConfig(Validated):
             raise ParameterError("a Monte Carlo needs a path reference, not a setpoint")
         self.sensors.check_run(self.rate_hz, self.samples * self.dt)
         if self.sensors.exact and self.estimator != EstimatorTuning():
-            raise ParameterError(
-                "estimator: the sensors are exact (the controller sees the "
-                "true state), so no estimator runs; choose sensors "
-                "(--sensors) or leave the estimator's tuning alone"
-            )
+            raise ParameterError(_EXACT_ESTIMATOR)
         if not self.sensors.exact and any(v > 0 for v in self.noise.state_std()):
             raise ParameterError(
                 "noise: the measured-state noises (position ... "
@@ -520,6 +554,7 @@ class RunConfig(Validated):
         overrides: Mapping[str, Any] | None = None,
         *,
         reference: Any = None,
+        ensemble: bool | None = None,
     ) -> "RunConfig":
         """A configuration from a file (or a configuration) with overrides by dotted key,
         as a study file names them (``rate_hz``, ``controller.name``,
@@ -529,7 +564,8 @@ class RunConfig(Validated):
         The rules between the overrides and the file: another ``controller.name`` keeps
         the file's options that controller shares and leaves the others at their
         defaults; exact ``sensors`` without ``estimator`` overrides drop the file's
-        estimator tuning (none runs). Everything else is :meth:`from_dict`'s.
+        estimator tuning (none runs), and ``estimator`` overrides with exact sensors are
+        refused. Everything else is :meth:`from_dict`'s.
 
         Parameters
         ----------
@@ -540,6 +576,11 @@ class RunConfig(Validated):
             Dotted key -> value, applied in order.
         reference : Reference, optional
             The reference where neither has one.
+        ensemble : bool, optional
+            What the configuration is for, checked against ``base``: a single run (False)
+            refuses a file of a Monte Carlo (``runs`` other than 1, an ``x0_spread``); a
+            Monte Carlo (True) refuses a file's ``plant`` (it draws its true vehicles).
+            None (the default): either.
 
         Returns
         -------
@@ -558,10 +599,13 @@ class RunConfig(Validated):
         for key in overrides or {}:
             if not isinstance(key, str) or not key:
                 raise ParameterError(f"overrides: a key must be a dotted name, got {echo(key)}")
+        source = "configuration" if base is None or isinstance(base, RunConfig) else str(base)
         if base is not None and not isinstance(base, RunConfig):
             from .configfile import load_config
 
             base = load_config(base, reference=reference)
+        if base is not None and ensemble is not None:
+            _check_purpose(base, ensemble, source)
         data: dict[str, Any] = {}
         if base is not None:
             data = base.as_dict()
@@ -583,10 +627,12 @@ class RunConfig(Validated):
             data["controller"] = ControllerChoice.of(current).for_controller(name).as_dict()
         # a named thing's name before its parameters (a new name drops the old ones)
         over = dict(sorted(over.items(), key=lambda kv: not kv[0].endswith(".name")))
-        sensors = over.get("sensors")
-        if getattr(sensors, "exact", False) and not any(
-            k == "estimator" or k.startswith("estimator.") for k in over
-        ):
+        _read_specs(over)
+        tuned = any(k == "estimator" or k.startswith("estimator.") for k in over)
+        sensors = over["sensors"] if "sensors" in over else getattr(base, "sensors", None)
+        if tuned and (sensors is None or getattr(sensors, "exact", False)):
+            raise ParameterError(_EXACT_ESTIMATOR)
+        if getattr(over.get("sensors"), "exact", False) and not tuned:
             data.pop("estimator", None)
         for key, value in over.items():
             apply_setting(data, key, value)
@@ -658,10 +704,7 @@ class RunConfig(Validated):
                     if key == "plant" and text.startswith("vehicle: "):
                         raise ParameterError("plant: " + text[len("vehicle: ") :]) from None
                     raise
-        if isinstance(kwargs.get("sensors"), str):  # the command-line form
-            from ..sensing.sensors import parse_sensors
-
-            kwargs["sensors"] = parse_sensors(kwargs["sensors"])
+        _read_specs(kwargs)
         for key, what in (
             ("sensors", 'a table or a string such as "default"'),
             ("estimator", "a table"),

@@ -29,6 +29,7 @@ from typing import Any, Callable, Iterable, NamedTuple
 
 import numpy as np
 
+from .._extras import DASK_LOG
 from ..errors import AgvsmcError
 from ..validation import echo
 from ..sim.results import EnsembleResult, SimulationResult
@@ -46,6 +47,9 @@ __all__ = [
     "WORKER_MEMORY",
     "config_key",
     "check_local_workers",
+    "check_cluster",
+    "dask_log_level",
+    "DASK_LOG",
 ]
 
 #: Seconds, in all, to reach a scheduler, read its Dask greeting, register with it, see a
@@ -67,6 +71,68 @@ _POLL = 0.5
 #: Longest greeting a scheduler sends (its handshake is a few hundred bytes).
 _GONE_TIMEOUT = 2.0  # s, for the scheduler's greeting after a broken fetch
 _MAX_GREETING = 1 << 16
+
+
+def dask_log_level() -> int:
+    """The level of Dask's log messages to let through (:data:`DASK_LOG`; default none),
+    set here on the loggers of Dask and its event loop (tornado, asyncio).
+
+    Raises
+    ------
+    ClusterError
+        :data:`DASK_LOG` is not a level name.
+    """
+    given = os.environ.get(DASK_LOG, "")
+    name = given.strip().upper()
+    level = logging.getLevelName(name) if name else logging.CRITICAL + 1
+    if not isinstance(level, int):
+        raise ClusterError(
+            f"{DASK_LOG}: expected a log level (WARNING, INFO, DEBUG), got {echo(given)}"
+        )
+    import distributed  # noqa: F401 - it configures its loggers when first imported
+
+    for name in list(logging.root.manager.loggerDict):  # the children have levels of their own
+        if name.split(".", 1)[0] in ("distributed", "tornado", "asyncio"):
+            logging.getLogger(name).setLevel(level)
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(level)
+    return level
+
+
+def check_cluster(
+    scheduler: str | None = None,
+    *,
+    workers: int | None = None,
+    no_workers_timeout: float = NO_WORKERS_TIMEOUT,
+) -> float:
+    """The checks of :class:`Cluster`'s options that need no cluster, before one starts.
+
+    Parameters
+    ----------
+    scheduler : str or None
+        A scheduler's address, or None for a LocalCluster.
+    workers : int or None
+        Worker processes of the LocalCluster, 1 to 256.
+    no_workers_timeout : float
+        Seconds, in (0, 1e9).
+
+    Returns
+    -------
+    float
+        ``no_workers_timeout``.
+
+    Raises
+    ------
+    ClusterError
+        Naming the option.
+    """
+    if scheduler is not None and workers is not None:
+        raise ClusterError("workers: the workers of a scheduler are the cluster's own")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256
+    ):
+        raise ClusterError(f"workers must be an integer in [1, 256], got {echo(workers)}")
+    return _seconds("no_workers_timeout", no_workers_timeout)
 
 
 class ClusterError(AgvsmcError):
@@ -273,7 +339,9 @@ class Cluster:
         self._local = None
         self.client = None
         self.address = scheduler
-        self.no_workers_timeout = _seconds("no_workers_timeout", no_workers_timeout)
+        self.no_workers_timeout = check_cluster(
+            scheduler, workers=workers, no_workers_timeout=no_workers_timeout
+        )
         timeout = _seconds("timeout", timeout)
         #: Whether the workers are this machine's LocalCluster (sharing its numba cache).
         self.is_local = scheduler is None

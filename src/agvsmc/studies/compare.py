@@ -49,6 +49,9 @@ __all__ = [
     "COMPARE_LOAD",
     "compare_case",
     "check_design",
+    "design_options",
+    "controllers_from_file",
+    "prepare_comparison",
 ]
 
 #: The load of a comparison when the case gives none (``agvsmc compare`` without
@@ -619,6 +622,140 @@ def check_design(controllers: Sequence[Any], design: Mapping[str, Any] | None) -
                 f"({', '.join(s.name for s in named) or 'none'}) takes it"
             )
     return design
+
+
+def design_options(config: RunConfig, overrides: Mapping[str, Any]) -> dict:
+    """The options of a comparison's controllers (``design`` of :func:`compare_controllers`)
+    from dotted overrides (``controller.options.gains.kx``, ``controller.options.law``
+    ...): each option whole, starting from ``config``'s where its controller has it (else
+    from the first controller that takes it and does not fix it), the overrides applied.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case (its controller's options are the start).
+    overrides : mapping
+        Dotted key -> value, each under ``controller.options.``.
+
+    Returns
+    -------
+    dict
+        Option name -> value.
+
+    Raises
+    ------
+    ParameterError
+        A key that is not a controller's option, or one every controller fixes.
+    """
+    from ..control.base import option_fields
+    from ..sim.config import apply_setting
+
+    prefix = "controller.options."
+    for key in overrides:
+        if not key.startswith(prefix):
+            raise ParameterError(f"{key}: not a controller's option ({prefix}NAME)")
+    fields = option_fields()
+    unknown = sorted(
+        {k[len(prefix) :].split(".")[0] for k in overrides} - {f.name for f, _ in fields}
+    )
+    if unknown:
+        raise ParameterError(f"{prefix}{unknown[0]}: no controller has this option")
+    out: dict = {}
+    for f, owners in fields:
+        key = prefix + f.name
+        mine = {k: v for k, v in overrides.items() if k == key or k.startswith(key + ".")}
+        mine = dict(sorted(mine.items(), key=lambda kv: not kv[0].endswith(".name")))
+        if not mine:
+            continue
+        free = [o for o in owners if f.name not in controller_spec(o).fixed]
+        if not free:
+            raise ParameterError(f"{key}: every controller that has it fixes it")
+        own = config.controller.name in free  # the file's value is the start
+        owner = config.controller.name if own else free[0]
+        start = config.options if own else controller_spec(owner).options_type()
+        data: dict = {"controller": {"name": owner, "options": {f.name: start.as_dict()[f.name]}}}
+        for k, value in mine.items():
+            apply_setting(data, k, value)
+        out[f.name] = getattr(ControllerChoice.of(data["controller"]).options, f.name)
+    return out
+
+
+def controllers_from_file(path: Any) -> list[ControllerChoice] | None:
+    """The controllers of a ``compare.json`` as they ran (names and options), or None for
+    any other file (a configuration: its own reading names any problem).
+
+    Parameters
+    ----------
+    path : path
+        The ``--config`` file.
+
+    Returns
+    -------
+    list of ControllerChoice or None
+    """
+    import json
+
+    if not str(path).endswith(".json"):
+        return None
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError, RecursionError):
+        return None
+    ran = data.get("controllers") if isinstance(data, dict) else None
+    if isinstance(ran, list) and ran and all(isinstance(c, dict) for c in ran):
+        return [ControllerChoice.of(c) for c in ran]
+    return None
+
+
+def prepare_comparison(
+    config: RunConfig,
+    controllers: Sequence[Any],
+    design: Mapping[str, Any] | None = None,
+    *,
+    ran: Sequence[ControllerChoice] | None = None,
+    load: bool = True,
+    size_gains: bool = True,
+) -> tuple[RunConfig, list, dict]:
+    """A comparison as ``agvsmc compare`` runs it, checked before anything runs: the case
+    (:func:`compare_case`), the controllers and their design options.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case.
+    controllers : sequence
+        Names, tables or choices (:func:`compare_controllers`).
+    design : mapping, optional
+        Options for the controllers that take them.
+    ran : sequence of ControllerChoice, optional
+        The controllers of an earlier comparison as they ran
+        (:func:`controllers_from_file`): compared instead of ``controllers``, each with
+        the options of ``design`` it takes over its own.
+    load, size_gains : bool
+        As for :func:`compare_case` (the command line's defaults where neither a flag nor
+        the file speaks).
+
+    Returns
+    -------
+    (RunConfig, list, dict)
+        The case, the controllers and the design options to run them with.
+    """
+    design = dict(design or {})
+    if ran is not None:
+        check_design([c.name for c in ran], design)
+        controllers = [
+            c.for_controller(
+                c.name,
+                **{k: v for k, v in design.items() if k in c.spec.options_type.field_names()},
+            )
+            for c in ran
+        ]
+        design = {}
+    names = [ControllerChoice.of(c).name for c in controllers]  # unknown ones: now
+    config, design = compare_case(config, names, load=load, size_gains=size_gains, design=design)
+    check_design(list(controllers), design)
+    return config, list(controllers), design
 
 
 def _reference(name: str):

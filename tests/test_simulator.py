@@ -259,7 +259,7 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
         ),
         (
             ["--trajectory", "sine", "--gain", "c9=1"],
-            "gains: unknown key 'c9'; its keys are kx, ky, c0, c1, c2, v_blend",
+            "gains: unknown key 'c9'; its keys are preset, kx, ky, c0, c1, c2, v_blend",
         ),
         (
             ["--trajectory", "sine", "--vehicle", "M=-1"],

@@ -235,3 +235,54 @@ def test_a_study_command_refuses_bad_cluster_options_before_it_writes(cli, tmp_p
         code, out, err = cli("sweep", study, "--out", tmp_path / "o", *extra)
         assert (code, out, err) == (2, "", f"agvsmc: error: {message}\n")
         assert not (tmp_path / "o").exists()
+
+
+def test_compare_without_a_file_runs_the_defaults_its_help_states(tmp_path):
+    from agvsmc.cli import _config
+    from agvsmc.cli_parser import parse_command_line
+
+    args = parse_command_line(["compare", "--trajectory", "sine", "--out", str(tmp_path / "c")])
+    config = _config(args, montecarlo=True, design=False)
+    assert config.runs == 1000  # "--runs ... (default 1000)", "--uncertainty ... (default 0.2)"
+    assert set(config.uncertainty.relative().values()) == {0.2}
+    assert config.uncertainty.distribution == "uniform"
+
+
+def test_dask_is_quiet_unless_asked(monkeypatch):
+    pytest.importorskip("distributed")
+    import logging
+
+    from agvsmc.studies.cluster import DASK_LOG, dask_log_level
+
+    monkeypatch.delenv(DASK_LOG, raising=False)
+    assert dask_log_level() > logging.CRITICAL
+    assert logging.getLogger("distributed.worker").getEffectiveLevel() > logging.CRITICAL
+    monkeypatch.setenv(DASK_LOG, "info")
+    assert dask_log_level() == logging.INFO == logging.getLogger("distributed").level
+
+
+def test_a_vector_of_the_wrong_length_is_named_on_the_command_line(cli, tmp_path):
+    with pytest.raises(ParameterError, match=r"^expected X,Y,THETA, got '1,2,3,4'$"):
+        parse_numbers("1,2,3,4", 3, "X,Y,THETA")
+    code, out, err = cli("simulate", "--trajectory", "sine", "--x0", "1,2,3,4", "--out", tmp_path)
+    assert (code, err) == (2, "agvsmc: error: argument --x0: expected X,Y,THETA, got '1,2,3,4'\n")
+
+
+def test_reaching_level_zero_is_the_reaching_time(cli):
+    code, out, err = cli("reaching", "constant", "--s0", "3", "--to", "0", "-p", "k=1.5", "--json")
+    table = json.loads(out)
+    assert code == 0 and table["time_to"] == pytest.approx(2.0, rel=1e-12) == table["reaching_time"]
+
+
+def test_a_rerun_of_mixed_controllers_gives_each_only_the_options_it_takes():
+    from agvsmc.control import ControllerChoice
+    from agvsmc.studies.compare import prepare_comparison
+
+    case = RunConfig.from_sources(
+        None, {"runs": 2, "duration": 0.5}, reference=make_trajectory("sine")
+    )
+    ran = [ControllerChoice.of(n) for n in ("discrete", "kanayama", "smc-sign")]
+    config, controllers, design = prepare_comparison(case, [], {"feedforward": False}, ran=ran)
+    assert [c.name for c in controllers] == ["discrete", "kanayama", "smc-sign"]
+    assert [getattr(c.options, "feedforward", None) for c in controllers] == [False, None, False]
+    assert set(design) == {"robust"}  # sized for smc-sign's switching term (docs/robust.md)

@@ -473,6 +473,7 @@ def _row(
     chattering=1.0,
     energy=1.0,
     peak=10.0,
+    saturation=0.0,
 ):
     nan = math.nan
     return ComparisonRow(
@@ -488,7 +489,7 @@ def _row(
         chattering,
         energy,
         peak,
-        0.0,
+        saturation,
         1.0,
         nan,
         nan,
@@ -505,7 +506,7 @@ def test_comparison_ranks_by_failures_then_error():
         # case 2: fewer failures beat a smaller error
         _row("discrete", 1, 1e-4, path="b"),
         _row("lqr", 0, up(1e-3), path="b", chattering=2.0, energy=0.5, peak=20.0),
-        # case 3: just smaller error
+        # case 3: a smaller error, but within 10 %: a tie, broken on the chattering
         _row("discrete", 0, 1e-3, path="c", chattering=3.0),
         _row("lqr", 0, down(1e-3), path="c"),
     )
@@ -522,12 +523,50 @@ def test_comparison_ranks_by_failures_then_error():
         "c @ 1000 Hz, monte carlo",
     ]
     assert v["beaten"][0]["ours"] == [1, 1e-4]
-    assert v["beaten"][0]["by"] == [{"controller": "lqr", "failures": 0, "error": up(1e-3)}]
+    assert v["beaten"][0]["by"] == [
+        {
+            "controller": "lqr",
+            "failures": 0,
+            "error": up(1e-3),
+            "energy": 0.5,
+            "saturation": 0.0,
+            "chattering": 2.0,
+            "reason": "fewer failures",
+        }
+    ]
+    assert v["beaten"][1]["by"][0]["reason"] == "less chattering"
+    assert "two errors within 10 % of each other a tie" in v["ranking"]
     assert (
         v["calmer_where_beaten"],
         v["less_energy_where_beaten"],
         v["lower_peak_where_beaten"],
     ) == (1, 0, 1)
+
+
+def test_a_smaller_error_by_less_than_ten_percent_does_not_outweigh_energy_or_saturation():
+    from agvsmc.studies.verdicts import rank_controllers
+
+    def first(*rows):
+        return rank_controllers(rows)[0].controller
+
+    # 5 % less error at three times the energy: a tie on the error, won on the energy
+    assert first(_row("discrete", 0, 1e-3), _row("lqr", 0, 0.95e-3, energy=3.0)) == "discrete"
+    # 20 % less error wins, whatever it costs
+    assert first(_row("discrete", 0, 1e-3), _row("lqr", 0, 0.8e-3, energy=3.0)) == "lqr"
+    # energies within 10 %: the time at the limit decides (0.005 s against 0: a tie)
+    sat = _row("discrete", 0, 1e-3, saturation=0.5)
+    assert first(sat, _row("lqr", 0, 1.05e-3, energy=1.05)) == "lqr"
+    assert first(_row("discrete", 0, 1e-3, saturation=0.005), _row("lqr", 0, 0.99e-3)) == "lqr"
+    # fewer failures beat any error; the order of the rest is ranked the same way
+    ranked = rank_controllers(
+        [
+            _row("a", 1, 1e-6),
+            _row("b", 0, 2e-3),
+            _row("c", 0, 1e-3, energy=5.0),
+            _row("d", 0, 1.05e-3),
+        ]
+    )
+    assert [r.controller for r in ranked] == ["d", "c", "b", "a"]
 
 
 def _tuning(tuned, defaults, feasible=True):

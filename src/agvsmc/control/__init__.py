@@ -18,6 +18,7 @@ from .base import (
     register_controller,
 )
 from .._jit import inlined_twin, twin
+from .design_rule import inner_bandwidth, rule_gains
 from .robust import Envelope, RobustTuning, disturbance_bounds
 from .smc import (
     Gains,
@@ -48,6 +49,8 @@ __all__ = [
     "make_controller",
     "register_controller",
     "Gains",
+    "inner_bandwidth",
+    "rule_gains",
     "SMCMemory",
     "NominalDrive",
     "SMCController",

@@ -25,6 +25,7 @@ naive reading of the paper). The feedforward is exact while no voltage is clippe
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -42,6 +43,7 @@ from ..validation import (
     Validated,
     check_flag,
     check_instance,
+    choice,
     converted,
     flag,
     param,
@@ -88,6 +90,7 @@ from .outer_loop import (
 )
 
 __all__ = [
+    "PAPER_GAINS",
     "Gains",
     "SMCController",
     "SMCDesign",
@@ -113,27 +116,120 @@ _NONE, _DELAY, _ESO = 0, 1, 2
 
 @dataclass(frozen=True, kw_only=True)
 class Gains(Validated):
-    """Controller gains (the paper gives none; these defaults are ours).
+    """Surface and outer-loop gains.
 
     ``kx, ky`` (outer loop, Eq 7-8) set the position-error decay ``e^{-k t}``; ``c0``
     (Eq 45) the speed-error decay on the surface; ``c1, c2`` (Eq 46) the heading-error
-    dynamics ``p^2 + c2 p + c1`` on the surface (defaults: double pole at -5 1/s);
-    ``v_blend``: below this path speed the outer loop blends from Eq 15-16 into the
-    parking law, which holds the path's heading at rest (docs/controller.md, "Parking").
+    dynamics ``p^2 + c2 p + c1`` on the surface; ``v_blend``: below this path speed the
+    outer loop blends from Eq 15-16 into the parking law, which holds the path's heading at
+    rest (docs/controller.md, "Parking"). The paper gives no gains: a gain left out (None)
+    comes from ``preset``, ``"paper"`` (the values agvsmc has always used, ``kx = ky = 1``,
+    ``c0 = 3``, a double pole at -5 1/s: :data:`PAPER_GAINS`) or ``"rule"`` (the design rule
+    of docs/design-rule.md, from the rate and the drive: :meth:`from_rule`), and
+    :meth:`resolved` gives the numbers the controller runs with.
     """
 
     label = "gains"
 
-    kx: float = param(1.0, POSITIVE, "outer-loop gain on e_X, 1/s")
-    ky: float = param(1.0, POSITIVE, "outer-loop gain on e_Y, 1/s")
-    c0: float = param(3.0, POSITIVE, "speed surface coefficient c_0, 1/s")
-    c1: float = param(25.0, POSITIVE, "attitude surface coefficient c_1, 1/s^2")
-    c2: float = param(10.0, POSITIVE, "attitude surface coefficient c_2, 1/s")
+    preset: str = choice(
+        "paper",
+        ("paper", "rule"),
+        "where the gains left out come from: paper (kx = ky = 1, c0 = 3, c1 = 25, c2 = 10) "
+        "or rule (from the rate and the drive, docs/design-rule.md)",
+    )
+    kx: float | None = param(
+        None, POSITIVE, "outer-loop gain on e_X, 1/s (default: the preset's)", optional=True
+    )
+    ky: float | None = param(
+        None, POSITIVE, "outer-loop gain on e_Y, 1/s (default: the preset's)", optional=True
+    )
+    c0: float | None = param(
+        None, POSITIVE, "speed surface coefficient c_0, 1/s (default: the preset's)", optional=True
+    )
+    c1: float | None = param(
+        None,
+        POSITIVE,
+        "attitude surface coefficient c_1, 1/s^2 (default: the preset's)",
+        optional=True,
+    )
+    c2: float | None = param(
+        None,
+        POSITIVE,
+        "attitude surface coefficient c_2, 1/s (default: the preset's)",
+        optional=True,
+    )
     v_blend: float = param(
         0.2,
         Interval(1e-3, 100.0, low_open=False, high_open=False),
         "path speed below which the outer loop blends from Eq 15-16 into the parking law, m/s",
     )
+
+    def __eq__(self, other: object) -> bool:
+        """Equal to gains that run the same: with the ``paper`` preset a gain left out is
+        its paper value (``Gains() == Gains(c0=3.0)``); the rule's depend on the rate, so
+        with ``rule`` the gains given must be the same."""
+        if not isinstance(other, Gains):
+            return NotImplemented
+        if self.preset == other.preset == "paper":
+            return self.resolved(1000.0).as_dict() == other.resolved(1000.0).as_dict()
+        return self.as_dict() == other.as_dict()
+
+    def __hash__(self) -> int:
+        same = self.resolved(1000.0) if self.preset == "paper" else self
+        return hash(tuple(same.as_dict().items()))
+
+    def resolved(self, rate_hz: float, vehicle: VehicleParams | None = None) -> "Gains":
+        """These gains with each one left out taken from :attr:`preset` (the rule's for
+        ``rate_hz`` and ``vehicle``).
+
+        Parameters
+        ----------
+        rate_hz : float
+            Controller rate, Hz.
+        vehicle : VehicleParams, optional
+            The nominal vehicle of the design (default: the paper's).
+
+        Returns
+        -------
+        Gains
+            Every gain a number.
+        """
+        if self.preset == "paper":
+            base = PAPER_GAINS
+        else:
+            from .design_rule import rule_gains
+
+            base = rule_gains(rate_hz, vehicle)
+        given = {k: getattr(self, k) for k in base if getattr(self, k) is not None}
+        return dataclasses.replace(self, **{**base, **given})
+
+    @classmethod
+    def from_rule(cls, rate_hz: float, vehicle: VehicleParams | None = None, **given) -> "Gains":
+        """The gains of the design rule (:func:`agvsmc.control.design_rule.rule_gains`,
+        docs/design-rule.md) for a rate and a nominal vehicle; the defaults are the
+        paper's.
+
+        Parameters
+        ----------
+        rate_hz : float
+            Controller rate, Hz.
+        vehicle : VehicleParams, optional
+            The nominal vehicle of the design (default: the paper's).
+        **given
+            Gains that take precedence (e.g. ``v_blend``).
+
+        Returns
+        -------
+        Gains
+        """
+        from .design_rule import rule_gains
+
+        return cls(**{**rule_gains(rate_hz, vehicle), **given, "preset": "rule"})
+
+
+#: The gains of the ``paper`` preset (:class:`Gains`): the outer loop at 1 1/s, the speed
+#: surface at 3 1/s, the attitude surface a double pole at -5 1/s.
+PAPER_GAINS = {"kx": 1.0, "ky": 1.0, "c0": 3.0, "c1": 25.0, "c2": 10.0}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -582,7 +678,9 @@ class SMCController(Controller):
     ):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         self.law = ImprovedLaw() if law is None else check_instance(law, ReachingLaw, "law")
-        self.gains = Gains() if gains is None else check_instance(gains, Gains, "gains")
+        gains = Gains() if gains is None else check_instance(gains, Gains, "gains")
+        #: The gains it runs with (:meth:`Gains.resolved`: none left out).
+        self.gains = gains.resolved(self.rate_hz, self.vehicle)
         self.feedforward = check_flag(feedforward, "feedforward")
         self.robust = (
             RobustTuning() if robust is None else check_instance(robust, RobustTuning, "robust")
@@ -645,6 +743,7 @@ class SMCController(Controller):
             zoh = ZOHModel(dp.phi_v, dp.gam_v, dp.phi_a, dp.gam_a)
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         g = self.gains
+        assert None not in (g.kx, g.ky, g.c0, g.c1, g.c2)  # (resolved above)
         self._design = SMCDesign(
             discrete=mode == "discrete",
             feedforward=self.feedforward,
@@ -652,11 +751,11 @@ class SMCController(Controller):
             v_d=sp[0],
             theta_d=sp[1],
             T=T,
-            kx=g.kx,
-            ky=g.ky,
-            c0=g.c0,
-            c1=g.c1,
-            c2=g.c2,
+            kx=float(g.kx),  # type: ignore[arg-type]
+            ky=float(g.ky),  # type: ignore[arg-type]
+            c0=float(g.c0),  # type: ignore[arg-type]
+            c1=float(g.c1),  # type: ignore[arg-type]
+            c2=float(g.c2),  # type: ignore[arg-type]
             v_blend=g.v_blend,
             drive=drive,
             law_code=self.law.code,

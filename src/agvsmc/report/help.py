@@ -321,7 +321,7 @@ def controller_options() -> list[Option]:
         key, dest = f"controller.options.{f.name}", f"opt_{f.name}"
         if kind == "record" and cli:
             text = f"set one of the {f.name}: {doc} (-o {f.name}.NAME=VALUE; {takes}; see below)"
-            out.append(Option(f"--{cli}", text, "assignment", None, _NV, True, dest=dest, key=key))
+            out.append(Option(f"--{cli}", text, "setting", None, _NV, True, dest=dest, key=key))
         elif kind == "flag":
             text = f"{doc} (default {str(f.default).lower()}; {takes})"
             out.append(Option(f"--{f.name.replace('_', '-')}", text, "flag", dest=dest, key=key))

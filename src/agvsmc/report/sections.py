@@ -964,21 +964,18 @@ def comparison_section(comparison, *, note: str = "") -> Section:
         align="lrllrrrrrrrrrrrr",
     )
     who = f"The SMC as built ({ref})" if ref == "discrete" else ref
-    lines = [
-        f"{who} ranks first in {v['wins']} of {v['cases']} cases "
-        "(ranked by failures, then by the error: the late error, on a route the "
-        "moving error; the nominal value, the 95th percentile over the Monte Carlo)."
-    ]
+    lines = [f"{who} ranks first in {v['wins']} of {v['cases']} cases ({v['ranking']})."]
     if v["beaten"]:
         n = len(v["beaten"])
         lines.append(f"It is beaten in {n} case{'s' if n > 1 else ''}:")
         lines += [
-            f"- {b['case']}: {ref} {fmt(b['ours'][1])} m"
+            f"- {b['case']}: {ref} {fmt(b['ours'][1])} m, {fmt(b['ours_energy'])} J"
             + (f" ({b['ours'][0]} failures)" if b["ours"][0] else "")
             + "; "
             + ", ".join(
-                f"{o['controller']} {fmt(o['error'])} m"
+                f"{o['controller']} {fmt(o['error'])} m, {fmt(o['energy'])} J"
                 + (f" ({o['failures']} failures)" if o["failures"] else "")
+                + f" ({o['reason']})"
                 for o in b["by"]
             )
             for b in v["beaten"]

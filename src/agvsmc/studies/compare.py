@@ -414,21 +414,25 @@ class Comparison:
         """Where the reference controller wins and where it does not, from the numbers.
 
         In each case (path, rate, nominal or Monte Carlo) the controllers are ranked by
-        failures, then by the error (:attr:`ComparisonRow.error`: the late error, or on a
-        route the moving error; the nominal value, the 95th percentile over the Monte
-        Carlo). A controller *beats* the reference where it ranks above it.
+        :func:`~agvsmc.studies.verdicts.rank_controllers` (:data:`~agvsmc.studies.verdicts.
+        RANKING`: failures, then the error with 10 % a tie, a tie broken on the energy, the
+        time at the limit and the chattering). A controller *beats* the reference where it
+        ranks above it.
 
         Returns
         -------
         dict
             ``cases``: the number of cases; ``wins``: cases the reference controller ranks
             first in; ``best``: the first-ranked controller per case; ``beaten``: per
-            case the controllers that beat the reference with both values; ``firsts``:
-            per controller, the cases it ranks first in; ``calmer_where_beaten``,
+            case the controllers that beat the reference, with their values and the
+            reason (:func:`~agvsmc.studies.verdicts.ranked_above`); ``firsts``: per
+            controller, the cases it ranks first in; ``calmer_where_beaten``,
             ``less_energy_where_beaten``, ``lower_peak_where_beaten``: the cases where the
             reference chatters less, uses less electrical energy, or has a lower peak
-            voltage than every controller that beats it.
+            voltage than every controller that beats it; ``ranking``: the rule in words.
         """
+        from .verdicts import RANKING, rank_controllers, ranked_above
+
         ref = self.reference_controller
         groups: dict[tuple, list[ComparisonRow]] = {}
         for r in self.rows:
@@ -436,31 +440,32 @@ class Comparison:
         best, beaten, wins = {}, [], 0
         calmer = frugal = gentler = 0
         for key, rows in groups.items():
-
-            def score(r: ComparisonRow):
-                err = r.error
-                return (r.failures, err if math.isfinite(err) else math.inf)
-
-            ranked = sorted(rows, key=score)
+            ranked = rank_controllers(rows)
             label = f"{key[0]} @ {key[1]:g} Hz, {key[2]}"
             best[label] = ranked[0].controller
             mine = [r for r in rows if r.controller == ref]
             if not mine:
                 continue
             me = mine[0]
-            if ranked[0].controller == ref or score(ranked[0]) == score(me):
-                wins += 1
-            better = [r for r in ranked if score(r) < score(me)]
+            better = ranked[: ranked.index(me)]
+            wins += not better
             if better:
                 beaten.append(
                     {
                         "case": label,
-                        "ours": list(score(me)),
+                        "ours": [me.failures, me.error],
+                        "ours_energy": me.energy,
+                        "ours_saturation": me.saturation_time,
+                        "ours_chattering": me.chattering,
                         "by": [
                             {
                                 "controller": r.controller,
                                 "failures": r.failures,
-                                "error": score(r)[1],
+                                "error": r.error,
+                                "energy": r.energy,
+                                "saturation": r.saturation_time,
+                                "chattering": r.chattering,
+                                "reason": ranked_above(r, me),
                             }
                             for r in better
                         ],
@@ -483,6 +488,7 @@ class Comparison:
             "calmer_where_beaten": int(calmer),
             "less_energy_where_beaten": int(frugal),
             "lower_peak_where_beaten": int(gentler),
+            "ranking": RANKING,
         }
 
     def plot(self):
@@ -614,7 +620,11 @@ def check_design(controllers: Sequence[Any], design: Mapping[str, Any] | None) -
         raise ParameterError(
             f"design: unknown option {unknown[0]!r}; choose from {', '.join(sorted(known))}"
         )
-    named = [controller_spec(c) for c in controllers if isinstance(c, str)]
+    named = [
+        controller_spec(c) if isinstance(c, str) else c.spec
+        for c in controllers
+        if isinstance(c, (str, ControllerChoice))
+    ]
     for key in design:
         if not any(key in spec.options_type.field_names() for spec in named):
             raise ParameterError(

@@ -33,6 +33,11 @@ __all__ = [
     "LOST_SHARE",
     "SENSING_TARGETS",
     "ARRIVAL_TARGETS",
+    "TIE",
+    "SATURATION_TIE",
+    "RANKING",
+    "rank_controllers",
+    "ranked_above",
     "gain",
     "faster",
     "holds_uncertainty",
@@ -44,6 +49,94 @@ __all__ = [
     "sensing_verdict",
     "arrival_verdict",
 ]
+
+#: Two errors, energies or chattering rates within this fraction of the larger are a tie
+#: (a comparison's ranking, :func:`rank_controllers`).
+TIE = 0.10
+#: Two times at the voltage limit within this many seconds (or :data:`TIE`) are a tie.
+SATURATION_TIE = 0.01
+#: How a comparison ranks the controllers of one case, in words (the report states it).
+RANKING = (
+    "ranked by failures, then by the error (the late error, on a route the moving error; "
+    "the nominal value, the 95th percentile over the Monte Carlo), two errors within 10 % "
+    "of each other a tie; a tie is broken on the electrical energy, then the time at the "
+    "voltage limit, then the chattering, each again with 10 % a tie"
+)
+
+
+def _value(x: float) -> float:
+    return x if math.isfinite(x) else math.inf
+
+
+def _tied(x: float, best: float, absolute: float = 0.0) -> bool:
+    """Whether ``x`` (no better than ``best``) is within :data:`TIE` of it."""
+    x, best = _value(x), _value(best)
+    if x == best:
+        return True
+    return math.isfinite(x) and x - best <= max(TIE * abs(x), absolute)
+
+
+#: What the ranking weighs after the failures, in order: (name, value of a row, tie).
+_CRITERIA = (
+    ("error", lambda r: r.error, 0.0),
+    ("energy", lambda r: r.energy, 0.0),
+    ("time at the limit", lambda r: r.saturation_time, SATURATION_TIE),
+    ("chattering", lambda r: r.chattering, 0.0),
+)
+
+
+def rank_controllers(rows) -> list:
+    """The rows of one case (:class:`~agvsmc.studies.compare.ComparisonRow`) best first,
+    by :data:`RANKING`: the fewest failures; of those, the ones whose error is within
+    :data:`TIE` of the smallest; of those, within :data:`TIE` of the least energy, then of
+    the shortest time at the limit (or :data:`SATURATION_TIE`), then of the least
+    chattering; the smallest error of what is left is first, and the rest are ranked
+    again the same way.
+
+    Parameters
+    ----------
+    rows : sequence of ComparisonRow
+        One case's controllers.
+
+    Returns
+    -------
+    list of ComparisonRow
+    """
+    left, out = list(rows), []
+    while left:
+        fewest = min(r.failures for r in left)
+        pool = [r for r in left if r.failures == fewest]
+        for _, value, absolute in _CRITERIA:
+            best = min(_value(value(r)) for r in pool)
+            pool = [r for r in pool if _tied(value(r), best, absolute)]
+        first = min(pool, key=lambda r: _value(r.error))
+        out.append(first)
+        left.remove(first)
+    return out
+
+
+def ranked_above(row, other) -> str:
+    """Why ``row`` ranks above ``other`` in :func:`rank_controllers`: ``"fewer
+    failures"``, ``"lower error"``, ``"less energy"``, ``"less time at the limit"``,
+    ``"less chattering"`` or ``"lower error within the tie"``.
+
+    Parameters
+    ----------
+    row, other : ComparisonRow
+        Two controllers of one case, ``row`` ranked above.
+
+    Returns
+    -------
+    str
+    """
+    if row.failures != other.failures:
+        return "fewer failures"
+    for name, value, absolute in _CRITERIA:
+        a, b = value(row), value(other)
+        if not (_tied(a, b, absolute) and _tied(b, a, absolute)):
+            return "lower " + name if name == "error" else "less " + name
+    return "lower error within the tie"
+
 
 #: A relative time difference below SLIGHT is "slight"; one of SIGNIFICANT or more is
 #: "significant" (docs/paper-notes.md, F2).

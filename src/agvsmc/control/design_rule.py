@@ -1,0 +1,82 @@
+"""A gain rule for the SMC (docs/design-rule.md): the surfaces and the outer loop from the
+sample rate and the drive, as the baselines' bandwidth rule chooses theirs
+(docs/baselines.md).
+
+One inner bandwidth ``omega_i`` sets both sliding surfaces: the speed surface's error
+decays as ``exp(-c0 t)`` with ``c0 = omega_i`` (Eq 45), the attitude surface's as a double
+pole at ``-omega_i`` (``p^2 + c2 p + c1``, Eq 46: ``c2 = 2 omega_i``, ``c1 = omega_i^2``).
+The outer loop (Eq 7-8) runs :data:`OUTER_SEPARATION` times slower: ``kx = ky = omega_i /
+10``. ``omega_i`` is the smaller of
+
+- ``SAMPLES_FRACTION * rate_hz``: about 20 samples per period at the bandwidth
+  (``omega_i T = 0.3``; Astrom and Wittenmark, *Computer-Controlled Systems*, Sec 7.2), the
+  baselines' cap;
+- ``k_R / (DRIVE_SEPARATION * k_T)``: a decade below the motor's electrical corner
+  ``k_R / k_T`` (1000 1/s on the paper's drive), which the surfaces do not shape.
+
+On the paper's vehicle: 15 1/s at 50 Hz, 30 1/s at 100 Hz, 100 1/s at 1 kHz and above.
+"""
+
+from __future__ import annotations
+
+from ..plant.vehicle import VehicleParams
+from ..validation import Interval, check_instance, check_real
+
+__all__ = [
+    "SAMPLES_FRACTION",
+    "DRIVE_SEPARATION",
+    "OUTER_SEPARATION",
+    "inner_bandwidth",
+    "rule_gains",
+]
+
+#: ``omega_i T`` at the sampling cap (about 20 samples per period at the bandwidth).
+SAMPLES_FRACTION = 0.3
+#: How far below the motor's electrical corner ``k_R / k_T`` the surfaces stay.
+DRIVE_SEPARATION = 10.0
+#: How much slower the outer loop is than the surfaces.
+OUTER_SEPARATION = 10.0
+
+_RATE = Interval(10.0, 1e5, low_open=False, high_open=False)
+
+
+def inner_bandwidth(rate_hz: float, vehicle: VehicleParams | None = None) -> float:
+    """The surfaces' bandwidth ``omega_i`` of the rule, 1/s.
+
+    Parameters
+    ----------
+    rate_hz : float
+        Controller rate, 10 Hz to 100 kHz.
+    vehicle : VehicleParams, optional
+        The nominal vehicle of the design (default: the paper's).
+
+    Returns
+    -------
+    float
+        ``min(SAMPLES_FRACTION * rate_hz, k_R / (DRIVE_SEPARATION * k_T))``.
+    """
+    rate = check_real(rate_hz, "rate_hz", _RATE)
+    vehicle = (
+        VehicleParams() if vehicle is None else check_instance(vehicle, VehicleParams, "vehicle")
+    )
+    return min(SAMPLES_FRACTION * rate, vehicle.k_R / (DRIVE_SEPARATION * vehicle.k_T))
+
+
+def rule_gains(rate_hz: float, vehicle: VehicleParams | None = None) -> dict[str, float]:
+    """The rule's surface and outer-loop gains (:class:`~agvsmc.control.Gains` fields).
+
+    Parameters
+    ----------
+    rate_hz : float
+        Controller rate, 10 Hz to 100 kHz.
+    vehicle : VehicleParams, optional
+        The nominal vehicle of the design (default: the paper's).
+
+    Returns
+    -------
+    dict
+        ``kx``, ``ky`` (1/s), ``c0`` (1/s), ``c1`` (1/s^2), ``c2`` (1/s).
+    """
+    w = inner_bandwidth(rate_hz, vehicle)
+    k = w / OUTER_SEPARATION
+    return {"kx": k, "ky": k, "c0": w, "c1": w * w, "c2": 2.0 * w}

@@ -1,0 +1,99 @@
+"""The SMC's gain rule (docs/design-rule.md): closed forms at the four rates a drive runs
+at, and what the rule's gains do on the paper's sine."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from agvsmc.control import Gains, inner_bandwidth, rule_gains
+from agvsmc.errors import ParameterError
+from agvsmc.plant import VehicleParams
+
+
+@pytest.mark.parametrize(
+    "rate_hz, omega",
+    [(50.0, 15.0), (100.0, 30.0), (1000.0, 100.0), (10000.0, 100.0)],
+)  # 0.3 x rate, capped a decade below the motor's corner k_R / k_T = 2 / 0.002 = 1000 1/s
+def test_the_rule_s_gains_are_their_closed_forms(rate_hz, omega):
+    gains = rule_gains(rate_hz)
+    assert inner_bandwidth(rate_hz) == pytest.approx(omega, rel=1e-15)
+    assert gains == pytest.approx(
+        {"kx": omega / 10, "ky": omega / 10, "c0": omega, "c1": omega**2, "c2": 2 * omega},
+        rel=1e-15,
+    )
+    # the attitude surface's polynomial p^2 + c2 p + c1 has a double root at -omega
+    disc = gains["c2"] ** 2 - 4 * gains["c1"]
+    assert abs(disc) <= 1e-9 * gains["c1"] and -gains["c2"] / 2 == pytest.approx(-omega)
+
+
+def test_the_drive_cap_follows_the_motor():
+    slow = VehicleParams(k_T=0.02)  # electrical corner k_R / k_T = 100 1/s
+    assert inner_bandwidth(1000.0, slow) == pytest.approx(10.0, rel=1e-15)
+    assert inner_bandwidth(20.0, slow) == pytest.approx(6.0, rel=1e-15)  # 0.3 x 20 Hz
+    with pytest.raises(ParameterError, match=r"^rate_hz must be in \[10, 100000\]"):
+        rule_gains(5.0)
+
+
+def test_gains_from_the_rule_keep_what_is_given():
+    gains = Gains.from_rule(100.0, v_blend=0.5)
+    assert (gains.c0, gains.c1, gains.c2, gains.kx, gains.v_blend) == (30.0, 900.0, 60.0, 3.0, 0.5)
+    assert gains.preset == "rule"
+    # a gain left out comes from the preset: the paper's by default, the rule's on request
+    paper = Gains(kx=1.0, ky=1.0, c0=3.0, c1=25.0, c2=10.0)
+    assert Gains().resolved(1000.0) == paper == Gains(c0=3.0).resolved(100.0)
+    mixed = Gains(preset="rule", c0=40.0).resolved(100.0)
+    assert (mixed.c0, mixed.c1, mixed.c2, mixed.kx, mixed.ky) == (40.0, 900.0, 60.0, 3.0, 3.0)
+
+
+def test_a_controller_runs_with_its_preset_s_gains_at_its_own_rate():
+    from agvsmc.control import SMCController
+    from agvsmc.paths import make_trajectory
+
+    ref = make_trajectory("sine")
+    for rate, omega in ((100.0, 30.0), (2000.0, 100.0)):
+        ctrl = SMCController(ref, rate_hz=rate, gains=Gains(preset="rule"))
+        d = ctrl.design
+        assert (d.c0, d.c1, d.c2, d.kx, d.ky) == (
+            omega,
+            omega**2,
+            2 * omega,
+            omega / 10,
+            omega / 10,
+        )
+    d = SMCController(ref, rate_hz=100.0).design
+    assert (d.c0, d.c1, d.c2, d.kx, d.ky) == (3.0, 25.0, 10.0, 1.0, 1.0)
+
+
+def test_the_rule_tracks_the_sine_within_the_issue_s_target_at_100_hz():
+    from agvsmc.paths import make_trajectory
+    from agvsmc.sim import simulate
+
+    # nominal vehicle from rest at the origin: the paper's gains leave 6.9e-4 m late error
+    # at 100 Hz; the rule's surfaces (30 1/s) and outer loop (3 1/s) are to hold 1e-4 m
+    result = simulate(
+        make_trajectory("sine"), rate_hz=100.0, duration=20.0, gains=Gains.from_rule(100.0)
+    )
+    late = result.metrics["position_error_late_max"]
+    assert late <= 1e-4
+    assert result.metrics["saturation_time_after_1s"] == 0.0
+    assert math.isfinite(result.metrics["chattering_left"])
+
+
+def test_the_command_line_takes_the_rule_as_a_preset(cli, tmp_path):
+    import json
+
+    code, out, err = cli(
+        "simulate", "--trajectory", "sine", "--rate", "100", "--gain", "preset=rule",
+        "--gain", "c0=40", "--out", tmp_path / "r", "--json",
+    )  # fmt: skip
+    assert (code, err) == (0, "")
+    summary = json.loads(out)
+    gains = summary["config"]["controller"]["options"]["gains"]
+    assert (gains["preset"], gains["c0"], gains["c1"]) == ("rule", 40.0, None)
+    assert summary["metrics"]["position_error_late_max"] <= 1e-4
+    code, out, err = cli(
+        "simulate", "--trajectory", "sine", "--gain", "preset=fast", "--out", tmp_path / "s"
+    )
+    assert code == 2 and err.startswith("agvsmc: error: gains: preset must be one of")

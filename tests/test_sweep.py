@@ -705,6 +705,29 @@ def test_a_failed_task_names_its_cell(tmp_path, one_thread, monkeypatch):
     )
 
 
+def test_a_tuning_never_returns_worse_than_its_defaults(tmp_path, one_thread):
+    """A space of gains far worse than the defaults (a speed surface 300 to 3000 times
+    slower than the paper's 3 1/s: the speed error barely decays): no trial beats them,
+    and the defaults are the result."""
+    text = TUNE.replace(
+        '"gains.kx" = {low = 0.3, high = 3.0, log = true}\n"gains.c0" = {low = 1, high = 9}',
+        '"gains.c0" = {low = 0.001, high = 0.01, log = true}',
+    ).replace('"law.name" = ["improved", "exponential"]\n', "")
+    text = text.replace("runs = 16", "runs = 4").replace("holdout = 24", "holdout = 4")
+    study = load_study(_write(tmp_path, text))
+    result = tune(study, cluster=one_thread, trials=3)
+    assert result.best_is_default and not result.trials["best"].any()
+    assert (result.trials["value"] > result.default_value).all()  # every trial worse
+    assert result.best_value == result.default_value
+    assert result.best_config == result.default_config
+    assert result.holdout["tuned"] == result.holdout["defaults"]
+    # the defaults as a Monte Carlo of their own, on the held-out vehicles (seed 3 + 1)
+    held = with_derived(montecarlo(study.config({}, runs=4, seed=4)).runs_frame())
+    assert result.holdout["defaults"].value == statistic(held, Objective())
+    assert "# tuned: the defaults (no trial beat them" in result.best_toml()
+    assert result.best_params == {"gains.c0": None}  # left to the (paper) preset
+
+
 def test_a_tuning_without_constraints_does_not_blame_them(tmp_path, one_thread):
     text = (
         TUNE.split("[[tune.constraints]]")[0]
@@ -712,7 +735,8 @@ def test_a_tuning_without_constraints_does_not_blame_them(tmp_path, one_thread):
             '"gains.kx" = {low = 0.3, high = 3.0, log = true}',
             '"gains.kx" = {low = 1e307, high = 1e308}',
         )
-        .replace("duration = 4.0", "duration = 0.5")
+        # the defaults no better (a tuning returns them where no trial beats them)
+        .replace("duration = 4.0", "duration = 0.5\ngains = {kx = 1e307}")
     )
     text = text.replace("runs = 16", "runs = 2").replace("holdout = 24", "holdout = 2")
     study = load_study(_write(tmp_path, text))

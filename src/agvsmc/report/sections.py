@@ -1096,6 +1096,24 @@ def _cell(value) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
+def _default_of(config, given: dict, key: str):
+    """The value ``key`` has in ``config`` (as dict: ``given``), or, where the file leaves
+    it to the controller (a gain of the SMC's preset), the value the controller runs with."""
+    from ..studies.sweep import value_at
+
+    value = value_at(given, key)
+    if value is not None:
+        return value
+    parts = key.removeprefix("controller.options.").split(".")
+    try:
+        target = config.build_controller()
+    except Exception:  # noqa: BLE001 - a display: n/a
+        return None
+    for part in parts:
+        target = getattr(target, part, None)
+    return target if isinstance(target, (int, float, str)) else None
+
+
 def tuning_section(tuning, *, source: str = "") -> Section:
     """A tuning (:class:`agvsmc.studies.tune.TuningResult`) as ``tuning.md``'s text and
     ``tuning.png``: the best parameters against the defaults, on the tuning vehicles and on
@@ -1111,13 +1129,12 @@ def tuning_section(tuning, *, source: str = "") -> Section:
     -------
     Section
     """
-    from ..studies.sweep import value_at
 
     label = tuning.objective.label
     base = tuning.best_config.as_dict()
     trials = tuning.trials
     given = tuning.default_config.as_dict()  # the value [base] gives each parameter
-    defaults = {p.key: value_at(given, p.key) for p in tuning.space}
+    defaults = {p.key: _default_of(tuning.default_config, given, p.key) for p in tuning.space}
     params = markdown_table(
         ["parameter", "search space", "default", "tuned"],
         [
@@ -1129,7 +1146,7 @@ def tuning_section(tuning, *, source: str = "") -> Section:
                     else f"{p.low:g} to {p.high:g}" + (" (log)" if p.log else "")
                 ),
                 _cell(defaults[p.key]) if defaults[p.key] is not None else "n/a",
-                _cell(tuning.best_params[p.key]),
+                _cell(defaults[p.key] if tuning.best_is_default else tuning.best_params[p.key]),
             ]
             for p in tuning.space
         ],
@@ -1152,7 +1169,10 @@ def tuning_section(tuning, *, source: str = "") -> Section:
         )
     found = tuning.verdict()
     verdict = (
-        f"The tuned configuration beats the defaults on the held-out vehicles: "
+        "No trial beats the defaults on the tuning vehicles: the defaults are the result "
+        f"(held out: {label} {fmt(held['defaults'].value)})."
+        if tuning.best_is_default
+        else f"The tuned configuration beats the defaults on the held-out vehicles: "
         f"{label} {fmt(held['tuned'].value)} against {fmt(held['defaults'].value)} "
         f"({found['ratio']:.3g} times lower)."
         if found["beats"]

@@ -102,7 +102,8 @@ class TuningResult:
         ``feasible``, ``failures``, ``state`` (``COMPLETE``, or ``FAIL`` for a
         configuration that is invalid or has no finite objective) and ``seconds``.
     best_params : dict
-        The best feasible trial's parameters.
+        The best feasible trial's parameters (the defaults' values where no trial beats
+        the defaults on the tuning vehicles: :attr:`best_is_default`).
     best_config : RunConfig
         ``[base]`` with them (the tuning's Monte Carlo: its runs and seed).
     default_config : RunConfig
@@ -114,6 +115,9 @@ class TuningResult:
     objective, constraints, space
         As in the study file.
     runs, holdout_runs, seed, holdout_seed : int
+    best_is_default : bool
+        No feasible trial beats the defaults on the tuning vehicles: the defaults are the
+        result (a tuning never returns worse than what it started from).
     """
 
     trials: Any
@@ -129,6 +133,7 @@ class TuningResult:
     holdout_runs: int
     seed: int
     holdout_seed: int
+    best_is_default: bool = False
 
     def to_frame(self):
         """The trials as a :class:`pandas.DataFrame` (a copy)."""
@@ -136,7 +141,10 @@ class TuningResult:
 
     @property
     def best_value(self) -> float:
-        """The best trial's value on the tuning vehicles."""
+        """The best trial's value on the tuning vehicles (the defaults' where they are
+        the result)."""
+        if self.best_is_default:
+            return float(self.default_value)
         return float(self.trials.loc[self.trials["best"], "value"].iloc[0])
 
     def verdict(self) -> dict:
@@ -178,7 +186,11 @@ class TuningResult:
             f"(seed {self.seed}); on {self.holdout_runs} held-out vehicles (seed "
             f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
             f"{self.holdout['defaults'].value:.6g}\n"
-            f"# tuned: {describe(self.best_params)}\n"
+            + (
+                "# tuned: the defaults (no trial beat them on the tuning vehicles)\n"
+                if self.best_is_default
+                else f"# tuned: {describe(self.best_params)}\n"
+            )
         )
         return head + dump_toml(data)
 
@@ -413,6 +425,11 @@ def tune(
                 progress(TuneProgress(done, n, best, time.monotonic() - start))
     frame = pd.DataFrame(rows)
     usable = frame[frame["feasible"]]
+    assert default is not None  # the first batch ran the defaults (n >= 1)
+    default_ok = bool(default.feasible and math.isfinite(default.value))
+    values = usable["value"].to_numpy(dtype=float)
+    if default_ok and (usable.empty or default.value <= values.min()):
+        return _defaults_win(study, frame, base, default, cluster, spec)
     if usable.empty and spec.constraints:
         raise TuningError(
             f"no trial of {n} met the constraints with a finite objective; "
@@ -423,7 +440,7 @@ def tune(
             f"no trial of {n} has a finite objective (each was refused, or "
             f"its {spec.objective.label} is not finite); change tune.space"
         )
-    top = int(usable["value"].to_numpy(dtype=float).argmin())
+    top = int(values.argmin())
     best_trial = int(usable["trial"].iloc[top])
     frame["best"] = frame["trial"] == best_trial
     best_params = {p.key: _plain(frame.loc[frame["best"], p.key].iloc[0]) for p in spec.space}
@@ -441,7 +458,6 @@ def tune(
             [f"the held-out run of trial {best_trial}", "the held-out run of the defaults"],
         )
     )
-    assert default is not None  # the first batch ran the defaults (n >= 1)
     return TuningResult(
         frame,
         best_params,
@@ -456,6 +472,39 @@ def tune(
         spec.holdout,
         spec.seed,
         spec.holdout_seed,
+    )
+
+
+def _defaults_win(study: Study, frame, base: RunConfig, default: Evaluation, cluster, spec):
+    """The result where no feasible trial beats the defaults on the tuning vehicles: the
+    defaults, rerun once on the held-out vehicles (the same run for both sides)."""
+    from .sweep import value_at
+
+    frame["best"] = False
+    given = base.as_dict()
+    best_params = {p.key: _plain(value_at(given, p.key)) for p in spec.space}
+    (held,) = _run(
+        cluster,
+        [study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()],
+        spec.chunk,
+        ["the held-out run of the defaults"],
+    )
+    held_ev = evaluate(held, spec.objective, spec.constraints)
+    return TuningResult(
+        frame,
+        best_params,
+        base,
+        base,
+        default.value,
+        {"tuned": held_ev, "defaults": held_ev},
+        spec.objective,
+        spec.constraints,
+        spec.space,
+        spec.runs,
+        spec.holdout,
+        spec.seed,
+        spec.holdout_seed,
+        best_is_default=True,
     )
 
 

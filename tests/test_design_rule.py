@@ -97,3 +97,31 @@ def test_the_command_line_takes_the_rule_as_a_preset(cli, tmp_path):
         "simulate", "--trajectory", "sine", "--gain", "preset=fast", "--out", tmp_path / "s"
     )
     assert code == 2 and err.startswith("agvsmc: error: gains: preset must be one of")
+
+
+def test_a_saturated_start_recovers_within_the_documented_time():
+    """docs/design-rule.md, "The saturated start": a vehicle at a corner of the +-20 % box
+    with the 0.1 N m load starts 1 m and 30 degrees off the sine; with the rule's gains at
+    1 kHz its first voltages clip for about 1.4 s, and it is within 1 mm of the path from
+    3.5 s on (the test allows 4 s)."""
+    from agvsmc.control import SMCController
+    from agvsmc.paths import make_trajectory
+    from agvsmc.plant import DiscretePlant, State
+    from agvsmc.plant.discrete import plant_step
+
+    ref = make_trajectory("sine")
+    true = VehicleParams(M=24.0, J_z=7.68, J=0.006, m=1.2, k_T=0.0024, k_R=2.4, k_e=0.4)
+    T, load = 1e-3, 0.1
+    ctrl = SMCController(ref, rate_hz=1000.0, gains=Gains(preset="rule"))
+    plant = DiscretePlant.from_params(true, T)
+    x = State(0.0, -1.0, -math.radians(30.0), 0.0, 0.0, 0.0, 0.0)
+    clipped, errors = [], []
+    for k in range(4500):
+        u_l, u_r = ctrl.step(k * T, x)
+        clipped.append(max(abs(u_l), abs(u_r)) == 24.0)
+        x = plant_step(plant, x, u_l - true.k_R * load, u_r - true.k_R * load)
+        xd, yd = ref.derivatives((k + 1) * T)
+        errors.append(math.hypot(x.X - xd[0], x.Y - yd[0]))
+    assert all(clipped[:100]) and not any(clipped[1400:])  # at the limit for about 1.4 s
+    assert max(errors[4000:]) < 1e-3 < max(errors[3000:])
+    assert errors[0] > 0.9

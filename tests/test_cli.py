@@ -251,6 +251,8 @@ REPRODUCE_ERRORS = [
         "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival",
     ),
     (["--only", ","], "only: no experiment selected"),
+    (["--only", "fig4,,fig5"], "--only: expected distinct NAME,..., got 'fig4,,fig5'"),
+    (["--only", "fig4,fig4"], "--only: expected distinct NAME,..., got 'fig4,fig4'"),
     (["--set", "fig4.nope=1"], "fig4: unknown option 'nope'; its options are s0, band"),
     (["--set", "fig4.s0=-1"], "fig4: s0 must be in (0, 1e+12], got -1"),
     (["--set", "fig4.s0=0"], "fig4: s0 must be in (0, 1e+12], got 0"),

@@ -108,6 +108,5 @@ def test_the_command_line_escapes_and_caps_every_error_line(cli, monkeypatch, tm
     monkeypatch.setattr(module, "_cmd_simulate", hostile)
     code, out, err = cli("simulate", "--trajectory", "sine", "--out", tmp_path / "o")
     assert (code, out) == (2, "")
-    assert err == (
-        "agvsmc: error: x\\x1b[2J\\ry\\n" + "z" * (1000 - 13) + "... (5008 characters)\n"
-    )
+    # one word of 13 + 5000 characters once escaped: cut to 80, the line kept short
+    assert err == "agvsmc: error: x\\x1b[2J\\ry\\n" + "z" * 67 + "... (5013 characters)\n"

@@ -795,3 +795,19 @@ def test_the_summary_line_escapes_the_directory_it_names(tmp_path, cli, two_work
     assert code == 0 and "\x1b" not in err and "\u202e" not in err  # (progress lines)
     assert printed.count("\n") == 1
     assert printed.endswith(f"; see {tmp_path}/a\\nb\\x1b[31m\\u202ec/sweep.md\n")
+
+
+def test_a_tuning_space_whose_values_cannot_run_together_is_refused(tmp_path, cli):
+    text = TUNE.replace(
+        '"law.name" = ["improved", "exponential"]',
+        '"law.name" = ["improved", "power"]\n"law.params.k1" = {low = 1.0, high = 2.0}',
+    )
+    path = _write(tmp_path, text)
+    code, out, err = cli("tune", path, "--out", tmp_path / "o", "--trials", "2")
+    assert (code, out) == (2, "")
+    assert err == (
+        f"agvsmc: error: {path}: tune.space: these values cannot run together (gains.kx = "
+        f"0.3, gains.c0 = 1, law.name = 'power', law.params.k1 = 1): power: unknown parameter "
+        f"'k1'; its parameters are k, beta\n"
+    )
+    assert not (tmp_path / "o").exists()

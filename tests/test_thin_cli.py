@@ -286,3 +286,27 @@ def test_a_rerun_of_mixed_controllers_gives_each_only_the_options_it_takes():
     assert [c.name for c in controllers] == ["discrete", "kanayama", "smc-sign"]
     assert [getattr(c.options, "feedforward", None) for c in controllers] == [False, None, False]
     assert set(design) == {"robust"}  # sized for smc-sign's switching term (docs/robust.md)
+
+
+def test_a_json_configuration_with_a_key_given_twice_is_refused(cli, tmp_path):
+    path = tmp_path / "summary.json"
+    path.write_text('{"config": {"reference": {"name": "sine"}, "rate_hz": 100, "rate_hz": 200}}')
+    code, out, err = cli("simulate", "--config", path, "--out", tmp_path / "o")
+    assert (code, out) == (2, "")
+    assert err == f"agvsmc: error: {path}: invalid JSON: the key 'rate_hz' is given twice\n"
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_printed_line_cuts_long_values_and_keeps_the_reason(cli, tmp_path):
+    from agvsmc._program import one_line
+
+    name = "c" * 300
+    assert one_line(f"unknown trajectory '{name}'; choose from a") == (
+        f"unknown trajectory '{'c' * 80}'... (300 characters); choose from a"
+    )
+    text = "it's 'short' and " + "x" * 100 + " isn't quoted"  # apostrophes pair nothing
+    assert one_line(text) == text
+    path = tmp_path / ("d" * 2000)
+    code, out, err = cli("simulate", "--config", path, "--out", tmp_path / "o")
+    assert code == 2 and len(err) < 1000
+    assert err.endswith(" characters): cannot read (No such file or directory)\n")

@@ -19,7 +19,7 @@ import warnings
 from typing import Callable
 
 from ._extras import DASK_LOG
-from .validation import echo
+from .validation import ECHO_LIMIT, echo
 
 __all__ = [
     "Terminated",
@@ -225,10 +225,24 @@ def emit(text: str) -> None:
         raise OutputError(f"cannot write to standard output: {exc.strerror or exc}") from None
 
 
+#: A quoted value longer than the echo limit in a message (one that was not cut where the
+#: message was built), and a run of characters without a space.
+_LONG_QUOTED = re.compile("(?<![A-Za-z0-9])'([^']{%d,})'(?![A-Za-z0-9])" % (ECHO_LIMIT + 1))
+_LONG_WORD = re.compile(r"\S{%d,}" % (ECHO_LIMIT + 1))
+
+
+def _cut(text: str) -> str:
+    end = text[-1] if text[-1] in ":;," else ""  # (a file name's colon, before its reason)
+    body = text[: len(text) - len(end)]
+    return f"{body[:ECHO_LIMIT]}... ({len(body)} characters){end}"
+
+
 def one_line(message) -> str:
     """A message as one line of at most :data:`MAX_MESSAGE` characters, control characters
     escaped: a name or path with a line break or an ANSI escape in it cannot spoof more
-    lines or rewrite the terminal.
+    lines or rewrite the terminal. A quoted value is cut to :data:`ECHO_LIMIT` characters
+    (``'...'... (N characters)``), and in a line that is still too long so is every long
+    word (a file name): the reason after it stays in view.
 
     Parameters
     ----------
@@ -239,7 +253,12 @@ def one_line(message) -> str:
     -------
     str
     """
-    return echo(str(message), quote=False, limit=MAX_MESSAGE)
+    text = str(message)
+    text = echo(text, quote=False, limit=4 * len(text) + 1)  # (escaped, whole)
+    text = _LONG_QUOTED.sub(lambda m: "'" + _cut(m.group(1)).replace("...", "'...", 1), text)
+    if len(text) > MAX_MESSAGE:
+        text = _LONG_WORD.sub(lambda m: _cut(m.group()), text)
+    return echo(text, quote=False, limit=MAX_MESSAGE)
 
 
 def say(kind: str, message) -> None:

@@ -312,7 +312,10 @@ def _cmd_reproduce(args) -> int:
     from .report import stage_reproduction
     from .report.files import Outputs
 
-    only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+    names = [] if args.only is None else [n.strip() for n in args.only.split(",")]
+    if any(names) and (not all(names) or len(set(names)) < len(names)):
+        raise UsageError(f"--only: expected distinct NAME,..., got {args.only!r}")
+    only = None if args.only is None else [n for n in names if n]
     settings: dict[str, dict[str, float]] = {}
     for key, value in args.settings:
         exp, dot, option = key.partition(".")

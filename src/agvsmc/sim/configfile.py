@@ -34,6 +34,20 @@ class ConfigFileError(ParameterError):
     """A configuration file that cannot be read or holds an invalid configuration."""
 
 
+class _DuplicateKey(Exception):
+    pass
+
+
+def _unique(pairs: list) -> dict:
+    """A JSON object, refusing a key given twice (``json`` keeps the last, silently)."""
+    out: dict = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(echo(key))
+        out[key] = value
+    return out
+
+
 def _line_of(text: str, key: str, table: str | None = None) -> int | None:
     """The first line of ``text`` that assigns ``key`` (within ``[table]`` if given; else
     anywhere), 1-based."""
@@ -75,7 +89,9 @@ def _read(name: str):
         raise ConfigFileError(f"{shown}: not a UTF-8 text file") from None
     is_json = name.lower().endswith(".json")
     try:
-        data: Any = json.loads(text) if is_json else tomllib.loads(text)
+        data: Any = json.loads(text, object_pairs_hook=_unique) if is_json else tomllib.loads(text)
+    except _DuplicateKey as exc:  # (TOML refuses them itself)
+        raise ConfigFileError(f"{shown}: invalid JSON: the key {exc} is given twice") from None
     except json.JSONDecodeError as exc:
         raise ConfigFileError(f"{shown}: invalid JSON: {exc.msg} (line {exc.lineno})") from None
     except tomllib.TOMLDecodeError as exc:

@@ -230,7 +230,39 @@ def _check_space(study: Study) -> float:
                 ) from None
             most = max(most, config.samples)
         samples *= most / base
+    _check_together(study)
     return samples
+
+
+#: The most combinations of choices :func:`_check_together` tries.
+_MAX_COMBINATIONS = 256
+
+
+def _check_together(study: Study) -> None:
+    """Every combination of the choices, with the numeric parameters all at their lower
+    and all at their upper bounds, on ``[base]``: a space where some trials can never run
+    (``law.name = ["power"]`` with ``law.params.k1``, which power does not have) is
+    refused before anything runs, as a sweep refuses such a cell."""
+    import itertools
+
+    spec = study.tune
+    assert spec is not None
+    choices = [p for p in spec.space if p.choices is not None]
+    combos = itertools.islice(itertools.product(*(p.choices for p in choices)), _MAX_COMBINATIONS)
+    for combo in combos:
+        chosen = {p.key: v for p, v in zip(choices, combo)}
+        for end in ("low", "high"):
+            params = {}  # in the order of tune.space
+            for p in spec.space:
+                value = chosen[p.key] if p.key in chosen else getattr(p, end)
+                params[p.key] = int(value) if p.integer else value
+            try:
+                study.config(params, runs=spec.runs, seed=spec.seed)
+            except ParameterError as exc:
+                raise StudyFileError(
+                    f"{echo(study.path, quote=False)}: tune.space: these values cannot run "
+                    f"together ({describe(params)}): {exc}"
+                ) from None
 
 
 @contextlib.contextmanager

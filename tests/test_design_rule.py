@@ -125,3 +125,38 @@ def test_a_saturated_start_recovers_within_the_documented_time():
     assert all(clipped[:100]) and not any(clipped[1400:])  # at the limit for about 1.4 s
     assert max(errors[4000:]) < 1e-3 < max(errors[3000:])
     assert errors[0] > 0.9
+
+
+def test_with_a_measured_state_the_rule_stays_below_the_fix_rate():
+    from agvsmc.sensing import Sensors
+
+    # 0.3 x the pose-fix rate (the estimate's correction), the outer loop at least 1 1/s
+    assert inner_bandwidth(1000.0, sensors=Sensors.default()) == pytest.approx(6.0, rel=1e-15)
+    fast = Sensors(exact=False, pose=True, pose_rate=50.0)
+    assert inner_bandwidth(1000.0, sensors=fast) == pytest.approx(15.0, rel=1e-15)
+    odometry = Sensors(exact=False, gyro=True)  # no fixes: 0.3 x 20 Hz
+    assert inner_bandwidth(100.0, sensors=odometry) == pytest.approx(6.0, rel=1e-15)
+    assert inner_bandwidth(1000.0, sensors=Sensors()) == 100.0  # exact: the state itself
+    assert rule_gains(1000.0, sensors=Sensors.default()) == pytest.approx(
+        {"kx": 1.0, "ky": 1.0, "c0": 6.0, "c1": 36.0, "c2": 12.0}, rel=1e-15
+    )
+    assert rule_gains(10.0)["kx"] == 1.0  # 3 / 10 would be slower than the baselines' 1 1/s
+
+
+def test_a_run_and_a_real_time_loop_design_the_same_controller_for_the_same_sensors():
+    from agvsmc.control import SMCController
+    from agvsmc.paths import make_trajectory
+    from agvsmc.sensing import Sensors
+    from agvsmc.sim import RunConfig
+
+    ref = make_trajectory("sine")
+    for sensors in (Sensors.default(), Sensors()):
+        config = RunConfig.from_sources(
+            None, {"sensors": sensors, "controller.options.gains.preset": "rule"}, reference=ref
+        )
+        run = config.build_controller()
+        loop = SMCController(ref, sensors=sensors, gains=Gains(preset="rule"))
+        assert run.design == loop.design
+    assert (run.design.c0, run.design.kx) == (100.0, 10.0)  # the exact state: 1 kHz's rule
+    paper = RunConfig.from_sources(None, {"sensors": Sensors.default()}, reference=ref)
+    assert paper.build_controller().design.c0 == 3.0  # the paper preset ignores the sensors

@@ -187,6 +187,9 @@ class Controller(abc.ABC):
     #: The controller's own options: a validated record whose fields are keyword
     #: arguments of the constructor (and attributes of the instance).
     Options: ClassVar[type[Validated]] = NoOptions
+    #: Whether the constructor takes ``sensors=`` (what the controller is given: its
+    #: design may depend on it, as the SMC's gain rule does); a run then passes its own.
+    takes_sensors: ClassVar[bool] = False
 
     def __init__(self, reference, *, vehicle: VehicleParams | None = None, rate_hz: float = 1000.0):
         self.reference = check_reference(reference)
@@ -524,7 +527,12 @@ class ControllerChoice:
         return ControllerChoice(other.name, record(**carried))
 
     def build(
-        self, reference, *, vehicle: VehicleParams | None = None, rate_hz: float = 1000.0
+        self,
+        reference,
+        *,
+        vehicle: VehicleParams | None = None,
+        rate_hz: float = 1000.0,
+        sensors: Any = None,
     ) -> Controller:
         """The controller for ``reference``.
 
@@ -536,12 +544,17 @@ class ControllerChoice:
             The nominal vehicle of the design.
         rate_hz : float
             Sample rate, Hz.
+        sensors : Sensors, optional
+            What the controller is given (default: the exact state); passed on to a
+            controller that :attr:`~Controller.takes_sensors`.
 
         Returns
         -------
         Controller
         """
         kwargs = {name: getattr(self.options, name) for name in self.options.field_names()}
+        if self.spec.cls.takes_sensors:
+            kwargs["sensors"] = sensors
         return self.spec.build(reference, vehicle=vehicle, rate_hz=rate_hz, **kwargs)
 
 

@@ -15,17 +15,27 @@ The outer loop (Eq 7-8) runs :data:`OUTER_SEPARATION` times slower: ``kx = ky = 
   ``k_R / k_T`` (1000 1/s on the paper's drive), which the surfaces do not shape.
 
 On the paper's vehicle: 15 1/s at 50 Hz, 30 1/s at 100 Hz, 100 1/s at 1 kHz and above.
+
+With a measured state (sensors other than exact: the estimator's estimate,
+docs/estimation.md) the surfaces would turn the estimate's noise into voltage; ``omega_i``
+is then at most ``SAMPLES_FRACTION`` times the pose-fix rate (the rate at which the
+estimate is corrected; :data:`MEASURED_RATE_HZ` without fixes): 6 1/s with the default
+20 Hz fixes. The outer loop is never slower than :data:`MIN_POSITION_RATE` (the baselines'
+position rate).
 """
 
 from __future__ import annotations
 
 from ..plant.vehicle import VehicleParams
+from ..sensing.sensors import Sensors
 from ..validation import Interval, check_instance, check_real
 
 __all__ = [
     "SAMPLES_FRACTION",
     "DRIVE_SEPARATION",
     "OUTER_SEPARATION",
+    "MEASURED_RATE_HZ",
+    "MIN_POSITION_RATE",
     "inner_bandwidth",
     "rule_gains",
 ]
@@ -36,11 +46,18 @@ SAMPLES_FRACTION = 0.3
 DRIVE_SEPARATION = 10.0
 #: How much slower the outer loop is than the surfaces.
 OUTER_SEPARATION = 10.0
+#: The rate a measured state is corrected at when there are no pose fixes, Hz (the default
+#: fix rate, docs/estimation.md).
+MEASURED_RATE_HZ = 20.0
+#: The slowest outer loop, 1/s (the baselines' ``position_rate``, docs/baselines.md).
+MIN_POSITION_RATE = 1.0
 
 _RATE = Interval(10.0, 1e5, low_open=False, high_open=False)
 
 
-def inner_bandwidth(rate_hz: float, vehicle: VehicleParams | None = None) -> float:
+def inner_bandwidth(
+    rate_hz: float, vehicle: VehicleParams | None = None, sensors: Sensors | None = None
+) -> float:
     """The surfaces' bandwidth ``omega_i`` of the rule, 1/s.
 
     Parameters
@@ -49,20 +66,29 @@ def inner_bandwidth(rate_hz: float, vehicle: VehicleParams | None = None) -> flo
         Controller rate, 10 Hz to 100 kHz.
     vehicle : VehicleParams, optional
         The nominal vehicle of the design (default: the paper's).
+    sensors : Sensors, optional
+        What the controller is given (default: the exact state).
 
     Returns
     -------
     float
-        ``min(SAMPLES_FRACTION * rate_hz, k_R / (DRIVE_SEPARATION * k_T))``.
+        ``min(SAMPLES_FRACTION * rate_hz, k_R / (DRIVE_SEPARATION * k_T))``, and with a
+        measured state at most ``SAMPLES_FRACTION`` times the fix rate.
     """
     rate = check_real(rate_hz, "rate_hz", _RATE)
     vehicle = (
         VehicleParams() if vehicle is None else check_instance(vehicle, VehicleParams, "vehicle")
     )
-    return min(SAMPLES_FRACTION * rate, vehicle.k_R / (DRIVE_SEPARATION * vehicle.k_T))
+    omega = min(SAMPLES_FRACTION * rate, vehicle.k_R / (DRIVE_SEPARATION * vehicle.k_T))
+    if sensors is not None and not check_instance(sensors, Sensors, "sensors").exact:
+        fixes = sensors.pose_rate if sensors.pose else MEASURED_RATE_HZ
+        omega = min(omega, SAMPLES_FRACTION * fixes)
+    return omega
 
 
-def rule_gains(rate_hz: float, vehicle: VehicleParams | None = None) -> dict[str, float]:
+def rule_gains(
+    rate_hz: float, vehicle: VehicleParams | None = None, sensors: Sensors | None = None
+) -> dict[str, float]:
     """The rule's surface and outer-loop gains (:class:`~agvsmc.control.Gains` fields).
 
     Parameters
@@ -71,12 +97,14 @@ def rule_gains(rate_hz: float, vehicle: VehicleParams | None = None) -> dict[str
         Controller rate, 10 Hz to 100 kHz.
     vehicle : VehicleParams, optional
         The nominal vehicle of the design (default: the paper's).
+    sensors : Sensors, optional
+        What the controller is given (default: the exact state).
 
     Returns
     -------
     dict
         ``kx``, ``ky`` (1/s), ``c0`` (1/s), ``c1`` (1/s^2), ``c2`` (1/s).
     """
-    w = inner_bandwidth(rate_hz, vehicle)
-    k = w / OUTER_SEPARATION
+    w = inner_bandwidth(rate_hz, vehicle, sensors)
+    k = max(w / OUTER_SEPARATION, MIN_POSITION_RATE)
     return {"kx": k, "ky": k, "c0": w, "c1": w * w, "c2": 2.0 * w}

@@ -178,9 +178,11 @@ class Gains(Validated):
         same = self.resolved(1000.0) if self.preset == "paper" else self
         return hash(tuple(same.as_dict().items()))
 
-    def resolved(self, rate_hz: float, vehicle: VehicleParams | None = None) -> "Gains":
+    def resolved(
+        self, rate_hz: float, vehicle: VehicleParams | None = None, sensors=None
+    ) -> "Gains":
         """These gains with each one left out taken from :attr:`preset` (the rule's for
-        ``rate_hz`` and ``vehicle``).
+        ``rate_hz``, ``vehicle`` and ``sensors``).
 
         Parameters
         ----------
@@ -188,6 +190,8 @@ class Gains(Validated):
             Controller rate, Hz.
         vehicle : VehicleParams, optional
             The nominal vehicle of the design (default: the paper's).
+        sensors : Sensors, optional
+            What the controller is given (default: the exact state).
 
         Returns
         -------
@@ -199,15 +203,16 @@ class Gains(Validated):
         else:
             from .design_rule import rule_gains
 
-            base = rule_gains(rate_hz, vehicle)
+            base = rule_gains(rate_hz, vehicle, sensors)
         given = {k: getattr(self, k) for k in base if getattr(self, k) is not None}
         return dataclasses.replace(self, **{**base, **given})
 
     @classmethod
-    def from_rule(cls, rate_hz: float, vehicle: VehicleParams | None = None, **given) -> "Gains":
+    def from_rule(
+        cls, rate_hz: float, vehicle: VehicleParams | None = None, sensors=None, **given
+    ) -> "Gains":
         """The gains of the design rule (:func:`agvsmc.control.design_rule.rule_gains`,
-        docs/design-rule.md) for a rate and a nominal vehicle; the defaults are the
-        paper's.
+        docs/design-rule.md) for a rate, a nominal vehicle and sensors, as numbers.
 
         Parameters
         ----------
@@ -215,6 +220,8 @@ class Gains(Validated):
             Controller rate, Hz.
         vehicle : VehicleParams, optional
             The nominal vehicle of the design (default: the paper's).
+        sensors : Sensors, optional
+            What the controller is given (default: the exact state).
         **given
             Gains that take precedence (e.g. ``v_blend``).
 
@@ -224,7 +231,7 @@ class Gains(Validated):
         """
         from .design_rule import rule_gains
 
-        return cls(**{**rule_gains(rate_hz, vehicle), **given, "preset": "rule"})
+        return cls(**{**rule_gains(rate_hz, vehicle, sensors), **given, "preset": "rule"})
 
 
 #: The gains of the ``paper`` preset (:class:`Gains`): the outer loop at 1 1/s, the speed
@@ -649,6 +656,11 @@ class SMCController(Controller):
         layer, ``-K sat(s / phi)`` (gains and layer from ``robust``).
     robust : RobustTuning, optional
         Switching gains, boundary layer, the estimate's filter and the observer's bandwidth.
+    sensors : Sensors, optional
+        What the controller is given (default None: the exact state). With the ``rule``
+        preset the gains follow it (docs/design-rule.md: a measured state caps the
+        surfaces at 0.3 x the pose-fix rate); a real-time loop that feeds the estimator's
+        estimate passes the same sensors as its simulation.
 
     Notes
     -----
@@ -661,6 +673,7 @@ class SMCController(Controller):
     kernel_step = staticmethod(smc_step)
     supports_setpoint = True
     Options = SMCOptions
+    takes_sensors = True
 
     def __init__(
         self,
@@ -675,12 +688,15 @@ class SMCController(Controller):
         estimator: str | None = None,
         switching: str = "none",
         robust: RobustTuning | None = None,
+        sensors=None,
     ):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         self.law = ImprovedLaw() if law is None else check_instance(law, ReachingLaw, "law")
         gains = Gains() if gains is None else check_instance(gains, Gains, "gains")
+        #: What it is given (None: the exact state); the ``rule`` preset's gains follow it.
+        self.sensors = sensors
         #: The gains it runs with (:meth:`Gains.resolved`: none left out).
-        self.gains = gains.resolved(self.rate_hz, self.vehicle)
+        self.gains = gains.resolved(self.rate_hz, self.vehicle, sensors)
         self.feedforward = check_flag(feedforward, "feedforward")
         self.robust = (
             RobustTuning() if robust is None else check_instance(robust, RobustTuning, "robust")

@@ -514,7 +514,9 @@ class RunConfig(Validated):
 
     def build_controller(self):
         """The controller this configuration designs (nominal vehicle)."""
-        return self.controller.build(self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz)
+        return self.controller.build(
+            self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz, sensors=self.sensors
+        )
 
     def as_dict(self) -> dict:
         """The configuration in the schema of ``summary.json`` (JSON-ready). ``duration`` is

@@ -21,7 +21,7 @@ from agvsmc.sim.configfile import dump_toml
 from agvsmc.studies.cluster import Cluster, ClusterError
 from agvsmc.studies.studyfile import Objective, StudyFileError, load_study, parse_study
 from agvsmc.studies.sweep import SweepError, run_sweep, statistic, with_derived
-from agvsmc.studies.tune import evaluate, tune
+from agvsmc.studies.tune import check_tuning, evaluate, tune
 
 SMALL = """
 [base]
@@ -725,7 +725,7 @@ def test_a_tuning_never_returns_worse_than_its_defaults(tmp_path, one_thread):
     held = with_derived(montecarlo(study.config({}, runs=4, seed=4)).runs_frame())
     assert result.holdout["defaults"].value == statistic(held, Objective())
     assert "# tuned: the defaults (no trial beat them" in result.best_toml()
-    assert result.best_params == {"gains.c0": None}  # left to the (paper) preset
+    assert result.best_params == {"gains.c0": 3.0}  # the paper preset's, as it runs
 
 
 def test_a_tuning_without_constraints_does_not_blame_them(tmp_path, one_thread):
@@ -811,3 +811,20 @@ def test_a_tuning_space_whose_values_cannot_run_together_is_refused(tmp_path, cl
         f"'k1'; its parameters are k, beta\n"
     )
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("laws", ['["improved", "power"]', '["power", "improved"]'])
+def test_a_large_tuning_space_is_checked_for_every_value_of_every_choice(tmp_path, laws):
+    """578 combinations of choices (more than are tried together): each value of each
+    choice still runs once, so the power law's missing k1 is found in either order."""
+    seventeen = "[" + ", ".join(str(0.5 + 0.1 * i) for i in range(17)) + "]"
+    text = TUNE.replace(
+        '"gains.kx" = {low = 0.3, high = 3.0, log = true}\n"gains.c0" = {low = 1, high = 9}',
+        f'"gains.kx" = {seventeen}\n"gains.ky" = {seventeen}',
+    ).replace(
+        '"law.name" = ["improved", "exponential"]',
+        f'"law.name" = {laws}\n"law.params.k1" = {{low = 1.0, high = 2.0}}',
+    )
+    study = load_study(_write(tmp_path, text))
+    with pytest.raises(StudyFileError, match=r"cannot run together \(.*law.name = 'power'"):
+        check_tuning(study, trials=2)

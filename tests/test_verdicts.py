@@ -569,6 +569,21 @@ def test_a_smaller_error_by_less_than_ten_percent_does_not_outweigh_energy_or_sa
     assert [r.controller for r in ranked] == ["d", "c", "b", "a"]
 
 
+def test_a_reason_is_never_the_opposite_of_the_numbers():
+    from agvsmc.studies.verdicts import rank_controllers, ranked_above
+
+    # B is within 10 % of A's error (a tie, won on energy); C is 15 % above A: out of the
+    # tie, although against B alone its error would tie and its energy win
+    a = _row("a", 0, 1.0, energy=200.0)
+    b = _row("b", 0, 1.09, energy=100.0)
+    c = _row("c", 0, 1.15, energy=50.0)
+    for rows in ([a, b, c], [c, b, a], [b, c, a]):
+        assert [r.controller for r in rank_controllers(rows)] == ["b", "a", "c"]
+    assert ranked_above(b, a) == "less energy"
+    assert ranked_above(b, c) == "within 10 % of the best error, which c is not"
+    assert ranked_above(a, c) == "lower error"
+
+
 def _tuning(tuned, defaults, feasible=True):
     def ev(value, ok=True):
         return Evaluation(value, value, (), ok, 0, 10)

@@ -1096,24 +1096,6 @@ def _cell(value) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def _default_of(config, given: dict, key: str):
-    """The value ``key`` has in ``config`` (as dict: ``given``), or, where the file leaves
-    it to the controller (a gain of the SMC's preset), the value the controller runs with."""
-    from ..studies.sweep import value_at
-
-    value = value_at(given, key)
-    if value is not None:
-        return value
-    parts = key.removeprefix("controller.options.").split(".")
-    try:
-        target = config.build_controller()
-    except Exception:  # noqa: BLE001 - a display: n/a
-        return None
-    for part in parts:
-        target = getattr(target, part, None)
-    return target if isinstance(target, (int, float, str)) else None
-
-
 def tuning_section(tuning, *, source: str = "") -> Section:
     """A tuning (:class:`agvsmc.studies.tune.TuningResult`) as ``tuning.md``'s text and
     ``tuning.png``: the best parameters against the defaults, on the tuning vehicles and on
@@ -1130,11 +1112,12 @@ def tuning_section(tuning, *, source: str = "") -> Section:
     Section
     """
 
+    from ..studies.tune import run_value
+
     label = tuning.objective.label
     base = tuning.best_config.as_dict()
     trials = tuning.trials
-    given = tuning.default_config.as_dict()  # the value [base] gives each parameter
-    defaults = {p.key: _default_of(tuning.default_config, given, p.key) for p in tuning.space}
+    defaults = {p.key: run_value(tuning.default_config, p.key) for p in tuning.space}
     params = markdown_table(
         ["parameter", "search space", "default", "tuned"],
         [

@@ -239,7 +239,8 @@ _MAX_COMBINATIONS = 256
 
 
 def _check_together(study: Study) -> None:
-    """Every combination of the choices, with the numeric parameters all at their lower
+    """Every combination of the choices (past :data:`_MAX_COMBINATIONS`, each value of each
+    choice with the others at their first), with the numeric parameters all at their lower
     and all at their upper bounds, on ``[base]``: a space where some trials can never run
     (``law.name = ["power"]`` with ``law.params.k1``, which power does not have) is
     refused before anything runs, as a sweep refuses such a cell."""
@@ -248,7 +249,15 @@ def _check_together(study: Study) -> None:
     spec = study.tune
     assert spec is not None
     choices = [p for p in spec.space if p.choices is not None]
-    combos = itertools.islice(itertools.product(*(p.choices for p in choices)), _MAX_COMBINATIONS)
+    combos: Any = itertools.product(*(p.choices for p in choices))
+    if math.prod(len(p.choices) for p in choices) > _MAX_COMBINATIONS:
+        # too many to try: each value of each choice once, the others at their first
+        firsts = [p.choices[0] for p in choices]
+        combos = [
+            tuple(v if j == i else f for j, f in enumerate(firsts))
+            for i, p in enumerate(choices)
+            for v in p.choices
+        ]
     for combo in combos:
         chosen = {p.key: v for p, v in zip(choices, combo)}
         for end in ("low", "high"):
@@ -507,14 +516,38 @@ def tune(
     )
 
 
+def run_value(config: RunConfig, key: str) -> Any:
+    """The value the dotted ``key`` has in the run of ``config``: the configuration's, or,
+    where it leaves it to the controller (a gain of the SMC's preset, None in the file),
+    the value the controller runs with; None if neither has one.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The run.
+    key : str
+        A dotted key of a study file (``gains.c0``, ``controller.options.gains.c0``).
+
+    Returns
+    -------
+    object
+    """
+    from .sweep import value_at
+
+    value = value_at(config.as_dict(), key)
+    if value is not None:
+        return value
+    target: Any = config.build_controller()
+    for part in key.removeprefix("controller.options.").split("."):
+        target = getattr(target, part, None)
+    return target if isinstance(target, (int, float, str)) else None
+
+
 def _defaults_win(study: Study, frame, base: RunConfig, default: Evaluation, cluster, spec):
     """The result where no feasible trial beats the defaults on the tuning vehicles: the
     defaults, rerun once on the held-out vehicles (the same run for both sides)."""
-    from .sweep import value_at
-
     frame["best"] = False
-    given = base.as_dict()
-    best_params = {p.key: _plain(value_at(given, p.key)) for p in spec.space}
+    best_params = {p.key: _plain(run_value(base, p.key)) for p in spec.space}
     (held,) = _run(
         cluster,
         [study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()],

@@ -118,7 +118,10 @@ def rank_controllers(rows) -> list:
 def ranked_above(row, other) -> str:
     """Why ``row`` ranks above ``other`` in :func:`rank_controllers`: ``"fewer
     failures"``, ``"lower error"``, ``"less energy"``, ``"less time at the limit"``,
-    ``"less chattering"`` or ``"lower error within the tie"``.
+    ``"less chattering"``, ``"lower error within the tie"``, or, where ``row`` is the
+    worse of the two on the first criterion they differ on (a tie is decided against the
+    best of the case, so a third controller can put ``row`` first), ``"within 10 % of the
+    best error, which OTHER is not"``.
 
     Parameters
     ----------
@@ -132,9 +135,11 @@ def ranked_above(row, other) -> str:
     if row.failures != other.failures:
         return "fewer failures"
     for name, value, absolute in _CRITERIA:
-        a, b = value(row), value(other)
+        a, b = _value(value(row)), _value(value(other))
         if not (_tied(a, b, absolute) and _tied(b, a, absolute)):
-            return "lower " + name if name == "error" else "less " + name
+            if a < b:
+                return "lower " + name if name == "error" else "less " + name
+            return f"within 10 % of the best error, which {other.controller} is not"
     return "lower error within the tie"
 
 

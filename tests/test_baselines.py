@@ -5,6 +5,8 @@ independently) and the batch engine against the clear Python loop."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -641,19 +643,26 @@ def test_compare_controllers_refuses_bad_input():
 
 
 def test_switching_gains_are_sized_by_the_documented_recipe():
-    """On the sine with +-20 % and 0.1 N m the recipe gives RobustTuning's defaults (which
-    tests/test_robust.py derives), and it grows with the uncertainty."""
-    from agvsmc.control import RobustTuning
+    """On the sine with +-20 % and 0.1 N m the recipe gives, for the paper's gains,
+    RobustTuning's defaults (which tests/test_robust.py derives); for the rule's (the
+    default) the faster start's envelope is wider and so is the bound; it grows with the
+    uncertainty."""
+    from agvsmc.control import ControllerChoice, Gains, RobustTuning
     from agvsmc.studies.compare import sized_switching_gains
 
-    case = RunConfig(
+    paper = RunConfig(
         reference=SINE,
         runs=10,
         uncertainty=Uncertainty(0.2),
         disturbance=Disturbance("constant", 0.1),
+        controller=ControllerChoice("continuous-switching", {"gains": Gains(preset="paper")}),
     )
-    tune = sized_switching_gains(case)
+    tune = sized_switching_gains(paper)
     assert (tune.K_speed, tune.K_attitude) == (RobustTuning().K_speed, RobustTuning().K_attitude)
+    case = dataclasses.replace(paper, controller=ControllerChoice("continuous-switching"))
+    rule = sized_switching_gains(case)
+    assert rule.K_speed > tune.K_speed and rule.K_attitude > tune.K_attitude
+    tune = rule
     wider = sized_switching_gains(
         RunConfig(
             reference=SINE,

@@ -362,7 +362,7 @@ def test_values_that_start_with_a_minus_are_values(capsys, tmp_path):
         "--json",
         "--quiet",
     )
-    assert code == 0 and err.startswith("agvsmc: warning: tracking was lost")  # 0.1 s
+    assert code == 0 and "agvsmc: warning: tracking was lost" in err  # 0.1 s
     assert json.loads(out)["config"]["x0"] == [-1.0, 0.0, -0.5]  # --json wins over --quiet
     code, _, err = run(capsys, "reaching", "improved", "--s0", "-x")
     assert (code, err) == (2, "agvsmc: error: argument --s0: expected one argument\n")

@@ -16,6 +16,11 @@ from agvsmc.laws import DoublePowerLaw, ImprovedLaw, QuickPowerLaw
 from agvsmc.sim import simulate
 from agvsmc.paths import Trajectory, make_trajectory
 
+#: The tests of the reaching laws (Eq 45-50) watch the sliding variables follow a law, which
+#: they do only while the voltage is not clipped: with the paper's slow surfaces (s3(0) = 3,
+#: s4(0) = 3 from rest) it is not; the rule's fast ones clip the start (docs/design-rule.md).
+PAPER = Gains(preset="paper")
+
 
 def test_heading_and_speed_derivatives_against_sympy():
     """theta_d = atan2(u2, u1) and |z| differentiated symbolically along a known z(t)."""
@@ -67,7 +72,9 @@ def test_travel_direction(e, sign):
 def test_sliding_variables_follow_the_reaching_law(reference, law):
     """End-to-end proof of Eq 45-50: at 10 kHz with feedforward, s3(t), s4(t) follow the
     law's own solution from their initial values within 3 % of |s(0)|."""
-    r = simulate(reference, law=law, rate_hz=10_000.0, duration=8.0, controller="continuous")
+    r = simulate(
+        reference, law=law, gains=PAPER, rate_hz=10_000.0, duration=8.0, controller="continuous"
+    )
     for s in (r.s3, r.s4):
         big_t = law.reaching_time(s[0])
         phase = r.t <= big_t
@@ -238,7 +245,12 @@ def _discrete_law_sequence(law, s0, T, n):
 def test_discrete_speed_channel_follows_the_discrete_law(rate, law):
     """Speed channel alone (heading on target): s3_{k+1} = s3_k + T R(s3_k) to 1e-9."""
     r = simulate(
-        Setpoint(v_d=1.0, theta_d=0.0), law=law, rate_hz=rate, duration=8.0, controller="discrete"
+        Setpoint(v_d=1.0, theta_d=0.0),
+        law=law,
+        gains=PAPER,
+        rate_hz=rate,
+        duration=8.0,
+        controller="discrete",
     )
     assert r.metrics["peak_voltage"] < 24.0 and not np.any(r.s4)
     expected = _discrete_law_sequence(law, r.s3[0], 1.0 / rate, len(r.t) - 1)
@@ -249,7 +261,12 @@ def test_discrete_speed_channel_follows_the_discrete_law(rate, law):
 def test_discrete_attitude_channel_follows_the_discrete_law():
     law = ImprovedLaw()
     r = simulate(
-        Setpoint(v_d=0.0, theta_d=1.0), law=law, rate_hz=200.0, duration=8.0, controller="discrete"
+        Setpoint(v_d=0.0, theta_d=1.0),
+        law=law,
+        gains=PAPER,
+        rate_hz=200.0,
+        duration=8.0,
+        controller="discrete",
     )
     assert r.metrics["peak_voltage"] < 24.0 and not np.any(r.s3)
     expected = _discrete_law_sequence(law, r.s4[0], 1.0 / 200.0, len(r.t) - 1)
@@ -263,6 +280,7 @@ def test_discrete_law_lands_on_the_surface_without_chattering():
     r = simulate(
         Setpoint(v_d=1.0, theta_d=0.0),
         law=ConstantLaw(k=2.0),
+        gains=PAPER,
         rate_hz=100.0,
         duration=3.0,
         controller="discrete",
@@ -283,7 +301,7 @@ def test_discrete_beats_continuous_on_the_curved_references(name, rate):
 
 
 def test_on_the_line_both_designs_are_exact_once_the_start_has_decayed():
-    """The line's only error is the transient of the start from rest (e^-t, outer loop):
+    """With the paper's gains (the sampling study's), the line's only error is the transient of the start from rest (e^-t, outer loop):
     the late window of a 20 s run measures that transient, in which the continuous design
     happens to be ahead at 1 kHz (6.3e-5 m against 1.8e-4 m from the origin, 4.0e-5 m
     against 9.9e-5 m from rest on the reference; reported by the sampling study). After 40 s
@@ -291,19 +309,19 @@ def test_on_the_line_both_designs_are_exact_once_the_start_has_decayed():
     ref = make_trajectory("line")
     on_ref = (1.0, 0.0, math.pi / 4)
     for x0 in ((0.0, 0.0, 0.0), on_ref):
-        d = simulate(ref, rate_hz=100.0, controller="discrete", x0=x0).metrics
-        c = simulate(ref, rate_hz=100.0, controller="continuous", x0=x0).metrics
+        d = simulate(ref, gains=PAPER, rate_hz=100.0, controller="discrete", x0=x0).metrics
+        c = simulate(ref, gains=PAPER, rate_hz=100.0, controller="continuous", x0=x0).metrics
         assert d["position_error_late_max"] < 1e-3 < 0.1 < c["position_error_late_max"]
     for mode in ("discrete", "continuous"):
-        m = simulate(ref, rate_hz=1000.0, controller=mode, duration=40.0).metrics
+        m = simulate(ref, gains=PAPER, rate_hz=1000.0, controller=mode, duration=40.0).metrics
         assert m["position_error_final"] < 1e-10
 
 
 @pytest.mark.parametrize("rate,target", [(1000.0, 2e-4), (100.0, 1.5e-3)])
 def test_discrete_meets_the_digital_targets_on_the_sine(rate, target):
-    """The digital targets (DIGITAL_TARGETS): sine, 20 s, improved law, 24 V, from rest at
-    the origin."""
-    m = simulate(make_trajectory("sine"), rate_hz=rate, controller="discrete").metrics
+    """The digital targets (DIGITAL_TARGETS) of the paper's gains: sine, 20 s, improved law,
+    24 V, from rest at the origin (the rule's are tests/test_design_rule.py's)."""
+    m = simulate(make_trajectory("sine"), gains=PAPER, rate_hz=rate, controller="discrete").metrics
     assert m["position_error_late_max"] <= target
     assert m["peak_voltage"] < 24.0
     assert m["saturation_time_left"] == m["saturation_time_right"] == 0.0
@@ -314,7 +332,7 @@ def test_the_discrete_design_follows_the_discrete_law_on_a_moving_reference():
     follows s3[k+1] = s3[k] + T R(s3[k]) to 1e-4 (measured 8.9e-6: what is left is the
     O(T^2) error of the one-sample-ahead prediction of v_d)."""
     law = ImprovedLaw()
-    r = simulate(make_trajectory("circle"), rate_hz=1000.0, duration=10.0)
+    r = simulate(make_trajectory("circle"), gains=PAPER, rate_hz=1000.0, duration=10.0)
     T = 1e-3
     predicted = np.array([s + T * law.rate(float(s)) for s in r.s3[:-1]])
     clamp = predicted * r.s3[:-1] <= 0.0

@@ -336,6 +336,10 @@ def test_a_summary_of_agvsmc_0_1_loads_into_the_controller_s_options(tmp_path):
         }
     )
     assert smc.options.gains.c0 == 5.0 and smc.options.feedforward is False
+    # 0.1 wrote all five gains (the paper's) in a summary: they run as they did
+    old = RunConfig.from_dict({**OLD_SUMMARY, "controller": "discrete", "baseline": {}})
+    d = old.build_controller().design
+    assert (d.kx, d.ky, d.c0, d.c1, d.c2) == (1.0, 1.0, 3.0, 25.0, 10.0)
     # the new form and the old keys together: merged key by key (a key in both: refused)
     both = RunConfig.from_dict(
         {

@@ -33,6 +33,7 @@ from agvsmc.control.outer_loop import (
     virtual_input,
 )
 from agvsmc.control.reference import reference_motion
+from agvsmc.control.smc import Gains
 from agvsmc.paths import NO_HEADING
 from agvsmc.plant import (
     PHYSICAL,
@@ -504,6 +505,7 @@ def test_library_model_equals_the_lagrangian_one(lagrange, p):
 # --- 3. plant mismatch ----------------------------------------------------------------
 
 HEAVY = VehicleParams(M=30.0)
+PAPER = Gains(preset="paper")  # the measured numbers below are the paper's gains'
 
 
 def _from_rest(p: VehicleParams, u1: float, tau: float) -> tuple[float, float]:
@@ -554,13 +556,14 @@ def sine_runs():
     # the plain design (no disturbance estimation): the mismatch acts unopposed
     ref = make_trajectory("sine")
     return (
-        simulate(ref, duration=3.0, controller="discrete-nominal"),
-        simulate(ref, duration=3.0, plant=HEAVY, controller="discrete-nominal"),
+        simulate(ref, duration=3.0, controller="discrete-nominal", gains=PAPER),
+        simulate(ref, duration=3.0, plant=HEAVY, controller="discrete-nominal", gains=PAPER),
     )
 
 
 def test_the_heavier_vehicle_lags_in_the_closed_loop(sine_runs):
-    """Closed loop on the sine, plain discrete design for the nominal 20 kg vehicle:
+    """Closed loop on the sine, plain discrete design for the nominal 20 kg vehicle, the
+    paper's gains:
 
     * at t = 0 both vehicles measure the same state and get the same voltages, so after
       the first sample each is where its own plant takes it from rest (closed form);

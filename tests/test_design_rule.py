@@ -28,6 +28,20 @@ def test_the_rule_s_gains_are_their_closed_forms(rate_hz, omega):
     assert abs(disc) <= 1e-9 * gains["c1"] and -gains["c2"] / 2 == pytest.approx(-omega)
 
 
+@pytest.mark.parametrize(
+    "rate_hz, omega", [(50.0, 5.0), (100.0, 10.0), (500.0, 50.0), (1000.0, 100.0)]
+)  # 0.1 x rate for an emulated (continuous) design, the same drive cap
+def test_the_continuous_designs_take_a_tenth_of_the_rate(rate_hz, omega):
+    from agvsmc.control import SMCController
+    from agvsmc.paths import make_trajectory
+
+    assert inner_bandwidth(rate_hz, emulated=True) == pytest.approx(omega, rel=1e-15)
+    ctrl = SMCController(make_trajectory("sine"), rate_hz=rate_hz, mode="continuous")
+    d = ctrl.design
+    assert (d.c0, d.c1, d.c2) == pytest.approx((omega, omega**2, 2 * omega), rel=1e-15)
+    assert d.kx == pytest.approx(max(omega / 10, 1.0), rel=1e-15)
+
+
 def test_the_drive_cap_follows_the_motor():
     slow = VehicleParams(k_T=0.02)  # electrical corner k_R / k_T = 100 1/s
     assert inner_bandwidth(1000.0, slow) == pytest.approx(10.0, rel=1e-15)
@@ -40,11 +54,21 @@ def test_gains_from_the_rule_keep_what_is_given():
     gains = Gains.from_rule(100.0, v_blend=0.5)
     assert (gains.c0, gains.c1, gains.c2, gains.kx, gains.v_blend) == (30.0, 900.0, 60.0, 3.0, 0.5)
     assert gains.preset == "rule"
-    # a gain left out comes from the preset: the paper's by default, the rule's on request
-    paper = Gains(kx=1.0, ky=1.0, c0=3.0, c1=25.0, c2=10.0)
-    assert Gains().resolved(1000.0) == paper == Gains(c0=3.0).resolved(100.0)
-    mixed = Gains(preset="rule", c0=40.0).resolved(100.0)
-    assert (mixed.c0, mixed.c1, mixed.c2, mixed.kx, mixed.ky) == (40.0, 900.0, 60.0, 3.0, 3.0)
+    # a gain left out comes from the preset: the rule's by default, the paper's on request
+    paper = Gains(preset="paper", kx=1.0, ky=1.0, c0=3.0, c1=25.0, c2=10.0)
+    assert Gains(preset="paper").resolved(1000.0) == paper
+    assert Gains(preset="paper", c0=3.0).resolved(100.0) == paper
+    mixed = Gains(c0=40.0).resolved(100.0)
+    assert (mixed.preset, mixed.c0, mixed.c1, mixed.c2, mixed.kx, mixed.ky) == (
+        "rule",
+        40.0,
+        900.0,
+        60.0,
+        3.0,
+        3.0,
+    )
+    fast = Gains().resolved(1000.0)
+    assert (fast.c0, fast.c1, fast.c2, fast.kx, fast.ky) == (100.0, 1e4, 200.0, 10.0, 10.0)
 
 
 def test_a_controller_runs_with_its_preset_s_gains_at_its_own_rate():
@@ -62,8 +86,10 @@ def test_a_controller_runs_with_its_preset_s_gains_at_its_own_rate():
             omega / 10,
             omega / 10,
         )
-    d = SMCController(ref, rate_hz=100.0).design
+    d = SMCController(ref, rate_hz=100.0, gains=Gains(preset="paper")).design
     assert (d.c0, d.c1, d.c2, d.kx, d.ky) == (3.0, 25.0, 10.0, 1.0, 1.0)
+    d = SMCController(ref, rate_hz=100.0).design  # the rule is the default
+    assert (d.c0, d.c1, d.c2, d.kx, d.ky) == (30.0, 900.0, 60.0, 3.0, 3.0)
 
 
 def test_the_rule_tracks_the_sine_within_the_issue_s_target_at_100_hz():
@@ -158,5 +184,11 @@ def test_a_run_and_a_real_time_loop_design_the_same_controller_for_the_same_sens
         loop = SMCController(ref, sensors=sensors, gains=Gains(preset="rule"))
         assert run.design == loop.design
     assert (run.design.c0, run.design.kx) == (100.0, 10.0)  # the exact state: 1 kHz's rule
-    paper = RunConfig.from_sources(None, {"sensors": Sensors.default()}, reference=ref)
+    default = RunConfig.from_sources(None, {"sensors": Sensors.default()}, reference=ref)
+    assert default.build_controller().design.c0 == 6.0  # the rule's default: 0.3 x 20 Hz
+    paper = RunConfig.from_sources(
+        None,
+        {"sensors": Sensors.default(), "controller.options.gains.preset": "paper"},
+        reference=ref,
+    )
     assert paper.build_controller().design.c0 == 3.0  # the paper preset ignores the sensors

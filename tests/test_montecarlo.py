@@ -88,7 +88,8 @@ def test_a_load_holds_the_vehicle_back_and_a_negative_one_pushes_it():
     driven by a negative load ends ahead; the tracking error grows either way (the plain
     design, which does not estimate the load)."""
     line = make_trajectory("line")
-    plain = dict(runs=1, duration=3.0, controller="discrete-nominal")
+    # 10 s: the free vehicle's start transient has decayed (4e-7 m late, 9e-3 m loaded)
+    plain = dict(runs=1, duration=10.0, controller="discrete-nominal")
     free = run_montecarlo(line, **plain)
     held = run_montecarlo(line, **plain, disturbance=Disturbance("constant", 0.05))
     pushed = run_montecarlo(line, **plain, disturbance=Disturbance("constant", -0.05))
@@ -217,8 +218,12 @@ def test_cli_montecarlo(capsys, tmp_path):
     )
     stdout, err = capsys.readouterr()
     # no progress bar when stderr is not a terminal; one line if the engine compiles first;
-    # the vehicles start 1 m behind the line and have not caught up after 1 s
-    warning = "agvsmc: warning: 20 of 20 vehicles lost tracking (late error above 0.1 m)\n"
+    # the vehicles start 1 m behind the line and have not caught up after 1 s, most of
+    # which the rule's fast surfaces spend at the voltage limit
+    warning = (
+        "agvsmc: warning: 20 of 20 vehicles were at the voltage limit for more than 5 % of "
+        "the run\nagvsmc: warning: 20 of 20 vehicles lost tracking (late error above 0.1 m)\n"
+    )
     assert code == 0 and err in (
         warning,
         "agvsmc: compiling the batch engine (once, about 20 s)\n" + warning,

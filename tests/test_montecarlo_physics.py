@@ -95,6 +95,10 @@ def _plain_loop(
 
 
 ALL_NINE = Uncertainty(0.2)
+#: How close the voltages of the two loops are, V: rounding, which the rule's surfaces
+#: (c1 = 1e4 at 1 kHz, 400 times the paper's) carry into the voltage (measured 8e-10 V;
+#: 5e-12 V with the paper's gains). Each planted bug below moves them by 0.1 V or more.
+VOLTS = 1e-8
 K_R_ONLY = Uncertainty({"k_R": 0.2})
 CASES = [
     ("constant", Disturbance("constant", 0.1), K_R_ONLY, False),
@@ -141,14 +145,14 @@ def test_each_vehicle_equals_a_plain_loop_with_its_own_plant_and_load(
             res.u_left[i],
             plain["u"][:, 0],
             rtol=0,
-            atol=1e-10,
+            atol=VOLTS,
             err_msg=f"{name}: u_left of vehicle {i}",
         )
         np.testing.assert_allclose(
             res.u_right[i],
             plain["u"][:, 1],
             rtol=0,
-            atol=1e-10,
+            atol=VOLTS,
             err_msg=f"{name}: u_right of vehicle {i}",
         )
         np.testing.assert_allclose(
@@ -166,8 +170,8 @@ def test_each_vehicle_equals_a_plain_loop_with_its_own_plant_and_load(
 def test_the_plain_loop_sees_each_load_bug():
     """Power of the comparison above: the plain loop with the load scaled by the nominal
     k_R, a sine at half its frequency or half a sample late, or the nominal plant, moves
-    the voltages by far more than the 1e-10 V tolerance (measured: 1.7 V for the late
-    sine, 24 V or more for the others; the right loop: 5e-12 V)."""
+    the voltages by far more than the VOLTS tolerance (measured: 0.11 V for the late sine,
+    4.4 V or more for the others; the right loop: 8e-10 V)."""
     sine = Disturbance("sine", 0.1, 2.0)
     res = run_montecarlo(
         REF,
@@ -184,7 +188,7 @@ def test_the_plain_loop_sees_each_load_bug():
     u = np.stack([res.u_left[0], res.u_right[0]], axis=1)
     nominal = VehicleParams()
     right = _plain_loop(params, x0, sine)["u"]
-    assert np.max(np.abs(right - u)) <= 1e-10
+    assert np.max(np.abs(right - u)) <= VOLTS
     variants = {
         "load scaled by the nominal k_R": _plain_loop(params, x0, sine, load_k_R=nominal.k_R),
         "sine at half its frequency": _plain_loop(params, x0, Disturbance("sine", 0.1, 1.0)),
@@ -192,7 +196,7 @@ def test_the_plain_loop_sees_each_load_bug():
         "nominal plant": _plain_loop(nominal.physical, x0, sine),
     }
     for label, other in variants.items():
-        assert np.max(np.abs(other["u"] - u)) > 1e-6, label
+        assert np.max(np.abs(other["u"] - u)) > 100 * VOLTS, label
 
 
 # --- noise routing --------------------------------------------------------------------

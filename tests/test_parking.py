@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from agvsmc import VehicleParams, run_batch, run_montecarlo, simulate
-from agvsmc.control import CONTROLLERS, make_controller
+from agvsmc.control import CONTROLLERS, Gains, make_controller
 from agvsmc.laws.classic import ExponentialLaw
 from agvsmc.paths import from_waypoints, make_route, route_from_csv
 from agvsmc.sensing import Sensors
@@ -87,11 +87,17 @@ def test_the_linearised_rest_loop_has_the_poles_of_the_surfaces(rate):
     eigenvalues are the surfaces' poles in closed form: the along-track error at the outer
     gain and the speed surface at ``c0`` (``(p + c0)(p + kx)``: on ``s3 = 0``,
     ``v_d = -kx e``), the heading surface ``p^2 + c2 p + c1`` (double pole at -5 1/s), each
-    surface reaching at ``1 - k T``, the lateral offset at 1 -- and nothing else."""
+    surface reaching at ``1 - k T``, the lateral offset at 1 -- and nothing else. With the
+    paper's gains, whose poles (1 to 5 1/s) are slow next to the rate: the discrete
+    design's are ``exp(-c T)`` to ``O((c T)^2)``, 1e-4 here."""
     T = 1.0 / rate
     k = 10.0
     ctrl = make_controller(
-        "discrete-nominal", _dock(), rate_hz=rate, law=ExponentialLaw(epsilon=1e-100, k=k)
+        "discrete-nominal",
+        _dock(),
+        rate_hz=rate,
+        law=ExponentialLaw(epsilon=1e-100, k=k),
+        gains=Gains(preset="paper"),
     )
     m = rest_modes(ctrl, amplitude=1e-7)
     got = np.sort_complex(m.eigenvalues[np.abs(m.eigenvalues) > 1e-6])

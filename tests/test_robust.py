@@ -21,7 +21,7 @@ from agvsmc import (
     run_montecarlo,
     simulate,
 )
-from agvsmc.control import Envelope, RobustTuning, disturbance_bounds
+from agvsmc.control import Envelope, Gains, RobustTuning, disturbance_bounds
 from agvsmc.control.robust import SLOPE_WEIGHT, delay_prediction, eso_gains
 from agvsmc.laws import ImprovedLaw
 from agvsmc.sim import COLUMNS, METRIC_NAMES
@@ -94,20 +94,28 @@ def test_the_two_sample_slope_is_stable_for_every_input_gain_error_below_one():
 
 
 def test_a_fixed_uncertain_vehicle_is_held_at_the_nominal_accuracy():
-    """+-20 % on every parameter (fixed, mixed signs) and 0.1 N m: the robust design's late
-    error is within a factor 2 of the nominal vehicle's; the plain design loses the path."""
+    """+-20 % on every parameter (fixed, mixed signs) and 0.1 N m: with the paper's gains
+    the robust design's late error is within a factor 2 of the nominal vehicle's, and the
+    plain design loses the path; with the rule's (the default) it is within the issue's
+    1e-5 m at 1 kHz."""
     p = VehicleParams()
     plant = VehicleParams(
         r=0.12, l=0.64, J=0.006, M=16.0, m=1.2, J_z=7.68, k_T=0.0016, k_R=2.4, k_e=0.4
     )
     assert all(abs(a / b - 1) == pytest.approx(0.2) for a, b in zip(plant.physical, p.physical))
     ref, load = make_trajectory("sine"), Disturbance("constant", 0.1)
-    nominal = simulate(ref).metrics["position_error_late_max"]
-    robust = simulate(ref, plant=plant, disturbance=load).metrics
-    plain = simulate(ref, plant=plant, disturbance=load, controller="discrete-nominal").metrics
+    paper = Gains(preset="paper")
+    nominal = simulate(ref, gains=paper).metrics["position_error_late_max"]
+    robust = simulate(ref, plant=plant, disturbance=load, gains=paper).metrics
+    plain = simulate(
+        ref, plant=plant, disturbance=load, gains=paper, controller="discrete-nominal"
+    ).metrics
     assert robust["position_error_late_max"] <= 2.0 * nominal
     assert robust["saturation_time_after_1s"] == 0.0
     assert plain["position_error_late_max"] > 0.1
+    rule = simulate(ref, plant=plant, disturbance=load).metrics
+    assert rule["position_error_late_max"] <= 1e-5
+    assert rule["saturation_time_after_1s"] == 0.0
 
 
 def test_the_default_design_on_the_nominal_vehicle_is_no_worse_than_the_plain_one():
@@ -122,8 +130,8 @@ def test_the_default_design_on_the_nominal_vehicle_is_no_worse_than_the_plain_on
 
 def test_the_default_switching_gains_are_the_documented_bound():
     """K = 1.1 x the bound of |D| for the paper's vehicle, +-20 %, 0.1 N m, the sine's
-    envelope (nominal continuous run), rounded up to 10."""
-    run = simulate(make_trajectory("sine"), controller="continuous")
+    envelope (nominal continuous run with the paper's gains), rounded up to 10."""
+    run = simulate(make_trajectory("sine"), controller="continuous", gains=Gains(preset="paper"))
     d3, d4 = disturbance_bounds(VehicleParams(), 0.2, 0.1, Envelope.of(run))
     tune = RobustTuning()
     assert tune.K_speed == 10 * math.ceil(1.1 * d3 / 10)
@@ -277,6 +285,7 @@ def test_failures_count_lost_paths_and_divergences_apart():
         uncertainty=Uncertainty(0.2),
         disturbance=Disturbance("constant", 0.1),
         controller="discrete-nominal",
+        gains=Gains(preset="paper"),  # the plain design loses each of these with them
     )
     s = r.summary()
     assert s["failures"] == 4 and s["diverged"] == 0 and s["lost_tracking"] == 0.1

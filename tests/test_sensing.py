@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from agvsmc import ParameterError, make_trajectory, simulate
+from agvsmc.control import Gains
 from agvsmc.plant import VehicleParams
 from agvsmc.sensing import Estimator, EstimatorTuning, Measurements, Sensors, parse_sensors
 from agvsmc.sensing.estimator import channel_filters, kalman_gain
@@ -134,8 +135,10 @@ def test_exact_readings_reproduce_the_exact_state_loop(rate):
         current=True,
         current_noise=0.0,
     )
-    a = simulate(ref, duration=5.0, rate_hz=rate)
-    b = simulate(ref, duration=5.0, rate_hz=rate, sensors=perfect)
+    # the same gains for both (the rule's default would cap them for a measured state)
+    gains = Gains.from_rule(rate)
+    a = simulate(ref, duration=5.0, rate_hz=rate, gains=gains)
+    b = simulate(ref, duration=5.0, rate_hz=rate, sensors=perfect, gains=gains)
     for name in ("x", "y", "theta", "v", "omega", "e_x", "e_y"):
         assert np.max(np.abs(getattr(a, name) - getattr(b, name))) <= 1e-9, name
     for name in (
@@ -196,7 +199,7 @@ def test_every_path_runs_the_same_estimator():
     sensors = Sensors.default()
     r = simulate(ref, duration=1.0, sensors=sensors, seed=11)
     # the objects in a real-time loop, with the sensor model of the simulator
-    ctrl = SMCController(ref)
+    ctrl = SMCController(ref, sensors=sensors)  # designed for the estimate, as the run's
     est = Estimator(sensors)
     plant = DiscretePlant.from_params(VEHICLE, 1e-3)
     spec = SensorSpec.of(sensors, 1e-3)

@@ -12,6 +12,7 @@ import pytest
 
 from agvsmc import ParameterError
 from agvsmc.cli import main
+from agvsmc.control import Gains
 from agvsmc.sim.metrics import first_time_within, settling_time
 from agvsmc.sim import COLUMNS, simulate
 from agvsmc.paths import make_trajectory
@@ -200,20 +201,29 @@ def test_cli_simulate_writes_the_three_files(capsys, tmp_path):
         "500",
         "--x0",
         "0,0.1,0.2",
+        "--gain",
+        "preset=paper",
         "--out",
         out,
         "--json",
     )
     assert sorted(os.listdir(out)) == ["summary.json", "timeseries.csv", "tracking.png"]
     summary = json.loads((out / "summary.json").read_text())
-    # 3 s from rest behind a reference that starts at 1.4 m/s: still catching up late on
+    # 3 s from rest behind a reference that starts at 1.4 m/s: with the paper's slow
+    # surfaces still catching up late on (the rule's: 8 mm)
     late = summary["metrics"]["position_error_late_max"]
     assert late > 0.1 and (code, err) == (
         0,
         f"agvsmc: warning: tracking was lost: late error {late:.3g} m (above 0.1 m)\n",
     )
     assert json.loads(stdout) == summary
-    lib = simulate(make_trajectory("sine"), duration=3.0, rate_hz=500.0, x0=(0.0, 0.1, 0.2))
+    lib = simulate(
+        make_trajectory("sine"),
+        duration=3.0,
+        rate_hz=500.0,
+        x0=(0.0, 0.1, 0.2),
+        gains=Gains(preset="paper"),
+    )
     for key, value in lib.metrics.items():
         assert (
             summary["metrics"][key] == pytest.approx(value, rel=1e-12, abs=1e-300)

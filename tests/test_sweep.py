@@ -185,6 +185,8 @@ def test_a_rerun_resumes_and_an_interrupt_keeps_the_complete_cells(tmp_path, one
         run_sweep(other, out, cluster=one_thread)
 
 
+#: The tuning studies below start from the paper's gains (the rule's, the default, beat
+#: every trial of their spaces: no trial would be the best one).
 TUNE = """
 [base]
 reference = {name = "sine"}
@@ -204,6 +206,9 @@ chunk = 8
 [[tune.constraints]]
 metric = "chattering"
 max = 1e6
+[base.controller]
+name = "discrete"
+options = {gains = {preset = "paper"}}
 """
 
 
@@ -465,7 +470,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
         "",
         f"agvsmc: error: the Dask worker {worker} cannot "
         f"import agvsmc (ModuleNotFoundError: No module "
-        f"named 'agvsmc'); install agvsmc 0.2.0 there\n",
+        f"named 'agvsmc'); install agvsmc 0.3.0 there\n",
     )
     assert not (tmp_path / "o").exists()
     with pytest.raises(ClusterError, match="--workers|workers must be"):

@@ -16,6 +16,12 @@ The outer loop (Eq 7-8) runs :data:`OUTER_SEPARATION` times slower: ``kx = ky = 
 
 On the paper's vehicle: 15 1/s at 50 Hz, 30 1/s at 100 Hz, 100 1/s at 1 kHz and above.
 
+The continuous designs (``mode = "continuous"``: the paper's Eq 49-50 emulated, sampled
+with a hold they do not model) take :data:`EMULATED_FRACTION` of the rate instead: with
+their extended state observer the loop at rest at 100 Hz has a growing mode from
+``omega_i T = 0.15`` on (measured: the largest mode 1.006 at 15 1/s, 1.020 at 30 1/s;
+0.9985 at 10 1/s). At 1 kHz and above both caps give the drive's 100 1/s.
+
 With a measured state (sensors other than exact: the estimator's estimate,
 docs/estimation.md) the surfaces would turn the estimate's noise into voltage; ``omega_i``
 is then at most ``SAMPLES_FRACTION`` times the pose-fix rate (the rate at which the
@@ -28,10 +34,11 @@ from __future__ import annotations
 
 from ..plant.vehicle import VehicleParams
 from ..sensing.sensors import Sensors
-from ..validation import Interval, check_instance, check_real
+from ..validation import Interval, check_flag, check_instance, check_real
 
 __all__ = [
     "SAMPLES_FRACTION",
+    "EMULATED_FRACTION",
     "DRIVE_SEPARATION",
     "OUTER_SEPARATION",
     "MEASURED_RATE_HZ",
@@ -42,6 +49,8 @@ __all__ = [
 
 #: ``omega_i T`` at the sampling cap (about 20 samples per period at the bandwidth).
 SAMPLES_FRACTION = 0.3
+#: ``omega_i T`` of the continuous designs, which are emulated (module text).
+EMULATED_FRACTION = 0.1
 #: How far below the motor's electrical corner ``k_R / k_T`` the surfaces stay.
 DRIVE_SEPARATION = 10.0
 #: How much slower the outer loop is than the surfaces.
@@ -56,7 +65,11 @@ _RATE = Interval(10.0, 1e5, low_open=False, high_open=False)
 
 
 def inner_bandwidth(
-    rate_hz: float, vehicle: VehicleParams | None = None, sensors: Sensors | None = None
+    rate_hz: float,
+    vehicle: VehicleParams | None = None,
+    sensors: Sensors | None = None,
+    *,
+    emulated: bool = False,
 ) -> float:
     """The surfaces' bandwidth ``omega_i`` of the rule, 1/s.
 
@@ -68,6 +81,9 @@ def inner_bandwidth(
         The nominal vehicle of the design (default: the paper's).
     sensors : Sensors, optional
         What the controller is given (default: the exact state).
+    emulated : bool, optional
+        For a continuous design (default False: the discrete one): ``EMULATED_FRACTION``
+        of the rate instead of ``SAMPLES_FRACTION``.
 
     Returns
     -------
@@ -79,7 +95,8 @@ def inner_bandwidth(
     vehicle = (
         VehicleParams() if vehicle is None else check_instance(vehicle, VehicleParams, "vehicle")
     )
-    omega = min(SAMPLES_FRACTION * rate, vehicle.k_R / (DRIVE_SEPARATION * vehicle.k_T))
+    fraction = EMULATED_FRACTION if check_flag(emulated, "emulated") else SAMPLES_FRACTION
+    omega = min(fraction * rate, vehicle.k_R / (DRIVE_SEPARATION * vehicle.k_T))
     if sensors is not None and not check_instance(sensors, Sensors, "sensors").exact:
         fixes = sensors.pose_rate if sensors.pose else MEASURED_RATE_HZ
         omega = min(omega, SAMPLES_FRACTION * fixes)
@@ -87,7 +104,11 @@ def inner_bandwidth(
 
 
 def rule_gains(
-    rate_hz: float, vehicle: VehicleParams | None = None, sensors: Sensors | None = None
+    rate_hz: float,
+    vehicle: VehicleParams | None = None,
+    sensors: Sensors | None = None,
+    *,
+    emulated: bool = False,
 ) -> dict[str, float]:
     """The rule's surface and outer-loop gains (:class:`~agvsmc.control.Gains` fields).
 
@@ -99,12 +120,14 @@ def rule_gains(
         The nominal vehicle of the design (default: the paper's).
     sensors : Sensors, optional
         What the controller is given (default: the exact state).
+    emulated : bool, optional
+        For a continuous design (:func:`inner_bandwidth`).
 
     Returns
     -------
     dict
         ``kx``, ``ky`` (1/s), ``c0`` (1/s), ``c1`` (1/s^2), ``c2`` (1/s).
     """
-    w = inner_bandwidth(rate_hz, vehicle, sensors)
+    w = inner_bandwidth(rate_hz, vehicle, sensors, emulated=emulated)
     k = max(w / OUTER_SEPARATION, MIN_POSITION_RATE)
     return {"kx": k, "ky": k, "c0": w, "c1": w * w, "c2": 2.0 * w}

@@ -132,8 +132,8 @@ class Gains(Validated):
     label = "gains"
 
     preset: str = choice(
-        "paper",
-        ("paper", "rule"),
+        "rule",
+        ("rule", "paper"),
         "where the gains left out come from: paper (kx = ky = 1, c0 = 3, c1 = 25, c2 = 10) "
         "or rule (from the rate and the drive, docs/design-rule.md)",
     )
@@ -179,7 +179,12 @@ class Gains(Validated):
         return hash(tuple(same.as_dict().items()))
 
     def resolved(
-        self, rate_hz: float, vehicle: VehicleParams | None = None, sensors=None
+        self,
+        rate_hz: float,
+        vehicle: VehicleParams | None = None,
+        sensors=None,
+        *,
+        emulated: bool = False,
     ) -> "Gains":
         """These gains with each one left out taken from :attr:`preset` (the rule's for
         ``rate_hz``, ``vehicle`` and ``sensors``).
@@ -192,6 +197,8 @@ class Gains(Validated):
             The nominal vehicle of the design (default: the paper's).
         sensors : Sensors, optional
             What the controller is given (default: the exact state).
+        emulated : bool, optional
+            For a continuous design (default False; the rule's ``emulated``).
 
         Returns
         -------
@@ -203,7 +210,7 @@ class Gains(Validated):
         else:
             from .design_rule import rule_gains
 
-            base = rule_gains(rate_hz, vehicle, sensors)
+            base = rule_gains(rate_hz, vehicle, sensors, emulated=emulated)
         given = {k: getattr(self, k) for k in base if getattr(self, k) is not None}
         return dataclasses.replace(self, **{**base, **given})
 
@@ -695,14 +702,16 @@ class SMCController(Controller):
         gains = Gains() if gains is None else check_instance(gains, Gains, "gains")
         #: What it is given (None: the exact state); the ``rule`` preset's gains follow it.
         self.sensors = sensors
-        #: The gains it runs with (:meth:`Gains.resolved`: none left out).
-        self.gains = gains.resolved(self.rate_hz, self.vehicle, sensors)
         self.feedforward = check_flag(feedforward, "feedforward")
         self.robust = (
             RobustTuning() if robust is None else check_instance(robust, RobustTuning, "robust")
         )
         if mode not in SMC_MODES:
             raise _unknown_mode(mode)
+        #: The gains it runs with (:meth:`Gains.resolved`: none left out).
+        self.gains = gains.resolved(
+            self.rate_hz, self.vehicle, sensors, emulated=mode == "continuous"
+        )
         if estimator is None:
             estimator = "delay" if mode == "discrete" else "none"
         if estimator not in ESTIMATORS:

@@ -843,6 +843,9 @@ def _is_default(key: str, value: Any) -> bool:
                 given = record.from_dict({key: value})
             except ParameterError:
                 return False
+            if key == "gains":  # 0.1 wrote the paper's gains (all five) for every controller
+                paper = dataclasses.replace(getattr(record(), key), preset="paper")
+                return dataclasses.replace(getattr(given, key), preset="paper") == paper
             return getattr(given, key) == getattr(record(), key)
     return False
 

@@ -237,7 +237,8 @@ def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None)
 
     The recipe of docs/robust.md: 1.1 times the bound of the lumped disturbance
     (:func:`agvsmc.control.robust.disturbance_bounds`) over the operating envelope of the
-    nominal continuous closed loop on the reference (at 1 kHz) and the parameter box of
+    nominal continuous closed loop on the reference (at 1 kHz, with the case's controller's
+    gains where it has gains, else the default preset's) and the parameter box of
     the case's largest relative error, with its load amplitude; rounded up to 10. The
     nominal run is at 1 kHz, or at the case's rate if it is faster.
 
@@ -269,9 +270,10 @@ def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None)
         )
     if robust is None:
         robust = getattr(config.controller.options, "robust", RobustTuning())
+    gains = getattr(config.controller.options, "gains", None)
     nominal = dataclasses.replace(
         config,
-        controller=ControllerChoice("continuous"),
+        controller=ControllerChoice("continuous", None if gains is None else {"gains": gains}),
         rate_hz=rate,
         runs=1,
         uncertainty=Uncertainty(),

@@ -9,7 +9,7 @@ from ..paths.base import Setpoint
 from ..sim.simulate import simulate
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
-from .paper import paper_laws
+from .paper import PAPER_GAINS, paper_laws
 from .verdicts import fig5_verdict
 
 __all__ = ["fig5"]
@@ -53,7 +53,14 @@ def fig5(
     runs = [
         (
             law.name,
-            simulate(target, law=law, rate_hz=rate, duration=duration, controller="continuous"),
+            simulate(
+                target,
+                law=law,
+                gains=PAPER_GAINS,
+                rate_hz=rate,
+                duration=duration,
+                controller="continuous",
+            ),
         )
         for law in laws
     ]

@@ -8,7 +8,7 @@ from ..paths.trajectories import TRAJECTORIES, make_trajectory
 from ..sim.simulate import simulate
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
-from .paper import FIG6_POSE, PAPER_REFERENCES
+from .paper import FIG6_POSE, PAPER_GAINS, PAPER_REFERENCES
 from .verdicts import fig6_verdict
 
 __all__ = ["fig6", "FIG6_METRICS"]
@@ -68,10 +68,16 @@ def fig6(*, rate: float = 1000.0, duration: float = 20.0) -> StudyResult:
     for name in PAPER_REFERENCES:
         ref = make_trajectory(name)
         with_ff = simulate(
-            ref, rate_hz=rate, duration=duration, controller=FIG6_CONTROLLER, x0=FIG6_POSE
+            ref,
+            gains=PAPER_GAINS,
+            rate_hz=rate,
+            duration=duration,
+            controller=FIG6_CONTROLLER,
+            x0=FIG6_POSE,
         )
         without = simulate(
             ref,
+            gains=PAPER_GAINS,
             rate_hz=rate,
             duration=duration,
             feedforward=False,

@@ -4,9 +4,14 @@ references Fig 6 tracks. The law parameters are the laws' defaults (Sec IV-A:
 
 from __future__ import annotations
 
+from ..control.smc import Gains
 from ..laws import DoublePowerLaw, ImprovedLaw, QuickPowerLaw, ReachingLaw
 
-__all__ = ["paper_laws", "PAPER_REFERENCES", "FIG6_POSE"]
+__all__ = ["paper_laws", "PAPER_REFERENCES", "FIG6_POSE", "PAPER_GAINS"]
+
+#: The gains of the paper's figures (Fig 5, Fig 6, the sampling study): the ``paper``
+#: preset (docs/design-rule.md), whatever the default.
+PAPER_GAINS = Gains(preset="paper")
 
 #: Fig 6's references: Eq 53 (line), Eq 54 (sine), Eq 55 (function).
 PAPER_REFERENCES = ("line", "sine", "function")

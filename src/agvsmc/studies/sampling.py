@@ -10,7 +10,7 @@ from ..paths.trajectories import make_trajectory
 from ..sim.simulate import run_montecarlo
 from ..validation import Interval
 from .base import Option, StudyResult, register_experiment
-from .paper import PAPER_REFERENCES, paper_laws
+from .paper import PAPER_GAINS, PAPER_REFERENCES, paper_laws
 from .verdicts import sampling_verdict
 
 __all__ = ["sampling", "SAMPLING_RATES", "DESIGN_RATES", "STEADY_DURATION"]
@@ -27,7 +27,8 @@ def _nominal(ref, **options) -> dict:
     """The metrics of one nominal run, from the compiled batch engine (the single-run
     simulator's numbers to rounding, a test checks it; two orders of magnitude faster at
     10 kHz)."""
-    return {name: float(v[0]) for name, v in run_montecarlo(ref, runs=1, **options).metrics.items()}
+    run = run_montecarlo(ref, runs=1, gains=PAPER_GAINS, **options)
+    return {name: float(v[0]) for name, v in run.metrics.items()}
 
 
 def _row(m: dict, rate: float) -> dict:

@@ -129,7 +129,7 @@ def test_a_saturated_start_recovers_within_the_documented_time():
     """docs/design-rule.md, "The saturated start": a vehicle at a corner of the +-20 % box
     with the 0.1 N m load starts 1 m and 30 degrees off the sine; with the rule's gains at
     1 kHz its first voltages clip for about 1.4 s, and it is within 1 mm of the path from
-    3.5 s on (the test allows 4 s)."""
+    3.5 s on (the test allows 4 s), its disturbance estimate bounded meanwhile."""
     from agvsmc.control import SMCController
     from agvsmc.paths import make_trajectory
     from agvsmc.plant import DiscretePlant, State
@@ -141,9 +141,11 @@ def test_a_saturated_start_recovers_within_the_documented_time():
     ctrl = SMCController(ref, rate_hz=1000.0, gains=Gains(preset="rule"))
     plant = DiscretePlant.from_params(true, T)
     x = State(0.0, -1.0, -math.radians(30.0), 0.0, 0.0, 0.0, 0.0)
-    clipped, errors = [], []
+    clipped, errors, f3, f4 = [], [], [], []
     for k in range(4500):
         u_l, u_r = ctrl.step(k * T, x)
+        f3.append(abs(ctrl.memory.f3))
+        f4.append(abs(ctrl.memory.f4))
         clipped.append(max(abs(u_l), abs(u_r)) == 24.0)
         x = plant_step(plant, x, u_l - true.k_R * load, u_r - true.k_R * load)
         xd, yd = ref.derivatives((k + 1) * T)
@@ -151,6 +153,14 @@ def test_a_saturated_start_recovers_within_the_documented_time():
     assert all(clipped[:100]) and not any(clipped[1400:])  # at the limit for about 1.4 s
     assert max(errors[4000:]) < 1e-3 < max(errors[3000:])
     assert errors[0] > 0.9
+    # the estimate is held to what the whole voltage range moves s3, s4 by in one sample
+    # (2 x 24 V x the next sample's input gain of the nominal ZOH model, rule gains at
+    # 1 kHz: c0 = 100, c1 = 1e4, c2 = 200); unbounded it wound up to 2787 and 4989
+    zoh = DiscretePlant.from_params(VehicleParams(), T)
+    b3 = 48.0 * abs(100.0 * zoh.gam_v[0] + zoh.gam_v[1])
+    b4 = 48.0 * abs(1e4 * zoh.gam_a[0] + 200.0 * zoh.gam_a[1] + zoh.gam_a[2])
+    assert max(f3) == pytest.approx(b3, rel=1e-12) and max(f4) == pytest.approx(b4, rel=1e-12)
+    assert 5.0 < b3 < 10.0 and 5.0 < b4 < 15.0
 
 
 def test_with_a_measured_state_the_rule_stays_below_the_fix_rate():

@@ -397,3 +397,21 @@ def test_cli_robust_tuning(capsys, tmp_path):
         "K_speed, K_attitude, boundary_layer, estimate_bandwidth, "
         "observer_bandwidth\n"
     )
+
+
+def test_the_delayed_estimate_is_bounded_by_what_the_voltage_can_cancel():
+    from agvsmc.control.robust import bounded_estimate, estimate_bound
+
+    assert estimate_bound(-0.125, 24.0) == 6.0  # 2 x 24 V x |ds'/du'|
+    assert [bounded_estimate(v, 6.0) for v in (-7.0, -6.0, 5.5, 6.0, 9.0)] == [
+        -6.0,
+        -6.0,
+        5.5,
+        6.0,
+        6.0,
+    ]
+    assert bounded_estimate(1e300, math.inf) == 1e300  # the continuous designs: no bound
+    # the continuous designs have no delayed estimate, so no bound; the discrete one has
+    c = SMCController(make_trajectory("sine"), mode="continuous").design
+    d = SMCController(make_trajectory("sine")).design
+    assert c.bound3 == c.bound4 == math.inf and 0.0 < d.bound3 < math.inf

@@ -37,6 +37,8 @@ __all__ = [
     "RobustTuning",
     "switching_term",
     "delay_prediction",
+    "bounded_estimate",
+    "estimate_bound",
     "eso_update",
     "eso_gains",
     "estimate_filter_gain",
@@ -185,6 +187,55 @@ def switching_term(s: float, K: float, phi: float) -> float:
     if s < 0.0:
         return K
     return 0.0
+
+
+@_jit.twin
+def bounded_estimate(value: float, bound: float) -> float:
+    """A disturbance estimate clipped to what the drive can cancel, ``[-bound, bound]``
+    (``bound = inf``: unbounded).
+
+    The anti-windup of the delayed estimate (docs/design-rule.md, "The saturated start"):
+    ``bound`` is the change of ``s`` over one sample that the whole voltage range gives,
+    ``2 u_max |ds'/du'|`` (:func:`estimate_bound`). An estimate beyond it cannot be
+    cancelled by any voltage; one that grows there while the voltage is clipped only
+    delays the recovery.
+
+    Parameters
+    ----------
+    value : float
+        The estimate (unit of ``s``).
+    bound : float
+        Its largest magnitude, > 0.
+
+    Returns
+    -------
+    float
+    """
+    if value > bound:
+        return bound
+    if value < -bound:
+        return -bound
+    return value
+
+
+def estimate_bound(input_gain: float, u_max: float) -> float:
+    """The bound of :func:`bounded_estimate` for a channel whose ``s`` at the next sample
+    moves by ``input_gain`` per volt of ``u'_1 = u_L + u_R`` (or ``u'_2 = u_R - u_L``),
+    each in ``[-2 u_max, 2 u_max]``: ``2 u_max |input_gain|``.
+
+    Parameters
+    ----------
+    input_gain : float
+        ``ds'/du'`` of the exact ZOH model (``c0 gam_v[0] + gam_v[1]`` for ``s3``;
+        ``c1 gam_a[0] + c2 gam_a[1] + gam_a[2]`` for ``s4``), 1/V in the unit of ``s``.
+    u_max : float
+        Voltage limit per wheel, V.
+
+    Returns
+    -------
+    float
+    """
+    return 2.0 * u_max * abs(input_gain)
 
 
 @_jit.twin

@@ -66,9 +66,11 @@ from .inner_loop import (
 )
 from .robust import (
     RobustTuning,
+    bounded_estimate,
     delay_prediction,
     eso_gains,
     eso_update,
+    estimate_bound,
     estimate_filter_gain,
     switching_term,
 )
@@ -322,6 +324,8 @@ class SMCDesign(NamedTuple):
     K4: float
     phi3: float
     phi4: float
+    bound3: float  # the largest delayed estimates the voltage can cancel (bounded_estimate)
+    bound4: float
 
 
 class SMCMemory(NamedTuple):
@@ -464,6 +468,7 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     z3 = w3 = 0.0
     if est == _DELAY and memory.predicted:
         p3, f3 = delay_prediction(s3 - memory.s3_pred, memory.f3, memory.f3b, memory.n_est, d.alpha)
+        p3, f3 = bounded_estimate(p3, d.bound3), bounded_estimate(f3, d.bound3)
     elif est == _ESO:
         z3, w3 = eso_update(memory.predicted, memory.z3, memory.w3, memory.r3, s3, d.l1, d.l2, T)
         R3 = R3 - w3
@@ -510,6 +515,7 @@ def smc_step(d, memory, t, x, xd, yd, hd):
             + (dde_th - memory.dde_pred)
         )
         p4, f4 = delay_prediction(delta4, memory.f4, memory.f4b, memory.n_est, d.alpha)
+        p4, f4 = bounded_estimate(p4, d.bound4), bounded_estimate(f4, d.bound4)
     elif est == _ESO:
         z4, w4 = eso_update(memory.predicted, memory.z4, memory.w4, memory.r4, s4, d.l1, d.l2, T)
         R4 = R4 - w4
@@ -763,12 +769,20 @@ class SMCController(Controller):
         #: continuous); the simulator reuses it for a nominal plant instead of recomputing it.
         self.design_plant: DiscretePlant | None = None
         zoh = _ZERO_ZOH
+        g = self.gains
+        assert None not in (g.kx, g.ky, g.c0, g.c1, g.c2)  # (resolved above)
+        bound3 = bound4 = math.inf
         if mode == "discrete":
             dp = self.design_plant = DiscretePlant.from_params(p, T)
             zoh = ZOHModel(dp.phi_v, dp.gam_v, dp.phi_a, dp.gam_a)
+            # the input gains of the next sample's s3, s4 (the denominators of
+            # discrete_speed_voltage and discrete_attitude_voltage)
+            bound3 = estimate_bound(g.c0 * dp.gam_v[0] + dp.gam_v[1], p.u_max)  # type: ignore[operator]
+            bound4 = estimate_bound(
+                g.c1 * dp.gam_a[0] + g.c2 * dp.gam_a[1] + dp.gam_a[2],  # type: ignore[operator]
+                p.u_max,
+            )
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
-        g = self.gains
-        assert None not in (g.kx, g.ky, g.c0, g.c1, g.c2)  # (resolved above)
         self._design = SMCDesign(
             discrete=mode == "discrete",
             feedforward=self.feedforward,
@@ -794,6 +808,8 @@ class SMCController(Controller):
             K4=K4,
             phi3=phi3,
             phi4=phi4,
+            bound3=bound3,
+            bound4=bound4,
         )
         self.reset()
 

@@ -662,6 +662,9 @@ def test_switching_gains_are_sized_by_the_documented_recipe():
     case = dataclasses.replace(paper, controller=ControllerChoice("continuous-switching"))
     rule = sized_switching_gains(case)
     assert rule.K_speed > tune.K_speed and rule.K_attitude > tune.K_attitude
+    # compare --gain: the gains given for the run size them, not the case's defaults
+    given = sized_switching_gains(case, gains=Gains(preset="paper"))
+    assert (given.K_speed, given.K_attitude) == (tune.K_speed, tune.K_attitude)
     tune = rule
     wider = sized_switching_gains(
         RunConfig(

@@ -36,6 +36,7 @@ def test_the_continuous_designs_take_a_tenth_of_the_rate(rate_hz, omega):
     from agvsmc.paths import make_trajectory
 
     assert inner_bandwidth(rate_hz, emulated=True) == pytest.approx(omega, rel=1e-15)
+    assert Gains.from_rule(rate_hz, emulated=True).c0 == pytest.approx(omega, rel=1e-15)
     ctrl = SMCController(make_trajectory("sine"), rate_hz=rate_hz, mode="continuous")
     d = ctrl.design
     assert (d.c0, d.c1, d.c2) == pytest.approx((omega, omega**2, 2 * omega), rel=1e-15)

@@ -62,7 +62,8 @@ class RobustTuning(Validated):
     """Tuning of the robust SMC designs (each design uses only what it needs).
 
     The switching gains default to :func:`disturbance_bounds` for the paper's vehicle with
-    +-20 % on every physical parameter and a 0.1 N m load on the sine, plus 10 %
+    +-20 % on every physical parameter and a 0.1 N m load on the sine, with the envelope of
+    the paper's gains (the rule's, the default gains, give 14020 and 31290), plus 10 %
     (docs/robust.md; a test recomputes them); the boundary layer is one sample of the
     switching term (``phi = boundary_layer K T``: the thinnest layer whose linear gain
     ``K / phi = 1 / T`` the sampled loop still follows without chattering); the

@@ -218,7 +218,13 @@ class Gains(Validated):
 
     @classmethod
     def from_rule(
-        cls, rate_hz: float, vehicle: VehicleParams | None = None, sensors=None, **given
+        cls,
+        rate_hz: float,
+        vehicle: VehicleParams | None = None,
+        sensors=None,
+        *,
+        emulated: bool = False,
+        **given,
     ) -> "Gains":
         """The gains of the design rule (:func:`agvsmc.control.design_rule.rule_gains`,
         docs/design-rule.md) for a rate, a nominal vehicle and sensors, as numbers.
@@ -231,6 +237,8 @@ class Gains(Validated):
             The nominal vehicle of the design (default: the paper's).
         sensors : Sensors, optional
             What the controller is given (default: the exact state).
+        emulated : bool, optional
+            For a continuous design (default False; the rule's ``emulated``).
         **given
             Gains that take precedence (e.g. ``v_blend``).
 
@@ -240,7 +248,8 @@ class Gains(Validated):
         """
         from .design_rule import rule_gains
 
-        return cls(**{**rule_gains(rate_hz, vehicle, sensors), **given, "preset": "rule"})
+        base = rule_gains(rate_hz, vehicle, sensors, emulated=emulated)
+        return cls(**{**base, **given, "preset": "rule"})
 
 
 #: The gains of the ``paper`` preset (:class:`Gains`): the outer loop at 1 1/s, the speed

@@ -227,18 +227,24 @@ def compare_case(
         controller_spec(name).options.get("switching", "none") != "none" for name in controllers
     )
     if size_gains and switching:
-        design["robust"] = sized_switching_gains(config, design.get("robust"))
+        design["robust"] = sized_switching_gains(
+            config, design.get("robust"), gains=design.get("gains")
+        )
     return config, design
 
 
-def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None) -> RobustTuning:
+def sized_switching_gains(
+    config: RunConfig, robust: RobustTuning | None = None, *, gains: Any = None
+) -> RobustTuning:
     """``robust`` (default: the case's controller's, or the defaults) with the switching
     gains sized for ``config``'s case.
 
     The recipe of docs/robust.md: 1.1 times the bound of the lumped disturbance
     (:func:`agvsmc.control.robust.disturbance_bounds`) over the operating envelope of the
-    nominal continuous closed loop on the reference (at 1 kHz, with the case's controller's
-    gains where it has gains, else the default preset's) and the parameter box of
+    nominal continuous closed loop on the reference (at 1 kHz with the exact state, with
+    ``gains``, else the case's controller's where it has gains, else the default preset's;
+    a preset's gains left out are resolved for that run, not for the case's rate or
+    sensors) and the parameter box of
     the case's largest relative error, with its load amplitude; rounded up to 10. The
     nominal run is at 1 kHz, or at the case's rate if it is faster.
 
@@ -248,6 +254,8 @@ def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None)
         The case (reference, duration, nominal vehicle, uncertainty, disturbance).
     robust : RobustTuning, optional
         The tuning whose switching gains are sized.
+    gains : Gains, optional
+        The gains the switching designs run with (``compare --gain``).
 
     Returns
     -------
@@ -270,7 +278,8 @@ def sized_switching_gains(config: RunConfig, robust: RobustTuning | None = None)
         )
     if robust is None:
         robust = getattr(config.controller.options, "robust", RobustTuning())
-    gains = getattr(config.controller.options, "gains", None)
+    if gains is None:
+        gains = getattr(config.controller.options, "gains", None)
     nominal = dataclasses.replace(
         config,
         controller=ControllerChoice("continuous", None if gains is None else {"gains": gains}),

@@ -14,6 +14,11 @@ from agvsmc.report import reproduce
 from agvsmc.studies import EXPERIMENTS
 from agvsmc.laws import make_law
 from agvsmc.sim import simulate
+from agvsmc.control import Gains
+
+#: The paper's figures (Fig 5, Fig 6, the sampling study) run the paper's gains whatever
+#: the default (docs/design-rule.md).
+PAPER = Gains(preset="paper")
 from agvsmc.paths import make_trajectory
 
 
@@ -85,6 +90,7 @@ def test_fig5_numbers(outputs):
         rate_hz=10_000.0,
         duration=10.0,
         controller="continuous",
+        gains=PAPER,
     )
     imp = m["laws"]["improved"]
     assert imp["settling_time_theta"] == run.metrics["settling_time_theta"]
@@ -102,7 +108,7 @@ def test_fig6_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["fig6"]["references"]
     for name in ("line", "sine", "function"):
-        ff = simulate(make_trajectory(name), controller="continuous").metrics
+        ff = simulate(make_trajectory(name), controller="continuous", gains=PAPER).metrics
         assert m[name]["feedforward"]["position_error_final"] == ff["position_error_final"]
         assert ff["position_error_final"] < 2e-2
         assert (
@@ -130,7 +136,11 @@ def test_sampling_numbers(outputs):
     duration = metrics["sampling"]["duration"]
     for rate in (100.0, 1000.0):
         run = simulate(
-            make_trajectory("sine"), rate_hz=rate, duration=duration, controller="discrete"
+            make_trajectory("sine"),
+            rate_hz=rate,
+            duration=duration,
+            controller="discrete",
+            gains=PAPER,
         ).metrics
         row = next(r for r in m["discrete"]["improved"] if r["rate_hz"] == rate)
         # the study runs the compiled batch engine: the single run's numbers to rounding
@@ -187,9 +197,19 @@ def test_robustness_numbers(outputs):
     assert row["failures"] == int(np.count_nonzero(again.failed)) == 0
     lost = int(np.count_nonzero(again.failed & ~again.diverged))
     assert f"| robust discrete | {lost} / {int(np.count_nonzero(again.diverged))} | " in report
-    assert "| plain discrete | 100 / 0 | " in report
-    # the plain design loses every vehicle (lost the path counts as failed)
-    assert m["designs"]["discrete-nominal"]["failures"] == 100
+    plain = run_montecarlo(
+        make_trajectory("sine"),
+        runs=100,
+        seed=0,
+        law=make_law("improved"),
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+        controller="discrete-nominal",
+    )
+    failed = int(np.count_nonzero(plain.failed))
+    assert f"| plain discrete | {failed} / {int(np.count_nonzero(plain.diverged))} | " in report
+    # the plain design loses many vehicles (lost the path counts as failed), diverges none
+    assert m["designs"]["discrete-nominal"]["failures"] == failed > 20
     assert m["designs"]["discrete-nominal"]["diverged"] == 0
     # the nominal reference point is the single-run result
     assert m["nominal"]["discrete"]["late_error"] == pytest.approx(
@@ -301,15 +321,25 @@ def test_compare_numbers(outputs):
     for r in rows:
         groups.setdefault((r["path"], r["rate_hz"], r["case"]), []).append(r)
 
-    def score(r):  # a route (it stops) on its moving error, any other path its late error
+    def error(r):  # a route (it stops) on its moving error, any other path its late error
         key = "moving_error" if r["goal_heading"] is not None else "late_error"
         e = r[key] if r["case"] == "nominal" else r[key + "_q95"]
-        return (r["failures"], math.inf if e is None else e)
+        return math.inf if e is None else e
 
-    wins = sum(
-        min(score(r) for r in g) == score(next(r for r in g if r["controller"] == "discrete"))
-        for g in groups.values()
-    )
+    def first(g):  # the rule as compare.md states it: fewest failures, then the error with
+        # 10 % a tie, broken on energy, time at the limit (or 0.01 s) and chattering
+        g = [r for r in g if r["failures"] == min(x["failures"] for x in g)]
+        for value, floor in (
+            (error, 0.0),
+            (lambda r: r["energy"], 0.0),
+            (lambda r: r["saturation_time"], 0.01),
+            (lambda r: r["chattering"], 0.0),
+        ):
+            best = min(value(r) for r in g)
+            g = [r for r in g if value(r) <= best + max(0.1 * value(r), floor)]
+        return min(g, key=error)["controller"]
+
+    wins = sum(first(g) == "discrete" for g in groups.values())
     assert (m["verdict"]["wins"], m["verdict"]["cases"]) == (wins, 16)
     assert len(m["verdict"]["beaten"]) == 16 - wins
     assert f"ranks first in {wins} of 16 cases" in report

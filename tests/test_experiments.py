@@ -15,11 +15,11 @@ from agvsmc.studies import EXPERIMENTS
 from agvsmc.laws import make_law
 from agvsmc.sim import simulate
 from agvsmc.control import Gains
+from agvsmc.paths import make_trajectory
 
 #: The paper's figures (Fig 5, Fig 6, the sampling study) run the paper's gains whatever
 #: the default (docs/design-rule.md).
 PAPER = Gains(preset="paper")
-from agvsmc.paths import make_trajectory
 
 
 @pytest.fixture(scope="module")

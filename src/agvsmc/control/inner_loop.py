@@ -22,6 +22,8 @@ __all__ = [
     "discrete_attitude_voltage",
     "discrete_speed_prediction",
     "discrete_attitude_prediction",
+    "speed_input_gain",
+    "attitude_input_gain",
 ]
 
 
@@ -298,7 +300,47 @@ def discrete_speed_voltage(
     float
     """
     free = discrete_speed_prediction(phi_v, gam_v, c0, v, dv, 0.0, v_d_next, dv_d_next)
-    return (target - free) / (c0 * gam_v[0] + gam_v[1])
+    return (target - free) / speed_input_gain(gam_v, c0)
+
+
+@_jit.twin
+def speed_input_gain(gam_v, c0: float) -> float:
+    """``ds_3'/du'_1``: how much the next sample's ``s_3`` of the exact ZOH speed model
+    (:func:`discrete_speed_prediction`) moves per volt of ``u'_1``, ``c_0 gam_v[0] +
+    gam_v[1]``.
+
+    Parameters
+    ----------
+    gam_v : tuple
+        The exact ZOH speed channel's input vector.
+    c0 : float
+        Surface coefficient, 1/s.
+
+    Returns
+    -------
+    float
+    """
+    return c0 * gam_v[0] + gam_v[1]
+
+
+@_jit.twin
+def attitude_input_gain(gam_a, c1: float, c2: float) -> float:
+    """``ds_4'/du'_2``: how much the next sample's ``s_4 = c_1 e + c_2 de + dde`` of the exact
+    ZOH attitude model (:func:`discrete_attitude_prediction`) moves per volt of ``u'_2``,
+    ``c_1 gam_a[0] + c_2 gam_a[1] + gam_a[2]``.
+
+    Parameters
+    ----------
+    gam_a : tuple
+        The exact ZOH attitude channel's input vector.
+    c1, c2 : float
+        Surface coefficients.
+
+    Returns
+    -------
+    float
+    """
+    return c1 * gam_a[0] + c2 * gam_a[1] + gam_a[2]
 
 
 @_jit.twin
@@ -385,5 +427,4 @@ def discrete_attitude_voltage(
     e, de, dde = discrete_attitude_prediction(
         phi_a, gam_a, e_theta, omega, domega, 0.0, theta_d_increment, dtheta_d_next, ddtheta_d_next
     )
-    h0, h1, h2 = gam_a
-    return (target - (c1 * e + c2 * de + dde)) / (c1 * h0 + c2 * h1 + h2)
+    return (target - (c1 * e + c2 * de + dde)) / attitude_input_gain(gam_a, c1, c2)

@@ -227,8 +227,9 @@ def estimate_bound(input_gain: float, u_max: float) -> float:
     Parameters
     ----------
     input_gain : float
-        ``ds'/du'`` of the exact ZOH model (``c0 gam_v[0] + gam_v[1]`` for ``s3``;
-        ``c1 gam_a[0] + c2 gam_a[1] + gam_a[2]`` for ``s4``), 1/V in the unit of ``s``.
+        ``ds'/du'`` of the exact ZOH model (:func:`~agvsmc.control.inner_loop.speed_input_gain`
+        for ``s3``, :func:`~agvsmc.control.inner_loop.attitude_input_gain` for ``s4``), 1/V in
+        the unit of ``s``.
     u_max : float
         Voltage limit per wheel, V.
 

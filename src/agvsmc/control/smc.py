@@ -51,6 +51,7 @@ from ..validation import (
 )
 from .base import ControlOutput, Controller, register_controller
 from .inner_loop import (
+    attitude_input_gain,
     attitude_surface,
     attitude_voltage,
     discrete_attitude_prediction,
@@ -59,6 +60,7 @@ from .inner_loop import (
     discrete_speed_prediction,
     discrete_speed_voltage,
     saturate,
+    speed_input_gain,
     speed_surface,
     speed_voltage,
     taylor_step,
@@ -246,10 +248,8 @@ class Gains(Validated):
         -------
         Gains
         """
-        from .design_rule import rule_gains
-
-        base = rule_gains(rate_hz, vehicle, sensors, emulated=emulated)
-        return cls(**{**base, **given, "preset": "rule"})
+        rule = cls(**{**given, "preset": "rule"})
+        return rule.resolved(rate_hz, vehicle, sensors, emulated=emulated)
 
 
 #: The gains of the ``paper`` preset (:class:`Gains`): the outer loop at 1 1/s, the speed
@@ -784,13 +784,8 @@ class SMCController(Controller):
         if mode == "discrete":
             dp = self.design_plant = DiscretePlant.from_params(p, T)
             zoh = ZOHModel(dp.phi_v, dp.gam_v, dp.phi_a, dp.gam_a)
-            # the input gains of the next sample's s3, s4 (the denominators of
-            # discrete_speed_voltage and discrete_attitude_voltage)
-            bound3 = estimate_bound(g.c0 * dp.gam_v[0] + dp.gam_v[1], p.u_max)  # type: ignore[operator]
-            bound4 = estimate_bound(
-                g.c1 * dp.gam_a[0] + g.c2 * dp.gam_a[1] + dp.gam_a[2],  # type: ignore[operator]
-                p.u_max,
-            )
+            bound3 = estimate_bound(speed_input_gain(dp.gam_v, g.c0), p.u_max)
+            bound4 = estimate_bound(attitude_input_gain(dp.gam_a, g.c1, g.c2), p.u_max)
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         self._design = SMCDesign(
             discrete=mode == "discrete",

@@ -331,4 +331,4 @@ def test_version_is_the_installed_distributions():
         [sys.executable, "-m", "agvsmc", "--version"], capture_output=True, text=True, timeout=60
     )
     assert (done.returncode, done.stdout, done.stderr) == (0, f"agvsmc {version('agvsmc')}\n", "")
-    assert version("agvsmc") == "0.3.0"  # (pyproject.toml; CHANGELOG.md says the same)
+    assert version("agvsmc") == "0.4.0"  # (pyproject.toml; CHANGELOG.md says the same)

@@ -61,6 +61,8 @@ SHORTENED: dict[str, list[tuple[str, str, int]]] = {
     # a Monte Carlo of 10,000 vehicles (20 s at 1 kHz, 20 s to run): 100 vehicles
     "README.md": [
         ("runs=10_000", "runs=100", 1),
+        # a tuned comparison of 20 trials on 50 vehicles per controller: 2 trials on 3
+        ("--tune 20 --out cmp-tuned", "--tune 2 --tuning runs=3 --out cmp-tuned", 1),
         # a tuning of 60 trials on 200 + 1,000 vehicles: 2 trials
         (
             "tune examples/heavy-vehicle.toml --out heavy",
@@ -69,7 +71,11 @@ SHORTENED: dict[str, list[tuple[str, str, int]]] = {
         ),
     ],
     # a comparison on 1,000 vehicles: 50
-    "docs/baselines.md": [("runs=1000", "runs=50", 1)],
+    # and its tuning of 20 trials on 50 vehicles per controller: 2 trials on 3
+    "docs/baselines.md": [
+        ("runs=1000", "runs=50", 1),
+        ("FairTuning(trials=20)", "FairTuning(trials=2, runs=3)", 1),
+    ],
     "docs/sweeps.md": [
         # gains.toml: 16 cells of 500 vehicles: 20 vehicles each
         ("runs = 500 ", "runs = 20 ", 1),
@@ -102,6 +108,12 @@ SLOW: dict[tuple[str, str], str] = {
     ): "a tuning",
     ("docs/sweeps.md", 'pd.read_parquet("results/gains/runs")'): "reads the sweep's output",
     ("docs/sweeps.md", "with Cluster(workers=2) as cluster:"): "a sweep and a tuning",
+    (
+        "README.md",
+        "agvsmc compare --trajectory sine --controllers discrete,kanayama --rate 100 "
+        "--tune 2 --tuning runs=3 --out cmp-tuned",
+    ): "a tuned comparison",
+    ("docs/baselines.md", "tuned = tune_controllers(case,"): "a tuned comparison",
 }
 
 #: Console commands that are not run, by file and command (as written, comment dropped).

@@ -296,7 +296,8 @@ def test_compare_numbers(outputs):
     _, _, metrics, report = outputs
     m = metrics["compare"]
     rows = m["rows"]
-    assert len(rows) == 11 * 4 * 2 * 2 and m["runs"] == 10
+    # four paths at two rates, and the three harder cases at 100 Hz; nominal and MC
+    assert len(rows) == 11 * (4 * 2 + 3) * 2 and m["runs"] == 10
     # one row recomputed: kanayama on the sine at 100 Hz, Monte Carlo
     row = next(
         r
@@ -316,6 +317,38 @@ def test_compare_numbers(outputs):
     assert row["late_error"] == pytest.approx(float(np.median(late)), rel=1e-12)
     assert row["late_error_q95"] == pytest.approx(float(np.quantile(late, 0.95)), rel=1e-12)
     assert row["failures"] == int(np.count_nonzero(res.failed))
+    # the harder cases are what their labels say: the default sensors, +-40 %, a route
+    from agvsmc.paths import make_route
+    from agvsmc.sensing import Sensors
+
+    for label, changes in (
+        ("sine, default sensors", {"sensors": Sensors.default()}),
+        ("sine, +-40 %", {"uncertainty": Uncertainty(0.4)}),
+    ):
+        row = next(
+            r
+            for r in rows
+            if (r["path"], r["controller"], r["case"]) == (label, "lqr", "monte carlo")
+        )
+        res = run_montecarlo(
+            make_trajectory("sine"),
+            **{
+                "runs": 10,
+                "controller": "lqr",
+                "rate_hz": 100.0,
+                "uncertainty": Uncertainty(0.2),
+                "disturbance": Disturbance("constant", 0.1),
+                **changes,
+            },
+        )
+        late = res.metrics["position_error_late_max"]
+        assert row["rate_hz"] == 100.0
+        assert row["late_error_q95"] == pytest.approx(float(np.quantile(late, 0.95)), rel=1e-12)
+    route = make_route("lane-change")
+    lane = [r for r in rows if r["path"] == "lane-change"]
+    assert {r["rate_hz"] for r in lane} == {100.0} and len(lane) == 22
+    assert all(math.isfinite(r["goal_heading"]) for r in lane if r["failures"] == 0)
+    assert route.end_time > 30.0  # (a run of its own length: the comparison's ROUTE_SETTLE)
     # the verdict: rank by (failures, error) per case
     groups: dict = {}
     for r in rows:
@@ -340,9 +373,9 @@ def test_compare_numbers(outputs):
         return min(g, key=error)["controller"]
 
     wins = sum(first(g) == "discrete" for g in groups.values())
-    assert (m["verdict"]["wins"], m["verdict"]["cases"]) == (wins, 16)
-    assert len(m["verdict"]["beaten"]) == 16 - wins
-    assert f"ranks first in {wins} of 16 cases" in report
+    assert (m["verdict"]["wins"], m["verdict"]["cases"]) == (wins, 22)
+    assert len(m["verdict"]["beaten"]) == 22 - wins
+    assert f"ranks first in {wins} of 22 cases" in report
     assert "](compare.png)" in report
 
 
@@ -418,3 +451,23 @@ def test_compare_command_refuses_bad_input(cli, tmp_path, args, message):
     code, out, err = cli("compare", "--trajectory", "sine", *args, "--out", tmp_path / "c")
     assert (code, out) == (2, "") and err.startswith(f"agvsmc: error: {message}")
     assert err.count("\n") == 1 and not (tmp_path / "c").exists()
+
+
+@pytest.mark.slow  # 22 cases x 11 controllers tuned (about a minute): make bench runs it
+def test_reproduce_compare_tune_writes_each_tuned_configuration(tmp_path):
+    from agvsmc.sim.configfile import load_config
+
+    pytest.importorskip("optuna")
+    paths = reproduce(
+        tmp_path, only=["compare"], settings={"compare": {"runs": 2, "tune": 1, "tune_runs": 2}}
+    )
+    m = json.loads((tmp_path / "metrics.json").read_text())["compare"]
+    tuned = sorted(p.name for p in paths if p.name.startswith("tuned-"))
+    assert len(tuned) == 11 * 11  # each controller in each of the 11 cases
+    assert "tuned-sine-default-sensors-100hz-discrete.toml" in tuned
+    assert len(m["tuning"]) == 11 and m["verdict"]["cases"] == 44
+    assert {r["tuning"] for r in m["rows"]} == {"rule", "tuned"}
+    config = load_config(tmp_path / "tuned-lane-change-100hz-kanayama.toml")
+    assert (config.rate_hz, config.controller.name) == (100.0, "kanayama")
+    row = m["tuning"]["lane-change @ 100 Hz"]["kanayama"]
+    assert row["trained"] <= row["rule"] or math.isnan(row["rule"])

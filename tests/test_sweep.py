@@ -470,7 +470,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, cli):
         "",
         f"agvsmc: error: the Dask worker {worker} cannot "
         f"import agvsmc (ModuleNotFoundError: No module "
-        f"named 'agvsmc'); install agvsmc 0.3.0 there\n",
+        f"named 'agvsmc'); install agvsmc 0.4.0 there\n",
     )
     assert not (tmp_path / "o").exists()
     with pytest.raises(ClusterError, match="--workers|workers must be"):

@@ -222,11 +222,40 @@ def _cmd_compare(args) -> int:
         load=args.config is None and "disturbance" not in args.given,  # the defaults where
         size_gains=args.config is None and "robust" not in design,  # no flag nor file speaks
     )
-    _compiling(
-        [study.ControllerChoice.of(c).name for c in controllers], " per controller, 4 to 20 s"
-    )
+    names = [study.ControllerChoice.of(c).name for c in controllers]
+    tuning = _tuning(args, names)
+    _compiling(names, " per controller, 4 to 20 s")
     result = study.compare_controllers(config, controllers=controllers, design=design)
-    return _write(args, compare_files(result, config))
+    tuned = None
+    if tuning is not None:
+        from .studies.fair_tuning import tune_controllers, tuned_comparison
+
+        bar = Progress("compare --tune", args.quiet)
+
+        def progress(name, p) -> None:
+            text = f"{name}: trials {p.done}/{p.total}, best {p.best:.4g}"
+            bar.show(p.done / p.total, text, p.done == p.total)
+
+        tuned = tune_controllers(config, controllers, design, tuning=tuning, progress=progress)
+        result = tuned_comparison(config, tuned, result)
+    return _write(args, compare_files(result, config, tuned))
+
+
+def _tuning(args, names):
+    """``--tune`` and ``--tuning`` as a FairTuning (None without ``--tune``), checked with
+    the extra it needs and the files it adds before anything runs."""
+    if args.tune is None:
+        if args.tuning:
+            raise UsageError("--tuning: give --tune TRIALS too")
+        return None
+    from .output import check_targets
+    from .report.files import COMPARE_FILES, tuned_names
+    from .studies.fair_tuning import FairTuning
+
+    check(("optuna", "dask", "distributed", "pyarrow"), "agvsmc compare --tune")
+    tuning = FairTuning.from_options(args.tune, _params(args.tuning or []))
+    check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
+    return tuning
 
 
 def _study(args, names, extras):

@@ -51,6 +51,7 @@ from ..validation import (
     MAX_RATE_HZ,
     MIN_RATE_HZ,
     RATE_HZ,
+    Interval,
     Validated,
     check_instance,
     check_real,
@@ -75,9 +76,36 @@ __all__ = [
     "NO_HEADING",
     "NoOptions",
     "ControllerChoice",
+    "TUNING_FACTOR",
+    "around",
 ]
 
 _RATE = RATE_HZ
+
+#: A fair tuning (``compare --tune``) searches each option from this factor below to this
+#: factor above the value the controller runs with (a log scale).
+TUNING_FACTOR = 4.0
+
+
+def around(value: float, factor: float = TUNING_FACTOR) -> tuple[float, float]:
+    """``(value / factor, value * factor)``: a tuning range centred (on a log scale) on
+    ``value``, which it contains.
+
+    Parameters
+    ----------
+    value : float
+        A positive option value.
+    factor : float
+        Greater than 1.
+
+    Returns
+    -------
+    (float, float)
+    """
+    value = check_real(value, "value", Interval(0.0, math.inf))
+    factor = check_real(factor, "factor", Interval(1.0, math.inf))
+    return (value / factor, value * factor)
+
 
 #: The reference argument of ``kernel_step`` for a setpoint (ignored there).
 NO_REFERENCE = (0.0, 0.0, 0.0, 0.0, 0.0)
@@ -232,6 +260,19 @@ class Controller(abc.ABC):
     def describe(self) -> dict:
         """The controller's configuration (JSON-ready)."""
         return {"controller": type(self).__name__}
+
+    def tuning_space(self) -> dict[str, tuple[float, float]]:
+        """What a fair tuning (``compare --tune``, docs/baselines.md) may change: option
+        key (dotted, under ``controller.options.``) -> ``(low, high)``, searched on a log
+        scale. Each range contains the value this instance runs with (its rule's), so a
+        tuning can always return the rule. Default: nothing (the controller runs as
+        designed).
+
+        Returns
+        -------
+        dict
+        """
+        return {}
 
     def reset(self) -> None:
         """Return to the initial memory (call before a new run)."""

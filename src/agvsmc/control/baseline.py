@@ -34,7 +34,7 @@ from .. import _jit
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams
 from ..validation import Interval, Validated, check_instance, param, record
-from .base import ControlOutput, Controller
+from .base import TUNING_FACTOR, ControlOutput, Controller, around
 from .inner_loop import saturate, wheel_voltages
 from .reference import ReferenceMotion, reference_motion
 
@@ -421,6 +421,22 @@ class BaselineController(Controller):
     def design(self) -> NamedTuple:
         """Gains and drive loops (the record :attr:`kernel_step` takes)."""
         return self._design
+
+    #: The fields of :class:`BaselineTuning` this baseline's design uses, besides the
+    #: drive's bandwidth (a fair tuning searches them: :meth:`tuning_space`).
+    tuned_fields: ClassVar[tuple[str, ...]] = ("position_rate", "design_speed")
+
+    def tuning_space(self) -> dict[str, tuple[float, float]]:
+        """The rule's inputs its design uses (:attr:`tuned_fields`), each within
+        :data:`~agvsmc.control.base.TUNING_FACTOR` of its value, and, for a baseline with
+        drive loops, their bandwidth from a factor below the one it runs with up to the
+        cap ``0.3 rate`` (a higher value runs as the cap)."""
+        b = self.baseline
+        space = {f"baseline.{k}": around(getattr(b, k)) for k in self.tuned_fields}
+        if self.uses_drive_loops:
+            bw, cap = b.bandwidth(self.rate_hz), MAX_BANDWIDTH_PER_SAMPLE * self.rate_hz
+            space["baseline.drive_bandwidth"] = (bw / TUNING_FACTOR, min(bw * TUNING_FACTOR, cap))
+        return space
 
     def describe(self) -> dict:
         """The design's gains, the tuning, the nominal vehicle and the rate (JSON-ready)."""

@@ -305,6 +305,7 @@ class LQRController(BaselineController):
 
     kernel_step = staticmethod(lqr_step)
     uses_drive_loops = False
+    tuned_fields = ("position_rate", "design_speed", "lqr_heading", "lqr_speed", "lqr_yaw_rate")
 
     def make_design(self) -> LQRDesign:
         """The discrete LQR gains of both channels (:func:`lqr_gains`) and the drive."""

@@ -49,7 +49,7 @@ from ..validation import (
     param,
     record,
 )
-from .base import ControlOutput, Controller, register_controller
+from .base import ControlOutput, Controller, around, register_controller
 from .inner_loop import (
     attitude_input_gain,
     attitude_surface,
@@ -826,6 +826,14 @@ class SMCController(Controller):
         """No held heading and no estimate yet (the first step holds the vehicle's own
         heading if ``z = 0``)."""
         return _START
+
+    def tuning_space(self) -> dict[str, tuple[float, float]]:
+        """The surfaces and the outer loop (``gains.kx``, ``ky``, ``c0``, ``c1``, ``c2``),
+        each within :data:`~agvsmc.control.base.TUNING_FACTOR` of the value it runs with
+        (:meth:`Gains.resolved`)."""
+        return {
+            f"gains.{k}": around(getattr(self.gains, k)) for k in ("kx", "ky", "c0", "c1", "c2")
+        }
 
     def describe(self) -> dict:
         """Mode, estimator, switching, law, gains, tuning, nominal vehicle, rate and

@@ -20,6 +20,7 @@ __all__ = [
     "run_files",
     "montecarlo_files",
     "compare_files",
+    "tuned_names",
     "sweep_files",
     "tuning_files",
     "sweep_into",
@@ -92,10 +93,26 @@ def montecarlo_files(result) -> Outputs:
     return Outputs(files, {}, summary, run_summary(result))
 
 
-def compare_files(result, config) -> Outputs:
+def tuned_names(controllers) -> list[str]:
+    """The files ``compare --tune`` adds: ``tuned-NAME.toml`` per controller.
+
+    Parameters
+    ----------
+    controllers : iterable of str
+        The controllers' names.
+
+    Returns
+    -------
+    list of str
+    """
+    return [f"tuned-{name}.toml" for name in controllers]
+
+
+def compare_files(result, config, tuned=None) -> Outputs:
     """``compare``'s :data:`COMPARE_FILES` of a :class:`~agvsmc.studies.compare.Comparison`
     of the case ``config`` (compare.json holds the case and the controllers as they ran:
-    ``--config`` reruns it).
+    ``--config`` reruns it), and with ``tuned`` (``compare --tune``) each tuned
+    controller's configuration (:func:`tuned_names`).
 
     Parameters
     ----------
@@ -103,6 +120,8 @@ def compare_files(result, config) -> Outputs:
         The comparison.
     config : RunConfig
         Its case.
+    tuned : sequence of TunedController, optional
+        The tunings (:func:`agvsmc.studies.fair_tuning.tune_controllers`).
 
     Returns
     -------
@@ -120,6 +139,21 @@ def compare_files(result, config) -> Outputs:
             "controllers": [c.as_dict() for c in result.controllers],
             "rows": [r._asdict() for r in result.rows],
             "verdict": verdict,
+            **(
+                {
+                    "tuning": {
+                        t.name: {
+                            "params": t.params,
+                            "training_objective": t.trained,
+                            "rule_training_objective": t.rule_value,
+                            "note": t.note,
+                        }
+                        for t in tuned
+                    }
+                }
+                if tuned
+                else {}
+            ),
         }
     )
     files = {
@@ -128,6 +162,8 @@ def compare_files(result, config) -> Outputs:
         "compare.png": figure_png(section.figures["compare.png"]),
         "compare.md": section.text + "\n",
     }
+    for t, name in zip(tuned or (), tuned_names(t.name for t in tuned or ())):
+        files[name] = t.toml(config)
     text = (
         f"{verdict['reference']} ranks first in {verdict['wins']} of {verdict['cases']} "
         f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n"

@@ -368,6 +368,19 @@ def command_options(command: str) -> tuple[Option, ...]:
     return tuple(out)
 
 
+def _tuning_keys() -> list[str]:
+    """``--tuning``'s names with their defaults (:class:`~agvsmc.studies.fair_tuning.
+    FairTuning`, all but ``trials``, which is ``--tune``)."""
+    from ..studies.fair_tuning import FairTuning
+
+    shown = {None: "u_max"}
+    return [
+        f"{k} (default {shown.get(v, v)})"
+        for k, v in FairTuning().as_dict().items()
+        if k != "trials"
+    ]
+
+
 def _command_options(command: str) -> tuple[Option, ...]:
     """The options of ``command``, in the order ``--help`` lists them; ``simulate``,
     ``montecarlo`` and ``compare`` take the controllers' options where the ``controller``
@@ -413,6 +426,25 @@ def _command_options(command: str) -> tuple[Option, ...]:
                     help="relative error of every physical parameter (default 0.2)", default=0.2
                 ),
                 *_ENSEMBLE[2:],
+                Option(
+                    "--tune",
+                    "also tune every controller with the same optuna budget, TRIALS per "
+                    "controller, on training vehicles of another seed, and report the "
+                    "tuned beside the rule-based on the Monte Carlo's held-out vehicles; "
+                    "writes DIR/tuned-NAME.toml per controller (needs the studies extra; "
+                    "docs/baselines.md)",
+                    "integer",
+                    metavar="TRIALS",
+                ),
+                Option(
+                    "--tuning",
+                    "what every tuned controller gets, with --tune (repeatable): "
+                    + ", ".join(_tuning_keys()),
+                    "assignment",
+                    None,
+                    _NV,
+                    True,
+                ),
             )
         )
     if command == "sweep":

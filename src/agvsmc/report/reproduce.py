@@ -106,6 +106,10 @@ def stage_reproduction(
     files: dict[str, bytes | str] = {fname: figure_png(fig) for fname, fig in figures.items()}
     files["metrics.json"] = to_json({res.name: res.metrics for res in results})
     files["report.md"] = report
+    extra = {k: v for res in results for k, v in (res.data or {}).get("files", {}).items()}
+    if extra:  # (compare's tuned configurations: known only now)
+        check_targets(out_dir, list(extra))
+        files.update(extra)
     return stage_files(target, files)
 
 

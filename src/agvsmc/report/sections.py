@@ -944,7 +944,7 @@ def comparison_section(comparison, *, note: str = "") -> Section:
             [
                 r.path,
                 f"{r.rate_hz:g}",
-                r.case,
+                r.case + (", tuned" if r.tuning == "tuned" else ""),
                 r.controller,
                 f"{r.failures} / {r.runs}",
                 fmt(r.late_error),
@@ -1001,7 +1001,14 @@ def comparison_section(comparison, *, note: str = "") -> Section:
             "",
             "Every controller in the same harness: same vehicle, voltage limit, rate, metrics and "
             "batch engine, gains by one rule for every controller (docs/baselines.md). "
-            f"{comparison.case} The Monte Carlo values are medians but the 95th percentile. "
+            + (
+                "The cases marked tuned rerun every controller as tuned by `compare --tune` "
+                "(the same optuna budget, objective and constraints for each, on training "
+                "vehicles of another seed; these vehicles are held out). "
+                if any(r.tuning == "tuned" for r in rows)
+                else ""
+            )
+            + f"{comparison.case} The Monte Carlo values are medians but the 95th percentile. "
             "Late error = max position error over the second half of the run; on a route the "
             "moving error = max position error from 2 s to the stop, and the goal's heading and "
             "the voltage after arrival are shown; a vehicle fails "

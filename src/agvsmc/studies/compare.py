@@ -10,8 +10,10 @@ and the l-turn route at 100 Hz and 1 kHz.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import re
 import time
 from dataclasses import dataclass
 from typing import Any, Mapping, NamedTuple, Sequence
@@ -23,7 +25,7 @@ from ..control.robust import Envelope, RobustTuning, disturbance_bounds
 from ..errors import ParameterError
 from ..paths.base import is_setpoint, reference_name
 from ..paths.trajectories import make_trajectory
-from ..paths.waypoints import make_route
+from ..paths.waypoints import ROUTES, make_route
 from ..plant.vehicle import State
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
@@ -48,6 +50,8 @@ __all__ = [
     "describe_case",
     "COMPARE_LOAD",
     "compare_case",
+    "compare_cases",
+    "HARD_CASES",
     "check_design",
     "design_options",
     "controllers_from_file",
@@ -102,6 +106,7 @@ class ComparisonRow(NamedTuple):
     moving_error_q95: float  # its 95th percentile (NaN: a path that does not stop)
     goal_heading: float  # a route's largest heading error at the goal, rad
     parked_peak_voltage: float  # a route's largest voltage after arrival, V
+    tuning: str = "rule"  # "rule": as its rule designs it; "tuned": compare --tune
 
     @property
     def stops(self) -> bool:
@@ -447,12 +452,12 @@ class Comparison:
         ref = self.reference_controller
         groups: dict[tuple, list[ComparisonRow]] = {}
         for r in self.rows:
-            groups.setdefault((r.path, r.rate_hz, r.case), []).append(r)
+            groups.setdefault((r.path, r.rate_hz, r.case, r.tuning), []).append(r)
         best, beaten, wins = {}, [], 0
         calmer = frugal = gentler = 0
         for key, rows in groups.items():
             ranked = rank_controllers(rows)
-            label = f"{key[0]} @ {key[1]:g} Hz, {key[2]}"
+            label = f"{key[0]} @ {key[1]:g} Hz, {key[2]}" + (", tuned" if key[3] == "tuned" else "")
             best[label] = ranked[0].controller
             mine = [r for r in rows if r.controller == ref]
             if not mine:
@@ -780,10 +785,57 @@ def prepare_comparison(
 
 
 def _reference(name: str):
-    if name == "l-turn":
+    if name in ROUTES:
         route = make_route(name)
         return route, route.end_time + ROUTE_SETTLE
     return make_trajectory(name), DEFAULT_DURATION
+
+
+#: The harder cases of the ``compare`` experiment, each at :data:`HARD_RATE`: the sine
+#: with the default sensors and the state estimator, the sine with +-40 % on every
+#: parameter, and a route of another shape.
+HARD_CASES = ("sine, default sensors", "sine, +-40 %", "lane-change")
+HARD_RATE = 100.0
+#: The parameter error of the ``sine, +-40 %`` case.
+HARD_UNCERTAINTY = 0.4
+
+
+def compare_cases(
+    *, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1, seed: int = 0
+) -> list[tuple[str, RunConfig]]:
+    """The cases of the ``compare`` experiment, labelled: each of :data:`COMPARE_PATHS` at
+    each of :data:`COMPARE_RATES`, then :data:`HARD_CASES`.
+
+    Parameters
+    ----------
+    runs, uncertainty, load, seed
+        As for :func:`compare`.
+
+    Returns
+    -------
+    list of (str, RunConfig)
+    """
+
+    def case(name: str, rate: float, **changes: Any) -> RunConfig:
+        ref, duration = _reference(name)
+        return RunConfig(
+            reference=ref,
+            rate_hz=rate,
+            duration=duration,
+            seed=seed,
+            runs=runs,
+            **{"uncertainty": Uncertainty(uncertainty), **changes},
+            disturbance=Disturbance("constant", load),
+        )
+
+    cases = [(name, case(name, rate)) for name in COMPARE_PATHS for rate in COMPARE_RATES]
+    sensors, wide, route = HARD_CASES
+    cases += [
+        (sensors, case("sine", HARD_RATE, sensors=Sensors.default())),
+        (wide, case("sine", HARD_RATE, uncertainty=Uncertainty(HARD_UNCERTAINTY))),
+        (route, case(route, HARD_RATE)),
+    ]
+    return cases
 
 
 @register_experiment(
@@ -806,63 +858,113 @@ def _reference(name: str):
         "constant load torque per wheel of the Monte Carlo, N m",
     ),
     seed=Option(0, Interval(0, 2**31, low_open=False), "random seed", integer=True),
+    tune=Option(
+        0,
+        Interval(0, 1e5, low_open=False, high_open=False),
+        "optuna trials per controller and case of a fair tuning (compare --tune; 0: none)",
+        integer=True,
+    ),
+    tune_runs=Option(
+        50,
+        Interval(1, 1e6, low_open=False, high_open=False),
+        "training vehicles of each tuning trial",
+        integer=True,
+    ),
 )
 def compare(
-    *, runs: int = 1000, uncertainty: float = 0.2, load: float = 0.1, seed: int = 0
+    *,
+    runs: int = 1000,
+    uncertainty: float = 0.2,
+    load: float = 0.1,
+    seed: int = 0,
+    tune: int = 0,
+    tune_runs: int = 50,
 ) -> StudyResult:
-    """Every controller of :data:`COMPARED` on :data:`COMPARE_PATHS` at
-    :data:`COMPARE_RATES`, from rest at the origin, exact state, improved law for the SMC;
-    the switching gains sized per path (:func:`sized_switching_gains`).
+    """Every controller of :data:`COMPARED` in every case of :func:`compare_cases`, from
+    rest at the origin, improved law for the SMC; the switching gains sized per path
+    (:func:`sized_switching_gains`); with ``tune``, every controller also tuned with that
+    many trials (:func:`agvsmc.studies.fair_tuning.tune_controllers`) and the tuned rows
+    beside the rule-based ones, on the same held-out vehicles.
 
     Parameters
     ----------
     runs : int
         Vehicles of each Monte Carlo.
     uncertainty : float
-        Relative error of every physical parameter (uniform).
+        Relative error of every physical parameter (uniform), but in the ``+-40 %`` case.
     load : float
         Constant load torque per wheel, N m.
     seed : int
         Seed of the draws (the same vehicles for every controller).
+    tune : int
+        Trials per controller and case of the fair tuning (0: none).
+    tune_runs : int
+        Its training vehicles per trial.
 
     Returns
     -------
     StudyResult
         ``rows``: every :class:`ComparisonRow` as a dict; ``verdict``:
-        :meth:`Comparison.verdict`; ``data["comparison"]``: the :class:`Comparison`.
+        :meth:`Comparison.verdict`; ``data["comparison"]``: the :class:`Comparison`;
+        ``data["files"]``: with ``tune``, each tuned controller's configuration file
+        (``tuned-CASE-RATEhz-NAME.toml``).
     """
     rows: list = []
     gains: dict = {}
-    for name in COMPARE_PATHS:
-        ref, duration = _reference(name)
-        for rate in COMPARE_RATES:
-            config = RunConfig(
-                reference=ref,
-                rate_hz=rate,
-                duration=duration,
-                seed=seed,
-                runs=runs,
-                uncertainty=Uncertainty(uncertainty),
-                disturbance=Disturbance("constant", load),
-            )
-            if rate == COMPARE_RATES[0]:  # one envelope per path
+    tunings: dict = {}
+    files: dict = {}
+    cluster: Any = contextlib.nullcontext(None)
+    if tune:
+        from .cluster import Cluster
+
+        cluster = Cluster()
+    with cluster as on:
+        for label, config in compare_cases(
+            runs=runs, uncertainty=uncertainty, load=load, seed=seed
+        ):
+            if label not in gains:  # one envelope per path (at the first rate), per hard case
                 robust = sized_switching_gains(config)
-                gains[name] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
-            rows += compare_controllers(
-                config, controllers=COMPARED, path=name, design={"robust": robust}
-            ).rows
+                gains[label] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
+            else:
+                robust = RobustTuning(**gains[label])
+            design = {"robust": robust}
+            ruled = compare_controllers(config, controllers=COMPARED, path=label, design=design)
+            if tune:
+                from .fair_tuning import FairTuning, tune_controllers, tuned_comparison
+
+                tuned = tune_controllers(
+                    config,
+                    COMPARED,
+                    design,
+                    tuning=FairTuning(trials=tune, runs=tune_runs),
+                    cluster=on,
+                )
+                ruled = tuned_comparison(config, tuned, ruled, path=label)
+                key = f"{label} @ {config.rate_hz:g} Hz"
+                tunings[key] = {
+                    t.name: {"params": t.params, "trained": t.trained, "rule": t.rule_value,
+                             "note": t.note}
+                    for t in tuned
+                }  # fmt: skip
+                stem = re.sub(r"[^a-z0-9]+", "-", label.lower().replace("+-", "pm")).strip("-")
+                for t in tuned:
+                    files[f"tuned-{stem}-{config.rate_hz:g}hz-{t.name}.toml"] = t.toml(config)
+            rows += ruled.rows
     result = Comparison(tuple(rows), case=describe_case(config))
     metrics = {
         "controllers": list(COMPARED),
         "paths": list(COMPARE_PATHS),
         "rates_hz": list(COMPARE_RATES),
+        "hard_cases": list(HARD_CASES),
+        "hard_rate_hz": HARD_RATE,
         "runs": int(runs),
         "uncertainty": uncertainty,
         "load_torque": load,
         "seed": int(seed),
         "lost_tracking": LOST_TRACKING,
         "switching_gains": gains,
+        "tuning": tunings,
         "rows": [r._asdict() for r in rows],
         "verdict": result.verdict(),
     }
-    return StudyResult("compare", metrics, {"comparison": result})
+    return StudyResult("compare", metrics, {"comparison": result, "files": files})

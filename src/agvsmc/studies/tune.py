@@ -111,7 +111,8 @@ class TuningResult:
     default_value : float
         The defaults' (``[base]``'s) value on the tuning vehicles.
     holdout : dict
-        ``{"tuned": Evaluation, "defaults": Evaluation}`` on the held-out vehicles.
+        ``{"tuned": Evaluation, "defaults": Evaluation}`` on the held-out vehicles (empty
+        for a tuning without: ``holdout = 0``, as ``compare --tune`` runs it).
     objective, constraints, space
         As in the study file.
     runs, holdout_runs, seed, holdout_seed : int
@@ -158,6 +159,8 @@ class TuningResult:
             its own is not positive); ``feasible``: whether it meets every constraint on
             the held-out vehicles.
         """
+        if not self.holdout:
+            raise TuningError("this tuning ran no held-out vehicles (holdout = 0)")
         tuned, defaults = self.holdout["tuned"], self.holdout["defaults"]
         return {
             "beats": bool(tuned.value < defaults.value and tuned.feasible),
@@ -180,12 +183,17 @@ class TuningResult:
         data = self.best_config.as_dict()
         for key in ("runs", "seed", "x0_spread"):
             data.pop(key, None)
+        held = (
+            f"; on {self.holdout_runs} held-out vehicles (seed "
+            f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
+            f"{self.holdout['defaults'].value:.6g}"
+            if self.holdout
+            else ""
+        )
         head = (
             f"# agvsmc tune: the best of {len(self.trials)} trials, "
             f"{self.objective.label} = {self.best_value:.6g} on {self.runs} vehicles "
-            f"(seed {self.seed}); on {self.holdout_runs} held-out vehicles (seed "
-            f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
-            f"{self.holdout['defaults'].value:.6g}\n"
+            f"(seed {self.seed}){held}\n"
             + (
                 "# tuned: the defaults (no trial beat them on the tuning vehicles)\n"
                 if self.best_is_default
@@ -486,6 +494,11 @@ def tune(
     frame["best"] = frame["trial"] == best_trial
     best_params = {p.key: _plain(frame.loc[frame["best"], p.key].iloc[0]) for p in spec.space}
     best_config = study.config(best_params, runs=spec.runs, seed=spec.seed)
+    if not spec.holdout:  # the caller holds its own vehicles out (compare --tune)
+        return TuningResult(
+            frame, best_params, best_config, base, default.value, {}, spec.objective,
+            spec.constraints, spec.space, spec.runs, 0, spec.seed, spec.holdout_seed,
+        )  # fmt: skip
     held = [
         study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
         study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
@@ -548,6 +561,12 @@ def _defaults_win(study: Study, frame, base: RunConfig, default: Evaluation, clu
     defaults, rerun once on the held-out vehicles (the same run for both sides)."""
     frame["best"] = False
     best_params = {p.key: _plain(run_value(base, p.key)) for p in spec.space}
+    if not spec.holdout:
+        return TuningResult(
+            frame, best_params, base, base, default.value, {}, spec.objective,
+            spec.constraints, spec.space, spec.runs, 0, spec.seed, spec.holdout_seed,
+            best_is_default=True,
+        )  # fmt: skip
     (held,) = _run(
         cluster,
         [study.config({}, runs=spec.holdout, seed=spec.holdout_seed).as_dict()],

@@ -109,6 +109,18 @@ def test_a_single_run_and_a_monte_carlo_need_nothing_optional(tmp_path):
             ("optuna",),
             "agvsmc tune needs optuna, which is not installed: pip install 'agvsmc[studies]'",
         ),
+        (
+            ["compare", "--trajectory", "sine", "--tune", "2"],
+            ("optuna",),
+            "agvsmc compare --tune needs optuna, which is not installed: "
+            "pip install 'agvsmc[studies]'",
+        ),
+        (  # before the first experiment runs (compare runs last)
+            ["reproduce", "--set", "compare.tune=1"],
+            ("optuna",),
+            "reproduce --set compare.tune needs optuna, which is not installed: "
+            "pip install 'agvsmc[studies]'",
+        ),
     ],
 )
 def test_a_command_that_needs_an_extra_names_its_pip_install(tmp_path, argv, missing, message):

@@ -224,21 +224,21 @@ def _cmd_compare(args) -> int:
     )
     names = [study.ControllerChoice.of(c).name for c in controllers]
     tuning = _tuning(args, names)
+    if tuning is not None:
+        tuning.check_size(config, len(names), yes=args.yes)
     _compiling(names, " per controller, 4 to 20 s")
     result = study.compare_controllers(config, controllers=controllers, design=design)
     tuned = None
     if tuning is not None:
-        from .studies.fair_tuning import tune_controllers, tuned_comparison
+        from .studies.fair_tuning import tune_and_compare
 
         bar = Progress("compare --tune", args.quiet)
-
-        def progress(name, p) -> None:
-            text = f"{name}: trials {p.done}/{p.total}, best {p.best:.4g}"
-            bar.show(p.done / p.total, text, p.done == p.total)
-
-        tuned = tune_controllers(config, controllers, design, tuning=tuning, progress=progress)
-        result = tuned_comparison(config, tuned, result)
-    return _write(args, compare_files(result, config, tuned))
+        show = lambda n, p: bar.show(  # noqa: E731
+            p.done / p.total, f"{n}: trials {p.done}/{p.total}", p.done == p.total
+        )
+        result, tuned = tune_and_compare(config, controllers, design, result, tuning=tuning,
+                                         progress=show, yes=args.yes)  # fmt: skip
+    return _write(args, compare_files(result, config, tuned, tuning))
 
 
 def _tuning(args, names):
@@ -250,9 +250,9 @@ def _tuning(args, names):
         return None
     from .output import check_targets
     from .report.files import COMPARE_FILES, tuned_names
-    from .studies.fair_tuning import FairTuning
+    from .studies.fair_tuning import TUNING_EXTRAS, FairTuning
 
-    check(("optuna", "dask", "distributed", "pyarrow"), "agvsmc compare --tune")
+    check(TUNING_EXTRAS, "agvsmc compare --tune")
     tuning = FairTuning.from_options(args.tune, _params(args.tuning or []))
     check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
     return tuning

@@ -87,9 +87,11 @@ _RATE = RATE_HZ
 TUNING_FACTOR = 4.0
 
 
-def around(value: float, factor: float = TUNING_FACTOR) -> tuple[float, float]:
+def around(
+    value: float, factor: float = TUNING_FACTOR, within: Interval | None = None
+) -> tuple[float, float]:
     """``(value / factor, value * factor)``: a tuning range centred (on a log scale) on
-    ``value``, which it contains.
+    ``value``, which it contains, cut to the option's admissible values ``within``.
 
     Parameters
     ----------
@@ -97,6 +99,8 @@ def around(value: float, factor: float = TUNING_FACTOR) -> tuple[float, float]:
         A positive option value.
     factor : float
         Greater than 1.
+    within : Interval, optional
+        The option's admissible values (an open bound is kept a relative 1e-9 inside).
 
     Returns
     -------
@@ -104,7 +108,12 @@ def around(value: float, factor: float = TUNING_FACTOR) -> tuple[float, float]:
     """
     value = check_real(value, "value", Interval(0.0, math.inf))
     factor = check_real(factor, "factor", Interval(1.0, math.inf))
-    return (value / factor, value * factor)
+    lo, hi = value / factor, value * factor
+    if within is not None:
+        low = within.low * (1 + 1e-9) if within.low_open else within.low
+        high = within.high * (1 - 1e-9) if within.high_open else within.high
+        lo, hi = max(lo, low), min(hi, high)
+    return (lo, hi)
 
 
 #: The reference argument of ``kernel_step`` for a setpoint (ignored there).

@@ -34,7 +34,7 @@ from .. import _jit
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams
 from ..validation import Interval, Validated, check_instance, param, record
-from .base import TUNING_FACTOR, ControlOutput, Controller, around
+from .base import ControlOutput, Controller, around
 from .inner_loop import saturate, wheel_voltages
 from .reference import ReferenceMotion, reference_motion
 
@@ -432,10 +432,14 @@ class BaselineController(Controller):
         drive loops, their bandwidth from a factor below the one it runs with up to the
         cap ``0.3 rate`` (a higher value runs as the cap)."""
         b = self.baseline
-        space = {f"baseline.{k}": around(getattr(b, k)) for k in self.tuned_fields}
+        within = {f.name: f.metadata.get("constraint") for f in BaselineTuning.declared_fields()}
+        space = {
+            f"baseline.{k}": around(getattr(b, k), within=within[k]) for k in self.tuned_fields
+        }
         if self.uses_drive_loops:
             bw, cap = b.bandwidth(self.rate_hz), MAX_BANDWIDTH_PER_SAMPLE * self.rate_hz
-            space["baseline.drive_bandwidth"] = (bw / TUNING_FACTOR, min(bw * TUNING_FACTOR, cap))
+            lo, hi = around(bw, within=within["drive_bandwidth"])
+            space["baseline.drive_bandwidth"] = (lo, min(hi, max(cap, lo)))
         return space
 
     def describe(self) -> dict:

@@ -831,8 +831,10 @@ class SMCController(Controller):
         """The surfaces and the outer loop (``gains.kx``, ``ky``, ``c0``, ``c1``, ``c2``),
         each within :data:`~agvsmc.control.base.TUNING_FACTOR` of the value it runs with
         (:meth:`Gains.resolved`)."""
+        within = {f.name: f.metadata.get("constraint") for f in Gains.declared_fields()}
         return {
-            f"gains.{k}": around(getattr(self.gains, k)) for k in ("kx", "ky", "c0", "c1", "c2")
+            f"gains.{k}": around(getattr(self.gains, k), within=within[k])
+            for k in ("kx", "ky", "c0", "c1", "c2")
         }
 
     def describe(self) -> dict:

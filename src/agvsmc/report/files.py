@@ -105,10 +105,12 @@ def tuned_names(controllers) -> list[str]:
     -------
     list of str
     """
-    return [f"tuned-{name}.toml" for name in controllers]
+    from ..studies.fair_tuning import tuned_file
+
+    return [tuned_file(name) for name in controllers]
 
 
-def compare_files(result, config, tuned=None) -> Outputs:
+def compare_files(result, config, tuned=None, tuning=None) -> Outputs:
     """``compare``'s :data:`COMPARE_FILES` of a :class:`~agvsmc.studies.compare.Comparison`
     of the case ``config`` (compare.json holds the case and the controllers as they ran:
     ``--config`` reruns it), and with ``tuned`` (``compare --tune``) each tuned
@@ -122,6 +124,8 @@ def compare_files(result, config, tuned=None) -> Outputs:
         Its case.
     tuned : sequence of TunedController, optional
         The tunings (:func:`agvsmc.studies.fair_tuning.tune_controllers`).
+    tuning : FairTuning, optional
+        Their budget and constraints (``compare.json``'s ``tuning_budget``).
 
     Returns
     -------
@@ -141,15 +145,8 @@ def compare_files(result, config, tuned=None) -> Outputs:
             "verdict": verdict,
             **(
                 {
-                    "tuning": {
-                        t.name: {
-                            "params": t.params,
-                            "training_objective": t.trained,
-                            "rule_training_objective": t.rule_value,
-                            "note": t.note,
-                        }
-                        for t in tuned
-                    }
+                    "tuning": {t.name: t.summary() for t in tuned},
+                    "tuning_budget": None if tuning is None else tuning.as_dict(),
                 }
                 if tuned
                 else {}

@@ -445,6 +445,7 @@ def _command_options(command: str) -> tuple[Option, ...]:
                     _NV,
                     True,
                 ),
+                Option("--yes", "tune for " + _YES[4:], "switch"),
             )
         )
     if command == "sweep":

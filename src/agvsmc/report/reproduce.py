@@ -97,7 +97,13 @@ def stage_reproduction(
         if name not in names:
             raise ParameterError(f"options given for {name!r}, which is not selected")
     resolved = {name: resolve_options(name, settings.get(name)) for name in names}
-    target = check_targets(out_dir, output_names(names))  # before minutes of work
+    extra = [  # (compare's tuned configurations, with compare.tune)
+        f
+        for name in names
+        if EXPERIMENTS[name].prepare is not None
+        for f in EXPERIMENTS[name].prepare(**resolved[name])  # type: ignore[misc]
+    ]
+    target = check_targets(out_dir, [*output_names(names), *extra])  # before minutes of work
     results = []
     for name in names:
         res = EXPERIMENTS[name].run(**resolved[name])
@@ -106,10 +112,8 @@ def stage_reproduction(
     files: dict[str, bytes | str] = {fname: figure_png(fig) for fname, fig in figures.items()}
     files["metrics.json"] = to_json({res.name: res.metrics for res in results})
     files["report.md"] = report
-    extra = {k: v for res in results for k, v in (res.data or {}).get("files", {}).items()}
-    if extra:  # (compare's tuned configurations: known only now)
-        check_targets(out_dir, list(extra))
-        files.update(extra)
+    for res in results:
+        files.update((res.data or {}).get("files", {}))
     return stage_files(target, files)
 
 
@@ -133,13 +137,17 @@ def reproduce(
     Returns
     -------
     list of Path
-        The files written (:func:`output_names`). Nothing is written if any experiment
-        fails.
+        The files written (:func:`output_names`, and those an experiment's ``prepare``
+        names: ``compare.tune``'s tuned configurations). Nothing is written if any
+        experiment fails.
 
     Raises
     ------
     ParameterError
         Unknown experiment or option, or an invalid value (before anything runs).
+    MissingExtraError
+        An option that needs an extra that is not installed (``compare.tune``: optuna,
+        Dask; before anything runs).
     IsADirectoryError
         One of the files to be written exists as a directory (before anything runs).
     """

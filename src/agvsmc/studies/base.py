@@ -104,13 +104,18 @@ class Experiment:
     title: str
     run: Callable[..., StudyResult]
     options: Mapping[str, Option] = field(default_factory=dict)
+    #: Called with the options before anything runs: checks what the run needs and
+    #: returns the files it writes beside its figures (``StudyResult.data["files"]``).
+    prepare: Callable[..., list] | None = None
 
 
 #: Registered experiments by name, in registration order.
 EXPERIMENTS: dict[str, Experiment] = {}
 
 
-def register_experiment(name: str, title: str, **options: Option):
+def register_experiment(
+    name: str, title: str, *, prepare: Callable[..., list] | None = None, **options: Option
+):
     """Decorator registering ``fn(**options) -> StudyResult`` as experiment ``name``.
 
     Parameters
@@ -119,6 +124,10 @@ def register_experiment(name: str, title: str, **options: Option):
         Registry name (``reproduce --only name``).
     title : str
         One line for help texts.
+    prepare : callable, optional
+        ``prepare(**options) -> list of str``: called before any experiment runs, it
+        checks what this run needs (raising if it cannot run) and returns the files it
+        writes besides its figures (its ``StudyResult.data["files"]``).
     **options : Option
         The experiment's options.
 
@@ -129,7 +138,9 @@ def register_experiment(name: str, title: str, **options: Option):
     """
 
     def deco(fn):
-        EXPERIMENTS[name] = Experiment(name=name, title=title, run=fn, options=options)
+        EXPERIMENTS[name] = Experiment(
+            name=name, title=title, run=fn, options=options, prepare=prepare
+        )
         return fn
 
     return deco

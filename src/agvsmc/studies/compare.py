@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import re
 import time
 from dataclasses import dataclass
 from typing import Any, Mapping, NamedTuple, Sequence
@@ -838,9 +837,33 @@ def compare_cases(
     return cases
 
 
+#: Training vehicles per trial of the ``compare`` experiment's tuning (``tune_runs``).
+TUNE_RUNS = 50
+
+
+def _tuned_files(*, tune: int = 0, tune_runs: int = TUNE_RUNS, **_: Any) -> list[str]:
+    """What ``compare`` with ``tune`` needs and adds, checked before any experiment runs:
+    the extras of the tuning (raises if missing), and its files, one per controller and
+    case (:func:`agvsmc.studies.fair_tuning.tuned_file`)."""
+    if not tune:
+        if tune_runs != TUNE_RUNS:
+            raise ParameterError("compare.tune_runs: give compare.tune too (the trials)")
+        return []
+    from .._extras import check
+    from .fair_tuning import TUNING_EXTRAS, tuned_file
+
+    check(TUNING_EXTRAS, "reproduce --set compare.tune")
+    return [
+        tuned_file(name, label, config.rate_hz)
+        for label, config in compare_cases(runs=1)
+        for name in COMPARED
+    ]
+
+
 @register_experiment(
     "compare",
     "Is sliding mode worth it? The SMC against the baselines, same harness",
+    prepare=_tuned_files,
     runs=Option(
         1000,
         Interval(1, 1e6, low_open=False, high_open=False),
@@ -865,7 +888,7 @@ def compare_cases(
         integer=True,
     ),
     tune_runs=Option(
-        50,
+        TUNE_RUNS,
         Interval(1, 1e6, low_open=False, high_open=False),
         "training vehicles of each tuning trial",
         integer=True,
@@ -878,7 +901,7 @@ def compare(
     load: float = 0.1,
     seed: int = 0,
     tune: int = 0,
-    tune_runs: int = 50,
+    tune_runs: int = TUNE_RUNS,
 ) -> StudyResult:
     """Every controller of :data:`COMPARED` in every case of :func:`compare_cases`, from
     rest at the origin, improved law for the SMC; the switching gains sized per path
@@ -918,10 +941,9 @@ def compare(
         from .cluster import Cluster
 
         cluster = Cluster()
+    cases = compare_cases(runs=runs, uncertainty=uncertainty, load=load, seed=seed)
     with cluster as on:
-        for label, config in compare_cases(
-            runs=runs, uncertainty=uncertainty, load=load, seed=seed
-        ):
+        for label, config in cases:
             if label not in gains:  # one envelope per path (at the first rate), per hard case
                 robust = sized_switching_gains(config)
                 gains[label] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
@@ -930,7 +952,7 @@ def compare(
             design = {"robust": robust}
             ruled = compare_controllers(config, controllers=COMPARED, path=label, design=design)
             if tune:
-                from .fair_tuning import FairTuning, tune_controllers, tuned_comparison
+                from .fair_tuning import FairTuning, tune_controllers, tuned_comparison, tuned_file
 
                 tuned = tune_controllers(
                     config,
@@ -941,16 +963,19 @@ def compare(
                 )
                 ruled = tuned_comparison(config, tuned, ruled, path=label)
                 key = f"{label} @ {config.rate_hz:g} Hz"
-                tunings[key] = {
-                    t.name: {"params": t.params, "trained": t.trained, "rule": t.rule_value,
-                             "note": t.note}
-                    for t in tuned
-                }  # fmt: skip
-                stem = re.sub(r"[^a-z0-9]+", "-", label.lower().replace("+-", "pm")).strip("-")
+                tunings[key] = {t.name: t.summary() for t in tuned}
                 for t in tuned:
-                    files[f"tuned-{stem}-{config.rate_hz:g}hz-{t.name}.toml"] = t.toml(config)
+                    files[tuned_file(t.name, label, config.rate_hz)] = t.toml(config)
             rows += ruled.rows
-    result = Comparison(tuple(rows), case=describe_case(config))
+    first = cases[0][1]
+    text = describe_case(first)
+    text += (
+        f" The harder cases at {HARD_RATE:g} Hz differ from the first as labelled: "
+        f"'{HARD_CASES[0]}' has the default sensors ({Sensors.default().describe()}) and "
+        f"the state estimator, '{HARD_CASES[1]}' every parameter within "
+        f"+-{100 * HARD_UNCERTAINTY:g} %, '{HARD_CASES[2]}' is a route."
+    )
+    result = Comparison(tuple(rows), case=text)
     metrics = {
         "controllers": list(COMPARED),
         "paths": list(COMPARE_PATHS),

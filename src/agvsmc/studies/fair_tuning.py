@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
@@ -30,14 +31,16 @@ from ..paths.base import path_end_time, reference_name
 from ..sim.config import MAX_RUNS, RunConfig
 from ..validation import Interval, Validated, integer, param
 from .compare import Comparison, _for_controller, compare_controllers
-from .studyfile import MAX_SEED
 
 __all__ = [
     "FairTuning",
     "TunedController",
     "tune_controllers",
     "tuned_comparison",
+    "tune_and_compare",
     "training_seed",
+    "tuned_file",
+    "TUNING_EXTRAS",
 ]
 
 
@@ -54,6 +57,11 @@ class FairTuning(Validated):
                         "training vehicles of each trial")  # fmt: skip
     batch: int = integer(4, Interval(1, 256, low_open=False, high_open=False),
                          "trials asked of the optimiser at once")  # fmt: skip
+    max_failures: float = param(
+        0.0,
+        Interval(0.0, 1.0, low_open=False, high_open=False),
+        "share of the training vehicles a trial may lose, at most (0: none)",
+    )
     max_saturation: float = param(
         0.5,
         Interval(0.0, 1e6, low_open=False, high_open=False),
@@ -94,8 +102,16 @@ class FairTuning(Validated):
         ParameterError
             An unknown name or a value out of range.
         """
+        if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= 100_000:
+            raise ParameterError(
+                f"--tune: trials must be an integer in [1, 100000], got {trials!r}"
+            )
         if "trials" in settings:
             raise ParameterError("tuning: trials is the number of --tune, not a --tuning key")
+        keys = [f.name for f in cls.declared_fields() if f.name != "trials"]
+        for key in settings:
+            if key not in keys:
+                raise ParameterError(f"tuning: unknown key {key!r}; its keys are {', '.join(keys)}")
         ints = {f.name for f in cls.declared_fields() if f.metadata["kind"] == "int"}
         given = {
             k: int(v) if k in ints and isinstance(v, float) and v.is_integer() else v
@@ -103,10 +119,35 @@ class FairTuning(Validated):
         }
         return cls.from_dict({"trials": trials, **given})
 
+    def check_size(self, config: RunConfig, controllers: int, *, yes: bool = False) -> None:
+        """Refuse a tuning of more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS`
+        vehicle-steps unless ``yes`` (``compare --yes``): ``controllers`` x (``trials`` +
+        the rule) x ``runs`` training vehicles x the case's samples.
+
+        Parameters
+        ----------
+        config : RunConfig
+            The case.
+        controllers : int
+            How many are tuned.
+        yes : bool
+            Run it anyway.
+
+        Raises
+        ------
+        SweepError
+            Too large without ``yes``.
+        """
+        from .sweep import check_size
+
+        steps = controllers * (self.trials + 1) * self.runs * config.samples
+        check_size(steps, confirmed=yes, what="tuning (compare --tune)")
+
 
 def training_seed(seed: int) -> int:
     """The seed of the training vehicles for a comparison drawn with ``seed`` (another
-    draw: the comparison's vehicles stay held out).
+    draw, :func:`~agvsmc.studies.studyfile.other_seed`: the comparison's vehicles stay
+    held out).
 
     Parameters
     ----------
@@ -117,17 +158,49 @@ def training_seed(seed: int) -> int:
     -------
     int
     """
-    return seed + 1 if seed < MAX_SEED else seed - 1
+    from .studyfile import other_seed
+
+    return other_seed(seed)
+
+
+#: The extras a tuned comparison needs.
+TUNING_EXTRAS = ("optuna", "dask", "distributed", "pyarrow")
+
+
+def tuned_file(name: str, case: str | None = None, rate_hz: float | None = None) -> str:
+    """The file of a tuned controller: ``tuned-NAME.toml`` (``compare --tune``), or with
+    the case's label and rate ``tuned-CASE-RATEhz-NAME.toml`` (``reproduce``: ``sine, +-40
+    %`` at 100 Hz is ``tuned-sine-pm40-100hz-NAME.toml``).
+
+    Parameters
+    ----------
+    name : str
+        The controller.
+    case : str, optional
+        The case's label.
+    rate_hz : float, optional
+        Its rate, Hz (with ``case``).
+
+    Returns
+    -------
+    str
+    """
+    if case is None:
+        return f"tuned-{name}.toml"
+    stem = re.sub(r"[^a-z0-9]+", "-", case.lower().replace("+-", "pm")).strip("-")
+    return f"tuned-{stem}-{rate_hz:g}hz-{name}.toml"
 
 
 class TunedController(NamedTuple):
     """One controller's tuning in one case.
 
     ``rule``: the controller as its rule designs it; ``tuned``: as tuned (the rule where
-    no feasible trial beats it, or where it has nothing to tune); ``params``: the tuned
-    option values (dotted keys under ``controller.options.``); ``trained``, ``rule_value``:
-    the tuned and the rule's objective on the training vehicles (penalties included);
-    ``result``: the :class:`~agvsmc.studies.tune.TuningResult` (None: nothing tuned);
+    it has nothing to tune, or no trial beats it: :func:`tune_controllers`); ``params``:
+    the values it runs with (dotted keys under ``controller.options.``); ``trained``,
+    ``rule_value``: the objective of the tuned and of the rule on the training vehicles
+    (NaN: not run); ``failures``, ``rule_failures``: the training vehicles each lost;
+    ``result``: the :class:`~agvsmc.studies.tune.TuningResult` (None: nothing tuned, or
+    no trial met the constraints);
     ``note``: why the rule was kept, if it was.
     """
 
@@ -137,8 +210,21 @@ class TunedController(NamedTuple):
     params: dict
     trained: float
     rule_value: float
+    failures: int
+    rule_failures: int
     result: Any
     note: str
+
+    def summary(self) -> dict:
+        """The tuning as JSON-ready numbers (``compare.json``, ``metrics.json``)."""
+        return {
+            "params": self.params,
+            "training_objective": self.trained,
+            "rule_training_objective": self.rule_value,
+            "training_failures": self.failures,
+            "rule_training_failures": self.rule_failures,
+            "note": self.note,
+        }
 
     def toml(self, config: RunConfig) -> str:
         """The case with the tuned controller as a configuration file (``simulate
@@ -153,11 +239,8 @@ class TunedController(NamedTuple):
         -------
         str
         """
-        from ..sim.configfile import dump_toml
+        from .tune import config_toml
 
-        data = dataclasses.replace(config, controller=self.tuned).as_dict()
-        for key in ("runs", "seed", "x0_spread"):
-            data.pop(key, None)
         what = (
             ", ".join(f"{k} = {v:.6g}" for k, v in self.params.items())
             if self.params and not self.note
@@ -166,10 +249,13 @@ class TunedController(NamedTuple):
         head = (
             f"# agvsmc compare --tune: {self.name} on {reference_name(config.reference)} at "
             f"{config.rate_hz:g} Hz; tuned: {what}\n"
-            f"# objective on the training vehicles: {self.trained:.6g} (the rule: "
-            f"{self.rule_value:.6g}){'; ' + self.note if self.note else ''}\n"
+            f"# objective on the training vehicles: {self.trained:.6g}, {self.failures} lost "
+            f"(the rule: {self.rule_value:.6g}, {self.rule_failures} lost)"
+            f"{'; ' + self.note if self.note else ''}\n"
+            "# (with the Monte Carlo's load: compare's nominal row has none, --disturbance "
+            "none)\n"
         )
-        return head + dump_toml(data)
+        return config_toml(dataclasses.replace(config, controller=self.tuned), head)
 
 
 def _objective(config: RunConfig):
@@ -184,6 +270,7 @@ def _study(config: RunConfig, name: str, space: dict, tuning: FairTuning, seed: 
 
     peak = tuning.max_peak_voltage
     constraints = (
+        Objective("failures", "mean", tuning.max_failures),  # (the share lost)
         Objective("saturation_time", "q95", tuning.max_saturation),
         Objective("chattering", "q95", tuning.max_chattering),
         Objective("peak_voltage", "q95", config.vehicle.u_max if peak is None else peak),
@@ -206,6 +293,24 @@ def _study(config: RunConfig, name: str, space: dict, tuning: FairTuning, seed: 
     return Study(f"compare --tune ({name})", config.as_dict(), None, spec)
 
 
+def _kept(
+    name: str, rule: ControllerChoice, default: Any, note: str, params: dict, result: Any = None
+) -> TunedController:
+    nan = math.nan
+    return TunedController(
+        name,
+        rule,
+        rule,
+        params,
+        nan if default is None else default.objective,
+        nan if default is None else default.objective,
+        -1 if default is None else default.failures,
+        -1 if default is None else default.failures,
+        result,
+        note,
+    )
+
+
 def tune_controllers(
     config: RunConfig,
     controllers: Sequence[Any],
@@ -214,15 +319,22 @@ def tune_controllers(
     tuning: FairTuning | None = None,
     cluster=None,
     progress: Callable[[str, Any], None] | None = None,
+    yes: bool = False,
 ) -> list[TunedController]:
     """Tune each of ``controllers`` on ``config``'s case with the same budget.
+
+    Each gets :class:`FairTuning`'s trials of :func:`~agvsmc.studies.tune.tune` over its
+    :meth:`~agvsmc.control.base.Controller.tuning_space`, on the same training vehicles
+    (:func:`training_seed`), the objective the 95th percentile of the error the verdict
+    ranks on, the constraints no training vehicle lost and those of :class:`FairTuning`.
+    The best trial is taken only if it loses no more training vehicles than the rule and
+    its objective is lower: a tuned controller is never worse than its rule there.
 
     Parameters
     ----------
     config : RunConfig
         The case (as :func:`~agvsmc.studies.compare.compare_controllers` takes it; its
-        ``seed`` is the held-out vehicles', the training vehicles are drawn with
-        :func:`training_seed`).
+        ``seed`` is the held-out vehicles').
     controllers : sequence
         Names, tables or :class:`~agvsmc.control.ControllerChoice` (as for
         :func:`~agvsmc.studies.compare.compare_controllers`).
@@ -235,6 +347,9 @@ def tune_controllers(
     progress : callable, optional
         Called with the controller's name and each
         :class:`~agvsmc.studies.tune.TuneProgress`.
+    yes : bool
+        Run a tuning of more than :data:`~agvsmc.sim.config.CONFIRM_VEHICLE_STEPS`
+        vehicle-steps (:meth:`FairTuning.check_size`).
 
     Returns
     -------
@@ -245,12 +360,14 @@ def tune_controllers(
     ------
     ParameterError
         A controller or option the comparison refuses, or a tuning out of range.
+    SweepError
+        Too large without ``yes``.
     """
     from .._extras import check
     from .compare import check_design
-    from .tune import TuningError, tune
+    from .tune import TuningError, run_value, tune
 
-    check(("optuna", "dask", "distributed", "pyarrow"), "compare --tune")
+    check(TUNING_EXTRAS, "compare --tune")
     tuning = FairTuning() if tuning is None else tuning
     if not isinstance(tuning, FairTuning):
         raise ParameterError(f"tuning must be a FairTuning, got {tuning!r}")
@@ -258,51 +375,62 @@ def tune_controllers(
     configs = [_for_controller(config, c, design) for c in controllers]
     for cfg in configs:  # every design first: a failing one before minutes of work
         cfg.build_controller()
+    tuning.check_size(config, len(configs), yes=yes)
     if cluster is None:
         from .cluster import Cluster
 
         with Cluster() as own:
             return tune_controllers(
-                config, controllers, design, tuning=tuning, cluster=own, progress=progress
-            )
+                config, controllers, design, tuning=tuning, cluster=own, progress=progress,
+                yes=yes,
+            )  # fmt: skip
     seed = training_seed(config.seed)
     out = []
     for cfg in configs:
-        name = cfg.controller.name
+        name, rule = cfg.controller.name, cfg.controller
         space = cfg.build_controller().tuning_space()
         if not space:
-            out.append(
-                TunedController(
-                    name, cfg.controller, cfg.controller, {}, math.nan, math.nan, None,
-                    "it has nothing to tune",
-                )
-            )  # fmt: skip
+            out.append(_kept(name, rule, None, "it has nothing to tune", {}))
             continue
+        at_rule = {k: run_value(cfg, f"controller.options.{k}") for k in space}
         study = _study(cfg, name, space, tuning, seed)
         report = None if progress is None else functools.partial(progress, name)
         try:
             result = tune(study, cluster=cluster, trials=tuning.trials, yes=True, progress=report)
         except TuningError as exc:
-            out.append(
-                TunedController(
-                    name, cfg.controller, cfg.controller, {}, math.nan, math.nan, None,
-                    f"the rule is kept: {exc}",
-                )
-            )  # fmt: skip
+            note = (
+                f"the rule is kept: no trial of {tuning.trials} met every constraint on "
+                f"the training vehicles"
+            )
+            out.append(_kept(name, rule, exc.default, note, at_rule))
+            continue
+        default = result.default_evaluation
+        if result.best_is_default:
+            note = "the rule is kept: no feasible trial beat it on the training vehicles"
+            out.append(_kept(name, rule, default, note, at_rule, result))
+            continue
+        best = result.trials.loc[result.trials["best"]].iloc[0]
+        objective, failures = float(best["objective"]), int(best["failures"])
+        if failures > default.failures or not objective < default.objective:
+            note = (
+                "the rule is kept: it fails a constraint, and the best trial that meets "
+                f"them is worse on the training vehicles ({objective:.6g}, {failures} lost)"
+            )
+            out.append(_kept(name, rule, default, note, at_rule, result))
             continue
         params = {k.removeprefix("controller.options."): v for k, v in result.best_params.items()}
         out.append(
             TunedController(
                 name,
-                cfg.controller,
+                rule,
                 result.best_config.controller,
                 params,
-                result.best_value,
-                result.default_value,
+                objective,
+                default.objective,
+                failures,
+                default.failures,
                 result,
-                "no feasible trial beat the rule on the training vehicles"
-                if result.best_is_default
-                else "",
+                "",
             )
         )
     return out
@@ -341,6 +469,38 @@ def tuned_comparison(
         config, controllers=[t.tuned for t in tuned], path=path, nominal=nominal
     )
     rows = tuple(r._replace(tuning="tuned") for r in result.rows)
-    if rule is not None:
-        rows = rule.rows + rows
-    return dataclasses.replace(result, rows=rows)
+    if rule is None:
+        return dataclasses.replace(result, rows=rows)
+    # the controllers are the rule's: compare.json's --config reruns the comparison
+    return dataclasses.replace(result, rows=rule.rows + rows, controllers=rule.controllers)
+
+
+def tune_and_compare(
+    config: RunConfig,
+    controllers: Sequence[Any],
+    design: Mapping[str, Any] | None,
+    rule: Comparison,
+    **tuning: Any,
+) -> tuple[Comparison, list[TunedController]]:
+    """:func:`tune_controllers` then :func:`tuned_comparison` beside ``rule``: what
+    ``compare --tune`` runs.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case.
+    controllers : sequence
+        As for :func:`tune_controllers`.
+    design : mapping or None
+        Their options.
+    rule : Comparison
+        The rule-based comparison of the case.
+    **tuning
+        ``tuning``, ``cluster``, ``progress``, ``yes`` of :func:`tune_controllers`.
+
+    Returns
+    -------
+    (Comparison, list of TunedController)
+    """
+    tuned = tune_controllers(config, controllers, design, **tuning)
+    return tuned_comparison(config, tuned, rule), tuned

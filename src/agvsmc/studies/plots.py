@@ -70,6 +70,7 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
                 color=color,
                 markersize=7,
                 markerfacecolor=color if filled or lost else "none",
+                markeredgewidth=2.4 if r.tuning == "tuned" else 1.0,
             )
         ax.set_xlabel("chattering: total variation rate of the voltages  [V/s]")
         ax.set_ylabel(
@@ -92,6 +93,13 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
         for j, name in enumerate(paths)
     ]
     handles.append(axes[0].plot([], [], "x", color="grey", label="lost / diverged")[0])
+    if any(r.tuning == "tuned" for r in rows):
+        handles.append(
+            axes[0].plot(
+                [], [], "o", color="grey", markerfacecolor="none", markeredgewidth=2.4,
+                label="thick edge: tuned",
+            )[0]
+        )  # fmt: skip
     fig.legend(
         handles=handles,
         loc="outside right center",

@@ -51,6 +51,7 @@ __all__ = [
     "Parameter",
     "load_study",
     "parse_study",
+    "other_seed",
     "apply_setting",
     "STATISTICS",
     "DERIVED_METRICS",
@@ -213,6 +214,22 @@ class Study:
                     f"{echo(self.path, quote=False)}: sweep: cell {i} ({describe(settings)}): {exc}"
                 ) from None
             yield Cell(i, dict(settings), config)
+
+
+def other_seed(seed: int) -> int:
+    """Another seed than ``seed`` for new vehicles (``seed + 1``, or ``seed - 1`` at the
+    largest): a tuning's held-out vehicles, a tuned comparison's training vehicles.
+
+    Parameters
+    ----------
+    seed : int
+        The seed of the vehicles to avoid, 0 to :data:`MAX_SEED`.
+
+    Returns
+    -------
+    int
+    """
+    return seed + 1 if seed < MAX_SEED else seed - 1
 
 
 def describe(settings: Mapping[str, Any]) -> str:
@@ -549,9 +566,7 @@ def _tune(w: _Where, table: Any, base: dict) -> TuneSpec:
         raise w.error(where, None, "runs (vehicles of each trial's Monte Carlo) is missing")
     seed = _int(w, table, "seed", where, base.get("seed", 0), 0, MAX_SEED)
     holdout = _int(w, table, "holdout", where, 1000, 1, MAX_RUNS)
-    holdout_seed = _int(
-        w, table, "holdout_seed", where, seed + 1 if seed < MAX_SEED else seed - 1, 0, MAX_SEED
-    )
+    holdout_seed = _int(w, table, "holdout_seed", where, other_seed(seed), 0, MAX_SEED)
     if holdout_seed == seed:
         raise w.error(
             where,

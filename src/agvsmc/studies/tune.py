@@ -31,11 +31,32 @@ from .cluster import Cluster
 from .studyfile import Objective, Parameter, Study, StudyFileError, describe
 from .sweep import check_size, compile_first, statistic, with_derived
 
-__all__ = ["tune", "check_tuning", "TuningResult", "TuneProgress", "TuningError", "evaluate"]
+__all__ = [
+    "tune",
+    "check_tuning",
+    "TuningResult",
+    "TuneProgress",
+    "TuningError",
+    "evaluate",
+    "config_toml",
+]
 
 
 class TuningError(AgvsmcError):
-    """A tuning that cannot give a result (no trial met the constraints)."""
+    """A tuning that cannot give a result (no trial met the constraints).
+
+    Parameters
+    ----------
+    message : str
+        What went wrong.
+    default : Evaluation, optional
+        The defaults' :class:`Evaluation` on the tuning vehicles, where they ran (kept as
+        :attr:`default`).
+    """
+
+    def __init__(self, message: str, default: "Evaluation | None" = None):
+        super().__init__(message)
+        self.default = default
 
 
 class TuneProgress(NamedTuple):
@@ -119,6 +140,8 @@ class TuningResult:
     best_is_default : bool
         No feasible trial beats the defaults on the tuning vehicles: the defaults are the
         result (a tuning never returns worse than what it started from).
+    default_evaluation : Evaluation
+        The defaults' :class:`Evaluation` on the tuning vehicles.
     """
 
     trials: Any
@@ -135,6 +158,7 @@ class TuningResult:
     seed: int
     holdout_seed: int
     best_is_default: bool = False
+    default_evaluation: Any = None
 
     def to_frame(self):
         """The trials as a :class:`pandas.DataFrame` (a copy)."""
@@ -178,11 +202,6 @@ class TuningResult:
         """The tuned configuration as TOML that ``simulate --config`` and
         ``montecarlo --config`` accept (without ``runs``, ``seed`` and ``x0_spread``:
         ``montecarlo --config best.toml --runs N --seed S`` reruns a Monte Carlo)."""
-        from ..sim.configfile import dump_toml
-
-        data = self.best_config.as_dict()
-        for key in ("runs", "seed", "x0_spread"):
-            data.pop(key, None)
         held = (
             f"; on {self.holdout_runs} held-out vehicles (seed "
             f"{self.holdout_seed}): {self.holdout['tuned'].value:.6g}, the defaults "
@@ -200,7 +219,31 @@ class TuningResult:
                 else f"# tuned: {describe(self.best_params)}\n"
             )
         )
-        return head + dump_toml(data)
+        return config_toml(self.best_config, head)
+
+
+def config_toml(config: RunConfig, head: str) -> str:
+    """``config`` as a configuration file after the comment lines ``head``, without its
+    Monte Carlo's ``runs``, ``seed`` and ``x0_spread`` (``montecarlo --config FILE --runs N
+    --seed S`` reruns one).
+
+    Parameters
+    ----------
+    config : RunConfig
+        The tuned run.
+    head : str
+        Comment lines, each ending with a newline.
+
+    Returns
+    -------
+    str
+    """
+    from ..sim.configfile import dump_toml
+
+    data = config.as_dict()
+    for key in ("runs", "seed", "x0_spread"):
+        data.pop(key, None)
+    return head + dump_toml(data)
 
 
 def _distribution(p: Parameter):
@@ -482,12 +525,14 @@ def tune(
     if usable.empty and spec.constraints:
         raise TuningError(
             f"no trial of {n} met the constraints with a finite objective; "
-            f"widen tune.space or loosen tune.constraints"
+            f"widen tune.space or loosen tune.constraints",
+            default,
         )
     if usable.empty:
         raise TuningError(
             f"no trial of {n} has a finite objective (each was refused, or "
-            f"its {spec.objective.label} is not finite); change tune.space"
+            f"its {spec.objective.label} is not finite); change tune.space",
+            default,
         )
     top = int(values.argmin())
     best_trial = int(usable["trial"].iloc[top])
@@ -498,6 +543,7 @@ def tune(
         return TuningResult(
             frame, best_params, best_config, base, default.value, {}, spec.objective,
             spec.constraints, spec.space, spec.runs, 0, spec.seed, spec.holdout_seed,
+            default_evaluation=default,
         )  # fmt: skip
     held = [
         study.config(best_params, runs=spec.holdout, seed=spec.holdout_seed).as_dict(),
@@ -526,6 +572,7 @@ def tune(
         spec.holdout,
         spec.seed,
         spec.holdout_seed,
+        default_evaluation=default,
     )
 
 
@@ -565,7 +612,7 @@ def _defaults_win(study: Study, frame, base: RunConfig, default: Evaluation, clu
         return TuningResult(
             frame, best_params, base, base, default.value, {}, spec.objective,
             spec.constraints, spec.space, spec.runs, 0, spec.seed, spec.holdout_seed,
-            best_is_default=True,
+            best_is_default=True, default_evaluation=default,
         )  # fmt: skip
     (held,) = _run(
         cluster,
@@ -589,6 +636,7 @@ def _defaults_win(study: Study, frame, base: RunConfig, default: Evaluation, clu
         spec.seed,
         spec.holdout_seed,
         best_is_default=True,
+        default_evaluation=default,
     )
 
 

@@ -470,4 +470,5 @@ def test_reproduce_compare_tune_writes_each_tuned_configuration(tmp_path):
     config = load_config(tmp_path / "tuned-lane-change-100hz-kanayama.toml")
     assert (config.rate_hz, config.controller.name) == (100.0, "kanayama")
     row = m["tuning"]["lane-change @ 100 Hz"]["kanayama"]
-    assert row["trained"] <= row["rule"] or math.isnan(row["rule"])
+    assert row["training_objective"] <= row["rule_training_objective"]
+    assert row["training_failures"] <= row["rule_training_failures"]

@@ -488,3 +488,43 @@ def test_compare_tune_refuses_a_tuned_file_it_cannot_write_before_running(cli, t
         "not a regular file"
     )
     assert sorted(p.name for p in out.iterdir()) == ["tuned-kanayama.toml"]
+
+
+def test_the_trial_taken_loses_no_more_than_the_rule_and_is_lower():
+    import pandas as pd
+
+    from agvsmc.studies.fair_tuning import better_than_rule
+
+    trials = pd.DataFrame(
+        {
+            "trial": [0, 1, 2, 3, 4],
+            "objective": [0.30, 0.40, 0.20, 0.45, np.nan],
+            "failures": [2, 0, 0, 1, -1],
+            "feasible": [True, True, False, True, False],  # 2: infeasible, 4: refused
+        }
+    )
+    # the rule: 1 lost, 0.5 -> trial 0 loses more, trial 2 breaks a constraint: trial 3
+    # also qualifies (1 lost, 0.45) but trial 1 is lower
+    assert better_than_rule(trials, 1, 0.5)["trial"] == 1
+    assert better_than_rule(trials, 2, 0.5)["trial"] == 0  # now trial 0 qualifies
+    assert better_than_rule(trials, 0, 0.35) is None  # trial 1 (0.40) is not lower
+    assert better_than_rule(trials, 0, math.nan) is None  # a rule without an objective
+    assert better_than_rule(trials, 0, math.inf)["trial"] == 1  # (every vehicle diverged)
+
+
+def test_reproduce_refuses_a_compare_tuning_too_large_before_running(tmp_path):
+    from agvsmc.report import reproduce
+
+    with pytest.raises(ParameterError) as info:
+        reproduce(
+            tmp_path / "r",
+            only=["fig4", "compare"],
+            settings={"compare": {"tune": 10_000, "tune_runs": 10_000}},
+        )
+    message = str(info.value)
+    # 11 controllers x 10,001 x 10,000 vehicles x some 1e5 samples over the 22 cases
+    steps = int(message.split(" is ")[1].split(" ")[0].replace(",", ""))
+    assert 1e14 < steps < 2e14
+    assert message.startswith("the tuning (compare.tune) is ")
+    assert message.endswith(" vehicle-steps/s; lower compare.tune or tune_runs")
+    assert not (tmp_path / "r").exists()  # (fig4, selected first, never ran)

@@ -853,11 +853,14 @@ def _tuned_files(*, tune: int = 0, tune_runs: int = TUNE_RUNS, **_: Any) -> list
     from .fair_tuning import TUNING_EXTRAS, tuned_file
 
     check(TUNING_EXTRAS, "reproduce --set compare.tune")
-    return [
-        tuned_file(name, label, config.rate_hz)
-        for label, config in compare_cases(runs=1)
-        for name in COMPARED
-    ]
+    from ..sim.config import size_error
+
+    cases = compare_cases(runs=1)
+    steps = sum(len(COMPARED) * (tune + 1) * tune_runs * c.samples for _, c in cases)
+    too_large = size_error(steps, "tuning (compare.tune)")
+    if too_large is not None:
+        raise ParameterError(too_large.split("; give")[0] + "; lower compare.tune or tune_runs")
+    return [tuned_file(name, label, config.rate_hz) for label, config in cases for name in COMPARED]
 
 
 @register_experiment(
@@ -960,6 +963,7 @@ def compare(
                     design,
                     tuning=FairTuning(trials=tune, runs=tune_runs),
                     cluster=on,
+                    yes=True,  # (_tuned_files checked the size of all of them)
                 )
                 ruled = tuned_comparison(config, tuned, ruled, path=label)
                 key = f"{label} @ {config.rate_hz:g} Hz"

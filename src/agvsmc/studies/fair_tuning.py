@@ -40,6 +40,7 @@ __all__ = [
     "tune_and_compare",
     "training_seed",
     "tuned_file",
+    "better_than_rule",
     "TUNING_EXTRAS",
 ]
 
@@ -196,9 +197,10 @@ class TunedController(NamedTuple):
 
     ``rule``: the controller as its rule designs it; ``tuned``: as tuned (the rule where
     it has nothing to tune, or no trial beats it: :func:`tune_controllers`); ``params``:
-    the values it runs with (dotted keys under ``controller.options.``); ``trained``,
-    ``rule_value``: the objective of the tuned and of the rule on the training vehicles
-    (NaN: not run); ``failures``, ``rule_failures``: the training vehicles each lost;
+    its option values (dotted keys under ``controller.options.``; a drive bandwidth above
+    the cap 0.3 x rate runs at the cap); ``trained``, ``rule_value``: the objective of the
+    tuned and of the rule on the training vehicles (NaN: not run); ``failures``,
+    ``rule_failures``: the training vehicles each lost (-1: not run);
     ``result``: the :class:`~agvsmc.studies.tune.TuningResult` (None: nothing tuned, or
     no trial met the constraints);
     ``note``: why the rule was kept, if it was.
@@ -311,6 +313,34 @@ def _kept(
     )
 
 
+def better_than_rule(trials, failures: int, objective: float):
+    """The trial a tuning takes: of the ``trials`` (a tuning's frame: ``feasible``,
+    ``failures``, ``objective`` per trial) that meet every constraint, lose at most
+    ``failures`` training vehicles (the rule's) and have an objective below ``objective``
+    (the rule's), the one with the lowest objective (the first of equals); None if there
+    is none.
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+        :attr:`~agvsmc.studies.tune.TuningResult.trials`.
+    failures : int
+        The rule's lost training vehicles.
+    objective : float
+        The rule's objective.
+
+    Returns
+    -------
+    pandas.Series or None
+    """
+    better = trials[
+        trials["feasible"].astype(bool)
+        & (trials["failures"] <= failures)
+        & (trials["objective"] < objective)
+    ]
+    return None if better.empty else better.loc[better["objective"].idxmin()]
+
+
 def tune_controllers(
     config: RunConfig,
     controllers: Sequence[Any],
@@ -327,8 +357,9 @@ def tune_controllers(
     :meth:`~agvsmc.control.base.Controller.tuning_space`, on the same training vehicles
     (:func:`training_seed`), the objective the 95th percentile of the error the verdict
     ranks on, the constraints no training vehicle lost and those of :class:`FairTuning`.
-    The best trial is taken only if it loses no more training vehicles than the rule and
-    its objective is lower: a tuned controller is never worse than its rule there.
+    Of the trials that meet every constraint, those that lose no more training vehicles
+    than the rule and have a lower objective are candidates, and the lowest is taken;
+    without one the rule is kept: a tuned controller is never worse than its rule there.
 
     Parameters
     ----------
@@ -365,7 +396,7 @@ def tune_controllers(
     """
     from .._extras import check
     from .compare import check_design
-    from .tune import TuningError, run_value, tune
+    from .tune import TuningError, _plain, run_value, tune
 
     check(TUNING_EXTRAS, "compare --tune")
     tuning = FairTuning() if tuning is None else tuning
@@ -405,29 +436,25 @@ def tune_controllers(
             out.append(_kept(name, rule, exc.default, note, at_rule))
             continue
         default = result.default_evaluation
-        if result.best_is_default:
-            note = "the rule is kept: no feasible trial beat it on the training vehicles"
-            out.append(_kept(name, rule, default, note, at_rule, result))
-            continue
-        best = result.trials.loc[result.trials["best"]].iloc[0]
-        objective, failures = float(best["objective"]), int(best["failures"])
-        if failures > default.failures or not objective < default.objective:
+        row = better_than_rule(result.trials, default.failures, default.objective)
+        if row is None:
             note = (
-                "the rule is kept: it fails a constraint, and the best trial that meets "
-                f"them is worse on the training vehicles ({objective:.6g}, {failures} lost)"
+                "the rule is kept: no trial that meets every constraint beats it on the "
+                "training vehicles"
             )
             out.append(_kept(name, rule, default, note, at_rule, result))
             continue
-        params = {k.removeprefix("controller.options."): v for k, v in result.best_params.items()}
+        chosen = {p.key: _plain(row[p.key]) for p in study.tune.space}  # type: ignore[union-attr]
+        tuned_config = study.config(chosen, runs=tuning.runs, seed=seed)
         out.append(
             TunedController(
                 name,
                 rule,
-                result.best_config.controller,
-                params,
-                objective,
+                tuned_config.controller,
+                {k.removeprefix("controller.options."): v for k, v in chosen.items()},
+                float(row["objective"]),
                 default.objective,
-                failures,
+                int(row["failures"]),
                 default.failures,
                 result,
                 "",

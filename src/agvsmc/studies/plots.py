@@ -70,7 +70,8 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
                 color=color,
                 markersize=7,
                 markerfacecolor=color if filled or lost else "none",
-                markeredgewidth=2.4 if r.tuning == "tuned" else 1.0,
+                markeredgewidth=2.0 if r.tuning == "tuned" else 1.0,
+                markeredgecolor="black" if r.tuning == "tuned" else color,
             )
         ax.set_xlabel("chattering: total variation rate of the voltages  [V/s]")
         ax.set_ylabel(
@@ -96,8 +97,8 @@ def plot_comparison(comparison, *, title: str | None = None) -> Figure:
     if any(r.tuning == "tuned" for r in rows):
         handles.append(
             axes[0].plot(
-                [], [], "o", color="grey", markerfacecolor="none", markeredgewidth=2.4,
-                label="thick edge: tuned",
+                [], [], "o", color="grey", markeredgecolor="black", markeredgewidth=2.0,
+                label="black edge: tuned",
             )[0]
         )  # fmt: skip
     fig.legend(

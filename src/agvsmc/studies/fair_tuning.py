@@ -404,8 +404,7 @@ def tune_controllers(
         raise ParameterError(f"tuning must be a FairTuning, got {tuning!r}")
     design = check_design(list(controllers), design)
     configs = [_for_controller(config, c, design) for c in controllers]
-    for cfg in configs:  # every design first: a failing one before minutes of work
-        cfg.build_controller()
+    built = [cfg.build_controller() for cfg in configs]  # (a failing one before any work)
     tuning.check_size(config, len(configs), yes=yes)
     if cluster is None:
         from .cluster import Cluster
@@ -417,13 +416,13 @@ def tune_controllers(
             )  # fmt: skip
     seed = training_seed(config.seed)
     out = []
-    for cfg in configs:
+    for cfg, ctrl in zip(configs, built):
         name, rule = cfg.controller.name, cfg.controller
-        space = cfg.build_controller().tuning_space()
+        space = ctrl.tuning_space()
         if not space:
             out.append(_kept(name, rule, None, "it has nothing to tune", {}))
             continue
-        at_rule = {k: run_value(cfg, f"controller.options.{k}") for k in space}
+        at_rule = {k: run_value(cfg, f"controller.options.{k}", ctrl) for k in space}
         study = _study(cfg, name, space, tuning, seed)
         report = None if progress is None else functools.partial(progress, name)
         try:

@@ -576,7 +576,7 @@ def tune(
     )
 
 
-def run_value(config: RunConfig, key: str) -> Any:
+def run_value(config: RunConfig, key: str, controller: Any = None) -> Any:
     """The value the dotted ``key`` has in the run of ``config``: the configuration's, or,
     where it leaves it to the controller (a gain of the SMC's preset, None in the file),
     the value the controller runs with; None if neither has one.
@@ -587,6 +587,8 @@ def run_value(config: RunConfig, key: str) -> Any:
         The run.
     key : str
         A dotted key of a study file (``gains.c0``, ``controller.options.gains.c0``).
+    controller : Controller, optional
+        ``config``'s controller, built already (default: built here).
 
     Returns
     -------
@@ -597,7 +599,7 @@ def run_value(config: RunConfig, key: str) -> Any:
     value = value_at(config.as_dict(), key)
     if value is not None:
         return value
-    target: Any = config.build_controller()
+    target: Any = config.build_controller() if controller is None else controller
     for part in key.removeprefix("controller.options.").split("."):
         target = getattr(target, part, None)
     return target if isinstance(target, (int, float, str)) else None

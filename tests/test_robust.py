@@ -395,7 +395,7 @@ def test_cli_robust_tuning(capsys, tmp_path):
     assert code == 2 and err == (
         "agvsmc: error: robust: unknown key 'omega'; its keys are "
         "K_speed, K_attitude, boundary_layer, estimate_bandwidth, "
-        "observer_bandwidth\n"
+        "input_gain_speed, input_gain_attitude, observer_bandwidth\n"
     )
 
 
@@ -415,3 +415,139 @@ def test_the_delayed_estimate_is_bounded_by_what_the_voltage_can_cancel():
     c = SMCController(make_trajectory("sine"), mode="continuous").design
     d = SMCController(make_trajectory("sine")).design
     assert c.bound3 == c.bound4 == math.inf and 0.0 < d.bound3 < math.inf
+
+
+# --- input-gain errors beyond the estimate's range ----------------------------------------
+
+#: +-30 % on every parameter, the signs that give the sine's 100 Hz design a next-sample
+#: input gain 2.59 (s3) and 1.99 (s4) times nominal: beyond what the delayed estimate
+#: holds with the nominal gain inverted (ratio below 2).
+_STRONG = tuple(
+    x * (1.0 + 0.3 * s)
+    for x, s in zip(VehicleParams().physical, (-1, -1, -1, -1, -1, -1, 1, -1, 1))
+)
+
+
+def test_the_input_gain_ratios_are_those_of_the_exact_hold_models():
+    """The batch ratios (scipy's expm of each channel) against the plant's own exact ZOH
+    model of each vehicle (the quadrature twin) and the design's ds'/du'."""
+    from agvsmc.control.inner_loop import attitude_input_gain, speed_input_gain
+    from agvsmc.control.robust import input_gain_ratios
+    from agvsmc.plant import PHYSICAL, DiscretePlant
+
+    nominal = VehicleParams()
+    params = np.array([_STRONG, nominal.physical, [1.1 * x for x in nominal.physical]])
+    for rate, (c0, c1, c2) in ((50.0, (10.0, 100.0, 20.0)), (1000.0, (300.0, 9e4, 600.0))):
+        T = 1.0 / rate
+        r3, r4 = input_gain_ratios(nominal, params, T, c0, c1, c2)
+        n = DiscretePlant.from_params(nominal, T)
+        for i, row in enumerate(params):
+            d = DiscretePlant.from_params(VehicleParams(**dict(zip(PHYSICAL, row))), T)
+            assert r3[i] == pytest.approx(
+                speed_input_gain(d.gam_v, c0) / speed_input_gain(n.gam_v, c0), rel=1e-12
+            )
+            assert r4[i] == pytest.approx(
+                attitude_input_gain(d.gam_a, c1, c2) / attitude_input_gain(n.gam_a, c1, c2),
+                rel=1e-12,
+            )
+        assert r3[1] == pytest.approx(1.0, rel=1e-13) and r4[1] == pytest.approx(1.0, rel=1e-13)
+
+
+@pytest.mark.parametrize(
+    "reference, rate, duration",
+    [("sine", 100.0, 20.0), ("lane-change", 100.0, None), ("sine", 50.0, 60.0)],
+)
+def test_a_vehicle_beyond_twice_the_input_gain_is_held_with_the_scaled_gain(
+    reference, rate, duration
+):
+    """A vehicle whose input gains are beyond the delayed estimate's range with the
+    nominal gain inverted loses the path (limit cycle at the 24 V limit); with each
+    channel's gain scaled to its ratio over HELD_GAIN_RATIO it is held, with no time at
+    the limit after the first second (docs/robust.md, "Input-gain errors")."""
+    from agvsmc.control.robust import HELD_GAIN_RATIO, input_gain_ratios
+    from agvsmc.paths.waypoints import ROUTES, make_route
+    from agvsmc.plant import PHYSICAL
+
+    ref = make_route(reference) if reference in ROUTES else make_trajectory(reference)
+    plant = VehicleParams(**dict(zip(PHYSICAL, _STRONG)))
+    g = Gains().resolved(rate)
+    r3, r4 = input_gain_ratios(VehicleParams(), [_STRONG], 1.0 / rate, g.c0, g.c1, g.c2)
+    assert max(r3[0], r4[0]) > 1.95
+    run = dict(plant=plant, disturbance=Disturbance("constant", 0.1), rate_hz=rate)
+    if duration:
+        run["duration"] = duration
+    error = "moving_error_max" if reference in ROUTES else "position_error_late_max"
+    assert simulate(ref, **run).metrics[error] > 0.1
+    scaled = RobustTuning(
+        input_gain_speed=max(1.0, r3[0] / HELD_GAIN_RATIO),
+        input_gain_attitude=max(1.0, r4[0] / HELD_GAIN_RATIO),
+    )
+    held = simulate(ref, robust=scaled, **run).metrics
+    assert held[error] < 1e-3 and held["saturation_time_after_1s"] == 0.0
+
+
+def test_the_scaled_input_gain_is_what_the_delayed_estimate_design_inverts():
+    """Scale k: the discrete design with the estimate predicts and inverts k times the
+    exact ZOH input vectors (its bound too); the one without the estimate keeps the
+    nominal ones (nothing would make up what a larger gain withholds)."""
+    from agvsmc.plant import DiscretePlant
+
+    ref, tune = make_trajectory("sine"), RobustTuning(input_gain_speed=1.5, input_gain_attitude=2.0)
+    n = DiscretePlant.from_params(VehicleParams(), 0.01)
+    base = SMCController(ref, rate_hz=100.0).design
+    d = SMCController(ref, rate_hz=100.0, robust=tune).design
+    assert d.zoh.gam_v == pytest.approx(1.5 * np.asarray(n.gam_v), rel=1e-15)
+    assert d.zoh.gam_a == pytest.approx(2.0 * np.asarray(n.gam_a), rel=1e-15)
+    assert d.zoh.phi_v == base.zoh.phi_v and d.bound3 == pytest.approx(1.5 * base.bound3)
+    assert d.bound4 == pytest.approx(2.0 * base.bound4)
+    plain = SMCController(ref, rate_hz=100.0, robust=tune, estimator="none").design
+    assert plain.zoh == SMCController(ref, rate_hz=100.0, estimator="none").design.zoh
+
+
+def test_the_input_gains_are_sized_for_the_quantile_of_the_cases_uncertainty():
+    """The recipe (compare): +-20 % keeps the nominal gain on both channels; +-40 % scales
+    each channel so that GAIN_QUANTILE of the drawn vehicles stay below HELD_GAIN_RATIO
+    times it, and no smaller scale (to its rounding of 0.01) would."""
+    import dataclasses
+
+    from agvsmc.control.robust import HELD_GAIN_RATIO, input_gain_ratios
+    from agvsmc.sim import RunConfig
+    from agvsmc.sim.simulate import draw_vehicles
+    from agvsmc.studies import compare as cmp
+
+    base = RunConfig.from_dict({"reference": {"name": "sine"}, "rate_hz": 100.0, "runs": 100})
+    narrow = dataclasses.replace(base, uncertainty=Uncertainty(0.2))
+    assert cmp.sized_input_gains(narrow) == RobustTuning()
+    assert cmp.compare_case(narrow, ["discrete"], load=False)[1] == {}
+    wide = dataclasses.replace(base, uncertainty=Uncertainty(0.4))
+    tune = cmp.sized_input_gains(wide)
+    g = Gains().resolved(100.0)
+    drawn = draw_vehicles(dataclasses.replace(wide, runs=cmp.GAIN_DRAWS, seed=cmp.GAIN_SEED))
+    ratios = input_gain_ratios(VehicleParams(), drawn.params, 0.01, g.c0, g.c1, g.c2)
+    for scale, r in zip((tune.input_gain_speed, tune.input_gain_attitude), ratios):
+        assert scale > 1.5
+        assert np.mean(r > HELD_GAIN_RATIO * scale) <= 1.0 - cmp.GAIN_QUANTILE
+        assert np.mean(r > HELD_GAIN_RATIO * (scale - 0.01)) > 1.0 - cmp.GAIN_QUANTILE
+    assert cmp.compare_case(wide, ["discrete"], load=False)[1] == {"robust": tune}
+    assert cmp.compare_case(wide, ["discrete-nominal", "kanayama"], load=False)[1] == {}
+
+
+def test_no_vehicle_of_the_wide_monte_carlo_is_lost_with_the_sized_gains():
+    """The compare case 'sine, +-40 %' at 100 Hz (1,000 vehicles, 0.1 N m): with the
+    nominal gain inverted, vehicles are lost (measured 20); with the recipe's scales
+    none, and the 95th percentile late error stays below 1e-3 m."""
+    import dataclasses
+
+    from agvsmc.control import ControllerChoice
+    from agvsmc.sim.simulate import montecarlo
+    from agvsmc.studies.compare import compare_cases, sized_input_gains
+
+    case = dict(compare_cases(runs=1000))["sine, +-40 %"]
+    assert case.disturbance == Disturbance("constant", 0.1) and case.rate_hz == 100.0
+    assert montecarlo(case).runs_frame()["failed"].sum() > 5
+    sized = dataclasses.replace(
+        case, controller=ControllerChoice("discrete", {"robust": sized_input_gains(case)})
+    )
+    frame = montecarlo(sized).runs_frame()
+    late = frame["position_error_late_max"]
+    assert frame["failed"].sum() == 0 and late.quantile(0.95) < 1e-3

@@ -517,7 +517,7 @@ def test_comparison_ranks_by_failures_then_error():
         "b @ 1000 Hz, monte carlo": "lqr",
         "c @ 1000 Hz, monte carlo": "lqr",
     }
-    assert v["firsts"] == {"discrete": 1, "lqr": 2}
+    assert v["firsts"] == {"discrete": 1, "lqr": 3}  # case a: a tie, first for both
     assert [b["case"] for b in v["beaten"]] == [
         "b @ 1000 Hz, monte carlo",
         "c @ 1000 Hz, monte carlo",
@@ -567,6 +567,26 @@ def test_a_smaller_error_by_less_than_ten_percent_does_not_outweigh_energy_or_sa
         ]
     )
     assert [r.controller for r in ranked] == ["d", "c", "b", "a"]
+
+
+def test_a_tie_on_every_criterion_is_a_shared_first():
+    """Errors 3.46e-13 and 3.45e-13 m (both the rounding floor), energies 282 and 286 J:
+    within 10 % on every criterion, so neither beats the other; a third controller 10.5 %
+    less energy than the reference but tied otherwise beats both."""
+    from agvsmc.studies.verdicts import tied
+
+    ours = _row("discrete", 0, 3.46e-13, energy=282.0, chattering=2.0)
+    eso = _row("continuous-eso", 0, 3.45e-13, energy=286.0, chattering=2.1)
+    assert tied(ours, eso) and tied(eso, ours)
+    v = Comparison((ours, eso)).verdict()
+    assert (v["wins"], v["beaten"]) == (1, [])
+    assert v["firsts"] == {"discrete": 1, "continuous-eso": 1}
+    assert "share the rank" in v["ranking"]
+    frugal = _row("lqr", 0, 3.46e-13, energy=0.895 * 282.0, chattering=2.0)
+    assert not tied(frugal, ours) and not tied(ours, _row("a", 1, 3.46e-13, energy=282.0))
+    v = Comparison((ours, eso, frugal)).verdict()
+    assert v["wins"] == 0 and v["firsts"] == {"discrete": 0, "continuous-eso": 0, "lqr": 1}
+    assert [o["reason"] for o in v["beaten"][0]["by"]] == ["less energy"]
 
 
 def test_a_reason_is_never_the_opposite_of_the_numbers():

@@ -45,9 +45,18 @@ __all__ = [
     "disturbance_bounds",
     "Envelope",
     "SLOPE_WEIGHT",
+    "HELD_GAIN_RATIO",
+    "input_gain_ratios",
 ]
 
 _BOUNDED = Interval(0.0, 1e9, low_open=False, high_open=False)
+_GAIN_SCALE = Interval(0.1, 10.0, low_open=False, high_open=False)
+
+#: The largest ratio of a vehicle's input gain to the one the discrete design inverts
+#: that its delayed estimate holds with margin (docs/robust.md, "Input-gain errors"): the
+#: linearised loop is stable up to 2; with the 24 V limit, vehicles of the sine's
+#: Monte Carlo are lost from about 1.9 on.
+HELD_GAIN_RATIO = 1.85
 
 #: Weight of the slope in the one-sample-ahead prediction of the disturbance estimate,
 #: ``p_k = f_k + SLOPE_WEIGHT (f_k - f_{k-2})``: the slope over two samples, so that a
@@ -61,7 +70,12 @@ SLOPE_WEIGHT = 0.5
 class RobustTuning(Validated):
     """Tuning of the robust SMC designs (each design uses only what it needs).
 
-    The switching gains default to :func:`disturbance_bounds` for the paper's vehicle with
+    The input gains the discrete design with the delayed estimate inverts default to the
+    nominal model's (scale 1); a vehicle whose input gain may be more than about
+    :data:`HELD_GAIN_RATIO` times nominal needs a larger one (:func:`input_gain_ratios`,
+    docs/robust.md; a design without the estimate inverts the nominal gain: nothing
+    would make up what a larger one withholds). The
+    switching gains default to :func:`disturbance_bounds` for the paper's vehicle with
     +-20 % on every physical parameter and a 0.1 N m load on the sine, with the envelope of
     the paper's gains (the rule's, the default gains, give 14020 and 31290), plus 10 %
     (docs/robust.md; a test recomputes them); the boundary layer is one sample of the
@@ -83,6 +97,18 @@ class RobustTuning(Validated):
     )
     estimate_bandwidth: float = param(
         0.0, NON_NEGATIVE, "low-pass of the disturbance estimate, rad/s (0: none)"
+    )
+    input_gain_speed: float = param(
+        1.0,
+        _GAIN_SCALE,
+        "input gain on s3 the discrete design with the delayed estimate inverts, times "
+        "the nominal model's (a vehicle up to about 1.85 times it is held)",
+    )
+    input_gain_attitude: float = param(
+        1.0,
+        _GAIN_SCALE,
+        "input gain on s4 the discrete design with the delayed estimate inverts, times "
+        "the nominal model's",
     )
     observer_bandwidth: float = param(
         0.0,
@@ -415,3 +441,58 @@ def disturbance_bounds(vehicle, rel: float, load: float, envelope: Envelope) -> 
         )
         d3, d4 = max(d3, e3), max(d4, e4)
     return d3, d4
+
+
+def input_gain_ratios(vehicle, params, T: float, c0: float, c1: float, c2: float):
+    """How much more each vehicle's drive moves the next sample's sliding variables per
+    volt than the nominal vehicle's: ``ds3'/du'_1`` and ``ds4'/du'_2`` of the exact
+    zero-order-hold model of each (:func:`~agvsmc.control.inner_loop.speed_input_gain`,
+    :func:`~agvsmc.control.inner_loop.attitude_input_gain`), over the nominal's.
+
+    The discrete designs invert the nominal gain (times ``input_gain_speed``,
+    ``input_gain_attitude`` of :class:`RobustTuning`); their delayed estimate holds a
+    vehicle whose ratio to the inverted gain is below 2 (docs/robust.md, "Input-gain
+    errors").
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The nominal vehicle.
+    params : array_like, shape (N, 9)
+        True physical parameters (:data:`agvsmc.plant.PHYSICAL` order).
+    T : float
+        Sample period, s.
+    c0, c1, c2 : float
+        Surface coefficients of the design.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        The ratios on ``s3`` and on ``s4``, shape (N,) each.
+    """
+    from scipy.linalg import expm
+
+    from ..plant.vehicle import model_coefficients
+
+    def gains(p):
+        a_v, b, g_v, a_a, g_a = model_coefficients(*p.T)
+        n = p.shape[0]
+        # the input column of exp([[A, g e_n], [0, 0]] T), one channel at a time
+        av = np.zeros((n, 3, 3))
+        av[:, 0, 1] = T
+        av[:, 1, 0] = -a_v * T
+        av[:, 1, 1] = -b * T
+        av[:, 1, 2] = g_v * T
+        aa = np.zeros((n, 4, 4))
+        aa[:, 0, 1] = T
+        aa[:, 1, 2] = T
+        aa[:, 2, 1] = -a_a * T
+        aa[:, 2, 2] = -b * T
+        aa[:, 2, 3] = g_a * T
+        gv, ga = expm(av)[:, :2, 2], expm(aa)[:, :3, 3]
+        return c0 * gv[:, 0] + gv[:, 1], c1 * ga[:, 0] + c2 * ga[:, 1] + ga[:, 2]
+
+    params = np.atleast_2d(np.asarray(params, dtype=float))
+    g3, g4 = gains(params)
+    n3, n4 = gains(np.asarray([vehicle.physical], dtype=float))
+    return g3 / n3[0], g4 / n4[0]

@@ -783,9 +783,16 @@ class SMCController(Controller):
         bound3 = bound4 = math.inf
         if mode == "discrete":
             dp = self.design_plant = DiscretePlant.from_params(p, T)
-            zoh = ZOHModel(dp.phi_v, dp.gam_v, dp.phi_a, dp.gam_a)
-            bound3 = estimate_bound(speed_input_gain(dp.gam_v, g.c0), p.u_max)
-            bound4 = estimate_bound(attitude_input_gain(dp.gam_a, g.c1, g.c2), p.u_max)
+            # the input gains it inverts: the nominal model's, scaled with the delayed
+            # estimate (which makes up what the scale withholds; RobustTuning)
+            k3 = k4 = 1.0
+            if estimator == "delay":
+                k3, k4 = tune.input_gain_speed, tune.input_gain_attitude
+            zoh = ZOHModel(
+                dp.phi_v, tuple(k3 * x for x in dp.gam_v), dp.phi_a, tuple(k4 * x for x in dp.gam_a)
+            )
+            bound3 = estimate_bound(speed_input_gain(zoh.gam_v, g.c0), p.u_max)
+            bound4 = estimate_bound(attitude_input_gain(zoh.gam_a, g.c1, g.c2), p.u_max)
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         self._design = SMCDesign(
             discrete=mode == "discrete",

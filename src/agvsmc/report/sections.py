@@ -989,7 +989,7 @@ def comparison_section(comparison, *, note: str = "") -> Section:
     else:
         lines.append("No controller beats it in any case.")
     lines.append(
-        "First-ranked cases per controller: "
+        "First-ranked cases per controller (ties on every criterion shared): "
         + ", ".join(f"{name} {count}" for name, count in v["firsts"].items())
         + "."
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -20,7 +21,13 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from ..control.base import CONTROLLERS, Controller, ControllerChoice, controller_spec
-from ..control.robust import Envelope, RobustTuning, disturbance_bounds
+from ..control.robust import (
+    HELD_GAIN_RATIO,
+    Envelope,
+    RobustTuning,
+    disturbance_bounds,
+    input_gain_ratios,
+)
 from ..errors import ParameterError
 from ..paths.base import is_setpoint, reference_name
 from ..paths.trajectories import make_trajectory
@@ -31,7 +38,7 @@ from ..sensing.sensors import Sensors
 from ..sim.config import DEFAULT_DURATION, Disturbance, Noise, RunConfig, Uncertainty
 from ..sim.engine import run_single
 from ..sim.results import LOST_TRACKING
-from ..sim.simulate import montecarlo
+from ..sim.simulate import draw_vehicles, montecarlo
 from ..validation import Interval, check_flag, check_instance
 from .base import Option, StudyResult, register_experiment
 
@@ -46,6 +53,7 @@ __all__ = [
     "compare",
     "REFERENCE_CONTROLLER",
     "sized_switching_gains",
+    "sized_input_gains",
     "describe_case",
     "COMPARE_LOAD",
     "compare_case",
@@ -200,7 +208,9 @@ def compare_case(
     :data:`COMPARE_LOAD` (``load``, for a case that sets none of its own), and, when any
     of ``controllers`` has a switching term, the switching gains sized for the case
     (``size_gains``, for a case that does not set them: :func:`sized_switching_gains`,
-    docs/robust.md).
+    docs/robust.md); when any has the delayed estimate, the input gains it inverts
+    sized for the case's uncertainty where that needs a scale other than the given one
+    (:func:`sized_input_gains`).
 
     Parameters
     ----------
@@ -227,14 +237,93 @@ def compare_case(
     design = dict(design or {})
     if load:
         config = dataclasses.replace(config, disturbance=COMPARE_LOAD)
-    switching = any(
-        controller_spec(name).options.get("switching", "none") != "none" for name in controllers
-    )
+    specs = [controller_spec(name).options for name in controllers]
+    switching = any(o.get("switching", "none") != "none" for o in specs)
     if size_gains and switching:
         design["robust"] = sized_switching_gains(
             config, design.get("robust"), gains=design.get("gains")
         )
+    if size_gains and any(o.get("estimator") == "delay" for o in specs):
+        given = design.get("robust")
+        sized = sized_input_gains(config, given, gains=design.get("gains"))
+        if sized != (given or getattr(config.controller.options, "robust", RobustTuning())):
+            design["robust"] = sized  # (only where the uncertainty needs it)
     return config, design
+
+
+#: Vehicles drawn from a case's uncertainty to size the discrete designs' input gains
+#: (:func:`sized_input_gains`), and the seed of the draw (not the case's: the design
+#: sees the distribution, not the vehicles it is tested on).
+GAIN_DRAWS = 20000
+GAIN_SEED = 12345
+#: The quantile of the drawn vehicles' input-gain ratios the design holds.
+GAIN_QUANTILE = 0.999
+
+
+def sized_input_gains(
+    config: RunConfig, robust: RobustTuning | None = None, *, gains: Any = None
+) -> RobustTuning:
+    """``robust`` (default: the case's controller's, or the defaults) with the input gains
+    the discrete design with the delayed estimate inverts sized for ``config``'s
+    uncertainty (docs/robust.md, "Input-gain errors").
+
+    The recipe: the ratios of each vehicle's next-sample input gain to the nominal one
+    (:func:`agvsmc.control.robust.input_gain_ratios`, at the case's rate with the
+    design's surfaces) over :data:`GAIN_DRAWS` vehicles drawn from the case's
+    distribution (seed :data:`GAIN_SEED`); each channel's scale is its
+    :data:`GAIN_QUANTILE` quantile over :data:`HELD_GAIN_RATIO`, at least 1 (the nominal
+    gain), rounded up to 0.01. A case without uncertainty keeps the scales of
+    ``robust``.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case (nominal vehicle, rate, uncertainty).
+    robust : RobustTuning, optional
+        The tuning whose input gains are sized.
+    gains : Gains, optional
+        The surfaces the discrete designs run with (default: the case's controller's,
+        else the rule's at the case's rate).
+
+    Returns
+    -------
+    RobustTuning
+    """
+    from ..control.smc import Gains
+
+    check_instance(config, RunConfig, "config")
+    if robust is None:
+        robust = getattr(config.controller.options, "robust", RobustTuning())
+    if config.runs <= 1 or not any(config.uncertainty.relative().values()):
+        return robust
+    if gains is None:
+        gains = getattr(config.controller.options, "gains", None)
+    g = (gains or Gains()).resolved(config.rate_hz, config.vehicle, config.sensors)
+    c0, c1, c2 = (float(x) for x in (g.c0, g.c1, g.c2))  # type: ignore[arg-type]
+    k3, k4 = _input_gain_scales(config.vehicle, config.uncertainty, config.dt, c0, c1, c2)
+    return dataclasses.replace(robust, input_gain_speed=k3, input_gain_attitude=k4)
+
+
+@functools.lru_cache(maxsize=64)
+def _input_gain_scales(vehicle, uncertainty, T, c0, c1, c2) -> tuple[float, float]:
+    """:func:`sized_input_gains`' scales, remembered (a comparison sizes each case once
+    per controller and trial)."""
+    drawn = draw_vehicles(
+        RunConfig(
+            reference=make_trajectory("line"),
+            vehicle=vehicle,
+            uncertainty=uncertainty,
+            runs=GAIN_DRAWS,
+            seed=GAIN_SEED,
+        )
+    )
+    ratios = input_gain_ratios(vehicle, drawn.params, T, c0, c1, c2)
+
+    def scale(r) -> float:
+        q = float(np.quantile(r, GAIN_QUANTILE)) / HELD_GAIN_RATIO
+        return max(1.0, math.ceil(100.0 * q - 1e-9) / 100.0)
+
+    return scale(ratios[0]), scale(ratios[1])
 
 
 def sized_switching_gains(
@@ -438,31 +527,37 @@ class Comparison:
         -------
         dict
             ``cases``: the number of cases; ``wins``: cases the reference controller ranks
-            first in; ``best``: the first-ranked controller per case; ``beaten``: per
-            case the controllers that beat the reference, with their values and the
-            reason (:func:`~agvsmc.studies.verdicts.ranked_above`); ``firsts``: per
-            controller, the cases it ranks first in; ``calmer_where_beaten``,
+            first in (also where it ties the first on every criterion,
+            :func:`~agvsmc.studies.verdicts.tied`); ``best``: the first-ranked controller
+            per case; ``beaten``: per case the controllers that beat the reference (rank
+            above it without such a tie), with their values and the reason
+            (:func:`~agvsmc.studies.verdicts.ranked_above`); ``firsts``: per controller,
+            the cases it ranks first in (ties shared); ``calmer_where_beaten``,
             ``less_energy_where_beaten``, ``lower_peak_where_beaten``: the cases where the
             reference chatters less, uses less electrical energy, or has a lower peak
             voltage than every controller that beats it; ``ranking``: the rule in words.
         """
-        from .verdicts import RANKING, rank_controllers, ranked_above
+        from .verdicts import RANKING, rank_controllers, ranked_above, tied
 
         ref = self.reference_controller
         groups: dict[tuple, list[ComparisonRow]] = {}
         for r in self.rows:
             groups.setdefault((r.path, r.rate_hz, r.case, r.tuning), []).append(r)
-        best, beaten, wins = {}, [], 0
+        best: dict = {}
+        shared: dict = {}
+        beaten, wins = [], 0
         calmer = frugal = gentler = 0
         for key, rows in groups.items():
             ranked = rank_controllers(rows)
             label = f"{key[0]} @ {key[1]:g} Hz, {key[2]}" + (", tuned" if key[3] == "tuned" else "")
             best[label] = ranked[0].controller
+            shared[label] = [r.controller for r in ranked if tied(r, ranked[0])]
             mine = [r for r in rows if r.controller == ref]
             if not mine:
                 continue
             me = mine[0]
-            better = ranked[: ranked.index(me)]
+            # ranked above it and not tied with it on every criterion
+            better = [r for r in ranked[: ranked.index(me)] if not tied(r, me)]
             wins += not better
             if better:
                 beaten.append(
@@ -490,7 +585,7 @@ class Comparison:
                 frugal += all(me.energy < r.energy for r in better)
                 gentler += all(me.peak_voltage < r.peak_voltage for r in better)
         firsts = {
-            name: sum(1 for b in best.values() if b == name)
+            name: sum(1 for b in shared.values() if name in b)
             for name in dict.fromkeys(r.controller for r in self.rows)
         }
         return {
@@ -937,6 +1032,7 @@ def compare(
     """
     rows: list = []
     gains: dict = {}
+    scales: dict = {}
     tunings: dict = {}
     files: dict = {}
     cluster: Any = contextlib.nullcontext(None)
@@ -952,6 +1048,11 @@ def compare(
                 gains[label] = {"K_speed": robust.K_speed, "K_attitude": robust.K_attitude}
             else:
                 robust = RobustTuning(**gains[label])
+            robust = sized_input_gains(config, robust)  # per rate: the gains follow it
+            scales[f"{label} @ {config.rate_hz:g} Hz"] = {
+                "input_gain_speed": robust.input_gain_speed,
+                "input_gain_attitude": robust.input_gain_attitude,
+            }
             design = {"robust": robust}
             ruled = compare_controllers(config, controllers=COMPARED, path=label, design=design)
             if tune:
@@ -992,6 +1093,7 @@ def compare(
         "seed": int(seed),
         "lost_tracking": LOST_TRACKING,
         "switching_gains": gains,
+        "input_gains": scales,
         "tuning": tunings,
         "rows": [r._asdict() for r in rows],
         "verdict": result.verdict(),

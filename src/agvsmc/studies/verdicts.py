@@ -35,6 +35,7 @@ __all__ = [
     "ARRIVAL_TARGETS",
     "TIE",
     "SATURATION_TIE",
+    "tied",
     "RANKING",
     "rank_controllers",
     "ranked_above",
@@ -60,7 +61,8 @@ RANKING = (
     "ranked by failures, then by the error (the late error, on a route the moving error; "
     "the nominal value, the 95th percentile over the Monte Carlo), two errors within 10 % "
     "of each other a tie; a tie is broken on the electrical energy, then the time at the "
-    "voltage limit, then the chattering, each again with 10 % a tie"
+    "voltage limit, then the chattering, each again with 10 % a tie; controllers tied on "
+    "every criterion share the rank"
 )
 
 
@@ -113,6 +115,20 @@ def rank_controllers(rows) -> list:
         out.append(first)
         left.remove(first)
     return out
+
+
+def tied(row, other) -> bool:
+    """Whether two controllers of one case tie on every criterion of :data:`RANKING` (the
+    same failures, and each of error, energy, time at the limit and chattering within
+    :data:`TIE` of the other's): they share their rank (the verdict counts both first
+    where one of them is)."""
+    if row.failures != other.failures:
+        return False
+    for _, value, absolute in _CRITERIA:
+        a, b = _value(value(row)), _value(value(other))
+        if not (_tied(a, b, absolute) and _tied(b, a, absolute)):
+            return False
+    return True
 
 
 def ranked_above(row, other) -> str:

@@ -121,7 +121,17 @@ def tied(row, other) -> bool:
     """Whether two controllers of one case tie on every criterion of :data:`RANKING` (the
     same failures, and each of error, energy, time at the limit and chattering within
     :data:`TIE` of the other's): they share their rank (the verdict counts both first
-    where one of them is)."""
+    where one of them is).
+
+    Parameters
+    ----------
+    row, other : ComparisonRow
+        Two controllers of one case.
+
+    Returns
+    -------
+    bool
+    """
     if row.failures != other.failures:
         return False
     for _, value, absolute in _CRITERIA:

@@ -359,20 +359,32 @@ def test_compare_numbers(outputs):
         e = r[key] if r["case"] == "nominal" else r[key + "_q95"]
         return math.inf if e is None else e
 
+    criteria = (
+        (error, 0.0),
+        (lambda r: r["energy"], 0.0),
+        (lambda r: r["saturation_time"], 0.01),
+        (lambda r: r["chattering"], 0.0),
+    )
+
     def first(g):  # the rule as compare.md states it: fewest failures, then the error with
         # 10 % a tie, broken on energy, time at the limit (or 0.01 s) and chattering
         g = [r for r in g if r["failures"] == min(x["failures"] for x in g)]
-        for value, floor in (
-            (error, 0.0),
-            (lambda r: r["energy"], 0.0),
-            (lambda r: r["saturation_time"], 0.01),
-            (lambda r: r["chattering"], 0.0),
-        ):
+        for value, floor in criteria:
             best = min(value(r) for r in g)
             g = [r for r in g if value(r) <= best + max(0.1 * value(r), floor)]
-        return min(g, key=error)["controller"]
+        return min(g, key=error)
 
-    wins = sum(first(g) == "discrete" for g in groups.values())
+    def shares(a, b):  # tied on every criterion: the same rank
+        return a["failures"] == b["failures"] and all(
+            abs(v(a) - v(b)) <= max(0.1 * max(v(a), v(b)), floor) for v, floor in criteria
+        )
+
+    def wins_case(g):
+        top = first(g)
+        ours = [r for r in g if r["controller"] == "discrete"][0]
+        return top["controller"] == "discrete" or shares(ours, top)
+
+    wins = sum(wins_case(g) for g in groups.values())
     assert (m["verdict"]["wins"], m["verdict"]["cases"]) == (wins, 22)
     assert len(m["verdict"]["beaten"]) == 22 - wins
     assert f"ranks first in {wins} of 22 cases" in report

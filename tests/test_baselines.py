@@ -440,12 +440,9 @@ def test_the_single_run_is_the_controller_objects_loop():
 
 
 def test_electrical_energy_balances_losses_stored_energy_and_load_work():
-    """Energy conservation, independent of the metric's formula: the supply's int u i dt
-    equals the copper losses int R i^2 dt (R = k_R k_e), the change of the inductors'
-    L i^2 / 2 (L = k_T k_e), the kinetic energy gained and the work against the load
-    (i = T / k_e, the motor torques T_L + T_R = S_v dv/dt + 2 T_load, T_R - T_L =
-    S_theta domega/dt), integrated over 40 sub-steps of each hold."""
-    from scipy.integrate import trapezoid
+    """Energy conservation, independent of the metric's formula (conftest.energy_balance:
+    copper losses, inductors, kinetic energy and load work over 40 sub-steps a hold)."""
+    from conftest import energy_balance
 
     T, n, load, sub = 1e-2, 300, 0.1, 40
     res = simulate(
@@ -455,37 +452,10 @@ def test_electrical_energy_balances_losses_stored_energy_and_load_work():
         duration=n * T,
         disturbance=Disturbance("constant", load),
     )
-    dp = DiscretePlant.from_params(P, T / sub)
-    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    R, L = P.k_R * P.k_e, P.k_T * P.k_e
-
-    def currents(x):
-        return (
-            (0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt) + load) / P.k_e,
-            (0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt) + load) / P.k_e,
-        )
-
-    i0 = currents(x)
-    copper, distance = 0.0, 0.0
-    for k in range(n):
-        u_l, u_r = res.u_left[k], res.u_right[k]
-        loss, speed = [], []
-        for j in range(sub + 1):
-            i_l, i_r = currents(x)
-            loss.append(R * (i_l**2 + i_r**2))
-            speed.append(x.v)
-            if j < sub:
-                x = plant_step(dp, x, u_l - P.k_R * load, u_r - P.k_R * load)
-        copper += trapezoid(loss, dx=T / sub)
-        distance += trapezoid(speed, dx=T / sub)
-    i1 = currents(x)
-    inductors = 0.5 * L * (i1[0] ** 2 + i1[1] ** 2 - i0[0] ** 2 - i0[1] ** 2)
-    kinetic = 0.5 * (P.S_v / P.r) * x.v**2 + 0.5 * (P.S_theta * P.l / (2 * P.r)) * x.omega**2
-    work = load * 2.0 * distance / P.r  # both wheels turn through distance / r
-    assert res.metrics["electrical_energy"] == pytest.approx(
-        copper + inductors + kinetic + work, rel=1e-4
-    )
-    assert copper > 0.1 * res.metrics["electrical_energy"]  # every term matters here
+    balance = energy_balance(P, lambda k, j: (res.u_left[k], res.u_right[k]), T, n, load, sub)
+    energy = res.metrics["electrical_energy"]
+    assert energy == pytest.approx(balance["total"], rel=1e-4)
+    assert balance["copper"] > 0.1 * energy  # every term matters here
 
 
 # ---------------------------------------------------------------- command line
@@ -584,7 +554,7 @@ def test_cli_montecarlo_runs_a_baseline(cli, tmp_path):
             "discrete",
             {"baseline": BaselineTuning(position_rate=2.0)},
             "baseline: the controller discrete does not take it (its options: law, gains, "
-            "robust, feedforward)",
+            "robust, feedforward, delay)",
         ),
     ],
 )

@@ -150,7 +150,9 @@ def _one_vehicle_kernel(duration):
             stop,
             estimator,
             estimator_memory(estimator.slots),
-            np.zeros((slots, 4)),
+            np.zeros((slots + 1, 5)),
+            plant,
+            plant,
         )
 
     return run

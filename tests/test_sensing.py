@@ -203,7 +203,7 @@ def test_every_path_runs_the_same_estimator():
     est = Estimator(sensors)
     plant = DiscretePlant.from_params(VEHICLE, 1e-3)
     spec = SensorSpec.of(sensors, 1e-3)
-    pending = np.zeros((fix_slots(spec), 4))
+    pending = np.zeros((fix_slots(spec) + 1, 5))
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     s, u, us = 0.0, (0.0, 0.0), []
     saved = np.random.get_state()
@@ -223,7 +223,8 @@ def test_every_path_runs_the_same_estimator():
                 0.0,
                 0.0,
                 pending,
-                len(pending),
+                len(pending) - 1,
+                True,
             )
             u = ctrl.step(k * 1e-3, est.update(k * 1e-3, m, u))
             us.append(u)
@@ -390,26 +391,6 @@ BIG = Measurements(1e308, 0.0, 0.0, 0.0, 0.0, False, 0, 0.0, 0.0, 0.0)
         (None, (1e308, 1e308), "estimator: u_left must be in [-1e+09, 1e+09], got 1e+308"),
         (None, (0.0, -2e9), "estimator: u_right must be in [-1e+09, 1e+09], got -2e+09"),
         (
-            BIG,
-            (0.0, 0.0),
-            ("estimator: measurements: phi_left must be in [-1e+09, 1e+09], got 1e+308"),
-        ),
-        (
-            BIG._replace(phi_left=0.0, gyro=-1e300),
-            (0.0, 0.0),
-            "estimator: measurements: gyro must be in [-1e+09, 1e+09], got -1e+300",
-        ),
-        (
-            BIG._replace(phi_left=0.0, torque_right=1e10),
-            (0.0, 0.0),
-            "estimator: measurements: torque_right must be in [-1e+09, 1e+09], got 1e+10",
-        ),
-        (
-            BIG._replace(phi_left=0.0, fix=True, fix_k=1, fix_y=1e308),
-            (0.0, 0.0),
-            "estimator: measurements: fix_y must be in [-1e+09, 1e+09], got 1e+308",
-        ),
-        (
             BIG._replace(phi_left=0.0, fix="yes"),
             (0.0, 0.0),
             "estimator: measurements: fix must be True or False, got 'yes'",
@@ -432,11 +413,11 @@ def test_the_estimator_refuses_a_non_physical_input_and_stays_as_it_was(
     est, clean = Estimator(sensors), Estimator(sensors)
     for e in (est, clean):
         e.update(0.0, zero, (0.0, 0.0))
-    before = (copy.deepcopy(est._memory), est._k, est._t, est._last_fix)
+    before = (copy.deepcopy(est._memory), est._k, est._t)
     with pytest.raises(ParameterError) as exc:
         est.update(1e-3, zero if measurements is None else measurements, voltages)
     assert str(exc.value) == message
-    assert (est._memory, est._k, est._t, est._last_fix) == before
+    assert (est._memory, est._k, est._t) == before
     # the next valid sample gives what it gives without the refused call
     got = est.update(1e-3, moving, (3.0, 4.0))
     assert got == clean.update(1e-3, moving, (3.0, 4.0))
@@ -467,20 +448,14 @@ def test_the_estimator_object_refuses_what_it_cannot_use():
     zero = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0, 0.0)
     est.update(0.0, zero, (0.0, 0.0))
     with pytest.raises(ParameterError) as exc:
-        est.update(0.002, zero, (0.0, 0.0))
+        est.update(0.0, zero, (0.0, 0.0))
     assert str(exc.value) == (
-        "estimator: t = 0.002 s is not one sample (0.001 s) after the last update at 0 s"
+        "estimator: t = 0 s must be after the last update at 0 s by one sample (0.001 s) "
+        "or, a skipped sample, by at most 1 s (reset() to start again)"
     )
     with pytest.raises(ParameterError) as exc:
-        est.update(0.001, zero._replace(phi_left=math.inf), (0.0, 0.0))
-    assert str(exc.value) == "estimator: measurements: phi_left must be finite, got inf"
-    with pytest.raises(ParameterError) as exc:
-        est.update(0.001, zero._replace(fix=True, fix_k=5), (0.0, 0.0))
-    assert str(exc.value) == (
-        "estimator: measurements: fix_k = 5 must be a sample index "
-        "after the last fix fused and within the last 21 samples (this "
-        "sample is 1)"
-    )
+        est.update(1.002, zero, (0.0, 0.0))
+    assert str(exc.value).startswith("estimator: t = 1.002 s must be after the last update")
     with pytest.raises(ParameterError) as exc:
         est.update(0.001, zero, (math.nan, 0.0))
     assert str(exc.value) == "estimator: u_left must be finite, got nan"
@@ -684,7 +659,7 @@ def test_the_controllers_disturbance_estimate_is_the_estimators():
     gam = np.array(d.gam_v)
     plant = DiscretePlant.from_params(VEHICLE, 1e-3)
     spec = SensorSpec.of(sensors, 1e-3)
-    pending = np.zeros((fix_slots(spec), 4))
+    pending = np.zeros((fix_slots(spec) + 1, 5))
     load = 0.1  # N m on each wheel: the voltage -k_R T on each motor
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     s, u, worst, dist = 0.0, (0.0, 0.0), 0.0, []
@@ -704,7 +679,8 @@ def test_the_controllers_disturbance_estimate_is_the_estimators():
             load,
             load,
             pending,
-            len(pending),
+            len(pending) - 1,
+            True,
         )
         xhat = est.update(k * 1e-3, m, u)
         after = np.array(est._memory.state[0].xv)
@@ -955,7 +931,7 @@ def _measure_straight(spec, s, omega=0.0):
 
     x = State(s, 0.0, 0.0, 0.5, 0.0, omega, 0.0)
     return measure(
-        spec, 7, x, 0.0, s, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0, np.zeros((1, 4)), 1
+        spec, 7, x, 0.0, s, VEHICLE.r, VEHICLE.l, 1.0, 1.0, 0.0, 0.0, np.zeros((2, 5)), 1, True
     )
 
 
@@ -1014,7 +990,7 @@ def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(
     )
     spec = SensorSpec.of(sensors, 1.0 / rate)
     every, late = round(rate / pose_rate), round(latency * rate)
-    pending = np.zeros((fix_slots(spec), 4))
+    pending = np.zeros((fix_slots(spec) + 1, 5))
     poses = {}
     for k in range(200):
         x = State(0.01 * k, -0.002 * k, 0.001 * k, 0.5, 0.0, 0.1, 0.0)
@@ -1032,7 +1008,8 @@ def test_a_pose_fix_arrives_its_latency_late_with_the_pose_it_was_taken_at(
             0.0,
             0.0,
             pending,
-            len(pending),
+            len(pending) - 1,
+            True,
         )
         taken = k - late
         due = taken >= 0 and taken % every == 0

@@ -28,7 +28,7 @@ _PUBLIC = {
         "make_law",
         "register_law",
     ),
-    "plant": ("DiscretePlant", "State", "VehicleParams"),
+    "plant": ("DiscretePlant", "PlantEffects", "State", "VehicleParams"),
     "paths": ("Reference", "Setpoint", "Trajectory", "WaypointPath", "make_trajectory"),
     "control": (
         "CONTROLLERS",

@@ -227,6 +227,9 @@ class Controller(abc.ABC):
     #: Whether the constructor takes ``sensors=`` (what the controller is given: its
     #: design may depend on it, as the SMC's gain rule does); a run then passes its own.
     takes_sensors: ClassVar[bool] = False
+    #: Whether the constructor takes ``drive_delay=`` (the run's input delay in samples,
+    #: ``effects.delay``), which a design that predicts over the delay may know.
+    takes_delay: ClassVar[bool] = False
 
     def __init__(self, reference, *, vehicle: VehicleParams | None = None, rate_hz: float = 1000.0):
         self.reference = check_reference(reference)
@@ -583,6 +586,7 @@ class ControllerChoice:
         vehicle: VehicleParams | None = None,
         rate_hz: float = 1000.0,
         sensors: Any = None,
+        delay: float = 0.0,
     ) -> Controller:
         """The controller for ``reference``.
 
@@ -597,6 +601,9 @@ class ControllerChoice:
         sensors : Sensors, optional
             What the controller is given (default: the exact state); passed on to a
             controller that :attr:`~Controller.takes_sensors`.
+        delay : float
+            The run's input delay, samples (``effects.delay``); passed on to a controller
+            that :attr:`~Controller.takes_delay`.
 
         Returns
         -------
@@ -605,6 +612,8 @@ class ControllerChoice:
         kwargs = {name: getattr(self.options, name) for name in self.options.field_names()}
         if self.spec.cls.takes_sensors:
             kwargs["sensors"] = sensors
+        if self.spec.cls.takes_delay:
+            kwargs["drive_delay"] = delay
         return self.spec.build(reference, vehicle=vehicle, rate_hz=rate_hz, **kwargs)
 
 

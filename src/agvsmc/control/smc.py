@@ -30,11 +30,14 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from .. import _jit
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, law_as_dict, law_from_dict, rate_by_code
 from ..laws.improved import ImprovedLaw
-from ..plant.discrete import DiscretePlant
+from ..plant.discrete import DiscretePlant, plant_step
+from ..plant.effects import MAX_DELAY
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams, linear_model
 from ..validation import (
@@ -43,6 +46,7 @@ from ..validation import (
     Validated,
     check_flag,
     check_instance,
+    check_real,
     choice,
     converted,
     flag,
@@ -277,6 +281,13 @@ class SMCOptions(Validated):
     feedforward: bool = flag(
         True, "exact derivatives of v_d and theta_d (false: taken as 0, the naive reading)"
     )
+    delay: float | None = param(
+        None,
+        Interval(0.0, MAX_DELAY, low_open=False, high_open=False),
+        "input delay the discrete design predicts over, samples (default: the run's, "
+        "effects.delay; 0: none)",
+        optional=True,
+    )
 
 
 class NominalDrive(NamedTuple):
@@ -304,6 +315,45 @@ class ZOHModel(NamedTuple):
     gam_v: tuple
     phi_a: tuple
     gam_a: tuple
+
+
+class DelayModel(NamedTuple):
+    """The known input delay of the discrete design (docs/discrete.md, "A known input
+    delay"): the nominal vehicle over a whole hold and over the delay's fraction, and the
+    surfaces' input gains that turn the delayed estimates into voltages."""
+
+    whole: int  # whole samples n of the delay
+    fraction: float  # its fraction f of a sample
+    tau: float  # the delay (n + f) T, s (0: none, the plain design)
+    full: DiscretePlant  # the nominal vehicle over T (nodes: an array)
+    part: DiscretePlant  # over f T (the full hold when f = 0)
+    rest: DiscretePlant  # over (1 - f) T (the full hold when f = 0)
+    g3: float  # ds3/du'_1 over one hold (the inverted gain)
+    g4: float  # ds4/du'_2
+
+    def __eq__(self, other: object) -> bool:
+        """Field by field, the plants' node arrays by value."""
+        if not isinstance(other, DelayModel):
+            return NotImplemented
+        return all(
+            _same_plant(a, b)
+            if isinstance(a, DiscretePlant) and isinstance(b, DiscretePlant)
+            else a == b
+            for a, b in zip(self, other)
+        )
+
+    def __ne__(self, other: object) -> bool:
+        return not self == other
+
+    def __hash__(self) -> int:
+        return hash((self.whole, self.fraction, self.tau, self.g3, self.g4))
+
+
+_DELAYS = Interval(0.0, MAX_DELAY, low_open=False, high_open=False)
+#: Commands the history keeps: this sample's, the whole samples of :data:`MAX_DELAY`
+#: and one more (the one under way with a fraction).
+COMMANDS = int(MAX_DELAY) + 2
+assert COMMANDS == 7  # (smc_kernel shifts the history by hand)
 
 
 class SMCDesign(NamedTuple):
@@ -335,6 +385,7 @@ class SMCDesign(NamedTuple):
     phi4: float
     bound3: float  # the largest delayed estimates the voltage can cancel (bounded_estimate)
     bound4: float
+    delay: DelayModel  # the known input delay (tau = 0: none)
 
 
 class SMCMemory(NamedTuple):
@@ -359,10 +410,32 @@ class SMCMemory(NamedTuple):
     z4: float
     w4: float
     r4: float
+    history: tuple  # the last COMMANDS commands, newest first: u_L, u_R of k-1, of k-2 ...
+    plant_next: tuple  # with a known delay: the nominal (v, dv, theta, omega, domega) now
 
 
 _START = SMCMemory(
-    False, 0.0, 0.0, False, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    False,
+    0.0,
+    0.0,
+    False,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    (0.0,) * (2 * COMMANDS),
+    (0.0,) * 5,
 )
 
 
@@ -376,6 +449,23 @@ _ZERO_ZOH = ZOHModel(
 
 @_jit.inlined_twin
 def smc_step(d, memory, t, x, xd, yd, hd):
+    """One step of the double closed-loop SMC as a pure function of plain numbers
+    (:func:`smc_core` with the delayed estimate measured on the surfaces).
+
+    Parameters
+    ----------
+    d, memory, t, x, xd, yd, hd
+        As :func:`smc_core`.
+
+    Returns
+    -------
+    ControlOutput, SMCMemory
+    """
+    return smc_core(d, memory, t, x, xd, yd, hd, False, 0.0, 0.0)
+
+
+@_jit.inlined_twin
+def smc_core(d, memory, t, x, xd, yd, hd, measured, delta3_given, delta4_given):
     """One step of the double closed-loop SMC as a pure function of plain numbers.
 
     Parameters
@@ -391,6 +481,13 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     xd, yd, hd : tuple of 5 floats
         ``X_d .. X_d''''``, ``Y_d .. Y_d''''`` and the heading channel at ``t`` (ignored
         for a setpoint).
+    measured : bool
+        Whether the disturbances of the last hold are given (``delta3_given``,
+        ``delta4_given``, in the units of ``s3`` and ``s4``: with a known input delay,
+        :func:`smc_kernel`) instead of measured on the surfaces against the last
+        prediction.
+    delta3_given, delta4_given : float
+        Those disturbances.
 
     Returns
     -------
@@ -476,7 +573,8 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     p3 = f3 = 0.0
     z3 = w3 = 0.0
     if est == _DELAY and memory.predicted:
-        p3, f3 = delay_prediction(s3 - memory.s3_pred, memory.f3, memory.f3b, memory.n_est, d.alpha)
+        delta3 = delta3_given if measured else s3 - memory.s3_pred
+        p3, f3 = delay_prediction(delta3, memory.f3, memory.f3b, memory.n_est, d.alpha)
         p3, f3 = bounded_estimate(p3, d.bound3), bounded_estimate(f3, d.bound3)
     elif est == _ESO:
         z3, w3 = eso_update(memory.predicted, memory.z3, memory.w3, memory.r3, s3, d.l1, d.l2, T)
@@ -518,11 +616,13 @@ def smc_step(d, memory, t, x, xd, yd, hd):
     z4 = w4 = 0.0
     if est == _DELAY and memory.predicted:
         # the heading error is compared wrapped: a turn through +-pi is not a disturbance
-        delta4 = (
-            c1 * wrap_angle_scalar(e_th - memory.e_pred)
-            + c2 * (de_th - memory.de_pred)
-            + (dde_th - memory.dde_pred)
-        )
+        delta4 = delta4_given
+        if not measured:
+            delta4 = (
+                c1 * wrap_angle_scalar(e_th - memory.e_pred)
+                + c2 * (de_th - memory.de_pred)
+                + (dde_th - memory.dde_pred)
+            )
         p4, f4 = delay_prediction(delta4, memory.f4, memory.f4b, memory.n_est, d.alpha)
         p4, f4 = bounded_estimate(p4, d.bound4), bounded_estimate(f4, d.bound4)
     elif est == _ESO:
@@ -585,6 +685,8 @@ def smc_step(d, memory, t, x, xd, yd, hd):
             0.0,
             0.0,
             0.0,
+            memory.history,
+            memory.plant_next,
         )
     # what the nominal model makes of the voltages actually applied (clipped)
     u1a, u2a = u_l + u_r, u_r - u_l
@@ -616,6 +718,8 @@ def smc_step(d, memory, t, x, xd, yd, hd):
             0.0,
             0.0,
             0.0,
+            memory.history,
+            memory.plant_next,
         )
     # observer: the rate asked for, corrected for clipping (du'/dR = k_T S, Eq 49-50)
     r3 = R3 + (u1a - u1) / (dr.k_T * dr.S_v)
@@ -640,6 +744,224 @@ def smc_step(d, memory, t, x, xd, yd, hd):
         z4,
         w4,
         r4,
+        memory.history,
+        memory.plant_next,
+    )
+
+
+def delay_filter_bandwidth(delay: float, T: float) -> float:
+    """The delayed estimate's low-pass with a known input delay of ``delay`` samples,
+    rad/s: its time constant the loop's whole lag, the delay and the estimate's own
+    sample, ``(delay + 1) T`` (docs/discrete.md, "A known input delay").
+
+    Parameters
+    ----------
+    delay : float
+        Samples.
+    T : float
+        Sample period, s.
+
+    Returns
+    -------
+    float
+    """
+    return 1.0 / ((delay + 1.0) * T)
+
+
+@_jit.twin
+def shifted_signal(a, tau: float):
+    """A signal and its first four derivatives ``a`` (``a[j]`` the j-th) ``tau`` later,
+    by their Taylor series (exact for a polynomial of degree 4).
+
+    Parameters
+    ----------
+    a : tuple of 5 floats
+    tau : float
+        s.
+
+    Returns
+    -------
+    tuple of 5 floats
+    """
+    t2 = tau * tau / 2.0
+    t3 = t2 * tau / 3.0
+    t4 = t3 * tau / 4.0
+    return (
+        a[0] + tau * a[1] + t2 * a[2] + t3 * a[3] + t4 * a[4],
+        a[1] + tau * a[2] + t2 * a[3] + t3 * a[4],
+        a[2] + tau * a[3] + t2 * a[4],
+        a[3] + tau * a[4],
+        a[4],
+    )
+
+
+@_jit.twin
+def delayed_state(d, memory, x):
+    """The state when the command computed now reaches the motors: ``x`` propagated over
+    the known delay by the nominal model with the commands already on their way (and the
+    delayed estimates of the disturbance as voltages; none for ``discrete-nominal``).
+
+    Parameters
+    ----------
+    d : SMCDesign
+    memory : SMCMemory
+        Its ``history`` of commands; ``f3``, ``f4`` the filtered estimates.
+    x : State
+        The measured state now.
+
+    Returns
+    -------
+    State
+        At ``t + tau``.
+    """
+    dl = d.delay
+    h = memory.history
+    du1 = 0.0
+    du2 = 0.0
+    if d.estimator == _DELAY:
+        du1 = memory.f3 / dl.g3
+        du2 = memory.f4 / dl.g4
+    add_l = 0.5 * (du1 - du2)
+    add_r = 0.5 * (du1 + du2)
+    n = dl.whole
+    xs = x
+    if dl.fraction > 0.0:  # the rest of the hold under way: the command of k - n - 1
+        xs = plant_step(dl.part, xs, h[2 * n] + add_l, h[2 * n + 1] + add_r)
+    for m in range(n, 0, -1):  # then the commands of k - n .. k - 1, a hold each
+        xs = plant_step(dl.full, xs, h[2 * m - 2] + add_l, h[2 * m - 1] + add_r)
+    return xs
+
+
+@_jit.twin
+def applied_prediction(d, history, x):
+    """The nominal model's state one hold after ``x`` under the voltages the motors get
+    over that hold with the known delay (``history`` newest first, this sample's command
+    included): what the next sample's measured state is compared with.
+
+    Parameters
+    ----------
+    d : SMCDesign
+    history : tuple
+        The commands, newest first (``u_L, u_R`` of k, of k-1, ...).
+    x : State
+        The measured state now.
+
+    Returns
+    -------
+    State
+    """
+    dl = d.delay
+    n = dl.whole
+    if dl.fraction > 0.0:
+        xs = plant_step(dl.part, x, history[2 * n + 2], history[2 * n + 3])
+        return plant_step(dl.rest, xs, history[2 * n], history[2 * n + 1])
+    return plant_step(dl.full, x, history[2 * n], history[2 * n + 1])
+
+
+@_jit.inlined_twin
+def smc_kernel(d, memory, t, x, xd, yd, hd):
+    """The SMC's kernel step: :func:`smc_step`, or with a known input delay ``tau`` that
+    step at ``t + tau`` on the predicted state (:func:`delayed_state`) and the reference
+    ``tau`` ahead (:func:`shifted_signal`); its position errors are reported against the
+    reference now.
+
+    Parameters
+    ----------
+    d, memory, t, x, xd, yd, hd
+        As :func:`smc_step`.
+
+    Returns
+    -------
+    ControlOutput, SMCMemory
+    """
+    dl = d.delay
+    if dl.tau == 0.0:
+        return smc_step(d, memory, t, x, xd, yd, hd)
+    tau = dl.tau
+    xp = delayed_state(d, memory, x)
+    # the disturbance of the last hold: the measured state against the nominal model's
+    # prediction of it under the voltages the motors had (s3, s4 of the difference)
+    nx = memory.plant_next
+    delta3 = d.c0 * (x.v - nx[0]) + (x.dv_dt - nx[1])
+    delta4 = (
+        d.c1 * wrap_angle_scalar(x.theta - nx[2]) + d.c2 * (x.omega - nx[3]) + (x.domega_dt - nx[4])
+    )
+    if d.setpoint:
+        out, mem = smc_core(d, memory, t + tau, xp, xd, yd, hd, True, delta3, delta4)
+    else:
+        hs = (hd[0], hd[1], hd[2], hd[3], hd[4])
+        if hd[0] == hd[0]:
+            sh = shifted_signal((hd[0], hd[1], hd[2], hd[3], 0.0), tau)
+            hs = (sh[0], sh[1], sh[2], sh[3], hd[4])
+        out, mem = smc_core(
+            d,
+            memory,
+            t + tau,
+            xp,
+            shifted_signal(xd, tau),
+            shifted_signal(yd, tau),
+            hs,
+            True,
+            delta3,
+            delta4,
+        )
+    h = memory.history
+    history = (
+        out.u_left,
+        out.u_right,
+        h[0],
+        h[1],
+        h[2],
+        h[3],
+        h[4],
+        h[5],
+        h[6],
+        h[7],
+        h[8],
+        h[9],
+        h[10],
+        h[11],
+    )
+    nxt = applied_prediction(d, history, x)
+    x_d, y_d, e_x, e_y = out.x_d, out.y_d, out.e_x, out.e_y
+    if not d.setpoint:
+        x_d, y_d = xd[0], yd[0]
+        e_x, e_y = x.X - x_d, x.Y - y_d
+    return ControlOutput(
+        out.u_left,
+        out.u_right,
+        x_d,
+        y_d,
+        out.theta_d,
+        out.v_d,
+        e_x,
+        e_y,
+        out.e_theta,
+        out.e_v,
+        out.s3,
+        out.s4,
+    ), SMCMemory(
+        mem.held,
+        mem.theta_d,
+        mem.theta_p,
+        mem.predicted,
+        mem.s3_pred,
+        mem.e_pred,
+        mem.de_pred,
+        mem.dde_pred,
+        mem.n_est,
+        mem.f3,
+        mem.f3b,
+        mem.f4,
+        mem.f4b,
+        mem.z3,
+        mem.w3,
+        mem.r3,
+        mem.z4,
+        mem.w4,
+        mem.r4,
+        history,
+        (nxt.v, nxt.dv_dt, nxt.theta, nxt.omega, nxt.domega_dt),
     )
 
 
@@ -683,6 +1005,12 @@ class SMCController(Controller):
         preset the gains follow it (docs/design-rule.md: a measured state caps the
         surfaces at 0.3 x the pose-fix rate); a real-time loop that feeds the estimator's
         estimate passes the same sensors as its simulation.
+    delay : float, optional
+        The input delay the discrete designs predict over, samples, 0 to 5 (default
+        None: ``drive_delay``; docs/discrete.md, "A known input delay").
+    drive_delay : float
+        The run's input delay, samples (``effects.delay``; a run passes its own), which
+        the discrete designs know unless ``delay`` is given.
 
     Notes
     -----
@@ -692,10 +1020,11 @@ class SMCController(Controller):
     ``u_1 = u_2 = 0``) and the disturbance estimator's state; :meth:`reset` clears it.
     """
 
-    kernel_step = staticmethod(smc_step)
+    kernel_step = staticmethod(smc_kernel)
     supports_setpoint = True
     Options = SMCOptions
     takes_sensors = True
+    takes_delay = True
 
     def __init__(
         self,
@@ -711,6 +1040,8 @@ class SMCController(Controller):
         switching: str = "none",
         robust: RobustTuning | None = None,
         sensors=None,
+        delay: float | None = None,
+        drive_delay: float = 0.0,
     ):
         super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
         self.law = ImprovedLaw() if law is None else check_instance(law, ReachingLaw, "law")
@@ -750,7 +1081,14 @@ class SMCController(Controller):
         self.mode, self.estimator, self.switching = mode, estimator, switching
         T = self.dt
         tune = self.robust
-        alpha = estimate_filter_gain(tune.estimate_bandwidth, T)
+        #: The input delay the design predicts over, samples (0: none).
+        self.delay = self._known_delay(delay, drive_delay, mode)
+        #: The low-pass of the delayed estimate, rad/s (0: none): the tuning's, or with a
+        #: known delay and none given, ``1 / ((delay + 1) T)`` (delay_filter_bandwidth).
+        self.estimate_bandwidth = tune.estimate_bandwidth
+        if self.estimate_bandwidth == 0.0 and self.delay > 0.0:
+            self.estimate_bandwidth = delay_filter_bandwidth(self.delay, T)
+        alpha = estimate_filter_gain(self.estimate_bandwidth, T)
         l1 = l2 = 0.0
         if estimator == "eso":
             l1, l2 = eso_gains(tune.observer_bandwidth, T)
@@ -793,6 +1131,7 @@ class SMCController(Controller):
             )
             bound3 = estimate_bound(speed_input_gain(zoh.gam_v, g.c0), p.u_max)
             bound4 = estimate_bound(attitude_input_gain(zoh.gam_a, g.c1, g.c2), p.u_max)
+        delay_model = self._delay_model(zoh, g, mode)
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         self._design = SMCDesign(
             discrete=mode == "discrete",
@@ -821,8 +1160,43 @@ class SMCController(Controller):
             phi4=phi4,
             bound3=bound3,
             bound4=bound4,
+            delay=delay_model,
         )
         self.reset()
+
+    @staticmethod
+    def _known_delay(delay, drive_delay, mode: str) -> float:
+        """The delay the design knows: given, or the run's (discrete designs only)."""
+        if delay is None:
+            drive = check_real(drive_delay, "drive_delay", _DELAYS, owner="controller")
+            return drive if mode == "discrete" else 0.0
+        delay = check_real(delay, "delay", _DELAYS, owner="controller.options")
+        if delay > 0.0 and mode != "discrete":
+            raise ParameterError(
+                "controller.options: delay: only the discrete designs predict over an "
+                "input delay (they know their model exactly)"
+            )
+        return delay
+
+    def _delay_model(self, zoh: ZOHModel, g: Gains, mode: str) -> DelayModel:
+        """The known delay's model: the nominal vehicle over a hold and over the delay's
+        fraction and its rest, with the input gains the design inverts (scaled as the ZOH
+        model's: ``RobustTuning.input_gain_*``), nodes as arrays."""
+        T = self.dt
+        scale3 = zoh.gam_v[0] / self.design_plant.gam_v[0] if self.design_plant else 1.0
+        scale4 = zoh.gam_a[2] / self.design_plant.gam_a[2] if self.design_plant else 1.0
+        whole = int(math.floor(self.delay))
+        f = self.delay - whole
+        full = _scaled_plant(self.vehicle, T, scale3, scale4)
+        part = rest = full
+        if f > 0.0:
+            part = _scaled_plant(self.vehicle, f * T, scale3, scale4)
+            rest = _scaled_plant(self.vehicle, T - f * T, scale3, scale4)
+        g3 = g4 = 1.0
+        if mode == "discrete":
+            g3 = speed_input_gain(zoh.gam_v, g.c0)
+            g4 = attitude_input_gain(zoh.gam_a, g.c1, g.c2)
+        return DelayModel(whole, float(f), self.delay * T, full, part, rest, float(g3), float(g4))
 
     @property
     def design(self) -> SMCDesign:
@@ -858,6 +1232,26 @@ class SMCController(Controller):
             "rate_hz": self.rate_hz,
             "feedforward": self.feedforward,
         }
+
+
+def _same_plant(a: DiscretePlant, b: DiscretePlant) -> bool:
+    """Whether two discretisations are equal (their nodes arrays by value)."""
+    return all(
+        np.array_equal(x, y) if isinstance(x, np.ndarray) or isinstance(y, np.ndarray) else x == y
+        for x, y in zip(a, b)
+    )
+
+
+def _scaled_plant(vehicle: VehicleParams, dt: float, k3: float, k4: float) -> DiscretePlant:
+    """The nominal vehicle's exact ZOH model over ``dt`` with its input columns (and the
+    quadrature's) scaled by ``k3`` (speed) and ``k4`` (attitude); nodes as an array."""
+    dp = DiscretePlant.from_params(vehicle, dt)
+    nodes = np.array(dp.nodes, dtype=float)
+    nodes[:, 3] *= k3
+    nodes[:, 7] *= k4
+    return dp._replace(
+        gam_v=tuple(k3 * x for x in dp.gam_v), gam_a=tuple(k4 * x for x in dp.gam_a), nodes=nodes
+    )
 
 
 def _unknown_mode(mode) -> ParameterError:

@@ -22,6 +22,7 @@ from .vehicle import (
     state_derivative,
 )
 from .discrete import DiscretePlant, expm_small, plant_coefficients, plant_step, quadrature_nodes
+from .effects import PlantEffects
 
 __all__ = [
     "wrap_angle",
@@ -39,6 +40,7 @@ __all__ = [
     "linear_model",
     "state_derivative",
     "DiscretePlant",
+    "PlantEffects",
     "plant_step",
     "plant_coefficients",
     "quadrature_nodes",

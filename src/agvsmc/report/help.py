@@ -195,6 +195,26 @@ _CASE = (
         default="exact",
         metavar="SPEC",
     ),
+    Option(
+        "--fix-timing",
+        "timing faults of the pose fixes: jitter=S (mean extra latency, exponential), "
+        "drop=P (probability a fix is lost), burst=N (mean run of lost fixes); needs "
+        "--sensors with pose fixes (default none)",
+        metavar="SPEC",
+    ),
+    Option(
+        "--delay",
+        "input delay, samples, 0 to 5 (a fraction: a transport delay inside the hold; default 0)",
+        "number",
+        metavar="SAMPLES",
+    ),
+    Option(
+        "--overrun",
+        "probability per sample that the controller misses the sample (a timer overrun: "
+        "the last voltages stay on; default 0)",
+        "number",
+        metavar="P",
+    ),
     Option("--estimator", "tune the state estimator (see below)", "setting", None, _NV, True),
     Option("--seed", "seed of every random draw (default 0)", "integer", 0, "S"),
     Option(
@@ -279,6 +299,9 @@ CONFIG_KEYS = {
     "--disturbance": "disturbance",
     "--noise": "noise",
     "--sensors": "sensors",
+    "--fix-timing": "sensors.fix_timing",
+    "--delay": "effects.delay",
+    "--overrun": "effects.overrun",
     "--estimator": "estimator",
     "--seed": "seed",
     "--runs": "runs",

@@ -17,8 +17,9 @@ The names of the other two are importable from here too.
 
 from __future__ import annotations
 
+import math
 import operator
-from typing import Mapping, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 from ..errors import ParameterError
 from ..plant.vehicle import State, VehicleParams
@@ -35,9 +36,12 @@ from .estimator_design import (
     placeholder_design,
 )
 from .estimator_kernel import (
+    F_COASTED,
+    F_DROPPED,
     EstimatorMemory,
     EstimatorState,
     RingSlot,
+    estimator_coast,
     estimator_memory,
     estimator_memory_lists,
     estimator_start,
@@ -52,10 +56,12 @@ __all__ = [
     "RingSlot",
     "EstimatorMemory",
     "Estimator",
+    "EstimatorFaults",
     "design_estimator",
     "placeholder_design",
     "estimator_start",
     "estimator_step",
+    "estimator_coast",
     "estimator_memory",
     "estimator_memory_lists",
     "channel_models",
@@ -63,6 +69,7 @@ __all__ = [
     "channel_filters",
     "kalman_gain",
     "MAX_READING",
+    "MAX_GAP",
     "MIN_STD",
 ]
 
@@ -71,6 +78,16 @@ __all__ = [
 #: below where the filter's arithmetic overflows into NaN (about 1e150).
 MAX_READING = 1e9
 _READING = Interval(-MAX_READING, MAX_READING, low_open=False, high_open=False)
+#: Longest gap between two updates that :meth:`Estimator.update` propagates over, s (a
+#: longer one is a stopped loop, not a late sample: :meth:`Estimator.reset`).
+MAX_GAP = 1.0
+
+
+class EstimatorFaults(NamedTuple):
+    """What the estimator did without: counts since the last :meth:`Estimator.reset`."""
+
+    fixes_dropped: int  # pose fixes not fused: too old for the buffer, out of order, future
+    samples_coasted: int  # samples propagated without readings (skipped, or not finite)
 
 
 class Estimator:
@@ -88,6 +105,16 @@ class Estimator:
         Process noises.
     x0 : (X, Y, theta)
         The known start pose, m, m, rad (the vehicle starts at rest).
+
+    Notes
+    -----
+    Late and missing data do not stop the loop (:meth:`update`): a pose fix too old for
+    the buffer, out of order or from the future is dropped, a skipped sample is
+    propagated over with the voltages held, a reading that is not finite (or beyond
+    :data:`MAX_READING`) makes its sample a propagation without readings; each is counted
+    in :attr:`faults`. Inputs of the wrong kind (not a :class:`Measurements`, a fix index
+    that is not an integer, voltages that are not two finite numbers) and a time that does
+    not move forward are refused with :class:`~agvsmc.errors.ParameterError`.
 
     Examples
     --------
@@ -124,7 +151,6 @@ class Estimator:
         self._memory = estimator_memory_lists(self.design.slots)
         self._k = -1
         self._t = 0.0
-        self._last_fix = -1
 
     @property
     def dt(self) -> float:
@@ -132,9 +158,17 @@ class Estimator:
         return 1.0 / self.rate_hz
 
     def reset(self) -> None:
-        """Start again: the next :meth:`update` is the first sample, at the start pose."""
+        """Start again: the next :meth:`update` is the first sample, at the start pose
+        (the fault counts start from zero)."""
         self._k = -1
-        self._last_fix = -1
+
+    @property
+    def faults(self) -> EstimatorFaults:
+        """Pose fixes dropped and samples propagated without readings since the start."""
+        if self._k < 0:
+            return EstimatorFaults(0, 0)
+        f = self._memory.state[0].faults
+        return EstimatorFaults(int(f[F_DROPPED]), int(f[F_COASTED]))
 
     def update(
         self, t: float, measurements: Measurements, applied_voltages: Sequence[float]
@@ -144,13 +178,15 @@ class Estimator:
         Parameters
         ----------
         t : float
-            Time of this sample, s: one sample period after the last update (the first
-            update after :meth:`reset` may be at any time).
+            Time of this sample, s: normally one sample period after the last update
+            (the first update after :meth:`reset` may be at any time). A later time is a
+            skipped sample: the estimator propagates over the samples missed (the
+            nearest whole number, at most :data:`MAX_GAP` s) with the voltages held.
         measurements : Measurements
             This sample's measurements; a fix's ``fix_k`` is the index of the sample it
             was taken at (0: the first update).
         applied_voltages : (u_left, u_right)
-            The voltages applied over the hold just ended, V (not used at the first
+            The voltages applied since the last update, V (not used at the first
             update).
 
         Returns
@@ -161,37 +197,59 @@ class Estimator:
         Raises
         ------
         ParameterError
-            A time that is not the next sample; a measurement or voltage that is not a
-            finite real of magnitude at most :data:`MAX_READING` (1e9, SI units), a fix
-            flag that is not a ``bool``; a fix from the future, out of order or older
-            than the buffer (the latency it was designed for). The message names the
-            input, and the estimator is left as it was.
+            A time that is not after the last update (or more than :data:`MAX_GAP` s
+            after it), measurements that are not a :class:`Measurements` record, a fix
+            flag that is not a ``bool`` or a fix index that is not an integer, voltages
+            that are not two finite reals of magnitude at most :data:`MAX_READING`, a fix
+            with sensors that have none. The message names the input, and the estimator
+            is left as it was. Late or missing data are not refused (the class's Notes).
         """
-        m = self._check(t, measurements)
+        t = check_real(t, "t", owner="estimator")
+        skipped = self._skipped(t)
+        m, readable = self._check(measurements)
         u_l, u_r = _voltages(applied_voltages)
         if self._k < 0:
+            if not readable:  # the encoders count from the first readings
+                for name in self.sensors.readings:
+                    check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
             out = estimator_start(self.design, self._memory, self.x0[0], self.x0[1], self.x0[2], m)
         else:
-            out = estimator_step(self.design, self._memory, self._k + 1, m, u_l, u_r)
-        self._k += 1
+            k = self._k
+            for _ in range(skipped):
+                k += 1
+                estimator_coast(self.design, self._memory, k, u_l, u_r)
+            if readable:
+                out = estimator_step(self.design, self._memory, k + 1, m, u_l, u_r)
+            else:
+                out = estimator_coast(self.design, self._memory, k + 1, u_l, u_r)
+                if m.fix:  # no readings to fuse it with
+                    self._memory.state[0].faults[F_DROPPED] += 1.0
+        self._k += 1 + skipped
         self._t = float(t)
-        if m.fix:
-            self._last_fix = m.fix_k
         return out
 
-    def _check(self, t, m) -> Measurements:
-        t = check_real(t, "t", owner="estimator")
-        if self._k >= 0 and abs(t - self._t - self.dt) > 1e-6 * self.dt:
+    def _skipped(self, t: float) -> int:
+        """Samples skipped before ``t`` (0 at the first update)."""
+        if self._k < 0:
+            return 0
+        gap = (t - self._t) / self.dt
+        steps = round(gap) if math.isfinite(gap) else 0
+        if steps < 1 or gap > MAX_GAP * self.rate_hz + 0.5:
             raise ParameterError(
-                f"estimator: t = {t:g} s is not one sample ({self.dt:g} s) "
-                f"after the last update at {self._t:g} s"
+                f"estimator: t = {t:g} s must be after the last update at {self._t:g} s "
+                f"by one sample ({self.dt:g} s) or, a skipped sample, by at most "
+                f"{MAX_GAP:g} s (reset() to start again)"
             )
+        return steps - 1
+
+    def _check(self, m) -> tuple[Measurements, bool]:
+        """The measurements with the fix checked, and whether the readings are usable
+        (finite, within :data:`MAX_READING`). An unusable fix is cleared (and counted)."""
         if not isinstance(m, Measurements):
             raise ParameterError(
                 f"estimator: measurements must be a Measurements record, got {type(m).__name__}"
             )
-        for name in self.sensors.readings:
-            check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
+        readable = all(_usable(getattr(m, name)) for name in self.sensors.readings)
         if type(m.fix) is not bool:  # numpy's bool: as a bool; "yes", 1: refused
             m = m._replace(fix=check_flag(m.fix, "fix", owner="estimator: measurements"))
         if m.fix:
@@ -200,7 +258,6 @@ class Estimator:
                     "estimator: measurements: a pose fix, but the sensors "
                     "have no pose fixes (Sensors.pose)"
                 )
-            k = self._k + 1
             try:
                 j = operator.index(m.fix_k)
             except TypeError:
@@ -209,15 +266,19 @@ class Estimator:
                     f"sample index, got {m.fix_k!r}"
                 ) from None
             m = m._replace(fix_k=j)
-            if j > k or j < k - (self.design.slots - 1) or j <= self._last_fix:
-                raise ParameterError(
-                    f"estimator: measurements: fix_k = {j!r} must be a sample index after "
-                    f"the last fix fused and within the last {self.design.slots - 1} samples "
-                    f"(this sample is {k})"
-                )
-            for name in ("fix_x", "fix_y", "fix_theta"):
-                check_real(getattr(m, name), name, _READING, owner="estimator: measurements")
-        return m
+            if not all(_usable(getattr(m, n)) for n in ("fix_x", "fix_y", "fix_theta")):
+                # counted as a dropped fix: one the kernel cannot use (from the future)
+                m = m._replace(fix_k=self._k + 2**40, fix_x=0.0, fix_y=0.0, fix_theta=0.0)
+        return m, readable
+
+
+def _usable(x) -> bool:
+    """A reading the estimator can use: a real, finite, within :data:`MAX_READING`."""
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return False
+    return abs(x) <= MAX_READING
 
 
 def _voltages(u) -> tuple[float, float]:

@@ -386,7 +386,7 @@ def design_estimator(
     for j, (row, _, _) in enumerate(rows_a):
         ha[row, :n] = H_a[j]
         ka[:n, row] = K_a[:, j]
-    latency = latency_samples(sensors.pose_latency, T) if sensors.pose else 0
+    latency = latency_samples(sensors.fix_window, T) if sensors.pose else 0
     return EstimatorDesign(
         T=T,
         r=vehicle.r,
@@ -437,7 +437,7 @@ def placeholder_design(
     """
     T = 1.0 / rate_hz
     pose = bool(sensors is not None and not sensors.exact and sensors.pose)
-    latency = latency_samples(sensors.pose_latency, T) if pose and sensors is not None else 0
+    latency = latency_samples(sensors.fix_window, T) if pose and sensors is not None else 0
     zeros = lambda rows, cols: _rows(np.zeros((rows, cols)))  # noqa: E731
     return EstimatorDesign(
         T=T,

@@ -48,6 +48,7 @@ import numpy as np
 from .. import _jit
 from ..plant.discrete import plant_step
 from ..plant.vehicle import State
+from .sensors import Measurements
 from .estimator_design import NA, NV, YA_GYRO, YA_HEADING, YA_TORQUE, YV_DISTANCE, YV_TORQUE
 
 __all__ = [
@@ -85,6 +86,12 @@ __all__ = [
     "Q_N0",
     "Q_N1",
     "NQ",
+    "F_DROPPED",
+    "F_COASTED",
+    "F_LAST_FIX",
+    "NF",
+    "estimator_coast",
+    "fix_usable",
 ]
 
 #: Entries of the speed channel's state ``xv``: distance (m), speed, acceleration, the
@@ -101,6 +108,11 @@ NC = 5
 #: heading drift's moment arms ``M`` (``M00, M01, M11``, m^2 rad^2) and ``n`` (m rad^2).
 Q_POS, Q_HEAD, Q_M00, Q_M01, Q_M11, Q_N0, Q_N1 = 0, 1, 2, 3, 4, 5, 6
 NQ = 7
+#: Entries of the fault counters ``faults``: pose fixes dropped (too old for the ring, out
+#: of order, or from the future), samples propagated without measurements (a skipped
+#: sample), and the sample index of the last fix fused (-1: none yet).
+F_DROPPED, F_COASTED, F_LAST_FIX = 0, 1, 2
+NF = 3
 
 
 #: The fields of :class:`EstimatorState` and their shapes.
@@ -121,6 +133,7 @@ STATE_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
     ("S", (3, 3)),
     ("S_inv", (3, 3)),
     ("G", (NC, 3)),
+    ("faults", (NF,)),
 )
 #: The fields of :class:`RingSlot` and their shapes.
 SLOT_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (("pose", (3,)), ("ab", (4,)), ("q", (NQ,)))
@@ -150,6 +163,7 @@ class EstimatorState(NamedTuple):
     S: Any  # (3, 3) the innovation's covariance
     S_inv: Any  # (3, 3) its inverse
     G: Any  # (NC, 3) the gain
+    faults: Any  # (NF,) fixes dropped, samples coasted, the last fix fused (F_*)
 
 
 class RingSlot(NamedTuple):
@@ -247,6 +261,7 @@ def _clear(st, ring) -> None:
     _zero_matrix(st.S)
     _zero_matrix(st.S_inv)
     _zero_matrix(st.G)
+    _zero_vector(st.faults)
     for i in range(len(ring)):
         slot = ring[i]
         _zero_vector(slot.pose)
@@ -365,10 +380,12 @@ def estimator_start(design, memory, X0: float, Y0: float, theta0: float, m):
     P[C_DTHETA][C_DTHETA] = design.p0_head
     P[C_EPS_S][C_EPS_S] = design.p0_scale
     P[C_EPS_THETA][C_EPS_THETA] = design.p0_hscale
+    st.faults[F_LAST_FIX] = -1.0
     _store(design, st, ring, 0)
+    use_fix = _fix_check(design, st, 0, m)
     if design.raw:
         return State(X0, Y0, theta0, 0.0, 0.0, 0.0, 0.0)
-    if m.fix:
+    if use_fix:
         _fix_update(design, st, ring, m)
     return _output(st)
 
@@ -379,7 +396,8 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
 
     Predict from the last sample with the voltages applied over the hold (and the
     estimated disturbances), correct with the measurements, fuse a pose fix if one
-    arrives.
+    arrives and is usable (:func:`fix_usable`; one that is not is dropped and counted in
+    ``faults[F_DROPPED]``).
 
     Parameters
     ----------
@@ -400,8 +418,84 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     """
     st = memory.state[0]
     ring = memory.ring
+    use_fix = _fix_check(design, st, k, m)
     if design.raw:
-        return _raw_step(design, st, m)
+        return _raw_step(design, st, m, use_fix)
+    _advance(design, st, ring, k, m, u_left, u_right, True)
+    if use_fix:
+        _fix_update(design, st, ring, m)
+    return _output(st)
+
+
+@_jit.twin
+def estimator_coast(design, memory, k: int, u_left: float, u_right: float):
+    """Sample ``k`` without measurements (a skipped sample: the control computation
+    overran its timer, or the readings did not come): the prediction alone, with the
+    voltages applied over the last hold, counted in ``faults[F_COASTED]``.
+
+    Parameters
+    ----------
+    design : EstimatorDesign
+    memory : EstimatorMemory
+        The memory (:func:`estimator_start` first).
+    k : int
+        The skipped sample's index (the last one plus one).
+    u_left, u_right : float
+        The voltages applied over the last hold, V.
+
+    Returns
+    -------
+    State
+        The predicted state at sample ``k``.
+    """
+    st = memory.state[0]
+    ring = memory.ring
+    st.faults[F_COASTED] += 1.0
+    if design.raw:
+        return _raw_coast(design, st)
+    nothing = Measurements(0.0, 0.0, math.nan, math.nan, math.nan, False, 0, 0.0, 0.0, 0.0)
+    _advance(design, st, ring, k, nothing, u_left, u_right, False)
+    return _output(st)
+
+
+@_jit.twin
+def fix_usable(design, st, k: int, fix_k: int) -> bool:
+    """Whether a pose fix taken at sample ``fix_k`` can be fused at sample ``k``: not from
+    the future, within the ring (taken at most ``slots - 1`` samples ago: the latency the
+    design covers) and after the last fix fused.
+
+    Parameters
+    ----------
+    design : EstimatorDesign
+    st : EstimatorState
+    k, fix_k : int
+        This sample's index and the fix's.
+
+    Returns
+    -------
+    bool
+    """
+    return k - design.slots < fix_k <= k and fix_k > st.faults[F_LAST_FIX]
+
+
+@_jit.twin
+def _fix_check(design, st, k: int, m) -> bool:
+    """Whether sample ``k`` fuses the fix of ``m``: there is one, the sensors have pose
+    fixes and it is usable (:func:`fix_usable`; then it is the last fix fused). A fix that
+    is not usable is counted dropped."""
+    if not m.fix or not design.pose:
+        return False
+    if fix_usable(design, st, k, m.fix_k):
+        st.faults[F_LAST_FIX] = float(m.fix_k)
+        return True
+    st.faults[F_DROPPED] += 1.0
+    return False
+
+
+@_jit.twin
+def _advance(design, st, ring, k: int, m, u_left: float, u_right: float, measured: bool):
+    """Predict sample ``k`` from the last one and, if ``measured``, correct it with the
+    readings of ``m`` (the pose fix apart: :func:`_fix_check`, :func:`_fix_update`)."""
     u1 = u_left + u_right
     u2 = u_right - u_left
     xv = st.xv
@@ -431,9 +525,11 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     y3 = rv[0] * x0 + rv[1] * x1 + rv[2] * x2 + rv[3] * x3 + g[3] * u1
     s_meas, psi_meas = _encoder_readings(design, st, m)
     hv = design.h_v[YV_DISTANCE]
-    e_dist = s_meas - (hv[0] * y0 + hv[1] * y1 + hv[2] * y2 + hv[3] * y3)
+    e_dist = 0.0
+    if measured:
+        e_dist = s_meas - (hv[0] * y0 + hv[1] * y1 + hv[2] * y2 + hv[3] * y3)
     e_torque = 0.0
-    if design.current:
+    if measured and design.current:
         hv = design.h_v[YV_TORQUE]
         e_torque = (m.torque_left + m.torque_right) - (
             hv[0] * y0 + hv[1] * y1 + hv[2] * y2 + hv[3] * y3
@@ -462,17 +558,19 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     ra = p[4]
     pred4 = ra[0] * a0 + ra[1] * a1 + ra[2] * a2 + ra[3] * a3 + ra[4] * a4 + g[4] * u2
     ha = design.h_a[YA_HEADING]
-    f_head = psi_meas - (
-        ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
-    )
+    f_head = 0.0
+    if measured:
+        f_head = psi_meas - (
+            ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
+        )
     f_gyro = 0.0
     f_torque = 0.0
-    if design.gyro:
+    if measured and design.gyro:
         ha = design.h_a[YA_GYRO]
         f_gyro = m.gyro - (
             ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
         )
-    if design.current:
+    if measured and design.current:
         ha = design.h_a[YA_TORQUE]
         f_torque = (m.torque_right - m.torque_left) - (
             ha[0] * pred0 + ha[1] * pred1 + ha[2] * pred2 + ha[3] * pred3 + ha[4] * pred4
@@ -524,13 +622,10 @@ def estimator_step(design, memory, k: int, m, u_left: float, u_right: float):
     ab[2] -= half * cm
     ab[3] -= half * sm
     _store(design, st, ring, k)
-    if m.fix:
-        _fix_update(design, st, ring, m)
-    return _output(st)
 
 
 @_jit.twin
-def _raw_step(design, st, m):
+def _raw_step(design, st, m, use_fix: bool):
     """No estimator: the pose by dead reckoning from the encoder increments (midpoint
     heading), replaced by each fix as it arrives (its latency ignored); speeds and
     accelerations by finite differences of the encoder readings."""
@@ -552,11 +647,37 @@ def _raw_step(design, st, m):
     xv[XV_V] = v
     xa[XA_PSI] = psi
     xa[XA_OMEGA] = w
-    if m.fix and design.pose:
+    if use_fix:
         odo[0] = m.fix_x
         odo[1] = m.fix_y
         st.c[C_DTHETA] = m.fix_theta - psi
     return State(odo[0], odo[1], psi + st.c[C_DTHETA], v, xv[XV_DV], w, xa[XA_DOMEGA])
+
+
+@_jit.twin
+def _raw_coast(design, st):
+    """No estimator, a skipped sample: the last speeds held over one sample (the next
+    differences are then taken from this prediction)."""
+    T = design.T
+    xv = st.xv
+    xa = st.xa
+    odo = st.odo
+    ds = xv[XV_V] * T
+    dpsi = xa[XA_OMEGA] * T
+    heading = xa[XA_PSI] + st.c[C_DTHETA] + 0.5 * dpsi
+    odo[0] += ds * math.cos(heading)
+    odo[1] += ds * math.sin(heading)
+    xv[XV_S] += ds
+    xa[XA_PSI] += dpsi
+    return State(
+        odo[0],
+        odo[1],
+        xa[XA_PSI] + st.c[C_DTHETA],
+        xv[XV_V],
+        xv[XV_DV],
+        xa[XA_OMEGA],
+        xa[XA_DOMEGA],
+    )
 
 
 @_jit.twin

@@ -21,16 +21,20 @@ import numpy as np
 
 from .. import _jit
 from ..errors import ParameterError
-from ..validation import Interval, Validated, flag, param, parse_number
+from ..validation import Interval, Validated, converted, flag, param, parse_number
 
 __all__ = [
     "Sensors",
+    "FixTiming",
+    "parse_fix_timing",
     "SensorSpec",
     "Measurements",
     "parse_sensors",
     "sensor_forms",
     "measure",
     "fix_taken",
+    "fix_slots",
+    "fix_queue_reset",
     "SENSOR_NAMES",
     "NO_MEASUREMENTS",
 ]
@@ -42,6 +46,117 @@ _RATE = Interval(0.0, 1e6, low_open=True, high_open=False)
 #: Longest pose latency, s (the estimator keeps one odometry pose per sample of it).
 MAX_LATENCY = 1.0
 _LATENCY = Interval(0.0, MAX_LATENCY, low_open=False, high_open=False)
+#: Largest mean extra latency of a fix (jitter), s.
+MAX_JITTER = 0.25
+#: The estimator keeps the odometry of the latency plus this many mean jitters (a fix
+#: later than that, about 2 % of them with an exponential jitter, is dropped and counted).
+FIX_WINDOW_JITTERS = 4.0
+#: A fix later than the latency plus this many mean jitters never arrives (lost on the
+#: link; about 5e-5 of them).
+TRANSIT_JITTERS = 10.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class FixTiming(Validated):
+    """Timing faults of the pose fixes (SI units; none by default).
+
+    Each fix is late by the latency plus an exponentially distributed extra latency of
+    mean ``jitter`` (rounded to whole samples), so fixes can arrive out of order; the
+    link delivers at most one per control sample, the earliest arrived first. Fixes are
+    lost with the probability ``drop``, in runs of mean length ``burst`` fixes (a
+    two-state Markov chain: a fix after a lost one is lost with ``1 - 1 / burst``; 0,
+    the default, loses each independently).
+    """
+
+    label = "fix_timing"
+
+    jitter: float = param(
+        0.0,
+        Interval(0.0, MAX_JITTER, low_open=False, high_open=False),
+        "mean extra latency of a fix (exponential), s",
+    )
+    drop: float = param(
+        0.0,
+        Interval(0.0, 0.95, low_open=False, high_open=False),
+        "probability that a fix is lost",
+    )
+    burst: float = param(
+        0.0,
+        Interval(0.0, 1e6, low_open=False, high_open=False),
+        "mean length of a run of lost fixes, fixes (0: independent losses)",
+    )
+
+    def _check(self) -> None:
+        if self.burst == 0.0:
+            return
+        if self.drop == 0.0:
+            raise ParameterError("fix_timing: burst needs a drop probability above 0")
+        least = max(1.0, self.drop / (1.0 - self.drop))
+        if self.burst < least:
+            raise ParameterError(
+                f"fix_timing: burst must be 0 or at least {least:g} fixes with drop "
+                f"{self.drop:g}, got {self.burst:g}"
+            )
+
+    @property
+    def any(self) -> bool:
+        """Whether any timing fault is on."""
+        return self.jitter > 0.0 or self.drop > 0.0
+
+    @property
+    def loss_chain(self) -> tuple[float, float]:
+        """The probabilities that a fix is lost after one that arrived and after a lost one."""
+        if self.burst == 0.0:
+            return self.drop, self.drop
+        return self.drop / (self.burst * (1.0 - self.drop)), 1.0 - 1.0 / self.burst
+
+    def describe(self) -> str:
+        """The command-line form (``jitter=...,drop=...,burst=...``; ``none``)."""
+        if self == FixTiming():
+            return "none"
+        return f"jitter={self.jitter:g},drop={self.drop:g},burst={self.burst:g}"
+
+
+def parse_fix_timing(text) -> FixTiming:
+    """The command-line form of :class:`FixTiming`: ``none`` or a comma-separated list of
+    ``jitter=S``, ``drop=P``, ``burst=N`` (a table is read as its fields).
+
+    Parameters
+    ----------
+    text : str or mapping
+        The specification.
+
+    Returns
+    -------
+    FixTiming
+
+    Raises
+    ------
+    ParameterError
+        Malformed text, an unknown or repeated key, or an invalid value (named).
+    """
+    if isinstance(text, FixTiming):
+        return text
+    if not isinstance(text, str):
+        return FixTiming.from_dict(text)
+    text = text.strip()
+    if text == "none":
+        return FixTiming()
+    values: dict = {}
+    for part in text.split(","):
+        name, sep, item = (x.strip() for x in part.partition("="))
+        if not sep or name not in FixTiming.field_names():
+            raise ParameterError(
+                f"fix_timing: expected none or a list of jitter=S, drop=P, burst=N; "
+                f"got {part.strip()!r}"
+            )
+        if name in values:
+            raise ParameterError(f"fix_timing: {name} given twice")
+        x = parse_number(item)
+        if x is None:
+            raise ParameterError(f"fix_timing: {name}: expected a number, got {item!r}")
+        values[name] = x
+    return FixTiming(**values)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,6 +191,26 @@ class Sensors(Validated):
     pose_position_noise: float = param(0.01, _STD, "pose fix position noise (each axis), m")
     pose_heading_noise: float = param(math.radians(0.5), _STD, "pose fix heading noise, rad")
     pose_latency: float = param(0.02, _LATENCY, "pose fix latency, s")
+    fix_timing: FixTiming = converted(
+        FixTiming,
+        FixTiming,
+        "timing faults of the pose fixes: jitter, losses, bursts (default none)",
+        to_dict=FixTiming.as_dict,
+        from_dict=parse_fix_timing,
+    )
+
+    def _check(self) -> None:
+        if self.fix_timing != FixTiming() and (self.exact or not self.pose):
+            raise ParameterError(
+                "sensors: fix_timing: timing faults of the pose fixes need sensors "
+                "with pose fixes (pose=...)"
+            )
+
+    @property
+    def fix_window(self) -> float:
+        """How old a fix the estimator can still fuse, s: the latency plus
+        :data:`FIX_WINDOW_JITTERS` mean jitters."""
+        return self.pose_latency + FIX_WINDOW_JITTERS * self.fix_timing.jitter
 
     @classmethod
     def default(cls) -> "Sensors":
@@ -148,6 +283,7 @@ class Sensors(Validated):
             (self.gyro and self.gyro_noise > 0)
             or (self.current and self.current_noise > 0)
             or (self.pose and (self.pose_position_noise > 0 or self.pose_heading_noise > 0))
+            or (self.pose and self.fix_timing.any)
         )
 
 
@@ -264,6 +400,11 @@ class SensorSpec(NamedTuple):
     pose_std: float  # m
     heading_std: float  # rad
     latency: int  # samples
+    timing: bool  # timing faults: fixes queued by arrival (FixTiming)
+    jitter: float  # mean extra latency, samples
+    lose_after_ok: float  # probability a fix is lost after one that arrived
+    lose_after_lost: float  # ... after a lost one
+    transit: int  # longest extra latency, samples (later: lost)
 
     @classmethod
     def of(cls, sensors: Sensors, T: float) -> "SensorSpec":
@@ -279,6 +420,8 @@ class SensorSpec(NamedTuple):
         -------
         SensorSpec
         """
+        timing = sensors.fix_timing
+        lose_ok, lose_lost = timing.loss_chain
         return cls(
             bool(sensors.exact),
             float(sensors.encoder_counts),
@@ -293,6 +436,11 @@ class SensorSpec(NamedTuple):
             float(sensors.pose_position_noise),
             float(sensors.pose_heading_noise),
             latency_samples(sensors.pose_latency, T),
+            bool(sensors.pose and timing.any),
+            float(timing.jitter / T),
+            float(lose_ok),
+            float(lose_lost),
+            int(math.ceil(TRANSIT_JITTERS * timing.jitter / T)),
         )
 
 
@@ -384,6 +532,7 @@ def measure(
     load_right: float,
     pending,
     n_pending: int,
+    read: bool,
 ):
     """The measurements at sample ``k`` of the true state ``x``.
 
@@ -403,17 +552,22 @@ def measure(
     load_left, load_right : float
         Load torque on each wheel over the last hold, N m (the current sensors read the
         motor torque, which carries it).
-    pending : array, shape (slots, 4)
-        Fixes taken and not yet delivered: ``(k_taken, X, Y, theta)``, a ring by
-        ``k_taken`` (see :func:`fix_slots`).
+    pending : array, shape (slots + 1, 5)
+        Fixes taken and not yet delivered: ``(k_taken, X, Y, theta, k_arrival)``, a ring
+        by fix (see :func:`fix_slots`); with timing faults ``k_taken = -1`` marks a free
+        slot, and the last row holds the link's state (``[0]``: the last fix was lost).
     n_pending : int
-        Slots of ``pending``.
+        Slots of the ring (``slots``).
+    read : bool
+        Whether the controller reads this sample (not at a skipped one): with timing
+        faults a fix that has arrived waits for the next sample read.
 
     Returns
     -------
     Measurements
-        The random draws, in this order: gyro, torque left, torque right, then the fix
-        (X, Y, theta) when one is taken.
+        The random draws, in this order: gyro, torque left, torque right, then when a
+        fix is taken: whether it is lost (with ``drop``), its (X, Y, theta), its extra
+        latency (with ``jitter``).
     """
     half = 0.5 * l * (x.theta - theta0)
     step = 2.0 * math.pi / spec.counts
@@ -441,6 +595,8 @@ def measure(
     fx = 0.0
     fy = 0.0
     fth = 0.0
+    if spec.pose and spec.timing:
+        return _queued_fix(spec, k, x, pending, n_pending, read, phi_l, phi_r, gyro, tl, tr)
     if spec.pose:
         if fix_taken(k, spec.pose_every):
             slot = pending[int(math.floor(k * spec.pose_every + 1e-9)) % n_pending]
@@ -466,8 +622,87 @@ def measure(
     return Measurements(phi_l, phi_r, gyro, tl, tr, fix, fix_k, fx, fy, fth)
 
 
+@_jit.twin
+def _queued_fix(spec, k: int, x, pending, n_pending: int, read: bool, phi_l, phi_r, gyro, tl, tr):
+    """:func:`measure`'s pose fix with timing faults: a fix taken now is lost or queued
+    with its arrival sample; the earliest arrived is delivered (if this sample is read)."""
+    if fix_taken(k, spec.pose_every):
+        link = pending[n_pending]
+        lost = False
+        if spec.lose_after_ok > 0.0 or spec.lose_after_lost > 0.0:
+            p = spec.lose_after_lost if link[0] != 0.0 else spec.lose_after_ok
+            lost = np.random.random_sample() < p
+            link[0] = 1.0 if lost else 0.0
+        fx = x.X + (spec.pose_std * np.random.standard_normal() if spec.pose_std > 0.0 else 0.0)
+        fy = x.Y + (spec.pose_std * np.random.standard_normal() if spec.pose_std > 0.0 else 0.0)
+        th = x.theta + (
+            spec.heading_std * np.random.standard_normal() if spec.heading_std > 0.0 else 0.0
+        )
+        extra = 0
+        if spec.jitter > 0.0:
+            extra = int(math.floor(spec.jitter * np.random.standard_exponential() + 0.5))
+        if not lost and extra <= spec.transit:
+            slot = pending[int(math.floor(k * spec.pose_every + 1e-9)) % n_pending]
+            slot[0] = k
+            slot[1] = fx
+            slot[2] = fy
+            slot[3] = math.atan2(math.sin(th), math.cos(th))
+            slot[4] = k + spec.latency + extra
+    fix = False
+    fix_k = 0
+    fx = 0.0
+    fy = 0.0
+    fth = 0.0
+    if read:
+        best = -1
+        for i in range(n_pending):
+            slot = pending[i]
+            if slot[0] >= 0.0 and slot[4] <= k:
+                if best < 0:
+                    best = i
+                else:
+                    b = pending[best]
+                    if slot[4] < b[4] or (slot[4] == b[4] and slot[0] < b[0]):
+                        best = i
+        if best >= 0:
+            slot = pending[best]
+            fix = True
+            fix_k = int(slot[0])
+            fx = slot[1]
+            fy = slot[2]
+            fth = slot[3]
+            slot[0] = -1.0
+    return Measurements(phi_l, phi_r, gyro, tl, tr, fix, fix_k, fx, fy, fth)
+
+
+@_jit.twin
+def fix_queue_reset(pending, n_pending: int) -> None:
+    """Empty the ring of fixes in flight (every slot free, the link's state cleared).
+
+    Parameters
+    ----------
+    pending : array, shape (n_pending + 1, 5)
+    n_pending : int
+    """
+    for i in range(n_pending):
+        pending[i, 0] = -1.0
+    for j in range(pending.shape[1]):
+        pending[n_pending, j] = 0.0
+
+
 def fix_slots(spec: SensorSpec) -> int:
-    """Slots of the ring of pending fixes: enough for every fix taken within the latency."""
+    """Slots of the ring of pending fixes: enough for every fix taken within the latency
+    (and, with timing faults, the longest extra latency that arrives). The ring is an
+    array of ``(fix_slots + 1, 5)`` (:func:`measure`).
+
+    Parameters
+    ----------
+    spec : SensorSpec
+
+    Returns
+    -------
+    int
+    """
     if not spec.pose:
         return 1
-    return int(math.floor(spec.latency * spec.pose_every)) + 2
+    return int(math.floor((spec.latency + spec.transit) * spec.pose_every)) + 2

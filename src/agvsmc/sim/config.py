@@ -21,6 +21,7 @@ from ..control.base import CONTROLLERS, ControllerChoice, controller_spec
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw
 from ..paths.base import check_reference, describe_reference, is_setpoint, path_end_time
+from ..plant.effects import PlantEffects
 from ..plant.vehicle import PHYSICAL, VehicleParams
 from ..sensing.estimator import EstimatorTuning
 from ..sensing.sensors import Sensors
@@ -374,6 +375,8 @@ class RunConfig(Validated):
         Voltage noise, and noise on the measured state (exact sensors only).
     sensors : Sensors
         What the vehicle measures (default: exact, the controller sees the true state).
+    effects : PlantEffects
+        What a real drive adds to the model (:mod:`agvsmc.plant.effects`; default none).
     estimator : EstimatorTuning
         Process noises of the state estimator (sensors other than exact).
     seed : int
@@ -415,6 +418,9 @@ class RunConfig(Validated):
     disturbance: Disturbance = record(Disturbance, "load torque on each wheel")
     noise: Noise = record(Noise, "voltage and measurement noise")
     sensors: Sensors = record(Sensors, "sensors (default exact: the true state)")
+    effects: PlantEffects = record(
+        PlantEffects, "what a real drive adds: input delay, timer overruns (default none)"
+    )
     estimator: EstimatorTuning = record(EstimatorTuning, "tuning of the state estimator")
     seed: int = integer(0, Interval(0, 2**63, low_open=False), "random seed")
     runs: int = integer(
@@ -515,7 +521,11 @@ class RunConfig(Validated):
     def build_controller(self):
         """The controller this configuration designs (nominal vehicle)."""
         return self.controller.build(
-            self.reference, vehicle=self.vehicle, rate_hz=self.rate_hz, sensors=self.sensors
+            self.reference,
+            vehicle=self.vehicle,
+            rate_hz=self.rate_hz,
+            sensors=self.sensors,
+            delay=self.effects.delay,
         )
 
     def as_dict(self) -> dict:
@@ -540,6 +550,8 @@ class RunConfig(Validated):
         out["disturbance"] = self.disturbance.as_dict()
         out["noise"] = self.noise.as_dict()
         out["sensors"] = self.sensors.as_dict()
+        if self.effects.any:
+            out["effects"] = self.effects.as_dict()
         if not self.sensors.exact:
             out["estimator"] = self.estimator.as_dict()
         out["seed"] = self.seed
@@ -630,6 +642,9 @@ class RunConfig(Validated):
         # a named thing's name before its parameters (a new name drops the old ones)
         over = dict(sorted(over.items(), key=lambda kv: not kv[0].endswith(".name")))
         _read_specs(over)
+        for key, value in over.items():  # a record set whole, then a field of it
+            if isinstance(value, Validated) and any(k.startswith(key + ".") for k in over):
+                over[key] = value.as_dict()
         tuned = any(k == "estimator" or k.startswith("estimator.") for k in over)
         sensors = over["sensors"] if "sensors" in over else getattr(base, "sensors", None)
         if tuned and (sensors is None or getattr(sensors, "exact", False)):
@@ -696,6 +711,7 @@ class RunConfig(Validated):
             ("noise", Noise),
             ("disturbance", Disturbance),
             ("sensors", Sensors),
+            ("effects", PlantEffects),
             ("estimator", EstimatorTuning),
         ):
             if isinstance(kwargs.get(key), Mapping):

@@ -22,6 +22,7 @@ from .. import _jit
 from ..errors import NumericalError, ParameterError
 from ..paths.base import NO_HEADING, REF_WIDTH, is_setpoint, reference_row, sample_reference
 from ..plant.discrete import DiscretePlant, quadrature_nodes
+from ..plant.effects import EffectsSpec
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
 from ..sensing.estimator_design import design_estimator, placeholder_design
@@ -45,7 +46,7 @@ class DivergenceError(NumericalError):
 def _spec(config: RunConfig, decimate: int) -> LoopSpec:
     noise = config.noise
     dist = config.disturbance
-    noisy = noise.any or dist.kind == "random" or config.sensors.noisy
+    noisy = noise.any or dist.kind == "random" or config.sensors.noisy or config.effects.overrun > 0
     return LoopSpec(
         n=config.samples,
         T=config.dt,
@@ -60,7 +61,16 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
         noisy=bool(noisy),
         sensors=SensorSpec.of(config.sensors, config.dt),
         route_end=float(config.route_end or 0.0),
+        effects=EffectsSpec.of(config.effects),
     )
+
+
+def _split_holds(config: RunConfig) -> tuple[float, float]:
+    """The two parts of the hold with a fractional input delay ``f``: ``f T`` and
+    ``(1 - f) T`` (the whole hold twice without one)."""
+    f = config.effects.delay_fraction
+    dt = config.dt
+    return (f * dt, dt - f * dt) if f > 0.0 else (dt, dt)
 
 
 def _estimator(config: RunConfig, *, array_nodes: bool):
@@ -167,6 +177,7 @@ def run_single(config: RunConfig) -> RunResult:
     run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
     estimator, slots = _estimator(config, array_nodes=False)
     truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta, true.k_e)
+    first, rest = (DiscretePlant.from_params(true, h) for h in _split_holds(config))
     saved = np.random.get_state() if spec.noisy else None
     try:
         res = run_vehicle(
@@ -183,7 +194,9 @@ def run_single(config: RunConfig) -> RunResult:
             np.zeros(1, dtype=np.int64),
             estimator,
             estimator_memory_lists(estimator.slots),
-            np.zeros((slots, 4)),
+            np.zeros((slots + 1, 5)),
+            first,
+            rest,
         )
     finally:
         if saved is not None:
@@ -304,6 +317,9 @@ def run_vehicles(
     run_chunk = loop_for(type(ctrl), compiled=compiled).run_chunk
     stop = np.zeros(1, dtype=np.int64)
     estimator, slots = _estimator(config, array_nodes=compiled)
+    (split_tau, split_w), (rest_tau, rest_w) = (
+        quadrature_nodes(config.vehicle, h) for h in _split_holds(config)
+    )
     args = (
         spec,
         ctrl.design,
@@ -321,6 +337,10 @@ def run_vehicles(
         stop,
         estimator,
         slots,
+        split_tau,
+        split_w,
+        rest_tau,
+        rest_w,
     )
     chunk = max(1, int(chunk))
     blocks = [(lo, min(N, lo + chunk)) for lo in range(0, N, chunk)]

@@ -34,16 +34,21 @@ from ..plant.discrete import (
     plant_coefficients,
     plant_step,
 )
+from ..plant.effects import DELAY_SLOTS, delayed_voltages
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import PHYSICAL, State, attitude_inertia, model_coefficients, speed_inertia
 from ..sensing.estimator_kernel import (
+    F_DROPPED,
+    estimator_coast,
     estimator_memory,
     estimator_memory_lists,
     estimator_start,
     estimator_step,
 )
-from ..sensing.sensors import measure
+from ..sensing.sensors import fix_queue_reset, measure
 from .metrics import (
+    A_DROPPED,
+    A_SKIPPED,
     N_ACC,
     metrics_energy,
     metrics_path,
@@ -131,6 +136,7 @@ class LoopSpec(NamedTuple):
     noisy: bool  # whether anything is drawn at all
     sensors: object  # SensorSpec (exact: the controller sees the state)
     route_end: float  # when the path comes to rest for good, s (0: any stop)
+    effects: object  # EffectsSpec: input delay, timer overruns
 
 
 class VehicleRun(NamedTuple):
@@ -217,7 +223,22 @@ def plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes):
 
 
 def run_vehicle(
-    spec, design, memory, plant, truth, x, ref, seed, series, acc, stop, estimator, work, pending
+    spec,
+    design,
+    memory,
+    plant,
+    truth,
+    x,
+    ref,
+    seed,
+    series,
+    acc,
+    stop,
+    estimator,
+    work,
+    pending,
+    plant_first,
+    plant_rest,
 ):
     """One vehicle over one run.
 
@@ -250,8 +271,11 @@ def run_vehicle(
     work : EstimatorMemory
         Its memory (:func:`agvsmc.sensing.estimator_kernel.estimator_memory`, or
         ``estimator_memory_lists`` in Python).
-    pending : array, shape (slots, 4)
+    pending : array, shape (slots + 1, 5)
         The pose fixes in flight (:func:`agvsmc.sensing.sensors.fix_slots`).
+    plant_first, plant_rest : DiscretePlant
+        With a fractional input delay ``f``: the true vehicle's discretisations for the
+        two parts of the hold, ``f T`` and ``(1 - f) T`` (otherwise not used).
 
     Returns
     -------
@@ -268,6 +292,16 @@ def run_vehicle(
     omega_load = 2.0 * math.pi * spec.load_frequency
     sensors = spec.sensors
     exact = sensors.exact
+    effects = spec.effects
+    delay_whole = effects.delay_whole
+    delay_fraction = effects.delay_fraction
+    delayed = delay_whole > 0 or delay_fraction > 0.0
+    overrun = effects.overrun
+    history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)
+    skipped = 0
+    n_slots = len(pending) - 1
+    if not exact and sensors.timing:
+        fix_queue_reset(pending, n_slots)
     k_R = truth.k_R
     theta0 = x.theta
     s_true = 0.0
@@ -305,6 +339,7 @@ def run_vehicle(
         yd = (row[5], row[6], row[7], row[8], row[9])
         hd = (row[10], row[11], row[12], row[13], row[14])
         m = x
+        skip = overrun > 0.0 and k > 0 and np.random.random_sample() < overrun
         if not exact:
             meas = measure(
                 sensors,
@@ -319,10 +354,15 @@ def run_vehicle(
                 load_l,
                 load_r,
                 pending,
-                len(pending),
+                n_slots,
+                not skip,
             )
             if k == 0:
                 m = estimator_start(estimator, work, x.X, x.Y, x.theta, meas)
+            elif skip:  # nobody reads this sample: a fix delivered now is lost
+                m = estimator_coast(estimator, work, k, u_l, u_r)
+                if meas.fix:
+                    work.state[0].faults[F_DROPPED] += 1.0
             else:
                 m = estimator_step(estimator, work, k, meas, u_l, u_r)
         elif noisy:  # draw only for the entries that have noise
@@ -337,7 +377,11 @@ def run_vehicle(
                 if noise[6] > 0.0
                 else x.domega_dt,
             )
-        out, memory = controller_step(design, memory, t, m, xd, yd, hd)
+        if skip:  # the last voltages stay on; the errors against this sample's reference
+            skipped += 1
+            out = _skipped_output(out, row, spec.has_position)
+        else:
+            out, memory = controller_step(design, memory, t, m, xd, yd, hd)
         if not (math.isfinite(out.u_left) and math.isfinite(out.u_right)):
             return VehicleRun(CONTROL_NON_FINITE, k, x, out)
         # tracking errors of the true vehicle
@@ -401,9 +445,19 @@ def run_vehicle(
         if k < n:
             u_l, u_r = out.u_left, out.u_right  # what the estimator is told next
             a_l, a_r = u_l, u_r
+            f_l, f_r = u_l, u_r  # the first part of the hold (a fractional delay)
+            if delayed:
+                slot = history[k % DELAY_SLOTS]
+                slot[0] = u_l
+                slot[1] = u_r
+                f_l, f_r, a_l, a_r = delayed_voltages(history, k, delay_whole, delay_fraction)
             if volt_noise > 0.0:
-                a_l += volt_noise * np.random.standard_normal()
-                a_r += volt_noise * np.random.standard_normal()
+                e_l = volt_noise * np.random.standard_normal()
+                e_r = volt_noise * np.random.standard_normal()
+                a_l += e_l
+                a_r += e_r
+                f_l += e_l
+                f_r += e_r
             if load_kind == LOAD_CONSTANT:
                 load_l = load_amp
                 load_r = load_amp
@@ -413,30 +467,91 @@ def run_vehicle(
             elif load_kind == LOAD_RANDOM:
                 load_l = load_amp * np.random.standard_normal()
                 load_r = load_amp * np.random.standard_normal()
-            u_l_hold, u_r_hold = a_l, a_r  # at the terminals, over the hold
-            a_l -= k_R * load_l
-            a_r -= k_R * load_r
-            if not exact:
-                s_true += distance_step(plant, x, a_l, a_r)
-            new = plant_step(plant, x, a_l, a_r)
+            if delay_fraction > 0.0:  # the first part of the hold, f T, on the old voltages
+                t_first = delay_fraction * T
+                g_l = f_l - k_R * load_l
+                g_r = f_r - k_R * load_r
+                if not exact:
+                    s_true += distance_step(plant_first, x, g_l, g_r)
+                mid = plant_step(plant_first, x, g_l, g_r)
+                _hold_energy(acc, truth, x, mid, f_l, f_r, load_l, load_r, t_first)
+                new = _held(plant_rest, truth, acc, mid, a_l, a_r, load_l, load_r, T - t_first)
+                if not exact:
+                    s_true += distance_step(plant_rest, mid, a_l - k_R * load_l, a_r - k_R * load_r)
+            else:
+                if not exact:
+                    s_true += distance_step(plant, x, a_l - k_R * load_l, a_r - k_R * load_r)
+                new = _held(plant, truth, acc, x, a_l, a_r, load_l, load_r, T)
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
-            # the electrical energy of the hold, exactly: the motor torques drive the
-            # vehicle (T_L + T_R = S_v dv/dt, T_R - T_L = S_theta domega/dt) and carry the
-            # load, i = T / k_e, so int i dt follows from the change of v and omega
-            q_sum = truth.S_v * (v - x.v)
-            q_dif = truth.S_theta * (w - x.omega)
-            metrics_energy(
-                acc,
-                (
-                    u_l_hold * (0.5 * (q_sum - q_dif) + T * load_l)
-                    + u_r_hold * (0.5 * (q_sum + q_dif) + T * load_r)
-                )
-                / truth.k_e,
-            )
             x = new
+    _fault_metrics(acc, work, exact, skipped)
     return VehicleRun(OK, n, x, out)
+
+
+@_jit.twin
+def _held(plant, truth, acc, x, u_left, u_right, load_left, load_right, dt):
+    """The plant over one hold (or a part of it, ``dt``) with the terminal voltages
+    ``u_left, u_right`` and the load, its electrical energy added to the metrics."""
+    new = plant_step(plant, x, u_left - truth.k_R * load_left, u_right - truth.k_R * load_right)
+    _hold_energy(acc, truth, x, new, u_left, u_right, load_left, load_right, dt)
+    return new
+
+
+@_jit.twin
+def _hold_energy(acc, truth, x, new, u_left, u_right, load_left, load_right, dt) -> None:
+    """The electrical energy of a hold of ``dt`` from ``x`` to ``new``, exactly: the motor
+    torques drive the vehicle (``T_L + T_R = S_v dv/dt``, ``T_R - T_L = S_theta
+    domega/dt``) and carry the load, ``i = T / k_e``, so ``int i dt`` follows from the
+    change of ``v`` and ``omega``."""
+    q_sum = truth.S_v * (new.v - x.v)
+    q_dif = truth.S_theta * (new.omega - x.omega)
+    metrics_energy(
+        acc,
+        (
+            u_left * (0.5 * (q_sum - q_dif) + dt * load_left)
+            + u_right * (0.5 * (q_sum + q_dif) + dt * load_right)
+        )
+        / truth.k_e,
+    )
+
+
+@_jit.twin
+def _skipped_output(out, row, has_position: bool):
+    """A skipped sample's output: the last voltages, the reference of this sample (its
+    position, speed and, where it moves or gives one, heading) for the errors."""
+    if not has_position:
+        return out
+    vx = row[1]
+    vy = row[6]
+    theta_d = out.theta_d
+    if row[10] == row[10]:
+        theta_d = row[10]
+    elif vx * vx + vy * vy >= _REST2:
+        theta_d = math.atan2(vy, vx)
+    return ControlOutput(
+        out.u_left,
+        out.u_right,
+        row[0],
+        row[5],
+        theta_d,
+        math.hypot(vx, vy),
+        out.e_x,
+        out.e_y,
+        out.e_theta,
+        out.e_v,
+        out.s3,
+        out.s4,
+    )
+
+
+@_jit.twin
+def _fault_metrics(acc, work, exact: bool, skipped: int) -> None:
+    """The run's timing faults into the metrics: samples skipped, pose fixes dropped."""
+    acc[A_SKIPPED] = float(skipped)
+    if not exact:
+        acc[A_DROPPED] = work.state[0].faults[F_DROPPED]
 
 
 def run_chunk(
@@ -458,6 +573,10 @@ def run_chunk(
     stop,
     estimator,
     pending_slots,
+    split_tau,
+    split_w,
+    rest_tau,
+    rest_w,
 ):
     """Vehicles ``lo .. hi-1`` of a batch (each with its own plant, pose and seed).
 
@@ -493,10 +612,13 @@ def run_chunk(
         one).
     pending_slots : int
         Size of the ring of pose fixes in flight.
+    split_tau, split_w, rest_tau, rest_w : array
+        With a fractional input delay ``f``: the quadrature nodes of the two parts of
+        the hold, ``f T`` and ``(1 - f) T`` (otherwise not used).
     """
     acc = np.zeros(N_ACC)
     work = estimator_memory(estimator.slots)  # (Python: lists, loop_for)
-    pending = np.zeros((pending_slots, 4))
+    pending = np.zeros((pending_slots + 1, 5))
     nothing = np.zeros((0, series.shape[2]))
     T = spec.T
     for i in range(lo, hi):
@@ -504,6 +626,14 @@ def run_chunk(
             return
         phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(phys[i], T, node_tau, node_w)
         plant = plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes)
+        first = plant
+        rest = plant
+        f = spec.effects.delay_fraction
+        if f > 0.0:
+            p_v, g_v, p_a, g_a, nd = vehicle_coefficients(phys[i], f * T, split_tau, split_w)
+            first = plant_record(f * T, p_v, g_v, p_a, g_a, nd)
+            p_v, g_v, p_a, g_a, nd = vehicle_coefficients(phys[i], T - f * T, rest_tau, rest_w)
+            rest = plant_record(T - f * T, p_v, g_v, p_a, g_a, nd)
         x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
         rec = series[i] if i < series.shape[0] else nothing
         truth = Truth(
@@ -529,6 +659,8 @@ def run_chunk(
             estimator,
             work,
             pending,
+            first,
+            rest,
         )
         if res.status == INTERRUPTED:
             status[i] = INTERRUPTED

@@ -39,6 +39,10 @@ the reference at each sample (:func:`metrics_path`):
   within 5 mm and 2 degrees (0 if it never leaves the band, NaN if it ends outside). A
   run that ends during an interior stop has no arrival (NaN).
 
+The timing faults (:data:`FAULT_METRICS`, 0 without them): ``samples_skipped``, the
+controller samples a timer overrun skipped, and ``fixes_dropped``, the pose fixes the
+estimator dropped (too late for its buffer, out of order, or arrived at a skipped sample).
+
 The parked and arrival metrics are NaN for a path that never rests after moving (a sine,
 a circle); there the moving error is the error from ``t = 2 s`` on.
 """
@@ -54,6 +58,7 @@ from .. import _jit
 __all__ = [
     "METRIC_NAMES",
     "ROUTE_METRICS",
+    "FAULT_METRICS",
     "N_ACC",
     "metrics_start",
     "metrics_step",
@@ -106,9 +111,17 @@ METRIC_NAMES = (
     "parked_peak_voltage",
     "parked_saturation_time",
     "parked_speed_max",
+    "samples_skipped",
+    "fixes_dropped",
 )
 #: The metrics of a path that comes to rest (NaN otherwise), see the module documentation.
-ROUTE_METRICS = METRIC_NAMES[METRIC_NAMES.index("moving_error_max") :]
+ROUTE_METRICS = METRIC_NAMES[
+    METRIC_NAMES.index("moving_error_max") : METRIC_NAMES.index("samples_skipped")
+]
+#: The timing faults of a run (0 without them): controller samples skipped (timer
+#: overruns), pose fixes the estimator dropped (too late, out of order, or arrived at a
+#: skipped sample).
+FAULT_METRICS = ("samples_skipped", "fixes_dropped")
 
 #: Start of the window of the moving error, s (after the start from rest).
 MOVING_WINDOW_START = 2.0
@@ -168,7 +181,9 @@ A_PKSTART = 42  # start of the current parked phase (NaN: not parked)
 A_PKOUT = 43  # last parked sample of this phase outside the arrival band (NaN: none)
 A_PKLAST = 44  # heading error of the last sample if parked at the goal (NaN: not)
 A_GOALSTART = 45  # when the vehicle's stop at the goal began (NaN: not at the goal)
-N_ACC = 46
+A_SKIPPED = 46  # controller samples skipped (set at the end of the run)
+A_DROPPED = 47  # pose fixes the estimator dropped (set at the end of the run)
+N_ACC = 48
 
 
 @_jit.twin
@@ -472,6 +487,8 @@ def _route_result(acc) -> tuple:
         acc[A_PKU] if parked else nan,
         acc[A_PKSAT] * acc[A_DT] if parked else nan,
         acc[A_PKV],
+        acc[A_SKIPPED],
+        acc[A_DROPPED],
     )
 
 

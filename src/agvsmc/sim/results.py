@@ -366,6 +366,7 @@ class SimulationResult:
         if singular is not None:
             out.append(singular)
         out += self._heading_warnings()
+        out += self._fault_warnings()
         sat = np.fmax(
             self.metric_table[:, METRIC_NAMES.index("saturation_time_left")],
             self.metric_table[:, METRIC_NAMES.index("saturation_time_right")],
@@ -402,6 +403,26 @@ class SimulationResult:
             )
         if np.any(self.diverged):
             out.append(f"{int(np.count_nonzero(self.diverged))} of {n} vehicles diverged")
+        return out
+
+    def _fault_warnings(self) -> list[str]:
+        """The timing faults the run lived through (configured ones: overruns, lost or
+        late fixes), so that a result that held the path under them says so."""
+        out = []
+        with np.errstate(invalid="ignore"):
+            skipped = np.nansum(self.metric_table[:, METRIC_NAMES.index("samples_skipped")])
+            dropped = np.nansum(self.metric_table[:, METRIC_NAMES.index("fixes_dropped")])
+        where = "" if not self.ensemble else f" (over {self.runs} vehicles)"
+        if skipped > 0:
+            out.append(
+                f"{int(skipped)} controller samples were skipped (timer overruns: the last "
+                f"voltages stayed on){where}"
+            )
+        if dropped > 0:
+            out.append(
+                f"{int(dropped)} pose fixes were dropped by the estimator (too late for its "
+                f"buffer, out of order, or arrived at a skipped sample){where}"
+            )
         return out
 
     def _heading_warnings(self) -> list[str]:

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..control.base import Controller, ControllerChoice, fixed_error
 from ..errors import ParameterError
+from ..plant.effects import PlantEffects
 from ..plant.vehicle import MIN_ELECTRICAL_TIME_CONSTANT, PHYSICAL, VehicleParams
 from ..validation import _show
 from ..sensing.estimator import EstimatorTuning
@@ -31,7 +32,7 @@ __all__ = ["simulate", "run_montecarlo", "run_batch", "draw_vehicles", "Vehicles
 
 #: Arguments whose ``None`` (their default) stands for RunConfig's default record.
 _NONE_IS_DEFAULT = frozenset(
-    {"vehicle", "disturbance", "noise", "uncertainty", "sensors", "estimator", "rate_hz"}
+    {"vehicle", "disturbance", "noise", "uncertainty", "sensors", "estimator", "effects", "rate_hz"}
 )
 
 
@@ -102,6 +103,7 @@ def simulate(
     seed: int = 0,
     sensors: Sensors | None = None,
     estimator: EstimatorTuning | None = None,
+    effects: PlantEffects | None = None,
     **options: Any,
 ) -> RunResult:
     """Simulate the closed loop from rest at the pose ``x0``.
@@ -139,6 +141,9 @@ def simulate(
         otherwise the state estimator gives the controller its state.
     estimator : EstimatorTuning, optional
         Process noises of the state estimator.
+    effects : PlantEffects, optional
+        What a real drive adds: input delay, timer overruns (default none;
+        :mod:`agvsmc.plant.effects`).
     **options
         The controller's own options (fields of its ``Options`` record), over those of
         ``controller``: for the SMC ``law`` (a ReachingLaw), ``gains`` (Gains),
@@ -173,6 +178,7 @@ def simulate(
         seed=seed,
         sensors=sensors,
         estimator=estimator,
+        effects=effects,
     )
     return run_single(config)
 
@@ -199,6 +205,7 @@ def run_montecarlo(
     compiled: bool = True,
     sensors: Sensors | None = None,
     estimator: EstimatorTuning | None = None,
+    effects: PlantEffects | None = None,
     **options: Any,
 ) -> EnsembleResult:
     """Simulate ``runs`` vehicles whose true parameters differ from the nominal design.
@@ -237,6 +244,8 @@ def run_montecarlo(
         What each vehicle measures (default: exact).
     estimator : EstimatorTuning, optional
         Process noises of the state estimator.
+    effects : PlantEffects, optional
+        What a real drive adds, the same for every vehicle (default none).
     **options
         The controller's own options, as for :func:`simulate`.
 
@@ -266,6 +275,7 @@ def run_montecarlo(
         x0_spread=_spread(x0_spread),
         sensors=sensors,
         estimator=estimator,
+        effects=effects,
     )
     return montecarlo(
         config,

@@ -1,0 +1,236 @@
+"""The plant effects: the input delay against replays of the recorded voltages (exact
+zero-order hold, and an independent ODE solution inside the hold), energy with a delay,
+the batch engine equal to the single run, validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from agvsmc import simulate
+from agvsmc.errors import ParameterError
+from agvsmc.paths import make_trajectory
+from agvsmc.plant import DiscretePlant, PlantEffects, State, VehicleParams, plant_step
+from agvsmc.plant.vehicle import state_derivative
+from agvsmc.sim import Disturbance, RunConfig
+from agvsmc.sim.engine import run_vehicles
+from agvsmc.sim.metrics import METRIC_NAMES
+
+SINE = make_trajectory("sine")
+P = VehicleParams()
+
+
+def _recorded(res):
+    return np.column_stack([res.x, res.y, res.theta, res.v, res.omega])
+
+
+def _command(res, j):
+    """The voltages commanded at sample ``j`` (zero before the run)."""
+    if j < 0:
+        return 0.0, 0.0
+    return res.u_left[j], res.u_right[j]
+
+
+@pytest.mark.parametrize("delay,rate", [(1.0, 100.0), (3.0, 1000.0), (5.0, 200.0)])
+def test_a_whole_sample_delay_is_the_recorded_voltages_shifted(delay, rate):
+    res = simulate(SINE, rate_hz=rate, duration=1.0, effects=PlantEffects(delay=delay))
+    dp = DiscretePlant.from_params(P, 1.0 / rate)
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    got = _recorded(res)
+    for k in range(len(res.t) - 1):
+        x = plant_step(dp, x, *_command(res, k - int(delay)))
+        want = (x.X, x.Y, x.theta, x.v, x.omega)
+        assert np.allclose(got[k + 1], want, rtol=0, atol=1e-12), k
+    # and the delay matters: the undelayed replay is far from it
+    plain = simulate(SINE, rate_hz=rate, duration=1.0)
+    assert np.max(np.abs(plain.u_left - res.u_left)) > 0.1
+
+
+@pytest.mark.parametrize("delay", [0.5, 1.25, 2.9])
+def test_a_fractional_delay_is_a_transport_delay_inside_the_hold(delay):
+    """Against the continuous plant (Eq 3-4, 33) integrated by an adaptive solver, the
+    voltage switching from the older command to the newer at ``f T`` into each hold."""
+    rate = 100.0
+    T = 1.0 / rate
+    res = simulate(
+        SINE,
+        rate_hz=rate,
+        duration=0.6,
+        effects=PlantEffects(delay=delay),
+        disturbance=Disturbance("constant", 0.1),
+    )
+    whole, f = int(math.floor(delay)), delay - math.floor(delay)
+    y = np.zeros(7)
+    got = _recorded(res)
+    load = P.k_R * 0.1
+    for k in range(len(res.t) - 1):
+        parts = ((k * T, (k + f) * T, k - whole - 1), ((k + f) * T, (k + 1) * T, k - whole))
+        for t0, t1, j in parts:
+            u_l, u_r = _command(res, j)
+            sol = solve_ivp(
+                lambda t, s: state_derivative(P, s, u_l - load, u_r - load),
+                (t0, t1),
+                y,
+                method="DOP853",
+                rtol=1e-12,
+                atol=1e-14,
+            )
+            y = sol.y[:, -1]
+        assert np.allclose(got[k + 1], y[[0, 1, 2, 3, 5]], rtol=0, atol=1e-9), k
+
+
+def test_the_energy_balance_holds_with_a_delay_inside_the_hold():
+    """As the undelayed balance (test_baselines): supply = copper + inductors + kinetic +
+    load work, the voltages switching at half of each hold (delay 1.5 samples)."""
+    from conftest import energy_balance
+
+    T, n, load, sub = 1e-2, 300, 0.1, 200
+    res = simulate(
+        SINE,
+        rate_hz=100.0,
+        duration=n * T,
+        disturbance=Disturbance("constant", load),
+        effects=PlantEffects(delay=1.5),
+    )
+
+    def voltages(k, j):  # the command of k - 2 over the first half, then that of k - 1
+        return _command(res, k - 2 if j < sub // 2 else k - 1)
+
+    balance = energy_balance(P, voltages, T, n, load, sub)
+    assert res.metrics["electrical_energy"] == pytest.approx(balance["total"], rel=1e-4)
+
+
+@pytest.mark.parametrize(
+    "effects", [PlantEffects(delay=1.0), PlantEffects(delay=0.3), PlantEffects(overrun=0.1)]
+)
+def test_the_batch_engine_runs_the_effects_as_the_single_run(effects):
+    """The compiled batch with each vehicle the nominal one and the single run's seed."""
+    config = RunConfig(reference=SINE, rate_hz=100.0, duration=4.0, effects=effects, seed=7)
+    single = simulate(SINE, rate_hz=100.0, duration=4.0, effects=effects, seed=7)
+    batch = run_vehicles(config, np.zeros((2, 3)), np.array([P.physical] * 2), np.array([7, 7]))
+    for name in ("position_error_late_max", "electrical_energy", "samples_skipped"):
+        assert batch.metric_table[:, METRIC_NAMES.index(name)] == pytest.approx(
+            [single.metrics[name]] * 2, rel=1e-9
+        ), name
+    if effects.overrun:
+        assert single.metrics["samples_skipped"] == pytest.approx(40, abs=20)
+
+
+def test_every_effect_off_is_the_plain_plant_bit_for_bit():
+    plain = simulate(SINE, rate_hz=100.0, duration=3.0)
+    off = simulate(SINE, rate_hz=100.0, duration=3.0, effects=PlantEffects(delay=0.0))
+    assert np.array_equal(plain.data, off.data)
+    assert "effects" not in plain.config  # summaries of earlier versions stay the same
+    config = RunConfig.from_dict({**plain.config, "effects": {"delay": 1.0}}, reference=None)
+    assert config.effects == PlantEffects(delay=1.0)
+    assert RunConfig.from_dict(config.as_dict()).effects == PlantEffects(delay=1.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"delay": -1}, "effects: delay must be in [0, 5], got -1"),
+        ({"delay": math.nan}, "effects: delay must be finite, got nan"),
+        ({"overrun": 0.9}, "effects: overrun must be in [0, 0.5], got 0.9"),
+    ],
+)
+def test_invalid_effects_are_named(kwargs, message):
+    with pytest.raises(ParameterError) as exc:
+        PlantEffects(**kwargs)
+    assert str(exc.value) == message
+
+
+# ---------------------------------------------------------------- the delay-aware design
+
+
+@pytest.mark.parametrize("delay", [1.0, 2.0, 1.5, 0.25])
+def test_the_design_predicts_the_state_its_command_meets(delay):
+    """On the nominal vehicle (exact state, no load) the state the design predicts for
+    when its command reaches the motors is the state the delayed plant then has: driven
+    here by its own history of commands, each hold split at the delay's fraction."""
+    from agvsmc import make_controller
+    from agvsmc.control.smc import delayed_state
+
+    rate, T = 100.0, 0.01
+    whole, f = int(math.floor(delay)), delay - math.floor(delay)
+    ctrl = make_controller("discrete-nominal", SINE, rate_hz=rate, delay=delay)
+    full = DiscretePlant.from_params(P, T)
+    part, rest = (DiscretePlant.from_params(P, h) for h in (f * T or T, T - f * T or T))
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    commands, predicted, states = [], [], [x]
+    ctrl.reset()
+    for k in range(150):
+        predicted.append(delayed_state(ctrl.design, ctrl._memory, x))
+        commands.append(ctrl.step(k * T, x))
+
+        def cmd(j):
+            return commands[j] if j >= 0 else (0.0, 0.0)
+
+        if f > 0.0:
+            x = plant_step(rest, plant_step(part, x, *cmd(k - whole - 1)), *cmd(k - whole))
+        else:
+            x = plant_step(full, x, *cmd(k - whole))
+        states.append(x)
+    # the prediction at k is the state at k + delay: with a fraction, after the part f T
+    for k in range(len(predicted) - whole - 1):
+        want = states[k + whole]
+        if f > 0.0:
+            want = plant_step(part, want, *commands[k - 1]) if k >= 1 else want
+        if f > 0.0 and k < 1:
+            continue
+        assert np.allclose(tuple(predicted[k]), tuple(want), rtol=0, atol=1e-12), k
+    assert max(abs(u) for c in commands for u in c) > 1.0  # it moved
+
+
+def _lost_and_q95(delay, design_delay=None, rate=100.0, runs=100, reference=SINE):
+    from agvsmc import run_montecarlo
+    from agvsmc.sim import Uncertainty
+
+    options = {} if design_delay is None else {"delay": design_delay}
+    res = run_montecarlo(
+        reference,
+        runs=runs,
+        rate_hz=rate,
+        duration=20.0,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+        effects=PlantEffects(delay=delay),
+        seed=3,
+        **options,
+    )
+    late = res.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
+    return int(np.count_nonzero(res.failed)), float(np.nanquantile(late, 0.95))
+
+
+def test_the_default_smc_holds_a_sample_of_delay_on_uncertain_vehicles():
+    # told nothing of the delay it loses vehicles; knowing it (the default: the run's)
+    # it holds every one
+    lost_blind, _ = _lost_and_q95(1.0, design_delay=0.0)
+    lost, q95 = _lost_and_q95(1.0)
+    assert lost_blind > 10
+    assert lost == 0 and q95 < 1e-3
+
+
+def test_the_delay_aware_smc_holds_longer_delays_and_another_route():
+    from agvsmc.paths.waypoints import make_route
+
+    assert _lost_and_q95(3.0, runs=50) == (0, pytest.approx(0.0, abs=5e-3))
+    lost, q95 = _lost_and_q95(1.0, runs=50, reference=make_route("lane-change"))
+    assert lost == 0 and q95 < 5e-3
+
+
+def test_the_known_delay_sets_the_estimate_filter_and_only_discrete_designs_take_it():
+    from agvsmc import make_controller
+
+    ctrl = make_controller("discrete", SINE, rate_hz=100.0, delay=1.0)
+    assert ctrl.estimate_bandwidth == pytest.approx(50.0)  # 1 / (2 T)
+    assert make_controller("discrete", SINE, rate_hz=100.0).estimate_bandwidth == 0.0
+    with pytest.raises(ParameterError) as exc:
+        make_controller("continuous", SINE, delay=1.0)
+    assert str(exc.value) == (
+        "controller.options: delay: only the discrete designs predict over an input delay "
+        "(they know their model exactly)"
+    )

@@ -22,6 +22,7 @@ from .vehicle import (
     state_derivative,
 )
 from .discrete import DiscretePlant, expm_small, plant_coefficients, plant_step, quadrature_nodes
+from .datasheet import Datasheet
 from .effects import PlantEffects
 
 __all__ = [
@@ -40,6 +41,7 @@ __all__ = [
     "linear_model",
     "state_derivative",
     "DiscretePlant",
+    "Datasheet",
     "PlantEffects",
     "plant_step",
     "plant_coefficients",

@@ -99,6 +99,37 @@ class VehicleParams(Validated):
                 f"{MIN_ELECTRICAL_TIME_CONSTANT:g} s (k_T={self.k_T:g}, k_R={self.k_R:g})"
             )
 
+    @classmethod
+    def from_datasheet(cls, **datasheet) -> "VehicleParams":
+        """The model's parameters from what the data sheets give: motor (terminal
+        resistance and inductance, torque constant, rotor inertia), gearbox (ratio,
+        efficiency), wheels, total mass, footprint or yaw inertia, supply voltage
+        (:class:`agvsmc.plant.datasheet.Datasheet`, whose defaults are a usual 24 V AGV
+        hub drive; the mapping in docs/plant.md).
+
+        Parameters
+        ----------
+        **datasheet
+            Fields of :class:`~agvsmc.plant.datasheet.Datasheet` (SI units).
+
+        Returns
+        -------
+        VehicleParams
+
+        Raises
+        ------
+        ParameterError
+            An unknown or invalid field, or a mapped value outside the model's ranges.
+
+        Examples
+        --------
+        >>> VehicleParams.from_datasheet(gear_ratio=20.0, torque_constant=0.06).k_e
+        1.2
+        """
+        from .datasheet import Datasheet
+
+        return Datasheet.from_dict(datasheet).vehicle()
+
     @property
     def S_v(self) -> float:
         """``S_v = 2 J/r + 2 m r + r M`` (kg m): derived sign, see docs/paper-notes.md V1."""

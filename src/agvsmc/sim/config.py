@@ -715,6 +715,8 @@ class RunConfig(Validated):
             ("estimator", EstimatorTuning),
         ):
             if isinstance(kwargs.get(key), Mapping):
+                if key in ("vehicle", "plant") and "datasheet" in kwargs[key]:
+                    kwargs[key] = _from_datasheet(kwargs[key], key)
                 try:
                     kwargs[key] = sub.from_dict(kwargs[key])
                 except ParameterError as exc:  # VehicleParams speaks of "vehicle"
@@ -751,6 +753,18 @@ class RunConfig(Validated):
                 return config
             kwargs["duration"] = given
         return cls(**kwargs)
+
+
+def _from_datasheet(table: Mapping[str, Any], key: str) -> dict:
+    """A ``vehicle`` (or ``plant``) table with a ``datasheet`` table: the parameters it
+    maps to (:meth:`VehicleParams.from_datasheet`), the table's other keys over them."""
+    from ..plant.datasheet import Datasheet
+
+    sheet = table["datasheet"]
+    if not isinstance(sheet, Mapping):
+        raise ParameterError(f"{key}.datasheet must be a table, got {echo(sheet)}")
+    mapped = Datasheet.from_dict(sheet).vehicle().as_dict()
+    return {**mapped, **{k: v for k, v in table.items() if k != "datasheet"}}
 
 
 #: The keys of a controller's options that files before 0.2.0 wrote at the top level

@@ -5,6 +5,7 @@ the batch engine equal to the single run, validation."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -13,7 +14,9 @@ from scipy.integrate import solve_ivp
 from agvsmc import simulate
 from agvsmc.errors import ParameterError
 from agvsmc.paths import make_trajectory
+from agvsmc.control import ControlOutput, Controller
 from agvsmc.plant import DiscretePlant, PlantEffects, State, VehicleParams, plant_step
+from agvsmc.plant.effects import Friction
 from agvsmc.plant.vehicle import state_derivative
 from agvsmc.sim import Disturbance, RunConfig
 from agvsmc.sim.engine import run_vehicles
@@ -233,4 +236,157 @@ def test_the_known_delay_sets_the_estimate_filter_and_only_discrete_designs_take
     assert str(exc.value) == (
         "controller.options: delay: only the discrete designs predict over an input delay "
         "(they know their model exactly)"
+    )
+
+
+# ---------------------------------------------------------------- friction
+
+
+class _VoltsDesign(NamedTuple):
+    u: float
+    until: float  # the voltage is on until then, s (0 V after)
+
+
+class _VoltsMemory(NamedTuple):
+    pass
+
+
+def _volts_step(d, memory, t, x, xd, yd, hd):
+    u = d.u if t < d.until else 0.0
+    nan = math.nan
+    return ControlOutput(u, u, xd[0], yd[0], 0.0, 0.0, nan, nan, nan, nan, nan, nan), memory
+
+
+class _Volts(Controller):
+    """The same voltage on both wheels (open loop)."""
+
+    kernel_step = staticmethod(_volts_step)
+
+    def __init__(self, reference, *, vehicle=None, rate_hz=1000.0, u=0.0, until=math.inf):
+        super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
+        self._design = _VoltsDesign(u, until)
+        self.reset()
+
+    @property
+    def design(self):
+        return self._design
+
+    def initial_memory(self):
+        return _VoltsMemory()
+
+
+@pytest.fixture
+def volts():
+    from agvsmc.control import CONTROLLERS, register_controller
+
+    names = {"test-volts-1.8": 1.8, "test-volts-2.2": 2.2, "test-volts-4": 4.0}
+    for name, u in names.items():
+        register_controller(name, _Volts, description="test", u=u)
+    register_controller("test-volts-stop", _Volts, description="test", u=6.0, until=2.0)
+    try:
+        yield
+    finally:
+        for name in [*names, "test-volts-stop"]:
+            CONTROLLERS.pop(name)
+
+
+LINE = make_trajectory("line")
+STICKY = Friction(coulomb=0.8, viscous=0.05, static=1.0)
+
+
+def test_a_wheel_stays_at_rest_below_breakaway_and_runs_at_the_closed_form_above(volts):
+    # at rest the motor drives each wheel with u / k_R: 0.9 N m at 1.8 V (below the
+    # 1.0 N m breakaway), 1.1 N m at 2.2 V (above)
+    kw = dict(duration=10.0, rate_hz=200.0, effects=PlantEffects(friction=STICKY))
+    held = simulate(LINE, controller="test-volts-1.8", **kw)
+    assert np.max(np.abs(held.v)) == 0.0 and np.max(np.abs(held.x)) == 0.0
+    run = simulate(LINE, controller="test-volts-2.2", **kw)
+    # steady state: (u - k_e w) / k_R = T_c + b w  ->  w = (u - k_R T_c) / (k_e + k_R b)
+    w = (2.2 - P.k_R * 0.8) / (P.k_e + P.k_R * 0.05)
+    assert run.v[-1] == pytest.approx(P.r * w, rel=1e-6)
+    # without friction: w = u / k_e
+    free = simulate(LINE, controller="test-volts-2.2", duration=10.0, rate_hz=200.0)
+    assert free.v[-1] == pytest.approx(P.r * 2.2 / P.k_e, rel=1e-6)
+
+
+def test_a_wheel_that_stops_sticks_and_the_energy_pays_the_friction(volts):
+    res = simulate(
+        LINE,
+        controller="test-volts-stop",
+        duration=6.0,
+        rate_hz=500.0,
+        effects=PlantEffects(friction=STICKY),
+    )
+    t = res.t
+    assert np.max(res.v) > 0.5
+    stopped = t > 3.0
+    assert np.max(np.abs(res.v[stopped])) < 1e-6  # it came to rest and stays
+    assert np.ptp(res.x[stopped]) < 1e-6
+
+
+def test_friction_converges_with_the_hold_to_a_stated_tolerance(volts):
+    """The friction is held over each hold from the wheel's speed at its start: first
+    order in T. The position at 100 Hz and at 1 kHz against 10 kHz (constant 4 V)."""
+    kw = dict(controller="test-volts-4", duration=3.0)
+    eff = PlantEffects(friction=Friction(coulomb=0.5, viscous=0.2))
+    fine = simulate(LINE, rate_hz=10_000.0, effects=eff, **kw)
+    errors = []
+    for rate in (100.0, 1000.0):
+        coarse = simulate(LINE, rate_hz=rate, effects=eff, **kw)
+        errors.append(abs(coarse.x[-1] - fine.x[-1]))
+    assert errors[1] < errors[0] / 5  # first order
+    assert errors[0] < 5e-3 and errors[1] < 5e-4  # docs/plant.md
+
+
+def test_friction_in_the_batch_engine_and_its_command_line_form():
+    from agvsmc.plant.effects import parse_friction
+
+    eff = PlantEffects(friction=STICKY)
+    config = RunConfig(reference=SINE, rate_hz=100.0, duration=4.0, effects=eff)
+    single = simulate(SINE, rate_hz=100.0, duration=4.0, effects=eff)
+    batch = run_vehicles(config, np.zeros((2, 3)), np.array([P.physical] * 2), np.array([0, 0]))
+    late = batch.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
+    assert late == pytest.approx([single.metrics["position_error_late_max"]] * 2, rel=1e-9)
+    assert parse_friction("coulomb=0.8,viscous=0.05,static=1") == STICKY
+    with pytest.raises(ParameterError) as exc:
+        parse_friction("coulomb=2,static=1")
+    assert str(exc.value) == (
+        "friction: static 1 N m must be at least the Coulomb torque 2 N m (or 0: the "
+        "Coulomb torque)"
+    )
+
+
+def test_the_default_smc_holds_a_tenth_of_the_stall_torque_in_friction_and_parks():
+    """Coulomb friction of 10 % of the stall torque at the supply (u_max / k_R = 12 N m:
+    1.2 N m per wheel), breakaway at 1.5 N m, on +-20 % vehicles with the 0.1 N m load;
+    and the l-turn route parked within 5 mm and 2 degrees."""
+    from agvsmc.paths.waypoints import make_route
+
+    friction = Friction(coulomb=0.1 * P.u_max / P.k_R, static=1.5)
+    res = run_montecarlo_effects(PlantEffects(friction=friction))
+    late = res.metric_table[:, METRIC_NAMES.index("position_error_late_max")]
+    assert not np.any(res.failed) and np.quantile(late, 0.95) < 1e-3
+    park = simulate(
+        make_route("l-turn"),
+        rate_hz=100.0,
+        effects=PlantEffects(friction=friction),
+        disturbance=Disturbance("constant", 0.1),
+    )
+    assert park.metrics["position_error_final"] < 5e-3
+    assert abs(park.metrics["final_heading_error"]) < math.radians(2.0)
+
+
+def run_montecarlo_effects(effects, runs=100, rate=100.0):
+    from agvsmc import run_montecarlo
+    from agvsmc.sim import Uncertainty
+
+    return run_montecarlo(
+        SINE,
+        runs=runs,
+        rate_hz=rate,
+        duration=20.0,
+        uncertainty=Uncertainty(0.2),
+        disturbance=Disturbance("constant", 0.1),
+        effects=effects,
+        seed=5,
     )

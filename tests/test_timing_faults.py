@@ -196,7 +196,7 @@ def test_the_command_line_form_of_the_fix_timing():
         ("drop=2", "fix_timing: drop must be in [0, 0.95], got 2"),
         (
             "late=1",
-            "fix_timing: expected none or a list of jitter=S, drop=P, burst=N; got 'late=1'",
+            "fix_timing: expected none or a list of jitter=..., drop=..., burst=...; got 'late=1'",
         ),
         ("drop=0.1,drop=0.2", "fix_timing: drop given twice"),
         ("burst=2", "fix_timing: burst needs a drop probability above 0"),

@@ -54,6 +54,7 @@ __all__ = [
     "parse_integer",
     "parse_numbers",
     "parse_assignment",
+    "parse_record_list",
     "Validated",
     "echo",
     "ECHO_LIMIT",
@@ -574,6 +575,52 @@ def parse_assignment(text: str, *, words: bool = False) -> tuple[str, float | st
         kind = "a number or a word" if words else "a number"
         raise ParameterError(f"{name}: expected {kind}, got {value!r}")
     return name, value if x is None else x
+
+
+def parse_record_list(cls: Any, text: Any) -> Any:
+    """A small record from its command-line form: ``none`` (its defaults) or a
+    comma-separated list of ``FIELD=NUMBER`` (``jitter=0.01,drop=0.1``); a table is read
+    as its fields, a record of ``cls`` kept as it is.
+
+    Parameters
+    ----------
+    cls : type
+        A :class:`Validated` record of real fields (its ``label`` names it in errors).
+    text : str, mapping or cls
+        The specification.
+
+    Returns
+    -------
+    cls
+
+    Raises
+    ------
+    ParameterError
+        Malformed text, an unknown or repeated field, or an invalid value (named).
+    """
+    if isinstance(text, cls):
+        return text
+    if not isinstance(text, str):
+        return cls.from_dict(text)
+    text = text.strip()
+    if text == "none":
+        return cls()
+    names = cls.field_names()
+    forms = ", ".join(f"{n}=..." for n in names)
+    values: dict = {}
+    for part in text.split(","):
+        name, sep, item = (x.strip() for x in part.partition("="))
+        if not sep or name not in names:
+            raise ParameterError(
+                f"{cls.label}: expected none or a list of {forms}; got {part.strip()!r}"
+            )
+        if name in values:
+            raise ParameterError(f"{cls.label}: {name} given twice")
+        x = parse_number(item)
+        if x is None:
+            raise ParameterError(f"{cls.label}: {name}: expected a number, got {item!r}")
+        values[name] = x
+    return cls(**values)
 
 
 def _article(what: str) -> str:

@@ -8,6 +8,9 @@ by default (``PlantEffects()`` is the paper's drive, bit for bit):
   samples shifts the held sequence; a fraction ``f`` of a sample is a transport delay
   inside the hold: over ``[kT, kT + fT)`` the motors still see the voltage before. Both
   are propagated exactly (:func:`agvsmc.plant.plant_step` over each part of the hold).
+* ``friction`` -- Coulomb and viscous friction per wheel, with stiction at rest
+  (:class:`Friction`), a load torque held over each hold from the wheel's speed at its
+  start (first order in the hold: docs/plant.md gives the measured tolerance).
 * ``overrun`` -- the probability that the control computation of a sample overruns its
   timer: the sample is skipped, the voltages of the last one stay on the motors, and the
   estimator (with sensors) propagates over it without readings.
@@ -23,16 +26,85 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .. import _jit
-from ..validation import Interval, Validated, param
+from ..errors import ParameterError
+from ..validation import Interval, Validated, converted, param, parse_record_list
 
-__all__ = ["PlantEffects", "EffectsSpec", "MAX_DELAY", "MAX_OVERRUN", "delayed_voltages"]
+__all__ = [
+    "PlantEffects",
+    "Friction",
+    "parse_friction",
+    "EffectsSpec",
+    "MAX_DELAY",
+    "MAX_OVERRUN",
+    "delayed_voltages",
+    "friction_loads",
+]
 
+_TORQUE = Interval(0.0, 1e4, low_open=False, high_open=False)
 #: Largest input delay, samples.
 MAX_DELAY = 5.0
 #: Largest probability of a timer overrun per sample.
 MAX_OVERRUN = 0.5
 #: Slots of the loop's history of commanded voltages (more than MAX_DELAY + 1).
 DELAY_SLOTS = 8
+
+
+@dataclass(frozen=True, kw_only=True)
+class Friction(Validated):
+    """Friction in each driven wheel's bearing and gearbox (SI units; none by default).
+
+    A turning wheel loses ``sign(omega_w) (coulomb + viscous |omega_w|)``. Within
+    ``band`` of rest a wheel sticks (Karnopp's model, the regularisation): while the
+    torque the motor drives it with (``(u - k_e omega_w) / k_R`` less the load) is at most
+    ``static`` the friction takes it up whole, so the wheel stays stopped; above it the
+    wheel breaks away against the Coulomb torque. ``static = 0`` means the Coulomb torque
+    (no stiction above it).
+    """
+
+    label = "friction"
+
+    coulomb: float = param(0.0, _TORQUE, "Coulomb friction torque per wheel, N m")
+    viscous: float = param(0.0, _TORQUE, "viscous friction per wheel, N m s/rad")
+    static: float = param(
+        0.0, _TORQUE, "breakaway (static) torque per wheel, N m (0: the Coulomb torque)"
+    )
+    band: float = param(
+        0.01,
+        Interval(0.0, 10.0, low_open=True, high_open=False),
+        "wheel speed below which a wheel can stick, rad/s",
+    )
+
+    def _check(self) -> None:
+        if self.static and self.static < self.coulomb:
+            raise ParameterError(
+                f"friction: static {self.static:g} N m must be at least the Coulomb "
+                f"torque {self.coulomb:g} N m (or 0: the Coulomb torque)"
+            )
+
+    @property
+    def breakaway(self) -> float:
+        """The torque that breaks a stuck wheel away, N m."""
+        return self.static or self.coulomb
+
+    @property
+    def any(self) -> bool:
+        """Whether there is friction."""
+        return self.coulomb > 0.0 or self.viscous > 0.0 or self.static > 0.0
+
+
+def parse_friction(text) -> "Friction":
+    """The command-line form of :class:`Friction`: ``none`` or ``coulomb=N_M,
+    viscous=N_M_S,static=N_M,band=RAD_S`` (any of them; a table is read as its fields).
+
+    Parameters
+    ----------
+    text : str or mapping
+
+    Returns
+    -------
+    Friction
+    """
+    return parse_record_list(Friction, text)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -46,6 +118,8 @@ class PlantEffects(Validated):
     overrun : float
         Probability per sample that the controller misses the sample (a timer overrun),
         0 to 0.5.
+    friction : Friction
+        Friction per wheel (:class:`Friction`).
     """
 
     label = "effects"
@@ -59,6 +133,13 @@ class PlantEffects(Validated):
         0.0,
         Interval(0.0, MAX_OVERRUN, low_open=False, high_open=False),
         "probability per sample that the controller misses the sample (timer overrun)",
+    )
+    friction: Friction = converted(
+        Friction,
+        Friction,
+        "friction per wheel: Coulomb, viscous, stiction (default none)",
+        to_dict=Friction.as_dict,
+        from_dict=parse_friction,
     )
 
     @property
@@ -83,6 +164,11 @@ class EffectsSpec(NamedTuple):
     delay_whole: int  # whole samples of the input delay
     delay_fraction: float  # the rest, a fraction of the hold in [0, 1)
     overrun: float  # probability per sample of a skipped controller sample
+    friction: bool  # any friction
+    coulomb: float  # N m per wheel
+    viscous: float  # N m s/rad per wheel
+    breakaway: float  # N m per wheel
+    band: float  # rad/s
 
     @classmethod
     def of(cls, effects: PlantEffects) -> "EffectsSpec":
@@ -96,7 +182,17 @@ class EffectsSpec(NamedTuple):
         -------
         EffectsSpec
         """
-        return cls(effects.whole_delay, float(effects.delay_fraction), float(effects.overrun))
+        fr = effects.friction
+        return cls(
+            effects.whole_delay,
+            float(effects.delay_fraction),
+            float(effects.overrun),
+            bool(fr.any),
+            float(fr.coulomb),
+            float(fr.viscous),
+            float(fr.breakaway),
+            float(fr.band),
+        )
 
 
 @_jit.twin
@@ -138,3 +234,92 @@ def delayed_voltages(history, k: int, whole: int, fraction: float):
             first_left = row[0]
             first_right = row[1]
     return first_left, first_right, left, right
+
+
+@_jit.twin
+def friction_loads(spec, plant, k_R, k_e, r, l, x, u_left, u_right, load_left, load_right):
+    """The friction on each wheel over a hold, N m per wheel, as loads (positive opposes a
+    positive wheel speed; :class:`Friction`).
+
+    A wheel turning faster than ``band`` at the start of the hold loses the kinetic
+    friction at that speed. A wheel within the band sticks if the friction can hold it:
+    the load that brings its speed to exactly zero at the end of the hold (the exact ZOH
+    model of the hold, with the other wheel as it goes) is at most the breakaway torque;
+    otherwise it breaks away against the Coulomb torque, in the direction it is driven.
+
+    Parameters
+    ----------
+    spec : EffectsSpec
+    plant : DiscretePlant
+        The true vehicle over the hold.
+    k_R, k_e, r, l : float
+        The true vehicle's motor constants, wheel radius and track.
+    x : State
+        The state at the start of the hold.
+    u_left, u_right : float
+        The terminal voltages over the hold, V.
+    load_left, load_right : float
+        The other loads on each wheel, N m.
+
+    Returns
+    -------
+    friction_left, friction_right : float
+    """
+    h = 0.5 * l
+    w_l = (x.v - h * x.omega) / r
+    w_r = (x.v + h * x.omega) / r
+    stuck_l = abs(w_l) <= spec.band
+    stuck_r = abs(w_r) <= spec.band
+    f_l = _kinetic(spec, w_l)
+    f_r = _kinetic(spec, w_r)
+    if not (stuck_l or stuck_r):
+        return f_l, f_r
+    # the wheels' speeds at the end of the hold are linear in the effective voltages
+    # e = u - k_R (load + friction): r w_L(T) = c_l + A e_l + B e_r, r w_R(T) = c_r + B e_l + A e_r
+    pv = plant.phi_v[0]
+    pa = plant.phi_a[1]
+    v0 = pv[0] * x.v + pv[1] * x.dv_dt
+    w0 = pa[0] * x.theta + pa[1] * x.omega + pa[2] * x.domega_dt
+    gv = plant.gam_v[0]
+    ga = plant.gam_a[1]
+    A = gv + h * ga
+    B = gv - h * ga
+    c_l = v0 - h * w0
+    c_r = v0 + h * w0
+    for _ in range(2):  # (a second pass if one of two stuck wheels breaks away)
+        e_l = u_left - k_R * (load_left + f_l)
+        e_r = u_right - k_R * (load_right + f_r)
+        if stuck_l and stuck_r:
+            det = A * A - B * B
+            e_l = (-c_l * A + c_r * B) / det
+            e_r = (-c_r * A + c_l * B) / det
+        elif stuck_l:
+            e_l = -(c_l + B * e_r) / A
+        elif stuck_r:
+            e_r = -(c_r + B * e_l) / A
+        hold_l = (u_left - e_l) / k_R - load_left
+        hold_r = (u_right - e_r) / k_R - load_right
+        again = False
+        if stuck_l:
+            if abs(hold_l) <= spec.breakaway:
+                f_l = hold_l
+            else:
+                stuck_l = False
+                again = stuck_r
+                f_l = math.copysign(spec.coulomb, (u_left - k_e * w_l) / k_R - load_left)
+        if stuck_r:
+            if abs(hold_r) <= spec.breakaway:
+                f_r = hold_r
+            else:
+                stuck_r = False
+                again = stuck_l
+                f_r = math.copysign(spec.coulomb, (u_right - k_e * w_r) / k_R - load_right)
+        if not again:
+            break
+    return f_l, f_r
+
+
+@_jit.twin
+def _kinetic(spec, w: float) -> float:
+    """The kinetic friction of a wheel turning at ``w`` (rad/s): Coulomb and viscous."""
+    return math.copysign(spec.coulomb + spec.viscous * abs(w), w)

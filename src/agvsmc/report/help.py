@@ -209,6 +209,12 @@ _CASE = (
         metavar="SAMPLES",
     ),
     Option(
+        "--friction",
+        "friction per wheel: coulomb=N_M,viscous=N_M_S,static=N_M (breakaway at rest),"
+        "band=RAD_S (where a wheel can stick; default 0.01); default none",
+        metavar="SPEC",
+    ),
+    Option(
         "--overrun",
         "probability per sample that the controller misses the sample (a timer overrun: "
         "the last voltages stay on; default 0)",
@@ -302,6 +308,7 @@ CONFIG_KEYS = {
     "--fix-timing": "sensors.fix_timing",
     "--delay": "effects.delay",
     "--overrun": "effects.overrun",
+    "--friction": "effects.friction",
     "--estimator": "estimator",
     "--seed": "seed",
     "--runs": "runs",

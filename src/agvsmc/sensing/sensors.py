@@ -21,7 +21,15 @@ import numpy as np
 
 from .. import _jit
 from ..errors import ParameterError
-from ..validation import Interval, Validated, converted, flag, param, parse_number
+from ..validation import (
+    Interval,
+    Validated,
+    converted,
+    flag,
+    param,
+    parse_number,
+    parse_record_list,
+)
 
 __all__ = [
     "Sensors",
@@ -135,28 +143,7 @@ def parse_fix_timing(text) -> FixTiming:
     ParameterError
         Malformed text, an unknown or repeated key, or an invalid value (named).
     """
-    if isinstance(text, FixTiming):
-        return text
-    if not isinstance(text, str):
-        return FixTiming.from_dict(text)
-    text = text.strip()
-    if text == "none":
-        return FixTiming()
-    values: dict = {}
-    for part in text.split(","):
-        name, sep, item = (x.strip() for x in part.partition("="))
-        if not sep or name not in FixTiming.field_names():
-            raise ParameterError(
-                f"fix_timing: expected none or a list of jitter=S, drop=P, burst=N; "
-                f"got {part.strip()!r}"
-            )
-        if name in values:
-            raise ParameterError(f"fix_timing: {name} given twice")
-        x = parse_number(item)
-        if x is None:
-            raise ParameterError(f"fix_timing: {name}: expected a number, got {item!r}")
-        values[name] = x
-    return FixTiming(**values)
+    return parse_record_list(FixTiming, text)
 
 
 @dataclass(frozen=True, kw_only=True)

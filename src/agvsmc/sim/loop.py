@@ -34,7 +34,7 @@ from ..plant.discrete import (
     plant_coefficients,
     plant_step,
 )
-from ..plant.effects import DELAY_SLOTS, delayed_voltages
+from ..plant.effects import DELAY_SLOTS, delayed_voltages, friction_loads
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import PHYSICAL, State, attitude_inertia, model_coefficients, speed_inertia
 from ..sensing.estimator_kernel import (
@@ -297,6 +297,7 @@ def run_vehicle(
     delay_fraction = effects.delay_fraction
     delayed = delay_whole > 0 or delay_fraction > 0.0
     overrun = effects.overrun
+    friction = effects.friction
     history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)
     skipped = 0
     n_slots = len(pending) - 1
@@ -307,6 +308,8 @@ def run_vehicle(
     s_true = 0.0
     load_l = 0.0
     load_r = 0.0
+    hold_l = 0.0  # the loads of the last hold, friction included (the current sensors)
+    hold_r = 0.0
     u_l = 0.0
     u_r = 0.0
     if noisy:
@@ -351,8 +354,8 @@ def run_vehicle(
                 truth.l,
                 truth.S_v,
                 truth.S_theta,
-                load_l,
-                load_r,
+                hold_l,
+                hold_r,
                 pending,
                 n_slots,
                 not skip,
@@ -467,21 +470,29 @@ def run_vehicle(
             elif load_kind == LOAD_RANDOM:
                 load_l = load_amp * np.random.standard_normal()
                 load_r = load_amp * np.random.standard_normal()
+            hold_l = load_l  # the loads over this hold: the disturbance and the friction
+            hold_r = load_r
+            if friction:
+                fr_l, fr_r = friction_loads(
+                    effects, plant, k_R, truth.k_e, truth.r, truth.l, x, a_l, a_r, load_l, load_r
+                )
+                hold_l += fr_l
+                hold_r += fr_r
             if delay_fraction > 0.0:  # the first part of the hold, f T, on the old voltages
                 t_first = delay_fraction * T
-                g_l = f_l - k_R * load_l
-                g_r = f_r - k_R * load_r
+                g_l = f_l - k_R * hold_l
+                g_r = f_r - k_R * hold_r
                 if not exact:
                     s_true += distance_step(plant_first, x, g_l, g_r)
                 mid = plant_step(plant_first, x, g_l, g_r)
-                _hold_energy(acc, truth, x, mid, f_l, f_r, load_l, load_r, t_first)
-                new = _held(plant_rest, truth, acc, mid, a_l, a_r, load_l, load_r, T - t_first)
+                _hold_energy(acc, truth, x, mid, f_l, f_r, hold_l, hold_r, t_first)
+                new = _held(plant_rest, truth, acc, mid, a_l, a_r, hold_l, hold_r, T - t_first)
                 if not exact:
-                    s_true += distance_step(plant_rest, mid, a_l - k_R * load_l, a_r - k_R * load_r)
+                    s_true += distance_step(plant_rest, mid, a_l - k_R * hold_l, a_r - k_R * hold_r)
             else:
                 if not exact:
-                    s_true += distance_step(plant, x, a_l - k_R * load_l, a_r - k_R * load_r)
-                new = _held(plant, truth, acc, x, a_l, a_r, load_l, load_r, T)
+                    s_true += distance_step(plant, x, a_l - k_R * hold_l, a_r - k_R * hold_r)
+                new = _held(plant, truth, acc, x, a_l, a_r, hold_l, hold_r, T)
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)

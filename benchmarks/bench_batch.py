@@ -8,6 +8,7 @@
   in turn (plain and robust, interleaved round by round: the machine's drift hits all alike);
 * first-ever compile time (fresh cache, separate process) and the warm cold start of
   `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
+* the plant effects on (a delay inside the hold, overruns, friction with stiction);
 * a waypoint route (warehouse-loop) in the batch engine, and the time to build a
   1,000-waypoint route;
 * peak memory (max RSS) of a process running N = 100,000 vehicles.
@@ -28,6 +29,8 @@ import numpy as np
 
 from agvsmc import make_trajectory, simulate
 from agvsmc.paths import from_waypoints
+from agvsmc.plant import PlantEffects
+from agvsmc.plant.effects import Friction
 from agvsmc.sim import Disturbance, Noise, Uncertainty, run_montecarlo
 
 REF = make_trajectory("sine")
@@ -124,6 +127,15 @@ def main() -> None:
     )
     for name, (med, best, ratio) in compare_designs(DESIGNS, 10_000, 5.0).items():
         print(f"    {name:<22s} {med:.3g} / {best:.3g}   x{ratio:.2f}")
+    effects = PlantEffects(
+        delay=1.5, overrun=0.01, friction=Friction(coulomb=1.2, viscous=0.05, static=1.5)
+    )
+    for name in ("discrete-nominal", "discrete"):
+        med, best = throughput(10_000, 5.0, dict(SPEC, effects=effects), controller=name)
+        print(
+            f"  plant effects on (delay 1.5 samples, 1 % overruns, friction with stiction), "
+            f"{name}, N = 10000, 5.0 s at 1 kHz (target >= 5e6): {med:.3g} / {best:.3g}"
+        )
     route = make_trajectory("warehouse-loop")
     rates = []
     for _ in range(3):

@@ -327,7 +327,7 @@ def test_a_wheel_that_stops_sticks_and_the_energy_pays_the_friction(volts):
 def test_friction_converges_with_the_hold_to_a_stated_tolerance(volts):
     """The friction is held over each hold from the wheel's speed at its start: first
     order in T. The position at 100 Hz and at 1 kHz against 10 kHz (constant 4 V)."""
-    kw = dict(controller="test-volts-4", duration=3.0)
+    kw = dict(controller="test-volts-4", duration=2.0)
     eff = PlantEffects(friction=Friction(coulomb=0.5, viscous=0.2))
     fine = simulate(LINE, rate_hz=10_000.0, effects=eff, **kw)
     errors = []

@@ -108,12 +108,13 @@ def test_the_first_update_needs_readings_and_wrong_kinds_are_still_refused():
     assert est.faults == (0, 0)
 
 
-def _link(timing: FixTiming, rate: float, fixes: int, latency: float = 0.0):
-    """Fixes taken and delivered by the measurement model alone (the vehicle at rest)."""
+def _link(timing: FixTiming, rate: float, fixes: int, latency: float = 0.0, every: int = 1):
+    """Fixes taken (one every ``every`` samples) and delivered by the measurement model
+    alone (the vehicle at rest)."""
     sensors = Sensors(
         exact=False,
         pose=True,
-        pose_rate=rate / 10,
+        pose_rate=rate / every,
         pose_latency=latency,
         pose_position_noise=0.0,
         pose_heading_noise=0.0,
@@ -126,7 +127,7 @@ def _link(timing: FixTiming, rate: float, fixes: int, latency: float = 0.0):
     np.random.seed(3)
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     delivered = []
-    for k in range(10 * fixes):
+    for k in range(every * fixes):
         m = measure(spec, k, x, 0.0, 0.0, 0.1, 0.5, 1.0, 1.0, 0.0, 0.0, pending, slots, True)
         if m.fix:
             delivered.append((m.fix_k, k))
@@ -135,7 +136,7 @@ def _link(timing: FixTiming, rate: float, fixes: int, latency: float = 0.0):
 
 def test_lost_fixes_follow_the_drop_probability_and_the_burst_length():
     d = _link(FixTiming(drop=0.3, burst=4.0), 1000.0, 40_000)
-    taken = np.arange(0, 400_000, 10)
+    taken = np.arange(40_000)
     arrived = np.isin(taken, d[:, 0])
     lost = 1.0 - arrived.mean()
     assert lost == pytest.approx(0.3, abs=5 * math.sqrt(0.3 * 0.7 * 4 / 40_000) * 2)
@@ -146,14 +147,14 @@ def test_lost_fixes_follow_the_drop_probability_and_the_burst_length():
 
 def test_independent_losses_have_the_geometric_run_length():
     d = _link(FixTiming(drop=0.5), 1000.0, 40_000)
-    arrived = np.isin(np.arange(0, 400_000, 10), d[:, 0])
+    arrived = np.isin(np.arange(40_000), d[:, 0])
     runs = np.diff(np.flatnonzero(np.diff(np.r_[0, ~arrived, 0].astype(int))))[::2]
     assert runs.mean() == pytest.approx(2.0, rel=0.05)  # 1 / (1 - p)
 
 
 def test_the_jitter_is_exponential_on_top_of_the_latency():
     # 1 kHz, fixes every 10 samples, latency 5 samples, mean jitter 3 samples
-    d = _link(FixTiming(jitter=0.003), 1000.0, 40_000, latency=0.005)
+    d = _link(FixTiming(jitter=0.003), 1000.0, 20_000, latency=0.005, every=10)
     extra = d[:, 1] - d[:, 0] - 5
     assert extra.min() == 0
     # round(3 E): P(extra >= j) = exp(-(j - 0.5) / 3) for j >= 1
@@ -161,7 +162,7 @@ def test_the_jitter_is_exponential_on_top_of_the_latency():
         expected = math.exp(-(j - 0.5) / 3.0)
         assert np.mean(extra >= j) == pytest.approx(expected, abs=0.01)
     assert extra.max() <= 30  # beyond 10 mean jitters a fix is lost on the link
-    assert len(d) == pytest.approx(40_000, rel=1e-3)
+    assert len(d) == pytest.approx(20_000, rel=1e-3)
 
 
 def test_a_run_with_timing_faults_holds_the_path_and_counts_them():

@@ -15,6 +15,8 @@ A controller is one module: a class derived from :class:`Controller` plus a call
 * :meth:`initial_memory`: the controller's state between samples (a ``NamedTuple``; a
   controller without memory returns an empty one);
 * ``kernel_step``: a plain-float function ``kernel_step(design, memory, t, x, xd, yd, hd)``
+  (a class attribute; an instance may set its own where its design needs another kernel
+  and memory, as the SMC with a known input delay does: the loop binds ``ctrl.kernel_step``)
   returning ``(ControlOutput, memory)`` -- ``x`` the measured :class:`~agvsmc.plant.State`,
   ``xd, yd`` the reference's position and derivatives up to order 4 at ``t``, ``hd`` its
   heading channel (``Reference.heading``; :data:`~agvsmc.paths.NO_HEADING` where the path
@@ -347,7 +349,7 @@ class Controller(abc.ABC):
         else:
             xd, yd, hd = reference_at(self.reference, t)
         try:
-            out, memory = type(self).kernel_step(self.design, self._memory, t, x, xd, yd, hd)
+            out, memory = self.kernel_step(self.design, self._memory, t, x, xd, yd, hd)
         except (OverflowError, ZeroDivisionError):
             raise NumericalError(
                 f"controller: the control law overflows float64 at t = {t:g} s for state {_show(x)}"

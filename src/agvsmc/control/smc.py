@@ -106,6 +106,8 @@ __all__ = [
     "ZOHModel",
     "SMCMemory",
     "smc_step",
+    "smc_delayed_step",
+    "SMCDelayMemory",
     "SMC_MODES",
     "ESTIMATORS",
     "SWITCHING",
@@ -385,7 +387,8 @@ class SMCDesign(NamedTuple):
     phi4: float
     bound3: float  # the largest delayed estimates the voltage can cancel (bounded_estimate)
     bound4: float
-    delay: DelayModel  # the known input delay (tau = 0: none)
+    delay_tau: float  # the known input delay, s (0: none; read first: delay holds arrays)
+    delay: DelayModel  # its model
 
 
 class SMCMemory(NamedTuple):
@@ -410,8 +413,6 @@ class SMCMemory(NamedTuple):
     z4: float
     w4: float
     r4: float
-    history: tuple  # the last COMMANDS commands, newest first: u_L, u_R of k-1, of k-2 ...
-    plant_next: tuple  # with a known delay: the nominal (v, dv, theta, omega, domega) now
 
 
 _START = SMCMemory(
@@ -434,9 +435,19 @@ _START = SMCMemory(
     0.0,
     0.0,
     0.0,
-    (0.0,) * (2 * COMMANDS),
-    (0.0,) * 5,
 )
+
+
+class SMCDelayMemory(NamedTuple):
+    """The memory of the SMC with a known input delay: the SMC's, the commands on their
+    way and the nominal model's prediction of the state now."""
+
+    inner: SMCMemory
+    history: tuple  # the last COMMANDS commands, newest first: u_L, u_R of k-1, of k-2 ...
+    plant_next: tuple  # the nominal (v, dv, theta, omega, domega) predicted for now
+
+
+_START_DELAYED = SMCDelayMemory(_START, (0.0,) * (2 * COMMANDS), (0.0,) * 5)
 
 
 _ZERO_ZOH = ZOHModel(
@@ -685,8 +696,6 @@ def smc_core(d, memory, t, x, xd, yd, hd, measured, delta3_given, delta4_given):
             0.0,
             0.0,
             0.0,
-            memory.history,
-            memory.plant_next,
         )
     # what the nominal model makes of the voltages actually applied (clipped)
     u1a, u2a = u_l + u_r, u_r - u_l
@@ -718,8 +727,6 @@ def smc_core(d, memory, t, x, xd, yd, hd, measured, delta3_given, delta4_given):
             0.0,
             0.0,
             0.0,
-            memory.history,
-            memory.plant_next,
         )
     # observer: the rate asked for, corrected for clipping (du'/dR = k_T S, Eq 49-50)
     r3 = R3 + (u1a - u1) / (dr.k_T * dr.S_v)
@@ -744,8 +751,6 @@ def smc_core(d, memory, t, x, xd, yd, hd, measured, delta3_given, delta4_given):
         z4,
         w4,
         r4,
-        memory.history,
-        memory.plant_next,
     )
 
 
@@ -804,8 +809,8 @@ def delayed_state(d, memory, x):
     Parameters
     ----------
     d : SMCDesign
-    memory : SMCMemory
-        Its ``history`` of commands; ``f3``, ``f4`` the filtered estimates.
+    memory : SMCDelayMemory
+        Its ``history`` of commands; ``inner.f3``, ``inner.f4`` the filtered estimates.
     x : State
         The measured state now.
 
@@ -819,8 +824,8 @@ def delayed_state(d, memory, x):
     du1 = 0.0
     du2 = 0.0
     if d.estimator == _DELAY:
-        du1 = memory.f3 / dl.g3
-        du2 = memory.f4 / dl.g4
+        du1 = memory.inner.f3 / dl.g3
+        du2 = memory.inner.f4 / dl.g4
     add_l = 0.5 * (du1 - du2)
     add_r = 0.5 * (du1 + du2)
     n = dl.whole
@@ -859,11 +864,12 @@ def applied_prediction(d, history, x):
 
 
 @_jit.inlined_twin
-def smc_kernel(d, memory, t, x, xd, yd, hd):
-    """The SMC's kernel step: :func:`smc_step`, or with a known input delay ``tau`` that
-    step at ``t + tau`` on the predicted state (:func:`delayed_state`) and the reference
-    ``tau`` ahead (:func:`shifted_signal`); its position errors are reported against the
-    reference now.
+def smc_delayed_step(d, memory, t, x, xd, yd, hd):
+    """The step with a known input delay ``tau``: :func:`smc_core` at ``t + tau`` on the
+    predicted state (:func:`delayed_state`) and the reference ``tau`` ahead
+    (:func:`shifted_signal`), the last hold's disturbance measured against
+    :func:`applied_prediction`; its position errors are reported against the reference
+    now.
 
     Parameters
     ----------
@@ -874,37 +880,43 @@ def smc_kernel(d, memory, t, x, xd, yd, hd):
     -------
     ControlOutput, SMCMemory
     """
-    dl = d.delay
-    if dl.tau == 0.0:
-        return smc_step(d, memory, t, x, xd, yd, hd)
-    tau = dl.tau
-    xp = delayed_state(d, memory, x)
+    tau = d.delay_tau
+    inner = memory.inner
+    xs = delayed_state(d, memory, x)
     # the disturbance of the last hold: the measured state against the nominal model's
-    # prediction of it under the voltages the motors had (s3, s4 of the difference)
+    # prediction of it under the voltages the motors had
     nx = memory.plant_next
     delta3 = d.c0 * (x.v - nx[0]) + (x.dv_dt - nx[1])
     delta4 = (
         d.c1 * wrap_angle_scalar(x.theta - nx[2]) + d.c2 * (x.omega - nx[3]) + (x.domega_dt - nx[4])
     )
     if d.setpoint:
-        out, mem = smc_core(d, memory, t + tau, xp, xd, yd, hd, True, delta3, delta4)
+        out, mem = smc_core(d, inner, t + tau, xs, xd, yd, hd, True, delta3, delta4)
     else:
-        hs = (hd[0], hd[1], hd[2], hd[3], hd[4])
+        hds = (hd[0], hd[1], hd[2], hd[3], hd[4])
         if hd[0] == hd[0]:
             sh = shifted_signal((hd[0], hd[1], hd[2], hd[3], 0.0), tau)
-            hs = (sh[0], sh[1], sh[2], sh[3], hd[4])
+            hds = (sh[0], sh[1], sh[2], sh[3], hd[4])
         out, mem = smc_core(
             d,
-            memory,
+            inner,
             t + tau,
-            xp,
+            xs,
             shifted_signal(xd, tau),
             shifted_signal(yd, tau),
-            hs,
+            hds,
             True,
             delta3,
             delta4,
         )
+    return _delayed_output(d, memory, mem, out, x, xd, yd)
+
+
+@_jit.twin
+def _delayed_output(d, memory, mem, out, x, xd, yd):
+    """With a known delay: the step's output with the position errors against the
+    reference now, and the memory with this command in the history and the nominal
+    prediction of the next sample's state."""
     h = memory.history
     history = (
         out.u_left,
@@ -940,29 +952,7 @@ def smc_kernel(d, memory, t, x, xd, yd, hd):
         out.e_v,
         out.s3,
         out.s4,
-    ), SMCMemory(
-        mem.held,
-        mem.theta_d,
-        mem.theta_p,
-        mem.predicted,
-        mem.s3_pred,
-        mem.e_pred,
-        mem.de_pred,
-        mem.dde_pred,
-        mem.n_est,
-        mem.f3,
-        mem.f3b,
-        mem.f4,
-        mem.f4b,
-        mem.z3,
-        mem.w3,
-        mem.r3,
-        mem.z4,
-        mem.w4,
-        mem.r4,
-        history,
-        (nxt.v, nxt.dv_dt, nxt.theta, nxt.omega, nxt.domega_dt),
-    )
+    ), SMCDelayMemory(mem, history, (nxt.v, nxt.dv_dt, nxt.theta, nxt.omega, nxt.domega_dt))
 
 
 class SMCController(Controller):
@@ -1020,7 +1010,7 @@ class SMCController(Controller):
     ``u_1 = u_2 = 0``) and the disturbance estimator's state; :meth:`reset` clears it.
     """
 
-    kernel_step = staticmethod(smc_kernel)
+    kernel_step = staticmethod(smc_step)
     supports_setpoint = True
     Options = SMCOptions
     takes_sensors = True
@@ -1160,8 +1150,11 @@ class SMCController(Controller):
             phi4=phi4,
             bound3=bound3,
             bound4=bound4,
+            delay_tau=delay_model.tau,
             delay=delay_model,
         )
+        if self.delay > 0.0:  # its own kernel and memory: the step without a delay as it was
+            setattr(self, "kernel_step", smc_delayed_step)  # (an instance's own kernel)
         self.reset()
 
     @staticmethod
@@ -1203,10 +1196,10 @@ class SMCController(Controller):
         """The design record :func:`smc_step` takes."""
         return self._design
 
-    def initial_memory(self) -> SMCMemory:
+    def initial_memory(self) -> SMCMemory | SMCDelayMemory:
         """No held heading and no estimate yet (the first step holds the vehicle's own
         heading if ``z = 0``)."""
-        return _START
+        return _START_DELAYED if self.delay > 0.0 else _START
 
     def tuning_space(self) -> dict[str, tuple[float, float]]:
         """The surfaces and the outer loop (``gains.kx``, ``ky``, ``c0``, ``c1``, ``c2``),

@@ -496,7 +496,7 @@ def controller_system(
     layout = _Memory(ctrl.initial_memory())
     name = _name(name)
     design = ctrl.design
-    kernel = type(ctrl).kernel_step
+    kernel = ctrl.kernel_step
     reference = ctrl.reference
     setpoint = is_setpoint(reference)
     picks = [SIGNALS.index(s) for s in signals]

@@ -174,7 +174,7 @@ def run_single(config: RunConfig) -> RunResult:
     series = np.zeros((n + 1, len(SERIES)))
     acc = [0.0] * N_ACC
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
-    run_vehicle = loop_for(type(ctrl), compiled=False).run_vehicle
+    run_vehicle = loop_for(type(ctrl), compiled=False, kernel=ctrl.kernel_step).run_vehicle
     estimator, slots = _estimator(config, array_nodes=False)
     truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta, true.k_e)
     first, rest = (DiscretePlant.from_params(true, h) for h in _split_holds(config))
@@ -314,7 +314,7 @@ def run_vehicles(
     poses = np.ascontiguousarray(poses, dtype=float)
     params = np.ascontiguousarray(params, dtype=float)
     seeds = np.ascontiguousarray(seeds, dtype=np.int64)
-    run_chunk = loop_for(type(ctrl), compiled=compiled).run_chunk
+    run_chunk = loop_for(type(ctrl), compiled=compiled, kernel=ctrl.kernel_step).run_chunk
     stop = np.zeros(1, dtype=np.int64)
     estimator, slots = _estimator(config, array_nodes=compiled)
     (split_tau, split_w), (rest_tau, rest_w) = (

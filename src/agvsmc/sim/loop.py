@@ -293,11 +293,8 @@ def run_vehicle(
     sensors = spec.sensors
     exact = sensors.exact
     effects = spec.effects
-    delay_whole = effects.delay_whole
-    delay_fraction = effects.delay_fraction
-    delayed = delay_whole > 0 or delay_fraction > 0.0
+    drive_effects = effects.delay_whole > 0 or effects.delay_fraction > 0.0 or effects.friction
     overrun = effects.overrun
-    friction = effects.friction
     history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)
     skipped = 0
     n_slots = len(pending) - 1
@@ -380,11 +377,15 @@ def run_vehicle(
                 if noise[6] > 0.0
                 else x.domega_dt,
             )
+        # (computed even at a skipped sample, and then dropped: a branch around the
+        # controller costs the common path 12 % of its speed)
+        step_out, step_memory = controller_step(design, memory, t, m, xd, yd, hd)
         if skip:  # the last voltages stay on; the errors against this sample's reference
             skipped += 1
             out = _skipped_output(out, row, spec.has_position)
         else:
-            out, memory = controller_step(design, memory, t, m, xd, yd, hd)
+            out = step_out
+            memory = step_memory
         if not (math.isfinite(out.u_left) and math.isfinite(out.u_right)):
             return VehicleRun(CONTROL_NON_FINITE, k, x, out)
         # tracking errors of the true vehicle
@@ -448,19 +449,13 @@ def run_vehicle(
         if k < n:
             u_l, u_r = out.u_left, out.u_right  # what the estimator is told next
             a_l, a_r = u_l, u_r
-            f_l, f_r = u_l, u_r  # the first part of the hold (a fractional delay)
-            if delayed:
-                slot = history[k % DELAY_SLOTS]
-                slot[0] = u_l
-                slot[1] = u_r
-                f_l, f_r, a_l, a_r = delayed_voltages(history, k, delay_whole, delay_fraction)
+            e_l = 0.0
+            e_r = 0.0
             if volt_noise > 0.0:
                 e_l = volt_noise * np.random.standard_normal()
                 e_r = volt_noise * np.random.standard_normal()
                 a_l += e_l
                 a_r += e_r
-                f_l += e_l
-                f_r += e_r
             if load_kind == LOAD_CONSTANT:
                 load_l = load_amp
                 load_r = load_amp
@@ -470,29 +465,48 @@ def run_vehicle(
             elif load_kind == LOAD_RANDOM:
                 load_l = load_amp * np.random.standard_normal()
                 load_r = load_amp * np.random.standard_normal()
-            hold_l = load_l  # the loads over this hold: the disturbance and the friction
+            hold_l = load_l  # the loads over this hold (with friction: _effects_hold)
             hold_r = load_r
-            if friction:
-                fr_l, fr_r = friction_loads(
-                    effects, plant, k_R, truth.k_e, truth.r, truth.l, x, a_l, a_r, load_l, load_r
+            if drive_effects:  # a delay or friction: out of the common path
+                new, ds, hold_l, hold_r = _effects_hold(
+                    effects,
+                    history,
+                    k,
+                    u_l,
+                    u_r,
+                    e_l,
+                    e_r,
+                    load_l,
+                    load_r,
+                    plant,
+                    plant_first,
+                    plant_rest,
+                    truth,
+                    acc,
+                    x,
+                    T,
+                    not exact,
                 )
-                hold_l += fr_l
-                hold_r += fr_r
-            if delay_fraction > 0.0:  # the first part of the hold, f T, on the old voltages
-                t_first = delay_fraction * T
-                g_l = f_l - k_R * hold_l
-                g_r = f_r - k_R * hold_r
-                if not exact:
-                    s_true += distance_step(plant_first, x, g_l, g_r)
-                mid = plant_step(plant_first, x, g_l, g_r)
-                _hold_energy(acc, truth, x, mid, f_l, f_r, hold_l, hold_r, t_first)
-                new = _held(plant_rest, truth, acc, mid, a_l, a_r, hold_l, hold_r, T - t_first)
-                if not exact:
-                    s_true += distance_step(plant_rest, mid, a_l - k_R * hold_l, a_r - k_R * hold_r)
+                s_true += ds
             else:
+                g_l = a_l - k_R * load_l
+                g_r = a_r - k_R * load_r
                 if not exact:
-                    s_true += distance_step(plant, x, a_l - k_R * hold_l, a_r - k_R * hold_r)
-                new = _held(plant, truth, acc, x, a_l, a_r, hold_l, hold_r, T)
+                    s_true += distance_step(plant, x, g_l, g_r)
+                new = plant_step(plant, x, g_l, g_r)
+                # the electrical energy of the hold, exactly: the motor torques drive the
+                # vehicle (T_L + T_R = S_v dv/dt, T_R - T_L = S_theta domega/dt) and carry
+                # the load, i = T / k_e, so int i dt follows from the change of v and omega
+                q_sum = truth.S_v * (new.v - x.v)
+                q_dif = truth.S_theta * (new.omega - x.omega)
+                metrics_energy(
+                    acc,
+                    (
+                        a_l * (0.5 * (q_sum - q_dif) + T * load_l)
+                        + a_r * (0.5 * (q_sum + q_dif) + T * load_r)
+                    )
+                    / truth.k_e,
+                )
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
@@ -502,12 +516,80 @@ def run_vehicle(
 
 
 @_jit.twin
-def _held(plant, truth, acc, x, u_left, u_right, load_left, load_right, dt):
-    """The plant over one hold (or a part of it, ``dt``) with the terminal voltages
-    ``u_left, u_right`` and the load, its electrical energy added to the metrics."""
-    new = plant_step(plant, x, u_left - truth.k_R * load_left, u_right - truth.k_R * load_right)
-    _hold_energy(acc, truth, x, new, u_left, u_right, load_left, load_right, dt)
-    return new
+def _effects_hold(
+    effects,
+    history,
+    k,
+    u_left,
+    u_right,
+    noise_left,
+    noise_right,
+    load_left,
+    load_right,
+    plant,
+    plant_first,
+    plant_rest,
+    truth,
+    acc,
+    x,
+    T,
+    count,
+):
+    """One hold with the plant effects on (:mod:`agvsmc.plant.effects`): the commands of
+    sample ``k`` into the ``history``, the delayed voltages (split at the delay's fraction
+    ``f``: ``f T`` on the older command), the friction as a load, the energy of each part.
+
+    Returns
+    -------
+    new : State
+        The state after the hold.
+    distance : float
+        The distance travelled (when ``count``; else 0).
+    hold_left, hold_right : float
+        The loads of the hold, friction included (the current sensors read them).
+    """
+    f_l, f_r, a_l, a_r = u_left, u_right, u_left, u_right
+    if effects.delay_whole > 0 or effects.delay_fraction > 0.0:
+        slot = history[k % DELAY_SLOTS]
+        slot[0] = u_left
+        slot[1] = u_right
+        f_l, f_r, a_l, a_r = delayed_voltages(
+            history, k, effects.delay_whole, effects.delay_fraction
+        )
+    a_l += noise_left
+    a_r += noise_right
+    f_l += noise_left
+    f_r += noise_right
+    k_R = truth.k_R
+    hold_l = load_left
+    hold_r = load_right
+    if effects.friction:
+        fr_l, fr_r = friction_loads(
+            effects, plant, k_R, truth.k_e, truth.r, truth.l, x, a_l, a_r, load_left, load_right
+        )
+        hold_l += fr_l
+        hold_r += fr_r
+    ds = 0.0
+    start = x
+    rest = plant
+    t_rest = T
+    if effects.delay_fraction > 0.0:  # the first part of the hold, f T, on the old voltages
+        t_first = effects.delay_fraction * T
+        g_l = f_l - k_R * hold_l
+        g_r = f_r - k_R * hold_r
+        if count:
+            ds += distance_step(plant_first, x, g_l, g_r)
+        start = plant_step(plant_first, x, g_l, g_r)
+        _hold_energy(acc, truth, x, start, f_l, f_r, hold_l, hold_r, t_first)
+        rest = plant_rest
+        t_rest = T - t_first
+    g_l = a_l - k_R * hold_l
+    g_r = a_r - k_R * hold_r
+    if count:
+        ds += distance_step(rest, start, g_l, g_r)
+    new = plant_step(rest, start, g_l, g_r)
+    _hold_energy(acc, truth, start, new, a_l, a_r, hold_l, hold_r, t_rest)
+    return new, ds, hold_l, hold_r
 
 
 @_jit.twin
@@ -732,7 +814,7 @@ def python_step(kernel):
     return step
 
 
-def loop_for(controller_cls: type[Controller], *, compiled: bool):
+def loop_for(controller_cls: type[Controller], *, compiled: bool, kernel=None):
     """:func:`run_vehicle` and :func:`run_chunk` for a controller class.
 
     Parameters
@@ -741,13 +823,17 @@ def loop_for(controller_cls: type[Controller], *, compiled: bool):
         A :class:`~agvsmc.control.Controller` subclass (its ``kernel_step`` is bound).
     compiled : bool
         numba-compiled (cached on disk) or plain Python.
+    kernel : callable, optional
+        The kernel step to bind (default the class's ``kernel_step``; an instance's own,
+        ``ctrl.kernel_step``, where its design chooses one: the SMC with a known delay).
 
     Returns
     -------
     types.SimpleNamespace
         ``run_vehicle`` and ``run_chunk``.
     """
-    kernel = controller_cls.kernel_step
+    if kernel is None:
+        kernel = controller_cls.kernel_step
     step = kernel if compiled else python_step(kernel)
     tag = _jit.kernel_tag(controller_cls.__name__, kernel) if compiled else "python"
     # the estimator's memory: numpy records compiled, Python lists (fastest there) in Python

@@ -156,7 +156,7 @@ def _step_time(config: RunConfig, ctrl) -> float:
     from ..control.reference import reference_motion
     from ..paths.base import reference_at
 
-    step, design, memory = type(ctrl).kernel_step, ctrl.design, ctrl.initial_memory()
+    step, design, memory = ctrl.kernel_step, ctrl.design, ctrl.initial_memory()
     calls = []
     for t in np.linspace(0.0, config.samples * config.dt, TIMED_STEPS):
         t = float(t)

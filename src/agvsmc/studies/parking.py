@@ -94,7 +94,7 @@ def rest_modes(
     true = controller.vehicle if plant is None else plant
     T = controller.dt
     dp = DiscretePlant.from_params(true, T)
-    kernel, design = type(controller).kernel_step, controller.design
+    kernel, design = controller.kernel_step, controller.design
     t = end + 1.0
     xd, yd, hd = reference_at(ref, t)
     # the loop is invariant to translation: linearise about the goal at the origin (the

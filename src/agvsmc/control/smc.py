@@ -108,6 +108,7 @@ __all__ = [
     "smc_step",
     "smc_delayed_step",
     "SMCDelayMemory",
+    "SMCDelayDesign",
     "SMC_MODES",
     "ESTIMATORS",
     "SWITCHING",
@@ -387,8 +388,6 @@ class SMCDesign(NamedTuple):
     phi4: float
     bound3: float  # the largest delayed estimates the voltage can cancel (bounded_estimate)
     bound4: float
-    delay_tau: float  # the known input delay, s (0: none; read first: delay holds arrays)
-    delay: DelayModel  # its model
 
 
 class SMCMemory(NamedTuple):
@@ -436,6 +435,13 @@ _START = SMCMemory(
     0.0,
     0.0,
 )
+
+
+class SMCDelayDesign(NamedTuple):
+    """The design of the SMC with a known input delay: the SMC's and the delay's model."""
+
+    base: SMCDesign
+    delay: DelayModel
 
 
 class SMCDelayMemory(NamedTuple):
@@ -808,7 +814,7 @@ def delayed_state(d, memory, x):
 
     Parameters
     ----------
-    d : SMCDesign
+    d : SMCDelayDesign
     memory : SMCDelayMemory
         Its ``history`` of commands; ``inner.f3``, ``inner.f4`` the filtered estimates.
     x : State
@@ -823,7 +829,7 @@ def delayed_state(d, memory, x):
     h = memory.history
     du1 = 0.0
     du2 = 0.0
-    if d.estimator == _DELAY:
+    if d.base.estimator == _DELAY:
         du1 = memory.inner.f3 / dl.g3
         du2 = memory.inner.f4 / dl.g4
     add_l = 0.5 * (du1 - du2)
@@ -845,7 +851,7 @@ def applied_prediction(d, history, x):
 
     Parameters
     ----------
-    d : SMCDesign
+    d : SMCDelayDesign
     history : tuple
         The commands, newest first (``u_L, u_R`` of k, of k-1, ...).
     x : State
@@ -873,32 +879,35 @@ def smc_delayed_step(d, memory, t, x, xd, yd, hd):
 
     Parameters
     ----------
-    d, memory, t, x, xd, yd, hd
+    d : SMCDelayDesign
+    memory : SMCDelayMemory
+    t, x, xd, yd, hd
         As :func:`smc_step`.
 
     Returns
     -------
-    ControlOutput, SMCMemory
+    ControlOutput, SMCDelayMemory
     """
-    tau = d.delay_tau
+    tau = d.delay.tau
+    b = d.base
     inner = memory.inner
     xs = delayed_state(d, memory, x)
     # the disturbance of the last hold: the measured state against the nominal model's
     # prediction of it under the voltages the motors had
     nx = memory.plant_next
-    delta3 = d.c0 * (x.v - nx[0]) + (x.dv_dt - nx[1])
+    delta3 = b.c0 * (x.v - nx[0]) + (x.dv_dt - nx[1])
     delta4 = (
-        d.c1 * wrap_angle_scalar(x.theta - nx[2]) + d.c2 * (x.omega - nx[3]) + (x.domega_dt - nx[4])
+        b.c1 * wrap_angle_scalar(x.theta - nx[2]) + b.c2 * (x.omega - nx[3]) + (x.domega_dt - nx[4])
     )
-    if d.setpoint:
-        out, mem = smc_core(d, inner, t + tau, xs, xd, yd, hd, True, delta3, delta4)
+    if b.setpoint:
+        out, mem = smc_core(b, inner, t + tau, xs, xd, yd, hd, True, delta3, delta4)
     else:
         hds = (hd[0], hd[1], hd[2], hd[3], hd[4])
         if hd[0] == hd[0]:
             sh = shifted_signal((hd[0], hd[1], hd[2], hd[3], 0.0), tau)
             hds = (sh[0], sh[1], sh[2], sh[3], hd[4])
         out, mem = smc_core(
-            d,
+            b,
             inner,
             t + tau,
             xs,
@@ -936,7 +945,7 @@ def _delayed_output(d, memory, mem, out, x, xd, yd):
     )
     nxt = applied_prediction(d, history, x)
     x_d, y_d, e_x, e_y = out.x_d, out.y_d, out.e_x, out.e_y
-    if not d.setpoint:
+    if not d.base.setpoint:
         x_d, y_d = xd[0], yd[0]
         e_x, e_y = x.X - x_d, x.Y - y_d
     return ControlOutput(
@@ -1150,10 +1159,10 @@ class SMCController(Controller):
             phi4=phi4,
             bound3=bound3,
             bound4=bound4,
-            delay_tau=delay_model.tau,
-            delay=delay_model,
         )
-        if self.delay > 0.0:  # its own kernel and memory: the step without a delay as it was
+        if self.delay > 0.0:  # its own design, kernel and memory: the step without a delay
+            # stays as it was (a delay model in SMCDesign slows every step by a quarter)
+            self._design = SMCDelayDesign(self._design, delay_model)  # type: ignore[assignment]
             setattr(self, "kernel_step", smc_delayed_step)  # (an instance's own kernel)
         self.reset()
 

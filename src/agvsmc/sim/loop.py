@@ -494,19 +494,7 @@ def run_vehicle(
                 if not exact:
                     s_true += distance_step(plant, x, g_l, g_r)
                 new = plant_step(plant, x, g_l, g_r)
-                # the electrical energy of the hold, exactly: the motor torques drive the
-                # vehicle (T_L + T_R = S_v dv/dt, T_R - T_L = S_theta domega/dt) and carry
-                # the load, i = T / k_e, so int i dt follows from the change of v and omega
-                q_sum = truth.S_v * (new.v - x.v)
-                q_dif = truth.S_theta * (new.omega - x.omega)
-                metrics_energy(
-                    acc,
-                    (
-                        a_l * (0.5 * (q_sum - q_dif) + T * load_l)
-                        + a_r * (0.5 * (q_sum + q_dif) + T * load_r)
-                    )
-                    / truth.k_e,
-                )
+                _hold_energy(acc, truth, x, new, a_l, a_r, load_l, load_r, T)
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)

@@ -39,7 +39,7 @@ def update_times(n: int = 20_000) -> tuple[float, float]:
     est = Estimator(sensors)
     plant = DiscretePlant.from_params(vehicle, 1e-3)
     spec = SensorSpec.of(sensors, 1e-3)
-    pending = np.zeros((fix_slots(spec), 4))
+    pending = np.zeros((fix_slots(spec) + 1, 5))
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     s, u, times = 0.0, (0.0, 0.0), []
     clock = time.perf_counter_ns
@@ -57,7 +57,8 @@ def update_times(n: int = 20_000) -> tuple[float, float]:
             0.0,
             0.0,
             pending,
-            len(pending),
+            len(pending) - 1,
+            True,
         )
         t0 = clock()
         xhat = est.update(k * 1e-3, m, u)

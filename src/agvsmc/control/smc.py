@@ -1130,7 +1130,6 @@ class SMCController(Controller):
             )
             bound3 = estimate_bound(speed_input_gain(zoh.gam_v, g.c0), p.u_max)
             bound4 = estimate_bound(attitude_input_gain(zoh.gam_a, g.c1, g.c2), p.u_max)
-        delay_model = self._delay_model(zoh, g, mode)
         sp = (reference.v_d, reference.theta_d) if self._setpoint else (0.0, 0.0)
         self._design = SMCDesign(
             discrete=mode == "discrete",
@@ -1162,6 +1161,7 @@ class SMCController(Controller):
         )
         if self.delay > 0.0:  # its own design, kernel and memory: the step without a delay
             # stays as it was (a delay model in SMCDesign slows every step by a quarter)
+            delay_model = self._delay_model(zoh, g, mode)
             self._design = SMCDelayDesign(self._design, delay_model)  # type: ignore[assignment]
             setattr(self, "kernel_step", smc_delayed_step)  # (an instance's own kernel)
         self.reset()

@@ -248,7 +248,7 @@ def test_reproduce(capsys, tmp_path, argv, s0):
 REPRODUCE_ERRORS = [
     (
         ["--only", "nope"],
-        "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival",
+        "unknown experiment 'nope'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival, margins",
     ),
     (["--only", ","], "only: no experiment selected"),
     (["--only", "fig4,,fig5"], "--only: expected distinct NAME,..., got 'fig4,,fig5'"),
@@ -261,7 +261,7 @@ REPRODUCE_ERRORS = [
     (["--set", "fig4s0=1"], "--set expects EXPERIMENT.OPTION=VALUE, got 'fig4s0'"),
     (
         ["--set", "fig9.s0=1"],
-        "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival",
+        "unknown experiment 'fig9'; choose from fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival, margins",
     ),
     (["--only", "fig4", "--set", "fig5.rate=1"], "options given for 'fig5', which is not selected"),
     (["--only", "fig5", "--set", "fig5.rate=1"], "fig5: rate must be in [10, 100000], got 1"),

@@ -35,6 +35,7 @@ def outputs(tmp_path_factory):
             "sampling": {"duration": 10.0},
             "sensing": {"runs": 100},
             "compare": {"runs": 10},
+            "margins": {"runs": 10, "duration": 8.0, "tolerance": 0.2},
         },
     )
     return (
@@ -54,6 +55,7 @@ def test_all_files(outputs):
         "fig4_reaching.png",
         "fig5_attitude.png",
         "fig6_tracking.png",
+        "margins.png",
         "metrics.json",
         "report.md",
         "robustness.png",
@@ -63,7 +65,17 @@ def test_all_files(outputs):
     assert (
         list(metrics)
         == list(EXPERIMENTS)
-        == ["fig4", "fig5", "fig6", "sampling", "robustness", "sensing", "compare", "arrival"]
+        == [
+            "fig4",
+            "fig5",
+            "fig6",
+            "sampling",
+            "robustness",
+            "sensing",
+            "compare",
+            "arrival",
+            "margins",
+        ]
     )
     for name in (
         "fig4_reaching.png",
@@ -74,6 +86,7 @@ def test_all_files(outputs):
         "sensing.png",
         "compare.png",
         "arrival.png",
+        "margins.png",
     ):
         assert f"]({name})" in report
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
@@ -484,3 +497,28 @@ def test_reproduce_compare_tune_writes_each_tuned_configuration(tmp_path):
     row = m["tuning"]["lane-change @ 100 Hz"]["kanayama"]
     assert row["training_objective"] <= row["rule_training_objective"]
     assert row["training_failures"] <= row["rule_training_failures"]
+
+
+@pytest.mark.slow  # the reproduce run (about 30 s): make bench runs it
+def test_margins_numbers(outputs):
+    """Every margin is a bracket of its evaluations: the held value was run and held, the
+    lost one was run and lost; the report's table has a row per controller."""
+    _, _, metrics, report = outputs
+    m = metrics["margins"]
+    assert m["rows"] and m["classical"]
+    for r in m["rows"]:
+        tried = dict((v, n) for v, n in r["tried"])
+        if r["held"] is None:
+            assert tried[r["base"]] > 0 and len(tried) == 1
+            continue
+        assert tried[r["held"]] == 0
+        if r["lost"] is not None:
+            assert (
+                tried[r["lost"]] > 0
+                and r["lost"] <= (1 + m["tolerance"]) * r["held"]
+                or (r["held"] == r["base"])
+            )
+    for name in {r["controller"] for r in m["rows"]}:
+        assert f"| {name} |" in report
+    for r in m["classical"]:
+        assert r["both"] is None or r["both"] > 0

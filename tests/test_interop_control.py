@@ -497,3 +497,74 @@ def test_agvsmc_imports_without_python_control_and_the_bridge_says_how_to_instal
     assert run.returncode == 0, run.stderr
     message = run.stdout.strip()
     assert "\n" not in message and "pip install agvsmc[control]" in message
+
+
+def _line_controller(name: str, rate: float):
+    options = {"delay": 0.0} if name == "discrete" else {}  # (the SMC told no delay)
+    config = RunConfig(
+        reference=make_trajectory("line"),
+        rate_hz=rate,
+        controller={"name": name, "options": options},
+    )
+    return config, config.build_controller()
+
+
+def _holds(config, delay: float) -> bool:
+    """The simulated loop with the delay: no time at the voltage limit after 1 s and a
+    late error under 1 mm (past the margin it breaks into a bang-bang oscillation)."""
+    from agvsmc.plant.effects import PlantEffects
+    from agvsmc.sim import run_montecarlo
+
+    c = config.controller
+    res = run_montecarlo(
+        config.reference, runs=1, controller=c.name, rate_hz=config.rate_hz,
+        duration=30.0, effects=PlantEffects(delay=delay), **c.options.as_dict(),
+    )  # fmt: skip
+    m = res.metrics
+    return m["saturation_time_after_1s"][0] == 0.0 and m["position_error_late_max"][0] < 1e-3
+
+
+@pytest.mark.parametrize("name", ["kanayama", "lqr"])
+def test_the_common_delay_margin_of_a_baseline_is_where_the_simulated_loop_breaks(name):
+    """The linearised margin against the nonlinear plant with a transport delay: held at
+    0.95 of it, broken at 1.05 (100 Hz, where its crossovers lie well below Nyquist's)."""
+    config, ctrl = _line_controller(name, 100.0)
+    m = ic.loop_margins(ctrl)
+    both = m["both"].delay_samples
+    assert 1.0 < both < 5.0
+    assert both <= min(m["speed"].delay_samples, m["attitude"].delay_samples) + 1e-9
+    assert _holds(config, 0.95 * both) and not _holds(config, 1.05 * both)
+    for ch in ("speed", "attitude"):
+        lm = m[ch]
+        assert lm.delay_margin == pytest.approx(math.radians(lm.phase_margin % 360) / lm.crossover)
+        assert lm.delay_samples == pytest.approx(lm.delay_margin * 100.0)
+
+
+def test_the_smc_s_classical_delay_margin_is_a_lower_bound_and_a_whole_sample_breaks_it():
+    """Its crossovers near Nyquist's frequency make a delay inside the hold more than a
+    phase lag (docs/margins.md): the classical margin holds, one sample does not."""
+    config, ctrl = _line_controller("discrete", 100.0)
+    both = ic.loop_margins(ctrl)["both"].delay_samples
+    assert 0.3 < both < 1.0
+    assert _holds(config, both) and not _holds(config, 1.0)
+
+
+def test_a_delay_in_one_channel_alone_breaks_kanayama_sooner_than_in_both():
+    """At 1 kHz a delay of the attitude channel alone breaks Kanayama's loop below 2.5
+    samples, one of both channels only above 5; the simulation (both late) holds 5."""
+    config, ctrl = _line_controller("kanayama", 1000.0)
+    m = ic.loop_margins(ctrl)
+    assert m["attitude"].delay_samples < 2.5 < 5.0 < m["both"].delay_samples
+    assert _holds(config, 5.0)
+
+
+def test_loop_margins_refuses_bad_input():
+    _, ctrl = _line_controller("kanayama", 100.0)
+    with pytest.raises(ParameterError) as err:
+        ic.loop_margins(ctrl, settle=-1.0)
+    assert str(err.value) == "settle must be in (0, 1000], got -1"
+    with pytest.raises(ParameterError) as err:
+        ic.loop_margins(ctrl, settle=1e9)  # (not a run of 1e11 samples)
+    assert str(err.value) == "settle must be in (0, 1000], got 1e+09"
+    with pytest.raises(ParameterError):
+        ic.loop_margins("kanayama")

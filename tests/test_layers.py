@@ -32,6 +32,7 @@ LAYERS = {
     "report": 6,
     "cli": 7,
     "cli_parser": 7,
+    "cli_studies": 7,
     "_program": 7,
     "__main__": 7,
     "__init__": 7,

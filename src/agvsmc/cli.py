@@ -1,5 +1,5 @@
 """Command line: ``agvsmc reaching``, ``simulate``, ``montecarlo``, ``compare``, ``sweep``,
-``tune`` and ``reproduce``.
+``tune``, ``margins`` and ``reproduce`` (the studies' commands: :mod:`agvsmc.cli_studies`).
 
 A thin shell over the library: it reads the options (:mod:`agvsmc.cli_parser`) into dotted
 overrides of ``--config``'s :class:`~agvsmc.sim.RunConfig`, calls the library, and prints.
@@ -11,9 +11,7 @@ with nothing written; Ctrl-C ends in ``agvsmc: interrupted`` and exit code 130 (
 
 from __future__ import annotations
 
-import functools
 import json
-import os
 import sys
 from typing import Any, Sequence
 
@@ -21,8 +19,8 @@ from . import _program
 from ._extras import check
 from ._program import OutputError, Progress, emit, say
 from .cli_parser import UsageError, build_parser, parse_command_line
+from .cli_studies import _cmd_margins, _cmd_sweep, _cmd_tune  # noqa: F401  (by name)
 from .errors import AgvsmcError
-from .validation import echo
 
 __all__ = ["main", "build_parser"]
 
@@ -256,85 +254,6 @@ def _tuning(args, names):
     tuning = FairTuning.from_options(args.tune, _params(args.tuning or []))
     check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
     return tuning
-
-
-def _study(args, names, extras):
-    """The study file of ``sweep`` or ``tune``, checked, with its Dask cluster's keywords."""
-    from .output import check_targets
-    from .studies.cluster import check_cluster, dask_log_level
-    from .studies.studyfile import load_study
-
-    check(extras, f"agvsmc {args.command}")
-    level = dask_log_level()
-    study = load_study(args.study)
-    if (study.sweep if args.command == "sweep" else study.tune) is None:
-        other = "tune" if args.command == "sweep" else "sweep"
-        raise UsageError(f"{args.study}: no [{args.command}] table; agvsmc {other} runs this file")
-    check_targets(args.out, names)
-    keys = {"workers": args.workers, "no_workers_timeout": args.no_workers_timeout}
-    check_cluster(args.scheduler, **keys)  # before anything is written
-    return study, {"scheduler": args.scheduler, **keys, "log_level": level}
-
-
-def _cmd_sweep(args) -> int:
-    from .report.files import SWEEP_FILES, sweep_into
-    from .studies.sweep import CELLS_FILE, CHECKSUMS, MANIFEST
-
-    names = (*SWEEP_FILES, CELLS_FILE, MANIFEST, CHECKSUMS)
-    study, cluster = _study(args, names, ("dask", "distributed", "pyarrow"))
-    bar = Progress("sweep", args.quiet)
-
-    def progress(p) -> None:
-        rate = p.vehicles_done / p.elapsed if p.elapsed > 0 else 0.0
-        eta = bar.eta(p.vehicles_done, p.vehicles_total, p.elapsed)
-        text = f"cells {p.cells_done}/{p.cells_total}, vehicles {p.vehicles_done}/"
-        text += f"{p.vehicles_total}, {rate:.3g} vehicles/s, {eta}"
-        bar.show(p.cells_done / p.cells_total, text, p.cells_done == p.cells_total)
-
-    note = functools.partial(say, "note")
-    result, outputs = sweep_into(
-        study, args.out, cluster=cluster, yes=args.yes, progress=progress, note=note
-    )
-    if not result.found:
-        see = echo(os.path.join(args.out, "sweep.md"), quote=False)
-        say(
-            "warning",
-            f"no cell has a finite {result.objective.label} (vehicles diverged); see {see}",
-        )
-    elif not args.quiet:
-        emit(outputs.text)
-    return 0
-
-
-def _cmd_tune(args) -> int:
-    from .report.files import TUNING_FILES, tune_into
-    from .studies.tune import check_tuning
-
-    study, cluster = _study(args, TUNING_FILES, ("optuna", "dask", "distributed", "pyarrow"))
-    trials = check_tuning(study, trials=args.trials, yes=args.yes)  # before any cluster
-    bar = Progress("tune", args.quiet)
-
-    def progress(p) -> None:
-        eta = bar.eta(p.done, p.total, p.elapsed)
-        bar.show(
-            p.done / p.total,
-            f"trials {p.done}/{p.total}, best {p.best:.4g}, {eta}",
-            p.done == p.total,
-        )
-
-    announce = None if args.quiet else emit
-    note = functools.partial(say, "note")
-    tune_into(
-        study,
-        args.out,
-        cluster=cluster,
-        trials=trials,
-        yes=args.yes,
-        progress=progress,
-        note=note,
-        announce=announce,
-    )
-    return 0
 
 
 def _cmd_reproduce(args) -> int:

@@ -15,7 +15,10 @@
   any :class:`~agvsmc.control.ControlOutput` signals), state the controller's memory
   flattened to floats (:func:`memory_vector`).
 * :func:`closed_loop`: :func:`control.interconnect` of the two (signals connected by
-  name); :func:`initial_state` is its state at rest at a pose. Simulated with
+  name); :func:`initial_state` is its state at rest at a pose.
+* :func:`loop_margins`: the classical gain, phase and delay margins of each channel's
+  loop (:func:`control.stability_margins`), the loop broken at the plant's input and
+  linearised (:func:`control.linearize`) along the controller's reference. Simulated with
   :func:`control.input_output_response` at ``t_k = k T`` it reproduces
   :func:`agvsmc.simulate` to rounding.
 
@@ -34,7 +37,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
@@ -63,7 +66,7 @@ from ..paths.base import is_setpoint, reference_at
 from ..plant.discrete import DiscretePlant, plant_step
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import STATE_NAMES, State, VehicleParams, linear_model
-from ..validation import POSITIVE, check_instance, check_real
+from ..validation import POSITIVE, Interval, check_instance, check_int, check_real
 from ..validation import echo as _show
 
 __all__ = [
@@ -79,6 +82,9 @@ __all__ = [
     "initial_state",
     "memory_vector",
     "memory_from_vector",
+    "LoopMargins",
+    "CHANNELS",
+    "loop_margins",
 ]
 
 #: States (and outputs) of :func:`drive_ss`: m/s, m/s^2, rad, rad/s, rad/s^2.
@@ -648,3 +654,153 @@ def initial_state(controller: Controller, x0: Sequence[float] = (0.0, 0.0, 0.0))
     if len(values) == 3:
         values = [values[0], values[1], wrap_angle_scalar(values[2]), 0.0, 0.0, 0.0, 0.0]
     return np.concatenate([np.array(values, dtype=float), memory_vector(ctrl)])
+
+
+# --- classical margins ----------------------------------------------------------------
+
+#: The loops :func:`loop_margins` breaks: the speed channel ``u'_1 = u_L + u_R`` and the
+#: attitude channel ``u'_2 = u_R - u_L`` (Eq 33), each with the other closed; then both.
+CHANNELS = ("speed", "attitude")
+
+
+class LoopMargins(NamedTuple):
+    """The classical margins of one channel's loop (SI units; ``channel`` ``both``: the
+    delay margin of a delay common to both channels, the others NaN)."""
+
+    channel: str  # "speed", "attitude" or "both"
+    gain_margin: float  # the smallest gain margin (a factor; inf: none)
+    phase_margin: float  # the phase margin at the crossover that sets the delay margin, deg
+    crossover: float  # that crossover frequency, rad/s
+    delay_margin: float  # the smallest delay that destabilises the loop, s
+    delay_samples: float  # delay_margin over the period
+
+
+def _settled(ctrl: Controller, true: VehicleParams, settle: float):
+    """The closed loop run from the reference's pose at ``t = 0`` (at rest, facing along
+    it) for ``settle`` s: the plant state, the memory, the time and the last output."""
+    dp = DiscretePlant.from_params(true, ctrl.dt)
+    ref = ctrl.reference
+    xd, yd, hd = reference_at(ref, 0.0)
+    x = State(xd[0], yd[0], math.atan2(yd[1], xd[1]), 0.0, 0.0, 0.0, 0.0)
+    memory = ctrl.initial_memory()
+    kernel, design = ctrl.kernel_step, ctrl.design
+    n = max(1, int(round(settle / ctrl.dt)))
+    for k in range(n):
+        t = k * ctrl.dt
+        xd, yd, hd = reference_at(ref, t)
+        out, memory = kernel(design, memory, t, x, xd, yd, hd)
+        x = plant_step(dp, x, out.u_left, out.u_right)
+    t = n * ctrl.dt
+    xd, yd, hd = reference_at(ref, t)
+    out, _ = kernel(design, memory, t, x, xd, yd, hd)
+    return x, memory, t, out
+
+
+def loop_margins(
+    controller: Controller,
+    *,
+    plant: VehicleParams | None = None,
+    settle: float = 10.0,
+    points: int = 20000,
+) -> dict[str, LoopMargins]:
+    """The classical margins of each channel of the closed loop along the reference, and
+    the delay margin of a delay common to both (what a late drive does).
+
+    The loop is run from rest at the reference's start for ``settle`` s (so that the
+    error and the controller's memory settle), then :func:`plant_system` and
+    :func:`controller_system` are linearised there (:func:`control.linearize`: central
+    differences of the functions the simulator runs) and connected with the loop broken
+    at the plant's input, in the channels of :data:`CHANNELS`, the other channel closed.
+    On a straight line at constant speed the linearisation is the same at every time
+    (the loop is invariant to a shift along the line); elsewhere it is the loop frozen at
+    ``t = settle``. :func:`control.stability_margins` (``returnall=True``) gives every
+    gain and phase crossing; a delay ``tau`` turns the phase at a crossover ``w`` by
+    ``-w tau``, so the delay margin is the least ``(phase margin mod 360 deg) / w`` over
+    the phase crossovers.
+
+    Loop at a time, a channel's margin is that of a delay in that channel alone (the sum
+    of the wheels' voltages late, their difference not). A drive delays both: ``both`` is
+    the least delay at which ``det(I + exp(-j w tau) L(exp(j w T))) = 0``, from the
+    eigenvalues of the 2 x 2 return ratio ``L`` (python-control's frequency response, at
+    ``points`` frequencies up to Nyquist's): a characteristic locus that crosses the unit
+    circle at ``w`` with angle ``phi`` gives ``tau = ((phi + pi) mod 2 pi) / w``. Where a
+    controller couples the channels (a disturbance estimate that takes up any error of
+    the input, in either channel) the two differ widely.
+
+    A reaching law that is not differentiable at ``s = 0`` (``|s|^beta``, ``beta < 1``)
+    is linearised by its secant at python-control's perturbation: the margins of such a
+    law are those of that secant.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any registered controller, built for its reference.
+    plant : VehicleParams, optional
+        The true vehicle (default: the controller's nominal one).
+    settle : float
+        Time run before linearising, s (0 to 1000).
+    points : int
+        Frequencies of the common delay's search (log-spaced from 1e-4 of Nyquist's).
+
+    Returns
+    -------
+    dict of str to LoopMargins
+        By channel: ``speed``, ``attitude`` and ``both``.
+
+    Raises
+    ------
+    ParameterError
+        A bad ``controller``, ``plant`` or ``settle``.
+    NumericalError
+        The loop does not settle (non-finite states or voltages).
+    """
+    ctrl = _controller(controller)
+    true = ctrl.vehicle if plant is None else check_instance(plant, VehicleParams, "plant")
+    settle = check_real(settle, "settle", Interval(0.0, 1000.0, low_open=True, high_open=False))
+    points = check_int(points, "points", Interval(100, 1e7, low_open=False, high_open=False))
+    x, memory, t, out = _settled(ctrl, true, settle)
+    if not (all(math.isfinite(v) for v in x) and math.isfinite(out.u_left + out.u_right)):
+        raise NumericalError(f"loop_margins: the loop did not settle in {settle:g} s")
+    u = np.array([out.u_left, out.u_right])
+    P = ct.linearize(plant_system(true, dt=ctrl.dt), np.array(x, dtype=float), u)
+    K = ct.linearize(controller_system(ctrl), memory_vector(ctrl, memory),
+                     np.array(x, dtype=float), t=t)  # fmt: skip
+    n_p, n_k = P.A.shape[0], K.A.shape[0]
+    to_channels = np.array([[1.0, 1.0], [-1.0, 1.0]])  # (u_L, u_R) -> (u'_1, u'_2)
+    A = np.block([[P.A, np.zeros((n_p, n_k))], [K.B @ P.C, K.A]])
+    B = np.vstack([P.B @ np.linalg.inv(to_channels), np.zeros((n_k, 2))])
+    C = to_channels @ np.hstack([K.D @ P.C, K.C])  # (the plant has no feedthrough)
+    found = {}
+    for j, name in enumerate(CHANNELS):
+        other = 1 - j
+        closed = A + np.outer(B[:, other], C[other, :])  # the other channel's loop closed
+        loop = ct.ss(closed, B[:, [j]], -C[[j], :], 0.0, dt=ctrl.dt)  # negative feedback
+        gm, pm, _, _, wp, _ = ct.stability_margins(loop, returnall=True)
+        gm = np.atleast_1d(np.asarray(gm, dtype=float))
+        best = (math.inf, math.nan, math.nan)
+        for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wp)):
+            if w > 0 and math.isfinite(p):
+                tau = math.radians(p % 360.0) / w
+                if tau < best[0]:
+                    best = (tau, float(p), float(w))
+        tau, p, w = best
+        found[name] = LoopMargins(
+            name, float(np.min(gm)) if gm.size else math.inf, p, w, tau, tau / ctrl.dt
+        )
+    nyquist = math.pi / ctrl.dt
+    omega = np.geomspace(1e-4 * nyquist, nyquist * (1.0 - 1e-9), int(points))
+    ratio = ct.frequency_response(ct.ss(A, B, -C, np.zeros((2, 2)), dt=ctrl.dt), omega)
+    L = np.moveaxis(np.asarray(ratio.complex), -1, 0)  # (points, 2, 2)
+    lam = np.linalg.eigvals(L)
+    order = np.argsort(np.abs(lam), axis=1)  # sorted moduli are continuous in w
+    lam = np.take_along_axis(lam, order, axis=1)
+    tau_both = math.inf
+    for i in range(2):
+        mod = np.log(np.abs(lam[:, i]))
+        for k in np.flatnonzero(np.sign(mod[:-1]) != np.sign(mod[1:])):
+            f = mod[k] / (mod[k] - mod[k + 1])  # (the crossing, linear in log |lambda|)
+            w = omega[k] + f * (omega[k + 1] - omega[k])
+            phi = np.angle(lam[k, i]) + f * np.angle(lam[k + 1, i] / lam[k, i])
+            tau_both = min(tau_both, ((phi + math.pi) % (2.0 * math.pi)) / w)
+    found["both"] = LoopMargins("both", math.nan, math.nan, math.nan, tau_both, tau_both / ctrl.dt)
+    return found

@@ -17,6 +17,8 @@ __all__ = [
     "COMPARE_FILES",
     "SWEEP_FILES",
     "TUNING_FILES",
+    "MARGINS_FILES",
+    "margins_files",
     "run_files",
     "montecarlo_files",
     "compare_files",
@@ -31,6 +33,7 @@ RUN_FILES = ("timeseries.csv", "summary.json", "tracking.png")
 MONTECARLO_FILES = ("runs.parquet", "summary.json", "montecarlo.png")
 COMPARE_FILES = ("compare.csv", "compare.json", "compare.png", "compare.md")
 SWEEP_FILES = ("sweep.png", "sweep.md")
+MARGINS_FILES = ("margins.csv", "margins.json", "margins.png", "margins.md")
 TUNING_FILES = ("best.toml", "trials.parquet", "tuning.png", "tuning.md")
 
 
@@ -166,6 +169,52 @@ def compare_files(result, config, tuned=None, tuning=None) -> Outputs:
         f"cases; beaten in {len(verdict['beaten'])} (see compare.md)\n"
     )
     return Outputs(files, {}, summary, text)
+
+
+def margins_files(metrics, config) -> Outputs:
+    """``margins``' :data:`MARGINS_FILES` of one case's margins study (margins.json holds
+    the case: ``--config`` reruns it).
+
+    Parameters
+    ----------
+    metrics : dict
+        :func:`agvsmc.studies.margins.margins_metrics`.
+    config : RunConfig
+        The case as designed.
+
+    Returns
+    -------
+    Outputs
+    """
+    import csv
+
+    from ..sim.plots import scenario
+    from .sections import margins_section
+
+    table = io.StringIO()
+    fields = ["controller", "rate_hz", "sensors", "axis", "base", "held", "lost", "bound",
+              "censored", "evaluations"]  # fmt: skip
+    writer = csv.writer(table, lineterminator="\n")
+    writer.writerow(fields)
+    for r in metrics["rows"]:
+        writer.writerow([*(r[f] for f in fields[:-1]), len(r["tried"])])
+    section = margins_section(metrics, case=scenario(config.as_dict()) + ".")
+    summary = to_json({"config": config.as_dict(), **metrics})
+    files = {
+        "margins.csv": table.getvalue(),
+        "margins.json": summary,
+        "margins.png": figure_png(section.figures["margins.png"]),
+        "margins.md": section.text + "\n",
+    }
+    lines = []
+    for r in metrics["rows"]:
+        unit = metrics["axes"][r["axis"]]["unit"]
+        if r["held"] is None:
+            lines.append(f"{r['axis']}: lost at the case's value {r['base']:.4g} {unit}")
+        else:
+            more = ">= " if r["lost"] is None else ""
+            lines.append(f"{r['axis']}: holds {more}{r['held']:.4g} {unit}".rstrip())
+    return Outputs(files, {}, summary, "\n".join(lines) + "\n")
 
 
 def sweep_files(result, study_path, out) -> Outputs:

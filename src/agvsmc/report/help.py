@@ -87,6 +87,20 @@ COMMANDS: dict[str, CommandHelp] = {
         "DIR/best.toml (for simulate/montecarlo --config), DIR/trials.parquet, "
         "DIR/tuning.png and DIR/tuning.md (all or nothing). docs/sweeps.md.",
     ),
+    "margins": CommandHelp(
+        "the largest delay, friction, uncertainty, load (and fix timing faults) one "
+        "controller holds; margins.csv, margins.json, margins.png, margins.md",
+        "Design the controller by its rule for the case (default: 200 vehicles, +-20 % on "
+        "every parameter, a constant 0.1 N m load; the switching and input gains sized for "
+        "it, as compare does unless --robust or --config is given), then grow one effect "
+        "at a time, the design unchanged, until a vehicle of the Monte Carlo is lost, "
+        "found by bisection to --tolerance with the seed fixed. The effects (--effects): "
+        "delay (samples), friction (Coulomb N m per wheel, breakaway 1.25 times it), "
+        "uncertainty, load (N m per wheel) and, with sensors that take pose fixes, jitter "
+        "(s) and drop (a probability). Writes DIR/margins.csv (one row per effect), "
+        "DIR/margins.json (the rows, every evaluation, the verdict and the case), "
+        "DIR/margins.png and DIR/margins.md (all or nothing). docs/margins.md.",
+    ),
     "reproduce": CommandHelp(
         "run the paper's experiments; write figures, metrics.json, report.md",
         "Run the registered experiments and write DIR/<figures>.png, DIR/metrics.json and "
@@ -479,6 +493,35 @@ def _command_options(command: str) -> tuple[Option, ...]:
                 Option("--yes", "tune for " + _YES[4:], "switch"),
             )
         )
+    if command == "margins":
+        runs, rel = _ENSEMBLE[:2]
+        return (
+            _SOURCE
+            + _CASE
+            + (
+                runs._replace(
+                    help="vehicles of the Monte Carlo, 2 to 1000000 (default 200)", default=200
+                ),  # fmt: skip
+                rel._replace(
+                    help="relative error of every physical parameter (default 0.2)", default=0.2
+                ),
+                *_ENSEMBLE[2:],
+                Option(
+                    "--effects",
+                    "comma-separated effects to grow: delay, friction, uncertainty, load, "
+                    "jitter, drop (default the first four, and jitter and drop with pose "
+                    "fixes)",
+                    metavar="NAME,...",
+                ),
+                Option(
+                    "--tolerance",
+                    "relative width of each boundary, 0.001 to 0.5 (default 0.05)",
+                    "number",
+                    0.05,
+                    "REL",
+                ),
+            )
+        )
     if command == "sweep":
         return _STUDY
     if command == "tune":
@@ -534,7 +577,7 @@ def epilog(command: str) -> str | None:
         return laws_help()
     if command == "reproduce":
         return experiments_help()
-    if command in ("simulate", "montecarlo", "compare"):
+    if command in ("simulate", "montecarlo", "compare", "margins"):
         return run_help(command != "simulate")
     return None
 

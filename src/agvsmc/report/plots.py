@@ -28,6 +28,8 @@ __all__ = [
     "plot_comparison",
     "scenario",
     "plot_arrival",
+    "plot_margins",
+    "margin_groups",
 ]
 
 
@@ -309,6 +311,95 @@ def plot_arrival(series: dict, route, *, title: str | None = None) -> Figure:
     for ax in (ax_p, ax_e, ax_h):
         ax.grid(True, which="both", alpha=0.3)
     ax_p.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def margin_groups(rows) -> list[str]:
+    """The groups of a margins study's rows, in order: effect at rate (with sensors).
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        :func:`agvsmc.studies.margins.margins` rows.
+
+    Returns
+    -------
+    list of str
+    """
+    out: dict[str, None] = {}
+    for r in rows:
+        label = f"{r['axis']} at {r['rate_hz']:g} Hz"
+        out[label + ("" if r["sensors"] == "exact" else f", {r['sensors']}")] = None
+    return list(out)
+
+
+def plot_margins(rows, axes: Mapping, *, title: str | None = None) -> Figure:
+    """Each controller's margins as bars, one panel per controller: the largest value of
+    each effect held, as a share of the range searched (hatched: the bound itself held;
+    a cross: lost at the case's own value), labelled with the value and its unit.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        :func:`agvsmc.studies.margins.margins` rows.
+    axes : mapping
+        Per effect its ``unit`` (the study's ``axes``).
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+    """
+    import math
+
+    groups = margin_groups(rows)
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    n = len(controllers)
+    cols = min(n, 4)
+    lines = -(-n // cols)
+    fig = Figure(figsize=(3.6 * cols, 0.32 * len(groups) * lines + 1.2 * lines + 0.8),
+                 layout="constrained")  # fmt: skip
+    panels = fig.subplots(lines, cols, squeeze=False, sharex=True)
+    rates = sorted({(r["rate_hz"], r["sensors"]) for r in rows})
+    colour = {key: f"C{j}" for j, key in enumerate(rates)}
+    for j, name in enumerate(controllers):
+        ax = panels[j // cols, j % cols]
+        mine = {}
+        for r in rows:
+            if r["controller"] == name:
+                label = f"{r['axis']} at {r['rate_hz']:g} Hz"
+                mine[label + ("" if r["sensors"] == "exact" else f", {r['sensors']}")] = r
+        for i, label in enumerate(groups):
+            r = mine.get(label)
+            if r is None:
+                continue
+            span = r["bound"] - r["base"]
+            unit = axes[r["axis"]]["unit"]
+            c = colour[(r["rate_hz"], r["sensors"])]
+            if r["held"] is None:
+                ax.plot([0.0], [i], "x", color=c, ms=7)
+                ax.text(0.02, i, "lost at the case's value", va="center", fontsize=7)
+                continue
+            share = (r["held"] - r["base"]) / span if span > 0 else math.nan
+            censored = r["lost"] is None
+            ax.barh(i, share, color=c, hatch="//" if censored else None, edgecolor="k",
+                    linewidth=0.4)  # fmt: skip
+            value = f"{'>= ' if censored else ''}{r['held']:.3g} {unit}".strip()
+            ax.text(min(share, 0.98) + 0.01, i, value, va="center", fontsize=7,
+                    ha="left" if share < 0.6 else "right")  # fmt: skip
+        ax.set_yticks(range(len(groups)), groups if j % cols == 0 else [""] * len(groups),
+                      fontsize=7)  # fmt: skip
+        ax.set_ylim(len(groups) - 0.5, -0.5)
+        ax.set_xlim(0.0, 1.0)
+        ax.set_title(name, fontsize=9)
+        ax.grid(True, axis="x", alpha=0.3)
+    for j in range(n, lines * cols):
+        panels[j // cols, j % cols].set_visible(False)
+    for ax in panels[-1]:
+        ax.set_xlabel("held, share of the range searched")
     if title:
         fig.suptitle(title)
     return fig

@@ -19,6 +19,7 @@ __all__ = [
     "comparison_section",
     "sweep_section",
     "tuning_section",
+    "margins_section",
 ]
 
 
@@ -1292,3 +1293,145 @@ def arrival_section(res: StudyResult) -> Section:
         ]
     )
     return Section(text, {"arrival.png": fig})
+
+
+@_section("margins", "margins.png")
+def _margins_experiment(res: StudyResult) -> Section:
+    """The ``margins`` experiment: the table, the figure and the verdict."""
+    m = res.metrics
+    case = (
+        f"The sine, {m['duration']:g} s, {m['runs']} vehicles with +-{100 * m['uncertainty']:g} "
+        f"% on every parameter and a {m['load_torque']:g} N m load on each wheel (seed "
+        f"{m['seed']}), exact state at each rate; the timing faults with the default sensors."
+    )
+    section = margins_section(m, case=case)
+    classical = m.get("classical")
+    if classical is None:
+        extra = [
+            "",
+            "Classical cross-check: not computed (" + m.get("classical_skipped", "") + ").",
+        ]
+    else:
+        cells = [
+            [
+                r["controller"] + (" (delay = 0)" if r["controller"] == "discrete" else ""),
+                f"{r['rate_hz']:g}",
+                fmt(r["speed"]),
+                fmt(r["attitude"]),
+                fmt(r["both"]),
+                ">= 5" if r["lost"] is None else f"{fmt(r['held'])} - {fmt(r['lost'])}",
+            ]
+            for r in classical
+        ]
+        extra = [
+            "",
+            "### Classical cross-check (python-control)",
+            "",
+            "The nominal vehicle on the straight line, linearised (the delay margin of "
+            "each channel's loop at a time from `control.stability_margins`, and of a delay "
+            "common to both from the eigenvalues of the return ratio), against the delay at "
+            "which the simulated loop stops holding. In samples:",
+            "",
+            *markdown_table(
+                [
+                    "controller",
+                    "rate [Hz]",
+                    "speed loop",
+                    "attitude loop",
+                    "both (a drive)",
+                    "simulated",
+                ],  # fmt: skip
+                cells,
+            ),
+            "",
+            "A phase margin turns into a delay margin as a pure phase lag `-w tau`; a delay "
+            "inside the hold is that only well below Nyquist's frequency. The SMC's loop "
+            "crosses over near it, so its classical margin is below the simulated one "
+            "(docs/margins.md).",
+        ]
+    return Section(section.text + "\n".join(extra), section.figures)
+
+
+def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
+    """A margins study (:func:`agvsmc.studies.margins.margins` or ``agvsmc margins``):
+    the table of the largest value of each effect held, the figure and the verdict.
+
+    Parameters
+    ----------
+    metrics : mapping
+        ``rows``, ``axes``, ``tolerance``, ``verdict``.
+    case : str
+        A sentence describing the case.
+
+    Returns
+    -------
+    Section
+    """
+    from .plots import margin_groups, plot_margins
+
+    rows, axes = metrics["rows"], metrics["axes"]
+    groups = margin_groups(rows)
+    by: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        label = f"{r['axis']} at {r['rate_hz']:g} Hz"
+        label += "" if r["sensors"] == "exact" else f", {r['sensors']}"
+        by.setdefault(r["controller"], {})[label] = r
+
+    def cell(r) -> str:
+        if r is None:
+            return ""
+        if r["held"] is None:
+            return "lost"
+        return (">= " if r["lost"] is None else "") + fmt(r["held"])
+
+    def unit(label: str) -> str:
+        u = axes[label.split(" at ")[0]]["unit"]
+        return f" [{u}]" if u else ""
+
+    table = markdown_table(
+        ["controller", *(g + unit(g) for g in groups)],
+        [[name, *(cell(d.get(g)) for g in groups)] for name, d in by.items()],
+    )
+    verdict = metrics["verdict"]
+    lines = []
+    for label, g in verdict["groups"].items():
+        if g["best"]:
+            lost = (
+                f" (lost at the case's value: {', '.join(g['not_held'])})" if g["not_held"] else ""
+            )
+            lines.append(f"- {label}: {', '.join(g['best'])} ({fmt(g['held'])}){lost}")
+        else:
+            lines.append(f"- {label}: none holds the case's own value")
+    firsts = sorted(verdict["firsts"].items(), key=lambda kv: -kv[1])
+    ranking = ", ".join(f"{name} {n}" for name, n in firsts)
+    targets = [
+        f"- the default SMC, {label}: holds {fmt(t['held'])} (target {fmt(t['target'])}): "
+        + ("met" if t["met"] else "NOT met")
+        for label, t in verdict["targets"].items()
+    ]
+    effects = "; ".join(f"{name}: {a['doc']}" for name, a in axes.items())
+    fig = plot_margins(rows, axes, title="Margins: the largest value of each effect held")
+    text = "\n".join(
+        [
+            "## Margins (how much of what the model leaves out each controller holds)",
+            "",
+            "![Margins](margins.png)",
+            "",
+            (case + " " if case else "")
+            + "Each controller is designed by its rule for the case; one effect then grows "
+            "(the design unchanged) until a vehicle is lost (diverged or a late error above "
+            f"{LOST_TRACKING:g} m), found by bisection to {100 * metrics['tolerance']:g} % "
+            "with the seed fixed. `>=`: the largest value searched held; `lost`: lost at the "
+            f"case's own value. Effects: {effects}.",
+            "",
+            *table,
+            "",
+            "Who holds the most of each (ties: within the tolerance):",
+            "",
+            *lines,
+            "",
+            f"First places: {ranking}.",
+            *([""] + targets if targets else []),
+        ]
+    )
+    return Section(text, {"margins.png": fig})

@@ -19,7 +19,7 @@ from .base import (
 )
 
 # each experiment's module registers it, in the order of the report
-from . import fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival  # noqa: F401
+from . import fig4, fig5, fig6, sampling, robustness, sensing, compare, arrival, margins  # noqa: F401
 
 __all__ = [
     "EXPERIMENTS",

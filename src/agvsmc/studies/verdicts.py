@@ -49,6 +49,8 @@ __all__ = [
     "robustness_verdict",
     "sensing_verdict",
     "arrival_verdict",
+    "MARGIN_TARGETS",
+    "margins_verdict",
 ]
 
 #: Two errors, energies or chattering rates within this fraction of the larger are a tie
@@ -645,3 +647,81 @@ def arrival_verdict(metrics: Mapping[str, Any]) -> dict:
         "holding_voltage": holding,
         "targets": dict(t),
     }
+
+
+#: The issue's targets for the default SMC (``discrete``) in the ``margins`` study: the
+#: input delay it holds (samples) at each rate, and the Coulomb friction with stiction as a
+#: fraction of the stall torque ``u_max / k_R``.
+MARGIN_TARGETS = {"controller": "discrete", "delay": 1.0, "friction_share": 0.1}
+
+
+def margins_verdict(rows) -> dict:
+    """Which controller holds the most of each effect, and whether the default SMC meets
+    :data:`MARGIN_TARGETS`.
+
+    Within each group (effect, rate, sensors) the controllers whose margin is within the
+    study's tolerance of the largest share the first place (a boundary is known to that
+    tolerance; a censored margin, the bound held, ties only with another at the bound).
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        The ``margins`` rows: ``controller``, ``rate_hz``, ``sensors``, ``axis``,
+        ``held`` (None: lost at the case's own value), ``lost`` (None: censored),
+        ``bound``.
+
+    Returns
+    -------
+    dict
+        ``groups``: per group label the ``best`` controllers, their ``held`` value and the
+        controllers ``not_held`` at the case's value; ``firsts``: per controller the number
+        of groups it is first in; ``targets``: per target its value, the measured margin
+        and ``met``.
+    """
+    groups: dict[str, dict] = {}
+    for row in rows:
+        label = f"{row['axis']} at {row['rate_hz']:g} Hz"
+        if row["sensors"] != "exact":
+            label += f", {row['sensors']}"
+        groups.setdefault(label, {"rows": []})["rows"].append(row)
+    firsts: dict[str, int] = {}
+    for row in rows:
+        firsts.setdefault(row["controller"], 0)
+    out_groups = {}
+    for label, g in groups.items():
+        held = [r for r in g["rows"] if r["held"] is not None]
+        best: list[str] = []
+        top = None
+        if held:
+            top = max(r["held"] for r in held)
+            tol = 1.0 + max(r.get("tolerance", 0.05) for r in held)
+            for r in held:
+                at_bound = r["lost"] is None
+                top_censored = any(x["lost"] is None and x["held"] == top for x in held)
+                if (at_bound and r["held"] == top) or (not top_censored and r["held"] * tol >= top):
+                    best.append(r["controller"])
+        for name in best:
+            firsts[name] += 1
+        out_groups[label] = {
+            "best": best,
+            "held": top,
+            "not_held": [r["controller"] for r in g["rows"] if r["held"] is None],
+        }
+    t = MARGIN_TARGETS
+    targets = {}
+    for row in rows:
+        if row["controller"] != t["controller"] or row["sensors"] != "exact":
+            continue
+        if row["axis"] == "delay":
+            need = t["delay"]
+        elif row["axis"] == "friction":
+            need = t["friction_share"] * row["stall_torque"]
+        else:
+            continue
+        got = row["held"]
+        targets[f"{row['axis']} at {row['rate_hz']:g} Hz"] = {
+            "target": need,
+            "held": got,
+            "met": got is not None and got >= need,
+        }
+    return {"groups": out_groups, "firsts": firsts, "targets": targets}

@@ -1,0 +1,276 @@
+"""The margins study: bisection, the effects it grows, the command (docs/margins.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agvsmc.errors import ParameterError
+from agvsmc.paths import make_trajectory
+from agvsmc.plant.effects import Friction, PlantEffects
+from agvsmc.sensing import Sensors
+from agvsmc.sim import Disturbance, RunConfig, Uncertainty, run_montecarlo
+from agvsmc.studies.margins import (
+    AXES,
+    STICTION_RATIO,
+    case_margins,
+    designed_case,
+    find_margin,
+    margin_rows,
+)
+from agvsmc.studies.verdicts import margins_verdict
+
+
+def _step(threshold: float):
+    calls = []
+
+    def lost(value: float) -> int:
+        calls.append(value)
+        return 0 if value <= threshold else 3
+
+    return lost, calls
+
+
+@pytest.mark.parametrize("threshold", [0.037, 1.234, 4.4])
+@pytest.mark.parametrize("base", [0.0, 0.02])
+def test_bisection_brackets_the_boundary_to_the_tolerance(threshold, base):
+    lost, calls = _step(threshold)
+    m = find_margin(lost, base, 5.0, tolerance=0.05, axis="x")
+    assert m.held <= threshold < m.lost
+    assert m.lost <= 1.05 * m.held
+    assert [v for v, _ in m.tried] == calls and calls[:2] == [base, 5.0]
+    # halving: about log2 of the range over the tolerance, not a scan
+    assert len(calls) <= 2 + math.ceil(math.log2(5.0 / 0.01)) + math.ceil(
+        math.log2(math.log(5.0 / 0.01) / 0.049)
+    )
+
+
+def test_bisection_reports_a_held_bound_and_a_lost_base():
+    m = find_margin(lambda v: 0, 0.0, 2.0)
+    assert m.censored and m.held == 2.0 and math.isnan(m.lost) and len(m.tried) == 2
+    m = find_margin(lambda v: 1, 0.5, 2.0)
+    assert not m.held_at_base and math.isnan(m.held) and m.tried == ((0.5, 1),)
+    assert m.as_dict()["held"] is None and m.as_dict()["lost"] == 0.5
+
+
+def test_bisection_stops_at_the_resolution_when_nothing_above_the_base_holds():
+    lost, calls = _step(1e-9)
+    m = find_margin(lost, 0.0, 1.0, tolerance=0.05, resolution=1e-3)
+    assert m.held == 0.0 and 0.0 < m.lost <= 1e-3
+    assert len(calls) <= 2 + math.ceil(math.log2(1e3))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"tolerance": 0.9}, "tolerance must be in [0.001, 0.5], got 0.9"),
+        ({"tolerance": math.nan}, "tolerance must be finite, got nan"),
+    ],
+)
+def test_bisection_refuses_bad_options(kwargs, message):
+    with pytest.raises(ParameterError) as err:
+        find_margin(lambda v: 0, 0.0, 1.0, **kwargs)
+    assert str(err.value) == message
+
+
+def test_bisection_refuses_an_empty_interval():
+    with pytest.raises(ParameterError) as err:
+        find_margin(lambda v: 0, 2.0, 1.0, axis="load")
+    assert str(err.value) == "margins: load: the case's value 2 must be below the bound 1"
+
+
+def _case(**changes) -> RunConfig:
+    base = {
+        "reference": make_trajectory("sine"),
+        "rate_hz": 100.0,
+        "duration": 6.0,
+        "runs": 16,
+        "seed": 3,
+        "uncertainty": Uncertainty(0.2),
+        "disturbance": Disturbance("constant", 0.1),
+    }
+    return RunConfig(**(base | changes))
+
+
+def test_each_axis_sets_its_effect():
+    case = _case()
+    assert AXES["delay"].apply(case, 1.5).effects == PlantEffects(delay=1.5)
+    f = AXES["friction"].apply(case, 0.8).effects.friction
+    assert f == Friction(coulomb=0.8, static=0.8 * STICTION_RATIO)
+    assert AXES["uncertainty"].apply(case, 0.45).uncertainty == Uncertainty(0.45)
+    assert AXES["load"].apply(case, 2.0).disturbance == Disturbance("constant", 2.0)
+    sensed = _case(sensors=Sensors.default())
+    got = AXES["jitter"].apply(sensed, 0.03).sensors
+    assert got.fix_timing.jitter == 0.03 and got.gyro and got.pose
+    assert AXES["drop"].apply(sensed, 0.4).sensors.fix_timing.drop == 0.4
+    # the bounds: the nominal stall torque u_max / k_R (24 V / 2 V/(N m) = 12 N m)
+    assert AXES["load"].bound(case) == 12.0
+    assert AXES["friction"].bound(case) * STICTION_RATIO == 12.0
+
+
+@pytest.mark.parametrize(
+    "changes, axes, message",
+    [
+        (
+            {"disturbance": Disturbance("sine", 0.1, 1.0)},
+            ("load",),
+            "margins: the load axis varies a constant load; the case's is sine",
+        ),
+        (
+            {},
+            ("jitter",),
+            "margins: the jitter axis needs sensors with pose fixes (the case's sensors are exact)",
+        ),
+        (
+            {},
+            ("slip?",),
+            "margins: unknown effect 'slip?'; the effects are delay, friction, "
+            "uncertainty, load, jitter, drop",
+        ),  # fmt: skip
+        (
+            {"uncertainty": Uncertainty({"M": 0.3})},
+            ("uncertainty",),
+            "margins: the uncertainty axis varies one error for every parameter; the case's "
+            "uncertainty must be the same for every parameter",
+        ),
+        ({"runs": 1}, ("delay",), "margins: the case must be a Monte Carlo (runs of at least 2)"),
+    ],
+)
+def test_cases_the_axes_cannot_vary_are_refused_before_any_run(changes, axes, message):
+    with pytest.raises(ParameterError) as err:
+        case_margins(_case(**changes), axes)
+    assert str(err.value) == message
+
+
+@pytest.mark.parametrize("name", ["kanayama", "discrete"])
+def test_a_found_delay_margin_is_held_and_its_bracket_lost(name):
+    """The boundary against Monte Carlos run directly through the library's own API, with
+    the rule of docs/margins.md: no vehicle lost, none at the limit for 5 % of the run
+    after its first second."""
+    case = designed_case(_case(), name)
+    (row,) = margin_rows(case, ("delay",), tolerance=0.1)
+    assert row["controller"] == name and row["sensors"] == "exact"
+    opts = case.controller.options
+
+    def lost(delay: float) -> int:
+        res = run_montecarlo(
+            case.reference,
+            runs=16,
+            seed=3,
+            rate_hz=100.0,
+            duration=6.0,
+            controller=name,
+            uncertainty=Uncertainty(0.2),
+            disturbance=Disturbance("constant", 0.1),
+            effects=PlantEffects(delay=delay),
+            **{k: getattr(opts, k) for k in ("robust",) if hasattr(opts, k)},
+        )
+        # lost, or more than 5 % of the 5 s after the first second at the limit
+        at_limit = np.asarray(res.metrics["saturation_time_after_1s"]) > 0.25
+        return int(np.count_nonzero(res.failed | at_limit))
+
+    assert lost(row["held"]) == 0
+    if row["lost"] is not None:
+        assert lost(row["lost"]) > 0 and row["lost"] <= 1.1 * row["held"]
+    else:
+        assert row["held"] == 5.0
+
+
+def _row(controller, held, lost, axis="delay", rate=100.0, sensors="exact", bound=5.0):
+    return {
+        "controller": controller,
+        "rate_hz": rate,
+        "sensors": sensors,
+        "axis": axis,
+        "held": held,
+        "lost": lost,
+        "bound": bound,
+        "base": 0.0,
+        "tolerance": 0.05,
+        "stall_torque": 12.0,
+    }
+
+
+def test_verdict_shares_first_places_within_the_tolerance_and_at_the_bound():
+    rows = [
+        _row("a", 2.0, 2.08),
+        _row("b", 1.92, 2.0),  # within 5 % of a: a shared first
+        _row("c", 1.5, 1.55),
+        _row("d", None, 0.0),  # lost at the case's value
+        _row("a", 5.0, None, rate=1000.0),  # censored: ties only with another at the bound
+        _row("b", 4.9, 5.0, rate=1000.0),
+        _row("a", 1.0, 1.04, axis="friction", bound=9.6),  # 1.0 < 10 % of 12 N m
+    ]
+    v = margins_verdict(rows)
+    assert v["groups"]["delay at 100 Hz"] == {"best": ["a", "b"], "held": 2.0, "not_held": ["d"]}
+    assert v["groups"]["delay at 1000 Hz"]["best"] == ["a"]
+    assert v["firsts"] == {"a": 3, "b": 1, "c": 0, "d": 0}
+    rows_smc = [dict(r, controller="discrete") for r in (rows[4], rows[6])]
+    t = margins_verdict(rows_smc)["targets"]
+    assert t["delay at 1000 Hz"] == {"target": 1.0, "held": 5.0, "met": True}
+    assert t["friction at 100 Hz"]["target"] == pytest.approx(1.2)
+    assert t["friction at 100 Hz"]["met"] is False
+
+
+def test_margins_command_writes_its_files(cli, tmp_path):
+    out = tmp_path / "m"
+    code, stdout, err = cli(
+        "margins", "--trajectory", "sine", "--rate", "100", "--controller", "kanayama",
+        "--runs", "8", "--duration", "10", "--effects", "delay,load", "--out", out,
+    )  # fmt: skip
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == [
+        "margins.csv",
+        "margins.json",
+        "margins.md",
+        "margins.png",
+    ]
+    data = json.loads((out / "margins.json").read_text())
+    assert [r["axis"] for r in data["rows"]] == ["delay", "load"]
+    # the case as designed: compare's default load, the vehicles given
+    assert data["config"]["disturbance"] == {"kind": "constant", "amplitude": 0.1, "frequency": 0.0}
+    assert data["config"]["runs"] == 8
+    lines = stdout.splitlines()
+    assert lines[0].startswith("delay: holds ") and lines[0].endswith(" samples")
+    csv = (out / "margins.csv").read_text().splitlines()
+    assert csv[0] == "controller,rate_hz,sensors,axis,base,held,lost,bound,censored,evaluations"
+    assert len(csv) == 3 and csv[1].startswith("kanayama,100.0,exact,delay,0.0,")
+    md = (out / "margins.md").read_text()
+    assert "| kanayama |" in md and "![Margins](margins.png)" in md
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--effects", "delay,,load"], "--effects: expected NAME,..., got 'delay,,load'"),
+        (
+            ["--effects", "slip"],
+            "margins: unknown effect 'slip'; the effects are delay, "
+            "friction, uncertainty, load, jitter, drop",
+        ),  # fmt: skip
+        (["--tolerance", "0.9"], "tolerance must be in [0.001, 0.5], got 0.9"),
+        (
+            ["--effects", "jitter"],
+            "margins: the jitter axis needs sensors with pose fixes (the case's sensors are exact)",
+        ),  # fmt: skip
+    ],
+)
+def test_margins_command_refuses_bad_input(cli, tmp_path, args, message):
+    base = ["margins", "--trajectory", "sine", "--runs", "4", "--duration", "2"]
+    code, stdout, err = cli(*base, *args, "--out", tmp_path / "m")
+    assert code == 2 and stdout == ""
+    assert err == f"agvsmc: error: {message}\n"
+    assert not (tmp_path / "m").exists()
+
+
+def test_the_design_is_the_case_s_not_the_grown_effect_s():
+    """The SMC's switching gains are sized for the case (as compare sizes them), and stay
+    as they are while an effect grows."""
+    case = designed_case(_case(), "discrete")
+    grown = AXES["uncertainty"].apply(case, 0.6)
+    assert grown.controller == case.controller
+    assert dataclasses.replace(grown, uncertainty=case.uncertainty) == case

@@ -3,8 +3,14 @@
 Run ``pytest --hypothesis-profile=explore`` for fresh random examples.
 """
 
+import contextlib
+import math
+from typing import NamedTuple
+
 import pytest
 from hypothesis import settings
+
+from agvsmc.control import ControlOutput, Controller
 
 settings.register_profile("deterministic", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
@@ -65,3 +71,54 @@ def energy_balance(p, voltages, T: float, n: int, load: float, sub: int) -> dict
     work = load * 2.0 * distance / p.r  # both wheels turn through distance / r
     terms = {"copper": copper, "inductors": inductors, "kinetic": kinetic, "work": work}
     return {**terms, "total": copper + inductors + kinetic + work}
+
+
+# --------------------------------------------------------------- an open-loop controller
+
+
+class _OpenLoopDesign(NamedTuple):
+    u: float
+    until: float  # the voltage is on until then, s (0 V after)
+
+
+class _OpenLoopMemory(NamedTuple):
+    pass
+
+
+def _open_loop_step(d, memory, t, x, xd, yd, hd):
+    u = d.u if t < d.until else 0.0
+    nan = math.nan
+    return ControlOutput(u, u, xd[0], yd[0], 0.0, 0.0, nan, nan, nan, nan, nan, nan), memory
+
+
+class OpenLoop(Controller):
+    """The same voltage on both wheels (open loop)."""
+
+    kernel_step = staticmethod(_open_loop_step)
+
+    def __init__(self, reference, *, vehicle=None, rate_hz=1000.0, u=0.0, until=math.inf):
+        super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
+        self._design = _OpenLoopDesign(u, until)
+        self.reset()
+
+    @property
+    def design(self):
+        return self._design
+
+    def initial_memory(self):
+        return _OpenLoopMemory()
+
+
+@contextlib.contextmanager
+def open_loop_controllers(names: dict):
+    """Register :class:`OpenLoop` controllers ``{name: {"u": V, "until": s}}`` for the
+    block (the same voltage on both wheels), then remove them."""
+    from agvsmc.control import CONTROLLERS, register_controller
+
+    for name, kw in names.items():
+        register_controller(name, OpenLoop, description="test", **kw)
+    try:
+        yield
+    finally:
+        for name in names:
+            CONTROLLERS.pop(name)

@@ -5,7 +5,6 @@ the batch engine equal to the single run, validation."""
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -14,13 +13,14 @@ from scipy.integrate import solve_ivp
 from agvsmc import simulate
 from agvsmc.errors import ParameterError
 from agvsmc.paths import make_trajectory
-from agvsmc.control import ControlOutput, Controller
 from agvsmc.plant import DiscretePlant, PlantEffects, State, VehicleParams, plant_step
 from agvsmc.plant.effects import Friction
 from agvsmc.plant.vehicle import state_derivative
 from agvsmc.sim import Disturbance, RunConfig
 from agvsmc.sim.engine import run_vehicles
 from agvsmc.sim.metrics import METRIC_NAMES
+
+from conftest import open_loop_controllers
 
 SINE = make_trajectory("sine")
 P = VehicleParams()
@@ -242,52 +242,12 @@ def test_the_known_delay_sets_the_estimate_filter_and_only_discrete_designs_take
 # ---------------------------------------------------------------- friction
 
 
-class _VoltsDesign(NamedTuple):
-    u: float
-    until: float  # the voltage is on until then, s (0 V after)
-
-
-class _VoltsMemory(NamedTuple):
-    pass
-
-
-def _volts_step(d, memory, t, x, xd, yd, hd):
-    u = d.u if t < d.until else 0.0
-    nan = math.nan
-    return ControlOutput(u, u, xd[0], yd[0], 0.0, 0.0, nan, nan, nan, nan, nan, nan), memory
-
-
-class _Volts(Controller):
-    """The same voltage on both wheels (open loop)."""
-
-    kernel_step = staticmethod(_volts_step)
-
-    def __init__(self, reference, *, vehicle=None, rate_hz=1000.0, u=0.0, until=math.inf):
-        super().__init__(reference, vehicle=vehicle, rate_hz=rate_hz)
-        self._design = _VoltsDesign(u, until)
-        self.reset()
-
-    @property
-    def design(self):
-        return self._design
-
-    def initial_memory(self):
-        return _VoltsMemory()
-
-
 @pytest.fixture
 def volts():
-    from agvsmc.control import CONTROLLERS, register_controller
-
-    names = {"test-volts-1.8": 1.8, "test-volts-2.2": 2.2, "test-volts-4": 4.0}
-    for name, u in names.items():
-        register_controller(name, _Volts, description="test", u=u)
-    register_controller("test-volts-stop", _Volts, description="test", u=6.0, until=2.0)
-    try:
+    names = {"test-volts-1.8": {"u": 1.8}, "test-volts-2.2": {"u": 2.2}, "test-volts-4": {"u": 4.0}}
+    names["test-volts-stop"] = {"u": 6.0, "until": 2.0}
+    with open_loop_controllers(names):
         yield
-    finally:
-        for name in [*names, "test-volts-stop"]:
-            CONTROLLERS.pop(name)
 
 
 LINE = make_trajectory("line")

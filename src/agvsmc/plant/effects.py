@@ -14,6 +14,13 @@ by default (``PlantEffects()`` is the paper's drive, bit for bit):
 * ``overrun`` -- the probability that the control computation of a sample overruns its
   timer: the sample is skipped, the voltages of the last one stay on the motors, and the
   estimator (with sensors) propagates over it without readings.
+* ``battery`` -- a supply of open-circuit voltage ``voltage`` (default the vehicle's
+  ``u_max``) and internal ``resistance``: it sags with the current drawn, and the
+  voltage the drive can apply to each motor follows it (:class:`Battery`,
+  :func:`supply_voltage`).
+* ``pwm_bits`` -- the drive sets each voltage as a duty cycle of the supply with this
+  many bits: the voltage is a whole multiple of ``supply / (2^bits - 1)``
+  (:func:`drive_voltages`).
 
 The closed loop (:mod:`agvsmc.sim.loop`) reads them as numbers (:class:`EffectsSpec`),
 the same in the single run and the batch engine.
@@ -27,7 +34,7 @@ from typing import NamedTuple
 
 from .. import _jit
 from ..errors import ParameterError
-from ..validation import Interval, Validated, converted, param, parse_record_list
+from ..validation import Interval, Validated, converted, integer, param, parse_record_list
 
 __all__ = [
     "PlantEffects",
@@ -38,6 +45,11 @@ __all__ = [
     "MAX_OVERRUN",
     "delayed_voltages",
     "friction_loads",
+    "Battery",
+    "parse_battery",
+    "supply_voltage",
+    "drive_voltages",
+    "MAX_PWM_BITS",
 ]
 
 _TORQUE = Interval(0.0, 1e4, low_open=False, high_open=False)
@@ -47,6 +59,9 @@ MAX_DELAY = 5.0
 MAX_OVERRUN = 0.5
 #: Slots of the loop's history of commanded voltages (more than MAX_DELAY + 1).
 DELAY_SLOTS = 8
+#: The PWM resolutions accepted, bits (0: no quantisation).
+MIN_PWM_BITS = 2
+MAX_PWM_BITS = 24
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -108,6 +123,49 @@ def parse_friction(text) -> "Friction":
 
 
 @dataclass(frozen=True, kw_only=True)
+class Battery(Validated):
+    """The drive's supply (SI units; an ideal source by default).
+
+    Open-circuit voltage ``voltage`` (0: the vehicle's ``u_max``) behind an internal
+    ``resistance``: the drive's current ``I`` lowers it to ``V = V_oc - R I``, and each
+    motor's voltage is limited to ``V`` (:func:`supply_voltage`).
+    """
+
+    label = "battery"
+
+    resistance: float = param(
+        0.0,
+        Interval(0.0, 100.0, low_open=False, high_open=False),
+        "internal resistance, ohm",
+    )
+    voltage: float = param(
+        0.0,
+        Interval(0.0, 1e4, low_open=False, high_open=False),
+        "open-circuit voltage, V (0: the vehicle's u_max)",
+    )
+
+    @property
+    def any(self) -> bool:
+        """Whether the supply is not the ideal one of the vehicle's ``u_max``."""
+        return self.resistance > 0.0 or self.voltage > 0.0
+
+
+def parse_battery(text) -> "Battery":
+    """The command-line form of :class:`Battery`: ``none`` or ``resistance=OHM,
+    voltage=V`` (any of them; a table is read as its fields).
+
+    Parameters
+    ----------
+    text : str or mapping
+
+    Returns
+    -------
+    Battery
+    """
+    return parse_record_list(Battery, text)
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlantEffects(Validated):
     """The drive effects a run simulates (SI units; each off by default).
 
@@ -120,6 +178,10 @@ class PlantEffects(Validated):
         0 to 0.5.
     friction : Friction
         Friction per wheel (:class:`Friction`).
+    battery : Battery
+        The supply (:class:`Battery`; default ideal at the vehicle's ``u_max``).
+    pwm_bits : int
+        Resolution of the drive's duty cycle, bits (0: none; else 2 to 24).
     """
 
     label = "effects"
@@ -141,6 +203,25 @@ class PlantEffects(Validated):
         to_dict=Friction.as_dict,
         from_dict=parse_friction,
     )
+    battery: Battery = converted(
+        Battery,
+        Battery,
+        "the supply: internal resistance and open-circuit voltage (default ideal, u_max)",
+        to_dict=Battery.as_dict,
+        from_dict=parse_battery,
+    )
+    pwm_bits: int = integer(
+        0,
+        Interval(0, MAX_PWM_BITS, low_open=False, high_open=False),
+        "resolution of the drive's duty cycle, bits (0: none; 2 to 24)",
+    )
+
+    def _check(self) -> None:
+        if 0 < self.pwm_bits < MIN_PWM_BITS:
+            raise ParameterError(
+                f"effects: pwm_bits must be 0 (none) or {MIN_PWM_BITS} to {MAX_PWM_BITS}, "
+                f"got {self.pwm_bits}"
+            )
 
     @property
     def any(self) -> bool:
@@ -169,6 +250,10 @@ class EffectsSpec(NamedTuple):
     viscous: float  # N m s/rad per wheel
     breakaway: float  # N m per wheel
     band: float  # rad/s
+    shaping: bool  # a battery or PWM: the drive shapes the voltages (drive_voltages)
+    battery_resistance: float  # ohm
+    battery_voltage: float  # V, open circuit (0: the vehicle's u_max)
+    pwm_levels: float  # 2^bits - 1 steps of the supply per polarity (0: none)
 
     @classmethod
     def of(cls, effects: PlantEffects) -> "EffectsSpec":
@@ -192,6 +277,10 @@ class EffectsSpec(NamedTuple):
             float(fr.viscous),
             float(fr.breakaway),
             float(fr.band),
+            bool(effects.battery.any or effects.pwm_bits > 0),
+            float(effects.battery.resistance),
+            float(effects.battery.voltage),
+            float(2**effects.pwm_bits - 1) if effects.pwm_bits else 0.0,
         )
 
 
@@ -323,3 +412,83 @@ def friction_loads(spec, plant, k_R, k_e, r, l, x, u_left, u_right, load_left, l
 def _kinetic(spec, w: float) -> float:
     """The kinetic friction of a wheel turning at ``w`` (rad/s): Coulomb and viscous."""
     return math.copysign(spec.coulomb + spec.viscous * abs(w), w)
+
+
+@_jit.twin
+def supply_voltage(
+    open_circuit: float, resistance: float, u_left: float, u_right: float, i_left: float,
+    i_right: float,
+) -> float:  # fmt: skip
+    """The supply's voltage while the drive runs the motors (:class:`Battery`).
+
+    The drive switches each motor to the supply for the duty ``d = u / V`` of its
+    command ``u`` (``+-1`` where the command is at or beyond the supply's voltage), so it
+    draws ``I = d_L i_L + d_R i_R`` and ``V = V_oc - R I``. With ``a`` the currents of
+    the motors at full duty (signed) and ``b`` the power of the others, ``V^2 - (V_oc -
+    R a) V + R b = 0``: ``V`` is its larger root; which motors are at full duty is
+    found again at that voltage (three passes at most; where the power asked is beyond
+    what the supply gives, the motors reach full duty).
+
+    Parameters
+    ----------
+    open_circuit : float
+        Open-circuit voltage, V.
+    resistance : float
+        Internal resistance, ohm.
+    u_left, u_right : float
+        The commanded voltages, V.
+    i_left, i_right : float
+        The motors' currents, A (positive: drawing with a positive voltage).
+
+    Returns
+    -------
+    float
+        The supply's voltage, V (above ``V_oc`` while the motors feed power back).
+    """
+    v = open_circuit
+    for _ in range(3):
+        a = 0.0
+        b = 0.0
+        if abs(u_left) >= v:
+            a += i_left if u_left > 0.0 else -i_left
+        else:
+            b += u_left * i_left
+        if abs(u_right) >= v:
+            a += i_right if u_right > 0.0 else -i_right
+        else:
+            b += u_right * i_right
+        w = open_circuit - resistance * a
+        disc = w * w - 4.0 * resistance * b
+        new = 0.5 * w if disc <= 0.0 else 0.5 * (w + math.sqrt(disc))
+        new = max(new, 0.0)
+        if new == v:
+            break
+        v = new
+    return v
+
+
+@_jit.twin
+def drive_voltages(supply: float, levels: float, u_left: float, u_right: float):
+    """The voltages the drive applies: each limited to the supply's, then, with PWM of
+    ``levels`` steps per polarity, the nearest whole step ``supply / levels``.
+
+    Parameters
+    ----------
+    supply : float
+        The supply's voltage, V.
+    levels : float
+        ``2^bits - 1`` (0: no quantisation).
+    u_left, u_right : float
+        The commanded voltages, V.
+
+    Returns
+    -------
+    left, right : float
+    """
+    left = min(max(u_left, -supply), supply)
+    right = min(max(u_right, -supply), supply)
+    if levels > 0.0 and supply > 0.0:
+        q = supply / levels
+        left = q * math.copysign(math.floor(abs(left) / q + 0.5), left)  # (odd: the same
+        right = q * math.copysign(math.floor(abs(right) / q + 0.5), right)  # both ways)
+    return left, right

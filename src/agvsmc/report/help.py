@@ -229,6 +229,20 @@ _CASE = (
         metavar="SPEC",
     ),
     Option(
+        "--battery",
+        "the supply: resistance=OHM (internal, it sags with the current drawn), voltage=V "
+        "(open circuit; default the vehicle's u_max); each motor's voltage is limited to it "
+        "(default ideal)",
+        metavar="SPEC",
+    ),
+    Option(
+        "--pwm-bits",
+        "the drive's duty-cycle resolution, bits, 2 to 24: each voltage a whole step of "
+        "supply / (2^bits - 1) (default 0: none)",
+        "integer",
+        metavar="N",
+    ),
+    Option(
         "--overrun",
         "probability per sample that the controller misses the sample (a timer overrun: "
         "the last voltages stay on; default 0)",
@@ -323,6 +337,8 @@ CONFIG_KEYS = {
     "--delay": "effects.delay",
     "--overrun": "effects.overrun",
     "--friction": "effects.friction",
+    "--battery": "effects.battery",
+    "--pwm-bits": "effects.pwm_bits",
     "--estimator": "estimator",
     "--seed": "seed",
     "--runs": "runs",

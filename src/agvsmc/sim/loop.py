@@ -34,7 +34,13 @@ from ..plant.discrete import (
     plant_coefficients,
     plant_step,
 )
-from ..plant.effects import DELAY_SLOTS, delayed_voltages, friction_loads
+from ..plant.effects import (
+    DELAY_SLOTS,
+    delayed_voltages,
+    drive_voltages,
+    friction_loads,
+    supply_voltage,
+)
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import PHYSICAL, State, attitude_inertia, model_coefficients, speed_inertia
 from ..sensing.estimator_kernel import (
@@ -293,7 +299,12 @@ def run_vehicle(
     sensors = spec.sensors
     exact = sensors.exact
     effects = spec.effects
-    drive_effects = effects.delay_whole > 0 or effects.delay_fraction > 0.0 or effects.friction
+    drive_effects = (
+        effects.delay_whole > 0
+        or effects.delay_fraction > 0.0
+        or effects.friction
+        or effects.shaping
+    )
     overrun = effects.overrun
     history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)
     skipped = 0
@@ -486,6 +497,7 @@ def run_vehicle(
                     x,
                     T,
                     not exact,
+                    spec.u_max,
                 )
                 s_true += ds
             else:
@@ -522,10 +534,13 @@ def _effects_hold(
     x,
     T,
     count,
+    u_max,
 ):
     """One hold with the plant effects on (:mod:`agvsmc.plant.effects`): the commands of
     sample ``k`` into the ``history``, the delayed voltages (split at the delay's fraction
-    ``f``: ``f T`` on the older command), the friction as a load, the energy of each part.
+    ``f``: ``f T`` on the older command), the drive's supply and PWM
+    (:func:`~agvsmc.plant.effects.drive_voltages`, the supply's sag from the currents at
+    the start of the hold), the friction as a load, the energy of each part.
 
     Returns
     -------
@@ -544,6 +559,16 @@ def _effects_hold(
         f_l, f_r, a_l, a_r = delayed_voltages(
             history, k, effects.delay_whole, effects.delay_fraction
         )
+    if effects.shaping:
+        supply = effects.battery_voltage if effects.battery_voltage > 0.0 else u_max
+        if effects.battery_resistance > 0.0:
+            q_sum = 0.5 * truth.S_v * x.dv_dt
+            q_dif = 0.5 * truth.S_theta * x.domega_dt
+            i_l = (q_sum - q_dif + load_left) / truth.k_e
+            i_r = (q_sum + q_dif + load_right) / truth.k_e
+            supply = supply_voltage(supply, effects.battery_resistance, a_l, a_r, i_l, i_r)
+        a_l, a_r = drive_voltages(supply, effects.pwm_levels, a_l, a_r)
+        f_l, f_r = drive_voltages(supply, effects.pwm_levels, f_l, f_r)
     a_l += noise_left
     a_r += noise_right
     f_l += noise_left

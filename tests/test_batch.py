@@ -141,7 +141,7 @@ def _one_vehicle_kernel(duration):
             ctrl.design,
             ctrl.initial_memory(),
             plant,
-            Truth(v.k_R, v.r, v.l, v.S_v, v.S_theta, v.k_e),
+            Truth.of(v),
             State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
             ref,
             0,

@@ -77,10 +77,29 @@ def test_bisection_refuses_bad_options(kwargs, message):
     assert str(err.value) == message
 
 
-def test_bisection_refuses_an_empty_interval():
+@pytest.mark.parametrize("base, bound", [(2.0, 2.0), (1.0, 0.0), (1.0, math.inf)])
+def test_bisection_refuses_an_empty_interval(base, bound):
     with pytest.raises(ParameterError) as err:
-        find_margin(lambda v: 0, 2.0, 1.0, axis="load")
-    assert str(err.value) == "margins: load: the case's value 2 must be below the bound 1"
+        find_margin(lambda v: 0, base, bound, axis="load")
+    assert str(err.value) == (
+        f"margins: load: the case's value {base:g} must be below the bound {bound:g} (or, "
+        "searching down, above a positive bound)"
+    )
+
+
+@pytest.mark.parametrize("floor", [0.031, 0.3, 0.77])
+def test_bisection_downwards_finds_the_smallest_value_held(floor):
+    """A floor's friction coefficient: what holds at a value holds at every larger one."""
+    calls = []
+
+    def lost(mu):
+        calls.append(mu)
+        return 0 if mu >= floor else 5
+
+    m = find_margin(lost, 1.0, 0.02, tolerance=0.05, axis="slip")
+    assert m.downward and m.lost < floor <= m.held <= 1.05 * m.lost
+    assert calls[:2] == [1.0, 0.02] and len(calls) <= 2 + 12
+    assert m.as_dict()["downward"] is True
 
 
 def _case(**changes) -> RunConfig:
@@ -129,7 +148,7 @@ def test_each_axis_sets_its_effect():
             {},
             ("slip?",),
             "margins: unknown effect 'slip?'; the effects are delay, friction, "
-            "uncertainty, load, jitter, drop",
+            "slip, uncertainty, load, jitter, drop",
         ),  # fmt: skip
         (
             {"uncertainty": Uncertainty({"M": 0.3})},
@@ -248,9 +267,9 @@ def test_margins_command_writes_its_files(cli, tmp_path):
     [
         (["--effects", "delay,,load"], "--effects: expected NAME,..., got 'delay,,load'"),
         (
-            ["--effects", "slip"],
-            "margins: unknown effect 'slip'; the effects are delay, "
-            "friction, uncertainty, load, jitter, drop",
+            ["--effects", "grip"],
+            "margins: unknown effect 'grip'; the effects are delay, "
+            "friction, slip, uncertainty, load, jitter, drop",
         ),  # fmt: skip
         (["--tolerance", "0.9"], "tolerance must be in [0.001, 0.5], got 0.9"),
         (

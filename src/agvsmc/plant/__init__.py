@@ -24,6 +24,7 @@ from .vehicle import (
 from .discrete import DiscretePlant, expm_small, plant_coefficients, plant_step, quadrature_nodes
 from .datasheet import Datasheet
 from .effects import PlantEffects
+from .slip import Slip
 
 __all__ = [
     "wrap_angle",
@@ -43,6 +44,7 @@ __all__ = [
     "DiscretePlant",
     "Datasheet",
     "PlantEffects",
+    "Slip",
     "plant_step",
     "plant_coefficients",
     "quadrature_nodes",

@@ -18,6 +18,8 @@ by default (``PlantEffects()`` is the paper's drive, bit for bit):
   ``u_max``) and internal ``resistance``: it sags with the current drawn, and the
   voltage the drive can apply to each motor follows it (:class:`Battery`,
   :func:`supply_voltage`).
+* ``slip`` -- the wheels slip on the floor: a linear-saturated tyre (:class:`Slip`,
+  :mod:`agvsmc.plant.slip`); the encoders count the wheels' rotation, not the floor's.
 * ``pwm_bits`` -- the drive sets each voltage as a duty cycle of the supply with this
   many bits: the voltage is a whole multiple of ``supply / (2^bits - 1)``
   (:func:`drive_voltages`).
@@ -34,6 +36,7 @@ from typing import NamedTuple
 
 from .. import _jit
 from ..errors import ParameterError
+from .slip import Slip, parse_slip
 from ..validation import Interval, Validated, converted, integer, param, parse_record_list
 
 __all__ = [
@@ -50,6 +53,7 @@ __all__ = [
     "supply_voltage",
     "drive_voltages",
     "MAX_PWM_BITS",
+    "Slip",
 ]
 
 _TORQUE = Interval(0.0, 1e4, low_open=False, high_open=False)
@@ -180,6 +184,8 @@ class PlantEffects(Validated):
         Friction per wheel (:class:`Friction`).
     battery : Battery
         The supply (:class:`Battery`; default ideal at the vehicle's ``u_max``).
+    slip : Slip
+        The tyres on the floor (:class:`~agvsmc.plant.slip.Slip`; default: no slip).
     pwm_bits : int
         Resolution of the drive's duty cycle, bits (0: none; else 2 to 24).
     """
@@ -209,6 +215,13 @@ class PlantEffects(Validated):
         "the supply: internal resistance and open-circuit voltage (default ideal, u_max)",
         to_dict=Battery.as_dict,
         from_dict=parse_battery,
+    )
+    slip: Slip = converted(
+        Slip,
+        Slip,
+        "the tyres on the floor: mu, stiffness, normal load, regularisation (default no slip)",
+        to_dict=Slip.as_dict,
+        from_dict=parse_slip,
     )
     pwm_bits: int = integer(
         0,
@@ -254,6 +267,11 @@ class EffectsSpec(NamedTuple):
     battery_resistance: float  # ohm
     battery_voltage: float  # V, open circuit (0: the vehicle's u_max)
     pwm_levels: float  # 2^bits - 1 steps of the supply per polarity (0: none)
+    slip: bool  # the wheels can slip (plant.slip)
+    slip_mu: float
+    slip_stiffness: float  # N per unit slip ratio (0: STIFFNESS_PER_LOAD times the normal)
+    slip_normal: float  # N per driven wheel (0: half the vehicle's weight)
+    slip_speed: float  # m/s, the regularisation
 
     @classmethod
     def of(cls, effects: PlantEffects) -> "EffectsSpec":
@@ -281,6 +299,11 @@ class EffectsSpec(NamedTuple):
             float(effects.battery.resistance),
             float(effects.battery.voltage),
             float(2**effects.pwm_bits - 1) if effects.pwm_bits else 0.0,
+            bool(effects.slip.any),
+            float(effects.slip.mu),
+            float(effects.slip.stiffness),
+            float(effects.slip.normal),
+            float(effects.slip.speed),
         )
 
 

@@ -212,8 +212,9 @@ def margins_files(metrics, config) -> Outputs:
         if r["held"] is None:
             lines.append(f"{r['axis']}: lost at the case's value {r['base']:.4g} {unit}")
         else:
-            more = ">= " if r["lost"] is None else ""
-            lines.append(f"{r['axis']}: holds {more}{r['held']:.4g} {unit}".rstrip())
+            more = ("<= " if r.get("downward") else ">= ") if r["lost"] is None else ""
+            what = "holds down to" if r.get("downward") else "holds"
+            lines.append(f"{r['axis']}: {what} {more}{r['held']:.4g} {unit}".rstrip())
     return Outputs(files, {}, summary, "\n".join(lines) + "\n")
 
 

@@ -94,10 +94,12 @@ COMMANDS: dict[str, CommandHelp] = {
         "every parameter, a constant 0.1 N m load; the switching and input gains sized for "
         "it, as compare does unless --robust or --config is given), then grow one effect "
         "at a time, the design unchanged, until a vehicle of the Monte Carlo is lost, "
-        "found by bisection to --tolerance with the seed fixed. The effects (--effects): "
-        "delay (samples), friction (Coulomb N m per wheel, breakaway 1.25 times it), "
-        "uncertainty, load (N m per wheel) and, with sensors that take pose fixes, jitter "
-        "(s) and drop (a probability). Writes DIR/margins.csv (one row per effect), "
+        "found by bisection to --tolerance with the seed fixed (a vehicle is lost past "
+        "0.1 m of late error or at the voltage limit for more than 5 % of the run after "
+        "its first second). The effects (--effects): delay (samples), friction (Coulomb N "
+        "m per wheel, breakaway 1.25 times it), slip (the floor's friction coefficient, "
+        "down from 1), uncertainty, load (N m per wheel) and, with sensors that take pose "
+        "fixes, jitter (s) and drop (a probability). Writes DIR/margins.csv (one row per effect), "
         "DIR/margins.json (the rows, every evaluation, the verdict and the case), "
         "DIR/margins.png and DIR/margins.md (all or nothing). docs/margins.md.",
     ),
@@ -229,6 +231,14 @@ _CASE = (
         metavar="SPEC",
     ),
     Option(
+        "--slip",
+        "the wheels slip on the floor, a linear-saturated tyre: mu=.. (friction "
+        "coefficient), stiffness=N (per unit slip ratio; default 20 times the normal "
+        "load), normal=N (per driven wheel; default half the weight), speed=M_S (the "
+        "regularisation, default 0.05); default none",
+        metavar="SPEC",
+    ),
+    Option(
         "--battery",
         "the supply: resistance=OHM (internal, it sags with the current drawn), voltage=V "
         "(open circuit; default the vehicle's u_max); each motor's voltage is limited to it "
@@ -338,6 +348,7 @@ CONFIG_KEYS = {
     "--overrun": "effects.overrun",
     "--friction": "effects.friction",
     "--battery": "effects.battery",
+    "--slip": "effects.slip",
     "--pwm-bits": "effects.pwm_bits",
     "--estimator": "estimator",
     "--seed": "seed",
@@ -524,9 +535,9 @@ def _command_options(command: str) -> tuple[Option, ...]:
                 *_ENSEMBLE[2:],
                 Option(
                     "--effects",
-                    "comma-separated effects to grow: delay, friction, uncertainty, load, "
-                    "jitter, drop (default the first four, and jitter and drop with pose "
-                    "fixes)",
+                    "comma-separated effects to grow: delay, friction, slip, uncertainty, "
+                    "load, jitter, drop (default the first five, and jitter and drop with "
+                    "pose fixes)",
                     metavar="NAME,...",
                 ),
                 Option(

@@ -336,9 +336,10 @@ def margin_groups(rows) -> list[str]:
 
 
 def plot_margins(rows, axes: Mapping, *, title: str | None = None) -> Figure:
-    """Each controller's margins as bars, one panel per controller: the largest value of
-    each effect held, as a share of the range searched (hatched: the bound itself held;
-    a cross: lost at the case's own value), labelled with the value and its unit.
+    """Each controller's margins as bars, one panel per controller: the value of each
+    effect held nearest its boundary (the largest; for a floor's friction the smallest),
+    as a share of the range searched from the case's value (hatched: the bound itself
+    held; a cross: lost at the case's own value), labelled with the value and its unit.
 
     Parameters
     ----------
@@ -381,13 +382,14 @@ def plot_margins(rows, axes: Mapping, *, title: str | None = None) -> Figure:
             c = colour[(r["rate_hz"], r["sensors"])]
             if r["held"] is None:
                 ax.plot([0.0], [i], "x", color=c, ms=7)
-                ax.text(0.02, i, "lost at the case's value", va="center", fontsize=7)
+                ax.text(0.04, i, "lost at the case's value", va="center", fontsize=7)
                 continue
-            share = (r["held"] - r["base"]) / span if span > 0 else math.nan
+            share = (r["held"] - r["base"]) / span if span != 0 else math.nan
             censored = r["lost"] is None
             ax.barh(i, share, color=c, hatch="//" if censored else None, edgecolor="k",
                     linewidth=0.4)  # fmt: skip
-            value = f"{'>= ' if censored else ''}{r['held']:.3g} {unit}".strip()
+            bound = "<= " if r.get("downward") else ">= "
+            value = f"{bound if censored else ''}{r['held']:.3g} {unit}".strip()
             ax.text(min(share, 0.98) + 0.01, i, value, va="center", fontsize=7,
                     ha="left" if share < 0.6 else "right")  # fmt: skip
         ax.set_yticks(range(len(groups)), groups if j % cols == 0 else [""] * len(groups),

@@ -1382,7 +1382,8 @@ def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
             return ""
         if r["held"] is None:
             return "lost"
-        return (">= " if r["lost"] is None else "") + fmt(r["held"])
+        bound = "<= " if r.get("downward") else ">= "
+        return (bound if r["lost"] is None else "") + fmt(r["held"])
 
     def unit(label: str) -> str:
         u = axes[label.split(" at ")[0]]["unit"]
@@ -1422,7 +1423,8 @@ def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
             "(the design unchanged) until a vehicle is lost (diverged or a late error above "
             f"{LOST_TRACKING:g} m), found by bisection to {100 * metrics['tolerance']:g} % "
             "with the seed fixed. `>=`: the largest value searched held; `lost`: lost at the "
-            f"case's own value. Effects: {effects}.",
+            f"case's own value (for `slip`, the smallest friction coefficient held; `<=`: the smallest "
+            f"searched held). Effects: {effects}.",
             "",
             *table,
             "",

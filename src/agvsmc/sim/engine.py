@@ -176,7 +176,7 @@ def run_single(config: RunConfig) -> RunResult:
     state0 = State(X0, Y0, th0, 0.0, 0.0, 0.0, 0.0)
     run_vehicle = loop_for(type(ctrl), compiled=False, kernel=ctrl.kernel_step).run_vehicle
     estimator, slots = _estimator(config, array_nodes=False)
-    truth = Truth(true.k_R, true.r, true.l, true.S_v, true.S_theta, true.k_e)
+    truth = Truth.of(true)
     first, rest = (DiscretePlant.from_params(true, h) for h in _split_holds(config))
     saved = np.random.get_state() if spec.noisy else None
     try:

@@ -42,6 +42,7 @@ from ..plant.effects import (
     supply_voltage,
 )
 from ..plant.frames import wrap_angle_scalar
+from ..plant.slip import slip_hold
 from ..plant.vehicle import PHYSICAL, State, attitude_inertia, model_coefficients, speed_inertia
 from ..sensing.estimator_kernel import (
     F_DROPPED,
@@ -173,6 +174,25 @@ class Truth(NamedTuple):
     S_v: float
     S_theta: float
     k_e: float  # back-EMF constant = torque constant (SI): the current is T / k_e
+    k_T: float  # V s/(N m): the motor's electrical time constant is k_T / k_R
+    J: float  # wheel moment of inertia, kg m^2 (wheel slip)
+    M_t: float  # body and wheels' mass M + 2 m, kg (wheel slip)
+    J_t: float  # yaw inertia with the wheels' masses J_z + m l^2 / 2, kg m^2 (wheel slip)
+
+    @classmethod
+    def of(cls, p) -> "Truth":
+        """The record of a :class:`~agvsmc.plant.VehicleParams`.
+
+        Parameters
+        ----------
+        p : VehicleParams
+
+        Returns
+        -------
+        Truth
+        """
+        return cls(p.k_R, p.r, p.l, p.S_v, p.S_theta, p.k_e, p.k_T, p.J, p.M + 2.0 * p.m,
+                   p.J_z + 0.5 * p.m * p.l * p.l)  # fmt: skip
 
 
 @_jit.twin
@@ -304,7 +324,9 @@ def run_vehicle(
         or effects.delay_fraction > 0.0
         or effects.friction
         or effects.shaping
+        or effects.slip
     )
+    wheel = np.zeros(4)  # with slip: the wheels' speeds and angles (plant.slip)
     overrun = effects.overrun
     history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)
     skipped = 0
@@ -352,12 +374,17 @@ def run_vehicle(
         m = x
         skip = overrun > 0.0 and k > 0 and np.random.random_sample() < overrun
         if not exact:
+            enc_s = s_true
+            enc_theta0 = theta0
+            if effects.slip:  # the encoders count the wheels, not the floor
+                enc_s = 0.5 * truth.r * (wheel[2] + wheel[3])
+                enc_theta0 = x.theta - truth.r * (wheel[3] - wheel[2]) / truth.l
             meas = measure(
                 sensors,
                 k,
                 x,
-                theta0,
-                s_true,
+                enc_theta0,
+                enc_s,
                 truth.r,
                 truth.l,
                 truth.S_v,
@@ -498,6 +525,7 @@ def run_vehicle(
                     T,
                     not exact,
                     spec.u_max,
+                    wheel,
                 )
                 s_true += ds
             else:
@@ -535,6 +563,7 @@ def _effects_hold(
     T,
     count,
     u_max,
+    wheel,
 ):
     """One hold with the plant effects on (:mod:`agvsmc.plant.effects`): the commands of
     sample ``k`` into the ``history``, the delayed voltages (split at the delay's fraction
@@ -577,11 +606,33 @@ def _effects_hold(
     hold_l = load_left
     hold_r = load_right
     if effects.friction:
+        xw = x
+        if effects.slip:  # the bearings turn with the wheels
+            xw = State(x.X, x.Y, x.theta, 0.5 * truth.r * (wheel[0] + wheel[1]), x.dv_dt,
+                       truth.r * (wheel[1] - wheel[0]) / truth.l, x.domega_dt)  # fmt: skip
         fr_l, fr_r = friction_loads(
-            effects, plant, k_R, truth.k_e, truth.r, truth.l, x, a_l, a_r, load_left, load_right
+            effects, plant, k_R, truth.k_e, truth.r, truth.l, xw, a_l, a_r, load_left, load_right
         )
         hold_l += fr_l
         hold_r += fr_r
+    if effects.slip:
+        ds = 0.0
+        start = x
+        t_rest = T
+        if effects.delay_fraction > 0.0:
+            t_first = effects.delay_fraction * T
+            start, ds, energy = slip_hold(
+                effects, truth, x, wheel, f_l - k_R * hold_l, f_r - k_R * hold_r, f_l, f_r,
+                hold_l, hold_r, t_first,
+            )  # fmt: skip
+            metrics_energy(acc, energy)
+            t_rest = T - t_first
+        new, d2, energy = slip_hold(
+            effects, truth, start, wheel, a_l - k_R * hold_l, a_r - k_R * hold_r, a_l, a_r,
+            hold_l, hold_r, t_rest,
+        )  # fmt: skip
+        metrics_energy(acc, energy)
+        return new, ds + d2, hold_l, hold_r
     ds = 0.0
     start = x
     rest = plant
@@ -749,6 +800,10 @@ def run_chunk(
             speed_inertia(phys[i, 0], phys[i, 2], phys[i, 3], phys[i, 4]),
             attitude_inertia(phys[i, 0], phys[i, 1], phys[i, 2], phys[i, 4], phys[i, 5]),
             phys[i, PHYS_K_E],
+            phys[i, 6],
+            phys[i, 2],
+            phys[i, 3] + 2.0 * phys[i, 4],
+            phys[i, 5] + 0.5 * phys[i, 4] * phys[i, 1] * phys[i, 1],
         )
         res = run_vehicle(
             spec,

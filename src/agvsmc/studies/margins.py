@@ -30,6 +30,7 @@ import numpy as np
 from .._extras import MissingExtraError
 from ..errors import ParameterError
 from ..paths.trajectories import make_trajectory
+from ..paths.waypoints import make_route
 from ..plant.effects import MAX_DELAY, Friction
 from ..sensing.sensors import MAX_JITTER, Sensors
 from ..sim.results import SATURATION_WARNING
@@ -37,7 +38,7 @@ from ..sim.config import DEFAULT_DURATION, Disturbance, RunConfig, Uncertainty
 from ..sim.simulate import montecarlo
 from ..validation import Interval, check_instance, check_real
 from .base import Option, StudyResult, register_experiment
-from .compare import COMPARED, HARD_RATE, _for_controller, compare_case
+from .compare import COMPARED, HARD_RATE, ROUTE_SETTLE, _for_controller, compare_case
 
 __all__ = [
     "Margin",
@@ -54,6 +55,9 @@ __all__ = [
     "default_axes",
     "margins_metrics",
     "margin_cases",
+    "SENSOR_AXES",
+    "SENSOR_ROUTE",
+    "DRY_FLOOR",
     "designed_case",
     "MARGIN_RATES",
     "CLASSICAL_CONTROLLERS",
@@ -62,6 +66,10 @@ __all__ = [
 
 #: Breakaway over Coulomb torque of the friction axis (stiction 25 % above Coulomb).
 STICTION_RATIO = 1.25
+#: The slip axis's start where the case has no slip: a dry floor's friction coefficient.
+DRY_FLOOR = 1.0
+#: The smallest friction coefficient the slip axis searches.
+SLIPPERY_FLOOR = 0.02
 #: Rates of the ``margins`` experiment, Hz.
 MARGIN_RATES = (100.0, 1000.0)
 
@@ -87,6 +95,15 @@ def _with_uncertainty(config: RunConfig, value: float) -> RunConfig:
     return dataclasses.replace(
         config, uncertainty=Uncertainty(value, config.uncertainty.distribution)
     )
+
+
+def _with_slip(config: RunConfig, value: float) -> RunConfig:
+    slip = dataclasses.replace(config.effects.slip, mu=value)
+    return dataclasses.replace(config, effects=dataclasses.replace(config.effects, slip=slip))
+
+
+def _base_slip(config: RunConfig) -> float:
+    return config.effects.slip.mu if config.effects.slip.any else DRY_FLOOR
 
 
 def _with_load(config: RunConfig, value: float) -> RunConfig:
@@ -200,6 +217,15 @@ AXES: dict[str, MarginAxis] = {
             _with_friction,
         ),
         MarginAxis(
+            "slip",
+            f"friction coefficient of the tyres on the floor, the smallest held (down from "
+            f"{DRY_FLOOR:g}, a dry floor; the encoders count the wheels)",
+            "",
+            _base_slip,
+            lambda config: SLIPPERY_FLOOR,
+            _with_slip,
+        ),
+        MarginAxis(
             "uncertainty",
             "relative error of every physical parameter (uniform half-width)",
             "",
@@ -236,19 +262,26 @@ AXES: dict[str, MarginAxis] = {
     )
 }
 #: The effects studied on the exact state, and with the default sensors.
-STATE_AXES = ("delay", "friction", "uncertainty", "load")
+STATE_AXES = ("delay", "friction", "slip", "uncertainty", "load")
 TIMING_AXES = ("jitter", "drop")
+#: The effects of the ``margins`` experiment's case with the default sensors (a route).
+SENSOR_AXES = ("slip", "jitter", "drop")
 
 
 class Margin(NamedTuple):
     """The largest value of an effect a case holds (:func:`find_margin`)."""
 
     axis: str
-    held: float  # the largest value found held (the base when nothing above it holds)
-    lost: float  # the smallest value found lost (NaN: the bound held)
+    held: float  # the value found held nearest the boundary (NaN: lost at the base)
+    lost: float  # the value found lost nearest the boundary (NaN: the bound held)
     base: float  # the case's own value, where the search starts
     bound: float  # the largest value searched
     tried: tuple  # (value, vehicles lost) of every evaluation, in order
+
+    @property
+    def downward(self) -> bool:
+        """Whether the search went down (the smallest value held)."""
+        return self.bound < self.base
 
     @property
     def censored(self) -> bool:
@@ -278,6 +311,7 @@ class Margin(NamedTuple):
             "base": self.base,
             "bound": self.bound,
             "censored": self.censored,
+            "downward": self.downward,
             "tried": [[float(v), int(n)] for v, n in self.tried],
         }
 
@@ -315,21 +349,23 @@ def find_margin(
 
     ``lost(value)`` is the number of vehicles lost at ``value``; ``base`` must hold (else
     the margin is NaN, after one evaluation). The bound is tried next (if it holds the
-    margin is censored at it); then the interval ``[held, lost]`` is halved (geometric
-    means once ``held > 0``) until ``lost <= (1 + tolerance) held``, or, while nothing
-    above ``base`` holds, ``lost - base <= resolution``.
+    margin is censored at it); then the interval between the held and the lost value is
+    halved (geometric means where both ends are above zero) until the lost end is within
+    ``1 + tolerance`` of the held one, or, while the held end is zero, within
+    ``resolution`` of it. A ``bound`` below ``base`` searches downwards (the smallest value
+    held: a floor's friction coefficient).
 
     Parameters
     ----------
     lost : callable
         ``lost(value) -> int``.
     base, bound : float
-        The search's interval, ``base < bound``.
+        The case's value and the far end of the search (``bound != base``).
     tolerance : float
         Relative width of the boundary's interval, 0.001 to 0.5.
     resolution : float, optional
-        Absolute width where the held end stays at ``base`` (default ``tolerance`` times
-        ``bound - base`` / 20).
+        Absolute width where the held end stays at zero (default ``tolerance`` times
+        ``|bound - base|`` / 20).
     axis : str
         The effect's name (in the result).
 
@@ -340,18 +376,19 @@ def find_margin(
     Raises
     ------
     ParameterError
-        ``base >= bound`` or a tolerance out of range.
+        ``base == bound``, a non-finite one, or a tolerance out of range.
     """
     tolerance = check_real(
         tolerance, "tolerance", Interval(1e-3, 0.5, low_open=False, high_open=False)
     )
     if not (math.isfinite(base) and math.isfinite(bound) and base < bound):
-        raise ParameterError(
-            f"margins: {axis or 'the effect'}: the case's value {base:g} must be below "
-            f"the bound {bound:g}"
-        )
+        if not (math.isfinite(base) and math.isfinite(bound) and 0.0 < bound < base):
+            raise ParameterError(
+                f"margins: {axis or 'the effect'}: the case's value {base:g} must be below "
+                f"the bound {bound:g} (or, searching down, above a positive bound)"
+            )
     if resolution is None:
-        resolution = tolerance * (bound - base) / 20.0
+        resolution = tolerance * abs(bound - base) / 20.0
     tried: list[tuple[float, int]] = []
 
     def test(value: float) -> bool:
@@ -363,21 +400,22 @@ def find_margin(
         return Margin(axis, math.nan, base, base, bound, tuple(tried))
     if test(bound):
         return Margin(axis, bound, math.nan, base, bound, tuple(tried))
-    lo, hi = base, bound
+    held, lost_at = base, bound
     while True:
-        if lo > 0.0:
-            if hi <= (1.0 + tolerance) * lo:
+        small, large = min(held, lost_at), max(held, lost_at)
+        if small > 0.0:
+            if large <= (1.0 + tolerance) * small:
                 break
-            mid = math.sqrt(lo * hi)
+            mid = math.sqrt(small * large)
         else:
-            if hi - lo <= resolution:
+            if large - small <= resolution:
                 break
-            mid = 0.5 * (lo + hi)
+            mid = 0.5 * (small + large)
         if test(mid):
-            lo = mid
+            held = mid
         else:
-            hi = mid
-    return Margin(axis, lo, hi, base, bound, tuple(tried))
+            lost_at = mid
+    return Margin(axis, held, lost_at, base, bound, tuple(tried))
 
 
 def default_axes(config: RunConfig) -> tuple[str, ...]:
@@ -394,6 +432,10 @@ def default_axes(config: RunConfig) -> tuple[str, ...]:
     """
     fixes = not config.sensors.exact and config.sensors.pose
     return STATE_AXES + (TIMING_AXES if fixes else ())
+
+
+#: The route of the ``margins`` experiment's case with the default sensors.
+SENSOR_ROUTE = "l-turn"
 
 
 def case_margins(
@@ -518,14 +560,15 @@ def margins_metrics(rows: Sequence[Mapping[str, Any]], tolerance: float) -> dict
 def margin_cases(
     *, runs: int = 200, duration: float = DEFAULT_DURATION, seed: int = 0
 ) -> list[tuple[str, RunConfig]]:
-    """The cases of the ``margins`` experiment before a controller is chosen: the sine,
-    ``runs`` vehicles with +-20 % and a 0.1 N m load, at each of :data:`MARGIN_RATES`
-    (exact state), and at :data:`~.compare.HARD_RATE` with the default sensors.
+    """The cases of the ``margins`` experiment before a controller is chosen: ``runs``
+    vehicles with +-20 % and a 0.1 N m load on the sine at each of
+    :data:`MARGIN_RATES` (exact state), and on the :data:`SENSOR_ROUTE` route at
+    :data:`~.compare.HARD_RATE` with the default sensors.
 
     Parameters
     ----------
     runs, duration, seed
-        Vehicles, run length (s) and seed.
+        Vehicles, the sine's run length (s; the route's is its end and 2 s) and seed.
 
     Returns
     -------
@@ -541,9 +584,15 @@ def margin_cases(
         disturbance=Disturbance("constant", 0.1),
     )
     cases = [("exact", dataclasses.replace(base, rate_hz=rate)) for rate in MARGIN_RATES]
-    cases.append(
-        ("sensors", dataclasses.replace(base, rate_hz=HARD_RATE, sensors=Sensors.default()))
+    route = make_route(SENSOR_ROUTE)
+    sensed = dataclasses.replace(
+        base,
+        reference=route,
+        duration=route.end_time + ROUTE_SETTLE,
+        rate_hz=HARD_RATE,
+        sensors=Sensors.default(),
     )
+    cases.append(("sensors", sensed))
     return cases
 
 
@@ -707,7 +756,7 @@ def margins(
     """
     rows: list[dict[str, Any]] = []
     for kind, case in margin_cases(runs=runs, duration=duration, seed=seed):
-        axes = STATE_AXES if kind == "exact" else TIMING_AXES
+        axes = STATE_AXES if kind == "exact" else SENSOR_AXES
         for name in controllers:
             designed = designed_case(case, name)
             rows += margin_rows(designed, axes, tolerance=tolerance, progress=progress)
@@ -722,6 +771,7 @@ def margins(
         "duration": float(duration),
         "seed": int(seed),
         "path": "sine",
+        "sensor_route": SENSOR_ROUTE,
         "uncertainty": 0.2,
         "load_torque": 0.1,
     }

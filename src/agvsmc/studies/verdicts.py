@@ -650,9 +650,10 @@ def arrival_verdict(metrics: Mapping[str, Any]) -> dict:
 
 
 #: The issue's targets for the default SMC (``discrete``) in the ``margins`` study: the
-#: input delay it holds (samples) at each rate, and the Coulomb friction with stiction as a
-#: fraction of the stall torque ``u_max / k_R``.
-MARGIN_TARGETS = {"controller": "discrete", "delay": 1.0, "friction_share": 0.1}
+#: input delay it holds (samples) at each rate, the Coulomb friction with stiction as a
+#: fraction of the stall torque ``u_max / k_R``, and the smallest floor friction
+#: coefficient it holds on the route with the default sensors.
+MARGIN_TARGETS = {"controller": "discrete", "delay": 1.0, "friction_share": 0.1, "slip": 0.3}
 
 
 def margins_verdict(rows) -> dict:
@@ -693,12 +694,15 @@ def margins_verdict(rows) -> dict:
         best: list[str] = []
         top = None
         if held:
-            top = max(r["held"] for r in held)
+            down = bool(held[0].get("downward"))  # (a floor: the smallest value held wins)
+            sign = -1.0 if down else 1.0
+            top = (min if down else max)(r["held"] for r in held)
             tol = 1.0 + max(r.get("tolerance", 0.05) for r in held)
+            top_censored = any(x["lost"] is None and x["held"] == top for x in held)
             for r in held:
                 at_bound = r["lost"] is None
-                top_censored = any(x["lost"] is None and x["held"] == top for x in held)
-                if (at_bound and r["held"] == top) or (not top_censored and r["held"] * tol >= top):
+                near = r["held"] * tol >= top if sign > 0 else r["held"] <= top * tol
+                if (at_bound and r["held"] == top) or (not top_censored and near):
                     best.append(r["controller"])
         for name in best:
             firsts[name] += 1
@@ -710,18 +714,23 @@ def margins_verdict(rows) -> dict:
     t = MARGIN_TARGETS
     targets = {}
     for row in rows:
-        if row["controller"] != t["controller"] or row["sensors"] != "exact":
+        if row["controller"] != t["controller"]:
             continue
-        if row["axis"] == "delay":
+        exact = row["sensors"] == "exact"
+        down = False
+        if row["axis"] == "delay" and exact:
             need = t["delay"]
-        elif row["axis"] == "friction":
+        elif row["axis"] == "friction" and exact:
             need = t["friction_share"] * row["stall_torque"]
+        elif row["axis"] == "slip" and not exact:
+            need, down = t["slip"], True
         else:
             continue
         got = row["held"]
-        targets[f"{row['axis']} at {row['rate_hz']:g} Hz"] = {
+        label = f"{row['axis']} at {row['rate_hz']:g} Hz" + ("" if exact else f", {row['sensors']}")
+        targets[label] = {
             "target": need,
             "held": got,
-            "met": got is not None and got >= need,
+            "met": got is not None and (got <= need if down else got >= need),
         }
     return {"groups": out_groups, "firsts": firsts, "targets": targets}

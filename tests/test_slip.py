@@ -1,0 +1,171 @@
+"""Wheel slip: the tyre's force, the slipping plant against an independent integration,
+its energy, its no-slip limit, what the encoders see (docs/plant.md, "Wheel slip")."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from agvsmc import simulate
+from agvsmc.errors import ParameterError
+from agvsmc.paths import make_trajectory
+from agvsmc.plant import PlantEffects, Slip, State, VehicleParams
+from agvsmc.plant import slip as slip_module
+from agvsmc.plant.effects import EffectsSpec
+from agvsmc.plant.slip import GRAVITY, tyre_force
+from agvsmc.sensing import EstimatorTuning, Sensors
+from agvsmc.sim import RunConfig
+from agvsmc.sim.engine import run_vehicles
+from agvsmc.sim.loop import Truth
+from agvsmc.sim.metrics import METRIC_NAMES
+
+from conftest import open_loop_controllers
+
+P = VehicleParams()
+LINE = make_trajectory("line")
+SINE = make_trajectory("sine")
+
+
+def test_the_tyre_force_is_linear_in_the_slip_ratio_up_to_the_floor_s_friction():
+    # 2000 N per unit slip ratio, 0.3 x 100 N: 0.01 m/s of slip at 1 m/s is 20 N
+    assert tyre_force(30.0, 2000.0, 0.01, 1.0) == pytest.approx(20.0, rel=1e-15)
+    assert tyre_force(30.0, 2000.0, -0.01, 1.0) == pytest.approx(-20.0, rel=1e-15)
+    assert tyre_force(30.0, 2000.0, 0.5, 1.0) == 30.0  # saturated at mu N
+    assert tyre_force(30.0, 2000.0, -0.5, 1.0) == -30.0
+    # at low speed the slip is taken against the regularisation speed
+    assert tyre_force(30.0, 2000.0, 0.0005, 0.05) == pytest.approx(20.0, rel=1e-12)
+
+
+def _ode(p: VehicleParams, mu: float, stiffness: float, speed: float, u):
+    """The slipping vehicle written out (not the library's code): motors, wheels, body,
+    and the energies (supplied, copper, slip)."""
+    normal = 0.5 * (p.M + 2 * p.m) * GRAVITY
+    M_t, J_t, h = p.M + 2 * p.m, p.J_z + 0.5 * p.m * p.l**2, 0.5 * p.l
+
+    def force(w, vc):
+        f = stiffness * (p.r * w - vc) / max(abs(p.r * w), abs(vc), speed)
+        return float(np.clip(f, -mu * normal, mu * normal))
+
+    def rhs(t, z):
+        tl, tr, wl, wr, v, om, X, Y, th, *_ = z
+        fl, fr = force(wl, v - h * om), force(wr, v + h * om)
+        ul, ur = u(t)
+        il, ir = tl / p.k_e, tr / p.k_e
+        return [
+            (ul - p.k_R * tl - p.k_e * wl) / p.k_T,
+            (ur - p.k_R * tr - p.k_e * wr) / p.k_T,
+            (tl - p.r * fl) / p.J,
+            (tr - p.r * fr) / p.J,
+            (fl + fr) / M_t,
+            (fr - fl) * h / J_t,
+            v * math.cos(th),
+            v * math.sin(th),
+            om,
+            ul * il + ur * ir,  # supplied
+            p.k_R * p.k_e * (il**2 + ir**2),  # copper: R i^2, R = k_R k_e
+            fl * (p.r * wl - (v - h * om)) + fr * (p.r * wr - (v + h * om)),  # slip work
+        ]
+
+    return rhs
+
+
+@pytest.mark.parametrize("mu", [0.05, 0.3])
+def test_the_slipping_plant_is_the_continuous_one_and_its_energy_balances(mu):
+    """1 s of a turning, slipping vehicle: :func:`slip_hold` against solve_ivp (Radau),
+    and the energy the loop would book against supplied = copper + inductors + kinetic
+    (wheels and body) + slip work of the reference."""
+    T, n = 1e-3, 1000
+    speed, stiffness = 0.05, 2000.0
+
+    def u(t):  # a step, then a turn
+        return (6.0, 9.0) if t < 0.5 else (12.0, 4.0)
+
+    rhs = _ode(P, mu, stiffness, speed, u)
+    ref = solve_ivp(rhs, (0.0, n * T), np.zeros(12), method="Radau", rtol=1e-10, atol=1e-12,
+                    max_step=T / 4)  # fmt: skip
+    z = ref.y[:, -1]
+    spec = EffectsSpec.of(PlantEffects(slip=Slip(mu=mu, stiffness=stiffness, speed=speed)))
+    truth = Truth.of(P)
+    x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    wheel = np.zeros(4)
+    energy = 0.0
+    for k in range(n):
+        ul, ur = u(k * T)
+        x, _, e = slip_module.slip_hold(spec, truth, x, wheel, ul, ur, ul, ur, 0.0, 0.0, T)
+        energy += e
+    tl = 0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt)
+    tr = 0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt)
+    got = [tl, tr, wheel[0], wheel[1], x.v, x.omega, x.X, x.Y, x.theta]
+    scale = np.maximum(np.abs(z[:9]), [1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 0.1, 0.1])
+    assert np.max(np.abs(np.array(got) - z[:9]) / scale) < 2e-3  # first order in 1e-4 s
+    assert wheel[0] * P.r > x.v + 0.1  # it did slip (the left wheel, driven hardest)
+    supplied, copper, slip_work = z[9], z[10], z[11]
+    L = P.k_T * P.k_e
+    inductors = 0.5 * L * (z[0] ** 2 + z[1] ** 2) / P.k_e**2
+    kinetic = (
+        0.5 * P.J * (z[2] ** 2 + z[3] ** 2)
+        + 0.5 * (P.M + 2 * P.m) * z[4] ** 2
+        + 0.5 * (P.J_z + 0.5 * P.m * P.l**2) * z[5] ** 2
+    )
+    assert supplied == pytest.approx(copper + inductors + kinetic + slip_work, rel=1e-6)
+    assert slip_work > 0.01 * supplied  # (2.7 % at mu = 0.3, 39 % at 0.05)
+    assert energy == pytest.approx(supplied, rel=2e-3)
+
+
+def test_a_stiff_grippy_tyre_is_the_paper_s_plant_to_first_order_in_the_sub_step(monkeypatch):
+    grip = PlantEffects(slip=Slip(mu=5.0, stiffness=1e9))
+    plain = simulate(SINE, rate_hz=100.0, duration=6.0)
+    errors = []
+    for sub in (1e-4, 5e-5):
+        monkeypatch.setattr(slip_module, "SUBSTEP", sub)
+        run = simulate(SINE, rate_hz=100.0, duration=6.0, effects=grip)
+        errors.append(np.max(np.hypot(run.x - plain.x, run.y - plain.y)))
+    assert errors[0] < 5e-5
+    assert errors[1] == pytest.approx(errors[0] / 2, rel=0.2)  # first order
+
+
+def test_on_a_slippery_floor_the_body_accelerates_at_mu_g_and_the_encoders_count_the_wheels():
+    """30 V on both wheels with mu = 0.05: each wheel spins, the floor pushes with mu N,
+    so dv/dt = 2 mu N / M_t = mu g; dead reckoning from the encoders sees the spin."""
+    with open_loop_controllers({"test-slip-30": {"u": 30.0}}):
+        eff = PlantEffects(slip=Slip(mu=0.05))
+        run = simulate(LINE, controller="test-slip-30", duration=2.0, rate_hz=500.0,
+                       effects=eff, sensors=Sensors(exact=False),
+                       estimator=EstimatorTuning(method="raw"))  # fmt: skip
+    t = run.t
+    late = t > 0.5
+    assert np.allclose(run.v[late], 0.05 * GRAVITY * t[late], rtol=0, atol=2e-3)
+    # the dead-reckoned distance is the wheels': far more than the body went
+    assert run.x_hat[-1] - run.x_hat[0] > 2.0 * (run.x[-1] - run.x[0])
+
+
+def test_the_batch_engine_runs_slip_as_the_single_run():
+    eff = PlantEffects(slip=Slip(mu=0.3))
+    config = RunConfig(reference=SINE, rate_hz=100.0, duration=4.0, effects=eff)
+    single = simulate(SINE, rate_hz=100.0, duration=4.0, effects=eff)
+    batch = run_vehicles(config, np.zeros((2, 3)), np.array([P.physical] * 2), np.array([0, 0]))
+    for name in ("position_error_late_max", "electrical_energy", "peak_voltage"):
+        assert batch.metric_table[:, METRIC_NAMES.index(name)] == pytest.approx(
+            [single.metrics[name]] * 2, rel=1e-9
+        ), name
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("mu=-1", "slip: mu must be in [0, 10], got -1"),
+        ("mu=0.3,speed=0", "slip: speed must be in (0, 10], got 0"),
+        (
+            "grip=1",
+            "slip: expected none or a list of mu=..., stiffness=..., normal=..., "
+            "speed=...; got 'grip=1'",
+        ),  # fmt: skip
+    ],
+)
+def test_bad_slip_is_named(text, message):
+    with pytest.raises(ParameterError) as err:
+        PlantEffects(slip=text)
+    assert str(err.value) == message

@@ -153,6 +153,7 @@ def _one_vehicle_kernel(duration):
             np.zeros((slots + 1, 5)),
             plant,
             plant,
+            0.0,
         )
 
     return run

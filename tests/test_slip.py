@@ -3,6 +3,7 @@ its energy, its no-slip limit, what the encoders see (docs/plant.md, "Wheel slip
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -94,7 +95,7 @@ def test_the_slipping_plant_is_the_continuous_one_and_its_energy_balances(mu):
     energy = 0.0
     for k in range(n):
         ul, ur = u(k * T)
-        x, _, e = slip_module.slip_hold(spec, truth, x, wheel, ul, ur, ul, ur, 0.0, 0.0, T)
+        x, _, e = slip_module.slip_hold(spec, truth, x, wheel, ul, ur, ul, ur, 0.0, 0.0, T, mu)
         energy += e
     tl = 0.5 * (P.S_v * x.dv_dt - P.S_theta * x.domega_dt)
     tr = 0.5 * (P.S_v * x.dv_dt + P.S_theta * x.domega_dt)
@@ -161,7 +162,7 @@ def test_the_batch_engine_runs_slip_as_the_single_run():
         (
             "grip=1",
             "slip: expected none or a list of mu=..., stiffness=..., normal=..., "
-            "speed=...; got 'grip=1'",
+            "speed=..., mu_spread=...; got 'grip=1'",
         ),  # fmt: skip
     ],
 )
@@ -169,3 +170,50 @@ def test_bad_slip_is_named(text, message):
     with pytest.raises(ParameterError) as err:
         PlantEffects(slip=text)
     assert str(err.value) == message
+
+
+def test_each_vehicle_of_a_monte_carlo_draws_its_own_floor():
+    """mu +- mu_spread, uniform, from each vehicle's seed: the same vehicle the same floor
+    in any chunk; the runs' table (runs.parquet) has it, and a more slippery floor loses more vehicles."""
+    from agvsmc.plant.slip import vehicle_floors
+    from agvsmc.sim import Disturbance, Uncertainty, montecarlo
+
+    slip = Slip(mu=0.4, mu_spread=0.3)
+    seeds = np.arange(20000, dtype=np.int64) * 7919 + 11
+    mu = vehicle_floors(slip, seeds)
+    assert mu.min() >= 0.1 and mu.max() < 0.7
+    assert np.mean(mu) == pytest.approx(0.4, abs=0.005)  # uniform: mean mu,
+    assert np.std(mu) == pytest.approx(0.3 / math.sqrt(3.0), rel=0.02)  # std w / sqrt(3)
+    assert np.array_equal(vehicle_floors(slip, seeds[5:9]), mu[5:9])
+    assert np.all(vehicle_floors(Slip(mu=0.4), seeds) == 0.4)
+    config = RunConfig(reference=SINE, rate_hz=100.0, duration=8.0, runs=60, seed=2,
+                       uncertainty=Uncertainty(0.2), disturbance=Disturbance("constant", 0.1),
+                       effects=PlantEffects(slip=slip))  # fmt: skip
+    res = montecarlo(config)
+    frame = res.runs_frame()
+
+    def mu_of(j):
+        return frame["slip_mu"][j]
+
+    assert frame["slip_mu"].min() >= 0.1 and frame["slip_mu"].max() < 0.7
+    lost = frame["failed"].to_numpy()
+    assert lost.any() and not lost.all()
+    assert frame["slip_mu"][lost].mean() < frame["slip_mu"][~lost].mean()
+    # each vehicle ran on its own floor: vehicle j alone on a floor of its mu, the same
+    from agvsmc.sim import draw_vehicles
+
+    poses, params, seeds_ = draw_vehicles(config)
+    for j in (int(np.flatnonzero(lost)[0]), int(np.flatnonzero(~lost)[0])):
+        own = dataclasses.replace(config, effects=PlantEffects(slip=Slip(mu=float(mu_of(j)))))
+        alone = run_vehicles(own, poses[j : j + 1], params[j : j + 1], seeds_[j : j + 1])
+        k = METRIC_NAMES.index("position_error_late_max")
+        assert alone.metric_table[0, k] == res.metric_table[j, k]
+
+
+def test_a_spread_must_leave_every_floor_positive():
+    with pytest.raises(ParameterError) as err:
+        Slip(mu=0.3, mu_spread=0.3)
+    assert str(err.value) == (
+        "slip: mu_spread 0.3 must be below mu 0.3 (every vehicle's floor a positive friction "
+        "coefficient)"
+    )

@@ -22,11 +22,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .. import _jit
+from ..errors import ParameterError
 from ..validation import Interval, Validated, param, parse_record_list
 from .vehicle import State
 
-__all__ = ["Slip", "parse_slip", "tyre_force", "slip_hold", "SUBSTEP", "GRAVITY"]
+__all__ = ["Slip", "parse_slip", "tyre_force", "slip_hold", "vehicle_floors", "SUBSTEP", "GRAVITY"]
 
 #: Longest sub-step of :func:`slip_hold`, s.
 SUBSTEP = 1e-4
@@ -67,6 +70,18 @@ class Slip(Validated):
         Interval(0.0, 10.0, low_open=True, high_open=False),
         "speed below which the slip ratio is taken against it, m/s (the regularisation)",
     )
+    mu_spread: float = param(
+        0.0,
+        Interval(0.0, 10.0, low_open=False, high_open=False),
+        "half-width of each vehicle's uniform draw of mu in a Monte Carlo (0: all mu)",
+    )
+
+    def _check(self) -> None:
+        if self.mu_spread > 0.0 and not self.mu_spread < self.mu:
+            raise ParameterError(
+                f"slip: mu_spread {self.mu_spread:g} must be below mu {self.mu:g} (every "
+                "vehicle's floor a positive friction coefficient)"
+            )
 
     @property
     def any(self) -> bool:
@@ -87,6 +102,34 @@ def parse_slip(text) -> "Slip":
     Slip
     """
     return parse_record_list(Slip, text)
+
+
+def vehicle_floors(slip: Slip, seeds) -> np.ndarray:
+    """Each vehicle's floor friction coefficient in a Monte Carlo: ``mu`` plus a uniform
+    draw of half-width ``mu_spread``, from the vehicle's own seed (SplitMix64 of it: the
+    same vehicle draws the same floor whatever else is drawn or run beside it).
+
+    Parameters
+    ----------
+    slip : Slip
+    seeds : array of int
+        The vehicles' seeds (:func:`agvsmc.sim.draw_vehicles`).
+
+    Returns
+    -------
+    ndarray
+        One ``mu`` per vehicle.
+    """
+    seeds = np.asarray(seeds, dtype=np.int64)
+    if slip.mu_spread == 0.0:
+        return np.full(seeds.shape, float(slip.mu))
+    with np.errstate(over="ignore"):
+        z = seeds.astype(np.uint64) + np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+    u = (z >> np.uint64(11)).astype(float) / float(2**53)  # [0, 1)
+    return slip.mu + slip.mu_spread * (2.0 * u - 1.0)
 
 
 @_jit.twin
@@ -144,13 +187,13 @@ def _solve_traction(limit, stiff, ref_l, ref_r, e_l, e_r, h, d, o):
 
 @_jit.twin
 def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left, load_right,
-              T):  # fmt: skip
+              T, mu):  # fmt: skip
     """One hold of ``T`` with the wheels able to slip.
 
     Parameters
     ----------
     spec : EffectsSpec
-        ``slip_mu``, ``slip_stiffness``, ``slip_normal``, ``slip_speed``
+        ``slip_stiffness``, ``slip_normal``, ``slip_speed``
         (:class:`Slip`; a zero normal load is half the vehicle's weight, a zero stiffness
         :data:`STIFFNESS_PER_LOAD` times the normal load).
     truth : Truth
@@ -168,6 +211,9 @@ def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left
         The terminal voltages (V) and the loads (N m): the energy.
     T : float
         The hold, s.
+    mu : float
+        The floor's friction coefficient (the vehicle's in a Monte Carlo:
+        :func:`vehicle_floors`).
 
     Returns
     -------
@@ -186,7 +232,7 @@ def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left
     k_T = truth.k_T
     J = truth.J
     normal = spec.slip_normal if spec.slip_normal > 0.0 else 0.5 * truth.M_t * GRAVITY
-    limit = spec.slip_mu * normal
+    limit = mu * normal
     stiff = spec.slip_stiffness if spec.slip_stiffness > 0.0 else STIFFNESS_PER_LOAD * normal
     vmin = spec.slip_speed
     d = r * r / J + 1.0 / truth.M_t + hl * hl / truth.J_t

@@ -235,7 +235,8 @@ _CASE = (
         "the wheels slip on the floor, a linear-saturated tyre: mu=.. (friction "
         "coefficient), stiffness=N (per unit slip ratio; default 20 times the normal "
         "load), normal=N (per driven wheel; default half the weight), speed=M_S (the "
-        "regularisation, default 0.05); default none",
+        "regularisation, default 0.05), mu_spread=.. (a Monte Carlo draws each vehicle's "
+        "mu uniformly within it); default none",
         metavar="SPEC",
     ),
     Option(

@@ -23,6 +23,7 @@ from ..errors import NumericalError, ParameterError
 from ..paths.base import NO_HEADING, REF_WIDTH, is_setpoint, reference_row, sample_reference
 from ..plant.discrete import DiscretePlant, quadrature_nodes
 from ..plant.effects import EffectsSpec
+from ..plant.slip import vehicle_floors
 from ..plant.vehicle import STATE_NAMES, State
 from .config import RunConfig
 from ..sensing.estimator_design import design_estimator, placeholder_design
@@ -197,6 +198,7 @@ def run_single(config: RunConfig) -> RunResult:
             np.zeros((slots + 1, 5)),
             first,
             rest,
+            config.effects.slip.mu,
         )
     finally:
         if saved is not None:
@@ -320,6 +322,7 @@ def run_vehicles(
     (split_tau, split_w), (rest_tau, rest_w) = (
         quadrature_nodes(config.vehicle, h) for h in _split_holds(config)
     )
+    floors = vehicle_floors(config.effects.slip, seeds)
     args = (
         spec,
         ctrl.design,
@@ -341,6 +344,7 @@ def run_vehicles(
         split_w,
         rest_tau,
         rest_w,
+        floors,
     )
     chunk = max(1, int(chunk))
     blocks = [(lo, min(N, lo + chunk)) for lo in range(0, N, chunk)]
@@ -360,6 +364,7 @@ def run_vehicles(
         x0=poses,
         final=final,
         config=config.as_dict(),
+        floors=floors if config.effects.slip.mu_spread > 0.0 else None,
     )
 
 

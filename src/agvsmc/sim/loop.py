@@ -265,6 +265,7 @@ def run_vehicle(
     pending,
     plant_first,
     plant_rest,
+    floor,
 ):
     """One vehicle over one run.
 
@@ -302,6 +303,8 @@ def run_vehicle(
     plant_first, plant_rest : DiscretePlant
         With a fractional input delay ``f``: the true vehicle's discretisations for the
         two parts of the hold, ``f T`` and ``(1 - f) T`` (otherwise not used).
+    floor : float
+        With wheel slip: the floor's friction coefficient for this vehicle.
 
     Returns
     -------
@@ -526,6 +529,7 @@ def run_vehicle(
                     not exact,
                     spec.u_max,
                     wheel,
+                    floor,
                 )
                 s_true += ds
             else:
@@ -564,6 +568,7 @@ def _effects_hold(
     count,
     u_max,
     wheel,
+    floor,
 ):
     """One hold with the plant effects on (:mod:`agvsmc.plant.effects`): the commands of
     sample ``k`` into the ``history``, the delayed voltages (split at the delay's fraction
@@ -623,13 +628,13 @@ def _effects_hold(
             t_first = effects.delay_fraction * T
             start, ds, energy = slip_hold(
                 effects, truth, x, wheel, f_l - k_R * hold_l, f_r - k_R * hold_r, f_l, f_r,
-                hold_l, hold_r, t_first,
+                hold_l, hold_r, t_first, floor,
             )  # fmt: skip
             metrics_energy(acc, energy)
             t_rest = T - t_first
         new, d2, energy = slip_hold(
             effects, truth, start, wheel, a_l - k_R * hold_l, a_r - k_R * hold_r, a_l, a_r,
-            hold_l, hold_r, t_rest,
+            hold_l, hold_r, t_rest, floor,
         )  # fmt: skip
         metrics_energy(acc, energy)
         return new, ds + d2, hold_l, hold_r
@@ -734,6 +739,7 @@ def run_chunk(
     split_w,
     rest_tau,
     rest_w,
+    floors,
 ):
     """Vehicles ``lo .. hi-1`` of a batch (each with its own plant, pose and seed).
 
@@ -772,6 +778,9 @@ def run_chunk(
     split_tau, split_w, rest_tau, rest_w : array
         With a fractional input delay ``f``: the quadrature nodes of the two parts of
         the hold, ``f T`` and ``(1 - f) T`` (otherwise not used).
+    floors : array, shape (N,)
+        With wheel slip: each vehicle's floor friction coefficient
+        (:func:`agvsmc.plant.slip.vehicle_floors`).
     """
     acc = np.zeros(N_ACC)
     work = estimator_memory(estimator.slots)  # (Python: lists, loop_for)
@@ -822,6 +831,7 @@ def run_chunk(
             pending,
             first,
             rest,
+            floors[i],
         )
         if res.status == INTERRUPTED:
             status[i] = INTERRUPTED

@@ -194,6 +194,7 @@ class SimulationResult:
     final: np.ndarray
     config: dict = field(default_factory=dict)
     ensemble: bool = False
+    floors: Any = None  # each vehicle's floor friction coefficient (a random floor)
     reference: Any = field(default=None, repr=False, compare=False)
 
     def __getstate__(self) -> dict:
@@ -256,6 +257,8 @@ class SimulationResult:
             cols[name] = self.params[:, j]
         for j, name in enumerate(("x0", "y0", "theta0")):
             cols[name] = self.x0[:, j]
+        if self.floors is not None:
+            cols["slip_mu"] = np.asarray(self.floors)
         cols["failed"] = self.failed
         cols["diverged"] = self.diverged
         for j, name in enumerate(METRIC_NAMES):

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..paths.waypoints import make_route
+from ..plant.effects import Friction, PlantEffects
 from ..sim.config import Disturbance, Uncertainty
 from ..sim.simulate import run_montecarlo
 from ..validation import Interval
@@ -90,9 +91,19 @@ def arrival_stats(res) -> dict:
         1000.0, Interval(10.0, 1e5, low_open=False, high_open=False), "controller rate, Hz"
     ),
     seed=Option(0, Interval(0, 2**31, low_open=False), "random seed", integer=True),
+    friction=Option(
+        0.0,
+        Interval(0.0, 10.0, low_open=False, high_open=False),
+        "Coulomb friction per wheel, N m, with stiction (breakaway 1.25 times it; 0: none)",
+    ),
 )
 def arrival(
-    *, runs: int = 200, hold: float = 60.0, rate: float = 1000.0, seed: int = 0
+    *,
+    runs: int = 200,
+    hold: float = 60.0,
+    rate: float = 1000.0,
+    seed: int = 0,
+    friction: float = 0.0,
 ) -> StudyResult:
     """The ``dock`` route (a corner, a 5 s stop with a turn on the spot, 3 m backwards into a
     dock), held ``hold`` s at the goal: the nominal vehicle, and ``runs`` vehicles with
@@ -108,6 +119,9 @@ def arrival(
         Controller rate, Hz.
     seed : int
         Seed of the draws.
+    friction : float
+        Coulomb friction per wheel with stiction (breakaway 1.25 times it), N m: where a
+        parked vehicle sits (docs/plant.md).
 
     Returns
     -------
@@ -129,8 +143,10 @@ def arrival(
         "uncertainty": 0.2,
         "load_torque": 0.1,
         "seed": int(seed),
+        "friction": float(friction),
         "controllers": {},
     }
+    effects = PlantEffects(friction=Friction(coulomb=friction, static=1.25 * friction))
     series = {}
     for name in ARRIVAL_CONTROLLERS:
         nominal = run_montecarlo(
@@ -141,6 +157,7 @@ def arrival(
             duration=duration,
             record=1,
             decimate=_DECIMATE,
+            effects=effects,
         )
         uncertain = run_montecarlo(
             ref,
@@ -151,6 +168,7 @@ def arrival(
             seed=seed,
             uncertainty=Uncertainty(0.2),
             disturbance=Disturbance("constant", 0.1),
+            effects=effects,
         )
         metrics["controllers"][name] = {
             "nominal": arrival_stats(nominal),

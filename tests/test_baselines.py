@@ -129,14 +129,18 @@ def test_anti_windup_keeps_the_integrators_bounded_while_clipped():
     mem = DriveMemory(0.0, 0.0)
     history = []
     for k in range(4000):  # 100 m/s asked: both wheels stay at the limit
-        u_l, u_r, mem = drive_step(d, mem, 100.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+        u_l, u_r, mem = drive_step(
+            d, mem, 100.0, 0.0, 0.0, 0.0, State(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        )
         history.append(mem.i_v)
     assert (u_l, u_r) == (P.u_max, P.u_max)
     assert history[-1] == pytest.approx(history[1999], rel=1e-9)  # settled, not growing
     free = d._replace(kt=0.0)
     mem = DriveMemory(0.0, 0.0)
     for k in range(4000):
-        _, _, mem = drive_step(free, mem, 100.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+        _, _, mem = drive_step(
+            free, mem, 100.0, 0.0, 0.0, 0.0, State(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        )
     assert mem.i_v > 50 * history[-1]  # without it the integrator winds up
 
 

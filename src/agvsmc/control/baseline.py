@@ -35,7 +35,7 @@ from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import VehicleParams
 from ..validation import Interval, Validated, check_instance, param, record
 from .base import ControlOutput, Controller, around
-from .inner_loop import saturate, wheel_voltages
+from .inner_loop import VoltageLimits, limit_voltages, voltage_limits, wheel_voltages
 from .reference import ReferenceMotion, reference_motion
 
 __all__ = [
@@ -192,6 +192,7 @@ class DriveDesign(NamedTuple):
     kp_a: float  # yaw-rate loop, V s / rad and V / rad
     ki_a: float
     kt: float  # back-calculation gain, 1/s (1 / tracking time)
+    limits: VoltageLimits  # the supply and the motor driver's limits
 
 
 class DriveMemory(NamedTuple):
@@ -282,6 +283,7 @@ def drive_design(vehicle: VehicleParams, rate_hz: float, tuning: BaselineTuning)
         kp_a,
         ki_a,
         wb,
+        voltage_limits(p),
     )
 
 
@@ -319,13 +321,13 @@ def drive_step(
     omega_c: float,
     u1_ff: float,
     u2_ff: float,
-    v: float,
-    omega: float,
+    x,
 ) -> tuple[float, float, DriveMemory]:
     """The wheel-speed PI loops: voltages for the commanded speed and yaw rate.
 
     ``u'_1 = u1_ff + k_p,v (v_c - v) + i_v`` (and likewise ``u'_2`` for the yaw rate), the
-    wheel voltages clipped at ``+-u_max``; each integrator adds ``T k_i e`` and the
+    wheel voltages clipped at ``+-u_max`` and the motor driver's limits
+    (:func:`~agvsmc.control.inner_loop.limit_voltages`); each integrator adds ``T k_i e`` and the
     back-calculation ``T k_t (u_applied - u)`` of its channel, so it does not wind up
     while a voltage is clipped.
 
@@ -339,8 +341,9 @@ def drive_step(
         Commanded speed (m/s) and yaw rate (rad/s).
     u1_ff, u2_ff : float
         Feedforward of the sum and difference of the voltages (back-EMF and inertia), V.
-    v, omega : float
-        Measured speed and yaw rate.
+    x : State
+        The measured state (its speed and yaw rate; the wheels' speeds and torques for
+        the driver's limits).
 
     Returns
     -------
@@ -349,12 +352,12 @@ def drive_step(
     memory : DriveMemory
         The integrators for the next sample.
     """
-    e_v = v_c - v
-    e_a = omega_c - omega
+    e_v = v_c - x.v
+    e_a = omega_c - x.omega
     u1 = u1_ff + d.kp_v * e_v + memory.i_v
     u2 = u2_ff + d.kp_a * e_a + memory.i_a
     u_l, u_r = wheel_voltages(u1, u2)
-    u_l, u_r = saturate(u_l, d.u_max), saturate(u_r, d.u_max)
+    u_l, u_r = limit_voltages(d.limits, u_l, u_r, x)
     T = d.T
     i_v = memory.i_v + T * (d.ki_v * e_v + d.kt * (u_l + u_r - u1))
     i_a = memory.i_a + T * (d.ki_a * e_a + d.kt * (u_r - u_l - u2))
@@ -496,7 +499,7 @@ def cascade_output(
     """
     u1_ff, u2_ff = drive_feedforward(drive, v_c, ref.dv, ref.ddv, omega_c, ref.domega, ref.ddomega)
     u_l, u_r, dm = drive_step(
-        drive, DriveMemory(memory.i_v, memory.i_a), v_c, omega_c, u1_ff, u2_ff, x.v, x.omega
+        drive, DriveMemory(memory.i_v, memory.i_a), v_c, omega_c, u1_ff, u2_ff, x
     )
     out = ControlOutput(
         u_l,

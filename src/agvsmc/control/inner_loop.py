@@ -8,6 +8,7 @@ rates ``R(s_3)``, ``R(s_4)`` from :mod:`agvsmc.laws`. Voltages in V.
 from __future__ import annotations
 
 from .. import _jit
+from ..plant.drive import VoltageLimits, limit_voltages, saturate, voltage_limits
 
 __all__ = [
     "speed_surface",
@@ -16,6 +17,9 @@ __all__ = [
     "attitude_voltage",
     "wheel_voltages",
     "saturate",
+    "VoltageLimits",
+    "voltage_limits",
+    "limit_voltages",
     "discrete_reaching_target",
     "taylor_step",
     "discrete_speed_voltage",
@@ -162,26 +166,6 @@ def wheel_voltages(u1: float, u2: float) -> tuple[float, float]:
     tuple of 2 floats
     """
     return 0.5 * (u1 - u2), 0.5 * (u1 + u2)
-
-
-@_jit.twin
-def saturate(u: float, u_max: float) -> float:
-    """Clip a voltage to ``[-u_max, u_max]``.
-
-    Parameters
-    ----------
-    u, u_max : float
-        The voltage and the limit, V.
-
-    Returns
-    -------
-    float
-    """
-    if u > u_max:
-        return u_max
-    if u < -u_max:
-        return -u_max
-    return u
 
 
 # --------------------------------------------------------------------------------------

@@ -44,7 +44,7 @@ from .baseline import (
     drive_feedforward,
     reference_motion,
 )
-from .inner_loop import saturate, wheel_voltages
+from .inner_loop import limit_voltages, wheel_voltages
 
 __all__ = [
     "LQRController",
@@ -280,8 +280,7 @@ def lqr_step(d, memory, t, x, xd, yd, hd):
         + kl[3] * (dw - ref.domega)
     )
     u_l, u_r = wheel_voltages(u1, u2)
-    u_max = d.drive.u_max
-    u_l, u_r = saturate(u_l, u_max), saturate(u_r, u_max)
+    u_l, u_r = limit_voltages(d.drive.limits, u_l, u_r, x)
     out = ControlOutput(
         u_l, u_r, ref.x, ref.y, ref.theta, ref.v, dx, dy, e_th, v - ref.v, math.nan, math.nan
     )

@@ -63,11 +63,13 @@ from .inner_loop import (
     discrete_reaching_target,
     discrete_speed_prediction,
     discrete_speed_voltage,
-    saturate,
+    VoltageLimits,
+    limit_voltages,
     speed_input_gain,
     speed_surface,
     speed_voltage,
     taylor_step,
+    voltage_limits,
     wheel_voltages,
 )
 from .robust import (
@@ -308,6 +310,7 @@ class NominalDrive(NamedTuple):
     ddv_v: float
     ddv_dv: float
     ddv_u: float
+    limits: VoltageLimits  # the supply and the motor driver's limits
 
 
 class ZOHModel(NamedTuple):
@@ -679,7 +682,7 @@ def smc_core(d, memory, t, x, xd, yd, hd, measured, delta3_given, delta4_given):
             dddth_d,
         )
     u_l, u_r = wheel_voltages(u1, u2)
-    u_l, u_r = saturate(u_l, dr.u_max), saturate(u_r, dr.u_max)
+    u_l, u_r = limit_voltages(dr.limits, u_l, u_r, x)
     out = ControlOutput(u_l, u_r, x_d, y_d, theta_d, v_d, e_x, e_y, e_th, e_v, s3, s4)
     if est == _NONE:
         return out, SMCMemory(
@@ -1110,6 +1113,7 @@ class SMCController(Controller):
             float(A[1, 0]),
             float(A[1, 1]),
             float(B[1, 0]),
+            voltage_limits(p),
         )
         #: The exact ZOH model of the nominal vehicle the discrete design uses (None when
         #: continuous); the simulator reuses it for a nominal plant instead of recomputing it.

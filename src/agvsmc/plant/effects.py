@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 from .. import _jit
 from ..errors import ParameterError
+from .drive import saturate
 from .slip import Slip, parse_slip
 from ..validation import Interval, Validated, converted, integer, param, parse_record_list
 
@@ -508,8 +509,8 @@ def drive_voltages(supply: float, levels: float, u_left: float, u_right: float):
     -------
     left, right : float
     """
-    left = min(max(u_left, -supply), supply)
-    right = min(max(u_right, -supply), supply)
+    left = saturate(u_left, supply)
+    right = saturate(u_right, supply)
     if levels > 0.0 and supply > 0.0:
         q = supply / levels
         left = q * math.copysign(math.floor(abs(left) / q + 0.5), left)  # (odd: the same

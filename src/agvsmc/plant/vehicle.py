@@ -90,6 +90,16 @@ class VehicleParams(Validated):
     u_max: float = param(
         24.0, Interval(0.0, 1e4, high_open=False), "supply limit on each armature voltage, V"
     )
+    current_max: float = param(
+        0.0,
+        Interval(0.0, 1e5, low_open=False, high_open=False),
+        "the motor driver's current limit, A per motor (0: none)",
+    )
+    speed_max: float = param(
+        0.0,
+        Interval(0.0, 1e5, low_open=False, high_open=False),
+        "the motor driver's wheel-speed limit, rad/s (0: none)",
+    )
 
     def _check(self) -> None:
         tau = self.k_T / self.k_R
@@ -144,6 +154,17 @@ class VehicleParams(Validated):
     def physical(self) -> tuple[float, ...]:
         """``(r, l, J, M, m, J_z, k_T, k_R, k_e)``: the arguments of :func:`model_coefficients`."""
         return (self.r, self.l, self.J, self.M, self.m, self.J_z, self.k_T, self.k_R, self.k_e)
+
+    @property
+    def torque_max(self) -> float:
+        """The current limit as a motor torque per wheel, ``k_e current_max`` (the model's
+        ``i = T / k_e``), N m (inf: none)."""
+        return self.k_e * self.current_max if self.current_max > 0.0 else math.inf
+
+    @property
+    def wheel_speed_max(self) -> float:
+        """The wheel-speed limit, rad/s (inf: none)."""
+        return self.speed_max if self.speed_max > 0.0 else math.inf
 
     @property
     def electrical_time_constant(self) -> float:

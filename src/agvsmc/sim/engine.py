@@ -63,6 +63,8 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
         sensors=SensorSpec.of(config.sensors, config.dt),
         route_end=float(config.route_end or 0.0),
         effects=EffectsSpec.of(config.effects),
+        torque_max=float((config.plant or config.vehicle).torque_max),
+        speed_max=float((config.plant or config.vehicle).wheel_speed_max),
     )
 
 

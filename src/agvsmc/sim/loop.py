@@ -41,6 +41,7 @@ from ..plant.effects import (
     friction_loads,
     supply_voltage,
 )
+from ..plant.drive import VoltageLimits, limit_voltages
 from ..plant.frames import wrap_angle_scalar
 from ..plant.slip import slip_hold
 from ..plant.vehicle import PHYSICAL, State, attitude_inertia, model_coefficients, speed_inertia
@@ -144,6 +145,8 @@ class LoopSpec(NamedTuple):
     sensors: object  # SensorSpec (exact: the controller sees the state)
     route_end: float  # when the path comes to rest for good, s (0: any stop)
     effects: object  # EffectsSpec: input delay, timer overruns
+    torque_max: float  # the motor drivers' current limit as a torque, N m (inf: none)
+    speed_max: float  # the motor drivers' wheel-speed limit, rad/s (inf: none)
 
 
 class VehicleRun(NamedTuple):
@@ -328,7 +331,12 @@ def run_vehicle(
         or effects.friction
         or effects.shaping
         or effects.slip
+        or spec.torque_max != math.inf
+        or spec.speed_max != math.inf
     )
+    # the motor drivers' limits on the true drive (the controllers hold them too)
+    limits = VoltageLimits(spec.u_max, spec.torque_max, spec.speed_max, truth.k_R, truth.k_e,
+                           truth.r, 0.5 * truth.l)  # fmt: skip
     wheel = np.zeros(4)  # with slip: the wheels' speeds and angles (plant.slip)
     overrun = effects.overrun
     history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)
@@ -527,7 +535,7 @@ def run_vehicle(
                     x,
                     T,
                     not exact,
-                    spec.u_max,
+                    limits,
                     wheel,
                     floor,
                 )
@@ -566,7 +574,7 @@ def _effects_hold(
     x,
     T,
     count,
-    u_max,
+    limits,
     wheel,
     floor,
 ):
@@ -593,8 +601,15 @@ def _effects_hold(
         f_l, f_r, a_l, a_r = delayed_voltages(
             history, k, effects.delay_whole, effects.delay_fraction
         )
+    xw = x
+    if effects.slip:  # the wheels' own speeds (the bearings, the drivers' limits)
+        xw = State(x.X, x.Y, x.theta, 0.5 * truth.r * (wheel[0] + wheel[1]), x.dv_dt,
+                   truth.r * (wheel[1] - wheel[0]) / truth.l, x.domega_dt)  # fmt: skip
+    if limits.torque_max != math.inf or limits.speed_max != math.inf:
+        a_l, a_r = limit_voltages(limits, a_l, a_r, xw)
+        f_l, f_r = limit_voltages(limits, f_l, f_r, xw)
     if effects.shaping:
-        supply = effects.battery_voltage if effects.battery_voltage > 0.0 else u_max
+        supply = effects.battery_voltage if effects.battery_voltage > 0.0 else limits.u_max
         if effects.battery_resistance > 0.0:
             q_sum = 0.5 * truth.S_v * x.dv_dt
             q_dif = 0.5 * truth.S_theta * x.domega_dt
@@ -611,10 +626,6 @@ def _effects_hold(
     hold_l = load_left
     hold_r = load_right
     if effects.friction:
-        xw = x
-        if effects.slip:  # the bearings turn with the wheels
-            xw = State(x.X, x.Y, x.theta, 0.5 * truth.r * (wheel[0] + wheel[1]), x.dv_dt,
-                       truth.r * (wheel[1] - wheel[0]) / truth.l, x.domega_dt)  # fmt: skip
         fr_l, fr_r = friction_loads(
             effects, plant, k_R, truth.k_e, truth.r, truth.l, xw, a_l, a_r, load_left, load_right
         )

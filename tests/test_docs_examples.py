@@ -89,10 +89,11 @@ SHORTENED: dict[str, list[tuple[str, str, int]]] = {
 }
 
 #: The console commands of these subcommands show no output in the docs; they run for
+#: (``margins``: each of its Monte Carlo runs)
 #: RUN_FOR seconds (``--duration`` appended, which wins over the command's and a file's):
 #: what is checked is that the command as written is accepted, runs and exits with 0.
 #: (As written they take 1 to 30 s each, 40 s in all.)
-SHORT_RUNS = ("simulate", "montecarlo", "compare")
+SHORT_RUNS = ("simulate", "montecarlo", "compare", "margins")
 RUN_FOR = "1"
 
 #: Examples that run only in the slow tests (``make bench``), shortened as above: each

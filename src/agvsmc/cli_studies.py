@@ -95,7 +95,7 @@ def _cmd_margins(args) -> int:
     from . import cli
     from .report.files import MARGINS_FILES, margins_files
     from .studies import compare as study
-    from .studies.margins import default_axes, margin_rows, margins_metrics
+    from .studies.margins import check_case, margin_rows, margins_metrics
 
     cli._output(args, MARGINS_FILES)
     axes = None
@@ -116,8 +116,8 @@ def _cmd_margins(args) -> int:
         design=design,
     )
     config = study._for_controller(config, name, design)
+    names, _ = check_case(config, axes, args.tolerance)  # before anything compiles
     bar = Progress("margins", args.quiet)
-    names = list(dict.fromkeys(axes or default_axes(config)))
     count = [0]
 
     def progress(axis: str, value: float, lost: int) -> None:

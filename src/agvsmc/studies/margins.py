@@ -53,6 +53,7 @@ __all__ = [
     "margins",
     "margin_rows",
     "default_axes",
+    "check_case",
     "margins_metrics",
     "margin_cases",
     "SENSOR_AXES",
@@ -438,6 +439,42 @@ def default_axes(config: RunConfig) -> tuple[str, ...]:
 SENSOR_ROUTE = "l-turn"
 
 
+def check_case(
+    config: RunConfig, axes: Sequence[str] | None = None, tolerance: float = 0.05
+) -> tuple[list[str], dict[str, float]]:
+    """What :func:`case_margins` checks before any run: a Monte Carlo, known effects of a
+    form their axes can vary, a tolerance in range.
+
+    Parameters
+    ----------
+    config, axes, tolerance
+        As for :func:`case_margins`.
+
+    Returns
+    -------
+    (list of str, dict of str to float)
+        The effects (default :func:`default_axes`), and each one's value in the case.
+
+    Raises
+    ------
+    ParameterError
+        The first thing wrong.
+    """
+    check_instance(config, RunConfig, "config")
+    check_real(tolerance, "tolerance", Interval(1e-3, 0.5, low_open=False, high_open=False))
+    if config.runs < 2:
+        raise ParameterError("margins: the case must be a Monte Carlo (runs of at least 2)")
+    if axes is None:
+        axes = default_axes(config)
+    unknown = [a for a in axes if a not in AXES]
+    if unknown:
+        raise ParameterError(
+            f"margins: unknown effect {unknown[0]!r}; the effects are {', '.join(AXES)}"
+        )
+    names = list(dict.fromkeys(axes))
+    return names, {name: AXES[name].base(config) for name in names}
+
+
 def case_margins(
     config: RunConfig,
     axes: Sequence[str] | None = None,
@@ -470,18 +507,7 @@ def case_margins(
         An unknown axis, a timing axis with exact sensors, or a case whose value of an
         effect is not of the axis's form.
     """
-    check_instance(config, RunConfig, "config")
-    if config.runs < 2:
-        raise ParameterError("margins: the case must be a Monte Carlo (runs of at least 2)")
-    if axes is None:
-        axes = default_axes(config)
-    unknown = [a for a in axes if a not in AXES]
-    if unknown:
-        raise ParameterError(
-            f"margins: unknown effect {unknown[0]!r}; the effects are {', '.join(AXES)}"
-        )
-    axes = list(dict.fromkeys(axes))
-    starts = {name: AXES[name].base(config) for name in axes}  # every check first
+    axes, starts = check_case(config, axes, tolerance)
     out: dict[str, Margin] = {}
     for name in axes:
         axis = AXES[name]

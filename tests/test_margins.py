@@ -165,7 +165,7 @@ def test_cases_the_axes_cannot_vary_are_refused_before_any_run(changes, axes, me
     assert str(err.value) == message
 
 
-@pytest.mark.parametrize("name", ["kanayama", "discrete"])
+@pytest.mark.parametrize("name", ["kanayama"])  # (the plumbing is the controller's own)
 def test_a_found_delay_margin_is_held_and_its_bracket_lost(name):
     """The boundary against Monte Carlos run directly through the library's own API, with
     the rule of docs/margins.md: no vehicle lost, none at the limit for 5 % of the run

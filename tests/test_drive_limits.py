@@ -95,3 +95,26 @@ def test_bad_limits_are_named():
     with pytest.raises(ParameterError) as err:
         VehicleParams(speed_max=math.nan)
     assert str(err.value) == "vehicle: speed_max must be finite, got nan"
+
+
+def test_each_vehicle_s_drive_limits_its_own_motor_s_current():
+    """The current limit is a torque k_e current_max of each true motor: a vehicle of the
+    batch with k_e 20 % above the nominal runs as the single run of that vehicle."""
+    from agvsmc.sim import RunConfig
+    from agvsmc.sim.engine import run_vehicles
+    from agvsmc.sim.metrics import METRIC_NAMES
+
+    with open_loop_controllers({"test-limits-30b": {"u": 30.0}}):
+        nominal = VehicleParams(current_max=4.0)
+        true = VehicleParams(current_max=4.0, k_e=0.6)
+        config = RunConfig(reference=LINE, controller="test-limits-30b", vehicle=nominal,
+                           duration=1.5, rate_hz=1000.0)  # fmt: skip
+        batch = run_vehicles(
+            config, np.zeros((1, 3)), np.array([true.physical]), np.array([0]), compiled=False
+        )  # fmt: skip (its Python twin)
+        single = simulate(LINE, controller="test-limits-30b", vehicle=nominal, plant=true,
+                          duration=1.5, rate_hz=1000.0)  # fmt: skip
+    k = METRIC_NAMES.index("electrical_energy")
+    assert batch.metric_table[0, k] == pytest.approx(single.metrics["electrical_energy"], rel=1e-9)
+    # and that is the true motor's torque limit: S_v dv/dt = 2 k_e,true current_max
+    assert single.v[-1] == pytest.approx(2.0 * 0.6 * 4.0 * 1.5 / true.S_v, rel=0.01)

@@ -12,6 +12,7 @@ import pytest
 from agvsmc.errors import ParameterError
 from agvsmc.paths import make_trajectory
 from agvsmc.plant.effects import Friction, PlantEffects
+from agvsmc.plant.slip import Slip
 from agvsmc.sensing import Sensors
 from agvsmc.sim import Disturbance, RunConfig, Uncertainty, run_montecarlo
 from agvsmc.studies.margins import (
@@ -157,6 +158,22 @@ def test_each_axis_sets_its_effect():
             "uncertainty must be the same for every parameter",
         ),
         ({"runs": 1}, ("delay",), "margins: the case must be a Monte Carlo (runs of at least 2)"),
+        (
+            {"effects": PlantEffects(slip=Slip(mu=0.01))},
+            ("slip",),
+            "margins: slip: the case's value 0.01 must be above the smallest value searched, 0.02",
+        ),
+        (
+            {"effects": PlantEffects(delay=5.0)},
+            ("load", "delay"),
+            "margins: delay: the case's value 5 must be below the bound 5",
+        ),
+        (
+            {"effects": PlantEffects(slip=Slip(mu=0.6, mu_spread=0.2))},
+            ("slip",),
+            "margins: the slip axis varies one floor for every vehicle; the case's slip "
+            "must have no mu_spread",
+        ),
     ],
 )
 def test_cases_the_axes_cannot_vary_are_refused_before_any_run(changes, axes, message):

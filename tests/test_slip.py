@@ -217,3 +217,27 @@ def test_a_spread_must_leave_every_floor_positive():
         "slip: mu_spread 0.3 must be below mu 0.3 (every vehicle's floor a positive friction "
         "coefficient)"
     )
+
+
+def test_the_tractions_solve_the_implicit_step_when_both_wheels_look_saturated():
+    """One wheel spinning (a huge linear force), the other gripping: the end slips satisfy
+    sigma = e - h G F(sigma), F = tyre_force(sigma), to rounding (a case where clipping
+    both to the limit would be 50 % off for the gripping wheel)."""
+    from agvsmc.plant.slip import _solve_traction
+
+    limit, stiff, h = 30.0, 2000.0, 1e-4
+    ref_l, ref_r, e_l, e_r = 0.118, 1.397, -1.2, 0.0186
+    d, o = 2.0 + 1.0 / 22.0 + 0.16 / 6.72, 1.0 / 22.0 - 0.16 / 6.72
+    f_l, f_r = _solve_traction(limit, stiff, ref_l, ref_r, e_l, e_r, h, d, o)
+    s_l = e_l - h * (d * f_l + o * f_r)
+    s_r = e_r - h * (o * f_l + d * f_r)
+    assert f_l == pytest.approx(tyre_force(limit, stiff, s_l, ref_l), abs=1e-9)
+    assert f_r == pytest.approx(tyre_force(limit, stiff, s_r, ref_r), abs=1e-9)
+    assert f_l == -limit and abs(f_r) < limit
+
+
+def test_a_hold_split_at_a_hair_runs():
+    """A fractional delay that leaves a part of the hold of 1e-16 s, with slip."""
+    eff = PlantEffects(delay=2.0000000000000004, slip=Slip(mu=0.5))
+    run = simulate(SINE, rate_hz=100.0, duration=1.0, effects=eff)
+    assert np.isfinite(run.x).all()

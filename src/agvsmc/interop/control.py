@@ -738,7 +738,7 @@ def loop_margins(
     plant : VehicleParams, optional
         The true vehicle (default: the controller's nominal one).
     settle : float
-        Time run before linearising, s (0 to 1000).
+        Time run before linearising, s (above 0, at most 1000).
     points : int
         Frequencies of the common delay's search (log-spaced from 1e-4 of Nyquist's).
 

@@ -5,8 +5,9 @@ The supply limits every voltage to ``+-u_max``; a motor driver may also limit ea
 motor's current and its wheel's speed. :func:`limit_voltages` is the one place these
 bounds are computed: the controllers apply it to their own command (with their measured
 state and nominal model: they see the limits as limits, and what they remember of their
-command is what the drive applies), and the plant's drive applies it to the true state
-(:mod:`agvsmc.sim.loop`).
+command is that limited command), and the plant's drive applies it again to the true
+state (:mod:`agvsmc.sim.loop`), before the battery's sag and the PWM, which the
+controllers do not see.
 """
 
 from __future__ import annotations

@@ -91,7 +91,7 @@ class Slip(Validated):
 
 def parse_slip(text) -> "Slip":
     """The command-line form of :class:`Slip`: ``none`` or ``mu=..,stiffness=N,
-    normal=N,speed=M_S`` (any of them; a table is read as its fields).
+    normal=N,speed=M_S,mu_spread=..`` (any of them; a table is read as its fields).
 
     Parameters
     ----------
@@ -162,7 +162,8 @@ def _solve_traction(limit, stiff, ref_l, ref_r, e_l, e_r, h, d, o):
     F(sigma)`` (``e = s + h a``, the slips the motors alone would give; ``G = [[d, o], [o,
     d]]`` the wheels' and body's inverse inertias), ``F = tyre_force(sigma)``. The linear
     law for both first (a 2 x 2 solve); a wheel beyond the floor's friction is then held
-    at it and the other solved again."""
+    at it and the other solved again (where both are beyond, each is tried with the other
+    held, and one that then stays within is released)."""
     c_l = stiff / ref_l
     c_r = stiff / ref_r
     m11 = 1.0 + h * d * c_l
@@ -176,6 +177,13 @@ def _solve_traction(limit, stiff, ref_l, ref_r, e_l, e_r, h, d, o):
     f_r = tyre_force(limit, stiff, sg_r, ref_r)
     held_l = abs(c_l * sg_l) > limit
     held_r = abs(c_r * sg_r) > limit
+    if held_l and held_r:  # (a spinning wheel's linear force is no guide to the other's)
+        alone_l = (e_l - h * o * f_r) / (1.0 + h * d * c_l)
+        alone_r = (e_r - h * o * f_l) / (1.0 + h * d * c_r)
+        if abs(c_r * alone_r) <= limit:
+            held_r = False
+        elif abs(c_l * alone_l) <= limit:
+            held_l = False
     if held_l and not held_r:
         sg_r = (e_r - h * o * f_l) / (1.0 + h * d * c_r)
         f_r = tyre_force(limit, stiff, sg_r, ref_r)
@@ -223,7 +231,7 @@ def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left
     energy : float
         The electrical energy of the hold, J.
     """
-    n = int(math.ceil(T / SUBSTEP - 1e-9))
+    n = max(1, int(math.ceil(T / SUBSTEP - 1e-9)))
     h = T / n
     r = truth.r
     hl = 0.5 * truth.l

@@ -11,6 +11,8 @@ Both return a :class:`~agvsmc.sim.results.SimulationResult`.
 
 from __future__ import annotations
 
+import math
+
 import os
 import queue
 import threading
@@ -63,7 +65,7 @@ def _spec(config: RunConfig, decimate: int) -> LoopSpec:
         sensors=SensorSpec.of(config.sensors, config.dt),
         route_end=float(config.route_end or 0.0),
         effects=EffectsSpec.of(config.effects),
-        torque_max=float((config.plant or config.vehicle).torque_max),
+        current_max=float((config.plant or config.vehicle).current_max or math.inf),
         speed_max=float((config.plant or config.vehicle).wheel_speed_max),
     )
 

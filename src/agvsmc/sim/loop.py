@@ -145,7 +145,7 @@ class LoopSpec(NamedTuple):
     sensors: object  # SensorSpec (exact: the controller sees the state)
     route_end: float  # when the path comes to rest for good, s (0: any stop)
     effects: object  # EffectsSpec: input delay, timer overruns
-    torque_max: float  # the motor drivers' current limit as a torque, N m (inf: none)
+    current_max: float  # the motor drivers' current limit, A (inf: none)
     speed_max: float  # the motor drivers' wheel-speed limit, rad/s (inf: none)
 
 
@@ -331,12 +331,13 @@ def run_vehicle(
         or effects.friction
         or effects.shaping
         or effects.slip
-        or spec.torque_max != math.inf
+        or spec.current_max != math.inf
         or spec.speed_max != math.inf
     )
-    # the motor drivers' limits on the true drive (the controllers hold them too)
-    limits = VoltageLimits(spec.u_max, spec.torque_max, spec.speed_max, truth.k_R, truth.k_e,
-                           truth.r, 0.5 * truth.l)  # fmt: skip
+    # the motor drivers' limits on the true drive (the controllers hold them too): the
+    # current limit is this motor's torque k_e current_max
+    limits = VoltageLimits(spec.u_max, truth.k_e * spec.current_max, spec.speed_max,
+                           truth.k_R, truth.k_e, truth.r, 0.5 * truth.l)  # fmt: skip
     wheel = np.zeros(4)  # with slip: the wheels' speeds and angles (plant.slip)
     overrun = effects.overrun
     history = np.zeros((DELAY_SLOTS, 2))  # the commanded voltages (with a delay)

@@ -14,8 +14,9 @@ with a late error above :data:`~agvsmc.sim.results.LOST_TRACKING`, and none spen
 than :data:`~agvsmc.sim.results.SATURATION_WARNING` of the run after its first second at
 the voltage limit. (The second condition matters: past its delay margin a loop does not
 drift off the path, it breaks into a bang-bang oscillation between the supply limits of a
-few millimetres, which the late error alone would accept.) Bisection assumes that what holds at a
-value holds at every smaller one; where that is not so it finds one boundary, and the
+few millimetres, which the late error alone would accept.) Bisection assumes that what
+holds at a value holds at every value nearer the case's (smaller; for the floor's
+friction coefficient, larger); where that is not so it finds one boundary, and the
 evaluations it made are returned with it (``Margin.tried``).
 """
 
@@ -54,6 +55,7 @@ __all__ = [
     "margin_rows",
     "default_axes",
     "check_case",
+    "check_interval",
     "margins_metrics",
     "margin_cases",
     "SENSOR_AXES",
@@ -184,6 +186,8 @@ class MarginAxis(NamedTuple):
         ``apply(config, value) -> RunConfig``: the case with the effect at ``value``.
     sensors : bool
         Whether the effect is one of sensors with pose fixes (the timing faults).
+    downward : bool
+        Whether the search goes down from the case's value (the smallest value held).
     """
 
     name: str
@@ -193,6 +197,7 @@ class MarginAxis(NamedTuple):
     bound: Callable[[RunConfig], float]
     apply: Callable[[RunConfig, float], RunConfig]
     sensors: bool = False
+    downward: bool = False  # the margin is the smallest value held (a floor's friction)
 
 
 #: The effects, by name: what the drive adds (delay, friction), what the design does not
@@ -225,6 +230,7 @@ AXES: dict[str, MarginAxis] = {
             _base_slip,
             lambda config: SLIPPERY_FLOOR,
             _with_slip,
+            downward=True,
         ),
         MarginAxis(
             "uncertainty",
@@ -337,6 +343,41 @@ def failures(config: RunConfig) -> int:
     return int(np.count_nonzero(res.failed | saturated))
 
 
+def check_interval(base: float, bound: float, axis: str = "", downward: bool | None = None):
+    """That a search from ``base`` to ``bound`` goes the way ``downward`` says (None: either).
+
+    Parameters
+    ----------
+    base, bound : float
+    axis : str
+        The effect (in the message).
+    downward : bool, optional
+
+    Raises
+    ------
+    ParameterError
+        They are not finite and in that order (down: to a positive bound).
+    """
+    finite = math.isfinite(base) and math.isfinite(bound)
+    up = finite and base < bound and downward is not True
+    down = finite and 0.0 < bound < base and downward is not False
+    if not (up or down):
+        name = axis or "the effect"
+        if downward:
+            raise ParameterError(
+                f"margins: {name}: the case's value {base:g} must be above the smallest "
+                f"value searched, {bound:g}"
+            )
+        if downward is False:
+            raise ParameterError(
+                f"margins: {name}: the case's value {base:g} must be below the bound {bound:g}"
+            )
+        raise ParameterError(
+            f"margins: {name}: the case's value {base:g} must be below the bound {bound:g} "
+            "(or, searching down, above a positive bound)"
+        )
+
+
 def find_margin(
     lost: Callable[[float], int],
     base: float,
@@ -345,6 +386,7 @@ def find_margin(
     tolerance: float = 0.05,
     resolution: float | None = None,
     axis: str = "",
+    downward: bool | None = None,
 ) -> Margin:
     """The boundary between held and lost values of an effect, by bisection.
 
@@ -369,6 +411,8 @@ def find_margin(
         ``|bound - base|`` / 20).
     axis : str
         The effect's name (in the result).
+    downward : bool, optional
+        The direction (default: down if ``bound < base``).
 
     Returns
     -------
@@ -377,17 +421,13 @@ def find_margin(
     Raises
     ------
     ParameterError
-        ``base == bound``, a non-finite one, or a tolerance out of range.
+        ``base`` and ``bound`` not in the order of the direction, a non-finite one, or a
+        tolerance out of range.
     """
     tolerance = check_real(
         tolerance, "tolerance", Interval(1e-3, 0.5, low_open=False, high_open=False)
     )
-    if not (math.isfinite(base) and math.isfinite(bound) and base < bound):
-        if not (math.isfinite(base) and math.isfinite(bound) and 0.0 < bound < base):
-            raise ParameterError(
-                f"margins: {axis or 'the effect'}: the case's value {base:g} must be below "
-                f"the bound {bound:g} (or, searching down, above a positive bound)"
-            )
+    check_interval(base, bound, axis, downward)
     if resolution is None:
         resolution = tolerance * abs(bound - base) / 20.0
     tried: list[tuple[float, int]] = []
@@ -472,7 +512,15 @@ def check_case(
             f"margins: unknown effect {unknown[0]!r}; the effects are {', '.join(AXES)}"
         )
     names = list(dict.fromkeys(axes))
-    return names, {name: AXES[name].base(config) for name in names}
+    starts = {name: AXES[name].base(config) for name in names}
+    for name in names:
+        check_interval(starts[name], AXES[name].bound(config), name, AXES[name].downward)
+    if "slip" in names and config.effects.slip.mu_spread > 0.0:
+        raise ParameterError(
+            "margins: the slip axis varies one floor for every vehicle; the case's slip "
+            "must have no mu_spread"
+        )
+    return names, starts
 
 
 def case_margins(
@@ -519,7 +567,12 @@ def case_margins(
             return n
 
         out[name] = find_margin(
-            lost, starts[name], axis.bound(config), tolerance=tolerance, axis=name
+            lost,
+            starts[name],
+            axis.bound(config),
+            tolerance=tolerance,
+            axis=name,
+            downward=axis.downward,
         )
     return out
 
@@ -731,8 +784,8 @@ def classical_delay_margins(
 
 @register_experiment(
     "margins",
-    "Margins: the largest delay, friction, uncertainty, load and fix timing faults each "
-    "controller holds",
+    "Margins: the largest delay, friction, uncertainty, load and fix timing faults, and "
+    "the most slippery floor, each controller holds",
     runs=Option(
         200,
         Interval(2, 1e6, low_open=False, high_open=False),

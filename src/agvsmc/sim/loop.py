@@ -606,9 +606,11 @@ def _effects_hold(
     if effects.slip:  # the wheels' own speeds (the bearings, the drivers' limits)
         xw = State(x.X, x.Y, x.theta, 0.5 * truth.r * (wheel[0] + wheel[1]), x.dv_dt,
                    truth.r * (wheel[1] - wheel[0]) / truth.l, x.domega_dt)  # fmt: skip
+    split = effects.delay_fraction > 0.0  # (without, the first part is the hold's)
     if limits.torque_max != math.inf or limits.speed_max != math.inf:
         a_l, a_r = limit_voltages(limits, a_l, a_r, xw)
-        f_l, f_r = limit_voltages(limits, f_l, f_r, xw)
+        if split:
+            f_l, f_r = limit_voltages(limits, f_l, f_r, xw)
     if effects.shaping:
         supply = effects.battery_voltage if effects.battery_voltage > 0.0 else limits.u_max
         if effects.battery_resistance > 0.0:
@@ -618,7 +620,8 @@ def _effects_hold(
             i_r = (q_sum + q_dif + load_right) / truth.k_e
             supply = supply_voltage(supply, effects.battery_resistance, a_l, a_r, i_l, i_r)
         a_l, a_r = drive_voltages(supply, effects.pwm_levels, a_l, a_r)
-        f_l, f_r = drive_voltages(supply, effects.pwm_levels, f_l, f_r)
+        if split:
+            f_l, f_r = drive_voltages(supply, effects.pwm_levels, f_l, f_r)
     a_l += noise_left
     a_r += noise_right
     f_l += noise_left

@@ -15,6 +15,7 @@ from agvsmc.errors import ParameterError
 from agvsmc.paths import make_trajectory
 from agvsmc.plant import DiscretePlant, PlantEffects, State, VehicleParams, plant_step
 from agvsmc.plant.effects import Friction
+from agvsmc.plant.slip import Slip
 from agvsmc.plant.vehicle import state_derivative
 from agvsmc.sim import Disturbance, RunConfig
 from agvsmc.sim.engine import run_vehicles
@@ -130,6 +131,46 @@ def test_every_effect_off_is_the_plain_plant_bit_for_bit():
     config = RunConfig.from_dict({**plain.config, "effects": {"delay": 1.0}}, reference=None)
     assert config.effects == PlantEffects(delay=1.0)
     assert RunConfig.from_dict(config.as_dict()).effects == PlantEffects(delay=1.0)
+
+
+def test_a_plant_table_takes_the_effects_beside_the_true_vehicle():
+    import tomllib
+
+    text = """
+    runs = 4
+    [reference]
+    name = "l-turn"
+    [plant]
+    delay = 1.5
+    pwm_bits = 10
+    [plant.friction]
+    coulomb = 0.3
+    [plant.slip]
+    mu = 0.4
+    [effects.friction]
+    viscous = 0.02
+    """
+    config = RunConfig.from_dict(tomllib.loads(text))
+    assert config.plant is None  # a Monte Carlo: no true vehicle, only the drive's effects
+    assert config.effects == PlantEffects(
+        delay=1.5,
+        pwm_bits=10,
+        friction=Friction(coulomb=0.3, viscous=0.02),
+        slip=Slip(mu=0.4),
+    )
+    single = RunConfig.from_dict(
+        tomllib.loads(text.replace("runs = 4", "").replace("[plant]", "[plant]\nM = 22.0"))
+    )
+    assert single.plant == VehicleParams(M=22.0) and single.effects.delay == 1.5
+    # a sweep's or the command line's dotted key, into a file's plant table
+    swept = RunConfig.from_sources(config, {"plant.friction.coulomb": 0.5})
+    assert swept.effects.friction == Friction(coulomb=0.5, viscous=0.02)
+    with pytest.raises(ParameterError) as exc:
+        RunConfig.from_dict(tomllib.loads(text.replace("viscous = 0.02", "coulomb = 0.2")))
+    assert str(exc.value) == (
+        "friction.coulomb is given twice, as plant.friction.coulomb = 0.3 and "
+        "effects.friction.coulomb = 0.2"
+    )
 
 
 @pytest.mark.parametrize(

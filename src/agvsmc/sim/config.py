@@ -796,6 +796,7 @@ def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
     """
     old = {k: data[k] for k in OLD_OPTION_KEYS if k in data}
     out = {k: v for k, v in data.items() if k not in OLD_OPTION_KEYS}
+    _plant_effects(out)
     if not old:
         return out
     table = out.get("controller", "discrete")
@@ -825,6 +826,51 @@ def migrate(data: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: The keys of a ``plant`` table that are the drive's effects, not the true vehicle's
+#: parameters (``[plant.friction]``, ``plant.delay``: docs/config.md); they are read into
+#: ``effects``.
+PLANT_EFFECT_KEYS = tuple(PlantEffects.field_names())
+
+
+def _plant_effects(out: dict[str, Any]) -> None:
+    """Move the effects a ``plant`` table holds (:data:`PLANT_EFFECT_KEYS`) into
+    ``effects`` (in place), key by key; one given in both with two values is refused. A
+    ``plant`` table left with no vehicle parameter is no true vehicle (``plant = None``)."""
+    plant = out.get("plant")
+    if not isinstance(plant, Mapping) or not any(k in plant for k in PLANT_EFFECT_KEYS):
+        return
+    effects = out.get("effects")
+    if isinstance(effects, PlantEffects):
+        effects = effects.as_dict()
+    elif effects is None:
+        effects = {}
+    elif not isinstance(effects, Mapping):
+        raise ParameterError(f"configuration: effects must be a table, got {echo(effects)}")
+    merged = dict(effects)
+    for key in PLANT_EFFECT_KEYS:
+        if key in plant:
+            merged[key] = _merge_effect(merged.get(key, _UNSET), plant[key], key)
+    rest = {k: v for k, v in plant.items() if k not in PLANT_EFFECT_KEYS}
+    out["plant"] = rest or None
+    out["effects"] = merged
+
+
+def _merge_effect(into: Any, value: Any, path: str) -> Any:
+    """An effect given in ``plant`` (``value``) and in ``effects`` (``into``): tables key
+    by key, one setting with two values refused."""
+    if isinstance(into, Mapping) and isinstance(value, Mapping):
+        merged = dict(into)
+        for k, v in value.items():
+            merged[k] = _merge_effect(merged.get(k, _UNSET), v, f"{path}.{k}")
+        return merged
+    if into is not _UNSET and into != value:
+        raise ParameterError(
+            f"{path} is given twice, as plant.{path} = {echo(value)} and "
+            f"effects.{path} = {echo(into)}"
+        )
+    return value
+
+
 def _merge(into: Any, value: Any, path: str) -> Any:
     """``value`` (an older key's) into ``into`` (the same option in ``controller.options``),
     tables key by key; the same value twice is refused where the two differ."""
@@ -847,7 +893,8 @@ _UNSET: Any = object()
 def canonical_key(key: str) -> str:
     """A dotted key in today's schema: an option's short form of agvsmc 0.1 (``gains.kx``,
     ``law.name``: :data:`OLD_OPTION_KEYS`) in ``controller.options``, ``controller.name``
-    as ``controller`` (the name), the others as they are.
+    as ``controller`` (the name), an effect in ``plant`` (``plant.friction.coulomb``) in
+    ``effects``, the others as they are.
 
     Parameters
     ----------
@@ -859,7 +906,10 @@ def canonical_key(key: str) -> str:
     """
     if key == "controller.name":
         return "controller"
-    head = key.split(".", 1)[0]
+    parts = key.split(".")
+    if len(parts) > 1 and parts[0] == "plant" and parts[1] in PLANT_EFFECT_KEYS:
+        return "effects." + ".".join(parts[1:])
+    head = parts[0]
     return f"controller.options.{key}" if head in OLD_OPTION_KEYS else key
 
 

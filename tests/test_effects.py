@@ -204,11 +204,12 @@ def test_the_design_predicts_the_state_its_command_meets(delay):
     full = DiscretePlant.from_params(P, T)
     part, rest = (DiscretePlant.from_params(P, h) for h in (f * T or T, T - f * T or T))
     x = State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    commands, predicted, states = [], [], [x]
+    commands, predicted, states, nexts = [], [], [x], []
     ctrl.reset()
     for k in range(150):
         predicted.append(delayed_state(ctrl.design, ctrl._memory, x))
         commands.append(ctrl.step(k * T, x))
+        nexts.append(ctrl._memory.plant_next)  # what the disturbance is measured against
 
         def cmd(j):
             return commands[j] if j >= 0 else (0.0, 0.0)
@@ -226,6 +227,11 @@ def test_the_design_predicts_the_state_its_command_meets(delay):
         if f > 0.0 and k < 1:
             continue
         assert np.allclose(tuple(predicted[k]), tuple(want), rtol=0, atol=1e-12), k
+    # and its prediction of the next sample's speed, heading and yaw rate is the plant's
+    for k, nxt in enumerate(nexts):
+        s = states[k + 1]
+        want = (s.v, s.dv_dt, s.theta, s.omega, s.domega_dt)
+        assert np.allclose(nxt, want, rtol=0, atol=1e-12), k
     assert max(abs(u) for c in commands for u in c) > 1.0  # it moved
 
 

@@ -36,10 +36,10 @@ from .. import _jit
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, law_as_dict, law_from_dict, rate_by_code
 from ..laws.improved import ImprovedLaw
-from ..plant.discrete import DiscretePlant, plant_step
+from ..plant.discrete import DiscretePlant, motion_step, plant_step
 from ..plant.effects import MAX_DELAY
 from ..plant.frames import wrap_angle_scalar
-from ..plant.vehicle import VehicleParams, linear_model
+from ..plant.vehicle import State, VehicleParams, linear_model
 from ..validation import (
     POSITIVE,
     Interval,
@@ -850,7 +850,9 @@ def delayed_state(d, memory, x):
 def applied_prediction(d, history, x):
     """The nominal model's state one hold after ``x`` under the voltages the motors get
     over that hold with the known delay (``history`` newest first, this sample's command
-    included): what the next sample's measured state is compared with.
+    included): what the next sample's measured state is compared with. Only the linear
+    channels (:func:`~agvsmc.plant.discrete.motion_step`): the disturbance is measured
+    on the speed and attitude, not the position.
 
     Parameters
     ----------
@@ -862,14 +864,20 @@ def applied_prediction(d, history, x):
 
     Returns
     -------
-    State
+    v, dv_dt, theta, omega, domega_dt : float
+        At the next sample.
     """
     dl = d.delay
     n = dl.whole
     if dl.fraction > 0.0:
-        xs = plant_step(dl.part, x, history[2 * n + 2], history[2 * n + 3])
-        return plant_step(dl.rest, xs, history[2 * n], history[2 * n + 1])
-    return plant_step(dl.full, x, history[2 * n], history[2 * n + 1])
+        xs = motion_step(dl.part, x, history[2 * n + 2], history[2 * n + 3])
+        return motion_step(
+            dl.rest,
+            State(0.0, 0.0, xs[2], xs[0], xs[1], xs[3], xs[4]),
+            history[2 * n],
+            history[2 * n + 1],
+        )
+    return motion_step(dl.full, x, history[2 * n], history[2 * n + 1])
 
 
 @_jit.inlined_twin
@@ -964,7 +972,7 @@ def _delayed_output(d, memory, mem, out, x, xd, yd):
         out.e_v,
         out.s3,
         out.s4,
-    ), SMCDelayMemory(mem, history, (nxt.v, nxt.dv_dt, nxt.theta, nxt.omega, nxt.domega_dt))
+    ), SMCDelayMemory(mem, history, nxt)
 
 
 class SMCController(Controller):

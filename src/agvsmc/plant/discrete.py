@@ -23,6 +23,7 @@ from .vehicle import State, VehicleParams, linear_model, model_coefficients
 __all__ = [
     "DiscretePlant",
     "plant_step",
+    "motion_step",
     "distance_step",
     "plant_coefficients",
     "quadrature_nodes",
@@ -179,13 +180,7 @@ def plant_step(plant, x, u_left: float, u_right: float):
     State
         The state after ``plant.dt``.
     """
-    phi_v, gam_v, phi_a, gam_a, nodes = (
-        plant.phi_v,
-        plant.gam_v,
-        plant.phi_a,
-        plant.gam_a,
-        plant.nodes,
-    )
+    nodes = plant.nodes
     X, Y, theta, v, dv, w, dw = x  # State, in its field order
     u1 = u_left + u_right
     u2 = u_right - u_left
@@ -207,12 +202,39 @@ def plant_step(plant, x, u_left: float, u_right: float):
             sd = math.sin(d)
         X += nd[0] * vj * (c0 * cd - s0 * sd)
         Y += nd[0] * vj * (s0 * cd + c0 * sd)
-    v_new = phi_v[0][0] * v + phi_v[0][1] * dv + gam_v[0] * u1
-    dv_new = phi_v[1][0] * v + phi_v[1][1] * dv + gam_v[1] * u1
-    th_new = phi_a[0][0] * theta + phi_a[0][1] * w + phi_a[0][2] * dw + gam_a[0] * u2
-    w_new = phi_a[1][0] * theta + phi_a[1][1] * w + phi_a[1][2] * dw + gam_a[1] * u2
-    dw_new = phi_a[2][0] * theta + phi_a[2][1] * w + phi_a[2][2] * dw + gam_a[2] * u2
+    v_new, dv_new, th_new, w_new, dw_new = motion_step(plant, x, u_left, u_right)
     return State(X, Y, th_new, v_new, dv_new, w_new, dw_new)
+
+
+@_jit.twin
+def motion_step(plant, x, u_left: float, u_right: float):
+    """The linear channels of :func:`plant_step` alone (Eq 33 over one hold): the speed,
+    heading and yaw rate after ``plant.dt``, without the position's quadrature.
+
+    Parameters
+    ----------
+    plant : DiscretePlant
+    x : State
+        The state at the start of the hold.
+    u_left, u_right : float
+        The voltages held over ``plant.dt``, V.
+
+    Returns
+    -------
+    v, dv_dt, theta, omega, domega_dt : float
+        After ``plant.dt`` (SI).
+    """
+    phi_v, gam_v, phi_a, gam_a = plant.phi_v, plant.gam_v, plant.phi_a, plant.gam_a
+    u1 = u_left + u_right
+    u2 = u_right - u_left
+    v, dv, theta, w, dw = x.v, x.dv_dt, x.theta, x.omega, x.domega_dt
+    return (
+        phi_v[0][0] * v + phi_v[0][1] * dv + gam_v[0] * u1,
+        phi_v[1][0] * v + phi_v[1][1] * dv + gam_v[1] * u1,
+        phi_a[0][0] * theta + phi_a[0][1] * w + phi_a[0][2] * dw + gam_a[0] * u2,
+        phi_a[1][0] * theta + phi_a[1][1] * w + phi_a[1][2] * dw + gam_a[1] * u2,
+        phi_a[2][0] * theta + phi_a[2][1] * w + phi_a[2][2] * dw + gam_a[2] * u2,
+    )
 
 
 @_jit.twin

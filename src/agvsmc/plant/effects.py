@@ -333,19 +333,17 @@ def delayed_voltages(history, k: int, whole: int, fraction: float):
     j = k - whole
     left = 0.0
     right = 0.0
-    if j >= 0:
-        row = history[j % DELAY_SLOTS]
-        left = row[0]
-        right = row[1]
+    if j >= 0:  # (elements, not rows: a row would be a view, counted in the compiled code)
+        left = history[j % DELAY_SLOTS, 0]
+        right = history[j % DELAY_SLOTS, 1]
     first_left = left
     first_right = right
     if fraction > 0.0:
         first_left = 0.0
         first_right = 0.0
         if j >= 1:
-            row = history[(j - 1) % DELAY_SLOTS]
-            first_left = row[0]
-            first_right = row[1]
+            first_left = history[(j - 1) % DELAY_SLOTS, 0]
+            first_right = history[(j - 1) % DELAY_SLOTS, 1]
     return first_left, first_right, left, right
 
 

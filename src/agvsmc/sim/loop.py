@@ -596,9 +596,8 @@ def _effects_hold(
     """
     f_l, f_r, a_l, a_r = u_left, u_right, u_left, u_right
     if effects.delay_whole > 0 or effects.delay_fraction > 0.0:
-        slot = history[k % DELAY_SLOTS]
-        slot[0] = u_left
-        slot[1] = u_right
+        history[k % DELAY_SLOTS, 0] = u_left
+        history[k % DELAY_SLOTS, 1] = u_right
         f_l, f_r, a_l, a_r = delayed_voltages(
             history, k, effects.delay_whole, effects.delay_fraction
         )

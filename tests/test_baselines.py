@@ -256,6 +256,60 @@ def test_lqr_gains_are_python_controls_dlqr_for_the_rule():
                 assert -math.log(z.max()) * rate == pytest.approx(tune.position_rate, rel=1e-6)
 
 
+def test_the_lqr_s_integral_action_follows_its_rule_and_cancels_a_constant_load():
+    """The along channel's gains with the integral (summed as the kernel sums it) put its
+    slowest mode at ``lqr_integral``; the across channel keeps its gains. On a line with
+    a constant load the plain LQR lags by the closed form ``2 k_R load / K_a``, and the
+    integral action removes it."""
+    from scipy.signal import cont2discrete
+
+    from agvsmc.control.lqr import lqi_gains
+
+    tune = BaselineTuning(lqr_integral=0.5)
+    line = make_trajectory("line")
+    for rate in (100.0, 1000.0):
+        T = 1.0 / rate
+        k1, k2, ki = lqi_gains(P, rate, tune)
+        assert k2 == lqr_gains(P, rate, tune)[1]
+        A1, B1, _, _ = error_model(P, tune.design_speed)
+        Ad, Bd, *_ = cont2discrete((A1, B1, np.eye(3), np.zeros((3, 1))), T, method="zoh")
+        Aa = np.block([[np.ones((1, 1)), np.array([[T, 0.0, 0.0]])], [np.zeros((3, 1)), Ad]])
+        Ba = np.vstack([np.zeros((1, 1)), Bd])
+        z = np.abs(np.linalg.eigvals(Aa - Ba @ np.array([[ki, *k1]])))
+        assert -math.log(z.max()) * rate == pytest.approx(0.5, rel=1e-6)
+        load = Disturbance("constant", 0.5)
+        plain = simulate(line, controller="lqr", rate_hz=rate, duration=30.0, disturbance=load)
+        lag = 2.0 * P.k_R * 0.5 / lqr_gains(P, rate, BaselineTuning())[0][0]
+        assert plain.metrics["position_error_final"] == pytest.approx(lag, rel=1e-6)
+        held = simulate(
+            line, controller="lqr", rate_hz=rate, duration=30.0, disturbance=load, baseline=tune
+        )
+        assert held.metrics["position_error_final"] < 1e-3 * lag  # (its slowest mode: e^{-0.5 t})
+
+
+@pytest.mark.parametrize("route", ["dock", "l-turn"])
+def test_the_lqr_with_integral_action_parks_against_stiction(route):
+    """10 % of the stall torque in Coulomb friction, breakaway 1.25 times it: the plain
+    LQR stops where its position gain no longer breaks the wheels free (short of the
+    closed-form bound ``2 k_R T_break / K_a``, beyond 5 mm); with the integral it parks
+    within 5 mm and 2 degrees, and stays, a minute at the goal."""
+    from agvsmc.paths.waypoints import make_route
+    from agvsmc.plant import PlantEffects
+    from agvsmc.plant.effects import Friction
+
+    ref = make_route(route)
+    coulomb = 0.1 * P.u_max / P.k_R
+    effects = PlantEffects(friction=Friction(coulomb=coulomb, static=1.25 * coulomb))
+    run = dict(controller="lqr", rate_hz=100.0, duration=ref.end_time + 60.0, effects=effects)
+    plain = simulate(ref, **run)
+    bound = 2.0 * P.k_R * 1.25 * coulomb / lqr_gains(P, 100.0, BaselineTuning())[0][0]
+    assert 5e-3 < plain.metrics["position_error_final"] <= bound
+    held = simulate(ref, **run, baseline=BaselineTuning(lqr_integral=0.5))
+    assert held.metrics["position_error_final"] < 5e-3
+    assert math.degrees(held.metrics["final_heading_error"]) < 2.0
+    assert held.metrics["parked_speed_max"] < 0.01  # parked: no hunting at the goal
+
+
 def test_lqr_error_model_is_the_linearised_plant():
     """Finite differences of the true plant's error dynamics on a straight line."""
     from agvsmc.plant.vehicle import state_derivative

@@ -107,6 +107,11 @@ class BaselineTuning(Validated):
         Interval(1e-6, 1e3, low_open=False, high_open=False),
         "LQR: largest acceptable yaw-rate error, rad/s",
     )
+    lqr_integral: float = param(
+        0.0,
+        Interval(0.0, 1e3, low_open=False, high_open=False),
+        "LQR: decay rate of its integral action on the position errors, 1/s (0: none)",
+    )
 
     def bandwidth(self, rate_hz: float) -> float:
         """The drive bandwidth used at ``rate_hz``, rad/s.

@@ -52,6 +52,7 @@ __all__ = [
     "LQRMemory",
     "lqr_step",
     "lqr_gains",
+    "lqi_gains",
     "lqr_weights",
     "error_model",
     "slowest_rate",
@@ -59,18 +60,22 @@ __all__ = [
 
 
 class LQRDesign(NamedTuple):
-    """The two channels' gains and the drive (feedforward)."""
+    """The two channels' gains and the drive (feedforward); with integral action the
+    gains on the integrals of the position errors."""
 
     k_along: tuple  # on (e_a, e_v, de_v): V/m, V s/m, V s^2/m
     k_across: tuple  # on (e_l, e_theta, e_omega, de_omega)
     drive: DriveDesign
+    ki_along: float  # on z_a = sum T e_a, V/(m s) (0: no integral action)
+    T: float  # sample period, s
 
 
 class LQRMemory(NamedTuple):
-    """The held path heading."""
+    """The held path heading and the integral of the position error along the path."""
 
     started: bool
     theta_r: float
+    z_along: float  # m s
 
 
 def error_model(vehicle, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -239,6 +244,68 @@ def lqr_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     return tuple(float(k) for k in K1[0]), tuple(float(k) for k in K2[0])
 
 
+def _integral_model(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """A channel's sampled model (after the zero-order hold) with the integral of its
+    position error as a first state, as the kernel sums it: ``z_{k+1} = z_k + T e_k``."""
+    n = A.shape[0]
+    Ai = np.zeros((n + 1, n + 1))
+    Ai[0, 0], Ai[0, 1] = 1.0, T
+    Ai[1:, 1:] = A
+    Bi = np.vstack([np.zeros((1, B.shape[1])), B])
+    return Ai, Bi
+
+
+def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, tuple, float]:
+    """The LQR gains with integral action on the position error along the path
+    (``tuning.lqr_integral > 0``; docs/baselines.md, "Integral action").
+
+    The along channel's sampled model gains the sum ``z_{k+1} = z_k + T e_a,k`` of the
+    position error as a state; the weights of :func:`lqr_weights` stay, and the weight on
+    ``z`` is the smallest that makes the channel's slowest closed-loop mode decay at
+    ``tuning.lqr_integral`` (found as the position weight is). The across channel keeps
+    its gains: at rest the vehicle cannot move sideways, and an integral of the lateral
+    error would only turn it on the spot.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The nominal vehicle.
+    rate_hz : float
+        Sample rate, Hz.
+    tuning : BaselineTuning
+        As for :func:`lqr_gains`, with ``lqr_integral`` > 0.
+
+    Returns
+    -------
+    k_along, k_across : tuple of float
+        3 and 4 gains on the errors (as :func:`lqr_gains`; ``k_across`` is its).
+    ki_along : float
+        The gain on the integral, V/(m s).
+
+    Raises
+    ------
+    ParameterError
+        As :func:`lqr_weights`, or without integral action asked for.
+    """
+    if not tuning.lqr_integral > 0.0:
+        raise ParameterError("lqr: lqi_gains needs baseline.lqr_integral > 0")
+    T = 1.0 / rate_hz
+    A1, B1, A2, B2 = error_model(vehicle, tuning.design_speed)
+    Q1, Q2, r = lqr_weights(vehicle, rate_hz, tuning)
+    try:
+        Ai, Bi = _integral_model(*_zoh(A1, B1, T), T)
+        Qi = np.zeros((4, 4))
+        Qi[1:, 1:] = Q1
+        Qi[0, 0] = _position_weight(Ai, Bi, Qi, r, T, tuning.lqr_integral)
+        K1 = _dlqr(Ai, Bi, Qi, r)[0]
+        K2 = _dlqr(*_zoh(A2, B2, T), Q2, r)[0]
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ParameterError(
+            f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with integral action ({exc})"
+        ) from None
+    return tuple(float(k) for k in K1[1:]), tuple(float(k) for k in K2), float(K1[0])
+
+
 @_jit.inlined_twin
 def lqr_step(d, memory, t, x, xd, yd, hd):
     """One step of the LQR tracker (the controller's ``kernel_step``).
@@ -271,6 +338,7 @@ def lqr_step(d, memory, t, x, xd, yd, hd):
     u1_ff, u2_ff = drive_feedforward(
         d.drive, ref.v, ref.dv, ref.ddv, ref.omega, ref.domega, ref.ddomega
     )
+    z_a = memory.z_along
     u1 = u1_ff - (ka[0] * e_a + ka[1] * (v - ref.v) + ka[2] * (dv - ref.dv))
     # backwards, de_l/dt = v e_theta with v < 0: the model holds for the mirrored e_l
     u2 = u2_ff - (
@@ -279,12 +347,17 @@ def lqr_step(d, memory, t, x, xd, yd, hd):
         + kl[2] * (w - ref.omega)
         + kl[3] * (dw - ref.domega)
     )
-    u_l, u_r = wheel_voltages(u1, u2)
-    u_l, u_r = limit_voltages(d.drive.limits, u_l, u_r, x)
+    integral = d.ki_along != 0.0
+    if integral:
+        u1 -= d.ki_along * z_a
+    c_l, c_r = wheel_voltages(u1, u2)
+    u_l, u_r = limit_voltages(d.drive.limits, c_l, c_r, x)
+    if integral and u_l == c_l and u_r == c_r:  # conditional integration: none at a limit
+        z_a += d.T * e_a
     out = ControlOutput(
         u_l, u_r, ref.x, ref.y, ref.theta, ref.v, dx, dy, e_th, v - ref.v, math.nan, math.nan
     )
-    return out, LQRMemory(True, ref.theta)
+    return out, LQRMemory(True, ref.theta, z_a)
 
 
 class LQRController(BaselineController):
@@ -307,13 +380,19 @@ class LQRController(BaselineController):
     tuned_fields = ("position_rate", "design_speed", "lqr_heading", "lqr_speed", "lqr_yaw_rate")
 
     def make_design(self) -> LQRDesign:
-        """The discrete LQR gains of both channels (:func:`lqr_gains`) and the drive."""
+        """The discrete LQR gains of both channels (:func:`lqr_gains`; with
+        ``baseline.lqr_integral``, :func:`lqi_gains`) and the drive."""
+        drive = drive_design(self.vehicle, self.rate_hz, self.baseline)
+        T = 1.0 / self.rate_hz
+        if self.baseline.lqr_integral > 0.0:
+            k1, k2, ki = lqi_gains(self.vehicle, self.rate_hz, self.baseline)
+            return LQRDesign(k1, k2, drive, ki, T)
         k1, k2 = lqr_gains(self.vehicle, self.rate_hz, self.baseline)
-        return LQRDesign(k1, k2, drive_design(self.vehicle, self.rate_hz, self.baseline))
+        return LQRDesign(k1, k2, drive, 0.0, T)
 
     def initial_memory(self) -> LQRMemory:
-        """No path heading yet."""
-        return LQRMemory(False, 0.0)
+        """No path heading yet; the integrals at zero."""
+        return LQRMemory(False, 0.0, 0.0)
 
 
 register_controller(

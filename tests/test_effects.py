@@ -4,6 +4,7 @@ the batch engine equal to the single run, validation."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -171,6 +172,20 @@ def test_a_plant_table_takes_the_effects_beside_the_true_vehicle():
         "friction.coulomb is given twice, as plant.friction.coulomb = 0.3 and "
         "effects.friction.coulomb = 0.2"
     )
+    # a summary writes every field of its effects: those at their defaults are not given
+    rerun = RunConfig.from_dict({**config.as_dict(), "plant": {"overrun": 0.01}})
+    assert rerun.effects == dataclasses.replace(config.effects, overrun=0.01)
+    with pytest.raises(ParameterError) as exc:
+        RunConfig.from_dict({**config.as_dict(), "plant": {"delay": 2.0}})
+    assert str(exc.value) == "delay is given twice, as plant.delay = 2.0 and effects.delay = 1.5"
+    with pytest.raises(ParameterError) as exc:  # named where it is
+        RunConfig.from_dict(tomllib.loads(text.replace("delay = 1.5", "delay = -1")))
+    assert str(exc.value) == "plant: delay must be in [0, 5], got -1"
+    # what a sweep reads back for its axis
+    from agvsmc.studies.sweep import value_at
+
+    assert value_at(config.as_dict(), "plant.delay") == 1.5
+    assert value_at(config.as_dict(), "plant.friction.coulomb") == 0.3
 
 
 @pytest.mark.parametrize(

@@ -846,13 +846,30 @@ def _plant_effects(out: dict[str, Any]) -> None:
         effects = {}
     elif not isinstance(effects, Mapping):
         raise ParameterError(f"configuration: effects must be a table, got {echo(effects)}")
+    given = {k: plant[k] for k in PLANT_EFFECT_KEYS if k in plant}
+    try:  # the plant's own effects first, so that an error names where they are
+        PlantEffects.from_dict(given)
+    except ParameterError as exc:
+        text = str(exc)
+        raise ParameterError(
+            "plant: " + text.removeprefix("effects: ") if text.startswith("effects: ") else text
+        ) from None
     merged = dict(effects)
-    for key in PLANT_EFFECT_KEYS:
-        if key in plant:
-            merged[key] = _merge_effect(merged.get(key, _UNSET), plant[key], key)
+    defaults = PlantEffects().as_dict()
+    for key, value in given.items():
+        here = _without_defaults(merged.get(key, _UNSET), defaults[key])
+        merged[key] = _merge_effect(here, value, key)
     rest = {k: v for k, v in plant.items() if k not in PLANT_EFFECT_KEYS}
     out["plant"] = rest or None
     out["effects"] = merged
+
+
+def _without_defaults(value: Any, default: Any) -> Any:
+    """An effect of the ``effects`` table with what holds its default left out (unset):
+    ``RunConfig.as_dict`` writes every field of a table it writes."""
+    if isinstance(value, Mapping) and isinstance(default, Mapping):
+        return {k: v for k, v in value.items() if k not in default or v != default[k]}
+    return _UNSET if value is _UNSET or value == default else value
 
 
 def _merge_effect(into: Any, value: Any, path: str) -> Any:

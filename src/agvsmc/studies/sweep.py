@@ -134,8 +134,9 @@ def statistic(frame, objective: Objective) -> float:
 
 def value_at(data: dict, key: str) -> Any:
     """The value at a dotted key of a configuration dict (None if absent): ``controller``
-    is the controller's name, and an older key of a controller's option (``gains.kx``:
-    :data:`~agvsmc.sim.config.OLD_OPTION_KEYS`) is read in ``controller.options``.
+    is the controller's name, an older key of a controller's option (``gains.kx``:
+    :data:`~agvsmc.sim.config.OLD_OPTION_KEYS`) is read in ``controller.options``, and an
+    effect in ``plant`` (``plant.delay``) in ``effects``.
 
     Parameters
     ----------
@@ -144,9 +145,11 @@ def value_at(data: dict, key: str) -> Any:
     key : str
         A dotted key.
     """
-    from ..sim.config import OLD_OPTION_KEYS
+    from ..sim.config import OLD_OPTION_KEYS, PLANT_EFFECT_KEYS, canonical_key
 
     parts = key.split(".")
+    if len(parts) > 1 and parts[0] == "plant" and parts[1] in PLANT_EFFECT_KEYS:
+        parts = canonical_key(key).split(".")  # (read into effects)
     if parts[0] in OLD_OPTION_KEYS and parts[0] not in data:
         parts = ["controller", "options", *parts]
     for part in parts:

@@ -287,6 +287,43 @@ def test_the_lqr_s_integral_action_follows_its_rule_and_cancels_a_constant_load(
         assert held.metrics["position_error_final"] < 1e-3 * lag  # (its slowest mode: e^{-0.5 t})
 
 
+def test_an_integral_rate_the_lqr_cannot_reach_is_refused():
+    from agvsmc.control.lqr import lqi_gains
+
+    with pytest.raises(ParameterError) as exc:
+        lqi_gains(P, 100.0, BaselineTuning(lqr_integral=1000.0))
+    assert str(exc.value).startswith(
+        "baseline.lqr_integral: no weight makes the along channel's slowest mode decay at "
+        "1000 1/s at 100 Hz (the fastest: "
+    )
+
+
+def test_the_lqr_s_integral_sums_the_along_error_only_within_the_voltage_limits():
+    """Conditional integration (the anti-windup): a sample whose voltages are within the
+    limits adds ``T e_a`` to the sum; one at a limit adds nothing."""
+    t = 2.0
+    xd, yd, _ = reference_at(CIRCLE, t)
+    heading = math.atan2(yd[1], xd[1])
+    for offset, within in ((0.004, True), (3.0, False)):  # along the path, m
+        ctrl = make_controller(
+            "lqr", CIRCLE, rate_hz=100.0, baseline=BaselineTuning(lqr_integral=0.5)
+        )
+        ctrl.reset()
+        x = State(
+            xd[0] + offset * math.cos(heading),
+            yd[0] + offset * math.sin(heading),
+            heading,
+            math.hypot(xd[1], yd[1]),
+            0.0,
+            0.5,
+            0.0,
+        )
+        u_l, u_r = ctrl.step(t, x)
+        assert (max(abs(u_l), abs(u_r)) < P.u_max) is within
+        z = ctrl._memory.z_along
+        assert z == (pytest.approx(0.01 * offset, rel=1e-9) if within else 0.0)
+
+
 @pytest.mark.parametrize("route", ["dock", "l-turn"])
 def test_the_lqr_with_integral_action_parks_against_stiction(route):
     """10 % of the stall torque in Coulomb friction, breakaway 1.25 times it: the plain

@@ -255,6 +255,7 @@ def _integral_model(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray,
     return Ai, Bi
 
 
+@functools.lru_cache(maxsize=64)
 def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, tuple, float]:
     """The LQR gains with integral action on the position error along the path
     (``tuning.lqr_integral > 0``; docs/baselines.md, "Integral action").
@@ -285,7 +286,8 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     Raises
     ------
     ParameterError
-        As :func:`lqr_weights`, or without integral action asked for.
+        As :func:`lqr_weights`; without integral action asked for; or a rate no weight
+        reaches at this sample rate (the message gives the fastest reached).
     """
     if not tuning.lqr_integral > 0.0:
         raise ParameterError("lqr: lqi_gains needs baseline.lqr_integral > 0")
@@ -298,11 +300,17 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
         Qi[1:, 1:] = Q1
         Qi[0, 0] = _position_weight(Ai, Bi, Qi, r, T, tuning.lqr_integral)
         K1 = _dlqr(Ai, Bi, Qi, r)[0]
+        reached = slowest_rate(Ai, Bi, K1[None, :], T)
         K2 = _dlqr(*_zoh(A2, B2, T), Q2, r)[0]
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ParameterError(
             f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with integral action ({exc})"
         ) from None
+    if reached < tuning.lqr_integral * (1.0 - 1e-6):
+        raise ParameterError(
+            f"baseline.lqr_integral: no weight makes the along channel's slowest mode decay "
+            f"at {tuning.lqr_integral:g} 1/s at {rate_hz:g} Hz (the fastest: {reached:.4g} 1/s)"
+        )
     return tuple(float(k) for k in K1[1:]), tuple(float(k) for k in K2), float(K1[0])
 
 
@@ -390,8 +398,17 @@ class LQRController(BaselineController):
         k1, k2 = lqr_gains(self.vehicle, self.rate_hz, self.baseline)
         return LQRDesign(k1, k2, drive, 0.0, T)
 
+    def describe(self) -> dict:
+        """As the baselines' (the gains, tuning, vehicle, rate); the integral's gain only
+        with integral action."""
+        out = super().describe()
+        out.pop("T", None)
+        if not self._design.ki_along:
+            out.pop("ki_along", None)
+        return out
+
     def initial_memory(self) -> LQRMemory:
-        """No path heading yet; the integrals at zero."""
+        """No path heading yet; the integral at zero."""
         return LQRMemory(False, 0.0, 0.0)
 
 

@@ -273,8 +273,10 @@ def test_margins_command_writes_its_files(cli, tmp_path):
     lines = stdout.splitlines()
     assert lines[0].startswith("delay: holds ") and lines[0].endswith(" samples")
     csv = (out / "margins.csv").read_text().splitlines()
-    assert csv[0] == "controller,rate_hz,sensors,axis,base,held,lost,bound,censored,evaluations"
-    assert len(csv) == 3 and csv[1].startswith("kanayama,100.0,exact,delay,0.0,")
+    assert csv[0] == (
+        "controller,tuning,rate_hz,sensors,axis,base,held,lost,bound,censored,evaluations"
+    )
+    assert len(csv) == 3 and csv[1].startswith("kanayama,rule,100.0,exact,delay,0.0,")
     md = (out / "margins.md").read_text()
     assert "| kanayama |" in md and "![Margins](margins.png)" in md
 
@@ -289,6 +291,7 @@ def test_margins_command_writes_its_files(cli, tmp_path):
             "friction, slip, uncertainty, load, jitter, drop",
         ),  # fmt: skip
         (["--tolerance", "0.9"], "tolerance must be in [0.001, 0.5], got 0.9"),
+        (["--tuning", "runs=4"], "--tuning: give --tune TRIALS too"),
         (
             ["--effects", "jitter"],
             "margins: the jitter axis needs sensors with pose fixes (the case's sensors are exact)",
@@ -310,3 +313,51 @@ def test_the_design_is_the_case_s_not_the_grown_effect_s():
     grown = AXES["uncertainty"].apply(case, 0.6)
     assert grown.controller == case.controller
     assert dataclasses.replace(grown, uncertainty=case.uncertainty) == case
+
+
+def test_a_tuned_controller_ranks_beside_the_rule_and_the_targets_stay_the_rule_s():
+    rows = [
+        _row("discrete", 1.0, 1.04),
+        dict(_row("discrete", 3.0, 3.1), tuning="tuned"),  # the tuned SMC holds more
+        _row("kanayama", 0.9, 0.95),
+    ]
+    v = margins_verdict(rows)
+    assert v["groups"]["delay at 100 Hz"]["best"] == ["discrete (tuned)"]
+    assert v["firsts"] == {"discrete": 0, "discrete (tuned)": 1, "kanayama": 0}
+    # the target is the default SMC's, as its rule designs it
+    assert v["targets"]["delay at 100 Hz"] == {"target": 1.0, "held": 1.0, "met": True}
+
+
+def test_the_margins_of_a_tuned_controller_are_those_of_its_tuned_options():
+    pytest.importorskip("optuna")
+    from agvsmc.studies.cluster import Cluster
+    from agvsmc.studies.fair_tuning import FairTuning
+    from agvsmc.studies.margins import tuned_case
+
+    rule = designed_case(_case(runs=6, duration=6.0), "kanayama")
+    with Cluster(workers=1, processes=False) as cluster:
+        tuned, summary = tuned_case(rule, FairTuning(trials=4, runs=6), cluster)
+    assert tuned is not None, summary  # (these trials beat the rule on the training vehicles)
+    assert summary["training_objective"] < summary["rule_training_objective"]
+    options = tuned.controller.options.as_dict()
+    for key, value in summary["params"].items():
+        # the tuned values are the controller's options (dotted under controller.options.)
+        table = options
+        *head, last = key.removeprefix("controller.options.").split(".")
+        for part in head:
+            table = table[part]
+        assert table[last] == pytest.approx(value)
+    assert tuned.controller != rule.controller
+    assert dataclasses.replace(tuned, controller=rule.controller) == rule  # the case is the same
+    (found,) = margin_rows(tuned, ["delay"], tolerance=0.2)
+    assert found["controller"] == "kanayama" and found["held"] is not None
+
+
+def test_the_experiment_s_tuning_needs_its_trials():
+    from agvsmc.studies.base import EXPERIMENTS
+
+    prepare = EXPERIMENTS["margins"].prepare
+    assert prepare(tune=0) == []
+    with pytest.raises(ParameterError) as exc:
+        prepare(tune=0, tune_runs=10)
+    assert str(exc.value) == "margins.tune_runs: give margins.tune too (the trials)"

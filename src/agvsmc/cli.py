@@ -239,9 +239,9 @@ def _cmd_compare(args) -> int:
     return _write(args, compare_files(result, config, tuned, tuning))
 
 
-def _tuning(args, names):
+def _tuning(args, names, command: str = "compare"):
     """``--tune`` and ``--tuning`` as a FairTuning (None without ``--tune``), checked with
-    the extra it needs and the files it adds before anything runs."""
+    the extra it needs and (``compare``) the files it adds before anything runs."""
     if args.tune is None:
         if args.tuning:
             raise UsageError("--tuning: give --tune TRIALS too")
@@ -250,9 +250,10 @@ def _tuning(args, names):
     from .report.files import COMPARE_FILES, tuned_names
     from .studies.fair_tuning import TUNING_EXTRAS, FairTuning
 
-    check(TUNING_EXTRAS, "agvsmc compare --tune")
+    check(TUNING_EXTRAS, f"agvsmc {command} --tune")
     tuning = FairTuning.from_options(args.tune, _params(args.tuning or []))
-    check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
+    if command == "compare":
+        check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
     return tuning
 
 

@@ -95,7 +95,7 @@ def _cmd_margins(args) -> int:
     from . import cli
     from .report.files import MARGINS_FILES, margins_files
     from .studies import compare as study
-    from .studies.margins import check_case, margin_rows, margins_metrics
+    from .studies.margins import check_case, margin_rows, margins_metrics, tuning_label
 
     cli._output(args, MARGINS_FILES)
     axes = None
@@ -117,6 +117,9 @@ def _cmd_margins(args) -> int:
     )
     config = study._for_controller(config, name, design)
     names, _ = check_case(config, axes, args.tolerance)  # before anything compiles
+    tuning = cli._tuning(args, [name], "margins")
+    if tuning is not None:
+        tuning.check_size(config, 1, yes=args.yes)
     bar = Progress("margins", args.quiet)
     count = [0]
 
@@ -128,5 +131,21 @@ def _cmd_margins(args) -> int:
 
     cli._compiling([config.controller], ", about 20 s")
     rows = margin_rows(config, axes, tolerance=args.tolerance, progress=progress)
+    summary = None
+    if tuning is not None:
+        from .studies.margins import tuned_case
+
+        bar.show(1.0, f"{name}: tuning, {tuning.trials} trials", False)
+        tuned, summary = tuned_case(config, tuning, yes=args.yes)
+        if tuned is not None:
+            found = margin_rows(tuned, axes, tolerance=args.tolerance, progress=progress)
+            rows += [r | {"tuning": "tuned"} for r in found]
     bar.show(1.0, f"{count[0]} Monte Carlo runs", True)
-    return cli._write(args, margins_files(margins_metrics(rows, args.tolerance), config))
+    metrics = margins_metrics(rows, args.tolerance)
+    if summary is not None:
+        metrics["tunings"] = {tuning_label(config): {name: summary}}
+    outputs = margins_files(metrics, config)
+    if summary is not None and tuned is None:  # (the rows say nothing of it)
+        why = summary["note"] or "no trial beat the rule on the training vehicles"
+        outputs = outputs._replace(text=outputs.text + f"tuned: the rule kept ({why})\n")
+    return cli._write(args, outputs)

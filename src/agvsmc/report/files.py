@@ -192,11 +192,12 @@ def margins_files(metrics, config) -> Outputs:
     from .sections import margins_section
 
     table = io.StringIO()
-    fields = ["controller", "rate_hz", "sensors", "axis", "base", "held", "lost", "bound",
-              "censored", "evaluations"]  # fmt: skip
+    fields = ["controller", "tuning", "rate_hz", "sensors", "axis", "base", "held", "lost",
+              "bound", "censored", "evaluations"]  # fmt: skip
     writer = csv.writer(table, lineterminator="\n")
     writer.writerow(fields)
     for r in metrics["rows"]:
+        r = {"tuning": "rule", **r}
         writer.writerow([*(r[f] for f in fields[:-1]), len(r["tried"])])
     section = margins_section(metrics, case=scenario(config.as_dict()) + ".")
     summary = to_json({"config": config.as_dict(), **metrics})
@@ -209,12 +210,13 @@ def margins_files(metrics, config) -> Outputs:
     lines = []
     for r in metrics["rows"]:
         unit = metrics["axes"][r["axis"]]["unit"]
+        axis = r["axis"] + (", tuned" if r.get("tuning") == "tuned" else "")
         if r["held"] is None:
-            lines.append(f"{r['axis']}: lost at the case's value {r['base']:.4g} {unit}")
+            lines.append(f"{axis}: lost at the case's value {r['base']:.4g} {unit}")
         else:
             more = ("<= " if r.get("downward") else ">= ") if r["lost"] is None else ""
             what = "holds down to" if r.get("downward") else "holds"
-            lines.append(f"{r['axis']}: {what} {more}{r['held']:.4g} {unit}".rstrip())
+            lines.append(f"{axis}: {what} {more}{r['held']:.4g} {unit}".rstrip())
     return Outputs(files, {}, summary, "\n".join(lines) + "\n")
 
 

@@ -441,6 +441,22 @@ def command_options(command: str) -> tuple[Option, ...]:
     return tuple(out)
 
 
+def _tune_options() -> tuple[Option, ...]:
+    """``--tuning`` and ``--yes`` of a command with ``--tune`` (compare, margins)."""
+    return (
+        Option(
+            "--tuning",
+            "what every tuned controller gets, with --tune (repeatable): "
+            + ", ".join(_tuning_keys()),
+            "assignment",
+            None,
+            _NV,
+            True,
+        ),
+        Option("--yes", "tune for " + _YES[4:], "switch"),
+    )
+
+
 def _tuning_keys() -> list[str]:
     """``--tuning``'s names with their defaults (:class:`~agvsmc.studies.fair_tuning.
     FairTuning`, all but ``trials``, which is ``--tune``)."""
@@ -509,16 +525,7 @@ def _command_options(command: str) -> tuple[Option, ...]:
                     "integer",
                     metavar="TRIALS",
                 ),
-                Option(
-                    "--tuning",
-                    "what every tuned controller gets, with --tune (repeatable): "
-                    + ", ".join(_tuning_keys()),
-                    "assignment",
-                    None,
-                    _NV,
-                    True,
-                ),
-                Option("--yes", "tune for " + _YES[4:], "switch"),
+                *_tune_options(),
             )
         )
     if command == "margins":
@@ -548,6 +555,15 @@ def _command_options(command: str) -> tuple[Option, ...]:
                     0.05,
                     "REL",
                 ),
+                Option(
+                    "--tune",
+                    "also tune the controller for the case (compare --tune's fair tuning, "
+                    "TRIALS trials) and find the tuned controller's margins beside the "
+                    "rule's (needs the studies extra)",
+                    "integer",
+                    metavar="TRIALS",
+                ),
+                *_tune_options(),
             )
         )
     if command == "sweep":

@@ -356,8 +356,10 @@ def plot_margins(rows, axes: Mapping, *, title: str | None = None) -> Figure:
     """
     import math
 
+    from ..studies.verdicts import margin_name
+
     groups = margin_groups(rows)
-    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    controllers = list(dict.fromkeys(margin_name(r) for r in rows))
     n = len(controllers)
     cols = min(n, 4)
     lines = -(-n // cols)
@@ -370,7 +372,7 @@ def plot_margins(rows, axes: Mapping, *, title: str | None = None) -> Figure:
         ax = panels[j // cols, j % cols]
         mine = {}
         for r in rows:
-            if r["controller"] == name:
+            if margin_name(r) == name:
                 label = f"{r['axis']} at {r['rate_hz']:g} Hz"
                 mine[label + ("" if r["sensors"] == "exact" else f", {r['sensors']}")] = r
         for i, label in enumerate(groups):

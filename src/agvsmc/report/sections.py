@@ -1367,6 +1367,7 @@ def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
     -------
     Section
     """
+    from ..studies.verdicts import margin_name
     from .plots import margin_groups, plot_margins
 
     rows, axes = metrics["rows"], metrics["axes"]
@@ -1375,7 +1376,7 @@ def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
     for r in rows:
         label = f"{r['axis']} at {r['rate_hz']:g} Hz"
         label += "" if r["sensors"] == "exact" else f", {r['sensors']}"
-        by.setdefault(r["controller"], {})[label] = r
+        by.setdefault(margin_name(r), {})[label] = r
 
     def cell(r) -> str:
         if r is None:
@@ -1419,7 +1420,8 @@ def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
             "![Margins](margins.png)",
             "",
             (case + " " if case else "")
-            + "Each controller is designed by its rule for the case; one effect then grows "
+            + "Each controller is designed by its rule for the case (`NAME (tuned)`: also "
+            "tuned for it, compare's fair tuning); one effect then grows "
             "(the design unchanged) until a vehicle is lost (diverged or a late error above "
             f"{LOST_TRACKING:g} m), found by bisection to {100 * metrics['tolerance']:g} % "
             "with the seed fixed. `>=`: the largest value searched held; `lost`: lost at the "

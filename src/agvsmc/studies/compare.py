@@ -934,6 +934,13 @@ def compare_cases(
 
 #: Training vehicles per trial of the ``compare`` experiment's tuning (``tune_runs``).
 TUNE_RUNS = 50
+#: The experiments' option of the training vehicles of each tuning trial (compare, margins).
+TUNE_RUNS_OPTION = Option(
+    TUNE_RUNS,
+    Interval(1, 1e6, low_open=False, high_open=False),
+    "training vehicles of each tuning trial",
+    integer=True,
+)
 
 
 def _tuned_files(*, tune: int = 0, tune_runs: int = TUNE_RUNS, **_: Any) -> list[str]:
@@ -985,12 +992,7 @@ def _tuned_files(*, tune: int = 0, tune_runs: int = TUNE_RUNS, **_: Any) -> list
         "optuna trials per controller and case of a fair tuning (compare --tune; 0: none)",
         integer=True,
     ),
-    tune_runs=Option(
-        TUNE_RUNS,
-        Interval(1, 1e6, low_open=False, high_open=False),
-        "training vehicles of each tuning trial",
-        integer=True,
-    ),
+    tune_runs=TUNE_RUNS_OPTION,
 )
 def compare(
     *,

@@ -22,9 +22,10 @@ evaluations it made are returned with it (``Margin.tried``).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-from typing import Any, Callable, Mapping, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -39,7 +40,18 @@ from ..sim.config import DEFAULT_DURATION, Disturbance, RunConfig, Uncertainty
 from ..sim.simulate import montecarlo
 from ..validation import Interval, check_instance, check_real
 from .base import Option, StudyResult, register_experiment
-from .compare import COMPARED, HARD_RATE, ROUTE_SETTLE, _for_controller, compare_case
+from .compare import (
+    COMPARED,
+    HARD_RATE,
+    ROUTE_SETTLE,
+    TUNE_RUNS,
+    TUNE_RUNS_OPTION,
+    _for_controller,
+    compare_case,
+)
+
+if TYPE_CHECKING:
+    from .fair_tuning import FairTuning
 
 __all__ = [
     "Margin",
@@ -62,6 +74,8 @@ __all__ = [
     "SENSOR_ROUTE",
     "DRY_FLOOR",
     "designed_case",
+    "tuned_case",
+    "tuning_label",
     "MARGIN_RATES",
     "CLASSICAL_CONTROLLERS",
     "classical_delay_margins",
@@ -585,7 +599,8 @@ def margin_rows(
     progress: Callable[[str, float, int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """:func:`case_margins` as the study's rows: per effect :meth:`Margin.as_dict` with
-    the case's ``controller``, ``rate_hz``, ``sensors`` (``exact`` or ``sensors``),
+    the case's ``controller``, ``tuning`` (``"rule"``; the caller marks a tuned design's
+    ``"tuned"``), ``rate_hz``, ``sensors`` (``exact`` or ``sensors``),
     ``tolerance`` and ``stall_torque`` (N m, the nominal ``u_max / k_R``).
 
     Parameters
@@ -600,6 +615,7 @@ def margin_rows(
     found = case_margins(config, axes, tolerance=tolerance, progress=progress)
     common = {
         "controller": config.controller.name,
+        "tuning": "rule",
         "rate_hz": float(config.rate_hz),
         "sensors": "exact" if config.sensors.exact else "sensors",
         "tolerance": float(tolerance),
@@ -692,6 +708,69 @@ def designed_case(config: RunConfig, controller: str) -> RunConfig:
     """
     case, design = compare_case(config, [controller], load=False)
     return _for_controller(case, controller, design)
+
+
+def tuned_case(
+    config: RunConfig, tuning: "FairTuning", cluster: Any = None, *, yes: bool = True
+) -> tuple[RunConfig | None, dict]:
+    """The case's controller, as designed (:func:`designed_case`), tuned for the case
+    (:func:`~.fair_tuning.tune_controllers`): the case with the tuned controller, or None
+    where the tuning kept the rule (nothing to tune, or no trial beat it), and the
+    tuning's summary.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The case with its controller designed.
+    tuning : FairTuning
+        The budget.
+    cluster : Cluster, optional
+        Where the trials run (default: a LocalCluster for the call).
+    yes : bool
+        Run a tuning of any size (:meth:`~.fair_tuning.FairTuning.check_size`).
+
+    Returns
+    -------
+    (RunConfig or None, dict)
+    """
+    from .fair_tuning import tune_controllers
+
+    (tuned,) = tune_controllers(
+        config, [config.controller], tuning=tuning, cluster=cluster, yes=yes
+    )
+    summary = tuned.summary()
+    if tuned.tuned == tuned.rule:
+        return None, summary
+    return dataclasses.replace(config, controller=tuned.tuned), summary
+
+
+def tuning_label(config: RunConfig) -> str:
+    """The key of a case in a margins study's ``tunings``: ``"exact @ 100 Hz"``,
+    ``"sensors @ 100 Hz"``.
+
+    Parameters
+    ----------
+    config : RunConfig
+
+    Returns
+    -------
+    str
+    """
+    return f"{'exact' if config.sensors.exact else 'sensors'} @ {config.rate_hz:g} Hz"
+
+
+def _check_tuning(*, tune: int = 0, tune_runs: int = TUNE_RUNS, runs: int = 200, **_: Any):
+    """The ``margins`` experiment's tuning, checked before anything runs: its extras
+    (optuna, Dask) where ``tune`` asks for it."""
+    if not tune:
+        if tune_runs != TUNE_RUNS:
+            raise ParameterError("margins.tune_runs: give margins.tune too (the trials)")
+        return []
+    from .._extras import check
+    from .fair_tuning import TUNING_EXTRAS
+
+    check(TUNING_EXTRAS, "reproduce --set margins.tune")
+    return []
 
 
 #: The controllers of the classical cross-check: the SMC (its design told no delay, as
@@ -801,6 +880,15 @@ def classical_delay_margins(
         "relative width of each boundary",
     ),
     seed=Option(0, Interval(0, 2**31, low_open=False), "random seed", integer=True),
+    tune=Option(
+        0,
+        Interval(0, 1e5, low_open=False, high_open=False),
+        "optuna trials per controller and case of a fair tuning (as compare's); the tuned "
+        "controllers' margins beside the rule's (0: none)",
+        integer=True,
+    ),
+    tune_runs=TUNE_RUNS_OPTION,
+    prepare=_check_tuning,
 )
 def margins(
     *,
@@ -808,17 +896,23 @@ def margins(
     duration: float = DEFAULT_DURATION,
     tolerance: float = 0.05,
     seed: int = 0,
+    tune: int = 0,
+    tune_runs: int = TUNE_RUNS,
     controllers: Sequence[str] = COMPARED,
     progress: Callable[[str, float, int], None] | None = None,
 ) -> StudyResult:
     """Every controller's margins (:func:`case_margins`) on :func:`margin_cases`: the
     effects of :data:`STATE_AXES` at 100 Hz and 1 kHz, the timing faults with the default
-    sensors at 100 Hz.
+    sensors at 100 Hz; with ``tune``, also each controller tuned for the case
+    (:func:`~.fair_tuning.tune_controllers`, the same budget for each).
 
     Parameters
     ----------
     runs, duration, tolerance, seed
         The experiment's options.
+    tune, tune_runs : int
+        Trials per controller and case of the fair tuning (0: none) and its training
+        vehicles per trial.
     controllers : sequence of str
         Registered controllers (default every compared one).
     progress : callable, optional
@@ -828,18 +922,40 @@ def margins(
     -------
     StudyResult
         ``rows``: one per controller, case and effect (:meth:`Margin.as_dict` with
-        ``controller``, ``rate_hz``, ``sensors``); ``verdict``:
-        :func:`~.verdicts.margins_verdict`; ``classical``:
-        :func:`classical_delay_margins` (None, with ``classical_skipped``, without
-        python-control).
+        ``controller``, ``tuning`` (``"rule"`` or ``"tuned"``), ``rate_hz``,
+        ``sensors``); a tuned controller whose tuning kept its rule has no rows of its
+        own (``tunings`` says so); ``verdict``: :func:`~.verdicts.margins_verdict`;
+        ``classical``: :func:`classical_delay_margins` (None, with
+        ``classical_skipped``, without python-control).
     """
     rows: list[dict[str, Any]] = []
-    for kind, case in margin_cases(runs=runs, duration=duration, seed=seed):
-        axes = STATE_AXES if kind == "exact" else SENSOR_AXES
-        for name in controllers:
-            designed = designed_case(case, name)
-            rows += margin_rows(designed, axes, tolerance=tolerance, progress=progress)
+    tunings: dict[str, dict] = {}
+    cluster: Any = contextlib.nullcontext(None)
+    if tune:
+        from .cluster import Cluster
+
+        cluster = Cluster()
+    if tune:
+        from .fair_tuning import FairTuning
+    with cluster as on:
+        for kind, case in margin_cases(runs=runs, duration=duration, seed=seed):
+            axes = STATE_AXES if kind == "exact" else SENSOR_AXES
+            for name in controllers:
+                designed = designed_case(case, name)
+                rows += margin_rows(designed, axes, tolerance=tolerance, progress=progress)
+                if not tune:
+                    continue
+                tuned = tuned_case(designed, FairTuning(trials=tune, runs=tune_runs), on)
+                tunings.setdefault(tuning_label(case), {})[name] = tuned[1]
+                if tuned[0] is not None:
+                    rows += [
+                        r | {"tuning": "tuned"}
+                        for r in margin_rows(tuned[0], axes, tolerance=tolerance, progress=progress)
+                    ]
     metrics = margins_metrics(rows, tolerance)
+    if tune:
+        metrics["tunings"] = tunings
+        metrics["tune"] = {"trials": int(tune), "runs": int(tune_runs)}
     try:
         metrics["classical"] = classical_delay_margins(tolerance=tolerance)
     except MissingExtraError as exc:

@@ -656,6 +656,22 @@ def arrival_verdict(metrics: Mapping[str, Any]) -> dict:
 MARGIN_TARGETS = {"controller": "discrete", "delay": 1.0, "friction_share": 0.1, "slip": 0.3}
 
 
+def margin_name(row: Mapping[str, Any]) -> str:
+    """A margins row's controller as the table names it: ``NAME``, or ``NAME (tuned)``
+    for a row of the tuned controller (``tuning = "tuned"``).
+
+    Parameters
+    ----------
+    row : mapping
+        A ``margins`` row.
+
+    Returns
+    -------
+    str
+    """
+    return row["controller"] + (" (tuned)" if row.get("tuning") == "tuned" else "")
+
+
 def margins_verdict(rows) -> dict:
     """Which controller holds the most of each effect, and whether the default SMC meets
     :data:`MARGIN_TARGETS`.
@@ -669,7 +685,9 @@ def margins_verdict(rows) -> dict:
     rows : sequence of mapping
         The ``margins`` rows: ``controller``, ``rate_hz``, ``sensors``, ``axis``,
         ``held`` (None: lost at the case's own value), ``lost`` (None: censored),
-        ``bound``.
+        ``bound``; ``tuning = "tuned"`` for a tuned controller's (ranked beside the
+        rule-based ones as ``NAME (tuned)``; the targets are the rule-based default
+        SMC's).
 
     Returns
     -------
@@ -687,7 +705,7 @@ def margins_verdict(rows) -> dict:
         groups.setdefault(label, {"rows": []})["rows"].append(row)
     firsts: dict[str, int] = {}
     for row in rows:
-        firsts.setdefault(row["controller"], 0)
+        firsts.setdefault(margin_name(row), 0)
     out_groups = {}
     for label, g in groups.items():
         held = [r for r in g["rows"] if r["held"] is not None]
@@ -703,18 +721,18 @@ def margins_verdict(rows) -> dict:
                 at_bound = r["lost"] is None
                 near = r["held"] * tol >= top if sign > 0 else r["held"] <= top * tol
                 if (at_bound and r["held"] == top) or (not top_censored and near):
-                    best.append(r["controller"])
+                    best.append(margin_name(r))
         for name in best:
             firsts[name] += 1
         out_groups[label] = {
             "best": best,
             "held": top,
-            "not_held": [r["controller"] for r in g["rows"] if r["held"] is None],
+            "not_held": [margin_name(r) for r in g["rows"] if r["held"] is None],
         }
     t = MARGIN_TARGETS
     targets = {}
     for row in rows:
-        if row["controller"] != t["controller"]:
+        if row["controller"] != t["controller"] or row.get("tuning") == "tuned":
             continue
         exact = row["sensors"] == "exact"
         down = False

@@ -532,7 +532,9 @@ def test_the_common_delay_margin_of_a_baseline_is_where_the_simulated_loop_break
     m = ic.loop_margins(ctrl)
     both = m["both"].delay_samples
     assert 1.0 < both < 5.0
-    assert both <= min(m["speed"].delay_samples, m["attitude"].delay_samples) + 1e-9
+    # a delay common to both channels breaks the loop no later than either alone (the
+    # LQR's channels are decoupled: equal, to the accuracy of the eigenvalues' loci, 1e-6)
+    assert both <= min(m["speed"].delay_samples, m["attitude"].delay_samples) * (1 + 1e-6)
     assert _holds(config, 0.95 * both) and not _holds(config, 1.05 * both)
     for ch in ("speed", "attitude"):
         lm = m[ch]

@@ -303,8 +303,8 @@ def test_plant_and_spread_belong_to_their_own_command(cli, tmp_path):
     assert (code, err) == (
         2,
         f"agvsmc: error: {tmp_path / 'a.toml'}: plant: a Monte Carlo "
-        f"draws its true vehicles from vehicle and uncertainty; remove "
-        f"plant\n",
+        f"draws its true vehicles from vehicle and uncertainty; remove plant's vehicle "
+        f"parameters (the drive's effects may stay)\n",
     )
     (tmp_path / "b.toml").write_text("x0_spread = [1.0, 1.0]\n" + SINE)
     code, _, err = cli("simulate", "--config", tmp_path / "b.toml", "--out", tmp_path / "o")

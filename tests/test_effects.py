@@ -181,6 +181,17 @@ def test_a_plant_table_takes_the_effects_beside_the_true_vehicle():
     with pytest.raises(ParameterError) as exc:  # named where it is
         RunConfig.from_dict(tomllib.loads(text.replace("delay = 1.5", "delay = -1")))
     assert str(exc.value) == "plant: delay must be in [0, 5], got -1"
+    # the two forms of a table, one in each, merge key by key
+    forms = "[reference]\nname = 'sine'\n[plant]\nfriction = 'coulomb=0.3'\n"
+    forms += "[effects]\nfriction = {viscous = 0.04}\n"
+    assert RunConfig.from_dict(tomllib.loads(forms)).effects.friction == Friction(
+        coulomb=0.3, viscous=0.04
+    )
+    with pytest.raises(ParameterError) as exc:  # a plant table's keys are both kinds
+        RunConfig.from_dict(tomllib.loads(text.replace("delay = 1.5", "delya = 1.5")))
+    assert str(exc.value).endswith(
+        "speed_max, datasheet and the drive's delay, overrun, friction, battery, slip, pwm_bits"
+    )
     # what a sweep reads back for its axis
     from agvsmc.studies.sweep import value_at
 

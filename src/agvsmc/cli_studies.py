@@ -91,6 +91,10 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _runs(n: int) -> str:
+    return f"{n} Monte Carlo run" + ("" if n == 1 else "s")
+
+
 def _cmd_margins(args) -> int:
     from . import cli
     from .report.files import MARGINS_FILES, margins_files
@@ -127,7 +131,7 @@ def _cmd_margins(args) -> int:
         count[0] += 1
         done = names.index(axis) / len(names) if axis in names else 0.0
         bar.show(done, f"{axis} = {value:.4g}: {lost} of {config.runs} lost "
-                 f"({count[0]} Monte Carlo runs)", False)  # fmt: skip
+                 f"({_runs(count[0])})", False)  # fmt: skip
 
     cli._compiling([config.controller], ", about 20 s")
     rows = margin_rows(config, axes, tolerance=args.tolerance, progress=progress)
@@ -140,12 +144,12 @@ def _cmd_margins(args) -> int:
         if tuned is not None:
             found = margin_rows(tuned, axes, tolerance=args.tolerance, progress=progress)
             rows += [r | {"tuning": "tuned"} for r in found]
-    bar.show(1.0, f"{count[0]} Monte Carlo runs", True)
+    bar.show(1.0, _runs(count[0]), True)
     metrics = margins_metrics(rows, args.tolerance)
     if summary is not None:
         metrics["tunings"] = {tuning_label(config): {name: summary}}
     outputs = margins_files(metrics, config)
     if summary is not None and tuned is None:  # (the rows say nothing of it)
-        why = summary["note"] or "no trial beat the rule on the training vehicles"
-        outputs = outputs._replace(text=outputs.text + f"tuned: the rule kept ({why})\n")
+        why = summary["note"] or "the rule is kept: no trial beat it on the training vehicles"
+        outputs = outputs._replace(text=outputs.text + f"tuned: {why}\n")
     return cli._write(args, outputs)

@@ -1436,6 +1436,22 @@ def margins_section(metrics: Mapping[str, Any], *, case: str = "") -> Section:
             "",
             f"First places: {ranking}.",
             *([""] + targets if targets else []),
+            *_tuned_values(metrics.get("tunings")),
         ]
     )
     return Section(text, {"margins.png": fig})
+
+
+def _tuned_values(tunings: Mapping[str, Any] | None) -> list[str]:
+    """The tuned controllers' values (a margins study with ``tune``), a line each."""
+    if not tunings:
+        return []
+    out = ["", "Tuned (compare's fair tuning; the rule where it kept it):", ""]
+    for case, by_name in tunings.items():
+        for name, t in by_name.items():
+            if t.get("note"):
+                out.append(f"- {name}, {case}: {t['note']}")
+            else:
+                values = ", ".join(f"{k} = {fmt(v)}" for k, v in t["params"].items())
+                out.append(f"- {name}, {case}: {values}")
+    return out

@@ -333,7 +333,7 @@ def _check_purpose(base: "RunConfig", ensemble: bool, source: str) -> None:
     if ensemble and base.plant is not None:
         raise ParameterError(
             f"{source}: plant: a Monte Carlo draws its true vehicles from vehicle and "
-            f"uncertainty; remove plant"
+            f"uncertainty; remove plant's vehicle parameters (the drive's effects may stay)"
         )
 
 
@@ -722,7 +722,10 @@ class RunConfig(Validated):
                 except ParameterError as exc:  # VehicleParams speaks of "vehicle"
                     text = str(exc)
                     if key == "plant" and text.startswith("vehicle: "):
-                        raise ParameterError("plant: " + text[len("vehicle: ") :]) from None
+                        text = "plant: " + text[len("vehicle: ") :]
+                        if "; its keys are " in text:  # (a plant table takes the effects too)
+                            text += ", datasheet and the drive's " + ", ".join(PLANT_EFFECT_KEYS)
+                        raise ParameterError(text) from None
                     raise
         _read_specs(kwargs)
         for key, what in (
@@ -763,7 +766,13 @@ def _from_datasheet(table: Mapping[str, Any], key: str) -> dict:
     sheet = table["datasheet"]
     if not isinstance(sheet, Mapping):
         raise ParameterError(f"{key}.datasheet must be a table, got {echo(sheet)}")
-    mapped = Datasheet.from_dict(sheet).vehicle().as_dict()
+    try:
+        mapped = Datasheet.from_dict(sheet).vehicle().as_dict()
+    except ParameterError as exc:  # (the data sheet speaks of vehicle.datasheet)
+        text = str(exc)
+        if key != "vehicle" and text.startswith("vehicle.datasheet"):
+            raise ParameterError(key + text[len("vehicle") :]) from None
+        raise
     return {**mapped, **{k: v for k, v in table.items() if k != "datasheet"}}
 
 
@@ -856,12 +865,29 @@ def _plant_effects(out: dict[str, Any]) -> None:
         ) from None
     merged = dict(effects)
     defaults = PlantEffects().as_dict()
-    for key, value in given.items():
-        here = _without_defaults(merged.get(key, _UNSET), defaults[key])
-        merged[key] = _merge_effect(here, value, key)
+    for key, value in given.items():  # each side as a table (a string form parsed), its
+        mine = _without_defaults(_effect_table(key, value), defaults[key])  # defaults unset
+        here = _without_defaults(_effect_table(key, merged.get(key, _UNSET)), defaults[key])
+        both = _merge_effect(here, mine, key)
+        if both is _UNSET:
+            merged.pop(key, None)
+        else:
+            merged[key] = both
     rest = {k: v for k, v in plant.items() if k not in PLANT_EFFECT_KEYS}
     out["plant"] = rest or None
     out["effects"] = merged
+
+
+def _effect_table(key: str, value: Any) -> Any:
+    """An effect's value as ``as_dict`` writes it (a string form such as
+    ``"coulomb=0.3"`` parsed; unset and malformed values as they are, for the record's own
+    error)."""
+    if value is _UNSET or not isinstance(value, (str, Mapping)):
+        return value
+    try:
+        return PlantEffects.from_dict({key: value}).as_dict()[key]
+    except ParameterError:
+        return value
 
 
 def _without_defaults(value: Any, default: Any) -> Any:

@@ -857,7 +857,7 @@ def _plant_effects(out: dict[str, Any]) -> None:
         raise ParameterError(f"configuration: effects must be a table, got {echo(effects)}")
     given = {k: plant[k] for k in PLANT_EFFECT_KEYS if k in plant}
     try:  # the plant's own effects first, so that an error names where they are
-        PlantEffects.from_dict(given)
+        read = PlantEffects.from_dict(given).as_dict()
     except ParameterError as exc:
         text = str(exc)
         raise ParameterError(
@@ -865,10 +865,10 @@ def _plant_effects(out: dict[str, Any]) -> None:
         ) from None
     merged = dict(effects)
     defaults = PlantEffects().as_dict()
-    for key, value in given.items():  # each side as a table (a string form parsed), its
-        mine = _without_defaults(_effect_table(key, value), defaults[key])  # defaults unset
+    for key in given:  # each side as a table (a string form parsed), its defaults unset
+        mine = _without_defaults(read[key], defaults[key])
         here = _without_defaults(_effect_table(key, merged.get(key, _UNSET)), defaults[key])
-        both = _merge_effect(here, mine, key)
+        both = _merge(here, mine, key, given="plant.", there="effects.")
         if both is _UNSET:
             merged.pop(key, None)
         else:
@@ -898,34 +898,22 @@ def _without_defaults(value: Any, default: Any) -> Any:
     return _UNSET if value is _UNSET or value == default else value
 
 
-def _merge_effect(into: Any, value: Any, path: str) -> Any:
-    """An effect given in ``plant`` (``value``) and in ``effects`` (``into``): tables key
-    by key, one setting with two values refused."""
+def _merge(
+    into: Any, value: Any, path: str, *, given: str = "", there: str = "controller.options."
+) -> Any:
+    """``value`` (a setting written at ``given + path``: an older key's, or an effect in
+    ``plant``) into ``into`` (the same setting at ``there + path``: in
+    ``controller.options``, or in ``effects``), tables key by key; the same setting with
+    two values is refused."""
     if isinstance(into, Mapping) and isinstance(value, Mapping):
         merged = dict(into)
         for k, v in value.items():
-            merged[k] = _merge_effect(merged.get(k, _UNSET), v, f"{path}.{k}")
+            merged[k] = _merge(merged.get(k, _UNSET), v, f"{path}.{k}", given=given, there=there)
         return merged
     if into is not _UNSET and into != value:
         raise ParameterError(
-            f"{path} is given twice, as plant.{path} = {echo(value)} and "
-            f"effects.{path} = {echo(into)}"
-        )
-    return value
-
-
-def _merge(into: Any, value: Any, path: str) -> Any:
-    """``value`` (an older key's) into ``into`` (the same option in ``controller.options``),
-    tables key by key; the same value twice is refused where the two differ."""
-    if isinstance(into, Mapping) and isinstance(value, Mapping):
-        merged = dict(into)
-        for k, v in value.items():
-            merged[k] = _merge(merged.get(k, _UNSET), v, f"{path}.{k}")
-        return merged
-    if into is not _UNSET and into != value:
-        raise ParameterError(
-            f"{path} is given twice, as {path} = {echo(value)} and "
-            f"controller.options.{path} = {echo(into)}"
+            f"{path} is given twice, as {given}{path} = {echo(value)} and "
+            f"{there}{path} = {echo(into)}"
         )
     return value
 

@@ -110,7 +110,7 @@ class BaselineTuning(Validated):
     lqr_integral: float = param(
         0.0,
         Interval(0.0, 1e3, low_open=False, high_open=False),
-        "LQR: decay rate of its integral action on the position errors, 1/s (0: none)",
+        "LQR: decay rate of its integral action on the position error along the path, 1/s (0: none)",
     )
 
     def bandwidth(self, rate_hz: float) -> float:

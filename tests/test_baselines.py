@@ -258,14 +258,14 @@ def test_lqr_gains_are_python_controls_dlqr_for_the_rule():
 
 def test_the_lqr_s_integral_action_follows_its_rule_and_cancels_a_constant_load():
     """The along channel's gains with the integral (summed as the kernel sums it) put its
-    slowest mode at ``lqr_integral``; the across channel keeps its gains. On a line with
-    a constant load the plain LQR lags by the closed form ``2 k_R load / K_a``, and the
-    integral action removes it."""
+    slowest mode at ``lqr_integral * position_rate``; the across channel keeps its gains.
+    On a line with a constant load the plain LQR lags by the closed form ``2 k_R load /
+    K_a``, and the default integral action removes it."""
     from scipy.signal import cont2discrete
 
     from agvsmc.control.lqr import lqi_gains
 
-    tune = BaselineTuning(lqr_integral=0.5)
+    tune = BaselineTuning(position_rate=2.0, lqr_integral=0.25)
     line = make_trajectory("line")
     for rate in (100.0, 1000.0):
         T = 1.0 / rate
@@ -278,13 +278,12 @@ def test_the_lqr_s_integral_action_follows_its_rule_and_cancels_a_constant_load(
         z = np.abs(np.linalg.eigvals(Aa - Ba @ np.array([[ki, *k1]])))
         assert -math.log(z.max()) * rate == pytest.approx(0.5, rel=1e-6)
         load = Disturbance("constant", 0.5)
-        plain = simulate(line, controller="lqr", rate_hz=rate, duration=30.0, disturbance=load)
+        run = dict(controller="lqr", rate_hz=rate, duration=30.0, disturbance=load)
+        plain = simulate(line, **run, baseline=BaselineTuning(lqr_integral=0.0))
         lag = 2.0 * P.k_R * 0.5 / lqr_gains(P, rate, BaselineTuning())[0][0]
         assert plain.metrics["position_error_final"] == pytest.approx(lag, rel=1e-6)
-        held = simulate(
-            line, controller="lqr", rate_hz=rate, duration=30.0, disturbance=load, baseline=tune
-        )
-        assert held.metrics["position_error_final"] < 1e-3 * lag  # (its slowest mode: e^{-0.5 t})
+        held = simulate(line, **run)  # the default: the slowest mode at position_rate, 1/s
+        assert held.metrics["position_error_final"] < 1e-6 * lag
 
 
 def test_an_integral_rate_the_lqr_cannot_reach_is_refused():
@@ -294,7 +293,7 @@ def test_an_integral_rate_the_lqr_cannot_reach_is_refused():
         lqi_gains(P, 100.0, BaselineTuning(lqr_integral=1000.0))
     assert str(exc.value).startswith(
         "baseline.lqr_integral: no weight makes the along channel's slowest mode decay at "
-        "1000 1/s at 100 Hz (the fastest: "
+        "1000 x position_rate = 1000 1/s at 100 Hz (the fastest: "
     )
 
 
@@ -327,9 +326,11 @@ def test_the_lqr_s_integral_sums_the_along_error_only_within_the_voltage_limits(
 @pytest.mark.parametrize("route", ["dock", "l-turn"])
 def test_the_lqr_with_integral_action_parks_against_stiction(route):
     """10 % of the stall torque in Coulomb friction, breakaway 1.25 times it: the plain
-    LQR stops where its position gain no longer breaks the wheels free (short of the
-    closed-form bound ``2 k_R T_break / K_a``, beyond 5 mm); with the integral it parks
-    within 5 mm and 2 degrees, and stays, a minute at the goal."""
+    LQR (no integral action) stops where its position gain no longer breaks the wheels
+    free (short of the closed-form bound ``2 k_R T_break / K_a``, beyond 5 mm); the
+    default LQR (its integral action) parks within 5 mm and 2 degrees, and stays, a
+    minute at the goal; so does a vehicle 20 % off nominal with a load, held ten
+    minutes (it hunts, stick-slip, but within the bounds)."""
     from agvsmc.paths.waypoints import make_route
     from agvsmc.plant import PlantEffects
     from agvsmc.plant.effects import Friction
@@ -338,13 +339,19 @@ def test_the_lqr_with_integral_action_parks_against_stiction(route):
     coulomb = 0.1 * P.u_max / P.k_R
     effects = PlantEffects(friction=Friction(coulomb=coulomb, static=1.25 * coulomb))
     run = dict(controller="lqr", rate_hz=100.0, duration=ref.end_time + 60.0, effects=effects)
-    plain = simulate(ref, **run)
+    plain = simulate(ref, **run, baseline=BaselineTuning(lqr_integral=0.0))
     bound = 2.0 * P.k_R * 1.25 * coulomb / lqr_gains(P, 100.0, BaselineTuning())[0][0]
     assert 5e-3 < plain.metrics["position_error_final"] <= bound
-    held = simulate(ref, **run, baseline=BaselineTuning(lqr_integral=0.5))
+    held = simulate(ref, **run)
     assert held.metrics["position_error_final"] < 5e-3
     assert math.degrees(held.metrics["final_heading_error"]) < 2.0
     assert held.metrics["parked_speed_max"] < 0.01  # parked: no hunting at the goal
+    off = dataclasses.replace(P, M=1.2 * P.M, J_z=1.2 * P.J_z, k_R=1.2 * P.k_R, k_e=0.8 * P.k_e)
+    run.update(duration=ref.end_time + 600.0, disturbance=Disturbance("constant", 0.1))
+    late = simulate(ref, **run, plant=off).to_frame()
+    late = late[late["t"] > ref.end_time + 5.0]
+    assert np.hypot(late["e_x"], late["e_y"]).max() < 5e-3
+    assert np.degrees(np.abs(late["e_theta"])).max() < 2.0
 
 
 def test_lqr_error_model_is_the_linearised_plant():

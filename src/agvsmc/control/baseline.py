@@ -76,7 +76,9 @@ class BaselineTuning(Validated):
     outer loop: ``kx = ky = 1 1/s``), linearised at ``design_speed``; the wheel-speed
     loops close at ``drive_bandwidth`` (capped at ``0.3`` times the sample rate); the LQR
     weighs the other errors by Bryson's rule from the largest acceptable errors below and
-    the supply limit, and its position errors so that they decay at ``position_rate``.
+    the supply limit, and its position errors so that they decay at ``position_rate``,
+    with integral action on the error along the path whose slowest mode decays at
+    ``lqr_integral * position_rate`` (as fast as the other position modes by default).
     """
 
     label = "baseline"
@@ -108,9 +110,10 @@ class BaselineTuning(Validated):
         "LQR: largest acceptable yaw-rate error, rad/s",
     )
     lqr_integral: float = param(
-        0.0,
+        1.0,
         Interval(0.0, 1e3, low_open=False, high_open=False),
-        "LQR: decay rate of its integral action on the position error along the path, 1/s (0: none)",
+        "LQR: decay rate of its integral action on the position error along the path, "
+        "as a fraction of position_rate (0: none)",
     )
 
     def bandwidth(self, rate_hz: float) -> float:

@@ -263,7 +263,7 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     The along channel's sampled model gains the sum ``z_{k+1} = z_k + T e_a,k`` of the
     position error as a state; the weights of :func:`lqr_weights` stay, and the weight on
     ``z`` is the smallest that makes the channel's slowest closed-loop mode decay at
-    ``tuning.lqr_integral`` (found as the position weight is). The across channel keeps
+    ``tuning.lqr_integral * tuning.position_rate`` (found as the position weight is). The across channel keeps
     its gains: at rest the vehicle cannot move sideways, and an integral of the lateral
     error would only turn it on the spot.
 
@@ -291,6 +291,7 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     """
     if not tuning.lqr_integral > 0.0:
         raise ParameterError("lqr: lqi_gains needs baseline.lqr_integral > 0")
+    rate = tuning.lqr_integral * tuning.position_rate
     T = 1.0 / rate_hz
     A1, B1, A2, B2 = error_model(vehicle, tuning.design_speed)
     Q1, Q2, r = lqr_weights(vehicle, rate_hz, tuning)
@@ -298,7 +299,7 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
         Ai, Bi = _integral_model(*_zoh(A1, B1, T), T)
         Qi = np.zeros((4, 4))
         Qi[1:, 1:] = Q1
-        Qi[0, 0] = _position_weight(Ai, Bi, Qi, r, T, tuning.lqr_integral)
+        Qi[0, 0] = _position_weight(Ai, Bi, Qi, r, T, rate)
         K1 = _dlqr(Ai, Bi, Qi, r)[0]
         reached = slowest_rate(Ai, Bi, K1[None, :], T)
         K2 = _dlqr(*_zoh(A2, B2, T), Q2, r)[0]
@@ -306,10 +307,11 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
         raise ParameterError(
             f"lqr: no stabilising Riccati solution at {rate_hz:g} Hz with integral action ({exc})"
         ) from None
-    if reached < tuning.lqr_integral * (1.0 - 1e-6):
+    if reached < rate * (1.0 - 1e-6):
         raise ParameterError(
             f"baseline.lqr_integral: no weight makes the along channel's slowest mode decay "
-            f"at {tuning.lqr_integral:g} 1/s at {rate_hz:g} Hz (the fastest: {reached:.4g} 1/s)"
+            f"at {tuning.lqr_integral:g} x position_rate = {rate:g} 1/s at {rate_hz:g} Hz "
+            f"(the fastest: {reached:.4g} 1/s)"
         )
     return tuple(float(k) for k in K1[1:]), tuple(float(k) for k in K2), float(K1[0])
 

@@ -578,6 +578,20 @@ def test_a_csv_route_stops_dwells_turns_on_the_spot_and_reverses():
     assert np.max(np.abs(h[2])) <= r.alpha_max * (1 + 1e-6)
 
 
+def test_the_compiled_table_is_the_scalar_path_to_the_bit(route):
+    """evaluate() runs the compiled twin of the scalar path that derivatives() and
+    heading() run as Python (a controller object at its own time); at times before, in
+    and after the route, at the knots and between them, the two are equal to the bit."""
+    knots = _knots(route)
+    t = np.concatenate([[-1.0, 0.0], knots, np.linspace(0.0, route.end_time + 1.0, 997)])
+    t = np.concatenate([t, knots[:-1] + 0.37 * np.diff(knots)])
+    d, h = route.evaluate(t), route.evaluate_heading(t)
+    for k, tk in enumerate(t.tolist()):
+        xd, yd = route.derivatives(tk)
+        assert (xd, yd) == (tuple(d[0, :, k]), tuple(d[1, :, k])), tk
+        assert route.heading(tk) == tuple(h[:, k]), tk
+
+
 def test_a_route_rerun_from_its_description_is_the_same_route():
     from agvsmc.sim import RunConfig
 

@@ -184,16 +184,28 @@ def _is_record(value) -> bool:
     return isinstance(value, type) and issubclass(value, tuple) and hasattr(value, "_fields")
 
 
+def _is_number_tuple(value) -> bool:
+    """A plain tuple of numbers or of such tuples (a table of coefficients)."""
+    return type(value) is tuple and all(
+        (isinstance(v, (int, float)) and not isinstance(v, bool)) or _is_number_tuple(v)
+        for v in value
+    )
+
+
 def _globals_of(fn: Callable, names: Mapping[str, object]) -> dict:
     """The module globals ``fn`` reads that a compiled function may read too: modules,
-    numeric constants, named records and numpy dtypes (of structured arrays; twins are
-    added separately)."""
+    numeric constants and tuples of them, named records and numpy dtypes (of structured
+    arrays; twins are added separately)."""
     out = {}
     for key in fn.__code__.co_names:
         if key in names or key not in fn.__globals__:
             continue
         value = fn.__globals__[key]
-        if isinstance(value, (types.ModuleType, int, float, np.dtype)) or _is_record(value):
+        if (
+            isinstance(value, (types.ModuleType, int, float, np.dtype))
+            or _is_record(value)
+            or _is_number_tuple(value)
+        ):
             out[key] = value
     return out
 
@@ -243,8 +255,8 @@ def _hash_code(h, code: types.CodeType) -> None:
 
 
 def _fingerprint(fn: Callable) -> str:
-    """A hash of a function's code and of the numeric constants, records and dtypes (their
-    fields and shapes) it reads (what its compiled twin depends on, short of its callees);
+    """A hash of a function's code and of the numeric constants (and tuples of them),
+    records and dtypes (their fields and shapes) it reads (what its compiled twin depends on, short of its callees);
     no source file is read."""
     h = hashlib.sha256(f"{fn.__module__}.{fn.__qualname__}".encode())
     _hash_code(h, fn.__code__)

@@ -25,7 +25,6 @@ at the first and last waypoint.
 
 from __future__ import annotations
 
-import bisect
 import csv
 import math
 import os
@@ -36,6 +35,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 from numpy.polynomial import Polynomial
 
+from .. import _jit
 from ..errors import ParameterError
 from ..validation import check_input_file, echo
 from .base import ORDER, _short
@@ -254,7 +254,56 @@ class WaypointPath:
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state.pop("_last_table", None)  # a sampled grid is not part of the route
+        state.pop("_record", None)  # rebuilt on use
         return state
+
+    def record(self) -> RouteRecord:
+        """The route's tables as one record of arrays and floats, what the scalar path
+        reads (built once).
+
+        Returns
+        -------
+        RouteRecord
+        """
+        rec = self.__dict__.get("_record")
+        if rec is None:
+
+            def f(a):
+                return np.ascontiguousarray(a, dtype=np.float64)
+
+            def i(a):
+                return np.ascontiguousarray(a, dtype=np.int64)
+
+            (x0, y0), (x1, y1) = self.points[0], self.points[-1]
+            rec = RouteRecord(
+                ps=f(self._ps),
+                pl=f(self._pl),
+                px=f(self._px),
+                py=f(self._py),
+                pth=f(self._pth),
+                pturn=f(self._pturn),
+                tt=f(self._tt),
+                td=f(self._td),
+                ts=f(self._ts),
+                tv=f(self._tv),
+                tdv=f(self._tdv),
+                tkind=i(self._tkind),
+                tdir=f(self._tdir),
+                th0=f(self._th0),
+                tdth=f(self._tdth),
+                tp0=i(self._tp0),
+                tp1=i(self._tp1),
+                length=self.length,
+                end_time=self.end_time,
+                x0=float(x0),
+                y0=float(y0),
+                x1=float(x1),
+                y1=float(y1),
+                start_heading=float(self._start_heading),
+                end_heading=float(self._end_heading),
+            )
+            object.__setattr__(self, "_record", rec)
+        return rec
 
     @property
     def length(self) -> float:
@@ -385,9 +434,10 @@ class WaypointPath:
 
     def _table(self, t: np.ndarray) -> np.ndarray:
         """The derivatives and the heading channel at the times ``t``, shape ``(15, n)``,
-        by the scalar path (one implementation). Where the route rests (before the start,
-        in a dwell, after the end) the scalar path gives one value, filled at once; the
-        last grid is kept (a Monte Carlo samples the same grid for every chunk)."""
+        by the scalar path (one implementation; compiled, :func:`route_samples`). Where
+        the route rests (before the start, in a dwell, after the end) the scalar path
+        gives one value, filled at once; the last grid is kept (a Monte Carlo samples the
+        same grid for every chunk)."""
         cached = self.__dict__.get("_last_table")
         if cached is not None and cached[0].shape == t.shape and np.array_equal(cached[0], t):
             return cached[1]
@@ -407,11 +457,11 @@ class WaypointPath:
                 xd, yd = _scalar_derivatives(self, t0)
                 out[:, mask] = np.array([*xd, *yd, *_scalar_heading(self, t0)])[:, None]
                 rest |= mask
-        for k in np.flatnonzero(~rest).tolist():
-            tk = float(t[k])
-            xd, yd = _scalar_derivatives(self, tk)
-            out[:width, k] = (*xd, *yd)
-            out[width:, k] = _scalar_heading(self, tk)
+        moving = np.flatnonzero(~rest)
+        if moving.size:
+            grid = np.ascontiguousarray(t, dtype=np.float64)
+            _jit.compiled_twin(route_samples)(self.record(), grid, moving, out)
+            out[width, moving] = [_wrap(a) for a in out[width, moving].tolist()]
         object.__setattr__(self, "_last_table", (t.copy(), out))
         return out
 
@@ -433,84 +483,136 @@ DEFAULT_ALPHA_MAX = 1.0
 MAX_DWELL = 1e6
 
 
-def _horner(coef: tuple, u: float) -> float:
+class RouteRecord(NamedTuple):
+    """A route's tables as plain arrays and floats: what the scalar path reads, in Python
+    and compiled (:func:`route_derivatives`, :func:`route_heading`; one implementation).
+    Built once per route (:meth:`WaypointPath.record`)."""
+
+    ps: np.ndarray  # geometry pieces: start s, length, start x, y, heading, turn (m, rad)
+    pl: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
+    pth: np.ndarray
+    pturn: np.ndarray
+    tt: np.ndarray  # timing phases: start t, duration, start s, speed, speed change
+    td: np.ndarray
+    ts: np.ndarray
+    tv: np.ndarray
+    tdv: np.ndarray
+    tkind: np.ndarray  # MOVE, DWELL, TURN (int64)
+    tdir: np.ndarray  # +1 / -1 (float)
+    th0: np.ndarray
+    tdth: np.ndarray
+    tp0: np.ndarray  # first and last piece of each phase's leg (int64)
+    tp1: np.ndarray
+    length: float  # m
+    end_time: float  # s
+    x0: float  # first and last waypoint, m
+    y0: float
+    x1: float
+    y1: float
+    start_heading: float  # rad
+    end_heading: float
+
+
+# the polynomials as plain tuples, highest degree first (for the scalar path)
+(
+    _ROUTE_B,
+    _ROUTE_DB,
+    _ROUTE_DDB,
+    _ROUTE_BI,
+    _ROUTE_H,
+    _ROUTE_DH,
+    _ROUTE_HI,
+    _ROUTE_DDH,
+    _ROUTE_DDDH,
+) = (
+    tuple(float(c) for c in poly.coef[::-1])
+    for poly in (_B, _DB, _DDB, _BI, _H, _DH, _HI, _DDH, _DDDH)
+)
+_ROUTE_NODES = tuple(zip(map(float, _GL_X), map(float, _GL_W)))
+
+
+@_jit.twin
+def route_horner(coef, u: float) -> float:
+    """The polynomial of coefficients ``coef`` (highest degree first) at ``u``."""
     acc = 0.0
     for c in coef:
         acc = acc * u + c
     return acc
 
 
-# the polynomials as plain tuples, highest degree first (for the scalar path)
-_C = {
-    name: tuple(float(c) for c in poly.coef[::-1])
-    for name, poly in (
-        ("B", _B),
-        ("DB", _DB),
-        ("DDB", _DDB),
-        ("BI", _BI),
-        ("H", _H),
-        ("DH", _DH),
-        ("HI", _HI),
-        ("DDH", _DDH),
-        ("DDDH", _DDDH),
-    )
-}
-_NODES = tuple(zip(map(float, _GL_X), map(float, _GL_W)))
+@_jit.twin
+def route_bisect(a, x: float, lo: int, hi: int) -> int:
+    """:func:`bisect.bisect_right` of ``x`` in ``a[lo:hi]`` (sorted)."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < a[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
-def _timing(path: WaypointPath, t: float):
+@_jit.twin
+def route_timing(rec, t: float):
     """The phase at ``t`` (``0 < t < end_time``) and ``s(t)`` with four derivatives."""
-    tt = path._tt
-    j = min(max(bisect.bisect_right(tt, t) - 1, 0), len(tt) - 1)
-    D, v0, dv = float(path._td[j]), float(path._tv[j]), float(path._tdv[j])
+    tt = rec.tt
+    n = len(tt)
+    j = min(max(route_bisect(tt, t, 0, n) - 1, 0), n - 1)
+    D, v0, dv = float(rec.td[j]), float(rec.tv[j]), float(rec.tdv[j])
     u = min(max((t - float(tt[j])) / D, 0.0), 1.0)
-    s = float(path._ts[j]) + v0 * u * D + dv * D * _horner(_C["HI"], u)
-    s1 = v0 + dv * _horner(_C["H"], u)
-    s2 = dv * _horner(_C["DH"], u) / D
-    s3 = dv * _horner(_C["DDH"], u) / D**2
-    s4 = dv * _horner(_C["DDDH"], u) / D**3
-    return j, u, min(max(s, 0.0), path.length), s1, s2, s3, s4
+    s = float(rec.ts[j]) + v0 * u * D + dv * D * route_horner(_ROUTE_HI, u)
+    s1 = v0 + dv * route_horner(_ROUTE_H, u)
+    s2 = dv * route_horner(_ROUTE_DH, u) / D
+    s3 = dv * route_horner(_ROUTE_DDH, u) / (D * D)
+    s4 = dv * route_horner(_ROUTE_DDDH, u) / (D * D * D)
+    return j, u, min(max(s, 0.0), rec.length), s1, s2, s3, s4
 
 
-def _piece(path: WaypointPath, s: float, j: int):
+@_jit.twin
+def route_piece(rec, s: float, j: int):
     """The geometry piece at arc length ``s`` within the leg of phase ``j``: its index,
     the offset into it, and the tangent heading, curvature and its two derivatives."""
-    ps = path._ps
-    lo, hi = int(path._tp0[j]), int(path._tp1[j])
-    i = min(max(bisect.bisect_right(ps, s, lo, hi + 1) - 1, lo), hi)
-    sig = min(max(s - float(ps[i]), 0.0), float(path._pl[i]))
-    L, th0, turn = float(path._pl[i]), float(path._pth[i]), float(path._pturn[i])
+    ps = rec.ps
+    lo, hi = int(rec.tp0[j]), int(rec.tp1[j])
+    i = min(max(route_bisect(ps, s, lo, hi + 1) - 1, lo), hi)
+    sig = min(max(s - float(ps[i]), 0.0), float(rec.pl[i]))
+    L, th0, turn = float(rec.pl[i]), float(rec.pth[i]), float(rec.pturn[i])
     if turn == 0.0:
         return i, sig, th0, 0.0, 0.0, 0.0
     u = sig / L
     return (
         i,
         sig,
-        th0 + turn * _horner(_C["BI"], u),
-        turn / L * _horner(_C["B"], u),
-        turn / L**2 * _horner(_C["DB"], u),
-        turn / L**3 * _horner(_C["DDB"], u),
+        th0 + turn * route_horner(_ROUTE_BI, u),
+        turn / L * route_horner(_ROUTE_B, u),
+        turn / (L * L) * route_horner(_ROUTE_DB, u),
+        turn / (L * L * L) * route_horner(_ROUTE_DDB, u),
     )
 
 
-def _piece_position(path: WaypointPath, i: int, sig: float) -> tuple[float, float]:
+@_jit.twin
+def route_piece_position(rec, i: int, sig: float):
     """The position at ``sig`` into piece ``i`` (a blend: by quadrature of its heading)."""
-    th0, turn = float(path._pth[i]), float(path._pturn[i])
+    th0, turn = float(rec.pth[i]), float(rec.pturn[i])
     if turn == 0.0:
-        return (float(path._px[i]) + sig * math.cos(th0), float(path._py[i]) + sig * math.sin(th0))
-    u = sig / float(path._pl[i])
-    cx = cy = 0.0
-    for xg, wg in _NODES:
-        a = th0 + turn * _horner(_C["BI"], u * xg)
+        return float(rec.px[i]) + sig * math.cos(th0), float(rec.py[i]) + sig * math.sin(th0)
+    u = sig / float(rec.pl[i])
+    cx = 0.0
+    cy = 0.0
+    for xg, wg in _ROUTE_NODES:
+        a = th0 + turn * route_horner(_ROUTE_BI, u * xg)
         cx += wg * math.cos(a)
         cy += wg * math.sin(a)
-    return float(path._px[i]) + sig * cx, float(path._py[i]) + sig * cy
+    return float(rec.px[i]) + sig * cx, float(rec.py[i]) + sig * cy
 
 
-def _scalar_derivatives(path: WaypointPath, t: float):
+@_jit.twin
+def route_derivatives(rec, t: float):
     """:meth:`WaypointPath.derivatives` in plain floats, also behind
-    :meth:`WaypointPath.evaluate` (one implementation: a single run and the batch engine
-    see the same numbers to the bit).
+    :meth:`WaypointPath.evaluate` (compiled; one implementation: a single run and the
+    batch engine see the same numbers).
 
     ``s(t)`` and its derivatives from the timing phase (zero in a rest phase); the
     geometry at ``s`` (heading, curvature and its two derivatives; the position by
@@ -520,33 +622,49 @@ def _scalar_derivatives(path: WaypointPath, t: float):
     ``x''' = p''' s'^3 + 3 p'' s' s'' + p' s'''``,
     ``x'''' = p'''' s'^4 + 6 p''' s'^2 s'' + p'' (3 s''^2 + 4 s' s''') + p' s''''``.
     """
-    if t <= 0.0 or t >= path.end_time:
-        x, y = path.points[0] if t <= 0.0 else path.points[-1]
-        return (float(x), 0.0, 0.0, 0.0, 0.0), (float(y), 0.0, 0.0, 0.0, 0.0)
-    j, _, s, s1, s2, s3, s4 = _timing(path, t)
-    i, sig, th, k, dk, ddk = _piece(path, s, j)
-    x, y = _piece_position(path, i, sig)
-    T = (math.cos(th), math.sin(th))
-    N = (-T[1], T[0])
-    out = []
-    for a in range(2):
-        p2 = k * N[a]
-        p3 = dk * N[a] - k * k * T[a]
-        p4 = (ddk - k**3) * N[a] - 3.0 * k * dk * T[a]
-        out.append(
-            (
-                (x, y)[a],
-                T[a] * s1,
-                p2 * s1**2 + T[a] * s2,
-                p3 * s1**3 + 3.0 * p2 * s1 * s2 + T[a] * s3,
-                p4 * s1**4 + 6.0 * p3 * s1**2 * s2 + p2 * (3.0 * s2**2 + 4.0 * s1 * s3) + T[a] * s4,
-            )
-        )
-    return out[0], out[1]
+    if t <= 0.0:
+        return (rec.x0, 0.0, 0.0, 0.0, 0.0), (rec.y0, 0.0, 0.0, 0.0, 0.0)
+    if t >= rec.end_time:
+        return (rec.x1, 0.0, 0.0, 0.0, 0.0), (rec.y1, 0.0, 0.0, 0.0, 0.0)
+    j, _, s, s1, s2, s3, s4 = route_timing(rec, t)
+    i, sig, th, k, dk, ddk = route_piece(rec, s, j)
+    x, y = route_piece_position(rec, i, sig)
+    tx = math.cos(th)
+    ty = math.sin(th)
+    p2x = k * -ty
+    p3x = dk * -ty - k * k * tx
+    p4x = (ddk - (k * k * k)) * -ty - 3.0 * k * dk * tx
+    p2y = k * tx
+    p3y = dk * tx - k * k * ty
+    p4y = (ddk - (k * k * k)) * tx - 3.0 * k * dk * ty
+    return (
+        (
+            x,
+            tx * s1,
+            p2x * (s1 * s1) + tx * s2,
+            p3x * (s1 * s1 * s1) + 3.0 * p2x * s1 * s2 + tx * s3,
+            p4x * (s1 * s1 * s1 * s1)
+            + 6.0 * p3x * (s1 * s1) * s2
+            + p2x * (3.0 * (s2 * s2) + 4.0 * s1 * s3)
+            + tx * s4,
+        ),
+        (
+            y,
+            ty * s1,
+            p2y * (s1 * s1) + ty * s2,
+            p3y * (s1 * s1 * s1) + 3.0 * p2y * s1 * s2 + ty * s3,
+            p4y * (s1 * s1 * s1 * s1)
+            + 6.0 * p3y * (s1 * s1) * s2
+            + p2y * (3.0 * (s2 * s2) + 4.0 * s1 * s3)
+            + ty * s4,
+        ),
+    )
 
 
-def _scalar_heading(path: WaypointPath, t: float):
-    """:meth:`WaypointPath.heading` in plain floats.
+@_jit.twin
+def route_heading(rec, t: float):
+    """:meth:`WaypointPath.heading` in plain floats, the heading not yet wrapped (the
+    wrap, :func:`_wrap`, is Python's ``math.remainder``, which numba lacks).
 
     Moving: the tangent's heading ``th`` (plus ``pi`` backwards) and its rates along the
     motion, ``th' = k s'``, ``th'' = k' s'^2 + k s''``, ``th''' = k'' s'^3 + 3 k' s' s''
@@ -554,32 +672,56 @@ def _scalar_heading(path: WaypointPath, t: float):
     the start); turning on the spot: ``th0 + dth h(u)`` with ``u`` the phase's share.
     """
     if t <= 0.0:
-        return path._start_heading, 0.0, 0.0, 0.0, float(path._tdir[0])
-    if t >= path.end_time:
-        return path._end_heading, 0.0, 0.0, 0.0, float(path._tdir[-1])
-    j, u, s, s1, s2, s3, _ = _timing(path, t)
-    kind, direction = int(path._tkind[j]), float(path._tdir[j])
+        return rec.start_heading, 0.0, 0.0, 0.0, float(rec.tdir[0])
+    if t >= rec.end_time:
+        return rec.end_heading, 0.0, 0.0, 0.0, float(rec.tdir[len(rec.tdir) - 1])
+    j, u, s, s1, s2, s3, _ = route_timing(rec, t)
+    kind, direction = int(rec.tkind[j]), float(rec.tdir[j])
     if kind == DWELL:
-        return float(path._th0[j]), 0.0, 0.0, 0.0, direction
+        return float(rec.th0[j]), 0.0, 0.0, 0.0, direction
     if kind == TURN:
-        D, dth = float(path._td[j]), float(path._tdth[j])
+        D, dth = float(rec.td[j]), float(rec.tdth[j])
         return (
-            _wrap(float(path._th0[j]) + dth * _horner(_C["H"], u)),
-            dth * _horner(_C["DH"], u) / D,
-            dth * _horner(_C["DDH"], u) / D**2,
-            dth * _horner(_C["DDDH"], u) / D**3,
+            float(rec.th0[j]) + dth * route_horner(_ROUTE_H, u),
+            dth * route_horner(_ROUTE_DH, u) / D,
+            dth * route_horner(_ROUTE_DDH, u) / (D * D),
+            dth * route_horner(_ROUTE_DDDH, u) / (D * D * D),
             direction,
         )
-    _, _, th, k, dk, ddk = _piece(path, s, j)
+    _, _, th, k, dk, ddk = route_piece(rec, s, j)
     if direction < 0.0:
         th += math.pi
     return (
-        _wrap(th),
+        th,
         k * s1,
         dk * s1 * s1 + k * s2,
-        ddk * s1**3 + 3.0 * dk * s1 * s2 + k * s3,
+        ddk * (s1 * s1 * s1) + 3.0 * dk * s1 * s2 + k * s3,
         direction,
     )
+
+
+@_jit.twin
+def route_samples(rec, t, index, out) -> None:
+    """:func:`route_derivatives` and :func:`route_heading` at the times ``t[index]`` into
+    the columns ``index`` of ``out`` (15 rows: X and its 4 derivatives, Y and its, the
+    heading unwrapped, its 3 rates and the direction)."""
+    for n in range(len(index)):
+        k = index[n]
+        xd, yd = route_derivatives(rec, t[k])
+        out[0, k], out[1, k], out[2, k], out[3, k], out[4, k] = xd
+        out[5, k], out[6, k], out[7, k], out[8, k], out[9, k] = yd
+        out[10, k], out[11, k], out[12, k], out[13, k], out[14, k] = route_heading(rec, t[k])
+
+
+def _scalar_derivatives(path: WaypointPath, t: float):
+    """:func:`route_derivatives` of ``path``."""
+    return route_derivatives(path.record(), t)
+
+
+def _scalar_heading(path: WaypointPath, t: float):
+    """:func:`route_heading` of ``path``, the heading wrapped to ``(-pi, pi]``."""
+    th, d1, d2, d3, direction = route_heading(path.record(), t)
+    return _wrap(th), d1, d2, d3, direction
 
 
 def _wrap(a: float) -> float:

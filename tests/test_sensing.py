@@ -516,7 +516,7 @@ def test_the_run_records_the_estimate_and_the_configuration_round_trips():
             ["--sensors", "default", "--estimator", "q=1"],
             "estimator: unknown key 'q'; its keys are method, disturbance_noise, bias_noise, "
             "odometry_noise, heading_noise, initial_position_std, initial_heading_std, "
-            "distance_scale_std, heading_scale_std",
+            "distance_scale_std, heading_scale_std, slip_turn",
         ),
         (
             ["--estimator", "method=kalman"],

@@ -241,3 +241,89 @@ def test_a_hold_split_at_a_hair_runs():
     eff = PlantEffects(delay=2.0000000000000004, slip=Slip(mu=0.5))
     run = simulate(SINE, rate_hz=100.0, duration=1.0, effects=eff)
     assert np.isfinite(run.x).all()
+
+
+# ------------------------------------------------------------ the estimator's spin gate
+
+
+def _spin_allowance(sensors: Sensors, T: float) -> float:
+    """The gate's allowance per sample, from its documented terms (docs/estimation.md):
+    5 gyro standard deviations of the turn, 2 encoder counts' turn, 20 rad/s^2 of yaw
+    acceleration between the gyro's reading and its mean over the sample."""
+    count = P.r * 2.0 * math.pi / sensors.encoder_counts
+    return 5.0 * sensors.gyro_noise * math.sqrt(T) + 2.0 * count / P.l + 10.0 * T * T
+
+
+@pytest.mark.parametrize("rate", [100.0, 1000.0])
+def test_a_vehicle_at_rest_spinning_its_wheels_is_not_taken_to_turn(rate):
+    """The gyro reads no turn while the encoders count the wheels turning in opposite
+    directions at 30 rad/s (a spin on the spot, 7.5 rad/s of encoder heading): with the
+    gate the heading estimate moves by the allowance a sample (within 5 %: what the bias
+    estimate and the model add), a fraction of the spin; without it (slip_turn = 0) it
+    follows the wheels. (The allowance is the gate's limit: a spin slower than it a
+    sample, 0.39 rad/s at 100 Hz and 1.18 rad/s at 1 kHz here, passes.)"""
+    from agvsmc.sensing import Estimator, Measurements
+
+    sensors = Sensors(exact=False, gyro=True, pose=False)
+    T = 1.0 / rate
+    spun = P.r * 60.0 / P.l  # the encoders' heading after 1 s, rad
+    leak = rate * _spin_allowance(sensors, T)  # the allowance over 1 s, rad
+    for share in (0.2, 0.0):
+        est = Estimator(sensors, rate_hz=rate, tuning=EstimatorTuning(slip_turn=share))
+        for k in range(int(rate) + 1):
+            m = Measurements(-30 * k * T, 30 * k * T, 0.0, math.nan, math.nan, False, 0, 0, 0, 0)
+            out = est.update(k * T, m, (-3.0, 3.0))
+        if share:
+            assert leak <= out.theta <= 1.05 * leak < 0.2 * spun
+        else:
+            assert out.theta == pytest.approx(spun, rel=1e-3)
+
+
+def test_the_spin_gate_changes_nothing_where_nothing_spins():
+    """Without slip the encoders' turn stays within the gyro's and the allowance: the
+    closed loop with the default sensors is the same to the bit with the gate on and off,
+    on a route and on the sine, at 100 Hz and 1 kHz, on a vehicle 10 % off nominal."""
+    from agvsmc.paths.waypoints import make_route
+
+    off = dataclasses.replace(P, r=1.1 * P.r, l=0.9 * P.l, M=1.1 * P.M, k_R=0.9 * P.k_R)
+    for ref, rate in ((make_route("lane-change"), 100.0), (make_trajectory("sine"), 1000.0)):
+        runs = [
+            simulate(
+                ref,
+                rate_hz=rate,
+                duration=20.0,
+                plant=off,
+                sensors=Sensors.default(),
+                estimator=EstimatorTuning(slip_turn=share),
+            )
+            for share in (0.2, 0.0)
+        ]
+        a, b = (r.to_frame().to_numpy() for r in runs)
+        assert np.array_equal(a, b)
+
+
+def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
+    """The l-turn at 100 Hz with the default sensors on a floor of mu = 0.3, a vehicle
+    of the margins study's Monte Carlo that the exact state holds: without the gate the
+    encoders' count of a spinning wheel in the corner turns the estimate and the vehicle
+    away (metres off); with it the vehicle holds the route within a few cm."""
+    from agvsmc.paths.waypoints import make_route
+    from agvsmc.sim import Disturbance
+
+    rel = {"r": 0.826, "l": 1.137, "J": 0.827, "M": 0.938, "m": 0.972, "J_z": 1.186,
+           "k_T": 1.025, "k_R": 0.904, "k_e": 0.897}  # fmt: skip
+    plant = dataclasses.replace(P, **{k: v * getattr(P, k) for k, v in rel.items()})
+    ref = make_route("l-turn")
+    run = dict(
+        rate_hz=100.0,
+        duration=ref.end_time + 2.0,
+        plant=plant,
+        effects=PlantEffects(slip=Slip(mu=0.3)),
+        disturbance=Disturbance("constant", 0.1),
+        sensors=Sensors.default(),
+    )
+    exact = {k: v for k, v in run.items() if k != "sensors"}
+    assert simulate(ref, **exact).metrics["position_error_late_max"] < 1e-3
+    gated = simulate(ref, **run).metrics["moving_error_max"]
+    loose = simulate(ref, **run, estimator=EstimatorTuning(slip_turn=0.0))
+    assert gated < 0.1 < 1.0 < loose.metrics["moving_error_max"]

@@ -13,6 +13,7 @@ from agvsmc import simulate
 from agvsmc.errors import ParameterError
 from agvsmc.paths import make_trajectory
 from agvsmc.plant import PlantEffects, State
+from agvsmc.plant import VehicleParams
 from agvsmc.sensing import Estimator, FixTiming, Measurements, Sensors, parse_fix_timing
 from agvsmc.sensing.sensors import SensorSpec, fix_queue_reset, fix_slots, measure
 
@@ -49,7 +50,9 @@ def test_a_reading_that_is_not_finite_is_a_prediction_without_correction(reading
 
 def test_a_late_update_propagates_over_the_samples_missed():
     est, clean = _started(), _started()
-    ramp = lambda k: ZERO._replace(phi_left=1e-3 * k, phi_right=1.2e-3 * k)  # noqa: E731
+    p = VehicleParams()
+    turning = ZERO._replace(gyro=p.r * 0.2 / p.l)  # the gyro reads the encoders' turn
+    ramp = lambda k: turning._replace(phi_left=1e-3 * k, phi_right=1.2e-3 * k)  # noqa: E731
     for k in range(1, 200):  # a steady turn: the model predicts the missed samples well
         for e in (est, clean):
             e.update(k * 1e-3, ramp(k), (5.0, 6.0))

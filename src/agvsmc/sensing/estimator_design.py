@@ -105,6 +105,12 @@ class EstimatorTuning(Validated):
         Interval(0.0, 0.5, low_open=False, high_open=False),
         "prior std of the odometry's heading scale error (radius / track), relative",
     )
+    slip_turn: float = param(
+        0.2,
+        Interval(0.0, 10.0, low_open=False, high_open=False),
+        "wheel-spin gate: share of the gyro's turn by which the encoders' turn in a "
+        "sample may differ from it before the excess is taken as spin (0: no gate)",
+    )
 
 
 class EstimatorDesign(NamedTuple):
@@ -137,6 +143,8 @@ class EstimatorDesign(NamedTuple):
     p0_hscale: float  # prior variance of the heading scale error
     slots: int  # ring buffer of odometry poses
     raw: bool  # no estimator: dead reckoning and finite differences
+    gate_turn: float  # wheel-spin gate on the encoders' turn: allowed excess, rad
+    gate_turn_share: float  # ... plus this share of the gyro's turn (0: no gate)
 
 
 def channel_models(vehicle: VehicleParams, T: float):
@@ -413,7 +421,49 @@ def design_estimator(
         p0_hscale=tuning.heading_scale_std**2 if sensors.pose else 0.0,
         slots=latency + 2,
         raw=tuning.method == "raw",
+        **spin_gates(sensors, vehicle, T, tuning),
     )
+
+
+#: The wheel-spin gate's allowance (docs/estimation.md, "Wheel spin"): gyro noise in
+#: standard deviations, encoder counts, and the largest yaw acceleration over a sample
+#: (rad/s^2).
+GATE_SIGMAS, GATE_COUNTS, GATE_YAW_ACCELERATION = 5.0, 2.0, 20.0
+
+
+def spin_gates(sensors: Sensors, vehicle: VehicleParams, T: float, tuning: EstimatorTuning):
+    """The wheel-spin gate's allowance per sample (the design's ``gate_*`` fields).
+
+    The encoders' turn over a sample may differ from the gyro's by ``GATE_SIGMAS``
+    standard deviations of the gyro's turn, the turn of ``GATE_COUNTS`` encoder counts,
+    the gyro's reading at the sample against its mean over it at a yaw acceleration of
+    ``GATE_YAW_ACCELERATION`` (``a T^2 / 2``), and ``slip_turn`` of the
+    gyro's turn; the excess is wheel spin, and the encoders' heading offset moves by it
+    (docs/estimation.md).
+
+    Parameters
+    ----------
+    sensors : Sensors
+    vehicle : VehicleParams
+        The nominal vehicle.
+    T : float
+        Sample period, s.
+    tuning : EstimatorTuning
+
+    Returns
+    -------
+    dict
+        ``gate_turn`` (rad) and ``gate_turn_share`` (0: no gate; without a gyro, none).
+    """
+    count = vehicle.r * 2.0 * math.pi / sensors.encoder_counts  # m of wheel a count
+    return {
+        "gate_turn": (
+            GATE_SIGMAS * sensors.gyro_noise * math.sqrt(T)
+            + GATE_COUNTS * count / vehicle.l
+            + 0.5 * GATE_YAW_ACCELERATION * T * T
+        ),
+        "gate_turn_share": tuning.slip_turn if sensors.gyro else 0.0,
+    }
 
 
 def placeholder_design(
@@ -465,4 +515,6 @@ def placeholder_design(
         p0_hscale=0.0,
         slots=latency + 2,
         raw=True,
+        gate_turn=0.0,
+        gate_turn_share=0.0,
     )

@@ -124,6 +124,7 @@ STATE_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
     ("cs", (2,)),
     ("odo", (2,)),
     ("offset", (2,)),
+    ("encoder_heading", (1,)),
     ("start", (3,)),
     ("ab", (4,)),
     ("q", (NQ,)),
@@ -153,7 +154,8 @@ class EstimatorState(NamedTuple):
     P: Any  # (NC, NC) its covariance (at the last fix)
     cs: Any  # (2,) cos and sin of dtheta (it changes only at a fix)
     odo: Any  # (2,) odometry position X_o, Y_o
-    offset: Any  # (2,) the encoder distance and heading at the start
+    offset: Any  # (2,) the encoder distance and heading at the start (and the spin cut)
+    encoder_heading: Any  # (1,) the encoders' heading at the last sample (the spin gate's)
     start: Any  # (3,) the start pose X_0, Y_0, theta_0
     ab: Any  # (4,) the displacement's heading-scale sensitivities A_x, A_y, B_x, B_y
     q: Any  # (NQ,) cumulative process noise of the correction (Q_*)
@@ -252,6 +254,7 @@ def _clear(st, ring) -> None:
     _zero_vector(st.cs)
     _zero_vector(st.odo)
     _zero_vector(st.offset)
+    _zero_vector(st.encoder_heading)
     _zero_vector(st.start)
     _zero_vector(st.ab)
     _zero_vector(st.q)
@@ -368,6 +371,7 @@ def estimator_start(design, memory, X0: float, Y0: float, theta0: float, m):
     st.offset[0] = 0.5 * design.r * (m.phi_left + m.phi_right)
     st.offset[1] = design.r * (m.phi_right - m.phi_left) / design.l - theta0
     st.xa[XA_PSI] = theta0
+    st.encoder_heading[0] = theta0
     st.odo[0] = X0
     st.odo[1] = Y0
     st.start[0] = X0
@@ -524,6 +528,17 @@ def _advance(design, st, ring, k: int, m, u_left: float, u_right: float, measure
     rv = p[3]
     y3 = rv[0] * x0 + rv[1] * x1 + rv[2] * x2 + rv[3] * x3 + g[3] * u1
     s_meas, psi_meas = _encoder_readings(design, st, m)
+    if measured and design.gate_turn_share > 0.0:
+        # wheel spin: the encoders' turn over the sample beyond the gyro's and the
+        # sample's allowance is the wheels', not the body's; the encoders' heading
+        # offset takes that excess (docs/estimation.md, "Wheel spin")
+        turn_gyro = design.T * (m.gyro - xa[XA_B])
+        excess = (psi_meas - st.encoder_heading[0]) - turn_gyro
+        allowed = design.gate_turn + design.gate_turn_share * abs(turn_gyro)
+        if abs(excess) > allowed:
+            cut = excess - math.copysign(allowed, excess)
+            st.offset[1] += cut
+            psi_meas -= cut
     hv = design.h_v[YV_DISTANCE]
     e_dist = 0.0
     if measured:
@@ -586,6 +601,8 @@ def _advance(design, st, ring, k: int, m, u_left: float, u_right: float, measure
     xa[3] = pred3 + ka[YA_HEADING] * f_head + ka[YA_GYRO] * f_gyro + ka[YA_TORQUE] * f_torque
     ka = Ka[4]
     xa[4] = pred4 + ka[YA_HEADING] * f_head + ka[YA_GYRO] * f_gyro + ka[YA_TORQUE] * f_torque
+    # the spin gate's last reading (a sample without one: as the estimate turned)
+    st.encoder_heading[0] = psi_meas if measured else st.encoder_heading[0] + xa[XA_PSI] - psi_old
     # odometry: the quadrature's position, moved along the (midpoint) heading by the
     # correction of s
     ds = xv[XV_S] - y0

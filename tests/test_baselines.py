@@ -345,7 +345,7 @@ def test_the_lqr_with_integral_action_parks_against_stiction(route):
     held = simulate(ref, **run)
     assert held.metrics["position_error_final"] < 5e-3
     assert math.degrees(held.metrics["final_heading_error"]) < 2.0
-    assert held.metrics["parked_speed_max"] < 0.01  # parked: no hunting at the goal
+    assert held.metrics["parked_speed_max"] < 0.01  # parked: creeping at most mm/s
     off = dataclasses.replace(P, M=1.2 * P.M, J_z=1.2 * P.J_z, k_R=1.2 * P.k_R, k_e=0.8 * P.k_e)
     run.update(duration=ref.end_time + 600.0, disturbance=Disturbance("constant", 0.1))
     late = simulate(ref, **run, plant=off).to_frame()

@@ -327,3 +327,32 @@ def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
     gated = simulate(ref, **run).metrics["moving_error_max"]
     loose = simulate(ref, **run, estimator=EstimatorTuning(slip_turn=0.0))
     assert gated < 0.1 < 1.0 < loose.metrics["moving_error_max"]
+
+
+def test_the_gate_s_share_of_the_gyro_s_turn_is_the_heading_scale_it_forgives():
+    """A fast turn on the spot (the gyro 10 rad/s, 100 Hz, no fixes) with encoders that
+    count q of it: within the share (q = 0.85: 15 % < slip_turn = 0.2) the heading
+    estimate is the one without the gate, to the bit; beyond it (q = 0.6) each sample's
+    encoder turn is raised towards the gyro's but never past the gyro's less the share,
+    so after 1 s the estimate lies between the encoders' 6 rad and 10 (1 - 0.2) = 8 rad
+    (below that by what the gyro-bias estimate takes of the difference)."""
+    from agvsmc.sensing import Estimator, Measurements
+
+    sensors = Sensors(exact=False, gyro=True, gyro_noise=0.0, pose=False)
+    T, w = 0.01, 10.0
+    for q in (0.85, 0.6):
+        wheel = q * w * P.l / (2.0 * P.r)  # each wheel's rate for q w of encoder turn
+        got = []
+        for share in (0.2, 0.0):
+            est = Estimator(sensors, rate_hz=100.0, tuning=EstimatorTuning(slip_turn=share))
+            for k in range(101):
+                phi = wheel * k * T
+                m = Measurements(-phi, phi, w if k else 0.0, math.nan, math.nan, False, 0, 0, 0, 0)
+                out = est.update(k * T, m, (-6.0, 6.0))
+            got.append(out.theta)
+        gated, plain = got
+        assert plain == pytest.approx(q * w, rel=2e-2)
+        if q > 0.8:
+            assert gated == plain
+        else:
+            assert plain + 0.5 < gated < w * (1 - 0.2)

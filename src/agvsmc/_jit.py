@@ -80,8 +80,9 @@ def twin(fn: Callable, *, dispatched: bool = False) -> Callable:
     Parameters
     ----------
     fn : callable
-        A plain-``float`` function using :mod:`math`, its own module's numeric constants,
-        named records and numpy dtypes (of structured arrays), and other twins.
+        A plain-``float`` function using :mod:`math`, its own module's numeric constants
+        and tuples of them (of one type: numba's homogeneous tuples), named records and
+        numpy dtypes (of structured arrays), and other twins.
     dispatched : bool
         Called by a dispatch builder (:func:`register_dispatch`) rather than by name: a
         reaching law's kernel.

@@ -20,7 +20,10 @@ speed and yaw-rate errors (the accelerations unweighted) and ``R = 1 / (2 u_max)
 range of ``u'_1``, ``u'_2``); the weight on the position error is the one that makes the
 channel's slowest mode decay at the position rate, as every controller's position-error
 modes do. The voltages are the feedforward along the path
-(:func:`.baseline.drive_feedforward`) plus ``-K e``.
+(:func:`.baseline.drive_feedforward`) plus ``-K e``; by default the along channel also
+sums its position error, ``z_{k+1} = z_k + T e_a`` (integral action, its slowest mode at
+``lqr_integral`` times the position rate, :func:`lqi_gains`), with ``-K_z z`` in the
+voltages and the sum held while the drive is at a limit.
 """
 
 from __future__ import annotations
@@ -263,7 +266,8 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
     The along channel's sampled model gains the sum ``z_{k+1} = z_k + T e_a,k`` of the
     position error as a state; the weights of :func:`lqr_weights` stay, and the weight on
     ``z`` is the smallest that makes the channel's slowest closed-loop mode decay at
-    ``tuning.lqr_integral * tuning.position_rate`` (found as the position weight is). The across channel keeps
+    ``tuning.lqr_integral * tuning.position_rate`` (found as the position weight is). The
+    across channel keeps
     its gains: at rest the vehicle cannot move sideways, and an integral of the lateral
     error would only turn it on the spot.
 
@@ -311,7 +315,7 @@ def lqi_gains(vehicle, rate_hz: float, tuning: BaselineTuning) -> tuple[tuple, t
         raise ParameterError(
             f"baseline.lqr_integral: no weight makes the along channel's slowest mode decay "
             f"at {tuning.lqr_integral:g} x position_rate = {rate:g} 1/s at {rate_hz:g} Hz "
-            f"(the fastest: {reached:.4g} 1/s)"
+            f"(the fastest: {reached:.4g} 1/s; lower lqr_integral, or 0 for none)"
         )
     return tuple(float(k) for k in K1[1:]), tuple(float(k) for k in K2), float(K1[0])
 
@@ -371,7 +375,8 @@ def lqr_step(d, memory, t, x, xd, yd, hd):
 
 
 class LQRController(BaselineController):
-    """LQR on the linearised tracking errors of kinematics and drive, with feedforward.
+    """LQR on the linearised tracking errors of kinematics and drive, with feedforward
+    and (by default) integral action on the error along the path.
 
     Parameters
     ----------
@@ -418,5 +423,5 @@ register_controller(
     "lqr",
     LQRController,
     description="LQR on the linearised tracking errors of kinematics and "
-    "drive, with feedforward (baseline)",
+    "drive, with feedforward and integral action (baseline)",
 )

@@ -531,6 +531,7 @@ class RouteRecord(NamedTuple):
     for poly in (_B, _DB, _DDB, _BI, _H, _DH, _HI, _DDH, _DDDH)
 )
 _ROUTE_NODES = tuple(zip(map(float, _GL_X), map(float, _GL_W)))
+_ROUTE_DWELL, _ROUTE_TURN = DWELL, TURN  # (the twins' own names in their shared namespace)
 
 
 @_jit.twin
@@ -677,9 +678,9 @@ def route_heading(rec, t: float):
         return rec.end_heading, 0.0, 0.0, 0.0, float(rec.tdir[len(rec.tdir) - 1])
     j, u, s, s1, s2, s3, _ = route_timing(rec, t)
     kind, direction = int(rec.tkind[j]), float(rec.tdir[j])
-    if kind == DWELL:
+    if kind == _ROUTE_DWELL:
         return float(rec.th0[j]), 0.0, 0.0, 0.0, direction
-    if kind == TURN:
+    if kind == _ROUTE_TURN:
         D, dth = float(rec.td[j]), float(rec.tdth[j])
         return (
             float(rec.th0[j]) + dth * route_horner(_ROUTE_H, u),

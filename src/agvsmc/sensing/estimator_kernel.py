@@ -8,7 +8,8 @@ Three parts, one design (docs/estimation.md; the numbers: :mod:`.estimator_desig
   ``[psi, omega, domega/dt, d_a, b]`` (``psi`` the encoder heading, ``d_a`` the disturbance
   on ``u'_2``, ``b`` the gyro bias). Inputs: the voltages the controller applied.
   Measurements: encoder distance and heading, the gyro, the motor torques (current
-  sensors). Steady-state gains. Accelerations come from the model, never from
+  sensors); the encoders' turn beyond the gyro's and an allowance is wheel spin, kept
+  out (:func:`.estimator_design.spin_gates`). Steady-state gains. Accelerations come from the model, never from
   differences.
 * **Odometry** -- the position integrated over each hold with the same quadrature as the
   plant (:func:`agvsmc.plant.plant_step`) from the estimated channels, and moved with each

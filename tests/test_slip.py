@@ -281,32 +281,36 @@ def test_a_vehicle_at_rest_spinning_its_wheels_is_not_taken_to_turn(rate):
 
 def test_the_spin_gate_changes_nothing_where_nothing_spins():
     """Without slip the encoders' turn stays within the gyro's and the allowance: the
-    closed loop with the default sensors is the same to the bit with the gate on and off,
-    on a route and on the sine, at 100 Hz and 1 kHz, on a vehicle 10 % off nominal."""
+    closed loop with the default sensors gives the same metrics to the bit with the gate
+    on and off (the compiled engine, as a Monte Carlo runs it), on a route and on the
+    sine, at 100 Hz and 1 kHz, on vehicles up to 10 % off nominal."""
     from agvsmc.paths.waypoints import make_route
 
     off = dataclasses.replace(P, r=1.1 * P.r, l=0.9 * P.l, M=1.1 * P.M, k_R=0.9 * P.k_R)
+    low = dataclasses.replace(P, r=0.9 * P.r, l=1.1 * P.l, J_z=1.1 * P.J_z, k_e=1.1 * P.k_e)
+    params = np.array([P.physical, off.physical, low.physical])
     for ref, rate in ((make_route("lane-change"), 100.0), (make_trajectory("sine"), 1000.0)):
-        runs = [
-            simulate(
-                ref,
+        tables = []
+        for share in (0.2, 0.0):
+            config = RunConfig(
+                reference=ref,
                 rate_hz=rate,
                 duration=20.0,
-                plant=off,
                 sensors=Sensors.default(),
                 estimator=EstimatorTuning(slip_turn=share),
             )
-            for share in (0.2, 0.0)
-        ]
-        a, b = (r.to_frame().to_numpy() for r in runs)
-        assert np.array_equal(a, b)
+            res = run_vehicles(config, np.zeros((3, 3)), params, np.array([1, 2, 3]))
+            tables.append(res.metric_table)
+        assert np.array_equal(*tables, equal_nan=True)
+        assert np.all(np.isfinite(tables[0][:, METRIC_NAMES.index("position_error_late_max")]))
 
 
 def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
     """The l-turn at 100 Hz with the default sensors on a floor of mu = 0.3, a vehicle
-    of the margins study's Monte Carlo that the exact state holds: without the gate the
-    encoders' count of a spinning wheel in the corner turns the estimate and the vehicle
-    away (metres off); with it the vehicle holds the route within a few cm."""
+    of the margins study's Monte Carlo that the exact state holds (three noise seeds):
+    without the gate the encoders' count of a spinning wheel in the corner turns the
+    estimate and the vehicle away (metres off); with it the vehicle holds the route
+    within a few cm."""
     from agvsmc.paths.waypoints import make_route
     from agvsmc.sim import Disturbance
 
@@ -314,19 +318,26 @@ def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
            "k_T": 1.025, "k_R": 0.904, "k_e": 0.897}  # fmt: skip
     plant = dataclasses.replace(P, **{k: v * getattr(P, k) for k, v in rel.items()})
     ref = make_route("l-turn")
-    run = dict(
-        rate_hz=100.0,
-        duration=ref.end_time + 2.0,
-        plant=plant,
-        effects=PlantEffects(slip=Slip(mu=0.3)),
-        disturbance=Disturbance("constant", 0.1),
-        sensors=Sensors.default(),
-    )
-    exact = {k: v for k, v in run.items() if k != "sensors"}
-    assert simulate(ref, **exact).metrics["position_error_late_max"] < 1e-3
-    gated = simulate(ref, **run).metrics["moving_error_max"]
-    loose = simulate(ref, **run, estimator=EstimatorTuning(slip_turn=0.0))
-    assert gated < 0.1 < 1.0 < loose.metrics["moving_error_max"]
+    moving = METRIC_NAMES.index("moving_error_max")
+    out = {}
+    for name, sensors, share in (
+        ("exact", Sensors(), 0.2),  # (the estimator unused)
+        ("gated", Sensors.default(), 0.2),
+        ("loose", Sensors.default(), 0.0),
+    ):
+        config = RunConfig(
+            reference=ref,
+            rate_hz=100.0,
+            duration=ref.end_time + 2.0,
+            effects=PlantEffects(slip=Slip(mu=0.3)),
+            disturbance=Disturbance("constant", 0.1),
+            sensors=sensors,
+            estimator=EstimatorTuning(slip_turn=share),
+        )
+        poses, params = np.zeros((3, 3)), np.array([plant.physical] * 3)
+        out[name] = run_vehicles(config, poses, params, np.arange(3)).metric_table[:, moving]
+    assert np.all(out["exact"] < 1e-3)
+    assert np.all(out["gated"] < 0.1) and np.all(out["loose"] > 1.0)
 
 
 def test_the_gate_s_share_of_the_gyro_s_turn_is_the_heading_scale_it_forgives():

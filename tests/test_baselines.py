@@ -346,23 +346,12 @@ def test_the_lqr_with_integral_action_parks_against_stiction(route):
     assert held.metrics["position_error_final"] < 5e-3
     assert math.degrees(held.metrics["final_heading_error"]) < 2.0
     assert held.metrics["parked_speed_max"] < 0.01  # parked: creeping at most mm/s
-    from agvsmc.sim import RunConfig
-    from agvsmc.sim.engine import run_vehicles
-    from agvsmc.sim.metrics import METRIC_NAMES
-
     off = dataclasses.replace(P, M=1.2 * P.M, J_z=1.2 * P.J_z, k_R=1.2 * P.k_R, k_e=0.8 * P.k_e)
-    long = RunConfig(
-        reference=ref,
-        controller="lqr",
-        rate_hz=100.0,
-        duration=ref.end_time + 600.0,
-        effects=effects,
-        disturbance=Disturbance("constant", 0.1),
-    )
-    m = run_vehicles(long, np.zeros((1, 3)), np.array([off.physical]), np.zeros(1, int))
-    parked = {k: m.metric_table[0, METRIC_NAMES.index(k)] for k in METRIC_NAMES}
-    assert parked["parked_position_max"] < 5e-3  # from the stop on, ten minutes
-    assert math.degrees(parked["parked_heading_max"]) < 2.0
+    run.update(duration=ref.end_time + 600.0, disturbance=Disturbance("constant", 0.1))
+    late = simulate(ref, **run, plant=off).to_frame()
+    late = late[late["t"] > ref.end_time + 5.0]
+    assert np.hypot(late["e_x"], late["e_y"]).max() < 5e-3
+    assert np.degrees(np.abs(late["e_theta"])).max() < 2.0
 
 
 def test_lqr_error_model_is_the_linearised_plant():

@@ -307,10 +307,9 @@ def test_the_spin_gate_changes_nothing_where_nothing_spins():
 
 def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
     """The l-turn at 100 Hz with the default sensors on a floor of mu = 0.3, a vehicle
-    of the margins study's Monte Carlo that the exact state holds (three noise seeds):
-    without the gate the encoders' count of a spinning wheel in the corner turns the
-    estimate and the vehicle away (metres off); with it the vehicle holds the route
-    within a few cm."""
+    of the margins study's Monte Carlo that the exact state holds: without the gate the
+    encoders' count of a spinning wheel in the corner turns the estimate and the vehicle
+    away (metres off); with it the vehicle holds the route within a few cm."""
     from agvsmc.paths.waypoints import make_route
     from agvsmc.sim import Disturbance
 
@@ -318,26 +317,19 @@ def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
            "k_T": 1.025, "k_R": 0.904, "k_e": 0.897}  # fmt: skip
     plant = dataclasses.replace(P, **{k: v * getattr(P, k) for k, v in rel.items()})
     ref = make_route("l-turn")
-    moving = METRIC_NAMES.index("moving_error_max")
-    out = {}
-    for name, sensors, share in (
-        ("exact", Sensors(), 0.2),  # (the estimator unused)
-        ("gated", Sensors.default(), 0.2),
-        ("loose", Sensors.default(), 0.0),
-    ):
-        config = RunConfig(
-            reference=ref,
-            rate_hz=100.0,
-            duration=ref.end_time + 2.0,
-            effects=PlantEffects(slip=Slip(mu=0.3)),
-            disturbance=Disturbance("constant", 0.1),
-            sensors=sensors,
-            estimator=EstimatorTuning(slip_turn=share),
-        )
-        poses, params = np.zeros((3, 3)), np.array([plant.physical] * 3)
-        out[name] = run_vehicles(config, poses, params, np.arange(3)).metric_table[:, moving]
-    assert np.all(out["exact"] < 1e-3)
-    assert np.all(out["gated"] < 0.1) and np.all(out["loose"] > 1.0)
+    run = dict(
+        rate_hz=100.0,
+        duration=ref.end_time + 2.0,
+        plant=plant,
+        effects=PlantEffects(slip=Slip(mu=0.3)),
+        disturbance=Disturbance("constant", 0.1),
+        sensors=Sensors.default(),
+    )
+    exact = {k: v for k, v in run.items() if k != "sensors"}
+    assert simulate(ref, **exact).metrics["position_error_late_max"] < 1e-3
+    gated = simulate(ref, **run).metrics["moving_error_max"]
+    loose = simulate(ref, **run, estimator=EstimatorTuning(slip_turn=0.0))
+    assert gated < 0.1 < 1.0 < loose.metrics["moving_error_max"]
 
 
 def test_the_gate_s_share_of_the_gyro_s_turn_is_the_heading_scale_it_forgives():

@@ -131,6 +131,8 @@ def _one_vehicle_kernel(duration):
     ctrl = config.build_controller()
     ref = _reference_grid(config, np.arange(config.samples + 1) * config.dt, True)
     plant = DiscretePlant.from_params(config.vehicle, config.dt)
+    nodes = np.array(plant.nodes)  # (apart from the record, as run_chunk passes them)
+    plant = plant._replace(nodes=())
     v = config.vehicle
     estimator, slots = _estimator(config, array_nodes=True)
     run_vehicle = loop_for(type(ctrl), compiled=True).run_vehicle
@@ -154,6 +156,9 @@ def _one_vehicle_kernel(duration):
             plant,
             plant,
             0.0,
+            nodes,
+            len(nodes),
+            0,
         )
 
     return run

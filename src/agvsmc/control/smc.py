@@ -36,7 +36,7 @@ from .. import _jit
 from ..errors import ParameterError
 from ..laws.base import ReachingLaw, law_as_dict, law_from_dict, rate_by_code
 from ..laws.improved import ImprovedLaw
-from ..plant.discrete import DiscretePlant, motion_step, plant_step
+from ..plant.discrete import DiscretePlant, motion_step, nodes_step
 from ..plant.effects import MAX_DELAY
 from ..plant.frames import wrap_angle_scalar
 from ..plant.vehicle import State, VehicleParams, linear_model
@@ -331,28 +331,12 @@ class DelayModel(NamedTuple):
     whole: int  # whole samples n of the delay
     fraction: float  # its fraction f of a sample
     tau: float  # the delay (n + f) T, s (0: none, the plain design)
-    full: DiscretePlant  # the nominal vehicle over T (nodes: an array)
+    full: DiscretePlant  # the nominal vehicle over T (linear channels; nodes: ())
     part: DiscretePlant  # over f T (the full hold when f = 0)
     rest: DiscretePlant  # over (1 - f) T (the full hold when f = 0)
+    n_part: int  # rows of the fraction's quadrature nodes in SMCDelayDesign.nodes (0: f = 0)
     g3: float  # ds3/du'_1 over one hold (the inverted gain)
     g4: float  # ds4/du'_2
-
-    def __eq__(self, other: object) -> bool:
-        """Field by field, the plants' node arrays by value."""
-        if not isinstance(other, DelayModel):
-            return NotImplemented
-        return all(
-            _same_plant(a, b)
-            if isinstance(a, DiscretePlant) and isinstance(b, DiscretePlant)
-            else a == b
-            for a, b in zip(self, other)
-        )
-
-    def __ne__(self, other: object) -> bool:
-        return not self == other
-
-    def __hash__(self) -> int:
-        return hash((self.whole, self.fraction, self.tau, self.g3, self.g4))
 
 
 _DELAYS = Interval(0.0, MAX_DELAY, low_open=False, high_open=False)
@@ -441,10 +425,32 @@ _START = SMCMemory(
 
 
 class SMCDelayDesign(NamedTuple):
-    """The design of the SMC with a known input delay: the SMC's and the delay's model."""
+    """The design of the SMC with a known input delay: the SMC's and the delay's model,
+    and the position quadrature's nodes of the delay's fraction (``delay.n_part`` rows)
+    and of a whole hold, as :attr:`~agvsmc.plant.DiscretePlant.nodes`, in one array: the
+    design's only array, read once a sample (numba counts the references to the arrays
+    of a record each time the record is read, atomically: more than the prediction
+    costs)."""
 
     base: SMCDesign
     delay: DelayModel
+    nodes: np.ndarray
+
+    def __eq__(self, other: object) -> bool:
+        """Field by field, the nodes by value."""
+        if not isinstance(other, SMCDelayDesign):
+            return NotImplemented
+        return (
+            self.base == other.base
+            and self.delay == other.delay
+            and np.array_equal(self.nodes, other.nodes)
+        )
+
+    def __ne__(self, other: object) -> bool:
+        return not self == other
+
+    def __hash__(self) -> int:
+        return hash((self.base, self.delay))
 
 
 class SMCDelayMemory(NamedTuple):
@@ -809,7 +815,7 @@ def shifted_signal(a, tau: float):
     )
 
 
-@_jit.twin
+@_jit.inlined_twin
 def delayed_state(d, memory, x):
     """The state when the command computed now reaches the motors: ``x`` propagated over
     the known delay by the nominal model with the commands already on their way (and the
@@ -839,15 +845,20 @@ def delayed_state(d, memory, x):
     add_r = 0.5 * (du1 + du2)
     n = dl.whole
     xs = x
+    nodes = d.nodes
+    first = dl.n_part
+    count = len(nodes) - first
     if dl.fraction > 0.0:  # the rest of the hold under way: the command of k - n - 1
-        xs = plant_step(dl.part, xs, h[2 * n] + add_l, h[2 * n + 1] + add_r)
+        xs = nodes_step(dl.part, nodes, 0, first, xs, h[2 * n] + add_l, h[2 * n + 1] + add_r)
     for m in range(n, 0, -1):  # then the commands of k - n .. k - 1, a hold each
-        xs = plant_step(dl.full, xs, h[2 * m - 2] + add_l, h[2 * m - 1] + add_r)
+        xs = nodes_step(
+            dl.full, nodes, first, count, xs, h[2 * m - 2] + add_l, h[2 * m - 1] + add_r
+        )
     return xs
 
 
-@_jit.twin
-def applied_prediction(d, history, x):
+@_jit.inlined_twin
+def applied_prediction(dl, history, x):
     """The nominal model's state one hold after ``x`` under the voltages the motors get
     over that hold with the known delay (``history`` newest first, this sample's command
     included): what the next sample's measured state is compared with. Only the linear
@@ -856,7 +867,7 @@ def applied_prediction(d, history, x):
 
     Parameters
     ----------
-    d : SMCDelayDesign
+    dl : DelayModel
     history : tuple
         The commands, newest first (``u_L, u_R`` of k, of k-1, ...).
     x : State
@@ -867,7 +878,6 @@ def applied_prediction(d, history, x):
     v, dv_dt, theta, omega, domega_dt : float
         At the next sample.
     """
-    dl = d.delay
     n = dl.whole
     if dl.fraction > 0.0:
         xs = motion_step(dl.part, x, history[2 * n + 2], history[2 * n + 3])
@@ -899,7 +909,8 @@ def smc_delayed_step(d, memory, t, x, xd, yd, hd):
     -------
     ControlOutput, SMCDelayMemory
     """
-    tau = d.delay.tau
+    dl = d.delay
+    tau = dl.tau
     b = d.base
     inner = memory.inner
     xs = delayed_state(d, memory, x)
@@ -929,11 +940,11 @@ def smc_delayed_step(d, memory, t, x, xd, yd, hd):
             delta3,
             delta4,
         )
-    return _delayed_output(d, memory, mem, out, x, xd, yd)
+    return _delayed_output(dl, b.setpoint, memory, mem, out, x, xd, yd)
 
 
-@_jit.twin
-def _delayed_output(d, memory, mem, out, x, xd, yd):
+@_jit.inlined_twin
+def _delayed_output(dl, setpoint, memory, mem, out, x, xd, yd):
     """With a known delay: the step's output with the position errors against the
     reference now, and the memory with this command in the history and the nominal
     prediction of the next sample's state."""
@@ -954,9 +965,9 @@ def _delayed_output(d, memory, mem, out, x, xd, yd):
         h[10],
         h[11],
     )
-    nxt = applied_prediction(d, history, x)
+    nxt = applied_prediction(dl, history, x)
     x_d, y_d, e_x, e_y = out.x_d, out.y_d, out.e_x, out.e_y
-    if not d.base.setpoint:
+    if not setpoint:
         x_d, y_d = xd[0], yd[0]
         e_x, e_y = x.X - x_d, x.Y - y_d
     return ControlOutput(
@@ -1173,8 +1184,10 @@ class SMCController(Controller):
         )
         if self.delay > 0.0:  # its own design, kernel and memory: the step without a delay
             # stays as it was (a delay model in SMCDesign slows every step by a quarter)
-            delay_model = self._delay_model(zoh, g, mode)
-            self._design = SMCDelayDesign(self._design, delay_model)  # type: ignore[assignment]
+            delay_model, nodes = self._delay_model(zoh, g, mode)
+            self._design = SMCDelayDesign(  # type: ignore[assignment]
+                self._design, delay_model, nodes
+            )
             setattr(self, "kernel_step", smc_delayed_step)  # (an instance's own kernel)
         self.reset()
 
@@ -1192,25 +1205,31 @@ class SMCController(Controller):
             )
         return delay
 
-    def _delay_model(self, zoh: ZOHModel, g: Gains, mode: str) -> DelayModel:
+    def _delay_model(self, zoh: ZOHModel, g: Gains, mode: str) -> tuple[DelayModel, np.ndarray]:
         """The known delay's model: the nominal vehicle over a hold and over the delay's
         fraction and its rest, with the input gains the design inverts (scaled as the ZOH
-        model's: ``RobustTuning.input_gain_*``), nodes as arrays."""
+        model's: ``RobustTuning.input_gain_*``), and the position quadrature's nodes of
+        the fraction and of the hold in one array (:class:`SMCDelayDesign`)."""
         T = self.dt
         scale3 = zoh.gam_v[0] / self.design_plant.gam_v[0] if self.design_plant else 1.0
         scale4 = zoh.gam_a[2] / self.design_plant.gam_a[2] if self.design_plant else 1.0
         whole = int(math.floor(self.delay))
         f = self.delay - whole
-        full = _scaled_plant(self.vehicle, T, scale3, scale4)
+        full, nodes = _scaled_plant(self.vehicle, T, scale3, scale4)
         part = rest = full
+        n_part = 0
         if f > 0.0:
-            part = _scaled_plant(self.vehicle, f * T, scale3, scale4)
-            rest = _scaled_plant(self.vehicle, T - f * T, scale3, scale4)
+            part, part_nodes = _scaled_plant(self.vehicle, f * T, scale3, scale4)
+            rest, _ = _scaled_plant(self.vehicle, T - f * T, scale3, scale4)
+            n_part = len(part_nodes)
+            nodes = np.concatenate([part_nodes, nodes])
         g3 = g4 = 1.0
         if mode == "discrete":
             g3 = speed_input_gain(zoh.gam_v, g.c0)
             g4 = attitude_input_gain(zoh.gam_a, g.c1, g.c2)
-        return DelayModel(whole, float(f), self.delay * T, full, part, rest, float(g3), float(g4))
+        return DelayModel(
+            whole, float(f), self.delay * T, full, part, rest, n_part, float(g3), float(g4)
+        ), nodes
 
     @property
     def design(self) -> SMCDesign:
@@ -1248,24 +1267,19 @@ class SMCController(Controller):
         }
 
 
-def _same_plant(a: DiscretePlant, b: DiscretePlant) -> bool:
-    """Whether two discretisations are equal (their nodes arrays by value)."""
-    return all(
-        np.array_equal(x, y) if isinstance(x, np.ndarray) or isinstance(y, np.ndarray) else x == y
-        for x, y in zip(a, b)
-    )
-
-
-def _scaled_plant(vehicle: VehicleParams, dt: float, k3: float, k4: float) -> DiscretePlant:
+def _scaled_plant(
+    vehicle: VehicleParams, dt: float, k3: float, k4: float
+) -> tuple[DiscretePlant, np.ndarray]:
     """The nominal vehicle's exact ZOH model over ``dt`` with its input columns (and the
-    quadrature's) scaled by ``k3`` (speed) and ``k4`` (attitude); nodes as an array."""
+    quadrature's) scaled by ``k3`` (speed) and ``k4`` (attitude): the linear channels
+    (``nodes`` empty) and the quadrature's nodes as an array."""
     dp = DiscretePlant.from_params(vehicle, dt)
     nodes = np.array(dp.nodes, dtype=float)
     nodes[:, 3] *= k3
     nodes[:, 7] *= k4
     return dp._replace(
-        gam_v=tuple(k3 * x for x in dp.gam_v), gam_a=tuple(k4 * x for x in dp.gam_a), nodes=nodes
-    )
+        gam_v=tuple(k3 * x for x in dp.gam_v), gam_a=tuple(k4 * x for x in dp.gam_a), nodes=()
+    ), nodes
 
 
 def _unknown_mode(mode) -> ParameterError:

@@ -23,8 +23,10 @@ from .vehicle import State, VehicleParams, linear_model, model_coefficients
 __all__ = [
     "DiscretePlant",
     "plant_step",
+    "nodes_step",
     "motion_step",
     "distance_step",
+    "nodes_distance",
     "plant_coefficients",
     "quadrature_nodes",
     "expm_small",
@@ -59,7 +61,8 @@ class DiscretePlant(NamedTuple):
         ``v(tau_j) = cv0 v + cv1 dv/dt + gv u'_1``,
         ``theta(tau_j) = ca0 theta + ca1 omega + ca2 domega/dt + ga u'_2`` and the weight
         (s) of ``v cos(theta)`` in ``X_{k+1} - X_k``. (An array of that shape in the batch
-        engine's estimator design.)
+        engine's estimator design; empty where a compiled loop keeps the nodes apart,
+        :func:`nodes_step`.)
     """
 
     dt: float
@@ -180,13 +183,42 @@ def plant_step(plant, x, u_left: float, u_right: float):
     State
         The state after ``plant.dt``.
     """
-    nodes = plant.nodes
+    return nodes_step(plant, plant.nodes, 0, len(plant.nodes), x, u_left, u_right)
+
+
+@_jit.inlined_twin
+def nodes_step(plant, nodes, first: int, count: int, x, u_left: float, u_right: float):
+    """:func:`plant_step` with the position quadrature's nodes given apart: rows ``first``
+    to ``first + count`` of ``nodes`` (the layout of :attr:`DiscretePlant.nodes`), the
+    linear channels from ``plant`` (whose own ``nodes`` are not read). A compiled caller
+    that keeps several discretisations' nodes in one array passes no record holding an
+    array from sample to sample (numba counts the references to an array in a record each
+    time the record is read: atomic operations that cost more than the step).
+
+    Parameters
+    ----------
+    plant : DiscretePlant
+        The coefficients of the linear channels.
+    nodes : array or tuple of tuples, shape (m, 8)
+        Quadrature nodes, rows as :attr:`DiscretePlant.nodes`.
+    first, count : int
+        The rows of this hold.
+    x : State
+        The state at the start of the hold.
+    u_left, u_right : float
+        The voltages held over ``plant.dt``, V.
+
+    Returns
+    -------
+    State
+        The state after ``plant.dt``.
+    """
     X, Y, theta, v, dv, w, dw = x  # State, in its field order
     u1 = u_left + u_right
     u2 = u_right - u_left
     c0 = math.cos(theta)
     s0 = math.sin(theta)
-    for j in range(len(nodes)):
+    for j in range(first, first + count):
         nd = nodes[j]
         vj = nd[1] * v + nd[2] * dv + nd[3] * u1
         # heading at the node relative to the start of the hold (the heading is a pure
@@ -254,10 +286,32 @@ def distance_step(plant, x, u_left: float, u_right: float) -> float:
     -------
     float
     """
-    nodes = plant.nodes
+    return nodes_distance(plant.nodes, 0, len(plant.nodes), x, u_left, u_right)
+
+
+@_jit.twin
+def nodes_distance(nodes, first: int, count: int, x, u_left: float, u_right: float) -> float:
+    """:func:`distance_step` over rows ``first`` to ``first + count`` of ``nodes`` (as
+    :func:`nodes_step`).
+
+    Parameters
+    ----------
+    nodes : array or tuple of tuples, shape (m, 8)
+        Quadrature nodes, rows as :attr:`DiscretePlant.nodes`.
+    first, count : int
+        The rows of this hold.
+    x : State
+        The state at the start of the hold.
+    u_left, u_right : float
+        The voltages held, V.
+
+    Returns
+    -------
+    float
+    """
     u1 = u_left + u_right
     out = 0.0
-    for j in range(len(nodes)):
+    for j in range(first, first + count):
         nd = nodes[j]
         out += nd[0] * (nd[1] * x.v + nd[2] * x.dv_dt + nd[3] * u1)
     return out

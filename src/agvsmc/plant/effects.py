@@ -308,7 +308,7 @@ class EffectsSpec(NamedTuple):
         )
 
 
-@_jit.twin
+@_jit.inlined_twin
 def delayed_voltages(history, k: int, whole: int, fraction: float):
     """The voltages on the motors over hold ``k`` with the input delay.
 
@@ -347,7 +347,7 @@ def delayed_voltages(history, k: int, whole: int, fraction: float):
     return first_left, first_right, left, right
 
 
-@_jit.twin
+@_jit.inlined_twin
 def friction_loads(spec, plant, k_R, k_e, r, l, x, u_left, u_right, load_left, load_right):
     """The friction on each wheel over a hold, N m per wheel, as loads (positive opposes a
     positive wheel speed; :class:`Friction`).

@@ -183,6 +183,11 @@ def run_single(config: RunConfig) -> RunResult:
     estimator, slots = _estimator(config, array_nodes=False)
     truth = Truth.of(true)
     first, rest = (DiscretePlant.from_params(true, h) for h in _split_holds(config))
+    nodes = tuple(plant.nodes)  # run_vehicle's nodes: the hold's, then its two parts'
+    n_first = 0
+    if config.effects.delay_fraction > 0.0:
+        n_first = len(first.nodes)
+        nodes += tuple(first.nodes) + tuple(rest.nodes)
     saved = np.random.get_state() if spec.noisy else None
     try:
         res = run_vehicle(
@@ -203,6 +208,9 @@ def run_single(config: RunConfig) -> RunResult:
             first,
             rest,
             config.effects.slip.mu,
+            nodes,
+            len(plant.nodes),
+            n_first,
         )
     finally:
         if saved is not None:

@@ -28,11 +28,11 @@ from .. import _jit
 from ..control.base import ControlOutput, Controller
 from ..plant.discrete import (
     DiscretePlant,
-    distance_step,
+    nodes_distance,
+    nodes_step,
     matrix2,
     matrix3,
     plant_coefficients,
-    plant_step,
 )
 from ..plant.effects import (
     DELAY_SLOTS,
@@ -233,13 +233,15 @@ def plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes):
     ----------
     T : float
         The hold, s.
-    phi_v, gam_v, phi_a, gam_a, nodes : array
+    phi_v, gam_v, phi_a, gam_a : array
         What :func:`vehicle_coefficients` returns (or views of the same shapes).
+    nodes : array or tuple
+        Its nodes, or ``()`` where the loop is given them apart (:func:`run_vehicle`).
 
     Returns
     -------
     DiscretePlant
-        The matrices as tuples of floats, ``nodes`` the array given.
+        The matrices as tuples of floats, ``nodes`` as given.
     """
     return DiscretePlant(
         T,
@@ -269,6 +271,9 @@ def run_vehicle(
     plant_first,
     plant_rest,
     floor,
+    nodes,
+    n_hold,
+    n_first,
 ):
     """One vehicle over one run.
 
@@ -279,7 +284,8 @@ def run_vehicle(
     design, memory
         The controller's design and initial memory.
     plant : DiscretePlant
-        The true vehicle's exact discretisation for ``spec.T``.
+        The true vehicle's exact discretisation for ``spec.T`` (its ``nodes`` are not
+        read: ``nodes``).
     truth : Truth
         The true vehicle's ``k_R``, geometry and inertias.
     x : State
@@ -308,6 +314,13 @@ def run_vehicle(
         two parts of the hold, ``f T`` and ``(1 - f) T`` (otherwise not used).
     floor : float
         With wheel slip: the floor's friction coefficient for this vehicle.
+    nodes : array or tuple of tuples, shape (m, 8)
+        The position quadrature's nodes of ``plant`` (the first ``n_hold`` rows), then of
+        ``plant_first`` (``n_first`` rows) and of ``plant_rest`` (the rest), rows as
+        :attr:`~agvsmc.plant.DiscretePlant.nodes`: one array (the compiled loop counts
+        the references to every array a record holds, atomically, each time it is read).
+    n_hold, n_first : int
+        Their rows.
 
     Returns
     -------
@@ -518,7 +531,7 @@ def run_vehicle(
             hold_l = load_l  # the loads over this hold (with friction: _effects_hold)
             hold_r = load_r
             if drive_effects:  # a delay or friction: out of the common path
-                new, ds, hold_l, hold_r = _effects_hold(
+                new, ds, hold_l, hold_r, e_first, e_rest = _effects_hold(
                     effects,
                     history,
                     k,
@@ -532,22 +545,26 @@ def run_vehicle(
                     plant_first,
                     plant_rest,
                     truth,
-                    acc,
                     x,
                     T,
                     not exact,
                     limits,
                     wheel,
                     floor,
+                    nodes,
+                    n_hold,
+                    n_first,
                 )
                 s_true += ds
+                metrics_energy(acc, e_first)  # (in turn, as the two parts were run)
+                metrics_energy(acc, e_rest)
             else:
                 g_l = a_l - k_R * load_l
                 g_r = a_r - k_R * load_r
                 if not exact:
-                    s_true += distance_step(plant, x, g_l, g_r)
-                new = plant_step(plant, x, g_l, g_r)
-                _hold_energy(acc, truth, x, new, a_l, a_r, load_l, load_r, T)
+                    s_true += nodes_distance(nodes, 0, n_hold, x, g_l, g_r)
+                new = nodes_step(plant, nodes, 0, n_hold, x, g_l, g_r)
+                metrics_energy(acc, _hold_energy(truth, x, new, a_l, a_r, load_l, load_r, T))
             X, Y, th, v, dv, w, dw = new
             if not math.isfinite(X + Y + th + v + dv + w + dw):
                 return VehicleRun(STATE_NON_FINITE, k + 1, x, out)
@@ -556,7 +573,7 @@ def run_vehicle(
     return VehicleRun(OK, n, x, out)
 
 
-@_jit.twin
+@_jit.inlined_twin
 def _effects_hold(
     effects,
     history,
@@ -571,13 +588,15 @@ def _effects_hold(
     plant_first,
     plant_rest,
     truth,
-    acc,
     x,
     T,
     count,
     limits,
     wheel,
     floor,
+    nodes,
+    n_hold,
+    n_first,
 ):
     """One hold with the plant effects on (:mod:`agvsmc.plant.effects`): the commands of
     sample ``k`` into the ``history``, the delayed voltages (split at the delay's fraction
@@ -593,6 +612,8 @@ def _effects_hold(
         The distance travelled (when ``count``; else 0).
     hold_left, hold_right : float
         The loads of the hold, friction included (the current sensors read them).
+    energy_first, energy_rest : float
+        The electrical energy of the hold's first part (0 without one) and of the rest, J.
     """
     f_l, f_r, a_l, a_r = u_left, u_right, u_left, u_right
     if effects.delay_whole > 0 or effects.delay_fraction > 0.0:
@@ -636,61 +657,61 @@ def _effects_hold(
         hold_r += fr_r
     if effects.slip:
         ds = 0.0
+        e1 = 0.0
         start = x
         t_rest = T
         if effects.delay_fraction > 0.0:
             t_first = effects.delay_fraction * T
-            start, ds, energy = slip_hold(
+            start, ds, e1 = slip_hold(
                 effects, truth, x, wheel, f_l - k_R * hold_l, f_r - k_R * hold_r, f_l, f_r,
                 hold_l, hold_r, t_first, floor,
             )  # fmt: skip
-            metrics_energy(acc, energy)
             t_rest = T - t_first
-        new, d2, energy = slip_hold(
+        new, d2, e2 = slip_hold(
             effects, truth, start, wheel, a_l - k_R * hold_l, a_r - k_R * hold_r, a_l, a_r,
             hold_l, hold_r, t_rest, floor,
         )  # fmt: skip
-        metrics_energy(acc, energy)
-        return new, ds + d2, hold_l, hold_r
+        return new, ds + d2, hold_l, hold_r, e1, e2
     ds = 0.0
+    e_first = 0.0
     start = x
     rest = plant
+    lo = 0  # the rows of the (rest of the) hold's nodes
+    rows = n_hold
     t_rest = T
     if effects.delay_fraction > 0.0:  # the first part of the hold, f T, on the old voltages
         t_first = effects.delay_fraction * T
         g_l = f_l - k_R * hold_l
         g_r = f_r - k_R * hold_r
         if count:
-            ds += distance_step(plant_first, x, g_l, g_r)
-        start = plant_step(plant_first, x, g_l, g_r)
-        _hold_energy(acc, truth, x, start, f_l, f_r, hold_l, hold_r, t_first)
+            ds += nodes_distance(nodes, n_hold, n_first, x, g_l, g_r)
+        start = nodes_step(plant_first, nodes, n_hold, n_first, x, g_l, g_r)
+        e_first = _hold_energy(truth, x, start, f_l, f_r, hold_l, hold_r, t_first)
         rest = plant_rest
+        lo = n_hold + n_first
+        rows = len(nodes) - lo
         t_rest = T - t_first
     g_l = a_l - k_R * hold_l
     g_r = a_r - k_R * hold_r
     if count:
-        ds += distance_step(rest, start, g_l, g_r)
-    new = plant_step(rest, start, g_l, g_r)
-    _hold_energy(acc, truth, start, new, a_l, a_r, hold_l, hold_r, t_rest)
-    return new, ds, hold_l, hold_r
+        ds += nodes_distance(nodes, lo, rows, start, g_l, g_r)
+    new = nodes_step(rest, nodes, lo, rows, start, g_l, g_r)
+    e_rest = _hold_energy(truth, start, new, a_l, a_r, hold_l, hold_r, t_rest)
+    return new, ds, hold_l, hold_r, e_first, e_rest
 
 
-@_jit.twin
-def _hold_energy(acc, truth, x, new, u_left, u_right, load_left, load_right, dt) -> None:
-    """The electrical energy of a hold of ``dt`` from ``x`` to ``new``, exactly: the motor
-    torques drive the vehicle (``T_L + T_R = S_v dv/dt``, ``T_R - T_L = S_theta
+@_jit.inlined_twin
+def _hold_energy(truth, x, new, u_left, u_right, load_left, load_right, dt) -> float:
+    """The electrical energy (J) of a hold of ``dt`` from ``x`` to ``new``, exactly: the
+    motor torques drive the vehicle (``T_L + T_R = S_v dv/dt``, ``T_R - T_L = S_theta
     domega/dt``) and carry the load, ``i = T / k_e``, so ``int i dt`` follows from the
     change of ``v`` and ``omega``."""
     q_sum = truth.S_v * (new.v - x.v)
     q_dif = truth.S_theta * (new.omega - x.omega)
-    metrics_energy(
-        acc,
-        (
-            u_left * (0.5 * (q_sum - q_dif) + dt * load_left)
-            + u_right * (0.5 * (q_sum + q_dif) + dt * load_right)
-        )
-        / truth.k_e,
-    )
+    return (
+        u_left * (0.5 * (q_sum - q_dif) + dt * load_left)
+        + u_right * (0.5 * (q_sum + q_dif) + dt * load_right)
+    ) / truth.k_e
 
 
 @_jit.twin
@@ -804,16 +825,20 @@ def run_chunk(
     for i in range(lo, hi):
         if stop[0] != 0:
             return
+        # the records without their nodes, which go to run_vehicle in one array
         phi_v, gam_v, phi_a, gam_a, nodes = vehicle_coefficients(phys[i], T, node_tau, node_w)
-        plant = plant_record(T, phi_v, gam_v, phi_a, gam_a, nodes)
+        plant = plant_record(T, phi_v, gam_v, phi_a, gam_a, ())
         first = plant
         rest = plant
+        n_first = 0
         f = spec.effects.delay_fraction
         if f > 0.0:
-            p_v, g_v, p_a, g_a, nd = vehicle_coefficients(phys[i], f * T, split_tau, split_w)
-            first = plant_record(f * T, p_v, g_v, p_a, g_a, nd)
-            p_v, g_v, p_a, g_a, nd = vehicle_coefficients(phys[i], T - f * T, rest_tau, rest_w)
-            rest = plant_record(T - f * T, p_v, g_v, p_a, g_a, nd)
+            p_v, g_v, p_a, g_a, nd1 = vehicle_coefficients(phys[i], f * T, split_tau, split_w)
+            first = plant_record(f * T, p_v, g_v, p_a, g_a, ())
+            p_v, g_v, p_a, g_a, nd2 = vehicle_coefficients(phys[i], T - f * T, rest_tau, rest_w)
+            rest = plant_record(T - f * T, p_v, g_v, p_a, g_a, ())
+            n_first = len(nd1)
+            nodes = np.concatenate((nodes, nd1, nd2))
         x = State(x0[i, 0], x0[i, 1], x0[i, 2], 0.0, 0.0, 0.0, 0.0)
         rec = series[i] if i < series.shape[0] else nothing
         truth = Truth(
@@ -846,6 +871,9 @@ def run_chunk(
             first,
             rest,
             floors[i],
+            nodes,
+            len(node_tau),
+            n_first,
         )
         if res.status == INTERRUPTED:
             status[i] = INTERRUPTED

@@ -8,7 +8,8 @@
   in turn (plain and robust, interleaved round by round: the machine's drift hits all alike);
 * first-ever compile time (fresh cache, separate process) and the warm cold start of
   `agvsmc simulate` (one 20 s run at 1 kHz, whole process, median of 3);
-* the plant effects on (a delay inside the hold, overruns, friction with stiction);
+* the plant effects on (a delay inside the hold, overruns, friction with stiction), and
+  every plant effect (slip, the battery, PWM and the drivers' limits besides);
 * a waypoint route (warehouse-loop) in the batch engine, and the time to build a
   1,000-waypoint route;
 * peak memory (max RSS) of a process running N = 100,000 vehicles.
@@ -29,8 +30,9 @@ import numpy as np
 
 from agvsmc import make_trajectory, simulate
 from agvsmc.paths import from_waypoints
-from agvsmc.plant import PlantEffects
-from agvsmc.plant.effects import Friction
+from agvsmc.plant import PlantEffects, VehicleParams
+from agvsmc.plant.effects import Battery, Friction
+from agvsmc.plant.slip import Slip
 from agvsmc.sim import Disturbance, Noise, Uncertainty, run_montecarlo
 
 REF = make_trajectory("sine")
@@ -135,6 +137,24 @@ def main() -> None:
         print(
             f"  plant effects on (delay 1.5 samples, 1 % overruns, friction with stiction), "
             f"{name}, N = 10000, 5.0 s at 1 kHz (target >= 5e6): {med:.3g} / {best:.3g}"
+        )
+    every = PlantEffects(
+        delay=1.5,
+        overrun=0.01,
+        friction=Friction(coulomb=1.2, viscous=0.05, static=1.5),
+        slip=Slip(mu=0.6),
+        battery=Battery(resistance=0.1),
+        pwm_bits=10,
+    )
+    limited = VehicleParams(current_max=8.0, speed_max=30.0)
+    for name in ("discrete-nominal", "discrete"):
+        med, best = throughput(
+            10_000, 5.0, dict(SPEC, effects=every, vehicle=limited), controller=name
+        )
+        print(
+            f"  every plant effect (those three, wheel slip mu 0.6 in 0.1 ms sub-steps, a "
+            f"0.1 ohm battery, 10-bit PWM, 8 A and 30 rad/s drivers), {name}, N = 10000, "
+            f"5.0 s at 1 kHz (target >= 5e6): {med:.3g} / {best:.3g}"
         )
     route = make_trajectory("warehouse-loop")
     rates = []

@@ -187,3 +187,14 @@ def test_discrete_plant_for_extreme_motor_time_constants(k_T, rate):
     # the compiled-friendly expm (scaling and squaring) loses a little at stiffness 1e8
     rtol = 1e-9
     np.testing.assert_allclose(got[2:], ref[2:], rtol=rtol, atol=1e-9)
+
+
+def test_a_small_turn_is_the_cosine_and_sine_of_the_libm():
+    """The series within 0.01 rad agrees with math to an ulp of 1, and math beyond."""
+    from agvsmc.plant.discrete import small_turn
+
+    for d in np.concatenate([np.linspace(-0.0099999, 0.0099999, 201), [0.0, 1e-300]]):
+        c, s = small_turn(float(d))
+        assert abs(c - math.cos(d)) <= 2.3e-16 and abs(s - math.sin(d)) <= 1e-18 + 2.3e-16 * abs(d)
+    for d in (0.01, -0.01, 0.3, -2.0, 7.0):
+        assert small_turn(d) == (math.cos(d), math.sin(d))

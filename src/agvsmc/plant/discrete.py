@@ -24,6 +24,7 @@ __all__ = [
     "DiscretePlant",
     "plant_step",
     "nodes_step",
+    "small_turn",
     "motion_step",
     "distance_step",
     "nodes_distance",
@@ -225,17 +226,34 @@ def nodes_step(plant, nodes, first: int, count: int, x, u_left: float, u_right: 
         # integrator: nd[4] = 1), then cos/sin by angle addition; within a millisecond the
         # increment is tiny and its 7th-order series is exact to rounding
         d = (nd[4] - 1.0) * theta + nd[5] * w + nd[6] * dw + nd[7] * u2
-        if abs(d) < 1e-2:
-            d2 = d * d
-            cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 / 720.0))
-            sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
-        else:
-            cd = math.cos(d)
-            sd = math.sin(d)
+        cd, sd = small_turn(d)
         X += nd[0] * vj * (c0 * cd - s0 * sd)
         Y += nd[0] * vj * (s0 * cd + c0 * sd)
     v_new, dv_new, th_new, w_new, dw_new = motion_step(plant, x, u_left, u_right)
     return State(X, Y, th_new, v_new, dv_new, w_new, dw_new)
+
+
+@_jit.inlined_twin
+def small_turn(d: float):
+    """``(cos d, sin d)`` of a heading increment: within 0.01 rad by their 7th-order
+    series, exact to rounding there and cheaper than the library's; beyond, by ``math``.
+
+    Parameters
+    ----------
+    d : float
+        The increment, rad.
+
+    Returns
+    -------
+    cos, sin : float
+    """
+    if abs(d) < 1e-2:
+        d2 = d * d
+        return (
+            1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 / 720.0)),
+            d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0))),
+        )
+    return math.cos(d), math.sin(d)
 
 
 @_jit.twin

@@ -27,6 +27,7 @@ import numpy as np
 from .. import _jit
 from ..errors import ParameterError
 from ..validation import Interval, Validated, param, parse_record_list
+from .discrete import small_turn
 from .vehicle import State
 
 __all__ = ["Slip", "parse_slip", "tyre_force", "slip_hold", "vehicle_floors", "SUBSTEP", "GRAVITY"]
@@ -156,7 +157,7 @@ def tyre_force(limit: float, stiffness: float, slip: float, reference: float) ->
     return min(max(f, -limit), limit)
 
 
-@_jit.twin
+@_jit.inlined_twin
 def _solve_traction(limit, stiff, ref_l, ref_r, e_l, e_r, h, d, o):
     """The tractions at the end of a sub-step, implicitly: the end slips ``sigma = e - h G
     F(sigma)`` (``e = s + h a``, the slips the motors alone would give; ``G = [[d, o], [o,
@@ -245,6 +246,9 @@ def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left
     vmin = spec.slip_speed
     d = r * r / J + 1.0 / truth.M_t + hl * hl / truth.J_t
     o = 1.0 / truth.M_t - hl * hl / truth.J_t
+    r_J = r / J  # (the step's divisions, once)
+    h_M = h / truth.M_t
+    h_J = h * hl / truth.J_t
     decay = math.exp(-h * k_R / k_T)
     gain = (1.0 - decay) * k_T / k_R  # int_0^h exp(-k_R t / k_T) dt
     t_sum = truth.S_v * x.dv_dt
@@ -260,6 +264,8 @@ def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left
     th = x.theta
     v = x.v
     om = x.omega
+    c = math.cos(th)  # the heading's, turned on by each sub-step's increment
+    s = math.sin(th)
     dist = 0.0
     charge_l = 0.0
     charge_r = 0.0
@@ -280,18 +286,22 @@ def slip_hold(spec, truth, x, wheel, g_left, g_right, u_left, u_right, load_left
         s_r = r * w_r - vc_r
         ref_l = max(abs(r * w_l), abs(vc_l), vmin)
         ref_r = max(abs(r * w_r), abs(vc_r), vmin)
-        e_l = s_l + r * int_l / J  # (the slip the motor alone would give by the end)
-        e_r = s_r + r * int_r / J
+        e_l = s_l + r_J * int_l  # (the slip the motor alone would give by the end)
+        e_r = s_r + r_J * int_r
         f_l, f_r = _solve_traction(limit, stiff, ref_l, ref_r, e_l, e_r, h, d, o)
         nw_l = w_l + (int_l - h * r * f_l) / J
         nw_r = w_r + (int_r - h * r * f_r) / J
-        nv = v + h * (f_l + f_r) / truth.M_t
-        nom = om + h * (f_r - f_l) * hl / truth.J_t
+        nv = v + h_M * (f_l + f_r)
+        nom = om + h_J * (f_r - f_l)
         nth = th + 0.5 * h * (om + nom)
         vm = 0.5 * (v + nv)
-        tm = 0.5 * (th + nth)
-        X += h * vm * math.cos(tm)
-        Y += h * vm * math.sin(tm)
+        # the midpoint's heading th + q by angle addition, then the next start's th + 2 q
+        cq, sq = small_turn(0.25 * h * (om + nom))
+        X += h * vm * (c * cq - s * sq)
+        Y += h * vm * (s * cq + c * sq)
+        c2 = cq * cq - sq * sq
+        s2 = 2.0 * sq * cq
+        c, s = c * c2 - s * s2, s * c2 + c * s2
         dist += h * vm
         p_l += 0.5 * h * (w_l + nw_l)
         p_r += 0.5 * h * (w_r + nw_r)

@@ -331,7 +331,8 @@ class DelayModel(NamedTuple):
     whole: int  # whole samples n of the delay
     fraction: float  # its fraction f of a sample
     tau: float  # the delay (n + f) T, s (0: none, the plain design)
-    full: DiscretePlant  # the nominal vehicle over T (linear channels; nodes: ())
+    # the plants have no nodes (()): their quadrature is SMCDelayDesign.nodes (nodes_step)
+    full: DiscretePlant  # the nominal vehicle over T (linear channels)
     part: DiscretePlant  # over f T (the full hold when f = 0)
     rest: DiscretePlant  # over (1 - f) T (the full hold when f = 0)
     n_part: int  # rows of the fraction's quadrature nodes in SMCDelayDesign.nodes (0: f = 0)

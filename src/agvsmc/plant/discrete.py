@@ -62,8 +62,9 @@ class DiscretePlant(NamedTuple):
         ``v(tau_j) = cv0 v + cv1 dv/dt + gv u'_1``,
         ``theta(tau_j) = ca0 theta + ca1 omega + ca2 domega/dt + ga u'_2`` and the weight
         (s) of ``v cos(theta)`` in ``X_{k+1} - X_k``. (An array of that shape in the batch
-        engine's estimator design; empty where a compiled loop keeps the nodes apart,
-        :func:`nodes_step`.)
+        engine's estimator design; empty in the batch loop's records and in the SMC's
+        ``DelayModel``, whose nodes are kept apart, :func:`nodes_step`: such a record
+        propagates only through :func:`nodes_step` with those nodes.)
     """
 
     dt: float

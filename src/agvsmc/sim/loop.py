@@ -5,7 +5,8 @@ state with noise, or with sensors the sensor readings, :func:`agvsmc.sensing.sen
 turned into the controller's state by the estimator,
 :func:`agvsmc.sensing.estimator_kernel.estimator_step`), control (``controller_step``), metrics
 (:mod:`agvsmc.sim.metrics`), record, load and voltage noise, propagate the plant exactly
-(:func:`agvsmc.plant.plant_step`), check for divergence. :func:`run_chunk` runs it for a
+(:func:`agvsmc.plant.plant_step`'s :func:`~agvsmc.plant.discrete.nodes_step`), check for
+divergence. :func:`run_chunk` runs it for a
 block of vehicles of a batch, each with its own true parameters (its own exact
 discretisation: :func:`vehicle_coefficients` and :func:`plant_record`, which the
 Gymnasium environments use too), initial pose and seed.
@@ -315,8 +316,9 @@ def run_vehicle(
     floor : float
         With wheel slip: the floor's friction coefficient for this vehicle.
     nodes : array or tuple of tuples, shape (m, 8)
-        The position quadrature's nodes of ``plant`` (the first ``n_hold`` rows), then of
-        ``plant_first`` (``n_first`` rows) and of ``plant_rest`` (the rest), rows as
+        The position quadrature's nodes of ``plant`` (the first ``n_hold`` rows), then,
+        with a fractional delay, of ``plant_first`` (``n_first`` rows) and of
+        ``plant_rest`` (the rest; without one only the hold's, ``n_first = 0``), rows as
         :attr:`~agvsmc.plant.DiscretePlant.nodes`: one array (the compiled loop counts
         the references to every array a record holds, atomically, each time it is read).
     n_hold, n_first : int

@@ -453,7 +453,13 @@ def test_compare_tune_writes_the_tuned_configurations_beside_the_table(cli, tmp_
         ),
     ],
 )
-def test_compare_tune_refuses_bad_input_before_anything_runs(cli, tmp_path, args, message):
+def test_compare_tune_refuses_bad_input_before_anything_runs(
+    cli, tmp_path, monkeypatch, args, message
+):
+    def sized(*_args, **_kwargs):  # sizing the case's gains runs simulations
+        raise AssertionError("the case was prepared before the options were checked")
+
+    monkeypatch.setattr("agvsmc.studies.compare.prepare_comparison", sized)
     out = tmp_path / "c"
     code, text, err = cli("compare", "--trajectory", "sine", "--out", out, *args)
     assert (code, err.strip(), text) == (2, message, "")

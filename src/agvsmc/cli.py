@@ -199,7 +199,7 @@ def _cmd_montecarlo(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .report.files import COMPARE_FILES, compare_files
+    from .report.files import COMPARE_FILES, compare_files, tuned_names
     from .studies import compare as study
 
     _output(args, COMPARE_FILES)
@@ -212,6 +212,7 @@ def _cmd_compare(args) -> int:
     given = _overrides(args, False).items()
     design = study.design_options(config, {k: v for k, v in given if k.startswith("controller.")})
     from_file = args.config is not None and "controllers" not in args.given
+    tuning = _tuning(args)  # its options and extra, before the case's gains are sized
     config, controllers, design = study.prepare_comparison(
         config,
         controllers,
@@ -221,8 +222,10 @@ def _cmd_compare(args) -> int:
         size_gains=args.config is None and "robust" not in design,  # no flag nor file speaks
     )
     names = [study.ControllerChoice.of(c).name for c in controllers]
-    tuning = _tuning(args, names)
     if tuning is not None:
+        from .output import check_targets
+
+        check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
         tuning.check_size(config, len(names), yes=args.yes)
     _compiling(names, " per controller, 4 to 20 s")
     result = study.compare_controllers(config, controllers=controllers, design=design)
@@ -239,22 +242,17 @@ def _cmd_compare(args) -> int:
     return _write(args, compare_files(result, config, tuned, tuning))
 
 
-def _tuning(args, names, command: str = "compare"):
+def _tuning(args, command: str = "compare"):
     """``--tune`` and ``--tuning`` as a FairTuning (None without ``--tune``), checked with
-    the extra it needs and (``compare``) the files it adds before anything runs."""
+    the extra it needs before anything runs."""
     if args.tune is None:
         if args.tuning:
             raise UsageError("--tuning: give --tune TRIALS too")
         return None
-    from .output import check_targets
-    from .report.files import COMPARE_FILES, tuned_names
     from .studies.fair_tuning import TUNING_EXTRAS, FairTuning
 
     check(TUNING_EXTRAS, f"agvsmc {command} --tune")
-    tuning = FairTuning.from_options(args.tune, _params(args.tuning or []))
-    if command == "compare":
-        check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
-    return tuning
+    return FairTuning.from_options(args.tune, _params(args.tuning or []))
 
 
 def _cmd_reproduce(args) -> int:

@@ -112,6 +112,7 @@ def _cmd_margins(args) -> int:
     given = cli._overrides(args, False).items()
     over = {k: v for k, v in given if k.startswith("controller.options.")}
     design = study.design_options(config, over)
+    tuning = cli._tuning(args, "margins")  # before the case's gains are sized
     config, design = study.compare_case(
         config,
         [name],
@@ -121,7 +122,6 @@ def _cmd_margins(args) -> int:
     )
     config = study._for_controller(config, name, design)
     names, _ = check_case(config, axes, args.tolerance)  # before anything compiles
-    tuning = cli._tuning(args, [name], "margins")
     if tuning is not None:
         tuning.check_size(config, 1, yes=args.yes)
     bar = Progress("margins", args.quiet)

@@ -429,27 +429,35 @@ _STRONG = tuple(
 
 
 def test_the_input_gain_ratios_are_those_of_the_exact_hold_models():
-    """The batch ratios (scipy's expm of each channel) against the plant's own exact ZOH
-    model of each vehicle (the quadrature twin) and the design's ds'/du'."""
-    from agvsmc.control.inner_loop import attitude_input_gain, speed_input_gain
+    """The ratios (the plant's exact ZOH input vectors, compiled, one vehicle after
+    another) against scipy's expm of each channel's augmented matrix, written here from the
+    model (``dv''/dt = -a_v v - b dv/dt + g_v u'_1``, ``domega'/dt = -a_a omega - b
+    domega/dt + g_a u'_2``), and ``ds3'/du'_1 = c0 g_v0 + g_v1``, ``ds4'/du'_2 = c1 g_a0 +
+    c2 g_a1 + g_a2`` of it."""
+    from scipy.linalg import expm
+
     from agvsmc.control.robust import input_gain_ratios
-    from agvsmc.plant import PHYSICAL, DiscretePlant
+    from agvsmc.plant.vehicle import model_coefficients
+
+    def gains(row, T, c0, c1, c2):
+        a_v, b, g_v, a_a, g_a = model_coefficients(*row)
+        speed = np.array([[0.0, 1.0, 0.0], [-a_v, -b, g_v], [0.0, 0.0, 0.0]])
+        attitude = np.zeros((4, 4))
+        attitude[0, 1] = attitude[1, 2] = 1.0
+        attitude[2, 1:4] = (-a_a, -b, g_a)
+        gv, ga = expm(speed * T)[:2, 2], expm(attitude * T)[:3, 3]
+        return c0 * gv[0] + gv[1], c1 * ga[0] + c2 * ga[1] + ga[2]
 
     nominal = VehicleParams()
     params = np.array([_STRONG, nominal.physical, [1.1 * x for x in nominal.physical]])
     for rate, (c0, c1, c2) in ((50.0, (10.0, 100.0, 20.0)), (1000.0, (300.0, 9e4, 600.0))):
         T = 1.0 / rate
         r3, r4 = input_gain_ratios(nominal, params, T, c0, c1, c2)
-        n = DiscretePlant.from_params(nominal, T)
+        n3, n4 = gains(nominal.physical, T, c0, c1, c2)
         for i, row in enumerate(params):
-            d = DiscretePlant.from_params(VehicleParams(**dict(zip(PHYSICAL, row))), T)
-            assert r3[i] == pytest.approx(
-                speed_input_gain(d.gam_v, c0) / speed_input_gain(n.gam_v, c0), rel=1e-12
-            )
-            assert r4[i] == pytest.approx(
-                attitude_input_gain(d.gam_a, c1, c2) / attitude_input_gain(n.gam_a, c1, c2),
-                rel=1e-12,
-            )
+            g3, g4 = gains(row, T, c0, c1, c2)
+            assert r3[i] == pytest.approx(g3 / n3, rel=1e-12)
+            assert r4[i] == pytest.approx(g4 / n4, rel=1e-12)
         assert r3[1] == pytest.approx(1.0, rel=1e-13) and r4[1] == pytest.approx(1.0, rel=1e-13)
 
 

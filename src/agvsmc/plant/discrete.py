@@ -406,6 +406,55 @@ def _zoh_channel(A, g, tau):
 
 
 @_jit.twin
+def channel_matrices(coef):
+    """The state matrices of the speed channel, ``(v, dv/dt)``, and of the attitude
+    channel, ``(theta, omega, domega/dt)``, of the plant with model coefficients ``coef``
+    (:func:`~agvsmc.plant.vehicle.model_coefficients`): ``dv''/dt = -a_v v - b dv/dt + g_v
+    u'_1`` and ``domega'/dt = -a_a omega - b domega/dt + g_a u'_2``.
+
+    Parameters
+    ----------
+    coef : sequence of 5 floats
+        ``(a_v, b, g_v, a_a, g_a)``.
+
+    Returns
+    -------
+    Av (2, 2), Aa (3, 3) : ndarray
+    """
+    a_v, b, a_a = coef[0], coef[1], coef[3]
+    Av = np.zeros((2, 2))
+    Av[0, 1] = 1.0
+    Av[1, 0] = -a_v
+    Av[1, 1] = -b
+    Aa = np.zeros((3, 3))
+    Aa[0, 1] = 1.0
+    Aa[1, 2] = 1.0
+    Aa[2, 1] = -a_a
+    Aa[2, 2] = -b
+    return Av, Aa
+
+
+@_jit.twin
+def channel_inputs(coef, dt):
+    """The exact ZOH input vectors of the two channels for the hold ``dt``: the
+    ``gam_v``, ``gam_a`` of :class:`DiscretePlant` (without its quadrature nodes).
+
+    Parameters
+    ----------
+    coef : sequence of 5 floats
+        ``(a_v, b, g_v, a_a, g_a)`` (:func:`~agvsmc.plant.vehicle.model_coefficients`).
+    dt : float
+        Hold interval, s.
+
+    Returns
+    -------
+    gam_v (2,), gam_a (3,) : ndarray
+    """
+    Av, Aa = channel_matrices(coef)
+    return _zoh_channel(Av, coef[2], dt)[1], _zoh_channel(Aa, coef[4], dt)[1]
+
+
+@_jit.twin
 def plant_coefficients(coef, dt, node_tau, node_weight):
     """Exact ZOH coefficients of the plant with model coefficients ``coef``
     (:func:`~agvsmc.plant.vehicle.model_coefficients`) for the hold ``dt`` and the
@@ -425,16 +474,8 @@ def plant_coefficients(coef, dt, node_tau, node_weight):
     phi_v (2, 2), gam_v (2,), phi_a (3, 3), gam_a (3,), nodes (len(node_tau), 8) : ndarray
         As the attributes of :class:`DiscretePlant`.
     """
-    a_v, b, g_v, a_a, g_a = coef[0], coef[1], coef[2], coef[3], coef[4]
-    Av = np.zeros((2, 2))
-    Av[0, 1] = 1.0
-    Av[1, 0] = -a_v
-    Av[1, 1] = -b
-    Aa = np.zeros((3, 3))
-    Aa[0, 1] = 1.0
-    Aa[1, 2] = 1.0
-    Aa[2, 1] = -a_a
-    Aa[2, 2] = -b
+    g_v, g_a = coef[2], coef[4]
+    Av, Aa = channel_matrices(coef)
     phi_v, gam_v = _zoh_channel(Av, g_v, dt)
     phi_a, gam_a = _zoh_channel(Aa, g_a, dt)
     nodes = np.zeros((len(node_tau), 8))

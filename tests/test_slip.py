@@ -317,19 +317,26 @@ def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
            "k_T": 1.025, "k_R": 0.904, "k_e": 0.897}  # fmt: skip
     plant = dataclasses.replace(P, **{k: v * getattr(P, k) for k, v in rel.items()})
     ref = make_route("l-turn")
-    run = dict(
+    run = RunConfig(
+        reference=ref,
         rate_hz=100.0,
         duration=ref.end_time + 2.0,
-        plant=plant,
         effects=PlantEffects(slip=Slip(mu=0.3)),
         disturbance=Disturbance("constant", 0.1),
         sensors=Sensors.default(),
     )
-    exact = {k: v for k, v in run.items() if k != "sensors"}
-    assert simulate(ref, **exact).metrics["position_error_late_max"] < 1e-3
-    gated = simulate(ref, **run).metrics["moving_error_max"]
-    loose = simulate(ref, **run, estimator=EstimatorTuning(slip_turn=0.0))
-    assert gated < 0.1 < 1.0 < loose.metrics["moving_error_max"]
+
+    def metric(config: RunConfig, name: str) -> float:  # the compiled engine, this vehicle
+        res = run_vehicles(config, np.zeros((1, 3)), np.array([plant.physical]), np.zeros(1))
+        return float(res.metric_table[0, METRIC_NAMES.index(name)])
+
+    exact = dataclasses.replace(run, sensors=Sensors())
+    assert metric(exact, "position_error_late_max") < 1e-3
+    gated = metric(run, "moving_error_max")
+    loose = metric(
+        dataclasses.replace(run, estimator=EstimatorTuning(slip_turn=0.0)), "moving_error_max"
+    )
+    assert gated < 0.1 < 1.0 < loose
 
 
 def test_the_gate_s_share_of_the_gyro_s_turn_is_the_heading_scale_it_forgives():

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import ode, solve_ivp
 
 from agvsmc.plant.frames import vehicle_to_world, world_to_vehicle, wrap_angle, wrap_angle_scalar
 from agvsmc.sim import simulate
@@ -120,26 +120,23 @@ def test_state_derivative_matches_model():
 
 
 def test_simulator_plant_against_tight_reference():
-    """20 s closed-loop run at 1 kHz: its recorded voltages replayed through solve_ivp
-    (rtol 1e-11, one solve per hold interval) give the same positions to 1e-6 m."""
+    """20 s closed-loop run at 1 kHz: its recorded voltages replayed through an independent
+    integrator (Hairer's DOP853, Fortran, rtol 1e-8, restarted at each hold) give the same
+    positions to 1e-9 m (measured: 9.4e-12 m; the same with rtol 1e-9 and 1e-11)."""
     r = simulate(make_trajectory("sine"), rate_hz=1000.0, duration=20.0)
     p = VehicleParams()
     y = np.zeros(7)
     dt = 1e-3
     worst = 0.0
+    solver = ode(lambda _t, s, ul, ur: state_derivative(p, s, ul, ur))
+    solver.set_integrator("dop853", rtol=1e-8, atol=1e-10, nsteps=100_000)
     for k in range(len(r.t) - 1):
-        sol = solve_ivp(
-            lambda _t, s, ul=r.u_left[k], ur=r.u_right[k]: state_derivative(p, s, ul, ur),
-            (0.0, dt),
-            y,
-            method="DOP853",
-            rtol=1e-11,
-            atol=1e-12,
-        )
-        y = sol.y[:, -1]
+        solver.set_initial_value(y, 0.0).set_f_params(r.u_left[k], r.u_right[k])
+        y = solver.integrate(dt)
+        assert solver.successful()
         worst = max(worst, abs(y[0] - r.x[k + 1]), abs(y[1] - r.y[k + 1]))
-    assert worst < 1e-6
-    assert r.v[-1] == pytest.approx(y[3], abs=1e-9)
+    assert worst < 1e-9
+    assert r.v[-1] == pytest.approx(y[3], abs=1e-11)
 
 
 @pytest.mark.parametrize("rate", [10.0, 100.0, 1000.0, 100_000.0])

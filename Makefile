@@ -63,3 +63,4 @@ bench: $(VENV)/.installed-test
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .hypothesis build src/*.egg-info
+	find src tests benchmarks -name __pycache__ -prune -exec rm -rf {} +

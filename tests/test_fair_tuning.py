@@ -481,7 +481,13 @@ def test_compare_tune_writes_a_file_for_a_rule_it_keeps(cli, tmp_path):
     assert "the rule is kept" in (out / "tuned-lqr.toml").read_text().splitlines()[1]
 
 
-def test_compare_tune_refuses_a_tuned_file_it_cannot_write_before_running(cli, tmp_path):
+def test_compare_tune_refuses_a_tuned_file_it_cannot_write_before_running(
+    cli, tmp_path, monkeypatch
+):
+    def sized(*_args, **_kwargs):  # sizing the case's gains runs simulations
+        raise AssertionError("the case was prepared before the files were checked")
+
+    monkeypatch.setattr("agvsmc.studies.compare.prepare_comparison", sized)
     out = tmp_path / "c"
     (out / "tuned-kanayama.toml").mkdir(parents=True)
     code, text, err = cli(

@@ -292,13 +292,20 @@ def test_margins_command_writes_its_files(cli, tmp_path):
         ),  # fmt: skip
         (["--tolerance", "0.9"], "tolerance must be in [0.001, 0.5], got 0.9"),
         (["--tuning", "runs=4"], "--tuning: give --tune TRIALS too"),
+        (["--tune", "0"], "--tune: trials must be an integer in [1, 100000], got 0"),
         (
             ["--effects", "jitter"],
             "margins: the jitter axis needs sensors with pose fixes (the case's sensors are exact)",
         ),  # fmt: skip
     ],
 )
-def test_margins_command_refuses_bad_input(cli, tmp_path, args, message):
+def test_margins_command_refuses_bad_input(cli, tmp_path, monkeypatch, args, message):
+    if "--tuning" in args or "--tune" in args:
+
+        def sized(*_args, **_kwargs):  # sizing the case's gains runs simulations
+            raise AssertionError("the case was sized before the tuning's options were checked")
+
+        monkeypatch.setattr("agvsmc.studies.compare.compare_case", sized)
     base = ["margins", "--trajectory", "sine", "--runs", "4", "--duration", "2"]
     code, stdout, err = cli(*base, *args, "--out", tmp_path / "m")
     assert code == 2 and stdout == ""

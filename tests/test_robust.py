@@ -431,7 +431,7 @@ _STRONG = tuple(
 def test_the_input_gain_ratios_are_those_of_the_exact_hold_models():
     """The ratios (the plant's exact ZOH input vectors, compiled, one vehicle after
     another) against scipy's expm of each channel's augmented matrix, written here from the
-    model (``dv''/dt = -a_v v - b dv/dt + g_v u'_1``, ``domega'/dt = -a_a omega - b
+    model (``d2v/dt2 = -a_v v - b dv/dt + g_v u'_1``, ``d3theta/dt3 = -a_a omega - b
     domega/dt + g_a u'_2``), and ``ds3'/du'_1 = c0 g_v0 + g_v1``, ``ds4'/du'_2 = c1 g_a0 +
     c2 g_a1 + g_a2`` of it."""
     from scipy.linalg import expm

@@ -327,7 +327,9 @@ def test_a_wheel_spinning_in_a_corner_does_not_run_the_estimate_away():
     )
 
     def metric(config: RunConfig, name: str) -> float:  # the compiled engine, this vehicle
-        res = run_vehicles(config, np.zeros((1, 3)), np.array([plant.physical]), np.zeros(1))
+        res = run_vehicles(
+            config, np.zeros((1, 3)), np.array([plant.physical]), np.zeros(1, dtype=np.int64)
+        )
         return float(res.metric_table[0, METRIC_NAMES.index(name)])
 
     exact = dataclasses.replace(run, sensors=Sensors())

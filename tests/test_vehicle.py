@@ -122,7 +122,8 @@ def test_state_derivative_matches_model():
 def test_simulator_plant_against_tight_reference():
     """20 s closed-loop run at 1 kHz: its recorded voltages replayed through an independent
     integrator (Hairer's DOP853, Fortran, rtol 1e-8, restarted at each hold) give the same
-    positions to 1e-9 m (measured: 9.4e-12 m; the same with rtol 1e-9 and 1e-11)."""
+    positions to 1e-9 m (measured: 9.3e-12 m, the same with rtol 1e-9, 1e-10 and 1e-11:
+    DOP853 meets far less than the tolerance asked of it here; rtol 1e-10 costs 3 times longer)."""
     r = simulate(make_trajectory("sine"), rate_hz=1000.0, duration=20.0)
     p = VehicleParams()
     y = np.zeros(7)

@@ -212,20 +212,23 @@ def _cmd_compare(args) -> int:
     given = _overrides(args, False).items()
     design = study.design_options(config, {k: v for k, v in given if k.startswith("controller.")})
     from_file = args.config is not None and "controllers" not in args.given
-    tuning = _tuning(args)  # its options and extra, before the case's gains are sized
+    ran = study.controllers_from_file(args.config) if from_file else None
+    names = [study.ControllerChoice.of(c).name for c in (controllers if ran is None else ran)]
+    tuning = _tuning(args)  # its options, extra and files before the case's gains are sized
+    if tuning is not None:
+        from .output import check_targets
+
+        check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
     config, controllers, design = study.prepare_comparison(
         config,
         controllers,
         design,
-        ran=study.controllers_from_file(args.config) if from_file else None,
+        ran=ran,
         load=args.config is None and "disturbance" not in args.given,  # the defaults where
         size_gains=args.config is None and "robust" not in design,  # no flag nor file speaks
     )
     names = [study.ControllerChoice.of(c).name for c in controllers]
     if tuning is not None:
-        from .output import check_targets
-
-        check_targets(args.out, (*COMPARE_FILES, *tuned_names(names)))
         tuning.check_size(config, len(names), yes=args.yes)
     _compiling(names, " per controller, 4 to 20 s")
     result = study.compare_controllers(config, controllers=controllers, design=design)

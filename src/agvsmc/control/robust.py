@@ -32,8 +32,8 @@ import numpy as np
 from .. import _jit
 from ..errors import ParameterError
 from ..plant.discrete import channel_inputs
-from .inner_loop import attitude_input_gain, speed_input_gain
 from ..validation import Interval, NON_NEGATIVE, Validated, param
+from .inner_loop import attitude_input_gain, speed_input_gain
 
 __all__ = [
     "RobustTuning",
@@ -49,6 +49,7 @@ __all__ = [
     "SLOPE_WEIGHT",
     "HELD_GAIN_RATIO",
     "input_gain_ratios",
+    "vehicle_input_gains",
 ]
 
 _BOUNDED = Interval(0.0, 1e9, low_open=False, high_open=False)
@@ -474,7 +475,7 @@ def input_gain_ratios(vehicle, params, T: float, c0: float, c1: float, c2: float
     volt than the nominal vehicle's: ``ds3'/du'_1`` and ``ds4'/du'_2`` of the exact
     zero-order-hold model of each (:func:`~agvsmc.control.inner_loop.speed_input_gain`,
     :func:`~agvsmc.control.inner_loop.attitude_input_gain`), over the nominal's
-    (:func:`vehicle_input_gains`, compiled: 20,000 vehicles in about 30 ms).
+    (:func:`vehicle_input_gains`, compiled: 20,000 vehicles in 35-60 ms).
 
     The discrete designs invert the nominal gain (times ``input_gain_speed``,
     ``input_gain_attitude`` of :class:`RobustTuning`); their delayed estimate holds a

@@ -29,6 +29,8 @@ __all__ = [
     "distance_step",
     "nodes_distance",
     "plant_coefficients",
+    "channel_matrices",
+    "channel_inputs",
     "quadrature_nodes",
     "expm_small",
     "matrix2",
@@ -409,8 +411,8 @@ def _zoh_channel(A, g, tau):
 def channel_matrices(coef):
     """The state matrices of the speed channel, ``(v, dv/dt)``, and of the attitude
     channel, ``(theta, omega, domega/dt)``, of the plant with model coefficients ``coef``
-    (:func:`~agvsmc.plant.vehicle.model_coefficients`): ``dv''/dt = -a_v v - b dv/dt + g_v
-    u'_1`` and ``domega'/dt = -a_a omega - b domega/dt + g_a u'_2``.
+    (:func:`~agvsmc.plant.vehicle.model_coefficients`): ``d2v/dt2 = -a_v v - b dv/dt + g_v
+    u'_1`` and ``d3theta/dt3 = -a_a omega - b domega/dt + g_a u'_2``.
 
     Parameters
     ----------

@@ -226,38 +226,45 @@ def test_every_stage_of_reaching_a_scheduler_keeps_one_deadline(tmp_path, schedu
     assert message == f"the Dask scheduler at {address} has no worker (none joined within 2 s)"
 
 
-def test_the_command_gives_up_on_a_silent_address_after_10_s(tmp_path):
-    assert CONNECT_TIMEOUT == 10.0  # the figure docs/sweeps.md gives
-    study = tmp_path / "s.toml"
+@pytest.fixture(scope="module", autouse=True)
+def silent_sweep(tmp_path_factory):
+    """``agvsmc sweep`` against an address that accepts and never answers, started with the
+    module (its 10 s wait overlaps the other tests): ``result()`` waits for it and gives
+    ``(returncode, stdout, stderr, seconds, out, address)``."""
+    where = tmp_path_factory.mktemp("silent")
+    study = where / "s.toml"
     study.write_text(STUDY.replace("RUNS", "20"))
     with _server(lambda c: None) as address:
         start = time.monotonic()
         proc = _popen(
-            [
-                sys.executable,
-                "-m",
-                "agvsmc",
-                "sweep",
-                study,
-                "--out",
-                tmp_path / "o",
-                "--scheduler",
-                address,
-            ]
-        )
+            [sys.executable, "-m", "agvsmc", "sweep", study, "--out", where / "o",
+             "--scheduler", address]
+        )  # fmt: skip
+        done: list = []
+
+        def result():
+            if not done:
+                out, err = proc.communicate(timeout=60)
+                done.append((proc.returncode, out, err, time.monotonic() - start))
+            return (*done[0], where / "o", address)
+
         try:
-            out, err = proc.communicate(timeout=60)
+            yield SimpleNamespace(result=result)
         finally:
             _end(proc)
-        elapsed = time.monotonic() - start
-    assert (proc.returncode, out, err) == (
+
+
+def test_the_command_gives_up_on_a_silent_address_after_10_s(silent_sweep):
+    assert CONNECT_TIMEOUT == 10.0  # the figure docs/sweeps.md gives
+    code, out, err, elapsed, where, address = silent_sweep.result()
+    assert (code, out, err) == (
         2,
         "",
         f"agvsmc: error: {address} is not a Dask scheduler: it accepted the "
         f"connection and sent nothing within 10 s\n",
     )
     assert 9.5 < elapsed < 20
-    assert not (tmp_path / "o").exists()
+    assert not where.exists()
 
 
 # -- 8. every worker gone ---------------------------------------------------------------
